@@ -1,0 +1,43 @@
+"""User-facing errors: one exception type carrying where in which file what went wrong."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Location:
+    """A place in an input file: 1-based line and column, and the dotted field path."""
+
+    file: str
+    line: int | None = None
+    column: int | None = None
+    field: str | None = None
+
+    def describe(self) -> str:
+        where = self.file
+        if self.line is not None:
+            where += f":{self.line}"
+            if self.column is not None:
+                where += f":{self.column}"
+        if self.field:
+            where += f": field '{self.field}'"
+        return where
+
+
+class UserError(Exception):
+    """Bad input from the user. The CLI prints it as one paragraph and exits with code 2."""
+
+    def __init__(self, message: str, location: Location | None = None, hint: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.location = location
+        self.hint = hint
+
+    def __str__(self) -> str:
+        text = self.message
+        if self.location is not None:
+            text = f"{self.location.describe()}: {text}"
+        if self.hint:
+            text += f" {self.hint}"
+        return text

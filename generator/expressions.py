@@ -1,0 +1,152 @@
+"""User expressions: text -> sympy (by walking a whitelisted Python AST) -> CasADi SX.
+
+Text is never evaluated: ``ast.parse(text, mode="eval")`` gives a tree, and only these node
+kinds are accepted: numbers, names from the caller's symbol table or `CONSTANTS`, the
+operators ``+ - * / **`` (unary ``+``/``-`` too), and calls of `FUNCTIONS` by plain name with
+positional arguments. Everything else (attributes, subscripts, lambdas, comprehensions,
+strings, keywords, ``__import__``) is rejected with a message. Length and depth are bounded.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Callable, Mapping
+
+import casadi as ca
+import sympy
+
+MAX_LENGTH = 4000
+MAX_DEPTH = 64
+
+FUNCTIONS: dict[str, tuple[Callable, int]] = {
+    "sin": (sympy.sin, 1), "cos": (sympy.cos, 1), "tan": (sympy.tan, 1),
+    "asin": (sympy.asin, 1), "acos": (sympy.acos, 1), "atan": (sympy.atan, 1),
+    "atan2": (sympy.atan2, 2), "sinh": (sympy.sinh, 1), "cosh": (sympy.cosh, 1),
+    "tanh": (sympy.tanh, 1), "exp": (sympy.exp, 1), "log": (sympy.log, 1),
+    "sqrt": (sympy.sqrt, 1), "abs": (sympy.Abs, 1),
+}
+CONSTANTS: dict[str, sympy.Expr] = {"pi": sympy.pi}
+
+_BINARY = {
+    ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
+    ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a ** b,
+}
+_HINTS = {
+    ast.BitXor: "use ** for powers, not ^",
+    ast.Attribute: "attribute access is not allowed",
+    ast.Lambda: "lambdas are not allowed",
+    ast.Subscript: "indexing is not allowed",
+    ast.Constant: "only numbers are allowed as literals",
+}
+
+
+class ExpressionError(ValueError):
+    """An expression that is not in the accepted language; the message says why."""
+
+
+def _depth_ok(text: str) -> bool:
+    depth = peak = 0
+    for ch in text:
+        depth += ch in "(["
+        depth -= ch in ")]"
+        peak = max(peak, depth)
+    return peak <= MAX_DEPTH
+
+
+def parse(text: str, symbols: Mapping[str, sympy.Symbol]) -> sympy.Expr:
+    """Parse `text` into a sympy expression over `symbols` (name -> sympy Symbol)."""
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(f"expression is {len(text)} characters long, the limit is {MAX_LENGTH}")
+    if not text.strip():
+        raise ExpressionError("expression is empty")
+    if not _depth_ok(text):
+        raise ExpressionError(f"expression nests deeper than {MAX_DEPTH} levels")
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise ExpressionError(f"not a valid expression ({exc.msg})") from None
+    except (RecursionError, MemoryError, ValueError):
+        raise ExpressionError("expression is too complex to parse") from None
+    return _Builder(symbols).build(tree.body, 0)
+
+
+class _Builder:
+    def __init__(self, symbols: Mapping[str, sympy.Symbol]):
+        self.symbols = symbols
+
+    def build(self, node: ast.AST, depth: int) -> sympy.Expr:
+        if depth > MAX_DEPTH:
+            raise ExpressionError(f"expression nests deeper than {MAX_DEPTH} levels")
+        if isinstance(node, ast.Constant):
+            value = node.value
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ExpressionError(f"literal {value!r} is not allowed: only numbers are")
+            return sympy.Integer(value) if isinstance(value, int) else sympy.Float(value)
+        if isinstance(node, ast.Name):
+            return self.name(node.id)
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            operand = self.build(node.operand, depth + 1)
+            return -operand if isinstance(node.op, ast.USub) else operand
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+            left = self.build(node.left, depth + 1)
+            right = self.build(node.right, depth + 1)
+            return _BINARY[type(node.op)](left, right)
+        if isinstance(node, ast.Call):
+            return self.call(node, depth)
+        kind = type(node.op).__name__ if isinstance(node, (ast.BinOp, ast.UnaryOp)) else type(node).__name__
+        hint = _HINTS.get(type(node.op) if isinstance(node, (ast.BinOp, ast.UnaryOp)) else type(node))
+        raise ExpressionError(f"'{kind}' is not allowed in an expression" + (f": {hint}" if hint else ""))
+
+    def name(self, name: str) -> sympy.Expr:
+        if name in self.symbols:
+            return self.symbols[name]
+        if name in CONSTANTS:
+            return CONSTANTS[name]
+        known = sorted(self.symbols) + sorted(CONSTANTS)
+        raise ExpressionError(f"unknown symbol '{name}' (known here: {', '.join(known) or 'none'})")
+
+    def call(self, node: ast.Call, depth: int) -> sympy.Expr:
+        if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
+            what = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
+            raise ExpressionError(f"call of '{what}' is not allowed; allowed functions: {', '.join(sorted(FUNCTIONS))}")
+        if node.keywords:
+            raise ExpressionError(f"keyword arguments are not allowed in a call of '{node.func.id}'")
+        function, arity = FUNCTIONS[node.func.id]
+        if len(node.args) != arity:
+            raise ExpressionError(f"'{node.func.id}' takes {arity} argument(s), {len(node.args)} given")
+        return function(*(self.build(arg, depth + 1) for arg in node.args))
+
+
+_CASADI_FUNCTIONS: dict[type, Callable] = {
+    sympy.sin: ca.sin, sympy.cos: ca.cos, sympy.tan: ca.tan, sympy.asin: ca.asin,
+    sympy.acos: ca.acos, sympy.atan: ca.atan, sympy.atan2: ca.atan2, sympy.sinh: ca.sinh,
+    sympy.cosh: ca.cosh, sympy.tanh: ca.tanh, sympy.exp: ca.exp, sympy.log: ca.log,
+    sympy.Abs: ca.fabs,
+}
+
+
+def to_casadi(expr: sympy.Expr, symbols: Mapping[sympy.Symbol, ca.SX | float]) -> ca.SX | float:
+    """Convert a sympy expression built by `parse` to CasADi, substituting `symbols`."""
+    if expr.is_Symbol:
+        return symbols[expr]
+    if expr.is_Number or expr in (sympy.pi, sympy.E):
+        return float(expr)
+    args = [to_casadi(a, symbols) for a in expr.args]
+    if expr.is_Add:
+        total = args[0]
+        for a in args[1:]:
+            total = total + a
+        return total
+    if expr.is_Mul:
+        product = args[0]
+        for a in args[1:]:
+            product = product * a
+        return product
+    if expr.is_Pow:
+        base, exponent = args
+        if exponent == 0.5:
+            return ca.sqrt(base)
+        return base ** exponent
+    if expr.func in _CASADI_FUNCTIONS:
+        return _CASADI_FUNCTIONS[expr.func](*args)
+    raise ExpressionError(f"cannot convert '{expr.func.__name__}' to CasADi")

@@ -1,0 +1,70 @@
+"""rigid family: M(q) q̈ + N(q, q̇) = τ, x = [q; q̇], u = τ."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..model import BuiltModel, GeneratedFunction, make_function, stack
+from ..rigid_dynamics import RigidDynamics, rigid_dynamics
+from ..spec import ModelSpec
+
+
+def _with_p(rd: RigidDynamics, inputs: list) -> list:
+    """Runtime parameters, when declared, are the last input of every function."""
+    return inputs + [("p", rd.p)] if rd.p.numel() else inputs
+
+
+def regressor(rd: RigidDynamics, tau: ca.SX, q, dq, ddq) -> GeneratedFunction | str:
+    """Y(q, q̇, q̈) = ∂τ/∂a and τ₀ = τ|_{a=0}, so τ = Y a + τ₀, when τ is affine in a = p.
+
+    Returns the function, or the reason it does not exist.
+    """
+    y = ca.jacobian(tau, rd.p)
+    nonlinear = [rd.p[k].name() for k in range(rd.p.numel()) if ca.depends_on(y, rd.p[k])]
+    if nonlinear:
+        return f"regressor not generated: tau is not affine in the runtime parameter(s) {', '.join(nonlinear)}"
+    tau0 = ca.substitute(tau, rd.p, ca.DM.zeros(rd.p.shape))
+    return make_function("regressor", [("q", q), ("dq", dq), ("ddq", ddq), ("p", rd.p)],
+                         [("Y", y), ("tau0", tau0)],
+                         "tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p")
+
+
+def build(spec: ModelSpec) -> BuiltModel:
+    rd = rigid_dynamics(spec)
+    n = spec.n
+    q, dq, ddq, tau = (ca.SX.sym(name, n) for name in ("q", "dq", "ddq", "tau"))
+    x = ca.vertcat(q, dq)
+    q_d, dq_d, ddq_d = (ca.SX.sym(name, n) for name in ("q_d", "dq_d", "ddq_d"))
+    kp, kv = ca.DM(spec.gains.kp), ca.DM(spec.gains.kv)
+    tau_id = rd.inverse(q, dq, ddq)
+    reference_acc = ddq_d + kv * (dq_d - dq) + kp * (q_d - q)
+    functions = [
+        make_function("dynamics", _with_p(rd, [("x", x), ("u", tau)]),
+                      [("dx", ca.vertcat(dq, rd.forward(q, dq, tau)))],
+                      "dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau"),
+        make_function("mass_matrix", _with_p(rd, [("q", q)]), [("M", rd.mass_matrix(q))],
+                      "M(q), joint-space inertia (CRBA), symmetric positive definite"),
+        make_function("bias", _with_p(rd, [("q", q), ("dq", dq)]), [("N", rd.bias(q, dq))],
+                      "N(q, dq) = C(q, dq) dq + D dq + g(q)"),
+        make_function("gravity", _with_p(rd, [("q", q)]), [("g", rd.gravity(q))], "g(q) = N(q, 0)"),
+        make_function("coriolis", _with_p(rd, [("q", q), ("dq", dq)]), [("C", rd.coriolis(q, dq))],
+                      "C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew"),
+        make_function("inverse_dynamics", _with_p(rd, [("q", q), ("dq", dq), ("ddq", ddq)]), [("tau", tau_id)],
+                      "tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)"),
+        make_function("forward_dynamics", _with_p(rd, [("q", q), ("dq", dq), ("tau", tau)]),
+                      [("ddq", rd.forward(q, dq, tau))],
+                      "ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)"),
+        make_function("computed_torque",
+                      _with_p(rd, [("q", q), ("dq", dq), ("q_d", q_d), ("dq_d", dq_d), ("ddq_d", ddq_d)]),
+                      [("tau", rd.inverse(q, dq, reference_acc))],
+                      "tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)"),
+    ]
+    notes = []
+    if rd.p.numel():
+        result = regressor(rd, tau_id, q, dq, ddq)
+        if isinstance(result, str):
+            notes.append(result)
+        else:
+            functions.append(result)
+    layout = (("x", stack(("q", n), ("dq", n))), ("u", stack(("tau", n))), ("y", stack(("q", n))))
+    return BuiltModel(spec, layout, tuple(functions), tuple(notes))

@@ -1,0 +1,76 @@
+"""The typed result of a family builder: CasADi functions plus the layout that names their data."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .spec import ModelSpec
+
+
+@dataclass(frozen=True)
+class Block:
+    """A named slice [offset, offset + size) of a stacked vector such as x or z."""
+
+    name: str
+    offset: int
+    size: int
+
+
+def stack(*blocks: tuple[str, int]) -> tuple[Block, ...]:
+    """Blocks laid end to end: stack(("q", n), ("dq", n))."""
+    out, offset = [], 0
+    for name, size in blocks:
+        out.append(Block(name, offset, size))
+        offset += size
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class GeneratedFunction:
+    """One function to emit. `equation` is the math it computes, printed in the header."""
+
+    name: str
+    function: ca.Function
+    equation: str
+
+    @property
+    def inputs(self) -> tuple[tuple[str, int, int], ...]:
+        f = self.function
+        return tuple((f.name_in(i), f.size1_in(i), f.size2_in(i)) for i in range(f.n_in()))
+
+    @property
+    def outputs(self) -> tuple[tuple[str, int, int], ...]:
+        f = self.function
+        return tuple((f.name_out(i), f.size1_out(i), f.size2_out(i)) for i in range(f.n_out()))
+
+
+@dataclass(frozen=True)
+class BuiltModel:
+    spec: ModelSpec
+    layout: tuple[tuple[str, tuple[Block, ...]], ...]  # ("x", blocks), ("u", ...), ...
+    functions: tuple[GeneratedFunction, ...]
+    notes: tuple[str, ...] = ()
+
+    def function(self, name: str) -> ca.Function:
+        for generated in self.functions:
+            if generated.name == name:
+                return generated.function
+        raise KeyError(name)
+
+    def has(self, name: str) -> bool:
+        return any(g.name == name for g in self.functions)
+
+    @property
+    def parameter_defaults(self) -> tuple[float, ...]:
+        return tuple(v for _, v in self.spec.runtime_parameters)
+
+
+def make_function(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]],
+                  equation: str) -> GeneratedFunction:
+    """A dense, CSE-reduced SX Function with named inputs and outputs."""
+    function = ca.Function(
+        name, [s for _, s in inputs], [ca.densify(e) for _, e in outputs],
+        [n for n, _ in inputs], [n for n, _ in outputs], {"cse": True})
+    return GeneratedFunction(name, function, equation)

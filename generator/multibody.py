@@ -1,0 +1,236 @@
+"""multibody stage: rigid-body dynamics of a kinematic tree on CasADi SX (Featherstone).
+
+Spatial vectors are ordered (angular; linear) and expressed in body coordinates. Body i has
+pose (R_i, p_i) in its parent's frame, R_i = R_origin · R_joint(q_i), p_i = p_origin (+ axis q_i
+for a prismatic joint), and the motion transform from parent to body coordinates is
+
+    X_i = [[R_iᵀ, 0], [-R_iᵀ [p_i]×, R_iᵀ]],       forces go back up as f_λ += X_iᵀ f_i.
+
+Motion subspace S_i = [axis; 0] (revolute) or [0; axis] (prismatic). Gravity enters as the
+base acceleration a_0 = [0; -g]. Nothing here inverts M(q): forward dynamics is the
+articulated-body algorithm (ABA), M(q) is the composite-rigid-body algorithm (CRBA).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+SNAP = 1e-14
+
+
+@dataclass(frozen=True)
+class Body:
+    parent: int
+    kind: str  # "revolute" | "prismatic"
+    axis: tuple[float, float, float]
+    rotation: ca.SX  # R_origin, 3x3
+    translation: ca.SX  # p_origin, 3x1
+    inertia: ca.SX  # 6x6 spatial inertia about the body origin
+
+    @property
+    def subspace(self) -> ca.DM:
+        axis = ca.DM(self.axis)
+        zero = ca.DM.zeros(3, 1)
+        return ca.vertcat(axis, zero) if self.kind == "revolute" else ca.vertcat(zero, axis)
+
+
+@dataclass(frozen=True)
+class TreeModel:
+    bodies: tuple[Body, ...]
+    gravity: tuple[float, float, float]
+
+    @property
+    def n(self) -> int:
+        return len(self.bodies)
+
+
+def skew(v) -> ca.SX:
+    """[v]× with [v]× w = v × w."""
+    return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0))
+
+
+def _snap(value):
+    """Numeric entries within 1e-14 of 0 or ±1 become exact: cos(π/2) must fold to zero."""
+    if isinstance(value, (int, float)):
+        for exact in (0.0, 1.0, -1.0):
+            if abs(value - exact) < SNAP:
+                return exact
+    return value
+
+
+def snap_matrix(m: ca.SX) -> ca.SX:
+    out = ca.SX(m)
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            e = m[i, j]
+            if e.is_constant():
+                out[i, j] = _snap(float(e))
+    return out
+
+
+def rotation_axis(axis, angle) -> ca.SX:
+    """Rodrigues: R = 1 + sin θ [a]× + (1 − cos θ) [a]×²."""
+    k = skew(ca.DM(axis))
+    return ca.SX.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
+
+
+def rotation_rpy(roll, pitch, yaw) -> ca.SX:
+    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    rz = rotation_axis((0, 0, 1), yaw)
+    ry = rotation_axis((0, 1, 0), pitch)
+    rx = rotation_axis((1, 0, 0), roll)
+    return snap_matrix(rz @ ry @ rx)
+
+
+def spatial_inertia(mass, com, inertia_com) -> ca.SX:
+    """I = [[I_c + m [c]×[c]×ᵀ, m [c]×], [m [c]×ᵀ, m 1]] about the body origin."""
+    c = skew(com)
+    return ca.blockcat([[inertia_com + mass * (c @ c.T), mass * c], [mass * c.T, mass * ca.SX.eye(3)]])
+
+
+def motion_transform(rotation, translation) -> ca.SX:
+    rt = rotation.T
+    return ca.blockcat([[rt, ca.SX.zeros(3, 3)], [-rt @ skew(translation), rt]])
+
+
+def crm(v) -> ca.SX:
+    """Motion cross product matrix v×."""
+    w, lin = skew(v[:3]), skew(v[3:])
+    return ca.blockcat([[w, ca.SX.zeros(3, 3)], [lin, w]])
+
+
+def crf(v) -> ca.SX:
+    """Force cross product matrix v×* = −(v×)ᵀ."""
+    return -crm(v).T
+
+
+def joint_transforms(model: TreeModel, q) -> list[ca.SX]:
+    out = []
+    for i, body in enumerate(model.bodies):
+        if body.kind == "revolute":
+            rotation = body.rotation @ rotation_axis(body.axis, q[i])
+            translation = body.translation
+        else:
+            rotation = body.rotation
+            translation = body.translation + body.rotation @ (ca.DM(body.axis) * q[i])
+        out.append(motion_transform(rotation, translation))
+    return out
+
+
+def _base_acceleration(model: TreeModel, with_gravity: bool) -> ca.SX:
+    g = ca.DM(model.gravity) if with_gravity else ca.DM.zeros(3, 1)
+    return ca.vertcat(ca.DM.zeros(3, 1), -g)
+
+
+def rnea(model: TreeModel, q, dq, ddq, with_gravity: bool = True) -> ca.SX:
+    """Recursive Newton-Euler: τ = M(q) q̈ + C(q, q̇) q̇ + g(q) (no joint friction)."""
+    xs = joint_transforms(model, q)
+    v, a, f = [], [], []
+    for i, body in enumerate(model.bodies):
+        s = body.subspace
+        vp = v[body.parent] if body.parent >= 0 else ca.SX.zeros(6, 1)
+        ap = a[body.parent] if body.parent >= 0 else _base_acceleration(model, with_gravity)
+        vi = xs[i] @ vp + s * dq[i]
+        ai = xs[i] @ ap + s * ddq[i] + crm(vi) @ (s * dq[i])
+        v.append(vi)
+        a.append(ai)
+        f.append(body.inertia @ ai + crf(vi) @ (body.inertia @ vi))
+    tau = [None] * model.n
+    for i in reversed(range(model.n)):
+        body = model.bodies[i]
+        tau[i] = ca.dot(body.subspace, f[i])
+        if body.parent >= 0:
+            f[body.parent] = f[body.parent] + xs[i].T @ f[i]
+    return ca.vertcat(*tau)
+
+
+def crba(model: TreeModel, q) -> ca.SX:
+    """Composite-rigid-body algorithm: the joint-space inertia matrix M(q), symmetric."""
+    xs = joint_transforms(model, q)
+    composite = [body.inertia for body in model.bodies]
+    for i in reversed(range(model.n)):
+        parent = model.bodies[i].parent
+        if parent >= 0:
+            composite[parent] = composite[parent] + xs[i].T @ composite[i] @ xs[i]
+    m = ca.SX.zeros(model.n, model.n)
+    for i, body in enumerate(model.bodies):
+        force = composite[i] @ body.subspace
+        m[i, i] = ca.dot(body.subspace, force)
+        j = i
+        while model.bodies[j].parent >= 0:
+            force = xs[j].T @ force
+            j = model.bodies[j].parent
+            m[i, j] = m[j, i] = ca.dot(model.bodies[j].subspace, force)
+    return m
+
+
+def aba(model: TreeModel, q, dq, tau) -> ca.SX:
+    """Articulated-body algorithm: q̈ with M(q) q̈ + C q̇ + g = τ, in O(n), no inverse of M."""
+    xs = joint_transforms(model, q)
+    n = model.n
+    v, c, inertia, bias = [], [], [], []
+    for i, body in enumerate(model.bodies):
+        s = body.subspace
+        vp = v[body.parent] if body.parent >= 0 else ca.SX.zeros(6, 1)
+        vi = xs[i] @ vp + s * dq[i]
+        v.append(vi)
+        c.append(crm(vi) @ (s * dq[i]))
+        inertia.append(body.inertia)
+        bias.append(crf(vi) @ (body.inertia @ vi))
+    u_vec, d_inv, u_scalar = [None] * n, [None] * n, [None] * n
+    for i in reversed(range(n)):
+        body = model.bodies[i]
+        s = body.subspace
+        u_vec[i] = inertia[i] @ s
+        d_inv[i] = 1 / ca.dot(s, u_vec[i])
+        u_scalar[i] = tau[i] - ca.dot(s, bias[i])
+        if body.parent >= 0:
+            ia = inertia[i] - d_inv[i] * (u_vec[i] @ u_vec[i].T)
+            pa = bias[i] + ia @ c[i] + u_vec[i] * (d_inv[i] * u_scalar[i])
+            inertia[body.parent] = inertia[body.parent] + xs[i].T @ ia @ xs[i]
+            bias[body.parent] = bias[body.parent] + xs[i].T @ pa
+    a, ddq = [None] * n, [None] * n
+    for i, body in enumerate(model.bodies):
+        ap = a[body.parent] if body.parent >= 0 else _base_acceleration(model, True)
+        ai = xs[i] @ ap + c[i]
+        ddq[i] = d_inv[i] * (u_scalar[i] - ca.dot(u_vec[i], ai))
+        a[i] = ai + body.subspace * ddq[i]
+    return ca.vertcat(*ddq)
+
+
+def ldl_solve(m, b) -> ca.SX:
+    """Solve M x = b for symmetric positive definite M by an unpivoted LDLᵀ factorization."""
+    n = m.shape[0]
+    lower = [[None] * n for _ in range(n)]
+    diag = [None] * n
+    for j in range(n):
+        dj = m[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
+        diag[j] = dj
+        for i in range(j + 1, n):
+            lower[i][j] = (m[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) / dj
+    y = [None] * n
+    for i in range(n):
+        y[i] = b[i] - sum((lower[i][k] * y[k] for k in range(i)), ca.SX(0))
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] / diag[i] - sum((lower[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*x)
+
+
+def coriolis_matrix(m, q, dq) -> ca.SX:
+    """Christoffel-symbol Coriolis matrix C = ½(Ṁ + J − Jᵀ), J = ∂(M q̇)/∂q; Ṁ − 2C = Jᵀ − J is skew."""
+    m_dot = ca.jtimes(m, q, dq)
+    jac = ca.jacobian(m @ dq, q)
+    return 0.5 * (m_dot + jac - jac.T)
+
+
+def numeric_rotation(rpy) -> np.ndarray:
+    """The same URDF rpy rotation in numpy (used by the URDF importer to merge fixed joints)."""
+    r, p, y = rpy
+    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+    return rz @ ry @ rx

@@ -1,0 +1,95 @@
+"""M(q), N(q, q̇) and their algorithms for either robot description (kinematic tree or formulas).
+
+Every family works on these expressions: N(q, q̇) = C(q, q̇) q̇ + D q̇ + g(q), inverse dynamics
+τ = M q̈ + N, forward dynamics q̈ = M⁻¹(τ − N) evaluated by ABA (tree) or an LDLᵀ solve
+(formulas), never by a symbolic inverse.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import sympy
+
+from . import multibody as mb
+from .expressions import to_casadi
+from .spec import Explicit, ModelSpec, Tree
+
+
+@dataclass(frozen=True)
+class RigidDynamics:
+    n: int
+    p: ca.SX  # runtime parameters (0 x 1 when there are none)
+    tree: mb.TreeModel | None
+    explicit: Explicit | None
+    friction: ca.SX  # diagonal of D
+    substitution: dict  # sympy symbol -> CasADi element (runtime parameters)
+
+    def mass_matrix(self, q) -> ca.SX:
+        if self.tree is not None:
+            return mb.crba(self.tree, q)
+        return self._explicit_matrix(q)
+
+    def inverse(self, q, dq, ddq) -> ca.SX:
+        """τ = M(q) q̈ + N(q, q̇)."""
+        if self.tree is not None:
+            return mb.rnea(self.tree, q, dq, ddq) + self.friction * dq
+        return self._explicit_matrix(q) @ ddq + self._explicit_bias(q, dq)
+
+    def bias(self, q, dq) -> ca.SX:
+        return self.inverse(q, dq, ca.SX.zeros(self.n, 1))
+
+    def gravity(self, q) -> ca.SX:
+        zero = ca.SX.zeros(self.n, 1)
+        return self.inverse(q, zero, zero)
+
+    def forward(self, q, dq, tau) -> ca.SX:
+        """q̈ = M(q)⁻¹ (τ − N(q, q̇)) by ABA or LDLᵀ."""
+        if self.tree is not None:
+            return mb.aba(self.tree, q, dq, tau - self.friction * dq)
+        return mb.ldl_solve(self._explicit_matrix(q), tau - self._explicit_bias(q, dq))
+
+    def coriolis(self, q, dq) -> ca.SX:
+        return mb.coriolis_matrix(self.mass_matrix(q), q, dq)
+
+    def _explicit_matrix(self, q) -> ca.SX:
+        subs = self.substitution | dict(zip(self.explicit.q, ca.vertsplit(q)))
+        rows = [[to_casadi(e, subs) for e in row] for row in self.explicit.mass_matrix]
+        return ca.vertcat(*[ca.horzcat(*row) for row in rows])
+
+    def _explicit_bias(self, q, dq) -> ca.SX:
+        subs = (self.substitution | dict(zip(self.explicit.q, ca.vertsplit(q)))
+                | dict(zip(self.explicit.dq, ca.vertsplit(dq))))
+        return ca.vertcat(*[to_casadi(e, subs) for e in self.explicit.bias])
+
+
+def _sx(expr: sympy.Expr, subs: dict) -> ca.SX:
+    return ca.SX(to_casadi(expr, subs))
+
+
+def _tree_model(tree: Tree, subs: dict) -> mb.TreeModel:
+    bodies = []
+    for link in tree.links:
+        xyz = ca.vertcat(*[_sx(e, subs) for e in link.joint.xyz])
+        rpy = [_sx(e, subs) for e in link.joint.rpy]
+        ixx, iyy, izz, ixy, ixz, iyz = (_sx(e, subs) for e in link.inertia)
+        inertia_com = ca.vertcat(ca.horzcat(ixx, ixy, ixz), ca.horzcat(ixy, iyy, iyz), ca.horzcat(ixz, iyz, izz))
+        com = ca.vertcat(*[_sx(e, subs) for e in link.com])
+        bodies.append(mb.Body(
+            parent=link.parent, kind=link.joint.type, axis=link.joint.axis,
+            rotation=mb.rotation_rpy(*rpy), translation=xyz,
+            inertia=mb.spatial_inertia(_sx(link.mass, subs), com, inertia_com)))
+    return mb.TreeModel(tuple(bodies), tree.gravity)
+
+
+def rigid_dynamics(spec: ModelSpec) -> RigidDynamics:
+    """The rigid-body part of `spec`, with runtime parameters as the SX vector p."""
+    p = ca.SX.sym("p", len(spec.runtime_parameters))
+    subs = {symbol: p[k] for k, (symbol, _) in enumerate(spec.runtime_parameters)}
+    if isinstance(spec.robot, Tree):
+        friction = ca.vertcat(*[_sx(link.joint.damping, subs) for link in spec.robot.links])
+        return RigidDynamics(spec.n, p, _tree_model(spec.robot, subs), None, friction, subs)
+    friction = ca.vertcat(*[_sx(e, subs) for e in spec.robot.friction])
+    return RigidDynamics(spec.n, p, None, spec.robot, friction, subs)
+

@@ -1,0 +1,357 @@
+"""spec stage: read a model YAML, validate every field, return a frozen `ModelSpec`.
+
+Numeric parameters may be numbers or formulas of earlier parameters; they are folded to
+floats here. Runtime parameters stay symbols (they become the input ``p`` of every generated
+function) and carry a default value used by the checks. Link inertial data and explicit
+M(q), N(q, q̇) entries are sympy expressions over the runtime parameters (and, for explicit
+models, the joint symbols ``q1..qn``, ``dq1..dqn``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import keyword
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import sympy
+
+from .errors import UserError
+from .expressions import ExpressionError, parse
+from .yamlnode import Node, load_file
+
+FAMILIES = ("rigid",)
+PRECISIONS = ("double", "float")
+MAX_JOINTS = 32
+C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
+if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
+void volatile while _Bool _Complex _Imaginary""".split())
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+Expr = sympy.Expr
+
+
+@dataclass(frozen=True)
+class Joint:
+    """Joint of a tree link: child frame = origin(xyz, rpy) · motion about/along `axis` (URDF)."""
+
+    name: str
+    type: str
+    axis: tuple[float, float, float]
+    xyz: tuple[Expr, Expr, Expr]
+    rpy: tuple[Expr, Expr, Expr]
+    damping: Expr
+
+
+@dataclass(frozen=True)
+class Link:
+    """A rigid body: mass, centre of mass and inertia about the centre of mass, in the link frame."""
+
+    name: str
+    parent: int  # index into Tree.links, -1 for the fixed base
+    joint: Joint
+    mass: Expr
+    com: tuple[Expr, Expr, Expr]
+    inertia: tuple[Expr, Expr, Expr, Expr, Expr, Expr]  # ixx, iyy, izz, ixy, ixz, iyz
+
+
+@dataclass(frozen=True)
+class Tree:
+    """A kinematic tree; links are ordered so that every parent precedes its children."""
+
+    links: tuple[Link, ...]
+    gravity: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Explicit:
+    """Closed-form M(q) and N(q, q̇) = C(q, q̇)q̇ + D q̇ + g(q); D = diag(friction)."""
+
+    mass_matrix: tuple[tuple[Expr, ...], ...]
+    bias: tuple[Expr, ...]
+    friction: tuple[Expr, ...]
+    q: tuple[sympy.Symbol, ...]
+    dq: tuple[sympy.Symbol, ...]
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Computed-torque gains: ë + K_v ė + K_p e = 0, K_p = ω_n², K_v = 2 ζ ω_n when given so."""
+
+    kp: tuple[float, ...]
+    kv: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    name: str
+    family: str
+    source: str
+    source_sha256: str
+    description: str
+    precision: str
+    parameters: tuple[tuple[str, float], ...]
+    runtime_parameters: tuple[tuple[sympy.Symbol, float], ...]
+    robot: Tree | Explicit
+    joint_names: tuple[str, ...]
+    ranges: tuple[tuple[str, tuple[tuple[float, float], ...]], ...]
+    gains: Gains
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+    def range(self, name: str) -> tuple[tuple[float, float], ...]:
+        return dict(self.ranges)[name]
+
+
+TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
+            "gravity", "links", "explicit", "ranges", "control")
+RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "tau": (-10.0, 10.0)}
+
+
+def check_identifier(node: Node, what: str) -> str:
+    value = node.string()
+    if not _IDENTIFIER.match(value) or value in C_KEYWORDS or keyword.iskeyword(value):
+        raise node.error(f"{what} '{value}' is not a valid C identifier (letters, digits, '_', not starting "
+                         "with a digit, not a C keyword)")
+    return value
+
+
+class _Scope:
+    """Names an expression may use, with numeric values folded in for constant parameters."""
+
+    def __init__(self) -> None:
+        self.symbols: dict[str, sympy.Symbol] = {}
+        self.values: dict[sympy.Symbol, float] = {}
+        self.runtime: list[tuple[sympy.Symbol, float]] = []
+
+    def define(self, node: Node, name: str, value: float, runtime: bool) -> None:
+        if name in self.symbols:
+            raise node.error(f"parameter '{name}' is defined twice")
+        symbol = sympy.Symbol(name, real=True)
+        self.symbols[name] = symbol
+        if runtime:
+            self.runtime.append((symbol, value))
+        else:
+            self.values[symbol] = value
+
+    def expr(self, node: Node, extra: dict[str, sympy.Symbol] | None = None) -> Expr:
+        """A number or an expression over the parameters (constants folded)."""
+        value = node.number_or_text()
+        if isinstance(value, float):
+            return sympy.Float(value)
+        table = dict(self.symbols, **(extra or {}))
+        try:
+            parsed = parse(value, table)
+        except ExpressionError as exc:
+            raise node.error(str(exc)) from None
+        folded = parsed.xreplace({s: sympy.Float(v) for s, v in self.values.items()})
+        if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
+            raise node.error(f"expression '{value}' is not finite")
+        return folded
+
+    def number(self, node: Node) -> float:
+        """The numeric value of a field, runtime parameters at their defaults."""
+        expr = self.expr(node)
+        value = complex(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+        if value.imag != 0 or not math.isfinite(value.real):
+            raise node.error(f"value evaluates to {value}, expected a finite real number")
+        return value.real
+
+    def at_defaults(self, expr: Expr) -> float:
+        return float(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+
+
+def _vector(scope: _Scope, node: Node, length: int) -> tuple[Expr, ...]:
+    return tuple(scope.expr(item) for item in node.sequence(length))
+
+
+def _per_joint(node: Node, n: int, what: str, positive: bool = False) -> tuple[float, ...]:
+    """A scalar broadcast to all joints, or a list of n numbers."""
+    values = [item.number() for item in node.sequence(n)] if node.is_sequence() else [node.number()] * n
+    if positive and any(v <= 0 for v in values):
+        raise node.error(f"{what} must be positive, found {values}")
+    return tuple(values)
+
+
+def _parameters(scope: _Scope, node: Node | None, runtime: bool) -> tuple[tuple[str, float], ...]:
+    if node is None:
+        return ()
+    out = []
+    for name, value_node in node.entries():
+        if name in ("q", "dq") or re.fullmatch(r"d?q\d+", name):
+            raise value_node.error(f"parameter name '{name}' is reserved for joint variables")
+        if not _IDENTIFIER.match(name) or name in C_KEYWORDS or keyword.iskeyword(name):
+            raise value_node.error(f"parameter name '{name}' is not a valid identifier")
+        value = scope.number(value_node) if not runtime else value_node.number()
+        scope.define(value_node, name, value, runtime)
+        out.append((name, value))
+    return tuple(out)
+
+
+def _inertia_checks(node: Node, mass: float, tensor: np.ndarray) -> None:
+    if mass <= 0:
+        raise node.error(f"mass must be positive, found {mass:g}")
+    if not np.allclose(tensor, tensor.T):
+        raise node.error("inertia tensor is not symmetric")
+    principal = np.linalg.eigvalsh(tensor)
+    if principal[0] <= 0:
+        raise node.error(f"inertia tensor is not positive definite (principal moments {np.round(principal, 12).tolist()})",
+                         "Use small positive moments for point-like bodies.")
+    a, b, c = principal
+    tol = 1e-12 * max(principal)
+    if a + b < c - tol:
+        raise node.error(f"inertia tensor violates the triangle inequality: principal moments {a:g} + {b:g} < {c:g}",
+                         "No physical body has such moments; check the units and the axes.")
+
+
+def _joint(scope: _Scope, node: Node) -> Joint:
+    fields = node.mapping(("name", "type", "axis", "origin", "damping"), ("name", "type"))
+    name = check_identifier(fields["name"], "joint name")
+    kind = fields["type"].string()
+    if kind not in ("revolute", "prismatic"):
+        raise fields["type"].error(f"joint type '{kind}' is not supported; use 'revolute' or 'prismatic'")
+    axis = np.array([item.number() for item in fields["axis"].sequence(3)]) if "axis" in fields else np.array([0.0, 0, 1])
+    norm = np.linalg.norm(axis)
+    if norm < 1e-9:
+        raise fields["axis"].error("joint axis must not be zero")
+    xyz = rpy = (sympy.Float(0),) * 3
+    if "origin" in fields:
+        origin = fields["origin"].mapping(("xyz", "rpy"))
+        xyz = _vector(scope, origin["xyz"], 3) if "xyz" in origin else xyz
+        rpy = _vector(scope, origin["rpy"], 3) if "rpy" in origin else rpy
+    damping = scope.expr(fields["damping"]) if "damping" in fields else sympy.Float(0)
+    if "damping" in fields and scope.at_defaults(damping) < 0:
+        raise fields["damping"].error("joint damping must not be negative")
+    return Joint(name, kind, tuple(float(a) for a in axis / norm), xyz, rpy, damping)
+
+
+def _tree(scope: _Scope, links_node: Node, gravity_node: Node | None) -> Tree:
+    links: list[Link] = []
+    index: dict[str, int] = {}
+    joint_names: set[str] = set()
+    items = links_node.sequence()
+    if not items:
+        raise links_node.error("a kinematic tree needs at least one link")
+    if len(items) > MAX_JOINTS:
+        raise links_node.error(f"{len(items)} links, the limit is {MAX_JOINTS}")
+    for item in items:
+        fields = item.mapping(("name", "parent", "joint", "mass", "com", "inertia"), ("name", "joint", "mass", "inertia"))
+        name = check_identifier(fields["name"], "link name")
+        if name in index or name == "base":
+            raise fields["name"].error(f"link name '{name}' is used twice (or is the reserved 'base')")
+        parent_name = fields["parent"].string() if "parent" in fields else "base"
+        if parent_name != "base" and parent_name not in index:
+            raise fields["parent"].error(f"parent '{parent_name}' is not a link declared above",
+                                         "Declare links parent first; 'base' is the fixed base.")
+        joint = _joint(scope, fields["joint"])
+        if joint.name in joint_names:
+            raise fields["joint"].error(f"joint name '{joint.name}' is used twice")
+        joint_names.add(joint.name)
+        mass = scope.expr(fields["mass"])
+        com = _vector(scope, fields["com"], 3) if "com" in fields else (sympy.Float(0),) * 3
+        inertia_fields = fields["inertia"].mapping(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), ("ixx", "iyy", "izz"))
+        inertia = tuple(scope.expr(inertia_fields[k]) if k in inertia_fields else sympy.Float(0)
+                        for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"))
+        ixx, iyy, izz, ixy, ixz, iyz = (scope.at_defaults(e) for e in inertia)
+        tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        _inertia_checks(fields["mass"] if scope.at_defaults(mass) <= 0 else fields["inertia"],
+                        scope.at_defaults(mass), tensor)
+        index[name] = len(links)
+        links.append(Link(name, index.get(parent_name, -1), joint, mass, com, inertia))
+    gravity = tuple(item.number() for item in gravity_node.sequence(3)) if gravity_node else (0.0, 0.0, -9.81)
+    return Tree(tuple(links), gravity)
+
+
+def _explicit(scope: _Scope, node: Node) -> Explicit:
+    fields = node.mapping(("mass_matrix", "bias", "friction"), ("mass_matrix", "bias"))
+    rows = fields["mass_matrix"].sequence()
+    n = len(rows)
+    if not 1 <= n <= MAX_JOINTS:
+        raise fields["mass_matrix"].error(f"mass_matrix must have between 1 and {MAX_JOINTS} rows")
+    q = tuple(sympy.Symbol(f"q{i + 1}", real=True) for i in range(n))
+    dq = tuple(sympy.Symbol(f"dq{i + 1}", real=True) for i in range(n))
+    only_q = {s.name: s for s in q}
+    mass_matrix = tuple(tuple(scope.expr(entry, only_q) for entry in row.sequence(n)) for row in rows)
+    for i in range(n):
+        for j in range(i):
+            if sympy.simplify(mass_matrix[i][j] - mass_matrix[j][i]) != 0:
+                raise rows[i].sequence(n)[j].error(f"mass_matrix is not symmetric: entry ({i + 1},{j + 1}) differs "
+                                                   f"from ({j + 1},{i + 1})")
+    bias = tuple(scope.expr(entry, dict(only_q, **{s.name: s for s in dq})) for entry in fields["bias"].sequence(n))
+    friction = _vector(scope, fields["friction"], n) if "friction" in fields else (sympy.Float(0),) * n
+    return Explicit(mass_matrix, bias, friction, q, dq)
+
+
+def _ranges(node: Node | None, n: int) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:
+    fields = node.mapping(tuple(RANGE_DEFAULTS)) if node is not None else {}
+    out = []
+    for name, default in RANGE_DEFAULTS.items():
+        if name not in fields:
+            out.append((name, (default,) * n))
+            continue
+        items = fields[name].sequence()
+        if items and items[0].is_sequence():
+            pairs = [tuple(p.number() for p in item.sequence(2)) for item in fields[name].sequence(n)]
+        else:
+            pairs = [tuple(p.number() for p in fields[name].sequence(2))] * n
+        for lo, hi in pairs:
+            if not lo < hi:
+                raise fields[name].error(f"range [{lo:g}, {hi:g}] is empty: the lower bound must be below the upper")
+        out.append((name, tuple(pairs)))
+    return tuple(out)
+
+
+def _gains(node: Node | None, root: Node, n: int) -> Gains:
+    if node is None:
+        raise root.error("missing required field 'control' (computed-torque gains: kp/kv or omega_n/zeta)")
+    fields = node.mapping(("computed_torque",), ("computed_torque",))
+    law = fields["computed_torque"]
+    gains = law.mapping(("kp", "kv", "omega_n", "zeta"))
+    if set(gains) == {"kp", "kv"}:
+        return Gains(_per_joint(gains["kp"], n, "kp", True), _per_joint(gains["kv"], n, "kv", True))
+    if set(gains) == {"omega_n", "zeta"}:
+        omega = _per_joint(gains["omega_n"], n, "omega_n", True)
+        zeta = _per_joint(gains["zeta"], n, "zeta", True)
+        return Gains(tuple(w * w for w in omega), tuple(2 * z * w for z, w in zip(zeta, omega)))
+    raise law.error("give either 'kp' and 'kv', or 'omega_n' and 'zeta'")
+
+
+def load_spec(path: Path) -> ModelSpec:
+    """Read and validate the model file at `path`."""
+    root = load_file(path)
+    fields = root.mapping(TOP_KEYS, ("name", "family"))
+    name = check_identifier(fields["name"], "model name")
+    family = fields["family"].string()
+    if family not in FAMILIES:
+        raise fields["family"].error(f"unknown family '{family}'; supported: {', '.join(FAMILIES)}")
+    precision = fields["precision"].string() if "precision" in fields else "double"
+    if precision not in PRECISIONS:
+        raise fields["precision"].error(f"precision must be one of {', '.join(PRECISIONS)}")
+    scope = _Scope()
+    parameters = _parameters(scope, fields.get("parameters"), runtime=False)
+    _parameters(scope, fields.get("runtime_parameters"), runtime=True)
+    if ("links" in fields) == ("explicit" in fields):
+        raise root.error("declare the robot either as a kinematic tree ('links') or by formulas ('explicit'), "
+                         "exactly one of them")
+    if "links" in fields:
+        robot: Tree | Explicit = _tree(scope, fields["links"], fields.get("gravity"))
+        joint_names = tuple(link.joint.name for link in robot.links)
+    else:
+        if "gravity" in fields:
+            raise fields["gravity"].error("'gravity' belongs to a kinematic tree; explicit models put g(q) in 'bias'")
+        robot = _explicit(scope, fields["explicit"])
+        joint_names = tuple(s.name for s in robot.q)
+    n = len(joint_names)
+    return ModelSpec(
+        name=name, family=family, source=path.name,
+        source_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        description=fields["description"].string() if "description" in fields else "",
+        precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
+        robot=robot, joint_names=joint_names, ranges=_ranges(fields.get("ranges"), n),
+        gains=_gains(fields.get("control"), root, n),
+    )

@@ -1,0 +1,190 @@
+"""Safe YAML reading that keeps, for every value, the file, line, column and field path.
+
+Only the YAML core schema is accepted (mappings, sequences, strings, numbers, booleans, null);
+any other tag (``!!python/object`` and friends) is rejected before anything is constructed.
+Duplicate keys are an error, not a silent overwrite.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .errors import Location, UserError
+
+MAX_FILE_BYTES = 1 << 20
+
+_CORE = "tag:yaml.org,2002:"
+_SCALAR_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null")}
+_MAP_TAG = _CORE + "map"
+_SEQ_TAG = _CORE + "seq"
+
+
+@dataclass(frozen=True)
+class Node:
+    """One YAML node with where it came from; typed accessors raise `UserError` on mismatch."""
+
+    raw: yaml.Node
+    file: str
+    path: str
+
+    @property
+    def location(self) -> Location:
+        mark = self.raw.start_mark
+        return Location(self.file, mark.line + 1, mark.column + 1, self.path or None)
+
+    def error(self, message: str, hint: str | None = None) -> UserError:
+        return UserError(message, self.location, hint)
+
+    def _child(self, raw: yaml.Node, key: str | int) -> Node:
+        if isinstance(key, int):
+            path = f"{self.path}[{key}]"
+        else:
+            path = f"{self.path}.{key}" if self.path else key
+        return Node(raw, self.file, path)
+
+    def _kind(self) -> str:
+        if isinstance(self.raw, yaml.MappingNode):
+            return "a mapping"
+        if isinstance(self.raw, yaml.SequenceNode):
+            return "a list"
+        return f"the scalar {self.raw.value!r}"
+
+    def mapping(self, allowed: tuple[str, ...], required: tuple[str, ...] = ()) -> dict[str, Node]:
+        """The mapping's entries; unknown keys get a "did you mean", missing ones are named."""
+        if not isinstance(self.raw, yaml.MappingNode):
+            raise self.error(f"expected a mapping, found {self._kind()}")
+        out: dict[str, Node] = {}
+        for key_raw, value_raw in self.raw.value:
+            key_node = Node(key_raw, self.file, self.path)
+            key = key_node.string()
+            if key in out:
+                raise key_node.error(f"duplicate key '{key}'")
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f"Did you mean '{close[0]}'?" if close else f"Allowed keys: {', '.join(allowed)}."
+                raise self._child(key_raw, key).error(f"unknown key '{key}'", hint)
+            out[key] = self._child(value_raw, key)
+        missing = [k for k in required if k not in out]
+        if missing:
+            raise self.error(f"missing required field '{missing[0]}'" + (f" in '{self.path}'" if self.path else ""))
+        return out
+
+    def entries(self) -> list[tuple[str, Node]]:
+        """A mapping with free-form keys (parameter names), in file order."""
+        if not isinstance(self.raw, yaml.MappingNode):
+            raise self.error(f"expected a mapping, found {self._kind()}")
+        seen: set[str] = set()
+        out = []
+        for key_raw, value_raw in self.raw.value:
+            key = Node(key_raw, self.file, self.path).string()
+            if key in seen:
+                raise Node(key_raw, self.file, self.path).error(f"duplicate key '{key}'")
+            seen.add(key)
+            out.append((key, self._child(value_raw, key)))
+        return out
+
+    def sequence(self, length: int | None = None) -> list[Node]:
+        if not isinstance(self.raw, yaml.SequenceNode):
+            raise self.error(f"expected a list, found {self._kind()}")
+        items = [self._child(v, i) for i, v in enumerate(self.raw.value)]
+        if length is not None and len(items) != length:
+            raise self.error(f"expected a list of {length} entries, found {len(items)}")
+        return items
+
+    def scalar(self) -> object:
+        if not isinstance(self.raw, yaml.ScalarNode):
+            raise self.error(f"expected a single value, found {self._kind()}")
+        return yaml.constructor.SafeConstructor().construct_object(self.raw)
+
+    def string(self) -> str:
+        value = self.scalar()
+        if not isinstance(value, str):
+            raise self.error(f"expected a string, found {value!r}")
+        return value
+
+    def number(self) -> float:
+        value = self.scalar()
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(f"expected a number, found {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(f"expected a finite number, found {value!r}")
+        return value
+
+    def integer(self) -> int:
+        value = self.scalar()
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(f"expected an integer, found {value!r}")
+        return value
+
+    def number_or_text(self) -> float | str:
+        """A number, or an expression string (parsed later by `expressions`)."""
+        value = self.scalar()
+        if isinstance(value, str):
+            return value
+        return self.number()
+
+    def is_mapping(self) -> bool:
+        return isinstance(self.raw, yaml.MappingNode)
+
+    def is_sequence(self) -> bool:
+        return isinstance(self.raw, yaml.SequenceNode)
+
+
+def _check_tags(raw: yaml.Node, file: str) -> None:
+    stack = [raw]
+    while stack:
+        node = stack.pop()
+        allowed = _SCALAR_TAGS if isinstance(node, yaml.ScalarNode) else (
+            {_MAP_TAG} if isinstance(node, yaml.MappingNode) else {_SEQ_TAG})
+        if node.tag not in allowed:
+            mark = node.start_mark
+            raise UserError(
+                f"YAML tag '{node.tag}' is not allowed; model files may only hold plain mappings, "
+                "lists, strings and numbers", Location(file, mark.line + 1, mark.column + 1))
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                stack.extend((key, value))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+
+
+def load_text(text: str, file: str) -> Node:
+    """Compose `text` (never construct arbitrary objects) and return the root node."""
+    if len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
+        raise UserError(f"file is larger than the limit of {MAX_FILE_BYTES} bytes", Location(file))
+    try:
+        raw = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else None
+        column = mark.column + 1 if mark else None
+        raise UserError(f"not valid YAML: {exc.problem or exc.context}", Location(file, line, column)) from None
+    except yaml.YAMLError as exc:
+        raise UserError(f"not valid YAML: {exc}", Location(file)) from None
+    except RecursionError:
+        raise UserError("YAML nesting is too deep", Location(file)) from None
+    if raw is None:
+        raise UserError("the file is empty; expected a model description (a mapping with 'name', 'family', ...)",
+                        Location(file, 1, 1))
+    _check_tags(raw, file)
+    return Node(raw, file, "")
+
+
+def load_file(path: Path) -> Node:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UserError(f"cannot read the file: {exc.strerror}", Location(str(path))) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise UserError(f"file is larger than the limit of {MAX_FILE_BYTES} bytes", Location(str(path)))
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"the file is not UTF-8 text (byte {exc.start})", Location(str(path))) from None
+    return load_text(text, str(path))
