@@ -72,9 +72,14 @@ def snap_matrix(m: ca.SX) -> ca.SX:
 
 
 def rotation_axis(axis, angle) -> ca.SX:
-    """Rodrigues: R = 1 + sin θ [a]× + (1 − cos θ) [a]×²."""
-    k = skew(ca.DM(axis))
-    return ca.SX.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
+    """Rodrigues: R = a aᵀ + cos θ (1 − a aᵀ) + sin θ [a]×, unit axis a.
+
+    Written so that a coordinate axis gives the plain form (R_zz = 1, not 1 − cos θ + cos θ).
+    """
+    a = np.asarray(axis, dtype=float).reshape(3, 1)
+    outer = a @ a.T
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.DM(outer) + c * ca.DM(np.eye(3) - outer) + s * skew(ca.DM(a))
 
 
 def rotation_rpy(roll, pitch, yaw) -> ca.SX:

@@ -1,0 +1,148 @@
+"""check stage: is generated/<model>/ current, does it compile strictly, is it numerically right?
+
+1. the committed files equal a fresh rendering byte for byte;
+2. the C compiles with ``-std=c99 -Wall -Wextra -Wpedantic -Werror`` (float: also
+   ``-Wdouble-promotion -Wfloat-conversion``);
+3. at seeded random points inside the declared ranges, every compiled function equals the
+   CasADi graph it was printed from (double ≤ 1e-12 relative), also when loaded back through
+   ``casadi.external``;
+4. family consistency checks (`consistency`) on the compiled code.
+
+Relative error here is max|a − b| / max(1, max|b|).
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .ccompile import CompileError, Library, compile_shared
+from .codegen import RenderedOutput, render
+from .consistency import CONSISTENCY
+from .model import BuiltModel
+from .results import CheckResult, measured, relative_error
+from .sampling import Sampler
+
+DOUBLE_TOLERANCE = 1e-12
+# Float builds round every operation to 2^-24; a few hundred operations of well-conditioned
+# kinematics and dynamics stay within 1e-4 of the double result relative to max(1, |value|).
+FLOAT_TOLERANCE = 1e-4
+
+
+def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> CheckResult:
+    """Byte-for-byte comparison, with a diff and the command that fixes a difference."""
+    name = f"{directory} is current"
+    fix = f"run: vsagen build {model_path}" + (f" -o {directory}" if directory.name else "")
+    if not directory.is_dir():
+        return CheckResult(name, False, detail=f"{directory} does not exist; {fix}")
+    expected = rendered.as_dict()
+    present = {p.name for p in directory.iterdir() if p.is_file()}
+    problems = [f"unexpected file {f}" for f in sorted(present - set(expected))]
+    problems += [f"missing file {f}" for f in sorted(set(expected) - present)]
+    diffs = []
+    for filename in sorted(set(expected) & present):
+        actual = (directory / filename).read_bytes()
+        wanted = expected[filename].encode("utf-8")
+        if actual != wanted:
+            problems.append(f"{filename} differs")
+            diff = difflib.unified_diff(
+                actual.decode("utf-8", "replace").splitlines(), expected[filename].splitlines(),
+                f"{directory / filename} (committed)", f"{filename} (regenerated)", lineterm="", n=1)
+            diffs.extend(list(diff)[:40])
+    if not problems:
+        return CheckResult(name, True)
+    return CheckResult(name, False, detail="; ".join(problems) + f". {fix}\n" + "\n".join(diffs))
+
+
+def _compile(rendered: RenderedOutput, model: str, workdir: Path) -> tuple[CheckResult, Library | None]:
+    target = workdir / rendered.precision
+    target.mkdir(parents=True, exist_ok=True)
+    for filename, text in rendered.files:
+        (target / filename).write_text(text, encoding="utf-8")
+    name = f"strict compile ({rendered.precision})"
+    try:
+        library_path = compile_shared(target / f"{model}.c", rendered.precision, target / f"lib{model}.so")
+    except CompileError as exc:
+        return CheckResult(name, False, detail=str(exc)), None
+    manifest = json.loads((target / "manifest.json").read_text())
+    return CheckResult(name, True), Library(library_path, manifest)
+
+
+def _reference(function: ca.Function, args) -> list[np.ndarray]:
+    return [np.array(v.full()).squeeze(axis=1) if v.shape[1] == 1 else np.array(v.full())
+            for v in function.call([ca.DM(a) for a in args])]
+
+
+def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, samples: int,
+                   tolerance: float, external: ca.Function | None = None, label: str = "C") -> list[CheckResult]:
+    results = []
+    for generated in model.functions:
+        worst = 0.0
+        for _ in range(samples):
+            args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
+            expected = _reference(generated.function, args)
+            actual = library.call(generated.name, *args)
+            worst = max([worst] + [relative_error(a, e) for a, e in zip(actual, expected)])
+        results.append(measured(f"{label} {generated.name} = CasADi graph", worst, tolerance))
+    return results
+
+
+def external_checks(model: BuiltModel, library_path: Path, sampler: Sampler, samples: int) -> list[CheckResult]:
+    """`casadi.external` loads the library and every function matches its original."""
+    results = []
+    for generated in model.functions:
+        symbol = f"{model.spec.name}_{generated.name}"
+        try:
+            loaded = ca.external(symbol, str(library_path))
+        except RuntimeError as exc:
+            results.append(CheckResult(f"casadi.external {generated.name}", False, detail=str(exc).splitlines()[0]))
+            continue
+        worst = 0.0
+        for _ in range(samples):
+            args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
+            expected = _reference(generated.function, args)
+            worst = max([worst] + [relative_error(a, e) for a, e in zip(_reference(loaded, args), expected)])
+        results.append(measured(f"casadi.external {generated.name} = CasADi graph", worst, DOUBLE_TOLERANCE))
+    return results
+
+
+def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 0, samples: int = 20) -> list[CheckResult]:
+    """Every check of DESIGN.md section 5 that applies to `model`'s family."""
+    spec = model.spec
+    rendered = render(model)
+    results = [stale_check(rendered, directory, model_path)]
+    with tempfile.TemporaryDirectory(prefix="vsagen-check-") as tmp:
+        workdir = Path(tmp)
+        builds = {}
+        for precision in ("double", "float"):
+            result, library = _compile(render(model, precision) if precision != rendered.precision else rendered,
+                                       spec.name, workdir)
+            results.append(result)
+            builds[precision] = library
+        if builds["double"] is not None:
+            double = builds["double"]
+            results += numeric_checks(model, double, Sampler(spec, seed), samples, DOUBLE_TOLERANCE)
+            results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1),
+                                       max(3, samples // 4))
+            results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2), samples)
+        if builds["float"] is not None:
+            results += numeric_checks(model, builds["float"], Sampler(spec, seed + 3), samples, FLOAT_TOLERANCE,
+                                      label="C float")
+    return results
+
+
+def format_table(model_name: str, results: list[CheckResult]) -> str:
+    width = max(len(r.name) for r in results)
+    lines = [f"{model_name}:", f"  {'check'.ljust(width)}  {'error':>10}  {'tolerance':>10}  result"]
+    for r in results:
+        error = f"{r.error:10.2e}" if r.error is not None else " " * 10
+        tol = f"{r.tolerance:10.1e}" if r.tolerance is not None else " " * 10
+        lines.append(f"  {r.name.ljust(width)}  {error}  {tol}  {'ok' if r.passed else 'FAIL'}")
+        if not r.passed and r.detail:
+            lines.extend("      " + line for line in r.detail.splitlines())
+    return "\n".join(lines)

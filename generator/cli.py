@@ -1,0 +1,111 @@
+"""cli stage: `vsagen build | check | info | import-urdf`.
+
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one clear message, nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import UserError
+
+
+def _load(path: str):
+    from .families import build_model
+    from .spec import load_spec
+    spec = load_spec(Path(path))
+    return build_model(spec)
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    from .codegen import render
+    from .writer import write_output
+    model = _load(args.model)
+    directory = Path(args.output) if args.output else Path("generated") / model.spec.name
+    rendered = render(model, args.precision)
+    write_output(rendered, directory)
+    print(f"{model.spec.name}: wrote {len(rendered.files)} files to {directory} ({rendered.precision})")
+    for note in model.notes:
+        print(f"  note: {note}")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .check import format_table, run_checks
+    failed = False
+    report = {}
+    for path in args.models:
+        model = _load(path)
+        directory = Path(args.root) / model.spec.name
+        results = run_checks(model, directory, path, seed=args.seed, samples=args.samples)
+        failed |= not all(r.passed for r in results)
+        if args.json:
+            report[model.spec.name] = [r.__dict__ for r in results]
+        else:
+            print(format_table(model.spec.name, results))
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print("all checks passed" if not failed else "CHECKS FAILED")
+    return 1 if failed else 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from .info import describe
+    print(describe(_load(args.model)))
+    return 0
+
+
+def cmd_import_urdf(args: argparse.Namespace) -> int:
+    from .urdf import import_urdf
+    output = Path(args.output)
+    text = import_urdf(Path(args.urdf), args.family, args.name, tuple(args.lock))
+    if output.exists() and not args.force:
+        raise UserError(f"{output} exists; pass --force to overwrite it")
+    output.write_text(text, encoding="utf-8")
+    print(f"wrote {output}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="vsagen", description=__doc__.splitlines()[0])
+    top.add_argument("--version", action="version", version=f"vsagen {__version__}")
+    sub = top.add_subparsers(dest="command", required=True)
+    build = sub.add_parser("build", help="generate C code for a model")
+    build.add_argument("model")
+    build.add_argument("-o", "--output", help="output directory (default generated/<model>/)")
+    build.add_argument("--precision", choices=("double", "float"), help="override the model's precision")
+    build.set_defaults(run=cmd_build)
+    check = sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically")
+    check.add_argument("models", nargs="+")
+    check.add_argument("--root", default="generated", help="directory holding generated/<model>/ (default generated)")
+    check.add_argument("--json", action="store_true", help="machine-readable report")
+    check.add_argument("--seed", type=int, default=0)
+    check.add_argument("--samples", type=int, default=20, help="random points per check")
+    check.set_defaults(run=cmd_check)
+    info = sub.add_parser("info", help="layout and operation counts of a model")
+    info.add_argument("model")
+    info.set_defaults(run=cmd_info)
+    urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
+    urdf.add_argument("urdf")
+    urdf.add_argument("--family", required=True, choices=("rigid",))
+    urdf.add_argument("-o", "--output", required=True)
+    urdf.add_argument("--name", help="model name (default: the URDF robot name)")
+    urdf.add_argument("--lock", action="append", default=[], metavar="JOINT",
+                      help="treat JOINT as fixed at zero (its link's inertia is kept); repeatable")
+    urdf.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    urdf.set_defaults(run=cmd_import_urdf)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except UserError as exc:
+        print(f"vsagen: error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,103 @@
+"""Independent consistency checks on compiled code, per family (DESIGN.md section 5 item 4).
+
+Time derivatives are central differences with one Richardson step,
+    D(h) = (f(t + h) − f(t − h)) / 2h,   f'(t) ≈ (4 D(h/2) − D(h)) / 3,   error O(h⁴).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .ccompile import Library
+from .model import BuiltModel
+from .results import measured, relative_error
+from .sampling import Sampler
+
+FD_STEP = 1e-3
+FD_TOLERANCE = 1e-7
+IDENTITY_TOLERANCE = 1e-10
+
+
+def richardson(f: Callable[[float], np.ndarray], h: float = FD_STEP) -> np.ndarray:
+    """d/dt f(t) at t = 0."""
+    def central(step: float) -> np.ndarray:
+        return (f(step) - f(-step)) / (2 * step)
+    return (4 * central(h / 2) - central(h)) / 3
+
+
+def _worst(samples: int, error: Callable[[], float]) -> float:
+    return max(error() for _ in range(samples))
+
+
+def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    n = model.spec.n
+    has_p = bool(model.spec.runtime_parameters)
+    kp, kv = np.array(model.spec.gains.kp), np.array(model.spec.gains.kv)
+
+    def call(name, *args, p):
+        return lib.call(name, *args, *([p] if has_p else []))
+
+    def draw():
+        return sampler.range("q"), sampler.range("dq"), sampler.parameters()
+
+    def spd() -> float:
+        q, _, p = draw()
+        m = call("mass_matrix", q, p=p)[0]
+        asym = np.max(np.abs(m - m.T)) / max(1.0, np.max(np.abs(m)))
+        return max(asym, 0.0 if np.linalg.eigvalsh(0.5 * (m + m.T))[0] > 0 else np.inf)
+
+    def skew() -> float:
+        q, dq, p = draw()
+        m_dot = richardson(lambda t: call("mass_matrix", q + t * dq, p=p)[0])
+        s = m_dot - 2 * call("coriolis", q, dq, p=p)[0]
+        return np.max(np.abs(s + s.T)) / max(1.0, np.max(np.abs(m_dot)))
+
+    def inverse_forward() -> float:
+        q, dq, p = draw()
+        tau = sampler.range("tau")
+        ddq = call("forward_dynamics", q, dq, tau, p=p)[0]
+        return relative_error(call("inverse_dynamics", q, dq, ddq, p=p)[0], tau)
+
+    def bias_split() -> float:
+        """N − g − C q̇ must be the friction D q̇: odd and linear in q̇ (catches a wrong Coriolis part)."""
+        q, dq, p = draw()
+        def rest(v):
+            return call("bias", q, v, p=p)[0] - call("gravity", q, p=p)[0] - call("coriolis", q, v, p=p)[0] @ v
+        return max(relative_error(rest(2 * dq), 2 * rest(dq)), relative_error(rest(-dq), -rest(dq)))
+
+    def dynamics() -> float:
+        q, dq, p = draw()
+        tau = sampler.range("tau")
+        dx = call("dynamics", np.concatenate([q, dq]), tau, p=p)[0]
+        return max(relative_error(dx[:n], dq), relative_error(dx[n:], call("forward_dynamics", q, dq, tau, p=p)[0]))
+
+    def computed_torque() -> float:
+        """Closed loop: ë + K_v ė + K_p e = 0, e = q_d − q."""
+        q, dq, p = draw()
+        q_d, dq_d, ddq_d = sampler.range("q"), sampler.range("dq"), sampler.range("ddq")
+        tau = call("computed_torque", q, dq, q_d, dq_d, ddq_d, p=p)[0]
+        ddq = call("forward_dynamics", q, dq, tau, p=p)[0]
+        return relative_error(ddq, ddq_d + kv * (dq_d - dq) + kp * (q_d - q))
+
+    results = [
+        measured("M(q) symmetric positive definite", _worst(samples, spd), IDENTITY_TOLERANCE),
+        measured("dM/dt - 2C skew (FD)", _worst(samples, skew), FD_TOLERANCE),
+        measured("inverse(forward(tau)) = tau", _worst(samples, inverse_forward), IDENTITY_TOLERANCE),
+        measured("N - g - C dq linear in dq (friction only)", _worst(samples, bias_split), IDENTITY_TOLERANCE),
+        measured("dynamics = [dq; forward_dynamics]", _worst(samples, dynamics), IDENTITY_TOLERANCE),
+        measured("computed torque: ddq = ddq_d + Kv de + Kp e", _worst(samples, computed_torque), IDENTITY_TOLERANCE),
+    ]
+    if model.has("regressor"):
+        def regressor() -> float:
+            q, dq, p = draw()
+            ddq = sampler.range("ddq")
+            y, tau0 = call("regressor", q, dq, ddq, p=p)
+            y = y.reshape(n, -1)
+            return relative_error(y @ p + tau0, call("inverse_dynamics", q, dq, ddq, p=p)[0])
+        results.append(measured("regressor: Y p + tau0 = tau", _worst(samples, regressor), IDENTITY_TOLERANCE))
+    return results
+
+
+CONSISTENCY = {"rigid": rigid}

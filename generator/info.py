@@ -1,0 +1,33 @@
+"""`vsagen info`: what a model is, as text: layout, functions, operation counts."""
+
+from __future__ import annotations
+
+from .model import BuiltModel
+
+
+def describe(model: BuiltModel) -> str:
+    spec = model.spec
+    lines = [f"model {spec.name} (family {spec.family}, {spec.n} joints, precision {spec.precision})"]
+    if spec.description:
+        lines.append(f"  {spec.description}")
+    lines.append(f"  joints: {', '.join(spec.joint_names)}")
+    lines.append("layout:")
+    for key, blocks in model.layout:
+        size = sum(b.size for b in blocks)
+        parts = ", ".join(f"{b.name}[{b.offset}:{b.offset + b.size}]" for b in blocks)
+        lines.append(f"  {key} ({size}): {parts}")
+    if spec.runtime_parameters:
+        parts = ", ".join(f"{s.name}={v:g}" for s, v in spec.runtime_parameters)
+        lines.append(f"  p ({len(spec.runtime_parameters)}): {parts}")
+    lines.append("functions:")
+    width = max(len(g.name) for g in model.functions)
+    lines.append(f"  {'name'.ljust(width)}  {'operations':>10}  equation")
+    total = 0
+    for g in model.functions:
+        count = g.function.n_instructions()
+        total += count
+        lines.append(f"  {g.name.ljust(width)}  {count:>10}  {g.equation}")
+    lines.append(f"  {'total'.ljust(width)}  {total:>10}")
+    for note in model.notes:
+        lines.append(f"note: {note}")
+    return "\n".join(lines)

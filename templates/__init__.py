@@ -1,0 +1,1 @@
+"""Jinja2 templates of the generated files (package data of the installed command)."""
