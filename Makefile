@@ -1,0 +1,38 @@
+# vsagen: the two README commands are `make demo` and `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+MODELS := $(sort $(wildcard models/*.yaml))
+
+.PHONY: setup demo test regen check clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet '.[test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+# Set up, then build and verify the shipped 7-joint Panda model.
+demo: $(STAMP)
+	$(BIN)/vsagen info models/panda_rigid.yaml
+	$(BIN)/vsagen build models/panda_rigid.yaml
+	$(BIN)/vsagen check models/panda_rigid.yaml
+
+# The installed (non-editable) package is what the tests run against.
+test: $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	$(BIN)/python -m pytest -q
+
+# Rewrite generated/ from models/ (the committed golden output).
+regen: $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	for m in $(MODELS); do $(BIN)/vsagen build $$m || exit 1; done
+
+check: $(STAMP)
+	$(BIN)/vsagen check $(MODELS)
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,63 @@
+"""`vsagen check` on every shipped model, and the checks themselves catching real faults."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import MODELS, ROOT, built
+from vsagen.check import run_checks
+from vsagen.cli import main
+from vsagen.consistency import richardson
+
+
+@pytest.mark.parametrize("path", MODELS, ids=[p.stem for p in MODELS])
+def test_every_check_passes_on_shipped_models(path):
+    model = built(path)
+    results = run_checks(model, ROOT / "generated" / model.spec.name, f"models/{path.name}", samples=10)
+    failed = [f"{r.name}: {r.error} > {r.tolerance} {r.detail}" for r in results if not r.passed]
+    assert not failed, failed
+    names = {r.name for r in results}
+    assert {"strict compile (double)", "strict compile (float)", "dM/dt - 2C skew (FD)",
+            "inverse(forward(tau)) = tau"} <= names
+
+
+def test_check_json_report(tmp_path, capsys):
+    path = ROOT / "models" / "planar2_closed_form.yaml"
+    assert main(["check", str(path), "--json", "--samples", "2"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    rows = report["planar2_closed_form"]
+    assert all(r["passed"] for r in rows) and any(r["error"] is not None for r in rows)
+
+
+def test_inconsistent_bias_formula_is_caught(tmp_path):
+    """A closed-form N whose Coriolis part does not belong to M fails the split check."""
+    source = (ROOT / "models" / "planar2_closed_form.yaml").read_text()
+    wrong = source.replace("(2*dq1*dq2 + dq2**2)", "(3*dq1*dq2 + dq2**2)")
+    assert wrong != source
+    path = tmp_path / "planar2_closed_form.yaml"
+    path.write_text(wrong)
+    from vsagen.families import build_model
+    from vsagen.spec import load_spec
+    results = {r.name: r for r in run_checks(build_model(load_spec(path)), tmp_path / "none", str(path), samples=5)}
+    assert not results["N - g - C dq linear in dq (friction only)"].passed
+    assert results["inverse(forward(tau)) = tau"].passed  # M and N still form a consistent inverse pair
+    assert not results[f"{tmp_path / 'none'} is current"].passed
+
+
+def test_richardson_is_fourth_order():
+    exact = np.cos(0.3)
+    errors = [abs(richardson(lambda t: np.sin(0.3 + t), h) - exact) for h in (1e-1, 5e-2)]
+    assert errors[1] < errors[0] / 12  # ratio 16 for O(h^4)
+
+
+def test_info_prints_layout_and_operation_counts(capsys):
+    assert main(["info", str(ROOT / "models" / "planar2_rigid.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "x (4): q[0:2], dq[2:4]" in out and "p (1): m2=1.5" in out
+    counts = dict(line.split()[:2] for line in out.splitlines()[out.splitlines().index("functions:") + 2:]
+                  if line.startswith("  "))
+    assert int(counts["mass_matrix"]) == built(ROOT / "models" / "planar2_rigid.yaml").function(
+        "mass_matrix").n_instructions()
