@@ -1,0 +1,428 @@
+"""`vsagen import-urdf`: a URDF kinematic tree -> the text of a model YAML (family rigid).
+
+Every moving joint (revolute, continuous as revolute, prismatic) becomes one link of the
+model. Fixed joints, and joints named in ``lock`` (fixed at q = 0), are merged away: with
+T_bc the pose of merged link c in the frame of the moving body b it is fixed to,
+
+    T_bc = T_ba · T_origin(xyz, rpy),    T = [[R, p], [0, 1]],  R = Rz(yaw) Ry(pitch) Rx(roll),
+
+its inertial data go into b (parallel-axis theorem, about the combined centre of mass)
+
+    m = Σ m_k,   c = Σ m_k c_k / m,   I = Σ R_k I_k R_kᵀ + m_k (|d_k|² 1 − d_k d_kᵀ),  d_k = c_k − c,
+
+where c_k = p + R c_k' and R_k = R R_inertial for link k's own <inertial><origin>; and the
+moving joints below c are re-parented to b with origin T_bc · T_origin. Links fixed to the
+root belong to the fixed base and drop out. URDF ``<dynamics damping>`` becomes joint damping;
+``<limit>`` gives the q, dq and tau ranges.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import keyword
+import math
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from . import __version__
+from .errors import Location, UserError
+from .multibody import numeric_rotation
+from .spec import C_KEYWORDS, MAX_JOINTS, RANGE_DEFAULTS
+
+MAX_URDF_BYTES = 16 << 20
+MOVING = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
+UNSUPPORTED = ("floating", "planar")
+TINY = 1e-15  # composed offsets and angles below this are round-off of an exact zero
+_DECLARATION = re.compile(r"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class Inertial:
+    """Mass, centre of mass and inertia about the centre of mass, in one frame."""
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+    @classmethod
+    def massless(cls) -> Inertial:
+        return cls(0.0, np.zeros(3), np.zeros((3, 3)))
+
+    def moved(self, pose: np.ndarray) -> Inertial:
+        """The same body seen from a frame where this frame has pose T = [[R, p], [0, 1]]."""
+        rotation, offset = pose[:3, :3], pose[:3, 3]
+        inertia = rotation @ self.inertia @ rotation.T
+        return Inertial(self.mass, rotation @ self.com + offset, (inertia + inertia.T) / 2)
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    name: str
+    type: str
+    parent: str
+    child: str
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    damping: float
+    limit: dict[str, float]  # lower, upper, velocity, effort as present in <limit>
+
+    @property
+    def pose(self) -> np.ndarray:
+        return pose(self.xyz, self.rpy)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A moving link of the model: its URDF joint, parent body (-1 = base), origin and inertia."""
+
+    link: str
+    joint: UrdfJoint
+    parent: int
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    inertial: Inertial
+
+
+def pose(xyz, rpy) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = numeric_rotation(rpy)
+    out[:3, 3] = xyz
+    return out
+
+
+def rpy_from_rotation(rotation: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll), robust at pitch = ±π/2.
+
+    roll = atan2(R₃₂, R₃₃) (0 at the singularity); then M = R Rx(roll)ᵀ = Rz(yaw) Ry(pitch)
+    exactly, whose entries give yaw = atan2(−M₁₂, M₂₂) and pitch = atan2(−M₃₁, M₃₃) without
+    dividing by cos(pitch).
+    """
+    roll = math.atan2(rotation[2, 1], rotation[2, 2])
+    rest = rotation @ numeric_rotation((roll, 0.0, 0.0)).T
+    yaw = math.atan2(-rest[0, 1], rest[1, 1])
+    pitch = math.atan2(-rest[2, 0], rest[2, 2])
+    return roll, pitch, yaw
+
+
+def combine(parts: list[Inertial]) -> Inertial:
+    """One rigid body from several in the same frame (formulas in the module docstring).
+
+    The centre of mass is accumulated relative to the first part, so a single part comes out
+    bit for bit unchanged. Zero total mass gives a zero body.
+    """
+    mass = sum(p.mass for p in parts)
+    if mass <= 0:
+        return Inertial.massless()
+    first = parts[0].com
+    com = first + sum(p.mass / mass * (p.com - first) for p in parts)
+    inertia = np.zeros((3, 3))
+    for p in parts:
+        d = p.com - com
+        inertia = inertia + p.inertia + p.mass * (d @ d * np.eye(3) - np.outer(d, d))
+    return Inertial(mass, com, inertia)
+
+
+class _Reader:
+    """Typed access to URDF elements; every error names the file and the element."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def error(self, message: str, hint: str | None = None) -> UserError:
+        return UserError(message, Location(str(self.path)), hint)
+
+    def root(self) -> tuple[ET.Element, bytes]:
+        """The <robot> element and the file's bytes."""
+        try:
+            data = self.path.read_bytes()
+        except OSError as exc:
+            raise self.error(f"cannot read the file: {exc.strerror}") from None
+        if len(data) > MAX_URDF_BYTES:
+            raise self.error(f"file is larger than the limit of {MAX_URDF_BYTES} bytes")
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise self.error(f"the file is not UTF-8 text (byte {exc.start})") from None
+        if _DECLARATION.search(text):
+            raise self.error("DOCTYPE and ENTITY declarations are not accepted in a URDF (entity expansion is unsafe)")
+        try:
+            root = ET.fromstring(text)  # the checked text itself, whatever encoding its declaration names
+        except ET.ParseError as exc:
+            raise self.error(f"not valid XML: {exc}") from None
+        if root.tag != "robot":
+            raise self.error(f"the root element is <{root.tag}>, expected <robot>")
+        return root, data
+
+    def name(self, element: ET.Element, what: str) -> str:
+        name = element.get("name")
+        if not name:
+            raise self.error(f"a <{element.tag}> without a name attribute ({what})")
+        return name
+
+    def numbers(self, element: ET.Element | None, attribute: str, count: int, default: float, owner: str):
+        text = element.get(attribute) if element is not None else None
+        if text is None:
+            return (default,) * count
+        try:
+            values = tuple(float(v) for v in text.split())
+        except ValueError:
+            values = ()
+        if len(values) != count or not all(math.isfinite(v) for v in values):
+            raise self.error(f"{owner}: {attribute}=\"{text}\" is not {count} finite number(s)")
+        return values
+
+    def number(self, element: ET.Element | None, attribute: str, default: float, owner: str) -> float:
+        return self.numbers(element, attribute, 1, default, owner)[0]
+
+    def inertial(self, link: ET.Element, name: str) -> Inertial:
+        """<inertial>: I_link = R I Rᵀ with R from its origin rpy; no <inertial> is zero mass."""
+        element = link.find("inertial")
+        if element is None:
+            return Inertial.massless()
+        owner = f"link '{name}'"
+        mass = self.number(element.find("mass"), "value", 0.0, owner)
+        if mass < 0:
+            raise self.error(f"{owner} has negative mass {mass!r}")
+        origin = element.find("origin")
+        xyz = self.numbers(origin, "xyz", 3, 0.0, owner)
+        rpy = self.numbers(origin, "rpy", 3, 0.0, owner)
+        tensor = element.find("inertia")
+        ixx, iyy, izz, ixy, ixz, iyz = (self.number(tensor, k, 0.0, owner)
+                                        for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"))
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        return Inertial(mass, np.zeros(3), inertia).moved(pose(xyz, rpy))
+
+    def joint(self, element: ET.Element, locked: bool) -> UrdfJoint:
+        name = self.name(element, "joint")
+        owner = f"joint '{name}'"
+        kind = element.get("type", "")
+        if kind in UNSUPPORTED and not locked:
+            raise self.error(f"{owner} is {kind}; vsagen supports revolute, continuous, prismatic and fixed joints",
+                             f"Lock it (--lock {name}) to fix it at zero.")
+        if kind not in MOVING and kind not in UNSUPPORTED and kind != "fixed":
+            raise self.error(f"{owner} has unknown type '{kind}'")
+        if element.find("mimic") is not None and not locked:
+            raise self.error(f"{owner} is a mimic joint, which a kinematic tree with independent joints cannot express",
+                             f"Lock it (--lock {name}) to fix it at zero.")
+        links = []
+        for tag in ("parent", "child"):
+            item = element.find(tag)
+            if item is None or not item.get("link"):
+                raise self.error(f"{owner} has no <{tag} link=...>")
+            links.append(item.get("link"))
+        origin = element.find("origin")
+        axis_element = element.find("axis")  # URDF default: the x axis
+        axis = np.array((1.0, 0.0, 0.0) if axis_element is None else self.numbers(axis_element, "xyz", 3, 0.0, owner))
+        if kind in MOVING and not locked and np.linalg.norm(axis) < 1e-9:
+            raise self.error(f"{owner} has a zero axis")
+        damping = self.number(element.find("dynamics"), "damping", 0.0, owner)
+        if damping < 0:
+            raise self.error(f"{owner} has negative damping {damping!r}")
+        limit = element.find("limit")
+        limits = {k: self.number(limit, k, math.nan, owner) for k in ("lower", "upper", "velocity", "effort")}
+        return UrdfJoint(name, "fixed" if locked else kind, links[0], links[1],
+                         self.numbers(origin, "xyz", 3, 0.0, owner), self.numbers(origin, "rpy", 3, 0.0, owner),
+                         tuple(float(a) for a in axis / (np.linalg.norm(axis) or 1.0)), damping,
+                         {k: v for k, v in limits.items() if not math.isnan(v)})
+
+
+def _root_link(reader: _Reader, links: dict, joints: list[UrdfJoint]) -> str:
+    """The single link that is no joint's child; every link must hang below it by one parent joint."""
+    parent_joint: dict[str, str] = {}
+    for joint in joints:
+        for role in ("parent", "child"):
+            if getattr(joint, role) not in links:
+                raise reader.error(f"joint '{joint.name}': {role} link '{getattr(joint, role)}' does not exist")
+        if joint.child in parent_joint:
+            raise reader.error(f"link '{joint.child}' is the child of two joints ('{parent_joint[joint.child]}' and "
+                               f"'{joint.name}'): a closed loop, which a kinematic tree cannot express")
+        parent_joint[joint.child] = joint.name
+    roots = [name for name in links if name not in parent_joint]
+    if len(roots) != 1:
+        found = f"{len(roots)} root links ({', '.join(repr(r) for r in roots)})" if roots else "no root link"
+        raise reader.error(f"the URDF must be one tree with a single root link, found {found}")
+    return roots[0]
+
+
+def _bodies(reader: _Reader, links: dict[str, Inertial], joints: list[UrdfJoint]) -> list[Body]:
+    """Walk the tree depth first from the root (children in file order), merging fixed joints."""
+    root = _root_link(reader, links, joints)
+    children: dict[str, list[UrdfJoint]] = {name: [] for name in links}
+    for joint in joints:
+        children[joint.parent].append(joint)
+    placement = {root: (-1, np.eye(4))}  # link -> (body index, pose in that body's frame)
+    heads: list[tuple[str, UrdfJoint, int, np.ndarray]] = []  # per body: link, joint, parent body, parent pose
+    stack = list(reversed(children[root]))
+    while stack:
+        joint = stack.pop()
+        owner, frame = placement[joint.parent]
+        if joint.type == "fixed":
+            placement[joint.child] = (owner, frame @ joint.pose)
+        else:
+            placement[joint.child] = (len(heads), np.eye(4))
+            heads.append((joint.child, joint, owner, frame))
+        stack.extend(reversed(children[joint.child]))
+    if len(placement) != len(links):
+        loop = sorted(set(links) - set(placement))
+        raise reader.error(f"links {', '.join(loop)} form a closed loop not connected to the root '{root}'")
+    parts: list[list[Inertial]] = [[] for _ in heads]
+    for link, (owner, frame) in placement.items():
+        if owner >= 0:
+            parts[owner].append(links[link].moved(frame))
+    return [_body(reader, link, joint, parent, frame, combine(parts[k]))
+            for k, (link, joint, parent, frame) in enumerate(heads)]
+
+
+def _body(reader: _Reader, link: str, joint: UrdfJoint, parent: int, frame: np.ndarray, inertial: Inertial) -> Body:
+    where = f"link '{link}' (child of moving joint '{joint.name}')"
+    if inertial.mass <= 0:
+        raise reader.error(f"{where} has no mass, also with the links fixed to it",
+                           "Give it an <inertial> with positive mass, or lock the joint.")
+    a, b, c = np.linalg.eigvalsh(inertial.inertia)
+    if a <= 0 or a + b < c - 1e-12 * c:
+        raise reader.error(f"{where} has a physically impossible inertia (principal moments {a:g}, {b:g}, {c:g})",
+                           "Moments must be positive and satisfy the triangle inequality.")
+    if np.array_equal(frame, np.eye(4)):
+        return Body(link, joint, parent, joint.xyz, joint.rpy, inertial)
+    placed = frame @ joint.pose
+    xyz = tuple(_clean(v) for v in placed[:3, 3])
+    rpy = tuple(_clean(v) for v in rpy_from_rotation(placed[:3, :3]))
+    return Body(link, joint, parent, xyz, rpy, inertial)
+
+
+def _clean(value: float) -> float:
+    return 0.0 if abs(value) < TINY else float(value)
+
+
+def is_identifier(text: str) -> bool:
+    return text.isascii() and text.isidentifier() and text not in C_KEYWORDS and not keyword.iskeyword(text)
+
+
+def identifier(raw: str, taken: set[str]) -> str:
+    """`raw` as a C identifier not in `taken` (which it joins): other characters become '_', a keyword
+    gets a trailing '_', a name already taken a suffix _2, _3, ..."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", raw) or "_"
+    name = "_" + name if name[0].isdigit() else name
+    name = name if is_identifier(name) else name + "_"
+    stem, k = name, 2
+    while name in taken:
+        name, k = f"{stem}_{k}", k + 1
+    taken.add(name)
+    return name
+
+
+def number(value: float) -> str:
+    """repr of a float, written so YAML 1.1 reads a float (1e-05 -> 1.0e-05), -0.0 as 0.0."""
+    text = repr(float(value) + 0.0)
+    mantissa, exponent = text.split("e") if "e" in text else (text, None)
+    if exponent is not None and "." not in mantissa:
+        text = f"{mantissa}.0e{exponent}"
+    return text
+
+
+def _vector(values) -> str:
+    return "[" + ", ".join(number(v) for v in values) + "]"
+
+
+def _scalar(text: str) -> str:
+    """A plain YAML scalar when it reads back as the same string, else a quoted one."""
+    return text if yaml.safe_load(text) == text else json.dumps(text)
+
+
+def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
+    """Per quantity: (lower, upper) and where it came from."""
+    limit = joint.limit
+    out = {}
+    if joint.type == "continuous":
+        out["q"] = ((-math.pi, math.pi), "continuous")
+    elif limit.get("lower", 0.0) < limit.get("upper", 0.0):
+        out["q"] = ((limit["lower"], limit["upper"]), "URDF limit")
+    else:
+        out["q"] = (RANGE_DEFAULTS["q"], "no URDF limit: default")
+    for key, attribute in (("dq", "velocity"), ("tau", "effort")):
+        value = limit.get(attribute, 0.0)
+        out[key] = ((-value, value), "URDF limit") if value > 0 else (RANGE_DEFAULTS[key], "no URDF limit: default")
+    out["ddq"] = (RANGE_DEFAULTS["ddq"], "default: URDF has no acceleration limit")
+    return out
+
+
+def _render(robot: str, source: Path, data: bytes, name: str, bodies: list[Body], merged: list[str],
+            locked: tuple[str, ...]) -> str:
+    link_names, joint_names = {"base"}, set()
+    names = [(identifier(b.link, link_names), identifier(b.joint.name, joint_names)) for b in bodies]
+    renamed = [f"{raw} -> {new}" for b, pair in zip(bodies, names)
+               for raw, new in zip((b.link, b.joint.name), pair) if raw != new]
+    lines = [f"# Imported from {source.name} by vsagen import-urdf {__version__}"
+             f" (URDF sha256 {hashlib.sha256(data).hexdigest()[:16]}).",
+             f"# Fixed joints merged into the body they hang from (or the fixed base): {', '.join(merged) or 'none'}."]
+    if locked:
+        lines.append(f"# Locked at zero and merged: {', '.join(locked)}.")
+    if renamed:
+        lines.append(f"# Renamed to C identifiers: {', '.join(renamed)}.")
+    lines += [f"name: {_scalar(name)}", "family: rigid",
+              f"description: {json.dumps(f'{robot} from {source.name}, {len(bodies)} joints (URDF import)')}",
+              "gravity: [0, 0, -9.81]", "links:"]
+    for body, (link, joint) in zip(bodies, names):
+        i = body.inertial.inertia
+        lines += [f"  - name: {_scalar(link)}",
+                  f"    parent: {_scalar(names[body.parent][0]) if body.parent >= 0 else 'base'}",
+                  "    joint:",
+                  f"      name: {_scalar(joint)}",
+                  f"      type: {MOVING[body.joint.type]}",
+                  f"      axis: {_vector(body.joint.axis)}",
+                  f"      origin: {{xyz: {_vector(body.xyz)}, rpy: {_vector(body.rpy)}}}",
+                  f"      damping: {number(body.joint.damping)}",
+                  f"    mass: {number(body.inertial.mass)}",
+                  f"    com: {_vector(body.inertial.com)}",
+                  f"    inertia: {{ixx: {number(i[0, 0])}, iyy: {number(i[1, 1])}, izz: {number(i[2, 2])}, "
+                  f"ixy: {number(i[0, 1])}, ixz: {number(i[0, 2])}, iyz: {number(i[1, 2])}}}"]
+    lines.append("ranges:")
+    ranges = [_range(b.joint) for b in bodies]
+    for key in ("q", "dq", "ddq", "tau"):
+        lines.append(f"  {key}:")
+        lines += [f"    - {_vector(r[key][0])}  # {joint}: {r[key][1]}" for r, (_, joint) in zip(ranges, names)]
+    lines += ["control:",
+              "  # PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",
+              "  computed_torque: {omega_n: 20, zeta: 1}"]
+    return "\n".join(lines) + "\n"
+
+
+def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]) -> str:
+    """The text of a complete model YAML for the URDF at `path` (see the module docstring)."""
+    reader = _Reader(path)
+    if family != "rigid":
+        raise reader.error(f"family '{family}' cannot be imported from a URDF; use --family rigid")
+    if name is not None and not is_identifier(name):
+        raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
+    root, data = reader.root()
+    links: dict[str, Inertial] = {}
+    for element in root.findall("link"):
+        link = reader.name(element, "link")
+        if link in links:
+            raise reader.error(f"link '{link}' is declared twice")
+        links[link] = reader.inertial(element, link)
+    elements = root.findall("joint")
+    declared = [reader.name(e, "joint") for e in elements]
+    duplicate = next((j for k, j in enumerate(declared) if j in declared[:k]), None)
+    if duplicate:
+        raise reader.error(f"joint '{duplicate}' is declared twice")
+    unknown = [j for j in lock if j not in declared]
+    if unknown:
+        raise reader.error(f"--lock {unknown[0]}: no such joint", f"Joints: {', '.join(declared)}.")
+    joints = [reader.joint(e, j in lock) for e, j in zip(elements, declared)]
+    bodies = _bodies(reader, links, joints)
+    if not bodies:
+        raise reader.error("the URDF has no moving joint (revolute, continuous or prismatic)")
+    if len(bodies) > MAX_JOINTS:
+        raise reader.error(f"{len(bodies)} moving joints, the limit is {MAX_JOINTS}")
+    robot = root.get("name") or path.stem
+    model = name or identifier(robot.lower(), set())
+    merged = [j.name for j in joints if j.type == "fixed" and j.name not in lock]
+    return _render(robot, path, data, model, bodies, merged, tuple(j for j in declared if j in lock))
