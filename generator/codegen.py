@@ -7,6 +7,7 @@ versions: no timestamps, no absolute paths, stable ordering.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from importlib import resources
 from dataclasses import dataclass
@@ -94,7 +95,7 @@ def manifest(model: BuiltModel, precision: str) -> dict:
         "layout": layout,
         "parameters": dict(spec.parameters),
         "runtime_parameters": {s.name: v for s, v in spec.runtime_parameters},
-        "gains": {"kp": list(spec.gains.kp), "kv": list(spec.gains.kv)},
+        "gains": dataclasses.asdict(spec.gains),
         "ranges": {name: [list(pair) for pair in pairs] for name, pairs in spec.ranges},
         "status_codes": {"ok": 0, "nonfinite_input": 1, "nonfinite_output": 2},
         "functions": [
@@ -105,6 +106,7 @@ def manifest(model: BuiltModel, precision: str) -> dict:
             for g in model.functions
         ],
         "notes": list(model.notes),
+        "linearization": list(model.linearization),
     }
 
 

@@ -100,4 +100,86 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
     return results
 
 
-CONSISTENCY = {"rigid": rigid}
+def flow_step(x: np.ndarray, dx: np.ndarray) -> float:
+    """A step for differentiating along ẋ: FD_STEP in time units of the state's own rate."""
+    rate = np.max(np.abs(dx)) / max(1.0, np.max(np.abs(x)))
+    return FD_STEP / max(1.0, rate)
+
+
+def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """Lie-derivative chain, Ψ⁻¹, linearizing control and feedforward, checked along the flow."""
+    n = model.spec.n
+    has_p = bool(model.spec.runtime_parameters)
+    gains = [np.array(g) for g in model.spec.gains.coefficients]
+
+    def call(name, *args, p):
+        return lib.call(name, *args, *([p] if has_p else []))
+
+    def along(x, u, p, pick):
+        """d/dt pick(psi(x)) along ẋ = f(x) + G(x) u, by Richardson."""
+        dx = call("dynamics", x, u, p=p)[0]
+        return richardson(lambda t: pick(call("psi", x + t * dx, p=p)[0]), flow_step(x, dx))
+
+    def block(j):
+        return lambda z: z[j * n:(j + 1) * n]
+
+    def draw():
+        return sampler.state(), sampler.range("tau"), sampler.parameters()
+
+    def jerk() -> float:
+        x, u, p = draw()
+        return relative_error(along(x, u, p, block(2)), call("psi", x, p=p)[0][3 * n:])
+
+    def snap() -> float:
+        x, u, p = draw()
+        q4 = call("alpha", x, p=p)[0] + call("decoupling", x, p=p)[0].reshape(n, n) @ u
+        return relative_error(along(x, u, p, block(3)), q4)
+
+    def decoupling() -> float:
+        x, u, p = draw()
+        columns = [(along(x, u + e, p, block(3)) - along(x, u - e, p, block(3))) / 2 for e in np.eye(n)]
+        return relative_error(np.column_stack(columns), call("decoupling", x, p=p)[0].reshape(n, n))
+
+    def round_trip() -> float:
+        x, _, p = draw()
+        return relative_error(call("psi_inv", call("psi", x, p=p)[0], p=p)[0], x)
+
+    def linearizing() -> float:
+        x, _, p = draw()
+        v = sampler.range("q4")
+        u = call("linearizing_control", x, v, p=p)[0]
+        return relative_error(along(x, u, p, block(3)), v)
+
+    def jet():
+        return [sampler.range(r) for r in ("q", "dq", "ddq", "q3", "q4")], sampler.parameters()
+
+    def feedforward() -> float:
+        """The plant in the feedforward state, driven by τ_d, has z = q_d jet and q^[4] = q4_d."""
+        j, p = jet()
+        theta_d, dtheta_d, ddtheta_d, tau_d = call("feedforward", *j, p=p)
+        x_d = np.concatenate([j[0], j[1], theta_d, dtheta_d])
+        dx = call("dynamics", x_d, tau_d, p=p)[0]
+        return max(relative_error(call("psi", x_d, p=p)[0], np.concatenate(j[:4])),
+                   relative_error(dx[3 * n:], ddtheta_d),
+                   relative_error(along(x_d, tau_d, p, block(3)), j[4]))
+
+    def controller() -> float:
+        x, _, p = draw()
+        j, _ = jet()
+        z = call("psi", x, p=p)[0]
+        v = j[4] + sum(gains[k] * (j[k] - z[k * n:(k + 1) * n]) for k in range(4))
+        return relative_error(call("controller", x, *j, p=p)[0], call("linearizing_control", x, v, p=p)[0])
+
+    return [
+        measured("q3 = d/dt ddq along f + G u (FD)", _worst(samples, jerk), FD_TOLERANCE),
+        measured("q4: alpha + Q u = d/dt q3 (FD)", _worst(samples, snap), FD_TOLERANCE),
+        measured("Q = d q4 / d u (FD)", _worst(samples, decoupling), FD_TOLERANCE),
+        measured("psi_inv(psi(x)) = x", _worst(samples, round_trip), IDENTITY_TOLERANCE),
+        measured("linearizing_control, dynamics: q4 = v (FD)", _worst(samples, linearizing), FD_TOLERANCE),
+        measured("feedforward reproduces the q_d jet and q4_d", _worst(samples, feedforward), FD_TOLERANCE),
+        measured("controller = linearizing_control(v = q4_d + sum P_j e_j)", _worst(samples, controller),
+                 IDENTITY_TOLERANCE),
+    ]
+
+
+CONSISTENCY = {"rigid": rigid, "elastic": elastic}

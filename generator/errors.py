@@ -39,5 +39,5 @@ class UserError(Exception):
         if self.location is not None:
             text = f"{self.location.describe()}: {text}"
         if self.hint:
-            text += f" {self.hint}"
+            text += ("" if text.endswith((".", "?", "!")) else ".") + f" {self.hint}"
         return text

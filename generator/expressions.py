@@ -10,6 +10,7 @@ strings, keywords, ``__import__``) is rejected with a message. Length and depth 
 from __future__ import annotations
 
 import ast
+import math
 from collections.abc import Callable, Mapping
 
 import casadi as ca
@@ -27,9 +28,21 @@ FUNCTIONS: dict[str, tuple[Callable, int]] = {
 }
 CONSTANTS: dict[str, sympy.Expr] = {"pi": sympy.pi}
 
+MAX_POWER_DIGITS = 1000  # bounds exact powers of numbers: 10**10**10 must fail, not hang
+
+
+def _power(base: sympy.Expr, exponent: sympy.Expr) -> sympy.Expr:
+    if base.is_Rational and exponent.is_Rational and base not in (0, 1, -1):
+        digits = abs(float(exponent)) * (math.log10(abs(base.p)) + math.log10(base.q))
+        if digits > MAX_POWER_DIGITS:
+            raise ExpressionError(f"an exact power of a number with about {min(digits, 1e300):.3g} digits; the limit "
+                                  f"is {MAX_POWER_DIGITS} (write the base as a decimal, e.g. 2.0, for floating point)")
+    return base ** exponent
+
+
 _BINARY = {
     ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
-    ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a ** b,
+    ast.Div: lambda a, b: a / b, ast.Pow: _power,
 }
 _HINTS = {
     ast.BitXor: "use ** for powers, not ^",
@@ -88,9 +101,15 @@ class _Builder:
             operand = self.build(node.operand, depth + 1)
             return -operand if isinstance(node.op, ast.USub) else operand
         if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
-            left = self.build(node.left, depth + 1)
-            right = self.build(node.right, depth + 1)
-            return _BINARY[type(node.op)](left, right)
+            # a chain a + b - c + ... nests to the left in the tree but is long, not deep: walk it
+            chain = []
+            while isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+                chain.append(node)
+                node = node.left
+            result = self.build(node, depth + 1)
+            for link in reversed(chain):
+                result = _BINARY[type(link.op)](result, self.build(link.right, depth + 1))
+            return result
         if isinstance(node, ast.Call):
             return self.call(node, depth)
         kind = type(node.op).__name__ if isinstance(node, (ast.BinOp, ast.UnaryOp)) else type(node).__name__
@@ -107,7 +126,7 @@ class _Builder:
 
     def call(self, node: ast.Call, depth: int) -> sympy.Expr:
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-            what = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
+            what = node.func.id if isinstance(node.func, ast.Name) else ast.unparse(node.func)[:40]
             raise ExpressionError(f"call of '{what}' is not allowed; allowed functions: {', '.join(sorted(FUNCTIONS))}")
         if node.keywords:
             raise ExpressionError(f"keyword arguments are not allowed in a call of '{node.func.id}'")

@@ -28,6 +28,9 @@ def describe(model: BuiltModel) -> str:
         total += count
         lines.append(f"  {g.name.ljust(width)}  {count:>10}  {g.equation}")
     lines.append(f"  {'total'.ljust(width)}  {total:>10}")
+    if model.linearization:
+        lines.append("linearization:")
+        lines.extend(f"  {line}" for line in model.linearization)
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)

@@ -52,6 +52,7 @@ class BuiltModel:
     layout: tuple[tuple[str, tuple[Block, ...]], ...]  # ("x", blocks), ("u", ...), ...
     functions: tuple[GeneratedFunction, ...]
     notes: tuple[str, ...] = ()
+    linearization: tuple[str, ...] = ()  # the linearize stage's report, for `vsagen info`
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:

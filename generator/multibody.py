@@ -207,21 +207,25 @@ def aba(model: TreeModel, q, dq, tau) -> ca.SX:
 
 
 def ldl_solve(m, b) -> ca.SX:
-    """Solve M x = b for symmetric positive definite M by an unpivoted LDLᵀ factorization."""
+    """Solve M X = B (B may have several columns) for symmetric positive definite M.
+
+    Unpivoted LDLᵀ: d_j = M_jj − Σ_k L_jk² d_k, L_ij = (M_ij − Σ_k L_ik L_jk d_k) / d_j, then
+    forward substitution L Y = B, scaling by D⁻¹ and back substitution Lᵀ X = D⁻¹ Y.
+    """
     n = m.shape[0]
     lower = [[None] * n for _ in range(n)]
     diag = [None] * n
     for j in range(n):
-        dj = m[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
-        diag[j] = dj
+        diag[j] = m[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
         for i in range(j + 1, n):
-            lower[i][j] = (m[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) / dj
-    y = [None] * n
+            lower[i][j] = (m[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) / diag[j]
+    rows = [b[i, :] for i in range(n)]
+    y = []
     for i in range(n):
-        y[i] = b[i] - sum((lower[i][k] * y[k] for k in range(i)), ca.SX(0))
+        y.append(rows[i] - sum((lower[i][k] * y[k] for k in range(i)), ca.SX.zeros(1, b.shape[1])))
     x = [None] * n
     for i in reversed(range(n)):
-        x[i] = y[i] / diag[i] - sum((lower[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+        x[i] = y[i] / diag[i] - sum((lower[k][i] * x[k] for k in range(i + 1, n)), ca.SX.zeros(1, b.shape[1]))
     return ca.vertcat(*x)
 
 

@@ -50,6 +50,17 @@ class RigidDynamics:
             return mb.aba(self.tree, q, dq, tau - self.friction * dq)
         return mb.ldl_solve(self._explicit_matrix(q), tau - self._explicit_bias(q, dq))
 
+    def mass_times(self, q, w) -> ca.SX:
+        """M(q) w, as inverse dynamics at rest without gravity (tree): M is never formed there."""
+        if self.tree is not None:
+            zero = ca.SX.zeros(self.n, 1)
+            return mb.rnea(self.tree, q, zero, w, with_gravity=False)
+        return self._explicit_matrix(q) @ w
+
+    def inverse_mass_times(self, q, w) -> ca.SX:
+        """M(q)⁻¹ W for a matrix W, by one LDLᵀ factorization of M (CRBA), no inverse."""
+        return mb.ldl_solve(self.mass_matrix(q), w)
+
     def coriolis(self, q, dq) -> ca.SX:
         return mb.coriolis_matrix(self.mass_matrix(q), q, dq)
 
@@ -66,6 +77,11 @@ class RigidDynamics:
 
 def _sx(expr: sympy.Expr, subs: dict) -> ca.SX:
     return ca.SX(to_casadi(expr, subs))
+
+
+def sx_vector(exprs, rd: RigidDynamics) -> ca.SX:
+    """Per-joint spec expressions (numbers or runtime-parameter formulas) as an SX column."""
+    return ca.vertcat(*[_sx(e, rd.substitution) for e in exprs])
 
 
 def _tree_model(tree: Tree, subs: dict) -> mb.TreeModel:

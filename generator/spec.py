@@ -144,14 +144,22 @@ class _Scope:
         value = node.number_or_text()
         if isinstance(value, float):
             return sympy.Float(value)
+        shown = value if len(value) <= 60 else value[:57] + "..."
         table = dict(self.symbols, **(extra or {}))
         try:
             parsed = parse(value, table)
         except ExpressionError as exc:
             raise node.error(str(exc)) from None
         folded = parsed.xreplace({s: sympy.Float(v) for s, v in self.values.items()})
-        if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
-            raise node.error(f"expression '{value}' is not finite")
+        if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) or not all(
+                math.isfinite(float(a)) for a in folded.atoms(sympy.Number)):
+            raise node.error(f"expression '{shown}' is not finite (or too large for a double)")
+        if folded.has(sympy.I):
+            raise node.error(f"expression '{shown}' is not real")
+        if folded.free_symbols <= {s for s, _ in self.runtime}:
+            at_defaults = complex(folded.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+            if at_defaults.imag != 0 or not math.isfinite(at_defaults.real):
+                raise node.error(f"expression '{shown}' evaluates to {at_defaults}, expected a finite real number")
         return folded
 
     def number(self, node: Node) -> float:

@@ -22,6 +22,7 @@ _CORE = "tag:yaml.org,2002:"
 _SCALAR_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null")}
 _MAP_TAG = _CORE + "map"
 _SEQ_TAG = _CORE + "seq"
+_IMPLICIT_TAGS = {_CORE + t for t in ("timestamp", "merge", "value")}  # what a plain scalar may resolve to
 
 
 @dataclass(frozen=True)
@@ -60,10 +61,9 @@ class Node:
             raise self.error(f"expected a mapping, found {self._kind()}")
         out: dict[str, Node] = {}
         for key_raw, value_raw in self.raw.value:
-            key_node = Node(key_raw, self.file, self.path)
-            key = key_node.string()
+            key = Node(key_raw, self.file, self.path).string()
             if key in out:
-                raise key_node.error(f"duplicate key '{key}'")
+                raise self._child(key_raw, key).error(f"duplicate key '{key}'")
             if key not in allowed:
                 close = difflib.get_close_matches(key, allowed, n=1)
                 hint = f"Did you mean '{close[0]}'?" if close else f"Allowed keys: {', '.join(allowed)}."
@@ -71,7 +71,9 @@ class Node:
             out[key] = self._child(value_raw, key)
         missing = [k for k in required if k not in out]
         if missing:
-            raise self.error(f"missing required field '{missing[0]}'" + (f" in '{self.path}'" if self.path else ""))
+            where = self.location
+            raise UserError(f"missing required field '{missing[0]}'",
+                            Location(where.file, where.line, where.column, self._child(self.raw, missing[0]).path))
         return out
 
     def entries(self) -> list[tuple[str, Node]]:
@@ -83,7 +85,7 @@ class Node:
         for key_raw, value_raw in self.raw.value:
             key = Node(key_raw, self.file, self.path).string()
             if key in seen:
-                raise Node(key_raw, self.file, self.path).error(f"duplicate key '{key}'")
+                raise self._child(key_raw, key).error(f"duplicate key '{key}'")
             seen.add(key)
             out.append((key, self._child(value_raw, key)))
         return out
@@ -99,7 +101,10 @@ class Node:
     def scalar(self) -> object:
         if not isinstance(self.raw, yaml.ScalarNode):
             raise self.error(f"expected a single value, found {self._kind()}")
-        return yaml.constructor.SafeConstructor().construct_object(self.raw)
+        try:
+            return yaml.constructor.SafeConstructor().construct_object(self.raw)
+        except (ValueError, KeyError, yaml.YAMLError):
+            raise self.error(f"{self.raw.value!r} is not a valid {self.raw.tag.rsplit(':', 1)[-1]}") from None
 
     def string(self) -> str:
         value = self.scalar()
@@ -137,21 +142,30 @@ class Node:
 
 
 def _check_tags(raw: yaml.Node, file: str) -> None:
-    stack = [raw]
+    """Reject non-core tags, in file order; aliases are visited once (no hang on cycles or alias bombs)."""
+    stack: list[tuple[yaml.Node, str]] = [(raw, "")]
+    seen: set[int] = set()
     while stack:
-        node = stack.pop()
+        node, path = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
         allowed = _SCALAR_TAGS if isinstance(node, yaml.ScalarNode) else (
             {_MAP_TAG} if isinstance(node, yaml.MappingNode) else {_SEQ_TAG})
         if node.tag not in allowed:
             mark = node.start_mark
+            hint = "Quote the value if it is meant as text." if node.tag in _IMPLICIT_TAGS else None
             raise UserError(
                 f"YAML tag '{node.tag}' is not allowed; model files may only hold plain mappings, "
-                "lists, strings and numbers", Location(file, mark.line + 1, mark.column + 1))
+                "lists, strings and numbers", Location(file, mark.line + 1, mark.column + 1, path or None), hint)
+        children: list[tuple[yaml.Node, str]] = []
         if isinstance(node, yaml.MappingNode):
             for key, value in node.value:
-                stack.extend((key, value))
+                name = key.value if isinstance(key, yaml.ScalarNode) else "?"
+                children += [(key, path), (value, f"{path}.{name}" if path else name)]
         elif isinstance(node, yaml.SequenceNode):
-            stack.extend(node.value)
+            children = [(value, f"{path}[{i}]") for i, value in enumerate(node.value)]
+        stack.extend(reversed(children))
 
 
 def load_text(text: str, file: str) -> Node:
@@ -164,9 +178,15 @@ def load_text(text: str, file: str) -> Node:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark else None
         column = mark.column + 1 if mark else None
-        raise UserError(f"not valid YAML: {exc.problem or exc.context}", Location(file, line, column)) from None
+        what = ", ".join(part for part in (exc.context, exc.problem) if part)
+        raise UserError(f"not valid YAML: {what}", Location(file, line, column)) from None
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, exc.position) + 1
+        column = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        raise UserError(f"not valid YAML: character U+{exc.character:04X} is not allowed ({exc.reason})",
+                        Location(file, line, column)) from None
     except yaml.YAMLError as exc:
-        raise UserError(f"not valid YAML: {exc}", Location(file)) from None
+        raise UserError(f"not valid YAML: {' '.join(str(exc).split())}", Location(file)) from None
     except RecursionError:
         raise UserError("YAML nesting is too deep", Location(file)) from None
     if raw is None:
@@ -186,5 +206,8 @@ def load_file(path: Path) -> Node:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise UserError(f"the file is not UTF-8 text (byte {exc.start})", Location(str(path))) from None
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise UserError(f"the file is not UTF-8 text (byte {exc.start}: {data[exc.start:exc.end]!r})",
+                        Location(str(path), line, column)) from None
     return load_text(text, str(path))

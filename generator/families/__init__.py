@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from ..model import BuiltModel
 from ..spec import ModelSpec
-from . import rigid
+from . import elastic, rigid
 
-BUILDERS = {"rigid": rigid.build}
+BUILDERS = {"rigid": rigid.build, "elastic": elastic.build}
 
 
 def build_model(spec: ModelSpec) -> BuiltModel:

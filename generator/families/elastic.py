@@ -1,0 +1,91 @@
+"""elastic family: Spong's flexible-joint model with constant stiffness.
+
+    M(q) q̈ + N(q, q̇) + K (q − θ) = 0,     B θ̈ + K (θ − q) + D_m θ̇ = τ,
+
+x = [q; q̇; θ; θ̇] (4n), u = τ, y = q with relative degree 4 per joint (full state linearizable):
+z = Ψ(x) = [q; q̇; q̈; q^[3]],  q^[4] = α(x) + Q(x) τ,  Q = M⁻¹ K B⁻¹.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..errors import UserError
+from ..linearize import ControlAffineSystem, Linearization, OutputBlock, linearize
+from ..model import BuiltModel, make_function, stack
+from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
+from ..sampling import Sampler
+from ..spec import ModelSpec
+
+
+def _with_p(rd: RigidDynamics, inputs: list) -> list:
+    return inputs + [("p", rd.p)] if rd.p.numel() else inputs
+
+
+def time_derivative(expr: ca.SX, jet: list[ca.SX]) -> ca.SX:
+    """d/dt expr(j_0, …, j_k) along a jet, where d/dt j_i = j_{i+1}: uses j_0..j_{k+1}."""
+    return ca.jtimes(expr, ca.vertcat(*jet[:-1]), ca.vertcat(*jet[1:]))
+
+
+def build(spec: ModelSpec) -> BuiltModel:
+    rd = rigid_dynamics(spec)
+    n = spec.n
+    stiffness = sx_vector(spec.transmission.stiffness, rd)
+    motor_inertia = sx_vector(spec.transmission.motor_inertia, rd)
+    motor_damping = sx_vector(spec.transmission.motor_damping, rd)
+    q, dq, theta, dtheta, tau = (ca.SX.sym(name, n) for name in ("q", "dq", "theta", "dtheta", "tau"))
+    x = ca.vertcat(q, dq, theta, dtheta)
+    spring = stiffness * (theta - q)
+    f = ca.vertcat(dq, rd.forward(q, dq, spring), dtheta, (-spring - motor_damping * dtheta) / motor_inertia)
+    g = ca.vertcat(ca.SX.zeros(3 * n, n), ca.diag(1 / motor_inertia))
+    system = ControlAffineSystem(x, tau, rd.p, f, g, (OutputBlock("q", q),), tuple(f"tau[{i}]" for i in range(n)))
+    sampler = Sampler(spec, seed=0)
+    points = [(sampler.state(("q", "dq", "theta", "dtheta")), sampler.parameters()) for _ in range(5)]
+    lin = linearize(system, points)
+    if lin.defect:
+        raise UserError(lin.defect)
+
+    # Ψ⁻¹: θ = q + K⁻¹ (M q̈ + N),  θ̇ = q̇ + K⁻¹ d/dt (M q̈ + N)
+    z = ca.SX.sym("z", 4 * n)
+    zj = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n])
+    link_torque = rd.inverse(zj[0], zj[1], zj[2])
+    psi_inv = ca.vertcat(zj[0], zj[1], zj[0] + link_torque / stiffness,
+                         zj[1] + time_derivative(link_torque, zj) / stiffness)
+
+    # feedforward along the q_d jet: w = M q̈_d + N, θ_d = q_d + K⁻¹ w, τ_d = B θ̈_d + w + D_m θ̇_d
+    jet = [ca.SX.sym(name, n) for name in ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")]
+    w0 = rd.inverse(jet[0], jet[1], jet[2])
+    w1 = time_derivative(w0, jet[:4])
+    w2 = time_derivative(w1, jet)
+    theta_d, dtheta_d, ddtheta_d = jet[0] + w0 / stiffness, jet[1] + w1 / stiffness, jet[2] + w2 / stiffness
+    tau_d = motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
+
+    # τ = Q⁻¹ (v − α) = B K⁻¹ M(q) (v − α): no inverse of M
+    def linearizing(v):
+        return motor_inertia * rd.mass_times(q, v - lin.alpha) / stiffness
+
+    v = ca.SX.sym("v", n)
+    gains = spec.gains.coefficients
+    z_of_x = ca.vertsplit(lin.psi, [0, n, 2 * n, 3 * n, 4 * n])
+    v_track = jet[4] + sum((ca.DM(gains[j]) * (jet[j] - z_of_x[j]) for j in range(4)), ca.SX.zeros(n, 1))
+    jet_inputs = [(s.name(), s) for s in jet]
+    functions = [
+        make_function("dynamics", _with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
+                      "dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau"),
+        make_function("psi", _with_p(rd, [("x", x)]), [("z", lin.psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
+        make_function("psi_inv", _with_p(rd, [("z", z)]), [("x", psi_inv)],
+                      "x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)"),
+        make_function("alpha", _with_p(rd, [("x", x)]), [("alpha", lin.alpha)], "q4 = alpha(x) + Q(x) tau"),
+        make_function("decoupling", _with_p(rd, [("x", x)]), [("Q", rd.inverse_mass_times(q, ca.diag(stiffness / motor_inertia)))],
+                      "Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)"),
+        make_function("linearizing_control", _with_p(rd, [("x", x), ("v", v)]), [("tau", linearizing(v))],
+                      "tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v"),
+        make_function("feedforward", _with_p(rd, jet_inputs),
+                      [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("ddtheta_d", ddtheta_d), ("tau_d", tau_d)],
+                      "theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d"),
+        make_function("controller", _with_p(rd, [("x", x)] + jet_inputs), [("tau", linearizing(v_track))],
+                      "tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)"),
+    ]
+    layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))),
+              ("y", stack(("q", n))), ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n))))
+    return BuiltModel(spec, layout, tuple(functions), linearization=lin.report)

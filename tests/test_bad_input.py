@@ -1,0 +1,521 @@
+"""Bad input: every path ends in exit code 2 and one clear message naming file, line and field.
+
+Each case mutates the text of a shipped model, runs `vsagen build` (or `info` / `check`) on it
+and checks the message format (section 2 and 6 of the design), that no traceback escaped and
+that nothing was written. The last part tests the expression parser on accepted input.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import casadi as ca
+import pytest
+import sympy
+
+from conftest import ROOT
+from vsagen.cli import main
+from vsagen.expressions import MAX_DEPTH, MAX_LENGTH, parse, to_casadi
+
+RIGID = (ROOT / "models" / "planar2_rigid.yaml").read_text(encoding="utf-8")
+CLOSED = (ROOT / "models" / "planar2_closed_form.yaml").read_text(encoding="utf-8")
+
+
+def mutate(text: str, old: str, new: str) -> str:
+    assert text.count(old) == 1, f"{old!r} must occur exactly once in the model"
+    return text.replace(old, new)
+
+
+def line_of(text: str, needle: str) -> int:
+    """1-based line of the (unique) first occurrence of `needle`."""
+    assert text.count(needle) == 1, needle
+    return text.count("\n", 0, text.index(needle)) + 1
+
+
+def expr_yaml(expression: str) -> str:
+    """`expression` as a YAML scalar (a JSON string is a valid double-quoted YAML string)."""
+    return json.dumps(expression)
+
+
+def run_bad(tmp_path, capsys, content: str | bytes, *, line: int | None = None, field: str | None = None,
+            contains: tuple[str, ...] = (), command: str = "build") -> str:
+    """Write `content`, run the command, and check the bad-input contract; return the message."""
+    path = tmp_path / "model.yaml"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content, encoding="utf-8")
+    out_dir = tmp_path / "out"
+    argv = {"build": ["build", str(path), "-o", str(out_dir)],
+            "info": ["info", str(path)],
+            "check": ["check", str(path), "--root", str(out_dir)]}[command]
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    assert rc == 2, (rc, out, err)
+    assert "Traceback" not in out + err
+    assert out == ""
+    assert err.startswith("vsagen: error: "), err
+    assert err.endswith("\n") and "\n" not in err[:-1], f"not a single paragraph: {err!r}"
+    assert f"vsagen: error: {path}" in err, err
+    if line is not None:
+        assert f"{path}:{line}:" in err, f"expected line {line}: {err}"
+    if field is not None:
+        assert f"field '{field}'" in err, f"expected field {field}: {err}"
+    for text in contains:
+        assert text in err, f"expected {text!r} in: {err}"
+    assert not out_dir.exists(), "something was written for bad input"
+    return err
+
+
+MASS_LINE = line_of(RIGID, "mass: m1")  # links[0].mass
+
+
+# --- YAML level ---------------------------------------------------------------------------------
+
+def test_not_yaml(tmp_path, capsys):
+    text = mutate(RIGID, "name: planar2_rigid", "name: planar2_rigid: extra")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "name: planar2_rigid"), contains=("not valid YAML",))
+
+
+def test_unclosed_bracket(tmp_path, capsys):
+    text = mutate(RIGID, "gravity: [0, -9.81, 0]", "gravity: [0, -9.81, 0")
+    run_bad(tmp_path, capsys, text, contains=("not valid YAML",))
+
+
+def test_empty_file(tmp_path, capsys):
+    run_bad(tmp_path, capsys, "", line=1, contains=("empty",))
+
+
+def test_comment_only_file(tmp_path, capsys):
+    run_bad(tmp_path, capsys, "# nothing here\n   \n\n# still nothing\n", line=1, contains=("empty",))
+
+
+def test_not_utf8(tmp_path, capsys):
+    data = mutate(RIGID, "description: Two-link", "description: Two-link \xe9").encode("latin-1")
+    run_bad(tmp_path, capsys, data, line=line_of(RIGID, "description:"), contains=("not UTF-8",))
+
+
+def test_control_character(tmp_path, capsys):
+    text = mutate(RIGID, "mass: m1", "mass: m1\x00")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, contains=("not valid YAML", "U+0000"))
+
+
+def test_second_document(tmp_path, capsys):
+    text = RIGID + "---\nname: other\n"
+    run_bad(tmp_path, capsys, text, line=line_of(text, "---"), contains=("single document",))
+
+
+@pytest.mark.parametrize("tag", ['!!python/object/apply:os.system ["touch PWNED"]', "!!python/name:os.system ''",
+                                 '!!python/object/new:os.system ["touch PWNED"]'])
+def test_python_tags(tmp_path, capsys, monkeypatch, tag):
+    monkeypatch.chdir(tmp_path)
+    text = mutate(RIGID, "mass: m1", f"mass: {tag}")
+    err = run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("YAML tag", "not allowed"))
+    assert "Quote" not in err
+    assert not list(tmp_path.rglob("PWNED"))
+
+
+def test_python_tag_on_document(tmp_path, capsys):
+    text = "--- !!python/object/apply:os.system\nargs: [touch PWNED]\n"
+    run_bad(tmp_path, capsys, text, line=1, contains=("YAML tag",))
+    assert not list(tmp_path.rglob("PWNED"))
+
+
+def test_implicit_timestamp_gets_quote_hint(tmp_path, capsys):
+    text = mutate(RIGID, "description: Two-link planar arm (seed 003), kinematic tree; payload mass m2 "
+                  "estimated at run time.", "description: 2024-01-01")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "description:"), field="description",
+            contains=("Quote the value",))
+
+
+@pytest.mark.parametrize("value", ["!!int abc", "!!float abc", "!!bool maybe"])
+def test_core_tag_with_bad_value(tmp_path, capsys, value):
+    text = mutate(RIGID, "mass: m1", f"mass: {value}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("'abc'" if "abc" in value
+                                                                                    else "'maybe'",))
+
+
+def test_duplicate_key_in_link(tmp_path, capsys):
+    text = mutate(RIGID, "    mass: m1\n", "    mass: m1\n    mass: 3.0\n")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "mass: 3.0"), field="links[0].mass",
+            contains=("duplicate key 'mass'",))
+
+
+def test_duplicate_top_level_key(tmp_path, capsys):
+    text = RIGID + "name: other\n"
+    run_bad(tmp_path, capsys, text, line=line_of(text, "name: other"), field="name",
+            contains=("duplicate key 'name'",))
+
+
+def test_duplicate_parameter(tmp_path, capsys):
+    text = mutate(RIGID, "  d2: 0.1\n", "  d2: 0.1\n  d1: 0.2\n")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "d1: 0.2"), field="parameters.d1",
+            contains=("duplicate key 'd1'",))
+
+
+def test_recursive_alias_does_not_hang(tmp_path, capsys):
+    text = mutate(RIGID, "gravity: [0, -9.81, 0]", "gravity: &g [0, *g, 0]")
+    start = time.monotonic()
+    run_bad(tmp_path, capsys, text, line=line_of(text, "gravity:"), field="gravity[1]")
+    assert time.monotonic() - start < 10
+
+
+def test_alias_bomb_does_not_hang(tmp_path, capsys):
+    levels = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    levels += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 10)]
+    text = "bomb:\n" + "".join(f"  {level}\n" for level in levels) + RIGID
+    start = time.monotonic()
+    run_bad(tmp_path, capsys, text, line=1, field="bomb", contains=("unknown key 'bomb'",))
+    assert time.monotonic() - start < 10
+
+
+# --- structure and types ------------------------------------------------------------------------
+
+def test_unknown_top_level_key(tmp_path, capsys):
+    text = mutate(RIGID, "family: rigid", "familly: rigid")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "familly"), field="familly",
+            contains=("unknown key 'familly'", "Did you mean 'family'?"))
+
+
+def test_unknown_nested_key(tmp_path, capsys):
+    text = mutate(RIGID, "type: revolute, axis: [0, 0, 1], damping: d1", "type: revolute, axsi: [0, 0, 1], damping: d1")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "axsi"), field="links[0].joint.axsi",
+            contains=("unknown key 'axsi'", "Did you mean 'axis'?"))
+
+
+def test_unknown_key_without_close_match_lists_allowed(tmp_path, capsys):
+    text = mutate(RIGID, "    mass: m1\n", "    mass: m1\n    zzzzz: 1\n")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "zzzzz"), field="links[0].zzzzz",
+            contains=("Allowed keys:", "inertia"))
+
+
+def test_mass_is_a_list(tmp_path, capsys):
+    text = mutate(RIGID, "mass: m1", "mass: [1, 2]")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("found a list",))
+
+
+def test_gravity_is_a_string(tmp_path, capsys):
+    text = mutate(RIGID, "gravity: [0, -9.81, 0]", "gravity: down")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "gravity:"), field="gravity",
+            contains=("expected a list", "'down'"))
+
+
+def test_gravity_wrong_length(tmp_path, capsys):
+    text = mutate(RIGID, "gravity: [0, -9.81, 0]", "gravity: [0, -9.81]")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "gravity:"), field="gravity", contains=("3 entries",))
+
+
+def test_top_level_not_a_mapping(tmp_path, capsys):
+    run_bad(tmp_path, capsys, "- just\n- a list\n", line=1, contains=("expected a mapping",))
+
+
+def test_missing_family(tmp_path, capsys):
+    text = mutate(RIGID, "family: rigid\n", "")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "name: planar2_rigid"), field="family",
+            contains=("missing required field 'family'",))
+
+
+def test_missing_link_mass(tmp_path, capsys):
+    text = mutate(RIGID, "    mass: m2\n", "")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "- name: link2"), field="links[1].mass",
+            contains=("missing required field 'mass'",))
+
+
+def test_links_and_explicit_both_missing(tmp_path, capsys):
+    start = RIGID.index("gravity:")
+    text = RIGID[:start] + RIGID[RIGID.index("ranges:"):]
+    run_bad(tmp_path, capsys, text, line=line_of(text, "name: planar2_rigid"), contains=("'links'", "'explicit'"))
+
+
+@pytest.mark.parametrize("name", ["../x", "int", "1abc", "a-b", '""', "while", "def", "a b"])
+def test_bad_model_name(tmp_path, capsys, name):
+    text = mutate(RIGID, "name: planar2_rigid", f"name: {name}")
+    run_bad(tmp_path, capsys, text, line=line_of(text, f"name: {name}"), field="name",
+            contains=("not a valid C identifier",))
+
+
+def test_model_name_not_a_string(tmp_path, capsys):
+    text = mutate(RIGID, "name: planar2_rigid", "name: 12")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "name: 12"), field="name", contains=("expected a string",))
+
+
+def test_unknown_family(tmp_path, capsys):
+    text = mutate(RIGID, "family: rigid", "family: rigd")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "family:"), field="family", contains=("supported: rigid",))
+
+
+# --- physics ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("mass", ["-1.0", "0", "0.0", '"m1 - 2"'])
+def test_non_positive_mass(tmp_path, capsys, mass):
+    text = mutate(RIGID, "mass: m1", f"mass: {mass}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("mass must be positive",))
+
+
+def test_negative_runtime_mass_default(tmp_path, capsys):
+    text = mutate(RIGID, "m2: 1.5", "m2: -1.5")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "mass: m2"), field="links[1].mass",
+            contains=("mass must be positive",))
+
+
+def test_inertia_not_positive_definite(tmp_path, capsys):
+    text = mutate(RIGID, "inertia: {ixx: 1.0e-4, iyy: I1, izz: I1}", "inertia: {ixx: -1.0e-4, iyy: I1, izz: I1}")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "ixx: -1.0e-4"), field="links[0].inertia",
+            contains=("not positive definite",))
+
+
+def test_inertia_triangle_inequality(tmp_path, capsys):
+    text = mutate(RIGID, "inertia: {ixx: 1.0e-4, iyy: I1, izz: I1}", "inertia: {ixx: 1, iyy: 1, izz: 3}")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "izz: 3"), field="links[0].inertia",
+            contains=("triangle inequality",))
+
+
+def test_zero_joint_axis(tmp_path, capsys):
+    text = mutate(RIGID, "axis: [0, 0, 1], damping: d1", "axis: [0, 0, 0], damping: d1")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "axis: [0, 0, 0]"), field="links[0].joint.axis",
+            contains=("axis must not be zero",))
+
+
+def test_parent_not_declared_above(tmp_path, capsys):
+    text = mutate(RIGID, "parent: base", "parent: link2")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "parent: link2"), field="links[0].parent",
+            contains=("'link2' is not a link declared above",))
+
+
+@pytest.mark.parametrize("value", [".nan", ".inf", "-.inf", ".NaN"])
+def test_non_finite_number(tmp_path, capsys, value):
+    text = mutate(RIGID, "mass: m1", f"mass: {value}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("finite",))
+
+
+def test_non_finite_gravity(tmp_path, capsys):
+    text = mutate(RIGID, "gravity: [0, -9.81, 0]", "gravity: [0, .inf, 0]")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "gravity:"), field="gravity[1]", contains=("finite",))
+
+
+@pytest.mark.parametrize("expression", ["1/0", "1e999", "1e308*10", "9" * 400, "exp(10**300)"])
+def test_non_finite_expression(tmp_path, capsys, expression):
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("finite",))
+
+
+@pytest.mark.parametrize("expression", ["sqrt(-1)", "log(-1)", "asin(2)"])
+def test_complex_expression(tmp_path, capsys, expression):
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("real",))
+
+
+def test_complex_explicit_entry(tmp_path, capsys):
+    text = mutate(CLOSED, '"I2 + m2*lc2**2"]', '"I2 + m2*lc2**2 + sqrt(-1)*cos(q1)"]')
+    run_bad(tmp_path, capsys, text, line=line_of(text, "sqrt(-1)"), field="explicit.mass_matrix[1][1]",
+            contains=("not real",))
+
+
+def test_bad_range(tmp_path, capsys):
+    text = mutate(RIGID, "q: [-3.14159, 3.14159]", "q: [1, 0]")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "q: [1, 0]"), field="ranges.q", contains=("empty",))
+
+
+def test_kp_without_kv(tmp_path, capsys):
+    text = mutate(RIGID, "computed_torque: {omega_n: 20, zeta: 1}", "computed_torque: {kp: 100}")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "computed_torque"), field="control.computed_torque",
+            contains=("'kp' and 'kv'",))
+
+
+def test_negative_gain(tmp_path, capsys):
+    text = mutate(RIGID, "computed_torque: {omega_n: 20, zeta: 1}", "computed_torque: {kp: 100, kv: [20, -1]}")
+    run_bad(tmp_path, capsys, text, line=line_of(text, "computed_torque"), field="control.computed_torque.kv",
+            contains=("must be positive",))
+
+
+def test_missing_control(tmp_path, capsys):
+    text = RIGID[:RIGID.index("control:")]
+    run_bad(tmp_path, capsys, text, line=line_of(text, "name: planar2_rigid"), contains=("'control'",))
+
+
+def test_asymmetric_explicit_mass_matrix(tmp_path, capsys):
+    text = mutate(CLOSED, '["I2 + m2*(lc2**2 + l1*lc2*cos(q2))", "I2 + m2*lc2**2"]',
+                  '["I2 + m2*(lc2**2 + 2*l1*lc2*cos(q2))", "I2 + m2*lc2**2"]')
+    run_bad(tmp_path, capsys, text, line=line_of(text, "2*l1*lc2*cos(q2))\", \"I2 + m2*lc2**2\""),
+            field="explicit.mass_matrix[1][0]", contains=("not symmetric",))
+
+
+def test_dq_in_explicit_mass_matrix(tmp_path, capsys):
+    text = mutate(CLOSED, '"I2 + m2*lc2**2"]', '"I2 + m2*lc2**2 + dq1"]')
+    run_bad(tmp_path, capsys, text, line=line_of(text, "+ dq1"), field="explicit.mass_matrix[1][1]",
+            contains=("unknown symbol 'dq1'", "q1", "q2"))
+
+
+# --- expressions --------------------------------------------------------------------------------
+
+def test_unknown_symbol(tmp_path, capsys):
+    text = mutate(RIGID, "mass: m1", "mass: m3")
+    err = run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("unknown symbol 'm3'",))
+    known = err.split("known here:")[1]
+    for name in ("I1", "d1", "l1", "m1", "m2", "pi"):
+        assert name in known
+
+
+ATTACKS = {
+    "__import__('os').system('touch PWNED')": "call of '__import__('os').system' is not allowed",
+    "m1.__class__": "attribute access is not allowed",
+    "lambda: 1": "lambdas are not allowed",
+    "m1[0]": "indexing is not allowed",
+    "().__class__.__bases__[0].__subclasses__()": "not allowed",
+    "eval('1')": "call of 'eval' is not allowed",
+    "exec('x=1')": "call of 'exec' is not allowed",
+    "Function('eval')(1)": "not allowed",
+    "sympify('1')": "call of 'sympify' is not allowed",
+    "'abc'": "only numbers are",
+    "2^3": "use ** for powers",
+    "[m1 for m1 in ()]": "not allowed",
+    "m1 if 1 else 2": "not allowed",
+    "sin(x=1)": "keyword arguments",
+    "sin(1, 2)": "takes 1 argument",
+    "m1 < 2": "not allowed",
+    "1j": "only numbers",
+    "True": "only numbers",
+    "": "empty",
+}
+
+
+@pytest.mark.parametrize("expression", list(ATTACKS), ids=range(len(ATTACKS)))
+def test_expression_rejected(tmp_path, capsys, monkeypatch, expression):
+    cwd = Path.cwd()
+    before = (cwd / "PWNED").exists()
+    monkeypatch.chdir(tmp_path)
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=(ATTACKS[expression],))
+    assert not list(tmp_path.rglob("PWNED"))
+    assert (cwd / "PWNED").exists() == before
+
+
+@pytest.mark.parametrize("where", ["parameter", "explicit", "runtime"])
+def test_code_execution_elsewhere(tmp_path, capsys, monkeypatch, where):
+    monkeypatch.chdir(tmp_path)
+    attack = expr_yaml("__import__('os').system('touch PWNED')")
+    if where == "parameter":
+        text = mutate(RIGID, "I1: m1*l1**2/12", f"I1: {attack}")
+        line, field = line_of(text, "I1: "), "parameters.I1"
+    elif where == "explicit":
+        text = mutate(CLOSED, '"I2 + m2*lc2**2"]', f"{attack}]")
+        line, field = line_of(text, "__import__"), "explicit.mass_matrix[1][1]"
+    else:
+        text = mutate(RIGID, "m2: 1.5", f"m2: {attack}")
+        line, field = line_of(text, "m2: "), "runtime_parameters.m2"
+    run_bad(tmp_path, capsys, text, line=line, field=field)
+    assert not list(tmp_path.rglob("PWNED"))
+
+
+def test_expression_too_long(tmp_path, capsys):
+    expression = " + ".join(["m1"] * (MAX_LENGTH // 4))
+    assert len(expression) > MAX_LENGTH
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=(f"limit is {MAX_LENGTH}",))
+
+
+@pytest.mark.parametrize("expression", ["(" * (MAX_DEPTH + 5) + "m1" + ")" * (MAX_DEPTH + 5),
+                                        "-" * (MAX_DEPTH + 5) + "m1",
+                                        "sin(" * (MAX_DEPTH + 5) + "m1" + ")" * (MAX_DEPTH + 5),
+                                        "**".join(["m1"] * (MAX_DEPTH + 5)),
+                                        "-" * 3000 + "m1"])
+def test_expression_too_deep(tmp_path, capsys, expression):
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    err = run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass")
+    assert f"deeper than {MAX_DEPTH}" in err or "too complex" in err
+
+
+def test_huge_exact_power_fails_fast(tmp_path, capsys):
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml('10**10**10')}")
+    start = time.monotonic()
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("exact power",))
+    assert time.monotonic() - start < 10
+
+
+def test_message_quotes_a_long_expression_shortened(tmp_path, capsys):
+    expression = "1/0 + " + " + ".join(["m1"] * 200)
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    err = run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("...",))
+    assert len(err) < 300
+
+
+# --- other commands -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("command", ["info", "check"])
+def test_other_commands_on_bad_file(tmp_path, capsys, command):
+    text = mutate(RIGID, "family: rigid", "familly: rigid")
+    run_bad(tmp_path, capsys, text, command=command, line=line_of(text, "familly"), field="familly",
+            contains=("Did you mean 'family'?",))
+
+
+@pytest.mark.parametrize("command", ["info", "check"])
+def test_other_commands_on_bad_expression(tmp_path, capsys, command):
+    text = mutate(RIGID, "mass: m1", "mass: \"m1.__class__\"")
+    run_bad(tmp_path, capsys, text, command=command, line=MASS_LINE, field="links[0].mass",
+            contains=("attribute access",))
+
+
+def test_missing_file(tmp_path, capsys):
+    path = tmp_path / "nope.yaml"
+    rc = main(["build", str(path), "-o", str(tmp_path / "out")])
+    _, err = capsys.readouterr()
+    assert rc == 2 and err.startswith(f"vsagen: error: {path}") and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+# --- the expression language on accepted input --------------------------------------------------
+
+X, Y = sympy.Symbol("x", real=True), sympy.Symbol("y", real=True)
+SYMBOLS = {"x": X, "y": Y}
+ACCEPTED = {
+    "1": sympy.Integer(1),
+    "2.5": sympy.Float(2.5),
+    "1e-3*x": sympy.Float(1e-3) * X,
+    "pi": sympy.pi,
+    "pi/2 - x": sympy.pi / 2 - X,
+    "-x": -X,
+    "+x": X,
+    "--x": X,
+    "-x**2": -(X ** 2),
+    "(-x)**2": X ** 2,
+    "x**2**3": X ** 8,
+    "2**-1": sympy.Rational(1, 2),
+    "2**1000 / 2**999": sympy.Integer(2),
+    "x**0.5": X ** sympy.Float(0.5),
+    "sqrt(x)": sympy.sqrt(X),
+    "sin(cos(x)**2)": sympy.sin(sympy.cos(X) ** 2),
+    "atan2(y, x) + tan(x)": sympy.atan2(Y, X) + sympy.tan(X),
+    "-(x + y)**2/3": -(X + Y) ** 2 / 3,
+    "exp(-x) * log(y + 2)": sympy.exp(-X) * sympy.log(Y + 2),
+    "tanh(sinh(cosh(x)))": sympy.tanh(sympy.sinh(sympy.cosh(X))),
+    "asin(x/2) + acos(y/2) + atan(x*y)": sympy.asin(X / 2) + sympy.acos(Y / 2) + sympy.atan(X * Y),
+    "abs(x - 1)": sympy.Abs(X - 1),
+    "x*y - y*x": sympy.Integer(0),
+    " + ".join(["x"] * 300): 300 * X,  # a long flat sum is long, not deep
+    "*".join(["x"] * 100): X ** 100,
+}
+
+
+@pytest.mark.parametrize("text", list(ACCEPTED), ids=range(len(ACCEPTED)))
+def test_parse_accepted(text):
+    assert parse(text, SYMBOLS) == ACCEPTED[text]
+
+
+@pytest.mark.parametrize("text", list(ACCEPTED), ids=range(len(ACCEPTED)))
+def test_to_casadi_matches_sympy(text):
+    expr = parse(text, SYMBOLS)
+    point = {X: 0.7, Y: -0.3}
+    sx, sy = ca.SX.sym("x"), ca.SX.sym("y")
+    function = ca.Function("f", [sx, sy], [ca.SX(to_casadi(expr, {X: sx, Y: sy}))])
+    got = float(function(point[X], point[Y]))
+    want = float(expr.xreplace({s: sympy.Float(v, 30) for s, v in point.items()}).evalf(30))
+    assert abs(got - want) <= 1e-14 * max(1.0, abs(want)), (got, want)
+
+
+def test_to_casadi_of_parameter_value():
+    """Symbols may also be replaced by numbers: the result is then a plain number or constant SX."""
+    expr = parse("x*sin(pi/6) + 1", SYMBOLS)
+    value = float(ca.SX(to_casadi(expr, {X: 2.0})))
+    assert abs(value - 2.0) <= 1e-14
