@@ -29,8 +29,9 @@ from .results import CheckResult, measured, relative_error
 from .sampling import Sampler
 
 DOUBLE_TOLERANCE = 1e-12
-# Float builds round every operation to 2^-24; a few hundred operations of well-conditioned
-# kinematics and dynamics stay within 1e-4 of the double result relative to max(1, |value|).
+# Float builds round every operation to 2^-24. With the inputs rounded to float first, the
+# largest error measured on the shipped models (Panda elastic controller, 17k operations) is
+# 1e-5 relative to max(1, |value|): 1e-4 leaves a factor 10.
 FLOAT_TOLERANCE = 1e-4
 
 
@@ -84,7 +85,9 @@ def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, sample
     for generated in model.functions:
         worst = 0.0
         for _ in range(samples):
-            args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
+            # rounded to the library's precision first, so only its arithmetic is compared
+            args = [sampler.value(name, rows * cols).astype(library.dtype).astype(float)
+                    for name, rows, cols in generated.inputs]
             expected = _reference(generated.function, args)
             actual = library.call(generated.name, *args)
             worst = max([worst] + [relative_error(a, e) for a, e in zip(actual, expected)])

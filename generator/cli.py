@@ -92,7 +92,7 @@ def parser() -> argparse.ArgumentParser:
     info.set_defaults(run=cmd_info)
     urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
     urdf.add_argument("urdf")
-    urdf.add_argument("--family", required=True, choices=("rigid",))
+    urdf.add_argument("--family", required=True, choices=("rigid", "elastic"))
     urdf.add_argument("-o", "--output", required=True)
     urdf.add_argument("--name", help="model name (default: the URDF robot name)")
     urdf.add_argument("--lock", action="append", default=[], metavar="JOINT",

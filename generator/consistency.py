@@ -50,7 +50,7 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
 
     def skew() -> float:
         q, dq, p = draw()
-        m_dot = richardson(lambda t: call("mass_matrix", q + t * dq, p=p)[0])
+        m_dot = derivative(lambda t: call("mass_matrix", q + t * dq, p=p)[0])
         s = m_dot - 2 * call("coriolis", q, dq, p=p)[0]
         return np.max(np.abs(s + s.T)) / max(1.0, np.max(np.abs(m_dot)))
 
@@ -100,10 +100,22 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
     return results
 
 
-def flow_step(x: np.ndarray, dx: np.ndarray) -> float:
-    """A step for differentiating along ẋ: FD_STEP in time units of the state's own rate."""
-    rate = np.max(np.abs(dx)) / max(1.0, np.max(np.abs(x)))
-    return FD_STEP / max(1.0, rate)
+STEPS = tuple(10.0 ** (-k / 2) for k in range(2, 15))  # 1e-1 … 1e-7
+
+
+def derivative(f: Callable[[float], np.ndarray]) -> np.ndarray:
+    """d/dt f at 0 with the step chosen from the data: of the Richardson estimates R(h_k) on a
+    geometric ladder of steps, the one that agrees best with its neighbour (truncation error
+    falls and rounding error grows as h shrinks; their balance is where R stops moving)."""
+    estimates = [richardson(f, h) for h in STEPS]
+    gaps = [np.max(np.abs(a - b)) for a, b in zip(estimates, estimates[1:])]
+    return estimates[int(np.argmin(gaps)) + 1]
+
+
+def scaled_error(a, b, scale) -> float:
+    """max|a − b| / max(1, max|b|, max|scale|): FD of a sum is only as exact as its largest term."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b))), float(np.max(np.abs(scale)))))
 
 
 def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
@@ -118,7 +130,7 @@ def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
     def along(x, u, p, pick):
         """d/dt pick(psi(x)) along ẋ = f(x) + G(x) u, by Richardson."""
         dx = call("dynamics", x, u, p=p)[0]
-        return richardson(lambda t: pick(call("psi", x + t * dx, p=p)[0]), flow_step(x, dx))
+        return derivative(lambda t: pick(call("psi", x + t * dx, p=p)[0]))
 
     def block(j):
         return lambda z: z[j * n:(j + 1) * n]
@@ -148,7 +160,7 @@ def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
         x, _, p = draw()
         v = sampler.range("q4")
         u = call("linearizing_control", x, v, p=p)[0]
-        return relative_error(along(x, u, p, block(3)), v)
+        return scaled_error(along(x, u, p, block(3)), v, call("alpha", x, p=p)[0])
 
     def jet():
         return [sampler.range(r) for r in ("q", "dq", "ddq", "q3", "q4")], sampler.parameters()
@@ -161,7 +173,7 @@ def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
         dx = call("dynamics", x_d, tau_d, p=p)[0]
         return max(relative_error(call("psi", x_d, p=p)[0], np.concatenate(j[:4])),
                    relative_error(dx[3 * n:], ddtheta_d),
-                   relative_error(along(x_d, tau_d, p, block(3)), j[4]))
+                   scaled_error(along(x_d, tau_d, p, block(3)), j[4], call("alpha", x_d, p=p)[0]))
 
     def controller() -> float:
         x, _, p = draw()
@@ -175,8 +187,10 @@ def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
         measured("q4: alpha + Q u = d/dt q3 (FD)", _worst(samples, snap), FD_TOLERANCE),
         measured("Q = d q4 / d u (FD)", _worst(samples, decoupling), FD_TOLERANCE),
         measured("psi_inv(psi(x)) = x", _worst(samples, round_trip), IDENTITY_TOLERANCE),
-        measured("linearizing_control, dynamics: q4 = v (FD)", _worst(samples, linearizing), FD_TOLERANCE),
-        measured("feedforward reproduces the q_d jet and q4_d", _worst(samples, feedforward), FD_TOLERANCE),
+        measured("linearizing_control, dynamics: q4 = v (FD, vs max|alpha|)", _worst(samples, linearizing),
+                 FD_TOLERANCE),
+        measured("feedforward reproduces the q_d jet and q4_d (FD, vs max|alpha|)", _worst(samples, feedforward),
+                 FD_TOLERANCE),
         measured("controller = linearizing_control(v = q4_d + sum P_j e_j)", _worst(samples, controller),
                  IDENTITY_TOLERANCE),
     ]

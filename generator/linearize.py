@@ -128,7 +128,7 @@ def linearize(system: ControlAffineSystem, points: list[tuple[np.ndarray, np.nda
     chains = tuple(_chain(block, system, points, report) for block in system.outputs)
     tops = [c.derivatives[-1] for c in chains]
     decoupling = ca.vertcat(*[lie(t, system.x, system.g) for t in tops])
-    defect = structural_defect(decoupling, system)
+    defect = structural_defect(decoupling, system) or numeric_defect(decoupling, system, points)
     total = sum(c.relative_degree * c.size for c in chains)
     n_x = system.x.numel()
     if defect:
@@ -143,8 +143,22 @@ def linearize(system: ControlAffineSystem, points: list[tuple[np.ndarray, np.nda
                          tuple(report), defect)
 
 
+def numeric_defect(decoupling: ca.SX, system: ControlAffineSystem, points) -> str | None:
+    """A structurally regular Q that is rank deficient at every sample point is reported too."""
+    function = ca.Function("decoupling_probe", [system.x, system.p], [ca.densify(decoupling)])
+    conditions = []
+    for x, p in points:
+        singular_values = np.linalg.svd(np.array(function(x, p)), compute_uv=False)
+        conditions.append(singular_values[-1] / max(singular_values[0], np.finfo(float).tiny))
+    if conditions and max(conditions) < 1e-12:
+        return (f"the decoupling matrix ({decoupling.shape[0]} x {decoupling.shape[1]}) is structurally regular but "
+                f"numerically singular at every one of {len(points)} sample points")
+    return None
+
+
 def structural_defect(decoupling: ca.SX, system: ControlAffineSystem) -> str | None:
     """None when Q is structurally regular, else a sentence naming the outputs and inputs involved."""
+    decoupling = ca.sparsify(decoupling)  # explicit zeros are not structural nonzeros
     m, k = decoupling.shape
     rank = ca.sprank(decoupling.sparsity())
     if rank >= m and k >= m:

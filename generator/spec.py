@@ -23,7 +23,9 @@ from .errors import UserError
 from .expressions import ExpressionError, parse
 from .yamlnode import Node, load_file
 
-FAMILIES = ("rigid",)
+FAMILIES = ("rigid", "elastic")
+# time derivatives of each output the tracking law feeds back (its relative degree)
+TRACKING_ORDER = {"elastic": 4}
 PRECISIONS = ("double", "float")
 MAX_JOINTS = 32
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
@@ -86,6 +88,26 @@ class Gains:
 
 
 @dataclass(frozen=True)
+class TrackingGains:
+    """Tracking law v = y_d^(r) + Σ_j P_j (y_d^(j) − y^(j)); coefficients[j] is diag(P_j) per joint.
+
+    With error e = y_d − y the closed loop is e^(r) + P_{r-1} e^(r-1) + … + P_0 e = 0; given poles
+    λ_1..λ_r its characteristic polynomial is Π (s − λ_i) = s^r + Σ_j P_j s^j.
+    """
+
+    coefficients: tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
+class Transmission:
+    """Elastic joints: stiffness K, motor inertia B (reflected through the gear), motor damping D_m."""
+
+    stiffness: tuple[Expr, ...]
+    motor_inertia: tuple[Expr, ...]
+    motor_damping: tuple[Expr, ...]
+
+
+@dataclass(frozen=True)
 class ModelSpec:
     name: str
     family: str
@@ -98,7 +120,8 @@ class ModelSpec:
     robot: Tree | Explicit
     joint_names: tuple[str, ...]
     ranges: tuple[tuple[str, tuple[tuple[float, float], ...]], ...]
-    gains: Gains
+    gains: Gains | TrackingGains
+    transmission: Transmission | None = None
 
     @property
     def n(self) -> int:
@@ -109,8 +132,10 @@ class ModelSpec:
 
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
-            "gravity", "links", "explicit", "ranges", "control")
-RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "tau": (-10.0, 10.0)}
+            "gravity", "links", "explicit", "elastic", "ranges", "control")
+# q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
+RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "q3": (-20.0, 20.0),
+                  "q4": (-100.0, 100.0), "tau": (-10.0, 10.0), "deflection": (-0.05, 0.05)}
 
 
 def check_identifier(node: Node, what: str) -> str:
@@ -314,11 +339,7 @@ def _ranges(node: Node | None, n: int) -> tuple[tuple[str, tuple[tuple[float, fl
     return tuple(out)
 
 
-def _gains(node: Node | None, root: Node, n: int) -> Gains:
-    if node is None:
-        raise root.error("missing required field 'control' (computed-torque gains: kp/kv or omega_n/zeta)")
-    fields = node.mapping(("computed_torque",), ("computed_torque",))
-    law = fields["computed_torque"]
+def _computed_torque(law: Node, n: int) -> Gains:
     gains = law.mapping(("kp", "kv", "omega_n", "zeta"))
     if set(gains) == {"kp", "kv"}:
         return Gains(_per_joint(gains["kp"], n, "kp", True), _per_joint(gains["kv"], n, "kv", True))
@@ -327,6 +348,73 @@ def _gains(node: Node | None, root: Node, n: int) -> Gains:
         zeta = _per_joint(gains["zeta"], n, "zeta", True)
         return Gains(tuple(w * w for w in omega), tuple(2 * z * w for z, w in zip(zeta, omega)))
     raise law.error("give either 'kp' and 'kv', or 'omega_n' and 'zeta'")
+
+
+def _poles(node: Node, order: int) -> np.ndarray:
+    """Poles of one joint: numbers (real poles) or [re, im] pairs (the pair re ± i im)."""
+    roots: list[complex] = []
+    for item in node.sequence():
+        if item.is_sequence():
+            re, im = (v.number() for v in item.sequence(2))
+            roots += [complex(re, im), complex(re, -im)]
+        else:
+            roots.append(complex(item.number()))
+    if len(roots) != order:
+        raise node.error(f"expected {order} poles (a [re, im] pair counts as two), found {len(roots)}")
+    if any(r.real >= 0 for r in roots):
+        raise node.error(f"poles must have negative real parts for a stable tracking error, found {roots}")
+    return np.real(np.poly(roots))[::-1][:order]  # P_0 .. P_{r-1}
+
+
+def _tracking(law: Node, n: int, order: int) -> TrackingGains:
+    """`poles` / `gains` apply to every joint; `*_per_joint` give one list per joint."""
+    keys = ("poles", "gains", "poles_per_joint", "gains_per_joint")
+    fields = law.mapping(keys)
+    if len(fields) != 1:
+        raise law.error(f"give exactly one of {', '.join(keys)}")
+    key, node = next(iter(fields.items()))
+    items = node.sequence(n) if key.endswith("_per_joint") else [node] * n
+    if key.startswith("poles"):
+        rows = [_poles(item, order) for item in items]
+    else:
+        rows = [np.array([v.number() for v in item.sequence(order)]) for item in items]
+        if any(np.any(r <= 0) for r in rows):
+            raise node.error("tracking gains must be positive (necessary for a stable error dynamics)")
+    return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
+
+
+def _gains(node: Node | None, root: Node, family: str, n: int) -> Gains | TrackingGains:
+    law_name = "tracking" if family in TRACKING_ORDER else "computed_torque"
+    if node is None:
+        raise root.error(f"missing required field 'control' (control.{law_name} gains)")
+    fields = node.mapping((law_name,), (law_name,))
+    if family in TRACKING_ORDER:
+        return _tracking(fields[law_name], n, TRACKING_ORDER[family])
+    return _computed_torque(fields[law_name], n)
+
+
+def _transmission(scope: _Scope, node: Node | None, root: Node, family: str, n: int) -> Transmission | None:
+    if family != "elastic":
+        if node is not None:
+            raise node.error(f"the 'elastic' section belongs to the elastic family, not '{family}'")
+        return None
+    if node is None:
+        raise root.error("missing required field 'elastic' (stiffness, motor_inertia)")
+    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping"), ("stiffness", "motor_inertia"))
+
+    def per_joint(key: str, positive: bool) -> tuple[Expr, ...]:
+        if key not in fields:
+            return (sympy.Float(0),) * n
+        item = fields[key]
+        exprs = _vector(scope, item, n) if item.is_sequence() else (scope.expr(item),) * n
+        values = [scope.at_defaults(e) for e in exprs]
+        if any(v <= 0 if positive else v < 0 for v in values):
+            rule = "positive" if positive else "non-negative"
+            raise item.error(f"{key} must be {rule} for every joint, found {values}")
+        return exprs
+
+    return Transmission(per_joint("stiffness", True), per_joint("motor_inertia", True),
+                        per_joint("motor_damping", False))
 
 
 def load_spec(path: Path) -> ModelSpec:
@@ -361,5 +449,6 @@ def load_spec(path: Path) -> ModelSpec:
         description=fields["description"].string() if "description" in fields else "",
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
         robot=robot, joint_names=joint_names, ranges=_ranges(fields.get("ranges"), n),
-        gains=_gains(fields.get("control"), root, n),
+        gains=_gains(fields.get("control"), root, family, n),
+        transmission=_transmission(scope, fields.get("elastic"), root, family, n),
     )

@@ -1,4 +1,4 @@
-"""`vsagen import-urdf`: a URDF kinematic tree -> the text of a model YAML (family rigid).
+"""`vsagen import-urdf`: a URDF kinematic tree -> the text of a model YAML (rigid or elastic).
 
 Every moving joint (revolute, continuous as revolute, prismatic) becomes one link of the
 model. Fixed joints, and joints named in ``lock`` (fixed at q = 0), are merged away: with
@@ -353,7 +353,24 @@ def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
     return out
 
 
-def _render(robot: str, source: Path, data: bytes, name: str, bodies: list[Body], merged: list[str],
+# What a URDF does not say: actuator data and gains, written as marked placeholders.
+FAMILY_SECTIONS = {
+    "rigid": ["control:",
+              "  # PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",
+              "  computed_torque: {omega_n: 20, zeta: 1}"],
+    "elastic": ["# PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), reflected motor",
+                "# inertia B (kg m^2) and motor damping D_m for your robot (a scalar applies to every joint).",
+                "elastic:",
+                "  stiffness: 5000.0",
+                "  motor_inertia: 0.3",
+                "  motor_damping: 0.0",
+                "control:",
+                "  # PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",
+                "  tracking: {poles: [-20, -20, -20, -20]}"],
+}
+
+
+def _render(robot: str, source: Path, data: bytes, name: str, family: str, bodies: list[Body], merged: list[str],
             locked: tuple[str, ...]) -> str:
     link_names, joint_names = {"base"}, set()
     names = [(identifier(b.link, link_names), identifier(b.joint.name, joint_names)) for b in bodies]
@@ -366,7 +383,7 @@ def _render(robot: str, source: Path, data: bytes, name: str, bodies: list[Body]
         lines.append(f"# Locked at zero and merged: {', '.join(locked)}.")
     if renamed:
         lines.append(f"# Renamed to C identifiers: {', '.join(renamed)}.")
-    lines += [f"name: {_scalar(name)}", "family: rigid",
+    lines += [f"name: {_scalar(name)}", f"family: {family}",
               f"description: {json.dumps(f'{robot} from {source.name}, {len(bodies)} joints (URDF import)')}",
               "gravity: [0, 0, -9.81]", "links:"]
     for body, (link, joint) in zip(bodies, names):
@@ -388,17 +405,15 @@ def _render(robot: str, source: Path, data: bytes, name: str, bodies: list[Body]
     for key in ("q", "dq", "ddq", "tau"):
         lines.append(f"  {key}:")
         lines += [f"    - {_vector(r[key][0])}  # {joint}: {r[key][1]}" for r, (_, joint) in zip(ranges, names)]
-    lines += ["control:",
-              "  # PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",
-              "  computed_torque: {omega_n: 20, zeta: 1}"]
+    lines += FAMILY_SECTIONS[family]
     return "\n".join(lines) + "\n"
 
 
 def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]) -> str:
     """The text of a complete model YAML for the URDF at `path` (see the module docstring)."""
     reader = _Reader(path)
-    if family != "rigid":
-        raise reader.error(f"family '{family}' cannot be imported from a URDF; use --family rigid")
+    if family not in FAMILY_SECTIONS:
+        raise reader.error(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILY_SECTIONS)}")
     if name is not None and not is_identifier(name):
         raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
     root, data = reader.root()
@@ -425,4 +440,4 @@ def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]
     robot = root.get("name") or path.stem
     model = name or identifier(robot.lower(), set())
     merged = [j.name for j in joints if j.type == "fixed" and j.name not in lock]
-    return _render(robot, path, data, model, bodies, merged, tuple(j for j in declared if j in lock))
+    return _render(robot, path, data, model, family, bodies, merged, tuple(j for j in declared if j in lock))

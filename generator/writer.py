@@ -22,6 +22,12 @@ def _refuse_symlinks(path: Path) -> None:
                             Location(str(path)))
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_output(rendered: RenderedOutput, directory: Path) -> None:
     """Replace `directory` by exactly the files of `rendered`."""
     directory = Path(os.path.abspath(directory))
@@ -30,6 +36,7 @@ def write_output(rendered: RenderedOutput, directory: Path) -> None:
         raise UserError("output path exists and is not a directory", Location(str(directory)))
     directory.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.new-", dir=directory.parent))
+    os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes 0700; a build directory is an ordinary one
     try:
         for name, text in rendered.files:
             (staging / name).write_text(text, encoding="utf-8", newline="\n")

@@ -20,8 +20,9 @@ def test_every_check_passes_on_shipped_models(path):
     failed = [f"{r.name}: {r.error} > {r.tolerance} {r.detail}" for r in results if not r.passed]
     assert not failed, failed
     names = {r.name for r in results}
-    assert {"strict compile (double)", "strict compile (float)", "dM/dt - 2C skew (FD)",
-            "inverse(forward(tau)) = tau"} <= names
+    family_checks = {"rigid": {"dM/dt - 2C skew (FD)", "inverse(forward(tau)) = tau"},
+                     "elastic": {"q4: alpha + Q u = d/dt q3 (FD)", "psi_inv(psi(x)) = x"}}[model.spec.family]
+    assert {"strict compile (double)", "strict compile (float)"} | family_checks <= names
 
 
 def test_check_json_report(tmp_path, capsys):

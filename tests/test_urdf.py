@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import json
 import math
-import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from oracles import pinocchio, robots_dir
 from vsagen.ccompile import Library, compile_shared
 from vsagen.cli import main
 from vsagen.codegen import render
@@ -29,28 +29,6 @@ ROBOTS = {  # name -> (URDF below example-robot-data/robots, joints locked at ze
     "panda": ("panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2")),
     "ur5": ("ur_description/urdf/ur5_robot.urdf", ()),
 }
-INSTALL = "pip install -e '.[test]' (pin and example-robot-data are test dependencies)"
-
-
-def pinocchio():
-    try:
-        import pinocchio as pin
-    except ImportError as exc:
-        pytest.fail(f"Pinocchio is not importable ({exc}); {INSTALL}")
-    return pin
-
-
-def robots_dir() -> Path:
-    """example-robot-data's robots/, in the cmeel prefix next to Pinocchio or in site-packages."""
-    prefixes = [Path(pinocchio().__file__).resolve().parents[4],
-                Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix"]
-    for prefix in prefixes:
-        robots = prefix / "share" / "example-robot-data" / "robots"
-        if robots.is_dir():
-            return robots
-    pytest.fail(f"example-robot-data not found under {', '.join(map(str, prefixes))}; {INSTALL}")
-
-
 def symmetric(upper: np.ndarray) -> np.ndarray:
     """Pinocchio's crba fills the upper triangle only."""
     return np.triu(upper) + np.triu(upper, 1).T

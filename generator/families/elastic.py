@@ -53,7 +53,8 @@ def build(spec: ModelSpec) -> BuiltModel:
                          zj[1] + time_derivative(link_torque, zj) / stiffness)
 
     # feedforward along the q_d jet: w = M q̈_d + N, θ_d = q_d + K⁻¹ w, τ_d = B θ̈_d + w + D_m θ̇_d
-    jet = [ca.SX.sym(name, n) for name in ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")]
+    jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
+    jet = [ca.SX.sym(name, n) for name in jet_names]
     w0 = rd.inverse(jet[0], jet[1], jet[2])
     w1 = time_derivative(w0, jet[:4])
     w2 = time_derivative(w1, jet)
@@ -68,7 +69,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     gains = spec.gains.coefficients
     z_of_x = ca.vertsplit(lin.psi, [0, n, 2 * n, 3 * n, 4 * n])
     v_track = jet[4] + sum((ca.DM(gains[j]) * (jet[j] - z_of_x[j]) for j in range(4)), ca.SX.zeros(n, 1))
-    jet_inputs = [(s.name(), s) for s in jet]
+    jet_inputs = list(zip(jet_names, jet))
     functions = [
         make_function("dynamics", _with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
                       "dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau"),
