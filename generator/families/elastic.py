@@ -11,20 +11,12 @@ from __future__ import annotations
 import casadi as ca
 
 from ..errors import UserError
-from ..linearize import ControlAffineSystem, Linearization, OutputBlock, linearize
+from ..linearize import ControlAffineSystem, OutputBlock, linearize
 from ..model import BuiltModel, make_function, stack
-from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
+from ..rigid_dynamics import rigid_dynamics, sx_vector
 from ..sampling import Sampler
 from ..spec import ModelSpec
-
-
-def _with_p(rd: RigidDynamics, inputs: list) -> list:
-    return inputs + [("p", rd.p)] if rd.p.numel() else inputs
-
-
-def time_derivative(expr: ca.SX, jet: list[ca.SX]) -> ca.SX:
-    """d/dt expr(j_0, …, j_k) along a jet, where d/dt j_i = j_{i+1}: uses j_0..j_{k+1}."""
-    return ca.jtimes(expr, ca.vertcat(*jet[:-1]), ca.vertcat(*jet[1:]))
+from .common import time_derivative, with_p
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -71,20 +63,20 @@ def build(spec: ModelSpec) -> BuiltModel:
     v_track = jet[4] + sum((ca.DM(gains[j]) * (jet[j] - z_of_x[j]) for j in range(4)), ca.SX.zeros(n, 1))
     jet_inputs = list(zip(jet_names, jet))
     functions = [
-        make_function("dynamics", _with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
+        make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
                       "dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau"),
-        make_function("psi", _with_p(rd, [("x", x)]), [("z", lin.psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
-        make_function("psi_inv", _with_p(rd, [("z", z)]), [("x", psi_inv)],
+        make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
+        make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
                       "x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)"),
-        make_function("alpha", _with_p(rd, [("x", x)]), [("alpha", lin.alpha)], "q4 = alpha(x) + Q(x) tau"),
-        make_function("decoupling", _with_p(rd, [("x", x)]), [("Q", rd.inverse_mass_times(q, ca.diag(stiffness / motor_inertia)))],
+        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)], "q4 = alpha(x) + Q(x) tau"),
+        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", rd.inverse_mass_times(q, ca.diag(stiffness / motor_inertia)))],
                       "Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)"),
-        make_function("linearizing_control", _with_p(rd, [("x", x), ("v", v)]), [("tau", linearizing(v))],
+        make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("tau", linearizing(v))],
                       "tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v"),
-        make_function("feedforward", _with_p(rd, jet_inputs),
+        make_function("feedforward", with_p(rd, jet_inputs),
                       [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("ddtheta_d", ddtheta_d), ("tau_d", tau_d)],
                       "theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d"),
-        make_function("controller", _with_p(rd, [("x", x)] + jet_inputs), [("tau", linearizing(v_track))],
+        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("tau", linearizing(v_track))],
                       "tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)"),
     ]
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))),

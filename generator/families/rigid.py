@@ -7,11 +7,7 @@ import casadi as ca
 from ..model import BuiltModel, GeneratedFunction, make_function, stack
 from ..rigid_dynamics import RigidDynamics, rigid_dynamics
 from ..spec import ModelSpec
-
-
-def _with_p(rd: RigidDynamics, inputs: list) -> list:
-    """Runtime parameters, when declared, are the last input of every function."""
-    return inputs + [("p", rd.p)] if rd.p.numel() else inputs
+from .common import with_p
 
 
 def regressor(rd: RigidDynamics, tau: ca.SX, q, dq, ddq) -> GeneratedFunction | str:
@@ -39,23 +35,23 @@ def build(spec: ModelSpec) -> BuiltModel:
     tau_id = rd.inverse(q, dq, ddq)
     reference_acc = ddq_d + kv * (dq_d - dq) + kp * (q_d - q)
     functions = [
-        make_function("dynamics", _with_p(rd, [("x", x), ("u", tau)]),
+        make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]),
                       [("dx", ca.vertcat(dq, rd.forward(q, dq, tau)))],
                       "dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau"),
-        make_function("mass_matrix", _with_p(rd, [("q", q)]), [("M", rd.mass_matrix(q))],
+        make_function("mass_matrix", with_p(rd, [("q", q)]), [("M", rd.mass_matrix(q))],
                       "M(q), joint-space inertia (CRBA), symmetric positive definite"),
-        make_function("bias", _with_p(rd, [("q", q), ("dq", dq)]), [("N", rd.bias(q, dq))],
+        make_function("bias", with_p(rd, [("q", q), ("dq", dq)]), [("N", rd.bias(q, dq))],
                       "N(q, dq) = C(q, dq) dq + D dq + g(q)"),
-        make_function("gravity", _with_p(rd, [("q", q)]), [("g", rd.gravity(q))], "g(q) = N(q, 0)"),
-        make_function("coriolis", _with_p(rd, [("q", q), ("dq", dq)]), [("C", rd.coriolis(q, dq))],
+        make_function("gravity", with_p(rd, [("q", q)]), [("g", rd.gravity(q))], "g(q) = N(q, 0)"),
+        make_function("coriolis", with_p(rd, [("q", q), ("dq", dq)]), [("C", rd.coriolis(q, dq))],
                       "C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew"),
-        make_function("inverse_dynamics", _with_p(rd, [("q", q), ("dq", dq), ("ddq", ddq)]), [("tau", tau_id)],
+        make_function("inverse_dynamics", with_p(rd, [("q", q), ("dq", dq), ("ddq", ddq)]), [("tau", tau_id)],
                       "tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)"),
-        make_function("forward_dynamics", _with_p(rd, [("q", q), ("dq", dq), ("tau", tau)]),
+        make_function("forward_dynamics", with_p(rd, [("q", q), ("dq", dq), ("tau", tau)]),
                       [("ddq", rd.forward(q, dq, tau))],
                       "ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)"),
         make_function("computed_torque",
-                      _with_p(rd, [("q", q), ("dq", dq), ("q_d", q_d), ("dq_d", dq_d), ("ddq_d", ddq_d)]),
+                      with_p(rd, [("q", q), ("dq", dq), ("q_d", q_d), ("dq_d", dq_d), ("ddq_d", ddq_d)]),
                       [("tau", rd.inverse(q, dq, reference_acc))],
                       "tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)"),
     ]
