@@ -1,7 +1,8 @@
 """Compile generated C with the strict flags and call it through ctypes.
 
-`Library.call` goes through CasADi's external ABI (arg/res pointer arrays);
-`Library.call_flat` through the flat firmware API with its status code.
+`Library.call` goes through CasADi's external ABI (arg/res pointer arrays, a work array of
+the size `_work` reports); `Library.call_flat` through the flat firmware API with its status
+code and a caller-provided work buffer of `<FN>_SZ_WORK` reals.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ class Library:
         self.functions = functions_from_manifest(manifest)
         self.real = ctypes.c_float if manifest["precision"] == "float" else ctypes.c_double
         self.dtype = np.float32 if manifest["precision"] == "float" else np.float64
+        self.flat_work = {f["name"]: f["sz_work"] for f in manifest["functions"]}
 
     def _buffers(self, info: FunctionInfo, inputs):
         args = [np.ascontiguousarray(np.asarray(v, dtype=self.dtype).reshape(r, c).ravel(order="F"))
@@ -77,15 +79,31 @@ class Library:
         return [o.reshape(c, r).T.astype(float) if c > 1 else o.astype(float)
                 for o, (_, r, c) in zip(outs, info.outputs)]
 
+    def work_sizes(self, name: str) -> tuple[int, int]:
+        """(sz_iw, sz_w) as the library's `_work` function reports them."""
+        fn = getattr(self.lib, self.functions[name].symbol + "_work")
+        fn.restype = ctypes.c_int
+        sizes = [ctypes.c_longlong(-1) for _ in range(4)]
+        if fn(*[ctypes.byref(v) for v in sizes]) != 0:
+            raise RuntimeError(f"{name}_work failed")
+        return sizes[2].value, sizes[3].value
+
+    def _work(self, size: int) -> np.ndarray:
+        # NaN-filled: a function that read a slot before writing it would show up in the results
+        return np.full(max(size, 1), np.nan, dtype=self.dtype)
+
     def call(self, name: str, *inputs) -> list[np.ndarray]:
         info = self.functions[name]
         args, outs = self._buffers(info, inputs)
+        sz_iw, sz_w = self.work_sizes(name)
+        iw = np.zeros(max(sz_iw, 1), dtype=np.int64)
+        w = self._work(sz_w)
         pointer = ctypes.POINTER(self.real)
         arg = (pointer * len(args))(*[a.ctypes.data_as(pointer) for a in args])
         res = (pointer * len(outs))(*[o.ctypes.data_as(pointer) for o in outs])
         fn = getattr(self.lib, info.symbol)
         fn.restype = ctypes.c_int
-        status = fn(arg, res, None, None, 0)
+        status = fn(arg, res, iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), w.ctypes.data_as(pointer), 0)
         if status != 0:
             raise RuntimeError(f"{info.symbol} returned {status}")
         return self._shape(info, outs)
@@ -97,5 +115,7 @@ class Library:
         pointer = ctypes.POINTER(self.real)
         fn = getattr(self.lib, info.symbol + "_flat")
         fn.restype = ctypes.c_int
-        status = fn(*[a.ctypes.data_as(pointer) for a in args], *[o.ctypes.data_as(pointer) for o in outs])
+        work = self._work(self.flat_work[name])
+        status = fn(*[a.ctypes.data_as(pointer) for a in args], *[o.ctypes.data_as(pointer) for o in outs],
+                    work.ctypes.data_as(pointer))
         return status, self._shape(info, outs)

@@ -1,4 +1,4 @@
-"""cli stage: `vsagen build | check | info | import-urdf`.
+"""cli stage: `vsagen build | check | info | import-urdf | firmware-report`.
 
 Exit codes: 0 ok, 1 a check failed, 2 bad input (one clear message, nothing written).
 """
@@ -27,7 +27,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     model = _load(args.model)
     directory = Path(args.output) if args.output else Path("generated") / model.spec.name
     rendered = render(model, args.precision)
-    write_output(rendered, directory)
+    write_output(rendered, directory, force=args.force)
     print(f"{model.spec.name}: wrote {len(rendered.files)} files to {directory} ({rendered.precision})")
     for note in model.notes:
         print(f"  note: {note}")
@@ -71,6 +71,25 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_firmware_report(args: argparse.Namespace) -> int:
+    """Cross-build for Cortex-M, run under qemu, print flash, RAM, stack and instruction counts."""
+    import tempfile
+    from .firmware import FirmwareError, default_firmware_dir, report, toolchain_missing
+    missing = toolchain_missing()
+    if missing:
+        raise UserError(missing)
+    models = [_load(path) for path in args.models]
+    firmware_dir = Path(args.firmware_dir) if args.firmware_dir else default_firmware_dir()
+    with tempfile.TemporaryDirectory(prefix="vsagen-fw-") as tmp:
+        try:
+            print(report(models, tuple(args.targets.split(",")), Path(args.workdir or tmp), firmware_dir,
+                         all_functions=not args.controller_only))
+        except FirmwareError as exc:
+            print(f"vsagen: firmware build or run failed:\n{exc}", file=sys.stderr)
+            return 1
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="vsagen", description=__doc__.splitlines()[0])
     top.add_argument("--version", action="version", version=f"vsagen {__version__}")
@@ -79,6 +98,8 @@ def parser() -> argparse.ArgumentParser:
     build.add_argument("model")
     build.add_argument("-o", "--output", help="output directory (default generated/<model>/)")
     build.add_argument("--precision", choices=("double", "float"), help="override the model's precision")
+    build.add_argument("--force", action="store_true",
+                       help="replace an output directory that holds files vsagen did not write")
     build.set_defaults(run=cmd_build)
     check = sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically")
     check.add_argument("models", nargs="+")
@@ -99,6 +120,14 @@ def parser() -> argparse.ArgumentParser:
                       help="treat JOINT as fixed at zero (its link's inertia is kept); repeatable")
     urdf.add_argument("--force", action="store_true", help="overwrite an existing output file")
     urdf.set_defaults(run=cmd_import_urdf)
+    fw = sub.add_parser("firmware-report", help="Cortex-M builds under qemu: flash, RAM, stack, instructions per call")
+    fw.add_argument("models", nargs="+")
+    fw.add_argument("--targets", default="m4f,m7", help="comma-separated: m4f (float, mps2-an386), m7 (double, mps2-an500)")
+    fw.add_argument("--workdir", help="keep the builds here (default: a temporary directory)")
+    fw.add_argument("--firmware-dir", help="directory with main.c, startup.c, mps2.ld (default: firmware/)")
+    fw.add_argument("--controller-only", action="store_true",
+                    help="compile only controller/computed_torque (faster; stack figures for those only)")
+    fw.set_defaults(run=cmd_firmware_report)
     return top
 
 

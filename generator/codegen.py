@@ -52,32 +52,69 @@ def _signature(items: tuple[tuple[str, int, int], ...]) -> str:
     return ", ".join(f"{name}[{rows}]" if cols == 1 else f"{name}[{rows}x{cols}]" for name, rows, cols in items)
 
 
+# Stack bound of one flat call (wrapper + ABI function, libm's frames excluded), from the
+# structure of the emitted C (see cprinter): no arrays and no temporaries are declared on the
+# stack; every intermediate value lives in a slot of w, and at most SZ_W of them are live at
+# once. An optimizing compiler may still keep live values in registers and spill them, so
+# the bound allows one frame copy of every value that can be live at the same time (SZ_W
+# temporaries and every input element), the input/output pointers of both functions, and
+# STACK_BASE for saved callee registers (Cortex-M: r4-r11, lr, d8-d15, 100 bytes; x86-64:
+# 56 bytes) and alignment. tests/test_firmware.py checks it against -fstack-usage at -O2
+# for Cortex-M4F (float) and Cortex-M7 (double) on every shipped model.
+STACK_BASE = 192
+STACK_PER_POINTER = 16
+
+
+def _guard(model: str, names: list[str]) -> str:
+    """Preprocessor condition: compiled unless <MODEL>_SELECT is defined without <MODEL>_WITH_<fn>."""
+    upper = model.upper()
+    return " || ".join([f"!defined({upper}_SELECT)"] + [f"defined({upper}_WITH_{n.upper()})" for n in names])
+
+
 def _function_data(model: str, generated: GeneratedFunction, precision: str) -> dict:
     f = generated.function
     printed = print_body(f, precision)
     symbol = f"{model}_{generated.name}"
     inputs = [{"name": n, "size": r * c} for n, r, c in generated.inputs]
-    outputs = [{"name": n, "size": r * c} for n, r, c in generated.outputs]
-    prologue = [f"const casadi_real* x{i} = arg[{i}];" for i in printed.inputs_read]
+    outputs, offset = [], printed.work_size
+    for n, r, c in generated.outputs:
+        outputs.append({"name": n, "size": r * c, "offset": offset})
+        offset += r * c
+    prologue = [f"const casadi_real* x{i} = arg[{i}] ? arg[{i}] : {model}_zeros;" for i in printed.inputs_read]
     prologue += [f"casadi_real* r{o} = res[{o}];" for o in printed.outputs_written]
     unused = [name for name, used in (("arg", printed.inputs_read), ("res", printed.outputs_written)) if not used]
-    prologue.append("".join(f"(void){name}; " for name in unused + ["iw", "w", "mem"]).strip())
+    unused += ["iw"] + (["w"] if printed.work_size == 0 else []) + ["mem"]
+    prologue.append("".join(f"(void){name}; " for name in unused).strip())
+    real_bytes = 4 if precision == "float" else 8
     flat = [f"const casadi_real {i['name']}[{i['size']}]" for i in inputs]
     flat += [f"casadi_real {o['name']}[{o['size']}]" for o in outputs]
+    flat.append(f"casadi_real work[{symbol.upper()}_SZ_WORK]")
+    pointers = f.n_in() + f.n_out()
     return {
         "name": generated.name, "symbol": symbol, "SYMBOL": symbol.upper(), "equation": generated.equation,
+        "guard": _guard(model, [generated.name]),
         "inputs": inputs, "outputs": outputs, "n_in": f.n_in(), "n_out": f.n_out(),
         "sparsity_in": [f"{r}, {c}, 1" for _, r, c in generated.inputs],
         "sparsity_out": [f"{r}, {c}, 1" for _, r, c in generated.outputs],
         "signature_in": _signature(generated.inputs), "signature_out": _signature(generated.outputs),
         "flat_parameters": ", ".join(flat), "prologue": prologue, "body": list(printed.lines),
-        "n_instructions": f.n_instructions(), "temporaries": printed.temporaries,
-        "temporaries_bytes": printed.temporaries * (4 if precision == "float" else 8),
+        "n_instructions": f.n_instructions(),
+        "sz_w": printed.work_size, "sz_w_bytes": printed.work_size * real_bytes,
+        "sz_work": offset, "sz_work_bytes": offset * real_bytes,
+        "stack_bound": (STACK_BASE + STACK_PER_POINTER * pointers
+                        + real_bytes * (printed.work_size + sum(i["size"] for i in inputs))),
+        "reads_inputs": bool(printed.inputs_read), "max_input_size": printed.max_input_size,
     }
 
 
-def manifest(model: BuiltModel, precision: str) -> dict:
+def _memory(model: str, data: dict) -> dict:
+    return {"sz_w": data["sz_w"], "sz_work": data["sz_work"], "stack_bound": data["stack_bound"]}
+
+
+def manifest(model: BuiltModel, precision: str, functions: list[dict] | None = None) -> dict:
     spec = model.spec
+    if functions is None:
+        functions = [_function_data(spec.name, g, precision) for g in model.functions]
     layout = {key: [{"name": b.name, "offset": b.offset, "size": b.size} for b in blocks]
               for key, blocks in model.layout}
     offset = 0
@@ -97,13 +134,14 @@ def manifest(model: BuiltModel, precision: str) -> dict:
         "runtime_parameters": {s.name: v for s, v in spec.runtime_parameters},
         "gains": dataclasses.asdict(spec.gains),
         "ranges": {name: [list(pair) for pair in pairs] for name, pairs in spec.ranges},
-        "status_codes": {"ok": 0, "nonfinite_input": 1, "nonfinite_output": 2},
+        "status_codes": {"ok": 0, "nonfinite_input": 1, "nonfinite_output": 2, "null_work": 3},
         "functions": [
             {"name": g.name, "symbol": f"{spec.name}_{g.name}", "flat_symbol": f"{spec.name}_{g.name}_flat",
              "equation": g.equation, "n_instructions": g.function.n_instructions(),
+             **_memory(spec.name, data),
              "inputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.inputs],
              "outputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.outputs]}
-            for g in model.functions
+            for g, data in zip(model.functions, functions)
         ],
         "notes": list(model.notes),
         "linearization": list(model.linearization),
@@ -129,6 +167,10 @@ def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
             (k for k, _ in model.layout), layout)],
         "blocks": [{"name": f"{key.upper()}_{b.name.upper()}", "value": b.offset}
                    for key, blocks in model.layout for b in blocks],
+        "sz_work_max": max((f["sz_work"] for f in functions), default=0),
+        "zeros_size": max((f["max_input_size"] for f in functions), default=0),
+        "zeros_guard": _guard(name, [f["name"] for f in functions if f["reads_inputs"]]),
+        "helper_guard": _guard(name, [f["name"] for f in functions]),
         "extra_cflags": " -Wdouble-promotion -Wfloat-conversion" if precision == "float" else "",
     }
     files = {
@@ -137,6 +179,6 @@ def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
         "CMakeLists.txt": env.get_template("CMakeLists.txt.j2").render(context),
         "Makefile": env.get_template("Makefile.j2").render(context),
         "README.md": env.get_template("README.md.j2").render(context),
-        "manifest.json": json.dumps(manifest(model, precision), indent=2) + "\n",
+        "manifest.json": json.dumps(manifest(model, precision, functions), indent=2) + "\n",
     }
     return RenderedOutput(tuple(sorted(files.items())), precision)

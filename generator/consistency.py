@@ -118,39 +118,79 @@ def scaled_error(a, b, scale) -> float:
     return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b))), float(np.max(np.abs(scale)))))
 
 
-def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
-    """Lie-derivative chain, Ψ⁻¹, linearizing control and feedforward, checked along the flow."""
-    n = model.spec.n
-    has_p = bool(model.spec.runtime_parameters)
-    gains = [np.array(g) for g in model.spec.gains.coefficients]
+# per output chain: the range names of its jet y_d, ẏ_d, …, y_d^(r)
+JET_RANGES = {"q": ("q", "dq", "ddq", "q3", "q4"), "k": ("k", "dk", "ddk"), "sigma": ("sigma", "dsigma", "ddsigma")}
+
+
+def _feedforward_state(family: str, jets: list[list[np.ndarray]], outputs: list[np.ndarray]):
+    """The plant state and input the feedforward outputs stand for: elastic x_d = [q_d; q̇_d; θ_d; θ̇_d],
+    u_d = τ_d; vsa additionally (k_d, k̇_d) and the stiffness input."""
+    q_jet = jets[0]
+    if family == "elastic":
+        theta_d, dtheta_d, _, tau_d = outputs
+        return np.concatenate([q_jet[0], q_jet[1], theta_d, dtheta_d]), tau_d
+    if family == "antagonistic":
+        p_d, dp_d, s_d, ds_d, tau_d, tau_k_d = outputs[:6]
+        return np.concatenate([q_jet[0], q_jet[1], p_d, dp_d, s_d, ds_d]), np.concatenate([tau_d, tau_k_d])
+    theta_d, dtheta_d, tau_d, stiffness_input_d = outputs
+    k_jet = jets[1]
+    return (np.concatenate([q_jet[0], q_jet[1], theta_d, dtheta_d, k_jet[0], k_jet[1]]),
+            np.concatenate([tau_d, stiffness_input_d]))
+
+
+def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """Lie-derivative chains, Q, Ψ⁻¹, linearizing control, feedforward and controller, along the flow.
+
+    z stacks each output chain's derivatives y, ẏ, …, y^(r−1); the top derivatives satisfy
+    y^(r) = α(x) + Q(x) u, checked against d/dt of z's last block of each chain.
+    """
+    spec = model.spec
+    has_p = bool(spec.runtime_parameters)
+    chains = model.chains
+    stiffness_gains = spec.stiffness_gains.coefficients if spec.stiffness_gains else ()
+    gains = {"q": spec.gains.coefficients, "k": stiffness_gains, "sigma": stiffness_gains}
+    starts, offset = [], 0
+    for _, size, degree in chains:
+        starts.append(offset)
+        offset += size * degree
 
     def call(name, *args, p):
         return lib.call(name, *args, *([p] if has_p else []))
 
+    def block(z, c, j):
+        size = chains[c][1]
+        return z[starts[c] + j * size: starts[c] + (j + 1) * size]
+
+    def tops(z):
+        return np.concatenate([block(z, c, chains[c][2] - 1) for c in range(len(chains))])
+
     def along(x, u, p, pick):
-        """d/dt pick(psi(x)) along ẋ = f(x) + G(x) u, by Richardson."""
+        """d/dt pick(psi(x)) along ẋ = f(x) + G(x) u."""
         dx = call("dynamics", x, u, p=p)[0]
         return derivative(lambda t: pick(call("psi", x + t * dx, p=p)[0]))
 
-    def block(j):
-        return lambda z: z[j * n:(j + 1) * n]
+    def q_matrix(x, p):
+        m = sum(size for _, size, _ in chains)
+        return call("decoupling", x, p=p)[0].reshape(m, -1)
 
     def draw():
-        return sampler.state(), sampler.range("tau"), sampler.parameters()
+        return sampler.state(), sampler.value("u", 0), sampler.parameters()
 
-    def jerk() -> float:
+    def inner() -> float:
+        """Each derivative block is d/dt of the one before (z_{j+1} = d/dt z_j), for j ≥ 2 of the q chain."""
         x, u, p = draw()
-        return relative_error(along(x, u, p, block(2)), call("psi", x, p=p)[0][3 * n:])
+        z = call("psi", x, p=p)[0]
+        return max(relative_error(along(x, u, p, lambda zz, c=c, j=j: block(zz, c, j)), block(z, c, j + 1))
+                   for c, (_, _, degree) in enumerate(chains) for j in range(degree - 1))
 
-    def snap() -> float:
+    def top() -> float:
         x, u, p = draw()
-        q4 = call("alpha", x, p=p)[0] + call("decoupling", x, p=p)[0].reshape(n, n) @ u
-        return relative_error(along(x, u, p, block(3)), q4)
+        return relative_error(along(x, u, p, tops), call("alpha", x, p=p)[0] + q_matrix(x, p) @ u)
 
     def decoupling() -> float:
         x, u, p = draw()
-        columns = [(along(x, u + e, p, block(3)) - along(x, u - e, p, block(3))) / 2 for e in np.eye(n)]
-        return relative_error(np.column_stack(columns), call("decoupling", x, p=p)[0].reshape(n, n))
+        columns = [(along(x, u + e, p, tops) - along(x, u - e, p, tops)) / 2 for e in np.eye(len(u))]
+        return relative_error(np.column_stack(columns), q_matrix(x, p))
 
     def round_trip() -> float:
         x, _, p = draw()
@@ -158,42 +198,115 @@ def elastic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
 
     def linearizing() -> float:
         x, _, p = draw()
-        v = sampler.range("q4")
+        v = sampler.value("v", 0)
         u = call("linearizing_control", x, v, p=p)[0]
-        return scaled_error(along(x, u, p, block(3)), v, call("alpha", x, p=p)[0])
+        return scaled_error(along(x, u, p, tops), v, call("alpha", x, p=p)[0])
 
-    def jet():
-        return [sampler.range(r) for r in ("q", "dq", "ddq", "q3", "q4")], sampler.parameters()
+    def jets():
+        return [[sampler.range(r) for r in JET_RANGES[name][:degree + 1]] for name, _, degree in chains]
 
     def feedforward() -> float:
-        """The plant in the feedforward state, driven by τ_d, has z = q_d jet and q^[4] = q4_d."""
-        j, p = jet()
-        theta_d, dtheta_d, ddtheta_d, tau_d = call("feedforward", *j, p=p)
-        x_d = np.concatenate([j[0], j[1], theta_d, dtheta_d])
-        dx = call("dynamics", x_d, tau_d, p=p)[0]
-        return max(relative_error(call("psi", x_d, p=p)[0], np.concatenate(j[:4])),
-                   relative_error(dx[3 * n:], ddtheta_d),
-                   scaled_error(along(x_d, tau_d, p, block(3)), j[4], call("alpha", x_d, p=p)[0]))
+        """The plant in the feedforward state, driven by the feedforward input, has z = the jets below
+        the top and top derivatives = the jets' top entries."""
+        j, p = jets(), sampler.parameters()
+        flat = [v for chain in j for v in chain]
+        x_d, u_d = _feedforward_state(spec.family, j, call("feedforward", *flat, p=p))
+        z_d = np.concatenate([v for chain in j for v in chain[:-1]])
+        top_d = np.concatenate([chain[-1] for chain in j])
+        return max(relative_error(call("psi", x_d, p=p)[0], z_d),
+                   scaled_error(along(x_d, u_d, p, tops), top_d, call("alpha", x_d, p=p)[0]))
 
     def controller() -> float:
         x, _, p = draw()
-        j, _ = jet()
+        j = jets()
         z = call("psi", x, p=p)[0]
-        v = j[4] + sum(gains[k] * (j[k] - z[k * n:(k + 1) * n]) for k in range(4))
-        return relative_error(call("controller", x, *j, p=p)[0], call("linearizing_control", x, v, p=p)[0])
+        v = np.concatenate([chain[-1] + sum(np.array(gains[name][i]) * (chain[i] - block(z, c, i)) for i in range(degree))
+                            for c, ((name, _, degree), chain) in enumerate(zip(chains, j))])
+        flat = [v_ for chain in j for v_ in chain]
+        return relative_error(call("controller", x, *flat, p=p)[0], call("linearizing_control", x, v, p=p)[0])
 
-    return [
-        measured("q3 = d/dt ddq along f + G u (FD)", _worst(samples, jerk), FD_TOLERANCE),
-        measured("q4: alpha + Q u = d/dt q3 (FD)", _worst(samples, snap), FD_TOLERANCE),
-        measured("Q = d q4 / d u (FD)", _worst(samples, decoupling), FD_TOLERANCE),
-        measured("psi_inv(psi(x)) = x", _worst(samples, round_trip), IDENTITY_TOLERANCE),
-        measured("linearizing_control, dynamics: q4 = v (FD, vs max|alpha|)", _worst(samples, linearizing),
+    results = [
+        measured("z_(j+1) = d/dt z_j along f + G u (FD)", _worst(samples, inner), FD_TOLERANCE),
+        measured("top derivatives: alpha + Q u = d/dt z (FD)", _worst(samples, top), FD_TOLERANCE),
+        measured("Q = d(top derivatives)/du (FD)", _worst(samples, decoupling), FD_TOLERANCE),
+        measured("linearizing_control, dynamics: tops = v (FD, vs max|alpha|)", _worst(samples, linearizing),
                  FD_TOLERANCE),
-        measured("feedforward reproduces the q_d jet and q4_d (FD, vs max|alpha|)", _worst(samples, feedforward),
-                 FD_TOLERANCE),
-        measured("controller = linearizing_control(v = q4_d + sum P_j e_j)", _worst(samples, controller),
+        measured("controller = linearizing_control(v = top_d + P (z_d - z))", _worst(samples, controller),
                  IDENTITY_TOLERANCE),
+    ]
+    if model.has("psi_inv"):  # absent when Ψ is no diffeomorphism (input-output linearization only)
+        results.append(measured("psi_inv(psi(x)) = x", _worst(samples, round_trip), IDENTITY_TOLERANCE))
+    if model.has("feedforward"):
+        results.append(measured("feedforward reproduces the jets (FD, vs max|alpha|)", _worst(samples, feedforward),
+                                FD_TOLERANCE))
+    return results
+
+
+def vsa(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """The feedback-linearization checks, and for the direct model the extension's ZOH step.
+
+    One RK4 step of the (k, k̇) rows of `dynamics` with u_k held is exact for k̈ = u_k (the
+    solution is a quadratic in t), so it must equal `extension_step`.
+    """
+    results = feedback_linearization(lib, model, sampler, samples)
+    if not model.has("extension_step"):
+        return results
+    n = model.spec.n
+    has_p = bool(model.spec.runtime_parameters)
+
+    def step() -> float:
+        x, u, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
+        dt = float(sampler.value("dt", 1)[0])
+
+        def rate(state):
+            return lib.call("dynamics", state, u, *([p] if has_p else []))[0]
+        k1 = rate(x)
+        k2 = rate(x + dt / 2 * k1)
+        k3 = rate(x + dt / 2 * k2)
+        k4 = rate(x + dt * k3)
+        rk4 = (x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))[4 * n:]
+        k_next, dk_next, tau_k = lib.call("extension_step", x[4 * n:5 * n], x[5 * n:], u[n:], [dt])
+        return max(relative_error(np.concatenate([k_next, dk_next]), rk4), relative_error(tau_k, x[4 * n:5 * n]))
+
+    return results + [measured("extension_step = exact integration of k'' = u_k", _worst(samples, step),
+                               IDENTITY_TOLERANCE)]
+
+
+def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """Feedback linearization, σ, the zero-dynamics dimension and the momentum observer's model.
+
+    The observer integrates ṗ = −T + Cᵀq̇ − g − D q̇ for p = M q̇ (with Ṁ = C + Cᵀ); with
+    τ̂_ext = 0 its step rate (p̂₊ − p̂)/dt must equal d/dt (M q̇) along the flow.
+    """
+    spec = model.spec
+    n = spec.n
+    has_p = bool(spec.runtime_parameters)
+
+    def call(name, *args, p):
+        return lib.call(name, *args, *([p] if has_p else []))
+
+    def stiffness() -> float:
+        x, p = sampler.state(), sampler.parameters()
+        z = call("psi", x, p=p)[0]
+        r_q = model.chains[0][2]
+        return relative_error(call("stiffness", x, p=p)[0], z[r_q * n:(r_q + 1) * n])
+
+    def momentum() -> float:
+        x, u, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
+        dx = call("dynamics", x, u, p=p)[0]
+        rate = derivative(lambda t: call("observer_init", x + t * dx, p=p)[0])
+        p_hat = call("observer_init", x, p=p)[0]
+        gains, dt = sampler.value("L", n), 1e-3
+        p_next, tau_hat = call("observer_step", x, p_hat, gains, [dt], p=p)
+        return max(relative_error((p_next - p_hat) / dt, rate), float(np.max(np.abs(tau_hat))))
+
+    zero_dynamics = 6 * n - sum(size * degree for _, size, degree in model.chains)
+    expected = n if spec.antagonistic.viscous else 0
+    return feedback_linearization(lib, model, sampler, samples) + [
+        measured("stiffness(x) = sigma block of psi", _worst(samples, stiffness), IDENTITY_TOLERANCE),
+        measured(f"zero dynamics dimension {zero_dynamics} = expected {expected}", abs(zero_dynamics - expected), 0),
+        measured("observer model: d/dt (M dq) = -T + C^T dq - g - D dq (FD)", _worst(samples, momentum), FD_TOLERANCE),
     ]
 
 
-CONSISTENCY = {"rigid": rigid, "elastic": elastic}
+CONSISTENCY = {"rigid": rigid, "elastic": feedback_linearization, "vsa": vsa, "antagonistic": antagonistic}

@@ -53,6 +53,7 @@ class BuiltModel:
     functions: tuple[GeneratedFunction, ...]
     notes: tuple[str, ...] = ()
     linearization: tuple[str, ...] = ()  # the linearize stage's report, for `vsagen info`
+    chains: tuple[tuple[str, int, int], ...] = ()  # output chains of z: (name, size, relative degree)
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:

@@ -206,12 +206,30 @@ def aba(model: TreeModel, q, dq, tau) -> ca.SX:
     return ca.vertcat(*ddq)
 
 
-def ldl_solve(m, b) -> ca.SX:
-    """Solve M X = B (B may have several columns) for symmetric positive definite M.
+@dataclass(frozen=True)
+class LDLFactor:
+    """M = L D Lᵀ, unit lower triangular L (rows of SX entries, None above the diagonal), D diagonal."""
 
-    Unpivoted LDLᵀ: d_j = M_jj − Σ_k L_jk² d_k, L_ij = (M_ij − Σ_k L_ik L_jk d_k) / d_j, then
-    forward substitution L Y = B, scaling by D⁻¹ and back substitution Lᵀ X = D⁻¹ Y.
-    """
+    lower: tuple
+    diag: tuple
+
+    def solve(self, b) -> ca.SX:
+        """X = M⁻¹ B: forward substitution L Y = B, scaling by D⁻¹, back substitution Lᵀ X = D⁻¹ Y."""
+        n = len(self.diag)
+        b = ca.SX(b)
+        y = []
+        for i in range(n):
+            y.append(b[i, :] - sum((self.lower[i][k] * y[k] for k in range(i)), ca.SX.zeros(1, b.shape[1])))
+        x = [None] * n
+        for i in reversed(range(n)):
+            x[i] = y[i] / self.diag[i] - sum((self.lower[k][i] * x[k] for k in range(i + 1, n)),
+                                             ca.SX.zeros(1, b.shape[1]))
+        return ca.vertcat(*x)
+
+
+def ldl_factor(m) -> LDLFactor:
+    """Unpivoted LDLᵀ of a symmetric positive definite M (n³/6 multiplications, once per M):
+    d_j = M_jj − Σ_k L_jk² d_k, L_ij = (M_ij − Σ_k L_ik L_jk d_k) / d_j."""
     n = m.shape[0]
     lower = [[None] * n for _ in range(n)]
     diag = [None] * n
@@ -219,14 +237,12 @@ def ldl_solve(m, b) -> ca.SX:
         diag[j] = m[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
         for i in range(j + 1, n):
             lower[i][j] = (m[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) / diag[j]
-    rows = [b[i, :] for i in range(n)]
-    y = []
-    for i in range(n):
-        y.append(rows[i] - sum((lower[i][k] * y[k] for k in range(i)), ca.SX.zeros(1, b.shape[1])))
-    x = [None] * n
-    for i in reversed(range(n)):
-        x[i] = y[i] / diag[i] - sum((lower[k][i] * x[k] for k in range(i + 1, n)), ca.SX.zeros(1, b.shape[1]))
-    return ca.vertcat(*x)
+    return LDLFactor(tuple(tuple(row) for row in lower), tuple(diag))
+
+
+def ldl_solve(m, b) -> ca.SX:
+    """Solve M X = B (B may have several columns) for symmetric positive definite M, by LDLᵀ."""
+    return ldl_factor(m).solve(b)
 
 
 def coriolis_matrix(m, q, dq) -> ca.SX:

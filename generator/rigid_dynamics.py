@@ -13,6 +13,7 @@ import casadi as ca
 import sympy
 
 from . import multibody as mb
+from . import taylor
 from .expressions import to_casadi
 from .spec import Explicit, ModelSpec, Tree
 
@@ -60,6 +61,25 @@ class RigidDynamics:
     def inverse_mass_times(self, q, w) -> ca.SX:
         """M(q)⁻¹ W for a matrix W, by one LDLᵀ factorization of M (CRBA), no inverse."""
         return mb.ldl_solve(self.mass_matrix(q), w)
+
+    def mass_factor(self, q) -> mb.LDLFactor:
+        """One LDLᵀ factorization of M(q) (CRBA) whose `solve(B)` gives M⁻¹ B for any number of B."""
+        return mb.ldl_factor(self.mass_matrix(q))
+
+    def inverse_jet(self, jet: list) -> list:
+        """τ, τ̇, …, τ^(K) of τ(t) = M(q) q̈ + N(q, q̇) along jet = [q, q̇, …, q^(K+2)].
+
+        Tree: Taylor-mode Newton-Euler (`taylor.rnea_jet`). Formulas: K nested forward-mode
+        passes, d/dt φ(j_0, …) = Σ_i ∂φ/∂j_i j_{i+1}. Either way τ^(k) is affine in q^(k+2)
+        with slope M(q), so a zero top entry gives τ^(k) − M q^(k+2).
+        """
+        if self.tree is not None:
+            return taylor.rnea_jet(self.tree, jet, self.friction)
+        symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
+        out = [self.inverse(symbols[0], symbols[1], symbols[2])]
+        for k in range(1, len(jet) - 2):
+            out.append(ca.jtimes(out[-1], ca.vertcat(*symbols[:k + 2]), ca.vertcat(*symbols[1:k + 3])))
+        return ca.Function("inverse_jet", symbols + [self.p], out)(*jet, self.p)
 
     def coriolis(self, q, dq) -> ca.SX:
         return mb.coriolis_matrix(self.mass_matrix(q), q, dq)

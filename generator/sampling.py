@@ -7,9 +7,12 @@ import numpy as np
 from .spec import ModelSpec
 
 # argument name -> the declared range it is drawn from
-_RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_d": "ddq", "tau": "tau", "u": "tau",
-             "q3_d": "q3", "q4_d": "q4", "v": "q4"}
-STATE_BLOCKS = {"rigid": ("q", "dq"), "elastic": ("q", "dq", "theta", "dtheta")}
+_RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_d": "ddq", "tau": "tau",
+             "q3_d": "q3", "q4_d": "q4",
+             "k": "k", "k_d": "k", "dk": "dk", "dk_d": "dk", "ddk_d": "ddk", "u_k": "ddk",
+             "sigma_d": "sigma", "dsigma_d": "dsigma", "ddsigma_d": "ddsigma"}
+STATE_BLOCKS = {"rigid": ("q", "dq"), "elastic": ("q", "dq", "theta", "dtheta"),
+                "vsa": ("q", "dq", "theta", "dtheta", "k", "dk"), "antagonistic": ("q", "dq", "p", "dp", "s", "ds")}
 
 
 class Sampler:
@@ -32,14 +35,33 @@ class Sampler:
         blocks = blocks or STATE_BLOCKS[self.spec.family]
         q = self.range("q")
         draw = {"q": lambda: q, "dq": lambda: self.range("dq"), "dtheta": lambda: self.range("dq"),
-                "theta": lambda: q + self.range("deflection")}
+                "theta": lambda: q + self.range("deflection"), "k": lambda: self.range("k"),
+                "dk": lambda: self.range("dk"), "p": lambda: q - self.range("deflection"),
+                "dp": lambda: self.range("dq"), "s": lambda: self.range("s"), "ds": lambda: self.range("ds")}
         return np.concatenate([draw[b]() for b in blocks])
+
+    def stacked(self, name: str) -> tuple[str, ...]:
+        """The ranges an input u or a virtual input v stacks, by family."""
+        vsa, antagonistic = self.spec.variable_stiffness, self.spec.antagonistic
+        if antagonistic:
+            top = "q3" if antagonistic.viscous else "q4"
+            return {"u": ("tau", "tau_k"), "v": (top, "ddsigma")}[name]
+        stiffness_input = ("ddk" if vsa.stiffness_model == "direct" else "tau",) if vsa else ()
+        return {"u": ("tau",) + stiffness_input, "v": ("q4",) + (("ddk",) if vsa else ())}[name]
 
     def value(self, name: str, size: int) -> np.ndarray:
         if name == "p":
             return self.parameters()
         if name == "x":
             return self.state()
+        if name == "dt":
+            return self.rng.uniform(1e-4, 1e-2, size)
+        if name == "L":  # observer gains, 1/s
+            return self.rng.uniform(1.0, 100.0, size)
+        if name == "tau_ext":
+            return self.range("tau")
+        if name in ("u", "v"):
+            return np.concatenate([self.range(r) for r in self.stacked(name)])
         if name in _RANGE_OF:
             return self.range(_RANGE_OF[name])
         return self.rng.uniform(-1.0, 1.0, size)

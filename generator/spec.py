@@ -10,7 +10,6 @@ models, the joint symbols ``q1..qn``, ``dq1..dqn``).
 from __future__ import annotations
 
 import hashlib
-import keyword
 import math
 import re
 from dataclasses import dataclass
@@ -19,21 +18,17 @@ from pathlib import Path
 import numpy as np
 import sympy
 
-from .errors import UserError
-from .expressions import ExpressionError, parse
+from . import actuators, experiment as experiments
+from .actuators import Antagonistic, Transmission, VariableStiffness
+from .scope import Expr, Scope, check_identifier, is_identifier_name, vector
 from .yamlnode import Node, load_file
 
-FAMILIES = ("rigid", "elastic")
+FAMILIES = ("rigid", "elastic", "vsa", "antagonistic")
 # time derivatives of each output the tracking law feeds back (its relative degree)
-TRACKING_ORDER = {"elastic": 4}
+TRACKING_ORDER = {"elastic": 4, "vsa": 4, "antagonistic": 4}  # antagonistic visco-elastic: 3
 PRECISIONS = ("double", "float")
 MAX_JOINTS = 32
-C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
-if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
-void volatile while _Bool _Complex _Imaginary""".split())
-_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
-Expr = sympy.Expr
 
 
 @dataclass(frozen=True)
@@ -99,15 +94,6 @@ class TrackingGains:
 
 
 @dataclass(frozen=True)
-class Transmission:
-    """Elastic joints: stiffness K, motor inertia B (reflected through the gear), motor damping D_m."""
-
-    stiffness: tuple[Expr, ...]
-    motor_inertia: tuple[Expr, ...]
-    motor_damping: tuple[Expr, ...]
-
-
-@dataclass(frozen=True)
 class ModelSpec:
     name: str
     family: str
@@ -122,6 +108,10 @@ class ModelSpec:
     ranges: tuple[tuple[str, tuple[tuple[float, float], ...]], ...]
     gains: Gains | TrackingGains
     transmission: Transmission | None = None
+    variable_stiffness: VariableStiffness | None = None
+    antagonistic: Antagonistic | None = None
+    stiffness_gains: TrackingGains | None = None  # vsa: the k chain, order 2
+    experiment: experiments.Experiment | None = None  # what `vsagen simulate` runs (generator/experiment.py)
 
     @property
     def n(self) -> int:
@@ -132,75 +122,15 @@ class ModelSpec:
 
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
-            "gravity", "links", "explicit", "elastic", "ranges", "control")
+            "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "ranges", "control",
+            "experiment")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
+# k, dk, ddk: variable joint stiffness and its rates (vsa)
 RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "q3": (-20.0, 20.0),
-                  "q4": (-100.0, 100.0), "tau": (-10.0, 10.0), "deflection": (-0.05, 0.05)}
-
-
-def check_identifier(node: Node, what: str) -> str:
-    value = node.string()
-    if not _IDENTIFIER.match(value) or value in C_KEYWORDS or keyword.iskeyword(value):
-        raise node.error(f"{what} '{value}' is not a valid C identifier (letters, digits, '_', not starting "
-                         "with a digit, not a C keyword)")
-    return value
-
-
-class _Scope:
-    """Names an expression may use, with numeric values folded in for constant parameters."""
-
-    def __init__(self) -> None:
-        self.symbols: dict[str, sympy.Symbol] = {}
-        self.values: dict[sympy.Symbol, float] = {}
-        self.runtime: list[tuple[sympy.Symbol, float]] = []
-
-    def define(self, node: Node, name: str, value: float, runtime: bool) -> None:
-        if name in self.symbols:
-            raise node.error(f"parameter '{name}' is defined twice")
-        symbol = sympy.Symbol(name, real=True)
-        self.symbols[name] = symbol
-        if runtime:
-            self.runtime.append((symbol, value))
-        else:
-            self.values[symbol] = value
-
-    def expr(self, node: Node, extra: dict[str, sympy.Symbol] | None = None) -> Expr:
-        """A number or an expression over the parameters (constants folded)."""
-        value = node.number_or_text()
-        if isinstance(value, float):
-            return sympy.Float(value)
-        shown = value if len(value) <= 60 else value[:57] + "..."
-        table = dict(self.symbols, **(extra or {}))
-        try:
-            parsed = parse(value, table)
-        except ExpressionError as exc:
-            raise node.error(str(exc)) from None
-        folded = parsed.xreplace({s: sympy.Float(v) for s, v in self.values.items()})
-        if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) or not all(
-                math.isfinite(float(a)) for a in folded.atoms(sympy.Number)):
-            raise node.error(f"expression '{shown}' is not finite (or too large for a double)")
-        if folded.has(sympy.I):
-            raise node.error(f"expression '{shown}' is not real")
-        if folded.free_symbols <= {s for s, _ in self.runtime}:
-            at_defaults = complex(folded.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
-            if at_defaults.imag != 0 or not math.isfinite(at_defaults.real):
-                raise node.error(f"expression '{shown}' evaluates to {at_defaults}, expected a finite real number")
-        return folded
-
-    def number(self, node: Node) -> float:
-        """The numeric value of a field, runtime parameters at their defaults."""
-        expr = self.expr(node)
-        value = complex(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
-        if value.imag != 0 or not math.isfinite(value.real):
-            raise node.error(f"value evaluates to {value}, expected a finite real number")
-        return value.real
-
-    def at_defaults(self, expr: Expr) -> float:
-        return float(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
-
-
-def _vector(scope: _Scope, node: Node, length: int) -> tuple[Expr, ...]:
-    return tuple(scope.expr(item) for item in node.sequence(length))
+                  "q4": (-100.0, 100.0), "tau": (-10.0, 10.0), "deflection": (-0.05, 0.05),
+                  "k": (50.0, 500.0), "dk": (-50.0, 50.0), "ddk": (-200.0, 200.0),
+                  "s": (0.0, 1.0), "ds": (-1.0, 1.0), "tau_k": (-10.0, 10.0),
+                  "sigma": (5.0, 50.0), "dsigma": (-10.0, 10.0), "ddsigma": (-100.0, 100.0)}
 
 
 def _per_joint(node: Node, n: int, what: str, positive: bool = False) -> tuple[float, ...]:
@@ -211,14 +141,14 @@ def _per_joint(node: Node, n: int, what: str, positive: bool = False) -> tuple[f
     return tuple(values)
 
 
-def _parameters(scope: _Scope, node: Node | None, runtime: bool) -> tuple[tuple[str, float], ...]:
+def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[str, float], ...]:
     if node is None:
         return ()
     out = []
     for name, value_node in node.entries():
         if name in ("q", "dq") or re.fullmatch(r"d?q\d+", name):
             raise value_node.error(f"parameter name '{name}' is reserved for joint variables")
-        if not _IDENTIFIER.match(name) or name in C_KEYWORDS or keyword.iskeyword(name):
+        if not is_identifier_name(name):
             raise value_node.error(f"parameter name '{name}' is not a valid identifier")
         value = scope.number(value_node) if not runtime else value_node.number()
         scope.define(value_node, name, value, runtime)
@@ -242,7 +172,7 @@ def _inertia_checks(node: Node, mass: float, tensor: np.ndarray) -> None:
                          "No physical body has such moments; check the units and the axes.")
 
 
-def _joint(scope: _Scope, node: Node) -> Joint:
+def _joint(scope: Scope, node: Node) -> Joint:
     fields = node.mapping(("name", "type", "axis", "origin", "damping"), ("name", "type"))
     name = check_identifier(fields["name"], "joint name")
     kind = fields["type"].string()
@@ -255,15 +185,15 @@ def _joint(scope: _Scope, node: Node) -> Joint:
     xyz = rpy = (sympy.Float(0),) * 3
     if "origin" in fields:
         origin = fields["origin"].mapping(("xyz", "rpy"))
-        xyz = _vector(scope, origin["xyz"], 3) if "xyz" in origin else xyz
-        rpy = _vector(scope, origin["rpy"], 3) if "rpy" in origin else rpy
+        xyz = vector(scope, origin["xyz"], 3) if "xyz" in origin else xyz
+        rpy = vector(scope, origin["rpy"], 3) if "rpy" in origin else rpy
     damping = scope.expr(fields["damping"]) if "damping" in fields else sympy.Float(0)
     if "damping" in fields and scope.at_defaults(damping) < 0:
         raise fields["damping"].error("joint damping must not be negative")
     return Joint(name, kind, tuple(float(a) for a in axis / norm), xyz, rpy, damping)
 
 
-def _tree(scope: _Scope, links_node: Node, gravity_node: Node | None) -> Tree:
+def _tree(scope: Scope, links_node: Node, gravity_node: Node | None) -> Tree:
     links: list[Link] = []
     index: dict[str, int] = {}
     joint_names: set[str] = set()
@@ -286,7 +216,7 @@ def _tree(scope: _Scope, links_node: Node, gravity_node: Node | None) -> Tree:
             raise fields["joint"].error(f"joint name '{joint.name}' is used twice")
         joint_names.add(joint.name)
         mass = scope.expr(fields["mass"])
-        com = _vector(scope, fields["com"], 3) if "com" in fields else (sympy.Float(0),) * 3
+        com = vector(scope, fields["com"], 3) if "com" in fields else (sympy.Float(0),) * 3
         inertia_fields = fields["inertia"].mapping(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), ("ixx", "iyy", "izz"))
         inertia = tuple(scope.expr(inertia_fields[k]) if k in inertia_fields else sympy.Float(0)
                         for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"))
@@ -300,7 +230,7 @@ def _tree(scope: _Scope, links_node: Node, gravity_node: Node | None) -> Tree:
     return Tree(tuple(links), gravity)
 
 
-def _explicit(scope: _Scope, node: Node) -> Explicit:
+def _explicit(scope: Scope, node: Node) -> Explicit:
     fields = node.mapping(("mass_matrix", "bias", "friction"), ("mass_matrix", "bias"))
     rows = fields["mass_matrix"].sequence()
     n = len(rows)
@@ -316,14 +246,21 @@ def _explicit(scope: _Scope, node: Node) -> Explicit:
                 raise rows[i].sequence(n)[j].error(f"mass_matrix is not symmetric: entry ({i + 1},{j + 1}) differs "
                                                    f"from ({j + 1},{i + 1})")
     bias = tuple(scope.expr(entry, dict(only_q, **{s.name: s for s in dq})) for entry in fields["bias"].sequence(n))
-    friction = _vector(scope, fields["friction"], n) if "friction" in fields else (sympy.Float(0),) * n
+    friction = vector(scope, fields["friction"], n) if "friction" in fields else (sympy.Float(0),) * n
     return Explicit(mass_matrix, bias, friction, q, dq)
 
 
-def _ranges(node: Node | None, n: int) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:
-    fields = node.mapping(tuple(RANGE_DEFAULTS)) if node is not None else {}
+RANGE_KEYS = {"rigid": ("q", "dq", "ddq", "tau"), "elastic": ("q", "dq", "ddq", "q3", "q4", "tau", "deflection")}
+RANGE_KEYS["vsa"] = RANGE_KEYS["elastic"] + ("k", "dk", "ddk")
+RANGE_KEYS["antagonistic"] = RANGE_KEYS["elastic"] + ("s", "ds", "tau_k", "sigma", "dsigma", "ddsigma")
+
+
+def _ranges(node: Node | None, family: str, n: int) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:
+    """Per-joint [lo, hi] of each quantity the checks sample (the family's keys only)."""
+    keys = RANGE_KEYS[family]
+    fields = node.mapping(keys) if node is not None else {}
     out = []
-    for name, default in RANGE_DEFAULTS.items():
+    for name, default in ((k, RANGE_DEFAULTS[k]) for k in keys):
         if name not in fields:
             out.append((name, (default,) * n))
             continue
@@ -383,38 +320,19 @@ def _tracking(law: Node, n: int, order: int) -> TrackingGains:
     return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
 
 
-def _gains(node: Node | None, root: Node, family: str, n: int) -> Gains | TrackingGains:
-    law_name = "tracking" if family in TRACKING_ORDER else "computed_torque"
+def _gains(node: Node | None, root: Node, family: str, n: int,
+           order: int) -> tuple[Gains | TrackingGains, TrackingGains | None]:
+    """The control section: computed-torque gains (rigid) or tracking gains of order `order`, plus the
+    stiffness chain's (order 2) for vsa and antagonistic."""
+    laws = {"rigid": ("computed_torque",), "elastic": ("tracking",), "vsa": ("tracking", "stiffness_tracking"),
+            "antagonistic": ("tracking", "stiffness_tracking")}[family]
     if node is None:
-        raise root.error(f"missing required field 'control' (control.{law_name} gains)")
-    fields = node.mapping((law_name,), (law_name,))
-    if family in TRACKING_ORDER:
-        return _tracking(fields[law_name], n, TRACKING_ORDER[family])
-    return _computed_torque(fields[law_name], n)
-
-
-def _transmission(scope: _Scope, node: Node | None, root: Node, family: str, n: int) -> Transmission | None:
-    if family != "elastic":
-        if node is not None:
-            raise node.error(f"the 'elastic' section belongs to the elastic family, not '{family}'")
-        return None
-    if node is None:
-        raise root.error("missing required field 'elastic' (stiffness, motor_inertia)")
-    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping"), ("stiffness", "motor_inertia"))
-
-    def per_joint(key: str, positive: bool) -> tuple[Expr, ...]:
-        if key not in fields:
-            return (sympy.Float(0),) * n
-        item = fields[key]
-        exprs = _vector(scope, item, n) if item.is_sequence() else (scope.expr(item),) * n
-        values = [scope.at_defaults(e) for e in exprs]
-        if any(v <= 0 if positive else v < 0 for v in values):
-            rule = "positive" if positive else "non-negative"
-            raise item.error(f"{key} must be {rule} for every joint, found {values}")
-        return exprs
-
-    return Transmission(per_joint("stiffness", True), per_joint("motor_inertia", True),
-                        per_joint("motor_damping", False))
+        raise root.error(f"missing required field 'control' ({', '.join('control.' + law for law in laws)})")
+    fields = node.mapping(laws, laws)
+    if family == "rigid":
+        return _computed_torque(fields["computed_torque"], n), None
+    stiffness = _tracking(fields["stiffness_tracking"], n, 2) if "stiffness_tracking" in fields else None
+    return _tracking(fields["tracking"], n, order), stiffness
 
 
 def load_spec(path: Path) -> ModelSpec:
@@ -428,7 +346,7 @@ def load_spec(path: Path) -> ModelSpec:
     precision = fields["precision"].string() if "precision" in fields else "double"
     if precision not in PRECISIONS:
         raise fields["precision"].error(f"precision must be one of {', '.join(PRECISIONS)}")
-    scope = _Scope()
+    scope = Scope()
     parameters = _parameters(scope, fields.get("parameters"), runtime=False)
     _parameters(scope, fields.get("runtime_parameters"), runtime=True)
     if ("links" in fields) == ("explicit" in fields):
@@ -443,12 +361,23 @@ def load_spec(path: Path) -> ModelSpec:
         robot = _explicit(scope, fields["explicit"])
         joint_names = tuple(s.name for s in robot.q)
     n = len(joint_names)
+    ranges = _ranges(fields.get("ranges"), family, n)
+    antagonistic = actuators.antagonistic(scope, fields.get("antagonistic"), root, family, n)
+    if antagonistic is not None:
+        actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
+                                        dict(ranges)["s"])
+    order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
+    gains, stiffness_gains = _gains(fields.get("control"), root, family, n, order)
     return ModelSpec(
         name=name, family=family, source=path.name,
         source_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
         description=fields["description"].string() if "description" in fields else "",
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
-        robot=robot, joint_names=joint_names, ranges=_ranges(fields.get("ranges"), n),
-        gains=_gains(fields.get("control"), root, family, n),
-        transmission=_transmission(scope, fields.get("elastic"), root, family, n),
+        robot=robot, joint_names=joint_names, ranges=ranges,
+        gains=gains, stiffness_gains=stiffness_gains,
+        transmission=actuators.transmission(scope, fields.get("elastic"), root, family, n),
+        variable_stiffness=actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n),
+        antagonistic=antagonistic,
+        experiment=experiments.parse(fields.get("experiment"), family, n,
+                                     tuple(s.name for s, _ in scope.runtime), dict(ranges)),
     )

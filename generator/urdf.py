@@ -33,7 +33,8 @@ import yaml
 from . import __version__
 from .errors import Location, UserError
 from .multibody import numeric_rotation
-from .spec import C_KEYWORDS, MAX_JOINTS, RANGE_DEFAULTS
+from .scope import C_KEYWORDS
+from .spec import MAX_JOINTS, RANGE_DEFAULTS
 
 MAX_URDF_BYTES = 16 << 20
 MOVING = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}

@@ -149,7 +149,8 @@ def test_float_build_is_true_single_precision(tmp_path):
     rendered = render(built(PLANAR), "float")
     write_output(rendered, tmp_path)
     source = (tmp_path / "planar2_rigid.c").read_text()
-    body = "\n".join(line for line in source.splitlines() if re.match(r"\s+w\d+ = ", line))
+    body = "\n".join(line for line in source.splitlines() if re.match(r"\s+(w\[\d+\] = |if \(r\d+\) )", line))
+    body = re.sub(r"\[\d+\]", "[]", body)  # indices are not literals
     literals = re.findall(r"(?<![\w.])(\d+\.\d*(?:e[-+]?\d+)?|\d+e[-+]?\d+)(f?)", body)
     assert literals and all(suffix == "f" for _, suffix in literals), "double literal in float build"
     obj = tmp_path / "planar2_rigid.o"
@@ -192,8 +193,9 @@ def test_write_output_replaces_directory_and_refuses_symlinks(tmp_path):
     target = tmp_path / "out"
     target.mkdir()
     (target / "stale.txt").write_text("old")
-    write_output(rendered, target)
+    write_output(rendered, target, force=True)
     assert sorted(p.name for p in target.iterdir()) == sorted(dict(rendered.files))
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")], "staging left behind"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.") and "lock" not in p.name], \
+        "staging left behind"
     (tmp_path / "link").symlink_to(target)
     assert main(["build", str(PLANAR), "-o", str(tmp_path / "link")]) == 2

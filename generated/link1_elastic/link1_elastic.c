@@ -3,6 +3,7 @@
 
 #include <math.h>
 
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
 static int link1_elastic_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -10,57 +11,53 @@ static int link1_elastic_all_finite(const casadi_real* v, int n) {
   }
   return 1;
 }
+#endif
+
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
+/* read in place of an input the caller passes as NULL (CasADi: all zeros) */
+static const casadi_real link1_elastic_zeros[4] = {0};
+#endif
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS)
 static const casadi_int link1_elastic_dynamics_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_dynamics_sp_in1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_dynamics_sp_out0[3] = {4, 1, 1};
 
 int link1_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2;
-  w0 = x0 ? x0[1] : 0.0;
-  if (r0) r0[0] = w0;
-  w0 = 31.0;
-  w1 = x0 ? x0[2] : 0.0;
-  w2 = x0 ? x0[0] : 0.0;
-  w1 = w1 - w2;
-  w0 = w0 * w1;
-  w1 = 0.8;
-  w2 = sin(w2);
-  w1 = w1 * w2;
-  w1 = w0 - w1;
-  w2 = 0.031;
-  w1 = w1 / w2;
-  if (r0) r0[1] = w1;
-  w1 = x0 ? x0[3] : 0.0;
-  if (r0) r0[2] = w1;
-  w1 = 250.0;
-  w2 = x1 ? x1[0] : 0.0;
-  w1 = w1 * w2;
-  w2 = 0.004;
-  w0 = w0 / w2;
-  w1 = w1 - w0;
-  if (r0) r0[3] = w1;
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[1];
+  w[0] = x0[2] - x0[0];
+  w[0] = 31.0 * w[0];
+  w[1] = sin(x0[0]);
+  w[1] = 0.8 * w[1];
+  w[1] = w[0] - w[1];
+  w[1] = w[1] / 0.031;
+  if (r0) r0[1] = w[1];
+  if (r0) r0[2] = x0[3];
+  w[1] = 250.0 * x1[0];
+  w[0] = w[0] / 0.004;
+  w[0] = w[1] - w[0];
+  if (r0) r0[3] = w[0];
   return 0;
 }
 
-int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4]) {
+int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
-  casadi_real out_dx[4];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(u, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  res[0] = out_dx;
-  link1_elastic_dynamics(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_dx, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) dx[i] = out_dx[i];
+  res[0] = work + 2;
+  link1_elastic_dynamics(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) dx[i] = work[2 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -68,7 +65,7 @@ int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 2;
   return 0;
 }
 
@@ -105,55 +102,48 @@ const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_dynamics */
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3] */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_PSI)
 static const casadi_int link1_elastic_psi_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_psi_sp_out0[3] = {4, 1, 1};
 
 int link1_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5;
-  w0 = x0 ? x0[0] : 0.0;
-  if (r0) r0[0] = w0;
-  w1 = x0 ? x0[1] : 0.0;
-  if (r0) r0[1] = w1;
-  w2 = 31.0;
-  w3 = x0 ? x0[2] : 0.0;
-  w3 = w3 - w0;
-  w3 = w2 * w3;
-  w4 = 0.8;
-  w5 = sin(w0);
-  w5 = w4 * w5;
-  w3 = w3 - w5;
-  w5 = 0.031;
-  w3 = w3 / w5;
-  if (r0) r0[2] = w3;
-  w3 = 32.25806451612903;
-  w5 = x0 ? x0[3] : 0.0;
-  w5 = w5 - w1;
-  w2 = w2 * w5;
-  w0 = cos(w0);
-  w0 = w0 * w1;
-  w4 = w4 * w0;
-  w2 = w2 - w4;
-  w3 = w3 * w2;
-  if (r0) r0[3] = w3;
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[0];
+  if (r0) r0[1] = x0[1];
+  w[0] = x0[2] - x0[0];
+  w[0] = 31.0 * w[0];
+  w[1] = sin(x0[0]);
+  w[1] = 0.8 * w[1];
+  w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.031;
+  if (r0) r0[2] = w[0];
+  w[0] = x0[3] - x0[1];
+  w[0] = 31.0 * w[0];
+  w[1] = cos(x0[0]);
+  w[1] = w[1] * x0[1];
+  w[1] = 0.8 * w[1];
+  w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.031;
+  if (r0) r0[3] = w[0];
   return 0;
 }
 
-int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4]) {
+int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real work[LINK1_ELASTIC_PSI_SZ_WORK]) {
   const casadi_real* arg[1];
   casadi_real* res[1];
-  casadi_real out_z[4];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  res[0] = out_z;
-  link1_elastic_psi(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_z, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) z[i] = out_z[i];
+  res[0] = work + 2;
+  link1_elastic_psi(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) z[i] = work[2 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -161,7 +151,7 @@ int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 2;
   return 0;
 }
 
@@ -196,54 +186,48 @@ const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_psi */
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N) */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_PSI_INV)
 static const casadi_int link1_elastic_psi_inv_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_psi_inv_sp_out0[3] = {4, 1, 1};
 
 int link1_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5;
-  w0 = x0 ? x0[0] : 0.0;
-  if (r0) r0[0] = w0;
-  w1 = x0 ? x0[1] : 0.0;
-  if (r0) r0[1] = w1;
-  w2 = 0.031;
-  w3 = x0 ? x0[2] : 0.0;
-  w3 = w2 * w3;
-  w4 = 0.8;
-  w5 = sin(w0);
-  w5 = w4 * w5;
-  w3 = w3 + w5;
-  w5 = 31.0;
-  w3 = w3 / w5;
-  w3 = w0 + w3;
-  if (r0) r0[2] = w3;
-  w3 = x0 ? x0[3] : 0.0;
-  w2 = w2 * w3;
-  w0 = cos(w0);
-  w0 = w0 * w1;
-  w4 = w4 * w0;
-  w2 = w2 + w4;
-  w2 = w2 / w5;
-  w1 = w1 + w2;
-  if (r0) r0[3] = w1;
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[0];
+  if (r0) r0[1] = x0[1];
+  w[0] = 0.031 * x0[2];
+  w[1] = sin(x0[0]);
+  w[1] = 0.8 * w[1];
+  w[0] = w[0] + w[1];
+  w[0] = w[0] / 31.0;
+  w[0] = x0[0] + w[0];
+  if (r0) r0[2] = w[0];
+  w[0] = 0.031 * x0[3];
+  w[1] = cos(x0[0]);
+  w[1] = w[1] * x0[1];
+  w[1] = 0.8 * w[1];
+  w[0] = w[0] + w[1];
+  w[0] = w[0] / 31.0;
+  w[0] = x0[1] + w[0];
+  if (r0) r0[3] = w[0];
   return 0;
 }
 
-int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4]) {
+int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[1];
   casadi_real* res[1];
-  casadi_real out_x[4];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(z, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  res[0] = out_x;
-  link1_elastic_psi_inv(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) x[i] = out_x[i];
+  res[0] = work + 2;
+  link1_elastic_psi_inv(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) x[i] = work[2 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -251,7 +235,7 @@ int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 2;
   return 0;
 }
 
@@ -286,57 +270,50 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_psi_inv */
 
 /* ---- alpha: q4 = alpha(x) + Q(x) tau */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA)
 static const casadi_int link1_elastic_alpha_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_alpha_sp_out0[3] = {1, 1, 1};
 
 int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
-  w0 = 32.25806451612903;
-  w1 = 31.0;
-  w2 = x0 ? x0[2] : 0.0;
-  w3 = x0 ? x0[0] : 0.0;
-  w2 = w2 - w3;
-  w2 = w1 * w2;
-  w4 = 0.004;
-  w4 = w2 / w4;
-  w5 = 0.8;
-  w6 = sin(w3);
-  w7 = w5 * w6;
-  w2 = w2 - w7;
-  w7 = 0.031;
-  w2 = w2 / w7;
-  w4 = w4 + w2;
-  w1 = w1 * w4;
-  w3 = cos(w3);
-  w3 = w3 * w2;
-  w2 = x0 ? x0[1] : 0.0;
-  w6 = w6 * w2;
-  w2 = w2 * w6;
-  w3 = w3 - w2;
-  w5 = w5 * w3;
-  w1 = w1 + w5;
-  w0 = w0 * w1;
-  w0 = -w0;
-  if (r0) r0[0] = w0;
+  (void)iw; (void)mem;
+  w[0] = x0[2] - x0[0];
+  w[0] = 31.0 * w[0];
+  w[1] = w[0] / 0.004;
+  w[2] = sin(x0[0]);
+  w[3] = 0.8 * w[2];
+  w[0] = w[0] - w[3];
+  w[0] = w[0] / 0.031;
+  w[1] = w[1] + w[0];
+  w[1] = 31.0 * w[1];
+  w[3] = cos(x0[0]);
+  w[0] = w[3] * w[0];
+  w[2] = w[2] * x0[1];
+  w[2] = x0[1] * w[2];
+  w[0] = w[0] - w[2];
+  w[0] = 0.8 * w[0];
+  w[0] = w[1] + w[0];
+  w[0] = w[0] / 0.031;
+  w[0] = -w[0];
+  if (r0) r0[0] = w[0];
   return 0;
 }
 
-int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1]) {
+int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]) {
   const casadi_real* arg[1];
   casadi_real* res[1];
-  casadi_real out_alpha[1];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  res[0] = out_alpha;
-  link1_elastic_alpha(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_alpha, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) alpha[i] = out_alpha[i];
+  res[0] = work + 4;
+  link1_elastic_alpha(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 4, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) alpha[i] = work[4 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -344,7 +321,7 @@ int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 4;
   return 0;
 }
 
@@ -379,31 +356,31 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_alpha */
 
 /* ---- decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse) */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DECOUPLING)
 static const casadi_int link1_elastic_decoupling_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_decoupling_sp_out0[3] = {1, 1, 1};
 
 int link1_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real* r0 = res[0];
   (void)arg; (void)iw; (void)w; (void)mem;
-  casadi_real w0;
-  w0 = 250000.0;
-  if (r0) r0[0] = w0;
+  if (r0) r0[0] = 250000.0;
   return 0;
 }
 
-int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1]) {
+int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[1];
   casadi_real* res[1];
-  casadi_real out_Q[1];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  res[0] = out_Q;
-  link1_elastic_decoupling(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_Q, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) Q[i] = out_Q[i];
+  res[0] = work + 0;
+  link1_elastic_decoupling(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) Q[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -446,65 +423,56 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_decoupling */
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL)
 static const casadi_int link1_elastic_linearizing_control_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_linearizing_control_sp_in1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_linearizing_control_sp_out0[3] = {1, 1, 1};
 
 int link1_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
-  w0 = 0.000124;
-  w1 = x1 ? x1[0] : 0.0;
-  w2 = 32.25806451612903;
-  w3 = 31.0;
-  w4 = x0 ? x0[2] : 0.0;
-  w5 = x0 ? x0[0] : 0.0;
-  w4 = w4 - w5;
-  w4 = w3 * w4;
-  w6 = 0.004;
-  w6 = w4 / w6;
-  w7 = 0.8;
-  w8 = sin(w5);
-  w9 = w7 * w8;
-  w4 = w4 - w9;
-  w9 = 0.031;
-  w4 = w4 / w9;
-  w6 = w6 + w4;
-  w6 = w3 * w6;
-  w5 = cos(w5);
-  w5 = w5 * w4;
-  w4 = x0 ? x0[1] : 0.0;
-  w8 = w8 * w4;
-  w4 = w4 * w8;
-  w5 = w5 - w4;
-  w7 = w7 * w5;
-  w6 = w6 + w7;
-  w2 = w2 * w6;
-  w1 = w1 + w2;
-  w0 = w0 * w1;
-  w0 = w0 / w3;
-  if (r0) r0[0] = w0;
+  (void)iw; (void)mem;
+  w[0] = x0[2] - x0[0];
+  w[0] = 31.0 * w[0];
+  w[1] = w[0] / 0.004;
+  w[2] = sin(x0[0]);
+  w[3] = 0.8 * w[2];
+  w[0] = w[0] - w[3];
+  w[0] = w[0] / 0.031;
+  w[1] = w[1] + w[0];
+  w[1] = 31.0 * w[1];
+  w[3] = cos(x0[0]);
+  w[0] = w[3] * w[0];
+  w[2] = w[2] * x0[1];
+  w[2] = x0[1] * w[2];
+  w[0] = w[0] - w[2];
+  w[0] = 0.8 * w[0];
+  w[0] = w[1] + w[0];
+  w[0] = w[0] / 0.031;
+  w[0] = x1[0] + w[0];
+  w[0] = 0.000124 * w[0];
+  w[0] = w[0] / 31.0;
+  if (r0) r0[0] = w[0];
   return 0;
 }
 
-int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1]) {
+int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
-  casadi_real out_tau[1];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(v, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  res[0] = out_tau;
-  link1_elastic_linearizing_control(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_tau, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) tau[i] = out_tau[i];
+  res[0] = work + 4;
+  link1_elastic_linearizing_control(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 4, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) tau[i] = work[4 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -512,7 +480,7 @@ int link1_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_re
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 4;
   return 0;
 }
 
@@ -549,8 +517,10 @@ const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD)
 static const casadi_int link1_elastic_feedforward_sp_in0[3] = {1, 1, 1};
 static const casadi_int link1_elastic_feedforward_sp_in1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_feedforward_sp_in2[3] = {1, 1, 1};
@@ -562,65 +532,52 @@ static const casadi_int link1_elastic_feedforward_sp_out2[3] = {1, 1, 1};
 static const casadi_int link1_elastic_feedforward_sp_out3[3] = {1, 1, 1};
 
 int link1_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
-  const casadi_real* x4 = arg[4];
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : link1_elastic_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
   casadi_real* r2 = res[2];
   casadi_real* r3 = res[3];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
-  w0 = x0 ? x0[0] : 0.0;
-  w1 = 0.031;
-  w2 = x2 ? x2[0] : 0.0;
-  w3 = w1 * w2;
-  w4 = 0.8;
-  w5 = sin(w0);
-  w6 = w4 * w5;
-  w3 = w3 + w6;
-  w6 = 31.0;
-  w7 = w3 / w6;
-  w7 = w0 + w7;
-  if (r0) r0[0] = w7;
-  w7 = x1 ? x1[0] : 0.0;
-  w8 = x3 ? x3[0] : 0.0;
-  w8 = w1 * w8;
-  w0 = cos(w0);
-  w9 = w0 * w7;
-  w9 = w4 * w9;
-  w8 = w8 + w9;
-  w8 = w8 / w6;
-  w8 = w7 + w8;
-  if (r1) r1[0] = w8;
-  w8 = x4 ? x4[0] : 0.0;
-  w1 = w1 * w8;
-  w0 = w0 * w2;
-  w5 = w5 * w7;
-  w7 = w7 * w5;
-  w0 = w0 - w7;
-  w4 = w4 * w0;
-  w1 = w1 + w4;
-  w1 = w1 / w6;
-  w2 = w2 + w1;
-  if (r2) r2[0] = w2;
-  w1 = 0.004;
-  w1 = w1 * w2;
-  w1 = w1 + w3;
-  if (r3) r3[0] = w1;
+  (void)iw; (void)mem;
+  w[0] = 0.031 * x2[0];
+  w[1] = sin(x0[0]);
+  w[2] = 0.8 * w[1];
+  w[0] = w[0] + w[2];
+  w[2] = w[0] / 31.0;
+  w[2] = x0[0] + w[2];
+  if (r0) r0[0] = w[2];
+  w[2] = 0.031 * x3[0];
+  w[3] = cos(x0[0]);
+  w[4] = w[3] * x1[0];
+  w[4] = 0.8 * w[4];
+  w[2] = w[2] + w[4];
+  w[2] = w[2] / 31.0;
+  w[2] = x1[0] + w[2];
+  if (r1) r1[0] = w[2];
+  w[2] = 0.031 * x4[0];
+  w[3] = w[3] * x2[0];
+  w[1] = w[1] * x1[0];
+  w[1] = x1[0] * w[1];
+  w[1] = w[3] - w[1];
+  w[1] = 0.8 * w[1];
+  w[1] = w[2] + w[1];
+  w[1] = w[1] / 31.0;
+  w[1] = x2[0] + w[1];
+  if (r2) r2[0] = w[1];
+  w[1] = 0.004 * w[1];
+  w[0] = w[1] + w[0];
+  if (r3) r3[0] = w[0];
   return 0;
 }
 
-int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1]) {
+int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1], casadi_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[4];
-  casadi_real out_theta_d[1];
-  casadi_real out_dtheta_d[1];
-  casadi_real out_ddtheta_d[1];
-  casadi_real out_tau_d[1];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(q_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(dq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(ddq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -631,19 +588,19 @@ int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real d
   arg[2] = ddq_d;
   arg[3] = q3_d;
   arg[4] = q4_d;
-  res[0] = out_theta_d;
-  res[1] = out_dtheta_d;
-  res[2] = out_ddtheta_d;
-  res[3] = out_tau_d;
-  link1_elastic_feedforward(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_theta_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  if (!link1_elastic_all_finite(out_dtheta_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  if (!link1_elastic_all_finite(out_ddtheta_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  if (!link1_elastic_all_finite(out_tau_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) theta_d[i] = out_theta_d[i];
-  for (i = 0; i < 1; ++i) dtheta_d[i] = out_dtheta_d[i];
-  for (i = 0; i < 1; ++i) ddtheta_d[i] = out_ddtheta_d[i];
-  for (i = 0; i < 1; ++i) tau_d[i] = out_tau_d[i];
+  res[0] = work + 5;
+  res[1] = work + 6;
+  res[2] = work + 7;
+  res[3] = work + 8;
+  link1_elastic_feedforward(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 5, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 6, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 7, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 8, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) theta_d[i] = work[5 + i];
+  for (i = 0; i < 1; ++i) dtheta_d[i] = work[6 + i];
+  for (i = 0; i < 1; ++i) ddtheta_d[i] = work[7 + i];
+  for (i = 0; i < 1; ++i) tau_d[i] = work[8 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -651,7 +608,7 @@ int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 5;
   return 0;
 }
 
@@ -700,8 +657,10 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_feedforward */
 
 /* ---- controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
 static const casadi_int link1_elastic_controller_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_controller_sp_in1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_sp_in2[3] = {1, 1, 1};
@@ -711,82 +670,61 @@ static const casadi_int link1_elastic_controller_sp_in5[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_sp_out0[3] = {1, 1, 1};
 
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
-  const casadi_real* x4 = arg[4];
-  const casadi_real* x5 = arg[5];
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : link1_elastic_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : link1_elastic_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14;
-  w0 = 0.000124;
-  w1 = x5 ? x5[0] : 0.0;
-  w2 = 130000.0;
-  w3 = x1 ? x1[0] : 0.0;
-  w4 = x0 ? x0[0] : 0.0;
-  w3 = w3 - w4;
-  w2 = w2 * w3;
-  w3 = 25000.0;
-  w5 = x2 ? x2[0] : 0.0;
-  w6 = x0 ? x0[1] : 0.0;
-  w5 = w5 - w6;
-  w3 = w3 * w5;
-  w2 = w2 + w3;
-  w3 = 1925.0;
-  w5 = x3 ? x3[0] : 0.0;
-  w7 = 31.0;
-  w8 = x0 ? x0[2] : 0.0;
-  w8 = w8 - w4;
-  w8 = w7 * w8;
-  w9 = 0.8;
-  w10 = sin(w4);
-  w11 = w9 * w10;
-  w11 = w8 - w11;
-  w12 = 0.031;
-  w11 = w11 / w12;
-  w5 = w5 - w11;
-  w3 = w3 * w5;
-  w2 = w2 + w3;
-  w3 = 70.0;
-  w5 = x4 ? x4[0] : 0.0;
-  w12 = 32.25806451612903;
-  w13 = x0 ? x0[3] : 0.0;
-  w13 = w13 - w6;
-  w13 = w7 * w13;
-  w4 = cos(w4);
-  w14 = w4 * w6;
-  w14 = w9 * w14;
-  w13 = w13 - w14;
-  w13 = w12 * w13;
-  w5 = w5 - w13;
-  w3 = w3 * w5;
-  w2 = w2 + w3;
-  w1 = w1 + w2;
-  w2 = 0.004;
-  w8 = w8 / w2;
-  w8 = w8 + w11;
-  w8 = w7 * w8;
-  w4 = w4 * w11;
-  w10 = w10 * w6;
-  w6 = w6 * w10;
-  w4 = w4 - w6;
-  w9 = w9 * w4;
-  w8 = w8 + w9;
-  w12 = w12 * w8;
-  w1 = w1 + w12;
-  w0 = w0 * w1;
-  w0 = w0 / w7;
-  if (r0) r0[0] = w0;
+  (void)iw; (void)mem;
+  w[0] = x1[0] - x0[0];
+  w[0] = 130000.0 * w[0];
+  w[1] = x2[0] - x0[1];
+  w[1] = 25000.0 * w[1];
+  w[0] = w[0] + w[1];
+  w[1] = x0[2] - x0[0];
+  w[1] = 31.0 * w[1];
+  w[2] = sin(x0[0]);
+  w[3] = 0.8 * w[2];
+  w[3] = w[1] - w[3];
+  w[3] = w[3] / 0.031;
+  w[4] = x3[0] - w[3];
+  w[4] = 1925.0 * w[4];
+  w[0] = w[0] + w[4];
+  w[4] = x0[3] - x0[1];
+  w[4] = 31.0 * w[4];
+  w[5] = cos(x0[0]);
+  w[6] = w[5] * x0[1];
+  w[6] = 0.8 * w[6];
+  w[4] = w[4] - w[6];
+  w[4] = w[4] / 0.031;
+  w[4] = x4[0] - w[4];
+  w[4] = 70.0 * w[4];
+  w[0] = w[0] + w[4];
+  w[0] = x5[0] + w[0];
+  w[1] = w[1] / 0.004;
+  w[1] = w[1] + w[3];
+  w[1] = 31.0 * w[1];
+  w[3] = w[5] * w[3];
+  w[2] = w[2] * x0[1];
+  w[2] = x0[1] * w[2];
+  w[2] = w[3] - w[2];
+  w[2] = 0.8 * w[2];
+  w[1] = w[1] + w[2];
+  w[1] = w[1] / 0.031;
+  w[0] = w[0] + w[1];
+  w[0] = 0.000124 * w[0];
+  w[0] = w[0] / 31.0;
+  if (r0) r0[0] = w[0];
   return 0;
 }
 
-int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1]) {
+int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
-  casadi_real out_tau[1];
   int i;
+  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(q_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(dq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -799,10 +737,10 @@ int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[
   arg[3] = ddq_d;
   arg[4] = q3_d;
   arg[5] = q4_d;
-  res[0] = out_tau;
-  link1_elastic_controller(arg, res, 0, 0, 0);
-  if (!link1_elastic_all_finite(out_tau, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) tau[i] = out_tau[i];
+  res[0] = work + 7;
+  link1_elastic_controller(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 7, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) tau[i] = work[7 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -810,7 +748,7 @@ int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 7;
   return 0;
 }
 
@@ -855,3 +793,4 @@ const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* link1_elastic_controller */

@@ -6,11 +6,25 @@
  * Two interfaces for every function:
  *  - CasADi's external ABI, link1_elastic_<fn>(arg, res, iw, w, mem) with _work, _n_in, _n_out,
  *    _name_in, _name_out, _sparsity_in, _sparsity_out, so casadi.external() loads this library;
- *  - a flat firmware API, link1_elastic_<fn>_flat(named arrays...), returning a status:
+ *  - a flat firmware API, link1_elastic_<fn>_flat(named arrays..., work), returning a status:
  *    LINK1_ELASTIC_OK, or a nonzero code with the outputs left untouched.
  * All arrays are dense; matrices are column-major.
- * No heap, no writable globals, re-entrant. Work arrays: none (sz_iw = sz_w = 0);
- * temporaries live on the stack, their number per function is given below.
+ *
+ * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
+ * work array). The temporaries of a function live in the caller's work array, not on the
+ * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
+ * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
+ * the caller's arrays only once they are known to be finite). LINK1_ELASTIC_SZ_WORK_MAX fits
+ * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
+ * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
+ * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
+ * values in registers spills at most one copy of every value that can be live at once
+ * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
+ * measured figures and per-call instruction counts).
+ *
+ * Compile only some functions: define LINK1_ELASTIC_SELECT and LINK1_ELASTIC_WITH_<FN> for each
+ * one wanted (e.g. -DLINK1_ELASTIC_SELECT -DLINK1_ELASTIC_WITH_CONTROLLER).
  */
 #ifndef LINK1_ELASTIC_H
 #define LINK1_ELASTIC_H
@@ -29,6 +43,7 @@ extern "C" {
 #define LINK1_ELASTIC_OK 0
 #define LINK1_ELASTIC_ERR_NONFINITE_INPUT 1
 #define LINK1_ELASTIC_ERR_NONFINITE_OUTPUT 2
+#define LINK1_ELASTIC_ERR_NULL_WORK 3
 
 #define LINK1_ELASTIC_N 1
 #define LINK1_ELASTIC_NP 0
@@ -46,14 +61,23 @@ extern "C" {
 #define LINK1_ELASTIC_Z_DQ 1
 #define LINK1_ELASTIC_Z_DDQ 2
 #define LINK1_ELASTIC_Z_Q3 3
+#define LINK1_ELASTIC_SZ_WORK_MAX 9
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[4], u[1]
  * outputs: dx[4]
- * operations: 23, stack temporaries: 3 (24 bytes)
+ * operations: 23
+ * work: LINK1_ELASTIC_DYNAMICS_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_DYNAMICS_SZ_WORK = 6 reals (48 bytes, flat)
+ * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 296 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_DYNAMICS_SZ_ARG 2
+#define LINK1_ELASTIC_DYNAMICS_SZ_RES 1
+#define LINK1_ELASTIC_DYNAMICS_SZ_IW 0
+#define LINK1_ELASTIC_DYNAMICS_SZ_W 2
+#define LINK1_ELASTIC_DYNAMICS_SZ_WORK 6
+#define LINK1_ELASTIC_DYNAMICS_STACK_BOUND 296
 int link1_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4]);
+int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]);
 int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_dynamics_n_in(void);
 casadi_int link1_elastic_dynamics_n_out(void);
@@ -61,18 +85,22 @@ const char* link1_elastic_dynamics_name_in(casadi_int i);
 const char* link1_elastic_dynamics_name_out(casadi_int i);
 const casadi_int* link1_elastic_dynamics_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_DYNAMICS_SZ_ARG 2
-#define LINK1_ELASTIC_DYNAMICS_SZ_RES 1
-#define LINK1_ELASTIC_DYNAMICS_SZ_IW 0
-#define LINK1_ELASTIC_DYNAMICS_SZ_W 0
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[4]
  * outputs: z[4]
- * operations: 25, stack temporaries: 6 (48 bytes)
+ * operations: 24
+ * work: LINK1_ELASTIC_PSI_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_PSI_SZ_WORK = 6 reals (48 bytes, flat)
+ * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 272 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_PSI_SZ_ARG 1
+#define LINK1_ELASTIC_PSI_SZ_RES 1
+#define LINK1_ELASTIC_PSI_SZ_IW 0
+#define LINK1_ELASTIC_PSI_SZ_W 2
+#define LINK1_ELASTIC_PSI_SZ_WORK 6
+#define LINK1_ELASTIC_PSI_STACK_BOUND 272
 int link1_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4]);
+int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real work[LINK1_ELASTIC_PSI_SZ_WORK]);
 int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_psi_n_in(void);
 casadi_int link1_elastic_psi_n_out(void);
@@ -80,18 +108,22 @@ const char* link1_elastic_psi_name_in(casadi_int i);
 const char* link1_elastic_psi_name_out(casadi_int i);
 const casadi_int* link1_elastic_psi_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_PSI_SZ_ARG 1
-#define LINK1_ELASTIC_PSI_SZ_RES 1
-#define LINK1_ELASTIC_PSI_SZ_IW 0
-#define LINK1_ELASTIC_PSI_SZ_W 0
 
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)
  * inputs: z[4]
  * outputs: x[4]
- * operations: 24, stack temporaries: 6 (48 bytes)
+ * operations: 24
+ * work: LINK1_ELASTIC_PSI_INV_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_PSI_INV_SZ_WORK = 6 reals (48 bytes, flat)
+ * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 272 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_PSI_INV_SZ_ARG 1
+#define LINK1_ELASTIC_PSI_INV_SZ_RES 1
+#define LINK1_ELASTIC_PSI_INV_SZ_IW 0
+#define LINK1_ELASTIC_PSI_INV_SZ_W 2
+#define LINK1_ELASTIC_PSI_INV_SZ_WORK 6
+#define LINK1_ELASTIC_PSI_INV_STACK_BOUND 272
 int link1_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4]);
+int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]);
 int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_psi_inv_n_in(void);
 casadi_int link1_elastic_psi_inv_n_out(void);
@@ -99,18 +131,22 @@ const char* link1_elastic_psi_inv_name_in(casadi_int i);
 const char* link1_elastic_psi_inv_name_out(casadi_int i);
 const casadi_int* link1_elastic_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_PSI_INV_SZ_ARG 1
-#define LINK1_ELASTIC_PSI_INV_SZ_RES 1
-#define LINK1_ELASTIC_PSI_INV_SZ_IW 0
-#define LINK1_ELASTIC_PSI_INV_SZ_W 0
 
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[4]
  * outputs: alpha[1]
- * operations: 27, stack temporaries: 8 (64 bytes)
+ * operations: 26
+ * work: LINK1_ELASTIC_ALPHA_SZ_W = 4 reals (32 bytes, ABI), LINK1_ELASTIC_ALPHA_SZ_WORK = 5 reals (40 bytes, flat)
+ * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 288 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_ALPHA_SZ_ARG 1
+#define LINK1_ELASTIC_ALPHA_SZ_RES 1
+#define LINK1_ELASTIC_ALPHA_SZ_IW 0
+#define LINK1_ELASTIC_ALPHA_SZ_W 4
+#define LINK1_ELASTIC_ALPHA_SZ_WORK 5
+#define LINK1_ELASTIC_ALPHA_STACK_BOUND 288
 int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1]);
+int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]);
 int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_alpha_n_in(void);
 casadi_int link1_elastic_alpha_n_out(void);
@@ -118,18 +154,22 @@ const char* link1_elastic_alpha_name_in(casadi_int i);
 const char* link1_elastic_alpha_name_out(casadi_int i);
 const casadi_int* link1_elastic_alpha_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_ALPHA_SZ_ARG 1
-#define LINK1_ELASTIC_ALPHA_SZ_RES 1
-#define LINK1_ELASTIC_ALPHA_SZ_IW 0
-#define LINK1_ELASTIC_ALPHA_SZ_W 0
 
 /* decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)
  * inputs: x[4]
  * outputs: Q[1]
- * operations: 2, stack temporaries: 1 (8 bytes)
+ * operations: 2
+ * work: LINK1_ELASTIC_DECOUPLING_SZ_W = 0 reals (0 bytes, ABI), LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat)
+ * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 256 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_DECOUPLING_SZ_ARG 1
+#define LINK1_ELASTIC_DECOUPLING_SZ_RES 1
+#define LINK1_ELASTIC_DECOUPLING_SZ_IW 0
+#define LINK1_ELASTIC_DECOUPLING_SZ_W 0
+#define LINK1_ELASTIC_DECOUPLING_SZ_WORK 1
+#define LINK1_ELASTIC_DECOUPLING_STACK_BOUND 256
 int link1_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1]);
+int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_DECOUPLING_SZ_WORK]);
 int link1_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_decoupling_n_in(void);
 casadi_int link1_elastic_decoupling_n_out(void);
@@ -137,18 +177,22 @@ const char* link1_elastic_decoupling_name_in(casadi_int i);
 const char* link1_elastic_decoupling_name_out(casadi_int i);
 const casadi_int* link1_elastic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_DECOUPLING_SZ_ARG 1
-#define LINK1_ELASTIC_DECOUPLING_SZ_RES 1
-#define LINK1_ELASTIC_DECOUPLING_SZ_IW 0
-#define LINK1_ELASTIC_DECOUPLING_SZ_W 0
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[4], v[1]
  * outputs: tau[1]
- * operations: 31, stack temporaries: 10 (80 bytes)
+ * operations: 30
+ * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W = 4 reals (32 bytes, ABI), LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 5 reals (40 bytes, flat)
+ * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W 4
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 5
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 312
 int link1_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1]);
+int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int link1_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_linearizing_control_n_in(void);
 casadi_int link1_elastic_linearizing_control_n_out(void);
@@ -156,18 +200,22 @@ const char* link1_elastic_linearizing_control_name_in(casadi_int i);
 const char* link1_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* link1_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
-#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
-#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
-#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
 
 /* feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
  * inputs: q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: theta_d[1], dtheta_d[1], ddtheta_d[1], tau_d[1]
- * operations: 37, stack temporaries: 10 (80 bytes)
+ * operations: 37
+ * work: LINK1_ELASTIC_FEEDFORWARD_SZ_W = 5 reals (40 bytes, ABI), LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 9 reals (72 bytes, flat)
+ * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 416 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_FEEDFORWARD_SZ_ARG 5
+#define LINK1_ELASTIC_FEEDFORWARD_SZ_RES 4
+#define LINK1_ELASTIC_FEEDFORWARD_SZ_IW 0
+#define LINK1_ELASTIC_FEEDFORWARD_SZ_W 5
+#define LINK1_ELASTIC_FEEDFORWARD_SZ_WORK 9
+#define LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND 416
 int link1_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1]);
+int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1], casadi_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_feedforward_n_in(void);
 casadi_int link1_elastic_feedforward_n_out(void);
@@ -175,18 +223,22 @@ const char* link1_elastic_feedforward_name_in(casadi_int i);
 const char* link1_elastic_feedforward_name_out(casadi_int i);
 const casadi_int* link1_elastic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_FEEDFORWARD_SZ_ARG 5
-#define LINK1_ELASTIC_FEEDFORWARD_SZ_RES 4
-#define LINK1_ELASTIC_FEEDFORWARD_SZ_IW 0
-#define LINK1_ELASTIC_FEEDFORWARD_SZ_W 0
 
 /* controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
- * operations: 58, stack temporaries: 15 (120 bytes)
+ * operations: 57
+ * work: LINK1_ELASTIC_CONTROLLER_SZ_W = 7 reals (56 bytes, ABI), LINK1_ELASTIC_CONTROLLER_SZ_WORK = 8 reals (64 bytes, flat)
+ * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 432 bytes for the flat call, excluding libm
  */
+#define LINK1_ELASTIC_CONTROLLER_SZ_ARG 6
+#define LINK1_ELASTIC_CONTROLLER_SZ_RES 1
+#define LINK1_ELASTIC_CONTROLLER_SZ_IW 0
+#define LINK1_ELASTIC_CONTROLLER_SZ_W 7
+#define LINK1_ELASTIC_CONTROLLER_SZ_WORK 8
+#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 432
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1]);
+int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
 int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int link1_elastic_controller_n_in(void);
 casadi_int link1_elastic_controller_n_out(void);
@@ -194,10 +246,6 @@ const char* link1_elastic_controller_name_in(casadi_int i);
 const char* link1_elastic_controller_name_out(casadi_int i);
 const casadi_int* link1_elastic_controller_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i);
-#define LINK1_ELASTIC_CONTROLLER_SZ_ARG 6
-#define LINK1_ELASTIC_CONTROLLER_SZ_RES 1
-#define LINK1_ELASTIC_CONTROLLER_SZ_IW 0
-#define LINK1_ELASTIC_CONTROLLER_SZ_W 0
 
 #ifdef __cplusplus
 }

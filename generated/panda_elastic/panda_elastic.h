@@ -6,11 +6,25 @@
  * Two interfaces for every function:
  *  - CasADi's external ABI, panda_elastic_<fn>(arg, res, iw, w, mem) with _work, _n_in, _n_out,
  *    _name_in, _name_out, _sparsity_in, _sparsity_out, so casadi.external() loads this library;
- *  - a flat firmware API, panda_elastic_<fn>_flat(named arrays...), returning a status:
+ *  - a flat firmware API, panda_elastic_<fn>_flat(named arrays..., work), returning a status:
  *    PANDA_ELASTIC_OK, or a nonzero code with the outputs left untouched.
  * All arrays are dense; matrices are column-major.
- * No heap, no writable globals, re-entrant. Work arrays: none (sz_iw = sz_w = 0);
- * temporaries live on the stack, their number per function is given below.
+ *
+ * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
+ * work array). The temporaries of a function live in the caller's work array, not on the
+ * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
+ * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
+ * the caller's arrays only once they are known to be finite). PANDA_ELASTIC_SZ_WORK_MAX fits
+ * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
+ * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
+ * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
+ * values in registers spills at most one copy of every value that can be live at once
+ * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
+ * measured figures and per-call instruction counts).
+ *
+ * Compile only some functions: define PANDA_ELASTIC_SELECT and PANDA_ELASTIC_WITH_<FN> for each
+ * one wanted (e.g. -DPANDA_ELASTIC_SELECT -DPANDA_ELASTIC_WITH_CONTROLLER).
  */
 #ifndef PANDA_ELASTIC_H
 #define PANDA_ELASTIC_H
@@ -29,6 +43,7 @@ extern "C" {
 #define PANDA_ELASTIC_OK 0
 #define PANDA_ELASTIC_ERR_NONFINITE_INPUT 1
 #define PANDA_ELASTIC_ERR_NONFINITE_OUTPUT 2
+#define PANDA_ELASTIC_ERR_NULL_WORK 3
 
 #define PANDA_ELASTIC_N 7
 #define PANDA_ELASTIC_NP 0
@@ -46,14 +61,23 @@ extern "C" {
 #define PANDA_ELASTIC_Z_DQ 7
 #define PANDA_ELASTIC_Z_DDQ 14
 #define PANDA_ELASTIC_Z_Q3 21
+#define PANDA_ELASTIC_SZ_WORK_MAX 456
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[28], u[7]
  * outputs: dx[28]
- * operations: 2702, stack temporaries: 195 (1560 bytes)
+ * operations: 2599
+ * work: PANDA_ELASTIC_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_DYNAMICS_SZ_WORK = 146 reals (1168 bytes, flat)
+ * stack: at most PANDA_ELASTIC_DYNAMICS_STACK_BOUND = 1464 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_DYNAMICS_SZ_ARG 2
+#define PANDA_ELASTIC_DYNAMICS_SZ_RES 1
+#define PANDA_ELASTIC_DYNAMICS_SZ_IW 0
+#define PANDA_ELASTIC_DYNAMICS_SZ_W 118
+#define PANDA_ELASTIC_DYNAMICS_SZ_WORK 146
+#define PANDA_ELASTIC_DYNAMICS_STACK_BOUND 1464
 int panda_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28]);
+int panda_elastic_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_DYNAMICS_SZ_WORK]);
 int panda_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_dynamics_n_in(void);
 casadi_int panda_elastic_dynamics_n_out(void);
@@ -61,18 +85,22 @@ const char* panda_elastic_dynamics_name_in(casadi_int i);
 const char* panda_elastic_dynamics_name_out(casadi_int i);
 const casadi_int* panda_elastic_dynamics_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_dynamics_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_DYNAMICS_SZ_ARG 2
-#define PANDA_ELASTIC_DYNAMICS_SZ_RES 1
-#define PANDA_ELASTIC_DYNAMICS_SZ_IW 0
-#define PANDA_ELASTIC_DYNAMICS_SZ_W 0
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 7241, stack temporaries: 686 (5488 bytes)
+ * operations: 4481
+ * work: PANDA_ELASTIC_PSI_SZ_W = 311 reals (2488 bytes, ABI), PANDA_ELASTIC_PSI_SZ_WORK = 339 reals (2712 bytes, flat)
+ * stack: at most PANDA_ELASTIC_PSI_STACK_BOUND = 2936 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_PSI_SZ_ARG 1
+#define PANDA_ELASTIC_PSI_SZ_RES 1
+#define PANDA_ELASTIC_PSI_SZ_IW 0
+#define PANDA_ELASTIC_PSI_SZ_W 311
+#define PANDA_ELASTIC_PSI_SZ_WORK 339
+#define PANDA_ELASTIC_PSI_STACK_BOUND 2936
 int panda_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_psi_flat(const casadi_real x[28], casadi_real z[28]);
+int panda_elastic_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_PSI_SZ_WORK]);
 int panda_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_psi_n_in(void);
 casadi_int panda_elastic_psi_n_out(void);
@@ -80,18 +108,22 @@ const char* panda_elastic_psi_name_in(casadi_int i);
 const char* panda_elastic_psi_name_out(casadi_int i);
 const casadi_int* panda_elastic_psi_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_psi_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_PSI_SZ_ARG 1
-#define PANDA_ELASTIC_PSI_SZ_RES 1
-#define PANDA_ELASTIC_PSI_SZ_IW 0
-#define PANDA_ELASTIC_PSI_SZ_W 0
 
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)
  * inputs: z[28]
  * outputs: x[28]
- * operations: 2740, stack temporaries: 325 (2600 bytes)
+ * operations: 2542
+ * work: PANDA_ELASTIC_PSI_INV_SZ_W = 206 reals (1648 bytes, ABI), PANDA_ELASTIC_PSI_INV_SZ_WORK = 234 reals (1872 bytes, flat)
+ * stack: at most PANDA_ELASTIC_PSI_INV_STACK_BOUND = 2096 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_PSI_INV_SZ_ARG 1
+#define PANDA_ELASTIC_PSI_INV_SZ_RES 1
+#define PANDA_ELASTIC_PSI_INV_SZ_IW 0
+#define PANDA_ELASTIC_PSI_INV_SZ_W 206
+#define PANDA_ELASTIC_PSI_INV_SZ_WORK 234
+#define PANDA_ELASTIC_PSI_INV_STACK_BOUND 2096
 int panda_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_psi_inv_flat(const casadi_real z[28], casadi_real x[28]);
+int panda_elastic_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_ELASTIC_PSI_INV_SZ_WORK]);
 int panda_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_psi_inv_n_in(void);
 casadi_int panda_elastic_psi_inv_n_out(void);
@@ -99,18 +131,22 @@ const char* panda_elastic_psi_inv_name_in(casadi_int i);
 const char* panda_elastic_psi_inv_name_out(casadi_int i);
 const casadi_int* panda_elastic_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_psi_inv_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_PSI_INV_SZ_ARG 1
-#define PANDA_ELASTIC_PSI_INV_SZ_RES 1
-#define PANDA_ELASTIC_PSI_INV_SZ_IW 0
-#define PANDA_ELASTIC_PSI_INV_SZ_W 0
 
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 16564, stack temporaries: 1347 (10776 bytes)
+ * operations: 6991
+ * work: PANDA_ELASTIC_ALPHA_SZ_W = 421 reals (3368 bytes, ABI), PANDA_ELASTIC_ALPHA_SZ_WORK = 428 reals (3424 bytes, flat)
+ * stack: at most PANDA_ELASTIC_ALPHA_STACK_BOUND = 3816 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_ALPHA_SZ_ARG 1
+#define PANDA_ELASTIC_ALPHA_SZ_RES 1
+#define PANDA_ELASTIC_ALPHA_SZ_IW 0
+#define PANDA_ELASTIC_ALPHA_SZ_W 421
+#define PANDA_ELASTIC_ALPHA_SZ_WORK 428
+#define PANDA_ELASTIC_ALPHA_STACK_BOUND 3816
 int panda_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_alpha_flat(const casadi_real x[28], casadi_real alpha[7]);
+int panda_elastic_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_ALPHA_SZ_WORK]);
 int panda_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_alpha_n_in(void);
 casadi_int panda_elastic_alpha_n_out(void);
@@ -118,18 +154,22 @@ const char* panda_elastic_alpha_name_in(casadi_int i);
 const char* panda_elastic_alpha_name_out(casadi_int i);
 const casadi_int* panda_elastic_alpha_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_alpha_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_ALPHA_SZ_ARG 1
-#define PANDA_ELASTIC_ALPHA_SZ_RES 1
-#define PANDA_ELASTIC_ALPHA_SZ_IW 0
-#define PANDA_ELASTIC_ALPHA_SZ_W 0
 
 /* decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
- * operations: 1887, stack temporaries: 111 (888 bytes)
+ * operations: 1887
+ * work: PANDA_ELASTIC_DECOUPLING_SZ_W = 98 reals (784 bytes, ABI), PANDA_ELASTIC_DECOUPLING_SZ_WORK = 147 reals (1176 bytes, flat)
+ * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 1232 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_DECOUPLING_SZ_ARG 1
+#define PANDA_ELASTIC_DECOUPLING_SZ_RES 1
+#define PANDA_ELASTIC_DECOUPLING_SZ_IW 0
+#define PANDA_ELASTIC_DECOUPLING_SZ_W 98
+#define PANDA_ELASTIC_DECOUPLING_SZ_WORK 147
+#define PANDA_ELASTIC_DECOUPLING_STACK_BOUND 1232
 int panda_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_decoupling_flat(const casadi_real x[28], casadi_real Q[49]);
+int panda_elastic_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_DECOUPLING_SZ_WORK]);
 int panda_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_decoupling_n_in(void);
 casadi_int panda_elastic_decoupling_n_out(void);
@@ -137,18 +177,22 @@ const char* panda_elastic_decoupling_name_in(casadi_int i);
 const char* panda_elastic_decoupling_name_out(casadi_int i);
 const casadi_int* panda_elastic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_decoupling_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_DECOUPLING_SZ_ARG 1
-#define PANDA_ELASTIC_DECOUPLING_SZ_RES 1
-#define PANDA_ELASTIC_DECOUPLING_SZ_IW 0
-#define PANDA_ELASTIC_DECOUPLING_SZ_W 0
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 17007, stack temporaries: 1369 (10952 bytes)
+ * operations: 7105
+ * work: PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W = 447 reals (3576 bytes, ABI), PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 454 reals (3632 bytes, flat)
+ * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4096 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W 447
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 454
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4096
 int panda_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7]);
+int panda_elastic_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_linearizing_control_n_in(void);
 casadi_int panda_elastic_linearizing_control_n_out(void);
@@ -156,18 +200,22 @@ const char* panda_elastic_linearizing_control_name_in(casadi_int i);
 const char* panda_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* panda_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_linearizing_control_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
 
 /* feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
- * operations: 5423, stack temporaries: 456 (3648 bytes)
+ * operations: 4500
+ * work: PANDA_ELASTIC_FEEDFORWARD_SZ_W = 337 reals (2696 bytes, ABI), PANDA_ELASTIC_FEEDFORWARD_SZ_WORK = 365 reals (2920 bytes, flat)
+ * stack: at most PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND = 3312 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_FEEDFORWARD_SZ_ARG 5
+#define PANDA_ELASTIC_FEEDFORWARD_SZ_RES 4
+#define PANDA_ELASTIC_FEEDFORWARD_SZ_IW 0
+#define PANDA_ELASTIC_FEEDFORWARD_SZ_W 337
+#define PANDA_ELASTIC_FEEDFORWARD_SZ_WORK 365
+#define PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND 3312
 int panda_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7]);
+int panda_elastic_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_feedforward_n_in(void);
 casadi_int panda_elastic_feedforward_n_out(void);
@@ -175,18 +223,22 @@ const char* panda_elastic_feedforward_name_in(casadi_int i);
 const char* panda_elastic_feedforward_name_out(casadi_int i);
 const casadi_int* panda_elastic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_feedforward_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_FEEDFORWARD_SZ_ARG 5
-#define PANDA_ELASTIC_FEEDFORWARD_SZ_RES 4
-#define PANDA_ELASTIC_FEEDFORWARD_SZ_IW 0
-#define PANDA_ELASTIC_FEEDFORWARD_SZ_W 0
 
 /* controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 17123, stack temporaries: 1380 (11040 bytes)
+ * operations: 7221
+ * work: PANDA_ELASTIC_CONTROLLER_SZ_W = 449 reals (3592 bytes, ABI), PANDA_ELASTIC_CONTROLLER_SZ_WORK = 456 reals (3648 bytes, flat)
+ * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 4400 bytes for the flat call, excluding libm
  */
+#define PANDA_ELASTIC_CONTROLLER_SZ_ARG 6
+#define PANDA_ELASTIC_CONTROLLER_SZ_RES 1
+#define PANDA_ELASTIC_CONTROLLER_SZ_IW 0
+#define PANDA_ELASTIC_CONTROLLER_SZ_W 449
+#define PANDA_ELASTIC_CONTROLLER_SZ_WORK 456
+#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 4400
 int panda_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7]);
+int panda_elastic_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_SZ_WORK]);
 int panda_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_controller_n_in(void);
 casadi_int panda_elastic_controller_n_out(void);
@@ -194,10 +246,6 @@ const char* panda_elastic_controller_name_in(casadi_int i);
 const char* panda_elastic_controller_name_out(casadi_int i);
 const casadi_int* panda_elastic_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_controller_sparsity_out(casadi_int i);
-#define PANDA_ELASTIC_CONTROLLER_SZ_ARG 6
-#define PANDA_ELASTIC_CONTROLLER_SZ_RES 1
-#define PANDA_ELASTIC_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_CONTROLLER_SZ_W 0
 
 #ifdef __cplusplus
 }

@@ -6,11 +6,25 @@
  * Two interfaces for every function:
  *  - CasADi's external ABI, panda_rigid_<fn>(arg, res, iw, w, mem) with _work, _n_in, _n_out,
  *    _name_in, _name_out, _sparsity_in, _sparsity_out, so casadi.external() loads this library;
- *  - a flat firmware API, panda_rigid_<fn>_flat(named arrays...), returning a status:
+ *  - a flat firmware API, panda_rigid_<fn>_flat(named arrays..., work), returning a status:
  *    PANDA_RIGID_OK, or a nonzero code with the outputs left untouched.
  * All arrays are dense; matrices are column-major.
- * No heap, no writable globals, re-entrant. Work arrays: none (sz_iw = sz_w = 0);
- * temporaries live on the stack, their number per function is given below.
+ *
+ * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
+ * work array). The temporaries of a function live in the caller's work array, not on the
+ * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
+ * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
+ * the caller's arrays only once they are known to be finite). PANDA_RIGID_SZ_WORK_MAX fits
+ * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
+ * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
+ * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
+ * values in registers spills at most one copy of every value that can be live at once
+ * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
+ * measured figures and per-call instruction counts).
+ *
+ * Compile only some functions: define PANDA_RIGID_SELECT and PANDA_RIGID_WITH_<FN> for each
+ * one wanted (e.g. -DPANDA_RIGID_SELECT -DPANDA_RIGID_WITH_CONTROLLER).
  */
 #ifndef PANDA_RIGID_H
 #define PANDA_RIGID_H
@@ -29,6 +43,7 @@ extern "C" {
 #define PANDA_RIGID_OK 0
 #define PANDA_RIGID_ERR_NONFINITE_INPUT 1
 #define PANDA_RIGID_ERR_NONFINITE_OUTPUT 2
+#define PANDA_RIGID_ERR_NULL_WORK 3
 
 #define PANDA_RIGID_N 7
 #define PANDA_RIGID_NP 0
@@ -39,14 +54,23 @@ extern "C" {
 #define PANDA_RIGID_X_DQ 7
 #define PANDA_RIGID_U_TAU 0
 #define PANDA_RIGID_Y_Q 0
+#define PANDA_RIGID_SZ_WORK_MAX 503
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[14], u[7]
  * outputs: dx[14]
- * operations: 2614, stack temporaries: 186 (1488 bytes)
+ * operations: 2614
+ * work: PANDA_RIGID_DYNAMICS_SZ_W = 143 reals (1144 bytes, ABI), PANDA_RIGID_DYNAMICS_SZ_WORK = 157 reals (1256 bytes, flat)
+ * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1552 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_DYNAMICS_SZ_ARG 2
+#define PANDA_RIGID_DYNAMICS_SZ_RES 1
+#define PANDA_RIGID_DYNAMICS_SZ_IW 0
+#define PANDA_RIGID_DYNAMICS_SZ_W 143
+#define PANDA_RIGID_DYNAMICS_SZ_WORK 157
+#define PANDA_RIGID_DYNAMICS_STACK_BOUND 1552
 int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14]);
+int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
 int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_dynamics_n_in(void);
 casadi_int panda_rigid_dynamics_n_out(void);
@@ -54,18 +78,22 @@ const char* panda_rigid_dynamics_name_in(casadi_int i);
 const char* panda_rigid_dynamics_name_out(casadi_int i);
 const casadi_int* panda_rigid_dynamics_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
-#define PANDA_RIGID_DYNAMICS_SZ_ARG 2
-#define PANDA_RIGID_DYNAMICS_SZ_RES 1
-#define PANDA_RIGID_DYNAMICS_SZ_IW 0
-#define PANDA_RIGID_DYNAMICS_SZ_W 0
 
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[7]
  * outputs: M[7x7]
- * operations: 1268, stack temporaries: 110 (880 bytes)
+ * operations: 1268
+ * work: PANDA_RIGID_MASS_MATRIX_SZ_W = 98 reals (784 bytes, ABI), PANDA_RIGID_MASS_MATRIX_SZ_WORK = 147 reals (1176 bytes, flat)
+ * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1064 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
+#define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
+#define PANDA_RIGID_MASS_MATRIX_SZ_IW 0
+#define PANDA_RIGID_MASS_MATRIX_SZ_W 98
+#define PANDA_RIGID_MASS_MATRIX_SZ_WORK 147
+#define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1064
 int panda_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49]);
+int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casadi_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]);
 int panda_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_mass_matrix_n_in(void);
 casadi_int panda_rigid_mass_matrix_n_out(void);
@@ -73,18 +101,22 @@ const char* panda_rigid_mass_matrix_name_in(casadi_int i);
 const char* panda_rigid_mass_matrix_name_out(casadi_int i);
 const casadi_int* panda_rigid_mass_matrix_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i);
-#define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
-#define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
-#define PANDA_RIGID_MASS_MATRIX_SZ_IW 0
-#define PANDA_RIGID_MASS_MATRIX_SZ_W 0
 
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
  * inputs: q[7], dq[7]
  * outputs: N[7]
- * operations: 1101, stack temporaries: 187 (1496 bytes)
+ * operations: 1101
+ * work: PANDA_RIGID_BIAS_SZ_W = 115 reals (920 bytes, ABI), PANDA_RIGID_BIAS_SZ_WORK = 122 reals (976 bytes, flat)
+ * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1272 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_BIAS_SZ_ARG 2
+#define PANDA_RIGID_BIAS_SZ_RES 1
+#define PANDA_RIGID_BIAS_SZ_IW 0
+#define PANDA_RIGID_BIAS_SZ_W 115
+#define PANDA_RIGID_BIAS_SZ_WORK 122
+#define PANDA_RIGID_BIAS_STACK_BOUND 1272
 int panda_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real N[7]);
+int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real N[7], casadi_real work[PANDA_RIGID_BIAS_SZ_WORK]);
 int panda_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_bias_n_in(void);
 casadi_int panda_rigid_bias_n_out(void);
@@ -92,18 +124,22 @@ const char* panda_rigid_bias_name_in(casadi_int i);
 const char* panda_rigid_bias_name_out(casadi_int i);
 const casadi_int* panda_rigid_bias_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i);
-#define PANDA_RIGID_BIAS_SZ_ARG 2
-#define PANDA_RIGID_BIAS_SZ_RES 1
-#define PANDA_RIGID_BIAS_SZ_IW 0
-#define PANDA_RIGID_BIAS_SZ_W 0
 
 /* gravity: g(q) = N(q, 0)
  * inputs: q[7]
  * outputs: g[7]
- * operations: 293, stack temporaries: 40 (320 bytes)
+ * operations: 293
+ * work: PANDA_RIGID_GRAVITY_SZ_W = 36 reals (288 bytes, ABI), PANDA_RIGID_GRAVITY_SZ_WORK = 43 reals (344 bytes, flat)
+ * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_GRAVITY_SZ_ARG 1
+#define PANDA_RIGID_GRAVITY_SZ_RES 1
+#define PANDA_RIGID_GRAVITY_SZ_IW 0
+#define PANDA_RIGID_GRAVITY_SZ_W 36
+#define PANDA_RIGID_GRAVITY_SZ_WORK 43
+#define PANDA_RIGID_GRAVITY_STACK_BOUND 568
 int panda_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7]);
+int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_real work[PANDA_RIGID_GRAVITY_SZ_WORK]);
 int panda_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_gravity_n_in(void);
 casadi_int panda_rigid_gravity_n_out(void);
@@ -111,18 +147,22 @@ const char* panda_rigid_gravity_name_in(casadi_int i);
 const char* panda_rigid_gravity_name_out(casadi_int i);
 const casadi_int* panda_rigid_gravity_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
-#define PANDA_RIGID_GRAVITY_SZ_ARG 1
-#define PANDA_RIGID_GRAVITY_SZ_RES 1
-#define PANDA_RIGID_GRAVITY_SZ_IW 0
-#define PANDA_RIGID_GRAVITY_SZ_W 0
 
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[7], dq[7]
  * outputs: C[7x7]
- * operations: 6920, stack temporaries: 468 (3744 bytes)
+ * operations: 6920
+ * work: PANDA_RIGID_CORIOLIS_SZ_W = 454 reals (3632 bytes, ABI), PANDA_RIGID_CORIOLIS_SZ_WORK = 503 reals (4024 bytes, flat)
+ * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 3984 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_CORIOLIS_SZ_ARG 2
+#define PANDA_RIGID_CORIOLIS_SZ_RES 1
+#define PANDA_RIGID_CORIOLIS_SZ_IW 0
+#define PANDA_RIGID_CORIOLIS_SZ_W 454
+#define PANDA_RIGID_CORIOLIS_SZ_WORK 503
+#define PANDA_RIGID_CORIOLIS_STACK_BOUND 3984
 int panda_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real C[49]);
+int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real C[49], casadi_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]);
 int panda_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_coriolis_n_in(void);
 casadi_int panda_rigid_coriolis_n_out(void);
@@ -130,18 +170,22 @@ const char* panda_rigid_coriolis_name_in(casadi_int i);
 const char* panda_rigid_coriolis_name_out(casadi_int i);
 const casadi_int* panda_rigid_coriolis_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i);
-#define PANDA_RIGID_CORIOLIS_SZ_ARG 2
-#define PANDA_RIGID_CORIOLIS_SZ_RES 1
-#define PANDA_RIGID_CORIOLIS_SZ_IW 0
-#define PANDA_RIGID_CORIOLIS_SZ_W 0
 
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[7], dq[7], ddq[7]
  * outputs: tau[7]
- * operations: 1134, stack temporaries: 194 (1552 bytes)
+ * operations: 1134
+ * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_W = 120 reals (960 bytes, ABI), PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 127 reals (1016 bytes, flat)
+ * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1384 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_ARG 3
+#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_RES 1
+#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_IW 0
+#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_W 120
+#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK 127
+#define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 1384
 int panda_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real ddq[7], casadi_real tau[7]);
+int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real ddq[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int panda_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_inverse_dynamics_n_in(void);
 casadi_int panda_rigid_inverse_dynamics_n_out(void);
@@ -149,18 +193,22 @@ const char* panda_rigid_inverse_dynamics_name_in(casadi_int i);
 const char* panda_rigid_inverse_dynamics_name_out(casadi_int i);
 const casadi_int* panda_rigid_inverse_dynamics_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
-#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_ARG 3
-#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_RES 1
-#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_IW 0
-#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_W 0
 
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
- * operations: 2607, stack temporaries: 186 (1488 bytes)
+ * operations: 2607
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_W = 143 reals (1144 bytes, ABI), PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 150 reals (1200 bytes, flat)
+ * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 1568 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
+#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
+#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
+#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 143
+#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 150
+#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 1568
 int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7]);
+int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_forward_dynamics_n_in(void);
 casadi_int panda_rigid_forward_dynamics_n_out(void);
@@ -168,18 +216,22 @@ const char* panda_rigid_forward_dynamics_name_in(casadi_int i);
 const char* panda_rigid_forward_dynamics_name_out(casadi_int i);
 const casadi_int* panda_rigid_forward_dynamics_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i);
-#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
-#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
-#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
-#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 0
 
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[7], dq[7], q_d[7], dq_d[7], ddq_d[7]
  * outputs: tau[7]
- * operations: 1193, stack temporaries: 194 (1552 bytes)
+ * operations: 1193
+ * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_W = 121 reals (968 bytes, ABI), PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 128 reals (1024 bytes, flat)
+ * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1536 bytes for the flat call, excluding libm
  */
+#define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
+#define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
+#define PANDA_RIGID_COMPUTED_TORQUE_SZ_IW 0
+#define PANDA_RIGID_COMPUTED_TORQUE_SZ_W 121
+#define PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK 128
+#define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 1536
 int panda_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], casadi_real tau[7]);
+int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]);
 int panda_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_rigid_computed_torque_n_in(void);
 casadi_int panda_rigid_computed_torque_n_out(void);
@@ -187,10 +239,6 @@ const char* panda_rigid_computed_torque_name_in(casadi_int i);
 const char* panda_rigid_computed_torque_name_out(casadi_int i);
 const casadi_int* panda_rigid_computed_torque_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i);
-#define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
-#define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
-#define PANDA_RIGID_COMPUTED_TORQUE_SZ_IW 0
-#define PANDA_RIGID_COMPUTED_TORQUE_SZ_W 0
 
 #ifdef __cplusplus
 }

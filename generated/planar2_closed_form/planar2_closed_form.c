@@ -3,6 +3,7 @@
 
 #include <math.h>
 
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_MASS_MATRIX) || defined(PLANAR2_CLOSED_FORM_WITH_BIAS) || defined(PLANAR2_CLOSED_FORM_WITH_GRAVITY) || defined(PLANAR2_CLOSED_FORM_WITH_CORIOLIS) || defined(PLANAR2_CLOSED_FORM_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_COMPUTED_TORQUE) || defined(PLANAR2_CLOSED_FORM_WITH_REGRESSOR)
 static int planar2_closed_form_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -10,111 +11,99 @@ static int planar2_closed_form_all_finite(const casadi_real* v, int n) {
   }
   return 1;
 }
+#endif
+
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_MASS_MATRIX) || defined(PLANAR2_CLOSED_FORM_WITH_BIAS) || defined(PLANAR2_CLOSED_FORM_WITH_GRAVITY) || defined(PLANAR2_CLOSED_FORM_WITH_CORIOLIS) || defined(PLANAR2_CLOSED_FORM_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_COMPUTED_TORQUE) || defined(PLANAR2_CLOSED_FORM_WITH_REGRESSOR)
+/* read in place of an input the caller passes as NULL (CasADi: all zeros) */
+static const casadi_real planar2_closed_form_zeros[4] = {0};
+#endif
 
 /* ---- dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS)
 static const casadi_int planar2_closed_form_dynamics_sp_in0[3] = {4, 1, 1};
 static const casadi_int planar2_closed_form_dynamics_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_dynamics_sp_in2[3] = {1, 1, 1};
 static const casadi_int planar2_closed_form_dynamics_sp_out0[3] = {4, 1, 1};
 
 int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12;
-  w0 = x0 ? x0[2] : 0.0;
-  if (r0) r0[0] = w0;
-  w1 = x0 ? x0[3] : 0.0;
-  if (r0) r0[1] = w1;
-  w2 = x1 ? x1[0] : 0.0;
-  w3 = 0.1;
-  w4 = w3 * w0;
-  w5 = 1.9620000000000002;
-  w6 = x2 ? x2[0] : 0.0;
-  w5 = w5 * w6;
-  w7 = x0 ? x0[0] : 0.0;
-  w8 = x0 ? x0[1] : 0.0;
-  w9 = w7 + w8;
-  w9 = cos(w9);
-  w5 = w5 * w9;
-  w4 = w4 + w5;
-  w9 = 9.81;
-  w10 = 0.5;
-  w11 = w10 * w6;
-  w10 = w10 + w11;
-  w9 = w9 * w10;
-  w7 = cos(w7);
-  w9 = w9 * w7;
-  w4 = w4 + w9;
-  w9 = -0.1;
-  w9 = w9 * w6;
-  w7 = w1 * w1;
-  w10 = w0 + w0;
-  w10 = w10 * w1;
-  w7 = w7 + w10;
-  w9 = w9 * w7;
-  w7 = sin(w8);
-  w9 = w9 * w7;
-  w4 = w4 + w9;
-  w2 = w2 - w4;
-  w4 = 0.18666666666666665;
-  w9 = 0.29000000000000004;
-  w10 = 0.2;
-  w8 = cos(w8);
-  w10 = w10 * w8;
-  w9 = w9 + w10;
-  w9 = w6 * w9;
-  w4 = w4 + w9;
-  w9 = w2 / w4;
-  w10 = 0.02;
-  w11 = 0.04000000000000001;
-  w8 = w3 * w8;
-  w8 = w11 + w8;
-  w8 = w6 * w8;
-  w8 = w10 + w8;
-  w8 = w8 / w4;
-  w12 = x1 ? x1[1] : 0.0;
-  w1 = w3 * w1;
-  w1 = w1 + w5;
-  w3 = w3 * w6;
-  w0 = w0 * w0;
-  w3 = w3 * w0;
-  w3 = w3 * w7;
-  w1 = w1 + w3;
-  w12 = w12 - w1;
-  w2 = w8 * w2;
-  w12 = w12 - w2;
-  w11 = w11 * w6;
-  w10 = w10 + w11;
-  w11 = w8 * w8;
-  w11 = w11 * w4;
-  w10 = w10 - w11;
-  w12 = w12 / w10;
-  w8 = w8 * w12;
-  w9 = w9 - w8;
-  if (r0) r0[2] = w9;
-  if (r0) r0[3] = w12;
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[2];
+  if (r0) r0[1] = x0[3];
+  w[0] = 0.1 * x0[2];
+  w[1] = 1.9620000000000002 * x2[0];
+  w[2] = x0[0] + x0[1];
+  w[2] = cos(w[2]);
+  w[1] = w[1] * w[2];
+  w[0] = w[0] + w[1];
+  w[2] = 0.5 * x2[0];
+  w[2] = 0.5 + w[2];
+  w[2] = 9.81 * w[2];
+  w[3] = cos(x0[0]);
+  w[2] = w[2] * w[3];
+  w[0] = w[0] + w[2];
+  w[2] = (-0.1) * x2[0];
+  w[3] = x0[3] * x0[3];
+  w[4] = x0[2] + x0[2];
+  w[4] = w[4] * x0[3];
+  w[3] = w[3] + w[4];
+  w[2] = w[2] * w[3];
+  w[3] = sin(x0[1]);
+  w[2] = w[2] * w[3];
+  w[0] = w[0] + w[2];
+  w[0] = x1[0] - w[0];
+  w[2] = cos(x0[1]);
+  w[4] = 0.2 * w[2];
+  w[4] = 0.29000000000000004 + w[4];
+  w[4] = x2[0] * w[4];
+  w[4] = 0.18666666666666665 + w[4];
+  w[5] = w[0] / w[4];
+  w[2] = 0.1 * w[2];
+  w[2] = 0.04000000000000001 + w[2];
+  w[2] = x2[0] * w[2];
+  w[2] = 0.02 + w[2];
+  w[2] = w[2] / w[4];
+  w[6] = 0.1 * x0[3];
+  w[1] = w[6] + w[1];
+  w[6] = 0.1 * x2[0];
+  w[7] = x0[2] * x0[2];
+  w[6] = w[6] * w[7];
+  w[3] = w[6] * w[3];
+  w[1] = w[1] + w[3];
+  w[1] = x1[1] - w[1];
+  w[0] = w[2] * w[0];
+  w[0] = w[1] - w[0];
+  w[1] = 0.04000000000000001 * x2[0];
+  w[1] = 0.02 + w[1];
+  w[3] = w[2] * w[2];
+  w[3] = w[3] * w[4];
+  w[1] = w[1] - w[3];
+  w[0] = w[0] / w[1];
+  w[1] = w[2] * w[0];
+  w[1] = w[5] - w[1];
+  if (r0) r0[2] = w[1];
+  if (r0) r0[3] = w[0];
   return 0;
 }
 
-int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4]) {
+int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
-  casadi_real out_dx[4];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(u, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = p;
-  res[0] = out_dx;
-  planar2_closed_form_dynamics(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_dx, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) dx[i] = out_dx[i];
+  res[0] = work + 8;
+  planar2_closed_form_dynamics(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 8, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) dx[i] = work[8 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -122,7 +111,7 @@ int planar2_closed_form_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 8;
   return 0;
 }
 
@@ -161,57 +150,50 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_dynamics */
 
 /* ---- mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_MASS_MATRIX)
 static const casadi_int planar2_closed_form_mass_matrix_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_mass_matrix_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_closed_form_mass_matrix_sp_out0[3] = {2, 2, 1};
 
 int planar2_closed_form_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4;
-  w0 = 0.18666666666666665;
-  w1 = x1 ? x1[0] : 0.0;
-  w2 = 0.29000000000000004;
-  w3 = 0.2;
-  w4 = x0 ? x0[1] : 0.0;
-  w4 = cos(w4);
-  w3 = w3 * w4;
-  w2 = w2 + w3;
-  w2 = w1 * w2;
-  w0 = w0 + w2;
-  if (r0) r0[0] = w0;
-  w0 = 0.02;
-  w2 = 0.04000000000000001;
-  w3 = 0.1;
-  w3 = w3 * w4;
-  w3 = w2 + w3;
-  w3 = w1 * w3;
-  w3 = w0 + w3;
-  if (r0) r0[1] = w3;
-  if (r0) r0[2] = w3;
-  w2 = w2 * w1;
-  w0 = w0 + w2;
-  if (r0) r0[3] = w0;
+  (void)iw; (void)mem;
+  w[0] = cos(x0[1]);
+  w[1] = 0.2 * w[0];
+  w[1] = 0.29000000000000004 + w[1];
+  w[1] = x1[0] * w[1];
+  w[1] = 0.18666666666666665 + w[1];
+  if (r0) r0[0] = w[1];
+  w[0] = 0.1 * w[0];
+  w[0] = 0.04000000000000001 + w[0];
+  w[0] = x1[0] * w[0];
+  w[0] = 0.02 + w[0];
+  if (r0) r0[1] = w[0];
+  if (r0) r0[2] = w[0];
+  w[0] = 0.04000000000000001 * x1[0];
+  w[0] = 0.02 + w[0];
+  if (r0) r0[3] = w[0];
   return 0;
 }
 
-int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4]) {
+int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
-  casadi_real out_M[4];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = p;
-  res[0] = out_M;
-  planar2_closed_form_mass_matrix(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_M, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) M[i] = out_M[i];
+  res[0] = work + 2;
+  planar2_closed_form_mass_matrix(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 2, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) M[i] = work[2 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -219,7 +201,7 @@ int planar2_closed_form_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res,
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 2;
   return 0;
 }
 
@@ -256,78 +238,69 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_mass_matrix */
 
 /* ---- bias: N(q, dq) = C(q, dq) dq + D dq + g(q) */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_BIAS)
 static const casadi_int planar2_closed_form_bias_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_bias_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_bias_sp_in2[3] = {1, 1, 1};
 static const casadi_int planar2_closed_form_bias_sp_out0[3] = {2, 1, 1};
 
 int planar2_closed_form_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
-  w0 = 0.1;
-  w1 = x1 ? x1[0] : 0.0;
-  w2 = w0 * w1;
-  w3 = 1.9620000000000002;
-  w4 = x2 ? x2[0] : 0.0;
-  w3 = w3 * w4;
-  w5 = x0 ? x0[0] : 0.0;
-  w6 = x0 ? x0[1] : 0.0;
-  w7 = w5 + w6;
-  w7 = cos(w7);
-  w3 = w3 * w7;
-  w2 = w2 + w3;
-  w7 = 9.81;
-  w8 = 0.5;
-  w9 = w8 * w4;
-  w8 = w8 + w9;
-  w7 = w7 * w8;
-  w5 = cos(w5);
-  w7 = w7 * w5;
-  w2 = w2 + w7;
-  w7 = -0.1;
-  w7 = w7 * w4;
-  w5 = x1 ? x1[1] : 0.0;
-  w8 = w5 * w5;
-  w9 = w1 + w1;
-  w9 = w9 * w5;
-  w8 = w8 + w9;
-  w7 = w7 * w8;
-  w6 = sin(w6);
-  w7 = w7 * w6;
-  w2 = w2 + w7;
-  if (r0) r0[0] = w2;
-  w5 = w0 * w5;
-  w5 = w5 + w3;
-  w0 = w0 * w4;
-  w1 = w1 * w1;
-  w0 = w0 * w1;
-  w0 = w0 * w6;
-  w5 = w5 + w0;
-  if (r0) r0[1] = w5;
+  (void)iw; (void)mem;
+  w[0] = 0.1 * x1[0];
+  w[1] = 1.9620000000000002 * x2[0];
+  w[2] = x0[0] + x0[1];
+  w[2] = cos(w[2]);
+  w[1] = w[1] * w[2];
+  w[0] = w[0] + w[1];
+  w[2] = 0.5 * x2[0];
+  w[2] = 0.5 + w[2];
+  w[2] = 9.81 * w[2];
+  w[3] = cos(x0[0]);
+  w[2] = w[2] * w[3];
+  w[0] = w[0] + w[2];
+  w[2] = (-0.1) * x2[0];
+  w[3] = x1[1] * x1[1];
+  w[4] = x1[0] + x1[0];
+  w[4] = w[4] * x1[1];
+  w[3] = w[3] + w[4];
+  w[2] = w[2] * w[3];
+  w[3] = sin(x0[1]);
+  w[2] = w[2] * w[3];
+  w[0] = w[0] + w[2];
+  if (r0) r0[0] = w[0];
+  w[0] = 0.1 * x1[1];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x2[0];
+  w[2] = x1[0] * x1[0];
+  w[1] = w[1] * w[2];
+  w[1] = w[1] * w[3];
+  w[0] = w[0] + w[1];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2]) {
+int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
-  casadi_real out_N[2];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = p;
-  res[0] = out_N;
-  planar2_closed_form_bias(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_N, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) N[i] = out_N[i];
+  res[0] = work + 5;
+  planar2_closed_form_bias(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 5, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) N[i] = work[5 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -335,7 +308,7 @@ int planar2_closed_form_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 5;
   return 0;
 }
 
@@ -374,52 +347,47 @@ const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_bias */
 
 /* ---- gravity: g(q) = N(q, 0) */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_GRAVITY)
 static const casadi_int planar2_closed_form_gravity_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_gravity_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_closed_form_gravity_sp_out0[3] = {2, 1, 1};
 
 int planar2_closed_form_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4;
-  w0 = 1.9620000000000002;
-  w1 = x1 ? x1[0] : 0.0;
-  w0 = w0 * w1;
-  w2 = x0 ? x0[0] : 0.0;
-  w3 = x0 ? x0[1] : 0.0;
-  w3 = w2 + w3;
-  w3 = cos(w3);
-  w0 = w0 * w3;
-  w3 = 9.81;
-  w4 = 0.5;
-  w1 = w4 * w1;
-  w4 = w4 + w1;
-  w3 = w3 * w4;
-  w2 = cos(w2);
-  w3 = w3 * w2;
-  w3 = w0 + w3;
-  if (r0) r0[0] = w3;
-  if (r0) r0[1] = w0;
+  (void)iw; (void)mem;
+  w[0] = 1.9620000000000002 * x1[0];
+  w[1] = x0[0] + x0[1];
+  w[1] = cos(w[1]);
+  w[0] = w[0] * w[1];
+  w[1] = 0.5 * x1[0];
+  w[1] = 0.5 + w[1];
+  w[1] = 9.81 * w[1];
+  w[2] = cos(x0[0]);
+  w[1] = w[1] * w[2];
+  w[1] = w[0] + w[1];
+  if (r0) r0[0] = w[1];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2]) {
+int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
-  casadi_real out_g[2];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = p;
-  res[0] = out_g;
-  planar2_closed_form_gravity(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_g, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) g[i] = out_g[i];
+  res[0] = work + 3;
+  planar2_closed_form_gravity(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 3, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) g[i] = work[3 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -427,7 +395,7 @@ int planar2_closed_form_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 3;
   return 0;
 }
 
@@ -464,70 +432,63 @@ const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_gravity */
 
 /* ---- coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_CORIOLIS)
 static const casadi_int planar2_closed_form_coriolis_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_coriolis_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_coriolis_sp_in2[3] = {1, 1, 1};
 static const casadi_int planar2_closed_form_coriolis_sp_out0[3] = {2, 2, 1};
 
 int planar2_closed_form_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
-  w0 = 0.5;
-  w1 = x2 ? x2[0] : 0.0;
-  w2 = 0.2;
-  w3 = x0 ? x0[1] : 0.0;
-  w3 = sin(w3);
-  w4 = x1 ? x1[1] : 0.0;
-  w5 = w3 * w4;
-  w6 = w2 * w5;
-  w6 = w1 * w6;
-  w6 = w0 * w6;
-  w6 = -w6;
-  if (r0) r0[0] = w6;
-  w6 = x1 ? x1[0] : 0.0;
-  w2 = w2 * w3;
-  w2 = w1 * w2;
-  w6 = w6 * w2;
-  w2 = 0.1;
-  w3 = w2 * w3;
-  w3 = w1 * w3;
-  w4 = w4 * w3;
-  w6 = w6 + w4;
-  w2 = w2 * w5;
-  w1 = w1 * w2;
-  w2 = w6 - w1;
-  w2 = w0 * w2;
-  if (r0) r0[1] = w2;
-  w1 = w1 + w6;
-  w0 = w0 * w1;
-  w0 = -w0;
-  if (r0) r0[2] = w0;
-  w0 = 0.0;
-  if (r0) r0[3] = w0;
+  (void)iw; (void)mem;
+  w[0] = sin(x0[1]);
+  w[1] = w[0] * x1[1];
+  w[2] = 0.2 * w[1];
+  w[2] = x2[0] * w[2];
+  w[2] = 0.5 * w[2];
+  w[2] = -w[2];
+  if (r0) r0[0] = w[2];
+  w[2] = 0.2 * w[0];
+  w[2] = x2[0] * w[2];
+  w[2] = x1[0] * w[2];
+  w[0] = 0.1 * w[0];
+  w[0] = x2[0] * w[0];
+  w[0] = x1[1] * w[0];
+  w[0] = w[2] + w[0];
+  w[1] = 0.1 * w[1];
+  w[1] = x2[0] * w[1];
+  w[2] = w[0] - w[1];
+  w[2] = 0.5 * w[2];
+  if (r0) r0[1] = w[2];
+  w[0] = w[1] + w[0];
+  w[0] = 0.5 * w[0];
+  w[0] = -w[0];
+  if (r0) r0[2] = w[0];
+  if (r0) r0[3] = 0.0;
   return 0;
 }
 
-int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4]) {
+int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
-  casadi_real out_C[4];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = p;
-  res[0] = out_C;
-  planar2_closed_form_coriolis(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_C, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) C[i] = out_C[i];
+  res[0] = work + 3;
+  planar2_closed_form_coriolis(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 3, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) C[i] = work[3 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -535,7 +496,7 @@ int planar2_closed_form_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 3;
   return 0;
 }
 
@@ -574,8 +535,10 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_coriolis */
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_INVERSE_DYNAMICS)
 static const casadi_int planar2_closed_form_inverse_dynamics_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_inverse_dynamics_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_inverse_dynamics_sp_in2[3] = {2, 1, 1};
@@ -583,88 +546,69 @@ static const casadi_int planar2_closed_form_inverse_dynamics_sp_in3[3] = {1, 1, 
 static const casadi_int planar2_closed_form_inverse_dynamics_sp_out0[3] = {2, 1, 1};
 
 int planar2_closed_form_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_closed_form_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15;
-  w0 = 0.18666666666666665;
-  w1 = x3 ? x3[0] : 0.0;
-  w2 = 0.29000000000000004;
-  w3 = 0.2;
-  w4 = x0 ? x0[1] : 0.0;
-  w5 = cos(w4);
-  w3 = w3 * w5;
-  w2 = w2 + w3;
-  w2 = w1 * w2;
-  w0 = w0 + w2;
-  w2 = x2 ? x2[0] : 0.0;
-  w0 = w0 * w2;
-  w3 = 0.02;
-  w6 = 0.04000000000000001;
-  w7 = 0.1;
-  w5 = w7 * w5;
-  w5 = w6 + w5;
-  w5 = w1 * w5;
-  w5 = w3 + w5;
-  w8 = x2 ? x2[1] : 0.0;
-  w9 = w5 * w8;
-  w0 = w0 + w9;
-  w9 = x1 ? x1[0] : 0.0;
-  w10 = w7 * w9;
-  w11 = 1.9620000000000002;
-  w11 = w11 * w1;
-  w12 = x0 ? x0[0] : 0.0;
-  w13 = w12 + w4;
-  w13 = cos(w13);
-  w11 = w11 * w13;
-  w10 = w10 + w11;
-  w13 = 9.81;
-  w14 = 0.5;
-  w15 = w14 * w1;
-  w14 = w14 + w15;
-  w13 = w13 * w14;
-  w12 = cos(w12);
-  w13 = w13 * w12;
-  w10 = w10 + w13;
-  w13 = -0.1;
-  w13 = w13 * w1;
-  w12 = x1 ? x1[1] : 0.0;
-  w14 = w12 * w12;
-  w15 = w9 + w9;
-  w15 = w15 * w12;
-  w14 = w14 + w15;
-  w13 = w13 * w14;
-  w4 = sin(w4);
-  w13 = w13 * w4;
-  w10 = w10 + w13;
-  w0 = w0 + w10;
-  if (r0) r0[0] = w0;
-  w5 = w5 * w2;
-  w6 = w6 * w1;
-  w3 = w3 + w6;
-  w3 = w3 * w8;
-  w5 = w5 + w3;
-  w12 = w7 * w12;
-  w12 = w12 + w11;
-  w7 = w7 * w1;
-  w9 = w9 * w9;
-  w7 = w7 * w9;
-  w7 = w7 * w4;
-  w12 = w12 + w7;
-  w5 = w5 + w12;
-  if (r0) r0[1] = w5;
+  (void)iw; (void)mem;
+  w[0] = cos(x0[1]);
+  w[1] = 0.2 * w[0];
+  w[1] = 0.29000000000000004 + w[1];
+  w[1] = x3[0] * w[1];
+  w[1] = 0.18666666666666665 + w[1];
+  w[1] = w[1] * x2[0];
+  w[0] = 0.1 * w[0];
+  w[0] = 0.04000000000000001 + w[0];
+  w[0] = x3[0] * w[0];
+  w[0] = 0.02 + w[0];
+  w[2] = w[0] * x2[1];
+  w[1] = w[1] + w[2];
+  w[2] = 0.1 * x1[0];
+  w[3] = 1.9620000000000002 * x3[0];
+  w[4] = x0[0] + x0[1];
+  w[4] = cos(w[4]);
+  w[3] = w[3] * w[4];
+  w[2] = w[2] + w[3];
+  w[4] = 0.5 * x3[0];
+  w[4] = 0.5 + w[4];
+  w[4] = 9.81 * w[4];
+  w[5] = cos(x0[0]);
+  w[4] = w[4] * w[5];
+  w[2] = w[2] + w[4];
+  w[4] = (-0.1) * x3[0];
+  w[5] = x1[1] * x1[1];
+  w[6] = x1[0] + x1[0];
+  w[6] = w[6] * x1[1];
+  w[5] = w[5] + w[6];
+  w[4] = w[4] * w[5];
+  w[5] = sin(x0[1]);
+  w[4] = w[4] * w[5];
+  w[2] = w[2] + w[4];
+  w[1] = w[1] + w[2];
+  if (r0) r0[0] = w[1];
+  w[0] = w[0] * x2[0];
+  w[1] = 0.04000000000000001 * x3[0];
+  w[1] = 0.02 + w[1];
+  w[1] = w[1] * x2[1];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x1[1];
+  w[1] = w[1] + w[3];
+  w[2] = 0.1 * x3[0];
+  w[3] = x1[0] * x1[0];
+  w[2] = w[2] * w[3];
+  w[2] = w[2] * w[5];
+  w[1] = w[1] + w[2];
+  w[0] = w[0] + w[1];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2]) {
+int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
-  casadi_real out_tau[2];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(ddq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -673,10 +617,10 @@ int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casa
   arg[1] = dq;
   arg[2] = ddq;
   arg[3] = p;
-  res[0] = out_tau;
-  planar2_closed_form_inverse_dynamics(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_tau, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) tau[i] = out_tau[i];
+  res[0] = work + 7;
+  planar2_closed_form_inverse_dynamics(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 7, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[7 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -684,7 +628,7 @@ int planar2_closed_form_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 7;
   return 0;
 }
 
@@ -725,8 +669,10 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_inverse_dynamics */
 
 /* ---- forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse) */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_FORWARD_DYNAMICS)
 static const casadi_int planar2_closed_form_forward_dynamics_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_forward_dynamics_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_forward_dynamics_sp_in2[3] = {2, 1, 1};
@@ -734,92 +680,73 @@ static const casadi_int planar2_closed_form_forward_dynamics_sp_in3[3] = {1, 1, 
 static const casadi_int planar2_closed_form_forward_dynamics_sp_out0[3] = {2, 1, 1};
 
 int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_closed_form_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12;
-  w0 = x2 ? x2[0] : 0.0;
-  w1 = 0.1;
-  w2 = x1 ? x1[0] : 0.0;
-  w3 = w1 * w2;
-  w4 = 1.9620000000000002;
-  w5 = x3 ? x3[0] : 0.0;
-  w4 = w4 * w5;
-  w6 = x0 ? x0[0] : 0.0;
-  w7 = x0 ? x0[1] : 0.0;
-  w8 = w6 + w7;
-  w8 = cos(w8);
-  w4 = w4 * w8;
-  w3 = w3 + w4;
-  w8 = 9.81;
-  w9 = 0.5;
-  w10 = w9 * w5;
-  w9 = w9 + w10;
-  w8 = w8 * w9;
-  w6 = cos(w6);
-  w8 = w8 * w6;
-  w3 = w3 + w8;
-  w8 = -0.1;
-  w8 = w8 * w5;
-  w6 = x1 ? x1[1] : 0.0;
-  w9 = w6 * w6;
-  w10 = w2 + w2;
-  w10 = w10 * w6;
-  w9 = w9 + w10;
-  w8 = w8 * w9;
-  w9 = sin(w7);
-  w8 = w8 * w9;
-  w3 = w3 + w8;
-  w0 = w0 - w3;
-  w3 = 0.18666666666666665;
-  w8 = 0.29000000000000004;
-  w10 = 0.2;
-  w7 = cos(w7);
-  w10 = w10 * w7;
-  w8 = w8 + w10;
-  w8 = w5 * w8;
-  w3 = w3 + w8;
-  w8 = w0 / w3;
-  w10 = 0.02;
-  w11 = 0.04000000000000001;
-  w7 = w1 * w7;
-  w7 = w11 + w7;
-  w7 = w5 * w7;
-  w7 = w10 + w7;
-  w7 = w7 / w3;
-  w12 = x2 ? x2[1] : 0.0;
-  w6 = w1 * w6;
-  w6 = w6 + w4;
-  w1 = w1 * w5;
-  w2 = w2 * w2;
-  w1 = w1 * w2;
-  w1 = w1 * w9;
-  w6 = w6 + w1;
-  w12 = w12 - w6;
-  w0 = w7 * w0;
-  w12 = w12 - w0;
-  w11 = w11 * w5;
-  w10 = w10 + w11;
-  w11 = w7 * w7;
-  w11 = w11 * w3;
-  w10 = w10 - w11;
-  w12 = w12 / w10;
-  w7 = w7 * w12;
-  w8 = w8 - w7;
-  if (r0) r0[0] = w8;
-  if (r0) r0[1] = w12;
+  (void)iw; (void)mem;
+  w[0] = 0.1 * x1[0];
+  w[1] = 1.9620000000000002 * x3[0];
+  w[2] = x0[0] + x0[1];
+  w[2] = cos(w[2]);
+  w[1] = w[1] * w[2];
+  w[0] = w[0] + w[1];
+  w[2] = 0.5 * x3[0];
+  w[2] = 0.5 + w[2];
+  w[2] = 9.81 * w[2];
+  w[3] = cos(x0[0]);
+  w[2] = w[2] * w[3];
+  w[0] = w[0] + w[2];
+  w[2] = (-0.1) * x3[0];
+  w[3] = x1[1] * x1[1];
+  w[4] = x1[0] + x1[0];
+  w[4] = w[4] * x1[1];
+  w[3] = w[3] + w[4];
+  w[2] = w[2] * w[3];
+  w[3] = sin(x0[1]);
+  w[2] = w[2] * w[3];
+  w[0] = w[0] + w[2];
+  w[0] = x2[0] - w[0];
+  w[2] = cos(x0[1]);
+  w[4] = 0.2 * w[2];
+  w[4] = 0.29000000000000004 + w[4];
+  w[4] = x3[0] * w[4];
+  w[4] = 0.18666666666666665 + w[4];
+  w[5] = w[0] / w[4];
+  w[2] = 0.1 * w[2];
+  w[2] = 0.04000000000000001 + w[2];
+  w[2] = x3[0] * w[2];
+  w[2] = 0.02 + w[2];
+  w[2] = w[2] / w[4];
+  w[6] = 0.1 * x1[1];
+  w[1] = w[6] + w[1];
+  w[6] = 0.1 * x3[0];
+  w[7] = x1[0] * x1[0];
+  w[6] = w[6] * w[7];
+  w[3] = w[6] * w[3];
+  w[1] = w[1] + w[3];
+  w[1] = x2[1] - w[1];
+  w[0] = w[2] * w[0];
+  w[0] = w[1] - w[0];
+  w[1] = 0.04000000000000001 * x3[0];
+  w[1] = 0.02 + w[1];
+  w[3] = w[2] * w[2];
+  w[3] = w[3] * w[4];
+  w[1] = w[1] - w[3];
+  w[0] = w[0] / w[1];
+  w[1] = w[2] * w[0];
+  w[1] = w[5] - w[1];
+  if (r0) r0[0] = w[1];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2]) {
+int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
-  casadi_real out_ddq[2];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(tau, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -828,10 +755,10 @@ int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casa
   arg[1] = dq;
   arg[2] = tau;
   arg[3] = p;
-  res[0] = out_ddq;
-  planar2_closed_form_forward_dynamics(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_ddq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) ddq[i] = out_ddq[i];
+  res[0] = work + 8;
+  planar2_closed_form_forward_dynamics(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 8, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) ddq[i] = work[8 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -839,7 +766,7 @@ int planar2_closed_form_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 8;
   return 0;
 }
 
@@ -880,8 +807,10 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_forward_dynamics */
 
 /* ---- computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq) */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_COMPUTED_TORQUE)
 static const casadi_int planar2_closed_form_computed_torque_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_computed_torque_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_computed_torque_sp_in2[3] = {2, 1, 1};
@@ -891,108 +820,83 @@ static const casadi_int planar2_closed_form_computed_torque_sp_in5[3] = {1, 1, 1
 static const casadi_int planar2_closed_form_computed_torque_sp_out0[3] = {2, 1, 1};
 
 int planar2_closed_form_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
-  const casadi_real* x4 = arg[4];
-  const casadi_real* x5 = arg[5];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_closed_form_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_closed_form_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_closed_form_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15, w16;
-  w0 = 0.18666666666666665;
-  w1 = x5 ? x5[0] : 0.0;
-  w2 = 0.29000000000000004;
-  w3 = 0.2;
-  w4 = x0 ? x0[1] : 0.0;
-  w5 = cos(w4);
-  w3 = w3 * w5;
-  w2 = w2 + w3;
-  w2 = w1 * w2;
-  w0 = w0 + w2;
-  w2 = x4 ? x4[0] : 0.0;
-  w3 = 40.0;
-  w6 = x3 ? x3[0] : 0.0;
-  w7 = x1 ? x1[0] : 0.0;
-  w6 = w6 - w7;
-  w6 = w3 * w6;
-  w2 = w2 + w6;
-  w6 = 400.0;
-  w8 = x2 ? x2[0] : 0.0;
-  w9 = x0 ? x0[0] : 0.0;
-  w8 = w8 - w9;
-  w8 = w6 * w8;
-  w2 = w2 + w8;
-  w0 = w0 * w2;
-  w8 = 0.02;
-  w10 = 0.04000000000000001;
-  w11 = 0.1;
-  w5 = w11 * w5;
-  w5 = w10 + w5;
-  w5 = w1 * w5;
-  w5 = w8 + w5;
-  w12 = x4 ? x4[1] : 0.0;
-  w13 = x3 ? x3[1] : 0.0;
-  w14 = x1 ? x1[1] : 0.0;
-  w13 = w13 - w14;
-  w3 = w3 * w13;
-  w12 = w12 + w3;
-  w3 = x2 ? x2[1] : 0.0;
-  w3 = w3 - w4;
-  w6 = w6 * w3;
-  w12 = w12 + w6;
-  w6 = w5 * w12;
-  w0 = w0 + w6;
-  w6 = w11 * w7;
-  w3 = 1.9620000000000002;
-  w3 = w3 * w1;
-  w13 = w9 + w4;
-  w13 = cos(w13);
-  w3 = w3 * w13;
-  w6 = w6 + w3;
-  w13 = 9.81;
-  w15 = 0.5;
-  w16 = w15 * w1;
-  w15 = w15 + w16;
-  w13 = w13 * w15;
-  w9 = cos(w9);
-  w13 = w13 * w9;
-  w6 = w6 + w13;
-  w13 = -0.1;
-  w13 = w13 * w1;
-  w9 = w14 * w14;
-  w15 = w7 + w7;
-  w15 = w15 * w14;
-  w9 = w9 + w15;
-  w13 = w13 * w9;
-  w4 = sin(w4);
-  w13 = w13 * w4;
-  w6 = w6 + w13;
-  w0 = w0 + w6;
-  if (r0) r0[0] = w0;
-  w5 = w5 * w2;
-  w10 = w10 * w1;
-  w8 = w8 + w10;
-  w8 = w8 * w12;
-  w5 = w5 + w8;
-  w14 = w11 * w14;
-  w14 = w14 + w3;
-  w11 = w11 * w1;
-  w7 = w7 * w7;
-  w11 = w11 * w7;
-  w11 = w11 * w4;
-  w14 = w14 + w11;
-  w5 = w5 + w14;
-  if (r0) r0[1] = w5;
+  (void)iw; (void)mem;
+  w[0] = cos(x0[1]);
+  w[1] = 0.2 * w[0];
+  w[1] = 0.29000000000000004 + w[1];
+  w[1] = x5[0] * w[1];
+  w[1] = 0.18666666666666665 + w[1];
+  w[2] = x3[0] - x1[0];
+  w[2] = 40.0 * w[2];
+  w[2] = x4[0] + w[2];
+  w[3] = x2[0] - x0[0];
+  w[3] = 400.0 * w[3];
+  w[2] = w[2] + w[3];
+  w[1] = w[1] * w[2];
+  w[0] = 0.1 * w[0];
+  w[0] = 0.04000000000000001 + w[0];
+  w[0] = x5[0] * w[0];
+  w[0] = 0.02 + w[0];
+  w[3] = x3[1] - x1[1];
+  w[3] = 40.0 * w[3];
+  w[3] = x4[1] + w[3];
+  w[4] = x2[1] - x0[1];
+  w[4] = 400.0 * w[4];
+  w[3] = w[3] + w[4];
+  w[4] = w[0] * w[3];
+  w[1] = w[1] + w[4];
+  w[4] = 0.1 * x1[0];
+  w[5] = 1.9620000000000002 * x5[0];
+  w[6] = x0[0] + x0[1];
+  w[6] = cos(w[6]);
+  w[5] = w[5] * w[6];
+  w[4] = w[4] + w[5];
+  w[6] = 0.5 * x5[0];
+  w[6] = 0.5 + w[6];
+  w[6] = 9.81 * w[6];
+  w[7] = cos(x0[0]);
+  w[6] = w[6] * w[7];
+  w[4] = w[4] + w[6];
+  w[6] = (-0.1) * x5[0];
+  w[7] = x1[1] * x1[1];
+  w[8] = x1[0] + x1[0];
+  w[8] = w[8] * x1[1];
+  w[7] = w[7] + w[8];
+  w[6] = w[6] * w[7];
+  w[7] = sin(x0[1]);
+  w[6] = w[6] * w[7];
+  w[4] = w[4] + w[6];
+  w[1] = w[1] + w[4];
+  if (r0) r0[0] = w[1];
+  w[0] = w[0] * w[2];
+  w[1] = 0.04000000000000001 * x5[0];
+  w[1] = 0.02 + w[1];
+  w[1] = w[1] * w[3];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x1[1];
+  w[1] = w[1] + w[5];
+  w[2] = 0.1 * x5[0];
+  w[3] = x1[0] * x1[0];
+  w[2] = w[2] * w[3];
+  w[2] = w[2] * w[7];
+  w[1] = w[1] + w[2];
+  w[0] = w[0] + w[1];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2]) {
+int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
-  casadi_real out_tau[2];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(q_d, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -1005,10 +909,10 @@ int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casad
   arg[3] = dq_d;
   arg[4] = ddq_d;
   arg[5] = p;
-  res[0] = out_tau;
-  planar2_closed_form_computed_torque(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_tau, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) tau[i] = out_tau[i];
+  res[0] = work + 9;
+  planar2_closed_form_computed_torque(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 9, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[9 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -1016,7 +920,7 @@ int planar2_closed_form_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 9;
   return 0;
 }
 
@@ -1061,8 +965,10 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i)
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_computed_torque */
 
 /* ---- regressor: tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p */
+#if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_REGRESSOR)
 static const casadi_int planar2_closed_form_regressor_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_regressor_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_regressor_sp_in2[3] = {2, 1, 1};
@@ -1071,83 +977,65 @@ static const casadi_int planar2_closed_form_regressor_sp_out0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_regressor_sp_out1[3] = {2, 1, 1};
 
 int planar2_closed_form_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_closed_form_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_closed_form_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_closed_form_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14;
-  w0 = x2 ? x2[0] : 0.0;
-  w1 = 0.29000000000000004;
-  w2 = 0.2;
-  w3 = x0 ? x0[1] : 0.0;
-  w4 = cos(w3);
-  w2 = w2 * w4;
-  w1 = w1 + w2;
-  w1 = w0 * w1;
-  w2 = x2 ? x2[1] : 0.0;
-  w5 = 0.04000000000000001;
-  w6 = 0.1;
-  w4 = w6 * w4;
-  w4 = w5 + w4;
-  w7 = w2 * w4;
-  w1 = w1 + w7;
-  w7 = 1.9620000000000002;
-  w8 = x0 ? x0[0] : 0.0;
-  w9 = w8 + w3;
-  w9 = cos(w9);
-  w7 = w7 * w9;
-  w9 = 4.905;
-  w8 = cos(w8);
-  w9 = w9 * w8;
-  w8 = w7 + w9;
-  w3 = sin(w3);
-  w10 = -0.1;
-  w11 = x1 ? x1[1] : 0.0;
-  w12 = w11 * w11;
-  w13 = x1 ? x1[0] : 0.0;
-  w14 = w13 + w13;
-  w14 = w14 * w11;
-  w12 = w12 + w14;
-  w10 = w10 * w12;
-  w10 = w3 * w10;
-  w8 = w8 + w10;
-  w1 = w1 + w8;
-  if (r0) r0[0] = w1;
-  w4 = w0 * w4;
-  w5 = w5 * w2;
-  w4 = w4 + w5;
-  w5 = w13 * w13;
-  w5 = w6 * w5;
-  w3 = w3 * w5;
-  w7 = w7 + w3;
-  w4 = w4 + w7;
-  if (r0) r0[1] = w4;
-  w4 = 0.18666666666666665;
-  w4 = w4 * w0;
-  w7 = 0.02;
-  w2 = w7 * w2;
-  w4 = w4 + w2;
-  w13 = w6 * w13;
-  w13 = w13 + w9;
-  w4 = w4 + w13;
-  if (r1) r1[0] = w4;
-  w7 = w7 * w0;
-  w7 = w7 + w2;
-  w6 = w6 * w11;
-  w7 = w7 + w6;
-  if (r1) r1[1] = w7;
+  (void)iw; (void)mem;
+  w[0] = cos(x0[1]);
+  w[1] = 0.2 * w[0];
+  w[1] = 0.29000000000000004 + w[1];
+  w[1] = x2[0] * w[1];
+  w[0] = 0.1 * w[0];
+  w[0] = 0.04000000000000001 + w[0];
+  w[2] = x2[1] * w[0];
+  w[1] = w[1] + w[2];
+  w[2] = x0[0] + x0[1];
+  w[2] = cos(w[2]);
+  w[2] = 1.9620000000000002 * w[2];
+  w[3] = cos(x0[0]);
+  w[3] = 4.905 * w[3];
+  w[4] = w[2] + w[3];
+  w[5] = sin(x0[1]);
+  w[6] = x1[1] * x1[1];
+  w[7] = x1[0] + x1[0];
+  w[7] = w[7] * x1[1];
+  w[6] = w[6] + w[7];
+  w[6] = (-0.1) * w[6];
+  w[6] = w[5] * w[6];
+  w[4] = w[4] + w[6];
+  w[1] = w[1] + w[4];
+  if (r0) r0[0] = w[1];
+  w[0] = x2[0] * w[0];
+  w[1] = 0.04000000000000001 * x2[1];
+  w[0] = w[0] + w[1];
+  w[1] = x1[0] * x1[0];
+  w[1] = 0.1 * w[1];
+  w[1] = w[5] * w[1];
+  w[1] = w[2] + w[1];
+  w[0] = w[0] + w[1];
+  if (r0) r0[1] = w[0];
+  w[0] = 0.18666666666666665 * x2[0];
+  w[1] = 0.02 * x2[1];
+  w[0] = w[0] + w[1];
+  w[2] = 0.1 * x1[0];
+  w[2] = w[2] + w[3];
+  w[0] = w[0] + w[2];
+  if (r1) r1[0] = w[0];
+  w[0] = 0.02 * x2[0];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x1[1];
+  w[0] = w[0] + w[1];
+  if (r1) r1[1] = w[0];
   return 0;
 }
 
-int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2]) {
+int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
-  casadi_real out_Y[2];
-  casadi_real out_tau0[2];
   int i;
+  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(ddq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -1156,13 +1044,13 @@ int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real
   arg[1] = dq;
   arg[2] = ddq;
   arg[3] = p;
-  res[0] = out_Y;
-  res[1] = out_tau0;
-  planar2_closed_form_regressor(arg, res, 0, 0, 0);
-  if (!planar2_closed_form_all_finite(out_Y, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  if (!planar2_closed_form_all_finite(out_tau0, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) Y[i] = out_Y[i];
-  for (i = 0; i < 2; ++i) tau0[i] = out_tau0[i];
+  res[0] = work + 8;
+  res[1] = work + 10;
+  planar2_closed_form_regressor(arg, res, 0, work, 0);
+  if (!planar2_closed_form_all_finite(work + 8, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  if (!planar2_closed_form_all_finite(work + 10, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) Y[i] = work[8 + i];
+  for (i = 0; i < 2; ++i) tau0[i] = work[10 + i];
   return PLANAR2_CLOSED_FORM_OK;
 }
 
@@ -1170,7 +1058,7 @@ int planar2_closed_form_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, c
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 8;
   return 0;
 }
 
@@ -1213,3 +1101,4 @@ const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_closed_form_regressor */

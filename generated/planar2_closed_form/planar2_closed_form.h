@@ -6,11 +6,25 @@
  * Two interfaces for every function:
  *  - CasADi's external ABI, planar2_closed_form_<fn>(arg, res, iw, w, mem) with _work, _n_in, _n_out,
  *    _name_in, _name_out, _sparsity_in, _sparsity_out, so casadi.external() loads this library;
- *  - a flat firmware API, planar2_closed_form_<fn>_flat(named arrays...), returning a status:
+ *  - a flat firmware API, planar2_closed_form_<fn>_flat(named arrays..., work), returning a status:
  *    PLANAR2_CLOSED_FORM_OK, or a nonzero code with the outputs left untouched.
  * All arrays are dense; matrices are column-major.
- * No heap, no writable globals, re-entrant. Work arrays: none (sz_iw = sz_w = 0);
- * temporaries live on the stack, their number per function is given below.
+ *
+ * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
+ * work array). The temporaries of a function live in the caller's work array, not on the
+ * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
+ * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
+ * the caller's arrays only once they are known to be finite). PLANAR2_CLOSED_FORM_SZ_WORK_MAX fits
+ * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
+ * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
+ * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
+ * values in registers spills at most one copy of every value that can be live at once
+ * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
+ * measured figures and per-call instruction counts).
+ *
+ * Compile only some functions: define PLANAR2_CLOSED_FORM_SELECT and PLANAR2_CLOSED_FORM_WITH_<FN> for each
+ * one wanted (e.g. -DPLANAR2_CLOSED_FORM_SELECT -DPLANAR2_CLOSED_FORM_WITH_CONTROLLER).
  */
 #ifndef PLANAR2_CLOSED_FORM_H
 #define PLANAR2_CLOSED_FORM_H
@@ -29,6 +43,7 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_OK 0
 #define PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT 1
 #define PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT 2
+#define PLANAR2_CLOSED_FORM_ERR_NULL_WORK 3
 
 #define PLANAR2_CLOSED_FORM_N 2
 #define PLANAR2_CLOSED_FORM_NP 1
@@ -39,14 +54,23 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_X_DQ 2
 #define PLANAR2_CLOSED_FORM_U_TAU 0
 #define PLANAR2_CLOSED_FORM_Y_Q 0
+#define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 12
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], p[1]
  * outputs: dx[4]
- * operations: 72, stack temporaries: 13 (104 bytes)
+ * operations: 72
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_ARG 3
+#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W 8
+#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK 12
+#define PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND 376
 int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4]);
+int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_dynamics_n_in(void);
 casadi_int planar2_closed_form_dynamics_n_out(void);
@@ -54,18 +78,22 @@ const char* planar2_closed_form_dynamics_name_in(casadi_int i);
 const char* planar2_closed_form_dynamics_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_ARG 3
-#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W 0
 
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[2], p[1]
  * outputs: M[2x2]
- * operations: 23, stack temporaries: 5 (40 bytes)
+ * operations: 23
+ * work: PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK = 6 reals (48 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND = 280 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_ARG 2
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W 2
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK 6
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND 280
 int planar2_closed_form_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4]);
+int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]);
 int planar2_closed_form_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_mass_matrix_n_in(void);
 casadi_int planar2_closed_form_mass_matrix_n_out(void);
@@ -73,18 +101,22 @@ const char* planar2_closed_form_mass_matrix_name_in(casadi_int i);
 const char* planar2_closed_form_mass_matrix_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_mass_matrix_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_ARG 2
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W 0
 
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
  * inputs: q[2], dq[2], p[1]
  * outputs: N[2]
- * operations: 40, stack temporaries: 10 (80 bytes)
+ * operations: 40
+ * work: PLANAR2_CLOSED_FORM_BIAS_SZ_W = 5 reals (40 bytes, ABI), PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 7 reals (56 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 336 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_BIAS_SZ_ARG 3
+#define PLANAR2_CLOSED_FORM_BIAS_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_BIAS_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_BIAS_SZ_W 5
+#define PLANAR2_CLOSED_FORM_BIAS_SZ_WORK 7
+#define PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND 336
 int planar2_closed_form_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2]);
+int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]);
 int planar2_closed_form_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_bias_n_in(void);
 casadi_int planar2_closed_form_bias_n_out(void);
@@ -92,18 +124,22 @@ const char* planar2_closed_form_bias_name_in(casadi_int i);
 const char* planar2_closed_form_bias_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_bias_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_BIAS_SZ_ARG 3
-#define PLANAR2_CLOSED_FORM_BIAS_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_BIAS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_BIAS_SZ_W 0
 
 /* gravity: g(q) = N(q, 0)
  * inputs: q[2], p[1]
  * outputs: g[2]
- * operations: 18, stack temporaries: 5 (40 bytes)
+ * operations: 18
+ * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 5 reals (40 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 288 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_ARG 2
+#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_W 3
+#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK 5
+#define PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND 288
 int planar2_closed_form_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2]);
+int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]);
 int planar2_closed_form_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_gravity_n_in(void);
 casadi_int planar2_closed_form_gravity_n_out(void);
@@ -111,18 +147,22 @@ const char* planar2_closed_form_gravity_name_in(casadi_int i);
 const char* planar2_closed_form_gravity_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_gravity_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_ARG 2
-#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_W 0
 
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[2], dq[2], p[1]
  * outputs: C[2x2]
- * operations: 32, stack temporaries: 7 (56 bytes)
+ * operations: 32
+ * work: PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK = 7 reals (56 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_ARG 3
+#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W 3
+#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK 7
+#define PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND 320
 int planar2_closed_form_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4]);
+int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]);
 int planar2_closed_form_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_coriolis_n_in(void);
 casadi_int planar2_closed_form_coriolis_n_out(void);
@@ -130,18 +170,22 @@ const char* planar2_closed_form_coriolis_name_in(casadi_int i);
 const char* planar2_closed_form_coriolis_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_coriolis_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_ARG 3
-#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W 0
 
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[2], dq[2], ddq[2], p[1]
  * outputs: tau[2]
- * operations: 66, stack temporaries: 16 (128 bytes)
+ * operations: 66
+ * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 9 reals (72 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_ARG 4
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W 7
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK 9
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND 384
 int planar2_closed_form_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2]);
+int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_inverse_dynamics_n_in(void);
 casadi_int planar2_closed_form_inverse_dynamics_n_out(void);
@@ -149,18 +193,22 @@ const char* planar2_closed_form_inverse_dynamics_name_in(casadi_int i);
 const char* planar2_closed_form_inverse_dynamics_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_ARG 4
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W 0
 
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[2], dq[2], tau[2], p[1]
  * outputs: ddq[2]
- * operations: 70, stack temporaries: 13 (104 bytes)
+ * operations: 70
+ * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 10 reals (80 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 392 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_ARG 4
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W 8
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK 10
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND 392
 int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2]);
+int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_forward_dynamics_n_in(void);
 casadi_int planar2_closed_form_forward_dynamics_n_out(void);
@@ -168,18 +216,22 @@ const char* planar2_closed_form_forward_dynamics_name_in(casadi_int i);
 const char* planar2_closed_form_forward_dynamics_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_forward_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_ARG 4
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W 0
 
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], p[1]
  * outputs: tau[2]
- * operations: 84, stack temporaries: 17 (136 bytes)
+ * operations: 84
+ * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W = 9 reals (72 bytes, ABI), PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 11 reals (88 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND = 464 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_ARG 6
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W 9
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK 11
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND 464
 int planar2_closed_form_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2]);
+int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]);
 int planar2_closed_form_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_computed_torque_n_in(void);
 casadi_int planar2_closed_form_computed_torque_n_out(void);
@@ -187,18 +239,22 @@ const char* planar2_closed_form_computed_torque_name_in(casadi_int i);
 const char* planar2_closed_form_computed_torque_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_computed_torque_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_ARG 6
-#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_RES 1
-#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W 0
 
 /* regressor: tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p
  * inputs: q[2], dq[2], ddq[2], p[1]
  * outputs: Y[2], tau0[2]
- * operations: 60, stack temporaries: 15 (120 bytes)
+ * operations: 60
+ * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 12 reals (96 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 408 bytes for the flat call, excluding libm
  */
+#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_ARG 4
+#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_RES 2
+#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W 8
+#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK 12
+#define PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND 408
 int planar2_closed_form_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2]);
+int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]);
 int planar2_closed_form_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_regressor_n_in(void);
 casadi_int planar2_closed_form_regressor_n_out(void);
@@ -206,10 +262,6 @@ const char* planar2_closed_form_regressor_name_in(casadi_int i);
 const char* planar2_closed_form_regressor_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_regressor_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
-#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_ARG 4
-#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_RES 2
-#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W 0
 
 #ifdef __cplusplus
 }

@@ -6,11 +6,25 @@
  * Two interfaces for every function:
  *  - CasADi's external ABI, planar2_elastic_<fn>(arg, res, iw, w, mem) with _work, _n_in, _n_out,
  *    _name_in, _name_out, _sparsity_in, _sparsity_out, so casadi.external() loads this library;
- *  - a flat firmware API, planar2_elastic_<fn>_flat(named arrays...), returning a status:
+ *  - a flat firmware API, planar2_elastic_<fn>_flat(named arrays..., work), returning a status:
  *    PLANAR2_ELASTIC_OK, or a nonzero code with the outputs left untouched.
  * All arrays are dense; matrices are column-major.
- * No heap, no writable globals, re-entrant. Work arrays: none (sz_iw = sz_w = 0);
- * temporaries live on the stack, their number per function is given below.
+ *
+ * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
+ * work array). The temporaries of a function live in the caller's work array, not on the
+ * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
+ * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
+ * the caller's arrays only once they are known to be finite). PLANAR2_ELASTIC_SZ_WORK_MAX fits
+ * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
+ * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
+ * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
+ * values in registers spills at most one copy of every value that can be live at once
+ * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
+ * measured figures and per-call instruction counts).
+ *
+ * Compile only some functions: define PLANAR2_ELASTIC_SELECT and PLANAR2_ELASTIC_WITH_<FN> for each
+ * one wanted (e.g. -DPLANAR2_ELASTIC_SELECT -DPLANAR2_ELASTIC_WITH_CONTROLLER).
  */
 #ifndef PLANAR2_ELASTIC_H
 #define PLANAR2_ELASTIC_H
@@ -29,6 +43,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_OK 0
 #define PLANAR2_ELASTIC_ERR_NONFINITE_INPUT 1
 #define PLANAR2_ELASTIC_ERR_NONFINITE_OUTPUT 2
+#define PLANAR2_ELASTIC_ERR_NULL_WORK 3
 
 #define PLANAR2_ELASTIC_N 2
 #define PLANAR2_ELASTIC_NP 1
@@ -46,14 +61,23 @@ extern "C" {
 #define PLANAR2_ELASTIC_Z_DQ 2
 #define PLANAR2_ELASTIC_Z_DDQ 4
 #define PLANAR2_ELASTIC_Z_Q3 6
+#define PLANAR2_ELASTIC_SZ_WORK_MAX 54
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[8], u[2], p[1]
  * outputs: dx[8]
- * operations: 129, stack temporaries: 21 (168 bytes)
+ * operations: 118
+ * work: PLANAR2_ELASTIC_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_DYNAMICS_SZ_WORK = 26 reals (208 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_DYNAMICS_STACK_BOUND = 488 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_DYNAMICS_SZ_ARG 3
+#define PLANAR2_ELASTIC_DYNAMICS_SZ_RES 1
+#define PLANAR2_ELASTIC_DYNAMICS_SZ_IW 0
+#define PLANAR2_ELASTIC_DYNAMICS_SZ_W 18
+#define PLANAR2_ELASTIC_DYNAMICS_SZ_WORK 26
+#define PLANAR2_ELASTIC_DYNAMICS_STACK_BOUND 488
 int planar2_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8]);
+int planar2_elastic_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DYNAMICS_SZ_WORK]);
 int planar2_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_dynamics_n_in(void);
 casadi_int planar2_elastic_dynamics_n_out(void);
@@ -61,18 +85,22 @@ const char* planar2_elastic_dynamics_name_in(casadi_int i);
 const char* planar2_elastic_dynamics_name_out(casadi_int i);
 const casadi_int* planar2_elastic_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_dynamics_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_DYNAMICS_SZ_ARG 3
-#define PLANAR2_ELASTIC_DYNAMICS_SZ_RES 1
-#define PLANAR2_ELASTIC_DYNAMICS_SZ_IW 0
-#define PLANAR2_ELASTIC_DYNAMICS_SZ_W 0
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[8], p[1]
  * outputs: z[8]
- * operations: 231, stack temporaries: 45 (360 bytes)
+ * operations: 190
+ * work: PLANAR2_ELASTIC_PSI_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ELASTIC_PSI_SZ_WORK = 42 reals (336 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_PSI_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_PSI_SZ_ARG 2
+#define PLANAR2_ELASTIC_PSI_SZ_RES 1
+#define PLANAR2_ELASTIC_PSI_SZ_IW 0
+#define PLANAR2_ELASTIC_PSI_SZ_W 34
+#define PLANAR2_ELASTIC_PSI_SZ_WORK 42
+#define PLANAR2_ELASTIC_PSI_STACK_BOUND 584
 int planar2_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8]);
+int planar2_elastic_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_PSI_SZ_WORK]);
 int planar2_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_psi_n_in(void);
 casadi_int planar2_elastic_psi_n_out(void);
@@ -80,18 +108,22 @@ const char* planar2_elastic_psi_name_in(casadi_int i);
 const char* planar2_elastic_psi_name_out(casadi_int i);
 const casadi_int* planar2_elastic_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_psi_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_PSI_SZ_ARG 2
-#define PLANAR2_ELASTIC_PSI_SZ_RES 1
-#define PLANAR2_ELASTIC_PSI_SZ_IW 0
-#define PLANAR2_ELASTIC_PSI_SZ_W 0
 
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)
  * inputs: z[8], p[1]
  * outputs: x[8]
- * operations: 180, stack temporaries: 41 (328 bytes)
+ * operations: 167
+ * work: PLANAR2_ELASTIC_PSI_INV_SZ_W = 26 reals (208 bytes, ABI), PLANAR2_ELASTIC_PSI_INV_SZ_WORK = 34 reals (272 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_PSI_INV_STACK_BOUND = 520 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_PSI_INV_SZ_ARG 2
+#define PLANAR2_ELASTIC_PSI_INV_SZ_RES 1
+#define PLANAR2_ELASTIC_PSI_INV_SZ_IW 0
+#define PLANAR2_ELASTIC_PSI_INV_SZ_W 26
+#define PLANAR2_ELASTIC_PSI_INV_SZ_WORK 34
+#define PLANAR2_ELASTIC_PSI_INV_STACK_BOUND 520
 int planar2_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_psi_inv_flat(const casadi_real z[8], const casadi_real p[1], casadi_real x[8]);
+int planar2_elastic_psi_inv_flat(const casadi_real z[8], const casadi_real p[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_PSI_INV_SZ_WORK]);
 int planar2_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_psi_inv_n_in(void);
 casadi_int planar2_elastic_psi_inv_n_out(void);
@@ -99,18 +131,22 @@ const char* planar2_elastic_psi_inv_name_in(casadi_int i);
 const char* planar2_elastic_psi_inv_name_out(casadi_int i);
 const casadi_int* planar2_elastic_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_psi_inv_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_PSI_INV_SZ_ARG 2
-#define PLANAR2_ELASTIC_PSI_INV_SZ_RES 1
-#define PLANAR2_ELASTIC_PSI_INV_SZ_IW 0
-#define PLANAR2_ELASTIC_PSI_INV_SZ_W 0
 
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[8], p[1]
  * outputs: alpha[2]
- * operations: 450, stack temporaries: 78 (624 bytes)
+ * operations: 331
+ * work: PLANAR2_ELASTIC_ALPHA_SZ_W = 50 reals (400 bytes, ABI), PLANAR2_ELASTIC_ALPHA_SZ_WORK = 52 reals (416 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_ALPHA_STACK_BOUND = 712 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_ALPHA_SZ_ARG 2
+#define PLANAR2_ELASTIC_ALPHA_SZ_RES 1
+#define PLANAR2_ELASTIC_ALPHA_SZ_IW 0
+#define PLANAR2_ELASTIC_ALPHA_SZ_W 50
+#define PLANAR2_ELASTIC_ALPHA_SZ_WORK 52
+#define PLANAR2_ELASTIC_ALPHA_STACK_BOUND 712
 int planar2_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2]);
+int planar2_elastic_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_ALPHA_SZ_WORK]);
 int planar2_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_alpha_n_in(void);
 casadi_int planar2_elastic_alpha_n_out(void);
@@ -118,18 +154,22 @@ const char* planar2_elastic_alpha_name_in(casadi_int i);
 const char* planar2_elastic_alpha_name_out(casadi_int i);
 const casadi_int* planar2_elastic_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_alpha_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_ALPHA_SZ_ARG 2
-#define PLANAR2_ELASTIC_ALPHA_SZ_RES 1
-#define PLANAR2_ELASTIC_ALPHA_SZ_IW 0
-#define PLANAR2_ELASTIC_ALPHA_SZ_W 0
 
 /* decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)
  * inputs: x[8], p[1]
  * outputs: Q[2x2]
- * operations: 43, stack temporaries: 9 (72 bytes)
+ * operations: 43
+ * work: PLANAR2_ELASTIC_DECOUPLING_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_DECOUPLING_SZ_WORK = 10 reals (80 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_DECOUPLING_STACK_BOUND = 360 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ELASTIC_DECOUPLING_SZ_RES 1
+#define PLANAR2_ELASTIC_DECOUPLING_SZ_IW 0
+#define PLANAR2_ELASTIC_DECOUPLING_SZ_W 6
+#define PLANAR2_ELASTIC_DECOUPLING_SZ_WORK 10
+#define PLANAR2_ELASTIC_DECOUPLING_STACK_BOUND 360
 int planar2_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4]);
+int planar2_elastic_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DECOUPLING_SZ_WORK]);
 int planar2_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_decoupling_n_in(void);
 casadi_int planar2_elastic_decoupling_n_out(void);
@@ -137,18 +177,22 @@ const char* planar2_elastic_decoupling_name_in(casadi_int i);
 const char* planar2_elastic_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_elastic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_decoupling_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_DECOUPLING_SZ_ARG 2
-#define PLANAR2_ELASTIC_DECOUPLING_SZ_RES 1
-#define PLANAR2_ELASTIC_DECOUPLING_SZ_IW 0
-#define PLANAR2_ELASTIC_DECOUPLING_SZ_W 0
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[8], v[2], p[1]
  * outputs: tau[2]
- * operations: 473, stack temporaries: 81 (648 bytes)
+ * operations: 344
+ * work: PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 760 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 3
+#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
+#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
+#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_W 52
+#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 54
+#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 760
 int planar2_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2]);
+int planar2_elastic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_linearizing_control_n_in(void);
 casadi_int planar2_elastic_linearizing_control_n_out(void);
@@ -156,18 +200,22 @@ const char* planar2_elastic_linearizing_control_name_in(casadi_int i);
 const char* planar2_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* planar2_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_linearizing_control_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 3
-#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
-#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
 
 /* feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
- * operations: 349, stack temporaries: 62 (496 bytes)
+ * operations: 301
+ * work: PLANAR2_ELASTIC_FEEDFORWARD_SZ_W = 45 reals (360 bytes, ABI), PLANAR2_ELASTIC_FEEDFORWARD_SZ_WORK = 53 reals (424 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_FEEDFORWARD_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_ARG 6
+#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_RES 4
+#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_IW 0
+#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_W 45
+#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_WORK 53
+#define PLANAR2_ELASTIC_FEEDFORWARD_STACK_BOUND 800
 int planar2_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2]);
+int planar2_elastic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_feedforward_n_in(void);
 casadi_int planar2_elastic_feedforward_n_out(void);
@@ -175,18 +223,22 @@ const char* planar2_elastic_feedforward_name_in(casadi_int i);
 const char* planar2_elastic_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_elastic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_feedforward_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_ARG 6
-#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_RES 4
-#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_IW 0
-#define PLANAR2_ELASTIC_FEEDFORWARD_SZ_W 0
 
 /* controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
  * outputs: tau[2]
- * operations: 509, stack temporaries: 86 (688 bytes)
+ * operations: 380
+ * work: PLANAR2_ELASTIC_CONTROLLER_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ELASTIC_CONTROLLER_SZ_WORK = 54 reals (432 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND = 888 bytes for the flat call, excluding libm
  */
+#define PLANAR2_ELASTIC_CONTROLLER_SZ_ARG 7
+#define PLANAR2_ELASTIC_CONTROLLER_SZ_RES 1
+#define PLANAR2_ELASTIC_CONTROLLER_SZ_IW 0
+#define PLANAR2_ELASTIC_CONTROLLER_SZ_W 52
+#define PLANAR2_ELASTIC_CONTROLLER_SZ_WORK 54
+#define PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND 888
 int planar2_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2]);
+int planar2_elastic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CONTROLLER_SZ_WORK]);
 int planar2_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_controller_n_in(void);
 casadi_int planar2_elastic_controller_n_out(void);
@@ -194,10 +246,6 @@ const char* planar2_elastic_controller_name_in(casadi_int i);
 const char* planar2_elastic_controller_name_out(casadi_int i);
 const casadi_int* planar2_elastic_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_controller_sparsity_out(casadi_int i);
-#define PLANAR2_ELASTIC_CONTROLLER_SZ_ARG 7
-#define PLANAR2_ELASTIC_CONTROLLER_SZ_RES 1
-#define PLANAR2_ELASTIC_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_CONTROLLER_SZ_W 0
 
 #ifdef __cplusplus
 }

@@ -3,6 +3,7 @@
 
 #include <math.h>
 
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR)
 static int planar2_rigid_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -10,140 +11,130 @@ static int planar2_rigid_all_finite(const casadi_real* v, int n) {
   }
   return 1;
 }
+#endif
+
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR)
+/* read in place of an input the caller passes as NULL (CasADi: all zeros) */
+static const casadi_real planar2_rigid_zeros[4] = {0};
+#endif
 
 /* ---- dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS)
 static const casadi_int planar2_rigid_dynamics_sp_in0[3] = {4, 1, 1};
 static const casadi_int planar2_rigid_dynamics_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_dynamics_sp_in2[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_dynamics_sp_out0[3] = {4, 1, 1};
 
 int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15, w16, w17;
-  w0 = x0 ? x0[2] : 0.0;
-  if (r0) r0[0] = w0;
-  w1 = x0 ? x0[3] : 0.0;
-  if (r0) r0[1] = w1;
-  w2 = x1 ? x1[0] : 0.0;
-  w3 = 0.1;
-  w4 = w3 * w0;
-  w2 = w2 - w4;
-  w4 = x1 ? x1[1] : 0.0;
-  w3 = w3 * w1;
-  w4 = w4 - w3;
-  w3 = -0.5;
-  w5 = x0 ? x0[1] : 0.0;
-  w6 = sin(w5);
-  w7 = w3 * w6;
-  w8 = w0 + w1;
-  w9 = 0.2;
-  w10 = x2 ? x2[0] : 0.0;
-  w9 = w9 * w10;
-  w11 = w9 * w8;
-  w5 = cos(w5);
-  w3 = w3 * w5;
-  w12 = w3 * w0;
-  w13 = w10 * w12;
-  w11 = w11 - w13;
-  w13 = w8 * w11;
-  w14 = w12 * w1;
-  w14 = w10 * w14;
-  w13 = w13 + w14;
-  w13 = w7 * w13;
-  w13 = w4 + w13;
-  w14 = w9 * w9;
-  w15 = 0.02;
-  w16 = 0.04000000000000001;
-  w16 = w16 * w10;
-  w15 = w15 + w16;
-  w14 = w14 / w15;
-  w14 = w10 - w14;
-  w0 = w7 * w0;
-  w1 = w0 * w1;
-  w16 = w14 * w1;
-  w17 = w10 * w0;
-  w8 = w8 * w17;
-  w16 = w16 - w8;
-  w12 = w12 * w17;
-  w0 = w0 * w11;
-  w12 = w12 + w0;
-  w4 = w4 + w12;
-  w12 = w4 / w15;
-  w12 = w9 * w12;
-  w16 = w16 + w12;
-  w16 = w3 * w16;
-  w13 = w13 - w16;
-  w2 = w2 - w13;
-  w13 = w6 * w14;
-  w13 = w13 * w3;
-  w16 = w5 * w10;
-  w16 = w16 * w7;
-  w13 = w13 - w16;
-  w16 = 9.81;
-  w12 = x0 ? x0[0] : 0.0;
-  w0 = sin(w12);
-  w0 = w16 * w0;
-  w13 = w13 * w0;
-  w11 = 0.5;
-  w17 = w6 * w10;
-  w17 = w17 * w7;
-  w8 = w5 * w14;
-  w8 = w8 * w3;
-  w17 = w17 + w8;
-  w11 = w11 - w17;
-  w12 = cos(w12);
-  w16 = w16 * w12;
-  w11 = w11 * w16;
-  w13 = w13 + w11;
-  w2 = w2 - w13;
-  w13 = 0.16666666666666666;
-  w11 = w15 * w15;
-  w11 = w11 / w15;
-  w11 = w15 - w11;
-  w10 = w7 * w10;
-  w10 = w10 * w7;
-  w11 = w11 + w10;
-  w14 = w3 * w14;
-  w14 = w14 * w3;
-  w11 = w11 + w14;
-  w13 = w13 + w11;
-  w2 = w2 / w13;
-  if (r0) r0[2] = w2;
-  w13 = w15 * w2;
-  w5 = w5 * w16;
-  w3 = w3 * w2;
-  w6 = w6 * w0;
-  w3 = w3 + w6;
-  w5 = w5 - w3;
-  w5 = w5 + w1;
-  w9 = w9 * w5;
-  w13 = w13 + w9;
-  w4 = w4 - w13;
-  w4 = w4 / w15;
-  if (r0) r0[3] = w4;
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[2];
+  if (r0) r0[1] = x0[3];
+  w[0] = 0.1 * x0[2];
+  w[0] = x1[0] - w[0];
+  w[1] = 0.1 * x0[3];
+  w[1] = x1[1] - w[1];
+  w[2] = sin(x0[1]);
+  w[3] = (-0.5) * w[2];
+  w[4] = x0[2] + x0[3];
+  w[5] = 0.2 * x2[0];
+  w[6] = w[5] * w[4];
+  w[7] = cos(x0[1]);
+  w[8] = (-0.5) * w[7];
+  w[9] = w[8] * x0[2];
+  w[10] = x2[0] * w[9];
+  w[6] = w[6] - w[10];
+  w[10] = w[4] * w[6];
+  w[11] = w[9] * x0[3];
+  w[11] = x2[0] * w[11];
+  w[10] = w[10] + w[11];
+  w[10] = w[3] * w[10];
+  w[10] = w[1] + w[10];
+  w[11] = w[5] * w[5];
+  w[12] = 0.04000000000000001 * x2[0];
+  w[12] = 0.02 + w[12];
+  w[11] = w[11] / w[12];
+  w[11] = x2[0] - w[11];
+  w[13] = w[3] * x0[2];
+  w[14] = w[13] * x0[3];
+  w[15] = w[11] * w[14];
+  w[16] = x2[0] * w[13];
+  w[4] = w[4] * w[16];
+  w[4] = w[15] - w[4];
+  w[9] = w[9] * w[16];
+  w[6] = w[13] * w[6];
+  w[6] = w[9] + w[6];
+  w[1] = w[1] + w[6];
+  w[6] = w[1] / w[12];
+  w[6] = w[5] * w[6];
+  w[4] = w[4] + w[6];
+  w[4] = w[8] * w[4];
+  w[4] = w[10] - w[4];
+  w[0] = w[0] - w[4];
+  w[4] = w[2] * w[11];
+  w[4] = w[4] * w[8];
+  w[6] = w[7] * x2[0];
+  w[6] = w[6] * w[3];
+  w[4] = w[4] - w[6];
+  w[6] = sin(x0[0]);
+  w[6] = 9.81 * w[6];
+  w[4] = w[4] * w[6];
+  w[9] = w[2] * x2[0];
+  w[9] = w[9] * w[3];
+  w[10] = w[7] * w[11];
+  w[10] = w[10] * w[8];
+  w[9] = w[9] + w[10];
+  w[9] = 0.5 - w[9];
+  w[10] = cos(x0[0]);
+  w[10] = 9.81 * w[10];
+  w[9] = w[9] * w[10];
+  w[4] = w[4] + w[9];
+  w[0] = w[0] - w[4];
+  w[4] = w[12] * w[12];
+  w[4] = w[4] / w[12];
+  w[4] = w[12] - w[4];
+  w[9] = w[3] * x2[0];
+  w[3] = w[9] * w[3];
+  w[3] = w[4] + w[3];
+  w[4] = w[8] * w[11];
+  w[4] = w[4] * w[8];
+  w[3] = w[3] + w[4];
+  w[3] = 0.16666666666666666 + w[3];
+  w[0] = w[0] / w[3];
+  if (r0) r0[2] = w[0];
+  w[3] = w[12] * w[0];
+  w[4] = w[7] * w[10];
+  w[0] = w[8] * w[0];
+  w[2] = w[2] * w[6];
+  w[0] = w[0] + w[2];
+  w[0] = w[4] - w[0];
+  w[0] = w[0] + w[14];
+  w[0] = w[5] * w[0];
+  w[0] = w[3] + w[0];
+  w[0] = w[1] - w[0];
+  w[0] = w[0] / w[12];
+  if (r0) r0[3] = w[0];
   return 0;
 }
 
-int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4]) {
+int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
-  casadi_real out_dx[4];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(u, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = p;
-  res[0] = out_dx;
-  planar2_rigid_dynamics(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_dx, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) dx[i] = out_dx[i];
+  res[0] = work + 17;
+  planar2_rigid_dynamics(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 17, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) dx[i] = work[17 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -151,7 +142,7 @@ int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 17;
   return 0;
 }
 
@@ -190,62 +181,56 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_dynamics */
 
 /* ---- mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX)
 static const casadi_int planar2_rigid_mass_matrix_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_mass_matrix_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_mass_matrix_sp_out0[3] = {2, 2, 1};
 
 int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
-  w0 = 0.16666666666666666;
-  w1 = 0.02;
-  w2 = 0.04000000000000001;
-  w3 = x1 ? x1[0] : 0.0;
-  w2 = w2 * w3;
-  w1 = w1 + w2;
-  w2 = -0.5;
-  w4 = x0 ? x0[1] : 0.0;
-  w5 = cos(w4);
-  w5 = w2 * w5;
-  w6 = 0.2;
-  w6 = w6 * w3;
-  w7 = w5 * w6;
-  w7 = w1 - w7;
-  w4 = sin(w4);
-  w2 = w2 * w4;
-  w4 = w2 * w3;
-  w4 = w4 * w2;
-  w4 = w7 + w4;
-  w3 = w5 * w3;
-  w6 = w6 - w3;
-  w6 = w6 * w5;
-  w4 = w4 - w6;
-  w0 = w0 + w4;
-  if (r0) r0[0] = w0;
-  if (r0) r0[1] = w7;
-  if (r0) r0[2] = w7;
-  if (r0) r0[3] = w1;
+  (void)iw; (void)mem;
+  w[0] = 0.04000000000000001 * x1[0];
+  w[0] = 0.02 + w[0];
+  w[1] = cos(x0[1]);
+  w[1] = (-0.5) * w[1];
+  w[2] = 0.2 * x1[0];
+  w[3] = w[1] * w[2];
+  w[3] = w[0] - w[3];
+  w[4] = sin(x0[1]);
+  w[4] = (-0.5) * w[4];
+  w[5] = w[4] * x1[0];
+  w[4] = w[5] * w[4];
+  w[4] = w[3] + w[4];
+  w[5] = w[1] * x1[0];
+  w[2] = w[2] - w[5];
+  w[1] = w[2] * w[1];
+  w[1] = w[4] - w[1];
+  w[1] = 0.16666666666666666 + w[1];
+  if (r0) r0[0] = w[1];
+  if (r0) r0[1] = w[3];
+  if (r0) r0[2] = w[3];
+  if (r0) r0[3] = w[0];
   return 0;
 }
 
-int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4]) {
+int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
-  casadi_real out_M[4];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = p;
-  res[0] = out_M;
-  planar2_rigid_mass_matrix(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_M, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) M[i] = out_M[i];
+  res[0] = work + 6;
+  planar2_rigid_mass_matrix(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 6, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) M[i] = work[6 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -253,7 +238,7 @@ int planar2_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 6;
   return 0;
 }
 
@@ -290,98 +275,88 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_mass_matrix */
 
 /* ---- bias: N(q, dq) = C(q, dq) dq + D dq + g(q) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_BIAS)
 static const casadi_int planar2_rigid_bias_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_bias_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_bias_sp_in2[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_bias_sp_out0[3] = {2, 1, 1};
 
 int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15, w16, w17, w18;
-  w0 = 4.905;
-  w1 = x0 ? x0[0] : 0.0;
-  w2 = cos(w1);
-  w0 = w0 * w2;
-  w3 = 0.2;
-  w4 = x2 ? x2[0] : 0.0;
-  w3 = w3 * w4;
-  w5 = x0 ? x0[1] : 0.0;
-  w6 = cos(w5);
-  w7 = 9.81;
-  w2 = w7 * w2;
-  w8 = w6 * w2;
-  w5 = sin(w5);
-  w1 = sin(w1);
-  w7 = w7 * w1;
-  w1 = w5 * w7;
-  w8 = w8 - w1;
-  w1 = -0.5;
-  w9 = w1 * w5;
-  w10 = x1 ? x1[0] : 0.0;
-  w11 = w9 * w10;
-  w12 = x1 ? x1[1] : 0.0;
-  w13 = w11 * w12;
-  w8 = w8 + w13;
-  w13 = w3 * w8;
-  w1 = w1 * w6;
-  w14 = w1 * w10;
-  w15 = w4 * w11;
-  w16 = w14 * w15;
-  w17 = w10 + w12;
-  w3 = w3 * w17;
-  w18 = w4 * w14;
-  w3 = w3 - w18;
-  w11 = w11 * w3;
-  w16 = w16 + w11;
-  w13 = w13 - w16;
-  w6 = w6 * w7;
-  w5 = w5 * w2;
-  w6 = w6 + w5;
-  w14 = w14 * w12;
-  w6 = w6 - w14;
-  w6 = w4 * w6;
-  w3 = w17 * w3;
-  w6 = w6 - w3;
-  w9 = w9 * w6;
-  w9 = w13 - w9;
-  w4 = w4 * w8;
-  w17 = w17 * w15;
-  w4 = w4 - w17;
-  w1 = w1 * w4;
-  w9 = w9 - w1;
-  w0 = w0 + w9;
-  w9 = 0.1;
-  w10 = w9 * w10;
-  w0 = w0 + w10;
-  if (r0) r0[0] = w0;
-  w9 = w9 * w12;
-  w13 = w13 + w9;
-  if (r0) r0[1] = w13;
+  (void)iw; (void)mem;
+  w[0] = cos(x0[0]);
+  w[1] = 4.905 * w[0];
+  w[2] = 0.2 * x2[0];
+  w[3] = cos(x0[1]);
+  w[0] = 9.81 * w[0];
+  w[4] = w[3] * w[0];
+  w[5] = sin(x0[1]);
+  w[6] = sin(x0[0]);
+  w[6] = 9.81 * w[6];
+  w[7] = w[5] * w[6];
+  w[4] = w[4] - w[7];
+  w[7] = (-0.5) * w[5];
+  w[8] = w[7] * x1[0];
+  w[9] = w[8] * x1[1];
+  w[4] = w[4] + w[9];
+  w[9] = w[2] * w[4];
+  w[10] = (-0.5) * w[3];
+  w[11] = w[10] * x1[0];
+  w[12] = x2[0] * w[8];
+  w[13] = w[11] * w[12];
+  w[14] = x1[0] + x1[1];
+  w[2] = w[2] * w[14];
+  w[15] = x2[0] * w[11];
+  w[2] = w[2] - w[15];
+  w[8] = w[8] * w[2];
+  w[8] = w[13] + w[8];
+  w[8] = w[9] - w[8];
+  w[3] = w[3] * w[6];
+  w[0] = w[5] * w[0];
+  w[0] = w[3] + w[0];
+  w[3] = w[11] * x1[1];
+  w[0] = w[0] - w[3];
+  w[0] = x2[0] * w[0];
+  w[2] = w[14] * w[2];
+  w[0] = w[0] - w[2];
+  w[0] = w[7] * w[0];
+  w[0] = w[8] - w[0];
+  w[2] = x2[0] * w[4];
+  w[3] = w[14] * w[12];
+  w[2] = w[2] - w[3];
+  w[2] = w[10] * w[2];
+  w[0] = w[0] - w[2];
+  w[0] = w[1] + w[0];
+  w[1] = 0.1 * x1[0];
+  w[0] = w[0] + w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = 0.1 * x1[1];
+  w[0] = w[8] + w[0];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2]) {
+int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
-  casadi_real out_N[2];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = p;
-  res[0] = out_N;
-  planar2_rigid_bias(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_N, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) N[i] = out_N[i];
+  res[0] = work + 16;
+  planar2_rigid_bias(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 16, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) N[i] = work[16 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -389,7 +364,7 @@ int planar2_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* 
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 16;
   return 0;
 }
 
@@ -428,67 +403,61 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_bias */
 
 /* ---- gravity: g(q) = N(q, 0) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_GRAVITY)
 static const casadi_int planar2_rigid_gravity_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_gravity_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_gravity_sp_out0[3] = {2, 1, 1};
 
 int planar2_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
-  w0 = 4.905;
-  w1 = x0 ? x0[0] : 0.0;
-  w2 = cos(w1);
-  w0 = w0 * w2;
-  w3 = 0.2;
-  w4 = x1 ? x1[0] : 0.0;
-  w3 = w3 * w4;
-  w5 = x0 ? x0[1] : 0.0;
-  w6 = cos(w5);
-  w7 = 9.81;
-  w2 = w7 * w2;
-  w8 = w6 * w2;
-  w5 = sin(w5);
-  w1 = sin(w1);
-  w7 = w7 * w1;
-  w1 = w5 * w7;
-  w8 = w8 - w1;
-  w3 = w3 * w8;
-  w1 = -0.5;
-  w9 = w1 * w5;
-  w7 = w6 * w7;
-  w5 = w5 * w2;
-  w7 = w7 + w5;
-  w7 = w4 * w7;
-  w9 = w9 * w7;
-  w9 = w3 - w9;
-  w1 = w1 * w6;
-  w4 = w4 * w8;
-  w1 = w1 * w4;
-  w9 = w9 - w1;
-  w0 = w0 + w9;
-  if (r0) r0[0] = w0;
-  if (r0) r0[1] = w3;
+  (void)iw; (void)mem;
+  w[0] = cos(x0[0]);
+  w[1] = 4.905 * w[0];
+  w[2] = 0.2 * x1[0];
+  w[3] = cos(x0[1]);
+  w[0] = 9.81 * w[0];
+  w[4] = w[3] * w[0];
+  w[5] = sin(x0[1]);
+  w[6] = sin(x0[0]);
+  w[6] = 9.81 * w[6];
+  w[7] = w[5] * w[6];
+  w[4] = w[4] - w[7];
+  w[2] = w[2] * w[4];
+  w[7] = (-0.5) * w[5];
+  w[6] = w[3] * w[6];
+  w[0] = w[5] * w[0];
+  w[0] = w[6] + w[0];
+  w[0] = x1[0] * w[0];
+  w[0] = w[7] * w[0];
+  w[0] = w[2] - w[0];
+  w[3] = (-0.5) * w[3];
+  w[4] = x1[0] * w[4];
+  w[3] = w[3] * w[4];
+  w[0] = w[0] - w[3];
+  w[0] = w[1] + w[0];
+  if (r0) r0[0] = w[0];
+  if (r0) r0[1] = w[2];
   return 0;
 }
 
-int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2]) {
+int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
-  casadi_real out_g[2];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = p;
-  res[0] = out_g;
-  planar2_rigid_gravity(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_g, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) g[i] = out_g[i];
+  res[0] = work + 8;
+  planar2_rigid_gravity(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 8, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) g[i] = work[8 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -496,7 +465,7 @@ int planar2_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 8;
   return 0;
 }
 
@@ -533,92 +502,85 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_gravity */
 
 /* ---- coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_CORIOLIS)
 static const casadi_int planar2_rigid_coriolis_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_coriolis_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_coriolis_sp_in2[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_coriolis_sp_out0[3] = {2, 2, 1};
 
 int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  w0 = 0.5;
-  w1 = 0.2;
-  w2 = x2 ? x2[0] : 0.0;
-  w1 = w1 * w2;
-  w3 = -0.5;
-  w4 = x0 ? x0[1] : 0.0;
-  w5 = sin(w4);
-  w6 = x1 ? x1[1] : 0.0;
-  w7 = w5 * w6;
-  w7 = w3 * w7;
-  w8 = w1 * w7;
-  w5 = w3 * w5;
-  w4 = cos(w4);
-  w9 = w4 * w6;
-  w9 = w3 * w9;
-  w10 = w2 * w9;
-  w10 = w5 * w10;
-  w11 = w5 * w2;
-  w9 = w11 * w9;
-  w10 = w10 + w9;
-  w10 = w8 + w10;
-  w3 = w3 * w4;
-  w4 = w2 * w7;
-  w4 = w3 * w4;
-  w9 = w3 * w2;
-  w9 = w1 - w9;
-  w7 = w9 * w7;
-  w4 = w4 - w7;
-  w10 = w10 - w4;
-  w10 = w0 * w10;
-  if (r0) r0[0] = w10;
-  w10 = x1 ? x1[0] : 0.0;
-  w1 = w1 * w5;
-  w4 = w2 * w3;
-  w4 = w5 * w4;
-  w11 = w11 * w3;
-  w4 = w4 + w11;
-  w4 = w1 + w4;
-  w2 = w2 * w5;
-  w3 = w3 * w2;
-  w9 = w9 * w5;
-  w3 = w3 - w9;
-  w4 = w4 - w3;
-  w10 = w10 * w4;
-  w6 = w6 * w1;
-  w10 = w10 + w6;
-  w6 = w8 - w10;
-  w6 = w0 * w6;
-  if (r0) r0[1] = w6;
-  w8 = w8 + w10;
-  w0 = w0 * w8;
-  if (r0) r0[2] = w0;
-  w0 = 0.0;
-  if (r0) r0[3] = w0;
+  (void)iw; (void)mem;
+  w[0] = 0.2 * x2[0];
+  w[1] = sin(x0[1]);
+  w[2] = w[1] * x1[1];
+  w[2] = (-0.5) * w[2];
+  w[3] = w[0] * w[2];
+  w[1] = (-0.5) * w[1];
+  w[4] = cos(x0[1]);
+  w[5] = w[4] * x1[1];
+  w[5] = (-0.5) * w[5];
+  w[6] = x2[0] * w[5];
+  w[6] = w[1] * w[6];
+  w[7] = w[1] * x2[0];
+  w[5] = w[7] * w[5];
+  w[5] = w[6] + w[5];
+  w[5] = w[3] + w[5];
+  w[4] = (-0.5) * w[4];
+  w[6] = x2[0] * w[2];
+  w[6] = w[4] * w[6];
+  w[8] = w[4] * x2[0];
+  w[8] = w[0] - w[8];
+  w[2] = w[8] * w[2];
+  w[2] = w[6] - w[2];
+  w[2] = w[5] - w[2];
+  w[2] = 0.5 * w[2];
+  if (r0) r0[0] = w[2];
+  w[0] = w[0] * w[1];
+  w[2] = x2[0] * w[4];
+  w[2] = w[1] * w[2];
+  w[5] = w[7] * w[4];
+  w[2] = w[2] + w[5];
+  w[2] = w[0] + w[2];
+  w[5] = x2[0] * w[1];
+  w[4] = w[4] * w[5];
+  w[1] = w[8] * w[1];
+  w[1] = w[4] - w[1];
+  w[1] = w[2] - w[1];
+  w[1] = x1[0] * w[1];
+  w[0] = x1[1] * w[0];
+  w[0] = w[1] + w[0];
+  w[1] = w[3] - w[0];
+  w[1] = 0.5 * w[1];
+  if (r0) r0[1] = w[1];
+  w[0] = w[3] + w[0];
+  w[0] = 0.5 * w[0];
+  if (r0) r0[2] = w[0];
+  if (r0) r0[3] = 0.0;
   return 0;
 }
 
-int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4]) {
+int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
-  casadi_real out_C[4];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = p;
-  res[0] = out_C;
-  planar2_rigid_coriolis(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_C, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) C[i] = out_C[i];
+  res[0] = work + 9;
+  planar2_rigid_coriolis(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 9, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) C[i] = work[9 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -626,7 +588,7 @@ int planar2_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 9;
   return 0;
 }
 
@@ -665,8 +627,10 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_coriolis */
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS)
 static const casadi_int planar2_rigid_inverse_dynamics_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_inverse_dynamics_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_inverse_dynamics_sp_in2[3] = {2, 1, 1};
@@ -674,99 +638,82 @@ static const casadi_int planar2_rigid_inverse_dynamics_sp_in3[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_inverse_dynamics_sp_out0[3] = {2, 1, 1};
 
 int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15, w16, w17, w18, w19, w20, w21;
-  w0 = 0.16666666666666666;
-  w1 = x2 ? x2[0] : 0.0;
-  w0 = w0 * w1;
-  w2 = 4.905;
-  w3 = x0 ? x0[0] : 0.0;
-  w4 = cos(w3);
-  w2 = w2 * w4;
-  w0 = w0 + w2;
-  w2 = 0.02;
-  w5 = 0.04000000000000001;
-  w6 = x3 ? x3[0] : 0.0;
-  w5 = w5 * w6;
-  w2 = w2 + w5;
-  w5 = x2 ? x2[1] : 0.0;
-  w5 = w1 + w5;
-  w2 = w2 * w5;
-  w7 = 0.2;
-  w7 = w7 * w6;
-  w8 = x0 ? x0[1] : 0.0;
-  w9 = cos(w8);
-  w10 = 9.81;
-  w4 = w10 * w4;
-  w11 = w9 * w4;
-  w12 = -0.5;
-  w13 = w12 * w9;
-  w14 = w13 * w1;
-  w8 = sin(w8);
-  w3 = sin(w3);
-  w10 = w10 * w3;
-  w3 = w8 * w10;
-  w14 = w14 + w3;
-  w11 = w11 - w14;
-  w12 = w12 * w8;
-  w14 = x1 ? x1[0] : 0.0;
-  w3 = w12 * w14;
-  w15 = x1 ? x1[1] : 0.0;
-  w16 = w3 * w15;
-  w11 = w11 + w16;
-  w16 = w7 * w11;
-  w2 = w2 + w16;
-  w16 = w13 * w14;
-  w17 = w6 * w3;
-  w18 = w16 * w17;
-  w19 = w14 + w15;
-  w20 = w7 * w19;
-  w21 = w6 * w16;
-  w20 = w20 - w21;
-  w3 = w3 * w20;
-  w18 = w18 + w3;
-  w2 = w2 - w18;
-  w9 = w9 * w10;
-  w1 = w12 * w1;
-  w9 = w9 - w1;
-  w8 = w8 * w4;
-  w9 = w9 + w8;
-  w16 = w16 * w15;
-  w9 = w9 - w16;
-  w9 = w6 * w9;
-  w20 = w19 * w20;
-  w9 = w9 - w20;
-  w12 = w12 * w9;
-  w12 = w2 - w12;
-  w7 = w7 * w5;
-  w6 = w6 * w11;
-  w7 = w7 + w6;
-  w19 = w19 * w17;
-  w7 = w7 - w19;
-  w13 = w13 * w7;
-  w12 = w12 - w13;
-  w0 = w0 + w12;
-  w12 = 0.1;
-  w14 = w12 * w14;
-  w0 = w0 + w14;
-  if (r0) r0[0] = w0;
-  w12 = w12 * w15;
-  w2 = w2 + w12;
-  if (r0) r0[1] = w2;
+  (void)iw; (void)mem;
+  w[0] = 0.16666666666666666 * x2[0];
+  w[1] = cos(x0[0]);
+  w[2] = 4.905 * w[1];
+  w[0] = w[0] + w[2];
+  w[2] = 0.04000000000000001 * x3[0];
+  w[2] = 0.02 + w[2];
+  w[3] = x2[0] + x2[1];
+  w[2] = w[2] * w[3];
+  w[4] = 0.2 * x3[0];
+  w[5] = cos(x0[1]);
+  w[1] = 9.81 * w[1];
+  w[6] = w[5] * w[1];
+  w[7] = (-0.5) * w[5];
+  w[8] = w[7] * x2[0];
+  w[9] = sin(x0[1]);
+  w[10] = sin(x0[0]);
+  w[10] = 9.81 * w[10];
+  w[11] = w[9] * w[10];
+  w[8] = w[8] + w[11];
+  w[6] = w[6] - w[8];
+  w[8] = (-0.5) * w[9];
+  w[11] = w[8] * x1[0];
+  w[12] = w[11] * x1[1];
+  w[6] = w[6] + w[12];
+  w[12] = w[4] * w[6];
+  w[2] = w[2] + w[12];
+  w[12] = w[7] * x1[0];
+  w[13] = x3[0] * w[11];
+  w[14] = w[12] * w[13];
+  w[15] = x1[0] + x1[1];
+  w[16] = w[4] * w[15];
+  w[17] = x3[0] * w[12];
+  w[16] = w[16] - w[17];
+  w[11] = w[11] * w[16];
+  w[11] = w[14] + w[11];
+  w[2] = w[2] - w[11];
+  w[5] = w[5] * w[10];
+  w[10] = w[8] * x2[0];
+  w[5] = w[5] - w[10];
+  w[1] = w[9] * w[1];
+  w[1] = w[5] + w[1];
+  w[5] = w[12] * x1[1];
+  w[1] = w[1] - w[5];
+  w[1] = x3[0] * w[1];
+  w[5] = w[15] * w[16];
+  w[1] = w[1] - w[5];
+  w[1] = w[8] * w[1];
+  w[1] = w[2] - w[1];
+  w[3] = w[4] * w[3];
+  w[4] = x3[0] * w[6];
+  w[3] = w[3] + w[4];
+  w[4] = w[15] * w[13];
+  w[3] = w[3] - w[4];
+  w[3] = w[7] * w[3];
+  w[1] = w[1] - w[3];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x1[0];
+  w[0] = w[0] + w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = 0.1 * x1[1];
+  w[0] = w[2] + w[0];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2]) {
+int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
-  casadi_real out_tau[2];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -775,10 +722,10 @@ int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_rea
   arg[1] = dq;
   arg[2] = ddq;
   arg[3] = p;
-  res[0] = out_tau;
-  planar2_rigid_inverse_dynamics(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_tau, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) tau[i] = out_tau[i];
+  res[0] = work + 18;
+  planar2_rigid_inverse_dynamics(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 18, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[18 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -786,7 +733,7 @@ int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 18;
   return 0;
 }
 
@@ -827,8 +774,10 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_inverse_dynamics */
 
 /* ---- forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS)
 static const casadi_int planar2_rigid_forward_dynamics_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_forward_dynamics_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_forward_dynamics_sp_in2[3] = {2, 1, 1};
@@ -836,121 +785,104 @@ static const casadi_int planar2_rigid_forward_dynamics_sp_in3[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_forward_dynamics_sp_out0[3] = {2, 1, 1};
 
 int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15, w16, w17;
-  w0 = x2 ? x2[0] : 0.0;
-  w1 = 0.1;
-  w2 = x1 ? x1[0] : 0.0;
-  w3 = w1 * w2;
-  w0 = w0 - w3;
-  w3 = x2 ? x2[1] : 0.0;
-  w4 = x1 ? x1[1] : 0.0;
-  w1 = w1 * w4;
-  w3 = w3 - w1;
-  w1 = -0.5;
-  w5 = x0 ? x0[1] : 0.0;
-  w6 = sin(w5);
-  w7 = w1 * w6;
-  w8 = w2 + w4;
-  w9 = 0.2;
-  w10 = x3 ? x3[0] : 0.0;
-  w9 = w9 * w10;
-  w11 = w9 * w8;
-  w5 = cos(w5);
-  w1 = w1 * w5;
-  w12 = w1 * w2;
-  w13 = w10 * w12;
-  w11 = w11 - w13;
-  w13 = w8 * w11;
-  w14 = w12 * w4;
-  w14 = w10 * w14;
-  w13 = w13 + w14;
-  w13 = w7 * w13;
-  w13 = w3 + w13;
-  w14 = w9 * w9;
-  w15 = 0.02;
-  w16 = 0.04000000000000001;
-  w16 = w16 * w10;
-  w15 = w15 + w16;
-  w14 = w14 / w15;
-  w14 = w10 - w14;
-  w2 = w7 * w2;
-  w4 = w2 * w4;
-  w16 = w14 * w4;
-  w17 = w10 * w2;
-  w8 = w8 * w17;
-  w16 = w16 - w8;
-  w12 = w12 * w17;
-  w2 = w2 * w11;
-  w12 = w12 + w2;
-  w3 = w3 + w12;
-  w12 = w3 / w15;
-  w12 = w9 * w12;
-  w16 = w16 + w12;
-  w16 = w1 * w16;
-  w13 = w13 - w16;
-  w0 = w0 - w13;
-  w13 = w6 * w14;
-  w13 = w13 * w1;
-  w16 = w5 * w10;
-  w16 = w16 * w7;
-  w13 = w13 - w16;
-  w16 = 9.81;
-  w12 = x0 ? x0[0] : 0.0;
-  w2 = sin(w12);
-  w2 = w16 * w2;
-  w13 = w13 * w2;
-  w11 = 0.5;
-  w17 = w6 * w10;
-  w17 = w17 * w7;
-  w8 = w5 * w14;
-  w8 = w8 * w1;
-  w17 = w17 + w8;
-  w11 = w11 - w17;
-  w12 = cos(w12);
-  w16 = w16 * w12;
-  w11 = w11 * w16;
-  w13 = w13 + w11;
-  w0 = w0 - w13;
-  w13 = 0.16666666666666666;
-  w11 = w15 * w15;
-  w11 = w11 / w15;
-  w11 = w15 - w11;
-  w10 = w7 * w10;
-  w10 = w10 * w7;
-  w11 = w11 + w10;
-  w14 = w1 * w14;
-  w14 = w14 * w1;
-  w11 = w11 + w14;
-  w13 = w13 + w11;
-  w0 = w0 / w13;
-  if (r0) r0[0] = w0;
-  w13 = w15 * w0;
-  w5 = w5 * w16;
-  w1 = w1 * w0;
-  w6 = w6 * w2;
-  w1 = w1 + w6;
-  w5 = w5 - w1;
-  w5 = w5 + w4;
-  w9 = w9 * w5;
-  w13 = w13 + w9;
-  w3 = w3 - w13;
-  w3 = w3 / w15;
-  if (r0) r0[1] = w3;
+  (void)iw; (void)mem;
+  w[0] = 0.1 * x1[0];
+  w[0] = x2[0] - w[0];
+  w[1] = 0.1 * x1[1];
+  w[1] = x2[1] - w[1];
+  w[2] = sin(x0[1]);
+  w[3] = (-0.5) * w[2];
+  w[4] = x1[0] + x1[1];
+  w[5] = 0.2 * x3[0];
+  w[6] = w[5] * w[4];
+  w[7] = cos(x0[1]);
+  w[8] = (-0.5) * w[7];
+  w[9] = w[8] * x1[0];
+  w[10] = x3[0] * w[9];
+  w[6] = w[6] - w[10];
+  w[10] = w[4] * w[6];
+  w[11] = w[9] * x1[1];
+  w[11] = x3[0] * w[11];
+  w[10] = w[10] + w[11];
+  w[10] = w[3] * w[10];
+  w[10] = w[1] + w[10];
+  w[11] = w[5] * w[5];
+  w[12] = 0.04000000000000001 * x3[0];
+  w[12] = 0.02 + w[12];
+  w[11] = w[11] / w[12];
+  w[11] = x3[0] - w[11];
+  w[13] = w[3] * x1[0];
+  w[14] = w[13] * x1[1];
+  w[15] = w[11] * w[14];
+  w[16] = x3[0] * w[13];
+  w[4] = w[4] * w[16];
+  w[4] = w[15] - w[4];
+  w[9] = w[9] * w[16];
+  w[6] = w[13] * w[6];
+  w[6] = w[9] + w[6];
+  w[1] = w[1] + w[6];
+  w[6] = w[1] / w[12];
+  w[6] = w[5] * w[6];
+  w[4] = w[4] + w[6];
+  w[4] = w[8] * w[4];
+  w[4] = w[10] - w[4];
+  w[0] = w[0] - w[4];
+  w[4] = w[2] * w[11];
+  w[4] = w[4] * w[8];
+  w[6] = w[7] * x3[0];
+  w[6] = w[6] * w[3];
+  w[4] = w[4] - w[6];
+  w[6] = sin(x0[0]);
+  w[6] = 9.81 * w[6];
+  w[4] = w[4] * w[6];
+  w[9] = w[2] * x3[0];
+  w[9] = w[9] * w[3];
+  w[10] = w[7] * w[11];
+  w[10] = w[10] * w[8];
+  w[9] = w[9] + w[10];
+  w[9] = 0.5 - w[9];
+  w[10] = cos(x0[0]);
+  w[10] = 9.81 * w[10];
+  w[9] = w[9] * w[10];
+  w[4] = w[4] + w[9];
+  w[0] = w[0] - w[4];
+  w[4] = w[12] * w[12];
+  w[4] = w[4] / w[12];
+  w[4] = w[12] - w[4];
+  w[9] = w[3] * x3[0];
+  w[3] = w[9] * w[3];
+  w[3] = w[4] + w[3];
+  w[4] = w[8] * w[11];
+  w[4] = w[4] * w[8];
+  w[3] = w[3] + w[4];
+  w[3] = 0.16666666666666666 + w[3];
+  w[0] = w[0] / w[3];
+  if (r0) r0[0] = w[0];
+  w[3] = w[12] * w[0];
+  w[4] = w[7] * w[10];
+  w[0] = w[8] * w[0];
+  w[2] = w[2] * w[6];
+  w[0] = w[0] + w[2];
+  w[0] = w[4] - w[0];
+  w[0] = w[0] + w[14];
+  w[0] = w[5] * w[0];
+  w[0] = w[3] + w[0];
+  w[0] = w[1] - w[0];
+  w[0] = w[0] / w[12];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2]) {
+int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
-  casadi_real out_ddq[2];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(tau, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -959,10 +891,10 @@ int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_rea
   arg[1] = dq;
   arg[2] = tau;
   arg[3] = p;
-  res[0] = out_ddq;
-  planar2_rigid_forward_dynamics(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_ddq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) ddq[i] = out_ddq[i];
+  res[0] = work + 17;
+  planar2_rigid_forward_dynamics(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 17, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) ddq[i] = work[17 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -970,7 +902,7 @@ int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 17;
   return 0;
 }
 
@@ -1011,8 +943,10 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_forward_dynamics */
 
 /* ---- computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE)
 static const casadi_int planar2_rigid_computed_torque_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_computed_torque_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_computed_torque_sp_in2[3] = {2, 1, 1};
@@ -1022,119 +956,96 @@ static const casadi_int planar2_rigid_computed_torque_sp_in5[3] = {1, 1, 1};
 static const casadi_int planar2_rigid_computed_torque_sp_out0[3] = {2, 1, 1};
 
 int planar2_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
-  const casadi_real* x3 = arg[3];
-  const casadi_real* x4 = arg[4];
-  const casadi_real* x5 = arg[5];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_rigid_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_rigid_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15, w16, w17, w18, w19, w20, w21;
-  w0 = 0.16666666666666666;
-  w1 = x4 ? x4[0] : 0.0;
-  w2 = 40.0;
-  w3 = x3 ? x3[0] : 0.0;
-  w4 = x1 ? x1[0] : 0.0;
-  w3 = w3 - w4;
-  w3 = w2 * w3;
-  w1 = w1 + w3;
-  w3 = 400.0;
-  w5 = x2 ? x2[0] : 0.0;
-  w6 = x0 ? x0[0] : 0.0;
-  w5 = w5 - w6;
-  w5 = w3 * w5;
-  w1 = w1 + w5;
-  w0 = w0 * w1;
-  w5 = 4.905;
-  w7 = cos(w6);
-  w5 = w5 * w7;
-  w0 = w0 + w5;
-  w5 = 0.02;
-  w8 = 0.04000000000000001;
-  w9 = x5 ? x5[0] : 0.0;
-  w8 = w8 * w9;
-  w5 = w5 + w8;
-  w8 = x4 ? x4[1] : 0.0;
-  w10 = x3 ? x3[1] : 0.0;
-  w11 = x1 ? x1[1] : 0.0;
-  w10 = w10 - w11;
-  w2 = w2 * w10;
-  w8 = w8 + w2;
-  w2 = x2 ? x2[1] : 0.0;
-  w10 = x0 ? x0[1] : 0.0;
-  w2 = w2 - w10;
-  w3 = w3 * w2;
-  w8 = w8 + w3;
-  w8 = w1 + w8;
-  w5 = w5 * w8;
-  w3 = 0.2;
-  w3 = w3 * w9;
-  w2 = cos(w10);
-  w12 = 9.81;
-  w7 = w12 * w7;
-  w13 = w2 * w7;
-  w14 = -0.5;
-  w15 = w14 * w2;
-  w16 = w15 * w1;
-  w10 = sin(w10);
-  w6 = sin(w6);
-  w12 = w12 * w6;
-  w6 = w10 * w12;
-  w16 = w16 + w6;
-  w13 = w13 - w16;
-  w14 = w14 * w10;
-  w16 = w14 * w4;
-  w6 = w16 * w11;
-  w13 = w13 + w6;
-  w6 = w3 * w13;
-  w5 = w5 + w6;
-  w6 = w15 * w4;
-  w17 = w9 * w16;
-  w18 = w6 * w17;
-  w19 = w4 + w11;
-  w20 = w3 * w19;
-  w21 = w9 * w6;
-  w20 = w20 - w21;
-  w16 = w16 * w20;
-  w18 = w18 + w16;
-  w5 = w5 - w18;
-  w2 = w2 * w12;
-  w1 = w14 * w1;
-  w2 = w2 - w1;
-  w10 = w10 * w7;
-  w2 = w2 + w10;
-  w6 = w6 * w11;
-  w2 = w2 - w6;
-  w2 = w9 * w2;
-  w20 = w19 * w20;
-  w2 = w2 - w20;
-  w14 = w14 * w2;
-  w14 = w5 - w14;
-  w3 = w3 * w8;
-  w9 = w9 * w13;
-  w3 = w3 + w9;
-  w19 = w19 * w17;
-  w3 = w3 - w19;
-  w15 = w15 * w3;
-  w14 = w14 - w15;
-  w0 = w0 + w14;
-  w14 = 0.1;
-  w4 = w14 * w4;
-  w0 = w0 + w4;
-  if (r0) r0[0] = w0;
-  w14 = w14 * w11;
-  w5 = w5 + w14;
-  if (r0) r0[1] = w5;
+  (void)iw; (void)mem;
+  w[0] = x3[0] - x1[0];
+  w[0] = 40.0 * w[0];
+  w[0] = x4[0] + w[0];
+  w[1] = x2[0] - x0[0];
+  w[1] = 400.0 * w[1];
+  w[0] = w[0] + w[1];
+  w[1] = 0.16666666666666666 * w[0];
+  w[2] = cos(x0[0]);
+  w[3] = 4.905 * w[2];
+  w[1] = w[1] + w[3];
+  w[3] = 0.04000000000000001 * x5[0];
+  w[3] = 0.02 + w[3];
+  w[4] = x3[1] - x1[1];
+  w[4] = 40.0 * w[4];
+  w[4] = x4[1] + w[4];
+  w[5] = x2[1] - x0[1];
+  w[5] = 400.0 * w[5];
+  w[4] = w[4] + w[5];
+  w[4] = w[0] + w[4];
+  w[3] = w[3] * w[4];
+  w[5] = 0.2 * x5[0];
+  w[6] = cos(x0[1]);
+  w[2] = 9.81 * w[2];
+  w[7] = w[6] * w[2];
+  w[8] = (-0.5) * w[6];
+  w[9] = w[8] * w[0];
+  w[10] = sin(x0[1]);
+  w[11] = sin(x0[0]);
+  w[11] = 9.81 * w[11];
+  w[12] = w[10] * w[11];
+  w[9] = w[9] + w[12];
+  w[7] = w[7] - w[9];
+  w[9] = (-0.5) * w[10];
+  w[12] = w[9] * x1[0];
+  w[13] = w[12] * x1[1];
+  w[7] = w[7] + w[13];
+  w[13] = w[5] * w[7];
+  w[3] = w[3] + w[13];
+  w[13] = w[8] * x1[0];
+  w[14] = x5[0] * w[12];
+  w[15] = w[13] * w[14];
+  w[16] = x1[0] + x1[1];
+  w[17] = w[5] * w[16];
+  w[18] = x5[0] * w[13];
+  w[17] = w[17] - w[18];
+  w[12] = w[12] * w[17];
+  w[12] = w[15] + w[12];
+  w[3] = w[3] - w[12];
+  w[6] = w[6] * w[11];
+  w[0] = w[9] * w[0];
+  w[0] = w[6] - w[0];
+  w[2] = w[10] * w[2];
+  w[0] = w[0] + w[2];
+  w[2] = w[13] * x1[1];
+  w[0] = w[0] - w[2];
+  w[0] = x5[0] * w[0];
+  w[2] = w[16] * w[17];
+  w[0] = w[0] - w[2];
+  w[0] = w[9] * w[0];
+  w[0] = w[3] - w[0];
+  w[2] = w[5] * w[4];
+  w[4] = x5[0] * w[7];
+  w[2] = w[2] + w[4];
+  w[4] = w[16] * w[14];
+  w[2] = w[2] - w[4];
+  w[2] = w[8] * w[2];
+  w[0] = w[0] - w[2];
+  w[0] = w[1] + w[0];
+  w[1] = 0.1 * x1[0];
+  w[0] = w[0] + w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = 0.1 * x1[1];
+  w[0] = w[3] + w[0];
+  if (r0) r0[1] = w[0];
   return 0;
 }
 
-int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2]) {
+int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
-  casadi_real out_tau[2];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1147,10 +1058,10 @@ int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real
   arg[3] = dq_d;
   arg[4] = ddq_d;
   arg[5] = p;
-  res[0] = out_tau;
-  planar2_rigid_computed_torque(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_tau, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) tau[i] = out_tau[i];
+  res[0] = work + 19;
+  planar2_rigid_computed_torque(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 19, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[19 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -1158,7 +1069,7 @@ int planar2_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, c
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 19;
   return 0;
 }
 
@@ -1203,8 +1114,10 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_computed_torque */
 
 /* ---- regressor: tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_REGRESSOR)
 static const casadi_int planar2_rigid_regressor_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_regressor_sp_in1[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_regressor_sp_in2[3] = {2, 1, 1};
@@ -1213,95 +1126,78 @@ static const casadi_int planar2_rigid_regressor_sp_out0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_regressor_sp_out1[3] = {2, 1, 1};
 
 int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0];
-  const casadi_real* x1 = arg[1];
-  const casadi_real* x2 = arg[2];
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
-  (void)iw; (void)w; (void)mem;
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
-  casadi_real w12, w13, w14, w15, w16, w17, w18, w19;
-  w0 = 0.04000000000000001;
-  w1 = x2 ? x2[0] : 0.0;
-  w2 = x2 ? x2[1] : 0.0;
-  w2 = w1 + w2;
-  w0 = w0 * w2;
-  w3 = 0.2;
-  w4 = x0 ? x0[1] : 0.0;
-  w5 = cos(w4);
-  w6 = 9.81;
-  w7 = x0 ? x0[0] : 0.0;
-  w8 = cos(w7);
-  w9 = w6 * w8;
-  w10 = w5 * w9;
-  w11 = -0.5;
-  w12 = w11 * w5;
-  w13 = w12 * w1;
-  w4 = sin(w4);
-  w7 = sin(w7);
-  w6 = w6 * w7;
-  w7 = w4 * w6;
-  w13 = w13 + w7;
-  w10 = w10 - w13;
-  w11 = w11 * w4;
-  w13 = x1 ? x1[0] : 0.0;
-  w7 = w11 * w13;
-  w14 = x1 ? x1[1] : 0.0;
-  w15 = w7 * w14;
-  w10 = w10 + w15;
-  w15 = w3 * w10;
-  w0 = w0 + w15;
-  w15 = w12 * w13;
-  w16 = w15 * w7;
-  w17 = w13 + w14;
-  w18 = w3 * w17;
-  w18 = w18 - w15;
-  w19 = w7 * w18;
-  w16 = w16 + w19;
-  w0 = w0 - w16;
-  w5 = w5 * w6;
-  w6 = w11 * w1;
-  w5 = w5 - w6;
-  w4 = w4 * w9;
-  w5 = w5 + w4;
-  w15 = w15 * w14;
-  w5 = w5 - w15;
-  w18 = w17 * w18;
-  w5 = w5 - w18;
-  w11 = w11 * w5;
-  w11 = w0 - w11;
-  w3 = w3 * w2;
-  w3 = w3 + w10;
-  w17 = w17 * w7;
-  w3 = w3 - w17;
-  w12 = w12 * w3;
-  w11 = w11 - w12;
-  if (r0) r0[0] = w11;
-  if (r0) r0[1] = w0;
-  w0 = 0.16666666666666666;
-  w0 = w0 * w1;
-  w1 = 4.905;
-  w1 = w1 * w8;
-  w0 = w0 + w1;
-  w1 = 0.02;
-  w1 = w1 * w2;
-  w0 = w0 + w1;
-  w2 = 0.1;
-  w13 = w2 * w13;
-  w0 = w0 + w13;
-  if (r1) r1[0] = w0;
-  w2 = w2 * w14;
-  w1 = w1 + w2;
-  if (r1) r1[1] = w1;
+  (void)iw; (void)mem;
+  w[0] = x2[0] + x2[1];
+  w[1] = 0.04000000000000001 * w[0];
+  w[2] = cos(x0[1]);
+  w[3] = cos(x0[0]);
+  w[4] = 9.81 * w[3];
+  w[5] = w[2] * w[4];
+  w[6] = (-0.5) * w[2];
+  w[7] = w[6] * x2[0];
+  w[8] = sin(x0[1]);
+  w[9] = sin(x0[0]);
+  w[9] = 9.81 * w[9];
+  w[10] = w[8] * w[9];
+  w[7] = w[7] + w[10];
+  w[5] = w[5] - w[7];
+  w[7] = (-0.5) * w[8];
+  w[10] = w[7] * x1[0];
+  w[11] = w[10] * x1[1];
+  w[5] = w[5] + w[11];
+  w[11] = 0.2 * w[5];
+  w[1] = w[1] + w[11];
+  w[11] = w[6] * x1[0];
+  w[12] = w[11] * w[10];
+  w[13] = x1[0] + x1[1];
+  w[14] = 0.2 * w[13];
+  w[14] = w[14] - w[11];
+  w[15] = w[10] * w[14];
+  w[12] = w[12] + w[15];
+  w[1] = w[1] - w[12];
+  w[2] = w[2] * w[9];
+  w[9] = w[7] * x2[0];
+  w[2] = w[2] - w[9];
+  w[4] = w[8] * w[4];
+  w[2] = w[2] + w[4];
+  w[4] = w[11] * x1[1];
+  w[2] = w[2] - w[4];
+  w[4] = w[13] * w[14];
+  w[2] = w[2] - w[4];
+  w[2] = w[7] * w[2];
+  w[2] = w[1] - w[2];
+  w[4] = 0.2 * w[0];
+  w[4] = w[4] + w[5];
+  w[5] = w[13] * w[10];
+  w[4] = w[4] - w[5];
+  w[4] = w[6] * w[4];
+  w[2] = w[2] - w[4];
+  if (r0) r0[0] = w[2];
+  if (r0) r0[1] = w[1];
+  w[1] = 0.16666666666666666 * x2[0];
+  w[2] = 4.905 * w[3];
+  w[1] = w[1] + w[2];
+  w[0] = 0.02 * w[0];
+  w[1] = w[1] + w[0];
+  w[2] = 0.1 * x1[0];
+  w[1] = w[1] + w[2];
+  if (r1) r1[0] = w[1];
+  w[1] = 0.1 * x1[1];
+  w[0] = w[0] + w[1];
+  if (r1) r1[1] = w[0];
   return 0;
 }
 
-int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2]) {
+int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
-  casadi_real out_Y[2];
-  casadi_real out_tau0[2];
   int i;
+  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1310,13 +1206,13 @@ int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2]
   arg[1] = dq;
   arg[2] = ddq;
   arg[3] = p;
-  res[0] = out_Y;
-  res[1] = out_tau0;
-  planar2_rigid_regressor(arg, res, 0, 0, 0);
-  if (!planar2_rigid_all_finite(out_Y, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  if (!planar2_rigid_all_finite(out_tau0, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) Y[i] = out_Y[i];
-  for (i = 0; i < 2; ++i) tau0[i] = out_tau0[i];
+  res[0] = work + 16;
+  res[1] = work + 18;
+  planar2_rigid_regressor(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 16, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  if (!planar2_rigid_all_finite(work + 18, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) Y[i] = work[16 + i];
+  for (i = 0; i < 2; ++i) tau0[i] = work[18 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -1324,7 +1220,7 @@ int planar2_rigid_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 16;
   return 0;
 }
 
@@ -1367,3 +1263,4 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i) {
     default: return 0;
   }
 }
+#endif /* planar2_rigid_regressor */

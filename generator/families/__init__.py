@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+from ..errors import Location, UserError
 from ..model import BuiltModel
 from ..spec import ModelSpec
-from . import elastic, rigid
+from . import antagonistic, elastic, rigid, vsa
 
-BUILDERS = {"rigid": rigid.build, "elastic": elastic.build}
+BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build}
+# Total SX operations of all generated functions. One operation prints as about 25 bytes of C:
+# the Panda elastic model is ~72,000; the limit refuses models whose C would pass ~100 MB.
+MAX_OPERATIONS = 4_000_000
 
 
 def build_model(spec: ModelSpec) -> BuiltModel:
-    return BUILDERS[spec.family](spec)
+    """The family's functions, refused before emission when they are unreasonably large."""
+    model = BUILDERS[spec.family](spec)
+    total = sum(g.function.n_instructions() for g in model.functions)
+    if total > MAX_OPERATIONS:
+        largest = max(model.functions, key=lambda g: g.function.n_instructions())
+        raise UserError(f"the generated functions would hold {total:,} operations (largest: {largest.name}, "
+                        f"{largest.function.n_instructions():,}); the limit is {MAX_OPERATIONS:,}",
+                        Location(spec.source), "Reduce the number of joints or simplify the expressions.")
+    return model

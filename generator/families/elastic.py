@@ -4,6 +4,25 @@
 
 x = [q; q̇; θ; θ̇] (4n), u = τ, y = q with relative degree 4 per joint (full state linearizable):
 z = Ψ(x) = [q; q̇; q̈; q^[3]],  q^[4] = α(x) + Q(x) τ,  Q = M⁻¹ K B⁻¹.
+
+Structure used for lean code (the generic `linearize` stage still derives the relative
+degrees and the report). Along any trajectory the link torque τ_L(t) = M(q) q̈ + N(q, q̇)
+equals the spring torque K(θ − q), so its time derivatives match:
+
+    τ_L^(k) = K (θ^(k) − q^(k)),    τ_L^(k) = M(q) q^(k+2) + w_k(q, …, q^(k+1)),
+
+where w_k = τ_L^(k) with the top jet entry q^(k+2) set to zero, from one Taylor-mode
+Newton-Euler pass (`RigidDynamics.inverse_jet`, `generator/taylor.py`). With one LDLᵀ
+factorization of M(q) (CRBA) every solve below costs O(n²):
+
+    q̈      = M⁻¹ (K(θ − q) − N(q, q̇)),
+    q^[3]  = M⁻¹ (K(θ̇ − q̇) − w_1(q, q̇, q̈)),
+    q^[4]  = M⁻¹ (K(θ̈ − q̈) − w_2(q, q̇, q̈, q^[3])),   B θ̈ = τ − K(θ − q) − D_m θ̇,
+
+hence α = M⁻¹ (K(θ̈_0 − q̈) − w_2) with θ̈_0 = −B⁻¹(K(θ − q) + D_m θ̇), and Q = M⁻¹ K B⁻¹.
+ψ, α and Q share q̈, q^[3] and the factorization; `controller` is `linearizing_control` at
+the tracking v. Nothing is differentiated through the articulated-body recursion or the
+factorization, which is what nested first-order Lie derivatives of q̈(x) would do.
 """
 
 from __future__ import annotations
@@ -11,12 +30,13 @@ from __future__ import annotations
 import casadi as ca
 
 from ..errors import UserError
+from .. import multibody as mb
 from ..linearize import ControlAffineSystem, OutputBlock, linearize
 from ..model import BuiltModel, make_function, stack
 from ..rigid_dynamics import rigid_dynamics, sx_vector
 from ..sampling import Sampler
 from ..spec import ModelSpec
-from .common import time_derivative, with_p
+from .common import with_p
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -28,7 +48,11 @@ def build(spec: ModelSpec) -> BuiltModel:
     q, dq, theta, dtheta, tau = (ca.SX.sym(name, n) for name in ("q", "dq", "theta", "dtheta", "tau"))
     x = ca.vertcat(q, dq, theta, dtheta)
     spring = stiffness * (theta - q)
-    f = ca.vertcat(dq, rd.forward(q, dq, spring), dtheta, (-spring - motor_damping * dtheta) / motor_inertia)
+    mass = rd.mass_matrix(q)
+    factor = mb.ldl_factor(mass)
+    ddq = factor.solve(spring - rd.bias(q, dq))
+    ddtheta0 = (-spring - motor_damping * dtheta) / motor_inertia  # θ̈ at τ = 0
+    f = ca.vertcat(dq, ddq, dtheta, ddtheta0)
     g = ca.vertcat(ca.SX.zeros(3 * n, n), ca.diag(1 / motor_inertia))
     system = ControlAffineSystem(x, tau, rd.p, f, g, (OutputBlock("q", q),), tuple(f"tau[{i}]" for i in range(n)))
     sampler = Sampler(spec, seed=0)
@@ -37,39 +61,44 @@ def build(spec: ModelSpec) -> BuiltModel:
     if lin.defect:
         raise UserError(lin.defect)
 
+    zero = ca.SX.zeros(n, 1)
+    w1 = rd.inverse_jet([q, dq, ddq, zero])[1]
+    q3 = factor.solve(stiffness * (dtheta - dq) - w1)
+    w2 = rd.inverse_jet([q, dq, ddq, q3, zero])[2]
+    alpha = factor.solve(stiffness * (ddtheta0 - ddq) - w2)
+    decoupling = factor.solve(ca.diag(stiffness / motor_inertia))
+    psi = ca.vertcat(q, dq, ddq, q3)
+
     # Ψ⁻¹: θ = q + K⁻¹ (M q̈ + N),  θ̇ = q̇ + K⁻¹ d/dt (M q̈ + N)
     z = ca.SX.sym("z", 4 * n)
     zj = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n])
-    link_torque = rd.inverse(zj[0], zj[1], zj[2])
-    psi_inv = ca.vertcat(zj[0], zj[1], zj[0] + link_torque / stiffness,
-                         zj[1] + time_derivative(link_torque, zj) / stiffness)
+    link_torque, link_torque_rate = rd.inverse_jet(list(zj))
+    psi_inv = ca.vertcat(zj[0], zj[1], zj[0] + link_torque / stiffness, zj[1] + link_torque_rate / stiffness)
 
     # feedforward along the q_d jet: w = M q̈_d + N, θ_d = q_d + K⁻¹ w, τ_d = B θ̈_d + w + D_m θ̇_d
     jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
     jet = [ca.SX.sym(name, n) for name in jet_names]
-    w0 = rd.inverse(jet[0], jet[1], jet[2])
-    w1 = time_derivative(w0, jet[:4])
-    w2 = time_derivative(w1, jet)
+    w0, w1, w2 = rd.inverse_jet(jet)
     theta_d, dtheta_d, ddtheta_d = jet[0] + w0 / stiffness, jet[1] + w1 / stiffness, jet[2] + w2 / stiffness
     tau_d = motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
 
-    # τ = Q⁻¹ (v − α) = B K⁻¹ M(q) (v − α): no inverse of M
+    # τ = Q⁻¹ (v − α) = B K⁻¹ M(q) (v − α): no inverse of M (M is at hand from the factorization)
     def linearizing(v):
-        return motor_inertia * rd.mass_times(q, v - lin.alpha) / stiffness
+        return motor_inertia * (mass @ (v - alpha)) / stiffness
 
     v = ca.SX.sym("v", n)
     gains = spec.gains.coefficients
-    z_of_x = ca.vertsplit(lin.psi, [0, n, 2 * n, 3 * n, 4 * n])
+    z_of_x = [q, dq, ddq, q3]
     v_track = jet[4] + sum((ca.DM(gains[j]) * (jet[j] - z_of_x[j]) for j in range(4)), ca.SX.zeros(n, 1))
     jet_inputs = list(zip(jet_names, jet))
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
                       "dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau"),
-        make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
+        make_function("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
         make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
                       "x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)"),
-        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)], "q4 = alpha(x) + Q(x) tau"),
-        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", rd.inverse_mass_times(q, ca.diag(stiffness / motor_inertia)))],
+        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)], "q4 = alpha(x) + Q(x) tau"),
+        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)],
                       "Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("tau", linearizing(v))],
                       "tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v"),
@@ -81,4 +110,5 @@ def build(spec: ModelSpec) -> BuiltModel:
     ]
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))),
               ("y", stack(("q", n))), ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n))))
-    return BuiltModel(spec, layout, tuple(functions), linearization=lin.report)
+    return BuiltModel(spec, layout, tuple(functions), linearization=lin.report,
+                      chains=tuple((c.name, c.size, c.relative_degree) for c in lin.chains))

@@ -1,0 +1,235 @@
+"""Actuator sections of a model file: elastic joints, variable stiffness, antagonistic transmissions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import sympy
+
+from .expressions import parse, to_casadi
+from .scope import Expr, Scope, per_joint_exprs
+from .yamlnode import Node
+
+STIFFNESS_MODELS = ("direct", "second_order")
+
+
+@dataclass(frozen=True)
+class Transmission:
+    """Elastic joints: stiffness K, motor inertia B (reflected through the gear), motor damping D_m."""
+
+    stiffness: tuple[Expr, ...]
+    motor_inertia: tuple[Expr, ...]
+    motor_damping: tuple[Expr, ...]
+
+
+@dataclass(frozen=True)
+class VariableStiffness:
+    """Variable joint stiffness k (Palli, Melchiorri, De Luca): B θ̈ + diag(k)(θ − q) + D_m θ̇ = τ and
+
+    - `direct`: k = τ_k (the stiffness actuator is ideal);
+    - `second_order`: k̈ = β + γ τ_k, with β, γ per joint over `symbols` = q1..qn, theta1..thetan,
+      k1..kn, dk1..dkn (the seed's β(q, θ), γ(q, θ), allowed to depend on k and k̇ too).
+    """
+
+    motor_inertia: tuple[Expr, ...]
+    motor_damping: tuple[Expr, ...]
+    stiffness_model: str
+    beta: tuple[Expr, ...] = ()
+    gamma: tuple[Expr, ...] = ()
+    symbols: tuple[sympy.Symbol, ...] = ()
+
+
+def section(node: Node | None, root: Node, key: str, family: str, owner: str, required: str) -> Node | None:
+    """The family-specific section `key`: required for `owner`, refused for the others."""
+    if family != owner:
+        if node is not None:
+            raise node.error(f"the '{key}' section belongs to the {owner} family, not '{family}'")
+        return None
+    if node is None:
+        raise root.error(f"missing required field '{key}' ({required})")
+    return node
+
+
+def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Transmission | None:
+    node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia")
+    if node is None:
+        return None
+    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping"), ("stiffness", "motor_inertia"))
+    return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True),
+                        per_joint_exprs(scope, fields, "motor_inertia", n, True),
+                        per_joint_exprs(scope, fields, "motor_damping", n, False))
+
+
+def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> VariableStiffness | None:
+    node = section(node, root, "vsa", family, "vsa", "stiffness_model, motor_inertia")
+    if node is None:
+        return None
+    fields = node.mapping(("stiffness_model", "motor_inertia", "motor_damping", "beta", "gamma"),
+                          ("stiffness_model", "motor_inertia"))
+    model = fields["stiffness_model"].string()
+    if model not in STIFFNESS_MODELS:
+        raise fields["stiffness_model"].error(f"stiffness_model must be one of {', '.join(STIFFNESS_MODELS)}")
+    inertia = per_joint_exprs(scope, fields, "motor_inertia", n, True)
+    damping = per_joint_exprs(scope, fields, "motor_damping", n, False)
+    if model == "direct":
+        for key in ("beta", "gamma"):
+            if key in fields:
+                raise fields[key].error(f"'{key}' belongs to stiffness_model second_order (k'' = beta + gamma tau_k)")
+        return VariableStiffness(inertia, damping, model)
+    for key in ("beta", "gamma"):
+        if key not in fields:
+            raise node.error(f"missing required field '{key}' for stiffness_model second_order")
+    ordered = tuple(sympy.Symbol(f"{name}{i + 1}", real=True) for name in ("q", "theta", "k", "dk") for i in range(n))
+    symbols = {s.name: s for s in ordered}
+    return VariableStiffness(inertia, damping, model, per_joint_exprs(scope, fields, "beta", n, False, symbols),
+                             per_joint_exprs(scope, fields, "gamma", n, False, symbols), ordered)
+
+
+# Transmission presets of seed 000: f(s), g(φ), h(φ, s) with φ = q − p, and their parameters.
+PRESETS: dict[str, tuple[tuple[str, ...], str, str, str]] = {
+    "exponential": (("a", "b", "c", "d"), "exp(a*s)", "b*sinh(c*phi)", "d*(cosh(c*phi)*exp(a*s) - 1)"),
+    "quadratic": (("a1", "a2", "b1", "b2"), "a1*s + a2", "phi", "b1*s**2 + b2*phi**2"),
+    "cubic": (("a1", "a2", "a3", "b1", "b2", "b3"), "a1*s**2 + a2*s + a3", "phi", "b1*s**3 + b2*phi**2*s + b3*s"),
+}
+# what each preset needs of its parameters for g to increase and Q to be regular (checked per joint)
+PRESET_RULES: dict[str, tuple[tuple[str, str], ...]] = {
+    "exponential": (("a", "nonzero"), ("b", "positive"), ("c", "positive"), ("d", "positive")),
+    "quadratic": (("a1", "nonzero"),),
+    "cubic": (),
+}
+
+
+@dataclass(frozen=True)
+class Antagonistic:
+    """Antagonistic VSA joints (Palli et al. 2007): per joint
+
+        M q̈ + N + F(s) g(q − p) (+ D_v (q̇ − ṗ)) = 0,   2B p̈ + F(s) g(p − q) = τ,   B s̈ + h(q − p, s) = τ_k,
+
+    p = (θ_α − θ_β)/2, s = θ_α + θ_β, τ = τ_α − τ_β, τ_k = τ_α + τ_β; joint stiffness σ = f(s) g'(q − p).
+    f, g, h are per-joint expressions over the symbols `s` and `phi` (φ = q − p).
+    """
+
+    motor_inertia: tuple[Expr, ...]
+    preset: str  # a key of PRESETS, or "custom"
+    f: tuple[Expr, ...]
+    g: tuple[Expr, ...]
+    h: tuple[Expr, ...]
+    s: sympy.Symbol
+    phi: sympy.Symbol
+    viscous_damping: tuple[Expr, ...]  # D_v: zero for a purely elastic transmission
+    preset_parameters: tuple[tuple[str, tuple[float, ...]], ...]  # per joint values, presets only
+    newton_iterations: int
+    newton_tolerance: float
+
+    @property
+    def viscous(self) -> bool:
+        return any(not d.is_zero for d in self.viscous_damping)
+
+
+ANTAGONISTIC_KEYS = ("motor_inertia", "transmission", "preset_parameters", "f", "g", "h", "viscous_damping", "newton")
+
+
+def _preset(scope: Scope, fields: dict[str, Node], node: Node, preset: str, n: int, local: dict):
+    names, f_text, g_text, h_text = PRESETS[preset]
+    for key in ("f", "g", "h", "newton"):
+        if key in fields:
+            raise fields[key].error(f"'{key}' belongs to transmission 'custom'; preset '{preset}' defines f, g, h itself")
+    if "preset_parameters" not in fields:
+        raise node.error(f"missing required field 'preset_parameters' ({', '.join(names)}) for preset '{preset}'")
+    given = fields["preset_parameters"].mapping(names, names)
+    values = {}
+    for name in names:
+        item = given[name]
+        values[name] = tuple(v.number() for v in item.sequence(n)) if item.is_sequence() else (item.number(),) * n
+    for name, rule in PRESET_RULES[preset]:
+        bad = [v for v in values[name] if (v <= 0 if rule == "positive" else v == 0)]
+        if bad:
+            raise given[name].error(f"preset '{preset}' needs {name} {rule} (valid range: "
+                                    f"{'> 0' if rule == 'positive' else '!= 0'}), found {bad[0]:g}")
+    exprs = [tuple(_preset_expr(text, local, {k: values[k][i] for k in names}) for i in range(n))
+             for text in (f_text, g_text, h_text)]
+    return exprs, tuple((k, values[k]) for k in names)
+
+
+def _preset_expr(text: str, local: dict, values: dict[str, float]) -> Expr:
+    """A preset formula (our own text, parsed like user text) with one joint's parameter values."""
+    symbols = dict(local, **{k: sympy.Symbol(k, real=True) for k in values})
+    return parse(text, symbols).xreplace({symbols[k]: sympy.Float(v) for k, v in values.items()})
+
+
+def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Antagonistic | None:
+    node = section(node, root, "antagonistic", family, "antagonistic", "motor_inertia, transmission")
+    if node is None:
+        return None
+    fields = node.mapping(ANTAGONISTIC_KEYS, ("motor_inertia", "transmission"))
+    preset = fields["transmission"].string()
+    if preset not in PRESETS and preset != "custom":
+        raise fields["transmission"].error(f"transmission must be one of {', '.join(PRESETS)} or custom")
+    s, phi = sympy.Symbol("s", real=True), sympy.Symbol("phi", real=True)
+    local = {"s": s, "phi": phi}
+    if preset == "custom":
+        for key in ("f", "g", "h"):
+            if key not in fields:
+                raise node.error(f"missing required field '{key}' for transmission custom")
+        if "preset_parameters" in fields:
+            raise fields["preset_parameters"].error("'preset_parameters' belongs to a preset transmission")
+        f, g, h = (per_joint_exprs(scope, fields, key, n, False, local) for key in ("f", "g", "h"))
+        parameters: tuple = ()
+        iterations, tolerance = _newton(fields.get("newton"))
+    else:
+        (f, g, h), parameters = _preset(scope, fields, node, preset, n, local)
+        iterations, tolerance = 0, 0.0
+    return Antagonistic(per_joint_exprs(scope, fields, "motor_inertia", n, True), preset, f, g, h, s, phi,
+                        per_joint_exprs(scope, fields, "viscous_damping", n, False), parameters, iterations, tolerance)
+
+
+def _newton(node: Node | None) -> tuple[int, float]:
+    """Fixed-iteration Newton for (φ_d, s_d) of a custom transmission: iterations, residual tolerance."""
+    if node is None:
+        return 12, 1e-9
+    fields = node.mapping(("iterations", "tolerance"))
+    iterations = fields["iterations"].integer() if "iterations" in fields else 12
+    if not 1 <= iterations <= 50:
+        raise fields["iterations"].error(f"newton.iterations must be between 1 and 50, found {iterations}")
+    tolerance = fields["tolerance"].number() if "tolerance" in fields else 1e-9
+    if tolerance <= 0:
+        raise fields["tolerance"].error("newton.tolerance must be positive")
+    return iterations, tolerance
+
+
+VALIDATION_POINTS = 201
+
+
+def validate_antagonistic(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple) -> None:
+    """Over the declared ranges, per joint: g strictly increasing in φ, h(0, 0) = 0, f(s) > 0.
+
+    Evaluated numerically (the expressions may hold any whitelisted function), at
+    VALIDATION_POINTS points of each range.
+    """
+    for i in range(len(spec.f)):
+        phis = np.linspace(*deflection[i], VALIDATION_POINTS)
+        slopes = _values(sympy.diff(spec.g[i], spec.phi), spec, phis, 0.0 * phis)
+        if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
+            worst = phis[int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))]
+            raise node.error(f"joint {i + 1}: g is not strictly increasing over the deflection range "
+                             f"[{deflection[i][0]:g}, {deflection[i][1]:g}]: g'({worst:.4g}) = "
+                             f"{float(_values(sympy.diff(spec.g[i], spec.phi), spec, np.array([worst]), np.zeros(1))[0]):.4g}",
+                             "The transmission torque must grow with the deflection q - p.")
+        h0 = float(_values(spec.h[i], spec, np.zeros(1), np.zeros(1))[0])
+        if not abs(h0) <= 1e-12:
+            raise node.error(f"joint {i + 1}: h(0, 0) = {h0:.6g}, must be 0 (no stiffness-actuator torque at rest)")
+        ss = np.linspace(*s_range[i], VALIDATION_POINTS)
+        f_values = _values(spec.f[i], spec, 0.0 * ss, ss)
+        if np.any(~np.isfinite(f_values)) or np.any(f_values <= 0):
+            worst = ss[int(np.argmin(np.where(np.isfinite(f_values), f_values, -np.inf)))]
+            raise node.error(f"joint {i + 1}: f(s) must be positive over the s range [{s_range[i][0]:g}, "
+                             f"{s_range[i][1]:g}], f({worst:.4g}) = {float(_values(spec.f[i], spec, np.zeros(1), np.array([worst]))[0]):.4g}")
+
+
+def _values(expr: Expr, spec: Antagonistic, phis: np.ndarray, ss: np.ndarray) -> np.ndarray:
+    phi, s = ca.SX.sym("phi"), ca.SX.sym("s")
+    value = to_casadi(expr, {spec.phi: phi, spec.s: s})
+    function = ca.Function("probe", [phi, s], [ca.SX(value)])
+    return np.array(function.map(len(phis))(phis, ss)).ravel()

@@ -1,0 +1,166 @@
+"""vsa family: variable joint stiffness (Palli, Melchiorri, De Luca; seed 000).
+
+    M(q) q̈ + N(q, q̇) + Φ k = 0,   Φ = diag(q − θ),   B θ̈ + K (θ − q) + D_m θ̇ = τ,   K = diag(k),
+
+outputs y = [q; k]. Stiffness models:
+- direct, k = τ_k: the decoupling matrix [[0, −M⁻¹Φ], [0, 1]] is structurally singular; the
+  dynamic extension τ̈_k = u_k adds the integrator states (k, k̇), x_e = [q; q̇; θ; θ̇; k; k̇],
+  u = [τ; u_k];
+- second_order, k̈ = β(q, θ) + γ(q, θ) τ_k: x_e as above, u = [τ; τ_k].
+
+Then [q^[4]; k̈] = [α; β] + Q u with Q = [[M⁻¹ K B⁻¹, −M⁻¹ Φ Γ], [0, Γ]], Γ = 1 or diag(γ),
+z = Ψ(x_e) = [q; q̇; q̈; q^[3]; k; k̇] (6n), regular iff k_i > 0 and γ_i ≠ 0.
+Q⁻¹ is applied without inverting M: with w = v − [α; β],
+u_k = Γ⁻¹ w_k,  τ = B K⁻¹ (M(q) w_q + Φ w_k).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..errors import UserError
+from ..expressions import to_casadi
+from ..linearize import ControlAffineSystem, OutputBlock, lie, linearize, structural_defect
+from ..model import BuiltModel, make_function, stack
+from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
+from ..sampling import Sampler
+from ..spec import ModelSpec
+from .common import time_derivative, with_p
+
+
+def _beta_gamma(spec: ModelSpec, rd: RigidDynamics, q, theta, k, dk) -> tuple[ca.SX, ca.SX]:
+    """k̈ = β + γ τ_k; the direct model after extension is β = 0, γ = 1 (k̈ = u_k)."""
+    vs = spec.variable_stiffness
+    if vs.stiffness_model == "direct":
+        return ca.SX.zeros(spec.n, 1), ca.SX.ones(spec.n, 1)
+    subs = rd.substitution | dict(zip(vs.symbols, ca.vertsplit(ca.vertcat(q, theta, k, dk))))
+    beta = ca.vertcat(*[ca.SX(to_casadi(e, subs)) for e in vs.beta])
+    gamma = ca.vertcat(*[ca.SX(to_casadi(e, subs)) for e in vs.gamma])
+    return beta, gamma
+
+
+def _before_extension(rd: RigidDynamics, n: int, motor_inertia, motor_damping) -> tuple[str, ...]:
+    """Decoupling of the direct model with k = τ_k an input: [q̈; k] = [−M⁻¹N; 0] + [[0, −M⁻¹Φ], [0, 1]] u."""
+    q, dq, theta, dtheta, tau, tau_k = (ca.SX.sym(s, n) for s in ("q", "dq", "theta", "dtheta", "tau", "tau_k"))
+    x, u = ca.vertcat(q, dq, theta, dtheta), ca.vertcat(tau, tau_k)
+    spring = tau_k * (theta - q)
+    f_plus_gu = ca.vertcat(dq, rd.forward(q, dq, spring), dtheta, (tau - spring - motor_damping * dtheta) / motor_inertia)
+    g = ca.jacobian(f_plus_gu, u)
+    f = ca.substitute(f_plus_gu, u, ca.DM.zeros(2 * n, 1))
+    system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("k", tau_k)),
+                                 tuple(f"tau[{i}]" for i in range(n)) + tuple(f"tau_k[{i}]" for i in range(n)))
+    q_rows = lie(lie(q, x, f), x, g)  # q̈ is the first derivative of q that sees an input (τ_k)
+    decoupling = ca.vertcat(q_rows, ca.jacobian(tau_k, u))  # k = τ_k: relative degree 0
+    defect = structural_defect(decoupling, system)
+    if defect is None:
+        raise AssertionError("the direct VSA model must have a singular decoupling matrix before extension")
+    rows = [f"{b.name}[{i}]" for b in system.outputs for i in range(n)]
+    pattern = ca.sparsify(decoupling).sparsity()
+    lines = [f"before extension (k = tau_k an input): relative degrees q: 2, k: 0; {defect}",
+             "  structure of [ddq; k] = ... + Q u (* nonzero), columns " + " ".join(system.input_names)]
+    lines += [f"    {r:>6}  " + " ".join("*" if pattern.has_nz(i, j) else "." for j in range(2 * n))
+              for i, r in enumerate(rows)]
+    lines.append("dynamic extension applied: tau_k'' = u_k, states (k, dk) = (tau_k, tau_k'), inputs [tau; u_k]")
+    return tuple(lines)
+
+
+def build(spec: ModelSpec) -> BuiltModel:
+    rd = rigid_dynamics(spec)
+    n = spec.n
+    vs = spec.variable_stiffness
+    direct = vs.stiffness_model == "direct"
+    motor_inertia = sx_vector(vs.motor_inertia, rd)
+    motor_damping = sx_vector(vs.motor_damping, rd)
+    q, dq, theta, dtheta, k, dk = (ca.SX.sym(s, n) for s in ("q", "dq", "theta", "dtheta", "k", "dk"))
+    tau, u_k = ca.SX.sym("tau", n), ca.SX.sym("u_k", n)
+    x = ca.vertcat(q, dq, theta, dtheta, k, dk)
+    spring = k * (theta - q)  # Φ k with Φ = diag(q − θ) enters as −Φ k
+    beta, gamma = _beta_gamma(spec, rd, q, theta, k, dk)
+    f = ca.vertcat(dq, rd.forward(q, dq, spring), dtheta, (-spring - motor_damping * dtheta) / motor_inertia, dk, beta)
+    g = ca.vertcat(ca.SX.zeros(3 * n, 2 * n), ca.horzcat(ca.diag(1 / motor_inertia), ca.SX.zeros(n, n)),
+                   ca.SX.zeros(n, 2 * n), ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
+    u = ca.vertcat(tau, u_k)
+    stiffness_input = "u_k" if direct else "tau_k"
+    u_names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"{stiffness_input}[{i}]" for i in range(n))
+    system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("k", k)), u_names)
+    sampler = Sampler(spec, seed=0)
+    points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
+    report = list(_before_extension(rd, n, motor_inertia, motor_damping)) if direct else []
+    lin = linearize(system, points)
+    if lin.defect:
+        raise UserError(lin.defect)
+    report += list(lin.report)
+
+    # Ψ⁻¹: θ = q + w / k with w = M q̈ + N (from M q̈ + N + Φ k = 0), θ̇ = q̇ + d/dt (w / k)
+    z = ca.SX.sym("z", 6 * n)
+    zq0, zq1, zq2, zq3, zk, zdk = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 6 * n])
+    zq = [zq0, zq1, zq2, zq3]
+    link_torque = rd.inverse(zq[0], zq[1], zq[2])
+    deflection = link_torque / zk
+    d_deflection = time_derivative(deflection, [ca.vertcat(zq[0], zq[1], zq[2], zk), ca.vertcat(zq[1], zq[2], zq[3], zdk)])
+    psi_inv = ca.vertcat(zq[0], zq[1], zq[0] + deflection, zq[1] + d_deflection, zk, zdk)
+
+    # feedforward along the q_d jet (C⁴) and the k_d jet (C²)
+    jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
+    jet = [ca.SX.sym(s, n) for s in jet_names]
+    k_jet = [ca.SX.sym(s, n) for s in ("k_d", "dk_d", "ddk_d")]
+    w0 = rd.inverse(jet[0], jet[1], jet[2])
+    d0 = w0 / k_jet[0]
+    d1 = time_derivative(d0, [ca.vertcat(*jet[:3], k_jet[0]), ca.vertcat(*jet[1:4], k_jet[1])])
+    d2 = time_derivative(d1, [ca.vertcat(*jet[:4], k_jet[0], k_jet[1]), ca.vertcat(*jet[1:], k_jet[1], k_jet[2])])
+    theta_d, dtheta_d, ddtheta_d = jet[0] + d0, jet[1] + d1, jet[2] + d2
+    tau_d = motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
+    beta_d, gamma_d = _beta_gamma(spec, rd, jet[0], theta_d, k_jet[0], k_jet[1])
+    stiffness_input_d = k_jet[2] if direct else (k_jet[2] - beta_d) / gamma_d
+
+    # u = Q⁻¹ (v − [α; β]): u_k = Γ⁻¹ w_k, τ = B K⁻¹ (M w_q + Φ w_k)
+    def linearizing(v):
+        w = v - lin.alpha
+        w_q, w_k = w[:n], w[n:]
+        phi = q - theta
+        tau_out = motor_inertia * (rd.mass_times(q, w_q) + phi * w_k) / k
+        return ca.vertcat(tau_out, w_k / gamma)
+
+    v = ca.SX.sym("v", 2 * n)
+    psi_blocks = ca.vertsplit(lin.psi, [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 6 * n])
+    p_q, p_k = spec.gains.coefficients, spec.stiffness_gains.coefficients
+    v_q = jet[4] + sum((ca.DM(p_q[j]) * (jet[j] - psi_blocks[j]) for j in range(4)), ca.SX.zeros(n, 1))
+    v_k = k_jet[2] + sum((ca.DM(p_k[j]) * (k_jet[j] - psi_blocks[4 + j]) for j in range(2)), ca.SX.zeros(n, 1))
+    decoupling = ca.vertcat(
+        rd.inverse_mass_times(q, ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
+        ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
+    jet_inputs = list(zip(jet_names, jet)) + list(zip(("k_d", "dk_d", "ddk_d"), k_jet))
+    stiffness_name = "u_k_d" if direct else "tau_k_d"
+    functions = [
+        make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
+                      "dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, "
+                      + ("k'' = u_k (extension)" if direct else "k'' = beta + gamma tau_k")),
+        make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
+        make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
+                      "x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)"),
+        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)],
+                      "[q4; k''] = [alpha(x); beta(x)] + Q(x) u"),
+        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)],
+                      "Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)"),
+        make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("u", linearizing(v))],
+                      "u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)"),
+        make_function("feedforward", with_p(rd, jet_inputs),
+                      [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("tau_d", tau_d), (stiffness_name, stiffness_input_d)],
+                      "theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d; "
+                      + ("u_k_d = ddk_d" if direct else "tau_k_d = (ddk_d - beta) / gamma")),
+        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(ca.vertcat(v_q, v_k)))],
+                      "u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))"),
+    ]
+    if direct:
+        dt = ca.SX.sym("dt")
+        functions.append(make_function(
+            "extension_step", [("k", k), ("dk", dk), ("u_k", u_k), ("dt", dt)],
+            [("k_next", k + dt * dk + 0.5 * dt * dt * u_k), ("dk_next", dk + dt * u_k), ("tau_k", k)],
+            "exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; "
+            "command tau_k = k"))
+    layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n), ("k", n), ("dk", n))),
+              ("u", stack(("tau", n), (stiffness_input, n))),
+              ("y", stack(("q", n), ("k", n))),
+              ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n), ("k", n), ("dk", n))))
+    return BuiltModel(spec, layout, tuple(functions), linearization=tuple(report),
+                      chains=tuple((c.name, c.size, c.relative_degree) for c in lin.chains))

@@ -1,0 +1,104 @@
+"""Names and values an expression in a model file may use, and the helpers that read fields with them."""
+
+from __future__ import annotations
+
+import keyword
+import math
+import re
+
+import sympy
+
+from .expressions import ExpressionError, parse
+from .yamlnode import Node
+
+Expr = sympy.Expr
+C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
+if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
+void volatile while _Bool _Complex _Imaginary""".split())
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def is_identifier_name(name: str) -> bool:
+    """A valid C identifier that is no C or Python keyword."""
+    return bool(_IDENTIFIER.match(name)) and name not in C_KEYWORDS and not keyword.iskeyword(name)
+
+
+def check_identifier(node: Node, what: str) -> str:
+    value = node.string()
+    if not is_identifier_name(value):
+        raise node.error(f"{what} '{value}' is not a valid C identifier (letters, digits, '_', not starting "
+                         "with a digit, not a C keyword)")
+    return value
+
+
+class Scope:
+    """Names an expression may use, with numeric values folded in for constant parameters."""
+
+    def __init__(self) -> None:
+        self.symbols: dict[str, sympy.Symbol] = {}
+        self.values: dict[sympy.Symbol, float] = {}
+        self.runtime: list[tuple[sympy.Symbol, float]] = []
+
+    def define(self, node: Node, name: str, value: float, runtime: bool) -> None:
+        if name in self.symbols:
+            raise node.error(f"parameter '{name}' is defined twice")
+        symbol = sympy.Symbol(name, real=True)
+        self.symbols[name] = symbol
+        if runtime:
+            self.runtime.append((symbol, value))
+        else:
+            self.values[symbol] = value
+
+    def expr(self, node: Node, extra: dict[str, sympy.Symbol] | None = None) -> Expr:
+        """A number or an expression over the parameters (constants folded)."""
+        value = node.number_or_text()
+        if isinstance(value, float):
+            return sympy.Float(value)
+        shown = value if len(value) <= 60 else value[:57] + "..."
+        table = dict(self.symbols, **(extra or {}))
+        try:
+            parsed = parse(value, table)
+        except ExpressionError as exc:
+            raise node.error(str(exc)) from None
+        folded = parsed.xreplace({s: sympy.Float(v) for s, v in self.values.items()})
+        if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) or not all(
+                math.isfinite(float(a)) for a in folded.atoms(sympy.Number)):
+            raise node.error(f"expression '{shown}' is not finite (or too large for a double)")
+        if folded.has(sympy.I):
+            raise node.error(f"expression '{shown}' is not real")
+        if folded.free_symbols <= {s for s, _ in self.runtime}:
+            at_defaults = complex(folded.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+            if at_defaults.imag != 0 or not math.isfinite(at_defaults.real):
+                raise node.error(f"expression '{shown}' evaluates to {at_defaults}, expected a finite real number")
+        return folded
+
+    def number(self, node: Node) -> float:
+        """The numeric value of a field, runtime parameters at their defaults."""
+        expr = self.expr(node)
+        value = complex(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+        if value.imag != 0 or not math.isfinite(value.real):
+            raise node.error(f"value evaluates to {value}, expected a finite real number")
+        return value.real
+
+    def at_defaults(self, expr: Expr) -> float:
+        return float(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+
+
+def vector(scope: Scope, node: Node, length: int) -> tuple[Expr, ...]:
+    return tuple(scope.expr(item) for item in node.sequence(length))
+
+
+def per_joint_exprs(scope: Scope, fields: dict[str, Node], key: str, n: int, positive: bool,
+                     extra: dict[str, sympy.Symbol] | None = None) -> tuple[Expr, ...]:
+    """A scalar or a list of n expressions; `positive` / non-negative checked at the defaults."""
+    if key not in fields:
+        return (sympy.Float(0),) * n
+    item = fields[key]
+    exprs = tuple(scope.expr(e, extra) for e in item.sequence(n)) if item.is_sequence() else (scope.expr(item, extra),) * n
+    if extra:
+        return exprs
+    values = [scope.at_defaults(e) for e in exprs]
+    if any(v <= 0 if positive else v < 0 for v in values):
+        rule = "positive" if positive else "non-negative"
+        raise item.error(f"{key} must be {rule} for every joint, found {values}")
+    return exprs

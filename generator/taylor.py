@@ -1,0 +1,128 @@
+"""Time derivatives of inverse dynamics along a jet, by Taylor-mode Newton-Euler (on CasADi SX).
+
+Given the jet of a joint trajectory, [q, q̇, q̈, …, q^(K+2)], `rnea_jet` returns the time
+derivatives τ, τ̇, …, τ^(K) of τ(t) = RNEA(q, q̇, q̈) + D q̇ = M(q) q̈ + N(q, q̇). It propagates the
+derivatives of every spatial quantity through the recursion itself (the Newton-Euler
+formulation of the elastic-joint literature, e.g. De Luca & Ferrajoli 2009, "A modified
+Newton-Euler method for dynamic computations in robot fault detection and control"), instead
+of differentiating the expression graph of RNEA K times with nested first-order passes.
+
+Body coordinates: body i has the motion transform X_i(q_i) from its parent and joint motion
+subspace S_i (constant in body coordinates). For a one-degree-of-freedom joint
+X_i(q_i) = X_J(q_i) X_origin with X_J = exp(−q_i S_i×), hence
+
+    d/dt X_i = −(ω_i ×) X_i,          ω_i := S_i q̇_i,
+    d/dt X_iᵀ = X_iᵀ (ω_i ×*),
+
+so only X_i itself (never its derivatives) is applied to vectors. With y = X_i u:
+
+    ẏ = X_i u̇ − ω_i × y,
+    y^(k) = d^(k−1)/dt^(k−1) (X_i u̇) − Σ_{j<k} C(k−1, j) ω_i^(j) × y^(k−1−j),
+
+a recursion over T[m][k] = d^k/dt^k (X_i u^(m)) (`_transform_jet`). For the force going back
+to the parent, d^k/dt^k (X_iᵀ f) = X_iᵀ h_k with h_0 = f, h_k = ḣ_{k−1} + ω_i ×* h_{k−1}
+(`_transform_back_jet`). The remaining RNEA terms are products, differentiated by Leibniz:
+
+    v_i = X_i v_λ + S_i q̇_i,
+    a_i = X_i a_λ + S_i q̈_i + v_i × ω_i,                 a_0 = −a_gravity,
+    f_i = I_i a_i + v_i ×* (I_i v_i),
+    f_λ += X_iᵀ f_i,       τ_i = S_iᵀ f_i.
+
+τ^(k) is affine in the top entry q^(k+2) with slope M(q): τ^(k) = M(q) q^(k+2) + τ^(k)|_{q^(k+2)=0}.
+This is what the elastic family solves with one LDLᵀ factorization of M (see
+`generator/families/elastic.py`). Constant zeros fold in SX, so a zero top entry costs nothing.
+"""
+
+from __future__ import annotations
+
+from math import comb
+
+import casadi as ca
+
+from . import multibody as mb
+
+
+def cross_motion(v: ca.SX, u: ca.SX) -> ca.SX:
+    """v × u for motion vectors (angular; linear): [ω × u_ω; ω × u_v + v_v × u_ω]."""
+    w, lin = v[:3], v[3:]
+    return ca.vertcat(ca.cross(w, u[:3]), ca.cross(w, u[3:]) + ca.cross(lin, u[:3]))
+
+
+def cross_force(v: ca.SX, f: ca.SX) -> ca.SX:
+    """v ×* f for a motion v and a force f: [ω × f_n + v_v × f_f; ω × f_f]."""
+    w, lin = v[:3], v[3:]
+    return ca.vertcat(ca.cross(w, f[:3]) + ca.cross(lin, f[3:]), ca.cross(w, f[3:]))
+
+
+def _scaled(c: int, v: ca.SX) -> ca.SX:
+    return v if c == 1 else c * v
+
+
+def _transform_jet(x: ca.SX, u_jet: list, omega_jet: list, order: int) -> list:
+    """[d^k/dt^k (X u)]_{k ≤ order} from X, the jet of u and the jet of ω (d/dt X = −ω× X)."""
+    table = {(m, 0): x @ u_jet[m] for m in range(order + 1)}
+    for k in range(1, order + 1):
+        for m in range(order - k + 1):
+            acc = table[(m + 1, k - 1)]
+            for j in range(k):
+                acc = acc - _scaled(comb(k - 1, j), cross_motion(omega_jet[j], table[(m, k - 1 - j)]))
+            table[(m, k)] = acc
+    return [table[(0, k)] for k in range(order + 1)]
+
+
+def _transform_back_jet(x: ca.SX, f_jet: list, omega_jet: list, order: int) -> list:
+    """[d^k/dt^k (Xᵀ f)]_{k ≤ order}: Xᵀ h_k with h_0 = f, h_k = ḣ_{k−1} + ω ×* h_{k−1}."""
+    h = list(f_jet)  # h_k^(m) for the current k, m = 0 .. order − k
+    out = [x.T @ h[0]]
+    for k in range(1, order + 1):
+        h = [h[m + 1] + sum((_scaled(comb(m, j), cross_force(omega_jet[j], h[m - j])) for j in range(m + 1)),
+                            ca.SX.zeros(6, 1))
+             for m in range(order - k + 1)]
+        out.append(x.T @ h[0])
+    return out
+
+
+def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None, with_gravity: bool = True) -> list:
+    """τ^(k), k = 0 .. K, of τ = RNEA(q, q̇, q̈) (+ D q̇) along jet = [q, q̇, …, q^(K+2)]."""
+    order = len(jet) - 3
+    if order < 0:
+        raise ValueError("a jet needs at least q, dq, ddq")
+    xs = mb.joint_transforms(model, jet[0])
+    n = model.n
+    zero6 = ca.SX.zeros(6, 1)
+    base = [mb._base_acceleration(model, with_gravity)] + [zero6] * order
+    vel, acc, force, omegas = [], [], [], []
+    for i, body in enumerate(model.bodies):
+        s = body.subspace
+        omega = [s * jet[k + 1][i] for k in range(order + 1)]  # ω^(k) = S q^(k+1)
+        if body.parent >= 0:
+            xv = _transform_jet(xs[i], vel[body.parent], omega, order)
+            ap = acc[body.parent]
+        else:
+            xv = [zero6] * (order + 1)
+            ap = base
+        xa = _transform_jet(xs[i], ap, omega, order)
+        v = [xv[k] + s * jet[k + 1][i] for k in range(order + 1)]
+        a = [xa[k] + s * jet[k + 2][i]
+             + sum((_scaled(comb(k, j), cross_motion(v[j], omega[k - j])) for j in range(k + 1)), zero6)
+             for k in range(order + 1)]
+        iv = [body.inertia @ vk for vk in v]
+        f = [body.inertia @ a[k]
+             + sum((_scaled(comb(k, j), cross_force(v[j], iv[k - j])) for j in range(k + 1)), zero6)
+             for k in range(order + 1)]
+        vel.append(v)
+        acc.append(a)
+        force.append(f)
+        omegas.append(omega)
+    tau = [[None] * n for _ in range(order + 1)]
+    for i in reversed(range(n)):
+        body = model.bodies[i]
+        for k in range(order + 1):
+            tau[k][i] = ca.dot(body.subspace, force[i][k])
+        if body.parent >= 0:
+            back = _transform_back_jet(xs[i], force[i], omegas[i], order)
+            force[body.parent] = [force[body.parent][k] + back[k] for k in range(order + 1)]
+    out = [ca.vertcat(*tau[k]) for k in range(order + 1)]
+    if friction is not None:
+        out = [out[k] + friction * jet[k + 1] for k in range(order + 1)]
+    return out

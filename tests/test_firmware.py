@@ -1,0 +1,141 @@
+"""Cortex-M cross builds of every shipped model, run under qemu and compared with the host build.
+
+Targets (DESIGN.md section 4): Cortex-M4F in float on mps2-an386, Cortex-M7 in double on
+mps2-an500, both -O2 -Werror with the strict flags. Without the toolchain these tests skip
+with the reason locally and fail in CI (CI=true), where .ci/run installs it.
+
+Float tolerance, per output element: the conditioning of the output is measured on the host
+double build as its response to rounding the inputs at 2^-24 (random relative perturbations
+of every input element, the worst of several draws), s = max |y(x(1 + 2^-24 r)) - y(x)|,
+plus one float ulp of the value, 2^-24 |y|. A float evaluation rounds every intermediate
+value too, which acts like further perturbations of the same size inside the graph; the
+error allowed is FLOAT_FACTOR * s (measured worst ratio on the shipped models: printed by
+the test, well below the factor). Double: <= 1e-12 relative, as in `vsagen check`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import MODELS, ROOT, built
+from vsagen.ccompile import Library, compile_shared
+from vsagen.cli import main
+from vsagen.firmware import (DOUBLE_MATH, TARGETS, build, firmware_functions, input_sequence, run,
+                             toolchain_missing, undefined_symbols)
+from vsagen.results import relative_error
+
+MISSING = toolchain_missing()
+IN_CI = os.environ.get("CI", "").lower() == "true"
+FLOAT_FACTOR = 64.0
+PERTURBATIONS = 8
+STACK_TARGETS = {"panda_elastic": 8192, "planar2_elastic": 2048}
+
+
+@pytest.fixture(scope="module")
+def toolchain():
+    if MISSING:
+        if IN_CI:
+            pytest.fail(f"Cortex-M toolchain required in CI: {MISSING}")
+        pytest.skip(f"Cortex-M toolchain missing: {MISSING}")
+
+
+_RUNS: dict = {}
+
+
+@pytest.fixture(scope="module")
+def firmware(toolchain, tmp_path_factory):
+    """(model path, target) -> (BuiltModel, FirmwareBuild after the qemu run, host Library)."""
+    def get(path: Path, target: str):
+        key = (path, target)
+        if key not in _RUNS:
+            model = built(path)
+            if not firmware_functions(model):
+                pytest.skip(f"{path.stem} has neither controller nor computed_torque")
+            workdir = tmp_path_factory.mktemp(f"{path.stem}-{target}")
+            result = run(build(model, target, workdir))
+            precision = TARGETS[target].precision
+            host = Library(compile_shared(workdir / f"{model.spec.name}.c", precision, workdir / "host.so", "-O2"),
+                           result.manifest)
+            _RUNS[key] = (model, result, host)
+        return _RUNS[key]
+    return get
+
+
+@pytest.mark.parametrize("path", MODELS, ids=[p.stem for p in MODELS])
+def test_m7_double_matches_host(firmware, path):
+    model, result, host = firmware(path, "m7")
+    sequence = input_sequence(model, "double")
+    for name in result.functions:
+        assert result.status[name] == [0] * sequence.steps, f"{name} status"
+        for step, args in enumerate(sequence.inputs[name]):
+            status, outputs = host.call_flat(name, *args)
+            assert status == 0
+            expected = np.concatenate([o.ravel(order="F") for o in outputs])
+            assert relative_error(result.outputs[name][step], expected) <= 1e-12, f"{name} step {step}"
+
+
+@pytest.mark.parametrize("path", MODELS, ids=[p.stem for p in MODELS])
+def test_m4f_float_matches_host_within_conditioning(firmware, path):
+    model, result, host_float = firmware(path, "m4f")
+    _, _, host_double = firmware(path, "m7")
+    sequence = input_sequence(model, "float")
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for name in result.functions:
+        assert result.status[name] == [0] * sequence.steps, f"{name} status"
+        for step, args in enumerate(sequence.inputs[name]):
+            flat = lambda lib, a: np.concatenate([o.ravel(order="F") for o in lib.call_flat(name, *a)[1]])
+            exact = flat(host_double, args)
+            spread = np.zeros_like(exact)
+            for _ in range(PERTURBATIONS):
+                perturbed = [a * (1 + 2.0 ** -24 * rng.uniform(-1, 1, a.shape)) for a in args]
+                spread = np.maximum(spread, np.abs(flat(host_double, perturbed) - exact))
+            tolerance = FLOAT_FACTOR * (spread + 2.0 ** -24 * np.abs(exact))
+            for label, value in (("qemu", result.outputs[name][step]), ("host float", flat(host_float, args))):
+                error = np.abs(value - exact)
+                assert np.all(error <= tolerance), (f"{label} {name} step {step}: error {error} > {tolerance}")
+                worst = max(worst, float(np.max(error / tolerance * FLOAT_FACTOR)))
+    print(f"{path.stem}: worst float error / conditioning scale = {worst:.2f} (allowed {FLOAT_FACTOR:g})")
+
+
+@pytest.mark.parametrize("target", sorted(TARGETS))
+@pytest.mark.parametrize("path", MODELS, ids=[p.stem for p in MODELS])
+def test_stack_within_stated_bound(firmware, path, target):
+    model, result, _ = firmware(path, target)
+    functions = {f["name"]: f for f in result.manifest["functions"]}
+    for name in result.functions:
+        symbol = functions[name]["symbol"]
+        used = result.stack[symbol] + result.stack[symbol + "_flat"]
+        assert used <= functions[name]["stack_bound"], f"{name}: {used} B > bound {functions[name]['stack_bound']} B"
+        if model.spec.name in STACK_TARGETS:
+            assert used <= STACK_TARGETS[model.spec.name], f"{name}: {used} B on {target}"
+        assert result.instructions[name] > 0
+
+
+def test_m4f_object_is_true_single_precision(firmware):
+    path = ROOT / "models" / "planar2_elastic.yaml"
+    _, result, _ = firmware(path, "m4f")
+    undefined = undefined_symbols(result.model_object)
+    assert not undefined & set(DOUBLE_MATH), f"double libm calls: {undefined & set(DOUBLE_MATH)}"
+    assert {"sinf", "cosf"} <= undefined
+    assert not any(s.startswith("__aeabi_d") for s in undefined), "software double arithmetic in the float build"
+
+
+def test_instruction_counts_are_deterministic(firmware):
+    path = ROOT / "models" / "planar2_elastic.yaml"
+    _, first, _ = firmware(path, "m7")
+    again = run(build(built(path), "m7", first.elf.parent.parent / "again"))
+    assert again.instructions == first.instructions
+    assert np.array_equal(again.outputs["controller"], first.outputs["controller"])
+
+
+def test_firmware_report_command(toolchain, tmp_path, capsys):
+    path = ROOT / "models" / "planar2_rigid.yaml"
+    assert main(["firmware-report", str(path), "--targets", "m4f", "--workdir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "planar2_rigid on Cortex-M4F" in out and "computed_torque:" in out and "instructions per call" in out
+    assert "max rate" in out and "168 MHz" in out

@@ -1,0 +1,170 @@
+"""Property-based fuzzing of the loader and the expression parser (hypothesis, seeded).
+
+Structure-aware: every shipped model is mutated (fields dropped, renamed, retyped, re-valued;
+expressions spliced; random unicode; huge numbers; NaN; deep nesting). Every input must end
+in success or in a `UserError` (exit 2) whose message names the file, never in another
+exception, and within the time limit. VSAGEN_FUZZ_EXAMPLES scales the number of examples.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import MODELS, ROOT
+from vsagen.errors import UserError
+from vsagen.expressions import ExpressionError, parse
+from vsagen.families import build_model
+from vsagen.spec import load_spec
+
+EXAMPLES = int(os.environ.get("VSAGEN_FUZZ_EXAMPLES", "1000"))
+TIME_LIMIT = 10.0  # seconds for one input
+SMALL = [p for p in MODELS if not p.stem.startswith("panda")]  # cheap enough to build per example
+SOURCES = {p.stem: yaml.safe_load(p.read_text()) for p in MODELS}
+SETTINGS = dict(derandomize=True, deadline=None, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**30, 10**30),
+    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=40),
+    st.sampled_from(["1e308*10", "nan", "-inf", "x" * 5000, "(" * 100 + "1" + ")" * 100, "__import__('os')",
+                     "sin(", "m1**m1**m1**m1", "sqrt(-1)", "1/0", "q1", "dq2", "theta1", "phi", "s", "pi",
+                     "exp(1000)", "cosh(800*phi)", "l1 + ", "1.0e-320", "\u00e9\u00e8", "\x00"]))
+values = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=4),
+                                                     st.dictionaries(st.text(max_size=8), inner, max_size=4)),
+                      max_leaves=12)
+
+
+def _paths(node, prefix=()):
+    yield prefix
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _paths(value, prefix + (key,))
+    elif isinstance(node, list):
+        for index, value in enumerate(node):
+            yield from _paths(value, prefix + (index,))
+
+
+def _parent(tree, path):
+    for key in path[:-1]:
+        tree = tree[key]
+    return tree
+
+
+@st.composite
+def mutated_models(draw, names):
+    """A shipped model with 1–3 mutations at random places."""
+    name = draw(st.sampled_from(names))
+    tree = copy.deepcopy(SOURCES[name])
+    for _ in range(draw(st.integers(1, 3))):
+        paths = [p for p in _paths(tree) if p]
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent, key = _parent(tree, path), path[-1]
+        action = draw(st.sampled_from(["drop", "rename", "replace", "nest", "revalue", "splice"]))
+        if action == "drop":
+            del parent[key]
+        elif action == "rename" and isinstance(parent, dict):
+            parent[draw(st.text(min_size=1, max_size=12))] = parent.pop(key)
+        elif action == "nest":
+            value = parent[key]
+            for _ in range(draw(st.integers(1, 60))):
+                value = [value]
+            parent[key] = value
+        elif action == "revalue" and isinstance(parent[key], (int, float)) and not isinstance(parent[key], bool):
+            parent[key] = draw(st.sampled_from([0, -1, 1e300, -1e300, math.nan, math.inf, 1e-300, 10**40]))
+        elif action == "splice" and isinstance(parent[key], str):
+            other = draw(st.sampled_from(["*", "+", "-", "/", "**", "(", ")", "sin", "q1", "1e309", "lambda"]))
+            at = draw(st.integers(0, len(parent[key])))
+            parent[key] = parent[key][:at] + other + parent[key][at:]
+        else:
+            parent[key] = draw(values)
+    return name, yaml.safe_dump(tree, allow_unicode=True, sort_keys=False)
+
+
+def _outcome(path, build: bool) -> str:
+    start = time.monotonic()
+    try:
+        spec = load_spec(path)
+        if build:
+            build_model(spec)
+        outcome = "ok"
+    except UserError as exc:
+        assert str(exc).startswith(str(path)), f"message does not name the file: {exc}"
+        assert "\n" not in str(exc), f"message is not one paragraph: {exc!r}"
+        outcome = "rejected"
+    elapsed = time.monotonic() - start
+    assert elapsed < TIME_LIMIT, f"{elapsed:.1f} s for one input"
+    return outcome
+
+
+@settings(max_examples=EXAMPLES, **SETTINGS)
+@given(mutated_models([p.stem for p in MODELS]))
+def test_loader_survives_mutated_models(tmp_path_factory, case):
+    name, text = case
+    path = tmp_path_factory.mktemp("fuzz") / f"{name}.yaml"
+    path.write_text(text, encoding="utf-8")
+    _outcome(path, build=False)
+
+
+@settings(max_examples=max(EXAMPLES // 5, 50), **SETTINGS)
+@given(mutated_models([p.stem for p in SMALL]))
+def test_build_survives_mutated_small_models(tmp_path_factory, case):
+    name, text = case
+    path = tmp_path_factory.mktemp("fuzz") / f"{name}.yaml"
+    path.write_text(text, encoding="utf-8")
+    _outcome(path, build=True)
+
+
+@settings(max_examples=EXAMPLES, **SETTINGS)
+@given(st.one_of(st.text(max_size=200), st.from_regex(r"[a-z0-9_+\-*/(). ,]{0,120}", fullmatch=True)))
+def test_parser_accepts_or_rejects_any_text(text):
+    symbols = {name: __import__("sympy").Symbol(name) for name in ("q1", "dq1", "m1", "s", "phi")}
+    start = time.monotonic()
+    try:
+        parse(text, symbols)
+    except ExpressionError as exc:
+        assert str(exc)
+    assert time.monotonic() - start < TIME_LIMIT
+
+
+@settings(max_examples=max(EXAMPLES // 10, 30), **SETTINGS)
+@given(st.binary(max_size=400))
+def test_loader_survives_arbitrary_bytes(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("bytes") / "model.yaml"
+    path.write_bytes(data)
+    _outcome(path, build=False)
+
+
+def test_memory_of_hostile_inputs_stays_below_one_gib(tmp_path):
+    """The hostile inputs most likely to blow up (nesting, huge powers, long expressions, alias
+    bombs), loaded in a fresh process: its peak resident memory stays below 1 GiB."""
+    cases = {
+        "nest.yaml": "name: a\nfamily: rigid\ngravity: " + "[" * 5000 + "]" * 5000 + "\n",
+        "power.yaml": (ROOT / "models" / "planar2_rigid.yaml").read_text().replace("I2: 0.02", "I2: 9**9**9**9"),
+        "long.yaml": (ROOT / "models" / "planar2_rigid.yaml").read_text().replace("I2: 0.02", "I2: " + "+".join(["l1"] * 3000)),
+        "bomb.yaml": "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+            f"{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, "
+            f"*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}]\n" for i in range(8)),
+    }
+    for name, text in cases.items():
+        (tmp_path / name).write_text(text)
+    script = ("import sys, resource\nfrom pathlib import Path\nfrom vsagen.cli import main\n"
+              "for f in sys.argv[1:]:\n    main(['info', f])\n"
+              "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+    result = subprocess.run([sys.executable, "-c", script, *map(str, (tmp_path / n for n in cases))],
+                            capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in result.stderr, result.stderr
+    peak_kib = int(result.stdout.strip().splitlines()[-1])
+    assert peak_kib < 1024 * 1024, f"peak memory {peak_kib / 1024:.0f} MiB"
+    assert result.stderr.count("vsagen: error:") == len(cases), result.stderr
