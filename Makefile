@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 MODELS := $(sort $(wildcard models/*.yaml))
 
-.PHONY: setup demo test regen check clean
+.PHONY: setup demo test regen check firmware clean bench
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,5 +34,18 @@ regen: $(STAMP)
 check: $(STAMP)
 	$(BIN)/vsagen check $(MODELS)
 
+# Cortex-M4F (float) and Cortex-M7 (double) builds of every model under qemu: flash, RAM,
+# stack per function, instructions per control call and the implied maximum rate.
+# Needs gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm (see .ci/run).
+firmware: $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	$(BIN)/vsagen firmware-report $(MODELS)
+
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# Benchmarks against sympy, the straightforward CasADi script and Pinocchio (not part of `make test`):
+# prints the tables and writes bench/results.md. Needs Eigen headers: apt-get install -y libeigen3-dev.
+bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	$(BIN)/python bench/run.py

@@ -28,6 +28,8 @@ def harness(build: Path) -> Path:
     if exe.exists():
         return exe
     p = prefix()
+    if not Path("/usr/include/eigen3").is_dir():
+        raise SystemExit("bench: Eigen headers missing; install them with: apt-get install -y libeigen3-dev")
     command = ["g++", "-O3", "-march=native", "-std=c++17", "-w", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
                "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30", f"-I{p / 'include'}",
                "-I/usr/include/eigen3", str(SOURCE), "-o", str(exe) + ".tmp", f"-L{p / 'lib'}",

@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -67,7 +68,8 @@ def bench_vsagen(family, key, path, calls, repeats) -> dict:
     write_output(rendered, directory)
     build = time.perf_counter() - start
     source = directory / f"{model.spec.name}.c"
-    obj = directory / f"{model.spec.name}.o"
+    obj = BUILD / "obj" / f"{key}.o"
+    obj.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     subprocess.run(["gcc", "-O2", "-march=native", "-w", "-c", str(source), "-o", str(obj)], check=True)
     compile_s = time.perf_counter() - t0
@@ -81,11 +83,16 @@ def bench_vsagen(family, key, path, calls, repeats) -> dict:
             "ops": ops, "us": {name: times[f"{model.spec.name}_{name}"] for name in TIMED[family]}}
 
 
-def bench_casadi(spec, key, calls, repeats) -> dict:
+def bench_casadi(spec, key, calls, repeats, limit) -> dict:
     result = casadi_script.build(spec, BUILD / "casadi" / key)
     obj = result["source"].with_suffix(".o")
     t0 = time.perf_counter()
-    subprocess.run(["gcc", "-O2", "-march=native", "-w", "-c", str(result["source"]), "-o", str(obj)], check=True)
+    try:
+        subprocess.run(["gcc", "-O2", "-march=native", "-w", "-c", str(result["source"]), "-o", str(obj)],
+                       check=True, timeout=limit)
+    except subprocess.TimeoutExpired:
+        return {"symbolic": result["symbolic"], "build": result["build"], "compile": f"> {limit:g} s",
+                "c_kb": result["source"].stat().st_size / 1024, "ops": result["ops"], "us": {}}
     compile_s = time.perf_counter() - t0
     functions = [(sym, ins, outs) for sym, ins, outs in result["functions"].values()]
     times = harness.run([obj], functions, BUILD / "casadi" / key / "harness", calls, repeats)
@@ -208,7 +215,7 @@ def tables(rows, info, wall) -> str:
                 f"| full build (symbolic + emission) | ≤ 5 s | {v['build']:.2f} s | {'yes' if v['build'] <= 5 else 'no'} |",
                 f"| gcc -O2 compile, all Panda elastic functions | ≤ 15 s | {total_compile:.2f} s | "
                 f"{'yes' if total_compile <= 15 else 'no'} |", ""]
-        if c:
+        if c and c.get("us"):
             out += [f"Ratios at the Panda: vsagen α+Q is {c['ops']['alpha_decoupling'] / aq_ops:.1f}× fewer operations "
                     f"and {c['us']['alpha_decoupling'] / aq_us:.1f}× faster than the straightforward CasADi script; "
                     f"ψ {c['us']['psi'] / v['us']['psi']:.1f}× faster; build {c['build'] / v['build']:.2f}× and compile "
@@ -220,6 +227,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="1-7")
     ap.add_argument("--sympy-limit", type=float, default=60.0)
+    ap.add_argument("--compile-limit", type=float, default=60.0,
+                    help="gcc time limit for the CasADi script's C (larger n of that group: symbolic figures only)")
     ap.add_argument("--calls", type=int, default=10000)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--quick", action="store_true", help="n = 1, 2, 3 and the Panda, short timings, sympy limit 20 s")
@@ -231,9 +240,10 @@ def main(argv=None) -> int:
     wall = time.perf_counter()
     info = machine()
     BUILD.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(BUILD / "gen", ignore_errors=True)  # vsagen's writer owns these directories
     models = chains.write_models(BUILD / "models", range(lo, hi + 1))
     rows, pin_models = [], {}
-    sympy_stopped = set()
+    sympy_stopped, casadi_slow = set(), set()
     for family, geometry, n, path in models:
         key = f"{geometry}{n}_{family}"
         spec = load_spec(path)
@@ -241,7 +251,16 @@ def main(argv=None) -> int:
         row = {"family": family, "geometry": geometry, "n": n, "key": key}
         row["vsagen"] = bench_vsagen(family, key, path, args.calls, args.repeats)
         print(", CasADi script", end="", flush=True)
-        row["casadi"] = bench_casadi(spec, key, args.calls, args.repeats)
+        group = (family, "spatial" if geometry == "panda" else geometry)
+        if group in casadi_slow:
+            # the compile limit was hit at a smaller n: the symbolic figures only
+            result = casadi_script.build(spec, BUILD / "casadi" / key)
+            row["casadi"] = {"symbolic": result["symbolic"], "build": result["build"], "ops": result["ops"],
+                             "compile": "skipped", "c_kb": result["source"].stat().st_size / 1024, "us": {}}
+        else:
+            row["casadi"] = bench_casadi(spec, key, args.calls, args.repeats, args.compile_limit)
+            if isinstance(row["casadi"]["compile"], str):
+                casadi_slow.add(group)
         group = (family, "spatial" if geometry == "panda" else geometry)
         if group in sympy_stopped:
             row["sympy"] = {"gave_up": "skipped (smaller n gave up)"}

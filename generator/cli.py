@@ -90,6 +90,11 @@ def cmd_firmware_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulate import simulate_command
+    return simulate_command(args)
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="vsagen", description=__doc__.splitlines()[0])
     top.add_argument("--version", action="version", version=f"vsagen {__version__}")
@@ -111,6 +116,11 @@ def parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="layout and operation counts of a model")
     info.add_argument("model")
     info.set_defaults(run=cmd_info)
+    from .experiment import add_arguments
+    simulate = sub.add_parser("simulate", help="closed loop: the generated C controller against an accurately "
+                              "integrated plant; plots, CSV and a summary")
+    add_arguments(simulate)
+    simulate.set_defaults(run=cmd_simulate)
     urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
     urdf.add_argument("urdf")
     urdf.add_argument("--family", required=True, choices=("rigid", "elastic"))

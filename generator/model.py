@@ -29,11 +29,17 @@ def stack(*blocks: tuple[str, int]) -> tuple[Block, ...]:
 
 @dataclass(frozen=True)
 class GeneratedFunction:
-    """One function to emit. `equation` is the math it computes, printed in the header."""
+    """One function to emit. `equation` is the math it computes, printed in the header.
+
+    `guard` (if any) has the same inputs and one output per domain condition, named by the
+    status it returns: every entry must be > 0 for the flat API to evaluate the function
+    (k_i > 0, |γ_i| above a threshold, a solvable inversion, …). NaN fails it too.
+    """
 
     name: str
     function: ca.Function
     equation: str
+    guard: ca.Function | None = None
 
     @property
     def inputs(self) -> tuple[tuple[str, int, int], ...]:
@@ -69,10 +75,20 @@ class BuiltModel:
         return tuple(v for _, v in self.spec.runtime_parameters)
 
 
+# Domain statuses of the flat API (after 0 ok, 1 non-finite input, 2 non-finite output, 3 no work array)
+GUARD_STATUSES = {"nonpositive_stiffness": 4, "singular_decoupling": 5, "outside_domain": 6, "not_converged": 7}
+
+
 def make_function(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]],
-                  equation: str) -> GeneratedFunction:
-    """A dense, CSE-reduced SX Function with named inputs and outputs."""
-    function = ca.Function(
-        name, [s for _, s in inputs], [ca.densify(e) for _, e in outputs],
-        [n for n, _ in inputs], [n for n, _ in outputs], {"cse": True})
-    return GeneratedFunction(name, function, equation)
+                  equation: str, guards: list[tuple[str, ca.SX]] = ()) -> GeneratedFunction:
+    """A dense, CSE-reduced SX Function with named inputs and outputs, and its guard function."""
+    in_names, in_symbols = [n for n, _ in inputs], [s for _, s in inputs]
+    function = ca.Function(name, in_symbols, [ca.densify(e) for _, e in outputs], in_names,
+                           [n for n, _ in outputs], {"cse": True})
+    guard = None
+    if guards:
+        unknown = [status for status, _ in guards if status not in GUARD_STATUSES]
+        assert not unknown, f"unknown guard statuses {unknown}"
+        guard = ca.Function(f"{name}_guard", in_symbols, [ca.densify(e) for _, e in guards], in_names,
+                            [status for status, _ in guards], {"cse": True})
+    return GeneratedFunction(name, function, equation, guard)

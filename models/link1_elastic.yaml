@@ -22,3 +22,16 @@ ranges:
   tau: [-2, 2]
 control:
   tracking: {poles: [-20, -20, [-15, 10]]}
+# `vsagen simulate` default: a half-turn swing up against gravity and back, at 1 kHz.
+experiment:
+  duration: 4.0
+  rate: 1000
+  transient: 1.0
+  reference:
+    q:
+      initial: 0.0
+      moves:
+        - {to: 1.5, start: 0.5, duration: 1.5}
+        - {to: 0.5, start: 2.5, duration: 1.0}
+  initial_error: {q: 0.02}
+  expect: {position: 2.0e-3}

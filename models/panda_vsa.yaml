@@ -137,3 +137,19 @@ control:
   # closed-loop poles of the tracking errors, per joint: e^(4) + P3 e^(3) + ... + P0 e = 0 and ek'' + Pk1 ek' + Pk0 ek = 0
   tracking: {poles: [-20, -20, -20, -20]}
   stiffness_tracking: {poles: [-30, -30]}
+# `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest while the
+# joint stiffness follows a faded-in sine, at 1 kHz.
+experiment:
+  duration: 2.0
+  rate: 1000
+  transient: 0.5
+  reference:
+    q:
+      initial: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+      moves:
+        - {to: [0.2, -0.585, 0.2, -2.156, 0.2, 1.771, 0.985], start: 0.1, duration: 1.5}
+    k:
+      initial: [5000, 5000, 4000, 4000, 2000, 2000, 2000]
+      sine: {amplitude: 500, frequency: 0.25, start: 0.1, ramp: 0.4}
+  # the zero-order hold at 1 kHz against wrist modes of sqrt(k / M) ~ 1000 rad/s: the error is O(1/rate)
+  expect: {position: 2.0e-2, stiffness: 1.0e-3}

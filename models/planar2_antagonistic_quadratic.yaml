@@ -46,3 +46,20 @@ antagonistic:
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
   stiffness_tracking: {poles: [-30, -30]}
+# `vsagen simulate` default: position and stiffness tracking; the momentum observer runs alongside
+# (try --load 0.5,-0.3 for an external torque step).
+experiment:
+  duration: 4.0
+  rate: 1000
+  transient: 1.0
+  reference:
+    q:
+      initial: [0.0, 0.0]
+      moves:
+        - {to: [0.8, -0.6], start: 0.5, duration: 1.5}
+    sigma:
+      initial: [35, 35]
+      sine: {amplitude: [5, 5], frequency: 0.25, start: 0.25, ramp: 0.5}
+  initial_error: {q: [0.02, -0.02], sigma: [2, 2]}
+  observer: {gains: 50}
+  expect: {position: 2.0e-3, stiffness: 1.0e-3}

@@ -39,3 +39,16 @@ elastic:
   motor_damping: [0.05, 0.05]    # N m s/rad
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
+# `vsagen simulate` default: rest-to-rest moves and a faded-in sine, from an initial error, at 1 kHz.
+experiment:
+  duration: 4.0
+  rate: 1000
+  transient: 1.0
+  reference:
+    q:
+      initial: [0.0, 0.0]
+      moves:
+        - {to: [0.8, -0.6], start: 0.5, duration: 1.5}
+      sine: {amplitude: [0.1, 0.15], frequency: 0.5, start: 2.0, ramp: 0.5}
+  initial_error: {q: [0.02, -0.02]}
+  expect: {position: 4.0e-3}    # ZOH error grows with the joint stiffness (500-800 N m/rad here)

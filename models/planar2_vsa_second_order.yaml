@@ -48,3 +48,19 @@ vsa:
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
   stiffness_tracking: {poles: [-30, -30]}
+# `vsagen simulate` default: simultaneous position and stiffness tracking, as planar2_vsa.yaml.
+experiment:
+  duration: 5.0
+  rate: 1000
+  transient: 1.0
+  reference:
+    q:
+      initial: [0.0, 0.0]
+      moves:
+        - {to: [0.8, -0.6], start: 0.5, duration: 1.5}
+        - {to: [0.0, 0.0], start: 3.0, duration: 1.5}
+    k:
+      initial: [120, 80]
+      sine: {amplitude: [40, 30], frequency: 0.25, start: 0.25, ramp: 0.5}
+  initial_error: {q: [0.02, -0.02], k: [10, 5]}
+  expect: {position: 1.0e-3, stiffness: 1.0e-3}

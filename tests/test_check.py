@@ -20,8 +20,13 @@ def test_every_check_passes_on_shipped_models(path):
     failed = [f"{r.name}: {r.error} > {r.tolerance} {r.detail}" for r in results if not r.passed]
     assert not failed, failed
     names = {r.name for r in results}
+    linearization = {"top derivatives: alpha + Q u = d/dt z (FD)", "Q = d(top derivatives)/du (FD)",
+                     "linearizing_control, dynamics: tops = v (FD, vs max|alpha|)"}
     family_checks = {"rigid": {"dM/dt - 2C skew (FD)", "inverse(forward(tau)) = tau"},
-                     "elastic": {"q4: alpha + Q u = d/dt q3 (FD)", "psi_inv(psi(x)) = x"}}[model.spec.family]
+                     "elastic": linearization | {"psi_inv(psi(x)) = x"},
+                     "vsa": linearization | {"psi_inv(psi(x)) = x"},
+                     "antagonistic": linearization | {"observer model: d/dt (M dq) = -T + C^T dq - g - D dq (FD)"},
+                     }[model.spec.family]
     assert {"strict compile (double)", "strict compile (float)"} | family_checks <= names
 
 

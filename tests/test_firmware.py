@@ -9,13 +9,14 @@ double build as its response to rounding the inputs at 2^-24 (random relative pe
 of every input element, the worst of several draws), s = max |y(x(1 + 2^-24 r)) - y(x)|,
 plus one float ulp of the value, 2^-24 |y|. A float evaluation rounds every intermediate
 value too, which acts like further perturbations of the same size inside the graph; the
-error allowed is FLOAT_FACTOR * s (measured worst ratio on the shipped models: printed by
-the test, well below the factor). Double: <= 1e-12 relative, as in `vsagen check`.
+error allowed is FLOAT_FACTOR * s = 16 s. The worst ratio measured on the shipped models is 4
+(planar2_vsa_second_order; Panda elastic 0.5), printed by the test with -s. Double: <= 1e-12 relative, as in `vsagen check`.
 """
 
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ from vsagen.results import relative_error
 
 MISSING = toolchain_missing()
 IN_CI = os.environ.get("CI", "").lower() == "true"
-FLOAT_FACTOR = 64.0
+FLOAT_FACTOR = 16.0
 PERTURBATIONS = 8
 STACK_TARGETS = {"panda_elastic": 8192, "planar2_elastic": 2048}
 
@@ -46,22 +47,33 @@ def toolchain():
 _RUNS: dict = {}
 
 
+def _build_and_run(path: Path, target: str, workdir: Path):
+    model = built(path)
+    result = run(build(model, target, workdir))
+    precision = TARGETS[target].precision
+    host = Library(compile_shared(workdir / f"{model.spec.name}.c", precision, workdir / "host.so", "-O2"),
+                   result.manifest)
+    return model, result, host
+
+
 @pytest.fixture(scope="module")
 def firmware(toolchain, tmp_path_factory):
-    """(model path, target) -> (BuiltModel, FirmwareBuild after the qemu run, host Library)."""
+    """(model path, target) -> (BuiltModel, FirmwareBuild after the qemu run, host Library).
+
+    The first use builds every model for both targets, as many at once as there are CPUs
+    (the compilers run in subprocesses); Panda's controllers take 5-20 s each."""
+    if not _RUNS:
+        jobs = [(p, t) for p in MODELS for t in sorted(TARGETS) if firmware_functions(built(p))]
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            futures = {job: pool.submit(_build_and_run, *job, tmp_path_factory.mktemp(f"{job[0].stem}-{job[1]}"))
+                       for job in jobs}
+            for job, future in futures.items():
+                _RUNS[job] = future.result()
+
     def get(path: Path, target: str):
-        key = (path, target)
-        if key not in _RUNS:
-            model = built(path)
-            if not firmware_functions(model):
-                pytest.skip(f"{path.stem} has neither controller nor computed_torque")
-            workdir = tmp_path_factory.mktemp(f"{path.stem}-{target}")
-            result = run(build(model, target, workdir))
-            precision = TARGETS[target].precision
-            host = Library(compile_shared(workdir / f"{model.spec.name}.c", precision, workdir / "host.so", "-O2"),
-                           result.manifest)
-            _RUNS[key] = (model, result, host)
-        return _RUNS[key]
+        if (path, target) not in _RUNS:
+            pytest.skip(f"{path.stem} has neither controller nor computed_torque")
+        return _RUNS[(path, target)]
     return get
 
 

@@ -65,6 +65,8 @@ def test_info_shows_the_singular_matrix_the_extension_and_full_linearization(cap
     assert "output q: relative degree 4 for each of its 7 components" in out
     assert "output k: relative degree 2 for each of its 7 components" in out
     assert "full state linearization: sum of relative degrees 42 = dim x" in out
+    degrees = ", ".join(["4"] * 7 + ["2"] * 7)
+    assert f"relative degrees ({degrees}); full state linearization, 6n = 42 = dim x_e" in out
 
 
 def test_second_order_model_needs_no_extension(capsys):

@@ -28,6 +28,8 @@ from ..sampling import Sampler
 from ..spec import ModelSpec
 from .common import time_derivative, with_p
 
+DET_RELATIVE_MIN = 1e-12
+
 
 class Transmission:
     """f(s), g(φ), g'(φ), h(φ, s) of every joint as CasADi expressions of SX vectors."""
@@ -71,7 +73,8 @@ def _diagonal_blocks(matrix: ca.SX, n: int):
 
 
 def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
-    """(φ, s) with F(s) g(φ) = −w and f(s) g'(φ) = σ, and the residual (zero for the closed forms).
+    """(φ, s) with F(s) g(φ) = −w and f(s) g'(φ) = σ, the residual (zero for the closed forms) and
+    the guards of the inversion (entries that must be positive for a real solution).
 
     exponential: tanh(cφ) = −c w/σ, e^{as} = σ √(1 − (c w/σ)²) / (b c);
     quadratic:   s = (σ − a2)/a1, φ = −w/σ;
@@ -80,16 +83,19 @@ def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
     """
     at = spec.antagonistic
     params = {k: ca.DM(v) for k, v in at.preset_parameters}
+    zero = ca.SX.zeros(spec.n, 1)
     if at.preset == "exponential":
         a, b, c = params["a"], params["b"], params["c"]
         ratio = -c * w / sigma
-        return ca.atanh(ratio) / c, ca.log(sigma * ca.sqrt(1 - ratio * ratio) / (b * c)) / a, ca.SX.zeros(spec.n, 1)
+        return (ca.atanh(ratio) / c, ca.log(sigma * ca.sqrt(1 - ratio * ratio) / (b * c)) / a, zero,
+                [("outside_domain", ca.vertcat(sigma, 1 - ratio * ratio))])  # |T| < σ/c
     if at.preset == "quadratic":
-        return -w / sigma, (sigma - params["a2"]) / params["a1"], ca.SX.zeros(spec.n, 1)
+        return -w / sigma, (sigma - params["a2"]) / params["a1"], zero, [("outside_domain", sigma)]
     if at.preset == "cubic":
         a1, a2, a3 = params["a1"], params["a2"], params["a3"]
-        s = (-a2 + ca.sqrt(a2 * a2 - 4 * a1 * (a3 - sigma))) / (2 * a1)
-        return -w / sigma, s, ca.SX.zeros(spec.n, 1)
+        discriminant = a2 * a2 - 4 * a1 * (a3 - sigma)
+        s = (-a2 + ca.sqrt(discriminant)) / (2 * a1)
+        return -w / sigma, s, zero, [("outside_domain", ca.vertcat(sigma, discriminant))]
     s_mid = ca.DM([0.5 * (lo + hi) for lo, hi in spec.range("s")])
     phi, s = -w / sigma, s_mid + 0 * w
     phi_sym, s_sym, w_sym, sigma_sym = (ca.SX.sym(name, spec.n) for name in ("phi", "s", "w", "sigma"))
@@ -101,7 +107,10 @@ def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
     for _ in range(at.newton_iterations):
         d_phi, d_s, _ = step(phi, s, w, sigma)
         phi, s = phi - d_phi, s - d_s
-    return phi, s, step(phi, s, w, sigma)[2]
+    residual_end = step(phi, s, w, sigma)[2]
+    scale = 1 + ca.vertcat(ca.fabs(w), ca.fabs(sigma))
+    return phi, s, residual_end, [("outside_domain", sigma),
+                                  ("not_converged", at.newton_tolerance * scale - ca.fabs(residual_end))]
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -140,6 +149,10 @@ def build(spec: ModelSpec) -> BuiltModel:
         w = v - lin.alpha
         return ca.vertcat(*_per_joint_solve(ct_a, ct_b, qs_c, qs_d, -rd.mass_times(q, w[:n]), w[n:]))
 
+    # the per-joint 2×2 systems must be regular: |Δ_i| above 1e-12 of the size of its terms
+    regular = [("singular_decoupling", ca.fabs(ct_a * qs_d - ct_b * qs_c)
+                - DET_RELATIVE_MIN * (ca.fabs(ct_a * qs_d) + ca.fabs(ct_b * qs_c)))]
+
     v = ca.SX.sym("v", 2 * n)
     blocks = ca.vertsplit(lin.psi, [k * n for k in range(r_q + 3)])
     jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")[:r_q + 1]
@@ -170,9 +183,9 @@ def build(spec: ModelSpec) -> BuiltModel:
                       [("Q", ca.vertcat(rd.inverse_mass_times(q, -c_t), q_sigma))],
                       "Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("u", linearizing(v))],
-                      "u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]"),
+                      "u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]", regular),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(ca.vertcat(v_q, v_s)))],
-                      "u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))"),
+                      "u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))", regular),
         make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", momentum)], "p_hat = M(q) dq"),
         make_function("observer_step", with_p(rd, [("x", x), ("p_hat", p_hat), ("L", gain), ("dt", dt)]),
                       [("p_hat_next", p_hat + dt * (momentum_rate + residual_ext)), ("tau_ext_hat", residual_ext)],
@@ -199,12 +212,12 @@ def _inverse_maps(spec, rd, tr, inertia, jet, sigma_jet, jet_inputs):
     z = ca.SX.sym("z", 6 * n)
     zq, zdq, zddq, zq3, zs, zds = ca.vertsplit(z, [k * n for k in range(7)])
     w = rd.inverse(zq, zdq, zddq)
-    phi, s, _ = _static_inverse(tr, spec, w, zs)
+    phi, s, _, psi_inv_guards = _static_inverse(tr, spec, w, zs)
     path = [ca.vertcat(zq, zdq, zddq, zs), ca.vertcat(zdq, zddq, zq3, zds)]
     psi_inv = ca.vertcat(zq, zdq, zq - phi, zdq - time_derivative(phi, path), s, time_derivative(s, path))
 
     w_d = rd.inverse(jet[0], jet[1], jet[2])
-    phi_d, s_d, residual = _static_inverse(tr, spec, w_d, sigma_jet[0])
+    phi_d, s_d, residual, feedforward_guards = _static_inverse(tr, spec, w_d, sigma_jet[0])
     first = [ca.vertcat(*jet[:3], sigma_jet[0]), ca.vertcat(*jet[1:4], sigma_jet[1])]
     second = [ca.vertcat(*jet[:4], sigma_jet[0], sigma_jet[1]), ca.vertcat(*jet[1:5], sigma_jet[1], sigma_jet[2])]
     dphi_d, ds_d = time_derivative(phi_d, first), time_derivative(s_d, first)
@@ -217,9 +230,11 @@ def _inverse_maps(spec, rd, tr, inertia, jet, sigma_jet, jet_inputs):
         outputs.append(("residual", residual))
     return [
         make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
-                      "x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma"),
+                      "x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma",
+                      psi_inv_guards),
         make_function("feedforward", with_p(rd, jet_inputs), outputs,
                       "(p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; "
                       "tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h"
-                      + ("; residual of the Newton solve" if spec.antagonistic.preset == "custom" else "")),
+                      + ("; residual of the Newton solve" if spec.antagonistic.preset == "custom" else ""),
+                      feedforward_guards),
     ]

@@ -27,6 +27,8 @@ from ..sampling import Sampler
 from ..spec import ModelSpec
 from .common import time_derivative, with_p
 
+GAMMA_MIN = 1e-9  # |γ_i| at or below this is a singular decoupling matrix (second-order stiffness model)
+
 
 def _beta_gamma(spec: ModelSpec, rd: RigidDynamics, q, theta, k, dk) -> tuple[ca.SX, ca.SX]:
     """k̈ = β + γ τ_k; the direct model after extension is β = 0, γ = 1 (k̈ = u_k)."""
@@ -90,6 +92,9 @@ def build(spec: ModelSpec) -> BuiltModel:
     if lin.defect:
         raise UserError(lin.defect)
     report += list(lin.report)
+    degrees = ", ".join(str(c.relative_degree) for c in lin.chains for _ in range(c.size))
+    report.append(f"relative degrees ({degrees}); full state linearization, 6n = {6 * n} = dim x_e"
+                  if lin.full_state else f"relative degrees ({degrees})")
 
     # Ψ⁻¹: θ = q + w / k with w = M q̈ + N (from M q̈ + N + Φ k = 0), θ̇ = q̇ + d/dt (w / k)
     z = ca.SX.sym("z", 6 * n)
@@ -131,25 +136,36 @@ def build(spec: ModelSpec) -> BuiltModel:
         ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
     jet_inputs = list(zip(jet_names, jet)) + list(zip(("k_d", "dk_d", "ddk_d"), k_jet))
     stiffness_name = "u_k_d" if direct else "tau_k_d"
+
+    def regular(k_values, gamma_values):
+        """Q is regular iff k_i > 0 and γ_i ≠ 0: guard values that must be positive."""
+        guards = [("nonpositive_stiffness", k_values)]
+        if not direct:
+            guards.append(("singular_decoupling", ca.fabs(gamma_values) - GAMMA_MIN))
+        return guards
+
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, "
                       + ("k'' = u_k (extension)" if direct else "k'' = beta + gamma tau_k")),
         make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
         make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
-                      "x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)"),
+                      "x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)",
+                      [("nonpositive_stiffness", zk)]),
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)],
                       "[q4; k''] = [alpha(x); beta(x)] + Q(x) u"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)],
                       "Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("u", linearizing(v))],
-                      "u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)"),
+                      "u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)",
+                      regular(k, gamma)),
         make_function("feedforward", with_p(rd, jet_inputs),
                       [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("tau_d", tau_d), (stiffness_name, stiffness_input_d)],
                       "theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d; "
-                      + ("u_k_d = ddk_d" if direct else "tau_k_d = (ddk_d - beta) / gamma")),
+                      + ("u_k_d = ddk_d" if direct else "tau_k_d = (ddk_d - beta) / gamma"),
+                      regular(k_jet[0], gamma_d)),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(ca.vertcat(v_q, v_k)))],
-                      "u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))"),
+                      "u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))", regular(k, gamma)),
     ]
     if direct:
         dt = ca.SX.sym("dt")

@@ -1,0 +1,206 @@
+"""`vsagen simulate`: the generated C controller in closed loop with a CVODES-integrated plant.
+
+Bounds, from the physics of the loop (planar2_vsa, default experiment of models/planar2_vsa.yaml):
+- The only error source with the exact model is the zero-order hold (the plant is integrated to
+  1e-11). Holding τ over a sample while the elastic chain moves is a forcing of q^[4] of about
+  (dt/2) K/(M B) |τ̇_d| ≈ 5e-4 · 1e5 · 5 rad/s⁴ on joint 2, which the tracking polynomial
+  (P_0 = 25² · 625 s⁻⁴) turns into |q − q_d| ~ 1e-4…1e-3 rad: bound 1e-3 rad at 1 kHz. The error is
+  O(dt): at 2 kHz it must fall by more than 1.6×.
+- Stiffness (direct model): the command τ_k = k is held over each sample interval while k_d moves,
+  so |k − k_d| / k_d ≤ dt max|k̇_d| / k_d ≈ 1e-3 · 63 / 120 = 5e-4 (plus the tracking error): bound 1e-3.
+- +10 % link mass in the plant (no integral action in the law): an acceleration estimate off by
+  ~10 % of the gravity acceleration, ~2 rad/s², times P_2/P_0 ≈ 8e-3 gives ~2e-2 rad: the error must
+  grow at least 10× and stay below 5e-2 rad; the stiffness chain lives in the controller and is unchanged.
+- float build in the loop: within a factor 1.5 of the double build (single precision resolves
+  q to ~1e-7, far below the ZOH error).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, built
+from vsagen import simulate
+from vsagen.cli import main
+from vsagen.experiment import Load
+
+MODELS = {p.stem: p for p in sorted((ROOT / "models").glob("*.yaml"))}
+CONTROLLED = [name for name, path in MODELS.items() if built(path).spec.family in ("elastic", "vsa", "antagonistic")]
+PANDA_DURATION = 0.6
+
+_LIBRARIES: dict = {}
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    return tmp_path_factory.mktemp("simulate-build")
+
+
+def library(name: str, workdir, precision: str = "double"):
+    """Compiled once per module, from the committed generated/<model>/ C."""
+    if (name, precision) not in _LIBRARIES:
+        _LIBRARIES[name, precision] = simulate.compile_library(built(MODELS[name]), precision, workdir,
+                                                               ROOT / "generated" / name)
+    return _LIBRARIES[name, precision]
+
+
+_RUNS: dict = {}
+
+
+def default_run(workdir, precision="double"):
+    if precision not in _RUNS:
+        model = built(MODELS["planar2_vsa"])
+        _RUNS[precision] = simulate.run(model, model.spec.experiment, library("planar2_vsa", workdir, precision))
+    return _RUNS[precision]
+
+
+def test_planar2_vsa_default_experiment_converges(workdir, tmp_path):
+    result = default_run(workdir)
+    m = result.metrics()
+    assert result.diverged is None and result.calls == 5000
+    assert np.max(np.abs(result.q[0] - result.q_d[0])) >= 0.019  # it starts 0.02 rad off
+    assert m["position_max"] <= 1e-3, m
+    assert m["stiffness_max"] <= 1e-3, m
+    assert result.failures() == []
+    files = simulate.write_outputs(result, tmp_path)
+    names = {f.name for f in files}
+    for suffix in ("positions", "stiffness", "errors", "torques", "states"):
+        png = tmp_path / f"planar2_vsa_{suffix}.png"
+        assert png.name in names
+        data = png.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, png
+    csv = (tmp_path / "planar2_vsa.csv").read_text().splitlines()
+    assert csv[0].startswith("t,q1,q_d1,q2,q_d2,k1,k_d1") and len(csv) == 5002
+    assert "max |q - q_d|" in (tmp_path / "planar2_vsa_summary.txt").read_text()
+
+
+def test_sampling_error_is_first_order_in_the_period(workdir):
+    model = built(MODELS["planar2_vsa"])
+    short = model.spec.experiment.with_options(duration=2.5)
+    slow = simulate.run(model, short, library("planar2_vsa", workdir)).metrics()["position_max"]
+    fast = simulate.run(model, short.with_options(rate=2000.0), library("planar2_vsa", workdir)).metrics()["position_max"]
+    assert fast < slow / 1.6, (slow, fast)
+
+
+def test_mass_mismatch_grows_the_error_but_it_stays_bounded(workdir):
+    model = built(MODELS["planar2_vsa"])
+    nominal = default_run(workdir).metrics()
+    heavier = simulate.run(model, model.spec.experiment.with_options(mass_scale=1.1), library("planar2_vsa", workdir))
+    m = heavier.metrics()
+    assert heavier.diverged is None
+    assert 10 * nominal["position_max"] <= m["position_max"] <= 5e-2, (nominal["position_max"], m["position_max"])
+    assert m["stiffness_max"] <= 1e-3
+
+
+def test_runtime_parameter_mismatch(workdir):
+    """The plant's m2 differs from the controller's: bounded, larger error."""
+    model = built(MODELS["planar2_vsa"])
+    experiment = dataclasses.replace(model.spec.experiment, plant_parameters=(("m2", 1.65),), duration=2.5)
+    m = simulate.run(model, experiment, library("planar2_vsa", workdir)).metrics()
+    assert 1e-3 < m["position_max"] <= 5e-2, m
+
+
+def test_float_controller_tracks_within_a_factor_of_double(workdir):
+    double, single = default_run(workdir).metrics(), default_run(workdir, "float").metrics()
+    assert default_run(workdir, "float").precision == "float"
+    for key in ("position_max", "position_rms", "stiffness_max"):
+        assert single[key] <= 1.5 * double[key], (key, single[key], double[key])
+
+
+def test_noise_is_seeded(workdir):
+    model = built(MODELS["planar2_vsa"])
+    experiment = dataclasses.replace(model.spec.experiment, duration=0.3, transient=0.1,
+                                     noise=(("q", (1e-5, 1e-5)), ("dq", (1e-4, 1e-4))), seed=3)
+    lib = library("planar2_vsa", workdir)
+    a, b = simulate.run(model, experiment, lib), simulate.run(model, experiment, lib)
+    c = simulate.run(model, dataclasses.replace(experiment, seed=4), lib)
+    assert np.array_equal(a.x, b.x) and not np.array_equal(a.x, c.x)
+
+
+@pytest.mark.parametrize("name", CONTROLLED)
+def test_every_shipped_controller_converges(name, workdir):
+    """Each model's own experiment (the Panda shortened) meets its `expect` bounds."""
+    model = built(MODELS[name])
+    experiment = model.spec.experiment
+    assert experiment is not None and experiment.expect, f"{name} ships no experiment with expected bounds"
+    if name.startswith("panda"):
+        experiment = experiment.with_options(duration=PANDA_DURATION, transient=0.15)
+    result = simulate.run(model, experiment, library(name, workdir))
+    assert result.failures() == [], (name, result.failures(), result.metrics())
+    errors = np.abs(result.q - result.q_d)
+    assert np.max(errors[-50:]) <= dict(experiment.expect)["position"]
+
+
+def test_load_step_and_observer_estimate(workdir, tmp_path):
+    """A constant external torque from t = 1 s: the observer's estimate reaches it (L = 50/s)."""
+    name = "planar2_antagonistic_exponential"
+    model = built(MODELS[name])
+    load = (0.5, -0.3)
+    experiment = dataclasses.replace(model.spec.experiment, duration=2.0, load=Load(1.0, load))
+    result = simulate.run(model, experiment, library(name, workdir))
+    assert result.diverged is None
+    assert np.max(np.abs(result.tau_ext_hat[-1] - np.array(load))) <= 1e-2 * np.max(np.abs(load))
+    # no load: only the Euler discretization of the observer (dt = 1 ms) during the move, ~1e-2 N m
+    assert np.max(np.abs(result.tau_ext_hat[:900])) <= 0.05 * np.max(np.abs(load))
+    # the law does not use the estimate: M^-1 tau_ext biases its q̈ by ~6 rad/s², x P_2/P_0 ~ 8e-3 per joint
+    assert result.metrics()["position_max"] <= 0.2
+    files = simulate.write_outputs(result, tmp_path)
+    assert (tmp_path / f"{name}_states.png") in files
+    assert "tau_ext_hat1" in (tmp_path / f"{name}.csv").read_text().splitlines()[0]
+
+
+def test_cli_simulate_rigid_writes_plots_and_summary(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["simulate", str(MODELS["planar2_rigid"]), "-o", str(out), "--duration", "0.5", "--quiet",
+                 "--generated", str(ROOT / "generated" / "planar2_rigid"), "--initial-error", "q=0.01",
+                 "--noise", "q=1e-6", "--seed", "1", "--load", "0.2,0.1"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "max |q - q_d|" in text and "controller calls 500" in text and "wall time" in text
+    for suffix in ("positions.png", "errors.png", "torques.png"):
+        assert (out / f"planar2_rigid_{suffix}").stat().st_size > 10_000
+    assert (out / "planar2_rigid.csv").is_file()
+
+
+def test_cli_exit_1_when_expected_bound_is_missed(tmp_path, capsys):
+    """+50 % link mass breaks the shipped bound of planar2_elastic: exit 1 with the reason."""
+    code = main(["simulate", str(MODELS["planar2_elastic"]), "-o", str(tmp_path), "--duration", "1.5", "--quiet",
+                 "--no-plots", "--mass-scale", "1.5"])
+    assert code == 1
+    assert "FAILED: max position error" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ("  transient: 1.0\n", "  transiant: 1.0\n", "unknown key 'transiant'. Did you mean 'transient'?"),
+    ("      initial: [120, 80]\n", "      initial: [20, 80]\n", "the stiffness reference must stay positive"),
+    ("        - {to: [0.0, 0.0], start: 3.0, duration: 1.5}\n", "        - {to: [0.0, 0.0], start: 1.0, duration: 1.5}\n",
+     "move starts at 1 s, before the previous one ends at 2 s"),
+    ("  expect: {", "  mismatch: {runtime_parameters: {m3: 2.0}}\n  expect: {", "'m3' is not a runtime parameter"),
+    ("  duration: 5.0\n", "  duration: -5.0\n", "duration must be positive"),
+    ("      sine: {amplitude: [40, 30], frequency: 0.25, start: 0.25, ramp: 0.5}\n",
+     "      sine: {amplitude: [40, 30], frequency: 0.25, start: 0.25}\n", "needs a positive 'ramp'"),
+])
+def test_bad_experiment_section(tmp_path, capsys, old, new, message):
+    source = MODELS["planar2_vsa"].read_text()
+    assert old in source
+    path = tmp_path / "bad.yaml"
+    path.write_text(source.replace(old, new, 1))
+    assert main(["simulate", str(path), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "bad.yaml:" in err and "field 'experiment" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--plant-param", "m9=1"], "'m9' is not a runtime parameter"),
+    (["--initial-error", "q=1,2,3"], "expected 1 or 2 values"),
+    (["--noise", "x=1"], "unknown state block 'x'"),
+    (["--observer-gain", "10"], "antagonistic family only"),
+    (["--mass-scale", "0"], "must be in [0.1, 10]"),
+])
+def test_bad_command_line(tmp_path, capsys, args, message):
+    assert main(["simulate", str(MODELS["planar2_vsa"]), "-o", str(tmp_path / "out"), *args]) == 2
+    assert message in capsys.readouterr().err
