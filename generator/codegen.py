@@ -17,7 +17,7 @@ import jinja2
 
 from . import __version__
 from .cprinter import print_body
-from .model import BuiltModel, GeneratedFunction
+from .model import GUARD_STATUSES, BuiltModel, GeneratedFunction
 
 MANIFEST_SCHEMA = "vsagen-manifest/1"
 _REAL = {"double": "double", "float": "float"}
@@ -71,6 +71,35 @@ def _guard(model: str, names: list[str]) -> str:
     return " || ".join([f"!defined({upper}_SELECT)"] + [f"defined({upper}_WITH_{n.upper()})" for n in names])
 
 
+def _prologue(model: str, printed, abi: bool) -> list[str]:
+    """Input/output pointers of a printed body; `abi` adds the unused CasADi ABI arguments."""
+    lines = [f"const casadi_real* x{i} = arg[{i}] ? arg[{i}] : {model}_zeros;" for i in printed.inputs_read]
+    lines += [f"casadi_real* r{o} = res[{o}];" for o in printed.outputs_written]
+    unused = [name for name, used in (("arg", printed.inputs_read), ("res", printed.outputs_written)) if not used]
+    unused += (["iw"] if abi else []) + (["w"] if printed.work_size == 0 else []) + (["mem"] if abi else [])
+    if unused:
+        lines.append("".join(f"(void){name}; " for name in unused).strip())
+    return lines
+
+
+def _stack_bound(printed, pointers: int, input_size: int, real_bytes: int) -> int:
+    return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (printed.work_size + input_size)
+
+
+def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | None:
+    """The flat API's domain check: the guard function printed, where its values go in `work`."""
+    if generated.guard is None:
+        return None
+    guard = generated.guard
+    printed = print_body(guard, precision)
+    outputs, offset = [], printed.work_size
+    for k in range(guard.n_out()):
+        outputs.append({"status": guard.name_out(k).upper(), "size": guard.nnz_out(k), "offset": offset})
+        offset += guard.nnz_out(k)
+    return {"prologue": _prologue(model, printed, abi=False), "body": list(printed.lines), "outputs": outputs,
+            "n_out": guard.n_out(), "sz_work": offset, "printed": printed}
+
+
 def _function_data(model: str, generated: GeneratedFunction, precision: str) -> dict:
     f = generated.function
     printed = print_body(f, precision)
@@ -80,30 +109,31 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str) -> 
     for n, r, c in generated.outputs:
         outputs.append({"name": n, "size": r * c, "offset": offset})
         offset += r * c
-    prologue = [f"const casadi_real* x{i} = arg[{i}] ? arg[{i}] : {model}_zeros;" for i in printed.inputs_read]
-    prologue += [f"casadi_real* r{o} = res[{o}];" for o in printed.outputs_written]
-    unused = [name for name, used in (("arg", printed.inputs_read), ("res", printed.outputs_written)) if not used]
-    unused += ["iw"] + (["w"] if printed.work_size == 0 else []) + ["mem"]
-    prologue.append("".join(f"(void){name}; " for name in unused).strip())
     real_bytes = 4 if precision == "float" else 8
     flat = [f"const casadi_real {i['name']}[{i['size']}]" for i in inputs]
     flat += [f"casadi_real {o['name']}[{o['size']}]" for o in outputs]
     flat.append(f"casadi_real work[{symbol.upper()}_SZ_WORK]")
-    pointers = f.n_in() + f.n_out()
+    input_size = sum(i["size"] for i in inputs)
+    stack_bound = _stack_bound(printed, f.n_in() + f.n_out(), input_size, real_bytes)
+    domain = _domain(model, generated, precision)
+    sz_work = offset
+    if domain:
+        sz_work = max(sz_work, domain["sz_work"])
+        stack_bound = max(stack_bound, _stack_bound(domain["printed"], f.n_in() + domain["n_out"], input_size,
+                                                    real_bytes))
     return {
         "name": generated.name, "symbol": symbol, "SYMBOL": symbol.upper(), "equation": generated.equation,
-        "guard": _guard(model, [generated.name]),
+        "guard": _guard(model, [generated.name]), "domain": domain,
         "inputs": inputs, "outputs": outputs, "n_in": f.n_in(), "n_out": f.n_out(),
         "sparsity_in": [f"{r}, {c}, 1" for _, r, c in generated.inputs],
         "sparsity_out": [f"{r}, {c}, 1" for _, r, c in generated.outputs],
         "signature_in": _signature(generated.inputs), "signature_out": _signature(generated.outputs),
-        "flat_parameters": ", ".join(flat), "prologue": prologue, "body": list(printed.lines),
-        "n_instructions": f.n_instructions(),
+        "flat_parameters": ", ".join(flat), "prologue": _prologue(model, printed, abi=True),
+        "body": list(printed.lines), "n_instructions": f.n_instructions(),
         "sz_w": printed.work_size, "sz_w_bytes": printed.work_size * real_bytes,
-        "sz_work": offset, "sz_work_bytes": offset * real_bytes,
-        "stack_bound": (STACK_BASE + STACK_PER_POINTER * pointers
-                        + real_bytes * (printed.work_size + sum(i["size"] for i in inputs))),
-        "reads_inputs": bool(printed.inputs_read), "max_input_size": printed.max_input_size,
+        "sz_work": sz_work, "sz_work_bytes": sz_work * real_bytes, "stack_bound": stack_bound,
+        "reads_inputs": bool(printed.inputs_read) or bool(domain and domain["printed"].inputs_read),
+        "max_input_size": max(printed.max_input_size, domain["printed"].max_input_size if domain else 0),
     }
 
 
@@ -134,7 +164,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict] | None = N
         "runtime_parameters": {s.name: v for s, v in spec.runtime_parameters},
         "gains": dataclasses.asdict(spec.gains),
         "ranges": {name: [list(pair) for pair in pairs] for name, pairs in spec.ranges},
-        "status_codes": {"ok": 0, "nonfinite_input": 1, "nonfinite_output": 2, "null_work": 3},
+        "status_codes": {"ok": 0, "nonfinite_input": 1, "nonfinite_output": 2, "null_work": 3, **GUARD_STATUSES},
         "functions": [
             {"name": g.name, "symbol": f"{spec.name}_{g.name}", "flat_symbol": f"{spec.name}_{g.name}_flat",
              "equation": g.equation, "n_instructions": g.function.n_instructions(),
@@ -171,6 +201,7 @@ def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
         "zeros_size": max((f["max_input_size"] for f in functions), default=0),
         "zeros_guard": _guard(name, [f["name"] for f in functions if f["reads_inputs"]]),
         "helper_guard": _guard(name, [f["name"] for f in functions]),
+        "guard_statuses": [{"name": k.upper(), "value": v} for k, v in GUARD_STATUSES.items()],
         "extra_cflags": " -Wdouble-promotion -Wfloat-conversion" if precision == "float" else "",
     }
     files = {

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,7 @@ MAX_FILE_BYTES = 1 << 20
 _CORE = "tag:yaml.org,2002:"
 _SCALAR_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null")}
 _MAP_TAG = _CORE + "map"
+_DECIMAL = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 _SEQ_TAG = _CORE + "seq"
 _IMPLICIT_TAGS = {_CORE + t for t in ("timestamp", "merge", "value")}  # what a plain scalar may resolve to
 
@@ -114,6 +116,8 @@ class Node:
 
     def number(self) -> float:
         value = self.scalar()
+        if isinstance(value, str) and _DECIMAL.fullmatch(value.strip()) and self.raw.style is None:
+            value = float(value)  # YAML 1.1 reads 1e-14 (no dot) as a string; it is a number here
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(f"expected a number, found {value!r}")
         value = float(value)

@@ -44,6 +44,11 @@ extern "C" {
 #define PANDA_RIGID_ERR_NONFINITE_INPUT 1
 #define PANDA_RIGID_ERR_NONFINITE_OUTPUT 2
 #define PANDA_RIGID_ERR_NULL_WORK 3
+/* domain statuses: the inputs are outside the function's domain; nothing is evaluated */
+#define PANDA_RIGID_ERR_NONPOSITIVE_STIFFNESS 4
+#define PANDA_RIGID_ERR_SINGULAR_DECOUPLING 5
+#define PANDA_RIGID_ERR_OUTSIDE_DOMAIN 6
+#define PANDA_RIGID_ERR_NOT_CONVERGED 7
 
 #define PANDA_RIGID_N 7
 #define PANDA_RIGID_NP 0

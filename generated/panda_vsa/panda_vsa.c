@@ -12492,6 +12492,20 @@ int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
+/* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void panda_vsa_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x0[28];
+  if (r0) r0[1] = x0[29];
+  if (r0) r0[2] = x0[30];
+  if (r0) r0[3] = x0[31];
+  if (r0) r0[4] = x0[32];
+  if (r0) r0[5] = x0[33];
+  if (r0) r0[6] = x0[34];
+}
+
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[1];
   casadi_real* res[1];
@@ -12499,6 +12513,14 @@ int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_re
   if (!work) return PANDA_VSA_ERR_NULL_WORK;
   if (!panda_vsa_all_finite(z, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = z;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    panda_vsa_psi_inv_domain(arg, domain, work);
+    for (i = 0; i < 7; ++i) {
+      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 239;
   panda_vsa_psi_inv(arg, res, 0, work, 0);
   if (!panda_vsa_all_finite(work + 239, 42)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
@@ -48439,6 +48461,20 @@ int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
+/* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void panda_vsa_linearizing_control_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x0[28];
+  if (r0) r0[1] = x0[29];
+  if (r0) r0[2] = x0[30];
+  if (r0) r0[3] = x0[31];
+  if (r0) r0[4] = x0[32];
+  if (r0) r0[5] = x0[33];
+  if (r0) r0[6] = x0[34];
+}
+
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
@@ -48448,6 +48484,14 @@ int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_rea
   if (!panda_vsa_all_finite(v, 14)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    panda_vsa_linearizing_control_domain(arg, domain, work);
+    for (i = 0; i < 7; ++i) {
+      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 1257;
   panda_vsa_linearizing_control(arg, res, 0, work, 0);
   if (!panda_vsa_all_finite(work + 1257, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
@@ -53921,6 +53965,20 @@ int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int
   return 0;
 }
 
+/* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void panda_vsa_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x5 = arg[5] ? arg[5] : panda_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x5[0];
+  if (r0) r0[1] = x5[1];
+  if (r0) r0[2] = x5[2];
+  if (r0) r0[3] = x5[3];
+  if (r0) r0[4] = x5[4];
+  if (r0) r0[5] = x5[5];
+  if (r0) r0[6] = x5[6];
+}
+
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[8];
   casadi_real* res[4];
@@ -53942,6 +54000,14 @@ int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[
   arg[5] = k_d;
   arg[6] = dk_d;
   arg[7] = ddk_d;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    panda_vsa_feedforward_domain(arg, domain, work);
+    for (i = 0; i < 7; ++i) {
+      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 382;
   res[1] = work + 389;
   res[2] = work + 396;
@@ -71086,6 +71152,20 @@ int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int*
   return 0;
 }
 
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void panda_vsa_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x0[28];
+  if (r0) r0[1] = x0[29];
+  if (r0) r0[2] = x0[30];
+  if (r0) r0[3] = x0[31];
+  if (r0) r0[4] = x0[32];
+  if (r0) r0[5] = x0[33];
+  if (r0) r0[6] = x0[34];
+}
+
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
@@ -71109,6 +71189,14 @@ int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7],
   arg[6] = k_d;
   arg[7] = dk_d;
   arg[8] = ddk_d;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    panda_vsa_controller_domain(arg, domain, work);
+    for (i = 0; i < 7; ++i) {
+      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 1260;
   panda_vsa_controller(arg, res, 0, work, 0);
   if (!panda_vsa_all_finite(work + 1260, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;

@@ -2227,6 +2227,60 @@ int planar2_antagonistic_exponential_linearizing_control(const casadi_real** arg
   return 0;
 }
 
+/* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_exponential_linearizing_control_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = exp(x0[8]);
+  w[1] = x0[0] - x0[4];
+  w[1] = w[1] + w[1];
+  w[2] = cosh(w[1]);
+  w[3] = (-500.0) * w[2];
+  w[3] = w[0] * w[3];
+  w[2] = 10.0 * w[2];
+  w[4] = 100.0 * w[0];
+  w[2] = w[2] * w[4];
+  w[2] = w[3] * w[2];
+  w[1] = sinh(w[1]);
+  w[3] = 5.0 * w[1];
+  w[3] = w[3] * w[4];
+  w[1] = (-1000.0) * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = w[3] * w[0];
+  w[1] = w[2] - w[0];
+  w[1] = fabs(w[1]);
+  w[2] = fabs(w[2]);
+  w[0] = fabs(w[0]);
+  w[0] = w[2] + w[0];
+  w[0] = 1e-12 * w[0];
+  w[0] = w[1] - w[0];
+  if (r0) r0[0] = w[0];
+  w[0] = exp(x0[9]);
+  w[1] = x0[1] - x0[5];
+  w[1] = w[1] + w[1];
+  w[2] = cosh(w[1]);
+  w[3] = (-625.0) * w[2];
+  w[3] = w[0] * w[3];
+  w[2] = 10.0 * w[2];
+  w[4] = 125.0 * w[0];
+  w[2] = w[2] * w[4];
+  w[2] = w[3] * w[2];
+  w[1] = sinh(w[1]);
+  w[3] = 5.0 * w[1];
+  w[3] = w[3] * w[4];
+  w[1] = (-1250.0) * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = w[3] * w[0];
+  w[1] = w[2] - w[0];
+  w[1] = fabs(w[1]);
+  w[2] = fabs(w[2]);
+  w[0] = fabs(w[0]);
+  w[0] = w[2] + w[0];
+  w[0] = 1e-12 * w[0];
+  w[0] = w[1] - w[0];
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
@@ -2238,6 +2292,14 @@ int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real 
   arg[0] = x;
   arg[1] = v;
   arg[2] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 5;
+    planar2_antagonistic_exponential_linearizing_control_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[5 + i] > 0)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_SINGULAR_DECOUPLING;
+    }
+  }
   res[0] = work + 95;
   planar2_antagonistic_exponential_linearizing_control(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 95, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -2947,6 +3009,60 @@ int planar2_antagonistic_exponential_controller(const casadi_real** arg, casadi_
   return 0;
 }
 
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_exponential_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = exp(x0[8]);
+  w[1] = x0[0] - x0[4];
+  w[1] = w[1] + w[1];
+  w[2] = cosh(w[1]);
+  w[3] = (-500.0) * w[2];
+  w[3] = w[0] * w[3];
+  w[2] = 10.0 * w[2];
+  w[4] = 100.0 * w[0];
+  w[2] = w[2] * w[4];
+  w[2] = w[3] * w[2];
+  w[1] = sinh(w[1]);
+  w[3] = 5.0 * w[1];
+  w[3] = w[3] * w[4];
+  w[1] = (-1000.0) * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = w[3] * w[0];
+  w[1] = w[2] - w[0];
+  w[1] = fabs(w[1]);
+  w[2] = fabs(w[2]);
+  w[0] = fabs(w[0]);
+  w[0] = w[2] + w[0];
+  w[0] = 1e-12 * w[0];
+  w[0] = w[1] - w[0];
+  if (r0) r0[0] = w[0];
+  w[0] = exp(x0[9]);
+  w[1] = x0[1] - x0[5];
+  w[1] = w[1] + w[1];
+  w[2] = cosh(w[1]);
+  w[3] = (-625.0) * w[2];
+  w[3] = w[0] * w[3];
+  w[2] = 10.0 * w[2];
+  w[4] = 125.0 * w[0];
+  w[2] = w[2] * w[4];
+  w[2] = w[3] * w[2];
+  w[1] = sinh(w[1]);
+  w[3] = 5.0 * w[1];
+  w[3] = w[3] * w[4];
+  w[1] = (-1250.0) * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = w[3] * w[0];
+  w[1] = w[2] - w[0];
+  w[1] = fabs(w[1]);
+  w[2] = fabs(w[2]);
+  w[0] = fabs(w[0]);
+  w[0] = w[2] + w[0];
+  w[0] = 1e-12 * w[0];
+  w[0] = w[1] - w[0];
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
@@ -2972,6 +3088,14 @@ int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], co
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
   arg[9] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 5;
+    planar2_antagonistic_exponential_controller_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[5 + i] > 0)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_SINGULAR_DECOUPLING;
+    }
+  }
   res[0] = work + 96;
   planar2_antagonistic_exponential_controller(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 96, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -3578,6 +3702,85 @@ int planar2_antagonistic_exponential_psi_inv(const casadi_real** arg, casadi_rea
   return 0;
 }
 
+/* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_exponential_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros;
+  casadi_real* r0 = res[0];
+  if (r0) r0[0] = x0[8];
+  if (r0) r0[1] = x0[9];
+  w[0] = 0.16666666666666666 * x0[4];
+  w[1] = cos(x0[0]);
+  w[2] = 4.905 * w[1];
+  w[0] = w[0] + w[2];
+  w[2] = 0.04000000000000001 * x1[0];
+  w[2] = 0.02 + w[2];
+  w[3] = x0[4] + x0[5];
+  w[2] = w[2] * w[3];
+  w[4] = 0.2 * x1[0];
+  w[5] = cos(x0[1]);
+  w[1] = 9.81 * w[1];
+  w[6] = w[5] * w[1];
+  w[7] = (-0.5) * w[5];
+  w[8] = w[7] * x0[4];
+  w[9] = sin(x0[1]);
+  w[10] = sin(x0[0]);
+  w[10] = 9.81 * w[10];
+  w[11] = w[9] * w[10];
+  w[8] = w[8] + w[11];
+  w[6] = w[6] - w[8];
+  w[8] = (-0.5) * w[9];
+  w[11] = w[8] * x0[2];
+  w[12] = w[11] * x0[3];
+  w[6] = w[6] + w[12];
+  w[12] = w[4] * w[6];
+  w[2] = w[2] + w[12];
+  w[12] = w[7] * x0[2];
+  w[13] = x1[0] * w[11];
+  w[14] = w[12] * w[13];
+  w[15] = x0[2] + x0[3];
+  w[16] = w[4] * w[15];
+  w[17] = x1[0] * w[12];
+  w[16] = w[16] - w[17];
+  w[11] = w[11] * w[16];
+  w[11] = w[14] + w[11];
+  w[2] = w[2] - w[11];
+  w[5] = w[5] * w[10];
+  w[10] = w[8] * x0[4];
+  w[5] = w[5] - w[10];
+  w[1] = w[9] * w[1];
+  w[1] = w[5] + w[1];
+  w[5] = w[12] * x0[3];
+  w[1] = w[1] - w[5];
+  w[1] = x1[0] * w[1];
+  w[5] = w[15] * w[16];
+  w[1] = w[1] - w[5];
+  w[1] = w[8] * w[1];
+  w[1] = w[2] - w[1];
+  w[3] = w[4] * w[3];
+  w[4] = x1[0] * w[6];
+  w[3] = w[3] + w[4];
+  w[4] = w[15] * w[13];
+  w[3] = w[3] - w[4];
+  w[3] = w[7] * w[3];
+  w[1] = w[1] - w[3];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x0[2];
+  w[0] = w[0] + w[1];
+  w[0] = (-2.0) * w[0];
+  w[0] = w[0] / x0[8];
+  w[0] = w[0] * w[0];
+  w[0] = 1.0 - w[0];
+  if (r0) r0[2] = w[0];
+  w[0] = 0.1 * x0[3];
+  w[0] = w[2] + w[0];
+  w[0] = (-2.0) * w[0];
+  w[0] = w[0] / x0[9];
+  w[0] = w[0] * w[0];
+  w[0] = 1.0 - w[0];
+  if (r0) r0[3] = w[0];
+}
+
 int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
@@ -3587,6 +3790,14 @@ int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = z;
   arg[1] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 18;
+    planar2_antagonistic_exponential_psi_inv_domain(arg, domain, work);
+    for (i = 0; i < 4; ++i) {
+      if (!(work[18 + i] > 0)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_OUTSIDE_DOMAIN;
+    }
+  }
   res[0] = work + 34;
   planar2_antagonistic_exponential_psi_inv(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 34, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -4151,6 +4362,88 @@ int planar2_antagonistic_exponential_feedforward(const casadi_real** arg, casadi
   return 0;
 }
 
+/* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_exponential_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_antagonistic_exponential_zeros;
+  const casadi_real* x8 = arg[8] ? arg[8] : planar2_antagonistic_exponential_zeros;
+  casadi_real* r0 = res[0];
+  if (r0) r0[0] = x5[0];
+  if (r0) r0[1] = x5[1];
+  w[0] = 0.16666666666666666 * x2[0];
+  w[1] = cos(x0[0]);
+  w[2] = 4.905 * w[1];
+  w[0] = w[0] + w[2];
+  w[2] = 0.04000000000000001 * x8[0];
+  w[2] = 0.02 + w[2];
+  w[3] = x2[0] + x2[1];
+  w[2] = w[2] * w[3];
+  w[4] = 0.2 * x8[0];
+  w[5] = cos(x0[1]);
+  w[1] = 9.81 * w[1];
+  w[6] = w[5] * w[1];
+  w[7] = (-0.5) * w[5];
+  w[8] = w[7] * x2[0];
+  w[9] = sin(x0[1]);
+  w[10] = sin(x0[0]);
+  w[10] = 9.81 * w[10];
+  w[11] = w[9] * w[10];
+  w[8] = w[8] + w[11];
+  w[6] = w[6] - w[8];
+  w[8] = (-0.5) * w[9];
+  w[11] = w[8] * x1[0];
+  w[12] = w[11] * x1[1];
+  w[6] = w[6] + w[12];
+  w[12] = w[4] * w[6];
+  w[2] = w[2] + w[12];
+  w[12] = w[7] * x1[0];
+  w[13] = x8[0] * w[11];
+  w[14] = w[12] * w[13];
+  w[15] = x1[0] + x1[1];
+  w[16] = w[4] * w[15];
+  w[17] = x8[0] * w[12];
+  w[16] = w[16] - w[17];
+  w[11] = w[11] * w[16];
+  w[11] = w[14] + w[11];
+  w[2] = w[2] - w[11];
+  w[5] = w[5] * w[10];
+  w[10] = w[8] * x2[0];
+  w[5] = w[5] - w[10];
+  w[1] = w[9] * w[1];
+  w[1] = w[5] + w[1];
+  w[5] = w[12] * x1[1];
+  w[1] = w[1] - w[5];
+  w[1] = x8[0] * w[1];
+  w[5] = w[15] * w[16];
+  w[1] = w[1] - w[5];
+  w[1] = w[8] * w[1];
+  w[1] = w[2] - w[1];
+  w[3] = w[4] * w[3];
+  w[4] = x8[0] * w[6];
+  w[3] = w[3] + w[4];
+  w[4] = w[15] * w[13];
+  w[3] = w[3] - w[4];
+  w[3] = w[7] * w[3];
+  w[1] = w[1] - w[3];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x1[0];
+  w[0] = w[0] + w[1];
+  w[0] = (-2.0) * w[0];
+  w[0] = w[0] / x5[0];
+  w[0] = w[0] * w[0];
+  w[0] = 1.0 - w[0];
+  if (r0) r0[2] = w[0];
+  w[0] = 0.1 * x1[1];
+  w[0] = w[2] + w[0];
+  w[0] = (-2.0) * w[0];
+  w[0] = w[0] / x5[1];
+  w[0] = w[0] * w[0];
+  w[0] = 1.0 - w[0];
+  if (r0) r0[3] = w[0];
+}
+
 int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[6];
@@ -4174,6 +4467,14 @@ int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], 
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
   arg[8] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 18;
+    planar2_antagonistic_exponential_feedforward_domain(arg, domain, work);
+    for (i = 0; i < 4; ++i) {
+      if (!(work[18 + i] > 0)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_OUTSIDE_DOMAIN;
+    }
+  }
   res[0] = work + 78;
   res[1] = work + 80;
   res[2] = work + 82;

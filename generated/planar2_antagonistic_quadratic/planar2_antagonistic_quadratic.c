@@ -2007,6 +2007,26 @@ int planar2_antagonistic_quadratic_linearizing_control(const casadi_real** arg, 
   return 0;
 }
 
+/* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_quadratic_linearizing_control_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = 20.0 * x0[8];
+  w[0] = 10.0 + w[0];
+  w[0] = (-100000.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = 20.0 * x0[9];
+  w[0] = 10.0 + w[0];
+  w[0] = (-156250.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
@@ -2018,6 +2038,14 @@ int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[
   arg[0] = x;
   arg[1] = v;
   arg[2] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 2;
+    planar2_antagonistic_quadratic_linearizing_control_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[2 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_SINGULAR_DECOUPLING;
+    }
+  }
   res[0] = work + 80;
   planar2_antagonistic_quadratic_linearizing_control(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 80, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -2639,6 +2667,26 @@ int planar2_antagonistic_quadratic_controller(const casadi_real** arg, casadi_re
   return 0;
 }
 
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_quadratic_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = 20.0 * x0[8];
+  w[0] = 10.0 + w[0];
+  w[0] = (-100000.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = 20.0 * x0[9];
+  w[0] = 10.0 + w[0];
+  w[0] = (-156250.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
@@ -2664,6 +2712,14 @@ int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], cons
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
   arg[9] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 2;
+    planar2_antagonistic_quadratic_controller_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[2 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_SINGULAR_DECOUPLING;
+    }
+  }
   res[0] = work + 82;
   planar2_antagonistic_quadratic_controller(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 82, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -3230,6 +3286,15 @@ int planar2_antagonistic_quadratic_psi_inv(const casadi_real** arg, casadi_real*
   return 0;
 }
 
+/* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_quadratic_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x0[8];
+  if (r0) r0[1] = x0[9];
+}
+
 int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
@@ -3239,6 +3304,14 @@ int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const c
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
   arg[1] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    planar2_antagonistic_quadratic_psi_inv_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[0 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_OUTSIDE_DOMAIN;
+    }
+  }
   res[0] = work + 34;
   planar2_antagonistic_quadratic_psi_inv(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 34, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -3699,6 +3772,15 @@ int planar2_antagonistic_quadratic_feedforward(const casadi_real** arg, casadi_r
   return 0;
 }
 
+/* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_quadratic_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_antagonistic_quadratic_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x5[0];
+  if (r0) r0[1] = x5[1];
+}
+
 int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[6];
@@ -3722,6 +3804,14 @@ int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], co
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
   arg[8] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    planar2_antagonistic_quadratic_feedforward_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[0 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_OUTSIDE_DOMAIN;
+    }
+  }
   res[0] = work + 58;
   res[1] = work + 60;
   res[2] = work + 62;

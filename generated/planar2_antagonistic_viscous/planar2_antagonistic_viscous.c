@@ -1654,6 +1654,36 @@ int planar2_antagonistic_viscous_linearizing_control(const casadi_real** arg, ca
   return 0;
 }
 
+/* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_viscous_linearizing_control_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = x0[0] - x0[4];
+  w[0] = w[0] + w[0];
+  w[0] = cosh(w[0]);
+  w[0] = 10.0 * w[0];
+  w[1] = exp(x0[8]);
+  w[1] = 100.0 * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = (-25.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = x0[1] - x0[5];
+  w[0] = w[0] + w[0];
+  w[0] = cosh(w[0]);
+  w[0] = 10.0 * w[0];
+  w[1] = exp(x0[9]);
+  w[1] = 125.0 * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = (-25.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
@@ -1665,6 +1695,14 @@ int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12
   arg[0] = x;
   arg[1] = v;
   arg[2] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 2;
+    planar2_antagonistic_viscous_linearizing_control_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[2 + i] > 0)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_SINGULAR_DECOUPLING;
+    }
+  }
   res[0] = work + 58;
   planar2_antagonistic_viscous_linearizing_control(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 58, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -2131,6 +2169,36 @@ int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real
   return 0;
 }
 
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_viscous_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = x0[0] - x0[4];
+  w[0] = w[0] + w[0];
+  w[0] = cosh(w[0]);
+  w[0] = 10.0 * w[0];
+  w[1] = exp(x0[8]);
+  w[1] = 100.0 * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = (-25.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = x0[1] - x0[5];
+  w[0] = w[0] + w[0];
+  w[0] = cosh(w[0]);
+  w[0] = 10.0 * w[0];
+  w[1] = exp(x0[9]);
+  w[1] = 125.0 * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = (-25.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
@@ -2154,6 +2222,14 @@ int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const 
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
   arg[8] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 2;
+    planar2_antagonistic_viscous_controller_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[2 + i] > 0)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_SINGULAR_DECOUPLING;
+    }
+  }
   res[0] = work + 59;
   planar2_antagonistic_viscous_controller(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 59, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;

@@ -683,6 +683,15 @@ int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* 
   return 0;
 }
 
+/* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x0[8];
+  if (r0) r0[1] = x0[9];
+}
+
 int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
@@ -692,6 +701,14 @@ int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], ca
   if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = z;
   arg[1] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    planar2_vsa_psi_inv_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 34;
   planar2_vsa_psi_inv(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 34, 12)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -1875,6 +1892,15 @@ int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
+/* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_linearizing_control_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x0[8];
+  if (r0) r0[1] = x0[9];
+}
+
 int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
@@ -1886,6 +1912,14 @@ int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_r
   arg[0] = x;
   arg[1] = v;
   arg[2] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    planar2_vsa_linearizing_control_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 70;
   planar2_vsa_linearizing_control(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 70, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -2326,6 +2360,15 @@ int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_i
   return 0;
 }
 
+/* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x5[0];
+  if (r0) r0[1] = x5[1];
+}
+
 int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[4];
@@ -2349,6 +2392,14 @@ int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_
   arg[6] = dk_d;
   arg[7] = ddk_d;
   arg[8] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    planar2_vsa_feedforward_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 56;
   res[1] = work + 58;
   res[2] = work + 60;
@@ -2964,6 +3015,15 @@ int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_in
   return 0;
 }
 
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)w;
+  if (r0) r0[0] = x0[8];
+  if (r0) r0[1] = x0[9];
+}
+
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
@@ -2989,6 +3049,14 @@ int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2
   arg[7] = dk_d;
   arg[8] = ddk_d;
   arg[9] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 0;
+    planar2_vsa_controller_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 71;
   planar2_vsa_controller(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 71, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
