@@ -15,11 +15,13 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# Set up, then build and verify the shipped 7-joint Panda model.
+# Set up, then the main job on a shipped model: the planar VSA arm's layout and linearization,
+# its C (generated/planar2_vsa/), every check, and its closed loop with plots (simulation/planar2_vsa/).
 demo: $(STAMP)
-	$(BIN)/vsagen info models/panda_rigid.yaml
-	$(BIN)/vsagen build models/panda_rigid.yaml
-	$(BIN)/vsagen check models/panda_rigid.yaml
+	$(BIN)/vsagen info models/planar2_vsa.yaml
+	$(BIN)/vsagen build models/planar2_vsa.yaml
+	$(BIN)/vsagen check models/planar2_vsa.yaml
+	$(BIN)/vsagen simulate models/planar2_vsa.yaml
 
 # The installed (non-editable) package is what the tests run against.
 test: $(STAMP)

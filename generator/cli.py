@@ -1,4 +1,4 @@
-"""cli stage: `vsagen build | check | info | import-urdf | firmware-report`.
+"""cli stage: `vsagen build | check | info | simulate | import-urdf | firmware-report`.
 
 Exit codes: 0 ok, 1 a check failed, 2 bad input (one clear message, nothing written).
 """
@@ -96,7 +96,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="vsagen", description=__doc__.splitlines()[0])
+    top = argparse.ArgumentParser(prog="vsagen", description=(
+        "Symbolic-to-C code generation of control laws for robots with elastic joints and variable stiffness "
+        "actuators. Exit codes: 0 ok, 1 a check failed, 2 bad input."))
     top.add_argument("--version", action="version", version=f"vsagen {__version__}")
     sub = top.add_subparsers(dest="command", required=True)
     build = sub.add_parser("build", help="generate C code for a model")

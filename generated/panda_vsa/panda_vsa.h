@@ -72,21 +72,21 @@ extern "C" {
 #define PANDA_VSA_Z_Q3 21
 #define PANDA_VSA_Z_K 28
 #define PANDA_VSA_Z_DK 35
-#define PANDA_VSA_SZ_WORK_MAX 1274
+#define PANDA_VSA_SZ_WORK_MAX 470
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = u_k (extension)
  * inputs: x[42], u[14]
  * outputs: dx[42]
- * operations: 2734
- * work: PANDA_VSA_DYNAMICS_SZ_W = 149 reals (1192 bytes, ABI), PANDA_VSA_DYNAMICS_SZ_WORK = 191 reals (1528 bytes, flat)
- * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 1880 bytes for the flat call, excluding libm
+ * operations: 2631
+ * work: PANDA_VSA_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_VSA_DYNAMICS_SZ_WORK = 160 reals (1280 bytes, flat)
+ * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 1632 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_SZ_ARG 2
 #define PANDA_VSA_DYNAMICS_SZ_RES 1
 #define PANDA_VSA_DYNAMICS_SZ_IW 0
-#define PANDA_VSA_DYNAMICS_SZ_W 149
-#define PANDA_VSA_DYNAMICS_SZ_WORK 191
-#define PANDA_VSA_DYNAMICS_STACK_BOUND 1880
+#define PANDA_VSA_DYNAMICS_SZ_W 118
+#define PANDA_VSA_DYNAMICS_SZ_WORK 160
+#define PANDA_VSA_DYNAMICS_STACK_BOUND 1632
 int panda_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_dynamics_flat(const casadi_real x[42], const casadi_real u[14], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_SZ_WORK]);
 int panda_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -100,16 +100,16 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[42]
  * outputs: z[42]
- * operations: 7280
- * work: PANDA_VSA_PSI_SZ_W = 615 reals (4920 bytes, ABI), PANDA_VSA_PSI_SZ_WORK = 657 reals (5256 bytes, flat)
- * stack: at most PANDA_VSA_PSI_STACK_BOUND = 5480 bytes for the flat call, excluding libm
+ * operations: 4520
+ * work: PANDA_VSA_PSI_SZ_W = 317 reals (2536 bytes, ABI), PANDA_VSA_PSI_SZ_WORK = 359 reals (2872 bytes, flat)
+ * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3096 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
 #define PANDA_VSA_PSI_SZ_RES 1
 #define PANDA_VSA_PSI_SZ_IW 0
-#define PANDA_VSA_PSI_SZ_W 615
-#define PANDA_VSA_PSI_SZ_WORK 657
-#define PANDA_VSA_PSI_STACK_BOUND 5480
+#define PANDA_VSA_PSI_SZ_W 317
+#define PANDA_VSA_PSI_SZ_WORK 359
+#define PANDA_VSA_PSI_STACK_BOUND 3096
 int panda_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real work[PANDA_VSA_PSI_SZ_WORK]);
 int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -123,16 +123,16 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
  * inputs: z[42]
  * outputs: x[42]
- * operations: 2786
- * work: PANDA_VSA_PSI_INV_SZ_W = 239 reals (1912 bytes, ABI), PANDA_VSA_PSI_INV_SZ_WORK = 281 reals (2248 bytes, flat)
- * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 2472 bytes for the flat call, excluding libm
+ * operations: 2581
+ * work: PANDA_VSA_PSI_INV_SZ_W = 213 reals (1704 bytes, ABI), PANDA_VSA_PSI_INV_SZ_WORK = 255 reals (2040 bytes, flat)
+ * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 2264 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
 #define PANDA_VSA_PSI_INV_SZ_IW 0
-#define PANDA_VSA_PSI_INV_SZ_W 239
-#define PANDA_VSA_PSI_INV_SZ_WORK 281
-#define PANDA_VSA_PSI_INV_STACK_BOUND 2472
+#define PANDA_VSA_PSI_INV_SZ_W 213
+#define PANDA_VSA_PSI_INV_SZ_WORK 255
+#define PANDA_VSA_PSI_INV_STACK_BOUND 2264
 int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
 int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -146,16 +146,16 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[42]
  * outputs: alpha[14]
- * operations: 16619
- * work: PANDA_VSA_ALPHA_SZ_W = 1257 reals (10056 bytes, ABI), PANDA_VSA_ALPHA_SZ_WORK = 1271 reals (10168 bytes, flat)
- * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 10616 bytes for the flat call, excluding libm
+ * operations: 7040
+ * work: PANDA_VSA_ALPHA_SZ_W = 427 reals (3416 bytes, ABI), PANDA_VSA_ALPHA_SZ_WORK = 441 reals (3528 bytes, flat)
+ * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 3976 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
 #define PANDA_VSA_ALPHA_SZ_IW 0
-#define PANDA_VSA_ALPHA_SZ_W 1257
-#define PANDA_VSA_ALPHA_SZ_WORK 1271
-#define PANDA_VSA_ALPHA_STACK_BOUND 10616
+#define PANDA_VSA_ALPHA_SZ_W 427
+#define PANDA_VSA_ALPHA_SZ_WORK 441
+#define PANDA_VSA_ALPHA_STACK_BOUND 3976
 int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]);
 int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -192,16 +192,16 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[42], v[14]
  * outputs: u[14]
- * operations: 17095
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_W = 1257 reals (10056 bytes, ABI), PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 1271 reals (10168 bytes, flat)
- * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 10744 bytes for the flat call, excluding libm
+ * operations: 7186
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_W = 453 reals (3624 bytes, ABI), PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 467 reals (3736 bytes, flat)
+ * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 4312 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 1257
-#define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 1271
-#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 10744
+#define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 453
+#define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 467
+#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 4312
 int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -215,16 +215,16 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d; u_k_d = ddk_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
- * operations: 5539
- * work: PANDA_VSA_FEEDFORWARD_SZ_W = 382 reals (3056 bytes, ABI), PANDA_VSA_FEEDFORWARD_SZ_WORK = 410 reals (3280 bytes, flat)
- * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 3888 bytes for the flat call, excluding libm
+ * operations: 4567
+ * work: PANDA_VSA_FEEDFORWARD_SZ_W = 346 reals (2768 bytes, ABI), PANDA_VSA_FEEDFORWARD_SZ_WORK = 374 reals (2992 bytes, flat)
+ * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 3600 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
 #define PANDA_VSA_FEEDFORWARD_SZ_IW 0
-#define PANDA_VSA_FEEDFORWARD_SZ_W 382
-#define PANDA_VSA_FEEDFORWARD_SZ_WORK 410
-#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 3888
+#define PANDA_VSA_FEEDFORWARD_SZ_W 346
+#define PANDA_VSA_FEEDFORWARD_SZ_WORK 374
+#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 3600
 int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
 int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -238,16 +238,16 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
 /* controller: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 17269
- * work: PANDA_VSA_CONTROLLER_SZ_W = 1260 reals (10080 bytes, ABI), PANDA_VSA_CONTROLLER_SZ_WORK = 1274 reals (10192 bytes, flat)
- * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 11216 bytes for the flat call, excluding libm
+ * operations: 7360
+ * work: PANDA_VSA_CONTROLLER_SZ_W = 456 reals (3648 bytes, ABI), PANDA_VSA_CONTROLLER_SZ_WORK = 470 reals (3760 bytes, flat)
+ * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 4784 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
-#define PANDA_VSA_CONTROLLER_SZ_W 1260
-#define PANDA_VSA_CONTROLLER_SZ_WORK 1274
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 11216
+#define PANDA_VSA_CONTROLLER_SZ_W 456
+#define PANDA_VSA_CONTROLLER_SZ_WORK 470
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 4784
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -72,21 +72,21 @@ extern "C" {
 #define PLANAR2_VSA_SECOND_ORDER_Z_Q3 6
 #define PLANAR2_VSA_SECOND_ORDER_Z_K 8
 #define PLANAR2_VSA_SECOND_ORDER_Z_DK 10
-#define PLANAR2_VSA_SECOND_ORDER_SZ_WORK_MAX 77
+#define PLANAR2_VSA_SECOND_ORDER_SZ_WORK_MAX 60
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = beta + gamma tau_k
  * inputs: x[12], u[4], p[1]
  * outputs: dx[12]
- * operations: 161
- * work: PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_W = 19 reals (152 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK = 31 reals (248 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * operations: 150
+ * work: PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_W 19
-#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK 31
-#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND 544
+#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_W 18
+#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK 30
+#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND 536
 int planar2_vsa_second_order_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]);
 int planar2_vsa_second_order_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -100,16 +100,16 @@ const casadi_int* planar2_vsa_second_order_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[12], p[1]
  * outputs: z[12]
- * operations: 241
- * work: PLANAR2_VSA_SECOND_ORDER_PSI_SZ_W = 41 reals (328 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK = 53 reals (424 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * operations: 200
+ * work: PLANAR2_VSA_SECOND_ORDER_PSI_SZ_W = 35 reals (280 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK = 47 reals (376 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_W 41
-#define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK 53
-#define PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND 672
+#define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_W 35
+#define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK 47
+#define PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND 624
 int planar2_vsa_second_order_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]);
 int planar2_vsa_second_order_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -123,16 +123,16 @@ const casadi_int* planar2_vsa_second_order_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
  * inputs: z[12], p[1]
  * outputs: x[12]
- * operations: 192
- * work: PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK = 46 reals (368 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * operations: 177
+ * work: PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W = 28 reals (224 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK = 40 reals (320 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W 34
-#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK 46
-#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND 616
+#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W 28
+#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK 40
+#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND 568
 int planar2_vsa_second_order_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]);
 int planar2_vsa_second_order_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -146,16 +146,16 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[12], p[1]
  * outputs: alpha[4]
- * operations: 477
- * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W = 72 reals (576 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK = 76 reals (608 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND = 920 bytes for the flat call, excluding libm
+ * operations: 356
+ * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK = 57 reals (456 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W 72
-#define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK 76
-#define PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND 920
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W 53
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK 57
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND 768
 int planar2_vsa_second_order_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]);
 int planar2_vsa_second_order_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -192,16 +192,16 @@ const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i)
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[12], v[4], p[1]
  * outputs: u[4]
- * operations: 523
- * work: PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W = 72 reals (576 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK = 76 reals (608 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND = 968 bytes for the flat call, excluding libm
+ * operations: 392
+ * work: PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W = 55 reals (440 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK = 59 reals (472 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND = 832 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W 72
-#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK 76
-#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND 968
+#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W 55
+#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK 59
+#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND 832
 int planar2_vsa_second_order_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_second_order_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -215,16 +215,16 @@ const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_out(casa
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d; tau_k_d = (ddk_d - beta) / gamma
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_k_d[2]
- * operations: 405
- * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W = 58 reals (464 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK = 66 reals (528 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND = 1000 bytes for the flat call, excluding libm
+ * operations: 343
+ * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W = 49 reals (392 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK = 57 reals (456 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND = 928 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W 58
-#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK 66
-#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND 1000
+#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W 49
+#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK 57
+#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND 928
 int planar2_vsa_second_order_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_second_order_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -238,16 +238,16 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
 /* controller: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
  * outputs: u[4]
- * operations: 577
- * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W = 73 reals (584 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 1184 bytes for the flat call, excluding libm
+ * operations: 446
+ * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 60 reals (480 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 1048 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W 73
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK 77
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 1184
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W 56
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK 60
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 1048
 int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]);
 int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

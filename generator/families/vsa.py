@@ -12,6 +12,11 @@ Then [q^[4]; k̈] = [α; β] + Q u with Q = [[M⁻¹ K B⁻¹, −M⁻¹ Φ Γ],
 z = Ψ(x_e) = [q; q̇; q̈; q^[3]; k; k̇] (6n), regular iff k_i > 0 and γ_i ≠ 0.
 Q⁻¹ is applied without inverting M: with w = v − [α; β],
 u_k = Γ⁻¹ w_k,  τ = B K⁻¹ (M(q) w_q + Φ w_k).
+
+As in the elastic family, q̈, q^[3] and α come from one LDLᵀ factorization of M and the
+Taylor-mode Newton-Euler jet of the link torque (M q^(j+2) + w_j = S^(j), S = k (θ − q)); the
+generic `linearize` stage derives the relative degrees, the report and the singular matrix
+before the extension.
 """
 
 from __future__ import annotations
@@ -22,10 +27,11 @@ from ..errors import UserError
 from ..expressions import to_casadi
 from ..linearize import ControlAffineSystem, OutputBlock, lie, linearize, structural_defect
 from ..model import BuiltModel, make_function, stack
+from .. import multibody as mb
 from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..sampling import Sampler
 from ..spec import ModelSpec
-from .common import time_derivative, with_p
+from .common import with_p
 
 GAMMA_MIN = 1e-9  # |γ_i| at or below this is a singular decoupling matrix (second-order stiffness model)
 
@@ -76,9 +82,13 @@ def build(spec: ModelSpec) -> BuiltModel:
     q, dq, theta, dtheta, k, dk = (ca.SX.sym(s, n) for s in ("q", "dq", "theta", "dtheta", "k", "dk"))
     tau, u_k = ca.SX.sym("tau", n), ca.SX.sym("u_k", n)
     x = ca.vertcat(q, dq, theta, dtheta, k, dk)
-    spring = k * (theta - q)  # Φ k with Φ = diag(q − θ) enters as −Φ k
+    spring = k * (theta - q)  # S = −Φ k, the link torque: M q̈ + N = S
     beta, gamma = _beta_gamma(spec, rd, q, theta, k, dk)
-    f = ca.vertcat(dq, rd.forward(q, dq, spring), dtheta, (-spring - motor_damping * dtheta) / motor_inertia, dk, beta)
+    mass = rd.mass_matrix(q)
+    factor = mb.ldl_factor(mass)
+    ddq = factor.solve(spring - rd.bias(q, dq))
+    ddtheta0 = (-spring - motor_damping * dtheta) / motor_inertia  # θ̈ at τ = 0
+    f = ca.vertcat(dq, ddq, dtheta, ddtheta0, dk, beta)
     g = ca.vertcat(ca.SX.zeros(3 * n, 2 * n), ca.horzcat(ca.diag(1 / motor_inertia), ca.SX.zeros(n, n)),
                    ca.SX.zeros(n, 2 * n), ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
     u = ca.vertcat(tau, u_k)
@@ -96,23 +106,33 @@ def build(spec: ModelSpec) -> BuiltModel:
     report.append(f"relative degrees ({degrees}); full state linearization, 6n = {6 * n} = dim x_e"
                   if lin.full_state else f"relative degrees ({degrees})")
 
-    # Ψ⁻¹: θ = q + w / k with w = M q̈ + N (from M q̈ + N + Φ k = 0), θ̇ = q̇ + d/dt (w / k)
+    # The link torque's time derivatives (Taylor-mode Newton-Euler, see the elastic family):
+    # M q^(j+2) + w_j = S^(j), S = k (θ − q), S' = k'(θ − q) + k (θ' − q'),
+    # S'' = k''(θ − q) + 2 k'(θ' − q') + k (θ'' − q''), with k'' = β + γ u_k and B θ'' = τ − S − D_m θ'.
+    zero = ca.SX.zeros(n, 1)
+    w1 = rd.inverse_jet([q, dq, ddq, zero])[1]
+    q3 = factor.solve(dk * (theta - q) + k * (dtheta - dq) - w1)
+    w2 = rd.inverse_jet([q, dq, ddq, q3, zero])[2]
+    alpha_q = factor.solve(beta * (theta - q) + 2 * dk * (dtheta - dq) + k * (ddtheta0 - ddq) - w2)
+    alpha = ca.vertcat(alpha_q, beta)
+    psi = ca.vertcat(q, dq, ddq, q3, k, dk)
+
+    # Ψ⁻¹: θ = q + d with d = w / k, w = M q̈ + N; θ̇ = q̇ + ḋ, ḋ = (ẇ − k̇ d) / k
     z = ca.SX.sym("z", 6 * n)
     zq0, zq1, zq2, zq3, zk, zdk = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 6 * n])
-    zq = [zq0, zq1, zq2, zq3]
-    link_torque = rd.inverse(zq[0], zq[1], zq[2])
+    link_torque, link_torque_rate = rd.inverse_jet([zq0, zq1, zq2, zq3])
     deflection = link_torque / zk
-    d_deflection = time_derivative(deflection, [ca.vertcat(zq[0], zq[1], zq[2], zk), ca.vertcat(zq[1], zq[2], zq[3], zdk)])
-    psi_inv = ca.vertcat(zq[0], zq[1], zq[0] + deflection, zq[1] + d_deflection, zk, zdk)
+    psi_inv = ca.vertcat(zq0, zq1, zq0 + deflection, zq1 + (link_torque_rate - zdk * deflection) / zk, zk, zdk)
 
-    # feedforward along the q_d jet (C⁴) and the k_d jet (C²)
+    # feedforward along the q_d jet (C⁴) and the k_d jet (C²): w_j = d^j/dt^j (k_d d), so
+    # d = w₀/k, ḋ = (w₁ − k̇ d)/k, d̈ = (w₂ − k̈ d − 2 k̇ ḋ)/k; θ_d = q_d + d
     jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
     jet = [ca.SX.sym(s, n) for s in jet_names]
     k_jet = [ca.SX.sym(s, n) for s in ("k_d", "dk_d", "ddk_d")]
-    w0 = rd.inverse(jet[0], jet[1], jet[2])
+    w0, w1_d, w2_d = rd.inverse_jet(jet)
     d0 = w0 / k_jet[0]
-    d1 = time_derivative(d0, [ca.vertcat(*jet[:3], k_jet[0]), ca.vertcat(*jet[1:4], k_jet[1])])
-    d2 = time_derivative(d1, [ca.vertcat(*jet[:4], k_jet[0], k_jet[1]), ca.vertcat(*jet[1:], k_jet[1], k_jet[2])])
+    d1 = (w1_d - k_jet[1] * d0) / k_jet[0]
+    d2 = (w2_d - k_jet[2] * d0 - 2 * k_jet[1] * d1) / k_jet[0]
     theta_d, dtheta_d, ddtheta_d = jet[0] + d0, jet[1] + d1, jet[2] + d2
     tau_d = motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
     beta_d, gamma_d = _beta_gamma(spec, rd, jet[0], theta_d, k_jet[0], k_jet[1])
@@ -120,19 +140,18 @@ def build(spec: ModelSpec) -> BuiltModel:
 
     # u = Q⁻¹ (v − [α; β]): u_k = Γ⁻¹ w_k, τ = B K⁻¹ (M w_q + Φ w_k)
     def linearizing(v):
-        w = v - lin.alpha
+        w = v - alpha
         w_q, w_k = w[:n], w[n:]
-        phi = q - theta
-        tau_out = motor_inertia * (rd.mass_times(q, w_q) + phi * w_k) / k
+        tau_out = motor_inertia * (mass @ w_q + (q - theta) * w_k) / k
         return ca.vertcat(tau_out, w_k / gamma)
 
     v = ca.SX.sym("v", 2 * n)
-    psi_blocks = ca.vertsplit(lin.psi, [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 6 * n])
+    psi_blocks = [q, dq, ddq, q3, k, dk]
     p_q, p_k = spec.gains.coefficients, spec.stiffness_gains.coefficients
     v_q = jet[4] + sum((ca.DM(p_q[j]) * (jet[j] - psi_blocks[j]) for j in range(4)), ca.SX.zeros(n, 1))
     v_k = k_jet[2] + sum((ca.DM(p_k[j]) * (k_jet[j] - psi_blocks[4 + j]) for j in range(2)), ca.SX.zeros(n, 1))
     decoupling = ca.vertcat(
-        rd.inverse_mass_times(q, ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
+        factor.solve(ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
         ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
     jet_inputs = list(zip(jet_names, jet)) + list(zip(("k_d", "dk_d", "ddk_d"), k_jet))
     stiffness_name = "u_k_d" if direct else "tau_k_d"
@@ -148,11 +167,11 @@ def build(spec: ModelSpec) -> BuiltModel:
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, "
                       + ("k'' = u_k (extension)" if direct else "k'' = beta + gamma tau_k")),
-        make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
+        make_function("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
         make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
                       "x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)",
                       [("nonpositive_stiffness", zk)]),
-        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)],
+        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
                       "[q4; k''] = [alpha(x); beta(x)] + Q(x) u"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)],
                       "Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)"),
