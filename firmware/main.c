@@ -20,9 +20,18 @@
 
 #include "fw_data.h"
 
+#ifdef FW_HOST
+/* host build (firmware/host.c instead of startup.c; tests/test_sanitizers.py runs it under
+ * ASan+UBSan): no SysTick, the tick and stack figures read as 0, the outputs are the same */
+static volatile uint32_t fw_systick[3];
+#define SYST_CSR fw_systick[0]
+#define SYST_RVR fw_systick[1]
+#define SYST_CVR fw_systick[2]
+#else
 #define SYST_CSR (*(volatile uint32_t*)0xE000E010u)
 #define SYST_RVR (*(volatile uint32_t*)0xE000E014u)
 #define SYST_CVR (*(volatile uint32_t*)0xE000E018u)
+#endif
 
 void fw_stack_paint(void);
 uint32_t fw_stack_used(void);

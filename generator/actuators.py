@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import sympy
 
-from .expressions import parse, to_casadi
+from .expressions import ExpressionError, parse, to_casadi
 from .scope import Expr, Scope, per_joint_exprs
 from .yamlnode import Node
 
@@ -97,7 +97,7 @@ PRESETS: dict[str, tuple[tuple[str, ...], str, str, str]] = {
 PRESET_RULES: dict[str, tuple[tuple[str, str], ...]] = {
     "exponential": (("a", "nonzero"), ("b", "positive"), ("c", "positive"), ("d", "positive")),
     "quadratic": (("a1", "nonzero"),),
-    "cubic": (),
+    "cubic": (("a1", "nonzero"),),
 }
 
 
@@ -175,7 +175,10 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
                 raise node.error(f"missing required field '{key}' for transmission custom")
         if "preset_parameters" in fields:
             raise fields["preset_parameters"].error("'preset_parameters' belongs to a preset transmission")
-        f, g, h = (per_joint_exprs(scope, fields, key, n, False, local) for key in ("f", "g", "h"))
+        # f = f(s), g = g(φ), h = h(φ, s): each sees only its own arguments
+        f = per_joint_exprs(scope, fields, "f", n, False, {"s": s})
+        g = per_joint_exprs(scope, fields, "g", n, False, {"phi": phi})
+        h = per_joint_exprs(scope, fields, "h", n, False, local)
         parameters: tuple = ()
         iterations, tolerance = _newton(fields.get("newton"))
     else:
@@ -202,34 +205,42 @@ def _newton(node: Node | None) -> tuple[int, float]:
 VALIDATION_POINTS = 201
 
 
-def validate_antagonistic(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple) -> None:
+def validate_antagonistic(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple,
+                          runtime: dict) -> None:
     """Over the declared ranges, per joint: g strictly increasing in φ, h(0, 0) = 0, f(s) > 0.
 
     Evaluated numerically (the expressions may hold any whitelisted function), at
-    VALIDATION_POINTS points of each range.
+    VALIDATION_POINTS points of each range, runtime parameters at their nominal values.
     """
+    try:
+        _validate(spec, node, deflection, s_range, {k: sympy.Float(v) for k, v in runtime.items()})
+    except ExpressionError as exc:
+        raise node.error(f"transmission: {exc}") from None
+
+
+def _validate(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple, runtime: dict) -> None:
     for i in range(len(spec.f)):
         phis = np.linspace(*deflection[i], VALIDATION_POINTS)
-        slopes = _values(sympy.diff(spec.g[i], spec.phi), spec, phis, 0.0 * phis)
+        slopes = _values(sympy.diff(spec.g[i], spec.phi), spec, runtime, phis, 0.0 * phis)
         if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
             worst = phis[int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))]
             raise node.error(f"joint {i + 1}: g is not strictly increasing over the deflection range "
                              f"[{deflection[i][0]:g}, {deflection[i][1]:g}]: g'({worst:.4g}) = "
-                             f"{float(_values(sympy.diff(spec.g[i], spec.phi), spec, np.array([worst]), np.zeros(1))[0]):.4g}",
+                             f"{float(_values(sympy.diff(spec.g[i], spec.phi), spec, runtime, np.array([worst]), np.zeros(1))[0]):.4g}",
                              "The transmission torque must grow with the deflection q - p.")
-        h0 = float(_values(spec.h[i], spec, np.zeros(1), np.zeros(1))[0])
+        h0 = float(_values(spec.h[i], spec, runtime, np.zeros(1), np.zeros(1))[0])
         if not abs(h0) <= 1e-12:
             raise node.error(f"joint {i + 1}: h(0, 0) = {h0:.6g}, must be 0 (no stiffness-actuator torque at rest)")
         ss = np.linspace(*s_range[i], VALIDATION_POINTS)
-        f_values = _values(spec.f[i], spec, 0.0 * ss, ss)
+        f_values = _values(spec.f[i], spec, runtime, 0.0 * ss, ss)
         if np.any(~np.isfinite(f_values)) or np.any(f_values <= 0):
             worst = ss[int(np.argmin(np.where(np.isfinite(f_values), f_values, -np.inf)))]
             raise node.error(f"joint {i + 1}: f(s) must be positive over the s range [{s_range[i][0]:g}, "
-                             f"{s_range[i][1]:g}], f({worst:.4g}) = {float(_values(spec.f[i], spec, np.zeros(1), np.array([worst]))[0]):.4g}")
+                             f"{s_range[i][1]:g}], f({worst:.4g}) = {float(_values(spec.f[i], spec, runtime, np.zeros(1), np.array([worst]))[0]):.4g}")
 
 
-def _values(expr: Expr, spec: Antagonistic, phis: np.ndarray, ss: np.ndarray) -> np.ndarray:
+def _values(expr: Expr, spec: Antagonistic, runtime: dict, phis: np.ndarray, ss: np.ndarray) -> np.ndarray:
     phi, s = ca.SX.sym("phi"), ca.SX.sym("s")
-    value = to_casadi(expr, {spec.phi: phi, spec.s: s})
+    value = to_casadi(expr.xreplace(runtime), {spec.phi: phi, spec.s: s})
     function = ca.Function("probe", [phi, s], [ca.SX(value)])
     return np.array(function.map(len(phis))(phis, ss)).ravel()

@@ -25,7 +25,7 @@ from .ccompile import CompileError, Library, compile_shared
 from .codegen import RenderedOutput, render
 from .consistency import CONSISTENCY
 from .model import BuiltModel
-from .results import CheckResult, measured, relative_error
+from .results import CheckResult, measured, relative_error, worst
 from .sampling import Sampler
 
 DOUBLE_TOLERANCE = 1e-12
@@ -79,19 +79,29 @@ def _reference(function: ca.Function, args) -> list[np.ndarray]:
             for v in function.call([ca.DM(a) for a in args])]
 
 
+def arguments(model: BuiltModel, generated, sampler: Sampler) -> list[np.ndarray]:
+    """Seeded inputs of one function inside its domain: z (the input of Ψ⁻¹) is Ψ of a sampled
+    state, so it is a point Ψ⁻¹ is defined at; everything else comes from the declared ranges."""
+    args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
+    names = [name for name, _, _ in generated.inputs]
+    if "z" in names and model.has("psi"):
+        psi_args = [sampler.state()] + ([args[names.index("p")]] if "p" in names else [])
+        args[names.index("z")] = _reference(model.function("psi"), psi_args)[0]
+    return args
+
+
 def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, samples: int,
                    tolerance: float, external: ca.Function | None = None, label: str = "C") -> list[CheckResult]:
     results = []
     for generated in model.functions:
-        worst = 0.0
+        largest = 0.0
         for _ in range(samples):
             # rounded to the library's precision first, so only its arithmetic is compared
-            args = [sampler.value(name, rows * cols).astype(library.dtype).astype(float)
-                    for name, rows, cols in generated.inputs]
+            args = [a.astype(library.dtype).astype(float) for a in arguments(model, generated, sampler)]
             expected = _reference(generated.function, args)
             actual = library.call(generated.name, *args)
-            worst = max([worst] + [relative_error(a, e) for a, e in zip(actual, expected)])
-        results.append(measured(f"{label} {generated.name} = CasADi graph", worst, tolerance))
+            largest = worst([largest] + [relative_error(a, e) for a, e in zip(actual, expected)])
+        results.append(measured(f"{label} {generated.name} = CasADi graph", largest, tolerance))
     return results
 
 
@@ -105,12 +115,12 @@ def external_checks(model: BuiltModel, library_path: Path, sampler: Sampler, sam
         except RuntimeError as exc:
             results.append(CheckResult(f"casadi.external {generated.name}", False, detail=str(exc).splitlines()[0]))
             continue
-        worst = 0.0
+        largest = 0.0
         for _ in range(samples):
-            args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
+            args = arguments(model, generated, sampler)
             expected = _reference(generated.function, args)
-            worst = max([worst] + [relative_error(a, e) for a, e in zip(_reference(loaded, args), expected)])
-        results.append(measured(f"casadi.external {generated.name} = CasADi graph", worst, DOUBLE_TOLERANCE))
+            largest = worst([largest] + [relative_error(a, e) for a, e in zip(_reference(loaded, args), expected)])
+        results.append(measured(f"casadi.external {generated.name} = CasADi graph", largest, DOUBLE_TOLERANCE))
     return results
 
 

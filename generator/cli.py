@@ -95,6 +95,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return simulate_command(args)
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="vsagen", description=(
         "Symbolic-to-C code generation of control laws for robots with elastic joints and variable stiffness "
@@ -113,7 +120,7 @@ def parser() -> argparse.ArgumentParser:
     check.add_argument("--root", default="generated", help="directory holding generated/<model>/ (default generated)")
     check.add_argument("--json", action="store_true", help="machine-readable report")
     check.add_argument("--seed", type=int, default=0)
-    check.add_argument("--samples", type=int, default=20, help="random points per check")
+    check.add_argument("--samples", type=_positive_int, default=20, help="random points per check (>= 1)")
     check.set_defaults(run=cmd_check)
     info = sub.add_parser("info", help="layout and operation counts of a model")
     info.add_argument("model")
@@ -149,4 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.run(args)
     except UserError as exc:
         print(f"vsagen: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file or directory the user named cannot be read or written
+        print(f"vsagen: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2

@@ -17,7 +17,7 @@ import jinja2
 
 from . import __version__
 from .cprinter import print_body
-from .model import GUARD_STATUSES, BuiltModel, GeneratedFunction
+from .model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
 
 MANIFEST_SCHEMA = "vsagen-manifest/1"
 _REAL = {"double": "double", "float": "float"}
@@ -202,6 +202,7 @@ def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
         "zeros_guard": _guard(name, [f["name"] for f in functions if f["reads_inputs"]]),
         "helper_guard": _guard(name, [f["name"] for f in functions]),
         "guard_statuses": [{"name": k.upper(), "value": v} for k, v in GUARD_STATUSES.items()],
+        "stiffness_min": f"{STIFFNESS_MIN:g}",
         "extra_cflags": " -Wdouble-promotion -Wfloat-conversion" if precision == "float" else "",
     }
     files = {

@@ -12,7 +12,7 @@ import numpy as np
 
 from .ccompile import Library
 from .model import BuiltModel
-from .results import measured, relative_error
+from .results import measured, relative_error, worst
 from .sampling import Sampler
 
 FD_STEP = 1e-3
@@ -27,17 +27,23 @@ def richardson(f: Callable[[float], np.ndarray], h: float = FD_STEP) -> np.ndarr
     return (4 * central(h / 2) - central(h)) / 3
 
 
+def _caller(lib: Library, model: BuiltModel) -> Callable:
+    """call(name, *inputs, p=…): a compiled function, with p appended when the model declares it."""
+    has_p = bool(model.spec.runtime_parameters)
+
+    def call(name, *args, p):
+        return lib.call(name, *args, *([p] if has_p else []))
+    return call
+
+
 def _worst(samples: int, error: Callable[[], float]) -> float:
-    return max(error() for _ in range(samples))
+    return worst(error() for _ in range(samples))
 
 
 def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     n = model.spec.n
-    has_p = bool(model.spec.runtime_parameters)
+    call = _caller(lib, model)
     kp, kv = np.array(model.spec.gains.kp), np.array(model.spec.gains.kv)
-
-    def call(name, *args, p):
-        return lib.call(name, *args, *([p] if has_p else []))
 
     def draw():
         return sampler.range("q"), sampler.range("dq"), sampler.parameters()
@@ -112,30 +118,21 @@ def derivative(f: Callable[[float], np.ndarray]) -> np.ndarray:
     return estimates[int(np.argmin(gaps)) + 1]
 
 
-def scaled_error(a, b, scale) -> float:
-    """max|a − b| / max(1, max|b|, max|scale|): FD of a sum is only as exact as its largest term."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b))), float(np.max(np.abs(scale)))))
-
-
 # per output chain: the range names of its jet y_d, ẏ_d, …, y_d^(r)
 JET_RANGES = {"q": ("q", "dq", "ddq", "q3", "q4"), "k": ("k", "dk", "ddk"), "sigma": ("sigma", "dsigma", "ddsigma")}
 
 
-def _feedforward_state(family: str, jets: list[list[np.ndarray]], outputs: list[np.ndarray]):
-    """The plant state and input the feedforward outputs stand for: elastic x_d = [q_d; q̇_d; θ_d; θ̇_d],
-    u_d = τ_d; vsa additionally (k_d, k̇_d) and the stiffness input."""
-    q_jet = jets[0]
-    if family == "elastic":
-        theta_d, dtheta_d, _, tau_d = outputs
-        return np.concatenate([q_jet[0], q_jet[1], theta_d, dtheta_d]), tau_d
-    if family == "antagonistic":
-        p_d, dp_d, s_d, ds_d, tau_d, tau_k_d = outputs[:6]
-        return np.concatenate([q_jet[0], q_jet[1], p_d, dp_d, s_d, ds_d]), np.concatenate([tau_d, tau_k_d])
-    theta_d, dtheta_d, tau_d, stiffness_input_d = outputs
-    k_jet = jets[1]
-    return (np.concatenate([q_jet[0], q_jet[1], theta_d, dtheta_d, k_jet[0], k_jet[1]]),
-            np.concatenate([tau_d, stiffness_input_d]))
+def _feedforward_state(model: BuiltModel, jets: list[list[np.ndarray]], outputs: dict[str, np.ndarray]):
+    """The plant state and input the feedforward stands for, block by block of the layouts of x and
+    u: q, q̇ (and k, k̇) come from the reference jets, every other block b from the output `b_d`
+    (θ_d, θ̇_d, p_d, …, τ_d, u_k_d or τ_k_d)."""
+    layout = dict(model.layout)
+    from_jets = {"q": jets[0][0], "dq": jets[0][1]}
+    if len(jets) > 1 and model.chains[1][0] == "k":
+        from_jets |= {"k": jets[1][0], "dk": jets[1][1]}
+    x_d = np.concatenate([from_jets[b.name] if b.name in from_jets else outputs[f"{b.name}_d"] for b in layout["x"]])
+    u_d = np.concatenate([outputs[f"{b.name}_d"] for b in layout["u"]])
+    return x_d, u_d
 
 
 def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
@@ -145,7 +142,7 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
     y^(r) = α(x) + Q(x) u, checked against d/dt of z's last block of each chain.
     """
     spec = model.spec
-    has_p = bool(spec.runtime_parameters)
+    call = _caller(lib, model)
     chains = model.chains
     stiffness_gains = spec.stiffness_gains.coefficients if spec.stiffness_gains else ()
     gains = {"q": spec.gains.coefficients, "k": stiffness_gains, "sigma": stiffness_gains}
@@ -153,9 +150,6 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
     for _, size, degree in chains:
         starts.append(offset)
         offset += size * degree
-
-    def call(name, *args, p):
-        return lib.call(name, *args, *([p] if has_p else []))
 
     def block(z, c, j):
         size = chains[c][1]
@@ -200,7 +194,7 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
         x, _, p = draw()
         v = sampler.value("v", 0)
         u = call("linearizing_control", x, v, p=p)[0]
-        return scaled_error(along(x, u, p, tops), v, call("alpha", x, p=p)[0])
+        return relative_error(along(x, u, p, tops), v, call("alpha", x, p=p)[0])
 
     def jets():
         return [[sampler.range(r) for r in JET_RANGES[name][:degree + 1]] for name, _, degree in chains]
@@ -210,11 +204,12 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
         the top and top derivatives = the jets' top entries."""
         j, p = jets(), sampler.parameters()
         flat = [v for chain in j for v in chain]
-        x_d, u_d = _feedforward_state(spec.family, j, call("feedforward", *flat, p=p))
+        names = [name for name, _, _ in lib.functions["feedforward"].outputs]
+        x_d, u_d = _feedforward_state(model, j, dict(zip(names, call("feedforward", *flat, p=p))))
         z_d = np.concatenate([v for chain in j for v in chain[:-1]])
         top_d = np.concatenate([chain[-1] for chain in j])
         return max(relative_error(call("psi", x_d, p=p)[0], z_d),
-                   scaled_error(along(x_d, u_d, p, tops), top_d, call("alpha", x_d, p=p)[0]))
+                   relative_error(along(x_d, u_d, p, tops), top_d, call("alpha", x_d, p=p)[0]))
 
     def controller() -> float:
         x, _, p = draw()
@@ -252,14 +247,14 @@ def vsa(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list
     if not model.has("extension_step"):
         return results
     n = model.spec.n
-    has_p = bool(model.spec.runtime_parameters)
+    call = _caller(lib, model)
 
     def step() -> float:
         x, u, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
         dt = float(sampler.value("dt", 1)[0])
 
         def rate(state):
-            return lib.call("dynamics", state, u, *([p] if has_p else []))[0]
+            return call("dynamics", state, u, p=p)[0]
         k1 = rate(x)
         k2 = rate(x + dt / 2 * k1)
         k3 = rate(x + dt / 2 * k2)
@@ -280,10 +275,7 @@ def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int
     """
     spec = model.spec
     n = spec.n
-    has_p = bool(spec.runtime_parameters)
-
-    def call(name, *args, p):
-        return lib.call(name, *args, *([p] if has_p else []))
+    call = _caller(lib, model)
 
     def stiffness() -> float:
         x, p = sampler.state(), sampler.parameters()

@@ -40,4 +40,4 @@ class UserError(Exception):
             text = f"{self.location.describe()}: {text}"
         if self.hint:
             text += ("" if text.endswith((".", "?", "!")) else ".") + f" {self.hint}"
-        return text
+        return text.replace("\r", "\\r").replace("\n", "\\n")  # one paragraph, whatever the input held

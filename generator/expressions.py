@@ -49,7 +49,6 @@ _HINTS = {
     ast.Attribute: "attribute access is not allowed",
     ast.Lambda: "lambdas are not allowed",
     ast.Subscript: "indexing is not allowed",
-    ast.Constant: "only numbers are allowed as literals",
 }
 
 
@@ -140,7 +139,7 @@ _CASADI_FUNCTIONS: dict[type, Callable] = {
     sympy.sin: ca.sin, sympy.cos: ca.cos, sympy.tan: ca.tan, sympy.asin: ca.asin,
     sympy.acos: ca.acos, sympy.atan: ca.atan, sympy.atan2: ca.atan2, sympy.sinh: ca.sinh,
     sympy.cosh: ca.cosh, sympy.tanh: ca.tanh, sympy.exp: ca.exp, sympy.log: ca.log,
-    sympy.Abs: ca.fabs,
+    sympy.Abs: ca.fabs, sympy.sign: ca.sign,
 }
 
 
@@ -163,7 +162,7 @@ def to_casadi(expr: sympy.Expr, symbols: Mapping[sympy.Symbol, ca.SX | float]) -
         return product
     if expr.is_Pow:
         base, exponent = args
-        if exponent == 0.5:
+        if isinstance(exponent, float) and exponent == 0.5:
             return ca.sqrt(base)
         return base ** exponent
     if expr.func in _CASADI_FUNCTIONS:

@@ -77,6 +77,9 @@ class BuiltModel:
 
 # Domain statuses of the flat API (after 0 ok, 1 non-finite input, 2 non-finite output, 3 no work array)
 GUARD_STATUSES = {"nonpositive_stiffness": 4, "singular_decoupling": 5, "outside_domain": 6, "not_converged": 7}
+# A stiffness (vsa k, antagonistic sigma) at or below this is treated as zero by the guards: the
+# control laws divide by it, and k = 1e-300 gave torques of 1e304 with status 0 (issue 9 fuzzing).
+STIFFNESS_MIN = 1e-9
 
 
 def make_function(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]],

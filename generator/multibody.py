@@ -125,7 +125,7 @@ def joint_transforms(model: TreeModel, q) -> list[ca.SX]:
     return out
 
 
-def _base_acceleration(model: TreeModel, with_gravity: bool) -> ca.SX:
+def base_acceleration(model: TreeModel, with_gravity: bool) -> ca.SX:
     g = ca.DM(model.gravity) if with_gravity else ca.DM.zeros(3, 1)
     return ca.vertcat(ca.DM.zeros(3, 1), -g)
 
@@ -137,7 +137,7 @@ def rnea(model: TreeModel, q, dq, ddq, with_gravity: bool = True) -> ca.SX:
     for i, body in enumerate(model.bodies):
         s = body.subspace
         vp = v[body.parent] if body.parent >= 0 else ca.SX.zeros(6, 1)
-        ap = a[body.parent] if body.parent >= 0 else _base_acceleration(model, with_gravity)
+        ap = a[body.parent] if body.parent >= 0 else base_acceleration(model, with_gravity)
         vi = xs[i] @ vp + s * dq[i]
         ai = xs[i] @ ap + s * ddq[i] + crm(vi) @ (s * dq[i])
         v.append(vi)
@@ -199,7 +199,7 @@ def aba(model: TreeModel, q, dq, tau) -> ca.SX:
             bias[body.parent] = bias[body.parent] + xs[i].T @ pa
     a, ddq = [None] * n, [None] * n
     for i, body in enumerate(model.bodies):
-        ap = a[body.parent] if body.parent >= 0 else _base_acceleration(model, True)
+        ap = a[body.parent] if body.parent >= 0 else base_acceleration(model, True)
         ai = xs[i] @ ap + c[i]
         ddq[i] = d_inv[i] * (u_scalar[i] - ca.dot(u_vec[i], ai))
         a[i] = ai + body.subspace * ddq[i]

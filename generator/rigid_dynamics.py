@@ -24,7 +24,7 @@ class RigidDynamics:
     p: ca.SX  # runtime parameters (0 x 1 when there are none)
     tree: mb.TreeModel | None
     explicit: Explicit | None
-    friction: ca.SX  # diagonal of D
+    friction: ca.SX  # diagonal of D for a tree (formulas carry friction inside N)
     substitution: dict  # sympy symbol -> CasADi element (runtime parameters)
 
     def mass_matrix(self, q) -> ca.SX:
@@ -61,10 +61,6 @@ class RigidDynamics:
     def inverse_mass_times(self, q, w) -> ca.SX:
         """M(q)⁻¹ W for a matrix W, by one LDLᵀ factorization of M (CRBA), no inverse."""
         return mb.ldl_solve(self.mass_matrix(q), w)
-
-    def mass_factor(self, q) -> mb.LDLFactor:
-        """One LDLᵀ factorization of M(q) (CRBA) whose `solve(B)` gives M⁻¹ B for any number of B."""
-        return mb.ldl_factor(self.mass_matrix(q))
 
     def inverse_jet(self, jet: list) -> list:
         """τ, τ̇, …, τ^(K) of τ(t) = M(q) q̈ + N(q, q̇) along jet = [q, q̇, …, q^(K+2)].
@@ -126,6 +122,5 @@ def rigid_dynamics(spec: ModelSpec) -> RigidDynamics:
     if isinstance(spec.robot, Tree):
         friction = ca.vertcat(*[_sx(link.joint.damping, subs) for link in spec.robot.links])
         return RigidDynamics(spec.n, p, _tree_model(spec.robot, subs), None, friction, subs)
-    friction = ca.vertcat(*[_sx(e, subs) for e in spec.robot.friction])
-    return RigidDynamics(spec.n, p, None, spec.robot, friction, subs)
+    return RigidDynamics(spec.n, p, None, spec.robot, ca.SX.zeros(spec.n, 1), subs)
 

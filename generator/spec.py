@@ -65,11 +65,10 @@ class Tree:
 
 @dataclass(frozen=True)
 class Explicit:
-    """Closed-form M(q) and N(q, q̇) = C(q, q̇)q̇ + D q̇ + g(q); D = diag(friction)."""
+    """Closed-form M(q) and N(q, q̇) = C(q, q̇)q̇ + D q̇ + g(q) (any joint friction is part of N)."""
 
     mass_matrix: tuple[tuple[Expr, ...], ...]
     bias: tuple[Expr, ...]
-    friction: tuple[Expr, ...]
     q: tuple[sympy.Symbol, ...]
     dq: tuple[sympy.Symbol, ...]
 
@@ -97,7 +96,7 @@ class TrackingGains:
 class ModelSpec:
     name: str
     family: str
-    source: str
+    source: str  # the model file's name, as generated files quote it (no directories)
     source_sha256: str
     description: str
     precision: str
@@ -109,6 +108,7 @@ class ModelSpec:
     gains: Gains | TrackingGains
     transmission: Transmission | None = None
     variable_stiffness: VariableStiffness | None = None
+    path: str = ""  # the model file as the user named it, for messages
     antagonistic: Antagonistic | None = None
     stiffness_gains: TrackingGains | None = None  # vsa: the k chain, order 2
     experiment: experiments.Experiment | None = None  # what `vsagen simulate` runs (generator/experiment.py)
@@ -230,8 +230,27 @@ def _tree(scope: Scope, links_node: Node, gravity_node: Node | None) -> Tree:
     return Tree(tuple(links), gravity)
 
 
+def _symmetry_points(scope: Scope, q: tuple) -> list[dict]:
+    """Seeded configurations (runtime parameters at their nominal values) to compare M_ij with M_ji."""
+    rng = np.random.default_rng(0)
+    runtime = {s: sympy.Float(v) for s, v in scope.runtime}
+    return [runtime | {s: sympy.Float(v) for s, v in zip(q, rng.uniform(-np.pi, np.pi, len(q)))}
+            for _ in range(3)]
+
+
+def _numerically_equal(a: Expr, b: Expr, points: list[dict]) -> bool:
+    """a = b at every point to 1e-12 relative (no `simplify`, which can take unbounded time)."""
+    if a == b:
+        return True
+    for point in points:
+        va, vb = complex(a.xreplace(point).evalf()), complex(b.xreplace(point).evalf())
+        if not abs(va - vb) <= 1e-12 * max(1.0, abs(va), abs(vb)):
+            return False
+    return True
+
+
 def _explicit(scope: Scope, node: Node) -> Explicit:
-    fields = node.mapping(("mass_matrix", "bias", "friction"), ("mass_matrix", "bias"))
+    fields = node.mapping(("mass_matrix", "bias"), ("mass_matrix", "bias"))
     rows = fields["mass_matrix"].sequence()
     n = len(rows)
     if not 1 <= n <= MAX_JOINTS:
@@ -240,14 +259,14 @@ def _explicit(scope: Scope, node: Node) -> Explicit:
     dq = tuple(sympy.Symbol(f"dq{i + 1}", real=True) for i in range(n))
     only_q = {s.name: s for s in q}
     mass_matrix = tuple(tuple(scope.expr(entry, only_q) for entry in row.sequence(n)) for row in rows)
+    points = _symmetry_points(scope, q)
     for i in range(n):
         for j in range(i):
-            if sympy.simplify(mass_matrix[i][j] - mass_matrix[j][i]) != 0:
+            if not _numerically_equal(mass_matrix[i][j], mass_matrix[j][i], points):
                 raise rows[i].sequence(n)[j].error(f"mass_matrix is not symmetric: entry ({i + 1},{j + 1}) differs "
                                                    f"from ({j + 1},{i + 1})")
     bias = tuple(scope.expr(entry, dict(only_q, **{s.name: s for s in dq})) for entry in fields["bias"].sequence(n))
-    friction = vector(scope, fields["friction"], n) if "friction" in fields else (sympy.Float(0),) * n
-    return Explicit(mass_matrix, bias, friction, q, dq)
+    return Explicit(mass_matrix, bias, q, dq)
 
 
 RANGE_KEYS = {"rigid": ("q", "dq", "ddq", "tau"), "elastic": ("q", "dq", "ddq", "q3", "q4", "tau", "deflection")}
@@ -365,11 +384,11 @@ def load_spec(path: Path) -> ModelSpec:
     antagonistic = actuators.antagonistic(scope, fields.get("antagonistic"), root, family, n)
     if antagonistic is not None:
         actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
-                                        dict(ranges)["s"])
+                                        dict(ranges)["s"], dict(scope.runtime))
     order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
     gains, stiffness_gains = _gains(fields.get("control"), root, family, n, order)
     return ModelSpec(
-        name=name, family=family, source=path.name,
+        name=name, family=family, source=path.name, path=str(path),
         source_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
         description=fields["description"].string() if "description" in fields else "",
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),

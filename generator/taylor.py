@@ -82,7 +82,7 @@ def _transform_back_jet(x: ca.SX, f_jet: list, omega_jet: list, order: int) -> l
     return out
 
 
-def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None, with_gravity: bool = True) -> list:
+def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None) -> list:
     """τ^(k), k = 0 .. K, of τ = RNEA(q, q̇, q̈) (+ D q̇) along jet = [q, q̇, …, q^(K+2)]."""
     order = len(jet) - 3
     if order < 0:
@@ -90,7 +90,7 @@ def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None, with
     xs = mb.joint_transforms(model, jet[0])
     n = model.n
     zero6 = ca.SX.zeros(6, 1)
-    base = [mb._base_acceleration(model, with_gravity)] + [zero6] * order
+    base = [mb.base_acceleration(model, True)] + [zero6] * order
     vel, acc, force, omegas = [], [], [], []
     for i, body in enumerate(model.bodies):
         s = body.subspace

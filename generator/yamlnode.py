@@ -120,7 +120,10 @@ class Node:
             value = float(value)  # YAML 1.1 reads 1e-14 (no dot) as a string; it is a number here
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(f"expected a number, found {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise self.error("number too large for a double") from None
         if not math.isfinite(value):
             raise self.error(f"expected a finite number, found {value!r}")
         return value
@@ -137,9 +140,6 @@ class Node:
         if isinstance(value, str):
             return value
         return self.number()
-
-    def is_mapping(self) -> bool:
-        return isinstance(self.raw, yaml.MappingNode)
 
     def is_sequence(self) -> bool:
         return isinstance(self.raw, yaml.SequenceNode)

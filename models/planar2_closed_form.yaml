@@ -22,7 +22,6 @@ explicit:
   bias:
     - "-m2*l1*lc2*sin(q2)*(2*dq1*dq2 + dq2**2) + (m1*lc1 + m2*l1)*g0*cos(q1) + m2*lc2*g0*cos(q1 + q2) + d1*dq1"
     - "m2*l1*lc2*sin(q2)*dq1**2 + m2*lc2*g0*cos(q1 + q2) + d2*dq2"
-  friction: [d1, d2]
 ranges:
   q: [-3.14159, 3.14159]
   dq: [-3, 3]

@@ -5,8 +5,13 @@ Both are declared test dependencies; when missing, a test fails saying so (never
 
 from __future__ import annotations
 
+import atexit
 import json
+import shutil
 import sysconfig
+import tempfile
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -36,8 +41,33 @@ def robots_dir() -> Path:
     pytest.fail(f"example-robot-data not found under {', '.join(map(str, prefixes))}; {INSTALL}")
 
 
-def committed_library(name: str, workdir: Path) -> Library:
-    """The committed generated/<name>/ C, compiled with the strict flags and loaded."""
-    directory = ROOT / "generated" / name
-    shared = compile_shared(directory / f"{name}.c", "double", workdir / f"lib{name}.so")
-    return Library(shared, json.loads((directory / "manifest.json").read_text()))
+# Source size from which the session cache compiles at -O0: gcc -O1 takes 23 s on the 1 MB
+# Panda VSA file, -O0 7 s; results are the same (IEEE, no contraction on x86-64).
+LARGE_SOURCE = 256 * 1024
+_LIBRARIES: dict[str, Library] = {}
+_LOCKS: dict[str, threading.Lock] = {}
+_GUARD = threading.Lock()
+
+
+def committed_library(name: str, workdir: Path | None = None) -> Library:
+    """The committed generated/<name>/ C, compiled with the strict flags and loaded, once per session
+    (into `workdir` the first time, else a temporary directory removed at exit). Thread-safe."""
+    with _GUARD:
+        lock = _LOCKS.setdefault(name, threading.Lock())
+    with lock:
+        if name not in _LIBRARIES:
+            directory = ROOT / "generated" / name
+            source = directory / f"{name}.c"
+            if workdir is None:
+                workdir = Path(tempfile.mkdtemp(prefix=f"vsagen-{name}-"))
+                atexit.register(shutil.rmtree, workdir, True)
+            optimize = "-O0" if source.stat().st_size >= LARGE_SOURCE else "-O1"
+            shared = compile_shared(source, "double", workdir / f"lib{name}.so", optimize)
+            _LIBRARIES[name] = Library(shared, json.loads((directory / "manifest.json").read_text()))
+        return _LIBRARIES[name]
+
+
+def committed_libraries(names, workers: int = 2) -> dict[str, Library]:
+    """Several committed libraries, the missing ones compiled in parallel."""
+    with ThreadPoolExecutor(workers) as pool:
+        return dict(zip(names, pool.map(committed_library, names)))

@@ -97,7 +97,9 @@ def test_observer_estimates_a_constant_load_with_first_order_response():
     times = dt * np.arange(steps)
     for j in range(n):
         fraction = estimates[:, j] / tau_ext[j]
-        crossing = times[np.argmax(fraction >= 1 - np.exp(-1))]
+        target = 1 - np.exp(-1)
+        i = int(np.argmax(fraction >= target))  # first sample past 63.2 %, interpolated back
+        crossing = times[i - 1] + (target - fraction[i - 1]) / (fraction[i] - fraction[i - 1]) * dt
         assert abs(crossing - 1 / gains[j]) <= 0.05 / gains[j], (j, crossing, 1 / gains[j])
         assert abs(fraction[-1] - 1) <= 0.01
 

@@ -44,7 +44,8 @@ extern "C" {
 #define LINK1_ELASTIC_ERR_NONFINITE_INPUT 1
 #define LINK1_ELASTIC_ERR_NONFINITE_OUTPUT 2
 #define LINK1_ELASTIC_ERR_NULL_WORK 3
-/* domain statuses: the inputs are outside the function's domain; nothing is evaluated */
+/* domain statuses: the inputs are outside the function's domain; nothing is evaluated
+ * (a stiffness k or sigma at or below 1e-09 counts as non-positive) */
 #define LINK1_ELASTIC_ERR_NONPOSITIVE_STIFFNESS 4
 #define LINK1_ELASTIC_ERR_SINGULAR_DECOUPLING 5
 #define LINK1_ELASTIC_ERR_OUTSIDE_DOMAIN 6

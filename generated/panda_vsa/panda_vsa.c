@@ -9467,14 +9467,20 @@ int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw
 static void panda_vsa_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[28];
-  if (r0) r0[1] = x0[29];
-  if (r0) r0[2] = x0[30];
-  if (r0) r0[3] = x0[31];
-  if (r0) r0[4] = x0[32];
-  if (r0) r0[5] = x0[33];
-  if (r0) r0[6] = x0[34];
+  w[0] = x0[28] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[29] - 1e-09;
+  if (r0) r0[1] = w[0];
+  w[0] = x0[30] - 1e-09;
+  if (r0) r0[2] = w[0];
+  w[0] = x0[31] - 1e-09;
+  if (r0) r0[3] = w[0];
+  w[0] = x0[32] - 1e-09;
+  if (r0) r0[4] = w[0];
+  w[0] = x0[33] - 1e-09;
+  if (r0) r0[5] = w[0];
+  w[0] = x0[34] - 1e-09;
+  if (r0) r0[6] = w[0];
 }
 
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]) {
@@ -9486,10 +9492,10 @@ int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_re
   arg[0] = z;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     panda_vsa_psi_inv_domain(arg, domain, work);
     for (i = 0; i < 7; ++i) {
-      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 213;
@@ -25988,14 +25994,20 @@ int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, ca
 static void panda_vsa_linearizing_control_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[28];
-  if (r0) r0[1] = x0[29];
-  if (r0) r0[2] = x0[30];
-  if (r0) r0[3] = x0[31];
-  if (r0) r0[4] = x0[32];
-  if (r0) r0[5] = x0[33];
-  if (r0) r0[6] = x0[34];
+  w[0] = x0[28] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[29] - 1e-09;
+  if (r0) r0[1] = w[0];
+  w[0] = x0[30] - 1e-09;
+  if (r0) r0[2] = w[0];
+  w[0] = x0[31] - 1e-09;
+  if (r0) r0[3] = w[0];
+  w[0] = x0[32] - 1e-09;
+  if (r0) r0[4] = w[0];
+  w[0] = x0[33] - 1e-09;
+  if (r0) r0[5] = w[0];
+  w[0] = x0[34] - 1e-09;
+  if (r0) r0[6] = w[0];
 }
 
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
@@ -26009,10 +26021,10 @@ int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_rea
   arg[1] = v;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     panda_vsa_linearizing_control_domain(arg, domain, work);
     for (i = 0; i < 7; ++i) {
-      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 453;
@@ -30516,14 +30528,20 @@ int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int
 static void panda_vsa_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x5 = arg[5] ? arg[5] : panda_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x5[0];
-  if (r0) r0[1] = x5[1];
-  if (r0) r0[2] = x5[2];
-  if (r0) r0[3] = x5[3];
-  if (r0) r0[4] = x5[4];
-  if (r0) r0[5] = x5[5];
-  if (r0) r0[6] = x5[6];
+  w[0] = x5[0] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x5[1] - 1e-09;
+  if (r0) r0[1] = w[0];
+  w[0] = x5[2] - 1e-09;
+  if (r0) r0[2] = w[0];
+  w[0] = x5[3] - 1e-09;
+  if (r0) r0[3] = w[0];
+  w[0] = x5[4] - 1e-09;
+  if (r0) r0[4] = w[0];
+  w[0] = x5[5] - 1e-09;
+  if (r0) r0[5] = w[0];
+  w[0] = x5[6] - 1e-09;
+  if (r0) r0[6] = w[0];
 }
 
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]) {
@@ -30549,10 +30567,10 @@ int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[
   arg[7] = ddk_d;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     panda_vsa_feedforward_domain(arg, domain, work);
     for (i = 0; i < 7; ++i) {
-      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 346;
@@ -37814,14 +37832,20 @@ int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int*
 static void panda_vsa_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[28];
-  if (r0) r0[1] = x0[29];
-  if (r0) r0[2] = x0[30];
-  if (r0) r0[3] = x0[31];
-  if (r0) r0[4] = x0[32];
-  if (r0) r0[5] = x0[33];
-  if (r0) r0[6] = x0[34];
+  w[0] = x0[28] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[29] - 1e-09;
+  if (r0) r0[1] = w[0];
+  w[0] = x0[30] - 1e-09;
+  if (r0) r0[2] = w[0];
+  w[0] = x0[31] - 1e-09;
+  if (r0) r0[3] = w[0];
+  w[0] = x0[32] - 1e-09;
+  if (r0) r0[4] = w[0];
+  w[0] = x0[33] - 1e-09;
+  if (r0) r0[5] = w[0];
+  w[0] = x0[34] - 1e-09;
+  if (r0) r0[6] = w[0];
 }
 
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]) {
@@ -37849,10 +37873,10 @@ int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7],
   arg[8] = ddk_d;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     panda_vsa_controller_domain(arg, domain, work);
     for (i = 0; i < 7; ++i) {
-      if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 456;

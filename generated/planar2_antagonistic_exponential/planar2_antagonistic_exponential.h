@@ -44,7 +44,8 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK 3
-/* domain statuses: the inputs are outside the function's domain; nothing is evaluated */
+/* domain statuses: the inputs are outside the function's domain; nothing is evaluated
+ * (a stiffness k or sigma at or below 1e-09 counts as non-positive) */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONPOSITIVE_STIFFNESS 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_OUTSIDE_DOMAIN 6
@@ -284,16 +285,16 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(ca
 /* observer_step: momentum observer: tau_ext_hat = L (M dq - p_hat), p_hat += dt (-T + C^T dq - g - D dq + tau_ext_hat); tau_ext_hat -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[2], L[2], dt[1], p[1]
  * outputs: p_hat_next[2], tau_ext_hat[2]
- * operations: 141
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W = 13 reals (104 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 17 reals (136 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ * operations: 154
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W = 21 reals (168 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 25 reals (200 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 13
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 17
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 552
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 21
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 25
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 616
 int planar2_antagonistic_exponential_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[2], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[2], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -2926,7 +2926,6 @@ int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi
   w[2] = w[10] * w[2];
   w[2] = w[9] - w[2];
   w[2] = w[6] - w[2];
-  w[2] = 0.5 * w[2];
   w[2] = w[2] * x0[2];
   w[6] = w[0] * w[4];
   w[9] = x4[0] * w[7];
@@ -2942,80 +2941,94 @@ int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi
   w[8] = x0[2] * w[8];
   w[6] = x0[3] * w[6];
   w[6] = w[8] + w[6];
-  w[8] = w[3] - w[6];
+  w[8] = w[3] + w[6];
   w[8] = 0.5 * w[8];
-  w[8] = w[8] * x0[3];
-  w[2] = w[2] + w[8];
-  w[8] = 20.0 * x0[8];
-  w[8] = 10.0 + w[8];
+  w[3] = w[3] - w[6];
+  w[3] = 0.5 * w[3];
+  w[6] = w[8] + w[3];
+  w[6] = w[6] * x0[3];
+  w[2] = w[2] + w[6];
+  w[6] = 20.0 * x0[8];
+  w[6] = 10.0 + w[6];
   w[9] = x0[0] - x0[4];
-  w[8] = w[8] * w[9];
-  w[2] = w[2] - w[8];
-  w[8] = cos(x0[0]);
-  w[9] = 4.905 * w[8];
-  w[8] = 9.81 * w[8];
-  w[10] = w[5] * w[8];
-  w[11] = sin(x0[0]);
-  w[11] = 9.81 * w[11];
-  w[12] = w[1] * w[11];
-  w[10] = w[10] - w[12];
-  w[12] = w[0] * w[10];
-  w[5] = w[5] * w[11];
-  w[1] = w[1] * w[8];
+  w[6] = w[6] * w[9];
+  w[9] = cos(x0[0]);
+  w[10] = 4.905 * w[9];
+  w[9] = 9.81 * w[9];
+  w[11] = w[5] * w[9];
+  w[12] = sin(x0[0]);
+  w[12] = 9.81 * w[12];
+  w[13] = w[1] * w[12];
+  w[11] = w[11] - w[13];
+  w[13] = w[4] * x0[2];
+  w[14] = w[13] * x0[3];
+  w[11] = w[11] + w[14];
+  w[14] = w[0] * w[11];
+  w[15] = w[7] * x0[2];
+  w[16] = x4[0] * w[13];
+  w[17] = w[15] * w[16];
+  w[18] = x0[2] + x0[3];
+  w[19] = w[0] * w[18];
+  w[20] = x4[0] * w[15];
+  w[19] = w[19] - w[20];
+  w[13] = w[13] * w[19];
+  w[13] = w[17] + w[13];
+  w[13] = w[14] - w[13];
+  w[5] = w[5] * w[12];
+  w[1] = w[1] * w[9];
   w[1] = w[5] + w[1];
+  w[5] = w[15] * x0[3];
+  w[1] = w[1] - w[5];
   w[1] = x4[0] * w[1];
+  w[5] = w[18] * w[19];
+  w[1] = w[1] - w[5];
   w[1] = w[4] * w[1];
-  w[1] = w[12] - w[1];
-  w[5] = x4[0] * w[10];
+  w[1] = w[13] - w[1];
+  w[5] = x4[0] * w[11];
+  w[9] = w[18] * w[16];
+  w[5] = w[5] - w[9];
   w[5] = w[7] * w[5];
   w[1] = w[1] - w[5];
-  w[1] = w[9] + w[1];
+  w[1] = w[10] + w[1];
+  w[5] = 0.1 * x0[2];
+  w[1] = w[1] + w[5];
+  w[1] = w[6] + w[1];
   w[1] = w[2] - w[1];
-  w[2] = 0.1 * x0[2];
-  w[1] = w[1] - w[2];
   w[2] = 0.16666666666666666 * x0[2];
   w[5] = 0.04000000000000001 * x4[0];
   w[5] = 0.02 + w[5];
-  w[8] = x0[2] + x0[3];
-  w[5] = w[5] * w[8];
-  w[9] = w[7] * x0[2];
-  w[10] = w[0] * w[9];
-  w[5] = w[5] - w[10];
-  w[10] = w[4] * x0[2];
-  w[10] = x4[0] * w[10];
-  w[4] = w[4] * w[10];
-  w[4] = w[5] + w[4];
-  w[0] = w[0] * w[8];
-  w[8] = x4[0] * w[9];
-  w[0] = w[0] - w[8];
-  w[0] = w[7] * w[0];
-  w[0] = w[4] - w[0];
-  w[0] = w[2] + w[0];
-  w[0] = w[0] - x1[0];
-  w[0] = x2[0] * w[0];
-  w[1] = w[1] + w[0];
+  w[5] = w[5] * w[18];
+  w[0] = w[0] * w[15];
+  w[0] = w[5] - w[0];
+  w[4] = w[4] * w[16];
+  w[4] = w[0] + w[4];
+  w[5] = w[7] * w[19];
+  w[4] = w[4] - w[5];
+  w[2] = w[2] + w[4];
+  w[2] = w[2] - x1[0];
+  w[2] = x2[0] * w[2];
+  w[1] = w[1] + w[2];
   w[1] = x3[0] * w[1];
   w[1] = x1[0] + w[1];
   if (r0) r0[0] = w[1];
-  w[1] = w[3] + w[6];
-  w[1] = 0.5 * w[1];
+  w[1] = w[3] + w[8];
   w[1] = w[1] * x0[2];
-  w[2] = 20.0 * x0[9];
-  w[2] = 10.0 + w[2];
-  w[3] = x0[1] - x0[5];
-  w[2] = w[2] * w[3];
-  w[1] = w[1] - w[2];
-  w[1] = w[1] - w[12];
-  w[2] = 0.1 * x0[3];
-  w[1] = w[1] - w[2];
-  w[2] = w[5] - x1[1];
-  w[2] = x2[1] * w[2];
-  w[1] = w[1] + w[2];
+  w[3] = 20.0 * x0[9];
+  w[3] = 10.0 + w[3];
+  w[4] = x0[1] - x0[5];
+  w[3] = w[3] * w[4];
+  w[4] = 0.1 * x0[3];
+  w[4] = w[13] + w[4];
+  w[3] = w[3] + w[4];
+  w[1] = w[1] - w[3];
+  w[0] = w[0] - x1[1];
+  w[0] = x2[1] * w[0];
+  w[1] = w[1] + w[0];
   w[1] = x3[0] * w[1];
   w[1] = x1[1] + w[1];
   if (r0) r0[1] = w[1];
-  if (r1) r1[0] = w[0];
-  if (r1) r1[1] = w[2];
+  if (r1) r1[0] = w[2];
+  if (r1) r1[1] = w[0];
   return 0;
 }
 
@@ -3034,13 +3047,13 @@ int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], c
   arg[2] = L;
   arg[3] = dt;
   arg[4] = p;
-  res[0] = work + 13;
-  res[1] = work + 15;
+  res[0] = work + 21;
+  res[1] = work + 23;
   planar2_antagonistic_quadratic_observer_step(arg, res, 0, work, 0);
-  if (!planar2_antagonistic_quadratic_all_finite(work + 13, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(work + 15, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) p_hat_next[i] = work[13 + i];
-  for (i = 0; i < 2; ++i) tau_ext_hat[i] = work[15 + i];
+  if (!planar2_antagonistic_quadratic_all_finite(work + 21, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(work + 23, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) p_hat_next[i] = work[21 + i];
+  for (i = 0; i < 2; ++i) tau_ext_hat[i] = work[23 + i];
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
@@ -3048,7 +3061,7 @@ int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 13;
+  if (sz_w) *sz_w = 21;
   return 0;
 }
 
@@ -3290,9 +3303,10 @@ int planar2_antagonistic_quadratic_psi_inv(const casadi_real** arg, casadi_real*
 static void planar2_antagonistic_quadratic_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[8];
-  if (r0) r0[1] = x0[9];
+  w[0] = x0[8] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  if (r0) r0[1] = w[0];
 }
 
 int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]) {
@@ -3306,10 +3320,10 @@ int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const c
   arg[1] = p;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     planar2_antagonistic_quadratic_psi_inv_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
-      if (!(work[0 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_OUTSIDE_DOMAIN;
+      if (!(work[1 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_OUTSIDE_DOMAIN;
     }
   }
   res[0] = work + 34;
@@ -3776,9 +3790,10 @@ int planar2_antagonistic_quadratic_feedforward(const casadi_real** arg, casadi_r
 static void planar2_antagonistic_quadratic_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x5 = arg[5] ? arg[5] : planar2_antagonistic_quadratic_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x5[0];
-  if (r0) r0[1] = x5[1];
+  w[0] = x5[0] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x5[1] - 1e-09;
+  if (r0) r0[1] = w[0];
 }
 
 int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]) {
@@ -3806,10 +3821,10 @@ int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], co
   arg[8] = p;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     planar2_antagonistic_quadratic_feedforward_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
-      if (!(work[0 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_OUTSIDE_DOMAIN;
+      if (!(work[1 + i] > 0)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_OUTSIDE_DOMAIN;
     }
   }
   res[0] = work + 58;

@@ -44,7 +44,8 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT 1
 #define PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT 2
 #define PLANAR2_CLOSED_FORM_ERR_NULL_WORK 3
-/* domain statuses: the inputs are outside the function's domain; nothing is evaluated */
+/* domain statuses: the inputs are outside the function's domain; nothing is evaluated
+ * (a stiffness k or sigma at or below 1e-09 counts as non-positive) */
 #define PLANAR2_CLOSED_FORM_ERR_NONPOSITIVE_STIFFNESS 4
 #define PLANAR2_CLOSED_FORM_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_CLOSED_FORM_ERR_OUTSIDE_DOMAIN 6

@@ -618,9 +618,10 @@ int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* 
 static void planar2_vsa_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[8];
-  if (r0) r0[1] = x0[9];
+  w[0] = x0[8] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  if (r0) r0[1] = w[0];
 }
 
 int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]) {
@@ -634,10 +635,10 @@ int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], ca
   arg[1] = p;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     planar2_vsa_psi_inv_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
-      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 28;
@@ -1573,9 +1574,10 @@ int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, 
 static void planar2_vsa_linearizing_control_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[8];
-  if (r0) r0[1] = x0[9];
+  w[0] = x0[8] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  if (r0) r0[1] = w[0];
 }
 
 int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
@@ -1591,10 +1593,10 @@ int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_r
   arg[2] = p;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     planar2_vsa_linearizing_control_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
-      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 53;
@@ -1978,9 +1980,10 @@ int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_i
 static void planar2_vsa_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x5 = arg[5] ? arg[5] : planar2_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x5[0];
-  if (r0) r0[1] = x5[1];
+  w[0] = x5[0] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x5[1] - 1e-09;
+  if (r0) r0[1] = w[0];
 }
 
 int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]) {
@@ -2008,10 +2011,10 @@ int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_
   arg[8] = p;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     planar2_vsa_feedforward_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
-      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 49;
@@ -2501,9 +2504,10 @@ int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_in
 static void planar2_vsa_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[8];
-  if (r0) r0[1] = x0[9];
+  w[0] = x0[8] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  if (r0) r0[1] = w[0];
 }
 
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
@@ -2533,10 +2537,10 @@ int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2
   arg[9] = p;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     planar2_vsa_controller_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
-      if (!(work[0 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 54;

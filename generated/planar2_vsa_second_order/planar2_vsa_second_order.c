@@ -638,9 +638,10 @@ int planar2_vsa_second_order_psi_inv(const casadi_real** arg, casadi_real** res,
 static void planar2_vsa_second_order_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_second_order_zeros;
   casadi_real* r0 = res[0];
-  (void)w;
-  if (r0) r0[0] = x0[8];
-  if (r0) r0[1] = x0[9];
+  w[0] = x0[8] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  if (r0) r0[1] = w[0];
 }
 
 int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]) {
@@ -654,10 +655,10 @@ int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_
   arg[1] = p;
   {
     casadi_real* domain[1];
-    domain[0] = work + 0;
+    domain[0] = work + 1;
     planar2_vsa_second_order_psi_inv_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
-      if (!(work[0 + i] > 0)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONPOSITIVE_STIFFNESS;
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 28;
@@ -1636,8 +1637,10 @@ static void planar2_vsa_second_order_linearizing_control_domain(const casadi_rea
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_second_order_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
-  if (r0) r0[0] = x0[8];
-  if (r0) r0[1] = x0[9];
+  w[0] = x0[8] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  if (r0) r0[1] = w[0];
   w[0] = x0[0] - x0[4];
   w[0] = sin(w[0]);
   w[0] = w[0] * w[0];
@@ -2085,8 +2088,10 @@ static void planar2_vsa_second_order_feedforward_domain(const casadi_real** arg,
   const casadi_real* x8 = arg[8] ? arg[8] : planar2_vsa_second_order_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
-  if (r0) r0[0] = x5[0];
-  if (r0) r0[1] = x5[1];
+  w[0] = x5[0] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x5[1] - 1e-09;
+  if (r0) r0[1] = w[0];
   w[0] = 0.16666666666666666 * x2[0];
   w[1] = cos(x0[0]);
   w[2] = 4.905 * w[1];
@@ -2712,8 +2717,10 @@ static void planar2_vsa_second_order_controller_domain(const casadi_real** arg, 
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_second_order_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
-  if (r0) r0[0] = x0[8];
-  if (r0) r0[1] = x0[9];
+  w[0] = x0[8] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  if (r0) r0[1] = w[0];
   w[0] = x0[0] - x0[4];
   w[0] = sin(w[0]);
   w[0] = w[0] * w[0];

@@ -15,11 +15,16 @@ MAX_OPERATIONS = 4_000_000
 
 def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
-    model = BUILDERS[spec.family](spec)
+    try:
+        model = BUILDERS[spec.family](spec)
+    except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
+        if exc.location is not None:
+            raise
+        raise UserError(exc.message, Location(spec.path or spec.source), exc.hint) from None
     total = sum(g.function.n_instructions() for g in model.functions)
     if total > MAX_OPERATIONS:
         largest = max(model.functions, key=lambda g: g.function.n_instructions())
         raise UserError(f"the generated functions would hold {total:,} operations (largest: {largest.name}, "
                         f"{largest.function.n_instructions():,}); the limit is {MAX_OPERATIONS:,}",
-                        Location(spec.source), "Reduce the number of joints or simplify the expressions.")
+                        Location(spec.path or spec.source), "Reduce the number of joints or simplify the expressions.")
     return model

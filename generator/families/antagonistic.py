@@ -22,7 +22,7 @@ import sympy
 from ..errors import UserError
 from ..expressions import to_casadi
 from ..linearize import ControlAffineSystem, OutputBlock, lie, linearize
-from ..model import BuiltModel, make_function, stack
+from ..model import STIFFNESS_MIN, BuiltModel, make_function, stack
 from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..sampling import Sampler
 from ..spec import ModelSpec
@@ -74,7 +74,8 @@ def _diagonal_blocks(matrix: ca.SX, n: int):
 
 def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
     """(φ, s) with F(s) g(φ) = −w and f(s) g'(φ) = σ, the residual (zero for the closed forms) and
-    the guards of the inversion (entries that must be positive for a real solution).
+    the guards of the inversion (entries that must be positive for a real solution; σ must exceed
+    STIFFNESS_MIN, since φ = −w/σ and its derivatives blow up as σ → 0⁺).
 
     exponential: tanh(cφ) = −c w/σ, e^{as} = σ √(1 − (c w/σ)²) / (b c);
     quadratic:   s = (σ − a2)/a1, φ = −w/σ;
@@ -88,28 +89,29 @@ def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
         a, b, c = params["a"], params["b"], params["c"]
         ratio = -c * w / sigma
         return (ca.atanh(ratio) / c, ca.log(sigma * ca.sqrt(1 - ratio * ratio) / (b * c)) / a, zero,
-                [("outside_domain", ca.vertcat(sigma, 1 - ratio * ratio))])  # |T| < σ/c
+                [("outside_domain", ca.vertcat(sigma - STIFFNESS_MIN, 1 - ratio * ratio))])  # |T| < σ/c
     if at.preset == "quadratic":
-        return -w / sigma, (sigma - params["a2"]) / params["a1"], zero, [("outside_domain", sigma)]
+        return -w / sigma, (sigma - params["a2"]) / params["a1"], zero, [("outside_domain", sigma - STIFFNESS_MIN)]
     if at.preset == "cubic":
         a1, a2, a3 = params["a1"], params["a2"], params["a3"]
         discriminant = a2 * a2 - 4 * a1 * (a3 - sigma)
         s = (-a2 + ca.sqrt(discriminant)) / (2 * a1)
-        return -w / sigma, s, zero, [("outside_domain", ca.vertcat(sigma, discriminant))]
+        return -w / sigma, s, zero, [("outside_domain", ca.vertcat(sigma - STIFFNESS_MIN, discriminant))]
     s_mid = ca.DM([0.5 * (lo + hi) for lo, hi in spec.range("s")])
     phi, s = -w / sigma, s_mid + 0 * w
     phi_sym, s_sym, w_sym, sigma_sym = (ca.SX.sym(name, spec.n) for name in ("phi", "s", "w", "sigma"))
     residual = ca.vertcat(tr.f(s_sym) * tr.g(phi_sym) + w_sym, tr.f(s_sym) * tr.g_prime(phi_sym) - sigma_sym)
     jac = [ca.jtimes(residual, var, ca.DM.ones(spec.n, 1)) for var in (phi_sym, s_sym)]  # diagonal Jacobian
-    step = ca.Function("newton_step", [phi_sym, s_sym, w_sym, sigma_sym],
+    p = tr.rd.p  # a custom transmission may use runtime parameters
+    step = ca.Function("newton_step", [phi_sym, s_sym, w_sym, sigma_sym, p],
                        list(_per_joint_solve(jac[0][:spec.n], jac[1][:spec.n], jac[0][spec.n:], jac[1][spec.n:],
                                              residual[:spec.n], residual[spec.n:])) + [residual])
     for _ in range(at.newton_iterations):
-        d_phi, d_s, _ = step(phi, s, w, sigma)
+        d_phi, d_s, _ = step(phi, s, w, sigma, p)
         phi, s = phi - d_phi, s - d_s
-    residual_end = step(phi, s, w, sigma)[2]
+    residual_end = step(phi, s, w, sigma, p)[2]
     scale = 1 + ca.vertcat(ca.fabs(w), ca.fabs(sigma))
-    return phi, s, residual_end, [("outside_domain", sigma),
+    return phi, s, residual_end, [("outside_domain", sigma - STIFFNESS_MIN),
                                   ("not_converged", at.newton_tolerance * scale - ca.fabs(residual_end))]
 
 
@@ -166,7 +168,9 @@ def build(spec: ModelSpec) -> BuiltModel:
     p_hat, gain, dt, tau_ext = ca.SX.sym("p_hat", n), ca.SX.sym("L", n), ca.SX.sym("dt"), ca.SX.sym("tau_ext", n)
     momentum = rd.mass_times(q, dq)
     residual_ext = gain * (momentum - p_hat)  # τ̂_ext = L (M q̇ − p̂)
-    momentum_rate = -link_torque + rd.coriolis(q, dq).T @ dq - rd.gravity(q) - rd.friction * dq
+    # ṗ = −T + Cᵀq̇ − g − D q̇ = −T − N + (C + Cᵀ) q̇, with N = C q̇ + D q̇ + g (tree or formulas alike)
+    coriolis = rd.coriolis(q, dq)
+    momentum_rate = -link_torque - rd.bias(q, dq) + (coriolis + coriolis.T) @ dq
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, "

@@ -26,7 +26,7 @@ import casadi as ca
 from ..errors import UserError
 from ..expressions import to_casadi
 from ..linearize import ControlAffineSystem, OutputBlock, lie, linearize, structural_defect
-from ..model import BuiltModel, make_function, stack
+from ..model import STIFFNESS_MIN, BuiltModel, make_function, stack
 from .. import multibody as mb
 from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..sampling import Sampler
@@ -157,8 +157,9 @@ def build(spec: ModelSpec) -> BuiltModel:
     stiffness_name = "u_k_d" if direct else "tau_k_d"
 
     def regular(k_values, gamma_values):
-        """Q is regular iff k_i > 0 and γ_i ≠ 0: guard values that must be positive."""
-        guards = [("nonpositive_stiffness", k_values)]
+        """Q is regular iff k_i > 0 and γ_i ≠ 0 (numerically: k_i > STIFFNESS_MIN, |γ_i| > GAMMA_MIN):
+        guard values that must be positive."""
+        guards = [("nonpositive_stiffness", k_values - STIFFNESS_MIN)]
         if not direct:
             guards.append(("singular_decoupling", ca.fabs(gamma_values) - GAMMA_MIN))
         return guards
@@ -170,7 +171,7 @@ def build(spec: ModelSpec) -> BuiltModel:
         make_function("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
         make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
                       "x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)",
-                      [("nonpositive_stiffness", zk)]),
+                      [("nonpositive_stiffness", zk - STIFFNESS_MIN)]),
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
                       "[q4; k''] = [alpha(x); beta(x)] + Q(x) u"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)],

@@ -1,0 +1,110 @@
+"""Inputs at the edges that once ended in a traceback or a silently wrong model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, built
+from vsagen.cli import main
+from vsagen.families import build_model
+from vsagen.results import relative_error, worst
+from vsagen.spec import load_spec
+
+QUADRATIC = ROOT / "models" / "planar2_antagonistic_quadratic.yaml"
+PRESET = ("  transmission: quadratic        # f = a1 s + a2, g = q - p, h = b1 s^2 + b2 (q - p)^2\n"
+          "  preset_parameters: {a1: 20.0, a2: 10.0, b1: 1.0, b2: 0.5}\n")
+
+
+def _custom(tmp_path, f, g, h, name="custom"):
+    source = QUADRATIC.read_text()
+    assert PRESET in source
+    text = source.replace(PRESET, f"  transmission: custom\n  f: {f}\n  g: {g}\n  h: {h}\n")
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text.replace("name: planar2_antagonistic_quadratic", f"name: {name}"))
+    return path
+
+
+def _fails(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+    return err
+
+
+def test_f_may_not_use_phi_nor_g_use_s(tmp_path, capsys):
+    """f = f(s) and g = g(φ): the other symbol is unknown there (it used to be substituted silently)."""
+    _fails(capsys, ["info", str(_custom(tmp_path, '"exp(phi) + s"', "phi", "s**2"))], "unknown symbol 'phi'")
+    _fails(capsys, ["info", str(_custom(tmp_path, "20*s + 10", "phi + s", "s**2"))], "unknown symbol 's'")
+
+
+def test_runtime_parameter_in_a_custom_transmission(tmp_path):
+    """f may use the runtime parameter m2: validated at its nominal value, kept symbolic in the code."""
+    path = _custom(tmp_path, '"20*s + 10*m2"', "phi", "s**2")
+    model = build_model(load_spec(path))
+    x = np.array([0.1, 0.2, 0.0, 0.0, 0.05, 0.1, 0.0, 0.0, 1.0, 1.5, 0.0, 0.0])
+    sigma = [np.array(model.function("stiffness")(x, m2).full()).ravel() for m2 in (1.0, 2.0)]
+    assert np.allclose(sigma[1] - sigma[0], 10.0)
+
+
+def test_abs_in_g_is_handled(tmp_path):
+    """abs() differentiates to sign(): g' of a custom g = φ + 0.1 |φ| φ."""
+    model = build_model(load_spec(_custom(tmp_path, "20*s + 10", '"phi + 0.1*abs(phi)*phi"', "s**2")))
+    x = np.array([0.1, 0.2, 0.0, 0.0, 0.05, 0.1, 0.0, 0.0, 1.0, 1.5, 0.0, 0.0])
+    phi = x[:2] - x[4:6]
+    sigma = np.array(model.function("stiffness")(x, 1.5).full()).ravel()
+    assert relative_error(sigma, (20 * x[8:10] + 10) * (1 + 0.2 * np.abs(phi))) <= 1e-14
+
+
+def test_symbolic_exponent(tmp_path):
+    source = (ROOT / "models" / "planar2_closed_form.yaml").read_text()
+    path = tmp_path / "power.yaml"
+    path.write_text(source.replace('"I2 + m2*lc2**2"', '"I2 + m2*lc2**2 + 0*2**q1"'))
+    assert main(["info", str(path)]) == 0
+
+
+def test_huge_integer_is_a_clear_error(tmp_path, capsys):
+    path = tmp_path / "huge.yaml"
+    path.write_text((ROOT / "models" / "planar2_rigid.yaml").read_text().replace("m1: 2.0", "m1: 2.0\n  big: 1.5")
+                    .replace("ddq: [-10, 10]", "ddq: [-10, " + "9" * 400 + "]"))
+    _fails(capsys, ["info", str(path)], "number too large for a double")
+
+
+def test_check_needs_at_least_one_sample(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["check", str(ROOT / "models" / "planar2_rigid.yaml"), "--samples", "0"])
+    assert exit_info.value.code == 2
+    assert "must be at least 1" in capsys.readouterr().err
+
+
+def test_unwritable_output_is_exit_2(tmp_path, capsys):
+    blocked = tmp_path / "blocked"
+    blocked.write_text("a file, not a directory")
+    _fails(capsys, ["import-urdf", str(ROOT / "models" / "planar2_rigid.yaml"), "--family", "rigid",
+                    "-o", str(tmp_path / "missing" / "robot.yaml")], "vsagen: error:")
+    _fails(capsys, ["build", str(ROOT / "models" / "planar2_rigid.yaml"), "-o", str(blocked / "out")],
+           "vsagen: error:")
+
+
+def test_worst_and_relative_error_do_not_hide_nan():
+    assert relative_error([np.nan], [1.0]) == np.inf
+    assert relative_error([1.0], [np.inf]) == np.inf
+    assert worst([0.0, np.nan, 1e-3]) == np.inf
+    assert worst([1e-16, 2e-16]) == 2e-16
+
+
+def test_message_with_a_newline_in_a_key_is_one_paragraph(tmp_path, capsys):
+    path = tmp_path / "key.yaml"
+    path.write_text('name: a\nfamily: rigid\n"bad\\nkey": 1\n')
+    err = _fails(capsys, ["info", str(path)], "unknown key")
+    assert err.count("\n") == 1
+
+
+def test_family_errors_name_the_model_file(tmp_path, capsys):
+    """An error raised while building (here: Q singular everywhere) points at the model file."""
+    source = (ROOT / "models" / "planar2_vsa_second_order.yaml").read_text()
+    path = tmp_path / "gamma0.yaml"
+    path.write_text(source.replace('gamma: ["wk**2*(1 - 0.2*sin(q1 - theta1)**2)", "wk**2*(1 - 0.2*sin(q2 - theta2)**2)"]',
+                                   'gamma: ["0*wk", "0*wk"]'))
+    err = _fails(capsys, ["info", str(path)], "output k[0, 1] has no relative degree")
+    assert err.startswith(f"vsagen: error: {path}")
