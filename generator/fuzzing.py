@@ -32,7 +32,6 @@ import numpy as np
 from .codegen import _environment
 from .model import GUARD_STATUSES, BuiltModel
 from .sampling import Sampler
-from .spec import ModelSpec
 
 FUZZ_FLAGS = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=undefined")
 SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer")
@@ -108,13 +107,19 @@ def _literal(value: float, precision: str) -> str:
     return float(value).hex() + ("f" if precision == "float" else "")
 
 
-def nominal_inputs(spec: ModelSpec, manifest: dict, seed: int = 7) -> dict[str, list[float]]:
-    """Per function, one point inside the declared ranges (the Sampler's), flattened, rounded to precision."""
-    sampler = Sampler(spec, seed)
+def nominal_inputs(model: BuiltModel, manifest: dict, seed: int = 7) -> dict[str, list[float]]:
+    """Per function, one point inside the declared ranges (the Sampler's; z = Psi(x) of a sampled
+    state), flattened and rounded to the precision."""
+    sampler = Sampler(model.spec, seed)
     dtype = _dtype(manifest["precision"])
     nominal = {}
     for f in manifest["functions"]:
         values = [sampler.value(i["name"], i["rows"] * i["cols"]) for i in f["inputs"]]
+        names = [i["name"] for i in f["inputs"]]
+        if "z" in names and model.has("psi"):
+            psi = model.function("psi")
+            state = [sampler.value(psi.name_in(k), psi.nnz_in(k)) for k in range(psi.n_in())]
+            values[names.index("z")] = np.asarray(psi(*state)).ravel()
         nominal[f["name"]] = [float(v) for v in np.concatenate(values).astype(dtype)] if values else []
     return nominal
 
@@ -214,37 +219,91 @@ def _run(command: list[str], timeout: float, env: dict | None = None) -> subproc
         raise FuzzError(f"{' '.join(command)}: no exit after {timeout} s") from exc
 
 
-def _build(generated: Path, harness: str, workdir: Path, output: str, flags: tuple[str, ...],
-           defines: tuple[str, ...], select: tuple[str, ...]) -> Path:
-    """Compile the committed generated/<model>/<model>.c and the harness into one executable."""
+def _check(command: list[str]) -> None:
+    result = _run(command, timeout=900)
+    if result.returncode != 0:
+        raise FuzzError(f"{' '.join(command)}\n{result.stderr}")
+
+
+def _clang() -> str:
     cc = clang()
     if cc is None:
-        raise FuzzError("clang not found")
+        raise FuzzError("clang not found (apt-get install clang libclang-rt-14-dev)")
+    return cc
+
+
+def compile_model(generated: Path, workdir: Path, flags: tuple[str, ...] = SANITIZE_FLAGS,
+                  select: tuple[str, ...] = ()) -> Path:
+    """The committed generated/<model>/<model>.c as an object, strict warnings, -O0, with `flags`
+    (`select`: only these functions, through <MODEL>_SELECT / <MODEL>_WITH_<FN>)."""
     model = generated.name
-    workdir.mkdir(parents=True, exist_ok=True)
-    source = workdir / f"{output}.c"
-    source.write_text(harness, encoding="utf-8")
     upper = model.upper()
     selected = (f"-D{upper}_SELECT", *(f"-D{upper}_WITH_{fn.upper()}" for fn in select)) if select else ()
-    obj = workdir / f"{output}_{model}.o"
-    steps = [[cc, *MODEL_FLAGS, OPTIMIZE, *flags, *selected, "-c", str(generated / f"{model}.c"), "-o", str(obj)],
-             [cc, *HARNESS_FLAGS, "-O1", *flags, *defines, f"-I{generated}", "-c", str(source),
-              "-o", str(workdir / f"{output}.o")],
-             [cc, *flags, str(workdir / f"{output}.o"), str(obj), "-lm", "-o", str(workdir / output)]]
-    for command in steps:
-        result = _run(command, timeout=600)
-        if result.returncode != 0:
-            raise FuzzError(f"{' '.join(command)}\n{result.stderr}")
-    return workdir / output
+    workdir.mkdir(parents=True, exist_ok=True)
+    obj = workdir / f"{model}{'_fuzz' if flags == FUZZ_FLAGS else ''}.o"
+    _check([_clang(), *MODEL_FLAGS, OPTIMIZE, *flags, *selected, "-c", str(generated / f"{model}.c"), "-o", str(obj)])
+    return obj
+
+
+def _link(sources: list[tuple[Path, tuple[str, ...]]], objects: list[Path], output: Path,
+          flags: tuple[str, ...]) -> Path:
+    cc = _clang()
+    compiled = []
+    for source, extra in sources:
+        obj = output.parent / f"{output.name}_{source.stem}.o"
+        _check([cc, *HARNESS_FLAGS, "-O1", *flags, *extra, "-c", str(source), "-o", str(obj)])
+        compiled.append(obj)
+    _check([cc, *flags, *map(str, compiled), *map(str, objects), "-lm", "-o", str(output)])
+    return output
+
+
+def _harness_file(harness: str, workdir: Path, name: str) -> Path:
+    workdir.mkdir(parents=True, exist_ok=True)
+    path = workdir / f"{name}.c"
+    path.write_text(harness, encoding="utf-8")
+    return path
 
 
 def build_fuzzer(generated: Path, harness: str, workdir: Path) -> Path:
-    return _build(generated, harness, workdir, "fuzz_" + generated.name, FUZZ_FLAGS, (), ())
+    """The libFuzzer target: harness + the model, -fsanitize=fuzzer,address,undefined."""
+    source = _harness_file(harness, workdir, f"fuzz_{generated.name}")
+    obj = compile_model(generated, workdir, FUZZ_FLAGS)
+    return _link([(source, (f"-I{generated}",))], [obj], workdir / f"fuzz_{generated.name}", FUZZ_FLAGS)
 
 
-def build_standalone(generated: Path, harness: str, workdir: Path, select: tuple[str, ...] = ()) -> Path:
-    return _build(generated, harness, workdir, "replay_" + generated.name, SANITIZE_FLAGS, ("-DVF_STANDALONE",),
-                  select)
+def build_standalone(generated: Path, harness: str, workdir: Path, model_object: Path | None = None) -> Path:
+    """The harness with its replay main(), under ASan+UBSan (no libFuzzer)."""
+    source = _harness_file(harness, workdir, f"replay_{generated.name}")
+    obj = model_object or compile_model(generated, workdir)
+    return _link([(source, (f"-I{generated}", "-DVF_STANDALONE"))], [obj], workdir / f"replay_{generated.name}",
+                 SANITIZE_FLAGS)
+
+
+def build_firmware_replay(generated: Path, fw_data: str, workdir: Path, firmware_dir: Path,
+                          model_object: Path | None = None) -> Path:
+    """firmware/main.c with a rendered fw_data.h, for the host (-DFW_HOST, firmware/host.c), under ASan+UBSan."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    (workdir / "fw_data.h").write_text(fw_data, encoding="utf-8")
+    obj = model_object or compile_model(generated, workdir)
+    include = (f"-I{workdir}", f"-I{generated}", "-DFW_HOST")
+    return _link([(firmware_dir / "main.c", include), (firmware_dir / "host.c", ())], [obj],
+                 workdir / f"fw_{generated.name}", SANITIZE_FLAGS)
+
+
+def run_firmware_replay(executable: Path, precision: str = "double", timeout: float = 300) -> dict:
+    """(function, step) -> (status, output values) from main.c's `out` lines."""
+    result = _run([str(executable)], timeout=timeout, env=sanitizer_environment())
+    log = result.stdout + result.stderr
+    if result.returncode != 0 or "runtime error" in log or "done" not in result.stdout.split():
+        raise FuzzError(f"{executable} exited {result.returncode}\n{log[-6000:]}")
+    width, unpack = (16, ">d") if precision == "double" else (8, ">f")
+    rows = {}
+    for line in result.stdout.splitlines():
+        fields = line.split()
+        if fields and fields[0] == "out":
+            values = [struct.unpack(unpack, bytes.fromhex(h.rjust(width, "0")))[0] for h in fields[4:]]
+            rows[(fields[1], int(fields[2]))] = (int(fields[3]), values)
+    return rows
 
 
 @dataclass(frozen=True)

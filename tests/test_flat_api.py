@@ -46,8 +46,17 @@ def _untouched(outputs) -> bool:
 def _nominal(name: str, function: str, seed: int = 5):
     spec = load_spec(ROOT / "models" / f"{name}.yaml")
     sampler = Sampler(spec, seed)
-    info = committed_library(name).functions[function]
-    return spec, [sampler.value(n, r * c) for n, r, c in info.inputs]
+    library = committed_library(name)
+    info = library.functions[function]
+    values = [sampler.value(n, r * c) for n, r, c in info.inputs]
+    names = [n for n, _, _ in info.inputs]
+    if "z" in names:  # a flat output of a sampled state, z = Psi(x)
+        psi = library.functions["psi"]
+        state = [sampler.value(n, r * c) for n, r, c in psi.inputs]
+        code, (z,) = library.call_flat("psi", *state)
+        assert code == 0
+        values[names.index("z")] = z
+    return spec, values
 
 
 @pytest.mark.parametrize("name, function", CASES, ids=[f"{m}-{f}" for m, f in CASES])
@@ -72,24 +81,25 @@ def test_nonfinite_in_every_element_is_refused(libraries, name, function):
 TINY = (1e-300, 2.2250738585072014e-308, 1e-310, 5e-324, 1e-12, STIFFNESS_MIN, 0.0, -0.0)
 
 
-def _stiffness_slots(family: str, n: int, function: str, inputs) -> list[tuple[int, slice]]:
-    """(input index, slice) of every stiffness value an input carries: vsa k in x and z, k_d;
-    antagonistic σ in z and sigma_d."""
-    names = [input_name for input_name, _, _ in inputs]
+# (family, input name) -> where the stiffness sits in it, and the functions that divide by it there
+STIFFNESS_INPUTS = {
+    ("vsa", "x"): (lambda n: slice(4 * n, 5 * n), ("linearizing_control", "controller")),
+    ("vsa", "z"): (lambda n: slice(4 * n, 5 * n), ("psi_inv",)),
+    ("vsa", "k_d"): (lambda n: slice(0, n), ("feedforward",)),
+    ("antagonistic", "z"): (lambda n: slice(-2 * n, -n), ("psi_inv",)),
+    ("antagonistic", "sigma_d"): (lambda n: slice(0, n), ("feedforward",)),
+}
+
+
+def _stiffness_slots(family: str, n: int, function: str, inputs) -> list[tuple[int, slice, bool]]:
+    """(input index, slice, divided by) of every stiffness an input carries (vsa k, antagonistic σ).
+    Where it is not divided by (vsa dynamics, psi, alpha; a reference σ_d in the controller), a
+    vanishing stiffness is a valid value and status 0 is right; extension_step only integrates k."""
     slots = []
-    if family == "vsa":
-        for block in ("x", "z"):
-            if block in names:
-                slots.append((names.index(block), slice(4 * n, 5 * n)))
-        if "k_d" in names:
-            slots.append((names.index("k_d"), slice(0, n)))
-        if function == "extension_step":  # k is integrated there, never divided by
-            slots = []
-    elif family == "antagonistic":
-        if "z" in names:
-            slots.append((names.index("z"), slice(-2 * n, -n)))
-        if "sigma_d" in names:
-            slots.append((names.index("sigma_d"), slice(0, n)))
+    for index, (input_name, _, _) in enumerate(inputs):
+        entry = STIFFNESS_INPUTS.get((family, input_name))
+        if entry and function != "extension_step":
+            slots.append((index, entry[0](n), function in entry[1]))
     return slots
 
 
@@ -101,13 +111,9 @@ STIFFNESS_CASES = [(name, f["name"]) for name in NAMES for f in _manifest(name)[
 def test_stiffness_to_zero_gives_a_status(libraries, name, function):
     library = libraries[name]
     manifest = _manifest(name)
-    spec, nominal = _nominal(name, function, seed=9)
-    guarded = function in ("psi_inv", "linearizing_control", "feedforward", "controller")
+    _, nominal = _nominal(name, function, seed=9)
     slots = _stiffness_slots(manifest["family"], manifest["n"], function, library.functions[function].inputs)
-    # in x of dynamics, psi, alpha, decoupling (vsa) a vanishing spring is a valid state
-    divides = guarded and not (manifest["family"] == "antagonistic" and function in ("linearizing_control",
-                                                                                     "controller"))
-    for k, where in slots:
+    for k, where, divides in slots:
         for joint in range(manifest["n"]):
             for value in TINY:
                 args = [a.copy() for a in nominal]
@@ -123,8 +129,10 @@ def test_stiffness_to_zero_gives_a_status(libraries, name, function):
             args = [a.copy() for a in nominal]
             args[k][where][joint] = 1e-6
             code, outputs = library.call_flat(function, *args)
-            assert code in (0, NONFINITE_OUTPUT)
-            assert (code == 0 and all(np.all(np.isfinite(o)) for o in outputs)) or _untouched(outputs)
+            if code == 0:
+                assert all(np.all(np.isfinite(o)) for o in outputs)
+            else:
+                assert code in (NONFINITE_OUTPUT, *GUARD_STATUSES.values()) and _untouched(outputs)
 
 
 def test_vsa_stiffness_threshold_is_the_documented_status(libraries):
