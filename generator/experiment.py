@@ -37,6 +37,7 @@ from .yamlnode import Node
 
 # output chain of the stiffness reference, by family
 STIFFNESS_KEY = {"vsa": "k", "antagonistic": "sigma"}
+# the blocks of the state x, by family (also the sampler's)
 STATE_BLOCKS = {"rigid": ("q", "dq"), "elastic": ("q", "dq", "theta", "dtheta"),
                 "vsa": ("q", "dq", "theta", "dtheta", "k", "dk"), "antagonistic": ("q", "dq", "p", "dp", "s", "ds")}
 MAX_DURATION = 3600.0

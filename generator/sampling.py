@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .experiment import STATE_BLOCKS
 from .spec import ModelSpec
 
 # argument name -> the declared range it is drawn from
@@ -11,8 +12,6 @@ _RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_
              "q3_d": "q3", "q4_d": "q4",
              "k": "k", "k_d": "k", "dk": "dk", "dk_d": "dk", "ddk_d": "ddk", "u_k": "ddk",
              "sigma_d": "sigma", "dsigma_d": "dsigma", "ddsigma_d": "ddsigma"}
-STATE_BLOCKS = {"rigid": ("q", "dq"), "elastic": ("q", "dq", "theta", "dtheta"),
-                "vsa": ("q", "dq", "theta", "dtheta", "k", "dk"), "antagonistic": ("q", "dq", "p", "dp", "s", "ds")}
 
 
 class Sampler:

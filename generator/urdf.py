@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import keyword
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -33,7 +32,7 @@ import yaml
 from . import __version__
 from .errors import Location, UserError
 from .multibody import numeric_rotation
-from .scope import C_KEYWORDS
+from .scope import is_identifier_name
 from .spec import MAX_JOINTS, RANGE_DEFAULTS
 
 MAX_URDF_BYTES = 16 << 20
@@ -302,16 +301,12 @@ def _clean(value: float) -> float:
     return 0.0 if abs(value) < TINY else float(value)
 
 
-def is_identifier(text: str) -> bool:
-    return text.isascii() and text.isidentifier() and text not in C_KEYWORDS and not keyword.iskeyword(text)
-
-
 def identifier(raw: str, taken: set[str]) -> str:
     """`raw` as a C identifier not in `taken` (which it joins): other characters become '_', a keyword
     gets a trailing '_', a name already taken a suffix _2, _3, ..."""
     name = re.sub(r"[^A-Za-z0-9_]", "_", raw) or "_"
     name = "_" + name if name[0].isdigit() else name
-    name = name if is_identifier(name) else name + "_"
+    name = name if is_identifier_name(name) else name + "_"
     stem, k = name, 2
     while name in taken:
         name, k = f"{stem}_{k}", k + 1
@@ -415,7 +410,7 @@ def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]
     reader = _Reader(path)
     if family not in FAMILY_SECTIONS:
         raise reader.error(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILY_SECTIONS)}")
-    if name is not None and not is_identifier(name):
+    if name is not None and not is_identifier_name(name):
         raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
     root, data = reader.root()
     links: dict[str, Inertial] = {}
