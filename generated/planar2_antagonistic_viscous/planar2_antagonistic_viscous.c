@@ -18,7 +18,7 @@ static int planar2_antagonistic_viscous_all_finite(const casadi_real* v, int n) 
 static const casadi_real planar2_antagonistic_viscous_zeros[12] = {0};
 #endif
 
-/* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k */
+/* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2 */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS)
 static const casadi_int planar2_antagonistic_viscous_dynamics_sp_in0[3] = {12, 1, 1};
 static const casadi_int planar2_antagonistic_viscous_dynamics_sp_in1[3] = {4, 1, 1};

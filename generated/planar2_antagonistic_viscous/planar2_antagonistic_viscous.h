@@ -74,7 +74,7 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_VISCOUS_Z_DSIGMA 8
 #define PLANAR2_ANTAGONISTIC_VISCOUS_SZ_WORK_MAX 63
 
-/* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k
+/* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], p[1]
  * outputs: dx[12]
  * operations: 185

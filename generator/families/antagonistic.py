@@ -174,7 +174,9 @@ def build(spec: ModelSpec) -> BuiltModel:
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, "
-                      "B dds + h(q - p, s) = tau_k"),
+                      "B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, "
+                      "s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, "
+                      "theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2"),
         make_function("dynamics_load", with_p(rd, [("x", x), ("u", u), ("tau_ext", tau_ext)]),
                       [("dx", ca.vertcat(dq, rd.forward(q, dq, tau_ext - link_torque), (f + g @ u)[2 * n:]))],
                       "dynamics with an external joint torque tau_ext on the links: M ddq + N + T = tau_ext"),
