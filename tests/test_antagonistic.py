@@ -148,3 +148,10 @@ def test_exponential_preset_needs_positive_c(tmp_path, capsys):
                                                               "{a: 1.0, b: 5.0, c: -2.0, d: 0.1}"))
     assert main(["build", str(path), "-o", str(tmp_path / "out")]) == 2
     assert "preset 'exponential' needs c positive (valid range: > 0), found -2" in capsys.readouterr().err
+
+
+def test_header_documents_motor_coordinates():
+    header = (ROOT / "generated" / "planar2_antagonistic_exponential" / "planar2_antagonistic_exponential.h").read_text()
+    for text in ("p = (theta_a - theta_b)/2", "s = theta_a + theta_b", "tau = tau_a - tau_b", "tau_k = tau_a + tau_b",
+                 "theta_a = s/2 + p", "tau_b = (tau_k - tau)/2"):
+        assert text in header, text
