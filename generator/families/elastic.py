@@ -30,13 +30,12 @@ from __future__ import annotations
 import casadi as ca
 
 from ..errors import UserError
-from .. import multibody as mb
 from ..linearize import ControlAffineSystem, OutputBlock, linearize
 from ..model import BuiltModel, make_function, stack
 from ..rigid_dynamics import rigid_dynamics, sx_vector
 from ..sampling import Sampler
 from ..spec import ModelSpec
-from .common import with_p
+from .common import link_acceleration, link_jerk_and_snap, with_p
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -48,9 +47,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     q, dq, theta, dtheta, tau = (ca.SX.sym(name, n) for name in ("q", "dq", "theta", "dtheta", "tau"))
     x = ca.vertcat(q, dq, theta, dtheta)
     spring = stiffness * (theta - q)
-    mass = rd.mass_matrix(q)
-    factor = mb.ldl_factor(mass)
-    ddq = factor.solve(spring - rd.bias(q, dq))
+    mass, factor, ddq = link_acceleration(rd, q, dq, spring)
     ddtheta0 = (-spring - motor_damping * dtheta) / motor_inertia  # θ̈ at τ = 0
     f = ca.vertcat(dq, ddq, dtheta, ddtheta0)
     g = ca.vertcat(ca.SX.zeros(3 * n, n), ca.diag(1 / motor_inertia))
@@ -61,11 +58,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     if lin.defect:
         raise UserError(lin.defect)
 
-    zero = ca.SX.zeros(n, 1)
-    w1 = rd.inverse_jet([q, dq, ddq, zero])[1]
-    q3 = factor.solve(stiffness * (dtheta - dq) - w1)
-    w2 = rd.inverse_jet([q, dq, ddq, q3, zero])[2]
-    alpha = factor.solve(stiffness * (ddtheta0 - ddq) - w2)
+    q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq), stiffness * (ddtheta0 - ddq))
     decoupling = factor.solve(ca.diag(stiffness / motor_inertia))
     psi = ca.vertcat(q, dq, ddq, q3)
 

@@ -27,11 +27,10 @@ from ..errors import UserError
 from ..expressions import to_casadi
 from ..linearize import ControlAffineSystem, OutputBlock, lie, linearize, structural_defect
 from ..model import STIFFNESS_MIN, BuiltModel, make_function, stack
-from .. import multibody as mb
 from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..sampling import Sampler
 from ..spec import ModelSpec
-from .common import with_p
+from .common import link_acceleration, link_jerk_and_snap, with_p
 
 GAMMA_MIN = 1e-9  # |γ_i| at or below this is a singular decoupling matrix (second-order stiffness model)
 
@@ -84,9 +83,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     x = ca.vertcat(q, dq, theta, dtheta, k, dk)
     spring = k * (theta - q)  # S = −Φ k, the link torque: M q̈ + N = S
     beta, gamma = _beta_gamma(spec, rd, q, theta, k, dk)
-    mass = rd.mass_matrix(q)
-    factor = mb.ldl_factor(mass)
-    ddq = factor.solve(spring - rd.bias(q, dq))
+    mass, factor, ddq = link_acceleration(rd, q, dq, spring)
     ddtheta0 = (-spring - motor_damping * dtheta) / motor_inertia  # θ̈ at τ = 0
     f = ca.vertcat(dq, ddq, dtheta, ddtheta0, dk, beta)
     g = ca.vertcat(ca.SX.zeros(3 * n, 2 * n), ca.horzcat(ca.diag(1 / motor_inertia), ca.SX.zeros(n, n)),
@@ -109,11 +106,8 @@ def build(spec: ModelSpec) -> BuiltModel:
     # The link torque's time derivatives (Taylor-mode Newton-Euler, see the elastic family):
     # M q^(j+2) + w_j = S^(j), S = k (θ − q), S' = k'(θ − q) + k (θ' − q'),
     # S'' = k''(θ − q) + 2 k'(θ' − q') + k (θ'' − q''), with k'' = β + γ u_k and B θ'' = τ − S − D_m θ'.
-    zero = ca.SX.zeros(n, 1)
-    w1 = rd.inverse_jet([q, dq, ddq, zero])[1]
-    q3 = factor.solve(dk * (theta - q) + k * (dtheta - dq) - w1)
-    w2 = rd.inverse_jet([q, dq, ddq, q3, zero])[2]
-    alpha_q = factor.solve(beta * (theta - q) + 2 * dk * (dtheta - dq) + k * (ddtheta0 - ddq) - w2)
+    q3, alpha_q = link_jerk_and_snap(rd, factor, q, dq, ddq, dk * (theta - q) + k * (dtheta - dq),
+                                     beta * (theta - q) + 2 * dk * (dtheta - dq) + k * (ddtheta0 - ddq))
     alpha = ca.vertcat(alpha_q, beta)
     psi = ca.vertcat(q, dq, ddq, q3, k, dk)
 
