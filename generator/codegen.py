@@ -20,7 +20,6 @@ from .cprinter import print_body
 from .model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
 
 MANIFEST_SCHEMA = "vsagen-manifest/1"
-_REAL = {"double": "double", "float": "float"}
 
 
 @dataclass(frozen=True)
@@ -137,14 +136,9 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str) -> 
     }
 
 
-def _memory(model: str, data: dict) -> dict:
-    return {"sz_w": data["sz_w"], "sz_work": data["sz_work"], "stack_bound": data["stack_bound"]}
-
-
-def manifest(model: BuiltModel, precision: str, functions: list[dict] | None = None) -> dict:
+def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
+    """The machine-readable description; `functions` are the `_function_data` the C was printed from."""
     spec = model.spec
-    if functions is None:
-        functions = [_function_data(spec.name, g, precision) for g in model.functions]
     layout = {key: [{"name": b.name, "offset": b.offset, "size": b.size} for b in blocks]
               for key, blocks in model.layout}
     offset = 0
@@ -168,7 +162,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict] | None = N
         "functions": [
             {"name": g.name, "symbol": f"{spec.name}_{g.name}", "flat_symbol": f"{spec.name}_{g.name}_flat",
              "equation": g.equation, "n_instructions": g.function.n_instructions(),
-             **_memory(spec.name, data),
+             "sz_w": data["sz_w"], "sz_work": data["sz_work"], "stack_bound": data["stack_bound"],
              "inputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.inputs],
              "outputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.outputs]}
             for g, data in zip(model.functions, functions)
@@ -188,7 +182,7 @@ def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
     layout = [{"name": key, "size": sum(b.size for b in blocks), "blocks": blocks} for key, blocks in model.layout]
     context = {
         "banner": banner(spec.source), "model": name, "MODEL": name.upper(), "family": spec.family,
-        "description": spec.description or name, "precision": precision, "real": _REAL[precision],
+        "description": spec.description or name, "precision": precision, "real": precision,
         "n": spec.n, "functions": functions, "layout": layout, "source": spec.source,
         "source_sha256": spec.source_sha256, "notes": list(model.notes),
         "runtime_parameters": [(s.name, v) for s, v in spec.runtime_parameters],

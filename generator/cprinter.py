@@ -60,7 +60,7 @@ def literal(value: float, precision: str) -> str:
     else:
         text = repr(float(value))
         suffix = ""
-    if "." not in text and "e" not in text and "inf" not in text:
+    if "." not in text and "e" not in text:
         text += ".0"
     return text + suffix
 
