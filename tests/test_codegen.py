@@ -103,15 +103,20 @@ def test_check_fails_after_model_change(tmp_path, capsys):
     assert "manifest.json differs" in out and "CHECKS FAILED" in out
 
 
+def assert_libraries_agree(first: Library, second: Library, seed: int, samples: int, tolerance: float):
+    """Every planar2 function of the two libraries, at the same seeded inputs, within `tolerance`."""
+    sampler = Sampler(built(PLANAR).spec, seed=seed)
+    for generated in built(PLANAR).functions:
+        for _ in range(samples):
+            args = [sampler.value(name, r * c) for name, r, c in generated.inputs]
+            for a, b in zip(first.call(generated.name, *args), second.call(generated.name, *args)):
+                assert relative_error(a, b) <= tolerance, generated.name
+
+
 def test_closed_form_and_tree_agree(tmp_path):
     """Seed 003's formulas and the kinematic tree with the same parameters: ≤ 1e-12 relative."""
     tree, formulas = compiled(tmp_path / "tree", PLANAR), compiled(tmp_path / "formulas", CLOSED_FORM)
-    sampler = Sampler(built(PLANAR).spec, seed=7)
-    for generated in built(PLANAR).functions:
-        for _ in range(100):
-            args = [sampler.value(name, r * c) for name, r, c in generated.inputs]
-            for a, b in zip(tree.call(generated.name, *args), formulas.call(generated.name, *args)):
-                assert relative_error(a, b) <= 1e-12, generated.name
+    assert_libraries_agree(tree, formulas, seed=7, samples=100, tolerance=1e-12)
 
 
 def test_flat_api_rejects_nonfinite_inputs_and_leaves_outputs(tmp_path):
@@ -164,12 +169,7 @@ def test_float_build_is_true_single_precision(tmp_path):
 
 def test_float_build_matches_double_within_float_rounding(tmp_path):
     single, double = compiled(tmp_path, PLANAR, "float"), compiled(tmp_path, PLANAR, "double")
-    sampler = Sampler(built(PLANAR).spec, seed=5)
-    for generated in built(PLANAR).functions:
-        for _ in range(50):
-            args = [sampler.value(name, r * c) for name, r, c in generated.inputs]
-            for a, b in zip(single.call(generated.name, *args), double.call(generated.name, *args)):
-                assert relative_error(a, b) <= 1e-5, generated.name
+    assert_libraries_agree(single, double, seed=5, samples=50, tolerance=1e-5)
 
 
 def test_cmake_builds_static_library(tmp_path):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import copy
 import math
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -92,6 +91,13 @@ def mutated_models(draw, names):
     return name, yaml.safe_dump(tree, allow_unicode=True, sort_keys=False)
 
 
+def _written(tmp_path_factory, case):
+    name, text = case
+    path = tmp_path_factory.mktemp("fuzz") / f"{name}.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
 def _outcome(path, build: bool) -> str:
     start = time.monotonic()
     try:
@@ -111,19 +117,13 @@ def _outcome(path, build: bool) -> str:
 @settings(max_examples=EXAMPLES, **SETTINGS)
 @given(mutated_models([p.stem for p in MODELS]))
 def test_loader_survives_mutated_models(tmp_path_factory, case):
-    name, text = case
-    path = tmp_path_factory.mktemp("fuzz") / f"{name}.yaml"
-    path.write_text(text, encoding="utf-8")
-    _outcome(path, build=False)
+    _outcome(_written(tmp_path_factory, case), build=False)
 
 
 @settings(max_examples=max(EXAMPLES // 5, 50), **SETTINGS)
 @given(mutated_models([p.stem for p in SMALL]))
 def test_build_survives_mutated_small_models(tmp_path_factory, case):
-    name, text = case
-    path = tmp_path_factory.mktemp("fuzz") / f"{name}.yaml"
-    path.write_text(text, encoding="utf-8")
-    _outcome(path, build=True)
+    _outcome(_written(tmp_path_factory, case), build=True)
 
 
 @settings(max_examples=EXAMPLES, **SETTINGS)
