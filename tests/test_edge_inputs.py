@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import ROOT, built
+from conftest import ROOT
 from vsagen.cli import main
 from vsagen.families import build_model
 from vsagen.results import relative_error, worst
