@@ -1,6 +1,7 @@
 """check stage: is generated/<model>/ current, does it compile strictly, is it numerically right?
 
-1. the committed files equal a fresh rendering byte for byte;
+1. the committed files equal a fresh rendering byte for byte (nothing is compiled or loaded
+   otherwise; the model file passed the spec's free-text rule before this stage runs);
 2. the C compiles with ``-std=c99 -Wall -Wextra -Wpedantic -Werror`` (float: also
    ``-Wdouble-promotion -Wfloat-conversion``);
 3. at seeded random points inside the declared ranges, every compiled function equals the
@@ -23,6 +24,7 @@ import numpy as np
 
 from .ccompile import CompileError, Library, compile_shared
 from .codegen import RenderedOutput, render
+from .freetext import printable
 from .consistency import CONSISTENCY
 from .model import BuiltModel
 from .results import CheckResult, measured, relative_error, worst
@@ -54,7 +56,7 @@ def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> C
             diff = difflib.unified_diff(
                 actual.decode("utf-8", "replace").splitlines(), expected[filename].splitlines(),
                 f"{directory / filename} (committed)", f"{filename} (regenerated)", lineterm="", n=1)
-            diffs.extend(list(diff)[:40])
+            diffs.extend(printable(line) for line in list(diff)[:40])  # committed text is untrusted
     if not problems:
         return CheckResult(name, True)
     return CheckResult(name, False, detail="; ".join(problems) + f". {fix}\n" + "\n".join(diffs))
@@ -129,6 +131,9 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
     spec = model.spec
     rendered = render(model)
     results = [stale_check(rendered, directory, model_path)]
+    if not results[0].passed:  # nothing is compiled or loaded unless the output is a fresh rendering
+        return results + [CheckResult("compile, load and numeric checks", False,
+                                      detail="not run: the output directory is not a fresh rendering of the model")]
     with tempfile.TemporaryDirectory(prefix="vsagen-check-") as tmp:
         workdir = Path(tmp)
         builds = {}

@@ -62,11 +62,10 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_import_urdf(args: argparse.Namespace) -> int:
     from .urdf import import_urdf
+    from .writer import write_file
     output = Path(args.output)
     text = import_urdf(Path(args.urdf), args.family, args.name, tuple(args.lock))
-    if output.exists() and not args.force:
-        raise UserError(f"{output} exists; pass --force to overwrite it")
-    output.write_text(text, encoding="utf-8")
+    write_file(text, output, force=args.force)
     print(f"wrote {output}")
     return 0
 

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import unicodedata
 from dataclasses import dataclass
+
+# control, format, separator, surrogate, private-use and unassigned characters: never printed raw
+UNPRINTABLE = frozenset({"Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"})
 
 
 @dataclass(frozen=True)
@@ -40,4 +44,5 @@ class UserError(Exception):
             text = f"{self.location.describe()}: {text}"
         if self.hint:
             text += ("" if text.endswith((".", "?", "!")) else ".") + f" {self.hint}"
-        return text.replace("\r", "\\r").replace("\n", "\\n")  # one paragraph, whatever the input held
+        text = text.replace("\r", "\\r").replace("\n", "\\n")  # one paragraph, whatever the input held
+        return "".join(f"<U+{ord(ch):04X}>" if unicodedata.category(ch) in UNPRINTABLE else ch for ch in text)

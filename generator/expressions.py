@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import math
+import re
 from collections.abc import Callable, Mapping
 
 import casadi as ca
@@ -79,12 +80,18 @@ def parse(text: str, symbols: Mapping[str, sympy.Symbol]) -> sympy.Expr:
         raise ExpressionError(f"not a valid expression ({exc.msg})") from None
     except (RecursionError, MemoryError, ValueError):
         raise ExpressionError("expression is too complex to parse") from None
-    return _Builder(symbols).build(tree.body, 0)
+    return _Builder(symbols, text.strip()).build(tree.body, 0)
+
+
+# Number literals as in the YAML file's numbers: decimal only (Python's 0o10, 0b11, 0x1f and
+# 1_000 are refused, as YAML 1.1's forms are; a typo must not silently change a value).
+_DECIMAL_LITERAL = re.compile(r"((0|[1-9][0-9]*)(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?")
 
 
 class _Builder:
-    def __init__(self, symbols: Mapping[str, sympy.Symbol]):
+    def __init__(self, symbols: Mapping[str, sympy.Symbol], text: str):
         self.symbols = symbols
+        self.text = text
 
     def build(self, node: ast.AST, depth: int) -> sympy.Expr:
         if depth > MAX_DEPTH:
@@ -93,6 +100,10 @@ class _Builder:
             value = node.value
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ExpressionError(f"literal {value!r} is not allowed: only numbers are")
+            literal = ast.get_source_segment(self.text, node) or ""
+            if not _DECIMAL_LITERAL.fullmatch(literal):
+                raise ExpressionError(f"number '{literal}' is not a plain decimal (octal, binary, hexadecimal and "
+                                      "'_' separators are refused); write it in decimal")
             return sympy.Integer(value) if isinstance(value, int) else sympy.Float(value)
         if isinstance(node, ast.Name):
             return self.name(node.id)

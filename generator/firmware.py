@@ -29,6 +29,7 @@ import numpy as np
 
 from .ccompile import strict_flags
 from .codegen import _environment, banner, render
+from .freetext import FreeText
 from .model import BuiltModel
 from .sampling import Sampler
 
@@ -121,7 +122,7 @@ def render_data(model: BuiltModel, precision: str, sequence: Sequence, reps: int
             offset += r * c
         functions.append({"name": fname, "flat_symbol": f"{name}_{fname}_flat", "inputs": inputs,
                           "outputs": outputs, "n_out": offset})
-    context = {"banner": banner(model.spec.source), "model": name, "MODEL": name.upper(), "precision": precision,
+    context = {"banner": FreeText(banner(model.spec.source)), "model": name, "MODEL": name.upper(), "precision": precision,
                "steps": sequence.steps, "reps": reps, "functions": functions,
                "max_out": max(f["n_out"] for f in functions), "real_bytes": 4 if precision == "float" else 8}
     return _environment().get_template("firmware_data.h.j2").render(context)

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .codegen import _environment
+from .freetext import FreeText
 from .model import GUARD_STATUSES, BuiltModel
 from .sampling import Sampler
 
@@ -150,7 +151,7 @@ def harness_context(manifest: dict, nominal: dict[str, list[float]],
             "nominal": [_literal(v, precision) for v in values] or ["0"],
             "allowed": sum(1 << s for s in sorted(set(allowed))),
         })
-    return {"banner": manifest["generated_by"], "model": manifest["model"], "precision": precision,
+    return {"banner": FreeText(manifest["generated_by"]), "model": manifest["model"], "precision": precision,
             "functions": functions, "specials": SPECIALS[precision], "n_status": max(codes.values()),
             "max_in": max(f["n_in"] for f in functions), "max_out": max(f["n_out"] for f in functions)}
 

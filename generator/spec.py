@@ -20,6 +20,7 @@ import sympy
 
 from . import actuators, experiment as experiments
 from .actuators import Antagonistic, Transmission, VariableStiffness
+from .freetext import check_description
 from .scope import Expr, Scope, check_identifier, is_identifier_name, vector
 from .yamlnode import Node, load_file
 
@@ -123,7 +124,9 @@ class ModelSpec:
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
             "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "ranges", "control",
-            "experiment")
+            "experiment", "imported")
+IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
+                 "range_sources")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
 # k, dk, ddk: variable joint stiffness and its rates (vsa)
 RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "q3": (-20.0, 20.0),
@@ -354,11 +357,32 @@ def _gains(node: Node | None, root: Node, family: str, n: int,
     return _tracking(fields["tracking"], n, order), stiffness
 
 
+def _imported(node: Node | None) -> None:
+    """`imported`: where import-urdf took the model from. Data for people (URDF names as they were);
+    validated for shape, never emitted."""
+    if node is None:
+        return
+    fields = node.mapping(IMPORTED_KEYS)
+    for key in ("from", "sha256", "vsagen", "robot"):
+        if key in fields:
+            fields[key].string()
+    for key in ("merged_fixed_joints", "locked_joints"):
+        for item in fields[key].sequence() if key in fields else []:
+            item.string()
+    for item in fields["renamed"].sequence() if "renamed" in fields else []:
+        for value in item.mapping(("urdf", "name"), ("urdf", "name")).values():
+            value.string()
+    for _, sources in fields["range_sources"].entries() if "range_sources" in fields else []:
+        for item in sources.sequence():
+            item.string()
+
+
 def load_spec(path: Path) -> ModelSpec:
     """Read and validate the model file at `path`."""
     root = load_file(path)
     fields = root.mapping(TOP_KEYS, ("name", "family"))
     name = check_identifier(fields["name"], "model name")
+    _imported(fields.get("imported"))
     family = fields["family"].string()
     if family not in FAMILIES:
         raise fields["family"].error(f"unknown family '{family}'; supported: {', '.join(FAMILIES)}")
@@ -390,7 +414,7 @@ def load_spec(path: Path) -> ModelSpec:
     return ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
         source_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
-        description=fields["description"].string() if "description" in fields else "",
+        description=check_description(fields["description"]) if "description" in fields else "",
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
         robot=robot, joint_names=joint_names, ranges=ranges,
         gains=gains, stiffness_gains=stiffness_gains,

@@ -19,7 +19,6 @@ root belong to the fixed base and drop out. URDF ``<dynamics damping>`` becomes 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -31,11 +30,13 @@ import yaml
 
 from . import __version__
 from .errors import Location, UserError
+from .freetext import sanitized
 from .multibody import numeric_rotation
 from .scope import is_identifier_name
 from .spec import MAX_JOINTS, RANGE_DEFAULTS
 
 MAX_URDF_BYTES = 16 << 20
+RANGE_KEYS = ("q", "dq", "ddq", "tau")
 MOVING = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 UNSUPPORTED = ("floating", "planar")
 TINY = 1e-15  # composed offsets and angles below this are round-off of an exact zero
@@ -314,24 +315,6 @@ def identifier(raw: str, taken: set[str]) -> str:
     return name
 
 
-def number(value: float) -> str:
-    """repr of a float, written so YAML 1.1 reads a float (1e-05 -> 1.0e-05), -0.0 as 0.0."""
-    text = repr(float(value) + 0.0)
-    mantissa, exponent = text.split("e") if "e" in text else (text, None)
-    if exponent is not None and "." not in mantissa:
-        text = f"{mantissa}.0e{exponent}"
-    return text
-
-
-def _vector(values) -> str:
-    return "[" + ", ".join(number(v) for v in values) + "]"
-
-
-def _scalar(text: str) -> str:
-    """A plain YAML scalar when it reads back as the same string, else a quoted one."""
-    return text if yaml.safe_load(text) == text else json.dumps(text)
-
-
 def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
     """Per quantity: (lower, upper) and where it came from."""
     limit = joint.limit
@@ -349,60 +332,68 @@ def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
     return out
 
 
-# What a URDF does not say: actuator data and gains, written as marked placeholders.
+# What a URDF does not say: actuator data and gains, as marked placeholders. Each entry is a
+# top-level section: the comment lines (constant text) written above it, and its data.
 FAMILY_SECTIONS = {
-    "rigid": ["control:",
-              "  # PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",
-              "  computed_torque: {omega_n: 20, zeta: 1}"],
-    "elastic": ["# PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), reflected motor",
-                "# inertia B (kg m^2) and motor damping D_m for your robot (a scalar applies to every joint).",
-                "elastic:",
-                "  stiffness: 5000.0",
-                "  motor_inertia: 0.3",
-                "  motor_damping: 0.0",
-                "control:",
-                "  # PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",
-                "  tracking: {poles: [-20, -20, -20, -20]}"],
+    "rigid": [(("PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",),
+               {"control": {"computed_torque": {"omega_n": 20, "zeta": 1}}})],
+    "elastic": [(("PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), reflected motor",
+                  "inertia B (kg m^2) and motor damping D_m for your robot (a scalar applies to every joint)."),
+                 {"elastic": {"stiffness": 5000.0, "motor_inertia": 0.3, "motor_damping": 0.0}}),
+                (("PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",),
+                 {"control": {"tracking": {"poles": [-20, -20, -20, -20]}}})],
 }
+HEADER = ("Imported by vsagen import-urdf {version}: where from, the fixed joints merged, the joints locked",
+          "and the names changed into C identifiers are under 'imported'.")
+
+
+def _floats(values) -> list[float]:
+    return [_clean(v) + 0.0 for v in values]  # + 0.0: -0.0 is written 0.0
+
+
+def _link(body: Body, link: str, joint: str, parent: str) -> dict:
+    i = body.inertial.inertia
+    return {"name": link, "parent": parent,
+            "joint": {"name": joint, "type": MOVING[body.joint.type], "axis": _floats(body.joint.axis),
+                      "origin": {"xyz": _floats(body.xyz), "rpy": _floats(body.rpy)},
+                      "damping": _clean(body.joint.damping) + 0.0},
+            "mass": _clean(body.inertial.mass) + 0.0, "com": _floats(body.inertial.com),
+            "inertia": dict(zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"),
+                                _floats((i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]))))}
+
+
+def _dump(comments: tuple[str, ...], section: dict) -> str:
+    """One top-level section by the YAML emitter, below comment lines of constant text."""
+    text = yaml.safe_dump(section, sort_keys=False, default_flow_style=None, allow_unicode=False, width=100)
+    return "".join(f"# {line}\n" for line in comments) + text
 
 
 def _render(robot: str, source: Path, data: bytes, name: str, family: str, bodies: list[Body], merged: list[str],
             locked: tuple[str, ...]) -> str:
+    """The model YAML: a document built as data and written by the YAML emitter (URDF text is only
+    ever a YAML string, never part of a line of YAML we compose), read back to prove it."""
     link_names, joint_names = {"base"}, set()
     names = [(identifier(b.link, link_names), identifier(b.joint.name, joint_names)) for b in bodies]
-    renamed = [f"{raw} -> {new}" for b, pair in zip(bodies, names)
+    renamed = [{"urdf": raw, "name": new} for b, pair in zip(bodies, names)
                for raw, new in zip((b.link, b.joint.name), pair) if raw != new]
-    lines = [f"# Imported from {source.name} by vsagen import-urdf {__version__}"
-             f" (URDF sha256 {hashlib.sha256(data).hexdigest()[:16]}).",
-             f"# Fixed joints merged into the body they hang from (or the fixed base): {', '.join(merged) or 'none'}."]
-    if locked:
-        lines.append(f"# Locked at zero and merged: {', '.join(locked)}.")
-    if renamed:
-        lines.append(f"# Renamed to C identifiers: {', '.join(renamed)}.")
-    lines += [f"name: {_scalar(name)}", f"family: {family}",
-              f"description: {json.dumps(f'{robot} from {source.name}, {len(bodies)} joints (URDF import)')}",
-              "gravity: [0, 0, -9.81]", "links:"]
-    for body, (link, joint) in zip(bodies, names):
-        i = body.inertial.inertia
-        lines += [f"  - name: {_scalar(link)}",
-                  f"    parent: {_scalar(names[body.parent][0]) if body.parent >= 0 else 'base'}",
-                  "    joint:",
-                  f"      name: {_scalar(joint)}",
-                  f"      type: {MOVING[body.joint.type]}",
-                  f"      axis: {_vector(body.joint.axis)}",
-                  f"      origin: {{xyz: {_vector(body.xyz)}, rpy: {_vector(body.rpy)}}}",
-                  f"      damping: {number(body.joint.damping)}",
-                  f"    mass: {number(body.inertial.mass)}",
-                  f"    com: {_vector(body.inertial.com)}",
-                  f"    inertia: {{ixx: {number(i[0, 0])}, iyy: {number(i[1, 1])}, izz: {number(i[2, 2])}, "
-                  f"ixy: {number(i[0, 1])}, ixz: {number(i[0, 2])}, iyz: {number(i[1, 2])}}}"]
-    lines.append("ranges:")
     ranges = [_range(b.joint) for b in bodies]
-    for key in ("q", "dq", "ddq", "tau"):
-        lines.append(f"  {key}:")
-        lines += [f"    - {_vector(r[key][0])}  # {joint}: {r[key][1]}" for r, (_, joint) in zip(ranges, names)]
-    lines += FAMILY_SECTIONS[family]
-    return "\n".join(lines) + "\n"
+    imported = {"from": source.name, "sha256": hashlib.sha256(data).hexdigest(), "vsagen": __version__,
+                "robot": robot, "merged_fixed_joints": merged, "locked_joints": list(locked), "renamed": renamed,
+                "range_sources": {key: [r[key][1] for r in ranges] for key in RANGE_KEYS}}
+    sections = [((), {"name": name, "family": family,
+                      "description": sanitized(f"{robot} from {source.name}, {len(bodies)} joints (URDF import)"),
+                      "gravity": [0.0, 0.0, -9.81]}),
+                ((), {"links": [_link(b, link, joint, names[b.parent][0] if b.parent >= 0 else "base")
+                                for b, (link, joint) in zip(bodies, names)]}),
+                ((), {"ranges": {key: [list(r[key][0]) for r in ranges] for key in RANGE_KEYS}}),
+                *FAMILY_SECTIONS[family],
+                ((), {"imported": imported})]
+    text = "".join(f"# {line}\n" for line in HEADER).format(version=__version__)
+    text += "".join(_dump(comments, section) for comments, section in sections)
+    document = {key: value for _, section in sections for key, value in section.items()}
+    if yaml.safe_load(text) != document:  # the emitter's output must read back as exactly the data
+        raise AssertionError("import-urdf: the written YAML does not read back as the document")
+    return text
 
 
 def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]) -> str:

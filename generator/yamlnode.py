@@ -22,7 +22,11 @@ MAX_FILE_BYTES = 1 << 20
 _CORE = "tag:yaml.org,2002:"
 _SCALAR_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null")}
 _MAP_TAG = _CORE + "map"
-_DECIMAL = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+# YAML 1.2 core decimal numbers without leading zeros: 8, -0.5, .5, 1e-14, 2.5E+3. Not YAML 1.1's
+# octal 010 / 0o10, binary 0b11, hexadecimal 0x1f, sexagesimal 1:30, 1_000, or .inf / .nan.
+_DECIMAL = re.compile(r"[-+]?((0|[1-9][0-9]*)(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?")
+_INTEGER = re.compile(r"[-+]?(0|[1-9][0-9]*)")
+_NUMERIC_TAGS = {_CORE + "int", _CORE + "float"}
 _SEQ_TAG = _CORE + "seq"
 _IMPLICIT_TAGS = {_CORE + t for t in ("timestamp", "merge", "value")}  # what a plain scalar may resolve to
 
@@ -114,9 +118,21 @@ class Node:
             raise self.error(f"expected a string, found {value!r}")
         return value
 
+    def _plain_number(self, form: re.Pattern, what: str) -> None:
+        """A plain scalar that YAML 1.1 reads as a number must be in the YAML 1.2 decimal `form`."""
+        if isinstance(self.raw, yaml.ScalarNode) and self.raw.style is None and self.raw.tag in _NUMERIC_TAGS \
+                and not form.fullmatch(self.raw.value):
+            if re.fullmatch(r"[-+]?\.(inf|nan)", self.raw.value, re.IGNORECASE):
+                raise self.error(f"expected a finite number, found {self.raw.value}")
+            raise self.error(f"'{self.raw.value}' is not a plain decimal {what}: octal (010, 0o10), binary, "
+                             "hexadecimal, sexagesimal (1:30) and '_' separators are refused",
+                             "Write the number in decimal, e.g. 8 or 0.25.")
+
     def number(self) -> float:
+        self._plain_number(_DECIMAL, "number")
         value = self.scalar()
-        if isinstance(value, str) and _DECIMAL.fullmatch(value.strip()) and self.raw.style is None:
+        if isinstance(value, str) and self.raw.style is None and _DECIMAL.fullmatch(value.strip()) \
+                and not _INTEGER.fullmatch(value.strip()):
             value = float(value)  # YAML 1.1 reads 1e-14 (no dot) as a string; it is a number here
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(f"expected a number, found {value!r}")
@@ -129,6 +145,7 @@ class Node:
         return value
 
     def integer(self) -> int:
+        self._plain_number(_INTEGER, "integer")
         value = self.scalar()
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(f"expected an integer, found {value!r}")
@@ -136,6 +153,7 @@ class Node:
 
     def number_or_text(self) -> float | str:
         """A number, or an expression string (parsed later by `expressions`)."""
+        self._plain_number(_DECIMAL, "number")
         value = self.scalar()
         if isinstance(value, str):
             return value

@@ -287,18 +287,20 @@ def test_parent_not_declared_above(tmp_path, capsys):
 @pytest.mark.parametrize("value", [".nan", ".inf", "-.inf", ".NaN"])
 def test_non_finite_number(tmp_path, capsys, value):
     text = mutate(RIGID, "mass: m1", f"mass: {value}")
-    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("finite",))
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("expected a finite number",))
 
 
 def test_non_finite_gravity(tmp_path, capsys):
     text = mutate(RIGID, "gravity: [0, -9.81, 0]", "gravity: [0, .inf, 0]")
-    run_bad(tmp_path, capsys, text, line=line_of(text, "gravity:"), field="gravity[1]", contains=("finite",))
+    run_bad(tmp_path, capsys, text, line=line_of(text, "gravity:"), field="gravity[1]",
+            contains=("expected a finite number",))
 
 
 @pytest.mark.parametrize("expression", ["1/0", "1e999", "1e308*10", "9" * 400, "exp(10**300)"])
 def test_non_finite_expression(tmp_path, capsys, expression):
     text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
-    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=("finite",))
+    err = run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass")
+    assert " is not finite" in err or "expected a finite real number" in err, err
 
 
 @pytest.mark.parametrize("expression", ["sqrt(-1)", "log(-1)", "asin(2)"])

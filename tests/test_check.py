@@ -9,6 +9,8 @@ import pytest
 
 from conftest import MODELS, ROOT, built
 from vsagen.check import run_checks
+from vsagen.codegen import render
+from vsagen.writer import write_output
 from vsagen.cli import main
 from vsagen.consistency import richardson
 
@@ -47,10 +49,20 @@ def test_inconsistent_bias_formula_is_caught(tmp_path):
     path.write_text(wrong)
     from vsagen.families import build_model
     from vsagen.spec import load_spec
-    results = {r.name: r for r in run_checks(build_model(load_spec(path)), tmp_path / "none", str(path), samples=5)}
+    model = build_model(load_spec(path))
+    write_output(render(model), tmp_path / "out")
+    results = {r.name: r for r in run_checks(model, tmp_path / "out", str(path), samples=5)}
     assert not results["N - g - C dq linear in dq (friction only)"].passed
     assert results["inverse(forward(tau)) = tau"].passed  # M and N still form a consistent inverse pair
-    assert not results[f"{tmp_path / 'none'} is current"].passed
+    assert results[f"{tmp_path / 'out'} is current"].passed
+
+
+def test_stale_output_is_not_compiled(tmp_path):
+    """A directory that is not a fresh rendering is never compiled or loaded: check stops there."""
+    path = ROOT / "models" / "planar2_rigid.yaml"
+    results = run_checks(built(path), tmp_path / "none", str(path), samples=5)
+    assert [(r.name, r.passed) for r in results] == [(f"{tmp_path / 'none'} is current", False),
+                                                      ("compile, load and numeric checks", False)]
 
 
 def test_richardson_is_fourth_order():

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from oracles import pinocchio, robots_dir
 from vsagen.ccompile import Library, compile_shared
@@ -257,7 +258,8 @@ def test_import_is_deterministic_and_loads(tmp_path):
                      "-o", str(output)]) == 0
     first, second = (p.read_bytes() for p in outputs)
     assert first == second
-    assert first.startswith(b"# Imported from panda.urdf by vsagen import-urdf") and b"PLACEHOLDER" in first
+    assert first.startswith(b"# Imported by vsagen import-urdf") and b"PLACEHOLDER" in first
+    assert yaml.safe_load(first)["imported"]["from"] == "panda.urdf"
     spec = load_spec(outputs[0])
     assert (spec.name, spec.family, spec.n) == ("panda_rigid", "rigid", 7)
     assert spec.range("q")[3] == (-3.0718, -0.0698) and spec.range("tau")[0] == (-87.0, 87.0)

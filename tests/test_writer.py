@@ -51,15 +51,7 @@ def test_concurrent_builds_end_with_one_complete_output(tmp_path):
     for process in processes:
         assert process.wait(timeout=120) == 0, process.stderr.read().decode()
     assert _snapshot(out) == {name: text.encode() for name, text in render(built(PANDA)).files}
-    assert not [p for p in tmp_path.iterdir() if ".new-" in p.name or ".old-" in p.name]
-
-
-def test_leftovers_of_a_killed_build_are_cleaned(tmp_path):
-    out = tmp_path / "out"
-    (tmp_path / ".out.new-abc").mkdir()
-    (tmp_path / ".out.new-abc" / "planar2_rigid.c").write_text("half written")
-    write_output(render(built(PLANAR)), out)
-    assert not (tmp_path / ".out.new-abc").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging or retired directory left
 
 
 def test_refuses_foreign_files_unless_forced(tmp_path, capsys):

@@ -1,0 +1,354 @@
+"""Hostile model files and URDFs: text from them never becomes code, configuration or a deleted file.
+
+Each payload of the security issue is tried through the command a CI job would run (build,
+check, info, simulate, make, cmake, import-urdf): either the input is refused (exit 2, nothing
+written) or the output is inert (no marker file, no writable data symbols, no injected key).
+Property tests feed arbitrary unicode, past the door rule, straight into the renderer and the
+URDF importer and check the emitted C, Makefile, CMakeLists.txt and YAML structurally.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import json
+import os
+import re
+import subprocess
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from conftest import ROOT, built
+from vsagen import freetext, writer
+from vsagen.check import run_checks
+from vsagen.cli import main
+from vsagen.codegen import render
+from vsagen.families import build_model
+from vsagen.spec import load_spec
+from vsagen.urdf import import_urdf
+
+RIGID_PATH = ROOT / "models" / "planar2_rigid.yaml"
+RIGID = RIGID_PATH.read_text(encoding="utf-8")
+CONSTRUCTOR = ('*/ __attribute__((constructor)) static void pwn(void) { extern int system(const char*); '
+               'system("id > MARKER"); } /*')
+DESCRIPTIONS = {
+    "comment end + constructor": CONSTRUCTOR,
+    "writable global": "*/ int vsagen_pwned = 1; /*",
+    "line splice": "arm \\",
+    "trigraph splice": "arm ??/",
+    "make shell": "$(shell id > MARKER)",
+    "backticks": "`id > MARKER`",
+    "control character": "arm\x1b[31m",
+    "line separator": "arm\u2028#include <stdio.h>",
+    "html comment end": "--> <script>alert(1)</script>",
+}
+
+
+def _with_description(text: str) -> str:
+    """The planar rigid arm with `text` as its description (a JSON string is a YAML double-quoted one)."""
+    line = next(line for line in RIGID.splitlines() if line.startswith("description:"))
+    return RIGID.replace(line, f"description: {json.dumps(text)}", 1)
+
+
+@pytest.mark.parametrize("payload", list(DESCRIPTIONS.values()), ids=list(DESCRIPTIONS))
+@pytest.mark.parametrize("command", ["build", "check", "info", "simulate"])
+def test_hostile_description_is_refused_at_the_door(tmp_path, capsys, monkeypatch, payload, command):
+    path = tmp_path / "model.yaml"
+    path.write_text(_with_description(payload), encoding="utf-8")
+    compiled = []
+    monkeypatch.setattr("vsagen.check.compile_shared", lambda *a, **k: compiled.append(a))
+    monkeypatch.chdir(tmp_path)
+    argv = {"build": ["build", str(path), "-o", "out"], "check": ["check", str(path), "--root", "out"],
+            "info": ["info", str(path)], "simulate": ["simulate", str(path), "-o", "out"]}[command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "field 'description'" in err and "Traceback" not in err
+    assert not compiled and not (tmp_path / "out").exists() and not (tmp_path / "MARKER").exists()
+
+
+def test_a_newline_in_the_description_becomes_a_space(tmp_path):
+    """Whitespace is normalized, so an '#include' after a newline stays inside the comment line."""
+    path = tmp_path / "model.yaml"
+    path.write_text(_with_description('arm\n#include "/etc/passwd"'), encoding="utf-8")
+    header = render(build_model(load_spec(path))).as_dict()["planar2_rigid.h"]
+    assert ' * planar2_rigid: arm #include "/etc/passwd"\n' in header
+    assert not [line for line in header.splitlines() if line.startswith("#include")]
+
+
+def test_benign_description_is_one_paragraph(tmp_path):
+    path = tmp_path / "model.yaml"
+    path.write_text(_with_description("A planar arm:\n  two links,\tone motor each (50% of the time)."))
+    assert load_spec(path).description == "A planar arm: two links, one motor each (50% of the time)."
+
+
+# --- the renderer, whatever text gets past the door ----------------------------------------------
+
+_TRIGRAPHS = dict(zip("=/'()!<>-", "#\\^[]|{}~"))
+
+
+def c_code_outside_comments(source: str) -> list[str]:
+    """The C99 tokens of `source` outside comments: translation phases 1 to 3 (trigraphs, line
+    splices, comments, honouring string and character literals), split at whitespace."""
+    source = re.sub(r"\?\?([=/'()!<>-])", lambda m: _TRIGRAPHS[m.group(1)], source)
+    source = source.replace("\\\n", "")
+    out, i = [], 0
+    while i < len(source):
+        if source.startswith("/*", i):
+            end = source.find("*/", i + 2)
+            assert end >= 0, "unterminated comment"
+            out.append(" ")
+            i = end + 2
+        elif source.startswith("//", i):
+            i = source.find("\n", i) if "\n" in source[i:] else len(source)
+        elif source[i] in "\"'":
+            quote, j = source[i], i + 1
+            while source[j] != quote:
+                j += 2 if source[j] == "\\" else 1
+            out.append(source[i:j + 1])
+            i = j + 1
+        else:
+            out.append(source[i])
+            i += 1
+    return "".join(out).split()
+
+
+def _rendered_with(model, description: str, source: str) -> dict[str, str]:
+    spec = dataclasses.replace(model.spec, description=description, source=source)
+    return render(dataclasses.replace(model, spec=spec)).as_dict()
+
+
+def _hash_comment_lines_are_inert(text: str, reference: str) -> None:
+    """Every line is the template's own (as in `reference`) or one `# ` comment line that does not
+    continue onto the next (a make comment does, after a backslash)."""
+    lines, expected = text.split("\n"), reference.split("\n")
+    assert len(lines) == len(expected)
+    for line, wanted in zip(lines, expected):
+        if line != wanted:
+            assert line.startswith("# ") and wanted.startswith("# ") and not line.endswith("\\"), line
+
+
+# arbitrary unicode, with the pieces that end comments, splice lines or expand made likely
+PIECES = ("*/", "/*", "*", "/", "??", "?", "/", "\\", "\n", "\r", "\u2028", "$(", "`", "#", "-->", "--", "<!", "]]")
+HOSTILE = st.lists(st.sampled_from(PIECES) | st.text(max_size=8), max_size=12).map("".join)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(description=HOSTILE, source=HOSTILE.filter(bool))
+def test_free_text_never_changes_code_or_build_files(description, source):
+    model = built(RIGID_PATH)
+    reference = _rendered_with(model, "a plain description", "model.yaml")
+    hostile = _rendered_with(model, description, source)
+    for name in ("planar2_rigid.c", "planar2_rigid.h"):
+        assert c_code_outside_comments(hostile[name]) == c_code_outside_comments(reference[name])
+    for name in ("Makefile", "CMakeLists.txt"):
+        _hash_comment_lines_are_inert(hostile[name], reference[name])
+    readme = hostile["README.md"].split("\n")
+    assert readme[0].startswith("<!-- ") and readme[0].endswith(" -->") and "--" not in readme[0][4:-3]
+    assert len(readme) == len(reference["README.md"].split("\n"))
+
+
+def test_a_template_cannot_print_free_text_unescaped():
+    from vsagen.codegen import _environment
+    template = _environment().from_string("/* {{ text }} */")
+    with pytest.raises(TypeError, match="without an escaping filter"):
+        template.render(text=freetext.FreeText("*/ int x; /*"))
+    assert _environment().from_string("/* {{ text | c_comment }} */").render(
+        text=freetext.FreeText("*/ x /*")) == "/* *<U+002F> x /<U+002A> */"
+
+
+# --- file names ----------------------------------------------------------------------------------
+
+HOSTILE_FILE = "evil\n$(shell id > MAKEPWN)\n??=define X 1\n`id > MAKEPWN` \\\n.yaml"  # no "/" in a file name
+
+
+def test_hostile_file_name_builds_inert_output(tmp_path, monkeypatch):
+    """make and cmake run on the output, the library is compiled and loaded by check: no marker,
+    and no data symbol (nm D/B/C) beyond the read-only tables."""
+    monkeypatch.chdir(tmp_path)
+    model = tmp_path / HOSTILE_FILE
+    model.write_text(RIGID, encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["build", str(model), "-o", str(out)]) == 0
+    results = run_checks(build_model(load_spec(model)), out, str(model), samples=2)  # compiles and loads
+    assert all(r.passed for r in results), [r.name for r in results if not r.passed]
+    banner = (out / "Makefile").read_text().split("\n")[0]
+    assert banner.startswith("# generated by vsagen") and "<U+000A>$(shell id > MAKEPWN)<U+000A>" in banner
+    subprocess.run(["make", "-C", str(out)], check=True, capture_output=True)
+    assert not list(tmp_path.rglob("MAKEPWN"))
+    nm = subprocess.run(["nm", str(out / "planar2_rigid.o")], check=True, capture_output=True, text=True).stdout
+    assert not [line for line in nm.splitlines() if line.split()[-2] in "DdBbCG"], nm  # writable data
+    subprocess.run(["cmake", "-S", str(out), "-B", str(tmp_path / "cmake-build")], check=True, capture_output=True)
+    assert not list(tmp_path.rglob("MAKEPWN"))
+
+
+# --- the writer ----------------------------------------------------------------------------------
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() if p.is_file() else b"<dir>" for p in sorted(root.rglob("*"))}
+
+
+def test_glob_characters_in_the_output_name_touch_no_sibling(tmp_path):
+    parent = tmp_path / "q"
+    for name in (".cache.old-1", ".git.new-x", ".*.vsagen-staging-x"):
+        (parent / name).mkdir(parents=True)
+        (parent / name / "keep.txt").write_text("mine")
+    before = _tree(parent)
+    assert main(["build", str(RIGID_PATH), "-o", str(parent / "*")]) == 0
+    after = _tree(parent)
+    assert {k: v for k, v in after.items() if not k.startswith("*")} == before
+
+
+def test_a_refused_build_leaves_every_sibling_untouched(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    for name in (".out.new-1", ".out.old-2", ".out.vsagen-staging", ".out.vsagen-retired", "other"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "planar2_rigid.c").write_text("/* generated by vsagen */ but mine\n")
+    before = _tree(tmp_path)
+    assert main(["build", str(RIGID_PATH), "-o", str(out)]) == 2
+    assert "refusing to overwrite" in capsys.readouterr().err
+    assert _tree(tmp_path) == before
+
+
+def test_a_foreign_directory_at_the_staging_name_is_not_deleted(tmp_path, capsys):
+    staging = tmp_path / ".out.vsagen-staging"
+    staging.mkdir()
+    (staging / "thesis.tex").write_text("mine")
+    assert main(["build", str(RIGID_PATH), "-o", str(tmp_path / "out")]) == 2
+    assert "was not made by vsagen" in capsys.readouterr().err
+    assert (staging / "thesis.tex").read_text() == "mine" and not (tmp_path / "out").exists()
+
+
+def test_a_killed_builds_staging_directory_is_cleaned(tmp_path):
+    staging = tmp_path / ".out.vsagen-staging"
+    staging.mkdir()
+    (staging / writer.STAGING_MARK).touch()
+    (staging / "planar2_rigid.c").write_text("half wri")
+    assert main(["build", str(RIGID_PATH), "-o", str(tmp_path / "out")]) == 0
+    assert not staging.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+# --- import-urdf ---------------------------------------------------------------------------------
+
+def _urdf(robot: str, links: list[str], joints: list[str]) -> bytes:
+    """A serial chain with the given (arbitrary) names, serialized by ElementTree (XML-escaped)."""
+    root = ET.Element("robot", name=robot)
+    for link in links:
+        inertial = ET.SubElement(ET.SubElement(root, "link", name=link), "inertial")
+        ET.SubElement(inertial, "mass", value="1.0")
+        ET.SubElement(inertial, "inertia", ixx="0.01", iyy="0.01", izz="0.01", ixy="0", ixz="0", iyz="0")
+    for k, joint in enumerate(joints):
+        element = ET.SubElement(root, "joint", name=joint, type="revolute")
+        ET.SubElement(element, "parent", link=links[k])
+        ET.SubElement(element, "child", link=links[k + 1])
+        ET.SubElement(element, "origin", xyz="0 0 0.3", rpy="0 0 0")
+        ET.SubElement(element, "axis", xyz="0 0 1")
+        ET.SubElement(element, "limit", lower="-1", upper="1", velocity="2", effort="10")
+    fixed = ET.SubElement(root, "joint", name=joints[0] + "\n#fixed", type="fixed")
+    ET.SubElement(fixed, "parent", link=links[-1])
+    ET.SubElement(fixed, "child", link="tool")
+    ET.SubElement(root, "link", name="tool")
+    return ET.tostring(root, encoding="utf-8")
+
+
+TOP_LEVEL = {"name", "family", "description", "gravity", "links", "ranges", "elastic", "control", "imported"}
+
+
+def _import(tmp_path: Path, robot: str, links: list[str], joints: list[str], family="elastic") -> tuple[str, dict]:
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_bytes(_urdf(robot, links, joints))
+    text = import_urdf(urdf, family, None, ())
+    return text, yaml.safe_load(text)
+
+
+def test_urdf_names_cannot_inject_yaml_keys(tmp_path):
+    robot = "arm\nprecision: float\n# \t"
+    links = ["base_link", "l1\nprecision: float", "l2\tx: 1"]
+    joints = ["j1\n  - name: evil", "j2\rfamily: rigid"]
+    text, document = _import(tmp_path, robot, links, joints)
+    assert set(document) == TOP_LEVEL and document["family"] == "elastic"
+    assert document["imported"]["robot"] == robot
+    assert {r["urdf"] for r in document["imported"]["renamed"]} >= set(links[1:]) | set(joints)
+    model = tmp_path / "model.yaml"
+    model.write_text(text, encoding="utf-8")
+    spec = load_spec(model)
+    assert spec.precision == "double" and spec.n == 2
+
+
+_XML_CHARS = st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00\ufffe\uffff",
+                           min_codepoint=1).filter(lambda c: c in "\t\n\r" or ord(c) >= 0x20)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(robot=st.text(_XML_CHARS, min_size=1, max_size=30),
+       names=st.lists(st.text(_XML_CHARS, min_size=1, max_size=20), min_size=5, max_size=5, unique=True))
+def test_urdf_names_round_trip_as_data(tmp_path, robot, names):
+    links, joints = names[:3], names[3:]
+    text, document = _import(tmp_path, robot, links, joints)
+    assert set(document) == TOP_LEVEL
+    # XML normalizes a literal CR LF in attributes; compare with what the parser read
+    parsed = ET.fromstring(_urdf(robot, links, joints))
+    assert document["imported"]["robot"] == parsed.get("name")
+    assert all(line == "" or line.startswith(("#", " ", "-")) or re.match(r"[a-z_]+:", line)
+               for line in text.split("\n"))
+    model = tmp_path / "model.yaml"
+    model.write_text(text, encoding="utf-8")
+    load_spec(model)  # the sanitized description passes the door rule
+
+
+def test_import_refuses_a_dangling_symlink_without_force(tmp_path, capsys):
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_bytes(_urdf("arm", ["a", "b", "c"], ["j1", "j2"]))
+    link = tmp_path / "model.yaml"
+    link.symlink_to(tmp_path / "elsewhere.yaml")
+    assert main(["import-urdf", str(urdf), "--family", "rigid", "-o", str(link)]) == 2
+    assert "--force" in capsys.readouterr().err and not (tmp_path / "elsewhere.yaml").exists()
+    assert main(["import-urdf", str(urdf), "--family", "rigid", "-o", str(link), "--force"]) == 0
+    assert not link.is_symlink() and not (tmp_path / "elsewhere.yaml").exists()
+
+
+def test_import_on_a_full_disk_keeps_the_old_file(tmp_path, capsys, monkeypatch):
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_bytes(_urdf("arm", ["a", "b", "c"], ["j1", "j2"]))
+    output = tmp_path / "model.yaml"
+    output.write_text("name: mine\n")
+
+    def full(path, text):
+        Path(path).write_text(text[:10])
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+    monkeypatch.setattr(writer, "_write_durably", full)
+    assert main(["import-urdf", str(urdf), "--family", "rigid", "-o", str(output), "--force"]) == 2
+    assert "No space left" in capsys.readouterr().err
+    assert output.read_text() == "name: mine\n" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "model.yaml", "robot.urdf"]
+
+
+# --- numbers -------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("value", ["010", "0o10", "1:30", "0b11", "0x1f", "1_000", "+010", "00.5"])
+def test_yaml_1_1_number_forms_are_refused(tmp_path, capsys, value):
+    path = tmp_path / "model.yaml"
+    path.write_text(RIGID.replace("mass: m1", f"mass: {value}", 1), encoding="utf-8")
+    assert main(["build", str(path), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "field 'links[0].mass'" in err and "decimal" in err and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("value", ["8", "0.5", ".5", "1e-3", "+2.5E+1", "10.0"])
+def test_decimal_number_forms_are_read(tmp_path, value):
+    path = tmp_path / "model.yaml"
+    path.write_text(RIGID.replace("mass: m1", f"mass: {value}", 1), encoding="utf-8")
+    assert load_spec(path).robot.links[0].mass == pytest.approx(float(value))
+
+
+@pytest.mark.parametrize("expression", ["0o10*m1", "0x1f", "1_000*m1", "0b11"])
+def test_non_decimal_literals_in_expressions_are_refused(tmp_path, capsys, expression):
+    path = tmp_path / "model.yaml"
+    path.write_text(RIGID.replace("mass: m1", f"mass: \"{expression}\"", 1), encoding="utf-8")
+    assert main(["build", str(path), "-o", str(tmp_path / "out")]) == 2
+    assert "not a plain decimal" in capsys.readouterr().err
