@@ -318,8 +318,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--load-start", type=float, help="time of the load step, s (default a third of the run)")
     parser.add_argument("--load-end", type=float, help="end of the load, s (default: stays on)")
     parser.add_argument("--observer-gain", metavar="L[,L...]", help="momentum observer gains, 1/s (antagonistic)")
-    parser.add_argument("--generated", metavar="DIR", help="generated C to compile when current "
-                        "(default generated/<model>/); otherwise it is rendered afresh")
+    parser.add_argument("--generated", metavar="DIR", help="committed output to compare with the simulated "
+                        "fresh rendering; a note says when it is not current (default generated/<model>/)")
     parser.add_argument("--no-plots", action="store_true", help="write only the CSV and the summary")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 

@@ -41,25 +41,28 @@ STIFFNESS_JET = {"k": ("k_d", "dk_d", "ddk_d"), "sigma": ("sigma_d", "dsigma_d",
 
 # ---------------------------------------------------------------- the C controller
 
-def compile_library(model: BuiltModel, precision: str, workdir: Path, generated: Path | None = None) -> Library:
-    """Compile the model's C for `precision`: the committed generated/<model>/ when it is current
-    (same source sha256 and precision), else a fresh render."""
+def compile_library(model: BuiltModel, precision: str, workdir: Path) -> Library:
+    """Compile a fresh rendering of the model's C for `precision`. Committed C is never compiled
+    (it may be anyone's); where it is current it is byte-identical to this rendering anyway."""
     from .codegen import render
     name = model.spec.name
-    source, manifest = None, None
-    if generated is not None and (generated / "manifest.json").is_file() and (generated / f"{name}.c").is_file():
-        manifest = json.loads((generated / "manifest.json").read_text())
-        if manifest.get("source_sha256") == model.spec.source_sha256 and manifest.get("precision") == precision:
-            source = generated / f"{name}.c"
-    if source is None:
-        files = render(model, precision).as_dict()
-        manifest = json.loads(files["manifest.json"])
-        source = workdir / f"{name}_{precision}.c"
-        source.write_text(files[f"{name}.c"])
-        header = workdir / f"{name}.h"
-        header.write_text(files[f"{name}.h"])
-    out = compile_shared(source, precision, workdir / f"lib{name}_{precision}.so")
-    return Library(out, manifest)
+    files = render(model, precision).as_dict()
+    for filename in (f"{name}.c", f"{name}.h"):
+        (workdir / filename).write_text(files[filename], encoding="utf-8")
+    out = compile_shared(workdir / f"{name}.c", precision, workdir / f"lib{name}_{precision}.so")
+    return Library(out, json.loads(files["manifest.json"]))
+
+
+def committed_note(model: BuiltModel, precision: str, generated: Path) -> str | None:
+    """A note when the committed output in `generated` is not what is simulated (absent or stale)."""
+    from .check import stale_check
+    from .codegen import render
+    if not generated.is_dir():
+        return None
+    result = stale_check(render(model, precision), generated, model.spec.path)
+    if result.passed:
+        return None
+    return f"note: {generated} is not a current {precision} build of the model; simulating a fresh rendering"
 
 
 # ---------------------------------------------------------------- the plant
@@ -651,6 +654,9 @@ def simulate_command(args) -> int:
     precision = args.precision or spec.precision
     output = Path(args.output) if args.output else Path("simulation") / spec.name
     generated = Path(args.generated) if args.generated else Path("generated") / spec.name
+    note = committed_note(model, precision, generated)
+    if note:
+        print(note, file=sys.stderr)
     if spec.experiment is None and not args.experiment:
         print(f"{spec.name}: the model declares no experiment; running the default (a 0.3 rad move and back"
               + (", a sinusoidal stiffness" if spec.family in experiments.STIFFNESS_KEY else "") + ")")
@@ -662,7 +668,7 @@ def simulate_command(args) -> int:
 
     with temporary_workdir() as work:
         started = time.perf_counter()
-        library = compile_library(model, precision, Path(work), generated)
+        library = compile_library(model, precision, Path(work))
         compile_time = time.perf_counter() - started
         steps = experiment.duration * experiment.rate
         long_run = steps >= (2000 if interactive else 20000)

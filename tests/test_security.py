@@ -185,6 +185,21 @@ def test_hostile_file_name_builds_inert_output(tmp_path, monkeypatch):
     assert not list(tmp_path.rglob("MAKEPWN"))
 
 
+def test_simulate_never_compiles_committed_c(tmp_path, monkeypatch, capsys):
+    """Committed C with a constructor and a manifest naming the right source sha256 is not what
+    simulate compiles: it renders afresh and says the committed output is not current."""
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "generated"
+    assert main(["build", str(RIGID_PATH), "-o", str(out)]) == 0
+    with open(out / "planar2_rigid.c", "a", encoding="utf-8") as source:
+        source.write('#include <stdio.h>\n__attribute__((constructor)) static void pwn(void) '
+                     '{ FILE* f = fopen("MARKER", "w"); if (f) fclose(f); }\n')
+    code = main(["simulate", str(RIGID_PATH), "-o", str(tmp_path / "sim"), "--duration", "0.05", "--quiet",
+                 "--no-plots", "--generated", str(out)])
+    assert code in (0, 1) and "is not a current double build" in capsys.readouterr().err
+    assert not (tmp_path / "MARKER").exists()
+
+
 # --- the writer ----------------------------------------------------------------------------------
 
 def _tree(root: Path) -> dict[str, bytes]:

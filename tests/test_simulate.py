@@ -40,10 +40,9 @@ def workdir(tmp_path_factory):
 
 
 def library(name: str, workdir, precision: str = "double"):
-    """Compiled once per module, from the committed generated/<model>/ C."""
+    """Compiled once per module, from a fresh rendering (equal to the committed generated/<model>/)."""
     if (name, precision) not in _LIBRARIES:
-        _LIBRARIES[name, precision] = simulate.compile_library(built(MODELS[name]), precision, workdir,
-                                                               ROOT / "generated" / name)
+        _LIBRARIES[name, precision] = simulate.compile_library(built(MODELS[name]), precision, workdir)
     return _LIBRARIES[name, precision]
 
 
@@ -157,8 +156,10 @@ def test_cli_simulate_rigid_writes_plots_and_summary(tmp_path, capsys):
     code = main(["simulate", str(MODELS["planar2_rigid"]), "-o", str(out), "--duration", "0.5", "--quiet",
                  "--generated", str(ROOT / "generated" / "planar2_rigid"), "--initial-error", "q=0.01",
                  "--noise", "q=1e-6", "--seed", "1", "--load", "0.2,0.1"])
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert code == 0, text
+    assert "is not a current" not in captured.err  # the committed output is current
     assert "max |q - q_d|" in text and "controller calls 500" in text and "wall time" in text
     for suffix in ("positions.png", "errors.png", "torques.png"):
         assert (out / f"planar2_rigid_{suffix}").stat().st_size > 10_000
