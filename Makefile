@@ -4,6 +4,8 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 MODELS := $(sort $(wildcard models/*.yaml))
+# The installed package, afresh: setuptools' build/lib would carry modules that moved or were deleted.
+REINSTALL := rm -rf build && $(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
 
 .PHONY: setup demo test regen check firmware clean bench
 
@@ -25,12 +27,12 @@ demo: $(STAMP)
 
 # The installed (non-editable) package is what the tests run against.
 test: $(STAMP)
-	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	$(REINSTALL)
 	$(BIN)/python -m pytest -q
 
 # Rewrite generated/ from models/ (the committed golden output).
 regen: $(STAMP)
-	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	$(REINSTALL)
 	for m in $(MODELS); do $(BIN)/vsagen build $$m || exit 1; done
 
 check: $(STAMP)
@@ -40,7 +42,7 @@ check: $(STAMP)
 # stack per function, instructions per control call and the implied maximum rate.
 # Needs gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm (see .ci/run).
 firmware: $(STAMP)
-	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	$(REINSTALL)
 	$(BIN)/vsagen firmware-report $(MODELS)
 
 clean:
@@ -49,5 +51,5 @@ clean:
 # Benchmarks against sympy, the straightforward CasADi script and Pinocchio (not part of `make test`):
 # prints the tables and writes bench/results.md. Needs Eigen headers: apt-get install -y libeigen3-dev.
 bench: $(STAMP)
-	$(BIN)/python -m pip install --quiet --no-deps --force-reinstall .
+	$(REINSTALL)
 	$(BIN)/python bench/run.py

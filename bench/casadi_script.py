@@ -12,8 +12,7 @@ import time
 from pathlib import Path
 
 import casadi as ca
-
-from vsagen.rigid_dynamics import rigid_dynamics, sx_vector
+from vsagen.dynamics.rigid_dynamics import rigid_dynamics, sx_vector
 
 
 def build(spec, directory: Path) -> dict:

@@ -43,7 +43,7 @@ def harness(build: Path) -> Path:
 def model_from_spec(spec):
     """A Pinocchio model of a vsagen tree spec (numeric parameters; revolute joints)."""
     import pinocchio as pin
-    from vsagen.multibody import numeric_rotation
+    from vsagen.spec.urdf import numeric_rotation
     model = pin.Model()
     model.gravity.linear = np.array([float(e) for e in spec.robot.gravity])
     ids = []

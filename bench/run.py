@@ -24,17 +24,16 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import casadi  # noqa: E402
-import sympy  # noqa: E402
-
 import casadi_script  # noqa: E402
 import chains  # noqa: E402
 import harness  # noqa: E402
 import pinocchio_peer  # noqa: E402
+import sympy  # noqa: E402
 from vsagen import __version__  # noqa: E402
-from vsagen.codegen import render  # noqa: E402
+from vsagen.emit.codegen import render  # noqa: E402
+from vsagen.emit.writer import write_output  # noqa: E402
 from vsagen.families import build_model  # noqa: E402
-from vsagen.spec import load_spec  # noqa: E402
-from vsagen.writer import write_output  # noqa: E402
+from vsagen.spec.schema import load_spec  # noqa: E402
 
 BUILD = HERE / "build"
 TIMED = {"elastic": ("psi", "alpha", "decoupling", "feedforward", "controller"),

@@ -15,8 +15,7 @@ import time
 from pathlib import Path
 
 import sympy as sp
-
-from vsagen.spec import load_spec
+from vsagen.spec.schema import load_spec
 
 
 def rot(axis_rpy):

@@ -1,7 +1,10 @@
-"""`python -m vsagen` entry point."""
+"""`python -m vsagen` entry point.
+
+May import: cli.
+"""
 
 import sys
 
-from vsagen.cli import main
+from .cli import main
 
 sys.exit(main())

@@ -1,6 +1,7 @@
 """cli stage: `vsagen build | check | info | simulate | import-urdf | firmware-report`.
 
 Exit codes: 0 ok, 1 a check failed, 2 bad input (one clear message, nothing written).
+May import: errors, version, spec, dynamics, linearize, families, emit, verify, tools, api.
 """
 
 from __future__ import annotations
@@ -10,24 +11,20 @@ import json
 import sys
 from pathlib import Path
 
-from . import __version__
 from .errors import UserError
+from .version import __version__
 
 
 def _load(path: str):
-    from .families import build_model
-    from .spec import load_spec
-    spec = load_spec(Path(path))
-    return build_model(spec)
+    from .api import load
+    return load(path)
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    from .codegen import render
-    from .writer import write_output
+    from .api import build, default_directory
     model = _load(args.model)
-    directory = Path(args.output) if args.output else Path("generated") / model.spec.name
-    rendered = render(model, args.precision)
-    write_output(rendered, directory, force=args.force)
+    directory = Path(args.output) if args.output else default_directory(model)
+    rendered = build(model, directory, args.precision, force=args.force)
     print(f"{model.spec.name}: wrote {len(rendered.files)} files to {directory} ({rendered.precision})")
     for note in model.notes:
         print(f"  note: {note}")
@@ -35,13 +32,14 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from .check import format_table, run_checks
+    from .api import check
+    from .verify.check import format_table
     failed = False
     report = {}
     for path in args.models:
         model = _load(path)
         directory = Path(args.root) / model.spec.name
-        results = run_checks(model, directory, path, seed=args.seed, samples=args.samples)
+        results = check(model, directory, seed=args.seed, samples=args.samples)
         failed |= not all(r.passed for r in results)
         if args.json:
             report[model.spec.name] = [r.__dict__ for r in results]
@@ -55,14 +53,14 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from .info import describe
+    from .tools.info import describe
     print(describe(_load(args.model)))
     return 0
 
 
 def cmd_import_urdf(args: argparse.Namespace) -> int:
-    from .urdf import import_urdf
-    from .writer import write_file
+    from .emit.writer import write_file
+    from .spec.urdf_import import import_urdf
     output = Path(args.output)
     text = import_urdf(Path(args.urdf), args.family, args.name, tuple(args.lock))
     write_file(text, output, force=args.force)
@@ -73,7 +71,8 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
 def cmd_firmware_report(args: argparse.Namespace) -> int:
     """Cross-build for Cortex-M, run under qemu, print flash, RAM, stack and instruction counts."""
     import tempfile
-    from .firmware import FirmwareError, default_firmware_dir, report, toolchain_missing
+
+    from .tools.firmware import FirmwareError, default_firmware_dir, report, toolchain_missing
     missing = toolchain_missing()
     if missing:
         raise UserError(missing)
@@ -90,7 +89,7 @@ def cmd_firmware_report(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .simulate import simulate_command
+    from .tools.simulate import simulate_command
     return simulate_command(args)
 
 
@@ -124,7 +123,7 @@ def parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="layout and operation counts of a model")
     info.add_argument("model")
     info.set_defaults(run=cmd_info)
-    from .experiment import add_arguments
+    from .tools.simulate.arguments import add_arguments
     simulate = sub.add_parser("simulate", help="closed loop: the generated C controller against an accurately "
                               "integrated plant; plots, CSV and a summary")
     add_arguments(simulate)

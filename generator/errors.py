@@ -1,4 +1,7 @@
-"""User-facing errors: one exception type carrying where in which file what went wrong."""
+"""User-facing errors: one exception type carrying where in which file what went wrong.
+
+May import: nothing.
+"""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ _BUILT: dict = {}
 def built(path: Path):
     """Spec -> BuiltModel, built once per test session."""
     from vsagen.families import build_model
-    from vsagen.spec import load_spec
+    from vsagen.spec.schema import load_spec
     if path not in _BUILT:
         _BUILT[path] = build_model(load_spec(path))
     return _BUILT[path]

@@ -15,8 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-
-from vsagen.ccompile import Library, compile_shared
+from vsagen.verify.ccompile import Library, compile_shared
 
 INSTALL = "pip install '.[test]' (pin and example-robot-data are test dependencies)"
 ROOT = Path(__file__).resolve().parent.parent

@@ -5,13 +5,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-
 from conftest import ROOT, built
 from vsagen.cli import main
 from vsagen.families import build_model
-from vsagen.results import relative_error
-from vsagen.sampling import Sampler
-from vsagen.spec import load_spec
+from vsagen.spec.sampling import Sampler
+from vsagen.spec.schema import load_spec
+from vsagen.verify.results import relative_error
 
 PRESETS = ["exponential", "quadratic", "cubic"]
 MODELS = {name: ROOT / "models" / f"planar2_antagonistic_{name}.yaml" for name in PRESETS + ["viscous"]}

@@ -14,10 +14,9 @@ from pathlib import Path
 import casadi as ca
 import pytest
 import sympy
-
 from conftest import ROOT
 from vsagen.cli import main
-from vsagen.expressions import MAX_DEPTH, MAX_LENGTH, parse, to_casadi
+from vsagen.spec.expressions import MAX_DEPTH, MAX_LENGTH, parse, to_casadi
 
 RIGID = (ROOT / "models" / "planar2_rigid.yaml").read_text(encoding="utf-8")
 CLOSED = (ROOT / "models" / "planar2_closed_form.yaml").read_text(encoding="utf-8")

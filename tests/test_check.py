@@ -6,13 +6,12 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import MODELS, ROOT, built
-from vsagen.check import run_checks
-from vsagen.codegen import render
-from vsagen.writer import write_output
 from vsagen.cli import main
-from vsagen.consistency import richardson
+from vsagen.emit.codegen import render
+from vsagen.emit.writer import write_output
+from vsagen.verify.check import run_checks
+from vsagen.verify.consistency import richardson
 
 
 @pytest.mark.parametrize("path", MODELS, ids=[p.stem for p in MODELS])
@@ -48,7 +47,7 @@ def test_inconsistent_bias_formula_is_caught(tmp_path):
     path = tmp_path / "planar2_closed_form.yaml"
     path.write_text(wrong)
     from vsagen.families import build_model
-    from vsagen.spec import load_spec
+    from vsagen.spec.schema import load_spec
     model = build_model(load_spec(path))
     write_output(render(model), tmp_path / "out")
     results = {r.name: r for r in run_checks(model, tmp_path / "out", str(path), samples=5)}

@@ -9,15 +9,14 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import MODELS, ROOT, built
-from vsagen.ccompile import Library, compile_shared, strict_flags
-from vsagen.check import stale_check
 from vsagen.cli import main
-from vsagen.codegen import render
-from vsagen.results import relative_error
-from vsagen.sampling import Sampler
-from vsagen.writer import write_output
+from vsagen.emit.codegen import render
+from vsagen.emit.writer import write_output
+from vsagen.spec.sampling import Sampler
+from vsagen.verify.ccompile import Library, compile_shared, strict_flags
+from vsagen.verify.check import stale_check
+from vsagen.verify.results import relative_error
 
 MODEL_IDS = [p.stem for p in MODELS]
 PLANAR = ROOT / "models" / "planar2_rigid.yaml"

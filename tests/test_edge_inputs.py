@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
 from vsagen.cli import main
 from vsagen.families import build_model
-from vsagen.results import relative_error, worst
-from vsagen.spec import load_spec
+from vsagen.spec.schema import load_spec
+from vsagen.verify.results import relative_error, worst
 
 QUADRATIC = ROOT / "models" / "planar2_antagonistic_quadratic.yaml"
 PRESET = ("  transmission: quadratic        # f = a1 s + a2, g = q - p, h = b1 s^2 + b2 (q - p)^2\n"

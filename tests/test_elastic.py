@@ -5,15 +5,14 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-
 from conftest import ROOT
 from oracles import committed_library, pinocchio, robots_dir
 from vsagen.cli import main
 from vsagen.errors import UserError
-from vsagen.linearize import ControlAffineSystem, OutputBlock, linearize
-from vsagen.results import relative_error
-from vsagen.sampling import Sampler
-from vsagen.spec import load_spec
+from vsagen.linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from vsagen.spec.sampling import Sampler
+from vsagen.spec.schema import load_spec
+from vsagen.verify.results import relative_error
 
 LINK1 = ROOT / "models" / "link1_elastic.yaml"
 PANDA = ROOT / "models" / "panda_elastic.yaml"

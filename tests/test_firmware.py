@@ -21,13 +21,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import MODELS, ROOT, built
-from vsagen.ccompile import Library, compile_shared
 from vsagen.cli import main
-from vsagen.firmware import (DOUBLE_MATH, TARGETS, build, firmware_functions, input_sequence, run,
-                             toolchain_missing, undefined_symbols)
-from vsagen.results import relative_error
+from vsagen.tools.firmware import (DOUBLE_MATH, TARGETS, build, firmware_functions, input_sequence, run,
+                                   toolchain_missing, undefined_symbols,)
+from vsagen.verify.ccompile import Library, compile_shared
+from vsagen.verify.results import relative_error
 
 MISSING = toolchain_missing()
 IN_CI = os.environ.get("CI", "").lower() == "true"

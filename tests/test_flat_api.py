@@ -15,12 +15,11 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import MODELS, ROOT
 from oracles import committed_libraries, committed_library
-from vsagen.model import GUARD_STATUSES, STIFFNESS_MIN
-from vsagen.sampling import Sampler
-from vsagen.spec import load_spec
+from vsagen.families.model import GUARD_STATUSES, STIFFNESS_MIN
+from vsagen.spec.sampling import Sampler
+from vsagen.spec.schema import load_spec
 
 NONFINITE_INPUT, NONFINITE_OUTPUT = 1, 2
 BAD = (np.nan, np.inf, -np.inf)

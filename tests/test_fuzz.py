@@ -16,14 +16,13 @@ import sys
 import time
 
 import yaml
+from conftest import MODELS, ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from conftest import MODELS, ROOT
 from vsagen.errors import UserError
-from vsagen.expressions import ExpressionError, parse
 from vsagen.families import build_model
-from vsagen.spec import load_spec
+from vsagen.spec.expressions import ExpressionError, parse
+from vsagen.spec.schema import load_spec
 
 EXAMPLES = int(os.environ.get("VSAGEN_FUZZ_EXAMPLES", "1000"))
 TIME_LIMIT = 10.0  # seconds for one input

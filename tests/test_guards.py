@@ -10,15 +10,14 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, built
-from vsagen.ccompile import Library, compile_shared
-from vsagen.codegen import render
+from vsagen.emit.codegen import render
+from vsagen.emit.writer import write_output
 from vsagen.families import build_model
-from vsagen.model import GUARD_STATUSES
-from vsagen.sampling import Sampler
-from vsagen.spec import load_spec
-from vsagen.writer import write_output
+from vsagen.families.model import GUARD_STATUSES
+from vsagen.spec.sampling import Sampler
+from vsagen.spec.schema import load_spec
+from vsagen.verify.ccompile import Library, compile_shared
 
 NONFINITE_INPUT, NONFINITE_OUTPUT = 1, 2
 

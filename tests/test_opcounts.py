@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from conftest import ROOT, built
 
 TARGETS = json.loads((ROOT / "bench" / "opcount_targets.json").read_text())

@@ -1,7 +1,7 @@
 """The generated C under AddressSanitizer and UndefinedBehaviorSanitizer (clang), and libFuzzer.
 
 - One libFuzzer target per family (a shipped planar model each) drives every flat-API function
-  with arbitrary bytes (vsagen.fuzzing: NaN, ±Inf, subnormal, huge and scaled values) for a
+  with arbitrary bytes (vsagen.tools.fuzzing: NaN, ±Inf, subnormal, huge and scaled values) for a
   bounded, seeded run: -runs=FUZZ_RUNS, capped at FUZZ_SECONDS; VSAGEN_FUZZ_RUNS scales it.
   The harness asserts the flat API's contract on every call (documented status, 1 iff a
   non-finite input, outputs finite on 0 and untouched otherwise, inputs unchanged, outputs
@@ -23,11 +23,10 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-
 from conftest import MODELS, ROOT, built
 from oracles import committed_libraries
-from vsagen import fuzzing
-from vsagen.firmware import firmware_functions, input_sequence, render_data
+from vsagen.tools import fuzzing
+from vsagen.tools.firmware import firmware_functions, input_sequence, render_data
 
 IN_CI = os.environ.get("CI", "").lower() == "true"
 FUZZ_TARGETS = {"rigid": "planar2_rigid", "elastic": "planar2_elastic", "vsa": "planar2_vsa",

@@ -20,16 +20,16 @@ from pathlib import Path
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings, strategies as st
-
 from conftest import ROOT, built
-from vsagen import freetext, writer
-from vsagen.check import run_checks
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from vsagen.cli import main
-from vsagen.codegen import render
+from vsagen.emit import escape, writer
+from vsagen.emit.codegen import render
 from vsagen.families import build_model
-from vsagen.spec import load_spec
-from vsagen.urdf import import_urdf
+from vsagen.spec.schema import load_spec
+from vsagen.spec.urdf_import import import_urdf
+from vsagen.verify.check import run_checks
 
 RIGID_PATH = ROOT / "models" / "planar2_rigid.yaml"
 RIGID = RIGID_PATH.read_text(encoding="utf-8")
@@ -60,7 +60,7 @@ def test_hostile_description_is_refused_at_the_door(tmp_path, capsys, monkeypatc
     path = tmp_path / "model.yaml"
     path.write_text(_with_description(payload), encoding="utf-8")
     compiled = []
-    monkeypatch.setattr("vsagen.check.compile_shared", lambda *a, **k: compiled.append(a))
+    monkeypatch.setattr("vsagen.verify.check.compile_shared", lambda *a, **k: compiled.append(a))
     monkeypatch.chdir(tmp_path)
     argv = {"build": ["build", str(path), "-o", "out"], "check": ["check", str(path), "--root", "out"],
             "info": ["info", str(path)], "simulate": ["simulate", str(path), "-o", "out"]}[command]
@@ -152,12 +152,12 @@ def test_free_text_never_changes_code_or_build_files(description, source):
 
 
 def test_a_template_cannot_print_free_text_unescaped():
-    from vsagen.codegen import _environment
+    from vsagen.emit.codegen import _environment
     template = _environment().from_string("/* {{ text }} */")
     with pytest.raises(TypeError, match="without an escaping filter"):
-        template.render(text=freetext.FreeText("*/ int x; /*"))
+        template.render(text=escape.FreeText("*/ int x; /*"))
     assert _environment().from_string("/* {{ text | c_comment }} */").render(
-        text=freetext.FreeText("*/ x /*")) == "/* *<U+002F> x /<U+002A> */"
+        text=escape.FreeText("*/ x /*")) == "/* *<U+002F> x /<U+002A> */"
 
 
 # --- file names ----------------------------------------------------------------------------------

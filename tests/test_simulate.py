@@ -21,11 +21,10 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, built
-from vsagen import simulate
 from vsagen.cli import main
-from vsagen.experiment import Load
+from vsagen.spec.experiment import Load
+from vsagen.tools import simulate
 
 MODELS = {p.stem: p for p in sorted((ROOT / "models").glob("*.yaml"))}
 CONTROLLED = [name for name, path in MODELS.items() if built(path).spec.family in ("elastic", "vsa", "antagonistic")]

@@ -14,15 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from oracles import pinocchio, robots_dir
-from vsagen.ccompile import Library, compile_shared
 from vsagen.cli import main
-from vsagen.codegen import render
+from vsagen.emit.codegen import render
 from vsagen.families import build_model
-from vsagen.results import relative_error
-from vsagen.spec import load_spec
-from vsagen.urdf import import_urdf, pose, rpy_from_rotation
+from vsagen.spec.schema import load_spec
+from vsagen.spec.urdf import pose, rpy_from_rotation
+from vsagen.spec.urdf_import import import_urdf
+from vsagen.verify.ccompile import Library, compile_shared
+from vsagen.verify.results import relative_error
 
 ORACLE_TOLERANCE = 1e-9
 ORACLE_STATES = 100

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, built
 from vsagen.cli import main
-from vsagen.results import relative_error
-from vsagen.sampling import Sampler
+from vsagen.spec.sampling import Sampler
+from vsagen.verify.results import relative_error
 
 DIRECT = ROOT / "models" / "planar2_vsa.yaml"
 SECOND = ROOT / "models" / "planar2_vsa_second_order.yaml"

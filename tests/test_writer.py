@@ -9,11 +9,10 @@ import sys
 import time
 
 import pytest
-
 from conftest import ROOT, built
 from vsagen.cli import main
-from vsagen.codegen import render
-from vsagen.writer import foreign_files, write_output
+from vsagen.emit.codegen import render
+from vsagen.emit.writer import foreign_files, write_output
 
 PLANAR = ROOT / "models" / "planar2_rigid.yaml"
 PANDA = ROOT / "models" / "panda_elastic.yaml"  # a build that takes about a second: room to interrupt it

@@ -1,11 +1,16 @@
-"""families stage: one builder per model family, each returning a `BuiltModel`."""
+"""families stage: one builder per model family (section 3 of DESIGN.md).
+
+Takes a `ModelSpec`.
+Returns a `BuiltModel` (`model`): the layout and the CasADi functions of the family (`build_model`).
+May import: errors, version, spec, dynamics, linearize.
+"""
 
 from __future__ import annotations
 
 from ..errors import Location, UserError
-from ..model import BuiltModel
-from ..spec import ModelSpec
+from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, rigid, vsa
+from .model import BuiltModel
 
 BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build}
 # Total SX operations of all generated functions. One operation prints as about 25 bytes of C:

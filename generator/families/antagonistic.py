@@ -19,14 +19,14 @@ from __future__ import annotations
 import casadi as ca
 import sympy
 
+from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..errors import UserError
-from ..expressions import to_casadi
-from ..linearize import ControlAffineSystem, OutputBlock, lie, linearize
-from ..model import STIFFNESS_MIN, BuiltModel, make_function, stack
-from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
-from ..sampling import Sampler
-from ..spec import ModelSpec
+from ..linearize.engine import ControlAffineSystem, OutputBlock, lie, linearize
+from ..spec.expressions import to_casadi
+from ..spec.sampling import Sampler
+from ..spec.schema import ModelSpec
 from .common import time_derivative, with_p
+from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 
 DET_RELATIVE_MIN = 1e-12
 
@@ -115,6 +115,40 @@ def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
                                   ("not_converged", at.newton_tolerance * scale - ca.fabs(residual_end))]
 
 
+def _tracking(spec: ModelSpec, psi, r_q: int):
+    """The reference jets (q_d to order r_q, σ_d to order 2) and the tracking law
+    v = [q_d^(r); σ̈_d] + P (z_d − Ψ(x)). Returns (q jet, σ jet, named jet inputs, v)."""
+    n = spec.n
+    blocks = ca.vertsplit(psi, [k * n for k in range(r_q + 3)])
+    jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")[:r_q + 1]
+    jet = [ca.SX.sym(name, n) for name in jet_names]
+    sigma_names = ("sigma_d", "dsigma_d", "ddsigma_d")
+    sigma_jet = [ca.SX.sym(name, n) for name in sigma_names]
+    p_q, p_s = spec.gains.coefficients, spec.stiffness_gains.coefficients
+    v_q = jet[r_q] + sum((ca.DM(p_q[j]) * (jet[j] - blocks[j]) for j in range(r_q)), ca.SX.zeros(n, 1))
+    v_s = sigma_jet[2] + sum((ca.DM(p_s[j]) * (sigma_jet[j] - blocks[r_q + j]) for j in range(2)), ca.SX.zeros(n, 1))
+    return jet, sigma_jet, list(zip(jet_names, jet)) + list(zip(sigma_names, sigma_jet)), ca.vertcat(v_q, v_s)
+
+
+def _observer(rd: RigidDynamics, x, q, dq, link_torque):
+    """The generalized-momentum observer (seed 000): p = M q̇, τ̂_ext = L (p − p̂), one forward-Euler
+    step of p̂̇ = −T + Cᵀq̇ − g − D q̇ + τ̂_ext. Returns the τ_ext symbol and the two functions."""
+    n = q.numel()
+    p_hat, gain, dt, tau_ext = ca.SX.sym("p_hat", n), ca.SX.sym("L", n), ca.SX.sym("dt"), ca.SX.sym("tau_ext", n)
+    momentum = rd.mass_times(q, dq)
+    residual_ext = gain * (momentum - p_hat)  # τ̂_ext = L (M q̇ − p̂)
+    # ṗ = −T + Cᵀq̇ − g − D q̇ = −T − N + (C + Cᵀ) q̇, with N = C q̇ + D q̇ + g (tree or formulas alike)
+    coriolis = rd.coriolis(q, dq)
+    momentum_rate = -link_torque - rd.bias(q, dq) + (coriolis + coriolis.T) @ dq
+    return tau_ext, [
+        make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", momentum)], "p_hat = M(q) dq"),
+        make_function("observer_step", with_p(rd, [("x", x), ("p_hat", p_hat), ("L", gain), ("dt", dt)]),
+                      [("p_hat_next", p_hat + dt * (momentum_rate + residual_ext)), ("tau_ext_hat", residual_ext)],
+                      "momentum observer: tau_ext_hat = L (M dq - p_hat), p_hat += dt (-T + C^T dq - g - D dq "
+                      "+ tau_ext_hat); tau_ext_hat -> tau_ext as L/(s + L)"),
+    ]
+
+
 def build(spec: ModelSpec) -> BuiltModel:
     rd = rigid_dynamics(spec)
     n = spec.n
@@ -156,21 +190,8 @@ def build(spec: ModelSpec) -> BuiltModel:
                 - DET_RELATIVE_MIN * (ca.fabs(ct_a * qs_d) + ca.fabs(ct_b * qs_c)))]
 
     v = ca.SX.sym("v", 2 * n)
-    blocks = ca.vertsplit(lin.psi, [k * n for k in range(r_q + 3)])
-    jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")[:r_q + 1]
-    jet = [ca.SX.sym(name, n) for name in jet_names]
-    sigma_names = ("sigma_d", "dsigma_d", "ddsigma_d")
-    sigma_jet = [ca.SX.sym(name, n) for name in sigma_names]
-    p_q, p_s = spec.gains.coefficients, spec.stiffness_gains.coefficients
-    v_q = jet[r_q] + sum((ca.DM(p_q[j]) * (jet[j] - blocks[j]) for j in range(r_q)), ca.SX.zeros(n, 1))
-    v_s = sigma_jet[2] + sum((ca.DM(p_s[j]) * (sigma_jet[j] - blocks[r_q + j]) for j in range(2)), ca.SX.zeros(n, 1))
-    jet_inputs = list(zip(jet_names, jet)) + list(zip(sigma_names, sigma_jet))
-    p_hat, gain, dt, tau_ext = ca.SX.sym("p_hat", n), ca.SX.sym("L", n), ca.SX.sym("dt"), ca.SX.sym("tau_ext", n)
-    momentum = rd.mass_times(q, dq)
-    residual_ext = gain * (momentum - p_hat)  # τ̂_ext = L (M q̇ − p̂)
-    # ṗ = −T + Cᵀq̇ − g − D q̇ = −T − N + (C + Cᵀ) q̇, with N = C q̇ + D q̇ + g (tree or formulas alike)
-    coriolis = rd.coriolis(q, dq)
-    momentum_rate = -link_torque - rd.bias(q, dq) + (coriolis + coriolis.T) @ dq
+    jet, sigma_jet, jet_inputs, v_tracking = _tracking(spec, lin.psi, r_q)
+    tau_ext, observer = _observer(rd, x, q, dq, link_torque)
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, "
@@ -190,13 +211,9 @@ def build(spec: ModelSpec) -> BuiltModel:
                       "Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("u", linearizing(v))],
                       "u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]", regular),
-        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(ca.vertcat(v_q, v_s)))],
+        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(v_tracking))],
                       "u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))", regular),
-        make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", momentum)], "p_hat = M(q) dq"),
-        make_function("observer_step", with_p(rd, [("x", x), ("p_hat", p_hat), ("L", gain), ("dt", dt)]),
-                      [("p_hat_next", p_hat + dt * (momentum_rate + residual_ext)), ("tau_ext_hat", residual_ext)],
-                      "momentum observer: tau_ext_hat = L (M dq - p_hat), p_hat += dt (-T + C^T dq - g - D dq "
-                      "+ tau_ext_hat); tau_ext_hat -> tau_ext as L/(s + L)"),
+        *observer,
     ]
     notes = []
     if lin.full_state:

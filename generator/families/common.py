@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .. import multibody as mb
-from ..rigid_dynamics import RigidDynamics
+from ..dynamics import multibody as mb
+from ..dynamics.rigid_dynamics import RigidDynamics
 
 
 def with_p(rd: RigidDynamics, inputs: list) -> list:

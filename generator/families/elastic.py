@@ -29,13 +29,13 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ..dynamics.rigid_dynamics import rigid_dynamics, sx_vector
 from ..errors import UserError
-from ..linearize import ControlAffineSystem, OutputBlock, linearize
-from ..model import BuiltModel, make_function, stack
-from ..rigid_dynamics import rigid_dynamics, sx_vector
-from ..sampling import Sampler
-from ..spec import ModelSpec
+from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from ..spec.sampling import Sampler
+from ..spec.schema import ModelSpec
 from .common import link_acceleration, link_jerk_and_snap, with_p
+from .model import BuiltModel, make_function, stack
 
 
 def build(spec: ModelSpec) -> BuiltModel:

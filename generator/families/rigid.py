@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ..model import BuiltModel, GeneratedFunction, make_function, stack
-from ..rigid_dynamics import RigidDynamics, rigid_dynamics
-from ..spec import ModelSpec
+from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics
+from ..spec.schema import ModelSpec
 from .common import with_p
+from .model import BuiltModel, GeneratedFunction, make_function, stack
 
 
 def regressor(rd: RigidDynamics, tau: ca.SX, q, dq, ddq) -> GeneratedFunction | str:

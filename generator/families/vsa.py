@@ -23,15 +23,17 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..errors import UserError
-from ..expressions import to_casadi
-from ..linearize import ControlAffineSystem, OutputBlock, lie, linearize, structural_defect
-from ..model import STIFFNESS_MIN, BuiltModel, make_function, stack
-from ..rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
-from ..sampling import Sampler
-from ..spec import ModelSpec
+from ..linearize.engine import ControlAffineSystem, OutputBlock, lie, linearize, structural_defect
+from ..spec.expressions import to_casadi
+from ..spec.sampling import Sampler
+from ..spec.schema import ModelSpec
 from .common import link_acceleration, link_jerk_and_snap, with_p
+from .model import STIFFNESS_MIN, BuiltModel, GeneratedFunction, make_function, stack
 
+Q_JET = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")  # the reference jets the feedforward takes
+K_JET = ("k_d", "dk_d", "ddk_d")
 GAMMA_MIN = 1e-9  # |γ_i| at or below this is a singular decoupling matrix (second-order stiffness model)
 
 
@@ -71,6 +73,70 @@ def _before_extension(rd: RigidDynamics, n: int, motor_inertia, motor_damping) -
     return tuple(lines)
 
 
+def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSystem, motor_inertia, motor_damping,
+                   direct: bool):
+    """The engine's result and the report (the direct model: first the singular matrix before its extension)."""
+    n = spec.n
+    sampler = Sampler(spec, seed=0)
+    points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
+    report = list(_before_extension(rd, n, motor_inertia, motor_damping)) if direct else []
+    lin = linearize(system, points)
+    if lin.defect:
+        raise UserError(lin.defect)
+    report += list(lin.report)
+    degrees = ", ".join(str(c.relative_degree) for c in lin.chains for _ in range(c.size))
+    report.append(f"relative degrees ({degrees}); full state linearization, 6n = {6 * n} = dim x_e"
+                  if lin.full_state else f"relative degrees ({degrees})")
+    return lin, report
+
+
+def _inverse_map(rd: RigidDynamics, n: int):
+    """Ψ⁻¹: θ = q + d with d = w / k, w = M q̈ + N; θ̇ = q̇ + ḋ, ḋ = (ẇ − k̇ d) / k. Returns (z, k of z, x)."""
+    z = ca.SX.sym("z", 6 * n)
+    zq0, zq1, zq2, zq3, zk, zdk = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 6 * n])
+    link_torque, link_torque_rate = rd.inverse_jet([zq0, zq1, zq2, zq3])
+    deflection = link_torque / zk
+    return z, zk, ca.vertcat(zq0, zq1, zq0 + deflection, zq1 + (link_torque_rate - zdk * deflection) / zk, zk, zdk)
+
+
+def _feedforward(spec: ModelSpec, rd: RigidDynamics, motor_inertia, motor_damping, direct: bool):
+    """Along the q_d jet (C⁴) and the k_d jet (C²): w_j = d^j/dt^j (k_d d), so d = w₀/k,
+    ḋ = (w₁ − k̇ d)/k, d̈ = (w₂ − k̈ d − 2 k̇ ḋ)/k; θ_d = q_d + d, τ_d = B θ̈_d + w₀ + D_m θ̇_d.
+    Returns (q jet, k jet, named outputs, γ at the reference)."""
+    n = spec.n
+    jet = [ca.SX.sym(s, n) for s in Q_JET]
+    k_jet = [ca.SX.sym(s, n) for s in K_JET]
+    w0, w1_d, w2_d = rd.inverse_jet(jet)
+    d0 = w0 / k_jet[0]
+    d1 = (w1_d - k_jet[1] * d0) / k_jet[0]
+    d2 = (w2_d - k_jet[2] * d0 - 2 * k_jet[1] * d1) / k_jet[0]
+    theta_d, dtheta_d, ddtheta_d = jet[0] + d0, jet[1] + d1, jet[2] + d2
+    tau_d = motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
+    beta_d, gamma_d = _beta_gamma(spec, rd, jet[0], theta_d, k_jet[0], k_jet[1])
+    stiffness_input_d = k_jet[2] if direct else (k_jet[2] - beta_d) / gamma_d
+    outputs = [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("tau_d", tau_d),
+               ("u_k_d" if direct else "tau_k_d", stiffness_input_d)]
+    return jet, k_jet, outputs, gamma_d
+
+
+def _regular(k_values, gamma_values, direct: bool):
+    """Q is regular iff k_i > 0 and γ_i ≠ 0 (numerically: k_i > STIFFNESS_MIN, |γ_i| > GAMMA_MIN):
+    guard values that must be positive."""
+    guards = [("nonpositive_stiffness", k_values - STIFFNESS_MIN)]
+    if not direct:
+        guards.append(("singular_decoupling", ca.fabs(gamma_values) - GAMMA_MIN))
+    return guards
+
+
+def _extension_step(k, dk, u_k) -> GeneratedFunction:
+    dt = ca.SX.sym("dt")
+    return make_function(
+        "extension_step", [("k", k), ("dk", dk), ("u_k", u_k), ("dt", dt)],
+        [("k_next", k + dt * dk + 0.5 * dt * dt * u_k), ("dk_next", dk + dt * u_k), ("tau_k", k)],
+        "exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; "
+        "command tau_k = k")
+
+
 def build(spec: ModelSpec) -> BuiltModel:
     rd = rigid_dynamics(spec)
     n = spec.n
@@ -92,16 +158,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     stiffness_input = "u_k" if direct else "tau_k"
     u_names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"{stiffness_input}[{i}]" for i in range(n))
     system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("k", k)), u_names)
-    sampler = Sampler(spec, seed=0)
-    points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
-    report = list(_before_extension(rd, n, motor_inertia, motor_damping)) if direct else []
-    lin = linearize(system, points)
-    if lin.defect:
-        raise UserError(lin.defect)
-    report += list(lin.report)
-    degrees = ", ".join(str(c.relative_degree) for c in lin.chains for _ in range(c.size))
-    report.append(f"relative degrees ({degrees}); full state linearization, 6n = {6 * n} = dim x_e"
-                  if lin.full_state else f"relative degrees ({degrees})")
+    lin, report = _linearization(spec, rd, system, motor_inertia, motor_damping, direct)
 
     # The link torque's time derivatives (Taylor-mode Newton-Euler, see the elastic family):
     # M q^(j+2) + w_j = S^(j), S = k (θ − q), S' = k'(θ − q) + k (θ' − q'),
@@ -110,27 +167,8 @@ def build(spec: ModelSpec) -> BuiltModel:
                                      beta * (theta - q) + 2 * dk * (dtheta - dq) + k * (ddtheta0 - ddq))
     alpha = ca.vertcat(alpha_q, beta)
     psi = ca.vertcat(q, dq, ddq, q3, k, dk)
-
-    # Ψ⁻¹: θ = q + d with d = w / k, w = M q̈ + N; θ̇ = q̇ + ḋ, ḋ = (ẇ − k̇ d) / k
-    z = ca.SX.sym("z", 6 * n)
-    zq0, zq1, zq2, zq3, zk, zdk = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n, 5 * n, 6 * n])
-    link_torque, link_torque_rate = rd.inverse_jet([zq0, zq1, zq2, zq3])
-    deflection = link_torque / zk
-    psi_inv = ca.vertcat(zq0, zq1, zq0 + deflection, zq1 + (link_torque_rate - zdk * deflection) / zk, zk, zdk)
-
-    # feedforward along the q_d jet (C⁴) and the k_d jet (C²): w_j = d^j/dt^j (k_d d), so
-    # d = w₀/k, ḋ = (w₁ − k̇ d)/k, d̈ = (w₂ − k̈ d − 2 k̇ ḋ)/k; θ_d = q_d + d
-    jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
-    jet = [ca.SX.sym(s, n) for s in jet_names]
-    k_jet = [ca.SX.sym(s, n) for s in ("k_d", "dk_d", "ddk_d")]
-    w0, w1_d, w2_d = rd.inverse_jet(jet)
-    d0 = w0 / k_jet[0]
-    d1 = (w1_d - k_jet[1] * d0) / k_jet[0]
-    d2 = (w2_d - k_jet[2] * d0 - 2 * k_jet[1] * d1) / k_jet[0]
-    theta_d, dtheta_d, ddtheta_d = jet[0] + d0, jet[1] + d1, jet[2] + d2
-    tau_d = motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
-    beta_d, gamma_d = _beta_gamma(spec, rd, jet[0], theta_d, k_jet[0], k_jet[1])
-    stiffness_input_d = k_jet[2] if direct else (k_jet[2] - beta_d) / gamma_d
+    z, zk, psi_inv = _inverse_map(rd, n)
+    jet, k_jet, ff_outputs, gamma_d = _feedforward(spec, rd, motor_inertia, motor_damping, direct)
 
     # u = Q⁻¹ (v − [α; β]): u_k = Γ⁻¹ w_k, τ = B K⁻¹ (M w_q + Φ w_k)
     def linearizing(v):
@@ -147,17 +185,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     decoupling = ca.vertcat(
         factor.solve(ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
         ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
-    jet_inputs = list(zip(jet_names, jet)) + list(zip(("k_d", "dk_d", "ddk_d"), k_jet))
-    stiffness_name = "u_k_d" if direct else "tau_k_d"
-
-    def regular(k_values, gamma_values):
-        """Q is regular iff k_i > 0 and γ_i ≠ 0 (numerically: k_i > STIFFNESS_MIN, |γ_i| > GAMMA_MIN):
-        guard values that must be positive."""
-        guards = [("nonpositive_stiffness", k_values - STIFFNESS_MIN)]
-        if not direct:
-            guards.append(("singular_decoupling", ca.fabs(gamma_values) - GAMMA_MIN))
-        return guards
-
+    jet_inputs = list(zip(Q_JET, jet)) + list(zip(K_JET, k_jet))
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, "
@@ -172,22 +200,14 @@ def build(spec: ModelSpec) -> BuiltModel:
                       "Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("u", linearizing(v))],
                       "u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)",
-                      regular(k, gamma)),
-        make_function("feedforward", with_p(rd, jet_inputs),
-                      [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("tau_d", tau_d), (stiffness_name, stiffness_input_d)],
+                      _regular(k, gamma, direct)),
+        make_function("feedforward", with_p(rd, jet_inputs), ff_outputs,
                       "theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d; "
                       + ("u_k_d = ddk_d" if direct else "tau_k_d = (ddk_d - beta) / gamma"),
-                      regular(k_jet[0], gamma_d)),
+                      _regular(k_jet[0], gamma_d, direct)),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(ca.vertcat(v_q, v_k)))],
-                      "u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))", regular(k, gamma)),
-    ]
-    if direct:
-        dt = ca.SX.sym("dt")
-        functions.append(make_function(
-            "extension_step", [("k", k), ("dk", dk), ("u_k", u_k), ("dt", dt)],
-            [("k_next", k + dt * dk + 0.5 * dt * dt * u_k), ("dk_next", dk + dt * u_k), ("tau_k", k)],
-            "exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; "
-            "command tau_k = k"))
+                      "u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))", _regular(k, gamma, direct)),
+    ] + ([_extension_step(k, dk, u_k)] if direct else [])
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n), ("k", n), ("dk", n))),
               ("u", stack(("tau", n), (stiffness_input, n))),
               ("y", stack(("q", n), ("k", n))),

@@ -250,12 +250,3 @@ def coriolis_matrix(m, q, dq) -> ca.SX:
     m_dot = ca.jtimes(m, q, dq)
     jac = ca.jacobian(m @ dq, q)
     return 0.5 * (m_dot + jac - jac.T)
-
-
-def numeric_rotation(rpy) -> np.ndarray:
-    """The same URDF rpy rotation in numpy (used by the URDF importer to merge fixed joints)."""
-    r, p, y = rpy
-    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
-    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
-    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
-    return rz @ ry @ rx

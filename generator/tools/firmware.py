@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .ccompile import strict_flags
-from .codegen import _environment, banner, render
-from .freetext import FreeText
-from .model import BuiltModel
-from .sampling import Sampler
+from ..emit.codegen import _environment, banner, render
+from ..emit.escape import FreeText
+from ..families.model import BuiltModel
+from ..spec.sampling import Sampler
+from ..verify.ccompile import strict_flags
 
 FIRMWARE_FUNCTIONS = ("controller", "computed_torque")
 CROSS = "arm-none-eabi-gcc"
@@ -75,7 +75,7 @@ def toolchain_missing() -> str | None:
 
 def default_firmware_dir() -> Path:
     """firmware/ of the source tree (next to generator/), else ./firmware."""
-    here = Path(__file__).resolve().parent.parent / "firmware"
+    here = Path(__file__).resolve().parents[2] / "firmware"
     return here if (here / "main.c").is_file() else Path("firmware")
 
 

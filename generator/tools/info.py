@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .model import BuiltModel
+from ..families.model import BuiltModel
 
 
 def describe(model: BuiltModel) -> str:

@@ -22,13 +22,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..emit.codegen import RenderedOutput, render
+from ..families.model import BuiltModel
+from ..spec.freetext import printable
+from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
-from .codegen import RenderedOutput, render
-from .freetext import printable
 from .consistency import CONSISTENCY
-from .model import BuiltModel
 from .results import CheckResult, measured, relative_error, worst
-from .sampling import Sampler
 
 DOUBLE_TOLERANCE = 1e-12
 # Float builds round every operation to 2^-24. With the inputs rounded to float first, the

@@ -9,16 +9,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from importlib import resources
 from dataclasses import dataclass
+from importlib import resources
 
 import casadi as ca
 import jinja2
 
-from . import __version__
+from ..families.model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
+from ..version import __version__
 from .cprinter import print_body
-from .freetext import FILTERS, FreeText, refuse_unescaped
-from .model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
+from .escape import FILTERS, FreeText, refuse_unescaped
 
 MANIFEST_SCHEMA = "vsagen-manifest/1"
 

@@ -1,4 +1,4 @@
-"""`vsagen import-urdf`: a URDF kinematic tree -> the text of a model YAML (rigid or elastic).
+"""Reading a URDF: its kinematic tree as moving bodies, fixed and locked joints merged away.
 
 Every moving joint (revolute, continuous as revolute, prismatic) becomes one link of the
 model. Fixed joints, and joints named in ``lock`` (fixed at q = 0), are merged away: with
@@ -18,7 +18,6 @@ root belong to the fixed base and drop out. URDF ``<dynamics damping>`` becomes 
 
 from __future__ import annotations
 
-import hashlib
 import math
 import re
 import xml.etree.ElementTree as ET
@@ -26,17 +25,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from . import __version__
-from .errors import Location, UserError
-from .freetext import sanitized
-from .multibody import numeric_rotation
-from .scope import is_identifier_name
-from .spec import MAX_JOINTS, RANGE_DEFAULTS
+from ..errors import Location, UserError
+from .robot import MAX_JOINTS
 
 MAX_URDF_BYTES = 16 << 20
-RANGE_KEYS = ("q", "dq", "ddq", "tau")
 MOVING = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 UNSUPPORTED = ("floating", "planar")
 TINY = 1e-15  # composed offsets and angles below this are round-off of an exact zero
@@ -89,6 +82,15 @@ class Body:
     xyz: tuple[float, float, float]
     rpy: tuple[float, float, float]
     inertial: Inertial
+
+
+def numeric_rotation(rpy) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) of a URDF rpy, in numpy (merging fixed joints)."""
+    r, p, y = rpy
+    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+    return rz @ ry @ rx
 
 
 def pose(xyz, rpy) -> np.ndarray:
@@ -293,116 +295,30 @@ def _body(reader: _Reader, link: str, joint: UrdfJoint, parent: int, frame: np.n
     if np.array_equal(frame, np.eye(4)):
         return Body(link, joint, parent, joint.xyz, joint.rpy, inertial)
     placed = frame @ joint.pose
-    xyz = tuple(_clean(v) for v in placed[:3, 3])
-    rpy = tuple(_clean(v) for v in rpy_from_rotation(placed[:3, :3]))
+    xyz = tuple(clean(v) for v in placed[:3, 3])
+    rpy = tuple(clean(v) for v in rpy_from_rotation(placed[:3, :3]))
     return Body(link, joint, parent, xyz, rpy, inertial)
 
 
-def _clean(value: float) -> float:
+def clean(value: float) -> float:
+    """0 for round-off of an exact zero (below TINY), else the value as a float."""
     return 0.0 if abs(value) < TINY else float(value)
 
 
-def identifier(raw: str, taken: set[str]) -> str:
-    """`raw` as a C identifier not in `taken` (which it joins): other characters become '_', a keyword
-    gets a trailing '_', a name already taken a suffix _2, _3, ..."""
-    name = re.sub(r"[^A-Za-z0-9_]", "_", raw) or "_"
-    name = "_" + name if name[0].isdigit() else name
-    name = name if is_identifier_name(name) else name + "_"
-    stem, k = name, 2
-    while name in taken:
-        name, k = f"{stem}_{k}", k + 1
-    taken.add(name)
-    return name
+@dataclass(frozen=True)
+class UrdfRobot:
+    """What a URDF says, merged: the moving bodies in depth-first order and where they came from."""
+
+    name: str  # the robot's name (free text), or the file's stem
+    data: bytes  # the file, for its hash
+    bodies: tuple[Body, ...]
+    merged: tuple[str, ...]  # fixed joints merged into the body they hang from
+    locked: tuple[str, ...]  # joints locked at zero and merged, in file order
 
 
-def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
-    """Per quantity: (lower, upper) and where it came from."""
-    limit = joint.limit
-    out = {}
-    if joint.type == "continuous":
-        out["q"] = ((-math.pi, math.pi), "continuous")
-    elif limit.get("lower", 0.0) < limit.get("upper", 0.0):
-        out["q"] = ((limit["lower"], limit["upper"]), "URDF limit")
-    else:
-        out["q"] = (RANGE_DEFAULTS["q"], "no URDF limit: default")
-    for key, attribute in (("dq", "velocity"), ("tau", "effort")):
-        value = limit.get(attribute, 0.0)
-        out[key] = ((-value, value), "URDF limit") if value > 0 else (RANGE_DEFAULTS[key], "no URDF limit: default")
-    out["ddq"] = (RANGE_DEFAULTS["ddq"], "default: URDF has no acceleration limit")
-    return out
-
-
-# What a URDF does not say: actuator data and gains, as marked placeholders. Each entry is a
-# top-level section: the comment lines (constant text) written above it, and its data.
-FAMILY_SECTIONS = {
-    "rigid": [(("PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",),
-               {"control": {"computed_torque": {"omega_n": 20, "zeta": 1}}})],
-    "elastic": [(("PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), reflected motor",
-                  "inertia B (kg m^2) and motor damping D_m for your robot (a scalar applies to every joint)."),
-                 {"elastic": {"stiffness": 5000.0, "motor_inertia": 0.3, "motor_damping": 0.0}}),
-                (("PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",),
-                 {"control": {"tracking": {"poles": [-20, -20, -20, -20]}}})],
-}
-HEADER = ("Imported by vsagen import-urdf {version}: where from, the fixed joints merged, the joints locked",
-          "and the names changed into C identifiers are under 'imported'.")
-
-
-def _floats(values) -> list[float]:
-    return [_clean(v) + 0.0 for v in values]  # + 0.0: -0.0 is written 0.0
-
-
-def _link(body: Body, link: str, joint: str, parent: str) -> dict:
-    i = body.inertial.inertia
-    return {"name": link, "parent": parent,
-            "joint": {"name": joint, "type": MOVING[body.joint.type], "axis": _floats(body.joint.axis),
-                      "origin": {"xyz": _floats(body.xyz), "rpy": _floats(body.rpy)},
-                      "damping": _clean(body.joint.damping) + 0.0},
-            "mass": _clean(body.inertial.mass) + 0.0, "com": _floats(body.inertial.com),
-            "inertia": dict(zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"),
-                                _floats((i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]))))}
-
-
-def _dump(comments: tuple[str, ...], section: dict) -> str:
-    """One top-level section by the YAML emitter, below comment lines of constant text."""
-    text = yaml.safe_dump(section, sort_keys=False, default_flow_style=None, allow_unicode=False, width=100)
-    return "".join(f"# {line}\n" for line in comments) + text
-
-
-def _render(robot: str, source: Path, data: bytes, name: str, family: str, bodies: list[Body], merged: list[str],
-            locked: tuple[str, ...]) -> str:
-    """The model YAML: a document built as data and written by the YAML emitter (URDF text is only
-    ever a YAML string, never part of a line of YAML we compose), read back to prove it."""
-    link_names, joint_names = {"base"}, set()
-    names = [(identifier(b.link, link_names), identifier(b.joint.name, joint_names)) for b in bodies]
-    renamed = [{"urdf": raw, "name": new} for b, pair in zip(bodies, names)
-               for raw, new in zip((b.link, b.joint.name), pair) if raw != new]
-    ranges = [_range(b.joint) for b in bodies]
-    imported = {"from": source.name, "sha256": hashlib.sha256(data).hexdigest(), "vsagen": __version__,
-                "robot": robot, "merged_fixed_joints": merged, "locked_joints": list(locked), "renamed": renamed,
-                "range_sources": {key: [r[key][1] for r in ranges] for key in RANGE_KEYS}}
-    sections = [((), {"name": name, "family": family,
-                      "description": sanitized(f"{robot} from {source.name}, {len(bodies)} joints (URDF import)"),
-                      "gravity": [0.0, 0.0, -9.81]}),
-                ((), {"links": [_link(b, link, joint, names[b.parent][0] if b.parent >= 0 else "base")
-                                for b, (link, joint) in zip(bodies, names)]}),
-                ((), {"ranges": {key: [list(r[key][0]) for r in ranges] for key in RANGE_KEYS}}),
-                *FAMILY_SECTIONS[family],
-                ((), {"imported": imported})]
-    text = "".join(f"# {line}\n" for line in HEADER).format(version=__version__)
-    text += "".join(_dump(comments, section) for comments, section in sections)
-    document = {key: value for _, section in sections for key, value in section.items()}
-    if yaml.safe_load(text) != document:  # the emitter's output must read back as exactly the data
-        raise AssertionError("import-urdf: the written YAML does not read back as the document")
-    return text
-
-
-def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]) -> str:
-    """The text of a complete model YAML for the URDF at `path` (see the module docstring)."""
+def read_urdf(path: Path, lock: tuple[str, ...]) -> UrdfRobot:
+    """The URDF at `path` with the joints in `lock` fixed at zero (see the module docstring)."""
     reader = _Reader(path)
-    if family not in FAMILY_SECTIONS:
-        raise reader.error(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILY_SECTIONS)}")
-    if name is not None and not is_identifier_name(name):
-        raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
     root, data = reader.root()
     links: dict[str, Inertial] = {}
     for element in root.findall("link"):
@@ -424,7 +340,6 @@ def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]
         raise reader.error("the URDF has no moving joint (revolute, continuous or prismatic)")
     if len(bodies) > MAX_JOINTS:
         raise reader.error(f"{len(bodies)} moving joints, the limit is {MAX_JOINTS}")
-    robot = root.get("name") or path.stem
-    model = name or identifier(robot.lower(), set())
-    merged = [j.name for j in joints if j.type == "fixed" and j.name not in lock]
-    return _render(robot, path, data, model, family, bodies, merged, tuple(j for j in declared if j in lock))
+    merged = tuple(j.name for j in joints if j.type == "fixed" and j.name not in lock)
+    return UrdfRobot(root.get("name") or path.stem, data, tuple(bodies), merged,
+                     tuple(j for j in declared if j in lock))

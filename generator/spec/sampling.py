@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .experiment import STATE_BLOCKS
-from .spec import ModelSpec
+from .schema import ModelSpec
 
 # argument name -> the declared range it is drawn from
 _RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_d": "ddq", "tau": "tau",

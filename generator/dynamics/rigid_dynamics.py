@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy
 
+from ..spec.expressions import to_casadi
+from ..spec.schema import Explicit, ModelSpec, Tree
 from . import multibody as mb
 from . import taylor
-from .expressions import to_casadi
-from .spec import Explicit, ModelSpec, Tree
 
 
 @dataclass(frozen=True)

@@ -10,10 +10,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..families.model import BuiltModel
+from ..spec.sampling import Sampler
 from .ccompile import Library
-from .model import BuiltModel
 from .results import measured, relative_error, worst
-from .sampling import Sampler
 
 FD_STEP = 1e-3
 FD_TOLERANCE = 1e-7
@@ -135,105 +135,117 @@ def _feedforward_state(model: BuiltModel, jets: list[list[np.ndarray]], outputs:
     return x_d, u_d
 
 
-def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
-    """Lie-derivative chains, Q, Ψ⁻¹, linearizing control, feedforward and controller, along the flow.
+class _Chains:
+    """The output chains of a linearized model, evaluated through its compiled functions.
 
     z stacks each output chain's derivatives y, ẏ, …, y^(r−1); the top derivatives satisfy
-    y^(r) = α(x) + Q(x) u, checked against d/dt of z's last block of each chain.
+    y^(r) = α(x) + Q(x) u. Each method is one check at one seeded sample (its relative error).
     """
-    spec = model.spec
-    call = _caller(lib, model)
-    chains = model.chains
-    stiffness_gains = spec.stiffness_gains.coefficients if spec.stiffness_gains else ()
-    gains = {"q": spec.gains.coefficients, "k": stiffness_gains, "sigma": stiffness_gains}
-    starts, offset = [], 0
-    for _, size, degree in chains:
-        starts.append(offset)
-        offset += size * degree
 
-    def block(z, c, j):
-        size = chains[c][1]
-        return z[starts[c] + j * size: starts[c] + (j + 1) * size]
+    def __init__(self, lib: Library, model: BuiltModel, sampler: Sampler):
+        spec = model.spec
+        self.lib, self.model, self.sampler = lib, model, sampler
+        self.call = _caller(lib, model)
+        self.chains = model.chains
+        stiffness_gains = spec.stiffness_gains.coefficients if spec.stiffness_gains else ()
+        self.gains = {"q": spec.gains.coefficients, "k": stiffness_gains, "sigma": stiffness_gains}
+        self.starts, offset = [], 0
+        for _, size, degree in self.chains:
+            self.starts.append(offset)
+            offset += size * degree
 
-    def tops(z):
-        return np.concatenate([block(z, c, chains[c][2] - 1) for c in range(len(chains))])
+    def block(self, z, c, j):
+        size = self.chains[c][1]
+        return z[self.starts[c] + j * size: self.starts[c] + (j + 1) * size]
 
-    def along(x, u, p, pick):
+    def tops(self, z):
+        return np.concatenate([self.block(z, c, self.chains[c][2] - 1) for c in range(len(self.chains))])
+
+    def along(self, x, u, p, pick):
         """d/dt pick(psi(x)) along ẋ = f(x) + G(x) u."""
-        dx = call("dynamics", x, u, p=p)[0]
-        return derivative(lambda t: pick(call("psi", x + t * dx, p=p)[0]))
+        dx = self.call("dynamics", x, u, p=p)[0]
+        return derivative(lambda t: pick(self.call("psi", x + t * dx, p=p)[0]))
 
-    def q_matrix(x, p):
-        m = sum(size for _, size, _ in chains)
-        return call("decoupling", x, p=p)[0].reshape(m, -1)
+    def q_matrix(self, x, p):
+        m = sum(size for _, size, _ in self.chains)
+        return self.call("decoupling", x, p=p)[0].reshape(m, -1)
 
-    def draw():
-        return sampler.state(), sampler.value("u", 0), sampler.parameters()
+    def draw(self):
+        return self.sampler.state(), self.sampler.value("u", 0), self.sampler.parameters()
 
-    def inner() -> float:
+    def jets(self):
+        return [[self.sampler.range(r) for r in JET_RANGES[name][:degree + 1]] for name, _, degree in self.chains]
+
+    def inner(self) -> float:
         """Each derivative block is d/dt of the one before (z_{j+1} = d/dt z_j), for j ≥ 2 of the q chain."""
-        x, u, p = draw()
-        z = call("psi", x, p=p)[0]
-        return max(relative_error(along(x, u, p, lambda zz, c=c, j=j: block(zz, c, j)), block(z, c, j + 1))
-                   for c, (_, _, degree) in enumerate(chains) for j in range(degree - 1))
+        x, u, p = self.draw()
+        z = self.call("psi", x, p=p)[0]
+        return max(relative_error(self.along(x, u, p, lambda zz, c=c, j=j: self.block(zz, c, j)),
+                                  self.block(z, c, j + 1))
+                   for c, (_, _, degree) in enumerate(self.chains) for j in range(degree - 1))
 
-    def top() -> float:
-        x, u, p = draw()
-        return relative_error(along(x, u, p, tops), call("alpha", x, p=p)[0] + q_matrix(x, p) @ u)
+    def top(self) -> float:
+        x, u, p = self.draw()
+        return relative_error(self.along(x, u, p, self.tops), self.call("alpha", x, p=p)[0] + self.q_matrix(x, p) @ u)
 
-    def decoupling() -> float:
-        x, u, p = draw()
-        columns = [(along(x, u + e, p, tops) - along(x, u - e, p, tops)) / 2 for e in np.eye(len(u))]
-        return relative_error(np.column_stack(columns), q_matrix(x, p))
+    def decoupling(self) -> float:
+        x, u, p = self.draw()
+        columns = [(self.along(x, u + e, p, self.tops) - self.along(x, u - e, p, self.tops)) / 2
+                   for e in np.eye(len(u))]
+        return relative_error(np.column_stack(columns), self.q_matrix(x, p))
 
-    def round_trip() -> float:
-        x, _, p = draw()
-        return relative_error(call("psi_inv", call("psi", x, p=p)[0], p=p)[0], x)
+    def round_trip(self) -> float:
+        x, _, p = self.draw()
+        return relative_error(self.call("psi_inv", self.call("psi", x, p=p)[0], p=p)[0], x)
 
-    def linearizing() -> float:
-        x, _, p = draw()
-        v = sampler.value("v", 0)
-        u = call("linearizing_control", x, v, p=p)[0]
-        return relative_error(along(x, u, p, tops), v, call("alpha", x, p=p)[0])
+    def linearizing(self) -> float:
+        x, _, p = self.draw()
+        v = self.sampler.value("v", 0)
+        u = self.call("linearizing_control", x, v, p=p)[0]
+        return relative_error(self.along(x, u, p, self.tops), v, self.call("alpha", x, p=p)[0])
 
-    def jets():
-        return [[sampler.range(r) for r in JET_RANGES[name][:degree + 1]] for name, _, degree in chains]
-
-    def feedforward() -> float:
+    def feedforward(self) -> float:
         """The plant in the feedforward state, driven by the feedforward input, has z = the jets below
         the top and top derivatives = the jets' top entries."""
-        j, p = jets(), sampler.parameters()
+        j, p = self.jets(), self.sampler.parameters()
         flat = [v for chain in j for v in chain]
-        names = [name for name, _, _ in lib.functions["feedforward"].outputs]
-        x_d, u_d = _feedforward_state(model, j, dict(zip(names, call("feedforward", *flat, p=p))))
+        names = [name for name, _, _ in self.lib.functions["feedforward"].outputs]
+        x_d, u_d = _feedforward_state(self.model, j, dict(zip(names, self.call("feedforward", *flat, p=p))))
         z_d = np.concatenate([v for chain in j for v in chain[:-1]])
         top_d = np.concatenate([chain[-1] for chain in j])
-        return max(relative_error(call("psi", x_d, p=p)[0], z_d),
-                   relative_error(along(x_d, u_d, p, tops), top_d, call("alpha", x_d, p=p)[0]))
+        return max(relative_error(self.call("psi", x_d, p=p)[0], z_d),
+                   relative_error(self.along(x_d, u_d, p, self.tops), top_d, self.call("alpha", x_d, p=p)[0]))
 
-    def controller() -> float:
-        x, _, p = draw()
-        j = jets()
-        z = call("psi", x, p=p)[0]
-        v = np.concatenate([chain[-1] + sum(np.array(gains[name][i]) * (chain[i] - block(z, c, i)) for i in range(degree))
-                            for c, ((name, _, degree), chain) in enumerate(zip(chains, j))])
+    def controller(self) -> float:
+        x, _, p = self.draw()
+        j = self.jets()
+        z = self.call("psi", x, p=p)[0]
+        v = np.concatenate([chain[-1] + sum(np.array(self.gains[name][i]) * (chain[i] - self.block(z, c, i))
+                                            for i in range(degree))
+                            for c, ((name, _, degree), chain) in enumerate(zip(self.chains, j))])
         flat = [v_ for chain in j for v_ in chain]
-        return relative_error(call("controller", x, *flat, p=p)[0], call("linearizing_control", x, v, p=p)[0])
+        return relative_error(self.call("controller", x, *flat, p=p)[0],
+                              self.call("linearizing_control", x, v, p=p)[0])
 
+
+def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """Lie-derivative chains, Q, Ψ⁻¹, linearizing control, feedforward and controller, along the flow
+    (y^(r) = α(x) + Q(x) u checked against d/dt of z's last block of each chain; see `_Chains`)."""
+    checks = _Chains(lib, model, sampler)
     results = [
-        measured("z_(j+1) = d/dt z_j along f + G u (FD)", _worst(samples, inner), FD_TOLERANCE),
-        measured("top derivatives: alpha + Q u = d/dt z (FD)", _worst(samples, top), FD_TOLERANCE),
-        measured("Q = d(top derivatives)/du (FD)", _worst(samples, decoupling), FD_TOLERANCE),
-        measured("linearizing_control, dynamics: tops = v (FD, vs max|alpha|)", _worst(samples, linearizing),
+        measured("z_(j+1) = d/dt z_j along f + G u (FD)", _worst(samples, checks.inner), FD_TOLERANCE),
+        measured("top derivatives: alpha + Q u = d/dt z (FD)", _worst(samples, checks.top), FD_TOLERANCE),
+        measured("Q = d(top derivatives)/du (FD)", _worst(samples, checks.decoupling), FD_TOLERANCE),
+        measured("linearizing_control, dynamics: tops = v (FD, vs max|alpha|)", _worst(samples, checks.linearizing),
                  FD_TOLERANCE),
-        measured("controller = linearizing_control(v = top_d + P (z_d - z))", _worst(samples, controller),
+        measured("controller = linearizing_control(v = top_d + P (z_d - z))", _worst(samples, checks.controller),
                  IDENTITY_TOLERANCE),
     ]
     if model.has("psi_inv"):  # absent when Ψ is no diffeomorphism (input-output linearization only)
-        results.append(measured("psi_inv(psi(x)) = x", _worst(samples, round_trip), IDENTITY_TOLERANCE))
+        results.append(measured("psi_inv(psi(x)) = x", _worst(samples, checks.round_trip), IDENTITY_TOLERANCE))
     if model.has("feedforward"):
-        results.append(measured("feedforward reproduces the jets (FD, vs max|alpha|)", _worst(samples, feedforward),
-                                FD_TOLERANCE))
+        results.append(measured("feedforward reproduces the jets (FD, vs max|alpha|)",
+                                _worst(samples, checks.feedforward), FD_TOLERANCE))
     return results
 
 

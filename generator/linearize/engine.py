@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .errors import UserError
+from ..errors import UserError
 
 NUMERIC_ZERO = 1e-12
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .spec import ModelSpec
+from ..spec.schema import ModelSpec
 
 
 @dataclass(frozen=True)

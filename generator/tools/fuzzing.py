@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .codegen import _environment
-from .freetext import FreeText
-from .model import GUARD_STATUSES, BuiltModel
-from .sampling import Sampler
+from ..emit.codegen import _environment
+from ..emit.escape import FreeText
+from ..families.model import GUARD_STATUSES, BuiltModel
+from ..spec.sampling import Sampler
 
 FUZZ_FLAGS = ("-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=undefined")
 SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer")

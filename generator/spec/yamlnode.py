@@ -15,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-from .errors import Location, UserError
+from ..errors import Location, UserError
 
 MAX_FILE_BYTES = 1 << 20
 

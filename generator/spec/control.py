@@ -1,0 +1,99 @@
+"""The control laws of a model: computed-torque gains (rigid) and tracking poles or gains.
+
+Computed torque: ë + K_v ė + K_p e = 0 (K_p = ω_n², K_v = 2 ζ ω_n when given so). Tracking of an
+output of relative degree r: e^(r) + P_{r-1} e^(r-1) + … + P_0 e = 0, from poles or gains.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .yamlnode import Node
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Computed-torque gains: ë + K_v ė + K_p e = 0, K_p = ω_n², K_v = 2 ζ ω_n when given so."""
+
+    kp: tuple[float, ...]
+    kv: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class TrackingGains:
+    """Tracking law v = y_d^(r) + Σ_j P_j (y_d^(j) − y^(j)); coefficients[j] is diag(P_j) per joint.
+
+    With error e = y_d − y the closed loop is e^(r) + P_{r-1} e^(r-1) + … + P_0 e = 0; given poles
+    λ_1..λ_r its characteristic polynomial is Π (s − λ_i) = s^r + Σ_j P_j s^j.
+    """
+
+    coefficients: tuple[tuple[float, ...], ...]
+
+
+def _per_joint(node: Node, n: int, what: str, positive: bool = False) -> tuple[float, ...]:
+    """A scalar broadcast to all joints, or a list of n numbers."""
+    values = [item.number() for item in node.sequence(n)] if node.is_sequence() else [node.number()] * n
+    if positive and any(v <= 0 for v in values):
+        raise node.error(f"{what} must be positive, found {values}")
+    return tuple(values)
+
+
+def _computed_torque(law: Node, n: int) -> Gains:
+    gains = law.mapping(("kp", "kv", "omega_n", "zeta"))
+    if set(gains) == {"kp", "kv"}:
+        return Gains(_per_joint(gains["kp"], n, "kp", True), _per_joint(gains["kv"], n, "kv", True))
+    if set(gains) == {"omega_n", "zeta"}:
+        omega = _per_joint(gains["omega_n"], n, "omega_n", True)
+        zeta = _per_joint(gains["zeta"], n, "zeta", True)
+        return Gains(tuple(w * w for w in omega), tuple(2 * z * w for z, w in zip(zeta, omega)))
+    raise law.error("give either 'kp' and 'kv', or 'omega_n' and 'zeta'")
+
+
+def _poles(node: Node, order: int) -> np.ndarray:
+    """Poles of one joint: numbers (real poles) or [re, im] pairs (the pair re ± i im)."""
+    roots: list[complex] = []
+    for item in node.sequence():
+        if item.is_sequence():
+            re, im = (v.number() for v in item.sequence(2))
+            roots += [complex(re, im), complex(re, -im)]
+        else:
+            roots.append(complex(item.number()))
+    if len(roots) != order:
+        raise node.error(f"expected {order} poles (a [re, im] pair counts as two), found {len(roots)}")
+    if any(r.real >= 0 for r in roots):
+        raise node.error(f"poles must have negative real parts for a stable tracking error, found {roots}")
+    return np.real(np.poly(roots))[::-1][:order]  # P_0 .. P_{r-1}
+
+
+def _tracking(law: Node, n: int, order: int) -> TrackingGains:
+    """`poles` / `gains` apply to every joint; `*_per_joint` give one list per joint."""
+    keys = ("poles", "gains", "poles_per_joint", "gains_per_joint")
+    fields = law.mapping(keys)
+    if len(fields) != 1:
+        raise law.error(f"give exactly one of {', '.join(keys)}")
+    key, node = next(iter(fields.items()))
+    items = node.sequence(n) if key.endswith("_per_joint") else [node] * n
+    if key.startswith("poles"):
+        rows = [_poles(item, order) for item in items]
+    else:
+        rows = [np.array([v.number() for v in item.sequence(order)]) for item in items]
+        if any(np.any(r <= 0) for r in rows):
+            raise node.error("tracking gains must be positive (necessary for a stable error dynamics)")
+    return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
+
+
+def gains(node: Node | None, root: Node, family: str, n: int,
+           order: int) -> tuple[Gains | TrackingGains, TrackingGains | None]:
+    """The control section: computed-torque gains (rigid) or tracking gains of order `order`, plus the
+    stiffness chain's (order 2) for vsa and antagonistic."""
+    laws = {"rigid": ("computed_torque",), "elastic": ("tracking",), "vsa": ("tracking", "stiffness_tracking"),
+            "antagonistic": ("tracking", "stiffness_tracking")}[family]
+    if node is None:
+        raise root.error(f"missing required field 'control' ({', '.join('control.' + law for law in laws)})")
+    fields = node.mapping(laws, laws)
+    if family == "rigid":
+        return _computed_torque(fields["computed_torque"], n), None
+    stiffness = _tracking(fields["stiffness_tracking"], n, 2) if "stiffness_tracking" in fields else None
+    return _tracking(fields["tracking"], n, order), stiffness

@@ -1,0 +1,186 @@
+"""spec stage: read a model YAML, validate every field, return a frozen `ModelSpec`.
+
+Numeric parameters may be numbers or formulas of earlier parameters; they are folded to
+floats here. Runtime parameters stay symbols (they become the input ``p`` of every generated
+function) and carry a default value used by the checks. Link inertial data and explicit
+M(q), N(q, q̇) entries are sympy expressions over the runtime parameters (and, for explicit
+models, the joint symbols ``q1..qn``, ``dq1..dqn``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import sympy
+
+from . import actuators
+from . import experiment as experiments
+from .actuators import Antagonistic, Transmission, VariableStiffness
+from .control import Gains, TrackingGains
+from .control import gains as control_gains
+from .freetext import check_description
+from .robot import Explicit, Tree, explicit, tree
+from .scope import Scope, check_identifier, is_identifier_name
+from .yamlnode import Node, load_file
+
+FAMILIES = ("rigid", "elastic", "vsa", "antagonistic")
+# time derivatives of each output the tracking law feeds back (its relative degree)
+TRACKING_ORDER = {"elastic": 4, "vsa": 4, "antagonistic": 4}  # antagonistic visco-elastic: 3
+PRECISIONS = ("double", "float")
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    name: str
+    family: str
+    source: str  # the model file's name, as generated files quote it (no directories)
+    source_sha256: str
+    description: str
+    precision: str
+    parameters: tuple[tuple[str, float], ...]
+    runtime_parameters: tuple[tuple[sympy.Symbol, float], ...]
+    robot: Tree | Explicit
+    joint_names: tuple[str, ...]
+    ranges: tuple[tuple[str, tuple[tuple[float, float], ...]], ...]
+    gains: Gains | TrackingGains
+    transmission: Transmission | None = None
+    variable_stiffness: VariableStiffness | None = None
+    path: str = ""  # the model file as the user named it, for messages
+    antagonistic: Antagonistic | None = None
+    stiffness_gains: TrackingGains | None = None  # vsa: the k chain, order 2
+    experiment: experiments.Experiment | None = None  # what `vsagen simulate` runs (generator/experiment.py)
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+    def range(self, name: str) -> tuple[tuple[float, float], ...]:
+        return dict(self.ranges)[name]
+
+
+TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
+            "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "ranges", "control",
+            "experiment", "imported")
+IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
+                 "range_sources")
+# q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
+# k, dk, ddk: variable joint stiffness and its rates (vsa)
+RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "q3": (-20.0, 20.0),
+                  "q4": (-100.0, 100.0), "tau": (-10.0, 10.0), "deflection": (-0.05, 0.05),
+                  "k": (50.0, 500.0), "dk": (-50.0, 50.0), "ddk": (-200.0, 200.0),
+                  "s": (0.0, 1.0), "ds": (-1.0, 1.0), "tau_k": (-10.0, 10.0),
+                  "sigma": (5.0, 50.0), "dsigma": (-10.0, 10.0), "ddsigma": (-100.0, 100.0)}
+
+
+def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[str, float], ...]:
+    if node is None:
+        return ()
+    out = []
+    for name, value_node in node.entries():
+        if name in ("q", "dq") or re.fullmatch(r"d?q\d+", name):
+            raise value_node.error(f"parameter name '{name}' is reserved for joint variables")
+        if not is_identifier_name(name):
+            raise value_node.error(f"parameter name '{name}' is not a valid identifier")
+        value = scope.number(value_node) if not runtime else value_node.number()
+        scope.define(value_node, name, value, runtime)
+        out.append((name, value))
+    return tuple(out)
+
+
+RANGE_KEYS = {"rigid": ("q", "dq", "ddq", "tau"), "elastic": ("q", "dq", "ddq", "q3", "q4", "tau", "deflection")}
+RANGE_KEYS["vsa"] = RANGE_KEYS["elastic"] + ("k", "dk", "ddk")
+RANGE_KEYS["antagonistic"] = RANGE_KEYS["elastic"] + ("s", "ds", "tau_k", "sigma", "dsigma", "ddsigma")
+
+
+def _ranges(node: Node | None, family: str, n: int) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:
+    """Per-joint [lo, hi] of each quantity the checks sample (the family's keys only)."""
+    keys = RANGE_KEYS[family]
+    fields = node.mapping(keys) if node is not None else {}
+    out = []
+    for name, default in ((k, RANGE_DEFAULTS[k]) for k in keys):
+        if name not in fields:
+            out.append((name, (default,) * n))
+            continue
+        items = fields[name].sequence()
+        if items and items[0].is_sequence():
+            pairs = [tuple(p.number() for p in item.sequence(2)) for item in fields[name].sequence(n)]
+        else:
+            pairs = [tuple(p.number() for p in fields[name].sequence(2))] * n
+        for lo, hi in pairs:
+            if not lo < hi:
+                raise fields[name].error(f"range [{lo:g}, {hi:g}] is empty: the lower bound must be below the upper")
+        out.append((name, tuple(pairs)))
+    return tuple(out)
+
+
+def _imported(node: Node | None) -> None:
+    """`imported`: where import-urdf took the model from. Data for people (URDF names as they were);
+    validated for shape, never emitted."""
+    if node is None:
+        return
+    fields = node.mapping(IMPORTED_KEYS)
+    for key in ("from", "sha256", "vsagen", "robot"):
+        if key in fields:
+            fields[key].string()
+    for key in ("merged_fixed_joints", "locked_joints"):
+        for item in fields[key].sequence() if key in fields else []:
+            item.string()
+    for item in fields["renamed"].sequence() if "renamed" in fields else []:
+        for value in item.mapping(("urdf", "name"), ("urdf", "name")).values():
+            value.string()
+    for _, sources in fields["range_sources"].entries() if "range_sources" in fields else []:
+        for item in sources.sequence():
+            item.string()
+
+
+def load_spec(path: Path) -> ModelSpec:
+    """Read and validate the model file at `path`."""
+    root = load_file(path)
+    fields = root.mapping(TOP_KEYS, ("name", "family"))
+    name = check_identifier(fields["name"], "model name")
+    _imported(fields.get("imported"))
+    family = fields["family"].string()
+    if family not in FAMILIES:
+        raise fields["family"].error(f"unknown family '{family}'; supported: {', '.join(FAMILIES)}")
+    precision = fields["precision"].string() if "precision" in fields else "double"
+    if precision not in PRECISIONS:
+        raise fields["precision"].error(f"precision must be one of {', '.join(PRECISIONS)}")
+    scope = Scope()
+    parameters = _parameters(scope, fields.get("parameters"), runtime=False)
+    _parameters(scope, fields.get("runtime_parameters"), runtime=True)
+    if ("links" in fields) == ("explicit" in fields):
+        raise root.error("declare the robot either as a kinematic tree ('links') or by formulas ('explicit'), "
+                         "exactly one of them")
+    if "links" in fields:
+        robot: Tree | Explicit = tree(scope, fields["links"], fields.get("gravity"))
+        joint_names = tuple(link.joint.name for link in robot.links)
+    else:
+        if "gravity" in fields:
+            raise fields["gravity"].error("'gravity' belongs to a kinematic tree; explicit models put g(q) in 'bias'")
+        robot = explicit(scope, fields["explicit"])
+        joint_names = tuple(s.name for s in robot.q)
+    n = len(joint_names)
+    ranges = _ranges(fields.get("ranges"), family, n)
+    antagonistic = actuators.antagonistic(scope, fields.get("antagonistic"), root, family, n)
+    if antagonistic is not None:
+        actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
+                                        dict(ranges)["s"], dict(scope.runtime))
+    order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
+    gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order)
+    return ModelSpec(
+        name=name, family=family, source=path.name, path=str(path),
+        source_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        description=check_description(fields["description"]) if "description" in fields else "",
+        precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
+        robot=robot, joint_names=joint_names, ranges=ranges,
+        gains=gains, stiffness_gains=stiffness_gains,
+        transmission=actuators.transmission(scope, fields.get("elastic"), root, family, n),
+        variable_stiffness=actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n),
+        antagonistic=antagonistic,
+        experiment=experiments.parse(fields.get("experiment"), family, n,
+                                     tuple(s.name for s, _ in scope.runtime), dict(ranges)),
+    )

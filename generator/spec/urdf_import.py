@@ -1,0 +1,133 @@
+"""`vsagen import-urdf`: a URDF (read and merged by `urdf`) -> the text of a model YAML.
+
+The document is built as data and written by the YAML emitter, one top-level section at a time
+under comment lines of constant text: URDF text (robot, link and joint names, the file name) is
+only ever a YAML string, in the `imported` section, and the output is read back to prove it.
+Link and joint names become unique C identifiers; the q, dq, tau ranges come from `<limit>`;
+what a URDF does not say (actuator data, gains) is written as marked placeholders.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from pathlib import Path
+
+import yaml
+
+from ..errors import Location, UserError
+from ..version import __version__
+from .freetext import sanitized
+from .schema import RANGE_DEFAULTS
+from .scope import is_identifier_name
+from .urdf import MOVING, Body, UrdfJoint, UrdfRobot, clean, read_urdf
+
+RANGE_KEYS = ("q", "dq", "ddq", "tau")
+
+
+def identifier(raw: str, taken: set[str]) -> str:
+    """`raw` as a C identifier not in `taken` (which it joins): other characters become '_', a keyword
+    gets a trailing '_', a name already taken a suffix _2, _3, ..."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", raw) or "_"
+    name = "_" + name if name[0].isdigit() else name
+    name = name if is_identifier_name(name) else name + "_"
+    stem, k = name, 2
+    while name in taken:
+        name, k = f"{stem}_{k}", k + 1
+    taken.add(name)
+    return name
+
+
+def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
+    """Per quantity: (lower, upper) and where it came from."""
+    limit = joint.limit
+    out = {}
+    if joint.type == "continuous":
+        out["q"] = ((-math.pi, math.pi), "continuous")
+    elif limit.get("lower", 0.0) < limit.get("upper", 0.0):
+        out["q"] = ((limit["lower"], limit["upper"]), "URDF limit")
+    else:
+        out["q"] = (RANGE_DEFAULTS["q"], "no URDF limit: default")
+    for key, attribute in (("dq", "velocity"), ("tau", "effort")):
+        value = limit.get(attribute, 0.0)
+        out[key] = ((-value, value), "URDF limit") if value > 0 else (RANGE_DEFAULTS[key], "no URDF limit: default")
+    out["ddq"] = (RANGE_DEFAULTS["ddq"], "default: URDF has no acceleration limit")
+    return out
+
+
+# What a URDF does not say: actuator data and gains, as marked placeholders. Each entry is a
+# top-level section: the comment lines (constant text) written above it, and its data.
+FAMILY_SECTIONS = {
+    "rigid": [(("PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",),
+               {"control": {"computed_torque": {"omega_n": 20, "zeta": 1}}})],
+    "elastic": [(("PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), reflected motor",
+                  "inertia B (kg m^2) and motor damping D_m for your robot (a scalar applies to every joint)."),
+                 {"elastic": {"stiffness": 5000.0, "motor_inertia": 0.3, "motor_damping": 0.0}}),
+                (("PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",),
+                 {"control": {"tracking": {"poles": [-20, -20, -20, -20]}}})],
+}
+HEADER = ("Imported by vsagen import-urdf {version}: where from, the fixed joints merged, the joints locked",
+          "and the names changed into C identifiers are under 'imported'.")
+
+
+def _floats(values) -> list[float]:
+    return [clean(v) + 0.0 for v in values]  # + 0.0: -0.0 is written 0.0
+
+
+def _link(body: Body, link: str, joint: str, parent: str) -> dict:
+    i = body.inertial.inertia
+    return {"name": link, "parent": parent,
+            "joint": {"name": joint, "type": MOVING[body.joint.type], "axis": _floats(body.joint.axis),
+                      "origin": {"xyz": _floats(body.xyz), "rpy": _floats(body.rpy)},
+                      "damping": clean(body.joint.damping) + 0.0},
+            "mass": clean(body.inertial.mass) + 0.0, "com": _floats(body.inertial.com),
+            "inertia": dict(zip(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"),
+                                _floats((i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]))))}
+
+
+def _dump(comments: tuple[str, ...], section: dict) -> str:
+    """One top-level section by the YAML emitter, below comment lines of constant text."""
+    text = yaml.safe_dump(section, sort_keys=False, default_flow_style=None, allow_unicode=False, width=100)
+    return "".join(f"# {line}\n" for line in comments) + text
+
+
+def _render(robot: UrdfRobot, source: Path, name: str, family: str) -> str:
+    """The model YAML: a document built as data and written by the YAML emitter (URDF text is only
+    ever a YAML string, never part of a line of YAML we compose), read back to prove it."""
+    link_names, joint_names = {"base"}, set()
+    bodies = robot.bodies
+    names = [(identifier(b.link, link_names), identifier(b.joint.name, joint_names)) for b in bodies]
+    renamed = [{"urdf": raw, "name": new} for b, pair in zip(bodies, names)
+               for raw, new in zip((b.link, b.joint.name), pair) if raw != new]
+    ranges = [_range(b.joint) for b in bodies]
+    imported = {"from": source.name, "sha256": hashlib.sha256(robot.data).hexdigest(), "vsagen": __version__,
+                "robot": robot.name, "merged_fixed_joints": list(robot.merged), "locked_joints": list(robot.locked),
+                "renamed": renamed,
+                "range_sources": {key: [r[key][1] for r in ranges] for key in RANGE_KEYS}}
+    sections = [((), {"name": name, "family": family,
+                      "description": sanitized(f"{robot.name} from {source.name}, {len(bodies)} joints (URDF import)"),
+                      "gravity": [0.0, 0.0, -9.81]}),
+                ((), {"links": [_link(b, link, joint, names[b.parent][0] if b.parent >= 0 else "base")
+                                for b, (link, joint) in zip(bodies, names)]}),
+                ((), {"ranges": {key: [list(r[key][0]) for r in ranges] for key in RANGE_KEYS}}),
+                *FAMILY_SECTIONS[family],
+                ((), {"imported": imported})]
+    text = "".join(f"# {line}\n" for line in HEADER).format(version=__version__)
+    text += "".join(_dump(comments, section) for comments, section in sections)
+    document = {key: value for _, section in sections for key, value in section.items()}
+    if yaml.safe_load(text) != document:  # the emitter's output must read back as exactly the data
+        raise AssertionError("import-urdf: the written YAML does not read back as the document")
+    return text
+
+
+def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]) -> str:
+    """The text of a complete model YAML for the URDF at `path`, `lock`ed joints fixed at zero."""
+    if family not in FAMILY_SECTIONS:
+        raise UserError(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILY_SECTIONS)}",
+                        Location(str(path)))
+    if name is not None and not is_identifier_name(name):
+        raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
+    robot = read_urdf(path, lock)
+    model = name or identifier(robot.name.lower(), set())
+    return _render(robot, path, model, family)

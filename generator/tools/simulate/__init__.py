@@ -1,0 +1,25 @@
+"""`vsagen simulate`: the generated C controller in closed loop with an independently integrated plant.
+
+The controller is the compiled generated C (`controller`; `computed_torque` for rigid models),
+called at a fixed rate with zero-order hold, as firmware calls it. For the direct VSA model the
+extension states (k, k̇) are the controller's own and are advanced by the generated
+`extension_step`; the physical stiffness command τ_k = k is held over the sample interval.
+The antagonistic momentum observer runs as the generated `observer_step`.
+
+The plant is the model's symbolic `dynamics` (built from a possibly mismatched spec: scaled
+masses, other runtime parameter values), integrated by CVODES with tight tolerances between
+samples; an external torque enters through `dynamics_load` or as M(q)⁻¹ τ_ext on q̈. Errors are
+those of the true plant state, never of the noisy measurement.
+
+Modules, along the seams of a run: `controller` (the C library), `plant` (the integrated plant
+and its initial state), `loop` (the sampled closed loop), `metrics` (the result and its error
+figures), `plots` (CSV and figures), `arguments` and `command` (the command line).
+"""
+
+from .command import simulate_command
+from .controller import compile_library
+from .loop import run
+from .metrics import Result, summary
+from .plots import write_outputs
+
+__all__ = ["Result", "compile_library", "run", "simulate_command", "summary", "write_outputs"]

@@ -1,0 +1,157 @@
+"""The options of `vsagen simulate`: each overrides a field of the model's experiment section."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+from ...errors import UserError
+from ...spec.experiment import MAX_DURATION, MAX_STEPS, STATE_BLOCKS, STIFFNESS_KEY, Experiment, Load, parse
+from ...spec.yamlnode import load_file
+
+
+def add_arguments(parser) -> None:
+    """Options of `vsagen simulate`; each overrides the model's experiment section."""
+    parser.add_argument("model")
+    parser.add_argument("-o", "--output", help="directory for plots, CSV and summary (default simulation/<model>/)")
+    parser.add_argument("--precision", choices=("double", "float"), help="controller build (default: the model's)")
+    parser.add_argument("--duration", type=float, help="simulated time, s")
+    parser.add_argument("--rate", type=float, help="controller sample rate, Hz (default 1000)")
+    parser.add_argument("--transient", type=float, help="s excluded from the after-transient error figures")
+    parser.add_argument("--experiment", metavar="FILE", help="YAML file with an 'experiment' mapping to run instead "
+                        "of the model's")
+    parser.add_argument("--initial-error", action="append", default=[], metavar="OUTPUT=V[,V...]",
+                        help="initial error added to the reference at t = 0, e.g. q=0.02,-0.02 or k=10")
+    parser.add_argument("--mass-scale", type=float, help="plant link masses and inertias x this factor")
+    parser.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE",
+                        help="plant value of a runtime parameter (the controller keeps the model's)")
+    parser.add_argument("--noise", action="append", default=[], metavar="BLOCK=STD[,STD...]",
+                        help="Gaussian measurement noise on a state block, e.g. q=1e-5 or dq=1e-4")
+    parser.add_argument("--seed", type=int, help="seed of the measurement noise")
+    parser.add_argument("--load", metavar="T[,T...]", help="external joint torque step on the links, N m")
+    parser.add_argument("--load-start", type=float, help="time of the load step, s (default a third of the run)")
+    parser.add_argument("--load-end", type=float, help="end of the load, s (default: stays on)")
+    parser.add_argument("--observer-gain", metavar="L[,L...]", help="momentum observer gains, 1/s (antagonistic)")
+    parser.add_argument("--generated", metavar="DIR", help="committed output to compare with the simulated "
+                        "fresh rendering; a note says when it is not current (default generated/<model>/)")
+    parser.add_argument("--no-plots", action="store_true", help="write only the CSV and the summary")
+    parser.add_argument("--quiet", action="store_true", help="no progress display")
+
+
+def _cli_error(option: str, message: str) -> UserError:
+    return UserError(f"option {option}: {message}")
+
+
+def _cli_values(option: str, text: str, n: int) -> tuple[float, ...]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise _cli_error(option, f"expected numbers separated by commas, found '{text}'") from None
+    if not all(math.isfinite(v) for v in values):
+        raise _cli_error(option, f"values must be finite, found '{text}'")
+    if len(values) == 1:
+        values *= n
+    if len(values) != n:
+        raise _cli_error(option, f"expected 1 or {n} values (one per joint), found {len(values)}")
+    return tuple(values)
+
+
+def _cli_pairs(option: str, items: list[str]) -> list[tuple[str, str]]:
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise _cli_error(option, f"expected NAME=VALUE, found '{item}'")
+        out.append((name.strip(), value.strip()))
+    return out
+
+
+def from_arguments(args, base: Experiment, family: str, n: int, runtime_parameters: tuple[str, ...],
+                   ranges: dict) -> Experiment:
+    """The experiment to run: `--experiment FILE` or `base`, with the command-line overrides applied."""
+    if args.experiment:
+        root = load_file(Path(args.experiment)).mapping(("experiment",), ("experiment",))
+        base = parse(root["experiment"], family, n, runtime_parameters, ranges)
+    changes: dict = {}
+    for option, name in (("--duration", "duration"), ("--rate", "rate"), ("--transient", "transient")):
+        value = getattr(args, name)
+        if value is not None:
+            if not math.isfinite(value) or value < 0 or (name != "transient" and value == 0):
+                raise _cli_error(option, f"must be {'non-negative' if name == 'transient' else 'positive'}, "
+                                 f"found {value:g}")
+            changes[name] = value
+    duration = changes.get("duration", base.duration)
+    rate = changes.get("rate", base.rate)
+    if duration > MAX_DURATION or duration * rate > MAX_STEPS or rate > 1e6:
+        raise _cli_error("--duration/--rate", f"at most {MAX_DURATION:g} s, 1e6 Hz and {MAX_STEPS} samples")
+    if "transient" not in changes and base.transient >= duration:
+        changes["transient"] = 0.25 * duration  # a shortened run keeps a window to judge
+    if changes.get("transient", base.transient) >= duration:
+        raise _cli_error("--transient", "must be shorter than the duration")
+    changes.update(_state_changes(args, base, family, n, runtime_parameters))
+    changes.update(_load_changes(args, base, family, n, duration))
+    return replace(base, **changes)
+
+
+def _state_changes(args, base: Experiment, family: str, n: int, runtime_parameters: tuple[str, ...]) -> dict:
+    """Initial errors, the plant's mismatch, measurement noise and its seed."""
+    changes: dict = {}
+    key = STIFFNESS_KEY.get(family)
+    if args.initial_error:
+        errors = dict(base.initial_error)
+        for name, value in _cli_pairs("--initial-error", args.initial_error):
+            if name not in ("q",) + ((key,) if key else ()):
+                raise _cli_error("--initial-error", f"unknown output '{name}'; use q" + (f" or {key}" if key else ""))
+            errors[name] = _cli_values("--initial-error", value, n)
+        changes["initial_error"] = tuple(errors.items())
+    if args.mass_scale is not None:
+        if not 0.1 <= args.mass_scale <= 10:
+            raise _cli_error("--mass-scale", f"must be in [0.1, 10], found {args.mass_scale:g}")
+        changes["mass_scale"] = args.mass_scale
+    if args.plant_param:
+        params = dict(base.plant_parameters)
+        for name, value in _cli_pairs("--plant-param", args.plant_param):
+            if name not in runtime_parameters:
+                raise _cli_error("--plant-param", f"'{name}' is not a runtime parameter of the model"
+                                 + (f" (runtime parameters: {', '.join(runtime_parameters)})" if runtime_parameters
+                                    else " (it declares none)"))
+            params[name] = _cli_values("--plant-param", value, 1)[0]
+        changes["plant_parameters"] = tuple(params.items())
+    if args.noise:
+        noise = dict(base.noise)
+        for name, value in _cli_pairs("--noise", args.noise):
+            if name not in STATE_BLOCKS[family]:
+                raise _cli_error("--noise", f"unknown state block '{name}'; use one of {', '.join(STATE_BLOCKS[family])}")
+            values = _cli_values("--noise", value, n)
+            if min(values) < 0:
+                raise _cli_error("--noise", "standard deviations must not be negative")
+            noise[name] = values
+        changes["noise"] = tuple(noise.items())
+    if args.seed is not None:
+        if args.seed < 0:
+            raise _cli_error("--seed", "must not be negative")
+        changes["seed"] = args.seed
+    return changes
+
+
+def _load_changes(args, base: Experiment, family: str, n: int, duration: float) -> dict:
+    """The external load step and the momentum observer's gains."""
+    changes: dict = {}
+    if args.load is not None or args.load_start is not None or args.load_end is not None:
+        torque = _cli_values("--load", args.load, n) if args.load is not None else (base.load.torque if base.load else None)
+        if torque is None:
+            raise _cli_error("--load-start", "give the torque with --load")
+        start = args.load_start if args.load_start is not None else (base.load.start if base.load else duration / 3)
+        end = args.load_end if args.load_end is not None else (base.load.end if base.load else None)
+        if start < 0 or (end is not None and end <= start):
+            raise _cli_error("--load-start/--load-end", "the load must start at t >= 0 and end after it starts")
+        changes["load"] = Load(start, torque, end)
+    if args.observer_gain is not None:
+        if family != "antagonistic":
+            raise _cli_error("--observer-gain", "the momentum observer exists for the antagonistic family only")
+        gains = _cli_values("--observer-gain", args.observer_gain, n)
+        if min(gains) <= 0:
+            raise _cli_error("--observer-gain", "gains must be positive")
+        changes["observer_gains"] = gains
+    return changes

@@ -1,0 +1,72 @@
+"""The `vsagen simulate` command: load the model, compile its controller, run, write and judge."""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ...errors import UserError
+from ...families import build_model
+from ...spec import experiment as experiments
+from ...spec.schema import load_spec
+from .arguments import from_arguments
+from .controller import committed_note, compile_library
+from .loop import run
+from .metrics import summary
+from .plots import write_csv, write_plots
+
+
+def temporary_workdir() -> tempfile.TemporaryDirectory:
+    return tempfile.TemporaryDirectory(prefix="vsagen-simulate-")
+
+
+def simulate_command(args) -> int:
+    """`vsagen simulate`: exit 0 when the run stays finite and meets the experiment's `expect` bounds."""
+    spec = load_spec(Path(args.model))
+    model = build_model(spec)
+    if not (model.has("controller") or model.has("computed_torque")):
+        raise UserError(f"{spec.name}: no controller to simulate")
+    ranges = dict(spec.ranges)
+    base = spec.experiment or experiments.default(spec.family, spec.n, ranges)
+    runtime = tuple(s.name for s, _ in spec.runtime_parameters)
+    experiment = from_arguments(args, base, spec.family, spec.n, runtime, ranges)
+    precision = args.precision or spec.precision
+    output = Path(args.output) if args.output else Path("simulation") / spec.name
+    generated = Path(args.generated) if args.generated else Path("generated") / spec.name
+    note = committed_note(model, precision, generated)
+    if note:
+        print(note, file=sys.stderr)
+    if spec.experiment is None and not args.experiment:
+        print(f"{spec.name}: the model declares no experiment; running the default (a 0.3 rad move and back"
+              + (", a sinusoidal stiffness" if spec.family in experiments.STIFFNESS_KEY else "") + ")")
+    interactive = sys.stderr.isatty()
+
+    def progress(fraction: float) -> None:
+        text = f"  simulating {spec.name}: {fraction * experiment.duration:7.3f} / {experiment.duration:g} s ({fraction:4.0%})"
+        print("\r" + text if interactive else text, end="" if interactive else "\n", file=sys.stderr, flush=True)
+
+    with temporary_workdir() as work:
+        started = time.perf_counter()
+        library = compile_library(model, precision, Path(work))
+        compile_time = time.perf_counter() - started
+        steps = experiment.duration * experiment.rate
+        long_run = steps >= (2000 if interactive else 20000)
+        result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
+                     progress_every=0.05 if interactive else 0.25)
+    if interactive and long_run and not args.quiet:
+        print(file=sys.stderr)
+    output.mkdir(parents=True, exist_ok=True)
+    files = [write_csv(result, output / f"{spec.name}.csv")]
+    if not args.no_plots:
+        files = write_plots(result, output) + files
+    text = summary(result)
+    (output / f"{spec.name}_summary.txt").write_text(text + "\n")
+    print(text)
+    print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "
+          + ", ".join(str(f) for f in files))
+    failures = result.failures()
+    for failure in failures:
+        print(f"  FAILED: {failure}")
+    return 1 if failures else 0

@@ -1,0 +1,227 @@
+"""The sampled closed loop: at t_i = i dt the generated C controller reads the (noisy) plant
+state and the reference jets, its output is held over [t_i, t_i+1) (ZOH), and the plant is
+integrated across the interval with the external load of the experiment."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+
+from ...errors import UserError
+from ...families.model import BuiltModel
+from ...spec.experiment import STIFFNESS_KEY, Experiment
+from ...verify.ccompile import Library
+from .metrics import Result
+from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant
+
+DEFAULT_OBSERVER_GAIN = 50.0
+Q_JET = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
+STIFFNESS_JET = {"k": ("k_d", "dk_d", "ddk_d"), "sigma": ("sigma_d", "dsigma_d", "ddsigma_d")}
+
+
+class Controller:
+    """The generated functions a firmware loop calls, fed by input name: the control law
+    (`controller` or `computed_torque`), `feedforward` (recorded), the antagonistic momentum
+    observer, and the direct VSA model's `extension_step` with its states (k, k̇)."""
+
+    def __init__(self, model: BuiltModel, experiment: Experiment, library: Library, t: np.ndarray):
+        spec = model.spec
+        self.library, self.n, self.family = library, spec.n, spec.family
+        self.dt = 1.0 / experiment.rate
+        self.direct = self.family == "vsa" and spec.variable_stiffness.stiffness_model == "direct"
+        self.p = np.array(model.parameter_defaults, dtype=float)
+        r_q = model.chains[0][2] if model.chains else 2
+        self.q_jet = experiment.q.jet(t, 4)[:r_q + 1]
+        self.s_jet = experiment.stiffness.jet(t, 2) if experiment.stiffness is not None else None
+        self.key = STIFFNESS_KEY.get(self.family)
+        self.law = "computed_torque" if self.family == "rigid" else "controller"
+        self.law_inputs = [name for name, _, _ in library.functions[self.law].inputs]
+        self.ff_inputs = ([name for name, _, _ in library.functions["feedforward"].inputs]
+                          if "feedforward" in library.functions else None)
+        self.ff_names = [o for o, _, _ in library.functions["feedforward"].outputs] if self.ff_inputs else []
+        self.ff_records: dict[str, list] = {}
+        self.observer = self.family == "antagonistic" and "observer_step" in library.functions
+        self.gains = np.array(experiment.observer_gains or (DEFAULT_OBSERVER_GAIN,) * self.n)
+        self.tau_hat = np.zeros((len(t) - 1, self.n)) if self.observer else None
+        self.p_hat = None
+        self.extension = np.zeros((len(t), 2 * self.n)) if self.direct else None
+        self.calls = 0
+
+    def start(self, x0: np.ndarray) -> np.ndarray:
+        """The plant's part of the initial state x0; the direct VSA model keeps (k, k̇) as its own."""
+        if not self.direct:
+            return x0
+        self.extension[0] = x0[4 * self.n:]
+        return x0[:4 * self.n]
+
+    def jet_value(self, name: str, i: int):
+        if name in Q_JET:
+            return self.q_jet[Q_JET.index(name)][i]
+        if self.key and name in STIFFNESS_JET[self.key]:
+            return self.s_jet[STIFFNESS_JET[self.key].index(name)][i]
+        if name == "p":
+            return self.p
+        raise KeyError(name)
+
+    def command(self, i: int, measured: np.ndarray) -> np.ndarray:
+        """u at sample i from the measured plant state (RuntimeError when a call fails)."""
+        n = self.n
+        if self.family == "rigid":
+            args = [measured[:n], measured[n:2 * n]] + [self.jet_value(name, i) for name in self.law_inputs[2:]]
+        else:
+            x_ctrl = np.concatenate([measured, self.extension[i]]) if self.direct else measured
+            args = [x_ctrl] + [self.jet_value(name, i) for name in self.law_inputs[1:]]
+        u = self.library.call(self.law, *args)[0]
+        self.calls += 1
+        if self.ff_inputs:
+            values = self.library.call("feedforward", *[self.jet_value(m, i) for m in self.ff_inputs])
+            for name, value in zip(self.ff_names, values):
+                self.ff_records.setdefault(name, []).append(value)
+        if self.observer:
+            pc = [self.p] if len(self.p) else []
+            if i == 0:
+                self.p_hat = self.library.call("observer_init", measured, *pc)[0]
+            self.p_hat, self.tau_hat[i] = self.library.call("observer_step", measured, self.p_hat, self.gains,
+                                                            [self.dt], *pc)
+        return u
+
+    def plant_input(self, i: int, u: np.ndarray) -> np.ndarray:
+        """What the plant receives over [t_i, t_i+1); the direct VSA model advances its extension."""
+        if not self.direct:
+            return u
+        n = self.n
+        k_next, dk_next, tau_k = self.library.call("extension_step", self.extension[i, :n], self.extension[i, n:],
+                                                   u[n:], [self.dt])
+        self.extension[i + 1] = np.concatenate([k_next, dk_next])
+        return np.concatenate([u[:n], tau_k])
+
+
+def _load_torques(experiment: Experiment, t: np.ndarray, n: int) -> np.ndarray:
+    """τ_ext over each sample interval: the experiment's load step (zero without one)."""
+    dt = 1.0 / experiment.rate
+    tau_ext = np.zeros((len(t) - 1, n))
+    load = experiment.load
+    if load is not None:
+        on = t[:-1] >= load.start - 1e-9 * dt
+        if load.end is not None:
+            on &= t[:-1] < load.end - 1e-9 * dt
+        tau_ext[on] = np.array(load.torque)
+    return tau_ext
+
+
+def _noise_std(model: BuiltModel, experiment: Experiment, plant: Plant) -> np.ndarray:
+    """Standard deviation of the measurement noise on every plant state (per declared block)."""
+    std = np.zeros(plant.nx)
+    blocks = {b.name: b for b in dict(model.layout)["x"]}
+    for name, value in experiment.noise:
+        block = blocks[name]
+        if block.offset >= plant.nx:
+            raise UserError(f"{model.spec.name}: noise on '{name}' is not possible: for the direct VSA model (k, dk) "
+                            "are the controller's own extension states, not measurements")
+        std[block.offset:block.offset + block.size] = value
+    return std
+
+
+def _stiffness(model: BuiltModel, plant_model: BuiltModel, controller: Controller, xs: np.ndarray,
+               plant_in: np.ndarray, p_plant: np.ndarray, last: int):
+    """(stiffness, reference, relative error) at the samples, or Nones without a stiffness output.
+    For the direct VSA model the command k_i is held over [t_i, t_i+1): it is compared with k_d
+    at both ends of the interval."""
+    if not controller.key:
+        return None, None, None
+    n, family = model.spec.n, model.spec.family
+    reference = controller.s_jet[0][:last]
+    if controller.direct:
+        held = plant_in[:last - 1, n:]
+        start, end = controller.s_jet[0][:last - 1], controller.s_jet[0][1:last]
+        error = np.maximum(np.abs(held - start) / start, np.abs(held - end) / end)
+        return controller.extension[:last, :n], reference, error
+    if family == "vsa":
+        stiffness = xs[:last, 4 * n:5 * n]
+    else:
+        pp = [ca.DM(p_plant)] if len(p_plant) else []
+        stiffness_of = plant_model.function("stiffness")
+        stiffness = np.array([np.array(stiffness_of(x, *pp)).ravel() for x in xs[:last]])
+    return stiffness, reference, np.abs(stiffness - reference) / reference
+
+
+def _signal_names(model: BuiltModel, plant: Plant, direct: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    layout = dict(model.layout)
+    x_names = tuple(f"{b.name}{j + 1}" for b in layout["x"] for j in range(b.size))[:plant.nx]
+    u_names = tuple(f"{b.name}{j + 1}" for b in layout["u"] for j in range(b.size))
+    if direct:
+        n = model.spec.n
+        u_names = tuple(f"tau{j + 1}" for j in range(n)) + tuple(f"tau_k{j + 1}" for j in range(n))
+    return x_names, u_names
+
+
+def run(model: BuiltModel, experiment: Experiment, library: Library,
+        plant_model: BuiltModel | None = None, progress: Callable[[float], None] | None = None,
+        tolerance: float = PLANT_TOLERANCE, progress_every: float = 0.05) -> Result:
+    """Closed loop of `library`'s controller with the plant of `plant_model` (default: `model`
+    itself, or the experiment's mismatched model) over the experiment."""
+    spec = model.spec
+    n = spec.n
+    plant_model = plant_model or mismatched_plant(model, experiment)
+    overrides = dict(experiment.plant_parameters)
+    p_plant = np.array([overrides.get(s.name, v) for s, v in spec.runtime_parameters], dtype=float)
+    dt = 1.0 / experiment.rate
+    steps = int(round(experiment.duration * experiment.rate))
+    t = dt * np.arange(steps + 1)
+    plant = build_plant(plant_model, dt, tolerance)
+    controller = Controller(model, experiment, library, t)
+    x = controller.start(initial_state(model, plant_model, experiment, [v[0] for v in controller.q_jet],
+                                       [v[0] for v in controller.s_jet] if controller.s_jet is not None else None,
+                                       p_plant))
+    xs, us, plant_in = np.zeros((steps + 1, plant.nx)), np.zeros((steps, plant.nu)), np.zeros((steps, plant.nu))
+    xs[0] = x
+    tau_ext = _load_torques(experiment, t, n)
+    rng = np.random.default_rng(experiment.seed)
+    noise_std = _noise_std(model, experiment, plant)
+    noisy = bool(np.any(noise_std > 0))
+    t_ctrl = t_plant = 0.0
+    diverged, done = None, steps
+    started = time.perf_counter()
+    report_every = max(1, int(round(steps * progress_every)))
+    for i in range(steps):
+        measured = x + rng.standard_normal(plant.nx) * noise_std if noisy else x
+        tick = time.perf_counter()
+        try:
+            u = controller.command(i, measured)
+        except RuntimeError as exc:
+            diverged, done = f"controller call failed at t = {t[i]:.4f} s: {exc}", i
+            break
+        if not np.all(np.isfinite(u)):
+            diverged, done = f"controller output not finite at t = {t[i]:.4f} s", i
+            break
+        us[i] = u
+        plant_in[i] = controller.plant_input(i, u)
+        t_ctrl += time.perf_counter() - tick
+        tick = time.perf_counter()
+        try:
+            x = plant.advance(x, plant_in[i], p_plant, tau_ext[i])
+        except RuntimeError as exc:
+            diverged, done = f"plant integration failed at t = {t[i]:.4f} s: {' '.join(str(exc).split())[:200]}", i
+            break
+        t_plant += time.perf_counter() - tick
+        if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > 1e8:
+            diverged, done = f"plant state diverged at t = {t[i + 1]:.4f} s", i
+            break
+        xs[i + 1] = x
+        if progress is not None and (i + 1) % report_every == 0:
+            progress((i + 1) / steps)
+    wall = time.perf_counter() - started
+    last = done + 1  # samples of xs that hold states
+    stiffness, stiffness_d, stiffness_error = _stiffness(model, plant_model, controller, xs, plant_in, p_plant, last)
+    x_names, u_names = _signal_names(model, plant, controller.direct)
+    return Result(spec.name, spec.family, "float" if library.dtype == np.float32 else "double",
+                  experiment, t[:last], xs[:last], xs[:last, :n], controller.q_jet[0][:last],
+                  stiffness, stiffness_d, stiffness_error,
+                  us[:done], plant_in[:done], tau_ext[:done],
+                  controller.extension[:last] if controller.direct else None,
+                  controller.tau_hat[:done] if controller.observer else None,
+                  {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, wall, t_ctrl, t_plant,
+                  diverged, x_names, u_names)

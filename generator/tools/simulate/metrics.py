@@ -1,0 +1,130 @@
+"""The result of a run and its figures: tracking errors after the transient, peaks, the summary table."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...spec.experiment import STIFFNESS_KEY, Experiment
+from .plant import PLANT_TOLERANCE
+
+
+@dataclass
+class Result:
+    model: str
+    family: str
+    precision: str
+    experiment: Experiment
+    t: np.ndarray  # (N + 1,) sample instants
+    x: np.ndarray  # (N + 1, nx) true plant state
+    q: np.ndarray
+    q_d: np.ndarray
+    stiffness: np.ndarray | None  # physical stiffness at the samples
+    stiffness_d: np.ndarray | None
+    stiffness_error: np.ndarray | None  # relative, per sample interval (ZOH of the command included)
+    u: np.ndarray  # (N, nu) controller outputs
+    plant_input: np.ndarray  # (N, nu) what the plant receives
+    tau_ext: np.ndarray  # (N, n)
+    extension: np.ndarray | None  # vsa direct: the controller's (k, k̇), (N + 1, 2n)
+    tau_ext_hat: np.ndarray | None  # antagonistic observer
+    feedforward: dict
+    calls: int
+    wall_time: float
+    controller_time: float
+    plant_time: float
+    diverged: str | None = None
+    x_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[1]
+
+    @property
+    def stiffness_name(self) -> str | None:
+        return STIFFNESS_KEY.get(self.family)
+
+    def after_transient(self) -> np.ndarray:
+        return self.t >= self.experiment.transient - 1e-12
+
+    def metrics(self) -> dict:
+        """Tracking errors after the transient, peaks over the whole run."""
+        mask = self.after_transient()[:len(self.q)]
+        err = np.abs(self.q - self.q_d)[mask]
+        out = {"position_max": float(np.max(err)) if err.size else math.nan,
+               "position_rms": float(np.sqrt(np.mean(err ** 2))) if err.size else math.nan,
+               "position_max_per_joint": np.max(err, axis=0).tolist() if err.size else [],
+               "peak_input": np.max(np.abs(self.plant_input), axis=0).tolist() if len(self.u) else [],
+               "calls": self.calls, "wall_time": self.wall_time, "diverged": self.diverged}
+        if self.stiffness_error is not None:
+            serr = self.stiffness_error[mask[:len(self.stiffness_error)]]
+            out["stiffness_max"] = float(np.max(serr)) if serr.size else math.nan
+            out["stiffness_rms"] = float(np.sqrt(np.mean(serr ** 2))) if serr.size else math.nan
+            out["stiffness_max_per_joint"] = np.max(serr, axis=0).tolist() if serr.size else []
+        if self.tau_ext_hat is not None and self.experiment.load is not None and len(self.tau_ext_hat):
+            out["observer_error_final"] = float(np.max(np.abs(self.tau_ext_hat[-1] - self.tau_ext[-1])))
+        return out
+
+    def failures(self) -> list[str]:
+        """What makes `vsagen simulate` exit 1: divergence, or an `expect` bound exceeded."""
+        m = self.metrics()
+        out = [f"diverged: {self.diverged}"] if self.diverged else []
+        for name, bound in self.experiment.expect:
+            value = m.get(f"{name}_max", math.nan)
+            if not value <= bound:
+                out.append(f"max {name} error {value:.3g} exceeds the expected bound {bound:.3g}")
+        return out
+
+
+def summary(result: Result) -> str:
+    m = result.metrics()
+    e = result.experiment
+    n = result.n
+    lines = [f"{result.model}: {e.duration:g} s at {e.rate:g} Hz, {result.precision} controller in the loop, "
+             f"plant by CVODES (tol {PLANT_TOLERANCE:g})"]
+    extras = []
+    if e.mass_scale != 1.0:
+        extras.append(f"plant masses x {e.mass_scale:g}")
+    if e.plant_parameters:
+        extras.append("plant " + ", ".join(f"{k} = {v:g}" for k, v in e.plant_parameters))
+    if e.initial_error:
+        extras.append("initial error " + ", ".join(f"{k} {list(v)}" for k, v in e.initial_error))
+    if e.noise:
+        extras.append(f"noise seed {e.seed}: " + ", ".join(f"{k} {max(v):g}" for k, v in e.noise))
+    if e.load:
+        extras.append(f"load {list(e.load.torque)} N m from {e.load.start:g} s")
+    if extras:
+        lines.append("  " + "; ".join(extras))
+    head = f"  {'after ' + format(e.transient, 'g') + ' s transient':<34}" + "".join(f"{'joint ' + str(j + 1):>11}"
+                                                                                  for j in range(n)) + f"{'all':>11}"
+    lines.append(head)
+
+    def row(label, per_joint, total):
+        return f"  {label:<34}" + "".join(f"{v:>11.3e}" for v in per_joint) + (f"{total:>11.3e}" if total is not None
+                                                                                else "")
+    err = np.abs(result.q - result.q_d)[result.after_transient()[:len(result.q)]]
+    if err.size:
+        lines.append(row("max |q - q_d| (rad)", err.max(axis=0), m["position_max"]))
+        lines.append(row("rms |q - q_d| (rad)", np.sqrt((err ** 2).mean(axis=0)), m["position_rms"]))
+    if result.stiffness_error is not None and "stiffness_max_per_joint" in m and m["stiffness_max_per_joint"]:
+        s = result.stiffness_name
+        mask = result.after_transient()[:len(result.stiffness_error)]
+        serr = result.stiffness_error[mask]
+        lines.append(row(f"max |{s} - {s}_d| / {s}_d", serr.max(axis=0), m["stiffness_max"]))
+        lines.append(row(f"rms |{s} - {s}_d| / {s}_d", np.sqrt((serr ** 2).mean(axis=0)), m["stiffness_rms"]))
+    if len(result.plant_input):
+        peak = np.abs(result.plant_input).max(axis=0)
+        lines.append(row("peak |tau| (N m)", peak[:n], None))
+        if len(peak) > n:
+            label = {"vsa": "peak |tau_k| (N m/rad)", "antagonistic": "peak |tau_k| (N m)"}[result.family]
+            lines.append(row(label, peak[n:], None))
+    if "observer_error_final" in m:
+        lines.append(row("observer |tau_ext_hat - tau_ext| end", np.abs(result.tau_ext_hat[-1] - result.tau_ext[-1]),
+                         m["observer_error_final"]))
+    lines.append(f"  controller calls {result.calls}, wall time {result.wall_time:.2f} s "
+                 f"(controller {result.controller_time:.2f} s, plant {result.plant_time:.2f} s)")
+    if result.diverged:
+        lines.append(f"  DIVERGED: {result.diverged}")
+    return "\n".join(lines)

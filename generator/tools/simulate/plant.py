@@ -1,0 +1,135 @@
+"""The plant: the model's symbolic dynamics (possibly mismatched), integrated by CVODES between
+samples, and the state it starts from (Ψ⁻¹ of the reference jets plus the declared initial error)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import sympy
+
+from ...dynamics.rigid_dynamics import rigid_dynamics
+from ...errors import UserError
+from ...families import build_model
+from ...families.model import BuiltModel
+from ...spec.experiment import STIFFNESS_KEY, Experiment
+from ...spec.robot import Explicit, Tree
+from ...spec.schema import ModelSpec
+
+PLANT_TOLERANCE = 1e-11
+
+
+def scaled_spec(spec: ModelSpec, factor: float) -> ModelSpec:
+    """Every link mass and inertia times `factor` (explicit models: M(q) and N(q, q̇))."""
+    if factor == 1.0:
+        return spec
+    f = sympy.Float(factor)
+    robot = spec.robot
+    if isinstance(robot, Tree):
+        links = tuple(dataclasses.replace(link, mass=f * link.mass, inertia=tuple(f * e for e in link.inertia))
+                      for link in robot.links)
+        robot = dataclasses.replace(robot, links=links)
+    elif isinstance(robot, Explicit):
+        robot = dataclasses.replace(robot, mass_matrix=tuple(tuple(f * e for e in row) for row in robot.mass_matrix),
+                                    bias=tuple(f * e for e in robot.bias))
+    return dataclasses.replace(spec, robot=robot)
+
+
+def _with_p(args: list, p) -> list:
+    return args + [p] if p is not None and p.numel() else args
+
+
+@dataclass
+class Plant:
+    """ẋ = plant(x, u, p, τ_ext), integrated over one sample interval by CVODES."""
+
+    model: BuiltModel
+    nx: int
+    nu: int
+    step: ca.Function
+    np: int
+
+    def advance(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, tau_ext: np.ndarray) -> np.ndarray:
+        out = self.step(x0=x, p=np.concatenate([u, p, tau_ext]))
+        return np.array(out["xf"]).ravel()
+
+
+def build_plant(plant_model: BuiltModel, dt: float, tolerance: float = PLANT_TOLERANCE) -> Plant:
+    spec = plant_model.spec
+    n, family = spec.n, spec.family
+    direct = family == "vsa" and spec.variable_stiffness.stiffness_model == "direct"
+    dynamics = plant_model.function("dynamics")
+    n_p = len(spec.runtime_parameters)
+    nx = 4 * n if direct else dynamics.size1_in(0)
+    nu = dynamics.size1_in(1)
+    x, u, p, tau_ext = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", n_p), ca.SX.sym("tau_ext", n)
+    if plant_model.has("dynamics_load"):
+        dx = plant_model.function("dynamics_load")(*_with_p([x, u, tau_ext], p))
+    elif family == "rigid":
+        dx = dynamics(*_with_p([x, u + tau_ext], p))
+    else:
+        if direct:  # physical plant: k = τ_k is an input; the rows of q, q̇, θ, θ̇ do not see k̇ or u_k
+            xe = ca.vertcat(x, u[n:], ca.SX.zeros(n, 1))
+            dx = dynamics(*_with_p([xe, ca.vertcat(u[:n], ca.SX.zeros(n, 1))], p))[:4 * n]
+        else:
+            dx = dynamics(*_with_p([x, u], p))
+        rd = rigid_dynamics(spec)
+        qs, ws = ca.SX.sym("q", n), ca.SX.sym("w", n)
+        solve = ca.Function("minv", _with_p([qs, ws], rd.p), [rd.inverse_mass_times(qs, ws)])
+        dx = ca.vertcat(dx[:n], dx[n:2 * n] + solve(*_with_p([x[:n], tau_ext], p)), dx[2 * n:])
+    ode = {"x": x, "p": ca.vertcat(u, p, tau_ext), "ode": dx}
+    step = ca.integrator("plant", "cvodes", ode, 0.0, dt, {"abstol": tolerance, "reltol": tolerance,
+                                                           "max_num_steps": 100000})
+    return Plant(plant_model, nx, nu, step, n_p)
+
+
+def mismatched_plant(model: BuiltModel, experiment: Experiment) -> BuiltModel:
+    if experiment.mass_scale == 1.0:
+        return model
+    return build_model(scaled_spec(model.spec, experiment.mass_scale))
+
+
+def rest_state(plant_model: BuiltModel, q, dq, ddq, sigma, p, s_guess) -> np.ndarray:
+    """Antagonistic models without Ψ⁻¹ (visco-elastic): (p, s) with q̈ = ddq and σ = sigma at ṗ = q̇, ṡ = 0."""
+    n = len(q)
+    y = ca.SX.sym("y", 2 * n)
+    x = ca.vertcat(ca.DM(q), ca.DM(dq), y[:n], ca.DM(dq), y[n:], ca.DM.zeros(n, 1))
+    pp = [ca.DM(p)] if len(p) else []
+    residual = ca.vertcat(plant_model.function("dynamics")(x, ca.DM.zeros(2 * n, 1), *pp)[n:2 * n] - ddq,
+                          plant_model.function("stiffness")(x, *pp) - sigma)
+    newton = ca.Function("newton", [y], [residual, ca.jacobian(residual, y)])
+    guess = np.concatenate([q, s_guess])
+    for _ in range(50):
+        r, j = (np.array(v) for v in newton(guess))
+        step = np.linalg.solve(j, r.ravel())
+        guess = guess - step
+        if np.max(np.abs(step)) < 1e-14:
+            break
+    return np.concatenate([q, dq, guess[:n], dq, guess[n:], np.zeros(n)])
+
+
+def initial_state(model: BuiltModel, plant_model: BuiltModel, experiment: Experiment, q_jet0, s_jet0,
+                   p_plant) -> np.ndarray:
+    errors = dict(experiment.initial_error)
+    n = model.spec.n
+    zq = [np.array(v, dtype=float) for v in q_jet0[:-1]]
+    zq[0] = zq[0] + np.array(errors.get("q", np.zeros(n)))
+    if model.spec.family == "rigid":
+        return np.concatenate(zq[:2])
+    key = STIFFNESS_KEY.get(model.spec.family)
+    zs = []
+    if key:
+        zs = [s_jet0[0] + np.array(errors.get(key, np.zeros(n))), s_jet0[1]]
+    pp = [ca.DM(p_plant)] if len(p_plant) else []
+    if plant_model.has("psi_inv"):
+        x0 = np.array(plant_model.function("psi_inv")(np.concatenate(zq + zs), *pp)).ravel()
+    else:
+        s_mid = np.array([0.5 * (lo + hi) for lo, hi in model.spec.range("s")])
+        x0 = rest_state(plant_model, zq[0], zq[1], zq[2], zs[0], p_plant, s_mid)
+    if not np.all(np.isfinite(x0)):
+        raise UserError(f"{model.spec.name}: the initial state for the references at t = 0 is not finite "
+                        f"(x0 = {np.round(x0, 6).tolist()}); the transmission cannot realize this position/"
+                        "stiffness pair: change the experiment's references")
+    return x0
