@@ -299,7 +299,8 @@ def test_non_finite_gravity(tmp_path, capsys):
 def test_non_finite_expression(tmp_path, capsys, expression):
     text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
     err = run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass")
-    assert " is not finite" in err or "expected a finite real number" in err, err
+    assert any(reason in err for reason in (" is not finite", "expected a finite real number",
+                                             "outside the supported magnitudes")), err
 
 
 @pytest.mark.parametrize("expression", ["sqrt(-1)", "log(-1)", "asin(2)"])

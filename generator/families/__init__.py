@@ -11,6 +11,7 @@ from ..errors import Location, UserError
 from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, rigid, vsa
 from .model import BuiltModel
+from .samples import check_finite
 
 BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build}
 # Total SX operations of all generated functions. One operation prints as about 25 bytes of C:
@@ -32,4 +33,5 @@ def build_model(spec: ModelSpec) -> BuiltModel:
         raise UserError(f"the generated functions would hold {total:,} operations (largest: {largest.name}, "
                         f"{largest.function.n_instructions():,}); the limit is {MAX_OPERATIONS:,}",
                         Location(spec.path or spec.source), "Reduce the number of joints or simplify the expressions.")
+    check_finite(model)
     return model

@@ -184,8 +184,14 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
     else:
         (f, g, h), parameters = _preset(scope, fields, node, preset, n, local)
         iterations, tolerance = 0, 0.0
-    return Antagonistic(per_joint_exprs(scope, fields, "motor_inertia", n, True), preset, f, g, h, s, phi,
-                        per_joint_exprs(scope, fields, "viscous_damping", n, False), parameters, iterations, tolerance)
+    result = Antagonistic(per_joint_exprs(scope, fields, "motor_inertia", n, True), preset, f, g, h, s, phi,
+                          per_joint_exprs(scope, fields, "viscous_damping", n, False), parameters, iterations,
+                          tolerance)
+    if result.viscous and "newton" in fields:
+        raise fields["newton"].error("'newton' configures the Newton solver of psi_inv and feedforward, which a "
+                                     "visco-elastic transmission does not have (input-output linearization only)",
+                                     "Remove it.")
+    return result
 
 
 def _newton(node: Node | None) -> tuple[int, float]:

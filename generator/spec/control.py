@@ -32,6 +32,18 @@ class TrackingGains:
     coefficients: tuple[tuple[float, ...], ...]
 
 
+# |pole| and ω_n at most this (rad/s): far beyond any sampled loop (1e6 rad/s is 160 kHz), and the
+# fourth power stays a float (1e24 < 3.4e38), so no gain of the tracking law overflows.
+MAX_POLE = 1e6
+
+
+def _bounded(node: Node, value: float, what: str) -> float:
+    if abs(value) > MAX_POLE:
+        raise node.error(f"{what} {value:g} is beyond the supported {MAX_POLE:g} rad/s",
+                         "A closed-loop pole faster than the control rate cannot be realized; check the units.")
+    return value
+
+
 def _per_joint(node: Node, n: int, what: str, positive: bool = False) -> tuple[float, ...]:
     """A scalar broadcast to all joints, or a list of n numbers."""
     values = [item.number() for item in node.sequence(n)] if node.is_sequence() else [node.number()] * n
@@ -45,7 +57,8 @@ def _computed_torque(law: Node, n: int) -> Gains:
     if set(gains) == {"kp", "kv"}:
         return Gains(_per_joint(gains["kp"], n, "kp", True), _per_joint(gains["kv"], n, "kv", True))
     if set(gains) == {"omega_n", "zeta"}:
-        omega = _per_joint(gains["omega_n"], n, "omega_n", True)
+        omega = tuple(_bounded(gains["omega_n"], w, "omega_n")
+                      for w in _per_joint(gains["omega_n"], n, "omega_n", True))
         zeta = _per_joint(gains["zeta"], n, "zeta", True)
         return Gains(tuple(w * w for w in omega), tuple(2 * z * w for z, w in zip(zeta, omega)))
     raise law.error("give either 'kp' and 'kv', or 'omega_n' and 'zeta'")
@@ -56,10 +69,10 @@ def _poles(node: Node, order: int) -> np.ndarray:
     roots: list[complex] = []
     for item in node.sequence():
         if item.is_sequence():
-            re, im = (v.number() for v in item.sequence(2))
+            re, im = (_bounded(v, v.number(), "pole part") for v in item.sequence(2))
             roots += [complex(re, im), complex(re, -im)]
         else:
-            roots.append(complex(item.number()))
+            roots.append(complex(_bounded(item, item.number(), "pole")))
     if len(roots) != order:
         raise node.error(f"expected {order} poles (a [re, im] pair counts as two), found {len(roots)}")
     if any(r.real >= 0 for r in roots):

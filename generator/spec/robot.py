@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import sympy
 
+from .expressions import to_casadi
 from .scope import Expr, Scope, check_identifier, vector
 from .yamlnode import Node
 
@@ -172,3 +174,34 @@ def explicit(scope: Scope, node: Node) -> Explicit:
                                                    f"from ({j + 1},{i + 1})")
     bias = tuple(scope.expr(entry, dict(only_q, **{s.name: s for s in dq})) for entry in fields["bias"].sequence(n))
     return Explicit(mass_matrix, bias, q, dq)
+
+
+def check_mass_matrix(robot: Explicit, scope: Scope, node: Node, q_range, dq_range, points: int = 8) -> None:
+    """An explicit M(q) must be symmetric positive definite and M, N finite inside the declared
+    ranges (runtime parameters at their nominal values): a Cholesky factorization at seeded points,
+    and the first point where it fails is named."""
+    q, dq = ca.SX.sym("q", len(robot.q)), ca.SX.sym("dq", len(robot.q))
+    values = {s: v for s, v in scope.runtime} | dict(zip(robot.q, ca.vertsplit(q))) | dict(zip(robot.dq,
+                                                                                            ca.vertsplit(dq)))
+    mass = ca.Function("M", [q], [ca.vertcat(*[ca.horzcat(*[ca.SX(to_casadi(e, values)) for e in row])
+                                                for row in robot.mass_matrix])])
+    bias = ca.Function("N", [q, dq], [ca.vertcat(*[ca.SX(to_casadi(e, values)) for e in robot.bias])])
+    fields = node.mapping(("mass_matrix", "bias"))
+    rng = np.random.default_rng(0)
+    lo_q, hi_q = np.array(q_range).T
+    lo_dq, hi_dq = np.array(dq_range).T
+    for _ in range(points):
+        qs, dqs = rng.uniform(lo_q, hi_q), rng.uniform(lo_dq, hi_dq)
+        where = f"q = {np.round(qs, 4).tolist()}"
+        m = np.array(mass(qs))
+        if not np.all(np.isfinite(m)):
+            raise fields["mass_matrix"].error(f"mass_matrix is not finite at {where}")
+        n_value = np.array(bias(qs, dqs)).ravel()
+        if not np.all(np.isfinite(n_value)):
+            raise fields["bias"].error(f"bias is not finite at {where}, dq = {np.round(dqs, 4).tolist()}")
+        try:
+            np.linalg.cholesky(0.5 * (m + m.T))
+        except np.linalg.LinAlgError:
+            eigenvalues = np.linalg.eigvalsh(0.5 * (m + m.T))
+            raise fields["mass_matrix"].error(f"mass_matrix is not positive definite at {where} (smallest eigenvalue "
+                             f"{eigenvalues[0]:.4g}): no physical inertia matrix is", "Check the signs.") from None

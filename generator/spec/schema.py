@@ -22,10 +22,11 @@ from . import experiment as experiments
 from .actuators import Antagonistic, Transmission, VariableStiffness
 from .control import Gains, TrackingGains
 from .control import gains as control_gains
+from .expressions import CONSTANTS, FUNCTIONS
 from .freetext import check_description
-from .robot import Explicit, Tree, explicit, tree
+from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
 from .scope import Scope, check_identifier, is_identifier_name
-from .yamlnode import Node, load_file
+from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
 
 FAMILIES = ("rigid", "elastic", "vsa", "antagonistic")
 # time derivatives of each output the tracking law feeds back (its relative degree)
@@ -85,6 +86,9 @@ def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[s
             raise value_node.error(f"parameter name '{name}' is reserved for joint variables")
         if not is_identifier_name(name):
             raise value_node.error(f"parameter name '{name}' is not a valid identifier")
+        if name in CONSTANTS or name in FUNCTIONS:
+            raise value_node.error(f"parameter name '{name}' is the name of a constant or function of expressions",
+                                   "Rename the parameter.")
         value = scope.number(value_node) if not runtime else value_node.number()
         scope.define(value_node, name, value, runtime)
         out.append((name, value))
@@ -94,6 +98,7 @@ def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[s
 RANGE_KEYS = {"rigid": ("q", "dq", "ddq", "tau"), "elastic": ("q", "dq", "ddq", "q3", "q4", "tau", "deflection")}
 RANGE_KEYS["vsa"] = RANGE_KEYS["elastic"] + ("k", "dk", "ddk")
 RANGE_KEYS["antagonistic"] = RANGE_KEYS["elastic"] + ("s", "ds", "tau_k", "sigma", "dsigma", "ddsigma")
+POSITIVE_RANGES = ("k", "sigma")  # joint stiffness: Q(x) is regular only where it is positive
 
 
 def _ranges(node: Node | None, family: str, n: int) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:
@@ -113,6 +118,9 @@ def _ranges(node: Node | None, family: str, n: int) -> tuple[tuple[str, tuple[tu
         for lo, hi in pairs:
             if not lo < hi:
                 raise fields[name].error(f"range [{lo:g}, {hi:g}] is empty: the lower bound must be below the upper")
+            if name in POSITIVE_RANGES and not lo > 0:
+                raise fields[name].error(f"range [{lo:g}, {hi:g}] of the joint stiffness {name} must be positive: the "
+                                         "decoupling matrix is singular at zero stiffness", "Give a lower bound > 0.")
         out.append((name, tuple(pairs)))
     return tuple(out)
 
@@ -139,7 +147,8 @@ def _imported(node: Node | None) -> None:
 
 def load_spec(path: Path) -> ModelSpec:
     """Read and validate the model file at `path`."""
-    root = load_file(path)
+    data = read_bounded(path, MAX_FILE_BYTES)
+    root = load_bytes(data, str(path))
     fields = root.mapping(TOP_KEYS, ("name", "family"))
     name = check_identifier(fields["name"], "model name")
     _imported(fields.get("imported"))
@@ -165,6 +174,8 @@ def load_spec(path: Path) -> ModelSpec:
         joint_names = tuple(s.name for s in robot.q)
     n = len(joint_names)
     ranges = _ranges(fields.get("ranges"), family, n)
+    if isinstance(robot, Explicit):
+        check_mass_matrix(robot, scope, fields["explicit"], dict(ranges)["q"], dict(ranges)["dq"])
     antagonistic = actuators.antagonistic(scope, fields.get("antagonistic"), root, family, n)
     if antagonistic is not None:
         actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
@@ -173,7 +184,7 @@ def load_spec(path: Path) -> ModelSpec:
     gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order)
     return ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
-        source_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        source_sha256=hashlib.sha256(data).hexdigest(),
         description=check_description(fields["description"]) if "description" in fields else "",
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
         robot=robot, joint_names=joint_names, ranges=ranges,

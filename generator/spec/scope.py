@@ -66,10 +66,13 @@ class Scope:
             raise node.error(f"expression '{shown}' is not finite (or too large for a double)")
         if folded.has(sympy.I):
             raise node.error(f"expression '{shown}' is not real")
+        for atom in folded.atoms(sympy.Number):
+            node.sane(float(atom), f"the number in '{shown}'")
         if folded.free_symbols <= {s for s, _ in self.runtime}:
             at_defaults = complex(folded.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
             if at_defaults.imag != 0 or not math.isfinite(at_defaults.real):
                 raise node.error(f"expression '{shown}' evaluates to {at_defaults}, expected a finite real number")
+            node.sane(at_defaults.real, f"the value of '{shown}'")
         return folded
 
     def number(self, node: Node) -> float:

@@ -23,13 +23,16 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from xml.parsers import expat
 
 import numpy as np
 
 from ..errors import Location, UserError
 from .robot import MAX_JOINTS
+from .yamlnode import MAX_MAGNITUDE, read_bounded
 
 MAX_URDF_BYTES = 16 << 20
+MAX_URDF_ELEMENTS = 1_000_000  # a 16 MB URDF holds about 300,000 at most; this bounds the tree built
 MOVING = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 UNSUPPORTED = ("floating", "planar")
 TINY = 1e-15  # composed offsets and angles below this are round-off of an exact zero
@@ -66,6 +69,7 @@ class UrdfJoint:
     axis: tuple[float, float, float]
     damping: float
     limit: dict[str, float]  # lower, upper, velocity, effort as present in <limit>
+    line: int | None = None  # of the <joint> element, for messages
 
     @property
     def pose(self) -> np.ndarray:
@@ -132,41 +136,66 @@ def combine(parts: list[Inertial]) -> Inertial:
     return Inertial(mass, com, inertia)
 
 
+def _parse(text: str) -> tuple[ET.Element, dict[int, int]]:
+    """The element tree of `text` by expat (no DTD, no entities: refused before), and the line of
+    every element (by id) for messages."""
+    parser = expat.ParserCreate()
+    lines: dict[int, int] = {}
+    stack: list[ET.Element] = []
+    roots: list[ET.Element] = []
+
+    def start(tag, attributes):
+        element = ET.Element(tag, attributes) if not stack else ET.SubElement(stack[-1], tag, attributes)
+        lines[id(element)] = parser.CurrentLineNumber
+        if len(lines) > MAX_URDF_ELEMENTS:
+            raise UserError(f"more than {MAX_URDF_ELEMENTS} elements", Location("", parser.CurrentLineNumber))
+        if not stack:
+            roots.append(element)
+        stack.append(element)
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = lambda tag: stack.pop()
+    parser.Parse(text, True)
+    return roots[0], lines
+
+
 class _Reader:
-    """Typed access to URDF elements; every error names the file and the element."""
+    """Typed access to URDF elements; every error names the file, the line and the element."""
 
     def __init__(self, path: Path):
         self.path = path
+        self.lines: dict[int, int] = {}
 
-    def error(self, message: str, hint: str | None = None) -> UserError:
-        return UserError(message, Location(str(self.path)), hint)
+    def error(self, message: str, hint: str | None = None, element: ET.Element | None = None,
+              line: int | None = None) -> UserError:
+        return UserError(message, Location(str(self.path), line or self.lines.get(id(element))), hint)
 
     def root(self) -> tuple[ET.Element, bytes]:
         """The <robot> element and the file's bytes."""
-        try:
-            data = self.path.read_bytes()
-        except OSError as exc:
-            raise self.error(f"cannot read the file: {exc.strerror}") from None
-        if len(data) > MAX_URDF_BYTES:
-            raise self.error(f"file is larger than the limit of {MAX_URDF_BYTES} bytes")
+        data = read_bounded(self.path, MAX_URDF_BYTES, "URDF file")
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise self.error(f"the file is not UTF-8 text (byte {exc.start})") from None
-        if _DECLARATION.search(text):
-            raise self.error("DOCTYPE and ENTITY declarations are not accepted in a URDF (entity expansion is unsafe)")
+            raise self.error(f"the file is not UTF-8 text (byte {exc.start})",
+                             line=data.count(b"\n", 0, exc.start) + 1) from None
+        declaration = _DECLARATION.search(text)
+        if declaration:
+            raise self.error("DOCTYPE and ENTITY declarations are not accepted in a URDF (entity expansion is unsafe)",
+                             line=text.count("\n", 0, declaration.start()) + 1)
         try:
-            root = ET.fromstring(text)  # the checked text itself, whatever encoding its declaration names
-        except ET.ParseError as exc:
-            raise self.error(f"not valid XML: {exc}") from None
+            root, self.lines = _parse(text)  # the checked text itself, whatever encoding its declaration names
+        except expat.ExpatError as exc:
+            raise self.error(f"not valid XML: {expat.ErrorString(exc.code)}", line=exc.lineno) from None
+        except UserError as exc:
+            raise self.error(exc.message, line=exc.location.line) from None
         if root.tag != "robot":
-            raise self.error(f"the root element is <{root.tag}>, expected <robot>")
+            raise self.error(f"the root element is <{root.tag}>, expected <robot>", element=root)
         return root, data
 
     def name(self, element: ET.Element, what: str) -> str:
         name = element.get("name")
         if not name:
-            raise self.error(f"a <{element.tag}> without a name attribute ({what})")
+            raise self.error(f"a <{element.tag}> without a name attribute ({what})", element=element)
         return name
 
     def numbers(self, element: ET.Element | None, attribute: str, count: int, default: float, owner: str):
@@ -178,7 +207,10 @@ class _Reader:
         except ValueError:
             values = ()
         if len(values) != count or not all(math.isfinite(v) for v in values):
-            raise self.error(f"{owner}: {attribute}=\"{text}\" is not {count} finite number(s)")
+            raise self.error(f"{owner}: {attribute}=\"{text}\" is not {count} finite number(s)", element=element)
+        if any(abs(v) > MAX_MAGNITUDE for v in values):
+            raise self.error(f"{owner}: {attribute}=\"{text}\" exceeds the supported magnitude {MAX_MAGNITUDE:g}",
+                             "Check the units.", element=element)
         return values
 
     def number(self, element: ET.Element | None, attribute: str, default: float, owner: str) -> float:
@@ -192,7 +224,7 @@ class _Reader:
         owner = f"link '{name}'"
         mass = self.number(element.find("mass"), "value", 0.0, owner)
         if mass < 0:
-            raise self.error(f"{owner} has negative mass {mass!r}")
+            raise self.error(f"{owner} has negative mass {mass!r}", element=element)
         origin = element.find("origin")
         xyz = self.numbers(origin, "xyz", 3, 0.0, owner)
         rpy = self.numbers(origin, "rpy", 3, 0.0, owner)
@@ -208,32 +240,35 @@ class _Reader:
         kind = element.get("type", "")
         if kind in UNSUPPORTED and not locked:
             raise self.error(f"{owner} is {kind}; vsagen supports revolute, continuous, prismatic and fixed joints",
-                             f"Lock it (--lock {name}) to fix it at zero.")
+                             f"Lock it (--lock {name}) to fix it at zero.", element)
         if kind not in MOVING and kind not in UNSUPPORTED and kind != "fixed":
-            raise self.error(f"{owner} has unknown type '{kind}'")
+            raise self.error(f"{owner} has unknown type '{kind}'", element=element)
         if element.find("mimic") is not None and not locked:
             raise self.error(f"{owner} is a mimic joint, which a kinematic tree with independent joints cannot express",
-                             f"Lock it (--lock {name}) to fix it at zero.")
+                             f"Lock it (--lock {name}) to fix it at zero.", element)
         links = []
         for tag in ("parent", "child"):
             item = element.find(tag)
             if item is None or not item.get("link"):
-                raise self.error(f"{owner} has no <{tag} link=...>")
+                raise self.error(f"{owner} has no <{tag} link=...>", element=element)
             links.append(item.get("link"))
         origin = element.find("origin")
         axis_element = element.find("axis")  # URDF default: the x axis
         axis = np.array((1.0, 0.0, 0.0) if axis_element is None else self.numbers(axis_element, "xyz", 3, 0.0, owner))
         if kind in MOVING and not locked and np.linalg.norm(axis) < 1e-9:
-            raise self.error(f"{owner} has a zero axis")
+            raise self.error(f"{owner} has a zero axis", element=element)
         damping = self.number(element.find("dynamics"), "damping", 0.0, owner)
         if damping < 0:
-            raise self.error(f"{owner} has negative damping {damping!r}")
+            raise self.error(f"{owner} has negative damping {damping!r}", element=element)
         limit = element.find("limit")
         limits = {k: self.number(limit, k, math.nan, owner) for k in ("lower", "upper", "velocity", "effort")}
+        if kind in ("revolute", "prismatic") and limits["lower"] > limits["upper"]:
+            raise self.error(f"{owner} has lower limit {limits['lower']:g} above its upper limit {limits['upper']:g}",
+                             element=limit)
         return UrdfJoint(name, "fixed" if locked else kind, links[0], links[1],
                          self.numbers(origin, "xyz", 3, 0.0, owner), self.numbers(origin, "rpy", 3, 0.0, owner),
                          tuple(float(a) for a in axis / (np.linalg.norm(axis) or 1.0)), damping,
-                         {k: v for k, v in limits.items() if not math.isnan(v)})
+                         {k: v for k, v in limits.items() if not math.isnan(v)}, self.lines.get(id(element)))
 
 
 def _root_link(reader: _Reader, links: dict, joints: list[UrdfJoint]) -> str:
@@ -324,13 +359,15 @@ def read_urdf(path: Path, lock: tuple[str, ...]) -> UrdfRobot:
     for element in root.findall("link"):
         link = reader.name(element, "link")
         if link in links:
-            raise reader.error(f"link '{link}' is declared twice")
+            raise reader.error(f"link '{link}' is declared twice", element=element)
         links[link] = reader.inertial(element, link)
     elements = root.findall("joint")
     declared = [reader.name(e, "joint") for e in elements]
-    duplicate = next((j for k, j in enumerate(declared) if j in declared[:k]), None)
-    if duplicate:
-        raise reader.error(f"joint '{duplicate}' is declared twice")
+    seen: set[str] = set()
+    for element, joint in zip(elements, declared):  # linear: a set, not a scan of the list per joint
+        if joint in seen:
+            raise reader.error(f"joint '{joint}' is declared twice", element=element)
+        seen.add(joint)
     unknown = [j for j in lock if j not in declared]
     if unknown:
         raise reader.error(f"--lock {unknown[0]}: no such joint", f"Joints: {', '.join(declared)}.")

@@ -18,6 +18,11 @@ import yaml
 from ..errors import Location, UserError
 
 MAX_FILE_BYTES = 1 << 20
+# Every number of a model is 0 or has a magnitude in [MIN_MAGNITUDE, MAX_MAGNITUDE]: beyond that,
+# products of a few model quantities (M⁻¹ K B⁻¹, the fourth power of a pole) leave the range of
+# a double, and below it values are round-off, denormals, or unit mistakes.
+MIN_MAGNITUDE = 1e-15
+MAX_MAGNITUDE = 1e15
 
 _CORE = "tag:yaml.org,2002:"
 _SCALAR_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null")}
@@ -142,6 +147,13 @@ class Node:
             raise self.error("number too large for a double") from None
         if not math.isfinite(value):
             raise self.error(f"expected a finite number, found {value!r}")
+        return self.sane(value)
+
+    def sane(self, value: float, what: str = "number") -> float:
+        """`value`, refused when neither 0 nor of a magnitude in [MIN_MAGNITUDE, MAX_MAGNITUDE]."""
+        if value != 0 and not MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
+            raise self.error(f"{what} is {value:g}, outside the supported magnitudes: 0 or between "
+                             f"{MIN_MAGNITUDE:g} and {MAX_MAGNITUDE:g}", "Check the units.")
         return value
 
     def integer(self) -> int:
@@ -218,18 +230,30 @@ def load_text(text: str, file: str) -> Node:
     return Node(raw, file, "")
 
 
-def load_file(path: Path) -> Node:
+def read_bounded(path: Path, limit: int, what: str = "file") -> bytes:
+    """The bytes of `path`, refused past `limit` without reading more than limit + 1 of them
+    (a device or a multi-gigabyte file is refused, not read)."""
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as stream:
+            data = stream.read(limit + 1)
     except OSError as exc:
-        raise UserError(f"cannot read the file: {exc.strerror}", Location(str(path))) from None
-    if len(data) > MAX_FILE_BYTES:
-        raise UserError(f"file is larger than the limit of {MAX_FILE_BYTES} bytes", Location(str(path)))
+        raise UserError(f"cannot read the {what}: {exc.strerror}", Location(str(path))) from None
+    if len(data) > limit:
+        raise UserError(f"{what} is larger than the limit of {limit} bytes", Location(str(path)))
+    return data
+
+
+def load_bytes(data: bytes, file: str) -> Node:
+    """Decode `data` (UTF-8 only) and compose it (see `load_text`)."""
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
         column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
         raise UserError(f"the file is not UTF-8 text (byte {exc.start}: {data[exc.start:exc.end]!r})",
-                        Location(str(path), line, column)) from None
-    return load_text(text, str(path))
+                        Location(file, line, column)) from None
+    return load_text(text, file)
+
+
+def load_file(path: Path) -> Node:
+    return load_bytes(read_bounded(path, MAX_FILE_BYTES), str(path))

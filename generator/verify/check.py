@@ -20,10 +20,10 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
 from ..emit.codegen import RenderedOutput, render
 from ..families.model import BuiltModel
+from ..families.samples import arguments, evaluate
 from ..spec.freetext import printable
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
@@ -49,8 +49,9 @@ def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> C
     problems += [f"missing file {f}" for f in sorted(set(expected) - present)]
     diffs = []
     for filename in sorted(set(expected) & present):
-        actual = (directory / filename).read_bytes()
         wanted = expected[filename].encode("utf-8")
+        with open(directory / filename, "rb") as committed:  # bounded: a longer file differs anyway
+            actual = committed.read(len(wanted) + 1)
         if actual != wanted:
             problems.append(f"{filename} differs")
             diff = difflib.unified_diff(
@@ -76,22 +77,6 @@ def _compile(rendered: RenderedOutput, model: str, workdir: Path) -> tuple[Check
     return CheckResult(name, True), Library(library_path, manifest)
 
 
-def _reference(function: ca.Function, args) -> list[np.ndarray]:
-    return [np.array(v.full()).squeeze(axis=1) if v.shape[1] == 1 else np.array(v.full())
-            for v in function.call([ca.DM(a) for a in args])]
-
-
-def arguments(model: BuiltModel, generated, sampler: Sampler) -> list[np.ndarray]:
-    """Seeded inputs of one function inside its domain: z (the input of Ψ⁻¹) is Ψ of a sampled
-    state, so it is a point Ψ⁻¹ is defined at; everything else comes from the declared ranges."""
-    args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
-    names = [name for name, _, _ in generated.inputs]
-    if "z" in names and model.has("psi"):
-        psi_args = [sampler.state()] + ([args[names.index("p")]] if "p" in names else [])
-        args[names.index("z")] = _reference(model.function("psi"), psi_args)[0]
-    return args
-
-
 def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, samples: int,
                    tolerance: float, external: ca.Function | None = None, label: str = "C") -> list[CheckResult]:
     results = []
@@ -100,7 +85,7 @@ def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, sample
         for _ in range(samples):
             # rounded to the library's precision first, so only its arithmetic is compared
             args = [a.astype(library.dtype).astype(float) for a in arguments(model, generated, sampler)]
-            expected = _reference(generated.function, args)
+            expected = evaluate(generated.function, args)
             actual = library.call(generated.name, *args)
             largest = worst([largest] + [relative_error(a, e) for a, e in zip(actual, expected)])
         results.append(measured(f"{label} {generated.name} = CasADi graph", largest, tolerance))
@@ -120,8 +105,8 @@ def external_checks(model: BuiltModel, library_path: Path, sampler: Sampler, sam
         largest = 0.0
         for _ in range(samples):
             args = arguments(model, generated, sampler)
-            expected = _reference(generated.function, args)
-            largest = worst([largest] + [relative_error(a, e) for a, e in zip(_reference(loaded, args), expected)])
+            expected = evaluate(generated.function, args)
+            largest = worst([largest] + [relative_error(a, e) for a, e in zip(evaluate(loaded, args), expected)])
         results.append(measured(f"casadi.external {generated.name} = CasADi graph", largest, DOUBLE_TOLERANCE))
     return results
 

@@ -50,14 +50,14 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
 
     def spd() -> float:
         q, _, p = draw()
-        m = call("mass_matrix", q, p=p)[0]
+        m = call("mass_matrix", q, p=p)[0].reshape(n, n)  # n = 1: a 1 x 1 matrix comes back as a vector
         asym = np.max(np.abs(m - m.T)) / max(1.0, np.max(np.abs(m)))
         return max(asym, 0.0 if np.linalg.eigvalsh(0.5 * (m + m.T))[0] > 0 else np.inf)
 
     def skew() -> float:
         q, dq, p = draw()
-        m_dot = derivative(lambda t: call("mass_matrix", q + t * dq, p=p)[0])
-        s = m_dot - 2 * call("coriolis", q, dq, p=p)[0]
+        m_dot = derivative(lambda t: call("mass_matrix", q + t * dq, p=p)[0]).reshape(n, n)
+        s = m_dot - 2 * call("coriolis", q, dq, p=p)[0].reshape(n, n)
         return np.max(np.abs(s + s.T)) / max(1.0, np.max(np.abs(m_dot)))
 
     def inverse_forward() -> float:
@@ -70,7 +70,7 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
         """N − g − C q̇ must be the friction D q̇: odd and linear in q̇ (catches a wrong Coriolis part)."""
         q, dq, p = draw()
         def rest(v):
-            return call("bias", q, v, p=p)[0] - call("gravity", q, p=p)[0] - call("coriolis", q, v, p=p)[0] @ v
+            return call("bias", q, v, p=p)[0] - call("gravity", q, p=p)[0] - call("coriolis", q, v, p=p)[0].reshape(n, n) @ v
         return max(relative_error(rest(2 * dq), 2 * rest(dq)), relative_error(rest(-dq), -rest(dq)))
 
     def dynamics() -> float:

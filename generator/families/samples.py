@@ -1,0 +1,50 @@
+"""Seeded in-domain arguments of a model's functions, and a validation that every function is finite there.
+
+The families stage builds CasADi graphs from formulas anyone may write; a graph that overflows
+at ordinary states (an exponent of 100000, a division by a vanishing term) is a model error, so
+it is refused here, with the function and the point, before anything is emitted.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..errors import Location, UserError
+from ..spec.sampling import Sampler
+from .model import BuiltModel
+
+VALIDATION_SAMPLES = 3
+
+
+def evaluate(function: ca.Function, args) -> list[np.ndarray]:
+    """The CasADi graph at numeric arguments: vectors as 1-D arrays, matrices 2-D."""
+    return [np.array(v.full()).squeeze(axis=1) if v.shape[1] == 1 else np.array(v.full())
+            for v in function.call([ca.DM(a) for a in args])]
+
+
+def arguments(model: BuiltModel, generated, sampler: Sampler) -> list[np.ndarray]:
+    """Seeded inputs of one function inside its domain: z (the input of Ψ⁻¹) is Ψ of a sampled
+    state, so it is a point Ψ⁻¹ is defined at; everything else comes from the declared ranges."""
+    args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
+    names = [name for name, _, _ in generated.inputs]
+    if "z" in names and model.has("psi"):
+        psi_args = [sampler.state()] + ([args[names.index("p")]] if "p" in names else [])
+        args[names.index("z")] = evaluate(model.function("psi"), psi_args)[0]
+    return args
+
+
+def check_finite(model: BuiltModel, samples: int = VALIDATION_SAMPLES) -> None:
+    """Every function finite at `samples` seeded in-domain points (the sampler of `vsagen check`)."""
+    sampler = Sampler(model.spec, seed=0)
+    for generated in model.functions:
+        for _ in range(samples):
+            args = arguments(model, generated, sampler)
+            values = evaluate(generated.function, args)
+            if not all(np.all(np.isfinite(v)) for v in values):
+                point = ", ".join(f"{name} = {np.round(np.asarray(a, dtype=float), 4).tolist()}"
+                                  for (name, _, _), a in zip(generated.inputs, args))
+                raise UserError(f"the model's {generated.name} is not finite at an ordinary point inside the declared "
+                                f"ranges ({point}): an expression overflows or divides by zero there",
+                                Location(model.spec.path or model.spec.source),
+                                "Check the formulas and the ranges.")
