@@ -7,7 +7,9 @@ May import: errors, version, spec, dynamics, linearize, families, emit, verify, 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -31,20 +33,36 @@ def cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def native_stdout_to_stderr():
+    """Send what native code writes to standard output (LAPACK's "** On entry to ..." lines) to
+    standard error, so that standard output holds only the JSON report."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     from .api import check
     from .verify.check import format_table
     failed = False
     report = {}
-    for path in args.models:
-        model = _load(path)
-        directory = Path(args.root) / model.spec.name
-        results = check(model, directory, seed=args.seed, samples=args.samples)
-        failed |= not all(r.passed for r in results)
-        if args.json:
-            report[model.spec.name] = [r.__dict__ for r in results]
-        else:
-            print(format_table(model.spec.name, results))
+    with native_stdout_to_stderr() if args.json else contextlib.nullcontext():
+        for path in args.models:
+            model = _load(path)
+            directory = Path(args.root) / model.spec.name
+            results = check(model, directory, seed=args.seed, samples=args.samples)
+            failed |= not all(r.passed for r in results)
+            if args.json:
+                report[model.spec.name] = [r.__dict__ for r in results]
+            else:
+                print(format_table(model.spec.name, results))
     if args.json:
         print(json.dumps(report, indent=2))
     else:

@@ -209,3 +209,52 @@ def test_urdf_geometry_is_validated(tmp_path, capsys, attribute, value, needle):
     assert main(["import-urdf", str(urdf), "--family", "rigid", "-o", str(tmp_path / "m.yaml")]) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err and f"{urdf}:5:" in err, err  # line 5: joint j1
+
+
+# --- messages and leftovers of failed writes -----------------------------------------------------
+
+def test_an_output_below_a_file_is_refused_by_name(tmp_path, capsys):
+    (tmp_path / "afile").write_text("mine")
+    assert main(["build", str(ROOT / "models" / "planar2_rigid.yaml"), "-o", str(tmp_path / "afile" / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert f"'{tmp_path / 'afile'}' is not a directory" in err and (tmp_path / "afile").read_text() == "mine"
+
+
+def test_a_failed_write_removes_the_parents_it_made(tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    from vsagen.emit import writer
+
+    def full(path, text):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(writer, "_write_durably", full)
+    out = tmp_path / "new" / "deeper" / "out"
+    assert main(["build", str(ROOT / "models" / "planar2_rigid.yaml"), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"vsagen: error: {out}: cannot write the output: No space left on device" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_a_long_model_name_is_refused_in_a_short_message(tmp_path, capsys):
+    err = refused(tmp_path, capsys, mutate(RIGID, "name: planar2_rigid", "name: " + "a" * 260), "field 'name'",
+                  "the limit is 63")
+    assert len(err) < 200, err
+
+
+def test_native_output_does_not_reach_standard_output_of_check_json():
+    import subprocess
+    import sys
+    code = ("import os\nfrom vsagen.cli import native_stdout_to_stderr\nwith native_stdout_to_stderr():\n"
+            "    os.write(1, b'** On entry to DLASCL parameter number 4 had an illegal value\\n')\nprint('{}')\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout == "{}\n" and "DLASCL" in result.stderr
+
+
+@pytest.mark.parametrize("option", ["--load-start", "--load-end"])
+def test_simulate_refuses_a_nan_load_time(tmp_path, capsys, option):
+    argv = ["simulate", str(ROOT / "models" / "planar2_rigid.yaml"), "-o", str(tmp_path / "sim"), "--load", "0.1",
+            option, "nan", "--no-plots", "--quiet"]
+    assert main(argv) == 2
+    assert f"option {option}: must be a finite time" in capsys.readouterr().err
+    assert not (tmp_path / "sim").exists()

@@ -75,6 +75,21 @@ def test_nonfinite_in_every_element_is_refused(libraries, name, function):
                 assert _untouched(outputs), (input_name, i, bad)
 
 
+NULL_ARGUMENT = 3
+
+
+@pytest.mark.parametrize("name, function", CASES, ids=[f"{m}-{f}" for m, f in CASES])
+def test_a_null_pointer_anywhere_is_refused(libraries, name, function):
+    """Every input, output and the work pointer passed as NULL: status 3, nothing written (no SEGV)."""
+    library = libraries[name]
+    _, nominal = _nominal(name, function)
+    info = library.functions[function]
+    for position in range(len(info.inputs) + len(info.outputs) + 1):
+        code, outputs = library.call_flat(function, *nominal, null=position)
+        assert code == NULL_ARGUMENT, (position, code)
+        assert _untouched(outputs), position
+
+
 # ---- near-singular stiffness --------------------------------------------------------------------
 
 TINY = (1e-300, 2.2250738585072014e-308, 1e-310, 5e-324, 1e-12, STIFFNESS_MIN, 0.0, -0.0)

@@ -49,7 +49,7 @@ int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], 
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !u || !dx) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(u, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -137,7 +137,7 @@ int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !z) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 2;
@@ -221,7 +221,7 @@ int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !z || !x) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(z, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
   res[0] = work + 2;
@@ -307,7 +307,7 @@ int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casad
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !alpha) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 4;
@@ -374,7 +374,7 @@ int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1], casa
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !Q) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 0;
@@ -464,7 +464,7 @@ int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !v || !tau) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(v, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -577,7 +577,7 @@ int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real d
   const casadi_real* arg[5];
   casadi_real* res[4];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(q_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(dq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(ddq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -724,7 +724,7 @@ int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work) return LINK1_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(q_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   if (!link1_elastic_all_finite(dq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;

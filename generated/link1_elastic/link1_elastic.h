@@ -43,7 +43,8 @@ extern "C" {
 #define LINK1_ELASTIC_OK 0
 #define LINK1_ELASTIC_ERR_NONFINITE_INPUT 1
 #define LINK1_ELASTIC_ERR_NONFINITE_OUTPUT 2
-#define LINK1_ELASTIC_ERR_NULL_WORK 3
+#define LINK1_ELASTIC_ERR_NULL_ARGUMENT 3 /* an input, output or the work array is NULL */
+#define LINK1_ELASTIC_ERR_NULL_WORK LINK1_ELASTIC_ERR_NULL_ARGUMENT /* its former name */
 /* domain statuses: the inputs are outside the function's domain; nothing is evaluated
  * (a stiffness k or sigma at or below 1e-09 counts as non-positive) */
 #define LINK1_ELASTIC_ERR_NONPOSITIVE_STIFFNESS 4

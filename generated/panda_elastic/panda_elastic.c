@@ -2492,7 +2492,7 @@ int panda_elastic_dynamics_flat(const casadi_real x[28], const casadi_real u[7],
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !u || !dx) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   if (!panda_elastic_all_finite(u, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -6911,7 +6911,7 @@ int panda_elastic_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_re
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !z) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 311;
@@ -9397,7 +9397,7 @@ int panda_elastic_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casad
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !z || !x) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(z, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
   res[0] = work + 206;
@@ -16318,7 +16318,7 @@ int panda_elastic_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casa
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !alpha) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 421;
@@ -18175,7 +18175,7 @@ int panda_elastic_decoupling_flat(const casadi_real x[28], casadi_real Q[49], ca
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !Q) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 98;
@@ -25205,7 +25205,7 @@ int panda_elastic_linearizing_control_flat(const casadi_real x[28], const casadi
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !v || !tau) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   if (!panda_elastic_all_finite(v, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -29656,7 +29656,7 @@ int panda_elastic_feedforward_flat(const casadi_real q_d[7], const casadi_real d
   const casadi_real* arg[5];
   casadi_real* res[4];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(q_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   if (!panda_elastic_all_finite(dq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   if (!panda_elastic_all_finite(ddq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
@@ -36809,7 +36809,7 @@ int panda_elastic_controller_flat(const casadi_real x[28], const casadi_real q_d
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
   if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   if (!panda_elastic_all_finite(q_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
   if (!panda_elastic_all_finite(dq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;

@@ -2509,7 +2509,7 @@ int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !x || !u || !dx) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(x, 14)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(u, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -3754,7 +3754,7 @@ int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casa
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !M) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   res[0] = work + 98;
@@ -4824,7 +4824,7 @@ int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casad
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !N) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(dq, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
@@ -5134,7 +5134,7 @@ int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_re
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !g) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   res[0] = work + 36;
@@ -12023,7 +12023,7 @@ int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !C) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(dq, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
@@ -13124,7 +13124,7 @@ int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real 
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !ddq || !tau) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(dq, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(ddq, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -15669,7 +15669,7 @@ int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real 
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !tau || !ddq) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(dq, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(tau, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -16820,7 +16820,7 @@ int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real d
   const casadi_real* arg[5];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !tau) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(dq, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
   if (!panda_rigid_all_finite(q_d, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;

@@ -2506,7 +2506,7 @@ int panda_vsa_dynamics_flat(const casadi_real x[42], const casadi_real u[14], ca
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !x || !u || !dx) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(u, 14)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -6953,7 +6953,7 @@ int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real w
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !x || !z) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 317;
@@ -9487,7 +9487,7 @@ int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_re
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !z || !x) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(z, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = z;
   {
@@ -16453,7 +16453,7 @@ int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !x || !alpha) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 427;
@@ -18901,7 +18901,7 @@ int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casad
   const casadi_real* arg[1];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !x || !Q) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   res[0] = work + 99;
@@ -26014,7 +26014,7 @@ int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_rea
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !x || !v || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(v, 14)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -30548,7 +30548,7 @@ int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[
   const casadi_real* arg[8];
   casadi_real* res[4];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !theta_d || !dtheta_d || !tau_d || !u_k_d) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(q_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(dq_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(ddq_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -37852,7 +37852,7 @@ int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7],
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(q_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(dq_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -38034,7 +38034,7 @@ int panda_vsa_extension_step_flat(const casadi_real k[7], const casadi_real dk[7
   const casadi_real* arg[4];
   casadi_real* res[3];
   int i;
-  if (!work) return PANDA_VSA_ERR_NULL_WORK;
+  if (!work || !k || !dk || !u_k || !dt || !k_next || !dk_next || !tau_k) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(k, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(dk, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
   if (!panda_vsa_all_finite(u_k, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;

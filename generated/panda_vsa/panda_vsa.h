@@ -43,7 +43,8 @@ extern "C" {
 #define PANDA_VSA_OK 0
 #define PANDA_VSA_ERR_NONFINITE_INPUT 1
 #define PANDA_VSA_ERR_NONFINITE_OUTPUT 2
-#define PANDA_VSA_ERR_NULL_WORK 3
+#define PANDA_VSA_ERR_NULL_ARGUMENT 3 /* an input, output or the work array is NULL */
+#define PANDA_VSA_ERR_NULL_WORK PANDA_VSA_ERR_NULL_ARGUMENT /* its former name */
 /* domain statuses: the inputs are outside the function's domain; nothing is evaluated
  * (a stiffness k or sigma at or below 1e-09 counts as non-positive) */
 #define PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS 4

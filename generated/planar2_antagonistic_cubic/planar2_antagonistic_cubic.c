@@ -174,7 +174,7 @@ int planar2_antagonistic_cubic_dynamics_flat(const casadi_real x[12], const casa
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -391,7 +391,7 @@ int planar2_antagonistic_cubic_dynamics_load_flat(const casadi_real x[12], const
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -483,7 +483,7 @@ int planar2_antagonistic_cubic_stiffness_flat(const casadi_real x[12], const cas
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -800,7 +800,7 @@ int planar2_antagonistic_cubic_psi_flat(const casadi_real x[12], const casadi_re
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1367,7 +1367,7 @@ int planar2_antagonistic_cubic_alpha_flat(const casadi_real x[12], const casadi_
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1515,7 +1515,7 @@ int planar2_antagonistic_cubic_decoupling_flat(const casadi_real x[12], const ca
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -2159,7 +2159,7 @@ int planar2_antagonistic_cubic_linearizing_control_flat(const casadi_real x[12],
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -2865,7 +2865,7 @@ int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const ca
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -3003,7 +3003,7 @@ int planar2_antagonistic_cubic_observer_init_flat(const casadi_real x[12], const
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -3216,7 +3216,7 @@ int planar2_antagonistic_cubic_observer_step_flat(const casadi_real x[12], const
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p_hat, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -3515,7 +3515,7 @@ int planar2_antagonistic_cubic_psi_inv_flat(const casadi_real z[12], const casad
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !z || !p || !x) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
@@ -4052,7 +4052,7 @@ int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const 
   const casadi_real* arg[9];
   casadi_real* res[6];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;

@@ -176,7 +176,7 @@ int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], cons
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -395,7 +395,7 @@ int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12],
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -489,7 +489,7 @@ int planar2_antagonistic_exponential_stiffness_flat(const casadi_real x[12], con
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -818,7 +818,7 @@ int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const cas
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1417,7 +1417,7 @@ int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1573,7 +1573,7 @@ int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], co
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -2285,7 +2285,7 @@ int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real 
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -3067,7 +3067,7 @@ int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], co
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -3205,7 +3205,7 @@ int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12],
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -3416,7 +3416,7 @@ int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12],
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p_hat, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -3800,7 +3800,7 @@ int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !z || !p || !x) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = z;
@@ -4465,7 +4465,7 @@ int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], 
   const casadi_real* arg[9];
   casadi_real* res[6];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;

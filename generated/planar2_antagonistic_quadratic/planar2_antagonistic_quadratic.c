@@ -162,7 +162,7 @@ int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const 
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -367,7 +367,7 @@ int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], c
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -453,7 +453,7 @@ int planar2_antagonistic_quadratic_stiffness_flat(const casadi_real x[12], const
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -756,7 +756,7 @@ int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casad
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1295,7 +1295,7 @@ int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const cas
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1433,7 +1433,7 @@ int planar2_antagonistic_quadratic_decoupling_flat(const casadi_real x[12], cons
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -2031,7 +2031,7 @@ int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -2691,7 +2691,7 @@ int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], cons
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -2829,7 +2829,7 @@ int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -3036,7 +3036,7 @@ int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], c
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p_hat, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -3313,7 +3313,7 @@ int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !z || !p || !x) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
@@ -3800,7 +3800,7 @@ int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], co
   const casadi_real* arg[9];
   casadi_real* res[6];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;

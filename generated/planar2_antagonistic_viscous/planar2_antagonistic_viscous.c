@@ -188,7 +188,7 @@ int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const ca
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -419,7 +419,7 @@ int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], con
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -513,7 +513,7 @@ int planar2_antagonistic_viscous_stiffness_flat(const casadi_real x[12], const c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -718,7 +718,7 @@ int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1096,7 +1096,7 @@ int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casad
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1235,7 +1235,7 @@ int planar2_antagonistic_viscous_decoupling_flat(const casadi_real x[12], const 
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1688,7 +1688,7 @@ int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2203,7 +2203,7 @@ int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const 
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2337,7 +2337,7 @@ int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], con
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -2554,7 +2554,7 @@ int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], con
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_WORK;
+  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p_hat, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;

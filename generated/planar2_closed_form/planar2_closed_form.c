@@ -93,7 +93,7 @@ int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real 
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(u, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -185,7 +185,7 @@ int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_re
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !p || !M) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
@@ -290,7 +290,7 @@ int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !dq || !p || !N) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -379,7 +379,7 @@ int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !p || !g) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
@@ -478,7 +478,7 @@ int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real 
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !dq || !p || !C) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -608,7 +608,7 @@ int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casa
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !dq || !ddq || !p || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(ddq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -746,7 +746,7 @@ int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casa
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !dq || !tau || !p || !ddq) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(tau, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -896,7 +896,7 @@ int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casad
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !p || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(q_d, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -1035,7 +1035,7 @@ int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work) return PLANAR2_CLOSED_FORM_ERR_NULL_WORK;
+  if (!work || !q || !dq || !ddq || !p || !Y || !tau0) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(ddq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;

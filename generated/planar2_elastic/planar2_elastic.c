@@ -131,7 +131,7 @@ int planar2_elastic_dynamics_flat(const casadi_real x[8], const casadi_real u[2]
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(u, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(p, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
@@ -378,7 +378,7 @@ int planar2_elastic_psi_flat(const casadi_real x[8], const casadi_real p[1], cas
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !z) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(p, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -598,7 +598,7 @@ int planar2_elastic_psi_inv_flat(const casadi_real z[8], const casadi_real p[1],
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !z || !p || !x) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(z, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(p, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
@@ -980,7 +980,7 @@ int planar2_elastic_alpha_flat(const casadi_real x[8], const casadi_real p[1], c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !alpha) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(p, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1087,7 +1087,7 @@ int planar2_elastic_decoupling_flat(const casadi_real x[8], const casadi_real p[
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !p || !Q) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(p, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1482,7 +1482,7 @@ int planar2_elastic_linearizing_control_flat(const casadi_real x[8], const casad
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !v || !p || !tau) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(v, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(p, 1)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
@@ -1850,7 +1850,7 @@ int planar2_elastic_feedforward_flat(const casadi_real q_d[2], const casadi_real
   const casadi_real* arg[6];
   casadi_real* res[4];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
@@ -2308,7 +2308,7 @@ int planar2_elastic_controller_flat(const casadi_real x[8], const casadi_real q_
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_ELASTIC_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !tau) return PLANAR2_ELASTIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_all_finite(x, 8)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_ERR_NONFINITE_INPUT;

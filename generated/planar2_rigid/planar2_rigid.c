@@ -124,7 +124,7 @@ int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], 
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(u, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -222,7 +222,7 @@ int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !p || !M) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
@@ -346,7 +346,7 @@ int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], con
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !p || !N) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -449,7 +449,7 @@ int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real p[1], c
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !p || !g) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
@@ -570,7 +570,7 @@ int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2],
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !p || !C) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -713,7 +713,7 @@ int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_rea
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !ddq || !p || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -882,7 +882,7 @@ int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_rea
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !tau || !p || !ddq) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(tau, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1045,7 +1045,7 @@ int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !p || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1197,7 +1197,7 @@ int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2]
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work) return PLANAR2_RIGID_ERR_NULL_WORK;
+  if (!work || !q || !dq || !ddq || !p || !Y || !tau0) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;

@@ -135,7 +135,7 @@ int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], c
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(u, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -390,7 +390,7 @@ int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !x || !p || !z) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -628,7 +628,7 @@ int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], ca
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !z || !p || !x) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(z, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = z;
@@ -1029,7 +1029,7 @@ int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real p[1], casa
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !x || !p || !alpha) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1161,7 +1161,7 @@ int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real p[1],
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !x || !p || !Q) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1584,7 +1584,7 @@ int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_r
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !x || !v || !p || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(v, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -1990,7 +1990,7 @@ int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_
   const casadi_real* arg[9];
   casadi_real* res[4];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !theta_d || !dtheta_d || !tau_d || !u_k_d) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(ddq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -2514,7 +2514,7 @@ int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -2655,7 +2655,7 @@ int planar2_vsa_extension_step_flat(const casadi_real k[2], const casadi_real dk
   const casadi_real* arg[4];
   casadi_real* res[3];
   int i;
-  if (!work) return PLANAR2_VSA_ERR_NULL_WORK;
+  if (!work || !k || !dk || !u_k || !dt || !k_next || !dk_next || !tau_k) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(k, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dk, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(u_k, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;

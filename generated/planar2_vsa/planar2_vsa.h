@@ -43,7 +43,8 @@ extern "C" {
 #define PLANAR2_VSA_OK 0
 #define PLANAR2_VSA_ERR_NONFINITE_INPUT 1
 #define PLANAR2_VSA_ERR_NONFINITE_OUTPUT 2
-#define PLANAR2_VSA_ERR_NULL_WORK 3
+#define PLANAR2_VSA_ERR_NULL_ARGUMENT 3 /* an input, output or the work array is NULL */
+#define PLANAR2_VSA_ERR_NULL_WORK PLANAR2_VSA_ERR_NULL_ARGUMENT /* its former name */
 /* domain statuses: the inputs are outside the function's domain; nothing is evaluated
  * (a stiffness k or sigma at or below 1e-09 counts as non-positive) */
 #define PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS 4

@@ -155,7 +155,7 @@ int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !x || !u || !p || !dx) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(u, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -410,7 +410,7 @@ int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !x || !p || !z) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -648,7 +648,7 @@ int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !z || !p || !x) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(z, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = z;
@@ -1059,7 +1059,7 @@ int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_re
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !x || !p || !alpha) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1201,7 +1201,7 @@ int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casa
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !x || !p || !Q) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
@@ -1663,7 +1663,7 @@ int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], c
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !x || !v || !p || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(v, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -2176,7 +2176,7 @@ int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const ca
   const casadi_real* arg[9];
   casadi_real* res[4];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !theta_d || !dtheta_d || !tau_d || !tau_k_d) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(ddq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -2743,7 +2743,7 @@ int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casa
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_WORK;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;

@@ -14,6 +14,7 @@ only at those paths and only when vsagen made it; nothing is ever matched by a p
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import fcntl
 import json
@@ -125,6 +126,51 @@ def _fsync_directory(path: Path) -> None:
         os.close(descriptor)
 
 
+def _missing_parents(path: Path) -> list[Path]:
+    """The ancestors of `path` that do not exist yet, outermost first; an ancestor that exists and
+    is not a directory is refused by name."""
+    missing = []
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"'{parent}' is not a directory, so the output path cannot be made",
+                                Location(str(path)))
+            break
+        missing.append(parent)
+    return missing[::-1]
+
+
+@contextlib.contextmanager
+def _locked_parent(path: Path):
+    """Create the missing parents of `path`, hold an flock of its parent directory, and undo the
+    created parents when what runs inside fails; an OS error becomes a message naming `path`."""
+    created = []
+    try:
+        for parent in _missing_parents(path):
+            parent.mkdir()
+            created.append(parent)
+        lock = os.open(path.parent, os.O_RDONLY)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(lock)  # releases the flock
+    except OSError as exc:
+        _remove_empty(created)
+        raise UserError(f"cannot write the output: {exc.strerror or exc}", Location(str(path))) from None
+    except BaseException:
+        _remove_empty(created)
+        raise
+
+
+def _remove_empty(directories: list[Path]) -> None:
+    for directory in reversed(directories):
+        try:
+            directory.rmdir()
+        except OSError:
+            return
+
+
 def write_file(text: str, path: Path, force: bool = False) -> None:
     """Replace the single file `path` atomically: a temporary file beside it, fsync, rename. An
     existing file (or a symbolic link there, dangling or not) is replaced only with `force`."""
@@ -135,11 +181,8 @@ def write_file(text: str, path: Path, force: bool = False) -> None:
         if path.is_dir():
             raise UserError("output path is a directory", Location(str(path)))
     _refuse_symlinks(path.parent)
-    path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(f".{path.name}.vsagen-staging")
-    lock = os.open(path.parent, os.O_RDONLY)
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with _locked_parent(path):
         try:
             _write_durably(temporary, text)
             os.chmod(temporary, 0o666 & ~_umask())
@@ -148,8 +191,6 @@ def write_file(text: str, path: Path, force: bool = False) -> None:
         finally:
             if temporary.exists():
                 temporary.unlink()
-    finally:
-        os.close(lock)
 
 
 def _stage(rendered: RenderedOutput, staging: Path) -> None:
@@ -169,10 +210,7 @@ def write_output(rendered: RenderedOutput, directory: Path, force: bool = False)
     _refuse_symlinks(directory)
     if directory.exists() and not directory.is_dir():
         raise UserError("output path exists and is not a directory", Location(str(directory)))
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    lock = os.open(directory.parent, os.O_RDONLY)
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with _locked_parent(directory):
         if directory.exists() and not force:
             foreign = foreign_files(directory, rendered)
             if foreign:
@@ -193,5 +231,3 @@ def write_output(rendered: RenderedOutput, directory: Path, force: bool = False)
         finally:
             if staging.exists() and _left_by_vsagen(staging):
                 shutil.rmtree(staging)
-    finally:
-        os.close(lock)  # releases the flock

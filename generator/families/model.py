@@ -75,7 +75,7 @@ class BuiltModel:
         return tuple(v for _, v in self.spec.runtime_parameters)
 
 
-# Domain statuses of the flat API (after 0 ok, 1 non-finite input, 2 non-finite output, 3 no work array)
+# Domain statuses of the flat API (after 0 ok, 1 non-finite input, 2 non-finite output, 3 a NULL argument)
 GUARD_STATUSES = {"nonpositive_stiffness": 4, "singular_decoupling": 5, "outside_domain": 6, "not_converged": 7}
 # A stiffness (vsa k, antagonistic sigma) at or below this is treated as zero by the guards: the
 # control laws divide by it, and k = 1e-300 gave torques of 1e304 with status 0 (issue 9 fuzzing).

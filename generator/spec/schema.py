@@ -25,7 +25,7 @@ from .control import gains as control_gains
 from .expressions import CONSTANTS, FUNCTIONS
 from .freetext import check_description
 from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
-from .scope import Scope, check_identifier, is_identifier_name
+from .scope import MAX_IDENTIFIER, Scope, check_identifier, is_identifier_name
 from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
 
 FAMILIES = ("rigid", "elastic", "vsa", "antagonistic")
@@ -84,8 +84,9 @@ def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[s
     for name, value_node in node.entries():
         if name in ("q", "dq") or re.fullmatch(r"d?q\d+", name):
             raise value_node.error(f"parameter name '{name}' is reserved for joint variables")
-        if not is_identifier_name(name):
-            raise value_node.error(f"parameter name '{name}' is not a valid identifier")
+        if not is_identifier_name(name) or len(name) > MAX_IDENTIFIER:
+            raise value_node.error(f"parameter name '{name[:MAX_IDENTIFIER]}' is not a valid identifier (letters, "
+                                   f"digits, '_', at most {MAX_IDENTIFIER} characters)")
         if name in CONSTANTS or name in FUNCTIONS:
             raise value_node.error(f"parameter name '{name}' is the name of a constant or function of expressions",
                                    "Rename the parameter.")

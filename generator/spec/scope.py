@@ -16,6 +16,9 @@ C_KEYWORDS = frozenset("""auto break case char const continue default do double 
 if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
 void volatile while _Bool _Complex _Imaginary""".split())
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+# C99 guarantees 63 significant characters of an internal identifier; the model name also prefixes
+# every external symbol (<model>_linearizing_control_flat) and names the output directory.
+MAX_IDENTIFIER = 63
 
 
 def is_identifier_name(name: str) -> bool:
@@ -25,6 +28,8 @@ def is_identifier_name(name: str) -> bool:
 
 def check_identifier(node: Node, what: str) -> str:
     value = node.string()
+    if len(value) > MAX_IDENTIFIER:
+        raise node.error(f"{what} is {len(value)} characters long, the limit is {MAX_IDENTIFIER}")
     if not is_identifier_name(value):
         raise node.error(f"{what} '{value}' is not a valid C identifier (letters, digits, '_', not starting "
                          "with a digit, not a C keyword)")

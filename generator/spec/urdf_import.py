@@ -20,7 +20,7 @@ from ..errors import Location, UserError
 from ..version import __version__
 from .freetext import sanitized
 from .schema import RANGE_DEFAULTS
-from .scope import is_identifier_name
+from .scope import MAX_IDENTIFIER, is_identifier_name
 from .urdf import MOVING, Body, UrdfJoint, UrdfRobot, clean, read_urdf
 
 RANGE_KEYS = ("q", "dq", "ddq", "tau")
@@ -28,13 +28,14 @@ RANGE_KEYS = ("q", "dq", "ddq", "tau")
 
 def identifier(raw: str, taken: set[str]) -> str:
     """`raw` as a C identifier not in `taken` (which it joins): other characters become '_', a keyword
-    gets a trailing '_', a name already taken a suffix _2, _3, ..."""
+    gets a trailing '_', a name already taken a suffix _2, _3, ...; at most MAX_IDENTIFIER characters."""
     name = re.sub(r"[^A-Za-z0-9_]", "_", raw) or "_"
-    name = "_" + name if name[0].isdigit() else name
+    name = ("_" + name if name[0].isdigit() else name)[:MAX_IDENTIFIER - 1]
     name = name if is_identifier_name(name) else name + "_"
     stem, k = name, 2
     while name in taken:
-        name, k = f"{stem}_{k}", k + 1
+        suffix = f"_{k}"
+        name, k = stem[:MAX_IDENTIFIER - len(suffix)] + suffix, k + 1
     taken.add(name)
     return name
 
@@ -126,7 +127,7 @@ def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]
     if family not in FAMILY_SECTIONS:
         raise UserError(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILY_SECTIONS)}",
                         Location(str(path)))
-    if name is not None and not is_identifier_name(name):
+    if name is not None and (not is_identifier_name(name) or len(name) > MAX_IDENTIFIER):
         raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
     robot = read_urdf(path, lock)
     model = name or identifier(robot.name.lower(), set())

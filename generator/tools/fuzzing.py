@@ -135,7 +135,7 @@ def harness_context(manifest: dict, nominal: dict[str, list[float]],
                     domains: dict[str, list[str]] | None = None) -> dict:
     precision = manifest["precision"]
     codes = manifest["status_codes"]
-    base = [codes["ok"], codes["nonfinite_input"], codes["nonfinite_output"], codes["null_work"]]
+    base = [codes["ok"], codes["nonfinite_input"], codes["nonfinite_output"], codes["null_argument"]]
     functions = []
     for f in manifest["functions"]:
         allowed = base + ([codes[s] for s in domains[f["name"]]] if domains is not None

@@ -108,14 +108,16 @@ class Library:
             raise RuntimeError(f"{info.symbol} returned {status}")
         return self._shape(info, outs)
 
-    def call_flat(self, name: str, *inputs) -> tuple[int, list[np.ndarray]]:
-        """Status and outputs of the flat API; outputs start as 12345 to show if they were touched."""
+    def call_flat(self, name: str, *inputs, null: int | None = None) -> tuple[int, list[np.ndarray]]:
+        """Status and outputs of the flat API; outputs start as 12345 to show if they were touched.
+        `null`: the position (inputs, outputs, work) of a pointer passed as NULL instead."""
         info = self.functions[name]
         args, outs = self._buffers(info, inputs)
         pointer = ctypes.POINTER(self.real)
         fn = getattr(self.lib, info.symbol + "_flat")
         fn.restype = ctypes.c_int
         work = self._work(self.flat_work[name])
-        status = fn(*[a.ctypes.data_as(pointer) for a in args], *[o.ctypes.data_as(pointer) for o in outs],
-                    work.ctypes.data_as(pointer))
-        return status, self._shape(info, outs)
+        pointers = [a.ctypes.data_as(pointer) for a in [*args, *outs, work]]
+        if null is not None:
+            pointers[null] = pointer()
+        return fn(*pointers), self._shape(info, outs)

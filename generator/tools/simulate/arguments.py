@@ -142,6 +142,9 @@ def _load_changes(args, base: Experiment, family: str, n: int, duration: float) 
         torque = _cli_values("--load", args.load, n) if args.load is not None else (base.load.torque if base.load else None)
         if torque is None:
             raise _cli_error("--load-start", "give the torque with --load")
+        for option, value in (("--load-start", args.load_start), ("--load-end", args.load_end)):
+            if value is not None and not math.isfinite(value):
+                raise _cli_error(option, f"must be a finite time, found {value:g}")
         start = args.load_start if args.load_start is not None else (base.load.start if base.load else duration / 3)
         end = args.load_end if args.load_end is not None else (base.load.end if base.load else None)
         if start < 0 or (end is not None and end <= start):
