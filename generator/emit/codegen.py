@@ -93,9 +93,9 @@ def _stack_bound(printed, pointers: int, input_size: int, real_bytes: int) -> in
 
 def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | None:
     """The flat API's domain check: the guard function printed, where its values go in `work`."""
-    if generated.guard is None:
+    guard = generated.guard_for(precision)
+    if guard is None:
         return None
-    guard = generated.guard
     printed = print_body(guard, precision)
     outputs, offset = [], printed.work_size
     for k in range(guard.n_out()):

@@ -22,6 +22,7 @@ import sympy
 from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, lie, linearize
+from ..spec.actuators import newton_tolerance
 from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
@@ -111,8 +112,9 @@ def _static_inverse(tr: Transmission, spec: ModelSpec, w, sigma):
         phi, s = phi - d_phi, s - d_s
     residual_end = step(phi, s, w, sigma, p)[2]
     scale = 1 + ca.vertcat(ca.fabs(w), ca.fabs(sigma))
-    return phi, s, residual_end, [("outside_domain", sigma - STIFFNESS_MIN),
-                                  ("not_converged", at.newton_tolerance * scale - ca.fabs(residual_end))]
+    converged = {precision: newton_tolerance(at, precision) * scale - ca.fabs(residual_end)
+                 for precision in ("double", "float")}
+    return phi, s, residual_end, [("outside_domain", sigma - STIFFNESS_MIN), ("not_converged", converged)]
 
 
 def _tracking(spec: ModelSpec, psi, r_q: int):

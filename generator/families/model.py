@@ -40,6 +40,11 @@ class GeneratedFunction:
     function: ca.Function
     equation: str
     guard: ca.Function | None = None
+    float_guard: ca.Function | None = None  # where a condition depends on the precision (a tolerance)
+
+    def guard_for(self, precision: str) -> ca.Function | None:
+        """The domain check of the build in `precision`."""
+        return self.float_guard if precision == "float" and self.float_guard is not None else self.guard
 
     @property
     def inputs(self) -> tuple[tuple[str, int, int], ...]:
@@ -83,15 +88,20 @@ STIFFNESS_MIN = 1e-9
 
 
 def make_function(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]],
-                  equation: str, guards: list[tuple[str, ca.SX]] = ()) -> GeneratedFunction:
-    """A dense, CSE-reduced SX Function with named inputs and outputs, and its guard function."""
+                  equation: str, guards: list[tuple[str, ca.SX | dict[str, ca.SX]]] = ()) -> GeneratedFunction:
+    """A dense, CSE-reduced SX Function with named inputs and outputs, and its guard function.
+    A guard entry may be a dict precision -> expression (a tolerance at the precision's resolution):
+    the double and float builds then get guard functions of their own."""
     in_names, in_symbols = [n for n, _ in inputs], [s for _, s in inputs]
     function = ca.Function(name, in_symbols, [ca.densify(e) for _, e in outputs], in_names,
                            [n for n, _ in outputs], {"cse": True})
-    guard = None
-    if guards:
-        unknown = [status for status, _ in guards if status not in GUARD_STATUSES]
-        assert not unknown, f"unknown guard statuses {unknown}"
-        guard = ca.Function(f"{name}_guard", in_symbols, [ca.densify(e) for _, e in guards], in_names,
-                            [status for status, _ in guards], {"cse": True})
-    return GeneratedFunction(name, function, equation, guard)
+    unknown = [status for status, _ in guards if status not in GUARD_STATUSES]
+    assert not unknown, f"unknown guard statuses {unknown}"
+
+    def guard(precision: str) -> ca.Function:
+        entries = [e[precision] if isinstance(e, dict) else e for _, e in guards]
+        return ca.Function(f"{name}_guard", in_symbols, [ca.densify(e) for e in entries], in_names,
+                           [status for status, _ in guards], {"cse": True})
+    per_precision = any(isinstance(e, dict) for _, e in guards)
+    return GeneratedFunction(name, function, equation, guard("double") if guards else None,
+                             guard("float") if per_precision else None)

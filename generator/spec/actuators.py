@@ -121,13 +121,14 @@ class Antagonistic:
     viscous_damping: tuple[Expr, ...]  # D_v: zero for a purely elastic transmission
     preset_parameters: tuple[tuple[str, tuple[float, ...]], ...]  # per joint values, presets only
     newton_iterations: int
-    newton_tolerance: float
+    newton_tolerance: float | None  # relative residual; None: NEWTON_EPSILONS machine epsilons of the build
 
     @property
     def viscous(self) -> bool:
         return any(not d.is_zero for d in self.viscous_damping)
 
 
+NEWTON_EPSILONS = 256  # default Newton tolerance, in machine epsilons of the build's precision
 ANTAGONISTIC_KEYS = ("motor_inertia", "transmission", "preset_parameters", "f", "g", "h", "viscous_damping", "newton")
 
 
@@ -194,16 +195,24 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
     return result
 
 
-def _newton(node: Node | None) -> tuple[int, float]:
+def newton_tolerance(antagonistic: Antagonistic, precision: str) -> float:
+    """The relative residual below which the Newton solve counts as converged in a `precision` build:
+    the declared tolerance, but never below NEWTON_EPSILONS machine epsilons of that precision
+    (a float residual cannot get below its resolution: 1e-9 would never be met)."""
+    floor = NEWTON_EPSILONS * float(np.finfo(np.float32 if precision == "float" else np.float64).eps)
+    return floor if antagonistic.newton_tolerance is None else max(antagonistic.newton_tolerance, floor)
+
+
+def _newton(node: Node | None) -> tuple[int, float | None]:
     """Fixed-iteration Newton for (φ_d, s_d) of a custom transmission: iterations, residual tolerance."""
     if node is None:
-        return 12, 1e-9
+        return 12, None
     fields = node.mapping(("iterations", "tolerance"))
     iterations = fields["iterations"].integer() if "iterations" in fields else 12
     if not 1 <= iterations <= 50:
         raise fields["iterations"].error(f"newton.iterations must be between 1 and 50, found {iterations}")
-    tolerance = fields["tolerance"].number() if "tolerance" in fields else 1e-9
-    if tolerance <= 0:
+    tolerance = fields["tolerance"].number() if "tolerance" in fields else None
+    if tolerance is not None and tolerance <= 0:
         raise fields["tolerance"].error("newton.tolerance must be positive")
     return iterations, tolerance
 

@@ -20,6 +20,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from ..emit.codegen import RenderedOutput, render
 from ..families.model import BuiltModel
@@ -92,6 +93,27 @@ def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, sample
     return results
 
 
+def flat_status_checks(model: BuiltModel, library: Library, sampler: Sampler, samples: int,
+                       label: str = "C") -> CheckResult:
+    """What firmware sees: every function's flat API returns 0 at in-domain samples (a domain or
+    convergence status there means the generated code fails on inputs the model declares valid)."""
+    failing = []
+    for generated in model.functions:
+        statuses = []
+        for _ in range(samples):
+            args = [a.astype(library.dtype).astype(float) for a in arguments(model, generated, sampler)]
+            status, _ = library.call_flat(generated.name, *args)
+            if status != 0:
+                statuses.append((status, args))
+        if statuses:
+            status, args = statuses[0]
+            point = ", ".join(f"{name} = {np.round(a, 6).tolist()}" for (name, _, _), a in zip(generated.inputs, args))
+            failing.append(f"{generated.name}_flat returned {status} in {len(statuses)} of {samples} calls, e.g. "
+                           f"at {point}")
+    return CheckResult(f"{label} flat API returns 0 at in-domain samples", not failing,
+                       detail="\n".join(failing) or None)
+
+
 def external_checks(model: BuiltModel, library_path: Path, sampler: Sampler, samples: int) -> list[CheckResult]:
     """`casadi.external` loads the library and every function matches its original."""
     results = []
@@ -133,9 +155,11 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1),
                                        max(3, samples // 4))
             results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2), samples)
+            results.append(flat_status_checks(model, double, Sampler(spec, seed + 4), samples))
         if builds["float"] is not None:
             results += numeric_checks(model, builds["float"], Sampler(spec, seed + 3), samples, FLOAT_TOLERANCE,
                                       label="C float")
+            results.append(flat_status_checks(model, builds["float"], Sampler(spec, seed + 5), samples, "C float"))
     return results
 
 
