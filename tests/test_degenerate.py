@@ -258,3 +258,15 @@ def test_simulate_refuses_a_nan_load_time(tmp_path, capsys, option):
     assert main(argv) == 2
     assert f"option {option}: must be a finite time" in capsys.readouterr().err
     assert not (tmp_path / "sim").exists()
+
+
+def test_aliases_cannot_multiply_expression_text(tmp_path, capsys):
+    """One 3,900-character formula aliased into every entry of a 32-joint M(q): refused at the
+    expression budget, before any symbolic work (it once took 119 s and gave 17 MB of C)."""
+    n = 32
+    entry = " + ".join(f"0.001*cos(q{1 + k % n})" for k in range(260))[:3900].rsplit(" + ", 1)[0]
+    rows = "\n".join("    - [" + ", ".join(["*e"] * n) + "]" for _ in range(n))
+    text = (f"name: huge\nfamily: rigid\nexplicit:\n  bias: [&e \"{entry}\"" + ", *e" * (n - 1) + "]\n"
+            f"  mass_matrix:\n{rows}\ncontrol:\n  computed_torque: {{omega_n: 20, zeta: 1}}\n")
+    err = refused(tmp_path, capsys, text, "exceed 256 kB of text")
+    assert "alias" in err

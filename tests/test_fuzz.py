@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import yaml
 from conftest import MODELS, ROOT
 from hypothesis import HealthCheck, given, settings
@@ -37,6 +38,9 @@ scalars = st.one_of(
     st.sampled_from(["1e308*10", "nan", "-inf", "x" * 5000, "(" * 100 + "1" + ")" * 100, "__import__('os')",
                      "sin(", "m1**m1**m1**m1", "sqrt(-1)", "1/0", "q1", "dq2", "theta1", "phi", "s", "pi",
                      "exp(1000)", "cosh(800*phi)", "l1 + ", "1.0e-320", "\u00e9\u00e8", "\x00"]))
+# magnitudes at the edges of a double: the largest, the smallest normal, denormals, and just past the
+# supported range (every number of a model is 0 or within 1e-15..1e15)
+EXTREMES = (1e308, -1e308, 1.7976931348623157e308, 1e-308, 2.2250738585072014e-308, 5e-324, -1e-310, 1e16, 1e-16)
 values = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=4),
                                                      st.dictionaries(st.text(max_size=8), inner, max_size=4)),
                       max_leaves=12)
@@ -80,7 +84,7 @@ def mutated_models(draw, names):
                 value = [value]
             parent[key] = value
         elif action == "revalue" and isinstance(parent[key], (int, float)) and not isinstance(parent[key], bool):
-            parent[key] = draw(st.sampled_from([0, -1, 1e300, -1e300, math.nan, math.inf, 1e-300, 10**40]))
+            parent[key] = draw(st.sampled_from([0, -1, 1e300, -1e300, math.nan, math.inf, 1e-300, 10**40, *EXTREMES]))
         elif action == "splice" and isinstance(parent[key], str):
             other = draw(st.sampled_from(["*", "+", "-", "/", "**", "(", ")", "sin", "q1", "1e309", "lambda"]))
             at = draw(st.integers(0, len(parent[key])))
@@ -167,3 +171,65 @@ def test_memory_of_hostile_inputs_stays_below_one_gib(tmp_path):
     peak_kib = int(result.stdout.strip().splitlines()[-1])
     assert peak_kib < 1024 * 1024, f"peak memory {peak_kib / 1024:.0f} MiB"
     assert result.stderr.count("vsagen: error:") == len(cases), result.stderr
+
+
+def _numeric_leaves(node, prefix=()):
+    for path in _paths(node, prefix):
+        value = _parent(node, path)[path[-1]] if path else node
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            yield path
+
+
+@pytest.mark.parametrize("name", ["planar2_vsa", "planar2_antagonistic_cubic", "link1_elastic"])
+def test_every_numeric_field_at_extreme_magnitudes(tmp_path, name):
+    """Each number of a shipped model set in turn to every extreme: loaded (and built when accepted)
+    it ends in success or a message naming the file."""
+    tree = SOURCES[name]
+    outcomes = []
+    for path in _numeric_leaves(tree):
+        for value in EXTREMES:
+            mutated = copy.deepcopy(tree)
+            _parent(mutated, path)[path[-1]] = value
+            model = tmp_path / f"{name}.yaml"
+            model.write_text(yaml.safe_dump(mutated, sort_keys=False), encoding="utf-8")
+            outcomes.append(_outcome(model, build=True))
+    assert outcomes and "rejected" in outcomes
+
+
+URDF_NUMBERS = {"origin": ("xyz", "rpy"), "axis": ("xyz",), "mass": ("value",),
+                "inertia": ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), "limit": ("lower", "upper", "effort", "velocity"),
+                "dynamics": ("damping",)}
+
+
+def test_every_urdf_number_at_extreme_magnitudes(tmp_path):
+    """Every numeric attribute of a two-joint URDF set to each extreme: import-urdf ends in a model
+    that loads (or is refused with a message) or in a message naming the URDF; never a traceback."""
+    import xml.etree.ElementTree as ET
+
+    from vsagen.spec.urdf_import import import_urdf
+    inertial = '<inertial><origin xyz="0.1 0 0" rpy="0 0 0"/><mass value="1.0"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    joint = ('<joint name="j{k}" type="revolute"><parent link="{a}"/><child link="{b}"/><origin xyz="0.3 0 0" '
+             'rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="2"/>'
+             '<dynamics damping="0.1"/></joint>')
+    base = ET.fromstring(f'<robot name="r"><link name="base"/><link name="l1">{inertial}</link>'
+                         f'<link name="l2">{inertial}</link>{joint.format(k=1, a="base", b="l1")}'
+                         f'{joint.format(k=2, a="l1", b="l2")}</robot>')
+    positions = [(i, attribute) for i, element in enumerate(base.iter()) for attribute in
+                 URDF_NUMBERS.get(element.tag, ()) if attribute in element.attrib]
+    assert len(positions) > 20
+    for index, attribute in positions:
+        for value in EXTREMES:
+            root = copy.deepcopy(base)
+            element = list(root.iter())[index]
+            count = len(element.get(attribute).split())
+            element.set(attribute, " ".join([repr(value)] + element.get(attribute).split()[1:count]))
+            urdf = tmp_path / "robot.urdf"
+            urdf.write_bytes(ET.tostring(root))
+            try:
+                text = import_urdf(urdf, "elastic", "fuzzed", ())
+            except UserError as exc:
+                assert str(exc).startswith(str(urdf)), exc
+                continue
+            model = tmp_path / "fuzzed.yaml"
+            model.write_text(text, encoding="utf-8")
+            _outcome(model, build=True)

@@ -96,8 +96,9 @@ def test_refuses_symlink_in_output_path(tmp_path, capsys):
 
 def test_model_too_large_is_refused_before_emission(tmp_path, capsys, monkeypatch):
     import vsagen.families as families
-    monkeypatch.setattr(families, "MAX_OPERATIONS", 500)
+    monkeypatch.setattr(families, "MAX_C_BYTES", 10_000)
     assert main(["build", str(PLANAR), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "operations" in err and "the limit is 500" in err and "planar2_rigid.yaml" in err
+    assert "the generated C would be about" in err and "operations; largest:" in err and "planar2_rigid.yaml" in err
+    assert "beyond the limit of 0 MB" in err and "Cortex-M cross build" in err
     assert not (tmp_path / "out").exists()

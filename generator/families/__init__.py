@@ -14,9 +14,13 @@ from .model import BuiltModel
 from .samples import check_finite
 
 BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build}
-# Total SX operations of all generated functions. One operation prints as about 25 bytes of C:
-# the Panda elastic model is ~72,000; the limit refuses models whose C would pass ~100 MB.
-MAX_OPERATIONS = 4_000_000
+# The emitted C is about BYTES_PER_OPERATION bytes per SX operation (measured: 27-28 on the Panda
+# models, 37 on the small planar ones). MAX_C_BYTES refuses models whose C the toolchains would
+# take too long on: gcc -O2 compiles about 40 kB/s here, arm-none-eabi-gcc -O2 about 7 kB/s
+# (the Panda elastic model: 1 MB; a 32-joint elastic chain: about 6 MB).
+BYTES_PER_OPERATION = 28
+MAX_C_BYTES = 12 << 20
+GCC_BYTES_PER_SECOND, CROSS_BYTES_PER_SECOND = 40e3, 7e3
 
 
 def build_model(spec: ModelSpec) -> BuiltModel:
@@ -28,10 +32,15 @@ def build_model(spec: ModelSpec) -> BuiltModel:
             raise
         raise UserError(exc.message, Location(spec.path or spec.source), exc.hint) from None
     total = sum(g.function.n_instructions() for g in model.functions)
-    if total > MAX_OPERATIONS:
+    estimate = BYTES_PER_OPERATION * total
+    if estimate > MAX_C_BYTES:
         largest = max(model.functions, key=lambda g: g.function.n_instructions())
-        raise UserError(f"the generated functions would hold {total:,} operations (largest: {largest.name}, "
-                        f"{largest.function.n_instructions():,}); the limit is {MAX_OPERATIONS:,}",
-                        Location(spec.path or spec.source), "Reduce the number of joints or simplify the expressions.")
+        raise UserError(f"the generated C would be about {estimate / 1e6:.0f} MB ({total:,} operations; largest: "
+                        f"{largest.name}, {largest.function.n_instructions():,}), beyond the limit of "
+                        f"{MAX_C_BYTES / 1e6:.0f} MB: gcc -O2 would take about {estimate / GCC_BYTES_PER_SECOND / 60:.0f} "
+                        f"min and a Cortex-M cross build about {estimate / CROSS_BYTES_PER_SECOND / 60:.0f} min",
+                        Location(spec.path or spec.source),
+                        "Reduce the number of joints, or simplify the expressions (shorter formulas, fewer "
+                        "runtime parameters).")
     check_finite(model)
     return model

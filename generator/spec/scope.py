@@ -36,10 +36,16 @@ def check_identifier(node: Node, what: str) -> str:
     return value
 
 
+# All expression text of one model, each YAML alias counted where it is used: bounds the symbolic
+# work (an alias repeats a 4,000-character formula without making the file any longer).
+MAX_EXPRESSION_TEXT = 256 << 10
+
+
 class Scope:
     """Names an expression may use, with numeric values folded in for constant parameters."""
 
     def __init__(self) -> None:
+        self.text = 0  # characters of expression text parsed so far
         self.symbols: dict[str, sympy.Symbol] = {}
         self.values: dict[sympy.Symbol, float] = {}
         self.runtime: list[tuple[sympy.Symbol, float]] = []
@@ -60,6 +66,10 @@ class Scope:
         if isinstance(value, float):
             return sympy.Float(value)
         shown = value if len(value) <= 60 else value[:57] + "..."
+        self.text += len(value)
+        if self.text > MAX_EXPRESSION_TEXT:
+            raise node.error(f"the model's expressions exceed {MAX_EXPRESSION_TEXT // 1024} kB of text in all (a YAML "
+                             "alias counts each time it is used)", "Simplify the formulas.")
         table = dict(self.symbols, **(extra or {}))
         try:
             parsed = parse(value, table)

@@ -277,10 +277,11 @@ def _root_link(reader: _Reader, links: dict, joints: list[UrdfJoint]) -> str:
     for joint in joints:
         for role in ("parent", "child"):
             if getattr(joint, role) not in links:
-                raise reader.error(f"joint '{joint.name}': {role} link '{getattr(joint, role)}' does not exist")
+                raise reader.error(f"joint '{joint.name}': {role} link '{getattr(joint, role)}' does not exist",
+                                   line=joint.line)
         if joint.child in parent_joint:
             raise reader.error(f"link '{joint.child}' is the child of two joints ('{parent_joint[joint.child]}' and "
-                               f"'{joint.name}'): a closed loop, which a kinematic tree cannot express")
+                               f"'{joint.name}'): a closed loop, which a kinematic tree cannot express", line=joint.line)
         parent_joint[joint.child] = joint.name
     roots = [name for name in links if name not in parent_joint]
     if len(roots) != 1:
@@ -322,11 +323,11 @@ def _body(reader: _Reader, link: str, joint: UrdfJoint, parent: int, frame: np.n
     where = f"link '{link}' (child of moving joint '{joint.name}')"
     if inertial.mass <= 0:
         raise reader.error(f"{where} has no mass, also with the links fixed to it",
-                           "Give it an <inertial> with positive mass, or lock the joint.")
+                           "Give it an <inertial> with positive mass, or lock the joint.", line=joint.line)
     a, b, c = np.linalg.eigvalsh(inertial.inertia)
     if a <= 0 or a + b < c - 1e-12 * c:
         raise reader.error(f"{where} has a physically impossible inertia (principal moments {a:g}, {b:g}, {c:g})",
-                           "Moments must be positive and satisfy the triangle inequality.")
+                           "Moments must be positive and satisfy the triangle inequality.", line=joint.line)
     if np.array_equal(frame, np.eye(4)):
         return Body(link, joint, parent, joint.xyz, joint.rpy, inertial)
     placed = frame @ joint.pose

@@ -6,8 +6,10 @@
    ``-Wdouble-promotion -Wfloat-conversion``);
 3. at seeded random points inside the declared ranges, every compiled function equals the
    CasADi graph it was printed from (double ≤ 1e-12 relative), also when loaded back through
-   ``casadi.external``;
-4. family consistency checks (`consistency`) on the compiled code.
+   ``casadi.external``; the float build within a multiple of the rounding spread that
+   Monte-Carlo arithmetic measures at each input (`rounding`);
+4. family consistency checks (`consistency`) on the compiled code;
+5. the flat API of every function returns 0 at in-domain samples, in both precisions.
 
 Relative error here is max|a − b| / max(1, max|b|).
 """
@@ -30,12 +32,9 @@ from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
 from .consistency import CONSISTENCY
 from .results import CheckResult, measured, relative_error, worst
+from .rounding import float_checks
 
 DOUBLE_TOLERANCE = 1e-12
-# Float builds round every operation to 2^-24. With the inputs rounded to float first, the
-# largest error measured on the shipped models (Panda elastic controller, 17k operations) is
-# 1e-5 relative to max(1, |value|): 1e-4 leaves a factor 10.
-FLOAT_TOLERANCE = 1e-4
 
 
 def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> CheckResult:
@@ -157,8 +156,7 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2), samples)
             results.append(flat_status_checks(model, double, Sampler(spec, seed + 4), samples))
         if builds["float"] is not None:
-            results += numeric_checks(model, builds["float"], Sampler(spec, seed + 3), samples, FLOAT_TOLERANCE,
-                                      label="C float")
+            results += float_checks(model, builds["float"], Sampler(spec, seed + 3), samples, seed)
             results.append(flat_status_checks(model, builds["float"], Sampler(spec, seed + 5), samples, "C float"))
     return results
 
