@@ -175,6 +175,8 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
              "outputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.outputs]}
             for g, data in zip(model.functions, functions)
         ],
+        "z_map": list(model.z_map),
+        "top_map": list(model.top_map),
         "notes": list(model.notes),
         "linearization": list(model.linearization),
     }

@@ -76,6 +76,20 @@ class BuiltModel:
         return any(g.name == name for g in self.functions)
 
     @property
+    def z_map(self) -> tuple[dict, ...]:
+        """One entry per element of z: z[k] = d^order/dt^order y_output[component] (DESIGN 8.1).
+        Ψ stacks, chain after chain, each output's derivatives of orders 0 .. r − 1, each order a
+        block of the output's components."""
+        return tuple({"output": name, "component": i, "order": j}
+                     for name, size, degree in self.chains for j in range(degree) for i in range(size))
+
+    @property
+    def top_map(self) -> tuple[dict, ...]:
+        """One entry per row of alpha and decoupling: the top derivative y^(r) that α + Q u gives."""
+        return tuple({"output": name, "component": i, "order": degree}
+                     for name, size, degree in self.chains for i in range(size))
+
+    @property
     def parameter_defaults(self) -> tuple[float, ...]:
         return tuple(v for _, v in self.spec.runtime_parameters)
 

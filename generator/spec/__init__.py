@@ -1,6 +1,7 @@
 """spec stage: reading and validating what users write (section 2.1-2.2 of DESIGN.md).
 
-Takes model YAML files and URDFs (untrusted text: safe YAML, whitelisted expressions, the free-text rule).
-Returns a frozen `ModelSpec` (`schema.load_spec`), a model YAML from a URDF (`urdf.import_urdf`), seeded points in the declared ranges (`sampling`).
+Takes model YAML files and URDFs (untrusted text: safe YAML, whitelisted expressions, the
+free-text rule). Returns a frozen `ModelSpec` (`schema.load_spec`), a model YAML from a URDF
+(`urdf_import.import_urdf`), seeded points in the declared ranges (`sampling`).
 May import: errors, version.
 """
