@@ -20,6 +20,7 @@ import fcntl
 import json
 import os
 import shutil
+import tempfile
 from pathlib import Path
 
 from ..errors import Location, UserError
@@ -90,13 +91,24 @@ def _siblings(directory: Path) -> tuple[Path, Path]:
             directory.with_name(f".{directory.name}.vsagen-retired"))
 
 
+_OUTPUT_NAMES = {"manifest.json", "README.md", "Makefile", "CMakeLists.txt"}  # and <model>.c, <model>.h
+
+
 def _left_by_vsagen(path: Path) -> bool:
-    """A staging or retired directory of a killed build: marked, or holding only vsagen output."""
+    """A staging or retired directory of a killed build (of any model): a real directory holding
+    only regular files named as vsagen names its output (plus the staging mark), each carrying the
+    banner unless the mark says the build was still writing them. Anything else is the user's and
+    is never deleted."""
     if path.is_symlink() or not path.is_dir():
         return False
     entries = list(path.iterdir())
-    return any(e.name == STAGING_MARK for e in entries) or all(
-        e.is_file() and not e.is_symlink() and _written_by_vsagen(e) for e in entries)
+    if any(e.is_symlink() or not e.is_file() for e in entries):
+        return False
+    names = {e.name for e in entries} - {STAGING_MARK}
+    stems = {Path(name).stem for name in names - _OUTPUT_NAMES}
+    if len(stems) > 1 or names - _OUTPUT_NAMES - {f"{stem}{suffix}" for stem in stems for suffix in (".c", ".h")}:
+        return False
+    return STAGING_MARK in {e.name for e in entries} or all(_written_by_vsagen(e) for e in entries)
 
 
 def _clean_leftovers(directory: Path) -> None:
@@ -172,8 +184,9 @@ def _remove_empty(directories: list[Path]) -> None:
 
 
 def write_file(text: str, path: Path, force: bool = False) -> None:
-    """Replace the single file `path` atomically: a temporary file beside it, fsync, rename. An
-    existing file (or a symbolic link there, dangling or not) is replaced only with `force`."""
+    """Replace the single file `path` atomically: a new temporary file beside it (created
+    exclusively, so nothing already there is followed or truncated), fsync, rename. An existing
+    file (or a symbolic link there, dangling or not) is replaced only with `force`."""
     path = Path(os.path.abspath(path))
     if path.is_symlink() or path.exists():
         if not force:
@@ -181,16 +194,18 @@ def write_file(text: str, path: Path, force: bool = False) -> None:
         if path.is_dir():
             raise UserError("output path is a directory", Location(str(path)))
     _refuse_symlinks(path.parent)
-    temporary = path.with_name(f".{path.name}.vsagen-staging")
     with _locked_parent(path):
+        descriptor, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".vsagen-tmp", dir=path.parent)
+        temporary = Path(name)
         try:
+            os.close(descriptor)
             _write_durably(temporary, text)
             os.chmod(temporary, 0o666 & ~_umask())
             os.replace(temporary, path)  # a link at `path` is replaced, never followed
             _fsync_directory(path.parent)
         finally:
             if temporary.exists():
-                temporary.unlink()
+                temporary.unlink()  # our own file: mkstemp made it
 
 
 def _stage(rendered: RenderedOutput, staging: Path) -> None:

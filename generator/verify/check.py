@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import difflib
 import json
+import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -37,20 +39,35 @@ from .rounding import float_checks
 DOUBLE_TOLERANCE = 1e-12
 
 
+def _regular(path: Path) -> bool:
+    """A regular file itself, not through a link (a committed link could point at secrets)."""
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
 def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> CheckResult:
-    """Byte-for-byte comparison, with a diff and the command that fixes a difference."""
+    """Byte-for-byte comparison, with a diff and the command that fixes a difference. Only regular
+    files are read, at most one byte past the expected length: a symbolic link, a device or a FIFO
+    in the directory (or the directory as a link) is reported, never followed."""
     name = f"{directory} is current"
     fix = f"run: vsagen build {model_path}" + (f" -o {directory}" if directory.name else "")
+    if directory.is_symlink():
+        return CheckResult(name, False, detail=f"{directory} is a symbolic link; it is not read. {fix}")
     if not directory.is_dir():
         return CheckResult(name, False, detail=f"{directory} does not exist; {fix}")
     expected = rendered.as_dict()
-    present = {p.name for p in directory.iterdir() if p.is_file()}
-    problems = [f"unexpected file {f}" for f in sorted(present - set(expected))]
-    problems += [f"missing file {f}" for f in sorted(set(expected) - present)]
+    entries = {p.name: p for p in directory.iterdir()}
+    problems = [f"{f} is not a regular file (not read)" for f in sorted(entries) if not _regular(entries[f])]
+    present = {f for f, p in entries.items() if _regular(p)}
+    problems += [f"unexpected file {f}" for f in sorted(present - set(expected))]
+    problems += [f"missing file {f}" for f in sorted(set(expected) - set(entries))]
     diffs = []
     for filename in sorted(set(expected) & present):
         wanted = expected[filename].encode("utf-8")
-        with open(directory / filename, "rb") as committed:  # bounded: a longer file differs anyway
+        descriptor = os.open(directory / filename, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        with os.fdopen(descriptor, "rb") as committed:  # bounded: a longer file differs anyway
             actual = committed.read(len(wanted) + 1)
         if actual != wanted:
             problems.append(f"{filename} differs")
