@@ -52,6 +52,7 @@ class Oracle:
     library: Library
     reference: object  # pinocchio.Model, joints reduced like our --lock
     order: np.ndarray  # our joint i is Pinocchio's velocity index order[i]
+    library_path: Path
 
     def states(self, seed: int):
         """Seeded states inside the model's declared ranges."""
@@ -94,13 +95,40 @@ def oracle(request, tmp_path_factory) -> Oracle:
     assert reference.nq == reference.nv == spec.n
     assert sorted(reference.names[1:]) == sorted(spec.joint_names)
     order = np.array([reference.joints[reference.getJointId(j)].idx_v for j in spec.joint_names])
-    return Oracle(spec, library, reference, order)
+    return Oracle(spec, library, reference, order, shared)
 
 
 @pytest.mark.parametrize("quantity", sorted(QUANTITIES))
 def test_generated_c_matches_pinocchio(oracle, quantity):
     worst = oracle.worst(quantity, seed=sorted(QUANTITIES).index(quantity))
     assert worst <= ORACLE_TOLERANCE, f"{oracle.spec.name} {quantity}: relative error {worst:.3e}"
+
+
+KINEMATICS_TOLERANCE = 1e-12
+
+
+def test_forward_kinematics_and_jacobian_match_pinocchio(oracle):
+    """The leaf link's frame (the tool flange of the arm) at 100 seeded states: position and
+    rotation against framePlacement, the jacobian against computeFrameJacobian in
+    LOCAL_WORLD_ALIGNED (rows [v; omega], base axes at the frame origin), <= 1e-12."""
+    pin = pinocchio()
+    manifest = json.loads((oracle.library_path.parent / "manifest.json").read_text())
+    assert len(manifest["frames"]) == 1, manifest["frames"]
+    frame = oracle.reference.getFrameId(manifest["frames"][0])
+    data = oracle.reference.createData()
+    worst = 0.0
+    for ours in oracle.states(seed=41):
+        q = np.empty(len(oracle.order))
+        q[oracle.order] = ours["q"]
+        pin.framesForwardKinematics(oracle.reference, data, q)
+        placement = data.oMf[frame]
+        jacobian = pin.computeFrameJacobian(oracle.reference, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+        position, rotation = oracle.library.call("forward_kinematics", ours["q"])
+        ours_jacobian = oracle.library.call("jacobian", ours["q"])[0]
+        worst = max(worst, relative_error(position, placement.translation),
+                    relative_error(rotation, placement.rotation),
+                    relative_error(ours_jacobian, jacobian[:, oracle.order]))
+    assert worst <= KINEMATICS_TOLERANCE, f"{oracle.spec.name}: relative error {worst:.3e}"
 
 
 def test_damping_reaches_the_model(oracle):

@@ -254,6 +254,52 @@ const char* panda_elastic_controller_name_out(casadi_int i);
 const casadi_int* panda_elastic_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_controller_sparsity_out(casadi_int i);
 
+/* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
+ * inputs: q[7]
+ * outputs: position[3], rotation[3x3]
+ * operations: 162
+ * work: PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
+ * stack: at most PANDA_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 480 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_ARG 1
+#define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_RES 2
+#define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_IW 0
+#define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_W 23
+#define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_WORK 35
+#define PANDA_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND 480
+int panda_elastic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_WORK]);
+int panda_elastic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_forward_kinematics_n_in(void);
+casadi_int panda_elastic_forward_kinematics_n_out(void);
+const char* panda_elastic_forward_kinematics_name_in(casadi_int i);
+const char* panda_elastic_forward_kinematics_name_out(casadi_int i);
+const casadi_int* panda_elastic_forward_kinematics_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_forward_kinematics_sparsity_out(casadi_int i);
+
+/* jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin
+ * inputs: q[7]
+ * outputs: J[6x7]
+ * operations: 228
+ * work: PANDA_ELASTIC_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_ELASTIC_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
+ * stack: at most PANDA_ELASTIC_JACOBIAN_STACK_BOUND = 560 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_JACOBIAN_SZ_ARG 1
+#define PANDA_ELASTIC_JACOBIAN_SZ_RES 1
+#define PANDA_ELASTIC_JACOBIAN_SZ_IW 0
+#define PANDA_ELASTIC_JACOBIAN_SZ_W 35
+#define PANDA_ELASTIC_JACOBIAN_SZ_WORK 77
+#define PANDA_ELASTIC_JACOBIAN_STACK_BOUND 560
+int panda_elastic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_JACOBIAN_SZ_WORK]);
+int panda_elastic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_jacobian_n_in(void);
+casadi_int panda_elastic_jacobian_n_out(void);
+const char* panda_elastic_jacobian_name_in(casadi_int i);
+const char* panda_elastic_jacobian_name_out(casadi_int i);
+const casadi_int* panda_elastic_jacobian_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_jacobian_sparsity_out(casadi_int i);
+
 #ifdef __cplusplus
 }
 #endif

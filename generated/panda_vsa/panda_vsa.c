@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_EXTENSION_STEP)
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_EXTENSION_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN)
 static int panda_vsa_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int panda_vsa_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_EXTENSION_STEP)
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_EXTENSION_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real panda_vsa_zeros[42] = {0};
 #endif
@@ -38106,3 +38106,507 @@ const casadi_int* panda_vsa_extension_step_sparsity_out(casadi_int i) {
   }
 }
 #endif /* panda_vsa_extension_step */
+
+/* ---- forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS)
+static const casadi_int panda_vsa_forward_kinematics_sp_in0[3] = {7, 1, 1};
+static const casadi_int panda_vsa_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const casadi_int panda_vsa_forward_kinematics_sp_out1[3] = {3, 3, 1};
+
+int panda_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = cos(x0[0]);
+  w[1] = cos(x0[1]);
+  w[2] = w[0] * w[1];
+  w[3] = cos(x0[2]);
+  w[4] = w[2] * w[3];
+  w[5] = sin(x0[0]);
+  w[6] = sin(x0[2]);
+  w[7] = w[5] * w[6];
+  w[4] = w[4] - w[7];
+  w[7] = 0.0825 * w[4];
+  w[8] = sin(x0[1]);
+  w[9] = w[0] * w[8];
+  w[10] = (-0.316) * w[9];
+  w[7] = w[7] - w[10];
+  w[10] = cos(x0[3]);
+  w[11] = w[4] * w[10];
+  w[12] = sin(x0[3]);
+  w[13] = w[9] * w[12];
+  w[11] = w[11] + w[13];
+  w[13] = (-0.0825) * w[11];
+  w[9] = w[9] * w[10];
+  w[4] = w[4] * w[12];
+  w[4] = w[9] - w[4];
+  w[9] = 0.384 * w[4];
+  w[9] = w[13] + w[9];
+  w[7] = w[7] + w[9];
+  w[9] = cos(x0[4]);
+  w[13] = w[11] * w[9];
+  w[2] = w[2] * w[6];
+  w[14] = w[5] * w[3];
+  w[2] = w[2] + w[14];
+  w[14] = sin(x0[4]);
+  w[15] = w[2] * w[14];
+  w[13] = w[13] - w[15];
+  w[15] = cos(x0[5]);
+  w[16] = w[13] * w[15];
+  w[17] = sin(x0[5]);
+  w[18] = w[4] * w[17];
+  w[16] = w[16] + w[18];
+  w[18] = 0.088 * w[16];
+  w[7] = w[7] + w[18];
+  if (r0) r0[0] = w[7];
+  w[7] = w[5] * w[1];
+  w[18] = w[7] * w[3];
+  w[19] = w[0] * w[6];
+  w[18] = w[18] + w[19];
+  w[19] = 0.0825 * w[18];
+  w[5] = w[5] * w[8];
+  w[20] = (-0.316) * w[5];
+  w[19] = w[19] - w[20];
+  w[20] = w[18] * w[10];
+  w[21] = w[5] * w[12];
+  w[20] = w[20] + w[21];
+  w[21] = (-0.0825) * w[20];
+  w[5] = w[5] * w[10];
+  w[18] = w[18] * w[12];
+  w[5] = w[5] - w[18];
+  w[18] = 0.384 * w[5];
+  w[18] = w[21] + w[18];
+  w[18] = w[19] + w[18];
+  w[19] = w[20] * w[9];
+  w[0] = w[0] * w[3];
+  w[7] = w[7] * w[6];
+  w[0] = w[0] - w[7];
+  w[7] = w[0] * w[14];
+  w[7] = w[19] + w[7];
+  w[19] = w[7] * w[15];
+  w[21] = w[5] * w[17];
+  w[19] = w[19] + w[21];
+  w[21] = 0.088 * w[19];
+  w[18] = w[18] + w[21];
+  if (r0) r0[1] = w[18];
+  w[18] = (-0.316) * w[1];
+  w[18] = 0.333 - w[18];
+  w[3] = w[8] * w[3];
+  w[21] = 0.0825 * w[3];
+  w[18] = w[18] - w[21];
+  w[21] = w[1] * w[12];
+  w[22] = w[3] * w[10];
+  w[21] = w[21] - w[22];
+  w[22] = (-0.0825) * w[21];
+  w[3] = w[3] * w[12];
+  w[1] = w[1] * w[10];
+  w[1] = w[3] + w[1];
+  w[3] = 0.384 * w[1];
+  w[3] = w[22] + w[3];
+  w[3] = w[18] + w[3];
+  w[10] = w[21] * w[9];
+  w[6] = w[8] * w[6];
+  w[8] = w[6] * w[14];
+  w[8] = w[10] + w[8];
+  w[10] = w[8] * w[15];
+  w[12] = w[1] * w[17];
+  w[10] = w[10] + w[12];
+  w[12] = 0.088 * w[10];
+  w[3] = w[3] + w[12];
+  if (r0) r0[2] = w[3];
+  w[3] = cos(x0[6]);
+  w[12] = w[16] * w[3];
+  w[11] = w[11] * w[14];
+  w[2] = w[2] * w[9];
+  w[2] = w[11] + w[2];
+  w[11] = sin(x0[6]);
+  w[18] = w[2] * w[11];
+  w[12] = w[12] + w[18];
+  if (r1) r1[0] = w[12];
+  w[12] = w[19] * w[3];
+  w[0] = w[0] * w[9];
+  w[18] = w[20] * w[14];
+  w[0] = w[0] - w[18];
+  w[18] = w[0] * w[11];
+  w[12] = w[12] - w[18];
+  if (r1) r1[1] = w[12];
+  w[12] = w[10] * w[3];
+  w[6] = w[6] * w[9];
+  w[9] = w[21] * w[14];
+  w[6] = w[6] - w[9];
+  w[9] = w[6] * w[11];
+  w[9] = w[12] - w[9];
+  if (r1) r1[2] = w[9];
+  w[2] = w[2] * w[3];
+  w[9] = w[16] * w[11];
+  w[2] = w[2] - w[9];
+  if (r1) r1[3] = w[2];
+  w[2] = w[19] * w[11];
+  w[0] = w[0] * w[3];
+  w[0] = w[2] + w[0];
+  w[0] = -w[0];
+  if (r1) r1[4] = w[0];
+  w[0] = w[10] * w[11];
+  w[2] = w[6] * w[3];
+  w[0] = w[0] + w[2];
+  w[0] = -w[0];
+  if (r1) r1[5] = w[0];
+  w[0] = w[4] * w[15];
+  w[2] = w[13] * w[17];
+  w[0] = w[0] - w[2];
+  w[0] = -w[0];
+  if (r1) r1[6] = w[0];
+  w[0] = w[5] * w[15];
+  w[2] = w[7] * w[17];
+  w[0] = w[0] - w[2];
+  w[0] = -w[0];
+  if (r1) r1[7] = w[0];
+  w[0] = w[1] * w[15];
+  w[1] = w[8] * w[17];
+  w[0] = w[0] - w[1];
+  w[0] = -w[0];
+  if (r1) r1[8] = w[0];
+  return 0;
+}
+
+int panda_vsa_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK]) {
+  const casadi_real* arg[1];
+  casadi_real* res[2];
+  int i;
+  if (!work || !q || !position || !rotation) return PANDA_VSA_ERR_NULL_ARGUMENT;
+  if (!panda_vsa_all_finite(q, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  res[0] = work + 23;
+  res[1] = work + 26;
+  panda_vsa_forward_kinematics(arg, res, 0, work, 0);
+  if (!panda_vsa_all_finite(work + 23, 3)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  if (!panda_vsa_all_finite(work + 26, 9)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 3; ++i) position[i] = work[23 + i];
+  for (i = 0; i < 9; ++i) rotation[i] = work[26 + i];
+  return PANDA_VSA_OK;
+}
+
+int panda_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 23;
+  return 0;
+}
+
+casadi_int panda_vsa_forward_kinematics_n_in(void) { return 1; }
+
+casadi_int panda_vsa_forward_kinematics_n_out(void) { return 2; }
+
+const char* panda_vsa_forward_kinematics_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    default: return 0;
+  }
+}
+
+const char* panda_vsa_forward_kinematics_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "position";
+    case 1: return "rotation";
+    default: return 0;
+  }
+}
+
+const casadi_int* panda_vsa_forward_kinematics_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return panda_vsa_forward_kinematics_sp_in0;
+    default: return 0;
+  }
+}
+
+const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return panda_vsa_forward_kinematics_sp_out0;
+    case 1: return panda_vsa_forward_kinematics_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* panda_vsa_forward_kinematics */
+
+/* ---- jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_JACOBIAN)
+static const casadi_int panda_vsa_jacobian_sp_in0[3] = {7, 1, 1};
+static const casadi_int panda_vsa_jacobian_sp_out0[3] = {6, 7, 1};
+
+int panda_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  w[0] = sin(x0[0]);
+  w[1] = cos(x0[1]);
+  w[2] = w[0] * w[1];
+  w[3] = cos(x0[2]);
+  w[4] = w[2] * w[3];
+  w[5] = cos(x0[0]);
+  w[6] = sin(x0[2]);
+  w[7] = w[5] * w[6];
+  w[4] = w[4] + w[7];
+  w[7] = 0.0825 * w[4];
+  w[8] = sin(x0[1]);
+  w[9] = w[0] * w[8];
+  w[10] = (-0.316) * w[9];
+  w[7] = w[7] - w[10];
+  w[11] = cos(x0[3]);
+  w[12] = w[4] * w[11];
+  w[13] = sin(x0[3]);
+  w[14] = w[9] * w[13];
+  w[12] = w[12] + w[14];
+  w[14] = (-0.0825) * w[12];
+  w[15] = w[9] * w[11];
+  w[4] = w[4] * w[13];
+  w[4] = w[15] - w[4];
+  w[15] = 0.384 * w[4];
+  w[14] = w[14] + w[15];
+  w[14] = w[7] + w[14];
+  w[15] = cos(x0[4]);
+  w[16] = w[12] * w[15];
+  w[17] = w[5] * w[3];
+  w[2] = w[2] * w[6];
+  w[2] = w[17] - w[2];
+  w[17] = sin(x0[4]);
+  w[18] = w[2] * w[17];
+  w[16] = w[16] + w[18];
+  w[18] = cos(x0[5]);
+  w[19] = w[16] * w[18];
+  w[20] = sin(x0[5]);
+  w[21] = w[4] * w[20];
+  w[19] = w[19] + w[21];
+  w[19] = 0.088 * w[19];
+  w[14] = w[14] + w[19];
+  w[21] = -w[14];
+  if (r0) r0[0] = w[21];
+  w[21] = w[5] * w[1];
+  w[22] = w[21] * w[3];
+  w[23] = w[0] * w[6];
+  w[22] = w[22] - w[23];
+  w[23] = 0.0825 * w[22];
+  w[24] = w[5] * w[8];
+  w[25] = (-0.316) * w[24];
+  w[23] = w[23] - w[25];
+  w[26] = w[22] * w[11];
+  w[27] = w[24] * w[13];
+  w[26] = w[26] + w[27];
+  w[27] = (-0.0825) * w[26];
+  w[28] = w[24] * w[11];
+  w[22] = w[22] * w[13];
+  w[22] = w[28] - w[22];
+  w[28] = 0.384 * w[22];
+  w[27] = w[27] + w[28];
+  w[27] = w[23] + w[27];
+  w[28] = w[26] * w[15];
+  w[21] = w[21] * w[6];
+  w[29] = w[0] * w[3];
+  w[21] = w[21] + w[29];
+  w[29] = w[21] * w[17];
+  w[28] = w[28] - w[29];
+  w[29] = w[28] * w[18];
+  w[30] = w[22] * w[20];
+  w[29] = w[29] + w[30];
+  w[29] = 0.088 * w[29];
+  w[27] = w[27] + w[29];
+  if (r0) r0[1] = w[27];
+  if (r0) r0[2] = 0.0;
+  if (r0) r0[3] = 0.0;
+  if (r0) r0[4] = 0.0;
+  if (r0) r0[5] = 1.0;
+  w[30] = (-0.316) * w[1];
+  w[30] = 0.333 - w[30];
+  w[3] = w[8] * w[3];
+  w[31] = 0.0825 * w[3];
+  w[31] = w[30] - w[31];
+  w[32] = w[1] * w[13];
+  w[33] = w[3] * w[11];
+  w[32] = w[32] - w[33];
+  w[33] = (-0.0825) * w[32];
+  w[3] = w[3] * w[13];
+  w[11] = w[1] * w[11];
+  w[3] = w[3] + w[11];
+  w[11] = 0.384 * w[3];
+  w[11] = w[33] + w[11];
+  w[11] = w[31] + w[11];
+  w[13] = w[32] * w[15];
+  w[6] = w[8] * w[6];
+  w[8] = w[6] * w[17];
+  w[8] = w[13] + w[8];
+  w[13] = w[8] * w[18];
+  w[33] = w[3] * w[20];
+  w[13] = w[13] + w[33];
+  w[13] = 0.088 * w[13];
+  w[11] = w[11] + w[13];
+  w[33] = w[11] - 0.333;
+  w[34] = w[5] * w[33];
+  if (r0) r0[6] = w[34];
+  w[33] = w[0] * w[33];
+  if (r0) r0[7] = w[33];
+  w[33] = w[0] * w[14];
+  w[34] = w[5] * w[27];
+  w[33] = w[33] + w[34];
+  w[33] = -w[33];
+  if (r0) r0[8] = w[33];
+  w[0] = -w[0];
+  if (r0) r0[9] = w[0];
+  if (r0) r0[10] = w[5];
+  if (r0) r0[11] = 0.0;
+  w[0] = w[11] - w[30];
+  w[5] = w[9] * w[0];
+  w[10] = w[14] + w[10];
+  w[30] = w[1] * w[10];
+  w[5] = w[5] - w[30];
+  if (r0) r0[12] = w[5];
+  w[5] = w[27] + w[25];
+  w[25] = w[1] * w[5];
+  w[0] = w[24] * w[0];
+  w[0] = w[25] - w[0];
+  if (r0) r0[13] = w[0];
+  w[0] = w[24] * w[10];
+  w[5] = w[9] * w[5];
+  w[0] = w[0] - w[5];
+  if (r0) r0[14] = w[0];
+  if (r0) r0[15] = w[24];
+  if (r0) r0[16] = w[9];
+  if (r0) r0[17] = w[1];
+  w[0] = w[14] - w[7];
+  w[1] = w[6] * w[0];
+  w[5] = w[11] - w[31];
+  w[7] = w[2] * w[5];
+  w[1] = w[1] - w[7];
+  if (r0) r0[18] = w[1];
+  w[1] = w[27] - w[23];
+  w[7] = w[6] * w[1];
+  w[5] = w[21] * w[5];
+  w[5] = w[7] + w[5];
+  w[5] = -w[5];
+  if (r0) r0[19] = w[5];
+  w[0] = w[21] * w[0];
+  w[1] = w[2] * w[1];
+  w[0] = w[0] + w[1];
+  if (r0) r0[20] = w[0];
+  if (r0) r0[21] = w[21];
+  w[0] = -w[2];
+  if (r0) r0[22] = w[0];
+  w[0] = -w[6];
+  if (r0) r0[23] = w[0];
+  w[0] = w[4] * w[13];
+  w[1] = w[3] * w[19];
+  w[0] = w[0] - w[1];
+  if (r0) r0[24] = w[0];
+  w[0] = w[3] * w[29];
+  w[1] = w[22] * w[13];
+  w[0] = w[0] - w[1];
+  if (r0) r0[25] = w[0];
+  w[0] = w[22] * w[19];
+  w[1] = w[4] * w[29];
+  w[0] = w[0] - w[1];
+  if (r0) r0[26] = w[0];
+  if (r0) r0[27] = w[22];
+  if (r0) r0[28] = w[4];
+  if (r0) r0[29] = w[3];
+  w[0] = w[6] * w[15];
+  w[1] = w[32] * w[17];
+  w[0] = w[0] - w[1];
+  w[1] = w[0] * w[19];
+  w[2] = w[2] * w[15];
+  w[5] = w[12] * w[17];
+  w[2] = w[2] - w[5];
+  w[5] = w[2] * w[13];
+  w[1] = w[1] - w[5];
+  if (r0) r0[30] = w[1];
+  w[1] = w[0] * w[29];
+  w[5] = w[26] * w[17];
+  w[6] = w[21] * w[15];
+  w[5] = w[5] + w[6];
+  w[6] = w[5] * w[13];
+  w[1] = w[1] + w[6];
+  w[1] = -w[1];
+  if (r0) r0[31] = w[1];
+  w[1] = w[5] * w[19];
+  w[6] = w[2] * w[29];
+  w[1] = w[1] + w[6];
+  if (r0) r0[32] = w[1];
+  if (r0) r0[33] = w[5];
+  w[1] = -w[2];
+  if (r0) r0[34] = w[1];
+  w[0] = -w[0];
+  if (r0) r0[35] = w[0];
+  if (r0) r0[36] = 0.0;
+  if (r0) r0[37] = 0.0;
+  if (r0) r0[38] = 0.0;
+  w[0] = w[22] * w[18];
+  w[1] = w[28] * w[20];
+  w[0] = w[0] - w[1];
+  w[0] = -w[0];
+  if (r0) r0[39] = w[0];
+  w[0] = w[4] * w[18];
+  w[1] = w[16] * w[20];
+  w[0] = w[0] - w[1];
+  w[0] = -w[0];
+  if (r0) r0[40] = w[0];
+  w[0] = w[3] * w[18];
+  w[1] = w[8] * w[20];
+  w[0] = w[0] - w[1];
+  w[0] = -w[0];
+  if (r0) r0[41] = w[0];
+  return 0;
+}
+
+int panda_vsa_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_VSA_JACOBIAN_SZ_WORK]) {
+  const casadi_real* arg[1];
+  casadi_real* res[1];
+  int i;
+  if (!work || !q || !J) return PANDA_VSA_ERR_NULL_ARGUMENT;
+  if (!panda_vsa_all_finite(q, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  res[0] = work + 35;
+  panda_vsa_jacobian(arg, res, 0, work, 0);
+  if (!panda_vsa_all_finite(work + 35, 42)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 42; ++i) J[i] = work[35 + i];
+  return PANDA_VSA_OK;
+}
+
+int panda_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 35;
+  return 0;
+}
+
+casadi_int panda_vsa_jacobian_n_in(void) { return 1; }
+
+casadi_int panda_vsa_jacobian_n_out(void) { return 1; }
+
+const char* panda_vsa_jacobian_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    default: return 0;
+  }
+}
+
+const char* panda_vsa_jacobian_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "J";
+    default: return 0;
+  }
+}
+
+const casadi_int* panda_vsa_jacobian_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return panda_vsa_jacobian_sp_in0;
+    default: return 0;
+  }
+}
+
+const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return panda_vsa_jacobian_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_vsa_jacobian */

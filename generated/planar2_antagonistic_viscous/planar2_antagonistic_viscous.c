@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP)
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
 static int planar2_antagonistic_viscous_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_antagonistic_viscous_all_finite(const casadi_real* v, int n) 
 }
 #endif
 
-#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP)
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_antagonistic_viscous_zeros[12] = {0};
 #endif
@@ -2625,3 +2625,197 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
   }
 }
 #endif /* planar2_antagonistic_viscous_observer_step */
+
+/* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS)
+static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_out1[3] = {3, 3, 1};
+
+int planar2_antagonistic_viscous_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = cos(x0[0]);
+  w[1] = 0.5 * w[0];
+  if (r0) r0[0] = w[1];
+  w[1] = sin(x0[0]);
+  w[2] = 0.5 * w[1];
+  if (r0) r0[1] = w[2];
+  if (r0) r0[2] = 0.0;
+  w[2] = cos(x0[1]);
+  w[3] = w[0] * w[2];
+  w[4] = sin(x0[1]);
+  w[5] = w[1] * w[4];
+  w[3] = w[3] - w[5];
+  if (r1) r1[0] = w[3];
+  w[1] = w[1] * w[2];
+  w[0] = w[0] * w[4];
+  w[2] = w[1] + w[0];
+  if (r1) r1[1] = w[2];
+  if (r1) r1[2] = 0.0;
+  w[0] = w[0] + w[1];
+  w[0] = -w[0];
+  if (r1) r1[3] = w[0];
+  if (r1) r1[4] = w[3];
+  if (r1) r1[5] = 0.0;
+  if (r1) r1[6] = 0.0;
+  if (r1) r1[7] = 0.0;
+  if (r1) r1[8] = 1.0;
+  return 0;
+}
+
+int planar2_antagonistic_viscous_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK]) {
+  const casadi_real* arg[2];
+  casadi_real* res[2];
+  int i;
+  if (!work || !q || !p || !position || !rotation) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_viscous_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  arg[1] = p;
+  res[0] = work + 6;
+  res[1] = work + 9;
+  planar2_antagonistic_viscous_forward_kinematics(arg, res, 0, work, 0);
+  if (!planar2_antagonistic_viscous_all_finite(work + 6, 3)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
+  if (!planar2_antagonistic_viscous_all_finite(work + 9, 9)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 3; ++i) position[i] = work[6 + i];
+  for (i = 0; i < 9; ++i) rotation[i] = work[9 + i];
+  return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
+}
+
+int planar2_antagonistic_viscous_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 6;
+  return 0;
+}
+
+casadi_int planar2_antagonistic_viscous_forward_kinematics_n_in(void) { return 2; }
+
+casadi_int planar2_antagonistic_viscous_forward_kinematics_n_out(void) { return 2; }
+
+const char* planar2_antagonistic_viscous_forward_kinematics_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_viscous_forward_kinematics_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "position";
+    case 1: return "rotation";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_viscous_forward_kinematics_sp_in0;
+    case 1: return planar2_antagonistic_viscous_forward_kinematics_sp_in1;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_viscous_forward_kinematics_sp_out0;
+    case 1: return planar2_antagonistic_viscous_forward_kinematics_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_viscous_forward_kinematics */
+
+/* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
+static const casadi_int planar2_antagonistic_viscous_jacobian_sp_in0[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_jacobian_sp_in1[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_jacobian_sp_out0[3] = {6, 2, 1};
+
+int planar2_antagonistic_viscous_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  w[0] = sin(x0[0]);
+  w[0] = 0.5 * w[0];
+  w[0] = -w[0];
+  if (r0) r0[0] = w[0];
+  w[0] = cos(x0[0]);
+  w[0] = 0.5 * w[0];
+  if (r0) r0[1] = w[0];
+  if (r0) r0[2] = 0.0;
+  if (r0) r0[3] = 0.0;
+  if (r0) r0[4] = 0.0;
+  if (r0) r0[5] = 1.0;
+  if (r0) r0[6] = 0.0;
+  if (r0) r0[7] = 0.0;
+  if (r0) r0[8] = 0.0;
+  if (r0) r0[9] = 0.0;
+  if (r0) r0[10] = 0.0;
+  if (r0) r0[11] = 1.0;
+  return 0;
+}
+
+int planar2_antagonistic_viscous_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK]) {
+  const casadi_real* arg[2];
+  casadi_real* res[1];
+  int i;
+  if (!work || !q || !p || !J) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_viscous_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  arg[1] = p;
+  res[0] = work + 1;
+  planar2_antagonistic_viscous_jacobian(arg, res, 0, work, 0);
+  if (!planar2_antagonistic_viscous_all_finite(work + 1, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 12; ++i) J[i] = work[1 + i];
+  return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
+}
+
+int planar2_antagonistic_viscous_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 1;
+  return 0;
+}
+
+casadi_int planar2_antagonistic_viscous_jacobian_n_in(void) { return 2; }
+
+casadi_int planar2_antagonistic_viscous_jacobian_n_out(void) { return 1; }
+
+const char* planar2_antagonistic_viscous_jacobian_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_viscous_jacobian_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "J";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_viscous_jacobian_sp_in0;
+    case 1: return planar2_antagonistic_viscous_jacobian_sp_in1;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_viscous_jacobian_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_viscous_jacobian */

@@ -270,6 +270,52 @@ const char* planar2_rigid_regressor_name_out(casadi_int i);
 const casadi_int* planar2_rigid_regressor_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
 
+/* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
+ * inputs: q[2], p[1]
+ * outputs: position[3], rotation[3x3]
+ * operations: 31
+ * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
+ * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 328 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_ARG 2
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_RES 2
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_IW 0
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W 6
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK 18
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND 328
+int planar2_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_rigid_forward_kinematics_n_in(void);
+casadi_int planar2_rigid_forward_kinematics_n_out(void);
+const char* planar2_rigid_forward_kinematics_name_in(casadi_int i);
+const char* planar2_rigid_forward_kinematics_name_out(casadi_int i);
+const casadi_int* planar2_rigid_forward_kinematics_sparsity_in(casadi_int i);
+const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i);
+
+/* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
+ * inputs: q[2], p[1]
+ * outputs: J[6x2]
+ * operations: 21
+ * work: PLANAR2_RIGID_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_RIGID_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
+ * stack: at most PLANAR2_RIGID_JACOBIAN_STACK_BOUND = 272 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_RIGID_JACOBIAN_SZ_ARG 2
+#define PLANAR2_RIGID_JACOBIAN_SZ_RES 1
+#define PLANAR2_RIGID_JACOBIAN_SZ_IW 0
+#define PLANAR2_RIGID_JACOBIAN_SZ_W 1
+#define PLANAR2_RIGID_JACOBIAN_SZ_WORK 13
+#define PLANAR2_RIGID_JACOBIAN_STACK_BOUND 272
+int planar2_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]);
+int planar2_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_rigid_jacobian_n_in(void);
+casadi_int planar2_rigid_jacobian_n_out(void);
+const char* planar2_rigid_jacobian_name_in(casadi_int i);
+const char* planar2_rigid_jacobian_name_out(casadi_int i);
+const casadi_int* planar2_rigid_jacobian_sparsity_in(casadi_int i);
+const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
+
 #ifdef __cplusplus
 }
 #endif

@@ -112,17 +112,53 @@ def crf(v) -> ca.SX:
     return -crm(v).T
 
 
+def joint_pose(body: Body, qi) -> tuple[ca.SX, ca.SX]:
+    """The child frame in the parent frame: R = R_origin R_axis(q_i) (revolute) or R_origin, and
+    p = p_origin (revolute) or p_origin + R_origin a q_i (prismatic)."""
+    if body.kind == "revolute":
+        return body.rotation @ rotation_axis(body.axis, qi), body.translation
+    return body.rotation, body.translation + body.rotation @ (ca.DM(body.axis) * qi)
+
+
 def joint_transforms(model: TreeModel, q) -> list[ca.SX]:
-    out = []
+    return [motion_transform(*joint_pose(body, q[i])) for i, body in enumerate(model.bodies)]
+
+
+def link_poses(model: TreeModel, q) -> list[tuple[ca.SX, ca.SX]]:
+    """Every link frame in the base frame: R_i = R_λ(i) R_J,i, p_i = p_λ(i) + R_λ(i) p_J,i."""
+    poses: list[tuple[ca.SX, ca.SX]] = []
     for i, body in enumerate(model.bodies):
-        if body.kind == "revolute":
-            rotation = body.rotation @ rotation_axis(body.axis, q[i])
-            translation = body.translation
+        rotation, translation = joint_pose(body, q[i])
+        if body.parent < 0:
+            poses.append((rotation, translation))
         else:
-            rotation = body.rotation
-            translation = body.translation + body.rotation @ (ca.DM(body.axis) * q[i])
-        out.append(motion_transform(rotation, translation))
-    return out
+            parent_rotation, parent_position = poses[body.parent]
+            poses.append((parent_rotation @ rotation, parent_position + parent_rotation @ translation))
+    return poses
+
+
+def ancestors(model: TreeModel, link: int) -> list[int]:
+    """The joints that move `link`: itself and its ancestors, base first."""
+    chain = []
+    while link >= 0:
+        chain.append(link)
+        link = model.bodies[link].parent
+    return chain[::-1]
+
+
+def frame_jacobian(model: TreeModel, q, link: int, poses: list[tuple[ca.SX, ca.SX]] | None = None) -> ca.SX:
+    """J (6 x n) with [v; ω] = J q̇ of the frame of `link`, both in base axes at the frame origin
+    (Pinocchio's LOCAL_WORLD_ALIGNED): column j of a joint on the path, with a_j = R_j a (the
+    axis is invariant under its own rotation), is [a_j × (p − p_j); a_j] (revolute) or [a_j; 0]
+    (prismatic); columns of the other joints are zero."""
+    poses = poses or link_poses(model, q)
+    position = poses[link][1]
+    columns = [ca.SX.zeros(6, 1) for _ in model.bodies]
+    for j in ancestors(model, link):
+        axis = poses[j][0] @ ca.DM(model.bodies[j].axis)
+        columns[j] = (ca.vertcat(ca.cross(axis, position - poses[j][1]), axis) if model.bodies[j].kind == "revolute"
+                      else ca.vertcat(axis, ca.SX.zeros(3, 1)))
+    return ca.horzcat(*columns)
 
 
 def base_acceleration(model: TreeModel, with_gravity: bool) -> ca.SX:

@@ -175,6 +175,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
              "outputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.outputs]}
             for g, data in zip(model.functions, functions)
         ],
+        "frames": list(model.frames),
         "z_map": list(model.z_map),
         "top_map": list(model.top_map),
         "notes": list(model.notes),

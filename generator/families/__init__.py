@@ -7,9 +7,14 @@ May import: errors, version, spec, dynamics, linearize.
 
 from __future__ import annotations
 
+import dataclasses
+
+from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..errors import Location, UserError
+from ..spec.robot import Tree
 from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, rigid, vsa
+from .common import kinematics, leaf_links
 from .model import BuiltModel
 from .samples import check_finite
 
@@ -23,10 +28,19 @@ MAX_C_BYTES = 12 << 20
 GCC_BYTES_PER_SECOND, CROSS_BYTES_PER_SECOND = 40e3, 7e3
 
 
+def _with_kinematics(model: BuiltModel) -> BuiltModel:
+    """Tree models of every family also get forward_kinematics and jacobian of their leaf links."""
+    spec = model.spec
+    if not isinstance(spec.robot, Tree):
+        return model
+    return dataclasses.replace(model, functions=model.functions + tuple(kinematics(spec, rigid_dynamics(spec))),
+                               frames=tuple(spec.robot.links[i].name for i in leaf_links(spec)))
+
+
 def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
-        model = BUILDERS[spec.family](spec)
+        model = _with_kinematics(BUILDERS[spec.family](spec))
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
         if exc.location is not None:
             raise

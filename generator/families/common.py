@@ -6,6 +6,8 @@ import casadi as ca
 
 from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics
+from ..spec.schema import ModelSpec
+from .model import GeneratedFunction, make_function
 
 
 def with_p(rd: RigidDynamics, inputs: list) -> list:
@@ -38,3 +40,28 @@ def link_jerk_and_snap(rd: RigidDynamics, factor: mb.LDLFactor, q, dq, ddq, spri
     q3 = factor.solve(spring_rate - rd.inverse_jet([q, dq, ddq, zero])[1])
     alpha = factor.solve(spring_acceleration - rd.inverse_jet([q, dq, ddq, q3, zero])[2])
     return q3, alpha
+
+
+def leaf_links(spec: ModelSpec) -> tuple[int, ...]:
+    """The links no other link hangs from (the tool of a serial arm; every branch's end of a tree)."""
+    parents = {link.parent for link in spec.robot.links}
+    return tuple(i for i in range(spec.n) if i not in parents)
+
+
+def kinematics(spec: ModelSpec, rd: RigidDynamics) -> list[GeneratedFunction]:
+    """forward_kinematics and jacobian of the leaf link frames of a kinematic tree, in the base frame."""
+    q = ca.SX.sym("q", spec.n)
+    leaves = leaf_links(spec)
+    poses = mb.link_poses(rd.tree, q)
+    names = ", ".join(spec.robot.links[i].name for i in leaves)
+    return [
+        make_function("forward_kinematics", with_p(rd, [("q", q)]),
+                      [("position", ca.horzcat(*[poses[i][1] for i in leaves])),
+                       ("rotation", ca.horzcat(*[poses[i][0] for i in leaves]))],
+                      f"pose of the frames of {names} in the base frame: position (3 x frames), rotation "
+                      "(3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint"),
+        make_function("jacobian", with_p(rd, [("q", q)]),
+                      [("J", ca.vertcat(*[mb.frame_jacobian(rd.tree, q, i, poses) for i in leaves]))],
+                      f"[v; omega] = J(q) dq of the frames of {names} (6 rows per frame), base axes at the "
+                      "frame origin"),
+    ]

@@ -65,6 +65,7 @@ class BuiltModel:
     notes: tuple[str, ...] = ()
     linearization: tuple[str, ...] = ()  # the linearize stage's report, for `vsagen info`
     chains: tuple[tuple[str, int, int], ...] = ()  # output chains of z: (name, size, relative degree)
+    frames: tuple[str, ...] = ()  # links whose frames forward_kinematics and jacobian give, in order
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:

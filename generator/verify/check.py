@@ -32,7 +32,7 @@ from ..families.samples import arguments, evaluate
 from ..spec.freetext import printable
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
-from .consistency import CONSISTENCY
+from .consistency import CONSISTENCY, kinematics
 from .results import CheckResult, measured, relative_error, worst
 from .rounding import float_checks
 
@@ -171,6 +171,8 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1),
                                        max(3, samples // 4))
             results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2), samples)
+            if model.has("jacobian"):
+                results += kinematics(double, model, Sampler(spec, seed + 6), samples)
             results.append(flat_status_checks(model, double, Sampler(spec, seed + 4), samples))
         if builds["float"] is not None:
             results += float_checks(model, builds["float"], Sampler(spec, seed + 3), samples, seed)

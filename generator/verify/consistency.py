@@ -40,6 +40,26 @@ def _worst(samples: int, error: Callable[[], float]) -> float:
     return worst(error() for _ in range(samples))
 
 
+def kinematics(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """jacobian against d/dt of forward_kinematics along q̇: v = ṗ, [ω]× = Ṙ Rᵀ, for every frame."""
+    call = _caller(lib, model)
+    frames = len(model.frames)
+
+    def error() -> float:
+        q, dq, p = sampler.range("q"), sampler.range("dq"), sampler.parameters()
+        position_rate = derivative(lambda t: call("forward_kinematics", q + t * dq, p=p)[0].reshape(3, frames))
+        rotation_rate = derivative(lambda t: call("forward_kinematics", q + t * dq, p=p)[1].reshape(3, 3 * frames))
+        rotation = call("forward_kinematics", q, p=p)[1].reshape(3, 3 * frames)
+        twist = (call("jacobian", q, p=p)[0].reshape(6 * frames, -1) @ dq).reshape(frames, 6)
+        errors = []
+        for f in range(frames):
+            omega = rotation_rate[:, 3 * f:3 * f + 3] @ rotation[:, 3 * f:3 * f + 3].T
+            errors += [relative_error(twist[f, :3], position_rate[:, f]),
+                       relative_error(twist[f, 3:], np.array([omega[2, 1], omega[0, 2], omega[1, 0]]))]
+        return max(errors)
+    return [measured("jacobian = d/dt forward_kinematics along dq (FD)", _worst(samples, error), FD_TOLERANCE)]
+
+
 def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     n = model.spec.n
     call = _caller(lib, model)
