@@ -70,7 +70,8 @@ def test_manifest_contract():
     assert manifest["layout"]["p"] == [{"name": "m2", "offset": 0, "size": 1}]
     names = [f["name"] for f in manifest["functions"]]
     assert names == ["dynamics", "mass_matrix", "bias", "gravity", "coriolis", "inverse_dynamics",
-                     "forward_dynamics", "computed_torque", "regressor"]
+                     "forward_dynamics", "computed_torque", "regressor", "forward_kinematics", "jacobian"]
+    assert manifest["frames"] == ["link2"]
     for f in manifest["functions"]:
         assert f["symbol"] == "planar2_rigid_" + f["name"]
         assert f["inputs"][-1] == {"name": "p", "rows": 1, "cols": 1}, "p must be the last input"
@@ -103,9 +104,13 @@ def test_check_fails_after_model_change(tmp_path, capsys):
 
 
 def assert_libraries_agree(first: Library, second: Library, seed: int, samples: int, tolerance: float):
-    """Every planar2 function of the two libraries, at the same seeded inputs, within `tolerance`."""
+    """Every planar2 function the two libraries share, at the same seeded inputs, within `tolerance`
+    (formulas have no link frames: forward_kinematics and jacobian exist for the tree only)."""
     sampler = Sampler(built(PLANAR).spec, seed=seed)
-    for generated in built(PLANAR).functions:
+    shared = [g for g in built(PLANAR).functions if g.name in first.functions and g.name in second.functions]
+    assert {g.name for g in shared} >= {"dynamics", "mass_matrix", "bias", "gravity", "coriolis", "inverse_dynamics",
+                                        "forward_dynamics", "computed_torque", "regressor"}
+    for generated in shared:
         for _ in range(samples):
             args = [sampler.value(name, r * c) for name, r, c in generated.inputs]
             for a, b in zip(first.call(generated.name, *args), second.call(generated.name, *args)):
