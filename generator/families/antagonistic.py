@@ -26,7 +26,7 @@ from ..spec.actuators import newton_tolerance
 from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
-from .common import time_derivative, with_p
+from .common import cross_check, time_derivative, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 
 DET_RELATIVE_MIN = 1e-12
@@ -171,7 +171,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"tau_k[{i}]" for i in range(n))
     system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("sigma", sigma)), names)
     sampler = Sampler(spec, seed=0)
-    lin = linearize(system, [(sampler.state(), sampler.parameters()) for _ in range(5)])
+    lin = linearize(system, points := [(sampler.state(), sampler.parameters()) for _ in range(5)])
     if lin.defect:
         raise UserError(lin.defect)
     r_q = lin.chains[0].relative_degree
@@ -193,6 +193,8 @@ def build(spec: ModelSpec) -> BuiltModel:
 
     v = ca.SX.sym("v", 2 * n)
     jet, sigma_jet, jet_inputs, v_tracking = _tracking(spec, lin.psi, r_q)
+    decoupling = ca.vertcat(rd.inverse_mass_times(q, -c_t), q_sigma)  # Ψ and α are the engine's own
+    cross_check(rd, x, [("decoupling", decoupling, lin.decoupling)], points)
     tau_ext, observer = _observer(rd, x, q, dq, link_torque)
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
@@ -209,7 +211,7 @@ def build(spec: ModelSpec) -> BuiltModel:
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)],
                       f"[q^({r_q}); sigma''] = alpha(x) + Q(x) u"),
         make_function("decoupling", with_p(rd, [("x", x)]),
-                      [("Q", ca.vertcat(rd.inverse_mass_times(q, -c_t), q_sigma))],
+                      [("Q", decoupling)],
                       "Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("u", linearizing(v))],
                       "u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]", regular),

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics
+from ..errors import UserError
 from ..spec.schema import ModelSpec
 from .model import GeneratedFunction, make_function
 
@@ -40,6 +42,24 @@ def link_jerk_and_snap(rd: RigidDynamics, factor: mb.LDLFactor, q, dq, ddq, spri
     q3 = factor.solve(spring_rate - rd.inverse_jet([q, dq, ddq, zero])[1])
     alpha = factor.solve(spring_acceleration - rd.inverse_jet([q, dq, ddq, q3, zero])[2])
     return q3, alpha
+
+
+CROSS_CHECK_TOLERANCE = 1e-9
+
+
+def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX]], points: list) -> None:
+    """The family's structured (fast) forms of Ψ, α, Q against the linearize engine's generic
+    Lie-derivative forms of the same system, at the engine's sample points (x, p): relative
+    disagreement max|a − b| / max(1, max|b|) above CROSS_CHECK_TOLERANCE is a build error."""
+    for name, fast, generic in pairs:
+        both = ca.Function(f"{name}_cross_check", [x, rd.p], [ca.densify(fast), ca.densify(generic)])
+        for x_value, p_value in points:
+            a, b = (np.array(v, dtype=float) for v in both(x_value, p_value))
+            error = float(np.max(np.abs(a - b))) / max(1.0, float(np.max(np.abs(b)))) if b.size else 0.0
+            if not error <= CROSS_CHECK_TOLERANCE:
+                raise UserError(f"the structured {name} disagrees with the Lie-derivative form of the linearize "
+                                f"stage by {error:.3g} (relative) at x = {np.round(x_value, 6).tolist()}",
+                                hint="This is a vsagen bug, not a problem of the model: please report it.")
 
 
 def leaf_links(spec: ModelSpec) -> tuple[int, ...]:

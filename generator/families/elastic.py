@@ -34,7 +34,7 @@ from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
-from .common import link_acceleration, link_jerk_and_snap, with_p
+from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .model import BuiltModel, make_function, stack
 
 
@@ -61,6 +61,8 @@ def build(spec: ModelSpec) -> BuiltModel:
     q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq), stiffness * (ddtheta0 - ddq))
     decoupling = factor.solve(ca.diag(stiffness / motor_inertia))
     psi = ca.vertcat(q, dq, ddq, q3)
+    cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling, lin.decoupling)],
+                points)
 
     # Ψ⁻¹: θ = q + K⁻¹ (M q̈ + N),  θ̇ = q̇ + K⁻¹ d/dt (M q̈ + N)
     z = ca.SX.sym("z", 4 * n)

@@ -29,7 +29,7 @@ from ..linearize.engine import ControlAffineSystem, OutputBlock, lie, linearize,
 from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
-from .common import link_acceleration, link_jerk_and_snap, with_p
+from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .model import STIFFNESS_MIN, BuiltModel, GeneratedFunction, make_function, stack
 
 Q_JET = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")  # the reference jets the feedforward takes
@@ -75,7 +75,8 @@ def _before_extension(rd: RigidDynamics, n: int, motor_inertia, motor_damping) -
 
 def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSystem, motor_inertia, motor_damping,
                    direct: bool):
-    """The engine's result and the report (the direct model: first the singular matrix before its extension)."""
+    """The engine's result, the report (the direct model: first the singular matrix before its
+    extension) and the sample points (x, p) it used."""
     n = spec.n
     sampler = Sampler(spec, seed=0)
     points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
@@ -87,7 +88,7 @@ def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSyst
     degrees = ", ".join(str(c.relative_degree) for c in lin.chains for _ in range(c.size))
     report.append(f"relative degrees ({degrees}); full state linearization, 6n = {6 * n} = dim x_e"
                   if lin.full_state else f"relative degrees ({degrees})")
-    return lin, report
+    return lin, report, points
 
 
 def _inverse_map(rd: RigidDynamics, n: int):
@@ -158,7 +159,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     stiffness_input = "u_k" if direct else "tau_k"
     u_names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"{stiffness_input}[{i}]" for i in range(n))
     system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("k", k)), u_names)
-    lin, report = _linearization(spec, rd, system, motor_inertia, motor_damping, direct)
+    lin, report, points = _linearization(spec, rd, system, motor_inertia, motor_damping, direct)
 
     # The link torque's time derivatives (Taylor-mode Newton-Euler, see the elastic family):
     # M q^(j+2) + w_j = S^(j), S = k (θ − q), S' = k'(θ − q) + k (θ' − q'),
@@ -185,6 +186,8 @@ def build(spec: ModelSpec) -> BuiltModel:
     decoupling = ca.vertcat(
         factor.solve(ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
         ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
+    cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling, lin.decoupling)],
+                points)
     jet_inputs = list(zip(Q_JET, jet)) + list(zip(K_JET, k_jet))
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
