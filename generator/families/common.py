@@ -55,6 +55,8 @@ def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX
         both = ca.Function(f"{name}_cross_check", [x, rd.p], [ca.densify(fast), ca.densify(generic)])
         for x_value, p_value in points:
             a, b = (np.array(v, dtype=float) for v in both(x_value, p_value))
+            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+                continue  # a model that overflows here is refused by `samples.check_finite`, with its message
             error = float(np.max(np.abs(a - b))) / max(1.0, float(np.max(np.abs(b)))) if b.size else 0.0
             if not error <= CROSS_CHECK_TOLERANCE:
                 raise UserError(f"the structured {name} disagrees with the Lie-derivative form of the linearize "
