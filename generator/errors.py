@@ -12,6 +12,20 @@ from dataclasses import dataclass
 UNPRINTABLE = frozenset({"Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"})
 
 
+def unprintable(ch: str) -> bool:
+    """A control, format, line/paragraph separator, surrogate, private-use or unassigned character."""
+    return unicodedata.category(ch) in UNPRINTABLE
+
+
+def spell(ch: str) -> str:
+    return f"<U+{ord(ch):04X}>"
+
+
+def printable(text: str) -> str:
+    """`text` with every unprintable character spelled out: safe to show on a terminal."""
+    return "".join(spell(ch) if unprintable(ch) else ch for ch in text)
+
+
 @dataclass(frozen=True)
 class Location:
     """A place in an input file: 1-based line and column, and the dotted field path."""
@@ -48,4 +62,4 @@ class UserError(Exception):
         if self.hint:
             text += ("" if text.endswith((".", "?", "!")) else ".") + f" {self.hint}"
         text = text.replace("\r", "\\r").replace("\n", "\\n")  # one paragraph, whatever the input held
-        return "".join(f"<U+{ord(ch):04X}>" if unicodedata.category(ch) in UNPRINTABLE else ch for ch in text)
+        return printable(text)

@@ -55,8 +55,7 @@ def test_newton_converges_at_every_valid_input(tmp_path, precision):
     sampler = Sampler(model.spec, seed=11)
     for name in ("psi_inv", "feedforward"):
         generated = next(g for g in model.functions if g.name == name)
-        statuses = [library.call_flat(name, *[a.astype(library.dtype).astype(float)
-                                              for a in arguments(model, generated, sampler)])[0]
+        statuses = [library.call_flat(name, *arguments(model, generated, sampler, library.dtype))[0]
                     for _ in range(CALLS)]
         assert statuses == [0] * CALLS, {s: statuses.count(s) for s in set(statuses)}
 

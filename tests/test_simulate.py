@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, built
 from vsagen.cli import main
+from vsagen.emit.codegen import render
 from vsagen.spec.experiment import Load
 from vsagen.tools import simulate
 
@@ -41,7 +42,7 @@ def workdir(tmp_path_factory):
 def library(name: str, workdir, precision: str = "double"):
     """Compiled once per module, from a fresh rendering (equal to the committed generated/<model>/)."""
     if (name, precision) not in _LIBRARIES:
-        _LIBRARIES[name, precision] = simulate.compile_library(built(MODELS[name]), precision, workdir)
+        _LIBRARIES[name, precision] = simulate.compile_library(render(built(MODELS[name]), precision), workdir)
     return _LIBRARIES[name, precision]
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from ..spec.freetext import printable, spell, unprintable
+from ..errors import printable, spell, unprintable
 
 
 @dataclass(frozen=True)

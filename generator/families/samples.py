@@ -23,15 +23,16 @@ def evaluate(function: ca.Function, args) -> list[np.ndarray]:
             for v in function.call([ca.DM(a) for a in args])]
 
 
-def arguments(model: BuiltModel, generated, sampler: Sampler) -> list[np.ndarray]:
+def arguments(model: BuiltModel, generated, sampler: Sampler, dtype=np.float64) -> list[np.ndarray]:
     """Seeded inputs of one function inside its domain: z (the input of Ψ⁻¹) is Ψ of a sampled
-    state, so it is a point Ψ⁻¹ is defined at; everything else comes from the declared ranges."""
+    state, so it is a point Ψ⁻¹ is defined at; everything else comes from the declared ranges.
+    Rounded to `dtype` (the precision of a build, so only its arithmetic is compared)."""
     args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
     names = [name for name, _, _ in generated.inputs]
     if "z" in names and model.has("psi"):
         psi_args = [sampler.state()] + ([args[names.index("p")]] if "p" in names else [])
         args[names.index("z")] = evaluate(model.function("psi"), psi_args)[0]
-    return args
+    return [np.asarray(a).astype(dtype).astype(float) for a in args]
 
 
 def check_finite(model: BuiltModel, samples: int = VALIDATION_SAMPLES) -> None:

@@ -83,9 +83,9 @@ def parse(text: str, symbols: Mapping[str, sympy.Symbol]) -> sympy.Expr:
     return _Builder(symbols, text.strip()).build(tree.body, 0)
 
 
-# Number literals as in the YAML file's numbers: decimal only (Python's 0o10, 0b11, 0x1f and
+# Number literals, here and as the YAML file's numbers (yamlnode): decimal only (Python's 0o10, 0b11, 0x1f and
 # 1_000 are refused, as YAML 1.1's forms are; a typo must not silently change a value).
-_DECIMAL_LITERAL = re.compile(r"((0|[1-9][0-9]*)(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?")
+DECIMAL_LITERAL = re.compile(r"((0|[1-9][0-9]*)(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?")
 
 
 class _Builder:
@@ -101,7 +101,7 @@ class _Builder:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ExpressionError(f"literal {value!r} is not allowed: only numbers are")
             literal = ast.get_source_segment(self.text, node) or ""
-            if not _DECIMAL_LITERAL.fullmatch(literal):
+            if not DECIMAL_LITERAL.fullmatch(literal):
                 raise ExpressionError(f"number '{literal}' is not a plain decimal (octal, binary, hexadecimal and "
                                       "'_' separators are refused); write it in decimal")
             return sympy.Integer(value) if isinstance(value, int) else sympy.Float(value)

@@ -14,21 +14,12 @@ from __future__ import annotations
 import re
 import unicodedata
 
-from ..errors import UNPRINTABLE
+from ..errors import spell, unprintable
 
 MAX_DESCRIPTION = 1000
 # ends or opens a C, HTML or shell construct, or expands in make, shell or a C99 preprocessor
 FORBIDDEN = ("*/", "/*", "<!--", "-->", "$(", "${", "`", "??", "\\")
 _WHITESPACE = re.compile(r"[ \t\r\n]+")
-
-
-def unprintable(ch: str) -> bool:
-    """A control, format, line/paragraph separator, surrogate, private-use or unassigned character."""
-    return unicodedata.category(ch) in UNPRINTABLE
-
-
-def spell(ch: str) -> str:
-    return f"<U+{ord(ch):04X}>"
 
 
 def check_description(node) -> str:
@@ -55,8 +46,3 @@ def sanitized(text: str) -> str:
     for sequence in FORBIDDEN:
         text = text.replace(sequence, "".join(spell(ch) for ch in sequence))
     return text[:MAX_DESCRIPTION]
-
-
-def printable(text: str) -> str:
-    """`text` with every unprintable character spelled out: safe to show on a terminal."""
-    return "".join(spell(ch) if unprintable(ch) else ch for ch in text)

@@ -16,6 +16,7 @@ from pathlib import Path
 import yaml
 
 from ..errors import Location, UserError
+from .expressions import DECIMAL_LITERAL
 
 MAX_FILE_BYTES = 1 << 20
 # Every number of a model is 0 or has a magnitude in [MIN_MAGNITUDE, MAX_MAGNITUDE]: beyond that,
@@ -29,7 +30,7 @@ _SCALAR_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null")}
 _MAP_TAG = _CORE + "map"
 # YAML 1.2 core decimal numbers without leading zeros: 8, -0.5, .5, 1e-14, 2.5E+3. Not YAML 1.1's
 # octal 010 / 0o10, binary 0b11, hexadecimal 0x1f, sexagesimal 1:30, 1_000, or .inf / .nan.
-_DECIMAL = re.compile(r"[-+]?((0|[1-9][0-9]*)(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]+)?")
+_DECIMAL = re.compile(r"[-+]?" + DECIMAL_LITERAL.pattern)
 _INTEGER = re.compile(r"[-+]?(0|[1-9][0-9]*)")
 _NUMERIC_TAGS = {_CORE + "int", _CORE + "float"}
 _SEQ_TAG = _CORE + "seq"

@@ -27,9 +27,9 @@ import casadi as ca
 import numpy as np
 
 from ..emit.codegen import RenderedOutput, render
+from ..errors import printable
 from ..families.model import BuiltModel
 from ..families.samples import arguments, evaluate
-from ..spec.freetext import printable
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
 from .consistency import CONSISTENCY, kinematics
@@ -95,17 +95,17 @@ def _compile(rendered: RenderedOutput, model: str, workdir: Path) -> tuple[Check
 
 
 def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, samples: int,
-                   tolerance: float, external: ca.Function | None = None, label: str = "C") -> list[CheckResult]:
+                   tolerance: float) -> list[CheckResult]:
     results = []
     for generated in model.functions:
         largest = 0.0
         for _ in range(samples):
             # rounded to the library's precision first, so only its arithmetic is compared
-            args = [a.astype(library.dtype).astype(float) for a in arguments(model, generated, sampler)]
+            args = arguments(model, generated, sampler, library.dtype)
             expected = evaluate(generated.function, args)
             actual = library.call(generated.name, *args)
             largest = worst([largest] + [relative_error(a, e) for a, e in zip(actual, expected)])
-        results.append(measured(f"{label} {generated.name} = CasADi graph", largest, tolerance))
+        results.append(measured(f"C {generated.name} = CasADi graph", largest, tolerance))
     return results
 
 
@@ -117,7 +117,7 @@ def flat_status_checks(model: BuiltModel, library: Library, sampler: Sampler, sa
     for generated in model.functions:
         statuses = []
         for _ in range(samples):
-            args = [a.astype(library.dtype).astype(float) for a in arguments(model, generated, sampler)]
+            args = arguments(model, generated, sampler, library.dtype)
             status, _ = library.call_flat(generated.name, *args)
             if status != 0:
                 statuses.append((status, args))

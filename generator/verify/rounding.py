@@ -85,7 +85,7 @@ def float_checks(model, library, sampler, samples: int, seed: int = 0) -> list[C
         rounding = RoundingModel(generated.function)
         worst_ratio, error, tolerance, spread = -1.0, 0.0, FLOAT_FLOOR, 0.0
         for _ in range(samples):
-            args = [a.astype(np.float32).astype(float) for a in arguments(model, generated, sampler)]
+            args = arguments(model, generated, sampler, np.float32)
             exact = evaluate(generated.function, args)
             e = max(relative_error(a, b) for a, b in zip(library.call(generated.name, *args), exact))
             s = rounding.spread(args, exact, FLOAT_EPSILON, rng)

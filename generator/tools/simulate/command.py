@@ -7,6 +7,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ...emit.codegen import render
 from ...errors import UserError
 from ...families import build_model
 from ...spec import experiment as experiments
@@ -35,7 +36,8 @@ def simulate_command(args) -> int:
     precision = args.precision or spec.precision
     output = Path(args.output) if args.output else Path("simulation") / spec.name
     generated = Path(args.generated) if args.generated else Path("generated") / spec.name
-    note = committed_note(model, precision, generated)
+    rendered = render(model, precision)
+    note = committed_note(rendered, generated, spec.path)
     if note:
         print(note, file=sys.stderr)
     if spec.experiment is None and not args.experiment:
@@ -49,7 +51,7 @@ def simulate_command(args) -> int:
 
     with temporary_workdir() as work:
         started = time.perf_counter()
-        library = compile_library(model, precision, Path(work))
+        library = compile_library(rendered, Path(work))
         compile_time = time.perf_counter() - started
         steps = experiment.duration * experiment.rate
         long_run = steps >= (2000 if interactive else 20000)
