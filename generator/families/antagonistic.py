@@ -230,7 +230,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     layout = (("x", stack(("q", n), ("dq", n), ("p", n), ("dp", n), ("s", n), ("ds", n))),
               ("u", stack(("tau", n), ("tau_k", n))), ("y", stack(("q", n), ("sigma", n))), ("z", stack(*z_blocks)))
     return BuiltModel(spec, layout, tuple(functions), tuple(notes), lin.report,
-                      tuple((c.name, c.size, c.relative_degree) for c in lin.chains))
+                      tuple((c.name, c.degrees) for c in lin.chains))
 
 
 def _inverse_maps(spec, rd, tr, inertia, jet, sigma_jet, jet_inputs):

@@ -34,7 +34,9 @@ from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
+from . import declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
+from .declared import JointChain
 from .model import BuiltModel, make_function, stack
 
 
@@ -51,59 +53,69 @@ def build(spec: ModelSpec) -> BuiltModel:
     ddtheta0 = (-spring - motor_damping * dtheta) / motor_inertia  # θ̈ at τ = 0
     f = ca.vertcat(dq, ddq, dtheta, ddtheta0)
     g = ca.vertcat(ca.SX.zeros(3 * n, n), ca.diag(1 / motor_inertia))
-    system = ControlAffineSystem(x, tau, rd.p, f, g, (OutputBlock("q", q),), tuple(f"tau[{i}]" for i in range(n)))
+    outputs = tuple(OutputBlock(o.name, declared.output_map((o,), rd, q)) for o in spec.outputs) or (OutputBlock("q", q),)
+    system = ControlAffineSystem(x, tau, rd.p, f, g, outputs, tuple(f"tau[{i}]" for i in range(n)))
     sampler = Sampler(spec, seed=0)
     points = [(sampler.state(("q", "dq", "theta", "dtheta")), sampler.parameters()) for _ in range(5)]
     lin = linearize(system, points)
     if lin.defect:
         raise UserError(lin.defect)
-
     q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq), stiffness * (ddtheta0 - ddq))
     decoupling = factor.solve(ca.diag(stiffness / motor_inertia))
-    psi = ca.vertcat(q, dq, ddq, q3)
-    cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling, lin.decoupling)],
-                points)
 
     # Ψ⁻¹: θ = q + K⁻¹ (M q̈ + N),  θ̇ = q̇ + K⁻¹ d/dt (M q̈ + N)
-    z = ca.SX.sym("z", 4 * n)
-    zj = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n])
-    link_torque, link_torque_rate = rd.inverse_jet(list(zj))
-    psi_inv = ca.vertcat(zj[0], zj[1], zj[0] + link_torque / stiffness, zj[1] + link_torque_rate / stiffness)
+    def state_of_jet(jet):
+        link_torque, link_torque_rate = rd.inverse_jet(list(jet))
+        return ca.vertcat(jet[0], jet[1], jet[0] + link_torque / stiffness, jet[1] + link_torque_rate / stiffness)
 
     # feedforward along the q_d jet: w = M q̈_d + N, θ_d = q_d + K⁻¹ w, τ_d = B θ̈_d + w + D_m θ̇_d
-    jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
-    jet = [ca.SX.sym(name, n) for name in jet_names]
-    w0, w1, w2 = rd.inverse_jet(jet)
-    theta_d, dtheta_d, ddtheta_d = jet[0] + w0 / stiffness, jet[1] + w1 / stiffness, jet[2] + w2 / stiffness
-    tau_d = motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
+    def feedforward(jet):
+        w0, w1, w2 = rd.inverse_jet(list(jet))
+        theta_d, dtheta_d, ddtheta_d = jet[0] + w0 / stiffness, jet[1] + w1 / stiffness, jet[2] + w2 / stiffness
+        return [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("ddtheta_d", ddtheta_d),
+                ("tau_d", motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d)]
 
     # τ = Q⁻¹ (v − α) = B K⁻¹ M(q) (v − α): no inverse of M (M is at hand from the factorization)
     def linearizing(v):
         return motor_inertia * (mass @ (v - alpha)) / stiffness
 
+    chain = JointChain((q, dq, ddq, q3), alpha, decoupling, linearizing, state_of_jet, feedforward)
+    dynamics = make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
+                             "dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm "
+                             "dtheta = tau")
+    layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))))
+    out = declared.functions(spec, rd, x, chain, "tau") if spec.outputs else _joint_functions(spec, rd, x, chain)
+    cross_check(rd, x, [("psi", out.psi, lin.psi), ("alpha", out.alpha, lin.alpha),
+                        ("decoupling", out.decoupling, lin.decoupling)], points)
+    return BuiltModel(spec, layout + out.layout, (dynamics,) + out.functions, linearization=lin.report,
+                      chains=tuple((c.name, c.degrees) for c in lin.chains))
+
+
+def _joint_functions(spec: ModelSpec, rd, x: ca.SX, chain: JointChain) -> declared.Declared:
+    """The family's own output y = q: z = [q; q̇; q̈; q^[3]]."""
+    n = spec.n
+    q, dq, ddq, q3 = chain.jet
+    psi = ca.vertcat(*chain.jet)
+    z = ca.SX.sym("z", 4 * n)
+    jet_names = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
+    jet = [ca.SX.sym(name, n) for name in jet_names]
     v = ca.SX.sym("v", n)
     gains = spec.gains.coefficients
-    z_of_x = [q, dq, ddq, q3]
-    v_track = jet[4] + sum((ca.DM(gains[j]) * (jet[j] - z_of_x[j]) for j in range(4)), ca.SX.zeros(n, 1))
+    v_track = jet[4] + sum((ca.DM(gains[j]) * (jet[j] - chain.jet[j]) for j in range(4)), ca.SX.zeros(n, 1))
     jet_inputs = list(zip(jet_names, jet))
-    functions = [
-        make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
-                      "dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau"),
+    functions = (
         make_function("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
-        make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
+        make_function("psi_inv", with_p(rd, [("z", z)]), [("x", chain.state(ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n])))],
                       "x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)"),
-        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)], "q4 = alpha(x) + Q(x) tau"),
-        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)],
+        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", chain.alpha)], "q4 = alpha(x) + Q(x) tau"),
+        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", chain.decoupling)],
                       "Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)"),
-        make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("tau", linearizing(v))],
+        make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("tau", chain.control(v))],
                       "tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v"),
-        make_function("feedforward", with_p(rd, jet_inputs),
-                      [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("ddtheta_d", ddtheta_d), ("tau_d", tau_d)],
+        make_function("feedforward", with_p(rd, jet_inputs), chain.feedforward(jet),
                       "theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d"),
-        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("tau", linearizing(v_track))],
+        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("tau", chain.control(v_track))],
                       "tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)"),
-    ]
-    layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))),
-              ("y", stack(("q", n))), ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n))))
-    return BuiltModel(spec, layout, tuple(functions), linearization=lin.report,
-                      chains=tuple((c.name, c.size, c.relative_degree) for c in lin.chains))
+    )
+    layout = (("y", stack(("q", n))), ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n))))
+    return declared.Declared(functions, layout, (), psi, chain.alpha, chain.decoupling)

@@ -64,8 +64,9 @@ class BuiltModel:
     functions: tuple[GeneratedFunction, ...]
     notes: tuple[str, ...] = ()
     linearization: tuple[str, ...] = ()  # the linearize stage's report, for `vsagen info`
-    chains: tuple[tuple[str, int, int], ...] = ()  # output chains of z: (name, size, relative degree)
+    chains: tuple[tuple[str, tuple[int, ...]], ...] = ()  # output blocks of z: (name, per-component relative degree)
     frames: tuple[str, ...] = ()  # links whose frames forward_kinematics and jacobian give, in order
+    extension: tuple[dict, ...] = ()  # the dynamic extension's steps (DESIGN 8.2), empty without one
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:
@@ -79,20 +80,44 @@ class BuiltModel:
     @property
     def z_map(self) -> tuple[dict, ...]:
         """One entry per element of z: z[k] = d^order/dt^order y_output[component] (DESIGN 8.1).
-        Ψ stacks, chain after chain, each output's derivatives of orders 0 .. r − 1, each order a
-        block of the output's components."""
-        return tuple({"output": name, "component": i, "order": j}
-                     for name, size, degree in self.chains for j in range(degree) for i in range(size))
+        Ψ stacks, block after block, each output's derivatives order by order, the order-j part
+        holding the components whose relative degree exceeds j."""
+        return tuple({"output": name, "component": i, "order": j} for name, degrees in self.chains
+                     for j in range(max(degrees)) for i in range(len(degrees)) if degrees[i] > j)
 
     @property
     def top_map(self) -> tuple[dict, ...]:
         """One entry per row of alpha and decoupling: the top derivative y^(r) that α + Q u gives."""
         return tuple({"output": name, "component": i, "order": degree}
-                     for name, size, degree in self.chains for i in range(size))
+                     for name, degrees in self.chains for i, degree in enumerate(degrees))
 
     @property
     def parameter_defaults(self) -> tuple[float, ...]:
         return tuple(v for _, v in self.spec.runtime_parameters)
+
+
+def jet_names(output: str, degree: int) -> tuple[str, ...]:
+    """The reference-jet inputs of an output of relative degree r: y_d, dy_d, ddy_d, y3_d, …, y<r>_d."""
+    return tuple((f"{output}_d", f"d{output}_d", f"dd{output}_d")[j] if j < 3 else f"{output}{j}_d"
+                 for j in range(degree + 1))
+
+
+def tracking_gains(model: BuiltModel) -> dict[str, tuple[tuple[float, ...], ...]]:
+    """Per output block, P_j per order j (one entry per component) of v = y_d^(r) + Σ_j P_j (y_d^(j) − y^(j)):
+    the joint gains for the family's q, the stiffness gains for k or sigma; the components of
+    declared outputs take the tracking gains' entries in order (entry i for the i-th component of y)."""
+    spec = model.spec
+    stiffness = spec.stiffness_gains.coefficients if spec.stiffness_gains else ()
+    if not spec.outputs:
+        return {name: spec.gains.coefficients if name == "q" else stiffness for name, _ in model.chains}
+    gains, offset = {}, 0
+    for name, degrees in model.chains:
+        if name in ("k", "sigma"):
+            gains[name] = stiffness
+            continue
+        gains[name] = tuple(order[offset:offset + len(degrees)] for order in spec.gains.coefficients)
+        offset += len(degrees)
+    return gains
 
 
 # Domain statuses of the flat API (after 0 ok, 1 non-finite input, 2 non-finite output, 3 a NULL argument)

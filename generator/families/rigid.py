@@ -64,4 +64,4 @@ def build(spec: ModelSpec) -> BuiltModel:
             functions.append(result)
     layout = (("x", stack(("q", n), ("dq", n))), ("u", stack(("tau", n))), ("y", stack(("q", n))))
     # computed torque linearizes y = q with relative degree 2: z = x = [q; dq], q̈ = M⁻¹(τ − N)
-    return BuiltModel(spec, layout, tuple(functions), tuple(notes), chains=(("q", n, 2),))
+    return BuiltModel(spec, layout, tuple(functions), tuple(notes), chains=(("q", (2,) * n),))

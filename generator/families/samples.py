@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import Location, UserError
 from ..spec.sampling import Sampler
-from .model import BuiltModel
+from .model import BuiltModel, jet_names
 
 VALIDATION_SAMPLES = 3
 
@@ -32,7 +32,36 @@ def arguments(model: BuiltModel, generated, sampler: Sampler, dtype=np.float64) 
     if "z" in names and model.has("psi"):
         psi_args = [sampler.state()] + ([args[names.index("p")]] if "p" in names else [])
         args[names.index("z")] = evaluate(model.function("psi"), psi_args)[0]
+        if "q_guess" in names:
+            args[names.index("q_guess")] = psi_args[0][:model.spec.n] + GUESS_OFFSET
+    if model.spec.outputs and model.has("psi"):
+        _reference_jets(model, sampler, names, args)
     return [np.asarray(a).astype(dtype).astype(float) for a in args]
+
+
+GUESS_OFFSET = 0.01  # rad: the q_guess of Ψ⁻¹ and the feedforward, this far from the true q
+
+
+def _reference_jets(model: BuiltModel, sampler: Sampler, names: list[str], args: list) -> None:
+    """Declared outputs: reference jets y_d, …, y_d^(r) a trajectory can have, the z entries and the top
+    derivatives α + Q u of a sampled state x and input u; q_guess near x's q."""
+    x, u = sampler.state(), sampler.value("u", 0)
+    p = [args[names.index("p")]] if "p" in names else []
+    z = evaluate(model.function("psi"), [x] + p)[0]
+    top = evaluate(model.function("alpha"), [x] + p)[0] + evaluate(model.function("decoupling"), [x] + p)[0] @ u
+    values = {}
+    for name, degrees in model.chains:
+        index = [k for k, e in enumerate(model.z_map) if e["output"] == name]
+        for j, jet_name in enumerate(jet_names(name, degrees[0])):
+            if j < degrees[0]:
+                values[jet_name] = z[[k for k in index if model.z_map[k]["order"] == j]]
+            else:
+                values[jet_name] = top[[k for k, t in enumerate(model.top_map) if t["output"] == name]]
+    for i, name in enumerate(names):
+        if name in values:
+            args[i] = values[name]
+        elif name == "q_guess" and "z" not in names:
+            args[i] = x[:model.spec.n] + GUESS_OFFSET
 
 
 def check_finite(model: BuiltModel, samples: int = VALIDATION_SAMPLES) -> None:

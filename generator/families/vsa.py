@@ -216,4 +216,4 @@ def build(spec: ModelSpec) -> BuiltModel:
               ("y", stack(("q", n), ("k", n))),
               ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n), ("k", n), ("dk", n))))
     return BuiltModel(spec, layout, tuple(functions), linearization=tuple(report),
-                      chains=tuple((c.name, c.size, c.relative_degree) for c in lin.chains))
+                      chains=tuple((c.name, c.degrees) for c in lin.chains))

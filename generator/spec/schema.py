@@ -19,6 +19,7 @@ import sympy
 
 from . import actuators
 from . import experiment as experiments
+from . import outputs as declared_outputs
 from .actuators import Antagonistic, Transmission, VariableStiffness
 from .control import Gains, TrackingGains
 from .control import gains as control_gains
@@ -54,6 +55,7 @@ class ModelSpec:
     antagonistic: Antagonistic | None = None
     stiffness_gains: TrackingGains | None = None  # vsa: the k chain, order 2
     experiment: experiments.Experiment | None = None  # what `vsagen simulate` runs (generator/experiment.py)
+    outputs: tuple[declared_outputs.Output, ...] = ()  # declared outputs y = h(q); empty: the family's own
 
     @property
     def n(self) -> int:
@@ -65,7 +67,7 @@ class ModelSpec:
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
             "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "ranges", "control",
-            "experiment", "imported")
+            "experiment", "imported", "outputs")
 IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
                  "range_sources")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
@@ -193,6 +195,7 @@ def load_spec(path: Path) -> ModelSpec:
         transmission=actuators.transmission(scope, fields.get("elastic"), root, family, n),
         variable_stiffness=actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n),
         antagonistic=antagonistic,
+        outputs=declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family),
         experiment=experiments.parse(fields.get("experiment"), family, n,
                                      tuple(s.name for s, _ in scope.runtime), dict(ranges)),
     )

@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..families.model import BuiltModel
+from ..families.model import BuiltModel, jet_names, tracking_gains
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .results import measured, relative_error, worst
@@ -138,19 +138,16 @@ def derivative(f: Callable[[float], np.ndarray]) -> np.ndarray:
     return estimates[int(np.argmin(gaps)) + 1]
 
 
-# per output chain: the range names of its jet y_d, ẏ_d, …, y_d^(r)
-JET_RANGES = {"q": ("q", "dq", "ddq", "q3", "q4"), "k": ("k", "dk", "ddk"), "sigma": ("sigma", "dsigma", "ddsigma")}
-
-
-def _feedforward_state(model: BuiltModel, jets: list[list[np.ndarray]], outputs: dict[str, np.ndarray]):
+def _feedforward_state(model: BuiltModel, jets: dict[str, list[np.ndarray]], outputs: dict[str, np.ndarray]):
     """The plant state and input the feedforward stands for, block by block of the layouts of x and
-    u: q, q̇ (and k, k̇) come from the reference jets, every other block b from the output `b_d`
-    (θ_d, θ̇_d, p_d, …, τ_d, u_k_d or τ_k_d)."""
+    u: a block named like an output (q, and k) or its rate (dq, dk) comes from that output's
+    reference jet, every other block b from the feedforward's output `b_d` (θ_d, θ̇_d, …, τ_d)."""
     layout = dict(model.layout)
-    from_jets = {"q": jets[0][0], "dq": jets[0][1]}
-    if len(jets) > 1 and model.chains[1][0] == "k":
-        from_jets |= {"k": jets[1][0], "dk": jets[1][1]}
-    x_d = np.concatenate([from_jets[b.name] if b.name in from_jets else outputs[f"{b.name}_d"] for b in layout["x"]])
+    from_jets = {}
+    for name, jet in jets.items():
+        from_jets |= {name: jet[0], f"d{name}": jet[1]}
+    x_d = np.concatenate([outputs[f"{b.name}_d"] if f"{b.name}_d" in outputs else from_jets[b.name]
+                          for b in layout["x"]])
     u_d = np.concatenate([outputs[f"{b.name}_d"] for b in layout["u"]])
     return x_d, u_d
 
@@ -158,28 +155,23 @@ def _feedforward_state(model: BuiltModel, jets: list[list[np.ndarray]], outputs:
 class _Chains:
     """The output chains of a linearized model, evaluated through its compiled functions.
 
-    z stacks each output chain's derivatives y, ẏ, …, y^(r−1); the top derivatives satisfy
-    y^(r) = α(x) + Q(x) u. Each method is one check at one seeded sample (its relative error).
+    z[k] = d^j/dt^j y_o[i] for z_map[k] = (o, i, j), and the top derivatives satisfy
+    y^(r) = α(x) + Q(x) u row by row of top_map. Each method is one check at one seeded sample
+    (its relative error). Reference jets are drawn as the z and top derivatives of a sampled
+    state and input, so they are consistent for any output, joint or task space.
     """
 
     def __init__(self, lib: Library, model: BuiltModel, sampler: Sampler):
-        spec = model.spec
         self.lib, self.model, self.sampler = lib, model, sampler
         self.call = _caller(lib, model)
-        self.chains = model.chains
-        stiffness_gains = spec.stiffness_gains.coefficients if spec.stiffness_gains else ()
-        self.gains = {"q": spec.gains.coefficients, "k": stiffness_gains, "sigma": stiffness_gains}
-        self.starts, offset = [], 0
-        for _, size, degree in self.chains:
-            self.starts.append(offset)
-            offset += size * degree
-
-    def block(self, z, c, j):
-        size = self.chains[c][1]
-        return z[self.starts[c] + j * size: self.starts[c] + (j + 1) * size]
+        self.index = {(e["output"], e["component"], e["order"]): k for k, e in enumerate(model.z_map)}
+        self.next = [self.index.get((e["output"], e["component"], e["order"] + 1)) for e in model.z_map]
+        self.top_rows = [self.index[(t["output"], t["component"], t["order"] - 1)] for t in model.top_map]
+        self.gains = tracking_gains(model)
 
     def tops(self, z):
-        return np.concatenate([self.block(z, c, self.chains[c][2] - 1) for c in range(len(self.chains))])
+        """The entries of z whose derivatives are the top derivatives, in top_map order."""
+        return z[self.top_rows]
 
     def along(self, x, u, p, pick):
         """d/dt pick(psi(x)) along ẋ = f(x) + G(x) u."""
@@ -187,22 +179,38 @@ class _Chains:
         return derivative(lambda t: pick(self.call("psi", x + t * dx, p=p)[0]))
 
     def q_matrix(self, x, p):
-        m = sum(size for _, size, _ in self.chains)
-        return self.call("decoupling", x, p=p)[0].reshape(m, -1)
+        return self.call("decoupling", x, p=p)[0].reshape(len(self.model.top_map), -1)
 
     def draw(self):
         return self.sampler.state(), self.sampler.value("u", 0), self.sampler.parameters()
 
-    def jets(self):
-        return [[self.sampler.range(r) for r in JET_RANGES[name][:degree + 1]] for name, _, degree in self.chains]
+    def jets(self, p):
+        """{output: [y_d, ẏ_d, …, y_d^(r)]} at a sampled state and input: z and α + Q u there."""
+        x, u = self.sampler.state(), self.sampler.value("u", 0)
+        z = self.call("psi", x, p=p)[0]
+        top = self.call("alpha", x, p=p)[0] + self.q_matrix(x, p) @ u
+        jets = {}
+        for name, degrees in self.model.chains:
+            orders = [np.array([z[self.index[(name, i, j)]] for i in range(len(degrees))]) for j in range(degrees[0])]
+            rows = [r for r, t in enumerate(self.model.top_map) if t["output"] == name]
+            jets[name] = orders + [top[rows]]
+        return jets, x
+
+    def reference(self, function: str, jets, x_d, p) -> list:
+        """The inputs of `function` after x by name: the jets (jet_names), and a guess q near x_d's q."""
+        values = {jet_name: jet[j] for name, jet in jets.items() for j, jet_name in enumerate(jet_names(name, len(jet) - 1))}
+        values["q_guess"] = x_d[:self.model.spec.n] + 1e-2
+        names = [name for name, _, _ in self.lib.functions[function].inputs if name not in ("x", "p")]
+        return [values[name] for name in names]
 
     def inner(self) -> float:
-        """Each derivative block is d/dt of the one before (z_{j+1} = d/dt z_j), for j ≥ 2 of the q chain."""
+        """Each z entry's derivative along the flow is the next entry of the same output component."""
         x, u, p = self.draw()
         z = self.call("psi", x, p=p)[0]
-        return max(relative_error(self.along(x, u, p, lambda zz, c=c, j=j: self.block(zz, c, j)),
-                                  self.block(z, c, j + 1))
-                   for c, (_, _, degree) in enumerate(self.chains) for j in range(degree - 1))
+        rows = [k for k, nxt in enumerate(self.next) if nxt is not None]
+        if not rows:
+            return 0.0
+        return relative_error(self.along(x, u, p, lambda zz: zz[rows]), z[[self.next[k] for k in rows]])
 
     def top(self) -> float:
         x, u, p = self.draw()
@@ -216,35 +224,39 @@ class _Chains:
 
     def round_trip(self) -> float:
         x, _, p = self.draw()
-        return relative_error(self.call("psi_inv", self.call("psi", x, p=p)[0], p=p)[0], x)
+        extra = [x[:self.model.spec.n] + 1e-2] if "q_guess" in [n for n, _, _ in self.lib.functions["psi_inv"].inputs] else []
+        return relative_error(self.call("psi_inv", self.call("psi", x, p=p)[0], *extra, p=p)[0], x)
 
     def linearizing(self) -> float:
         x, _, p = self.draw()
-        v = self.sampler.value("v", 0)
+        jets, _ = self.jets(p)  # a reachable v: the top derivatives at another state and input
+        v = np.array([jets[t["output"]][t["order"]][t["component"]] for t in self.model.top_map])
         u = self.call("linearizing_control", x, v, p=p)[0]
         return relative_error(self.along(x, u, p, self.tops), v, self.call("alpha", x, p=p)[0])
 
     def feedforward(self) -> float:
         """The plant in the feedforward state, driven by the feedforward input, has z = the jets below
         the top and top derivatives = the jets' top entries."""
-        j, p = self.jets(), self.sampler.parameters()
-        flat = [v for chain in j for v in chain]
+        p = self.sampler.parameters()
+        jets, x_sample = self.jets(p)
         names = [name for name, _, _ in self.lib.functions["feedforward"].outputs]
-        x_d, u_d = _feedforward_state(self.model, j, dict(zip(names, self.call("feedforward", *flat, p=p))))
-        z_d = np.concatenate([v for chain in j for v in chain[:-1]])
-        top_d = np.concatenate([chain[-1] for chain in j])
+        outputs = self.call("feedforward", *self.reference("feedforward", jets, x_sample, p), p=p)
+        x_d, u_d = _feedforward_state(self.model, jets, dict(zip(names, outputs)))
+        z_d = np.array([jets[e["output"]][e["order"]][e["component"]] for e in self.model.z_map])
+        top_d = np.array([jets[t["output"]][t["order"]][t["component"]] for t in self.model.top_map])
         return max(relative_error(self.call("psi", x_d, p=p)[0], z_d),
                    relative_error(self.along(x_d, u_d, p, self.tops), top_d, self.call("alpha", x_d, p=p)[0]))
 
     def controller(self) -> float:
         x, _, p = self.draw()
-        j = self.jets()
+        jets, x_sample = self.jets(p)
         z = self.call("psi", x, p=p)[0]
-        v = np.concatenate([chain[-1] + sum(np.array(self.gains[name][i]) * (chain[i] - self.block(z, c, i))
-                                            for i in range(degree))
-                            for c, ((name, _, degree), chain) in enumerate(zip(self.chains, j))])
-        flat = [v_ for chain in j for v_ in chain]
-        return relative_error(self.call("controller", x, *flat, p=p)[0],
+        v = np.array([jets[t["output"]][t["order"]][t["component"]]
+                      + sum(self.gains[t["output"]][j][t["component"]]
+                            * (jets[t["output"]][j][t["component"]] - z[self.index[(t["output"], t["component"], j)]])
+                            for j in range(t["order"]))
+                      for t in self.model.top_map])
+        return relative_error(self.call("controller", x, *self.reference("controller", jets, x_sample, p), p=p)[0],
                               self.call("linearizing_control", x, v, p=p)[0])
 
 
@@ -312,8 +324,8 @@ def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int
     def stiffness() -> float:
         x, p = sampler.state(), sampler.parameters()
         z = call("psi", x, p=p)[0]
-        r_q = model.chains[0][2]
-        return relative_error(call("stiffness", x, p=p)[0], z[r_q * n:(r_q + 1) * n])
+        rows = [k for k, e in enumerate(model.z_map) if e["output"] == "sigma" and e["order"] == 0]
+        return relative_error(call("stiffness", x, p=p)[0], z[rows])
 
     def momentum() -> float:
         x, u, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
@@ -324,7 +336,7 @@ def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int
         p_next, tau_hat = call("observer_step", x, p_hat, gains, [dt], p=p)
         return max(relative_error((p_next - p_hat) / dt, rate), float(np.max(np.abs(tau_hat))))
 
-    zero_dynamics = 6 * n - sum(size * degree for _, size, degree in model.chains)
+    zero_dynamics = 6 * n - len(model.z_map)
     expected = n if spec.antagonistic.viscous else 0
     return feedback_linearization(lib, model, sampler, samples) + [
         measured("stiffness(x) = sigma block of psi", _worst(samples, stiffness), IDENTITY_TOLERANCE),

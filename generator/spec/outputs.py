@@ -1,0 +1,121 @@
+"""Declared outputs (`outputs:`): which functions of q the control laws linearize and track.
+
+A model may replace its family's default output y = q by blocks of joint positions and task-
+space positions, y = h(q) (DESIGN 8.1):
+
+    outputs:
+      - {name: tip, frame: link2, point: [l2, 0, 0], axes: [x, y]}   # p = p_link + R_link point
+      - {name: wrist, joints: [j3, j5, j6, j7]}
+
+Blocks are stacked in the order given; their dimensions must add up to the number of joint
+torques n (the decoupling matrix is square), so a task-space block of dimension d < n needs
+n − d joint outputs beside it: the user says which joints keep their own reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .robot import Explicit, Tree
+from .scope import MAX_IDENTIFIER, Expr, Scope, check_identifier, vector
+from .yamlnode import Node
+
+AXES = ("x", "y", "z")
+# names the generated functions already use for inputs, or the layout for its vectors
+RESERVED = ("x", "u", "p", "v", "z", "w", "xi", "y", "q_guess", "dt", "tau", "theta", "dtheta")
+MAX_OUTPUT_NAME = MAX_IDENTIFIER - 8  # room for the jet input names dd<name>_d, <name>4_d
+
+
+@dataclass(frozen=True)
+class JointOutput:
+    """y = q[joints]."""
+
+    name: str
+    joints: tuple[int, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.joints)
+
+
+@dataclass(frozen=True)
+class FrameOutput:
+    """y = (p_link(q) + R_link(q) point)[axes]: a point fixed in a link's frame, in base coordinates."""
+
+    name: str
+    link: int
+    point: tuple[Expr, Expr, Expr]
+    axes: tuple[int, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.axes)
+
+
+Output = JointOutput | FrameOutput
+
+
+def _names(node: Node, allowed: tuple[str, ...], what: str) -> list[tuple[str, Node]]:
+    items = node.sequence()
+    if not items:
+        raise node.error(f"{what} must not be empty")
+    names = [(item.string(), item) for item in items]
+    seen: set[str] = set()
+    for name, item in names:
+        if name not in allowed:
+            raise item.error(f"unknown {what[:-1]} '{name[:MAX_IDENTIFIER]}'; known: {', '.join(allowed)}")
+        if name in seen:
+            raise item.error(f"'{name}' is listed twice")
+        seen.add(name)
+    return names
+
+
+def _output(scope: Scope, node: Node, robot: Tree | Explicit, joint_names: tuple[str, ...]) -> Output:
+    fields = node.mapping(("name", "joints", "frame", "point", "axes"), ("name",))
+    name = check_identifier(fields["name"], "output name")
+    if name in RESERVED or len(name) > MAX_OUTPUT_NAME:
+        raise fields["name"].error(f"output name '{name}' is reserved or longer than {MAX_OUTPUT_NAME} characters",
+                                   f"Reserved: {', '.join(RESERVED)}.")
+    if ("joints" in fields) == ("frame" in fields):
+        raise node.error(f"output '{name}' needs exactly one of 'joints' (joint positions) or 'frame' (a point of a link)")
+    if "joints" in fields:
+        for key in ("point", "axes"):
+            if key in fields:
+                raise fields[key].error(f"'{key}' belongs to a frame output, not to the joint output '{name}'")
+        return JointOutput(name, tuple(joint_names.index(j) for j, _ in _names(fields["joints"], joint_names, "joints")))
+    if not isinstance(robot, Tree):
+        raise fields["frame"].error("a frame output needs a kinematic tree ('links'); this model gives formulas")
+    links = tuple(link.name for link in robot.links)
+    link = fields["frame"].string()
+    if link not in links:
+        raise fields["frame"].error(f"unknown link '{link[:MAX_IDENTIFIER]}'; links: {', '.join(links)}")
+    point = vector(scope, fields["point"], 3) if "point" in fields else (0, 0, 0)
+    axes = tuple(AXES.index(a) for a, _ in _names(fields["axes"], AXES, "axes")) if "axes" in fields else (0, 1, 2)
+    return FrameOutput(name, links.index(link), point, axes)
+
+
+def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: tuple[str, ...],
+          family: str) -> tuple[Output, ...]:
+    """The declared output blocks (empty: the family's default outputs)."""
+    if node is None:
+        return ()
+    if family != "elastic":
+        raise node.error(f"declared outputs are supported for the elastic family, not yet for '{family}'",
+                         "Remove 'outputs' to use the family's outputs (q, and k or sigma).")
+    outputs = [_output(scope, item, robot, joint_names) for item in node.sequence()]
+    if not outputs:
+        raise node.error("'outputs' must list at least one output")
+    names = [o.name for o in outputs]
+    for o, item in zip(outputs, node.sequence()):
+        if names.count(o.name) > 1:
+            raise item.error(f"output name '{o.name}' is used twice")
+    joints = [j for o in outputs if isinstance(o, JointOutput) for j in o.joints]
+    for j in set(joints):
+        if joints.count(j) > 1:
+            raise node.error(f"joint {joint_names[j]} is in two joint outputs")
+    n, size = len(joint_names), sum(o.size for o in outputs)
+    if size != n:
+        raise node.error(f"the outputs have {size} components but the model has {n} joint torques: the decoupling "
+                         "matrix must be square",
+                         "Add joint outputs for the inputs the task-space outputs leave free (or drop components).")
+    return tuple(outputs)

@@ -1,0 +1,46 @@
+# planar2_elastic.yaml with the tip of link 2 as the output: y = (x, y) of the point l2 along link 2.
+name: planar2_elastic_tip
+family: elastic
+description: Two-link planar arm with elastic joints; the output is the tip position (x, y) in the plane.
+parameters:
+  l1: 0.5          # m, length of link 1
+  l2: 0.4          # m, joint 2 to the tip
+  lc1: 0.25        # m, joint 1 to centre of mass of link 1
+  lc2: 0.2         # m, joint 2 to centre of mass of link 2
+  m1: 2.0          # kg
+  I1: m1*l1**2/12  # kg m^2 about the centre of mass (z)
+  I2: 0.02         # kg m^2 about the centre of mass (z)
+  d1: 0.1          # N m s/rad, viscous friction
+  d2: 0.1
+runtime_parameters:
+  m2: 1.5          # kg, link 2 with its payload: input p of every function
+gravity: [0, -9.81, 0]
+links:
+  - name: link1
+    parent: base
+    joint: {name: j1, type: revolute, axis: [0, 0, 1], damping: d1}
+    mass: m1
+    com: [lc1, 0, 0]
+    inertia: {ixx: 1.0e-4, iyy: I1, izz: I1}
+  - name: link2
+    parent: link1
+    joint: {name: j2, type: revolute, axis: [0, 0, 1], origin: {xyz: [l1, 0, 0]}, damping: d2}
+    mass: m2
+    com: [lc2, 0, 0]
+    inertia: {ixx: 1.0e-4, iyy: I2, izz: I2}
+# The tip Jacobian has det = l1 l2 sin(q2): the arm is singular when stretched or folded, so the
+# checks sample the elbow-up workspace 0.3 <= q2 <= 2.8.
+outputs:
+  - {name: tip, frame: link2, point: [l2, 0, 0], axes: [x, y]}
+ranges:
+  q: [[-3.14159, 3.14159], [0.3, 2.8]]
+  dq: [-3, 3]
+  ddq: [-10, 10]
+  deflection: [-0.05, 0.05]
+  tau: [-20, 20]
+elastic:
+  stiffness: [800.0, 500.0]      # N m/rad
+  motor_inertia: [0.05, 0.03]    # kg m^2, reflected through the gear
+  motor_damping: [0.05, 0.05]    # N m s/rad
+control:
+  tracking: {poles: [-25, -25, [-20, 15]]}
