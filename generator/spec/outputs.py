@@ -105,10 +105,11 @@ def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: 
     outputs = [_output(scope, item, robot, joint_names) for item in node.sequence()]
     if not outputs:
         raise node.error("'outputs' must list at least one output")
-    names = [o.name for o in outputs]
+    seen: set[str] = set()
     for o, item in zip(outputs, node.sequence()):
-        if names.count(o.name) > 1:
+        if o.name in seen:
             raise item.error(f"output name '{o.name}' is used twice")
+        seen.add(o.name)
     joints = [j for o in outputs if isinstance(o, JointOutput) for j in o.joints]
     for j in set(joints):
         if joints.count(j) > 1:
