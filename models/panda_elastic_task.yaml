@@ -142,3 +142,19 @@ control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint
   tracking: {poles: [-20, -20, -20, -20]}
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz.
+# `vsagen simulate` default: from the ready pose the flange moves 15 cm rest to rest, then draws a
+# circle of 5 cm radius in the y-z plane (faded in); joints 3, 5, 6, 7 hold the ready pose. 1 kHz.
+experiment:
+  duration: 3.0
+  rate: 1000
+  transient: 0.5
+  reference:
+    flange:
+      initial: [0.30702, 0.0, 0.59027]
+      moves:
+        - {to: [0.4, 0.1, 0.5], start: 0.1, duration: 1.0}
+      sine: {amplitude: [0.0, 0.05, 0.05], frequency: 0.5, phase: [0.0, 1.5707963267948966, 0.0], start: 1.2, ramp: 0.3}
+    joints:
+      initial: [0.0, 0.0, 1.571, 0.785]
+  guess: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # the ready pose
+  expect: {position: 1.0e-2}   # measured: flange 1.5e-3 m, joint 3 5.4e-3 rad (the ZOH at 1 kHz against the wrist modes)

@@ -44,3 +44,18 @@ elastic:
   motor_damping: [0.05, 0.05]    # N m s/rad
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
+# `vsagen simulate` default: the tip moves 0.2 m rest to rest, then draws a circle of 5 cm radius
+# (a sine and a cosine, faded in), from an initial error of 1 cm, at 1 kHz. Errors are in m.
+experiment:
+  duration: 5.0
+  rate: 1000
+  transient: 1.0
+  reference:
+    tip:
+      initial: [0.5, 0.5]
+      moves:
+        - {to: [0.3, 0.6], start: 0.5, duration: 1.5}
+      sine: {amplitude: [0.05, 0.05], frequency: 0.5, phase: [1.5707963267948966, 0.0], start: 2.0, ramp: 0.5}
+  guess: [0.3, 1.2]              # rad, elbow up: where the inverse kinematics at t = 0 starts
+  initial_error: {tip: [0.01, -0.01]}
+  expect: {position: 2.0e-3}

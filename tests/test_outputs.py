@@ -9,13 +9,18 @@
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, built
 from oracles import committed_library, pinocchio, robots_dir
 from test_bad_input import mutate, run_bad
+from vsagen.emit.codegen import render
 from vsagen.families.model import GUARD_STATUSES
 from vsagen.spec.schema import load_spec
+from vsagen.tools import simulate
 from vsagen.verify.results import relative_error
 
 TIP = (ROOT / "models" / "planar2_elastic_tip.yaml").read_text(encoding="utf-8")
@@ -131,3 +136,15 @@ def test_outputs_of_another_family_are_refused(tmp_path, capsys):
     rigid = (ROOT / "models" / "planar2_rigid.yaml").read_text(encoding="utf-8")
     text = rigid + "outputs:\n  - {name: a, joints: [j1, j2]}\n"
     run_bad(tmp_path, capsys, text, field="outputs", contains=("not yet for 'rigid'",))
+
+
+def test_planar_tip_draws_its_circle():
+    """The shipped experiment: after the move, the tip follows the 5 cm circle within 1 mm."""
+    model = built(ROOT / "models" / "planar2_elastic_tip.yaml")
+    with tempfile.TemporaryDirectory() as work:
+        library = simulate.compile_library(render(model), Path(work))
+        result = simulate.run(model, model.spec.experiment, library)
+    circle = result.t >= 2.5
+    radius = np.hypot(*(result.q_d[circle] - [0.3, 0.6]).T)
+    assert np.all(np.abs(radius - 0.05) < 1e-3)  # the reference is the circle
+    assert result.failures() == [] and np.max(np.abs(result.q - result.q_d)[circle]) < 1e-3

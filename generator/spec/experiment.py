@@ -22,6 +22,11 @@
       observer: {gains: 50}    # antagonistic momentum observer, 1/s
       expect: {position: 1.0e-3, stiffness: 1.0e-3}    # max errors after the transient (rad, relative)
 
+A model with declared outputs (`outputs:`) gives one reference per output block instead of q,
+keyed by its name and sized like it (a task-space position in m), and may give `guess: [q...]`,
+the joint configuration Newton's method starts the inverse kinematics at t = 0 from (default:
+the middle of the q ranges); `initial_error` is then keyed by the output names too.
+
 Every value is checked here with the file, line and field of a bad entry. The reference
 signals are evaluated as jets (the value and its time derivatives) in closed form.
 """
@@ -131,6 +136,8 @@ class Experiment:
     load: Load | None = None
     observer_gains: tuple[float, ...] | None = None
     expect: tuple[tuple[str, float], ...] = field(default=())
+    references: tuple[tuple[str, Reference], ...] = ()  # declared outputs: one reference per block
+    guess: tuple[float, ...] | None = None  # declared outputs: q where the inverse kinematics at t = 0 starts
 
     def with_options(self, **changes) -> Experiment:
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
@@ -213,13 +220,27 @@ def default(family: str, n: int, ranges: dict) -> Experiment:
     return Experiment(3.0, 1000.0, 1.0, default_q(ranges, n), stiffness)
 
 
+def _declared(fields: dict, outputs: tuple[tuple[str, int], ...], n: int, ranges: dict):
+    """References, initial errors and the IK guess of a model with declared outputs."""
+    names = tuple(name for name, _ in outputs)
+    refs = fields["reference"].mapping(names, names)
+    references = tuple((name, _reference(refs[name], size)) for name, size in outputs)
+    sizes = dict(outputs)
+    errors = fields["initial_error"].mapping(names) if "initial_error" in fields else {}
+    initial_error = tuple((name, _per_joint(value, sizes[name], name)) for name, value in errors.items())
+    guess = _per_joint(fields["guess"], n, "guess") if "guess" in fields else \
+        tuple(0.5 * (lo + hi) for lo, hi in ranges["q"])
+    return references, initial_error, guess
+
+
 def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str, ...],
-          ranges: dict) -> Experiment | None:
-    """The validated experiment section, or None when the model declares none."""
+          ranges: dict, outputs: tuple[tuple[str, int], ...] = ()) -> Experiment | None:
+    """The validated experiment section, or None when the model declares none; `outputs` are the
+    declared output blocks (name, size), empty for the family's own outputs."""
     if node is None:
         return None
     keys = ("duration", "rate", "transient", "reference", "initial_error", "mismatch", "noise", "load",
-            "observer", "expect")
+            "observer", "expect") + (("guess",) if outputs else ())
     fields = node.mapping(keys, ("reference",))
     duration = _time(fields["duration"], "duration", True) if "duration" in fields else 3.0
     rate = fields["rate"].number() if "rate" in fields else 1000.0
@@ -231,16 +252,20 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
         raise fields["transient"].error(f"transient ({transient:g} s) must be shorter than the duration "
                                         f"({duration:g} s)")
     key = STIFFNESS_KEY.get(family)
-    outputs = ("q",) + ((key,) if key else ())
-    refs = fields["reference"].mapping(outputs, outputs)
-    q = _reference(refs["q"], n)
-    stiffness = _reference(refs[key], n) if key else None
-    if stiffness is not None:
-        _check_positive(stiffness, refs[key], duration, "stiffness")
-    initial_error = ()
-    if "initial_error" in fields:
-        errors = fields["initial_error"].mapping(outputs)
-        initial_error = tuple((name, _per_joint(value, n, name)) for name, value in errors.items())
+    references, guess, stiffness, initial_error = (), None, None, ()
+    if outputs:
+        references, initial_error, guess = _declared(fields, outputs, n, ranges)
+        q = Reference(guess)
+    else:
+        names = ("q",) + ((key,) if key else ())
+        refs = fields["reference"].mapping(names, names)
+        q = _reference(refs["q"], n)
+        stiffness = _reference(refs[key], n) if key else None
+        if stiffness is not None:
+            _check_positive(stiffness, refs[key], duration, "stiffness")
+        if "initial_error" in fields:
+            errors = fields["initial_error"].mapping(names)
+            initial_error = tuple((name, _per_joint(value, n, name)) for name, value in errors.items())
     mass_scale, plant_parameters = 1.0, ()
     if "mismatch" in fields:
         mismatch = fields["mismatch"].mapping(("mass_scale", "runtime_parameters"))
@@ -280,7 +305,7 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
             if value <= 0:
                 raise item.error(f"expected bound {name} must be positive")
     return Experiment(duration, rate, transient, q, stiffness, initial_error, mass_scale, plant_parameters,
-                      noise, seed, load, observer, expect)
+                      noise, seed, load, observer, expect, references, guess)
 
 
 def parameter_overrides(node: Node, runtime_parameters: tuple[str, ...]) -> tuple[tuple[str, float], ...]:

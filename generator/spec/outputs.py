@@ -120,3 +120,10 @@ def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: 
                          "matrix must be square",
                          "Add joint outputs for the inputs the task-space outputs leave free (or drop components).")
     return tuple(outputs)
+
+
+def component_names(outputs: tuple[Output, ...], joint_names: tuple[str, ...]) -> tuple[str, ...]:
+    """One label per component of y: <output>_<axis> or <output>_<joint>."""
+    return tuple(label for o in outputs for label in (
+        [f"{o.name}_{AXES[a]}" for a in o.axes] if isinstance(o, FrameOutput) else [f"{o.name}_{joint_names[j]}"
+                                                                                     for j in o.joints]))

@@ -185,6 +185,7 @@ def load_spec(path: Path) -> ModelSpec:
                                         dict(ranges)["s"], dict(scope.runtime))
     order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
     gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order)
+    declared = declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family)
     return ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
         source_sha256=hashlib.sha256(data).hexdigest(),
@@ -195,7 +196,8 @@ def load_spec(path: Path) -> ModelSpec:
         transmission=actuators.transmission(scope, fields.get("elastic"), root, family, n),
         variable_stiffness=actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n),
         antagonistic=antagonistic,
-        outputs=declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family),
+        outputs=declared,
         experiment=experiments.parse(fields.get("experiment"), family, n,
-                                     tuple(s.name for s, _ in scope.runtime), dict(ranges)),
+                                     tuple(s.name for s, _ in scope.runtime), dict(ranges),
+                                     tuple((o.name, o.size) for o in declared)),
     )

@@ -11,8 +11,9 @@ import casadi as ca
 import numpy as np
 
 from ...errors import UserError
-from ...families.model import BuiltModel
+from ...families.model import BuiltModel, jet_names
 from ...spec.experiment import STIFFNESS_KEY, Experiment
+from ...spec.outputs import component_names
 from ...verify.ccompile import Library
 from .metrics import Result
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant
@@ -33,7 +34,8 @@ class Controller:
         self.dt = 1.0 / experiment.rate
         self.direct = self.family == "vsa" and spec.variable_stiffness.stiffness_model == "direct"
         self.p = np.array(model.parameter_defaults, dtype=float)
-        r_q = model.chains[0][2] if model.chains else 2
+        self.jets = reference_jets(model, experiment, t)
+        r_q = dict(model.chains)["q"][0] if "q" in dict(model.chains) else 2
         self.q_jet = experiment.q.jet(t, 4)[:r_q + 1]
         self.s_jet = experiment.stiffness.jet(t, 2) if experiment.stiffness is not None else None
         self.key = STIFFNESS_KEY.get(self.family)
@@ -48,22 +50,29 @@ class Controller:
         self.tau_hat = np.zeros((len(t) - 1, self.n)) if self.observer else None
         self.p_hat = None
         self.extension = np.zeros((len(t), 2 * self.n)) if self.direct else None
+        self.q_guess = np.array(experiment.guess) if experiment.guess is not None else None
         self.calls = 0
 
     def start(self, x0: np.ndarray) -> np.ndarray:
         """The plant's part of the initial state x0; the direct VSA model keeps (k, k̇) as its own."""
+        if self.q_guess is not None:
+            self.q_guess = x0[:self.n].copy()
         if not self.direct:
             return x0
         self.extension[0] = x0[4 * self.n:]
         return x0[:4 * self.n]
 
     def jet_value(self, name: str, i: int):
+        if name in self.jets:
+            return self.jets[name][i]
         if name in Q_JET:
             return self.q_jet[Q_JET.index(name)][i]
         if self.key and name in STIFFNESS_JET[self.key]:
             return self.s_jet[STIFFNESS_JET[self.key].index(name)][i]
         if name == "p":
             return self.p
+        if name == "q_guess":  # the feedforward's inverse kinematics starts from its previous solution
+            return self.q_guess
         raise KeyError(name)
 
     def command(self, i: int, measured: np.ndarray) -> np.ndarray:
@@ -80,6 +89,8 @@ class Controller:
             values = self.library.call("feedforward", *[self.jet_value(m, i) for m in self.ff_inputs])
             for name, value in zip(self.ff_names, values):
                 self.ff_records.setdefault(name, []).append(value)
+            if self.q_guess is not None:
+                self.q_guess = values[self.ff_names.index("q_d")]
         if self.observer:
             pc = [self.p] if len(self.p) else []
             if i == 0:
@@ -97,6 +108,28 @@ class Controller:
                                                    u[n:], [self.dt])
         self.extension[i + 1] = np.concatenate([k_next, dk_next])
         return np.concatenate([u[:n], tau_k])
+
+
+def reference_jets(model: BuiltModel, experiment: Experiment, t: np.ndarray) -> dict[str, np.ndarray]:
+    """Declared outputs: every reference-jet input (tip_d, dtip_d, …) at the samples, (len(t), size)."""
+    jets = {}
+    for name, reference in experiment.references:
+        degree = dict(model.chains)[name][0]
+        values = reference.jet(t, degree)
+        jets |= {jet_name: values[j] for j, jet_name in enumerate(jet_names(name, degree))}
+    return jets
+
+
+def _tracked(model: BuiltModel, controller: Controller, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(y, y_d) at the samples: q and q_d, or the declared outputs y = h(q) (the order-0 rows of Ψ)."""
+    if not model.spec.outputs:
+        return xs[:, :model.spec.n], controller.q_jet[0]
+    rows = [k for k, e in enumerate(model.z_map) if e["order"] == 0]
+    psi = model.function("psi")
+    p = [ca.DM(controller.p)] if len(controller.p) else []
+    y = np.array([np.array(psi(x, *p)).ravel()[rows] for x in xs])
+    y_d = np.concatenate([controller.jets[jet_names(name, 0)[0]] for name, _ in model.chains], axis=1)
+    return y, y_d
 
 
 def _load_torques(experiment: Experiment, t: np.ndarray, n: int) -> np.ndarray:
@@ -217,11 +250,12 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
     last = done + 1  # samples of xs that hold states
     stiffness, stiffness_d, stiffness_error = _stiffness(model, plant_model, controller, xs, plant_in, p_plant, last)
     x_names, u_names = _signal_names(model, plant, controller.direct)
+    y, y_d = _tracked(model, controller, xs[:last])
     return Result(spec.name, spec.family, "float" if library.dtype == np.float32 else "double",
-                  experiment, t[:last], xs[:last], xs[:last, :n], controller.q_jet[0][:last],
+                  experiment, t[:last], xs[:last], y, y_d[:last],
                   stiffness, stiffness_d, stiffness_error,
                   us[:done], plant_in[:done], tau_ext[:done],
                   controller.extension[:last] if controller.direct else None,
                   controller.tau_hat[:done] if controller.observer else None,
                   {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, wall, t_ctrl, t_plant,
-                  diverged, x_names, u_names)
+                  diverged, x_names, u_names, component_names(spec.outputs, spec.joint_names))

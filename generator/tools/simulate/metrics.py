@@ -37,6 +37,15 @@ class Result:
     diverged: str | None = None
     x_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()  # declared outputs: one label per component of y (q, q_d hold y, y_d)
+
+    @property
+    def tracked(self) -> tuple[str, str]:
+        """(symbol, unit) of the tracked output: q in rad, or the declared y."""
+        return ("y", "m or rad") if self.output_names else ("q", "rad")
+
+    def labels(self) -> tuple[str, ...]:
+        return self.output_names or tuple(f"joint {j + 1}" for j in range(self.n))
 
     @property
     def n(self) -> int:
@@ -97,17 +106,19 @@ def summary(result: Result) -> str:
         extras.append(f"load {list(e.load.torque)} N m from {e.load.start:g} s")
     if extras:
         lines.append("  " + "; ".join(extras))
-    head = f"  {'after ' + format(e.transient, 'g') + ' s transient':<34}" + "".join(f"{'joint ' + str(j + 1):>11}"
-                                                                                  for j in range(n)) + f"{'all':>11}"
+    width = max([11] + [len(label) + 1 for label in result.labels()])
+    head = f"  {'after ' + format(e.transient, 'g') + ' s transient':<34}" + "".join(
+        f"{label:>{width}}" for label in result.labels()) + f"{'all':>{width}}"
     lines.append(head)
+    symbol, unit = result.tracked
 
     def row(label, per_joint, total):
-        return f"  {label:<34}" + "".join(f"{v:>11.3e}" for v in per_joint) + (f"{total:>11.3e}" if total is not None
-                                                                                else "")
+        return f"  {label:<34}" + "".join(f"{v:>{width}.3e}" for v in per_joint) + (
+            f"{total:>{width}.3e}" if total is not None else "")
     err = np.abs(result.q - result.q_d)[result.after_transient()[:len(result.q)]]
     if err.size:
-        lines.append(row("max |q - q_d| (rad)", err.max(axis=0), m["position_max"]))
-        lines.append(row("rms |q - q_d| (rad)", np.sqrt((err ** 2).mean(axis=0)), m["position_rms"]))
+        lines.append(row(f"max |{symbol} - {symbol}_d| ({unit})", err.max(axis=0), m["position_max"]))
+        lines.append(row(f"rms |{symbol} - {symbol}_d| ({unit})", np.sqrt((err ** 2).mean(axis=0)), m["position_rms"]))
     if result.stiffness_error is not None and "stiffness_max_per_joint" in m and m["stiffness_max_per_joint"]:
         s = result.stiffness_name
         mask = result.after_transient()[:len(result.stiffness_error)]

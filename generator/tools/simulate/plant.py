@@ -110,8 +110,33 @@ def rest_state(plant_model: BuiltModel, q, dq, ddq, sigma, p, s_guess) -> np.nda
     return np.concatenate([q, dq, guess[:n], dq, guess[n:], np.zeros(n)])
 
 
+def _declared_initial_state(model: BuiltModel, plant_model: BuiltModel, experiment: Experiment, p_plant):
+    """Declared outputs: x0 = Ψ⁻¹(z0) from the experiment's guess, z0 the references' jets at t = 0
+    (block by block, orders 0 … r − 1) with the initial errors added to the positions."""
+    errors = dict(experiment.initial_error)
+    z0 = []
+    for name, reference in experiment.references:
+        degree = dict(model.chains)[name][0]
+        jet = reference.jet(np.zeros(1), degree - 1)[:, 0, :]
+        jet[0] = jet[0] + np.array(errors.get(name, np.zeros(jet.shape[1])))
+        z0 += list(jet)
+    args = [np.concatenate(z0), np.array(experiment.guess)] + ([p_plant] if len(p_plant) else [])
+    psi_inv = next(g for g in plant_model.functions if g.name == "psi_inv")
+    guard = [np.array(v).ravel() for v in psi_inv.guard.call([ca.DM(a) for a in args])]
+    x0 = np.array(psi_inv.function.call([ca.DM(a) for a in args])[0]).ravel()
+    if not (all(np.all(v > 0) for v in guard) and np.all(np.isfinite(x0))):
+        failed = [psi_inv.guard.name_out(k) for k, v in enumerate(guard) if not np.all(v > 0)]
+        raise UserError(f"{model.spec.name}: no state realizes the output references at t = 0 from the guess "
+                        f"q = {list(experiment.guess)} ({', '.join(failed) or 'not finite'})",
+                        hint="Move the references into the workspace, or give the experiment a 'guess' nearer to "
+                             "a configuration that reaches them.")
+    return x0
+
+
 def initial_state(model: BuiltModel, plant_model: BuiltModel, experiment: Experiment, q_jet0, s_jet0,
-                   p_plant) -> np.ndarray:
+                  p_plant) -> np.ndarray:
+    if model.spec.outputs:
+        return _declared_initial_state(model, plant_model, experiment, p_plant)
     errors = dict(experiment.initial_error)
     n = model.spec.n
     zq = [np.array(v, dtype=float) for v in q_jet0[:-1]]

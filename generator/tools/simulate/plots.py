@@ -13,9 +13,9 @@ from .metrics import Result, summary
 def write_csv(result: Result, path: Path) -> Path:
     n = result.n
     cols = {"t": result.t}
-    for j in range(n):
-        cols[f"q{j + 1}"] = result.q[:, j]
-        cols[f"q_d{j + 1}"] = result.q_d[:, j]
+    for j, label in enumerate(result.output_names or [f"q{j + 1}" for j in range(n)]):
+        cols[label] = result.q[:, j]
+        cols[f"{label}_d" if result.output_names else f"q_d{j + 1}"] = result.q_d[:, j]
     if result.stiffness is not None:
         s = result.stiffness_name
         for j in range(n):
@@ -87,9 +87,11 @@ class _Figures:
 def _positions(f: _Figures) -> None:
     r = f.result
     fig, axes = f.panels(1, 4)
-    f.lines(axes[0, 0], r.t, r.q, r.q_d, "q", "link position (rad)")
+    symbol, unit = r.tracked
+    f.lines(axes[0, 0], r.t, r.q, r.q_d, symbol, f"{'output' if r.output_names else 'link position'} ({unit})")
     axes[0, 0].set_xlabel("t (s)")
-    axes[0, 0].set_title(f"{r.model}: link positions q (solid) and references q_d (dashed)")
+    axes[0, 0].set_title(f"{r.model}: {'outputs y' if r.output_names else 'link positions q'} (solid) and "
+                         f"references {symbol}_d (dashed)")
     f.save(fig, "positions")
 
 
@@ -111,9 +113,11 @@ def _errors(f: _Figures) -> None:
     fig, axes = f.panels(2 if r.stiffness_error is not None else 1, 3.2)
     err = np.abs(r.q - r.q_d)
     err = np.maximum(err, _log_floor(err))
-    for j in range(n):
-        axes[0, 0].semilogy(r.t, err[:, j], color=f.colors[j % len(f.colors)], lw=1, label=f"|q{j + 1} - q_d{j + 1}|")
-    axes[0, 0].set_ylabel("position error (rad)")
+    symbol, unit = r.tracked
+    for j, label in enumerate(r.labels()):
+        axes[0, 0].semilogy(r.t, err[:, j], color=f.colors[j % len(f.colors)], lw=1,
+                            label=f"|{label} - {label}_d|" if r.output_names else f"|q{j + 1} - q_d{j + 1}|")
+    axes[0, 0].set_ylabel(f"{'output' if r.output_names else 'position'} error ({unit})")
     if r.stiffness_error is not None:
         s = r.stiffness_name
         serr = np.maximum(r.stiffness_error, _log_floor(r.stiffness_error))
