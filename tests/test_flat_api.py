@@ -108,11 +108,11 @@ STIFFNESS_INPUTS = {
 def _stiffness_slots(family: str, n: int, function: str, inputs) -> list[tuple[int, slice, bool]]:
     """(input index, slice, divided by) of every stiffness an input carries (vsa k, antagonistic σ).
     Where it is not divided by (vsa dynamics, psi, alpha; a reference σ_d in the controller), a
-    vanishing stiffness is a valid value and status 0 is right; extension_step only integrates k."""
+    vanishing stiffness is a valid value and status 0 is right (the compensator only integrates k)."""
     slots = []
     for index, (input_name, _, _) in enumerate(inputs):
         entry = STIFFNESS_INPUTS.get((family, input_name))
-        if entry and function != "extension_step":
+        if entry:
             slots.append((index, entry[0](n), function in entry[1]))
     return slots
 

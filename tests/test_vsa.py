@@ -54,13 +54,17 @@ def test_second_order_stiffness_dynamics_is_the_declared_one():
         assert relative_error(dx[5 * n:], beta + gamma * u[n:]) <= 1e-12
 
 
-def test_info_shows_the_singular_matrix_the_extension_and_full_linearization(capsys):
+def test_info_shows_the_extension_steps_and_full_linearization(capsys):
+    """The dynamic extension algorithm on the direct model (k = tau_k an input): rank 7 of 14 with
+    relative degrees (2, 0), tau_k delayed once, rank 7 again at (3, 1), delayed again: rank 14."""
     assert main(["info", str(ROOT / "models" / "panda_vsa.yaml")]) == 0
     out = capsys.readouterr().out
-    assert "before extension (k = tau_k an input): relative degrees q: 2, k: 0" in out
-    assert "the decoupling matrix (14 x 14) is structurally singular (structural rank 7)" in out
-    assert "inputs that reach no output: tau[0], tau[1], tau[2], tau[3], tau[4], tau[5], tau[6]" in out
-    assert "dynamic extension applied: tau_k'' = u_k" in out
+    names = ", ".join(f"tau_k[{i}]" for i in range(7))
+    assert (f"dynamic extension step 1: relative degrees ({', '.join(['2'] * 7 + ['0'] * 7)}), decoupling matrix of "
+            f"rank 7 of 14; delayed {names} by 1 integrator(s)") in out
+    assert (f"dynamic extension step 2: relative degrees ({', '.join(['3'] * 7 + ['1'] * 7)}), decoupling matrix of "
+            f"rank 7 of 14; delayed {', '.join(f'tau_k[{i}]' + chr(39) for i in range(7))} by 1 integrator(s)") in out
+    assert "rank after: 14" in out
     assert "output q: relative degree 4 for each of its 7 components" in out
     assert "output k: relative degree 2 for each of its 7 components" in out
     assert "full state linearization: sum of relative degrees 42 = dim x" in out
@@ -71,7 +75,7 @@ def test_info_shows_the_singular_matrix_the_extension_and_full_linearization(cap
 def test_second_order_model_needs_no_extension(capsys):
     assert main(["info", str(SECOND)]) == 0
     out = capsys.readouterr().out
-    assert "before extension" not in out and "full state linearization" in out
+    assert "dynamic extension" not in out and "full state linearization" in out
 
 
 @pytest.mark.parametrize("edit, message, field", [

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_EXTENSION_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN)
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN)
 static int panda_vsa_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int panda_vsa_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_EXTENSION_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN)
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real panda_vsa_zeros[42] = {0};
 #endif
@@ -2443,47 +2443,40 @@ int panda_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* i
   if (r0) r0[18] = x0[25];
   if (r0) r0[19] = x0[26];
   if (r0) r0[20] = x0[27];
-  w[1] = 2.5 * x1[0];
-  w[2] = 0.2 * x0[21];
-  w[0] = w[0] + w[2];
+  w[0] = x1[0] - w[0];
+  w[1] = 0.2 * x0[21];
+  w[0] = w[0] - w[1];
   w[0] = w[0] / 0.4;
-  w[0] = w[1] - w[0];
   if (r0) r0[21] = w[0];
-  w[0] = 2.5 * x1[1];
+  w[0] = x1[1] - w[45];
   w[1] = 0.2 * x0[22];
-  w[1] = w[45] + w[1];
-  w[1] = w[1] / 0.4;
   w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.4;
   if (r0) r0[22] = w[0];
-  w[0] = 3.3333333333333335 * x1[2];
+  w[0] = x1[2] - w[68];
   w[1] = 0.2 * x0[23];
-  w[1] = w[68] + w[1];
-  w[1] = w[1] / 0.3;
   w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.3;
   if (r0) r0[23] = w[0];
-  w[0] = 3.3333333333333335 * x1[3];
+  w[0] = x1[3] - w[20];
   w[1] = 0.2 * x0[24];
-  w[1] = w[20] + w[1];
-  w[1] = w[1] / 0.3;
   w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.3;
   if (r0) r0[24] = w[0];
-  w[0] = 10.0 * x1[4];
+  w[0] = x1[4] - w[35];
   w[1] = 0.2 * x0[25];
-  w[1] = w[35] + w[1];
-  w[1] = w[1] / 0.1;
   w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.1;
   if (r0) r0[25] = w[0];
-  w[0] = 10.0 * x1[5];
+  w[0] = x1[5] - w[49];
   w[1] = 0.2 * x0[26];
-  w[1] = w[49] + w[1];
-  w[1] = w[1] / 0.1;
   w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.1;
   if (r0) r0[26] = w[0];
-  w[0] = 10.0 * x1[6];
+  w[0] = x1[6] - w[23];
   w[1] = 0.2 * x0[27];
-  w[1] = w[23] + w[1];
-  w[1] = w[1] / 0.1;
   w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.1;
   if (r0) r0[27] = w[0];
   if (r0) r0[28] = x0[35];
   if (r0) r0[29] = x0[36];
@@ -37943,169 +37936,277 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i) {
 }
 #endif /* panda_vsa_controller */
 
-/* ---- extension_step: exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; command tau_k = k */
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_EXTENSION_STEP)
-static const casadi_int panda_vsa_extension_step_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_vsa_extension_step_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_vsa_extension_step_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_vsa_extension_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int panda_vsa_extension_step_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_vsa_extension_step_sp_out1[3] = {7, 1, 1};
-static const casadi_int panda_vsa_extension_step_sp_out2[3] = {7, 1, 1};
+/* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_COMPENSATOR)
+static const casadi_int panda_vsa_compensator_sp_in0[3] = {42, 1, 1};
+static const casadi_int panda_vsa_compensator_sp_in1[3] = {14, 1, 1};
+static const casadi_int panda_vsa_compensator_sp_out0[3] = {14, 1, 1};
+static const casadi_int panda_vsa_compensator_sp_out1[3] = {14, 1, 1};
 
-int panda_vsa_extension_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
   const casadi_real* x1 = arg[1] ? arg[1] : panda_vsa_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : panda_vsa_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : panda_vsa_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
-  casadi_real* r2 = res[2];
-  (void)iw; (void)mem;
-  w[0] = x3[0] * x1[0];
-  w[0] = x0[0] + w[0];
-  w[1] = 0.5 * x3[0];
-  w[1] = w[1] * x3[0];
-  w[2] = w[1] * x2[0];
-  w[0] = w[0] + w[2];
-  if (r0) r0[0] = w[0];
-  w[0] = x3[0] * x1[1];
-  w[0] = x0[1] + w[0];
-  w[2] = w[1] * x2[1];
-  w[0] = w[0] + w[2];
-  if (r0) r0[1] = w[0];
-  w[0] = x3[0] * x1[2];
-  w[0] = x0[2] + w[0];
-  w[2] = w[1] * x2[2];
-  w[0] = w[0] + w[2];
-  if (r0) r0[2] = w[0];
-  w[0] = x3[0] * x1[3];
-  w[0] = x0[3] + w[0];
-  w[2] = w[1] * x2[3];
-  w[0] = w[0] + w[2];
-  if (r0) r0[3] = w[0];
-  w[0] = x3[0] * x1[4];
-  w[0] = x0[4] + w[0];
-  w[2] = w[1] * x2[4];
-  w[0] = w[0] + w[2];
-  if (r0) r0[4] = w[0];
-  w[0] = x3[0] * x1[5];
-  w[0] = x0[5] + w[0];
-  w[2] = w[1] * x2[5];
-  w[0] = w[0] + w[2];
-  if (r0) r0[5] = w[0];
-  w[0] = x3[0] * x1[6];
-  w[0] = x0[6] + w[0];
-  w[1] = w[1] * x2[6];
-  w[0] = w[0] + w[1];
-  if (r0) r0[6] = w[0];
-  w[0] = x3[0] * x2[0];
-  w[0] = x1[0] + w[0];
-  if (r1) r1[0] = w[0];
-  w[0] = x3[0] * x2[1];
-  w[0] = x1[1] + w[0];
-  if (r1) r1[1] = w[0];
-  w[0] = x3[0] * x2[2];
-  w[0] = x1[2] + w[0];
-  if (r1) r1[2] = w[0];
-  w[0] = x3[0] * x2[3];
-  w[0] = x1[3] + w[0];
-  if (r1) r1[3] = w[0];
-  w[0] = x3[0] * x2[4];
-  w[0] = x1[4] + w[0];
-  if (r1) r1[4] = w[0];
-  w[0] = x3[0] * x2[5];
-  w[0] = x1[5] + w[0];
-  if (r1) r1[5] = w[0];
-  w[0] = x3[0] * x2[6];
-  w[0] = x1[6] + w[0];
-  if (r1) r1[6] = w[0];
-  if (r2) r2[0] = x0[0];
-  if (r2) r2[1] = x0[1];
-  if (r2) r2[2] = x0[2];
-  if (r2) r2[3] = x0[3];
-  if (r2) r2[4] = x0[4];
-  if (r2) r2[5] = x0[5];
-  if (r2) r2[6] = x0[6];
+  (void)iw; (void)w; (void)mem;
+  if (r0) r0[0] = x1[0];
+  if (r0) r0[1] = x1[1];
+  if (r0) r0[2] = x1[2];
+  if (r0) r0[3] = x1[3];
+  if (r0) r0[4] = x1[4];
+  if (r0) r0[5] = x1[5];
+  if (r0) r0[6] = x1[6];
+  if (r0) r0[7] = x0[28];
+  if (r0) r0[8] = x0[29];
+  if (r0) r0[9] = x0[30];
+  if (r0) r0[10] = x0[31];
+  if (r0) r0[11] = x0[32];
+  if (r0) r0[12] = x0[33];
+  if (r0) r0[13] = x0[34];
+  if (r1) r1[0] = x0[35];
+  if (r1) r1[1] = x0[36];
+  if (r1) r1[2] = x0[37];
+  if (r1) r1[3] = x0[38];
+  if (r1) r1[4] = x0[39];
+  if (r1) r1[5] = x0[40];
+  if (r1) r1[6] = x0[41];
+  if (r1) r1[7] = x1[7];
+  if (r1) r1[8] = x1[8];
+  if (r1) r1[9] = x1[9];
+  if (r1) r1[10] = x1[10];
+  if (r1) r1[11] = x1[11];
+  if (r1) r1[12] = x1[12];
+  if (r1) r1[13] = x1[13];
   return 0;
 }
 
-int panda_vsa_extension_step_flat(const casadi_real k[7], const casadi_real dk[7], const casadi_real u_k[7], const casadi_real dt[1], casadi_real k_next[7], casadi_real dk_next[7], casadi_real tau_k[7], casadi_real work[PANDA_VSA_EXTENSION_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[3];
+int panda_vsa_compensator_flat(const casadi_real x[42], const casadi_real w[14], casadi_real u[14], casadi_real dxi[14], casadi_real work[PANDA_VSA_COMPENSATOR_SZ_WORK]) {
+  const casadi_real* arg[2];
+  casadi_real* res[2];
   int i;
-  if (!work || !k || !dk || !u_k || !dt || !k_next || !dk_next || !tau_k) return PANDA_VSA_ERR_NULL_ARGUMENT;
-  if (!panda_vsa_all_finite(k, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
-  if (!panda_vsa_all_finite(dk, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
-  if (!panda_vsa_all_finite(u_k, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
-  if (!panda_vsa_all_finite(dt, 1)) return PANDA_VSA_ERR_NONFINITE_INPUT;
-  arg[0] = k;
-  arg[1] = dk;
-  arg[2] = u_k;
-  arg[3] = dt;
-  res[0] = work + 3;
-  res[1] = work + 10;
-  res[2] = work + 17;
-  panda_vsa_extension_step(arg, res, 0, work, 0);
-  if (!panda_vsa_all_finite(work + 3, 7)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
-  if (!panda_vsa_all_finite(work + 10, 7)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
-  if (!panda_vsa_all_finite(work + 17, 7)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 7; ++i) k_next[i] = work[3 + i];
-  for (i = 0; i < 7; ++i) dk_next[i] = work[10 + i];
-  for (i = 0; i < 7; ++i) tau_k[i] = work[17 + i];
+  if (!work || !x || !w || !u || !dxi) return PANDA_VSA_ERR_NULL_ARGUMENT;
+  if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(w, 14)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = w;
+  res[0] = work + 0;
+  res[1] = work + 14;
+  panda_vsa_compensator(arg, res, 0, work, 0);
+  if (!panda_vsa_all_finite(work + 0, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  if (!panda_vsa_all_finite(work + 14, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 14; ++i) u[i] = work[0 + i];
+  for (i = 0; i < 14; ++i) dxi[i] = work[14 + i];
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_extension_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 3;
+int panda_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+casadi_int panda_vsa_compensator_n_in(void) { return 2; }
+
+casadi_int panda_vsa_compensator_n_out(void) { return 2; }
+
+const char* panda_vsa_compensator_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "w";
+    default: return 0;
+  }
+}
+
+const char* panda_vsa_compensator_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "dxi";
+    default: return 0;
+  }
+}
+
+const casadi_int* panda_vsa_compensator_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return panda_vsa_compensator_sp_in0;
+    case 1: return panda_vsa_compensator_sp_in1;
+    default: return 0;
+  }
+}
+
+const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return panda_vsa_compensator_sp_out0;
+    case 1: return panda_vsa_compensator_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* panda_vsa_compensator */
+
+/* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP)
+static const casadi_int panda_vsa_compensator_step_sp_in0[3] = {42, 1, 1};
+static const casadi_int panda_vsa_compensator_step_sp_in1[3] = {14, 1, 1};
+static const casadi_int panda_vsa_compensator_step_sp_in2[3] = {1, 1, 1};
+static const casadi_int panda_vsa_compensator_step_sp_out0[3] = {14, 1, 1};
+static const casadi_int panda_vsa_compensator_step_sp_out1[3] = {14, 1, 1};
+
+int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : panda_vsa_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : panda_vsa_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : panda_vsa_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x1[0];
+  if (r0) r0[1] = x1[1];
+  if (r0) r0[2] = x1[2];
+  if (r0) r0[3] = x1[3];
+  if (r0) r0[4] = x1[4];
+  if (r0) r0[5] = x1[5];
+  if (r0) r0[6] = x1[6];
+  if (r0) r0[7] = x0[28];
+  if (r0) r0[8] = x0[29];
+  if (r0) r0[9] = x0[30];
+  if (r0) r0[10] = x0[31];
+  if (r0) r0[11] = x0[32];
+  if (r0) r0[12] = x0[33];
+  if (r0) r0[13] = x0[34];
+  w[0] = x0[35] * x2[0];
+  w[1] = x2[0] * x2[0];
+  w[2] = x1[7] * w[1];
+  w[2] = w[2] / 2.0;
+  w[0] = w[0] + w[2];
+  w[0] = x0[28] + w[0];
+  if (r1) r1[0] = w[0];
+  w[0] = x0[36] * x2[0];
+  w[2] = x1[8] * w[1];
+  w[2] = w[2] / 2.0;
+  w[0] = w[0] + w[2];
+  w[0] = x0[29] + w[0];
+  if (r1) r1[1] = w[0];
+  w[0] = x0[37] * x2[0];
+  w[2] = x1[9] * w[1];
+  w[2] = w[2] / 2.0;
+  w[0] = w[0] + w[2];
+  w[0] = x0[30] + w[0];
+  if (r1) r1[2] = w[0];
+  w[0] = x0[38] * x2[0];
+  w[2] = x1[10] * w[1];
+  w[2] = w[2] / 2.0;
+  w[0] = w[0] + w[2];
+  w[0] = x0[31] + w[0];
+  if (r1) r1[3] = w[0];
+  w[0] = x0[39] * x2[0];
+  w[2] = x1[11] * w[1];
+  w[2] = w[2] / 2.0;
+  w[0] = w[0] + w[2];
+  w[0] = x0[32] + w[0];
+  if (r1) r1[4] = w[0];
+  w[0] = x0[40] * x2[0];
+  w[2] = x1[12] * w[1];
+  w[2] = w[2] / 2.0;
+  w[0] = w[0] + w[2];
+  w[0] = x0[33] + w[0];
+  if (r1) r1[5] = w[0];
+  w[0] = x0[41] * x2[0];
+  w[1] = x1[13] * w[1];
+  w[1] = w[1] / 2.0;
+  w[0] = w[0] + w[1];
+  w[0] = x0[34] + w[0];
+  if (r1) r1[6] = w[0];
+  w[0] = x1[7] * x2[0];
+  w[0] = x0[35] + w[0];
+  if (r1) r1[7] = w[0];
+  w[0] = x1[8] * x2[0];
+  w[0] = x0[36] + w[0];
+  if (r1) r1[8] = w[0];
+  w[0] = x1[9] * x2[0];
+  w[0] = x0[37] + w[0];
+  if (r1) r1[9] = w[0];
+  w[0] = x1[10] * x2[0];
+  w[0] = x0[38] + w[0];
+  if (r1) r1[10] = w[0];
+  w[0] = x1[11] * x2[0];
+  w[0] = x0[39] + w[0];
+  if (r1) r1[11] = w[0];
+  w[0] = x1[12] * x2[0];
+  w[0] = x0[40] + w[0];
+  if (r1) r1[12] = w[0];
+  w[0] = x1[13] * x2[0];
+  w[0] = x0[41] + w[0];
+  if (r1) r1[13] = w[0];
+  return 0;
+}
+
+int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w[14], const casadi_real dt[1], casadi_real u[14], casadi_real xi_next[14], casadi_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]) {
+  const casadi_real* arg[3];
+  casadi_real* res[2];
+  int i;
+  if (!work || !x || !w || !dt || !u || !xi_next) return PANDA_VSA_ERR_NULL_ARGUMENT;
+  if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(w, 14)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(dt, 1)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = w;
+  arg[2] = dt;
+  res[0] = work + 3;
+  res[1] = work + 17;
+  panda_vsa_compensator_step(arg, res, 0, work, 0);
+  if (!panda_vsa_all_finite(work + 3, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  if (!panda_vsa_all_finite(work + 17, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 14; ++i) u[i] = work[3 + i];
+  for (i = 0; i < 14; ++i) xi_next[i] = work[17 + i];
+  return PANDA_VSA_OK;
+}
+
+int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 3;
   return 0;
 }
 
-casadi_int panda_vsa_extension_step_n_in(void) { return 4; }
+casadi_int panda_vsa_compensator_step_n_in(void) { return 3; }
 
-casadi_int panda_vsa_extension_step_n_out(void) { return 3; }
+casadi_int panda_vsa_compensator_step_n_out(void) { return 2; }
 
-const char* panda_vsa_extension_step_name_in(casadi_int i) {
+const char* panda_vsa_compensator_step_name_in(casadi_int i) {
   switch (i) {
-    case 0: return "k";
-    case 1: return "dk";
-    case 2: return "u_k";
-    case 3: return "dt";
+    case 0: return "x";
+    case 1: return "w";
+    case 2: return "dt";
     default: return 0;
   }
 }
 
-const char* panda_vsa_extension_step_name_out(casadi_int i) {
+const char* panda_vsa_compensator_step_name_out(casadi_int i) {
   switch (i) {
-    case 0: return "k_next";
-    case 1: return "dk_next";
-    case 2: return "tau_k";
+    case 0: return "u";
+    case 1: return "xi_next";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_extension_step_sparsity_in(casadi_int i) {
+const casadi_int* panda_vsa_compensator_step_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return panda_vsa_extension_step_sp_in0;
-    case 1: return panda_vsa_extension_step_sp_in1;
-    case 2: return panda_vsa_extension_step_sp_in2;
-    case 3: return panda_vsa_extension_step_sp_in3;
+    case 0: return panda_vsa_compensator_step_sp_in0;
+    case 1: return panda_vsa_compensator_step_sp_in1;
+    case 2: return panda_vsa_compensator_step_sp_in2;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_extension_step_sparsity_out(casadi_int i) {
+const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return panda_vsa_extension_step_sp_out0;
-    case 1: return panda_vsa_extension_step_sp_out1;
-    case 2: return panda_vsa_extension_step_sp_out2;
+    case 0: return panda_vsa_compensator_step_sp_out0;
+    case 1: return panda_vsa_compensator_step_sp_out1;
     default: return 0;
   }
 }
-#endif /* panda_vsa_extension_step */
+#endif /* panda_vsa_compensator_step */
 
 /* ---- forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS)

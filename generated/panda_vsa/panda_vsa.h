@@ -58,6 +58,8 @@ extern "C" {
 #define PANDA_VSA_NU 14
 #define PANDA_VSA_NY 14
 #define PANDA_VSA_NZ 42
+#define PANDA_VSA_NXI 14
+#define PANDA_VSA_NW 14
 #define PANDA_VSA_X_Q 0
 #define PANDA_VSA_X_DQ 7
 #define PANDA_VSA_X_THETA 14
@@ -74,12 +76,16 @@ extern "C" {
 #define PANDA_VSA_Z_Q3 21
 #define PANDA_VSA_Z_K 28
 #define PANDA_VSA_Z_DK 35
+#define PANDA_VSA_XI_K 0
+#define PANDA_VSA_XI_DK 7
+#define PANDA_VSA_W_TAU 0
+#define PANDA_VSA_W_U_K 7
 #define PANDA_VSA_SZ_WORK_MAX 470
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = u_k (extension)
  * inputs: x[42], u[14]
  * outputs: dx[42]
- * operations: 2631
+ * operations: 2621
  * work: PANDA_VSA_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_VSA_DYNAMICS_SZ_WORK = 160 reals (1280 bytes, flat)
  * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 1632 bytes for the flat call, excluding libm
  */
@@ -260,28 +266,51 @@ const char* panda_vsa_controller_name_out(casadi_int i);
 const casadi_int* panda_vsa_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
 
-/* extension_step: exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; command tau_k = k
- * inputs: k[7], dk[7], u_k[7], dt[1]
- * outputs: k_next[7], dk_next[7], tau_k[7]
- * operations: 88
- * work: PANDA_VSA_EXTENSION_STEP_SZ_W = 3 reals (24 bytes, ABI), PANDA_VSA_EXTENSION_STEP_SZ_WORK = 24 reals (192 bytes, flat)
- * stack: at most PANDA_VSA_EXTENSION_STEP_STACK_BOUND = 504 bytes for the flat call, excluding libm
+/* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
+ * inputs: x[42], w[14]
+ * outputs: u[14], dxi[14]
+ * operations: 56
+ * work: PANDA_VSA_COMPENSATOR_SZ_W = 0 reals (0 bytes, ABI), PANDA_VSA_COMPENSATOR_SZ_WORK = 28 reals (224 bytes, flat)
+ * stack: at most PANDA_VSA_COMPENSATOR_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
-#define PANDA_VSA_EXTENSION_STEP_SZ_ARG 4
-#define PANDA_VSA_EXTENSION_STEP_SZ_RES 3
-#define PANDA_VSA_EXTENSION_STEP_SZ_IW 0
-#define PANDA_VSA_EXTENSION_STEP_SZ_W 3
-#define PANDA_VSA_EXTENSION_STEP_SZ_WORK 24
-#define PANDA_VSA_EXTENSION_STEP_STACK_BOUND 504
-int panda_vsa_extension_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_extension_step_flat(const casadi_real k[7], const casadi_real dk[7], const casadi_real u_k[7], const casadi_real dt[1], casadi_real k_next[7], casadi_real dk_next[7], casadi_real tau_k[7], casadi_real work[PANDA_VSA_EXTENSION_STEP_SZ_WORK]);
-int panda_vsa_extension_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_extension_step_n_in(void);
-casadi_int panda_vsa_extension_step_n_out(void);
-const char* panda_vsa_extension_step_name_in(casadi_int i);
-const char* panda_vsa_extension_step_name_out(casadi_int i);
-const casadi_int* panda_vsa_extension_step_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_extension_step_sparsity_out(casadi_int i);
+#define PANDA_VSA_COMPENSATOR_SZ_ARG 2
+#define PANDA_VSA_COMPENSATOR_SZ_RES 2
+#define PANDA_VSA_COMPENSATOR_SZ_IW 0
+#define PANDA_VSA_COMPENSATOR_SZ_W 0
+#define PANDA_VSA_COMPENSATOR_SZ_WORK 28
+#define PANDA_VSA_COMPENSATOR_STACK_BOUND 704
+int panda_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_vsa_compensator_flat(const casadi_real x[42], const casadi_real w[14], casadi_real u[14], casadi_real dxi[14], casadi_real work[PANDA_VSA_COMPENSATOR_SZ_WORK]);
+int panda_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_vsa_compensator_n_in(void);
+casadi_int panda_vsa_compensator_n_out(void);
+const char* panda_vsa_compensator_name_in(casadi_int i);
+const char* panda_vsa_compensator_name_out(casadi_int i);
+const casadi_int* panda_vsa_compensator_sparsity_in(casadi_int i);
+const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i);
+
+/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval
+ * inputs: x[42], w[14], dt[1]
+ * outputs: u[14], xi_next[14]
+ * operations: 108
+ * work: PANDA_VSA_COMPENSATOR_STEP_SZ_W = 3 reals (24 bytes, ABI), PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 31 reals (248 bytes, flat)
+ * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ */
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_ARG 3
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_RES 2
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_IW 0
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_W 3
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_WORK 31
+#define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 752
+int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w[14], const casadi_real dt[1], casadi_real u[14], casadi_real xi_next[14], casadi_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]);
+int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_vsa_compensator_step_n_in(void);
+casadi_int panda_vsa_compensator_step_n_out(void);
+const char* panda_vsa_compensator_step_name_in(casadi_int i);
+const char* panda_vsa_compensator_step_name_out(casadi_int i);
+const casadi_int* panda_vsa_compensator_step_sparsity_in(casadi_int i);
+const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_EXTENSION_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
 static int planar2_vsa_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_vsa_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_EXTENSION_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_vsa_zeros[12] = {0};
 #endif
@@ -112,17 +112,15 @@ int planar2_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int*
   if (r0) r0[3] = w[1];
   if (r0) r0[4] = x0[6];
   if (r0) r0[5] = x0[7];
-  w[1] = 20.0 * x1[0];
-  w[2] = 0.05 * x0[6];
-  w[0] = w[0] + w[2];
-  w[0] = w[0] / 0.05;
-  w[0] = w[1] - w[0];
-  if (r0) r0[6] = w[0];
-  w[0] = 33.333333333333336 * x1[1];
-  w[1] = 0.05 * x0[7];
-  w[1] = w[6] + w[1];
-  w[1] = w[1] / 0.03;
+  w[0] = x1[0] - w[0];
+  w[1] = 0.05 * x0[6];
   w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.05;
+  if (r0) r0[6] = w[0];
+  w[0] = x1[1] - w[6];
+  w[1] = 0.05 * x0[7];
+  w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.03;
   if (r0) r0[7] = w[0];
   if (r0) r0[8] = x0[10];
   if (r0) r0[9] = x0[11];
@@ -2609,124 +2607,212 @@ const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i) {
 }
 #endif /* planar2_vsa_controller */
 
-/* ---- extension_step: exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; command tau_k = k */
-#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_EXTENSION_STEP)
-static const casadi_int planar2_vsa_extension_step_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_extension_step_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_extension_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_extension_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_extension_step_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_extension_step_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_extension_step_sp_out2[3] = {2, 1, 1};
+/* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_COMPENSATOR)
+static const casadi_int planar2_vsa_compensator_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_vsa_compensator_sp_in1[3] = {4, 1, 1};
+static const casadi_int planar2_vsa_compensator_sp_in2[3] = {1, 1, 1};
+static const casadi_int planar2_vsa_compensator_sp_out0[3] = {4, 1, 1};
+static const casadi_int planar2_vsa_compensator_sp_out1[3] = {4, 1, 1};
 
-int planar2_vsa_extension_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
   const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : planar2_vsa_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
-  casadi_real* r2 = res[2];
-  (void)iw; (void)mem;
-  w[0] = x3[0] * x1[0];
-  w[0] = x0[0] + w[0];
-  w[1] = 0.5 * x3[0];
-  w[1] = w[1] * x3[0];
-  w[2] = w[1] * x2[0];
-  w[0] = w[0] + w[2];
-  if (r0) r0[0] = w[0];
-  w[0] = x3[0] * x1[1];
-  w[0] = x0[1] + w[0];
-  w[1] = w[1] * x2[1];
-  w[0] = w[0] + w[1];
-  if (r0) r0[1] = w[0];
-  w[0] = x3[0] * x2[0];
-  w[0] = x1[0] + w[0];
-  if (r1) r1[0] = w[0];
-  w[0] = x3[0] * x2[1];
-  w[0] = x1[1] + w[0];
-  if (r1) r1[1] = w[0];
-  if (r2) r2[0] = x0[0];
-  if (r2) r2[1] = x0[1];
+  (void)iw; (void)w; (void)mem;
+  if (r0) r0[0] = x1[0];
+  if (r0) r0[1] = x1[1];
+  if (r0) r0[2] = x0[8];
+  if (r0) r0[3] = x0[9];
+  if (r1) r1[0] = x0[10];
+  if (r1) r1[1] = x0[11];
+  if (r1) r1[2] = x1[2];
+  if (r1) r1[3] = x1[3];
   return 0;
 }
 
-int planar2_vsa_extension_step_flat(const casadi_real k[2], const casadi_real dk[2], const casadi_real u_k[2], const casadi_real dt[1], casadi_real k_next[2], casadi_real dk_next[2], casadi_real tau_k[2], casadi_real work[PLANAR2_VSA_EXTENSION_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[3];
+int planar2_vsa_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real p[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]) {
+  const casadi_real* arg[3];
+  casadi_real* res[2];
   int i;
-  if (!work || !k || !dk || !u_k || !dt || !k_next || !dk_next || !tau_k) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
-  if (!planar2_vsa_all_finite(k, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(dk, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(u_k, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(dt, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  arg[0] = k;
-  arg[1] = dk;
-  arg[2] = u_k;
-  arg[3] = dt;
-  res[0] = work + 3;
-  res[1] = work + 5;
-  res[2] = work + 7;
-  planar2_vsa_extension_step(arg, res, 0, work, 0);
-  if (!planar2_vsa_all_finite(work + 3, 2)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
-  if (!planar2_vsa_all_finite(work + 5, 2)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
-  if (!planar2_vsa_all_finite(work + 7, 2)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) k_next[i] = work[3 + i];
-  for (i = 0; i < 2; ++i) dk_next[i] = work[5 + i];
-  for (i = 0; i < 2; ++i) tau_k[i] = work[7 + i];
+  if (!work || !x || !w || !p || !u || !dxi) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(w, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = w;
+  arg[2] = p;
+  res[0] = work + 0;
+  res[1] = work + 4;
+  planar2_vsa_compensator(arg, res, 0, work, 0);
+  if (!planar2_vsa_all_finite(work + 0, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  if (!planar2_vsa_all_finite(work + 4, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[0 + i];
+  for (i = 0; i < 4; ++i) dxi[i] = work[4 + i];
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_extension_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+casadi_int planar2_vsa_compensator_n_in(void) { return 3; }
+
+casadi_int planar2_vsa_compensator_n_out(void) { return 2; }
+
+const char* planar2_vsa_compensator_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "w";
+    case 2: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_vsa_compensator_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "dxi";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_compensator_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_compensator_sp_in0;
+    case 1: return planar2_vsa_compensator_sp_in1;
+    case 2: return planar2_vsa_compensator_sp_in2;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_compensator_sp_out0;
+    case 1: return planar2_vsa_compensator_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_vsa_compensator */
+
+/* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval */
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP)
+static const casadi_int planar2_vsa_compensator_step_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_vsa_compensator_step_sp_in1[3] = {4, 1, 1};
+static const casadi_int planar2_vsa_compensator_step_sp_in2[3] = {1, 1, 1};
+static const casadi_int planar2_vsa_compensator_step_sp_in3[3] = {1, 1, 1};
+static const casadi_int planar2_vsa_compensator_step_sp_out0[3] = {4, 1, 1};
+static const casadi_int planar2_vsa_compensator_step_sp_out1[3] = {4, 1, 1};
+
+int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x1[0];
+  if (r0) r0[1] = x1[1];
+  if (r0) r0[2] = x0[8];
+  if (r0) r0[3] = x0[9];
+  w[0] = x0[10] * x2[0];
+  w[1] = x2[0] * x2[0];
+  w[2] = x1[2] * w[1];
+  w[2] = w[2] / 2.0;
+  w[0] = w[0] + w[2];
+  w[0] = x0[8] + w[0];
+  if (r1) r1[0] = w[0];
+  w[0] = x0[11] * x2[0];
+  w[1] = x1[3] * w[1];
+  w[1] = w[1] / 2.0;
+  w[0] = w[0] + w[1];
+  w[0] = x0[9] + w[0];
+  if (r1) r1[1] = w[0];
+  w[0] = x1[2] * x2[0];
+  w[0] = x0[10] + w[0];
+  if (r1) r1[2] = w[0];
+  w[0] = x1[3] * x2[0];
+  w[0] = x0[11] + w[0];
+  if (r1) r1[3] = w[0];
+  return 0;
+}
+
+int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]) {
+  const casadi_real* arg[4];
+  casadi_real* res[2];
+  int i;
+  if (!work || !x || !w || !dt || !p || !u || !xi_next) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(w, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(dt, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = w;
+  arg[2] = dt;
+  arg[3] = p;
+  res[0] = work + 3;
+  res[1] = work + 7;
+  planar2_vsa_compensator_step(arg, res, 0, work, 0);
+  if (!planar2_vsa_all_finite(work + 3, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  if (!planar2_vsa_all_finite(work + 7, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[3 + i];
+  for (i = 0; i < 4; ++i) xi_next[i] = work[7 + i];
+  return PLANAR2_VSA_OK;
+}
+
+int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 3;
+  if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 3;
   return 0;
 }
 
-casadi_int planar2_vsa_extension_step_n_in(void) { return 4; }
+casadi_int planar2_vsa_compensator_step_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_extension_step_n_out(void) { return 3; }
+casadi_int planar2_vsa_compensator_step_n_out(void) { return 2; }
 
-const char* planar2_vsa_extension_step_name_in(casadi_int i) {
+const char* planar2_vsa_compensator_step_name_in(casadi_int i) {
   switch (i) {
-    case 0: return "k";
-    case 1: return "dk";
-    case 2: return "u_k";
-    case 3: return "dt";
+    case 0: return "x";
+    case 1: return "w";
+    case 2: return "dt";
+    case 3: return "p";
     default: return 0;
   }
 }
 
-const char* planar2_vsa_extension_step_name_out(casadi_int i) {
+const char* planar2_vsa_compensator_step_name_out(casadi_int i) {
   switch (i) {
-    case 0: return "k_next";
-    case 1: return "dk_next";
-    case 2: return "tau_k";
+    case 0: return "u";
+    case 1: return "xi_next";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_extension_step_sparsity_in(casadi_int i) {
+const casadi_int* planar2_vsa_compensator_step_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return planar2_vsa_extension_step_sp_in0;
-    case 1: return planar2_vsa_extension_step_sp_in1;
-    case 2: return planar2_vsa_extension_step_sp_in2;
-    case 3: return planar2_vsa_extension_step_sp_in3;
+    case 0: return planar2_vsa_compensator_step_sp_in0;
+    case 1: return planar2_vsa_compensator_step_sp_in1;
+    case 2: return planar2_vsa_compensator_step_sp_in2;
+    case 3: return planar2_vsa_compensator_step_sp_in3;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_extension_step_sparsity_out(casadi_int i) {
+const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return planar2_vsa_extension_step_sp_out0;
-    case 1: return planar2_vsa_extension_step_sp_out1;
-    case 2: return planar2_vsa_extension_step_sp_out2;
+    case 0: return planar2_vsa_compensator_step_sp_out0;
+    case 1: return planar2_vsa_compensator_step_sp_out1;
     default: return 0;
   }
 }
-#endif /* planar2_vsa_extension_step */
+#endif /* planar2_vsa_compensator_step */
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS)

@@ -58,6 +58,8 @@ extern "C" {
 #define PLANAR2_VSA_NU 4
 #define PLANAR2_VSA_NY 4
 #define PLANAR2_VSA_NZ 12
+#define PLANAR2_VSA_NXI 4
+#define PLANAR2_VSA_NW 4
 #define PLANAR2_VSA_X_Q 0
 #define PLANAR2_VSA_X_DQ 2
 #define PLANAR2_VSA_X_THETA 4
@@ -74,12 +76,16 @@ extern "C" {
 #define PLANAR2_VSA_Z_Q3 6
 #define PLANAR2_VSA_Z_K 8
 #define PLANAR2_VSA_Z_DK 10
+#define PLANAR2_VSA_XI_K 0
+#define PLANAR2_VSA_XI_DK 2
+#define PLANAR2_VSA_W_TAU 0
+#define PLANAR2_VSA_W_U_K 2
 #define PLANAR2_VSA_SZ_WORK_MAX 58
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = u_k (extension)
  * inputs: x[12], u[4], p[1]
  * outputs: dx[12]
- * operations: 126
+ * operations: 122
  * work: PLANAR2_VSA_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
  * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
@@ -260,28 +266,51 @@ const char* planar2_vsa_controller_name_out(casadi_int i);
 const casadi_int* planar2_vsa_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
 
-/* extension_step: exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; command tau_k = k
- * inputs: k[2], dk[2], u_k[2], dt[1]
- * outputs: k_next[2], dk_next[2], tau_k[2]
- * operations: 28
- * work: PLANAR2_VSA_EXTENSION_STEP_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_VSA_EXTENSION_STEP_SZ_WORK = 9 reals (72 bytes, flat)
- * stack: at most PLANAR2_VSA_EXTENSION_STEP_STACK_BOUND = 384 bytes for the flat call, excluding libm
+/* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
+ * inputs: x[12], w[4], p[1]
+ * outputs: u[4], dxi[4]
+ * operations: 16
+ * work: PLANAR2_VSA_COMPENSATOR_SZ_W = 0 reals (0 bytes, ABI), PLANAR2_VSA_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat)
+ * stack: at most PLANAR2_VSA_COMPENSATOR_STACK_BOUND = 408 bytes for the flat call, excluding libm
  */
-#define PLANAR2_VSA_EXTENSION_STEP_SZ_ARG 4
-#define PLANAR2_VSA_EXTENSION_STEP_SZ_RES 3
-#define PLANAR2_VSA_EXTENSION_STEP_SZ_IW 0
-#define PLANAR2_VSA_EXTENSION_STEP_SZ_W 3
-#define PLANAR2_VSA_EXTENSION_STEP_SZ_WORK 9
-#define PLANAR2_VSA_EXTENSION_STEP_STACK_BOUND 384
-int planar2_vsa_extension_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_extension_step_flat(const casadi_real k[2], const casadi_real dk[2], const casadi_real u_k[2], const casadi_real dt[1], casadi_real k_next[2], casadi_real dk_next[2], casadi_real tau_k[2], casadi_real work[PLANAR2_VSA_EXTENSION_STEP_SZ_WORK]);
-int planar2_vsa_extension_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_extension_step_n_in(void);
-casadi_int planar2_vsa_extension_step_n_out(void);
-const char* planar2_vsa_extension_step_name_in(casadi_int i);
-const char* planar2_vsa_extension_step_name_out(casadi_int i);
-const casadi_int* planar2_vsa_extension_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_extension_step_sparsity_out(casadi_int i);
+#define PLANAR2_VSA_COMPENSATOR_SZ_ARG 3
+#define PLANAR2_VSA_COMPENSATOR_SZ_RES 2
+#define PLANAR2_VSA_COMPENSATOR_SZ_IW 0
+#define PLANAR2_VSA_COMPENSATOR_SZ_W 0
+#define PLANAR2_VSA_COMPENSATOR_SZ_WORK 8
+#define PLANAR2_VSA_COMPENSATOR_STACK_BOUND 408
+int planar2_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real p[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]);
+int planar2_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_compensator_n_in(void);
+casadi_int planar2_vsa_compensator_n_out(void);
+const char* planar2_vsa_compensator_name_in(casadi_int i);
+const char* planar2_vsa_compensator_name_out(casadi_int i);
+const casadi_int* planar2_vsa_compensator_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i);
+
+/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval
+ * inputs: x[12], w[4], dt[1], p[1]
+ * outputs: u[4], xi_next[4]
+ * operations: 33
+ * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 11 reals (88 bytes, flat)
+ * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 456 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_ARG 4
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_RES 2
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_IW 0
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_W 3
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK 11
+#define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 456
+int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]);
+int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_compensator_step_n_in(void);
+casadi_int planar2_vsa_compensator_step_n_out(void);
+const char* planar2_vsa_compensator_step_name_in(casadi_int i);
+const char* planar2_vsa_compensator_step_name_out(casadi_int i);
+const casadi_int* planar2_vsa_compensator_step_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], p[1]

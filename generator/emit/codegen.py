@@ -178,6 +178,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         "frames": list(model.frames),
         "z_map": list(model.z_map),
         "top_map": list(model.top_map),
+        "extension": list(model.extension),
         "notes": list(model.notes),
         "linearization": list(model.linearization),
     }

@@ -25,12 +25,14 @@ import casadi as ca
 
 from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..errors import UserError
-from ..linearize.engine import ControlAffineSystem, OutputBlock, lie, linearize, structural_defect
+from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from ..linearize.extension import Extension, extend, rename
 from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
+from . import compensator
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
-from .model import STIFFNESS_MIN, BuiltModel, GeneratedFunction, make_function, stack
+from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 
 Q_JET = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")  # the reference jets the feedforward takes
 K_JET = ("k_d", "dk_d", "ddk_d")
@@ -48,47 +50,42 @@ def _beta_gamma(spec: ModelSpec, rd: RigidDynamics, q, theta, k, dk) -> tuple[ca
     return beta, gamma
 
 
-def _before_extension(rd: RigidDynamics, n: int, motor_inertia, motor_damping) -> tuple[str, ...]:
-    """Decoupling of the direct model with k = τ_k an input: [q̈; k] = [−M⁻¹N; 0] + [[0, −M⁻¹Φ], [0, 1]] u."""
-    q, dq, theta, dtheta, tau, tau_k = (ca.SX.sym(s, n) for s in ("q", "dq", "theta", "dtheta", "tau", "tau_k"))
-    x, u = ca.vertcat(q, dq, theta, dtheta), ca.vertcat(tau, tau_k)
+def _extension(rd: RigidDynamics, n: int, x: ca.SX, u: ca.SX, motor_inertia, motor_damping, points) -> Extension:
+    """The direct model before its extension, k = τ_k an input and y = [q; τ_k] an output with
+    feedthrough, run through the dynamic extension algorithm; its states and inputs renamed to
+    x_e = [q; q̇; θ; θ̇; k; k̇] and [τ; u_k]. The algorithm delays τ_k twice (its rows have relative
+    degree 0, then 1, with Q_R = [0, I]), so k = τ_k and k̇ = τ̇_k, and u_k = τ̈_k."""
+    q, dq, theta, dtheta = ca.vertsplit(x[:4 * n], [0, n, 2 * n, 3 * n, 4 * n])
+    tau, tau_k = ca.SX.sym("tau", n), ca.SX.sym("tau_k", n)
+    x0, u0 = x[:4 * n], ca.vertcat(tau, tau_k)
     spring = tau_k * (theta - q)
-    f_plus_gu = ca.vertcat(dq, rd.forward(q, dq, spring), dtheta, (tau - spring - motor_damping * dtheta) / motor_inertia)
-    g = ca.jacobian(f_plus_gu, u)
-    f = ca.substitute(f_plus_gu, u, ca.DM.zeros(2 * n, 1))
-    system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("k", tau_k)),
-                                 tuple(f"tau[{i}]" for i in range(n)) + tuple(f"tau_k[{i}]" for i in range(n)))
-    q_rows = lie(lie(q, x, f), x, g)  # q̈ is the first derivative of q that sees an input (τ_k)
-    decoupling = ca.vertcat(q_rows, ca.jacobian(tau_k, u))  # k = τ_k: relative degree 0
-    defect = structural_defect(decoupling, system)
-    if defect is None:
-        raise AssertionError("the direct VSA model must have a singular decoupling matrix before extension")
-    rows = [f"{b.name}[{i}]" for b in system.outputs for i in range(n)]
-    pattern = ca.sparsify(decoupling).sparsity()
-    lines = [f"before extension (k = tau_k an input): relative degrees q: 2, k: 0; {defect}",
-             "  structure of [ddq; k] = ... + Q u (* nonzero), columns " + " ".join(system.input_names)]
-    lines += [f"    {r:>6}  " + " ".join("*" if pattern.has_nz(i, j) else "." for j in range(2 * n))
-              for i, r in enumerate(rows)]
-    lines.append("dynamic extension applied: tau_k'' = u_k, states (k, dk) = (tau_k, tau_k'), inputs [tau; u_k]")
-    return tuple(lines)
+    ddq = link_acceleration(rd, q, dq, spring)[2]
+    rate = ca.vertcat(dq, ddq, dtheta, (tau - spring - motor_damping * dtheta) / motor_inertia)
+    system = ControlAffineSystem(x0, u0, rd.p, ca.substitute(rate, u0, ca.DM.zeros(2 * n, 1)), ca.jacobian(rate, u0),
+                                 (OutputBlock("q", q), OutputBlock("k", tau_k)),
+                                 tuple(f"tau[{i}]" for i in range(n)) + tuple(f"tau_k[{i}]" for i in range(n)), rate)
+    ext = extend(system, [(point[:4 * n], p) for point, p in points])
+    if ext.xi.numel() != 2 * n or [len(s.delayed) for s in ext.steps] != [n, n]:
+        raise AssertionError(f"the direct VSA model must extend by two integrators on tau_k: {ext.report}")
+    return rename(ext, ca.vertcat(x0, x[4 * n:]), u)
 
 
 def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSystem, motor_inertia, motor_damping,
                    direct: bool):
-    """The engine's result, the report (the direct model: first the singular matrix before its
-    extension) and the sample points (x, p) it used."""
+    """The engine's result (the direct model: the extension algorithm's), the report and the
+    sample points (x, p) it used, and the extension (None for the second-order model)."""
     n = spec.n
     sampler = Sampler(spec, seed=0)
     points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
-    report = list(_before_extension(rd, n, motor_inertia, motor_damping)) if direct else []
-    lin = linearize(system, points)
+    ext = _extension(rd, n, system.x, system.u, motor_inertia, motor_damping, points) if direct else None
+    lin = ext.linearization if direct else linearize(system, points)
     if lin.defect:
         raise UserError(lin.defect)
-    report += list(lin.report)
+    report = list(ext.report if direct else lin.report)
     degrees = ", ".join(str(c.relative_degree) for c in lin.chains for _ in range(c.size))
     report.append(f"relative degrees ({degrees}); full state linearization, 6n = {6 * n} = dim x_e"
                   if lin.full_state else f"relative degrees ({degrees})")
-    return lin, report, points
+    return lin, report, points, ext
 
 
 def _inverse_map(rd: RigidDynamics, n: int):
@@ -129,15 +126,6 @@ def _regular(k_values, gamma_values, direct: bool):
     return guards
 
 
-def _extension_step(k, dk, u_k) -> GeneratedFunction:
-    dt = ca.SX.sym("dt")
-    return make_function(
-        "extension_step", [("k", k), ("dk", dk), ("u_k", u_k), ("dt", dt)],
-        [("k_next", k + dt * dk + 0.5 * dt * dt * u_k), ("dk_next", dk + dt * u_k), ("tau_k", k)],
-        "exact zero-order-hold step of the extension k'' = u_k: k += dt dk + dt^2 u_k / 2, dk += dt u_k; "
-        "command tau_k = k")
-
-
 def build(spec: ModelSpec) -> BuiltModel:
     rd = rigid_dynamics(spec)
     n = spec.n
@@ -159,7 +147,11 @@ def build(spec: ModelSpec) -> BuiltModel:
     stiffness_input = "u_k" if direct else "tau_k"
     u_names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"{stiffness_input}[{i}]" for i in range(n))
     system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("k", k)), u_names)
-    lin, report, points = _linearization(spec, rd, system, motor_inertia, motor_damping, direct)
+    lin, report, points, ext = _linearization(spec, rd, system, motor_inertia, motor_damping, direct)
+    structured = [("psi", None), ("alpha", None), ("decoupling", None)]
+    if direct:  # the engine's extended dynamics replaces the structured one (cross-checked below)
+        structured = [("drift", (f, ext.system.f)), ("input_matrix", (g, ext.system.g))]
+        f, g = ext.system.f, ext.system.g
 
     # The link torque's time derivatives (Taylor-mode Newton-Euler, see the elastic family):
     # M q^(j+2) + w_j = S^(j), S = k (θ − q), S' = k'(θ − q) + k (θ' − q'),
@@ -186,11 +178,11 @@ def build(spec: ModelSpec) -> BuiltModel:
     decoupling = ca.vertcat(
         factor.solve(ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
         ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
-    cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling, lin.decoupling)],
-                points)
+    cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling, lin.decoupling)]
+                + [(name, *pair) for name, pair in structured if pair is not None], points)
     jet_inputs = list(zip(Q_JET, jet)) + list(zip(K_JET, k_jet))
     functions = [
-        make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
+        make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", ext.system.dynamics if direct else f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, "
                       + ("k'' = u_k (extension)" if direct else "k'' = beta + gamma tau_k")),
         make_function("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
@@ -210,10 +202,14 @@ def build(spec: ModelSpec) -> BuiltModel:
                       _regular(k_jet[0], gamma_d, direct)),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(ca.vertcat(v_q, v_k)))],
                       "u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))", _regular(k, gamma, direct)),
-    ] + ([_extension_step(k, dk, u_k)] if direct else [])
+    ] + (compensator.functions([("x", x)], x[:4 * n], ca.vertcat(k, dk), u, ext.plant_input, ext.xi_rate, "u",
+                               [("p", rd.p)] if rd.p.numel() else []) if direct else [])
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n), ("k", n), ("dk", n))),
               ("u", stack(("tau", n), (stiffness_input, n))),
               ("y", stack(("q", n), ("k", n))),
               ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n), ("k", n), ("dk", n))))
+    if direct:  # the compensator states (k, k̇) are kept inside x (DESIGN 8.2); w is u
+        layout += (("xi", stack(("k", n), ("dk", n))), ("w", stack(("tau", n), ("u_k", n))))
     return BuiltModel(spec, layout, tuple(functions), linearization=tuple(report),
-                      chains=tuple((c.name, c.degrees) for c in lin.chains))
+                      chains=tuple((c.name, c.degrees) for c in lin.chains),
+                      extension=tuple(s.manifest for s in ext.steps) if direct else ())

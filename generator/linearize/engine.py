@@ -49,6 +49,12 @@ class ControlAffineSystem:
     g: ca.SX
     outputs: tuple[OutputBlock, ...]
     input_names: tuple[str, ...]  # one per input component, for messages
+    rate: ca.SX | None = None  # f + G u as the builder wrote it (cheaper to evaluate than f + G u), if given
+
+    @property
+    def dynamics(self) -> ca.SX:
+        """ẋ = f(x) + G(x) u, in the builder's form when it gave one."""
+        return self.rate if self.rate is not None else self.f + self.g @ self.u
 
     @property
     def output_names(self) -> tuple[str, ...]:

@@ -29,6 +29,7 @@ created) and the rank of the decoupling matrix after it.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
@@ -46,6 +47,7 @@ class ExtensionStep:
     rows: tuple[str, ...]  # the outputs whose top derivatives became compensator states
     rank_before: int
     rank_after: int
+    degrees: tuple[int, ...]  # the outputs' relative degrees before the step
     integrators: int = 1
 
     @property
@@ -69,7 +71,8 @@ class Extension:
 
     @property
     def report(self) -> tuple[str, ...]:
-        lines = [f"dynamic extension step {k + 1}: decoupling matrix of rank {s.rank_before}; delayed "
+        lines = [f"dynamic extension step {k + 1}: relative degrees ({', '.join(map(str, s.degrees))}), decoupling "
+                 f"matrix of rank {s.rank_before} of {len(s.degrees)}; delayed "
                  f"{', '.join(s.delayed)} by {s.integrators} integrator(s) (rows {', '.join(s.rows)}); "
                  f"rank after: {s.rank_after}" for k, s in enumerate(self.steps)]
         return tuple(lines) + self.linearization.report
@@ -105,12 +108,12 @@ def _step(system: ControlAffineSystem, rows: list[int], cols: list[int], alpha: 
     for k, j in enumerate(rest):
         u_old[j] = u_rest[k]
     x_e = ca.vertcat(system.x, xi)
-    rate = ca.vertcat(system.f + system.g @ u_old, ca.vertcat(*[w[j] for j in cols]))
+    rate = ca.vertcat(ca.substitute(system.dynamics, system.u, u_old), ca.vertcat(*[w[j] for j in cols]))
     f_e = ca.substitute(rate, w, ca.DM.zeros(m_u, 1))
     g_e = ca.jacobian(rate, w)
     outputs = tuple(OutputBlock(b.name, ca.substitute(b.expression, system.u, u_old)) for b in system.outputs)
     names = tuple(f"{name}'" if j in cols else name for j, name in enumerate(system.input_names))
-    extended = ControlAffineSystem(x_e, w, system.p, f_e, g_e, outputs, names)
+    extended = ControlAffineSystem(x_e, w, system.p, f_e, g_e, outputs, names, rate)
     return extended, u_old, xi
 
 
@@ -145,13 +148,13 @@ def extend(system: ControlAffineSystem, points, seed: int = 0) -> Extension:
         chains, alpha, decoupling = relative_degrees(system, points, report)
         rank = numeric_rank(decoupling, system, points)
         if steps:
-            steps[-1] = ExtensionStep(steps[-1].delayed, steps[-1].rows, steps[-1].rank_before, rank)
+            steps[-1] = dataclasses.replace(steps[-1], rank_after=rank)
         if rank == m:
             lin = linearize(system, points)
             n_x = original.x.numel()
             return Extension(original, system, ca.vertcat(ca.SX(0, 1), *states), tuple(names),
                              system.u if plant_input is None else plant_input,
-                             (system.f + system.g @ system.u)[n_x:], tuple(steps), lin, tuple(points))
+                             system.dynamics[n_x:], tuple(steps), lin, tuple(points))
         if len(steps) >= original.x.numel():
             break
         values = evaluate(decoupling, system, points)
@@ -167,8 +170,30 @@ def extend(system: ControlAffineSystem, points, seed: int = 0) -> Extension:
         out_names = tuple(system.output_names[i] for i in rows)
         names += list(delayed) if pure else [f"{out_names[k]}^({degrees[i]})" for k, i in enumerate(rows)]
         states.append(xi)
-        steps.append(ExtensionStep(delayed, out_names, rank, rank))
+        steps.append(ExtensionStep(delayed, out_names, rank, rank, tuple(degrees)))
         system, points = system_next, new_points
     raise UserError(f"the dynamic extension algorithm did not reach a regular decoupling matrix in "
                     f"{original.x.numel()} steps (rank {rank} of {m}): no dynamic feedback decouples these outputs",
                     hint="Choose other outputs (the system is not invertible from the inputs to these outputs).")
+
+
+def rename(ext: Extension, x_e: ca.SX, w: ca.SX) -> Extension:
+    """The same extension with its extended state and new inputs replaced by the symbols x_e and w
+    (a family's own names, e.g. the VSA model's k and k̇ for the compensator states)."""
+    old = [ext.system.x, ext.system.u]
+
+    def sub(expr: ca.SX) -> ca.SX:
+        return ca.substitute([expr], old, [x_e, w])[0]
+
+    system = ext.system
+    renamed = ControlAffineSystem(x_e, w, system.p, sub(system.f), sub(system.g),
+                                  tuple(OutputBlock(b.name, sub(b.expression)) for b in system.outputs),
+                                  system.input_names, None if system.rate is None else sub(system.rate))
+    lin = ext.linearization
+    chains = tuple(dataclasses.replace(c, derivatives=tuple(sub(d) for d in c.derivatives), alpha=sub(c.alpha),
+                                       decoupling=sub(c.decoupling)) for c in lin.chains)
+    linearization = dataclasses.replace(lin, chains=chains, psi=sub(lin.psi), alpha=sub(lin.alpha),
+                                        decoupling=sub(lin.decoupling))
+    n_x = ext.original.x.numel()
+    return dataclasses.replace(ext, system=renamed, xi=x_e[n_x:], plant_input=sub(ext.plant_input),
+                               xi_rate=sub(ext.xi_rate), linearization=linearization)

@@ -281,34 +281,49 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
     return results
 
 
-def vsa(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
-    """The feedback-linearization checks, and for the direct model the extension's ZOH step.
-
-    One RK4 step of the (k, k̇) rows of `dynamics` with u_k held is exact for k̈ = u_k (the
-    solution is a quadratic in t), so it must equal `extension_step`.
-    """
-    results = feedback_linearization(lib, model, sampler, samples)
-    if not model.has("extension_step"):
-        return results
-    n = model.spec.n
+def compensator(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """The compensator of an extended model whose states ξ are kept inside x (layout xi ⊂ layout x):
+    `compensator`'s ξ̇ is the ξ rows of `dynamics`, and `compensator_step` is one RK4 step of those
+    rows with w held — exact for integrator chains, whose solution is a polynomial in t of degree
+    at most dim ξ ≤ 4 (RK4 is exact for polynomials of degree 4)."""
+    layout = dict(model.layout)
+    x_blocks = {b.name: b for b in layout["x"]}
+    rows = np.concatenate([np.arange(x_blocks[b.name].offset, x_blocks[b.name].offset + b.size) for b in layout["xi"]])
     call = _caller(lib, model)
 
+    def draw():
+        return sampler.state(), sampler.value("u", 0), sampler.parameters()
+
+    def rate() -> float:
+        x, w, p = draw()
+        u, dxi = call("compensator", x, w, p=p)
+        return relative_error(dxi, call("dynamics", x, w, p=p)[0][rows])
+
     def step() -> float:
-        x, u, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
+        x, w, p = draw()
         dt = float(sampler.value("dt", 1)[0])
 
-        def rate(state):
-            return call("dynamics", state, u, p=p)[0]
-        k1 = rate(x)
-        k2 = rate(x + dt / 2 * k1)
-        k3 = rate(x + dt / 2 * k2)
-        k4 = rate(x + dt * k3)
-        rk4 = (x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))[4 * n:]
-        k_next, dk_next, tau_k = lib.call("extension_step", x[4 * n:5 * n], x[5 * n:], u[n:], [dt])
-        return max(relative_error(np.concatenate([k_next, dk_next]), rk4), relative_error(tau_k, x[4 * n:5 * n]))
+        def f(state):
+            return call("dynamics", state, w, p=p)[0]
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        rk4 = (x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))[rows]
+        u, xi_next = call("compensator_step", x, w, [dt], p=p)
+        return max(relative_error(xi_next, rk4), relative_error(u, call("compensator", x, w, p=p)[0]))
 
-    return results + [measured("extension_step = exact integration of k'' = u_k", _worst(samples, step),
-                               IDENTITY_TOLERANCE)]
+    results = [measured("compensator dxi = the xi rows of dynamics", _worst(samples, rate), IDENTITY_TOLERANCE)]
+    if model.has("compensator_step"):
+        results.append(measured("compensator_step = exact integration of the xi chains (RK4 of dynamics)",
+                                _worst(samples, step), IDENTITY_TOLERANCE))
+    return results
+
+
+def vsa(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    """The feedback-linearization checks, and for the direct model its compensator (`compensator`)."""
+    results = feedback_linearization(lib, model, sampler, samples)
+    return results + (compensator(lib, model, sampler, samples) if model.has("compensator") else [])
 
 
 def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:

@@ -3,7 +3,7 @@
 The controller is the compiled generated C (`controller`; `computed_torque` for rigid models),
 called at a fixed rate with zero-order hold, as firmware calls it. For the direct VSA model the
 extension states (k, k̇) are the controller's own and are advanced by the generated
-`extension_step`; the physical stiffness command τ_k = k is held over the sample interval.
+`compensator_step`; the physical stiffness command τ_k = k is held over the sample interval.
 The antagonistic momentum observer runs as the generated `observer_step`.
 
 The plant is the model's symbolic `dynamics` (built from a possibly mismatched spec: scaled

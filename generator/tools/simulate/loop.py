@@ -26,7 +26,7 @@ STIFFNESS_JET = {"k": ("k_d", "dk_d", "ddk_d"), "sigma": ("sigma_d", "dsigma_d",
 class Controller:
     """The generated functions a firmware loop calls, fed by input name: the control law
     (`controller` or `computed_torque`), `feedforward` (recorded), the antagonistic momentum
-    observer, and the direct VSA model's `extension_step` with its states (k, k̇)."""
+    observer, and the direct VSA model's `compensator_step` with its states (k, k̇)."""
 
     def __init__(self, model: BuiltModel, experiment: Experiment, library: Library, t: np.ndarray):
         spec = model.spec
@@ -99,15 +99,16 @@ class Controller:
                                                             [self.dt], *pc)
         return u
 
-    def plant_input(self, i: int, u: np.ndarray) -> np.ndarray:
-        """What the plant receives over [t_i, t_i+1); the direct VSA model advances its extension."""
+    def plant_input(self, i: int, u: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        """What the plant receives over [t_i, t_i+1); the direct VSA model advances its compensator
+        (the generated compensator_step: exact for its integrator chains) with w = u held."""
         if not self.direct:
             return u
-        n = self.n
-        k_next, dk_next, tau_k = self.library.call("extension_step", self.extension[i, :n], self.extension[i, n:],
-                                                   u[n:], [self.dt])
-        self.extension[i + 1] = np.concatenate([k_next, dk_next])
-        return np.concatenate([u[:n], tau_k])
+        pc = [self.p] if len(self.p) else []
+        plant_u, xi_next = self.library.call("compensator_step", np.concatenate([measured, self.extension[i]]), u,
+                                             [self.dt], *pc)
+        self.extension[i + 1] = xi_next
+        return plant_u
 
 
 def reference_jets(model: BuiltModel, experiment: Experiment, t: np.ndarray) -> dict[str, np.ndarray]:
@@ -231,7 +232,7 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
             diverged, done = f"controller output not finite at t = {t[i]:.4f} s", i
             break
         us[i] = u
-        plant_in[i] = controller.plant_input(i, u)
+        plant_in[i] = controller.plant_input(i, u, measured)
         t_ctrl += time.perf_counter() - tick
         tick = time.perf_counter()
         try:
