@@ -4,7 +4,6 @@ feedthrough, and the dynamic extension algorithm on textbook systems with known 
 import casadi as ca
 import numpy as np
 import pytest
-
 from vsagen.errors import UserError
 from vsagen.linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from vsagen.linearize.extension import extend
@@ -108,3 +107,11 @@ def test_extension_fails_for_outputs_no_input_can_decouple():
     system = _affine(x, u, ca.vertcat(u[0] + u[1], u[1]), (OutputBlock("y", ca.vertcat(x[0], 2 * x[0])),), ("a", "b"))
     with pytest.raises(UserError, match="no dynamic feedback decouples|has no relative degree"):
         extend(system, _points(2))
+
+
+def test_compensator_states_and_new_inputs_say_what_they_stand_for():
+    """Pure delays keep input derivatives (τ2, τ̇2); the third step's state is y1^(4) (Isidori's
+    feedback), the fourth delays its channel: y1^(5); the new inputs are τ̈2 and y1^(6)."""
+    ext = extend(_complete_planar_elastic(), _points(8))
+    assert ext.xi_meanings == (("input", 1, 0), ("input", 1, 1), ("output", 0, 4), ("output", 0, 5))
+    assert ext.input_meanings == (("output", 0, 6), ("input", 1, 2))

@@ -15,11 +15,11 @@ import json
 
 import numpy as np
 import pytest
-from conftest import MODELS, ROOT
-from oracles import committed_libraries, committed_library
+from conftest import MODELS, ROOT, built
+from oracles import committed_libraries
 from vsagen.families.model import GUARD_STATUSES, STIFFNESS_MIN
+from vsagen.families.samples import arguments
 from vsagen.spec.sampling import Sampler
-from vsagen.spec.schema import load_spec
 
 NONFINITE_INPUT, NONFINITE_OUTPUT = 1, 2
 BAD = (np.nan, np.inf, -np.inf)
@@ -43,19 +43,12 @@ def _untouched(outputs) -> bool:
 
 
 def _nominal(name: str, function: str, seed: int = 5):
-    spec = load_spec(ROOT / "models" / f"{name}.yaml")
-    sampler = Sampler(spec, seed)
-    library = committed_library(name)
-    info = library.functions[function]
-    values = [sampler.value(n, r * c) for n, r, c in info.inputs]
-    names = [n for n, _, _ in info.inputs]
-    if "z" in names:  # a flat output of a sampled state, z = Psi(x)
-        psi = library.functions["psi"]
-        state = [sampler.value(n, r * c) for n, r, c in psi.inputs]
-        code, (z,) = library.call_flat("psi", *state)
-        assert code == 0
-        values[names.index("z")] = z
-    return spec, values
+    """In-domain inputs of `function` (vsagen's own sampler of `check`: z = Psi(x), reference jets and
+    q_guess consistent with a sampled state for declared outputs)."""
+    model = built(ROOT / "models" / f"{name}.yaml")
+    generated = next(g for g in model.functions if g.name == function)
+    values = arguments(model, generated, Sampler(model.spec, seed, model.extra_state))
+    return model.spec, [np.asarray(v, dtype=float) for v in values]
 
 
 @pytest.mark.parametrize("name, function", CASES, ids=[f"{m}-{f}" for m, f in CASES])

@@ -95,7 +95,7 @@ class OutputJets:
         return ca.substitute([expr], list(self.s[:len(jet)]), list(jet))[0]
 
 
-def _gram_solver(h_jacobian: ca.SX):
+def gram_solver(h_jacobian: ca.SX):
     """b -> H⁻¹ b = Hᵀ (H Hᵀ)⁻¹ b, and the least relative pivot of H Hᵀ = L D Lᵀ."""
     gram = h_jacobian @ h_jacobian.T
     factor = mb.ldl_factor(gram)
@@ -108,9 +108,9 @@ def inverse_jet(jets: OutputJets, y: list[ca.SX], q_guess: ca.SX, orders: int) -
     s_j = H⁻¹ (y_j − T_j). Returns the jet, the residual |h(s_0) − y_0|∞ / (1 + |y_0|∞) and the least pivot."""
     q = q_guess
     for _ in range(NEWTON_STEPS):
-        solve, _ = _gram_solver(jets.at(jets.h_jacobian, [q]))
+        solve, _ = gram_solver(jets.at(jets.h_jacobian, [q]))
         q = q + solve(y[0] - jets.at(jets.orders[0], [q]))
-    solve, least = _gram_solver(jets.at(jets.h_jacobian, [q]))
+    solve, least = gram_solver(jets.at(jets.h_jacobian, [q]))
     residual = ca.mmax(ca.fabs(jets.at(jets.orders[0], [q]) - y[0])) / (1 + ca.mmax(ca.fabs(y[0])))
     jet = [q]
     for j in range(1, orders):
@@ -144,7 +144,7 @@ def from_blocks(outputs: tuple[Output, ...], z: ca.SX, degree: int) -> list[ca.S
     return [ca.vertcat(*parts) for parts in orders]
 
 
-def _guards(least: ca.SX, residual: ca.SX | None = None) -> list:
+def guards(least: ca.SX, residual: ca.SX | None = None) -> list:
     guards = [("singular_decoupling", {p: least - SINE2_MIN[p] for p in SINE2_MIN})]
     if residual is not None:
         guards.insert(0, ("not_converged", {p: NEWTON_TOLERANCE[p] - residual for p in NEWTON_TOLERANCE}))
@@ -168,7 +168,7 @@ def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, i
     n, r, outputs = spec.n, chain.degree, spec.outputs
     jets = OutputJets.of(lambda q: output_map(outputs, rd, q), n, r)
     on_x = list(chain.jet)
-    solve, least = _gram_solver(jets.at(jets.h_jacobian, on_x[:1]))
+    solve, least = gram_solver(jets.at(jets.h_jacobian, on_x[:1]))
     h_jacobian = jets.at(jets.h_jacobian, on_x[:1])
     orders = [jets.at(jets.orders[j], on_x[:j + 1]) for j in range(r)]
     rest = jets.at(jets.rests[r - 1], on_x)
@@ -196,18 +196,18 @@ def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, i
         make_function("psi_inv", with_p(rd, [("z", z), ("q_guess", q_guess)]), [("x", chain.state(jet_z))],
                       f"x = Psi^-1(z): q from h(q) = y by {NEWTON_STEPS} Newton steps from q_guess, "
                       "q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet",
-                      _guards(least_z, residual_z)),
+                      guards(least_z, residual_z)),
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
                       f"y^({r}) = alpha(x) + Q(x) {input_name}: alpha = T_{r} + H alpha_q"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)], "Q(x) = H(q) Q_q(x), H = dh/dq"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [(input_name, linearizing(v))],
-                      f"{input_name} = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_{r}))", _guards(least)),
+                      f"{input_name} = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_{r}))", guards(least)),
         make_function("feedforward", with_p(rd, jet_inputs + [("q_guess", q_guess)]),
                       [("q_d", jet_d[0]), ("dq_d", jet_d[1])] + chain.feedforward(jet_d),
                       "the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), "
-                      "then the family's feedforward", _guards(least_d, residual_d)),
+                      "then the family's feedforward", guards(least_d, residual_d)),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [(input_name, linearizing(v_track))],
-                      f"{input_name} = Q^-1 (v - alpha), v = y_d^({r}) + sum_j P_j (y_d^(j) - y^(j))", _guards(least)),
+                      f"{input_name} = Q^-1 (v - alpha), v = y_d^({r}) + sum_j P_j (y_d^(j) - y^(j))", guards(least)),
     ]
     chains = tuple((o.name, (r,) * o.size) for o in outputs)
     return Declared(tuple(made), z_layout(outputs, r), chains, psi, alpha, decoupling)

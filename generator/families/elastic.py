@@ -34,13 +34,15 @@ from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
-from . import declared
+from . import complete, declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .declared import JointChain
 from .model import BuiltModel, make_function, stack
 
 
 def build(spec: ModelSpec) -> BuiltModel:
+    if spec.transmission.coupling:
+        return complete.build(spec)
     rd = rigid_dynamics(spec)
     n = spec.n
     stiffness = sx_vector(spec.transmission.stiffness, rd)

@@ -67,6 +67,7 @@ class BuiltModel:
     chains: tuple[tuple[str, tuple[int, ...]], ...] = ()  # output blocks of z: (name, per-component relative degree)
     frames: tuple[str, ...] = ()  # links whose frames forward_kinematics and jacobian give, in order
     extension: tuple[dict, ...] = ()  # the dynamic extension's steps (DESIGN 8.2), empty without one
+    plant: ca.Function | None = None  # with an extension: the physical plant dx = f(x, u[, p]) before it (not emitted)
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:
@@ -90,6 +91,13 @@ class BuiltModel:
         """One entry per row of alpha and decoupling: the top derivative y^(r) that α + Q u gives."""
         return tuple({"output": name, "component": i, "order": degree}
                      for name, degrees in self.chains for i, degree in enumerate(degrees))
+
+    @property
+    def extra_state(self) -> tuple[tuple[str, int], ...]:
+        """Blocks of x beyond the family's physical state (the compensator states of an extension)."""
+        layout = dict(self.layout)
+        physical = {"q", "dq", "theta", "dtheta", "k", "dk", "p", "dp", "s", "ds"}
+        return tuple((b.name, b.size) for b in layout["x"] if b.name not in physical)
 
     @property
     def parameter_defaults(self) -> tuple[float, ...]:

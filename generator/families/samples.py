@@ -66,7 +66,7 @@ def _reference_jets(model: BuiltModel, sampler: Sampler, names: list[str], args:
 
 def check_finite(model: BuiltModel, samples: int = VALIDATION_SAMPLES) -> None:
     """Every function finite at `samples` seeded in-domain points (the sampler of `vsagen check`)."""
-    sampler = Sampler(model.spec, seed=0)
+    sampler = Sampler(model.spec, 0, model.extra_state)
     for generated in model.functions:
         for _ in range(samples):
             args = arguments(model, generated, sampler)

@@ -50,11 +50,13 @@ def _beta_gamma(spec: ModelSpec, rd: RigidDynamics, q, theta, k, dk) -> tuple[ca
     return beta, gamma
 
 
-def _extension(rd: RigidDynamics, n: int, x: ca.SX, u: ca.SX, motor_inertia, motor_damping, points) -> Extension:
+def _extension(rd: RigidDynamics, n: int, x: ca.SX, u: ca.SX, motor_inertia, motor_damping,
+               points) -> tuple[Extension, ca.Function]:
     """The direct model before its extension, k = τ_k an input and y = [q; τ_k] an output with
     feedthrough, run through the dynamic extension algorithm; its states and inputs renamed to
     x_e = [q; q̇; θ; θ̇; k; k̇] and [τ; u_k]. The algorithm delays τ_k twice (its rows have relative
-    degree 0, then 1, with Q_R = [0, I]), so k = τ_k and k̇ = τ̇_k, and u_k = τ̈_k."""
+    degree 0, then 1, with Q_R = [0, I]), so k = τ_k and k̇ = τ̇_k, and u_k = τ̈_k. Also returns the
+    physical plant (x, [τ; τ_k]) before the extension."""
     q, dq, theta, dtheta = ca.vertsplit(x[:4 * n], [0, n, 2 * n, 3 * n, 4 * n])
     tau, tau_k = ca.SX.sym("tau", n), ca.SX.sym("tau_k", n)
     x0, u0 = x[:4 * n], ca.vertcat(tau, tau_k)
@@ -67,7 +69,8 @@ def _extension(rd: RigidDynamics, n: int, x: ca.SX, u: ca.SX, motor_inertia, mot
     ext = extend(system, [(point[:4 * n], p) for point, p in points])
     if ext.xi.numel() != 2 * n or [len(s.delayed) for s in ext.steps] != [n, n]:
         raise AssertionError(f"the direct VSA model must extend by two integrators on tau_k: {ext.report}")
-    return rename(ext, ca.vertcat(x0, x[4 * n:]), u)
+    return rename(ext, ca.vertcat(x0, x[4 * n:]), u), ca.Function("plant", [x0, u0] + ([rd.p] if rd.p.numel() else []),
+                                                                  [rate])
 
 
 def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSystem, motor_inertia, motor_damping,
@@ -77,7 +80,7 @@ def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSyst
     n = spec.n
     sampler = Sampler(spec, seed=0)
     points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
-    ext = _extension(rd, n, system.x, system.u, motor_inertia, motor_damping, points) if direct else None
+    ext, plant = _extension(rd, n, system.x, system.u, motor_inertia, motor_damping, points) if direct else (None, None)
     lin = ext.linearization if direct else linearize(system, points)
     if lin.defect:
         raise UserError(lin.defect)
@@ -85,7 +88,7 @@ def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSyst
     degrees = ", ".join(str(c.relative_degree) for c in lin.chains for _ in range(c.size))
     report.append(f"relative degrees ({degrees}); full state linearization, 6n = {6 * n} = dim x_e"
                   if lin.full_state else f"relative degrees ({degrees})")
-    return lin, report, points, ext
+    return lin, report, points, ext, plant
 
 
 def _inverse_map(rd: RigidDynamics, n: int):
@@ -126,6 +129,16 @@ def _regular(k_values, gamma_values, direct: bool):
     return guards
 
 
+def _layout(n: int, stiffness_input: str, direct: bool) -> tuple:
+    layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n), ("k", n), ("dk", n))),
+              ("u", stack(("tau", n), (stiffness_input, n))),
+              ("y", stack(("q", n), ("k", n))),
+              ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n), ("k", n), ("dk", n))))
+    if direct:  # the compensator states (k, k̇) are kept inside x (DESIGN 8.2); w is u
+        layout += (("xi", stack(("k", n), ("dk", n))), ("w", stack(("tau", n), ("u_k", n))))
+    return layout
+
+
 def build(spec: ModelSpec) -> BuiltModel:
     rd = rigid_dynamics(spec)
     n = spec.n
@@ -147,11 +160,10 @@ def build(spec: ModelSpec) -> BuiltModel:
     stiffness_input = "u_k" if direct else "tau_k"
     u_names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"{stiffness_input}[{i}]" for i in range(n))
     system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("k", k)), u_names)
-    lin, report, points, ext = _linearization(spec, rd, system, motor_inertia, motor_damping, direct)
-    structured = [("psi", None), ("alpha", None), ("decoupling", None)]
-    if direct:  # the engine's extended dynamics replaces the structured one (cross-checked below)
-        structured = [("drift", (f, ext.system.f)), ("input_matrix", (g, ext.system.g))]
-        f, g = ext.system.f, ext.system.g
+    lin, report, points, ext, plant = _linearization(spec, rd, system, motor_inertia, motor_damping, direct)
+    # the direct model: the engine's extended dynamics replaces the structured one (cross-checked below)
+    dynamics = ext.system.dynamics if direct else f + g @ u
+    extended = [("drift", f, ext.system.f), ("input_matrix", g, ext.system.g)] if direct else []
 
     # The link torque's time derivatives (Taylor-mode Newton-Euler, see the elastic family):
     # M q^(j+2) + w_j = S^(j), S = k (θ − q), S' = k'(θ − q) + k (θ' − q'),
@@ -179,10 +191,10 @@ def build(spec: ModelSpec) -> BuiltModel:
         factor.solve(ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
         ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
     cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling, lin.decoupling)]
-                + [(name, *pair) for name, pair in structured if pair is not None], points)
+                + extended, points)
     jet_inputs = list(zip(Q_JET, jet)) + list(zip(K_JET, k_jet))
     functions = [
-        make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", ext.system.dynamics if direct else f + g @ u)],
+        make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", dynamics)],
                       "dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, "
                       + ("k'' = u_k (extension)" if direct else "k'' = beta + gamma tau_k")),
         make_function("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
@@ -204,12 +216,6 @@ def build(spec: ModelSpec) -> BuiltModel:
                       "u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))", _regular(k, gamma, direct)),
     ] + (compensator.functions([("x", x)], x[:4 * n], ca.vertcat(k, dk), u, ext.plant_input, ext.xi_rate, "u",
                                [("p", rd.p)] if rd.p.numel() else []) if direct else [])
-    layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n), ("k", n), ("dk", n))),
-              ("u", stack(("tau", n), (stiffness_input, n))),
-              ("y", stack(("q", n), ("k", n))),
-              ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n), ("k", n), ("dk", n))))
-    if direct:  # the compensator states (k, k̇) are kept inside x (DESIGN 8.2); w is u
-        layout += (("xi", stack(("k", n), ("dk", n))), ("w", stack(("tau", n), ("u_k", n))))
-    return BuiltModel(spec, layout, tuple(functions), linearization=tuple(report),
+    return BuiltModel(spec, _layout(n, stiffness_input, direct), tuple(functions), linearization=tuple(report),
                       chains=tuple((c.name, c.degrees) for c in lin.chains),
-                      extension=tuple(s.manifest for s in ext.steps) if direct else ())
+                      extension=tuple(s.manifest for s in ext.steps) if direct else (), plant=plant)

@@ -68,6 +68,10 @@ class Extension:
     steps: tuple[ExtensionStep, ...]
     linearization: Linearization
     points: tuple  # the sample points (x_e, p) of the extended system
+    # what each compensator state and each new input stands for along a trajectory: ("input", j, m)
+    # = d^m/dt^m u_j, ("output", i, r) = y_i^(r) (i flat over the output components)
+    xi_meanings: tuple[tuple[str, int, int], ...] = ()
+    input_meanings: tuple[tuple[str, int, int], ...] = ()
 
     @property
     def report(self) -> tuple[str, ...]:
@@ -139,6 +143,8 @@ def extend(system: ControlAffineSystem, points, seed: int = 0) -> Extension:
     """Run the dynamic extension algorithm on `system` (sample points (x, p)); UserError when it fails."""
     rng = np.random.default_rng(seed)
     original, steps, states, names = system, [], [], []
+    channels = [("input", j, 0) for j in range(system.u.numel())]  # the meaning of each current input
+    meanings: list[tuple[str, int, int]] = []
     plant_input = None  # u of the original system as a function of the current (x_e, w)
     m = len(system.output_names)
     if m > system.u.numel():
@@ -154,7 +160,8 @@ def extend(system: ControlAffineSystem, points, seed: int = 0) -> Extension:
             n_x = original.x.numel()
             return Extension(original, system, ca.vertcat(ca.SX(0, 1), *states), tuple(names),
                              system.u if plant_input is None else plant_input,
-                             system.dynamics[n_x:], tuple(steps), lin, tuple(points))
+                             system.dynamics[n_x:], tuple(steps), lin, tuple(points), tuple(meanings),
+                             tuple(channels))
         if len(steps) >= original.x.numel():
             break
         values = evaluate(decoupling, system, points)
@@ -169,6 +176,10 @@ def extend(system: ControlAffineSystem, points, seed: int = 0) -> Extension:
         delayed = tuple(system.input_names[j] for j in cols)
         out_names = tuple(system.output_names[i] for i in rows)
         names += list(delayed) if pure else [f"{out_names[k]}^({degrees[i]})" for k, i in enumerate(rows)]
+        for k, (i, j) in enumerate(zip(rows, cols)):
+            meaning = channels[j] if pure else ("output", i, degrees[i])
+            meanings.append(meaning)
+            channels[j] = (meaning[0], meaning[1], meaning[2] + 1)
         states.append(xi)
         steps.append(ExtensionStep(delayed, out_names, rank, rank, tuple(degrees)))
         system, points = system_next, new_points

@@ -22,6 +22,7 @@ class Transmission:
     stiffness: tuple[Expr, ...]
     motor_inertia: tuple[Expr, ...]
     motor_damping: tuple[Expr, ...]
+    coupling: tuple[tuple[Expr, ...], ...] = ()  # S of the complete model, strictly upper triangular; () reduced
 
 
 @dataclass(frozen=True)
@@ -56,10 +57,31 @@ def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: in
     node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia")
     if node is None:
         return None
-    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping"), ("stiffness", "motor_inertia"))
+    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping", "coupling"), ("stiffness", "motor_inertia"))
     return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True),
                         per_joint_exprs(scope, fields, "motor_inertia", n, True),
-                        per_joint_exprs(scope, fields, "motor_damping", n, False))
+                        per_joint_exprs(scope, fields, "motor_damping", n, False),
+                        _coupling(scope, fields["coupling"], n) if "coupling" in fields else ())
+
+
+def _coupling(scope: Scope, node: Node, n: int) -> tuple[tuple[Expr, ...], ...]:
+    """The constant rotor-link coupling S of the complete model, M q̈ + S θ̈ + … = 0, Sᵀ q̈ + B θ̈ + … = τ
+    (seed 000, De Luca 1998): S_ij = n_j I_r,j a_jᵀ a_i for the rotor j carried by link j − 1, constant
+    for parallel joint axes (a planar arm), nonzero only above the diagonal (rotor j sits on a link
+    before joint j). n rows of n entries; an entry on or below the diagonal must be 0."""
+    rows = node.sequence(n)
+    matrix = []
+    for i, row in enumerate(rows):
+        entries = row.sequence(n)
+        values = []
+        for j, entry in enumerate(entries):
+            value = scope.expr(entry)
+            if j <= i and scope.at_defaults(value) != 0:
+                raise entry.error(f"coupling[{i}][{j}] must be 0: the coupling of the complete model is strictly upper "
+                                  "triangular (the rotor of joint j rides on a link before joint j)")
+            values.append(value)
+        matrix.append(tuple(values))
+    return tuple(matrix)
 
 
 def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> VariableStiffness | None:

@@ -64,8 +64,9 @@ def _computed_torque(law: Node, n: int) -> Gains:
     raise law.error("give either 'kp' and 'kv', or 'omega_n' and 'zeta'")
 
 
-def _poles(node: Node, order: int) -> np.ndarray:
-    """Poles of one joint: numbers (real poles) or [re, im] pairs (the pair re ± i im)."""
+def _poles(node: Node, order: int | None) -> np.ndarray:
+    """Poles of one joint: numbers (real poles) or [re, im] pairs (the pair re ± i im); any number
+    of them when `order` is None (known only after the linearize stage, e.g. after an extension)."""
     roots: list[complex] = []
     for item in node.sequence():
         if item.is_sequence():
@@ -73,14 +74,14 @@ def _poles(node: Node, order: int) -> np.ndarray:
             roots += [complex(re, im), complex(re, -im)]
         else:
             roots.append(complex(_bounded(item, item.number(), "pole")))
-    if len(roots) != order:
+    if len(roots) != (order or len(roots)) or not roots:
         raise node.error(f"expected {order} poles (a [re, im] pair counts as two), found {len(roots)}")
     if any(r.real >= 0 for r in roots):
         raise node.error(f"poles must have negative real parts for a stable tracking error, found {roots}")
-    return np.real(np.poly(roots))[::-1][:order]  # P_0 .. P_{r-1}
+    return np.real(np.poly(roots))[::-1][:len(roots)]  # P_0 .. P_{r-1}
 
 
-def _tracking(law: Node, n: int, order: int) -> TrackingGains:
+def _tracking(law: Node, n: int, order: int | None) -> TrackingGains:
     """`poles` / `gains` apply to every joint; `*_per_joint` give one list per joint."""
     keys = ("poles", "gains", "poles_per_joint", "gains_per_joint")
     fields = law.mapping(keys)
@@ -94,13 +95,16 @@ def _tracking(law: Node, n: int, order: int) -> TrackingGains:
         rows = [np.array([v.number() for v in item.sequence(order)]) for item in items]
         if any(np.any(r <= 0) for r in rows):
             raise node.error("tracking gains must be positive (necessary for a stable error dynamics)")
+    if len({len(r) for r in rows}) != 1:
+        raise node.error(f"every joint needs the same number of poles or gains, found {[len(r) for r in rows]}")
+    order = len(rows[0])
     return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
 
 
 def gains(node: Node | None, root: Node, family: str, n: int,
-           order: int) -> tuple[Gains | TrackingGains, TrackingGains | None]:
-    """The control section: computed-torque gains (rigid) or tracking gains of order `order`, plus the
-    stiffness chain's (order 2) for vsa and antagonistic."""
+          order: int | None) -> tuple[Gains | TrackingGains, TrackingGains | None]:
+    """The control section: computed-torque gains (rigid) or tracking gains of order `order` (None:
+    any, checked by the family builder), plus the stiffness chain's (order 2) for vsa and antagonistic."""
     laws = {"rigid": ("computed_torque",), "elastic": ("tracking",), "vsa": ("tracking", "stiffness_tracking"),
             "antagonistic": ("tracking", "stiffness_tracking")}[family]
     if node is None:

@@ -14,10 +14,17 @@ _RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_
              "sigma_d": "sigma", "dsigma_d": "dsigma", "ddsigma_d": "ddsigma"}
 
 
+EXTRA_STATE_SCALE = 10.0  # compensator states of an extended model: uniform in ±this
+
+
 class Sampler:
-    def __init__(self, spec: ModelSpec, seed: int):
+    """`extra`: state blocks beyond the family's (name, size), e.g. the compensator states ξ of a
+    model linearized by dynamic feedback, drawn uniformly in ±EXTRA_STATE_SCALE."""
+
+    def __init__(self, spec: ModelSpec, seed: int, extra: tuple[tuple[str, int], ...] = ()):
         self.spec = spec
         self.rng = np.random.default_rng(seed)
+        self.extra = extra
 
     def range(self, name: str) -> np.ndarray:
         """Uniform in the declared per-joint range of `name`."""
@@ -31,12 +38,15 @@ class Sampler:
 
     def state(self, blocks: tuple[str, ...] | None = None) -> np.ndarray:
         """A state x: motor positions are link positions plus a deflection in its declared range."""
-        blocks = blocks or STATE_BLOCKS[self.spec.family]
+        extra = dict(self.extra) if blocks is None else {}
+        blocks = blocks or STATE_BLOCKS[self.spec.family] + tuple(extra)
         q = self.range("q")
         draw = {"q": lambda: q, "dq": lambda: self.range("dq"), "dtheta": lambda: self.range("dq"),
                 "theta": lambda: q + self.range("deflection"), "k": lambda: self.range("k"),
                 "dk": lambda: self.range("dk"), "p": lambda: q - self.range("deflection"),
                 "dp": lambda: self.range("dq"), "s": lambda: self.range("s"), "ds": lambda: self.range("ds")}
+        draw |= {name: (lambda size=size: self.rng.uniform(-EXTRA_STATE_SCALE, EXTRA_STATE_SCALE, size))
+                 for name, size in extra.items()}
         return np.concatenate([draw[b]() for b in blocks])
 
     def stacked(self, name: str) -> tuple[str, ...]:

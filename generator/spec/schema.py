@@ -184,6 +184,9 @@ def load_spec(path: Path) -> ModelSpec:
         actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
                                         dict(ranges)["s"], dict(scope.runtime))
     order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
+    if family == "elastic" and "elastic" in fields and fields["elastic"].is_mapping() \
+            and "coupling" in dict(fields["elastic"].entries()):
+        order = None  # the complete model: the relative degree comes out of the dynamic extension
     gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order)
     declared = declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family)
     return ModelSpec(

@@ -175,6 +175,9 @@ class Node:
     def is_sequence(self) -> bool:
         return isinstance(self.raw, yaml.SequenceNode)
 
+    def is_mapping(self) -> bool:
+        return isinstance(self.raw, yaml.MappingNode)
+
 
 def _check_tags(raw: yaml.Node, file: str) -> None:
     """Reject non-core tags, in file order; aliases are visited once (no hang on cycles or alias bombs)."""

@@ -94,7 +94,7 @@ class Sequence:
 def input_sequence(model: BuiltModel, precision: str, steps: int = 8, seed: int = 11) -> Sequence:
     """Seeded states and references inside the declared ranges, rounded to `precision`."""
     dtype = np.float32 if precision == "float" else np.float64
-    sampler = Sampler(model.spec, seed)
+    sampler = Sampler(model.spec, seed, model.extra_state)
     inputs = {}
     for name in firmware_functions(model):
         generated = next(g for g in model.functions if g.name == name)

@@ -111,7 +111,7 @@ def _literal(value: float, precision: str) -> str:
 def nominal_inputs(model: BuiltModel, manifest: dict, seed: int = 7) -> dict[str, list[float]]:
     """Per function, one point inside the declared ranges (the Sampler's; z = Psi(x) of a sampled
     state), flattened and rounded to the precision."""
-    sampler = Sampler(model.spec, seed)
+    sampler = Sampler(model.spec, seed, model.extra_state)
     dtype = _dtype(manifest["precision"])
     nominal = {}
     for f in manifest["functions"]:

@@ -165,18 +165,19 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
                                        spec.name, workdir)
             results.append(result)
             builds[precision] = library
+        extra = model.extra_state
         if builds["double"] is not None:
             double = builds["double"]
-            results += numeric_checks(model, double, Sampler(spec, seed), samples, DOUBLE_TOLERANCE)
-            results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1),
+            results += numeric_checks(model, double, Sampler(spec, seed, extra), samples, DOUBLE_TOLERANCE)
+            results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1, extra),
                                        max(3, samples // 4))
-            results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2), samples)
+            results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2, extra), samples)
             if model.has("jacobian"):
-                results += kinematics(double, model, Sampler(spec, seed + 6), samples)
-            results.append(flat_status_checks(model, double, Sampler(spec, seed + 4), samples))
+                results += kinematics(double, model, Sampler(spec, seed + 6, extra), samples)
+            results.append(flat_status_checks(model, double, Sampler(spec, seed + 4, extra), samples))
         if builds["float"] is not None:
-            results += float_checks(model, builds["float"], Sampler(spec, seed + 3), samples, seed)
-            results.append(flat_status_checks(model, builds["float"], Sampler(spec, seed + 5), samples, "C float"))
+            results += float_checks(model, builds["float"], Sampler(spec, seed + 3, extra), samples, seed)
+            results.append(flat_status_checks(model, builds["float"], Sampler(spec, seed + 5, extra), samples, "C float"))
     return results
 
 

@@ -223,9 +223,18 @@ class _Chains:
         return relative_error(np.column_stack(columns), self.q_matrix(x, p))
 
     def round_trip(self) -> float:
+        """|Ψ⁻¹(Ψ(x)) − x| / max(1, |x|), divided by max(1, κ · 1e-6) where κ = ‖∂Ψ⁻¹/∂z‖ ‖z‖ / max(1, ‖x‖)
+        is the condition number of Ψ⁻¹ (from the CasADi graph): rounding of z alone moves x by about
+        κ ε, which reaches 1e-10 only for κ > 1e6 (the high-order chains of an extended model)."""
         x, _, p = self.draw()
         extra = [x[:self.model.spec.n] + 1e-2] if "q_guess" in [n for n, _, _ in self.lib.functions["psi_inv"].inputs] else []
-        return relative_error(self.call("psi_inv", self.call("psi", x, p=p)[0], *extra, p=p)[0], x)
+        z = self.call("psi", x, p=p)[0]
+        error = relative_error(self.call("psi_inv", z, *extra, p=p)[0], x)
+        graph = self.model.function("psi_inv")
+        jacobian = graph.factory("psi_inv_jacobian", graph.name_in(), ["jac:x:z"])
+        args = [z] + extra + ([p] if self.model.spec.runtime_parameters else [])
+        kappa = np.linalg.norm(np.array(jacobian(*args)), 2) * np.linalg.norm(z) / max(1.0, np.linalg.norm(x))
+        return error / max(1.0, kappa * 1e-6)
 
     def linearizing(self) -> float:
         x, _, p = self.draw()
@@ -274,11 +283,12 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
                  IDENTITY_TOLERANCE),
     ]
     if model.has("psi_inv"):  # absent when Ψ is no diffeomorphism (input-output linearization only)
-        results.append(measured("psi_inv(psi(x)) = x", _worst(samples, checks.round_trip), IDENTITY_TOLERANCE))
+        results.append(measured("psi_inv(psi(x)) = x (relative to the conditioning of psi_inv)",
+                                _worst(samples, checks.round_trip), IDENTITY_TOLERANCE))
     if model.has("feedforward"):
         results.append(measured("feedforward reproduces the jets (FD, vs max|alpha|)",
                                 _worst(samples, checks.feedforward), FD_TOLERANCE))
-    return results
+    return results + (compensator(lib, model, sampler, samples) if model.has("compensator") else [])
 
 
 def compensator(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
@@ -320,12 +330,6 @@ def compensator(lib: Library, model: BuiltModel, sampler: Sampler, samples: int)
     return results
 
 
-def vsa(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
-    """The feedback-linearization checks, and for the direct model its compensator (`compensator`)."""
-    results = feedback_linearization(lib, model, sampler, samples)
-    return results + (compensator(lib, model, sampler, samples) if model.has("compensator") else [])
-
-
 def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     """Feedback linearization, σ, the zero-dynamics dimension and the momentum observer's model.
 
@@ -360,4 +364,5 @@ def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int
     ]
 
 
-CONSISTENCY = {"rigid": rigid, "elastic": feedback_linearization, "vsa": vsa, "antagonistic": antagonistic}
+CONSISTENCY = {"rigid": rigid, "elastic": feedback_linearization, "vsa": feedback_linearization,
+               "antagonistic": antagonistic}

@@ -19,7 +19,6 @@ from .metrics import Result
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant
 
 DEFAULT_OBSERVER_GAIN = 50.0
-Q_JET = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")
 STIFFNESS_JET = {"k": ("k_d", "dk_d", "ddk_d"), "sigma": ("sigma_d", "dsigma_d", "ddsigma_d")}
 
 
@@ -33,10 +32,12 @@ class Controller:
         self.library, self.n, self.family = library, spec.n, spec.family
         self.dt = 1.0 / experiment.rate
         self.direct = self.family == "vsa" and spec.variable_stiffness.stiffness_model == "direct"
+        self.xi_size = sum(b.size for b in dict(model.layout).get("xi", ()))  # compensator states, kept here
         self.p = np.array(model.parameter_defaults, dtype=float)
         self.jets = reference_jets(model, experiment, t)
         r_q = dict(model.chains)["q"][0] if "q" in dict(model.chains) else 2
-        self.q_jet = experiment.q.jet(t, 4)[:r_q + 1]
+        self.q_jet = experiment.q.jet(t, r_q)
+        self.q_names = jet_names("q", r_q)
         self.s_jet = experiment.stiffness.jet(t, 2) if experiment.stiffness is not None else None
         self.key = STIFFNESS_KEY.get(self.family)
         self.law = "computed_torque" if self.family == "rigid" else "controller"
@@ -49,24 +50,25 @@ class Controller:
         self.gains = np.array(experiment.observer_gains or (DEFAULT_OBSERVER_GAIN,) * self.n)
         self.tau_hat = np.zeros((len(t) - 1, self.n)) if self.observer else None
         self.p_hat = None
-        self.extension = np.zeros((len(t), 2 * self.n)) if self.direct else None
+        self.extension = np.zeros((len(t), self.xi_size)) if self.xi_size else None
         self.q_guess = np.array(experiment.guess) if experiment.guess is not None else None
         self.calls = 0
 
     def start(self, x0: np.ndarray) -> np.ndarray:
-        """The plant's part of the initial state x0; the direct VSA model keeps (k, k̇) as its own."""
+        """The plant's part of the initial state x0; the compensator states ξ (the direct VSA model's
+        k, k̇), the last entries of x0, are the controller's own."""
         if self.q_guess is not None:
             self.q_guess = x0[:self.n].copy()
-        if not self.direct:
+        if not self.xi_size:
             return x0
-        self.extension[0] = x0[4 * self.n:]
-        return x0[:4 * self.n]
+        self.extension[0] = x0[len(x0) - self.xi_size:]
+        return x0[:len(x0) - self.xi_size]
 
     def jet_value(self, name: str, i: int):
         if name in self.jets:
             return self.jets[name][i]
-        if name in Q_JET:
-            return self.q_jet[Q_JET.index(name)][i]
+        if name in self.q_names:
+            return self.q_jet[self.q_names.index(name)][i]
         if self.key and name in STIFFNESS_JET[self.key]:
             return self.s_jet[STIFFNESS_JET[self.key].index(name)][i]
         if name == "p":
@@ -81,7 +83,7 @@ class Controller:
         if self.family == "rigid":
             args = [measured[:n], measured[n:2 * n]] + [self.jet_value(name, i) for name in self.law_inputs[2:]]
         else:
-            x_ctrl = np.concatenate([measured, self.extension[i]]) if self.direct else measured
+            x_ctrl = np.concatenate([measured, self.extension[i]]) if self.xi_size else measured
             args = [x_ctrl] + [self.jet_value(name, i) for name in self.law_inputs[1:]]
         u = self.library.call(self.law, *args)[0]
         self.calls += 1
@@ -100,9 +102,9 @@ class Controller:
         return u
 
     def plant_input(self, i: int, u: np.ndarray, measured: np.ndarray) -> np.ndarray:
-        """What the plant receives over [t_i, t_i+1); the direct VSA model advances its compensator
+        """What the plant receives over [t_i, t_i+1); a model with a dynamic compensator advances it
         (the generated compensator_step: exact for its integrator chains) with w = u held."""
-        if not self.direct:
+        if not self.xi_size:
             return u
         pc = [self.p] if len(self.p) else []
         plant_u, xi_next = self.library.call("compensator_step", np.concatenate([measured, self.extension[i]]), u,
@@ -183,12 +185,15 @@ def _stiffness(model: BuiltModel, plant_model: BuiltModel, controller: Controlle
 
 
 def _signal_names(model: BuiltModel, plant: Plant, direct: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Names of the plant's states and inputs (with a compensator the plant input is u, not w)."""
     layout = dict(model.layout)
     x_names = tuple(f"{b.name}{j + 1}" for b in layout["x"] for j in range(b.size))[:plant.nx]
     u_names = tuple(f"{b.name}{j + 1}" for b in layout["u"] for j in range(b.size))
+    n = model.spec.n
     if direct:
-        n = model.spec.n
         u_names = tuple(f"tau{j + 1}" for j in range(n)) + tuple(f"tau_k{j + 1}" for j in range(n))
+    elif model.plant is not None:
+        u_names = tuple(f"tau{j + 1}" for j in range(n))
     return x_names, u_names
 
 

@@ -59,22 +59,16 @@ class Plant:
 def build_plant(plant_model: BuiltModel, dt: float, tolerance: float = PLANT_TOLERANCE) -> Plant:
     spec = plant_model.spec
     n, family = spec.n, spec.family
-    direct = family == "vsa" and spec.variable_stiffness.stiffness_model == "direct"
-    dynamics = plant_model.function("dynamics")
+    dynamics = plant_model.plant or plant_model.function("dynamics")  # with an extension: the plant before it
     n_p = len(spec.runtime_parameters)
-    nx = 4 * n if direct else dynamics.size1_in(0)
-    nu = dynamics.size1_in(1)
+    nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)
     x, u, p, tau_ext = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", n_p), ca.SX.sym("tau_ext", n)
     if plant_model.has("dynamics_load"):
         dx = plant_model.function("dynamics_load")(*_with_p([x, u, tau_ext], p))
     elif family == "rigid":
         dx = dynamics(*_with_p([x, u + tau_ext], p))
     else:
-        if direct:  # physical plant: k = τ_k is an input; the rows of q, q̇, θ, θ̇ do not see k̇ or u_k
-            xe = ca.vertcat(x, u[n:], ca.SX.zeros(n, 1))
-            dx = dynamics(*_with_p([xe, ca.vertcat(u[:n], ca.SX.zeros(n, 1))], p))[:4 * n]
-        else:
-            dx = dynamics(*_with_p([x, u], p))
+        dx = dynamics(*_with_p([x, u], p))
         rd = rigid_dynamics(spec)
         qs, ws = ca.SX.sym("q", n), ca.SX.sym("w", n)
         solve = ca.Function("minv", _with_p([qs, ws], rd.p), [rd.inverse_mass_times(qs, ws)])

@@ -1,0 +1,123 @@
+"""The functions of a model linearized by dynamic feedback (DESIGN 8.2), from its extension.
+
+The extended state x_e = [x; ξ] (the compensator states ξ are the last blocks of x, as in the
+vsa direct model) follows ẋ_e = f_e + G_e w, and y^(r) = α(x_e) + Q(x_e) w with Q regular; y = q
+here. Ψ, α and Q are the linearize stage's Lie derivatives; w = Q⁻¹ (v − α) uses the Gram
+solver of `declared` (Q⁻¹ b = Qᵀ (Q Qᵀ)⁻¹ b, SINGULAR_DECOUPLING by its least relative pivot).
+
+Ψ⁻¹ and the feedforward use flatness: the family gives its state and input along an output
+jet, x(s_0, …) and u(s_0, …) (`flat`), and the extension says what each compensator state
+and each new input stands for (`Extension.xi_meanings`, `input_meanings`): a derivative
+d^m/dt^m u_j of a plant input, taken along the jet (d/dt Σ_i ∂·/∂s_i s_{i+1}), or an output
+derivative y_i^(r) = s_r[i]. Full state linearization makes x_e a function of s_0 … s_{r−1}
+alone, which is checked here; the feedforward also gives w_d from s_r.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics.rigid_dynamics import RigidDynamics
+from ..errors import UserError
+from ..linearize.extension import Extension
+from . import compensator
+from .common import with_p
+from .declared import Declared, gram_solver, guards
+from .model import jet_names, make_function, stack
+
+
+def along(expr: ca.SX, jet: list[ca.SX], times: int) -> ca.SX:
+    """d^times/dt^times expr(s_0, …) along the jet, d/dt s_i = s_{i+1}."""
+    for _ in range(times):
+        if ca.depends_on(expr, jet[-1]):
+            raise AssertionError("the jet is too short for this derivative (a vsagen bug)")
+        expr = ca.jtimes(expr, ca.vertcat(*jet[:-1]), ca.vertcat(*jet[1:]))
+    return expr
+
+
+def _meaning(meaning: tuple[str, int, int], u: ca.SX, jet: list[ca.SX]) -> ca.SX:
+    kind, index, order = meaning
+    return along(u[index], jet, order) if kind == "input" else jet[order][index]
+
+
+def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[list[ca.SX]], tuple[ca.SX, ca.SX]],
+              x_blocks: tuple[tuple[str, int], ...], input_name: str) -> Declared:
+    """dynamics, psi, psi_inv, alpha, decoupling, linearizing_control, feedforward, controller,
+    compensator (and compensator_step) of an extended model with output q of relative degree r."""
+    n, lin, system = spec.n, ext.linearization, ext.system
+    r = lin.chains[0].relative_degree
+    x, w = system.x, system.u
+    solve, least = gram_solver(lin.decoupling)
+    v = ca.SX.sym("v", n)
+
+    jet = [ca.SX.sym(f"s{j}", n) for j in range(r + 3)]
+    x_of_jet, u_of_jet = flat(jet)
+    xi_of_jet = ca.vertcat(*[_meaning(m, u_of_jet, jet) for m in ext.xi_meanings])
+    state = ca.vertcat(x_of_jet, xi_of_jet)
+    if ca.depends_on(state, ca.vertcat(*jet[r:])):
+        raise AssertionError("the extended state needs output derivatives of order r or more (a vsagen bug)")
+    w_of_jet = ca.vertcat(*[_meaning(m, u_of_jet, jet) for m in ext.input_meanings])
+
+    z = ca.SX.sym("z", r * n)
+    psi_inv = ca.substitute([state], jet[:r], ca.vertsplit(z, [j * n for j in range(r + 1)]))[0]
+    names = jet_names("q", r)
+    reference = [ca.SX.sym(name, n) for name in names]
+
+    def at_reference(expr):
+        return ca.substitute([expr], jet[:r + 1], reference)[0]
+    coefficients = spec.gains.coefficients
+    orders = ca.vertsplit(lin.psi, [j * n for j in range(r + 1)])
+    v_track = reference[r] + sum((ca.DM(coefficients[j]) * (reference[j] - orders[j]) for j in range(r)),
+                                 ca.SX.zeros(n, 1))
+    jet_inputs = list(zip(names, reference))
+    named = [(f"{name}_d", at_reference(x_of_jet[b:b + size])) for name, b, size in _offsets(x_blocks)[2:]]
+    made = [
+        make_function("dynamics", with_p(rd, [("x", x), ("w", w)]), [("dx", system.dynamics)],
+                      "dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator"),
+        make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)], f"z = Psi(x_e) = [q; dq; ...; q^({r - 1})]"),
+        make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
+                      "x_e = Psi^-1(z): the plant state and the compensator states along the q jet (flatness)"),
+        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)], f"q^({r}) = alpha(x_e) + Q(x_e) w"),
+        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", lin.decoupling)],
+                      "Q(x_e): Lie derivatives along the extended flow"),
+        make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("w", solve(v - lin.alpha))],
+                      f"w = Q^-1 (v - alpha): then q^({r}) = v", guards(least)),
+        make_function("feedforward", with_p(rd, jet_inputs),
+                      named + [("xi_d", at_reference(xi_of_jet)), ("w_d", at_reference(w_of_jet)),
+                               (f"{input_name}_d", at_reference(u_of_jet))],
+                      "the plant state, compensator states and inputs along the q_d jet (flatness)"),
+        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("w", solve(v_track - lin.alpha))],
+                      f"w = Q^-1 (v - alpha), v = q{r}_d + sum_j P_j (q_d^[j] - z_j)", guards(least)),
+    ] + compensator.functions([("x", x)], ext.original.x, ext.xi, w, ext.plant_input, ext.xi_rate, input_name,
+                              [("p", rd.p)] if rd.p.numel() else [])
+    layout = (("x", stack(*x_blocks, ("xi", ext.xi.numel()))), ("u", stack(("w", n))),
+              ("y", stack(("q", n))), ("z", stack(*[(name[:-2], n) for name in names[:r]])),
+              ("xi", stack(("xi", ext.xi.numel()))), ("w", stack(("w", n))))
+    _round_trip(made[1].function, made[2].function, ext.points)
+    return Declared(tuple(made), layout, (), lin.psi, lin.alpha, lin.decoupling)
+
+
+ROUND_TRIP_TOLERANCE = 1e-9
+
+
+def _round_trip(psi: ca.Function, psi_inv: ca.Function, points) -> None:
+    """The flatness map inverts the engine's Ψ at its sample points, Ψ⁻¹(Ψ(x_e)) = x_e (relative to
+    max(1, |x_e|)); anything else is a vsagen bug, refused at build time."""
+    for x, p in points:
+        args = [p] if len(p) else []
+        back = np.array(psi_inv(np.array(psi(x, *args)).ravel(), *args)).ravel()
+        error = float(np.max(np.abs(back - x))) / max(1.0, float(np.max(np.abs(x))))
+        if not error <= ROUND_TRIP_TOLERANCE:
+            raise UserError(f"Psi^-1 from flatness does not invert the Lie-derivative Psi ({error:.3g} relative at "
+                            f"x = {np.round(x, 6).tolist()})", hint="This is a vsagen bug: please report it.")
+
+
+def _offsets(blocks: tuple[tuple[str, int], ...]) -> list[tuple[str, int, int]]:
+    out, offset = [], 0
+    for name, size in blocks:
+        out.append((name, offset, size))
+        offset += size
+    return out
