@@ -17,6 +17,7 @@ import pytest
 from conftest import ROOT, built
 from oracles import committed_library, pinocchio, robots_dir
 from test_bad_input import mutate, run_bad
+from vsagen.cli import main
 from vsagen.emit.codegen import render
 from vsagen.families.model import GUARD_STATUSES
 from vsagen.spec.schema import load_spec
@@ -133,9 +134,43 @@ def test_bad_output_declarations(tmp_path, capsys, new, field, contains):
 
 
 def test_outputs_of_another_family_are_refused(tmp_path, capsys):
-    rigid = (ROOT / "models" / "planar2_rigid.yaml").read_text(encoding="utf-8")
-    text = rigid + "outputs:\n  - {name: a, joints: [j1, j2]}\n"
-    run_bad(tmp_path, capsys, text, field="outputs", contains=("not yet for 'rigid'",))
+    vsa = (ROOT / "models" / "planar2_vsa.yaml").read_text(encoding="utf-8")
+    text = vsa + "outputs:\n  - {name: a, joints: [j1, j2]}\n"
+    run_bad(tmp_path, capsys, text, field="outputs", contains=("not yet for 'vsa'",))
+
+
+RIGID_TIP = """outputs:
+  - {name: tip, frame: link2, point: [0.4, 0, 0], axes: [x, y]}
+experiment:
+  duration: 2.0
+  transient: 0.5
+  reference:
+    tip:
+      initial: [0.5, 0.5]
+      moves:
+        - {to: [0.3, 0.6], start: 0.5, duration: 1.0}
+  guess: [0.3, 1.2]
+  initial_error: {tip: [0.01, -0.01]}
+  expect: {position: 1.0e-3}
+"""
+
+
+def test_rigid_arm_with_a_task_output_builds_checks_and_tracks(tmp_path, capsys):
+    """Operational-space control of the rigid planar arm (not shipped): build, every check of
+    `vsagen check` (the Lie-derivative chains of y = tip included), and the closed loop."""
+    text = (ROOT / "models" / "planar2_rigid.yaml").read_text(encoding="utf-8")
+    text = mutate(text, "name: planar2_rigid", "name: rigid_tip")
+    text = mutate(text, "  q: [-3.14159, 3.14159]\n", "  q: [[-3.14159, 3.14159], [0.3, 2.8]]\n") + RIGID_TIP
+    path = tmp_path / "rigid_tip.yaml"
+    path.write_text(text, encoding="utf-8")
+    assert main(["build", str(path), "-o", str(tmp_path / "generated" / "rigid_tip")]) == 0
+    assert main(["check", str(path), "--root", str(tmp_path / "generated")]) == 0
+    out = capsys.readouterr().out
+    assert "top derivatives: alpha + Q u = d/dt z (FD)" in out and "computed torque" in out
+    model = built(path)
+    with tempfile.TemporaryDirectory() as work:
+        result = simulate.run(model, model.spec.experiment, simulate.compile_library(render(model), Path(work)))
+    assert result.failures() == [] and result.output_names == ("tip_x", "tip_y")
 
 
 def test_planar_tip_draws_its_circle():

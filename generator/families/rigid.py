@@ -1,12 +1,22 @@
-"""rigid family: M(q) q̈ + N(q, q̇) = τ, x = [q; q̇], u = τ."""
+"""rigid family: M(q) q̈ + N(q, q̇) = τ, x = [q; q̇], u = τ.
+
+With declared outputs y = h(q) (a point of a link, joint subsets) the family also gets the
+operational-space linearization of `declared`: ÿ = α(x) + Q(x) τ with Q = H M⁻¹.
+"""
 
 from __future__ import annotations
 
 import casadi as ca
 
+from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics
+from ..errors import UserError
+from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
-from .common import with_p
+from . import declared
+from .common import cross_check, with_p
+from .declared import JointChain
 from .model import BuiltModel, GeneratedFunction, make_function, stack
 
 
@@ -62,6 +72,36 @@ def build(spec: ModelSpec) -> BuiltModel:
             notes.append(result)
         else:
             functions.append(result)
-    layout = (("x", stack(("q", n), ("dq", n))), ("u", stack(("tau", n))), ("y", stack(("q", n))))
+    layout = (("x", stack(("q", n), ("dq", n))), ("u", stack(("tau", n))))
+    if spec.outputs:
+        out, report = _declared(spec, rd, q, dq, tau)
+        return BuiltModel(spec, layout + out.layout, tuple(functions) + out.functions, tuple(notes),
+                          linearization=report, chains=out.chains)
     # computed torque linearizes y = q with relative degree 2: z = x = [q; dq], q̈ = M⁻¹(τ − N)
-    return BuiltModel(spec, layout, tuple(functions), tuple(notes), chains=(("q", (2,) * n),))
+    return BuiltModel(spec, layout + (("y", stack(("q", n))),), tuple(functions), tuple(notes),
+                      chains=(("q", (2,) * n),))
+
+
+def _declared(spec: ModelSpec, rd: RigidDynamics, q, dq, tau):
+    """Declared outputs y = h(q) (operational space): the q chain has relative degree 2 with
+    q̈ = α_q + Q_q τ, α_q = −M⁻¹ N, Q_q = M⁻¹, and τ = M v_q + N gives q̈ = v_q (inverse dynamics);
+    `declared` adds Ψ, α, Q and the maps back; the linearize stage's Lie derivatives cross-check them."""
+    x = ca.vertcat(q, dq)
+    alpha_q = rd.forward(q, dq, ca.SX.zeros(spec.n, 1))
+    inverse_mass = mb.ldl_factor(rd.mass_matrix(q)).solve(ca.SX.eye(spec.n))
+    chain = JointChain((q, dq), alpha_q, inverse_mass, lambda v: rd.inverse(q, dq, v),
+                       lambda jet: ca.vertcat(jet[0], jet[1]),
+                       lambda jet: [("tau_d", rd.inverse(jet[0], jet[1], jet[2]))])
+    out = declared.functions(spec, rd, x, chain, "tau")
+    outputs = tuple(OutputBlock(o.name, declared.output_map((o,), rd, q)) for o in spec.outputs)
+    system = ControlAffineSystem(x, tau, rd.p, ca.vertcat(dq, alpha_q), ca.vertcat(ca.SX.zeros(spec.n, spec.n),
+                                                                                   inverse_mass),
+                                 outputs, tuple(f"tau[{i}]" for i in range(spec.n)))
+    sampler = Sampler(spec, seed=0)
+    points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
+    lin = linearize(system, points)
+    if lin.defect:
+        raise UserError(lin.defect)
+    cross_check(rd, x, [("psi", out.psi, lin.psi), ("alpha", out.alpha, lin.alpha),
+                        ("decoupling", out.decoupling, lin.decoupling)], points)
+    return out, lin.report

@@ -20,6 +20,11 @@ class Gains:
     kp: tuple[float, ...]
     kv: tuple[float, ...]
 
+    @property
+    def coefficients(self) -> tuple[tuple[float, ...], ...]:
+        """As tracking gains of relative degree 2: P_0 = K_p, P_1 = K_v."""
+        return (self.kp, self.kv)
+
 
 @dataclass(frozen=True)
 class TrackingGains:

@@ -99,8 +99,8 @@ def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: 
     """The declared output blocks (empty: the family's default outputs)."""
     if node is None:
         return ()
-    if family != "elastic":
-        raise node.error(f"declared outputs are supported for the elastic family, not yet for '{family}'",
+    if family not in ("rigid", "elastic"):
+        raise node.error(f"declared outputs are supported for the rigid and elastic families, not yet for '{family}'",
                          "Remove 'outputs' to use the family's outputs (q, and k or sigma).")
     outputs = [_output(scope, item, robot, joint_names) for item in node.sequence()]
     if not outputs:

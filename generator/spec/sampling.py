@@ -56,7 +56,8 @@ class Sampler:
             top = "q3" if antagonistic.viscous else "q4"
             return {"u": ("tau", "tau_k"), "v": (top, "ddsigma")}[name]
         stiffness_input = ("ddk" if vsa.stiffness_model == "direct" else "tau",) if vsa else ()
-        return {"u": ("tau",) + stiffness_input, "v": ("q4",) + (("ddk",) if vsa else ())}[name]
+        top = "ddq" if self.spec.family == "rigid" else "q4"
+        return {"u": ("tau",) + stiffness_input, "v": (top,) + (("ddk",) if vsa else ())}[name]
 
     def value(self, name: str, size: int) -> np.ndarray:
         if name == "p":

@@ -115,6 +115,8 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
         measured("dynamics = [dq; forward_dynamics]", _worst(samples, dynamics), IDENTITY_TOLERANCE),
         measured("computed torque: ddq = ddq_d + Kv de + Kp e", _worst(samples, computed_torque), IDENTITY_TOLERANCE),
     ]
+    if model.has("psi"):  # declared outputs: the operational-space linearization
+        results += feedback_linearization(lib, model, sampler, samples)
     if model.has("regressor"):
         def regressor() -> float:
             q, dq, p = draw()

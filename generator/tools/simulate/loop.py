@@ -40,7 +40,7 @@ class Controller:
         self.q_names = jet_names("q", r_q)
         self.s_jet = experiment.stiffness.jet(t, 2) if experiment.stiffness is not None else None
         self.key = STIFFNESS_KEY.get(self.family)
-        self.law = "computed_torque" if self.family == "rigid" else "controller"
+        self.law = "controller" if "controller" in library.functions else "computed_torque"
         self.law_inputs = [name for name, _, _ in library.functions[self.law].inputs]
         self.ff_inputs = ([name for name, _, _ in library.functions["feedforward"].inputs]
                           if "feedforward" in library.functions else None)
@@ -80,7 +80,7 @@ class Controller:
     def command(self, i: int, measured: np.ndarray) -> np.ndarray:
         """u at sample i from the measured plant state (RuntimeError when a call fails)."""
         n = self.n
-        if self.family == "rigid":
+        if self.law == "computed_torque":
             args = [measured[:n], measured[n:2 * n]] + [self.jet_value(name, i) for name in self.law_inputs[2:]]
         else:
             x_ctrl = np.concatenate([measured, self.extension[i]]) if self.xi_size else measured
