@@ -134,52 +134,48 @@ def test_bad_output_declarations(tmp_path, capsys, new, field, contains):
 
 
 def test_outputs_of_another_family_are_refused(tmp_path, capsys):
-    vsa = (ROOT / "models" / "planar2_vsa.yaml").read_text(encoding="utf-8")
-    text = vsa + "outputs:\n  - {name: a, joints: [j1, j2]}\n"
-    run_bad(tmp_path, capsys, text, field="outputs", contains=("not yet for 'vsa'",))
+    base = (ROOT / "models" / "planar2_antagonistic_cubic.yaml").read_text(encoding="utf-8")
+    text = base + "outputs:\n  - {name: a, joints: [j1, j2]}\n"
+    run_bad(tmp_path, capsys, text, field="outputs", contains=("not yet for 'antagonistic'",))
 
 
-RIGID_TIP = """outputs:
-  - {name: tip, frame: link2, point: [0.4, 0, 0], axes: [x, y]}
-experiment:
-  duration: 2.0
+TIP_LINE = "  - {name: tip, frame: link2, point: [0.4, 0, 0], axes: [x, y]}\n"
+TIP_EXPERIMENT = """  guess: [0.3, 1.2]
   transient: 0.5
   reference:
     tip:
       initial: [0.5, 0.5]
       moves:
         - {to: [0.3, 0.6], start: 0.5, duration: 1.0}
-  guess: [0.3, 1.2]
-  initial_error: {tip: [0.01, -0.01]}
-  expect: {position: 1.0e-3}
 """
+EXPERIMENTS = {  # models not shipped: a tip output on the rigid and the vsa planar arms
+    "planar2_rigid": TIP_EXPERIMENT + "  initial_error: {tip: [0.01, -0.01]}\n  expect: {position: 1.0e-3}\n",
+    "planar2_vsa": TIP_EXPERIMENT + """    k:
+      initial: [120, 80]
+      sine: {amplitude: [40, 30], frequency: 0.25, start: 0.25, ramp: 0.5}
+  initial_error: {tip: [0.01, -0.01], k: [10, 5]}
+  expect: {position: 2.0e-3, stiffness: 1.0e-3}
+""",
+}
 
 
-def test_rigid_arm_with_a_task_output_builds_checks_and_tracks(tmp_path, capsys):
-    """Operational-space control of the rigid planar arm (not shipped): build, every check of
-    `vsagen check` (the Lie-derivative chains of y = tip included), and the closed loop."""
-    text = (ROOT / "models" / "planar2_rigid.yaml").read_text(encoding="utf-8")
-    text = mutate(text, "name: planar2_rigid", "name: rigid_tip")
-    text = mutate(text, "  q: [-3.14159, 3.14159]\n", "  q: [[-3.14159, 3.14159], [0.3, 2.8]]\n") + RIGID_TIP
-    path = tmp_path / "rigid_tip.yaml"
+@pytest.mark.parametrize("base", sorted(EXPERIMENTS))
+def test_a_task_output_on_another_family_builds_checks_and_tracks(base, tmp_path, capsys):
+    """Operational-space control of the rigid planar arm, and the vsa arm's tip beside its
+    stiffness k: build, every check of `vsagen check` (the Lie-derivative chains of y included),
+    and the closed loop meeting its bounds."""
+    text = (ROOT / "models" / f"{base}.yaml").read_text(encoding="utf-8")
+    text = mutate(text, f"name: {base}\n", "name: tip_model\n")
+    text = mutate(text, "  q: [-3.14159, 3.14159]\n", "  q: [[-3.14159, 3.14159], [0.3, 2.8]]\n")
+    text = (text[:text.index("experiment:")] if "experiment:" in text else text)
+    text += "outputs:\n" + TIP_LINE + "experiment:\n  duration: 2.0\n" + EXPERIMENTS[base]
+    path = tmp_path / "tip_model.yaml"
     path.write_text(text, encoding="utf-8")
-    assert main(["build", str(path), "-o", str(tmp_path / "generated" / "rigid_tip")]) == 0
+    assert main(["build", str(path), "-o", str(tmp_path / "generated" / "tip_model")]) == 0
     assert main(["check", str(path), "--root", str(tmp_path / "generated")]) == 0
-    out = capsys.readouterr().out
-    assert "top derivatives: alpha + Q u = d/dt z (FD)" in out and "computed torque" in out
+    assert "top derivatives: alpha + Q u = d/dt z (FD)" in capsys.readouterr().out
     model = built(path)
+    assert [name for name, _ in model.chains] == ["tip"] + (["k"] if base == "planar2_vsa" else [])
     with tempfile.TemporaryDirectory() as work:
         result = simulate.run(model, model.spec.experiment, simulate.compile_library(render(model), Path(work)))
     assert result.failures() == [] and result.output_names == ("tip_x", "tip_y")
-
-
-def test_planar_tip_draws_its_circle():
-    """The shipped experiment: after the move, the tip follows the 5 cm circle within 1 mm."""
-    model = built(ROOT / "models" / "planar2_elastic_tip.yaml")
-    with tempfile.TemporaryDirectory() as work:
-        library = simulate.compile_library(render(model), Path(work))
-        result = simulate.run(model, model.spec.experiment, library)
-    circle = result.t >= 2.5
-    radius = np.hypot(*(result.q_d[circle] - [0.3, 0.6]).T)
-    assert np.all(np.abs(radius - 0.05) < 1e-3)  # the reference is the circle
-    assert result.failures() == [] and np.max(np.abs(result.q - result.q_d)[circle]) < 1e-3

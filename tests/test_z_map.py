@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import MODELS, ROOT
+from conftest import MODELS, ROOT, built
 from oracles import committed_library
 from vsagen.spec.sampling import Sampler
 from vsagen.spec.schema import load_spec
@@ -45,8 +45,9 @@ def test_maps_describe_z_and_the_top_derivatives(name):
 def test_every_z_entry_by_the_maps(name):
     manifest = _manifest(name)
     library = committed_library(name)
-    spec = load_spec(ROOT / "models" / f"{name}.yaml")
-    sampler = Sampler(spec, seed=17)
+    model = built(ROOT / "models" / f"{name}.yaml")
+    spec = model.spec
+    sampler = Sampler(spec, 17, model.extra_state)
     p = [sampler.parameters()] if spec.runtime_parameters else []
     z_index = {(e["output"], e["component"], e["order"]): k for k, e in enumerate(manifest["z_map"])}
     m = len(manifest["top_map"])

@@ -82,14 +82,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 503
  * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W = 74 reals (592 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 86 reals (688 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 968 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1088 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W 74
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 86
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 968
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1088
 int planar2_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -105,14 +105,14 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
  * outputs: z[12]
  * operations: 989
  * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 121 reals (968 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 133 reals (1064 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 1312 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 1416 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 121
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 133
-#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 1312
+#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 1416
 int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -128,14 +128,14 @@ const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
  * outputs: x[12]
  * operations: 437
  * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W = 57 reals (456 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 69 reals (552 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 800 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 904 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W 57
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 69
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 800
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 904
 int planar2_elastic_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_elastic_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -151,14 +151,14 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[2]
  * operations: 1823
  * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W = 199 reals (1592 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 201 reals (1608 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 1936 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 2040 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 199
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 201
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 1936
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 2040
 int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -174,14 +174,14 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
  * outputs: Q[2x2]
  * operations: 596
  * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 88 reals (704 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 92 reals (736 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1048 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 88
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 92
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1048
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1152
 int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_elastic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -197,14 +197,14 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
  * outputs: w[2]
  * operations: 2230
  * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 201 reals (1608 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 203 reals (1624 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 1984 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 2104 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 201
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 203
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 1984
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 2104
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -220,14 +220,14 @@ const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casa
  * outputs: theta_d[2], dtheta_d[2], xi_d[4], w_d[2], tau_d[2]
  * operations: 746
  * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W = 90 reals (720 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 102 reals (816 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1240 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1360 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_ARG 8
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_RES 5
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 90
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 102
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 1240
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 1360
 int planar2_elastic_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -243,14 +243,14 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
  * outputs: w[2]
  * operations: 2284
  * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 202 reals (1616 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 204 reals (1632 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 2184 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 2400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 202
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 204
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 2184
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 2400
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -266,14 +266,14 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
  * outputs: tau[2], dxi[4]
  * operations: 494
  * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W = 71 reals (568 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 960 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1080 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W 71
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 77
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 960
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1080
 int planar2_elastic_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_elastic_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -289,14 +289,14 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i
  * outputs: tau[2], xi_next[4]
  * operations: 511
  * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W = 71 reals (568 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 984 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1112 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 71
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 77
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 984
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1112
 int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real p[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_elastic_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -312,14 +312,14 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 328 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 328
+#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 352
 int planar2_elastic_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -335,14 +335,14 @@ const casadi_int* planar2_elastic_complete_forward_kinematics_sparsity_out(casad
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 272 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 296 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_W 1
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK 13
-#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND 272
+#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND 296
 int planar2_elastic_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK]);
 int planar2_elastic_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

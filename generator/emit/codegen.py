@@ -62,10 +62,12 @@ def _signature(items: tuple[tuple[str, int, int], ...]) -> str:
 # stack; every intermediate value lives in a slot of w, and at most SZ_W of them are live at
 # once. An optimizing compiler may still keep live values in registers and spill them, so
 # the bound allows one frame copy of every value that can be live at the same time (SZ_W
-# temporaries and every input element), the input/output pointers of both functions, and
-# STACK_BASE for saved callee registers (Cortex-M: r4-r11, lr, d8-d15, 100 bytes; x86-64:
-# 56 bytes) and alignment. tests/test_firmware.py checks it against -fstack-usage at -O2
-# for Cortex-M4F (float) and Cortex-M7 (double) on every shipped model.
+# temporaries), two of every input element (its load and a spill: the controller of
+# planar2_elastic_complete, 14 reference-jet elements, needed 2384 B on the M7 where one copy
+# gave a bound of 2184 B), the input/output pointers of both functions, and STACK_BASE for
+# saved callee registers (Cortex-M: r4-r11, lr, d8-d15, 100 bytes; x86-64: 56 bytes) and
+# alignment. tests/test_firmware.py checks it against -fstack-usage at -O2 for Cortex-M4F
+# (float) and Cortex-M7 (double) on every shipped model.
 STACK_BASE = 192
 STACK_PER_POINTER = 16
 
@@ -88,7 +90,7 @@ def _prologue(model: str, printed, abi: bool) -> list[str]:
 
 
 def _stack_bound(printed, pointers: int, input_size: int, real_bytes: int) -> int:
-    return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (printed.work_size + input_size)
+    return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (printed.work_size + 2 * input_size)
 
 
 def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | None:

@@ -39,18 +39,44 @@ SINE2_MIN = {"double": 1e-10, "float": 1e-6}
 
 
 @dataclass(frozen=True)
+class OtherChain:
+    """A family output kept beside the declared ones (the vsa stiffness k, relative degree 2): its
+    rows of Ψ, α and Q, the symbols of its part of Ψ⁻¹'s input z and of its reference jet."""
+
+    name: str
+    psi: ca.SX  # its orders stacked, e.g. [k; k̇]
+    alpha: ca.SX
+    decoupling: ca.SX
+    z: ca.SX
+    jet: tuple[ca.SX, ...]  # k_d, dk_d, ddk_d
+    gains: tuple[tuple[float, ...], ...]
+
+    @property
+    def degree(self) -> int:
+        return len(self.jet) - 1
+
+
+@dataclass(frozen=True)
 class JointChain:
     """A family's q chain: z_q(x) = [q, q̇, …, q^(r−1)], q^(r) = α_q + Q_q u, and the maps back.
 
-    `control(v_q)`: the u with q^(r) = v_q; `state(jet)`: x from [q, …, q^(r−1)];
-    `feedforward(jet)`: the family's named feedforward outputs from [q_d, …, q_d^(r)]."""
+    `control(v)`: the u with q^(r) = v_q (and the other chain's top derivative = v_other, v stacked);
+    `state(jet)`: x from [q, …, q^(r−1)] (and the other chain's z symbols);
+    `feedforward(jet)`: the family's named feedforward outputs from [q_d, …, q_d^(r)] (and the other
+    chain's reference jet) and their domain conditions. `guards`: the family's domain conditions of
+    the other functions, by the arguments they use: "x" (functions of the state), "z" (Ψ⁻¹)."""
 
     jet: tuple[ca.SX, ...]
     alpha: ca.SX
     decoupling: ca.SX
     control: Callable[[ca.SX], ca.SX]
     state: Callable[[list[ca.SX]], ca.SX]
-    feedforward: Callable[[list[ca.SX]], list[tuple[str, ca.SX]]]
+    feedforward: Callable[[list[ca.SX]], tuple[list[tuple[str, ca.SX]], list]]
+    other: OtherChain | None = None
+    guards: tuple[tuple[str, tuple], ...] = ()
+
+    def guard(self, kind: str) -> list:
+        return list(dict(self.guards).get(kind, ()))
 
     @property
     def degree(self) -> int:
@@ -118,10 +144,15 @@ def inverse_jet(jets: OutputJets, y: list[ca.SX], q_guess: ca.SX, orders: int) -
     return jet, residual, least
 
 
-def z_layout(outputs: tuple[Output, ...], degree: int) -> tuple[tuple[str, tuple[Block, ...]], ...]:
-    """The y and z layouts: z stacks, block by block, each block's orders 0 … r − 1."""
-    y = stack(*[(o.name, o.size) for o in outputs])
-    z = stack(*[(name[:-2], o.size) for o in outputs for name in jet_names(o.name, degree)[:degree]])
+def z_layout(outputs: tuple[Output, ...], degree: int,
+             other: OtherChain | None = None) -> tuple[tuple[str, tuple[Block, ...]], ...]:
+    """The y and z layouts: z stacks, block by block, each block's orders 0 … r − 1 (the family's
+    other chain last)."""
+    size = other.jet[0].numel() if other else 0
+    extra = [(other.name, size)] if other else []
+    y = stack(*[(o.name, o.size) for o in outputs], *extra)
+    z = stack(*[(name[:-2], o.size) for o in outputs for name in jet_names(o.name, degree)[:degree]],
+              *([(name[:-2], size) for name in jet_names(other.name, other.degree)[:other.degree]] if other else []))
     return (("y", y), ("z", z))
 
 
@@ -164,50 +195,63 @@ class Declared:
 
 
 def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, input_name: str) -> Declared:
-    """psi, psi_inv, alpha, decoupling, linearizing_control, feedforward and controller for y = h(q)."""
-    n, r, outputs = spec.n, chain.degree, spec.outputs
+    """psi, psi_inv, alpha, decoupling, linearizing_control, feedforward and controller for y = h(q)
+    (and the family's other output chain, kept as it is)."""
+    n, r, outputs, other = spec.n, chain.degree, spec.outputs, chain.other
     jets = OutputJets.of(lambda q: output_map(outputs, rd, q), n, r)
     on_x = list(chain.jet)
     solve, least = gram_solver(jets.at(jets.h_jacobian, on_x[:1]))
     h_jacobian = jets.at(jets.h_jacobian, on_x[:1])
     orders = [jets.at(jets.orders[j], on_x[:j + 1]) for j in range(r)]
     rest = jets.at(jets.rests[r - 1], on_x)
-    psi = per_block(outputs, orders)
-    alpha = rest + h_jacobian @ chain.alpha
+    empty = ca.SX(0, 1)
+    psi = ca.vertcat(per_block(outputs, orders), other.psi if other else empty)
+    alpha = ca.vertcat(rest + h_jacobian @ chain.alpha, other.alpha if other else empty)
     decoupling = h_jacobian @ chain.decoupling
+    if other:
+        decoupling = ca.vertcat(decoupling, other.decoupling)
 
     def linearizing(v):
-        return chain.control(solve(v - rest))
+        return chain.control(ca.vertcat(solve(v[:n] - rest), v[n:]))
 
-    z, q_guess = ca.SX.sym("z", psi.numel()), ca.SX.sym("q_guess", n)
-    jet_z, residual_z, least_z = inverse_jet(jets, from_blocks(outputs, z, r), q_guess, r)
+    z_y, q_guess = ca.SX.sym("z", n * r), ca.SX.sym("q_guess", n)
+    z = ca.vertcat(z_y, other.z) if other else z_y
+    jet_z, residual_z, least_z = inverse_jet(jets, from_blocks(outputs, z_y, r), q_guess, r)
     names = [name for o in outputs for name in jet_names(o.name, r)]
     reference = {name: ca.SX.sym(name, o.size) for o in outputs for name in jet_names(o.name, r)}
     y_d = [ca.vertcat(*[reference[jet_names(o.name, r)[j]] for o in outputs]) for j in range(r + 1)]
     jet_d, residual_d, least_d = inverse_jet(jets, y_d, q_guess, r + 1)
     coefficients = spec.gains.coefficients
-    v = ca.SX.sym("v", n)
+    v = ca.SX.sym("v", n + (other.jet[0].numel() if other else 0))
     v_track = y_d[r] + sum((ca.DM(coefficients[j]) * (y_d[j] - orders[j]) for j in range(r)), ca.SX.zeros(n, 1))
     jet_inputs = [(name, reference[name]) for name in names]
-    labels = ", ".join(f"{o.name} ({o.size})" for o in outputs)
+    if other:
+        others = ca.vertsplit(other.psi, other.psi.numel() // other.degree)
+        v_track = ca.vertcat(v_track, other.jet[-1] + sum((ca.DM(other.gains[j]) * (other.jet[j] - others[j])
+                                                            for j in range(other.degree)), ca.SX.zeros(others[0].shape)))
+        jet_inputs += [(name, symbol) for name, symbol in zip(jet_names(other.name, other.degree), other.jet)]
+    ff_outputs, ff_guards = chain.feedforward(jet_d)
+    labels = ", ".join(f"{o.name} ({o.size})" for o in outputs) + (f"; {other.name} as the family's" if other else "")
     made = [
         make_function("psi", with_p(rd, [("x", x)]), [("z", psi)],
                       f"z = Psi(x) = [y; dy; ...; y^({r - 1})] per output block, y = h(q) = [{labels}]"),
         make_function("psi_inv", with_p(rd, [("z", z), ("q_guess", q_guess)]), [("x", chain.state(jet_z))],
                       f"x = Psi^-1(z): q from h(q) = y by {NEWTON_STEPS} Newton steps from q_guess, "
                       "q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet",
-                      guards(least_z, residual_z)),
+                      guards(least_z, residual_z) + chain.guard("z")),
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
                       f"y^({r}) = alpha(x) + Q(x) {input_name}: alpha = T_{r} + H alpha_q"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)], "Q(x) = H(q) Q_q(x), H = dh/dq"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [(input_name, linearizing(v))],
-                      f"{input_name} = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_{r}))", guards(least)),
+                      f"{input_name} = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_{r}))",
+                      guards(least) + chain.guard("x")),
         make_function("feedforward", with_p(rd, jet_inputs + [("q_guess", q_guess)]),
-                      [("q_d", jet_d[0]), ("dq_d", jet_d[1])] + chain.feedforward(jet_d),
+                      [("q_d", jet_d[0]), ("dq_d", jet_d[1])] + ff_outputs,
                       "the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), "
-                      "then the family's feedforward", guards(least_d, residual_d)),
+                      "then the family's feedforward", guards(least_d, residual_d) + ff_guards),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [(input_name, linearizing(v_track))],
-                      f"{input_name} = Q^-1 (v - alpha), v = y_d^({r}) + sum_j P_j (y_d^(j) - y^(j))", guards(least)),
+                      f"{input_name} = Q^-1 (v - alpha), v = y_d^({r}) + sum_j P_j (y_d^(j) - y^(j))",
+                      guards(least) + chain.guard("x")),
     ]
     chains = tuple((o.name, (r,) * o.size) for o in outputs)
-    return Declared(tuple(made), z_layout(outputs, r), chains, psi, alpha, decoupling)
+    return Declared(tuple(made), z_layout(outputs, r, other), chains, psi, alpha, decoupling)

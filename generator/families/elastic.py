@@ -75,7 +75,7 @@ def build(spec: ModelSpec) -> BuiltModel:
         w0, w1, w2 = rd.inverse_jet(list(jet))
         theta_d, dtheta_d, ddtheta_d = jet[0] + w0 / stiffness, jet[1] + w1 / stiffness, jet[2] + w2 / stiffness
         return [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("ddtheta_d", ddtheta_d),
-                ("tau_d", motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d)]
+                ("tau_d", motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d)], []
 
     # τ = Q⁻¹ (v − α) = B K⁻¹ M(q) (v − α): no inverse of M (M is at hand from the factorization)
     def linearizing(v):
@@ -114,7 +114,7 @@ def _joint_functions(spec: ModelSpec, rd, x: ca.SX, chain: JointChain) -> declar
                       "Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("tau", chain.control(v))],
                       "tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v"),
-        make_function("feedforward", with_p(rd, jet_inputs), chain.feedforward(jet),
+        make_function("feedforward", with_p(rd, jet_inputs), chain.feedforward(jet)[0],
                       "theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d"),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("tau", chain.control(v_track))],
                       "tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)"),

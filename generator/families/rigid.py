@@ -91,7 +91,7 @@ def _declared(spec: ModelSpec, rd: RigidDynamics, q, dq, tau):
     inverse_mass = mb.ldl_factor(rd.mass_matrix(q)).solve(ca.SX.eye(spec.n))
     chain = JointChain((q, dq), alpha_q, inverse_mass, lambda v: rd.inverse(q, dq, v),
                        lambda jet: ca.vertcat(jet[0], jet[1]),
-                       lambda jet: [("tau_d", rd.inverse(jet[0], jet[1], jet[2]))])
+                       lambda jet: ([("tau_d", rd.inverse(jet[0], jet[1], jet[2]))], []))
     out = declared.functions(spec, rd, x, chain, "tau")
     outputs = tuple(OutputBlock(o.name, declared.output_map((o,), rd, q)) for o in spec.outputs)
     system = ControlAffineSystem(x, tau, rd.p, ca.vertcat(dq, alpha_q), ca.vertcat(ca.SX.zeros(spec.n, spec.n),

@@ -220,12 +220,13 @@ def default(family: str, n: int, ranges: dict) -> Experiment:
     return Experiment(3.0, 1000.0, 1.0, default_q(ranges, n), stiffness)
 
 
-def _declared(fields: dict, outputs: tuple[tuple[str, int], ...], n: int, ranges: dict):
-    """References, initial errors and the IK guess of a model with declared outputs."""
-    names = tuple(name for name, _ in outputs)
+def _declared(fields: dict, outputs: tuple[tuple[str, int], ...], n: int, ranges: dict, key: str | None):
+    """References, initial errors and the IK guess of a model with declared outputs (and the family's
+    stiffness output `key`, whose reference stays per joint)."""
+    names = tuple(name for name, _ in outputs) + ((key,) if key else ())
     refs = fields["reference"].mapping(names, names)
     references = tuple((name, _reference(refs[name], size)) for name, size in outputs)
-    sizes = dict(outputs)
+    sizes = dict(outputs) | ({key: n} if key else {})
     errors = fields["initial_error"].mapping(names) if "initial_error" in fields else {}
     initial_error = tuple((name, _per_joint(value, sizes[name], name)) for name, value in errors.items())
     guess = _per_joint(fields["guess"], n, "guess") if "guess" in fields else \
@@ -254,8 +255,12 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
     key = STIFFNESS_KEY.get(family)
     references, guess, stiffness, initial_error = (), None, None, ()
     if outputs:
-        references, initial_error, guess = _declared(fields, outputs, n, ranges)
+        references, initial_error, guess = _declared(fields, outputs, n, ranges, key)
         q = Reference(guess)
+        if key:
+            node_k = dict(fields["reference"].entries())[key]
+            stiffness = _reference(node_k, n)
+            _check_positive(stiffness, node_k, duration, "stiffness")
     else:
         names = ("q",) + ((key,) if key else ())
         refs = fields["reference"].mapping(names, names)

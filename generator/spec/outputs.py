@@ -9,7 +9,8 @@ space positions, y = h(q) (DESIGN 8.1):
 
 Blocks are stacked in the order given; their dimensions must add up to the number of joint
 torques n (the decoupling matrix is square), so a task-space block of dimension d < n needs
-n − d joint outputs beside it: the user says which joints keep their own reference.
+n − d joint outputs beside it: the user says which joints keep their own reference. A vsa model
+keeps its stiffness output k after the declared blocks.
 """
 
 from __future__ import annotations
@@ -99,8 +100,9 @@ def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: 
     """The declared output blocks (empty: the family's default outputs)."""
     if node is None:
         return ()
-    if family not in ("rigid", "elastic"):
-        raise node.error(f"declared outputs are supported for the rigid and elastic families, not yet for '{family}'",
+    if family not in ("rigid", "elastic", "vsa"):
+        raise node.error(f"declared outputs are supported for the rigid, elastic and vsa families, not yet for "
+                         f"'{family}'",
                          "Remove 'outputs' to use the family's outputs (q, and k or sigma).")
     outputs = [_output(scope, item, robot, joint_names) for item in node.sequence()]
     if not outputs:

@@ -285,8 +285,7 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
                  IDENTITY_TOLERANCE),
     ]
     if model.has("psi_inv"):  # absent when Ψ is no diffeomorphism (input-output linearization only)
-        results.append(measured("psi_inv(psi(x)) = x (relative to the conditioning of psi_inv)",
-                                _worst(samples, checks.round_trip), IDENTITY_TOLERANCE))
+        results.append(measured("psi_inv(psi(x)) = x", _worst(samples, checks.round_trip), IDENTITY_TOLERANCE))
     if model.has("feedforward"):
         results.append(measured("feedforward reproduces the jets (FD, vs max|alpha|)",
                                 _worst(samples, checks.feedforward), FD_TOLERANCE))

@@ -127,11 +127,14 @@ def _tracked(model: BuiltModel, controller: Controller, xs: np.ndarray) -> tuple
     """(y, y_d) at the samples: q and q_d, or the declared outputs y = h(q) (the order-0 rows of Ψ)."""
     if not model.spec.outputs:
         return xs[:, :model.spec.n], controller.q_jet[0]
-    rows = [k for k, e in enumerate(model.z_map) if e["order"] == 0]
+    declared = [o.name for o in model.spec.outputs]  # (a vsa model's stiffness k is tracked on its own)
+    rows = [k for k, e in enumerate(model.z_map) if e["order"] == 0 and e["output"] in declared]
     psi = model.function("psi")
     p = [ca.DM(controller.p)] if len(controller.p) else []
+    if controller.xi_size:  # Ψ is a function of the extended state: the compensator states are the controller's
+        xs = np.concatenate([xs, controller.extension[:len(xs)]], axis=1)
     y = np.array([np.array(psi(x, *p)).ravel()[rows] for x in xs])
-    y_d = np.concatenate([controller.jets[jet_names(name, 0)[0]] for name, _ in model.chains], axis=1)
+    y_d = np.concatenate([controller.jets[jet_names(name, 0)[0]] for name in declared], axis=1)
     return y, y_d
 
 

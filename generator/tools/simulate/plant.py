@@ -108,10 +108,11 @@ def _declared_initial_state(model: BuiltModel, plant_model: BuiltModel, experime
     """Declared outputs: x0 = Ψ⁻¹(z0) from the experiment's guess, z0 the references' jets at t = 0
     (block by block, orders 0 … r − 1) with the initial errors added to the positions."""
     errors = dict(experiment.initial_error)
+    references = dict(experiment.references) | ({STIFFNESS_KEY[model.spec.family]: experiment.stiffness}
+                                                 if experiment.stiffness is not None else {})
     z0 = []
-    for name, reference in experiment.references:
-        degree = dict(model.chains)[name][0]
-        jet = reference.jet(np.zeros(1), degree - 1)[:, 0, :]
+    for name, degrees in model.chains:  # z: block after block, each block's orders 0 … r − 1
+        jet = references[name].jet(np.zeros(1), degrees[0] - 1)[:, 0, :]
         jet[0] = jet[0] + np.array(errors.get(name, np.zeros(jet.shape[1])))
         z0 += list(jet)
     args = [np.concatenate(z0), np.array(experiment.guess)] + ([p_plant] if len(p_plant) else [])
