@@ -11,7 +11,6 @@ import pytest
 from conftest import MODELS, ROOT, built
 from oracles import committed_library
 from vsagen.spec.sampling import Sampler
-from vsagen.spec.schema import load_spec
 from vsagen.verify.consistency import FD_TOLERANCE, derivative
 from vsagen.verify.results import relative_error
 
