@@ -1,6 +1,6 @@
-# planar2_elastic.yaml as the complete model: the rotor of joint 2 rides on link 1, and its spin
-# couples with the links (seed 000, "Feedback linearization of the complete model"). With parallel
-# joint axes the coupling S_12 = n_2 I_r,2 (gear ratio x rotor spin inertia) is constant.
+# planar2_elastic.yaml as the complete model (seed 000, "Feedback linearization of the complete
+# model"; DESIGN 8.3): each joint's motor rotor rides on the link before it, centred at the joint,
+# and its spin couples with the links: S_12 = n_2 I_spin,2 here (parallel axes).
 name: planar2_elastic_complete
 family: elastic
 description: Two-link planar elastic arm, complete model (rotor-link coupling); dynamic feedback linearization.
@@ -13,8 +13,6 @@ parameters:
   I2: 0.02         # kg m^2 about the centre of mass (z)
   d1: 0.1          # N m s/rad, viscous friction
   d2: 0.1
-  gear2: 50        # gear ratio of joint 2
-  rotor2: 1.2e-5   # kg m^2, spin inertia of rotor 2 (motor_inertia[1] = gear2^2 rotor2 = 0.03)
 runtime_parameters:
   m2: 1.5          # kg, link 2 with its payload: input p of every function
 gravity: [0, -9.81, 0]
@@ -39,17 +37,21 @@ ranges:
   tau: [-20, 20]
 elastic:
   stiffness: [800.0, 500.0]      # N m/rad
-  motor_inertia: [0.05, 0.03]    # kg m^2, reflected through the gear
   motor_damping: [0.05, 0.05]    # N m s/rad
-  coupling: [[0, gear2*rotor2], [0, 0]]   # S: M ddq + S ddtheta + ... = 0, S^T ddq + B ddtheta + ... = tau
+  rotors:                        # motor inertia B = gear_ratio^2 spin_inertia = 0.01 kg m^2
+    mass: 0.4                    # kg
+    spin_inertia: 1.0e-4         # kg m^2 about the joint axis
+    transverse_inertia: 5.0e-5   # kg m^2 about the axes across it
+    gear_ratio: 10
+  coupling: complete             # M ddq + S(q) ddtheta + ... = 0, S^T ddq + B ddtheta + ... = tau
 control:
   # relative degree 6 after the extension: e^(6) + P5 e^(5) + ... + P0 e = 0
   tracking: {poles: [-25, -25, -25, -25, [-20, 15]]}
 # `vsagen simulate` default: faded-in sines (the relative degree is 6; a rest-to-rest polynomial
-# has a jump in its 5th derivative), from an initial error. The zero-order hold of tau over a
-# sample costs much more here than in the reduced model: tau_1 is a static function of the fast
-# states inside the compensator's output map, so the error is first order in the sample period
-# (2e-2 rad at 3 kHz, 7e-3 at 10 kHz, 2.5e-3 at 30 kHz; in continuous time it decays to 1e-11).
+# has a jump in its 5th derivative), from an initial error. The zero-order hold of tau costs much
+# more here than in the reduced model: tau_1 is a static function of fast states inside the
+# compensator's output map, so the error is first order in the sample period (5e-2 rad at 2 kHz,
+# 1.8e-2 at 5 kHz, 8e-3 at 10 kHz, 4e-3 at 20 kHz; in continuous time it decays below 1e-8).
 experiment:
   duration: 3.0
   rate: 10000

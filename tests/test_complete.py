@@ -1,4 +1,5 @@
-"""The complete elastic model (rotor-link coupling S) and its dynamic feedback linearization.
+"""The complete elastic model (rotor-link coupling S(q), tests/test_rotors.py) and its dynamic
+feedback linearization.
 
 planar2_elastic_complete is the synthetic model the extension algorithm must extend more than
 once: τ2 reaches q̈ through S, so y = q has relative degrees (2, 2) with a decoupling matrix of
@@ -12,7 +13,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 from conftest import ROOT, built
 from test_bad_input import mutate, run_bad
 
@@ -60,19 +60,6 @@ def test_continuous_closed_loop_tracks_exactly():
         errors.append((t, float(np.max(np.abs(x[:2] - jets(t)[0])))))
     assert max(e for time, e in errors if time >= 0.95) < 1e-8
     assert max(e for time, e in errors if time <= 0.05) > 1e-3  # it did start from the error
-
-
-COUPLING = "  coupling: [[0, gear2*rotor2], [0, 0]]"
-
-
-@pytest.mark.parametrize("new, field, contains", [
-    ("  coupling: [[0, gear2*rotor2], [0.1, 0]]", "elastic.coupling[1][0]", ("strictly upper triangular",)),
-    ("  coupling: [[0.1, gear2*rotor2], [0, 0]]", "elastic.coupling[0][0]", ("must be 0",)),
-    ("  coupling: [[0, gear2*rotor2]]", "elastic.coupling", ()),
-    ("  coupling: [[0, 2.0], [0, 0]]", None, ("not positive definite",)),
-])
-def test_bad_coupling(tmp_path, capsys, new, field, contains):
-    run_bad(tmp_path, capsys, mutate(TEXT, COUPLING, new), field=field, contains=contains)
 
 
 def test_pole_count_must_match_the_extended_relative_degree(tmp_path, capsys):

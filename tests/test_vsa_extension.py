@@ -55,6 +55,8 @@ def test_function_agrees_with_the_hand_written_extension(hand, function):
 
 
 def test_compensator_step_is_the_old_extension_step(hand):
+    """The same exact ZOH of (k, k̇); the held command τ_k is now k at the middle of the interval
+    (the old step held k at its start): k + dt/2 k̇ + dt²/8 u_k."""
     model = built(MODEL)
     n, new, sampler = model.spec.n, committed_library("planar2_vsa"), Sampler(model.spec, seed=4)
     worst = 0.0
@@ -63,8 +65,9 @@ def test_compensator_step_is_the_old_extension_step(hand):
         dt = sampler.value("dt", 1)
         k_next, dk_next, tau_k = hand.call("extension_step", x[4 * n:5 * n], x[5 * n:], w[n:], dt)
         u, xi_next = new.call("compensator_step", x, w, dt, p)
+        dk = x[5 * n:]
         worst = max(worst, relative_error(xi_next, np.concatenate([k_next, dk_next])),
-                    relative_error(u, np.concatenate([w[:n], tau_k])))
+                    relative_error(u, np.concatenate([w[:n], tau_k + dt / 2 * dk + dt ** 2 / 8 * w[n:]])))
     assert worst <= TOLERANCE, worst
 
 

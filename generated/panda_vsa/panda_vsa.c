@@ -38044,7 +38044,7 @@ const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i) {
 }
 #endif /* panda_vsa_compensator */
 
-/* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval */
+/* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP)
 static const casadi_int panda_vsa_compensator_step_sp_in0[3] = {42, 1, 1};
 static const casadi_int panda_vsa_compensator_step_sp_in1[3] = {14, 1, 1};
@@ -38066,13 +38066,50 @@ int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casad
   if (r0) r0[4] = x1[4];
   if (r0) r0[5] = x1[5];
   if (r0) r0[6] = x1[6];
-  if (r0) r0[7] = x0[28];
-  if (r0) r0[8] = x0[29];
-  if (r0) r0[9] = x0[30];
-  if (r0) r0[10] = x0[31];
-  if (r0) r0[11] = x0[32];
-  if (r0) r0[12] = x0[33];
-  if (r0) r0[13] = x0[34];
+  w[0] = x2[0] / 2.0;
+  w[1] = x0[35] * w[0];
+  w[2] = w[0] * w[0];
+  w[3] = x1[7] * w[2];
+  w[3] = w[3] / 2.0;
+  w[1] = w[1] + w[3];
+  w[1] = x0[28] + w[1];
+  if (r0) r0[7] = w[1];
+  w[1] = x0[36] * w[0];
+  w[3] = x1[8] * w[2];
+  w[3] = w[3] / 2.0;
+  w[1] = w[1] + w[3];
+  w[1] = x0[29] + w[1];
+  if (r0) r0[8] = w[1];
+  w[1] = x0[37] * w[0];
+  w[3] = x1[9] * w[2];
+  w[3] = w[3] / 2.0;
+  w[1] = w[1] + w[3];
+  w[1] = x0[30] + w[1];
+  if (r0) r0[9] = w[1];
+  w[1] = x0[38] * w[0];
+  w[3] = x1[10] * w[2];
+  w[3] = w[3] / 2.0;
+  w[1] = w[1] + w[3];
+  w[1] = x0[31] + w[1];
+  if (r0) r0[10] = w[1];
+  w[1] = x0[39] * w[0];
+  w[3] = x1[11] * w[2];
+  w[3] = w[3] / 2.0;
+  w[1] = w[1] + w[3];
+  w[1] = x0[32] + w[1];
+  if (r0) r0[11] = w[1];
+  w[1] = x0[40] * w[0];
+  w[3] = x1[12] * w[2];
+  w[3] = w[3] / 2.0;
+  w[1] = w[1] + w[3];
+  w[1] = x0[33] + w[1];
+  if (r0) r0[12] = w[1];
+  w[0] = x0[41] * w[0];
+  w[1] = x1[13] * w[2];
+  w[1] = w[1] / 2.0;
+  w[0] = w[0] + w[1];
+  w[0] = x0[34] + w[0];
+  if (r0) r0[13] = w[0];
   w[0] = x0[35] * x2[0];
   w[1] = x2[0] * x2[0];
   w[2] = x1[7] * w[1];
@@ -38151,13 +38188,13 @@ int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w
   arg[0] = x;
   arg[1] = w;
   arg[2] = dt;
-  res[0] = work + 3;
-  res[1] = work + 17;
+  res[0] = work + 4;
+  res[1] = work + 18;
   panda_vsa_compensator_step(arg, res, 0, work, 0);
-  if (!panda_vsa_all_finite(work + 3, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
-  if (!panda_vsa_all_finite(work + 17, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 14; ++i) u[i] = work[3 + i];
-  for (i = 0; i < 14; ++i) xi_next[i] = work[17 + i];
+  if (!panda_vsa_all_finite(work + 4, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  if (!panda_vsa_all_finite(work + 18, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 14; ++i) u[i] = work[4 + i];
+  for (i = 0; i < 14; ++i) xi_next[i] = work[18 + i];
   return PANDA_VSA_OK;
 }
 
@@ -38165,7 +38202,7 @@ int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casa
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 3;
+  if (sz_w) *sz_w = 4;
   return 0;
 }
 

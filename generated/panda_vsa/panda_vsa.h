@@ -289,19 +289,19 @@ const char* panda_vsa_compensator_name_out(casadi_int i);
 const casadi_int* panda_vsa_compensator_sparsity_in(casadi_int i);
 const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i);
 
-/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval
+/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[42], w[14], dt[1]
  * outputs: u[14], xi_next[14]
- * operations: 108
- * work: PANDA_VSA_COMPENSATOR_STEP_SZ_W = 3 reals (24 bytes, ABI), PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 31 reals (248 bytes, flat)
- * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1208 bytes for the flat call, excluding libm
+ * operations: 145
+ * work: PANDA_VSA_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 32 reals (256 bytes, flat)
+ * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1216 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_RES 2
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_IW 0
-#define PANDA_VSA_COMPENSATOR_STEP_SZ_W 3
-#define PANDA_VSA_COMPENSATOR_STEP_SZ_WORK 31
-#define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 1208
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_W 4
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_WORK 32
+#define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 1216
 int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w[14], const casadi_real dt[1], casadi_real u[14], casadi_real xi_next[14], casadi_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]);
 int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -75,21 +75,21 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_Z_Q5 10
 #define PLANAR2_ELASTIC_COMPLETE_XI_XI 0
 #define PLANAR2_ELASTIC_COMPLETE_W_W 0
-#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 204
+#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 259
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[12], w[2], p[1]
  * outputs: dx[12]
- * operations: 503
- * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W = 74 reals (592 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 86 reals (688 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1088 bytes for the flat call, excluding libm
+ * operations: 766
+ * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W = 104 reals (832 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 116 reals (928 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1328 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W 74
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 86
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1088
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W 104
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 116
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1328
 int planar2_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -103,16 +103,16 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x_e) = [q; dq; ...; q^(5)]
  * inputs: x[12], p[1]
  * outputs: z[12]
- * operations: 989
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 121 reals (968 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 133 reals (1064 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 1416 bytes for the flat call, excluding libm
+ * operations: 1500
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 165 reals (1320 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 177 reals (1416 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 1768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 121
-#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 133
-#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 1416
+#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 165
+#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 177
+#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 1768
 int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -126,16 +126,16 @@ const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
 /* psi_inv: x_e = Psi^-1(z): the plant state and the compensator states along the q jet (flatness)
  * inputs: z[12], p[1]
  * outputs: x[12]
- * operations: 437
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W = 57 reals (456 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 69 reals (552 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 904 bytes for the flat call, excluding libm
+ * operations: 543
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 94 reals (752 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 1104 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W 57
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 69
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 904
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W 82
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 94
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 1104
 int planar2_elastic_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_elastic_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -149,16 +149,16 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q^(6) = alpha(x_e) + Q(x_e) w
  * inputs: x[12], p[1]
  * outputs: alpha[2]
- * operations: 1823
- * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W = 199 reals (1592 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 201 reals (1608 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 2040 bytes for the flat call, excluding libm
+ * operations: 2720
+ * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W = 254 reals (2032 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 256 reals (2048 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 2480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 199
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 201
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 2040
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 254
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 256
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 2480
 int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -172,16 +172,16 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x_e): Lie derivatives along the extended flow
  * inputs: x[12], p[1]
  * outputs: Q[2x2]
- * operations: 596
- * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 88 reals (704 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 92 reals (736 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1152 bytes for the flat call, excluding libm
+ * operations: 873
+ * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 117 reals (936 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 121 reals (968 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1384 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 88
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 92
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1152
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 117
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 121
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1384
 int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_elastic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -195,16 +195,16 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
 /* linearizing_control: w = Q^-1 (v - alpha): then q^(6) = v
  * inputs: x[12], v[2], p[1]
  * outputs: w[2]
- * operations: 2230
- * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 201 reals (1608 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 203 reals (1624 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 2104 bytes for the flat call, excluding libm
+ * operations: 3305
+ * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 256 reals (2048 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 258 reals (2064 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 2544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 201
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 203
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 2104
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 256
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 258
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 2544
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,16 +218,16 @@ const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casa
 /* feedforward: the plant state, compensator states and inputs along the q_d jet (flatness)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[4], w_d[2], tau_d[2]
- * operations: 746
- * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W = 90 reals (720 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 102 reals (816 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1360 bytes for the flat call, excluding libm
+ * operations: 983
+ * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W = 117 reals (936 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 129 reals (1032 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1576 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_ARG 8
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_RES 5
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 90
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 102
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 1360
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 117
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 129
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 1576
 int planar2_elastic_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -241,16 +241,16 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
 /* controller: w = Q^-1 (v - alpha), v = q6_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
  * outputs: w[2]
- * operations: 2284
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 202 reals (1616 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 204 reals (1632 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 2400 bytes for the flat call, excluding libm
+ * operations: 3359
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 257 reals (2056 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 259 reals (2072 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 2840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 202
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 204
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 2400
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 257
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 259
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 2840
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -264,16 +264,16 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[12], w[2], p[1]
  * outputs: tau[2], dxi[4]
- * operations: 494
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W = 71 reals (568 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1080 bytes for the flat call, excluding libm
+ * operations: 757
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W = 101 reals (808 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 107 reals (856 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W 71
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 77
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1080
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W 101
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 107
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1320
 int planar2_elastic_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_elastic_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -284,19 +284,19 @@ const char* planar2_elastic_complete_compensator_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_compensator_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i);
 
-/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval
+/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[12], w[2], dt[1], p[1]
  * outputs: tau[2], xi_next[4]
- * operations: 511
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W = 71 reals (568 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * operations: 788
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W = 103 reals (824 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 109 reals (872 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 71
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 77
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1112
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 103
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 109
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1368
 int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real p[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_elastic_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -2700,7 +2700,7 @@ const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i) {
 }
 #endif /* planar2_vsa_compensator */
 
-/* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval */
+/* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP)
 static const casadi_int planar2_vsa_compensator_step_sp_in0[3] = {12, 1, 1};
 static const casadi_int planar2_vsa_compensator_step_sp_in1[3] = {4, 1, 1};
@@ -2718,8 +2718,20 @@ int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, cas
   (void)iw; (void)mem;
   if (r0) r0[0] = x1[0];
   if (r0) r0[1] = x1[1];
-  if (r0) r0[2] = x0[8];
-  if (r0) r0[3] = x0[9];
+  w[0] = x2[0] / 2.0;
+  w[1] = x0[10] * w[0];
+  w[2] = w[0] * w[0];
+  w[3] = x1[2] * w[2];
+  w[3] = w[3] / 2.0;
+  w[1] = w[1] + w[3];
+  w[1] = x0[8] + w[1];
+  if (r0) r0[2] = w[1];
+  w[0] = x0[11] * w[0];
+  w[1] = x1[3] * w[2];
+  w[1] = w[1] / 2.0;
+  w[0] = w[0] + w[1];
+  w[0] = x0[9] + w[0];
+  if (r0) r0[3] = w[0];
   w[0] = x0[10] * x2[0];
   w[1] = x2[0] * x2[0];
   w[2] = x1[2] * w[1];
@@ -2755,13 +2767,13 @@ int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real
   arg[1] = w;
   arg[2] = dt;
   arg[3] = p;
-  res[0] = work + 3;
-  res[1] = work + 7;
+  res[0] = work + 4;
+  res[1] = work + 8;
   planar2_vsa_compensator_step(arg, res, 0, work, 0);
-  if (!planar2_vsa_all_finite(work + 3, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
-  if (!planar2_vsa_all_finite(work + 7, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) u[i] = work[3 + i];
-  for (i = 0; i < 4; ++i) xi_next[i] = work[7 + i];
+  if (!planar2_vsa_all_finite(work + 4, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  if (!planar2_vsa_all_finite(work + 8, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[4 + i];
+  for (i = 0; i < 4; ++i) xi_next[i] = work[8 + i];
   return PLANAR2_VSA_OK;
 }
 
@@ -2769,7 +2781,7 @@ int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 3;
+  if (sz_w) *sz_w = 4;
   return 0;
 }
 

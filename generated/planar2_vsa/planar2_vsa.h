@@ -289,19 +289,19 @@ const char* planar2_vsa_compensator_name_out(casadi_int i);
 const casadi_int* planar2_vsa_compensator_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i);
 
-/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); u at the start of the interval
+/* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[12], w[4], dt[1], p[1]
  * outputs: u[4], xi_next[4]
- * operations: 33
- * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 11 reals (88 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 600 bytes for the flat call, excluding libm
+ * operations: 45
+ * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 12 reals (96 bytes, flat)
+ * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 608 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_IW 0
-#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_W 3
-#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK 11
-#define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 600
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_W 4
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK 12
+#define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 608
 int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

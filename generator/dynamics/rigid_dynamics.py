@@ -15,7 +15,7 @@ import sympy
 from ..spec.expressions import to_casadi
 from ..spec.schema import Explicit, ModelSpec, Tree
 from . import multibody as mb
-from . import taylor
+from . import rotors, taylor
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,13 @@ def _sx(expr: sympy.Expr, subs: dict) -> ca.SX:
     return ca.SX(to_casadi(expr, subs))
 
 
+def rotor_data(spec: ModelSpec, subs: dict) -> tuple[list, list, list, list]:
+    """Per joint: rotor mass, spin inertia, transverse inertia, gear ratio (CasADi)."""
+    r = spec.transmission.rotors
+    return tuple([_sx(e, subs) for e in values] for values in (r.mass, r.spin_inertia, r.transverse_inertia,
+                                                               r.gear_ratio))
+
+
 def sx_vector(exprs, rd: RigidDynamics) -> ca.SX:
     """Per-joint spec expressions (numbers or runtime-parameter formulas) as an SX column."""
     return ca.vertcat(*[_sx(e, rd.substitution) for e in exprs])
@@ -121,6 +128,10 @@ def rigid_dynamics(spec: ModelSpec) -> RigidDynamics:
     subs = {symbol: p[k] for k, (symbol, _) in enumerate(spec.runtime_parameters)}
     if isinstance(spec.robot, Tree):
         friction = ca.vertcat(*[_sx(link.joint.damping, subs) for link in spec.robot.links])
-        return RigidDynamics(spec.n, p, _tree_model(spec.robot, subs), None, friction, subs)
+        tree = _tree_model(spec.robot, subs)
+        transmission = spec.transmission
+        if transmission is not None and transmission.rotors is not None and transmission.coupling == "reduced":
+            tree = rotors.lumped(tree, *rotor_data(spec, subs)[:3])
+        return RigidDynamics(spec.n, p, tree, None, friction, subs)
     return RigidDynamics(spec.n, p, None, spec.robot, ca.SX.zeros(spec.n, 1), subs)
 

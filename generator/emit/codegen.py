@@ -146,6 +146,16 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str) -> 
     }
 
 
+def _rotors(spec) -> list[dict]:
+    """Per joint the rotor data at the default runtime parameters (DESIGN 8.3), empty without rotors."""
+    rotors = spec.transmission.rotors if spec.transmission else None
+    if rotors is None:
+        return []
+    defaults = {s: v for s, v in spec.runtime_parameters}
+    keys = ("mass", "spin_inertia", "transverse_inertia", "gear_ratio")
+    return [{key: float(getattr(rotors, key)[i].xreplace(defaults)) for key in keys} for i in range(spec.n)]
+
+
 def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
     """The machine-readable description; `functions` are the `_function_data` the C was printed from."""
     spec = model.spec
@@ -181,6 +191,8 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         "z_map": list(model.z_map),
         "top_map": list(model.top_map),
         "extension": list(model.extension),
+        "coupling": spec.transmission.coupling if spec.transmission else "reduced",
+        "rotors": _rotors(spec),
         "notes": list(model.notes),
         "linearization": list(model.linearization),
     }

@@ -41,7 +41,7 @@ from .model import BuiltModel, make_function, stack
 
 
 def build(spec: ModelSpec) -> BuiltModel:
-    if spec.transmission.coupling:
+    if spec.transmission.coupling == "complete":
         return complete.build(spec)
     rd = rigid_dynamics(spec)
     n = spec.n

@@ -22,7 +22,19 @@ class Transmission:
     stiffness: tuple[Expr, ...]
     motor_inertia: tuple[Expr, ...]
     motor_damping: tuple[Expr, ...]
-    coupling: tuple[tuple[Expr, ...], ...] = ()  # S of the complete model, strictly upper triangular; () reduced
+    rotors: Rotors | None = None
+    coupling: str = "reduced"  # "complete": the rotors' spin couples with the links (DESIGN 8.3)
+
+
+@dataclass(frozen=True)
+class Rotors:
+    """Per joint i a rotor on the parent link, centred at joint i's origin, spinning about joint i's
+    axis at n_i θ̇_i relative to the parent (DESIGN 8.3); motor inertia B_i = n_i² I_spin,i."""
+
+    mass: tuple[Expr, ...]
+    spin_inertia: tuple[Expr, ...]
+    transverse_inertia: tuple[Expr, ...]
+    gear_ratio: tuple[Expr, ...]
 
 
 @dataclass(frozen=True)
@@ -54,34 +66,39 @@ def section(node: Node | None, root: Node, key: str, family: str, owner: str, re
 
 
 def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Transmission | None:
-    node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia")
+    node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia (or rotors)")
     if node is None:
         return None
-    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping", "coupling"), ("stiffness", "motor_inertia"))
-    return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True),
-                        per_joint_exprs(scope, fields, "motor_inertia", n, True),
-                        per_joint_exprs(scope, fields, "motor_damping", n, False),
-                        _coupling(scope, fields["coupling"], n) if "coupling" in fields else ())
+    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping", "rotors", "coupling"), ("stiffness",))
+    rotors = _rotors(scope, fields["rotors"], n) if "rotors" in fields else None
+    coupling = fields["coupling"].string() if "coupling" in fields else "reduced"
+    if coupling not in COUPLINGS:
+        raise fields["coupling"].error(f"coupling must be one of {', '.join(COUPLINGS)}")
+    if coupling == "complete" and rotors is None:
+        raise fields["coupling"].error("the complete model needs the rotors ('rotors': mass, spin_inertia, "
+                                       "transverse_inertia, gear_ratio per joint)")
+    if rotors is not None and "motor_inertia" in fields:
+        raise fields["motor_inertia"].error("motor_inertia follows from the rotors (B = gear_ratio^2 spin_inertia); "
+                                            "give one of them")
+    if rotors is None and "motor_inertia" not in fields:
+        raise node.error("missing required field 'motor_inertia' (or 'rotors')")
+    inertia = tuple(g * g * i for g, i in zip(rotors.gear_ratio, rotors.spin_inertia)) if rotors else \
+        per_joint_exprs(scope, fields, "motor_inertia", n, True)
+    return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True), inertia,
+                        per_joint_exprs(scope, fields, "motor_damping", n, False), rotors, coupling)
 
 
-def _coupling(scope: Scope, node: Node, n: int) -> tuple[tuple[Expr, ...], ...]:
-    """The constant rotor-link coupling S of the complete model, M q̈ + S θ̈ + … = 0, Sᵀ q̈ + B θ̈ + … = τ
-    (seed 000, De Luca 1998): S_ij = n_j I_r,j a_jᵀ a_i for the rotor j carried by link j − 1, constant
-    for parallel joint axes (a planar arm), nonzero only above the diagonal (rotor j sits on a link
-    before joint j). n rows of n entries; an entry on or below the diagonal must be 0."""
-    rows = node.sequence(n)
-    matrix = []
-    for i, row in enumerate(rows):
-        entries = row.sequence(n)
-        values = []
-        for j, entry in enumerate(entries):
-            value = scope.expr(entry)
-            if j <= i and scope.at_defaults(value) != 0:
-                raise entry.error(f"coupling[{i}][{j}] must be 0: the coupling of the complete model is strictly upper "
-                                  "triangular (the rotor of joint j rides on a link before joint j)")
-            values.append(value)
-        matrix.append(tuple(values))
-    return tuple(matrix)
+COUPLINGS = ("reduced", "complete")
+
+
+def _rotors(scope: Scope, node: Node, n: int) -> Rotors:
+    """`rotors: {mass, spin_inertia, transverse_inertia, gear_ratio}`, each a number or one per joint."""
+    fields = node.mapping(("mass", "spin_inertia", "transverse_inertia", "gear_ratio"),
+                          ("mass", "spin_inertia", "transverse_inertia", "gear_ratio"))
+    return Rotors(per_joint_exprs(scope, fields, "mass", n, False),
+                  per_joint_exprs(scope, fields, "spin_inertia", n, True),
+                  per_joint_exprs(scope, fields, "transverse_inertia", n, False),
+                  per_joint_exprs(scope, fields, "gear_ratio", n, True))
 
 
 def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> VariableStiffness | None:

@@ -183,9 +183,9 @@ def load_spec(path: Path) -> ModelSpec:
     if antagonistic is not None:
         actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
                                         dict(ranges)["s"], dict(scope.runtime))
+    transmission = actuators.transmission(scope, fields.get("elastic"), root, family, n)
     order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
-    if family == "elastic" and "elastic" in fields and fields["elastic"].is_mapping() \
-            and "coupling" in dict(fields["elastic"].entries()):
+    if transmission is not None and transmission.coupling == "complete":
         order = None  # the complete model: the relative degree comes out of the dynamic extension
     gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order)
     declared = declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family)
@@ -196,7 +196,7 @@ def load_spec(path: Path) -> ModelSpec:
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
         robot=robot, joint_names=joint_names, ranges=ranges,
         gains=gains, stiffness_gains=stiffness_gains,
-        transmission=actuators.transmission(scope, fields.get("elastic"), root, family, n),
+        transmission=transmission,
         variable_stiffness=actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n),
         antagonistic=antagonistic,
         outputs=declared,

@@ -296,7 +296,8 @@ def compensator(lib: Library, model: BuiltModel, sampler: Sampler, samples: int)
     """The compensator of an extended model whose states ξ are kept inside x (layout xi ⊂ layout x):
     `compensator`'s ξ̇ is the ξ rows of `dynamics`, and `compensator_step` is one RK4 step of those
     rows with w held — exact for integrator chains, whose solution is a polynomial in t of degree
-    at most dim ξ ≤ 4 (RK4 is exact for polynomials of degree 4)."""
+    at most dim ξ ≤ 4 (RK4 is exact for polynomials of degree 4) — with the held u the
+    compensator's u at the state of the half step."""
     layout = dict(model.layout)
     x_blocks = {b.name: b for b in layout["x"]}
     rows = np.concatenate([np.arange(x_blocks[b.name].offset, x_blocks[b.name].offset + b.size) for b in layout["xi"]])
@@ -322,7 +323,9 @@ def compensator(lib: Library, model: BuiltModel, sampler: Sampler, samples: int)
         k4 = f(x + dt * k3)
         rk4 = (x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))[rows]
         u, xi_next = call("compensator_step", x, w, [dt], p=p)
-        return max(relative_error(xi_next, rk4), relative_error(u, call("compensator", x, w, p=p)[0]))
+        half = x.copy()
+        half[rows] = call("compensator_step", x, w, [dt / 2], p=p)[1]
+        return max(relative_error(xi_next, rk4), relative_error(u, call("compensator", half, w, p=p)[0]))
 
     results = [measured("compensator dxi = the xi rows of dynamics", _worst(samples, rate), IDENTITY_TOLERANCE)]
     if model.has("compensator_step"):

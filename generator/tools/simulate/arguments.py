@@ -35,6 +35,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--observer-gain", metavar="L[,L...]", help="momentum observer gains, 1/s (antagonistic)")
     parser.add_argument("--generated", metavar="DIR", help="committed output to compare with the simulated "
                         "fresh rendering; a note says when it is not current (default generated/<model>/)")
+    parser.add_argument("--compare", metavar="MODEL", help="also run the controller of MODEL (another model of "
+                        "the same robot, e.g. its reduced model) on this model's plant; one figure and the "
+                        "error ratio")
     parser.add_argument("--no-plots", action="store_true", help="write only the CSV and the summary")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
 

@@ -16,11 +16,25 @@ from .arguments import from_arguments
 from .controller import committed_note, compile_library
 from .loop import run
 from .metrics import summary
-from .plots import write_csv, write_plots
+from .plots import write_comparison, write_csv, write_plots
 
 
 def temporary_workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="vsagen-simulate-")
+
+
+def _compare(path: str, model, experiment, work: Path):
+    """The run of another model's controller on `model`'s plant (same joints, plant states and inputs)."""
+    other = build_model(load_spec(Path(path)))
+    plant = model.plant or model.function("dynamics")
+    own = other.plant or other.function("dynamics")
+    if other.spec.n != model.spec.n or (own.size1_in(0), own.size1_in(1)) != (plant.size1_in(0), plant.size1_in(1)):
+        raise UserError(f"--compare {path}: {other.spec.name} is not a model of the same plant as {model.spec.name} "
+                        f"(its plant has {own.size1_in(0)} states and {own.size1_in(1)} inputs, this one "
+                        f"{plant.size1_in(0)} and {plant.size1_in(1)})")
+    directory = work / "compare"
+    directory.mkdir()
+    return run(other, experiment, compile_library(render(other), directory), plant_model=model)
 
 
 def simulate_command(args) -> int:
@@ -57,6 +71,7 @@ def simulate_command(args) -> int:
         long_run = steps >= (2000 if interactive else 20000)
         result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
                      progress_every=0.05 if interactive else 0.25)
+        other = _compare(args.compare, model, experiment, Path(work)) if args.compare else None
     if interactive and long_run and not args.quiet:
         print(file=sys.stderr)
     output.mkdir(parents=True, exist_ok=True)
@@ -64,6 +79,13 @@ def simulate_command(args) -> int:
     if not args.no_plots:
         files = write_plots(result, output) + files
     text = summary(result)
+    if other is not None:
+        ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
+        text += (f"\n  the controller of {other.model} on this plant: max |q - q_d| after the transient "
+                 f"{other.metrics()['position_max']:.3e} (ratio {ratio:.3g})"
+                 + (f"; diverged: {other.diverged}" if other.diverged else ""))
+        if not args.no_plots:
+            files.insert(0, write_comparison(result, other, output))
     (output / f"{spec.name}_summary.txt").write_text(text + "\n")
     print(text)
     print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "

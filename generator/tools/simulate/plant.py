@@ -143,7 +143,10 @@ def initial_state(model: BuiltModel, plant_model: BuiltModel, experiment: Experi
     if key:
         zs = [s_jet0[0] + np.array(errors.get(key, np.zeros(n))), s_jet0[1]]
     pp = [ca.DM(p_plant)] if len(p_plant) else []
-    if plant_model.has("psi_inv"):
+    if plant_model.chains != model.chains:  # another model as the plant (e.g. the complete one under the
+        # reduced controller): start where the controller's model is at the references, on the plant's states
+        x0 = np.array(model.function("psi_inv")(np.concatenate(zq + zs), *pp)).ravel()
+    elif plant_model.has("psi_inv"):
         x0 = np.array(plant_model.function("psi_inv")(np.concatenate(zq + zs), *pp)).ravel()
     else:
         s_mid = np.array([0.5 * (lo + hi) for lo, hi in model.spec.range("s")])

@@ -199,6 +199,26 @@ def write_plots(result: Result, directory: Path) -> list[Path]:
     return figures.written
 
 
+def write_comparison(result: Result, other: Result, directory: Path) -> Path:
+    """One figure: max_i |q_i − q_d,i| of this model's controller and of another model's controller
+    on the same plant, with the ratio of their maxima after the transient in the title."""
+    figures = _Figures(result, directory)
+    fig, axes = figures.panels(1, 3.6)
+    ax = axes[0, 0]
+    for r, color in ((result, figures.colors[0]), (other, figures.colors[1])):
+        err = np.max(np.abs(r.q - r.q_d), axis=1)
+        ax.semilogy(r.t, np.maximum(err, _log_floor(err)), color=color, lw=1,
+                    label=f"controller of {r.model} (after the transient: max {r.metrics()['position_max']:.2e})")
+    ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
+    ax.axvline(result.experiment.transient, color="gray", ls=":", lw=1)
+    ax.set(xlabel="t (s)", ylabel=f"max |{result.tracked[0]} - {result.tracked[0]}_d| ({result.tracked[1]})",
+           title=f"plant: {result.model}; error ratio {other.model} / {result.model} = {ratio:.2g}")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="best")
+    figures.save(fig, "compare")
+    return figures.written[0]
+
+
 def write_outputs(result: Result, directory: Path) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     files = write_plots(result, directory)

@@ -1,0 +1,188 @@
+"""Motor rotors (DESIGN 8.3): the complete model against Pinocchio with one extra joint per rotor,
+the reduced model's lumped inertias, and the complete model converging to the reduced one as the
+gear ratio grows with the reflected inertia n² I_spin held.
+
+The oracle is built from the model's own tree, joint by joint (placement from origin xyz/rpy,
+axis, link inertia at the default runtime parameters); each rotor is a revolute joint about its
+joint's axis at its joint's origin, child of the parent link, with inertia I_t (1 − a aᵀ) +
+I_s a aᵀ and the rotor mass at its centre (complete), or a body fixed to the parent with mass
+and I_t (1 − a aᵀ) only (reduced). With φ = n θ the generalized force on θ is n times that on φ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy
+from conftest import ROOT, built
+from oracles import pinocchio
+from test_bad_input import mutate, run_bad
+from vsagen.cli import main
+from vsagen.verify.results import relative_error
+
+COMPLETE = ROOT / "models" / "planar2_elastic_complete.yaml"
+TEXT = COMPLETE.read_text(encoding="utf-8")
+STATES = 100
+
+
+def _value(expr, spec) -> float:
+    return float(sympy.sympify(expr).xreplace({s: sympy.Float(v) for s, v in spec.runtime_parameters}))
+
+
+def oracle(spec, complete: bool):
+    """Pinocchio model of the tree with its rotors; returns (model, per-joint gear ratios, the velocity
+    index of [q; φ] entry k in Pinocchio's order)."""
+    pin = pinocchio()
+    model = pin.Model()
+    model.gravity.linear = np.array(spec.robot.gravity)
+    rotors = spec.transmission.rotors
+    ids = []
+    for i, link in enumerate(spec.robot.links):  # rotor i, then link i: Pinocchio wants subtrees contiguous
+        placement = pin.SE3(pin.rpy.rpyToMatrix(*[_value(e, spec) for e in link.joint.rpy]),
+                            np.array([_value(e, spec) for e in link.joint.xyz]))
+        parent = 0 if link.parent < 0 else ids[link.parent]
+        a = np.array(link.joint.axis).reshape(3, 1)
+        mass, spin, transverse = (_value(v[i], spec) for v in (rotors.mass, rotors.spin_inertia,
+                                                                rotors.transverse_inertia))
+        rotor_inertia = transverse * (np.eye(3) - a @ a.T) + (spin * a @ a.T if complete else 0)
+        if complete:
+            rotor = model.addJoint(parent, pin.JointModelRevoluteUnaligned(a.ravel()), placement, f"rotor{i}")
+            model.appendBodyToJoint(rotor, pin.Inertia(mass, np.zeros(3), rotor_inertia), pin.SE3.Identity())
+        elif parent > 0:
+            model.appendBodyToJoint(parent, pin.Inertia(mass, np.zeros(3), rotor_inertia), placement)
+        joint = model.addJoint(parent, pin.JointModelRevoluteUnaligned(a.ravel()), placement, link.joint.name)
+        ixx, iyy, izz, ixy, ixz, iyz = (_value(e, spec) for e in link.inertia)
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        model.appendBodyToJoint(joint, pin.Inertia(_value(link.mass, spec), np.array([_value(e, spec) for e in link.com]),
+                                                   inertia), pin.SE3.Identity())
+        ids.append(joint)
+    names = [link.joint.name for link in spec.robot.links] + ([f"rotor{i}" for i in range(spec.n)] if complete else [])
+    order = np.array([model.joints[model.getJointId(name)].idx_v for name in names])
+    return model, np.array([_value(g, spec) for g in rotors.gear_ratio]), order
+
+
+def expected_rate(spec, model, ratios, order, x, tau, complete: bool):
+    """[q̇; q̈; θ̇; θ̈] of the elastic model on Pinocchio's dynamics (link damping D q̇ added)."""
+    pin = pinocchio()
+    n = spec.n
+    q, dq, theta, dtheta = np.split(x, 4)
+    stiffness = np.array([_value(e, spec) for e in spec.transmission.stiffness])
+    motor_damping = np.array([_value(e, spec) for e in spec.transmission.motor_damping])
+    friction = np.array([_value(link.joint.damping, spec) for link in spec.robot.links])
+    data = model.createData()
+    spring = stiffness * (theta - q)
+    def ours(pinocchio_order):  # Pinocchio's vector in the order [q; φ]
+        return pinocchio_order[order] if pinocchio_order.ndim == 1 else pinocchio_order[np.ix_(order, order)]
+
+    def theirs(ours_order):
+        out = np.empty_like(ours_order)
+        out[order] = ours_order
+        return out
+    if complete:
+        qa, va = theirs(np.concatenate([q, ratios * theta])), theirs(np.concatenate([dq, ratios * dtheta]))
+        mass = pin.crba(model, data, qa)
+        mass = ours(np.triu(mass) + np.triu(mass, 1).T)
+        force = np.concatenate([spring - friction * dq, (tau - spring - motor_damping * dtheta) / ratios])
+        acc = np.linalg.solve(mass, force - ours(pin.nle(model, data, qa, va)))
+        return np.concatenate([dq, acc[:n], dtheta, acc[n:] / ratios])
+    mass = pin.crba(model, data, theirs(q))
+    mass = ours(np.triu(mass) + np.triu(mass, 1).T)
+    ddq = np.linalg.solve(mass, spring - friction * dq - ours(pin.nle(model, data, theirs(q), theirs(dq))))
+    inertia = ratios ** 2 * np.array([_value(e, spec) for e in spec.transmission.rotors.spin_inertia])
+    return np.concatenate([dq, ddq, dtheta, (tau - spring - motor_damping * dtheta) / inertia])
+
+
+def _states(spec, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(STATES):
+        q = rng.uniform(-np.pi, np.pi, spec.n)
+        x = np.concatenate([q, rng.uniform(-3, 3, spec.n), q + rng.uniform(-0.05, 0.05, spec.n),
+                            rng.uniform(-3, 3, spec.n)])
+        yield x, rng.uniform(-20, 20, spec.n)
+
+
+def _worst(model_path: str | object, text: str | None, complete: bool, tmp_path=None, seed=1) -> float:
+    if text is not None:
+        model_path = tmp_path / "model.yaml"
+        model_path.write_text(text, encoding="utf-8")
+    model = built(model_path)
+    spec = model.spec
+    reference, ratios, order = oracle(spec, complete)
+    p = [np.array(model.parameter_defaults)] if spec.runtime_parameters else []
+    rate = model.plant if complete else model.function("dynamics")
+    worst = 0.0
+    for x, tau in _states(spec, seed):
+        ours = np.array(rate(x, tau, *p)).ravel()
+        worst = max(worst, relative_error(ours, expected_rate(spec, reference, ratios, order, x, tau, complete)))
+    return worst
+
+
+def test_complete_plant_is_pinocchio_with_rotor_joints():
+    assert _worst(COMPLETE, None, True) <= 1e-10
+
+
+def test_reduced_model_lumps_rotor_mass_and_transverse_inertia(tmp_path):
+    text = mutate(TEXT, "  coupling: complete ", "  coupling: reduced  ")
+    text = mutate(text, "tracking: {poles: [-25, -25, -25, -25, [-20, 15]]}", "tracking: {poles: [-25, -25, [-20, 15]]}")
+    assert _worst(None, text, False, tmp_path) <= 1e-10
+
+
+def test_complete_model_converges_to_the_reduced_one_with_the_gear_ratio(tmp_path):
+    """n -> inf with n² I_spin = 0.01 kg m² held: the coupling n I_spin = 0.01 / n vanishes; the
+    difference of the two models' accelerations falls like 1/n."""
+    errors = []
+    for ratio in (10, 100, 1000):
+        spin = 0.01 / ratio ** 2
+        text = mutate(TEXT, "    spin_inertia: 1.0e-4 ", f"    spin_inertia: {spin:.6e} ")
+        text = mutate(text, "    gear_ratio: 10\n", f"    gear_ratio: {ratio}\n")
+        complete, reduced = tmp_path / f"complete{ratio}.yaml", tmp_path / f"reduced{ratio}.yaml"
+        complete.write_text(text, encoding="utf-8")
+        reduced.write_text(mutate(mutate(text, "  coupling: complete ", "  coupling: reduced  "),
+                                  "tracking: {poles: [-25, -25, -25, -25, [-20, 15]]}",
+                                  "tracking: {poles: [-25, -25, [-20, 15]]}"), encoding="utf-8")
+        a, b = built(complete), built(reduced)
+        worst = 0.0
+        for x, tau in _states(a.spec, 5):
+            p = [np.array(a.parameter_defaults)]
+            worst = max(worst, relative_error(np.array(a.plant(x, tau, *p)).ravel(),
+                                              np.array(b.function("dynamics")(x, tau, *p)).ravel()))
+        errors.append(worst)
+    assert errors[0] > 1e-3 and errors[1] < errors[0] / 5 and errors[2] < errors[1] / 5, errors
+
+
+@pytest.mark.parametrize("old, new, contains", [
+    ("  coupling: complete ", "  coupling: partial ", ("coupling must be one of reduced, complete",)),
+    ("  motor_damping: [0.05, 0.05]    # N m s/rad\n", "  motor_damping: [0.05, 0.05]\n  motor_inertia: 0.01\n",
+     ("motor_inertia follows from the rotors",)),
+    ("    gear_ratio: 10\n", "    gear_ratio: 0\n", ("gear_ratio must be positive",)),
+])
+def test_bad_rotor_declarations(tmp_path, capsys, old, new, contains):
+    run_bad(tmp_path, capsys, mutate(TEXT, old, new), contains=contains)
+
+
+def test_complete_model_needs_rotors(tmp_path, capsys):
+    text = (ROOT / "models" / "planar2_elastic.yaml").read_text(encoding="utf-8")
+    text = mutate(text, "  motor_damping: [0.05, 0.05]    # N m s/rad\n",
+                  "  motor_damping: [0.05, 0.05]    # N m s/rad\n  coupling: complete\n")
+    run_bad(tmp_path, capsys, text, field="elastic.coupling", contains=("needs the rotors",))
+
+
+def test_reduced_controller_on_the_complete_plant_shows_the_coupling(tmp_path, capsys):
+    """`vsagen simulate planar2_elastic_complete --compare planar2_elastic_reduced`: on the complete
+    plant at 10 kHz the dynamic-feedback controller of the complete model tracks within its bound
+    (measured 5.3e-3 rad over 3 s), the reduced model's controller is off by 3.2 times that."""
+    output = tmp_path / "out"
+    code = main(["simulate", str(COMPLETE), "--compare", str(ROOT / "models" / "planar2_elastic_reduced.yaml"),
+                 "--duration", "2.0", "-o", str(output), "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    ratio = float(out.split("(ratio ")[1].split(")")[0])
+    assert ratio > 2.0, out
+    assert (output / "planar2_elastic_complete_compare.png").stat().st_size > 10_000
+
+
+def test_compare_refuses_another_robot(tmp_path, capsys):
+    code = main(["simulate", str(COMPLETE), "--compare", str(ROOT / "models" / "planar2_vsa.yaml"),
+                 "-o", str(tmp_path / "out"), "--quiet", "--duration", "0.01"])
+    err = capsys.readouterr().err
+    assert code == 2 and "is not a model of the same plant" in err
