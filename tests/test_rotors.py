@@ -14,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy
+import yaml
 from conftest import ROOT, built
-from oracles import pinocchio
+from oracles import pinocchio, robots_dir
 from test_bad_input import mutate, run_bad
 from vsagen.cli import main
 from vsagen.verify.results import relative_error
@@ -186,3 +187,15 @@ def test_compare_refuses_another_robot(tmp_path, capsys):
                  "-o", str(tmp_path / "out"), "--quiet", "--duration", "0.01"])
     err = capsys.readouterr().err
     assert code == 2 and "is not a model of the same plant" in err
+
+
+def test_import_urdf_writes_rotor_placeholders(tmp_path):
+    """`import-urdf --family elastic`: rotors (mass 0, B = 100^2 * 3e-5 = 0.3 kg m^2) and coupling: reduced."""
+    path = tmp_path / "ur5.yaml"
+    assert main(["import-urdf", str(robots_dir() / "ur_description/urdf/ur5_robot.urdf"), "--family", "elastic",
+                 "-o", str(path)]) == 0
+    elastic = yaml.safe_load(path.read_text())["elastic"]
+    assert elastic["coupling"] == "reduced" and set(elastic["rotors"]) == {"mass", "spin_inertia",
+                                                                             "transverse_inertia", "gear_ratio"}
+    spec = built(path).spec
+    assert [_value(b, spec) for b in spec.transmission.motor_inertia] == pytest.approx([0.3] * 6, rel=1e-12)

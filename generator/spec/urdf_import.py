@@ -62,9 +62,14 @@ def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
 FAMILY_SECTIONS = {
     "rigid": [(("PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",),
                {"control": {"computed_torque": {"omega_n": 20, "zeta": 1}}})],
-    "elastic": [(("PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), reflected motor",
-                  "inertia B (kg m^2) and motor damping D_m for your robot (a scalar applies to every joint)."),
-                 {"elastic": {"stiffness": 5000.0, "motor_inertia": 0.3, "motor_damping": 0.0}}),
+    "elastic": [(("PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), motor damping D_m",
+                  "and the rotors for your robot (a scalar applies to every joint): rotor mass (kg), spin and",
+                  "transverse inertia (kg m^2), gear ratio; B = ratio^2 spin_inertia (here 0.3 kg m^2). coupling:",
+                  "complete adds the rotors' spin-link coupling (dynamic feedback linearization)."),
+                 {"elastic": {"stiffness": 5000.0, "motor_damping": 0.0,
+                              "rotors": {"mass": 0.0, "spin_inertia": 3.0e-5, "transverse_inertia": 0.0,
+                                         "gear_ratio": 100},
+                              "coupling": "reduced"}}),
                 (("PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",),
                  {"control": {"tracking": {"poles": [-20, -20, -20, -20]}}})],
 }
