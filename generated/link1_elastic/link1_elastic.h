@@ -75,14 +75,14 @@ extern "C" {
  * outputs: dx[4]
  * operations: 23
  * work: LINK1_ELASTIC_DYNAMICS_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_DYNAMICS_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 344 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DYNAMICS_SZ_ARG 2
 #define LINK1_ELASTIC_DYNAMICS_SZ_RES 1
 #define LINK1_ELASTIC_DYNAMICS_SZ_IW 0
 #define LINK1_ELASTIC_DYNAMICS_SZ_W 2
 #define LINK1_ELASTIC_DYNAMICS_SZ_WORK 6
-#define LINK1_ELASTIC_DYNAMICS_STACK_BOUND 336
+#define LINK1_ELASTIC_DYNAMICS_STACK_BOUND 344
 int link1_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]);
 int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -98,14 +98,14 @@ const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i);
  * outputs: z[4]
  * operations: 24
  * work: LINK1_ELASTIC_PSI_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_PSI_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 304 bytes for the flat call, excluding libm
+ * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_PSI_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_SZ_RES 1
 #define LINK1_ELASTIC_PSI_SZ_IW 0
 #define LINK1_ELASTIC_PSI_SZ_W 2
 #define LINK1_ELASTIC_PSI_SZ_WORK 6
-#define LINK1_ELASTIC_PSI_STACK_BOUND 304
+#define LINK1_ELASTIC_PSI_STACK_BOUND 312
 int link1_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real work[LINK1_ELASTIC_PSI_SZ_WORK]);
 int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -121,14 +121,14 @@ const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i);
  * outputs: x[4]
  * operations: 24
  * work: LINK1_ELASTIC_PSI_INV_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_PSI_INV_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 304 bytes for the flat call, excluding libm
+ * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_PSI_INV_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_INV_SZ_RES 1
 #define LINK1_ELASTIC_PSI_INV_SZ_IW 0
 #define LINK1_ELASTIC_PSI_INV_SZ_W 2
 #define LINK1_ELASTIC_PSI_INV_SZ_WORK 6
-#define LINK1_ELASTIC_PSI_INV_STACK_BOUND 304
+#define LINK1_ELASTIC_PSI_INV_STACK_BOUND 312
 int link1_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]);
 int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -144,14 +144,14 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[1]
  * operations: 26
  * work: LINK1_ELASTIC_ALPHA_SZ_W = 4 reals (32 bytes, ABI), LINK1_ELASTIC_ALPHA_SZ_WORK = 5 reals (40 bytes, flat)
- * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 336 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_ALPHA_SZ_ARG 1
 #define LINK1_ELASTIC_ALPHA_SZ_RES 1
 #define LINK1_ELASTIC_ALPHA_SZ_IW 0
 #define LINK1_ELASTIC_ALPHA_SZ_W 4
 #define LINK1_ELASTIC_ALPHA_SZ_WORK 5
-#define LINK1_ELASTIC_ALPHA_STACK_BOUND 320
+#define LINK1_ELASTIC_ALPHA_STACK_BOUND 336
 int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]);
 int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -190,14 +190,14 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i);
  * outputs: tau[1]
  * operations: 30
  * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W = 4 reals (32 bytes, ABI), LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 5 reals (40 bytes, flat)
- * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 368 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W 4
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 5
-#define LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 352
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 368
 int link1_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int link1_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -213,14 +213,14 @@ const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i);
  * outputs: theta_d[1], dtheta_d[1], ddtheta_d[1], tau_d[1]
  * operations: 37
  * work: LINK1_ELASTIC_FEEDFORWARD_SZ_W = 5 reals (40 bytes, ABI), LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 9 reals (72 bytes, flat)
- * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 456 bytes for the flat call, excluding libm
+ * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 472 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_IW 0
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_W 5
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_WORK 9
-#define LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND 456
+#define LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND 472
 int link1_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1], casadi_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -236,14 +236,14 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
  * outputs: tau[1]
  * operations: 57
  * work: LINK1_ELASTIC_CONTROLLER_SZ_W = 7 reals (56 bytes, ABI), LINK1_ELASTIC_CONTROLLER_SZ_WORK = 8 reals (64 bytes, flat)
- * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 528 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_CONTROLLER_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_SZ_RES 1
 #define LINK1_ELASTIC_CONTROLLER_SZ_IW 0
 #define LINK1_ELASTIC_CONTROLLER_SZ_W 7
 #define LINK1_ELASTIC_CONTROLLER_SZ_WORK 8
-#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 504
+#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 528
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
 int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -75,14 +75,14 @@ extern "C" {
  * outputs: dx[28]
  * operations: 2599
  * work: PANDA_ELASTIC_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_DYNAMICS_SZ_WORK = 146 reals (1168 bytes, flat)
- * stack: at most PANDA_ELASTIC_DYNAMICS_STACK_BOUND = 1744 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_DYNAMICS_STACK_BOUND = 2216 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_DYNAMICS_SZ_RES 1
 #define PANDA_ELASTIC_DYNAMICS_SZ_IW 0
 #define PANDA_ELASTIC_DYNAMICS_SZ_W 118
 #define PANDA_ELASTIC_DYNAMICS_SZ_WORK 146
-#define PANDA_ELASTIC_DYNAMICS_STACK_BOUND 1744
+#define PANDA_ELASTIC_DYNAMICS_STACK_BOUND 2216
 int panda_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_DYNAMICS_SZ_WORK]);
 int panda_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -98,14 +98,14 @@ const casadi_int* panda_elastic_dynamics_sparsity_out(casadi_int i);
  * outputs: z[28]
  * operations: 4481
  * work: PANDA_ELASTIC_PSI_SZ_W = 311 reals (2488 bytes, ABI), PANDA_ELASTIC_PSI_SZ_WORK = 339 reals (2712 bytes, flat)
- * stack: at most PANDA_ELASTIC_PSI_STACK_BOUND = 3160 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_PSI_STACK_BOUND = 4400 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_PSI_SZ_RES 1
 #define PANDA_ELASTIC_PSI_SZ_IW 0
 #define PANDA_ELASTIC_PSI_SZ_W 311
 #define PANDA_ELASTIC_PSI_SZ_WORK 339
-#define PANDA_ELASTIC_PSI_STACK_BOUND 3160
+#define PANDA_ELASTIC_PSI_STACK_BOUND 4400
 int panda_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_PSI_SZ_WORK]);
 int panda_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -121,14 +121,14 @@ const casadi_int* panda_elastic_psi_sparsity_out(casadi_int i);
  * outputs: x[28]
  * operations: 2542
  * work: PANDA_ELASTIC_PSI_INV_SZ_W = 206 reals (1648 bytes, ABI), PANDA_ELASTIC_PSI_INV_SZ_WORK = 234 reals (1872 bytes, flat)
- * stack: at most PANDA_ELASTIC_PSI_INV_STACK_BOUND = 2320 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_PSI_INV_STACK_BOUND = 3144 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_PSI_INV_SZ_IW 0
 #define PANDA_ELASTIC_PSI_INV_SZ_W 206
 #define PANDA_ELASTIC_PSI_INV_SZ_WORK 234
-#define PANDA_ELASTIC_PSI_INV_STACK_BOUND 2320
+#define PANDA_ELASTIC_PSI_INV_STACK_BOUND 3144
 int panda_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_ELASTIC_PSI_INV_SZ_WORK]);
 int panda_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -144,14 +144,14 @@ const casadi_int* panda_elastic_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[7]
  * operations: 6991
  * work: PANDA_ELASTIC_ALPHA_SZ_W = 421 reals (3368 bytes, ABI), PANDA_ELASTIC_ALPHA_SZ_WORK = 428 reals (3424 bytes, flat)
- * stack: at most PANDA_ELASTIC_ALPHA_STACK_BOUND = 4040 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_ALPHA_STACK_BOUND = 5720 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_ALPHA_SZ_W 421
 #define PANDA_ELASTIC_ALPHA_SZ_WORK 428
-#define PANDA_ELASTIC_ALPHA_STACK_BOUND 4040
+#define PANDA_ELASTIC_ALPHA_STACK_BOUND 5720
 int panda_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_ALPHA_SZ_WORK]);
 int panda_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -167,14 +167,14 @@ const casadi_int* panda_elastic_alpha_sparsity_out(casadi_int i);
  * outputs: Q[7x7]
  * operations: 1887
  * work: PANDA_ELASTIC_DECOUPLING_SZ_W = 98 reals (784 bytes, ABI), PANDA_ELASTIC_DECOUPLING_SZ_WORK = 147 reals (1176 bytes, flat)
- * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 1456 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 1848 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_DECOUPLING_SZ_W 98
 #define PANDA_ELASTIC_DECOUPLING_SZ_WORK 147
-#define PANDA_ELASTIC_DECOUPLING_STACK_BOUND 1456
+#define PANDA_ELASTIC_DECOUPLING_STACK_BOUND 1848
 int panda_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_DECOUPLING_SZ_WORK]);
 int panda_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -190,14 +190,14 @@ const casadi_int* panda_elastic_decoupling_sparsity_out(casadi_int i);
  * outputs: tau[7]
  * operations: 7105
  * work: PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W = 447 reals (3576 bytes, ABI), PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 454 reals (3632 bytes, flat)
- * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4376 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 6160 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W 447
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 454
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4376
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 6160
 int panda_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -213,14 +213,14 @@ const casadi_int* panda_elastic_linearizing_control_sparsity_out(casadi_int i);
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 4500
  * work: PANDA_ELASTIC_FEEDFORWARD_SZ_W = 337 reals (2696 bytes, ABI), PANDA_ELASTIC_FEEDFORWARD_SZ_WORK = 365 reals (2920 bytes, flat)
- * stack: at most PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND = 3592 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_IW 0
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_W 337
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_WORK 365
-#define PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND 3592
+#define PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND 4936
 int panda_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -236,14 +236,14 @@ const casadi_int* panda_elastic_feedforward_sparsity_out(casadi_int i);
  * outputs: tau[7]
  * operations: 7221
  * work: PANDA_ELASTIC_CONTROLLER_SZ_W = 449 reals (3592 bytes, ABI), PANDA_ELASTIC_CONTROLLER_SZ_WORK = 456 reals (3648 bytes, flat)
- * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 4904 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 6696 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_CONTROLLER_SZ_W 449
 #define PANDA_ELASTIC_CONTROLLER_SZ_WORK 456
-#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 4904
+#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 6696
 int panda_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_SZ_WORK]);
 int panda_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -259,14 +259,14 @@ const casadi_int* panda_elastic_controller_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 162
  * work: PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_IW 0
 #define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_W 23
 #define PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND 536
+#define PANDA_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND 624
 int panda_elastic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_elastic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -282,14 +282,14 @@ const casadi_int* panda_elastic_forward_kinematics_sparsity_out(casadi_int i);
  * outputs: J[6x7]
  * operations: 228
  * work: PANDA_ELASTIC_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_ELASTIC_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_ELASTIC_JACOBIAN_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_JACOBIAN_SZ_RES 1
 #define PANDA_ELASTIC_JACOBIAN_SZ_IW 0
 #define PANDA_ELASTIC_JACOBIAN_SZ_W 35
 #define PANDA_ELASTIC_JACOBIAN_SZ_WORK 77
-#define PANDA_ELASTIC_JACOBIAN_STACK_BOUND 616
+#define PANDA_ELASTIC_JACOBIAN_STACK_BOUND 752
 int panda_elastic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_JACOBIAN_SZ_WORK]);
 int panda_elastic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -80,14 +80,14 @@ extern "C" {
  * outputs: dx[28]
  * operations: 2599
  * work: PANDA_ELASTIC_TASK_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK = 146 reals (1168 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND = 1744 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND = 2216 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_IW 0
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_W 118
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK 146
-#define PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND 1744
+#define PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND 2216
 int panda_elastic_task_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK]);
 int panda_elastic_task_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -103,14 +103,14 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
  * outputs: z[28]
  * operations: 5882
  * work: PANDA_ELASTIC_TASK_PSI_SZ_W = 399 reals (3192 bytes, ABI), PANDA_ELASTIC_TASK_PSI_SZ_WORK = 427 reals (3416 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 3864 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 5456 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_W 399
 #define PANDA_ELASTIC_TASK_PSI_SZ_WORK 427
-#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 3864
+#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 5456
 int panda_elastic_task_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]);
 int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -126,14 +126,14 @@ const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i);
  * outputs: x[28]
  * operations: 13036
  * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_W = 341 reals (2728 bytes, ABI), PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 369 reals (2952 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 3528 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 4888 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_W 341
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK 369
-#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 3528
+#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 4888
 int panda_elastic_task_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q_guess[7], casadi_real x[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]);
 int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -149,14 +149,14 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[7]
  * operations: 9395
  * work: PANDA_ELASTIC_TASK_ALPHA_SZ_W = 461 reals (3688 bytes, ABI), PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 468 reals (3744 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 4360 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 6200 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_W 461
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 468
-#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 4360
+#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 6200
 int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
 int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -172,14 +172,14 @@ const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i);
  * outputs: Q[7x7]
  * operations: 2448
  * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_W = 102 reals (816 bytes, ABI), PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 151 reals (1208 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 1488 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 1896 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_W 102
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK 151
-#define PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND 1488
+#define PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND 1896
 int panda_elastic_task_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK]);
 int panda_elastic_task_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -195,14 +195,14 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
  * outputs: tau[7]
  * operations: 9756
  * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W = 495 reals (3960 bytes, ABI), PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 502 reals (4016 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 4760 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 6736 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 495
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 502
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 4760
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 6736
 int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,14 +218,14 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int
  * outputs: q_d[7], dq_d[7], theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 16489
  * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W = 630 reals (5040 bytes, ABI), PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 672 reals (5376 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 6176 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 8696 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_RES 6
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_IW 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W 630
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK 672
-#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 6176
+#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 8696
 int panda_elastic_task_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], const casadi_real q_guess[7], casadi_real q_d[7], casadi_real dq_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -241,14 +241,14 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
  * outputs: tau[7]
  * operations: 10303
  * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_W = 510 reals (4080 bytes, ABI), PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 517 reals (4136 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 5472 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7512 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 510
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 517
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 5472
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7512
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -264,14 +264,14 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 162
  * work: PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_IW 0
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_W 23
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND 536
+#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND 624
 int panda_elastic_task_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_elastic_task_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -287,14 +287,14 @@ const casadi_int* panda_elastic_task_forward_kinematics_sparsity_out(casadi_int 
  * outputs: J[6x7]
  * operations: 228
  * work: PANDA_ELASTIC_TASK_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * stack: at most PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_RES 1
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_IW 0
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_W 35
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK 77
-#define PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND 616
+#define PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND 752
 int panda_elastic_task_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK]);
 int panda_elastic_task_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -68,14 +68,14 @@ extern "C" {
  * outputs: dx[14]
  * operations: 2614
  * work: PANDA_RIGID_DYNAMICS_SZ_W = 143 reals (1144 bytes, ABI), PANDA_RIGID_DYNAMICS_SZ_WORK = 157 reals (1256 bytes, flat)
- * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1720 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 2288 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_SZ_W 143
 #define PANDA_RIGID_DYNAMICS_SZ_WORK 157
-#define PANDA_RIGID_DYNAMICS_STACK_BOUND 1720
+#define PANDA_RIGID_DYNAMICS_STACK_BOUND 2288
 int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
 int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -91,14 +91,14 @@ const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
  * outputs: M[7x7]
  * operations: 1268
  * work: PANDA_RIGID_MASS_MATRIX_SZ_W = 98 reals (784 bytes, ABI), PANDA_RIGID_MASS_MATRIX_SZ_WORK = 147 reals (1176 bytes, flat)
- * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1120 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1512 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_IW 0
 #define PANDA_RIGID_MASS_MATRIX_SZ_W 98
 #define PANDA_RIGID_MASS_MATRIX_SZ_WORK 147
-#define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1120
+#define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1512
 int panda_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casadi_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]);
 int panda_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -114,14 +114,14 @@ const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i);
  * outputs: N[7]
  * operations: 1101
  * work: PANDA_RIGID_BIAS_SZ_W = 115 reals (920 bytes, ABI), PANDA_RIGID_BIAS_SZ_WORK = 122 reals (976 bytes, flat)
- * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1384 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1840 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_BIAS_SZ_ARG 2
 #define PANDA_RIGID_BIAS_SZ_RES 1
 #define PANDA_RIGID_BIAS_SZ_IW 0
 #define PANDA_RIGID_BIAS_SZ_W 115
 #define PANDA_RIGID_BIAS_SZ_WORK 122
-#define PANDA_RIGID_BIAS_STACK_BOUND 1384
+#define PANDA_RIGID_BIAS_STACK_BOUND 1840
 int panda_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real N[7], casadi_real work[PANDA_RIGID_BIAS_SZ_WORK]);
 int panda_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -137,14 +137,14 @@ const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i);
  * outputs: g[7]
  * operations: 293
  * work: PANDA_RIGID_GRAVITY_SZ_W = 36 reals (288 bytes, ABI), PANDA_RIGID_GRAVITY_SZ_WORK = 43 reals (344 bytes, flat)
- * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_GRAVITY_SZ_ARG 1
 #define PANDA_RIGID_GRAVITY_SZ_RES 1
 #define PANDA_RIGID_GRAVITY_SZ_IW 0
 #define PANDA_RIGID_GRAVITY_SZ_W 36
 #define PANDA_RIGID_GRAVITY_SZ_WORK 43
-#define PANDA_RIGID_GRAVITY_STACK_BOUND 624
+#define PANDA_RIGID_GRAVITY_STACK_BOUND 768
 int panda_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_real work[PANDA_RIGID_GRAVITY_SZ_WORK]);
 int panda_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -160,14 +160,14 @@ const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
  * outputs: C[7x7]
  * operations: 6920
  * work: PANDA_RIGID_CORIOLIS_SZ_W = 454 reals (3632 bytes, ABI), PANDA_RIGID_CORIOLIS_SZ_WORK = 503 reals (4024 bytes, flat)
- * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 4096 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 5912 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_CORIOLIS_SZ_ARG 2
 #define PANDA_RIGID_CORIOLIS_SZ_RES 1
 #define PANDA_RIGID_CORIOLIS_SZ_IW 0
 #define PANDA_RIGID_CORIOLIS_SZ_W 454
 #define PANDA_RIGID_CORIOLIS_SZ_WORK 503
-#define PANDA_RIGID_CORIOLIS_STACK_BOUND 4096
+#define PANDA_RIGID_CORIOLIS_STACK_BOUND 5912
 int panda_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real C[49], casadi_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]);
 int panda_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -183,14 +183,14 @@ const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i);
  * outputs: tau[7]
  * operations: 1134
  * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_W = 120 reals (960 bytes, ABI), PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 127 reals (1016 bytes, flat)
- * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1552 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 2032 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_W 120
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK 127
-#define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 1552
+#define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 2032
 int panda_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real ddq[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int panda_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,14 +206,14 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * outputs: ddq[7]
  * operations: 2607
  * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_W = 143 reals (1144 bytes, ABI), PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 150 reals (1200 bytes, flat)
- * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 1736 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2304 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 143
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 150
-#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 1736
+#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 2304
 int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -229,14 +229,14 @@ const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i);
  * outputs: tau[7]
  * operations: 1193
  * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_W = 121 reals (968 bytes, ABI), PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 128 reals (1024 bytes, flat)
- * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 2296 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_IW 0
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_W 121
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK 128
-#define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 1816
+#define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 2296
 int panda_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]);
 int panda_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -252,14 +252,14 @@ const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 162
  * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_IW 0
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_W 23
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND 536
+#define PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND 624
 int panda_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -275,14 +275,14 @@ const casadi_int* panda_rigid_forward_kinematics_sparsity_out(casadi_int i);
  * outputs: J[6x7]
  * operations: 228
  * work: PANDA_RIGID_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_RIGID_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_JACOBIAN_SZ_ARG 1
 #define PANDA_RIGID_JACOBIAN_SZ_RES 1
 #define PANDA_RIGID_JACOBIAN_SZ_IW 0
 #define PANDA_RIGID_JACOBIAN_SZ_W 35
 #define PANDA_RIGID_JACOBIAN_SZ_WORK 77
-#define PANDA_RIGID_JACOBIAN_STACK_BOUND 616
+#define PANDA_RIGID_JACOBIAN_STACK_BOUND 752
 int panda_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_RIGID_JACOBIAN_SZ_WORK]);
 int panda_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

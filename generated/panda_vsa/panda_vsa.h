@@ -87,14 +87,14 @@ extern "C" {
  * outputs: dx[42]
  * operations: 2621
  * work: PANDA_VSA_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_VSA_DYNAMICS_SZ_WORK = 160 reals (1280 bytes, flat)
- * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2080 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2552 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_SZ_ARG 2
 #define PANDA_VSA_DYNAMICS_SZ_RES 1
 #define PANDA_VSA_DYNAMICS_SZ_IW 0
 #define PANDA_VSA_DYNAMICS_SZ_W 118
 #define PANDA_VSA_DYNAMICS_SZ_WORK 160
-#define PANDA_VSA_DYNAMICS_STACK_BOUND 2080
+#define PANDA_VSA_DYNAMICS_STACK_BOUND 2552
 int panda_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_dynamics_flat(const casadi_real x[42], const casadi_real u[14], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_SZ_WORK]);
 int panda_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -110,14 +110,14 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
  * outputs: z[42]
  * operations: 4520
  * work: PANDA_VSA_PSI_SZ_W = 317 reals (2536 bytes, ABI), PANDA_VSA_PSI_SZ_WORK = 359 reals (2872 bytes, flat)
- * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3432 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_PSI_STACK_BOUND = 4696 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
 #define PANDA_VSA_PSI_SZ_RES 1
 #define PANDA_VSA_PSI_SZ_IW 0
 #define PANDA_VSA_PSI_SZ_W 317
 #define PANDA_VSA_PSI_SZ_WORK 359
-#define PANDA_VSA_PSI_STACK_BOUND 3432
+#define PANDA_VSA_PSI_STACK_BOUND 4696
 int panda_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real work[PANDA_VSA_PSI_SZ_WORK]);
 int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -133,14 +133,14 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
  * outputs: x[42]
  * operations: 2581
  * work: PANDA_VSA_PSI_INV_SZ_W = 213 reals (1704 bytes, ABI), PANDA_VSA_PSI_INV_SZ_WORK = 255 reals (2040 bytes, flat)
- * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 2600 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3448 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
 #define PANDA_VSA_PSI_INV_SZ_IW 0
 #define PANDA_VSA_PSI_INV_SZ_W 213
 #define PANDA_VSA_PSI_INV_SZ_WORK 255
-#define PANDA_VSA_PSI_INV_STACK_BOUND 2600
+#define PANDA_VSA_PSI_INV_STACK_BOUND 3448
 int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
 int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -156,14 +156,14 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[14]
  * operations: 7040
  * work: PANDA_VSA_ALPHA_SZ_W = 427 reals (3416 bytes, ABI), PANDA_VSA_ALPHA_SZ_WORK = 441 reals (3528 bytes, flat)
- * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 4312 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 6016 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
 #define PANDA_VSA_ALPHA_SZ_IW 0
 #define PANDA_VSA_ALPHA_SZ_W 427
 #define PANDA_VSA_ALPHA_SZ_WORK 441
-#define PANDA_VSA_ALPHA_STACK_BOUND 4312
+#define PANDA_VSA_ALPHA_STACK_BOUND 6016
 int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]);
 int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -179,14 +179,14 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
  * outputs: Q[14x14]
  * operations: 2495
  * work: PANDA_VSA_DECOUPLING_SZ_W = 99 reals (792 bytes, ABI), PANDA_VSA_DECOUPLING_SZ_WORK = 295 reals (2360 bytes, flat)
- * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 2080 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_DECOUPLING_SZ_RES 1
 #define PANDA_VSA_DECOUPLING_SZ_IW 0
 #define PANDA_VSA_DECOUPLING_SZ_W 99
 #define PANDA_VSA_DECOUPLING_SZ_WORK 295
-#define PANDA_VSA_DECOUPLING_STACK_BOUND 1688
+#define PANDA_VSA_DECOUPLING_STACK_BOUND 2080
 int panda_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casadi_real work[PANDA_VSA_DECOUPLING_SZ_WORK]);
 int panda_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -202,14 +202,14 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
  * outputs: u[14]
  * operations: 7186
  * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_W = 453 reals (3624 bytes, ABI), PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 467 reals (3736 bytes, flat)
- * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 4760 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6568 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 453
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 467
-#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 4760
+#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6568
 int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -225,14 +225,14 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
  * operations: 4567
  * work: PANDA_VSA_FEEDFORWARD_SZ_W = 346 reals (2768 bytes, ABI), PANDA_VSA_FEEDFORWARD_SZ_WORK = 374 reals (2992 bytes, flat)
- * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 4048 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5432 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
 #define PANDA_VSA_FEEDFORWARD_SZ_IW 0
 #define PANDA_VSA_FEEDFORWARD_SZ_W 346
 #define PANDA_VSA_FEEDFORWARD_SZ_WORK 374
-#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 4048
+#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 5432
 int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
 int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -248,14 +248,14 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
  * outputs: u[14]
  * operations: 7360
  * work: PANDA_VSA_CONTROLLER_SZ_W = 456 reals (3648 bytes, ABI), PANDA_VSA_CONTROLLER_SZ_WORK = 470 reals (3760 bytes, flat)
- * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 5568 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 7392 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_SZ_W 456
 #define PANDA_VSA_CONTROLLER_SZ_WORK 470
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 5568
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 7392
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -294,14 +294,14 @@ const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i);
  * outputs: u[14], xi_next[14]
  * operations: 145
  * work: PANDA_VSA_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1216 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1232 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_RES 2
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_IW 0
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_W 4
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_WORK 32
-#define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 1216
+#define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 1232
 int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w[14], const casadi_real dt[1], casadi_real u[14], casadi_real xi_next[14], casadi_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]);
 int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -317,14 +317,14 @@ const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 162
  * work: PANDA_VSA_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_IW 0
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_W 23
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND 536
+#define PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND 624
 int panda_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -340,14 +340,14 @@ const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i);
  * outputs: J[6x7]
  * operations: 228
  * work: PANDA_VSA_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_VSA_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_JACOBIAN_SZ_ARG 1
 #define PANDA_VSA_JACOBIAN_SZ_RES 1
 #define PANDA_VSA_JACOBIAN_SZ_IW 0
 #define PANDA_VSA_JACOBIAN_SZ_W 35
 #define PANDA_VSA_JACOBIAN_SZ_WORK 77
-#define PANDA_VSA_JACOBIAN_STACK_BOUND 616
+#define PANDA_VSA_JACOBIAN_STACK_BOUND 752
 int panda_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_VSA_JACOBIAN_SZ_WORK]);
 int panda_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -81,14 +81,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 170
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_W = 20 reals (160 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND = 688 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_W 20
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND 688
+#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND 768
 int planar2_antagonistic_cubic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_cubic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -104,14 +104,14 @@ const casadi_int* planar2_antagonistic_cubic_dynamics_sparsity_out(casadi_int i)
  * outputs: dx[12]
  * operations: 172
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 848 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_W 23
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK 35
-#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND 760
+#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND 848
 int planar2_antagonistic_cubic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_cubic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -127,14 +127,14 @@ const casadi_int* planar2_antagonistic_cubic_dynamics_load_sparsity_out(casadi_i
  * outputs: sigma[2]
  * operations: 16
  * work: PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_WORK = 4 reals (32 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_STACK_BOUND = 464 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_STACK_BOUND = 472 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_W 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_STACK_BOUND 464
+#define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_STACK_BOUND 472
 int planar2_antagonistic_cubic_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_WORK]);
 int planar2_antagonistic_cubic_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -150,14 +150,14 @@ const casadi_int* planar2_antagonistic_cubic_stiffness_sparsity_out(casadi_int i
  * outputs: z[12]
  * operations: 267
  * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_W = 46 reals (368 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK = 58 reals (464 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 1000 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_W 46
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK 58
-#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND 816
+#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND 1000
 int planar2_antagonistic_cubic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK]);
 int planar2_antagonistic_cubic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -173,14 +173,14 @@ const casadi_int* planar2_antagonistic_cubic_psi_sparsity_out(casadi_int i);
  * outputs: alpha[4]
  * operations: 520
  * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_W = 80 reals (640 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK = 84 reals (672 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1088 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1408 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_W 80
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK 84
-#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND 1088
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND 1408
 int planar2_antagonistic_cubic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK]);
 int planar2_antagonistic_cubic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -196,14 +196,14 @@ const casadi_int* planar2_antagonistic_cubic_alpha_sparsity_out(casadi_int i);
  * outputs: Q[4x4]
  * operations: 94
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK = 23 reals (184 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND = 528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_W 7
 #define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK 23
-#define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND 504
+#define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND 528
 int planar2_antagonistic_cubic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_cubic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -219,14 +219,14 @@ const casadi_int* planar2_antagonistic_cubic_decoupling_sparsity_out(casadi_int 
  * outputs: u[4]
  * operations: 571
  * work: PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_W = 83 reals (664 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 87 reals (696 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1192 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1520 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_W 83
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK 87
-#define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND 1192
+#define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND 1520
 int planar2_antagonistic_cubic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_cubic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -242,14 +242,14 @@ const casadi_int* planar2_antagonistic_cubic_linearizing_control_sparsity_out(ca
  * outputs: u[4]
  * operations: 625
  * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_W = 85 reals (680 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 89 reals (712 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 1512 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 1848 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_W 85
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK 89
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 1512
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 1848
 int planar2_antagonistic_cubic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_cubic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,14 +265,14 @@ const casadi_int* planar2_antagonistic_cubic_controller_sparsity_out(casadi_int 
  * outputs: p_hat[2]
  * operations: 34
  * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND = 512 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND 512
+#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND 544
 int planar2_antagonistic_cubic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_cubic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -288,14 +288,14 @@ const casadi_int* planar2_antagonistic_cubic_observer_init_sparsity_out(casadi_i
  * outputs: p_hat_next[2], tau_ext_hat[2]
  * operations: 157
  * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_W = 21 reals (168 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 25 reals (200 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_W 21
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK 25
-#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND 760
+#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND 840
 int planar2_antagonistic_cubic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[2], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[2], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_cubic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -311,14 +311,14 @@ const casadi_int* planar2_antagonistic_cubic_observer_step_sparsity_out(casadi_i
  * outputs: x[12]
  * operations: 216
  * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK = 46 reals (368 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_W 34
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK 46
-#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND 720
+#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND 856
 int planar2_antagonistic_cubic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_cubic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -334,14 +334,14 @@ const casadi_int* planar2_antagonistic_cubic_psi_inv_sparsity_out(casadi_int i);
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 448
  * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_W = 62 reals (496 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK = 74 reals (592 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1200 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1448 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_W 62
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK 74
-#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND 1200
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND 1448
 int planar2_antagonistic_cubic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_cubic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -357,14 +357,14 @@ const casadi_int* planar2_antagonistic_cubic_feedforward_sparsity_out(casadi_int
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_antagonistic_cubic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_cubic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

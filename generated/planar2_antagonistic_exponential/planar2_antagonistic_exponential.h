@@ -81,14 +81,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 172
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W = 20 reals (160 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 688 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W 20
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 688
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 768
 int planar2_antagonistic_exponential_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -104,14 +104,14 @@ const casadi_int* planar2_antagonistic_exponential_dynamics_sparsity_out(casadi_
  * outputs: dx[12]
  * operations: 174
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 848 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W 23
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK 35
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 760
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 848
 int planar2_antagonistic_exponential_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -127,14 +127,14 @@ const casadi_int* planar2_antagonistic_exponential_dynamics_load_sparsity_out(ca
  * outputs: sigma[2]
  * operations: 21
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK = 4 reals (32 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND = 464 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND = 472 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_W 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND 464
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND 472
 int planar2_antagonistic_exponential_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]);
 int planar2_antagonistic_exponential_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -150,14 +150,14 @@ const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_out(casadi
  * outputs: z[12]
  * operations: 279
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 64 reals (512 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1072 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W 52
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK 64
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 864
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1072
 int planar2_antagonistic_exponential_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -173,14 +173,14 @@ const casadi_int* planar2_antagonistic_exponential_psi_sparsity_out(casadi_int i
  * outputs: alpha[4]
  * operations: 553
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W = 90 reals (720 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 94 reals (752 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1168 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W 90
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK 94
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1168
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1528
 int planar2_antagonistic_exponential_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]);
 int planar2_antagonistic_exponential_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -196,14 +196,14 @@ const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_out(casadi_int
  * outputs: Q[4x4]
  * operations: 104
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_W = 11 reals (88 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 27 reals (216 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 576 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_W 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK 27
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 536
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 576
 int planar2_antagonistic_exponential_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_exponential_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -219,14 +219,14 @@ const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_out(casad
  * outputs: u[4]
  * operations: 620
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W = 95 reals (760 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 99 reals (792 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1288 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1664 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W 95
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK 99
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1288
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1664
 int planar2_antagonistic_exponential_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_exponential_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -242,14 +242,14 @@ const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_
  * outputs: u[4]
  * operations: 682
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W = 96 reals (768 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 100 reals (800 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 1600 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 1984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W 96
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK 100
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 1600
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 1984
 int planar2_antagonistic_exponential_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,14 +265,14 @@ const casadi_int* planar2_antagonistic_exponential_controller_sparsity_out(casad
  * outputs: p_hat[2]
  * operations: 34
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 512 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 512
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 544
 int planar2_antagonistic_exponential_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -288,14 +288,14 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(ca
  * outputs: p_hat_next[2], tau_ext_hat[2]
  * operations: 154
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W = 21 reals (168 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 25 reals (200 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 21
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 25
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 760
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 840
 int planar2_antagonistic_exponential_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[2], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[2], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -311,14 +311,14 @@ const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_out(ca
  * outputs: x[12]
  * operations: 239
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK = 46 reals (368 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_W 34
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK 46
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 720
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 856
 int planar2_antagonistic_exponential_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -334,14 +334,14 @@ const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(casadi_i
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 511
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W = 78 reals (624 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 90 reals (720 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1328 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1640 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W 78
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK 90
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1328
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1640
 int planar2_antagonistic_exponential_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_exponential_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -357,14 +357,14 @@ const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_out(casa
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_antagonistic_exponential_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_exponential_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -81,14 +81,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 158
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_W 18
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK 30
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND 672
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND 744
 int planar2_antagonistic_quadratic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_quadratic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -104,14 +104,14 @@ const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(casadi_in
  * outputs: dx[12]
  * operations: 160
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_W = 21 reals (168 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 33 reals (264 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 744 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_W 21
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK 33
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND 744
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND 824
 int planar2_antagonistic_quadratic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_quadratic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -150,14 +150,14 @@ const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(casadi_i
  * outputs: z[12]
  * operations: 253
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_W = 46 reals (368 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK = 58 reals (464 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND = 1000 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_W 46
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK 58
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND 816
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND 1000
 int planar2_antagonistic_quadratic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]);
 int planar2_antagonistic_quadratic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -173,14 +173,14 @@ const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_out(casadi_int i);
  * outputs: alpha[4]
  * operations: 492
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_W = 78 reals (624 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK = 82 reals (656 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND = 1072 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND = 1384 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_W 78
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK 82
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND 1072
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND 1384
 int planar2_antagonistic_quadratic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]);
 int planar2_antagonistic_quadratic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -196,14 +196,14 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_out(casadi_int i
  * outputs: Q[4x4]
  * operations: 84
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK = 23 reals (184 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND = 528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_W 7
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK 23
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND 504
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND 528
 int planar2_antagonistic_quadratic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_quadratic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -219,14 +219,14 @@ const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_
  * outputs: u[4]
  * operations: 539
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_W = 80 reals (640 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK = 84 reals (672 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND = 1168 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_W 80
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK 84
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND 1168
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND 1488
 int planar2_antagonistic_quadratic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_quadratic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -242,14 +242,14 @@ const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_ou
  * outputs: u[4]
  * operations: 593
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 86 reals (688 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 1488 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W 82
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK 86
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND 1488
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND 1816
 int planar2_antagonistic_quadratic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_quadratic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,14 +265,14 @@ const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_out(casadi_
  * outputs: p_hat[2]
  * operations: 34
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND = 512 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND 512
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND 544
 int planar2_antagonistic_quadratic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_quadratic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -288,14 +288,14 @@ const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casa
  * outputs: p_hat_next[2], tau_ext_hat[2]
  * operations: 151
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_W = 21 reals (168 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK = 25 reals (200 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_W 21
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK 25
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND 760
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND 840
 int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[2], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[2], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -311,14 +311,14 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casa
  * outputs: x[12]
  * operations: 201
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK = 46 reals (368 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND = 856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_W 34
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK 46
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND 720
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND 856
 int planar2_antagonistic_quadratic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_quadratic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -334,14 +334,14 @@ const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(casadi_int
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 404
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_W = 58 reals (464 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK = 70 reals (560 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND = 1168 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND = 1400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_W 58
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK 70
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND 1168
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND 1400
 int planar2_antagonistic_quadratic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_quadratic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -357,14 +357,14 @@ const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_out(casadi
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_antagonistic_quadratic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_quadratic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -80,14 +80,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 185
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_W = 20 reals (160 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND = 688 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_W 20
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND 688
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND 768
 int planar2_antagonistic_viscous_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_viscous_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -103,14 +103,14 @@ const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_out(casadi_int 
  * outputs: dx[12]
  * operations: 187
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 848 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W 23
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK 35
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 760
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 848
 int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -126,14 +126,14 @@ const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_out(casadi
  * outputs: sigma[2]
  * operations: 21
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK = 4 reals (32 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND = 464 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND = 472 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_W 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND 464
+#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND 472
 int planar2_antagonistic_viscous_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK]);
 int planar2_antagonistic_viscous_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -149,14 +149,14 @@ const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_out(casadi_int
  * outputs: z[10]
  * operations: 156
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_W = 22 reals (176 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND = 712 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_W 22
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND 624
+#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND 712
 int planar2_antagonistic_viscous_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[10], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK]);
 int planar2_antagonistic_viscous_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -172,14 +172,14 @@ const casadi_int* planar2_antagonistic_viscous_psi_sparsity_out(casadi_int i);
  * outputs: alpha[4]
  * operations: 333
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK = 60 reals (480 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 896 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 1120 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_W 56
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK 60
-#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 896
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 1120
 int planar2_antagonistic_viscous_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]);
 int planar2_antagonistic_viscous_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -195,14 +195,14 @@ const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_out(casadi_int i);
  * outputs: Q[4x4]
  * operations: 85
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK = 22 reals (176 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND = 496 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND = 520 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_W 6
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK 22
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND 496
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND 520
 int planar2_antagonistic_viscous_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_viscous_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,14 +218,14 @@ const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_in
  * outputs: u[4]
  * operations: 385
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_W = 58 reals (464 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 62 reals (496 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 992 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_W 58
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK 62
-#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 992
+#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 1224
 int planar2_antagonistic_viscous_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_viscous_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -241,14 +241,14 @@ const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(
  * outputs: u[4]
  * operations: 438
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_W = 59 reals (472 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK = 63 reals (504 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1256 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_W 59
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK 63
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1256
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1488
 int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -264,14 +264,14 @@ const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_in
  * outputs: p_hat[2]
  * operations: 34
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 512 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND 512
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND 544
 int planar2_antagonistic_viscous_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_viscous_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -287,14 +287,14 @@ const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi
  * outputs: p_hat_next[2], tau_ext_hat[2]
  * operations: 163
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W = 21 reals (168 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 25 reals (200 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W 21
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK 25
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 760
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 840
 int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[2], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[2], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_viscous_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -310,14 +310,14 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_antagonistic_viscous_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_viscous_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -68,14 +68,14 @@ extern "C" {
  * outputs: dx[4]
  * operations: 72
  * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 432 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W 8
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK 12
-#define PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND 432
+#define PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND 464
 int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -91,14 +91,14 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i);
  * outputs: M[2x2]
  * operations: 23
  * work: PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND = 304 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W 2
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK 6
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND 304
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND 312
 int planar2_closed_form_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]);
 int planar2_closed_form_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -114,14 +114,14 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i);
  * outputs: N[2]
  * operations: 40
  * work: PLANAR2_CLOSED_FORM_BIAS_SZ_W = 5 reals (40 bytes, ABI), PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 7 reals (56 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 376 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_W 5
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_WORK 7
-#define PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND 376
+#define PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND 392
 int planar2_closed_form_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]);
 int planar2_closed_form_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -137,14 +137,14 @@ const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i);
  * outputs: g[2]
  * operations: 18
  * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 5 reals (40 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_W 3
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK 5
-#define PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND 312
+#define PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND 320
 int planar2_closed_form_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]);
 int planar2_closed_form_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -160,14 +160,14 @@ const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i);
  * outputs: C[2x2]
  * operations: 32
  * work: PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK = 7 reals (56 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND = 360 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND = 368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W 3
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK 7
-#define PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND 360
+#define PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND 368
 int planar2_closed_form_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]);
 int planar2_closed_form_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -183,14 +183,14 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i);
  * outputs: tau[2]
  * operations: 66
  * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 9 reals (72 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 440 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W 7
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK 9
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND 440
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND 464
 int planar2_closed_form_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,14 +206,14 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
  * outputs: ddq[2]
  * operations: 70
  * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 448 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W 8
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK 10
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND 448
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND 480
 int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -229,14 +229,14 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i
  * outputs: tau[2]
  * operations: 84
  * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W = 9 reals (72 bytes, ABI), PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 11 reals (88 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_ARG 6
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W 9
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK 11
-#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND 552
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND 584
 int planar2_closed_form_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]);
 int planar2_closed_form_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -252,14 +252,14 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i)
  * outputs: Y[2], tau0[2]
  * operations: 60
  * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 464 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 496 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_RES 2
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W 8
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK 12
-#define PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND 464
+#define PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND 496
 int planar2_closed_form_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]);
 int planar2_closed_form_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -82,14 +82,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 766
  * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W = 104 reals (832 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 116 reals (928 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1328 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W 104
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 116
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1328
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1744
 int planar2_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -105,14 +105,14 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
  * outputs: z[12]
  * operations: 1500
  * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 165 reals (1320 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 177 reals (1416 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 1768 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2424 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 165
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 177
-#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 1768
+#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2424
 int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -128,14 +128,14 @@ const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
  * outputs: x[12]
  * operations: 543
  * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 94 reals (752 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 1104 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 1432 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W 82
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 94
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 1104
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 1432
 int planar2_elastic_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_elastic_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -151,14 +151,14 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[2]
  * operations: 2720
  * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W = 254 reals (2032 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 256 reals (2048 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 2480 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3496 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 254
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 256
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 2480
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3496
 int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -174,14 +174,14 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
  * outputs: Q[2x2]
  * operations: 873
  * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 117 reals (936 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 121 reals (968 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1384 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1848 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 117
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 121
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1384
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1848
 int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_elastic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -197,14 +197,14 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
  * outputs: w[2]
  * operations: 3305
  * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 256 reals (2048 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 258 reals (2064 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 2544 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 256
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 258
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 2544
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3568
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -220,14 +220,14 @@ const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casa
  * outputs: theta_d[2], dtheta_d[2], xi_d[4], w_d[2], tau_d[2]
  * operations: 983
  * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W = 117 reals (936 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 129 reals (1032 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1576 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 2040 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_ARG 8
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_RES 5
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 117
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 129
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 1576
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 2040
 int planar2_elastic_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -243,14 +243,14 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
  * outputs: w[2]
  * operations: 3359
  * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 257 reals (2056 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 259 reals (2072 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 2840 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 257
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 259
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 2840
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3864
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -266,14 +266,14 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
  * outputs: tau[2], dxi[4]
  * operations: 757
  * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W = 101 reals (808 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 107 reals (856 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1320 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W 101
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 107
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1320
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1720
 int planar2_elastic_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_elastic_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -289,14 +289,14 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i
  * outputs: tau[2], xi_next[4]
  * operations: 788
  * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W = 103 reals (824 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 109 reals (872 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1368 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1776 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 103
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 109
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1368
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1776
 int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real p[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_elastic_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -312,14 +312,14 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_elastic_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

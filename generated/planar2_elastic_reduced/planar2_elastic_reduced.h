@@ -75,14 +75,14 @@ extern "C" {
  * outputs: dx[8]
  * operations: 117
  * work: PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK = 26 reals (208 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND = 576 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_W 18
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK 26
-#define PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND 576
+#define PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND 648
 int planar2_elastic_reduced_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK]);
 int planar2_elastic_reduced_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -98,14 +98,14 @@ const casadi_int* planar2_elastic_reduced_dynamics_sparsity_out(casadi_int i);
  * outputs: z[8]
  * operations: 190
  * work: PLANAR2_ELASTIC_REDUCED_PSI_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK = 42 reals (336 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND = 656 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_W 34
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK 42
-#define PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND 656
+#define PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND 792
 int planar2_elastic_reduced_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK]);
 int planar2_elastic_reduced_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -121,14 +121,14 @@ const casadi_int* planar2_elastic_reduced_psi_sparsity_out(casadi_int i);
  * outputs: x[8]
  * operations: 167
  * work: PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_W = 26 reals (208 bytes, ABI), PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK = 34 reals (272 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND = 696 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_W 26
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK 34
-#define PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND 592
+#define PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND 696
 int planar2_elastic_reduced_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_psi_inv_flat(const casadi_real z[8], const casadi_real p[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK]);
 int planar2_elastic_reduced_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -144,14 +144,14 @@ const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[2]
  * operations: 331
  * work: PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_W = 50 reals (400 bytes, ABI), PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK = 52 reals (416 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 784 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_W 50
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK 52
-#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 784
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 984
 int planar2_elastic_reduced_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]);
 int planar2_elastic_reduced_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -167,14 +167,14 @@ const casadi_int* planar2_elastic_reduced_alpha_sparsity_out(casadi_int i);
  * outputs: Q[2x2]
  * operations: 43
  * work: PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND = 432 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND = 456 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_W 6
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK 10
-#define PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND 432
+#define PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND 456
 int planar2_elastic_reduced_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK]);
 int planar2_elastic_reduced_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -190,14 +190,14 @@ const casadi_int* planar2_elastic_reduced_decoupling_sparsity_out(casadi_int i);
  * outputs: tau[2]
  * operations: 344
  * work: PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 848 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_W 52
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK 54
-#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 848
+#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 1056
 int planar2_elastic_reduced_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_reduced_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -213,14 +213,14 @@ const casadi_int* planar2_elastic_reduced_linearizing_control_sparsity_out(casad
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
  * operations: 301
  * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_W = 45 reals (360 bytes, ABI), PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK = 53 reals (424 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND = 888 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND = 1064 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_W 45
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK 53
-#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND 888
+#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND 1064
 int planar2_elastic_reduced_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_reduced_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -236,14 +236,14 @@ const casadi_int* planar2_elastic_reduced_feedforward_sparsity_out(casadi_int i)
  * outputs: tau[2]
  * operations: 380
  * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK = 54 reals (432 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1040 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1248 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_W 52
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK 54
-#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1040
+#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1248
 int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -259,14 +259,14 @@ const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_elastic_reduced_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_reduced_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

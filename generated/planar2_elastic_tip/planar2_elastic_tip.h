@@ -75,14 +75,14 @@ extern "C" {
  * outputs: dx[8]
  * operations: 118
  * work: PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK = 26 reals (208 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND = 576 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_W 18
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK 26
-#define PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND 576
+#define PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND 648
 int planar2_elastic_tip_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK]);
 int planar2_elastic_tip_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -98,14 +98,14 @@ const casadi_int* planar2_elastic_tip_dynamics_sparsity_out(casadi_int i);
  * outputs: z[8]
  * operations: 366
  * work: PLANAR2_ELASTIC_TIP_PSI_SZ_W = 46 reals (368 bytes, ABI), PLANAR2_ELASTIC_TIP_PSI_SZ_WORK = 54 reals (432 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND = 936 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_W 46
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_WORK 54
-#define PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND 752
+#define PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND 936
 int planar2_elastic_tip_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_SZ_WORK]);
 int planar2_elastic_tip_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -121,14 +121,14 @@ const casadi_int* planar2_elastic_tip_psi_sparsity_out(casadi_int i);
  * outputs: x[8]
  * operations: 1059
  * work: PLANAR2_ELASTIC_TIP_PSI_INV_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK = 60 reals (480 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND = 848 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_W 52
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK 60
-#define PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND 848
+#define PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND 1056
 int planar2_elastic_tip_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_psi_inv_flat(const casadi_real z[8], const casadi_real q_guess[2], const casadi_real p[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]);
 int planar2_elastic_tip_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -144,14 +144,14 @@ const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[2]
  * operations: 539
  * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 55 reals (440 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 808 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1016 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_W 53
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK 55
-#define PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND 808
+#define PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND 1016
 int planar2_elastic_tip_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]);
 int planar2_elastic_tip_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -167,14 +167,14 @@ const casadi_int* planar2_elastic_tip_alpha_sparsity_out(casadi_int i);
  * outputs: Q[2x2]
  * operations: 78
  * work: PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_W = 13 reals (104 bytes, ABI), PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK = 17 reals (136 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_W 13
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK 17
-#define PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND 488
+#define PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND 536
 int planar2_elastic_tip_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK]);
 int planar2_elastic_tip_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -190,14 +190,14 @@ const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i);
  * outputs: tau[2]
  * operations: 572
  * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_W = 77 reals (616 bytes, ABI), PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 79 reals (632 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1048 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1352 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_W 77
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK 79
-#define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND 1048
+#define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND 1352
 int planar2_elastic_tip_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_tip_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -213,14 +213,14 @@ const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_out(casadi_in
  * outputs: q_d[2], dq_d[2], theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
  * operations: 1359
  * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_W = 83 reals (664 bytes, ABI), PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK = 95 reals (760 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1272 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1600 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_W 83
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK 95
-#define PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND 1272
+#define PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND 1600
 int planar2_elastic_tip_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_feedforward_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real p[1], casadi_real q_d[2], casadi_real dq_d[2], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_tip_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -236,14 +236,14 @@ const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i);
  * outputs: tau[2]
  * operations: 728
  * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 84 reals (672 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 1280 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 1608 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W 82
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK 84
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 1280
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 1608
 int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
 int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -259,14 +259,14 @@ const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_elastic_tip_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_tip_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -68,14 +68,14 @@ extern "C" {
  * outputs: dx[4]
  * operations: 101
  * work: PLANAR2_RIGID_DYNAMICS_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_DYNAMICS_SZ_WORK = 21 reals (168 bytes, flat)
- * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_W 17
 #define PLANAR2_RIGID_DYNAMICS_SZ_WORK 21
-#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 504
+#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 568
 int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
 int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -91,14 +91,14 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
  * outputs: M[2x2]
  * operations: 28
  * work: PLANAR2_RIGID_MASS_MATRIX_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 360 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_RES 1
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_IW 0
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_W 6
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_WORK 10
-#define PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND 336
+#define PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND 360
 int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]);
 int planar2_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -114,14 +114,14 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
  * outputs: N[2]
  * operations: 59
  * work: PLANAR2_RIGID_BIAS_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_RIGID_BIAS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 464 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_BIAS_SZ_ARG 3
 #define PLANAR2_RIGID_BIAS_SZ_RES 1
 #define PLANAR2_RIGID_BIAS_SZ_IW 0
 #define PLANAR2_RIGID_BIAS_SZ_W 16
 #define PLANAR2_RIGID_BIAS_SZ_WORK 18
-#define PLANAR2_RIGID_BIAS_STACK_BOUND 464
+#define PLANAR2_RIGID_BIAS_STACK_BOUND 528
 int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]);
 int planar2_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -137,14 +137,14 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
  * outputs: g[2]
  * operations: 33
  * work: PLANAR2_RIGID_GRAVITY_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_RIGID_GRAVITY_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_GRAVITY_SZ_ARG 2
 #define PLANAR2_RIGID_GRAVITY_SZ_RES 1
 #define PLANAR2_RIGID_GRAVITY_SZ_IW 0
 #define PLANAR2_RIGID_GRAVITY_SZ_W 8
 #define PLANAR2_RIGID_GRAVITY_SZ_WORK 10
-#define PLANAR2_RIGID_GRAVITY_STACK_BOUND 352
+#define PLANAR2_RIGID_GRAVITY_STACK_BOUND 384
 int planar2_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]);
 int planar2_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -160,14 +160,14 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
  * outputs: C[2x2]
  * operations: 54
  * work: PLANAR2_RIGID_CORIOLIS_SZ_W = 9 reals (72 bytes, ABI), PLANAR2_RIGID_CORIOLIS_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 408 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_CORIOLIS_SZ_ARG 3
 #define PLANAR2_RIGID_CORIOLIS_SZ_RES 1
 #define PLANAR2_RIGID_CORIOLIS_SZ_IW 0
 #define PLANAR2_RIGID_CORIOLIS_SZ_W 9
 #define PLANAR2_RIGID_CORIOLIS_SZ_WORK 13
-#define PLANAR2_RIGID_CORIOLIS_STACK_BOUND 408
+#define PLANAR2_RIGID_CORIOLIS_STACK_BOUND 440
 int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]);
 int planar2_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -183,14 +183,14 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
  * outputs: tau[2]
  * operations: 77
  * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat)
- * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 528 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 600 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W 18
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK 20
-#define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 528
+#define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 600
 int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,14 +206,14 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * outputs: ddq[2]
  * operations: 99
  * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 19 reals (152 bytes, flat)
- * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 520 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W 17
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 19
-#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 520
+#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 584
 int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -229,14 +229,14 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
  * outputs: tau[2]
  * operations: 95
  * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_W = 19 reals (152 bytes, ABI), PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 21 reals (168 bytes, flat)
- * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_ARG 6
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_RES 1
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_IW 0
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_W 19
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK 21
-#define PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND 632
+#define PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND 704
 int planar2_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]);
 int planar2_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -252,14 +252,14 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
  * outputs: Y[2], tau0[2]
  * operations: 72
  * work: PLANAR2_RIGID_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_RIGID_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
- * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 528 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_REGRESSOR_SZ_ARG 4
 #define PLANAR2_RIGID_REGRESSOR_SZ_RES 2
 #define PLANAR2_RIGID_REGRESSOR_SZ_IW 0
 #define PLANAR2_RIGID_REGRESSOR_SZ_W 16
 #define PLANAR2_RIGID_REGRESSOR_SZ_WORK 20
-#define PLANAR2_RIGID_REGRESSOR_STACK_BOUND 528
+#define PLANAR2_RIGID_REGRESSOR_STACK_BOUND 592
 int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]);
 int planar2_rigid_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -275,14 +275,14 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

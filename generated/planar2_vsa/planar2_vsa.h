@@ -87,14 +87,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 122
  * work: PLANAR2_VSA_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
- * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_DYNAMICS_SZ_RES 1
 #define PLANAR2_VSA_DYNAMICS_SZ_IW 0
 #define PLANAR2_VSA_DYNAMICS_SZ_W 18
 #define PLANAR2_VSA_DYNAMICS_SZ_WORK 30
-#define PLANAR2_VSA_DYNAMICS_STACK_BOUND 672
+#define PLANAR2_VSA_DYNAMICS_STACK_BOUND 744
 int planar2_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]);
 int planar2_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -110,14 +110,14 @@ const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i);
  * outputs: z[12]
  * operations: 200
  * work: PLANAR2_VSA_PSI_SZ_W = 35 reals (280 bytes, ABI), PLANAR2_VSA_PSI_SZ_WORK = 47 reals (376 bytes, flat)
- * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 728 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_SZ_ARG 2
 #define PLANAR2_VSA_PSI_SZ_RES 1
 #define PLANAR2_VSA_PSI_SZ_IW 0
 #define PLANAR2_VSA_PSI_SZ_W 35
 #define PLANAR2_VSA_PSI_SZ_WORK 47
-#define PLANAR2_VSA_PSI_STACK_BOUND 728
+#define PLANAR2_VSA_PSI_STACK_BOUND 864
 int planar2_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_PSI_SZ_WORK]);
 int planar2_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -133,14 +133,14 @@ const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i);
  * outputs: x[12]
  * operations: 177
  * work: PLANAR2_VSA_PSI_INV_SZ_W = 28 reals (224 bytes, ABI), PLANAR2_VSA_PSI_INV_SZ_WORK = 40 reals (320 bytes, flat)
- * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 784 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_PSI_INV_SZ_IW 0
 #define PLANAR2_VSA_PSI_INV_SZ_W 28
 #define PLANAR2_VSA_PSI_INV_SZ_WORK 40
-#define PLANAR2_VSA_PSI_INV_STACK_BOUND 672
+#define PLANAR2_VSA_PSI_INV_STACK_BOUND 784
 int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]);
 int planar2_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -156,14 +156,14 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[4]
  * operations: 345
  * work: PLANAR2_VSA_ALPHA_SZ_W = 51 reals (408 bytes, ABI), PLANAR2_VSA_ALPHA_SZ_WORK = 55 reals (440 bytes, flat)
- * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 856 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_ALPHA_SZ_W 51
 #define PLANAR2_VSA_ALPHA_SZ_WORK 55
-#define PLANAR2_VSA_ALPHA_STACK_BOUND 856
+#define PLANAR2_VSA_ALPHA_STACK_BOUND 1056
 int planar2_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_ALPHA_SZ_WORK]);
 int planar2_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -179,14 +179,14 @@ const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i);
  * outputs: Q[4x4]
  * operations: 75
  * work: PLANAR2_VSA_DECOUPLING_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_VSA_DECOUPLING_SZ_WORK = 23 reals (184 bytes, flat)
- * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_DECOUPLING_SZ_RES 1
 #define PLANAR2_VSA_DECOUPLING_SZ_IW 0
 #define PLANAR2_VSA_DECOUPLING_SZ_W 7
 #define PLANAR2_VSA_DECOUPLING_SZ_WORK 23
-#define PLANAR2_VSA_DECOUPLING_STACK_BOUND 504
+#define PLANAR2_VSA_DECOUPLING_STACK_BOUND 528
 int planar2_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]);
 int planar2_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -202,14 +202,14 @@ const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i);
  * outputs: u[4]
  * operations: 366
  * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 57 reals (456 bytes, flat)
- * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1160 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W 53
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK 57
-#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 952
+#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1160
 int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -225,14 +225,14 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i);
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], u_k_d[2]
  * operations: 319
  * work: PLANAR2_VSA_FEEDFORWARD_SZ_W = 49 reals (392 bytes, ABI), PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 57 reals (456 bytes, flat)
- * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1064 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1256 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_VSA_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_FEEDFORWARD_SZ_W 49
 #define PLANAR2_VSA_FEEDFORWARD_SZ_WORK 57
-#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1064
+#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1256
 int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -248,14 +248,14 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
  * outputs: u[4]
  * operations: 420
  * work: PLANAR2_VSA_CONTROLLER_SZ_W = 54 reals (432 bytes, ABI), PLANAR2_VSA_CONTROLLER_SZ_WORK = 58 reals (464 bytes, flat)
- * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1264 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_CONTROLLER_SZ_W 54
 #define PLANAR2_VSA_CONTROLLER_SZ_WORK 58
-#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1264
+#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1480
 int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
 int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -294,14 +294,14 @@ const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i);
  * outputs: u[4], xi_next[4]
  * operations: 45
  * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 608 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_IW 0
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_W 4
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK 12
-#define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 608
+#define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 624
 int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -317,14 +317,14 @@ const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i);
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_VSA_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

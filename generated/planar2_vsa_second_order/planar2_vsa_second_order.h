@@ -81,14 +81,14 @@ extern "C" {
  * outputs: dx[12]
  * operations: 150
  * work: PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_W 18
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK 30
-#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND 672
+#define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND 744
 int planar2_vsa_second_order_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]);
 int planar2_vsa_second_order_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -104,14 +104,14 @@ const casadi_int* planar2_vsa_second_order_dynamics_sparsity_out(casadi_int i);
  * outputs: z[12]
  * operations: 200
  * work: PLANAR2_VSA_SECOND_ORDER_PSI_SZ_W = 35 reals (280 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK = 47 reals (376 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND = 728 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_W 35
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK 47
-#define PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND 728
+#define PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND 864
 int planar2_vsa_second_order_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]);
 int planar2_vsa_second_order_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -127,14 +127,14 @@ const casadi_int* planar2_vsa_second_order_psi_sparsity_out(casadi_int i);
  * outputs: x[12]
  * operations: 177
  * work: PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W = 28 reals (224 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK = 40 reals (320 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND = 784 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W 28
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK 40
-#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND 672
+#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND 784
 int planar2_vsa_second_order_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]);
 int planar2_vsa_second_order_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -150,14 +150,14 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i);
  * outputs: alpha[4]
  * operations: 356
  * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK = 57 reals (456 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND = 872 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND = 1080 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W 53
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK 57
-#define PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND 872
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND 1080
 int planar2_vsa_second_order_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]);
 int planar2_vsa_second_order_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -173,14 +173,14 @@ const casadi_int* planar2_vsa_second_order_alpha_sparsity_out(casadi_int i);
  * outputs: Q[4x4]
  * operations: 86
  * work: PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK = 23 reals (184 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_DECOUPLING_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_DECOUPLING_STACK_BOUND = 528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_W 7
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK 23
-#define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_STACK_BOUND 504
+#define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_STACK_BOUND 528
 int planar2_vsa_second_order_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK]);
 int planar2_vsa_second_order_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -196,14 +196,14 @@ const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i)
  * outputs: u[4]
  * operations: 392
  * work: PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W = 55 reals (440 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK = 59 reals (472 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND = 968 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND = 1184 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W 55
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK 59
-#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND 968
+#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND 1184
 int planar2_vsa_second_order_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_second_order_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -219,14 +219,14 @@ const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_out(casa
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_k_d[2]
  * operations: 343
  * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W = 49 reals (392 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK = 57 reals (456 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND = 1064 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND = 1256 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W 49
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK 57
-#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND 1064
+#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND 1256
 int planar2_vsa_second_order_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_second_order_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -242,14 +242,14 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
  * outputs: u[4]
  * operations: 446
  * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 60 reals (480 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 1280 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 1504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W 56
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK 60
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 1280
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 1504
 int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]);
 int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,14 +265,14 @@ const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i)
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_W 6
 #define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_STACK_BOUND 352
+#define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_vsa_second_order_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_vsa_second_order_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

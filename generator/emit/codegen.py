@@ -61,10 +61,11 @@ def _signature(items: tuple[tuple[str, int, int], ...]) -> str:
 # structure of the emitted C (see cprinter): no arrays and no temporaries are declared on the
 # stack; every intermediate value lives in a slot of w, and at most SZ_W of them are live at
 # once. An optimizing compiler may still keep live values in registers and spill them, so
-# the bound allows one frame copy of every value that can be live at the same time (SZ_W
-# temporaries), two of every input element (its load and a spill: the controller of
-# planar2_elastic_complete, 14 reference-jet elements, needed 2384 B on the M7 where one copy
-# gave a bound of 2184 B), the input/output pointers of both functions, and STACK_BASE for
+# the bound allows one and a half frame copies of every value that can be live at the same time
+# (SZ_W temporaries: a value may stay in a register past the reuse of its slot), two of every
+# input element (its load and a spill: the controller of planar2_elastic_complete, 14 reference-
+# jet elements, needed 3216 B on the M7 where one copy of each gave a bound of 2840 B), the
+# input/output pointers of both functions, and STACK_BASE for
 # saved callee registers (Cortex-M: r4-r11, lr, d8-d15, 100 bytes; x86-64: 56 bytes) and
 # alignment. tests/test_firmware.py checks it against -fstack-usage at -O2 for Cortex-M4F
 # (float) and Cortex-M7 (double) on every shipped model.
@@ -90,7 +91,7 @@ def _prologue(model: str, printed, abi: bool) -> list[str]:
 
 
 def _stack_bound(printed, pointers: int, input_size: int, real_bytes: int) -> int:
-    return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (printed.work_size + 2 * input_size)
+    return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (3 * printed.work_size // 2 + 2 * input_size)
 
 
 def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | None:
