@@ -199,3 +199,13 @@ def test_import_urdf_writes_rotor_placeholders(tmp_path):
                                                                              "transverse_inertia", "gear_ratio"}
     spec = built(path).spec
     assert [_value(b, spec) for b in spec.transmission.motor_inertia] == pytest.approx([0.3] * 6, rel=1e-12)
+
+
+def test_rotors_need_a_kinematic_tree(tmp_path, capsys):
+    """link1_elastic gives M and N by formulas: there is no link for a rotor to ride on."""
+    text = (ROOT / "models" / "link1_elastic.yaml").read_text(encoding="utf-8")
+    start = text.index("  motor_inertia:")
+    line_end = text.index("\n", start) + 1
+    text = text[:start] + "  rotors: {mass: 0.1, spin_inertia: 1.0e-4, transverse_inertia: 0, gear_ratio: 10}\n" \
+        + text[line_end:]
+    run_bad(tmp_path, capsys, text, field="elastic.rotors", contains=("kinematic tree",))

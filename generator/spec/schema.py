@@ -184,6 +184,10 @@ def load_spec(path: Path) -> ModelSpec:
         actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
                                         dict(ranges)["s"], dict(scope.runtime))
     transmission = actuators.transmission(scope, fields.get("elastic"), root, family, n)
+    if transmission is not None and transmission.rotors is not None and isinstance(robot, Explicit):
+        raise dict(fields["elastic"].entries())["rotors"].error(
+            "rotors ride on the links of a kinematic tree ('links'); this model gives M(q) and N by formulas",
+            "Give motor_inertia instead, or describe the robot as a tree.")
     order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
     if transmission is not None and transmission.coupling == "complete":
         order = None  # the complete model: the relative degree comes out of the dynamic extension
