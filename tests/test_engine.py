@@ -115,3 +115,15 @@ def test_compensator_states_and_new_inputs_say_what_they_stand_for():
     ext = extend(_complete_planar_elastic(), _points(8))
     assert ext.xi_meanings == (("input", 1, 0), ("input", 1, 1), ("output", 0, 4), ("output", 0, 5))
     assert ext.input_meanings == (("output", 0, 6), ("input", 1, 2))
+
+
+def test_ranks_are_relative_and_taken_where_the_generic_rank_is_reached():
+    """A unicycle whose speed gain is 5e-10 x3 and vanishes at the first sample point (x3 = 0):
+    Q is zero there and below 1e-9 elsewhere; the algorithm must judge ranks relative to Q's size
+    and choose its rows at a point of generic rank, and still delay v once."""
+    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+    gain = 5e-10 * x[3]
+    rate = ca.vertcat(gain * ca.cos(x[2]) * u[0], gain * ca.sin(x[2]) * u[0], u[1], 0)
+    points = [(np.array([0.1, 0.2, 0.3, 0.0]), np.zeros(0))] + [(np.array([0.1, 0.2, 0.3, 1.5]), np.zeros(0))]
+    ext = extend(_affine(x, u, rate, (OutputBlock("p", x[:2]),), ("v", "omega")), points)
+    assert [s.delayed for s in ext.steps] == [("v",)] and ext.linearization.degrees == (2, 2)

@@ -190,14 +190,17 @@ def relative_degrees(system: ControlAffineSystem, points, report: list[str]) -> 
     return chains, ca.vertcat(*[c.alpha for c in chains]), ca.vertcat(*[c.decoupling for c in chains])
 
 
+def rank_of(value: np.ndarray) -> int:
+    """Numeric rank: singular values above RANK_TOLERANCE of the largest."""
+    if not value.size:
+        return 0
+    s = np.linalg.svd(value, compute_uv=False)
+    return int(np.sum(s > RANK_TOLERANCE * max(s[0], np.finfo(float).tiny)))
+
+
 def numeric_rank(matrix: ca.SX, system: ControlAffineSystem, points) -> int:
     """The generic rank of a matrix function: its largest numeric rank over the sample points."""
-    ranks = [0]
-    for value in evaluate(matrix, system, points):
-        if value.size:
-            s = np.linalg.svd(value, compute_uv=False)
-            ranks.append(int(np.sum(s > RANK_TOLERANCE * max(s[0], np.finfo(float).tiny))))
-    return max(ranks)
+    return max([0] + [rank_of(value) for value in evaluate(matrix, system, points)])
 
 
 def linearize(system: ControlAffineSystem, points: list[tuple[np.ndarray, np.ndarray]]) -> Linearization:

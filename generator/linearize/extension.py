@@ -36,7 +36,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import UserError
-from .engine import ControlAffineSystem, Linearization, OutputBlock, evaluate, linearize, numeric_rank, relative_degrees
+from .engine import (ControlAffineSystem, Linearization, OutputBlock, evaluate, linearize, numeric_rank, rank_of,
+                     relative_degrees,)
 
 
 @dataclass(frozen=True)
@@ -87,9 +88,7 @@ def _independent(matrix: np.ndarray, order: list[int], axis: int) -> list[int]:
     chosen: list[int] = []
     for i in order:
         trial = chosen + [i]
-        sub = matrix[trial, :] if axis == 0 else matrix[:, trial]
-        s = np.linalg.svd(sub, compute_uv=False)
-        if len(s) and np.sum(s > 1e-9 * max(s[0], np.finfo(float).tiny)) == len(trial):
+        if rank_of(matrix[trial, :] if axis == 0 else matrix[:, trial]) == len(trial):
             chosen = trial
     return chosen
 
@@ -165,7 +164,7 @@ def extend(system: ControlAffineSystem, points, seed: int = 0) -> Extension:
         if len(steps) >= original.x.numel():
             break
         values = evaluate(decoupling, system, points)
-        at = max(values, key=lambda a: np.linalg.matrix_rank(a, 1e-9))
+        at = max(values, key=rank_of)  # a point where the generic rank is reached (same tolerance)
         degrees = [d for c in chains for d in c.degrees]
         rows = _independent(at, sorted(range(m), key=lambda i: (degrees[i], i)), 0)
         cols = _independent(at[rows, :], list(range(system.u.numel())), 1)
