@@ -38,6 +38,9 @@ from .model import BuiltModel
 
 
 def build(spec: ModelSpec) -> BuiltModel:
+    if spec.outputs:
+        raise UserError("declared outputs are not supported with the complete model's coupling yet",
+                        hint="Remove 'outputs' (the output is q) or the coupling.")
     rd = rigid_dynamics(spec)
     n, tr = spec.n, spec.transmission
     if rd.tree is None or any(b.kind != "revolute" for b in rd.tree.bodies):
@@ -59,9 +62,6 @@ def build(spec: ModelSpec) -> BuiltModel:
     rate = ca.vertcat(dq, ddq, dtheta, (motor - coupling.T @ ddq) / inertia)
     system = ControlAffineSystem(x, tau, rd.p, ca.substitute(rate, tau, ca.DM.zeros(n, 1)), ca.jacobian(rate, tau),
                                  (OutputBlock("q", q),), tuple(f"tau[{i}]" for i in range(n)), rate)
-    if spec.outputs:
-        raise UserError("declared outputs are not supported with the complete model's coupling yet",
-                        hint="Remove 'outputs' (the output is q) or the coupling.")
     sampler = Sampler(spec, seed=0)
     points = [(sampler.state(("q", "dq", "theta", "dtheta")), sampler.parameters()) for _ in range(5)]
     ext = extend(system, points)

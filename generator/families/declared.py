@@ -200,8 +200,8 @@ def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, i
     n, r, outputs, other = spec.n, chain.degree, spec.outputs, chain.other
     jets = OutputJets.of(lambda q: output_map(outputs, rd, q), n, r)
     on_x = list(chain.jet)
-    solve, least = gram_solver(jets.at(jets.h_jacobian, on_x[:1]))
     h_jacobian = jets.at(jets.h_jacobian, on_x[:1])
+    solve, least = gram_solver(h_jacobian)
     orders = [jets.at(jets.orders[j], on_x[:j + 1]) for j in range(r)]
     rest = jets.at(jets.rests[r - 1], on_x)
     empty = ca.SX(0, 1)

@@ -24,7 +24,7 @@ from ..dynamics.rigid_dynamics import RigidDynamics
 from ..errors import UserError
 from ..linearize.extension import Extension
 from . import compensator
-from .common import with_p
+from .common import time_derivative, with_p
 from .declared import Declared, gram_solver, guards
 from .model import jet_names, make_function, stack
 
@@ -34,7 +34,7 @@ def along(expr: ca.SX, jet: list[ca.SX], times: int) -> ca.SX:
     for _ in range(times):
         if ca.depends_on(expr, jet[-1]):
             raise AssertionError("the jet is too short for this derivative (a vsagen bug)")
-        expr = ca.jtimes(expr, ca.vertcat(*jet[:-1]), ca.vertcat(*jet[1:]))
+        expr = time_derivative(expr, jet)
     return expr
 
 
@@ -73,7 +73,7 @@ def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[list[ca.S
     v_track = reference[r] + sum((ca.DM(coefficients[j]) * (reference[j] - orders[j]) for j in range(r)),
                                  ca.SX.zeros(n, 1))
     jet_inputs = list(zip(names, reference))
-    named = [(f"{name}_d", at_reference(x_of_jet[b:b + size])) for name, b, size in _offsets(x_blocks)[2:]]
+    named = [(f"{b.name}_d", at_reference(x_of_jet[b.offset:b.offset + b.size])) for b in stack(*x_blocks)[2:]]
     made = [
         make_function("dynamics", with_p(rd, [("x", x), ("w", w)]), [("dx", system.dynamics)],
                       "dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator"),
@@ -114,10 +114,3 @@ def _round_trip(psi: ca.Function, psi_inv: ca.Function, points) -> None:
             raise UserError(f"Psi^-1 from flatness does not invert the Lie-derivative Psi ({error:.3g} relative at "
                             f"x = {np.round(x, 6).tolist()})", hint="This is a vsagen bug: please report it.")
 
-
-def _offsets(blocks: tuple[tuple[str, int], ...]) -> list[tuple[str, int, int]]:
-    out, offset = [], 0
-    for name, size in blocks:
-        out.append((name, offset, size))
-        offset += size
-    return out

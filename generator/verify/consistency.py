@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..families.model import BuiltModel, jet_names, tracking_gains
+from ..families.samples import GUESS_OFFSET
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .results import measured, relative_error, worst
@@ -201,7 +202,7 @@ class _Chains:
     def reference(self, function: str, jets, x_d, p) -> list:
         """The inputs of `function` after x by name: the jets (jet_names), and a guess q near x_d's q."""
         values = {jet_name: jet[j] for name, jet in jets.items() for j, jet_name in enumerate(jet_names(name, len(jet) - 1))}
-        values["q_guess"] = x_d[:self.model.spec.n] + 1e-2
+        values["q_guess"] = x_d[:self.model.spec.n] + GUESS_OFFSET
         names = [name for name, _, _ in self.lib.functions[function].inputs if name not in ("x", "p")]
         return [values[name] for name in names]
 
@@ -229,7 +230,8 @@ class _Chains:
         is the condition number of Ψ⁻¹ (from the CasADi graph): rounding of z alone moves x by about
         κ ε, which reaches 1e-10 only for κ > 1e6 (the high-order chains of an extended model)."""
         x, _, p = self.draw()
-        extra = [x[:self.model.spec.n] + 1e-2] if "q_guess" in [n for n, _, _ in self.lib.functions["psi_inv"].inputs] else []
+        guessed = "q_guess" in [n for n, _, _ in self.lib.functions["psi_inv"].inputs]
+        extra = [x[:self.model.spec.n] + GUESS_OFFSET] if guessed else []
         z = self.call("psi", x, p=p)[0]
         error = relative_error(self.call("psi_inv", z, *extra, p=p)[0], x)
         graph = self.model.function("psi_inv")
