@@ -28,10 +28,10 @@ import casadi as ca
 
 from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics, sx_vector
-from ..spec.outputs import FrameOutput, JointOutput, Output
+from ..spec.outputs import FrameOutput, JointOutput, Output, jet_names
 from ..spec.schema import ModelSpec
 from .common import time_derivative, with_p
-from .model import Block, jet_names, make_function, stack
+from .model import Block, make_function, stack
 
 NEWTON_STEPS = 12
 NEWTON_TOLERANCE = {"double": 1e-9, "float": 1e-4}  # |h(q) − y_0| relative to 1 + |y_0|

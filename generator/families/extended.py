@@ -23,10 +23,11 @@ import numpy as np
 from ..dynamics.rigid_dynamics import RigidDynamics
 from ..errors import UserError
 from ..linearize.extension import Extension
+from ..spec.outputs import jet_names
 from . import compensator
 from .common import time_derivative, with_p
 from .declared import Declared, gram_solver, guards
-from .model import jet_names, make_function, stack
+from .model import make_function, stack
 
 
 def along(expr: ca.SX, jet: list[ca.SX], times: int) -> ca.SX:

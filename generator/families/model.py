@@ -104,12 +104,6 @@ class BuiltModel:
         return tuple(v for _, v in self.spec.runtime_parameters)
 
 
-def jet_names(output: str, degree: int) -> tuple[str, ...]:
-    """The reference-jet inputs of an output of relative degree r: y_d, dy_d, ddy_d, y3_d, …, y<r>_d."""
-    return tuple((f"{output}_d", f"d{output}_d", f"dd{output}_d")[j] if j < 3 else f"{output}{j}_d"
-                 for j in range(degree + 1))
-
-
 def tracking_gains(model: BuiltModel) -> dict[str, tuple[tuple[float, ...], ...]]:
     """Per output block, P_j per order j (one entry per component) of v = y_d^(r) + Σ_j P_j (y_d^(j) − y^(j)):
     the joint gains for the family's q, the stiffness gains for k or sigma; the components of

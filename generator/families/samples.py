@@ -11,8 +11,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import Location, UserError
+from ..spec.outputs import jet_names
 from ..spec.sampling import Sampler
-from .model import BuiltModel, jet_names
+from .model import BuiltModel
 
 VALIDATION_SAMPLES = 3
 

@@ -25,6 +25,17 @@ AXES = ("x", "y", "z")
 # names the generated functions already use for inputs, or the layout for its vectors
 RESERVED = ("x", "u", "p", "v", "z", "w", "xi", "y", "q_guess", "dt", "tau", "theta", "dtheta")
 MAX_OUTPUT_NAME = MAX_IDENTIFIER - 8  # room for the jet input names dd<name>_d, <name>4_d
+# names the families' feedforward and their other output chain (vsa k) already give their
+# arguments: a declared output's reference jets must not be one of them (nor another output's)
+TAKEN_JET_NAMES = ("q_d", "dq_d", "theta_d", "dtheta_d", "ddtheta_d", "tau_d", "tau_k_d", "u_k_d",
+                   "k_d", "dk_d", "ddk_d")
+DEGREE = {"rigid": 2, "elastic": 4, "vsa": 4}  # the relative degree of the family's q chain
+
+
+def jet_names(output: str, degree: int) -> tuple[str, ...]:
+    """The reference-jet inputs of an output of relative degree r: y_d, dy_d, ddy_d, y3_d, …, y<r>_d."""
+    return tuple((f"{output}_d", f"d{output}_d", f"dd{output}_d")[j] if j < 3 else f"{output}{j}_d"
+                 for j in range(degree + 1))
 
 
 @dataclass(frozen=True)
@@ -108,10 +119,16 @@ def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: 
     if not outputs:
         raise node.error("'outputs' must list at least one output")
     seen: set[str] = set()
+    jets = {name: "the family's functions" for name in TAKEN_JET_NAMES}
     for o, item in zip(outputs, node.sequence()):
         if o.name in seen:
             raise item.error(f"output name '{o.name}' is used twice")
         seen.add(o.name)
+        for name in jet_names(o.name, DEGREE[family]):
+            if name in jets:
+                raise item.error(f"output name '{o.name}' gives the reference input '{name}', a name {jets[name]} "
+                                 "already use", "Choose another name.")
+            jets[name] = f"output '{o.name}'"
     joints = [j for o in outputs if isinstance(o, JointOutput) for j in o.joints]
     for j in set(joints):
         if joints.count(j) > 1:

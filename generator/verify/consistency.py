@@ -10,8 +10,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..families.model import BuiltModel, jet_names, tracking_gains
+from ..families.model import BuiltModel, tracking_gains
 from ..families.samples import GUESS_OFFSET
+from ..spec.outputs import jet_names
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .results import measured, relative_error, worst

@@ -11,9 +11,9 @@ import casadi as ca
 import numpy as np
 
 from ...errors import UserError
-from ...families.model import BuiltModel, jet_names
+from ...families.model import BuiltModel
 from ...spec.experiment import STIFFNESS_KEY, Experiment
-from ...spec.outputs import component_names
+from ...spec.outputs import component_names, jet_names
 from ...verify.ccompile import Library
 from .metrics import Result
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant
