@@ -182,3 +182,23 @@ def test_a_task_output_on_another_family_builds_checks_and_tracks(base, tmp_path
     with tempfile.TemporaryDirectory() as work:
         result = simulate.run(model, model.spec.experiment, simulate.compile_library(render(model), Path(work)))
     assert result.failures() == [] and result.output_names == ("tip_x", "tip_y")
+
+
+def test_simulate_needs_references_for_declared_outputs(tmp_path, capsys):
+    """Without an experiment a declared-output model has no reference to track: exit 2 and one line;
+    with `--experiment FILE` the references are read for its outputs, and `--initial-error` takes
+    an output's name and size."""
+    text = TIP[:TIP.index("# `vsagen simulate` default")]
+    path = tmp_path / "tip.yaml"
+    path.write_text(text, encoding="utf-8")
+    assert main(["simulate", str(path), "-o", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "needs an experiment with a reference for each of them (tip)" in err and err.count("\n") == 1
+    experiment = tmp_path / "experiment.yaml"
+    experiment.write_text(TIP[TIP.index("experiment:"):], encoding="utf-8")
+    assert main(["simulate", str(path), "--experiment", str(experiment), "--initial-error", "tip=0.02,0",
+                 "--duration", "1.5", "-o", str(tmp_path / "out"), "--no-plots", "--quiet"]) == 0
+    assert "initial error tip [0.02, 0.0]" in capsys.readouterr().out
+    assert main(["simulate", str(path), "--experiment", str(experiment), "--initial-error", "q=0.02",
+                 "-o", str(tmp_path / "out"), "--quiet"]) == 2
+    assert "unknown output 'q'; use tip" in capsys.readouterr().err

@@ -70,12 +70,14 @@ def _cli_pairs(option: str, items: list[str]) -> list[tuple[str, str]]:
     return out
 
 
-def from_arguments(args, base: Experiment, family: str, n: int, runtime_parameters: tuple[str, ...],
-                   ranges: dict) -> Experiment:
-    """The experiment to run: `--experiment FILE` or `base`, with the command-line overrides applied."""
+def from_arguments(args, base: Experiment, spec, runtime_parameters: tuple[str, ...], ranges: dict) -> Experiment:
+    """The experiment to run: `--experiment FILE` or `base`, with the command-line overrides applied
+    (a model with declared outputs reads references for them from the file)."""
+    family, n = spec.family, spec.n
     if args.experiment:
         root = load_file(Path(args.experiment)).mapping(("experiment",), ("experiment",))
-        base = parse(root["experiment"], family, n, runtime_parameters, ranges)
+        base = parse(root["experiment"], family, n, runtime_parameters, ranges,
+                     tuple((o.name, o.size) for o in spec.outputs))
     changes: dict = {}
     for option, name in (("--duration", "duration"), ("--rate", "rate"), ("--transient", "transient")):
         value = getattr(args, name)
@@ -92,21 +94,24 @@ def from_arguments(args, base: Experiment, family: str, n: int, runtime_paramete
         changes["transient"] = 0.25 * duration  # a shortened run keeps a window to judge
     if changes.get("transient", base.transient) >= duration:
         raise _cli_error("--transient", "must be shorter than the duration")
-    changes.update(_state_changes(args, base, family, n, runtime_parameters))
+    changes.update(_state_changes(args, base, spec, runtime_parameters))
     changes.update(_load_changes(args, base, family, n, duration))
     return replace(base, **changes)
 
 
-def _state_changes(args, base: Experiment, family: str, n: int, runtime_parameters: tuple[str, ...]) -> dict:
-    """Initial errors, the plant's mismatch, measurement noise and its seed."""
+def _state_changes(args, base: Experiment, spec, runtime_parameters: tuple[str, ...]) -> dict:
+    """Initial errors (per output: q, or the declared ones; and k or sigma), the plant's mismatch,
+    measurement noise and its seed."""
     changes: dict = {}
+    family, n = spec.family, spec.n
     key = STIFFNESS_KEY.get(family)
+    sizes = ({o.name: o.size for o in spec.outputs} or {"q": n}) | ({key: n} if key else {})
     if args.initial_error:
         errors = dict(base.initial_error)
         for name, value in _cli_pairs("--initial-error", args.initial_error):
-            if name not in ("q",) + ((key,) if key else ()):
-                raise _cli_error("--initial-error", f"unknown output '{name}'; use q" + (f" or {key}" if key else ""))
-            errors[name] = _cli_values("--initial-error", value, n)
+            if name not in sizes:
+                raise _cli_error("--initial-error", f"unknown output '{name}'; use {' or '.join(sizes)}")
+            errors[name] = _cli_values("--initial-error", value, sizes[name])
         changes["initial_error"] = tuple(errors.items())
     if args.mass_scale is not None:
         if not 0.1 <= args.mass_scale <= 10:

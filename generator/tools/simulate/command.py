@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from ...emit.codegen import render
-from ...errors import UserError
+from ...errors import Location, UserError
 from ...families import build_model
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec
@@ -44,9 +44,15 @@ def simulate_command(args) -> int:
     if not (model.has("controller") or model.has("computed_torque")):
         raise UserError(f"{spec.name}: no controller to simulate")
     ranges = dict(spec.ranges)
+    if spec.outputs and spec.experiment is None and not args.experiment:
+        raise UserError(f"{spec.name} declares its outputs: simulate needs an experiment with a reference for each "
+                        f"of them ({', '.join(o.name for o in spec.outputs)})",
+                        Location(spec.path or spec.source),
+                        "Add an 'experiment' section (reference: <output>: initial, moves, sine; guess: q) or "
+                        "give one with --experiment FILE.")
     base = spec.experiment or experiments.default(spec.family, spec.n, ranges)
     runtime = tuple(s.name for s, _ in spec.runtime_parameters)
-    experiment = from_arguments(args, base, spec.family, spec.n, runtime, ranges)
+    experiment = from_arguments(args, base, spec, runtime, ranges)
     precision = args.precision or spec.precision
     output = Path(args.output) if args.output else Path("simulation") / spec.name
     generated = Path(args.generated) if args.generated else Path("generated") / spec.name
