@@ -127,6 +127,7 @@ OUTPUT_LINE = "  - {name: tip, frame: link2, point: [l2, 0, 0], axes: [x, y]}"
     ("  - {name: tip, joints: [j1, j2], axes: [x]}", "outputs[0].axes", ("belongs to a frame output",)),
     ("  - {name: a, joints: [j1]}\n  - {name: b, joints: [j1]}", "outputs", ("joint j1 is in two joint outputs",)),
     ("  - {name: a, joints: [j1]}\n  - {name: a, joints: [j2]}", "outputs[1]", ("used twice",)),
+    ("  - {name: a, joints: [j1]}\n  - {name: A, joints: [j2]}", "outputs[1]", ("differing in case only",)),
     ("  - {name: q, joints: [j2, j1]}", "outputs[0]", ("reference input 'q_d'", "the family's functions")),
     ("  - {name: a, joints: [j1]}\n  - {name: da, joints: [j2]}", "outputs[1]", ("reference input 'da_d'",
                                                                               "output 'a'")),

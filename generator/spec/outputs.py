@@ -119,16 +119,18 @@ def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: 
     if not outputs:
         raise node.error("'outputs' must list at least one output")
     seen: set[str] = set()
-    jets = {name: "the family's functions" for name in TAKEN_JET_NAMES}
+    # compared in upper case: the header's layout macros (<MODEL>_Z_DTIP, …) are upper-cased names
+    jets = {name.upper(): "the family's functions" for name in TAKEN_JET_NAMES}
     for o, item in zip(outputs, node.sequence()):
-        if o.name in seen:
-            raise item.error(f"output name '{o.name}' is used twice")
-        seen.add(o.name)
+        if o.name.upper() in seen:
+            raise item.error(f"output name '{o.name}' is used twice (names differing in case only are the same "
+                             "in the generated header)")
+        seen.add(o.name.upper())
         for name in jet_names(o.name, DEGREE[family]):
-            if name in jets:
-                raise item.error(f"output name '{o.name}' gives the reference input '{name}', a name {jets[name]} "
-                                 "already use", "Choose another name.")
-            jets[name] = f"output '{o.name}'"
+            if name.upper() in jets:
+                raise item.error(f"output name '{o.name}' gives the reference input '{name}', a name "
+                                 f"{jets[name.upper()]} already use", "Choose another name.")
+            jets[name.upper()] = f"output '{o.name}'"
     joints = [j for o in outputs if isinstance(o, JointOutput) for j in o.joints]
     for j in set(joints):
         if joints.count(j) > 1:
