@@ -16,7 +16,7 @@ import pytest
 import sympy
 import yaml
 from conftest import ROOT, built
-from oracles import pinocchio, robots_dir
+from oracles import committed_library, pinocchio, robots_dir
 from test_bad_input import mutate, run_bad
 from vsagen.cli import main
 from vsagen.verify.results import relative_error
@@ -102,7 +102,9 @@ def _states(spec, seed):
         yield x, rng.uniform(-20, 20, spec.n)
 
 
-def _worst(model_path: str | object, text: str | None, complete: bool, tmp_path=None, seed=1) -> float:
+def _worst(model_path: str | object, text: str | None, complete: bool, tmp_path=None, seed=1, rate=None) -> float:
+    """Largest relative difference to Pinocchio over STATES states of `rate` (default: the model's
+    CasADi plant, or its dynamics for the reduced model)."""
     if text is not None:
         model_path = tmp_path / "model.yaml"
         model_path.write_text(text, encoding="utf-8")
@@ -110,7 +112,7 @@ def _worst(model_path: str | object, text: str | None, complete: bool, tmp_path=
     spec = model.spec
     reference, ratios, order = oracle(spec, complete)
     p = [np.array(model.parameter_defaults)] if spec.runtime_parameters else []
-    rate = model.plant if complete else model.function("dynamics")
+    rate = rate or (model.plant if complete else model.function("dynamics"))
     worst = 0.0
     for x, tau in _states(spec, seed):
         ours = np.array(rate(x, tau, *p)).ravel()
@@ -118,8 +120,13 @@ def _worst(model_path: str | object, text: str | None, complete: bool, tmp_path=
     return worst
 
 
-def test_complete_plant_is_pinocchio_with_rotor_joints():
-    assert _worst(COMPLETE, None, True) <= 1e-10
+@pytest.mark.parametrize("name", ["planar2_elastic_complete", "panda_elastic_complete"])
+def test_complete_plant_is_pinocchio_with_rotor_joints(name):
+    """The compiled plant_dynamics of the committed C (the Panda's controller is the reduced model's:
+    design_model: reduced) against Pinocchio's CRBA and RNEA on [q; φ], 100 states, 1e-10 relative."""
+    library = committed_library(name)
+    assert _worst(ROOT / "models" / f"{name}.yaml", None, True,
+                  rate=lambda x, tau, *p: library.call("plant_dynamics", x, tau, *p)[0]) <= 1e-10
 
 
 def test_reduced_model_lumps_rotor_mass_and_transverse_inertia(tmp_path):
@@ -209,3 +216,59 @@ def test_rotors_need_a_kinematic_tree(tmp_path, capsys):
     text = text[:start] + "  rotors: {mass: 0.1, spin_inertia: 1.0e-4, transverse_inertia: 0, gear_ratio: 10}\n" \
         + text[line_end:]
     run_bad(tmp_path, capsys, text, field="elastic.rotors", contains=("kinematic tree",))
+
+
+class _Graphs:
+    """Stands in for a compiled library in the plant checks: the model's CasADi graphs by name,
+    with `swap` mapping a function name to the graph answered instead."""
+
+    def __init__(self, model, swap=None):
+        self.model, self.swap = model, swap or {}
+
+    def call(self, name, *inputs):
+        function = self.swap.get(name) or self.model.function(name)
+        return [np.array(v).ravel() for v in function.call([np.asarray(a) for a in inputs])]
+
+
+def _reduced_design(tmp_path):
+    text = mutate(TEXT, "  coupling: complete ", "  coupling: complete\n  design_model: reduced\n ")
+    text = mutate(text, "tracking: {poles: [-25, -25, -25, -25, [-20, 15]]}", "tracking: {poles: [-25, -25, [-20, 15]]}")
+    path = tmp_path / "reduced_design.yaml"
+    path.write_text(text, encoding="utf-8")
+    return built(path)
+
+
+def test_energy_balance_check_catches_a_plant_without_the_coupling(tmp_path):
+    """`design_model: reduced`: the reduced model's controller functions, plus the complete model as
+    plant_dynamics and energy. The check's energy balance holds for plant_dynamics and fails when the
+    reduced model's dynamics (no spin-link coupling) answers in its place; with an extension, the
+    plant rows of dynamics are plant_dynamics at the compensator's u."""
+    from vsagen.spec.sampling import Sampler
+    from vsagen.verify.plant import plant
+    model = _reduced_design(tmp_path)
+    assert model.spec.transmission.design_model == "reduced" and model.has("plant_dynamics")
+    assert not model.has("compensator") and len(dict(model.layout)["z"]) == 4  # the reduced model's Ψ
+    good = plant(_Graphs(model), model, Sampler(model.spec, 3), 10)
+    without = {"plant_dynamics": model.function("dynamics")}
+    bad = plant(_Graphs(model, without), model, Sampler(model.spec, 3), 10)
+    assert [r.passed for r in good] == [True] and good[0].error < 1e-8
+    assert [r.passed for r in bad] == [False] and bad[0].error > 1e-4
+    extended = built(COMPLETE)
+    rows = plant(_Graphs(extended), extended, Sampler(extended.spec, 3, extended.extra_state), 5)
+    assert [r.passed for r in rows] == [True, True]
+    broken = plant(_Graphs(extended, without), extended,
+                   Sampler(extended.spec, 3, extended.extra_state), 5)
+    assert not any(r.passed for r in broken)
+
+
+def test_design_on_the_complete_model_refused_when_the_extension_is_out_of_reach(tmp_path, capsys):
+    """A 7-joint arm's complete model needs q^(10): the builder says so before the extension runs."""
+    text = (ROOT / "models" / "panda_elastic_complete.yaml").read_text(encoding="utf-8")
+    text = mutate(text, "  design_model: reduced ", "  design_model: complete ")
+    run_bad(tmp_path, capsys, text, contains=("up to order 10 (per joint: 10, 9, 8, 7, 6, 5, 4)",
+                                              "at least 21 compensator states", "design_model: reduced"))
+
+
+def test_design_model_needs_the_complete_coupling(tmp_path, capsys):
+    text = mutate(TEXT, "  coupling: complete ", "  coupling: reduced\n  design_model: complete\n ")
+    run_bad(tmp_path, capsys, text, field="elastic.design_model", contains=("needs coupling: complete",))

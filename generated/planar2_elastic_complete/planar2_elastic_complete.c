@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_ELASTIC_COMPLETE_SELECT) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_ALPHA) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR_STEP) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_JACOBIAN)
+#if !defined(PLANAR2_ELASTIC_COMPLETE_SELECT) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_ALPHA) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR_STEP) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PLANT_DYNAMICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_ENERGY) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_JACOBIAN)
 static int planar2_elastic_complete_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_elastic_complete_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_ELASTIC_COMPLETE_SELECT) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_ALPHA) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR_STEP) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_JACOBIAN)
+#if !defined(PLANAR2_ELASTIC_COMPLETE_SELECT) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_ALPHA) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_COMPENSATOR_STEP) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PLANT_DYNAMICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_ENERGY) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_elastic_complete_zeros[12] = {0};
 #endif
@@ -17857,6 +17857,403 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
   }
 }
 #endif /* planar2_elastic_complete_compensator_step */
+
+/* ---- plant_dynamics: the complete model: M ddq + S ddtheta + N_q + K (q - theta) + D dq = 0, S^T ddq + B ddtheta + N_theta + K (theta - q) + Dm dtheta = tau (links and rotors) */
+#if !defined(PLANAR2_ELASTIC_COMPLETE_SELECT) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_PLANT_DYNAMICS)
+static const casadi_int planar2_elastic_complete_plant_dynamics_sp_in0[3] = {8, 1, 1};
+static const casadi_int planar2_elastic_complete_plant_dynamics_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_elastic_complete_plant_dynamics_sp_in2[3] = {1, 1, 1};
+static const casadi_int planar2_elastic_complete_plant_dynamics_sp_out0[3] = {8, 1, 1};
+
+int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_elastic_complete_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_elastic_complete_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_elastic_complete_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[2];
+  if (r0) r0[1] = x0[3];
+  w[0] = x0[4] - x0[0];
+  w[0] = 800.0 * w[0];
+  w[1] = cos(x0[0]);
+  w[2] = 4.905 * w[1];
+  w[3] = 10.0 * x0[5];
+  w[4] = sin(w[3]);
+  w[5] = (-0.5) * w[4];
+  w[6] = w[5] * x0[2];
+  w[3] = cos(w[3]);
+  w[7] = (-0.5) * w[3];
+  w[8] = w[7] * x0[2];
+  w[9] = 0.4 * w[8];
+  w[10] = w[6] * w[9];
+  w[11] = 0.4 * w[6];
+  w[12] = w[8] * w[11];
+  w[10] = w[10] - w[12];
+  w[12] = sin(x0[0]);
+  w[12] = 9.81 * w[12];
+  w[13] = w[3] * w[12];
+  w[1] = 9.81 * w[1];
+  w[14] = w[4] * w[1];
+  w[13] = w[13] + w[14];
+  w[14] = 10.0 * x0[7];
+  w[8] = w[8] * w[14];
+  w[8] = w[13] - w[8];
+  w[8] = 0.4 * w[8];
+  w[13] = x0[2] + w[14];
+  w[9] = w[13] * w[9];
+  w[8] = w[8] + w[9];
+  w[8] = w[5] * w[8];
+  w[8] = w[10] - w[8];
+  w[9] = w[3] * w[1];
+  w[15] = w[4] * w[12];
+  w[9] = w[9] - w[15];
+  w[6] = w[6] * w[14];
+  w[6] = w[9] + w[6];
+  w[6] = 0.4 * w[6];
+  w[9] = w[13] * w[11];
+  w[6] = w[6] - w[9];
+  w[6] = w[7] * w[6];
+  w[6] = w[8] - w[6];
+  w[2] = w[2] + w[6];
+  w[6] = 0.2 * x2[0];
+  w[8] = cos(x0[1]);
+  w[9] = w[8] * w[1];
+  w[11] = sin(x0[1]);
+  w[13] = w[11] * w[12];
+  w[9] = w[9] - w[13];
+  w[13] = (-0.5) * w[11];
+  w[14] = w[13] * x0[2];
+  w[15] = w[14] * x0[3];
+  w[9] = w[9] + w[15];
+  w[15] = w[6] * w[9];
+  w[16] = (-0.5) * w[8];
+  w[17] = w[16] * x0[2];
+  w[18] = x2[0] * w[14];
+  w[19] = w[17] * w[18];
+  w[20] = x0[2] + x0[3];
+  w[21] = w[6] * w[20];
+  w[22] = x2[0] * w[17];
+  w[21] = w[21] - w[22];
+  w[14] = w[14] * w[21];
+  w[14] = w[19] + w[14];
+  w[14] = w[15] - w[14];
+  w[8] = w[8] * w[12];
+  w[1] = w[11] * w[1];
+  w[1] = w[8] + w[1];
+  w[8] = w[17] * x0[3];
+  w[1] = w[1] - w[8];
+  w[1] = x2[0] * w[1];
+  w[8] = w[20] * w[21];
+  w[1] = w[1] - w[8];
+  w[1] = w[13] * w[1];
+  w[1] = w[14] - w[1];
+  w[8] = x2[0] * w[9];
+  w[9] = w[20] * w[18];
+  w[8] = w[8] - w[9];
+  w[8] = w[16] * w[8];
+  w[1] = w[1] - w[8];
+  w[1] = w[2] + w[1];
+  w[1] = w[0] - w[1];
+  w[2] = 0.1 * x0[2];
+  w[1] = w[1] - w[2];
+  w[2] = x0[5] - x0[1];
+  w[2] = 500.0 * w[2];
+  w[8] = x1[1] - w[2];
+  w[9] = 0.05 * x0[7];
+  w[8] = w[8] - w[9];
+  w[9] = 10.0 * w[10];
+  w[8] = w[8] - w[9];
+  w[9] = w[8] / 0.01;
+  w[9] = 0.001 * w[9];
+  w[1] = w[1] - w[9];
+  w[4] = (-0.2) * w[4];
+  w[4] = w[4] * w[5];
+  w[4] = 0.0001 + w[4];
+  w[3] = (-0.2) * w[3];
+  w[3] = w[3] * w[7];
+  w[3] = w[4] + w[3];
+  w[3] = 0.16666666666666666 + w[3];
+  w[4] = 0.04000000000000001 * x2[0];
+  w[4] = 0.02 + w[4];
+  w[5] = w[16] * w[6];
+  w[5] = w[4] - w[5];
+  w[7] = w[13] * x2[0];
+  w[7] = w[7] * w[13];
+  w[7] = w[5] + w[7];
+  w[9] = w[16] * x2[0];
+  w[6] = w[6] - w[9];
+  w[6] = w[6] * w[16];
+  w[6] = w[7] - w[6];
+  w[3] = w[3] + w[6];
+  w[3] = w[3] - 0.0001;
+  w[6] = w[1] / w[3];
+  w[5] = w[5] / w[3];
+  w[2] = w[2] - w[14];
+  w[7] = 0.1 * x0[3];
+  w[2] = w[2] - w[7];
+  w[1] = w[5] * w[1];
+  w[1] = w[2] - w[1];
+  w[2] = w[5] * w[5];
+  w[2] = w[2] * w[3];
+  w[2] = w[4] - w[2];
+  w[1] = w[1] / w[2];
+  w[2] = w[5] * w[1];
+  w[2] = w[6] - w[2];
+  if (r0) r0[2] = w[2];
+  if (r0) r0[3] = w[1];
+  if (r0) r0[4] = x0[6];
+  if (r0) r0[5] = x0[7];
+  w[0] = x1[0] - w[0];
+  w[1] = 0.05 * x0[6];
+  w[0] = w[0] - w[1];
+  w[0] = w[0] / 0.01;
+  if (r0) r0[6] = w[0];
+  w[0] = 0.001 * w[2];
+  w[0] = w[8] - w[0];
+  w[0] = w[0] / 0.01;
+  if (r0) r0[7] = w[0];
+  return 0;
+}
+
+int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
+  const casadi_real* arg[3];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x_plant || !u || !p || !dx) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!planar2_elastic_complete_all_finite(x_plant, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(u, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  arg[0] = x_plant;
+  arg[1] = u;
+  arg[2] = p;
+  res[0] = work + 23;
+  planar2_elastic_complete_plant_dynamics(arg, res, 0, work, 0);
+  if (!planar2_elastic_complete_all_finite(work + 23, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 8; ++i) dx[i] = work[23 + i];
+  return PLANAR2_ELASTIC_COMPLETE_OK;
+}
+
+int planar2_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 23;
+  return 0;
+}
+
+casadi_int planar2_elastic_complete_plant_dynamics_n_in(void) { return 3; }
+
+casadi_int planar2_elastic_complete_plant_dynamics_n_out(void) { return 1; }
+
+const char* planar2_elastic_complete_plant_dynamics_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x_plant";
+    case 1: return "u";
+    case 2: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_elastic_complete_plant_dynamics_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "dx";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_complete_plant_dynamics_sp_in0;
+    case 1: return planar2_elastic_complete_plant_dynamics_sp_in1;
+    case 2: return planar2_elastic_complete_plant_dynamics_sp_in2;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_complete_plant_dynamics_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_elastic_complete_plant_dynamics */
+
+/* ---- energy: E = kinetic (links and rotors) + gravity + spring; power = tau^T dtheta - dq^T D dq - dtheta^T Dm dtheta = dE/dt along plant_dynamics */
+#if !defined(PLANAR2_ELASTIC_COMPLETE_SELECT) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_ENERGY)
+static const casadi_int planar2_elastic_complete_energy_sp_in0[3] = {8, 1, 1};
+static const casadi_int planar2_elastic_complete_energy_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_elastic_complete_energy_sp_in2[3] = {1, 1, 1};
+static const casadi_int planar2_elastic_complete_energy_sp_out0[3] = {1, 1, 1};
+static const casadi_int planar2_elastic_complete_energy_sp_out1[3] = {1, 1, 1};
+
+int planar2_elastic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_elastic_complete_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_elastic_complete_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_elastic_complete_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = 0.5 * x0[2];
+  w[1] = 10.0 * x0[5];
+  w[2] = sin(w[1]);
+  w[3] = (-0.2) * w[2];
+  w[2] = (-0.5) * w[2];
+  w[2] = w[3] * w[2];
+  w[2] = 0.0001 + w[2];
+  w[1] = cos(w[1]);
+  w[3] = (-0.2) * w[1];
+  w[1] = (-0.5) * w[1];
+  w[1] = w[3] * w[1];
+  w[1] = w[2] + w[1];
+  w[1] = 0.16666666666666666 + w[1];
+  w[2] = 0.04000000000000001 * x2[0];
+  w[2] = 0.02 + w[2];
+  w[3] = cos(x0[1]);
+  w[4] = (-0.5) * w[3];
+  w[5] = 0.2 * x2[0];
+  w[6] = w[4] * w[5];
+  w[6] = w[2] - w[6];
+  w[7] = sin(x0[1]);
+  w[8] = (-0.5) * w[7];
+  w[9] = w[8] * x2[0];
+  w[8] = w[9] * w[8];
+  w[8] = w[6] + w[8];
+  w[9] = w[4] * x2[0];
+  w[9] = w[5] - w[9];
+  w[4] = w[9] * w[4];
+  w[4] = w[8] - w[4];
+  w[1] = w[1] + w[4];
+  w[1] = w[0] * w[1];
+  w[4] = 0.5 * x0[3];
+  w[8] = w[4] * w[6];
+  w[1] = w[1] + w[8];
+  w[8] = 0.0005 * x0[7];
+  w[1] = w[1] + w[8];
+  w[1] = w[1] * x0[2];
+  w[0] = w[0] * w[6];
+  w[2] = w[4] * w[2];
+  w[0] = w[0] + w[2];
+  w[0] = w[0] * x0[3];
+  w[0] = w[1] + w[0];
+  w[1] = 0.005 * x0[6];
+  w[1] = w[1] * x0[6];
+  w[0] = w[0] + w[1];
+  w[1] = 0.0005 * x0[2];
+  w[2] = 0.005 * x0[7];
+  w[1] = w[1] + w[2];
+  w[1] = w[1] * x0[7];
+  w[0] = w[0] + w[1];
+  w[1] = sin(x0[0]);
+  w[2] = (-4.905) * w[1];
+  w[4] = 0.5 * w[1];
+  w[4] = x2[0] * w[4];
+  w[3] = w[1] * w[3];
+  w[6] = cos(x0[0]);
+  w[6] = w[6] * w[7];
+  w[3] = w[3] + w[6];
+  w[3] = w[3] * w[5];
+  w[3] = w[4] + w[3];
+  w[3] = (-9.81) * w[3];
+  w[2] = w[2] + w[3];
+  w[1] = (-1.9620000000000002) * w[1];
+  w[1] = w[2] + w[1];
+  w[0] = w[0] - w[1];
+  w[1] = x0[4] - x0[0];
+  w[1] = 28.284271247461902 * w[1];
+  w[1] = w[1] * w[1];
+  w[2] = x0[5] - x0[1];
+  w[2] = 22.360679774997898 * w[2];
+  w[2] = w[2] * w[2];
+  w[1] = w[1] + w[2];
+  w[1] = 0.5 * w[1];
+  w[0] = w[0] + w[1];
+  if (r0) r0[0] = w[0];
+  w[0] = x1[0] * x0[6];
+  w[1] = x1[1] * x0[7];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x0[2];
+  w[1] = x0[2] * w[1];
+  w[2] = 0.1 * x0[3];
+  w[2] = x0[3] * w[2];
+  w[1] = w[1] + w[2];
+  w[0] = w[0] - w[1];
+  w[1] = 0.05 * x0[6];
+  w[1] = x0[6] * w[1];
+  w[2] = 0.05 * x0[7];
+  w[2] = x0[7] * w[2];
+  w[1] = w[1] + w[2];
+  w[0] = w[0] - w[1];
+  if (r1) r1[0] = w[0];
+  return 0;
+}
+
+int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]) {
+  const casadi_real* arg[3];
+  casadi_real* res[2];
+  int i;
+  if (!work || !x_plant || !u || !p || !E || !power) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!planar2_elastic_complete_all_finite(x_plant, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(u, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  arg[0] = x_plant;
+  arg[1] = u;
+  arg[2] = p;
+  res[0] = work + 10;
+  res[1] = work + 11;
+  planar2_elastic_complete_energy(arg, res, 0, work, 0);
+  if (!planar2_elastic_complete_all_finite(work + 10, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
+  if (!planar2_elastic_complete_all_finite(work + 11, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) E[i] = work[10 + i];
+  for (i = 0; i < 1; ++i) power[i] = work[11 + i];
+  return PLANAR2_ELASTIC_COMPLETE_OK;
+}
+
+int planar2_elastic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 10;
+  return 0;
+}
+
+casadi_int planar2_elastic_complete_energy_n_in(void) { return 3; }
+
+casadi_int planar2_elastic_complete_energy_n_out(void) { return 2; }
+
+const char* planar2_elastic_complete_energy_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x_plant";
+    case 1: return "u";
+    case 2: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_elastic_complete_energy_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "E";
+    case 1: return "power";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_elastic_complete_energy_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_complete_energy_sp_in0;
+    case 1: return planar2_elastic_complete_energy_sp_in1;
+    case 2: return planar2_elastic_complete_energy_sp_in2;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_elastic_complete_energy_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_complete_energy_sp_out0;
+    case 1: return planar2_elastic_complete_energy_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_elastic_complete_energy */
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ELASTIC_COMPLETE_SELECT) || defined(PLANAR2_ELASTIC_COMPLETE_WITH_FORWARD_KINEMATICS)

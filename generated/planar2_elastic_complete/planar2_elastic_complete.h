@@ -307,6 +307,52 @@ const char* planar2_elastic_complete_compensator_step_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_compensator_step_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_int i);
 
+/* plant_dynamics: the complete model: M ddq + S ddtheta + N_q + K (q - theta) + D dq = 0, S^T ddq + B ddtheta + N_theta + K (theta - q) + Dm dtheta = tau (links and rotors)
+ * inputs: x_plant[8], u[2], p[1]
+ * outputs: dx[8]
+ * operations: 169
+ * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 31 reals (248 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_IW 0
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 23
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 31
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 704
+int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
+int planar2_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_complete_plant_dynamics_n_in(void);
+casadi_int planar2_elastic_complete_plant_dynamics_n_out(void);
+const char* planar2_elastic_complete_plant_dynamics_name_in(casadi_int i);
+const char* planar2_elastic_complete_plant_dynamics_name_out(casadi_int i);
+const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_int i);
+
+/* energy: E = kinetic (links and rotors) + gravity + spring; power = tau^T dtheta - dq^T D dq - dtheta^T Dm dtheta = dE/dt along plant_dynamics
+ * inputs: x_plant[8], u[2], p[1]
+ * outputs: E[1], power[1]
+ * operations: 120
+ * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 568 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_ARG 3
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_RES 2
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_IW 0
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W 10
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK 12
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 568
+int planar2_elastic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
+int planar2_elastic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_complete_energy_n_in(void);
+casadi_int planar2_elastic_complete_energy_n_out(void);
+const char* planar2_elastic_complete_energy_name_in(casadi_int i);
+const char* planar2_elastic_complete_energy_name_out(casadi_int i);
+const casadi_int* planar2_elastic_complete_energy_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_complete_energy_sparsity_out(casadi_int i);
+
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], p[1]
  * outputs: position[3], rotation[3x3]

@@ -122,15 +122,22 @@ def _tree_model(tree: Tree, subs: dict) -> mb.TreeModel:
     return mb.TreeModel(tuple(bodies), tree.gravity)
 
 
+def link_tree(spec: ModelSpec, rd: RigidDynamics) -> mb.TreeModel:
+    """The links of `spec`'s tree alone (no rotor lumped into them), over `rd`'s runtime parameters."""
+    return _tree_model(spec.robot, rd.substitution)
+
+
 def rigid_dynamics(spec: ModelSpec) -> RigidDynamics:
-    """The rigid-body part of `spec`, with runtime parameters as the SX vector p."""
+    """The rigid-body part of `spec`, with runtime parameters as the SX vector p. Declared rotors
+    are lumped into their parent links for a controller designed on the reduced model; the
+    complete model keeps them as bodies of their own (`link_tree`, `rotors.augmented`)."""
     p = ca.SX.sym("p", len(spec.runtime_parameters))
     subs = {symbol: p[k] for k, (symbol, _) in enumerate(spec.runtime_parameters)}
     if isinstance(spec.robot, Tree):
         friction = ca.vertcat(*[_sx(link.joint.damping, subs) for link in spec.robot.links])
         tree = _tree_model(spec.robot, subs)
         transmission = spec.transmission
-        if transmission is not None and transmission.rotors is not None and transmission.coupling == "reduced":
+        if transmission is not None and transmission.rotors is not None and transmission.design_model == "reduced":
             tree = rotors.lumped(tree, *rotor_data(spec, subs)[:3])
         return RigidDynamics(spec.n, p, tree, None, friction, subs)
     return RigidDynamics(spec.n, p, None, spec.robot, ca.SX.zeros(spec.n, 1), subs)

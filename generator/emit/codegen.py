@@ -193,6 +193,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         "top_map": list(model.top_map),
         "extension": list(model.extension),
         "coupling": spec.transmission.coupling if spec.transmission else "reduced",
+        "design_model": spec.transmission.design_model if spec.transmission else "reduced",
         "rotors": _rotors(spec),
         "notes": list(model.notes),
         "linearization": list(model.linearization),

@@ -27,6 +27,8 @@ factorization, which is what nested first-order Lie derivatives of q̈(x) would 
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 
 from ..dynamics.rigid_dynamics import rigid_dynamics, sx_vector
@@ -41,7 +43,7 @@ from .model import BuiltModel, make_function, stack
 
 
 def build(spec: ModelSpec) -> BuiltModel:
-    if spec.transmission.coupling == "complete":
+    if spec.transmission.design_model == "complete":
         return complete.build(spec)
     rd = rigid_dynamics(spec)
     n = spec.n
@@ -89,8 +91,20 @@ def build(spec: ModelSpec) -> BuiltModel:
     out = declared.functions(spec, rd, x, chain, "tau") if spec.outputs else _joint_functions(spec, rd, x, chain)
     cross_check(rd, x, [("psi", out.psi, lin.psi), ("alpha", out.alpha, lin.alpha),
                         ("decoupling", out.decoupling, lin.decoupling)], points)
-    return BuiltModel(spec, layout + out.layout, (dynamics,) + out.functions, linearization=lin.report,
-                      chains=tuple((c.name, c.degrees) for c in lin.chains))
+    model = BuiltModel(spec, layout + out.layout, (dynamics,) + out.functions, linearization=lin.report,
+                       chains=tuple((c.name, c.degrees) for c in lin.chains))
+    return _with_complete_plant(model) if spec.transmission.coupling == "complete" else model
+
+
+def _with_complete_plant(model: BuiltModel) -> BuiltModel:
+    """`design_model: reduced` on a complete-coupling robot: the reduced model's controller, and the
+    complete model as plant_dynamics and energy (the plant `vsagen simulate` integrates)."""
+    rd = rigid_dynamics(model.spec)
+    plant = complete.complete_plant(model.spec, rd)
+    note = ("controller designed on the reduced model (rotor mass and transverse inertia lumped into the links, "
+            "no spin-link coupling); the plant is the complete model: plant_dynamics")
+    return dataclasses.replace(model, functions=model.functions + complete.plant_functions(plant),
+                               notes=model.notes + (note,), plant=complete.plant_function(plant))
 
 
 def _joint_functions(spec: ModelSpec, rd, x: ca.SX, chain: JointChain) -> declared.Declared:

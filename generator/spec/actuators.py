@@ -24,6 +24,7 @@ class Transmission:
     motor_damping: tuple[Expr, ...]
     rotors: Rotors | None = None
     coupling: str = "reduced"  # "complete": the rotors' spin couples with the links (DESIGN 8.3)
+    design_model: str = "reduced"  # the model the controller is derived from: the coupling, or "reduced"
 
 
 @dataclass(frozen=True)
@@ -69,14 +70,16 @@ def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: in
     node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia (or rotors)")
     if node is None:
         return None
-    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping", "rotors", "coupling"), ("stiffness",))
+    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping", "rotors", "coupling", "design_model"),
+                          ("stiffness",))
     rotors = _rotors(scope, fields["rotors"], n) if "rotors" in fields else None
-    coupling = fields["coupling"].string() if "coupling" in fields else "reduced"
-    if coupling not in COUPLINGS:
-        raise fields["coupling"].error(f"coupling must be one of {', '.join(COUPLINGS)}")
+    coupling = _choice(fields, "coupling", COUPLINGS, "reduced")
     if coupling == "complete" and rotors is None:
         raise fields["coupling"].error("the complete model needs the rotors ('rotors': mass, spin_inertia, "
                                        "transverse_inertia, gear_ratio per joint)")
+    design = _choice(fields, "design_model", COUPLINGS, coupling)
+    if design == "complete" and coupling != "complete":
+        raise fields["design_model"].error("a controller designed on the complete model needs coupling: complete")
     if rotors is not None and "motor_inertia" in fields:
         raise fields["motor_inertia"].error("motor_inertia follows from the rotors (B = gear_ratio^2 spin_inertia); "
                                             "give one of them")
@@ -85,10 +88,19 @@ def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: in
     inertia = tuple(g * g * i for g, i in zip(rotors.gear_ratio, rotors.spin_inertia)) if rotors else \
         per_joint_exprs(scope, fields, "motor_inertia", n, True)
     return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True), inertia,
-                        per_joint_exprs(scope, fields, "motor_damping", n, False), rotors, coupling)
+                        per_joint_exprs(scope, fields, "motor_damping", n, False), rotors, coupling, design)
 
 
 COUPLINGS = ("reduced", "complete")
+
+
+def _choice(fields: dict[str, Node], key: str, choices: tuple[str, ...], default: str) -> str:
+    if key not in fields:
+        return default
+    value = fields[key].string()
+    if value not in choices:
+        raise fields[key].error(f"{key} must be one of {', '.join(choices)}")
+    return value
 
 
 def _rotors(scope: Scope, node: Node, n: int) -> Rotors:

@@ -64,6 +64,8 @@ class Sampler:
             return self.parameters()
         if name == "x":
             return self.state()
+        if name == "x_plant":  # the physical state, without the compensator states of an extension
+            return self.state(STATE_BLOCKS[self.spec.family])
         if name == "dt":
             return self.rng.uniform(1e-4, 1e-2, size)
         if name == "L":  # observer gains, 1/s

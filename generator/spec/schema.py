@@ -189,7 +189,7 @@ def load_spec(path: Path) -> ModelSpec:
             "rotors ride on the links of a kinematic tree ('links'); this model gives M(q) and N by formulas",
             "Give motor_inertia instead, or describe the robot as a tree.")
     order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
-    if transmission is not None and transmission.coupling == "complete":
+    if transmission is not None and transmission.design_model == "complete":
         order = None  # the complete model: the relative degree comes out of the dynamic extension
     gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order)
     declared = declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family)

@@ -33,6 +33,7 @@ from ..families.samples import arguments, evaluate
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
 from .consistency import CONSISTENCY, kinematics
+from .plant import plant
 from .results import CheckResult, measured, relative_error, worst
 from .rounding import float_checks
 
@@ -172,6 +173,8 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1, extra),
                                        max(3, samples // 4))
             results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2, extra), samples)
+            if model.has("plant_dynamics"):
+                results += plant(double, model, Sampler(spec, seed + 7, extra), samples)
             if model.has("jacobian"):
                 results += kinematics(double, model, Sampler(spec, seed + 6, extra), samples)
             results.append(flat_status_checks(model, double, Sampler(spec, seed + 4, extra), samples))

@@ -1,0 +1,47 @@
+"""Checks of the complete model's `plant_dynamics` and `energy` (DESIGN 8.3) on compiled code.
+
+- Energy balance: along ẋ = plant_dynamics(x, τ), dE/dt = power = τᵀθ̇ − q̇ᵀ D q̇ − θ̇ᵀ D_m θ̇
+  (central differences of `energy` along the flow, Richardson). E holds the links' and rotors'
+  kinetic energy ½ vᵀ [[M, S], [Sᵀ, B]] v, gravity and the springs, so a coupling term S(q) or a
+  velocity term N(q, q̇, θ̇) with a wrong sign or factor breaks the balance.
+- With a dynamic extension: the plant rows of `dynamics(x_e, w)` are `plant_dynamics(x, u)` at
+  the plant input u of `compensator(x_e, w)`.
+"""
+
+from __future__ import annotations
+
+from ..families.model import BuiltModel
+from ..spec.sampling import Sampler
+from .ccompile import Library
+from .consistency import FD_TOLERANCE, IDENTITY_TOLERANCE, derivative
+from .results import measured, relative_error, worst
+
+PLANT_STATE = ("q", "dq", "theta", "dtheta")
+
+
+def plant(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    has_p = bool(model.spec.runtime_parameters)
+
+    def call(name, *args, p):
+        return lib.call(name, *args, *([p] if has_p else []))
+
+    def balance() -> float:
+        x, tau, p = sampler.state(PLANT_STATE), sampler.range("tau"), sampler.parameters()
+        dx = call("plant_dynamics", x, tau, p=p)[0]
+        rate = derivative(lambda t: call("energy", x + t * dx, tau, p=p)[0])
+        power = call("energy", x, tau, p=p)[1]
+        return relative_error(rate, power)
+
+    def extended() -> float:
+        x, w, p = sampler.state(), sampler.value("u", model.spec.n), sampler.parameters()
+        u = call("compensator", x, w, p=p)[0]
+        size = 4 * model.spec.n
+        return relative_error(call("dynamics", x, w, p=p)[0][:size], call("plant_dynamics", x[:size], u, p=p)[0])
+
+    results = [measured("energy: dE/dt along plant_dynamics = power (FD)", worst(balance() for _ in range(samples)),
+                        FD_TOLERANCE)]
+    if model.has("compensator"):
+        results.append(measured("dynamics = plant_dynamics at the compensator's u (plant rows)",
+                                worst(extended() for _ in range(samples)), IDENTITY_TOLERANCE))
+    return results
+
