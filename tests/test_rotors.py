@@ -36,7 +36,7 @@ def oracle(spec, complete: bool):
     pin = pinocchio()
     model = pin.Model()
     model.gravity.linear = np.array(spec.robot.gravity)
-    rotors = spec.transmission.rotors
+    rotors = spec.drive.rotors
     ids = []
     for i, link in enumerate(spec.robot.links):  # rotor i, then link i: Pinocchio wants subtrees contiguous
         placement = pin.SE3(pin.rpy.rpyToMatrix(*[_value(e, spec) for e in link.joint.rpy]),
@@ -89,7 +89,7 @@ def expected_rate(spec, model, ratios, order, x, tau, complete: bool):
     mass = pin.crba(model, data, theirs(q))
     mass = ours(np.triu(mass) + np.triu(mass, 1).T)
     ddq = np.linalg.solve(mass, spring - friction * dq - ours(pin.nle(model, data, theirs(q), theirs(dq))))
-    inertia = ratios ** 2 * np.array([_value(e, spec) for e in spec.transmission.rotors.spin_inertia])
+    inertia = ratios ** 2 * np.array([_value(e, spec) for e in spec.drive.rotors.spin_inertia])
     return np.concatenate([dq, ddq, dtheta, (tau - spring - motor_damping * dtheta) / inertia])
 
 
@@ -246,7 +246,7 @@ def test_energy_balance_check_catches_a_plant_without_the_coupling(tmp_path):
     from vsagen.spec.sampling import Sampler
     from vsagen.verify.plant import plant
     model = _reduced_design(tmp_path)
-    assert model.spec.transmission.design_model == "reduced" and model.has("plant_dynamics")
+    assert model.spec.drive.design_model == "reduced" and model.has("plant_dynamics")
     assert not model.has("compensator") and len(dict(model.layout)["z"]) == 4  # the reduced model's Ψ
     good = plant(_Graphs(model), model, Sampler(model.spec, 3), 10)
     without = {"plant_dynamics": model.function("dynamics")}

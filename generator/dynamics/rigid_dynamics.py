@@ -97,7 +97,7 @@ def _sx(expr: sympy.Expr, subs: dict) -> ca.SX:
 
 def rotor_data(spec: ModelSpec, subs: dict) -> tuple[list, list, list, list]:
     """Per joint: rotor mass, spin inertia, transverse inertia, gear ratio (CasADi)."""
-    r = spec.transmission.rotors
+    r = spec.drive.rotors
     return tuple([_sx(e, subs) for e in values] for values in (r.mass, r.spin_inertia, r.transverse_inertia,
                                                                r.gear_ratio))
 
@@ -122,6 +122,9 @@ def _tree_model(tree: Tree, subs: dict) -> mb.TreeModel:
     return mb.TreeModel(tuple(bodies), tree.gravity)
 
 
+MOTORS_PER_JOINT = {"rigid": 0, "elastic": 1, "vsa": 1, "antagonistic": 2}  # rotors per joint
+
+
 def link_tree(spec: ModelSpec, rd: RigidDynamics) -> mb.TreeModel:
     """The links of `spec`'s tree alone (no rotor lumped into them), over `rd`'s runtime parameters."""
     return _tree_model(spec.robot, rd.substitution)
@@ -136,9 +139,10 @@ def rigid_dynamics(spec: ModelSpec) -> RigidDynamics:
     if isinstance(spec.robot, Tree):
         friction = ca.vertcat(*[_sx(link.joint.damping, subs) for link in spec.robot.links])
         tree = _tree_model(spec.robot, subs)
-        transmission = spec.transmission
-        if transmission is not None and transmission.rotors is not None and transmission.design_model == "reduced":
-            tree = rotors.lumped(tree, *rotor_data(spec, subs)[:3])
+        drive = spec.drive
+        if drive.rotors is not None and drive.design_model == "reduced":
+            for _ in range(MOTORS_PER_JOINT[spec.family]):
+                tree = rotors.lumped(tree, *rotor_data(spec, subs)[:3])
         return RigidDynamics(spec.n, p, tree, None, friction, subs)
     return RigidDynamics(spec.n, p, None, spec.robot, ca.SX.zeros(spec.n, 1), subs)
 

@@ -149,7 +149,7 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str) -> 
 
 def _rotors(spec) -> list[dict]:
     """Per joint the rotor data at the default runtime parameters (DESIGN 8.3), empty without rotors."""
-    rotors = spec.transmission.rotors if spec.transmission else None
+    rotors = spec.drive.rotors
     if rotors is None:
         return []
     defaults = {s: v for s, v in spec.runtime_parameters}
@@ -192,8 +192,8 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         "z_map": list(model.z_map),
         "top_map": list(model.top_map),
         "extension": list(model.extension),
-        "coupling": spec.transmission.coupling if spec.transmission else "reduced",
-        "design_model": spec.transmission.design_model if spec.transmission else "reduced",
+        "coupling": spec.drive.coupling,
+        "design_model": spec.drive.design_model,
         "rotors": _rotors(spec),
         "notes": list(model.notes),
         "linearization": list(model.linearization),

@@ -43,7 +43,7 @@ from .model import BuiltModel, make_function, stack
 
 
 def build(spec: ModelSpec) -> BuiltModel:
-    if spec.transmission.design_model == "complete":
+    if spec.drive.design_model == "complete":
         return complete.build(spec)
     rd = rigid_dynamics(spec)
     n = spec.n
@@ -93,7 +93,7 @@ def build(spec: ModelSpec) -> BuiltModel:
                         ("decoupling", out.decoupling, lin.decoupling)], points)
     model = BuiltModel(spec, layout + out.layout, (dynamics,) + out.functions, linearization=lin.report,
                        chains=tuple((c.name, c.degrees) for c in lin.chains))
-    return _with_complete_plant(model) if spec.transmission.coupling == "complete" else model
+    return _with_complete_plant(model) if spec.drive.coupling == "complete" else model
 
 
 def _with_complete_plant(model: BuiltModel) -> BuiltModel:

@@ -16,26 +16,36 @@ STIFFNESS_MODELS = ("direct", "second_order")
 
 
 @dataclass(frozen=True)
+class Rotors:
+    """Per joint i a rotor on the parent link, centred at joint i's origin, spinning about joint i's
+    axis at n_i θ̇_i relative to the parent (DESIGN 8.3); motor inertia B_i = n_i² I_spin,i. The
+    antagonistic family has two such rotors per joint, one per motor."""
+
+    mass: tuple[Expr, ...]
+    spin_inertia: tuple[Expr, ...]
+    transverse_inertia: tuple[Expr, ...]
+    gear_ratio: tuple[Expr, ...]
+
+
+@dataclass(frozen=True)
+class Drive:
+    """The motors' rotors and how they enter the model: `coupling` "complete" keeps the rotors'
+    spin-link coupling (DESIGN 8.3); `design_model` is the model the controller is derived from
+    (the coupling's, or "reduced": the lumped model, with the complete one as the plant)."""
+
+    rotors: Rotors | None = None
+    coupling: str = "reduced"
+    design_model: str = "reduced"
+
+
+@dataclass(frozen=True)
 class Transmission:
     """Elastic joints: stiffness K, motor inertia B (reflected through the gear), motor damping D_m."""
 
     stiffness: tuple[Expr, ...]
     motor_inertia: tuple[Expr, ...]
     motor_damping: tuple[Expr, ...]
-    rotors: Rotors | None = None
-    coupling: str = "reduced"  # "complete": the rotors' spin couples with the links (DESIGN 8.3)
-    design_model: str = "reduced"  # the model the controller is derived from: the coupling, or "reduced"
-
-
-@dataclass(frozen=True)
-class Rotors:
-    """Per joint i a rotor on the parent link, centred at joint i's origin, spinning about joint i's
-    axis at n_i θ̇_i relative to the parent (DESIGN 8.3); motor inertia B_i = n_i² I_spin,i."""
-
-    mass: tuple[Expr, ...]
-    spin_inertia: tuple[Expr, ...]
-    transverse_inertia: tuple[Expr, ...]
-    gear_ratio: tuple[Expr, ...]
+    drive: Drive = Drive()
 
 
 @dataclass(frozen=True)
@@ -53,6 +63,7 @@ class VariableStiffness:
     beta: tuple[Expr, ...] = ()
     gamma: tuple[Expr, ...] = ()
     symbols: tuple[sympy.Symbol, ...] = ()
+    drive: Drive = Drive()
 
 
 def section(node: Node | None, root: Node, key: str, family: str, owner: str, required: str) -> Node | None:
@@ -70,8 +81,19 @@ def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: in
     node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia (or rotors)")
     if node is None:
         return None
-    fields = node.mapping(("stiffness", "motor_inertia", "motor_damping", "rotors", "coupling", "design_model"),
-                          ("stiffness",))
+    fields = node.mapping(("stiffness", "motor_damping") + INERTIA_KEYS, ("stiffness",))
+    drive, inertia = drive_and_inertia(scope, node, fields, n)
+    return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True), inertia,
+                        per_joint_exprs(scope, fields, "motor_damping", n, False), drive)
+
+
+COUPLINGS = ("reduced", "complete")
+INERTIA_KEYS = ("motor_inertia", "rotors", "coupling", "design_model")  # motor_inertia, or the rotors it follows from
+
+
+def drive_and_inertia(scope: Scope, node: Node, fields: dict[str, Node], n: int) -> tuple[Drive, tuple[Expr, ...]]:
+    """The section's rotors, coupling and design model, and the motor inertia B: given, or
+    B = gear_ratio² spin_inertia from the rotors."""
     rotors = _rotors(scope, fields["rotors"], n) if "rotors" in fields else None
     coupling = _choice(fields, "coupling", COUPLINGS, "reduced")
     if coupling == "complete" and rotors is None:
@@ -87,11 +109,7 @@ def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: in
         raise node.error("missing required field 'motor_inertia' (or 'rotors')")
     inertia = tuple(g * g * i for g, i in zip(rotors.gear_ratio, rotors.spin_inertia)) if rotors else \
         per_joint_exprs(scope, fields, "motor_inertia", n, True)
-    return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True), inertia,
-                        per_joint_exprs(scope, fields, "motor_damping", n, False), rotors, coupling, design)
-
-
-COUPLINGS = ("reduced", "complete")
+    return Drive(rotors, coupling, design), inertia
 
 
 def _choice(fields: dict[str, Node], key: str, choices: tuple[str, ...], default: str) -> str:
@@ -117,25 +135,26 @@ def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str,
     node = section(node, root, "vsa", family, "vsa", "stiffness_model, motor_inertia")
     if node is None:
         return None
-    fields = node.mapping(("stiffness_model", "motor_inertia", "motor_damping", "beta", "gamma"),
-                          ("stiffness_model", "motor_inertia"))
+    fields = node.mapping(("stiffness_model", "motor_damping", "beta", "gamma") + INERTIA_KEYS, ("stiffness_model",))
     model = fields["stiffness_model"].string()
     if model not in STIFFNESS_MODELS:
         raise fields["stiffness_model"].error(f"stiffness_model must be one of {', '.join(STIFFNESS_MODELS)}")
-    inertia = per_joint_exprs(scope, fields, "motor_inertia", n, True)
+    drive, inertia = drive_and_inertia(scope, node, fields, n)
+    if drive.coupling == "complete" and model != "direct":
+        raise fields["coupling"].error("the complete model is derived for stiffness_model direct (k = tau_k)")
     damping = per_joint_exprs(scope, fields, "motor_damping", n, False)
     if model == "direct":
         for key in ("beta", "gamma"):
             if key in fields:
                 raise fields[key].error(f"'{key}' belongs to stiffness_model second_order (k'' = beta + gamma tau_k)")
-        return VariableStiffness(inertia, damping, model)
+        return VariableStiffness(inertia, damping, model, drive=drive)
     for key in ("beta", "gamma"):
         if key not in fields:
             raise node.error(f"missing required field '{key}' for stiffness_model second_order")
     ordered = tuple(sympy.Symbol(f"{name}{i + 1}", real=True) for name in ("q", "theta", "k", "dk") for i in range(n))
     symbols = {s.name: s for s in ordered}
     return VariableStiffness(inertia, damping, model, per_joint_exprs(scope, fields, "beta", n, False, symbols),
-                             per_joint_exprs(scope, fields, "gamma", n, False, symbols), ordered)
+                             per_joint_exprs(scope, fields, "gamma", n, False, symbols), ordered, drive)
 
 
 # Transmission presets of seed 000: f(s), g(φ), h(φ, s) with φ = q − p, and their parameters.
@@ -173,6 +192,7 @@ class Antagonistic:
     preset_parameters: tuple[tuple[str, tuple[float, ...]], ...]  # per joint values, presets only
     newton_iterations: int
     newton_tolerance: float | None  # relative residual; None: NEWTON_EPSILONS machine epsilons of the build
+    drive: Drive = Drive()  # rotors: one per motor, both with the joint's rotor data
 
     @property
     def viscous(self) -> bool:
@@ -180,7 +200,7 @@ class Antagonistic:
 
 
 NEWTON_EPSILONS = 256  # default Newton tolerance, in machine epsilons of the build's precision
-ANTAGONISTIC_KEYS = ("motor_inertia", "transmission", "preset_parameters", "f", "g", "h", "viscous_damping", "newton")
+ANTAGONISTIC_KEYS = ("transmission", "preset_parameters", "f", "g", "h", "viscous_damping", "newton") + INERTIA_KEYS
 
 
 def _preset(scope: Scope, fields: dict[str, Node], node: Node, preset: str, n: int, local: dict):
@@ -215,7 +235,8 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
     node = section(node, root, "antagonistic", family, "antagonistic", "motor_inertia, transmission")
     if node is None:
         return None
-    fields = node.mapping(ANTAGONISTIC_KEYS, ("motor_inertia", "transmission"))
+    fields = node.mapping(ANTAGONISTIC_KEYS, ("transmission",))
+    drive, inertia = drive_and_inertia(scope, node, fields, n)
     preset = fields["transmission"].string()
     if preset not in PRESETS and preset != "custom":
         raise fields["transmission"].error(f"transmission must be one of {', '.join(PRESETS)} or custom")
@@ -236,9 +257,11 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
     else:
         (f, g, h), parameters = _preset(scope, fields, node, preset, n, local)
         iterations, tolerance = 0, 0.0
-    result = Antagonistic(per_joint_exprs(scope, fields, "motor_inertia", n, True), preset, f, g, h, s, phi,
-                          per_joint_exprs(scope, fields, "viscous_damping", n, False), parameters, iterations,
-                          tolerance)
+    result = Antagonistic(inertia, preset, f, g, h, s, phi, per_joint_exprs(scope, fields, "viscous_damping", n, False),
+                          parameters, iterations, tolerance, drive)
+    if result.viscous and drive.design_model == "complete":
+        raise fields["viscous_damping"].error("the complete model is derived for an elastic transmission (a "
+                                              "visco-elastic one is linearized input-output only)")
     if result.viscous and "newton" in fields:
         raise fields["newton"].error("'newton' configures the Newton solver of psi_inv and feedforward, which a "
                                      "visco-elastic transmission does not have (input-output linearization only)",

@@ -20,7 +20,7 @@ import sympy
 from . import actuators
 from . import experiment as experiments
 from . import outputs as declared_outputs
-from .actuators import Antagonistic, Transmission, VariableStiffness
+from .actuators import Antagonistic, Drive, Transmission, VariableStiffness
 from .control import Gains, TrackingGains
 from .control import gains as control_gains
 from .expressions import CONSTANTS, FUNCTIONS
@@ -60,6 +60,14 @@ class ModelSpec:
     @property
     def n(self) -> int:
         return len(self.joint_names)
+
+    @property
+    def drive(self) -> Drive:
+        """The rotors and their coupling, from the family's actuator section (none for rigid)."""
+        for section in (self.transmission, self.variable_stiffness, self.antagonistic):
+            if section is not None:
+                return section.drive
+        return Drive()
 
     def range(self, name: str) -> tuple[tuple[float, float], ...]:
         return dict(self.ranges)[name]
@@ -184,14 +192,17 @@ def load_spec(path: Path) -> ModelSpec:
         actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
                                         dict(ranges)["s"], dict(scope.runtime))
     transmission = actuators.transmission(scope, fields.get("elastic"), root, family, n)
-    if transmission is not None and transmission.rotors is not None and isinstance(robot, Explicit):
-        raise dict(fields["elastic"].entries())["rotors"].error(
+    variable_stiffness = actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n)
+    drive = next((a.drive for a in (transmission, variable_stiffness, antagonistic) if a is not None), None)
+    if drive is not None and drive.rotors is not None and isinstance(robot, Explicit):
+        raise dict(fields[family].entries())["rotors"].error(
             "rotors ride on the links of a kinematic tree ('links'); this model gives M(q) and N by formulas",
             "Give motor_inertia instead, or describe the robot as a tree.")
     order = 3 if antagonistic is not None and antagonistic.viscous else TRACKING_ORDER.get(family, 0)
-    if transmission is not None and transmission.design_model == "complete":
-        order = None  # the complete model: the relative degree comes out of the dynamic extension
-    gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order)
+    complete = drive is not None and drive.design_model == "complete"
+    if complete:
+        order = None  # the complete model: the relative degrees come out of the dynamic extension
+    gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order, None if complete else 2)
     declared = declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family)
     return ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
@@ -201,7 +212,7 @@ def load_spec(path: Path) -> ModelSpec:
         robot=robot, joint_names=joint_names, ranges=ranges,
         gains=gains, stiffness_gains=stiffness_gains,
         transmission=transmission,
-        variable_stiffness=actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n),
+        variable_stiffness=variable_stiffness,
         antagonistic=antagonistic,
         outputs=declared,
         experiment=experiments.parse(fields.get("experiment"), family, n,
