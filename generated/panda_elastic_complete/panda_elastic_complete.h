@@ -254,19 +254,19 @@ const char* panda_elastic_complete_controller_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_controller_sparsity_out(casadi_int i);
 
-/* plant_dynamics: the complete model: M ddq + S ddtheta + N_q + K (q - theta) + D dq = 0, S^T ddq + B ddtheta + N_theta + K (theta - q) + Dm dtheta = tau (links and rotors)
+/* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
  * inputs: x_plant[28], u[7]
  * outputs: dx[28]
- * operations: 3699
- * work: PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 210 reals (1680 bytes, ABI), PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 238 reals (1904 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 3320 bytes for the flat call, excluding libm
+ * operations: 3695
+ * work: PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 211 reals (1688 bytes, ABI), PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 239 reals (1912 bytes, flat)
+ * stack: at most PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 3328 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 210
-#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 238
-#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 3320
+#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 211
+#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 239
+#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 3328
 int panda_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int panda_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -277,10 +277,10 @@ const char* panda_elastic_complete_plant_dynamics_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_plant_dynamics_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_plant_dynamics_sparsity_out(casadi_int i);
 
-/* energy: E = kinetic (links and rotors) + gravity + spring; power = tau^T dtheta - dq^T D dq - dtheta^T Dm dtheta = dE/dt along plant_dynamics
+/* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
  * inputs: x_plant[28], u[7]
  * outputs: E[1], power[1]
- * operations: 2026
+ * operations: 2018
  * work: PANDA_ELASTIC_COMPLETE_ENERGY_SZ_W = 137 reals (1096 bytes, ABI), PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 139 reals (1112 bytes, flat)
  * stack: at most PANDA_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 2456 bytes for the flat call, excluding libm
  */

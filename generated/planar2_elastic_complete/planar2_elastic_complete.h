@@ -75,7 +75,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_Z_Q5 10
 #define PLANAR2_ELASTIC_COMPLETE_XI_XI 0
 #define PLANAR2_ELASTIC_COMPLETE_W_W 0
-#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 259
+#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 260
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[12], w[2], p[1]
@@ -100,19 +100,19 @@ const char* planar2_elastic_complete_dynamics_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
 
-/* psi: z = Psi(x_e) = [q; dq; ...; q^(5)]
+/* psi: z = Psi(x_e): each output and its derivatives below its relative degree
  * inputs: x[12], p[1]
  * outputs: z[12]
  * operations: 1500
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 165 reals (1320 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 177 reals (1416 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2424 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 166 reals (1328 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 178 reals (1424 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 165
-#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 177
-#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2424
+#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 166
+#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 178
+#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2440
 int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -123,7 +123,7 @@ const char* planar2_elastic_complete_psi_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
 
-/* psi_inv: x_e = Psi^-1(z): the plant state and the compensator states along the q jet (flatness)
+/* psi_inv: x_e = Psi^-1(z): the plant state and the compensator states along the output jets (flatness)
  * inputs: z[12], p[1]
  * outputs: x[12]
  * operations: 543
@@ -146,7 +146,7 @@ const char* planar2_elastic_complete_psi_inv_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
 
-/* alpha: q^(6) = alpha(x_e) + Q(x_e) w
+/* alpha: [q^(6)] = alpha(x_e) + Q(x_e) w
  * inputs: x[12], p[1]
  * outputs: alpha[2]
  * operations: 2720
@@ -173,15 +173,15 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], p[1]
  * outputs: Q[2x2]
  * operations: 873
- * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 117 reals (936 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 121 reals (968 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 118 reals (944 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 122 reals (976 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 117
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 121
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1848
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 118
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 122
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1864
 int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_elastic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -192,19 +192,19 @@ const char* planar2_elastic_complete_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i);
 
-/* linearizing_control: w = Q^-1 (v - alpha): then q^(6) = v
+/* linearizing_control: w = Q^-1 (v - alpha): then [q^(6)] = v
  * inputs: x[12], v[2], p[1]
  * outputs: w[2]
  * operations: 3305
- * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 256 reals (2048 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 258 reals (2064 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3568 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 257 reals (2056 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 259 reals (2072 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3576 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 256
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 258
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3568
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 257
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 259
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3576
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -215,7 +215,7 @@ const char* planar2_elastic_complete_linearizing_control_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casadi_int i);
 
-/* feedforward: the plant state, compensator states and inputs along the q_d jet (flatness)
+/* feedforward: the plant state, compensator states and inputs along the reference jets (flatness)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[4], w_d[2], tau_d[2]
  * operations: 983
@@ -238,19 +238,19 @@ const char* planar2_elastic_complete_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i);
 
-/* controller: w = Q^-1 (v - alpha), v = q6_d + sum_j P_j (q_d^[j] - z_j)
+/* controller: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
  * outputs: w[2]
  * operations: 3359
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 257 reals (2056 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 259 reals (2072 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3864 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 258 reals (2064 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 260 reals (2080 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3880 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 257
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 259
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3864
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 258
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 260
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3880
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -307,19 +307,19 @@ const char* planar2_elastic_complete_compensator_step_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_compensator_step_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_int i);
 
-/* plant_dynamics: the complete model: M ddq + S ddtheta + N_q + K (q - theta) + D dq = 0, S^T ddq + B ddtheta + N_theta + K (theta - q) + Dm dtheta = tau (links and rotors)
+/* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
  * inputs: x_plant[8], u[2], p[1]
  * outputs: dx[8]
  * operations: 169
- * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 31 reals (248 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 23
-#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 31
-#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 704
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 24
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 32
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 720
 int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -330,10 +330,10 @@ const char* planar2_elastic_complete_plant_dynamics_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_int i);
 
-/* energy: E = kinetic (links and rotors) + gravity + spring; power = tau^T dtheta - dq^T D dq - dtheta^T Dm dtheta = dE/dt along plant_dynamics
+/* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
  * inputs: x_plant[8], u[2], p[1]
  * outputs: E[1], power[1]
- * operations: 120
+ * operations: 117
  * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
  * stack: at most PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */

@@ -9,8 +9,9 @@ energy ½ m |v_O|² + ½ ωᵀ I_r ω with ω = ω_parent + φ̇_i a_i.
 - reduced (Spong): the rotor's mass and I_t (1 − a aᵀ) are part of the parent link (X_Oᵀ I X_O
   added to its spatial inertia); its spin enters only as B = n² I_s;
 - complete: the rotor is a body of its own, a revolute joint φ_i about a_i at O_i, child of the
-  parent link: the augmented tree of 2n bodies, whose CRBA and RNEA on [q; φ] give the complete
-  model's M, S and Coriolis terms (with φ = n θ: T = diag(1, n) on both sides).
+  parent link: the augmented tree of 2n bodies (3n with two motors per joint), whose CRBA and
+  RNEA on [q; φ] give the complete model's M, S and Coriolis terms (with φ = T_m m for the motor
+  coordinates m, e.g. φ = n θ: T = diag(1, T_m) on both sides).
 """
 
 from __future__ import annotations
@@ -43,10 +44,10 @@ def lumped(tree: mb.TreeModel, mass, spin, transverse) -> mb.TreeModel:
     return mb.TreeModel(tuple(bodies), tree.gravity)
 
 
-def augmented(tree: mb.TreeModel, mass, spin, transverse) -> mb.TreeModel:
-    """The complete model's tree: the n links, then one revolute body per rotor (joint variable φ_i
-    about a_i at O_i, child of joint i's parent link)."""
+def augmented(tree: mb.TreeModel, mass, spin, transverse, sets: int = 1) -> mb.TreeModel:
+    """The complete model's tree: the n links, then `sets` revolute bodies per joint (one per motor
+    of the joint; joint variable φ about a_i at O_i, child of joint i's parent link), set after set."""
     rotors = tuple(mb.Body(body.parent, "revolute", body.axis, body.rotation, body.translation,
                            rotor_inertia(mass[i], spin[i], transverse[i], body.axis, with_spin=True))
-                   for i, body in enumerate(tree.bodies))
+                   for _ in range(sets) for i, body in enumerate(tree.bodies))
     return mb.TreeModel(tree.bodies + rotors, tree.gravity)

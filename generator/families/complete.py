@@ -1,30 +1,30 @@
-"""elastic family, complete model: the rotors' kinetic coupling with the links (seed 000, seed 004).
+"""The complete model: the rotors' kinetic coupling with the links (seed 000, seed 004; DESIGN 8.3).
 
-    M(q) q̈ + S(q) θ̈ + N_q(q, q̇, θ̇) + K (q − θ) = 0,     S(q)ᵀ q̈ + B θ̈ + N_θ(q, q̇) + K (θ − q) + D_m θ̇ = τ,
+Generalized coordinates c = [q; m] with the motor coordinates m (elastic and vsa: θ; antagonistic:
+p, s), and the rotor angles of the augmented tree of `dynamics.rotors` a constant linear map of
+them, φ = T_m m (φ = n θ; θ_α = s/2 + p, θ_β = s/2 − p). With T = diag(1, T_m), the coupled
+inertia [[M, S], [Sᵀ, B_m]] = Tᵀ M_aug(T c) T (CRBA) and the bias N = Tᵀ RNEA_aug(T c, T ċ, 0):
 
-from the augmented tree of `dynamics.rotors` (links and one rotor body per joint, φ = n θ):
-with T = diag(1, n), [[M, S], [Sᵀ, B]] = T M_aug(q) T (CRBA) and [N_q; N_θ] = T N_aug (RNEA at
-zero acceleration), plus the link friction D q̇. S is strictly upper triangular on a tree (the
-rotor of joint j moves with the links before j). Block elimination with the Schur complement
-M_S = M − S B⁻¹ Sᵀ (B diagonal, M_S positive definite when the coupled inertia is):
+    M(q) q̈ + S(q) m̈ + N_q(q, q̇, ṁ) = Q_q,     S(q)ᵀ q̈ + B_m m̈ + N_m(q, q̇) = Q_m,
 
-    q̈ = M_S⁻¹ (−N_q − K (q − θ) − S B⁻¹ (τ − K (θ − q) − D_m θ̇ − N_θ)),   θ̈ = B⁻¹ (τ − … − Sᵀ q̈),
+with the family's generalized forces Q(x, u) (springs, dampers, motor torques). S is strictly
+upper triangular on a tree (the rotor of joint j rides on a link before j). Block elimination
+with the Schur complement M_S = M − S B_m⁻¹ Sᵀ (B_m block diagonal per joint, LDLᵀ factors):
+
+    q̈ = M_S⁻¹ (Q_q − N_q − S B_m⁻¹ (Q_m − N_m)),   m̈ = B_m⁻¹ (Q_m − N_m − Sᵀ q̈),
 
 so τ reaches q̈ through S: the decoupling matrix of y = q is singular at every order a static
 feedback can reach, and the linearize stage's dynamic extension algorithm adds the compensator
 (De Luca 1998: for the complete model full linearization needs dynamic feedback).
 
-q is a flat output: along a q jet s_0, s_1, … the link equation of joint i involves θ_j only for
-j > i (rotor j rides on a link before j), so θ follows from the last joint back,
-θ_i = q_i + (T RNEA_aug(…)_i + d_i q̇_i) / k_i with θ_j (j > i) and their derivatives along the jet,
-and the motor equations give τ; this is the `flat` map from which `extended` builds Ψ⁻¹ and the
-feedforward.
-
-How far the extension has to go is known before it runs: along the jet, θ_i needs the q
-derivatives up to o_i = max(2, o_j + 2 where θ̈_j enters link row i, o_j + 1 where only θ̇_j
-does), and τ_i up to o_i + 2 (`flat_orders`, read off the augmented RNEA at sample points). The
-planar 2R arm needs q^(6); a Panda (consecutive axes orthogonal) q^(10) for joint 1, ≥ 21
-compensator states, and Lie derivatives of that order along a 7-joint flow, which the
+q (with k or σ) is a flat output: along the output jets the link equation of joint i involves the
+motor coordinates of joints j > i only, so they follow from the last joint back (`motor_jets`),
+and the motor equations give u; this is the `flat` map from which `extended` builds Ψ⁻¹ and the
+feedforward. How far the extension has to go is known before it runs: the motor coordinates of
+joint i need the q derivatives up to o_i = max(2, o_j + 2 where m̈_j enters link row i, o_j + 1
+where only ṁ_j does), and u_i up to o_i + 2 (`flat_orders`, read off the augmented RNEA at sample
+points). The planar 2R arm needs q^(6); a Panda (consecutive axes orthogonal) q^(10) for joint 1,
+≥ 21 compensator states, and Lie derivatives of that order along a 7-joint flow, which the
 extension cannot form. Beyond MAX_FLAT_ORDER the builder says so and points at
 `design_model: reduced`: the controller of the reduced (lumped) model, with the complete model
 emitted as `plant_dynamics` and `energy` for simulation and the check.
@@ -32,6 +32,7 @@ emitted as `plant_dynamics` and `energy` for simulation and the check.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -42,7 +43,7 @@ from ..dynamics import rotors
 from ..dynamics.rigid_dynamics import RigidDynamics, link_tree, rigid_dynamics, rotor_data, sx_vector
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock
-from ..linearize.extension import extend
+from ..linearize.extension import Extension, extend
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import extended
@@ -54,54 +55,46 @@ MAX_FLAT_ORDER = 6  # the largest derivative order of q the dynamic extension is
 
 @dataclass(frozen=True)
 class CompletePlant:
-    """ẋ = f(x, τ) of the complete model on x = [q; q̇; θ; θ̇], its energy and the power that enters.
+    """ẋ = f(x, u) of a complete model, its mechanical energy and the power of the generalized forces.
 
-    E = ½ [q̇; θ̇]ᵀ [[M, S], [Sᵀ, B]] [q̇; θ̇] − Σ_b m_b gᵀ c_b + ½ Σ K_i (θ_i − q_i)² over the links and
-    rotors (c_b: centre of mass in the base frame), and dE/dt = τᵀθ̇ − q̇ᵀ D q̇ − θ̇ᵀ D_m θ̇ along f.
+    E = ½ ċᵀ [[M, S], [Sᵀ, B_m]] ċ − Σ_b m_b gᵀ c_b over the links and rotors (c_b: centre of mass in
+    the base frame), and dE/dt = Qᵀ ċ along f (springs, dampers and motor torques do the work).
     """
 
     rd: RigidDynamics
-    tree: mb.TreeModel  # links, then one rotor body per joint (φ = n θ)
-    ratios: ca.SX
-    scale: ca.SX  # diag of T = diag(1, n): [q; φ] = T [q; θ]
-    stiffness: ca.SX
-    damping: ca.SX
+    tree: mb.TreeModel  # links, then the rotor bodies
+    transform: ca.SX  # T: [q; φ] = T c
     x: ca.SX
-    tau: ca.SX
+    u: ca.SX
     rate: ca.SX
     energy: ca.SX
     power: ca.SX
+    motor_joints: tuple[int, ...]  # the joint of each motor coordinate
 
-    def rnea(self, q, theta, dq, dtheta, ddq, ddtheta) -> ca.SX:
-        """T RNEA_aug([q; nθ], [q̇; nθ̇], [q̈; nθ̈]): the link and motor rows of the coupled inertia and bias."""
-        r = self.ratios
-        return self.scale * mb.rnea(self.tree, ca.vertcat(q, r * theta), ca.vertcat(dq, r * dtheta),
-                                    ca.vertcat(ddq, r * ddtheta))
+    def rows(self, c, dc, ddc) -> ca.SX:
+        """Tᵀ RNEA_aug(T c, T ċ, T c̈) = [M, S; Sᵀ, B_m] c̈ + N: the inertial and gravity side of every row."""
+        t = self.transform
+        return t.T @ mb.rnea(self.tree, t @ c, t @ dc, t @ ddc)
 
 
-def complete_plant(spec: ModelSpec, rd: RigidDynamics) -> CompletePlant:
-    n, tr = spec.n, spec.transmission
-    mass_r, spin, transverse, ratio = rotor_data(spec, rd.substitution)
-    tree = rotors.augmented(link_tree(spec, rd), mass_r, spin, transverse)
-    ratios = ca.vertcat(*ratio)
-    scale = ca.vertcat(ca.DM.ones(n, 1), ratios)
-    stiffness, damping = sx_vector(tr.stiffness, rd), sx_vector(tr.motor_damping, rd)
-    q, dq, theta, dtheta, tau = (ca.SX.sym(name, n) for name in ("q", "dq", "theta", "dtheta", "tau"))
-    angles = ca.vertcat(q, ratios * theta)
-    coupled = ca.diag(scale) @ mb.crba(tree, angles) @ ca.diag(scale)
-    mass, coupling, inertia = coupled[:n, :n], coupled[:n, n:], ca.diag(coupled[n:, n:])
-    bias = scale * mb.rnea(tree, angles, ca.vertcat(dq, ratios * dtheta), ca.SX.zeros(2 * n, 1))
-    spring = stiffness * (theta - q)
-    motor = tau - spring - damping * dtheta - bias[n:]
-    reduced = mass - coupling @ ca.diag(1 / inertia) @ coupling.T
-    ddq = mb.ldl_factor(reduced).solve(spring - bias[:n] - rd.friction * dq - coupling @ (motor / inertia))
-    rate = ca.vertcat(dq, ddq, dtheta, (motor - coupling.T @ ddq) / inertia)
-    velocity = ca.vertcat(dq, dtheta)
-    energy = 0.5 * velocity.T @ coupled @ velocity + _gravity_potential(tree, angles) + 0.5 * ca.sumsqr(
-        ca.sqrt(stiffness) * (theta - q))
-    power = tau.T @ dtheta - dq.T @ (rd.friction * dq) - dtheta.T @ (damping * dtheta)
-    return CompletePlant(rd, tree, ratios, scale, stiffness, damping, ca.vertcat(q, dq, theta, dtheta), tau, rate,
-                         energy, power)
+def coupled_plant(spec: ModelSpec, rd: RigidDynamics, coordinates: tuple[ca.SX, ca.SX], motor_map: ca.SX,
+                  forces: ca.SX, sets: int = 1) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, mb.TreeModel]:
+    """(q̈, m̈, E, T, tree) for c = coordinates[0], ċ = coordinates[1], φ = motor_map m, forces Q."""
+    n = spec.n
+    c, dc = coordinates
+    mass_r, spin, transverse, _ = rotor_data(spec, rd.substitution)
+    tree = rotors.augmented(link_tree(spec, rd), mass_r, spin, transverse, sets)
+    transform = ca.diagcat(ca.SX.eye(n), motor_map)
+    angles = transform @ c
+    inertia = transform.T @ mb.crba(tree, angles) @ transform
+    bias = transform.T @ mb.rnea(tree, angles, transform @ dc, ca.SX.zeros(tree.n, 1))
+    mass, coupling, motor = inertia[:n, :n], inertia[:n, n:], mb.ldl_factor(inertia[n:, n:])
+    rest_q, rest_m = forces[:n] - bias[:n], forces[n:] - bias[n:]
+    schur = mass - coupling @ motor.solve(coupling.T)
+    ddq = mb.ldl_factor(schur).solve(rest_q - coupling @ motor.solve(rest_m))
+    ddm = motor.solve(rest_m - coupling.T @ ddq)
+    energy = 0.5 * dc.T @ inertia @ dc + _gravity_potential(tree, angles)
+    return ddq, ddm, energy, transform, tree
 
 
 def _gravity_potential(tree: mb.TreeModel, angles) -> ca.SX:
@@ -115,97 +108,151 @@ def _gravity_potential(tree: mb.TreeModel, angles) -> ca.SX:
     return total
 
 
+def elastic_plant(spec: ModelSpec, rd: RigidDynamics, stiffness_input: bool = False) -> CompletePlant:
+    """Elastic joints (vsa direct with `stiffness_input`: K = τ_k an input), x = [q; q̇; θ; θ̇], u = τ (or [τ; τ_k]):
+    Q_q = K (θ − q) − D q̇, Q_θ = τ − K (θ − q) − D_m θ̇, φ = n θ."""
+    n = spec.n
+    section = spec.variable_stiffness if stiffness_input else spec.transmission
+    ratios = ca.vertcat(*rotor_data(spec, rd.substitution)[3])
+    q, dq, theta, dtheta, tau, tau_k = (ca.SX.sym(name, n) for name in ("q", "dq", "theta", "dtheta", "tau", "tau_k"))
+    stiffness = tau_k if stiffness_input else sx_vector(spec.transmission.stiffness, rd)
+    damping = sx_vector(section.motor_damping, rd)
+    spring = stiffness * (theta - q)
+    forces = ca.vertcat(spring - rd.friction * dq, tau - spring - damping * dtheta)
+    c, dc = ca.vertcat(q, theta), ca.vertcat(dq, dtheta)
+    ddq, ddtheta, energy, transform, tree = coupled_plant(spec, rd, (c, dc), ca.diag(ratios), forces)
+    u = ca.vertcat(tau, tau_k) if stiffness_input else tau
+    return CompletePlant(rd, tree, transform, ca.vertcat(q, dq, theta, dtheta), u,
+                         ca.vertcat(dq, ddq, dtheta, ddtheta), energy, forces.T @ dc, tuple(range(n)))
+
+
 def plant_functions(plant: CompletePlant) -> tuple[GeneratedFunction, ...]:
     """The complete model as functions of the physical state: for a simulator, and for the check."""
-    rd, x, tau = plant.rd, plant.x, plant.tau
+    rd = plant.rd
+    inputs = with_p(rd, [("x_plant", plant.x), ("u", plant.u)])
     return (
-        make_function("plant_dynamics", with_p(rd, [("x_plant", x), ("u", tau)]), [("dx", plant.rate)],
-                      "the complete model: M ddq + S ddtheta + N_q + K (q - theta) + D dq = 0, "
-                      "S^T ddq + B ddtheta + N_theta + K (theta - q) + Dm dtheta = tau (links and rotors)"),
-        make_function("energy", with_p(rd, [("x_plant", x), ("u", tau)]), [("E", plant.energy), ("power", plant.power)],
-                      "E = kinetic (links and rotors) + gravity + spring; power = tau^T dtheta - dq^T D dq - "
-                      "dtheta^T Dm dtheta = dE/dt along plant_dynamics"),
+        make_function("plant_dynamics", inputs, [("dx", plant.rate)],
+                      "the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors"),
+        make_function("energy", inputs, [("E", plant.energy), ("power", plant.power)],
+                      "E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor "
+                      "torques) = dE/dt along plant_dynamics"),
     )
 
 
-def flat_orders(plant: CompletePlant, points) -> tuple[tuple[int, ...], tuple[int, ...]]:
-    """(o, t): the q derivative orders θ_i and τ_i need along a q jet (the module's docstring), from
-    which link rows see θ̈_j or θ̇_j (j > i) at the sample points."""
-    n = plant.stiffness.numel()
-    q, dq, ddq, theta, dtheta, ddtheta = (ca.SX.sym(name, n) for name in ("q", "dq", "ddq", "th", "dth", "ddth"))
-    rows = plant.rnea(q, theta, dq, dtheta, ddq, ddtheta)
-    args = [q, dq, ddq, theta, dtheta, ddtheta, plant.rd.p]
-    sees = ca.Function("sees", args, [ca.fabs(ca.jacobian(rows, ddtheta)), ca.fabs(ca.jacobian(rows, dtheta))])
+def plant_function(plant: CompletePlant) -> ca.Function:
+    return ca.Function("plant", [plant.x, plant.u] + ([plant.rd.p] if plant.rd.p.numel() else []), [plant.rate])
+
+
+def flat_orders(plant: CompletePlant, points) -> tuple[int, ...]:
+    """Per joint the q derivative order its motor coordinates need along a q jet (the module's
+    docstring), from which link rows see m̈_j or ṁ_j of later joints at the sample points (x, p)."""
+    n, joints = plant.rd.n, plant.motor_joints
+    m = len(joints)
+    c, dc, ddc = (ca.SX.sym(name, n + m) for name in ("c", "dc", "ddc"))
+    rows = plant.rows(c, dc, ddc)[:n]
+    sees = ca.Function("sees", [c, dc, ddc, plant.rd.p], [ca.fabs(ca.jacobian(rows, ddc[n:])),
+                                                          ca.fabs(ca.jacobian(rows, dc[n:]))])
     rng = np.random.default_rng(0)
-    accel, veloc = np.zeros((2 * n, n)), np.zeros((2 * n, n))
-    for x, p in points:
-        a, v = sees(*np.split(np.asarray(x), 4)[:2], rng.uniform(-1, 1, n), *np.split(np.asarray(x), 4)[2:],
-                    rng.uniform(-1, 1, n), p)
+    accel, veloc = np.zeros((n, m)), np.zeros((n, m))
+    for _, p in points:
+        a, v = sees(*(rng.uniform(-1, 1, n + m) for _ in range(3)), p)
         accel, veloc = np.maximum(accel, np.array(a)), np.maximum(veloc, np.array(v))
     order = [2] * n
     for i in reversed(range(n)):
-        for j in range(i + 1, n):
-            if accel[i, j] > 1e-12 * (1 + accel.max()):
+        for k, j in enumerate(joints):
+            if j > i and accel[i, k] > 1e-12 * (1 + accel.max()):
                 order[i] = max(order[i], order[j] + 2)
-            elif veloc[i, j] > 1e-12 * (1 + veloc.max()):
+            elif j > i and veloc[i, k] > 1e-12 * (1 + veloc.max()):
                 order[i] = max(order[i], order[j] + 1)
-    return tuple(order), tuple(o + 2 for o in order)
+    return tuple(order)
 
 
-def build(spec: ModelSpec) -> BuiltModel:
+def motor_jets(plant: CompletePlant, out: extended.OutputJets,
+               solve_joint: Callable[[int, ca.SX], list[tuple[int, ca.SX]]]) -> tuple[list[ca.SX], ca.SX]:
+    """The motor coordinates along the output jets and their first two derivatives, joint by joint
+    from the last (row i of the link equations sees the motor coordinates of joints after i only):
+    `solve_joint(i, row_i)` gives joint i's motor coordinates from its row Tᵀ RNEA_aug(…)_i. Also
+    returns all rows at the solution."""
+    n, m = plant.rd.n, len(plant.motor_joints)
+    motors, q = [ca.SX.zeros(1, 1)] * m, out.jets["q"]
+
+    def rows():
+        jets = [extended.along(ca.vertcat(*motors), out.stacked, k) for k in range(3)]
+        return plant.rows(*(ca.vertcat(q[k], jets[k]) for k in range(3))), jets
+    for i in reversed(range(n)):
+        for k, value in solve_joint(i, rows()[0][i]):
+            motors[k] = value
+    values, jets = rows()
+    return jets, values
+
+
+def check_budget(plant: CompletePlant, points) -> None:
+    orders = tuple(o + 2 for o in flat_orders(plant, points))
+    if max(orders) > MAX_FLAT_ORDER:
+        raise UserError(
+            f"the complete model of this robot needs the derivatives of q up to order {max(orders)} "
+            f"(per joint: {', '.join(map(str, orders))}): a dynamic extension of at least "
+            f"{sum(orders) - 4 * plant.rd.n} compensator states and Lie derivatives of that order, beyond what "
+            f"vsagen derives (order {MAX_FLAT_ORDER} and below)",
+            hint="Set 'design_model: reduced' in the actuator section: the controller of the reduced model, "
+                 "with the complete model as plant_dynamics (see vsagen simulate).")
+
+
+def extension(spec: ModelSpec, plant: CompletePlant, outputs: tuple[OutputBlock, ...], input_names: tuple[str, ...],
+              state_blocks: tuple[str, ...]) -> Extension:
+    """The dynamic extension of the complete plant, after the budget check; the gains must match the
+    relative degrees it reaches (control.tracking for q, control.stiffness_tracking for k or σ)."""
     if spec.outputs:
         raise UserError("declared outputs are not supported with the complete model's coupling yet",
-                        hint="Remove 'outputs' (the output is q) or the coupling.")
-    rd = rigid_dynamics(spec)
-    n = spec.n
-    if rd.tree is None or any(b.kind != "revolute" for b in rd.tree.bodies):
+                        hint="Remove 'outputs' (the output is the family's own) or the coupling.")
+    if plant.rd.tree is None or any(b.kind != "revolute" for b in plant.rd.tree.bodies):
         raise UserError("the complete model needs a kinematic tree of revolute joints (rotors ride on the links)")
-    plant = complete_plant(spec, rd)
-    x, tau, rate = plant.x, plant.tau, plant.rate
-    system = ControlAffineSystem(x, tau, rd.p, ca.substitute(rate, tau, ca.DM.zeros(n, 1)), ca.jacobian(rate, tau),
-                                 (OutputBlock("q", x[:n]),), tuple(f"tau[{i}]" for i in range(n)), rate)
+    u = plant.u
+    system = ControlAffineSystem(plant.x, u, plant.rd.p, ca.substitute(plant.rate, u, ca.DM.zeros(u.numel(), 1)),
+                                 ca.jacobian(plant.rate, u), outputs, input_names, plant.rate)
     sampler = Sampler(spec, seed=0)
-    points = [(sampler.state(("q", "dq", "theta", "dtheta")), sampler.parameters()) for _ in range(5)]
-    _, torque_orders = flat_orders(plant, points)
-    if max(torque_orders) > MAX_FLAT_ORDER:
-        raise UserError(
-            f"the complete model of this robot needs the derivatives of q up to order {max(torque_orders)} "
-            f"(per joint: {', '.join(map(str, torque_orders))}): a dynamic extension of at least "
-            f"{sum(torque_orders) - 4 * n} compensator states and Lie derivatives of that order, beyond what "
-            f"vsagen derives (order {MAX_FLAT_ORDER} and below)",
-            hint="Set 'design_model: reduced' in the elastic section: the controller of the reduced model, "
-                 "with the complete model as plant_dynamics (see vsagen simulate).")
+    points = [(sampler.state(state_blocks), sampler.parameters()) for _ in range(5)]
+    check_budget(plant, points)
     ext = extend(system, points)
-    degree = ext.linearization.chains[0].relative_degree
-    if len(spec.gains.coefficients) != degree:
-        raise UserError(f"the complete model has relative degree {degree} after the dynamic extension: "
-                        f"control.tracking needs {degree} poles (or gains) per joint, found "
-                        f"{len(spec.gains.coefficients)}", hint="; ".join(ext.report[:len(ext.steps)]))
+    for chain in ext.linearization.chains:
+        gains = spec.gains if chain.name == "q" else spec.stiffness_gains
+        section = "tracking" if chain.name == "q" else "stiffness_tracking"
+        if len(gains.coefficients) != chain.relative_degree:
+            raise UserError(f"the complete model gives {chain.name} relative degree {chain.relative_degree} after the "
+                            f"dynamic extension: control.{section} needs {chain.relative_degree} poles (or gains) per "
+                            f"joint, found {len(gains.coefficients)}", hint="; ".join(ext.report[:len(ext.steps)]))
     if not ext.linearization.full_state:
         raise UserError(f"the complete model is not fully linearizable by the extension found: "
                         f"{'; '.join(ext.report)}")
+    return ext
 
-    def flat(jet):
-        """x and τ along the q jet: θ from the last joint back (row i of the link equations sees θ_j,
-        j > i, only), then the motor equations."""
-        thetas = [ca.SX.zeros(1, 1)] * n
 
-        def rows():
-            th = ca.vertcat(*thetas)
-            jets = [extended.along(th, jet, m) for m in range(3)]
-            return plant.rnea(jet[0], jets[0], jet[1], jets[1], jet[2], jets[2]), jets
-        for i in reversed(range(n)):
-            link = rows()[0][i] + rd.friction[i] * jet[1][i]
-            thetas[i] = jet[0][i] + link / plant.stiffness[i]
-        torques, (th, dth, _) = rows()
-        torque = torques[n:] + plant.stiffness * (th - jet[0]) + plant.damping * dth
-        return ca.vertcat(jet[0], jet[1], th, dth), torque
-
-    out = extended.functions(spec, rd, ext, flat, (("q", n), ("dq", n), ("theta", n), ("dtheta", n)), "tau")
+def finish(spec: ModelSpec, plant: CompletePlant, ext: Extension, flat, x_blocks, input_name: str) -> BuiltModel:
+    """The extended model's functions and the plant's, in a BuiltModel."""
+    gains = {c.name: (spec.gains if c.name == "q" else spec.stiffness_gains).coefficients
+             for c in ext.linearization.chains}
+    out = extended.functions(spec, plant.rd, ext, flat, x_blocks, input_name, gains)
     return BuiltModel(spec, out.layout, out.functions + plant_functions(plant), linearization=ext.report,
                       chains=tuple((c.name, c.degrees) for c in ext.linearization.chains),
                       extension=tuple(s.manifest for s in ext.steps), plant=plant_function(plant))
 
 
-def plant_function(plant: CompletePlant) -> ca.Function:
-    return ca.Function("plant", [plant.x, plant.tau] + ([plant.rd.p] if plant.rd.p.numel() else []), [plant.rate])
+def build(spec: ModelSpec) -> BuiltModel:
+    """The elastic family's complete model, y = q."""
+    rd = rigid_dynamics(spec)
+    n = spec.n
+    plant = elastic_plant(spec, rd)
+    q = plant.x[:n]
+    ext = extension(spec, plant, (OutputBlock("q", q),), tuple(f"tau[{i}]" for i in range(n)),
+                    ("q", "dq", "theta", "dtheta"))
+    stiffness, damping = sx_vector(spec.transmission.stiffness, rd), sx_vector(spec.transmission.motor_damping, rd)
+
+    def flat(out):
+        """x and τ along the q jet: θ_i = q_i + (row_i + d_i q̇_i) / k_i from the last joint back, then
+        τ = (motor rows) + K (θ − q) + D_m θ̇."""
+        jet = out.jets["q"]
+        (th, dth, _), rows = motor_jets(plant, out, lambda i, row: [(i, jet[0][i] + (row + rd.friction[i] * jet[1][i])
+                                                                      / stiffness[i])])
+        return ca.vertcat(jet[0], jet[1], th, dth), rows[n:] + stiffness * (th - jet[0]) + damping * dth
+
+    return finish(spec, plant, ext, flat, (("q", n), ("dq", n), ("theta", n), ("dtheta", n)), "tau")

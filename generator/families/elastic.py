@@ -99,8 +99,7 @@ def build(spec: ModelSpec) -> BuiltModel:
 def _with_complete_plant(model: BuiltModel) -> BuiltModel:
     """`design_model: reduced` on a complete-coupling robot: the reduced model's controller, and the
     complete model as plant_dynamics and energy (the plant `vsagen simulate` integrates)."""
-    rd = rigid_dynamics(model.spec)
-    plant = complete.complete_plant(model.spec, rd)
+    plant = complete.elastic_plant(model.spec, rigid_dynamics(model.spec))
     note = ("controller designed on the reduced model (rotor mass and transverse inertia lumped into the links, "
             "no spin-link coupling); the plant is the complete model: plant_dynamics")
     return dataclasses.replace(model, functions=model.functions + complete.plant_functions(plant),
