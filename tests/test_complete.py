@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from conftest import ROOT, built
 from test_bad_input import mutate, run_bad
 
@@ -33,33 +34,58 @@ def test_extension_orders_of_the_complete_model():
     assert {"compensator", "compensator_step", "psi_inv", "feedforward", "controller"} <= names
 
 
-def test_continuous_closed_loop_tracks_exactly():
-    """RK4 at 0.2 ms on the extended dynamics with w = controller(x_e, q_d jet) evaluated at every
-    stage (no sample-and-hold): the error from 1e-2 rad decays like the chosen poles, below 1e-8
-    after 0.95 s, while the reference moves (its fade-in ends at 1.2 s)."""
-    model = built(MODEL)
-    experiment = model.spec.experiment
+@pytest.mark.parametrize("name", ["planar2_elastic_complete", "planar2_vsa_complete"])
+def test_continuous_closed_loop_tracks_exactly(name):
+    """RK4 at 0.2 ms on the extended dynamics with w = controller(x_e, reference jets) evaluated at
+    every stage (no sample-and-hold): the error from 1e-2 rad (and 5 N m/rad of stiffness) decays like
+    the chosen poles, below 1e-8 (relative 1e-8 for k) after 0.95 s, while the references move."""
+    model = built(ROOT / "models" / f"{name}.yaml")
+    experiment, n = model.spec.experiment, model.spec.n
     dynamics, controller, psi_inv = (model.function(name) for name in ("dynamics", "controller", "psi_inv"))
     p = np.array(model.parameter_defaults)
+    degrees = dict(model.chains)
+    signals = {"q": experiment.q} | ({"k": experiment.stiffness} if "k" in degrees else {})
 
     def jets(t):
-        return [j[0] for j in experiment.q.jet(np.array([t]), 6)]
+        return {key: [j[0] for j in signal.jet(np.array([t]), degrees[key][0])] for key, signal in signals.items()}
+
+    def flat(t):
+        return [v for values in jets(t).values() for v in values]
     start = jets(0.0)
-    start[0] = start[0] + np.array([0.01, -0.01])
-    x, t, dt = np.array(psi_inv(np.concatenate(start[:6]), p)).ravel(), 0.0, 2e-4
+    start["q"][0] = start["q"][0] + np.array([0.01, -0.01])
+    if "k" in start:
+        start["k"][0] = start["k"][0] + 5.0
+    z0 = np.concatenate([v for key, values in start.items() for v in values[:degrees[key][0]]])
+    x, t, dt = np.array(psi_inv(z0, p)).ravel(), 0.0, 2e-4
 
     def rate(time, state):
-        return np.array(dynamics(state, np.array(controller(state, *jets(time), p)).ravel(), p)).ravel()
+        return np.array(dynamics(state, np.array(controller(state, *flat(time), p)).ravel(), p)).ravel()
     errors = []
+    compensator = model.function("compensator")
     for _ in range(int(round(1.1 / dt))):
         k1 = rate(t, x)
         k2 = rate(t + dt / 2, x + dt / 2 * k1)
         k3 = rate(t + dt / 2, x + dt / 2 * k2)
         k4 = rate(t + dt, x + dt * k3)
         x, t = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + dt
-        errors.append((t, float(np.max(np.abs(x[:2] - jets(t)[0])))))
+        error = np.max(np.abs(x[:n] - jets(t)["q"][0]))
+        if "k" in signals:  # k = tau_k, the plant input the compensator gives
+            w = np.array(controller(x, *flat(t), p)).ravel()
+            k = np.array(compensator(x, w, p)[0]).ravel()[n:]
+            error = max(error, np.max(np.abs(k - jets(t)["k"][0]) / jets(t)["k"][0]))
+        errors.append((t, float(error)))
     assert max(e for time, e in errors if time >= 0.95) < 1e-8
     assert max(e for time, e in errors if time <= 0.05) > 1e-3  # it did start from the error
+
+
+def test_vsa_complete_extension_orders():
+    """planar2_vsa_complete: θ1 needs k2'' through S12 θ2'', so τ1 needs k2^(4): τ_k is delayed four
+    times and τ twice, relative degrees 6 (q) and 4 (k) on 8 + 12 states."""
+    manifest = json.loads((ROOT / "generated" / "planar2_vsa_complete" / "manifest.json").read_text())
+    assert [len(step["delayed"]) for step in manifest["extension"]] == [3, 3, 3, 3]
+    assert [e["order"] for e in manifest["top_map"]] == [6, 6, 4, 4] and len(manifest["z_map"]) == 20
+    assert manifest["layout"]["xi"] == [{"name": "xi", "offset": 0, "size": 12}]
+    assert manifest["coupling"] == manifest["design_model"] == "complete"
 
 
 def test_pole_count_must_match_the_extended_relative_degree(tmp_path, capsys):

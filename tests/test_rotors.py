@@ -67,8 +67,12 @@ def expected_rate(spec, model, ratios, order, x, tau, complete: bool):
     pin = pinocchio()
     n = spec.n
     q, dq, theta, dtheta = np.split(x, 4)
-    stiffness = np.array([_value(e, spec) for e in spec.transmission.stiffness])
-    motor_damping = np.array([_value(e, spec) for e in spec.transmission.motor_damping])
+    if spec.variable_stiffness is not None:  # vsa direct: u = [tau; tau_k], k = tau_k
+        tau, stiffness = np.split(tau, 2)
+        motor_damping = np.array([_value(e, spec) for e in spec.variable_stiffness.motor_damping])
+    else:
+        stiffness = np.array([_value(e, spec) for e in spec.transmission.stiffness])
+        motor_damping = np.array([_value(e, spec) for e in spec.transmission.motor_damping])
     friction = np.array([_value(link.joint.damping, spec) for link in spec.robot.links])
     data = model.createData()
     spring = stiffness * (theta - q)
@@ -114,13 +118,16 @@ def _worst(model_path: str | object, text: str | None, complete: bool, tmp_path=
     p = [np.array(model.parameter_defaults)] if spec.runtime_parameters else []
     rate = rate or (model.plant if complete else model.function("dynamics"))
     worst = 0.0
+    stiffness = np.random.default_rng(seed + 1)
     for x, tau in _states(spec, seed):
+        if spec.variable_stiffness is not None:  # and the stiffness input k = tau_k
+            tau = np.concatenate([tau, stiffness.uniform(20, 300, spec.n)])
         ours = np.array(rate(x, tau, *p)).ravel()
         worst = max(worst, relative_error(ours, expected_rate(spec, reference, ratios, order, x, tau, complete)))
     return worst
 
 
-@pytest.mark.parametrize("name", ["planar2_elastic_complete", "panda_elastic_complete"])
+@pytest.mark.parametrize("name", ["planar2_elastic_complete", "panda_elastic_complete", "planar2_vsa_complete"])
 def test_complete_plant_is_pinocchio_with_rotor_joints(name):
     """The compiled plant_dynamics of the committed C (the Panda's controller is the reduced model's:
     design_model: reduced) against Pinocchio's CRBA and RNEA on [q; φ], 100 states, 1e-10 relative."""

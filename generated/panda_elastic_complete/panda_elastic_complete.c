@@ -40423,15 +40423,15 @@ int panda_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int panda_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
+int panda_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[28], const casadi_real u_plant[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x_plant || !u || !dx) return PANDA_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !dx) return PANDA_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!panda_elastic_complete_all_finite(x_plant, 28)) return PANDA_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!panda_elastic_complete_all_finite(u, 7)) return PANDA_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_complete_all_finite(u_plant, 7)) return PANDA_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
-  arg[1] = u;
+  arg[1] = u_plant;
   res[0] = work + 211;
   panda_elastic_complete_plant_dynamics(arg, res, 0, work, 0);
   if (!panda_elastic_complete_all_finite(work + 211, 28)) return PANDA_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -40454,7 +40454,7 @@ casadi_int panda_elastic_complete_plant_dynamics_n_out(void) { return 1; }
 const char* panda_elastic_complete_plant_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
-    case 1: return "u";
+    case 1: return "u_plant";
     default: return 0;
   }
 }
@@ -42352,15 +42352,15 @@ int panda_elastic_complete_energy(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
-int panda_elastic_complete_energy_flat(const casadi_real x_plant[28], const casadi_real u[7], casadi_real E[1], casadi_real power[1], casadi_real work[PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK]) {
+int panda_elastic_complete_energy_flat(const casadi_real x_plant[28], const casadi_real u_plant[7], casadi_real E[1], casadi_real power[1], casadi_real work[PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !x_plant || !u || !E || !power) return PANDA_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !E || !power) return PANDA_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!panda_elastic_complete_all_finite(x_plant, 28)) return PANDA_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!panda_elastic_complete_all_finite(u, 7)) return PANDA_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_complete_all_finite(u_plant, 7)) return PANDA_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
-  arg[1] = u;
+  arg[1] = u_plant;
   res[0] = work + 137;
   res[1] = work + 138;
   panda_elastic_complete_energy(arg, res, 0, work, 0);
@@ -42386,7 +42386,7 @@ casadi_int panda_elastic_complete_energy_n_out(void) { return 2; }
 const char* panda_elastic_complete_energy_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
-    case 1: return "u";
+    case 1: return "u_plant";
     default: return 0;
   }
 }

@@ -255,7 +255,7 @@ const casadi_int* panda_elastic_complete_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_controller_sparsity_out(casadi_int i);
 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
- * inputs: x_plant[28], u[7]
+ * inputs: x_plant[28], u_plant[7]
  * outputs: dx[28]
  * operations: 3695
  * work: PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 211 reals (1688 bytes, ABI), PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 239 reals (1912 bytes, flat)
@@ -268,7 +268,7 @@ const casadi_int* panda_elastic_complete_controller_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 239
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 3328
 int panda_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
+int panda_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[28], const casadi_real u_plant[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int panda_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_complete_plant_dynamics_n_in(void);
 casadi_int panda_elastic_complete_plant_dynamics_n_out(void);
@@ -278,7 +278,7 @@ const casadi_int* panda_elastic_complete_plant_dynamics_sparsity_in(casadi_int i
 const casadi_int* panda_elastic_complete_plant_dynamics_sparsity_out(casadi_int i);
 
 /* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
- * inputs: x_plant[28], u[7]
+ * inputs: x_plant[28], u_plant[7]
  * outputs: E[1], power[1]
  * operations: 2018
  * work: PANDA_ELASTIC_COMPLETE_ENERGY_SZ_W = 137 reals (1096 bytes, ABI), PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 139 reals (1112 bytes, flat)
@@ -291,7 +291,7 @@ const casadi_int* panda_elastic_complete_plant_dynamics_sparsity_out(casadi_int 
 #define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK 139
 #define PANDA_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 2456
 int panda_elastic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_complete_energy_flat(const casadi_real x_plant[28], const casadi_real u[7], casadi_real E[1], casadi_real power[1], casadi_real work[PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
+int panda_elastic_complete_energy_flat(const casadi_real x_plant[28], const casadi_real u_plant[7], casadi_real E[1], casadi_real power[1], casadi_real work[PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
 int panda_elastic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int panda_elastic_complete_energy_n_in(void);
 casadi_int panda_elastic_complete_energy_n_out(void);

@@ -18015,16 +18015,16 @@ int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real
   return 0;
 }
 
-int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
+int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x_plant || !u || !p || !dx) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !p || !dx) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x_plant, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(u, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(u_plant, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
-  arg[1] = u;
+  arg[1] = u_plant;
   arg[2] = p;
   res[0] = work + 24;
   planar2_elastic_complete_plant_dynamics(arg, res, 0, work, 0);
@@ -18048,7 +18048,7 @@ casadi_int planar2_elastic_complete_plant_dynamics_n_out(void) { return 1; }
 const char* planar2_elastic_complete_plant_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
-    case 1: return "u";
+    case 1: return "u_plant";
     case 2: return "p";
     default: return 0;
   }
@@ -18184,16 +18184,16 @@ int planar2_elastic_complete_energy(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
-int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]) {
+int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x_plant || !u || !p || !E || !power) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !p || !E || !power) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x_plant, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(u, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(u_plant, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
-  arg[1] = u;
+  arg[1] = u_plant;
   arg[2] = p;
   res[0] = work + 10;
   res[1] = work + 11;
@@ -18220,7 +18220,7 @@ casadi_int planar2_elastic_complete_energy_n_out(void) { return 2; }
 const char* planar2_elastic_complete_energy_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
-    case 1: return "u";
+    case 1: return "u_plant";
     case 2: return "p";
     default: return 0;
   }

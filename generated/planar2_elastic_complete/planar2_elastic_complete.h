@@ -308,7 +308,7 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_in(casadi_i
 const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_int i);
 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
- * inputs: x_plant[8], u[2], p[1]
+ * inputs: x_plant[8], u_plant[2], p[1]
  * outputs: dx[8]
  * operations: 169
  * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
@@ -321,7 +321,7 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 32
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 720
 int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
+int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_plant_dynamics_n_in(void);
 casadi_int planar2_elastic_complete_plant_dynamics_n_out(void);
@@ -331,7 +331,7 @@ const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_in(casadi_int
 const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_int i);
 
 /* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
- * inputs: x_plant[8], u[2], p[1]
+ * inputs: x_plant[8], u_plant[2], p[1]
  * outputs: E[1], power[1]
  * operations: 117
  * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
@@ -344,7 +344,7 @@ const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_in
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK 12
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 568
 int planar2_elastic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
+int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
 int planar2_elastic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_energy_n_in(void);
 casadi_int planar2_elastic_complete_energy_n_out(void);

@@ -32,6 +32,7 @@ emitted as `plant_dynamics` and `energy` for simulation and the check.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -129,7 +130,7 @@ def elastic_plant(spec: ModelSpec, rd: RigidDynamics, stiffness_input: bool = Fa
 def plant_functions(plant: CompletePlant) -> tuple[GeneratedFunction, ...]:
     """The complete model as functions of the physical state: for a simulator, and for the check."""
     rd = plant.rd
-    inputs = with_p(rd, [("x_plant", plant.x), ("u", plant.u)])
+    inputs = with_p(rd, [("x_plant", plant.x), ("u_plant", plant.u)])
     return (
         make_function("plant_dynamics", inputs, [("dx", plant.rate)],
                       "the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors"),
@@ -137,6 +138,15 @@ def plant_functions(plant: CompletePlant) -> tuple[GeneratedFunction, ...]:
                       "E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor "
                       "torques) = dE/dt along plant_dynamics"),
     )
+
+
+def with_plant(model: BuiltModel, plant: CompletePlant) -> BuiltModel:
+    """`design_model: reduced` on a complete-coupling robot: the reduced model's controller, and the
+    complete model as plant_dynamics and energy (the plant `vsagen simulate` integrates)."""
+    note = ("controller designed on the reduced model (rotor mass and transverse inertia lumped into the links, "
+            "no spin-link coupling); the plant is the complete model: plant_dynamics")
+    return dataclasses.replace(model, functions=model.functions + plant_functions(plant), notes=model.notes + (note,),
+                               plant=plant_function(plant))
 
 
 def plant_function(plant: CompletePlant) -> ca.Function:
@@ -256,3 +266,24 @@ def build(spec: ModelSpec) -> BuiltModel:
         return ca.vertcat(jet[0], jet[1], th, dth), rows[n:] + stiffness * (th - jet[0]) + damping * dth
 
     return finish(spec, plant, ext, flat, (("q", n), ("dq", n), ("theta", n), ("dtheta", n)), "tau")
+
+
+def build_vsa(spec: ModelSpec) -> BuiltModel:
+    """The vsa family's complete model (stiffness_model direct, k = τ_k), y = [q; k]."""
+    rd = rigid_dynamics(spec)
+    n = spec.n
+    plant = elastic_plant(spec, rd, stiffness_input=True)
+    q, tau_k = plant.x[:n], plant.u[n:]
+    names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"tau_k[{i}]" for i in range(n))
+    ext = extension(spec, plant, (OutputBlock("q", q), OutputBlock("k", tau_k)), names, ("q", "dq", "theta", "dtheta"))
+    damping = sx_vector(spec.variable_stiffness.motor_damping, rd)
+
+    def flat(out):
+        """x and u along the q and k jets: θ_i = q_i + (row_i + d_i q̇_i) / k_i from the last joint
+        back, τ = (motor rows) + k (θ − q) + D_m θ̇, τ_k = k."""
+        jet, k = out.jets["q"], out.jets["k"][0]
+        (th, dth, _), rows = motor_jets(plant, out, lambda i, row: [(i, jet[0][i] + (row + rd.friction[i] * jet[1][i])
+                                                                      / k[i])])
+        return ca.vertcat(jet[0], jet[1], th, dth), ca.vertcat(rows[n:] + k * (th - jet[0]) + damping * dth, k)
+
+    return finish(spec, plant, ext, flat, (("q", n), ("dq", n), ("theta", n), ("dtheta", n)), "u")

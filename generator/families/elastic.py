@@ -27,8 +27,6 @@ factorization, which is what nested first-order Lie derivatives of q̈(x) would 
 
 from __future__ import annotations
 
-import dataclasses
-
 import casadi as ca
 
 from ..dynamics.rigid_dynamics import rigid_dynamics, sx_vector
@@ -93,17 +91,8 @@ def build(spec: ModelSpec) -> BuiltModel:
                         ("decoupling", out.decoupling, lin.decoupling)], points)
     model = BuiltModel(spec, layout + out.layout, (dynamics,) + out.functions, linearization=lin.report,
                        chains=tuple((c.name, c.degrees) for c in lin.chains))
-    return _with_complete_plant(model) if spec.drive.coupling == "complete" else model
-
-
-def _with_complete_plant(model: BuiltModel) -> BuiltModel:
-    """`design_model: reduced` on a complete-coupling robot: the reduced model's controller, and the
-    complete model as plant_dynamics and energy (the plant `vsagen simulate` integrates)."""
-    plant = complete.elastic_plant(model.spec, rigid_dynamics(model.spec))
-    note = ("controller designed on the reduced model (rotor mass and transverse inertia lumped into the links, "
-            "no spin-link coupling); the plant is the complete model: plant_dynamics")
-    return dataclasses.replace(model, functions=model.functions + complete.plant_functions(plant),
-                               notes=model.notes + (note,), plant=complete.plant_function(plant))
+    return complete.with_plant(model, complete.elastic_plant(spec, rigid_dynamics(spec))) \
+        if spec.drive.coupling == "complete" else model
 
 
 def _joint_functions(spec: ModelSpec, rd, x: ca.SX, chain: JointChain) -> declared.Declared:

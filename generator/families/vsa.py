@@ -32,7 +32,7 @@ from ..linearize.extension import Extension, extend, rename
 from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
-from . import compensator, declared
+from . import compensator, complete, declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 
@@ -185,6 +185,15 @@ def _structured(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, u: ca.SX, f_parts)
 
 
 def build(spec: ModelSpec) -> BuiltModel:
+    if spec.drive.design_model == "complete":
+        return complete.build_vsa(spec)
+    model = _reduced(spec)
+    if spec.drive.coupling == "complete":
+        return complete.with_plant(model, complete.elastic_plant(spec, rigid_dynamics(spec), stiffness_input=True))
+    return model
+
+
+def _reduced(spec: ModelSpec) -> BuiltModel:
     rd = rigid_dynamics(spec)
     n = spec.n
     vs = spec.variable_stiffness

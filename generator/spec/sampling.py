@@ -16,6 +16,10 @@ _RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_
 
 EXTRA_STATE_SCALE = 10.0  # compensator states of an extended model: uniform in ±this
 
+PLANT_STATE = {"elastic": ("q", "dq", "theta", "dtheta"), "vsa": ("q", "dq", "theta", "dtheta"),
+               "antagonistic": ("q", "dq", "p", "dp", "s", "ds")}
+PLANT_INPUT = {"elastic": ("tau",), "vsa": ("tau", "k"), "antagonistic": ("tau", "tau_k")}
+
 
 class Sampler:
     """`extra`: state blocks beyond the family's (name, size), e.g. the compensator states ξ of a
@@ -39,7 +43,8 @@ class Sampler:
     def state(self, blocks: tuple[str, ...] | None = None) -> np.ndarray:
         """A state x: motor positions are link positions plus a deflection in its declared range."""
         extra = dict(self.extra) if blocks is None else {}
-        blocks = blocks or STATE_BLOCKS[self.spec.family] + tuple(extra)
+        physical = PLANT_STATE if self.spec.drive.design_model == "complete" else STATE_BLOCKS  # no k states
+        blocks = blocks or physical[self.spec.family] + tuple(extra)
         q = self.range("q")
         draw = {"q": lambda: q, "dq": lambda: self.range("dq"), "dtheta": lambda: self.range("dq"),
                 "theta": lambda: q + self.range("deflection"), "k": lambda: self.range("k"),
@@ -64,8 +69,10 @@ class Sampler:
             return self.parameters()
         if name == "x":
             return self.state()
-        if name == "x_plant":  # the physical state, without the compensator states of an extension
-            return self.state(STATE_BLOCKS[self.spec.family])
+        if name == "x_plant":  # the physical state of the complete plant (no compensator states)
+            return self.state(PLANT_STATE[self.spec.family])
+        if name == "u_plant":  # the complete plant's input: motor torques (and the stiffness input k = τ_k)
+            return np.concatenate([self.range(r) for r in PLANT_INPUT[self.spec.family]])
         if name == "dt":
             return self.rng.uniform(1e-4, 1e-2, size)
         if name == "L":  # observer gains, 1/s

@@ -11,13 +11,10 @@
 from __future__ import annotations
 
 from ..families.model import BuiltModel
-from ..spec.sampling import Sampler
+from ..spec.sampling import PLANT_STATE, Sampler
 from .ccompile import Library
 from .consistency import FD_TOLERANCE, IDENTITY_TOLERANCE, derivative
 from .results import measured, relative_error, worst
-
-PLANT_STATE = ("q", "dq", "theta", "dtheta")
-
 
 def plant(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     has_p = bool(model.spec.runtime_parameters)
@@ -26,16 +23,16 @@ def plant(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
         return lib.call(name, *args, *([p] if has_p else []))
 
     def balance() -> float:
-        x, tau, p = sampler.state(PLANT_STATE), sampler.range("tau"), sampler.parameters()
-        dx = call("plant_dynamics", x, tau, p=p)[0]
-        rate = derivative(lambda t: call("energy", x + t * dx, tau, p=p)[0])
-        power = call("energy", x, tau, p=p)[1]
+        x, u, p = sampler.value("x_plant", 0), sampler.value("u_plant", 0), sampler.parameters()
+        dx = call("plant_dynamics", x, u, p=p)[0]
+        rate = derivative(lambda t: call("energy", x + t * dx, u, p=p)[0])
+        power = call("energy", x, u, p=p)[1]
         return relative_error(rate, power)
 
     def extended() -> float:
-        x, w, p = sampler.state(), sampler.value("u", model.spec.n), sampler.parameters()
+        x, w, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
         u = call("compensator", x, w, p=p)[0]
-        size = 4 * model.spec.n
+        size = len(PLANT_STATE[model.spec.family]) * model.spec.n
         return relative_error(call("dynamics", x, w, p=p)[0][:size], call("plant_dynamics", x[:size], u, p=p)[0])
 
     results = [measured("energy: dE/dt along plant_dynamics = power (FD)", worst(balance() for _ in range(samples)),

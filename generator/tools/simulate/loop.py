@@ -19,7 +19,6 @@ from .metrics import Result
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant
 
 DEFAULT_OBSERVER_GAIN = 50.0
-STIFFNESS_JET = {"k": ("k_d", "dk_d", "ddk_d"), "sigma": ("sigma_d", "dsigma_d", "ddsigma_d")}
 
 
 class Controller:
@@ -38,8 +37,10 @@ class Controller:
         r_q = dict(model.chains)["q"][0] if "q" in dict(model.chains) else 2
         self.q_jet = experiment.q.jet(t, r_q)
         self.q_names = jet_names("q", r_q)
-        self.s_jet = experiment.stiffness.jet(t, 2) if experiment.stiffness is not None else None
         self.key = STIFFNESS_KEY.get(self.family)
+        r_s = dict(model.chains).get(self.key, (2,))[0]  # 2, or what a dynamic extension reached
+        self.s_jet = experiment.stiffness.jet(t, r_s) if experiment.stiffness is not None else None
+        self.s_names = jet_names(self.key, r_s) if self.key else ()
         self.law = "controller" if "controller" in library.functions else "computed_torque"
         self.law_inputs = [name for name, _, _ in library.functions[self.law].inputs]
         self.ff_inputs = ([name for name, _, _ in library.functions["feedforward"].inputs]
@@ -69,8 +70,8 @@ class Controller:
             return self.jets[name][i]
         if name in self.q_names:
             return self.q_jet[self.q_names.index(name)][i]
-        if self.key and name in STIFFNESS_JET[self.key]:
-            return self.s_jet[STIFFNESS_JET[self.key].index(name)][i]
+        if name in self.s_names:
+            return self.s_jet[self.s_names.index(name)][i]
         if name == "p":
             return self.p
         if name == "q_guess":  # the feedforward's inverse kinematics starts from its previous solution
@@ -177,7 +178,10 @@ def _stiffness(model: BuiltModel, plant_model: BuiltModel, controller: Controlle
         held = plant_in[:last - 1, n:]
         start, end = controller.s_jet[0][:last - 1], controller.s_jet[0][1:last]
         error = np.maximum(np.abs(held - start) / start, np.abs(held - end) / end)
-        return controller.extension[:last, :n], reference, error
+        # the direct model keeps (k, k̇) as its first compensator states; otherwise the held command
+        series = controller.extension[:last, :n] if model.spec.drive.design_model != "complete" \
+            else np.vstack([held, held[-1:]])
+        return series, reference, error
     if family == "vsa":
         stiffness = xs[:last, 4 * n:5 * n]
     else:

@@ -212,7 +212,7 @@ def write_comparison(result: Result, other: Result, directory: Path) -> Path:
     ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
     ax.axvline(result.experiment.transient, color="gray", ls=":", lw=1)
     ax.set(xlabel="t (s)", ylabel=f"max |{result.tracked[0]} - {result.tracked[0]}_d| ({result.tracked[1]})",
-           title=f"plant: {result.model}; error ratio {other.model} / {result.model} = {ratio:.2g}")
+           title=f"plant: {result.model}\nerror ratio {other.model} / {result.model} = {ratio:.3g}")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="best")
     figures.save(fig, "compare")
