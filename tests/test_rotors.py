@@ -30,9 +30,9 @@ def _value(expr, spec) -> float:
     return float(sympy.sympify(expr).xreplace({s: sympy.Float(v) for s, v in spec.runtime_parameters}))
 
 
-def oracle(spec, complete: bool):
-    """Pinocchio model of the tree with its rotors; returns (model, per-joint gear ratios, the velocity
-    index of [q; φ] entry k in Pinocchio's order)."""
+def oracle(spec, complete: bool, motors: int = 1):
+    """Pinocchio model of the tree with its rotors (`motors` per joint); returns (model, per-joint gear
+    ratios, the velocity index of [q; φ] entry k in Pinocchio's order, φ set after set)."""
     pin = pinocchio()
     model = pin.Model()
     model.gravity.linear = np.array(spec.robot.gravity)
@@ -47,8 +47,9 @@ def oracle(spec, complete: bool):
                                                                 rotors.transverse_inertia))
         rotor_inertia = transverse * (np.eye(3) - a @ a.T) + (spin * a @ a.T if complete else 0)
         if complete:
-            rotor = model.addJoint(parent, pin.JointModelRevoluteUnaligned(a.ravel()), placement, f"rotor{i}")
-            model.appendBodyToJoint(rotor, pin.Inertia(mass, np.zeros(3), rotor_inertia), pin.SE3.Identity())
+            for k in range(motors):
+                rotor = model.addJoint(parent, pin.JointModelRevoluteUnaligned(a.ravel()), placement, f"rotor{k}_{i}")
+                model.appendBodyToJoint(rotor, pin.Inertia(mass, np.zeros(3), rotor_inertia), pin.SE3.Identity())
         elif parent > 0:
             model.appendBodyToJoint(parent, pin.Inertia(mass, np.zeros(3), rotor_inertia), placement)
         joint = model.addJoint(parent, pin.JointModelRevoluteUnaligned(a.ravel()), placement, link.joint.name)
@@ -57,7 +58,8 @@ def oracle(spec, complete: bool):
         model.appendBodyToJoint(joint, pin.Inertia(_value(link.mass, spec), np.array([_value(e, spec) for e in link.com]),
                                                    inertia), pin.SE3.Identity())
         ids.append(joint)
-    names = [link.joint.name for link in spec.robot.links] + ([f"rotor{i}" for i in range(spec.n)] if complete else [])
+    names = [link.joint.name for link in spec.robot.links] + ([f"rotor{k}_{i}" for k in range(motors)
+                                                                for i in range(spec.n)] if complete else [])
     order = np.array([model.joints[model.getJointId(name)].idx_v for name in names])
     return model, np.array([_value(g, spec) for g in rotors.gear_ratio]), order
 
@@ -279,3 +281,64 @@ def test_design_on_the_complete_model_refused_when_the_extension_is_out_of_reach
 def test_design_model_needs_the_complete_coupling(tmp_path, capsys):
     text = mutate(TEXT, "  coupling: complete ", "  coupling: reduced\n  design_model: complete\n ")
     run_bad(tmp_path, capsys, text, field="elastic.design_model", contains=("needs coupling: complete",))
+
+
+def _antagonistic_rate(spec, reference, ratios, order, x, u):
+    """[q̇; q̈; ṗ; p̈; ṡ; s̈] on Pinocchio with two rotor joints per joint, φ_a = n (p + s/2),
+    φ_b = n (s/2 − p): the inertia and bias on [q; p; s] are Tᵀ M T and Tᵀ b, and the generalized
+    forces those of the transmission, −F(s) g(φ) − D q̇ on the links, τ − F(s) g(−φ) on p and
+    (τ_k − h(φ, s)) / 2 on s (f, g, h evaluated from the model's own expressions)."""
+    pin = pinocchio()
+    n, at = spec.n, spec.antagonistic
+    q, dq, p, dp, s, ds = np.split(x, 6)
+    tau, tau_k = np.split(u, 2)
+    phi = q - p
+    ratio = np.diag(ratios)
+    transform = np.block([[np.eye(n), np.zeros((n, 2 * n))], [np.zeros((n, n)), ratio, ratio / 2],
+                          [np.zeros((n, n)), -ratio, ratio / 2]])
+
+    def each(exprs, **values):
+        return np.array([float(e.xreplace({getattr(at, k): sympy.Float(v[i]) for k, v in values.items()}))
+                         for i, e in enumerate(exprs)])
+    f, g, g_neg, h = each(at.f, s=s), each(at.g, phi=phi), each(at.g, phi=-phi), each(at.h, phi=phi, s=s)
+    friction = np.array([_value(link.joint.damping, spec) for link in spec.robot.links])
+    forces = np.concatenate([-f * g - friction * dq, tau - f * g_neg, (tau_k - h) / 2])
+    data = reference.createData()
+
+    def theirs(ours_order):
+        out = np.empty_like(ours_order)
+        out[order] = ours_order
+        return out
+    qa, va = theirs(transform @ np.concatenate([q, p, s])), theirs(transform @ np.concatenate([dq, dp, ds]))
+    mass = pin.crba(reference, data, qa)
+    mass = (np.triu(mass) + np.triu(mass, 1).T)[np.ix_(order, order)]
+    bias = pin.nle(reference, data, qa, va)[order]
+    acc = np.linalg.solve(transform.T @ mass @ transform, forces - transform.T @ bias)
+    return np.concatenate([dq, acc[:n], dp, acc[n:2 * n], ds, acc[2 * n:]])
+
+
+def test_antagonistic_complete_plant_is_pinocchio_with_two_rotor_joints_per_joint():
+    """The compiled plant_dynamics of planar2_antagonistic_complete against Pinocchio (100 states, 1e-10
+    relative): the seed's H_a, H_b coupling of both motors' rotors, in the (p, s) coordinates."""
+    model = built(ROOT / "models" / "planar2_antagonistic_complete.yaml")
+    spec = model.spec
+    library = committed_library(spec.name)
+    reference, ratios, order = oracle(spec, True, motors=2)
+    rng = np.random.default_rng(4)
+    params = [np.array(model.parameter_defaults)] if spec.runtime_parameters else []
+    worst = 0.0
+    for _ in range(STATES):
+        q = rng.uniform(-np.pi, np.pi, spec.n)
+        x = np.concatenate([q, rng.uniform(-3, 3, spec.n), q - rng.uniform(-0.3, 0.3, spec.n), rng.uniform(-3, 3, spec.n),
+                            rng.uniform(1, 3, spec.n), rng.uniform(-2, 2, spec.n)])
+        u = np.concatenate([rng.uniform(-20, 20, spec.n), rng.uniform(-5, 5, spec.n)])
+        ours = library.call("plant_dynamics", x, u, *params)[0]
+        worst = max(worst, relative_error(ours, _antagonistic_rate(spec, reference, ratios, order, x, u)))
+    assert worst <= 1e-10
+
+
+def test_antagonistic_design_on_the_complete_model_is_refused(tmp_path, capsys):
+    text = (ROOT / "models" / "planar2_antagonistic_complete.yaml").read_text(encoding="utf-8")
+    text = mutate(text, "  design_model: reduced ", "  design_model: complete ")
+    run_bad(tmp_path, capsys, text, field="antagonistic.design_model",
+            contains=("not available", "design_model: reduced"))

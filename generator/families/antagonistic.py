@@ -19,13 +19,14 @@ from __future__ import annotations
 import casadi as ca
 import sympy
 
-from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
+from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, rotor_data, sx_vector
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, lie, linearize
 from ..spec.actuators import newton_tolerance
 from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
+from . import complete
 from .common import cross_check, time_derivative, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 
@@ -152,6 +153,34 @@ def _observer(rd: RigidDynamics, x, q, dq, link_torque):
 
 
 def build(spec: ModelSpec) -> BuiltModel:
+    model = _reduced(spec)
+    if spec.drive.coupling == "complete":
+        rd = rigid_dynamics(spec)
+        return complete.with_plant(model, _complete_plant(spec, rd, Transmission(spec, rd)))
+    return model
+
+
+def _complete_plant(spec: ModelSpec, rd: RigidDynamics, tr: Transmission) -> complete.CompletePlant:
+    """The complete model (seed 000: M q̈ + H_α θ̈_α + H_β θ̈_β + … = 0, B θ̈_α + H_αᵀ q̈ + … = τ_α, …) in
+    c = [q; p; s]: two rotors per joint, φ_α = n θ_α = n (p + s/2), φ_β = n (s/2 − p); generalized
+    forces Q_q = −F(s) g(φ) − D q̇, Q_p = τ − F(s) g(−φ), Q_s = (τ_k − h(φ, s)) / 2 (the virtual work
+    τ_α δθ_α + τ_β δθ_β = τ δp + τ_k/2 δs)."""
+    n = spec.n
+    q, dq, p, dp, s, ds = (ca.SX.sym(name, n) for name in ("q", "dq", "p", "dp", "s", "ds"))
+    tau, tau_k = ca.SX.sym("tau", n), ca.SX.sym("tau_k", n)
+    ratios = ca.diag(ca.vertcat(*rotor_data(spec, rd.substitution)[3]))
+    phi = q - p
+    forces = ca.vertcat(-tr.f(s) * tr.g(phi) - rd.friction * dq, tau - tr.f(s) * tr.g(-phi), (tau_k - tr.h(phi, s)) / 2)
+    velocities = ca.vertcat(dq, dp, ds)
+    ddq, ddm, energy, transform, tree = complete.coupled_plant(
+        spec, rd, (ca.vertcat(q, p, s), velocities), ca.blockcat([[ratios, ratios / 2], [-ratios, ratios / 2]]),
+        forces, sets=2)
+    return complete.CompletePlant(rd, tree, transform, ca.vertcat(q, dq, p, dp, s, ds), ca.vertcat(tau, tau_k),
+                                  ca.vertcat(dq, ddq, dp, ddm[:n], ds, ddm[n:]), energy, forces.T @ velocities,
+                                  tuple(range(n)) * 2)
+
+
+def _reduced(spec: ModelSpec) -> BuiltModel:
     rd = rigid_dynamics(spec)
     n = spec.n
     at = spec.antagonistic

@@ -259,9 +259,12 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
         iterations, tolerance = 0, 0.0
     result = Antagonistic(inertia, preset, f, g, h, s, phi, per_joint_exprs(scope, fields, "viscous_damping", n, False),
                           parameters, iterations, tolerance, drive)
-    if result.viscous and drive.design_model == "complete":
-        raise fields["viscous_damping"].error("the complete model is derived for an elastic transmission (a "
-                                              "visco-elastic one is linearized input-output only)")
+    if drive.design_model == "complete":
+        raise (fields.get("design_model") or fields["coupling"]).error(
+            "a controller on the antagonistic complete model is not available: the dynamic extension algorithm "
+            "does not reach a regular decoupling matrix for it (rank 3 of 4 after 12 steps)",
+            "Add 'design_model: reduced': the reduced model's controller, with the complete model as "
+            "plant_dynamics.")
     if result.viscous and "newton" in fields:
         raise fields["newton"].error("'newton' configures the Newton solver of psi_inv and feedforward, which a "
                                      "visco-elastic transmission does not have (input-output linearization only)",

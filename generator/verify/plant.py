@@ -16,6 +16,7 @@ from .ccompile import Library
 from .consistency import FD_TOLERANCE, IDENTITY_TOLERANCE, derivative
 from .results import measured, relative_error, worst
 
+
 def plant(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     has_p = bool(model.spec.runtime_parameters)
 

@@ -1,0 +1,75 @@
+# planar2_antagonistic_exponential.yaml as the complete model (seed 000, "Feedback linearization of
+# the complete model": M q'' + H_a theta_a'' + H_b theta_b'' + ... = 0, B theta_a'' + H_a^T q'' + ... =
+# tau_a, ...; DESIGN 8.3): both motors' rotors of each joint ride on the link before it. A controller
+# on the complete model is not available (the dynamic extension algorithm does not reach a regular
+# decoupling matrix for it): the controller is the reduced model's, the complete model the plant.
+name: planar2_antagonistic_complete
+family: antagonistic
+description: Two-link planar arm with antagonistic VSA joints, exponential transmission, complete model (rotor-link coupling) as the plant of the reduced model's controller.
+parameters:
+  l1: 0.5          # m, length of link 1
+  lc1: 0.25        # m, joint 1 to centre of mass of link 1
+  lc2: 0.2         # m, joint 2 to centre of mass of link 2
+  m1: 2.0          # kg
+  I1: m1*l1**2/12  # kg m^2 about the centre of mass (z)
+  I2: 0.02         # kg m^2 about the centre of mass (z)
+  d1: 0.1          # N m s/rad, viscous friction
+  d2: 0.1
+runtime_parameters:
+  m2: 1.5          # kg, link 2 with its payload: input p of every function
+gravity: [0, -9.81, 0]
+links:
+  - name: link1
+    parent: base
+    joint: {name: j1, type: revolute, axis: [0, 0, 1], damping: d1}
+    mass: m1
+    com: [lc1, 0, 0]
+    inertia: {ixx: 1.0e-4, iyy: I1, izz: I1}
+  - name: link2
+    parent: link1
+    joint: {name: j2, type: revolute, axis: [0, 0, 1], origin: {xyz: [l1, 0, 0]}, damping: d2}
+    mass: m2
+    com: [lc2, 0, 0]
+    inertia: {ixx: 1.0e-4, iyy: I2, izz: I2}
+ranges:
+  q: [-3.14159, 3.14159]
+  dq: [-3, 3]
+  ddq: [-10, 10]
+  deflection: [-0.3, 0.3]   # q - p, rad
+  s: [1.0, 3.0]             # theta_a + theta_b, rad
+  ds: [-2, 2]
+  tau_k: [-5, 5]
+  sigma: [80, 150]          # N m/rad; sigma > c |T| is needed for a real (p_d, s_d)
+  dsigma: [-50, 50]
+  ddsigma: [-500, 500]
+  tau: [-20, 20]
+antagonistic:
+  rotors:                        # one per motor; B = gear_ratio^2 spin_inertia = [0.01, 0.008] kg m^2
+    mass: 0.4                    # kg
+    spin_inertia: [1.0e-4, 8.0e-5]   # kg m^2 about the joint axis
+    transverse_inertia: 5.0e-5   # kg m^2
+    gear_ratio: 10
+  coupling: complete             # the plant: plant_dynamics, energy
+  design_model: reduced          # the controller: the reduced model's (see the closing comment)
+  transmission: exponential      # f = exp(a s), g = b sinh(c (q - p)), h = d (cosh(c (q - p)) exp(a s) - 1)
+  preset_parameters: {a: 1.0, b: 5.0, c: 2.0, d: 0.1}
+control:
+  tracking: {poles: [-25, -25, [-20, 15]]}
+  stiffness_tracking: {poles: [-30, -30]}
+# `vsagen simulate` default: position and stiffness tracking; the momentum observer runs alongside
+# (try --load 0.5,-0.3 for an external torque step).
+experiment:
+  duration: 4.0
+  rate: 1000
+  transient: 1.0
+  reference:
+    q:
+      initial: [0.0, 0.0]
+      moves:
+        - {to: [0.8, -0.6], start: 0.5, duration: 1.5}
+    sigma:
+      initial: [110, 100]
+      sine: {amplitude: [20, 20], frequency: 0.25, start: 0.25, ramp: 0.5}
+  initial_error: {q: [0.02, -0.02], sigma: [5, 5]}
+  observer: {gains: 50}
+  expect: {position: 2.0e-3, stiffness: 1.0e-3}
