@@ -88,25 +88,36 @@ def test_a_null_pointer_anywhere_is_refused(libraries, name, function):
 TINY = (1e-300, 2.2250738585072014e-308, 1e-310, 5e-324, 1e-12, STIFFNESS_MIN, 0.0, -0.0)
 
 
-# (family, input name) -> where the stiffness sits in it, and the functions that divide by it there
-STIFFNESS_INPUTS = {
-    ("vsa", "x"): (lambda n: slice(4 * n, 5 * n), ("linearizing_control", "controller")),
-    ("vsa", "z"): (lambda n: slice(4 * n, 5 * n), ("psi_inv",)),
-    ("vsa", "k_d"): (lambda n: slice(0, n), ("feedforward",)),
-    ("antagonistic", "z"): (lambda n: slice(-2 * n, -n), ("psi_inv",)),
-    ("antagonistic", "sigma_d"): (lambda n: slice(0, n), ("feedforward",)),
+# (family, input name) -> the functions that divide by the stiffness the input carries
+DIVIDED_BY = {
+    ("vsa", "x"): ("linearizing_control", "controller"),
+    ("vsa", "z"): ("psi_inv",),
+    ("vsa", "k_d"): ("feedforward",),
+    ("antagonistic", "z"): ("psi_inv",),
+    ("antagonistic", "sigma_d"): ("feedforward",),
 }
 
 
-def _stiffness_slots(family: str, n: int, function: str, inputs) -> list[tuple[int, slice, bool]]:
-    """(input index, slice, divided by) of every stiffness an input carries (vsa k, antagonistic σ).
+def _stiffness_at(manifest: dict, input_name: str) -> list[int]:
+    """Where the stiffness (k or σ) sits in an input, from the manifest's layout and z_map: x's k
+    block, z's order-0 entries of the stiffness output, all of a k_d or sigma_d reference."""
+    key = {"vsa": "k", "antagonistic": "sigma"}[manifest["family"]]
+    if input_name == "x":
+        return [b["offset"] + i for b in manifest["layout"]["x"] if b["name"] == key for i in range(b["size"])]
+    if input_name == "z":
+        return [k for k, e in enumerate(manifest["z_map"]) if e["output"] == key and e["order"] == 0]
+    return list(range(manifest["n"])) if input_name == f"{key}_d" else []
+
+
+def _stiffness_slots(manifest: dict, function: str, inputs) -> list[tuple[int, list[int], bool]]:
+    """(input index, entries, divided by) of every stiffness an input carries (vsa k, antagonistic σ).
     Where it is not divided by (vsa dynamics, psi, alpha; a reference σ_d in the controller), a
     vanishing stiffness is a valid value and status 0 is right (the compensator only integrates k)."""
     slots = []
     for index, (input_name, _, _) in enumerate(inputs):
-        entry = STIFFNESS_INPUTS.get((family, input_name))
-        if entry:
-            slots.append((index, entry[0](n), function in entry[1]))
+        where = _stiffness_at(manifest, input_name)
+        if where:
+            slots.append((index, where, function in DIVIDED_BY.get((manifest["family"], input_name), ())))
     return slots
 
 
@@ -119,12 +130,12 @@ def test_stiffness_to_zero_gives_a_status(libraries, name, function):
     library = libraries[name]
     manifest = _manifest(name)
     _, nominal = _nominal(name, function, seed=9)
-    slots = _stiffness_slots(manifest["family"], manifest["n"], function, library.functions[function].inputs)
+    slots = _stiffness_slots(manifest, function, library.functions[function].inputs)
     for k, where, divides in slots:
-        for joint in range(manifest["n"]):
+        for joint in where:
             for value in TINY:
                 args = [a.copy() for a in nominal]
-                args[k][where][joint] = value
+                args[k][joint] = value
                 code, outputs = library.call_flat(function, *args)
                 if code != 0:
                     assert code in (NONFINITE_OUTPUT, *GUARD_STATUSES.values()), code
@@ -134,7 +145,7 @@ def test_stiffness_to_zero_gives_a_status(libraries, name, function):
                 assert all(np.all(np.isfinite(o)) for o in outputs)
             # just above the threshold: computed (finite) or refused, never garbage
             args = [a.copy() for a in nominal]
-            args[k][where][joint] = 1e-6
+            args[k][joint] = 1e-6
             code, outputs = library.call_flat(function, *args)
             if code == 0:
                 assert all(np.all(np.isfinite(o)) for o in outputs)

@@ -3114,6 +3114,16 @@ int planar2_vsa_complete_psi_inv(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
+/* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_complete_psi_inv_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_complete_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = x0[12] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x0[13] - 1e-09;
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real p[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
@@ -3123,6 +3133,14 @@ int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real
   if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = z;
   arg[1] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 1;
+    planar2_vsa_complete_psi_inv_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_COMPLETE_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 91;
   planar2_vsa_complete_psi_inv(arg, res, 0, work, 0);
   if (!planar2_vsa_complete_all_finite(work + 91, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -13035,6 +13053,16 @@ int planar2_vsa_complete_feedforward(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
+/* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_complete_feedforward_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x7 = arg[7] ? arg[7] : planar2_vsa_complete_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = x7[0] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x7[1] - 1e-09;
+  if (r0) r0[1] = w[0];
+}
+
 int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[13];
   casadi_real* res[5];
@@ -13066,6 +13094,14 @@ int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi
   arg[10] = k3_d;
   arg[11] = k4_d;
   arg[12] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 1;
+    planar2_vsa_complete_feedforward_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_COMPLETE_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
   res[0] = work + 139;
   res[1] = work + 141;
   res[2] = work + 143;

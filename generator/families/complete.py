@@ -237,14 +237,16 @@ def extension(spec: ModelSpec, plant: CompletePlant, outputs: tuple[OutputBlock,
     return ext
 
 
-def finish(spec: ModelSpec, plant: CompletePlant, ext: Extension, flat, x_blocks, input_name: str) -> BuiltModel:
+def finish(spec: ModelSpec, plant: CompletePlant, ext: Extension, flat, x_blocks, input_name: str,
+           positive: tuple[str, ...] = ()) -> BuiltModel:
     """The extended model's functions and the plant's, in a BuiltModel."""
     gains = {c.name: (spec.gains if c.name == "q" else spec.stiffness_gains).coefficients
              for c in ext.linearization.chains}
-    out = extended.functions(spec, plant.rd, ext, flat, x_blocks, input_name, gains)
+    out = extended.functions(spec, plant.rd, ext, flat, x_blocks, input_name, gains, positive)
     return BuiltModel(spec, out.layout, out.functions + plant_functions(plant), linearization=ext.report,
                       chains=tuple((c.name, c.degrees) for c in ext.linearization.chains),
-                      extension=tuple(s.manifest for s in ext.steps), plant=plant_function(plant))
+                      extension=tuple(s.manifest for s in ext.steps), plant=plant_function(plant),
+                      xi_inputs=tuple(j if kind == "input" and order == 0 else -1 for kind, j, order in ext.xi_meanings))
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -286,4 +288,4 @@ def build_vsa(spec: ModelSpec) -> BuiltModel:
                                                                       / k[i])])
         return ca.vertcat(jet[0], jet[1], th, dth), ca.vertcat(rows[n:] + k * (th - jet[0]) + damping * dth, k)
 
-    return finish(spec, plant, ext, flat, (("q", n), ("dq", n), ("theta", n), ("dtheta", n)), "u")
+    return finish(spec, plant, ext, flat, (("q", n), ("dq", n), ("theta", n), ("dtheta", n)), "u", ("k",))

@@ -28,7 +28,7 @@ from ..spec.outputs import jet_names
 from . import compensator
 from .common import time_derivative, with_p
 from .declared import Declared, gram_solver, guards
-from .model import make_function, stack
+from .model import STIFFNESS_MIN, make_function, stack
 
 
 def along(expr: ca.SX, jet: list[ca.SX], times: int) -> ca.SX:
@@ -74,10 +74,13 @@ class OutputJets:
 
 
 def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[OutputJets], tuple[ca.SX, ca.SX]],
-              x_blocks: tuple[tuple[str, int], ...], input_name: str, gains: dict[str, tuple]) -> Declared:
+              x_blocks: tuple[tuple[str, int], ...], input_name: str, gains: dict[str, tuple],
+              positive: tuple[str, ...] = ()) -> Declared:
     """dynamics, psi, psi_inv, alpha, decoupling, linearizing_control, feedforward, controller,
     compensator (and compensator_step) of an extended model; output blocks (q, and k or sigma) of
-    relative degrees r_b, tracked with v_b = y_b,d^(r_b) + Σ_j P_b,j (y_b,d^(j) − y_b^(j)), P = gains[b]."""
+    relative degrees r_b, tracked with v_b = y_b,d^(r_b) + Σ_j P_b,j (y_b,d^(j) − y_b^(j)), P = gains[b].
+    The outputs named in `positive` (a stiffness the flat map divides by) must exceed STIFFNESS_MIN
+    in Ψ⁻¹ and the feedforward (status nonpositive_stiffness)."""
     lin, system = ext.linearization, ext.system
     x, w = system.x, system.u
     solve, least = gram_solver(lin.decoupling)
@@ -92,7 +95,10 @@ def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[OutputJet
 
     known = out.known()
     z = ca.SX.sym("z", sum(e.numel() for e in known))
-    psi_inv = ca.substitute([state], known, ca.vertsplit(z, list(np.cumsum([0] + [e.numel() for e in known]))))[0]
+    z_parts = ca.vertsplit(z, list(np.cumsum([0] + [e.numel() for e in known])))
+    psi_inv = ca.substitute([state], known, z_parts)[0]
+    stiff = [("nonpositive_stiffness", ca.substitute([out.jets[name][0]], known, z_parts)[0] - STIFFNESS_MIN)
+             for name in positive]
     reference, jet_inputs, v_track, z_blocks = {}, [], [], []
     orders = ca.vertsplit(lin.psi, list(np.cumsum([0] + [e.numel() for e in known])))
     offset = 0
@@ -118,7 +124,8 @@ def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[OutputJet
         make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)],
                       "z = Psi(x_e): each output and its derivatives below its relative degree"),
         make_function("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
-                      "x_e = Psi^-1(z): the plant state and the compensator states along the output jets (flatness)"),
+                      "x_e = Psi^-1(z): the plant state and the compensator states along the output jets (flatness)",
+                      stiff),
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", lin.alpha)], f"[{outputs}] = alpha(x_e) + Q(x_e) w"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", lin.decoupling)],
                       "Q(x_e): Lie derivatives along the extended flow"),
@@ -127,7 +134,8 @@ def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[OutputJet
         make_function("feedforward", with_p(rd, jet_inputs),
                       named + [("xi_d", at_reference(xi_of_jet)), ("w_d", at_reference(w_of_jet)),
                                (f"{input_name}_d", at_reference(u_of_jet))],
-                      "the plant state, compensator states and inputs along the reference jets (flatness)"),
+                      "the plant state, compensator states and inputs along the reference jets (flatness)",
+                      [("nonpositive_stiffness", reference[name][0] - STIFFNESS_MIN) for name in positive]),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("w", solve(v_track - lin.alpha))],
                       "w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output", guards(least)),
     ] + compensator.functions([("x", x)], ext.original.x, ext.xi, w, ext.plant_input, ext.xi_rate, input_name,

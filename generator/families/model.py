@@ -68,6 +68,7 @@ class BuiltModel:
     frames: tuple[str, ...] = ()  # links whose frames forward_kinematics and jacobian give, in order
     extension: tuple[dict, ...] = ()  # the dynamic extension's steps (DESIGN 8.2), empty without one
     plant: ca.Function | None = None  # with an extension: the physical plant dx = f(x, u[, p]) before it (not emitted)
+    xi_inputs: tuple[int, ...] = ()  # per compensator state: the plant input it equals (ξ = u_j), or −1
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:
@@ -93,11 +94,13 @@ class BuiltModel:
                      for name, degrees in self.chains for i, degree in enumerate(degrees))
 
     @property
-    def extra_state(self) -> tuple[tuple[str, int], ...]:
-        """Blocks of x beyond the family's physical state (the compensator states of an extension)."""
+    def extra_state(self) -> tuple[tuple, ...]:
+        """Blocks of x beyond the family's physical state (the compensator states of an extension):
+        (name, size), and for the extension's `xi` block the plant input each entry equals (or −1)."""
         layout = dict(self.layout)
         physical = {"q", "dq", "theta", "dtheta", "k", "dk", "p", "dp", "s", "ds"}
-        return tuple((b.name, b.size) for b in layout["x"] if b.name not in physical)
+        return tuple((b.name, b.size) + ((self.xi_inputs,) if b.name == "xi" and self.xi_inputs else ())
+                     for b in layout["x"] if b.name not in physical)
 
     @property
     def parameter_defaults(self) -> tuple[float, ...]:

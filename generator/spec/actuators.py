@@ -77,6 +77,40 @@ def section(node: Node | None, root: Node, key: str, family: str, owner: str, re
     return node
 
 
+JOINT_KINDS = ("rigid", "elastic", "vsa")  # per-joint transmissions of a mixed arm (DESIGN 8.7)
+
+
+def joint_kinds(node: Node | None, root: Node, family: str, n: int) -> tuple[str, ...]:
+    """Per joint its transmission: the family's for a whole-robot family, `mixed.transmissions` for a
+    mixed arm (one of JOINT_KINDS per joint, in joint order)."""
+    if family != "mixed":
+        if node is not None:
+            raise node.error(f"the 'mixed' section belongs to the mixed family, not '{family}'")
+        return (family,) * n
+    if node is None:
+        raise root.error("missing required field 'mixed' (transmissions: one of rigid, elastic, vsa per joint)")
+    items = node.mapping(("transmissions",), ("transmissions",))["transmissions"].sequence(n)
+    kinds = tuple(item.string() for item in items)
+    for item, kind in zip(items, kinds):
+        if kind not in JOINT_KINDS:
+            raise item.error(f"a joint's transmission must be one of {', '.join(JOINT_KINDS)}, found '{kind}'")
+    if all(kind == "rigid" for kind in kinds):
+        raise items[0].error("every joint is rigid: use family rigid")
+    return kinds
+
+
+def actuator_section(node: Node | None, root: Node, key: str, family: str, kinds: tuple[str, ...]) -> str:
+    """The family a section is parsed for: a mixed arm's `elastic` and `vsa` sections hold the data of
+    its elastic and vsa joints (in joint order) and exist exactly when such joints do."""
+    if family != "mixed":
+        return family
+    if key not in kinds:
+        if node is not None:
+            raise node.error(f"the '{key}' section gives the data of the {key} joints, and no joint is {key}")
+        return "rigid"
+    return key
+
+
 def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Transmission | None:
     node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia (or rotors)")
     if node is None:

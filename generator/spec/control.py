@@ -106,17 +106,19 @@ def _tracking(law: Node, n: int, order: int | None) -> TrackingGains:
     return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
 
 
-def gains(node: Node | None, root: Node, family: str, n: int, order: int | None,
-          stiffness_order: int | None = 2) -> tuple[Gains | TrackingGains, TrackingGains | None]:
+def gains(node: Node | None, root: Node, family: str, n: int, order: int | None, stiffness_order: int | None = 2,
+          stiffness_n: int | None = None) -> tuple[Gains | TrackingGains, TrackingGains | None]:
     """The control section: computed-torque gains (rigid) or tracking gains of order `order` (None:
     any, checked by the family builder), plus the stiffness chain's (`stiffness_order`, 2 unless a
     dynamic extension decides) for vsa and antagonistic."""
     laws = {"rigid": ("computed_torque",), "elastic": ("tracking",), "vsa": ("tracking", "stiffness_tracking"),
-            "antagonistic": ("tracking", "stiffness_tracking")}[family]
+            "antagonistic": ("tracking", "stiffness_tracking"), "mixed": ("tracking", "stiffness_tracking")}[family]
     if node is None:
         raise root.error(f"missing required field 'control' ({', '.join('control.' + law for law in laws)})")
-    fields = node.mapping(laws, laws)
+    required = laws if family != "mixed" or stiffness_n else ("tracking",)  # a mixed arm without vsa joints
+    fields = node.mapping(laws if required == laws else required, required)
     if family == "rigid":
         return _computed_torque(fields["computed_torque"], n), None
-    stiffness = _tracking(fields["stiffness_tracking"], n, stiffness_order) if "stiffness_tracking" in fields else None
+    stiffness = (_tracking(fields["stiffness_tracking"], n if stiffness_n is None else stiffness_n, stiffness_order)
+                 if "stiffness_tracking" in fields else None)
     return _tracking(fields["tracking"], n, order), stiffness

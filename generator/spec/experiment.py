@@ -41,10 +41,11 @@ import numpy as np
 from .yamlnode import Node
 
 # output chain of the stiffness reference, by family
-STIFFNESS_KEY = {"vsa": "k", "antagonistic": "sigma"}
+STIFFNESS_KEY = {"vsa": "k", "antagonistic": "sigma", "mixed": "k"}  # mixed: the vsa joints' k
 # the blocks of the state x, by family (also the sampler's)
 STATE_BLOCKS = {"rigid": ("q", "dq"), "elastic": ("q", "dq", "theta", "dtheta"),
-                "vsa": ("q", "dq", "theta", "dtheta", "k", "dk"), "antagonistic": ("q", "dq", "p", "dp", "s", "ds")}
+                "vsa": ("q", "dq", "theta", "dtheta", "k", "dk"), "antagonistic": ("q", "dq", "p", "dp", "s", "ds"),
+                "mixed": ("q", "dq", "theta", "dtheta", "k", "dk")}
 MAX_DURATION = 3600.0
 MAX_STEPS = 10_000_000
 MAX_TERMS = 100
@@ -234,12 +235,29 @@ def _declared(fields: dict, outputs: tuple[tuple[str, int], ...], n: int, ranges
     return references, initial_error, guess
 
 
+def _noise(node: Node | None, family: str, n: int) -> tuple[tuple, int]:
+    """`noise: {seed, std: {block: per-joint std}}`: Gaussian measurement noise per state block."""
+    if node is None:
+        return (), 0
+    if family == "mixed":
+        raise node.error("measurement noise is not supported for mixed arms yet")
+    nf = node.mapping(("seed", "std"), ("std",))
+    seed = nf["seed"].integer() if "seed" in nf else 0
+    if seed < 0:
+        raise nf["seed"].error("seed must not be negative")
+    std = nf["std"].mapping(STATE_BLOCKS[family])
+    return tuple((name, _per_joint(value, n, f"noise std of {name}", nonnegative=True))
+                 for name, value in std.items()), seed
+
+
 def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str, ...],
-          ranges: dict, outputs: tuple[tuple[str, int], ...] = ()) -> Experiment | None:
+          ranges: dict, outputs: tuple[tuple[str, int], ...] = (), stiffness_size: int | None = None) -> Experiment | None:
     """The validated experiment section, or None when the model declares none; `outputs` are the
-    declared output blocks (name, size), empty for the family's own outputs."""
+    declared output blocks (name, size), empty for the family's own outputs; `stiffness_size`: the
+    number of stiffness outputs when not every joint has one (a mixed arm's vsa joints)."""
     if node is None:
         return None
+    ns = n if stiffness_size is None else stiffness_size
     keys = ("duration", "rate", "transient", "reference", "initial_error", "mismatch", "noise", "load",
             "observer", "expect") + (("guess",) if outputs else ())
     fields = node.mapping(keys, ("reference",))
@@ -252,7 +270,7 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
     if transient >= duration:
         raise fields["transient"].error(f"transient ({transient:g} s) must be shorter than the duration "
                                         f"({duration:g} s)")
-    key = STIFFNESS_KEY.get(family)
+    key = STIFFNESS_KEY.get(family) if ns else None
     references, guess, stiffness, initial_error = (), None, None, ()
     if outputs:
         references, initial_error, guess = _declared(fields, outputs, n, ranges, key)
@@ -265,12 +283,13 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
         names = ("q",) + ((key,) if key else ())
         refs = fields["reference"].mapping(names, names)
         q = _reference(refs["q"], n)
-        stiffness = _reference(refs[key], n) if key else None
+        stiffness = _reference(refs[key], ns) if key else None
         if stiffness is not None:
             _check_positive(stiffness, refs[key], duration, "stiffness")
         if "initial_error" in fields:
             errors = fields["initial_error"].mapping(names)
-            initial_error = tuple((name, _per_joint(value, n, name)) for name, value in errors.items())
+            initial_error = tuple((name, _per_joint(value, n if name == "q" else ns, name))
+                                  for name, value in errors.items())
     mass_scale, plant_parameters = 1.0, ()
     if "mismatch" in fields:
         mismatch = fields["mismatch"].mapping(("mass_scale", "runtime_parameters"))
@@ -280,15 +299,7 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
                 raise mismatch["mass_scale"].error(f"mass_scale must be in [0.1, 10], found {mass_scale:g}")
         if "runtime_parameters" in mismatch:
             plant_parameters = parameter_overrides(mismatch["runtime_parameters"], runtime_parameters)
-    noise, seed = (), 0
-    if "noise" in fields:
-        nf = fields["noise"].mapping(("seed", "std"), ("std",))
-        seed = nf["seed"].integer() if "seed" in nf else 0
-        if seed < 0:
-            raise nf["seed"].error("seed must not be negative")
-        std = nf["std"].mapping(STATE_BLOCKS[family])
-        noise = tuple((name, _per_joint(value, n, f"noise std of {name}", nonnegative=True))
-                      for name, value in std.items())
+    noise, seed = _noise(fields.get("noise"), family, n)
     load = None
     if "load" in fields:
         lf = fields["load"].mapping(("start", "torque", "end"), ("start", "torque"))

@@ -25,10 +25,11 @@ class Sampler:
     """`extra`: state blocks beyond the family's (name, size), e.g. the compensator states ξ of a
     model linearized by dynamic feedback, drawn uniformly in ±EXTRA_STATE_SCALE."""
 
-    def __init__(self, spec: ModelSpec, seed: int, extra: tuple[tuple[str, int], ...] = ()):
+    def __init__(self, spec: ModelSpec, seed: int, extra: tuple[tuple, ...] = ()):
         self.spec = spec
         self.rng = np.random.default_rng(seed)
-        self.extra = extra
+        self.extra = tuple(e[:2] for e in extra)
+        self.inputs_of = {e[0]: e[2] for e in extra if len(e) > 2}  # ξ entries that are plant inputs
 
     def range(self, name: str) -> np.ndarray:
         """Uniform in the declared per-joint range of `name`."""
@@ -50,13 +51,34 @@ class Sampler:
                 "theta": lambda: q + self.range("deflection"), "k": lambda: self.range("k"),
                 "dk": lambda: self.range("dk"), "p": lambda: q - self.range("deflection"),
                 "dp": lambda: self.range("dq"), "s": lambda: self.range("s"), "ds": lambda: self.range("ds")}
-        draw |= {name: (lambda size=size: self.rng.uniform(-EXTRA_STATE_SCALE, EXTRA_STATE_SCALE, size))
-                 for name, size in extra.items()}
+        draw |= {name: (lambda size=size, name=name: self._extra(name, size)) for name, size in extra.items()}
+        if self.spec.transmissions:  # a mixed arm: each block over its joints only
+            draw |= {"tau_r": lambda: self.range("tau"), "dtau_r": lambda: self.range("dtau")}
+            return np.concatenate([draw[b]()[list(self.joints_of(b))] for b in blocks])
         return np.concatenate([draw[b]() for b in blocks])
+
+    def _extra(self, name: str, size: int) -> np.ndarray:
+        """Compensator states: uniform in ±EXTRA_STATE_SCALE, except those that are a plant input
+        (ξ = u_j, e.g. the complete vsa model's k = τ_k), drawn from that input's range."""
+        values = self.rng.uniform(-EXTRA_STATE_SCALE, EXTRA_STATE_SCALE, size)
+        inputs = self.inputs_of.get(name, ())
+        if any(j >= 0 for j in inputs):
+            plant = self.value("u_plant", 0)
+            values = np.array([plant[j] if j >= 0 else v for j, v in zip(inputs, values)])
+        return values
+
+    def joints_of(self, block: str) -> tuple[int, ...]:
+        """The joints a block of a mixed arm's x or u holds (every joint for q, dq, v's q4)."""
+        kinds = {"theta": ("elastic", "vsa"), "dtheta": ("elastic", "vsa"), "tau": ("elastic", "vsa"),
+                 "k": ("vsa",), "dk": ("vsa",), "ddk": ("vsa",), "tau_r": ("rigid",), "dtau_r": ("rigid",),
+                 "ddtau": ("rigid",)}.get(block, ("rigid", "elastic", "vsa"))
+        return self.spec.joints(*kinds)
 
     def stacked(self, name: str) -> tuple[str, ...]:
         """The ranges an input u or a virtual input v stacks, by family."""
         vsa, antagonistic = self.spec.variable_stiffness, self.spec.antagonistic
+        if self.spec.transmissions:
+            return {"u": ("tau", "ddtau", "ddk"), "v": ("q4", "ddk")}[name]
         if antagonistic:
             top = "q3" if antagonistic.viscous else "q4"
             return {"u": ("tau", "tau_k"), "v": (top, "ddsigma")}[name]
@@ -80,6 +102,8 @@ class Sampler:
         if name == "tau_ext":
             return self.range("tau")
         if name in ("u", "v"):
+            if self.spec.transmissions:
+                return np.concatenate([self.range(r)[list(self.joints_of(r))] for r in self.stacked(name)])
             return np.concatenate([self.range(r) for r in self.stacked(name)])
         if name in _RANGE_OF:
             return self.range(_RANGE_OF[name])

@@ -29,9 +29,9 @@ from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
 from .scope import MAX_IDENTIFIER, Scope, check_identifier, is_identifier_name
 from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
 
-FAMILIES = ("rigid", "elastic", "vsa", "antagonistic")
+FAMILIES = ("rigid", "elastic", "vsa", "antagonistic", "mixed")
 # time derivatives of each output the tracking law feeds back (its relative degree)
-TRACKING_ORDER = {"elastic": 4, "vsa": 4, "antagonistic": 4}  # antagonistic visco-elastic: 3
+TRACKING_ORDER = {"elastic": 4, "vsa": 4, "antagonistic": 4, "mixed": 4}  # antagonistic visco-elastic: 3
 PRECISIONS = ("double", "float")
 
 
@@ -56,10 +56,20 @@ class ModelSpec:
     stiffness_gains: TrackingGains | None = None  # vsa: the k chain, order 2
     experiment: experiments.Experiment | None = None  # what `vsagen simulate` runs (generator/experiment.py)
     outputs: tuple[declared_outputs.Output, ...] = ()  # declared outputs y = h(q); empty: the family's own
+    transmissions: tuple[str, ...] = ()  # mixed arms: rigid, elastic or vsa per joint (DESIGN 8.7)
 
     @property
     def n(self) -> int:
         return len(self.joint_names)
+
+    @property
+    def joint_kinds(self) -> tuple[str, ...]:
+        """Per joint its transmission: rigid, elastic, vsa or antagonistic."""
+        return self.transmissions or (self.family,) * self.n
+
+    def joints(self, *kinds: str) -> tuple[int, ...]:
+        """The joints whose transmission is one of `kinds`, in joint order."""
+        return tuple(i for i, kind in enumerate(self.joint_kinds) if kind in kinds)
 
     @property
     def drive(self) -> Drive:
@@ -74,7 +84,7 @@ class ModelSpec:
 
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
-            "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "ranges", "control",
+            "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "mixed", "ranges", "control",
             "experiment", "imported", "outputs")
 IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
                  "range_sources")
@@ -84,7 +94,8 @@ RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0
                   "q4": (-100.0, 100.0), "tau": (-10.0, 10.0), "deflection": (-0.05, 0.05),
                   "k": (50.0, 500.0), "dk": (-50.0, 50.0), "ddk": (-200.0, 200.0),
                   "s": (0.0, 1.0), "ds": (-1.0, 1.0), "tau_k": (-10.0, 10.0),
-                  "sigma": (5.0, 50.0), "dsigma": (-10.0, 10.0), "ddsigma": (-100.0, 100.0)}
+                  "sigma": (5.0, 50.0), "dsigma": (-10.0, 10.0), "ddsigma": (-100.0, 100.0),
+                  "dtau": (-50.0, 50.0), "ddtau": (-500.0, 500.0)}
 
 
 def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[str, float], ...]:
@@ -109,6 +120,7 @@ def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[s
 RANGE_KEYS = {"rigid": ("q", "dq", "ddq", "tau"), "elastic": ("q", "dq", "ddq", "q3", "q4", "tau", "deflection")}
 RANGE_KEYS["vsa"] = RANGE_KEYS["elastic"] + ("k", "dk", "ddk")
 RANGE_KEYS["antagonistic"] = RANGE_KEYS["elastic"] + ("s", "ds", "tau_k", "sigma", "dsigma", "ddsigma")
+RANGE_KEYS["mixed"] = RANGE_KEYS["vsa"] + ("dtau", "ddtau")  # the rigid joints' torque rates (compensator)
 POSITIVE_RANGES = ("k", "sigma")  # joint stiffness: Q(x) is regular only where it is positive
 
 
@@ -191,9 +203,21 @@ def load_spec(path: Path) -> ModelSpec:
     if antagonistic is not None:
         actuators.validate_antagonistic(antagonistic, fields["antagonistic"], dict(ranges)["deflection"],
                                         dict(ranges)["s"], dict(scope.runtime))
-    transmission = actuators.transmission(scope, fields.get("elastic"), root, family, n)
-    variable_stiffness = actuators.variable_stiffness(scope, fields.get("vsa"), root, family, n)
+    kinds = actuators.joint_kinds(fields.get("mixed"), root, family, n)
+    transmission = actuators.transmission(
+        scope, fields.get("elastic"), root, actuators.actuator_section(fields.get("elastic"), root, "elastic", family,
+                                                                       kinds), kinds.count("elastic") or n)
+    variable_stiffness = actuators.variable_stiffness(
+        scope, fields.get("vsa"), root, actuators.actuator_section(fields.get("vsa"), root, "vsa", family, kinds),
+        kinds.count("vsa") or n)
     drive = next((a.drive for a in (transmission, variable_stiffness, antagonistic) if a is not None), None)
+    if family == "mixed" and variable_stiffness is not None and variable_stiffness.stiffness_model != "direct":
+        raise dict(fields["vsa"].entries())["stiffness_model"].error(
+            "a mixed arm's vsa joints have stiffness_model direct (k = tau_k)")
+    if family == "mixed" and drive is not None and (drive.rotors is not None or drive.coupling != "reduced"):
+        section = "elastic" if transmission is not None and transmission.drive == drive else "vsa"
+        raise dict(fields[section].entries()).get("rotors", fields[section]).error(
+            "rotors and the complete model are not supported on mixed arms yet", "Give motor_inertia instead.")
     if drive is not None and drive.rotors is not None and isinstance(robot, Explicit):
         raise dict(fields[family].entries())["rotors"].error(
             "rotors ride on the links of a kinematic tree ('links'); this model gives M(q) and N by formulas",
@@ -202,7 +226,8 @@ def load_spec(path: Path) -> ModelSpec:
     complete = drive is not None and drive.design_model == "complete"
     if complete:
         order = None  # the complete model: the relative degrees come out of the dynamic extension
-    gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order, None if complete else 2)
+    gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order, None if complete else 2,
+                                           kinds.count("vsa") if family == "mixed" else n)
     declared = declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family)
     return ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
@@ -217,5 +242,7 @@ def load_spec(path: Path) -> ModelSpec:
         outputs=declared,
         experiment=experiments.parse(fields.get("experiment"), family, n,
                                      tuple(s.name for s, _ in scope.runtime), dict(ranges),
-                                     tuple((o.name, o.size) for o in declared)),
+                                     tuple((o.name, o.size) for o in declared),
+                                     kinds.count("vsa") if family == "mixed" else None),
+        transmissions=kinds if family == "mixed" else (),
     )
