@@ -194,6 +194,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         "extension": list(model.extension),
         "coupling": spec.drive.coupling,
         "design_model": spec.drive.design_model,
+        **({"transmissions": list(spec.transmissions)} if spec.transmissions else {}),
         "rotors": _rotors(spec),
         "notes": list(model.notes),
         "linearization": list(model.linearization),

@@ -13,12 +13,13 @@ from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..errors import Location, UserError
 from ..spec.robot import Tree
 from ..spec.schema import ModelSpec
-from . import antagonistic, elastic, rigid, vsa
+from . import antagonistic, elastic, mixed, rigid, vsa
 from .common import kinematics, leaf_links
 from .model import BuiltModel
 from .samples import check_finite
 
-BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build}
+BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build,
+            "mixed": mixed.build}
 # The emitted C is about BYTES_PER_OPERATION bytes per SX operation (measured: 27-28 on the Panda
 # models, 37 on the small planar ones). MAX_C_BYTES refuses models whose C the toolchains would
 # take too long on: gcc -O2 compiles about 40 kB/s here, arm-none-eabi-gcc -O2 about 7 kB/s

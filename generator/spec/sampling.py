@@ -106,5 +106,8 @@ class Sampler:
                 return np.concatenate([self.range(r)[list(self.joints_of(r))] for r in self.stacked(name)])
             return np.concatenate([self.range(r) for r in self.stacked(name)])
         if name in _RANGE_OF:
-            return self.range(_RANGE_OF[name])
+            values = self.range(_RANGE_OF[name])
+            if self.spec.transmissions and size != values.size:  # a mixed arm's k_d, dk_d, ...: its vsa joints
+                values = values[list(self.joints_of(_RANGE_OF[name]))]
+            return values
         return self.rng.uniform(-1.0, 1.0, size)

@@ -372,4 +372,4 @@ def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int
 
 
 CONSISTENCY = {"rigid": rigid, "elastic": feedback_linearization, "vsa": feedback_linearization,
-               "antagonistic": antagonistic}
+               "antagonistic": antagonistic, "mixed": feedback_linearization}
