@@ -136,7 +136,8 @@ elastic:                         # joints 1-4
 control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint (the wrist too)
   tracking: {poles: [-20, -20, -20, -20]}
-# `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz.
+# `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz:
+# 1.6e-3 rad after the transient (panda_elastic: 7.1e-3, its elastic wrist's fast modes under the ZOH).
 experiment:
   duration: 2.0
   rate: 1000
@@ -146,5 +147,4 @@ experiment:
       initial: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
       moves:
         - {to: [0.2, -0.585, 0.2, -2.156, 0.2, 1.771, 0.985], start: 0.1, duration: 1.5}
-  # the zero-order hold at 1 kHz against wrist modes of sqrt(K / M) ~ 1500 rad/s: the error is O(1/rate)
-  expect: {position: 1.0e-2}
+  expect: {position: 4.0e-3}

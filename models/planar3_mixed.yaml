@@ -53,3 +53,21 @@ ranges:
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
   stiffness_tracking: {poles: [-30, -30]}
+# `vsagen simulate` default: every joint moves rest-to-rest (degree-9 polynomials) while the vsa
+# joint's stiffness follows a faded-in sine, from an initial error, at 1 kHz. The zero-order hold
+# of the motor torques costs an error first order in the sample period: 6.1e-3 rad (the light
+# rigid link 3) at 1 kHz, 6.2e-4 at 10 kHz, 6.2e-5 at 100 kHz.
+experiment:
+  duration: 4.0
+  rate: 1000
+  transient: 1.0
+  reference:
+    q:
+      initial: [0.0, 0.3, -0.3]
+      moves:
+        - {to: [0.6, -0.2, 0.4], start: 0.5, duration: 1.5}
+    k:
+      initial: 120
+      sine: {amplitude: 40, frequency: 0.25, start: 0.25, ramp: 0.5}
+  initial_error: {q: [0.02, -0.02, 0.02], k: 10}
+  expect: {position: 8.0e-3, stiffness: 1.0e-3}

@@ -176,7 +176,7 @@ def _plant(spec: ModelSpec, rd: RigidDynamics, js: _Joints) -> ca.Function:
 
 def _functions(spec: ModelSpec, rd: RigidDynamics, js: _Joints, x, u, dynamics, psi, alpha, decoupling,
                linearizing, guards) -> tuple:
-    n, n_m, n_v = spec.n, len(js.motor), len(js.vsa)
+    n, n_v = spec.n, len(js.vsa)
     q_names, k_names = jet_names("q", 4), jet_names("k", 2) if n_v else ()
     q_jet = [ca.SX.sym(name, n) for name in q_names]
     k_jet = [ca.SX.sym(name, n_v) for name in k_names] or [ca.SX.zeros(n_v, 1)] * 3

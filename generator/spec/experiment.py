@@ -210,14 +210,15 @@ def default_q(ranges: dict, n: int) -> Reference:
     return Reference(mid, (Move(tuple(m + 0.3 for m in mid), 0.2, 1.0), Move(mid, 1.6, 1.0)))
 
 
-def default(family: str, n: int, ranges: dict) -> Experiment:
+def default(family: str, n: int, ranges: dict, stiffness_joints: tuple[int, ...] | None = None) -> Experiment:
+    """No experiment declared: q as `default_q`, a stiffness (of `stiffness_joints`, default all) sine."""
     stiffness = None
-    key = STIFFNESS_KEY.get(family)
+    key = STIFFNESS_KEY.get(family) if stiffness_joints is None or stiffness_joints else None
     if key:
-        lo, hi = np.array(ranges[key]).T
+        lo, hi = np.array(ranges[key])[list(stiffness_joints or range(n))].T
         mid = tuple(float(v) for v in 0.5 * (lo + hi))
-        stiffness = Reference(mid, sines=(Sine(tuple(float(v) for v in 0.2 * (hi - lo)), (0.5,) * n, (0.0,) * n,
-                                               0.2, 0.5),))
+        stiffness = Reference(mid, sines=(Sine(tuple(float(v) for v in 0.2 * (hi - lo)), (0.5,) * len(lo),
+                                               (0.0,) * len(lo), 0.2, 0.5),))
     return Experiment(3.0, 1000.0, 1.0, default_q(ranges, n), stiffness)
 
 

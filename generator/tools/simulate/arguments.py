@@ -105,7 +105,8 @@ def _state_changes(args, base: Experiment, spec, runtime_parameters: tuple[str, 
     changes: dict = {}
     family, n = spec.family, spec.n
     key = STIFFNESS_KEY.get(family)
-    sizes = ({o.name: o.size for o in spec.outputs} or {"q": n}) | ({key: n} if key else {})
+    stiffness = len(spec.joints("vsa")) if spec.transmissions else n  # a mixed arm: its vsa joints
+    sizes = ({o.name: o.size for o in spec.outputs} or {"q": n}) | ({key: stiffness} if key and stiffness else {})
     if args.initial_error:
         errors = dict(base.initial_error)
         for name, value in _cli_pairs("--initial-error", args.initial_error):

@@ -50,7 +50,8 @@ def simulate_command(args) -> int:
                         Location(spec.path or spec.source),
                         "Add an 'experiment' section (reference: <output>: initial, moves, sine; guess: q) or "
                         "give one with --experiment FILE.")
-    base = spec.experiment or experiments.default(spec.family, spec.n, ranges)
+    base = spec.experiment or experiments.default(spec.family, spec.n, ranges,
+                                                  spec.joints("vsa") if spec.transmissions else None)
     runtime = tuple(s.name for s, _ in spec.runtime_parameters)
     experiment = from_arguments(args, base, spec, runtime, ranges)
     precision = args.precision or spec.precision

@@ -30,14 +30,15 @@ class Controller:
         spec = model.spec
         self.library, self.n, self.family = library, spec.n, spec.family
         self.dt = 1.0 / experiment.rate
-        self.direct = self.family == "vsa" and spec.variable_stiffness.stiffness_model == "direct"
+        # k = τ_k held by the compensator: the direct vsa model, and a mixed arm's vsa joints
+        self.direct = spec.variable_stiffness is not None and spec.variable_stiffness.stiffness_model == "direct"
         self.xi_size = sum(b.size for b in dict(model.layout).get("xi", ()))  # compensator states, kept here
         self.p = np.array(model.parameter_defaults, dtype=float)
         self.jets = reference_jets(model, experiment, t)
         r_q = dict(model.chains)["q"][0] if "q" in dict(model.chains) else 2
         self.q_jet = experiment.q.jet(t, r_q)
         self.q_names = jet_names("q", r_q)
-        self.key = STIFFNESS_KEY.get(self.family)
+        self.key = STIFFNESS_KEY.get(self.family) if experiment.stiffness is not None else None
         r_s = dict(model.chains).get(self.key, (2,))[0]  # 2, or what a dynamic extension reached
         self.s_jet = experiment.stiffness.jet(t, r_s) if experiment.stiffness is not None else None
         self.s_names = jet_names(self.key, r_s) if self.key else ()
@@ -179,7 +180,7 @@ def _stiffness(model: BuiltModel, plant_model: BuiltModel, controller: Controlle
         start, end = controller.s_jet[0][:last - 1], controller.s_jet[0][1:last]
         error = np.maximum(np.abs(held - start) / start, np.abs(held - end) / end)
         # the direct model keeps (k, k̇) as its first compensator states; otherwise the held command
-        series = controller.extension[:last, :n] if model.spec.drive.design_model != "complete" \
+        series = controller.extension[:last, :reference.shape[1]] if model.spec.drive.design_model != "complete" \
             else np.vstack([held, held[-1:]])
         return series, reference, error
     if family == "vsa":
@@ -197,8 +198,9 @@ def _signal_names(model: BuiltModel, plant: Plant, direct: bool) -> tuple[tuple[
     x_names = tuple(f"{b.name}{j + 1}" for b in layout["x"] for j in range(b.size))[:plant.nx]
     u_names = tuple(f"{b.name}{j + 1}" for b in layout["u"] for j in range(b.size))
     n = model.spec.n
-    if direct:
-        u_names = tuple(f"tau{j + 1}" for j in range(n)) + tuple(f"tau_k{j + 1}" for j in range(n))
+    if direct:  # the plant input: τ of every joint, τ_k of the vsa joints
+        stiffness = model.spec.joints("vsa")
+        u_names = tuple(f"tau{j + 1}" for j in range(n)) + tuple(f"tau_k{j + 1}" for j in stiffness)
     elif model.plant is not None:
         u_names = tuple(f"tau{j + 1}" for j in range(n))
     return x_names, u_names

@@ -129,7 +129,8 @@ def summary(result: Result) -> str:
         peak = np.abs(result.plant_input).max(axis=0)
         lines.append(row("peak |tau| (N m)", peak[:n], None))
         if len(peak) > n:
-            label = {"vsa": "peak |tau_k| (N m/rad)", "antagonistic": "peak |tau_k| (N m)"}[result.family]
+            label = {"vsa": "peak |tau_k| (N m/rad)", "mixed": "peak |tau_k| (N m/rad)",
+                     "antagonistic": "peak |tau_k| (N m)"}[result.family]
             lines.append(row(label, peak[n:], None))
     if "observer_error_final" in m:
         lines.append(row("observer |tau_ext_hat - tau_ext| end", np.abs(result.tau_ext_hat[-1] - result.tau_ext[-1]),

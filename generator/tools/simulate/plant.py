@@ -138,10 +138,10 @@ def initial_state(model: BuiltModel, plant_model: BuiltModel, experiment: Experi
     zq[0] = zq[0] + np.array(errors.get("q", np.zeros(n)))
     if model.spec.family == "rigid":
         return np.concatenate(zq[:2])
-    key = STIFFNESS_KEY.get(model.spec.family)
+    key = STIFFNESS_KEY.get(model.spec.family) if s_jet0 is not None else None  # a mixed arm may have no vsa joint
     zs = []
     if key:  # orders 0 … r − 1 of the stiffness output (r = 2, or what a dynamic extension reached)
-        zs = [s_jet0[0] + np.array(errors.get(key, np.zeros(n)))] + [np.asarray(v) for v in s_jet0[1:-1]]
+        zs = [s_jet0[0] + np.array(errors.get(key, np.zeros(len(s_jet0[0]))))] + [np.asarray(v) for v in s_jet0[1:-1]]
     pp = [ca.DM(p_plant)] if len(p_plant) else []
     if plant_model.chains != model.chains:  # another model as the plant (e.g. the complete one under the
         # reduced controller): start where the controller's model is at the references, on the plant's states

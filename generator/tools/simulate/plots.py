@@ -18,7 +18,7 @@ def write_csv(result: Result, path: Path) -> Path:
         cols[f"{label}_d" if result.output_names else f"q_d{j + 1}"] = result.q_d[:, j]
     if result.stiffness is not None:
         s = result.stiffness_name
-        for j in range(n):
+        for j in range(result.stiffness.shape[1]):
             cols[f"{s}{j + 1}"] = result.stiffness[:, j]
             cols[f"{s}_d{j + 1}"] = result.stiffness_d[:, j]
     rows = len(result.t)
@@ -72,7 +72,11 @@ class _Figures:
         self.written.append(path)
 
     def lines(self, ax, time, actual, reference, label, unit, ref_label="reference") -> None:
-        n = self.result.n
+        """One line per column of `actual` (joints, or a mixed arm's motor or vsa joints); `reference`
+        dashed where it has as many columns."""
+        n = actual.shape[1]
+        if reference is not None and np.shape(reference)[1:] != (n,):
+            reference = None
         for j in range(n):
             c = self.colors[j % len(self.colors)]
             ax.plot(time, actual[:, j], color=c, lw=1.4, label=f"{label}{j + 1}")
@@ -121,7 +125,7 @@ def _errors(f: _Figures) -> None:
     if r.stiffness_error is not None:
         s = r.stiffness_name
         serr = np.maximum(r.stiffness_error, _log_floor(r.stiffness_error))
-        for j in range(n):
+        for j in range(serr.shape[1]):
             axes[1, 0].semilogy(r.t[:len(serr)], serr[:, j], color=f.colors[j % len(f.colors)], lw=1,
                                 label=f"|{s}{j + 1} - {s}_d| / {s}_d")
         axes[1, 0].set_ylabel("relative stiffness error")
@@ -162,12 +166,12 @@ def _state_panels(r: Result) -> list[tuple[str, np.ndarray, np.ndarray | None, s
         blocks.setdefault(name.rstrip("0123456789"), []).append(j)
     ff = r.feedforward
     panels = []
-    if r.family in ("elastic", "vsa"):
+    if "theta" in blocks:
         panels.append(("theta", r.x[:, blocks["theta"]], ff.get("theta_d"), "motor position theta (rad)"))
     if r.family == "antagonistic":
         panels.append(("p", r.x[:, blocks["p"]], ff.get("p_d"), "p = (theta_a - theta_b)/2 (rad)"))
         panels.append(("s", r.x[:, blocks["s"]], ff.get("s_d"), "s = theta_a + theta_b (rad)"))
-    if r.extension is not None:
+    if r.extension is not None and r.family == "vsa":
         panels.append(("dk", r.extension[:, r.n:], None, "extension state dk (N m/rad/s)"))
     if r.tau_ext_hat is not None:
         panels.append(("tau_ext_hat", r.tau_ext_hat, r.tau_ext, "observer estimate (N m)"))
