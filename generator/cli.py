@@ -76,11 +76,16 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _joint_list(text: str | None) -> tuple[str, ...]:
+    return tuple(name.strip() for name in text.split(",") if name.strip()) if text else ()
+
+
 def cmd_import_urdf(args: argparse.Namespace) -> int:
     from .emit.writer import write_file
     from .spec.urdf_import import import_urdf
     output = Path(args.output)
-    text = import_urdf(Path(args.urdf), args.family, args.name, tuple(args.lock))
+    text = import_urdf(Path(args.urdf), args.family, args.name, tuple(args.lock), _joint_list(args.elastic),
+                       _joint_list(args.vsa))
     write_file(text, output, force=args.force)
     print(f"wrote {output}")
     return 0
@@ -148,7 +153,9 @@ def parser() -> argparse.ArgumentParser:
     simulate.set_defaults(run=cmd_simulate)
     urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
     urdf.add_argument("urdf")
-    urdf.add_argument("--family", required=True, choices=("rigid", "elastic"))
+    urdf.add_argument("--family", required=True, choices=("rigid", "elastic", "mixed"))
+    urdf.add_argument("--elastic", metavar="J1,J2", help="mixed: the elastic joints (URDF or model names)")
+    urdf.add_argument("--vsa", metavar="J3", help="mixed: the variable-stiffness joints (k = tau_k)")
     urdf.add_argument("-o", "--output", required=True)
     urdf.add_argument("--name", help="model name (default: the URDF robot name)")
     urdf.add_argument("--lock", action="append", default=[], metavar="JOINT",

@@ -165,7 +165,9 @@ def _rotors(scope: Scope, node: Node, n: int) -> Rotors:
                   per_joint_exprs(scope, fields, "gear_ratio", n, True))
 
 
-def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> VariableStiffness | None:
+def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str, n: int,
+                       direct_only: bool = False) -> VariableStiffness | None:
+    """The vsa section (`direct_only`: a mixed arm's vsa joints, stiffness_model direct)."""
     node = section(node, root, "vsa", family, "vsa", "stiffness_model, motor_inertia")
     if node is None:
         return None
@@ -173,6 +175,8 @@ def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str,
     model = fields["stiffness_model"].string()
     if model not in STIFFNESS_MODELS:
         raise fields["stiffness_model"].error(f"stiffness_model must be one of {', '.join(STIFFNESS_MODELS)}")
+    if direct_only and model != "direct":
+        raise fields["stiffness_model"].error("a mixed arm's vsa joints have stiffness_model direct (k = tau_k)")
     drive, inertia = drive_and_inertia(scope, node, fields, n)
     if drive.coupling == "complete" and model != "direct":
         raise fields["coupling"].error("the complete model is derived for stiffness_model direct (k = tau_k)")

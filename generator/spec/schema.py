@@ -209,11 +209,8 @@ def load_spec(path: Path) -> ModelSpec:
                                                                        kinds), kinds.count("elastic") or n)
     variable_stiffness = actuators.variable_stiffness(
         scope, fields.get("vsa"), root, actuators.actuator_section(fields.get("vsa"), root, "vsa", family, kinds),
-        kinds.count("vsa") or n)
+        kinds.count("vsa") or n, direct_only=family == "mixed")
     drive = next((a.drive for a in (transmission, variable_stiffness, antagonistic) if a is not None), None)
-    if family == "mixed" and variable_stiffness is not None and variable_stiffness.stiffness_model != "direct":
-        raise dict(fields["vsa"].entries())["stiffness_model"].error(
-            "a mixed arm's vsa joints have stiffness_model direct (k = tau_k)")
     if family == "mixed" and drive is not None and (drive.rotors is not None or drive.coupling != "reduced"):
         section = "elastic" if transmission is not None and transmission.drive == drive else "vsa"
         raise dict(fields[section].entries()).get("rotors", fields[section]).error(

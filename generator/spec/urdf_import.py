@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-from ..errors import Location, UserError
+from ..errors import Location, UserError, printable
 from ..version import __version__
 from .freetext import sanitized
 from .schema import RANGE_DEFAULTS
@@ -73,6 +73,7 @@ FAMILY_SECTIONS = {
                 (("PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",),
                  {"control": {"tracking": {"poles": [-20, -20, -20, -20]}}})],
 }
+FAMILY_SECTIONS["mixed"] = []  # built per arm by `_mixed_sections`
 HEADER = ("Imported by vsagen import-urdf {version}: where from, the fixed joints merged, the joints locked",
           "and the names changed into C identifiers are under 'imported'.")
 
@@ -98,7 +99,45 @@ def _dump(comments: tuple[str, ...], section: dict) -> str:
     return "".join(f"# {line}\n" for line in comments) + text
 
 
-def _render(robot: UrdfRobot, source: Path, name: str, family: str) -> str:
+def _mixed_sections(kinds: list[str]) -> list:
+    """A mixed arm's placeholders: its transmissions, the elastic and vsa joints' actuator data, gains."""
+    sections = [(("Per joint its transmission (DESIGN 8.7), from --elastic and --vsa; the others are rigid.",),
+                 {"mixed": {"transmissions": kinds}})]
+    if "elastic" in kinds:
+        sections.append((("PLACEHOLDER actuator data of the elastic joints (in joint order; a scalar applies to each):",
+                          "stiffness (N m/rad), motor inertia reflected through the gear (kg m^2), motor damping."),
+                         {"elastic": {"stiffness": 5000.0, "motor_inertia": 0.3, "motor_damping": 0.0}}))
+    if "vsa" in kinds:
+        sections.append((("PLACEHOLDER actuator data of the vsa joints (k = tau_k): motor inertia, motor damping.",),
+                         {"vsa": {"stiffness_model": "direct", "motor_inertia": 0.3, "motor_damping": 0.0}}))
+    control = {"tracking": {"poles": [-20, -20, -20, -20]}}
+    if "vsa" in kinds:
+        control["stiffness_tracking"] = {"poles": [-30, -30]}
+    sections.append((("PLACEHOLDER closed-loop poles: e^(4) + P3 e^(3) + ... + P0 e = 0 for every q (the rigid",
+                      "joints' torques are delayed twice), e'' + P1 e' + P0 e = 0 for the vsa joints' k."),
+                     {"control": control}))
+    return sections
+
+
+def _kinds(bodies, names, elastic: tuple[str, ...], vsa: tuple[str, ...]) -> list[str]:
+    """Per joint its transmission from the --elastic and --vsa joint names (URDF or model names)."""
+    known = {b.joint.name: i for i, b in enumerate(bodies)} | {joint: i for i, (_, joint) in enumerate(names)}
+    kinds = ["rigid"] * len(bodies)
+    for kind, joints in (("elastic", elastic), ("vsa", vsa)):
+        for joint in joints:
+            if joint not in known:
+                raise UserError(f"--{kind} {printable(joint)}: no moving joint of that name (joints: "
+                                f"{', '.join(joint for _, joint in names)})")
+            if kinds[known[joint]] != "rigid":
+                raise UserError(f"--{kind} {printable(joint)}: the joint is already {kinds[known[joint]]}")
+            kinds[known[joint]] = kind
+    if all(kind == "rigid" for kind in kinds):
+        raise UserError("--family mixed needs --elastic or --vsa joints (the others are rigid)")
+    return kinds
+
+
+def _render(robot: UrdfRobot, source: Path, name: str, family: str, elastic: tuple[str, ...] = (),
+            vsa: tuple[str, ...] = ()) -> str:
     """The model YAML: a document built as data and written by the YAML emitter (URDF text is only
     ever a YAML string, never part of a line of YAML we compose), read back to prove it."""
     link_names, joint_names = {"base"}, set()
@@ -117,7 +156,8 @@ def _render(robot: UrdfRobot, source: Path, name: str, family: str) -> str:
                 ((), {"links": [_link(b, link, joint, names[b.parent][0] if b.parent >= 0 else "base")
                                 for b, (link, joint) in zip(bodies, names)]}),
                 ((), {"ranges": {key: [list(r[key][0]) for r in ranges] for key in RANGE_KEYS}}),
-                *FAMILY_SECTIONS[family],
+                *(FAMILY_SECTIONS[family] if family != "mixed" else _mixed_sections(_kinds(bodies, names, elastic,
+                                                                                             vsa))),
                 ((), {"imported": imported})]
     text = "".join(f"# {line}\n" for line in HEADER).format(version=__version__)
     text += "".join(_dump(comments, section) for comments, section in sections)
@@ -127,13 +167,17 @@ def _render(robot: UrdfRobot, source: Path, name: str, family: str) -> str:
     return text
 
 
-def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]) -> str:
-    """The text of a complete model YAML for the URDF at `path`, `lock`ed joints fixed at zero."""
+def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...], elastic: tuple[str, ...] = (),
+                vsa: tuple[str, ...] = ()) -> str:
+    """The text of a complete model YAML for the URDF at `path`, `lock`ed joints fixed at zero; a
+    mixed arm's `elastic` and `vsa` joints by name (the others rigid)."""
     if family not in FAMILY_SECTIONS:
         raise UserError(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILY_SECTIONS)}",
                         Location(str(path)))
+    if (elastic or vsa) and family != "mixed":
+        raise UserError("--elastic and --vsa choose the joints of --family mixed")
     if name is not None and (not is_identifier_name(name) or len(name) > MAX_IDENTIFIER):
         raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
     robot = read_urdf(path, lock)
     model = name or identifier(robot.name.lower(), set())
-    return _render(robot, path, model, family)
+    return _render(robot, path, model, family, elastic, vsa)
