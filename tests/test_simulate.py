@@ -28,7 +28,8 @@ from vsagen.spec.experiment import Load
 from vsagen.tools import simulate
 
 MODELS = {p.stem: p for p in sorted((ROOT / "models").glob("*.yaml"))}
-CONTROLLED = [name for name, path in MODELS.items() if built(path).spec.family in ("elastic", "vsa", "antagonistic")]
+CONTROLLED = [name for name, path in MODELS.items()
+              if built(path).spec.family in ("elastic", "vsa", "antagonistic", "mixed")]
 PANDA_DURATION = 0.6
 
 _LIBRARIES: dict = {}
