@@ -27,6 +27,7 @@ def test_every_check_passes_on_shipped_models(path):
                      "elastic": linearization | {"psi_inv(psi(x)) = x"},
                      "vsa": linearization | {"psi_inv(psi(x)) = x"},
                      "antagonistic": linearization | {"observer model: d/dt (M dq) = -T + C^T dq - g - D dq (FD)"},
+                     "mixed": linearization | {"psi_inv(psi(x)) = x", "compensator dxi = the xi rows of dynamics"},
                      }[model.spec.family]
     assert {"strict compile (double)", "strict compile (float)"} | family_checks <= names
 

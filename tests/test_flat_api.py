@@ -95,18 +95,21 @@ DIVIDED_BY = {
     ("vsa", "k_d"): ("feedforward",),
     ("antagonistic", "z"): ("psi_inv",),
     ("antagonistic", "sigma_d"): ("feedforward",),
+    ("mixed", "x"): ("linearizing_control", "controller"),
+    ("mixed", "z"): ("psi_inv",),
+    ("mixed", "k_d"): ("feedforward",),
 }
 
 
-def _stiffness_at(manifest: dict, input_name: str) -> list[int]:
-    """Where the stiffness (k or σ) sits in an input, from the manifest's layout and z_map: x's k
-    block, z's order-0 entries of the stiffness output, all of a k_d or sigma_d reference."""
-    key = {"vsa": "k", "antagonistic": "sigma"}[manifest["family"]]
+def _stiffness_at(manifest: dict, input_name: str, size: int) -> list[int]:
+    """Where the stiffness (k or σ) sits in an input of `size` entries, from the manifest's layout and
+    z_map: x's k block, z's order-0 entries of the stiffness output, all of a k_d or sigma_d reference."""
+    key = {"vsa": "k", "antagonistic": "sigma", "mixed": "k"}[manifest["family"]]
     if input_name == "x":
         return [b["offset"] + i for b in manifest["layout"]["x"] if b["name"] == key for i in range(b["size"])]
     if input_name == "z":
         return [k for k, e in enumerate(manifest["z_map"]) if e["output"] == key and e["order"] == 0]
-    return list(range(manifest["n"])) if input_name == f"{key}_d" else []
+    return list(range(size)) if input_name == f"{key}_d" else []
 
 
 def _stiffness_slots(manifest: dict, function: str, inputs) -> list[tuple[int, list[int], bool]]:
@@ -114,15 +117,15 @@ def _stiffness_slots(manifest: dict, function: str, inputs) -> list[tuple[int, l
     Where it is not divided by (vsa dynamics, psi, alpha; a reference σ_d in the controller), a
     vanishing stiffness is a valid value and status 0 is right (the compensator only integrates k)."""
     slots = []
-    for index, (input_name, _, _) in enumerate(inputs):
-        where = _stiffness_at(manifest, input_name)
+    for index, (input_name, rows, cols) in enumerate(inputs):
+        where = _stiffness_at(manifest, input_name, rows * cols)
         if where:
             slots.append((index, where, function in DIVIDED_BY.get((manifest["family"], input_name), ())))
     return slots
 
 
 STIFFNESS_CASES = [(name, f["name"]) for name in NAMES for f in _manifest(name)["functions"]
-                   if _manifest(name)["family"] in ("vsa", "antagonistic")]
+                   if _manifest(name)["family"] in ("vsa", "antagonistic", "mixed")]
 
 
 @pytest.mark.parametrize("name, function", STIFFNESS_CASES, ids=[f"{m}-{f}" for m, f in STIFFNESS_CASES])
