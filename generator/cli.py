@@ -24,12 +24,17 @@ def _load(path: str):
 
 def cmd_build(args: argparse.Namespace) -> int:
     from .api import build, default_directory
+    from .families.modes import rate_warning
     model = _load(args.model)
     directory = Path(args.output) if args.output else default_directory(model)
     rendered = build(model, directory, args.precision, force=args.force)
     print(f"{model.spec.name}: wrote {len(rendered.files)} files to {directory} ({rendered.precision})")
     for note in model.notes:
         print(f"  note: {note}")
+    warning = rate_warning(model.modes, model.spec.experiment.rate if model.spec.experiment else None,
+                           "the experiment's rate")
+    if warning:
+        print(f"  {warning}")
     return 0
 
 

@@ -195,6 +195,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         "coupling": spec.drive.coupling,
         "design_model": spec.drive.design_model,
         **({"transmissions": list(spec.transmissions)} if spec.transmissions else {}),
+        **({"modes": model.modes} if model.modes is not None else {}),
         "rotors": _rotors(spec),
         "notes": list(model.notes),
         "linearization": list(model.linearization),

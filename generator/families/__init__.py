@@ -16,6 +16,7 @@ from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, mixed, rigid, vsa
 from .common import kinematics, leaf_links
 from .model import BuiltModel
+from .modes import modal_analysis
 from .samples import check_finite
 
 BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build,
@@ -58,4 +59,4 @@ def build_model(spec: ModelSpec) -> BuiltModel:
                         "Reduce the number of joints, or simplify the expressions (shorter formulas, fewer "
                         "runtime parameters).")
     check_finite(model)
-    return model
+    return dataclasses.replace(model, modes=modal_analysis(spec))

@@ -69,6 +69,7 @@ class BuiltModel:
     extension: tuple[dict, ...] = ()  # the dynamic extension's steps (DESIGN 8.2), empty without one
     plant: ca.Function | None = None  # with an extension: the physical plant dx = f(x, u[, p]) before it (not emitted)
     xi_inputs: tuple[int, ...] = ()  # per compensator state: the plant input it equals (ξ = u_j), or −1
+    modes: dict | None = None  # the elastic modes and the recommended control rate (`families.modes`)
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:

@@ -31,6 +31,18 @@ def describe(model: BuiltModel) -> str:
     if model.linearization:
         lines.append("linearization:")
         lines.extend(f"  {line}" for line in model.linearization)
+    if model.modes is not None:
+        lines += _modes(model.modes)
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def _modes(modes: dict) -> list[str]:
+    lines = ["elastic modes (Hz; rigid joints locked, vsa joints at the top of their k range):"]
+    for q, free, locked in zip(modes["configurations"], modes["frequencies_hz"], modes["locked_motor_hz"]):
+        lines.append(f"  at q = [{', '.join(f'{v:.3g}' for v in q)}]: {', '.join(f'{f:.1f}' for f in free)}"
+                     f" (motors locked: {', '.join(f'{f:.1f}' for f in locked)})")
+    lines.append(f"  fastest closed-loop pole {modes['fastest_pole_rad_s']:.1f} rad/s; recommended control rate "
+                 f">= {modes['recommended_rate_hz']:g} Hz ({modes['rule']})")
+    return lines

@@ -10,6 +10,7 @@ from pathlib import Path
 from ...emit.codegen import render
 from ...errors import Location, UserError
 from ...families import build_model
+from ...families.modes import rate_warning
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec
 from .arguments import from_arguments
@@ -64,6 +65,9 @@ def simulate_command(args) -> int:
     if spec.experiment is None and not args.experiment:
         print(f"{spec.name}: the model declares no experiment; running the default (a 0.3 rad move and back"
               + (", a sinusoidal stiffness" if spec.family in experiments.STIFFNESS_KEY else "") + ")")
+    warning = rate_warning(model.modes, experiment.rate, "the control rate")
+    if warning:
+        print(f"{spec.name}: {warning}", file=sys.stderr)
     interactive = sys.stderr.isatty()
 
     def progress(fraction: float) -> None:

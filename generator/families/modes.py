@@ -1,0 +1,109 @@
+"""Modal analysis of the elastic joints, and the control rate it asks for.
+
+About a static equilibrium (q̇ = θ̇ = 0, θ = q + K⁻¹ g(q)) the links and motors of the elastic and
+vsa joints N (rigid joints locked by their own servo) move by
+
+    [M_NN 0; 0 B] [δq̈; δθ̈] + [K + G_NN  −K; −K  K] [δq; δθ] = 0,     G = ∂g/∂q (gravity torque),
+
+whose upper n_N eigenfrequencies ω = √λ(mass⁻¹ stiffness) are the elastic modes (the lower ones
+are the links and motors moving together, held by gravity alone); with the motors locked
+(δθ = 0, the high-gear limit) they are √λ(M_NN⁻¹ (K + G_NN)). A vsa joint counts with the top of
+its k range (the stiffest, fastest case). Damping is left out (it lowers nothing much and keeps the
+frequencies those of the undamped pencil).
+
+A zero-order hold at period T delays the feedback by about T/2: the loop keeps its phase margin
+while ω_max T ≤ RATE_PHASE (0.3 rad, 17° at ω_max), ω_max the fastest of the modes and the closed-loop
+poles; the recommended minimum control rate is ω_max / RATE_PHASE (about 21 samples per period of
+the fastest mode). The configurations are the experiment's initial q (else the middle of the q
+ranges) and CONFIGURATIONS − 1 seeded samples of the q ranges.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..dynamics.rigid_dynamics import rigid_dynamics
+from ..spec.sampling import Sampler
+from ..spec.schema import ModelSpec
+
+RATE_PHASE = 0.3  # rad: ω_max T at the recommended minimum rate
+CONFIGURATIONS = 4
+
+
+def _stiffness(spec: ModelSpec, joints: tuple[int, ...]) -> np.ndarray:
+    """K per elastic-or-vsa joint at the default runtime parameters (vsa: the top of the k range)."""
+    defaults = {s: v for s, v in spec.runtime_parameters}
+    elastic = dict(zip(spec.joints("elastic"), spec.transmission.stiffness)) if spec.transmission else {}
+    k_top = [hi for _, hi in spec.range("k")] if spec.variable_stiffness else []  # per joint, as every range
+    return np.array([float(elastic[j].xreplace(defaults)) if j in elastic else k_top[j] for j in joints])
+
+
+def _inertia(spec: ModelSpec, joints: tuple[int, ...]) -> np.ndarray:
+    defaults = {s: v for s, v in spec.runtime_parameters}
+    values = {}
+    for section, kinds in ((spec.transmission, ("elastic",)), (spec.variable_stiffness, ("vsa",))):
+        if section is not None:
+            values.update(zip(spec.joints(*kinds), (float(e.xreplace(defaults)) for e in section.motor_inertia)))
+    return np.array([values[j] for j in joints])
+
+
+def modal_analysis(spec: ModelSpec) -> dict | None:
+    """The manifest's `modes` (frequencies in Hz per configuration, with and without the motors; the
+    fastest closed-loop pole; the recommended minimum rate and its rule), None without elastic joints."""
+    joints = spec.joints("elastic", "vsa")
+    if not joints or spec.drive.coupling == "complete" or spec.family == "antagonistic":
+        return None
+    rd = rigid_dynamics(spec)
+    q = ca.SX.sym("q", spec.n)
+    args = [q] + ([rd.p] if rd.p.numel() else [])
+    linear = ca.Function("linear", args, [rd.mass_matrix(q), ca.jacobian(rd.gravity(q), q)])
+    p = [np.array([v for _, v in spec.runtime_parameters])] if spec.runtime_parameters else []
+    sampler = Sampler(spec, 0)
+    first = np.array(spec.experiment.q.initial) if spec.experiment else np.mean(np.array(spec.range("q")), axis=1)
+    configurations = [first] + [sampler.range("q") for _ in range(CONFIGURATIONS - 1)]
+    stiffness, inertia, index = np.diag(_stiffness(spec, joints)), np.diag(_inertia(spec, joints)), list(joints)
+    with_motors, locked = [], []
+    for q_value in configurations:
+        mass, gravity = (np.array(v) for v in linear(q_value, *p))
+        m, g = mass[np.ix_(index, index)], gravity[np.ix_(index, index)]
+        pencil_mass = np.block([[m, np.zeros_like(m)], [np.zeros_like(m), inertia]])
+        pencil_stiffness = np.block([[stiffness + g, -stiffness], [-stiffness, stiffness]])
+        with_motors.append(_frequencies(pencil_mass, pencil_stiffness)[len(index):])  # the elastic half
+        locked.append(_frequencies(m, stiffness + g))
+    pole = _fastest_pole(spec)
+    omega = max(max(2 * np.pi * f for fs in with_motors + locked for f in fs), pole)
+    return {"configurations": [list(map(float, c)) for c in configurations],
+            "frequencies_hz": with_motors, "locked_motor_hz": locked, "fastest_pole_rad_s": pole,
+            "recommended_rate_hz": float(np.ceil(omega / RATE_PHASE)),
+            "rule": f"rate >= omega_max / {RATE_PHASE} (omega_max: the fastest elastic mode or closed-loop pole, "
+                    "rad/s; a zero-order hold delays the loop by T/2)"}
+
+
+def _frequencies(mass: np.ndarray, stiffness: np.ndarray) -> list[float]:
+    """√λ / 2π of the pencil (mass SPD), ascending; a negative λ (gravity beyond the springs) gives 0."""
+    values = np.linalg.eigvals(np.linalg.solve(mass, stiffness)).real
+    return [float(np.sqrt(max(v, 0.0)) / (2 * np.pi)) for v in np.sort(values)]
+
+
+def _fastest_pole(spec: ModelSpec) -> float:
+    """max |λ| over the tracking laws' characteristic polynomials s^r + Σ_j P_j s^j (per joint); a
+    repeated pole comes back within about ε^(1/r) of itself (20.004 for (s + 20)⁴)."""
+    fastest = 0.0
+    for gains in (spec.gains, spec.stiffness_gains):
+        if gains is None or not hasattr(gains, "coefficients"):
+            continue
+        coefficients = np.array(gains.coefficients)  # [order][joint]
+        for joint in range(coefficients.shape[1]):
+            roots = np.roots(np.concatenate([[1.0], coefficients[::-1, joint]]))
+            fastest = max(fastest, float(np.max(np.abs(roots))))
+    return fastest
+
+
+def rate_warning(modes: dict | None, rate: float | None, what: str) -> str | None:
+    """One line when `rate` (Hz) is below the recommended minimum, else None."""
+    if modes is None or rate is None or rate >= modes["recommended_rate_hz"]:
+        return None
+    return (f"warning: {what} {rate:g} Hz is below the recommended {modes['recommended_rate_hz']:g} Hz "
+            f"(fastest elastic mode {max(max(f) for f in modes['frequencies_hz']):.1f} Hz, fastest closed-loop pole "
+            f"{modes['fastest_pole_rad_s']:.1f} rad/s): expect the zero-order hold to cost tracking accuracy")

@@ -1,0 +1,71 @@
+"""Modal analysis (`families.modes`): the elastic modes against an independent linearization, and the
+recommended control rate with its warning."""
+
+from __future__ import annotations
+
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROOT, built
+from test_bad_input import mutate
+from vsagen.cli import main
+
+
+def _undamped(tmp_path, name: str):
+    text = (ROOT / "models" / f"{name}.yaml").read_text(encoding="utf-8").replace("damping: 0.003", "damping: 0.0")
+    text = text.replace("damping: d1}", "damping: 0.0}").replace("damping: d2}", "damping: 0.0}")
+    text = text.replace("  motor_damping: 0.2\n", "  motor_damping: 0.0\n").replace(
+        "  motor_damping: [0.05, 0.05]    # N m s/rad\n", "  motor_damping: 0.0\n")
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text, encoding="utf-8")
+    return built(path)
+
+
+@pytest.mark.parametrize("name", ["panda_elastic", "planar2_elastic"])
+def test_modes_match_the_eigenvalues_of_the_linearized_dynamics(tmp_path, name):
+    """Undamped model: A = ∂f/∂x of the generated `dynamics` at the static equilibrium of the first
+    configuration (θ = q + K⁻¹ g(q), τ = K (θ − q)), by CasADi's Jacobian of the graph; its eigenvalues
+    are ±iω, and the upper n of ω/2π are the reported elastic modes (1e-8 relative)."""
+    model = _undamped(tmp_path, name)
+    n, modes = model.spec.n, model.modes
+    q = np.array(modes["configurations"][0])
+    p = [np.array(model.parameter_defaults)] if model.spec.runtime_parameters else []
+    stiffness = np.array([float(k) for k in model.spec.transmission.stiffness])
+    gravity = np.array(model.function("psi_inv")(np.concatenate([q, np.zeros(3 * n)]), *p)).ravel()
+    x = np.concatenate([q, np.zeros(n), gravity[2 * n:3 * n], np.zeros(n)])
+    tau = stiffness * (x[2 * n:3 * n] - q)
+    dynamics = model.function("dynamics")
+    state = ca.SX.sym("x", 4 * n)
+    jacobian = ca.Function("A", [state], [ca.jacobian(dynamics(state, tau, *p), state)])
+    assert np.max(np.abs(np.array(dynamics(x, tau, *p)))) < 1e-9  # an equilibrium
+    eigenvalues = np.linalg.eigvals(np.array(jacobian(x)))
+    elastic = sorted(eigenvalues, key=abs)[2 * n:]  # the upper half: the elastic modes, ±iω (undamped)
+    assert max(abs(e.real) for e in elastic) < 1e-6 * max(abs(e) for e in elastic)
+    omegas = np.sort(np.abs(eigenvalues))[::2]  # each pair once (the lower ones may be real: gravity)
+    expected = np.array(modes["frequencies_hz"][0])
+    assert np.allclose(omegas[n:] / (2 * np.pi), expected, rtol=1e-8, atol=1e-8), (omegas / (2 * np.pi), expected)
+
+
+def test_manifest_and_info_give_the_modes_and_the_rate_rule(capsys):
+    manifest = json.loads((ROOT / "generated" / "panda_elastic" / "manifest.json").read_text())
+    modes = manifest["modes"]
+    assert len(modes["configurations"]) == 4 and all(len(f) == 7 for f in modes["frequencies_hz"])
+    fastest = max(max(f) for f in modes["frequencies_hz"] + modes["locked_motor_hz"])
+    assert modes["recommended_rate_hz"] == np.ceil(2 * np.pi * fastest / 0.3)
+    assert "omega_max / 0.3" in modes["rule"] and modes["fastest_pole_rad_s"] == pytest.approx(20.0, rel=1e-3)  # a 4-fold root: ~eps^(1/4)
+    assert "modes" not in json.loads((ROOT / "generated" / "planar2_rigid" / "manifest.json").read_text())
+    assert main(["info", str(ROOT / "models" / "panda_elastic.yaml")]) == 0
+    assert "recommended control rate >= 2507 Hz" in capsys.readouterr().out
+
+
+def test_build_warns_when_the_experiment_rate_is_below_the_recommended_one(tmp_path, capsys):
+    text = (ROOT / "models" / "planar2_elastic.yaml").read_text(encoding="utf-8")
+    path = tmp_path / "slow.yaml"
+    path.write_text(mutate(text, "  rate: 1000\n", "  rate: 100\n"), encoding="utf-8")
+    assert main(["build", str(path), "-o", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "warning: the experiment's rate 100 Hz is below the recommended" in out
+    assert main(["build", str(ROOT / "models" / "planar2_elastic.yaml"), "-o", str(tmp_path / "ok")]) == 0
+    assert "warning" not in capsys.readouterr().out
