@@ -18,6 +18,8 @@ Bounds, from the physics of the loop (planar2_vsa, default experiment of models/
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -206,3 +208,19 @@ def test_bad_experiment_section(tmp_path, capsys, old, new, message):
 def test_bad_command_line(tmp_path, capsys, args, message):
     assert main(["simulate", str(MODELS["planar2_vsa"]), "-o", str(tmp_path / "out"), *args]) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, keys", [("planar2_vsa", {"stiffness_error_max"}),
+                                        ("planar2_elastic_tip", {"task_error_max", "outputs"})])
+def test_simulate_json_is_one_object_on_stdout(tmp_path, capsys, name, keys):
+    """DESIGN 8.5: `--json` prints exactly one JSON object on standard output, the text goes to stderr."""
+    code = main(["simulate", str(MODELS[name]), "-o", str(tmp_path), "--duration", "1.5", "--quiet", "--no-plots",
+                 "--json"])
+    out, err = capsys.readouterr()
+    report = json.loads(out)
+    assert {"model", "plant", "rate", "duration", "transient", "diverged", "position_error_max", "position_error_rms",
+            "files"} | keys <= set(report)
+    assert report["model"] == name and report["plant"] == "internal" and report["duration"] == 1.5
+    assert report["diverged"] is False and code == (1 if report["failures"] else 0)
+    assert len(report["position_error_max"]) == 2 and all(0 <= e < 1e-1 for e in report["position_error_max"])
+    assert "max |" in err and all(Path(f).exists() for f in report["files"])

@@ -40,6 +40,8 @@ def add_arguments(parser) -> None:
                         "error ratio")
     parser.add_argument("--no-plots", action="store_true", help="write only the CSV and the summary")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
+    parser.add_argument("--json", action="store_true",
+                        help="one JSON object with the figures on standard output (DESIGN 8.5); the text to stderr")
 
 
 def _cli_error(option: str, message: str) -> UserError:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from ...emit.codegen import render
 from ...errors import Location, UserError
@@ -64,7 +67,8 @@ def simulate_command(args) -> int:
         print(note, file=sys.stderr)
     if spec.experiment is None and not args.experiment:
         print(f"{spec.name}: the model declares no experiment; running the default (a 0.3 rad move and back"
-              + (", a sinusoidal stiffness" if spec.family in experiments.STIFFNESS_KEY else "") + ")")
+              + (", a sinusoidal stiffness" if spec.family in experiments.STIFFNESS_KEY else "") + ")",
+              file=sys.stderr if args.json else sys.stdout)
     warning = rate_warning(model.modes, experiment.rate, "the control rate")
     if warning:
         print(f"{spec.name}: {warning}", file=sys.stderr)
@@ -98,10 +102,32 @@ def simulate_command(args) -> int:
         if not args.no_plots:
             files.insert(0, write_comparison(result, other, output))
     (output / f"{spec.name}_summary.txt").write_text(text + "\n")
-    print(text)
+    out = sys.stderr if args.json else sys.stdout
+    print(text, file=out)
     print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "
-          + ", ".join(str(f) for f in files))
+          + ", ".join(str(f) for f in files), file=out)
     failures = result.failures()
     for failure in failures:
-        print(f"  FAILED: {failure}")
+        print(f"  FAILED: {failure}", file=out)
+    if args.json:
+        print(json.dumps(report(result, files, failures)))
     return 1 if failures else 0
+
+
+def report(result, files: list[Path], failures: list[str]) -> dict:
+    """DESIGN 8.5: the run's figures after the transient, per joint (or per declared output component)."""
+    mask = result.after_transient()[:len(result.q)]
+    err = np.abs(result.q - result.q_d)[mask]
+    out = {"model": result.model, "plant": "internal", "rate": result.experiment.rate,
+           "duration": result.experiment.duration, "transient": result.experiment.transient,
+           "diverged": bool(result.diverged),
+           "position_error_max": err.max(axis=0).tolist() if err.size else [],
+           "position_error_rms": np.sqrt((err ** 2).mean(axis=0)).tolist() if err.size else [],
+           "files": [str(f) for f in files], "failures": failures}
+    if result.output_names:
+        out["task_error_max"] = out["position_error_max"]
+        out["outputs"] = list(result.output_names)
+    if result.stiffness_error is not None:
+        serr = result.stiffness_error[result.after_transient()[:len(result.stiffness_error)]]
+        out["stiffness_error_max"] = serr.max(axis=0).tolist() if serr.size else []
+    return out
