@@ -224,3 +224,17 @@ def test_simulate_json_is_one_object_on_stdout(tmp_path, capsys, name, keys):
     assert report["diverged"] is False and code == (1 if report["failures"] else 0)
     assert len(report["position_error_max"]) == 2 and all(0 <= e < 1e-1 for e in report["position_error_max"])
     assert "max |" in err and all(Path(f).exists() for f in report["files"])
+
+
+def test_rate_sweep_prints_one_row_per_rate(tmp_path, capsys):
+    """`--rate 500,1000,2000`: one run per rate, a row each; the zero-order-hold error is first order in
+    the period (halves when the rate doubles, within 20 %)."""
+    code = main(["simulate", str(MODELS["planar2_elastic"]), "-o", str(tmp_path), "--duration", "2", "--quiet",
+                 "--rate", "500,1000,2000", "--json"])
+    out, err = capsys.readouterr()
+    runs = json.loads(out)["runs"]
+    assert [r["rate"] for r in runs] == [500.0, 1000.0, 2000.0] and code == 1  # 500 Hz misses the bound
+    errors = [max(r["position_error_max"]) for r in runs]
+    assert all(1.6 < a / b < 2.4 for a, b in zip(errors, errors[1:])), errors
+    assert err.count(" Hz") >= 1 and "recommended control rate" in err
+    assert sum(1 for line in err.splitlines() if line.strip().split(" ")[0] in ("500", "1000", "2000")) == 3

@@ -17,7 +17,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", help="directory for plots, CSV and summary (default simulation/<model>/)")
     parser.add_argument("--precision", choices=("double", "float"), help="controller build (default: the model's)")
     parser.add_argument("--duration", type=float, help="simulated time, s")
-    parser.add_argument("--rate", type=float, help="controller sample rate, Hz (default 1000)")
+    parser.add_argument("--rate", help="controller sample rate, Hz (default the experiment's); several, comma-"
+                        "separated (500,1000,2000), sweep them: one row per rate")
     parser.add_argument("--transient", type=float, help="s excluded from the after-transient error figures")
     parser.add_argument("--experiment", metavar="FILE", help="YAML file with an 'experiment' mapping to run instead "
                         "of the model's")
@@ -42,6 +43,19 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.add_argument("--json", action="store_true",
                         help="one JSON object with the figures on standard output (DESIGN 8.5); the text to stderr")
+
+
+def rates(args) -> tuple[float, ...]:
+    """The --rate values (Hz), in the order given; empty without --rate."""
+    if args.rate is None:
+        return ()
+    values = _cli_values("--rate", args.rate, len(args.rate.split(",")))
+    if len(values) > MAX_SWEEP:
+        raise _cli_error("--rate", f"at most {MAX_SWEEP} rates in a sweep, found {len(values)}")
+    return values
+
+
+MAX_SWEEP = 16
 
 
 def _cli_error(option: str, message: str) -> UserError:
@@ -82,7 +96,7 @@ def from_arguments(args, base: Experiment, spec, runtime_parameters: tuple[str, 
                      tuple((o.name, o.size) for o in spec.outputs))
     changes: dict = {}
     for option, name in (("--duration", "duration"), ("--rate", "rate"), ("--transient", "transient")):
-        value = getattr(args, name)
+        value = max(rates(args)) if name == "rate" and args.rate is not None else getattr(args, name)
         if value is not None:
             if not math.isfinite(value) or value < 0 or (name != "transient" and value == 0):
                 raise _cli_error(option, f"must be {'non-negative' if name == 'transient' else 'positive'}, "

@@ -16,7 +16,7 @@ from ...families import build_model
 from ...families.modes import rate_warning
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec
-from .arguments import from_arguments
+from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
 from .loop import run
 from .metrics import summary
@@ -58,6 +58,8 @@ def simulate_command(args) -> int:
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = tuple(s.name for s, _ in spec.runtime_parameters)
     experiment = from_arguments(args, base, spec, runtime, ranges)
+    if len(rates(args)) > 1:
+        return sweep(args, model, experiment, rates(args))
     precision = args.precision or spec.precision
     output = Path(args.output) if args.output else Path("simulation") / spec.name
     generated = Path(args.generated) if args.generated else Path("generated") / spec.name
@@ -112,6 +114,33 @@ def simulate_command(args) -> int:
     if args.json:
         print(json.dumps(report(result, files, failures)))
     return 1 if failures else 0
+
+
+def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
+    """One run per control rate (the same experiment otherwise): a table of the errors after the
+    transient, with the recommended minimum rate of the modal analysis; exit 1 when a run fails."""
+    spec = model.spec
+    rows, reports = [], []
+    with temporary_workdir() as work:
+        library = compile_library(render(model, args.precision or spec.precision), Path(work))
+        for rate in values:
+            result = run(model, experiment.with_options(rate=rate), library)
+            failures = result.failures()
+            metrics = result.metrics()
+            rows.append(f"  {rate:>10g}  {metrics['position_max']:>12.3e}"
+                        + (f"  {metrics['stiffness_max']:>12.3e}" if "stiffness_max" in metrics else "")
+                        + f"  {'diverged' if result.diverged else 'FAILED' if failures else 'ok'}")
+            reports.append(report(result, [], failures))
+    stiffness = reports and "stiffness_error_max" in reports[0]
+    head = f"  {'rate (Hz)':>10}  {'max |q - q_d|':>12}" + (f"  {'max stiff.':>12}" if stiffness else "") + "  result"
+    text = "\n".join([f"{spec.name}: rate sweep, {experiment.duration:g} s, errors after {experiment.transient:g} s",
+                      head] + rows)
+    if model.modes is not None:
+        text += f"\n  recommended control rate >= {model.modes['recommended_rate_hz']:g} Hz (vsagen info)"
+    print(text, file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps({"model": spec.name, "runs": reports}))
+    return 1 if any(r["failures"] or r["diverged"] for r in reports) else 0
 
 
 def report(result, files: list[Path], failures: list[str]) -> dict:
