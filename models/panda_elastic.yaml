@@ -133,7 +133,10 @@ elastic:
 control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint
   tracking: {poles: [-20, -20, -20, -20]}
-# `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz.
+  rate: 1000                     # Hz, the firmware's loop: controller_sampled is built for it
+# `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz,
+# with controller_sampled (control.rate): 1.2e-4 rad after the transient; the continuous controller
+# (`--continuous`) 7.1e-3 rad, the zero-order hold against wrist modes up to 120 Hz (vsagen info).
 experiment:
   duration: 2.0
   rate: 1000
@@ -143,5 +146,4 @@ experiment:
       initial: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
       moves:
         - {to: [0.2, -0.585, 0.2, -2.156, 0.2, 1.771, 0.985], start: 0.1, duration: 1.5}
-  # the zero-order hold at 1 kHz against wrist modes of sqrt(K / M) ~ 1500 rad/s: the error is O(1/rate)
-  expect: {position: 1.0e-2}
+  expect: {position: 1.0e-3}

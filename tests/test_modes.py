@@ -69,3 +69,10 @@ def test_build_warns_when_the_experiment_rate_is_below_the_recommended_one(tmp_p
     assert "warning: the experiment's rate 100 Hz is below the recommended" in out
     assert main(["build", str(ROOT / "models" / "planar2_elastic.yaml"), "-o", str(tmp_path / "ok")]) == 0
     assert "warning" not in capsys.readouterr().out
+
+
+def test_control_rate_must_be_a_positive_rate(tmp_path, capsys):
+    from test_bad_input import run_bad
+    text = (ROOT / "models" / "panda_elastic.yaml").read_text(encoding="utf-8")
+    run_bad(tmp_path, capsys, mutate(text, "  rate: 1000                     # Hz", "  rate: 0                     # Hz"),
+            field="control.rate", contains=("rate must be in (0, 1e6] Hz",))

@@ -238,3 +238,31 @@ def test_rate_sweep_prints_one_row_per_rate(tmp_path, capsys):
     assert all(1.6 < a / b < 2.4 for a, b in zip(errors, errors[1:])), errors
     assert err.count(" Hz") >= 1 and "recommended control rate" in err
     assert sum(1 for line in err.splitlines() if line.strip().split(" ")[0] in ("500", "1000", "2000")) == 3
+
+
+def test_sampled_controller_tracks_the_panda_at_1khz(tmp_path, capsys):
+    """panda_elastic at 1 kHz (control.rate): controller_sampled within 1e-3 rad after the transient,
+    the continuous controller (--continuous) at least five times worse (7.1e-3 over the full run)."""
+    errors = {}
+    for extra in ([], ["--continuous"]):
+        main(["simulate", str(MODELS["panda_elastic"]), "-o", str(tmp_path), "--duration", "0.9", "--transient", "0.5",
+              "--quiet", "--no-plots", "--json"] + extra)
+        errors[bool(extra)] = max(json.loads(capsys.readouterr().out)["position_error_max"])
+    assert errors[False] <= 1e-3 and errors[True] > 5 * errors[False], errors
+
+
+def test_sampled_controller_is_rebuilt_for_each_rate_of_a_sweep(tmp_path, capsys):
+    """planar2_elastic with control.rate 1000: a sweep builds controller_sampled for each rate; at 500
+    and 1000 Hz it is 68x and 95x better than the continuous law, and its error falls faster than first
+    order in the period (measured 6.1e-5 -> 2.2e-5, a factor 2.8 per halving; the continuous law 2.0)."""
+    text = MODELS["planar2_elastic"].read_text(encoding="utf-8")
+    path = tmp_path / "sampled.yaml"
+    path.write_text(text.replace("control:\n", "control:\n  rate: 1000\n", 1), encoding="utf-8")
+    reports = {}
+    for extra in ([], ["--continuous"]):
+        main(["simulate", str(path), "-o", str(tmp_path / "out"), "--duration", "2", "--quiet", "--rate", "500,1000",
+              "--json"] + extra)
+        reports[bool(extra)] = [max(r["position_error_max"]) for r in json.loads(capsys.readouterr().out)["runs"]]
+    sampled, continuous = reports[False], reports[True]
+    assert all(s < c / 10 for s, c in zip(sampled, continuous)), reports
+    assert sampled[0] / sampled[1] > 2.4, reports

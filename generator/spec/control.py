@@ -106,6 +106,17 @@ def _tracking(law: Node, n: int, order: int | None) -> TrackingGains:
     return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
 
 
+def rate(node: Node | None) -> float | None:
+    """`control.rate`: the firmware's control rate in Hz (the sampled-data controller is built for it)."""
+    if node is None or node.is_sequence() or "rate" not in dict(node.entries()):
+        return None
+    item = dict(node.entries())["rate"]
+    value = item.number()
+    if not 0 < value <= 1e6:
+        raise item.error(f"rate must be in (0, 1e6] Hz, found {value:g}")
+    return value
+
+
 def gains(node: Node | None, root: Node, family: str, n: int, order: int | None, stiffness_order: int | None = 2,
           stiffness_n: int | None = None) -> tuple[Gains | TrackingGains, TrackingGains | None]:
     """The control section: computed-torque gains (rigid) or tracking gains of order `order` (None:
@@ -116,7 +127,7 @@ def gains(node: Node | None, root: Node, family: str, n: int, order: int | None,
     if node is None:
         raise root.error(f"missing required field 'control' ({', '.join('control.' + law for law in laws)})")
     required = laws if family != "mixed" or stiffness_n else ("tracking",)  # a mixed arm without vsa joints
-    fields = node.mapping(laws if required == laws else required, required)
+    fields = node.mapping((laws if required == laws else required) + ("rate",), required)
     if family == "rigid":
         return _computed_torque(fields["computed_torque"], n), None
     stiffness = (_tracking(fields["stiffness_tracking"], n if stiffness_n is None else stiffness_n, stiffness_order)

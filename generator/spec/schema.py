@@ -23,6 +23,7 @@ from . import outputs as declared_outputs
 from .actuators import Antagonistic, Drive, Transmission, VariableStiffness
 from .control import Gains, TrackingGains
 from .control import gains as control_gains
+from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
 from .freetext import check_description
 from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
@@ -57,6 +58,7 @@ class ModelSpec:
     experiment: experiments.Experiment | None = None  # what `vsagen simulate` runs (generator/experiment.py)
     outputs: tuple[declared_outputs.Output, ...] = ()  # declared outputs y = h(q); empty: the family's own
     transmissions: tuple[str, ...] = ()  # mixed arms: rigid, elastic or vsa per joint (DESIGN 8.7)
+    control_rate: float | None = None  # control.rate, Hz: `controller_sampled` is built for it
 
     @property
     def n(self) -> int:
@@ -232,7 +234,7 @@ def load_spec(path: Path) -> ModelSpec:
         description=check_description(fields["description"]) if "description" in fields else "",
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
         robot=robot, joint_names=joint_names, ranges=ranges,
-        gains=gains, stiffness_gains=stiffness_gains,
+        gains=gains, stiffness_gains=stiffness_gains, control_rate=control_rate(fields.get("control")),
         transmission=transmission,
         variable_stiffness=variable_stiffness,
         antagonistic=antagonistic,

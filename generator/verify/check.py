@@ -36,6 +36,7 @@ from .consistency import CONSISTENCY, kinematics
 from .plant import plant
 from .results import CheckResult, measured, relative_error, worst
 from .rounding import float_checks
+from .sampled import sampled
 
 DOUBLE_TOLERANCE = 1e-12
 
@@ -173,6 +174,8 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1, extra),
                                        max(3, samples // 4))
             results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2, extra), samples)
+            if model.has("controller_sampled"):
+                results += sampled(double, model, Sampler(spec, seed + 8, extra), samples)
             if model.has("plant_dynamics"):
                 results += plant(double, model, Sampler(spec, seed + 7, extra), samples)
             if model.has("jacobian"):

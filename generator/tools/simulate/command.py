@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import tempfile
@@ -58,6 +59,7 @@ def simulate_command(args) -> int:
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = tuple(s.name for s, _ in spec.runtime_parameters)
     experiment = from_arguments(args, base, spec, runtime, ranges)
+    model = _law(model, experiment.rate, args.continuous)
     if len(rates(args)) > 1:
         return sweep(args, model, experiment, rates(args))
     precision = args.precision or spec.precision
@@ -116,6 +118,18 @@ def simulate_command(args) -> int:
     return 1 if failures else 0
 
 
+def _law(model, rate: float, continuous: bool):
+    """The model whose controller runs: without `controller_sampled` for --continuous, else with it
+    rebuilt for the run's rate when that differs from control.rate."""
+    if not model.has("controller_sampled"):
+        return model
+    if continuous:
+        return dataclasses.replace(model, functions=tuple(g for g in model.functions if g.name != "controller_sampled"))
+    if rate == model.spec.control_rate:
+        return model
+    return build_model(dataclasses.replace(model.spec, control_rate=rate))
+
+
 def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
     """One run per control rate (the same experiment otherwise): a table of the errors after the
     transient, with the recommended minimum rate of the modal analysis; exit 1 when a run fails."""
@@ -124,7 +138,12 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
     with temporary_workdir() as work:
         library = compile_library(render(model, args.precision or spec.precision), Path(work))
         for rate in values:
-            result = run(model, experiment.with_options(rate=rate), library)
+            law = _law(model, rate, args.continuous)
+            here = library
+            if law is not model:  # controller_sampled rebuilt for this rate
+                (Path(work) / f"r{rate:g}").mkdir()
+                here = compile_library(render(law, args.precision or spec.precision), Path(work) / f"r{rate:g}")
+            result = run(law, experiment.with_options(rate=rate), here)
             failures = result.failures()
             metrics = result.metrics()
             rows.append(f"  {rate:>10g}  {metrics['position_max']:>12.3e}"
