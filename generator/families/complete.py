@@ -155,7 +155,8 @@ def plant_function(plant: CompletePlant) -> ca.Function:
 
 def flat_orders(plant: CompletePlant, points) -> tuple[int, ...]:
     """Per joint the q derivative order its motor coordinates need along a q jet (the module's
-    docstring), from which link rows see m̈_j or ṁ_j of later joints at the sample points (x, p)."""
+    docstring), from which link rows see m̈_j or ṁ_j of later joints: their Jacobians at seeded random
+    coordinates, velocities and accelerations, with the runtime parameters p of each sample point."""
     n, joints = plant.rd.n, plant.motor_joints
     m = len(joints)
     c, dc, ddc = (ca.SX.sym(name, n + m) for name in ("c", "dc", "ddc"))

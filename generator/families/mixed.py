@@ -117,7 +117,8 @@ def build(spec: ModelSpec) -> BuiltModel:
     psi = ca.vertcat(q, dq, ddq, q3, k, dk)
     cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling,
                                                                              lin.decoupling)], points)
-    static = _static_report(spec, rd, js, points)
+    plant = _plant(spec, rd, js)
+    static = _static_report(spec, rd, js, plant, points)
     guards = [("nonpositive_stiffness", k - STIFFNESS_MIN)] if n_v else []
     functions = _functions(spec, rd, js, x, u, f + g @ u, psi, alpha, decoupling, linearizing, guards)
     plant_input = ca.vertcat(js.p_r @ tau_r + js.p_n @ tau_m, k)
@@ -135,13 +136,12 @@ def build(spec: ModelSpec) -> BuiltModel:
                       functions, linearization=static + lin.report,
                       chains=tuple((c.name, c.degrees) for c in lin.chains),
                       extension=({"delayed": delayed, "integrators": 2, "rank_after": n + n_v},),
-                      plant=_plant(spec, rd, js))
+                      plant=plant)
 
 
-def _static_report(spec: ModelSpec, rd: RigidDynamics, js: _Joints, points) -> tuple[str, ...]:
+def _static_report(spec: ModelSpec, rd: RigidDynamics, js: _Joints, plant: ca.Function, points) -> tuple[str, ...]:
     """The plant before the compensator, u = [τ (every joint); τ_k]: its relative degrees and the rank of
     its decoupling matrix, which is why the rigid torques (and k) are delayed."""
-    plant = _plant(spec, rd, js)
     x0, u0 = ca.SX.sym("x", plant.size1_in(0)), ca.SX.sym("u", plant.size1_in(1))
     rate = plant(x0, u0, *([rd.p] if rd.p.numel() else []))
     n = spec.n

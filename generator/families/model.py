@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from ..spec.outputs import jet_names
 from ..spec.schema import ModelSpec
 
 
@@ -93,6 +94,12 @@ class BuiltModel:
         """One entry per row of alpha and decoupling: the top derivative y^(r) that α + Q u gives."""
         return tuple({"output": name, "component": i, "order": degree}
                      for name, degrees in self.chains for i, degree in enumerate(degrees))
+
+    @property
+    def jet_positions(self) -> dict[str, tuple[str, int]]:
+        """The reference-jet input names of the controller and feedforward (q_d, dq_d, …, k_d, …):
+        name -> (output block, derivative order)."""
+        return {jet: (block, j) for block, degrees in self.chains for j, jet in enumerate(jet_names(block, max(degrees)))}
 
     @property
     def extra_state(self) -> tuple[tuple, ...]:

@@ -21,13 +21,13 @@ from math import factorial
 
 import casadi as ca
 
-from ..spec.outputs import jet_names
 from .model import BuiltModel, GeneratedFunction, make_function
 
 
-def _shifted(jets: dict[str, list[ca.SX]], h: float) -> dict[str, list[ca.SX]]:
-    """Each block's jet [y, ẏ, …, y^(r)] moved by h along its Taylor series (truncated at y^(r))."""
-    return {name: [sum((jet[j + m] * (h ** m / factorial(m)) for m in range(len(jet) - j)), ca.SX.zeros(jet[0].shape))
+def shifted(jets: dict[str, list], h: float) -> dict[str, list]:
+    """Each block's jet [y, ẏ, …, y^(r)] moved by h along its Taylor series (truncated at y^(r));
+    the entries may be CasADi or numpy values."""
+    return {name: [sum((jet[j + m] * (h ** m / factorial(m)) for m in range(1, len(jet) - j)), jet[j])
                    for j in range(len(jet))] for name, jet in jets.items()}
 
 
@@ -37,8 +37,7 @@ def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
     names = [controller.name_in(i) for i in range(controller.n_in())]
     symbols = [ca.SX.sym(name, controller.size1_in(i)) for i, name in enumerate(names)]
     by_name = dict(zip(names, symbols))
-    where = {jet: (block, j) for block, degrees in model.chains
-             for j, jet in enumerate(jet_names(block, max(degrees)))}
+    where = model.jet_positions
     blocks: dict[str, list[ca.SX]] = {}
     for name in names:
         if name in where:
@@ -46,7 +45,7 @@ def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
     period = 1.0 / rate
     p = [by_name["p"]] if "p" in by_name else []
     predicted = by_name["x"] + (period / 2) * dynamics(by_name["x"], controller(*symbols), *p)
-    middle = _shifted(blocks, period / 2)
+    middle = shifted(blocks, period / 2)
     args = [predicted if name == "x" else middle[where[name][0]][where[name][1]] if name in where else by_name[name]
             for name in names]
     return make_function("controller_sampled", list(zip(names, symbols)), [(controller.name_out(0), controller(*args))],

@@ -29,7 +29,7 @@ def richardson(f: Callable[[float], np.ndarray], h: float = FD_STEP) -> np.ndarr
     return (4 * central(h / 2) - central(h)) / 3
 
 
-def _caller(lib: Library, model: BuiltModel) -> Callable:
+def caller(lib: Library, model: BuiltModel) -> Callable:
     """call(name, *inputs, p=…): a compiled function, with p appended when the model declares it."""
     has_p = bool(model.spec.runtime_parameters)
 
@@ -44,7 +44,7 @@ def _worst(samples: int, error: Callable[[], float]) -> float:
 
 def kinematics(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     """jacobian against d/dt of forward_kinematics along q̇: v = ṗ, [ω]× = Ṙ Rᵀ, for every frame."""
-    call = _caller(lib, model)
+    call = caller(lib, model)
     frames = len(model.frames)
 
     def error() -> float:
@@ -64,7 +64,7 @@ def kinematics(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) 
 
 def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     n = model.spec.n
-    call = _caller(lib, model)
+    call = caller(lib, model)
     kp, kv = np.array(model.spec.gains.kp), np.array(model.spec.gains.kv)
 
     def draw():
@@ -167,7 +167,7 @@ class _Chains:
 
     def __init__(self, lib: Library, model: BuiltModel, sampler: Sampler):
         self.lib, self.model, self.sampler = lib, model, sampler
-        self.call = _caller(lib, model)
+        self.call = caller(lib, model)
         self.index = {(e["output"], e["component"], e["order"]): k for k, e in enumerate(model.z_map)}
         self.next = [self.index.get((e["output"], e["component"], e["order"] + 1)) for e in model.z_map]
         self.top_rows = [self.index[(t["output"], t["component"], t["order"] - 1)] for t in model.top_map]
@@ -304,7 +304,7 @@ def compensator(lib: Library, model: BuiltModel, sampler: Sampler, samples: int)
     layout = dict(model.layout)
     x_blocks = {b.name: b for b in layout["x"]}
     rows = np.concatenate([np.arange(x_blocks[b.name].offset, x_blocks[b.name].offset + b.size) for b in layout["xi"]])
-    call = _caller(lib, model)
+    call = caller(lib, model)
 
     def draw():
         return sampler.state(), sampler.value("u", 0), sampler.parameters()
@@ -345,7 +345,7 @@ def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int
     """
     spec = model.spec
     n = spec.n
-    call = _caller(lib, model)
+    call = caller(lib, model)
 
     def stiffness() -> float:
         x, p = sampler.state(), sampler.parameters()

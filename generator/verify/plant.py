@@ -13,15 +13,12 @@ from __future__ import annotations
 from ..families.model import BuiltModel
 from ..spec.sampling import PLANT_STATE, Sampler
 from .ccompile import Library
-from .consistency import FD_TOLERANCE, IDENTITY_TOLERANCE, derivative
+from .consistency import FD_TOLERANCE, IDENTITY_TOLERANCE, caller, derivative
 from .results import measured, relative_error, worst
 
 
 def plant(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
-    has_p = bool(model.spec.runtime_parameters)
-
-    def call(name, *args, p):
-        return lib.call(name, *args, *([p] if has_p else []))
+    call = caller(lib, model)
 
     def balance() -> float:
         x, u, p = sampler.value("x_plant", 0), sampler.value("u_plant", 0), sampler.parameters()

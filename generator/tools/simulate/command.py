@@ -15,6 +15,7 @@ from ...emit.codegen import render
 from ...errors import Location, UserError
 from ...families import build_model
 from ...families.modes import rate_warning
+from ...families.sampled import sampled_controller
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec
 from .arguments import from_arguments, rates
@@ -120,14 +121,14 @@ def simulate_command(args) -> int:
 
 def _law(model, rate: float, continuous: bool):
     """The model whose controller runs: without `controller_sampled` for --continuous, else with it
-    rebuilt for the run's rate when that differs from control.rate."""
-    if not model.has("controller_sampled"):
+    derived again for the run's rate when that differs from control.rate (nothing else changes)."""
+    if not model.has("controller_sampled") or (rate == model.spec.control_rate and not continuous):
         return model
+    others = tuple(g for g in model.functions if g.name != "controller_sampled")
     if continuous:
-        return dataclasses.replace(model, functions=tuple(g for g in model.functions if g.name != "controller_sampled"))
-    if rate == model.spec.control_rate:
-        return model
-    return build_model(dataclasses.replace(model.spec, control_rate=rate))
+        return dataclasses.replace(model, functions=others)
+    return dataclasses.replace(model, spec=dataclasses.replace(model.spec, control_rate=rate),
+                               functions=others + (sampled_controller(model, rate),))
 
 
 def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
