@@ -31,8 +31,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     print(f"{model.spec.name}: wrote {len(rendered.files)} files to {directory} ({rendered.precision})")
     for note in model.notes:
         print(f"  note: {note}")
-    warning = rate_warning(model.modes, model.spec.experiment.rate if model.spec.experiment else None,
-                           "the experiment's rate")
+    warning = rate_warning(model.modes, model.spec.control_rate, "the control rate", model.has("controller_continuous"))
     if warning:
         print(f"  {warning}")
     return 0

@@ -34,4 +34,4 @@ experiment:
         - {to: 1.5, start: 0.5, duration: 1.5}
         - {to: 0.5, start: 2.5, duration: 1.0}
   initial_error: {q: 0.02}
-  expect: {position: 2.0e-3}
+  expect: {position: 2.0e-4}

@@ -133,9 +133,9 @@ elastic:
 control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint
   tracking: {poles: [-20, -20, -20, -20]}
-  rate: 1000                     # Hz, the firmware's loop: controller_sampled is built for it
+  rate: 1000                     # Hz, the firmware's loop: `controller` is the sampled-data law for it
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz,
-# with controller_sampled (control.rate): 1.2e-4 rad after the transient; the continuous controller
+# with the sampled-data controller: 1.2e-4 rad after the transient; controller_continuous
 # (`--continuous`) 7.1e-3 rad, the zero-order hold against wrist modes up to 120 Hz (vsagen info).
 experiment:
   duration: 2.0

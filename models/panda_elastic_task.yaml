@@ -157,4 +157,4 @@ experiment:
     joints:
       initial: [0.0, 0.0, 1.571, 0.785]
   guess: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]   # the ready pose
-  expect: {position: 1.0e-2}   # measured: flange 1.5e-3 m, joint 3 5.4e-3 rad (the ZOH at 1 kHz against the wrist modes)
+  expect: {position: 5.0e-4}   # measured 5.0e-5 (controller_continuous, --continuous: 5.4e-3, the ZOH against the wrist modes)

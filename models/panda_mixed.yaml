@@ -137,7 +137,7 @@ control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint (the wrist too)
   tracking: {poles: [-20, -20, -20, -20]}
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz:
-# 1.6e-3 rad after the transient (panda_elastic: 7.1e-3, its elastic wrist's fast modes under the ZOH).
+# 1.6e-5 rad after the transient with the sampled-data controller (controller_continuous: 1.6e-3).
 experiment:
   duration: 2.0
   rate: 1000
@@ -147,4 +147,4 @@ experiment:
       initial: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
       moves:
         - {to: [0.2, -0.585, 0.2, -2.156, 0.2, 1.771, 0.985], start: 0.1, duration: 1.5}
-  expect: {position: 4.0e-3}
+  expect: {position: 1.0e-4}

@@ -138,7 +138,9 @@ control:
   tracking: {poles: [-20, -20, -20, -20]}
   stiffness_tracking: {poles: [-30, -30]}
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest while the
-# joint stiffness follows a faded-in sine, at 1 kHz.
+# joint stiffness follows a faded-in sine, at 1 kHz (the control rate: `controller` is the sampled-data
+# law for it): 1.3e-4 rad after the transient; controller_continuous (`--continuous`) 6.8e-3 rad, the
+# zero-order hold against wrist modes up to 214 Hz (vsagen info).
 experiment:
   duration: 2.0
   rate: 1000
@@ -151,5 +153,4 @@ experiment:
     k:
       initial: [5000, 5000, 4000, 4000, 2000, 2000, 2000]
       sine: {amplitude: 500, frequency: 0.25, start: 0.1, ramp: 0.4}
-  # the zero-order hold at 1 kHz against wrist modes of sqrt(k / M) ~ 1000 rad/s: the error is O(1/rate)
-  expect: {position: 2.0e-2, stiffness: 1.0e-3}
+  expect: {position: 1.0e-3, stiffness: 1.0e-3}

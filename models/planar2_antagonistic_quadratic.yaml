@@ -62,4 +62,4 @@ experiment:
       sine: {amplitude: [5, 5], frequency: 0.25, start: 0.25, ramp: 0.5}
   initial_error: {q: [0.02, -0.02], sigma: [2, 2]}
   observer: {gains: 50}
-  expect: {position: 2.0e-3, stiffness: 1.0e-3}
+  expect: {position: 1.0e-4, stiffness: 1.0e-4}

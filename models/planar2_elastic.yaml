@@ -51,4 +51,4 @@ experiment:
         - {to: [0.8, -0.6], start: 0.5, duration: 1.5}
       sine: {amplitude: [0.1, 0.15], frequency: 0.5, start: 2.0, ramp: 0.5}
   initial_error: {q: [0.02, -0.02]}
-  expect: {position: 4.0e-3}    # ZOH error grows with the joint stiffness (500-800 N m/rad here)
+  expect: {position: 2.0e-4}    # measured 4.5e-5; controller_continuous (--continuous) 2.3e-3, the ZOH's error

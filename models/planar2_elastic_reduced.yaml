@@ -57,4 +57,4 @@ experiment:
       initial: [0.3, 0.5]
       sine: {amplitude: [0.3, 0.4], frequency: 0.5, start: 0.2, ramp: 1.0}
   initial_error: {q: [0.01, -0.01]}
-  expect: {position: 5.0e-3}
+  expect: {position: 2.0e-4}

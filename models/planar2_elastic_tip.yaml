@@ -58,4 +58,4 @@ experiment:
       sine: {amplitude: [0.05, 0.05], frequency: 0.5, phase: [1.5707963267948966, 0.0], start: 2.0, ramp: 0.5}
   guess: [0.3, 1.2]              # rad, elbow up: where the inverse kinematics at t = 0 starts
   initial_error: {tip: [0.01, -0.01]}
-  expect: {position: 2.0e-3}
+  expect: {position: 1.0e-4}

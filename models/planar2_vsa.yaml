@@ -60,4 +60,4 @@ experiment:
       initial: [120, 80]
       sine: {amplitude: [40, 30], frequency: 0.25, start: 0.25, ramp: 0.5}
   initial_error: {q: [0.02, -0.02], k: [10, 5]}
-  expect: {position: 1.0e-3, stiffness: 1.0e-3}   # ZOH at 1 kHz: see tests/test_simulate.py
+  expect: {position: 5.0e-5, stiffness: 1.0e-3}   # measured 5.7e-6, 3.2e-4; controller_continuous 3.9e-4 rad

@@ -63,4 +63,4 @@ experiment:
       initial: [120, 80]
       sine: {amplitude: [40, 30], frequency: 0.25, start: 0.25, ramp: 0.5}
   initial_error: {q: [0.02, -0.02], k: [10, 5]}
-  expect: {position: 1.0e-3, stiffness: 1.0e-3}
+  expect: {position: 5.0e-5, stiffness: 2.0e-5}

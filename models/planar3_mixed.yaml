@@ -54,9 +54,10 @@ control:
   tracking: {poles: [-25, -25, [-20, 15]]}
   stiffness_tracking: {poles: [-30, -30]}
 # `vsagen simulate` default: every joint moves rest-to-rest (degree-9 polynomials) while the vsa
-# joint's stiffness follows a faded-in sine, from an initial error, at 1 kHz. The zero-order hold
-# of the motor torques costs an error first order in the sample period: 6.1e-3 rad (the light
-# rigid link 3) at 1 kHz, 6.2e-4 at 10 kHz, 6.2e-5 at 100 kHz.
+# joint's stiffness follows a faded-in sine, from an initial error, at 1 kHz: 6.5e-5 rad with the
+# sampled-data controller. With controller_continuous (--continuous) the zero-order hold of the
+# torques costs an error first order in the sample period: 6.1e-3 rad (the light rigid link 3) at
+# 1 kHz, 6.2e-4 at 10 kHz, 6.2e-5 at 100 kHz.
 experiment:
   duration: 4.0
   rate: 1000
@@ -70,4 +71,4 @@ experiment:
       initial: 120
       sine: {amplitude: 40, frequency: 0.25, start: 0.25, ramp: 0.5}
   initial_error: {q: [0.02, -0.02, 0.02], k: 10}
-  expect: {position: 8.0e-3, stiffness: 1.0e-3}
+  expect: {position: 3.0e-4, stiffness: 1.0e-3}

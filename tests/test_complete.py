@@ -36,12 +36,12 @@ def test_extension_orders_of_the_complete_model():
 
 @pytest.mark.parametrize("name", ["planar2_elastic_complete", "planar2_vsa_complete"])
 def test_continuous_closed_loop_tracks_exactly(name):
-    """RK4 at 0.2 ms on the extended dynamics with w = controller(x_e, reference jets) evaluated at
+    """RK4 at 0.2 ms on the extended dynamics with w = controller_continuous(x_e, reference jets) at
     every stage (no sample-and-hold): the error from 1e-2 rad (and 5 N m/rad of stiffness) decays like
     the chosen poles, below 1e-8 (relative 1e-8 for k) after 0.95 s, while the references move."""
     model = built(ROOT / "models" / f"{name}.yaml")
     experiment, n = model.spec.experiment, model.spec.n
-    dynamics, controller, psi_inv = (model.function(name) for name in ("dynamics", "controller", "psi_inv"))
+    dynamics, controller, psi_inv = (model.function(name) for name in ("dynamics", "controller_continuous", "psi_inv"))
     p = np.array(model.parameter_defaults)
     degrees = dict(model.chains)
     signals = {"q": experiment.q} | ({"k": experiment.stiffness} if "k" in degrees else {})

@@ -56,7 +56,7 @@ def _x(sampler, n, k=None, deflection=None):
     return x
 
 
-@pytest.mark.parametrize("function", ["linearizing_control", "controller"])
+@pytest.mark.parametrize("function", ["linearizing_control", "controller", "controller_continuous"])
 @pytest.mark.parametrize("k, deflection, status", [
     (0.0, None, "nonpositive_stiffness"), (-5.0, None, "nonpositive_stiffness"),
     (100.0, 0.5, "singular_decoupling"), (100.0, 0.5 + 1e-13, "singular_decoupling"),
@@ -77,7 +77,23 @@ def test_vsa_guards(vsa, function, k, deflection, status):
     assert code == 0 and not _untouched(outputs)
 
 
-@pytest.mark.parametrize("function", ["linearizing_control", "controller", "feedforward", "psi_inv", "psi",
+def test_sampled_controller_guards_the_predicted_middle_too(vsa):
+    """k = 1e-3 > 0 at the sample but k + (T/2) k̇ < 0 at the middle of the hold (T = 1 ms, k̇ = −10/s):
+    controller_continuous evaluates, the sampled `controller` (which divides by k there) refuses."""
+    model, library = vsa
+    n = model.spec.n
+    sampler = Sampler(model.spec, seed=45)
+    generated = next(g for g in model.functions if g.name == "controller")
+    args = [sampler.value(name, r * c) for name, r, c in generated.inputs]
+    args[0] = _x(sampler, n, k=np.array([1e-3, 150.0]), deflection=np.array([0.01, 0.02]))
+    args[0][5 * n:6 * n] = [-10.0, 0.0]
+    assert library.call_flat("controller_continuous", *args)[0] == 0
+    code, outputs = library.call_flat("controller", *args)
+    assert code == GUARD_STATUSES["nonpositive_stiffness"] and _untouched(outputs)
+
+
+@pytest.mark.parametrize("function", ["linearizing_control", "controller", "controller_continuous", "feedforward",
+                                      "psi_inv", "psi",
                                       "alpha", "decoupling", "dynamics"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf], ids=["nan", "inf", "-inf"])
 def test_nonfinite_in_each_input(vsa, function, bad):

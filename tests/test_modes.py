@@ -66,7 +66,7 @@ def test_build_warns_when_the_experiment_rate_is_below_the_recommended_one(tmp_p
     path.write_text(mutate(text, "  rate: 1000\n", "  rate: 100\n"), encoding="utf-8")
     assert main(["build", str(path), "-o", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
-    assert "warning: the experiment's rate 100 Hz is below the recommended" in out
+    assert "warning: the control rate 100 Hz is below the recommended" in out and "compensates the hold" in out
     assert main(["build", str(ROOT / "models" / "planar2_elastic.yaml"), "-o", str(tmp_path / "ok")]) == 0
     assert "warning" not in capsys.readouterr().out
 
@@ -76,3 +76,44 @@ def test_control_rate_must_be_a_positive_rate(tmp_path, capsys):
     text = (ROOT / "models" / "panda_elastic.yaml").read_text(encoding="utf-8")
     run_bad(tmp_path, capsys, mutate(text, "  rate: 1000                     # Hz", "  rate: 0                     # Hz"),
             field="control.rate", contains=("rate must be in (0, 1e6] Hz",))
+
+
+def _planar(tmp_path, name: str, old: str = "", new: str = "", drop_experiment: bool = False):
+    text = (ROOT / "models" / "planar2_elastic.yaml").read_text(encoding="utf-8")
+    if old:
+        text = mutate(text, old, new)
+    if drop_experiment:
+        text = text[:text.index("\nexperiment:")] + "\n"
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text.replace("name: planar2_elastic", f"name: {name}"), encoding="utf-8")
+    return path
+
+
+def test_the_control_rate_comes_from_control_rate_else_the_experiment(tmp_path):
+    """planar2_elastic declares no control.rate: its experiment's 1000 Hz is the control rate, so
+    `controller` is the sampled law and the manifest says so; control.rate wins over the experiment's;
+    with neither, the model has only the continuous `controller`."""
+    manifest = json.loads((ROOT / "generated" / "planar2_elastic" / "manifest.json").read_text())
+    assert manifest["controller"] == "sampled" and manifest["control_rate_hz"] == 1000.0
+    names = [f["name"] for f in manifest["functions"]]
+    assert names.index("controller") + 1 == names.index("controller_continuous")
+    assert "T = 1/1000 s" in manifest["functions"][names.index("controller")]["equation"]
+    declared = built(_planar(tmp_path, "declared", "control:\n", "control:\n  rate: 4000\n"))
+    assert declared.spec.control_rate == 4000.0 and declared.has("controller_continuous")
+    bare = built(_planar(tmp_path, "bare", drop_experiment=True))
+    assert bare.spec.control_rate is None and bare.has("controller") and not bare.has("controller_continuous")
+
+
+def test_simulate_rebuilds_the_sampled_law_for_the_run_rate(tmp_path, capsys):
+    """control.rate 4000 with the experiment at 1 kHz: the run uses the law for 1 kHz (and --rate on a
+    model without any rate builds one); `--continuous` reports the continuous law."""
+    declared = _planar(tmp_path, "declared", "control:\n", "control:\n  rate: 4000\n")
+    bare = _planar(tmp_path, "bare", drop_experiment=True)
+    for path, extra, law in ((declared, [], "sampled"), (declared, ["--continuous"], "continuous"),
+                             (bare, ["--rate", "1000"], "sampled"), (bare, [], "continuous")):
+        main(["simulate", str(path), "-o", str(tmp_path / "out"), "--duration", "0.3", "--quiet", "--no-plots",
+              "--json"] + extra)
+        out, err = capsys.readouterr()
+        report = json.loads(out)
+        assert report["controller"] == law and report["rate"] == 1000.0 and not report["diverged"], (path, extra)
+        assert ("no control rate" in err) == (path == bare and not extra), err

@@ -189,7 +189,7 @@ def test_simulate_needs_references_for_declared_outputs(tmp_path, capsys):
     """Without an experiment a declared-output model has no reference to track: exit 2 and one line;
     with `--experiment FILE` the references are read for its outputs, and `--initial-error` takes
     an output's name and size."""
-    text = TIP[:TIP.index("# `vsagen simulate` default")]
+    text = TIP[:TIP.index("# `vsagen simulate` default")].replace("control:\n", "control:\n  rate: 1000\n")
     path = tmp_path / "tip.yaml"
     path.write_text(text, encoding="utf-8")
     assert main(["simulate", str(path), "-o", str(tmp_path / "out"), "--quiet"]) == 2

@@ -26,6 +26,7 @@ import pytest
 from conftest import ROOT, built
 from vsagen.cli import main
 from vsagen.emit.codegen import render
+from vsagen.families.sampled import continuous_only
 from vsagen.spec.experiment import Load
 from vsagen.tools import simulate
 
@@ -80,11 +81,20 @@ def test_planar2_vsa_default_experiment_converges(workdir, tmp_path):
 
 
 def test_sampling_error_is_first_order_in_the_period(workdir):
-    model = built(MODELS["planar2_vsa"])
+    """The continuous law under a zero-order hold: halving the period halves the error."""
+    model = continuous_only(built(MODELS["planar2_vsa"]))
+    (workdir / "continuous").mkdir()
+    lib = simulate.compile_library(render(model), workdir / "continuous")
     short = model.spec.experiment.with_options(duration=2.5)
-    slow = simulate.run(model, short, library("planar2_vsa", workdir)).metrics()["position_max"]
-    fast = simulate.run(model, short.with_options(rate=2000.0), library("planar2_vsa", workdir)).metrics()["position_max"]
+    slow = simulate.run(model, short, lib).metrics()["position_max"]
+    fast = simulate.run(model, short.with_options(rate=2000.0), lib).metrics()["position_max"]
     assert fast < slow / 1.6, (slow, fast)
+
+
+def test_the_loop_refuses_a_sampled_law_built_for_another_rate(workdir):
+    model = built(MODELS["planar2_vsa"])
+    with pytest.raises(ValueError, match="built for 1000 Hz"):
+        simulate.run(model, model.spec.experiment.with_options(rate=2000.0), library("planar2_vsa", workdir))
 
 
 def test_mass_mismatch_grows_the_error_but_it_stays_bounded(workdir):
@@ -124,11 +134,11 @@ def test_noise_is_seeded(workdir):
 
 @pytest.mark.parametrize("name", CONTROLLED)
 def test_every_shipped_controller_converges(name, workdir):
-    """Each model's own experiment (the Panda shortened) meets its `expect` bounds."""
+    """Each model's own experiment (the 6- and 7-joint arms' shortened) meets its `expect` bounds."""
     model = built(MODELS[name])
     experiment = model.spec.experiment
     assert experiment is not None and experiment.expect, f"{name} ships no experiment with expected bounds"
-    if name.startswith("panda"):
+    if model.spec.n >= 6:
         experiment = experiment.with_options(duration=PANDA_DURATION, transient=0.15)
     result = simulate.run(model, experiment, library(name, workdir))
     assert result.failures() == [], (name, result.failures(), result.metrics())
@@ -227,10 +237,10 @@ def test_simulate_json_is_one_object_on_stdout(tmp_path, capsys, name, keys):
 
 
 def test_rate_sweep_prints_one_row_per_rate(tmp_path, capsys):
-    """`--rate 500,1000,2000`: one run per rate, a row each; the zero-order-hold error is first order in
-    the period (halves when the rate doubles, within 20 %)."""
+    """`--rate 500,1000,2000 --continuous`: one run per rate, a row each; the zero-order-hold error of
+    the continuous law is first order in the period (halves when the rate doubles, within 20 %)."""
     code = main(["simulate", str(MODELS["planar2_elastic"]), "-o", str(tmp_path), "--duration", "2", "--quiet",
-                 "--rate", "500,1000,2000", "--json"])
+                 "--rate", "500,1000,2000", "--json", "--continuous"])
     out, err = capsys.readouterr()
     runs = json.loads(out)["runs"]
     assert [r["rate"] for r in runs] == [500.0, 1000.0, 2000.0] and code == 1  # 500 Hz misses the bound
@@ -240,24 +250,29 @@ def test_rate_sweep_prints_one_row_per_rate(tmp_path, capsys):
     assert sum(1 for line in err.splitlines() if line.strip().split(" ")[0] in ("500", "1000", "2000")) == 3
 
 
-def test_sampled_controller_tracks_the_panda_at_1khz(tmp_path, capsys):
-    """panda_elastic at 1 kHz (control.rate): controller_sampled within 1e-3 rad after the transient,
-    the continuous controller (--continuous) at least five times worse (7.1e-3 over the full run)."""
+@pytest.mark.parametrize("name", ["panda_elastic", "panda_vsa", "ur5_elastic"])
+def test_sampled_controller_tracks_the_arms_at_1khz(tmp_path, capsys, name):
+    """The shipped elastic and VSA arms at 1 kHz: the sampled `controller` within 1e-3 rad after the
+    transient on every joint, controller_continuous (--continuous) at least five times worse (over the
+    full runs: 1.2e-4 vs 7.1e-3 rad on panda_elastic, 1.3e-4 vs 6.8e-3 on panda_vsa, 1.2e-5 vs 1.2e-3
+    on ur5_elastic)."""
     errors = {}
     for extra in ([], ["--continuous"]):
-        main(["simulate", str(MODELS["panda_elastic"]), "-o", str(tmp_path), "--duration", "0.9", "--transient", "0.5",
-              "--quiet", "--no-plots", "--json"] + extra)
-        errors[bool(extra)] = max(json.loads(capsys.readouterr().out)["position_error_max"])
+        code = main(["simulate", str(MODELS[name]), "-o", str(tmp_path), "--duration", "0.9", "--transient", "0.5",
+                     "--quiet", "--no-plots", "--json"] + extra)
+        report = json.loads(capsys.readouterr().out)
+        assert report["rate"] == 1000 and report["controller"] == ("continuous" if extra else "sampled")
+        errors[bool(extra)] = max(report["position_error_max"])
+        assert extra or code == 0, report["failures"]
     assert errors[False] <= 1e-3 and errors[True] > 5 * errors[False], errors
 
 
 def test_sampled_controller_is_rebuilt_for_each_rate_of_a_sweep(tmp_path, capsys):
-    """planar2_elastic with control.rate 1000: a sweep builds controller_sampled for each rate; at 500
-    and 1000 Hz it is 68x and 95x better than the continuous law, and its error falls faster than first
-    order in the period (measured 6.1e-5 -> 2.2e-5, a factor 2.8 per halving; the continuous law 2.0)."""
-    text = MODELS["planar2_elastic"].read_text(encoding="utf-8")
-    path = tmp_path / "sampled.yaml"
-    path.write_text(text.replace("control:\n", "control:\n  rate: 1000\n", 1), encoding="utf-8")
+    """planar2_elastic (control rate: the experiment's 1000 Hz, no control.rate): a sweep builds the
+    sampled law for each rate; at 500 and 1000 Hz it is 68x and 95x better than the continuous law, and
+    its error falls faster than first order in the period (measured 6.1e-5 -> 2.2e-5, a factor 2.8 per
+    halving; the continuous law 2.0)."""
+    path = MODELS["planar2_elastic"]
     reports = {}
     for extra in ([], ["--continuous"]):
         main(["simulate", str(path), "-o", str(tmp_path / "out"), "--duration", "2", "--quiet", "--rate", "500,1000",

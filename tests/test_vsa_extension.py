@@ -43,13 +43,15 @@ def test_the_hand_written_functions_are_all_still_there():
 
 @pytest.mark.parametrize("function", COMMON)
 def test_function_agrees_with_the_hand_written_extension(hand, function):
+    """The hand-written `controller` was the continuous law: today's `controller_continuous`."""
     model = built(MODEL)
-    generated = next(g for g in model.functions if g.name == function)
+    ours = "controller_continuous" if function == "controller" else function
+    generated = next(g for g in model.functions if g.name == ours)
     new, sampler = committed_library("planar2_vsa"), Sampler(model.spec, seed=3)
     worst = 0.0
     for _ in range(SAMPLES):
         args = arguments(model, generated, sampler)
-        for a, b in zip(hand.call(function, *args), new.call(function, *args)):
+        for a, b in zip(hand.call(function, *args), new.call(ours, *args)):
             worst = max(worst, relative_error(b, a))
     assert worst <= TOLERANCE, f"{function}: {worst:.3e}"
 

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
 static int link1_elastic_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int link1_elastic_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real link1_elastic_zeros[4] = {0};
 #endif
@@ -659,7 +659,7 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i) {
 }
 #endif /* link1_elastic_feedforward */
 
-/* ---- controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
+/* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
 static const casadi_int link1_elastic_controller_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_controller_sp_in1[3] = {1, 1, 1};
@@ -670,6 +670,210 @@ static const casadi_int link1_elastic_controller_sp_in5[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_sp_out0[3] = {1, 1, 1};
 
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : link1_elastic_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : link1_elastic_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  w[0] = 0.0005 * x2[0];
+  w[0] = x1[0] + w[0];
+  w[1] = 1.25e-07 * x3[0];
+  w[0] = w[0] + w[1];
+  w[1] = 2.0833333333333336e-11 * x4[0];
+  w[0] = w[0] + w[1];
+  w[1] = 2.604166666666667e-15 * x5[0];
+  w[0] = w[0] + w[1];
+  w[1] = 0.0005 * x0[1];
+  w[1] = x0[0] + w[1];
+  w[0] = w[0] - w[1];
+  w[0] = 130000.0 * w[0];
+  w[2] = 0.0005 * x3[0];
+  w[2] = x2[0] + w[2];
+  w[3] = 1.25e-07 * x4[0];
+  w[2] = w[2] + w[3];
+  w[3] = 2.0833333333333336e-11 * x5[0];
+  w[2] = w[2] + w[3];
+  w[3] = x0[2] - x0[0];
+  w[3] = 31.0 * w[3];
+  w[4] = sin(x0[0]);
+  w[5] = 0.8 * w[4];
+  w[5] = w[3] - w[5];
+  w[5] = w[5] / 0.031;
+  w[6] = 0.0005 * w[5];
+  w[6] = x0[1] + w[6];
+  w[2] = w[2] - w[6];
+  w[2] = 25000.0 * w[2];
+  w[0] = w[0] + w[2];
+  w[2] = 0.0005 * x4[0];
+  w[2] = x3[0] + w[2];
+  w[7] = 1.25e-07 * x5[0];
+  w[2] = w[2] + w[7];
+  w[7] = 0.0005 * x0[3];
+  w[7] = x0[2] + w[7];
+  w[7] = w[7] - w[1];
+  w[7] = 31.0 * w[7];
+  w[8] = sin(w[1]);
+  w[9] = 0.8 * w[8];
+  w[9] = w[7] - w[9];
+  w[9] = w[9] / 0.031;
+  w[2] = w[2] - w[9];
+  w[2] = 1925.0 * w[2];
+  w[0] = w[0] + w[2];
+  w[2] = 0.0005 * x5[0];
+  w[2] = x4[0] + w[2];
+  w[10] = x1[0] - x0[0];
+  w[10] = 130000.0 * w[10];
+  w[11] = x2[0] - x0[1];
+  w[11] = 25000.0 * w[11];
+  w[10] = w[10] + w[11];
+  w[11] = x3[0] - w[5];
+  w[11] = 1925.0 * w[11];
+  w[10] = w[10] + w[11];
+  w[11] = x0[3] - x0[1];
+  w[11] = 31.0 * w[11];
+  w[12] = cos(x0[0]);
+  w[13] = w[12] * x0[1];
+  w[13] = 0.8 * w[13];
+  w[11] = w[11] - w[13];
+  w[11] = w[11] / 0.031;
+  w[11] = x4[0] - w[11];
+  w[11] = 70.0 * w[11];
+  w[10] = w[10] + w[11];
+  w[10] = x5[0] + w[10];
+  w[3] = w[3] / 0.004;
+  w[11] = w[3] + w[5];
+  w[11] = 31.0 * w[11];
+  w[5] = w[12] * w[5];
+  w[4] = w[4] * x0[1];
+  w[4] = x0[1] * w[4];
+  w[4] = w[5] - w[4];
+  w[4] = 0.8 * w[4];
+  w[4] = w[11] + w[4];
+  w[4] = w[4] / 0.031;
+  w[4] = w[10] + w[4];
+  w[4] = 0.000124 * w[4];
+  w[4] = w[4] / 31.0;
+  w[4] = 250.0 * w[4];
+  w[3] = w[4] - w[3];
+  w[3] = 0.0005 * w[3];
+  w[3] = x0[3] + w[3];
+  w[3] = w[3] - w[6];
+  w[3] = 31.0 * w[3];
+  w[1] = cos(w[1]);
+  w[4] = w[1] * w[6];
+  w[4] = 0.8 * w[4];
+  w[3] = w[3] - w[4];
+  w[3] = w[3] / 0.031;
+  w[2] = w[2] - w[3];
+  w[2] = 70.0 * w[2];
+  w[0] = w[0] + w[2];
+  w[0] = x5[0] + w[0];
+  w[2] = w[7] / 0.004;
+  w[2] = w[2] + w[9];
+  w[2] = 31.0 * w[2];
+  w[1] = w[1] * w[9];
+  w[3] = w[8] * w[6];
+  w[3] = w[6] * w[3];
+  w[1] = w[1] - w[3];
+  w[1] = 0.8 * w[1];
+  w[1] = w[2] + w[1];
+  w[1] = w[1] / 0.031;
+  w[0] = w[0] + w[1];
+  w[0] = 0.000124 * w[0];
+  w[0] = w[0] / 31.0;
+  if (r0) r0[0] = w[0];
+  return 0;
+}
+
+int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]) {
+  const casadi_real* arg[6];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(q_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(dq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(ddq_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(q3_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(q4_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 14;
+  link1_elastic_controller(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 14, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) tau[i] = work[14 + i];
+  return LINK1_ELASTIC_OK;
+}
+
+int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 14;
+  return 0;
+}
+
+casadi_int link1_elastic_controller_n_in(void) { return 6; }
+
+casadi_int link1_elastic_controller_n_out(void) { return 1; }
+
+const char* link1_elastic_controller_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* link1_elastic_controller_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_controller_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_controller_sp_in0;
+    case 1: return link1_elastic_controller_sp_in1;
+    case 2: return link1_elastic_controller_sp_in2;
+    case 3: return link1_elastic_controller_sp_in3;
+    case 4: return link1_elastic_controller_sp_in4;
+    case 5: return link1_elastic_controller_sp_in5;
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_controller_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* link1_elastic_controller */
+
+/* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
+static const casadi_int link1_elastic_controller_continuous_sp_in0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in1[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in2[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in3[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in4[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in5[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_out0[3] = {1, 1, 1};
+
+int link1_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
   const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
   const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
@@ -720,7 +924,7 @@ int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_
   return 0;
 }
 
-int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]) {
+int link1_elastic_controller_continuous_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
@@ -738,13 +942,13 @@ int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[
   arg[4] = q3_d;
   arg[5] = q4_d;
   res[0] = work + 7;
-  link1_elastic_controller(arg, res, 0, work, 0);
+  link1_elastic_controller_continuous(arg, res, 0, work, 0);
   if (!link1_elastic_all_finite(work + 7, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 1; ++i) tau[i] = work[7 + i];
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -752,11 +956,11 @@ int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int link1_elastic_controller_n_in(void) { return 6; }
+casadi_int link1_elastic_controller_continuous_n_in(void) { return 6; }
 
-casadi_int link1_elastic_controller_n_out(void) { return 1; }
+casadi_int link1_elastic_controller_continuous_n_out(void) { return 1; }
 
-const char* link1_elastic_controller_name_in(casadi_int i) {
+const char* link1_elastic_controller_continuous_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -768,29 +972,29 @@ const char* link1_elastic_controller_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_controller_name_out(casadi_int i) {
+const char* link1_elastic_controller_continuous_name_out(casadi_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_controller_sparsity_in(casadi_int i) {
+const casadi_int* link1_elastic_controller_continuous_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return link1_elastic_controller_sp_in0;
-    case 1: return link1_elastic_controller_sp_in1;
-    case 2: return link1_elastic_controller_sp_in2;
-    case 3: return link1_elastic_controller_sp_in3;
-    case 4: return link1_elastic_controller_sp_in4;
-    case 5: return link1_elastic_controller_sp_in5;
+    case 0: return link1_elastic_controller_continuous_sp_in0;
+    case 1: return link1_elastic_controller_continuous_sp_in1;
+    case 2: return link1_elastic_controller_continuous_sp_in2;
+    case 3: return link1_elastic_controller_continuous_sp_in3;
+    case 4: return link1_elastic_controller_continuous_sp_in4;
+    case 5: return link1_elastic_controller_continuous_sp_in5;
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i) {
+const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return link1_elastic_controller_sp_out0;
+    case 0: return link1_elastic_controller_continuous_sp_out0;
     default: return 0;
   }
 }
-#endif /* link1_elastic_controller */
+#endif /* link1_elastic_controller_continuous */

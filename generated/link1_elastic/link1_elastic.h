@@ -68,7 +68,7 @@ extern "C" {
 #define LINK1_ELASTIC_Z_DQ 1
 #define LINK1_ELASTIC_Z_DDQ 2
 #define LINK1_ELASTIC_Z_Q3 3
-#define LINK1_ELASTIC_SZ_WORK_MAX 9
+#define LINK1_ELASTIC_SZ_WORK_MAX 15
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[4], u[1]
@@ -231,19 +231,19 @@ const char* link1_elastic_feedforward_name_out(casadi_int i);
 const casadi_int* link1_elastic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
 
-/* controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
- * operations: 57
- * work: LINK1_ELASTIC_CONTROLLER_SZ_W = 7 reals (56 bytes, ABI), LINK1_ELASTIC_CONTROLLER_SZ_WORK = 8 reals (64 bytes, flat)
- * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 528 bytes for the flat call, excluding libm
+ * operations: 130
+ * work: LINK1_ELASTIC_CONTROLLER_SZ_W = 14 reals (112 bytes, ABI), LINK1_ELASTIC_CONTROLLER_SZ_WORK = 15 reals (120 bytes, flat)
+ * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 616 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_CONTROLLER_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_SZ_RES 1
 #define LINK1_ELASTIC_CONTROLLER_SZ_IW 0
-#define LINK1_ELASTIC_CONTROLLER_SZ_W 7
-#define LINK1_ELASTIC_CONTROLLER_SZ_WORK 8
-#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 528
+#define LINK1_ELASTIC_CONTROLLER_SZ_W 14
+#define LINK1_ELASTIC_CONTROLLER_SZ_WORK 15
+#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 616
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
 int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -253,6 +253,29 @@ const char* link1_elastic_controller_name_in(casadi_int i);
 const char* link1_elastic_controller_name_out(casadi_int i);
 const casadi_int* link1_elastic_controller_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+ * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
+ * outputs: tau[1]
+ * operations: 57
+ * work: LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W = 7 reals (56 bytes, ABI), LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 8 reals (64 bytes, flat)
+ * stack: at most LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 528 bytes for the flat call, excluding libm
+ */
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 7
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 8
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 528
+int link1_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int link1_elastic_controller_continuous_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int link1_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int link1_elastic_controller_continuous_n_in(void);
+casadi_int link1_elastic_controller_continuous_n_out(void);
+const char* link1_elastic_controller_continuous_name_in(casadi_int i);
+const char* link1_elastic_controller_continuous_name_out(casadi_int i);
+const casadi_int* link1_elastic_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

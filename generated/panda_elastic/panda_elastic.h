@@ -231,19 +231,19 @@ const char* panda_elastic_feedforward_name_out(casadi_int i);
 const casadi_int* panda_elastic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_feedforward_sparsity_out(casadi_int i);
 
-/* controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 7221
- * work: PANDA_ELASTIC_CONTROLLER_SZ_W = 449 reals (3592 bytes, ABI), PANDA_ELASTIC_CONTROLLER_SZ_WORK = 456 reals (3648 bytes, flat)
- * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 6696 bytes for the flat call, excluding libm
+ * operations: 14476
+ * work: PANDA_ELASTIC_CONTROLLER_SZ_W = 715 reals (5720 bytes, ABI), PANDA_ELASTIC_CONTROLLER_SZ_WORK = 722 reals (5776 bytes, flat)
+ * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 9888 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_CONTROLLER_SZ_W 449
-#define PANDA_ELASTIC_CONTROLLER_SZ_WORK 456
-#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 6696
+#define PANDA_ELASTIC_CONTROLLER_SZ_W 715
+#define PANDA_ELASTIC_CONTROLLER_SZ_WORK 722
+#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 9888
 int panda_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_SZ_WORK]);
 int panda_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -253,6 +253,29 @@ const char* panda_elastic_controller_name_in(casadi_int i);
 const char* panda_elastic_controller_name_out(casadi_int i);
 const casadi_int* panda_elastic_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: tau[7]
+ * operations: 7221
+ * work: PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W = 449 reals (3592 bytes, ABI), PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 456 reals (3648 bytes, flat)
+ * stack: at most PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 6696 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 449
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 456
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 6696
+int panda_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_controller_continuous_n_in(void);
+casadi_int panda_elastic_controller_continuous_n_out(void);
+const char* panda_elastic_controller_continuous_name_in(casadi_int i);
+const char* panda_elastic_controller_continuous_name_out(casadi_int i);
+const casadi_int* panda_elastic_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_controller_continuous_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]
@@ -299,29 +322,6 @@ const char* panda_elastic_jacobian_name_in(casadi_int i);
 const char* panda_elastic_jacobian_name_out(casadi_int i);
 const casadi_int* panda_elastic_jacobian_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_jacobian_sparsity_out(casadi_int i);
-
-/* controller_sampled: u = controller(x + T/2 dynamics(x, controller(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
- * outputs: tau[7]
- * operations: 14476
- * work: PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_W = 715 reals (5720 bytes, ABI), PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_WORK = 722 reals (5776 bytes, flat)
- * stack: at most PANDA_ELASTIC_CONTROLLER_SAMPLED_STACK_BOUND = 9888 bytes for the flat call, excluding libm
- */
-#define PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_ARG 6
-#define PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_RES 1
-#define PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_IW 0
-#define PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_W 715
-#define PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_WORK 722
-#define PANDA_ELASTIC_CONTROLLER_SAMPLED_STACK_BOUND 9888
-int panda_elastic_controller_sampled(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_controller_sampled_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_SAMPLED_SZ_WORK]);
-int panda_elastic_controller_sampled_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_controller_sampled_n_in(void);
-casadi_int panda_elastic_controller_sampled_n_out(void);
-const char* panda_elastic_controller_sampled_name_in(casadi_int i);
-const char* panda_elastic_controller_sampled_name_out(casadi_int i);
-const casadi_int* panda_elastic_controller_sampled_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_controller_sampled_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

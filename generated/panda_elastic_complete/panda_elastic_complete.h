@@ -68,7 +68,7 @@ extern "C" {
 #define PANDA_ELASTIC_COMPLETE_Z_DQ 7
 #define PANDA_ELASTIC_COMPLETE_Z_DDQ 14
 #define PANDA_ELASTIC_COMPLETE_Z_Q3 21
-#define PANDA_ELASTIC_COMPLETE_SZ_WORK_MAX 456
+#define PANDA_ELASTIC_COMPLETE_SZ_WORK_MAX 722
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[28], u[7]
@@ -231,19 +231,19 @@ const char* panda_elastic_complete_feedforward_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_feedforward_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_feedforward_sparsity_out(casadi_int i);
 
-/* controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 7221
- * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 449 reals (3592 bytes, ABI), PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 456 reals (3648 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 6696 bytes for the flat call, excluding libm
+ * operations: 14476
+ * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 715 reals (5720 bytes, ABI), PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 722 reals (5776 bytes, flat)
+ * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 9888 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_W 449
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 456
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 6696
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_W 715
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 722
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 9888
 int panda_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int panda_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -253,6 +253,29 @@ const char* panda_elastic_complete_controller_name_in(casadi_int i);
 const char* panda_elastic_complete_controller_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: tau[7]
+ * operations: 7221
+ * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 449 reals (3592 bytes, ABI), PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 456 reals (3648 bytes, flat)
+ * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 6696 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 6
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 449
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 456
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 6696
+int panda_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_complete_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_complete_controller_continuous_n_in(void);
+casadi_int panda_elastic_complete_controller_continuous_n_out(void);
+const char* panda_elastic_complete_controller_continuous_name_in(casadi_int i);
+const char* panda_elastic_complete_controller_continuous_name_out(casadi_int i);
+const casadi_int* panda_elastic_complete_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_complete_controller_continuous_sparsity_out(casadi_int i);
 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
  * inputs: x_plant[28], u_plant[7]

@@ -73,7 +73,7 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_Z_DJOINTS 16
 #define PANDA_ELASTIC_TASK_Z_DDJOINTS 20
 #define PANDA_ELASTIC_TASK_Z_JOINTS3 24
-#define PANDA_ELASTIC_TASK_SZ_WORK_MAX 672
+#define PANDA_ELASTIC_TASK_SZ_WORK_MAX 838
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[28], u[7]
@@ -236,19 +236,19 @@ const char* panda_elastic_task_feedforward_name_out(casadi_int i);
 const casadi_int* panda_elastic_task_feedforward_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
 
-/* controller: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 10303
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_W = 510 reals (4080 bytes, ABI), PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 517 reals (4136 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7512 bytes for the flat call, excluding libm
+ * operations: 20637
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_W = 831 reals (6648 bytes, ABI), PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 838 reals (6704 bytes, flat)
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 11360 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 510
-#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 517
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7512
+#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 831
+#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 838
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 11360
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -258,6 +258,29 @@ const char* panda_elastic_task_controller_name_in(casadi_int i);
 const char* panda_elastic_task_controller_name_out(casadi_int i);
 const casadi_int* panda_elastic_task_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
+ * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
+ * outputs: tau[7]
+ * operations: 10303
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W = 510 reals (4080 bytes, ABI), PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 517 reals (4136 bytes, flat)
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 7512 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 510
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 517
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 7512
+int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_task_controller_continuous_n_in(void);
+casadi_int panda_elastic_task_controller_continuous_n_out(void);
+const char* panda_elastic_task_controller_continuous_name_in(casadi_int i);
+const char* panda_elastic_task_controller_continuous_name_out(casadi_int i);
+const casadi_int* panda_elastic_task_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_task_controller_continuous_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]

@@ -77,7 +77,7 @@ extern "C" {
 #define PANDA_MIXED_XI_DTAU_R 3
 #define PANDA_MIXED_W_TAU 0
 #define PANDA_MIXED_W_DDTAU_R 4
-#define PANDA_MIXED_SZ_WORK_MAX 453
+#define PANDA_MIXED_SZ_WORK_MAX 716
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[28], u[7]
@@ -240,19 +240,19 @@ const char* panda_mixed_feedforward_name_out(casadi_int i);
 const casadi_int* panda_mixed_feedforward_sparsity_in(casadi_int i);
 const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
 
-/* controller: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
- * operations: 7183
- * work: PANDA_MIXED_CONTROLLER_SZ_W = 446 reals (3568 bytes, ABI), PANDA_MIXED_CONTROLLER_SZ_WORK = 453 reals (3624 bytes, flat)
- * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6664 bytes for the flat call, excluding libm
+ * operations: 14395
+ * work: PANDA_MIXED_CONTROLLER_SZ_W = 709 reals (5672 bytes, ABI), PANDA_MIXED_CONTROLLER_SZ_WORK = 716 reals (5728 bytes, flat)
+ * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 9816 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_SZ_IW 0
-#define PANDA_MIXED_CONTROLLER_SZ_W 446
-#define PANDA_MIXED_CONTROLLER_SZ_WORK 453
-#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6664
+#define PANDA_MIXED_CONTROLLER_SZ_W 709
+#define PANDA_MIXED_CONTROLLER_SZ_WORK 716
+#define PANDA_MIXED_CONTROLLER_STACK_BOUND 9816
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,6 +262,29 @@ const char* panda_mixed_controller_name_in(casadi_int i);
 const char* panda_mixed_controller_name_out(casadi_int i);
 const casadi_int* panda_mixed_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: u[7]
+ * operations: 7183
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W = 446 reals (3568 bytes, ABI), PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 453 reals (3624 bytes, flat)
+ * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6664 bytes for the flat call, excluding libm
+ */
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 446
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 453
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6664
+int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_mixed_controller_continuous_n_in(void);
+casadi_int panda_mixed_controller_continuous_n_out(void);
+const char* panda_mixed_controller_continuous_name_in(casadi_int i);
+const char* panda_mixed_controller_continuous_name_out(casadi_int i);
+const casadi_int* panda_mixed_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* panda_mixed_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[28], w[7]

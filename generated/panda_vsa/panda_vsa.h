@@ -80,7 +80,7 @@ extern "C" {
 #define PANDA_VSA_XI_DK 7
 #define PANDA_VSA_W_TAU 0
 #define PANDA_VSA_W_U_K 7
-#define PANDA_VSA_SZ_WORK_MAX 470
+#define PANDA_VSA_SZ_WORK_MAX 760
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = u_k (extension)
  * inputs: x[42], u[14]
@@ -243,19 +243,19 @@ const char* panda_vsa_feedforward_name_out(casadi_int i);
 const casadi_int* panda_vsa_feedforward_sparsity_in(casadi_int i);
 const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
 
-/* controller: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 7360
- * work: PANDA_VSA_CONTROLLER_SZ_W = 456 reals (3648 bytes, ABI), PANDA_VSA_CONTROLLER_SZ_WORK = 470 reals (3760 bytes, flat)
- * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 7392 bytes for the flat call, excluding libm
+ * operations: 14787
+ * work: PANDA_VSA_CONTROLLER_SZ_W = 746 reals (5968 bytes, ABI), PANDA_VSA_CONTROLLER_SZ_WORK = 760 reals (6080 bytes, flat)
+ * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 10872 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
-#define PANDA_VSA_CONTROLLER_SZ_W 456
-#define PANDA_VSA_CONTROLLER_SZ_WORK 470
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 7392
+#define PANDA_VSA_CONTROLLER_SZ_W 746
+#define PANDA_VSA_CONTROLLER_SZ_WORK 760
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 10872
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,6 +265,29 @@ const char* panda_vsa_controller_name_in(casadi_int i);
 const char* panda_vsa_controller_name_out(casadi_int i);
 const casadi_int* panda_vsa_controller_sparsity_in(casadi_int i);
 const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
+ * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
+ * outputs: u[14]
+ * operations: 7360
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W = 456 reals (3648 bytes, ABI), PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 470 reals (3760 bytes, flat)
+ * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 7392 bytes for the flat call, excluding libm
+ */
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 456
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 470
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 7392
+int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_vsa_controller_continuous_n_in(void);
+casadi_int panda_vsa_controller_continuous_n_out(void);
+const char* panda_vsa_controller_continuous_name_in(casadi_int i);
+const char* panda_vsa_controller_continuous_name_out(casadi_int i);
+const casadi_int* panda_vsa_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* panda_vsa_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[42], w[14]

@@ -74,7 +74,7 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_Z_Q3 6
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_Z_SIGMA 8
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_Z_DSIGMA 10
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_SZ_WORK_MAX 86
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_SZ_WORK_MAX 128
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], p[1]
@@ -237,19 +237,19 @@ const char* planar2_antagonistic_quadratic_linearizing_control_name_out(casadi_i
 const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_out(casadi_int i);
 
-/* controller: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
  * outputs: u[4]
- * operations: 593
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 86 reals (688 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * operations: 1209
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W = 124 reals (992 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 128 reals (1024 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 2320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W 82
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK 86
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND 1816
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W 124
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK 128
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND 2320
 int planar2_antagonistic_quadratic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_quadratic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -259,6 +259,29 @@ const char* planar2_antagonistic_quadratic_controller_name_in(casadi_int i);
 const char* planar2_antagonistic_quadratic_controller_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
+ * outputs: u[4]
+ * operations: 593
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK = 86 reals (688 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_ARG 10
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_W 82
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK 86
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1816
+int planar2_antagonistic_quadratic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_antagonistic_quadratic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_quadratic_controller_continuous_n_in(void);
+casadi_int planar2_antagonistic_quadratic_controller_continuous_n_out(void);
+const char* planar2_antagonistic_quadratic_controller_continuous_name_in(casadi_int i);
+const char* planar2_antagonistic_quadratic_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = M(q) dq
  * inputs: x[12], p[1]

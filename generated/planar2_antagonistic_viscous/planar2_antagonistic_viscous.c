@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
 static int planar2_antagonistic_viscous_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_antagonistic_viscous_all_finite(const casadi_real* v, int n) 
 }
 #endif
 
-#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_antagonistic_viscous_zeros[12] = {0};
 #endif
@@ -1755,7 +1755,7 @@ const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(
 }
 #endif /* planar2_antagonistic_viscous_linearizing_control */
 
-/* ---- controller: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x)) */
+/* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER)
 static const casadi_int planar2_antagonistic_viscous_controller_sp_in0[3] = {12, 1, 1};
 static const casadi_int planar2_antagonistic_viscous_controller_sp_in1[3] = {2, 1, 1};
@@ -1769,6 +1769,1020 @@ static const casadi_int planar2_antagonistic_viscous_controller_sp_in8[3] = {1, 
 static const casadi_int planar2_antagonistic_viscous_controller_sp_out0[3] = {4, 1, 1};
 
 int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x6 = arg[6] ? arg[6] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x7 = arg[7] ? arg[7] : planar2_antagonistic_viscous_zeros;
+  const casadi_real* x8 = arg[8] ? arg[8] : planar2_antagonistic_viscous_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  w[0] = 0.0005 * x0[2];
+  w[0] = x0[0] + w[0];
+  w[1] = 0.0005 * x0[6];
+  w[1] = x0[4] + w[1];
+  w[1] = w[0] - w[1];
+  w[2] = w[1] + w[1];
+  w[3] = cosh(w[2]);
+  w[4] = 10.0 * w[3];
+  w[5] = 0.0005 * x0[10];
+  w[5] = x0[8] + w[5];
+  w[5] = exp(w[5]);
+  w[6] = 100.0 * w[5];
+  w[6] = w[4] * w[6];
+  w[7] = 0.0005 * x2[0];
+  w[7] = x1[0] + w[7];
+  w[8] = 1.25e-07 * x3[0];
+  w[7] = w[7] + w[8];
+  w[8] = 2.0833333333333336e-11 * x4[0];
+  w[7] = w[7] + w[8];
+  w[7] = w[7] - w[0];
+  w[7] = 15625.0 * w[7];
+  w[8] = 0.0005 * x3[0];
+  w[8] = x2[0] + w[8];
+  w[9] = 1.25e-07 * x4[0];
+  w[8] = w[8] + w[9];
+  w[9] = exp(x0[8]);
+  w[10] = x0[0] - x0[4];
+  w[11] = w[10] + w[10];
+  w[12] = sinh(w[11]);
+  w[13] = 5.0 * w[12];
+  w[14] = w[9] * w[13];
+  w[15] = x0[2] - x0[6];
+  w[16] = 0.5 * w[15];
+  w[14] = w[14] + w[16];
+  w[16] = 0.1 * x0[2];
+  w[14] = w[14] + w[16];
+  w[16] = cos(x0[1]);
+  w[17] = (-0.5) * w[16];
+  w[18] = w[17] * x0[2];
+  w[19] = sin(x0[1]);
+  w[20] = (-0.5) * w[19];
+  w[21] = w[20] * x0[2];
+  w[22] = x8[0] * w[21];
+  w[23] = w[18] * w[22];
+  w[24] = 0.2 * x8[0];
+  w[25] = x0[2] + x0[3];
+  w[26] = w[24] * w[25];
+  w[27] = x8[0] * w[18];
+  w[26] = w[26] - w[27];
+  w[27] = w[21] * w[26];
+  w[23] = w[23] + w[27];
+  w[27] = exp(x0[9]);
+  w[28] = x0[1] - x0[5];
+  w[29] = w[28] + w[28];
+  w[30] = sinh(w[29]);
+  w[31] = 5.0 * w[30];
+  w[32] = w[27] * w[31];
+  w[33] = x0[3] - x0[7];
+  w[34] = 0.4 * w[33];
+  w[32] = w[32] + w[34];
+  w[34] = 0.1 * x0[3];
+  w[32] = w[32] + w[34];
+  w[32] = w[23] - w[32];
+  w[23] = w[32] - w[23];
+  w[34] = w[25] * w[26];
+  w[35] = w[18] * x0[3];
+  w[35] = x8[0] * w[35];
+  w[34] = w[34] + w[35];
+  w[35] = w[20] * w[34];
+  w[23] = w[23] + w[35];
+  w[35] = w[24] * w[24];
+  w[36] = 0.04000000000000001 * x8[0];
+  w[36] = 0.02 + w[36];
+  w[35] = w[35] / w[36];
+  w[35] = x8[0] - w[35];
+  w[37] = w[21] * x0[3];
+  w[38] = w[35] * w[37];
+  w[39] = w[25] * w[22];
+  w[38] = w[38] - w[39];
+  w[39] = w[32] / w[36];
+  w[39] = w[24] * w[39];
+  w[38] = w[38] + w[39];
+  w[39] = w[17] * w[38];
+  w[23] = w[23] - w[39];
+  w[14] = w[14] + w[23];
+  w[23] = w[19] * w[35];
+  w[39] = w[23] * w[17];
+  w[40] = w[16] * x8[0];
+  w[41] = w[40] * w[20];
+  w[39] = w[39] - w[41];
+  w[41] = sin(x0[0]);
+  w[42] = 9.81 * w[41];
+  w[43] = w[39] * w[42];
+  w[44] = w[19] * x8[0];
+  w[45] = w[44] * w[20];
+  w[46] = w[16] * w[35];
+  w[47] = w[46] * w[17];
+  w[45] = w[45] + w[47];
+  w[45] = 0.5 - w[45];
+  w[47] = cos(x0[0]);
+  w[48] = 9.81 * w[47];
+  w[49] = w[45] * w[48];
+  w[43] = w[43] + w[49];
+  w[14] = w[14] + w[43];
+  w[43] = w[36] * w[36];
+  w[43] = w[43] / w[36];
+  w[43] = w[36] - w[43];
+  w[49] = w[20] * x8[0];
+  w[50] = w[49] * w[20];
+  w[50] = w[43] + w[50];
+  w[51] = w[17] * w[35];
+  w[52] = w[51] * w[17];
+  w[50] = w[50] + w[52];
+  w[50] = 0.16666666666666666 + w[50];
+  w[14] = w[14] / w[50];
+  w[52] = 0.0005 * w[14];
+  w[52] = x0[2] - w[52];
+  w[8] = w[8] - w[52];
+  w[8] = 1875.0 * w[8];
+  w[7] = w[7] + w[8];
+  w[8] = 0.0005 * x4[0];
+  w[8] = x3[0] + w[8];
+  w[2] = sinh(w[2]);
+  w[53] = 5.0 * w[2];
+  w[54] = w[5] * w[53];
+  w[11] = cosh(w[11]);
+  w[55] = 10.0 * w[11];
+  w[56] = 100.0 * w[9];
+  w[56] = w[55] * w[56];
+  w[57] = x1[0] - x0[0];
+  w[57] = 15625.0 * w[57];
+  w[58] = x2[0] - x0[2];
+  w[58] = 1875.0 * w[58];
+  w[57] = w[57] + w[58];
+  w[58] = x3[0] + w[14];
+  w[58] = 75.0 * w[58];
+  w[57] = w[57] + w[58];
+  w[57] = x4[0] + w[57];
+  w[58] = w[9] * x0[10];
+  w[13] = w[13] * w[58];
+  w[15] = w[15] + w[15];
+  w[59] = w[11] * w[15];
+  w[60] = 5.0 * w[59];
+  w[60] = w[9] * w[60];
+  w[13] = w[13] + w[60];
+  w[10] = -w[10];
+  w[10] = w[10] + w[10];
+  w[10] = sinh(w[10]);
+  w[10] = 5.0 * w[10];
+  w[10] = w[9] * w[10];
+  w[60] = x0[6] - x0[2];
+  w[60] = 0.5 * w[60];
+  w[10] = w[10] + w[60];
+  w[10] = w[10] / 0.02;
+  w[60] = w[10] - w[14];
+  w[61] = 0.5 * w[60];
+  w[13] = w[13] + w[61];
+  w[61] = 0.1 * w[14];
+  w[13] = w[13] - w[61];
+  w[61] = w[16] * x0[3];
+  w[62] = (-0.5) * w[61];
+  w[63] = x0[2] * w[62];
+  w[64] = w[20] * w[14];
+  w[63] = w[63] - w[64];
+  w[64] = x8[0] * w[63];
+  w[65] = w[18] * w[64];
+  w[66] = w[19] * x0[3];
+  w[67] = (-0.5) * w[66];
+  w[68] = x0[2] * w[67];
+  w[69] = w[17] * w[14];
+  w[68] = w[68] + w[69];
+  w[70] = w[22] * w[68];
+  w[65] = w[65] - w[70];
+  w[70] = w[26] * w[63];
+  w[71] = w[19] * w[42];
+  w[69] = w[69] - w[71];
+  w[71] = w[16] * w[48];
+  w[69] = w[69] + w[71];
+  w[37] = w[69] + w[37];
+  w[37] = w[24] * w[37];
+  w[69] = w[36] * w[14];
+  w[37] = w[37] - w[69];
+  w[32] = w[32] - w[37];
+  w[32] = w[32] / w[36];
+  w[37] = w[32] - w[14];
+  w[69] = w[24] * w[37];
+  w[71] = x8[0] * w[68];
+  w[69] = w[69] + w[71];
+  w[71] = w[21] * w[69];
+  w[70] = w[70] + w[71];
+  w[65] = w[65] + w[70];
+  w[70] = w[27] * x0[11];
+  w[31] = w[31] * w[70];
+  w[29] = cosh(w[29]);
+  w[33] = w[33] + w[33];
+  w[71] = w[29] * w[33];
+  w[72] = 5.0 * w[71];
+  w[72] = w[27] * w[72];
+  w[31] = w[31] + w[72];
+  w[28] = -w[28];
+  w[28] = w[28] + w[28];
+  w[28] = sinh(w[28]);
+  w[28] = 5.0 * w[28];
+  w[28] = w[27] * w[28];
+  w[72] = x0[7] - x0[3];
+  w[72] = 0.4 * w[72];
+  w[28] = w[28] + w[72];
+  w[28] = w[28] / 0.016;
+  w[72] = w[32] + w[28];
+  w[73] = 0.4 * w[72];
+  w[31] = w[31] + w[73];
+  w[73] = 0.1 * w[32];
+  w[31] = w[31] + w[73];
+  w[31] = w[65] - w[31];
+  w[65] = w[31] - w[65];
+  w[34] = w[34] * w[62];
+  w[26] = w[26] * w[37];
+  w[69] = w[25] * w[69];
+  w[26] = w[26] + w[69];
+  w[18] = w[18] * w[32];
+  w[68] = x0[3] * w[68];
+  w[18] = w[18] - w[68];
+  w[18] = x8[0] * w[18];
+  w[18] = w[26] + w[18];
+  w[18] = w[20] * w[18];
+  w[18] = w[34] + w[18];
+  w[18] = w[65] + w[18];
+  w[26] = x0[3] * w[63];
+  w[21] = w[21] * w[32];
+  w[21] = w[26] + w[21];
+  w[26] = w[35] * w[21];
+  w[22] = w[22] * w[37];
+  w[25] = w[25] * w[64];
+  w[22] = w[22] + w[25];
+  w[22] = w[26] - w[22];
+  w[25] = w[31] / w[36];
+  w[25] = w[24] * w[25];
+  w[22] = w[22] + w[25];
+  w[22] = w[17] * w[22];
+  w[25] = w[38] * w[67];
+  w[22] = w[22] - w[25];
+  w[18] = w[18] - w[22];
+  w[13] = w[13] + w[18];
+  w[18] = w[35] * w[61];
+  w[18] = w[17] * w[18];
+  w[22] = w[23] * w[67];
+  w[18] = w[18] - w[22];
+  w[22] = w[40] * w[62];
+  w[23] = x8[0] * w[66];
+  w[23] = w[20] * w[23];
+  w[22] = w[22] - w[23];
+  w[18] = w[18] - w[22];
+  w[18] = w[42] * w[18];
+  w[22] = w[47] * x0[2];
+  w[22] = 9.81 * w[22];
+  w[23] = w[39] * w[22];
+  w[18] = w[18] + w[23];
+  w[23] = x8[0] * w[61];
+  w[23] = w[20] * w[23];
+  w[25] = w[44] * w[62];
+  w[23] = w[23] + w[25];
+  w[25] = w[35] * w[66];
+  w[25] = w[17] * w[25];
+  w[26] = w[46] * w[67];
+  w[25] = w[25] + w[26];
+  w[23] = w[23] - w[25];
+  w[23] = w[48] * w[23];
+  w[25] = w[41] * x0[2];
+  w[25] = 9.81 * w[25];
+  w[26] = w[45] * w[25];
+  w[23] = w[23] + w[26];
+  w[18] = w[18] - w[23];
+  w[13] = w[13] + w[18];
+  w[13] = w[13] / w[50];
+  w[18] = w[14] / w[50];
+  w[23] = x8[0] * w[62];
+  w[23] = w[20] * w[23];
+  w[26] = w[49] * w[62];
+  w[23] = w[23] + w[26];
+  w[26] = w[35] * w[67];
+  w[26] = w[17] * w[26];
+  w[34] = w[51] * w[67];
+  w[26] = w[26] + w[34];
+  w[23] = w[23] - w[26];
+  w[18] = w[18] * w[23];
+  w[13] = w[13] - w[18];
+  w[18] = w[57] + w[13];
+  w[23] = 0.16666666666666666 * w[18];
+  w[26] = x1[1] - x0[1];
+  w[26] = 15625.0 * w[26];
+  w[34] = x2[1] - x0[3];
+  w[34] = 1875.0 * w[34];
+  w[26] = w[26] + w[34];
+  w[34] = x3[1] - w[32];
+  w[34] = 75.0 * w[34];
+  w[26] = w[26] + w[34];
+  w[26] = x4[1] + w[26];
+  w[34] = w[17] * w[13];
+  w[14] = w[14] * w[67];
+  w[14] = w[34] - w[14];
+  w[34] = w[42] * w[61];
+  w[19] = w[19] * w[22];
+  w[19] = w[34] + w[19];
+  w[14] = w[14] - w[19];
+  w[19] = w[48] * w[66];
+  w[16] = w[16] * w[25];
+  w[16] = w[19] + w[16];
+  w[14] = w[14] - w[16];
+  w[14] = w[14] + w[21];
+  w[14] = w[24] * w[14];
+  w[13] = w[36] * w[13];
+  w[13] = w[14] - w[13];
+  w[13] = w[31] - w[13];
+  w[13] = w[13] / w[36];
+  w[13] = w[26] - w[13];
+  w[13] = w[18] + w[13];
+  w[14] = w[36] * w[13];
+  w[16] = w[17] * w[18];
+  w[19] = w[24] * w[16];
+  w[14] = w[14] - w[19];
+  w[18] = w[20] * w[18];
+  w[18] = x8[0] * w[18];
+  w[18] = w[20] * w[18];
+  w[18] = w[14] + w[18];
+  w[13] = w[24] * w[13];
+  w[16] = x8[0] * w[16];
+  w[13] = w[13] - w[16];
+  w[13] = w[17] * w[13];
+  w[13] = w[18] - w[13];
+  w[13] = w[23] + w[13];
+  w[16] = w[56] * w[13];
+  w[17] = (-25.0) * w[56];
+  w[16] = w[16] / w[17];
+  w[16] = 50.0 * w[16];
+  w[10] = w[16] + w[10];
+  w[10] = 0.0005 * w[10];
+  w[10] = x0[6] - w[10];
+  w[16] = w[52] - w[10];
+  w[18] = 0.5 * w[16];
+  w[18] = w[54] + w[18];
+  w[19] = 0.1 * w[52];
+  w[18] = w[18] + w[19];
+  w[19] = 0.0005 * x0[3];
+  w[19] = x0[1] + w[19];
+  w[20] = cos(w[19]);
+  w[21] = (-0.5) * w[20];
+  w[22] = w[21] * w[52];
+  w[23] = sin(w[19]);
+  w[25] = (-0.5) * w[23];
+  w[26] = w[25] * w[52];
+  w[31] = x8[0] * w[26];
+  w[34] = w[22] * w[31];
+  w[32] = 0.0005 * w[32];
+  w[32] = x0[3] + w[32];
+  w[37] = w[52] + w[32];
+  w[38] = w[24] * w[37];
+  w[39] = x8[0] * w[22];
+  w[38] = w[38] - w[39];
+  w[39] = w[26] * w[38];
+  w[34] = w[34] + w[39];
+  w[39] = 0.0005 * x0[11];
+  w[39] = x0[9] + w[39];
+  w[39] = exp(w[39]);
+  w[40] = 0.0005 * x0[7];
+  w[40] = x0[5] + w[40];
+  w[40] = w[19] - w[40];
+  w[41] = w[40] + w[40];
+  w[42] = sinh(w[41]);
+  w[44] = 5.0 * w[42];
+  w[45] = w[39] * w[44];
+  w[46] = 10.0 * w[29];
+  w[47] = 125.0 * w[27];
+  w[47] = w[46] * w[47];
+  w[48] = w[47] * w[14];
+  w[47] = (-25.0) * w[47];
+  w[48] = w[48] / w[47];
+  w[48] = 62.5 * w[48];
+  w[28] = w[48] + w[28];
+  w[28] = 0.0005 * w[28];
+  w[28] = x0[7] - w[28];
+  w[48] = w[32] - w[28];
+  w[49] = 0.4 * w[48];
+  w[45] = w[45] + w[49];
+  w[49] = 0.1 * w[32];
+  w[45] = w[45] + w[49];
+  w[45] = w[34] - w[45];
+  w[34] = w[45] - w[34];
+  w[49] = w[37] * w[38];
+  w[50] = w[22] * w[32];
+  w[50] = x8[0] * w[50];
+  w[49] = w[49] + w[50];
+  w[50] = w[25] * w[49];
+  w[34] = w[34] + w[50];
+  w[50] = w[26] * w[32];
+  w[51] = w[35] * w[50];
+  w[54] = w[37] * w[31];
+  w[51] = w[51] - w[54];
+  w[54] = w[45] / w[36];
+  w[54] = w[24] * w[54];
+  w[51] = w[51] + w[54];
+  w[54] = w[21] * w[51];
+  w[34] = w[34] - w[54];
+  w[18] = w[18] + w[34];
+  w[34] = w[23] * w[35];
+  w[54] = w[34] * w[21];
+  w[56] = w[20] * x8[0];
+  w[57] = w[56] * w[25];
+  w[54] = w[54] - w[57];
+  w[57] = sin(w[0]);
+  w[61] = 9.81 * w[57];
+  w[62] = w[54] * w[61];
+  w[63] = w[23] * x8[0];
+  w[64] = w[63] * w[25];
+  w[65] = w[20] * w[35];
+  w[66] = w[65] * w[21];
+  w[64] = w[64] + w[66];
+  w[64] = 0.5 - w[64];
+  w[0] = cos(w[0]);
+  w[66] = 9.81 * w[0];
+  w[67] = w[64] * w[66];
+  w[62] = w[62] + w[67];
+  w[18] = w[18] + w[62];
+  w[62] = w[25] * x8[0];
+  w[67] = w[62] * w[25];
+  w[43] = w[43] + w[67];
+  w[67] = w[21] * w[35];
+  w[68] = w[67] * w[21];
+  w[43] = w[43] + w[68];
+  w[43] = 0.16666666666666666 + w[43];
+  w[18] = w[18] / w[43];
+  w[8] = w[8] + w[18];
+  w[8] = 75.0 * w[8];
+  w[7] = w[7] + w[8];
+  w[7] = x4[0] + w[7];
+  w[8] = w[9] * w[55];
+  w[8] = x5[0] - w[8];
+  w[8] = 900.0 * w[8];
+  w[68] = w[55] * w[58];
+  w[69] = w[12] * w[15];
+  w[69] = 10.0 * w[69];
+  w[73] = w[9] * w[69];
+  w[68] = w[68] + w[73];
+  w[68] = x6[0] - w[68];
+  w[68] = 60.0 * w[68];
+  w[8] = w[8] + w[68];
+  w[8] = x7[0] + w[8];
+  w[68] = w[58] * w[69];
+  w[73] = x0[10] * w[58];
+  w[11] = 0.1 * w[11];
+  w[11] = w[11] * w[9];
+  w[11] = (-0.1) + w[11];
+  w[11] = w[11] / 0.01;
+  w[74] = w[9] * w[11];
+  w[73] = w[73] - w[74];
+  w[55] = w[55] * w[73];
+  w[55] = w[68] + w[55];
+  w[58] = w[69] * w[58];
+  w[15] = w[15] * w[59];
+  w[59] = w[60] + w[60];
+  w[59] = w[12] * w[59];
+  w[15] = w[15] + w[59];
+  w[15] = 10.0 * w[15];
+  w[15] = w[9] * w[15];
+  w[15] = w[58] + w[15];
+  w[15] = w[55] + w[15];
+  w[8] = w[8] - w[15];
+  w[8] = (-25.0) * w[8];
+  w[12] = (-1000.0) * w[12];
+  w[9] = w[9] * w[12];
+  w[9] = w[9] * w[13];
+  w[8] = w[8] + w[9];
+  w[8] = w[8] / w[17];
+  w[8] = 100.0 * w[8];
+  w[8] = w[8] - w[11];
+  w[8] = 0.0005 * w[8];
+  w[8] = x0[10] + w[8];
+  w[9] = w[5] * w[8];
+  w[11] = w[53] * w[9];
+  w[12] = w[16] + w[16];
+  w[13] = w[3] * w[12];
+  w[15] = 5.0 * w[13];
+  w[15] = w[5] * w[15];
+  w[11] = w[11] + w[15];
+  w[1] = -w[1];
+  w[1] = w[1] + w[1];
+  w[1] = sinh(w[1]);
+  w[1] = 5.0 * w[1];
+  w[1] = w[5] * w[1];
+  w[10] = w[10] - w[52];
+  w[10] = 0.5 * w[10];
+  w[1] = w[1] + w[10];
+  w[1] = w[1] / 0.02;
+  w[1] = w[1] - w[18];
+  w[10] = 0.5 * w[1];
+  w[10] = w[11] + w[10];
+  w[11] = 0.1 * w[18];
+  w[10] = w[10] - w[11];
+  w[11] = w[20] * w[32];
+  w[15] = (-0.5) * w[11];
+  w[16] = w[52] * w[15];
+  w[17] = w[25] * w[18];
+  w[16] = w[16] - w[17];
+  w[17] = x8[0] * w[16];
+  w[53] = w[22] * w[17];
+  w[55] = w[23] * w[32];
+  w[58] = (-0.5) * w[55];
+  w[59] = w[52] * w[58];
+  w[60] = w[21] * w[18];
+  w[59] = w[59] + w[60];
+  w[68] = w[31] * w[59];
+  w[53] = w[53] - w[68];
+  w[68] = w[38] * w[16];
+  w[69] = w[23] * w[61];
+  w[60] = w[60] - w[69];
+  w[69] = w[20] * w[66];
+  w[60] = w[60] + w[69];
+  w[50] = w[60] + w[50];
+  w[50] = w[24] * w[50];
+  w[60] = w[36] * w[18];
+  w[50] = w[50] - w[60];
+  w[45] = w[45] - w[50];
+  w[45] = w[45] / w[36];
+  w[50] = w[45] - w[18];
+  w[60] = w[24] * w[50];
+  w[69] = x8[0] * w[59];
+  w[60] = w[60] + w[69];
+  w[69] = w[26] * w[60];
+  w[68] = w[68] + w[69];
+  w[53] = w[53] + w[68];
+  w[68] = w[27] * w[46];
+  w[68] = x5[1] - w[68];
+  w[68] = 900.0 * w[68];
+  w[69] = w[46] * w[70];
+  w[73] = w[30] * w[33];
+  w[73] = 10.0 * w[73];
+  w[74] = w[27] * w[73];
+  w[69] = w[69] + w[74];
+  w[69] = x6[1] - w[69];
+  w[69] = 60.0 * w[69];
+  w[68] = w[68] + w[69];
+  w[68] = x7[1] + w[68];
+  w[69] = w[70] * w[73];
+  w[74] = x0[11] * w[70];
+  w[29] = 0.1 * w[29];
+  w[29] = w[29] * w[27];
+  w[29] = (-0.1) + w[29];
+  w[29] = w[29] / 0.008;
+  w[75] = w[27] * w[29];
+  w[74] = w[74] - w[75];
+  w[46] = w[46] * w[74];
+  w[46] = w[69] + w[46];
+  w[69] = w[73] * w[70];
+  w[33] = w[33] * w[71];
+  w[70] = w[72] + w[72];
+  w[70] = w[30] * w[70];
+  w[33] = w[33] + w[70];
+  w[33] = 10.0 * w[33];
+  w[33] = w[27] * w[33];
+  w[33] = w[69] + w[33];
+  w[33] = w[46] + w[33];
+  w[33] = w[68] - w[33];
+  w[33] = (-25.0) * w[33];
+  w[30] = (-1250.0) * w[30];
+  w[27] = w[27] * w[30];
+  w[14] = w[27] * w[14];
+  w[14] = w[33] + w[14];
+  w[14] = w[14] / w[47];
+  w[14] = 125.0 * w[14];
+  w[14] = w[14] - w[29];
+  w[14] = 0.0005 * w[14];
+  w[14] = x0[11] + w[14];
+  w[27] = w[39] * w[14];
+  w[29] = w[44] * w[27];
+  w[30] = cosh(w[41]);
+  w[33] = w[48] + w[48];
+  w[41] = w[30] * w[33];
+  w[44] = 5.0 * w[41];
+  w[44] = w[39] * w[44];
+  w[29] = w[29] + w[44];
+  w[40] = -w[40];
+  w[40] = w[40] + w[40];
+  w[40] = sinh(w[40]);
+  w[40] = 5.0 * w[40];
+  w[40] = w[39] * w[40];
+  w[28] = w[28] - w[32];
+  w[28] = 0.4 * w[28];
+  w[28] = w[40] + w[28];
+  w[28] = w[28] / 0.016;
+  w[28] = w[45] + w[28];
+  w[40] = 0.4 * w[28];
+  w[29] = w[29] + w[40];
+  w[40] = 0.1 * w[45];
+  w[29] = w[29] + w[40];
+  w[29] = w[53] - w[29];
+  w[40] = w[29] - w[53];
+  w[44] = w[49] * w[15];
+  w[38] = w[38] * w[50];
+  w[46] = w[37] * w[60];
+  w[38] = w[38] + w[46];
+  w[22] = w[22] * w[45];
+  w[46] = w[32] * w[59];
+  w[22] = w[22] - w[46];
+  w[22] = x8[0] * w[22];
+  w[22] = w[38] + w[22];
+  w[22] = w[25] * w[22];
+  w[22] = w[44] + w[22];
+  w[22] = w[40] + w[22];
+  w[16] = w[32] * w[16];
+  w[26] = w[26] * w[45];
+  w[16] = w[16] + w[26];
+  w[26] = w[35] * w[16];
+  w[31] = w[31] * w[50];
+  w[17] = w[37] * w[17];
+  w[17] = w[31] + w[17];
+  w[17] = w[26] - w[17];
+  w[26] = w[29] / w[36];
+  w[26] = w[24] * w[26];
+  w[17] = w[17] + w[26];
+  w[17] = w[21] * w[17];
+  w[26] = w[51] * w[58];
+  w[17] = w[17] - w[26];
+  w[17] = w[22] - w[17];
+  w[10] = w[10] + w[17];
+  w[17] = w[35] * w[11];
+  w[17] = w[21] * w[17];
+  w[22] = w[34] * w[58];
+  w[17] = w[17] - w[22];
+  w[22] = w[56] * w[15];
+  w[26] = x8[0] * w[55];
+  w[26] = w[25] * w[26];
+  w[22] = w[22] - w[26];
+  w[17] = w[17] - w[22];
+  w[17] = w[61] * w[17];
+  w[0] = w[0] * w[52];
+  w[0] = 9.81 * w[0];
+  w[22] = w[54] * w[0];
+  w[17] = w[17] + w[22];
+  w[22] = x8[0] * w[11];
+  w[22] = w[25] * w[22];
+  w[26] = w[63] * w[15];
+  w[22] = w[22] + w[26];
+  w[26] = w[35] * w[55];
+  w[26] = w[21] * w[26];
+  w[31] = w[65] * w[58];
+  w[26] = w[26] + w[31];
+  w[22] = w[22] - w[26];
+  w[22] = w[66] * w[22];
+  w[26] = w[57] * w[52];
+  w[26] = 9.81 * w[26];
+  w[31] = w[64] * w[26];
+  w[22] = w[22] + w[31];
+  w[17] = w[17] - w[22];
+  w[10] = w[10] + w[17];
+  w[10] = w[10] / w[43];
+  w[17] = w[18] / w[43];
+  w[22] = x8[0] * w[15];
+  w[22] = w[25] * w[22];
+  w[15] = w[62] * w[15];
+  w[15] = w[22] + w[15];
+  w[22] = w[35] * w[58];
+  w[22] = w[21] * w[22];
+  w[31] = w[67] * w[58];
+  w[22] = w[22] + w[31];
+  w[15] = w[15] - w[22];
+  w[15] = w[17] * w[15];
+  w[10] = w[10] - w[15];
+  w[7] = w[7] + w[10];
+  w[15] = 0.16666666666666666 * w[7];
+  w[17] = 0.0005 * x2[1];
+  w[17] = x1[1] + w[17];
+  w[22] = 1.25e-07 * x3[1];
+  w[17] = w[17] + w[22];
+  w[22] = 2.0833333333333336e-11 * x4[1];
+  w[17] = w[17] + w[22];
+  w[17] = w[17] - w[19];
+  w[17] = 15625.0 * w[17];
+  w[19] = 0.0005 * x3[1];
+  w[19] = x2[1] + w[19];
+  w[22] = 1.25e-07 * x4[1];
+  w[19] = w[19] + w[22];
+  w[19] = w[19] - w[32];
+  w[19] = 1875.0 * w[19];
+  w[17] = w[17] + w[19];
+  w[19] = 0.0005 * x4[1];
+  w[19] = x3[1] + w[19];
+  w[19] = w[19] - w[45];
+  w[19] = 75.0 * w[19];
+  w[17] = w[17] + w[19];
+  w[17] = x4[1] + w[17];
+  w[19] = w[21] * w[10];
+  w[18] = w[18] * w[58];
+  w[18] = w[19] - w[18];
+  w[11] = w[61] * w[11];
+  w[0] = w[23] * w[0];
+  w[0] = w[11] + w[0];
+  w[0] = w[18] - w[0];
+  w[11] = w[66] * w[55];
+  w[18] = w[20] * w[26];
+  w[11] = w[11] + w[18];
+  w[0] = w[0] - w[11];
+  w[0] = w[0] + w[16];
+  w[0] = w[24] * w[0];
+  w[10] = w[36] * w[10];
+  w[0] = w[0] - w[10];
+  w[0] = w[29] - w[0];
+  w[0] = w[0] / w[36];
+  w[0] = w[17] - w[0];
+  w[0] = w[7] + w[0];
+  w[10] = w[36] * w[0];
+  w[11] = w[21] * w[7];
+  w[16] = w[24] * w[11];
+  w[10] = w[10] - w[16];
+  w[7] = w[25] * w[7];
+  w[7] = x8[0] * w[7];
+  w[7] = w[25] * w[7];
+  w[7] = w[10] + w[7];
+  w[0] = w[24] * w[0];
+  w[11] = x8[0] * w[11];
+  w[0] = w[0] - w[11];
+  w[0] = w[21] * w[0];
+  w[0] = w[7] - w[0];
+  w[0] = w[15] + w[0];
+  w[7] = w[6] * w[0];
+  w[6] = (-25.0) * w[6];
+  w[7] = w[7] / w[6];
+  w[7] = -w[7];
+  if (r0) r0[0] = w[7];
+  w[7] = 10.0 * w[30];
+  w[11] = 125.0 * w[39];
+  w[11] = w[7] * w[11];
+  w[15] = w[11] * w[10];
+  w[11] = (-25.0) * w[11];
+  w[15] = w[15] / w[11];
+  w[15] = -w[15];
+  if (r0) r0[1] = w[15];
+  w[15] = 0.0005 * x6[0];
+  w[15] = x5[0] + w[15];
+  w[16] = 1.25e-07 * x7[0];
+  w[15] = w[15] + w[16];
+  w[16] = w[5] * w[4];
+  w[15] = w[15] - w[16];
+  w[15] = 900.0 * w[15];
+  w[16] = 0.0005 * x7[0];
+  w[16] = x6[0] + w[16];
+  w[17] = w[4] * w[9];
+  w[18] = w[2] * w[12];
+  w[18] = 10.0 * w[18];
+  w[19] = w[5] * w[18];
+  w[17] = w[17] + w[19];
+  w[16] = w[16] - w[17];
+  w[16] = 60.0 * w[16];
+  w[15] = w[15] + w[16];
+  w[15] = x7[0] + w[15];
+  w[16] = w[9] * w[18];
+  w[8] = w[8] * w[9];
+  w[3] = 0.1 * w[3];
+  w[3] = w[3] * w[5];
+  w[3] = (-0.1) + w[3];
+  w[3] = w[3] / 0.01;
+  w[3] = w[5] * w[3];
+  w[3] = w[8] - w[3];
+  w[3] = w[4] * w[3];
+  w[3] = w[16] + w[3];
+  w[4] = w[18] * w[9];
+  w[8] = w[12] * w[13];
+  w[1] = w[1] + w[1];
+  w[1] = w[2] * w[1];
+  w[1] = w[8] + w[1];
+  w[1] = 10.0 * w[1];
+  w[1] = w[5] * w[1];
+  w[1] = w[4] + w[1];
+  w[1] = w[3] + w[1];
+  w[1] = w[15] - w[1];
+  w[1] = (-25.0) * w[1];
+  w[2] = (-1000.0) * w[2];
+  w[2] = w[5] * w[2];
+  w[0] = w[2] * w[0];
+  w[0] = w[1] + w[0];
+  w[0] = w[0] / w[6];
+  if (r0) r0[2] = w[0];
+  w[0] = 0.0005 * x6[1];
+  w[0] = x5[1] + w[0];
+  w[1] = 1.25e-07 * x7[1];
+  w[0] = w[0] + w[1];
+  w[1] = w[39] * w[7];
+  w[0] = w[0] - w[1];
+  w[0] = 900.0 * w[0];
+  w[1] = 0.0005 * x7[1];
+  w[1] = x6[1] + w[1];
+  w[2] = w[7] * w[27];
+  w[3] = w[42] * w[33];
+  w[3] = 10.0 * w[3];
+  w[4] = w[39] * w[3];
+  w[2] = w[2] + w[4];
+  w[1] = w[1] - w[2];
+  w[1] = 60.0 * w[1];
+  w[0] = w[0] + w[1];
+  w[0] = x7[1] + w[0];
+  w[1] = w[27] * w[3];
+  w[2] = w[14] * w[27];
+  w[4] = 0.1 * w[30];
+  w[4] = w[4] * w[39];
+  w[4] = (-0.1) + w[4];
+  w[4] = w[4] / 0.008;
+  w[4] = w[39] * w[4];
+  w[2] = w[2] - w[4];
+  w[2] = w[7] * w[2];
+  w[1] = w[1] + w[2];
+  w[2] = w[3] * w[27];
+  w[3] = w[33] * w[41];
+  w[4] = w[28] + w[28];
+  w[4] = w[42] * w[4];
+  w[3] = w[3] + w[4];
+  w[3] = 10.0 * w[3];
+  w[3] = w[39] * w[3];
+  w[2] = w[2] + w[3];
+  w[1] = w[1] + w[2];
+  w[0] = w[0] - w[1];
+  w[0] = (-25.0) * w[0];
+  w[1] = (-1250.0) * w[42];
+  w[1] = w[39] * w[1];
+  w[1] = w[1] * w[10];
+  w[0] = w[0] + w[1];
+  w[0] = w[0] / w[11];
+  if (r0) r0[3] = w[0];
+  return 0;
+}
+
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_viscous_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = x0[0] - x0[4];
+  w[0] = w[0] + w[0];
+  w[0] = cosh(w[0]);
+  w[0] = 10.0 * w[0];
+  w[1] = exp(x0[8]);
+  w[1] = 100.0 * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = (-25.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  w[1] = 0.0005 * x0[2];
+  w[1] = x0[0] + w[1];
+  w[2] = 0.0005 * x0[6];
+  w[2] = x0[4] + w[2];
+  w[1] = w[1] - w[2];
+  w[1] = w[1] + w[1];
+  w[1] = cosh(w[1]);
+  w[1] = 10.0 * w[1];
+  w[2] = 0.0005 * x0[10];
+  w[2] = x0[8] + w[2];
+  w[2] = exp(w[2]);
+  w[2] = 100.0 * w[2];
+  w[1] = w[1] * w[2];
+  w[1] = (-25.0) * w[1];
+  w[1] = fabs(w[1]);
+  w[2] = 1e-12 * w[1];
+  w[1] = w[1] - w[2];
+  w[0] = fmin(w[0], w[1]);
+  if (r0) r0[0] = w[0];
+  w[0] = x0[1] - x0[5];
+  w[0] = w[0] + w[0];
+  w[0] = cosh(w[0]);
+  w[0] = 10.0 * w[0];
+  w[1] = exp(x0[9]);
+  w[1] = 125.0 * w[1];
+  w[0] = w[0] * w[1];
+  w[0] = (-25.0) * w[0];
+  w[0] = fabs(w[0]);
+  w[1] = 1e-12 * w[0];
+  w[0] = w[0] - w[1];
+  w[1] = 0.0005 * x0[3];
+  w[1] = x0[1] + w[1];
+  w[2] = 0.0005 * x0[7];
+  w[2] = x0[5] + w[2];
+  w[1] = w[1] - w[2];
+  w[1] = w[1] + w[1];
+  w[1] = cosh(w[1]);
+  w[1] = 10.0 * w[1];
+  w[2] = 0.0005 * x0[11];
+  w[2] = x0[9] + w[2];
+  w[2] = exp(w[2]);
+  w[2] = 125.0 * w[2];
+  w[1] = w[1] * w[2];
+  w[1] = (-25.0) * w[1];
+  w[1] = fabs(w[1]);
+  w[2] = 1e-12 * w[1];
+  w[1] = w[1] - w[2];
+  w[0] = fmin(w[0], w[1]);
+  if (r0) r0[1] = w[0];
+}
+
+int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
+  const casadi_real* arg[9];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(q3_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = sigma_d;
+  arg[6] = dsigma_d;
+  arg[7] = ddsigma_d;
+  arg[8] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 3;
+    planar2_antagonistic_viscous_controller_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[3 + i] > 0)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_SINGULAR_DECOUPLING;
+    }
+  }
+  res[0] = work + 76;
+  planar2_antagonistic_viscous_controller(arg, res, 0, work, 0);
+  if (!planar2_antagonistic_viscous_all_finite(work + 76, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[76 + i];
+  return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
+}
+
+int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 76;
+  return 0;
+}
+
+casadi_int planar2_antagonistic_viscous_controller_n_in(void) { return 9; }
+
+casadi_int planar2_antagonistic_viscous_controller_n_out(void) { return 1; }
+
+const char* planar2_antagonistic_viscous_controller_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "sigma_d";
+    case 6: return "dsigma_d";
+    case 7: return "ddsigma_d";
+    case 8: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_viscous_controller_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_viscous_controller_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_viscous_controller_sp_in0;
+    case 1: return planar2_antagonistic_viscous_controller_sp_in1;
+    case 2: return planar2_antagonistic_viscous_controller_sp_in2;
+    case 3: return planar2_antagonistic_viscous_controller_sp_in3;
+    case 4: return planar2_antagonistic_viscous_controller_sp_in4;
+    case 5: return planar2_antagonistic_viscous_controller_sp_in5;
+    case 6: return planar2_antagonistic_viscous_controller_sp_in6;
+    case 7: return planar2_antagonistic_viscous_controller_sp_in7;
+    case 8: return planar2_antagonistic_viscous_controller_sp_in8;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_viscous_controller_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_viscous_controller */
+
+/* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x)) */
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER_CONTINUOUS)
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in8[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_out0[3] = {4, 1, 1};
+
+int planar2_antagonistic_viscous_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
   const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros;
   const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros;
@@ -2169,8 +3183,8 @@ int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real
   return 0;
 }
 
-/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static void planar2_antagonistic_viscous_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+/* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_antagonistic_viscous_controller_continuous_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros;
   casadi_real* r0 = res[0];
   w[0] = x0[0] - x0[4];
@@ -2199,7 +3213,7 @@ static void planar2_antagonistic_viscous_controller_domain(const casadi_real** a
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
+int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
@@ -2225,19 +3239,19 @@ int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const 
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
-    planar2_antagonistic_viscous_controller_domain(arg, domain, work);
+    planar2_antagonistic_viscous_controller_continuous_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
       if (!(work[2 + i] > 0)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_SINGULAR_DECOUPLING;
     }
   }
   res[0] = work + 59;
-  planar2_antagonistic_viscous_controller(arg, res, 0, work, 0);
+  planar2_antagonistic_viscous_controller_continuous(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 59, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 4; ++i) u[i] = work[59 + i];
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2245,11 +3259,11 @@ int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_controller_n_in(void) { return 9; }
+casadi_int planar2_antagonistic_viscous_controller_continuous_n_in(void) { return 9; }
 
-casadi_int planar2_antagonistic_viscous_controller_n_out(void) { return 1; }
+casadi_int planar2_antagonistic_viscous_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_controller_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_controller_continuous_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2264,35 +3278,35 @@ const char* planar2_antagonistic_viscous_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_controller_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_controller_continuous_name_out(casadi_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_controller_sparsity_in(casadi_int i) {
+const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return planar2_antagonistic_viscous_controller_sp_in0;
-    case 1: return planar2_antagonistic_viscous_controller_sp_in1;
-    case 2: return planar2_antagonistic_viscous_controller_sp_in2;
-    case 3: return planar2_antagonistic_viscous_controller_sp_in3;
-    case 4: return planar2_antagonistic_viscous_controller_sp_in4;
-    case 5: return planar2_antagonistic_viscous_controller_sp_in5;
-    case 6: return planar2_antagonistic_viscous_controller_sp_in6;
-    case 7: return planar2_antagonistic_viscous_controller_sp_in7;
-    case 8: return planar2_antagonistic_viscous_controller_sp_in8;
+    case 0: return planar2_antagonistic_viscous_controller_continuous_sp_in0;
+    case 1: return planar2_antagonistic_viscous_controller_continuous_sp_in1;
+    case 2: return planar2_antagonistic_viscous_controller_continuous_sp_in2;
+    case 3: return planar2_antagonistic_viscous_controller_continuous_sp_in3;
+    case 4: return planar2_antagonistic_viscous_controller_continuous_sp_in4;
+    case 5: return planar2_antagonistic_viscous_controller_continuous_sp_in5;
+    case 6: return planar2_antagonistic_viscous_controller_continuous_sp_in6;
+    case 7: return planar2_antagonistic_viscous_controller_continuous_sp_in7;
+    case 8: return planar2_antagonistic_viscous_controller_continuous_sp_in8;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_int i) {
+const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return planar2_antagonistic_viscous_controller_sp_out0;
+    case 0: return planar2_antagonistic_viscous_controller_continuous_sp_out0;
     default: return 0;
   }
 }
-#endif /* planar2_antagonistic_viscous_controller */
+#endif /* planar2_antagonistic_viscous_controller_continuous */
 
 /* ---- observer_init: p_hat = M(q) dq */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT)

@@ -68,7 +68,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_Z_DQ 2
 #define PLANAR2_ELASTIC_Z_DDQ 4
 #define PLANAR2_ELASTIC_Z_Q3 6
-#define PLANAR2_ELASTIC_SZ_WORK_MAX 54
+#define PLANAR2_ELASTIC_SZ_WORK_MAX 87
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[8], u[2], p[1]
@@ -231,19 +231,19 @@ const char* planar2_elastic_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_elastic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_feedforward_sparsity_out(casadi_int i);
 
-/* controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
  * outputs: tau[2]
- * operations: 380
- * work: PLANAR2_ELASTIC_CONTROLLER_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ELASTIC_CONTROLLER_SZ_WORK = 54 reals (432 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND = 1248 bytes for the flat call, excluding libm
+ * operations: 785
+ * work: PLANAR2_ELASTIC_CONTROLLER_SZ_W = 85 reals (680 bytes, ABI), PLANAR2_ELASTIC_CONTROLLER_SZ_WORK = 87 reals (696 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND = 1640 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_CONTROLLER_SZ_W 52
-#define PLANAR2_ELASTIC_CONTROLLER_SZ_WORK 54
-#define PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND 1248
+#define PLANAR2_ELASTIC_CONTROLLER_SZ_W 85
+#define PLANAR2_ELASTIC_CONTROLLER_SZ_WORK 87
+#define PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND 1640
 int planar2_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CONTROLLER_SZ_WORK]);
 int planar2_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -253,6 +253,29 @@ const char* planar2_elastic_controller_name_in(casadi_int i);
 const char* planar2_elastic_controller_name_out(casadi_int i);
 const casadi_int* planar2_elastic_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
+ * outputs: tau[2]
+ * operations: 380
+ * work: PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1248 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 7
+#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 52
+#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 54
+#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1248
+int planar2_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_controller_continuous_n_in(void);
+casadi_int planar2_elastic_controller_continuous_n_out(void);
+const char* planar2_elastic_controller_continuous_name_in(casadi_int i);
+const char* planar2_elastic_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar2_elastic_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_controller_continuous_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], p[1]

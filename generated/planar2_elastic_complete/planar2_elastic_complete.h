@@ -75,7 +75,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_Z_Q5 10
 #define PLANAR2_ELASTIC_COMPLETE_XI_XI 0
 #define PLANAR2_ELASTIC_COMPLETE_W_W 0
-#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 260
+#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 315
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[12], w[2], p[1]
@@ -238,19 +238,19 @@ const char* planar2_elastic_complete_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i);
 
-/* controller: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
  * outputs: w[2]
- * operations: 3359
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 258 reals (2064 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 260 reals (2080 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3880 bytes for the flat call, excluding libm
+ * operations: 6776
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 313 reals (2504 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 315 reals (2520 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 4536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 258
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 260
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3880
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 313
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 315
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 4536
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -260,6 +260,29 @@ const char* planar2_elastic_complete_controller_name_in(casadi_int i);
 const char* planar2_elastic_complete_controller_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
+ * outputs: w[2]
+ * operations: 3359
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 258 reals (2064 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 260 reals (2080 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3880 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 9
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 258
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 260
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3880
+int planar2_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_complete_controller_continuous_n_in(void);
+casadi_int planar2_elastic_complete_controller_continuous_n_out(void);
+const char* planar2_elastic_complete_controller_continuous_name_in(casadi_int i);
+const char* planar2_elastic_complete_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[12], w[2], p[1]

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_JACOBIAN)
+#if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_JACOBIAN)
 static int planar2_elastic_reduced_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_elastic_reduced_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_JACOBIAN)
+#if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_elastic_reduced_zeros[8] = {0};
 #endif
@@ -1936,7 +1936,7 @@ const casadi_int* planar2_elastic_reduced_feedforward_sparsity_out(casadi_int i)
 }
 #endif /* planar2_elastic_reduced_feedforward */
 
-/* ---- controller: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
+/* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER)
 static const casadi_int planar2_elastic_reduced_controller_sp_in0[3] = {8, 1, 1};
 static const casadi_int planar2_elastic_reduced_controller_sp_in1[3] = {2, 1, 1};
@@ -1948,6 +1948,852 @@ static const casadi_int planar2_elastic_reduced_controller_sp_in6[3] = {1, 1, 1}
 static const casadi_int planar2_elastic_reduced_controller_sp_out0[3] = {2, 1, 1};
 
 int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_elastic_reduced_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_elastic_reduced_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_elastic_reduced_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_elastic_reduced_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_elastic_reduced_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_elastic_reduced_zeros;
+  const casadi_real* x6 = arg[6] ? arg[6] : planar2_elastic_reduced_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  w[0] = 0.04000000000000001 * x6[0];
+  w[0] = 0.02 + w[0];
+  w[1] = 0.0005 * x0[3];
+  w[1] = x0[1] + w[1];
+  w[2] = cos(w[1]);
+  w[3] = (-0.5) * w[2];
+  w[4] = 0.2 * x6[0];
+  w[5] = w[3] * w[4];
+  w[5] = w[0] - w[5];
+  w[6] = sin(w[1]);
+  w[7] = (-0.5) * w[6];
+  w[8] = w[7] * x6[0];
+  w[8] = w[8] * w[7];
+  w[8] = w[5] + w[8];
+  w[9] = w[3] * x6[0];
+  w[9] = w[4] - w[9];
+  w[9] = w[9] * w[3];
+  w[8] = w[8] - w[9];
+  w[8] = 0.26666666666666666 + w[8];
+  w[9] = 0.0005 * x2[0];
+  w[9] = x1[0] + w[9];
+  w[10] = 1.25e-07 * x3[0];
+  w[9] = w[9] + w[10];
+  w[10] = 2.0833333333333336e-11 * x4[0];
+  w[9] = w[9] + w[10];
+  w[10] = 2.604166666666667e-15 * x5[0];
+  w[9] = w[9] + w[10];
+  w[10] = 0.0005 * x0[2];
+  w[10] = x0[0] + w[10];
+  w[9] = w[9] - w[10];
+  w[9] = 390625.0 * w[9];
+  w[11] = 0.0005 * x3[0];
+  w[11] = x2[0] + w[11];
+  w[12] = 1.25e-07 * x4[0];
+  w[11] = w[11] + w[12];
+  w[12] = 2.0833333333333336e-11 * x5[0];
+  w[11] = w[11] + w[12];
+  w[12] = x0[4] - x0[0];
+  w[12] = 800.0 * w[12];
+  w[13] = cos(x0[0]);
+  w[14] = 6.867 * w[13];
+  w[15] = cos(x0[1]);
+  w[13] = 9.81 * w[13];
+  w[16] = w[15] * w[13];
+  w[17] = sin(x0[1]);
+  w[18] = sin(x0[0]);
+  w[18] = 9.81 * w[18];
+  w[19] = w[17] * w[18];
+  w[20] = w[16] - w[19];
+  w[21] = (-0.5) * w[17];
+  w[22] = w[21] * x0[2];
+  w[23] = w[22] * x0[3];
+  w[20] = w[20] + w[23];
+  w[24] = w[4] * w[20];
+  w[25] = (-0.5) * w[15];
+  w[26] = w[25] * x0[2];
+  w[27] = x6[0] * w[22];
+  w[28] = w[26] * w[27];
+  w[29] = x0[2] + x0[3];
+  w[30] = w[4] * w[29];
+  w[31] = x6[0] * w[26];
+  w[30] = w[30] - w[31];
+  w[31] = w[22] * w[30];
+  w[28] = w[28] + w[31];
+  w[24] = w[24] - w[28];
+  w[28] = w[15] * w[18];
+  w[31] = w[17] * w[13];
+  w[32] = w[28] + w[31];
+  w[33] = w[26] * x0[3];
+  w[32] = w[32] - w[33];
+  w[32] = x6[0] * w[32];
+  w[34] = w[29] * w[30];
+  w[32] = w[32] - w[34];
+  w[32] = w[21] * w[32];
+  w[32] = w[24] - w[32];
+  w[20] = x6[0] * w[20];
+  w[35] = w[29] * w[27];
+  w[20] = w[20] - w[35];
+  w[20] = w[25] * w[20];
+  w[20] = w[32] - w[20];
+  w[14] = w[14] + w[20];
+  w[20] = 0.1 * x0[2];
+  w[14] = w[14] + w[20];
+  w[14] = w[12] - w[14];
+  w[20] = w[25] * w[4];
+  w[20] = w[0] - w[20];
+  w[32] = w[21] * x6[0];
+  w[32] = w[32] * w[21];
+  w[32] = w[20] + w[32];
+  w[36] = w[25] * x6[0];
+  w[36] = w[4] - w[36];
+  w[36] = w[36] * w[25];
+  w[32] = w[32] - w[36];
+  w[32] = 0.26666666666666666 + w[32];
+  w[36] = w[14] / w[32];
+  w[37] = w[20] / w[32];
+  w[38] = x0[5] - x0[1];
+  w[38] = 500.0 * w[38];
+  w[39] = 0.1 * x0[3];
+  w[24] = w[24] + w[39];
+  w[24] = w[38] - w[24];
+  w[14] = w[37] * w[14];
+  w[14] = w[24] - w[14];
+  w[24] = w[37] * w[37];
+  w[24] = w[24] * w[32];
+  w[24] = w[0] - w[24];
+  w[14] = w[14] / w[24];
+  w[39] = w[37] * w[14];
+  w[36] = w[36] - w[39];
+  w[39] = 0.0005 * w[36];
+  w[39] = x0[2] + w[39];
+  w[11] = w[11] - w[39];
+  w[11] = 56250.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[11] = 0.0005 * x4[0];
+  w[11] = x3[0] + w[11];
+  w[40] = 1.25e-07 * x5[0];
+  w[11] = w[11] + w[40];
+  w[40] = 0.0005 * x0[6];
+  w[40] = x0[4] + w[40];
+  w[40] = w[40] - w[10];
+  w[40] = 800.0 * w[40];
+  w[41] = cos(w[10]);
+  w[42] = 6.867 * w[41];
+  w[41] = 9.81 * w[41];
+  w[43] = w[2] * w[41];
+  w[10] = sin(w[10]);
+  w[10] = 9.81 * w[10];
+  w[44] = w[6] * w[10];
+  w[45] = w[43] - w[44];
+  w[46] = w[7] * w[39];
+  w[47] = 0.0005 * w[14];
+  w[47] = x0[3] + w[47];
+  w[48] = w[46] * w[47];
+  w[45] = w[45] + w[48];
+  w[49] = w[4] * w[45];
+  w[50] = w[3] * w[39];
+  w[51] = x6[0] * w[46];
+  w[52] = w[50] * w[51];
+  w[53] = w[39] + w[47];
+  w[54] = w[4] * w[53];
+  w[55] = x6[0] * w[50];
+  w[54] = w[54] - w[55];
+  w[55] = w[46] * w[54];
+  w[52] = w[52] + w[55];
+  w[49] = w[49] - w[52];
+  w[52] = w[2] * w[10];
+  w[55] = w[6] * w[41];
+  w[56] = w[52] + w[55];
+  w[57] = w[50] * w[47];
+  w[56] = w[56] - w[57];
+  w[56] = x6[0] * w[56];
+  w[58] = w[53] * w[54];
+  w[56] = w[56] - w[58];
+  w[56] = w[7] * w[56];
+  w[56] = w[49] - w[56];
+  w[45] = x6[0] * w[45];
+  w[59] = w[53] * w[51];
+  w[45] = w[45] - w[59];
+  w[45] = w[3] * w[45];
+  w[45] = w[56] - w[45];
+  w[42] = w[42] + w[45];
+  w[45] = 0.1 * w[39];
+  w[42] = w[42] + w[45];
+  w[42] = w[40] - w[42];
+  w[45] = w[42] / w[8];
+  w[56] = w[5] / w[8];
+  w[60] = 0.0005 * x0[7];
+  w[60] = x0[5] + w[60];
+  w[60] = w[60] - w[1];
+  w[60] = 500.0 * w[60];
+  w[61] = 0.1 * w[47];
+  w[49] = w[49] + w[61];
+  w[49] = w[60] - w[49];
+  w[42] = w[56] * w[42];
+  w[42] = w[49] - w[42];
+  w[49] = w[56] * w[56];
+  w[49] = w[49] * w[8];
+  w[49] = w[0] - w[49];
+  w[42] = w[42] / w[49];
+  w[61] = w[56] * w[42];
+  w[45] = w[45] - w[61];
+  w[11] = w[11] - w[45];
+  w[11] = 3250.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[11] = 0.0005 * x5[0];
+  w[11] = x4[0] + w[11];
+  w[61] = x1[0] - x0[0];
+  w[61] = 390625.0 * w[61];
+  w[62] = x2[0] - x0[2];
+  w[62] = 56250.0 * w[62];
+  w[61] = w[61] + w[62];
+  w[62] = x3[0] - w[36];
+  w[62] = 3250.0 * w[62];
+  w[61] = w[61] + w[62];
+  w[62] = x0[6] - x0[2];
+  w[62] = 800.0 * w[62];
+  w[63] = w[22] * w[14];
+  w[64] = w[21] * w[36];
+  w[65] = x0[3] * w[26];
+  w[65] = w[64] + w[65];
+  w[66] = w[65] * x0[3];
+  w[63] = w[63] + w[66];
+  w[66] = x0[2] * w[13];
+  w[67] = w[17] * w[66];
+  w[68] = x0[2] * w[18];
+  w[69] = w[15] * w[68];
+  w[70] = w[67] + w[69];
+  w[28] = w[28] - w[64];
+  w[28] = w[28] + w[31];
+  w[31] = x0[3] * w[28];
+  w[70] = w[70] + w[31];
+  w[70] = w[63] - w[70];
+  w[71] = w[4] * w[70];
+  w[72] = x0[3] * w[22];
+  w[73] = w[25] * w[36];
+  w[72] = w[72] - w[73];
+  w[74] = w[72] * w[27];
+  w[75] = w[65] * w[30];
+  w[74] = w[74] - w[75];
+  w[75] = w[36] + w[14];
+  w[76] = w[4] * w[75];
+  w[77] = x6[0] * w[72];
+  w[77] = w[76] + w[77];
+  w[78] = w[22] * w[77];
+  w[79] = x6[0] * w[65];
+  w[80] = w[26] * w[79];
+  w[78] = w[78] + w[80];
+  w[74] = w[74] - w[78];
+  w[71] = w[71] + w[74];
+  w[74] = w[15] * w[66];
+  w[78] = w[17] * w[68];
+  w[80] = w[74] - w[78];
+  w[19] = w[73] + w[19];
+  w[16] = w[16] - w[19];
+  w[19] = x0[3] * w[16];
+  w[80] = w[80] + w[19];
+  w[81] = w[72] * x0[3];
+  w[82] = w[26] * w[14];
+  w[81] = w[81] - w[82];
+  w[80] = w[80] + w[81];
+  w[80] = x6[0] * w[80];
+  w[82] = w[29] * w[77];
+  w[83] = w[75] * w[30];
+  w[82] = w[82] + w[83];
+  w[80] = w[80] - w[82];
+  w[23] = w[16] + w[23];
+  w[23] = x6[0] * w[23];
+  w[23] = w[76] + w[23];
+  w[23] = w[23] - w[35];
+  w[35] = x0[3] * w[23];
+  w[76] = w[80] - w[35];
+  w[76] = w[21] * w[76];
+  w[76] = w[71] - w[76];
+  w[70] = x6[0] * w[70];
+  w[80] = w[29] * w[79];
+  w[83] = w[75] * w[27];
+  w[80] = w[80] + w[83];
+  w[70] = w[70] - w[80];
+  w[33] = w[28] - w[33];
+  w[33] = x6[0] * w[33];
+  w[33] = w[33] - w[34];
+  w[34] = x0[3] * w[33];
+  w[70] = w[70] + w[34];
+  w[70] = w[25] * w[70];
+  w[70] = w[76] - w[70];
+  w[76] = 0.7 * w[68];
+  w[70] = w[70] - w[76];
+  w[76] = 0.1 * w[36];
+  w[70] = w[70] + w[76];
+  w[62] = w[62] - w[70];
+  w[70] = w[62] / w[32];
+  w[76] = x0[7] - x0[3];
+  w[76] = 500.0 * w[76];
+  w[83] = 0.1 * w[14];
+  w[71] = w[71] + w[83];
+  w[71] = w[76] - w[71];
+  w[62] = w[37] * w[62];
+  w[62] = w[71] - w[62];
+  w[62] = w[62] / w[24];
+  w[71] = w[37] * w[62];
+  w[70] = w[70] - w[71];
+  w[71] = x4[0] - w[70];
+  w[71] = 90.0 * w[71];
+  w[61] = w[61] + w[71];
+  w[61] = x5[0] + w[61];
+  w[71] = 0.05 * x0[6];
+  w[12] = w[12] + w[71];
+  w[12] = w[12] / 0.01;
+  w[71] = w[12] + w[36];
+  w[71] = 800.0 * w[71];
+  w[76] = w[22] * w[62];
+  w[83] = w[65] * w[14];
+  w[83] = w[83] + w[83];
+  w[76] = w[76] + w[83];
+  w[83] = x0[3] * w[72];
+  w[84] = w[21] * w[70];
+  w[73] = x0[3] * w[73];
+  w[73] = w[84] + w[73];
+  w[73] = w[83] - w[73];
+  w[83] = w[14] * w[26];
+  w[73] = w[73] - w[83];
+  w[83] = w[73] * x0[3];
+  w[76] = w[76] - w[83];
+  w[13] = w[36] * w[13];
+  w[68] = x0[2] * w[68];
+  w[13] = w[13] - w[68];
+  w[68] = w[17] * w[13];
+  w[66] = x0[2] * w[66];
+  w[18] = w[36] * w[18];
+  w[18] = w[66] + w[18];
+  w[36] = w[15] * w[18];
+  w[36] = w[68] + w[36];
+  w[66] = w[74] - w[84];
+  w[66] = w[66] - w[78];
+  w[68] = x0[3] * w[66];
+  w[36] = w[36] + w[68];
+  w[19] = w[66] + w[19];
+  w[66] = x0[3] * w[19];
+  w[36] = w[36] + w[66];
+  w[28] = w[14] * w[28];
+  w[28] = w[36] + w[28];
+  w[28] = w[76] - w[28];
+  w[36] = w[4] * w[28];
+  w[66] = x6[0] * w[73];
+  w[68] = w[26] * w[66];
+  w[74] = w[70] + w[62];
+  w[76] = w[4] * w[74];
+  w[64] = x0[3] * w[64];
+  w[78] = w[25] * w[70];
+  w[64] = w[64] - w[78];
+  w[83] = x0[3] * w[65];
+  w[64] = w[64] + w[83];
+  w[83] = w[14] * w[22];
+  w[64] = w[64] + w[83];
+  w[83] = x6[0] * w[64];
+  w[83] = w[76] + w[83];
+  w[22] = w[22] * w[83];
+  w[22] = w[68] - w[22];
+  w[68] = w[72] * w[79];
+  w[65] = w[65] * w[77];
+  w[65] = w[68] - w[65];
+  w[65] = w[65] + w[65];
+  w[22] = w[22] + w[65];
+  w[65] = w[73] * w[30];
+  w[68] = w[64] * w[27];
+  w[65] = w[65] + w[68];
+  w[22] = w[22] + w[65];
+  w[22] = w[36] + w[22];
+  w[13] = w[15] * w[13];
+  w[15] = w[17] * w[18];
+  w[13] = w[13] - w[15];
+  w[15] = w[78] + w[67];
+  w[15] = w[15] + w[69];
+  w[17] = x0[3] * w[15];
+  w[13] = w[13] - w[17];
+  w[15] = w[15] + w[31];
+  w[17] = x0[3] * w[15];
+  w[13] = w[13] - w[17];
+  w[16] = w[14] * w[16];
+  w[13] = w[13] + w[16];
+  w[16] = w[72] * w[14];
+  w[16] = w[16] + w[16];
+  w[17] = w[26] * w[62];
+  w[16] = w[16] - w[17];
+  w[17] = w[64] * x0[3];
+  w[16] = w[16] + w[17];
+  w[13] = w[13] + w[16];
+  w[13] = x6[0] * w[13];
+  w[16] = w[75] * w[77];
+  w[16] = -w[16];
+  w[16] = w[16] + w[16];
+  w[17] = w[29] * w[83];
+  w[16] = w[16] - w[17];
+  w[17] = w[74] * w[30];
+  w[16] = w[16] - w[17];
+  w[13] = w[13] + w[16];
+  w[15] = w[63] - w[15];
+  w[15] = x6[0] * w[15];
+  w[15] = w[76] + w[15];
+  w[15] = w[15] - w[80];
+  w[16] = x0[3] * w[15];
+  w[17] = w[14] * w[23];
+  w[16] = w[16] + w[17];
+  w[13] = w[13] - w[16];
+  w[15] = w[15] + w[34];
+  w[15] = x0[3] * w[15];
+  w[13] = w[13] - w[15];
+  w[13] = w[21] * w[13];
+  w[13] = w[22] - w[13];
+  w[15] = x6[0] * w[28];
+  w[16] = w[29] * w[66];
+  w[17] = w[75] * w[79];
+  w[17] = -w[17];
+  w[17] = w[17] + w[17];
+  w[16] = w[16] + w[17];
+  w[17] = w[74] * w[27];
+  w[16] = w[16] - w[17];
+  w[15] = w[15] + w[16];
+  w[16] = w[19] + w[81];
+  w[16] = x6[0] * w[16];
+  w[16] = w[16] - w[82];
+  w[17] = x0[3] * w[16];
+  w[19] = w[14] * w[33];
+  w[17] = w[17] + w[19];
+  w[15] = w[15] + w[17];
+  w[16] = w[16] - w[35];
+  w[16] = x0[3] * w[16];
+  w[15] = w[15] + w[16];
+  w[15] = w[25] * w[15];
+  w[13] = w[13] - w[15];
+  w[15] = 0.7 * w[18];
+  w[13] = w[13] - w[15];
+  w[15] = 0.1 * w[70];
+  w[13] = w[13] + w[15];
+  w[13] = w[71] + w[13];
+  w[15] = w[13] / w[32];
+  w[13] = w[37] * w[13];
+  w[16] = 0.05 * x0[7];
+  w[16] = w[38] + w[16];
+  w[16] = w[16] / 0.01;
+  w[17] = w[16] + w[14];
+  w[17] = 500.0 * w[17];
+  w[18] = 0.1 * w[62];
+  w[18] = w[22] + w[18];
+  w[17] = w[17] + w[18];
+  w[13] = w[13] - w[17];
+  w[13] = w[13] / w[24];
+  w[17] = w[37] * w[13];
+  w[15] = w[15] + w[17];
+  w[15] = w[61] + w[15];
+  w[17] = w[32] * w[15];
+  w[18] = x1[1] - x0[1];
+  w[18] = 390625.0 * w[18];
+  w[19] = x2[1] - x0[3];
+  w[19] = 56250.0 * w[19];
+  w[18] = w[18] + w[19];
+  w[14] = x3[1] - w[14];
+  w[14] = 3250.0 * w[14];
+  w[14] = w[18] + w[14];
+  w[18] = x4[1] - w[62];
+  w[18] = 90.0 * w[18];
+  w[14] = w[14] + w[18];
+  w[14] = x5[1] + w[14];
+  w[13] = w[14] - w[13];
+  w[14] = w[20] * w[13];
+  w[14] = w[17] + w[14];
+  w[14] = 0.01 * w[14];
+  w[14] = w[14] / 800.0;
+  w[14] = 100.0 * w[14];
+  w[12] = w[14] - w[12];
+  w[12] = 0.0005 * w[12];
+  w[12] = x0[6] + w[12];
+  w[14] = w[12] - w[39];
+  w[14] = 800.0 * w[14];
+  w[17] = w[46] * w[42];
+  w[18] = w[7] * w[45];
+  w[19] = w[47] * w[50];
+  w[19] = w[18] + w[19];
+  w[21] = w[19] * w[47];
+  w[17] = w[17] + w[21];
+  w[21] = w[39] * w[41];
+  w[22] = w[6] * w[21];
+  w[23] = w[39] * w[10];
+  w[24] = w[2] * w[23];
+  w[25] = w[22] + w[24];
+  w[26] = w[52] - w[18];
+  w[26] = w[26] + w[55];
+  w[27] = w[47] * w[26];
+  w[25] = w[25] + w[27];
+  w[25] = w[17] - w[25];
+  w[28] = w[4] * w[25];
+  w[29] = w[47] * w[46];
+  w[30] = w[3] * w[45];
+  w[29] = w[29] - w[30];
+  w[31] = w[29] * w[51];
+  w[32] = w[19] * w[54];
+  w[31] = w[31] - w[32];
+  w[32] = w[45] + w[42];
+  w[33] = w[4] * w[32];
+  w[34] = x6[0] * w[29];
+  w[34] = w[33] + w[34];
+  w[35] = w[46] * w[34];
+  w[36] = x6[0] * w[19];
+  w[37] = w[50] * w[36];
+  w[35] = w[35] + w[37];
+  w[31] = w[31] - w[35];
+  w[28] = w[28] + w[31];
+  w[31] = w[2] * w[21];
+  w[35] = w[6] * w[23];
+  w[37] = w[31] - w[35];
+  w[38] = w[30] + w[44];
+  w[38] = w[43] - w[38];
+  w[43] = w[47] * w[38];
+  w[37] = w[37] + w[43];
+  w[44] = w[29] * w[47];
+  w[52] = w[50] * w[42];
+  w[44] = w[44] - w[52];
+  w[37] = w[37] + w[44];
+  w[37] = x6[0] * w[37];
+  w[52] = w[53] * w[34];
+  w[55] = w[32] * w[54];
+  w[52] = w[52] + w[55];
+  w[37] = w[37] - w[52];
+  w[48] = w[38] + w[48];
+  w[48] = x6[0] * w[48];
+  w[33] = w[33] + w[48];
+  w[33] = w[33] - w[59];
+  w[48] = w[47] * w[33];
+  w[37] = w[37] - w[48];
+  w[37] = w[7] * w[37];
+  w[37] = w[28] - w[37];
+  w[25] = x6[0] * w[25];
+  w[55] = w[53] * w[36];
+  w[59] = w[32] * w[51];
+  w[55] = w[55] + w[59];
+  w[25] = w[25] - w[55];
+  w[57] = w[26] - w[57];
+  w[57] = x6[0] * w[57];
+  w[57] = w[57] - w[58];
+  w[58] = w[47] * w[57];
+  w[25] = w[25] + w[58];
+  w[25] = w[3] * w[25];
+  w[25] = w[37] - w[25];
+  w[37] = 0.7 * w[23];
+  w[25] = w[25] - w[37];
+  w[37] = 0.1 * w[45];
+  w[25] = w[25] + w[37];
+  w[14] = w[14] - w[25];
+  w[25] = w[14] / w[8];
+  w[15] = w[20] * w[15];
+  w[13] = w[0] * w[13];
+  w[13] = w[15] + w[13];
+  w[13] = 0.01 * w[13];
+  w[13] = w[13] / 500.0;
+  w[13] = 100.0 * w[13];
+  w[13] = w[13] - w[16];
+  w[13] = 0.0005 * w[13];
+  w[13] = x0[7] + w[13];
+  w[15] = w[13] - w[47];
+  w[15] = 500.0 * w[15];
+  w[16] = 0.1 * w[42];
+  w[16] = w[28] + w[16];
+  w[15] = w[15] - w[16];
+  w[14] = w[56] * w[14];
+  w[14] = w[15] - w[14];
+  w[14] = w[14] / w[49];
+  w[15] = w[56] * w[14];
+  w[15] = w[25] - w[15];
+  w[11] = w[11] - w[15];
+  w[11] = 90.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[9] = x5[0] + w[9];
+  w[11] = 0.05 * w[12];
+  w[11] = w[40] + w[11];
+  w[11] = w[11] / 0.01;
+  w[11] = w[11] + w[45];
+  w[11] = 800.0 * w[11];
+  w[12] = w[46] * w[14];
+  w[16] = w[19] * w[42];
+  w[16] = w[16] + w[16];
+  w[12] = w[12] + w[16];
+  w[16] = w[47] * w[29];
+  w[20] = w[7] * w[15];
+  w[25] = w[47] * w[30];
+  w[25] = w[20] + w[25];
+  w[16] = w[16] - w[25];
+  w[25] = w[42] * w[50];
+  w[16] = w[16] - w[25];
+  w[25] = w[16] * w[47];
+  w[12] = w[12] - w[25];
+  w[25] = w[45] * w[41];
+  w[23] = w[39] * w[23];
+  w[23] = w[25] - w[23];
+  w[25] = w[6] * w[23];
+  w[21] = w[39] * w[21];
+  w[10] = w[45] * w[10];
+  w[10] = w[21] + w[10];
+  w[21] = w[2] * w[10];
+  w[21] = w[25] + w[21];
+  w[20] = w[31] - w[20];
+  w[20] = w[20] - w[35];
+  w[25] = w[47] * w[20];
+  w[21] = w[21] + w[25];
+  w[20] = w[20] + w[43];
+  w[25] = w[47] * w[20];
+  w[21] = w[21] + w[25];
+  w[25] = w[42] * w[26];
+  w[21] = w[21] + w[25];
+  w[12] = w[12] - w[21];
+  w[21] = w[4] * w[12];
+  w[25] = x6[0] * w[16];
+  w[26] = w[50] * w[25];
+  w[28] = w[15] + w[14];
+  w[4] = w[4] * w[28];
+  w[18] = w[47] * w[18];
+  w[30] = w[3] * w[15];
+  w[18] = w[18] - w[30];
+  w[31] = w[47] * w[19];
+  w[18] = w[18] + w[31];
+  w[31] = w[42] * w[46];
+  w[18] = w[18] + w[31];
+  w[31] = x6[0] * w[18];
+  w[31] = w[4] + w[31];
+  w[35] = w[46] * w[31];
+  w[26] = w[26] - w[35];
+  w[35] = w[29] * w[36];
+  w[19] = w[19] * w[34];
+  w[19] = w[35] - w[19];
+  w[19] = w[19] + w[19];
+  w[19] = w[26] + w[19];
+  w[16] = w[16] * w[54];
+  w[26] = w[18] * w[51];
+  w[16] = w[16] + w[26];
+  w[16] = w[19] + w[16];
+  w[16] = w[21] + w[16];
+  w[2] = w[2] * w[23];
+  w[6] = w[6] * w[10];
+  w[2] = w[2] - w[6];
+  w[6] = w[30] + w[22];
+  w[6] = w[6] + w[24];
+  w[19] = w[47] * w[6];
+  w[2] = w[2] - w[19];
+  w[6] = w[6] + w[27];
+  w[19] = w[47] * w[6];
+  w[2] = w[2] - w[19];
+  w[19] = w[42] * w[38];
+  w[2] = w[2] + w[19];
+  w[19] = w[29] * w[42];
+  w[19] = w[19] + w[19];
+  w[21] = w[50] * w[14];
+  w[19] = w[19] - w[21];
+  w[18] = w[18] * w[47];
+  w[18] = w[19] + w[18];
+  w[2] = w[2] + w[18];
+  w[2] = x6[0] * w[2];
+  w[18] = w[32] * w[34];
+  w[18] = -w[18];
+  w[18] = w[18] + w[18];
+  w[19] = w[53] * w[31];
+  w[18] = w[18] - w[19];
+  w[19] = w[28] * w[54];
+  w[18] = w[18] - w[19];
+  w[2] = w[2] + w[18];
+  w[6] = w[17] - w[6];
+  w[6] = x6[0] * w[6];
+  w[4] = w[4] + w[6];
+  w[4] = w[4] - w[55];
+  w[6] = w[47] * w[4];
+  w[17] = w[42] * w[33];
+  w[6] = w[6] + w[17];
+  w[2] = w[2] - w[6];
+  w[4] = w[4] + w[58];
+  w[4] = w[47] * w[4];
+  w[2] = w[2] - w[4];
+  w[2] = w[7] * w[2];
+  w[2] = w[16] - w[2];
+  w[4] = x6[0] * w[12];
+  w[6] = w[53] * w[25];
+  w[7] = w[32] * w[36];
+  w[7] = -w[7];
+  w[7] = w[7] + w[7];
+  w[6] = w[6] + w[7];
+  w[7] = w[28] * w[51];
+  w[6] = w[6] - w[7];
+  w[4] = w[4] + w[6];
+  w[6] = w[20] + w[44];
+  w[6] = x6[0] * w[6];
+  w[6] = w[6] - w[52];
+  w[7] = w[47] * w[6];
+  w[12] = w[42] * w[57];
+  w[7] = w[7] + w[12];
+  w[4] = w[4] + w[7];
+  w[6] = w[6] - w[48];
+  w[6] = w[47] * w[6];
+  w[4] = w[4] + w[6];
+  w[3] = w[3] * w[4];
+  w[2] = w[2] - w[3];
+  w[3] = 0.7 * w[10];
+  w[2] = w[2] - w[3];
+  w[3] = 0.1 * w[15];
+  w[2] = w[2] + w[3];
+  w[2] = w[11] + w[2];
+  w[3] = w[2] / w[8];
+  w[2] = w[56] * w[2];
+  w[4] = 0.05 * w[13];
+  w[4] = w[60] + w[4];
+  w[4] = w[4] / 0.01;
+  w[4] = w[4] + w[42];
+  w[4] = 500.0 * w[4];
+  w[6] = 0.1 * w[14];
+  w[6] = w[16] + w[6];
+  w[4] = w[4] + w[6];
+  w[2] = w[2] - w[4];
+  w[2] = w[2] / w[49];
+  w[4] = w[56] * w[2];
+  w[3] = w[3] + w[4];
+  w[3] = w[9] + w[3];
+  w[4] = w[8] * w[3];
+  w[6] = 0.0005 * x2[1];
+  w[6] = x1[1] + w[6];
+  w[7] = 1.25e-07 * x3[1];
+  w[6] = w[6] + w[7];
+  w[7] = 2.0833333333333336e-11 * x4[1];
+  w[6] = w[6] + w[7];
+  w[7] = 2.604166666666667e-15 * x5[1];
+  w[6] = w[6] + w[7];
+  w[1] = w[6] - w[1];
+  w[1] = 390625.0 * w[1];
+  w[6] = 0.0005 * x3[1];
+  w[6] = x2[1] + w[6];
+  w[7] = 1.25e-07 * x4[1];
+  w[6] = w[6] + w[7];
+  w[7] = 2.0833333333333336e-11 * x5[1];
+  w[6] = w[6] + w[7];
+  w[6] = w[6] - w[47];
+  w[6] = 56250.0 * w[6];
+  w[1] = w[1] + w[6];
+  w[6] = 0.0005 * x4[1];
+  w[6] = x3[1] + w[6];
+  w[7] = 1.25e-07 * x5[1];
+  w[6] = w[6] + w[7];
+  w[6] = w[6] - w[42];
+  w[6] = 3250.0 * w[6];
+  w[1] = w[1] + w[6];
+  w[6] = 0.0005 * x5[1];
+  w[6] = x4[1] + w[6];
+  w[6] = w[6] - w[14];
+  w[6] = 90.0 * w[6];
+  w[1] = w[1] + w[6];
+  w[1] = x5[1] + w[1];
+  w[1] = w[1] - w[2];
+  w[2] = w[5] * w[1];
+  w[2] = w[4] + w[2];
+  w[2] = 0.01 * w[2];
+  w[2] = w[2] / 800.0;
+  if (r0) r0[0] = w[2];
+  w[2] = w[5] * w[3];
+  w[0] = w[0] * w[1];
+  w[0] = w[2] + w[0];
+  w[0] = 0.01 * w[0];
+  w[0] = w[0] / 500.0;
+  if (r0) r0[1] = w[0];
+  return 0;
+}
+
+int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]) {
+  const casadi_real* arg[7];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(q_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = p;
+  res[0] = work + 85;
+  planar2_elastic_reduced_controller(arg, res, 0, work, 0);
+  if (!planar2_elastic_reduced_all_finite(work + 85, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[85 + i];
+  return PLANAR2_ELASTIC_REDUCED_OK;
+}
+
+int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 85;
+  return 0;
+}
+
+casadi_int planar2_elastic_reduced_controller_n_in(void) { return 7; }
+
+casadi_int planar2_elastic_reduced_controller_n_out(void) { return 1; }
+
+const char* planar2_elastic_reduced_controller_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_elastic_reduced_controller_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_elastic_reduced_controller_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_reduced_controller_sp_in0;
+    case 1: return planar2_elastic_reduced_controller_sp_in1;
+    case 2: return planar2_elastic_reduced_controller_sp_in2;
+    case 3: return planar2_elastic_reduced_controller_sp_in3;
+    case 4: return planar2_elastic_reduced_controller_sp_in4;
+    case 5: return planar2_elastic_reduced_controller_sp_in5;
+    case 6: return planar2_elastic_reduced_controller_sp_in6;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_elastic_reduced_controller_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_elastic_reduced_controller */
+
+/* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
+#if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER_CONTINUOUS)
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in0[3] = {8, 1, 1};
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in6[3] = {1, 1, 1};
+static const casadi_int planar2_elastic_reduced_controller_continuous_sp_out0[3] = {2, 1, 1};
+
+int planar2_elastic_reduced_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_elastic_reduced_zeros;
   const casadi_real* x1 = arg[1] ? arg[1] : planar2_elastic_reduced_zeros;
   const casadi_real* x2 = arg[2] ? arg[2] : planar2_elastic_reduced_zeros;
@@ -2304,7 +3150,7 @@ int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** re
   return 0;
 }
 
-int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]) {
+int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
@@ -2324,13 +3170,13 @@ int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi
   arg[5] = q4_d;
   arg[6] = p;
   res[0] = work + 52;
-  planar2_elastic_reduced_controller(arg, res, 0, work, 0);
+  planar2_elastic_reduced_controller_continuous(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 52, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 2; ++i) tau[i] = work[52 + i];
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2338,11 +3184,11 @@ int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_controller_n_in(void) { return 7; }
+casadi_int planar2_elastic_reduced_controller_continuous_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_reduced_controller_n_out(void) { return 1; }
+casadi_int planar2_elastic_reduced_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_controller_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_controller_continuous_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2355,33 +3201,33 @@ const char* planar2_elastic_reduced_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_controller_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_controller_continuous_name_out(casadi_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_controller_sparsity_in(casadi_int i) {
+const casadi_int* planar2_elastic_reduced_controller_continuous_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return planar2_elastic_reduced_controller_sp_in0;
-    case 1: return planar2_elastic_reduced_controller_sp_in1;
-    case 2: return planar2_elastic_reduced_controller_sp_in2;
-    case 3: return planar2_elastic_reduced_controller_sp_in3;
-    case 4: return planar2_elastic_reduced_controller_sp_in4;
-    case 5: return planar2_elastic_reduced_controller_sp_in5;
-    case 6: return planar2_elastic_reduced_controller_sp_in6;
+    case 0: return planar2_elastic_reduced_controller_continuous_sp_in0;
+    case 1: return planar2_elastic_reduced_controller_continuous_sp_in1;
+    case 2: return planar2_elastic_reduced_controller_continuous_sp_in2;
+    case 3: return planar2_elastic_reduced_controller_continuous_sp_in3;
+    case 4: return planar2_elastic_reduced_controller_continuous_sp_in4;
+    case 5: return planar2_elastic_reduced_controller_continuous_sp_in5;
+    case 6: return planar2_elastic_reduced_controller_continuous_sp_in6;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i) {
+const casadi_int* planar2_elastic_reduced_controller_continuous_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return planar2_elastic_reduced_controller_sp_out0;
+    case 0: return planar2_elastic_reduced_controller_continuous_sp_out0;
     default: return 0;
   }
 }
-#endif /* planar2_elastic_reduced_controller */
+#endif /* planar2_elastic_reduced_controller_continuous */
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS)

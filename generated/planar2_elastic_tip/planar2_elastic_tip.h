@@ -68,7 +68,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_TIP_Z_DTIP 2
 #define PLANAR2_ELASTIC_TIP_Z_DDTIP 4
 #define PLANAR2_ELASTIC_TIP_Z_TIP3 6
-#define PLANAR2_ELASTIC_TIP_SZ_WORK_MAX 95
+#define PLANAR2_ELASTIC_TIP_SZ_WORK_MAX 130
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
  * inputs: x[8], u[2], p[1]
@@ -231,19 +231,19 @@ const char* planar2_elastic_tip_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_elastic_tip_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i);
 
-/* controller: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], p[1]
  * outputs: tau[2]
- * operations: 728
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 84 reals (672 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 1608 bytes for the flat call, excluding libm
+ * operations: 1480
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W = 128 reals (1024 bytes, ABI), PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 130 reals (1040 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2160 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W 82
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK 84
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 1608
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W 128
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK 130
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 2160
 int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
 int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -253,6 +253,29 @@ const char* planar2_elastic_tip_controller_name_in(casadi_int i);
 const char* planar2_elastic_tip_controller_name_out(casadi_int i);
 const casadi_int* planar2_elastic_tip_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
+ * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], p[1]
+ * outputs: tau[2]
+ * operations: 728
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 84 reals (672 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1608 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_ARG 7
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_W 82
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK 84
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1608
+int planar2_elastic_tip_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_tip_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_tip_controller_continuous_n_in(void);
+casadi_int planar2_elastic_tip_controller_continuous_n_out(void);
+const char* planar2_elastic_tip_controller_continuous_name_in(casadi_int i);
+const char* planar2_elastic_tip_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], p[1]

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
 static int planar2_vsa_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_vsa_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_vsa_zeros[12] = {0};
 #endif
@@ -2094,7 +2094,7 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i) {
 }
 #endif /* planar2_vsa_feedforward */
 
-/* ---- controller: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x)) */
+/* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_CONTROLLER)
 static const casadi_int planar2_vsa_controller_sp_in0[3] = {12, 1, 1};
 static const casadi_int planar2_vsa_controller_sp_in1[3] = {2, 1, 1};
@@ -2109,6 +2109,976 @@ static const casadi_int planar2_vsa_controller_sp_in9[3] = {1, 1, 1};
 static const casadi_int planar2_vsa_controller_sp_out0[3] = {4, 1, 1};
 
 int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_vsa_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_vsa_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_vsa_zeros;
+  const casadi_real* x6 = arg[6] ? arg[6] : planar2_vsa_zeros;
+  const casadi_real* x7 = arg[7] ? arg[7] : planar2_vsa_zeros;
+  const casadi_real* x8 = arg[8] ? arg[8] : planar2_vsa_zeros;
+  const casadi_real* x9 = arg[9] ? arg[9] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  w[0] = 0.04000000000000001 * x9[0];
+  w[0] = 0.02 + w[0];
+  w[1] = 0.0005 * x0[3];
+  w[1] = x0[1] + w[1];
+  w[2] = cos(w[1]);
+  w[3] = (-0.5) * w[2];
+  w[4] = 0.2 * x9[0];
+  w[5] = w[3] * w[4];
+  w[5] = w[0] - w[5];
+  w[6] = sin(w[1]);
+  w[7] = (-0.5) * w[6];
+  w[8] = w[7] * x9[0];
+  w[8] = w[8] * w[7];
+  w[8] = w[5] + w[8];
+  w[9] = w[3] * x9[0];
+  w[9] = w[4] - w[9];
+  w[9] = w[9] * w[3];
+  w[8] = w[8] - w[9];
+  w[8] = 0.16666666666666666 + w[8];
+  w[9] = 0.0005 * x2[0];
+  w[9] = x1[0] + w[9];
+  w[10] = 1.25e-07 * x3[0];
+  w[9] = w[9] + w[10];
+  w[10] = 2.0833333333333336e-11 * x4[0];
+  w[9] = w[9] + w[10];
+  w[10] = 2.604166666666667e-15 * x5[0];
+  w[9] = w[9] + w[10];
+  w[10] = 0.0005 * x0[2];
+  w[10] = x0[0] + w[10];
+  w[9] = w[9] - w[10];
+  w[9] = 390625.0 * w[9];
+  w[11] = 0.0005 * x3[0];
+  w[11] = x2[0] + w[11];
+  w[12] = 1.25e-07 * x4[0];
+  w[11] = w[11] + w[12];
+  w[12] = 2.0833333333333336e-11 * x5[0];
+  w[11] = w[11] + w[12];
+  w[12] = x0[4] - x0[0];
+  w[13] = x0[8] * w[12];
+  w[14] = cos(x0[0]);
+  w[15] = 4.905 * w[14];
+  w[16] = cos(x0[1]);
+  w[14] = 9.81 * w[14];
+  w[17] = w[16] * w[14];
+  w[18] = sin(x0[1]);
+  w[19] = sin(x0[0]);
+  w[19] = 9.81 * w[19];
+  w[20] = w[18] * w[19];
+  w[21] = w[17] - w[20];
+  w[22] = (-0.5) * w[18];
+  w[23] = w[22] * x0[2];
+  w[24] = w[23] * x0[3];
+  w[21] = w[21] + w[24];
+  w[25] = w[4] * w[21];
+  w[26] = (-0.5) * w[16];
+  w[27] = w[26] * x0[2];
+  w[28] = x9[0] * w[23];
+  w[29] = w[27] * w[28];
+  w[30] = x0[2] + x0[3];
+  w[31] = w[4] * w[30];
+  w[32] = x9[0] * w[27];
+  w[31] = w[31] - w[32];
+  w[32] = w[23] * w[31];
+  w[29] = w[29] + w[32];
+  w[25] = w[25] - w[29];
+  w[29] = w[16] * w[19];
+  w[32] = w[18] * w[14];
+  w[33] = w[29] + w[32];
+  w[34] = w[27] * x0[3];
+  w[33] = w[33] - w[34];
+  w[33] = x9[0] * w[33];
+  w[35] = w[30] * w[31];
+  w[33] = w[33] - w[35];
+  w[33] = w[22] * w[33];
+  w[33] = w[25] - w[33];
+  w[21] = x9[0] * w[21];
+  w[36] = w[30] * w[28];
+  w[21] = w[21] - w[36];
+  w[21] = w[26] * w[21];
+  w[21] = w[33] - w[21];
+  w[15] = w[15] + w[21];
+  w[21] = 0.1 * x0[2];
+  w[15] = w[15] + w[21];
+  w[15] = w[13] - w[15];
+  w[21] = w[26] * w[4];
+  w[21] = w[0] - w[21];
+  w[33] = w[22] * x9[0];
+  w[33] = w[33] * w[22];
+  w[33] = w[21] + w[33];
+  w[37] = w[26] * x9[0];
+  w[37] = w[4] - w[37];
+  w[37] = w[37] * w[26];
+  w[33] = w[33] - w[37];
+  w[33] = 0.16666666666666666 + w[33];
+  w[37] = w[15] / w[33];
+  w[38] = w[21] / w[33];
+  w[39] = x0[5] - x0[1];
+  w[40] = x0[9] * w[39];
+  w[41] = 0.1 * x0[3];
+  w[25] = w[25] + w[41];
+  w[25] = w[40] - w[25];
+  w[15] = w[38] * w[15];
+  w[15] = w[25] - w[15];
+  w[25] = w[38] * w[38];
+  w[25] = w[25] * w[33];
+  w[25] = w[0] - w[25];
+  w[15] = w[15] / w[25];
+  w[41] = w[38] * w[15];
+  w[37] = w[37] - w[41];
+  w[41] = 0.0005 * w[37];
+  w[41] = x0[2] + w[41];
+  w[11] = w[11] - w[41];
+  w[11] = 56250.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[11] = 0.0005 * x4[0];
+  w[11] = x3[0] + w[11];
+  w[42] = 1.25e-07 * x5[0];
+  w[11] = w[11] + w[42];
+  w[42] = 0.0005 * x0[10];
+  w[42] = x0[8] + w[42];
+  w[43] = 0.0005 * x0[6];
+  w[43] = x0[4] + w[43];
+  w[44] = w[43] - w[10];
+  w[45] = w[42] * w[44];
+  w[46] = cos(w[10]);
+  w[47] = 4.905 * w[46];
+  w[46] = 9.81 * w[46];
+  w[48] = w[2] * w[46];
+  w[49] = sin(w[10]);
+  w[49] = 9.81 * w[49];
+  w[50] = w[6] * w[49];
+  w[51] = w[48] - w[50];
+  w[52] = w[7] * w[41];
+  w[53] = 0.0005 * w[15];
+  w[53] = x0[3] + w[53];
+  w[54] = w[52] * w[53];
+  w[51] = w[51] + w[54];
+  w[55] = w[4] * w[51];
+  w[56] = w[3] * w[41];
+  w[57] = x9[0] * w[52];
+  w[58] = w[56] * w[57];
+  w[59] = w[41] + w[53];
+  w[60] = w[4] * w[59];
+  w[61] = x9[0] * w[56];
+  w[60] = w[60] - w[61];
+  w[61] = w[52] * w[60];
+  w[58] = w[58] + w[61];
+  w[55] = w[55] - w[58];
+  w[58] = w[2] * w[49];
+  w[61] = w[6] * w[46];
+  w[62] = w[58] + w[61];
+  w[63] = w[56] * w[53];
+  w[62] = w[62] - w[63];
+  w[62] = x9[0] * w[62];
+  w[64] = w[59] * w[60];
+  w[62] = w[62] - w[64];
+  w[62] = w[7] * w[62];
+  w[62] = w[55] - w[62];
+  w[51] = x9[0] * w[51];
+  w[65] = w[59] * w[57];
+  w[51] = w[51] - w[65];
+  w[51] = w[3] * w[51];
+  w[51] = w[62] - w[51];
+  w[47] = w[47] + w[51];
+  w[51] = 0.1 * w[41];
+  w[47] = w[47] + w[51];
+  w[47] = w[45] - w[47];
+  w[51] = w[47] / w[8];
+  w[62] = w[5] / w[8];
+  w[66] = 0.0005 * x0[11];
+  w[66] = x0[9] + w[66];
+  w[67] = 0.0005 * x0[7];
+  w[67] = x0[5] + w[67];
+  w[68] = w[67] - w[1];
+  w[69] = w[66] * w[68];
+  w[70] = 0.1 * w[53];
+  w[55] = w[55] + w[70];
+  w[55] = w[69] - w[55];
+  w[47] = w[62] * w[47];
+  w[47] = w[55] - w[47];
+  w[55] = w[62] * w[62];
+  w[55] = w[55] * w[8];
+  w[55] = w[0] - w[55];
+  w[47] = w[47] / w[55];
+  w[70] = w[62] * w[47];
+  w[51] = w[51] - w[70];
+  w[11] = w[11] - w[51];
+  w[11] = 3250.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[11] = 0.0005 * x5[0];
+  w[11] = x4[0] + w[11];
+  w[70] = x6[0] - x0[8];
+  w[70] = 900.0 * w[70];
+  w[71] = x7[0] - x0[10];
+  w[71] = 60.0 * w[71];
+  w[70] = w[70] + w[71];
+  w[70] = x8[0] + w[70];
+  w[71] = 0.0005 * w[70];
+  w[71] = x0[10] + w[71];
+  w[44] = w[71] * w[44];
+  w[72] = x1[0] - x0[0];
+  w[72] = 390625.0 * w[72];
+  w[73] = x2[0] - x0[2];
+  w[73] = 56250.0 * w[73];
+  w[72] = w[72] + w[73];
+  w[73] = x3[0] - w[37];
+  w[73] = 3250.0 * w[73];
+  w[72] = w[72] + w[73];
+  w[12] = x0[10] * w[12];
+  w[73] = x0[6] - x0[2];
+  w[74] = x0[8] * w[73];
+  w[12] = w[12] + w[74];
+  w[74] = w[23] * w[15];
+  w[75] = w[22] * w[37];
+  w[76] = x0[3] * w[27];
+  w[76] = w[75] + w[76];
+  w[77] = w[76] * x0[3];
+  w[74] = w[74] + w[77];
+  w[77] = x0[2] * w[14];
+  w[78] = w[18] * w[77];
+  w[79] = x0[2] * w[19];
+  w[80] = w[16] * w[79];
+  w[81] = w[78] + w[80];
+  w[29] = w[29] - w[75];
+  w[29] = w[29] + w[32];
+  w[32] = x0[3] * w[29];
+  w[81] = w[81] + w[32];
+  w[81] = w[74] - w[81];
+  w[82] = w[4] * w[81];
+  w[83] = x0[3] * w[23];
+  w[84] = w[26] * w[37];
+  w[83] = w[83] - w[84];
+  w[85] = w[83] * w[28];
+  w[86] = w[76] * w[31];
+  w[85] = w[85] - w[86];
+  w[86] = w[37] + w[15];
+  w[87] = w[4] * w[86];
+  w[88] = x9[0] * w[83];
+  w[88] = w[87] + w[88];
+  w[89] = w[23] * w[88];
+  w[90] = x9[0] * w[76];
+  w[91] = w[27] * w[90];
+  w[89] = w[89] + w[91];
+  w[85] = w[85] - w[89];
+  w[82] = w[82] + w[85];
+  w[85] = w[16] * w[77];
+  w[89] = w[18] * w[79];
+  w[91] = w[85] - w[89];
+  w[20] = w[84] + w[20];
+  w[17] = w[17] - w[20];
+  w[20] = x0[3] * w[17];
+  w[91] = w[91] + w[20];
+  w[92] = w[83] * x0[3];
+  w[93] = w[27] * w[15];
+  w[92] = w[92] - w[93];
+  w[91] = w[91] + w[92];
+  w[91] = x9[0] * w[91];
+  w[93] = w[30] * w[88];
+  w[94] = w[86] * w[31];
+  w[93] = w[93] + w[94];
+  w[91] = w[91] - w[93];
+  w[24] = w[17] + w[24];
+  w[24] = x9[0] * w[24];
+  w[24] = w[87] + w[24];
+  w[24] = w[24] - w[36];
+  w[36] = x0[3] * w[24];
+  w[87] = w[91] - w[36];
+  w[87] = w[22] * w[87];
+  w[87] = w[82] - w[87];
+  w[81] = x9[0] * w[81];
+  w[91] = w[30] * w[90];
+  w[94] = w[86] * w[28];
+  w[91] = w[91] + w[94];
+  w[81] = w[81] - w[91];
+  w[34] = w[29] - w[34];
+  w[34] = x9[0] * w[34];
+  w[34] = w[34] - w[35];
+  w[35] = x0[3] * w[34];
+  w[81] = w[81] + w[35];
+  w[81] = w[26] * w[81];
+  w[81] = w[87] - w[81];
+  w[87] = 0.5 * w[79];
+  w[81] = w[81] - w[87];
+  w[87] = 0.1 * w[37];
+  w[81] = w[81] + w[87];
+  w[12] = w[12] - w[81];
+  w[81] = w[12] / w[33];
+  w[39] = x0[11] * w[39];
+  w[87] = x0[7] - x0[3];
+  w[94] = x0[9] * w[87];
+  w[39] = w[39] + w[94];
+  w[94] = 0.1 * w[15];
+  w[82] = w[82] + w[94];
+  w[39] = w[39] - w[82];
+  w[12] = w[38] * w[12];
+  w[12] = w[39] - w[12];
+  w[12] = w[12] / w[25];
+  w[39] = w[38] * w[12];
+  w[39] = w[81] - w[39];
+  w[81] = x4[0] - w[39];
+  w[81] = 90.0 * w[81];
+  w[72] = w[72] + w[81];
+  w[72] = x5[0] + w[72];
+  w[81] = x0[10] + x0[10];
+  w[73] = w[81] * w[73];
+  w[81] = 0.05 * x0[6];
+  w[82] = w[13] + w[81];
+  w[82] = w[82] / 0.05;
+  w[82] = w[82] + w[37];
+  w[82] = x0[8] * w[82];
+  w[73] = w[73] - w[82];
+  w[82] = w[23] * w[12];
+  w[94] = w[76] * w[15];
+  w[94] = w[94] + w[94];
+  w[82] = w[82] + w[94];
+  w[94] = x0[3] * w[83];
+  w[95] = w[22] * w[39];
+  w[84] = x0[3] * w[84];
+  w[84] = w[95] + w[84];
+  w[84] = w[94] - w[84];
+  w[94] = w[15] * w[27];
+  w[84] = w[84] - w[94];
+  w[94] = w[84] * x0[3];
+  w[82] = w[82] - w[94];
+  w[14] = w[37] * w[14];
+  w[79] = x0[2] * w[79];
+  w[14] = w[14] - w[79];
+  w[79] = w[18] * w[14];
+  w[77] = x0[2] * w[77];
+  w[19] = w[37] * w[19];
+  w[19] = w[77] + w[19];
+  w[37] = w[16] * w[19];
+  w[37] = w[79] + w[37];
+  w[77] = w[85] - w[95];
+  w[77] = w[77] - w[89];
+  w[79] = x0[3] * w[77];
+  w[37] = w[37] + w[79];
+  w[20] = w[77] + w[20];
+  w[77] = x0[3] * w[20];
+  w[37] = w[37] + w[77];
+  w[29] = w[15] * w[29];
+  w[29] = w[37] + w[29];
+  w[29] = w[82] - w[29];
+  w[37] = w[4] * w[29];
+  w[77] = x9[0] * w[84];
+  w[79] = w[27] * w[77];
+  w[82] = w[39] + w[12];
+  w[85] = w[4] * w[82];
+  w[75] = x0[3] * w[75];
+  w[89] = w[26] * w[39];
+  w[75] = w[75] - w[89];
+  w[94] = x0[3] * w[76];
+  w[75] = w[75] + w[94];
+  w[94] = w[15] * w[23];
+  w[75] = w[75] + w[94];
+  w[94] = x9[0] * w[75];
+  w[94] = w[85] + w[94];
+  w[23] = w[23] * w[94];
+  w[23] = w[79] - w[23];
+  w[79] = w[83] * w[90];
+  w[76] = w[76] * w[88];
+  w[76] = w[79] - w[76];
+  w[76] = w[76] + w[76];
+  w[23] = w[23] + w[76];
+  w[76] = w[84] * w[31];
+  w[79] = w[75] * w[28];
+  w[76] = w[76] + w[79];
+  w[23] = w[23] + w[76];
+  w[23] = w[37] + w[23];
+  w[14] = w[16] * w[14];
+  w[16] = w[18] * w[19];
+  w[14] = w[14] - w[16];
+  w[16] = w[89] + w[78];
+  w[16] = w[16] + w[80];
+  w[18] = x0[3] * w[16];
+  w[14] = w[14] - w[18];
+  w[16] = w[16] + w[32];
+  w[18] = x0[3] * w[16];
+  w[14] = w[14] - w[18];
+  w[17] = w[15] * w[17];
+  w[14] = w[14] + w[17];
+  w[17] = w[83] * w[15];
+  w[17] = w[17] + w[17];
+  w[18] = w[27] * w[12];
+  w[17] = w[17] - w[18];
+  w[18] = w[75] * x0[3];
+  w[17] = w[17] + w[18];
+  w[14] = w[14] + w[17];
+  w[14] = x9[0] * w[14];
+  w[17] = w[86] * w[88];
+  w[17] = -w[17];
+  w[17] = w[17] + w[17];
+  w[18] = w[30] * w[94];
+  w[17] = w[17] - w[18];
+  w[18] = w[82] * w[31];
+  w[17] = w[17] - w[18];
+  w[14] = w[14] + w[17];
+  w[16] = w[74] - w[16];
+  w[16] = x9[0] * w[16];
+  w[16] = w[85] + w[16];
+  w[16] = w[16] - w[91];
+  w[17] = x0[3] * w[16];
+  w[18] = w[15] * w[24];
+  w[17] = w[17] + w[18];
+  w[14] = w[14] - w[17];
+  w[16] = w[16] + w[35];
+  w[16] = x0[3] * w[16];
+  w[14] = w[14] - w[16];
+  w[14] = w[22] * w[14];
+  w[14] = w[23] - w[14];
+  w[16] = x9[0] * w[29];
+  w[17] = w[30] * w[77];
+  w[18] = w[86] * w[90];
+  w[18] = -w[18];
+  w[18] = w[18] + w[18];
+  w[17] = w[17] + w[18];
+  w[18] = w[82] * w[28];
+  w[17] = w[17] - w[18];
+  w[16] = w[16] + w[17];
+  w[17] = w[20] + w[92];
+  w[17] = x9[0] * w[17];
+  w[17] = w[17] - w[93];
+  w[18] = x0[3] * w[17];
+  w[20] = w[15] * w[34];
+  w[18] = w[18] + w[20];
+  w[16] = w[16] + w[18];
+  w[17] = w[17] - w[36];
+  w[17] = x0[3] * w[17];
+  w[16] = w[16] + w[17];
+  w[16] = w[26] * w[16];
+  w[14] = w[14] - w[16];
+  w[16] = 0.5 * w[19];
+  w[14] = w[14] - w[16];
+  w[16] = 0.1 * w[39];
+  w[14] = w[14] + w[16];
+  w[14] = w[73] - w[14];
+  w[16] = w[14] / w[33];
+  w[17] = x0[11] + x0[11];
+  w[17] = w[17] * w[87];
+  w[18] = 0.05 * x0[7];
+  w[19] = w[40] + w[18];
+  w[19] = w[19] / 0.03;
+  w[19] = w[19] + w[15];
+  w[19] = x0[9] * w[19];
+  w[17] = w[17] - w[19];
+  w[19] = 0.1 * w[12];
+  w[19] = w[23] + w[19];
+  w[17] = w[17] - w[19];
+  w[14] = w[38] * w[14];
+  w[14] = w[17] - w[14];
+  w[14] = w[14] / w[25];
+  w[17] = w[38] * w[14];
+  w[16] = w[16] - w[17];
+  w[16] = w[72] - w[16];
+  w[17] = w[33] * w[16];
+  w[19] = x1[1] - x0[1];
+  w[19] = 390625.0 * w[19];
+  w[20] = x2[1] - x0[3];
+  w[20] = 56250.0 * w[20];
+  w[19] = w[19] + w[20];
+  w[15] = x3[1] - w[15];
+  w[15] = 3250.0 * w[15];
+  w[15] = w[19] + w[15];
+  w[12] = x4[1] - w[12];
+  w[12] = 90.0 * w[12];
+  w[12] = w[15] + w[12];
+  w[12] = x5[1] + w[12];
+  w[12] = w[12] - w[14];
+  w[14] = w[21] * w[12];
+  w[14] = w[17] + w[14];
+  w[15] = x0[0] - x0[4];
+  w[15] = w[15] * w[70];
+  w[14] = w[14] + w[15];
+  w[14] = 0.05 * w[14];
+  w[14] = w[14] / x0[8];
+  w[13] = w[14] - w[13];
+  w[13] = w[13] - w[81];
+  w[13] = w[13] / 0.05;
+  w[13] = 0.0005 * w[13];
+  w[13] = x0[6] + w[13];
+  w[14] = w[13] - w[41];
+  w[15] = w[42] * w[14];
+  w[15] = w[44] + w[15];
+  w[17] = w[52] * w[47];
+  w[19] = w[7] * w[51];
+  w[20] = w[53] * w[56];
+  w[20] = w[19] + w[20];
+  w[22] = w[20] * w[53];
+  w[17] = w[17] + w[22];
+  w[22] = w[41] * w[46];
+  w[23] = w[6] * w[22];
+  w[24] = w[41] * w[49];
+  w[25] = w[2] * w[24];
+  w[26] = w[23] + w[25];
+  w[27] = w[58] - w[19];
+  w[27] = w[27] + w[61];
+  w[28] = w[53] * w[27];
+  w[26] = w[26] + w[28];
+  w[26] = w[17] - w[26];
+  w[29] = w[4] * w[26];
+  w[30] = w[53] * w[52];
+  w[31] = w[3] * w[51];
+  w[30] = w[30] - w[31];
+  w[32] = w[30] * w[57];
+  w[33] = w[20] * w[60];
+  w[32] = w[32] - w[33];
+  w[33] = w[51] + w[47];
+  w[34] = w[4] * w[33];
+  w[35] = x9[0] * w[30];
+  w[35] = w[34] + w[35];
+  w[36] = w[52] * w[35];
+  w[37] = x9[0] * w[20];
+  w[38] = w[56] * w[37];
+  w[36] = w[36] + w[38];
+  w[32] = w[32] - w[36];
+  w[29] = w[29] + w[32];
+  w[32] = w[2] * w[22];
+  w[36] = w[6] * w[24];
+  w[38] = w[32] - w[36];
+  w[39] = w[31] + w[50];
+  w[39] = w[48] - w[39];
+  w[44] = w[53] * w[39];
+  w[38] = w[38] + w[44];
+  w[48] = w[30] * w[53];
+  w[50] = w[56] * w[47];
+  w[48] = w[48] - w[50];
+  w[38] = w[38] + w[48];
+  w[38] = x9[0] * w[38];
+  w[50] = w[59] * w[35];
+  w[58] = w[33] * w[60];
+  w[50] = w[50] + w[58];
+  w[38] = w[38] - w[50];
+  w[54] = w[39] + w[54];
+  w[54] = x9[0] * w[54];
+  w[34] = w[34] + w[54];
+  w[34] = w[34] - w[65];
+  w[54] = w[53] * w[34];
+  w[38] = w[38] - w[54];
+  w[38] = w[7] * w[38];
+  w[38] = w[29] - w[38];
+  w[26] = x9[0] * w[26];
+  w[58] = w[59] * w[37];
+  w[61] = w[33] * w[57];
+  w[58] = w[58] + w[61];
+  w[26] = w[26] - w[58];
+  w[61] = w[27] - w[63];
+  w[61] = x9[0] * w[61];
+  w[61] = w[61] - w[64];
+  w[63] = w[53] * w[61];
+  w[26] = w[26] + w[63];
+  w[26] = w[3] * w[26];
+  w[26] = w[38] - w[26];
+  w[38] = 0.5 * w[24];
+  w[26] = w[26] - w[38];
+  w[38] = 0.1 * w[51];
+  w[26] = w[26] + w[38];
+  w[15] = w[15] - w[26];
+  w[26] = w[15] / w[8];
+  w[38] = x6[1] - x0[9];
+  w[38] = 900.0 * w[38];
+  w[64] = x7[1] - x0[11];
+  w[64] = 60.0 * w[64];
+  w[38] = w[38] + w[64];
+  w[38] = x8[1] + w[38];
+  w[64] = 0.0005 * w[38];
+  w[64] = x0[11] + w[64];
+  w[65] = w[64] * w[68];
+  w[16] = w[21] * w[16];
+  w[12] = w[0] * w[12];
+  w[12] = w[16] + w[12];
+  w[16] = x0[1] - x0[5];
+  w[16] = w[16] * w[38];
+  w[12] = w[12] + w[16];
+  w[12] = 0.03 * w[12];
+  w[12] = w[12] / x0[9];
+  w[12] = w[12] - w[40];
+  w[12] = w[12] - w[18];
+  w[12] = w[12] / 0.03;
+  w[12] = 0.0005 * w[12];
+  w[12] = x0[7] + w[12];
+  w[16] = w[12] - w[53];
+  w[18] = w[66] * w[16];
+  w[18] = w[65] + w[18];
+  w[21] = 0.1 * w[47];
+  w[21] = w[29] + w[21];
+  w[18] = w[18] - w[21];
+  w[15] = w[62] * w[15];
+  w[15] = w[18] - w[15];
+  w[15] = w[15] / w[55];
+  w[18] = w[62] * w[15];
+  w[18] = w[26] - w[18];
+  w[11] = w[11] - w[18];
+  w[11] = 90.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[9] = x5[0] + w[9];
+  w[11] = w[71] + w[71];
+  w[11] = w[11] * w[14];
+  w[13] = 0.05 * w[13];
+  w[13] = w[45] + w[13];
+  w[13] = w[13] / 0.05;
+  w[13] = w[13] + w[51];
+  w[13] = w[42] * w[13];
+  w[11] = w[11] - w[13];
+  w[13] = w[52] * w[15];
+  w[14] = w[20] * w[47];
+  w[14] = w[14] + w[14];
+  w[13] = w[13] + w[14];
+  w[14] = w[53] * w[30];
+  w[21] = w[7] * w[18];
+  w[26] = w[53] * w[31];
+  w[26] = w[21] + w[26];
+  w[14] = w[14] - w[26];
+  w[26] = w[47] * w[56];
+  w[14] = w[14] - w[26];
+  w[26] = w[14] * w[53];
+  w[13] = w[13] - w[26];
+  w[26] = w[51] * w[46];
+  w[24] = w[41] * w[24];
+  w[24] = w[26] - w[24];
+  w[26] = w[6] * w[24];
+  w[22] = w[41] * w[22];
+  w[29] = w[51] * w[49];
+  w[22] = w[22] + w[29];
+  w[29] = w[2] * w[22];
+  w[26] = w[26] + w[29];
+  w[21] = w[32] - w[21];
+  w[21] = w[21] - w[36];
+  w[29] = w[53] * w[21];
+  w[26] = w[26] + w[29];
+  w[21] = w[21] + w[44];
+  w[29] = w[53] * w[21];
+  w[26] = w[26] + w[29];
+  w[27] = w[47] * w[27];
+  w[26] = w[26] + w[27];
+  w[13] = w[13] - w[26];
+  w[26] = w[4] * w[13];
+  w[27] = x9[0] * w[14];
+  w[29] = w[56] * w[27];
+  w[31] = w[18] + w[15];
+  w[4] = w[4] * w[31];
+  w[19] = w[53] * w[19];
+  w[32] = w[3] * w[18];
+  w[19] = w[19] - w[32];
+  w[36] = w[53] * w[20];
+  w[19] = w[19] + w[36];
+  w[36] = w[47] * w[52];
+  w[19] = w[19] + w[36];
+  w[36] = x9[0] * w[19];
+  w[36] = w[4] + w[36];
+  w[38] = w[52] * w[36];
+  w[29] = w[29] - w[38];
+  w[38] = w[30] * w[37];
+  w[20] = w[20] * w[35];
+  w[20] = w[38] - w[20];
+  w[20] = w[20] + w[20];
+  w[20] = w[29] + w[20];
+  w[14] = w[14] * w[60];
+  w[29] = w[19] * w[57];
+  w[14] = w[14] + w[29];
+  w[14] = w[20] + w[14];
+  w[14] = w[26] + w[14];
+  w[2] = w[2] * w[24];
+  w[6] = w[6] * w[22];
+  w[2] = w[2] - w[6];
+  w[6] = w[32] + w[23];
+  w[6] = w[6] + w[25];
+  w[20] = w[53] * w[6];
+  w[2] = w[2] - w[20];
+  w[6] = w[6] + w[28];
+  w[20] = w[53] * w[6];
+  w[2] = w[2] - w[20];
+  w[20] = w[47] * w[39];
+  w[2] = w[2] + w[20];
+  w[20] = w[30] * w[47];
+  w[20] = w[20] + w[20];
+  w[23] = w[56] * w[15];
+  w[20] = w[20] - w[23];
+  w[19] = w[19] * w[53];
+  w[19] = w[20] + w[19];
+  w[2] = w[2] + w[19];
+  w[2] = x9[0] * w[2];
+  w[19] = w[33] * w[35];
+  w[19] = -w[19];
+  w[19] = w[19] + w[19];
+  w[20] = w[59] * w[36];
+  w[19] = w[19] - w[20];
+  w[20] = w[31] * w[60];
+  w[19] = w[19] - w[20];
+  w[2] = w[2] + w[19];
+  w[6] = w[17] - w[6];
+  w[6] = x9[0] * w[6];
+  w[4] = w[4] + w[6];
+  w[4] = w[4] - w[58];
+  w[6] = w[53] * w[4];
+  w[17] = w[47] * w[34];
+  w[6] = w[6] + w[17];
+  w[2] = w[2] - w[6];
+  w[4] = w[4] + w[63];
+  w[4] = w[53] * w[4];
+  w[2] = w[2] - w[4];
+  w[2] = w[7] * w[2];
+  w[2] = w[14] - w[2];
+  w[4] = x9[0] * w[13];
+  w[6] = w[59] * w[27];
+  w[7] = w[33] * w[37];
+  w[7] = -w[7];
+  w[7] = w[7] + w[7];
+  w[6] = w[6] + w[7];
+  w[7] = w[31] * w[57];
+  w[6] = w[6] - w[7];
+  w[4] = w[4] + w[6];
+  w[6] = w[21] + w[48];
+  w[6] = x9[0] * w[6];
+  w[6] = w[6] - w[50];
+  w[7] = w[53] * w[6];
+  w[13] = w[47] * w[61];
+  w[7] = w[7] + w[13];
+  w[4] = w[4] + w[7];
+  w[6] = w[6] - w[54];
+  w[6] = w[53] * w[6];
+  w[4] = w[4] + w[6];
+  w[3] = w[3] * w[4];
+  w[2] = w[2] - w[3];
+  w[3] = 0.5 * w[22];
+  w[2] = w[2] - w[3];
+  w[3] = 0.1 * w[18];
+  w[2] = w[2] + w[3];
+  w[2] = w[11] - w[2];
+  w[3] = w[2] / w[8];
+  w[4] = w[64] + w[64];
+  w[4] = w[4] * w[16];
+  w[6] = 0.05 * w[12];
+  w[6] = w[69] + w[6];
+  w[6] = w[6] / 0.03;
+  w[6] = w[6] + w[47];
+  w[6] = w[66] * w[6];
+  w[4] = w[4] - w[6];
+  w[6] = 0.1 * w[15];
+  w[6] = w[14] + w[6];
+  w[4] = w[4] - w[6];
+  w[2] = w[62] * w[2];
+  w[2] = w[4] - w[2];
+  w[2] = w[2] / w[55];
+  w[4] = w[62] * w[2];
+  w[3] = w[3] - w[4];
+  w[3] = w[9] - w[3];
+  w[4] = w[8] * w[3];
+  w[6] = 0.0005 * x2[1];
+  w[6] = x1[1] + w[6];
+  w[7] = 1.25e-07 * x3[1];
+  w[6] = w[6] + w[7];
+  w[7] = 2.0833333333333336e-11 * x4[1];
+  w[6] = w[6] + w[7];
+  w[7] = 2.604166666666667e-15 * x5[1];
+  w[6] = w[6] + w[7];
+  w[6] = w[6] - w[1];
+  w[6] = 390625.0 * w[6];
+  w[7] = 0.0005 * x3[1];
+  w[7] = x2[1] + w[7];
+  w[8] = 1.25e-07 * x4[1];
+  w[7] = w[7] + w[8];
+  w[8] = 2.0833333333333336e-11 * x5[1];
+  w[7] = w[7] + w[8];
+  w[7] = w[7] - w[53];
+  w[7] = 56250.0 * w[7];
+  w[6] = w[6] + w[7];
+  w[7] = 0.0005 * x4[1];
+  w[7] = x3[1] + w[7];
+  w[8] = 1.25e-07 * x5[1];
+  w[7] = w[7] + w[8];
+  w[7] = w[7] - w[47];
+  w[7] = 3250.0 * w[7];
+  w[6] = w[6] + w[7];
+  w[7] = 0.0005 * x5[1];
+  w[7] = x4[1] + w[7];
+  w[7] = w[7] - w[15];
+  w[7] = 90.0 * w[7];
+  w[6] = w[6] + w[7];
+  w[6] = x5[1] + w[6];
+  w[2] = w[6] - w[2];
+  w[6] = w[5] * w[2];
+  w[4] = w[4] + w[6];
+  w[6] = w[10] - w[43];
+  w[7] = 0.0005 * x7[0];
+  w[7] = x6[0] + w[7];
+  w[8] = 1.25e-07 * x8[0];
+  w[7] = w[7] + w[8];
+  w[7] = w[7] - w[42];
+  w[7] = 900.0 * w[7];
+  w[8] = 0.0005 * x8[0];
+  w[8] = x7[0] + w[8];
+  w[8] = w[8] - w[71];
+  w[8] = 60.0 * w[8];
+  w[7] = w[7] + w[8];
+  w[7] = x8[0] + w[7];
+  w[6] = w[6] * w[7];
+  w[4] = w[4] + w[6];
+  w[4] = 0.05 * w[4];
+  w[4] = w[4] / w[42];
+  if (r0) r0[0] = w[4];
+  w[3] = w[5] * w[3];
+  w[0] = w[0] * w[2];
+  w[0] = w[3] + w[0];
+  w[1] = w[1] - w[67];
+  w[2] = 0.0005 * x7[1];
+  w[2] = x6[1] + w[2];
+  w[3] = 1.25e-07 * x8[1];
+  w[2] = w[2] + w[3];
+  w[2] = w[2] - w[66];
+  w[2] = 900.0 * w[2];
+  w[3] = 0.0005 * x8[1];
+  w[3] = x7[1] + w[3];
+  w[3] = w[3] - w[64];
+  w[3] = 60.0 * w[3];
+  w[2] = w[2] + w[3];
+  w[2] = x8[1] + w[2];
+  w[1] = w[1] * w[2];
+  w[0] = w[0] + w[1];
+  w[0] = 0.03 * w[0];
+  w[0] = w[0] / w[66];
+  if (r0) r0[1] = w[0];
+  if (r0) r0[2] = w[7];
+  if (r0) r0[3] = w[2];
+  return 0;
+}
+
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = x0[8] - 1e-09;
+  w[1] = 0.0005 * x0[10];
+  w[1] = x0[8] + w[1];
+  w[1] = w[1] - 1e-09;
+  w[0] = fmin(w[0], w[1]);
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  w[1] = 0.0005 * x0[11];
+  w[1] = x0[9] + w[1];
+  w[1] = w[1] - 1e-09;
+  w[0] = fmin(w[0], w[1]);
+  if (r0) r0[1] = w[0];
+}
+
+int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
+  const casadi_real* arg[10];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(dq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(ddq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(q3_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(q4_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(k_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(dk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(ddk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = k_d;
+  arg[7] = dk_d;
+  arg[8] = ddk_d;
+  arg[9] = p;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 2;
+    planar2_vsa_controller_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[2 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
+  res[0] = work + 96;
+  planar2_vsa_controller(arg, res, 0, work, 0);
+  if (!planar2_vsa_all_finite(work + 96, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[96 + i];
+  return PLANAR2_VSA_OK;
+}
+
+int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 10;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 96;
+  return 0;
+}
+
+casadi_int planar2_vsa_controller_n_in(void) { return 10; }
+
+casadi_int planar2_vsa_controller_n_out(void) { return 1; }
+
+const char* planar2_vsa_controller_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "k_d";
+    case 7: return "dk_d";
+    case 8: return "ddk_d";
+    case 9: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_vsa_controller_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_controller_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_controller_sp_in0;
+    case 1: return planar2_vsa_controller_sp_in1;
+    case 2: return planar2_vsa_controller_sp_in2;
+    case 3: return planar2_vsa_controller_sp_in3;
+    case 4: return planar2_vsa_controller_sp_in4;
+    case 5: return planar2_vsa_controller_sp_in5;
+    case 6: return planar2_vsa_controller_sp_in6;
+    case 7: return planar2_vsa_controller_sp_in7;
+    case 8: return planar2_vsa_controller_sp_in8;
+    case 9: return planar2_vsa_controller_sp_in9;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_controller_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_vsa_controller */
+
+/* ---- controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x)) */
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS)
+static const casadi_int planar2_vsa_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in8[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_in9[3] = {1, 1, 1};
+static const casadi_int planar2_vsa_controller_continuous_sp_out0[3] = {4, 1, 1};
+
+int planar2_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
   const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_zeros;
   const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_zeros;
@@ -2498,8 +3468,8 @@ int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_in
   return 0;
 }
 
-/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static void planar2_vsa_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+/* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_controller_continuous_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
   casadi_real* r0 = res[0];
   w[0] = x0[8] - 1e-09;
@@ -2508,7 +3478,7 @@ static void planar2_vsa_controller_domain(const casadi_real** arg, casadi_real**
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
+int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
@@ -2536,19 +3506,19 @@ int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
-    planar2_vsa_controller_domain(arg, domain, work);
+    planar2_vsa_controller_continuous_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
       if (!(work[1 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
     }
   }
   res[0] = work + 54;
-  planar2_vsa_controller(arg, res, 0, work, 0);
+  planar2_vsa_controller_continuous(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 54, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 4; ++i) u[i] = work[54 + i];
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2556,11 +3526,11 @@ int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar2_vsa_controller_n_in(void) { return 10; }
+casadi_int planar2_vsa_controller_continuous_n_in(void) { return 10; }
 
-casadi_int planar2_vsa_controller_n_out(void) { return 1; }
+casadi_int planar2_vsa_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_vsa_controller_name_in(casadi_int i) {
+const char* planar2_vsa_controller_continuous_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2576,36 +3546,36 @@ const char* planar2_vsa_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_controller_name_out(casadi_int i) {
+const char* planar2_vsa_controller_continuous_name_out(casadi_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_controller_sparsity_in(casadi_int i) {
+const casadi_int* planar2_vsa_controller_continuous_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return planar2_vsa_controller_sp_in0;
-    case 1: return planar2_vsa_controller_sp_in1;
-    case 2: return planar2_vsa_controller_sp_in2;
-    case 3: return planar2_vsa_controller_sp_in3;
-    case 4: return planar2_vsa_controller_sp_in4;
-    case 5: return planar2_vsa_controller_sp_in5;
-    case 6: return planar2_vsa_controller_sp_in6;
-    case 7: return planar2_vsa_controller_sp_in7;
-    case 8: return planar2_vsa_controller_sp_in8;
-    case 9: return planar2_vsa_controller_sp_in9;
+    case 0: return planar2_vsa_controller_continuous_sp_in0;
+    case 1: return planar2_vsa_controller_continuous_sp_in1;
+    case 2: return planar2_vsa_controller_continuous_sp_in2;
+    case 3: return planar2_vsa_controller_continuous_sp_in3;
+    case 4: return planar2_vsa_controller_continuous_sp_in4;
+    case 5: return planar2_vsa_controller_continuous_sp_in5;
+    case 6: return planar2_vsa_controller_continuous_sp_in6;
+    case 7: return planar2_vsa_controller_continuous_sp_in7;
+    case 8: return planar2_vsa_controller_continuous_sp_in8;
+    case 9: return planar2_vsa_controller_continuous_sp_in9;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i) {
+const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return planar2_vsa_controller_sp_out0;
+    case 0: return planar2_vsa_controller_continuous_sp_out0;
     default: return 0;
   }
 }
-#endif /* planar2_vsa_controller */
+#endif /* planar2_vsa_controller_continuous */
 
 /* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_COMPENSATOR)

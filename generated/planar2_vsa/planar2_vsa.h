@@ -80,7 +80,7 @@ extern "C" {
 #define PLANAR2_VSA_XI_DK 2
 #define PLANAR2_VSA_W_TAU 0
 #define PLANAR2_VSA_W_U_K 2
-#define PLANAR2_VSA_SZ_WORK_MAX 58
+#define PLANAR2_VSA_SZ_WORK_MAX 100
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = u_k (extension)
  * inputs: x[12], u[4], p[1]
@@ -243,19 +243,19 @@ const char* planar2_vsa_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_vsa_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
 
-/* controller: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
  * outputs: u[4]
- * operations: 420
- * work: PLANAR2_VSA_CONTROLLER_SZ_W = 54 reals (432 bytes, ABI), PLANAR2_VSA_CONTROLLER_SZ_WORK = 58 reals (464 bytes, flat)
- * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * operations: 873
+ * work: PLANAR2_VSA_CONTROLLER_SZ_W = 96 reals (768 bytes, ABI), PLANAR2_VSA_CONTROLLER_SZ_WORK = 100 reals (800 bytes, flat)
+ * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_CONTROLLER_SZ_W 54
-#define PLANAR2_VSA_CONTROLLER_SZ_WORK 58
-#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1480
+#define PLANAR2_VSA_CONTROLLER_SZ_W 96
+#define PLANAR2_VSA_CONTROLLER_SZ_WORK 100
+#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1984
 int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
 int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,6 +265,29 @@ const char* planar2_vsa_controller_name_in(casadi_int i);
 const char* planar2_vsa_controller_name_out(casadi_int i);
 const casadi_int* planar2_vsa_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
+ * outputs: u[4]
+ * operations: 420
+ * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W = 54 reals (432 bytes, ABI), PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 58 reals (464 bytes, flat)
+ * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 10
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W 54
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 58
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1480
+int planar2_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_controller_continuous_n_in(void);
+casadi_int planar2_vsa_controller_continuous_n_out(void);
+const char* planar2_vsa_controller_continuous_name_in(casadi_int i);
+const char* planar2_vsa_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar2_vsa_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[12], w[4], p[1]

@@ -80,7 +80,7 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_Z_K3 18
 #define PLANAR2_VSA_COMPLETE_XI_XI 0
 #define PLANAR2_VSA_COMPLETE_W_W 0
-#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 296
+#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 365
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[20], w[4], p[1]
@@ -243,19 +243,19 @@ const char* planar2_vsa_complete_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_vsa_complete_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
 
-/* controller: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], p[1]
  * outputs: w[4]
- * operations: 3790
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W = 292 reals (2336 bytes, ABI), PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 296 reals (2368 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4656 bytes for the flat call, excluding libm
+ * operations: 7674
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W = 361 reals (2888 bytes, ABI), PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 365 reals (2920 bytes, flat)
+ * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 5480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 292
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 296
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4656
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 361
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 365
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 5480
 int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,6 +265,29 @@ const char* planar2_vsa_complete_controller_name_in(casadi_int i);
 const char* planar2_vsa_complete_controller_name_out(casadi_int i);
 const casadi_int* planar2_vsa_complete_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
+ * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], p[1]
+ * outputs: w[4]
+ * operations: 3790
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 292 reals (2336 bytes, ABI), PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 296 reals (2368 bytes, flat)
+ * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4656 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 292
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 296
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4656
+int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_complete_controller_continuous_n_in(void);
+casadi_int planar2_vsa_complete_controller_continuous_n_out(void);
+const char* planar2_vsa_complete_controller_continuous_name_in(casadi_int i);
+const char* planar2_vsa_complete_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[20], w[4], p[1]

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI_INV) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_JACOBIAN)
+#if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI_INV) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_JACOBIAN)
 static int planar2_vsa_second_order_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_vsa_second_order_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI_INV) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_JACOBIAN)
+#if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI_INV) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_vsa_second_order_zeros[12] = {0};
 #endif
@@ -2286,7 +2286,7 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
 }
 #endif /* planar2_vsa_second_order_feedforward */
 
-/* ---- controller: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x)) */
+/* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER)
 static const casadi_int planar2_vsa_second_order_controller_sp_in0[3] = {12, 1, 1};
 static const casadi_int planar2_vsa_second_order_controller_sp_in1[3] = {2, 1, 1};
@@ -2301,6 +2301,1053 @@ static const casadi_int planar2_vsa_second_order_controller_sp_in9[3] = {1, 1, 1
 static const casadi_int planar2_vsa_second_order_controller_sp_out0[3] = {4, 1, 1};
 
 int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_second_order_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_second_order_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_second_order_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_vsa_second_order_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_vsa_second_order_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_vsa_second_order_zeros;
+  const casadi_real* x6 = arg[6] ? arg[6] : planar2_vsa_second_order_zeros;
+  const casadi_real* x7 = arg[7] ? arg[7] : planar2_vsa_second_order_zeros;
+  const casadi_real* x8 = arg[8] ? arg[8] : planar2_vsa_second_order_zeros;
+  const casadi_real* x9 = arg[9] ? arg[9] : planar2_vsa_second_order_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  w[0] = 0.04000000000000001 * x9[0];
+  w[0] = 0.02 + w[0];
+  w[1] = 0.0005 * x0[3];
+  w[1] = x0[1] + w[1];
+  w[2] = cos(w[1]);
+  w[3] = (-0.5) * w[2];
+  w[4] = 0.2 * x9[0];
+  w[5] = w[3] * w[4];
+  w[5] = w[0] - w[5];
+  w[6] = sin(w[1]);
+  w[7] = (-0.5) * w[6];
+  w[8] = w[7] * x9[0];
+  w[8] = w[8] * w[7];
+  w[8] = w[5] + w[8];
+  w[9] = w[3] * x9[0];
+  w[9] = w[4] - w[9];
+  w[9] = w[9] * w[3];
+  w[8] = w[8] - w[9];
+  w[8] = 0.16666666666666666 + w[8];
+  w[9] = 0.0005 * x2[0];
+  w[9] = x1[0] + w[9];
+  w[10] = 1.25e-07 * x3[0];
+  w[9] = w[9] + w[10];
+  w[10] = 2.0833333333333336e-11 * x4[0];
+  w[9] = w[9] + w[10];
+  w[10] = 2.604166666666667e-15 * x5[0];
+  w[9] = w[9] + w[10];
+  w[10] = 0.0005 * x0[2];
+  w[10] = x0[0] + w[10];
+  w[9] = w[9] - w[10];
+  w[9] = 390625.0 * w[9];
+  w[11] = 0.0005 * x3[0];
+  w[11] = x2[0] + w[11];
+  w[12] = 1.25e-07 * x4[0];
+  w[11] = w[11] + w[12];
+  w[12] = 2.0833333333333336e-11 * x5[0];
+  w[11] = w[11] + w[12];
+  w[12] = x0[4] - x0[0];
+  w[13] = x0[8] * w[12];
+  w[14] = cos(x0[0]);
+  w[15] = 4.905 * w[14];
+  w[16] = cos(x0[1]);
+  w[14] = 9.81 * w[14];
+  w[17] = w[16] * w[14];
+  w[18] = sin(x0[1]);
+  w[19] = sin(x0[0]);
+  w[19] = 9.81 * w[19];
+  w[20] = w[18] * w[19];
+  w[21] = w[17] - w[20];
+  w[22] = (-0.5) * w[18];
+  w[23] = w[22] * x0[2];
+  w[24] = w[23] * x0[3];
+  w[21] = w[21] + w[24];
+  w[25] = w[4] * w[21];
+  w[26] = (-0.5) * w[16];
+  w[27] = w[26] * x0[2];
+  w[28] = x9[0] * w[23];
+  w[29] = w[27] * w[28];
+  w[30] = x0[2] + x0[3];
+  w[31] = w[4] * w[30];
+  w[32] = x9[0] * w[27];
+  w[31] = w[31] - w[32];
+  w[32] = w[23] * w[31];
+  w[29] = w[29] + w[32];
+  w[25] = w[25] - w[29];
+  w[29] = w[16] * w[19];
+  w[32] = w[18] * w[14];
+  w[33] = w[29] + w[32];
+  w[34] = w[27] * x0[3];
+  w[33] = w[33] - w[34];
+  w[33] = x9[0] * w[33];
+  w[35] = w[30] * w[31];
+  w[33] = w[33] - w[35];
+  w[33] = w[22] * w[33];
+  w[33] = w[25] - w[33];
+  w[21] = x9[0] * w[21];
+  w[36] = w[30] * w[28];
+  w[21] = w[21] - w[36];
+  w[21] = w[26] * w[21];
+  w[21] = w[33] - w[21];
+  w[15] = w[15] + w[21];
+  w[21] = 0.1 * x0[2];
+  w[15] = w[15] + w[21];
+  w[15] = w[13] - w[15];
+  w[21] = w[26] * w[4];
+  w[21] = w[0] - w[21];
+  w[33] = w[22] * x9[0];
+  w[33] = w[33] * w[22];
+  w[33] = w[21] + w[33];
+  w[37] = w[26] * x9[0];
+  w[37] = w[4] - w[37];
+  w[37] = w[37] * w[26];
+  w[33] = w[33] - w[37];
+  w[33] = 0.16666666666666666 + w[33];
+  w[37] = w[15] / w[33];
+  w[38] = w[21] / w[33];
+  w[39] = x0[5] - x0[1];
+  w[40] = x0[9] * w[39];
+  w[41] = 0.1 * x0[3];
+  w[25] = w[25] + w[41];
+  w[25] = w[40] - w[25];
+  w[15] = w[38] * w[15];
+  w[15] = w[25] - w[15];
+  w[25] = w[38] * w[38];
+  w[25] = w[25] * w[33];
+  w[25] = w[0] - w[25];
+  w[15] = w[15] / w[25];
+  w[41] = w[38] * w[15];
+  w[37] = w[37] - w[41];
+  w[41] = 0.0005 * w[37];
+  w[41] = x0[2] + w[41];
+  w[11] = w[11] - w[41];
+  w[11] = 56250.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[11] = 0.0005 * x4[0];
+  w[11] = x3[0] + w[11];
+  w[42] = 1.25e-07 * x5[0];
+  w[11] = w[11] + w[42];
+  w[42] = 0.0005 * x0[10];
+  w[42] = x0[8] + w[42];
+  w[43] = 0.0005 * x0[6];
+  w[43] = x0[4] + w[43];
+  w[44] = w[43] - w[10];
+  w[45] = w[42] * w[44];
+  w[46] = cos(w[10]);
+  w[47] = 4.905 * w[46];
+  w[46] = 9.81 * w[46];
+  w[48] = w[2] * w[46];
+  w[49] = sin(w[10]);
+  w[49] = 9.81 * w[49];
+  w[50] = w[6] * w[49];
+  w[51] = w[48] - w[50];
+  w[52] = w[7] * w[41];
+  w[53] = 0.0005 * w[15];
+  w[53] = x0[3] + w[53];
+  w[54] = w[52] * w[53];
+  w[51] = w[51] + w[54];
+  w[55] = w[4] * w[51];
+  w[56] = w[3] * w[41];
+  w[57] = x9[0] * w[52];
+  w[58] = w[56] * w[57];
+  w[59] = w[41] + w[53];
+  w[60] = w[4] * w[59];
+  w[61] = x9[0] * w[56];
+  w[60] = w[60] - w[61];
+  w[61] = w[52] * w[60];
+  w[58] = w[58] + w[61];
+  w[55] = w[55] - w[58];
+  w[58] = w[2] * w[49];
+  w[61] = w[6] * w[46];
+  w[62] = w[58] + w[61];
+  w[63] = w[56] * w[53];
+  w[62] = w[62] - w[63];
+  w[62] = x9[0] * w[62];
+  w[64] = w[59] * w[60];
+  w[62] = w[62] - w[64];
+  w[62] = w[7] * w[62];
+  w[62] = w[55] - w[62];
+  w[51] = x9[0] * w[51];
+  w[65] = w[59] * w[57];
+  w[51] = w[51] - w[65];
+  w[51] = w[3] * w[51];
+  w[51] = w[62] - w[51];
+  w[47] = w[47] + w[51];
+  w[51] = 0.1 * w[41];
+  w[47] = w[47] + w[51];
+  w[47] = w[45] - w[47];
+  w[51] = w[47] / w[8];
+  w[62] = w[5] / w[8];
+  w[66] = 0.0005 * x0[11];
+  w[66] = x0[9] + w[66];
+  w[67] = 0.0005 * x0[7];
+  w[67] = x0[5] + w[67];
+  w[68] = w[67] - w[1];
+  w[69] = w[66] * w[68];
+  w[70] = 0.1 * w[53];
+  w[55] = w[55] + w[70];
+  w[55] = w[69] - w[55];
+  w[47] = w[62] * w[47];
+  w[47] = w[55] - w[47];
+  w[55] = w[62] * w[62];
+  w[55] = w[55] * w[8];
+  w[55] = w[0] - w[55];
+  w[47] = w[47] / w[55];
+  w[70] = w[62] * w[47];
+  w[51] = w[51] - w[70];
+  w[11] = w[11] - w[51];
+  w[11] = 3250.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[11] = 0.0005 * x5[0];
+  w[11] = x4[0] + w[11];
+  w[70] = x6[0] - x0[8];
+  w[70] = 900.0 * w[70];
+  w[71] = x7[0] - x0[10];
+  w[71] = 60.0 * w[71];
+  w[70] = w[70] + w[71];
+  w[70] = x8[0] + w[70];
+  w[71] = 0.0005 * w[70];
+  w[71] = x0[10] + w[71];
+  w[72] = w[71] * w[44];
+  w[73] = x1[0] - x0[0];
+  w[73] = 390625.0 * w[73];
+  w[74] = x2[0] - x0[2];
+  w[74] = 56250.0 * w[74];
+  w[73] = w[73] + w[74];
+  w[74] = x3[0] - w[37];
+  w[74] = 3250.0 * w[74];
+  w[73] = w[73] + w[74];
+  w[74] = x0[10] * w[12];
+  w[75] = x0[6] - x0[2];
+  w[76] = x0[8] * w[75];
+  w[74] = w[74] + w[76];
+  w[76] = w[23] * w[15];
+  w[77] = w[22] * w[37];
+  w[78] = x0[3] * w[27];
+  w[78] = w[77] + w[78];
+  w[79] = w[78] * x0[3];
+  w[76] = w[76] + w[79];
+  w[79] = x0[2] * w[14];
+  w[80] = w[18] * w[79];
+  w[81] = x0[2] * w[19];
+  w[82] = w[16] * w[81];
+  w[83] = w[80] + w[82];
+  w[29] = w[29] - w[77];
+  w[29] = w[29] + w[32];
+  w[32] = x0[3] * w[29];
+  w[83] = w[83] + w[32];
+  w[83] = w[76] - w[83];
+  w[84] = w[4] * w[83];
+  w[85] = x0[3] * w[23];
+  w[86] = w[26] * w[37];
+  w[85] = w[85] - w[86];
+  w[87] = w[85] * w[28];
+  w[88] = w[78] * w[31];
+  w[87] = w[87] - w[88];
+  w[88] = w[37] + w[15];
+  w[89] = w[4] * w[88];
+  w[90] = x9[0] * w[85];
+  w[90] = w[89] + w[90];
+  w[91] = w[23] * w[90];
+  w[92] = x9[0] * w[78];
+  w[93] = w[27] * w[92];
+  w[91] = w[91] + w[93];
+  w[87] = w[87] - w[91];
+  w[84] = w[84] + w[87];
+  w[87] = w[16] * w[79];
+  w[91] = w[18] * w[81];
+  w[93] = w[87] - w[91];
+  w[20] = w[86] + w[20];
+  w[17] = w[17] - w[20];
+  w[20] = x0[3] * w[17];
+  w[93] = w[93] + w[20];
+  w[94] = w[85] * x0[3];
+  w[95] = w[27] * w[15];
+  w[94] = w[94] - w[95];
+  w[93] = w[93] + w[94];
+  w[93] = x9[0] * w[93];
+  w[95] = w[30] * w[90];
+  w[96] = w[88] * w[31];
+  w[95] = w[95] + w[96];
+  w[93] = w[93] - w[95];
+  w[24] = w[17] + w[24];
+  w[24] = x9[0] * w[24];
+  w[24] = w[89] + w[24];
+  w[24] = w[24] - w[36];
+  w[36] = x0[3] * w[24];
+  w[89] = w[93] - w[36];
+  w[89] = w[22] * w[89];
+  w[89] = w[84] - w[89];
+  w[83] = x9[0] * w[83];
+  w[93] = w[30] * w[92];
+  w[96] = w[88] * w[28];
+  w[93] = w[93] + w[96];
+  w[83] = w[83] - w[93];
+  w[34] = w[29] - w[34];
+  w[34] = x9[0] * w[34];
+  w[34] = w[34] - w[35];
+  w[35] = x0[3] * w[34];
+  w[83] = w[83] + w[35];
+  w[83] = w[26] * w[83];
+  w[83] = w[89] - w[83];
+  w[89] = 0.5 * w[81];
+  w[83] = w[83] - w[89];
+  w[89] = 0.1 * w[37];
+  w[83] = w[83] + w[89];
+  w[74] = w[74] - w[83];
+  w[83] = w[74] / w[33];
+  w[89] = x0[11] * w[39];
+  w[96] = x0[7] - x0[3];
+  w[97] = x0[9] * w[96];
+  w[89] = w[89] + w[97];
+  w[97] = 0.1 * w[15];
+  w[84] = w[84] + w[97];
+  w[84] = w[89] - w[84];
+  w[74] = w[38] * w[74];
+  w[74] = w[84] - w[74];
+  w[74] = w[74] / w[25];
+  w[84] = w[38] * w[74];
+  w[83] = w[83] - w[84];
+  w[84] = x4[0] - w[83];
+  w[84] = 90.0 * w[84];
+  w[73] = w[73] + w[84];
+  w[73] = x5[0] + w[73];
+  w[84] = (-56.0) * x0[10];
+  w[89] = (-1600.0) * x0[8];
+  w[84] = w[84] + w[89];
+  w[12] = w[84] * w[12];
+  w[89] = x0[10] + x0[10];
+  w[75] = w[89] * w[75];
+  w[12] = w[12] + w[75];
+  w[75] = 0.05 * x0[6];
+  w[13] = w[13] + w[75];
+  w[13] = w[13] / 0.05;
+  w[75] = w[13] + w[37];
+  w[75] = x0[8] * w[75];
+  w[12] = w[12] - w[75];
+  w[75] = w[23] * w[74];
+  w[89] = w[78] * w[15];
+  w[89] = w[89] + w[89];
+  w[75] = w[75] + w[89];
+  w[89] = x0[3] * w[85];
+  w[97] = w[22] * w[83];
+  w[86] = x0[3] * w[86];
+  w[86] = w[97] + w[86];
+  w[86] = w[89] - w[86];
+  w[89] = w[15] * w[27];
+  w[86] = w[86] - w[89];
+  w[89] = w[86] * x0[3];
+  w[75] = w[75] - w[89];
+  w[14] = w[37] * w[14];
+  w[81] = x0[2] * w[81];
+  w[14] = w[14] - w[81];
+  w[81] = w[18] * w[14];
+  w[79] = x0[2] * w[79];
+  w[19] = w[37] * w[19];
+  w[19] = w[79] + w[19];
+  w[37] = w[16] * w[19];
+  w[37] = w[81] + w[37];
+  w[79] = w[87] - w[97];
+  w[79] = w[79] - w[91];
+  w[81] = x0[3] * w[79];
+  w[37] = w[37] + w[81];
+  w[20] = w[79] + w[20];
+  w[79] = x0[3] * w[20];
+  w[37] = w[37] + w[79];
+  w[29] = w[15] * w[29];
+  w[29] = w[37] + w[29];
+  w[29] = w[75] - w[29];
+  w[37] = w[4] * w[29];
+  w[75] = x9[0] * w[86];
+  w[79] = w[27] * w[75];
+  w[81] = w[83] + w[74];
+  w[87] = w[4] * w[81];
+  w[77] = x0[3] * w[77];
+  w[89] = w[26] * w[83];
+  w[77] = w[77] - w[89];
+  w[91] = x0[3] * w[78];
+  w[77] = w[77] + w[91];
+  w[91] = w[15] * w[23];
+  w[77] = w[77] + w[91];
+  w[91] = x9[0] * w[77];
+  w[91] = w[87] + w[91];
+  w[23] = w[23] * w[91];
+  w[23] = w[79] - w[23];
+  w[79] = w[85] * w[92];
+  w[78] = w[78] * w[90];
+  w[78] = w[79] - w[78];
+  w[78] = w[78] + w[78];
+  w[23] = w[23] + w[78];
+  w[78] = w[86] * w[31];
+  w[79] = w[77] * w[28];
+  w[78] = w[78] + w[79];
+  w[23] = w[23] + w[78];
+  w[23] = w[37] + w[23];
+  w[14] = w[16] * w[14];
+  w[16] = w[18] * w[19];
+  w[14] = w[14] - w[16];
+  w[16] = w[89] + w[80];
+  w[16] = w[16] + w[82];
+  w[18] = x0[3] * w[16];
+  w[14] = w[14] - w[18];
+  w[16] = w[16] + w[32];
+  w[18] = x0[3] * w[16];
+  w[14] = w[14] - w[18];
+  w[17] = w[15] * w[17];
+  w[14] = w[14] + w[17];
+  w[17] = w[85] * w[15];
+  w[17] = w[17] + w[17];
+  w[18] = w[27] * w[74];
+  w[17] = w[17] - w[18];
+  w[18] = w[77] * x0[3];
+  w[17] = w[17] + w[18];
+  w[14] = w[14] + w[17];
+  w[14] = x9[0] * w[14];
+  w[17] = w[88] * w[90];
+  w[17] = -w[17];
+  w[17] = w[17] + w[17];
+  w[18] = w[30] * w[91];
+  w[17] = w[17] - w[18];
+  w[18] = w[81] * w[31];
+  w[17] = w[17] - w[18];
+  w[14] = w[14] + w[17];
+  w[16] = w[76] - w[16];
+  w[16] = x9[0] * w[16];
+  w[16] = w[87] + w[16];
+  w[16] = w[16] - w[93];
+  w[17] = x0[3] * w[16];
+  w[18] = w[15] * w[24];
+  w[17] = w[17] + w[18];
+  w[14] = w[14] - w[17];
+  w[16] = w[16] + w[35];
+  w[16] = x0[3] * w[16];
+  w[14] = w[14] - w[16];
+  w[14] = w[22] * w[14];
+  w[14] = w[23] - w[14];
+  w[16] = x9[0] * w[29];
+  w[17] = w[30] * w[75];
+  w[18] = w[88] * w[92];
+  w[18] = -w[18];
+  w[18] = w[18] + w[18];
+  w[17] = w[17] + w[18];
+  w[18] = w[81] * w[28];
+  w[17] = w[17] - w[18];
+  w[16] = w[16] + w[17];
+  w[17] = w[20] + w[94];
+  w[17] = x9[0] * w[17];
+  w[17] = w[17] - w[95];
+  w[18] = x0[3] * w[17];
+  w[20] = w[15] * w[34];
+  w[18] = w[18] + w[20];
+  w[16] = w[16] + w[18];
+  w[17] = w[17] - w[36];
+  w[17] = x0[3] * w[17];
+  w[16] = w[16] + w[17];
+  w[16] = w[26] * w[16];
+  w[14] = w[14] - w[16];
+  w[16] = 0.5 * w[19];
+  w[14] = w[14] - w[16];
+  w[16] = 0.1 * w[83];
+  w[14] = w[14] + w[16];
+  w[12] = w[12] - w[14];
+  w[14] = w[12] / w[33];
+  w[16] = (-56.0) * x0[11];
+  w[17] = (-1600.0) * x0[9];
+  w[16] = w[16] + w[17];
+  w[17] = w[16] * w[39];
+  w[18] = x0[11] + x0[11];
+  w[18] = w[18] * w[96];
+  w[17] = w[17] + w[18];
+  w[18] = 0.05 * x0[7];
+  w[18] = w[40] + w[18];
+  w[18] = w[18] / 0.03;
+  w[19] = w[18] + w[15];
+  w[19] = x0[9] * w[19];
+  w[17] = w[17] - w[19];
+  w[19] = 0.1 * w[74];
+  w[19] = w[23] + w[19];
+  w[17] = w[17] - w[19];
+  w[12] = w[38] * w[12];
+  w[12] = w[17] - w[12];
+  w[12] = w[12] / w[25];
+  w[17] = w[38] * w[12];
+  w[14] = w[14] - w[17];
+  w[14] = w[73] - w[14];
+  w[17] = w[33] * w[14];
+  w[19] = x1[1] - x0[1];
+  w[19] = 390625.0 * w[19];
+  w[20] = x2[1] - x0[3];
+  w[20] = 56250.0 * w[20];
+  w[19] = w[19] + w[20];
+  w[15] = x3[1] - w[15];
+  w[15] = 3250.0 * w[15];
+  w[15] = w[19] + w[15];
+  w[19] = x4[1] - w[74];
+  w[19] = 90.0 * w[19];
+  w[15] = w[15] + w[19];
+  w[15] = x5[1] + w[15];
+  w[12] = w[15] - w[12];
+  w[15] = w[21] * w[12];
+  w[15] = w[17] + w[15];
+  w[17] = x0[0] - x0[4];
+  w[19] = w[70] - w[84];
+  w[17] = w[17] * w[19];
+  w[15] = w[15] + w[17];
+  w[15] = 0.05 * w[15];
+  w[15] = w[15] / x0[8];
+  w[15] = 20.0 * w[15];
+  w[13] = w[15] - w[13];
+  w[13] = 0.0005 * w[13];
+  w[13] = x0[6] + w[13];
+  w[15] = w[13] - w[41];
+  w[17] = w[42] * w[15];
+  w[17] = w[72] + w[17];
+  w[19] = w[52] * w[47];
+  w[20] = w[7] * w[51];
+  w[22] = w[53] * w[56];
+  w[22] = w[20] + w[22];
+  w[23] = w[22] * w[53];
+  w[19] = w[19] + w[23];
+  w[23] = w[41] * w[46];
+  w[24] = w[6] * w[23];
+  w[25] = w[41] * w[49];
+  w[26] = w[2] * w[25];
+  w[27] = w[24] + w[26];
+  w[28] = w[58] - w[20];
+  w[28] = w[28] + w[61];
+  w[29] = w[53] * w[28];
+  w[27] = w[27] + w[29];
+  w[27] = w[19] - w[27];
+  w[30] = w[4] * w[27];
+  w[31] = w[53] * w[52];
+  w[32] = w[3] * w[51];
+  w[31] = w[31] - w[32];
+  w[33] = w[31] * w[57];
+  w[34] = w[22] * w[60];
+  w[33] = w[33] - w[34];
+  w[34] = w[51] + w[47];
+  w[35] = w[4] * w[34];
+  w[36] = x9[0] * w[31];
+  w[36] = w[35] + w[36];
+  w[37] = w[52] * w[36];
+  w[38] = x9[0] * w[22];
+  w[39] = w[56] * w[38];
+  w[37] = w[37] + w[39];
+  w[33] = w[33] - w[37];
+  w[30] = w[30] + w[33];
+  w[33] = w[2] * w[23];
+  w[37] = w[6] * w[25];
+  w[39] = w[33] - w[37];
+  w[40] = w[32] + w[50];
+  w[40] = w[48] - w[40];
+  w[48] = w[53] * w[40];
+  w[39] = w[39] + w[48];
+  w[50] = w[31] * w[53];
+  w[58] = w[56] * w[47];
+  w[50] = w[50] - w[58];
+  w[39] = w[39] + w[50];
+  w[39] = x9[0] * w[39];
+  w[58] = w[59] * w[36];
+  w[61] = w[34] * w[60];
+  w[58] = w[58] + w[61];
+  w[39] = w[39] - w[58];
+  w[54] = w[40] + w[54];
+  w[54] = x9[0] * w[54];
+  w[35] = w[35] + w[54];
+  w[35] = w[35] - w[65];
+  w[54] = w[53] * w[35];
+  w[39] = w[39] - w[54];
+  w[39] = w[7] * w[39];
+  w[39] = w[30] - w[39];
+  w[27] = x9[0] * w[27];
+  w[61] = w[59] * w[38];
+  w[65] = w[34] * w[57];
+  w[61] = w[61] + w[65];
+  w[27] = w[27] - w[61];
+  w[63] = w[28] - w[63];
+  w[63] = x9[0] * w[63];
+  w[63] = w[63] - w[64];
+  w[64] = w[53] * w[63];
+  w[27] = w[27] + w[64];
+  w[27] = w[3] * w[27];
+  w[27] = w[39] - w[27];
+  w[39] = 0.5 * w[25];
+  w[27] = w[27] - w[39];
+  w[39] = 0.1 * w[51];
+  w[27] = w[27] + w[39];
+  w[17] = w[17] - w[27];
+  w[27] = w[17] / w[8];
+  w[39] = x6[1] - x0[9];
+  w[39] = 900.0 * w[39];
+  w[65] = x7[1] - x0[11];
+  w[65] = 60.0 * w[65];
+  w[39] = w[39] + w[65];
+  w[39] = x8[1] + w[39];
+  w[65] = 0.0005 * w[39];
+  w[65] = x0[11] + w[65];
+  w[70] = w[65] * w[68];
+  w[14] = w[21] * w[14];
+  w[12] = w[0] * w[12];
+  w[12] = w[14] + w[12];
+  w[14] = x0[1] - x0[5];
+  w[16] = w[39] - w[16];
+  w[14] = w[14] * w[16];
+  w[12] = w[12] + w[14];
+  w[12] = 0.03 * w[12];
+  w[12] = w[12] / x0[9];
+  w[12] = 33.333333333333336 * w[12];
+  w[12] = w[12] - w[18];
+  w[12] = 0.0005 * w[12];
+  w[12] = x0[7] + w[12];
+  w[14] = w[12] - w[53];
+  w[16] = w[66] * w[14];
+  w[16] = w[70] + w[16];
+  w[18] = 0.1 * w[47];
+  w[18] = w[30] + w[18];
+  w[16] = w[16] - w[18];
+  w[17] = w[62] * w[17];
+  w[16] = w[16] - w[17];
+  w[16] = w[16] / w[55];
+  w[17] = w[62] * w[16];
+  w[17] = w[27] - w[17];
+  w[11] = w[11] - w[17];
+  w[11] = 90.0 * w[11];
+  w[9] = w[9] + w[11];
+  w[9] = x5[0] + w[9];
+  w[11] = (-56.0) * w[71];
+  w[18] = (-1600.0) * w[42];
+  w[11] = w[11] + w[18];
+  w[18] = w[11] * w[44];
+  w[21] = w[71] + w[71];
+  w[15] = w[21] * w[15];
+  w[15] = w[18] + w[15];
+  w[13] = 0.05 * w[13];
+  w[13] = w[45] + w[13];
+  w[13] = w[13] / 0.05;
+  w[13] = w[13] + w[51];
+  w[13] = w[42] * w[13];
+  w[13] = w[15] - w[13];
+  w[15] = w[52] * w[16];
+  w[18] = w[22] * w[47];
+  w[18] = w[18] + w[18];
+  w[15] = w[15] + w[18];
+  w[18] = w[53] * w[31];
+  w[21] = w[7] * w[17];
+  w[27] = w[53] * w[32];
+  w[27] = w[21] + w[27];
+  w[18] = w[18] - w[27];
+  w[27] = w[47] * w[56];
+  w[18] = w[18] - w[27];
+  w[27] = w[18] * w[53];
+  w[15] = w[15] - w[27];
+  w[27] = w[51] * w[46];
+  w[25] = w[41] * w[25];
+  w[25] = w[27] - w[25];
+  w[27] = w[6] * w[25];
+  w[23] = w[41] * w[23];
+  w[30] = w[51] * w[49];
+  w[23] = w[23] + w[30];
+  w[30] = w[2] * w[23];
+  w[27] = w[27] + w[30];
+  w[21] = w[33] - w[21];
+  w[21] = w[21] - w[37];
+  w[30] = w[53] * w[21];
+  w[27] = w[27] + w[30];
+  w[21] = w[21] + w[48];
+  w[30] = w[53] * w[21];
+  w[27] = w[27] + w[30];
+  w[28] = w[47] * w[28];
+  w[27] = w[27] + w[28];
+  w[15] = w[15] - w[27];
+  w[27] = w[4] * w[15];
+  w[28] = x9[0] * w[18];
+  w[30] = w[56] * w[28];
+  w[32] = w[17] + w[16];
+  w[4] = w[4] * w[32];
+  w[20] = w[53] * w[20];
+  w[33] = w[3] * w[17];
+  w[20] = w[20] - w[33];
+  w[37] = w[53] * w[22];
+  w[20] = w[20] + w[37];
+  w[37] = w[47] * w[52];
+  w[20] = w[20] + w[37];
+  w[37] = x9[0] * w[20];
+  w[37] = w[4] + w[37];
+  w[39] = w[52] * w[37];
+  w[30] = w[30] - w[39];
+  w[39] = w[31] * w[38];
+  w[22] = w[22] * w[36];
+  w[22] = w[39] - w[22];
+  w[22] = w[22] + w[22];
+  w[22] = w[30] + w[22];
+  w[18] = w[18] * w[60];
+  w[30] = w[20] * w[57];
+  w[18] = w[18] + w[30];
+  w[18] = w[22] + w[18];
+  w[18] = w[27] + w[18];
+  w[2] = w[2] * w[25];
+  w[6] = w[6] * w[23];
+  w[2] = w[2] - w[6];
+  w[6] = w[33] + w[24];
+  w[6] = w[6] + w[26];
+  w[22] = w[53] * w[6];
+  w[2] = w[2] - w[22];
+  w[6] = w[6] + w[29];
+  w[22] = w[53] * w[6];
+  w[2] = w[2] - w[22];
+  w[22] = w[47] * w[40];
+  w[2] = w[2] + w[22];
+  w[22] = w[31] * w[47];
+  w[22] = w[22] + w[22];
+  w[24] = w[56] * w[16];
+  w[22] = w[22] - w[24];
+  w[20] = w[20] * w[53];
+  w[20] = w[22] + w[20];
+  w[2] = w[2] + w[20];
+  w[2] = x9[0] * w[2];
+  w[20] = w[34] * w[36];
+  w[20] = -w[20];
+  w[20] = w[20] + w[20];
+  w[22] = w[59] * w[37];
+  w[20] = w[20] - w[22];
+  w[22] = w[32] * w[60];
+  w[20] = w[20] - w[22];
+  w[2] = w[2] + w[20];
+  w[6] = w[19] - w[6];
+  w[6] = x9[0] * w[6];
+  w[4] = w[4] + w[6];
+  w[4] = w[4] - w[61];
+  w[6] = w[53] * w[4];
+  w[19] = w[47] * w[35];
+  w[6] = w[6] + w[19];
+  w[2] = w[2] - w[6];
+  w[4] = w[4] + w[64];
+  w[4] = w[53] * w[4];
+  w[2] = w[2] - w[4];
+  w[2] = w[7] * w[2];
+  w[2] = w[18] - w[2];
+  w[4] = x9[0] * w[15];
+  w[6] = w[59] * w[28];
+  w[7] = w[34] * w[38];
+  w[7] = -w[7];
+  w[7] = w[7] + w[7];
+  w[6] = w[6] + w[7];
+  w[7] = w[32] * w[57];
+  w[6] = w[6] - w[7];
+  w[4] = w[4] + w[6];
+  w[6] = w[21] + w[50];
+  w[6] = x9[0] * w[6];
+  w[6] = w[6] - w[58];
+  w[7] = w[53] * w[6];
+  w[15] = w[47] * w[63];
+  w[7] = w[7] + w[15];
+  w[4] = w[4] + w[7];
+  w[6] = w[6] - w[54];
+  w[6] = w[53] * w[6];
+  w[4] = w[4] + w[6];
+  w[3] = w[3] * w[4];
+  w[2] = w[2] - w[3];
+  w[3] = 0.5 * w[23];
+  w[2] = w[2] - w[3];
+  w[3] = 0.1 * w[17];
+  w[2] = w[2] + w[3];
+  w[2] = w[13] - w[2];
+  w[3] = w[2] / w[8];
+  w[4] = (-56.0) * w[65];
+  w[6] = (-1600.0) * w[66];
+  w[4] = w[4] + w[6];
+  w[6] = w[4] * w[68];
+  w[7] = w[65] + w[65];
+  w[7] = w[7] * w[14];
+  w[6] = w[6] + w[7];
+  w[7] = 0.05 * w[12];
+  w[7] = w[69] + w[7];
+  w[7] = w[7] / 0.03;
+  w[7] = w[7] + w[47];
+  w[7] = w[66] * w[7];
+  w[6] = w[6] - w[7];
+  w[7] = 0.1 * w[16];
+  w[7] = w[18] + w[7];
+  w[6] = w[6] - w[7];
+  w[2] = w[62] * w[2];
+  w[2] = w[6] - w[2];
+  w[2] = w[2] / w[55];
+  w[6] = w[62] * w[2];
+  w[3] = w[3] - w[6];
+  w[3] = w[9] - w[3];
+  w[6] = w[8] * w[3];
+  w[7] = 0.0005 * x2[1];
+  w[7] = x1[1] + w[7];
+  w[8] = 1.25e-07 * x3[1];
+  w[7] = w[7] + w[8];
+  w[8] = 2.0833333333333336e-11 * x4[1];
+  w[7] = w[7] + w[8];
+  w[8] = 2.604166666666667e-15 * x5[1];
+  w[7] = w[7] + w[8];
+  w[7] = w[7] - w[1];
+  w[7] = 390625.0 * w[7];
+  w[8] = 0.0005 * x3[1];
+  w[8] = x2[1] + w[8];
+  w[9] = 1.25e-07 * x4[1];
+  w[8] = w[8] + w[9];
+  w[9] = 2.0833333333333336e-11 * x5[1];
+  w[8] = w[8] + w[9];
+  w[8] = w[8] - w[53];
+  w[8] = 56250.0 * w[8];
+  w[7] = w[7] + w[8];
+  w[8] = 0.0005 * x4[1];
+  w[8] = x3[1] + w[8];
+  w[9] = 1.25e-07 * x5[1];
+  w[8] = w[8] + w[9];
+  w[8] = w[8] - w[47];
+  w[8] = 3250.0 * w[8];
+  w[7] = w[7] + w[8];
+  w[8] = 0.0005 * x5[1];
+  w[8] = x4[1] + w[8];
+  w[8] = w[8] - w[16];
+  w[8] = 90.0 * w[8];
+  w[7] = w[7] + w[8];
+  w[7] = x5[1] + w[7];
+  w[2] = w[7] - w[2];
+  w[7] = w[5] * w[2];
+  w[6] = w[6] + w[7];
+  w[7] = w[10] - w[43];
+  w[8] = 0.0005 * x7[0];
+  w[8] = x6[0] + w[8];
+  w[9] = 1.25e-07 * x8[0];
+  w[8] = w[8] + w[9];
+  w[8] = w[8] - w[42];
+  w[8] = 900.0 * w[8];
+  w[9] = 0.0005 * x8[0];
+  w[9] = x7[0] + w[9];
+  w[9] = w[9] - w[71];
+  w[9] = 60.0 * w[9];
+  w[8] = w[8] + w[9];
+  w[8] = x8[0] + w[8];
+  w[8] = w[8] - w[11];
+  w[9] = w[7] * w[8];
+  w[6] = w[6] + w[9];
+  w[6] = 0.05 * w[6];
+  w[6] = w[6] / w[42];
+  if (r0) r0[0] = w[6];
+  w[3] = w[5] * w[3];
+  w[0] = w[0] * w[2];
+  w[0] = w[3] + w[0];
+  w[1] = w[1] - w[67];
+  w[2] = 0.0005 * x7[1];
+  w[2] = x6[1] + w[2];
+  w[3] = 1.25e-07 * x8[1];
+  w[2] = w[2] + w[3];
+  w[2] = w[2] - w[66];
+  w[2] = 900.0 * w[2];
+  w[3] = 0.0005 * x8[1];
+  w[3] = x7[1] + w[3];
+  w[3] = w[3] - w[65];
+  w[3] = 60.0 * w[3];
+  w[2] = w[2] + w[3];
+  w[2] = x8[1] + w[2];
+  w[2] = w[2] - w[4];
+  w[3] = w[1] * w[2];
+  w[0] = w[0] + w[3];
+  w[0] = 0.03 * w[0];
+  w[0] = w[0] / w[66];
+  if (r0) r0[1] = w[0];
+  w[0] = sin(w[7]);
+  w[0] = w[0] * w[0];
+  w[0] = (-320.0) * w[0];
+  w[0] = 1600.0 + w[0];
+  w[0] = w[8] / w[0];
+  if (r0) r0[2] = w[0];
+  w[0] = sin(w[1]);
+  w[0] = w[0] * w[0];
+  w[0] = (-320.0) * w[0];
+  w[0] = 1600.0 + w[0];
+  w[0] = w[2] / w[0];
+  if (r0) r0[3] = w[0];
+  return 0;
+}
+
+/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_second_order_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_second_order_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  w[0] = x0[8] - 1e-09;
+  w[1] = 0.0005 * x0[10];
+  w[1] = x0[8] + w[1];
+  w[1] = w[1] - 1e-09;
+  w[0] = fmin(w[0], w[1]);
+  if (r0) r0[0] = w[0];
+  w[0] = x0[9] - 1e-09;
+  w[1] = 0.0005 * x0[11];
+  w[1] = x0[9] + w[1];
+  w[1] = w[1] - 1e-09;
+  w[0] = fmin(w[0], w[1]);
+  if (r0) r0[1] = w[0];
+  w[0] = x0[0] - x0[4];
+  w[0] = sin(w[0]);
+  w[0] = w[0] * w[0];
+  w[0] = (-320.0) * w[0];
+  w[0] = 1600.0 + w[0];
+  w[0] = fabs(w[0]);
+  w[0] = w[0] - 1e-09;
+  w[1] = 0.0005 * x0[2];
+  w[1] = x0[0] + w[1];
+  w[2] = 0.0005 * x0[6];
+  w[2] = x0[4] + w[2];
+  w[1] = w[1] - w[2];
+  w[1] = sin(w[1]);
+  w[1] = w[1] * w[1];
+  w[1] = (-320.0) * w[1];
+  w[1] = 1600.0 + w[1];
+  w[1] = fabs(w[1]);
+  w[1] = w[1] - 1e-09;
+  w[0] = fmin(w[0], w[1]);
+  if (r1) r1[0] = w[0];
+  w[0] = x0[1] - x0[5];
+  w[0] = sin(w[0]);
+  w[0] = w[0] * w[0];
+  w[0] = (-320.0) * w[0];
+  w[0] = 1600.0 + w[0];
+  w[0] = fabs(w[0]);
+  w[0] = w[0] - 1e-09;
+  w[1] = 0.0005 * x0[3];
+  w[1] = x0[1] + w[1];
+  w[2] = 0.0005 * x0[7];
+  w[2] = x0[5] + w[2];
+  w[1] = w[1] - w[2];
+  w[1] = sin(w[1]);
+  w[1] = w[1] * w[1];
+  w[1] = (-320.0) * w[1];
+  w[1] = 1600.0 + w[1];
+  w[1] = fabs(w[1]);
+  w[1] = w[1] - 1e-09;
+  w[0] = fmin(w[0], w[1]);
+  if (r1) r1[1] = w[0];
+}
+
+int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]) {
+  const casadi_real* arg[10];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(dq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(ddq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(q3_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(q4_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(k_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(dk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(ddk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = k_d;
+  arg[7] = dk_d;
+  arg[8] = ddk_d;
+  arg[9] = p;
+  {
+    casadi_real* domain[2];
+    domain[0] = work + 3;
+    domain[1] = work + 5;
+    planar2_vsa_second_order_controller_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[3 + i] > 0)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONPOSITIVE_STIFFNESS;
+    }
+    for (i = 0; i < 2; ++i) {
+      if (!(work[5 + i] > 0)) return PLANAR2_VSA_SECOND_ORDER_ERR_SINGULAR_DECOUPLING;
+    }
+  }
+  res[0] = work + 98;
+  planar2_vsa_second_order_controller(arg, res, 0, work, 0);
+  if (!planar2_vsa_second_order_all_finite(work + 98, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[98 + i];
+  return PLANAR2_VSA_SECOND_ORDER_OK;
+}
+
+int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 10;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 98;
+  return 0;
+}
+
+casadi_int planar2_vsa_second_order_controller_n_in(void) { return 10; }
+
+casadi_int planar2_vsa_second_order_controller_n_out(void) { return 1; }
+
+const char* planar2_vsa_second_order_controller_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "k_d";
+    case 7: return "dk_d";
+    case 8: return "ddk_d";
+    case 9: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_vsa_second_order_controller_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_second_order_controller_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_second_order_controller_sp_in0;
+    case 1: return planar2_vsa_second_order_controller_sp_in1;
+    case 2: return planar2_vsa_second_order_controller_sp_in2;
+    case 3: return planar2_vsa_second_order_controller_sp_in3;
+    case 4: return planar2_vsa_second_order_controller_sp_in4;
+    case 5: return planar2_vsa_second_order_controller_sp_in5;
+    case 6: return planar2_vsa_second_order_controller_sp_in6;
+    case 7: return planar2_vsa_second_order_controller_sp_in7;
+    case 8: return planar2_vsa_second_order_controller_sp_in8;
+    case 9: return planar2_vsa_second_order_controller_sp_in9;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_second_order_controller_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_vsa_second_order_controller */
+
+/* ---- controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x)) */
+#if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER_CONTINUOUS)
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in8[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in9[3] = {1, 1, 1};
+static const casadi_int planar2_vsa_second_order_controller_continuous_sp_out0[3] = {4, 1, 1};
+
+int planar2_vsa_second_order_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_second_order_zeros;
   const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_second_order_zeros;
   const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_second_order_zeros;
@@ -2712,8 +3759,8 @@ int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-/* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static void planar2_vsa_second_order_controller_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+/* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_second_order_controller_continuous_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
   const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_second_order_zeros;
   casadi_real* r0 = res[0];
   casadi_real* r1 = res[1];
@@ -2739,7 +3786,7 @@ static void planar2_vsa_second_order_controller_domain(const casadi_real** arg, 
   if (r1) r1[1] = w[0];
 }
 
-int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]) {
+int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
@@ -2768,7 +3815,7 @@ int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casa
     casadi_real* domain[2];
     domain[0] = work + 1;
     domain[1] = work + 3;
-    planar2_vsa_second_order_controller_domain(arg, domain, work);
+    planar2_vsa_second_order_controller_continuous_domain(arg, domain, work);
     for (i = 0; i < 2; ++i) {
       if (!(work[1 + i] > 0)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONPOSITIVE_STIFFNESS;
     }
@@ -2777,13 +3824,13 @@ int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casa
     }
   }
   res[0] = work + 56;
-  planar2_vsa_second_order_controller(arg, res, 0, work, 0);
+  planar2_vsa_second_order_controller_continuous(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 56, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 4; ++i) u[i] = work[56 + i];
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2791,11 +3838,11 @@ int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_controller_n_in(void) { return 10; }
+casadi_int planar2_vsa_second_order_controller_continuous_n_in(void) { return 10; }
 
-casadi_int planar2_vsa_second_order_controller_n_out(void) { return 1; }
+casadi_int planar2_vsa_second_order_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_controller_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_controller_continuous_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2811,36 +3858,36 @@ const char* planar2_vsa_second_order_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_controller_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_controller_continuous_name_out(casadi_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_controller_sparsity_in(casadi_int i) {
+const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_in(casadi_int i) {
   switch (i) {
-    case 0: return planar2_vsa_second_order_controller_sp_in0;
-    case 1: return planar2_vsa_second_order_controller_sp_in1;
-    case 2: return planar2_vsa_second_order_controller_sp_in2;
-    case 3: return planar2_vsa_second_order_controller_sp_in3;
-    case 4: return planar2_vsa_second_order_controller_sp_in4;
-    case 5: return planar2_vsa_second_order_controller_sp_in5;
-    case 6: return planar2_vsa_second_order_controller_sp_in6;
-    case 7: return planar2_vsa_second_order_controller_sp_in7;
-    case 8: return planar2_vsa_second_order_controller_sp_in8;
-    case 9: return planar2_vsa_second_order_controller_sp_in9;
+    case 0: return planar2_vsa_second_order_controller_continuous_sp_in0;
+    case 1: return planar2_vsa_second_order_controller_continuous_sp_in1;
+    case 2: return planar2_vsa_second_order_controller_continuous_sp_in2;
+    case 3: return planar2_vsa_second_order_controller_continuous_sp_in3;
+    case 4: return planar2_vsa_second_order_controller_continuous_sp_in4;
+    case 5: return planar2_vsa_second_order_controller_continuous_sp_in5;
+    case 6: return planar2_vsa_second_order_controller_continuous_sp_in6;
+    case 7: return planar2_vsa_second_order_controller_continuous_sp_in7;
+    case 8: return planar2_vsa_second_order_controller_continuous_sp_in8;
+    case 9: return planar2_vsa_second_order_controller_continuous_sp_in9;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i) {
+const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return planar2_vsa_second_order_controller_sp_out0;
+    case 0: return planar2_vsa_second_order_controller_continuous_sp_out0;
     default: return 0;
   }
 }
-#endif /* planar2_vsa_second_order_controller */
+#endif /* planar2_vsa_second_order_controller_continuous */
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS)

@@ -74,7 +74,7 @@ extern "C" {
 #define PLANAR2_VSA_SECOND_ORDER_Z_Q3 6
 #define PLANAR2_VSA_SECOND_ORDER_Z_K 8
 #define PLANAR2_VSA_SECOND_ORDER_Z_DK 10
-#define PLANAR2_VSA_SECOND_ORDER_SZ_WORK_MAX 60
+#define PLANAR2_VSA_SECOND_ORDER_SZ_WORK_MAX 102
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = beta + gamma tau_k
  * inputs: x[12], u[4], p[1]
@@ -237,19 +237,19 @@ const char* planar2_vsa_second_order_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_vsa_second_order_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i);
 
-/* controller: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
  * outputs: u[4]
- * operations: 446
- * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 60 reals (480 bytes, flat)
- * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 1504 bytes for the flat call, excluding libm
+ * operations: 911
+ * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W = 98 reals (784 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 102 reals (816 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 2008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W 56
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK 60
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 1504
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W 98
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK 102
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 2008
 int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]);
 int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -259,6 +259,29 @@ const char* planar2_vsa_second_order_controller_name_in(casadi_int i);
 const char* planar2_vsa_second_order_controller_name_out(casadi_int i);
 const casadi_int* planar2_vsa_second_order_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
+ * outputs: u[4]
+ * operations: 446
+ * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK = 60 reals (480 bytes, flat)
+ * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND = 1504 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_ARG 10
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_W 56
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK 60
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND 1504
+int planar2_vsa_second_order_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_second_order_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_second_order_controller_continuous_n_in(void);
+casadi_int planar2_vsa_second_order_controller_continuous_n_out(void);
+const char* planar2_vsa_second_order_controller_continuous_name_in(casadi_int i);
+const char* planar2_vsa_second_order_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], p[1]

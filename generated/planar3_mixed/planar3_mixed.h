@@ -86,7 +86,7 @@ extern "C" {
 #define PLANAR3_MIXED_W_TAU 0
 #define PLANAR3_MIXED_W_DDTAU_R 2
 #define PLANAR3_MIXED_W_U_K 3
-#define PLANAR3_MIXED_SZ_WORK_MAX 95
+#define PLANAR3_MIXED_SZ_WORK_MAX 154
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[14], u[4]
@@ -249,19 +249,19 @@ const char* planar3_mixed_feedforward_name_out(casadi_int i);
 const casadi_int* planar3_mixed_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
 
-/* controller: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
+/* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
- * operations: 821
- * work: PLANAR3_MIXED_CONTROLLER_SZ_W = 91 reals (728 bytes, ABI), PLANAR3_MIXED_CONTROLLER_SZ_WORK = 95 reals (760 bytes, flat)
- * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 1952 bytes for the flat call, excluding libm
+ * operations: 1688
+ * work: PLANAR3_MIXED_CONTROLLER_SZ_W = 150 reals (1200 bytes, ABI), PLANAR3_MIXED_CONTROLLER_SZ_WORK = 154 reals (1232 bytes, flat)
+ * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2664 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_SZ_IW 0
-#define PLANAR3_MIXED_CONTROLLER_SZ_W 91
-#define PLANAR3_MIXED_CONTROLLER_SZ_WORK 95
-#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 1952
+#define PLANAR3_MIXED_CONTROLLER_SZ_W 150
+#define PLANAR3_MIXED_CONTROLLER_SZ_WORK 154
+#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2664
 int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
 int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -271,6 +271,29 @@ const char* planar3_mixed_controller_name_in(casadi_int i);
 const char* planar3_mixed_controller_name_out(casadi_int i);
 const casadi_int* planar3_mixed_controller_sparsity_in(casadi_int i);
 const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
+
+/* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
+ * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
+ * outputs: u[4]
+ * operations: 821
+ * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W = 91 reals (728 bytes, ABI), PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 95 reals (760 bytes, flat)
+ * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1952 bytes for the flat call, excluding libm
+ */
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 9
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W 91
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 95
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1952
+int planar3_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar3_mixed_controller_continuous_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar3_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar3_mixed_controller_continuous_n_in(void);
+casadi_int planar3_mixed_controller_continuous_n_out(void);
+const char* planar3_mixed_controller_continuous_name_in(casadi_int i);
+const char* planar3_mixed_controller_continuous_name_out(casadi_int i);
+const casadi_int* planar3_mixed_controller_continuous_sparsity_in(casadi_int i);
+const casadi_int* planar3_mixed_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[14], w[4]

@@ -17,7 +17,7 @@ from . import antagonistic, elastic, mixed, rigid, vsa
 from .common import kinematics, leaf_links
 from .model import BuiltModel
 from .modes import modal_analysis
-from .sampled import sampled_controller
+from .sampled import with_sampled_controller
 from .samples import check_finite
 
 BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": vsa.build, "antagonistic": antagonistic.build,
@@ -60,6 +60,6 @@ def build_model(spec: ModelSpec) -> BuiltModel:
                         "Reduce the number of joints, or simplify the expressions (shorter formulas, fewer "
                         "runtime parameters).")
     if spec.control_rate is not None and model.has("controller"):
-        model = dataclasses.replace(model, functions=model.functions + (sampled_controller(model, spec.control_rate),))
+        model = with_sampled_controller(model, spec.control_rate)
     check_finite(model)
     return dataclasses.replace(model, modes=modal_analysis(spec))

@@ -100,10 +100,13 @@ def _fastest_pole(spec: ModelSpec) -> float:
     return fastest
 
 
-def rate_warning(modes: dict | None, rate: float | None, what: str) -> str | None:
-    """One line when `rate` (Hz) is below the recommended minimum, else None."""
+def rate_warning(modes: dict | None, rate: float | None, what: str, sampled: bool = False) -> str | None:
+    """One line when `rate` (Hz) is below the recommended minimum, else None; `sampled`: the
+    sampled-data controller runs (it removes the hold's first-order error, not the rest)."""
     if modes is None or rate is None or rate >= modes["recommended_rate_hz"]:
         return None
     return (f"warning: {what} {rate:g} Hz is below the recommended {modes['recommended_rate_hz']:g} Hz "
             f"(fastest elastic mode {max(max(f) for f in modes['frequencies_hz']):.1f} Hz, fastest closed-loop pole "
-            f"{modes['fastest_pole_rad_s']:.1f} rad/s): expect the zero-order hold to cost tracking accuracy")
+            f"{modes['fastest_pole_rad_s']:.1f} rad/s): " + (
+                "the sampled-data controller compensates the hold to first order; its tracking is what simulate "
+                "measures" if sampled else "expect the zero-order hold to cost tracking accuracy"))

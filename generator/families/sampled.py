@@ -1,22 +1,31 @@
 """The sampled-data controller: feedback linearization under a zero-order hold at a known rate.
 
 The continuous law u = c(x, y_d jets) is exact only while u may change continuously; held over
-[t_k, t_k + T) its error grows with ω_max T. `controller_sampled` evaluates the law at the middle
-of the hold interval instead, by a one-step prediction through the model's own dynamics
-(the prediction-based compensation of the hold in the sampled-data literature):
+[t_k, t_k + T) its error grows with ω_max T. With a control rate known (`control.rate`, else the
+experiment's `rate`), `controller` evaluates the law at the middle of the hold interval instead,
+by a one-step prediction through the model's own dynamics f (prediction-based compensation of the
+hold), and the plain law stays available as `controller_continuous`:
 
     u_0 = c(x_k, J(t_k)),   x_mid = x_k + (T/2) f(x_k, u_0),   u_k = c(x_mid, J(t_k + T/2)),
 
 with the reference jets moved to t_k + T/2 by their Taylor series, y^(j)(t + h) ≈
-Σ_{m ≤ r − j} y^(j+m)(t) h^m / m! (the jets the controller takes, nothing more). The held u_k then
-matches the continuous law at the interval's midpoint, which removes most of the first-order term
-of the hold's error: measured on the Panda elastic at 1 kHz, 7.1e-3 rad with `controller` and
-1.2e-4 with this law; on planar2_elastic 68x and 95x better at 500 and 1000 Hz, its error falling
-by 2.8 per halving of T (the continuous law's by 2.0). It is a pure function of (x, jets, p), T fixed at build time (`control.rate`).
+Σ_{m ≤ r − j} y^(j+m)(t) h^m / m! (the jets the controller takes, nothing more). The held u_k
+matches the continuous law at the interval's midpoint, which removes the first-order term of the
+hold's error (a midpoint rule for ∫ c over the hold). Why this and not the alternatives: the
+Monaco–Normand-Cyrot sampled-data linearization expands the exact discrete map in powers of T and
+needs Lie derivatives of the closed-loop flow one order higher per term (on a 7-joint elastic arm
+order 5 and up, the cost the complete model showed to grow threefold per order); a first-order
+hold needs a DAC-like torque ramp that motor drivers rarely offer and still lags by T. The
+prediction costs one more evaluation of c and one of f (14,476 operations on the Panda elastic vs
+7,221). Measured (`vsagen simulate --continuous` against the default): panda_elastic at 1 kHz
+1.2e-4 rad after the transient vs 7.1e-3, panda_vsa 1.3e-4 vs 6.8e-3, the planar models 20x to
+100x better; the error falls by 2.8 per halving of T (the continuous law's by 2.0). It is a pure
+function of (x, jets, p), T fixed at build time, with the continuous law's guards at both points.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from math import factorial
 
 import casadi as ca
@@ -31,9 +40,26 @@ def shifted(jets: dict[str, list], h: float) -> dict[str, list]:
                    for j in range(len(jet))] for name, jet in jets.items()}
 
 
+CONTINUOUS = "controller_continuous"
+
+
+def renamed(generated: GeneratedFunction, name: str) -> GeneratedFunction:
+    """The same function (and guards) under another name."""
+    def copy(f: ca.Function | None, to: str) -> ca.Function | None:
+        if f is None:
+            return None
+        symbols = f.sx_in()
+        return ca.Function(to, symbols, f.call(symbols), f.name_in(), f.name_out(), {"cse": True})
+    return dataclasses.replace(generated, name=name, function=copy(generated.function, name),
+                               guard=copy(generated.guard, f"{name}_guard"),
+                               float_guard=copy(generated.float_guard, f"{name}_guard"))
+
+
 def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
-    """`controller_sampled(x, jets…[, p]) -> u` for the sample period T = 1 / rate."""
-    controller, dynamics = model.function("controller"), model.function("dynamics")
+    """`controller(x, jets…[, p]) -> u`, the sampled law for T = 1 / rate, from the model's
+    `controller_continuous` (c) and `dynamics` (f); its guards hold where c's hold at both points."""
+    law = next(g for g in model.functions if g.name == CONTINUOUS)
+    controller, dynamics = law.function, model.function("dynamics")
     names = [controller.name_in(i) for i in range(controller.n_in())]
     symbols = [ca.SX.sym(name, controller.size1_in(i)) for i, name in enumerate(names)]
     by_name = dict(zip(names, symbols))
@@ -48,6 +74,41 @@ def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
     middle = shifted(blocks, period / 2)
     args = [predicted if name == "x" else middle[where[name][0]][where[name][1]] if name in where else by_name[name]
             for name in names]
-    return make_function("controller_sampled", list(zip(names, symbols)), [(controller.name_out(0), controller(*args))],
-                         f"u = controller(x + T/2 dynamics(x, controller(x, J)), J shifted by T/2), T = 1/{rate:g} s: "
-                         "the continuous law at the middle of the zero-order hold")
+    return make_function("controller", list(zip(names, symbols)), [(controller.name_out(0), controller(*args))],
+                         f"u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by "
+                         f"T/2), T = 1/{rate:g} s: the continuous law at the middle of the zero-order hold",
+                         _guards(law, symbols, args))
+
+
+def _guards(law: GeneratedFunction, at_sample: list[ca.SX], at_middle: list[ca.SX]) -> list:
+    """Each of the continuous law's domain conditions, at the sample and at the predicted middle
+    (the smaller of the two): the sampled law divides where the continuous one does, twice."""
+    if law.guard is None:
+        return []
+    def both(guard: ca.Function) -> list[ca.SX]:
+        return [ca.fmin(a, b) for a, b in zip(guard.call(at_sample), guard.call(at_middle))]
+    double = both(law.guard)
+    single = both(law.float_guard) if law.float_guard is not None else double
+    return [(law.guard.name_out(i), {"double": double[i], "float": single[i]} if law.float_guard is not None
+             else double[i]) for i in range(law.guard.n_out())]
+
+
+def with_sampled_controller(model: BuiltModel, rate: float) -> BuiltModel:
+    """The model with `controller` the sampled law for `rate` and the continuous law renamed
+    `controller_continuous` (in its place; the sampled law just before it)."""
+    functions: list[GeneratedFunction] = []
+    for g in continuous_only(model).functions:
+        functions += [renamed(g, CONTINUOUS)] if g.name == "controller" else [g]
+    staged = dataclasses.replace(model, functions=tuple(functions),
+                                 spec=dataclasses.replace(model.spec, control_rate=rate))
+    law = sampled_controller(staged, rate)
+    return dataclasses.replace(staged, functions=tuple(
+        f for g in staged.functions for f in ((law, g) if g.name == CONTINUOUS else (g,))))
+
+
+def continuous_only(model: BuiltModel) -> BuiltModel:
+    """The model as its family built it: `controller` the continuous law, no sampled one."""
+    if not model.has(CONTINUOUS):
+        return model
+    return dataclasses.replace(model, functions=tuple(renamed(g, "controller") if g.name == CONTINUOUS else g
+                                                      for g in model.functions if g.name != "controller"))

@@ -106,15 +106,17 @@ def _tracking(law: Node, n: int, order: int | None) -> TrackingGains:
     return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
 
 
-def rate(node: Node | None) -> float | None:
-    """`control.rate`: the firmware's control rate in Hz (the sampled-data controller is built for it)."""
-    if node is None or node.is_sequence() or "rate" not in dict(node.entries()):
-        return None
-    item = dict(node.entries())["rate"]
-    value = item.number()
-    if not 0 < value <= 1e6:
-        raise item.error(f"rate must be in (0, 1e6] Hz, found {value:g}")
-    return value
+def rate(node: Node | None, experiment: Node | None = None) -> float | None:
+    """The firmware's control rate in Hz, the sampled-data `controller` is built for it:
+    `control.rate`, else the experiment's `rate` where one is declared, else None (continuous law only)."""
+    for section in (node, experiment):
+        if section is not None and not section.is_sequence() and "rate" in dict(section.entries()):
+            item = dict(section.entries())["rate"]
+            value = item.number()
+            if not 0 < value <= 1e6:
+                raise item.error(f"rate must be in (0, 1e6] Hz, found {value:g}")
+            return value
+    return None
 
 
 def gains(node: Node | None, root: Node, family: str, n: int, order: int | None, stiffness_order: int | None = 2,

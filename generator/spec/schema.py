@@ -58,7 +58,7 @@ class ModelSpec:
     experiment: experiments.Experiment | None = None  # what `vsagen simulate` runs (generator/experiment.py)
     outputs: tuple[declared_outputs.Output, ...] = ()  # declared outputs y = h(q); empty: the family's own
     transmissions: tuple[str, ...] = ()  # mixed arms: rigid, elastic or vsa per joint (DESIGN 8.7)
-    control_rate: float | None = None  # control.rate, Hz: `controller_sampled` is built for it
+    control_rate: float | None = None  # Hz (control.rate, else experiment.rate): `controller` is the sampled law for it
 
     @property
     def n(self) -> int:
@@ -228,20 +228,21 @@ def load_spec(path: Path) -> ModelSpec:
     gains, stiffness_gains = control_gains(fields.get("control"), root, family, n, order, None if complete else 2,
                                            kinds.count("vsa") if family == "mixed" else n)
     declared = declared_outputs.parse(scope, fields.get("outputs"), robot, joint_names, family)
+    experiment = experiments.parse(fields.get("experiment"), family, n, tuple(s.name for s, _ in scope.runtime),
+                                   dict(ranges), tuple((o.name, o.size) for o in declared),
+                                   kinds.count("vsa") if family == "mixed" else None)
     return ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
         source_sha256=hashlib.sha256(data).hexdigest(),
         description=check_description(fields["description"]) if "description" in fields else "",
         precision=precision, parameters=parameters, runtime_parameters=tuple(scope.runtime),
         robot=robot, joint_names=joint_names, ranges=ranges,
-        gains=gains, stiffness_gains=stiffness_gains, control_rate=control_rate(fields.get("control")),
+        gains=gains, stiffness_gains=stiffness_gains,
+        control_rate=control_rate(fields.get("control"), fields.get("experiment")),
         transmission=transmission,
         variable_stiffness=variable_stiffness,
         antagonistic=antagonistic,
         outputs=declared,
-        experiment=experiments.parse(fields.get("experiment"), family, n,
-                                     tuple(s.name for s, _ in scope.runtime), dict(ranges),
-                                     tuple((o.name, o.size) for o in declared),
-                                     kinds.count("vsa") if family == "mixed" else None),
+        experiment=experiment,
         transmissions=kinds if family == "mixed" else (),
     )

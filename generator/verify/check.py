@@ -29,6 +29,7 @@ import numpy as np
 from ..emit.codegen import RenderedOutput, render
 from ..errors import printable
 from ..families.model import BuiltModel
+from ..families.sampled import CONTINUOUS
 from ..families.samples import arguments, evaluate
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
@@ -174,7 +175,7 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1, extra),
                                        max(3, samples // 4))
             results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2, extra), samples)
-            if model.has("controller_sampled"):
+            if model.has(CONTINUOUS):
                 results += sampled(double, model, Sampler(spec, seed + 8, extra), samples)
             if model.has("plant_dynamics"):
                 results += plant(double, model, Sampler(spec, seed + 7, extra), samples)

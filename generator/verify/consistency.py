@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..families.model import BuiltModel, tracking_gains
+from ..families.sampled import CONTINUOUS
 from ..families.samples import GUESS_OFFSET
 from ..spec.outputs import jet_names
 from ..spec.sampling import Sampler
@@ -270,7 +271,8 @@ class _Chains:
                             * (jets[t["output"]][j][t["component"]] - z[self.index[(t["output"], t["component"], j)]])
                             for j in range(t["order"]))
                       for t in self.model.top_map])
-        return relative_error(self.call("controller", x, *self.reference("controller", jets, x_sample, p), p=p)[0],
+        law = CONTINUOUS if self.model.has(CONTINUOUS) else "controller"
+        return relative_error(self.call(law, x, *self.reference(law, jets, x_sample, p), p=p)[0],
                               self.call("linearizing_control", x, v, p=p)[0])
 
 
@@ -278,13 +280,14 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
     """Lie-derivative chains, Q, Ψ⁻¹, linearizing control, feedforward and controller, along the flow
     (y^(r) = α(x) + Q(x) u checked against d/dt of z's last block of each chain; see `_Chains`)."""
     checks = _Chains(lib, model, sampler)
+    law = CONTINUOUS if model.has(CONTINUOUS) else "controller"
     results = [
         measured("z_(j+1) = d/dt z_j along f + G u (FD)", _worst(samples, checks.inner), FD_TOLERANCE),
         measured("top derivatives: alpha + Q u = d/dt z (FD)", _worst(samples, checks.top), FD_TOLERANCE),
         measured("Q = d(top derivatives)/du (FD)", _worst(samples, checks.decoupling), FD_TOLERANCE),
         measured("linearizing_control, dynamics: tops = v (FD, vs max|alpha|)", _worst(samples, checks.linearizing),
                  FD_TOLERANCE),
-        measured("controller = linearizing_control(v = top_d + P (z_d - z))", _worst(samples, checks.controller),
+        measured(f"{law} = linearizing_control(v = top_d + P (z_d - z))", _worst(samples, checks.controller),
                  IDENTITY_TOLERANCE),
     ]
     if model.has("psi_inv"):  # absent when Ψ is no diffeomorphism (input-output linearization only)

@@ -1,12 +1,12 @@
-"""Check of `controller_sampled` on compiled code: it is the continuous `controller` evaluated at the
-one-step prediction x + (T/2) dynamics(x, controller(x, J)) with the jets J shifted by T/2 along
-their Taylor series (`families.sampled.shifted`, T = 1 / control.rate), composed here from the compiled
-functions themselves."""
+"""Check of the sampled-data `controller` on compiled code: it is `controller_continuous` evaluated
+at the one-step prediction x + (T/2) dynamics(x, controller_continuous(x, J)) with the jets J
+shifted by T/2 along their Taylor series (`families.sampled.shifted`, T = 1 / control rate),
+composed here from the compiled functions themselves."""
 
 from __future__ import annotations
 
 from ..families.model import BuiltModel
-from ..families.sampled import shifted
+from ..families.sampled import CONTINUOUS, shifted
 from ..families.samples import arguments
 from ..spec.sampling import Sampler
 from .ccompile import Library
@@ -16,7 +16,7 @@ from .results import measured, relative_error, worst
 
 def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     period = 1.0 / model.spec.control_rate
-    generated = next(g for g in model.functions if g.name == "controller_sampled")
+    generated = next(g for g in model.functions if g.name == "controller")
     names = [name for name, _, _ in generated.inputs]
     where = model.jet_positions
     call = caller(lib, model)
@@ -25,7 +25,7 @@ def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
         args = dict(zip(names, arguments(model, generated, sampler)))
         p = args.get("p")
         inputs = [args[n] for n in names if n != "p"]
-        predicted = args["x"] + period / 2 * call("dynamics", args["x"], call("controller", *inputs, p=p)[0], p=p)[0]
+        predicted = args["x"] + period / 2 * call("dynamics", args["x"], call(CONTINUOUS, *inputs, p=p)[0], p=p)[0]
         jets: dict[str, list] = {}
         for name in names:
             if name in where:
@@ -33,6 +33,6 @@ def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
         moved = shifted(jets, period / 2)
         composed = [predicted if n == "x" else moved[where[n][0]][where[n][1]] if n in where else args[n]
                     for n in names if n != "p"]
-        return relative_error(call("controller_sampled", *inputs, p=p)[0], call("controller", *composed, p=p)[0])
-    return [measured("controller_sampled = controller at x + T/2 dynamics, jets shifted by T/2",
+        return relative_error(call("controller", *inputs, p=p)[0], call(CONTINUOUS, *composed, p=p)[0])
+    return [measured(f"controller = {CONTINUOUS} at x + T/2 dynamics, jets shifted by T/2",
                      worst(error() for _ in range(samples)), IDENTITY_TOLERANCE)]

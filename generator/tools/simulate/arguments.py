@@ -42,7 +42,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-plots", action="store_true", help="write only the CSV and the summary")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.add_argument("--continuous", action="store_true",
-                        help="run the continuous-time controller even where controller_sampled exists")
+                        help="run controller_continuous (the plain law) instead of the sampled-data controller")
     parser.add_argument("--json", action="store_true",
                         help="one JSON object with the figures on standard output (DESIGN 8.5); the text to stderr")
 

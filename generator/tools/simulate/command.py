@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 import tempfile
@@ -15,7 +14,7 @@ from ...emit.codegen import render
 from ...errors import Location, UserError
 from ...families import build_model
 from ...families.modes import rate_warning
-from ...families.sampled import sampled_controller
+from ...families.sampled import CONTINUOUS, continuous_only, with_sampled_controller
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec
 from .arguments import from_arguments, rates
@@ -29,9 +28,10 @@ def temporary_workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="vsagen-simulate-")
 
 
-def _compare(path: str, model, experiment, work: Path):
-    """The run of another model's controller on `model`'s plant (same joints, plant states and inputs)."""
-    other = build_model(load_spec(Path(path)))
+def _compare(path: str, model, experiment, work: Path, continuous: bool):
+    """The run of another model's controller on `model`'s plant (same joints, plant states and inputs),
+    its law chosen as this run's (`_law`)."""
+    other = _law(build_model(load_spec(Path(path))), experiment.rate, continuous, model.has(CONTINUOUS))
     plant = model.plant or model.function("dynamics")
     own = other.plant or other.function("dynamics")
     if other.spec.n != model.spec.n or (own.size1_in(0), own.size1_in(1)) != (plant.size1_in(0), plant.size1_in(1)):
@@ -60,7 +60,7 @@ def simulate_command(args) -> int:
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = tuple(s.name for s, _ in spec.runtime_parameters)
     experiment = from_arguments(args, base, spec, runtime, ranges)
-    model = _law(model, experiment.rate, args.continuous)
+    model = _law(model, experiment.rate, args.continuous, args.rate is not None)
     if len(rates(args)) > 1:
         return sweep(args, model, experiment, rates(args))
     precision = args.precision or spec.precision
@@ -74,7 +74,10 @@ def simulate_command(args) -> int:
         print(f"{spec.name}: the model declares no experiment; running the default (a 0.3 rad move and back"
               + (", a sinusoidal stiffness" if spec.family in experiments.STIFFNESS_KEY else "") + ")",
               file=sys.stderr if args.json else sys.stdout)
-    warning = rate_warning(model.modes, experiment.rate, "the control rate")
+    if model.has("controller") and not model.has(CONTINUOUS) and not args.continuous:
+        print(f"{spec.name}: no control rate (control.rate, experiment rate): the continuous-time controller runs, "
+              "as the generated C has only that one", file=sys.stderr)
+    warning = rate_warning(model.modes, experiment.rate, "the control rate", model.has(CONTINUOUS))
     if warning:
         print(f"{spec.name}: {warning}", file=sys.stderr)
     interactive = sys.stderr.isatty()
@@ -91,7 +94,7 @@ def simulate_command(args) -> int:
         long_run = steps >= (2000 if interactive else 20000)
         result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
                      progress_every=0.05 if interactive else 0.25)
-        other = _compare(args.compare, model, experiment, Path(work)) if args.compare else None
+        other = _compare(args.compare, model, experiment, Path(work), args.continuous) if args.compare else None
     if interactive and long_run and not args.quiet:
         print(file=sys.stderr)
     output.mkdir(parents=True, exist_ok=True)
@@ -119,16 +122,17 @@ def simulate_command(args) -> int:
     return 1 if failures else 0
 
 
-def _law(model, rate: float, continuous: bool):
-    """The model whose controller runs: without `controller_sampled` for --continuous, else with it
-    derived again for the run's rate when that differs from control.rate (nothing else changes)."""
-    if not model.has("controller_sampled") or (rate == model.spec.control_rate and not continuous):
+def _law(model, rate: float, continuous: bool, explicit: bool):
+    """The model whose `controller` runs: the continuous law for --continuous; else the sampled law,
+    derived again for the run's rate when that differs from the model's control rate (the firmware
+    would be built for it), and for any --rate given even where the model declares no rate."""
+    if continuous or not model.has("controller"):
+        return continuous_only(model)
+    if model.has(CONTINUOUS) and rate == model.spec.control_rate:
         return model
-    others = tuple(g for g in model.functions if g.name != "controller_sampled")
-    if continuous:
-        return dataclasses.replace(model, functions=others)
-    return dataclasses.replace(model, spec=dataclasses.replace(model.spec, control_rate=rate),
-                               functions=others + (sampled_controller(model, rate),))
+    if model.has(CONTINUOUS) or explicit:
+        return with_sampled_controller(continuous_only(model), rate)
+    return model
 
 
 def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
@@ -139,9 +143,9 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
     with temporary_workdir() as work:
         library = compile_library(render(model, args.precision or spec.precision), Path(work))
         for rate in values:
-            law = _law(model, rate, args.continuous)
+            law = _law(model, rate, args.continuous, True)
             here = library
-            if law is not model:  # controller_sampled rebuilt for this rate
+            if law is not model:  # the sampled law rebuilt for this rate
                 (Path(work) / f"r{rate:g}").mkdir()
                 here = compile_library(render(law, args.precision or spec.precision), Path(work) / f"r{rate:g}")
             result = run(law, experiment.with_options(rate=rate), here)
@@ -167,7 +171,7 @@ def report(result, files: list[Path], failures: list[str]) -> dict:
     """DESIGN 8.5: the run's figures after the transient, per joint (or per declared output component)."""
     mask = result.after_transient()[:len(result.q)]
     err = np.abs(result.q - result.q_d)[mask]
-    out = {"model": result.model, "plant": "internal", "rate": result.experiment.rate,
+    out = {"model": result.model, "plant": "internal", "rate": result.experiment.rate, "controller": result.law,
            "duration": result.experiment.duration, "transient": result.experiment.transient,
            "diverged": bool(result.diverged),
            "position_error_max": err.max(axis=0).tolist() if err.size else [],

@@ -12,6 +12,7 @@ import numpy as np
 
 from ...errors import UserError
 from ...families.model import BuiltModel
+from ...families.sampled import CONTINUOUS
 from ...spec.experiment import STIFFNESS_KEY, Experiment
 from ...spec.outputs import component_names, jet_names
 from ...verify.ccompile import Library
@@ -42,7 +43,7 @@ class Controller:
         r_s = dict(model.chains).get(self.key, (2,))[0]  # 2, or what a dynamic extension reached
         self.s_jet = experiment.stiffness.jet(t, r_s) if experiment.stiffness is not None else None
         self.s_names = jet_names(self.key, r_s) if self.key else ()
-        self.law = next(law for law in ("controller_sampled", "controller", "computed_torque") if law in library.functions)
+        self.law = next(law for law in ("controller", "computed_torque") if law in library.functions)
         self.law_inputs = [name for name, _, _ in library.functions[self.law].inputs]
         self.ff_inputs = ([name for name, _, _ in library.functions["feedforward"].inputs]
                           if "feedforward" in library.functions else None)
@@ -212,6 +213,9 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
     """Closed loop of `library`'s controller with the plant of `plant_model` (default: `model`
     itself, or the experiment's mismatched model) over the experiment."""
     spec = model.spec
+    if model.has(CONTINUOUS) and experiment.rate != spec.control_rate:
+        raise ValueError(f"{spec.name}: the sampled-data controller was built for {spec.control_rate:g} Hz, the loop "
+                         f"runs at {experiment.rate:g} Hz (with_sampled_controller builds it for the run's rate)")
     n = spec.n
     plant_model = plant_model or mismatched_plant(model, experiment)
     overrides = dict(experiment.plant_parameters)
@@ -273,4 +277,5 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
                   controller.extension[:last] if controller.direct else None,
                   controller.tau_hat[:done] if controller.observer else None,
                   {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, wall, t_ctrl, t_plant,
-                  diverged, x_names, u_names, component_names(spec.outputs, spec.joint_names))
+                  diverged, x_names, u_names, component_names(spec.outputs, spec.joint_names),
+                  "sampled" if model.has(CONTINUOUS) else "continuous" if model.has("controller") else "computed_torque")

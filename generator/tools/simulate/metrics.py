@@ -11,6 +11,10 @@ from ...spec.experiment import STIFFNESS_KEY, Experiment
 from .plant import PLANT_TOLERANCE
 
 
+LAWS = {"sampled": "sampled-data controller (T/2 prediction)", "continuous": "continuous-time controller",
+        "computed_torque": "computed-torque controller"}
+
+
 @dataclass
 class Result:
     model: str
@@ -38,6 +42,7 @@ class Result:
     x_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()  # declared outputs: one label per component of y (q, q_d hold y, y_d)
+    law: str = "continuous"  # the controller in the loop: sampled (the T/2 prediction), continuous, computed_torque
 
     @property
     def tracked(self) -> tuple[str, str]:
@@ -91,7 +96,7 @@ def summary(result: Result) -> str:
     m = result.metrics()
     e = result.experiment
     n = result.n
-    lines = [f"{result.model}: {e.duration:g} s at {e.rate:g} Hz, {result.precision} controller in the loop, "
+    lines = [f"{result.model}: {e.duration:g} s at {e.rate:g} Hz, {result.precision} {LAWS[result.law]} in the loop, "
              f"plant by CVODES (tol {PLANT_TOLERANCE:g})"]
     extras = []
     if e.mass_scale != 1.0:
