@@ -278,4 +278,4 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
                   controller.tau_hat[:done] if controller.observer else None,
                   {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, wall, t_ctrl, t_plant,
                   diverged, x_names, u_names, component_names(spec.outputs, spec.joint_names),
-                  "sampled" if model.has(CONTINUOUS) else "continuous" if model.has("controller") else "computed_torque")
+                  "sampled" if model.has(CONTINUOUS) else {"controller": "continuous"}.get(controller.law, controller.law))

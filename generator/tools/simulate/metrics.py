@@ -10,7 +10,6 @@ import numpy as np
 from ...spec.experiment import STIFFNESS_KEY, Experiment
 from .plant import PLANT_TOLERANCE
 
-
 LAWS = {"sampled": "sampled-data controller (T/2 prediction)", "continuous": "continuous-time controller",
         "computed_torque": "computed-torque controller"}
 
