@@ -86,14 +86,14 @@ def test_observer_estimates_a_constant_load_with_first_order_response():
     xs, us, ps, ts = ca.SX.sym("x", 6 * n), ca.SX.sym("u", 2 * n), ca.SX.sym("p", 1), ca.SX.sym("te", n)
     ode = {"x": xs, "p": ca.vertcat(us, ps, ts), "ode": model.function("dynamics_load")(xs, us, ts, ps)}
     step = ca.integrator("plant", "cvodes", ode, 0.0, dt, {"abstol": 1e-12, "reltol": 1e-12})
-    p_hat = _call(model.function("observer_init"), x, p)[0]
+    p_hat = _call(model.function("observer_init"), x, p)[0]  # the first sample; then each next one
     estimates = []
     for _ in range(steps):
+        x = np.array(step(x0=x, p=np.concatenate([u, p, tau_ext]))["xf"]).ravel()
         p_hat, tau_hat = _call(model.function("observer_step"), x, p_hat, gains, [dt], p)
         estimates.append(tau_hat)
-        x = np.array(step(x0=x, p=np.concatenate([u, p, tau_ext]))["xf"]).ravel()
     estimates = np.array(estimates)
-    times = dt * np.arange(steps)
+    times = dt * np.arange(1, steps + 1)
     for j in range(n):
         fraction = estimates[:, j] / tau_ext[j]
         target = 1 - np.exp(-1)

@@ -26,10 +26,13 @@ def test_every_check_passes_on_shipped_models(path):
     family_checks = {"rigid": {"dM/dt - 2C skew (FD)", "inverse(forward(tau)) = tau"},
                      "elastic": linearization | {"psi_inv(psi(x)) = x"},
                      "vsa": linearization | {"psi_inv(psi(x)) = x"},
-                     "antagonistic": linearization | {"observer model: d/dt (M dq) = -T + C^T dq - g - D dq (FD)"},
+                     "antagonistic": linearization,
                      "mixed": linearization | {"psi_inv(psi(x)) = x", "compensator dxi = the xi rows of dynamics"},
                      }[model.spec.family]
     assert {"strict compile (double)", "strict compile (float)"} | family_checks <= names
+    if model.has("observer_step"):
+        assert {"dynamics_load = dynamics + M^-1 tau_ext in the ddq rows",
+                "observer: tau_ext_hat = tau_ext (1 - exp(-L t)), constant load, dt = 0.001 s (vs load)"} <= names
 
 
 def test_check_json_report(tmp_path, capsys):

@@ -154,9 +154,10 @@ def test_load_step_and_observer_estimate(workdir, tmp_path):
     experiment = dataclasses.replace(model.spec.experiment, duration=2.0, load=Load(1.0, load))
     result = simulate.run(model, experiment, library(name, workdir))
     assert result.diverged is None
-    assert np.max(np.abs(result.tau_ext_hat[-1] - np.array(load))) <= 1e-2 * np.max(np.abs(load))
-    # no load: only the Euler discretization of the observer (dt = 1 ms) during the move, ~1e-2 N m
-    assert np.max(np.abs(result.tau_ext_hat[:900])) <= 0.05 * np.max(np.abs(load))
+    assert np.max(np.abs(result.tau_ext_hat[-1] - np.array(load))) <= 1e-6 * np.max(np.abs(load))
+    # no load: only the observer's discretization (dt = 1 ms) during the move, 1.1e-8 N m (forward
+    # Euler, its discretization before: ~1e-2)
+    assert np.max(np.abs(result.tau_ext_hat[:900])) <= 1e-5 * np.max(np.abs(load))
     # the law does not use the estimate: M^-1 tau_ext biases its q̈ by ~6 rad/s², x P_2/P_0 ~ 8e-3 per joint
     assert result.metrics()["position_max"] <= 0.2
     files = simulate.write_outputs(result, tmp_path)
@@ -212,7 +213,7 @@ def test_bad_experiment_section(tmp_path, capsys, old, new, message):
     (["--plant-param", "m9=1"], "'m9' is not a runtime parameter"),
     (["--initial-error", "q=1,2,3"], "expected 1 or 2 values"),
     (["--noise", "x=1"], "unknown state block 'x'"),
-    (["--observer-gain", "10"], "antagonistic family only"),
+    (["--observer-gain", "0"], "gains must be positive"),
     (["--mass-scale", "0"], "must be in [0.1, 10]"),
 ])
 def test_bad_command_line(tmp_path, capsys, args, message):

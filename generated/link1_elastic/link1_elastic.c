@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
 static int link1_elastic_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int link1_elastic_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real link1_elastic_zeros[4] = {0};
 #endif
@@ -998,3 +998,320 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i)
   }
 }
 #endif /* link1_elastic_controller_continuous */
+
+/* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT)
+static const casadi_int link1_elastic_observer_init_sp_in0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_observer_init_sp_out0[3] = {4, 1, 1};
+
+int link1_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = 0.0;
+  w[0] = 0.031 * x0[1];
+  if (r0) r0[1] = w[0];
+  w[0] = x0[2] - x0[0];
+  w[0] = 31.0 * w[0];
+  w[1] = sin(x0[0]);
+  w[1] = 0.8 * w[1];
+  w[0] = w[0] - w[1];
+  if (r0) r0[2] = w[0];
+  w[0] = x0[3] - x0[1];
+  w[0] = 31.0 * w[0];
+  w[1] = cos(x0[0]);
+  w[1] = w[1] * x0[1];
+  w[1] = 0.8 * w[1];
+  w[0] = w[0] - w[1];
+  if (r0) r0[3] = w[0];
+  return 0;
+}
+
+int link1_elastic_observer_init_flat(const casadi_real x[4], casadi_real p_hat[4], casadi_real work[LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK]) {
+  const casadi_real* arg[1];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !p_hat) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  res[0] = work + 2;
+  link1_elastic_observer_init(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) p_hat[i] = work[2 + i];
+  return LINK1_ELASTIC_OK;
+}
+
+int link1_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 2;
+  return 0;
+}
+
+casadi_int link1_elastic_observer_init_n_in(void) { return 1; }
+
+casadi_int link1_elastic_observer_init_n_out(void) { return 1; }
+
+const char* link1_elastic_observer_init_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    default: return 0;
+  }
+}
+
+const char* link1_elastic_observer_init_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "p_hat";
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_observer_init_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_observer_init_sp_in0;
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_observer_init_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* link1_elastic_observer_init */
+
+/* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP)
+static const casadi_int link1_elastic_observer_step_sp_in0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_observer_step_sp_in1[3] = {4, 1, 1};
+static const casadi_int link1_elastic_observer_step_sp_in2[3] = {1, 1, 1};
+static const casadi_int link1_elastic_observer_step_sp_in3[3] = {1, 1, 1};
+static const casadi_int link1_elastic_observer_step_sp_out0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_observer_step_sp_out1[3] = {1, 1, 1};
+
+int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = x2[0] * x3[0];
+  w[1] = -w[0];
+  w[2] = exp(w[1]);
+  w[2] = w[2] * x1[0];
+  w[3] = (casadi_real)(1e-06 < w[0]);
+  w[1] = expm1(w[1]);
+  w[4] = fmax(w[0], 1e-06);
+  w[1] = w[1] / w[4];
+  w[1] = -w[1];
+  w[1] = (w[3] != 0.0 ? w[1] : 0.0);
+  w[3] = (casadi_real)(!w[3]);
+  w[4] = w[0] / 2.0;
+  w[4] = 1.0 - w[4];
+  w[0] = w[0] * w[0];
+  w[0] = w[0] / 6.0;
+  w[0] = w[4] + w[0];
+  w[0] = (w[3] != 0.0 ? w[0] : 0.0);
+  w[0] = w[1] + w[0];
+  w[1] = 0.031 * x0[1];
+  w[3] = w[1] - x1[1];
+  w[4] = x3[0] / 2.0;
+  w[5] = x0[2] - x0[0];
+  w[5] = 31.0 * w[5];
+  w[6] = sin(x0[0]);
+  w[6] = 0.8 * w[6];
+  w[5] = w[5] - w[6];
+  w[6] = x1[2] + w[5];
+  w[4] = w[4] * w[6];
+  w[6] = x3[0] * x3[0];
+  w[6] = w[6] / 12.0;
+  w[7] = x0[3] - x0[1];
+  w[7] = 31.0 * w[7];
+  w[8] = cos(x0[0]);
+  w[8] = w[8] * x0[1];
+  w[8] = 0.8 * w[8];
+  w[7] = w[7] - w[8];
+  w[8] = x1[3] - w[7];
+  w[6] = w[6] * w[8];
+  w[4] = w[4] + w[6];
+  w[3] = w[3] - w[4];
+  w[0] = w[0] * w[3];
+  w[0] = w[2] + w[0];
+  if (r0) r0[0] = w[0];
+  if (r0) r0[1] = w[1];
+  if (r0) r0[2] = w[5];
+  if (r0) r0[3] = w[7];
+  w[0] = x2[0] * w[0];
+  if (r1) r1[0] = w[0];
+  return 0;
+}
+
+int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p_hat[4], const casadi_real L[1], const casadi_real dt[1], casadi_real p_hat_next[4], casadi_real tau_ext_hat[1], casadi_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]) {
+  const casadi_real* arg[4];
+  casadi_real* res[2];
+  int i;
+  if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(p_hat, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(L, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(dt, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = p_hat;
+  arg[2] = L;
+  arg[3] = dt;
+  res[0] = work + 9;
+  res[1] = work + 13;
+  link1_elastic_observer_step(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 9, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 13, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) p_hat_next[i] = work[9 + i];
+  for (i = 0; i < 1; ++i) tau_ext_hat[i] = work[13 + i];
+  return LINK1_ELASTIC_OK;
+}
+
+int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 9;
+  return 0;
+}
+
+casadi_int link1_elastic_observer_step_n_in(void) { return 4; }
+
+casadi_int link1_elastic_observer_step_n_out(void) { return 2; }
+
+const char* link1_elastic_observer_step_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "p_hat";
+    case 2: return "L";
+    case 3: return "dt";
+    default: return 0;
+  }
+}
+
+const char* link1_elastic_observer_step_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "p_hat_next";
+    case 1: return "tau_ext_hat";
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_observer_step_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_observer_step_sp_in0;
+    case 1: return link1_elastic_observer_step_sp_in1;
+    case 2: return link1_elastic_observer_step_sp_in2;
+    case 3: return link1_elastic_observer_step_sp_in3;
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_observer_step_sp_out0;
+    case 1: return link1_elastic_observer_step_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* link1_elastic_observer_step */
+
+/* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
+static const casadi_int link1_elastic_dynamics_load_sp_in0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_dynamics_load_sp_in1[3] = {1, 1, 1};
+static const casadi_int link1_elastic_dynamics_load_sp_in2[3] = {1, 1, 1};
+static const casadi_int link1_elastic_dynamics_load_sp_out0[3] = {4, 1, 1};
+
+int link1_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[1];
+  w[0] = x0[2] - x0[0];
+  w[0] = 31.0 * w[0];
+  w[1] = sin(x0[0]);
+  w[1] = 0.8 * w[1];
+  w[1] = w[0] - w[1];
+  w[1] = w[1] / 0.031;
+  w[2] = x2[0] / 0.031;
+  w[1] = w[1] + w[2];
+  if (r0) r0[1] = w[1];
+  if (r0) r0[2] = x0[3];
+  w[1] = 250.0 * x1[0];
+  w[0] = w[0] / 0.004;
+  w[0] = w[1] - w[0];
+  if (r0) r0[3] = w[0];
+  return 0;
+}
+
+int link1_elastic_dynamics_load_flat(const casadi_real x[4], const casadi_real u[1], const casadi_real tau_ext[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK]) {
+  const casadi_real* arg[3];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !u || !tau_ext || !dx) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(u, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!link1_elastic_all_finite(tau_ext, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = u;
+  arg[2] = tau_ext;
+  res[0] = work + 3;
+  link1_elastic_dynamics_load(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 3, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) dx[i] = work[3 + i];
+  return LINK1_ELASTIC_OK;
+}
+
+int link1_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 3;
+  return 0;
+}
+
+casadi_int link1_elastic_dynamics_load_n_in(void) { return 3; }
+
+casadi_int link1_elastic_dynamics_load_n_out(void) { return 1; }
+
+const char* link1_elastic_dynamics_load_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "tau_ext";
+    default: return 0;
+  }
+}
+
+const char* link1_elastic_dynamics_load_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "dx";
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_dynamics_load_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_dynamics_load_sp_in0;
+    case 1: return link1_elastic_dynamics_load_sp_in1;
+    case 2: return link1_elastic_dynamics_load_sp_in2;
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_dynamics_load_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_dynamics_load_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* link1_elastic_dynamics_load */

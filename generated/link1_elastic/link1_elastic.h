@@ -58,6 +58,7 @@ extern "C" {
 #define LINK1_ELASTIC_NU 1
 #define LINK1_ELASTIC_NY 1
 #define LINK1_ELASTIC_NZ 4
+#define LINK1_ELASTIC_NOBSERVER 4
 #define LINK1_ELASTIC_X_Q 0
 #define LINK1_ELASTIC_X_DQ 1
 #define LINK1_ELASTIC_X_THETA 2
@@ -68,6 +69,10 @@ extern "C" {
 #define LINK1_ELASTIC_Z_DQ 1
 #define LINK1_ELASTIC_Z_DDQ 2
 #define LINK1_ELASTIC_Z_Q3 3
+#define LINK1_ELASTIC_OBSERVER_E 0
+#define LINK1_ELASTIC_OBSERVER_P 1
+#define LINK1_ELASTIC_OBSERVER_BETA 2
+#define LINK1_ELASTIC_OBSERVER_DBETA 3
 #define LINK1_ELASTIC_SZ_WORK_MAX 15
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
@@ -276,6 +281,75 @@ const char* link1_elastic_controller_continuous_name_in(casadi_int i);
 const char* link1_elastic_controller_continuous_name_out(casadi_int i);
 const casadi_int* link1_elastic_controller_continuous_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
+ * inputs: x[4]
+ * outputs: p_hat[4]
+ * operations: 24
+ * work: LINK1_ELASTIC_OBSERVER_INIT_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK = 6 reals (48 bytes, flat)
+ * stack: at most LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ */
+#define LINK1_ELASTIC_OBSERVER_INIT_SZ_ARG 1
+#define LINK1_ELASTIC_OBSERVER_INIT_SZ_RES 1
+#define LINK1_ELASTIC_OBSERVER_INIT_SZ_IW 0
+#define LINK1_ELASTIC_OBSERVER_INIT_SZ_W 2
+#define LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK 6
+#define LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND 312
+int link1_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int link1_elastic_observer_init_flat(const casadi_real x[4], casadi_real p_hat[4], casadi_real work[LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK]);
+int link1_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int link1_elastic_observer_init_n_in(void);
+casadi_int link1_elastic_observer_init_n_out(void);
+const char* link1_elastic_observer_init_name_in(casadi_int i);
+const char* link1_elastic_observer_init_name_out(casadi_int i);
+const casadi_int* link1_elastic_observer_init_sparsity_in(casadi_int i);
+const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[4], p_hat[4], L[1], dt[1]
+ * outputs: p_hat_next[4], tau_ext_hat[1]
+ * operations: 66
+ * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_W = 9 reals (72 bytes, ABI), LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat)
+ * stack: at most LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ */
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_ARG 4
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_RES 2
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_IW 0
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_W 9
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK 14
+#define LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND 552
+int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p_hat[4], const casadi_real L[1], const casadi_real dt[1], casadi_real p_hat_next[4], casadi_real tau_ext_hat[1], casadi_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]);
+int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int link1_elastic_observer_step_n_in(void);
+casadi_int link1_elastic_observer_step_n_out(void);
+const char* link1_elastic_observer_step_name_in(casadi_int i);
+const char* link1_elastic_observer_step_name_out(casadi_int i);
+const casadi_int* link1_elastic_observer_step_sparsity_in(casadi_int i);
+const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[4], u[1], tau_ext[1]
+ * outputs: dx[4]
+ * operations: 26
+ * work: LINK1_ELASTIC_DYNAMICS_LOAD_SZ_W = 3 reals (24 bytes, ABI), LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 7 reals (56 bytes, flat)
+ * stack: at most LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ */
+#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
+#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_RES 1
+#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_IW 0
+#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_W 3
+#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK 7
+#define LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 384
+int link1_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int link1_elastic_dynamics_load_flat(const casadi_real x[4], const casadi_real u[1], const casadi_real tau_ext[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
+int link1_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int link1_elastic_dynamics_load_n_in(void);
+casadi_int link1_elastic_dynamics_load_n_out(void);
+const char* link1_elastic_dynamics_load_name_in(casadi_int i);
+const char* link1_elastic_dynamics_load_name_out(casadi_int i);
+const casadi_int* link1_elastic_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* link1_elastic_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

@@ -58,6 +58,7 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_NU 7
 #define PANDA_ELASTIC_TASK_NY 7
 #define PANDA_ELASTIC_TASK_NZ 28
+#define PANDA_ELASTIC_TASK_NOBSERVER 28
 #define PANDA_ELASTIC_TASK_X_Q 0
 #define PANDA_ELASTIC_TASK_X_DQ 7
 #define PANDA_ELASTIC_TASK_X_THETA 14
@@ -73,6 +74,10 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_Z_DJOINTS 16
 #define PANDA_ELASTIC_TASK_Z_DDJOINTS 20
 #define PANDA_ELASTIC_TASK_Z_JOINTS3 24
+#define PANDA_ELASTIC_TASK_OBSERVER_E 0
+#define PANDA_ELASTIC_TASK_OBSERVER_P 7
+#define PANDA_ELASTIC_TASK_OBSERVER_BETA 14
+#define PANDA_ELASTIC_TASK_OBSERVER_DBETA 21
 #define PANDA_ELASTIC_TASK_SZ_WORK_MAX 838
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
@@ -327,6 +332,75 @@ const char* panda_elastic_task_jacobian_name_in(casadi_int i);
 const char* panda_elastic_task_jacobian_name_out(casadi_int i);
 const casadi_int* panda_elastic_task_jacobian_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
+ * inputs: x[28]
+ * outputs: p_hat[28]
+ * operations: 5954
+ * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W = 398 reals (3184 bytes, ABI), PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 426 reals (3408 bytes, flat)
+ * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 5448 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_ARG 1
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_RES 1
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_IW 0
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W 398
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK 426
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 5448
+int panda_elastic_task_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_task_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]);
+int panda_elastic_task_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_task_observer_init_n_in(void);
+casadi_int panda_elastic_task_observer_init_n_out(void);
+const char* panda_elastic_task_observer_init_name_in(casadi_int i);
+const char* panda_elastic_task_observer_init_name_out(casadi_int i);
+const casadi_int* panda_elastic_task_observer_init_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[28], p_hat[28], L[7], dt[1]
+ * outputs: p_hat_next[28], tau_ext_hat[7]
+ * operations: 6200
+ * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_W = 412 reals (3296 bytes, ABI), PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 447 reals (3576 bytes, flat)
+ * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_ARG 4
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_RES 2
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_IW 0
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_W 412
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK 447
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND 6256
+int panda_elastic_task_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_task_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK]);
+int panda_elastic_task_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_task_observer_step_n_in(void);
+casadi_int panda_elastic_task_observer_step_n_out(void);
+const char* panda_elastic_task_observer_step_name_in(casadi_int i);
+const char* panda_elastic_task_observer_step_name_out(casadi_int i);
+const casadi_int* panda_elastic_task_observer_step_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[28], u[7], tau_ext[7]
+ * outputs: dx[28]
+ * operations: 2704
+ * work: PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK = 146 reals (1168 bytes, flat)
+ * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND = 2344 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_ARG 3
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_RES 1
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_IW 0
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_W 118
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK 146
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND 2344
+int panda_elastic_task_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_task_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK]);
+int panda_elastic_task_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_task_dynamics_load_n_in(void);
+casadi_int panda_elastic_task_dynamics_load_n_out(void);
+const char* panda_elastic_task_dynamics_load_name_in(casadi_int i);
+const char* panda_elastic_task_dynamics_load_name_out(casadi_int i);
+const casadi_int* panda_elastic_task_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_task_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

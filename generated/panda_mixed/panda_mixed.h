@@ -60,6 +60,7 @@ extern "C" {
 #define PANDA_MIXED_NZ 28
 #define PANDA_MIXED_NXI 6
 #define PANDA_MIXED_NW 7
+#define PANDA_MIXED_NOBSERVER 28
 #define PANDA_MIXED_X_Q 0
 #define PANDA_MIXED_X_DQ 7
 #define PANDA_MIXED_X_THETA 14
@@ -77,6 +78,10 @@ extern "C" {
 #define PANDA_MIXED_XI_DTAU_R 3
 #define PANDA_MIXED_W_TAU 0
 #define PANDA_MIXED_W_DDTAU_R 4
+#define PANDA_MIXED_OBSERVER_E 0
+#define PANDA_MIXED_OBSERVER_P 7
+#define PANDA_MIXED_OBSERVER_BETA 14
+#define PANDA_MIXED_OBSERVER_DBETA 21
 #define PANDA_MIXED_SZ_WORK_MAX 716
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
@@ -377,6 +382,75 @@ const char* panda_mixed_jacobian_name_in(casadi_int i);
 const char* panda_mixed_jacobian_name_out(casadi_int i);
 const casadi_int* panda_mixed_jacobian_sparsity_in(casadi_int i);
 const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
+ * inputs: x[28]
+ * outputs: p_hat[28]
+ * operations: 5941
+ * work: PANDA_MIXED_OBSERVER_INIT_SZ_W = 395 reals (3160 bytes, ABI), PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 423 reals (3384 bytes, flat)
+ * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 5408 bytes for the flat call, excluding libm
+ */
+#define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
+#define PANDA_MIXED_OBSERVER_INIT_SZ_RES 1
+#define PANDA_MIXED_OBSERVER_INIT_SZ_IW 0
+#define PANDA_MIXED_OBSERVER_INIT_SZ_W 395
+#define PANDA_MIXED_OBSERVER_INIT_SZ_WORK 423
+#define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 5408
+int panda_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_mixed_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]);
+int panda_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_mixed_observer_init_n_in(void);
+casadi_int panda_mixed_observer_init_n_out(void);
+const char* panda_mixed_observer_init_name_in(casadi_int i);
+const char* panda_mixed_observer_init_name_out(casadi_int i);
+const casadi_int* panda_mixed_observer_init_sparsity_in(casadi_int i);
+const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[28], p_hat[28], L[7], dt[1]
+ * outputs: p_hat_next[28], tau_ext_hat[7]
+ * operations: 6187
+ * work: PANDA_MIXED_OBSERVER_STEP_SZ_W = 412 reals (3296 bytes, ABI), PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 447 reals (3576 bytes, flat)
+ * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ */
+#define PANDA_MIXED_OBSERVER_STEP_SZ_ARG 4
+#define PANDA_MIXED_OBSERVER_STEP_SZ_RES 2
+#define PANDA_MIXED_OBSERVER_STEP_SZ_IW 0
+#define PANDA_MIXED_OBSERVER_STEP_SZ_W 412
+#define PANDA_MIXED_OBSERVER_STEP_SZ_WORK 447
+#define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 6256
+int panda_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_mixed_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]);
+int panda_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_mixed_observer_step_n_in(void);
+casadi_int panda_mixed_observer_step_n_out(void);
+const char* panda_mixed_observer_step_name_in(casadi_int i);
+const char* panda_mixed_observer_step_name_out(casadi_int i);
+const casadi_int* panda_mixed_observer_step_sparsity_in(casadi_int i);
+const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[28], u[7], tau_ext[7]
+ * outputs: dx[28]
+ * operations: 2680
+ * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_W = 118 reals (944 bytes, ABI), PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 146 reals (1168 bytes, flat)
+ * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 2344 bytes for the flat call, excluding libm
+ */
+#define PANDA_MIXED_DYNAMICS_LOAD_SZ_ARG 3
+#define PANDA_MIXED_DYNAMICS_LOAD_SZ_RES 1
+#define PANDA_MIXED_DYNAMICS_LOAD_SZ_IW 0
+#define PANDA_MIXED_DYNAMICS_LOAD_SZ_W 118
+#define PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK 146
+#define PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND 2344
+int panda_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_mixed_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK]);
+int panda_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_mixed_dynamics_load_n_in(void);
+casadi_int panda_mixed_dynamics_load_n_out(void);
+const char* panda_mixed_dynamics_load_name_in(casadi_int i);
+const char* panda_mixed_dynamics_load_name_out(casadi_int i);
+const casadi_int* panda_mixed_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* panda_mixed_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

@@ -57,11 +57,17 @@ extern "C" {
 #define PANDA_RIGID_NX 14
 #define PANDA_RIGID_NU 7
 #define PANDA_RIGID_NY 7
+#define PANDA_RIGID_NOBSERVER 77
 #define PANDA_RIGID_X_Q 0
 #define PANDA_RIGID_X_DQ 7
 #define PANDA_RIGID_U_TAU 0
 #define PANDA_RIGID_Y_Q 0
-#define PANDA_RIGID_SZ_WORK_MAX 503
+#define PANDA_RIGID_OBSERVER_E 0
+#define PANDA_RIGID_OBSERVER_P 7
+#define PANDA_RIGID_OBSERVER_BETA 14
+#define PANDA_RIGID_OBSERVER_DBETA 21
+#define PANDA_RIGID_OBSERVER_DBETA_U 28
+#define PANDA_RIGID_SZ_WORK_MAX 692
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[14], u[7]
@@ -292,6 +298,75 @@ const char* panda_rigid_jacobian_name_in(casadi_int i);
 const char* panda_rigid_jacobian_name_out(casadi_int i);
 const casadi_int* panda_rigid_jacobian_sparsity_in(casadi_int i);
 const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
+ * inputs: x[14]
+ * outputs: p_hat[77]
+ * operations: 22141
+ * work: PANDA_RIGID_OBSERVER_INIT_SZ_W = 420 reals (3360 bytes, ABI), PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 497 reals (3976 bytes, flat)
+ * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 5488 bytes for the flat call, excluding libm
+ */
+#define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
+#define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
+#define PANDA_RIGID_OBSERVER_INIT_SZ_IW 0
+#define PANDA_RIGID_OBSERVER_INIT_SZ_W 420
+#define PANDA_RIGID_OBSERVER_INIT_SZ_WORK 497
+#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 5488
+int panda_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77], casadi_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]);
+int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_rigid_observer_init_n_in(void);
+casadi_int panda_rigid_observer_init_n_out(void);
+const char* panda_rigid_observer_init_name_in(casadi_int i);
+const char* panda_rigid_observer_init_name_out(casadi_int i);
+const casadi_int* panda_rigid_observer_init_sparsity_in(casadi_int i);
+const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
+ * outputs: p_hat_next[77], tau_ext_hat[7]
+ * operations: 22652
+ * work: PANDA_RIGID_OBSERVER_STEP_SZ_W = 608 reals (4864 bytes, ABI), PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 692 reals (5536 bytes, flat)
+ * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 9296 bytes for the flat call, excluding libm
+ */
+#define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
+#define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2
+#define PANDA_RIGID_OBSERVER_STEP_SZ_IW 0
+#define PANDA_RIGID_OBSERVER_STEP_SZ_W 608
+#define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 692
+#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 9296
+int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
+int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_rigid_observer_step_n_in(void);
+casadi_int panda_rigid_observer_step_n_out(void);
+const char* panda_rigid_observer_step_name_in(casadi_int i);
+const char* panda_rigid_observer_step_name_out(casadi_int i);
+const casadi_int* panda_rigid_observer_step_sparsity_in(casadi_int i);
+const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[14], u[7], tau_ext[7]
+ * outputs: dx[14]
+ * operations: 3991
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_W = 163 reals (1304 bytes, ABI), PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 177 reals (1416 bytes, flat)
+ * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2656 bytes for the flat call, excluding libm
+ */
+#define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
+#define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1
+#define PANDA_RIGID_DYNAMICS_LOAD_SZ_IW 0
+#define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 163
+#define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 177
+#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2656
+int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
+int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_rigid_dynamics_load_n_in(void);
+casadi_int panda_rigid_dynamics_load_n_out(void);
+const char* panda_rigid_dynamics_load_name_in(casadi_int i);
+const char* panda_rigid_dynamics_load_name_out(casadi_int i);
+const casadi_int* panda_rigid_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* panda_rigid_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

@@ -60,6 +60,7 @@ extern "C" {
 #define PANDA_VSA_NZ 42
 #define PANDA_VSA_NXI 14
 #define PANDA_VSA_NW 14
+#define PANDA_VSA_NOBSERVER 28
 #define PANDA_VSA_X_Q 0
 #define PANDA_VSA_X_DQ 7
 #define PANDA_VSA_X_THETA 14
@@ -80,6 +81,10 @@ extern "C" {
 #define PANDA_VSA_XI_DK 7
 #define PANDA_VSA_W_TAU 0
 #define PANDA_VSA_W_U_K 7
+#define PANDA_VSA_OBSERVER_E 0
+#define PANDA_VSA_OBSERVER_P 7
+#define PANDA_VSA_OBSERVER_BETA 14
+#define PANDA_VSA_OBSERVER_DBETA 21
 #define PANDA_VSA_SZ_WORK_MAX 760
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta = tau, k'' = u_k (extension)
@@ -380,6 +385,75 @@ const char* panda_vsa_jacobian_name_in(casadi_int i);
 const char* panda_vsa_jacobian_name_out(casadi_int i);
 const casadi_int* panda_vsa_jacobian_sparsity_in(casadi_int i);
 const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
+ * inputs: x[42]
+ * outputs: p_hat[28]
+ * operations: 5979
+ * work: PANDA_VSA_OBSERVER_INIT_SZ_W = 404 reals (3232 bytes, ABI), PANDA_VSA_OBSERVER_INIT_SZ_WORK = 432 reals (3456 bytes, flat)
+ * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5744 bytes for the flat call, excluding libm
+ */
+#define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
+#define PANDA_VSA_OBSERVER_INIT_SZ_RES 1
+#define PANDA_VSA_OBSERVER_INIT_SZ_IW 0
+#define PANDA_VSA_OBSERVER_INIT_SZ_W 404
+#define PANDA_VSA_OBSERVER_INIT_SZ_WORK 432
+#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 5744
+int panda_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28], casadi_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]);
+int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_vsa_observer_init_n_in(void);
+casadi_int panda_vsa_observer_init_n_out(void);
+const char* panda_vsa_observer_init_name_in(casadi_int i);
+const char* panda_vsa_observer_init_name_out(casadi_int i);
+const casadi_int* panda_vsa_observer_init_sparsity_in(casadi_int i);
+const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[42], p_hat[28], L[7], dt[1]
+ * outputs: p_hat_next[28], tau_ext_hat[7]
+ * operations: 6225
+ * work: PANDA_VSA_OBSERVER_STEP_SZ_W = 413 reals (3304 bytes, ABI), PANDA_VSA_OBSERVER_STEP_SZ_WORK = 448 reals (3584 bytes, flat)
+ * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 6488 bytes for the flat call, excluding libm
+ */
+#define PANDA_VSA_OBSERVER_STEP_SZ_ARG 4
+#define PANDA_VSA_OBSERVER_STEP_SZ_RES 2
+#define PANDA_VSA_OBSERVER_STEP_SZ_IW 0
+#define PANDA_VSA_OBSERVER_STEP_SZ_W 413
+#define PANDA_VSA_OBSERVER_STEP_SZ_WORK 448
+#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 6488
+int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]);
+int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_vsa_observer_step_n_in(void);
+casadi_int panda_vsa_observer_step_n_out(void);
+const char* panda_vsa_observer_step_name_in(casadi_int i);
+const char* panda_vsa_observer_step_name_out(casadi_int i);
+const casadi_int* panda_vsa_observer_step_sparsity_in(casadi_int i);
+const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[42], u[14], tau_ext[7]
+ * outputs: dx[42]
+ * operations: 2726
+ * work: PANDA_VSA_DYNAMICS_LOAD_SZ_W = 118 reals (944 bytes, ABI), PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 160 reals (1280 bytes, flat)
+ * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2680 bytes for the flat call, excluding libm
+ */
+#define PANDA_VSA_DYNAMICS_LOAD_SZ_ARG 3
+#define PANDA_VSA_DYNAMICS_LOAD_SZ_RES 1
+#define PANDA_VSA_DYNAMICS_LOAD_SZ_IW 0
+#define PANDA_VSA_DYNAMICS_LOAD_SZ_W 118
+#define PANDA_VSA_DYNAMICS_LOAD_SZ_WORK 160
+#define PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND 2680
+int panda_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_vsa_dynamics_load_flat(const casadi_real x[42], const casadi_real u[14], const casadi_real tau_ext[7], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_LOAD_SZ_WORK]);
+int panda_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_vsa_dynamics_load_n_in(void);
+casadi_int panda_vsa_dynamics_load_n_out(void);
+const char* panda_vsa_dynamics_load_name_in(casadi_int i);
+const char* panda_vsa_dynamics_load_name_out(casadi_int i);
+const casadi_int* panda_vsa_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* panda_vsa_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_JACOBIAN)
+#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD)
 static int planar2_antagonistic_quadratic_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_antagonistic_quadratic_all_finite(const casadi_real* v, int n
 }
 #endif
 
-#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_JACOBIAN)
+#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_antagonistic_quadratic_zeros[12] = {0};
 #endif
@@ -220,215 +220,6 @@ const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(casadi_in
   }
 }
 #endif /* planar2_antagonistic_quadratic_dynamics */
-
-/* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N + T = tau_ext */
-#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_out0[3] = {12, 1, 1};
-
-int planar2_antagonistic_quadratic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  if (r0) r0[0] = x0[2];
-  if (r0) r0[1] = x0[3];
-  w[0] = 20.0 * x0[8];
-  w[0] = 10.0 + w[0];
-  w[1] = x0[0] - x0[4];
-  w[0] = w[0] * w[1];
-  w[2] = x2[0] - w[0];
-  w[3] = 0.1 * x0[2];
-  w[2] = w[2] - w[3];
-  w[3] = 20.0 * x0[9];
-  w[3] = 10.0 + w[3];
-  w[4] = x0[1] - x0[5];
-  w[3] = w[3] * w[4];
-  w[5] = x2[1] - w[3];
-  w[6] = 0.1 * x0[3];
-  w[5] = w[5] - w[6];
-  w[6] = sin(x0[1]);
-  w[7] = (-0.5) * w[6];
-  w[8] = x0[2] + x0[3];
-  w[9] = 0.2 * x3[0];
-  w[10] = w[9] * w[8];
-  w[11] = cos(x0[1]);
-  w[12] = (-0.5) * w[11];
-  w[13] = w[12] * x0[2];
-  w[14] = x3[0] * w[13];
-  w[10] = w[10] - w[14];
-  w[14] = w[8] * w[10];
-  w[15] = w[13] * x0[3];
-  w[15] = x3[0] * w[15];
-  w[14] = w[14] + w[15];
-  w[14] = w[7] * w[14];
-  w[14] = w[5] + w[14];
-  w[15] = w[9] * w[9];
-  w[16] = 0.04000000000000001 * x3[0];
-  w[16] = 0.02 + w[16];
-  w[15] = w[15] / w[16];
-  w[15] = x3[0] - w[15];
-  w[17] = w[7] * x0[2];
-  w[18] = w[17] * x0[3];
-  w[19] = w[15] * w[18];
-  w[20] = x3[0] * w[17];
-  w[8] = w[8] * w[20];
-  w[8] = w[19] - w[8];
-  w[13] = w[13] * w[20];
-  w[10] = w[17] * w[10];
-  w[10] = w[13] + w[10];
-  w[5] = w[5] + w[10];
-  w[10] = w[5] / w[16];
-  w[10] = w[9] * w[10];
-  w[8] = w[8] + w[10];
-  w[8] = w[12] * w[8];
-  w[8] = w[14] - w[8];
-  w[2] = w[2] - w[8];
-  w[8] = w[6] * w[15];
-  w[8] = w[8] * w[12];
-  w[10] = w[11] * x3[0];
-  w[10] = w[10] * w[7];
-  w[8] = w[8] - w[10];
-  w[10] = sin(x0[0]);
-  w[10] = 9.81 * w[10];
-  w[8] = w[8] * w[10];
-  w[13] = w[6] * x3[0];
-  w[13] = w[13] * w[7];
-  w[14] = w[11] * w[15];
-  w[14] = w[14] * w[12];
-  w[13] = w[13] + w[14];
-  w[13] = 0.5 - w[13];
-  w[14] = cos(x0[0]);
-  w[14] = 9.81 * w[14];
-  w[13] = w[13] * w[14];
-  w[8] = w[8] + w[13];
-  w[2] = w[2] - w[8];
-  w[8] = w[16] * w[16];
-  w[8] = w[8] / w[16];
-  w[8] = w[16] - w[8];
-  w[13] = w[7] * x3[0];
-  w[7] = w[13] * w[7];
-  w[7] = w[8] + w[7];
-  w[8] = w[12] * w[15];
-  w[8] = w[8] * w[12];
-  w[7] = w[7] + w[8];
-  w[7] = 0.16666666666666666 + w[7];
-  w[2] = w[2] / w[7];
-  if (r0) r0[2] = w[2];
-  w[7] = w[16] * w[2];
-  w[8] = w[11] * w[14];
-  w[2] = w[12] * w[2];
-  w[6] = w[6] * w[10];
-  w[2] = w[2] + w[6];
-  w[2] = w[8] - w[2];
-  w[2] = w[2] + w[18];
-  w[2] = w[9] * w[2];
-  w[2] = w[7] + w[2];
-  w[2] = w[5] - w[2];
-  w[2] = w[2] / w[16];
-  if (r0) r0[3] = w[2];
-  if (r0) r0[4] = x0[6];
-  if (r0) r0[5] = x0[7];
-  w[0] = w[0] / 0.02;
-  w[2] = 50.0 * x1[0];
-  w[0] = w[0] + w[2];
-  if (r0) r0[6] = w[0];
-  w[0] = w[3] / 0.016;
-  w[2] = 62.5 * x1[1];
-  w[0] = w[0] + w[2];
-  if (r0) r0[7] = w[0];
-  if (r0) r0[8] = x0[10];
-  if (r0) r0[9] = x0[11];
-  w[0] = 100.0 * x1[2];
-  w[1] = w[1] * w[1];
-  w[1] = 0.5 * w[1];
-  w[2] = x0[8] * x0[8];
-  w[1] = w[1] + w[2];
-  w[1] = w[1] / 0.01;
-  w[0] = w[0] - w[1];
-  if (r0) r0[10] = w[0];
-  w[0] = 125.0 * x1[3];
-  w[1] = w[4] * w[4];
-  w[1] = 0.5 * w[1];
-  w[2] = x0[9] * x0[9];
-  w[1] = w[1] + w[2];
-  w[1] = w[1] / 0.008;
-  w[0] = w[0] - w[1];
-  if (r0) r0[11] = w[0];
-  return 0;
-}
-
-int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
-  int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
-  if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  arg[0] = x;
-  arg[1] = u;
-  arg[2] = tau_ext;
-  arg[3] = p;
-  res[0] = work + 21;
-  planar2_antagonistic_quadratic_dynamics_load(arg, res, 0, work, 0);
-  if (!planar2_antagonistic_quadratic_all_finite(work + 21, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 12; ++i) dx[i] = work[21 + i];
-  return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
-}
-
-int planar2_antagonistic_quadratic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
-  if (sz_arg) *sz_arg = 4;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 21;
-  return 0;
-}
-
-casadi_int planar2_antagonistic_quadratic_dynamics_load_n_in(void) { return 4; }
-
-casadi_int planar2_antagonistic_quadratic_dynamics_load_n_out(void) { return 1; }
-
-const char* planar2_antagonistic_quadratic_dynamics_load_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "u";
-    case 2: return "tau_ext";
-    case 3: return "p";
-    default: return 0;
-  }
-}
-
-const char* planar2_antagonistic_quadratic_dynamics_load_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "dx";
-    default: return 0;
-  }
-}
-
-const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return planar2_antagonistic_quadratic_dynamics_load_sp_in0;
-    case 1: return planar2_antagonistic_quadratic_dynamics_load_sp_in1;
-    case 2: return planar2_antagonistic_quadratic_dynamics_load_sp_in2;
-    case 3: return planar2_antagonistic_quadratic_dynamics_load_sp_in3;
-    default: return 0;
-  }
-}
-
-const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return planar2_antagonistic_quadratic_dynamics_load_sp_out0;
-    default: return 0;
-  }
-}
-#endif /* planar2_antagonistic_quadratic_dynamics_load */
 
 /* ---- stiffness: sigma = f(s) g'(q - p) per joint */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS)
@@ -4100,328 +3891,6 @@ const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_
 }
 #endif /* planar2_antagonistic_quadratic_controller_continuous */
 
-/* ---- observer_init: p_hat = M(q) dq */
-#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT)
-static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_out0[3] = {2, 1, 1};
-
-int planar2_antagonistic_quadratic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  w[0] = 0.16666666666666666 * x0[2];
-  w[1] = 0.04000000000000001 * x1[0];
-  w[1] = 0.02 + w[1];
-  w[2] = x0[2] + x0[3];
-  w[1] = w[1] * w[2];
-  w[3] = 0.2 * x1[0];
-  w[4] = cos(x0[1]);
-  w[4] = (-0.5) * w[4];
-  w[5] = w[4] * x0[2];
-  w[6] = w[3] * w[5];
-  w[1] = w[1] - w[6];
-  w[6] = sin(x0[1]);
-  w[6] = (-0.5) * w[6];
-  w[7] = w[6] * x0[2];
-  w[7] = x1[0] * w[7];
-  w[6] = w[6] * w[7];
-  w[6] = w[1] + w[6];
-  w[2] = w[3] * w[2];
-  w[3] = x1[0] * w[5];
-  w[2] = w[2] - w[3];
-  w[2] = w[4] * w[2];
-  w[2] = w[6] - w[2];
-  w[0] = w[0] + w[2];
-  if (r0) r0[0] = w[0];
-  if (r0) r0[1] = w[1];
-  return 0;
-}
-
-int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
-  int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
-  if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  arg[0] = x;
-  arg[1] = p;
-  res[0] = work + 8;
-  planar2_antagonistic_quadratic_observer_init(arg, res, 0, work, 0);
-  if (!planar2_antagonistic_quadratic_all_finite(work + 8, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) p_hat[i] = work[8 + i];
-  return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
-}
-
-int planar2_antagonistic_quadratic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
-  if (sz_arg) *sz_arg = 2;
-  if (sz_res) *sz_res = 1;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 8;
-  return 0;
-}
-
-casadi_int planar2_antagonistic_quadratic_observer_init_n_in(void) { return 2; }
-
-casadi_int planar2_antagonistic_quadratic_observer_init_n_out(void) { return 1; }
-
-const char* planar2_antagonistic_quadratic_observer_init_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "p";
-    default: return 0;
-  }
-}
-
-const char* planar2_antagonistic_quadratic_observer_init_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "p_hat";
-    default: return 0;
-  }
-}
-
-const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return planar2_antagonistic_quadratic_observer_init_sp_in0;
-    case 1: return planar2_antagonistic_quadratic_observer_init_sp_in1;
-    default: return 0;
-  }
-}
-
-const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return planar2_antagonistic_quadratic_observer_init_sp_out0;
-    default: return 0;
-  }
-}
-#endif /* planar2_antagonistic_quadratic_observer_init */
-
-/* ---- observer_step: momentum observer: tau_ext_hat = L (M dq - p_hat), p_hat += dt (-T + C^T dq - g - D dq + tau_ext_hat); tau_ext_hat -> tau_ext as L/(s + L) */
-#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP)
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_out1[3] = {2, 1, 1};
-
-int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros;
-  const casadi_real* x4 = arg[4] ? arg[4] : planar2_antagonistic_quadratic_zeros;
-  casadi_real* r0 = res[0];
-  casadi_real* r1 = res[1];
-  (void)iw; (void)mem;
-  w[0] = 0.2 * x4[0];
-  w[1] = sin(x0[1]);
-  w[2] = w[1] * x0[3];
-  w[2] = (-0.5) * w[2];
-  w[3] = w[0] * w[2];
-  w[4] = (-0.5) * w[1];
-  w[5] = cos(x0[1]);
-  w[6] = w[5] * x0[3];
-  w[6] = (-0.5) * w[6];
-  w[7] = x4[0] * w[6];
-  w[7] = w[4] * w[7];
-  w[8] = w[4] * x4[0];
-  w[6] = w[8] * w[6];
-  w[6] = w[7] + w[6];
-  w[6] = w[3] + w[6];
-  w[7] = (-0.5) * w[5];
-  w[9] = x4[0] * w[2];
-  w[9] = w[7] * w[9];
-  w[10] = w[7] * x4[0];
-  w[10] = w[0] - w[10];
-  w[2] = w[10] * w[2];
-  w[2] = w[9] - w[2];
-  w[2] = w[6] - w[2];
-  w[2] = w[2] * x0[2];
-  w[6] = w[0] * w[4];
-  w[9] = x4[0] * w[7];
-  w[9] = w[4] * w[9];
-  w[8] = w[8] * w[7];
-  w[8] = w[9] + w[8];
-  w[8] = w[6] + w[8];
-  w[9] = x4[0] * w[4];
-  w[9] = w[7] * w[9];
-  w[10] = w[10] * w[4];
-  w[9] = w[9] - w[10];
-  w[8] = w[8] - w[9];
-  w[8] = x0[2] * w[8];
-  w[6] = x0[3] * w[6];
-  w[6] = w[8] + w[6];
-  w[8] = w[3] + w[6];
-  w[8] = 0.5 * w[8];
-  w[3] = w[3] - w[6];
-  w[3] = 0.5 * w[3];
-  w[6] = w[8] + w[3];
-  w[6] = w[6] * x0[3];
-  w[2] = w[2] + w[6];
-  w[6] = 20.0 * x0[8];
-  w[6] = 10.0 + w[6];
-  w[9] = x0[0] - x0[4];
-  w[6] = w[6] * w[9];
-  w[9] = cos(x0[0]);
-  w[10] = 4.905 * w[9];
-  w[9] = 9.81 * w[9];
-  w[11] = w[5] * w[9];
-  w[12] = sin(x0[0]);
-  w[12] = 9.81 * w[12];
-  w[13] = w[1] * w[12];
-  w[11] = w[11] - w[13];
-  w[13] = w[4] * x0[2];
-  w[14] = w[13] * x0[3];
-  w[11] = w[11] + w[14];
-  w[14] = w[0] * w[11];
-  w[15] = w[7] * x0[2];
-  w[16] = x4[0] * w[13];
-  w[17] = w[15] * w[16];
-  w[18] = x0[2] + x0[3];
-  w[19] = w[0] * w[18];
-  w[20] = x4[0] * w[15];
-  w[19] = w[19] - w[20];
-  w[13] = w[13] * w[19];
-  w[13] = w[17] + w[13];
-  w[13] = w[14] - w[13];
-  w[5] = w[5] * w[12];
-  w[1] = w[1] * w[9];
-  w[1] = w[5] + w[1];
-  w[5] = w[15] * x0[3];
-  w[1] = w[1] - w[5];
-  w[1] = x4[0] * w[1];
-  w[5] = w[18] * w[19];
-  w[1] = w[1] - w[5];
-  w[1] = w[4] * w[1];
-  w[1] = w[13] - w[1];
-  w[5] = x4[0] * w[11];
-  w[9] = w[18] * w[16];
-  w[5] = w[5] - w[9];
-  w[5] = w[7] * w[5];
-  w[1] = w[1] - w[5];
-  w[1] = w[10] + w[1];
-  w[5] = 0.1 * x0[2];
-  w[1] = w[1] + w[5];
-  w[1] = w[6] + w[1];
-  w[1] = w[2] - w[1];
-  w[2] = 0.16666666666666666 * x0[2];
-  w[5] = 0.04000000000000001 * x4[0];
-  w[5] = 0.02 + w[5];
-  w[5] = w[5] * w[18];
-  w[0] = w[0] * w[15];
-  w[0] = w[5] - w[0];
-  w[4] = w[4] * w[16];
-  w[4] = w[0] + w[4];
-  w[5] = w[7] * w[19];
-  w[4] = w[4] - w[5];
-  w[2] = w[2] + w[4];
-  w[2] = w[2] - x1[0];
-  w[2] = x2[0] * w[2];
-  w[1] = w[1] + w[2];
-  w[1] = x3[0] * w[1];
-  w[1] = x1[0] + w[1];
-  if (r0) r0[0] = w[1];
-  w[1] = w[3] + w[8];
-  w[1] = w[1] * x0[2];
-  w[3] = 20.0 * x0[9];
-  w[3] = 10.0 + w[3];
-  w[4] = x0[1] - x0[5];
-  w[3] = w[3] * w[4];
-  w[4] = 0.1 * x0[3];
-  w[4] = w[13] + w[4];
-  w[3] = w[3] + w[4];
-  w[1] = w[1] - w[3];
-  w[0] = w[0] - x1[1];
-  w[0] = x2[1] * w[0];
-  w[1] = w[1] + w[0];
-  w[1] = x3[0] * w[1];
-  w[1] = x1[1] + w[1];
-  if (r0) r0[1] = w[1];
-  if (r1) r1[0] = w[2];
-  if (r1) r1[1] = w[0];
-  return 0;
-}
-
-int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[2], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[2], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
-  int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
-  if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p_hat, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(dt, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  arg[0] = x;
-  arg[1] = p_hat;
-  arg[2] = L;
-  arg[3] = dt;
-  arg[4] = p;
-  res[0] = work + 21;
-  res[1] = work + 23;
-  planar2_antagonistic_quadratic_observer_step(arg, res, 0, work, 0);
-  if (!planar2_antagonistic_quadratic_all_finite(work + 21, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(work + 23, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 2; ++i) p_hat_next[i] = work[21 + i];
-  for (i = 0; i < 2; ++i) tau_ext_hat[i] = work[23 + i];
-  return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
-}
-
-int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 21;
-  return 0;
-}
-
-casadi_int planar2_antagonistic_quadratic_observer_step_n_in(void) { return 5; }
-
-casadi_int planar2_antagonistic_quadratic_observer_step_n_out(void) { return 2; }
-
-const char* planar2_antagonistic_quadratic_observer_step_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "x";
-    case 1: return "p_hat";
-    case 2: return "L";
-    case 3: return "dt";
-    case 4: return "p";
-    default: return 0;
-  }
-}
-
-const char* planar2_antagonistic_quadratic_observer_step_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "p_hat_next";
-    case 1: return "tau_ext_hat";
-    default: return 0;
-  }
-}
-
-const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return planar2_antagonistic_quadratic_observer_step_sp_in0;
-    case 1: return planar2_antagonistic_quadratic_observer_step_sp_in1;
-    case 2: return planar2_antagonistic_quadratic_observer_step_sp_in2;
-    case 3: return planar2_antagonistic_quadratic_observer_step_sp_in3;
-    case 4: return planar2_antagonistic_quadratic_observer_step_sp_in4;
-    default: return 0;
-  }
-}
-
-const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return planar2_antagonistic_quadratic_observer_step_sp_out0;
-    case 1: return planar2_antagonistic_quadratic_observer_step_sp_out1;
-    default: return 0;
-  }
-}
-#endif /* planar2_antagonistic_quadratic_observer_step */
-
 /* ---- psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV)
 static const casadi_int planar2_antagonistic_quadratic_psi_inv_sp_in0[3] = {12, 1, 1};
@@ -5423,3 +4892,989 @@ const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(casadi_in
   }
 }
 #endif /* planar2_antagonistic_quadratic_jacobian */
+
+/* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
+#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT)
+static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_in1[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_out0[3] = {8, 1, 1};
+
+int planar2_antagonistic_quadratic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = 0.0;
+  if (r0) r0[1] = 0.0;
+  w[0] = 0.16666666666666666 * x0[2];
+  w[1] = 0.04000000000000001 * x1[0];
+  w[1] = 0.02 + w[1];
+  w[2] = x0[2] + x0[3];
+  w[3] = w[1] * w[2];
+  w[4] = 0.2 * x1[0];
+  w[5] = cos(x0[1]);
+  w[6] = (-0.5) * w[5];
+  w[7] = w[6] * x0[2];
+  w[8] = w[4] * w[7];
+  w[3] = w[3] - w[8];
+  w[8] = sin(x0[1]);
+  w[9] = (-0.5) * w[8];
+  w[10] = w[9] * x0[2];
+  w[11] = x1[0] * w[10];
+  w[12] = w[9] * w[11];
+  w[12] = w[3] + w[12];
+  w[13] = w[4] * w[2];
+  w[14] = x1[0] * w[7];
+  w[13] = w[13] - w[14];
+  w[14] = w[6] * w[13];
+  w[12] = w[12] - w[14];
+  w[0] = w[0] + w[12];
+  if (r0) r0[2] = w[0];
+  if (r0) r0[3] = w[3];
+  w[0] = w[8] * x0[3];
+  w[3] = (-0.5) * w[0];
+  w[12] = x0[2] * w[3];
+  w[14] = w[4] * w[12];
+  w[15] = w[5] * x0[3];
+  w[16] = (-0.5) * w[15];
+  w[17] = w[11] * w[16];
+  w[18] = x0[2] * w[16];
+  w[19] = x1[0] * w[18];
+  w[20] = w[9] * w[19];
+  w[17] = w[17] + w[20];
+  w[17] = w[14] + w[17];
+  w[20] = x1[0] * w[12];
+  w[21] = w[6] * w[20];
+  w[22] = w[13] * w[3];
+  w[21] = w[21] - w[22];
+  w[17] = w[17] - w[21];
+  w[21] = cos(x0[0]);
+  w[22] = 4.905 * w[21];
+  w[23] = 9.81 * w[21];
+  w[24] = w[5] * w[23];
+  w[25] = sin(x0[0]);
+  w[26] = 9.81 * w[25];
+  w[27] = w[8] * w[26];
+  w[28] = w[24] - w[27];
+  w[29] = w[10] * x0[3];
+  w[28] = w[28] + w[29];
+  w[30] = w[4] * w[28];
+  w[31] = w[7] * w[11];
+  w[32] = w[10] * w[13];
+  w[31] = w[31] + w[32];
+  w[30] = w[30] - w[31];
+  w[32] = w[5] * w[26];
+  w[33] = w[8] * w[23];
+  w[32] = w[32] + w[33];
+  w[33] = w[7] * x0[3];
+  w[32] = w[32] - w[33];
+  w[32] = x1[0] * w[32];
+  w[34] = w[2] * w[13];
+  w[32] = w[32] - w[34];
+  w[35] = w[9] * w[32];
+  w[35] = w[30] - w[35];
+  w[28] = x1[0] * w[28];
+  w[36] = w[2] * w[11];
+  w[28] = w[28] - w[36];
+  w[37] = w[6] * w[28];
+  w[35] = w[35] - w[37];
+  w[22] = w[22] + w[35];
+  w[35] = 0.1 * x0[2];
+  w[22] = w[22] + w[35];
+  w[17] = w[17] - w[22];
+  w[22] = 20.0 * x0[8];
+  w[22] = 10.0 + w[22];
+  w[37] = x0[0] - x0[4];
+  w[38] = w[22] * w[37];
+  w[17] = w[17] - w[38];
+  if (r0) r0[4] = w[17];
+  w[17] = 0.1 * x0[3];
+  w[30] = w[30] + w[17];
+  w[14] = w[14] - w[30];
+  w[30] = 20.0 * x0[9];
+  w[30] = 10.0 + w[30];
+  w[39] = x0[1] - x0[5];
+  w[40] = w[30] * w[39];
+  w[14] = w[14] - w[40];
+  if (r0) r0[5] = w[14];
+  w[14] = x0[3] * w[15];
+  w[17] = w[40] + w[17];
+  w[17] = w[31] - w[17];
+  w[35] = w[38] + w[35];
+  w[31] = w[17] - w[31];
+  w[33] = x1[0] * w[33];
+  w[33] = w[34] + w[33];
+  w[33] = w[9] * w[33];
+  w[31] = w[31] + w[33];
+  w[33] = w[4] * w[4];
+  w[33] = w[33] / w[1];
+  w[33] = x1[0] - w[33];
+  w[34] = w[33] * w[29];
+  w[34] = w[34] - w[36];
+  w[36] = w[17] / w[1];
+  w[36] = w[4] * w[36];
+  w[34] = w[34] + w[36];
+  w[34] = w[6] * w[34];
+  w[31] = w[31] - w[34];
+  w[31] = w[35] + w[31];
+  w[34] = w[8] * w[33];
+  w[34] = w[34] * w[6];
+  w[35] = w[5] * x1[0];
+  w[35] = w[35] * w[9];
+  w[34] = w[34] - w[35];
+  w[34] = w[34] * w[26];
+  w[35] = w[8] * x1[0];
+  w[35] = w[35] * w[9];
+  w[36] = w[5] * w[33];
+  w[36] = w[36] * w[6];
+  w[35] = w[35] + w[36];
+  w[35] = 0.5 - w[35];
+  w[35] = w[35] * w[23];
+  w[34] = w[34] + w[35];
+  w[31] = w[31] + w[34];
+  w[34] = w[1] * w[1];
+  w[34] = w[34] / w[1];
+  w[34] = w[1] - w[34];
+  w[35] = w[9] * x1[0];
+  w[35] = w[35] * w[9];
+  w[34] = w[34] + w[35];
+  w[33] = w[6] * w[33];
+  w[33] = w[33] * w[6];
+  w[33] = w[34] + w[33];
+  w[33] = 0.16666666666666666 + w[33];
+  w[31] = w[31] / w[33];
+  w[33] = w[6] * w[31];
+  w[27] = w[33] - w[27];
+  w[24] = w[27] + w[24];
+  w[24] = w[24] + w[29];
+  w[24] = w[4] * w[24];
+  w[27] = w[1] * w[31];
+  w[24] = w[24] - w[27];
+  w[17] = w[17] - w[24];
+  w[1] = w[17] / w[1];
+  w[17] = w[8] * w[1];
+  w[14] = w[14] + w[17];
+  w[14] = (-0.5) * w[14];
+  w[17] = x0[2] * w[14];
+  w[24] = w[3] * w[31];
+  w[17] = w[17] - w[24];
+  w[24] = w[4] * w[17];
+  w[27] = w[9] * w[31];
+  w[18] = w[18] - w[27];
+  w[27] = x1[0] * w[18];
+  w[29] = w[16] * w[27];
+  w[34] = w[5] * w[1];
+  w[35] = x0[3] * w[0];
+  w[34] = w[34] - w[35];
+  w[34] = (-0.5) * w[34];
+  w[35] = w[11] * w[34];
+  w[29] = w[29] + w[35];
+  w[19] = w[19] * w[16];
+  w[34] = x0[2] * w[34];
+  w[35] = w[16] * w[31];
+  w[34] = w[34] - w[35];
+  w[34] = x1[0] * w[34];
+  w[34] = w[9] * w[34];
+  w[19] = w[19] + w[34];
+  w[19] = w[29] + w[19];
+  w[19] = w[24] + w[19];
+  w[17] = x1[0] * w[17];
+  w[17] = w[6] * w[17];
+  w[20] = w[20] * w[3];
+  w[17] = w[17] - w[20];
+  w[20] = w[1] - w[31];
+  w[29] = w[4] * w[20];
+  w[12] = w[12] + w[33];
+  w[33] = x1[0] * w[12];
+  w[29] = w[29] + w[33];
+  w[33] = w[3] * w[29];
+  w[14] = w[13] * w[14];
+  w[14] = w[33] + w[14];
+  w[14] = w[17] - w[14];
+  w[14] = w[19] - w[14];
+  w[17] = x0[3] * w[18];
+  w[19] = w[10] * w[1];
+  w[17] = w[17] + w[19];
+  w[19] = w[23] * w[0];
+  w[25] = w[25] * x0[2];
+  w[33] = 9.81 * w[25];
+  w[34] = w[5] * w[33];
+  w[19] = w[19] + w[34];
+  w[34] = w[26] * w[15];
+  w[21] = w[21] * x0[2];
+  w[21] = 9.81 * w[21];
+  w[35] = w[8] * w[21];
+  w[34] = w[34] + w[35];
+  w[19] = w[19] + w[34];
+  w[17] = w[17] - w[19];
+  w[4] = w[4] * w[17];
+  w[19] = w[7] * w[27];
+  w[34] = w[11] * w[12];
+  w[19] = w[19] - w[34];
+  w[18] = w[13] * w[18];
+  w[10] = w[10] * w[29];
+  w[10] = w[18] + w[10];
+  w[10] = w[19] + w[10];
+  w[4] = w[4] - w[10];
+  w[10] = w[32] * w[16];
+  w[5] = w[5] * w[21];
+  w[0] = w[26] * w[0];
+  w[0] = w[5] - w[0];
+  w[5] = w[23] * w[15];
+  w[8] = w[8] * w[33];
+  w[5] = w[5] - w[8];
+  w[0] = w[0] + w[5];
+  w[5] = w[7] * w[1];
+  w[7] = x0[3] * w[12];
+  w[5] = w[5] - w[7];
+  w[0] = w[0] - w[5];
+  w[0] = x1[0] * w[0];
+  w[5] = w[13] * w[20];
+  w[7] = w[2] * w[29];
+  w[5] = w[5] + w[7];
+  w[0] = w[0] - w[5];
+  w[0] = w[9] * w[0];
+  w[0] = w[10] + w[0];
+  w[0] = w[4] - w[0];
+  w[5] = x1[0] * w[17];
+  w[7] = w[11] * w[20];
+  w[2] = w[2] * w[27];
+  w[2] = w[7] + w[2];
+  w[2] = w[5] - w[2];
+  w[2] = w[6] * w[2];
+  w[3] = w[28] * w[3];
+  w[2] = w[2] - w[3];
+  w[0] = w[0] - w[2];
+  w[2] = 4.905 * w[25];
+  w[0] = w[0] - w[2];
+  w[2] = 0.1 * w[31];
+  w[0] = w[0] - w[2];
+  w[0] = w[14] - w[0];
+  w[2] = 20.0 * x0[10];
+  w[2] = w[37] * w[2];
+  w[3] = x0[2] - x0[6];
+  w[3] = w[22] * w[3];
+  w[2] = w[2] + w[3];
+  w[0] = w[0] - w[2];
+  if (r0) r0[6] = w[0];
+  w[0] = 0.1 * w[1];
+  w[0] = w[4] + w[0];
+  w[0] = w[24] - w[0];
+  w[1] = 20.0 * x0[11];
+  w[1] = w[39] * w[1];
+  w[2] = x0[3] - x0[7];
+  w[2] = w[30] * w[2];
+  w[1] = w[1] + w[2];
+  w[0] = w[0] - w[1];
+  if (r0) r0[7] = w[0];
+  return 0;
+}
+
+int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]) {
+  const casadi_real* arg[2];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = p;
+  res[0] = work + 41;
+  planar2_antagonistic_quadratic_observer_init(arg, res, 0, work, 0);
+  if (!planar2_antagonistic_quadratic_all_finite(work + 41, 8)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 8; ++i) p_hat[i] = work[41 + i];
+  return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
+}
+
+int planar2_antagonistic_quadratic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 41;
+  return 0;
+}
+
+casadi_int planar2_antagonistic_quadratic_observer_init_n_in(void) { return 2; }
+
+casadi_int planar2_antagonistic_quadratic_observer_init_n_out(void) { return 1; }
+
+const char* planar2_antagonistic_quadratic_observer_init_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_quadratic_observer_init_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "p_hat";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_quadratic_observer_init_sp_in0;
+    case 1: return planar2_antagonistic_quadratic_observer_init_sp_in1;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_quadratic_observer_init_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_quadratic_observer_init */
+
+/* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
+#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP)
+static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in1[3] = {8, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in3[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in4[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_out0[3] = {8, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_out1[3] = {2, 1, 1};
+
+int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_antagonistic_quadratic_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = x2[0] * x3[0];
+  w[1] = -w[0];
+  w[2] = exp(w[1]);
+  w[2] = w[2] * x1[0];
+  w[3] = (casadi_real)(1e-06 < w[0]);
+  w[1] = expm1(w[1]);
+  w[4] = fmax(w[0], 1e-06);
+  w[1] = w[1] / w[4];
+  w[1] = -w[1];
+  w[1] = (w[3] != 0.0 ? w[1] : 0.0);
+  w[3] = (casadi_real)(!w[3]);
+  w[4] = w[0] / 2.0;
+  w[4] = 1.0 - w[4];
+  w[0] = w[0] * w[0];
+  w[0] = w[0] / 6.0;
+  w[0] = w[4] + w[0];
+  w[0] = (w[3] != 0.0 ? w[0] : 0.0);
+  w[0] = w[1] + w[0];
+  w[1] = 0.16666666666666666 * x0[2];
+  w[3] = 0.04000000000000001 * x4[0];
+  w[3] = 0.02 + w[3];
+  w[4] = x0[2] + x0[3];
+  w[5] = w[3] * w[4];
+  w[6] = 0.2 * x4[0];
+  w[7] = cos(x0[1]);
+  w[8] = (-0.5) * w[7];
+  w[9] = w[8] * x0[2];
+  w[10] = w[6] * w[9];
+  w[5] = w[5] - w[10];
+  w[10] = sin(x0[1]);
+  w[11] = (-0.5) * w[10];
+  w[12] = w[11] * x0[2];
+  w[13] = x4[0] * w[12];
+  w[14] = w[11] * w[13];
+  w[14] = w[5] + w[14];
+  w[15] = w[6] * w[4];
+  w[16] = x4[0] * w[9];
+  w[15] = w[15] - w[16];
+  w[16] = w[8] * w[15];
+  w[14] = w[14] - w[16];
+  w[1] = w[1] + w[14];
+  w[14] = w[1] - x1[2];
+  w[16] = x3[0] / 2.0;
+  w[17] = w[10] * x0[3];
+  w[18] = (-0.5) * w[17];
+  w[19] = x0[2] * w[18];
+  w[20] = w[6] * w[19];
+  w[21] = w[7] * x0[3];
+  w[22] = (-0.5) * w[21];
+  w[23] = w[13] * w[22];
+  w[24] = x0[2] * w[22];
+  w[25] = x4[0] * w[24];
+  w[26] = w[11] * w[25];
+  w[23] = w[23] + w[26];
+  w[23] = w[20] + w[23];
+  w[26] = x4[0] * w[19];
+  w[27] = w[8] * w[26];
+  w[28] = w[15] * w[18];
+  w[27] = w[27] - w[28];
+  w[23] = w[23] - w[27];
+  w[27] = cos(x0[0]);
+  w[28] = 4.905 * w[27];
+  w[29] = 9.81 * w[27];
+  w[30] = w[7] * w[29];
+  w[31] = sin(x0[0]);
+  w[32] = 9.81 * w[31];
+  w[33] = w[10] * w[32];
+  w[34] = w[30] - w[33];
+  w[35] = w[12] * x0[3];
+  w[34] = w[34] + w[35];
+  w[36] = w[6] * w[34];
+  w[37] = w[9] * w[13];
+  w[38] = w[12] * w[15];
+  w[37] = w[37] + w[38];
+  w[36] = w[36] - w[37];
+  w[38] = w[7] * w[32];
+  w[39] = w[10] * w[29];
+  w[38] = w[38] + w[39];
+  w[39] = w[9] * x0[3];
+  w[38] = w[38] - w[39];
+  w[38] = x4[0] * w[38];
+  w[40] = w[4] * w[15];
+  w[38] = w[38] - w[40];
+  w[41] = w[11] * w[38];
+  w[41] = w[36] - w[41];
+  w[34] = x4[0] * w[34];
+  w[42] = w[4] * w[13];
+  w[34] = w[34] - w[42];
+  w[43] = w[8] * w[34];
+  w[41] = w[41] - w[43];
+  w[28] = w[28] + w[41];
+  w[41] = 0.1 * x0[2];
+  w[28] = w[28] + w[41];
+  w[23] = w[23] - w[28];
+  w[28] = 20.0 * x0[8];
+  w[28] = 10.0 + w[28];
+  w[43] = x0[0] - x0[4];
+  w[44] = w[28] * w[43];
+  w[23] = w[23] - w[44];
+  w[45] = x1[4] + w[23];
+  w[45] = w[16] * w[45];
+  w[46] = x3[0] * x3[0];
+  w[46] = w[46] / 12.0;
+  w[47] = x0[3] * w[21];
+  w[48] = 20.0 * x0[9];
+  w[48] = 10.0 + w[48];
+  w[49] = x0[1] - x0[5];
+  w[50] = w[48] * w[49];
+  w[51] = 0.1 * x0[3];
+  w[52] = w[50] + w[51];
+  w[52] = w[37] - w[52];
+  w[41] = w[44] + w[41];
+  w[37] = w[52] - w[37];
+  w[39] = x4[0] * w[39];
+  w[39] = w[40] + w[39];
+  w[39] = w[11] * w[39];
+  w[37] = w[37] + w[39];
+  w[39] = w[6] * w[6];
+  w[39] = w[39] / w[3];
+  w[39] = x4[0] - w[39];
+  w[40] = w[39] * w[35];
+  w[40] = w[40] - w[42];
+  w[42] = w[52] / w[3];
+  w[42] = w[6] * w[42];
+  w[40] = w[40] + w[42];
+  w[40] = w[8] * w[40];
+  w[37] = w[37] - w[40];
+  w[37] = w[41] + w[37];
+  w[40] = w[10] * w[39];
+  w[40] = w[40] * w[8];
+  w[41] = w[7] * x4[0];
+  w[41] = w[41] * w[11];
+  w[40] = w[40] - w[41];
+  w[40] = w[40] * w[32];
+  w[41] = w[10] * x4[0];
+  w[41] = w[41] * w[11];
+  w[42] = w[7] * w[39];
+  w[42] = w[42] * w[8];
+  w[41] = w[41] + w[42];
+  w[41] = 0.5 - w[41];
+  w[41] = w[41] * w[29];
+  w[40] = w[40] + w[41];
+  w[37] = w[37] + w[40];
+  w[40] = w[3] * w[3];
+  w[40] = w[40] / w[3];
+  w[40] = w[3] - w[40];
+  w[41] = w[11] * x4[0];
+  w[41] = w[41] * w[11];
+  w[40] = w[40] + w[41];
+  w[39] = w[8] * w[39];
+  w[39] = w[39] * w[8];
+  w[39] = w[40] + w[39];
+  w[39] = 0.16666666666666666 + w[39];
+  w[37] = w[37] / w[39];
+  w[39] = w[8] * w[37];
+  w[33] = w[39] - w[33];
+  w[30] = w[33] + w[30];
+  w[30] = w[30] + w[35];
+  w[30] = w[6] * w[30];
+  w[33] = w[3] * w[37];
+  w[30] = w[30] - w[33];
+  w[30] = w[52] - w[30];
+  w[3] = w[30] / w[3];
+  w[30] = w[10] * w[3];
+  w[30] = w[47] + w[30];
+  w[30] = (-0.5) * w[30];
+  w[33] = x0[2] * w[30];
+  w[35] = w[18] * w[37];
+  w[33] = w[33] - w[35];
+  w[35] = w[6] * w[33];
+  w[40] = w[11] * w[37];
+  w[24] = w[24] - w[40];
+  w[40] = x4[0] * w[24];
+  w[41] = w[22] * w[40];
+  w[42] = w[7] * w[3];
+  w[44] = x0[3] * w[17];
+  w[42] = w[42] - w[44];
+  w[42] = (-0.5) * w[42];
+  w[44] = w[13] * w[42];
+  w[41] = w[41] + w[44];
+  w[25] = w[25] * w[22];
+  w[42] = x0[2] * w[42];
+  w[44] = w[22] * w[37];
+  w[42] = w[42] - w[44];
+  w[42] = x4[0] * w[42];
+  w[42] = w[11] * w[42];
+  w[25] = w[25] + w[42];
+  w[25] = w[41] + w[25];
+  w[25] = w[35] + w[25];
+  w[33] = x4[0] * w[33];
+  w[33] = w[8] * w[33];
+  w[26] = w[26] * w[18];
+  w[26] = w[33] - w[26];
+  w[33] = w[3] - w[37];
+  w[41] = w[6] * w[33];
+  w[19] = w[19] + w[39];
+  w[39] = x4[0] * w[19];
+  w[39] = w[41] + w[39];
+  w[41] = w[18] * w[39];
+  w[30] = w[15] * w[30];
+  w[30] = w[41] + w[30];
+  w[26] = w[26] - w[30];
+  w[25] = w[25] - w[26];
+  w[26] = x0[3] * w[24];
+  w[30] = w[12] * w[3];
+  w[26] = w[26] + w[30];
+  w[30] = w[29] * w[17];
+  w[31] = w[31] * x0[2];
+  w[41] = 9.81 * w[31];
+  w[42] = w[7] * w[41];
+  w[30] = w[30] + w[42];
+  w[42] = w[32] * w[21];
+  w[27] = w[27] * x0[2];
+  w[27] = 9.81 * w[27];
+  w[44] = w[10] * w[27];
+  w[42] = w[42] + w[44];
+  w[30] = w[30] + w[42];
+  w[26] = w[26] - w[30];
+  w[6] = w[6] * w[26];
+  w[30] = w[9] * w[40];
+  w[42] = w[13] * w[19];
+  w[30] = w[30] - w[42];
+  w[24] = w[15] * w[24];
+  w[12] = w[12] * w[39];
+  w[12] = w[24] + w[12];
+  w[12] = w[30] + w[12];
+  w[6] = w[6] - w[12];
+  w[12] = w[38] * w[22];
+  w[7] = w[7] * w[27];
+  w[17] = w[32] * w[17];
+  w[7] = w[7] - w[17];
+  w[17] = w[29] * w[21];
+  w[10] = w[10] * w[41];
+  w[10] = w[17] - w[10];
+  w[7] = w[7] + w[10];
+  w[9] = w[9] * w[3];
+  w[10] = x0[3] * w[19];
+  w[9] = w[9] - w[10];
+  w[7] = w[7] - w[9];
+  w[7] = x4[0] * w[7];
+  w[9] = w[15] * w[33];
+  w[10] = w[4] * w[39];
+  w[9] = w[9] + w[10];
+  w[7] = w[7] - w[9];
+  w[7] = w[11] * w[7];
+  w[7] = w[12] + w[7];
+  w[7] = w[6] - w[7];
+  w[9] = x4[0] * w[26];
+  w[10] = w[13] * w[33];
+  w[4] = w[4] * w[40];
+  w[4] = w[10] + w[4];
+  w[4] = w[9] - w[4];
+  w[4] = w[8] * w[4];
+  w[8] = w[34] * w[18];
+  w[4] = w[4] - w[8];
+  w[4] = w[7] - w[4];
+  w[7] = 4.905 * w[31];
+  w[4] = w[4] - w[7];
+  w[7] = 0.1 * w[37];
+  w[4] = w[4] - w[7];
+  w[4] = w[25] - w[4];
+  w[7] = 20.0 * x0[10];
+  w[7] = w[43] * w[7];
+  w[8] = x0[2] - x0[6];
+  w[8] = w[28] * w[8];
+  w[7] = w[7] + w[8];
+  w[4] = w[4] - w[7];
+  w[7] = x1[6] - w[4];
+  w[7] = w[46] * w[7];
+  w[7] = w[45] + w[7];
+  w[7] = w[14] - w[7];
+  w[0] = w[0] * w[7];
+  w[0] = w[2] + w[0];
+  if (r0) r0[0] = w[0];
+  w[2] = x2[1] * x3[0];
+  w[7] = -w[2];
+  w[8] = exp(w[7]);
+  w[8] = w[8] * x1[1];
+  w[9] = (casadi_real)(1e-06 < w[2]);
+  w[7] = expm1(w[7]);
+  w[10] = fmax(w[2], 1e-06);
+  w[7] = w[7] / w[10];
+  w[7] = -w[7];
+  w[7] = (w[9] != 0.0 ? w[7] : 0.0);
+  w[9] = (casadi_real)(!w[9]);
+  w[10] = w[2] / 2.0;
+  w[10] = 1.0 - w[10];
+  w[2] = w[2] * w[2];
+  w[2] = w[2] / 6.0;
+  w[2] = w[10] + w[2];
+  w[2] = (w[9] != 0.0 ? w[2] : 0.0);
+  w[2] = w[7] + w[2];
+  w[7] = w[5] - x1[3];
+  w[9] = w[36] + w[51];
+  w[9] = w[20] - w[9];
+  w[9] = w[9] - w[50];
+  w[10] = x1[5] + w[9];
+  w[10] = w[16] * w[10];
+  w[3] = 0.1 * w[3];
+  w[3] = w[6] + w[3];
+  w[3] = w[35] - w[3];
+  w[6] = 20.0 * x0[11];
+  w[6] = w[49] * w[6];
+  w[11] = x0[3] - x0[7];
+  w[11] = w[48] * w[11];
+  w[6] = w[6] + w[11];
+  w[3] = w[3] - w[6];
+  w[6] = x1[7] - w[3];
+  w[6] = w[46] * w[6];
+  w[6] = w[10] + w[6];
+  w[6] = w[7] - w[6];
+  w[2] = w[2] * w[6];
+  w[2] = w[8] + w[2];
+  if (r0) r0[1] = w[2];
+  if (r0) r0[2] = w[1];
+  if (r0) r0[3] = w[5];
+  if (r0) r0[4] = w[23];
+  if (r0) r0[5] = w[9];
+  if (r0) r0[6] = w[4];
+  if (r0) r0[7] = w[3];
+  w[0] = x2[0] * w[0];
+  if (r1) r1[0] = w[0];
+  w[0] = x2[1] * w[2];
+  if (r1) r1[1] = w[0];
+  return 0;
+}
+
+int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]) {
+  const casadi_real* arg[5];
+  casadi_real* res[2];
+  int i;
+  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(p_hat, 8)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(dt, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = p_hat;
+  arg[2] = L;
+  arg[3] = dt;
+  arg[4] = p;
+  res[0] = work + 53;
+  res[1] = work + 61;
+  planar2_antagonistic_quadratic_observer_step(arg, res, 0, work, 0);
+  if (!planar2_antagonistic_quadratic_all_finite(work + 53, 8)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(work + 61, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 8; ++i) p_hat_next[i] = work[53 + i];
+  for (i = 0; i < 2; ++i) tau_ext_hat[i] = work[61 + i];
+  return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
+}
+
+int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 53;
+  return 0;
+}
+
+casadi_int planar2_antagonistic_quadratic_observer_step_n_in(void) { return 5; }
+
+casadi_int planar2_antagonistic_quadratic_observer_step_n_out(void) { return 2; }
+
+const char* planar2_antagonistic_quadratic_observer_step_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "p_hat";
+    case 2: return "L";
+    case 3: return "dt";
+    case 4: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_quadratic_observer_step_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "p_hat_next";
+    case 1: return "tau_ext_hat";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_quadratic_observer_step_sp_in0;
+    case 1: return planar2_antagonistic_quadratic_observer_step_sp_in1;
+    case 2: return planar2_antagonistic_quadratic_observer_step_sp_in2;
+    case 3: return planar2_antagonistic_quadratic_observer_step_sp_in3;
+    case 4: return planar2_antagonistic_quadratic_observer_step_sp_in4;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_quadratic_observer_step_sp_out0;
+    case 1: return planar2_antagonistic_quadratic_observer_step_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_quadratic_observer_step */
+
+/* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
+#if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD)
+static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in0[3] = {12, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_out0[3] = {12, 1, 1};
+
+int planar2_antagonistic_quadratic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[2];
+  if (r0) r0[1] = x0[3];
+  w[0] = 0.04000000000000001 * x3[0];
+  w[0] = 0.02 + w[0];
+  w[1] = cos(x0[1]);
+  w[2] = (-0.5) * w[1];
+  w[3] = 0.2 * x3[0];
+  w[4] = w[2] * w[3];
+  w[4] = w[0] - w[4];
+  w[5] = sin(x0[1]);
+  w[6] = (-0.5) * w[5];
+  w[7] = w[6] * x3[0];
+  w[7] = w[7] * w[6];
+  w[8] = w[4] + w[7];
+  w[9] = w[2] * x3[0];
+  w[9] = w[3] - w[9];
+  w[9] = w[9] * w[2];
+  w[8] = w[8] - w[9];
+  w[8] = 0.16666666666666666 + w[8];
+  w[9] = x2[0] / w[8];
+  w[4] = w[4] / w[8];
+  w[10] = w[4] * x2[0];
+  w[10] = x2[1] - w[10];
+  w[11] = w[4] * w[4];
+  w[8] = w[11] * w[8];
+  w[8] = w[0] - w[8];
+  w[8] = w[10] / w[8];
+  w[4] = w[4] * w[8];
+  w[4] = w[9] - w[4];
+  w[9] = 20.0 * x0[8];
+  w[9] = 10.0 + w[9];
+  w[10] = x0[0] - x0[4];
+  w[9] = w[9] * w[10];
+  w[11] = 0.1 * x0[2];
+  w[11] = w[9] + w[11];
+  w[12] = w[2] * x0[2];
+  w[13] = w[6] * x0[2];
+  w[14] = x3[0] * w[13];
+  w[15] = w[12] * w[14];
+  w[16] = x0[2] + x0[3];
+  w[17] = w[3] * w[16];
+  w[18] = x3[0] * w[12];
+  w[17] = w[17] - w[18];
+  w[18] = w[13] * w[17];
+  w[15] = w[15] + w[18];
+  w[18] = 20.0 * x0[9];
+  w[18] = 10.0 + w[18];
+  w[19] = x0[1] - x0[5];
+  w[18] = w[18] * w[19];
+  w[20] = 0.1 * x0[3];
+  w[20] = w[18] + w[20];
+  w[20] = w[15] - w[20];
+  w[15] = w[20] - w[15];
+  w[17] = w[16] * w[17];
+  w[12] = w[12] * x0[3];
+  w[12] = x3[0] * w[12];
+  w[12] = w[17] + w[12];
+  w[12] = w[6] * w[12];
+  w[12] = w[15] + w[12];
+  w[15] = w[3] * w[3];
+  w[15] = w[15] / w[0];
+  w[15] = x3[0] - w[15];
+  w[13] = w[13] * x0[3];
+  w[17] = w[15] * w[13];
+  w[14] = w[16] * w[14];
+  w[14] = w[17] - w[14];
+  w[16] = w[20] / w[0];
+  w[16] = w[3] * w[16];
+  w[14] = w[14] + w[16];
+  w[14] = w[2] * w[14];
+  w[12] = w[12] - w[14];
+  w[11] = w[11] + w[12];
+  w[12] = w[5] * w[15];
+  w[12] = w[12] * w[2];
+  w[14] = w[1] * x3[0];
+  w[14] = w[14] * w[6];
+  w[12] = w[12] - w[14];
+  w[14] = sin(x0[0]);
+  w[14] = 9.81 * w[14];
+  w[12] = w[12] * w[14];
+  w[16] = w[5] * x3[0];
+  w[6] = w[16] * w[6];
+  w[16] = w[1] * w[15];
+  w[16] = w[16] * w[2];
+  w[6] = w[6] + w[16];
+  w[6] = 0.5 - w[6];
+  w[16] = cos(x0[0]);
+  w[16] = 9.81 * w[16];
+  w[6] = w[6] * w[16];
+  w[6] = w[12] + w[6];
+  w[6] = w[11] + w[6];
+  w[11] = w[0] * w[0];
+  w[11] = w[11] / w[0];
+  w[11] = w[0] - w[11];
+  w[7] = w[11] + w[7];
+  w[11] = w[2] * w[15];
+  w[11] = w[11] * w[2];
+  w[7] = w[7] + w[11];
+  w[7] = 0.16666666666666666 + w[7];
+  w[6] = w[6] / w[7];
+  w[4] = w[4] - w[6];
+  if (r0) r0[2] = w[4];
+  w[2] = w[2] * w[6];
+  w[4] = w[5] * w[14];
+  w[2] = w[2] - w[4];
+  w[1] = w[1] * w[16];
+  w[1] = w[2] + w[1];
+  w[1] = w[1] + w[13];
+  w[1] = w[3] * w[1];
+  w[2] = w[0] * w[6];
+  w[1] = w[1] - w[2];
+  w[1] = w[20] - w[1];
+  w[0] = w[1] / w[0];
+  w[0] = w[0] + w[8];
+  if (r0) r0[3] = w[0];
+  if (r0) r0[4] = x0[6];
+  if (r0) r0[5] = x0[7];
+  w[0] = w[9] / 0.02;
+  w[1] = 50.0 * x1[0];
+  w[0] = w[0] + w[1];
+  if (r0) r0[6] = w[0];
+  w[0] = w[18] / 0.016;
+  w[1] = 62.5 * x1[1];
+  w[0] = w[0] + w[1];
+  if (r0) r0[7] = w[0];
+  if (r0) r0[8] = x0[10];
+  if (r0) r0[9] = x0[11];
+  w[0] = 100.0 * x1[2];
+  w[1] = w[10] * w[10];
+  w[1] = 0.5 * w[1];
+  w[2] = x0[8] * x0[8];
+  w[1] = w[1] + w[2];
+  w[1] = w[1] / 0.01;
+  w[0] = w[0] - w[1];
+  if (r0) r0[10] = w[0];
+  w[0] = 125.0 * x1[3];
+  w[1] = w[19] * w[19];
+  w[1] = 0.5 * w[1];
+  w[2] = x0[9] * x0[9];
+  w[1] = w[1] + w[2];
+  w[1] = w[1] / 0.008;
+  w[0] = w[0] - w[1];
+  if (r0) r0[11] = w[0];
+  return 0;
+}
+
+int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]) {
+  const casadi_real* arg[4];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = u;
+  arg[2] = tau_ext;
+  arg[3] = p;
+  res[0] = work + 21;
+  planar2_antagonistic_quadratic_dynamics_load(arg, res, 0, work, 0);
+  if (!planar2_antagonistic_quadratic_all_finite(work + 21, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 12; ++i) dx[i] = work[21 + i];
+  return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
+}
+
+int planar2_antagonistic_quadratic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 21;
+  return 0;
+}
+
+casadi_int planar2_antagonistic_quadratic_dynamics_load_n_in(void) { return 4; }
+
+casadi_int planar2_antagonistic_quadratic_dynamics_load_n_out(void) { return 1; }
+
+const char* planar2_antagonistic_quadratic_dynamics_load_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "tau_ext";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_quadratic_dynamics_load_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "dx";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_quadratic_dynamics_load_sp_in0;
+    case 1: return planar2_antagonistic_quadratic_dynamics_load_sp_in1;
+    case 2: return planar2_antagonistic_quadratic_dynamics_load_sp_in2;
+    case 3: return planar2_antagonistic_quadratic_dynamics_load_sp_in3;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_quadratic_dynamics_load_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_quadratic_dynamics_load */

@@ -58,6 +58,7 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_VISCOUS_NU 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_NY 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_NZ 10
+#define PLANAR2_ANTAGONISTIC_VISCOUS_NOBSERVER 16
 #define PLANAR2_ANTAGONISTIC_VISCOUS_X_Q 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_X_DQ 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_X_P 4
@@ -73,6 +74,11 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_VISCOUS_Z_DDQ 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_Z_SIGMA 6
 #define PLANAR2_ANTAGONISTIC_VISCOUS_Z_DSIGMA 8
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_E 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_P 2
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_BETA 4
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_DBETA 6
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_DBETA_U 8
 #define PLANAR2_ANTAGONISTIC_VISCOUS_SZ_WORK_MAX 80
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
@@ -97,29 +103,6 @@ const char* planar2_antagonistic_viscous_dynamics_name_in(casadi_int i);
 const char* planar2_antagonistic_viscous_dynamics_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_out(casadi_int i);
-
-/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N + T = tau_ext
- * inputs: x[12], u[4], tau_ext[2], p[1]
- * outputs: dx[12]
- * operations: 187
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 848 bytes for the flat call, excluding libm
- */
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_ARG 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_RES 1
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W 23
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK 35
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 848
-int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]);
-int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_viscous_dynamics_load_n_in(void);
-casadi_int planar2_antagonistic_viscous_dynamics_load_n_out(void);
-const char* planar2_antagonistic_viscous_dynamics_load_name_in(casadi_int i);
-const char* planar2_antagonistic_viscous_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_out(casadi_int i);
 
 /* stiffness: sigma = f(s) g'(q - p) per joint
  * inputs: x[12], p[1]
@@ -282,52 +265,6 @@ const char* planar2_antagonistic_viscous_controller_continuous_name_out(casadi_i
 const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_out(casadi_int i);
 
-/* observer_init: p_hat = M(q) dq
- * inputs: x[12], p[1]
- * outputs: p_hat[2]
- * operations: 34
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 544 bytes for the flat call, excluding libm
- */
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_ARG 2
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_RES 1
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W 8
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND 544
-int planar2_antagonistic_viscous_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]);
-int planar2_antagonistic_viscous_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_viscous_observer_init_n_in(void);
-casadi_int planar2_antagonistic_viscous_observer_init_n_out(void);
-const char* planar2_antagonistic_viscous_observer_init_name_in(casadi_int i);
-const char* planar2_antagonistic_viscous_observer_init_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi_int i);
-
-/* observer_step: momentum observer: tau_ext_hat = L (M dq - p_hat), p_hat += dt (-T + C^T dq - g - D dq + tau_ext_hat); tau_ext_hat -> tau_ext as L/(s + L)
- * inputs: x[12], p_hat[2], L[2], dt[1], p[1]
- * outputs: p_hat_next[2], tau_ext_hat[2]
- * operations: 163
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W = 21 reals (168 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 25 reals (200 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 840 bytes for the flat call, excluding libm
- */
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_ARG 5
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_RES 2
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W 21
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK 25
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 840
-int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[2], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[2], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]);
-int planar2_antagonistic_viscous_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_viscous_observer_step_n_in(void);
-casadi_int planar2_antagonistic_viscous_observer_step_n_out(void);
-const char* planar2_antagonistic_viscous_observer_step_name_in(casadi_int i);
-const char* planar2_antagonistic_viscous_observer_step_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi_int i);
-
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], p[1]
  * outputs: position[3], rotation[3x3]
@@ -373,6 +310,75 @@ const char* planar2_antagonistic_viscous_jacobian_name_in(casadi_int i);
 const char* planar2_antagonistic_viscous_jacobian_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
+ * inputs: x[12], p[1]
+ * outputs: p_hat[16]
+ * operations: 338
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W = 48 reals (384 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 64 reals (512 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_ARG 2
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_RES 1
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W 48
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK 64
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND 1024
+int planar2_antagonistic_viscous_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]);
+int planar2_antagonistic_viscous_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_viscous_observer_init_n_in(void);
+casadi_int planar2_antagonistic_viscous_observer_init_n_out(void);
+const char* planar2_antagonistic_viscous_observer_init_name_in(casadi_int i);
+const char* planar2_antagonistic_viscous_observer_init_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[12], u[4], p_hat[16], L[2], dt[1], p[1]
+ * outputs: p_hat_next[16], tau_ext_hat[2]
+ * operations: 447
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W = 60 reals (480 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 78 reals (624 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_ARG 6
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W 60
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK 78
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 1616
+int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]);
+int planar2_antagonistic_viscous_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_viscous_observer_step_n_in(void);
+casadi_int planar2_antagonistic_viscous_observer_step_n_out(void);
+const char* planar2_antagonistic_viscous_observer_step_name_in(casadi_int i);
+const char* planar2_antagonistic_viscous_observer_step_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[12], u[4], tau_ext[2], p[1]
+ * outputs: dx[12]
+ * operations: 206
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 36 reals (288 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_ARG 4
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_RES 1
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W 24
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK 36
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 864
+int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_viscous_dynamics_load_n_in(void);
+casadi_int planar2_antagonistic_viscous_dynamics_load_n_out(void);
+const char* planar2_antagonistic_viscous_dynamics_load_name_in(casadi_int i);
+const char* planar2_antagonistic_viscous_dynamics_load_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

@@ -57,11 +57,17 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_NX 4
 #define PLANAR2_CLOSED_FORM_NU 2
 #define PLANAR2_CLOSED_FORM_NY 2
+#define PLANAR2_CLOSED_FORM_NOBSERVER 12
 #define PLANAR2_CLOSED_FORM_X_Q 0
 #define PLANAR2_CLOSED_FORM_X_DQ 2
 #define PLANAR2_CLOSED_FORM_U_TAU 0
 #define PLANAR2_CLOSED_FORM_Y_Q 0
-#define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 12
+#define PLANAR2_CLOSED_FORM_OBSERVER_E 0
+#define PLANAR2_CLOSED_FORM_OBSERVER_P 2
+#define PLANAR2_CLOSED_FORM_OBSERVER_BETA 4
+#define PLANAR2_CLOSED_FORM_OBSERVER_DBETA 6
+#define PLANAR2_CLOSED_FORM_OBSERVER_DBETA_U 8
+#define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 51
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], p[1]
@@ -269,6 +275,75 @@ const char* planar2_closed_form_regressor_name_in(casadi_int i);
 const char* planar2_closed_form_regressor_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_regressor_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
+ * inputs: x[4], p[1]
+ * outputs: p_hat[12]
+ * operations: 219
+ * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 35 reals (280 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_ARG 2
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_W 23
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK 35
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND 592
+int planar2_closed_form_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]);
+int planar2_closed_form_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_closed_form_observer_init_n_in(void);
+casadi_int planar2_closed_form_observer_init_n_out(void);
+const char* planar2_closed_form_observer_init_name_in(casadi_int i);
+const char* planar2_closed_form_observer_init_name_out(casadi_int i);
+const casadi_int* planar2_closed_form_observer_init_sparsity_in(casadi_int i);
+const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[4], u[2], p_hat[12], L[2], dt[1], p[1]
+ * outputs: p_hat_next[12], tau_ext_hat[2]
+ * operations: 321
+ * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W = 37 reals (296 bytes, ABI), PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 51 reals (408 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_ARG 6
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_RES 2
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W 37
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK 51
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND 1112
+int planar2_closed_form_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]);
+int planar2_closed_form_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_closed_form_observer_step_n_in(void);
+casadi_int planar2_closed_form_observer_step_n_out(void);
+const char* planar2_closed_form_observer_step_name_in(casadi_int i);
+const char* planar2_closed_form_observer_step_name_out(casadi_int i);
+const casadi_int* planar2_closed_form_observer_step_sparsity_in(casadi_int i);
+const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[4], u[2], tau_ext[2], p[1]
+ * outputs: dx[4]
+ * operations: 82
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat)
+ * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 512 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_ARG 4
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_RES 1
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_IW 0
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_W 8
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK 12
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND 512
+int planar2_closed_form_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_closed_form_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_closed_form_dynamics_load_n_in(void);
+casadi_int planar2_closed_form_dynamics_load_n_out(void);
+const char* planar2_closed_form_dynamics_load_name_in(casadi_int i);
+const char* planar2_closed_form_dynamics_load_name_out(casadi_int i);
+const casadi_int* planar2_closed_form_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* planar2_closed_form_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

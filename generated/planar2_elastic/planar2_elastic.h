@@ -58,6 +58,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_NU 2
 #define PLANAR2_ELASTIC_NY 2
 #define PLANAR2_ELASTIC_NZ 8
+#define PLANAR2_ELASTIC_NOBSERVER 8
 #define PLANAR2_ELASTIC_X_Q 0
 #define PLANAR2_ELASTIC_X_DQ 2
 #define PLANAR2_ELASTIC_X_THETA 4
@@ -68,6 +69,10 @@ extern "C" {
 #define PLANAR2_ELASTIC_Z_DQ 2
 #define PLANAR2_ELASTIC_Z_DDQ 4
 #define PLANAR2_ELASTIC_Z_Q3 6
+#define PLANAR2_ELASTIC_OBSERVER_E 0
+#define PLANAR2_ELASTIC_OBSERVER_P 2
+#define PLANAR2_ELASTIC_OBSERVER_BETA 4
+#define PLANAR2_ELASTIC_OBSERVER_DBETA 6
 #define PLANAR2_ELASTIC_SZ_WORK_MAX 87
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
@@ -322,6 +327,75 @@ const char* planar2_elastic_jacobian_name_in(casadi_int i);
 const char* planar2_elastic_jacobian_name_out(casadi_int i);
 const casadi_int* planar2_elastic_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
+ * inputs: x[8], p[1]
+ * outputs: p_hat[8]
+ * operations: 242
+ * work: PLANAR2_ELASTIC_OBSERVER_INIT_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ELASTIC_OBSERVER_INIT_SZ_WORK = 42 reals (336 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_OBSERVER_INIT_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_OBSERVER_INIT_SZ_ARG 2
+#define PLANAR2_ELASTIC_OBSERVER_INIT_SZ_RES 1
+#define PLANAR2_ELASTIC_OBSERVER_INIT_SZ_IW 0
+#define PLANAR2_ELASTIC_OBSERVER_INIT_SZ_W 34
+#define PLANAR2_ELASTIC_OBSERVER_INIT_SZ_WORK 42
+#define PLANAR2_ELASTIC_OBSERVER_INIT_STACK_BOUND 792
+int planar2_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_observer_init_flat(const casadi_real x[8], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_OBSERVER_INIT_SZ_WORK]);
+int planar2_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_observer_init_n_in(void);
+casadi_int planar2_elastic_observer_init_n_out(void);
+const char* planar2_elastic_observer_init_name_in(casadi_int i);
+const char* planar2_elastic_observer_init_name_out(casadi_int i);
+const casadi_int* planar2_elastic_observer_init_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[8], p_hat[8], L[2], dt[1], p[1]
+ * outputs: p_hat_next[8], tau_ext_hat[2]
+ * operations: 318
+ * work: PLANAR2_ELASTIC_OBSERVER_STEP_SZ_W = 46 reals (368 bytes, ABI), PLANAR2_ELASTIC_OBSERVER_STEP_SZ_WORK = 56 reals (448 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_OBSERVER_STEP_STACK_BOUND = 1176 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_OBSERVER_STEP_SZ_ARG 5
+#define PLANAR2_ELASTIC_OBSERVER_STEP_SZ_RES 2
+#define PLANAR2_ELASTIC_OBSERVER_STEP_SZ_IW 0
+#define PLANAR2_ELASTIC_OBSERVER_STEP_SZ_W 46
+#define PLANAR2_ELASTIC_OBSERVER_STEP_SZ_WORK 56
+#define PLANAR2_ELASTIC_OBSERVER_STEP_STACK_BOUND 1176
+int planar2_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_OBSERVER_STEP_SZ_WORK]);
+int planar2_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_observer_step_n_in(void);
+casadi_int planar2_elastic_observer_step_n_out(void);
+const char* planar2_elastic_observer_step_name_in(casadi_int i);
+const char* planar2_elastic_observer_step_name_out(casadi_int i);
+const casadi_int* planar2_elastic_observer_step_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[8], u[2], tau_ext[2], p[1]
+ * outputs: dx[8]
+ * operations: 128
+ * work: PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 26 reals (208 bytes, flat)
+ * stack: at most PLANAR2_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 696 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_ARG 4
+#define PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_RES 1
+#define PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_IW 0
+#define PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_W 18
+#define PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_WORK 26
+#define PLANAR2_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 696
+int planar2_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_dynamics_load_n_in(void);
+casadi_int planar2_elastic_dynamics_load_n_out(void);
+const char* planar2_elastic_dynamics_load_name_in(casadi_int i);
+const char* planar2_elastic_dynamics_load_name_out(casadi_int i);
+const casadi_int* planar2_elastic_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

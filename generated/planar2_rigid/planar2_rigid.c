@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
 static int planar2_rigid_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,9 +13,9 @@ static int planar2_rigid_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_rigid_zeros[4] = {0};
+static const casadi_real planar2_rigid_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau */
@@ -1458,3 +1458,1232 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i) {
   }
 }
 #endif /* planar2_rigid_jacobian */
+
+/* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT)
+static const casadi_int planar2_rigid_observer_init_sp_in0[3] = {4, 1, 1};
+static const casadi_int planar2_rigid_observer_init_sp_in1[3] = {1, 1, 1};
+static const casadi_int planar2_rigid_observer_init_sp_out0[3] = {12, 1, 1};
+
+int planar2_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = 0.0;
+  if (r0) r0[1] = 0.0;
+  w[0] = 0.16666666666666666 * x0[2];
+  w[1] = 0.04000000000000001 * x1[0];
+  w[1] = 0.02 + w[1];
+  w[2] = x0[2] + x0[3];
+  w[3] = w[1] * w[2];
+  w[4] = 0.2 * x1[0];
+  w[5] = cos(x0[1]);
+  w[6] = (-0.5) * w[5];
+  w[7] = w[6] * x0[2];
+  w[8] = w[4] * w[7];
+  w[3] = w[3] - w[8];
+  w[8] = sin(x0[1]);
+  w[9] = (-0.5) * w[8];
+  w[10] = w[9] * x0[2];
+  w[11] = x1[0] * w[10];
+  w[12] = w[9] * w[11];
+  w[12] = w[3] + w[12];
+  w[13] = w[4] * w[2];
+  w[14] = x1[0] * w[7];
+  w[13] = w[13] - w[14];
+  w[14] = w[6] * w[13];
+  w[12] = w[12] - w[14];
+  w[0] = w[0] + w[12];
+  if (r0) r0[2] = w[0];
+  if (r0) r0[3] = w[3];
+  w[0] = w[8] * x0[3];
+  w[3] = (-0.5) * w[0];
+  w[12] = x0[2] * w[3];
+  w[14] = w[4] * w[12];
+  w[15] = w[5] * x0[3];
+  w[16] = (-0.5) * w[15];
+  w[17] = w[11] * w[16];
+  w[18] = x0[2] * w[16];
+  w[19] = x1[0] * w[18];
+  w[20] = w[9] * w[19];
+  w[17] = w[17] + w[20];
+  w[17] = w[14] + w[17];
+  w[20] = x1[0] * w[12];
+  w[21] = w[6] * w[20];
+  w[22] = w[13] * w[3];
+  w[21] = w[21] - w[22];
+  w[17] = w[17] - w[21];
+  w[21] = cos(x0[0]);
+  w[22] = 4.905 * w[21];
+  w[23] = 9.81 * w[21];
+  w[24] = w[5] * w[23];
+  w[25] = sin(x0[0]);
+  w[26] = 9.81 * w[25];
+  w[27] = w[8] * w[26];
+  w[28] = w[24] - w[27];
+  w[29] = w[10] * x0[3];
+  w[28] = w[28] + w[29];
+  w[30] = w[4] * w[28];
+  w[31] = w[7] * w[11];
+  w[32] = w[10] * w[13];
+  w[31] = w[31] + w[32];
+  w[30] = w[30] - w[31];
+  w[32] = w[5] * w[26];
+  w[33] = w[8] * w[23];
+  w[32] = w[32] + w[33];
+  w[33] = w[7] * x0[3];
+  w[32] = w[32] - w[33];
+  w[32] = x1[0] * w[32];
+  w[34] = w[2] * w[13];
+  w[32] = w[32] - w[34];
+  w[35] = w[9] * w[32];
+  w[35] = w[30] - w[35];
+  w[28] = x1[0] * w[28];
+  w[36] = w[2] * w[11];
+  w[28] = w[28] - w[36];
+  w[37] = w[6] * w[28];
+  w[35] = w[35] - w[37];
+  w[22] = w[22] + w[35];
+  w[35] = 0.1 * x0[2];
+  w[22] = w[22] + w[35];
+  w[17] = w[17] - w[22];
+  if (r0) r0[4] = w[17];
+  w[17] = 0.1 * x0[3];
+  w[22] = w[30] + w[17];
+  w[14] = w[14] - w[22];
+  if (r0) r0[5] = w[14];
+  w[14] = x0[3] * w[15];
+  w[22] = w[31] - w[17];
+  w[30] = x1[0] * w[33];
+  w[30] = w[34] + w[30];
+  w[30] = w[9] * w[30];
+  w[17] = w[30] - w[17];
+  w[30] = w[4] * w[4];
+  w[30] = w[30] / w[1];
+  w[30] = x1[0] - w[30];
+  w[31] = w[30] * w[29];
+  w[31] = w[31] - w[36];
+  w[33] = w[22] / w[1];
+  w[33] = w[4] * w[33];
+  w[31] = w[31] + w[33];
+  w[31] = w[6] * w[31];
+  w[17] = w[17] - w[31];
+  w[17] = w[35] + w[17];
+  w[31] = w[8] * w[30];
+  w[31] = w[31] * w[6];
+  w[33] = w[5] * x1[0];
+  w[33] = w[33] * w[9];
+  w[31] = w[31] - w[33];
+  w[31] = w[31] * w[26];
+  w[33] = w[8] * x1[0];
+  w[33] = w[33] * w[9];
+  w[34] = w[5] * w[30];
+  w[34] = w[34] * w[6];
+  w[33] = w[33] + w[34];
+  w[33] = 0.5 - w[33];
+  w[33] = w[33] * w[23];
+  w[31] = w[31] + w[33];
+  w[17] = w[17] + w[31];
+  w[31] = w[1] * w[1];
+  w[31] = w[31] / w[1];
+  w[31] = w[1] - w[31];
+  w[33] = w[9] * x1[0];
+  w[33] = w[33] * w[9];
+  w[31] = w[31] + w[33];
+  w[30] = w[6] * w[30];
+  w[30] = w[30] * w[6];
+  w[30] = w[31] + w[30];
+  w[30] = 0.16666666666666666 + w[30];
+  w[17] = w[17] / w[30];
+  w[31] = w[6] * w[17];
+  w[27] = w[27] - w[31];
+  w[24] = w[24] - w[27];
+  w[24] = w[24] + w[29];
+  w[24] = w[4] * w[24];
+  w[27] = w[1] * w[17];
+  w[24] = w[24] - w[27];
+  w[22] = w[22] - w[24];
+  w[22] = w[22] / w[1];
+  w[24] = w[8] * w[22];
+  w[14] = w[14] + w[24];
+  w[14] = (-0.5) * w[14];
+  w[24] = x0[2] * w[14];
+  w[27] = w[3] * w[17];
+  w[24] = w[24] - w[27];
+  w[27] = w[4] * w[24];
+  w[29] = w[9] * w[17];
+  w[18] = w[18] - w[29];
+  w[29] = x1[0] * w[18];
+  w[33] = w[16] * w[29];
+  w[34] = w[5] * w[22];
+  w[35] = x0[3] * w[0];
+  w[34] = w[34] - w[35];
+  w[34] = (-0.5) * w[34];
+  w[35] = w[11] * w[34];
+  w[33] = w[33] + w[35];
+  w[19] = w[19] * w[16];
+  w[34] = x0[2] * w[34];
+  w[35] = w[16] * w[17];
+  w[34] = w[34] - w[35];
+  w[34] = x1[0] * w[34];
+  w[34] = w[9] * w[34];
+  w[19] = w[19] + w[34];
+  w[19] = w[33] + w[19];
+  w[19] = w[27] + w[19];
+  w[24] = x1[0] * w[24];
+  w[24] = w[6] * w[24];
+  w[20] = w[20] * w[3];
+  w[20] = w[24] - w[20];
+  w[24] = w[22] - w[17];
+  w[33] = w[4] * w[24];
+  w[12] = w[31] + w[12];
+  w[31] = x1[0] * w[12];
+  w[31] = w[33] + w[31];
+  w[33] = w[3] * w[31];
+  w[14] = w[13] * w[14];
+  w[14] = w[33] + w[14];
+  w[14] = w[20] - w[14];
+  w[14] = w[19] - w[14];
+  w[19] = x0[3] * w[18];
+  w[20] = w[10] * w[22];
+  w[19] = w[19] + w[20];
+  w[20] = w[23] * w[0];
+  w[25] = w[25] * x0[2];
+  w[33] = 9.81 * w[25];
+  w[34] = w[5] * w[33];
+  w[20] = w[20] + w[34];
+  w[34] = w[26] * w[15];
+  w[21] = w[21] * x0[2];
+  w[21] = 9.81 * w[21];
+  w[35] = w[8] * w[21];
+  w[34] = w[34] + w[35];
+  w[20] = w[20] + w[34];
+  w[19] = w[19] - w[20];
+  w[20] = w[4] * w[19];
+  w[34] = w[7] * w[29];
+  w[35] = w[11] * w[12];
+  w[34] = w[34] - w[35];
+  w[18] = w[13] * w[18];
+  w[35] = w[10] * w[31];
+  w[18] = w[18] + w[35];
+  w[18] = w[34] + w[18];
+  w[18] = w[20] - w[18];
+  w[20] = w[32] * w[16];
+  w[21] = w[5] * w[21];
+  w[0] = w[26] * w[0];
+  w[0] = w[21] - w[0];
+  w[15] = w[23] * w[15];
+  w[21] = w[8] * w[33];
+  w[15] = w[15] - w[21];
+  w[0] = w[0] + w[15];
+  w[15] = w[7] * w[22];
+  w[12] = x0[3] * w[12];
+  w[12] = w[15] - w[12];
+  w[0] = w[0] - w[12];
+  w[0] = x1[0] * w[0];
+  w[12] = w[13] * w[24];
+  w[15] = w[2] * w[31];
+  w[12] = w[12] + w[15];
+  w[0] = w[0] - w[12];
+  w[0] = w[9] * w[0];
+  w[0] = w[20] + w[0];
+  w[0] = w[18] - w[0];
+  w[12] = x1[0] * w[19];
+  w[15] = w[11] * w[24];
+  w[19] = w[2] * w[29];
+  w[15] = w[15] + w[19];
+  w[12] = w[12] - w[15];
+  w[12] = w[6] * w[12];
+  w[15] = w[28] * w[3];
+  w[12] = w[12] - w[15];
+  w[0] = w[0] - w[12];
+  w[12] = 4.905 * w[25];
+  w[0] = w[0] - w[12];
+  w[12] = 0.1 * w[17];
+  w[0] = w[0] - w[12];
+  w[0] = w[14] - w[0];
+  if (r0) r0[6] = w[0];
+  w[0] = 0.1 * w[22];
+  w[0] = w[18] + w[0];
+  w[0] = w[27] - w[0];
+  if (r0) r0[7] = w[0];
+  w[0] = w[3] / w[30];
+  w[12] = w[1] / w[30];
+  w[14] = w[6] / w[30];
+  w[15] = w[4] * w[14];
+  w[12] = w[12] - w[15];
+  w[12] = w[12] / w[1];
+  w[15] = w[8] * w[12];
+  w[15] = (-0.5) * w[15];
+  w[17] = x0[2] * w[15];
+  w[0] = w[0] - w[17];
+  w[17] = w[4] * w[0];
+  w[18] = w[9] / w[30];
+  w[19] = x1[0] * w[18];
+  w[20] = w[16] * w[19];
+  w[21] = w[5] * w[12];
+  w[21] = (-0.5) * w[21];
+  w[22] = w[11] * w[21];
+  w[20] = w[20] - w[22];
+  w[22] = w[16] / w[30];
+  w[21] = x0[2] * w[21];
+  w[21] = w[22] - w[21];
+  w[21] = x1[0] * w[21];
+  w[21] = w[9] * w[21];
+  w[20] = w[20] + w[21];
+  w[20] = w[17] + w[20];
+  w[0] = x1[0] * w[0];
+  w[0] = w[6] * w[0];
+  w[21] = 1.0 / w[30];
+  w[21] = w[21] - w[12];
+  w[22] = w[4] * w[21];
+  w[23] = x1[0] * w[14];
+  w[22] = w[22] - w[23];
+  w[23] = w[3] * w[22];
+  w[15] = w[13] * w[15];
+  w[15] = w[23] - w[15];
+  w[0] = w[0] - w[15];
+  w[0] = w[20] - w[0];
+  w[15] = x0[3] * w[18];
+  w[20] = w[10] * w[12];
+  w[15] = w[15] - w[20];
+  w[20] = w[4] * w[15];
+  w[23] = w[11] * w[14];
+  w[24] = w[7] * w[19];
+  w[23] = w[23] + w[24];
+  w[18] = w[13] * w[18];
+  w[24] = w[10] * w[22];
+  w[18] = w[18] + w[24];
+  w[18] = w[23] + w[18];
+  w[18] = w[20] - w[18];
+  w[14] = x0[3] * w[14];
+  w[20] = w[7] * w[12];
+  w[14] = w[14] - w[20];
+  w[14] = x1[0] * w[14];
+  w[20] = w[13] * w[21];
+  w[22] = w[2] * w[22];
+  w[20] = w[20] + w[22];
+  w[14] = w[14] + w[20];
+  w[14] = w[9] * w[14];
+  w[14] = w[18] + w[14];
+  w[15] = x1[0] * w[15];
+  w[20] = w[11] * w[21];
+  w[19] = w[2] * w[19];
+  w[19] = w[20] + w[19];
+  w[15] = w[15] - w[19];
+  w[15] = w[6] * w[15];
+  w[14] = w[14] - w[15];
+  w[15] = 0.1 / w[30];
+  w[14] = w[14] + w[15];
+  w[0] = w[0] - w[14];
+  if (r0) r0[8] = w[0];
+  w[0] = 0.1 * w[12];
+  w[0] = w[18] - w[0];
+  w[0] = w[17] - w[0];
+  if (r0) r0[9] = w[0];
+  w[0] = w[4] / w[1];
+  w[0] = w[6] * w[0];
+  w[0] = 1.0 - w[0];
+  w[0] = w[0] / w[30];
+  w[12] = w[6] * w[0];
+  w[14] = w[4] * w[12];
+  w[15] = w[1] * w[0];
+  w[14] = w[14] - w[15];
+  w[14] = 1.0 - w[14];
+  w[1] = w[14] / w[1];
+  w[8] = w[8] * w[1];
+  w[8] = (-0.5) * w[8];
+  w[14] = x0[2] * w[8];
+  w[15] = w[3] * w[0];
+  w[14] = w[14] - w[15];
+  w[15] = w[4] * w[14];
+  w[5] = w[5] * w[1];
+  w[5] = (-0.5) * w[5];
+  w[17] = w[11] * w[5];
+  w[18] = w[9] * w[0];
+  w[19] = x1[0] * w[18];
+  w[20] = w[16] * w[19];
+  w[17] = w[17] - w[20];
+  w[5] = x0[2] * w[5];
+  w[16] = w[16] * w[0];
+  w[5] = w[5] - w[16];
+  w[5] = x1[0] * w[5];
+  w[5] = w[9] * w[5];
+  w[5] = w[17] + w[5];
+  w[5] = w[15] + w[5];
+  w[14] = x1[0] * w[14];
+  w[14] = w[6] * w[14];
+  w[16] = w[1] - w[0];
+  w[17] = w[4] * w[16];
+  w[20] = x1[0] * w[12];
+  w[17] = w[17] + w[20];
+  w[3] = w[3] * w[17];
+  w[8] = w[13] * w[8];
+  w[3] = w[3] + w[8];
+  w[3] = w[14] - w[3];
+  w[3] = w[5] - w[3];
+  w[5] = w[10] * w[1];
+  w[8] = x0[3] * w[18];
+  w[5] = w[5] - w[8];
+  w[4] = w[4] * w[5];
+  w[8] = w[10] * w[17];
+  w[10] = w[13] * w[18];
+  w[8] = w[8] - w[10];
+  w[10] = w[11] * w[12];
+  w[14] = w[7] * w[19];
+  w[10] = w[10] + w[14];
+  w[8] = w[8] - w[10];
+  w[4] = w[4] - w[8];
+  w[7] = w[7] * w[1];
+  w[8] = x0[3] * w[12];
+  w[7] = w[7] - w[8];
+  w[7] = x1[0] * w[7];
+  w[8] = w[13] * w[16];
+  w[10] = w[2] * w[17];
+  w[8] = w[8] + w[10];
+  w[7] = w[7] + w[8];
+  w[7] = w[9] * w[7];
+  w[7] = w[4] + w[7];
+  w[5] = x1[0] * w[5];
+  w[8] = w[11] * w[16];
+  w[2] = w[2] * w[19];
+  w[2] = w[8] - w[2];
+  w[2] = w[5] - w[2];
+  w[2] = w[6] * w[2];
+  w[2] = w[7] - w[2];
+  w[0] = 0.1 * w[0];
+  w[0] = w[2] - w[0];
+  w[0] = w[3] - w[0];
+  if (r0) r0[10] = w[0];
+  w[0] = 0.1 * w[1];
+  w[0] = w[4] + w[0];
+  w[0] = w[15] - w[0];
+  if (r0) r0[11] = w[0];
+  return 0;
+}
+
+int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]) {
+  const casadi_real* arg[2];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !p || !p_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = p;
+  res[0] = work + 38;
+  planar2_rigid_observer_init(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 38, 12)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 12; ++i) p_hat[i] = work[38 + i];
+  return PLANAR2_RIGID_OK;
+}
+
+int planar2_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 38;
+  return 0;
+}
+
+casadi_int planar2_rigid_observer_init_n_in(void) { return 2; }
+
+casadi_int planar2_rigid_observer_init_n_out(void) { return 1; }
+
+const char* planar2_rigid_observer_init_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_rigid_observer_init_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "p_hat";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_observer_init_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_observer_init_sp_in0;
+    case 1: return planar2_rigid_observer_init_sp_in1;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_observer_init_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_rigid_observer_init */
+
+/* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP)
+static const casadi_int planar2_rigid_observer_step_sp_in0[3] = {4, 1, 1};
+static const casadi_int planar2_rigid_observer_step_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_observer_step_sp_in2[3] = {12, 1, 1};
+static const casadi_int planar2_rigid_observer_step_sp_in3[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_observer_step_sp_in4[3] = {1, 1, 1};
+static const casadi_int planar2_rigid_observer_step_sp_in5[3] = {1, 1, 1};
+static const casadi_int planar2_rigid_observer_step_sp_out0[3] = {12, 1, 1};
+static const casadi_int planar2_rigid_observer_step_sp_out1[3] = {2, 1, 1};
+
+int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_rigid_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_rigid_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_rigid_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = x3[0] * x4[0];
+  w[1] = -w[0];
+  w[2] = exp(w[1]);
+  w[2] = w[2] * x2[0];
+  w[3] = (casadi_real)(1e-06 < w[0]);
+  w[1] = expm1(w[1]);
+  w[4] = fmax(w[0], 1e-06);
+  w[1] = w[1] / w[4];
+  w[1] = -w[1];
+  w[1] = (w[3] != 0.0 ? w[1] : 0.0);
+  w[3] = (casadi_real)(!w[3]);
+  w[4] = w[0] / 2.0;
+  w[4] = 1.0 - w[4];
+  w[0] = w[0] * w[0];
+  w[0] = w[0] / 6.0;
+  w[0] = w[4] + w[0];
+  w[0] = (w[3] != 0.0 ? w[0] : 0.0);
+  w[0] = w[1] + w[0];
+  w[1] = 0.16666666666666666 * x0[2];
+  w[3] = 0.04000000000000001 * x5[0];
+  w[3] = 0.02 + w[3];
+  w[4] = x0[2] + x0[3];
+  w[5] = w[3] * w[4];
+  w[6] = 0.2 * x5[0];
+  w[7] = cos(x0[1]);
+  w[8] = (-0.5) * w[7];
+  w[9] = w[8] * x0[2];
+  w[10] = w[6] * w[9];
+  w[5] = w[5] - w[10];
+  w[10] = sin(x0[1]);
+  w[11] = (-0.5) * w[10];
+  w[12] = w[11] * x0[2];
+  w[13] = x5[0] * w[12];
+  w[14] = w[11] * w[13];
+  w[14] = w[5] + w[14];
+  w[15] = w[6] * w[4];
+  w[16] = x5[0] * w[9];
+  w[15] = w[15] - w[16];
+  w[16] = w[8] * w[15];
+  w[14] = w[14] - w[16];
+  w[1] = w[1] + w[14];
+  w[14] = w[1] - x2[2];
+  w[16] = x4[0] / 2.0;
+  w[17] = w[10] * x0[3];
+  w[18] = (-0.5) * w[17];
+  w[19] = x0[2] * w[18];
+  w[20] = w[6] * w[19];
+  w[21] = w[7] * x0[3];
+  w[22] = (-0.5) * w[21];
+  w[23] = w[13] * w[22];
+  w[24] = x0[2] * w[22];
+  w[25] = x5[0] * w[24];
+  w[26] = w[11] * w[25];
+  w[23] = w[23] + w[26];
+  w[23] = w[20] + w[23];
+  w[26] = x5[0] * w[19];
+  w[27] = w[8] * w[26];
+  w[28] = w[15] * w[18];
+  w[27] = w[27] - w[28];
+  w[23] = w[23] - w[27];
+  w[27] = cos(x0[0]);
+  w[28] = 4.905 * w[27];
+  w[29] = 9.81 * w[27];
+  w[30] = w[7] * w[29];
+  w[31] = sin(x0[0]);
+  w[32] = 9.81 * w[31];
+  w[33] = w[10] * w[32];
+  w[34] = w[30] - w[33];
+  w[35] = w[12] * x0[3];
+  w[34] = w[34] + w[35];
+  w[36] = w[6] * w[34];
+  w[37] = w[9] * w[13];
+  w[38] = w[12] * w[15];
+  w[37] = w[37] + w[38];
+  w[36] = w[36] - w[37];
+  w[38] = w[7] * w[32];
+  w[39] = w[10] * w[29];
+  w[38] = w[38] + w[39];
+  w[39] = w[9] * x0[3];
+  w[38] = w[38] - w[39];
+  w[38] = x5[0] * w[38];
+  w[40] = w[4] * w[15];
+  w[38] = w[38] - w[40];
+  w[41] = w[11] * w[38];
+  w[41] = w[36] - w[41];
+  w[34] = x5[0] * w[34];
+  w[42] = w[4] * w[13];
+  w[34] = w[34] - w[42];
+  w[43] = w[8] * w[34];
+  w[41] = w[41] - w[43];
+  w[28] = w[28] + w[41];
+  w[41] = 0.1 * x0[2];
+  w[28] = w[28] + w[41];
+  w[23] = w[23] - w[28];
+  w[28] = x2[4] + w[23];
+  w[28] = w[16] * w[28];
+  w[43] = x4[0] * x1[0];
+  w[28] = w[28] + w[43];
+  w[43] = x4[0] * x4[0];
+  w[43] = w[43] / 12.0;
+  w[44] = x2[8] * x1[0];
+  w[45] = x2[10] * x1[1];
+  w[44] = w[44] + w[45];
+  w[44] = x2[6] + w[44];
+  w[45] = x0[3] * w[21];
+  w[46] = 0.1 * x0[3];
+  w[37] = w[37] - w[46];
+  w[39] = x5[0] * w[39];
+  w[39] = w[40] + w[39];
+  w[39] = w[11] * w[39];
+  w[39] = w[39] - w[46];
+  w[40] = w[6] * w[6];
+  w[40] = w[40] / w[3];
+  w[40] = x5[0] - w[40];
+  w[47] = w[40] * w[35];
+  w[42] = w[47] - w[42];
+  w[47] = w[37] / w[3];
+  w[47] = w[6] * w[47];
+  w[42] = w[42] + w[47];
+  w[42] = w[8] * w[42];
+  w[39] = w[39] - w[42];
+  w[39] = w[41] + w[39];
+  w[41] = w[10] * w[40];
+  w[41] = w[41] * w[8];
+  w[42] = w[7] * x5[0];
+  w[42] = w[42] * w[11];
+  w[41] = w[41] - w[42];
+  w[41] = w[41] * w[32];
+  w[42] = w[10] * x5[0];
+  w[42] = w[42] * w[11];
+  w[47] = w[7] * w[40];
+  w[47] = w[47] * w[8];
+  w[42] = w[42] + w[47];
+  w[42] = 0.5 - w[42];
+  w[42] = w[42] * w[29];
+  w[41] = w[41] + w[42];
+  w[39] = w[39] + w[41];
+  w[41] = w[3] * w[3];
+  w[41] = w[41] / w[3];
+  w[41] = w[3] - w[41];
+  w[42] = w[11] * x5[0];
+  w[42] = w[42] * w[11];
+  w[41] = w[41] + w[42];
+  w[40] = w[8] * w[40];
+  w[40] = w[40] * w[8];
+  w[40] = w[41] + w[40];
+  w[40] = 0.16666666666666666 + w[40];
+  w[39] = w[39] / w[40];
+  w[41] = w[8] * w[39];
+  w[33] = w[33] - w[41];
+  w[30] = w[30] - w[33];
+  w[30] = w[30] + w[35];
+  w[30] = w[6] * w[30];
+  w[33] = w[3] * w[39];
+  w[30] = w[30] - w[33];
+  w[30] = w[37] - w[30];
+  w[30] = w[30] / w[3];
+  w[33] = w[10] * w[30];
+  w[33] = w[45] + w[33];
+  w[33] = (-0.5) * w[33];
+  w[35] = x0[2] * w[33];
+  w[37] = w[18] * w[39];
+  w[35] = w[35] - w[37];
+  w[37] = w[6] * w[35];
+  w[42] = w[11] * w[39];
+  w[24] = w[24] - w[42];
+  w[42] = x5[0] * w[24];
+  w[45] = w[22] * w[42];
+  w[47] = w[7] * w[30];
+  w[48] = x0[3] * w[17];
+  w[47] = w[47] - w[48];
+  w[47] = (-0.5) * w[47];
+  w[48] = w[13] * w[47];
+  w[45] = w[45] + w[48];
+  w[25] = w[25] * w[22];
+  w[47] = x0[2] * w[47];
+  w[48] = w[22] * w[39];
+  w[47] = w[47] - w[48];
+  w[47] = x5[0] * w[47];
+  w[47] = w[11] * w[47];
+  w[25] = w[25] + w[47];
+  w[25] = w[45] + w[25];
+  w[25] = w[37] + w[25];
+  w[35] = x5[0] * w[35];
+  w[35] = w[8] * w[35];
+  w[26] = w[26] * w[18];
+  w[26] = w[35] - w[26];
+  w[35] = w[30] - w[39];
+  w[45] = w[6] * w[35];
+  w[19] = w[41] + w[19];
+  w[41] = x5[0] * w[19];
+  w[41] = w[45] + w[41];
+  w[45] = w[18] * w[41];
+  w[33] = w[15] * w[33];
+  w[33] = w[45] + w[33];
+  w[26] = w[26] - w[33];
+  w[25] = w[25] - w[26];
+  w[26] = x0[3] * w[24];
+  w[33] = w[12] * w[30];
+  w[26] = w[26] + w[33];
+  w[33] = w[29] * w[17];
+  w[31] = w[31] * x0[2];
+  w[45] = 9.81 * w[31];
+  w[47] = w[7] * w[45];
+  w[33] = w[33] + w[47];
+  w[47] = w[32] * w[21];
+  w[27] = w[27] * x0[2];
+  w[27] = 9.81 * w[27];
+  w[48] = w[10] * w[27];
+  w[47] = w[47] + w[48];
+  w[33] = w[33] + w[47];
+  w[26] = w[26] - w[33];
+  w[33] = w[6] * w[26];
+  w[47] = w[9] * w[42];
+  w[48] = w[13] * w[19];
+  w[47] = w[47] - w[48];
+  w[24] = w[15] * w[24];
+  w[48] = w[12] * w[41];
+  w[24] = w[24] + w[48];
+  w[24] = w[47] + w[24];
+  w[24] = w[33] - w[24];
+  w[33] = w[38] * w[22];
+  w[27] = w[7] * w[27];
+  w[17] = w[32] * w[17];
+  w[17] = w[27] - w[17];
+  w[21] = w[29] * w[21];
+  w[27] = w[10] * w[45];
+  w[21] = w[21] - w[27];
+  w[17] = w[17] + w[21];
+  w[21] = w[9] * w[30];
+  w[19] = x0[3] * w[19];
+  w[19] = w[21] - w[19];
+  w[17] = w[17] - w[19];
+  w[17] = x5[0] * w[17];
+  w[19] = w[15] * w[35];
+  w[21] = w[4] * w[41];
+  w[19] = w[19] + w[21];
+  w[17] = w[17] - w[19];
+  w[17] = w[11] * w[17];
+  w[17] = w[33] + w[17];
+  w[17] = w[24] - w[17];
+  w[19] = x5[0] * w[26];
+  w[21] = w[13] * w[35];
+  w[26] = w[4] * w[42];
+  w[21] = w[21] + w[26];
+  w[19] = w[19] - w[21];
+  w[19] = w[8] * w[19];
+  w[21] = w[34] * w[18];
+  w[19] = w[19] - w[21];
+  w[17] = w[17] - w[19];
+  w[19] = 4.905 * w[31];
+  w[17] = w[17] - w[19];
+  w[19] = 0.1 * w[39];
+  w[17] = w[17] - w[19];
+  w[17] = w[25] - w[17];
+  w[19] = w[44] - w[17];
+  w[21] = w[18] / w[40];
+  w[25] = w[3] / w[40];
+  w[26] = w[8] / w[40];
+  w[27] = w[6] * w[26];
+  w[25] = w[25] - w[27];
+  w[25] = w[25] / w[3];
+  w[27] = w[10] * w[25];
+  w[27] = (-0.5) * w[27];
+  w[29] = x0[2] * w[27];
+  w[21] = w[21] - w[29];
+  w[29] = w[6] * w[21];
+  w[31] = w[11] / w[40];
+  w[32] = x5[0] * w[31];
+  w[33] = w[22] * w[32];
+  w[34] = w[7] * w[25];
+  w[34] = (-0.5) * w[34];
+  w[35] = w[13] * w[34];
+  w[33] = w[33] - w[35];
+  w[35] = w[22] / w[40];
+  w[34] = x0[2] * w[34];
+  w[34] = w[35] - w[34];
+  w[34] = x5[0] * w[34];
+  w[34] = w[11] * w[34];
+  w[33] = w[33] + w[34];
+  w[33] = w[29] + w[33];
+  w[21] = x5[0] * w[21];
+  w[21] = w[8] * w[21];
+  w[34] = 1.0 / w[40];
+  w[34] = w[34] - w[25];
+  w[35] = w[6] * w[34];
+  w[38] = x5[0] * w[26];
+  w[35] = w[35] - w[38];
+  w[38] = w[18] * w[35];
+  w[27] = w[15] * w[27];
+  w[27] = w[38] - w[27];
+  w[21] = w[21] - w[27];
+  w[21] = w[33] - w[21];
+  w[27] = x0[3] * w[31];
+  w[33] = w[12] * w[25];
+  w[27] = w[27] - w[33];
+  w[33] = w[6] * w[27];
+  w[38] = w[13] * w[26];
+  w[39] = w[9] * w[32];
+  w[38] = w[38] + w[39];
+  w[31] = w[15] * w[31];
+  w[39] = w[12] * w[35];
+  w[31] = w[31] + w[39];
+  w[31] = w[38] + w[31];
+  w[31] = w[33] - w[31];
+  w[26] = x0[3] * w[26];
+  w[33] = w[9] * w[25];
+  w[26] = w[26] - w[33];
+  w[26] = x5[0] * w[26];
+  w[33] = w[15] * w[34];
+  w[35] = w[4] * w[35];
+  w[33] = w[33] + w[35];
+  w[26] = w[26] + w[33];
+  w[26] = w[11] * w[26];
+  w[26] = w[31] + w[26];
+  w[27] = x5[0] * w[27];
+  w[33] = w[13] * w[34];
+  w[32] = w[4] * w[32];
+  w[32] = w[33] + w[32];
+  w[27] = w[27] - w[32];
+  w[27] = w[8] * w[27];
+  w[26] = w[26] - w[27];
+  w[27] = 0.1 / w[40];
+  w[26] = w[26] + w[27];
+  w[21] = w[21] - w[26];
+  w[26] = w[21] * x1[0];
+  w[27] = w[6] / w[3];
+  w[27] = w[8] * w[27];
+  w[27] = 1.0 - w[27];
+  w[27] = w[27] / w[40];
+  w[32] = w[8] * w[27];
+  w[33] = w[6] * w[32];
+  w[34] = w[3] * w[27];
+  w[33] = w[33] - w[34];
+  w[33] = 1.0 - w[33];
+  w[3] = w[33] / w[3];
+  w[10] = w[10] * w[3];
+  w[10] = (-0.5) * w[10];
+  w[33] = x0[2] * w[10];
+  w[34] = w[18] * w[27];
+  w[33] = w[33] - w[34];
+  w[34] = w[6] * w[33];
+  w[7] = w[7] * w[3];
+  w[7] = (-0.5) * w[7];
+  w[35] = w[13] * w[7];
+  w[38] = w[11] * w[27];
+  w[39] = x5[0] * w[38];
+  w[40] = w[22] * w[39];
+  w[35] = w[35] - w[40];
+  w[7] = x0[2] * w[7];
+  w[22] = w[22] * w[27];
+  w[7] = w[7] - w[22];
+  w[7] = x5[0] * w[7];
+  w[7] = w[11] * w[7];
+  w[7] = w[35] + w[7];
+  w[7] = w[34] + w[7];
+  w[22] = x5[0] * w[33];
+  w[22] = w[8] * w[22];
+  w[33] = w[3] - w[27];
+  w[35] = w[6] * w[33];
+  w[40] = x5[0] * w[32];
+  w[35] = w[35] + w[40];
+  w[18] = w[18] * w[35];
+  w[10] = w[15] * w[10];
+  w[10] = w[18] + w[10];
+  w[10] = w[22] - w[10];
+  w[7] = w[7] - w[10];
+  w[10] = w[12] * w[3];
+  w[18] = x0[3] * w[38];
+  w[10] = w[10] - w[18];
+  w[6] = w[6] * w[10];
+  w[12] = w[12] * w[35];
+  w[18] = w[15] * w[38];
+  w[12] = w[12] - w[18];
+  w[18] = w[13] * w[32];
+  w[22] = w[9] * w[39];
+  w[18] = w[18] + w[22];
+  w[12] = w[12] - w[18];
+  w[6] = w[6] - w[12];
+  w[9] = w[9] * w[3];
+  w[12] = x0[3] * w[32];
+  w[9] = w[9] - w[12];
+  w[9] = x5[0] * w[9];
+  w[12] = w[15] * w[33];
+  w[15] = w[4] * w[35];
+  w[12] = w[12] + w[15];
+  w[9] = w[9] + w[12];
+  w[9] = w[11] * w[9];
+  w[9] = w[6] + w[9];
+  w[10] = x5[0] * w[10];
+  w[11] = w[13] * w[33];
+  w[4] = w[4] * w[39];
+  w[4] = w[11] - w[4];
+  w[4] = w[10] - w[4];
+  w[4] = w[8] * w[4];
+  w[4] = w[9] - w[4];
+  w[8] = 0.1 * w[27];
+  w[4] = w[4] - w[8];
+  w[4] = w[7] - w[4];
+  w[7] = w[4] * x1[1];
+  w[7] = w[26] + w[7];
+  w[7] = w[19] - w[7];
+  w[7] = w[43] * w[7];
+  w[7] = w[28] + w[7];
+  w[7] = w[14] - w[7];
+  w[0] = w[0] * w[7];
+  w[0] = w[2] + w[0];
+  if (r0) r0[0] = w[0];
+  w[2] = x3[1] * x4[0];
+  w[7] = -w[2];
+  w[8] = exp(w[7]);
+  w[8] = w[8] * x2[1];
+  w[9] = (casadi_real)(1e-06 < w[2]);
+  w[7] = expm1(w[7]);
+  w[10] = fmax(w[2], 1e-06);
+  w[7] = w[7] / w[10];
+  w[7] = -w[7];
+  w[7] = (w[9] != 0.0 ? w[7] : 0.0);
+  w[9] = (casadi_real)(!w[9]);
+  w[10] = w[2] / 2.0;
+  w[10] = 1.0 - w[10];
+  w[2] = w[2] * w[2];
+  w[2] = w[2] / 6.0;
+  w[2] = w[10] + w[2];
+  w[2] = (w[9] != 0.0 ? w[2] : 0.0);
+  w[2] = w[7] + w[2];
+  w[7] = w[5] - x2[3];
+  w[9] = w[36] + w[46];
+  w[9] = w[20] - w[9];
+  w[10] = x2[5] + w[9];
+  w[10] = w[16] * w[10];
+  w[11] = x4[0] * x1[1];
+  w[10] = w[10] + w[11];
+  w[11] = x2[9] * x1[0];
+  w[12] = x2[11] * x1[1];
+  w[11] = w[11] + w[12];
+  w[11] = x2[7] + w[11];
+  w[12] = 0.1 * w[30];
+  w[12] = w[24] + w[12];
+  w[12] = w[37] - w[12];
+  w[11] = w[11] - w[12];
+  w[13] = 0.1 * w[25];
+  w[13] = w[31] - w[13];
+  w[13] = w[29] - w[13];
+  w[14] = w[13] * x1[0];
+  w[3] = 0.1 * w[3];
+  w[3] = w[6] + w[3];
+  w[3] = w[34] - w[3];
+  w[6] = w[3] * x1[1];
+  w[6] = w[14] + w[6];
+  w[6] = w[11] - w[6];
+  w[6] = w[43] * w[6];
+  w[6] = w[10] + w[6];
+  w[6] = w[7] - w[6];
+  w[2] = w[2] * w[6];
+  w[2] = w[8] + w[2];
+  if (r0) r0[1] = w[2];
+  if (r0) r0[2] = w[1];
+  if (r0) r0[3] = w[5];
+  if (r0) r0[4] = w[23];
+  if (r0) r0[5] = w[9];
+  if (r0) r0[6] = w[17];
+  if (r0) r0[7] = w[12];
+  if (r0) r0[8] = w[21];
+  if (r0) r0[9] = w[13];
+  if (r0) r0[10] = w[4];
+  if (r0) r0[11] = w[3];
+  w[0] = x3[0] * w[0];
+  if (r1) r1[0] = w[0];
+  w[0] = x3[1] * w[2];
+  if (r1) r1[1] = w[0];
+  return 0;
+}
+
+int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]) {
+  const casadi_real* arg[6];
+  casadi_real* res[2];
+  int i;
+  if (!work || !x || !u || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(u, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(p_hat, 12)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(L, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dt, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = u;
+  arg[2] = p_hat;
+  arg[3] = L;
+  arg[4] = dt;
+  arg[5] = p;
+  res[0] = work + 49;
+  res[1] = work + 61;
+  planar2_rigid_observer_step(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 49, 12)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  if (!planar2_rigid_all_finite(work + 61, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 12; ++i) p_hat_next[i] = work[49 + i];
+  for (i = 0; i < 2; ++i) tau_ext_hat[i] = work[61 + i];
+  return PLANAR2_RIGID_OK;
+}
+
+int planar2_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 49;
+  return 0;
+}
+
+casadi_int planar2_rigid_observer_step_n_in(void) { return 6; }
+
+casadi_int planar2_rigid_observer_step_n_out(void) { return 2; }
+
+const char* planar2_rigid_observer_step_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "p_hat";
+    case 3: return "L";
+    case 4: return "dt";
+    case 5: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_rigid_observer_step_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "p_hat_next";
+    case 1: return "tau_ext_hat";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_observer_step_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_observer_step_sp_in0;
+    case 1: return planar2_rigid_observer_step_sp_in1;
+    case 2: return planar2_rigid_observer_step_sp_in2;
+    case 3: return planar2_rigid_observer_step_sp_in3;
+    case 4: return planar2_rigid_observer_step_sp_in4;
+    case 5: return planar2_rigid_observer_step_sp_in5;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_observer_step_sp_out0;
+    case 1: return planar2_rigid_observer_step_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_rigid_observer_step */
+
+/* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
+static const casadi_int planar2_rigid_dynamics_load_sp_in0[3] = {4, 1, 1};
+static const casadi_int planar2_rigid_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const casadi_int planar2_rigid_dynamics_load_sp_out0[3] = {4, 1, 1};
+
+int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_rigid_zeros;
+  casadi_real* r0 = res[0];
+  (void)iw; (void)mem;
+  if (r0) r0[0] = x0[2];
+  if (r0) r0[1] = x0[3];
+  w[0] = 0.1 * x0[2];
+  w[0] = x1[0] - w[0];
+  w[1] = 0.1 * x0[3];
+  w[1] = x1[1] - w[1];
+  w[2] = sin(x0[1]);
+  w[3] = (-0.5) * w[2];
+  w[4] = x0[2] + x0[3];
+  w[5] = 0.2 * x3[0];
+  w[6] = w[5] * w[4];
+  w[7] = cos(x0[1]);
+  w[8] = (-0.5) * w[7];
+  w[9] = w[8] * x0[2];
+  w[10] = x3[0] * w[9];
+  w[6] = w[6] - w[10];
+  w[10] = w[4] * w[6];
+  w[11] = w[9] * x0[3];
+  w[11] = x3[0] * w[11];
+  w[10] = w[10] + w[11];
+  w[10] = w[3] * w[10];
+  w[10] = w[1] + w[10];
+  w[11] = w[5] * w[5];
+  w[12] = 0.04000000000000001 * x3[0];
+  w[12] = 0.02 + w[12];
+  w[11] = w[11] / w[12];
+  w[11] = x3[0] - w[11];
+  w[13] = w[3] * x0[2];
+  w[14] = w[13] * x0[3];
+  w[15] = w[11] * w[14];
+  w[16] = x3[0] * w[13];
+  w[4] = w[4] * w[16];
+  w[4] = w[15] - w[4];
+  w[9] = w[9] * w[16];
+  w[6] = w[13] * w[6];
+  w[6] = w[9] + w[6];
+  w[1] = w[1] + w[6];
+  w[6] = w[1] / w[12];
+  w[6] = w[5] * w[6];
+  w[4] = w[4] + w[6];
+  w[4] = w[8] * w[4];
+  w[4] = w[10] - w[4];
+  w[0] = w[0] - w[4];
+  w[4] = w[2] * w[11];
+  w[4] = w[4] * w[8];
+  w[6] = w[7] * x3[0];
+  w[6] = w[6] * w[3];
+  w[4] = w[4] - w[6];
+  w[6] = sin(x0[0]);
+  w[6] = 9.81 * w[6];
+  w[4] = w[4] * w[6];
+  w[9] = w[2] * x3[0];
+  w[9] = w[9] * w[3];
+  w[10] = w[7] * w[11];
+  w[10] = w[10] * w[8];
+  w[9] = w[9] + w[10];
+  w[9] = 0.5 - w[9];
+  w[10] = cos(x0[0]);
+  w[10] = 9.81 * w[10];
+  w[9] = w[9] * w[10];
+  w[4] = w[4] + w[9];
+  w[0] = w[0] - w[4];
+  w[4] = w[12] * w[12];
+  w[4] = w[4] / w[12];
+  w[4] = w[12] - w[4];
+  w[9] = w[3] * x3[0];
+  w[3] = w[9] * w[3];
+  w[4] = w[4] + w[3];
+  w[9] = w[8] * w[11];
+  w[9] = w[9] * w[8];
+  w[4] = w[4] + w[9];
+  w[4] = 0.16666666666666666 + w[4];
+  w[0] = w[0] / w[4];
+  w[4] = w[8] * w[5];
+  w[4] = w[12] - w[4];
+  w[3] = w[4] + w[3];
+  w[9] = w[8] * x3[0];
+  w[9] = w[5] - w[9];
+  w[9] = w[9] * w[8];
+  w[3] = w[3] - w[9];
+  w[3] = 0.16666666666666666 + w[3];
+  w[9] = x2[0] / w[3];
+  w[4] = w[4] / w[3];
+  w[11] = w[4] * x2[0];
+  w[11] = x2[1] - w[11];
+  w[13] = w[4] * w[4];
+  w[3] = w[13] * w[3];
+  w[3] = w[12] - w[3];
+  w[3] = w[11] / w[3];
+  w[4] = w[4] * w[3];
+  w[4] = w[9] - w[4];
+  w[4] = w[0] + w[4];
+  if (r0) r0[2] = w[4];
+  w[4] = w[12] * w[0];
+  w[7] = w[7] * w[10];
+  w[0] = w[8] * w[0];
+  w[2] = w[2] * w[6];
+  w[0] = w[0] + w[2];
+  w[0] = w[7] - w[0];
+  w[0] = w[0] + w[14];
+  w[0] = w[5] * w[0];
+  w[0] = w[4] + w[0];
+  w[0] = w[1] - w[0];
+  w[0] = w[0] / w[12];
+  w[0] = w[0] + w[3];
+  if (r0) r0[3] = w[0];
+  return 0;
+}
+
+int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]) {
+  const casadi_real* arg[4];
+  casadi_real* res[1];
+  int i;
+  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(u, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(tau_ext, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = u;
+  arg[2] = tau_ext;
+  arg[3] = p;
+  res[0] = work + 17;
+  planar2_rigid_dynamics_load(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 17, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) dx[i] = work[17 + i];
+  return PLANAR2_RIGID_OK;
+}
+
+int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 17;
+  return 0;
+}
+
+casadi_int planar2_rigid_dynamics_load_n_in(void) { return 4; }
+
+casadi_int planar2_rigid_dynamics_load_n_out(void) { return 1; }
+
+const char* planar2_rigid_dynamics_load_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "u";
+    case 2: return "tau_ext";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+const char* planar2_rigid_dynamics_load_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "dx";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_dynamics_load_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_dynamics_load_sp_in0;
+    case 1: return planar2_rigid_dynamics_load_sp_in1;
+    case 2: return planar2_rigid_dynamics_load_sp_in2;
+    case 3: return planar2_rigid_dynamics_load_sp_in3;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_dynamics_load_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_dynamics_load_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_rigid_dynamics_load */

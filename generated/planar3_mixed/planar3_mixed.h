@@ -60,6 +60,7 @@ extern "C" {
 #define PLANAR3_MIXED_NZ 14
 #define PLANAR3_MIXED_NXI 4
 #define PLANAR3_MIXED_NW 4
+#define PLANAR3_MIXED_NOBSERVER 12
 #define PLANAR3_MIXED_X_Q 0
 #define PLANAR3_MIXED_X_DQ 3
 #define PLANAR3_MIXED_X_THETA 6
@@ -86,6 +87,10 @@ extern "C" {
 #define PLANAR3_MIXED_W_TAU 0
 #define PLANAR3_MIXED_W_DDTAU_R 2
 #define PLANAR3_MIXED_W_U_K 3
+#define PLANAR3_MIXED_OBSERVER_E 0
+#define PLANAR3_MIXED_OBSERVER_P 3
+#define PLANAR3_MIXED_OBSERVER_BETA 6
+#define PLANAR3_MIXED_OBSERVER_DBETA 9
 #define PLANAR3_MIXED_SZ_WORK_MAX 154
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
@@ -386,6 +391,75 @@ const char* planar3_mixed_jacobian_name_in(casadi_int i);
 const char* planar3_mixed_jacobian_name_out(casadi_int i);
 const casadi_int* planar3_mixed_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
+ * inputs: x[14]
+ * outputs: p_hat[12]
+ * operations: 651
+ * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_W = 75 reals (600 bytes, ABI), PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 87 reals (696 bytes, flat)
+ * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1344 bytes for the flat call, excluding libm
+ */
+#define PLANAR3_MIXED_OBSERVER_INIT_SZ_ARG 1
+#define PLANAR3_MIXED_OBSERVER_INIT_SZ_RES 1
+#define PLANAR3_MIXED_OBSERVER_INIT_SZ_IW 0
+#define PLANAR3_MIXED_OBSERVER_INIT_SZ_W 75
+#define PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK 87
+#define PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND 1344
+int planar3_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar3_mixed_observer_init_flat(const casadi_real x[14], casadi_real p_hat[12], casadi_real work[PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK]);
+int planar3_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar3_mixed_observer_init_n_in(void);
+casadi_int planar3_mixed_observer_init_n_out(void);
+const char* planar3_mixed_observer_init_name_in(casadi_int i);
+const char* planar3_mixed_observer_init_name_out(casadi_int i);
+const casadi_int* planar3_mixed_observer_init_sparsity_in(casadi_int i);
+const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[14], p_hat[12], L[3], dt[1]
+ * outputs: p_hat_next[12], tau_ext_hat[3]
+ * operations: 761
+ * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_W = 90 reals (720 bytes, ABI), PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 105 reals (840 bytes, flat)
+ * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ */
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_ARG 4
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_RES 2
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_IW 0
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_W 90
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK 105
+#define PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND 1848
+int planar3_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar3_mixed_observer_step_flat(const casadi_real x[14], const casadi_real p_hat[12], const casadi_real L[3], const casadi_real dt[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[3], casadi_real work[PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK]);
+int planar3_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar3_mixed_observer_step_n_in(void);
+casadi_int planar3_mixed_observer_step_n_out(void);
+const char* planar3_mixed_observer_step_name_in(casadi_int i);
+const char* planar3_mixed_observer_step_name_out(casadi_int i);
+const casadi_int* planar3_mixed_observer_step_sparsity_in(casadi_int i);
+const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[14], u[4], tau_ext[3]
+ * outputs: dx[14]
+ * operations: 280
+ * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_W = 23 reals (184 bytes, ABI), PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 37 reals (296 bytes, flat)
+ * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ */
+#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_ARG 3
+#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_RES 1
+#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_IW 0
+#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_W 23
+#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK 37
+#define PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND 864
+int planar3_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar3_mixed_dynamics_load_flat(const casadi_real x[14], const casadi_real u[4], const casadi_real tau_ext[3], casadi_real dx[14], casadi_real work[PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK]);
+int planar3_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar3_mixed_dynamics_load_n_in(void);
+casadi_int planar3_mixed_dynamics_load_n_out(void);
+const char* planar3_mixed_dynamics_load_name_in(casadi_int i);
+const char* planar3_mixed_dynamics_load_name_out(casadi_int i);
+const casadi_int* planar3_mixed_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* planar3_mixed_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

@@ -58,6 +58,7 @@ extern "C" {
 #define UR5_ELASTIC_NU 6
 #define UR5_ELASTIC_NY 6
 #define UR5_ELASTIC_NZ 24
+#define UR5_ELASTIC_NOBSERVER 24
 #define UR5_ELASTIC_X_Q 0
 #define UR5_ELASTIC_X_DQ 6
 #define UR5_ELASTIC_X_THETA 12
@@ -68,6 +69,10 @@ extern "C" {
 #define UR5_ELASTIC_Z_DQ 6
 #define UR5_ELASTIC_Z_DDQ 12
 #define UR5_ELASTIC_Z_Q3 18
+#define UR5_ELASTIC_OBSERVER_E 0
+#define UR5_ELASTIC_OBSERVER_P 6
+#define UR5_ELASTIC_OBSERVER_BETA 12
+#define UR5_ELASTIC_OBSERVER_DBETA 18
 #define UR5_ELASTIC_SZ_WORK_MAX 596
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
@@ -322,6 +327,75 @@ const char* ur5_elastic_jacobian_name_in(casadi_int i);
 const char* ur5_elastic_jacobian_name_out(casadi_int i);
 const casadi_int* ur5_elastic_jacobian_sparsity_in(casadi_int i);
 const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
+
+/* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
+ * inputs: x[24]
+ * outputs: p_hat[24]
+ * operations: 4104
+ * work: UR5_ELASTIC_OBSERVER_INIT_SZ_W = 360 reals (2880 bytes, ABI), UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 384 reals (3072 bytes, flat)
+ * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4928 bytes for the flat call, excluding libm
+ */
+#define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
+#define UR5_ELASTIC_OBSERVER_INIT_SZ_RES 1
+#define UR5_ELASTIC_OBSERVER_INIT_SZ_IW 0
+#define UR5_ELASTIC_OBSERVER_INIT_SZ_W 360
+#define UR5_ELASTIC_OBSERVER_INIT_SZ_WORK 384
+#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 4928
+int ur5_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24], casadi_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]);
+int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int ur5_elastic_observer_init_n_in(void);
+casadi_int ur5_elastic_observer_init_n_out(void);
+const char* ur5_elastic_observer_init_name_in(casadi_int i);
+const char* ur5_elastic_observer_init_name_out(casadi_int i);
+const casadi_int* ur5_elastic_observer_init_sparsity_in(casadi_int i);
+const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
+
+/* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
+ * inputs: x[24], p_hat[24], L[6], dt[1]
+ * outputs: p_hat_next[24], tau_ext_hat[6]
+ * operations: 4316
+ * work: UR5_ELASTIC_OBSERVER_STEP_SZ_W = 369 reals (2952 bytes, ABI), UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 399 reals (3192 bytes, flat)
+ * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 5592 bytes for the flat call, excluding libm
+ */
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_RES 2
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_IW 0
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_W 369
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 399
+#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 5592
+int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_hat[24], const casadi_real L[6], const casadi_real dt[1], casadi_real p_hat_next[24], casadi_real tau_ext_hat[6], casadi_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]);
+int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int ur5_elastic_observer_step_n_in(void);
+casadi_int ur5_elastic_observer_step_n_out(void);
+const char* ur5_elastic_observer_step_name_in(casadi_int i);
+const char* ur5_elastic_observer_step_name_out(casadi_int i);
+const casadi_int* ur5_elastic_observer_step_sparsity_in(casadi_int i);
+const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i);
+
+/* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
+ * inputs: x[24], u[6], tau_ext[6]
+ * outputs: dx[24]
+ * operations: 1731
+ * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_W = 115 reals (920 bytes, ABI), UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 139 reals (1112 bytes, flat)
+ * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 2208 bytes for the flat call, excluding libm
+ */
+#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
+#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_RES 1
+#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_IW 0
+#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_W 115
+#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK 139
+#define UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 2208
+int ur5_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_elastic_dynamics_load_flat(const casadi_real x[24], const casadi_real u[6], const casadi_real tau_ext[6], casadi_real dx[24], casadi_real work[UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
+int ur5_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int ur5_elastic_dynamics_load_n_in(void);
+casadi_int ur5_elastic_dynamics_load_n_out(void);
+const char* ur5_elastic_dynamics_load_name_in(casadi_int i);
+const char* ur5_elastic_dynamics_load_name_out(casadi_int i);
+const casadi_int* ur5_elastic_dynamics_load_sparsity_in(casadi_int i);
+const casadi_int* ur5_elastic_dynamics_load_sparsity_out(casadi_int i);
 
 #ifdef __cplusplus
 }

@@ -196,6 +196,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         "design_model": spec.drive.design_model,
         **({"transmissions": list(spec.transmissions)} if spec.transmissions else {}),
         **({"modes": model.modes} if model.modes is not None else {}),
+        **({"disturbance": model.disturbance} if model.disturbance is not None else {}),
         **({"control_rate_hz": spec.control_rate, "controller": "sampled"} if model.has("controller_continuous")
            else {"controller": "continuous"} if model.has("controller") else {}),
         "rotors": _rotors(spec),

@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import dataclasses
 
+import casadi as ca
+
 from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..errors import Location, UserError
 from ..spec.robot import Tree
 from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, mixed, rigid, vsa
 from .common import kinematics, leaf_links
+from .disturbance import disturbance_analysis
 from .model import BuiltModel
 from .modes import modal_analysis
+from .observer import observer_functions
 from .sampled import with_sampled_controller
 from .samples import check_finite
 
@@ -40,6 +44,18 @@ def _with_kinematics(model: BuiltModel) -> BuiltModel:
                                frames=tuple(spec.robot.links[i].name for i in leaf_links(spec)))
 
 
+def _with_observer(model: BuiltModel) -> BuiltModel:
+    """observer_init, observer_step and dynamics_load from the family's link force (`families.observer`)."""
+    if model.link_force is None:
+        return model
+    rd, force = rigid_dynamics(model.spec), model.link_force
+    x, u = ca.SX.sym("x", force.size1_in(0)), ca.SX.sym("u", force.size1_in(1))
+    functions, layout = observer_functions(rd, x, u, force(x, u, *([rd.p] if rd.p.numel() else [])),
+                                           model.function("dynamics"))
+    return dataclasses.replace(model, functions=model.functions + tuple(functions),
+                               layout=model.layout + (("observer", layout),))
+
+
 def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
@@ -59,7 +75,8 @@ def build_model(spec: ModelSpec) -> BuiltModel:
                         Location(spec.path or spec.source),
                         "Reduce the number of joints, or simplify the expressions (shorter formulas, fewer "
                         "runtime parameters).")
+    model = _with_observer(model)
     if spec.control_rate is not None and model.has("controller"):
         model = with_sampled_controller(model, spec.control_rate)
     check_finite(model)
-    return dataclasses.replace(model, modes=modal_analysis(spec))
+    return dataclasses.replace(model, modes=modal_analysis(spec), disturbance=disturbance_analysis(model))

@@ -29,6 +29,7 @@ from ..spec.schema import ModelSpec
 from . import complete
 from .common import cross_check, time_derivative, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
+from .observer import link_force
 
 DET_RELATIVE_MIN = 1e-12
 
@@ -133,25 +134,6 @@ def _tracking(spec: ModelSpec, psi, r_q: int):
     return jet, sigma_jet, list(zip(jet_names, jet)) + list(zip(sigma_names, sigma_jet)), ca.vertcat(v_q, v_s)
 
 
-def _observer(rd: RigidDynamics, x, q, dq, link_torque):
-    """The generalized-momentum observer (seed 000): p = M q̇, τ̂_ext = L (p − p̂), one forward-Euler
-    step of p̂̇ = −T + Cᵀq̇ − g − D q̇ + τ̂_ext. Returns the τ_ext symbol and the two functions."""
-    n = q.numel()
-    p_hat, gain, dt, tau_ext = ca.SX.sym("p_hat", n), ca.SX.sym("L", n), ca.SX.sym("dt"), ca.SX.sym("tau_ext", n)
-    momentum = rd.mass_times(q, dq)
-    residual_ext = gain * (momentum - p_hat)  # τ̂_ext = L (M q̇ − p̂)
-    # ṗ = −T + Cᵀq̇ − g − D q̇ = −T − N + (C + Cᵀ) q̇, with N = C q̇ + D q̇ + g (tree or formulas alike)
-    coriolis = rd.coriolis(q, dq)
-    momentum_rate = -link_torque - rd.bias(q, dq) + (coriolis + coriolis.T) @ dq
-    return tau_ext, [
-        make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", momentum)], "p_hat = M(q) dq"),
-        make_function("observer_step", with_p(rd, [("x", x), ("p_hat", p_hat), ("L", gain), ("dt", dt)]),
-                      [("p_hat_next", p_hat + dt * (momentum_rate + residual_ext)), ("tau_ext_hat", residual_ext)],
-                      "momentum observer: tau_ext_hat = L (M dq - p_hat), p_hat += dt (-T + C^T dq - g - D dq "
-                      "+ tau_ext_hat); tau_ext_hat -> tau_ext as L/(s + L)"),
-    ]
-
-
 def build(spec: ModelSpec) -> BuiltModel:
     model = _reduced(spec)
     if spec.drive.coupling == "complete":
@@ -224,16 +206,12 @@ def _reduced(spec: ModelSpec) -> BuiltModel:
     jet, sigma_jet, jet_inputs, v_tracking = _tracking(spec, lin.psi, r_q)
     decoupling = ca.vertcat(rd.inverse_mass_times(q, -c_t), q_sigma)  # Ψ and α are the engine's own
     cross_check(rd, x, [("decoupling", decoupling, lin.decoupling)], points)
-    tau_ext, observer = _observer(rd, x, q, dq, link_torque)
     functions = [
         make_function("dynamics", with_p(rd, [("x", x), ("u", u)]), [("dx", f + g @ u)],
                       "dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, "
                       "B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, "
                       "s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, "
                       "theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2"),
-        make_function("dynamics_load", with_p(rd, [("x", x), ("u", u), ("tau_ext", tau_ext)]),
-                      [("dx", ca.vertcat(dq, rd.forward(q, dq, tau_ext - link_torque), (f + g @ u)[2 * n:]))],
-                      "dynamics with an external joint torque tau_ext on the links: M ddq + N + T = tau_ext"),
         make_function("stiffness", with_p(rd, [("x", x)]), [("sigma", sigma)], "sigma = f(s) g'(q - p) per joint"),
         make_function("psi", with_p(rd, [("x", x)]), [("z", lin.psi)],
                       "z = Psi(x) = [q; dq; ddq" + ("; q3" if r_q == 4 else "") + "; sigma; dsigma]"),
@@ -246,7 +224,6 @@ def _reduced(spec: ModelSpec) -> BuiltModel:
                       "u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]", regular),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("u", linearizing(v_tracking))],
                       "u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))", regular),
-        *observer,
     ]
     notes = []
     if lin.full_state:
@@ -259,7 +236,7 @@ def _reduced(spec: ModelSpec) -> BuiltModel:
     layout = (("x", stack(("q", n), ("dq", n), ("p", n), ("dp", n), ("s", n), ("ds", n))),
               ("u", stack(("tau", n), ("tau_k", n))), ("y", stack(("q", n), ("sigma", n))), ("z", stack(*z_blocks)))
     return BuiltModel(spec, layout, tuple(functions), tuple(notes), lin.report,
-                      tuple((c.name, c.degrees) for c in lin.chains))
+                      tuple((c.name, c.degrees) for c in lin.chains), link_force=link_force(rd, x, u, -link_torque))
 
 
 def _inverse_maps(spec, rd, tr, inertia, jet, sigma_jet, jet_inputs):

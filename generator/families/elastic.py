@@ -38,6 +38,7 @@ from . import complete, declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .declared import JointChain
 from .model import BuiltModel, make_function, stack
+from .observer import link_force
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -90,7 +91,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     cross_check(rd, x, [("psi", out.psi, lin.psi), ("alpha", out.alpha, lin.alpha),
                         ("decoupling", out.decoupling, lin.decoupling)], points)
     model = BuiltModel(spec, layout + out.layout, (dynamics,) + out.functions, linearization=lin.report,
-                       chains=tuple((c.name, c.degrees) for c in lin.chains))
+                       chains=tuple((c.name, c.degrees) for c in lin.chains), link_force=link_force(rd, x, tau, spring))
     return complete.with_plant(model, complete.elastic_plant(spec, rigid_dynamics(spec))) \
         if spec.drive.coupling == "complete" else model
 

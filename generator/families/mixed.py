@@ -34,6 +34,7 @@ from ..spec.schema import ModelSpec
 from . import compensator
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
+from .observer import link_force
 
 
 def _selection(n: int, joints: tuple[int, ...]) -> ca.DM:
@@ -136,7 +137,7 @@ def build(spec: ModelSpec) -> BuiltModel:
                       functions, linearization=static + lin.report,
                       chains=tuple((c.name, c.degrees) for c in lin.chains),
                       extension=({"delayed": delayed, "integrators": 2, "rank_after": n + n_v},),
-                      plant=plant)
+                      plant=plant, link_force=link_force(rd, x, u, js.p_r @ tau_r + js.p_n @ spring))
 
 
 def _static_report(spec: ModelSpec, rd: RigidDynamics, js: _Joints, plant: ca.Function, points) -> tuple[str, ...]:

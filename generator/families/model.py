@@ -71,6 +71,8 @@ class BuiltModel:
     plant: ca.Function | None = None  # with an extension: the physical plant dx = f(x, u[, p]) before it (not emitted)
     xi_inputs: tuple[int, ...] = ()  # per compensator state: the plant input it equals (ξ = u_j), or −1
     modes: dict | None = None  # the elastic modes and the recommended control rate (`families.modes`)
+    disturbance: dict | None = None  # where an external joint torque reaches the outputs (`families.disturbance`)
+    link_force: ca.Function | None = None  # F(x, u[, p]) with M q̈ + N = F + τ_ext: the momentum observer's model
 
     def function(self, name: str) -> ca.Function:
         for generated in self.functions:

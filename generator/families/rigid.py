@@ -18,6 +18,7 @@ from . import declared
 from .common import cross_check, with_p
 from .declared import JointChain
 from .model import BuiltModel, GeneratedFunction, make_function, stack
+from .observer import link_force
 
 
 def regressor(rd: RigidDynamics, tau: ca.SX, q, dq, ddq) -> GeneratedFunction | str:
@@ -76,10 +77,10 @@ def build(spec: ModelSpec) -> BuiltModel:
     if spec.outputs:
         out, report = _declared(spec, rd, q, dq, tau)
         return BuiltModel(spec, layout + out.layout, tuple(functions) + out.functions, tuple(notes),
-                          linearization=report, chains=out.chains)
+                          linearization=report, chains=out.chains, link_force=link_force(rd, x, tau, tau))
     # computed torque linearizes y = q with relative degree 2: z = x = [q; dq], q̈ = M⁻¹(τ − N)
     return BuiltModel(spec, layout + (("y", stack(("q", n))),), tuple(functions), tuple(notes),
-                      chains=(("q", (2,) * n),))
+                      chains=(("q", (2,) * n),), link_force=link_force(rd, x, tau, tau))
 
 
 def _declared(spec: ModelSpec, rd: RigidDynamics, q, dq, tau):

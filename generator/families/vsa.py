@@ -35,6 +35,7 @@ from ..spec.schema import ModelSpec
 from . import compensator, complete, declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
+from .observer import link_force
 
 Q_JET = ("q_d", "dq_d", "ddq_d", "q3_d", "q4_d")  # the reference jets the feedforward takes
 K_JET = ("k_d", "dk_d", "ddk_d")
@@ -232,7 +233,8 @@ def _reduced(spec: ModelSpec) -> BuiltModel:
     layout = tuple((key, dict(out.layout).get(key, blocks)) for key, blocks in _layout(n, stiffness_input, direct))
     return BuiltModel(spec, layout, (dynamics,) + out.functions + tuple(compensators),
                       linearization=tuple(report), chains=tuple((c.name, c.degrees) for c in lin.chains),
-                      extension=tuple(s.manifest for s in ext.steps) if direct else (), plant=plant)
+                      extension=tuple(s.manifest for s in ext.steps) if direct else (), plant=plant,
+                      link_force=link_force(rd, x, u, spring))
 
 
 def _joint_functions(spec: ModelSpec, rd: RigidDynamics, model: _Model, direct: bool) -> declared.Declared:

@@ -19,7 +19,7 @@
         runtime_parameters: {m2: 1.8}
       noise: {seed: 0, std: {q: 1.0e-5, dq: 1.0e-4}}   # Gaussian, per measured state block
       load: {start: 2.0, torque: [0.5, -0.3]}         # external joint torque step on the links
-      observer: {gains: 50}    # antagonistic momentum observer, 1/s
+      observer: {gains: 50}    # momentum observer gains L, 1/s (run with the load)
       expect: {position: 1.0e-3, stiffness: 1.0e-3}    # max errors after the transient (rad, relative)
 
 A model with declared outputs (`outputs:`) gives one reference per output block instead of q,
@@ -310,8 +310,6 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
             raise lf["end"].error("the load must end after it starts")
     observer = None
     if "observer" in fields:
-        if family != "antagonistic":
-            raise fields["observer"].error("the momentum observer exists for the antagonistic family only")
         of = fields["observer"].mapping(("gains",), ("gains",))
         observer = _per_joint(of["gains"], n, "observer gains", positive=True)
     expect = ()

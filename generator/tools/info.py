@@ -33,9 +33,26 @@ def describe(model: BuiltModel) -> str:
         lines.extend(f"  {line}" for line in model.linearization)
     if model.modes is not None:
         lines += _modes(model.modes)
+    if model.disturbance is not None:
+        lines += _disturbance(model.disturbance)
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def _disturbance(disturbance: dict) -> list[str]:
+    """Per output block: the components' relative degrees, the load's, and the verdict."""
+    lines = ["external joint torque (load) on the outputs: its relative degree vs the input's"]
+    rows = disturbance["outputs"]
+    for name in dict.fromkeys(r["output"] for r in rows):
+        block = [r for r in rows if r["output"] == name]
+        degrees = ", ".join(f"{r['load_degree'] if r['load_degree'] is not None else 'none'}/{r['relative_degree']}"
+                            for r in block)
+        verdicts = sorted({r["verdict"] for r in block})
+        lines.append(f"  {name}: {degrees} ({'; '.join(verdicts)})")
+    lines.append("  decoupled: the load does not reach y^(r); cancelled with the estimate: it enters y^(r) with u; "
+                 "steady state only: it enters below u (not decouplable, compensable through the feedforward)")
+    return lines
 
 
 def _modes(modes: dict) -> list[str]:

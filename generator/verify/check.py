@@ -34,6 +34,7 @@ from ..families.samples import arguments, evaluate
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
 from .consistency import CONSISTENCY, kinematics
+from .observer import observer
 from .plant import plant
 from .results import CheckResult, measured, relative_error, worst
 from .rounding import float_checks
@@ -177,6 +178,8 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2, extra), samples)
             if model.has(CONTINUOUS):
                 results += sampled(double, model, Sampler(spec, seed + 8, extra), samples)
+            if model.has("observer_step"):
+                results += observer(double, model, Sampler(spec, seed + 9, extra), samples)
             if model.has("plant_dynamics"):
                 results += plant(double, model, Sampler(spec, seed + 7, extra), samples)
             if model.has("jacobian"):

@@ -341,11 +341,7 @@ def compensator(lib: Library, model: BuiltModel, sampler: Sampler, samples: int)
 
 
 def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
-    """Feedback linearization, σ, the zero-dynamics dimension and the momentum observer's model.
-
-    The observer integrates ṗ = −T + Cᵀq̇ − g − D q̇ for p = M q̇ (with Ṁ = C + Cᵀ); with
-    τ̂_ext = 0 its step rate (p̂₊ − p̂)/dt must equal d/dt (M q̇) along the flow.
-    """
+    """Feedback linearization, σ and the zero-dynamics dimension (the observer: `verify.observer`)."""
     spec = model.spec
     n = spec.n
     call = caller(lib, model)
@@ -356,21 +352,11 @@ def antagonistic(lib: Library, model: BuiltModel, sampler: Sampler, samples: int
         rows = [k for k, e in enumerate(model.z_map) if e["output"] == "sigma" and e["order"] == 0]
         return relative_error(call("stiffness", x, p=p)[0], z[rows])
 
-    def momentum() -> float:
-        x, u, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
-        dx = call("dynamics", x, u, p=p)[0]
-        rate = derivative(lambda t: call("observer_init", x + t * dx, p=p)[0])
-        p_hat = call("observer_init", x, p=p)[0]
-        gains, dt = sampler.value("L", n), 1e-3
-        p_next, tau_hat = call("observer_step", x, p_hat, gains, [dt], p=p)
-        return max(relative_error((p_next - p_hat) / dt, rate), float(np.max(np.abs(tau_hat))))
-
     zero_dynamics = 6 * n - len(model.z_map)
     expected = n if spec.antagonistic.viscous else 0
     return feedback_linearization(lib, model, sampler, samples) + [
         measured("stiffness(x) = sigma block of psi", _worst(samples, stiffness), IDENTITY_TOLERANCE),
         measured(f"zero dynamics dimension {zero_dynamics} = expected {expected}", abs(zero_dynamics - expected), 0),
-        measured("observer model: d/dt (M dq) = -T + C^T dq - g - D dq (FD)", _worst(samples, momentum), FD_TOLERANCE),
     ]
 
 

@@ -4,7 +4,8 @@ The controller is the compiled generated C (`controller`; `computed_torque` for 
 called at a fixed rate with zero-order hold, as firmware calls it. For the direct VSA model the
 extension states (k, k̇) are the controller's own and are advanced by the generated
 `compensator_step`; the physical stiffness command τ_k = k is held over the sample interval.
-The antagonistic momentum observer runs as the generated `observer_step`.
+With a load or observer gains in the experiment, the momentum observer runs as the generated
+`observer_init` / `observer_step` on every sample (every family that has it).
 
 The plant is the model's symbolic `dynamics` (built from a possibly mismatched spec: scaled
 masses, other runtime parameter values), integrated by CVODES with tight tolerances between

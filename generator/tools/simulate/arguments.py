@@ -113,7 +113,7 @@ def from_arguments(args, base: Experiment, spec, runtime_parameters: tuple[str, 
     if changes.get("transient", base.transient) >= duration:
         raise _cli_error("--transient", "must be shorter than the duration")
     changes.update(_state_changes(args, base, spec, runtime_parameters))
-    changes.update(_load_changes(args, base, family, n, duration))
+    changes.update(_load_changes(args, base, n, duration))
     return replace(base, **changes)
 
 
@@ -162,7 +162,7 @@ def _state_changes(args, base: Experiment, spec, runtime_parameters: tuple[str, 
     return changes
 
 
-def _load_changes(args, base: Experiment, family: str, n: int, duration: float) -> dict:
+def _load_changes(args, base: Experiment, n: int, duration: float) -> dict:
     """The external load step and the momentum observer's gains."""
     changes: dict = {}
     if args.load is not None or args.load_start is not None or args.load_end is not None:
@@ -178,8 +178,6 @@ def _load_changes(args, base: Experiment, family: str, n: int, duration: float) 
             raise _cli_error("--load-start/--load-end", "the load must start at t >= 0 and end after it starts")
         changes["load"] = Load(start, torque, end)
     if args.observer_gain is not None:
-        if family != "antagonistic":
-            raise _cli_error("--observer-gain", "the momentum observer exists for the antagonistic family only")
         gains = _cli_values("--observer-gain", args.observer_gain, n)
         if min(gains) <= 0:
             raise _cli_error("--observer-gain", "gains must be positive")

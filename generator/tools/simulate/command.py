@@ -60,6 +60,9 @@ def simulate_command(args) -> int:
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = tuple(s.name for s, _ in spec.runtime_parameters)
     experiment = from_arguments(args, base, spec, runtime, ranges)
+    if experiment.observer_gains is not None and not model.has("observer_step"):
+        raise UserError(f"{spec.name} has no momentum observer (a complete design model: its link momentum holds the "
+                        "rotor coupling); leave out the observer gains")
     model = _law(model, experiment.rate, args.continuous, args.rate is not None)
     if len(rates(args)) > 1:
         return sweep(args, model, experiment, rates(args))

@@ -49,7 +49,11 @@ class Controller:
                           if "feedforward" in library.functions else None)
         self.ff_names = [o for o, _, _ in library.functions["feedforward"].outputs] if self.ff_inputs else []
         self.ff_records: dict[str, list] = {}
-        self.observer = self.family == "antagonistic" and "observer_step" in library.functions
+        # the momentum observer runs where the experiment has a load or gives observer gains
+        self.observer = "observer_step" in library.functions and (experiment.load is not None
+                                                                  or experiment.observer_gains is not None)
+        self.observer_held = self.observer and library.functions["observer_step"].inputs[1][0] == "u"
+        self.last_u = None
         self.gains = np.array(experiment.observer_gains or (DEFAULT_OBSERVER_GAIN,) * self.n)
         self.tau_hat = np.zeros((len(t) - 1, self.n)) if self.observer else None
         self.p_hat = None
@@ -80,9 +84,22 @@ class Controller:
             return self.q_guess
         raise KeyError(name)
 
+    def estimate(self, i: int, x_model: np.ndarray) -> None:
+        """τ̂_ext at sample i: the observer starts at the first sample and then takes each next one
+        (with the input held over the interval before it, where its model needs that)."""
+        pc = [self.p] if len(self.p) else []
+        if i == 0:
+            self.p_hat = self.library.call("observer_init", x_model, *pc)[0]
+            return
+        held = [self.last_u] if self.observer_held else []
+        self.p_hat, self.tau_hat[i] = self.library.call("observer_step", x_model, *held, self.p_hat, self.gains,
+                                                        [self.dt], *pc)
+
     def command(self, i: int, measured: np.ndarray) -> np.ndarray:
         """u at sample i from the measured plant state (RuntimeError when a call fails)."""
         n = self.n
+        if self.observer:
+            self.estimate(i, np.concatenate([measured, self.extension[i]]) if self.xi_size else measured)
         if self.law == "computed_torque":
             args = [measured[:n], measured[n:2 * n]] + [self.jet_value(name, i) for name in self.law_inputs[2:]]
         else:
@@ -96,12 +113,7 @@ class Controller:
                 self.ff_records.setdefault(name, []).append(value)
             if self.q_guess is not None:
                 self.q_guess = values[self.ff_names.index("q_d")]
-        if self.observer:
-            pc = [self.p] if len(self.p) else []
-            if i == 0:
-                self.p_hat = self.library.call("observer_init", measured, *pc)[0]
-            self.p_hat, self.tau_hat[i] = self.library.call("observer_step", measured, self.p_hat, self.gains,
-                                                            [self.dt], *pc)
+        self.last_u = u
         return u
 
     def plant_input(self, i: int, u: np.ndarray, measured: np.ndarray) -> np.ndarray:

@@ -1,0 +1,96 @@
+"""The generalized-momentum observer of every family (seed 000; DESIGN 8.4), exact in discrete time
+up to a corrected trapezoidal rule.
+
+The links obey M(q) q̈ + N(q, q̇) = F(x, u) + τ_ext, with F the family's generalized force on the
+links (rigid: τ; elastic: K(θ − q); vsa: k(θ − q); mixed: the rigid joints' τ_r and the springs;
+antagonistic: −T). Their momentum p = M(q) q̇ then obeys
+
+    ṗ = β(x, u) + τ_ext,   β = Ṁ q̇ − N + F   (Ṁ q̇ by forward-mode AD of M(q) q̇ along q̇),
+
+and the residual e = p − p̂ of the observer p̂̇ = β + L e obeys ė = τ_ext − L e: the estimate
+τ̂_ext = L e follows τ_ext through L/(s + L) (per joint). Discretized between the samples
+x_k, x_{k+1} (period h, the input held at u_k):
+
+    Δ_k = p_{k+1} − p_k − ∫β dt,
+    ∫β dt ≈ (h/2)(β₀(x_k) + β₀(x_{k+1})) + (h²/12)(β̇(x_k, u_k) − β̇(x_{k+1}, u_k)) + h F_u u_k,
+    e_{k+1} = e^{−L h} e_k + φ(L h) Δ_k,   φ(a) = (1 − e^{−a}) / a,   τ̂_ext,k+1 = L e_{k+1},
+
+i.e. the filter integrated exactly for a load constant over the interval (Δ_k/h is its mean),
+and the momentum balance by the trapezoidal rule with its end correction (Euler–Maclaurin, O(h⁵)
+per interval) on the sampled states. β = β₀(x) + F_u u and its rate along the unloaded `dynamics`
+β̇ = a(x) + B(x) u (AD) are affine in the held input: the rigid family's torque enters exactly,
+and B(x_k) is kept where u reaches β̇ (the rigid family, a visco-elastic transmission), so both
+ends of the correction use the held u_k. For a constant load from rest the estimate equals
+τ_ext (1 − e^{−L t_k}) up to these rules: measured at 1 kHz 1e-6 to 3e-5 of the load on the
+shipped models (1e-8 to 2e-7 at 10 kHz, tests/test_observer.py); forward Euler on p̂ misses by
+O(β̇ h / L). The observer's state `p_hat` = (e_k, p_k, β₀(x_k), a(x_k)[, vec B(x_k)]):
+`observer_init(x)` starts it at the first sample (e = 0), and `observer_step(x, [u,] p_hat, L, dt)`
+takes the next sample x, dt after the previous one (u: the input held over that interval, where
+the observer's model needs it).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..dynamics.rigid_dynamics import RigidDynamics
+from .common import with_p
+from .model import Block, GeneratedFunction, make_function, stack
+
+SMALL_GAIN = 1e-6  # below this L h, φ(a) = 1 − a/2 + a²/6 (its series: no 0/0 at L = 0)
+
+
+def _phi(a: ca.SX) -> ca.SX:
+    """φ(a) = (1 − e^{−a}) / a, with φ(0) = 1."""
+    return ca.if_else(a > SMALL_GAIN, -ca.expm1(-a) / ca.fmax(a, SMALL_GAIN), 1 - a / 2 + a * a / 6)
+
+
+def link_force(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX) -> ca.Function:
+    """F(x, u[, p]), the generalized force of the transmission (or the input) on the links."""
+    return ca.Function("link_force", [x, u] + ([rd.p] if rd.p.numel() else []), [force])
+
+
+def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
+                       dynamics: ca.Function) -> tuple[list[GeneratedFunction], tuple[Block, ...]]:
+    """observer_init, observer_step, dynamics_load and the layout of the observer's state;
+    `force` is F(x[, u]) with M q̈ + N = F + τ_ext."""
+    n, m = rd.n, u.numel()
+    q, dq = x[:n], x[n:2 * n]
+    p = [rd.p] if rd.p.numel() else []
+    momentum = rd.mass_times(q, dq)
+    f_u = ca.jacobian(force, u)
+    assert not ca.depends_on(f_u, x), "F must be affine in u with a constant F_u (the rigid family: I)"
+    beta0 = ca.jtimes(momentum, q, dq) - rd.bias(q, dq) + ca.substitute(force, u, ca.DM.zeros(m, 1))  # β at u = 0
+    # β̇ = a(x) + B(x) u along the unloaded flow (affine: F_u is constant, the flow affine in u)
+    rate = ca.jtimes(beta0, x, dynamics(x, u, *p))
+    rate_a, rate_b = ca.substitute(rate, u, ca.DM.zeros(m, 1)), ca.jacobian(rate, u)
+    in_force, in_rate = ca.depends_on(force, u), ca.depends_on(rate, u)
+    blocks = [("e", n), ("p", n), ("beta", n), ("dbeta", n)] + ([("dbeta_u", n * m)] if in_rate else [])
+    layout = stack(*blocks)
+    p_hat = ca.SX.sym("p_hat", sum(size for _, size in blocks))
+    gain, dt, tau_ext = ca.SX.sym("L", n), ca.SX.sym("dt"), ca.SX.sym("tau_ext", n)
+    e, p_last, beta_last, a_last = (p_hat[b.offset:b.offset + b.size] for b in layout[:4])
+    b_last = ca.reshape(p_hat[layout[4].offset:], n, m) if in_rate else ca.SX.zeros(n, m)
+    uses_u = in_force or in_rate
+    held = u if uses_u else ca.DM.zeros(m, 1)
+    integral = (dt / 2 * (beta_last + beta0) + dt * (f_u @ held)
+                + dt ** 2 / 12 * (a_last + b_last @ held - rate_a - rate_b @ held))
+    e_next = ca.exp(-gain * dt) * e + _phi(gain * dt) * (momentum - p_last - integral)
+    memory = ca.vertcat(momentum, beta0, rate_a, *([ca.vec(rate_b)] if in_rate else []))
+    loaded = dynamics(x, u, *p) + ca.vertcat(ca.SX.zeros(n, 1), rd.inverse_mass_times(q, tau_ext),
+                                            ca.SX.zeros(x.numel() - 2 * n, 1))
+    step_inputs = [("x", x)] + ([("u", u)] if uses_u else []) + [("p_hat", p_hat), ("L", gain), ("dt", dt)]
+    return [
+        make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", ca.vertcat(ca.SX.zeros(n, 1), memory))],
+                      "p_hat = [e; p; beta; dbeta" + ("; dbeta_u" if in_rate else "") + "] at the first sample: e = 0, "
+                      "p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)"
+                      + (", dbeta_u = d(rate)/du" if in_rate else "")),
+        make_function("observer_step", with_p(rd, step_inputs),
+                      [("p_hat_next", ca.vertcat(e_next, memory)), ("tau_ext_hat", gain * e_next)],
+                      "momentum observer, x the next sample dt later" + (", u held since the last" if uses_u else "")
+                      + ": e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta "
+                      "+ beta(x)) + dt^2/12 (dbeta - dbeta(x))" + (" + dt F_u u" if in_force else "")
+                      + "; tau_ext_hat = L e+ -> tau_ext as L/(s + L)"),
+        make_function("dynamics_load", with_p(rd, [("x", x), ("u", u), ("tau_ext", tau_ext)]), [("dx", loaded)],
+                      "dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext"),
+    ], layout
