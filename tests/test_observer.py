@@ -67,7 +67,8 @@ def test_every_family_but_the_complete_design_has_the_observer():
                  "panda_elastic_complete"):
         model = built(ROOT / "models" / f"{name}.yaml")
         assert all(model.has(f) for f in ("observer_init", "observer_step", "dynamics_load")), name
-        assert [b.name for b in dict(model.layout)["observer"]] == ["e", "p", "beta", "dbeta"] + (["dbeta_u"] if name == "planar2_rigid" else [])
+        held = ["dbeta_u"] if name == "planar2_rigid" else []  # u reaches the rate of beta
+        assert [b.name for b in dict(model.layout)["observer"]] == ["e", "p", "beta", "dbeta"] + held
     assert not built(ROOT / "models" / "planar2_elastic_complete.yaml").has("observer_step")
 
 
