@@ -221,19 +221,24 @@ def test_bad_command_line(tmp_path, capsys, args, message):
     assert message in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("name, keys", [("planar2_vsa", {"stiffness_error_max"}),
-                                        ("planar2_elastic_tip", {"task_error_max", "outputs"})])
-def test_simulate_json_is_one_object_on_stdout(tmp_path, capsys, name, keys):
-    """DESIGN 8.5: `--json` prints exactly one JSON object on standard output, the text goes to stderr."""
+@pytest.mark.parametrize("name, keys, extra", [("planar2_vsa", {"stiffness_error_max"}, []),
+                                               ("planar2_elastic_tip", {"task_error_max", "outputs"}, []),
+                                               ("planar2_elastic", {"load_estimate_error_final"},
+                                                ["--load", "0.5,-0.3", "--load-start", "0.5"])])
+def test_simulate_json_is_one_object_on_stdout(tmp_path, capsys, name, keys, extra):
+    """DESIGN 8.5: `--json` prints exactly one JSON object on standard output, the text goes to stderr;
+    with a load the momentum observer runs (every family) and its final error is reported."""
     code = main(["simulate", str(MODELS[name]), "-o", str(tmp_path), "--duration", "1.5", "--quiet", "--no-plots",
-                 "--json"])
+                 "--json"] + extra)
     out, err = capsys.readouterr()
     report = json.loads(out)
     assert {"model", "plant", "rate", "duration", "transient", "diverged", "position_error_max", "position_error_rms",
             "files"} | keys <= set(report)
     assert report["model"] == name and report["plant"] == "internal" and report["duration"] == 1.5
     assert report["diverged"] is False and code == (1 if report["failures"] else 0)
-    assert len(report["position_error_max"]) == 2 and all(0 <= e < 1e-1 for e in report["position_error_max"])
+    assert len(report["position_error_max"]) == 2 and all(0 <= e < (2.0 if extra else 1e-1)
+                                                          for e in report["position_error_max"])
+    assert all(e <= 1e-6 for e in report.get("load_estimate_error_final", []))
     assert "max |" in err and all(Path(f).exists() for f in report["files"])
 
 

@@ -183,6 +183,8 @@ def report(result, files: list[Path], failures: list[str]) -> dict:
     if result.output_names:
         out["task_error_max"] = out["position_error_max"]
         out["outputs"] = list(result.output_names)
+    if result.tau_ext_hat is not None:  # the momentum observer ran: |tau_ext_hat - tau_ext| at the end, per joint
+        out["load_estimate_error_final"] = np.abs(result.tau_ext_hat[-1] - result.tau_ext[-1]).tolist()
     if result.stiffness_error is not None:
         serr = result.stiffness_error[result.after_transient()[:len(result.stiffness_error)]]
         out["stiffness_error_max"] = serr.max(axis=0).tolist() if serr.size else []

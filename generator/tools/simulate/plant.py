@@ -63,7 +63,7 @@ def build_plant(plant_model: BuiltModel, dt: float, tolerance: float = PLANT_TOL
     n_p = len(spec.runtime_parameters)
     nx, nu = dynamics.size1_in(0), dynamics.size1_in(1)
     x, u, p, tau_ext = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", n_p), ca.SX.sym("tau_ext", n)
-    if plant_model.has("dynamics_load"):
+    if plant_model.has("dynamics_load") and plant_model.plant is None:  # (it is of the extended state)
         dx = plant_model.function("dynamics_load")(*_with_p([x, u, tau_ext], p))
     elif family == "rigid":
         dx = dynamics(*_with_p([x, u + tau_ext], p))
