@@ -91,3 +91,10 @@ def test_disturbance_analysis(name, expected, capsys):
     assert got == {k: {v} for k, v in expected.items()}
     assert main(["info", str(ROOT / "models" / f"{name}.yaml")]) == 0
     assert "external joint torque (load) on the outputs" in capsys.readouterr().out
+
+
+def test_observer_gains_for_a_model_without_the_observer_are_refused(tmp_path, capsys):
+    from vsagen.cli import main
+    assert main(["simulate", str(ROOT / "models" / "planar2_elastic_complete.yaml"), "--observer-gain", "10",
+                 "-o", str(tmp_path / "out")]) == 2
+    assert "has no momentum observer" in capsys.readouterr().err and not (tmp_path / "out").exists()
