@@ -19,9 +19,9 @@ from .consistency import IDENTITY_TOLERANCE, caller
 from .results import measured, relative_error, worst
 
 PERIOD, SAMPLES_PER_RUN, RK4_SUBSTEPS, GAIN = 1e-3, 30, 20, 20.0
-# measured on the shipped models: at most 2e-6 of the load (the corrected trapezoidal rule); forward
-# Euler on p̂ misses by about L·h/2 = 1e-2
-RESPONSE_TOLERANCE = 1e-4
+# measured on the shipped models at seeded states and inputs: 2e-6 to 7e-5 of the load, 4.1e-4 on
+# panda_rigid under random torques up to its limits; forward Euler on p̂ misses by O(1) from such states
+RESPONSE_TOLERANCE = 1e-3
 
 
 def at_rest(model: BuiltModel, x: np.ndarray) -> np.ndarray:
