@@ -46,8 +46,10 @@ antagonistic:
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
   stiffness_tracking: {poles: [-30, -30]}
-# `vsagen simulate` default: position and stiffness tracking; the momentum observer runs alongside
-# (try --load 0.5,-0.3 for an external torque step).
+  compensate_load: true          # controller and feedforward take tau_ext_hat, the momentum observer's estimate
+# `vsagen simulate` default: position and stiffness tracking; the momentum observer runs alongside and
+# its estimate feeds the compensated laws (try --load 0.5,-0.3 for an external torque step: the run
+# without the compensation is reported alongside).
 experiment:
   duration: 4.0
   rate: 1000
@@ -62,4 +64,5 @@ experiment:
       sine: {amplitude: [20, 20], frequency: 0.25, start: 0.25, ramp: 0.5}
   initial_error: {q: [0.02, -0.02], sigma: [5, 5]}
   observer: {gains: 50}
+  compensate_load: true
   expect: {position: 1.0e-4, stiffness: 1.0e-4}

@@ -33,6 +33,11 @@ def test_every_check_passes_on_shipped_models(path):
     if model.has("observer_step"):
         assert {"dynamics_load = dynamics + M^-1 tau_ext in the ddq rows",
                 "observer: tau_ext_hat = tau_ext (1 - exp(-L t)), constant load, dt = 0.001 s (vs load)"} <= names
+    if model.spec.compensate_load and model.has("psi"):
+        law = "controller_continuous" if model.has("controller_continuous") else "controller"
+        assert {f"{law} under tau_ext_hat: tops of dynamics_load = v (vs max|alpha|)"} <= names
+        if model.has("feedforward"):
+            assert "feedforward under tau_ext_hat reproduces the jets of dynamics_load (vs max|alpha|)" in names
 
 
 def test_check_json_report(tmp_path, capsys):

@@ -151,14 +151,15 @@ def test_load_step_and_observer_estimate(workdir, tmp_path):
     name = "planar2_antagonistic_exponential"
     model = built(MODELS[name])
     load = (0.5, -0.3)
-    experiment = dataclasses.replace(model.spec.experiment, duration=2.0, load=Load(1.0, load))
+    experiment = dataclasses.replace(model.spec.experiment, duration=2.0, load=Load(1.0, load), compensate_load=False)
     result = simulate.run(model, experiment, library(name, workdir))
     assert result.diverged is None
     assert np.max(np.abs(result.tau_ext_hat[-1] - np.array(load))) <= 1e-6 * np.max(np.abs(load))
     # no load: only the observer's discretization (dt = 1 ms) during the move, 1.1e-8 N m (forward
     # Euler, its discretization before: ~1e-2)
     assert np.max(np.abs(result.tau_ext_hat[:900])) <= 1e-5 * np.max(np.abs(load))
-    # the law does not use the estimate: M^-1 tau_ext biases its q̈ by ~6 rad/s², x P_2/P_0 ~ 8e-3 per joint
+    # the law does not use the estimate (tau_ext_hat = 0; tests/test_compensation.py feeds it): M^-1 tau_ext
+    # biases its q̈ by ~6 rad/s², x P_2/P_0 ~ 8e-3 per joint
     assert result.metrics()["position_max"] <= 0.2
     files = simulate.write_outputs(result, tmp_path)
     assert (tmp_path / f"{name}_states.png") in files

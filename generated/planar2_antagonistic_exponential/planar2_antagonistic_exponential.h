@@ -79,21 +79,21 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_P 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_BETA 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_DBETA 6
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_SZ_WORK_MAX 143
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_SZ_WORK_MAX 140
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], p[1]
  * outputs: dx[12]
- * operations: 172
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W = 20 reals (160 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
+ * operations: 171
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 35 reals (280 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W 20
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 768
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W 23
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK 35
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 800
 int planar2_antagonistic_exponential_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -130,16 +130,16 @@ const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_out(casadi
 /* psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma]
  * inputs: x[12], p[1]
  * outputs: z[12]
- * operations: 279
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 64 reals (512 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1072 bytes for the flat call, excluding libm
+ * operations: 277
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W = 51 reals (408 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 63 reals (504 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W 52
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK 64
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1072
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W 51
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK 63
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1056
 int planar2_antagonistic_exponential_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -153,16 +153,16 @@ const casadi_int* planar2_antagonistic_exponential_psi_sparsity_out(casadi_int i
 /* alpha: [q^(4); sigma''] = alpha(x) + Q(x) u
  * inputs: x[12], p[1]
  * outputs: alpha[4]
- * operations: 553
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W = 90 reals (720 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 94 reals (752 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1528 bytes for the flat call, excluding libm
+ * operations: 550
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W = 87 reals (696 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 91 reals (728 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W 90
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK 94
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1528
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W 87
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK 91
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1488
 int planar2_antagonistic_exponential_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]);
 int planar2_antagonistic_exponential_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -199,16 +199,16 @@ const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_out(casad
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], p[1]
  * outputs: u[4]
- * operations: 620
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W = 95 reals (760 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 99 reals (792 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1664 bytes for the flat call, excluding libm
+ * operations: 617
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W = 92 reals (736 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 96 reals (768 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W 95
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK 99
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1664
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W 92
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK 96
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1632
 int planar2_antagonistic_exponential_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_exponential_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -220,20 +220,20 @@ const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_
 const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], p[1]
  * outputs: u[4]
- * operations: 1384
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W = 139 reals (1112 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2496 bytes for the flat call, excluding libm
+ * operations: 1425
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W = 136 reals (1088 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 140 reals (1120 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2512 bytes for the flat call, excluding libm
  */
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 10
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W 139
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK 143
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2496
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W 136
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK 140
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2512
 int planar2_antagonistic_exponential_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_exponential_controller_n_in(void);
 casadi_int planar2_antagonistic_exponential_controller_n_out(void);
@@ -243,20 +243,20 @@ const casadi_int* planar2_antagonistic_exponential_controller_sparsity_in(casadi
 const casadi_int* planar2_antagonistic_exponential_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], p[1]
  * outputs: u[4]
- * operations: 682
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W = 96 reals (768 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 100 reals (800 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1984 bytes for the flat call, excluding libm
+ * operations: 683
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W = 93 reals (744 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 97 reals (776 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
  */
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_ARG 10
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W 96
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK 100
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1984
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W 93
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK 97
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1992
 int planar2_antagonistic_exponential_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_exponential_controller_continuous_n_in(void);
 casadi_int planar2_antagonistic_exponential_controller_continuous_n_out(void);
@@ -289,20 +289,20 @@ const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_in(casadi_in
 const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(casadi_int i);
 
 /* feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], p[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
- * operations: 511
+ * operations: 515
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W = 78 reals (624 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 90 reals (720 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1640 bytes for the flat call, excluding libm
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_ARG 9
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W 78
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK 90
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1640
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1688
 int planar2_antagonistic_exponential_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]);
+int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_exponential_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_exponential_feedforward_n_in(void);
 casadi_int planar2_antagonistic_exponential_feedforward_n_out(void);
@@ -360,7 +360,7 @@ const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_out(casadi_
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], p[1]
  * outputs: p_hat[8]
- * operations: 299
+ * operations: 298
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W = 43 reals (344 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 51 reals (408 bytes, flat)
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 960 bytes for the flat call, excluding libm
  */
@@ -383,7 +383,7 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(ca
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], p[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 375
+ * operations: 374
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W = 55 reals (440 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 65 reals (520 bytes, flat)
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1344 bytes for the flat call, excluding libm
  */
@@ -406,16 +406,16 @@ const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_out(ca
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], p[1]
  * outputs: dx[12]
- * operations: 193
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 36 reals (288 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * operations: 192
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W = 26 reals (208 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 38 reals (304 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 888 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W 24
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK 36
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 864
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W 26
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK 38
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 888
 int planar2_antagonistic_exponential_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -3,6 +3,12 @@
 Every family works on these expressions: N(q, q̇) = C(q, q̇) q̇ + D q̇ + g(q), inverse dynamics
 τ = M q̈ + N, forward dynamics q̈ = M⁻¹(τ − N) evaluated by ABA (tree) or an LDLᵀ solve
 (formulas), never by a symbolic inverse.
+
+With a load (`control.compensate_load`) the links also carry a constant external joint torque
+τ̂_ext, M q̈ + N = τ + τ̂_ext: the algorithms below then give τ = M q̈ + N − τ̂_ext and
+q̈ = M⁻¹(τ + τ̂_ext − N), and every family derived from them is the loaded one (τ̂_ext constant,
+so it enters the link-torque jet at order 0 only). τ̂_ext rides at the end of p, after the
+runtime parameters (`families.load` splits it off again).
 """
 
 from __future__ import annotations
@@ -21,11 +27,22 @@ from . import rotors, taylor
 @dataclass(frozen=True)
 class RigidDynamics:
     n: int
-    p: ca.SX  # runtime parameters (0 x 1 when there are none)
+    p: ca.SX  # runtime parameters (0 x 1 when there are none), then τ̂_ext with a load
     tree: mb.TreeModel | None
     explicit: Explicit | None
     friction: ca.SX  # diagonal of D for a tree (formulas carry friction inside N)
     substitution: dict  # sympy symbol -> CasADi element (runtime parameters)
+    loaded: bool = False  # τ̂_ext = the last n entries of p
+
+    @property
+    def load(self) -> ca.SX:
+        """τ̂_ext, the constant external joint torque on the links (zero without a load)."""
+        return self.p[self.p.numel() - self.n:] if self.loaded else ca.SX.zeros(self.n, 1)
+
+    @property
+    def runtime(self) -> ca.SX:
+        """The runtime parameters alone."""
+        return self.p[:self.p.numel() - self.n] if self.loaded else self.p
 
     def mass_matrix(self, q) -> ca.SX:
         if self.tree is not None:
@@ -33,10 +50,10 @@ class RigidDynamics:
         return self._explicit_matrix(q)
 
     def inverse(self, q, dq, ddq) -> ca.SX:
-        """τ = M(q) q̈ + N(q, q̇)."""
+        """τ = M(q) q̈ + N(q, q̇) (− τ̂_ext)."""
         if self.tree is not None:
-            return mb.rnea(self.tree, q, dq, ddq) + self.friction * dq
-        return self._explicit_matrix(q) @ ddq + self._explicit_bias(q, dq)
+            return mb.rnea(self.tree, q, dq, ddq) + self.friction * dq - self.load
+        return self._explicit_matrix(q) @ ddq + self._explicit_bias(q, dq) - self.load
 
     def bias(self, q, dq) -> ca.SX:
         return self.inverse(q, dq, ca.SX.zeros(self.n, 1))
@@ -46,10 +63,10 @@ class RigidDynamics:
         return self.inverse(q, zero, zero)
 
     def forward(self, q, dq, tau) -> ca.SX:
-        """q̈ = M(q)⁻¹ (τ − N(q, q̇)) by ABA or LDLᵀ."""
+        """q̈ = M(q)⁻¹ (τ (+ τ̂_ext) − N(q, q̇)) by ABA or LDLᵀ."""
         if self.tree is not None:
-            return mb.aba(self.tree, q, dq, tau - self.friction * dq)
-        return mb.ldl_solve(self._explicit_matrix(q), tau - self._explicit_bias(q, dq))
+            return mb.aba(self.tree, q, dq, tau + self.load - self.friction * dq)
+        return mb.ldl_solve(self._explicit_matrix(q), tau + self.load - self._explicit_bias(q, dq))
 
     def mass_times(self, q, w) -> ca.SX:
         """M(q) w, as inverse dynamics at rest without gravity (tree): M is never formed there."""
@@ -70,7 +87,8 @@ class RigidDynamics:
         with slope M(q), so a zero top entry gives τ^(k) − M q^(k+2).
         """
         if self.tree is not None:
-            return taylor.rnea_jet(self.tree, jet, self.friction)
+            out = taylor.rnea_jet(self.tree, jet, self.friction)
+            return [out[0] - self.load] + out[1:]
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         out = [self.inverse(symbols[0], symbols[1], symbols[2])]
         for k in range(1, len(jet) - 2):
@@ -130,11 +148,12 @@ def link_tree(spec: ModelSpec, rd: RigidDynamics) -> mb.TreeModel:
     return _tree_model(spec.robot, rd.substitution)
 
 
-def rigid_dynamics(spec: ModelSpec) -> RigidDynamics:
-    """The rigid-body part of `spec`, with runtime parameters as the SX vector p. Declared rotors
-    are lumped into their parent links for a controller designed on the reduced model; the
-    complete model keeps them as bodies of their own (`link_tree`, `rotors.augmented`)."""
-    p = ca.SX.sym("p", len(spec.runtime_parameters))
+def rigid_dynamics(spec: ModelSpec, loaded: bool = False) -> RigidDynamics:
+    """The rigid-body part of `spec`, with runtime parameters as the SX vector p (and, `loaded`,
+    τ̂_ext after them). Declared rotors are lumped into their parent links for a controller designed
+    on the reduced model; the complete model keeps them as bodies of their own (`link_tree`,
+    `rotors.augmented`)."""
+    p = ca.SX.sym("p", len(spec.runtime_parameters) + (spec.n if loaded else 0))
     subs = {symbol: p[k] for k, (symbol, _) in enumerate(spec.runtime_parameters)}
     if isinstance(spec.robot, Tree):
         friction = ca.vertcat(*[_sx(link.joint.damping, subs) for link in spec.robot.links])
@@ -143,6 +162,6 @@ def rigid_dynamics(spec: ModelSpec) -> RigidDynamics:
         if drive.rotors is not None and drive.design_model == "reduced":
             for _ in range(MOTORS_PER_JOINT[spec.family]):
                 tree = rotors.lumped(tree, *rotor_data(spec, subs)[:3])
-        return RigidDynamics(spec.n, p, tree, None, friction, subs)
-    return RigidDynamics(spec.n, p, None, spec.robot, ca.SX.zeros(spec.n, 1), subs)
+        return RigidDynamics(spec.n, p, tree, None, friction, subs, loaded)
+    return RigidDynamics(spec.n, p, None, spec.robot, ca.SX.zeros(spec.n, 1), subs, loaded)
 

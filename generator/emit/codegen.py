@@ -199,6 +199,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
         **({"disturbance": model.disturbance} if model.disturbance is not None else {}),
         **({"control_rate_hz": spec.control_rate, "controller": "sampled"} if model.has("controller_continuous")
            else {"controller": "continuous"} if model.has("controller") else {}),
+        "compensate_load": spec.compensate_load,  # controller and feedforward take tau_ext_hat
         "rotors": _rotors(spec),
         "notes": list(model.notes),
         "linearization": list(model.linearization),

@@ -18,6 +18,7 @@ from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, mixed, rigid, vsa
 from .common import kinematics, leaf_links
 from .disturbance import disturbance_analysis
+from .load import split_load
 from .model import BuiltModel
 from .modes import modal_analysis
 from .observer import observer_functions
@@ -59,7 +60,7 @@ def _with_observer(model: BuiltModel) -> BuiltModel:
 def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
-        model = _with_kinematics(BUILDERS[spec.family](spec))
+        model = _with_kinematics(split_load(BUILDERS[spec.family](spec)))
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
         if exc.location is not None:
             raise

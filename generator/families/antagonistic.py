@@ -163,7 +163,7 @@ def _complete_plant(spec: ModelSpec, rd: RigidDynamics, tr: Transmission) -> com
 
 
 def _reduced(spec: ModelSpec) -> BuiltModel:
-    rd = rigid_dynamics(spec)
+    rd = rigid_dynamics(spec, spec.compensate_load)
     n = spec.n
     at = spec.antagonistic
     tr = Transmission(spec, rd)

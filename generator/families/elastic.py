@@ -44,7 +44,7 @@ from .observer import link_force
 def build(spec: ModelSpec) -> BuiltModel:
     if spec.drive.design_model == "complete":
         return complete.build(spec)
-    rd = rigid_dynamics(spec)
+    rd = rigid_dynamics(spec, spec.compensate_load)
     n = spec.n
     stiffness = sx_vector(spec.transmission.stiffness, rd)
     motor_inertia = sx_vector(spec.transmission.motor_inertia, rd)

@@ -76,7 +76,7 @@ class _Joints:
 
 
 def build(spec: ModelSpec) -> BuiltModel:
-    rd = rigid_dynamics(spec)
+    rd = rigid_dynamics(spec, spec.compensate_load)
     n, js = spec.n, _Joints(spec, rd)
     n_r, n_m, n_v = len(js.rigid), len(js.motor), len(js.vsa)
     q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
@@ -172,7 +172,7 @@ def _plant(spec: ModelSpec, rd: RigidDynamics, js: _Joints) -> ca.Function:
     ddq = link_acceleration(rd, q, dq, js.p_r @ (js.p_r.T @ tau) + js.p_n @ spring)[2]
     rate = ca.vertcat(dq, ddq, dtheta, (js.p_n.T @ tau - spring - js.damping * dtheta) / js.inertia)
     return ca.Function("plant", [ca.vertcat(q, dq, theta, dtheta), ca.vertcat(tau, tau_k)]
-                       + ([rd.p] if rd.p.numel() else []), [rate])
+                       + ([rd.p] if rd.p.numel() else []), [rate], ["x", "u"] + (["p"] if rd.p.numel() else []), ["dx"])
 
 
 def _functions(spec: ModelSpec, rd: RigidDynamics, js: _Joints, x, u, dynamics, psi, alpha, decoupling,

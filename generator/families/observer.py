@@ -47,7 +47,8 @@ def _phi(a: ca.SX) -> ca.SX:
 
 def link_force(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX) -> ca.Function:
     """F(x, u[, p]), the generalized force of the transmission (or the input) on the links."""
-    return ca.Function("link_force", [x, u] + ([rd.p] if rd.p.numel() else []), [force])
+    return ca.Function("link_force", [x, u] + ([rd.p] if rd.p.numel() else []), [force],
+                       ["x", "u"] + (["p"] if rd.p.numel() else []), ["F"])
 
 
 def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,

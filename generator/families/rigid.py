@@ -24,20 +24,23 @@ from .observer import link_force
 def regressor(rd: RigidDynamics, tau: ca.SX, q, dq, ddq) -> GeneratedFunction | str:
     """Y(q, q̇, q̈) = ∂τ/∂a and τ₀ = τ|_{a=0}, so τ = Y a + τ₀, when τ is affine in a = p.
 
-    Returns the function, or the reason it does not exist.
+    Returns the function, or the reason it does not exist. With a load, of the unloaded τ.
     """
-    y = ca.jacobian(tau, rd.p)
-    nonlinear = [rd.p[k].name() for k in range(rd.p.numel()) if ca.depends_on(y, rd.p[k])]
+    a = rd.runtime
+    if rd.loaded:
+        tau = ca.substitute(tau, rd.load, ca.DM.zeros(rd.n, 1))
+    y = ca.jacobian(tau, a)
+    nonlinear = [a[k].name() for k in range(a.numel()) if ca.depends_on(y, a[k])]
     if nonlinear:
         return f"regressor not generated: tau is not affine in the runtime parameter(s) {', '.join(nonlinear)}"
-    tau0 = ca.substitute(tau, rd.p, ca.DM.zeros(rd.p.shape))
-    return make_function("regressor", [("q", q), ("dq", dq), ("ddq", ddq), ("p", rd.p)],
+    tau0 = ca.substitute(tau, a, ca.DM.zeros(a.shape))
+    return make_function("regressor", [("q", q), ("dq", dq), ("ddq", ddq), ("p", a)],
                          [("Y", y), ("tau0", tau0)],
                          "tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p")
 
 
 def build(spec: ModelSpec) -> BuiltModel:
-    rd = rigid_dynamics(spec)
+    rd = rigid_dynamics(spec, spec.compensate_load)
     n = spec.n
     q, dq, ddq, tau = (ca.SX.sym(name, n) for name in ("q", "dq", "ddq", "tau"))
     x = ca.vertcat(q, dq)
@@ -67,7 +70,7 @@ def build(spec: ModelSpec) -> BuiltModel:
                       "tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)"),
     ]
     notes = []
-    if rd.p.numel():
+    if rd.runtime.numel():
         result = regressor(rd, tau_id, q, dq, ddq)
         if isinstance(result, str):
             notes.append(result)

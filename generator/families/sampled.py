@@ -30,6 +30,7 @@ from math import factorial
 
 import casadi as ca
 
+from .load import LOAD_INPUT
 from .model import BuiltModel, GeneratedFunction, make_function
 
 
@@ -57,9 +58,10 @@ def renamed(generated: GeneratedFunction, name: str) -> GeneratedFunction:
 
 def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
     """`controller(x, jets…[, p]) -> u`, the sampled law for T = 1 / rate, from the model's
-    `controller_continuous` (c) and `dynamics` (f); its guards hold where c's hold at both points."""
+    `controller_continuous` (c) and `dynamics` (f; `dynamics_load` at τ̂_ext for a compensated law); its
+    guards hold where c's hold at both points."""
     law = next(g for g in model.functions if g.name == CONTINUOUS)
-    controller, dynamics = law.function, model.function("dynamics")
+    controller = law.function
     names = [controller.name_in(i) for i in range(controller.n_in())]
     symbols = [ca.SX.sym(name, controller.size1_in(i)) for i, name in enumerate(names)]
     by_name = dict(zip(names, symbols))
@@ -70,7 +72,11 @@ def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
             blocks.setdefault(where[name][0], []).append(by_name[name])
     period = 1.0 / rate
     p = [by_name["p"]] if "p" in by_name else []
-    predicted = by_name["x"] + (period / 2) * dynamics(by_name["x"], controller(*symbols), *p)
+    if LOAD_INPUT in by_name:  # the prediction under the estimated load, as the compensated law assumes
+        flow = model.function("dynamics_load")(by_name["x"], controller(*symbols), by_name[LOAD_INPUT], *p)
+    else:
+        flow = model.function("dynamics")(by_name["x"], controller(*symbols), *p)
+    predicted = by_name["x"] + (period / 2) * flow
     middle = shifted(blocks, period / 2)
     args = [predicted if name == "x" else middle[where[name][0]][where[name][1]] if name in where else by_name[name]
             for name in names]

@@ -72,8 +72,9 @@ def _extension(rd: RigidDynamics, n: int, x: ca.SX, u: ca.SX, motor_inertia, mot
     ext = extend(system, [(point[:4 * n], p) for point, p in points])
     if ext.xi.numel() != 2 * n or [len(s.delayed) for s in ext.steps] != [n, n]:
         raise AssertionError(f"the direct VSA model must extend by two integrators on tau_k: {ext.report}")
-    return rename(ext, ca.vertcat(x0, x[4 * n:]), u), ca.Function("plant", [x0, u0] + ([rd.p] if rd.p.numel() else []),
-                                                                  [rate])
+    p = [rd.p] if rd.p.numel() else []
+    return rename(ext, ca.vertcat(x0, x[4 * n:]), u), ca.Function("plant", [x0, u0] + p, [rate],
+                                                                  ["x", "u"] + ["p"] * len(p), ["dx"])
 
 
 def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSystem, motor_inertia, motor_damping,
@@ -195,7 +196,7 @@ def build(spec: ModelSpec) -> BuiltModel:
 
 
 def _reduced(spec: ModelSpec) -> BuiltModel:
-    rd = rigid_dynamics(spec)
+    rd = rigid_dynamics(spec, spec.compensate_load)
     n = spec.n
     vs = spec.variable_stiffness
     direct = vs.stiffness_model == "direct"

@@ -119,6 +119,18 @@ def rate(node: Node | None, experiment: Node | None = None) -> float | None:
     return None
 
 
+def compensate_load(node: Node | None, complete: bool) -> bool:
+    """`control.compensate_load`: `controller` and `feedforward` take the observer's estimate
+    τ̂_ext of a constant external joint torque (the links' M q̈ + N = F + τ̂_ext); default false."""
+    item = dict(node.entries()).get("compensate_load") if node is not None and node.is_mapping() else None
+    if item is None or not item.boolean():
+        return False
+    if complete:
+        raise item.error("load compensation needs the momentum observer, which the complete design model does not "
+                         "have", "Use design_model: reduced (the default) for a compensated controller.")
+    return True
+
+
 def gains(node: Node | None, root: Node, family: str, n: int, order: int | None, stiffness_order: int | None = 2,
           stiffness_n: int | None = None) -> tuple[Gains | TrackingGains, TrackingGains | None]:
     """The control section: computed-torque gains (rigid) or tracking gains of order `order` (None:
@@ -129,7 +141,7 @@ def gains(node: Node | None, root: Node, family: str, n: int, order: int | None,
     if node is None:
         raise root.error(f"missing required field 'control' ({', '.join('control.' + law for law in laws)})")
     required = laws if family != "mixed" or stiffness_n else ("tracking",)  # a mixed arm without vsa joints
-    fields = node.mapping((laws if required == laws else required) + ("rate",), required)
+    fields = node.mapping((laws if required == laws else required) + ("rate", "compensate_load"), required)
     if family == "rigid":
         return _computed_torque(fields["computed_torque"], n), None
     stiffness = (_tracking(fields["stiffness_tracking"], n if stiffness_n is None else stiffness_n, stiffness_order)

@@ -20,6 +20,7 @@
       noise: {seed: 0, std: {q: 1.0e-5, dq: 1.0e-4}}   # Gaussian, per measured state block
       load: {start: 2.0, torque: [0.5, -0.3]}         # external joint torque step on the links
       observer: {gains: 50}    # momentum observer gains L, 1/s (run with the load)
+      compensate_load: true    # the estimate feeds the compensated controller and feedforward
       expect: {position: 1.0e-3, stiffness: 1.0e-3}    # max errors after the transient (rad, relative)
 
 A model with declared outputs (`outputs:`) gives one reference per output block instead of q,
@@ -139,6 +140,7 @@ class Experiment:
     expect: tuple[tuple[str, float], ...] = field(default=())
     references: tuple[tuple[str, Reference], ...] = ()  # declared outputs: one reference per block
     guess: tuple[float, ...] | None = None  # declared outputs: q where the inverse kinematics at t = 0 starts
+    compensate_load: bool = False  # the observer's estimate feeds the compensated controller and feedforward
 
     def with_options(self, **changes) -> Experiment:
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
@@ -260,7 +262,7 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
         return None
     ns = n if stiffness_size is None else stiffness_size
     keys = ("duration", "rate", "transient", "reference", "initial_error", "mismatch", "noise", "load",
-            "observer", "expect") + (("guess",) if outputs else ())
+            "observer", "compensate_load", "expect") + (("guess",) if outputs else ())
     fields = node.mapping(keys, ("reference",))
     duration = _time(fields["duration"], "duration", True) if "duration" in fields else 3.0
     rate = fields["rate"].number() if "rate" in fields else 1000.0
@@ -319,8 +321,9 @@ def parse(node: Node | None, family: str, n: int, runtime_parameters: tuple[str,
         for (name, value), item in zip(expect, ef.values()):
             if value <= 0:
                 raise item.error(f"expected bound {name} must be positive")
+    compensate = fields["compensate_load"].boolean() if "compensate_load" in fields else False
     return Experiment(duration, rate, transient, q, stiffness, initial_error, mass_scale, plant_parameters,
-                      noise, seed, load, observer, expect, references, guess)
+                      noise, seed, load, observer, expect, references, guess, compensate)
 
 
 def parameter_overrides(node: Node, runtime_parameters: tuple[str, ...]) -> tuple[tuple[str, float], ...]:

@@ -99,7 +99,7 @@ class Sampler:
             return self.rng.uniform(1e-4, 1e-2, size)
         if name == "L":  # observer gains, 1/s
             return self.rng.uniform(1.0, 100.0, size)
-        if name == "tau_ext":
+        if name in ("tau_ext", "tau_ext_hat"):
             return self.range("tau")
         if name in ("u", "v"):
             if self.spec.transmissions:

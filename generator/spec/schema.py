@@ -21,7 +21,7 @@ from . import actuators
 from . import experiment as experiments
 from . import outputs as declared_outputs
 from .actuators import Antagonistic, Drive, Transmission, VariableStiffness
-from .control import Gains, TrackingGains
+from .control import Gains, TrackingGains, compensate_load
 from .control import gains as control_gains
 from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
@@ -59,6 +59,7 @@ class ModelSpec:
     outputs: tuple[declared_outputs.Output, ...] = ()  # declared outputs y = h(q); empty: the family's own
     transmissions: tuple[str, ...] = ()  # mixed arms: rigid, elastic or vsa per joint (DESIGN 8.7)
     control_rate: float | None = None  # Hz (control.rate, else experiment.rate): `controller` is the sampled law for it
+    compensate_load: bool = False  # control.compensate_load: controller and feedforward take tau_ext_hat
 
     @property
     def n(self) -> int:
@@ -239,6 +240,7 @@ def load_spec(path: Path) -> ModelSpec:
         robot=robot, joint_names=joint_names, ranges=ranges,
         gains=gains, stiffness_gains=stiffness_gains,
         control_rate=control_rate(fields.get("control"), fields.get("experiment")),
+        compensate_load=compensate_load(fields.get("control"), complete),
         transmission=transmission,
         variable_stiffness=variable_stiffness,
         antagonistic=antagonistic,

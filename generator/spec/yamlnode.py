@@ -164,6 +164,13 @@ class Node:
             raise self.error(f"expected an integer, found {value!r}")
         return value
 
+    def boolean(self) -> bool:
+        """true or false (YAML 1.1's yes/no/on/off are refused: they read as strings elsewhere)."""
+        value = self.scalar()
+        if not isinstance(value, bool) or self.raw.value.lower() not in ("true", "false"):
+            raise self.error(f"expected true or false, found {self.raw.value!r}")
+        return value
+
     def number_or_text(self) -> float | str:
         """A number, or an expression string (parsed later by `expressions`)."""
         self._plain_number(_DECIMAL, "number")

@@ -33,6 +33,7 @@ from ..families.sampled import CONTINUOUS
 from ..families.samples import arguments, evaluate
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
+from .compensation import compensation
 from .consistency import CONSISTENCY, kinematics
 from .observer import observer
 from .plant import plant
@@ -180,6 +181,8 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
                 results += sampled(double, model, Sampler(spec, seed + 8, extra), samples)
             if model.has("observer_step"):
                 results += observer(double, model, Sampler(spec, seed + 9, extra), samples)
+            if spec.compensate_load and model.has("psi"):
+                results += compensation(double, model, Sampler(spec, seed + 10, extra), samples)
             if model.has("plant_dynamics"):
                 results += plant(double, model, Sampler(spec, seed + 7, extra), samples)
             if model.has("jacobian"):

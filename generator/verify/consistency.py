@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, tracking_gains
 from ..families.sampled import CONTINUOUS
 from ..families.samples import GUESS_OFFSET
@@ -67,6 +68,7 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
     n = model.spec.n
     call = caller(lib, model)
     kp, kv = np.array(model.spec.gains.kp), np.array(model.spec.gains.kv)
+    load_input = LOAD_INPUT in [name for name, _, _ in lib.functions["computed_torque"].inputs]
 
     def draw():
         return sampler.range("q"), sampler.range("dq"), sampler.parameters()
@@ -106,8 +108,9 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
         """Closed loop: ë + K_v ė + K_p e = 0, e = q_d − q."""
         q, dq, p = draw()
         q_d, dq_d, ddq_d = sampler.range("q"), sampler.range("dq"), sampler.range("ddq")
-        tau = call("computed_torque", q, dq, q_d, dq_d, ddq_d, p=p)[0]
-        ddq = call("forward_dynamics", q, dq, tau, p=p)[0]
+        load = [sampler.value(LOAD_INPUT, n)] if load_input else []  # the loaded links: M ddq + N = tau + load
+        tau = call("computed_torque", q, dq, q_d, dq_d, ddq_d, *load, p=p)[0]
+        ddq = call("forward_dynamics", q, dq, tau + (load[0] if load else 0.0), p=p)[0]
         return relative_error(ddq, ddq_d + kv * (dq_d - dq) + kp * (q_d - q))
 
     results = [
@@ -116,7 +119,8 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
         measured("inverse(forward(tau)) = tau", _worst(samples, inverse_forward), IDENTITY_TOLERANCE),
         measured("N - g - C dq linear in dq (friction only)", _worst(samples, bias_split), IDENTITY_TOLERANCE),
         measured("dynamics = [dq; forward_dynamics]", _worst(samples, dynamics), IDENTITY_TOLERANCE),
-        measured("computed torque: ddq = ddq_d + Kv de + Kp e", _worst(samples, computed_torque), IDENTITY_TOLERANCE),
+        measured("computed torque: ddq = ddq_d + Kv de + Kp e" + (" (under tau_ext_hat)" if load_input else ""),
+                 _worst(samples, computed_torque), IDENTITY_TOLERANCE),
     ]
     if model.has("psi"):  # declared outputs: the operational-space linearization
         results += feedback_linearization(lib, model, sampler, samples)
@@ -143,7 +147,7 @@ def derivative(f: Callable[[float], np.ndarray]) -> np.ndarray:
     return estimates[int(np.argmin(gaps)) + 1]
 
 
-def _feedforward_state(model: BuiltModel, jets: dict[str, list[np.ndarray]], outputs: dict[str, np.ndarray]):
+def feedforward_state(model: BuiltModel, jets: dict[str, list[np.ndarray]], outputs: dict[str, np.ndarray]):
     """The plant state and input the feedforward stands for, block by block of the layouts of x and
     u: a block named like an output (q, and k) or its rate (dq, dk) comes from that output's
     reference jet, every other block b from the feedforward's output `b_d` (θ_d, θ̇_d, …, τ_d)."""
@@ -157,7 +161,7 @@ def _feedforward_state(model: BuiltModel, jets: dict[str, list[np.ndarray]], out
     return x_d, u_d
 
 
-class _Chains:
+class Chains:
     """The output chains of a linearized model, evaluated through its compiled functions.
 
     z[k] = d^j/dt^j y_o[i] for z_map[k] = (o, i, j), and the top derivatives satisfy
@@ -201,10 +205,12 @@ class _Chains:
             jets[name] = orders + [top[rows]]
         return jets, x
 
-    def reference(self, function: str, jets, x_d, p) -> list:
-        """The inputs of `function` after x by name: the jets (jet_names), and a guess q near x_d's q."""
+    def reference(self, function: str, jets, x_d, p, load=None) -> list:
+        """The inputs of `function` after x by name: the jets (jet_names), a guess q near x_d's q, and the
+        load estimate of a compensated law (`load`, else none)."""
         values = {jet_name: jet[j] for name, jet in jets.items() for j, jet_name in enumerate(jet_names(name, len(jet) - 1))}
         values["q_guess"] = x_d[:self.model.spec.n] + GUESS_OFFSET
+        values[LOAD_INPUT] = np.zeros(self.model.spec.n) if load is None else load
         names = [name for name, _, _ in self.lib.functions[function].inputs if name not in ("x", "p")]
         return [values[name] for name in names]
 
@@ -256,21 +262,24 @@ class _Chains:
         jets, x_sample = self.jets(p)
         names = [name for name, _, _ in self.lib.functions["feedforward"].outputs]
         outputs = self.call("feedforward", *self.reference("feedforward", jets, x_sample, p), p=p)
-        x_d, u_d = _feedforward_state(self.model, jets, dict(zip(names, outputs)))
+        x_d, u_d = feedforward_state(self.model, jets, dict(zip(names, outputs)))
         z_d = np.array([jets[e["output"]][e["order"]][e["component"]] for e in self.model.z_map])
         top_d = np.array([jets[t["output"]][t["order"]][t["component"]] for t in self.model.top_map])
         return max(relative_error(self.call("psi", x_d, p=p)[0], z_d),
                    relative_error(self.along(x_d, u_d, p, self.tops), top_d, self.call("alpha", x_d, p=p)[0]))
 
+    def tracking(self, z, jets) -> np.ndarray:
+        """v = y_d^(r) + Σ_j P_j (y_d^(j) − z_j), row by row of top_map."""
+        def row(t):
+            o, i = t["output"], t["component"]
+            return jets[o][t["order"]][i] + sum(self.gains[o][j][i] * (jets[o][j][i] - z[self.index[(o, i, j)]])
+                                                for j in range(t["order"]))
+        return np.array([row(t) for t in self.model.top_map])
+
     def controller(self) -> float:
         x, _, p = self.draw()
         jets, x_sample = self.jets(p)
-        z = self.call("psi", x, p=p)[0]
-        v = np.array([jets[t["output"]][t["order"]][t["component"]]
-                      + sum(self.gains[t["output"]][j][t["component"]]
-                            * (jets[t["output"]][j][t["component"]] - z[self.index[(t["output"], t["component"], j)]])
-                            for j in range(t["order"]))
-                      for t in self.model.top_map])
+        v = self.tracking(self.call("psi", x, p=p)[0], jets)
         law = CONTINUOUS if self.model.has(CONTINUOUS) else "controller"
         return relative_error(self.call(law, x, *self.reference(law, jets, x_sample, p), p=p)[0],
                               self.call("linearizing_control", x, v, p=p)[0])
@@ -278,8 +287,8 @@ class _Chains:
 
 def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     """Lie-derivative chains, Q, Ψ⁻¹, linearizing control, feedforward and controller, along the flow
-    (y^(r) = α(x) + Q(x) u checked against d/dt of z's last block of each chain; see `_Chains`)."""
-    checks = _Chains(lib, model, sampler)
+    (y^(r) = α(x) + Q(x) u checked against d/dt of z's last block of each chain; see `Chains`)."""
+    checks = Chains(lib, model, sampler)
     law = CONTINUOUS if model.has(CONTINUOUS) else "controller"
     results = [
         measured("z_(j+1) = d/dt z_j along f + G u (FD)", _worst(samples, checks.inner), FD_TOLERANCE),

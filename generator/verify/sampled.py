@@ -1,10 +1,12 @@
 """Check of the sampled-data `controller` on compiled code: it is `controller_continuous` evaluated
 at the one-step prediction x + (T/2) dynamics(x, controller_continuous(x, J)) with the jets J
 shifted by T/2 along their Taylor series (`families.sampled.shifted`, T = 1 / control rate),
-composed here from the compiled functions themselves."""
+composed here from the compiled functions themselves (a compensated law predicts by
+dynamics_load at its tau_ext_hat)."""
 
 from __future__ import annotations
 
+from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
 from ..families.sampled import CONTINUOUS, shifted
 from ..families.samples import arguments
@@ -25,7 +27,10 @@ def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
         args = dict(zip(names, arguments(model, generated, sampler)))
         p = args.get("p")
         inputs = [args[n] for n in names if n != "p"]
-        predicted = args["x"] + period / 2 * call("dynamics", args["x"], call(CONTINUOUS, *inputs, p=p)[0], p=p)[0]
+        u = call(CONTINUOUS, *inputs, p=p)[0]
+        flow = call("dynamics_load", args["x"], u, args[LOAD_INPUT], p=p) if LOAD_INPUT in args else \
+            call("dynamics", args["x"], u, p=p)
+        predicted = args["x"] + period / 2 * flow[0]
         jets: dict[str, list] = {}
         for name in names:
             if name in where:

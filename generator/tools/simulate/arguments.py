@@ -33,7 +33,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--load", metavar="T[,T...]", help="external joint torque step on the links, N m")
     parser.add_argument("--load-start", type=float, help="time of the load step, s (default a third of the run)")
     parser.add_argument("--load-end", type=float, help="end of the load, s (default: stays on)")
-    parser.add_argument("--observer-gain", metavar="L[,L...]", help="momentum observer gains, 1/s (antagonistic)")
+    parser.add_argument("--observer-gain", metavar="L[,L...]", help="momentum observer gains, 1/s")
+    parser.add_argument("--compensate-load", action="store_true", help="feed the observer's estimate to the "
+                        "compensated controller and feedforward (derived here if the model does not declare "
+                        "control.compensate_load); the run without it is reported alongside")
     parser.add_argument("--generated", metavar="DIR", help="committed output to compare with the simulated "
                         "fresh rendering; a note says when it is not current (default generated/<model>/)")
     parser.add_argument("--compare", metavar="MODEL", help="also run the controller of MODEL (another model of "
@@ -182,4 +185,6 @@ def _load_changes(args, base: Experiment, n: int, duration: float) -> dict:
         if min(gains) <= 0:
             raise _cli_error("--observer-gain", "gains must be positive")
         changes["observer_gains"] = gains
+    if args.compensate_load:
+        changes["compensate_load"] = True
     return changes

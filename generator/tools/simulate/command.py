@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import tempfile
@@ -20,8 +21,8 @@ from ...spec.schema import load_spec
 from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
 from .loop import run
-from .metrics import summary
-from .plots import write_comparison, write_csv, write_plots
+from .metrics import load_summary, summary
+from .plots import write_comparison, write_csv, write_load_comparison, write_plots
 
 
 def temporary_workdir() -> tempfile.TemporaryDirectory:
@@ -60,9 +61,12 @@ def simulate_command(args) -> int:
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = tuple(s.name for s, _ in spec.runtime_parameters)
     experiment = from_arguments(args, base, spec, runtime, ranges)
-    if experiment.observer_gains is not None and not model.has("observer_step"):
+    if (experiment.observer_gains is not None or experiment.compensate_load) and not model.has("observer_step"):
         raise UserError(f"{spec.name} has no momentum observer (a complete design model: its link momentum holds the "
-                        "rotor coupling); leave out the observer gains")
+                        "rotor coupling); leave out the observer gains and the load compensation")
+    derived = experiment.compensate_load and not spec.compensate_load
+    if derived:  # the compensated laws for this run; the model's own C keeps its signatures
+        model = build_model(dataclasses.replace(spec, compensate_load=True))
     model = _law(model, experiment.rate, args.continuous, args.rate is not None)
     if len(rates(args)) > 1:
         return sweep(args, model, experiment, rates(args))
@@ -70,7 +74,8 @@ def simulate_command(args) -> int:
     output = Path(args.output) if args.output else Path("simulation") / spec.name
     generated = Path(args.generated) if args.generated else Path("generated") / spec.name
     rendered = render(model, precision)
-    note = committed_note(rendered, generated, spec.path)
+    note = (f"note: {spec.name} does not declare control.compensate_load: the compensated controller is derived for "
+            "this run" if derived else committed_note(rendered, generated, spec.path))
     if note:
         print(note, file=sys.stderr)
     if spec.experiment is None and not args.experiment:
@@ -98,6 +103,8 @@ def simulate_command(args) -> int:
         result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
                      progress_every=0.05 if interactive else 0.25)
         other = _compare(args.compare, model, experiment, Path(work), args.continuous) if args.compare else None
+        plain = run(model, experiment.with_options(compensate_load=False), library) \
+            if experiment.compensate_load and experiment.load is not None else None
     if interactive and long_run and not args.quiet:
         print(file=sys.stderr)
     output.mkdir(parents=True, exist_ok=True)
@@ -112,6 +119,10 @@ def simulate_command(args) -> int:
                  + (f"; diverged: {other.diverged}" if other.diverged else ""))
         if not args.no_plots:
             files.insert(0, write_comparison(result, other, output))
+    if plain is not None:
+        text += "\n" + load_summary(result, plain)
+        if not args.no_plots:
+            files.insert(0, write_load_comparison(result, plain, output))
     (output / f"{spec.name}_summary.txt").write_text(text + "\n")
     out = sys.stderr if args.json else sys.stdout
     print(text, file=out)
@@ -121,7 +132,11 @@ def simulate_command(args) -> int:
     for failure in failures:
         print(f"  FAILED: {failure}", file=out)
     if args.json:
-        print(json.dumps(report(result, files, failures)))
+        figures = report(result, files, failures)
+        if plain is not None:
+            figures["uncompensated"] = {key: value for key, value in report(plain, [], plain.failures()).items()
+                                        if key.endswith(("_max", "_rms", "_final")) or key == "diverged"}
+        print(json.dumps(figures))
     return 1 if failures else 0
 
 
@@ -183,9 +198,12 @@ def report(result, files: list[Path], failures: list[str]) -> dict:
     if result.output_names:
         out["task_error_max"] = out["position_error_max"]
         out["outputs"] = list(result.output_names)
+    out["position_error_final"] = np.abs(result.q[-1] - result.q_d[-1]).tolist() if len(result.q) else []
     if result.tau_ext_hat is not None:  # the momentum observer ran: |tau_ext_hat - tau_ext| at the end, per joint
         out["load_estimate_error_final"] = np.abs(result.tau_ext_hat[-1] - result.tau_ext[-1]).tolist()
+        out["load_compensated"] = bool(result.experiment.compensate_load)
     if result.stiffness_error is not None:
         serr = result.stiffness_error[result.after_transient()[:len(result.stiffness_error)]]
         out["stiffness_error_max"] = serr.max(axis=0).tolist() if serr.size else []
+        out["stiffness_error_final"] = result.stiffness_error[-1].tolist() if len(result.stiffness_error) else []
     return out

@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from ...errors import UserError
+from ...families.load import LOAD_INPUT
 from ...families.model import BuiltModel
 from ...families.sampled import CONTINUOUS
 from ...spec.experiment import STIFFNESS_KEY, Experiment
@@ -49,8 +50,9 @@ class Controller:
                           if "feedforward" in library.functions else None)
         self.ff_names = [o for o, _, _ in library.functions["feedforward"].outputs] if self.ff_inputs else []
         self.ff_records: dict[str, list] = {}
-        # the momentum observer runs where the experiment has a load or gives observer gains
-        self.observer = "observer_step" in library.functions and (experiment.load is not None
+        # the momentum observer runs where the experiment has a load, gives observer gains or compensates
+        self.compensate = experiment.compensate_load
+        self.observer = "observer_step" in library.functions and (experiment.load is not None or self.compensate
                                                                   or experiment.observer_gains is not None)
         self.observer_held = self.observer and library.functions["observer_step"].inputs[1][0] == "u"
         self.last_u = None
@@ -82,6 +84,8 @@ class Controller:
             return self.p
         if name == "q_guess":  # the feedforward's inverse kinematics starts from its previous solution
             return self.q_guess
+        if name == LOAD_INPUT:  # the estimate at this sample, or none: the law of the uncompensated model
+            return self.tau_hat[i] if self.compensate else np.zeros(self.n)
         raise KeyError(name)
 
     def estimate(self, i: int, x_model: np.ndarray) -> None:

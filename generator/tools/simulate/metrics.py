@@ -76,6 +76,10 @@ class Result:
             out["stiffness_max"] = float(np.max(serr)) if serr.size else math.nan
             out["stiffness_rms"] = float(np.sqrt(np.mean(serr ** 2))) if serr.size else math.nan
             out["stiffness_max_per_joint"] = np.max(serr, axis=0).tolist() if serr.size else []
+        if len(self.q):  # at the end of the run: the steady state of a held reference
+            out["position_final"] = float(np.max(np.abs(self.q[-1] - self.q_d[-1])))
+            if self.stiffness_error is not None and len(self.stiffness_error):
+                out["stiffness_final"] = float(np.max(self.stiffness_error[-1]))
         if self.tau_ext_hat is not None and self.experiment.load is not None and len(self.tau_ext_hat):
             out["observer_error_final"] = float(np.max(np.abs(self.tau_ext_hat[-1] - self.tau_ext[-1])))
         return out
@@ -107,7 +111,8 @@ def summary(result: Result) -> str:
     if e.noise:
         extras.append(f"noise seed {e.seed}: " + ", ".join(f"{k} {max(v):g}" for k, v in e.noise))
     if e.load:
-        extras.append(f"load {list(e.load.torque)} N m from {e.load.start:g} s")
+        extras.append(f"load {list(e.load.torque)} N m from {e.load.start:g} s"
+                      + (", compensated with the observer's estimate" if e.compensate_load else ""))
     if extras:
         lines.append("  " + "; ".join(extras))
     width = max([11] + [len(label) + 1 for label in result.labels()])
@@ -143,4 +148,18 @@ def summary(result: Result) -> str:
                  f"(controller {result.controller_time:.2f} s, plant {result.plant_time:.2f} s)")
     if result.diverged:
         lines.append(f"  DIVERGED: {result.diverged}")
+    return "\n".join(lines)
+
+
+def load_summary(compensated: Result, plain: Result) -> str:
+    """The errors at the end of the run with the load compensated and without (the same experiment)."""
+    a, b = compensated.metrics(), plain.metrics()
+    ratio = b["position_final"] / max(a["position_final"], 1e-300)
+    lines = [f"  load compensation, at the end ({compensated.t[-1]:g} s): max |q - q_d| {a['position_final']:.3e} "
+             f"with, {b['position_final']:.3e} without (ratio {ratio:.3g})"]
+    if "stiffness_final" in a and "stiffness_final" in b:
+        s = compensated.stiffness_name
+        lines.append(f"  max |{s} - {s}_d| / {s}_d {a['stiffness_final']:.3e} with, {b['stiffness_final']:.3e} without")
+    if b["diverged"]:
+        lines.append(f"  without compensation: DIVERGED: {b['diverged']}")
     return "\n".join(lines)

@@ -223,6 +223,32 @@ def write_comparison(result: Result, other: Result, directory: Path) -> Path:
     return figures.written[0]
 
 
+def write_load_comparison(compensated: Result, plain: Result, directory: Path) -> Path:
+    """One figure, both runs under the same load: max_i |q_i − q_d,i| (and the stiffness error) with the
+    observer's estimate fed to the compensated laws and without."""
+    figures = _Figures(compensated, directory)
+    errors = [("position", lambda r: np.max(np.abs(r.q - r.q_d), axis=1),
+               f"max |{compensated.tracked[0]} - {compensated.tracked[0]}_d| ({compensated.tracked[1]})")]
+    if compensated.stiffness_error is not None:
+        s = compensated.stiffness_name
+        errors.append(("stiffness", lambda r: np.max(r.stiffness_error, axis=1), f"max |{s} - {s}_d| / {s}_d"))
+    fig, axes = figures.panels(len(errors), 3.2)
+    for ax, (_, error, label) in zip(axes[:, 0], errors):
+        for r, color, name in ((compensated, figures.colors[0], "compensated"), (plain, figures.colors[1], "without")):
+            err = error(r)
+            ax.semilogy(r.t[:len(err)], np.maximum(err, _log_floor(err)), color=color, lw=1,
+                        label=f"{name} (at the end {err[-1]:.2e})")
+        ax.axvline(compensated.experiment.load.start, color="gray", ls=":", lw=1)
+        ax.set(ylabel=label)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="best")
+    axes[0, 0].set_title(f"{compensated.model}: load {list(compensated.experiment.load.torque)} N m from "
+                         f"{compensated.experiment.load.start:g} s (dotted), with and without its compensation")
+    axes[-1, 0].set_xlabel("t (s)")
+    figures.save(fig, "load")
+    return figures.written[0]
+
+
 def write_outputs(result: Result, directory: Path) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     files = write_plots(result, directory)
