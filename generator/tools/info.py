@@ -35,6 +35,10 @@ def describe(model: BuiltModel) -> str:
         lines += _modes(model.modes)
     if model.disturbance is not None:
         lines += _disturbance(model.disturbance)
+    if model.spec.compensate_load:
+        laws = ", ".join(g.name for g in model.functions if "tau_ext_hat" in [n for n, _, _ in g.inputs])
+        lines.append(f"load compensation (control.compensate_load): {laws} take tau_ext_hat, derived for "
+                     "M ddq + N = F + tau_ext_hat")
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
