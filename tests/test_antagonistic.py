@@ -35,7 +35,8 @@ def test_feedforward_state_gives_back_the_jets_exactly(preset):
     for _ in range(100):
         q_jet, sigma_jet = _jets(sampler)
         p = sampler.parameters()
-        p_d, dp_d, s_d, ds_d, tau_d, tau_k_d = _call(model.function("feedforward"), *q_jet, *sigma_jet, p)
+        no_load = [np.zeros(n)] if model.spec.compensate_load else []  # tau_ext_hat = 0: the unloaded plant
+        p_d, dp_d, s_d, ds_d, tau_d, tau_k_d = _call(model.function("feedforward"), *q_jet, *sigma_jet, *no_load, p)
         x_d = np.concatenate([q_jet[0], q_jet[1], p_d, dp_d, s_d, ds_d])
         assert relative_error(_call(model.function("stiffness"), x_d, p)[0], sigma_jet[0]) <= 1e-10
         z = _call(model.function("psi"), x_d, p)[0]
@@ -77,7 +78,7 @@ def test_observer_estimates_a_constant_load_with_first_order_response():
     q0 = np.array([0.3, -0.4])
     rest = [q0] + [np.zeros(n)] * 4
     p_d, _, s_d, _, tau_d, tau_k_d = _call(model.function("feedforward"), *rest, np.full(n, 100.0), np.zeros(n),
-                                           np.zeros(n), p)
+                                           np.zeros(n), np.zeros(n), p)  # tau_ext_hat = 0: the rest without load
     x = np.concatenate([q0, np.zeros(n), p_d, np.zeros(n), s_d, np.zeros(n)])
     u = np.concatenate([tau_d, tau_k_d])
     tau_ext = np.array([2.0, -1.0])

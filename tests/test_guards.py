@@ -133,10 +133,11 @@ def test_exponential_feedforward_outside_domain(exponential):
     n = model.spec.n
     q_jet = [np.array([0.2, 0.1]), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)]
     sigma_jet = [np.array([1.0, 1.0]), np.zeros(n), np.zeros(n)]  # gravity torque ~ 10 N m > σ/c = 0.5
-    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, np.array([1.5]))
+    no_load = np.zeros(n)  # tau_ext_hat (the model compensates the load)
+    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, no_load, np.array([1.5]))
     assert code == GUARD_STATUSES["outside_domain"] and _untouched(outputs)
     sigma_jet[0] = np.array([120.0, 120.0])
-    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, np.array([1.5]))
+    code, outputs = library.call_flat("feedforward", *q_jet, *sigma_jet, no_load, np.array([1.5]))
     assert code == 0
 
 
@@ -149,7 +150,7 @@ def test_exponential_cosh_overflow_is_a_status(exponential):
     code, outputs = library.call_flat("psi", x, np.array([1.5]))
     assert code == NONFINITE_OUTPUT and _untouched(outputs)
     code, outputs = library.call_flat("controller", x, *[np.zeros(n)] * 5, np.array([100.0, 100.0]),
-                                      np.zeros(n), np.zeros(n), np.array([1.5]))
+                                      np.zeros(n), np.zeros(n), np.zeros(n), np.array([1.5]))
     assert code != 0 and _untouched(outputs)
 
 

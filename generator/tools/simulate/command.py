@@ -44,8 +44,9 @@ def _compare(path: str, model, experiment, work: Path, continuous: bool):
     return run(other, experiment, compile_library(render(other), directory), plant_model=model)
 
 
-def simulate_command(args) -> int:
-    """`vsagen simulate`: exit 0 when the run stays finite and meets the experiment's `expect` bounds."""
+def _setup(args):
+    """The model, its law for this run and the experiment (the model's or the default, with the
+    command line's changes); `derived` when the compensated laws are derived for the run only."""
     spec = load_spec(Path(args.model))
     model = build_model(spec)
     if not (model.has("controller") or model.has("computed_torque")):
@@ -67,15 +68,12 @@ def simulate_command(args) -> int:
     derived = experiment.compensate_load and not spec.compensate_load
     if derived:  # the compensated laws for this run; the model's own C keeps its signatures
         model = build_model(dataclasses.replace(spec, compensate_load=True))
-    model = _law(model, experiment.rate, args.continuous, args.rate is not None)
-    if len(rates(args)) > 1:
-        return sweep(args, model, experiment, rates(args))
-    precision = args.precision or spec.precision
-    output = Path(args.output) if args.output else Path("simulation") / spec.name
-    generated = Path(args.generated) if args.generated else Path("generated") / spec.name
-    rendered = render(model, precision)
-    note = (f"note: {spec.name} does not declare control.compensate_load: the compensated controller is derived for "
-            "this run" if derived else committed_note(rendered, generated, spec.path))
+    return model, experiment, derived
+
+
+def _notes(args, model, experiment, note: str | None) -> None:
+    """What the run is not: a committed build, the model's experiment, the sampled law, a safe rate."""
+    spec = model.spec
     if note:
         print(note, file=sys.stderr)
     if spec.experiment is None and not args.experiment:
@@ -88,6 +86,22 @@ def simulate_command(args) -> int:
     warning = rate_warning(model.modes, experiment.rate, "the control rate", model.has(CONTINUOUS))
     if warning:
         print(f"{spec.name}: {warning}", file=sys.stderr)
+
+
+def simulate_command(args) -> int:
+    """`vsagen simulate`: exit 0 when the run stays finite and meets the experiment's `expect` bounds."""
+    model, experiment, derived = _setup(args)
+    spec = model.spec
+    model = _law(model, experiment.rate, args.continuous, args.rate is not None)
+    if len(rates(args)) > 1:
+        return sweep(args, model, experiment, rates(args))
+    precision = args.precision or spec.precision
+    output = Path(args.output) if args.output else Path("simulation") / spec.name
+    generated = Path(args.generated) if args.generated else Path("generated") / spec.name
+    rendered = render(model, precision)
+    _notes(args, model, experiment,
+           f"note: {spec.name} does not declare control.compensate_load: the compensated controller is derived for "
+           "this run" if derived else committed_note(rendered, generated, spec.path))
     interactive = sys.stderr.isatty()
 
     def progress(fraction: float) -> None:
