@@ -75,7 +75,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_OBSERVER_DBETA 6
 #define PLANAR2_ELASTIC_SZ_WORK_MAX 87
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
  * inputs: x[8], u[2], p[1]
  * outputs: dx[8]
  * operations: 118
@@ -121,7 +121,7 @@ const char* planar2_elastic_psi_name_out(casadi_int i);
 const casadi_int* planar2_elastic_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_psi_sparsity_out(casadi_int i);
 
-/* psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)
+/* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[8], p[1]
  * outputs: x[8]
  * operations: 167
@@ -167,7 +167,7 @@ const char* planar2_elastic_alpha_name_out(casadi_int i);
 const casadi_int* planar2_elastic_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_alpha_sparsity_out(casadi_int i);
 
-/* decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)
+/* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[8], p[1]
  * outputs: Q[2x2]
  * operations: 43
@@ -190,7 +190,7 @@ const char* planar2_elastic_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_elastic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_decoupling_sparsity_out(casadi_int i);
 
-/* linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v
+/* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[8], v[2], p[1]
  * outputs: tau[2]
  * operations: 344
@@ -213,7 +213,7 @@ const char* planar2_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* planar2_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_linearizing_control_sparsity_out(casadi_int i);
 
-/* feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
+/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
  * operations: 301

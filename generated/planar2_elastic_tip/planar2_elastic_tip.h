@@ -75,7 +75,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_TIP_OBSERVER_DBETA 6
 #define PLANAR2_ELASTIC_TIP_SZ_WORK_MAX 130
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
  * inputs: x[8], u[2], p[1]
  * outputs: dx[8]
  * operations: 118

@@ -74,6 +74,7 @@ class JointChain:
     feedforward: Callable[[list[ca.SX]], tuple[list[tuple[str, ca.SX]], list]]
     other: OtherChain | None = None
     guards: tuple[tuple[str, tuple], ...] = ()
+    state_guards: Callable[[list[ca.SX]], list] | None = None  # `state`'s own domain conditions, on its jet
 
     def guard(self, kind: str) -> list:
         return list(dict(self.guards).get(kind, ()))
@@ -238,7 +239,8 @@ def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, i
         make_function("psi_inv", with_p(rd, [("z", z), ("q_guess", q_guess)]), [("x", chain.state(jet_z))],
                       f"x = Psi^-1(z): q from h(q) = y by {NEWTON_STEPS} Newton steps from q_guess, "
                       "q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet",
-                      guards(least_z, residual_z) + chain.guard("z")),
+                      guards(least_z, residual_z) + chain.guard("z")
+                      + (chain.state_guards(jet_z) if chain.state_guards else [])),
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
                       f"y^({r}) = alpha(x) + Q(x) {input_name}: alpha = T_{r} + H alpha_q"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)], "Q(x) = H(q) Q_q(x), H = dh/dq"),

@@ -37,6 +37,7 @@ from ..spec.schema import ModelSpec
 from . import complete, declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
 from .declared import JointChain
+from .spring import Spring
 from .model import BuiltModel, make_function, stack
 from .observer import link_force
 
@@ -46,12 +47,13 @@ def build(spec: ModelSpec) -> BuiltModel:
         return complete.build(spec)
     rd = rigid_dynamics(spec, spec.compensate_load)
     n = spec.n
-    stiffness = sx_vector(spec.transmission.stiffness, rd)
+    springs = Spring(spec.transmission, rd)
     motor_inertia = sx_vector(spec.transmission.motor_inertia, rd)
     motor_damping = sx_vector(spec.transmission.motor_damping, rd)
     q, dq, theta, dtheta, tau = (ca.SX.sym(name, n) for name in ("q", "dq", "theta", "dtheta", "tau"))
     x = ca.vertcat(q, dq, theta, dtheta)
-    spring = stiffness * (theta - q)
+    stiffness = springs.slope(theta - q)  # K(φ): constant for the linear spring
+    spring = springs.torque(theta - q)
     mass, factor, ddq = link_acceleration(rd, q, dq, spring)
     ddtheta0 = (-spring - motor_damping * dtheta) / motor_inertia  # θ̈ at τ = 0
     f = ca.vertcat(dq, ddq, dtheta, ddtheta0)
@@ -63,29 +65,41 @@ def build(spec: ModelSpec) -> BuiltModel:
     lin = linearize(system, points)
     if lin.defect:
         raise UserError(lin.defect)
-    q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq), stiffness * (ddtheta0 - ddq))
+    q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq),
+                                   stiffness * (ddtheta0 - ddq) + springs.curvature(theta - q) * (dtheta - dq) ** 2)
     decoupling = factor.solve(ca.diag(stiffness / motor_inertia))
 
-    # Ψ⁻¹: θ = q + K⁻¹ (M q̈ + N),  θ̇ = q̇ + K⁻¹ d/dt (M q̈ + N)
+    # Ψ⁻¹: θ = q + τ_s⁻¹(M q̈ + N),  θ̇ = q̇ + K(φ)⁻¹ d/dt (M q̈ + N)
     def state_of_jet(jet):
         link_torque, link_torque_rate = rd.inverse_jet(list(jet))
-        return ca.vertcat(jet[0], jet[1], jet[0] + link_torque / stiffness, jet[1] + link_torque_rate / stiffness)
+        phi = springs.inverse(link_torque)[0]
+        return ca.vertcat(jet[0], jet[1], jet[0] + phi, jet[1] + link_torque_rate / springs.slope(phi))
 
-    # feedforward along the q_d jet: w = M q̈_d + N, θ_d = q_d + K⁻¹ w, τ_d = B θ̈_d + w + D_m θ̇_d
+    def state_guards(jet):
+        phi, residual = springs.inverse(rd.inverse_jet(list(jet[:3]))[0])
+        return springs.guards(phi, residual)
+
+    # feedforward along the q_d jet: w = M q̈_d + N, φ_d = τ_s⁻¹(w), φ̇_d = ẇ/K, φ̈_d = (ẅ − τ_s'' φ̇_d²)/K,
+    # θ_d = q_d + φ_d, τ_d = B θ̈_d + w + D_m θ̇_d
     def feedforward(jet):
         w0, w1, w2 = rd.inverse_jet(list(jet))
-        theta_d, dtheta_d, ddtheta_d = jet[0] + w0 / stiffness, jet[1] + w1 / stiffness, jet[2] + w2 / stiffness
+        phi, residual = springs.inverse(w0)
+        slope = springs.slope(phi)
+        dphi = w1 / slope
+        ddphi = (w2 - springs.curvature(phi) * dphi ** 2) / slope
+        theta_d, dtheta_d, ddtheta_d = jet[0] + phi, jet[1] + dphi, jet[2] + ddphi
         return [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("ddtheta_d", ddtheta_d),
-                ("tau_d", motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d)], []
+                ("tau_d", motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d)], springs.guards(phi, residual)
 
     # τ = Q⁻¹ (v − α) = B K⁻¹ M(q) (v − α): no inverse of M (M is at hand from the factorization)
     def linearizing(v):
         return motor_inertia * (mass @ (v - alpha)) / stiffness
 
-    chain = JointChain((q, dq, ddq, q3), alpha, decoupling, linearizing, state_of_jet, feedforward)
+    chain = JointChain((q, dq, ddq, q3), alpha, decoupling, linearizing, state_of_jet, feedforward,
+                       guards=(("x", tuple(springs.guards(theta - q))),), state_guards=state_guards)
     dynamics = make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
-                             "dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm "
-                             "dtheta = tau")
+                             "dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + "
+                             "Dm dtheta = tau, tau_s(phi) = K phi or the declared spring")
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))))
     out = declared.functions(spec, rd, x, chain, "tau") if spec.outputs else _joint_functions(spec, rd, x, chain)
     cross_check(rd, x, [("psi", out.psi, lin.psi), ("alpha", out.alpha, lin.alpha),
@@ -108,19 +122,25 @@ def _joint_functions(spec: ModelSpec, rd, x: ca.SX, chain: JointChain) -> declar
     gains = spec.gains.coefficients
     v_track = jet[4] + sum((ca.DM(gains[j]) * (jet[j] - chain.jet[j]) for j in range(4)), ca.SX.zeros(n, 1))
     jet_inputs = list(zip(jet_names, jet))
+    z_jet = ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n])
+    ff_outputs, ff_guards = chain.feedforward(jet)
+    # the spring's inverse: K^-1 w for a constant stiffness, Newton on tau_s(phi) = w for a declared spring
+    spring = "K^-1" if not spec.transmission.spring else "tau_s^-1"
     functions = (
         make_function("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
-        make_function("psi_inv", with_p(rd, [("z", z)]), [("x", chain.state(ca.vertsplit(z, [0, n, 2 * n, 3 * n, 4 * n])))],
-                      "x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)"),
+        make_function("psi_inv", with_p(rd, [("z", z)]), [("x", chain.state(z_jet))],
+                      f"x = Psi^-1(z): theta = q + {spring}(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)",
+                      chain.state_guards(z_jet) if chain.state_guards else []),
         make_function("alpha", with_p(rd, [("x", x)]), [("alpha", chain.alpha)], "q4 = alpha(x) + Q(x) tau"),
         make_function("decoupling", with_p(rd, [("x", x)]), [("Q", chain.decoupling)],
-                      "Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)"),
+                      "Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)"),
         make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("tau", chain.control(v))],
-                      "tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v"),
-        make_function("feedforward", with_p(rd, jet_inputs), chain.feedforward(jet)[0],
-                      "theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d"),
+                      "tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v", chain.guard("x")),
+        make_function("feedforward", with_p(rd, jet_inputs), ff_outputs,
+                      f"theta_d = q_d + {spring}(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm "
+                      "dtheta_d", ff_guards),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("tau", chain.control(v_track))],
-                      "tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)"),
+                      "tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)", chain.guard("x")),
     )
     layout = (("y", stack(("q", n))), ("z", stack(("q", n), ("dq", n), ("ddq", n), ("q3", n))))
     return declared.Declared(functions, layout, (), psi, chain.alpha, chain.decoupling)

@@ -40,12 +40,18 @@ class Drive:
 
 @dataclass(frozen=True)
 class Transmission:
-    """Elastic joints: stiffness K, motor inertia B (reflected through the gear), motor damping D_m."""
+    """Elastic joints: stiffness K, motor inertia B (reflected through the gear), motor damping D_m.
+
+    `spring`, when given, is the spring torque τ_s(φ) per joint as an expression of the deflection
+    φ = θ − q (`phi`), zero at zero and strictly increasing over the deflection range; `stiffness`
+    is then its slope at zero, τ_s'(0) (what the modal analysis linearizes with)."""
 
     stiffness: tuple[Expr, ...]
     motor_inertia: tuple[Expr, ...]
     motor_damping: tuple[Expr, ...]
     drive: Drive = Drive()
+    spring: tuple[Expr, ...] = ()
+    phi: sympy.Symbol | None = None
 
 
 @dataclass(frozen=True)
@@ -111,14 +117,51 @@ def actuator_section(node: Node | None, root: Node, key: str, family: str, kinds
     return key
 
 
-def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Transmission | None:
-    node = section(node, root, "elastic", family, "elastic", "stiffness, motor_inertia (or rotors)")
+def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: int,
+                 deflection: tuple = ()) -> Transmission | None:
+    node = section(node, root, "elastic", family, "elastic", "stiffness (or spring), motor_inertia (or rotors)")
     if node is None:
         return None
-    fields = node.mapping(("stiffness", "motor_damping") + INERTIA_KEYS, ("stiffness",))
+    fields = node.mapping(("stiffness", "spring", "motor_damping") + INERTIA_KEYS)
+    if ("stiffness" in fields) == ("spring" in fields):
+        raise node.error("give the spring either as a constant 'stiffness' or as a torque 'spring' of the deflection "
+                         "phi, exactly one of them")
     drive, inertia = drive_and_inertia(scope, node, fields, n)
-    return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True), inertia,
-                        per_joint_exprs(scope, fields, "motor_damping", n, False), drive)
+    damping = per_joint_exprs(scope, fields, "motor_damping", n, False)
+    if "stiffness" in fields:
+        return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True), inertia, damping, drive)
+    if drive.coupling != "reduced" or drive.design_model != "reduced":
+        raise (fields.get("coupling") or fields["design_model"]).error(
+            "a nonlinear spring is not supported with the complete model yet", "Use coupling: reduced.")
+    phi = sympy.Symbol("phi", real=True)
+    spring = per_joint_exprs(scope, fields, "spring", n, False, {"phi": phi})
+    stiffness = tuple(sympy.diff(e, phi).subs(phi, 0) for e in spring)
+    result = Transmission(stiffness, inertia, damping, drive, spring, phi)
+    try:
+        _validate_spring(result, fields["spring"], deflection, {k: sympy.Float(v) for k, v in scope.runtime})
+    except ExpressionError as exc:
+        raise fields["spring"].error(f"spring: {exc}") from None
+    return result
+
+
+def _validate_spring(spec: Transmission, node: Node, deflection: tuple, runtime: dict) -> None:
+    """Per joint over the declared deflection range: τ_s(0) = 0 and τ_s strictly increasing (τ_s' > 0),
+    evaluated at VALIDATION_POINTS points, runtime parameters at their nominal values."""
+    probe = ca.SX.sym("phi")
+    for i, expr in enumerate(spec.spring):
+        def values(e, points):
+            f = ca.Function("probe", [probe], [ca.SX(to_casadi(e.xreplace(runtime), {spec.phi: probe}))])
+            return np.array(f.map(len(points))(points)).ravel()
+        at_zero = float(values(expr, np.zeros(1))[0])
+        if not abs(at_zero) <= 1e-12:
+            raise node.error(f"joint {i + 1}: the spring torque at zero deflection is {at_zero:.6g}, must be 0")
+        phis = np.linspace(*deflection[i], VALIDATION_POINTS)
+        slopes = values(sympy.diff(expr, spec.phi), phis)
+        if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
+            k = int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))
+            raise node.error(f"joint {i + 1}: the spring torque is not strictly increasing over the deflection range "
+                             f"[{deflection[i][0]:g}, {deflection[i][1]:g}]: its slope at phi = {phis[k]:.4g} is "
+                             f"{slopes[k]:.4g}", "The spring torque must grow with the deflection theta - q.")
 
 
 COUPLINGS = ("reduced", "complete")
