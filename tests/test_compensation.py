@@ -27,6 +27,7 @@ from vsagen.families import build_model
 from vsagen.families.load import LOAD_INPUT
 from vsagen.families.samples import arguments, evaluate
 from vsagen.spec.sampling import Sampler
+from vsagen.spec.schema import load_spec
 from vsagen.tools.simulate.controller import compile_library
 from vsagen.verify.compensation import COMPENSATION_TOLERANCE, compensation
 
@@ -56,6 +57,29 @@ def test_only_the_compensated_laws_take_the_estimate(name):
         loaded = args[:at] + [np.zeros(plain.spec.n)] + args[at:] if before.name in COMPENSATED else args
         for a, b in zip(evaluate(before.function, args), evaluate(after.function, loaded)):
             np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-13, err_msg=after.name)
+
+
+@pytest.mark.parametrize("name", ["planar2_vsa", "planar2_elastic_tip", "planar2_antagonistic_cubic"])
+def test_two_runtime_parameters(tmp_path, name):
+    """A second runtime parameter (the joint-2 friction d2): p = [m2, d2] ahead of the load inside the
+    builder, [m2, d2] outside; the compensated laws pass the check, the rest equals the plain model."""
+    source = (ROOT / "models" / f"{name}.yaml").read_text()
+    assert "  d2: 0.1\n" in source and "runtime_parameters:\n" in source
+    source = source.replace("  d2: 0.1\n", "", 1).replace("runtime_parameters:\n", "runtime_parameters:\n  d2: 0.1\n", 1)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(source)
+    plain = build_model(load_spec(path))
+    model = build_model(dataclasses.replace(plain.spec, compensate_load=True))
+    assert len(plain.spec.runtime_parameters) == 2
+    assert [n for n, _, _ in model.functions[0].inputs][-1] == "p" and model.functions[0].inputs[-1][1] == 2
+    sampler = Sampler(plain.spec, seed=5, extra=plain.extra_state)
+    for before in plain.functions:
+        if before.name not in COMPENSATED:
+            args = arguments(plain, before, sampler)
+            for a, b in zip(evaluate(before.function, args), evaluate(model.function(before.name), args)):
+                np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-13, err_msg=before.name)
+    results = compensation(compile_library(render(model), tmp_path), model, Sampler(model.spec, 4, model.extra_state), 3)
+    assert all(r.passed for r in results), [(r.name, r.error) for r in results]
 
 
 def test_the_estimate_moves_the_feedforward_by_the_spring_equilibrium():

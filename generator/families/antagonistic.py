@@ -27,7 +27,7 @@ from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import complete
-from .common import cross_check, time_derivative, with_p
+from .common import cross_check, parameter_values, time_derivative, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 from .observer import link_force
 
@@ -182,7 +182,7 @@ def _reduced(spec: ModelSpec) -> BuiltModel:
     names = tuple(f"tau[{i}]" for i in range(n)) + tuple(f"tau_k[{i}]" for i in range(n))
     system = ControlAffineSystem(x, u, rd.p, f, g, (OutputBlock("q", q), OutputBlock("sigma", sigma)), names)
     sampler = Sampler(spec, seed=0)
-    lin = linearize(system, points := [(sampler.state(), sampler.parameters()) for _ in range(5)])
+    lin = linearize(system, points := [(sampler.state(), parameter_values(rd, sampler)) for _ in range(5)])
     if lin.defect:
         raise UserError(lin.defect)
     r_q = lin.chains[0].relative_degree

@@ -17,6 +17,14 @@ def with_p(rd: RigidDynamics, inputs: list) -> list:
     return inputs + [("p", rd.p)] if rd.p.numel() else inputs
 
 
+def parameter_values(rd: RigidDynamics, sampler) -> np.ndarray:
+    """Values of rd.p at a sample point of the build's checks: the runtime parameters, then for a
+    loaded rd (`control.compensate_load`) a load τ̂_ext from the torque range, so the engine and the
+    cross-checks see the load terms too."""
+    runtime = sampler.parameters()
+    return np.concatenate([runtime, sampler.value("tau_ext_hat", rd.n)]) if rd.loaded else runtime
+
+
 def time_derivative(expr: ca.SX, jet: list[ca.SX]) -> ca.SX:
     """d/dt expr(j_0, …, j_k) along a jet, where d/dt j_i = j_{i+1}: uses j_0..j_{k+1}."""
     return ca.jtimes(expr, ca.vertcat(*jet[:-1]), ca.vertcat(*jet[1:]))

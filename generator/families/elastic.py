@@ -35,7 +35,7 @@ from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import complete, declared
-from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
+from .common import cross_check, link_acceleration, link_jerk_and_snap, parameter_values, with_p
 from .declared import JointChain
 from .spring import Spring
 from .model import BuiltModel, make_function, stack
@@ -61,7 +61,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     outputs = tuple(OutputBlock(o.name, declared.output_map((o,), rd, q)) for o in spec.outputs) or (OutputBlock("q", q),)
     system = ControlAffineSystem(x, tau, rd.p, f, g, outputs, tuple(f"tau[{i}]" for i in range(n)))
     sampler = Sampler(spec, seed=0)
-    points = [(sampler.state(("q", "dq", "theta", "dtheta")), sampler.parameters()) for _ in range(5)]
+    points = [(sampler.state(("q", "dq", "theta", "dtheta")), parameter_values(rd, sampler)) for _ in range(5)]
     lin = linearize(system, points)
     if lin.defect:
         raise UserError(lin.defect)

@@ -32,7 +32,7 @@ from ..spec.outputs import jet_names
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import compensator
-from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
+from .common import cross_check, link_acceleration, link_jerk_and_snap, parameter_values, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 from .observer import link_force
 
@@ -111,7 +111,7 @@ def build(spec: ModelSpec) -> BuiltModel:
         f"u_k[{j}]" for j in js.vsa)
     system = ControlAffineSystem(x, u, rd.p, f, g, outputs, names)
     sampler = Sampler(spec, 0, (("tau_r", n_r), ("dtau_r", n_r)))
-    points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
+    points = [(sampler.state(), parameter_values(rd, sampler)) for _ in range(5)]
     lin = linearize(system, points)
     if lin.defect or not lin.full_state:
         raise UserError(lin.defect or f"the mixed arm is not fully linearized: {'; '.join(lin.report)}")

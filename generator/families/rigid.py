@@ -15,7 +15,7 @@ from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import declared
-from .common import cross_check, with_p
+from .common import cross_check, parameter_values, with_p
 from .declared import JointChain
 from .model import BuiltModel, GeneratedFunction, make_function, stack
 from .observer import link_force
@@ -102,7 +102,7 @@ def _declared(spec: ModelSpec, rd: RigidDynamics, q, dq, tau):
                                                                                    inverse_mass),
                                  outputs, tuple(f"tau[{i}]" for i in range(spec.n)))
     sampler = Sampler(spec, seed=0)
-    points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
+    points = [(sampler.state(), parameter_values(rd, sampler)) for _ in range(5)]
     lin = linearize(system, points)
     if lin.defect:
         raise UserError(lin.defect)

@@ -33,7 +33,7 @@ from ..spec.expressions import to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import compensator, complete, declared
-from .common import cross_check, link_acceleration, link_jerk_and_snap, with_p
+from .common import cross_check, link_acceleration, link_jerk_and_snap, parameter_values, with_p
 from .model import STIFFNESS_MIN, BuiltModel, make_function, stack
 from .observer import link_force
 
@@ -83,7 +83,7 @@ def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSyst
     sample points (x, p) it used, and the extension (None for the second-order model)."""
     n = spec.n
     sampler = Sampler(spec, seed=0)
-    points = [(sampler.state(), sampler.parameters()) for _ in range(5)]
+    points = [(sampler.state(), parameter_values(rd, sampler)) for _ in range(5)]
     ext, plant = _extension(rd, n, system.x, system.u, motor_inertia, motor_damping, points,
                             system.outputs[:-1]) if direct else (None, None)
     lin = ext.linearization if direct else linearize(system, points)
