@@ -37,9 +37,9 @@ from ..spec.schema import ModelSpec
 from . import complete, declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, parameter_values, with_p
 from .declared import JointChain
-from .spring import Spring
 from .model import BuiltModel, make_function, stack
 from .observer import link_force
+from .spring import Spring
 
 
 def build(spec: ModelSpec) -> BuiltModel:
