@@ -75,7 +75,7 @@ extern "C" {
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_DBETA 21
 #define PANDA_ELASTIC_COMPLETE_SZ_WORK_MAX 722
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 2599
@@ -121,7 +121,7 @@ const char* panda_elastic_complete_psi_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_psi_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_psi_sparsity_out(casadi_int i);
 
-/* psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)
+/* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[28]
  * outputs: x[28]
  * operations: 2542
@@ -167,7 +167,7 @@ const char* panda_elastic_complete_alpha_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_alpha_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_alpha_sparsity_out(casadi_int i);
 
-/* decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)
+/* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1887
@@ -190,7 +190,7 @@ const char* panda_elastic_complete_decoupling_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_decoupling_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_decoupling_sparsity_out(casadi_int i);
 
-/* linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v
+/* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 7105
@@ -213,7 +213,7 @@ const char* panda_elastic_complete_linearizing_control_name_out(casadi_int i);
 const casadi_int* panda_elastic_complete_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_complete_linearizing_control_sparsity_out(casadi_int i);
 
-/* feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
+/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 4500

@@ -18,7 +18,7 @@ static int ur5_elastic_all_finite(const casadi_real* v, int n) {
 static const casadi_real ur5_elastic_zeros[24] = {0};
 #endif
 
-/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau */
+/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS)
 static const casadi_int ur5_elastic_dynamics_sp_in0[3] = {24, 1, 1};
 static const casadi_int ur5_elastic_dynamics_sp_in1[3] = {6, 1, 1};
@@ -4514,7 +4514,7 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i) {
 }
 #endif /* ur5_elastic_psi */
 
-/* ---- psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N) */
+/* ---- psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_PSI_INV)
 static const casadi_int ur5_elastic_psi_inv_sp_in0[3] = {24, 1, 1};
 static const casadi_int ur5_elastic_psi_inv_sp_out0[3] = {24, 1, 1};
@@ -10742,7 +10742,7 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i) {
 }
 #endif /* ur5_elastic_alpha */
 
-/* ---- decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse) */
+/* ---- decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DECOUPLING)
 static const casadi_int ur5_elastic_decoupling_sp_in0[3] = {24, 1, 1};
 static const casadi_int ur5_elastic_decoupling_sp_out0[3] = {6, 6, 1};
@@ -12005,7 +12005,7 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i) {
 }
 #endif /* ur5_elastic_decoupling */
 
-/* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v */
+/* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL)
 static const casadi_int ur5_elastic_linearizing_control_sp_in0[3] = {24, 1, 1};
 static const casadi_int ur5_elastic_linearizing_control_sp_in1[3] = {6, 1, 1};
@@ -16681,7 +16681,7 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i) {
 }
 #endif /* ur5_elastic_linearizing_control */
 
-/* ---- feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d */
+/* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD)
 static const casadi_int ur5_elastic_feedforward_sp_in0[3] = {6, 1, 1};
 static const casadi_int ur5_elastic_feedforward_sp_in1[3] = {6, 1, 1};

@@ -75,7 +75,7 @@ extern "C" {
 #define UR5_ELASTIC_OBSERVER_DBETA 18
 #define UR5_ELASTIC_SZ_WORK_MAX 596
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N + K (q - theta) = 0, B ddtheta + K (theta - q) + Dm dtheta = tau
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
  * inputs: x[24], u[6]
  * outputs: dx[24]
  * operations: 1653
@@ -121,7 +121,7 @@ const char* ur5_elastic_psi_name_out(casadi_int i);
 const casadi_int* ur5_elastic_psi_sparsity_in(casadi_int i);
 const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
 
-/* psi_inv: x = Psi^-1(z): theta = q + K^-1 (M ddq + N), dtheta = dq + K^-1 d/dt (M ddq + N)
+/* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[24]
  * outputs: x[24]
  * operations: 1618
@@ -167,7 +167,7 @@ const char* ur5_elastic_alpha_name_out(casadi_int i);
 const casadi_int* ur5_elastic_alpha_sparsity_in(casadi_int i);
 const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
 
-/* decoupling: Q(x) = M(q)^-1 K B^-1 (LDL^T of M, no inverse)
+/* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[24]
  * outputs: Q[6x6]
  * operations: 1233
@@ -190,7 +190,7 @@ const char* ur5_elastic_decoupling_name_out(casadi_int i);
 const casadi_int* ur5_elastic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
 
-/* linearizing_control: tau = Q^-1 (v - alpha) = B K^-1 M(q) (v - alpha): then q4 = v
+/* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[24], v[6]
  * outputs: tau[6]
  * operations: 4673
@@ -213,7 +213,7 @@ const char* ur5_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* ur5_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
 
-/* feedforward: theta_d = q_d + K^-1 w, w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
+/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
  * operations: 3069

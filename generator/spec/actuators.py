@@ -10,6 +10,7 @@ import sympy
 
 from .expressions import ExpressionError, parse, to_casadi
 from .scope import Expr, Scope, per_joint_exprs
+from .spring import parse_spring
 from .yamlnode import Node
 
 STIFFNESS_MODELS = ("direct", "second_order")
@@ -118,7 +119,7 @@ def actuator_section(node: Node | None, root: Node, key: str, family: str, kinds
 
 
 def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: int,
-                 deflection: tuple = ()) -> Transmission | None:
+                 deflection: tuple = (), mixed: bool = False) -> Transmission | None:
     node = section(node, root, "elastic", family, "elastic", "stiffness (or spring), motor_inertia (or rotors)")
     if node is None:
         return None
@@ -130,38 +131,13 @@ def transmission(scope: Scope, node: Node | None, root: Node, family: str, n: in
     damping = per_joint_exprs(scope, fields, "motor_damping", n, False)
     if "stiffness" in fields:
         return Transmission(per_joint_exprs(scope, fields, "stiffness", n, True), inertia, damping, drive)
+    if mixed:
+        raise fields["spring"].error("a nonlinear spring is not supported on mixed arms yet", "Give a constant stiffness.")
     if drive.coupling != "reduced" or drive.design_model != "reduced":
         raise (fields.get("coupling") or fields["design_model"]).error(
             "a nonlinear spring is not supported with the complete model yet", "Use coupling: reduced.")
-    phi = sympy.Symbol("phi", real=True)
-    spring = per_joint_exprs(scope, fields, "spring", n, False, {"phi": phi})
-    stiffness = tuple(sympy.diff(e, phi).subs(phi, 0) for e in spring)
-    result = Transmission(stiffness, inertia, damping, drive, spring, phi)
-    try:
-        _validate_spring(result, fields["spring"], deflection, {k: sympy.Float(v) for k, v in scope.runtime})
-    except ExpressionError as exc:
-        raise fields["spring"].error(f"spring: {exc}") from None
-    return result
-
-
-def _validate_spring(spec: Transmission, node: Node, deflection: tuple, runtime: dict) -> None:
-    """Per joint over the declared deflection range: τ_s(0) = 0 and τ_s strictly increasing (τ_s' > 0),
-    evaluated at VALIDATION_POINTS points, runtime parameters at their nominal values."""
-    probe = ca.SX.sym("phi")
-    for i, expr in enumerate(spec.spring):
-        def values(e, points):
-            f = ca.Function("probe", [probe], [ca.SX(to_casadi(e.xreplace(runtime), {spec.phi: probe}))])
-            return np.array(f.map(len(points))(points)).ravel()
-        at_zero = float(values(expr, np.zeros(1))[0])
-        if not abs(at_zero) <= 1e-12:
-            raise node.error(f"joint {i + 1}: the spring torque at zero deflection is {at_zero:.6g}, must be 0")
-        phis = np.linspace(*deflection[i], VALIDATION_POINTS)
-        slopes = values(sympy.diff(expr, spec.phi), phis)
-        if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
-            k = int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))
-            raise node.error(f"joint {i + 1}: the spring torque is not strictly increasing over the deflection range "
-                             f"[{deflection[i][0]:g}, {deflection[i][1]:g}]: its slope at phi = {phis[k]:.4g} is "
-                             f"{slopes[k]:.4g}", "The spring torque must grow with the deflection theta - q.")
+    stiffness, spring, phi = parse_spring(scope, fields, n, deflection)
+    return Transmission(stiffness, inertia, damping, drive, spring, phi)
 
 
 COUPLINGS = ("reduced", "complete")

@@ -210,10 +210,7 @@ def load_spec(path: Path) -> ModelSpec:
     transmission = actuators.transmission(
         scope, fields.get("elastic"), root, actuators.actuator_section(fields.get("elastic"), root, "elastic", family,
                                                                        kinds), kinds.count("elastic") or n,
-        dict(ranges).get("deflection", ()))
-    if family == "mixed" and transmission is not None and transmission.spring:
-        raise dict(fields["elastic"].entries())["spring"].error("a nonlinear spring is not supported on mixed arms yet",
-                                                               "Give a constant stiffness.")
+        dict(ranges).get("deflection", ()), mixed=family == "mixed")
     variable_stiffness = actuators.variable_stiffness(
         scope, fields.get("vsa"), root, actuators.actuator_section(fields.get("vsa"), root, "vsa", family, kinds),
         kinds.count("vsa") or n, direct_only=family == "mixed")
