@@ -75,7 +75,7 @@ extern "C" {
 #define PANDA_ELASTIC_OBSERVER_DBETA 21
 #define PANDA_ELASTIC_SZ_WORK_MAX 722
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 2599
@@ -213,7 +213,7 @@ const char* panda_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* panda_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_linearizing_control_sparsity_out(casadi_int i);
 
-/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
+/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 4500

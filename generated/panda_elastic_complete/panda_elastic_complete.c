@@ -18,7 +18,7 @@ static int panda_elastic_complete_all_finite(const casadi_real* v, int n) {
 static const casadi_real panda_elastic_complete_zeros[28] = {0};
 #endif
 
-/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring */
+/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PANDA_ELASTIC_COMPLETE_SELECT) || defined(PANDA_ELASTIC_COMPLETE_WITH_DYNAMICS)
 static const casadi_int panda_elastic_complete_dynamics_sp_in0[3] = {28, 1, 1};
 static const casadi_int panda_elastic_complete_dynamics_sp_in1[3] = {7, 1, 1};
@@ -25260,7 +25260,7 @@ const casadi_int* panda_elastic_complete_linearizing_control_sparsity_out(casadi
 }
 #endif /* panda_elastic_complete_linearizing_control */
 
-/* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d */
+/* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(PANDA_ELASTIC_COMPLETE_SELECT) || defined(PANDA_ELASTIC_COMPLETE_WITH_FEEDFORWARD)
 static const casadi_int panda_elastic_complete_feedforward_sp_in0[3] = {7, 1, 1};
 static const casadi_int panda_elastic_complete_feedforward_sp_in1[3] = {7, 1, 1};

@@ -80,7 +80,7 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_OBSERVER_DBETA 21
 #define PANDA_ELASTIC_TASK_SZ_WORK_MAX 838
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 2599

@@ -18,7 +18,7 @@ static int planar2_elastic_all_finite(const casadi_real* v, int n) {
 static const casadi_real planar2_elastic_zeros[8] = {0};
 #endif
 
-/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring */
+/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_DYNAMICS)
 static const casadi_int planar2_elastic_dynamics_sp_in0[3] = {8, 1, 1};
 static const casadi_int planar2_elastic_dynamics_sp_in1[3] = {2, 1, 1};
@@ -1541,7 +1541,7 @@ const casadi_int* planar2_elastic_linearizing_control_sparsity_out(casadi_int i)
 }
 #endif /* planar2_elastic_linearizing_control */
 
-/* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d */
+/* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD)
 static const casadi_int planar2_elastic_feedforward_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_elastic_feedforward_sp_in1[3] = {2, 1, 1};

@@ -75,7 +75,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_OBSERVER_DBETA 6
 #define PLANAR2_ELASTIC_SZ_WORK_MAX 87
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], p[1]
  * outputs: dx[8]
  * operations: 118
@@ -213,7 +213,7 @@ const char* planar2_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* planar2_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_linearizing_control_sparsity_out(casadi_int i);
 
-/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
+/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
  * operations: 301

@@ -18,7 +18,7 @@ static int planar2_elastic_tip_all_finite(const casadi_real* v, int n) {
 static const casadi_real planar2_elastic_tip_zeros[8] = {0};
 #endif
 
-/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring */
+/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_DYNAMICS)
 static const casadi_int planar2_elastic_tip_dynamics_sp_in0[3] = {8, 1, 1};
 static const casadi_int planar2_elastic_tip_dynamics_sp_in1[3] = {2, 1, 1};

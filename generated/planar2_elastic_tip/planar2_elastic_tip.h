@@ -75,7 +75,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_TIP_OBSERVER_DBETA 6
 #define PLANAR2_ELASTIC_TIP_SZ_WORK_MAX 130
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], p[1]
  * outputs: dx[8]
  * operations: 118

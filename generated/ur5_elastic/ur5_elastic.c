@@ -18,7 +18,7 @@ static int ur5_elastic_all_finite(const casadi_real* v, int n) {
 static const casadi_real ur5_elastic_zeros[24] = {0};
 #endif
 
-/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring */
+/* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS)
 static const casadi_int ur5_elastic_dynamics_sp_in0[3] = {24, 1, 1};
 static const casadi_int ur5_elastic_dynamics_sp_in1[3] = {6, 1, 1};
@@ -16681,7 +16681,7 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i) {
 }
 #endif /* ur5_elastic_linearizing_control */
 
-/* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d */
+/* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD)
 static const casadi_int ur5_elastic_feedforward_sp_in0[3] = {6, 1, 1};
 static const casadi_int ur5_elastic_feedforward_sp_in1[3] = {6, 1, 1};

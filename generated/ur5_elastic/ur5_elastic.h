@@ -75,7 +75,7 @@ extern "C" {
 #define UR5_ELASTIC_OBSERVER_DBETA 18
 #define UR5_ELASTIC_SZ_WORK_MAX 596
 
-/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta = tau, tau_s(phi) = K phi or the declared spring
+/* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[24], u[6]
  * outputs: dx[24]
  * operations: 1653
@@ -213,7 +213,7 @@ const char* ur5_elastic_linearizing_control_name_out(casadi_int i);
 const casadi_int* ur5_elastic_linearizing_control_sparsity_in(casadi_int i);
 const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
 
-/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d
+/* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
  * operations: 3069

@@ -2,6 +2,9 @@
 
     M(q) q̈ + N(q, q̇) + K (q − θ) = 0,     B θ̈ + K (θ − q) + D_m θ̇ = τ,
 
+(K (θ − q) is the spring torque τ_s(θ − q) of a declared nonlinear spring, `families.spring`, with
+K = τ_s'(φ) in Q and the jets below; a declared motor friction f(θ̇) joins D_m θ̇ in θ̈ and τ_d.)
+
 x = [q; q̇; θ; θ̇] (4n), u = τ, y = q with relative degree 4 per joint (full state linearizable):
 z = Ψ(x) = [q; q̇; q̈; q^[3]],  q^[4] = α(x) + Q(x) τ,  Q = M⁻¹ K B⁻¹.
 
@@ -39,7 +42,7 @@ from .common import cross_check, link_acceleration, link_jerk_and_snap, paramete
 from .declared import JointChain
 from .model import BuiltModel, make_function, stack
 from .observer import link_force
-from .spring import Spring
+from .spring import Spring, motor_friction
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -55,7 +58,8 @@ def build(spec: ModelSpec) -> BuiltModel:
     stiffness = springs.slope(theta - q)  # K(φ): constant for the linear spring
     spring = springs.torque(theta - q)
     mass, factor, ddq = link_acceleration(rd, q, dq, spring)
-    ddtheta0 = (-spring - motor_damping * dtheta) / motor_inertia  # θ̈ at τ = 0
+    friction = motor_friction(spec.transmission, rd, dtheta)
+    ddtheta0 = (-spring - motor_damping * dtheta - friction) / motor_inertia  # θ̈ at τ = 0
     f = ca.vertcat(dq, ddq, dtheta, ddtheta0)
     g = ca.vertcat(ca.SX.zeros(3 * n, n), ca.diag(1 / motor_inertia))
     outputs = tuple(OutputBlock(o.name, declared.output_map((o,), rd, q)) for o in spec.outputs) or (OutputBlock("q", q),)
@@ -80,7 +84,7 @@ def build(spec: ModelSpec) -> BuiltModel:
         return springs.guards(phi, residual)
 
     # feedforward along the q_d jet: w = M q̈_d + N, φ_d = τ_s⁻¹(w), φ̇_d = ẇ/K, φ̈_d = (ẅ − τ_s'' φ̇_d²)/K,
-    # θ_d = q_d + φ_d, τ_d = B θ̈_d + w + D_m θ̇_d
+    # θ_d = q_d + φ_d, τ_d = B θ̈_d + w + D_m θ̇_d + f(θ̇_d)
     def feedforward(jet):
         w0, w1, w2 = rd.inverse_jet(list(jet))
         phi, residual = springs.inverse(w0)
@@ -89,7 +93,8 @@ def build(spec: ModelSpec) -> BuiltModel:
         ddphi = (w2 - springs.curvature(phi) * dphi ** 2) / slope
         theta_d, dtheta_d, ddtheta_d = jet[0] + phi, jet[1] + dphi, jet[2] + ddphi
         return [("theta_d", theta_d), ("dtheta_d", dtheta_d), ("ddtheta_d", ddtheta_d),
-                ("tau_d", motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d)], springs.guards(phi, residual)
+                ("tau_d", motor_inertia * ddtheta_d + w0 + motor_damping * dtheta_d
+                  + motor_friction(spec.transmission, rd, dtheta_d))], springs.guards(phi, residual)
 
     # τ = Q⁻¹ (v − α) = B K⁻¹ M(q) (v − α): no inverse of M (M is at hand from the factorization)
     def linearizing(v):
@@ -99,7 +104,8 @@ def build(spec: ModelSpec) -> BuiltModel:
                        guards=(("x", tuple(springs.guards(theta - q))),), state_guards=state_guards)
     dynamics = make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
                              "dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + "
-                             "Dm dtheta = tau, tau_s(phi) = K phi or the declared spring")
+                             "Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared "
+                             "motor friction (or 0)")
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))))
     out = declared.functions(spec, rd, x, chain, "tau") if spec.outputs else _joint_functions(spec, rd, x, chain)
     cross_check(rd, x, [("psi", out.psi, lin.psi), ("alpha", out.alpha, lin.alpha),
@@ -138,7 +144,7 @@ def _joint_functions(spec: ModelSpec, rd, x: ca.SX, chain: JointChain) -> declar
                       "tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v", chain.guard("x")),
         make_function("feedforward", with_p(rd, jet_inputs), ff_outputs,
                       f"theta_d = q_d + {spring}(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm "
-                      "dtheta_d", ff_guards),
+                      "dtheta_d + f(dtheta_d)", ff_guards),
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("tau", chain.control(v_track))],
                       "tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)", chain.guard("x")),
     )

@@ -77,3 +77,11 @@ class Spring:
         if residual is not None:
             out.insert(0, ("not_converged", {p: NEWTON_TOLERANCE[p] - residual for p in NEWTON_TOLERANCE}))
         return out
+
+
+def motor_friction(transmission: Transmission, rd: RigidDynamics, dtheta: ca.SX) -> ca.SX:
+    """f(θ̇) per joint, the declared motor friction (zero without one): B θ̈ + τ_s + D_m θ̇ + f(θ̇) = τ."""
+    if not transmission.motor_friction:
+        return ca.SX.zeros(dtheta.shape)
+    return ca.vertcat(*[to_casadi(e, rd.substitution | {transmission.dtheta: dtheta[i]})
+                        for i, e in enumerate(transmission.motor_friction)])

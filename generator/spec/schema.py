@@ -210,7 +210,7 @@ def load_spec(path: Path) -> ModelSpec:
     transmission = actuators.transmission(
         scope, fields.get("elastic"), root, actuators.actuator_section(fields.get("elastic"), root, "elastic", family,
                                                                        kinds), kinds.count("elastic") or n,
-        dict(ranges).get("deflection", ()), mixed=family == "mixed")
+        dict(ranges).get("deflection", ()), dict(ranges).get("dq", ()), mixed=family == "mixed")
     variable_stiffness = actuators.variable_stiffness(
         scope, fields.get("vsa"), root, actuators.actuator_section(fields.get("vsa"), root, "vsa", family, kinds),
         kinds.count("vsa") or n, direct_only=family == "mixed")

@@ -1,4 +1,5 @@
-"""An elastic joint's declared spring: τ_s(φ) per joint of the deflection φ = θ − q (`elastic.spring`)."""
+"""An elastic joint's declared spring τ_s(φ) of the deflection φ = θ − q (`elastic.spring`) and its
+motor friction f(θ̇) (`elastic.motor_friction`), per joint."""
 
 from __future__ import annotations
 
@@ -28,11 +29,8 @@ def parse_spring(scope: Scope, fields: dict[str, Node], n: int, deflection: tupl
 def _validate(spring: tuple[Expr, ...], phi: sympy.Symbol, node: Node, deflection: tuple, runtime: dict) -> None:
     """Per joint over the declared deflection range: τ_s(0) = 0 and τ_s strictly increasing (τ_s' > 0),
     evaluated at VALIDATION_POINTS points, runtime parameters at their nominal values."""
-    probe = ca.SX.sym("phi")
-
     def values(expr: Expr, points: np.ndarray) -> np.ndarray:
-        f = ca.Function("probe", [probe], [ca.SX(to_casadi(expr.xreplace(runtime), {phi: probe}))])
-        return np.array(f.map(len(points))(points)).ravel()
+        return _probe(expr, phi, runtime, points)
     for i, expr in enumerate(spring):
         at_zero = float(values(expr, np.zeros(1))[0])
         if not abs(at_zero) <= 1e-12:
@@ -44,3 +42,35 @@ def _validate(spring: tuple[Expr, ...], phi: sympy.Symbol, node: Node, deflectio
             raise node.error(f"joint {i + 1}: the spring torque is not strictly increasing over the deflection range "
                              f"[{deflection[i][0]:g}, {deflection[i][1]:g}]: its slope at phi = {phis[k]:.4g} is "
                              f"{slopes[k]:.4g}", "The spring torque must grow with the deflection theta - q.")
+
+
+def parse_friction(scope: Scope, fields: dict[str, Node], n: int, velocity: tuple
+                   ) -> tuple[tuple[Expr, ...], sympy.Symbol]:
+    """(f, θ̇) of `fields["motor_friction"]`: per joint a smooth torque of the motor velocity `dtheta`
+    (e.g. Coulomb fc*tanh(dtheta/eps), Stribeck terms), f(0) = 0 and dissipative, f(v) v >= 0, at
+    VALIDATION_POINTS points of the velocity range."""
+    dtheta = sympy.Symbol("dtheta", real=True)
+    friction = per_joint_exprs(scope, fields, "motor_friction", n, False, {"dtheta": dtheta})
+    runtime = {k: sympy.Float(v) for k, v in scope.runtime}
+    node = fields["motor_friction"]
+    try:
+        for i, expr in enumerate(friction):
+            velocities = np.linspace(*velocity[i], VALIDATION_POINTS)
+            torque = _probe(expr, dtheta, runtime, velocities)
+            at_rest = float(_probe(expr, dtheta, runtime, np.zeros(1))[0])
+            if not abs(at_rest) <= 1e-12:
+                raise node.error(f"joint {i + 1}: the motor friction at rest is {at_rest:.6g}, must be 0")
+            if np.any(~np.isfinite(torque)) or np.any(torque * velocities < 0):
+                k = int(np.argmin(np.where(np.isfinite(torque), torque * velocities, -np.inf)))
+                raise node.error(f"joint {i + 1}: the motor friction is not dissipative over the velocity range: "
+                                 f"f({velocities[k]:.4g}) = {torque[k]:.4g}", "Friction must oppose the motion.")
+    except ExpressionError as exc:
+        raise node.error(f"motor_friction: {exc}") from None
+    return friction, dtheta
+
+
+def _probe(expr: Expr, symbol: sympy.Symbol, runtime: dict, points: np.ndarray) -> np.ndarray:
+    """expr(symbol) at the points (runtime parameters at their nominal values)."""
+    probe = ca.SX.sym("v")
+    f = ca.Function("probe", [probe], [ca.SX(to_casadi(expr.xreplace(runtime), {symbol: probe}))])
+    return np.array(f.map(len(points))(points)).ravel()
