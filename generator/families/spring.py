@@ -35,8 +35,7 @@ class Spring:
         return not self.transmission.spring
 
     def _elementwise(self, exprs, phi: ca.SX) -> ca.SX:
-        symbol = self.transmission.phi
-        return ca.vertcat(*[to_casadi(e, self.rd.substitution | {symbol: phi[i]}) for i, e in enumerate(exprs)])
+        return _per_joint(exprs, self.transmission.phi, phi, self.rd)
 
     def _derivative(self, order: int) -> tuple:
         return tuple(sympy.diff(e, self.transmission.phi, order) for e in self.transmission.spring)
@@ -83,5 +82,9 @@ def motor_friction(transmission: Transmission, rd: RigidDynamics, dtheta: ca.SX)
     """f(θ̇) per joint, the declared motor friction (zero without one): B θ̈ + τ_s + D_m θ̇ + f(θ̇) = τ."""
     if not transmission.motor_friction:
         return ca.SX.zeros(dtheta.shape)
-    return ca.vertcat(*[to_casadi(e, rd.substitution | {transmission.dtheta: dtheta[i]})
-                        for i, e in enumerate(transmission.motor_friction)])
+    return _per_joint(transmission.motor_friction, transmission.dtheta, dtheta, rd)
+
+
+def _per_joint(exprs, symbol: sympy.Symbol, values: ca.SX, rd: RigidDynamics) -> ca.SX:
+    """expr_i(symbol = values[i]) per joint, the runtime parameters as rd's p."""
+    return ca.vertcat(*[to_casadi(e, rd.substitution | {symbol: values[i]}) for i, e in enumerate(exprs)])

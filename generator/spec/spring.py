@@ -29,14 +29,12 @@ def parse_spring(scope: Scope, fields: dict[str, Node], n: int, deflection: tupl
 def _validate(spring: tuple[Expr, ...], phi: sympy.Symbol, node: Node, deflection: tuple, runtime: dict) -> None:
     """Per joint over the declared deflection range: τ_s(0) = 0 and τ_s strictly increasing (τ_s' > 0),
     evaluated at VALIDATION_POINTS points, runtime parameters at their nominal values."""
-    def values(expr: Expr, points: np.ndarray) -> np.ndarray:
-        return _probe(expr, phi, runtime, points)
     for i, expr in enumerate(spring):
-        at_zero = float(values(expr, np.zeros(1))[0])
+        at_zero = float(_probe(expr, phi, runtime, np.zeros(1))[0])
         if not abs(at_zero) <= 1e-12:
             raise node.error(f"joint {i + 1}: the spring torque at zero deflection is {at_zero:.6g}, must be 0")
         phis = np.linspace(*deflection[i], VALIDATION_POINTS)
-        slopes = values(sympy.diff(expr, phi), phis)
+        slopes = _probe(sympy.diff(expr, phi), phi, runtime, phis)
         if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
             k = int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))
             raise node.error(f"joint {i + 1}: the spring torque is not strictly increasing over the deflection range "
