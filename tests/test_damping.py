@@ -126,6 +126,33 @@ def test_an_unstable_zero_dynamics_is_reported():
     assert "UNSTABLE at 1 of 2 equilibria" in lines[-1] and "-2+1j" in lines[2]
 
 
+def test_the_check_closes_triple_tracking_poles_and_catches_a_wrong_eigenvalue(tmp_path):
+    """Poles (s + 20)³ per joint make J_cl a Jordan block of size 3 per output component, which an FD
+    error ε splits by ε^(1/3) (2e-4 here: the former eigenvalue comparison failed); the check compares
+    D J_cl with A_c D instead and only the zero dynamics' eigenvalues. A reported eigenvalue off by
+    1e-4 relative, or a tracking pole moved, fails it."""
+    import dataclasses
+
+    from vsagen.verify.zero_dynamics import closed_loop_jacobians, companion, tracking_residual
+    from vsagen.verify.zero_dynamics import zero_dynamics as check_zero_dynamics
+    path = tmp_path / "triple.yaml"
+    path.write_text(mutate(DAMPED.read_text(), "tracking: {poles: [-25, [-20, 15]]}", "tracking: {poles: [-20, -20, -20]}")
+                    .replace("name: planar2_elastic_damped", "name: triple"))
+    model = build_model(load_spec(path))
+    lib = compile_library(render(model, "double"), tmp_path)
+    [result] = check_zero_dynamics(lib, model)
+    assert result.passed, result.error  # measured 3e-11
+    zd = model.zero_dynamics
+    wrong = tuple((values[0] * (1 + 1e-4),) + values[1:] for values in zd.eigenvalues)
+    [result] = check_zero_dynamics(lib, dataclasses.replace(model, zero_dynamics=dataclasses.replace(zd, eigenvalues=wrong)))
+    assert not result.passed and result.error >= 5e-5, result.error
+    j_cl, d_psi = closed_loop_jacobians(lib, model, np.array(zd.states[0]), np.array(zd.parameters[0][:len(model.spec.runtime_parameters)]))
+    a_c = companion(model)
+    assert tracking_residual(j_cl, d_psi, a_c) <= 1e-9  # measured 5e-11
+    a_c[4, 0] *= 1.001  # z rows [q; dq; ddq]: joint 1's top row, its P_0 = 20³ = 8000 → 8008
+    assert tracking_residual(j_cl, d_psi, a_c) >= 2e-5  # measured 9e-5 (tolerance 1e-6)
+
+
 def test_the_feedforward_deflection_is_the_plants(tmp_path):
     """Simulated: after the transient the plant's θ follows the integrated feedforward θ_d (Heun steps
     of φ̇_d in the loop), and its τ the feedforward τ_d (the controller corrects only the sampling)."""
