@@ -136,17 +136,18 @@ def test_the_check_closes_triple_tracking_poles_and_catches_a_wrong_eigenvalue(t
     from vsagen.verify.zero_dynamics import closed_loop_jacobians, companion, tracking_residual
     from vsagen.verify.zero_dynamics import zero_dynamics as check_zero_dynamics
     path = tmp_path / "triple.yaml"
-    path.write_text(mutate(DAMPED.read_text(), "tracking: {poles: [-25, [-20, 15]]}", "tracking: {poles: [-20, -20, -20]}")
-                    .replace("name: planar2_elastic_damped", "name: triple"))
+    source = mutate(DAMPED.read_text(), "tracking: {poles: [-25, [-20, 15]]}", "tracking: {poles: [-20, -20, -20]}")
+    path.write_text(source.replace("name: planar2_elastic_damped", "name: triple"))
     model = build_model(load_spec(path))
     lib = compile_library(render(model, "double"), tmp_path)
     [result] = check_zero_dynamics(lib, model)
     assert result.passed, result.error  # measured 3e-11
     zd = model.zero_dynamics
     wrong = tuple((values[0] * (1 + 1e-4),) + values[1:] for values in zd.eigenvalues)
-    [result] = check_zero_dynamics(lib, dataclasses.replace(model, zero_dynamics=dataclasses.replace(zd, eigenvalues=wrong)))
+    doctored = dataclasses.replace(model, zero_dynamics=dataclasses.replace(zd, eigenvalues=wrong))
+    [result] = check_zero_dynamics(lib, doctored)
     assert not result.passed and result.error >= 5e-5, result.error
-    j_cl, d_psi = closed_loop_jacobians(lib, model, np.array(zd.states[0]), np.array(zd.parameters[0][:len(model.spec.runtime_parameters)]))
+    j_cl, d_psi = closed_loop_jacobians(lib, model, np.array(zd.states[0]), np.zeros(0))  # no runtime parameters
     a_c = companion(model)
     assert tracking_residual(j_cl, d_psi, a_c) <= 1e-9  # measured 5e-11
     a_c[4, 0] *= 1.001  # z rows [q; dq; ddq]: joint 1's top row, its P_0 = 20³ = 8000 → 8008
