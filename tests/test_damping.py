@@ -147,7 +147,8 @@ def test_the_check_closes_triple_tracking_poles_and_catches_a_wrong_eigenvalue(t
     doctored = dataclasses.replace(model, zero_dynamics=dataclasses.replace(zd, eigenvalues=wrong))
     [result] = check_zero_dynamics(lib, doctored)
     assert not result.passed and result.error >= 5e-5, result.error
-    j_cl, d_psi = closed_loop_jacobians(lib, model, np.array(zd.states[0]), np.zeros(0))  # no runtime parameters
+    runtime = np.array(zd.parameters[0][:len(model.spec.runtime_parameters)])
+    j_cl, d_psi = closed_loop_jacobians(lib, model, np.array(zd.states[0]), runtime)
     a_c = companion(model)
     assert tracking_residual(j_cl, d_psi, a_c) <= 1e-9  # measured 5e-11
     a_c[4, 0] *= 1.001  # z rows [q; dq; ddq]: joint 1's top row, its P_0 = 20³ = 8000 → 8008
