@@ -248,9 +248,11 @@ def _signal_names(model: BuiltModel, plant: Plant, direct: bool) -> tuple[tuple[
 
 def run(model: BuiltModel, experiment: Experiment, library: Library,
         plant_model: BuiltModel | None = None, progress: Callable[[float], None] | None = None,
-        tolerance: float = PLANT_TOLERANCE, progress_every: float = 0.05) -> Result:
+        tolerance: float = PLANT_TOLERANCE, progress_every: float = 0.05,
+        plant_builder: Callable[[BuiltModel, float, np.ndarray], Plant] | None = None) -> Result:
     """Closed loop of `library`'s controller with the plant of `plant_model` (default: `model`
-    itself, or the experiment's mismatched model) over the experiment."""
+    itself, or the experiment's mismatched model) over the experiment; `plant_builder(plant_model, dt,
+    p_plant)` another integrator of it (`tools.mujoco_plant`: MuJoCo's links), else CVODES."""
     spec = model.spec
     if model.has(CONTINUOUS) and experiment.rate != spec.control_rate:
         raise ValueError(f"{spec.name}: the sampled-data controller was built for {spec.control_rate:g} Hz, the loop "
@@ -262,7 +264,7 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
     dt = 1.0 / experiment.rate
     steps = int(round(experiment.duration * experiment.rate))
     t = dt * np.arange(steps + 1)
-    plant = build_plant(plant_model, dt, tolerance)
+    plant = plant_builder(plant_model, dt, p_plant) if plant_builder else build_plant(plant_model, dt, tolerance)
     controller = Controller(model, experiment, library, t)
     x = controller.start(initial_state(model, plant_model, experiment, [v[0] for v in controller.q_jet],
                                        [v[0] for v in controller.s_jet] if controller.s_jet is not None else None,
@@ -317,4 +319,5 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
                   controller.tau_hat[:done] if controller.observer else None,
                   {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, wall, t_ctrl, t_plant,
                   diverged, x_names, u_names, component_names(spec.outputs, spec.joint_names),
-                  "sampled" if model.has(CONTINUOUS) else {"controller": "continuous"}.get(controller.law, controller.law))
+                  "sampled" if model.has(CONTINUOUS) else {"controller": "continuous"}.get(controller.law, controller.law),
+                  plant.description)

@@ -42,6 +42,7 @@ class Result:
     input_names: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()  # declared outputs: one label per component of y (q, q_d hold y, y_d)
     law: str = "continuous"  # the controller in the loop: sampled (the T/2 prediction), continuous, computed_torque
+    plant: str = f"plant by CVODES (tol {PLANT_TOLERANCE:g})"  # what integrated the plant, for the summary
 
     @property
     def tracked(self) -> tuple[str, str]:
@@ -100,7 +101,7 @@ def summary(result: Result) -> str:
     e = result.experiment
     n = result.n
     lines = [f"{result.model}: {e.duration:g} s at {e.rate:g} Hz, {result.precision} {LAWS[result.law]} in the loop, "
-             f"plant by CVODES (tol {PLANT_TOLERANCE:g})"]
+             f"{result.plant}"]
     extras = []
     if e.mass_scale != 1.0:
         extras.append(f"plant masses x {e.mass_scale:g}")

@@ -52,6 +52,12 @@ class Plant:
     step: ca.Function
     np: int
 
+    tolerance: float = PLANT_TOLERANCE
+
+    @property
+    def description(self) -> str:
+        return f"plant by CVODES (tol {self.tolerance:g})"
+
     def advance(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, tau_ext: np.ndarray) -> np.ndarray:
         out = self.step(x0=x, p=np.concatenate([u, p, tau_ext]))
         return np.array(out["xf"]).ravel()
@@ -77,7 +83,7 @@ def build_plant(plant_model: BuiltModel, dt: float, tolerance: float = PLANT_TOL
     ode = {"x": x, "p": ca.vertcat(u, p, tau_ext), "ode": dx}
     step = ca.integrator("plant", "cvodes", ode, 0.0, dt, {"abstol": tolerance, "reltol": tolerance,
                                                            "max_num_steps": 100000})
-    return Plant(plant_model, nx, nu, step, n_p)
+    return Plant(plant_model, nx, nu, step, n_p, tolerance)
 
 
 def mismatched_plant(model: BuiltModel, experiment: Experiment) -> BuiltModel:

@@ -1,0 +1,178 @@
+"""The MuJoCo model of a spec's kinematic tree: from the YAML tree (an MjSpec built link by link and
+written out as MJCF) or from the URDF the model was imported from, loaded by MuJoCo's own parser.
+
+Either way the links are the tree's bodies only: the transmission (motors, springs, stiffness
+actuators) is not MuJoCo's, it is integrated alongside (`plant`). The reduced model's rotors (mass and
+transverse inertia lumped into the parent link, `dynamics.rotors.lumped`) become static child bodies
+of the parent at the joint's origin. Joint limits, contacts and every other constraint are disabled
+(the model asks for none), armature is zero, gravity is the spec's; a joint's viscous damping is
+MuJoCo's `damping` (from the YAML, or as MuJoCo reads the URDF's <dynamics>). Capsules from each
+body's origin to its children's origins (no mass, no contact) make the arm visible to a renderer.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import sympy
+
+from ...dynamics.rigid_dynamics import MOTORS_PER_JOINT
+from ...errors import UserError
+from ...spec.robot import Tree
+from ...spec.schema import ModelSpec
+from ...spec.urdf import numeric_rotation
+
+LINK_RADIUS = 0.02  # m, the capsules drawn along the links (scaled down for small arms)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A compiled MuJoCo model whose degrees of freedom are the spec's joints in order (`dof[i]` the
+    MuJoCo dof of joint i), the bodies of the spec's links (`body[i]`), and its MJCF."""
+
+    model: mujoco.MjModel
+    dof: tuple[int, ...]
+    body: tuple[int, ...]
+    source: str  # "YAML tree" or the URDF's file name
+    mjcf: str
+
+
+def numeric(expr, values: dict) -> float:
+    """A spec expression (a number or a formula of runtime parameters) at the parameters' `values`."""
+    return float(sympy.sympify(expr).xreplace(values)) if isinstance(expr, sympy.Basic) else float(expr)
+
+
+def quaternion(rotation: np.ndarray) -> np.ndarray:
+    out = np.zeros(4)
+    mujoco.mju_mat2Quat(out, np.ascontiguousarray(rotation, dtype=float).ravel())
+    return out
+
+
+def _tree_spec(spec: ModelSpec, values: dict) -> mujoco.MjSpec:
+    """The links of the YAML tree as MuJoCo bodies: body frame = parent · origin(xyz, rpy), a hinge or
+    slide joint at the body origin about `axis` (URDF's convention), inertia about the com in the body
+    frame (fullinertia)."""
+    ms = mujoco.MjSpec()
+    ms.modelname = spec.name
+    bodies = []
+    for link in spec.robot.links:
+        parent = ms.worldbody if link.parent < 0 else bodies[link.parent]
+        joint = link.joint
+        body = parent.add_body(name=link.name, pos=[numeric(e, values) for e in joint.xyz],
+                               quat=quaternion(numeric_rotation([numeric(e, values) for e in joint.rpy])))
+        body.explicitinertial = True
+        body.mass = numeric(link.mass, values)
+        body.ipos = [numeric(e, values) for e in link.com]
+        body.fullinertia = [numeric(e, values) for e in link.inertia]
+        body.add_joint(name=joint.name, axis=list(joint.axis), damping=numeric(joint.damping, values),
+                       type=mujoco.mjtJoint.mjJNT_HINGE if joint.type == "revolute" else mujoco.mjtJoint.mjJNT_SLIDE)
+        bodies.append(body)
+    return ms
+
+
+def urdf_text(path: Path, locked: tuple[str, ...]) -> str:
+    """The URDF without its visual and collision elements (MuJoCo would look for the meshes), the
+    `locked` joints made fixed (import-urdf locks them at zero)."""
+    from ...spec.urdf import _Reader  # the checked parser: no DTD, no entities, bounded size
+
+    root, _ = _Reader(path).root()
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for element in link.findall(tag):
+                link.remove(element)
+    for joint in root.iter("joint"):
+        if joint.get("name") in locked:
+            joint.set("type", "fixed")
+    return ET.tostring(root, encoding="unicode")
+
+
+def _urdf_spec(path: Path, locked: tuple[str, ...], mass_scale: float) -> mujoco.MjSpec:
+    """MuJoCo's reading of the URDF (its fixed joints fused as import-urdf merges them), each body's
+    mass and inertia times `mass_scale` (the experiment's mismatch)."""
+    try:
+        ms = mujoco.MjSpec.from_string(urdf_text(path, locked))
+    except ValueError as exc:
+        raise UserError(f"MuJoCo cannot load {path.name}: {exc}") from None
+    for body in ms.bodies[1:]:
+        body.mass *= mass_scale
+        body.inertia = [mass_scale * v for v in body.inertia]
+        if not np.any(np.isnan(body.fullinertia)):
+            body.fullinertia = [mass_scale * v for v in body.fullinertia]
+    for joint in ms.joints:  # MuJoCo's URDF reader sets the limits; the model asks for none
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        joint.armature = 0.0
+    return ms
+
+
+def _add_rotors(ms: mujoco.MjSpec, spec: ModelSpec, values: dict) -> None:
+    """The reduced model's rotors: per joint (two per antagonistic joint) a static body of the parent
+    at the joint's origin, mass m_r at it and inertia I_t (1 − a aᵀ) (the spin is the motor's B, not the
+    links')."""
+    rotors = spec.drive.rotors
+    if rotors is None or spec.drive.design_model != "reduced":
+        return
+    for i, link in enumerate(spec.robot.links):
+        mass, transverse = numeric(rotors.mass[i], values), numeric(rotors.transverse_inertia[i], values)
+        if link.parent < 0 or (mass == 0.0 and transverse == 0.0):
+            continue  # a rotor on the fixed base moves nothing
+        parent = ms.body(spec.robot.links[link.parent].name)
+        axis = np.asarray(link.joint.axis, dtype=float)
+        # MuJoCo wants a positive definite inertia: a spin of 1e-12 I_t (at least 1e-14 kg m²) stands in for the
+        # zero about the axis, below every tolerance of M (its entries include the links', far larger)
+        inertia = transverse * (np.eye(3) - np.outer(axis, axis)) + max(1e-12 * transverse, 1e-14) * np.outer(axis, axis)
+        for k in range(MOTORS_PER_JOINT[spec.family]):
+            body = parent.add_body(name=f"rotor{k + 1}_{link.name}", pos=[numeric(e, values) for e in link.joint.xyz],
+                                   quat=quaternion(numeric_rotation([numeric(e, values) for e in link.joint.rpy])))
+            body.explicitinertial = True
+            body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # (MjSpec's default ipos is not zero)
+            body.mass = max(mass, 1e-12)  # MuJoCo wants a positive mass; 1e-12 kg is below every tolerance
+            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+
+
+def _add_links_geometry(ms: mujoco.MjSpec, scale: float) -> None:
+    """A capsule from every body's origin to each child's, a sphere at each joint (massless, no contact)."""
+    radius = LINK_RADIUS * scale
+    for body in ms.bodies[1:]:
+        common = dict(contype=0, conaffinity=0, mass=0.0, density=0.0, rgba=[0.55, 0.6, 0.7, 1.0])
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1.5 * radius, 0, 0], **common)
+        for child in body.bodies:
+            offset = np.asarray(child.pos, dtype=float)
+            if np.linalg.norm(offset) > 1e-9:
+                body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *offset], size=[radius, 0, 0],
+                              **common)
+
+
+def _reach(ms: mujoco.MjSpec) -> float:
+    return max([float(np.linalg.norm(b.pos)) for b in ms.bodies[1:]] + [0.1])
+
+
+def build_scene(spec: ModelSpec, values: dict, urdf: Path | None = None, locked: tuple[str, ...] = (),
+                mass_scale: float = 1.0) -> Scene:
+    """The MuJoCo model of `spec`'s links at the runtime parameters `values` (symbol -> number): from
+    the YAML tree, or from `urdf` (then its joints and links are found by the spec's names; its masses
+    and inertias times `mass_scale`)."""
+    if not isinstance(spec.robot, Tree):
+        raise UserError(f"{spec.name}: --plant mujoco needs a kinematic tree ('links'); this model gives M(q) "
+                        "and N(q, dq) by formulas")
+    ms = _tree_spec(spec, values) if urdf is None else _urdf_spec(urdf, locked, mass_scale)
+    ms.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    ms.option.gravity = list(spec.robot.gravity)
+    ms.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT) | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    _add_links_geometry(ms, min(1.0, _reach(ms) / 0.3))
+    _add_rotors(ms, spec, values)
+    ms.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    model = ms.compile()
+    names = [model.joint(j).name for j in range(model.njnt)]
+    missing = [link.joint.name for link in spec.robot.links if link.joint.name not in names]
+    extra = sorted(set(names) - {link.joint.name for link in spec.robot.links})
+    if missing or extra:
+        raise UserError(f"{spec.name}: the joints of {urdf.name if urdf else 'the MuJoCo model'} are not the model's: "
+                        f"missing {missing or 'none'}, not in the model {extra or 'none'}",
+                        hint="Give the URDF the model was imported from, with the joints it locked (--lock).")
+    dof = tuple(int(model.jnt_dofadr[names.index(link.joint.name)]) for link in spec.robot.links)
+    body = tuple(int(model.jnt_bodyid[names.index(link.joint.name)]) for link in spec.robot.links)
+    return Scene(model, dof, body, urdf.name if urdf else "YAML tree", ms.to_xml())
