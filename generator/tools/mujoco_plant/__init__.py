@@ -4,3 +4,8 @@
 its M(q) and bias with vsagen's before the loop, `plant` integrates the links (MuJoCo's forward
 dynamics) together with the model's transmission, `animation` renders the arm moving.
 """
+
+import os
+
+# MuJoCo picks its OpenGL platform when it is imported: EGL renders offscreen without a display
+os.environ.setdefault("MUJOCO_GL", "egl")

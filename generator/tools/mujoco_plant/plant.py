@@ -31,7 +31,19 @@ from .compiled import CompiledFunction
 from .consistency import Consistency, compare
 from .scene import Scene, build_scene
 
-DEFAULT_SUBSTEPS = 10
+MIN_SUBSTEPS = 4
+STEP_PHASE = 0.5  # ω_max h: RK4's local error on the fastest mode ~ (ω h)^5 / 120 = 3e-4 of its amplitude
+
+
+def default_substeps(model: BuiltModel, dt: float) -> int:
+    """RK4 steps per sample: ω_max h ≤ STEP_PHASE for the fastest elastic mode (the modal analysis of
+    `vsagen info`, motors free or locked), at least MIN_SUBSTEPS."""
+    modes = model.modes
+    if modes is None:
+        return MIN_SUBSTEPS
+    frequencies = [f for fs in modes["frequencies_hz"] + modes["locked_motor_hz"] for f in fs]
+    omega = 2 * np.pi * max(frequencies, default=0.0)
+    return max(MIN_SUBSTEPS, int(np.ceil(omega * dt / STEP_PHASE)))
 
 
 def transmission_function(plant_model: BuiltModel) -> ca.Function:
@@ -102,8 +114,7 @@ def rk4(rate: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float, steps
     return x
 
 
-def build_mujoco_plant(plant_model: BuiltModel, scene: Scene, dt: float, substeps: int = DEFAULT_SUBSTEPS
-                       ) -> MujocoPlant:
+def build_mujoco_plant(plant_model: BuiltModel, scene: Scene, dt: float, substeps: int) -> MujocoPlant:
     transmission = CompiledFunction(transmission_function(plant_model))
     dynamics = plant_model.plant or plant_model.function("dynamics")
     return MujocoPlant(scene, transmission, plant_model.spec.n, dynamics.size1_in(0), dynamics.size1_in(1), dt,
@@ -114,15 +125,15 @@ class MujocoPlantBuilder:
     """For `simulate.run`'s plant_builder: the scene of the plant model at the run's parameters, its
     consistency report (kept here, `consistency`), and the plant."""
 
-    def __init__(self, urdf: Path | None = None, locked: tuple[str, ...] = (), substeps: int = DEFAULT_SUBSTEPS,
-                 mass_scale: float = 1.0):
-        self.urdf, self.locked, self.substeps, self.mass_scale = urdf, locked, substeps, mass_scale
+    def __init__(self, urdf: Path | None = None, substeps: int | None = None, mass_scale: float = 1.0):
+        self.urdf, self.substeps, self.mass_scale = urdf, substeps, mass_scale
         self.scene: Scene | None = None
         self.consistency: Consistency | None = None
 
     def __call__(self, plant_model: BuiltModel, dt: float, p_plant: np.ndarray) -> MujocoPlant:
         spec = plant_model.spec
         values = {symbol: float(v) for (symbol, _), v in zip(spec.runtime_parameters, p_plant)}
-        self.scene = build_scene(spec, values, self.urdf, self.locked, self.mass_scale if self.urdf else 1.0)
+        self.scene = build_scene(spec, values, self.urdf, self.mass_scale if self.urdf else 1.0)
         self.consistency = compare(spec, self.scene, p_plant, values)
+        self.substeps = self.substeps or default_substeps(plant_model, dt)
         return build_mujoco_plant(plant_model, self.scene, dt, self.substeps)

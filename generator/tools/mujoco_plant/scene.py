@@ -39,6 +39,7 @@ class Scene:
     body: tuple[int, ...]
     source: str  # "YAML tree" or the URDF's file name
     mjcf: str
+    locked: tuple[str, ...] = ()  # the URDF's movable joints not in the model, fixed at zero
 
 
 def numeric(expr, values: dict) -> float:
@@ -74,9 +75,10 @@ def _tree_spec(spec: ModelSpec, values: dict) -> mujoco.MjSpec:
     return ms
 
 
-def urdf_text(path: Path, locked: tuple[str, ...]) -> str:
-    """The URDF without its visual and collision elements (MuJoCo would look for the meshes), the
-    `locked` joints made fixed (import-urdf locks them at zero)."""
+def urdf_text(path: Path, joints: tuple[str, ...]) -> tuple[str, tuple[str, ...]]:
+    """The URDF without its visual and collision elements (MuJoCo would look for the meshes), and every
+    movable joint not among the model's `joints` made fixed (locked at zero, as import-urdf --lock
+    does); and the names of those."""
     from ...spec.urdf import _Reader  # the checked parser: no DTD, no entities, bounded size
 
     root, _ = _Reader(path).root()
@@ -84,17 +86,20 @@ def urdf_text(path: Path, locked: tuple[str, ...]) -> str:
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
                 link.remove(element)
+    locked = []
     for joint in root.iter("joint"):
-        if joint.get("name") in locked:
+        if joint.get("type") not in ("fixed", None) and joint.get("name") not in joints:
             joint.set("type", "fixed")
-    return ET.tostring(root, encoding="unicode")
+            locked.append(joint.get("name"))
+    return ET.tostring(root, encoding="unicode"), tuple(locked)
 
 
-def _urdf_spec(path: Path, locked: tuple[str, ...], mass_scale: float) -> mujoco.MjSpec:
+def _urdf_spec(path: Path, joints: tuple[str, ...], mass_scale: float) -> tuple[mujoco.MjSpec, tuple[str, ...]]:
     """MuJoCo's reading of the URDF (its fixed joints fused as import-urdf merges them), each body's
-    mass and inertia times `mass_scale` (the experiment's mismatch)."""
+    mass and inertia times `mass_scale` (the experiment's mismatch); and the joints locked."""
+    text, locked = urdf_text(path, joints)
     try:
-        ms = mujoco.MjSpec.from_string(urdf_text(path, locked))
+        ms = mujoco.MjSpec.from_string(text)
     except ValueError as exc:
         raise UserError(f"MuJoCo cannot load {path.name}: {exc}") from None
     for body in ms.bodies[1:]:
@@ -102,10 +107,10 @@ def _urdf_spec(path: Path, locked: tuple[str, ...], mass_scale: float) -> mujoco
         body.inertia = [mass_scale * v for v in body.inertia]
         if not np.any(np.isnan(body.fullinertia)):
             body.fullinertia = [mass_scale * v for v in body.fullinertia]
+    return ms, locked
     for joint in ms.joints:  # MuJoCo's URDF reader sets the limits; the model asks for none
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
         joint.armature = 0.0
-    return ms
 
 
 def _add_rotors(ms: mujoco.MjSpec, spec: ModelSpec, values: dict) -> None:
@@ -134,37 +139,58 @@ def _add_rotors(ms: mujoco.MjSpec, spec: ModelSpec, values: dict) -> None:
 
 
 def _add_links_geometry(ms: mujoco.MjSpec, scale: float) -> None:
-    """A capsule from every body's origin to each child's, a sphere at each joint (massless, no contact)."""
+    """A capsule from every body's origin to each child's (a leaf body: to twice its centre of mass, its
+    `tip`), a sphere at each joint; massless, no contact."""
     radius = LINK_RADIUS * scale
+    for root in ms.worldbody.bodies:  # the fixed base: a darker post from the world origin to the first joint
+        if np.linalg.norm(root.pos) > 1e-9:
+            ms.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *root.pos], size=[1.5 * radius, 0, 0],
+                                  contype=0, conaffinity=0, rgba=[0.3, 0.32, 0.38, 1.0])
     for body in ms.bodies[1:]:
         common = dict(contype=0, conaffinity=0, mass=0.0, density=0.0, rgba=[0.55, 0.6, 0.7, 1.0])
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1.5 * radius, 0, 0], **common)
-        for child in body.bodies:
-            offset = np.asarray(child.pos, dtype=float)
+        offsets = [np.asarray(child.pos, dtype=float) for child in body.bodies] or [tip(np.asarray(body.ipos))]
+        for offset in offsets:
             if np.linalg.norm(offset) > 1e-9:
                 body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *offset], size=[radius, 0, 0],
                               **common)
+
+
+def tip(com: np.ndarray) -> np.ndarray:
+    """Where a leaf link is drawn to and its end-effector point is taken, in its frame: 2 c (a slender
+    link's far end), or the frame origin for a centre of mass at it."""
+    return 2.0 * com if np.linalg.norm(com) > 1e-6 else np.zeros(3)
+
+
+def _add_lighting(ms: mujoco.MjSpec) -> None:
+    """For a renderer: a light-grey gradient sky, a headlight and a light from above (no physics)."""
+    ms.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                   rgb1=[1.0, 1.0, 1.0], rgb2=[0.75, 0.8, 0.88], width=64, height=64)
+    ms.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    ms.visual.headlight.diffuse = [0.6, 0.6, 0.6]
+    ms.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
 
 
 def _reach(ms: mujoco.MjSpec) -> float:
     return max([float(np.linalg.norm(b.pos)) for b in ms.bodies[1:]] + [0.1])
 
 
-def build_scene(spec: ModelSpec, values: dict, urdf: Path | None = None, locked: tuple[str, ...] = (),
-                mass_scale: float = 1.0) -> Scene:
+def build_scene(spec: ModelSpec, values: dict, urdf: Path | None = None, mass_scale: float = 1.0) -> Scene:
     """The MuJoCo model of `spec`'s links at the runtime parameters `values` (symbol -> number): from
     the YAML tree, or from `urdf` (then its joints and links are found by the spec's names; its masses
     and inertias times `mass_scale`)."""
     if not isinstance(spec.robot, Tree):
         raise UserError(f"{spec.name}: --plant mujoco needs a kinematic tree ('links'); this model gives M(q) "
                         "and N(q, dq) by formulas")
-    ms = _tree_spec(spec, values) if urdf is None else _urdf_spec(urdf, locked, mass_scale)
+    joints = tuple(link.joint.name for link in spec.robot.links)
+    ms, locked = (_tree_spec(spec, values), ()) if urdf is None else _urdf_spec(urdf, joints, mass_scale)
     ms.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    ms.compiler.discardvisual = False  # (MuJoCo's URDF default would drop the drawing geoms)
     ms.option.gravity = list(spec.robot.gravity)
     ms.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT) | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     _add_links_geometry(ms, min(1.0, _reach(ms) / 0.3))
     _add_rotors(ms, spec, values)
-    ms.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    _add_lighting(ms)
     model = ms.compile()
     names = [model.joint(j).name for j in range(model.njnt)]
     missing = [link.joint.name for link in spec.robot.links if link.joint.name not in names]
@@ -172,7 +198,7 @@ def build_scene(spec: ModelSpec, values: dict, urdf: Path | None = None, locked:
     if missing or extra:
         raise UserError(f"{spec.name}: the joints of {urdf.name if urdf else 'the MuJoCo model'} are not the model's: "
                         f"missing {missing or 'none'}, not in the model {extra or 'none'}",
-                        hint="Give the URDF the model was imported from, with the joints it locked (--lock).")
+                        hint="Give the URDF the model was imported from.")
     dof = tuple(int(model.jnt_dofadr[names.index(link.joint.name)]) for link in spec.robot.links)
     body = tuple(int(model.jnt_bodyid[names.index(link.joint.name)]) for link in spec.robot.links)
-    return Scene(model, dof, body, urdf.name if urdf else "YAML tree", ms.to_xml())
+    return Scene(model, dof, body, urdf.name if urdf else "YAML tree", ms.to_xml(), locked)

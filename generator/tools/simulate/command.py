@@ -29,7 +29,7 @@ def temporary_workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="vsagen-simulate-")
 
 
-def _compare(path: str, model, experiment, work: Path, continuous: bool):
+def _compare(path: str, model, experiment, work: Path, continuous: bool, plant_builder=None):
     """The run of another model's controller on `model`'s plant (same joints, plant states and inputs),
     its law chosen as this run's (`_law`)."""
     other = _law(build_model(load_spec(Path(path))), experiment.rate, continuous, model.has(CONTINUOUS))
@@ -41,7 +41,24 @@ def _compare(path: str, model, experiment, work: Path, continuous: bool):
                         f"{plant.size1_in(0)} and {plant.size1_in(1)})")
     directory = work / "compare"
     directory.mkdir()
-    return run(other, experiment, compile_library(render(other), directory), plant_model=model)
+    return run(other, experiment, compile_library(render(other), directory), plant_model=model,
+               plant_builder=plant_builder)
+
+
+def _mujoco(args, model, experiment):
+    """The MuJoCo plant builder of `--plant mujoco` (None for the internal plant); options that need it
+    are refused without it."""
+    if args.plant != "mujoco":
+        for option, value in (("--urdf", args.urdf), ("--plant-substeps", args.plant_substeps)):
+            if value is not None:
+                raise UserError(f"option {option} needs --plant mujoco")
+        return None
+    try:
+        from ..mujoco_plant import command as mujoco_command
+    except ImportError as exc:
+        raise UserError(f"--plant mujoco needs the mujoco package ({exc})",
+                        hint="pip install 'vsagen[mujoco]' (make setup installs it)") from None
+    return mujoco_command.builder(args, model, experiment.mass_scale)
 
 
 def _setup(args):
@@ -114,10 +131,11 @@ def simulate_command(args) -> int:
         compile_time = time.perf_counter() - started
         steps = experiment.duration * experiment.rate
         long_run = steps >= (2000 if interactive else 20000)
+        mujoco = _mujoco(args, model, experiment)
         result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
-                     progress_every=0.05 if interactive else 0.25)
-        other = _compare(args.compare, model, experiment, Path(work), args.continuous) if args.compare else None
-        plain = run(model, experiment.with_options(compensate_load=False), library) \
+                     progress_every=0.05 if interactive else 0.25, plant_builder=mujoco)
+        other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) if args.compare else None
+        plain = run(model, experiment.with_options(compensate_load=False), library, plant_builder=mujoco) \
             if experiment.compensate_load and experiment.load is not None else None
     if interactive and long_run and not args.quiet:
         print(file=sys.stderr)
@@ -126,6 +144,12 @@ def simulate_command(args) -> int:
     if not args.no_plots:
         files = write_plots(result, output) + files
     text = summary(result)
+    if mujoco is not None:
+        from ..mujoco_plant import command as mujoco_command
+
+        written, lines = mujoco_command.outputs(mujoco, result, output, None if args.no_plots else args.renderer)
+        head, _, rest = text.partition("\n")  # the report right under the line naming the plant
+        files, text = written + files, "\n".join([head] + ["  " + line.lstrip() for line in lines] + [rest])
     if other is not None:
         ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
         text += (f"\n  the controller of {other.model} on this plant: max |q - q_d| after the transient "
@@ -147,6 +171,8 @@ def simulate_command(args) -> int:
         print(f"  FAILED: {failure}", file=out)
     if args.json:
         figures = report(result, files, failures)
+        if mujoco is not None:
+            figures |= mujoco_command.report(mujoco)
         if plain is not None:
             figures["uncompensated"] = {key: value for key, value in report(plain, [], plain.failures()).items()
                                         if key.endswith(("_max", "_rms", "_final")) or key == "diverged"}
