@@ -12,7 +12,7 @@ REINSTALL := rm -rf build && $(BIN)/python -m pip install --quiet --no-deps --fo
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet '.[test]'
+	$(BIN)/python -m pip install --quiet '.[test,mujoco]'
 	touch $(STAMP)
 
 setup: $(STAMP)

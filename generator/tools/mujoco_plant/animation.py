@@ -101,8 +101,8 @@ def _mujoco_images(model, dof, times, qs, actual, reference) -> list[np.ndarray]
             _path(renderer.scene, actual[:k + 1, -1], width, ACTUAL_RGBA)
             _path(renderer.scene, reference[:, -1], 3.0 * width, REFERENCE_RGBA)
             image = Image.fromarray(renderer.render())
-            ImageDraw.Draw(image).text((8, 8), f"t = {times[k]:.2f} s   end effector: reference (green band), actual (red)",
-                                       fill=(20, 20, 20))
+            label = f"t = {times[k]:.2f} s   end effector: reference (green band), actual (red)"
+            ImageDraw.Draw(image).text((8, 8), label, fill=(20, 20, 20))
             out.append(np.asarray(image))
     return out
 

@@ -84,8 +84,8 @@ class MujocoPlant:
 
     @property
     def description(self) -> str:
-        return (f"plant: MuJoCo {mujoco.__version__} link dynamics ({self.scene.source}) with the model's transmission, "
-                f"RK4 at h = {self.step:.3g} s ({self.substeps} per sample)")
+        return (f"plant: MuJoCo {mujoco.__version__} link dynamics ({self.scene.source}) with the model's "
+                f"transmission, RK4 at h = {self.step:.3g} s ({self.substeps} per sample)")
 
     def link_acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
         dof = list(self.scene.dof)

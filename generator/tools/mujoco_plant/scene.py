@@ -128,14 +128,15 @@ def _add_rotors(ms: mujoco.MjSpec, spec: ModelSpec, values: dict) -> None:
         axis = np.asarray(link.joint.axis, dtype=float)
         # MuJoCo wants a positive definite inertia: a spin of 1e-12 I_t (at least 1e-14 kg m²) stands in for the
         # zero about the axis, below every tolerance of M (its entries include the links', far larger)
-        inertia = transverse * (np.eye(3) - np.outer(axis, axis)) + max(1e-12 * transverse, 1e-14) * np.outer(axis, axis)
+        along = np.outer(axis, axis)
+        inertia = transverse * (np.eye(3) - along) + max(1e-12 * transverse, 1e-14) * along
         for k in range(MOTORS_PER_JOINT[spec.family]):
             body = parent.add_body(name=f"rotor{k + 1}_{link.name}", pos=[numeric(e, values) for e in link.joint.xyz],
                                    quat=quaternion(numeric_rotation([numeric(e, values) for e in link.joint.rpy])))
             body.explicitinertial = True
             body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # (MjSpec's default ipos is not zero)
             body.mass = max(mass, 1e-12)  # MuJoCo wants a positive mass; 1e-12 kg is below every tolerance
-            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+            body.fullinertia = [inertia[i, j] for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))]
 
 
 def _add_links_geometry(ms: mujoco.MjSpec, scale: float) -> None:
@@ -144,8 +145,8 @@ def _add_links_geometry(ms: mujoco.MjSpec, scale: float) -> None:
     radius = LINK_RADIUS * scale
     for root in ms.worldbody.bodies:  # the fixed base: a darker post from the world origin to the first joint
         if np.linalg.norm(root.pos) > 1e-9:
-            ms.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *root.pos], size=[1.5 * radius, 0, 0],
-                                  contype=0, conaffinity=0, rgba=[0.3, 0.32, 0.38, 1.0])
+            ms.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *root.pos],
+                                  size=[1.5 * radius, 0, 0], contype=0, conaffinity=0, rgba=[0.3, 0.32, 0.38, 1.0])
     for body in ms.bodies[1:]:
         common = dict(contype=0, conaffinity=0, mass=0.0, density=0.0, rgba=[0.55, 0.6, 0.7, 1.0])
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1.5 * radius, 0, 0], **common)

@@ -134,7 +134,8 @@ def simulate_command(args) -> int:
         mujoco = _mujoco(args, model, experiment)
         result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
                      progress_every=0.05 if interactive else 0.25, plant_builder=mujoco)
-        other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) if args.compare else None
+        other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) \
+            if args.compare else None
         plain = run(model, experiment.with_options(compensate_load=False), library, plant_builder=mujoco) \
             if experiment.compensate_load and experiment.load is not None else None
     if interactive and long_run and not args.quiet:
