@@ -199,3 +199,12 @@ def test_a_urdf_of_another_robot_is_refused(tmp_path, capsys):
     _refused(["simulate", str(ROOT / "models" / "planar2_vsa.yaml"), "--plant", "mujoco", "--urdf",
               str(robots_dir() / UR5_URDF), "--duration", "0.1", "-o", str(tmp_path / "o")], capsys,
              "are not the model's")
+
+
+def test_a_rate_sweep_runs_on_mujoco(tmp_path, capsys):
+    code = main(["simulate", str(ROOT / "models" / "planar2_elastic.yaml"), "--plant", "mujoco", "--rate", "1000,2000",
+                 "--duration", "1", "--transient", "0.5", "-o", str(tmp_path / "o"), "--quiet", "--json"])
+    runs = json.loads(capsys.readouterr().out)["runs"]
+    assert code == 0 and [r["rate"] for r in runs] == [1000.0, 2000.0], runs
+    assert all(r["plant"] == "mujoco" and r["plant_substeps"] >= 4 and r["consistency"]["agrees"] for r in runs)
+    assert runs[1]["position_error_max"][0] < runs[0]["position_error_max"][0]  # the faster loop tracks better

@@ -75,6 +75,6 @@ def _joint_reference(result, n: int) -> np.ndarray:
 def report(plant: MujocoPlantBuilder) -> dict:
     """The --json fields of the MuJoCo plant."""
     c = plant.consistency
-    return {"plant": "mujoco", "plant_source": plant.scene.source, "plant_substeps": plant.substeps,
+    return {"plant": "mujoco", "plant_source": plant.scene.source, "plant_substeps": plant.plant.substeps,
             "consistency": {"samples": c.samples, "mass_matrix_error": c.mass_matrix_error, "bias_error": c.bias_error,
                             "agrees": c.agrees, "links": [name for name, _ in c.links]}}

@@ -129,11 +129,12 @@ class MujocoPlantBuilder:
         self.urdf, self.substeps, self.mass_scale = urdf, substeps, mass_scale
         self.scene: Scene | None = None
         self.consistency: Consistency | None = None
+        self.plant: MujocoPlant | None = None  # the last one built
 
     def __call__(self, plant_model: BuiltModel, dt: float, p_plant: np.ndarray) -> MujocoPlant:
         spec = plant_model.spec
         values = {symbol: float(v) for (symbol, _), v in zip(spec.runtime_parameters, p_plant)}
         self.scene = build_scene(spec, values, self.urdf, self.mass_scale if self.urdf else 1.0)
         self.consistency = compare(spec, self.scene, p_plant, values)
-        self.substeps = self.substeps or default_substeps(plant_model, dt)
-        return build_mujoco_plant(plant_model, self.scene, dt, self.substeps)
+        self.plant = build_mujoco_plant(plant_model, self.scene, dt, self.substeps or default_substeps(plant_model, dt))
+        return self.plant

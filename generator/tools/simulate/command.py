@@ -61,6 +61,12 @@ def _mujoco(args, model, experiment):
     return mujoco_command.builder(args, model, experiment.mass_scale)
 
 
+def mujoco_report(builder) -> dict:
+    from ..mujoco_plant import command as mujoco_command
+
+    return mujoco_command.report(builder)
+
+
 def _setup(args):
     """The model, its law for this run and the experiment (the model's or the default, with the
     command line's changes); `derived` when the compensated laws are derived for the run only."""
@@ -173,7 +179,7 @@ def simulate_command(args) -> int:
     if args.json:
         figures = report(result, files, failures)
         if mujoco is not None:
-            figures |= mujoco_command.report(mujoco)
+            figures |= mujoco_report(mujoco)
         if plain is not None:
             figures["uncompensated"] = {key: value for key, value in report(plain, [], plain.failures()).items()
                                         if key.endswith(("_max", "_rms", "_final")) or key == "diverged"}
@@ -199,6 +205,7 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
     transient, with the recommended minimum rate of the modal analysis; exit 1 when a run fails."""
     spec = model.spec
     rows, reports = [], []
+    mujoco = _mujoco(args, model, experiment)
     with temporary_workdir() as work:
         library = compile_library(render(model, args.precision or spec.precision), Path(work))
         for rate in values:
@@ -207,13 +214,13 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
             if law is not model:  # the sampled law rebuilt for this rate
                 (Path(work) / f"r{rate:g}").mkdir()
                 here = compile_library(render(law, args.precision or spec.precision), Path(work) / f"r{rate:g}")
-            result = run(law, experiment.with_options(rate=rate), here)
+            result = run(law, experiment.with_options(rate=rate), here, plant_builder=mujoco)
             failures = result.failures()
             metrics = result.metrics()
             rows.append(f"  {rate:>10g}  {metrics['position_max']:>12.3e}"
                         + (f"  {metrics['stiffness_max']:>12.3e}" if "stiffness_max" in metrics else "")
                         + f"  {'diverged' if result.diverged else 'FAILED' if failures else 'ok'}")
-            reports.append(report(result, [], failures))
+            reports.append(report(result, [], failures) | (mujoco_report(mujoco) if mujoco else {}))
     stiffness = reports and "stiffness_error_max" in reports[0]
     head = f"  {'rate (Hz)':>10}  {'max |q - q_d|':>12}" + (f"  {'max stiff.':>12}" if stiffness else "") + "  result"
     text = "\n".join([f"{spec.name}: rate sweep, {experiment.duration:g} s, errors after {experiment.transient:g} s",
