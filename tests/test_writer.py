@@ -59,10 +59,27 @@ def test_refuses_foreign_files_unless_forced(tmp_path, capsys):
     (out / "notes.txt").write_text("mine")
     assert main(["build", str(PLANAR), "-o", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "refusing to overwrite a directory vsagen did not write: notes.txt" in err and "--force" in err
+    assert "refusing to overwrite a directory vsagen did not write: notes.txt" in err
     assert (out / "notes.txt").read_text() == "mine"
+    assert main(["build", str(PLANAR), "-o", str(out), "--force"]) == 2  # --force never deletes the user's file
+    err = capsys.readouterr().err
+    assert "--force replaces only the files vsagen writes here; not these: notes.txt" in err
+    assert (out / "notes.txt").read_text() == "mine" and sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+def test_force_replaces_a_hand_edited_file_and_the_previous_models_files(tmp_path, capsys):
+    """Among vsagen's own names (this build's, and the previous build's from its manifest) --force
+    replaces a file whose banner was edited away; a foreign file next to them makes it refuse."""
+    out = tmp_path / "out"
+    assert main(["build", str(ROOT / "models" / "planar2_elastic.yaml"), "-o", str(out)]) == 0
+    (out / "planar2_elastic.h").write_text("/* my edit */\n")
+    assert main(["build", str(PLANAR), "-o", str(out)]) == 2  # another model's files: foreign without --force
     assert main(["build", str(PLANAR), "-o", str(out), "--force"]) == 0
-    assert not (out / "notes.txt").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(name for name, _ in render(built(PLANAR)).files)
+    (out / "keep.txt").write_text("mine")
+    (out / "sub").mkdir()
+    assert main(["build", str(PLANAR), "-o", str(out), "--force"]) == 2
+    assert "not these: keep.txt, sub" in capsys.readouterr().err and (out / "keep.txt").read_text() == "mine"
 
 
 def test_a_generated_file_without_banner_is_foreign(tmp_path):
