@@ -57,10 +57,13 @@ def cmd_check(args: argparse.Namespace) -> int:
     from .verify.check import format_table
     failed = False
     report = {}
+    if args.output and len(args.models) != 1:
+        raise UserError(f"option --output: the directory of one build; {len(args.models)} models given",
+                        hint="Check one model with --output DIR, or several under --root.")
     with native_stdout_to_stderr() if args.json else contextlib.nullcontext():
         for path in args.models:
             model = _load(path)
-            directory = Path(args.root) / model.spec.name
+            directory = Path(args.output) if args.output else Path(args.root) / model.spec.name
             results = check(model, directory, seed=args.seed, samples=args.samples)
             failed |= not all(r.passed for r in results)
             if args.json:
@@ -148,7 +151,10 @@ def parser() -> argparse.ArgumentParser:
     build.set_defaults(run=cmd_build)
     check = sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically")
     check.add_argument("models", nargs="+")
-    check.add_argument("--root", default="generated", help="directory holding generated/<model>/ (default generated)")
+    check.add_argument("--root", default="generated", help="the directory holding one build per model, <root>/<model>/, "
+                       "as `vsagen build` writes without -o (default generated)")
+    check.add_argument("-o", "--output", metavar="DIR", help="the directory `vsagen build MODEL -o DIR` wrote (one "
+                       "model)")
     check.add_argument("--json", action="store_true", help="machine-readable report")
     check.add_argument("--seed", type=int, default=0)
     check.add_argument("--samples", type=_positive_int, default=20, help="random points per check (>= 1)")

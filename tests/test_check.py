@@ -77,6 +77,23 @@ def test_stale_output_is_not_compiled(tmp_path):
                                                       ("compile, load and numeric checks", False)]
 
 
+def test_check_where_you_built(tmp_path, capsys):
+    """`vsagen check MODEL --output DIR` checks what `vsagen build MODEL -o DIR` wrote; a stale DIR fails
+    with the command that rebuilds it; --output with several models is refused."""
+    path = ROOT / "models" / "planar2_vsa.yaml"
+    out = tmp_path / "a" / "b" / "out"
+    assert main(["build", str(path), "-o", str(out)]) == 0
+    assert main(["check", str(path), "--output", str(out), "--samples", "2"]) == 0
+    assert "all checks passed" in capsys.readouterr().out
+    header = out / "planar2_vsa.h"
+    header.write_text(header.read_text().replace("#define", "#define  ", 1))
+    assert main(["check", str(path), "--output", str(out), "--samples", "2"]) == 1
+    printed = capsys.readouterr().out
+    assert f"run: vsagen build {path} -o {out}" in printed and "CHECKS FAILED" in printed
+    assert main(["check", str(path), str(path), "--output", str(out)]) == 2
+    assert "option --output: the directory of one build" in capsys.readouterr().err
+
+
 def test_richardson_is_fourth_order():
     exact = np.cos(0.3)
     errors = [abs(richardson(lambda t: np.sin(0.3 + t), h) - exact) for h in (1e-1, 5e-2)]
