@@ -152,6 +152,24 @@ def test_instruction_counts_are_deterministic(firmware):
     assert np.array_equal(again.outputs["controller"], first.outputs["controller"])
 
 
+def test_firmware_report_works_from_any_directory(toolchain, tmp_path):
+    """The harness is package data: the command finds it from a directory that has no firmware/ (the
+    tests run the installed wheel, `make test`)."""
+    import subprocess
+    import sys
+
+    import vsagen
+    from vsagen.tools.firmware import default_firmware_dir
+    assert (default_firmware_dir() / "main.c").is_file() and (default_firmware_dir() / "mps2.ld").is_file()
+    if "site-packages" in vsagen.__file__:  # the installed wheel: its own copy, not the source tree's
+        assert default_firmware_dir() == Path(vsagen.__file__).resolve().parent / "firmware"
+    result = subprocess.run([sys.executable, "-m", "vsagen", "firmware-report", str(ROOT / "models" / "planar2_vsa.yaml"),
+                             "--targets", "m4f", "--controller-only"], cwd=tmp_path, capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "planar2_vsa on Cortex-M4F" in result.stdout and not (tmp_path / "firmware").exists()
+
+
 def test_firmware_report_command(toolchain, tmp_path, capsys):
     path = ROOT / "models" / "planar2_rigid.yaml"
     assert main(["firmware-report", str(path), "--targets", "m4f", "--workdir", str(tmp_path)]) == 0

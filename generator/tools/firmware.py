@@ -74,9 +74,10 @@ def toolchain_missing() -> str | None:
 
 
 def default_firmware_dir() -> Path:
-    """firmware/ of the source tree (next to generator/), else ./firmware."""
-    here = Path(__file__).resolve().parents[2] / "firmware"
-    return here if (here / "main.c").is_file() else Path("firmware")
+    """The harness: the installed package's data (vsagen/firmware/), else firmware/ of the source tree
+    (next to generator/)."""
+    installed = Path(__file__).resolve().parents[1] / "firmware"
+    return installed if (installed / "main.c").is_file() else Path(__file__).resolve().parents[2] / "firmware"
 
 
 def firmware_functions(model: BuiltModel) -> tuple[str, ...]:
