@@ -151,8 +151,8 @@ def parser() -> argparse.ArgumentParser:
     build.set_defaults(run=cmd_build)
     check = sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically")
     check.add_argument("models", nargs="+")
-    check.add_argument("--root", default="generated", help="the directory holding one build per model, <root>/<model>/, "
-                       "as `vsagen build` writes without -o (default generated)")
+    check.add_argument("--root", default="generated", help="the directory holding one build per model, "
+                       "<root>/<model>/, as `vsagen build` writes without -o (default generated)")
     check.add_argument("-o", "--output", metavar="DIR", help="the directory `vsagen build MODEL -o DIR` wrote (one "
                        "model)")
     check.add_argument("--json", action="store_true", help="machine-readable report")

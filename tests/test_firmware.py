@@ -163,9 +163,9 @@ def test_firmware_report_works_from_any_directory(toolchain, tmp_path):
     assert (default_firmware_dir() / "main.c").is_file() and (default_firmware_dir() / "mps2.ld").is_file()
     if "site-packages" in vsagen.__file__:  # the installed wheel: its own copy, not the source tree's
         assert default_firmware_dir() == Path(vsagen.__file__).resolve().parent / "firmware"
-    result = subprocess.run([sys.executable, "-m", "vsagen", "firmware-report", str(ROOT / "models" / "planar2_vsa.yaml"),
-                             "--targets", "m4f", "--controller-only"], cwd=tmp_path, capture_output=True, text=True,
-                            timeout=600)
+    model = str(ROOT / "models" / "planar2_vsa.yaml")
+    result = subprocess.run([sys.executable, "-m", "vsagen", "firmware-report", model, "--targets", "m4f",
+                             "--controller-only"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     assert "planar2_vsa on Cortex-M4F" in result.stdout and not (tmp_path / "firmware").exists()
 
