@@ -18,8 +18,8 @@ from .version import __version__
 
 
 def _load(path: str):
-    from .api import load
-    return load(path)
+    from .api import load_model
+    return load_model(path)
 
 
 def cmd_build(args: argparse.Namespace) -> int:
