@@ -27,8 +27,7 @@ from .emit.writer import write_output
 from .families import build_model
 from .families.model import BuiltModel
 from .spec.schema import load_spec
-from .verify.check import run_checks
-from .verify.check import format_table
+from .verify.check import format_table, run_checks
 from .verify.results import CheckResult
 
 
