@@ -60,3 +60,18 @@ def test_import_vsagen_exports_the_api(tmp_path):
         model.function("nonexistent")
     with pytest.raises(vsagen.UserError):
         vsagen.load(tmp_path / "missing.yaml")
+
+
+def test_the_readme_notebook_example_runs(monkeypatch):
+    """The README's Python block (after its marker) from the repository root: alpha at a state and
+    one MPC step on the Panda VSA's dynamics; the first torque command within its bounds, moving
+    joint 1 towards its target."""
+    text = (ROOT / "README.md").read_text()
+    start = text.index("```python\n", text.index("<!-- notebook example")) + len("```python\n")
+    code = text[start:text.index("```", start)]
+    monkeypatch.chdir(ROOT)
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)  # the repository's own README, not model input
+    alpha, u0 = np.array(scope["alpha"]).ravel(), np.asarray(scope["u0"])
+    assert alpha.shape == (14,) and np.all(np.isfinite(alpha)) and np.max(np.abs(alpha)) > 1.0
+    assert u0.shape == (14,) and np.max(np.abs(u0)) <= 50.0 + 1e-6 and u0[0] > 1.0
