@@ -161,11 +161,12 @@ def load(path: str | Path) -> Model:
 
 
 def import_urdf(urdf: str | Path, family: str, name: str | None = None, lock: tuple[str, ...] = (),
-                elastic: tuple[str, ...] = (), vsa: tuple[str, ...] = ()) -> str:
+                elastic: tuple[str, ...] = (), vsa: tuple[str, ...] = (), stiffness_model: str | None = None,
+                transmission: str | None = None) -> str:
     """The YAML text of a model of the URDF (as `vsagen import-urdf` writes it; placeholders marked).
 
     >>> text = import_urdf(robots / "ur_description/urdf/ur5_robot.urdf", "elastic")  # doctest: +SKIP
     """
     from .spec.urdf_import import import_urdf as _import
 
-    return _import(Path(urdf), family, name, tuple(lock), tuple(elastic), tuple(vsa))
+    return _import(Path(urdf), family, name, tuple(lock), tuple(elastic), tuple(vsa), stiffness_model, transmission)

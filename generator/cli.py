@@ -92,7 +92,7 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
     from .spec.urdf_import import import_urdf
     output = Path(args.output)
     text = import_urdf(Path(args.urdf), args.family, args.name, tuple(args.lock), _joint_list(args.elastic),
-                       _joint_list(args.vsa))
+                       _joint_list(args.vsa), args.stiffness_model, args.transmission)
     write_file(text, output, force=args.force)
     print(f"wrote {output}")
     return 0
@@ -178,7 +178,11 @@ def parser() -> argparse.ArgumentParser:
     retime.set_defaults(run=cmd_retime)
     urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
     urdf.add_argument("urdf")
-    urdf.add_argument("--family", required=True, choices=("rigid", "elastic", "mixed"))
+    urdf.add_argument("--family", required=True, choices=("rigid", "elastic", "vsa", "antagonistic", "mixed"))
+    urdf.add_argument("--stiffness-model", choices=("direct", "second_order"),
+                      help="vsa: k = tau_k (direct, default) or k'' = beta + gamma tau_k (second_order)")
+    urdf.add_argument("--transmission", choices=("exponential", "quadratic", "cubic"),
+                      help="antagonistic: the transmission preset (default exponential)")
     urdf.add_argument("--elastic", metavar="J1,J2", help="mixed: the elastic joints (URDF or model names)")
     urdf.add_argument("--vsa", metavar="J3", help="mixed: the variable-stiffness joints (k = tau_k)")
     urdf.add_argument("-o", "--output", required=True)

@@ -22,6 +22,7 @@ from .freetext import sanitized
 from .schema import RANGE_DEFAULTS
 from .scope import MAX_IDENTIFIER, is_identifier_name
 from .urdf import MOVING, Body, UrdfJoint, UrdfRobot, clean, read_urdf
+from .urdf_families import ELASTIC_STIFFNESS, VSA_STIFFNESS, deflection, family_sections
 
 RANGE_KEYS = ("q", "dq", "ddq", "tau")
 
@@ -57,23 +58,7 @@ def _range(joint: UrdfJoint) -> dict[str, tuple[tuple[float, float], str]]:
     return out
 
 
-# What a URDF does not say: actuator data and gains, as marked placeholders. Each entry is a
-# top-level section: the comment lines (constant text) written above it, and its data.
-FAMILY_SECTIONS = {
-    "rigid": [(("PLACEHOLDER gains, not derived from the URDF: edit them for your robot.",),
-               {"control": {"computed_torque": {"omega_n": 20, "zeta": 1}}})],
-    "elastic": [(("PLACEHOLDER actuator data, not in the URDF: edit stiffness (N m/rad or N/m), motor damping D_m",
-                  "and the rotors for your robot (a scalar applies to every joint): rotor mass (kg), spin and",
-                  "transverse inertia (kg m^2), gear ratio; B = ratio^2 spin_inertia (here 0.3 kg m^2). coupling:",
-                  "complete adds the rotors' spin-link coupling (dynamic feedback linearization)."),
-                 {"elastic": {"stiffness": 5000.0, "motor_damping": 0.0,
-                              "rotors": {"mass": 0.0, "spin_inertia": 3.0e-5, "transverse_inertia": 0.0,
-                                         "gear_ratio": 100},
-                              "coupling": "reduced"}}),
-                (("PLACEHOLDER closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0.",),
-                 {"control": {"tracking": {"poles": [-20, -20, -20, -20]}}})],
-}
-FAMILY_SECTIONS["mixed"] = []  # built per arm by `_mixed_sections`
+FAMILIES = ("rigid", "elastic", "vsa", "antagonistic", "mixed")
 HEADER = ("Imported by vsagen import-urdf {version}: where from, the fixed joints merged, the joints locked",
           "and the names changed into C identifiers are under 'imported'.")
 
@@ -136,8 +121,20 @@ def _kinds(bodies, names, elastic: tuple[str, ...], vsa: tuple[str, ...]) -> lis
     return kinds
 
 
-def _render(robot: UrdfRobot, source: Path, name: str, family: str, elastic: tuple[str, ...] = (),
-            vsa: tuple[str, ...] = ()) -> str:
+def _sections(family: str, bodies, names, ranges, options: dict) -> tuple[list, dict]:
+    """The family's placeholder sections and the ranges they imply (key -> (value, source))."""
+    efforts = [r["tau"][0][1] for r in ranges]
+    if family != "mixed":
+        return family_sections(family, len(bodies), efforts, options.get("stiffness_model"),
+                               options.get("transmission"))
+    kinds = _kinds(bodies, names, options.get("elastic", ()), options.get("vsa", ()))
+    per_joint = [deflection([e], VSA_STIFFNESS[0] if kind == "vsa" else ELASTIC_STIFFNESS)[0][0]
+                 for e, kind in zip(efforts, kinds)]
+    return _mixed_sections(kinds), {"deflection": (per_joint, "tau_max / K (the placeholder stiffness: 5000 N m/rad "
+                                                              "elastic, 50 vsa), at most 0.5 rad")}
+
+
+def _render(robot: UrdfRobot, source: Path, name: str, family: str, options: dict) -> str:
     """The model YAML: a document built as data and written by the YAML emitter (URDF text is only
     ever a YAML string, never part of a line of YAML we compose), read back to prove it."""
     link_names, joint_names = {"base"}, set()
@@ -146,18 +143,20 @@ def _render(robot: UrdfRobot, source: Path, name: str, family: str, elastic: tup
     renamed = [{"urdf": raw, "name": new} for b, pair in zip(bodies, names)
                for raw, new in zip((b.link, b.joint.name), pair) if raw != new]
     ranges = [_range(b.joint) for b in bodies]
+    family_part, implied = _sections(family, bodies, names, ranges, options)
     imported = {"from": source.name, "sha256": hashlib.sha256(robot.data).hexdigest(), "vsagen": __version__,
                 "robot": robot.name, "merged_fixed_joints": list(robot.merged), "locked_joints": list(robot.locked),
                 "renamed": renamed,
-                "range_sources": {key: [r[key][1] for r in ranges] for key in RANGE_KEYS}}
+                "range_sources": {key: [r[key][1] for r in ranges] for key in RANGE_KEYS}
+                | {key: [source_text] * len(bodies) for key, (_, source_text) in implied.items()}}
     sections = [((), {"name": name, "family": family,
                       "description": sanitized(f"{robot.name} from {source.name}, {len(bodies)} joints (URDF import)"),
                       "gravity": [0.0, 0.0, -9.81]}),
                 ((), {"links": [_link(b, link, joint, names[b.parent][0] if b.parent >= 0 else "base")
                                 for b, (link, joint) in zip(bodies, names)]}),
-                ((), {"ranges": {key: [list(r[key][0]) for r in ranges] for key in RANGE_KEYS}}),
-                *(FAMILY_SECTIONS[family] if family != "mixed" else _mixed_sections(_kinds(bodies, names, elastic,
-                                                                                             vsa))),
+                ((), {"ranges": {key: [list(r[key][0]) for r in ranges] for key in RANGE_KEYS}
+                      | {key: value for key, (value, _) in implied.items()}}),
+                *family_part,
                 ((), {"imported": imported})]
     text = "".join(f"# {line}\n" for line in HEADER).format(version=__version__)
     text += "".join(_dump(comments, section) for comments, section in sections)
@@ -168,11 +167,12 @@ def _render(robot: UrdfRobot, source: Path, name: str, family: str, elastic: tup
 
 
 def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...], elastic: tuple[str, ...] = (),
-                vsa: tuple[str, ...] = ()) -> str:
+                vsa: tuple[str, ...] = (), stiffness_model: str | None = None, transmission: str | None = None) -> str:
     """The text of a complete model YAML for the URDF at `path`, `lock`ed joints fixed at zero; a
-    mixed arm's `elastic` and `vsa` joints by name (the others rigid)."""
-    if family not in FAMILY_SECTIONS:
-        raise UserError(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILY_SECTIONS)}",
+    mixed arm's `elastic` and `vsa` joints by name (the others rigid); a vsa arm's stiffness model
+    (direct, second_order), an antagonistic arm's transmission preset."""
+    if family not in FAMILIES:
+        raise UserError(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILIES)}",
                         Location(str(path)))
     if (elastic or vsa) and family != "mixed":
         raise UserError("--elastic and --vsa choose the joints of --family mixed")
@@ -180,4 +180,5 @@ def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]
         raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
     robot = read_urdf(path, lock)
     model = name or identifier(robot.name.lower(), set())
-    return _render(robot, path, model, family, elastic, vsa)
+    return _render(robot, path, model, family, {"elastic": elastic, "vsa": vsa, "stiffness_model": stiffness_model,
+                                                "transmission": transmission})

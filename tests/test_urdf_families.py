@@ -1,0 +1,53 @@
+"""`vsagen import-urdf` for every family (issue 22): import -> build -> check on two robots of
+example-robot-data, placeholders marked, ranges from the URDF's limits with their sources, the
+deflection range τ_max / K of the placeholder stiffness."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+from oracles import robots_dir
+from vsagen.cli import main
+
+ROBOTS = {"double_pendulum": "double_pendulum_description/urdf/double_pendulum.urdf",
+          "asr_twodof": "asr_twodof_description/urdf/TwoDofs.urdf"}
+FAMILIES = {  # tag -> import-urdf options
+    "rigid": ["--family", "rigid"],
+    "elastic": ["--family", "elastic"],
+    "vsa": ["--family", "vsa"],
+    "vsa2": ["--family", "vsa", "--stiffness-model", "second_order"],
+    "antagonistic": ["--family", "antagonistic"],
+    "antagonistic_quadratic": ["--family", "antagonistic", "--transmission", "quadratic"],
+}
+
+
+@pytest.mark.parametrize("robot", sorted(ROBOTS))
+@pytest.mark.parametrize("tag", sorted(FAMILIES))
+def test_import_build_check(robot, tag, tmp_path, capsys):
+    model = tmp_path / f"{tag}.yaml"
+    assert main(["import-urdf", str(robots_dir() / ROBOTS[robot]), *FAMILIES[tag], "--name", f"m_{tag}",
+                 "-o", str(model)]) == 0
+    text = model.read_text()
+    assert "PLACEHOLDER" in text
+    document = yaml.safe_load(text)
+    sources = document["imported"]["range_sources"]
+    if tag != "rigid":
+        assert "deflection" in document["ranges"] and "placeholder stiffness" in sources["deflection"][0]
+    if robot == "asr_twodof":  # its <limit effort="30" velocity="1.0" lower="-3.14" upper="3.14">
+        assert document["ranges"]["tau"][0] == [-30.0, 30.0] and sources["tau"][0] == "URDF limit"
+        if tag == "elastic":
+            assert document["ranges"]["deflection"][0] == [-0.006, 0.006]  # 30 / 5000
+    out = tmp_path / "out"
+    assert main(["build", str(model), "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["check", str(model), "--output", str(out), "--samples", "3"]) == 0, capsys.readouterr().out
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--family", "elastic", "--stiffness-model", "direct"], "--stiffness-model chooses the stiffness model of"),
+    (["--family", "vsa", "--transmission", "cubic"], "--transmission chooses the preset of --family antagonistic"),
+])
+def test_family_options_belong_to_their_family(tmp_path, capsys, options, message):
+    urdf = str(robots_dir() / ROBOTS["double_pendulum"])
+    code = main(["import-urdf", urdf, *options, "-o", str(tmp_path / "m.yaml")])
+    assert code == 2 and message in capsys.readouterr().err and not (tmp_path / "m.yaml").exists()
