@@ -75,3 +75,14 @@ def test_the_readme_notebook_example_runs(monkeypatch):
     alpha, u0 = np.array(scope["alpha"]).ravel(), np.asarray(scope["u0"])
     assert alpha.shape == (14,) and np.all(np.isfinite(alpha)) and np.max(np.abs(alpha)) > 1.0
     assert u0.shape == (14,) and np.max(np.abs(u0)) <= 50.0 + 1e-6 and u0[0] > 1.0
+
+
+def test_the_pre_commit_hook_runs_vsagen_check_on_model_files():
+    import re
+
+    import yaml
+    [hook] = yaml.safe_load((ROOT / ".pre-commit-hooks.yaml").read_text())
+    assert hook["id"] == "vsagen-check" and hook["entry"] == "vsagen check" and hook["pass_filenames"]
+    assert re.search(hook["files"], "models/planar2_vsa.yaml") and not re.search(hook["files"], "generator/cli.py")
+    readme = (ROOT / "README.md").read_text()
+    assert "vsagen check models/*.yaml" in readme and "vsagen-check" in readme
