@@ -47,9 +47,10 @@ def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
 
 
 def build(model: BuiltModel, out_dir: str | Path | None = None, precision: str | None = None,
-          force: bool = False) -> RenderedOutput:
-    """Render and write `out_dir` (default generated/<model>/) atomically; returns what was written."""
-    rendered = _render(model, precision)
+          force: bool = False, casadi: bool = False) -> RenderedOutput:
+    """Render and write `out_dir` (default generated/<model>/) atomically, with `casadi` also each
+    function serialized and its loader; returns what was written."""
+    rendered = _render(model, precision, casadi)
     write_output(rendered, Path(out_dir) if out_dir is not None else default_directory(model), force=force)
     return rendered
 
@@ -137,10 +138,12 @@ class Model:
         """The text of every generated file; nothing is written."""
         return render(self.built, precision)
 
-    def build(self, out_dir: str | Path | None = None, precision: str | None = None, force: bool = False) -> Path:
-        """Write the C, header, manifest and build files to `out_dir` (default generated/<model>/); returns it."""
+    def build(self, out_dir: str | Path | None = None, precision: str | None = None, force: bool = False,
+              casadi: bool = False) -> Path:
+        """Write the C, header, manifest and build files to `out_dir` (default generated/<model>/), with
+        `casadi` also <model>_<function>.casadi (Function.save) and the loader <model>_casadi.py; returns it."""
         directory = Path(out_dir) if out_dir is not None else default_directory(self.built)
-        build(self.built, directory, precision, force)
+        build(self.built, directory, precision, force, casadi)
         return directory
 
     def check(self, out_dir: str | Path | None = None, seed: int = 0, samples: int = 20) -> Report:

@@ -27,7 +27,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     from .families.modes import rate_warning
     model = _load(args.model)
     directory = Path(args.output) if args.output else default_directory(model)
-    rendered = build(model, directory, args.precision, force=args.force)
+    rendered = build(model, directory, args.precision, force=args.force, casadi=args.casadi)
     print(f"{model.spec.name}: wrote {len(rendered.files)} files to {directory} ({rendered.precision})")
     for note in model.notes:
         print(f"  note: {note}")
@@ -146,6 +146,8 @@ def parser() -> argparse.ArgumentParser:
     build.add_argument("model")
     build.add_argument("-o", "--output", help="output directory (default generated/<model>/)")
     build.add_argument("--precision", choices=("double", "float"), help="override the model's precision")
+    build.add_argument("--casadi", action="store_true", help="also write each function serialized "
+                       "(<model>_<function>.casadi, casadi.Function.load reads it) and the loader <model>_casadi.py")
     build.add_argument("--force", action="store_true",
                        help="replace an output directory that holds files vsagen did not write")
     build.set_defaults(run=cmd_build)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 from vsagen import api
+from vsagen.cli import main
 from vsagen.verify.ccompile import Library, compile_shared
 
 PLANAR = ROOT / "models" / "planar2_elastic.yaml"
@@ -86,3 +87,34 @@ def test_the_pre_commit_hook_runs_vsagen_check_on_model_files():
     assert re.search(hook["files"], "models/planar2_vsa.yaml") and not re.search(hook["files"], "generator/cli.py")
     readme = (ROOT / "README.md").read_text()
     assert "vsagen check models/*.yaml" in readme and "vsagen-check" in readme
+
+
+def test_the_casadi_export_loads_back_and_computes_what_the_c_does(tmp_path, capsys):
+    """`vsagen build --casadi`: every function as <model>_<name>.casadi and the loader; loaded back
+    (Function.load through the loader) each equals the compiled C at seeded inputs; the directory
+    passes `vsagen check --output` and a rebuild replaces it."""
+    import importlib.util
+
+    path = ROOT / "models" / "planar2_vsa.yaml"
+    out = tmp_path / "out"
+    assert main(["build", str(path), "-o", str(out), "--casadi"]) == 0
+    spec = importlib.util.spec_from_file_location("planar2_vsa_casadi", out / "planar2_vsa_casadi.py")
+    loader = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(loader)
+    functions = loader.load_all()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert set(functions) == {f["name"] for f in manifest["functions"]} and manifest["casadi_export"]
+    library = Library(compile_shared(out / "planar2_vsa.c", "double", tmp_path / "lib.so"), manifest)
+    rng = np.random.default_rng(0)
+    for info in manifest["functions"]:
+        f = functions[info["name"]]
+        assert isinstance(f, ca.Function) and f.name_in() == [i["name"] for i in info["inputs"]]
+        args = [rng.uniform(0.5, 1.5, i["rows"] * i["cols"]) for i in info["inputs"]]
+        ours = library.call(info["name"], *args)
+        theirs = f.call([ca.DM(a).reshape((i["rows"], i["cols"])) for a, i in zip(args, info["inputs"])])
+        for a, b in zip(ours, theirs):
+            a, b = np.asarray(a), np.array(b)
+            np.testing.assert_allclose(a, b.ravel(order="F") if a.ndim == 1 else b, rtol=1e-12, atol=1e-12)
+    capsys.readouterr()
+    assert main(["check", str(path), "--output", str(out), "--samples", "2"]) == 0
+    assert main(["build", str(path), "-o", str(out), "--casadi"]) == 0

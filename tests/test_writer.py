@@ -119,3 +119,20 @@ def test_model_too_large_is_refused_before_emission(tmp_path, capsys, monkeypatc
     assert "the generated C would be about" in err and "operations; largest:" in err and "planar2_rigid.yaml" in err
     assert "beyond the limit of 0 MB" in err and "Cortex-M cross build" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_killed_casadi_build_is_recognized_and_only_that(tmp_path):
+    """A staging directory of a --casadi build (its .casadi files and loader) is vsagen's leftover; one
+    more file of another name makes it the user's."""
+    from vsagen.emit.writer import STAGING_MARK, _left_by_vsagen
+    staging = tmp_path / ".out.vsagen-staging"
+    staging.mkdir()
+    for name, text in render(built(PLANAR), casadi=True).files:
+        (staging / name).write_text(text)
+    assert any(p.suffix == ".casadi" for p in staging.iterdir())
+    (staging / STAGING_MARK).write_text("")
+    assert _left_by_vsagen(staging)
+    (staging / STAGING_MARK).unlink()
+    assert _left_by_vsagen(staging)  # complete: every file the manifest's (the .casadi files too)
+    (staging / "notes.txt").write_text("mine")
+    assert not _left_by_vsagen(staging)

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import tempfile
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 
 import casadi as ca
 import jinja2
@@ -209,8 +211,26 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
     }
 
 
-def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
-    """Render every file of `generated/<model>/` for `precision` (default: the model's)."""
+def saved(function: ca.Function) -> str:
+    """What Function.save writes (CasADi's file serialization: ASCII, deterministic), as text."""
+    with tempfile.TemporaryDirectory(prefix="vsagen-casadi-") as tmp:
+        path = Path(tmp) / "f.casadi"
+        function.save(str(path))
+        return path.read_text(encoding="ascii")
+
+
+def casadi_files(model: BuiltModel) -> dict[str, str]:
+    """The CasADi export: per function `<model>_<name>.casadi` (Function.save's file, Function.load
+    reads it) and the loader `<model>_casadi.py`."""
+    name = model.spec.name
+    loader = _environment().get_template("casadi_loader.py.j2").render(
+        banner=FreeText(banner(model.spec.source)), model=name, functions=[{"name": g.name} for g in model.functions])
+    return {f"{name}_casadi.py": loader} | {f"{name}_{g.name}.casadi": saved(g.function) for g in model.functions}
+
+
+def render(model: BuiltModel, precision: str | None = None, casadi: bool = False) -> RenderedOutput:
+    """Render every file of `generated/<model>/` for `precision` (default: the model's); with `casadi`
+    also the CasADi export (`casadi_files`)."""
     spec = model.spec
     precision = precision or spec.precision
     env = _environment()
@@ -242,6 +262,9 @@ def render(model: BuiltModel, precision: str | None = None) -> RenderedOutput:
         "CMakeLists.txt": env.get_template("CMakeLists.txt.j2").render(context),
         "Makefile": env.get_template("Makefile.j2").render(context),
         "README.md": env.get_template("README.md.j2").render(context),
-        "manifest.json": json.dumps(manifest(model, precision, functions), indent=2) + "\n",
+        "manifest.json": json.dumps(manifest(model, precision, functions)
+                                    | ({"casadi_export": f"{name}_casadi.py"} if casadi else {}), indent=2) + "\n",
     }
+    if casadi:
+        files |= casadi_files(model)
     return RenderedOutput(tuple(sorted(files.items())), precision)

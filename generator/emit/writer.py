@@ -47,6 +47,10 @@ def _umask() -> int:
 
 
 def _written_by_vsagen(path: Path) -> bool:
+    """The banner on the first line (manifest.json: in `generated_by`); a serialized CasADi function,
+    which has no room for one, when the vsagen manifest beside it lists it (`manifest_names`)."""
+    if path.suffix == ".casadi":
+        return path.name in manifest_names(path.parent)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
@@ -73,21 +77,26 @@ def foreign_files(directory: Path, rendered: RenderedOutput) -> list[str]:
     return problems
 
 
-def previous_output_names(directory: Path) -> set[str]:
-    """The names a previous build wrote in `directory`, after its manifest's model name (none without
-    a readable vsagen manifest)."""
+def manifest_names(directory: Path) -> set[str]:
+    """The names the build whose vsagen manifest is in `directory` wrote there (none without one):
+    the fixed names, <model>.c and .h, and with a CasADi export its loader and .casadi files."""
     try:
         manifest = json.loads((directory / "manifest.json").read_text(encoding="utf-8"))
-        model = manifest["model"] if BANNER in manifest.get("generated_by", "") else None
+        if BANNER not in manifest.get("generated_by", "") or not isinstance(manifest["model"], str):
+            return set()
+        model = manifest["model"]
+        names = _OUTPUT_NAMES | {f"{model}.c", f"{model}.h"}
+        if manifest.get("casadi_export"):
+            names |= {f"{model}_casadi.py"} | {f"{model}_{f['name']}.casadi" for f in manifest["functions"]}
+        return {name for name in names if isinstance(name, str)}
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
         return set()
-    return _OUTPUT_NAMES | {f"{model}.c", f"{model}.h"} if isinstance(model, str) else set()
 
 
 def unforceable_files(directory: Path, rendered: RenderedOutput) -> list[str]:
     """What `force` may not replace: anything but a regular file that this build or the previous one
     (its manifest) writes, so that --force never deletes a file of the user's."""
-    names = {name for name, _ in rendered.files} | previous_output_names(directory)
+    names = {name for name, _ in rendered.files} | manifest_names(directory)
     return [entry.name for entry in sorted(directory.iterdir())
             if entry.is_symlink() or not entry.is_file() or entry.name not in names]
 
@@ -126,8 +135,11 @@ def _left_by_vsagen(path: Path) -> bool:
     if any(e.is_symlink() or not e.is_file() for e in entries):
         return False
     names = {e.name for e in entries} - {STAGING_MARK}
-    stems = {Path(name).stem for name in names - _OUTPUT_NAMES}
-    if len(stems) > 1 or names - _OUTPUT_NAMES - {f"{stem}{suffix}" for stem in stems for suffix in (".c", ".h")}:
+    stems = {Path(name).stem for name in names if name.endswith((".c", ".h"))}
+    export = {name for stem in stems for name in names
+              if name == f"{stem}_casadi.py" or (name.startswith(f"{stem}_") and name.endswith(".casadi"))}
+    sources = {f"{stem}{suffix}" for stem in stems for suffix in (".c", ".h")}
+    if len(stems) > 1 or names - _OUTPUT_NAMES - export - sources:
         return False
     return STAGING_MARK in {e.name for e in entries} or all(_written_by_vsagen(e) for e in entries)
 

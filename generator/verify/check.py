@@ -158,7 +158,7 @@ def external_checks(model: BuiltModel, library_path: Path, sampler: Sampler, sam
 def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 0, samples: int = 20) -> list[CheckResult]:
     """Every check of DESIGN.md section 5 that applies to `model`'s family."""
     spec = model.spec
-    rendered = render(model)
+    rendered = render(model, casadi=(directory / f"{spec.name}_casadi.py").is_file())  # built with --casadi
     results = [stale_check(rendered, directory, model_path)]
     if not results[0].passed:  # nothing is compiled or loaded unless the output is a fresh rendering
         return results + [CheckResult("compile, load and numeric checks", False,
