@@ -118,3 +118,20 @@ def test_the_casadi_export_loads_back_and_computes_what_the_c_does(tmp_path, cap
     capsys.readouterr()
     assert main(["check", str(path), "--output", str(out), "--samples", "2"]) == 0
     assert main(["build", str(path), "-o", str(out), "--casadi"]) == 0
+
+
+def test_prismatic_joints_get_their_units_in_the_summary(tmp_path, capsys):
+    """A planar arm whose second joint slides: q in rad and m, tau in N m and N, named per joint."""
+    source = (ROOT / "models" / "planar2_elastic.yaml").read_text()
+    changed = source.replace("joint: {name: j2, type: revolute, axis: [0, 0, 1]",
+                             "joint: {name: j2, type: prismatic, axis: [1, 0, 0]").replace(
+        "name: planar2_elastic\n", "name: planar_rp\n", 1)
+    assert changed.count("prismatic") == 1
+    path = tmp_path / "planar_rp.yaml"
+    path.write_text(changed)
+    assert main(["simulate", str(path), "--duration", "1", "--transient", "0.5", "-o", str(tmp_path / "o"),
+                 "--quiet", "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "max |q - q_d| (rad; m for joint 2)" in out and "peak |tau| (N m; N for joint 2)" in out
+    model = api.load_model(path)
+    assert model.spec.prismatic == (1,) and model.spec.unit("N m/rad", "N/m", (1,)) == "N/m"

@@ -72,6 +72,24 @@ class ModelSpec:
         """Per joint its transmission: rigid, elastic, vsa or antagonistic."""
         return self.transmissions or (self.family,) * self.n
 
+    @property
+    def prismatic(self) -> tuple[int, ...]:
+        """The prismatic joints (q in m, their force in N, their stiffness in N/m)."""
+        if not isinstance(self.robot, Tree):
+            return ()
+        return tuple(i for i, link in enumerate(self.robot.links) if link.joint.type == "prismatic")
+
+    def unit(self, revolute: str, prismatic: str, joints: tuple[int, ...] | None = None) -> str:
+        """The unit of a per-joint quantity over `joints` (default all): `revolute`, `prismatic`, or
+        both with the prismatic joints named ("rad; m for joint 2")."""
+        joints = tuple(range(self.n)) if joints is None else joints
+        linear = [i for i in joints if i in self.prismatic]
+        if not linear:
+            return revolute
+        if len(linear) == len(joints):
+            return prismatic
+        return f"{revolute}; {prismatic} for joint{'s' if len(linear) > 1 else ''} {', '.join(str(i + 1) for i in linear)}"
+
     def joints(self, *kinds: str) -> tuple[int, ...]:
         """The joints whose transmission is one of `kinds`, in joint order."""
         return tuple(i for i, kind in enumerate(self.joint_kinds) if kind in kinds)

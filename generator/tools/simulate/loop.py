@@ -18,7 +18,7 @@ from ...spec.experiment import STIFFNESS_KEY, Experiment
 from ...spec.outputs import component_names, jet_names
 from ...verify.ccompile import Library
 from ..feedforward import heun_step
-from .metrics import Result
+from .metrics import Result, run_units
 from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant
 
 DEFAULT_OBSERVER_GAIN = 50.0
@@ -320,4 +320,4 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
                   {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, wall, t_ctrl, t_plant,
                   diverged, x_names, u_names, component_names(spec.outputs, spec.joint_names),
                   "sampled" if model.has(CONTINUOUS) else {"controller": "continuous"}.get(controller.law, controller.law),
-                  plant.description)
+                  plant.description, run_units(spec))

@@ -43,11 +43,16 @@ class Result:
     output_names: tuple[str, ...] = ()  # declared outputs: one label per component of y (q, q_d hold y, y_d)
     law: str = "continuous"  # the controller in the loop: sampled (the T/2 prediction), continuous, computed_torque
     plant: str = f"plant by CVODES (tol {PLANT_TOLERANCE:g})"  # what integrated the plant, for the summary
+    units: tuple[tuple[str, str], ...] = (("q", "rad"), ("tau", "N m"), ("k", "N m/rad"))  # `run_units`
 
     @property
     def tracked(self) -> tuple[str, str]:
-        """(symbol, unit) of the tracked output: q in rad, or the declared y."""
-        return ("y", "m or rad") if self.output_names else ("q", "rad")
+        """(symbol, unit) of the tracked output: q (rad, m for prismatic joints), or the declared y."""
+        return ("y", "m or rad") if self.output_names else ("q", self.unit("q"))
+
+    def unit(self, quantity: str) -> str:
+        """The unit of a per-joint quantity of this run: q, tau or k (see `run_units`)."""
+        return dict(self.units)[quantity]
 
     def labels(self) -> tuple[str, ...]:
         return self.output_names or tuple(f"joint {j + 1}" for j in range(self.n))
@@ -112,7 +117,7 @@ def summary(result: Result) -> str:
     if e.noise:
         extras.append(f"noise seed {e.seed}: " + ", ".join(f"{k} {max(v):g}" for k, v in e.noise))
     if e.load:
-        extras.append(f"load {list(e.load.torque)} N m from {e.load.start:g} s"
+        extras.append(f"load {list(e.load.torque)} {result.unit('tau')} from {e.load.start:g} s"
                       + (", compensated with the observer's estimate" if e.compensate_load else ""))
     if extras:
         lines.append("  " + "; ".join(extras))
@@ -137,9 +142,9 @@ def summary(result: Result) -> str:
         lines.append(row(f"rms |{s} - {s}_d| / {s}_d", np.sqrt((serr ** 2).mean(axis=0)), m["stiffness_rms"]))
     if len(result.plant_input):
         peak = np.abs(result.plant_input).max(axis=0)
-        lines.append(row("peak |tau| (N m)", peak[:n], None))
+        lines.append(row(f"peak |tau| ({result.unit('tau')})", peak[:n], None))
         if len(peak) > n:
-            label = {"vsa": "peak |tau_k| (N m/rad)", "mixed": "peak |tau_k| (N m/rad)",
+            label = {"vsa": f"peak |tau_k| ({result.unit('k')})", "mixed": f"peak |tau_k| ({result.unit('k')})",
                      "antagonistic": "peak |tau_k| (N m)"}[result.family]
             lines.append(row(label, peak[n:], None))
     if "observer_error_final" in m:
@@ -164,3 +169,11 @@ def load_summary(compensated: Result, plain: Result) -> str:
     if b["diverged"]:
         lines.append(f"  without compensation: DIVERGED: {b['diverged']}")
     return "\n".join(lines)
+
+
+def run_units(spec) -> tuple[tuple[str, str], ...]:
+    """Units of the per-joint quantities of a run: q in rad (m), τ in N m (N), the stiffness k and the
+    vsa command τ_k = k in N m/rad (N/m) for revolute (prismatic) joints, over the joints they have."""
+    stiffness = spec.joints("vsa") if spec.transmissions else None
+    return (("q", spec.unit("rad", "m")), ("tau", spec.unit("N m", "N")),
+            ("k", spec.unit("N m/rad", "N/m", stiffness)))

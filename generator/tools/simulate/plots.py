@@ -105,7 +105,7 @@ def _stiffness(f: _Figures) -> None:
         return
     s = r.stiffness_name
     fig, axes = f.panels(1, 4)
-    f.lines(axes[0, 0], r.t, r.stiffness, r.stiffness_d, s, "joint stiffness (N m/rad)")
+    f.lines(axes[0, 0], r.t, r.stiffness, r.stiffness_d, s, f"joint stiffness ({r.unit('k')})")
     axes[0, 0].set_xlabel("t (s)")
     axes[0, 0].set_title(f"{r.model}: joint stiffness {s} (solid) and references {s}_d (dashed)")
     f.save(fig, "stiffness")
@@ -146,11 +146,12 @@ def _torques(f: _Figures) -> None:
     tu = r.t[:len(r.plant_input)]
     fig, axes = f.panels(2 if r.plant_input.shape[1] > n else 1, 3.2)
     ff = r.feedforward
-    f.lines(axes[0, 0], tu, r.plant_input[:, :n], ff.get("tau_d"), "tau", "motor torque tau (N m)", "feedforward")
+    f.lines(axes[0, 0], tu, r.plant_input[:, :n], ff.get("tau_d"), "tau", f"motor torque tau ({r.unit('tau')})",
+            "feedforward")
     if axes.shape[0] == 2:
         ref, ref_label, label = ff.get("tau_k_d"), "feedforward", "tau_k (N m)"
         if r.extension is not None:  # vsa direct: tau_k is the commanded stiffness
-            ref, ref_label, label = r.stiffness_d[:len(tu)], "k_d", "tau_k = k commanded (N m/rad)"
+            ref, ref_label, label = r.stiffness_d[:len(tu)], "k_d", f"tau_k = k commanded ({r.unit('k')})"
         elif r.family == "vsa":
             label = "stiffness input tau_k"
         f.lines(axes[1, 0], tu, r.plant_input[:, n:], ref, "tau_k", label, ref_label)
@@ -167,14 +168,14 @@ def _state_panels(r: Result) -> list[tuple[str, np.ndarray, np.ndarray | None, s
     ff = r.feedforward
     panels = []
     if "theta" in blocks:
-        panels.append(("theta", r.x[:, blocks["theta"]], ff.get("theta_d"), "motor position theta (rad)"))
+        panels.append(("theta", r.x[:, blocks["theta"]], ff.get("theta_d"), f"motor position theta ({r.unit('q')})"))
     if r.family == "antagonistic":
         panels.append(("p", r.x[:, blocks["p"]], ff.get("p_d"), "p = (theta_a - theta_b)/2 (rad)"))
         panels.append(("s", r.x[:, blocks["s"]], ff.get("s_d"), "s = theta_a + theta_b (rad)"))
     if r.extension is not None and r.family == "vsa":
         panels.append(("dk", r.extension[:, r.n:], None, "extension state dk (N m/rad/s)"))
     if r.tau_ext_hat is not None:
-        panels.append(("tau_ext_hat", r.tau_ext_hat, r.tau_ext, "observer estimate (N m)"))
+        panels.append(("tau_ext_hat", r.tau_ext_hat, r.tau_ext, f"observer estimate ({r.unit('tau')})"))
     return panels
 
 
