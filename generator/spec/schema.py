@@ -88,7 +88,8 @@ class ModelSpec:
             return revolute
         if len(linear) == len(joints):
             return prismatic
-        return f"{revolute}; {prismatic} for joint{'s' if len(linear) > 1 else ''} {', '.join(str(i + 1) for i in linear)}"
+        named = ", ".join(str(i + 1) for i in linear)
+        return f"{revolute}; {prismatic} for joint{'s' if len(linear) > 1 else ''} {named}"
 
     def joints(self, *kinds: str) -> tuple[int, ...]:
         """The joints whose transmission is one of `kinds`, in joint order."""
