@@ -197,7 +197,7 @@ def test_write_output_replaces_directory_and_refuses_symlinks(tmp_path):
     rendered = render(built(PLANAR))
     target = tmp_path / "out"
     target.mkdir()
-    (target / "stale.txt").write_text("old")
+    (target / "planar2_rigid.h").write_text("old")  # one of vsagen's names, its banner gone: --force replaces it
     write_output(rendered, target, force=True)
     assert sorted(p.name for p in target.iterdir()) == sorted(dict(rendered.files))
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.") and "lock" not in p.name], \
