@@ -108,11 +108,11 @@ class Model:
 
     def function(self, name: str) -> ca.Function:
         """The casadi.Function the C of `name` is printed from (inputs and outputs named as in the
-        manifest; runtime parameters last, as input p).
+        manifest; runtime parameters last, as input params).
 
         >>> alpha = load("models/planar2_elastic.yaml").function("alpha")
         >>> alpha.name_in(), alpha.size_out(0)
-        (['x', 'p'], (2, 1))
+        (['x', 'params'], (2, 1))
         """
         if name not in self.functions:
             raise KeyError(f"{self.name} has no function '{name}'; it has {', '.join(self.functions)}")

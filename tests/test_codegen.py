@@ -67,7 +67,7 @@ def test_manifest_contract():
     assert manifest["versions"] == {"vsagen": "0.1.0", "casadi": "3.8.2"}
     assert manifest["layout"]["x"] == [{"name": "q", "offset": 0, "size": 2}, {"name": "dq", "offset": 2, "size": 2}]
     assert manifest["layout"]["u"] == [{"name": "tau", "offset": 0, "size": 2}]
-    assert manifest["layout"]["p"] == [{"name": "m2", "offset": 0, "size": 1}]
+    assert manifest["layout"]["params"] == [{"name": "m2", "offset": 0, "size": 1}]
     names = [f["name"] for f in manifest["functions"]]
     assert names == ["dynamics", "mass_matrix", "bias", "gravity", "coriolis", "inverse_dynamics",
                      "forward_dynamics", "computed_torque", "regressor", "forward_kinematics", "jacobian",
@@ -75,7 +75,7 @@ def test_manifest_contract():
     assert manifest["frames"] == ["link2"]
     for f in manifest["functions"]:
         assert f["symbol"] == "planar2_rigid_" + f["name"]
-        assert f["inputs"][-1] == {"name": "p", "rows": 1, "cols": 1}, "p must be the last input"
+        assert f["inputs"][-1] == {"name": "params", "rows": 1, "cols": 1}, "params must be the last input"
     mass = next(f for f in manifest["functions"] if f["name"] == "mass_matrix")
     assert mass["outputs"] == [{"name": "M", "rows": 2, "cols": 2}]
 

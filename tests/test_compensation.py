@@ -49,7 +49,7 @@ def test_only_the_compensated_laws_take_the_estimate(name):
     for before, after in zip(plain.functions, model.functions):
         names = [n for n, _, _ in before.inputs]
         if before.name in COMPENSATED:
-            at = len(names) - (1 if names[-1] == "p" else 0)
+            at = len(names) - (1 if names[-1] == "params" else 0)
             assert [n for n, _, _ in after.inputs] == names[:at] + [LOAD_INPUT] + names[at:], after.name
         else:
             assert after.inputs == before.inputs, after.name
@@ -71,7 +71,7 @@ def test_two_runtime_parameters(tmp_path, name):
     plain = build_model(load_spec(path))
     model = build_model(dataclasses.replace(plain.spec, compensate_load=True))
     assert len(plain.spec.runtime_parameters) == 2
-    assert [n for n, _, _ in model.functions[0].inputs][-1] == "p" and model.functions[0].inputs[-1][1] == 2
+    assert [n for n, _, _ in model.functions[0].inputs][-1] == "params" and model.functions[0].inputs[-1][1] == 2
     sampler = Sampler(plain.spec, seed=5, extra=plain.extra_state)
     for before in plain.functions:
         if before.name not in COMPENSATED:

@@ -172,17 +172,17 @@ int planar2_antagonistic_complete_dynamics(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_antagonistic_complete_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK]) {
+int planar2_antagonistic_complete_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 20;
   planar2_antagonistic_complete_dynamics(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 20, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -206,7 +206,7 @@ const char* planar2_antagonistic_complete_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -262,15 +262,15 @@ int planar2_antagonistic_complete_stiffness(const casadi_real** arg, casadi_real
   return 0;
 }
 
-int planar2_antagonistic_complete_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK]) {
+int planar2_antagonistic_complete_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 2;
   planar2_antagonistic_complete_stiffness(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 2, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -293,7 +293,7 @@ casadi_int planar2_antagonistic_complete_stiffness_n_out(void) { return 1; }
 const char* planar2_antagonistic_complete_stiffness_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -591,15 +591,15 @@ int planar2_antagonistic_complete_psi(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_antagonistic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK]) {
+int planar2_antagonistic_complete_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 52;
   planar2_antagonistic_complete_psi(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 52, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -622,7 +622,7 @@ casadi_int planar2_antagonistic_complete_psi_n_out(void) { return 1; }
 const char* planar2_antagonistic_complete_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1190,15 +1190,15 @@ int planar2_antagonistic_complete_alpha(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_antagonistic_complete_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK]) {
+int planar2_antagonistic_complete_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 90;
   planar2_antagonistic_complete_alpha(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 90, 4)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -1221,7 +1221,7 @@ casadi_int planar2_antagonistic_complete_alpha_n_out(void) { return 1; }
 const char* planar2_antagonistic_complete_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1346,15 +1346,15 @@ int planar2_antagonistic_complete_decoupling(const casadi_real** arg, casadi_rea
   return 0;
 }
 
-int planar2_antagonistic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK]) {
+int planar2_antagonistic_complete_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 11;
   planar2_antagonistic_complete_decoupling(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 11, 16)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -1377,7 +1377,7 @@ casadi_int planar2_antagonistic_complete_decoupling_n_out(void) { return 1; }
 const char* planar2_antagonistic_complete_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2058,17 +2058,17 @@ static void planar2_antagonistic_complete_linearizing_control_domain(const casad
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_antagonistic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 5;
@@ -2100,7 +2100,7 @@ const char* planar2_antagonistic_complete_linearizing_control_name_in(casadi_int
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -3596,11 +3596,11 @@ static void planar2_antagonistic_complete_controller_domain(const casadi_real** 
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK]) {
+int planar2_antagonistic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
@@ -3610,7 +3610,7 @@ int planar2_antagonistic_complete_controller_flat(const casadi_real x[12], const
   if (!planar2_antagonistic_complete_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3620,7 +3620,7 @@ int planar2_antagonistic_complete_controller_flat(const casadi_real x[12], const
   arg[6] = sigma_d;
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 6;
@@ -3659,7 +3659,7 @@ const char* planar2_antagonistic_complete_controller_name_in(casadi_int i) {
     case 6: return "sigma_d";
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -4406,11 +4406,11 @@ static void planar2_antagonistic_complete_controller_continuous_domain(const cas
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_antagonistic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
@@ -4420,7 +4420,7 @@ int planar2_antagonistic_complete_controller_continuous_flat(const casadi_real x
   if (!planar2_antagonistic_complete_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -4430,7 +4430,7 @@ int planar2_antagonistic_complete_controller_continuous_flat(const casadi_real x
   arg[6] = sigma_d;
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 5;
@@ -4469,7 +4469,7 @@ const char* planar2_antagonistic_complete_controller_continuous_name_in(casadi_i
     case 6: return "sigma_d";
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -4813,15 +4813,15 @@ static void planar2_antagonistic_complete_psi_inv_domain(const casadi_real** arg
   if (r0) r0[3] = w[0];
 }
 
-int planar2_antagonistic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK]) {
+int planar2_antagonistic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 18;
@@ -4852,7 +4852,7 @@ casadi_int planar2_antagonistic_complete_psi_inv_n_out(void) { return 1; }
 const char* planar2_antagonistic_complete_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5478,11 +5478,11 @@ static void planar2_antagonistic_complete_feedforward_domain(const casadi_real**
   if (r0) r0[3] = w[0];
 }
 
-int planar2_antagonistic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK]) {
+int planar2_antagonistic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[6];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
@@ -5491,7 +5491,7 @@ int planar2_antagonistic_complete_feedforward_flat(const casadi_real q_d[2], con
   if (!planar2_antagonistic_complete_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -5500,7 +5500,7 @@ int planar2_antagonistic_complete_feedforward_flat(const casadi_real q_d[2], con
   arg[5] = sigma_d;
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 18;
@@ -5553,7 +5553,7 @@ const char* planar2_antagonistic_complete_feedforward_name_in(casadi_int i) {
     case 5: return "sigma_d";
     case 6: return "dsigma_d";
     case 7: return "ddsigma_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -5842,17 +5842,17 @@ int planar2_antagonistic_complete_plant_dynamics(const casadi_real** arg, casadi
   return 0;
 }
 
-int planar2_antagonistic_complete_plant_dynamics_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
+int planar2_antagonistic_complete_plant_dynamics_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x_plant || !u_plant || !p || !dx) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !params || !dx) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x_plant, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(u_plant, 4)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
   arg[1] = u_plant;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 31;
   planar2_antagonistic_complete_plant_dynamics(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 31, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -5876,7 +5876,7 @@ const char* planar2_antagonistic_complete_plant_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -6063,17 +6063,17 @@ int planar2_antagonistic_complete_energy(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_antagonistic_complete_energy_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK]) {
+int planar2_antagonistic_complete_energy_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x_plant || !u_plant || !p || !E || !power) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !params || !E || !power) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x_plant, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(u_plant, 4)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
   arg[1] = u_plant;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 10;
   res[1] = work + 11;
   planar2_antagonistic_complete_energy(arg, res, 0, work, 0);
@@ -6100,7 +6100,7 @@ const char* planar2_antagonistic_complete_energy_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -6172,15 +6172,15 @@ int planar2_antagonistic_complete_forward_kinematics(const casadi_real** arg, ca
   return 0;
 }
 
-int planar2_antagonistic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_antagonistic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_antagonistic_complete_forward_kinematics(arg, res, 0, work, 0);
@@ -6206,7 +6206,7 @@ casadi_int planar2_antagonistic_complete_forward_kinematics_n_out(void) { return
 const char* planar2_antagonistic_complete_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -6266,15 +6266,15 @@ int planar2_antagonistic_complete_jacobian(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_antagonistic_complete_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK]) {
+int planar2_antagonistic_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_antagonistic_complete_jacobian(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 1, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -6297,7 +6297,7 @@ casadi_int planar2_antagonistic_complete_jacobian_n_out(void) { return 1; }
 const char* planar2_antagonistic_complete_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -6614,15 +6614,15 @@ int planar2_antagonistic_complete_observer_init(const casadi_real** arg, casadi_
   return 0;
 }
 
-int planar2_antagonistic_complete_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK]) {
+int planar2_antagonistic_complete_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 43;
   planar2_antagonistic_complete_observer_init(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 43, 8)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -6645,7 +6645,7 @@ casadi_int planar2_antagonistic_complete_observer_init_n_out(void) { return 1; }
 const char* planar2_antagonistic_complete_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -7031,21 +7031,21 @@ int planar2_antagonistic_complete_observer_step(const casadi_real** arg, casadi_
   return 0;
 }
 
-int planar2_antagonistic_complete_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK]) {
+int planar2_antagonistic_complete_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(p_hat, 8)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(dt, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 55;
   res[1] = work + 63;
   planar2_antagonistic_complete_observer_step(arg, res, 0, work, 0);
@@ -7074,7 +7074,7 @@ const char* planar2_antagonistic_complete_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -7282,19 +7282,19 @@ int planar2_antagonistic_complete_dynamics_load(const casadi_real** arg, casadi_
   return 0;
 }
 
-int planar2_antagonistic_complete_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_antagonistic_complete_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_complete_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_complete_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_complete_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_complete_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 24;
   planar2_antagonistic_complete_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_antagonistic_complete_all_finite(work + 24, 12)) return PLANAR2_ANTAGONISTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -7319,7 +7319,7 @@ const char* planar2_antagonistic_complete_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

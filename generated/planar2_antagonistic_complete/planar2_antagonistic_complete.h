@@ -82,7 +82,7 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_COMPLETE_SZ_WORK_MAX 143
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
- * inputs: x[12], u[4], p[1]
+ * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 172
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_W = 20 reals (160 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
@@ -95,7 +95,7 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK 32
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_STACK_BOUND 768
 int planar2_antagonistic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK]);
+int planar2_antagonistic_complete_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_dynamics_n_in(void);
 casadi_int planar2_antagonistic_complete_dynamics_n_out(void);
@@ -105,7 +105,7 @@ const casadi_int* planar2_antagonistic_complete_dynamics_sparsity_in(casadi_int 
 const casadi_int* planar2_antagonistic_complete_dynamics_sparsity_out(casadi_int i);
 
 /* stiffness: sigma = f(s) g'(q - p) per joint
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: sigma[2]
  * operations: 21
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK = 4 reals (32 bytes, flat)
@@ -118,7 +118,7 @@ const casadi_int* planar2_antagonistic_complete_dynamics_sparsity_out(casadi_int
 #define PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_STACK_BOUND 472
 int planar2_antagonistic_complete_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK]);
+int planar2_antagonistic_complete_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK]);
 int planar2_antagonistic_complete_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_stiffness_n_in(void);
 casadi_int planar2_antagonistic_complete_stiffness_n_out(void);
@@ -128,7 +128,7 @@ const casadi_int* planar2_antagonistic_complete_stiffness_sparsity_in(casadi_int
 const casadi_int* planar2_antagonistic_complete_stiffness_sparsity_out(casadi_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma]
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 279
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK = 64 reals (512 bytes, flat)
@@ -141,7 +141,7 @@ const casadi_int* planar2_antagonistic_complete_stiffness_sparsity_out(casadi_in
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK 64
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_STACK_BOUND 1072
 int planar2_antagonistic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK]);
+int planar2_antagonistic_complete_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_antagonistic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_psi_n_in(void);
 casadi_int planar2_antagonistic_complete_psi_n_out(void);
@@ -151,7 +151,7 @@ const casadi_int* planar2_antagonistic_complete_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_complete_psi_sparsity_out(casadi_int i);
 
 /* alpha: [q^(4); sigma''] = alpha(x) + Q(x) u
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 553
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_W = 90 reals (720 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK = 94 reals (752 bytes, flat)
@@ -164,7 +164,7 @@ const casadi_int* planar2_antagonistic_complete_psi_sparsity_out(casadi_int i);
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK 94
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_STACK_BOUND 1528
 int planar2_antagonistic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK]);
+int planar2_antagonistic_complete_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_antagonistic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_alpha_n_in(void);
 casadi_int planar2_antagonistic_complete_alpha_n_out(void);
@@ -174,7 +174,7 @@ const casadi_int* planar2_antagonistic_complete_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_complete_alpha_sparsity_out(casadi_int i);
 
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 104
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_W = 11 reals (88 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK = 27 reals (216 bytes, flat)
@@ -187,7 +187,7 @@ const casadi_int* planar2_antagonistic_complete_alpha_sparsity_out(casadi_int i)
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK 27
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_STACK_BOUND 576
 int planar2_antagonistic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_complete_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_decoupling_n_in(void);
 casadi_int planar2_antagonistic_complete_decoupling_n_out(void);
@@ -197,7 +197,7 @@ const casadi_int* planar2_antagonistic_complete_decoupling_sparsity_in(casadi_in
 const casadi_int* planar2_antagonistic_complete_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
- * inputs: x[12], v[4], p[1]
+ * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 620
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 95 reals (760 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 99 reals (792 bytes, flat)
@@ -210,7 +210,7 @@ const casadi_int* planar2_antagonistic_complete_decoupling_sparsity_out(casadi_i
 #define PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 99
 #define PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 1664
 int planar2_antagonistic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_antagonistic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_linearizing_control_n_in(void);
 casadi_int planar2_antagonistic_complete_linearizing_control_n_out(void);
@@ -220,7 +220,7 @@ const casadi_int* planar2_antagonistic_complete_linearizing_control_sparsity_in(
 const casadi_int* planar2_antagonistic_complete_linearizing_control_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 1384
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_W = 139 reals (1112 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat)
@@ -233,7 +233,7 @@ const casadi_int* planar2_antagonistic_complete_linearizing_control_sparsity_out
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK 143
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_STACK_BOUND 2496
 int planar2_antagonistic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK]);
+int planar2_antagonistic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_controller_n_in(void);
 casadi_int planar2_antagonistic_complete_controller_n_out(void);
@@ -243,7 +243,7 @@ const casadi_int* planar2_antagonistic_complete_controller_sparsity_in(casadi_in
 const casadi_int* planar2_antagonistic_complete_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 682
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 96 reals (768 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 100 reals (800 bytes, flat)
@@ -256,7 +256,7 @@ const casadi_int* planar2_antagonistic_complete_controller_sparsity_out(casadi_i
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 100
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 1984
 int planar2_antagonistic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_antagonistic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_controller_continuous_n_in(void);
 casadi_int planar2_antagonistic_complete_controller_continuous_n_out(void);
@@ -266,7 +266,7 @@ const casadi_int* planar2_antagonistic_complete_controller_continuous_sparsity_i
 const casadi_int* planar2_antagonistic_complete_controller_continuous_sparsity_out(casadi_int i);
 
 /* psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma
- * inputs: z[12], p[1]
+ * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 239
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK = 46 reals (368 bytes, flat)
@@ -279,7 +279,7 @@ const casadi_int* planar2_antagonistic_complete_controller_continuous_sparsity_o
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK 46
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_STACK_BOUND 856
 int planar2_antagonistic_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK]);
+int planar2_antagonistic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_psi_inv_n_in(void);
 casadi_int planar2_antagonistic_complete_psi_inv_n_out(void);
@@ -289,7 +289,7 @@ const casadi_int* planar2_antagonistic_complete_psi_inv_sparsity_in(casadi_int i
 const casadi_int* planar2_antagonistic_complete_psi_inv_sparsity_out(casadi_int i);
 
 /* feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 511
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_W = 78 reals (624 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 90 reals (720 bytes, flat)
@@ -302,7 +302,7 @@ const casadi_int* planar2_antagonistic_complete_psi_inv_sparsity_out(casadi_int 
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK 90
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 1640
 int planar2_antagonistic_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
+int planar2_antagonistic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_feedforward_n_in(void);
 casadi_int planar2_antagonistic_complete_feedforward_n_out(void);
@@ -312,7 +312,7 @@ const casadi_int* planar2_antagonistic_complete_feedforward_sparsity_in(casadi_i
 const casadi_int* planar2_antagonistic_complete_feedforward_sparsity_out(casadi_int i);
 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
- * inputs: x_plant[12], u_plant[4], p[1]
+ * inputs: x_plant[12], u_plant[4], params[1]
  * outputs: dx[12]
  * operations: 266
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 31 reals (248 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 43 reals (344 bytes, flat)
@@ -325,7 +325,7 @@ const casadi_int* planar2_antagonistic_complete_feedforward_sparsity_out(casadi_
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 43
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 896
 int planar2_antagonistic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_plant_dynamics_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
+int planar2_antagonistic_complete_plant_dynamics_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_plant_dynamics_n_in(void);
 casadi_int planar2_antagonistic_complete_plant_dynamics_n_out(void);
@@ -335,7 +335,7 @@ const casadi_int* planar2_antagonistic_complete_plant_dynamics_sparsity_in(casad
 const casadi_int* planar2_antagonistic_complete_plant_dynamics_sparsity_out(casadi_int i);
 
 /* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
- * inputs: x_plant[12], u_plant[4], p[1]
+ * inputs: x_plant[12], u_plant[4], params[1]
  * outputs: E[1], power[1]
  * operations: 179
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
@@ -348,7 +348,7 @@ const casadi_int* planar2_antagonistic_complete_plant_dynamics_sparsity_out(casa
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_STACK_BOUND 664
 int planar2_antagonistic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_energy_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK]);
+int planar2_antagonistic_complete_energy_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK]);
 int planar2_antagonistic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_energy_n_in(void);
 casadi_int planar2_antagonistic_complete_energy_n_out(void);
@@ -358,7 +358,7 @@ const casadi_int* planar2_antagonistic_complete_energy_sparsity_in(casadi_int i)
 const casadi_int* planar2_antagonistic_complete_energy_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -371,7 +371,7 @@ const casadi_int* planar2_antagonistic_complete_energy_sparsity_out(casadi_int i
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_antagonistic_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_antagonistic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_forward_kinematics_n_in(void);
 casadi_int planar2_antagonistic_complete_forward_kinematics_n_out(void);
@@ -381,7 +381,7 @@ const casadi_int* planar2_antagonistic_complete_forward_kinematics_sparsity_in(c
 const casadi_int* planar2_antagonistic_complete_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -394,7 +394,7 @@ const casadi_int* planar2_antagonistic_complete_forward_kinematics_sparsity_out(
 #define PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK 13
 #define PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_STACK_BOUND 296
 int planar2_antagonistic_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK]);
+int planar2_antagonistic_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK]);
 int planar2_antagonistic_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_jacobian_n_in(void);
 casadi_int planar2_antagonistic_complete_jacobian_n_out(void);
@@ -404,7 +404,7 @@ const casadi_int* planar2_antagonistic_complete_jacobian_sparsity_in(casadi_int 
 const casadi_int* planar2_antagonistic_complete_jacobian_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 299
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_W = 43 reals (344 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK = 51 reals (408 bytes, flat)
@@ -417,7 +417,7 @@ const casadi_int* planar2_antagonistic_complete_jacobian_sparsity_out(casadi_int
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK 51
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND 960
 int planar2_antagonistic_complete_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK]);
+int planar2_antagonistic_complete_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_complete_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_observer_init_n_in(void);
 casadi_int planar2_antagonistic_complete_observer_init_n_out(void);
@@ -427,7 +427,7 @@ const casadi_int* planar2_antagonistic_complete_observer_init_sparsity_in(casadi
 const casadi_int* planar2_antagonistic_complete_observer_init_sparsity_out(casadi_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[12], p_hat[8], L[2], dt[1], p[1]
+ * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 375
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_W = 55 reals (440 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK = 65 reals (520 bytes, flat)
@@ -440,7 +440,7 @@ const casadi_int* planar2_antagonistic_complete_observer_init_sparsity_out(casad
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK 65
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND 1344
 int planar2_antagonistic_complete_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK]);
+int planar2_antagonistic_complete_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_complete_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_observer_step_n_in(void);
 casadi_int planar2_antagonistic_complete_observer_step_n_out(void);
@@ -450,7 +450,7 @@ const casadi_int* planar2_antagonistic_complete_observer_step_sparsity_in(casadi
 const casadi_int* planar2_antagonistic_complete_observer_step_sparsity_out(casadi_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[12], u[4], tau_ext[2], p[1]
+ * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 193
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 36 reals (288 bytes, flat)
@@ -463,7 +463,7 @@ const casadi_int* planar2_antagonistic_complete_observer_step_sparsity_out(casad
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK 36
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND 864
 int planar2_antagonistic_complete_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_complete_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_antagonistic_complete_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_complete_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_antagonistic_complete_dynamics_load_n_in(void);
 casadi_int planar2_antagonistic_complete_dynamics_load_n_out(void);

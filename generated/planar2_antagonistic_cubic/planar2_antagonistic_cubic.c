@@ -170,17 +170,17 @@ int planar2_antagonistic_cubic_dynamics(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_antagonistic_cubic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK]) {
+int planar2_antagonistic_cubic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 20;
   planar2_antagonistic_cubic_dynamics(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 20, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -204,7 +204,7 @@ const char* planar2_antagonistic_cubic_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -258,15 +258,15 @@ int planar2_antagonistic_cubic_stiffness(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_antagonistic_cubic_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_WORK]) {
+int planar2_antagonistic_cubic_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 2;
   planar2_antagonistic_cubic_stiffness(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 2, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -289,7 +289,7 @@ casadi_int planar2_antagonistic_cubic_stiffness_n_out(void) { return 1; }
 const char* planar2_antagonistic_cubic_stiffness_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -575,15 +575,15 @@ int planar2_antagonistic_cubic_psi(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_antagonistic_cubic_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK]) {
+int planar2_antagonistic_cubic_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 46;
   planar2_antagonistic_cubic_psi(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 46, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -606,7 +606,7 @@ casadi_int planar2_antagonistic_cubic_psi_n_out(void) { return 1; }
 const char* planar2_antagonistic_cubic_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1142,15 +1142,15 @@ int planar2_antagonistic_cubic_alpha(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_antagonistic_cubic_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK]) {
+int planar2_antagonistic_cubic_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 80;
   planar2_antagonistic_cubic_alpha(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 80, 4)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -1173,7 +1173,7 @@ casadi_int planar2_antagonistic_cubic_alpha_n_out(void) { return 1; }
 const char* planar2_antagonistic_cubic_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1290,15 +1290,15 @@ int planar2_antagonistic_cubic_decoupling(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_antagonistic_cubic_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK]) {
+int planar2_antagonistic_cubic_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 7;
   planar2_antagonistic_cubic_decoupling(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 7, 16)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -1321,7 +1321,7 @@ casadi_int planar2_antagonistic_cubic_decoupling_n_out(void) { return 1; }
 const char* planar2_antagonistic_cubic_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1934,17 +1934,17 @@ static void planar2_antagonistic_cubic_linearizing_control_domain(const casadi_r
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_cubic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_antagonistic_cubic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -1976,7 +1976,7 @@ const char* planar2_antagonistic_cubic_linearizing_control_name_in(casadi_int i)
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -3312,11 +3312,11 @@ static void planar2_antagonistic_cubic_controller_domain(const casadi_real** arg
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK]) {
+int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -3326,7 +3326,7 @@ int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const ca
   if (!planar2_antagonistic_cubic_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3336,7 +3336,7 @@ int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const ca
   arg[6] = sigma_d;
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 4;
@@ -3375,7 +3375,7 @@ const char* planar2_antagonistic_cubic_controller_name_in(casadi_int i) {
     case 6: return "sigma_d";
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -4046,11 +4046,11 @@ static void planar2_antagonistic_cubic_controller_continuous_domain(const casadi
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_cubic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_antagonistic_cubic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -4060,7 +4060,7 @@ int planar2_antagonistic_cubic_controller_continuous_flat(const casadi_real x[12
   if (!planar2_antagonistic_cubic_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -4070,7 +4070,7 @@ int planar2_antagonistic_cubic_controller_continuous_flat(const casadi_real x[12
   arg[6] = sigma_d;
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -4109,7 +4109,7 @@ const char* planar2_antagonistic_cubic_controller_continuous_name_in(casadi_int 
     case 6: return "sigma_d";
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -4368,15 +4368,15 @@ static void planar2_antagonistic_cubic_psi_inv_domain(const casadi_real** arg, c
   if (r0) r0[3] = w[0];
 }
 
-int planar2_antagonistic_cubic_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK]) {
+int planar2_antagonistic_cubic_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -4407,7 +4407,7 @@ casadi_int planar2_antagonistic_cubic_psi_inv_n_out(void) { return 1; }
 const char* planar2_antagonistic_cubic_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4905,11 +4905,11 @@ static void planar2_antagonistic_cubic_feedforward_domain(const casadi_real** ar
   if (r0) r0[3] = w[0];
 }
 
-int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK]) {
+int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[6];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -4918,7 +4918,7 @@ int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const 
   if (!planar2_antagonistic_cubic_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -4927,7 +4927,7 @@ int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const 
   arg[5] = sigma_d;
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -4980,7 +4980,7 @@ const char* planar2_antagonistic_cubic_feedforward_name_in(casadi_int i) {
     case 5: return "sigma_d";
     case 6: return "dsigma_d";
     case 7: return "ddsigma_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -5066,15 +5066,15 @@ int planar2_antagonistic_cubic_forward_kinematics(const casadi_real** arg, casad
   return 0;
 }
 
-int planar2_antagonistic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_antagonistic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_antagonistic_cubic_forward_kinematics(arg, res, 0, work, 0);
@@ -5100,7 +5100,7 @@ casadi_int planar2_antagonistic_cubic_forward_kinematics_n_out(void) { return 2;
 const char* planar2_antagonistic_cubic_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5160,15 +5160,15 @@ int planar2_antagonistic_cubic_jacobian(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_antagonistic_cubic_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_SZ_WORK]) {
+int planar2_antagonistic_cubic_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_antagonistic_cubic_jacobian(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 1, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -5191,7 +5191,7 @@ casadi_int planar2_antagonistic_cubic_jacobian_n_out(void) { return 1; }
 const char* planar2_antagonistic_cubic_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5510,15 +5510,15 @@ int planar2_antagonistic_cubic_observer_init(const casadi_real** arg, casadi_rea
   return 0;
 }
 
-int planar2_antagonistic_cubic_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK]) {
+int planar2_antagonistic_cubic_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 41;
   planar2_antagonistic_cubic_observer_init(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 41, 8)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -5541,7 +5541,7 @@ casadi_int planar2_antagonistic_cubic_observer_init_n_out(void) { return 1; }
 const char* planar2_antagonistic_cubic_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5929,21 +5929,21 @@ int planar2_antagonistic_cubic_observer_step(const casadi_real** arg, casadi_rea
   return 0;
 }
 
-int planar2_antagonistic_cubic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK]) {
+int planar2_antagonistic_cubic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(p_hat, 8)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(dt, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 53;
   res[1] = work + 61;
   planar2_antagonistic_cubic_observer_step(arg, res, 0, work, 0);
@@ -5972,7 +5972,7 @@ const char* planar2_antagonistic_cubic_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -6178,19 +6178,19 @@ int planar2_antagonistic_cubic_dynamics_load(const casadi_real** arg, casadi_rea
   return 0;
 }
 
-int planar2_antagonistic_cubic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_antagonistic_cubic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_cubic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_cubic_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_cubic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_cubic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 23;
   planar2_antagonistic_cubic_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_antagonistic_cubic_all_finite(work + 23, 12)) return PLANAR2_ANTAGONISTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -6215,7 +6215,7 @@ const char* planar2_antagonistic_cubic_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

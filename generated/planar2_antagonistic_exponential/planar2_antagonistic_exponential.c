@@ -171,17 +171,17 @@ int planar2_antagonistic_exponential_dynamics(const casadi_real** arg, casadi_re
   return 0;
 }
 
-int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]) {
+int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 23;
   planar2_antagonistic_exponential_dynamics(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 23, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -205,7 +205,7 @@ const char* planar2_antagonistic_exponential_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -261,15 +261,15 @@ int planar2_antagonistic_exponential_stiffness(const casadi_real** arg, casadi_r
   return 0;
 }
 
-int planar2_antagonistic_exponential_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]) {
+int planar2_antagonistic_exponential_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 2;
   planar2_antagonistic_exponential_stiffness(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 2, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -292,7 +292,7 @@ casadi_int planar2_antagonistic_exponential_stiffness_n_out(void) { return 1; }
 const char* planar2_antagonistic_exponential_stiffness_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -588,15 +588,15 @@ int planar2_antagonistic_exponential_psi(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]) {
+int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 51;
   planar2_antagonistic_exponential_psi(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 51, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -619,7 +619,7 @@ casadi_int planar2_antagonistic_exponential_psi_n_out(void) { return 1; }
 const char* planar2_antagonistic_exponential_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1184,15 +1184,15 @@ int planar2_antagonistic_exponential_alpha(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]) {
+int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 87;
   planar2_antagonistic_exponential_alpha(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 87, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -1215,7 +1215,7 @@ casadi_int planar2_antagonistic_exponential_alpha_n_out(void) { return 1; }
 const char* planar2_antagonistic_exponential_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1340,15 +1340,15 @@ int planar2_antagonistic_exponential_decoupling(const casadi_real** arg, casadi_
   return 0;
 }
 
-int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]) {
+int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 11;
   planar2_antagonistic_exponential_decoupling(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 11, 16)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -1371,7 +1371,7 @@ casadi_int planar2_antagonistic_exponential_decoupling_n_out(void) { return 1; }
 const char* planar2_antagonistic_exponential_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2049,17 +2049,17 @@ static void planar2_antagonistic_exponential_linearizing_control_domain(const ca
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 5;
@@ -2091,7 +2091,7 @@ const char* planar2_antagonistic_exponential_linearizing_control_name_in(casadi_
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -3628,11 +3628,11 @@ static void planar2_antagonistic_exponential_controller_domain(const casadi_real
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]) {
+int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[11];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !p || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -3643,7 +3643,7 @@ int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], co
   if (!planar2_antagonistic_exponential_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(tau_ext_hat, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3654,7 +3654,7 @@ int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], co
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
   arg[9] = tau_ext_hat;
-  arg[10] = p;
+  arg[10] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 6;
@@ -3694,7 +3694,7 @@ const char* planar2_antagonistic_exponential_controller_name_in(casadi_int i) {
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
     case 9: return "tau_ext_hat";
-    case 10: return "p";
+    case 10: return "params";
     default: return 0;
   }
 }
@@ -4443,11 +4443,11 @@ static void planar2_antagonistic_exponential_controller_continuous_domain(const 
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[11];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !p || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -4458,7 +4458,7 @@ int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_rea
   if (!planar2_antagonistic_exponential_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(tau_ext_hat, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -4469,7 +4469,7 @@ int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_rea
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
   arg[9] = tau_ext_hat;
-  arg[10] = p;
+  arg[10] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 5;
@@ -4509,7 +4509,7 @@ const char* planar2_antagonistic_exponential_controller_continuous_name_in(casad
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
     case 9: return "tau_ext_hat";
-    case 10: return "p";
+    case 10: return "params";
     default: return 0;
   }
 }
@@ -4854,15 +4854,15 @@ static void planar2_antagonistic_exponential_psi_inv_domain(const casadi_real** 
   if (r0) r0[3] = w[0];
 }
 
-int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]) {
+int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 18;
@@ -4893,7 +4893,7 @@ casadi_int planar2_antagonistic_exponential_psi_inv_n_out(void) { return 1; }
 const char* planar2_antagonistic_exponential_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5526,11 +5526,11 @@ static void planar2_antagonistic_exponential_feedforward_domain(const casadi_rea
   if (r0) r0[3] = w[0];
 }
 
-int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]) {
+int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[6];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !p || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -5540,7 +5540,7 @@ int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], 
   if (!planar2_antagonistic_exponential_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(tau_ext_hat, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -5550,7 +5550,7 @@ int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], 
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
   arg[8] = tau_ext_hat;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 18;
@@ -5604,7 +5604,7 @@ const char* planar2_antagonistic_exponential_feedforward_name_in(casadi_int i) {
     case 6: return "dsigma_d";
     case 7: return "ddsigma_d";
     case 8: return "tau_ext_hat";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -5691,15 +5691,15 @@ int planar2_antagonistic_exponential_forward_kinematics(const casadi_real** arg,
   return 0;
 }
 
-int planar2_antagonistic_exponential_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_antagonistic_exponential_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_antagonistic_exponential_forward_kinematics(arg, res, 0, work, 0);
@@ -5725,7 +5725,7 @@ casadi_int planar2_antagonistic_exponential_forward_kinematics_n_out(void) { ret
 const char* planar2_antagonistic_exponential_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5785,15 +5785,15 @@ int planar2_antagonistic_exponential_jacobian(const casadi_real** arg, casadi_re
   return 0;
 }
 
-int planar2_antagonistic_exponential_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK]) {
+int planar2_antagonistic_exponential_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_antagonistic_exponential_jacobian(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 1, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -5816,7 +5816,7 @@ casadi_int planar2_antagonistic_exponential_jacobian_n_out(void) { return 1; }
 const char* planar2_antagonistic_exponential_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -6132,15 +6132,15 @@ int planar2_antagonistic_exponential_observer_init(const casadi_real** arg, casa
   return 0;
 }
 
-int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]) {
+int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 43;
   planar2_antagonistic_exponential_observer_init(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 43, 8)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -6163,7 +6163,7 @@ casadi_int planar2_antagonistic_exponential_observer_init_n_out(void) { return 1
 const char* planar2_antagonistic_exponential_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -6548,21 +6548,21 @@ int planar2_antagonistic_exponential_observer_step(const casadi_real** arg, casa
   return 0;
 }
 
-int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]) {
+int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(p_hat, 8)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(dt, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 55;
   res[1] = work + 63;
   planar2_antagonistic_exponential_observer_step(arg, res, 0, work, 0);
@@ -6591,7 +6591,7 @@ const char* planar2_antagonistic_exponential_observer_step_name_in(casadi_int i)
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -6798,19 +6798,19 @@ int planar2_antagonistic_exponential_dynamics_load(const casadi_real** arg, casa
   return 0;
 }
 
-int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_exponential_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_exponential_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 26;
   planar2_antagonistic_exponential_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_antagonistic_exponential_all_finite(work + 26, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
@@ -6835,7 +6835,7 @@ const char* planar2_antagonistic_exponential_dynamics_load_name_in(casadi_int i)
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

@@ -158,17 +158,17 @@ int planar2_antagonistic_quadratic_dynamics(const casadi_real** arg, casadi_real
   return 0;
 }
 
-int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]) {
+int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_antagonistic_quadratic_dynamics(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 18, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -192,7 +192,7 @@ const char* planar2_antagonistic_quadratic_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -240,15 +240,15 @@ int planar2_antagonistic_quadratic_stiffness(const casadi_real** arg, casadi_rea
   return 0;
 }
 
-int planar2_antagonistic_quadratic_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK]) {
+int planar2_antagonistic_quadratic_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_antagonistic_quadratic_stiffness(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 1, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -271,7 +271,7 @@ casadi_int planar2_antagonistic_quadratic_stiffness_n_out(void) { return 1; }
 const char* planar2_antagonistic_quadratic_stiffness_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -543,15 +543,15 @@ int planar2_antagonistic_quadratic_psi(const casadi_real** arg, casadi_real** re
   return 0;
 }
 
-int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]) {
+int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 46;
   planar2_antagonistic_quadratic_psi(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 46, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -574,7 +574,7 @@ casadi_int planar2_antagonistic_quadratic_psi_n_out(void) { return 1; }
 const char* planar2_antagonistic_quadratic_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1082,15 +1082,15 @@ int planar2_antagonistic_quadratic_alpha(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]) {
+int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 78;
   planar2_antagonistic_quadratic_alpha(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 78, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -1113,7 +1113,7 @@ casadi_int planar2_antagonistic_quadratic_alpha_n_out(void) { return 1; }
 const char* planar2_antagonistic_quadratic_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1220,15 +1220,15 @@ int planar2_antagonistic_quadratic_decoupling(const casadi_real** arg, casadi_re
   return 0;
 }
 
-int planar2_antagonistic_quadratic_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK]) {
+int planar2_antagonistic_quadratic_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 7;
   planar2_antagonistic_quadratic_decoupling(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 7, 16)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -1251,7 +1251,7 @@ casadi_int planar2_antagonistic_quadratic_decoupling_n_out(void) { return 1; }
 const char* planar2_antagonistic_quadratic_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1818,17 +1818,17 @@ static void planar2_antagonistic_quadratic_linearizing_control_domain(const casa
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -1860,7 +1860,7 @@ const char* planar2_antagonistic_quadratic_linearizing_control_name_in(casadi_in
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -3104,11 +3104,11 @@ static void planar2_antagonistic_quadratic_controller_domain(const casadi_real**
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]) {
+int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -3118,7 +3118,7 @@ int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], cons
   if (!planar2_antagonistic_quadratic_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3128,7 +3128,7 @@ int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], cons
   arg[6] = sigma_d;
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 3;
@@ -3167,7 +3167,7 @@ const char* planar2_antagonistic_quadratic_controller_name_in(casadi_int i) {
     case 6: return "sigma_d";
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -3792,11 +3792,11 @@ static void planar2_antagonistic_quadratic_controller_continuous_domain(const ca
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -3806,7 +3806,7 @@ int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real 
   if (!planar2_antagonistic_quadratic_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3816,7 +3816,7 @@ int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real 
   arg[6] = sigma_d;
   arg[7] = dsigma_d;
   arg[8] = ddsigma_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -3855,7 +3855,7 @@ const char* planar2_antagonistic_quadratic_controller_continuous_name_in(casadi_
     case 6: return "sigma_d";
     case 7: return "dsigma_d";
     case 8: return "ddsigma_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -4092,15 +4092,15 @@ static void planar2_antagonistic_quadratic_psi_inv_domain(const casadi_real** ar
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]) {
+int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -4131,7 +4131,7 @@ casadi_int planar2_antagonistic_quadratic_psi_inv_n_out(void) { return 1; }
 const char* planar2_antagonistic_quadratic_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4579,11 +4579,11 @@ static void planar2_antagonistic_quadratic_feedforward_domain(const casadi_real*
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]) {
+int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[6];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -4592,7 +4592,7 @@ int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], co
   if (!planar2_antagonistic_quadratic_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -4601,7 +4601,7 @@ int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], co
   arg[5] = sigma_d;
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -4654,7 +4654,7 @@ const char* planar2_antagonistic_quadratic_feedforward_name_in(casadi_int i) {
     case 5: return "sigma_d";
     case 6: return "dsigma_d";
     case 7: return "ddsigma_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -4740,15 +4740,15 @@ int planar2_antagonistic_quadratic_forward_kinematics(const casadi_real** arg, c
   return 0;
 }
 
-int planar2_antagonistic_quadratic_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_antagonistic_quadratic_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_antagonistic_quadratic_forward_kinematics(arg, res, 0, work, 0);
@@ -4774,7 +4774,7 @@ casadi_int planar2_antagonistic_quadratic_forward_kinematics_n_out(void) { retur
 const char* planar2_antagonistic_quadratic_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4834,15 +4834,15 @@ int planar2_antagonistic_quadratic_jacobian(const casadi_real** arg, casadi_real
   return 0;
 }
 
-int planar2_antagonistic_quadratic_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK]) {
+int planar2_antagonistic_quadratic_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_antagonistic_quadratic_jacobian(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 1, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -4865,7 +4865,7 @@ casadi_int planar2_antagonistic_quadratic_jacobian_n_out(void) { return 1; }
 const char* planar2_antagonistic_quadratic_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5170,15 +5170,15 @@ int planar2_antagonistic_quadratic_observer_init(const casadi_real** arg, casadi
   return 0;
 }
 
-int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]) {
+int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 41;
   planar2_antagonistic_quadratic_observer_init(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 41, 8)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -5201,7 +5201,7 @@ casadi_int planar2_antagonistic_quadratic_observer_init_n_out(void) { return 1; 
 const char* planar2_antagonistic_quadratic_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5575,21 +5575,21 @@ int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi
   return 0;
 }
 
-int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]) {
+int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(p_hat, 8)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(dt, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 53;
   res[1] = work + 61;
   planar2_antagonistic_quadratic_observer_step(arg, res, 0, work, 0);
@@ -5618,7 +5618,7 @@ const char* planar2_antagonistic_quadratic_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -5812,19 +5812,19 @@ int planar2_antagonistic_quadratic_dynamics_load(const casadi_real** arg, casadi
   return 0;
 }
 
-int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_quadratic_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_quadratic_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_quadratic_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 21;
   planar2_antagonistic_quadratic_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_antagonistic_quadratic_all_finite(work + 21, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_OUTPUT;
@@ -5849,7 +5849,7 @@ const char* planar2_antagonistic_quadratic_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

@@ -184,17 +184,17 @@ int planar2_antagonistic_viscous_dynamics(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]) {
+int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 20;
   planar2_antagonistic_viscous_dynamics(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 20, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -218,7 +218,7 @@ const char* planar2_antagonistic_viscous_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -274,15 +274,15 @@ int planar2_antagonistic_viscous_stiffness(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_antagonistic_viscous_stiffness_flat(const casadi_real x[12], const casadi_real p[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK]) {
+int planar2_antagonistic_viscous_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !sigma) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 2;
   planar2_antagonistic_viscous_stiffness(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 2, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -305,7 +305,7 @@ casadi_int planar2_antagonistic_viscous_stiffness_n_out(void) { return 1; }
 const char* planar2_antagonistic_viscous_stiffness_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -479,15 +479,15 @@ int planar2_antagonistic_viscous_psi(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[10], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK]) {
+int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[10], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 22;
   planar2_antagonistic_viscous_psi(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 22, 10)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -510,7 +510,7 @@ casadi_int planar2_antagonistic_viscous_psi_n_out(void) { return 1; }
 const char* planar2_antagonistic_viscous_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -857,15 +857,15 @@ int planar2_antagonistic_viscous_alpha(const casadi_real** arg, casadi_real** re
   return 0;
 }
 
-int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]) {
+int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 56;
   planar2_antagonistic_viscous_alpha(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 56, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -888,7 +888,7 @@ casadi_int planar2_antagonistic_viscous_alpha_n_out(void) { return 1; }
 const char* planar2_antagonistic_viscous_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -996,15 +996,15 @@ int planar2_antagonistic_viscous_decoupling(const casadi_real** arg, casadi_real
   return 0;
 }
 
-int planar2_antagonistic_viscous_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK]) {
+int planar2_antagonistic_viscous_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   planar2_antagonistic_viscous_decoupling(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 6, 16)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -1027,7 +1027,7 @@ casadi_int planar2_antagonistic_viscous_decoupling_n_out(void) { return 1; }
 const char* planar2_antagonistic_viscous_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1449,17 +1449,17 @@ static void planar2_antagonistic_viscous_linearizing_control_domain(const casadi
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(v, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -1491,7 +1491,7 @@ const char* planar2_antagonistic_viscous_linearizing_control_name_in(casadi_int 
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -2439,11 +2439,11 @@ static void planar2_antagonistic_viscous_controller_domain(const casadi_real** a
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
+int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2452,7 +2452,7 @@ int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const 
   if (!planar2_antagonistic_viscous_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -2461,7 +2461,7 @@ int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const 
   arg[5] = sigma_d;
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 3;
@@ -2499,7 +2499,7 @@ const char* planar2_antagonistic_viscous_controller_name_in(casadi_int i) {
     case 5: return "sigma_d";
     case 6: return "dsigma_d";
     case 7: return "ddsigma_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -2978,11 +2978,11 @@ static void planar2_antagonistic_viscous_controller_continuous_domain(const casa
   if (r0) r0[1] = w[0];
 }
 
-int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !p || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2991,7 +2991,7 @@ int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[
   if (!planar2_antagonistic_viscous_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3000,7 +3000,7 @@ int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[
   arg[5] = sigma_d;
   arg[6] = dsigma_d;
   arg[7] = ddsigma_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -3038,7 +3038,7 @@ const char* planar2_antagonistic_viscous_controller_continuous_name_in(casadi_in
     case 5: return "sigma_d";
     case 6: return "dsigma_d";
     case 7: return "ddsigma_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -3114,15 +3114,15 @@ int planar2_antagonistic_viscous_forward_kinematics(const casadi_real** arg, cas
   return 0;
 }
 
-int planar2_antagonistic_viscous_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_antagonistic_viscous_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_antagonistic_viscous_forward_kinematics(arg, res, 0, work, 0);
@@ -3148,7 +3148,7 @@ casadi_int planar2_antagonistic_viscous_forward_kinematics_n_out(void) { return 
 const char* planar2_antagonistic_viscous_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3208,15 +3208,15 @@ int planar2_antagonistic_viscous_jacobian(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_antagonistic_viscous_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK]) {
+int planar2_antagonistic_viscous_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_antagonistic_viscous_jacobian(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 1, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -3239,7 +3239,7 @@ casadi_int planar2_antagonistic_viscous_jacobian_n_out(void) { return 1; }
 const char* planar2_antagonistic_viscous_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3592,15 +3592,15 @@ int planar2_antagonistic_viscous_observer_init(const casadi_real** arg, casadi_r
   return 0;
 }
 
-int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]) {
+int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 48;
   planar2_antagonistic_viscous_observer_init(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 48, 16)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -3623,7 +3623,7 @@ casadi_int planar2_antagonistic_viscous_observer_init_n_out(void) { return 1; }
 const char* planar2_antagonistic_viscous_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4067,23 +4067,23 @@ int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_r
   return 0;
 }
 
-int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]) {
+int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !u || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(p_hat, 16)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(L, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(dt, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = p_hat;
   arg[3] = L;
   arg[4] = dt;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 60;
   res[1] = work + 76;
   planar2_antagonistic_viscous_observer_step(arg, res, 0, work, 0);
@@ -4113,7 +4113,7 @@ const char* planar2_antagonistic_viscous_observer_step_name_in(casadi_int i) {
     case 2: return "p_hat";
     case 3: return "L";
     case 4: return "dt";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -4334,19 +4334,19 @@ int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_r
   return 0;
 }
 
-int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(u, 4)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   if (!planar2_antagonistic_viscous_all_finite(tau_ext, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
-  if (!planar2_antagonistic_viscous_all_finite(p, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_viscous_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 24;
   planar2_antagonistic_viscous_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_antagonistic_viscous_all_finite(work + 24, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_OUTPUT;
@@ -4371,7 +4371,7 @@ const char* planar2_antagonistic_viscous_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

@@ -89,17 +89,17 @@ int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]) {
+int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(u, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 8;
   planar2_closed_form_dynamics(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 8, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -123,7 +123,7 @@ const char* planar2_closed_form_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -181,15 +181,15 @@ int planar2_closed_form_mass_matrix(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
-int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]) {
+int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !M) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !M) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 2;
   planar2_closed_form_mass_matrix(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 2, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -212,7 +212,7 @@ casadi_int planar2_closed_form_mass_matrix_n_out(void) { return 1; }
 const char* planar2_closed_form_mass_matrix_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -286,17 +286,17 @@ int planar2_closed_form_bias(const casadi_real** arg, casadi_real** res, casadi_
   return 0;
 }
 
-int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]) {
+int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !p || !N) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !params || !N) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 5;
   planar2_closed_form_bias(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 5, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -320,7 +320,7 @@ const char* planar2_closed_form_bias_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -375,15 +375,15 @@ int planar2_closed_form_gravity(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]) {
+int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !g) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !g) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 3;
   planar2_closed_form_gravity(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 3, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -406,7 +406,7 @@ casadi_int planar2_closed_form_gravity_n_out(void) { return 1; }
 const char* planar2_closed_form_gravity_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -474,17 +474,17 @@ int planar2_closed_form_coriolis(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]) {
+int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !p || !C) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !params || !C) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 3;
   planar2_closed_form_coriolis(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 3, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -508,7 +508,7 @@ const char* planar2_closed_form_coriolis_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -604,19 +604,19 @@ int planar2_closed_form_inverse_dynamics(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]) {
+int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !ddq || !p || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !ddq || !params || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(ddq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = ddq;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 7;
   planar2_closed_form_inverse_dynamics(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 7, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -641,7 +641,7 @@ const char* planar2_closed_form_inverse_dynamics_name_in(casadi_int i) {
     case 0: return "q";
     case 1: return "dq";
     case 2: return "ddq";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -742,19 +742,19 @@ int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]) {
+int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !tau || !p || !ddq) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !tau || !params || !ddq) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(tau, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = tau;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 8;
   planar2_closed_form_forward_dynamics(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 8, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -779,7 +779,7 @@ const char* planar2_closed_form_forward_dynamics_name_in(casadi_int i) {
     case 0: return "q";
     case 1: return "dq";
     case 2: return "tau";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -892,23 +892,23 @@ int planar2_closed_form_computed_torque(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]) {
+int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !p || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !params || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(q_d, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq_d, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(ddq_d, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = q_d;
   arg[3] = dq_d;
   arg[4] = ddq_d;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 9;
   planar2_closed_form_computed_torque(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 9, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -935,7 +935,7 @@ const char* planar2_closed_form_computed_torque_name_in(casadi_int i) {
     case 2: return "q_d";
     case 3: return "dq_d";
     case 4: return "ddq_d";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -1031,19 +1031,19 @@ int planar2_closed_form_regressor(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
-int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]) {
+int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !dq || !ddq || !p || !Y || !tau0) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(ddq, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = ddq;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 8;
   res[1] = work + 10;
   planar2_closed_form_regressor(arg, res, 0, work, 0);
@@ -1071,7 +1071,7 @@ const char* planar2_closed_form_regressor_name_in(casadi_int i) {
     case 0: return "q";
     case 1: return "dq";
     case 2: return "ddq";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -1320,15 +1320,15 @@ int planar2_closed_form_observer_init(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]) {
+int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 23;
   planar2_closed_form_observer_init(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 23, 12)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -1351,7 +1351,7 @@ casadi_int planar2_closed_form_observer_init_n_out(void) { return 1; }
 const char* planar2_closed_form_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1687,23 +1687,23 @@ int planar2_closed_form_observer_step(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]) {
+int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !u || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(u, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(p_hat, 12)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(L, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(dt, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = p_hat;
   arg[3] = L;
   arg[4] = dt;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 37;
   res[1] = work + 49;
   planar2_closed_form_observer_step(arg, res, 0, work, 0);
@@ -1733,7 +1733,7 @@ const char* planar2_closed_form_observer_step_name_in(casadi_int i) {
     case 2: return "p_hat";
     case 3: return "L";
     case 4: return "dt";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -1848,19 +1848,19 @@ int planar2_closed_form_dynamics_load(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(u, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   if (!planar2_closed_form_all_finite(tau_ext, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
-  if (!planar2_closed_form_all_finite(p, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
+  if (!planar2_closed_form_all_finite(params, 1)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 8;
   planar2_closed_form_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_closed_form_all_finite(work + 8, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_OUTPUT;
@@ -1885,7 +1885,7 @@ const char* planar2_closed_form_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

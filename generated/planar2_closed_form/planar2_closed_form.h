@@ -70,7 +70,7 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 51
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
- * inputs: x[4], u[2], p[1]
+ * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 72
  * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat)
@@ -83,7 +83,7 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK 12
 #define PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND 464
 int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]);
+int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_dynamics_n_in(void);
 casadi_int planar2_closed_form_dynamics_n_out(void);
@@ -93,7 +93,7 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i);
 
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: M[2x2]
  * operations: 23
  * work: PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK = 6 reals (48 bytes, flat)
@@ -106,7 +106,7 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK 6
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND 312
 int planar2_closed_form_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]);
+int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]);
 int planar2_closed_form_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_mass_matrix_n_in(void);
 casadi_int planar2_closed_form_mass_matrix_n_out(void);
@@ -116,7 +116,7 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i);
 
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
- * inputs: q[2], dq[2], p[1]
+ * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 40
  * work: PLANAR2_CLOSED_FORM_BIAS_SZ_W = 5 reals (40 bytes, ABI), PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 7 reals (56 bytes, flat)
@@ -129,7 +129,7 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_WORK 7
 #define PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND 392
 int planar2_closed_form_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]);
+int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]);
 int planar2_closed_form_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_bias_n_in(void);
 casadi_int planar2_closed_form_bias_n_out(void);
@@ -139,7 +139,7 @@ const casadi_int* planar2_closed_form_bias_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i);
 
 /* gravity: g(q) = N(q, 0)
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: g[2]
  * operations: 18
  * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 5 reals (40 bytes, flat)
@@ -152,7 +152,7 @@ const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK 5
 #define PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND 320
 int planar2_closed_form_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]);
+int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]);
 int planar2_closed_form_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_gravity_n_in(void);
 casadi_int planar2_closed_form_gravity_n_out(void);
@@ -162,7 +162,7 @@ const casadi_int* planar2_closed_form_gravity_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i);
 
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
- * inputs: q[2], dq[2], p[1]
+ * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
  * operations: 32
  * work: PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK = 7 reals (56 bytes, flat)
@@ -175,7 +175,7 @@ const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK 7
 #define PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND 368
 int planar2_closed_form_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]);
+int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]);
 int planar2_closed_form_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_coriolis_n_in(void);
 casadi_int planar2_closed_form_coriolis_n_out(void);
@@ -185,7 +185,7 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i);
 
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
- * inputs: q[2], dq[2], ddq[2], p[1]
+ * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
  * operations: 66
  * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 9 reals (72 bytes, flat)
@@ -198,7 +198,7 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK 9
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND 464
 int planar2_closed_form_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]);
+int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_inverse_dynamics_n_in(void);
 casadi_int planar2_closed_form_inverse_dynamics_n_out(void);
@@ -208,7 +208,7 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_in(casadi_int i)
 const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i);
 
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
- * inputs: q[2], dq[2], tau[2], p[1]
+ * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 70
  * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 10 reals (80 bytes, flat)
@@ -221,7 +221,7 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK 10
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND 480
 int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]);
+int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_forward_dynamics_n_in(void);
 casadi_int planar2_closed_form_forward_dynamics_n_out(void);
@@ -231,7 +231,7 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_in(casadi_int i)
 const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i);
 
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
- * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], p[1]
+ * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
  * operations: 84
  * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W = 9 reals (72 bytes, ABI), PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 11 reals (88 bytes, flat)
@@ -244,7 +244,7 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK 11
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND 584
 int planar2_closed_form_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]);
+int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]);
 int planar2_closed_form_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_computed_torque_n_in(void);
 casadi_int planar2_closed_form_computed_torque_n_out(void);
@@ -254,7 +254,7 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i);
 
 /* regressor: tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p
- * inputs: q[2], dq[2], ddq[2], p[1]
+ * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 60
  * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 12 reals (96 bytes, flat)
@@ -267,7 +267,7 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i)
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK 12
 #define PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND 496
 int planar2_closed_form_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]);
+int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]);
 int planar2_closed_form_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_regressor_n_in(void);
 casadi_int planar2_closed_form_regressor_n_out(void);
@@ -277,7 +277,7 @@ const casadi_int* planar2_closed_form_regressor_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
- * inputs: x[4], p[1]
+ * inputs: x[4], params[1]
  * outputs: p_hat[12]
  * operations: 219
  * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 35 reals (280 bytes, flat)
@@ -290,7 +290,7 @@ const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK 35
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND 592
 int planar2_closed_form_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]);
+int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]);
 int planar2_closed_form_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_observer_init_n_in(void);
 casadi_int planar2_closed_form_observer_init_n_out(void);
@@ -300,7 +300,7 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[4], u[2], p_hat[12], L[2], dt[1], p[1]
+ * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 321
  * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W = 37 reals (296 bytes, ABI), PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 51 reals (408 bytes, flat)
@@ -313,7 +313,7 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK 51
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND 1112
 int planar2_closed_form_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]);
+int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]);
 int planar2_closed_form_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_observer_step_n_in(void);
 casadi_int planar2_closed_form_observer_step_n_out(void);
@@ -323,7 +323,7 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[4], u[2], tau_ext[2], p[1]
+ * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 82
  * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat)
@@ -336,7 +336,7 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i);
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK 12
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND 512
 int planar2_closed_form_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_closed_form_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_closed_form_dynamics_load_n_in(void);
 casadi_int planar2_closed_form_dynamics_load_n_out(void);

@@ -764,17 +764,17 @@ int planar2_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]) {
+int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !w || !p || !dx) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !params || !dx) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(w, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 104;
   planar2_elastic_complete_dynamics(arg, res, 0, work, 0);
   if (!planar2_elastic_complete_all_finite(work + 104, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -798,7 +798,7 @@ const char* planar2_elastic_complete_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -2307,15 +2307,15 @@ int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]) {
+int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 166;
   planar2_elastic_complete_psi(arg, res, 0, work, 0);
   if (!planar2_elastic_complete_all_finite(work + 166, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -2338,7 +2338,7 @@ casadi_int planar2_elastic_complete_psi_n_out(void) { return 1; }
 const char* planar2_elastic_complete_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2894,15 +2894,15 @@ int planar2_elastic_complete_psi_inv(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]) {
+int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(z, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 82;
   planar2_elastic_complete_psi_inv(arg, res, 0, work, 0);
   if (!planar2_elastic_complete_all_finite(work + 82, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -2925,7 +2925,7 @@ casadi_int planar2_elastic_complete_psi_inv_n_out(void) { return 1; }
 const char* planar2_elastic_complete_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5653,15 +5653,15 @@ int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]) {
+int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 254;
   planar2_elastic_complete_alpha(arg, res, 0, work, 0);
   if (!planar2_elastic_complete_all_finite(work + 254, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -5684,7 +5684,7 @@ casadi_int planar2_elastic_complete_alpha_n_out(void) { return 1; }
 const char* planar2_elastic_complete_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -6566,15 +6566,15 @@ int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]) {
+int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 118;
   planar2_elastic_complete_decoupling(arg, res, 0, work, 0);
   if (!planar2_elastic_complete_all_finite(work + 118, 4)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -6597,7 +6597,7 @@ casadi_int planar2_elastic_complete_decoupling_n_out(void) { return 1; }
 const char* planar2_elastic_complete_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -10766,17 +10766,17 @@ static void planar2_elastic_complete_linearizing_control_domain(const casadi_rea
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !w) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !w) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(v, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 123;
@@ -10808,7 +10808,7 @@ const char* planar2_elastic_complete_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -11822,11 +11822,11 @@ int planar2_elastic_complete_feedforward(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]) {
+int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[8];
   casadi_real* res[5];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !p || !theta_d || !dtheta_d || !xi_d || !w_d || !tau_d) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !params || !theta_d || !dtheta_d || !xi_d || !w_d || !tau_d) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(q_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
@@ -11834,7 +11834,7 @@ int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const ca
   if (!planar2_elastic_complete_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q5_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q6_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -11842,7 +11842,7 @@ int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const ca
   arg[4] = q4_d;
   arg[5] = q5_d;
   arg[6] = q6_d;
-  arg[7] = p;
+  arg[7] = params;
   res[0] = work + 117;
   res[1] = work + 119;
   res[2] = work + 121;
@@ -11883,7 +11883,7 @@ const char* planar2_elastic_complete_feedforward_name_in(casadi_int i) {
     case 4: return "q4_d";
     case 5: return "q5_d";
     case 6: return "q6_d";
-    case 7: return "p";
+    case 7: return "params";
     default: return 0;
   }
 }
@@ -20390,11 +20390,11 @@ static void planar2_elastic_complete_controller_domain(const casadi_real** arg, 
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]) {
+int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !p || !w) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !params || !w) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
@@ -20403,7 +20403,7 @@ int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casa
   if (!planar2_elastic_complete_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q5_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q6_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -20412,7 +20412,7 @@ int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casa
   arg[5] = q4_d;
   arg[6] = q5_d;
   arg[7] = q6_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 126;
@@ -20450,7 +20450,7 @@ const char* planar2_elastic_complete_controller_name_in(casadi_int i) {
     case 5: return "q4_d";
     case 6: return "q5_d";
     case 7: return "q6_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -24674,11 +24674,11 @@ static void planar2_elastic_complete_controller_continuous_domain(const casadi_r
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !p || !w) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !params || !w) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
@@ -24687,7 +24687,7 @@ int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12],
   if (!planar2_elastic_complete_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q5_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(q6_d, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -24696,7 +24696,7 @@ int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12],
   arg[5] = q4_d;
   arg[6] = q5_d;
   arg[7] = q6_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 123;
@@ -24734,7 +24734,7 @@ const char* planar2_elastic_complete_controller_continuous_name_in(casadi_int i)
     case 5: return "q4_d";
     case 6: return "q5_d";
     case 7: return "q6_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -25508,17 +25508,17 @@ int planar2_elastic_complete_compensator(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]) {
+int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !p || !tau || !dxi) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !params || !tau || !dxi) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(w, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 101;
   res[1] = work + 103;
   planar2_elastic_complete_compensator(arg, res, 0, work, 0);
@@ -25545,7 +25545,7 @@ const char* planar2_elastic_complete_compensator_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -26346,19 +26346,19 @@ int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_re
   return 0;
 }
 
-int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real p[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]) {
+int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !dt || !p || !tau || !xi_next) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !dt || !params || !tau || !xi_next) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(w, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(dt, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
   arg[2] = dt;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 103;
   res[1] = work + 105;
   planar2_elastic_complete_compensator_step(arg, res, 0, work, 0);
@@ -26386,7 +26386,7 @@ const char* planar2_elastic_complete_compensator_step_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "w";
     case 2: return "dt";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -26575,17 +26575,17 @@ int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real
   return 0;
 }
 
-int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
+int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x_plant || !u_plant || !p || !dx) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !params || !dx) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x_plant, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(u_plant, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
   arg[1] = u_plant;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 24;
   planar2_elastic_complete_plant_dynamics(arg, res, 0, work, 0);
   if (!planar2_elastic_complete_all_finite(work + 24, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -26609,7 +26609,7 @@ const char* planar2_elastic_complete_plant_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -26744,17 +26744,17 @@ int planar2_elastic_complete_energy(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
-int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]) {
+int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x_plant || !u_plant || !p || !E || !power) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !params || !E || !power) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(x_plant, 8)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_complete_all_finite(u_plant, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
   arg[1] = u_plant;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 10;
   res[1] = work + 11;
   planar2_elastic_complete_energy(arg, res, 0, work, 0);
@@ -26781,7 +26781,7 @@ const char* planar2_elastic_complete_energy_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -26853,15 +26853,15 @@ int planar2_elastic_complete_forward_kinematics(const casadi_real** arg, casadi_
   return 0;
 }
 
-int planar2_elastic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_elastic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(q, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_elastic_complete_forward_kinematics(arg, res, 0, work, 0);
@@ -26887,7 +26887,7 @@ casadi_int planar2_elastic_complete_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_elastic_complete_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -26947,15 +26947,15 @@ int planar2_elastic_complete_jacobian(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_elastic_complete_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK]) {
+int planar2_elastic_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ELASTIC_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_complete_all_finite(q, 2)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_complete_all_finite(p, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_complete_all_finite(params, 1)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_elastic_complete_jacobian(arg, res, 0, work, 0);
   if (!planar2_elastic_complete_all_finite(work + 1, 12)) return PLANAR2_ELASTIC_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -26978,7 +26978,7 @@ casadi_int planar2_elastic_complete_jacobian_n_out(void) { return 1; }
 const char* planar2_elastic_complete_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }

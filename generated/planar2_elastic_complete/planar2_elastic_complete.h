@@ -78,7 +78,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 315
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
- * inputs: x[12], w[2], p[1]
+ * inputs: x[12], w[2], params[1]
  * outputs: dx[12]
  * operations: 766
  * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W = 104 reals (832 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 116 reals (928 bytes, flat)
@@ -91,7 +91,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 116
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1744
 int planar2_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
+int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_dynamics_n_in(void);
 casadi_int planar2_elastic_complete_dynamics_n_out(void);
@@ -101,7 +101,7 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
 
 /* psi: z = Psi(x_e): each output and its derivatives below its relative degree
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 1500
  * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 166 reals (1328 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 178 reals (1424 bytes, flat)
@@ -114,7 +114,7 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 178
 #define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2440
 int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
+int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_psi_n_in(void);
 casadi_int planar2_elastic_complete_psi_n_out(void);
@@ -124,7 +124,7 @@ const casadi_int* planar2_elastic_complete_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
 
 /* psi_inv: x_e = Psi^-1(z): the plant state and the compensator states along the output jets (flatness)
- * inputs: z[12], p[1]
+ * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 543
  * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 94 reals (752 bytes, flat)
@@ -137,7 +137,7 @@ const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 94
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 1432
 int planar2_elastic_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]);
+int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_elastic_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_psi_inv_n_in(void);
 casadi_int planar2_elastic_complete_psi_inv_n_out(void);
@@ -147,7 +147,7 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
 
 /* alpha: [q^(6)] = alpha(x_e) + Q(x_e) w
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: alpha[2]
  * operations: 2720
  * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W = 254 reals (2032 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 256 reals (2048 bytes, flat)
@@ -160,7 +160,7 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 256
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3496
 int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
+int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_alpha_n_in(void);
 casadi_int planar2_elastic_complete_alpha_n_out(void);
@@ -170,7 +170,7 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
 
 /* decoupling: Q(x_e): Lie derivatives along the extended flow
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: Q[2x2]
  * operations: 873
  * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 118 reals (944 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 122 reals (976 bytes, flat)
@@ -183,7 +183,7 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 122
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1864
 int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
+int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_elastic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_decoupling_n_in(void);
 casadi_int planar2_elastic_complete_decoupling_n_out(void);
@@ -193,7 +193,7 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: w = Q^-1 (v - alpha): then [q^(6)] = v
- * inputs: x[12], v[2], p[1]
+ * inputs: x[12], v[2], params[1]
  * outputs: w[2]
  * operations: 3305
  * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 257 reals (2056 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 259 reals (2072 bytes, flat)
@@ -206,7 +206,7 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 259
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3576
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_linearizing_control_n_in(void);
 casadi_int planar2_elastic_complete_linearizing_control_n_out(void);
@@ -216,7 +216,7 @@ const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_in(casad
 const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casadi_int i);
 
 /* feedforward: the plant state, compensator states and inputs along the reference jets (flatness)
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[4], w_d[2], tau_d[2]
  * operations: 983
  * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W = 117 reals (936 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 129 reals (1032 bytes, flat)
@@ -229,7 +229,7 @@ const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casa
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 129
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 2040
 int planar2_elastic_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
+int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_feedforward_n_in(void);
 casadi_int planar2_elastic_complete_feedforward_n_out(void);
@@ -239,7 +239,7 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_in(casadi_int i)
 const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 6776
  * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 313 reals (2504 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 315 reals (2520 bytes, flat)
@@ -252,7 +252,7 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 315
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 4536
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
+int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_controller_n_in(void);
 casadi_int planar2_elastic_complete_controller_n_out(void);
@@ -262,7 +262,7 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 3359
  * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 258 reals (2064 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 260 reals (2080 bytes, flat)
@@ -275,7 +275,7 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 260
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3880
 int planar2_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real p[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_controller_continuous_n_in(void);
 casadi_int planar2_elastic_complete_controller_continuous_n_out(void);
@@ -285,7 +285,7 @@ const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_in(cas
 const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
- * inputs: x[12], w[2], p[1]
+ * inputs: x[12], w[2], params[1]
  * outputs: tau[2], dxi[4]
  * operations: 757
  * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W = 101 reals (808 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 107 reals (856 bytes, flat)
@@ -298,7 +298,7 @@ const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_out(ca
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 107
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1720
 int planar2_elastic_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real p[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]);
+int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_elastic_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_compensator_n_in(void);
 casadi_int planar2_elastic_complete_compensator_n_out(void);
@@ -308,7 +308,7 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_in(casadi_int i)
 const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
- * inputs: x[12], w[2], dt[1], p[1]
+ * inputs: x[12], w[2], dt[1], params[1]
  * outputs: tau[2], xi_next[4]
  * operations: 788
  * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W = 103 reals (824 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 109 reals (872 bytes, flat)
@@ -321,7 +321,7 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 109
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1776
 int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real p[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
+int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_elastic_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_compensator_step_n_in(void);
 casadi_int planar2_elastic_complete_compensator_step_n_out(void);
@@ -331,7 +331,7 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_in(casadi_i
 const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_int i);
 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
- * inputs: x_plant[8], u_plant[2], p[1]
+ * inputs: x_plant[8], u_plant[2], params[1]
  * outputs: dx[8]
  * operations: 169
  * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
@@ -344,7 +344,7 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 32
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 720
 int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
+int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_plant_dynamics_n_in(void);
 casadi_int planar2_elastic_complete_plant_dynamics_n_out(void);
@@ -354,7 +354,7 @@ const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_in(casadi_int
 const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_int i);
 
 /* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
- * inputs: x_plant[8], u_plant[2], p[1]
+ * inputs: x_plant[8], u_plant[2], params[1]
  * outputs: E[1], power[1]
  * operations: 117
  * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
@@ -367,7 +367,7 @@ const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_in
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK 12
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 568
 int planar2_elastic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
+int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
 int planar2_elastic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_energy_n_in(void);
 casadi_int planar2_elastic_complete_energy_n_out(void);
@@ -377,7 +377,7 @@ const casadi_int* planar2_elastic_complete_energy_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_energy_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -390,7 +390,7 @@ const casadi_int* planar2_elastic_complete_energy_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_elastic_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_elastic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_forward_kinematics_n_in(void);
 casadi_int planar2_elastic_complete_forward_kinematics_n_out(void);
@@ -400,7 +400,7 @@ const casadi_int* planar2_elastic_complete_forward_kinematics_sparsity_in(casadi
 const casadi_int* planar2_elastic_complete_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -413,7 +413,7 @@ const casadi_int* planar2_elastic_complete_forward_kinematics_sparsity_out(casad
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK 13
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND 296
 int planar2_elastic_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_complete_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK]);
+int planar2_elastic_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK]);
 int planar2_elastic_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_complete_jacobian_n_in(void);
 casadi_int planar2_elastic_complete_jacobian_n_out(void);

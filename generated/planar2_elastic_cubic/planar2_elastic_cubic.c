@@ -135,17 +135,17 @@ int planar2_elastic_cubic_dynamics(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_elastic_cubic_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK]) {
+int planar2_elastic_cubic_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(u, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_elastic_cubic_dynamics(arg, res, 0, work, 0);
   if (!planar2_elastic_cubic_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -169,7 +169,7 @@ const char* planar2_elastic_cubic_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -394,15 +394,15 @@ int planar2_elastic_cubic_psi(const casadi_real** arg, casadi_real** res, casadi
   return 0;
 }
 
-int planar2_elastic_cubic_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK]) {
+int planar2_elastic_cubic_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 35;
   planar2_elastic_cubic_psi(arg, res, 0, work, 0);
   if (!planar2_elastic_cubic_all_finite(work + 35, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -425,7 +425,7 @@ casadi_int planar2_elastic_cubic_psi_n_out(void) { return 1; }
 const char* planar2_elastic_cubic_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1188,15 +1188,15 @@ static void planar2_elastic_cubic_psi_inv_domain(const casadi_real** arg, casadi
   if (r1) r1[0] = w[0];
 }
 
-int planar2_elastic_cubic_psi_inv_flat(const casadi_real z[8], const casadi_real p[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK]) {
+int planar2_elastic_cubic_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(z, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 17;
@@ -1231,7 +1231,7 @@ casadi_int planar2_elastic_cubic_psi_inv_n_out(void) { return 1; }
 const char* planar2_elastic_cubic_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1601,15 +1601,15 @@ int planar2_elastic_cubic_alpha(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_elastic_cubic_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK]) {
+int planar2_elastic_cubic_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 53;
   planar2_elastic_cubic_alpha(arg, res, 0, work, 0);
   if (!planar2_elastic_cubic_all_finite(work + 53, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -1632,7 +1632,7 @@ casadi_int planar2_elastic_cubic_alpha_n_out(void) { return 1; }
 const char* planar2_elastic_cubic_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1718,15 +1718,15 @@ int planar2_elastic_cubic_decoupling(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_elastic_cubic_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK]) {
+int planar2_elastic_cubic_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 7;
   planar2_elastic_cubic_decoupling(arg, res, 0, work, 0);
   if (!planar2_elastic_cubic_all_finite(work + 7, 4)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -1749,7 +1749,7 @@ casadi_int planar2_elastic_cubic_decoupling_n_out(void) { return 1; }
 const char* planar2_elastic_cubic_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2150,17 +2150,17 @@ static void planar2_elastic_cubic_linearizing_control_domain(const casadi_real**
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_cubic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_elastic_cubic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(v, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -2192,7 +2192,7 @@ const char* planar2_elastic_cubic_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -3110,23 +3110,23 @@ static void planar2_elastic_cubic_feedforward_domain(const casadi_real** arg, ca
   if (r1) r1[0] = w[0];
 }
 
-int planar2_elastic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK]) {
+int planar2_elastic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[4];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
   arg[3] = q3_d;
   arg[4] = q4_d;
-  arg[5] = p;
+  arg[5] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 17;
@@ -3174,7 +3174,7 @@ const char* planar2_elastic_cubic_feedforward_name_in(casadi_int i) {
     case 2: return "ddq_d";
     case 3: return "q3_d";
     case 4: return "q4_d";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -4055,25 +4055,25 @@ static void planar2_elastic_cubic_controller_domain(const casadi_real** arg, cas
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_cubic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK]) {
+int planar2_elastic_cubic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
   arg[3] = ddq_d;
   arg[4] = q3_d;
   arg[5] = q4_d;
-  arg[6] = p;
+  arg[6] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 4;
@@ -4109,7 +4109,7 @@ const char* planar2_elastic_cubic_controller_name_in(casadi_int i) {
     case 3: return "ddq_d";
     case 4: return "q3_d";
     case 5: return "q4_d";
-    case 6: return "p";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -4547,25 +4547,25 @@ static void planar2_elastic_cubic_controller_continuous_domain(const casadi_real
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_cubic_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_elastic_cubic_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
   arg[3] = ddq_d;
   arg[4] = q3_d;
   arg[5] = q4_d;
-  arg[6] = p;
+  arg[6] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -4601,7 +4601,7 @@ const char* planar2_elastic_cubic_controller_continuous_name_in(casadi_int i) {
     case 3: return "ddq_d";
     case 4: return "q3_d";
     case 5: return "q4_d";
-    case 6: return "p";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -4675,15 +4675,15 @@ int planar2_elastic_cubic_forward_kinematics(const casadi_real** arg, casadi_rea
   return 0;
 }
 
-int planar2_elastic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_elastic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(q, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_elastic_cubic_forward_kinematics(arg, res, 0, work, 0);
@@ -4709,7 +4709,7 @@ casadi_int planar2_elastic_cubic_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_elastic_cubic_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4769,15 +4769,15 @@ int planar2_elastic_cubic_jacobian(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_elastic_cubic_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK]) {
+int planar2_elastic_cubic_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(q, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_elastic_cubic_jacobian(arg, res, 0, work, 0);
   if (!planar2_elastic_cubic_all_finite(work + 1, 12)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -4800,7 +4800,7 @@ casadi_int planar2_elastic_cubic_jacobian_n_out(void) { return 1; }
 const char* planar2_elastic_cubic_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5086,15 +5086,15 @@ int planar2_elastic_cubic_observer_init(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_elastic_cubic_observer_init_flat(const casadi_real x[8], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK]) {
+int planar2_elastic_cubic_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 38;
   planar2_elastic_cubic_observer_init(arg, res, 0, work, 0);
   if (!planar2_elastic_cubic_all_finite(work + 38, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -5117,7 +5117,7 @@ casadi_int planar2_elastic_cubic_observer_init_n_out(void) { return 1; }
 const char* planar2_elastic_cubic_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -5472,21 +5472,21 @@ int planar2_elastic_cubic_observer_step(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_elastic_cubic_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK]) {
+int planar2_elastic_cubic_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(p_hat, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(L, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(dt, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 50;
   res[1] = work + 58;
   planar2_elastic_cubic_observer_step(arg, res, 0, work, 0);
@@ -5515,7 +5515,7 @@ const char* planar2_elastic_cubic_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -5675,19 +5675,19 @@ int planar2_elastic_cubic_dynamics_load(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_elastic_cubic_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_elastic_cubic_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(u, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_cubic_all_finite(tau_ext, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_cubic_all_finite(p, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_cubic_all_finite(params, 1)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_elastic_cubic_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_elastic_cubic_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_OUTPUT;
@@ -5712,7 +5712,7 @@ const char* planar2_elastic_cubic_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

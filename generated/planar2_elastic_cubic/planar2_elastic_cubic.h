@@ -76,7 +76,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_CUBIC_SZ_WORK_MAX 96
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
- * inputs: x[8], u[2], p[1]
+ * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
  * operations: 128
  * work: PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK = 26 reals (208 bytes, flat)
@@ -89,7 +89,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK 26
 #define PLANAR2_ELASTIC_CUBIC_DYNAMICS_STACK_BOUND 648
 int planar2_elastic_cubic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK]);
+int planar2_elastic_cubic_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK]);
 int planar2_elastic_cubic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_dynamics_n_in(void);
 casadi_int planar2_elastic_cubic_dynamics_n_out(void);
@@ -99,7 +99,7 @@ const casadi_int* planar2_elastic_cubic_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_dynamics_sparsity_out(casadi_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: z[8]
  * operations: 206
  * work: PLANAR2_ELASTIC_CUBIC_PSI_SZ_W = 35 reals (280 bytes, ABI), PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK = 43 reals (344 bytes, flat)
@@ -112,7 +112,7 @@ const casadi_int* planar2_elastic_cubic_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK 43
 #define PLANAR2_ELASTIC_CUBIC_PSI_STACK_BOUND 800
 int planar2_elastic_cubic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK]);
+int planar2_elastic_cubic_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK]);
 int planar2_elastic_cubic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_psi_n_in(void);
 casadi_int planar2_elastic_cubic_psi_n_out(void);
@@ -122,7 +122,7 @@ const casadi_int* planar2_elastic_cubic_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_psi_sparsity_out(casadi_int i);
 
 /* psi_inv: x = Psi^-1(z): theta = q + tau_s^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
- * inputs: z[8], p[1]
+ * inputs: z[8], params[1]
  * outputs: x[8]
  * operations: 411
  * work: PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_W = 28 reals (224 bytes, ABI), PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK = 36 reals (288 bytes, flat)
@@ -135,7 +135,7 @@ const casadi_int* planar2_elastic_cubic_psi_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK 36
 #define PLANAR2_ELASTIC_CUBIC_PSI_INV_STACK_BOUND 720
 int planar2_elastic_cubic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_psi_inv_flat(const casadi_real z[8], const casadi_real p[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK]);
+int planar2_elastic_cubic_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK]);
 int planar2_elastic_cubic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_psi_inv_n_in(void);
 casadi_int planar2_elastic_cubic_psi_inv_n_out(void);
@@ -145,7 +145,7 @@ const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_out(casadi_int i);
 
 /* alpha: q4 = alpha(x) + Q(x) tau
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 356
  * work: PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK = 55 reals (440 bytes, flat)
@@ -158,7 +158,7 @@ const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK 55
 #define PLANAR2_ELASTIC_CUBIC_ALPHA_STACK_BOUND 1016
 int planar2_elastic_cubic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK]);
+int planar2_elastic_cubic_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK]);
 int planar2_elastic_cubic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_alpha_n_in(void);
 casadi_int planar2_elastic_cubic_alpha_n_out(void);
@@ -168,7 +168,7 @@ const casadi_int* planar2_elastic_cubic_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_alpha_sparsity_out(casadi_int i);
 
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: Q[2x2]
  * operations: 60
  * work: PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK = 11 reals (88 bytes, flat)
@@ -181,7 +181,7 @@ const casadi_int* planar2_elastic_cubic_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK 11
 #define PLANAR2_ELASTIC_CUBIC_DECOUPLING_STACK_BOUND 464
 int planar2_elastic_cubic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK]);
+int planar2_elastic_cubic_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK]);
 int planar2_elastic_cubic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_decoupling_n_in(void);
 casadi_int planar2_elastic_cubic_decoupling_n_out(void);
@@ -191,7 +191,7 @@ const casadi_int* planar2_elastic_cubic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
- * inputs: x[8], v[2], p[1]
+ * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
  * operations: 370
  * work: PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 58 reals (464 bytes, flat)
@@ -204,7 +204,7 @@ const casadi_int* planar2_elastic_cubic_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK 58
 #define PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND 1104
 int planar2_elastic_cubic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_elastic_cubic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_cubic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_linearizing_control_n_in(void);
 casadi_int planar2_elastic_cubic_linearizing_control_n_out(void);
@@ -214,7 +214,7 @@ const casadi_int* planar2_elastic_cubic_linearizing_control_sparsity_in(casadi_i
 const casadi_int* planar2_elastic_cubic_linearizing_control_sparsity_out(casadi_int i);
 
 /* feedforward: theta_d = q_d + tau_s^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
  * operations: 555
  * work: PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_W = 51 reals (408 bytes, ABI), PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK = 59 reals (472 bytes, flat)
@@ -227,7 +227,7 @@ const casadi_int* planar2_elastic_cubic_linearizing_control_sparsity_out(casadi_
 #define PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK 59
 #define PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_STACK_BOUND 1136
 int planar2_elastic_cubic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK]);
+int planar2_elastic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_cubic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_feedforward_n_in(void);
 casadi_int planar2_elastic_cubic_feedforward_n_out(void);
@@ -237,7 +237,7 @@ const casadi_int* planar2_elastic_cubic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_feedforward_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
  * operations: 831
  * work: PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_W = 94 reals (752 bytes, ABI), PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK = 96 reals (768 bytes, flat)
@@ -250,7 +250,7 @@ const casadi_int* planar2_elastic_cubic_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK 96
 #define PLANAR2_ELASTIC_CUBIC_CONTROLLER_STACK_BOUND 1752
 int planar2_elastic_cubic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK]);
+int planar2_elastic_cubic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK]);
 int planar2_elastic_cubic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_controller_n_in(void);
 casadi_int planar2_elastic_cubic_controller_n_out(void);
@@ -260,7 +260,7 @@ const casadi_int* planar2_elastic_cubic_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
- * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], p[1]
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
  * operations: 406
  * work: PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_W = 58 reals (464 bytes, ABI), PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 60 reals (480 bytes, flat)
@@ -273,7 +273,7 @@ const casadi_int* planar2_elastic_cubic_controller_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK 60
 #define PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1320
 int planar2_elastic_cubic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_cubic_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_cubic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_controller_continuous_n_in(void);
 casadi_int planar2_elastic_cubic_controller_continuous_n_out(void);
@@ -283,7 +283,7 @@ const casadi_int* planar2_elastic_cubic_controller_continuous_sparsity_in(casadi
 const casadi_int* planar2_elastic_cubic_controller_continuous_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -296,7 +296,7 @@ const casadi_int* planar2_elastic_cubic_controller_continuous_sparsity_out(casad
 #define PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_elastic_cubic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_elastic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_cubic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_forward_kinematics_n_in(void);
 casadi_int planar2_elastic_cubic_forward_kinematics_n_out(void);
@@ -306,7 +306,7 @@ const casadi_int* planar2_elastic_cubic_forward_kinematics_sparsity_in(casadi_in
 const casadi_int* planar2_elastic_cubic_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -319,7 +319,7 @@ const casadi_int* planar2_elastic_cubic_forward_kinematics_sparsity_out(casadi_i
 #define PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK 13
 #define PLANAR2_ELASTIC_CUBIC_JACOBIAN_STACK_BOUND 296
 int planar2_elastic_cubic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK]);
+int planar2_elastic_cubic_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK]);
 int planar2_elastic_cubic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_jacobian_n_in(void);
 casadi_int planar2_elastic_cubic_jacobian_n_out(void);
@@ -329,7 +329,7 @@ const casadi_int* planar2_elastic_cubic_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_jacobian_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: p_hat[8]
  * operations: 266
  * work: PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_W = 38 reals (304 bytes, ABI), PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK = 46 reals (368 bytes, flat)
@@ -342,7 +342,7 @@ const casadi_int* planar2_elastic_cubic_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK 46
 #define PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_STACK_BOUND 840
 int planar2_elastic_cubic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_observer_init_flat(const casadi_real x[8], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK]);
+int planar2_elastic_cubic_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK]);
 int planar2_elastic_cubic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_observer_init_n_in(void);
 casadi_int planar2_elastic_cubic_observer_init_n_out(void);
@@ -352,7 +352,7 @@ const casadi_int* planar2_elastic_cubic_observer_init_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_observer_init_sparsity_out(casadi_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[8], p_hat[8], L[2], dt[1], p[1]
+ * inputs: x[8], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 342
  * work: PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_W = 50 reals (400 bytes, ABI), PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 60 reals (480 bytes, flat)
@@ -365,7 +365,7 @@ const casadi_int* planar2_elastic_cubic_observer_init_sparsity_out(casadi_int i)
 #define PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK 60
 #define PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_STACK_BOUND 1224
 int planar2_elastic_cubic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK]);
+int planar2_elastic_cubic_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK]);
 int planar2_elastic_cubic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_observer_step_n_in(void);
 casadi_int planar2_elastic_cubic_observer_step_n_out(void);
@@ -375,7 +375,7 @@ const casadi_int* planar2_elastic_cubic_observer_step_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_cubic_observer_step_sparsity_out(casadi_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[8], u[2], tau_ext[2], p[1]
+ * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
  * operations: 138
  * work: PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 26 reals (208 bytes, flat)
@@ -388,7 +388,7 @@ const casadi_int* planar2_elastic_cubic_observer_step_sparsity_out(casadi_int i)
 #define PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK 26
 #define PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND 696
 int planar2_elastic_cubic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_cubic_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_elastic_cubic_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_elastic_cubic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_cubic_dynamics_load_n_in(void);
 casadi_int planar2_elastic_cubic_dynamics_load_n_out(void);

@@ -133,17 +133,17 @@ int planar2_elastic_damped_dynamics(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
-int planar2_elastic_damped_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]) {
+int planar2_elastic_damped_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(u, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_elastic_damped_dynamics(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -167,7 +167,7 @@ const char* planar2_elastic_damped_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -297,15 +297,15 @@ int planar2_elastic_damped_psi(const casadi_real** arg, casadi_real** res, casad
   return 0;
 }
 
-int planar2_elastic_damped_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[6], casadi_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]) {
+int planar2_elastic_damped_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[6], casadi_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 18;
   planar2_elastic_damped_psi(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 18, 6)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -328,7 +328,7 @@ casadi_int planar2_elastic_damped_psi_n_out(void) { return 1; }
 const char* planar2_elastic_damped_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -550,15 +550,15 @@ int planar2_elastic_damped_alpha(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]) {
+int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 36;
   planar2_elastic_damped_alpha(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 36, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -581,7 +581,7 @@ casadi_int planar2_elastic_damped_alpha_n_out(void) { return 1; }
 const char* planar2_elastic_damped_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -657,15 +657,15 @@ int planar2_elastic_damped_decoupling(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_elastic_damped_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]) {
+int planar2_elastic_damped_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   planar2_elastic_damped_decoupling(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 6, 4)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -688,7 +688,7 @@ casadi_int planar2_elastic_damped_decoupling_n_out(void) { return 1; }
 const char* planar2_elastic_damped_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -924,17 +924,17 @@ int planar2_elastic_damped_linearizing_control(const casadi_real** arg, casadi_r
   return 0;
 }
 
-int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(v, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 38;
   planar2_elastic_damped_linearizing_control(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 38, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -958,7 +958,7 @@ const char* planar2_elastic_damped_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -1468,23 +1468,23 @@ int planar2_elastic_damped_controller(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real p[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]) {
+int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !p || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !params || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(q_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
   arg[3] = ddq_d;
   arg[4] = q3_d;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 53;
   planar2_elastic_damped_controller(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 53, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -1511,7 +1511,7 @@ const char* planar2_elastic_damped_controller_name_in(casadi_int i) {
     case 2: return "dq_d";
     case 3: return "ddq_d";
     case 4: return "q3_d";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -1775,23 +1775,23 @@ int planar2_elastic_damped_controller_continuous(const casadi_real** arg, casadi
   return 0;
 }
 
-int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real p[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !p || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !params || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(q_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
   arg[3] = ddq_d;
   arg[4] = q3_d;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 39;
   planar2_elastic_damped_controller_continuous(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 39, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -1818,7 +1818,7 @@ const char* planar2_elastic_damped_controller_continuous_name_in(casadi_int i) {
     case 2: return "dq_d";
     case 3: return "ddq_d";
     case 4: return "q3_d";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -2053,23 +2053,23 @@ int planar2_elastic_damped_feedforward(const casadi_real** arg, casadi_real** re
   return 0;
 }
 
-int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]) {
+int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[6];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !phi_d || !p || !theta_d || !dtheta_d || !ddtheta_d || !tau_d || !dphi_d || !phi_static) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !phi_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d || !dphi_d || !phi_static) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(phi_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
   arg[3] = q3_d;
   arg[4] = phi_d;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 32;
   res[1] = work + 34;
   res[2] = work + 36;
@@ -2111,7 +2111,7 @@ const char* planar2_elastic_damped_feedforward_name_in(casadi_int i) {
     case 2: return "ddq_d";
     case 3: return "q3_d";
     case 4: return "phi_d";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -2194,15 +2194,15 @@ int planar2_elastic_damped_forward_kinematics(const casadi_real** arg, casadi_re
   return 0;
 }
 
-int planar2_elastic_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_elastic_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_elastic_damped_forward_kinematics(arg, res, 0, work, 0);
@@ -2228,7 +2228,7 @@ casadi_int planar2_elastic_damped_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_elastic_damped_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2288,15 +2288,15 @@ int planar2_elastic_damped_jacobian(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
-int planar2_elastic_damped_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]) {
+int planar2_elastic_damped_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_elastic_damped_jacobian(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 1, 12)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -2319,7 +2319,7 @@ casadi_int planar2_elastic_damped_jacobian_n_out(void) { return 1; }
 const char* planar2_elastic_damped_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2603,15 +2603,15 @@ int planar2_elastic_damped_observer_init(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_elastic_damped_observer_init_flat(const casadi_real x[8], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]) {
+int planar2_elastic_damped_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 38;
   planar2_elastic_damped_observer_init(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 38, 12)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -2634,7 +2634,7 @@ casadi_int planar2_elastic_damped_observer_init_n_out(void) { return 1; }
 const char* planar2_elastic_damped_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3001,23 +3001,23 @@ int planar2_elastic_damped_observer_step(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]) {
+int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !u || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(u, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(p_hat, 12)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(L, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(dt, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = p_hat;
   arg[3] = L;
   arg[4] = dt;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 50;
   res[1] = work + 62;
   planar2_elastic_damped_observer_step(arg, res, 0, work, 0);
@@ -3047,7 +3047,7 @@ const char* planar2_elastic_damped_observer_step_name_in(casadi_int i) {
     case 2: return "p_hat";
     case 3: return "L";
     case 4: return "dt";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -3206,19 +3206,19 @@ int planar2_elastic_damped_dynamics_load(const casadi_real** arg, casadi_real** 
   return 0;
 }
 
-int planar2_elastic_damped_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_elastic_damped_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(u, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_damped_all_finite(tau_ext, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_damped_all_finite(p, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_damped_all_finite(params, 1)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_elastic_damped_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_elastic_damped_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -3243,7 +3243,7 @@ const char* planar2_elastic_damped_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

@@ -76,7 +76,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_DAMPED_SZ_WORK_MAX 64
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = K (theta - q) or the declared spring, f the declared motor friction (or 0)
- * inputs: x[8], u[2], p[1]
+ * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
  * operations: 126
  * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK = 26 reals (208 bytes, flat)
@@ -89,7 +89,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK 26
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND 648
 int planar2_elastic_damped_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]);
+int planar2_elastic_damped_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]);
 int planar2_elastic_damped_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_dynamics_n_in(void);
 casadi_int planar2_elastic_damped_dynamics_n_out(void);
@@ -99,7 +99,7 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq] (zero dynamics: n)
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: z[6]
  * operations: 108
  * work: PLANAR2_ELASTIC_DAMPED_PSI_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK = 24 reals (192 bytes, flat)
@@ -112,7 +112,7 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK 24
 #define PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND 600
 int planar2_elastic_damped_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[6], casadi_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]);
+int planar2_elastic_damped_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[6], casadi_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]);
 int planar2_elastic_damped_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_psi_n_in(void);
 casadi_int planar2_elastic_damped_psi_n_out(void);
@@ -122,7 +122,7 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
 
 /* alpha: q3 = alpha(x) + Q(x) u
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 204
  * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_W = 36 reals (288 bytes, ABI), PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 38 reals (304 bytes, flat)
@@ -135,7 +135,7 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK 38
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND 816
 int planar2_elastic_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]);
+int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]);
 int planar2_elastic_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_alpha_n_in(void);
 casadi_int planar2_elastic_damped_alpha_n_out(void);
@@ -145,7 +145,7 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i);
 
 /* decoupling: Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: Q[2x2]
  * operations: 43
  * work: PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK = 10 reals (80 bytes, flat)
@@ -158,7 +158,7 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK 10
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND 456
 int planar2_elastic_damped_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]);
+int planar2_elastic_damped_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]);
 int planar2_elastic_damped_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_decoupling_n_in(void);
 casadi_int planar2_elastic_damped_decoupling_n_out(void);
@@ -168,7 +168,7 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q): then q3 = v
- * inputs: x[8], v[2], p[1]
+ * inputs: x[8], v[2], params[1]
  * outputs: u[2]
  * operations: 218
  * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_W = 38 reals (304 bytes, ABI), PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 40 reals (320 bytes, flat)
@@ -181,7 +181,7 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK 40
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 888
 int planar2_elastic_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_linearizing_control_n_in(void);
 casadi_int planar2_elastic_damped_linearizing_control_n_out(void);
@@ -191,7 +191,7 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_in(casadi_
 const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], p[1]
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 499
  * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 55 reals (440 bytes, flat)
@@ -204,7 +204,7 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK 55
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1208
 int planar2_elastic_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real p[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
+int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_controller_n_in(void);
 casadi_int planar2_elastic_damped_controller_n_out(void);
@@ -214,7 +214,7 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d] + sum_j P_j (z_d^[j] - z_j)
- * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], p[1]
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 245
  * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_W = 39 reals (312 bytes, ABI), PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 41 reals (328 bytes, flat)
@@ -227,7 +227,7 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK 41
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1040
 int planar2_elastic_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real p[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_controller_continuous_n_in(void);
 casadi_int planar2_elastic_damped_controller_continuous_n_out(void);
@@ -237,7 +237,7 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_in(casad
 const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casadi_int i);
 
 /* feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], dphi_d[2], phi_static[2]
  * operations: 197
  * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_W = 32 reals (256 bytes, ABI), PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 44 reals (352 bytes, flat)
@@ -250,7 +250,7 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casa
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK 44
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND 944
 int planar2_elastic_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]);
+int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_feedforward_n_in(void);
 casadi_int planar2_elastic_damped_feedforward_n_out(void);
@@ -260,7 +260,7 @@ const casadi_int* planar2_elastic_damped_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_feedforward_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -273,7 +273,7 @@ const casadi_int* planar2_elastic_damped_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_elastic_damped_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_elastic_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_damped_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_forward_kinematics_n_in(void);
 casadi_int planar2_elastic_damped_forward_kinematics_n_out(void);
@@ -283,7 +283,7 @@ const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_in(casadi_i
 const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -296,7 +296,7 @@ const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_out(casadi_
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK 13
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_STACK_BOUND 296
 int planar2_elastic_damped_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]);
+int planar2_elastic_damped_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]);
 int planar2_elastic_damped_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_jacobian_n_in(void);
 casadi_int planar2_elastic_damped_jacobian_n_out(void);
@@ -306,7 +306,7 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
- * inputs: x[8], p[1]
+ * inputs: x[8], params[1]
  * outputs: p_hat[12]
  * operations: 268
  * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_W = 38 reals (304 bytes, ABI), PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK = 50 reals (400 bytes, flat)
@@ -319,7 +319,7 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK 50
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND 840
 int planar2_elastic_damped_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_observer_init_flat(const casadi_real x[8], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]);
+int planar2_elastic_damped_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]);
 int planar2_elastic_damped_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_observer_init_n_in(void);
 casadi_int planar2_elastic_damped_observer_init_n_out(void);
@@ -329,7 +329,7 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_in(casadi_int i)
 const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[8], u[2], p_hat[12], L[2], dt[1], p[1]
+ * inputs: x[8], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 363
  * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_W = 50 reals (400 bytes, ABI), PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK = 64 reals (512 bytes, flat)
@@ -342,7 +342,7 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK 64
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND 1336
 int planar2_elastic_damped_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]);
+int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]);
 int planar2_elastic_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_observer_step_n_in(void);
 casadi_int planar2_elastic_damped_observer_step_n_out(void);
@@ -352,7 +352,7 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_in(casadi_int i)
 const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[8], u[2], tau_ext[2], p[1]
+ * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
  * operations: 136
  * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK = 26 reals (208 bytes, flat)
@@ -365,7 +365,7 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK 26
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND 696
 int planar2_elastic_damped_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_elastic_damped_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_elastic_damped_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_elastic_damped_dynamics_load_n_in(void);
 casadi_int planar2_elastic_damped_dynamics_load_n_out(void);

@@ -127,17 +127,17 @@ int planar2_elastic_reduced_dynamics(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_elastic_reduced_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK]) {
+int planar2_elastic_reduced_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(u, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_elastic_reduced_dynamics(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -161,7 +161,7 @@ const char* planar2_elastic_reduced_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -374,15 +374,15 @@ int planar2_elastic_reduced_psi(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_elastic_reduced_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK]) {
+int planar2_elastic_reduced_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 34;
   planar2_elastic_reduced_psi(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 34, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -405,7 +405,7 @@ casadi_int planar2_elastic_reduced_psi_n_out(void) { return 1; }
 const char* planar2_elastic_reduced_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -594,15 +594,15 @@ int planar2_elastic_reduced_psi_inv(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
-int planar2_elastic_reduced_psi_inv_flat(const casadi_real z[8], const casadi_real p[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK]) {
+int planar2_elastic_reduced_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(z, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 26;
   planar2_elastic_reduced_psi_inv(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 26, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -625,7 +625,7 @@ casadi_int planar2_elastic_reduced_psi_inv_n_out(void) { return 1; }
 const char* planar2_elastic_reduced_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -976,15 +976,15 @@ int planar2_elastic_reduced_alpha(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
-int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]) {
+int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 50;
   planar2_elastic_reduced_alpha(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 50, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -1007,7 +1007,7 @@ casadi_int planar2_elastic_reduced_alpha_n_out(void) { return 1; }
 const char* planar2_elastic_reduced_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1083,15 +1083,15 @@ int planar2_elastic_reduced_decoupling(const casadi_real** arg, casadi_real** re
   return 0;
 }
 
-int planar2_elastic_reduced_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK]) {
+int planar2_elastic_reduced_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   planar2_elastic_reduced_decoupling(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 6, 4)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -1114,7 +1114,7 @@ casadi_int planar2_elastic_reduced_decoupling_n_out(void) { return 1; }
 const char* planar2_elastic_reduced_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1478,17 +1478,17 @@ int planar2_elastic_reduced_linearizing_control(const casadi_real** arg, casadi_
   return 0;
 }
 
-int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(v, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 52;
   planar2_elastic_reduced_linearizing_control(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 52, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -1512,7 +1512,7 @@ const char* planar2_elastic_reduced_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -1846,23 +1846,23 @@ int planar2_elastic_reduced_feedforward(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_elastic_reduced_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK]) {
+int planar2_elastic_reduced_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[4];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
   arg[3] = q3_d;
   arg[4] = q4_d;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 45;
   res[1] = work + 47;
   res[2] = work + 49;
@@ -1898,7 +1898,7 @@ const char* planar2_elastic_reduced_feedforward_name_in(casadi_int i) {
     case 2: return "ddq_d";
     case 3: return "q3_d";
     case 4: return "q4_d";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -2703,25 +2703,25 @@ int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** re
   return 0;
 }
 
-int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]) {
+int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
   arg[3] = ddq_d;
   arg[4] = q3_d;
   arg[5] = q4_d;
-  arg[6] = p;
+  arg[6] = params;
   res[0] = work + 85;
   planar2_elastic_reduced_controller(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 85, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -2749,7 +2749,7 @@ const char* planar2_elastic_reduced_controller_name_in(casadi_int i) {
     case 3: return "ddq_d";
     case 4: return "q3_d";
     case 5: return "q4_d";
-    case 6: return "p";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -3150,25 +3150,25 @@ int planar2_elastic_reduced_controller_continuous(const casadi_real** arg, casad
   return 0;
 }
 
-int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !p || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(dq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(ddq_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q3_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(q4_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
   arg[3] = ddq_d;
   arg[4] = q3_d;
   arg[5] = q4_d;
-  arg[6] = p;
+  arg[6] = params;
   res[0] = work + 52;
   planar2_elastic_reduced_controller_continuous(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 52, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -3196,7 +3196,7 @@ const char* planar2_elastic_reduced_controller_continuous_name_in(casadi_int i) 
     case 3: return "ddq_d";
     case 4: return "q3_d";
     case 5: return "q4_d";
-    case 6: return "p";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -3270,15 +3270,15 @@ int planar2_elastic_reduced_forward_kinematics(const casadi_real** arg, casadi_r
   return 0;
 }
 
-int planar2_elastic_reduced_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_elastic_reduced_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_elastic_reduced_forward_kinematics(arg, res, 0, work, 0);
@@ -3304,7 +3304,7 @@ casadi_int planar2_elastic_reduced_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_elastic_reduced_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3364,15 +3364,15 @@ int planar2_elastic_reduced_jacobian(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_elastic_reduced_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_REDUCED_JACOBIAN_SZ_WORK]) {
+int planar2_elastic_reduced_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_REDUCED_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_elastic_reduced_jacobian(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 1, 12)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -3395,7 +3395,7 @@ casadi_int planar2_elastic_reduced_jacobian_n_out(void) { return 1; }
 const char* planar2_elastic_reduced_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3659,15 +3659,15 @@ int planar2_elastic_reduced_observer_init(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_elastic_reduced_observer_init_flat(const casadi_real x[8], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK]) {
+int planar2_elastic_reduced_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 34;
   planar2_elastic_reduced_observer_init(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 34, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -3690,7 +3690,7 @@ casadi_int planar2_elastic_reduced_observer_init_n_out(void) { return 1; }
 const char* planar2_elastic_reduced_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4023,21 +4023,21 @@ int planar2_elastic_reduced_observer_step(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_elastic_reduced_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK]) {
+int planar2_elastic_reduced_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(p_hat, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(L, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(dt, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 46;
   res[1] = work + 54;
   planar2_elastic_reduced_observer_step(arg, res, 0, work, 0);
@@ -4066,7 +4066,7 @@ const char* planar2_elastic_reduced_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -4218,19 +4218,19 @@ int planar2_elastic_reduced_dynamics_load(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_elastic_reduced_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_elastic_reduced_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(u, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_reduced_all_finite(tau_ext, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_reduced_all_finite(p, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_reduced_all_finite(params, 1)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_elastic_reduced_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_elastic_reduced_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_OUTPUT;
@@ -4255,7 +4255,7 @@ const char* planar2_elastic_reduced_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

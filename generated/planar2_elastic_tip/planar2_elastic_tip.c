@@ -127,17 +127,17 @@ int planar2_elastic_tip_dynamics(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_elastic_tip_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK]) {
+int planar2_elastic_tip_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(u, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_elastic_tip_dynamics(arg, res, 0, work, 0);
   if (!planar2_elastic_tip_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_OUTPUT;
@@ -161,7 +161,7 @@ const char* planar2_elastic_tip_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -549,15 +549,15 @@ int planar2_elastic_tip_psi(const casadi_real** arg, casadi_real** res, casadi_i
   return 0;
 }
 
-int planar2_elastic_tip_psi_flat(const casadi_real x[8], const casadi_real p[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_SZ_WORK]) {
+int planar2_elastic_tip_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 46;
   planar2_elastic_tip_psi(arg, res, 0, work, 0);
   if (!planar2_elastic_tip_all_finite(work + 46, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_OUTPUT;
@@ -580,7 +580,7 @@ casadi_int planar2_elastic_tip_psi_n_out(void) { return 1; }
 const char* planar2_elastic_tip_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2409,17 +2409,17 @@ static void planar2_elastic_tip_psi_inv_domain(const casadi_real** arg, casadi_r
   if (r1) r1[0] = w[0];
 }
 
-int planar2_elastic_tip_psi_inv_flat(const casadi_real z[8], const casadi_real q_guess[2], const casadi_real p[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]) {
+int planar2_elastic_tip_psi_inv_flat(const casadi_real z[8], const casadi_real q_guess[2], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !q_guess || !p || !x) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !z || !q_guess || !params || !x) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(z, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(q_guess, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = z;
   arg[1] = q_guess;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 14;
@@ -2455,7 +2455,7 @@ const char* planar2_elastic_tip_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "q_guess";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -3014,15 +3014,15 @@ int planar2_elastic_tip_alpha(const casadi_real** arg, casadi_real** res, casadi
   return 0;
 }
 
-int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real p[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]) {
+int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 53;
   planar2_elastic_tip_alpha(arg, res, 0, work, 0);
   if (!planar2_elastic_tip_all_finite(work + 53, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_OUTPUT;
@@ -3045,7 +3045,7 @@ casadi_int planar2_elastic_tip_alpha_n_out(void) { return 1; }
 const char* planar2_elastic_tip_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3153,15 +3153,15 @@ int planar2_elastic_tip_decoupling(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_elastic_tip_decoupling_flat(const casadi_real x[8], const casadi_real p[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK]) {
+int planar2_elastic_tip_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 13;
   planar2_elastic_tip_decoupling(arg, res, 0, work, 0);
   if (!planar2_elastic_tip_all_finite(work + 13, 4)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_OUTPUT;
@@ -3184,7 +3184,7 @@ casadi_int planar2_elastic_tip_decoupling_n_out(void) { return 1; }
 const char* planar2_elastic_tip_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3822,17 +3822,17 @@ static void planar2_elastic_tip_linearizing_control_domain(const casadi_real** a
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(v, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 10;
@@ -3864,7 +3864,7 @@ const char* planar2_elastic_tip_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -6008,25 +6008,25 @@ static void planar2_elastic_tip_feedforward_domain(const casadi_real** arg, casa
   if (r1) r1[0] = w[0];
 }
 
-int planar2_elastic_tip_feedforward_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real p[1], casadi_real q_d[2], casadi_real dq_d[2], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]) {
+int planar2_elastic_tip_feedforward_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real params[1], casadi_real q_d[2], casadi_real dq_d[2], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[6];
   int i;
-  if (!work || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !q_guess || !p || !q_d || !dq_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !q_guess || !params || !q_d || !dq_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(tip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(dtip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(ddtip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip3_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip4_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(q_guess, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = tip_d;
   arg[1] = dtip_d;
   arg[2] = ddtip_d;
   arg[3] = tip3_d;
   arg[4] = tip4_d;
   arg[5] = q_guess;
-  arg[6] = p;
+  arg[6] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 14;
@@ -6081,7 +6081,7 @@ const char* planar2_elastic_tip_feedforward_name_in(casadi_int i) {
     case 3: return "tip3_d";
     case 4: return "tip4_d";
     case 5: return "q_guess";
-    case 6: return "p";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -7677,25 +7677,25 @@ static void planar2_elastic_tip_controller_domain(const casadi_real** arg, casad
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]) {
+int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !p || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !params || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(dtip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(ddtip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip3_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip4_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = tip_d;
   arg[2] = dtip_d;
   arg[3] = ddtip_d;
   arg[4] = tip3_d;
   arg[5] = tip4_d;
-  arg[6] = p;
+  arg[6] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 11;
@@ -7731,7 +7731,7 @@ const char* planar2_elastic_tip_controller_name_in(casadi_int i) {
     case 3: return "ddtip_d";
     case 4: return "tip3_d";
     case 5: return "tip4_d";
-    case 6: return "p";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -8526,25 +8526,25 @@ static void planar2_elastic_tip_controller_continuous_domain(const casadi_real**
   if (r0) r0[0] = w[0];
 }
 
-int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !p || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !params || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(dtip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(ddtip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip3_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tip4_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = tip_d;
   arg[2] = dtip_d;
   arg[3] = ddtip_d;
   arg[4] = tip3_d;
   arg[5] = tip4_d;
-  arg[6] = p;
+  arg[6] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 10;
@@ -8580,7 +8580,7 @@ const char* planar2_elastic_tip_controller_continuous_name_in(casadi_int i) {
     case 3: return "ddtip_d";
     case 4: return "tip3_d";
     case 5: return "tip4_d";
-    case 6: return "p";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -8654,15 +8654,15 @@ int planar2_elastic_tip_forward_kinematics(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_elastic_tip_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_elastic_tip_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(q, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_elastic_tip_forward_kinematics(arg, res, 0, work, 0);
@@ -8688,7 +8688,7 @@ casadi_int planar2_elastic_tip_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_elastic_tip_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -8748,15 +8748,15 @@ int planar2_elastic_tip_jacobian(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_elastic_tip_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK]) {
+int planar2_elastic_tip_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(q, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_elastic_tip_jacobian(arg, res, 0, work, 0);
   if (!planar2_elastic_tip_all_finite(work + 1, 12)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_OUTPUT;
@@ -8779,7 +8779,7 @@ casadi_int planar2_elastic_tip_jacobian_n_out(void) { return 1; }
 const char* planar2_elastic_tip_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -9043,15 +9043,15 @@ int planar2_elastic_tip_observer_init(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_elastic_tip_observer_init_flat(const casadi_real x[8], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK]) {
+int planar2_elastic_tip_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 34;
   planar2_elastic_tip_observer_init(arg, res, 0, work, 0);
   if (!planar2_elastic_tip_all_finite(work + 34, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_OUTPUT;
@@ -9074,7 +9074,7 @@ casadi_int planar2_elastic_tip_observer_init_n_out(void) { return 1; }
 const char* planar2_elastic_tip_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -9407,21 +9407,21 @@ int planar2_elastic_tip_observer_step(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_elastic_tip_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK]) {
+int planar2_elastic_tip_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(p_hat, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(L, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(dt, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 46;
   res[1] = work + 54;
   planar2_elastic_tip_observer_step(arg, res, 0, work, 0);
@@ -9450,7 +9450,7 @@ const char* planar2_elastic_tip_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -9602,19 +9602,19 @@ int planar2_elastic_tip_dynamics_load(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_elastic_tip_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_elastic_tip_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(u, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   if (!planar2_elastic_tip_all_finite(tau_ext, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
-  if (!planar2_elastic_tip_all_finite(p, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
+  if (!planar2_elastic_tip_all_finite(params, 1)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_elastic_tip_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_elastic_tip_all_finite(work + 18, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_OUTPUT;
@@ -9639,7 +9639,7 @@ const char* planar2_elastic_tip_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

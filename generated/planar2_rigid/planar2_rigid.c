@@ -120,17 +120,17 @@ int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_in
   return 0;
 }
 
-int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]) {
+int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(u, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 17;
   planar2_rigid_dynamics(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 17, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -154,7 +154,7 @@ const char* planar2_rigid_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -218,15 +218,15 @@ int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi
   return 0;
 }
 
-int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]) {
+int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !M) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !M) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   planar2_rigid_mass_matrix(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 6, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -249,7 +249,7 @@ casadi_int planar2_rigid_mass_matrix_n_out(void) { return 1; }
 const char* planar2_rigid_mass_matrix_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -342,17 +342,17 @@ int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* i
   return 0;
 }
 
-int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]) {
+int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !p || !N) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !params || !N) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 16;
   planar2_rigid_bias(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 16, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -376,7 +376,7 @@ const char* planar2_rigid_bias_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -445,15 +445,15 @@ int planar2_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int
   return 0;
 }
 
-int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]) {
+int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !g) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !g) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 8;
   planar2_rigid_gravity(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 8, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -476,7 +476,7 @@ casadi_int planar2_rigid_gravity_n_out(void) { return 1; }
 const char* planar2_rigid_gravity_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -566,17 +566,17 @@ int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_in
   return 0;
 }
 
-int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]) {
+int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !p || !C) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !params || !C) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 9;
   planar2_rigid_coriolis(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 9, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -600,7 +600,7 @@ const char* planar2_rigid_coriolis_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -709,19 +709,19 @@ int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]) {
+int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !ddq || !p || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !ddq || !params || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = ddq;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_rigid_inverse_dynamics(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 18, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -746,7 +746,7 @@ const char* planar2_rigid_inverse_dynamics_name_in(casadi_int i) {
     case 0: return "q";
     case 1: return "dq";
     case 2: return "ddq";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -878,19 +878,19 @@ int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]) {
+int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !tau || !p || !ddq) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !tau || !params || !ddq) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(tau, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = tau;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 17;
   planar2_rigid_forward_dynamics(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 17, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -915,7 +915,7 @@ const char* planar2_rigid_forward_dynamics_name_in(casadi_int i) {
     case 0: return "q";
     case 1: return "dq";
     case 2: return "tau";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -1041,23 +1041,23 @@ int planar2_rigid_computed_torque(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
-int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]) {
+int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !p || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !params || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = q_d;
   arg[3] = dq_d;
   arg[4] = ddq_d;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 19;
   planar2_rigid_computed_torque(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 19, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -1084,7 +1084,7 @@ const char* planar2_rigid_computed_torque_name_in(casadi_int i) {
     case 2: return "q_d";
     case 3: return "dq_d";
     case 4: return "ddq_d";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -1193,19 +1193,19 @@ int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_i
   return 0;
 }
 
-int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]) {
+int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !dq || !ddq || !p || !Y || !tau0) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = ddq;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 16;
   res[1] = work + 18;
   planar2_rigid_regressor(arg, res, 0, work, 0);
@@ -1233,7 +1233,7 @@ const char* planar2_rigid_regressor_name_in(casadi_int i) {
     case 0: return "q";
     case 1: return "dq";
     case 2: return "ddq";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -1306,15 +1306,15 @@ int planar2_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_rigid_forward_kinematics(arg, res, 0, work, 0);
@@ -1340,7 +1340,7 @@ casadi_int planar2_rigid_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_rigid_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1400,15 +1400,15 @@ int planar2_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_in
   return 0;
 }
 
-int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]) {
+int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_rigid_jacobian(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 1, 12)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -1431,7 +1431,7 @@ casadi_int planar2_rigid_jacobian_n_out(void) { return 1; }
 const char* planar2_rigid_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1863,15 +1863,15 @@ int planar2_rigid_observer_init(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]) {
+int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 38;
   planar2_rigid_observer_init(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 38, 12)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -1894,7 +1894,7 @@ casadi_int planar2_rigid_observer_init_n_out(void) { return 1; }
 const char* planar2_rigid_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2417,23 +2417,23 @@ int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]) {
+int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !u || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(u, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(p_hat, 12)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(L, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dt, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = p_hat;
   arg[3] = L;
   arg[4] = dt;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 49;
   res[1] = work + 61;
   planar2_rigid_observer_step(arg, res, 0, work, 0);
@@ -2463,7 +2463,7 @@ const char* planar2_rigid_observer_step_name_in(casadi_int i) {
     case 2: return "p_hat";
     case 3: return "L";
     case 4: return "dt";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -2621,19 +2621,19 @@ int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(u, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(tau_ext, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(p, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 17;
   planar2_rigid_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 17, 4)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
@@ -2658,7 +2658,7 @@ const char* planar2_rigid_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

@@ -70,7 +70,7 @@ extern "C" {
 #define PLANAR2_RIGID_SZ_WORK_MAX 63
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
- * inputs: x[4], u[2], p[1]
+ * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 101
  * work: PLANAR2_RIGID_DYNAMICS_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_DYNAMICS_SZ_WORK = 21 reals (168 bytes, flat)
@@ -83,7 +83,7 @@ extern "C" {
 #define PLANAR2_RIGID_DYNAMICS_SZ_WORK 21
 #define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 568
 int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
+int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
 int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_dynamics_n_in(void);
 casadi_int planar2_rigid_dynamics_n_out(void);
@@ -93,7 +93,7 @@ const casadi_int* planar2_rigid_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
 
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: M[2x2]
  * operations: 28
  * work: PLANAR2_RIGID_MASS_MATRIX_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 10 reals (80 bytes, flat)
@@ -106,7 +106,7 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_WORK 10
 #define PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND 360
 int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real p[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]);
+int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]);
 int planar2_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_mass_matrix_n_in(void);
 casadi_int planar2_rigid_mass_matrix_n_out(void);
@@ -116,7 +116,7 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
 
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
- * inputs: q[2], dq[2], p[1]
+ * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 59
  * work: PLANAR2_RIGID_BIAS_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_RIGID_BIAS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -129,7 +129,7 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_BIAS_SZ_WORK 18
 #define PLANAR2_RIGID_BIAS_STACK_BOUND 528
 int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]);
+int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]);
 int planar2_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_bias_n_in(void);
 casadi_int planar2_rigid_bias_n_out(void);
@@ -139,7 +139,7 @@ const casadi_int* planar2_rigid_bias_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
 
 /* gravity: g(q) = N(q, 0)
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: g[2]
  * operations: 33
  * work: PLANAR2_RIGID_GRAVITY_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_RIGID_GRAVITY_SZ_WORK = 10 reals (80 bytes, flat)
@@ -152,7 +152,7 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_GRAVITY_SZ_WORK 10
 #define PLANAR2_RIGID_GRAVITY_STACK_BOUND 384
 int planar2_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real p[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]);
+int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]);
 int planar2_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_gravity_n_in(void);
 casadi_int planar2_rigid_gravity_n_out(void);
@@ -162,7 +162,7 @@ const casadi_int* planar2_rigid_gravity_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
 
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
- * inputs: q[2], dq[2], p[1]
+ * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
  * operations: 54
  * work: PLANAR2_RIGID_CORIOLIS_SZ_W = 9 reals (72 bytes, ABI), PLANAR2_RIGID_CORIOLIS_SZ_WORK = 13 reals (104 bytes, flat)
@@ -175,7 +175,7 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_CORIOLIS_SZ_WORK 13
 #define PLANAR2_RIGID_CORIOLIS_STACK_BOUND 440
 int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real p[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]);
+int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]);
 int planar2_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_coriolis_n_in(void);
 casadi_int planar2_rigid_coriolis_n_out(void);
@@ -185,7 +185,7 @@ const casadi_int* planar2_rigid_coriolis_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
 
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
- * inputs: q[2], dq[2], ddq[2], p[1]
+ * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
  * operations: 77
  * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat)
@@ -198,7 +198,7 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK 20
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 600
 int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
+int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_inverse_dynamics_n_in(void);
 casadi_int planar2_rigid_inverse_dynamics_n_out(void);
@@ -208,7 +208,7 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
- * inputs: q[2], dq[2], tau[2], p[1]
+ * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 99
  * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 19 reals (152 bytes, flat)
@@ -221,7 +221,7 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 19
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 584
 int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real p[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
+int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_forward_dynamics_n_in(void);
 casadi_int planar2_rigid_forward_dynamics_n_out(void);
@@ -231,7 +231,7 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
 
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
- * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], p[1]
+ * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
  * operations: 95
  * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_W = 19 reals (152 bytes, ABI), PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 21 reals (168 bytes, flat)
@@ -244,7 +244,7 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK 21
 #define PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND 704
 int planar2_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real p[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]);
+int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]);
 int planar2_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_computed_torque_n_in(void);
 casadi_int planar2_rigid_computed_torque_n_out(void);
@@ -254,7 +254,7 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
 
 /* regressor: tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p
- * inputs: q[2], dq[2], ddq[2], p[1]
+ * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 72
  * work: PLANAR2_RIGID_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_RIGID_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
@@ -267,7 +267,7 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_REGRESSOR_SZ_WORK 20
 #define PLANAR2_RIGID_REGRESSOR_STACK_BOUND 592
 int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real p[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]);
+int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]);
 int planar2_rigid_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_regressor_n_in(void);
 casadi_int planar2_rigid_regressor_n_out(void);
@@ -277,7 +277,7 @@ const casadi_int* planar2_rigid_regressor_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -290,7 +290,7 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_forward_kinematics_n_in(void);
 casadi_int planar2_rigid_forward_kinematics_n_out(void);
@@ -300,7 +300,7 @@ const casadi_int* planar2_rigid_forward_kinematics_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_RIGID_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_RIGID_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -313,7 +313,7 @@ const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_JACOBIAN_SZ_WORK 13
 #define PLANAR2_RIGID_JACOBIAN_STACK_BOUND 296
 int planar2_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]);
+int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]);
 int planar2_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_jacobian_n_in(void);
 casadi_int planar2_rigid_jacobian_n_out(void);
@@ -323,7 +323,7 @@ const casadi_int* planar2_rigid_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
- * inputs: x[4], p[1]
+ * inputs: x[4], params[1]
  * outputs: p_hat[12]
  * operations: 406
  * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_W = 38 reals (304 bytes, ABI), PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 50 reals (400 bytes, flat)
@@ -336,7 +336,7 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK 50
 #define PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND 776
 int planar2_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real p[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]);
+int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]);
 int planar2_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_observer_init_n_in(void);
 casadi_int planar2_rigid_observer_init_n_out(void);
@@ -346,7 +346,7 @@ const casadi_int* planar2_rigid_observer_init_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[4], u[2], p_hat[12], L[2], dt[1], p[1]
+ * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 507
  * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_W = 49 reals (392 bytes, ABI), PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat)
@@ -359,7 +359,7 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK 63
 #define PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND 1256
 int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]);
+int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]);
 int planar2_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_observer_step_n_in(void);
 casadi_int planar2_rigid_observer_step_n_out(void);
@@ -369,7 +369,7 @@ const casadi_int* planar2_rigid_observer_step_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[4], u[2], tau_ext[2], p[1]
+ * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 123
  * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 21 reals (168 bytes, flat)
@@ -382,7 +382,7 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK 21
 #define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 616
 int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_dynamics_load_n_in(void);
 casadi_int planar2_rigid_dynamics_load_n_out(void);

@@ -129,17 +129,17 @@ int planar2_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int*
   return 0;
 }
 
-int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]) {
+int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(u, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_vsa_dynamics(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 18, 12)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -163,7 +163,7 @@ const char* planar2_vsa_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -384,15 +384,15 @@ int planar2_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, 
   return 0;
 }
 
-int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_PSI_SZ_WORK]) {
+int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 35;
   planar2_vsa_psi(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 35, 12)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -415,7 +415,7 @@ casadi_int planar2_vsa_psi_n_out(void) { return 1; }
 const char* planar2_vsa_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -622,15 +622,15 @@ static void planar2_vsa_psi_inv_domain(const casadi_real** arg, casadi_real** re
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]) {
+int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(z, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -661,7 +661,7 @@ casadi_int planar2_vsa_psi_inv_n_out(void) { return 1; }
 const char* planar2_vsa_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1023,15 +1023,15 @@ int planar2_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_ALPHA_SZ_WORK]) {
+int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 51;
   planar2_vsa_alpha(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 51, 4)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -1054,7 +1054,7 @@ casadi_int planar2_vsa_alpha_n_out(void) { return 1; }
 const char* planar2_vsa_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1155,15 +1155,15 @@ int planar2_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_in
   return 0;
 }
 
-int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]) {
+int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 7;
   planar2_vsa_decoupling(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 7, 16)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -1186,7 +1186,7 @@ casadi_int planar2_vsa_decoupling_n_out(void) { return 1; }
 const char* planar2_vsa_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1578,17 +1578,17 @@ static void planar2_vsa_linearizing_control_domain(const casadi_real** arg, casa
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(v, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -1620,7 +1620,7 @@ const char* planar2_vsa_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -1984,11 +1984,11 @@ static void planar2_vsa_feedforward_domain(const casadi_real** arg, casadi_real*
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]) {
+int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[4];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !theta_d || !dtheta_d || !tau_d || !u_k_d) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !theta_d || !dtheta_d || !tau_d || !u_k_d) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(ddq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -1997,7 +1997,7 @@ int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_
   if (!planar2_vsa_all_finite(k_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(ddk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -2006,7 +2006,7 @@ int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_
   arg[5] = k_d;
   arg[6] = dk_d;
   arg[7] = ddk_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -2053,7 +2053,7 @@ const char* planar2_vsa_feedforward_name_in(casadi_int i) {
     case 5: return "k_d";
     case 6: return "dk_d";
     case 7: return "ddk_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -2965,11 +2965,11 @@ static void planar2_vsa_controller_domain(const casadi_real** arg, casadi_real**
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
+int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -2979,7 +2979,7 @@ int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2
   if (!planar2_vsa_all_finite(k_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(ddk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -2989,7 +2989,7 @@ int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2
   arg[6] = k_d;
   arg[7] = dk_d;
   arg[8] = ddk_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -3028,7 +3028,7 @@ const char* planar2_vsa_controller_name_in(casadi_int i) {
     case 6: return "k_d";
     case 7: return "dk_d";
     case 8: return "ddk_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -3478,11 +3478,11 @@ static void planar2_vsa_controller_continuous_domain(const casadi_real** arg, ca
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -3492,7 +3492,7 @@ int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi
   if (!planar2_vsa_all_finite(k_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(ddk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3502,7 +3502,7 @@ int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi
   arg[6] = k_d;
   arg[7] = dk_d;
   arg[8] = ddk_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -3541,7 +3541,7 @@ const char* planar2_vsa_controller_continuous_name_in(casadi_int i) {
     case 6: return "k_d";
     case 7: return "dk_d";
     case 8: return "ddk_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -3602,17 +3602,17 @@ int planar2_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_i
   return 0;
 }
 
-int planar2_vsa_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real p[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]) {
+int planar2_vsa_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !p || !u || !dxi) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !params || !u || !dxi) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(w, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 0;
   res[1] = work + 4;
   planar2_vsa_compensator(arg, res, 0, work, 0);
@@ -3639,7 +3639,7 @@ const char* planar2_vsa_compensator_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -3724,19 +3724,19 @@ int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]) {
+int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !dt || !p || !u || !xi_next) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !dt || !params || !u || !xi_next) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(w, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dt, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
   arg[2] = dt;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 4;
   res[1] = work + 8;
   planar2_vsa_compensator_step(arg, res, 0, work, 0);
@@ -3764,7 +3764,7 @@ const char* planar2_vsa_compensator_step_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "w";
     case 2: return "dt";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -3837,15 +3837,15 @@ int planar2_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_vsa_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_vsa_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_vsa_forward_kinematics(arg, res, 0, work, 0);
@@ -3871,7 +3871,7 @@ casadi_int planar2_vsa_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_vsa_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3931,15 +3931,15 @@ int planar2_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int*
   return 0;
 }
 
-int planar2_vsa_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_JACOBIAN_SZ_WORK]) {
+int planar2_vsa_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_vsa_jacobian(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 1, 12)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -3962,7 +3962,7 @@ casadi_int planar2_vsa_jacobian_n_out(void) { return 1; }
 const char* planar2_vsa_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4230,15 +4230,15 @@ int planar2_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi
   return 0;
 }
 
-int planar2_vsa_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_OBSERVER_INIT_SZ_WORK]) {
+int planar2_vsa_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 36;
   planar2_vsa_observer_init(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 36, 8)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -4261,7 +4261,7 @@ casadi_int planar2_vsa_observer_init_n_out(void) { return 1; }
 const char* planar2_vsa_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4598,21 +4598,21 @@ int planar2_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi
   return 0;
 }
 
-int planar2_vsa_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]) {
+int planar2_vsa_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(p_hat, 8)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(L, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(dt, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 48;
   res[1] = work + 56;
   planar2_vsa_observer_step(arg, res, 0, work, 0);
@@ -4641,7 +4641,7 @@ const char* planar2_vsa_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -4795,19 +4795,19 @@ int planar2_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi
   return 0;
 }
 
-int planar2_vsa_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_vsa_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(u, 4)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_all_finite(tau_ext, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_all_finite(p, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_vsa_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_vsa_all_finite(work + 18, 12)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
@@ -4832,7 +4832,7 @@ const char* planar2_vsa_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

@@ -801,17 +801,17 @@ int planar2_vsa_complete_dynamics(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
-int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real p[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]) {
+int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !w || !p || !dx) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !params || !dx) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(w, 4)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 105;
   planar2_vsa_complete_dynamics(arg, res, 0, work, 0);
   if (!planar2_vsa_complete_all_finite(work + 105, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -835,7 +835,7 @@ const char* planar2_vsa_complete_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -2471,15 +2471,15 @@ int planar2_vsa_complete_psi(const casadi_real** arg, casadi_real** res, casadi_
   return 0;
 }
 
-int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real p[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]) {
+int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real params[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 182;
   planar2_vsa_complete_psi(arg, res, 0, work, 0);
   if (!planar2_vsa_complete_all_finite(work + 182, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -2502,7 +2502,7 @@ casadi_int planar2_vsa_complete_psi_n_out(void) { return 1; }
 const char* planar2_vsa_complete_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3124,15 +3124,15 @@ static void planar2_vsa_complete_psi_inv_domain(const casadi_real** arg, casadi_
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real p[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]) {
+int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real params[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(z, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -3163,7 +3163,7 @@ casadi_int planar2_vsa_complete_psi_inv_n_out(void) { return 1; }
 const char* planar2_vsa_complete_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -6165,15 +6165,15 @@ int planar2_vsa_complete_alpha(const casadi_real** arg, casadi_real** res, casad
   return 0;
 }
 
-int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]) {
+int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 287;
   planar2_vsa_complete_alpha(arg, res, 0, work, 0);
   if (!planar2_vsa_complete_all_finite(work + 287, 4)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -6196,7 +6196,7 @@ casadi_int planar2_vsa_complete_alpha_n_out(void) { return 1; }
 const char* planar2_vsa_complete_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -7149,15 +7149,15 @@ int planar2_vsa_complete_decoupling(const casadi_real** arg, casadi_real** res, 
   return 0;
 }
 
-int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]) {
+int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 125;
   planar2_vsa_complete_decoupling(arg, res, 0, work, 0);
   if (!planar2_vsa_complete_all_finite(work + 125, 16)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -7180,7 +7180,7 @@ casadi_int planar2_vsa_complete_decoupling_n_out(void) { return 1; }
 const char* planar2_vsa_complete_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -11839,17 +11839,17 @@ static void planar2_vsa_complete_linearizing_control_domain(const casadi_real** 
   if (r0) r0[0] = w[0];
 }
 
-int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(v, 4)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 131;
@@ -11881,7 +11881,7 @@ const char* planar2_vsa_complete_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -13063,11 +13063,11 @@ static void planar2_vsa_complete_feedforward_domain(const casadi_real** arg, cas
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]) {
+int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[13];
   casadi_real* res[5];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !p || !theta_d || !dtheta_d || !xi_d || !w_d || !u_d) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !params || !theta_d || !dtheta_d || !xi_d || !w_d || !u_d) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(q_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(dq_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(ddq_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -13080,7 +13080,7 @@ int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi
   if (!planar2_vsa_complete_all_finite(ddk_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(k3_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(k4_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -13093,7 +13093,7 @@ int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi
   arg[9] = ddk_d;
   arg[10] = k3_d;
   arg[11] = k4_d;
-  arg[12] = p;
+  arg[12] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -13147,7 +13147,7 @@ const char* planar2_vsa_complete_feedforward_name_in(casadi_int i) {
     case 9: return "ddk_d";
     case 10: return "k3_d";
     case 11: return "k4_d";
-    case 12: return "p";
+    case 12: return "params";
     default: return 0;
   }
 }
@@ -22761,11 +22761,11 @@ static void planar2_vsa_complete_controller_domain(const casadi_real** arg, casa
   if (r0) r0[0] = w[0];
 }
 
-int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]) {
+int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[14];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !p || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !params || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(q_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(dq_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -22779,7 +22779,7 @@ int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_r
   if (!planar2_vsa_complete_all_finite(ddk_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(k3_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(k4_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -22793,7 +22793,7 @@ int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_r
   arg[10] = ddk_d;
   arg[11] = k3_d;
   arg[12] = k4_d;
-  arg[13] = p;
+  arg[13] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 135;
@@ -22836,7 +22836,7 @@ const char* planar2_vsa_complete_controller_name_in(casadi_int i) {
     case 10: return "ddk_d";
     case 11: return "k3_d";
     case 12: return "k4_d";
-    case 13: return "p";
+    case 13: return "params";
     default: return 0;
   }
 }
@@ -27589,11 +27589,11 @@ static void planar2_vsa_complete_controller_continuous_domain(const casadi_real*
   if (r0) r0[0] = w[0];
 }
 
-int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[14];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !p || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !params || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(q_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(dq_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -27607,7 +27607,7 @@ int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], con
   if (!planar2_vsa_complete_all_finite(ddk_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(k3_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(k4_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -27621,7 +27621,7 @@ int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], con
   arg[10] = ddk_d;
   arg[11] = k3_d;
   arg[12] = k4_d;
-  arg[13] = p;
+  arg[13] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 131;
@@ -27664,7 +27664,7 @@ const char* planar2_vsa_complete_controller_continuous_name_in(casadi_int i) {
     case 10: return "ddk_d";
     case 11: return "k3_d";
     case 12: return "k4_d";
-    case 13: return "p";
+    case 13: return "params";
     default: return 0;
   }
 }
@@ -28482,17 +28482,17 @@ int planar2_vsa_complete_compensator(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real p[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]) {
+int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !p || !u || !dxi) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !params || !u || !dxi) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(w, 4)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 103;
   res[1] = work + 107;
   planar2_vsa_complete_compensator(arg, res, 0, work, 0);
@@ -28519,7 +28519,7 @@ const char* planar2_vsa_complete_compensator_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -29463,19 +29463,19 @@ int planar2_vsa_complete_compensator_step(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]) {
+int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !dt || !p || !u || !xi_next) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !dt || !params || !u || !xi_next) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(w, 4)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(dt, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
   arg[2] = dt;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 110;
   res[1] = work + 114;
   planar2_vsa_complete_compensator_step(arg, res, 0, work, 0);
@@ -29503,7 +29503,7 @@ const char* planar2_vsa_complete_compensator_step_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "w";
     case 2: return "dt";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -29692,17 +29692,17 @@ int planar2_vsa_complete_plant_dynamics(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
+int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x_plant || !u_plant || !p || !dx) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !params || !dx) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x_plant, 8)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(u_plant, 4)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
   arg[1] = u_plant;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 24;
   planar2_vsa_complete_plant_dynamics(arg, res, 0, work, 0);
   if (!planar2_vsa_complete_all_finite(work + 24, 8)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -29726,7 +29726,7 @@ const char* planar2_vsa_complete_plant_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -29861,17 +29861,17 @@ int planar2_vsa_complete_energy(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]) {
+int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x_plant || !u_plant || !p || !E || !power) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !x_plant || !u_plant || !params || !E || !power) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x_plant, 8)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_complete_all_finite(u_plant, 4)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = x_plant;
   arg[1] = u_plant;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 10;
   res[1] = work + 11;
   planar2_vsa_complete_energy(arg, res, 0, work, 0);
@@ -29898,7 +29898,7 @@ const char* planar2_vsa_complete_energy_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -29970,15 +29970,15 @@ int planar2_vsa_complete_forward_kinematics(const casadi_real** arg, casadi_real
   return 0;
 }
 
-int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(q, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_vsa_complete_forward_kinematics(arg, res, 0, work, 0);
@@ -30004,7 +30004,7 @@ casadi_int planar2_vsa_complete_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_vsa_complete_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -30064,15 +30064,15 @@ int planar2_vsa_complete_jacobian(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
-int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]) {
+int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(q, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_complete_all_finite(p, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_complete_all_finite(params, 1)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_vsa_complete_jacobian(arg, res, 0, work, 0);
   if (!planar2_vsa_complete_all_finite(work + 1, 12)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_OUTPUT;
@@ -30095,7 +30095,7 @@ casadi_int planar2_vsa_complete_jacobian_n_out(void) { return 1; }
 const char* planar2_vsa_complete_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }

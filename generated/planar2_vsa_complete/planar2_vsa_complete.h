@@ -83,7 +83,7 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 365
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
- * inputs: x[20], w[4], p[1]
+ * inputs: x[20], w[4], params[1]
  * outputs: dx[20]
  * operations: 812
  * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_W = 105 reals (840 bytes, ABI), PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 125 reals (1000 bytes, flat)
@@ -96,7 +96,7 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK 125
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND 1912
 int planar2_vsa_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real p[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]);
+int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_vsa_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_dynamics_n_in(void);
 casadi_int planar2_vsa_complete_dynamics_n_out(void);
@@ -106,7 +106,7 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i);
 
 /* psi: z = Psi(x_e): each output and its derivatives below its relative degree
- * inputs: x[20], p[1]
+ * inputs: x[20], params[1]
  * outputs: z[20]
  * operations: 1634
  * work: PLANAR2_VSA_COMPLETE_PSI_SZ_W = 182 reals (1456 bytes, ABI), PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 202 reals (1616 bytes, flat)
@@ -119,7 +119,7 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_WORK 202
 #define PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND 2760
 int planar2_vsa_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real p[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]);
+int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real params[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]);
 int planar2_vsa_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_psi_n_in(void);
 casadi_int planar2_vsa_complete_psi_n_out(void);
@@ -129,7 +129,7 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i);
 
 /* psi_inv: x_e = Psi^-1(z): the plant state and the compensator states along the output jets (flatness)
- * inputs: z[20], p[1]
+ * inputs: z[20], params[1]
  * outputs: x[20]
  * operations: 603
  * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_W = 91 reals (728 bytes, ABI), PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 111 reals (888 bytes, flat)
@@ -142,7 +142,7 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK 111
 #define PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND 1664
 int planar2_vsa_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real p[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]);
+int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real params[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_vsa_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_psi_inv_n_in(void);
 casadi_int planar2_vsa_complete_psi_inv_n_out(void);
@@ -152,7 +152,7 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
 
 /* alpha: [q^(6), k^(4)] = alpha(x_e) + Q(x_e) w
- * inputs: x[20], p[1]
+ * inputs: x[20], params[1]
  * outputs: alpha[4]
  * operations: 3002
  * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_W = 287 reals (2296 bytes, ABI), PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 291 reals (2328 bytes, flat)
@@ -165,7 +165,7 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK 291
 #define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 4016
 int planar2_vsa_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]);
+int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_vsa_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_alpha_n_in(void);
 casadi_int planar2_vsa_complete_alpha_n_out(void);
@@ -175,7 +175,7 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
 
 /* decoupling: Q(x_e): Lie derivatives along the extended flow
- * inputs: x[20], p[1]
+ * inputs: x[20], params[1]
  * outputs: Q[4x4]
  * operations: 947
  * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_W = 125 reals (1000 bytes, ABI), PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 141 reals (1128 bytes, flat)
@@ -188,7 +188,7 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK 141
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 2072
 int planar2_vsa_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]);
+int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_vsa_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_decoupling_n_in(void);
 casadi_int planar2_vsa_complete_decoupling_n_out(void);
@@ -198,7 +198,7 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: w = Q^-1 (v - alpha): then [q^(6), k^(4)] = v
- * inputs: x[20], v[4], p[1]
+ * inputs: x[20], v[4], params[1]
  * outputs: w[4]
  * operations: 3700
  * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W = 291 reals (2328 bytes, ABI), PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 295 reals (2360 bytes, flat)
@@ -211,7 +211,7 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 295
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 4144
 int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_linearizing_control_n_in(void);
 casadi_int planar2_vsa_complete_linearizing_control_n_out(void);
@@ -221,7 +221,7 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_in(casadi_in
 const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_int i);
 
 /* feedforward: the plant state, compensator states and inputs along the reference jets (flatness)
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[12], w_d[4], u_d[4]
  * operations: 1136
  * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_W = 139 reals (1112 bytes, ABI), PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 163 reals (1304 bytes, flat)
@@ -234,7 +234,7 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_i
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK 163
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND 2544
 int planar2_vsa_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]);
+int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_feedforward_n_in(void);
 casadi_int planar2_vsa_complete_feedforward_n_out(void);
@@ -244,7 +244,7 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], p[1]
+ * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 7674
  * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W = 361 reals (2888 bytes, ABI), PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 365 reals (2920 bytes, flat)
@@ -257,7 +257,7 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 365
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 5480
 int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
+int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_controller_n_in(void);
 casadi_int planar2_vsa_complete_controller_n_out(void);
@@ -267,7 +267,7 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
- * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], p[1]
+ * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 3790
  * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 292 reals (2336 bytes, ABI), PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 296 reals (2368 bytes, flat)
@@ -280,7 +280,7 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 296
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4656
 int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real p[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_controller_continuous_n_in(void);
 casadi_int planar2_vsa_complete_controller_continuous_n_out(void);
@@ -290,7 +290,7 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_in(casadi_
 const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
- * inputs: x[20], w[4], p[1]
+ * inputs: x[20], w[4], params[1]
  * outputs: u[4], dxi[12]
  * operations: 805
  * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_W = 103 reals (824 bytes, ABI), PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 119 reals (952 bytes, flat)
@@ -303,7 +303,7 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK 119
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND 1904
 int planar2_vsa_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real p[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]);
+int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_vsa_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_compensator_n_in(void);
 casadi_int planar2_vsa_complete_compensator_n_out(void);
@@ -313,7 +313,7 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
- * inputs: x[20], w[4], dt[1], p[1]
+ * inputs: x[20], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[12]
  * operations: 942
  * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_W = 110 reals (880 bytes, ABI), PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 126 reals (1008 bytes, flat)
@@ -326,7 +326,7 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK 126
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 2024
 int planar2_vsa_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
+int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_vsa_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_compensator_step_n_in(void);
 casadi_int planar2_vsa_complete_compensator_step_n_out(void);
@@ -336,7 +336,7 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_in(casadi_int i
 const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int i);
 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
- * inputs: x_plant[8], u_plant[4], p[1]
+ * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: dx[8]
  * operations: 169
  * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
@@ -349,7 +349,7 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int 
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK 32
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 752
 int planar2_vsa_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real p[1], casadi_real dx[8], casadi_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
+int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_vsa_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_plant_dynamics_n_in(void);
 casadi_int planar2_vsa_complete_plant_dynamics_n_out(void);
@@ -359,7 +359,7 @@ const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i);
 
 /* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
- * inputs: x_plant[8], u_plant[4], p[1]
+ * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: E[1], power[1]
  * operations: 118
  * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
@@ -372,7 +372,7 @@ const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i)
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK 12
 #define PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND 600
 int planar2_vsa_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real p[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]);
+int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]);
 int planar2_vsa_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_energy_n_in(void);
 casadi_int planar2_vsa_complete_energy_n_out(void);
@@ -382,7 +382,7 @@ const casadi_int* planar2_vsa_complete_energy_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -395,7 +395,7 @@ const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_vsa_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_vsa_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_forward_kinematics_n_in(void);
 casadi_int planar2_vsa_complete_forward_kinematics_n_out(void);
@@ -405,7 +405,7 @@ const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_in(casadi_int
 const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -418,7 +418,7 @@ const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_in
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK 13
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND 296
 int planar2_vsa_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]);
+int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]);
 int planar2_vsa_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_complete_jacobian_n_in(void);
 casadi_int planar2_vsa_complete_jacobian_n_out(void);

@@ -137,17 +137,17 @@ int planar2_vsa_damped_dynamics(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_vsa_damped_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK]) {
+int planar2_vsa_damped_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(u, 4)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_vsa_damped_dynamics(arg, res, 0, work, 0);
   if (!planar2_vsa_damped_all_finite(work + 18, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -171,7 +171,7 @@ const char* planar2_vsa_damped_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -305,15 +305,15 @@ int planar2_vsa_damped_psi(const casadi_real** arg, casadi_real** res, casadi_in
   return 0;
 }
 
-int planar2_vsa_damped_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[10], casadi_real work[PLANAR2_VSA_DAMPED_PSI_SZ_WORK]) {
+int planar2_vsa_damped_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[10], casadi_real work[PLANAR2_VSA_DAMPED_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 18;
   planar2_vsa_damped_psi(arg, res, 0, work, 0);
   if (!planar2_vsa_damped_all_finite(work + 18, 10)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -336,7 +336,7 @@ casadi_int planar2_vsa_damped_psi_n_out(void) { return 1; }
 const char* planar2_vsa_damped_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -564,15 +564,15 @@ int planar2_vsa_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_
   return 0;
 }
 
-int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]) {
+int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 37;
   planar2_vsa_damped_alpha(arg, res, 0, work, 0);
   if (!planar2_vsa_damped_all_finite(work + 37, 4)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -595,7 +595,7 @@ casadi_int planar2_vsa_damped_alpha_n_out(void) { return 1; }
 const char* planar2_vsa_damped_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -683,15 +683,15 @@ int planar2_vsa_damped_decoupling(const casadi_real** arg, casadi_real** res, ca
   return 0;
 }
 
-int planar2_vsa_damped_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK]) {
+int planar2_vsa_damped_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   planar2_vsa_damped_decoupling(arg, res, 0, work, 0);
   if (!planar2_vsa_damped_all_finite(work + 6, 16)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -714,7 +714,7 @@ casadi_int planar2_vsa_damped_decoupling_n_out(void) { return 1; }
 const char* planar2_vsa_damped_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -966,17 +966,17 @@ static void planar2_vsa_damped_linearizing_control_domain(const casadi_real** ar
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(v, 4)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -1008,7 +1008,7 @@ const char* planar2_vsa_damped_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -1596,11 +1596,11 @@ static void planar2_vsa_damped_controller_domain(const casadi_real** arg, casadi
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]) {
+int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(q_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(dq_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -1609,7 +1609,7 @@ int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_rea
   if (!planar2_vsa_damped_all_finite(k_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(dk_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(ddk_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -1618,7 +1618,7 @@ int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_rea
   arg[5] = k_d;
   arg[6] = dk_d;
   arg[7] = ddk_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 2;
@@ -1656,7 +1656,7 @@ const char* planar2_vsa_damped_controller_name_in(casadi_int i) {
     case 5: return "k_d";
     case 6: return "dk_d";
     case 7: return "ddk_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -1957,11 +1957,11 @@ static void planar2_vsa_damped_controller_continuous_domain(const casadi_real** 
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(q_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(dq_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -1970,7 +1970,7 @@ int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const
   if (!planar2_vsa_damped_all_finite(k_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(dk_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(ddk_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -1979,7 +1979,7 @@ int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const
   arg[5] = k_d;
   arg[6] = dk_d;
   arg[7] = ddk_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -2017,7 +2017,7 @@ const char* planar2_vsa_damped_controller_continuous_name_in(casadi_int i) {
     case 5: return "k_d";
     case 6: return "dk_d";
     case 7: return "ddk_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -2279,11 +2279,11 @@ static void planar2_vsa_damped_feedforward_domain(const casadi_real** arg, casad
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]) {
+int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[7];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !phi_d || !p || !theta_d || !dtheta_d || !ddtheta_d || !tau_d || !u_k_d || !dphi_d || !phi_static) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !phi_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d || !u_k_d || !dphi_d || !phi_static) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(dq_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(ddq_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -2292,7 +2292,7 @@ int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_r
   if (!planar2_vsa_damped_all_finite(dk_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(ddk_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(phi_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -2301,7 +2301,7 @@ int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_r
   arg[5] = dk_d;
   arg[6] = ddk_d;
   arg[7] = phi_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -2357,7 +2357,7 @@ const char* planar2_vsa_damped_feedforward_name_in(casadi_int i) {
     case 5: return "dk_d";
     case 6: return "ddk_d";
     case 7: return "phi_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -2429,17 +2429,17 @@ int planar2_vsa_damped_compensator(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_vsa_damped_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real p[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK]) {
+int planar2_vsa_damped_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !p || !u || !dxi) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !params || !u || !dxi) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(w, 4)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 0;
   res[1] = work + 4;
   planar2_vsa_damped_compensator(arg, res, 0, work, 0);
@@ -2466,7 +2466,7 @@ const char* planar2_vsa_damped_compensator_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -2551,19 +2551,19 @@ int planar2_vsa_damped_compensator_step(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_vsa_damped_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK]) {
+int planar2_vsa_damped_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !w || !dt || !p || !u || !xi_next) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !w || !dt || !params || !u || !xi_next) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(w, 4)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(dt, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = w;
   arg[2] = dt;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 4;
   res[1] = work + 8;
   planar2_vsa_damped_compensator_step(arg, res, 0, work, 0);
@@ -2591,7 +2591,7 @@ const char* planar2_vsa_damped_compensator_step_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "w";
     case 2: return "dt";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }
@@ -2664,15 +2664,15 @@ int planar2_vsa_damped_forward_kinematics(const casadi_real** arg, casadi_real**
   return 0;
 }
 
-int planar2_vsa_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_vsa_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_vsa_damped_forward_kinematics(arg, res, 0, work, 0);
@@ -2698,7 +2698,7 @@ casadi_int planar2_vsa_damped_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_vsa_damped_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -2758,15 +2758,15 @@ int planar2_vsa_damped_jacobian(const casadi_real** arg, casadi_real** res, casa
   return 0;
 }
 
-int planar2_vsa_damped_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK]) {
+int planar2_vsa_damped_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_vsa_damped_jacobian(arg, res, 0, work, 0);
   if (!planar2_vsa_damped_all_finite(work + 1, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -2789,7 +2789,7 @@ casadi_int planar2_vsa_damped_jacobian_n_out(void) { return 1; }
 const char* planar2_vsa_damped_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3081,15 +3081,15 @@ int planar2_vsa_damped_observer_init(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_vsa_damped_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[16], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK]) {
+int planar2_vsa_damped_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[16], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 40;
   planar2_vsa_damped_observer_init(arg, res, 0, work, 0);
   if (!planar2_vsa_damped_all_finite(work + 40, 16)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -3112,7 +3112,7 @@ casadi_int planar2_vsa_damped_observer_init_n_out(void) { return 1; }
 const char* planar2_vsa_damped_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -3495,23 +3495,23 @@ int planar2_vsa_damped_observer_step(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_vsa_damped_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK]) {
+int planar2_vsa_damped_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[6];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !u || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(u, 4)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(p_hat, 16)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(L, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(dt, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = p_hat;
   arg[3] = L;
   arg[4] = dt;
-  arg[5] = p;
+  arg[5] = params;
   res[0] = work + 52;
   res[1] = work + 68;
   planar2_vsa_damped_observer_step(arg, res, 0, work, 0);
@@ -3541,7 +3541,7 @@ const char* planar2_vsa_damped_observer_step_name_in(casadi_int i) {
     case 2: return "p_hat";
     case 3: return "L";
     case 4: return "dt";
-    case 5: return "p";
+    case 5: return "params";
     default: return 0;
   }
 }
@@ -3704,19 +3704,19 @@ int planar2_vsa_damped_dynamics_load(const casadi_real** arg, casadi_real** res,
   return 0;
 }
 
-int planar2_vsa_damped_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_vsa_damped_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(u, 4)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_damped_all_finite(tau_ext, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_damped_all_finite(p, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_damped_all_finite(params, 1)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_vsa_damped_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_vsa_damped_all_finite(work + 18, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_OUTPUT;
@@ -3741,7 +3741,7 @@ const char* planar2_vsa_damped_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

@@ -88,7 +88,7 @@ extern "C" {
 #define PLANAR2_VSA_DAMPED_SZ_WORK_MAX 70
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = k (theta - q), k'' = u_k (extension), f the declared motor friction (or 0)
- * inputs: x[12], u[4], p[1]
+ * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 134
  * work: PLANAR2_VSA_DAMPED_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
@@ -101,7 +101,7 @@ extern "C" {
 #define PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK 30
 #define PLANAR2_VSA_DAMPED_DYNAMICS_STACK_BOUND 744
 int planar2_vsa_damped_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK]);
+int planar2_vsa_damped_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK]);
 int planar2_vsa_damped_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_dynamics_n_in(void);
 casadi_int planar2_vsa_damped_dynamics_n_out(void);
@@ -111,7 +111,7 @@ const casadi_int* planar2_vsa_damped_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_dynamics_sparsity_out(casadi_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; k; dk] (zero dynamics: n)
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: z[10]
  * operations: 114
  * work: PLANAR2_VSA_DAMPED_PSI_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_DAMPED_PSI_SZ_WORK = 28 reals (224 bytes, flat)
@@ -124,7 +124,7 @@ const casadi_int* planar2_vsa_damped_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_PSI_SZ_WORK 28
 #define PLANAR2_VSA_DAMPED_PSI_STACK_BOUND 664
 int planar2_vsa_damped_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[10], casadi_real work[PLANAR2_VSA_DAMPED_PSI_SZ_WORK]);
+int planar2_vsa_damped_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[10], casadi_real work[PLANAR2_VSA_DAMPED_PSI_SZ_WORK]);
 int planar2_vsa_damped_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_psi_n_in(void);
 casadi_int planar2_vsa_damped_psi_n_out(void);
@@ -134,7 +134,7 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i);
 
 /* alpha: [q3; k''] = alpha(x) + Q(x) u
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 213
  * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_W = 37 reals (296 bytes, ABI), PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 41 reals (328 bytes, flat)
@@ -147,7 +147,7 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK 41
 #define PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND 888
 int planar2_vsa_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]);
+int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]);
 int planar2_vsa_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_alpha_n_in(void);
 casadi_int planar2_vsa_damped_alpha_n_out(void);
@@ -157,7 +157,7 @@ const casadi_int* planar2_vsa_damped_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_alpha_sparsity_out(casadi_int i);
 
 /* decoupling: Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse)
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 57
  * work: PLANAR2_VSA_DAMPED_DECOUPLING_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK = 22 reals (176 bytes, flat)
@@ -170,7 +170,7 @@ const casadi_int* planar2_vsa_damped_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK 22
 #define PLANAR2_VSA_DAMPED_DECOUPLING_STACK_BOUND 520
 int planar2_vsa_damped_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK]);
+int planar2_vsa_damped_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK]);
 int planar2_vsa_damped_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_decoupling_n_in(void);
 casadi_int planar2_vsa_damped_decoupling_n_out(void);
@@ -180,7 +180,7 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q), u_k = (v_k - beta) / gamma: then [q3; k''] = v
- * inputs: x[12], v[4], p[1]
+ * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 228
  * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_W = 39 reals (312 bytes, ABI), PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 43 reals (344 bytes, flat)
@@ -193,7 +193,7 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK 43
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 992
 int planar2_vsa_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_linearizing_control_n_in(void);
 casadi_int planar2_vsa_damped_linearizing_control_n_out(void);
@@ -203,7 +203,7 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_in(casadi_int 
 const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 563
  * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 60 reals (480 bytes, flat)
@@ -216,7 +216,7 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK 60
 #define PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND 1456
 int planar2_vsa_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]);
+int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_vsa_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_controller_n_in(void);
 casadi_int planar2_vsa_damped_controller_n_out(void);
@@ -226,7 +226,7 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d; ddk_d] + sum_j P_j (z_d^[j] - z_j)
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 273
  * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_W = 40 reals (320 bytes, ABI), PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 44 reals (352 bytes, flat)
@@ -239,7 +239,7 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK 44
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1264
 int planar2_vsa_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_controller_continuous_n_in(void);
 casadi_int planar2_vsa_damped_controller_continuous_n_out(void);
@@ -249,7 +249,7 @@ const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_in(casadi_in
 const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_out(casadi_int i);
 
 /* feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d), u_k_d = ddk_d
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], u_k_d[2], dphi_d[2], phi_static[2]
  * operations: 207
  * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_W = 32 reals (256 bytes, ABI), PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK = 46 reals (368 bytes, flat)
@@ -262,7 +262,7 @@ const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_out(casadi_i
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK 46
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND 1104
 int planar2_vsa_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]);
+int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_feedforward_n_in(void);
 casadi_int planar2_vsa_damped_feedforward_n_out(void);
@@ -272,7 +272,7 @@ const casadi_int* planar2_vsa_damped_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_feedforward_sparsity_out(casadi_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
- * inputs: x[12], w[4], p[1]
+ * inputs: x[12], w[4], params[1]
  * outputs: u[4], dxi[4]
  * operations: 16
  * work: PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_W = 0 reals (0 bytes, ABI), PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat)
@@ -285,7 +285,7 @@ const casadi_int* planar2_vsa_damped_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK 8
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_STACK_BOUND 544
 int planar2_vsa_damped_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real p[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK]);
+int planar2_vsa_damped_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK]);
 int planar2_vsa_damped_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_compensator_n_in(void);
 casadi_int planar2_vsa_damped_compensator_n_out(void);
@@ -295,7 +295,7 @@ const casadi_int* planar2_vsa_damped_compensator_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_compensator_sparsity_out(casadi_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
- * inputs: x[12], w[4], dt[1], p[1]
+ * inputs: x[12], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
  * work: PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK = 12 reals (96 bytes, flat)
@@ -308,7 +308,7 @@ const casadi_int* planar2_vsa_damped_compensator_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK 12
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_STACK_BOUND 624
 int planar2_vsa_damped_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real p[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK]);
+int planar2_vsa_damped_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_vsa_damped_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_compensator_step_n_in(void);
 casadi_int planar2_vsa_damped_compensator_step_n_out(void);
@@ -318,7 +318,7 @@ const casadi_int* planar2_vsa_damped_compensator_step_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_compensator_step_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -331,7 +331,7 @@ const casadi_int* planar2_vsa_damped_compensator_step_sparsity_out(casadi_int i)
 #define PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_vsa_damped_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_vsa_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_vsa_damped_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_forward_kinematics_n_in(void);
 casadi_int planar2_vsa_damped_forward_kinematics_n_out(void);
@@ -341,7 +341,7 @@ const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_in(casadi_int i
 const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_VSA_DAMPED_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -354,7 +354,7 @@ const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_out(casadi_int 
 #define PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK 13
 #define PLANAR2_VSA_DAMPED_JACOBIAN_STACK_BOUND 296
 int planar2_vsa_damped_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK]);
+int planar2_vsa_damped_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK]);
 int planar2_vsa_damped_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_jacobian_n_in(void);
 casadi_int planar2_vsa_damped_jacobian_n_out(void);
@@ -364,7 +364,7 @@ const casadi_int* planar2_vsa_damped_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_jacobian_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: p_hat[16]
  * operations: 278
  * work: PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_W = 40 reals (320 bytes, ABI), PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK = 56 reals (448 bytes, flat)
@@ -377,7 +377,7 @@ const casadi_int* planar2_vsa_damped_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK 56
 #define PLANAR2_VSA_DAMPED_OBSERVER_INIT_STACK_BOUND 928
 int planar2_vsa_damped_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[16], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK]);
+int planar2_vsa_damped_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[16], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK]);
 int planar2_vsa_damped_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_observer_init_n_in(void);
 casadi_int planar2_vsa_damped_observer_init_n_out(void);
@@ -387,7 +387,7 @@ const casadi_int* planar2_vsa_damped_observer_init_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_observer_init_sparsity_out(casadi_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[12], u[4], p_hat[16], L[2], dt[1], p[1]
+ * inputs: x[12], u[4], p_hat[16], L[2], dt[1], params[1]
  * outputs: p_hat_next[16], tau_ext_hat[2]
  * operations: 387
  * work: PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_W = 52 reals (416 bytes, ABI), PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK = 70 reals (560 bytes, flat)
@@ -400,7 +400,7 @@ const casadi_int* planar2_vsa_damped_observer_init_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK 70
 #define PLANAR2_VSA_DAMPED_OBSERVER_STEP_STACK_BOUND 1520
 int planar2_vsa_damped_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK]);
+int planar2_vsa_damped_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK]);
 int planar2_vsa_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_observer_step_n_in(void);
 casadi_int planar2_vsa_damped_observer_step_n_out(void);
@@ -410,7 +410,7 @@ const casadi_int* planar2_vsa_damped_observer_step_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_observer_step_sparsity_out(casadi_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[12], u[4], tau_ext[2], p[1]
+ * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 144
  * work: PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK = 30 reals (240 bytes, flat)
@@ -423,7 +423,7 @@ const casadi_int* planar2_vsa_damped_observer_step_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK 30
 #define PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_STACK_BOUND 792
 int planar2_vsa_damped_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_damped_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_vsa_damped_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_vsa_damped_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_damped_dynamics_load_n_in(void);
 casadi_int planar2_vsa_damped_dynamics_load_n_out(void);

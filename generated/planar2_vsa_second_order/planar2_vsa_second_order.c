@@ -151,17 +151,17 @@ int planar2_vsa_second_order_dynamics(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]) {
+int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !p || !dx) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !params || !dx) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(u, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  arg[2] = p;
+  arg[2] = params;
   res[0] = work + 18;
   planar2_vsa_second_order_dynamics(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 18, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
@@ -185,7 +185,7 @@ const char* planar2_vsa_second_order_dynamics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -406,15 +406,15 @@ int planar2_vsa_second_order_psi(const casadi_real** arg, casadi_real** res, cas
   return 0;
 }
 
-int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]) {
+int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !z) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !z) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 35;
   planar2_vsa_second_order_psi(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 35, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
@@ -437,7 +437,7 @@ casadi_int planar2_vsa_second_order_psi_n_out(void) { return 1; }
 const char* planar2_vsa_second_order_psi_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -644,15 +644,15 @@ static void planar2_vsa_second_order_psi_inv_domain(const casadi_real** arg, cas
   if (r0) r0[1] = w[0];
 }
 
-int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]) {
+int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !z || !p || !x) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !z || !params || !x) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(z, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  arg[1] = p;
+  arg[1] = params;
   {
     casadi_real* domain[1];
     domain[0] = work + 1;
@@ -683,7 +683,7 @@ casadi_int planar2_vsa_second_order_psi_inv_n_out(void) { return 1; }
 const char* planar2_vsa_second_order_psi_inv_name_in(casadi_int i) {
   switch (i) {
     case 0: return "z";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1055,15 +1055,15 @@ int planar2_vsa_second_order_alpha(const casadi_real** arg, casadi_real** res, c
   return 0;
 }
 
-int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]) {
+int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !alpha) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !alpha) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 53;
   planar2_vsa_second_order_alpha(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 53, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
@@ -1086,7 +1086,7 @@ casadi_int planar2_vsa_second_order_alpha_n_out(void) { return 1; }
 const char* planar2_vsa_second_order_alpha_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1197,15 +1197,15 @@ int planar2_vsa_second_order_decoupling(const casadi_real** arg, casadi_real** r
   return 0;
 }
 
-int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK]) {
+int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !Q) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !Q) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 7;
   planar2_vsa_second_order_decoupling(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 7, 16)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
@@ -1228,7 +1228,7 @@ casadi_int planar2_vsa_second_order_decoupling_n_out(void) { return 1; }
 const char* planar2_vsa_second_order_decoupling_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -1659,17 +1659,17 @@ static void planar2_vsa_second_order_linearizing_control_domain(const casadi_rea
   if (r1) r1[1] = w[0];
 }
 
-int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]) {
+int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]) {
   const casadi_real* arg[3];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !v || !p || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !v || !params || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(v, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  arg[2] = p;
+  arg[2] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 1;
@@ -1705,7 +1705,7 @@ const char* planar2_vsa_second_order_linearizing_control_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
-    case 2: return "p";
+    case 2: return "params";
     default: return 0;
   }
 }
@@ -2172,11 +2172,11 @@ static void planar2_vsa_second_order_feedforward_domain(const casadi_real** arg,
   if (r1) r1[1] = w[0];
 }
 
-int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]) {
+int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]) {
   const casadi_real* arg[9];
   casadi_real* res[4];
   int i;
-  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !theta_d || !dtheta_d || !tau_d || !tau_k_d) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !theta_d || !dtheta_d || !tau_d || !tau_k_d) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(ddq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -2185,7 +2185,7 @@ int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const ca
   if (!planar2_vsa_second_order_all_finite(k_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(ddk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = q_d;
   arg[1] = dq_d;
   arg[2] = ddq_d;
@@ -2194,7 +2194,7 @@ int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const ca
   arg[5] = k_d;
   arg[6] = dk_d;
   arg[7] = ddk_d;
-  arg[8] = p;
+  arg[8] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 17;
@@ -2245,7 +2245,7 @@ const char* planar2_vsa_second_order_feedforward_name_in(casadi_int i) {
     case 5: return "k_d";
     case 6: return "dk_d";
     case 7: return "ddk_d";
-    case 8: return "p";
+    case 8: return "params";
     default: return 0;
   }
 }
@@ -3230,11 +3230,11 @@ static void planar2_vsa_second_order_controller_domain(const casadi_real** arg, 
   if (r1) r1[1] = w[0];
 }
 
-int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]) {
+int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -3244,7 +3244,7 @@ int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casa
   if (!planar2_vsa_second_order_all_finite(k_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(ddk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3254,7 +3254,7 @@ int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casa
   arg[6] = k_d;
   arg[7] = dk_d;
   arg[8] = ddk_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 3;
@@ -3297,7 +3297,7 @@ const char* planar2_vsa_second_order_controller_name_in(casadi_int i) {
     case 6: return "k_d";
     case 7: return "dk_d";
     case 8: return "ddk_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -3786,11 +3786,11 @@ static void planar2_vsa_second_order_controller_continuous_domain(const casadi_r
   if (r1) r1[1] = w[0];
 }
 
-int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]) {
   const casadi_real* arg[10];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !p || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dq_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -3800,7 +3800,7 @@ int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12],
   if (!planar2_vsa_second_order_all_finite(k_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(ddk_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = q_d;
   arg[2] = dq_d;
@@ -3810,7 +3810,7 @@ int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12],
   arg[6] = k_d;
   arg[7] = dk_d;
   arg[8] = ddk_d;
-  arg[9] = p;
+  arg[9] = params;
   {
     casadi_real* domain[2];
     domain[0] = work + 1;
@@ -3853,7 +3853,7 @@ const char* planar2_vsa_second_order_controller_continuous_name_in(casadi_int i)
     case 6: return "k_d";
     case 7: return "dk_d";
     case 8: return "ddk_d";
-    case 9: return "p";
+    case 9: return "params";
     default: return 0;
   }
 }
@@ -3930,15 +3930,15 @@ int planar2_vsa_second_order_forward_kinematics(const casadi_real** arg, casadi_
   return 0;
 }
 
-int planar2_vsa_second_order_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK]) {
+int planar2_vsa_second_order_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !p || !position || !rotation) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 6;
   res[1] = work + 9;
   planar2_vsa_second_order_forward_kinematics(arg, res, 0, work, 0);
@@ -3964,7 +3964,7 @@ casadi_int planar2_vsa_second_order_forward_kinematics_n_out(void) { return 2; }
 const char* planar2_vsa_second_order_forward_kinematics_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4024,15 +4024,15 @@ int planar2_vsa_second_order_jacobian(const casadi_real** arg, casadi_real** res
   return 0;
 }
 
-int planar2_vsa_second_order_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK]) {
+int planar2_vsa_second_order_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !q || !p || !J) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !q || !params || !J) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = q;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 1;
   planar2_vsa_second_order_jacobian(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 1, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
@@ -4055,7 +4055,7 @@ casadi_int planar2_vsa_second_order_jacobian_n_out(void) { return 1; }
 const char* planar2_vsa_second_order_jacobian_name_in(casadi_int i) {
   switch (i) {
     case 0: return "q";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4323,15 +4323,15 @@ int planar2_vsa_second_order_observer_init(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_vsa_second_order_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK]) {
+int planar2_vsa_second_order_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK]) {
   const casadi_real* arg[2];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !p || !p_hat) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !params || !p_hat) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  arg[1] = p;
+  arg[1] = params;
   res[0] = work + 36;
   planar2_vsa_second_order_observer_init(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 36, 8)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
@@ -4354,7 +4354,7 @@ casadi_int planar2_vsa_second_order_observer_init_n_out(void) { return 1; }
 const char* planar2_vsa_second_order_observer_init_name_in(casadi_int i) {
   switch (i) {
     case 0: return "x";
-    case 1: return "p";
+    case 1: return "params";
     default: return 0;
   }
 }
@@ -4691,21 +4691,21 @@ int planar2_vsa_second_order_observer_step(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_vsa_second_order_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK]) {
+int planar2_vsa_second_order_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK]) {
   const casadi_real* arg[5];
   casadi_real* res[2];
   int i;
-  if (!work || !x || !p_hat || !L || !dt || !p || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(p_hat, 8)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(L, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(dt, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  arg[4] = p;
+  arg[4] = params;
   res[0] = work + 48;
   res[1] = work + 56;
   planar2_vsa_second_order_observer_step(arg, res, 0, work, 0);
@@ -4734,7 +4734,7 @@ const char* planar2_vsa_second_order_observer_step_name_in(casadi_int i) {
     case 1: return "p_hat";
     case 2: return "L";
     case 3: return "dt";
-    case 4: return "p";
+    case 4: return "params";
     default: return 0;
   }
 }
@@ -4910,19 +4910,19 @@ int planar2_vsa_second_order_dynamics_load(const casadi_real** arg, casadi_real*
   return 0;
 }
 
-int planar2_vsa_second_order_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK]) {
+int planar2_vsa_second_order_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK]) {
   const casadi_real* arg[4];
   casadi_real* res[1];
   int i;
-  if (!work || !x || !u || !tau_ext || !p || !dx) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
+  if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(u, 4)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   if (!planar2_vsa_second_order_all_finite(tau_ext, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
-  if (!planar2_vsa_second_order_all_finite(p, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_second_order_all_finite(params, 1)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  arg[3] = p;
+  arg[3] = params;
   res[0] = work + 18;
   planar2_vsa_second_order_dynamics_load(arg, res, 0, work, 0);
   if (!planar2_vsa_second_order_all_finite(work + 18, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_OUTPUT;
@@ -4947,7 +4947,7 @@ const char* planar2_vsa_second_order_dynamics_load_name_in(casadi_int i) {
     case 0: return "x";
     case 1: return "u";
     case 2: return "tau_ext";
-    case 3: return "p";
+    case 3: return "params";
     default: return 0;
   }
 }

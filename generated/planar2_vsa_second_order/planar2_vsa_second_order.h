@@ -82,7 +82,7 @@ extern "C" {
 #define PLANAR2_VSA_SECOND_ORDER_SZ_WORK_MAX 102
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = beta + gamma tau_k
- * inputs: x[12], u[4], p[1]
+ * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 150
  * work: PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
@@ -95,7 +95,7 @@ extern "C" {
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK 30
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND 744
 int planar2_vsa_second_order_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]);
+int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]);
 int planar2_vsa_second_order_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_dynamics_n_in(void);
 casadi_int planar2_vsa_second_order_dynamics_n_out(void);
@@ -105,7 +105,7 @@ const casadi_int* planar2_vsa_second_order_dynamics_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_dynamics_sparsity_out(casadi_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 200
  * work: PLANAR2_VSA_SECOND_ORDER_PSI_SZ_W = 35 reals (280 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK = 47 reals (376 bytes, flat)
@@ -118,7 +118,7 @@ const casadi_int* planar2_vsa_second_order_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK 47
 #define PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND 864
 int planar2_vsa_second_order_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real p[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]);
+int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]);
 int planar2_vsa_second_order_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_psi_n_in(void);
 casadi_int planar2_vsa_second_order_psi_n_out(void);
@@ -128,7 +128,7 @@ const casadi_int* planar2_vsa_second_order_psi_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_psi_sparsity_out(casadi_int i);
 
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
- * inputs: z[12], p[1]
+ * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 177
  * work: PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W = 28 reals (224 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK = 40 reals (320 bytes, flat)
@@ -141,7 +141,7 @@ const casadi_int* planar2_vsa_second_order_psi_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK 40
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND 784
 int planar2_vsa_second_order_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real p[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]);
+int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]);
 int planar2_vsa_second_order_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_psi_inv_n_in(void);
 casadi_int planar2_vsa_second_order_psi_inv_n_out(void);
@@ -151,7 +151,7 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i);
 
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 356
  * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK = 57 reals (456 bytes, flat)
@@ -164,7 +164,7 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK 57
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND 1080
 int planar2_vsa_second_order_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real p[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]);
+int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]);
 int planar2_vsa_second_order_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_alpha_n_in(void);
 casadi_int planar2_vsa_second_order_alpha_n_out(void);
@@ -174,7 +174,7 @@ const casadi_int* planar2_vsa_second_order_alpha_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_alpha_sparsity_out(casadi_int i);
 
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 86
  * work: PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK = 23 reals (184 bytes, flat)
@@ -187,7 +187,7 @@ const casadi_int* planar2_vsa_second_order_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK 23
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_STACK_BOUND 528
 int planar2_vsa_second_order_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casadi_real p[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK]);
+int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK]);
 int planar2_vsa_second_order_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_decoupling_n_in(void);
 casadi_int planar2_vsa_second_order_decoupling_n_out(void);
@@ -197,7 +197,7 @@ const casadi_int* planar2_vsa_second_order_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
- * inputs: x[12], v[4], p[1]
+ * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 392
  * work: PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W = 55 reals (440 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK = 59 reals (472 bytes, flat)
@@ -210,7 +210,7 @@ const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i)
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK 59
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND 1184
 int planar2_vsa_second_order_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_second_order_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_linearizing_control_n_in(void);
 casadi_int planar2_vsa_second_order_linearizing_control_n_out(void);
@@ -220,7 +220,7 @@ const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_in(casad
 const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_out(casadi_int i);
 
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); tau_k_d = (ddk_d - beta) / gamma
- * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_k_d[2]
  * operations: 343
  * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W = 49 reals (392 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK = 57 reals (456 bytes, flat)
@@ -233,7 +233,7 @@ const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_out(casa
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK 57
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND 1256
 int planar2_vsa_second_order_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]);
+int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_second_order_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_feedforward_n_in(void);
 casadi_int planar2_vsa_second_order_feedforward_n_out(void);
@@ -243,7 +243,7 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_in(casadi_int i)
 const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 911
  * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W = 98 reals (784 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 102 reals (816 bytes, flat)
@@ -256,7 +256,7 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK 102
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 2008
 int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]);
+int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]);
 int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_controller_n_in(void);
 casadi_int planar2_vsa_second_order_controller_n_out(void);
@@ -266,7 +266,7 @@ const casadi_int* planar2_vsa_second_order_controller_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i);
 
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
- * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], p[1]
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 446
  * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK = 60 reals (480 bytes, flat)
@@ -279,7 +279,7 @@ const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i)
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK 60
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND 1504
 int planar2_vsa_second_order_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real p[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_second_order_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_controller_continuous_n_in(void);
 casadi_int planar2_vsa_second_order_controller_continuous_n_out(void);
@@ -289,7 +289,7 @@ const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_in(cas
 const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_out(casadi_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
  * work: PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
@@ -302,7 +302,7 @@ const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_out(ca
 #define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK 18
 #define PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_STACK_BOUND 376
 int planar2_vsa_second_order_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_forward_kinematics_flat(const casadi_real q[2], const casadi_real p[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_vsa_second_order_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_vsa_second_order_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_forward_kinematics_n_in(void);
 casadi_int planar2_vsa_second_order_forward_kinematics_n_out(void);
@@ -312,7 +312,7 @@ const casadi_int* planar2_vsa_second_order_forward_kinematics_sparsity_in(casadi
 const casadi_int* planar2_vsa_second_order_forward_kinematics_sparsity_out(casadi_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
- * inputs: q[2], p[1]
+ * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
  * work: PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
@@ -325,7 +325,7 @@ const casadi_int* planar2_vsa_second_order_forward_kinematics_sparsity_out(casad
 #define PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK 13
 #define PLANAR2_VSA_SECOND_ORDER_JACOBIAN_STACK_BOUND 296
 int planar2_vsa_second_order_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_jacobian_flat(const casadi_real q[2], const casadi_real p[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK]);
+int planar2_vsa_second_order_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK]);
 int planar2_vsa_second_order_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_jacobian_n_in(void);
 casadi_int planar2_vsa_second_order_jacobian_n_out(void);
@@ -335,7 +335,7 @@ const casadi_int* planar2_vsa_second_order_jacobian_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_jacobian_sparsity_out(casadi_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
- * inputs: x[12], p[1]
+ * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 248
  * work: PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_W = 36 reals (288 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK = 44 reals (352 bytes, flat)
@@ -348,7 +348,7 @@ const casadi_int* planar2_vsa_second_order_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK 44
 #define PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_STACK_BOUND 880
 int planar2_vsa_second_order_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_observer_init_flat(const casadi_real x[12], const casadi_real p[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK]);
+int planar2_vsa_second_order_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK]);
 int planar2_vsa_second_order_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_observer_init_n_in(void);
 casadi_int planar2_vsa_second_order_observer_init_n_out(void);
@@ -358,7 +358,7 @@ const casadi_int* planar2_vsa_second_order_observer_init_sparsity_in(casadi_int 
 const casadi_int* planar2_vsa_second_order_observer_init_sparsity_out(casadi_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
- * inputs: x[12], p_hat[8], L[2], dt[1], p[1]
+ * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 324
  * work: PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_W = 48 reals (384 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK = 58 reals (464 bytes, flat)
@@ -371,7 +371,7 @@ const casadi_int* planar2_vsa_second_order_observer_init_sparsity_out(casadi_int
 #define PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK 58
 #define PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_STACK_BOUND 1264
 int planar2_vsa_second_order_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real p[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK]);
+int planar2_vsa_second_order_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK]);
 int planar2_vsa_second_order_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_observer_step_n_in(void);
 casadi_int planar2_vsa_second_order_observer_step_n_out(void);
@@ -381,7 +381,7 @@ const casadi_int* planar2_vsa_second_order_observer_step_sparsity_in(casadi_int 
 const casadi_int* planar2_vsa_second_order_observer_step_sparsity_out(casadi_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
- * inputs: x[12], u[4], tau_ext[2], p[1]
+ * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 160
  * work: PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK = 30 reals (240 bytes, flat)
@@ -394,7 +394,7 @@ const casadi_int* planar2_vsa_second_order_observer_step_sparsity_out(casadi_int
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK 30
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_STACK_BOUND 792
 int planar2_vsa_second_order_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_second_order_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real p[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_vsa_second_order_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_vsa_second_order_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_vsa_second_order_dynamics_load_n_in(void);
 casadi_int planar2_vsa_second_order_dynamics_load_n_out(void);

@@ -19,6 +19,7 @@ import casadi as ca
 import sympy
 
 from ..spec.expressions import to_casadi
+from ..spec.outputs import PARAMS
 from ..spec.schema import Explicit, ModelSpec, Tree
 from . import multibody as mb
 from . import rotors, taylor
@@ -153,7 +154,7 @@ def rigid_dynamics(spec: ModelSpec, loaded: bool = False) -> RigidDynamics:
     τ̂_ext after them). Declared rotors are lumped into their parent links for a controller designed
     on the reduced model; the complete model keeps them as bodies of their own (`link_tree`,
     `rotors.augmented`)."""
-    p = ca.SX.sym("p", len(spec.runtime_parameters) + (spec.n if loaded else 0))
+    p = ca.SX.sym(PARAMS, len(spec.runtime_parameters) + (spec.n if loaded else 0))
     subs = {symbol: p[k] for k, (symbol, _) in enumerate(spec.runtime_parameters)}
     if isinstance(spec.robot, Tree):
         friction = ca.vertcat(*[_sx(link.joint.damping, subs) for link in spec.robot.links])

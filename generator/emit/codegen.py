@@ -18,6 +18,7 @@ import casadi as ca
 import jinja2
 
 from ..families.model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
+from ..spec.outputs import PARAMS
 from ..version import __version__
 from .cprinter import print_body
 from .escape import FILTERS, FreeText, refuse_unescaped
@@ -165,9 +166,9 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
     layout = {key: [{"name": b.name, "offset": b.offset, "size": b.size} for b in blocks]
               for key, blocks in model.layout}
     offset = 0
-    layout["p"] = []
+    layout[PARAMS] = []
     for symbol, _ in spec.runtime_parameters:
-        layout["p"].append({"name": symbol.name, "offset": offset, "size": 1})
+        layout[PARAMS].append({"name": symbol.name, "offset": offset, "size": 1})
         offset += 1
     return {
         "schema": MANIFEST_SCHEMA,

@@ -8,13 +8,14 @@ import numpy as np
 from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics
 from ..errors import UserError
+from ..spec.outputs import PARAMS
 from ..spec.schema import ModelSpec
 from .model import GeneratedFunction, make_function
 
 
 def with_p(rd: RigidDynamics, inputs: list) -> list:
     """Runtime parameters, when declared, are the last input of every function."""
-    return inputs + [("p", rd.p)] if rd.p.numel() else inputs
+    return inputs + [(PARAMS, rd.p)] if rd.p.numel() else inputs
 
 
 def parameter_values(rd: RigidDynamics, sampler) -> np.ndarray:

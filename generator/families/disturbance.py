@@ -18,6 +18,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from .model import BuiltModel
 
@@ -30,7 +31,7 @@ def disturbance_analysis(model: BuiltModel) -> dict | None:
         return None
     loaded = model.function("dynamics_load")
     x, u, tau = (ca.SX.sym(name, loaded.size1_in(i)) for i, name in enumerate(("x", "u", "tau_ext")))
-    p = [ca.SX.sym("p", loaded.size1_in(3))] if loaded.n_in() > 3 else []
+    p = [ca.SX.sym(PARAMS, loaded.size1_in(3))] if loaded.n_in() > 3 else []
     if model.has("psi"):
         psi, alpha = model.function("psi"), model.function("alpha")
     else:  # computed torque: z = x = [q; q̇], α = q̈ at τ = 0

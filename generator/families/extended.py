@@ -24,7 +24,7 @@ import numpy as np
 from ..dynamics.rigid_dynamics import RigidDynamics
 from ..errors import UserError
 from ..linearize.extension import Extension
-from ..spec.outputs import jet_names
+from ..spec.outputs import PARAMS, jet_names
 from . import compensator
 from .common import time_derivative, with_p
 from .declared import Declared, gram_solver, guards
@@ -139,7 +139,7 @@ def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[OutputJet
         make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [("w", solve(v_track - lin.alpha))],
                       "w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output", guards(least)),
     ] + compensator.functions([("x", x)], ext.original.x, ext.xi, w, ext.plant_input, ext.xi_rate, input_name,
-                              [("p", rd.p)] if rd.p.numel() else [])
+                              [(PARAMS, rd.p)] if rd.p.numel() else [])
     layout = (("x", stack(*x_blocks, ("xi", ext.xi.numel()))), ("u", stack(("w", w.numel()))),
               ("y", stack(*[(name, size) for name, size, _ in out.blocks])), ("z", stack(*z_blocks)),
               ("xi", stack(("xi", ext.xi.numel()))), ("w", stack(("w", w.numel()))))

@@ -25,6 +25,7 @@ import dataclasses
 
 import casadi as ca
 
+from ..spec.outputs import PARAMS
 from .model import BuiltModel, GeneratedFunction
 
 LOAD_INPUT = "tau_ext_hat"
@@ -34,13 +35,13 @@ COMPENSATED = ("controller", "feedforward", "computed_torque")
 def _split(f: ca.Function | None, n_runtime: int, n: int, compensated: bool) -> ca.Function | None:
     """f(…, p = [p_runtime; τ̂_ext]) as f(…, [tau_ext_hat,] p_runtime), τ̂_ext = 0 unless `compensated`;
     functions whose p holds no load are returned as they are."""
-    if f is None or f.n_in() == 0 or f.name_in(f.n_in() - 1) != "p" or f.size1_in(f.n_in() - 1) != n_runtime + n:
+    if f is None or f.n_in() == 0 or f.name_in(f.n_in() - 1) != PARAMS or f.size1_in(f.n_in() - 1) != n_runtime + n:
         return f
     symbols = f.sx_in()[:-1]
-    runtime, load = ca.SX.sym("p", n_runtime), ca.SX.sym(LOAD_INPUT, n)
+    runtime, load = ca.SX.sym(PARAMS, n_runtime), ca.SX.sym(LOAD_INPUT, n)
     args = symbols + [ca.vertcat(runtime, load if compensated else ca.SX.zeros(n, 1))]
     inputs = symbols + ([load] if compensated else []) + ([runtime] if n_runtime else [])
-    names = f.name_in()[:-1] + ([LOAD_INPUT] if compensated else []) + (["p"] if n_runtime else [])
+    names = f.name_in()[:-1] + ([LOAD_INPUT] if compensated else []) + ([PARAMS] if n_runtime else [])
     return ca.Function(f.name(), inputs, f.call(args), names, f.name_out(), {"cse": True})
 
 

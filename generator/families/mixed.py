@@ -28,7 +28,7 @@ import casadi as ca
 from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize, numeric_rank, relative_degrees
-from ..spec.outputs import jet_names
+from ..spec.outputs import PARAMS, jet_names
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import compensator
@@ -125,7 +125,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     plant_input = ca.vertcat(js.p_r @ tau_r + js.p_n @ tau_m, k)
     functions += tuple(compensator.functions([("x", x)], x[:2 * n + 2 * n_m], ca.vertcat(k, dk, tau_r, dtau_r), u,
                                              plant_input, ca.vertcat(dk, u_k, dtau_r, ddtau_r), "u",
-                                             [("p", rd.p)] if rd.p.numel() else []))
+                                             [(PARAMS, rd.p)] if rd.p.numel() else []))
     compensator_blocks = (("k", n_v), ("dk", n_v), ("tau_r", n_r), ("dtau_r", n_r))
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n_m), ("dtheta", n_m), *compensator_blocks)),
               ("u", stack(("tau", n_m), ("ddtau_r", n_r), ("u_k", n_v))),
@@ -172,7 +172,7 @@ def _plant(spec: ModelSpec, rd: RigidDynamics, js: _Joints) -> ca.Function:
     ddq = link_acceleration(rd, q, dq, js.p_r @ (js.p_r.T @ tau) + js.p_n @ spring)[2]
     rate = ca.vertcat(dq, ddq, dtheta, (js.p_n.T @ tau - spring - js.damping * dtheta) / js.inertia)
     return ca.Function("plant", [ca.vertcat(q, dq, theta, dtheta), ca.vertcat(tau, tau_k)]
-                       + ([rd.p] if rd.p.numel() else []), [rate], ["x", "u"] + (["p"] if rd.p.numel() else []), ["dx"])
+                       + ([rd.p] if rd.p.numel() else []), [rate], ["x", "u"] + ([PARAMS] if rd.p.numel() else []), ["dx"])
 
 
 def _functions(spec: ModelSpec, rd: RigidDynamics, js: _Joints, x, u, dynamics, psi, alpha, decoupling,

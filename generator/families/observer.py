@@ -34,6 +34,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ..dynamics.rigid_dynamics import RigidDynamics
+from ..spec.outputs import PARAMS
 from .common import with_p
 from .model import Block, GeneratedFunction, make_function, stack
 
@@ -48,7 +49,7 @@ def _phi(a: ca.SX) -> ca.SX:
 def link_force(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX) -> ca.Function:
     """F(x, u[, p]), the generalized force of the transmission (or the input) on the links."""
     return ca.Function("link_force", [x, u] + ([rd.p] if rd.p.numel() else []), [force],
-                       ["x", "u"] + (["p"] if rd.p.numel() else []), ["F"])
+                       ["x", "u"] + ([PARAMS] if rd.p.numel() else []), ["F"])
 
 
 def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,

@@ -12,6 +12,7 @@ from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import declared
@@ -34,7 +35,7 @@ def regressor(rd: RigidDynamics, tau: ca.SX, q, dq, ddq) -> GeneratedFunction | 
     if nonlinear:
         return f"regressor not generated: tau is not affine in the runtime parameter(s) {', '.join(nonlinear)}"
     tau0 = ca.substitute(tau, a, ca.DM.zeros(a.shape))
-    return make_function("regressor", [("q", q), ("dq", dq), ("ddq", ddq), ("p", a)],
+    return make_function("regressor", [("q", q), ("dq", dq), ("ddq", ddq), (PARAMS, a)],
                          [("Y", y), ("tau0", tau0)],
                          "tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p")
 

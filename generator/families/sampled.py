@@ -30,6 +30,7 @@ from math import factorial
 
 import casadi as ca
 
+from ..spec.outputs import PARAMS
 from .load import LOAD_INPUT
 from .model import BuiltModel, GeneratedFunction, make_function
 
@@ -71,7 +72,7 @@ def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
         if name in where:
             blocks.setdefault(where[name][0], []).append(by_name[name])
     period = 1.0 / rate
-    p = [by_name["p"]] if "p" in by_name else []
+    p = [by_name[PARAMS]] if PARAMS in by_name else []
     if LOAD_INPUT in by_name:  # the prediction under the estimated load, as the compensated law assumes
         flow = model.function("dynamics_load")(by_name["x"], controller(*symbols), by_name[LOAD_INPUT], *p)
     else:

@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import Location, UserError
-from ..spec.outputs import jet_names
+from ..spec.outputs import PARAMS, jet_names
 from ..spec.sampling import Sampler
 from .model import BuiltModel
 
@@ -31,7 +31,7 @@ def arguments(model: BuiltModel, generated, sampler: Sampler, dtype=np.float64) 
     args = [sampler.value(name, rows * cols) for name, rows, cols in generated.inputs]
     names = [name for name, _, _ in generated.inputs]
     if "z" in names and model.has("psi"):
-        psi_args = [sampler.state()] + ([args[names.index("p")]] if "p" in names else [])
+        psi_args = [sampler.state()] + ([args[names.index(PARAMS)]] if PARAMS in names else [])
         args[names.index("z")] = evaluate(model.function("psi"), psi_args)[0]
         if "q_guess" in names:
             args[names.index("q_guess")] = psi_args[0][:model.spec.n] + GUESS_OFFSET
@@ -47,7 +47,7 @@ def _reference_jets(model: BuiltModel, sampler: Sampler, names: list[str], args:
     """Declared outputs: reference jets y_d, …, y_d^(r) a trajectory can have, the z entries and the top
     derivatives α + Q u of a sampled state x and input u; q_guess near x's q."""
     x, u = sampler.state(), sampler.value("u", 0)
-    p = [args[names.index("p")]] if "p" in names else []
+    p = [args[names.index(PARAMS)]] if PARAMS in names else []
     z = evaluate(model.function("psi"), [x] + p)[0]
     top = evaluate(model.function("alpha"), [x] + p)[0] + evaluate(model.function("decoupling"), [x] + p)[0] @ u
     values = {}

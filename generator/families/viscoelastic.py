@@ -43,6 +43,7 @@ from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, sx_vector
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..linearize.zero_dynamics import describe, zero_dynamics
+from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import compensator
@@ -131,7 +132,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     functions = (dynamics,) + _laws(spec, rd, x, (psi, alpha, decoupling), control, guards) + (feedforward,)
     if direct:  # the compensator of the extension: τ_k = k, (k, k̇) integrate u_k twice
         functions += tuple(compensator.functions([("x", x)], x[:4 * n], ca.vertcat(k, dk), u, ca.vertcat(tau, k),
-                                                 ca.vertcat(dk, u_k), "u", [("p", rd.p)] if rd.p.numel() else []))
+                                                 ca.vertcat(dk, u_k), "u", [(PARAMS, rd.p)] if rd.p.numel() else []))
     notes = (f"visco-elastic joints (spring_damping): input-output linearization, q of relative degree 3, zero "
              f"dynamics of dimension {lin.zero_dynamics_dimension}; no psi_inv (Psi is not a diffeomorphism); the "
              "feedforward integrates the deflection phi_d along the reference",)
@@ -162,7 +163,7 @@ def _plant(rd: RigidDynamics, x_plant, transmitted, ddtheta0, inertia, k) -> ca.
     rate = ca.substitute(ca.vertcat(dq, link_acceleration(rd, q, dq, transmitted)[2], dtheta, ddtheta0 + tau / inertia),
                          k, tau_k)
     p = [rd.p] if rd.p.numel() else []
-    return ca.Function("plant", [x_plant, ca.vertcat(tau, tau_k)] + p, [rate], ["x", "u"] + ["p"] * len(p), ["dx"])
+    return ca.Function("plant", [x_plant, ca.vertcat(tau, tau_k)] + p, [rate], ["x", "u"] + [PARAMS] * len(p), ["dx"])
 
 
 def _extension_steps(n: int) -> tuple[dict, ...]:

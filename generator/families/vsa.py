@@ -30,6 +30,7 @@ from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
 from ..linearize.extension import Extension, extend, rename
 from ..spec.expressions import to_casadi
+from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import compensator, complete, declared
@@ -75,7 +76,7 @@ def _extension(rd: RigidDynamics, n: int, x: ca.SX, u: ca.SX, motor_inertia, mot
         raise AssertionError(f"the direct VSA model must extend by two integrators on tau_k: {ext.report}")
     p = [rd.p] if rd.p.numel() else []
     return rename(ext, ca.vertcat(x0, x[4 * n:]), u), ca.Function("plant", [x0, u0] + p, [rate],
-                                                                  ["x", "u"] + ["p"] * len(p), ["dx"])
+                                                                  ["x", "u"] + [PARAMS] * len(p), ["dx"])
 
 
 def _linearization(spec: ModelSpec, rd: RigidDynamics, system: ControlAffineSystem, motor_inertia, motor_loss,
@@ -235,7 +236,7 @@ def _reduced(spec: ModelSpec) -> BuiltModel:
                         ("decoupling", out.decoupling, lin.decoupling)]
                 + ([("drift", f, ext.system.f), ("input_matrix", g, ext.system.g)] if direct else []), points)
     compensators = compensator.functions([("x", x)], x[:4 * n], ca.vertcat(k, dk), u, ext.plant_input, ext.xi_rate,
-                                         "u", [("p", rd.p)] if rd.p.numel() else []) if direct else []
+                                         "u", [(PARAMS, rd.p)] if rd.p.numel() else []) if direct else []
     layout = tuple((key, dict(out.layout).get(key, blocks)) for key, blocks in _layout(n, stiffness_input, direct))
     return BuiltModel(spec, layout, (dynamics,) + out.functions + tuple(compensators),
                       linearization=tuple(report), chains=tuple((c.name, c.degrees) for c in lin.chains),

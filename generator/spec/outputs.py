@@ -22,8 +22,11 @@ from .scope import MAX_IDENTIFIER, Expr, Scope, check_identifier, vector
 from .yamlnode import Node
 
 AXES = ("x", "y", "z")
+# the runtime-parameter input of every generated function (and the manifest's layout of it); `p` is
+# the antagonistic family's state block p = (θ_α − θ_β)/2
+PARAMS = "params"
 # names the generated functions already use for inputs, or the layout for its vectors
-RESERVED = ("x", "u", "p", "v", "z", "w", "xi", "y", "q_guess", "dt", "tau", "theta", "dtheta")
+RESERVED = ("x", "u", PARAMS, "p", "v", "z", "w", "xi", "y", "q_guess", "dt", "tau", "theta", "dtheta")
 MAX_OUTPUT_NAME = MAX_IDENTIFIER - 8  # room for the jet input names dd<name>_d, <name>4_d
 # names the families' feedforward and their other output chain (vsa k) already give their
 # arguments: a declared output's reference jets must not be one of them (nor another output's)

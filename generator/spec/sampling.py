@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .experiment import STATE_BLOCKS
+from .outputs import PARAMS
 from .schema import ModelSpec
 
 # argument name -> the declared range it is drawn from
@@ -88,7 +89,7 @@ class Sampler:
         return {"u": ("tau",) + stiffness_input, "v": (top,) + (("ddk",) if vsa else ())}[name]
 
     def value(self, name: str, size: int) -> np.ndarray:
-        if name == "p":
+        if name == PARAMS:
             return self.parameters()
         if name == "x":
             return self.state()

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
+from ..spec.outputs import PARAMS
 
 RIGID_JETS = {"q": "q_d", "dq": "dq_d", "ddq": "ddq_d"}  # inverse_dynamics' inputs: the reference jets
 
@@ -39,7 +40,7 @@ def feedforward_along(model: BuiltModel, t: np.ndarray, jets: dict[str, np.ndarr
     """Every output of the feedforward at every sample, (len(t), size), by name."""
     function = model.function("feedforward" if model.has("feedforward") else "inverse_dynamics")
     count, n = len(t), model.spec.n
-    fixed = {"p": np.tile(np.array(model.parameter_defaults, dtype=float), (count, 1)),
+    fixed = {PARAMS: np.tile(np.array(model.parameter_defaults, dtype=float), (count, 1)),
              LOAD_INPUT: np.zeros((count, n))}
     names = [RIGID_JETS.get(name, name) if model.spec.family == "rigid" else name for name in function.name_in()]
     outputs = ["tau_d" if model.spec.family == "rigid" else name for name in function.name_out()]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..families.model import BuiltModel
+from ..spec.outputs import PARAMS
 
 
 def describe(model: BuiltModel) -> str:
@@ -18,7 +19,7 @@ def describe(model: BuiltModel) -> str:
         lines.append(f"  {key} ({size}): {parts}")
     if spec.runtime_parameters:
         parts = ", ".join(f"{s.name}={v:g}" for s, v in spec.runtime_parameters)
-        lines.append(f"  p ({len(spec.runtime_parameters)}): {parts}")
+        lines.append(f"  {PARAMS} ({len(spec.runtime_parameters)}): {parts}")
     lines.append("functions:")
     width = max(len(g.name) for g in model.functions)
     lines.append(f"  {'name'.ljust(width)}  {'operations':>10}  equation")

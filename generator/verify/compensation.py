@@ -22,6 +22,7 @@ from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
 from ..families.sampled import CONTINUOUS
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .consistency import Chains, feedforward_state
@@ -37,7 +38,7 @@ def loaded_chains(model: BuiltModel, sampler: Sampler) -> ca.Function:
     spec = model.spec
     dynamics, psi = model.function("dynamics_load"), model.function("psi")
     x, u = ca.SX.sym("x", dynamics.size1_in(0)), ca.SX.sym("u", dynamics.size1_in(1))
-    runtime, load = ca.SX.sym("p", len(spec.runtime_parameters)), ca.SX.sym("tau_ext", spec.n)
+    runtime, load = ca.SX.sym(PARAMS, len(spec.runtime_parameters)), ca.SX.sym("tau_ext", spec.n)
     p = [runtime] if spec.runtime_parameters else []
     flow = dynamics(x, u, load, *p)
     z = psi(x, *p)

@@ -14,7 +14,7 @@ from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel, tracking_gains
 from ..families.sampled import CONTINUOUS
 from ..families.samples import GUESS_OFFSET
-from ..spec.outputs import jet_names
+from ..spec.outputs import PARAMS, jet_names
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .results import measured, relative_error, worst
@@ -211,7 +211,7 @@ class Chains:
         values = {jet_name: jet[j] for name, jet in jets.items() for j, jet_name in enumerate(jet_names(name, len(jet) - 1))}
         values["q_guess"] = x_d[:self.model.spec.n] + GUESS_OFFSET
         values[LOAD_INPUT] = np.zeros(self.model.spec.n) if load is None else load
-        names = [name for name, _, _ in self.lib.functions[function].inputs if name not in ("x", "p")]
+        names = [name for name, _, _ in self.lib.functions[function].inputs if name not in ("x", PARAMS)]
         if "phi_d" in names:  # a visco-elastic feedforward's deflection state: x_d's θ − q
             blocks = {b.name: b for b in dict(self.model.layout)["x"]}
             theta, q = blocks["theta"], blocks["q"]

@@ -10,6 +10,7 @@ from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
 from ..families.sampled import CONTINUOUS, shifted
 from ..families.samples import arguments
+from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from .ccompile import Library
 from .consistency import IDENTITY_TOLERANCE, caller
@@ -25,8 +26,8 @@ def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
 
     def error() -> float:
         args = dict(zip(names, arguments(model, generated, sampler)))
-        p = args.get("p")
-        inputs = [args[n] for n in names if n != "p"]
+        p = args.get(PARAMS)
+        inputs = [args[n] for n in names if n != PARAMS]
         u = call(CONTINUOUS, *inputs, p=p)[0]
         flow = call("dynamics_load", args["x"], u, args[LOAD_INPUT], p=p) if LOAD_INPUT in args else \
             call("dynamics", args["x"], u, p=p)
@@ -37,7 +38,7 @@ def sampled(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> 
                 jets.setdefault(where[name][0], []).append(args[name])
         moved = shifted(jets, period / 2)
         composed = [predicted if n == "x" else moved[where[n][0]][where[n][1]] if n in where else args[n]
-                    for n in names if n != "p"]
+                    for n in names if n != PARAMS]
         return relative_error(call("controller", *inputs, p=p)[0], call(CONTINUOUS, *composed, p=p)[0])
     return [measured(f"controller = {CONTINUOUS} at x + T/2 dynamics, jets shifted by T/2",
                      worst(error() for _ in range(samples)), IDENTITY_TOLERANCE)]

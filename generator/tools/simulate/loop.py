@@ -15,7 +15,7 @@ from ...families.load import LOAD_INPUT
 from ...families.model import BuiltModel
 from ...families.sampled import CONTINUOUS
 from ...spec.experiment import STIFFNESS_KEY, Experiment
-from ...spec.outputs import component_names, jet_names
+from ...spec.outputs import PARAMS, component_names, jet_names
 from ...verify.ccompile import Library
 from ..feedforward import heun_step
 from .metrics import Result, run_units
@@ -82,7 +82,7 @@ class Controller:
             return self.q_jet[self.q_names.index(name)][i]
         if name in self.s_names:
             return self.s_jet[self.s_names.index(name)][i]
-        if name == "p":
+        if name == PARAMS:
             return self.p
         if name == "q_guess":  # the feedforward's inverse kinematics starts from its previous solution
             return self.q_guess

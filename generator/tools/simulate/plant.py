@@ -16,6 +16,7 @@ from ...families import build_model
 from ...families.load import LOAD_INPUT
 from ...families.model import BuiltModel
 from ...spec.experiment import STIFFNESS_KEY, Experiment
+from ...spec.outputs import PARAMS
 from ...spec.robot import Explicit, Tree
 from ...spec.schema import ModelSpec
 
@@ -145,7 +146,7 @@ def _viscoelastic_initial_state(model: BuiltModel, jet: list[np.ndarray], k_jet:
     values |= {"phi_d": np.zeros(model.spec.n), LOAD_INPUT: np.zeros(model.spec.n)}
     outputs = {}
     for _ in range(2):  # first φ_static, then the feedforward at it
-        args = [values[name] for name in feedforward.name_in() if name != "p"] + pp
+        args = [values[name] for name in feedforward.name_in() if name != PARAMS] + pp
         outputs = dict(zip(feedforward.name_out(), (np.array(v).ravel() for v in feedforward(*args))))
         values["phi_d"] = outputs["phi_static"]
     return np.concatenate([jet[0], jet[1], outputs["theta_d"], outputs["dtheta_d"], *k_jet[:2]])
