@@ -41,7 +41,7 @@ def test_a_violation_is_reported_and_the_retimed_reference_fits(tmp_path, capsys
     path = _model(tmp_path)
     assert main(["retime", str(path), "--check"]) == 1
     out = capsys.readouterr().out
-    assert "violated: tau[0] (joint j1): |tau_d| = 17.89 at t = 0.961 s, limit 17: 0.8948 over (105.3 %" in out, out
+    assert "violated: tau[0] (joint j1): |tau_d| = 17.89 N m at t = 0.961 s, limit 17 N m: 0.8948 N m over (105.3 %" in out, out
     assert "tau[1]" not in out  # joint 2 stays within its 5 N m
     assert main(["retime", str(path), "-o", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
@@ -150,3 +150,20 @@ def test_a_rigid_arm_is_retimed_from_a_csv_of_jets(tmp_path, capsys):
     assert c > 1 and np.allclose(retimed["t"], c * t, rtol=1e-12)
     np.testing.assert_allclose(retimed["ddq_d2"], jets["ddq_d"][:, 1] / c ** 2, rtol=1e-12, atol=1e-12)
     assert main(["retime", str(path), "--check", "--jets", str(tmp_path / "out" / "rigid_retimed.csv")]) == 0
+
+
+def test_limits_are_in_newtons_on_a_prismatic_joint(tmp_path, capsys):
+    """planar2_elastic with a sliding second joint: its force limit and excess are in N, the revolute
+    joint's in N m, in `retime`'s report and `info`'s limit line; `info`'s mode table gives q in rad and m."""
+    source = (ROOT / "models" / "planar2_elastic.yaml").read_text().replace(
+        "joint: {name: j2, type: revolute, axis: [0, 0, 1]", "joint: {name: j2, type: prismatic, axis: [1, 0, 0]")
+    path = tmp_path / "planar2_elastic.yaml"
+    path.write_text(source)
+    limited = _model(tmp_path, path, "limits: {tau: [30, 0.5]}\n", "planar_rp")
+    assert main(["retime", str(limited), "--check"]) == 1
+    out = capsys.readouterr().out
+    assert "against the limits |tau| <= [30, 0.5] (N m; N for joint 2)" in out, out
+    assert "violated: tau[1] (joint j2): |tau_d| = " in out and " N at t = " in out and "limit 0.5 N: " in out, out
+    assert main(["info", str(limited)]) == 0
+    out = capsys.readouterr().out
+    assert "limit: |tau| <= [30, 0.5] (N m; N for joint 2)" in out and "at q = [0, 0] (rad; m for joint 2): " in out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..families.model import BuiltModel
 from ..spec.outputs import PARAMS
+from .retime import limit_text
 
 
 def describe(model: BuiltModel) -> str:
@@ -33,7 +34,7 @@ def describe(model: BuiltModel) -> str:
         lines.append("linearization:")
         lines.extend(f"  {line}" for line in model.linearization)
     if model.modes is not None:
-        lines += _modes(model.modes)
+        lines += _modes(model.modes, spec.unit("rad", "m"))
     if model.disturbance is not None:
         lines += _disturbance(model.disturbance)
     if model.spec.compensate_load:
@@ -41,7 +42,7 @@ def describe(model: BuiltModel) -> str:
         lines.append(f"load compensation (control.compensate_load): {laws} take tau_ext_hat, derived for "
                      "M ddq + N = F + tau_ext_hat")
     for limit in spec.limits:
-        lines.append(f"limit: |{limit.name}| <= [{', '.join(f'{b:g}' for b in limit.bound)}] (joints "
+        lines.append(f"limit: {limit_text(spec, limit)} (joints "
                      f"{', '.join(spec.joint_names[j] for j in limit.joints)}; vsagen retime checks the feedforward's "
                      f"{limit.feedforward_output} along a reference)")
     for note in model.notes:
@@ -64,10 +65,12 @@ def _disturbance(disturbance: dict) -> list[str]:
     return lines
 
 
-def _modes(modes: dict) -> list[str]:
+def _modes(modes: dict, q_unit: str) -> list[str]:
+    """The elastic modes table; `q_unit` the configurations' unit (rad, m, or both with joints named)."""
     lines = ["elastic modes (Hz; rigid joints locked, vsa joints at the top of their k range):"]
+    unit = f"({q_unit})" if ";" in q_unit else q_unit
     for q, free, locked in zip(modes["configurations"], modes["frequencies_hz"], modes["locked_motor_hz"]):
-        lines.append(f"  at q = [{', '.join(f'{v:.3g}' for v in q)}]: {', '.join(f'{f:.1f}' for f in free)}"
+        lines.append(f"  at q = [{', '.join(f'{v:.3g}' for v in q)}] {unit}: {', '.join(f'{f:.1f}' for f in free)}"
                      f" (motors locked: {', '.join(f'{f:.1f}' for f in locked)})")
     lines.append(f"  fastest closed-loop pole {modes['fastest_pole_rad_s']:.1f} rad/s; recommended control rate "
                  f">= {modes['recommended_rate_hz']:g} Hz ({modes['rule']})")

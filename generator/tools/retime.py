@@ -29,6 +29,7 @@ from ..errors import UserError
 from ..families.model import BuiltModel
 from ..spec.experiment import STIFFNESS_KEY, Experiment
 from ..spec.limits import Limit
+from ..spec.schema import ModelSpec
 from .feedforward import feedforward_along, reference_jets
 
 MAX_SCALE = 64.0
@@ -57,12 +58,28 @@ class Violation:
     value: float
     bound: float
     duration: float  # total time above the bound
+    unit: str  # of value and bound: N m, or N for a prismatic joint
 
     def describe(self) -> str:
         value = abs(self.value)
-        return (f"{self.limit}[{self.index}] (joint {self.joint}): |{self.limit}_d| = {value:.4g} at t = "
-                f"{self.time:.4g} s, limit {self.bound:.4g}: {value - self.bound:.4g} over "
+        return (f"{self.limit}[{self.index}] (joint {self.joint}): |{self.limit}_d| = {value:.4g} {self.unit} at t = "
+                f"{self.time:.4g} s, limit {self.bound:.4g} {self.unit}: {value - self.bound:.4g} {self.unit} over "
                 f"({100 * value / self.bound:.1f} % of the limit), above it for {self.duration:.4g} s")
+
+
+def limit_unit(spec: ModelSpec, limit: Limit, joints: tuple[int, ...] | None = None) -> str:
+    """The unit of a limited input over `joints` (default all of its joints): a motor torque in N m, a
+    force in N where the joint is prismatic (τ, τ_r, and the antagonistic τ_k = τ_α + τ_β, whose motors
+    move with the joint); the second-order vsa's τ_k drives the stiffness motor, in N m whatever the joint."""
+    if limit.name == "tau_k" and spec.family == "vsa":
+        return "N m"
+    return spec.unit("N m", "N", limit.joints if joints is None else joints)
+
+
+def limit_text(spec: ModelSpec, limit: Limit) -> str:
+    """|tau| <= [20, 10] N m (the unit in parentheses where revolute and prismatic joints mix)."""
+    unit = limit_unit(spec, limit)
+    return f"|{limit.name}| <= [{', '.join(f'{b:g}' for b in limit.bound)}] {f'({unit})' if ';' in unit else unit}"
 
 
 def jet_orders(model: BuiltModel) -> dict[str, int]:
@@ -136,7 +153,8 @@ def violations(model: BuiltModel, limits: tuple[Limit, ...], reference: Sampled,
             if np.any(above):
                 k = int(np.argmax(np.abs(values[:, i])))
                 found.append(Violation(limit.name, i, model.spec.joint_names[joint], float(reference.t[k]),
-                                       float(values[k, i]), bound, float(np.sum(dt[above]))))
+                                       float(values[k, i]), bound, float(np.sum(dt[above])),
+                                       limit_unit(model.spec, limit, (joint,))))
     return found
 
 
@@ -205,7 +223,7 @@ def guess(model: BuiltModel, experiment: Experiment | None):
 
 
 def describe_limits(model: BuiltModel) -> str:
-    return "; ".join(f"|{limit.name}| <= [{', '.join(f'{b:g}' for b in limit.bound)}]" for limit in model.spec.limits)
+    return "; ".join(limit_text(model.spec, limit) for limit in model.spec.limits)
 
 
 def retime_command(model: BuiltModel, jets: Path | None, output: Path, margin: float, check_only: bool) -> int:
