@@ -12,6 +12,7 @@ from vsagen.emit.codegen import render
 from vsagen.emit.writer import write_output
 from vsagen.verify.check import run_checks
 from vsagen.verify.consistency import richardson
+from vsagen.verify.observer import period
 
 
 @pytest.mark.parametrize("path", MODELS, ids=[p.stem for p in MODELS])
@@ -36,7 +37,8 @@ def test_every_check_passes_on_shipped_models(path):
     assert {"strict compile (double)", "strict compile (float)"} | family_checks <= names
     if model.has("observer_step"):
         assert {"dynamics_load = dynamics + M^-1 tau_ext in the ddq rows",
-                "observer: tau_ext_hat = tau_ext (1 - exp(-L t)), constant load, dt = 0.001 s (vs load)"} <= names
+                f"observer: tau_ext_hat = tau_ext (1 - exp(-L t)), constant load, dt = {period(model):.3g} s (vs load)"
+                } <= names
     if model.spec.compensate_load and model.has("psi"):
         law = "controller_continuous" if model.has("controller_continuous") else "controller"
         assert {f"{law} under tau_ext_hat: tops of dynamics_load = v (vs max|alpha|)"} <= names

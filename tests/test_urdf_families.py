@@ -18,14 +18,18 @@ FAMILIES = {  # tag -> import-urdf options
     "vsa2": ["--family", "vsa", "--stiffness-model", "second_order"],
     "antagonistic": ["--family", "antagonistic"],
     "antagonistic_quadratic": ["--family", "antagonistic", "--transmission", "quadratic"],
+    "mixed_rigid_vsa": ["--family", "mixed", "--vsa", "{1}"],  # {0}, {1}: the robot's joints (JOINTS)
+    "mixed_elastic_vsa": ["--family", "mixed", "--elastic", "{0}", "--vsa", "{1}"],
 }
+JOINTS = {"double_pendulum": ("joint1", "joint2"), "asr_twodof": ("J1", "J2")}
 
 
 @pytest.mark.parametrize("robot", sorted(ROBOTS))
 @pytest.mark.parametrize("tag", sorted(FAMILIES))
 def test_import_build_check(robot, tag, tmp_path, capsys):
     model = tmp_path / f"{tag}.yaml"
-    assert main(["import-urdf", str(robots_dir() / ROBOTS[robot]), *FAMILIES[tag], "--name", f"m_{tag}",
+    options = [option.format(*JOINTS[robot]) for option in FAMILIES[tag]]
+    assert main(["import-urdf", str(robots_dir() / ROBOTS[robot]), *options, "--name", f"m_{tag}",
                  "-o", str(model)]) == 0
     text = model.read_text()
     assert "PLACEHOLDER" in text
@@ -33,6 +37,8 @@ def test_import_build_check(robot, tag, tmp_path, capsys):
     sources = document["imported"]["range_sources"]
     if tag != "rigid":
         assert "deflection" in document["ranges"] and "placeholder stiffness" in sources["deflection"][0]
+    if "vsa" in tag:  # the stiffness ranges are placeholders too, never the schema's silent default
+        assert document["ranges"]["k"] == [50.0, 500.0] and sources["k"][0].startswith("placeholder")
     if robot == "asr_twodof":  # its <limit effort="30" velocity="1.0" lower="-3.14" upper="3.14">
         assert document["ranges"]["tau"][0] == [-30.0, 30.0] and sources["tau"][0] == "URDF limit"
         if tag == "elastic":

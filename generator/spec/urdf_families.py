@@ -67,10 +67,13 @@ def _vsa(n: int, efforts: list[float], stiffness_model: str) -> tuple[list, dict
     sections += [(tuple(comments), {"vsa": section}),
                  (POLES_COMMENT + ("PLACEHOLDER poles of the stiffness error: e'' + P1 e' + P0 e = 0.",),
                   {"control": control})]
-    k_lo, k_hi = VSA_STIFFNESS
-    return sections, {"deflection": deflection(efforts, k_lo),
-                      "k": ([k_lo, k_hi], "placeholder: the stiffness the actuators reach (N m/rad)"),
-                      "dk": ([-100.0, 100.0], "placeholder"), "ddk": ([-1000.0, 1000.0], "placeholder")}
+    return sections, {"deflection": deflection(efforts, VSA_STIFFNESS[0])} | stiffness_ranges()
+
+
+def stiffness_ranges() -> dict:
+    """The vsa joints' placeholder ranges of k, k̇, k̈ (one pair for every vsa joint), with their source."""
+    return {"k": (list(VSA_STIFFNESS), "placeholder: the stiffness the actuators reach (N m/rad)"),
+            "dk": ([-100.0, 100.0], "placeholder"), "ddk": ([-1000.0, 1000.0], "placeholder")}
 
 
 def _antagonistic(n: int, efforts: list[float], transmission: str) -> tuple[list, dict]:

@@ -22,7 +22,7 @@ from .freetext import sanitized
 from .schema import RANGE_DEFAULTS
 from .scope import MAX_IDENTIFIER, is_identifier_name
 from .urdf import MOVING, Body, UrdfJoint, UrdfRobot, clean, read_urdf
-from .urdf_families import ELASTIC_STIFFNESS, VSA_STIFFNESS, deflection, family_sections
+from .urdf_families import ELASTIC_STIFFNESS, VSA_STIFFNESS, deflection, family_sections, stiffness_ranges
 
 RANGE_KEYS = ("q", "dq", "ddq", "tau")
 
@@ -130,8 +130,9 @@ def _sections(family: str, bodies, names, ranges, options: dict) -> tuple[list, 
     kinds = _kinds(bodies, names, options.get("elastic", ()), options.get("vsa", ()))
     per_joint = [deflection([e], VSA_STIFFNESS[0] if kind == "vsa" else ELASTIC_STIFFNESS)[0][0]
                  for e, kind in zip(efforts, kinds)]
-    return _mixed_sections(kinds), {"deflection": (per_joint, "tau_max / K (the placeholder stiffness: 5000 N m/rad "
-                                                              "elastic, 50 vsa), at most 0.5 rad")}
+    implied = {"deflection": (per_joint, "tau_max / K (the placeholder stiffness: 5000 N m/rad elastic, 50 vsa), "
+                                         "at most 0.5 rad")}
+    return _mixed_sections(kinds), implied | (stiffness_ranges() if "vsa" in kinds else {})
 
 
 def _render(robot: UrdfRobot, source: Path, name: str, family: str, options: dict) -> str:

@@ -5,7 +5,10 @@
   M(q) q̇ at q̇ = Δ_q̈, is τ_ext.
 - The discrete observer against the continuous filter: from a state at rest with the input held
   and a constant load, `dynamics_load` integrated by RK4 (RK4_SUBSTEPS per sample) and the
-  observer fed every sample, τ̂_ext(t_k) = τ_ext (1 − e^{−L t_k}) at the sample times.
+  observer fed every sample, τ̂_ext(t_k) = τ_ext (1 − e^{−L t_k}) at the sample times. The sample
+  period is PERIOD, or 1/rate for the rate the modal analysis recommends where that is faster (ω_max T ≤
+  0.3: a small stiff arm's elastic modes are not resolved at 1 kHz, and no discrete observer is then
+  meant to run that slowly).
 """
 
 from __future__ import annotations
@@ -33,9 +36,15 @@ def at_rest(model: BuiltModel, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def period(model: BuiltModel) -> float:
+    """The check's sample period: PERIOD, shortened to the recommended control rate's (families.modes)."""
+    return PERIOD if model.modes is None else min(PERIOD, 1.0 / model.modes["recommended_rate_hz"])
+
+
 def observer(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     n = model.spec.n
     call = caller(lib, model)
+    dt = period(model)
     held = lib.functions["observer_step"].inputs[1][0] == "u"
 
     def load_enters_the_links() -> float:
@@ -51,7 +60,7 @@ def observer(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) ->
         x, u, p = at_rest(model, sampler.state()), sampler.value("u", 0), sampler.parameters()
         tau = sampler.value("tau_ext", 0)
         gains, state = np.full(n, GAIN), call("observer_init", x, p=p)[0]
-        h = PERIOD / RK4_SUBSTEPS
+        h = dt / RK4_SUBSTEPS
         rate = lambda y: call("dynamics_load", y, u, tau, p=p)[0]  # noqa: E731
         error = 0.0
         for k in range(1, SAMPLES_PER_RUN + 1):
@@ -60,11 +69,11 @@ def observer(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) ->
                 b = rate(x + h / 2 * a)
                 c = rate(x + h / 2 * b)
                 x = x + h / 6 * (a + 2 * b + 2 * c + rate(x + h * c))
-            state, estimate = call("observer_step", x, *([u] if held else []), state, gains, [PERIOD], p=p)
-            error = max(error, float(np.max(np.abs(estimate - tau * (1 - np.exp(-GAIN * k * PERIOD))))))
+            state, estimate = call("observer_step", x, *([u] if held else []), state, gains, [dt], p=p)
+            error = max(error, float(np.max(np.abs(estimate - tau * (1 - np.exp(-GAIN * k * dt))))))
         return error / max(float(np.max(np.abs(tau))), 1e-300)
 
     return [measured("dynamics_load = dynamics + M^-1 tau_ext in the ddq rows", worst(
                 load_enters_the_links() for _ in range(samples)), IDENTITY_TOLERANCE),
-            measured(f"observer: tau_ext_hat = tau_ext (1 - exp(-L t)), constant load, dt = {PERIOD:g} s (vs load)",
+            measured(f"observer: tau_ext_hat = tau_ext (1 - exp(-L t)), constant load, dt = {dt:.3g} s (vs load)",
                      worst(response() for _ in range(max(2, samples // 10))), RESPONSE_TOLERANCE)]
