@@ -62,6 +62,7 @@ class ModelSpec:
     control_rate: float | None = None  # Hz (control.rate, else experiment.rate): `controller` is the sampled law for it
     compensate_load: bool = False  # control.compensate_load: controller and feedforward take tau_ext_hat
     limits: tuple[actuator_limits.Limit, ...] = ()  # actuator limits on the feedforward's inputs (`vsagen retime`)
+    urdf_sha256: str | None = None  # imported.sha256: the URDF import-urdf read (simulate --urdf compares)
 
     @property
     def n(self) -> int:
@@ -172,11 +173,11 @@ def _ranges(node: Node | None, family: str, n: int) -> tuple[tuple[str, tuple[tu
     return tuple(out)
 
 
-def _imported(node: Node | None) -> None:
+def _imported(node: Node | None) -> str | None:
     """`imported`: where import-urdf took the model from. Data for people (URDF names as they were);
-    validated for shape, never emitted."""
+    validated for shape, never emitted. Returns the URDF's recorded sha256 (None without one)."""
     if node is None:
-        return
+        return None
     fields = node.mapping(IMPORTED_KEYS)
     for key in ("from", "sha256", "vsagen", "robot"):
         if key in fields:
@@ -190,6 +191,7 @@ def _imported(node: Node | None) -> None:
     for _, sources in fields["range_sources"].entries() if "range_sources" in fields else []:
         for item in sources.sequence():
             item.string()
+    return fields["sha256"].string() if "sha256" in fields else None
 
 
 def _damped(*sections) -> bool:
@@ -204,7 +206,7 @@ def load_spec(path: Path) -> ModelSpec:
     root = load_bytes(data, str(path))
     fields = root.mapping(TOP_KEYS, ("name", "family"))
     name = check_identifier(fields["name"], "model name")
-    _imported(fields.get("imported"))
+    urdf_sha256 = _imported(fields.get("imported"))
     family = fields["family"].string()
     if family not in FAMILIES:
         raise fields["family"].error(f"unknown family '{family}'; supported: {', '.join(FAMILIES)}")
@@ -275,4 +277,5 @@ def load_spec(path: Path) -> ModelSpec:
                                      variable_stiffness.stiffness_model if variable_stiffness else None, complete),
         experiment=experiment,
         transmissions=kinds if family == "mixed" else (),
+        urdf_sha256=urdf_sha256,
     )

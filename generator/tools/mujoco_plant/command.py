@@ -11,19 +11,10 @@ import numpy as np
 
 from ...errors import UserError
 from ...families.model import BuiltModel
-from ...spec.yamlnode import load_file
 from .animation import write_animation
 from .plant import MIN_SUBSTEPS, MujocoPlantBuilder
 
 MAX_SUBSTEPS = 1000
-
-
-def imported_sha256(model_path: str) -> str | None:
-    """The URDF's sha256 in the model file's `imported` section (import-urdf records it; the schema has
-    validated its shape), or None."""
-    top = dict(load_file(Path(model_path)).entries())
-    imported = dict(top["imported"].entries()) if "imported" in top else {}
-    return imported["sha256"].string() if "sha256" in imported else None
 
 
 def builder(args, model: BuiltModel, mass_scale: float) -> MujocoPlantBuilder:
@@ -33,7 +24,7 @@ def builder(args, model: BuiltModel, mass_scale: float) -> MujocoPlantBuilder:
         urdf = Path(args.urdf)
         if not urdf.is_file():
             raise UserError(f"option --urdf: no file {urdf}")
-        recorded = imported_sha256(model.spec.path or args.model)
+        recorded = model.spec.urdf_sha256
         actual = hashlib.sha256(urdf.read_bytes()).hexdigest()
         if recorded and not actual.startswith(recorded) and not recorded.startswith(actual):
             print(f"note: {urdf.name} (sha256 {actual[:16]}) is not the file {model.spec.name} was imported from "

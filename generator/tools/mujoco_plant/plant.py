@@ -78,6 +78,9 @@ class MujocoPlant:
     data: mujoco.MjData
     evaluations: int = 0
 
+    def __post_init__(self) -> None:
+        self.dof = np.array(self.scene.dof, dtype=int)  # the model's joints' entries of qpos, qvel, qacc
+
     @property
     def step(self) -> float:
         return self.dt / self.substeps
@@ -88,11 +91,10 @@ class MujocoPlant:
                 f"transmission, RK4 at h = {self.step:.3g} s ({self.substeps} per sample)")
 
     def link_acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        dof = list(self.scene.dof)
-        self.data.qpos[dof], self.data.qvel[dof], self.data.qfrc_applied[dof] = q, dq, tau
+        self.data.qpos[self.dof], self.data.qvel[self.dof], self.data.qfrc_applied[self.dof] = q, dq, tau
         mujoco.mj_forward(self.scene.model, self.data)
         self.evaluations += 1
-        return np.array(self.data.qacc[dof])
+        return self.data.qacc[self.dof]  # (fancy indexing: a copy)
 
     def rate(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, tau_ext: np.ndarray) -> np.ndarray:
         n = self.n

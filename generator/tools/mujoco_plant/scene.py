@@ -53,6 +53,12 @@ def quaternion(rotation: np.ndarray) -> np.ndarray:
     return out
 
 
+def _origin(joint, values: dict) -> dict:
+    """A joint's origin as a MuJoCo body pose in its parent: pos = xyz, quat of R(rpy)."""
+    return {"pos": [numeric(e, values) for e in joint.xyz],
+            "quat": quaternion(numeric_rotation([numeric(e, values) for e in joint.rpy]))}
+
+
 def _tree_spec(spec: ModelSpec, values: dict) -> mujoco.MjSpec:
     """The links of the YAML tree as MuJoCo bodies: body frame = parent · origin(xyz, rpy), a hinge or
     slide joint at the body origin about `axis` (URDF's convention), inertia about the com in the body
@@ -63,8 +69,7 @@ def _tree_spec(spec: ModelSpec, values: dict) -> mujoco.MjSpec:
     for link in spec.robot.links:
         parent = ms.worldbody if link.parent < 0 else bodies[link.parent]
         joint = link.joint
-        body = parent.add_body(name=link.name, pos=[numeric(e, values) for e in joint.xyz],
-                               quat=quaternion(numeric_rotation([numeric(e, values) for e in joint.rpy])))
+        body = parent.add_body(name=link.name, **_origin(joint, values))
         body.explicitinertial = True
         body.mass = numeric(link.mass, values)
         body.ipos = [numeric(e, values) for e in link.com]
@@ -107,10 +112,10 @@ def _urdf_spec(path: Path, joints: tuple[str, ...], mass_scale: float) -> tuple[
         body.inertia = [mass_scale * v for v in body.inertia]
         if not np.any(np.isnan(body.fullinertia)):
             body.fullinertia = [mass_scale * v for v in body.fullinertia]
-    return ms, locked
     for joint in ms.joints:  # MuJoCo's URDF reader sets the limits; the model asks for none
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
         joint.armature = 0.0
+    return ms, locked
 
 
 def _add_rotors(ms: mujoco.MjSpec, spec: ModelSpec, values: dict) -> None:
@@ -131,8 +136,7 @@ def _add_rotors(ms: mujoco.MjSpec, spec: ModelSpec, values: dict) -> None:
         along = np.outer(axis, axis)
         inertia = transverse * (np.eye(3) - along) + max(1e-12 * transverse, 1e-14) * along
         for k in range(MOTORS_PER_JOINT[spec.family]):
-            body = parent.add_body(name=f"rotor{k + 1}_{link.name}", pos=[numeric(e, values) for e in link.joint.xyz],
-                                   quat=quaternion(numeric_rotation([numeric(e, values) for e in link.joint.rpy])))
+            body = parent.add_body(name=f"rotor{k + 1}_{link.name}", **_origin(link.joint, values))
             body.explicitinertial = True
             body.ipos, body.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # (MjSpec's default ipos is not zero)
             body.mass = max(mass, 1e-12)  # MuJoCo wants a positive mass; 1e-12 kg is below every tolerance

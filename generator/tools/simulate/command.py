@@ -53,18 +53,21 @@ def _mujoco(args, model, experiment):
             if value is not None:
                 raise UserError(f"option {option} needs --plant mujoco")
         return None
+    return _mujoco_command().builder(args, model, experiment.mass_scale)
+
+
+def _mujoco_command():
+    """`tools.mujoco_plant.command`, imported on first use (MuJoCo is an optional dependency)."""
     try:
-        from ..mujoco_plant import command as mujoco_command
+        from ..mujoco_plant import command
     except ImportError as exc:
         raise UserError(f"--plant mujoco needs the mujoco package ({exc})",
                         hint="pip install 'vsagen[mujoco]' (make setup installs it)") from None
-    return mujoco_command.builder(args, model, experiment.mass_scale)
+    return command
 
 
 def mujoco_report(builder) -> dict:
-    from ..mujoco_plant import command as mujoco_command
-
-    return mujoco_command.report(builder)
+    return _mujoco_command().report(builder)
 
 
 def _setup(args):
@@ -152,9 +155,7 @@ def simulate_command(args) -> int:
         files = write_plots(result, output) + files
     text = summary(result)
     if mujoco is not None:
-        from ..mujoco_plant import command as mujoco_command
-
-        written, lines = mujoco_command.outputs(mujoco, result, output, None if args.no_plots else args.renderer)
+        written, lines = _mujoco_command().outputs(mujoco, result, output, None if args.no_plots else args.renderer)
         head, _, rest = text.partition("\n")  # the report right under the line naming the plant
         files, text = written + files, "\n".join([head] + ["  " + line.lstrip() for line in lines] + [rest])
     if other is not None:
