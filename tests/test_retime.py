@@ -41,7 +41,8 @@ def test_a_violation_is_reported_and_the_retimed_reference_fits(tmp_path, capsys
     path = _model(tmp_path)
     assert main(["retime", str(path), "--check"]) == 1
     out = capsys.readouterr().out
-    assert "violated: tau[0] (joint j1): |tau_d| = 17.89 N m at t = 0.961 s, limit 17 N m: 0.8948 N m over (105.3 %" in out, out
+    assert ("violated: tau[0] (joint j1): |tau_d| = 17.89 N m at t = 0.961 s, limit 17 N m: 0.8948 N m over "
+            "(105.3 %") in out, out
     assert "tau[1]" not in out  # joint 2 stays within its 5 N m
     assert main(["retime", str(path), "-o", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out

@@ -171,8 +171,9 @@ def _plant(spec: ModelSpec, rd: RigidDynamics, js: _Joints) -> ca.Function:
     spring = kappa * (theta - js.p_n.T @ q)
     ddq = link_acceleration(rd, q, dq, js.p_r @ (js.p_r.T @ tau) + js.p_n @ spring)[2]
     rate = ca.vertcat(dq, ddq, dtheta, (js.p_n.T @ tau - spring - js.damping * dtheta) / js.inertia)
-    return ca.Function("plant", [ca.vertcat(q, dq, theta, dtheta), ca.vertcat(tau, tau_k)]
-                       + ([rd.p] if rd.p.numel() else []), [rate], ["x", "u"] + ([PARAMS] if rd.p.numel() else []), ["dx"])
+    p = [rd.p] if rd.p.numel() else []
+    return ca.Function("plant", [ca.vertcat(q, dq, theta, dtheta), ca.vertcat(tau, tau_k)] + p, [rate],
+                       ["x", "u"] + [PARAMS] * len(p), ["dx"])
 
 
 def _functions(spec: ModelSpec, rd: RigidDynamics, js: _Joints, x, u, dynamics, psi, alpha, decoupling,
