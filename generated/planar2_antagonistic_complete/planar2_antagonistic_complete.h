@@ -357,6 +357,29 @@ const char* planar2_antagonistic_complete_energy_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_complete_energy_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_complete_energy_sparsity_out(casadi_int i);
 
+/* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
+ * inputs: q[2], dq[2], ddq[2], params[1]
+ * outputs: Y[2], tau0[2]
+ * operations: 72
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_ARG 4
+#define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_W 16
+#define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_WORK 20
+#define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_STACK_BOUND 592
+int planar2_antagonistic_complete_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_complete_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_WORK]);
+int planar2_antagonistic_complete_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_complete_regressor_n_in(void);
+casadi_int planar2_antagonistic_complete_regressor_n_out(void);
+const char* planar2_antagonistic_complete_regressor_name_in(casadi_int i);
+const char* planar2_antagonistic_complete_regressor_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_complete_regressor_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_complete_regressor_sparsity_out(casadi_int i);
+
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]

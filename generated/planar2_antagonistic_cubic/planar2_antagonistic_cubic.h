@@ -311,6 +311,52 @@ const char* planar2_antagonistic_cubic_feedforward_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_cubic_feedforward_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_cubic_feedforward_sparsity_out(casadi_int i);
 
+/* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
+ * inputs: q[2], dq[2], ddq[2], params[1]
+ * outputs: Y[2], tau0[2]
+ * operations: 72
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_ARG 4
+#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_W 16
+#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK 20
+#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND 592
+int planar2_antagonistic_cubic_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_cubic_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK]);
+int planar2_antagonistic_cubic_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_cubic_regressor_n_in(void);
+casadi_int planar2_antagonistic_cubic_regressor_n_out(void);
+const char* planar2_antagonistic_cubic_regressor_name_in(casadi_int i);
+const char* planar2_antagonistic_cubic_regressor_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_cubic_regressor_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_cubic_regressor_sparsity_out(casadi_int i);
+
+/* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
+ * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
+ * outputs: Y[2], tau_d0[2]
+ * operations: 416
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_W = 46 reals (368 bytes, ABI), PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 50 reals (400 bytes, flat)
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1192 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_ARG 9
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_W 46
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK 50
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 1192
+int planar2_antagonistic_cubic_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_cubic_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK]);
+int planar2_antagonistic_cubic_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_cubic_feedforward_regressor_n_in(void);
+casadi_int planar2_antagonistic_cubic_feedforward_regressor_n_out(void);
+const char* planar2_antagonistic_cubic_feedforward_regressor_name_in(casadi_int i);
+const char* planar2_antagonistic_cubic_feedforward_regressor_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_cubic_feedforward_regressor_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_cubic_feedforward_regressor_sparsity_out(casadi_int i);
+
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
 static int planar2_antagonistic_exponential_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_antagonistic_exponential_all_finite(const casadi_real* v, int
 }
 #endif
 
-#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_antagonistic_exponential_zeros[12] = {0};
 #endif
@@ -5649,6 +5649,155 @@ const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_out(casa
   }
 }
 #endif /* planar2_antagonistic_exponential_feedforward */
+
+/* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR)
+static const casadi_int planar2_antagonistic_exponential_regressor_sp_in0[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_exponential_regressor_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_exponential_regressor_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_exponential_regressor_sp_in3[3] = {1, 1, 1};
+static const casadi_int planar2_antagonistic_exponential_regressor_sp_out0[3] = {2, 1, 1};
+static const casadi_int planar2_antagonistic_exponential_regressor_sp_out1[3] = {2, 1, 1};
+
+int planar2_antagonistic_exponential_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = x2[0] + x2[1];
+  w[1] = 0.04000000000000001 * w[0];
+  w[2] = cos(x0[1]);
+  w[3] = cos(x0[0]);
+  w[4] = 9.81 * w[3];
+  w[5] = w[2] * w[4];
+  w[6] = (-0.5) * w[2];
+  w[7] = w[6] * x2[0];
+  w[8] = sin(x0[1]);
+  w[9] = sin(x0[0]);
+  w[9] = 9.81 * w[9];
+  w[10] = w[8] * w[9];
+  w[7] = w[7] + w[10];
+  w[5] = w[5] - w[7];
+  w[7] = (-0.5) * w[8];
+  w[10] = w[7] * x1[0];
+  w[11] = w[10] * x1[1];
+  w[5] = w[5] + w[11];
+  w[11] = 0.2 * w[5];
+  w[1] = w[1] + w[11];
+  w[11] = w[6] * x1[0];
+  w[12] = w[11] * w[10];
+  w[13] = x1[0] + x1[1];
+  w[14] = 0.2 * w[13];
+  w[14] = w[14] - w[11];
+  w[15] = w[10] * w[14];
+  w[12] = w[12] + w[15];
+  w[1] = w[1] - w[12];
+  w[2] = w[2] * w[9];
+  w[9] = w[7] * x2[0];
+  w[2] = w[2] - w[9];
+  w[4] = w[8] * w[4];
+  w[2] = w[2] + w[4];
+  w[4] = w[11] * x1[1];
+  w[2] = w[2] - w[4];
+  w[4] = w[13] * w[14];
+  w[2] = w[2] - w[4];
+  w[2] = w[7] * w[2];
+  w[2] = w[1] - w[2];
+  w[4] = 0.2 * w[0];
+  w[4] = w[4] + w[5];
+  w[5] = w[13] * w[10];
+  w[4] = w[4] - w[5];
+  w[4] = w[6] * w[4];
+  w[2] = w[2] - w[4];
+  if (r0) r0[0] = w[2];
+  if (r0) r0[1] = w[1];
+  w[1] = 0.16666666666666666 * x2[0];
+  w[2] = 4.905 * w[3];
+  w[1] = w[1] + w[2];
+  w[0] = 0.02 * w[0];
+  w[1] = w[1] + w[0];
+  w[2] = 0.1 * x1[0];
+  w[1] = w[1] + w[2];
+  if (r1) r1[0] = w[1];
+  w[1] = 0.1 * x1[1];
+  w[0] = w[0] + w[1];
+  if (r1) r1[1] = w[0];
+  return 0;
+}
+
+int planar2_antagonistic_exponential_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK]) {
+  const casadi_real* arg[4];
+  casadi_real* res[2];
+  int i;
+  if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_exponential_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(dq, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(ddq, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  arg[1] = dq;
+  arg[2] = ddq;
+  arg[3] = params;
+  res[0] = work + 16;
+  res[1] = work + 18;
+  planar2_antagonistic_exponential_regressor(arg, res, 0, work, 0);
+  if (!planar2_antagonistic_exponential_all_finite(work + 16, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
+  if (!planar2_antagonistic_exponential_all_finite(work + 18, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) Y[i] = work[16 + i];
+  for (i = 0; i < 2; ++i) tau0[i] = work[18 + i];
+  return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
+}
+
+int planar2_antagonistic_exponential_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 16;
+  return 0;
+}
+
+casadi_int planar2_antagonistic_exponential_regressor_n_in(void) { return 4; }
+
+casadi_int planar2_antagonistic_exponential_regressor_n_out(void) { return 2; }
+
+const char* planar2_antagonistic_exponential_regressor_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "dq";
+    case 2: return "ddq";
+    case 3: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_exponential_regressor_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Y";
+    case 1: return "tau0";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_exponential_regressor_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_regressor_sp_in0;
+    case 1: return planar2_antagonistic_exponential_regressor_sp_in1;
+    case 2: return planar2_antagonistic_exponential_regressor_sp_in2;
+    case 3: return planar2_antagonistic_exponential_regressor_sp_in3;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_antagonistic_exponential_regressor_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_regressor_sp_out0;
+    case 1: return planar2_antagonistic_exponential_regressor_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_exponential_regressor */
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS)

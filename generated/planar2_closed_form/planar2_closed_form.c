@@ -967,7 +967,7 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i)
 }
 #endif /* planar2_closed_form_computed_torque */
 
-/* ---- regressor: tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p */
+/* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_REGRESSOR)
 static const casadi_int planar2_closed_form_regressor_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_closed_form_regressor_sp_in1[3] = {2, 1, 1};

@@ -253,7 +253,7 @@ const char* planar2_closed_form_computed_torque_name_out(casadi_int i);
 const casadi_int* planar2_closed_form_computed_torque_sparsity_in(casadi_int i);
 const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i);
 
-/* regressor: tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p
+/* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 60

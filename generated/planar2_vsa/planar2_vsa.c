@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_REGRESSOR) || defined(PLANAR2_VSA_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_WITH_DYNAMICS_LOAD)
 static int planar2_vsa_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_vsa_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_REGRESSOR) || defined(PLANAR2_VSA_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_vsa_zeros[12] = {0};
 #endif
@@ -3795,6 +3795,593 @@ const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i) {
   }
 }
 #endif /* planar2_vsa_compensator_step */
+
+/* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_REGRESSOR)
+static const casadi_int planar2_vsa_regressor_sp_in0[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_regressor_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_regressor_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_regressor_sp_in3[3] = {1, 1, 1};
+static const casadi_int planar2_vsa_regressor_sp_out0[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_regressor_sp_out1[3] = {2, 1, 1};
+
+int planar2_vsa_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = x2[0] + x2[1];
+  w[1] = 0.04000000000000001 * w[0];
+  w[2] = cos(x0[1]);
+  w[3] = cos(x0[0]);
+  w[4] = 9.81 * w[3];
+  w[5] = w[2] * w[4];
+  w[6] = (-0.5) * w[2];
+  w[7] = w[6] * x2[0];
+  w[8] = sin(x0[1]);
+  w[9] = sin(x0[0]);
+  w[9] = 9.81 * w[9];
+  w[10] = w[8] * w[9];
+  w[7] = w[7] + w[10];
+  w[5] = w[5] - w[7];
+  w[7] = (-0.5) * w[8];
+  w[10] = w[7] * x1[0];
+  w[11] = w[10] * x1[1];
+  w[5] = w[5] + w[11];
+  w[11] = 0.2 * w[5];
+  w[1] = w[1] + w[11];
+  w[11] = w[6] * x1[0];
+  w[12] = w[11] * w[10];
+  w[13] = x1[0] + x1[1];
+  w[14] = 0.2 * w[13];
+  w[14] = w[14] - w[11];
+  w[15] = w[10] * w[14];
+  w[12] = w[12] + w[15];
+  w[1] = w[1] - w[12];
+  w[2] = w[2] * w[9];
+  w[9] = w[7] * x2[0];
+  w[2] = w[2] - w[9];
+  w[4] = w[8] * w[4];
+  w[2] = w[2] + w[4];
+  w[4] = w[11] * x1[1];
+  w[2] = w[2] - w[4];
+  w[4] = w[13] * w[14];
+  w[2] = w[2] - w[4];
+  w[2] = w[7] * w[2];
+  w[2] = w[1] - w[2];
+  w[4] = 0.2 * w[0];
+  w[4] = w[4] + w[5];
+  w[5] = w[13] * w[10];
+  w[4] = w[4] - w[5];
+  w[4] = w[6] * w[4];
+  w[2] = w[2] - w[4];
+  if (r0) r0[0] = w[2];
+  if (r0) r0[1] = w[1];
+  w[1] = 0.16666666666666666 * x2[0];
+  w[2] = 4.905 * w[3];
+  w[1] = w[1] + w[2];
+  w[0] = 0.02 * w[0];
+  w[1] = w[1] + w[0];
+  w[2] = 0.1 * x1[0];
+  w[1] = w[1] + w[2];
+  if (r1) r1[0] = w[1];
+  w[1] = 0.1 * x1[1];
+  w[0] = w[0] + w[1];
+  if (r1) r1[1] = w[0];
+  return 0;
+}
+
+int planar2_vsa_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_VSA_REGRESSOR_SZ_WORK]) {
+  const casadi_real* arg[4];
+  casadi_real* res[2];
+  int i;
+  if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!planar2_vsa_all_finite(q, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(dq, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(ddq, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  arg[1] = dq;
+  arg[2] = ddq;
+  arg[3] = params;
+  res[0] = work + 16;
+  res[1] = work + 18;
+  planar2_vsa_regressor(arg, res, 0, work, 0);
+  if (!planar2_vsa_all_finite(work + 16, 2)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  if (!planar2_vsa_all_finite(work + 18, 2)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) Y[i] = work[16 + i];
+  for (i = 0; i < 2; ++i) tau0[i] = work[18 + i];
+  return PLANAR2_VSA_OK;
+}
+
+int planar2_vsa_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 16;
+  return 0;
+}
+
+casadi_int planar2_vsa_regressor_n_in(void) { return 4; }
+
+casadi_int planar2_vsa_regressor_n_out(void) { return 2; }
+
+const char* planar2_vsa_regressor_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "dq";
+    case 2: return "ddq";
+    case 3: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_vsa_regressor_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Y";
+    case 1: return "tau0";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_regressor_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_regressor_sp_in0;
+    case 1: return planar2_vsa_regressor_sp_in1;
+    case 2: return planar2_vsa_regressor_sp_in2;
+    case 3: return planar2_vsa_regressor_sp_in3;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_regressor_sp_out0;
+    case 1: return planar2_vsa_regressor_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_vsa_regressor */
+
+/* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
+#if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_FEEDFORWARD_REGRESSOR)
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in5[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in6[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in7[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_in8[3] = {1, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const casadi_int planar2_vsa_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+
+int planar2_vsa_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_vsa_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_vsa_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_vsa_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_vsa_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_vsa_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_vsa_zeros;
+  const casadi_real* x6 = arg[6] ? arg[6] : planar2_vsa_zeros;
+  const casadi_real* x7 = arg[7] ? arg[7] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = x4[0] + x4[1];
+  w[1] = 0.04000000000000001 * w[0];
+  w[2] = sin(x0[1]);
+  w[3] = (-0.5) * w[2];
+  w[4] = w[3] * x1[0];
+  w[5] = w[4] * x3[1];
+  w[6] = w[3] * x2[0];
+  w[7] = cos(x0[1]);
+  w[8] = (-0.5) * w[7];
+  w[9] = w[8] * x1[0];
+  w[10] = x1[1] * w[9];
+  w[10] = w[6] + w[10];
+  w[11] = w[10] * x2[1];
+  w[11] = w[11] + w[11];
+  w[5] = w[5] + w[11];
+  w[11] = x1[1] * w[4];
+  w[12] = w[8] * x2[0];
+  w[11] = w[11] - w[12];
+  w[13] = x1[1] * w[11];
+  w[14] = w[3] * x3[0];
+  w[15] = x1[1] * w[12];
+  w[15] = w[14] + w[15];
+  w[13] = w[13] - w[15];
+  w[15] = x2[1] * w[9];
+  w[13] = w[13] - w[15];
+  w[15] = w[13] * x1[1];
+  w[5] = w[5] - w[15];
+  w[15] = w[8] * x4[0];
+  w[16] = cos(x0[0]);
+  w[17] = 9.81 * w[16];
+  w[18] = x2[0] * w[17];
+  w[19] = sin(x0[0]);
+  w[19] = 9.81 * w[19];
+  w[20] = x1[0] * w[19];
+  w[21] = x1[0] * w[20];
+  w[18] = w[18] - w[21];
+  w[21] = w[2] * w[18];
+  w[15] = w[15] + w[21];
+  w[21] = x1[0] * w[17];
+  w[22] = x1[0] * w[21];
+  w[23] = x2[0] * w[19];
+  w[22] = w[22] + w[23];
+  w[23] = w[7] * w[22];
+  w[15] = w[15] + w[23];
+  w[23] = w[7] * w[21];
+  w[14] = w[23] - w[14];
+  w[23] = w[2] * w[20];
+  w[14] = w[14] - w[23];
+  w[23] = x1[1] * w[14];
+  w[15] = w[15] + w[23];
+  w[23] = w[7] * w[17];
+  w[24] = w[2] * w[19];
+  w[12] = w[12] + w[24];
+  w[12] = w[23] - w[12];
+  w[23] = x1[1] * w[12];
+  w[14] = w[14] + w[23];
+  w[23] = x1[1] * w[14];
+  w[15] = w[15] + w[23];
+  w[19] = w[7] * w[19];
+  w[19] = w[19] - w[6];
+  w[17] = w[2] * w[17];
+  w[17] = w[19] + w[17];
+  w[19] = x2[1] * w[17];
+  w[15] = w[15] + w[19];
+  w[5] = w[5] - w[15];
+  w[15] = 0.2 * w[5];
+  w[1] = w[1] + w[15];
+  w[15] = w[9] * w[13];
+  w[19] = x3[0] + x3[1];
+  w[23] = 0.2 * w[19];
+  w[6] = x1[1] * w[6];
+  w[24] = w[8] * x3[0];
+  w[6] = w[6] - w[24];
+  w[25] = x1[1] * w[10];
+  w[6] = w[6] + w[25];
+  w[25] = x2[1] * w[4];
+  w[6] = w[6] + w[25];
+  w[25] = w[23] + w[6];
+  w[26] = w[4] * w[25];
+  w[15] = w[15] - w[26];
+  w[26] = w[11] * w[10];
+  w[27] = x2[0] + x2[1];
+  w[28] = 0.2 * w[27];
+  w[29] = w[28] + w[11];
+  w[30] = w[10] * w[29];
+  w[26] = w[26] - w[30];
+  w[26] = w[26] + w[26];
+  w[15] = w[15] + w[26];
+  w[26] = x1[0] + x1[1];
+  w[30] = 0.2 * w[26];
+  w[30] = w[30] - w[9];
+  w[31] = w[13] * w[30];
+  w[32] = w[6] * w[4];
+  w[31] = w[31] + w[32];
+  w[15] = w[15] + w[31];
+  w[1] = w[1] + w[15];
+  w[15] = w[7] * w[18];
+  w[18] = w[3] * x4[0];
+  w[15] = w[15] - w[18];
+  w[18] = w[2] * w[22];
+  w[15] = w[15] - w[18];
+  w[2] = w[2] * w[21];
+  w[2] = w[24] + w[2];
+  w[7] = w[7] * w[20];
+  w[2] = w[2] + w[7];
+  w[7] = x1[1] * w[2];
+  w[7] = w[15] - w[7];
+  w[15] = x1[1] * w[17];
+  w[2] = w[2] + w[15];
+  w[15] = x1[1] * w[2];
+  w[7] = w[7] - w[15];
+  w[15] = x2[1] * w[12];
+  w[7] = w[7] + w[15];
+  w[15] = w[11] * x2[1];
+  w[15] = w[15] + w[15];
+  w[18] = w[9] * x3[1];
+  w[15] = w[15] - w[18];
+  w[6] = w[6] * x1[1];
+  w[6] = w[15] + w[6];
+  w[6] = w[7] + w[6];
+  w[7] = w[27] * w[29];
+  w[7] = -w[7];
+  w[7] = w[7] + w[7];
+  w[15] = w[26] * w[25];
+  w[7] = w[7] - w[15];
+  w[15] = w[19] * w[30];
+  w[7] = w[7] - w[15];
+  w[6] = w[6] + w[7];
+  w[7] = w[4] * x2[1];
+  w[15] = w[10] * x1[1];
+  w[7] = w[7] + w[15];
+  w[2] = w[7] - w[2];
+  w[7] = w[23] + w[2];
+  w[15] = w[26] * w[10];
+  w[18] = w[27] * w[4];
+  w[15] = w[15] + w[18];
+  w[7] = w[7] - w[15];
+  w[15] = x1[1] * w[7];
+  w[18] = w[4] * x1[1];
+  w[12] = w[12] + w[18];
+  w[18] = w[28] + w[12];
+  w[21] = w[26] * w[4];
+  w[18] = w[18] - w[21];
+  w[21] = x2[1] * w[18];
+  w[15] = w[15] + w[21];
+  w[6] = w[6] - w[15];
+  w[15] = w[9] * x1[1];
+  w[15] = w[17] - w[15];
+  w[17] = w[26] * w[30];
+  w[15] = w[15] - w[17];
+  w[17] = x1[1] * w[15];
+  w[7] = w[7] + w[17];
+  w[17] = x1[1] * w[7];
+  w[6] = w[6] - w[17];
+  w[6] = w[3] * w[6];
+  w[6] = w[1] - w[6];
+  w[17] = 0.2 * w[0];
+  w[5] = w[17] + w[5];
+  w[13] = w[26] * w[13];
+  w[17] = w[27] * w[10];
+  w[17] = -w[17];
+  w[17] = w[17] + w[17];
+  w[13] = w[13] + w[17];
+  w[17] = w[19] * w[4];
+  w[13] = w[13] - w[17];
+  w[5] = w[5] + w[13];
+  w[13] = w[11] * x1[1];
+  w[17] = w[9] * x2[1];
+  w[13] = w[13] - w[17];
+  w[13] = w[14] + w[13];
+  w[14] = w[26] * w[29];
+  w[17] = w[27] * w[30];
+  w[14] = w[14] + w[17];
+  w[13] = w[13] - w[14];
+  w[14] = x1[1] * w[13];
+  w[17] = x2[1] * w[15];
+  w[14] = w[14] + w[17];
+  w[5] = w[5] + w[14];
+  w[14] = x1[1] * w[18];
+  w[13] = w[13] - w[14];
+  w[14] = x1[1] * w[13];
+  w[5] = w[5] + w[14];
+  w[5] = w[8] * w[5];
+  w[5] = w[6] - w[5];
+  w[6] = 0.04000000000000001 * w[27];
+  w[12] = 0.2 * w[12];
+  w[6] = w[6] + w[12];
+  w[12] = w[4] * w[30];
+  w[14] = w[9] * w[4];
+  w[12] = w[12] + w[14];
+  w[6] = w[6] - w[12];
+  w[12] = w[3] * w[15];
+  w[12] = w[6] - w[12];
+  w[14] = w[8] * w[18];
+  w[12] = w[12] - w[14];
+  w[14] = w[12] / x5[0];
+  w[15] = x7[0] * w[14];
+  w[5] = w[5] - w[15];
+  w[15] = x6[0] + x6[0];
+  w[17] = 0.04000000000000001 * w[19];
+  w[2] = 0.2 * w[2];
+  w[2] = w[17] + w[2];
+  w[11] = w[11] * w[4];
+  w[17] = w[10] * w[30];
+  w[11] = w[11] - w[17];
+  w[4] = w[4] * w[29];
+  w[9] = w[9] * w[10];
+  w[4] = w[4] + w[9];
+  w[4] = w[11] - w[4];
+  w[2] = w[2] + w[4];
+  w[3] = w[3] * w[13];
+  w[3] = w[2] - w[3];
+  w[4] = w[8] * w[7];
+  w[3] = w[3] - w[4];
+  w[4] = x6[0] * w[14];
+  w[3] = w[3] - w[4];
+  w[3] = w[3] / x5[0];
+  w[4] = w[15] * w[3];
+  w[4] = w[5] - w[4];
+  w[4] = w[4] / x5[0];
+  w[4] = 0.05 * w[4];
+  w[4] = w[4] + w[12];
+  w[3] = 0.05 * w[3];
+  w[3] = w[4] + w[3];
+  if (r0) r0[0] = w[3];
+  w[3] = w[6] / x5[1];
+  w[4] = x7[1] * w[3];
+  w[1] = w[1] - w[4];
+  w[4] = x6[1] + x6[1];
+  w[3] = x6[1] * w[3];
+  w[2] = w[2] - w[3];
+  w[2] = w[2] / x5[1];
+  w[3] = w[4] * w[2];
+  w[1] = w[1] - w[3];
+  w[1] = w[1] / x5[1];
+  w[1] = 0.03 * w[1];
+  w[1] = w[1] + w[6];
+  w[2] = 0.05 * w[2];
+  w[1] = w[1] + w[2];
+  if (r0) r0[1] = w[1];
+  w[1] = 0.16666666666666666 * x4[0];
+  w[2] = 0.5 * w[22];
+  w[1] = w[1] - w[2];
+  w[0] = 0.02 * w[0];
+  w[1] = w[1] + w[0];
+  w[2] = 0.1 * x3[0];
+  w[1] = w[1] + w[2];
+  w[2] = 0.16666666666666666 * x2[0];
+  w[3] = 4.905 * w[16];
+  w[2] = w[2] + w[3];
+  w[3] = 0.02 * w[27];
+  w[2] = w[2] + w[3];
+  w[5] = 0.1 * x1[0];
+  w[2] = w[2] + w[5];
+  w[5] = w[2] / x5[0];
+  w[6] = x7[0] * w[5];
+  w[1] = w[1] - w[6];
+  w[6] = 0.16666666666666666 * x3[0];
+  w[7] = 0.5 * w[20];
+  w[6] = w[6] - w[7];
+  w[7] = 0.02 * w[19];
+  w[6] = w[6] + w[7];
+  w[8] = 0.1 * x2[0];
+  w[6] = w[6] + w[8];
+  w[5] = x6[0] * w[5];
+  w[5] = w[6] - w[5];
+  w[5] = w[5] / x5[0];
+  w[6] = w[15] * w[5];
+  w[1] = w[1] - w[6];
+  w[1] = w[1] / x5[0];
+  w[1] = x2[0] + w[1];
+  w[1] = 0.05 * w[1];
+  w[1] = w[1] + w[2];
+  w[2] = x1[0] + w[5];
+  w[2] = 0.05 * w[2];
+  w[1] = w[1] + w[2];
+  if (r1) r1[0] = w[1];
+  w[1] = 0.1 * x3[1];
+  w[0] = w[0] + w[1];
+  w[1] = 0.1 * x1[1];
+  w[1] = w[3] + w[1];
+  w[2] = w[1] / x5[1];
+  w[3] = x7[1] * w[2];
+  w[0] = w[0] - w[3];
+  w[3] = 0.1 * x2[1];
+  w[3] = w[7] + w[3];
+  w[2] = x6[1] * w[2];
+  w[2] = w[3] - w[2];
+  w[2] = w[2] / x5[1];
+  w[3] = w[4] * w[2];
+  w[0] = w[0] - w[3];
+  w[0] = w[0] / x5[1];
+  w[0] = x2[1] + w[0];
+  w[0] = 0.03 * w[0];
+  w[0] = w[0] + w[1];
+  w[1] = x1[1] + w[2];
+  w[1] = 0.05 * w[1];
+  w[0] = w[0] + w[1];
+  if (r1) r1[1] = w[0];
+  return 0;
+}
+
+/* domain of feedforward_regressor: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static void planar2_vsa_feedforward_regressor_domain(const casadi_real** arg, casadi_real** res, casadi_real* w) {
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_vsa_zeros;
+  casadi_real* r0 = res[0];
+  w[0] = x5[0] - 1e-09;
+  if (r0) r0[0] = w[0];
+  w[0] = x5[1] - 1e-09;
+  if (r0) r0[1] = w[0];
+}
+
+int planar2_vsa_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const casadi_real* arg[9];
+  casadi_real* res[2];
+  int i;
+  if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !Y || !tau_d0) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
+  if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(dq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(ddq_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(q3_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(q4_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(k_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(dk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(ddk_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  if (!planar2_vsa_all_finite(params, 1)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = q_d;
+  arg[1] = dq_d;
+  arg[2] = ddq_d;
+  arg[3] = q3_d;
+  arg[4] = q4_d;
+  arg[5] = k_d;
+  arg[6] = dk_d;
+  arg[7] = ddk_d;
+  arg[8] = params;
+  {
+    casadi_real* domain[1];
+    domain[0] = work + 1;
+    planar2_vsa_feedforward_regressor_domain(arg, domain, work);
+    for (i = 0; i < 2; ++i) {
+      if (!(work[1 + i] > 0)) return PLANAR2_VSA_ERR_NONPOSITIVE_STIFFNESS;
+    }
+  }
+  res[0] = work + 33;
+  res[1] = work + 35;
+  planar2_vsa_feedforward_regressor(arg, res, 0, work, 0);
+  if (!planar2_vsa_all_finite(work + 33, 2)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  if (!planar2_vsa_all_finite(work + 35, 2)) return PLANAR2_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) Y[i] = work[33 + i];
+  for (i = 0; i < 2; ++i) tau_d0[i] = work[35 + i];
+  return PLANAR2_VSA_OK;
+}
+
+int planar2_vsa_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 33;
+  return 0;
+}
+
+casadi_int planar2_vsa_feedforward_regressor_n_in(void) { return 9; }
+
+casadi_int planar2_vsa_feedforward_regressor_n_out(void) { return 2; }
+
+const char* planar2_vsa_feedforward_regressor_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q_d";
+    case 1: return "dq_d";
+    case 2: return "ddq_d";
+    case 3: return "q3_d";
+    case 4: return "q4_d";
+    case 5: return "k_d";
+    case 6: return "dk_d";
+    case 7: return "ddk_d";
+    case 8: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_vsa_feedforward_regressor_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "Y";
+    case 1: return "tau_d0";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_feedforward_regressor_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_feedforward_regressor_sp_in0;
+    case 1: return planar2_vsa_feedforward_regressor_sp_in1;
+    case 2: return planar2_vsa_feedforward_regressor_sp_in2;
+    case 3: return planar2_vsa_feedforward_regressor_sp_in3;
+    case 4: return planar2_vsa_feedforward_regressor_sp_in4;
+    case 5: return planar2_vsa_feedforward_regressor_sp_in5;
+    case 6: return planar2_vsa_feedforward_regressor_sp_in6;
+    case 7: return planar2_vsa_feedforward_regressor_sp_in7;
+    case 8: return planar2_vsa_feedforward_regressor_sp_in8;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_vsa_feedforward_regressor_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_vsa_feedforward_regressor_sp_out0;
+    case 1: return planar2_vsa_feedforward_regressor_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_vsa_feedforward_regressor */
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS)

@@ -22,6 +22,7 @@ from .load import split_load
 from .model import BuiltModel
 from .modes import modal_analysis
 from .observer import observer_functions
+from .regressors import with_regressors
 from .sampled import with_sampled_controller
 from .samples import check_finite
 
@@ -66,7 +67,7 @@ def _with_observer(model: BuiltModel) -> BuiltModel:
 def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
-        model = _with_kinematics(split_load(BUILDERS[spec.family](spec)))
+        model = _with_kinematics(with_regressors(split_load(BUILDERS[spec.family](spec))))
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
         if exc.location is not None:
             raise

@@ -12,32 +12,13 @@ from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
-from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import declared
 from .common import cross_check, parameter_values, with_p
 from .declared import JointChain
-from .model import BuiltModel, GeneratedFunction, make_function, stack
+from .model import BuiltModel, make_function, stack
 from .observer import link_force
-
-
-def regressor(rd: RigidDynamics, tau: ca.SX, q, dq, ddq) -> GeneratedFunction | str:
-    """Y(q, q̇, q̈) = ∂τ/∂a and τ₀ = τ|_{a=0}, so τ = Y a + τ₀, when τ is affine in a = p.
-
-    Returns the function, or the reason it does not exist. With a load, of the unloaded τ.
-    """
-    a = rd.runtime
-    if rd.loaded:
-        tau = ca.substitute(tau, rd.load, ca.DM.zeros(rd.n, 1))
-    y = ca.jacobian(tau, a)
-    nonlinear = [a[k].name() for k in range(a.numel()) if ca.depends_on(y, a[k])]
-    if nonlinear:
-        return f"regressor not generated: tau is not affine in the runtime parameter(s) {', '.join(nonlinear)}"
-    tau0 = ca.substitute(tau, a, ca.DM.zeros(a.shape))
-    return make_function("regressor", [("q", q), ("dq", dq), ("ddq", ddq), (PARAMS, a)],
-                         [("Y", y), ("tau0", tau0)],
-                         "tau = Y(q, dq, ddq) p + tau0(q, dq, ddq): linear parametrization in p")
 
 
 def build(spec: ModelSpec) -> BuiltModel:
@@ -70,20 +51,13 @@ def build(spec: ModelSpec) -> BuiltModel:
                       [("tau", rd.inverse(q, dq, reference_acc))],
                       "tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)"),
     ]
-    notes = []
-    if rd.runtime.numel():
-        result = regressor(rd, tau_id, q, dq, ddq)
-        if isinstance(result, str):
-            notes.append(result)
-        else:
-            functions.append(result)
     layout = (("x", stack(("q", n), ("dq", n))), ("u", stack(("tau", n))))
     if spec.outputs:
         out, report = _declared(spec, rd, q, dq, tau)
-        return BuiltModel(spec, layout + out.layout, tuple(functions) + out.functions, tuple(notes),
+        return BuiltModel(spec, layout + out.layout, tuple(functions) + out.functions, (),
                           linearization=report, chains=out.chains, link_force=link_force(rd, x, tau, tau))
     # computed torque linearizes y = q with relative degree 2: z = x = [q; dq], q̈ = M⁻¹(τ − N)
-    return BuiltModel(spec, layout + (("y", stack(("q", n))),), tuple(functions), tuple(notes),
+    return BuiltModel(spec, layout + (("y", stack(("q", n))),), tuple(functions), (),
                       chains=(("q", (2,) * n),), link_force=link_force(rd, x, tau, tau))
 
 

@@ -37,6 +37,7 @@ from .compensation import compensation
 from .consistency import CONSISTENCY, kinematics
 from .observer import observer
 from .plant import plant
+from .regressors import regressors
 from .results import CheckResult, measured, relative_error, worst
 from .rounding import float_checks
 from .sampled import sampled
@@ -190,6 +191,7 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
                 results += plant(double, model, Sampler(spec, seed + 7, extra), samples)
             if model.has("jacobian"):
                 results += kinematics(double, model, Sampler(spec, seed + 6, extra), samples)
+            results += regressors(double, model, Sampler(spec, seed + 11, extra), samples)
             results.append(flat_status_checks(model, double, Sampler(spec, seed + 4, extra), samples))
         if builds["float"] is not None:
             results += float_checks(model, builds["float"], Sampler(spec, seed + 3, extra), samples, seed)

@@ -124,14 +124,6 @@ def rigid(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> li
     ]
     if model.has("psi"):  # declared outputs: the operational-space linearization
         results += feedback_linearization(lib, model, sampler, samples)
-    if model.has("regressor"):
-        def regressor() -> float:
-            q, dq, p = draw()
-            ddq = sampler.range("ddq")
-            y, tau0 = call("regressor", q, dq, ddq, p=p)
-            y = y.reshape(n, -1)
-            return relative_error(y @ p + tau0, call("inverse_dynamics", q, dq, ddq, p=p)[0])
-        results.append(measured("regressor: Y p + tau0 = tau", _worst(samples, regressor), IDENTITY_TOLERANCE))
     return results
 
 

@@ -1,0 +1,52 @@
+"""Checks of the linear parametrizations (`families.regressors`) on compiled code.
+
+- `regressor`: at a sampled state x and input u, q̈ from the compiled `dynamics`, and
+  Y(q, q̇, q̈) p + τ₀ equals the family's link force F(x, u) (the spring, pair or motor torque on the
+  links; the CasADi graph the observer uses): the link equation M q̈ + N = F holds with the
+  regressor's M q̈ + N, against dynamics derived through the articulated-body recursion.
+- `feedforward_regressor`: Y p + τ_d0 equals the compiled feedforward's τ_d at the same inputs.
+"""
+
+from __future__ import annotations
+
+from ..families.model import BuiltModel
+from ..families.regressors import FEEDFORWARD_TORQUE
+from ..families.samples import arguments, evaluate
+from ..spec.outputs import PARAMS
+from ..spec.sampling import Sampler
+from .ccompile import Library
+from .consistency import IDENTITY_TOLERANCE, caller
+from .results import measured, relative_error, worst
+
+
+def _generated(model: BuiltModel, name: str):
+    return next(g for g in model.functions if g.name == name)
+
+
+def regressors(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
+    n, call = model.spec.n, caller(lib, model)
+    results = []
+    if model.has("regressor"):
+        dynamics = _generated(model, "dynamics")
+
+        def link_equation() -> float:
+            args = dict(zip((name for name, _, _ in dynamics.inputs), arguments(model, dynamics, sampler)))
+            x, u, p = args["x"], args["u"], args.get(PARAMS)
+            ddq = call("dynamics", x, u, p=p)[0][n:2 * n]
+            y, tau0 = call("regressor", x[:n], x[n:2 * n], ddq, p=p)
+            force = evaluate(model.link_force, [x, u] + ([p] if p is not None else []))[0]
+            return relative_error(y.reshape(n, -1) @ p + tau0, force)
+        results.append(measured("regressor: Y p + tau0 = F(x, u), the link force, at ddq = dynamics(x, u)",
+                                worst(link_equation() for _ in range(samples)), IDENTITY_TOLERANCE))
+    if model.has("feedforward_regressor"):
+        generated = _generated(model, "feedforward_regressor")
+        names = [name for name, _, _ in generated.inputs]
+        torque = [name for name, _, _ in _generated(model, "feedforward").outputs].index(FEEDFORWARD_TORQUE)
+
+        def feedforward() -> float:
+            args = arguments(model, generated, sampler)
+            y, tau0 = lib.call("feedforward_regressor", *args)
+            return relative_error(y.reshape(n, -1) @ args[names.index(PARAMS)] + tau0, lib.call("feedforward", *args)[torque])
+        results.append(measured("feedforward_regressor: Y p + tau_d0 = feedforward's tau_d",
+                                worst(feedforward() for _ in range(samples)), IDENTITY_TOLERANCE))
+    return results
