@@ -98,6 +98,14 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from .tools.identification.command import identify_command
+    if args.seed < 0:
+        raise UserError("option --seed: must not be negative")
+    return identify_command(_load(args.model), Path(args.data), Path(args.output) if args.output else None,
+                            args.window, args.noise, args.seed, args.force)
+
+
 def cmd_firmware_report(args: argparse.Namespace) -> int:
     """Cross-build for Cortex-M, run under qemu, print flash, RAM, stack and instruction counts."""
     import tempfile
@@ -178,6 +186,19 @@ def parser() -> argparse.ArgumentParser:
     retime.add_argument("--margin", type=float, default=0.0, help="keep the peak at (1 - margin) of the limits")
     retime.add_argument("--check", action="store_true", help="only report; exit 1 when a limit is violated")
     retime.set_defaults(run=cmd_retime)
+    ident = sub.add_parser("identify", help="least-squares estimates of the runtime parameters from a logged run "
+                           "(the CSV vsagen simulate writes); writes them as a runtime_parameters snippet")
+    ident.add_argument("model")
+    ident.add_argument("data", help="CSV: t, the state entries (q1, dq1, theta1, ...), the inputs (tau1, ...) where "
+                       "the link torque needs them, optionally ddq1, ...")
+    ident.add_argument("-o", "--output", help="the YAML snippet (default <model>_identified.yaml beside DATA)")
+    ident.add_argument("--window", type=int, help="samples of the zero-phase Savitzky-Golay differentiator (odd, "
+                       "default 7; more for noisy logs)")
+    ident.add_argument("--noise", action="append", default=[], metavar="BLOCK=STD[,STD...]",
+                       help="add Gaussian noise to a logged state block first (a sensitivity study), e.g. q=1e-5")
+    ident.add_argument("--seed", type=int, default=0, help="seed of --noise")
+    ident.add_argument("--force", action="store_true", help="overwrite an existing snippet")
+    ident.set_defaults(run=cmd_identify)
     urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
     urdf.add_argument("urdf")
     urdf.add_argument("--family", required=True, choices=("rigid", "elastic", "vsa", "antagonistic", "mixed"))

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from ..errors import UserError
 from ..families.model import BuiltModel
 from ..spec.outputs import PARAMS
+from .identification.regressor import structural_base
 from .retime import limit_text
 
 
@@ -45,9 +47,21 @@ def describe(model: BuiltModel) -> str:
         lines.append(f"limit: {limit_text(spec, limit)} (joints "
                      f"{', '.join(spec.joint_names[j] for j in limit.joints)}; vsagen retime checks the feedforward's "
                      f"{limit.feedforward_output} along a reference)")
+    if model.has("regressor"):
+        lines += _identification(model)
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def _identification(model: BuiltModel) -> list[str]:
+    """What `vsagen identify` can estimate: the base parameters of the link equation, or why nothing."""
+    try:
+        base = structural_base(model)
+    except UserError as exc:
+        return [f"identification (vsagen identify): not possible: {exc.message}"]
+    return ["identification (vsagen identify): the link equation M ddq + N = F(x, u), linear in the runtime "
+            "parameters"] + base.lines()
 
 
 def _disturbance(disturbance: dict) -> list[str]:

@@ -31,10 +31,10 @@ from ..spec.experiment import STIFFNESS_KEY, Experiment
 from ..spec.limits import Limit
 from ..spec.schema import ModelSpec
 from .feedforward import feedforward_along, reference_jets
+from .table import read_table, stacked
 
 MAX_SCALE = 64.0
 SCALE_TOLERANCE = 1e-3
-MAX_CSV_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)
@@ -105,32 +105,12 @@ def experiment_reference(model: BuiltModel, experiment: Experiment, scale: float
 
 def read_jets(model: BuiltModel, path: Path) -> Sampled:
     """A CSV of jets: a header `t,q_d1,dq_d1,…` (every jet input of the feedforward, per entry)."""
-    if path.stat().st_size > MAX_CSV_BYTES:
-        raise UserError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MB")
-    with open(path, encoding="utf-8", errors="replace") as handle:
-        header = [name.strip() for name in handle.readline().split(",")]
-        try:
-            data = np.loadtxt(handle, delimiter=",", ndmin=2)
-        except ValueError as exc:
-            raise UserError(f"{path}: not a table of numbers after the header ({exc})") from None
-    if data.shape[1] != len(header) or "t" not in header:
-        raise UserError(f"{path}: {data.shape[1]} columns of numbers for {len(header)} names in the header, "
-                        "which must start with 't'")
+    columns = read_table(path)
     sizes = {b.name: b.size for b in dict(model.layout).get("y", ())}
-    columns = {name: data[:, k] for k, name in enumerate(header)}
-    t = columns["t"]
-    if len(t) < 2 or not np.all(np.diff(t) > 0) or not np.all(np.isfinite(data)):
-        raise UserError(f"{path}: the times must increase strictly and every value must be finite")
-    jets = {}
-    for name, (block, _) in reference_jets(model).items():
-        size = sizes.get(block, model.spec.n)
-        missing = [f"{name}{i + 1}" for i in range(size) if f"{name}{i + 1}" not in columns]
-        if missing:
-            raise UserError(f"{path}: missing the column(s) {', '.join(missing[:4])}"
-                            f"{' …' if len(missing) > 4 else ''} (the model's reference jets: "
-                            f"{', '.join(jet_orders(model))})")
-        jets[name] = np.column_stack([columns[f"{name}{i + 1}"] for i in range(size)])
-    return Sampled(t, jets)
+    jets = {name: stacked(path, columns, [f"{name}{i + 1}" for i in range(sizes.get(block, model.spec.n))],
+                          f"the model's reference jets: {', '.join(jet_orders(model))}")
+            for name, (block, _) in reference_jets(model).items()}
+    return Sampled(columns["t"], jets)
 
 
 def write_jets(reference: Sampled, path: Path) -> Path:

@@ -27,6 +27,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mass-scale", type=float, help="plant link masses and inertias x this factor")
     parser.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE",
                         help="plant value of a runtime parameter (the controller keeps the model's)")
+    parser.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
+                        help="the value of a runtime parameter the controller is called with (its params input; "
+                        "default the model's), e.g. what vsagen identify estimated")
     parser.add_argument("--noise", action="append", default=[], metavar="BLOCK=STD[,STD...]",
                         help="Gaussian measurement noise on a state block, e.g. q=1e-5 or dq=1e-4")
     parser.add_argument("--seed", type=int, help="seed of the measurement noise")
@@ -92,6 +95,31 @@ def _cli_values(option: str, text: str, n: int) -> tuple[float, ...]:
     return tuple(values)
 
 
+def noise_option(items: list[str], sizes: dict[str, int]) -> dict[str, tuple[float, ...]]:
+    """`--noise BLOCK=STD[,STD...]` options: per state block (of `sizes` entries) its standard deviations."""
+    noise = {}
+    for name, value in _cli_pairs("--noise", items):
+        if name not in sizes:
+            raise _cli_error("--noise", f"unknown state block '{name}'; use one of {', '.join(sizes)}")
+        values = _cli_values("--noise", value, sizes[name])
+        if min(values) < 0:
+            raise _cli_error("--noise", "standard deviations must not be negative")
+        noise[name] = values
+    return noise
+
+
+def _parameter_values(option: str, items: list[str], runtime_parameters: tuple[str, ...]) -> dict[str, float]:
+    """NAME=VALUE options naming runtime parameters."""
+    values = {}
+    for name, value in _cli_pairs(option, items):
+        if name not in runtime_parameters:
+            raise _cli_error(option, f"'{name}' is not a runtime parameter of the model"
+                             + (f" (runtime parameters: {', '.join(runtime_parameters)})" if runtime_parameters
+                                else " (it declares none)"))
+        values[name] = _cli_values(option, value, 1)[0]
+    return values
+
+
 def _cli_pairs(option: str, items: list[str]) -> list[tuple[str, str]]:
     out = []
     for item in items:
@@ -150,25 +178,14 @@ def _state_changes(args, base: Experiment, spec, runtime_parameters: tuple[str, 
         if not 0.1 <= args.mass_scale <= 10:
             raise _cli_error("--mass-scale", f"must be in [0.1, 10], found {args.mass_scale:g}")
         changes["mass_scale"] = args.mass_scale
-    if args.plant_param:
-        params = dict(base.plant_parameters)
-        for name, value in _cli_pairs("--plant-param", args.plant_param):
-            if name not in runtime_parameters:
-                raise _cli_error("--plant-param", f"'{name}' is not a runtime parameter of the model"
-                                 + (f" (runtime parameters: {', '.join(runtime_parameters)})" if runtime_parameters
-                                    else " (it declares none)"))
-            params[name] = _cli_values("--plant-param", value, 1)[0]
-        changes["plant_parameters"] = tuple(params.items())
+    for option, field in (("--plant-param", "plant_parameters"), ("--controller-param", "controller_parameters")):
+        items = getattr(args, option[2:].replace("-", "_"))
+        if items:
+            changes[field] = tuple((dict(getattr(base, field)) | _parameter_values(option, items, runtime_parameters))
+                                   .items())
     if args.noise:
-        noise = dict(base.noise)
-        for name, value in _cli_pairs("--noise", args.noise):
-            if name not in STATE_BLOCKS[family]:
-                raise _cli_error("--noise", f"unknown state block '{name}'; use one of {', '.join(STATE_BLOCKS[family])}")
-            values = _cli_values("--noise", value, n)
-            if min(values) < 0:
-                raise _cli_error("--noise", "standard deviations must not be negative")
-            noise[name] = values
-        changes["noise"] = tuple(noise.items())
+        changes["noise"] = tuple((dict(base.noise) | noise_option(args.noise, dict.fromkeys(STATE_BLOCKS[family], n)))
+                                 .items())
     if args.seed is not None:
         if args.seed < 0:
             raise _cli_error("--seed", "must not be negative")

@@ -36,7 +36,8 @@ class Controller:
         # k = τ_k held by the compensator: the direct vsa model, and a mixed arm's vsa joints
         self.direct = spec.variable_stiffness is not None and spec.variable_stiffness.stiffness_model == "direct"
         self.xi_size = sum(b.size for b in dict(model.layout).get("xi", ()))  # compensator states, kept here
-        self.p = np.array(model.parameter_defaults, dtype=float)
+        chosen = dict(experiment.controller_parameters)
+        self.p = np.array([chosen.get(s.name, v) for s, v in spec.runtime_parameters], dtype=float)
         self.jets = reference_jets(model, experiment, t)
         r_q = dict(model.chains)["q"][0] if "q" in dict(model.chains) else 2
         self.q_jet = experiment.q.jet(t, r_q)

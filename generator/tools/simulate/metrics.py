@@ -112,6 +112,8 @@ def summary(result: Result) -> str:
         extras.append(f"plant masses x {e.mass_scale:g}")
     if e.plant_parameters:
         extras.append("plant " + ", ".join(f"{k} = {v:g}" for k, v in e.plant_parameters))
+    if e.controller_parameters:
+        extras.append("controller " + ", ".join(f"{k} = {v:g}" for k, v in e.controller_parameters))
     if e.initial_error:
         extras.append("initial error " + ", ".join(f"{k} {list(v)}" for k, v in e.initial_error))
     if e.noise:

@@ -1,0 +1,53 @@
+"""`vsagen identify MODEL DATA.csv`: the runtime parameters from a logged run, as a YAML snippet."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ...emit.writer import write_file
+from ...families.model import BuiltModel
+from ..simulate.arguments import noise_option
+from .data import DEFAULT_WINDOW, POLYNOMIAL_DEGREE, Log, differentiated, read_log
+from .estimate import Estimate, identify
+from .regressor import equation_regressor, link_force_uses_input
+
+
+def _noisy(model: BuiltModel, log: Log, items: list[str], seed: int) -> Log:
+    """The log's states with Gaussian noise added per block (before any filtering)."""
+    blocks = [b for b in dict(model.layout)["x"] if b.offset + b.size <= log.x.shape[1]]
+    noise = noise_option(items, {b.name: b.size for b in blocks})
+    std = np.zeros(log.x.shape[1])
+    for b in blocks:
+        std[b.offset:b.offset + b.size] = noise.get(b.name, (0.0,) * b.size)
+    rng = np.random.default_rng(seed)
+    return dataclasses.replace(log, x=log.x + rng.standard_normal(log.x.shape) * std)
+
+
+def snippet(model: BuiltModel, estimate: Estimate, source: str) -> str:
+    """The estimates as the model file's `runtime_parameters` section (names are the spec's identifiers)."""
+    head = (f"# identified by vsagen identify from {source!r}: {estimate.equations} equations, condition number "
+            f"{estimate.condition:.3g}\n")
+    return head + yaml.safe_dump({"runtime_parameters": estimate.parameters()}, sort_keys=False)
+
+
+def identify_command(model: BuiltModel, data: Path, output: Path | None, window: int | None, noise: list[str],
+                     seed: int, force: bool = False) -> int:
+    """Print the estimates and write the snippet (default `<model>_identified.yaml` beside the log)."""
+    equations = equation_regressor(model)
+    nx, nu = equations.size1_in(0), equations.size1_in(1)
+    raw = read_log(model, data, nx, nu, link_force_uses_input(model))
+    log = differentiated(_noisy(model, raw, noise, seed) if noise else raw, model.spec.n, window)
+    estimate = identify(model, log)
+    how = (f"q'' by a zero-phase Savitzky-Golay filter (window {window or DEFAULT_WINDOW}, degree "
+           f"{POLYNOMIAL_DEGREE})" if log.filtered else "q'' from the log")
+    print(f"{model.spec.name}: {len(log.t)} samples of {data.name}, {estimate.equations} equations, {how}"
+          + (f", noise added: {' '.join(noise)} (seed {seed})" if noise else ""))
+    print("\n".join(estimate.lines()))
+    output = output or data.with_name(f"{model.spec.name}_identified.yaml")
+    write_file(snippet(model, estimate, data.name), output, force=force)
+    print(f"wrote {output}")
+    return 0

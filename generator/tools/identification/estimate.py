@@ -1,0 +1,92 @@
+"""Weighted least squares of the link equation over a log (Gautier's two-step estimate).
+
+Stacking A(x_k, u_k, q̈_k) π = b_k over the samples gives W π = y. Only the base parameters of W
+(`base`) are estimable: W π = W₁ π_b. First ordinary least squares, then each joint's rows weighted by
+1/σ_j, σ_j the rms of that joint's residual (equations in N m and N, and joints with different noise,
+count alike): π̂_b = argmin ‖Ω (W₁ π_b − y)‖, Ω = diag(1/σ_j). Its covariance is
+σ̂² (W₁ᵀ Ω² W₁)⁻¹ with σ̂² = ‖Ω r‖² / (rows − r). The condition number reported is that of Ω W₁ with
+its columns scaled to unit norm (independent of the parameters' units); above POOR_EXCITATION the
+data excite the parameters poorly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...families.model import BuiltModel
+from .base import BaseParameters, base_parameters
+from .data import Log
+from .regressor import equation_regressor, parameter_names
+
+POOR_EXCITATION = 100.0
+
+
+@dataclass(frozen=True)
+class Estimate:
+    base: BaseParameters
+    values: np.ndarray  # π̂_b
+    std: np.ndarray  # their standard deviations
+    condition: float
+    equations: int
+    residual_rms: np.ndarray  # per joint, unweighted
+    nominal: np.ndarray  # the model's runtime parameter values
+
+    def parameters(self) -> dict[str, float]:
+        """Runtime parameter values reproducing π̂_b: the dependent ones at their nominal values, each
+        independent one π_i = π̂_b,i − β_i π₂,nominal."""
+        dependent = self.nominal[list(self.base.dependent)]
+        independent = self.values - self.base.beta @ dependent
+        out = {name: float(v) for name, v in zip(self.base.names, self.nominal)}
+        out |= {self.base.names[j]: float(v) for j, v in zip(self.base.independent, independent)}
+        return out
+
+    def lines(self) -> list[str]:
+        nominal = self.base.values(self.nominal)
+        width = max(len("base parameter"), *(len(self.base.combination(i)) for i in range(len(self.values))))
+        out = [f"  condition number {self.condition:.3g} (weighted regressor of the base parameters, columns "
+               "scaled to unit norm)",
+               f"  {'base parameter'.ljust(width)}  {'nominal':>12}  {'estimate':>12}  {'std':>9}  {'change':>8}"]
+        for i, (value, std) in enumerate(zip(self.values, self.std)):
+            change = f"{100 * (value / nominal[i] - 1):+.2f} %" if nominal[i] != 0 else "-"
+            out.append(f"  {self.base.combination(i).ljust(width)}  {nominal[i]:>12.6g}  {value:>12.6g}  "
+                       f"{std:>9.2g}  {change:>8}")
+        if self.base.dependent:
+            held = [self.base.names[j] for j in self.base.dependent]
+            out.append(f"  not identifiable apart from the others, kept at their nominal values: {', '.join(held)}")
+        out.append(f"  residual rms per joint: {', '.join(f'{v:.3g}' for v in self.residual_rms)}")
+        if self.condition > POOR_EXCITATION:
+            out.append(f"warning: poor excitation (condition number {self.condition:.3g} > {POOR_EXCITATION:g}): "
+                       "the estimates are sensitive to noise; log a run that moves every joint over its range")
+        return out
+
+
+def stacked_equations(model: BuiltModel, log: Log) -> tuple[np.ndarray, np.ndarray]:
+    """(W, y): the rows of every sample, joint after joint within a sample."""
+    function = equation_regressor(model)
+    samples, n, n_pi = len(log.t), model.spec.n, len(model.spec.runtime_parameters)
+    a, b = function.map(samples)(log.x.T, log.u.T, log.ddq.T)
+    a = np.array(a).reshape(n, samples, n_pi)  # the map puts A_k side by side: A_k = a[:, k, :]
+    return a.transpose(1, 0, 2).reshape(samples * n, n_pi), np.array(b).T.reshape(samples * n)
+
+
+def identify(model: BuiltModel, log: Log) -> Estimate:
+    w, y = stacked_equations(model, log)
+    n = model.spec.n
+    base = base_parameters(w, parameter_names(model))
+    w1 = w[:, list(base.independent)]
+    first = np.linalg.lstsq(w1, y, rcond=None)[0]
+    residual = (w1 @ first - y).reshape(-1, n)
+    rms = np.sqrt(np.mean(residual ** 2, axis=0))
+    sigma = np.maximum(rms, 1e-12 * max(float(np.max(np.abs(y))), 1e-300))
+    weights = np.tile(1.0 / sigma, len(y) // n)
+    ww, wy = w1 * weights[:, None], y * weights
+    values = np.linalg.lstsq(ww, wy, rcond=None)[0]
+    weighted = ww @ values - wy
+    dof = max(len(y) - len(values), 1)
+    covariance = float(weighted @ weighted) / dof * np.linalg.inv(ww.T @ ww)
+    scaled = ww / np.linalg.norm(ww, axis=0)
+    nominal = np.array(model.parameter_defaults, dtype=float)
+    return Estimate(base, values, np.sqrt(np.diag(covariance)), float(np.linalg.cond(scaled)), len(y),
+                    np.sqrt(np.mean(((w1 @ values - y).reshape(-1, n)) ** 2, axis=0)), nominal)

@@ -1,0 +1,195 @@
+"""Regressors of every family and `vsagen identify` (issue 23).
+
+- Y p + τ₀ of `regressor` equals the family's link force F(x, u) at q̈ = dynamics(x, u), and Y p + τ_d0 of
+  `feedforward_regressor` the feedforward's τ_d, at 100 seeded points (1e-12 relative): planar2_elastic,
+  planar2_vsa (their committed C), and panda_elastic with the masses of links 5–7 as runtime
+  parameters (its CasADi graphs, what the C is printed from).
+- The round trip: `vsagen simulate` with the plant's parameters 20 % above the model's writes a CSV that
+  `vsagen identify` reads; the estimates are the plant's within 1e-6 from the noise-free log, within 1 %
+  with 1e-5 rad of position noise (q'' by the Savitzky–Golay filter either way).
+- Base parameters: two masses of one link (only their sum is identifiable), a motor inertia (absent
+  from the link equation), a parameter entering non-linearly (named, refused).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from conftest import ROOT
+from oracles import committed_library
+from vsagen.api import load_model
+from vsagen.cli import main
+from vsagen.families.samples import arguments, evaluate
+from vsagen.spec.outputs import PARAMS
+from vsagen.spec.sampling import Sampler
+from vsagen.tools.identification.regressor import structural_base
+from vsagen.verify.regressors import regressors
+
+SAMPLES = 100
+TOLERANCE = 1e-12
+PANDA_MASSES = {"m5": 1.225946, "m6": 1.666555, "m7": 1.4955219999999998}
+
+
+def panda_payload(tmp_path):
+    """panda_elastic with the masses of links 5-7 as runtime parameters."""
+    text = (ROOT / "models" / "panda_elastic.yaml").read_text()
+    for name, mass in PANDA_MASSES.items():
+        assert text.count(f"mass: {mass}\n") == 1
+        text = text.replace(f"mass: {mass}\n", f"mass: {name}\n")
+    text = text.replace("name: panda_elastic\n", "name: panda_payload\n", 1).replace(
+        "gravity: [0, 0, -9.81]\n", f"gravity: [0, 0, -9.81]\nruntime_parameters: {PANDA_MASSES}\n".replace("'", ""), 1)
+    path = tmp_path / "panda_payload.yaml"
+    path.write_text(text)
+    return path
+
+
+def _relative(a, b) -> float:
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(1.0, float(np.max(np.abs(b)))))
+
+
+@pytest.mark.parametrize("name", ["planar2_elastic", "planar2_vsa"])
+def test_regressors_of_the_committed_c(name):
+    model = load_model(ROOT / "models" / f"{name}.yaml")
+    assert model.has("regressor") and model.has("feedforward_regressor")
+    results = regressors(committed_library(name), model, Sampler(model.spec, 5, model.extra_state), SAMPLES)
+    assert len(results) == 2 and all(r.passed and r.error <= TOLERANCE for r in results), results
+
+
+def test_regressors_of_the_panda_with_three_masses(tmp_path):
+    model = load_model(panda_payload(tmp_path))
+    sampler = Sampler(model.spec, 7, model.extra_state)
+    dynamics, regressor = model.function("dynamics"), model.function("regressor")
+    feedforward, linear = model.function("feedforward"), model.function("feedforward_regressor")
+    n = model.spec.n
+    worst = [0.0, 0.0]
+    for _ in range(SAMPLES):
+        x, u, p = sampler.state(), sampler.value("u", 0), sampler.parameters()
+        ddq = evaluate(dynamics, [x, u, p])[0][n:2 * n]
+        y, tau0 = evaluate(regressor, [x[:n], x[n:2 * n], ddq, p])
+        worst[0] = max(worst[0], _relative(y @ p + tau0, evaluate(model.link_force, [x, u, p])[0]))
+        generated = next(g for g in model.functions if g.name == "feedforward_regressor")
+        args = arguments(model, generated, sampler)
+        y, tau0 = evaluate(linear, args)
+        tau_d = evaluate(feedforward, args)[feedforward.name_out().index("tau_d")]
+        worst[1] = max(worst[1], _relative(y @ args[generated.function.name_in().index(PARAMS)] + tau0, tau_d))
+    assert max(worst) <= TOLERANCE, worst
+    base = structural_base(model)
+    assert base.independent == (0, 1, 2) and not base.absent
+
+
+def _simulate(tmp_path, model_path, plant: dict, controller: dict | None = None):
+    options = [f"--plant-param={k}={v}" for k, v in plant.items()]
+    options += [f"--controller-param={k}={v}" for k, v in (controller or {}).items()]
+    main(["simulate", str(model_path), "-o", str(tmp_path / "run"), "--quiet", "--no-plots", *options])
+    return tmp_path / "run" / f"{load_model(model_path).spec.name}.csv"
+
+
+def _identified(capsys, model_path, log, *options) -> tuple[dict, str]:
+    out = log.parent / "identified.yaml"
+    assert main(["identify", str(model_path), str(log), "-o", str(out), "--force", *options]) == 0
+    text = capsys.readouterr().out
+    return yaml.safe_load(out.read_text())["runtime_parameters"], text
+
+
+def test_identify_recovers_a_payload_20_percent_off(tmp_path, capsys):
+    """planar2_elastic's controller keeps m2 = 1.5 (its tracking suffers, the loop stays stable); the plant has 1.8."""
+    model = ROOT / "models" / "planar2_elastic.yaml"
+    log = _simulate(tmp_path, model, {"m2": 1.8})
+    values, text = _identified(capsys, model, log)
+    assert abs(values["m2"] / 1.8 - 1) <= 1e-6, text
+    assert "condition number" in text and "+20.00 %" in text and "Savitzky-Golay" in text
+    noisy, text = _identified(capsys, model, log, "--noise", "q=1e-5", "--noise", "theta=1e-5", "--noise",
+                              "dq=1e-3", "--noise", "dtheta=1e-3", "--window", "21")
+    assert abs(noisy["m2"] / 1.8 - 1) <= 1e-2 and abs(noisy["m2"] / 1.8 - 1) > 1e-7, text
+    # certainty equivalence: the controller called with the estimate tracks as with the true plant
+    errors = []
+    for estimate in (1.5, values["m2"]):
+        assert main(["simulate", str(model), "--plant-param", "m2=1.8", "--controller-param", f"m2={estimate}",
+                     "-o", str(tmp_path / "ce"), "--quiet", "--no-plots", "--json"]) in (0, 1)
+        errors.append(max(json.loads(capsys.readouterr().out)["position_error_max"]))
+    assert errors[0] > 0.1 and errors[1] < 2e-4, errors  # 0.26 rad with the nominal m2, 4.5e-5 with the estimate
+    assert main(["simulate", str(model), "--controller-param", "zz=1"]) == 2
+    assert "option --controller-param: 'zz' is not a runtime parameter" in capsys.readouterr().err
+
+
+def test_identify_the_panda_links_5_to_7(tmp_path, capsys):
+    """The Panda's feedback linearization is unstable with its distal masses 20 % off (measured: it
+    diverges within 0.2 s at 1 and 5 kHz); the logged run is made with a controller called with the
+    plant's values (its params input), as an identification experiment needs a stable loop. The
+    model's nominal values are what identify starts from and compares with."""
+    model = panda_payload(tmp_path)
+    plant = {name: 1.2 * value for name, value in PANDA_MASSES.items()}
+    log = _simulate(tmp_path, model, plant, plant)  # its experiment: 2 s, every joint moving 0.2 rad
+    values, text = _identified(capsys, model, log)
+    assert all(abs(values[k] / plant[k] - 1) <= 1e-6 for k in plant), text
+    noisy, text = _identified(capsys, model, log, "--noise", "q=1e-5", "--noise", "theta=1e-5", "--noise",
+                              "dq=1e-3", "--noise", "dtheta=1e-3", "--window", "21")
+    assert all(abs(noisy[k] / plant[k] - 1) <= 1e-2 for k in plant), text
+
+
+def _planar(tmp_path, replace: dict[str, str], name: str):
+    text = (ROOT / "models" / "planar2_elastic.yaml").read_text().replace("name: planar2_elastic\n", f"name: {name}\n")
+    for old, new in replace.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_base_parameters_of_a_sum_and_an_absent_parameter(tmp_path, capsys):
+    """Link 2's mass as m2a + m2b: only the sum is identifiable; motor 1's inertia b1 is not in the link
+    equation. info says so; identify estimates the sum, keeps m2b and b1 at their nominal values."""
+    path = _planar(tmp_path, {"  m2: 1.5 ": "  m2a: 1.0\n  m2b: 0.5\n  b1: 0.05 ", "mass: m2\n": "mass: m2a + m2b\n",
+                              "motor_inertia: [0.05, 0.03]": "motor_inertia: [b1, 0.03]"}, "planar2_split")
+    model = load_model(path)
+    base = structural_base(model)
+    assert base.names == ("m2a", "m2b", "b1") and base.independent == (0,) and base.absent == (2,)
+    assert base.combination(0) == "m2a + 1 m2b"
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "base parameters (1 base parameter of 3" in out and "    m2a + 1 m2b" in out, out
+    assert "not in the link equation: b1" in out
+    log = _simulate(tmp_path, path, {"m2a": 1.3})
+    values, text = _identified(capsys, path, log)
+    assert abs(values["m2a"] + values["m2b"] - 1.8) <= 1e-6 and values["m2b"] == 0.5 and values["b1"] == 0.05, text
+    assert "kept at their nominal values: m2b, b1" in text
+
+
+def test_a_parameter_entering_nonlinearly_is_named(tmp_path, capsys):
+    path = _planar(tmp_path, {"mass: m2\n": "mass: m2*m2\n"}, "planar2_square")
+    model = load_model(path)
+    assert not model.has("regressor")
+    assert any("not affine in the runtime parameter(s) m2" in note for note in model.notes)
+    log = tmp_path / "log.csv"
+    log.write_text("t,q1\n0,0\n0.001,0\n")
+    assert main(["identify", str(path), str(log)]) == 2
+    assert "not linear in the runtime parameter(s) m2" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text, message", [
+    ("t,q1,q2\n0,0,0\n0.001,0,0\n", "missing the column(s) dq1, dq2, theta1, theta2"),
+    ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,dtheta2\n" + "".join(f"{t},0,0,0,0,0,0,0,0\n" for t in (0, 0.001, 0.003)),
+     "not uniformly spaced"),
+    ("t,q1\nx,y\n", "not a table of numbers"),
+])
+def test_bad_logs_are_refused(tmp_path, capsys, text, message):
+    log = tmp_path / "log.csv"
+    log.write_text(text)
+    assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), str(log)]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "planar2_elastic_identified.yaml").exists()
+
+
+def test_identify_needs_runtime_parameters_and_an_odd_window(tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    log.write_text("t,q1\n0,0\n0.001,0\n")
+    assert main(["identify", str(ROOT / "models" / "link1_elastic.yaml"), str(log)]) == 2
+    assert "no runtime parameters to identify" in capsys.readouterr().err
+    columns = "t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,dtheta2\n"
+    log.write_text(columns + "".join(f"{k * 0.001},0,0,0,0,0,0,0,0\n" for k in range(50)))
+    assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), str(log), "--window", "8"]) == 2
+    assert "an odd number of samples" in capsys.readouterr().err
