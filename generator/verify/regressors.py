@@ -46,7 +46,8 @@ def regressors(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) 
         def feedforward() -> float:
             args = arguments(model, generated, sampler)
             y, tau0 = lib.call("feedforward_regressor", *args)
-            return relative_error(y.reshape(n, -1) @ args[names.index(PARAMS)] + tau0, lib.call("feedforward", *args)[torque])
+            tau_d = lib.call("feedforward", *args)[torque]
+            return relative_error(y.reshape(n, -1) @ args[names.index(PARAMS)] + tau0, tau_d)
         results.append(measured("feedforward_regressor: Y p + tau_d0 = feedforward's tau_d",
                                 worst(feedforward() for _ in range(samples)), IDENTITY_TOLERANCE))
     return results
