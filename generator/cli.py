@@ -106,6 +106,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
                             args.window, args.noise, args.seed, args.force)
 
 
+def cmd_excite(args: argparse.Namespace) -> int:
+    from .tools.identification.command import excite_command
+    return excite_command(_load(args.model), Path(args.output) if args.output else None, args.harmonics, args.period,
+                          args.periods, args.seed, args.force)
+
+
 def cmd_firmware_report(args: argparse.Namespace) -> int:
     """Cross-build for Cortex-M, run under qemu, print flash, RAM, stack and instruction counts."""
     import tempfile
@@ -199,6 +205,16 @@ def parser() -> argparse.ArgumentParser:
     ident.add_argument("--seed", type=int, default=0, help="seed of --noise")
     ident.add_argument("--force", action="store_true", help="overwrite an existing snippet")
     ident.set_defaults(run=cmd_identify)
+    excite = sub.add_parser("excite", help="a Fourier-series excitation that minimizes the link regressor's "
+                            "condition number within the declared ranges; writes it as an experiment file")
+    excite.add_argument("model")
+    excite.add_argument("-o", "--output", help="the experiment file (default <model>_excitation.yaml)")
+    excite.add_argument("--harmonics", type=int, default=5)
+    excite.add_argument("--period", type=float, default=10.0, help="s, of the fundamental (default 10)")
+    excite.add_argument("--periods", type=int, default=2, help="periods after the fade-in (default 2)")
+    excite.add_argument("--seed", type=int, default=0, help="of the optimizer's start")
+    excite.add_argument("--force", action="store_true", help="overwrite an existing file")
+    excite.set_defaults(run=cmd_excite)
     urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
     urdf.add_argument("urdf")
     urdf.add_argument("--family", required=True, choices=("rigid", "elastic", "vsa", "antagonistic", "mixed"))

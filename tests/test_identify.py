@@ -25,6 +25,7 @@ from vsagen.cli import main
 from vsagen.families.samples import arguments, evaluate
 from vsagen.spec.outputs import PARAMS
 from vsagen.spec.sampling import Sampler
+from vsagen.tools.identification.excite import design
 from vsagen.tools.identification.regressor import structural_base
 from vsagen.verify.regressors import regressors
 
@@ -193,3 +194,29 @@ def test_identify_needs_runtime_parameters_and_an_odd_window(tmp_path, capsys):
     log.write_text(columns + "".join(f"{k * 0.001},0,0,0,0,0,0,0,0\n" for k in range(50)))
     assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), str(log), "--window", "8"]) == 2
     assert "an odd number of samples" in capsys.readouterr().err
+
+
+def test_excite_designs_a_better_conditioned_run_within_the_ranges(tmp_path, capsys):
+    """Three parameters of planar2_elastic (m1, m2, I2): the optimized Fourier series keeps q, dq, ddq
+    within 90 % of their ranges, lowers the condition number from the seeded start, and its run
+    identifies all three."""
+    path = _planar(tmp_path, {"  m2: 1.5 ": "  m1: 2.0\n  m2: 1.5\n  I2: 0.02 ", "  m1: 2.0          # kg\n": "",
+                              "  I2: 0.02         # kg m^2 about the centre of mass (z)\n": "",
+                              "I1: m1*l1**2/12": "I1: 0.0416667"}, "planar2_three")
+    model = load_model(path)
+    excitation = design(model, 5, 4.0, 0)
+    q, dq, ddq = excitation.jets(np.linspace(0, 4.0, 4001))
+    for name, values in (("q", q), ("dq", dq), ("ddq", ddq)):
+        lo, hi = np.array(model.spec.range(name)).T
+        assert np.all(values >= lo - 1e-9) and np.all(values <= hi + 1e-9), name
+    assert excitation.condition < excitation.condition_start
+    out = tmp_path / "excitation.yaml"
+    assert main(["excite", str(path), "--period", "4", "--periods", "1", "-o", str(out)]) == 0
+    assert f"condition number {excitation.condition:.3g}" in capsys.readouterr().out
+    plant = {"m1": 2.4, "m2": 1.8, "I2": 0.024}
+    options = [f"--{kind}-param={k}={v}" for k, v in plant.items() for kind in ("plant", "controller")]
+    assert main(["simulate", str(path), "--experiment", str(out), "-o", str(tmp_path / "run"), "--quiet",
+                 "--no-plots", *options]) == 0
+    values, text = _identified(capsys, path, tmp_path / "run" / "planar2_three.csv")
+    assert all(abs(values[k] / plant[k] - 1) <= 1e-6 for k in plant), text
+    assert main(["excite", str(path), "--harmonics", "0"]) == 2

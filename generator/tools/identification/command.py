@@ -9,10 +9,12 @@ import numpy as np
 import yaml
 
 from ...emit.writer import write_file
+from ...errors import UserError
 from ...families.model import BuiltModel
 from ..simulate.arguments import noise_option
 from .data import DEFAULT_WINDOW, POLYNOMIAL_DEGREE, Log, differentiated, read_log
 from .estimate import Estimate, identify
+from .excite import RANGE_MARGIN, design, experiment_text
 from .regressor import equation_regressor, link_force_uses_input
 
 
@@ -50,4 +52,20 @@ def identify_command(model: BuiltModel, data: Path, output: Path | None, window:
     output = output or data.with_name(f"{model.spec.name}_identified.yaml")
     write_file(snippet(model, estimate, data.name), output, force=force)
     print(f"wrote {output}")
+    return 0
+
+
+def excite_command(model: BuiltModel, output: Path | None, harmonics: int, period: float, periods: int, seed: int,
+                   force: bool = False) -> int:
+    """Design the excitation, print its condition number and write it as an experiment file."""
+    if not 1 <= harmonics <= 20 or not 0.1 <= period <= 600 or not 1 <= periods <= 100:
+        raise UserError("options: --harmonics in [1, 20], --period in [0.1, 600] s, --periods in [1, 100]")
+    excitation = design(model, harmonics, period, seed)
+    rate = model.spec.control_rate or 1000.0
+    output = output or Path(f"{model.spec.name}_excitation.yaml")
+    write_file(experiment_text(model, excitation, periods, rate), output, force=force)
+    print(f"{model.spec.name}: {harmonics} harmonics of {1 / period:g} Hz within {RANGE_MARGIN:.0%} of the declared "
+          f"q, dq, ddq ranges: condition number {excitation.condition:.3g} (the seeded start: "
+          f"{excitation.condition_start:.3g})")
+    print(f"wrote {output}; run it with: vsagen simulate MODEL --experiment {output}")
     return 0
