@@ -14,7 +14,7 @@ parameters:
   d1: 0.1          # N m s/rad, viscous friction
   d2: 0.1
 runtime_parameters:
-  m2: 1.5          # kg, link 2 with its payload: input p of every function
+  m2: 1.5          # kg, link 2 with its payload: input params of every function
 gravity: [0, -9.81, 0]
 links:
   - name: link1

@@ -14,7 +14,7 @@ parameters:
   k3_1: 2.0e5      # N m/rad^3: at the deflection limit 0.05 rad the cubic term adds 60 % to k1 phi
   k3_2: 1.2e5
 runtime_parameters:
-  m2: 1.5          # kg, link 2 with its payload: input p of every function
+  m2: 1.5          # kg, link 2 with its payload: input params of every function
 gravity: [0, -9.81, 0]
 links:
   - name: link1

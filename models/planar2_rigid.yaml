@@ -13,7 +13,7 @@ parameters:
   d1: 0.1          # N m s/rad, viscous friction
   d2: 0.1
 runtime_parameters:
-  m2: 1.5          # kg, link 2 with its payload: input p of every function
+  m2: 1.5          # kg, link 2 with its payload: input params of every function
 gravity: [0, -9.81, 0]
 links:
   - name: link1
@@ -35,3 +35,5 @@ ranges:
   tau: [-20, 20]
 control:
   computed_torque: {omega_n: 20, zeta: 1}
+  # Slotine-Li (vsagen simulate --adaptive): s = de + lambda e, tau = Y p_hat - kd s, dp_hat/dt = -gamma Y^T s
+  adaptive: {lambda: 20, kd: 20, gamma: 10}

@@ -14,7 +14,7 @@ parameters:
   wk: 40.0         # rad/s, stiffness servo bandwidth
   zk: 0.7          # stiffness servo damping ratio
 runtime_parameters:
-  m2: 1.5          # kg, link 2 with its payload: input p of every function
+  m2: 1.5          # kg, link 2 with its payload: input params of every function
 gravity: [0, -9.81, 0]
 links:
   - name: link1

@@ -3,7 +3,7 @@
 
 #include <math.h>
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
 static int planar2_rigid_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -13,7 +13,7 @@ static int planar2_rigid_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real planar2_rigid_zeros[12] = {0};
 #endif
@@ -1264,6 +1264,234 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i) {
   }
 }
 #endif /* planar2_rigid_regressor */
+
+/* ---- adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) p_hat - Kd s, p_hat_next = p_hat - dt Gamma Y^T s (e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP)
+static const casadi_int planar2_rigid_adaptive_step_sp_in0[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_in1[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_in2[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_in3[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_in4[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_in5[3] = {1, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_in6[3] = {1, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_out0[3] = {2, 1, 1};
+static const casadi_int planar2_rigid_adaptive_step_sp_out1[3] = {1, 1, 1};
+
+int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  const casadi_real* x0 = arg[0] ? arg[0] : planar2_rigid_zeros;
+  const casadi_real* x1 = arg[1] ? arg[1] : planar2_rigid_zeros;
+  const casadi_real* x2 = arg[2] ? arg[2] : planar2_rigid_zeros;
+  const casadi_real* x3 = arg[3] ? arg[3] : planar2_rigid_zeros;
+  const casadi_real* x4 = arg[4] ? arg[4] : planar2_rigid_zeros;
+  const casadi_real* x5 = arg[5] ? arg[5] : planar2_rigid_zeros;
+  const casadi_real* x6 = arg[6] ? arg[6] : planar2_rigid_zeros;
+  casadi_real* r0 = res[0];
+  casadi_real* r1 = res[1];
+  (void)iw; (void)mem;
+  w[0] = x1[0] - x3[0];
+  w[1] = 20.0 * w[0];
+  w[1] = x4[0] - w[1];
+  w[2] = x1[1] - x3[1];
+  w[3] = 20.0 * w[2];
+  w[3] = x4[1] - w[3];
+  w[3] = w[1] + w[3];
+  w[4] = 0.04000000000000001 * w[3];
+  w[5] = cos(x0[1]);
+  w[6] = cos(x0[0]);
+  w[7] = 9.81 * w[6];
+  w[8] = w[5] * w[7];
+  w[9] = (-0.5) * w[5];
+  w[10] = w[9] * w[1];
+  w[11] = sin(x0[1]);
+  w[12] = sin(x0[0]);
+  w[12] = 9.81 * w[12];
+  w[13] = w[11] * w[12];
+  w[10] = w[10] + w[13];
+  w[8] = w[8] - w[10];
+  w[10] = (-0.5) * w[11];
+  w[13] = w[10] * x1[0];
+  w[14] = w[13] * x1[1];
+  w[8] = w[8] + w[14];
+  w[14] = 0.2 * w[8];
+  w[4] = w[4] + w[14];
+  w[14] = w[9] * x1[0];
+  w[15] = w[14] * w[13];
+  w[16] = x1[0] + x1[1];
+  w[17] = 0.2 * w[16];
+  w[17] = w[17] - w[14];
+  w[18] = w[13] * w[17];
+  w[15] = w[15] + w[18];
+  w[4] = w[4] - w[15];
+  w[12] = w[5] * w[12];
+  w[15] = w[10] * w[1];
+  w[12] = w[12] - w[15];
+  w[7] = w[11] * w[7];
+  w[7] = w[12] + w[7];
+  w[12] = w[14] * x1[1];
+  w[7] = w[7] - w[12];
+  w[12] = w[16] * w[17];
+  w[7] = w[7] - w[12];
+  w[7] = w[10] * w[7];
+  w[7] = w[4] - w[7];
+  w[12] = 0.2 * w[3];
+  w[8] = w[12] + w[8];
+  w[12] = w[16] * w[13];
+  w[8] = w[8] - w[12];
+  w[8] = w[9] * w[8];
+  w[7] = w[7] - w[8];
+  w[8] = x0[0] - x2[0];
+  w[8] = 20.0 * w[8];
+  w[0] = w[0] + w[8];
+  w[8] = w[11] * x1[1];
+  w[12] = (-0.1) * w[8];
+  w[5] = w[5] * x1[1];
+  w[5] = (-0.5) * w[5];
+  w[5] = w[10] * w[5];
+  w[5] = w[5] + w[5];
+  w[5] = w[12] + w[5];
+  w[8] = (-0.5) * w[8];
+  w[13] = w[9] * w[8];
+  w[14] = 0.2 - w[9];
+  w[8] = w[8] * w[14];
+  w[8] = w[13] - w[8];
+  w[5] = w[5] - w[8];
+  w[5] = 0.5 * w[5];
+  w[5] = w[0] * w[5];
+  w[8] = x0[1] - x2[1];
+  w[8] = 20.0 * w[8];
+  w[2] = w[2] + w[8];
+  w[8] = (-0.1) * w[11];
+  w[11] = w[10] * w[9];
+  w[11] = w[11] + w[11];
+  w[11] = w[8] + w[11];
+  w[9] = w[9] * w[10];
+  w[10] = w[10] * w[14];
+  w[9] = w[9] - w[10];
+  w[9] = w[11] - w[9];
+  w[9] = x1[0] * w[9];
+  w[8] = x1[1] * w[8];
+  w[8] = w[9] + w[8];
+  w[9] = w[12] + w[8];
+  w[9] = 0.5 * w[9];
+  w[9] = w[2] * w[9];
+  w[5] = w[5] + w[9];
+  w[5] = w[7] - w[5];
+  w[7] = w[5] * x5[0];
+  w[1] = 0.16666666666666666 * w[1];
+  w[6] = 4.905 * w[6];
+  w[1] = w[1] + w[6];
+  w[3] = 0.02 * w[3];
+  w[1] = w[1] + w[3];
+  w[6] = 0.1 * x1[0];
+  w[1] = w[1] + w[6];
+  w[1] = w[7] + w[1];
+  w[6] = 20.0 * w[0];
+  w[1] = w[1] - w[6];
+  if (r0) r0[0] = w[1];
+  w[1] = w[12] - w[8];
+  w[1] = 0.5 * w[1];
+  w[1] = w[0] * w[1];
+  w[1] = w[4] - w[1];
+  w[4] = w[1] * x5[0];
+  w[6] = 0.1 * x1[1];
+  w[3] = w[3] + w[6];
+  w[3] = w[4] + w[3];
+  w[4] = 20.0 * w[2];
+  w[3] = w[3] - w[4];
+  if (r0) r0[1] = w[3];
+  w[3] = 10.0 * x6[0];
+  w[0] = w[5] * w[0];
+  w[1] = w[1] * w[2];
+  w[0] = w[0] + w[1];
+  w[0] = w[3] * w[0];
+  w[0] = x5[0] - w[0];
+  if (r1) r1[0] = w[0];
+  return 0;
+}
+
+int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params_hat[1], const casadi_real dt[1], casadi_real tau[2], casadi_real params_hat_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]) {
+  const casadi_real* arg[7];
+  casadi_real* res[2];
+  int i;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !params_hat || !dt || !tau || !params_hat_next) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(ddq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params_hat, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dt, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  arg[0] = q;
+  arg[1] = dq;
+  arg[2] = q_d;
+  arg[3] = dq_d;
+  arg[4] = ddq_d;
+  arg[5] = params_hat;
+  arg[6] = dt;
+  res[0] = work + 19;
+  res[1] = work + 21;
+  planar2_rigid_adaptive_step(arg, res, 0, work, 0);
+  if (!planar2_rigid_all_finite(work + 19, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  if (!planar2_rigid_all_finite(work + 21, 1)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[19 + i];
+  for (i = 0; i < 1; ++i) params_hat_next[i] = work[21 + i];
+  return PLANAR2_RIGID_OK;
+}
+
+int planar2_rigid_adaptive_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 19;
+  return 0;
+}
+
+casadi_int planar2_rigid_adaptive_step_n_in(void) { return 7; }
+
+casadi_int planar2_rigid_adaptive_step_n_out(void) { return 2; }
+
+const char* planar2_rigid_adaptive_step_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "dq";
+    case 2: return "q_d";
+    case 3: return "dq_d";
+    case 4: return "ddq_d";
+    case 5: return "params_hat";
+    case 6: return "dt";
+    default: return 0;
+  }
+}
+
+const char* planar2_rigid_adaptive_step_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    case 1: return "params_hat_next";
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_adaptive_step_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_adaptive_step_sp_in0;
+    case 1: return planar2_rigid_adaptive_step_sp_in1;
+    case 2: return planar2_rigid_adaptive_step_sp_in2;
+    case 3: return planar2_rigid_adaptive_step_sp_in3;
+    case 4: return planar2_rigid_adaptive_step_sp_in4;
+    case 5: return planar2_rigid_adaptive_step_sp_in5;
+    case 6: return planar2_rigid_adaptive_step_sp_in6;
+    default: return 0;
+  }
+}
+
+const casadi_int* planar2_rigid_adaptive_step_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_adaptive_step_sp_out0;
+    case 1: return planar2_rigid_adaptive_step_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* planar2_rigid_adaptive_step */
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS)

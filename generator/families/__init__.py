@@ -16,6 +16,7 @@ from ..errors import Location, UserError
 from ..spec.robot import Tree
 from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, mixed, rigid, viscoelastic, vsa
+from .adaptive import with_adaptive
 from .common import kinematics, leaf_links
 from .disturbance import disturbance_analysis
 from .load import split_load
@@ -67,7 +68,7 @@ def _with_observer(model: BuiltModel) -> BuiltModel:
 def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
-        model = _with_kinematics(with_regressors(split_load(BUILDERS[spec.family](spec))))
+        model = _with_kinematics(with_adaptive(with_regressors(split_load(BUILDERS[spec.family](spec)))))
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
         if exc.location is not None:
             raise

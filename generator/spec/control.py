@@ -37,6 +37,16 @@ class TrackingGains:
     coefficients: tuple[tuple[float, ...], ...]
 
 
+@dataclass(frozen=True)
+class AdaptiveGains:
+    """The Slotine–Li adaptive law (rigid arms): s = ė + Λ e, τ = Y(q, q̇, q̇_r, q̈_r) π̂ − K_D s,
+    dπ̂/dt = −Γ Yᵀ s, with Λ, K_D per joint and Γ per runtime parameter (all diagonal, positive)."""
+
+    lam: tuple[float, ...]
+    kd: tuple[float, ...]
+    gamma: tuple[float, ...]
+
+
 # |pole| and ω_n at most this (rad/s): far beyond any sampled loop (1e6 rad/s is 160 kHz), and the
 # fourth power stays a float (1e24 < 3.4e38), so no gain of the tracking law overflows.
 MAX_POLE = 1e6
@@ -106,6 +116,23 @@ def _tracking(law: Node, n: int, order: int | None) -> TrackingGains:
     return TrackingGains(tuple(tuple(float(rows[i][j]) for i in range(n)) for j in range(order)))
 
 
+def adaptive(node: Node | None, family: str, n: int, n_runtime: int) -> AdaptiveGains | None:
+    """`control.adaptive: {lambda, kd, gamma}` (rigid arms with runtime parameters), else None."""
+    item = dict(node.entries()).get("adaptive") if node is not None and node.is_mapping() else None
+    if item is None:
+        return None
+    if family != "rigid":
+        raise item.error("the adaptive law is for rigid arms",
+                         "Elastic joints: identify the parameters (vsagen identify) and call the controller with "
+                         "them (certainty equivalence; vsagen simulate --controller-param).")
+    if n_runtime == 0:
+        raise item.error("the adaptive law estimates the runtime parameters; the model declares none")
+    fields = item.mapping(("lambda", "kd", "gamma"), ("lambda", "kd", "gamma"))
+    lam = tuple(_bounded(fields["lambda"], v, "lambda") for v in _per_joint(fields["lambda"], n, "lambda", True))
+    return AdaptiveGains(lam, _per_joint(fields["kd"], n, "kd", True),
+                         _per_joint(fields["gamma"], n_runtime, "gamma", True))
+
+
 def rate(node: Node | None, experiment: Node | None = None) -> float | None:
     """The firmware's control rate in Hz, the sampled-data `controller` is built for it:
     `control.rate`, else the experiment's `rate` where one is declared, else None (continuous law only)."""
@@ -141,7 +168,7 @@ def gains(node: Node | None, root: Node, family: str, n: int, order: int | None,
     if node is None:
         raise root.error(f"missing required field 'control' ({', '.join('control.' + law for law in laws)})")
     required = laws if family != "mixed" or stiffness_n else ("tracking",)  # a mixed arm without vsa joints
-    fields = node.mapping((laws if required == laws else required) + ("rate", "compensate_load"), required)
+    fields = node.mapping((laws if required == laws else required) + ("rate", "compensate_load", "adaptive"), required)
     if family == "rigid":
         return _computed_torque(fields["computed_torque"], n), None
     stiffness = (_tracking(fields["stiffness_tracking"], n if stiffness_n is None else stiffness_n, stiffness_order)

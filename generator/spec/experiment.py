@@ -142,6 +142,7 @@ class Experiment:
     guess: tuple[float, ...] | None = None  # declared outputs: q where the inverse kinematics at t = 0 starts
     compensate_load: bool = False  # the observer's estimate feeds the compensated controller and feedforward
     controller_parameters: tuple[tuple[str, float], ...] = ()  # the controller's params (default the model's)
+    adaptive: bool = False  # the Slotine-Li law (`adaptive_step`) instead of computed torque
 
     def with_options(self, **changes) -> Experiment:
         return replace(self, **{k: v for k, v in changes.items() if v is not None})

@@ -22,7 +22,9 @@ from . import experiment as experiments
 from . import limits as actuator_limits
 from . import outputs as declared_outputs
 from .actuators import Antagonistic, Drive, Transmission, VariableStiffness
-from .control import Gains, TrackingGains, compensate_load
+from .control import AdaptiveGains, Gains, TrackingGains
+from .control import adaptive as adaptive_gains
+from .control import compensate_load
 from .control import gains as control_gains
 from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
@@ -63,6 +65,7 @@ class ModelSpec:
     compensate_load: bool = False  # control.compensate_load: controller and feedforward take tau_ext_hat
     limits: tuple[actuator_limits.Limit, ...] = ()  # actuator limits on the feedforward's inputs (`vsagen retime`)
     urdf_sha256: str | None = None  # imported.sha256: the URDF import-urdf read (simulate --urdf compares)
+    adaptive: AdaptiveGains | None = None  # control.adaptive: the Slotine–Li law's gains (rigid)
 
     @property
     def n(self) -> int:
@@ -278,4 +281,5 @@ def load_spec(path: Path) -> ModelSpec:
         experiment=experiment,
         transmissions=kinds if family == "mixed" else (),
         urdf_sha256=urdf_sha256,
+        adaptive=adaptive_gains(fields.get("control"), family, n, len(scope.runtime)),
     )

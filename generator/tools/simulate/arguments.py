@@ -30,6 +30,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
                         help="the value of a runtime parameter the controller is called with (its params input; "
                         "default the model's), e.g. what vsagen identify estimated")
+    parser.add_argument("--adaptive", action="store_true", help="run the Slotine-Li adaptive law (adaptive_step; "
+                        "its parameter estimate starts at the controller's params) instead of computed torque")
     parser.add_argument("--noise", action="append", default=[], metavar="BLOCK=STD[,STD...]",
                         help="Gaussian measurement noise on a state block, e.g. q=1e-5 or dq=1e-4")
     parser.add_argument("--seed", type=int, help="seed of the measurement noise")
@@ -178,6 +180,8 @@ def _state_changes(args, base: Experiment, spec, runtime_parameters: tuple[str, 
         if not 0.1 <= args.mass_scale <= 10:
             raise _cli_error("--mass-scale", f"must be in [0.1, 10], found {args.mass_scale:g}")
         changes["mass_scale"] = args.mass_scale
+    if args.adaptive:
+        changes["adaptive"] = True
     for option, field in (("--plant-param", "plant_parameters"), ("--controller-param", "controller_parameters")):
         items = getattr(args, option[2:].replace("-", "_"))
         if items:

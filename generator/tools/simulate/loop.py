@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from ...errors import UserError
+from ...families.adaptive import ESTIMATE
 from ...families.load import LOAD_INPUT
 from ...families.model import BuiltModel
 from ...families.sampled import CONTINUOUS
@@ -46,7 +47,8 @@ class Controller:
         r_s = dict(model.chains).get(self.key, (2,))[0]  # 2, or what a dynamic extension reached
         self.s_jet = experiment.stiffness.jet(t, r_s) if experiment.stiffness is not None else None
         self.s_names = jet_names(self.key, r_s) if self.key else ()
-        self.law = next(law for law in ("controller", "computed_torque") if law in library.functions)
+        self.law = "adaptive_step" if experiment.adaptive else next(
+            law for law in ("controller", "computed_torque") if law in library.functions)
         self.law_inputs = [name for name, _, _ in library.functions[self.law].inputs]
         self.ff_inputs = ([name for name, _, _ in library.functions["feedforward"].inputs]
                           if "feedforward" in library.functions else None)
@@ -61,6 +63,8 @@ class Controller:
         self.gains = np.array(experiment.observer_gains or (DEFAULT_OBSERVER_GAIN,) * self.n)
         self.tau_hat = np.zeros((len(t) - 1, self.n)) if self.observer else None
         self.p_hat = None
+        self.estimate_params = None  # the adaptive law's π̂
+        self.p_names = tuple(symbol.name for symbol, _ in spec.runtime_parameters)
         self.extension = np.zeros((len(t), self.xi_size)) if self.xi_size else None
         self.q_guess = np.array(experiment.guess) if experiment.guess is not None else None
         self.phi_d = None  # a visco-elastic feedforward's deflection state (`families.viscoelastic`)
@@ -109,6 +113,16 @@ class Controller:
         n = self.n
         if self.observer:
             self.estimate(i, np.concatenate([measured, self.extension[i]]) if self.xi_size else measured)
+        if self.law == "adaptive_step":  # the estimate is the law's own state, from the controller's params on
+            self.estimate_params = self.p if self.estimate_params is None else self.estimate_params
+            args = ([measured[:n], measured[n:2 * n]] + [self.jet_value(name, i) for name in self.law_inputs[2:5]]
+                    + [self.estimate_params, [self.dt]])
+            u, self.estimate_params = self.library.call(self.law, *args)
+            for name, value in zip(self.p_names, self.estimate_params):  # recorded as the law's output
+                self.ff_records.setdefault(f"{ESTIMATE}:{name}", []).append(value)
+            self.calls += 1
+            self.last_u = u
+            return u
         if self.law == "computed_torque":
             args = [measured[:n], measured[n:2 * n]] + [self.jet_value(name, i) for name in self.law_inputs[2:]]
         else:

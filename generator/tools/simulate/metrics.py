@@ -7,11 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...families.adaptive import ESTIMATE
 from ...spec.experiment import STIFFNESS_KEY, Experiment
 from .plant import PLANT_TOLERANCE
 
 LAWS = {"sampled": "sampled-data controller (T/2 prediction)", "continuous": "continuous-time controller",
-        "computed_torque": "computed-torque controller"}
+        "computed_torque": "computed-torque controller", "adaptive_step": "Slotine-Li adaptive controller"}
 
 
 @dataclass
@@ -152,6 +153,11 @@ def summary(result: Result) -> str:
     if "observer_error_final" in m:
         lines.append(row("observer |tau_ext_hat - tau_ext| end", np.abs(result.tau_ext_hat[-1] - result.tau_ext[-1]),
                          m["observer_error_final"]))
+    estimates = {key.partition(":")[2]: np.asarray(v) for key, v in result.feedforward.items()
+                 if key.startswith(ESTIMATE + ":") and len(v)}
+    if estimates:
+        lines.append("  adaptive estimate at the end: " + ", ".join(
+            f"{name} = {v[-1]:.6g} (from {v[0]:.6g}, max {np.max(np.abs(v)):.4g})" for name, v in estimates.items()))
     lines.append(f"  controller calls {result.calls}, wall time {result.wall_time:.2f} s "
                  f"(controller {result.controller_time:.2f} s, plant {result.plant_time:.2f} s)")
     if result.diverged:

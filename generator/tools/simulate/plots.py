@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...families.adaptive import ESTIMATE
 from .metrics import Result, summary
 
 
@@ -30,6 +31,9 @@ def write_csv(result: Result, path: Path) -> Path:
         for j in range(n):
             cols[f"tau_ext{j + 1}"] = _pad(result.tau_ext[:, j], rows)
             cols[f"tau_ext_hat{j + 1}"] = _pad(result.tau_ext_hat[:, j], rows)
+    for key, values in result.feedforward.items():  # the adaptive law's estimates, per parameter
+        if key.startswith(ESTIMATE + ":"):
+            cols[f"{key.partition(':')[2]}_hat"] = _pad(np.asarray(values), rows)
     data = np.column_stack(list(cols.values()))
     np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
     return path
