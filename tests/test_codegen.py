@@ -70,8 +70,8 @@ def test_manifest_contract():
     assert manifest["layout"]["params"] == [{"name": "m2", "offset": 0, "size": 1}]
     names = [f["name"] for f in manifest["functions"]]
     assert names == ["dynamics", "mass_matrix", "bias", "gravity", "coriolis", "inverse_dynamics",
-                     "forward_dynamics", "computed_torque", "regressor", "forward_kinematics", "jacobian",
-                     "observer_init", "observer_step", "dynamics_load"]
+                     "forward_dynamics", "computed_torque", "regressor", "adaptive_step", "forward_kinematics",
+                     "jacobian", "observer_init", "observer_step", "dynamics_load"]
     assert manifest["frames"] == ["link2"]
     for f in manifest["functions"]:
         assert f["symbol"] == "planar2_rigid_" + f["name"]

@@ -1265,7 +1265,7 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i) {
 }
 #endif /* planar2_rigid_regressor */
 
-/* ---- adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) p_hat - Kd s, p_hat_next = p_hat - dt Gamma Y^T s (e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de) */
+/* ---- adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP)
 static const casadi_int planar2_rigid_adaptive_step_sp_in0[3] = {2, 1, 1};
 static const casadi_int planar2_rigid_adaptive_step_sp_in1[3] = {2, 1, 1};
@@ -1376,7 +1376,7 @@ int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casa
   w[9] = w[2] * w[9];
   w[5] = w[5] + w[9];
   w[5] = w[7] - w[5];
-  w[7] = w[5] * x5[0];
+  w[7] = w[5] * x6[0];
   w[1] = 0.16666666666666666 * w[1];
   w[6] = 4.905 * w[6];
   w[1] = w[1] + w[6];
@@ -1392,49 +1392,49 @@ int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casa
   w[1] = 0.5 * w[1];
   w[1] = w[0] * w[1];
   w[1] = w[4] - w[1];
-  w[4] = w[1] * x5[0];
+  w[4] = w[1] * x6[0];
   w[6] = 0.1 * x1[1];
   w[3] = w[3] + w[6];
   w[3] = w[4] + w[3];
   w[4] = 20.0 * w[2];
   w[3] = w[3] - w[4];
   if (r0) r0[1] = w[3];
-  w[3] = 10.0 * x6[0];
+  w[3] = 10.0 * x5[0];
   w[0] = w[5] * w[0];
   w[1] = w[1] * w[2];
   w[0] = w[0] + w[1];
   w[0] = w[3] * w[0];
-  w[0] = x5[0] - w[0];
+  w[0] = x6[0] - w[0];
   if (r1) r1[0] = w[0];
   return 0;
 }
 
-int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params_hat[1], const casadi_real dt[1], casadi_real tau[2], casadi_real params_hat_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]) {
+int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real params_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]) {
   const casadi_real* arg[7];
   casadi_real* res[2];
   int i;
-  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !params_hat || !dt || !tau || !params_hat_next) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !dt || !params || !tau || !params_next) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(ddq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
-  if (!planar2_rigid_all_finite(params_hat, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   if (!planar2_rigid_all_finite(dt, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
   arg[0] = q;
   arg[1] = dq;
   arg[2] = q_d;
   arg[3] = dq_d;
   arg[4] = ddq_d;
-  arg[5] = params_hat;
-  arg[6] = dt;
+  arg[5] = dt;
+  arg[6] = params;
   res[0] = work + 19;
   res[1] = work + 21;
   planar2_rigid_adaptive_step(arg, res, 0, work, 0);
   if (!planar2_rigid_all_finite(work + 19, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
   if (!planar2_rigid_all_finite(work + 21, 1)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 2; ++i) tau[i] = work[19 + i];
-  for (i = 0; i < 1; ++i) params_hat_next[i] = work[21 + i];
+  for (i = 0; i < 1; ++i) params_next[i] = work[21 + i];
   return PLANAR2_RIGID_OK;
 }
 
@@ -1457,8 +1457,8 @@ const char* planar2_rigid_adaptive_step_name_in(casadi_int i) {
     case 2: return "q_d";
     case 3: return "dq_d";
     case 4: return "ddq_d";
-    case 5: return "params_hat";
-    case 6: return "dt";
+    case 5: return "dt";
+    case 6: return "params";
     default: return 0;
   }
 }
@@ -1466,7 +1466,7 @@ const char* planar2_rigid_adaptive_step_name_in(casadi_int i) {
 const char* planar2_rigid_adaptive_step_name_out(casadi_int i) {
   switch (i) {
     case 0: return "tau";
-    case 1: return "params_hat_next";
+    case 1: return "params_next";
     default: return 0;
   }
 }

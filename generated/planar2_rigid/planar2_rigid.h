@@ -276,9 +276,9 @@ const char* planar2_rigid_regressor_name_out(casadi_int i);
 const casadi_int* planar2_rigid_regressor_sparsity_in(casadi_int i);
 const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
 
-/* adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) p_hat - Kd s, p_hat_next = p_hat - dt Gamma Y^T s (e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de)
- * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params_hat[1], dt[1]
- * outputs: tau[2], params_hat_next[1]
+/* adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de)
+ * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], dt[1], params[1]
+ * outputs: tau[2], params_next[1]
  * operations: 142
  * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W = 19 reals (152 bytes, ABI), PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 22 reals (176 bytes, flat)
  * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 752 bytes for the flat call, excluding libm
@@ -290,7 +290,7 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK 22
 #define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 752
 int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params_hat[1], const casadi_real dt[1], casadi_real tau[2], casadi_real params_hat_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
+int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real params_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
 int planar2_rigid_adaptive_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
 casadi_int planar2_rigid_adaptive_step_n_in(void);
 casadi_int planar2_rigid_adaptive_step_n_out(void);

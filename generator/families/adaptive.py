@@ -21,18 +21,20 @@ import dataclasses
 import casadi as ca
 
 from ..dynamics.rigid_dynamics import rigid_dynamics
+from ..spec.outputs import PARAMS
 from ..spec.schema import ModelSpec
 from .model import BuiltModel, GeneratedFunction, make_function
 from .regressors import affine_part
 
-ESTIMATE = "params_hat"
+ESTIMATE = "params_hat"  # what a run records of the estimate
 
 
 def adaptive_step(spec: ModelSpec) -> GeneratedFunction | str:
-    """`adaptive_step(q, dq, q_d, dq_d, ddq_d, params_hat, dt) -> (tau, params_hat_next)`, or why not."""
+    """`adaptive_step(q, dq, q_d, dq_d, ddq_d, dt, params) -> (tau, params_next)`, or why not: its runtime
+    parameters are the estimate π̂ (the last input, as in every function), and it returns the next one."""
     rd, gains, n = rigid_dynamics(spec), spec.adaptive, spec.n
     q, dq, q_d, dq_d, ddq_d = (ca.SX.sym(name, n) for name in ("q", "dq", "q_d", "dq_d", "ddq_d"))
-    estimate, dt = ca.SX.sym(ESTIMATE, rd.runtime.numel()), ca.SX.sym("dt")
+    estimate, dt = ca.SX.sym(PARAMS, rd.runtime.numel()), ca.SX.sym("dt")
     lam, kd, gamma = (ca.DM(values) for values in (gains.lam, gains.kd, gains.gamma))
     s = (dq - dq_d) + lam * (q - q_d)
     reference_acceleration = ddq_d - lam * (dq - dq_d)
@@ -42,10 +44,11 @@ def adaptive_step(spec: ModelSpec) -> GeneratedFunction | str:
         return f"adaptive_step not generated: the dynamics are not affine in the runtime parameter(s) {', '.join(parts)}"
     y, tau0 = parts
     return make_function("adaptive_step", [("q", q), ("dq", dq), ("q_d", q_d), ("dq_d", dq_d), ("ddq_d", ddq_d),
-                                           (ESTIMATE, estimate), ("dt", dt)],
-                         [("tau", y @ estimate + tau0 - kd * s), ("params_hat_next", estimate - dt * gamma * (y.T @ s))],
-                         "Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) p_hat - Kd s, p_hat_next = "
-                         "p_hat - dt Gamma Y^T s (e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de)")
+                                           ("dt", dt), (PARAMS, estimate)],
+                         [("tau", y @ estimate + tau0 - kd * s), ("params_next", estimate - dt * gamma * (y.T @ s))],
+                         "Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = "
+                         "params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, "
+                         "ddq_r = ddq_d - Lambda de)")
 
 
 def with_adaptive(model: BuiltModel) -> BuiltModel:

@@ -89,7 +89,7 @@ class Sampler:
         return {"u": ("tau",) + stiffness_input, "v": (top,) + (("ddk",) if vsa else ())}[name]
 
     def value(self, name: str, size: int) -> np.ndarray:
-        if name in (PARAMS, "params_hat"):  # (an adaptive law's estimate: near the parameters too)
+        if name == PARAMS:
             return self.parameters()
         if name == "x":
             return self.state()

@@ -5,7 +5,7 @@
   links; the CasADi graph the observer uses): the link equation M q̈ + N = F holds with the
   regressor's M q̈ + N, against dynamics derived through the articulated-body recursion.
 - `feedforward_regressor`: Y p + τ_d0 equals the compiled feedforward's τ_d at the same inputs.
-- `adaptive_step` (Slotine–Li): at π̂ = p its τ is M(q) q̈_r + N(q, q̇) − (C(q, q̇) + K_D) s from the
+- `adaptive_step` (Slotine–Li): at an estimate π̂ (its params) its τ is M(q) q̈_r + N(q, q̇) − (C(q, q̇) + K_D) s from the
   compiled mass_matrix, bias and coriolis; and π̂⁺ = π̂ − dt Γ Yᵀ s with Y = ∂τ/∂π̂ by central
   differences (exact to rounding: τ is affine in π̂).
 """
@@ -71,7 +71,7 @@ def adaptive(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) ->
 
     def law() -> float:
         (q, dq, *rest), s, acceleration, p = draw()
-        tau = lib.call("adaptive_step", q, dq, *rest, p, [1e-3])[0]
+        tau = lib.call("adaptive_step", q, dq, *rest, [1e-3], p)[0]
         mass, bias = call("mass_matrix", q, p=p)[0], call("bias", q, dq, p=p)[0]
         expected = mass @ acceleration + bias - (call("coriolis", q, dq, p=p)[0] + np.diag(kd)) @ s
         return relative_error(tau, expected)
@@ -79,13 +79,13 @@ def adaptive(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) ->
     def update() -> float:
         args, s, _, p = draw()
         dt = 1e-3
-        tau, following = lib.call("adaptive_step", *args, p, [dt])
+        tau, following = lib.call("adaptive_step", *args, [dt], p)
         step = 1e-3 * max(1.0, float(np.max(np.abs(p))))
-        y = np.column_stack([(lib.call("adaptive_step", *args, p + step * e, [dt])[0]
-                              - lib.call("adaptive_step", *args, p - step * e, [dt])[0]) / (2 * step)
+        y = np.column_stack([(lib.call("adaptive_step", *args, [dt], p + step * e)[0]
+                              - lib.call("adaptive_step", *args, [dt], p - step * e)[0]) / (2 * step)
                              for e in np.eye(len(p))])
         return relative_error(following - p, -dt * gamma * (y.T @ s))
-    return [measured("adaptive_step: tau = M ddq_r + N - (C + Kd) s at params_hat = params",
+    return [measured("adaptive_step: tau = M ddq_r + N - (C + Kd) s (params: the estimate)",
                      worst(law() for _ in range(samples)), IDENTITY_TOLERANCE),
-            measured("adaptive_step: params_hat_next = params_hat - dt Gamma (dtau/dparams_hat)^T s (FD)",
+            measured("adaptive_step: params_next = params - dt Gamma (dtau/dparams)^T s (FD)",
                      worst(update() for _ in range(samples)), FD_TOLERANCE)]

@@ -116,7 +116,7 @@ class Controller:
         if self.law == "adaptive_step":  # the estimate is the law's own state, from the controller's params on
             self.estimate_params = self.p if self.estimate_params is None else self.estimate_params
             args = ([measured[:n], measured[n:2 * n]] + [self.jet_value(name, i) for name in self.law_inputs[2:5]]
-                    + [self.estimate_params, [self.dt]])
+                    + [[self.dt], self.estimate_params])
             u, self.estimate_params = self.library.call(self.law, *args)
             for name, value in zip(self.p_names, self.estimate_params):  # recorded as the law's output
                 self.ff_records.setdefault(f"{ESTIMATE}:{name}", []).append(value)
