@@ -192,29 +192,13 @@ def parser() -> argparse.ArgumentParser:
     retime.add_argument("--margin", type=float, default=0.0, help="keep the peak at (1 - margin) of the limits")
     retime.add_argument("--check", action="store_true", help="only report; exit 1 when a limit is violated")
     retime.set_defaults(run=cmd_retime)
-    ident = sub.add_parser("identify", help="least-squares estimates of the runtime parameters from a logged run "
-                           "(the CSV vsagen simulate writes); writes them as a runtime_parameters snippet")
-    ident.add_argument("model")
-    ident.add_argument("data", help="CSV: t, the state entries (q1, dq1, theta1, ...), the inputs (tau1, ...) where "
-                       "the link torque needs them, optionally ddq1, ...")
-    ident.add_argument("-o", "--output", help="the YAML snippet (default <model>_identified.yaml beside DATA)")
-    ident.add_argument("--window", type=int, help="samples of the zero-phase Savitzky-Golay differentiator (odd, "
-                       "default 7; more for noisy logs)")
-    ident.add_argument("--noise", action="append", default=[], metavar="BLOCK=STD[,STD...]",
-                       help="add Gaussian noise to a logged state block first (a sensitivity study), e.g. q=1e-5")
-    ident.add_argument("--seed", type=int, default=0, help="seed of --noise")
-    ident.add_argument("--force", action="store_true", help="overwrite an existing snippet")
-    ident.set_defaults(run=cmd_identify)
-    excite = sub.add_parser("excite", help="a Fourier-series excitation that minimizes the link regressor's "
-                            "condition number within the declared ranges; writes it as an experiment file")
-    excite.add_argument("model")
-    excite.add_argument("-o", "--output", help="the experiment file (default <model>_excitation.yaml)")
-    excite.add_argument("--harmonics", type=int, default=5)
-    excite.add_argument("--period", type=float, default=10.0, help="s, of the fundamental (default 10)")
-    excite.add_argument("--periods", type=int, default=2, help="periods after the fade-in (default 2)")
-    excite.add_argument("--seed", type=int, default=0, help="of the optimizer's start")
-    excite.add_argument("--force", action="store_true", help="overwrite an existing file")
-    excite.set_defaults(run=cmd_excite)
+    from .tools.identification.arguments import add_excite_arguments, add_identify_arguments
+    add_identify_arguments(sub.add_parser("identify", help="least-squares estimates of the runtime parameters from "
+                                          "a logged run; writes them as a runtime_parameters snippet")
+                           ).set_defaults(run=cmd_identify)
+    add_excite_arguments(sub.add_parser("excite", help="a Fourier-series excitation that minimizes the link "
+                                        "regressor's condition number within the ranges; writes an experiment file")
+                         ).set_defaults(run=cmd_excite)
     urdf = sub.add_parser("import-urdf", help="write a model YAML from a URDF")
     urdf.add_argument("urdf")
     urdf.add_argument("--family", required=True, choices=("rigid", "elastic", "vsa", "antagonistic", "mixed"))

@@ -30,7 +30,8 @@ def test_the_adaptive_law_removes_the_error_of_a_wrong_payload(tmp_path, capsys)
     adaptive = max(_run(tmp_path / "adaptive", capsys, "--adaptive")["position_error_max"])
     assert plain > 1e-2 and adaptive <= plain / 10 and adaptive < 1e-10, (plain, adaptive)
     header = (tmp_path / "adaptive" / "planar2_rigid.csv").read_text().splitlines()[0].split(",")
-    estimate = np.loadtxt(tmp_path / "adaptive" / "planar2_rigid.csv", delimiter=",", skiprows=1)[:, header.index("m2_hat")]
+    data = np.loadtxt(tmp_path / "adaptive" / "planar2_rigid.csv", delimiter=",", skiprows=1)
+    estimate = data[:, header.index("m2_hat")]
     assert estimate[0] == pytest.approx(1.5, rel=1e-2) and abs(estimate[-1] / 1.95 - 1) < 1e-6
     assert np.all(np.isfinite(estimate)) and 1.4 <= estimate.min() and estimate.max() <= 2.5
 

@@ -41,7 +41,8 @@ def adaptive_step(spec: ModelSpec) -> GeneratedFunction | str:
     model = rd.inverse(q, dq, reference_acceleration) - rd.coriolis(q, dq) @ s
     parts = affine_part(model, rd.runtime, tuple(symbol.name for symbol, _ in spec.runtime_parameters))
     if isinstance(parts, list):
-        return f"adaptive_step not generated: the dynamics are not affine in the runtime parameter(s) {', '.join(parts)}"
+        return ("adaptive_step not generated: the dynamics are not affine in the runtime parameter(s) "
+                + ", ".join(parts))
     y, tau0 = parts
     return make_function("adaptive_step", [("q", q), ("dq", dq), ("q_d", q_d), ("dq_d", dq_d), ("ddq_d", ddq_d),
                                            ("dt", dt), (PARAMS, estimate)],

@@ -5,8 +5,8 @@
   links; the CasADi graph the observer uses): the link equation M q̈ + N = F holds with the
   regressor's M q̈ + N, against dynamics derived through the articulated-body recursion.
 - `feedforward_regressor`: Y p + τ_d0 equals the compiled feedforward's τ_d at the same inputs.
-- `adaptive_step` (Slotine–Li): at an estimate π̂ (its params) its τ is M(q) q̈_r + N(q, q̇) − (C(q, q̇) + K_D) s from the
-  compiled mass_matrix, bias and coriolis; and π̂⁺ = π̂ − dt Γ Yᵀ s with Y = ∂τ/∂π̂ by central
+- `adaptive_step` (Slotine–Li): at an estimate π̂ (its params) its τ is M(q) q̈_r + N(q, q̇) − (C(q, q̇) +
+  K_D) s from the compiled mass_matrix, bias and coriolis; and π̂⁺ = π̂ − dt Γ Yᵀ s with Y = ∂τ/∂π̂ by central
   differences (exact to rounding: τ is affine in π̂).
 """
 

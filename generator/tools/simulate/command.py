@@ -90,7 +90,8 @@ def _setup(args):
     experiment = from_arguments(args, base, spec, runtime, ranges)
     if args.adaptive and not model.has("adaptive_step"):
         raise UserError(f"option --adaptive: {spec.name} has no adaptive_step",
-                        hint="A rigid model with runtime parameters gets it from control.adaptive: {lambda, kd, gamma}.")
+                        hint="A rigid model with runtime parameters gets it from control.adaptive: "
+                             "{lambda, kd, gamma}.")
     if (experiment.observer_gains is not None or experiment.compensate_load) and not model.has("observer_step"):
         raise UserError(f"{spec.name} has no momentum observer (a complete design model: its link momentum holds the "
                         "rotor coupling); leave out the observer gains and the load compensation")
