@@ -220,3 +220,30 @@ def test_excite_designs_a_better_conditioned_run_within_the_ranges(tmp_path, cap
     values, text = _identified(capsys, path, tmp_path / "run" / "planar2_three.csv")
     assert all(abs(values[k] / plant[k] - 1) <= 1e-6 for k in plant), text
     assert main(["excite", str(path), "--harmonics", "0"]) == 2
+
+
+def _mixed_with_m3(tmp_path):
+    """planar3_mixed (rigid, elastic, vsa joints) with link 3's mass a runtime parameter."""
+    text = (ROOT / "models" / "planar3_mixed.yaml").read_text()
+    assert "\n  m3: 0.5\n" in text
+    text = text.replace("\n  m3: 0.5\n", "\n")
+    text = text.replace("parameters:\n", "runtime_parameters:\n  m3: 0.5\nparameters:\n", 1)
+    path = tmp_path / "planar3_mixed.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("name", ["planar2_rigid", "planar2_vsa", "planar2_antagonistic_exponential",
+                                  "planar2_elastic_damped", "planar3_mixed"])
+def test_identify_every_family(tmp_path, capsys, name):
+    """The log of each family holds what its link equation needs — a rigid joint's held τ, the vsa
+    joints' k (not the compensator's k̇), the antagonistic p and s, a mixed arm's rigid torques as its
+    plant input — and identify recovers the plant's mass from 1.5 s of its run."""
+    path, parameter = (_mixed_with_m3(tmp_path), "m3") if name == "planar3_mixed" else (
+        ROOT / "models" / f"{name}.yaml", "m2")
+    truth = 1.2 if parameter == "m3" else 1.6
+    plant = {parameter: truth}
+    main(["simulate", str(path), "-o", str(tmp_path / "run"), "--quiet", "--no-plots", "--duration", "1.5",
+          "--transient", "0.5", *[f"--{kind}-param={parameter}={truth}" for kind in ("plant", "controller")]])
+    values, text = _identified(capsys, path, tmp_path / "run" / f"{name}.csv")
+    assert abs(values[parameter] / plant[parameter] - 1) <= 1e-5, text

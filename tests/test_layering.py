@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import textwrap
+import tomllib
 
 from conftest import ROOT
 from layering import declared, violations
@@ -65,3 +66,12 @@ def test_no_module_over_the_line_limits():
                 if length > MAX_FUNCTION_LINES:
                     long_functions.append(f"{path.relative_to(GENERATOR)}:{node.lineno} {node.name}: {length} lines")
     assert long_modules == [] and long_functions == []
+
+
+def test_every_package_is_installed():
+    """Each directory of generator/ with an __init__.py is in pyproject's package list (a package left out
+    is missing from the installed command, which a test run from the source tree would not notice)."""
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(("vsagen",) + path.parent.relative_to(GENERATOR).parts)
+             for path in GENERATOR.rglob("__init__.py")}
+    assert found - listed == set(), found - listed

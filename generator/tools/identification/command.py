@@ -15,7 +15,7 @@ from ..simulate.arguments import noise_option
 from .data import DEFAULT_WINDOW, POLYNOMIAL_DEGREE, Log, differentiated, read_log
 from .estimate import Estimate, identify
 from .excite import RANGE_MARGIN, design, experiment_text
-from .regressor import equation_regressor, link_force_uses_input
+from .regressor import equation_regressor, used_entries
 
 
 def _noisy(model: BuiltModel, log: Log, items: list[str], seed: int) -> Log:
@@ -40,8 +40,8 @@ def identify_command(model: BuiltModel, data: Path, output: Path | None, window:
                      seed: int, force: bool = False) -> int:
     """Print the estimates and write the snippet (default `<model>_identified.yaml` beside the log)."""
     equations = equation_regressor(model)
-    nx, nu = equations.size1_in(0), equations.size1_in(1)
-    raw = read_log(model, data, nx, nu, link_force_uses_input(model))
+    entries, needs_u = used_entries(model)
+    raw = read_log(model, data, entries, equations.size1_in(0), equations.size1_in(1), needs_u)
     log = differentiated(_noisy(model, raw, noise, seed) if noise else raw, model.spec.n, window)
     estimate = identify(model, log)
     how = (f"q'' by a zero-phase Savitzky-Golay filter (window {window or DEFAULT_WINDOW}, degree "

@@ -48,12 +48,17 @@ def savitzky_golay(y: np.ndarray, h: float, window: int, derivative: int = 0) ->
 
 
 def _names(model: BuiltModel, key: str, size: int) -> list[str]:
-    return [f"{b.name}{j + 1}" for b in dict(model.layout)[key] for j in range(b.size)][:size]
+    """The log's column of each entry: `<block><i>` as simulate writes them; a mixed arm's compensator
+    states tau_r (its rigid joints' torques) are what the plant receives, its input `tau<joint>`."""
+    rigid = model.spec.joints("rigid") if model.spec.transmissions else ()
+    return [f"tau{rigid[j] + 1}" if b.name == "tau_r" else f"{b.name}{j + 1}"
+            for b in dict(model.layout)[key] for j in range(b.size)][:size]
 
 
-def read_log(model: BuiltModel, path: Path, nx: int, nu: int, needs_u: bool) -> Log:
-    """The first `nx` state and `nu` input entries of the model from the CSV at `path` (the inputs only
-    where the link force depends on them, else zero), and q̈ where the log has it (else `ddq` is None)."""
+def read_log(model: BuiltModel, path: Path, entries: tuple[int, ...], nx: int, nu: int, needs_u: bool) -> Log:
+    """The state entries `entries` (of nx; the others zero) and the `nu` inputs (where the link force
+    depends on them, else zero) of the model from the CSV at `path`, and q̈ where the log has it (else
+    `ddq` is None)."""
     columns = read_table(path)
     t, n = columns["t"], model.spec.n
     steps = np.diff(t)
@@ -61,7 +66,9 @@ def read_log(model: BuiltModel, path: Path, nx: int, nu: int, needs_u: bool) -> 
     if np.max(np.abs(steps - h)) > UNIFORM_TOLERANCE * h:
         raise UserError(f"{path}: the samples are not uniformly spaced (intervals {np.min(steps):.6g} to "
                         f"{np.max(steps):.6g} s); resample the log first")
-    x = stacked(path, columns, _names(model, "x", nx), "the model's state")
+    names = _names(model, "x", nx)
+    x = np.zeros((len(t), nx))
+    x[:, list(entries)] = stacked(path, columns, [names[i] for i in entries], "the model's state")
     u = stacked(path, columns, _names(model, "u", nu), "the model's input") if needs_u else np.zeros((len(t), nu))
     logged = [f"ddq{j + 1}" for j in range(n)]
     ddq = stacked(path, columns, logged, "accelerations") if all(name in columns for name in logged) else None

@@ -50,12 +50,16 @@ def equation_regressor(model: BuiltModel) -> ca.Function:
     return ca.Function("identification", [x, u, ddq], [a, -b0], ["x", "u", "ddq"], ["A", "b"], {"cse": True})
 
 
-def link_force_uses_input(model: BuiltModel) -> bool:
-    """Whether F(x, u) depends on u (a rigid joint's τ; the springs' torque depends on x alone)."""
-    force = model.link_force
-    u = ca.SX.sym("u", force.size1_in(1))
-    args = [ca.SX.sym("x", force.size1_in(0)), u] + [ca.SX.sym("p", force.size1_in(k)) for k in range(2, force.n_in())]
-    return bool(ca.depends_on(force.call(args)[0], u))
+def used_entries(model: BuiltModel) -> tuple[tuple[int, ...], bool]:
+    """The state entries the link equation needs — q and q̇ always (q̈ is q̇'s derivative), and those
+    the link force depends on (θ; k, p, s; not a compensator's k̇) — and whether it needs u (a rigid
+    joint's τ). A log needs those columns only."""
+    function, n = equation_regressor(model), model.spec.n
+    x, u = ca.SX.sym("x", function.size1_in(0)), ca.SX.sym("u", function.size1_in(1))
+    a, b = function.call([x, u, ca.SX.sym("ddq", n)])
+    both = ca.vertcat(ca.vec(a), b)
+    entries = tuple(i for i in range(x.numel()) if i < 2 * n or ca.depends_on(both, x[i]))
+    return entries, bool(ca.depends_on(both, u))
 
 
 def structural_base(model: BuiltModel, samples: int = STRUCTURAL_SAMPLES, seed: int = 0) -> BaseParameters:
