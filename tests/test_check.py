@@ -106,7 +106,8 @@ def test_info_prints_layout_and_operation_counts(capsys):
     assert main(["info", str(ROOT / "models" / "planar2_rigid.yaml")]) == 0
     out = capsys.readouterr().out
     assert "x (4): q[0:2], dq[2:4]" in out and "params (1): m2=1.5" in out
-    counts = dict(line.split()[:2] for line in out.splitlines()[out.splitlines().index("functions:") + 2:]
-                  if line.startswith("  "))
+    lines = out.splitlines()
+    table = lines[lines.index("functions:") + 2:]
+    counts = dict(line.split()[:2] for line in table[:[line.split()[0] for line in table].index("total") + 1])
     assert int(counts["mass_matrix"]) == built(ROOT / "models" / "planar2_rigid.yaml").function(
         "mass_matrix").n_instructions()

@@ -33,7 +33,7 @@ from vsagen.verify.compensation import COMPENSATION_TOLERANCE, compensation
 
 FAMILIES = ["planar2_rigid", "planar2_elastic", "planar2_vsa", "planar2_vsa_second_order", "planar2_antagonistic_cubic",
             "planar2_antagonistic_viscous", "planar3_mixed", "planar2_elastic_tip", "planar2_elastic_reduced"]
-COMPENSATED = ("controller", "controller_continuous", "feedforward", "computed_torque")
+COMPENSATED = ("controller", "controller_continuous", "feedforward", "computed_torque", "feedforward_regressor")
 
 
 def compensated(name: str):
