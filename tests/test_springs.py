@@ -36,8 +36,12 @@ def _largest_difference(linear, cubic) -> float:
     """max over the functions and 5 seeded argument sets of |f_cubic − f_linear| / max(1, |f_linear|)."""
     sampler = Sampler(linear.spec, seed=7)
     worst = 0.0
+    # the cubic spring's feedforward inverts τ_s: its τ_d is not affine in m2, and has no regressor
+    missing = {g.name for g in linear.functions if not cubic.has(g.name)}
+    assert missing <= {"feedforward_regressor"}, missing
     for generated in linear.functions:
-        assert cubic.has(generated.name), generated.name
+        if generated.name in missing:
+            continue
         for _ in range(5):
             args = arguments(linear, generated, sampler)
             for a, b in zip(evaluate(generated.function, args), evaluate(cubic.function(generated.name), args)):
