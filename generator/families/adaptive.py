@@ -39,7 +39,7 @@ def adaptive_step(spec: ModelSpec) -> GeneratedFunction | str:
     s = (dq - dq_d) + lam * (q - q_d)
     reference_acceleration = ddq_d - lam * (dq - dq_d)
     model = rd.inverse(q, dq, reference_acceleration) - rd.coriolis(q, dq) @ s
-    parts = affine_part(model, rd.runtime, tuple(symbol.name for symbol, _ in spec.runtime_parameters))
+    parts = affine_part(model, rd.runtime, spec.runtime_names)
     if isinstance(parts, list):
         return ("adaptive_step not generated: the dynamics are not affine in the runtime parameter(s) "
                 + ", ".join(parts))

@@ -76,11 +76,14 @@ class BuiltModel:
     link_force: ca.Function | None = None  # F(x, u[, p]) with M q̈ + N = F + τ_ext: the momentum observer's model
     zero_dynamics: ZeroDynamics | None = None  # input-output linearization: the zero dynamics at sample equilibria
 
-    def function(self, name: str) -> ca.Function:
+    def generated(self, name: str) -> GeneratedFunction:
         for generated in self.functions:
             if generated.name == name:
-                return generated.function
+                return generated
         raise KeyError(name)
+
+    def function(self, name: str) -> ca.Function:
+        return self.generated(name).function
 
     def has(self, name: str) -> bool:
         return any(g.name == name for g in self.functions)

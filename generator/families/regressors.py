@@ -46,16 +46,12 @@ def affine_part(expr: ca.SX, a: ca.SX, names: tuple[str, ...]) -> tuple[ca.SX, c
     return y, ca.substitute(expr, a, ca.DM.zeros(a.shape))
 
 
-def _names(model: BuiltModel) -> tuple[str, ...]:
-    return tuple(symbol.name for symbol, _ in model.spec.runtime_parameters)
-
-
 def link_regressor(model: BuiltModel) -> GeneratedFunction | str:
     """`regressor(q, dq, ddq, params) -> (Y, tau0)`: M q̈ + N = Y p + τ₀, or why it does not exist."""
     rd = rigid_dynamics(model.spec)
     n = rd.n
     q, dq, ddq = (ca.SX.sym(name, n) for name in ("q", "dq", "ddq"))
-    parts = affine_part(rd.inverse(q, dq, ddq), rd.runtime, _names(model))
+    parts = affine_part(rd.inverse(q, dq, ddq), rd.runtime, model.spec.runtime_names)
     if isinstance(parts, list):
         return f"regressor not generated: M ddq + N is not affine in the runtime parameter(s) {', '.join(parts)}"
     y, tau0 = parts
@@ -78,14 +74,14 @@ def feedforward_regressor(model: BuiltModel) -> GeneratedFunction | str | None:
     names = feedforward.name_in()
     a = symbols[names.index(PARAMS)]
     tau = feedforward.call(symbols)[feedforward.name_out().index(FEEDFORWARD_TORQUE)]
-    parts = affine_part(tau, a, _names(model))
+    parts = affine_part(tau, a, model.spec.runtime_names)
     if isinstance(parts, list):
         return (f"feedforward_regressor not generated: tau_d is not affine in the runtime parameter(s) "
                 f"{', '.join(parts)}")
     y, tau0 = parts
     generated = make_function("feedforward_regressor", list(zip(names, symbols)), [("Y", y), ("tau_d0", tau0)],
                               "tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque")
-    source = next(g for g in model.functions if g.name == "feedforward")  # the same inputs: the same domain
+    source = model.generated("feedforward")  # the same inputs: the same domain
     return dataclasses.replace(generated, guard=source.guard, float_guard=source.float_guard)
 
 

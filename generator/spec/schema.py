@@ -77,6 +77,11 @@ class ModelSpec:
         return self.transmissions or (self.family,) * self.n
 
     @property
+    def runtime_names(self) -> tuple[str, ...]:
+        """The runtime parameters' names, in the order of the `params` input."""
+        return tuple(symbol.name for symbol, _ in self.runtime_parameters)
+
+    @property
     def prismatic(self) -> tuple[int, ...]:
         """The prismatic joints (q in m, their force in N, their stiffness in N/m)."""
         if not isinstance(self.robot, Tree):

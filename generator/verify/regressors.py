@@ -24,15 +24,11 @@ from .consistency import FD_TOLERANCE, IDENTITY_TOLERANCE, caller
 from .results import measured, relative_error, worst
 
 
-def _generated(model: BuiltModel, name: str):
-    return next(g for g in model.functions if g.name == name)
-
-
 def regressors(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     n, call = model.spec.n, caller(lib, model)
     results = []
     if model.has("regressor"):
-        dynamics = _generated(model, "dynamics")
+        dynamics = model.generated("dynamics")
 
         def link_equation() -> float:
             args = dict(zip((name for name, _, _ in dynamics.inputs), arguments(model, dynamics, sampler)))
@@ -44,9 +40,9 @@ def regressors(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) 
         results.append(measured("regressor: Y p + tau0 = F(x, u), the link force, at ddq = dynamics(x, u)",
                                 worst(link_equation() for _ in range(samples)), IDENTITY_TOLERANCE))
     if model.has("feedforward_regressor"):
-        generated = _generated(model, "feedforward_regressor")
+        generated = model.generated("feedforward_regressor")
         names = [name for name, _, _ in generated.inputs]
-        torque = [name for name, _, _ in _generated(model, "feedforward").outputs].index(FEEDFORWARD_TORQUE)
+        torque = [name for name, _, _ in model.generated("feedforward").outputs].index(FEEDFORWARD_TORQUE)
 
         def feedforward() -> float:
             args = arguments(model, generated, sampler)

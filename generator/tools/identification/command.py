@@ -40,10 +40,10 @@ def identify_command(model: BuiltModel, data: Path, output: Path | None, window:
                      seed: int, force: bool = False) -> int:
     """Print the estimates and write the snippet (default `<model>_identified.yaml` beside the log)."""
     equations = equation_regressor(model)
-    entries, needs_u = used_entries(model)
+    entries, needs_u = used_entries(equations, model.spec.n)
     raw = read_log(model, data, entries, equations.size1_in(0), equations.size1_in(1), needs_u)
     log = differentiated(_noisy(model, raw, noise, seed) if noise else raw, model.spec.n, window)
-    estimate = identify(model, log)
+    estimate = identify(model, equations, log)
     how = (f"q'' by a zero-phase Savitzky-Golay filter (window {window or DEFAULT_WINDOW}, degree "
            f"{POLYNOMIAL_DEGREE})" if log.filtered else "q'' from the log")
     print(f"{model.spec.name}: {len(log.t)} samples of {data.name}, {estimate.equations} equations, {how}"

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from ...families.model import BuiltModel
 from .base import BaseParameters, base_parameters
 from .data import Log
-from .regressor import equation_regressor, parameter_names
 
 POOR_EXCITATION = 100.0
 
@@ -62,19 +62,19 @@ class Estimate:
         return out
 
 
-def stacked_equations(model: BuiltModel, log: Log) -> tuple[np.ndarray, np.ndarray]:
+def stacked_equations(model: BuiltModel, function: ca.Function, log: Log) -> tuple[np.ndarray, np.ndarray]:
     """(W, y): the rows of every sample, joint after joint within a sample."""
-    function = equation_regressor(model)
     samples, n, n_pi = len(log.t), model.spec.n, len(model.spec.runtime_parameters)
     a, b = function.map(samples)(log.x.T, log.u.T, log.ddq.T)
     a = np.array(a).reshape(n, samples, n_pi)  # the map puts A_k side by side: A_k = a[:, k, :]
     return a.transpose(1, 0, 2).reshape(samples * n, n_pi), np.array(b).T.reshape(samples * n)
 
 
-def identify(model: BuiltModel, log: Log) -> Estimate:
-    w, y = stacked_equations(model, log)
+def identify(model: BuiltModel, equations: ca.Function, log: Log) -> Estimate:
+    """The estimate from `log` with the model's `equation_regressor` `equations`."""
+    w, y = stacked_equations(model, equations, log)
     n = model.spec.n
-    base = base_parameters(w, parameter_names(model))
+    base = base_parameters(w, model.spec.runtime_names)
     w1 = w[:, list(base.independent)]
     first = np.linalg.lstsq(w1, y, rcond=None)[0]
     residual = (w1 @ first - y).reshape(-1, n)

@@ -23,10 +23,6 @@ from .base import BaseParameters, base_parameters
 STRUCTURAL_SAMPLES = 60  # random states stacked for the model's own base parameters
 
 
-def parameter_names(model: BuiltModel) -> tuple[str, ...]:
-    return tuple(symbol.name for symbol, _ in model.spec.runtime_parameters)
-
-
 def equation_regressor(model: BuiltModel) -> ca.Function:
     """(x, u, ddq) -> (A, b) with A π = b the link equation at that point; UserError where the model
     has no runtime parameters, no link force, or the equation is not affine in them."""
@@ -41,7 +37,7 @@ def equation_regressor(model: BuiltModel) -> ca.Function:
     n = spec.n
     x, u, ddq = ca.SX.sym("x", force.size1_in(0)), ca.SX.sym("u", force.size1_in(1)), ca.SX.sym("ddq", n)
     residual = rd.inverse(x[:n], x[n:2 * n], ddq) - force(x, u, rd.runtime)
-    parts = affine_part(residual, rd.runtime, parameter_names(model))
+    parts = affine_part(residual, rd.runtime, model.spec.runtime_names)
     if isinstance(parts, list):
         raise UserError(f"{spec.name}: the link equation is not linear in the runtime parameter(s) {', '.join(parts)}",
                         hint="Identification by least squares needs parameters that enter M, N and the "
@@ -50,11 +46,10 @@ def equation_regressor(model: BuiltModel) -> ca.Function:
     return ca.Function("identification", [x, u, ddq], [a, -b0], ["x", "u", "ddq"], ["A", "b"], {"cse": True})
 
 
-def used_entries(model: BuiltModel) -> tuple[tuple[int, ...], bool]:
+def used_entries(function: ca.Function, n: int) -> tuple[tuple[int, ...], bool]:
     """The state entries the link equation needs — q and q̇ always (q̈ is q̇'s derivative), and those
     the link force depends on (θ; k, p, s; not a compensator's k̇) — and whether it needs u (a rigid
-    joint's τ). A log needs those columns only."""
-    function, n = equation_regressor(model), model.spec.n
+    joint's τ). A log needs those columns only. `function`: `equation_regressor`'s, n the joints."""
     x, u = ca.SX.sym("x", function.size1_in(0)), ca.SX.sym("u", function.size1_in(1))
     a, b = function.call([x, u, ca.SX.sym("ddq", n)])
     both = ca.vertcat(ca.vec(a), b)
@@ -73,4 +68,4 @@ def structural_base(model: BuiltModel, samples: int = STRUCTURAL_SAMPLES, seed: 
     a = np.array(function(x, u, ddq)[0])  # (n, samples · n_π), the samples side by side
     n_pi = len(model.spec.runtime_parameters)
     stacked = np.vstack([a[:, k * n_pi:(k + 1) * n_pi] for k in range(samples)])
-    return base_parameters(stacked, parameter_names(model))
+    return base_parameters(stacked, model.spec.runtime_names)

@@ -86,7 +86,7 @@ def _setup(args):
                         "give one with --experiment FILE.")
     base = spec.experiment or experiments.default(spec.family, spec.n, ranges,
                                                   spec.joints("vsa") if spec.transmissions else None)
-    runtime = tuple(s.name for s, _ in spec.runtime_parameters)
+    runtime = spec.runtime_names
     experiment = from_arguments(args, base, spec, runtime, ranges)
     if args.adaptive and not model.has("adaptive_step"):
         raise UserError(f"option --adaptive: {spec.name} has no adaptive_step",

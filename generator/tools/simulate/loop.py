@@ -64,7 +64,7 @@ class Controller:
         self.tau_hat = np.zeros((len(t) - 1, self.n)) if self.observer else None
         self.p_hat = None
         self.estimate_params = None  # the adaptive law's π̂
-        self.p_names = tuple(symbol.name for symbol, _ in spec.runtime_parameters)
+        self.p_names = spec.runtime_names
         self.extension = np.zeros((len(t), self.xi_size)) if self.xi_size else None
         self.q_guess = np.array(experiment.guess) if experiment.guess is not None else None
         self.phi_d = None  # a visco-elastic feedforward's deflection state (`families.viscoelastic`)
