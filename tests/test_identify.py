@@ -8,7 +8,7 @@
   `vsagen identify` reads; the estimates are the plant's within 1e-6 from the noise-free log, within 1 %
   with 1e-5 rad of position noise (q'' by the Savitzky–Golay filter either way).
 - Base parameters: two masses of one link (only their sum is identifiable), a motor inertia (absent
-  from the link equation), a parameter entering non-linearly (named, refused).
+  from the link equation, identified by the motor equations), a parameter entering non-linearly (named, refused).
 """
 
 from __future__ import annotations
@@ -25,8 +25,9 @@ from vsagen.cli import main
 from vsagen.families.samples import arguments, evaluate
 from vsagen.spec.outputs import PARAMS
 from vsagen.spec.sampling import Sampler
+from vsagen.tools.identification.data import held_input, savitzky_golay
 from vsagen.tools.identification.excite import design
-from vsagen.tools.identification.regressor import structural_base
+from vsagen.tools.identification.regressor import equation_regressor, structural_base
 from vsagen.verify.regressors import regressors
 
 SAMPLES = 100
@@ -141,23 +142,72 @@ def _planar(tmp_path, replace: dict[str, str], name: str):
     return path
 
 
-def test_base_parameters_of_a_sum_and_an_absent_parameter(tmp_path, capsys):
-    """Link 2's mass as m2a + m2b: only the sum is identifiable; motor 1's inertia b1 is not in the link
-    equation. info says so; identify estimates the sum, keeps m2b and b1 at their nominal values."""
+def test_base_parameters_of_a_sum_and_a_motor_inertia(tmp_path, capsys):
+    """Link 2's mass as m2a + m2b: only the sum is identifiable; motor 1's inertia b1 is absent from the
+    link equation and identified by the motor equations. info says so; identify estimates the sum and
+    b1 and keeps m2b at its nominal value."""
     path = _planar(tmp_path, {"  m2: 1.5 ": "  m2a: 1.0\n  m2b: 0.5\n  b1: 0.05 ", "mass: m2\n": "mass: m2a + m2b\n",
                               "motor_inertia: [0.05, 0.03]": "motor_inertia: [b1, 0.03]"}, "planar2_split")
     model = load_model(path)
-    base = structural_base(model)
-    assert base.names == ("m2a", "m2b", "b1") and base.independent == (0,) and base.absent == (2,)
+    base, links = structural_base(model), structural_base(model, motors=False)
+    assert base.names == ("m2a", "m2b", "b1") and base.independent == (0, 2) and not base.absent
+    assert links.independent == (0,) and links.absent == (2,)
     assert base.combination(0) == "m2a + 1 m2b"
     assert main(["info", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "base parameters (1 base parameter of 3" in out and "    m2a + 1 m2b" in out, out
-    assert "not in the link equation: b1" in out
-    log = _simulate(tmp_path, path, {"m2a": 1.3})
+    assert "base parameters (2 base parameters of 3" in out and "    m2a + 1 m2b" in out, out
+    assert "and the motor equations of input tau1, linear" in out
+    log = _simulate(tmp_path, path, {"m2a": 1.3, "b1": 0.06})
     values, text = _identified(capsys, path, log)
-    assert abs(values["m2a"] + values["m2b"] - 1.8) <= 1e-6 and values["m2b"] == 0.5 and values["b1"] == 0.05, text
-    assert "kept at their nominal values: m2b, b1" in text
+    assert abs(values["m2a"] + values["m2b"] - 1.8) <= 1e-6 and values["m2b"] == 0.5, text
+    assert abs(values["b1"] / 0.06 - 1) <= 1e-4, text
+    assert "kept at their nominal values: m2b" in text and "input tau1" in text
+
+
+def _motors(tmp_path, inertia: str = "b1"):
+    """planar2_elastic with K₂, B₁, D_m1 and m2 as runtime parameters."""
+    return _planar(tmp_path, {"  m2: 1.5 ": "  k2: 500.0\n  b1: 0.05\n  dm1: 0.05\n  m2: 1.5 ",
+                              "stiffness: [800.0, 500.0]": "stiffness: [800.0, k2]",
+                              "motor_inertia: [0.05, 0.03]": f"motor_inertia: [{inertia}, 0.03]",
+                              "motor_damping: [0.05, 0.05]": "motor_damping: [dm1, 0.05]"}, "planar2_motors")
+
+
+def test_identify_the_motors_stiffness_inertia_and_damping(tmp_path, capsys):
+    """All four 20 % off: the link rows give K₂ and m2, the motor rows (B θ'' + K(θ − q) + D_m θ' = τ, the
+    held τ weighted as the derivative filter sees it) B₁ and D_m1: within 1e-4 noise-free (measured
+    2.4e-5), 1 % with noise (measured 0.5 %: the noisy θ' in D_m θ' biases D_m)."""
+    path = _motors(tmp_path)
+    plant = {"k2": 600.0, "b1": 0.06, "dm1": 0.06, "m2": 1.8}
+    log = _simulate(tmp_path, path, plant, plant)
+    values, text = _identified(capsys, path, log)
+    assert all(abs(values[k] / plant[k] - 1) <= 1e-4 for k in plant), text
+    assert "the motor equations of input tau1, input tau2" in text
+    noisy, text = _identified(capsys, path, log, "--noise", "q=1e-5", "--noise", "theta=1e-5", "--noise",
+                              "dq=1e-3", "--noise", "dtheta=1e-3", "--window", "21")
+    assert all(abs(noisy[k] / plant[k] - 1) <= 1e-2 for k in plant), text
+
+
+def test_a_motor_parameter_entering_nonlinearly_is_named(tmp_path, capsys):
+    model = load_model(_motors(tmp_path, "b1*b1"))
+    equations = equation_regressor(model)
+    assert equations.n_rows == 2 and equations.motor_note == (
+        "the motor equations are not linear in the runtime parameter(s) b1"), equations.motor_note
+    assert structural_base(model).absent == (1, 2)  # b1, and dm1 (in the motor equations only)
+
+
+def test_the_held_input_is_what_the_derivative_filter_sees():
+    """v' = u with u held over each interval: v is piecewise linear, and the Savitzky-Golay derivative
+    of v at every sample equals the held input weighted by `held_input`, to rounding; the plain
+    average of the two intervals around a sample does not."""
+    rng, h = np.random.default_rng(3), 1e-3
+    u = rng.uniform(-1, 1, (200, 2))
+    v = np.vstack([np.zeros((1, 2)), np.cumsum(u[:-1] * h, axis=0)])
+    for window in (5, 7, 21):
+        m = window // 2
+        derivative = savitzky_golay(v, h, window, 1)
+        assert np.max(np.abs(derivative - held_input(u, h, window))) <= 1e-12
+        average = 0.5 * (u[m - 1:len(u) - m - 1] + u[m:len(u) - m])
+        assert np.max(np.abs(derivative - average)) > 1e-2
 
 
 def test_a_parameter_entering_nonlinearly_is_named(tmp_path, capsys):
@@ -247,3 +297,39 @@ def test_identify_every_family(tmp_path, capsys, name):
           "--transient", "0.5", *[f"--{kind}-param={parameter}={truth}" for kind in ("plant", "controller")]])
     values, text = _identified(capsys, path, tmp_path / "run" / f"{name}.csv")
     assert abs(values[parameter] / plant[parameter] - 1) <= 1e-5, text
+
+
+def _with_motor_inertia(tmp_path, name: str) -> tuple:
+    """(model file, the parameter, its value): a motor inertia made a runtime parameter; planar3_mixed
+    reordered to (rigid, vsa, elastic), so that the elastic motor (theta2 of the model, input tau of
+    entry 2) is joint 3's, logged as tau3."""
+    text = (ROOT / "models" / f"{name}.yaml").read_text()
+    if name == "planar3_mixed":
+        edits = {"transmissions: [vsa, elastic, rigid]": "transmissions: [rigid, vsa, elastic]",
+                 "  motor_inertia: 0.03 ": "  motor_inertia: b3 ", "\ngravity:": "\nruntime_parameters: {b3: 0.03}\ngravity:"}
+        parameter, value = "b3", 0.03
+    else:
+        old = "motor_inertia: [0.01, 0.008]" if "antagonistic" in name else "motor_inertia: [0.05, 0.03]"
+        value = 0.01 if "antagonistic" in name else 0.05
+        edits = {old: old.replace(f"[{value}", "[b1"), "  m2: 1.5 ": f"  b1: {value}\n  m2: 1.5 "}
+        parameter = "b1"
+    for old, new in edits.items():
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    return path, parameter, value
+
+
+@pytest.mark.parametrize("name, column, tolerance", [("planar3_mixed", "tau3", 1e-5), ("planar2_vsa", "tau1", 1e-4),
+                                                     ("planar2_antagonistic_viscous", "tau_k1", 1e-3)])
+def test_identify_a_motor_inertia_of_every_family(tmp_path, capsys, name, column, tolerance):
+    """The motor rows of a mixed arm read its motors' torques from the plant's columns; the vsa's θ motor;
+    an antagonistic pair's two motors (p and s rows, driven by tau and tau_k). Measured: 5e-7, 6e-6,
+    7e-5 (the antagonistic q'' carries the filter's error: its link residual is 6.6e-5 N m)."""
+    path, parameter, value = _with_motor_inertia(tmp_path, name)
+    plant = {parameter: 1.2 * value}
+    log = _simulate(tmp_path, path, plant, plant)
+    values, text = _identified(capsys, path, log)
+    assert abs(values[parameter] / plant[parameter] - 1) <= tolerance, text
+    assert f"input {column}" in text

@@ -5,7 +5,7 @@ from __future__ import annotations
 from ..errors import UserError
 from ..families.model import BuiltModel
 from ..spec.outputs import PARAMS
-from .identification.regressor import structural_base
+from .identification.regressor import equation_regressor, structural_base
 from .retime import limit_text
 
 
@@ -55,13 +55,15 @@ def describe(model: BuiltModel) -> str:
 
 
 def _identification(model: BuiltModel) -> list[str]:
-    """What `vsagen identify` can estimate: the base parameters of the link equation, or why nothing."""
+    """What `vsagen identify` can estimate: the base parameters of its equations, or why nothing."""
     try:
-        base = structural_base(model)
+        equations, base = equation_regressor(model), structural_base(model)
     except UserError as exc:
         return [f"identification (vsagen identify): not possible: {exc.message}"]
-    return ["identification (vsagen identify): the link equation M ddq + N = F(x, u), linear in the runtime "
-            "parameters"] + base.lines()
+    motors = (f"and the motor equations of {', '.join(equations.labels[model.spec.n:])}" if not equations.motor_note
+              else f"(no motor equations: {equations.motor_note})")
+    return [f"identification (vsagen identify): the link equation M ddq + N = F(x, u) {motors}, linear in the "
+            "runtime parameters"] + base.lines()
 
 
 def _disturbance(disturbance: dict) -> list[str]:

@@ -50,7 +50,7 @@ class BaseParameters:
         out = [f"  base parameters ({head}; numerical QR of the stacked regressor):"]
         out += [f"    {self.combination(i)}" for i in range(r)]
         if self.absent:
-            out.append(f"    not in the link equation: {', '.join(self.names[j] for j in self.absent)}")
+            out.append(f"    in no identification equation: {', '.join(self.names[j] for j in self.absent)}")
         return out
 
 

@@ -15,7 +15,7 @@ from ..simulate.arguments import noise_option
 from .data import DEFAULT_WINDOW, POLYNOMIAL_DEGREE, Log, differentiated, read_log
 from .estimate import Estimate, identify
 from .excite import RANGE_MARGIN, design, experiment_text
-from .regressor import equation_regressor, used_entries
+from .regressor import equation_regressor
 
 
 def _noisy(model: BuiltModel, log: Log, items: list[str], seed: int) -> Log:
@@ -40,14 +40,16 @@ def identify_command(model: BuiltModel, data: Path, output: Path | None, window:
                      seed: int, force: bool = False) -> int:
     """Print the estimates and write the snippet (default `<model>_identified.yaml` beside the log)."""
     equations = equation_regressor(model)
-    entries, needs_u = used_entries(equations, model.spec.n)
-    raw = read_log(model, data, entries, equations.size1_in(0), equations.size1_in(1), needs_u)
-    log = differentiated(_noisy(model, raw, noise, seed) if noise else raw, model.spec.n, window)
+    raw = read_log(model, data, equations)
+    log = differentiated(_noisy(model, raw, noise, seed) if noise else raw, equations.rates, window)
     estimate = identify(model, equations, log)
-    how = (f"q'' by a zero-phase Savitzky-Golay filter (window {window or DEFAULT_WINDOW}, degree "
-           f"{POLYNOMIAL_DEGREE})" if log.filtered else "q'' from the log")
-    print(f"{model.spec.name}: {len(log.t)} samples of {data.name}, {estimate.equations} equations, {how}"
-          + (f", noise added: {' '.join(noise)} (seed {seed})" if noise else ""))
+    what = "q''" + (" and the motor accelerations" if equations.n_rows > model.spec.n else "")
+    how = (f"{what} by a zero-phase Savitzky-Golay filter (window {window or DEFAULT_WINDOW}, degree "
+           f"{POLYNOMIAL_DEGREE})" if log.filtered else f"{what} from the log")
+    rows = (f"the link equation and the motor equations of {', '.join(equations.labels[model.spec.n:])}"
+            if not equations.motor_note else f"the link equation (motor equations: {equations.motor_note})")
+    print(f"{model.spec.name}: {len(log.t)} samples of {data.name}, {estimate.equations} equations from {rows}, "
+          f"{how}" + (f", noise added: {' '.join(noise)} (seed {seed})" if noise else ""))
     print("\n".join(estimate.lines()))
     output = output or data.with_name(f"{model.spec.name}_identified.yaml")
     write_file(snippet(model, estimate, data.name), output, force=force)

@@ -1,12 +1,14 @@
-"""A logged run as the identification equations need it: x, u and q̈ at uniformly spaced samples.
+"""A logged run as the identification equations need it: x, u and the accelerations a at uniformly
+spaced samples.
 
 The columns are the model's state and input entries as `vsagen simulate` writes them (`q1`, `dq1`,
-`theta1`, …, `tau1`, …). q̈ is the log's `ddq<i>` where it has them; otherwise every signal goes
-through the same zero-phase Savitzky–Golay filter (Savitzky & Golay 1964): on a window of 2m + 1
+`theta1`, …, `tau1`, …). a holds q̈ and the motor accelerations the motor equations need (θ̈, …): the
+log's `ddq<i>`, `ddtheta<i>`, … where it has all of them; otherwise every signal goes through the same
+zero-phase Savitzky–Golay filter (Savitzky & Golay 1964): on a window of 2m + 1
 samples a least-squares polynomial of degree POLYNOMIAL_DEGREE is fitted around each sample, and the
 signal, or its derivative, is that polynomial's value, or derivative, at the centre. The window is
-symmetric, so the filter has no phase lag; q̈ is the derivative of the filtered q̇, and x is smoothed by
-the same polynomial fit so that every term of an equation sees the same filtering. The m samples at
+symmetric, so the filter has no phase lag; q̈ is the derivative of the filtered q̇ (θ̈ of θ̇, …), and x is
+smoothed by the same polynomial fit so that every term of an equation sees the same filtering. The m samples at
 each end, where the window does not fit, are dropped.
 """
 
@@ -21,6 +23,8 @@ import numpy as np
 from ...errors import UserError
 from ...families.model import BuiltModel
 from ..table import read_table, stacked
+from .columns import column_names, held_states
+from .regressor import Equations
 
 POLYNOMIAL_DEGREE = 3
 DEFAULT_WINDOW = 7  # samples: small enough for noise-free logs at 1 kHz (error ~ h⁴ q^(5) · const)
@@ -32,8 +36,9 @@ class Log:
     t: np.ndarray  # (N,)
     x: np.ndarray  # (N, nx)
     u: np.ndarray  # (N, nu)
-    ddq: np.ndarray | None  # (N, n): from the log's ddq columns, or the filter's (None before it)
-    filtered: bool  # q̈ from the filter
+    acc: np.ndarray | None  # (N, len(rates)): from the log's columns, or the filter's (None before it)
+    filtered: bool  # a from the filter
+    held: tuple[int, ...] = ()  # the x entries logged from a held input (`columns.held_states`)
 
 
 def savitzky_golay(y: np.ndarray, h: float, window: int, derivative: int = 0) -> np.ndarray:
@@ -47,38 +52,31 @@ def savitzky_golay(y: np.ndarray, h: float, window: int, derivative: int = 0) ->
     return sum(weights[j] * y[j:j + rows] for j in range(window))
 
 
-def _names(model: BuiltModel, key: str, size: int) -> list[str]:
-    """The log's column of each entry: `<block><i>` as simulate writes them; a mixed arm's compensator
-    states tau_r (its rigid joints' torques) are what the plant receives, its input `tau<joint>`."""
-    rigid = model.spec.joints("rigid") if model.spec.transmissions else ()
-    return [f"tau{rigid[j] + 1}" if b.name == "tau_r" else f"{b.name}{j + 1}"
-            for b in dict(model.layout)[key] for j in range(b.size)][:size]
-
-
-def read_log(model: BuiltModel, path: Path, entries: tuple[int, ...], nx: int, nu: int, needs_u: bool) -> Log:
-    """The state entries `entries` (of nx; the others zero) and the `nu` inputs (where the link force
-    depends on them, else zero) of the model from the CSV at `path`, and q̈ where the log has it (else
-    `ddq` is None)."""
+def read_log(model: BuiltModel, path: Path, equations: Equations) -> Log:
+    """The state and input entries the equations use (the others zero) and the accelerations where the log has them all (else `acc` is None), from the CSV at `path`."""
     columns = read_table(path)
-    t, n = columns["t"], model.spec.n
+    t = columns["t"]
     steps = np.diff(t)
     h = float(np.mean(steps))
     if np.max(np.abs(steps - h)) > UNIFORM_TOLERANCE * h:
         raise UserError(f"{path}: the samples are not uniformly spaced (intervals {np.min(steps):.6g} to "
                         f"{np.max(steps):.6g} s); resample the log first")
-    names = _names(model, "x", nx)
-    x = np.zeros((len(t), nx))
-    x[:, list(entries)] = stacked(path, columns, [names[i] for i in entries], "the model's state")
-    u = stacked(path, columns, _names(model, "u", nu), "the model's input") if needs_u else np.zeros((len(t), nu))
-    logged = [f"ddq{j + 1}" for j in range(n)]
-    ddq = stacked(path, columns, logged, "accelerations") if all(name in columns for name in logged) else None
-    return Log(t, x, u, ddq, False)
+    nx, nu = equations.function.size1_in(0), equations.function.size1_in(1)
+    names, inputs = column_names(model, "x")[:nx], column_names(model, "u")[:nu]
+    x, u = np.zeros((len(t), nx)), np.zeros((len(t), nu))
+    x[:, list(equations.entries)] = stacked(path, columns, [names[i] for i in equations.entries], "the model's state")
+    if equations.inputs:
+        u[:, list(equations.inputs)] = stacked(path, columns, [inputs[i] for i in equations.inputs], "the model's input")
+    logged = [f"d{names[i]}" for i in equations.rates]
+    acc = stacked(path, columns, logged, "accelerations") if all(name in columns for name in logged) else None
+    return Log(t, x, u, acc, False, held_states(model))
 
 
-def differentiated(log: Log, n: int, window: int | None) -> Log:
-    """`log` with q̈ by the filter where it has none: x smoothed, q̈ = d/dt of the smoothed q̇, a held
-    input averaged over the intervals either side of each sample; the window's ends dropped."""
-    if log.ddq is not None:
+def differentiated(log: Log, rates: tuple[int, ...], window: int | None) -> Log:
+    """`log` with the accelerations by the filter where it has none: x smoothed, a = d/dt of the
+    smoothed rates (x's entries `rates`), the held inputs (u and x's `held` entries) weighted as the
+    derivative filter sees them (`held_input`); the window's ends dropped."""
+    if log.acc is not None:
         return log
     window = DEFAULT_WINDOW if window is None else window
     if window < POLYNOMIAL_DEGREE + 2 or window % 2 == 0:
@@ -86,6 +84,20 @@ def differentiated(log: Log, n: int, window: int | None) -> Log:
     if len(log.t) < window + 10:
         raise UserError(f"the log has {len(log.t)} samples, too few for a filter window of {window}")
     m, h, count = window // 2, float(np.mean(np.diff(log.t))), len(log.t)
-    held = np.vstack([log.u[:1], 0.5 * (log.u[1:] + log.u[:-1])])
-    return Log(log.t[m:count - m], savitzky_golay(log.x, h, window), held[m:count - m],
-               savitzky_golay(log.x[:, n:2 * n], h, window, 1), True)
+    x = savitzky_golay(log.x, h, window)
+    x[:, list(log.held)] = held_input(log.x[:, list(log.held)], h, window)
+    return Log(log.t[m:count - m], x, held_input(log.u, h, window),
+               savitzky_golay(log.x[:, list(rates)], h, window, 1), True, log.held)
+
+
+def held_input(u: np.ndarray, h: float, window: int) -> np.ndarray:
+    """The input as the filtered accelerations see it, rows m … N − m − 1 of u (N, k), u_i held over
+    [t_i, t_i+1). The derivative filter D_k = Σ_j d_j v_k+j (Σ d_j = 0) is, summed by parts, a weighted
+    sum of the increments, D_k = Σ_{i=−m}^{m−1} e_i (v_k+i+1 − v_k+i) with e_i = Σ_{j>i} d_j; with
+    B v̇ + g = u over each interval, B D_k = h Σ_i e_i u_k+i − Σ_i e_i ∫ g: the held input enters as
+    ū_k = h Σ_i e_i u_k+i exactly (Σ_i h e_i = 1), and the smooth g as g(t_k) to the filter's order."""
+    m = window // 2
+    d = savitzky_golay(np.eye(window), h, window, 1)[0]  # the derivative weights d_−m … d_m
+    e = h * np.cumsum(d[::-1])[::-1][1:]  # h e_i, i = −m … m − 1
+    rows = len(u) - 2 * m
+    return sum(e[i] * u[i:i + rows] for i in range(2 * m))

@@ -2,8 +2,8 @@
 
 Stacking A(x_k, u_k, q̈_k) π = b_k over the samples gives W π = y. Only the base parameters of W
 (`base`) are estimable: W π = W₁ π_b. First ordinary least squares, then each joint's rows weighted by
-1/σ_j, σ_j the rms of that joint's residual (equations in N m and N, and joints with different noise,
-count alike): π̂_b = argmin ‖Ω (W₁ π_b − y)‖, Ω = diag(1/σ_j). Its covariance is
+1/σ_j, σ_j the rms of that equation's residual (joints and motor inputs in N m and N, with different
+noise, count alike): π̂_b = argmin ‖Ω (W₁ π_b − y)‖, Ω = diag(1/σ_j). Its covariance is
 σ̂² (W₁ᵀ Ω² W₁)⁻¹ with σ̂² = ‖Ω r‖² / (rows − r). The condition number reported is that of Ω W₁ with
 its columns scaled to unit norm (independent of the parameters' units); above POOR_EXCITATION the
 data excite the parameters poorly.
@@ -13,12 +13,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from ...families.model import BuiltModel
 from .base import BaseParameters, base_parameters
 from .data import Log
+from .regressor import Equations
 
 POOR_EXCITATION = 100.0
 
@@ -30,8 +30,9 @@ class Estimate:
     std: np.ndarray  # their standard deviations
     condition: float
     equations: int
-    residual_rms: np.ndarray  # per joint, unweighted
+    residual_rms: np.ndarray  # per equation (`labels`), unweighted
     nominal: np.ndarray  # the model's runtime parameter values
+    labels: tuple[str, ...]  # one per equation of a sample
 
     def parameters(self) -> dict[str, float]:
         """Runtime parameter values reproducing π̂_b: the dependent ones at their nominal values, each
@@ -55,25 +56,25 @@ class Estimate:
         if self.base.dependent:
             held = [self.base.names[j] for j in self.base.dependent]
             out.append(f"  not identifiable apart from the others, kept at their nominal values: {', '.join(held)}")
-        out.append(f"  residual rms per joint: {', '.join(f'{v:.3g}' for v in self.residual_rms)}")
+        out.append(f"  residual rms: {', '.join(f'{label} {v:.3g}' for label, v in zip(self.labels, self.residual_rms))}")
         if self.condition > POOR_EXCITATION:
             out.append(f"warning: poor excitation (condition number {self.condition:.3g} > {POOR_EXCITATION:g}): "
                        "the estimates are sensitive to noise; log a run that moves every joint over its range")
         return out
 
 
-def stacked_equations(model: BuiltModel, function: ca.Function, log: Log) -> tuple[np.ndarray, np.ndarray]:
-    """(W, y): the rows of every sample, joint after joint within a sample."""
-    samples, n, n_pi = len(log.t), model.spec.n, len(model.spec.runtime_parameters)
-    a, b = function.map(samples)(log.x.T, log.u.T, log.ddq.T)
-    a = np.array(a).reshape(n, samples, n_pi)  # the map puts A_k side by side: A_k = a[:, k, :]
-    return a.transpose(1, 0, 2).reshape(samples * n, n_pi), np.array(b).T.reshape(samples * n)
+def stacked_equations(model: BuiltModel, equations: Equations, log: Log) -> tuple[np.ndarray, np.ndarray]:
+    """(W, y): the rows of every sample, equation after equation within a sample."""
+    samples, rows, n_pi = len(log.t), equations.n_rows, len(model.spec.runtime_parameters)
+    a, b = equations.function.map(samples)(log.x.T, log.u.T, log.acc.T)
+    a = np.array(a).reshape(rows, samples, n_pi)  # the map puts A_k side by side: A_k = a[:, k, :]
+    return a.transpose(1, 0, 2).reshape(samples * rows, n_pi), np.array(b).T.reshape(samples * rows)
 
 
-def identify(model: BuiltModel, equations: ca.Function, log: Log) -> Estimate:
-    """The estimate from `log` with the model's `equation_regressor` `equations`."""
+def identify(model: BuiltModel, equations: Equations, log: Log) -> Estimate:
+    """The estimate from `log` with the model's identification `equations`."""
     w, y = stacked_equations(model, equations, log)
-    n = model.spec.n
+    n = equations.n_rows
     base = base_parameters(w, model.spec.runtime_names)
     w1 = w[:, list(base.independent)]
     first = np.linalg.lstsq(w1, y, rcond=None)[0]
@@ -89,4 +90,4 @@ def identify(model: BuiltModel, equations: ca.Function, log: Log) -> Estimate:
     scaled = ww / np.linalg.norm(ww, axis=0)
     nominal = np.array(model.parameter_defaults, dtype=float)
     return Estimate(base, values, np.sqrt(np.diag(covariance)), float(np.linalg.cond(scaled)), len(y),
-                    np.sqrt(np.mean(((w1 @ values - y).reshape(-1, n)) ** 2, axis=0)), nominal)
+                    np.sqrt(np.mean(((w1 @ values - y).reshape(-1, n)) ** 2, axis=0)), nominal, equations.labels)

@@ -76,7 +76,7 @@ def design(model: BuiltModel, harmonics: int, period: float, seed: int) -> Excit
     if not model.has("regressor"):
         raise UserError(f"{model.spec.name}: no link regressor to excite (it needs runtime parameters that enter "
                         "M ddq + N linearly)")
-    n, columns = model.spec.n, list(structural_base(model).independent)
+    n, columns = model.spec.n, list(structural_base(model, motors=False).independent)
     q0, q_half, dq_half, ddq_half = _bounds(model)
     t = np.arange(SAMPLES_PER_PERIOD) * period / SAMPLES_PER_PERIOD
     w = 2 * math.pi / period * np.arange(1, harmonics + 1)
