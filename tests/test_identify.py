@@ -306,7 +306,8 @@ def _with_motor_inertia(tmp_path, name: str) -> tuple:
     text = (ROOT / "models" / f"{name}.yaml").read_text()
     if name == "planar3_mixed":
         edits = {"transmissions: [vsa, elastic, rigid]": "transmissions: [rigid, vsa, elastic]",
-                 "  motor_inertia: 0.03 ": "  motor_inertia: b3 ", "\ngravity:": "\nruntime_parameters: {b3: 0.03}\ngravity:"}
+                 "  motor_inertia: 0.03 ": "  motor_inertia: b3 ",
+                 "\ngravity:": "\nruntime_parameters: {b3: 0.03}\ngravity:"}
         parameter, value = "b3", 0.03
     else:
         old = "motor_inertia: [0.01, 0.008]" if "antagonistic" in name else "motor_inertia: [0.05, 0.03]"

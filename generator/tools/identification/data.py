@@ -53,7 +53,8 @@ def savitzky_golay(y: np.ndarray, h: float, window: int, derivative: int = 0) ->
 
 
 def read_log(model: BuiltModel, path: Path, equations: Equations) -> Log:
-    """The state and input entries the equations use (the others zero) and the accelerations where the log has them all (else `acc` is None), from the CSV at `path`."""
+    """The state and input entries the equations use (the others zero) and the accelerations where
+    the log has them all (else `acc` is None), from the CSV at `path`."""
     columns = read_table(path)
     t = columns["t"]
     steps = np.diff(t)
@@ -66,7 +67,8 @@ def read_log(model: BuiltModel, path: Path, equations: Equations) -> Log:
     x, u = np.zeros((len(t), nx)), np.zeros((len(t), nu))
     x[:, list(equations.entries)] = stacked(path, columns, [names[i] for i in equations.entries], "the model's state")
     if equations.inputs:
-        u[:, list(equations.inputs)] = stacked(path, columns, [inputs[i] for i in equations.inputs], "the model's input")
+        used = [inputs[i] for i in equations.inputs]
+        u[:, list(equations.inputs)] = stacked(path, columns, used, "the model's input")
     logged = [f"d{names[i]}" for i in equations.rates]
     acc = stacked(path, columns, logged, "accelerations") if all(name in columns for name in logged) else None
     return Log(t, x, u, acc, False, held_states(model))

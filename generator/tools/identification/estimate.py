@@ -56,7 +56,8 @@ class Estimate:
         if self.base.dependent:
             held = [self.base.names[j] for j in self.base.dependent]
             out.append(f"  not identifiable apart from the others, kept at their nominal values: {', '.join(held)}")
-        out.append(f"  residual rms: {', '.join(f'{label} {v:.3g}' for label, v in zip(self.labels, self.residual_rms))}")
+        residuals = (f"{label} {v:.3g}" for label, v in zip(self.labels, self.residual_rms))
+        out.append(f"  residual rms: {', '.join(residuals)}")
         if self.condition > POOR_EXCITATION:
             out.append(f"warning: poor excitation (condition number {self.condition:.3g} > {POOR_EXCITATION:g}): "
                        "the estimates are sensitive to noise; log a run that moves every joint over its range")
