@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from conftest import MODELS, ROOT, built
 from vsagen.cli import main
-from vsagen.tools.firmware import (DOUBLE_MATH, TARGETS, build, firmware_functions, input_sequence, run,
+from vsagen.tools.firmware import (DOUBLE_MATH, TARGETS, build, call_stack, firmware_functions, input_sequence, run,
                                    toolchain_missing, undefined_symbols,)
 from vsagen.verify.ccompile import Library, compile_shared
 from vsagen.verify.results import relative_error
@@ -128,7 +128,7 @@ def test_stack_within_stated_bound(firmware, path, target):
     functions = {f["name"]: f for f in result.manifest["functions"]}
     for name in result.functions:
         symbol = functions[name]["symbol"]
-        used = result.stack[symbol] + result.stack[symbol + "_flat"]
+        used = call_stack(result.stack, symbol)
         assert used <= functions[name]["stack_bound"], f"{name}: {used} B > bound {functions[name]['stack_bound']} B"
         if model.spec.name in STACK_TARGETS:
             assert used <= STACK_TARGETS[model.spec.name], f"{name}: {used} B on {target}"

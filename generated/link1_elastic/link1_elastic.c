@@ -3,6 +3,15 @@
 
 #include <math.h>
 
+/* bodies and domain checks are kept out of line: a domain check's frame is released before the
+   function runs (inlined into the flat wrapper it would stay allocated during the call), and a
+   body sees its inputs as plain pointers (see the ABI functions) */
+#if defined(__GNUC__)
+#define LINK1_ELASTIC_OUT_OF_LINE __attribute__((noinline))
+#else
+#define LINK1_ELASTIC_OUT_OF_LINE
+#endif
+
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
 static int link1_elastic_all_finite(const casadi_real* v, int n) {
   int i;
@@ -24,24 +33,28 @@ static const casadi_int link1_elastic_dynamics_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_dynamics_sp_in1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_dynamics_sp_out0[3] = {4, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+  casadi_real w0, w1, w2;
+  w0 = sin(x0[0]);
+  w0 = 0.8 * w0;
+  w1 = x0[2] - x0[0];
+  w1 = 31.0 * w1;
+  w0 = w1 - w0;
+  w0 = w0 / 0.031;
+  w1 = w1 / 0.004;
+  w2 = 250.0 * x1[0];
+  w1 = w2 - w1;
+  if (r0) {
+    r0[0] = x0[1];
+    r0[1] = w0;
+    r0[2] = x0[3];
+    r0[3] = w1;
+  }
+}
+
 int link1_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  if (r0) r0[0] = x0[1];
-  w[0] = x0[2] - x0[0];
-  w[0] = 31.0 * w[0];
-  w[1] = sin(x0[0]);
-  w[1] = 0.8 * w[1];
-  w[1] = w[0] - w[1];
-  w[1] = w[1] / 0.031;
-  if (r0) r0[1] = w[1];
-  if (r0) r0[2] = x0[3];
-  w[1] = 250.0 * x1[0];
-  w[0] = w[0] / 0.004;
-  w[0] = w[1] - w[0];
-  if (r0) r0[3] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_dynamics_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -54,10 +67,10 @@ int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], 
   if (!link1_elastic_all_finite(u, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = u;
-  res[0] = work + 2;
+  res[0] = work + 0;
   link1_elastic_dynamics(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) dx[i] = work[2 + i];
+  if (!link1_elastic_all_finite(work + 0, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) dx[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -65,7 +78,7 @@ int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 2;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -109,27 +122,32 @@ const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i) {
 static const casadi_int link1_elastic_psi_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_psi_sp_out0[3] = {4, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_body(const casadi_real* x0, casadi_real* r0) {
+  casadi_real w0, w1, w2;
+  w0 = sin(x0[0]);
+  w0 = 0.8 * w0;
+  w1 = x0[2] - x0[0];
+  w1 = 31.0 * w1;
+  w0 = w1 - w0;
+  w0 = w0 / 0.031;
+  w1 = cos(x0[0]);
+  w1 = w1 * x0[1];
+  w1 = 0.8 * w1;
+  w2 = x0[3] - x0[1];
+  w2 = 31.0 * w2;
+  w1 = w2 - w1;
+  w1 = w1 / 0.031;
+  if (r0) {
+    r0[0] = x0[0];
+    r0[1] = x0[1];
+    r0[2] = w0;
+    r0[3] = w1;
+  }
+}
+
 int link1_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  if (r0) r0[0] = x0[0];
-  if (r0) r0[1] = x0[1];
-  w[0] = x0[2] - x0[0];
-  w[0] = 31.0 * w[0];
-  w[1] = sin(x0[0]);
-  w[1] = 0.8 * w[1];
-  w[0] = w[0] - w[1];
-  w[0] = w[0] / 0.031;
-  if (r0) r0[2] = w[0];
-  w[0] = x0[3] - x0[1];
-  w[0] = 31.0 * w[0];
-  w[1] = cos(x0[0]);
-  w[1] = w[1] * x0[1];
-  w[1] = 0.8 * w[1];
-  w[0] = w[0] - w[1];
-  w[0] = w[0] / 0.031;
-  if (r0) r0[3] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_psi_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -140,10 +158,10 @@ int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real
   if (!work || !x || !z) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  res[0] = work + 2;
+  res[0] = work + 0;
   link1_elastic_psi(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) z[i] = work[2 + i];
+  if (!link1_elastic_all_finite(work + 0, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) z[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -151,7 +169,7 @@ int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 2;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -193,27 +211,32 @@ const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i) {
 static const casadi_int link1_elastic_psi_inv_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_psi_inv_sp_out0[3] = {4, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_inv_body(const casadi_real* x0, casadi_real* r0) {
+  casadi_real w0, w1, w2;
+  w0 = sin(x0[0]);
+  w0 = 0.8 * w0;
+  w1 = 0.031 * x0[2];
+  w0 = w1 + w0;
+  w0 = w0 / 31.0;
+  w0 = x0[0] + w0;
+  w1 = cos(x0[0]);
+  w1 = w1 * x0[1];
+  w1 = 0.8 * w1;
+  w2 = 0.031 * x0[3];
+  w1 = w2 + w1;
+  w1 = w1 / 31.0;
+  w1 = x0[1] + w1;
+  if (r0) {
+    r0[0] = x0[0];
+    r0[1] = x0[1];
+    r0[2] = w0;
+    r0[3] = w1;
+  }
+}
+
 int link1_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  if (r0) r0[0] = x0[0];
-  if (r0) r0[1] = x0[1];
-  w[0] = 0.031 * x0[2];
-  w[1] = sin(x0[0]);
-  w[1] = 0.8 * w[1];
-  w[0] = w[0] + w[1];
-  w[0] = w[0] / 31.0;
-  w[0] = x0[0] + w[0];
-  if (r0) r0[2] = w[0];
-  w[0] = 0.031 * x0[3];
-  w[1] = cos(x0[0]);
-  w[1] = w[1] * x0[1];
-  w[1] = 0.8 * w[1];
-  w[0] = w[0] + w[1];
-  w[0] = w[0] / 31.0;
-  w[0] = x0[1] + w[0];
-  if (r0) r0[3] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_psi_inv_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -224,10 +247,10 @@ int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_
   if (!work || !z || !x) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(z, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = z;
-  res[0] = work + 2;
+  res[0] = work + 0;
   link1_elastic_psi_inv(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) x[i] = work[2 + i];
+  if (!link1_elastic_all_finite(work + 0, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) x[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -235,7 +258,7 @@ int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 2;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -277,29 +300,34 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i) {
 static const casadi_int link1_elastic_alpha_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_alpha_sp_out0[3] = {1, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_body(const casadi_real* x0, casadi_real* r0) {
+  casadi_real w0, w1, w2, w3;
+  w0 = sin(x0[0]);
+  w1 = 0.8 * w0;
+  w2 = x0[2] - x0[0];
+  w2 = 31.0 * w2;
+  w1 = w2 - w1;
+  w1 = w1 / 0.031;
+  w3 = cos(x0[0]);
+  w3 = w3 * w1;
+  w0 = w0 * x0[1];
+  w0 = x0[1] * w0;
+  w0 = w3 - w0;
+  w0 = 0.8 * w0;
+  w2 = w2 / 0.004;
+  w1 = w2 + w1;
+  w1 = 31.0 * w1;
+  w0 = w1 + w0;
+  w0 = w0 / 0.031;
+  w0 = -w0;
+  if (r0) {
+    r0[0] = w0;
+  }
+}
+
 int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  w[0] = x0[2] - x0[0];
-  w[0] = 31.0 * w[0];
-  w[1] = w[0] / 0.004;
-  w[2] = sin(x0[0]);
-  w[3] = 0.8 * w[2];
-  w[0] = w[0] - w[3];
-  w[0] = w[0] / 0.031;
-  w[1] = w[1] + w[0];
-  w[1] = 31.0 * w[1];
-  w[3] = cos(x0[0]);
-  w[0] = w[3] * w[0];
-  w[2] = w[2] * x0[1];
-  w[2] = x0[1] * w[2];
-  w[0] = w[0] - w[2];
-  w[0] = 0.8 * w[0];
-  w[0] = w[1] + w[0];
-  w[0] = w[0] / 0.031;
-  w[0] = -w[0];
-  if (r0) r0[0] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_alpha_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -310,10 +338,10 @@ int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casad
   if (!work || !x || !alpha) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  res[0] = work + 4;
+  res[0] = work + 0;
   link1_elastic_alpha(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 4, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) alpha[i] = work[4 + i];
+  if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) alpha[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -321,7 +349,7 @@ int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 4;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -363,10 +391,15 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i) {
 static const casadi_int link1_elastic_decoupling_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_decoupling_sp_out0[3] = {1, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_decoupling_body(casadi_real* r0) {
+  if (r0) {
+    r0[0] = 250000.0;
+  }
+}
+
 int link1_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real* r0 = res[0];
-  (void)arg; (void)iw; (void)w; (void)mem;
-  if (r0) r0[0] = 250000.0;
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_decoupling_body(res[0]);
   return 0;
 }
 
@@ -431,32 +464,36 @@ static const casadi_int link1_elastic_linearizing_control_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_linearizing_control_sp_in1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_linearizing_control_sp_out0[3] = {1, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+  casadi_real w0, w1, w2, w3;
+  w0 = sin(x0[0]);
+  w1 = 0.8 * w0;
+  w2 = x0[2] - x0[0];
+  w2 = 31.0 * w2;
+  w1 = w2 - w1;
+  w1 = w1 / 0.031;
+  w3 = cos(x0[0]);
+  w3 = w3 * w1;
+  w0 = w0 * x0[1];
+  w0 = x0[1] * w0;
+  w0 = w3 - w0;
+  w0 = 0.8 * w0;
+  w2 = w2 / 0.004;
+  w1 = w2 + w1;
+  w1 = 31.0 * w1;
+  w0 = w1 + w0;
+  w0 = w0 / 0.031;
+  w0 = x1[0] + w0;
+  w0 = 0.000124 * w0;
+  w0 = w0 / 31.0;
+  if (r0) {
+    r0[0] = w0;
+  }
+}
+
 int link1_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  w[0] = x0[2] - x0[0];
-  w[0] = 31.0 * w[0];
-  w[1] = w[0] / 0.004;
-  w[2] = sin(x0[0]);
-  w[3] = 0.8 * w[2];
-  w[0] = w[0] - w[3];
-  w[0] = w[0] / 0.031;
-  w[1] = w[1] + w[0];
-  w[1] = 31.0 * w[1];
-  w[3] = cos(x0[0]);
-  w[0] = w[3] * w[0];
-  w[2] = w[2] * x0[1];
-  w[2] = x0[1] * w[2];
-  w[0] = w[0] - w[2];
-  w[0] = 0.8 * w[0];
-  w[0] = w[1] + w[0];
-  w[0] = w[0] / 0.031;
-  w[0] = x1[0] + w[0];
-  w[0] = 0.000124 * w[0];
-  w[0] = w[0] / 31.0;
-  if (r0) r0[0] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_linearizing_control_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -469,10 +506,10 @@ int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_
   if (!link1_elastic_all_finite(v, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
   arg[1] = v;
-  res[0] = work + 4;
+  res[0] = work + 0;
   link1_elastic_linearizing_control(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 4, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) tau[i] = work[4 + i];
+  if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) tau[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -480,7 +517,7 @@ int link1_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_re
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 4;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -531,45 +568,49 @@ static const casadi_int link1_elastic_feedforward_sp_out1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_feedforward_sp_out2[3] = {1, 1, 1};
 static const casadi_int link1_elastic_feedforward_sp_out3[3] = {1, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
+  casadi_real w0, w1, w2, w3, w4, w5;
+  w0 = sin(x0[0]);
+  w1 = 0.8 * w0;
+  w2 = 0.031 * x2[0];
+  w1 = w2 + w1;
+  w2 = w1 / 31.0;
+  w2 = x0[0] + w2;
+  w3 = cos(x0[0]);
+  w4 = w3 * x1[0];
+  w4 = 0.8 * w4;
+  w5 = 0.031 * x3[0];
+  w4 = w5 + w4;
+  w4 = w4 / 31.0;
+  w4 = x1[0] + w4;
+  w0 = w0 * x1[0];
+  w0 = x1[0] * w0;
+  w3 = w3 * x2[0];
+  w0 = w3 - w0;
+  w0 = 0.8 * w0;
+  w3 = 0.031 * x4[0];
+  w0 = w3 + w0;
+  w0 = w0 / 31.0;
+  w0 = x2[0] + w0;
+  w3 = 0.004 * w0;
+  w1 = w3 + w1;
+  if (r0) {
+    r0[0] = w2;
+  }
+  if (r1) {
+    r1[0] = w4;
+  }
+  if (r2) {
+    r2[0] = w0;
+  }
+  if (r3) {
+    r3[0] = w1;
+  }
+}
+
 int link1_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
-  const casadi_real* x4 = arg[4] ? arg[4] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  casadi_real* r1 = res[1];
-  casadi_real* r2 = res[2];
-  casadi_real* r3 = res[3];
-  (void)iw; (void)mem;
-  w[0] = 0.031 * x2[0];
-  w[1] = sin(x0[0]);
-  w[2] = 0.8 * w[1];
-  w[0] = w[0] + w[2];
-  w[2] = w[0] / 31.0;
-  w[2] = x0[0] + w[2];
-  if (r0) r0[0] = w[2];
-  w[2] = 0.031 * x3[0];
-  w[3] = cos(x0[0]);
-  w[4] = w[3] * x1[0];
-  w[4] = 0.8 * w[4];
-  w[2] = w[2] + w[4];
-  w[2] = w[2] / 31.0;
-  w[2] = x1[0] + w[2];
-  if (r1) r1[0] = w[2];
-  w[2] = 0.031 * x4[0];
-  w[3] = w[3] * x2[0];
-  w[1] = w[1] * x1[0];
-  w[1] = x1[0] * w[1];
-  w[1] = w[3] - w[1];
-  w[1] = 0.8 * w[1];
-  w[1] = w[2] + w[1];
-  w[1] = w[1] / 31.0;
-  w[1] = x2[0] + w[1];
-  if (r2) r2[0] = w[1];
-  w[1] = 0.004 * w[1];
-  w[0] = w[1] + w[0];
-  if (r3) r3[0] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_feedforward_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
@@ -588,19 +629,19 @@ int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real d
   arg[2] = ddq_d;
   arg[3] = q3_d;
   arg[4] = q4_d;
-  res[0] = work + 5;
-  res[1] = work + 6;
-  res[2] = work + 7;
-  res[3] = work + 8;
+  res[0] = work + 0;
+  res[1] = work + 1;
+  res[2] = work + 2;
+  res[3] = work + 3;
   link1_elastic_feedforward(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 5, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  if (!link1_elastic_all_finite(work + 6, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  if (!link1_elastic_all_finite(work + 7, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  if (!link1_elastic_all_finite(work + 8, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) theta_d[i] = work[5 + i];
-  for (i = 0; i < 1; ++i) dtheta_d[i] = work[6 + i];
-  for (i = 0; i < 1; ++i) ddtheta_d[i] = work[7 + i];
-  for (i = 0; i < 1; ++i) tau_d[i] = work[8 + i];
+  if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 1, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 2, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 3, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) theta_d[i] = work[0 + i];
+  for (i = 0; i < 1; ++i) dtheta_d[i] = work[1 + i];
+  for (i = 0; i < 1; ++i) ddtheta_d[i] = work[2 + i];
+  for (i = 0; i < 1; ++i) tau_d[i] = work[3 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -608,7 +649,7 @@ int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 5;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -669,122 +710,122 @@ static const casadi_int link1_elastic_controller_sp_in4[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_sp_in5[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_sp_out0[3] = {1, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
+  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10;
+  w0 = sin(x0[0]);
+  w1 = 0.8 * w0;
+  w2 = x0[2] - x0[0];
+  w2 = 31.0 * w2;
+  w1 = w2 - w1;
+  w1 = w1 / 0.031;
+  w3 = cos(x0[0]);
+  w4 = w3 * w1;
+  w0 = w0 * x0[1];
+  w0 = x0[1] * w0;
+  w0 = w4 - w0;
+  w0 = 0.8 * w0;
+  w2 = w2 / 0.004;
+  w4 = w2 + w1;
+  w4 = 31.0 * w4;
+  w0 = w4 + w0;
+  w0 = w0 / 0.031;
+  w4 = x3[0] - w1;
+  w4 = 1925.0 * w4;
+  w5 = x2[0] - x0[1];
+  w5 = 25000.0 * w5;
+  w6 = x1[0] - x0[0];
+  w6 = 130000.0 * w6;
+  w5 = w6 + w5;
+  w4 = w5 + w4;
+  w3 = w3 * x0[1];
+  w3 = 0.8 * w3;
+  w5 = x0[3] - x0[1];
+  w5 = 31.0 * w5;
+  w3 = w5 - w3;
+  w3 = w3 / 0.031;
+  w3 = x4[0] - w3;
+  w3 = 70.0 * w3;
+  w3 = w4 + w3;
+  w3 = x5[0] + w3;
+  w0 = w3 + w0;
+  w0 = 0.000124 * w0;
+  w0 = w0 / 31.0;
+  w0 = 250.0 * w0;
+  w0 = w0 - w2;
+  w0 = 0.0005 * w0;
+  w0 = x0[3] + w0;
+  w1 = 0.0005 * w1;
+  w1 = x0[1] + w1;
+  w0 = w0 - w1;
+  w0 = 31.0 * w0;
+  w2 = 0.0005 * x0[1];
+  w2 = x0[0] + w2;
+  w3 = cos(w2);
+  w4 = w3 * w1;
+  w4 = 0.8 * w4;
+  w0 = w0 - w4;
+  w0 = w0 / 0.031;
+  w4 = 0.0005 * x5[0];
+  w4 = x4[0] + w4;
+  w0 = w4 - w0;
+  w0 = 70.0 * w0;
+  w4 = 0.0005 * x0[3];
+  w4 = x0[2] + w4;
+  w4 = w4 - w2;
+  w4 = 31.0 * w4;
+  w5 = sin(w2);
+  w6 = 0.8 * w5;
+  w6 = w4 - w6;
+  w6 = w6 / 0.031;
+  w7 = 1.25e-07 * x5[0];
+  w8 = 0.0005 * x4[0];
+  w8 = x3[0] + w8;
+  w7 = w8 + w7;
+  w7 = w7 - w6;
+  w7 = 1925.0 * w7;
+  w8 = 1.25e-07 * x4[0];
+  w9 = 0.0005 * x3[0];
+  w9 = x2[0] + w9;
+  w8 = w9 + w8;
+  w9 = 2.0833333333333336e-11 * x5[0];
+  w8 = w8 + w9;
+  w8 = w8 - w1;
+  w8 = 25000.0 * w8;
+  w9 = 1.25e-07 * x3[0];
+  w10 = 0.0005 * x2[0];
+  w10 = x1[0] + w10;
+  w9 = w10 + w9;
+  w10 = 2.0833333333333336e-11 * x4[0];
+  w9 = w9 + w10;
+  w10 = 2.604166666666667e-15 * x5[0];
+  w9 = w9 + w10;
+  w2 = w9 - w2;
+  w2 = 130000.0 * w2;
+  w2 = w2 + w8;
+  w2 = w2 + w7;
+  w0 = w2 + w0;
+  w0 = x5[0] + w0;
+  w2 = w5 * w1;
+  w1 = w1 * w2;
+  w2 = w3 * w6;
+  w1 = w2 - w1;
+  w1 = 0.8 * w1;
+  w2 = w4 / 0.004;
+  w2 = w2 + w6;
+  w2 = 31.0 * w2;
+  w1 = w2 + w1;
+  w1 = w1 / 0.031;
+  w0 = w0 + w1;
+  w0 = 0.000124 * w0;
+  w0 = w0 / 31.0;
+  if (r0) {
+    r0[0] = w0;
+  }
+}
+
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
-  const casadi_real* x4 = arg[4] ? arg[4] : link1_elastic_zeros;
-  const casadi_real* x5 = arg[5] ? arg[5] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  w[0] = 0.0005 * x2[0];
-  w[0] = x1[0] + w[0];
-  w[1] = 1.25e-07 * x3[0];
-  w[0] = w[0] + w[1];
-  w[1] = 2.0833333333333336e-11 * x4[0];
-  w[0] = w[0] + w[1];
-  w[1] = 2.604166666666667e-15 * x5[0];
-  w[0] = w[0] + w[1];
-  w[1] = 0.0005 * x0[1];
-  w[1] = x0[0] + w[1];
-  w[0] = w[0] - w[1];
-  w[0] = 130000.0 * w[0];
-  w[2] = 0.0005 * x3[0];
-  w[2] = x2[0] + w[2];
-  w[3] = 1.25e-07 * x4[0];
-  w[2] = w[2] + w[3];
-  w[3] = 2.0833333333333336e-11 * x5[0];
-  w[2] = w[2] + w[3];
-  w[3] = x0[2] - x0[0];
-  w[3] = 31.0 * w[3];
-  w[4] = sin(x0[0]);
-  w[5] = 0.8 * w[4];
-  w[5] = w[3] - w[5];
-  w[5] = w[5] / 0.031;
-  w[6] = 0.0005 * w[5];
-  w[6] = x0[1] + w[6];
-  w[2] = w[2] - w[6];
-  w[2] = 25000.0 * w[2];
-  w[0] = w[0] + w[2];
-  w[2] = 0.0005 * x4[0];
-  w[2] = x3[0] + w[2];
-  w[7] = 1.25e-07 * x5[0];
-  w[2] = w[2] + w[7];
-  w[7] = 0.0005 * x0[3];
-  w[7] = x0[2] + w[7];
-  w[7] = w[7] - w[1];
-  w[7] = 31.0 * w[7];
-  w[8] = sin(w[1]);
-  w[9] = 0.8 * w[8];
-  w[9] = w[7] - w[9];
-  w[9] = w[9] / 0.031;
-  w[2] = w[2] - w[9];
-  w[2] = 1925.0 * w[2];
-  w[0] = w[0] + w[2];
-  w[2] = 0.0005 * x5[0];
-  w[2] = x4[0] + w[2];
-  w[10] = x1[0] - x0[0];
-  w[10] = 130000.0 * w[10];
-  w[11] = x2[0] - x0[1];
-  w[11] = 25000.0 * w[11];
-  w[10] = w[10] + w[11];
-  w[11] = x3[0] - w[5];
-  w[11] = 1925.0 * w[11];
-  w[10] = w[10] + w[11];
-  w[11] = x0[3] - x0[1];
-  w[11] = 31.0 * w[11];
-  w[12] = cos(x0[0]);
-  w[13] = w[12] * x0[1];
-  w[13] = 0.8 * w[13];
-  w[11] = w[11] - w[13];
-  w[11] = w[11] / 0.031;
-  w[11] = x4[0] - w[11];
-  w[11] = 70.0 * w[11];
-  w[10] = w[10] + w[11];
-  w[10] = x5[0] + w[10];
-  w[3] = w[3] / 0.004;
-  w[11] = w[3] + w[5];
-  w[11] = 31.0 * w[11];
-  w[5] = w[12] * w[5];
-  w[4] = w[4] * x0[1];
-  w[4] = x0[1] * w[4];
-  w[4] = w[5] - w[4];
-  w[4] = 0.8 * w[4];
-  w[4] = w[11] + w[4];
-  w[4] = w[4] / 0.031;
-  w[4] = w[10] + w[4];
-  w[4] = 0.000124 * w[4];
-  w[4] = w[4] / 31.0;
-  w[4] = 250.0 * w[4];
-  w[3] = w[4] - w[3];
-  w[3] = 0.0005 * w[3];
-  w[3] = x0[3] + w[3];
-  w[3] = w[3] - w[6];
-  w[3] = 31.0 * w[3];
-  w[1] = cos(w[1]);
-  w[4] = w[1] * w[6];
-  w[4] = 0.8 * w[4];
-  w[3] = w[3] - w[4];
-  w[3] = w[3] / 0.031;
-  w[2] = w[2] - w[3];
-  w[2] = 70.0 * w[2];
-  w[0] = w[0] + w[2];
-  w[0] = x5[0] + w[0];
-  w[2] = w[7] / 0.004;
-  w[2] = w[2] + w[9];
-  w[2] = 31.0 * w[2];
-  w[1] = w[1] * w[9];
-  w[3] = w[8] * w[6];
-  w[3] = w[6] * w[3];
-  w[1] = w[1] - w[3];
-  w[1] = 0.8 * w[1];
-  w[1] = w[2] + w[1];
-  w[1] = w[1] / 0.031;
-  w[0] = w[0] + w[1];
-  w[0] = 0.000124 * w[0];
-  w[0] = w[0] / 31.0;
-  if (r0) r0[0] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_controller_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, arg[5] ? arg[5] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -805,10 +846,10 @@ int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[
   arg[3] = ddq_d;
   arg[4] = q3_d;
   arg[5] = q4_d;
-  res[0] = work + 14;
+  res[0] = work + 0;
   link1_elastic_controller(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 14, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) tau[i] = work[14 + i];
+  if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) tau[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -816,7 +857,7 @@ int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 14;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -873,54 +914,54 @@ static const casadi_int link1_elastic_controller_continuous_sp_in4[3] = {1, 1, 1
 static const casadi_int link1_elastic_controller_continuous_sp_in5[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_continuous_sp_out0[3] = {1, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
+  casadi_real w0, w1, w2, w3, w4;
+  w0 = sin(x0[0]);
+  w1 = 0.8 * w0;
+  w2 = x0[2] - x0[0];
+  w2 = 31.0 * w2;
+  w1 = w2 - w1;
+  w1 = w1 / 0.031;
+  w3 = cos(x0[0]);
+  w4 = w3 * w1;
+  w0 = w0 * x0[1];
+  w0 = x0[1] * w0;
+  w0 = w4 - w0;
+  w0 = 0.8 * w0;
+  w2 = w2 / 0.004;
+  w2 = w2 + w1;
+  w2 = 31.0 * w2;
+  w0 = w2 + w0;
+  w0 = w0 / 0.031;
+  w1 = x3[0] - w1;
+  w1 = 1925.0 * w1;
+  w2 = x2[0] - x0[1];
+  w2 = 25000.0 * w2;
+  w4 = x1[0] - x0[0];
+  w4 = 130000.0 * w4;
+  w2 = w4 + w2;
+  w1 = w2 + w1;
+  w2 = w3 * x0[1];
+  w2 = 0.8 * w2;
+  w3 = x0[3] - x0[1];
+  w3 = 31.0 * w3;
+  w2 = w3 - w2;
+  w2 = w2 / 0.031;
+  w2 = x4[0] - w2;
+  w2 = 70.0 * w2;
+  w1 = w1 + w2;
+  w1 = x5[0] + w1;
+  w0 = w1 + w0;
+  w0 = 0.000124 * w0;
+  w0 = w0 / 31.0;
+  if (r0) {
+    r0[0] = w0;
+  }
+}
+
 int link1_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
-  const casadi_real* x4 = arg[4] ? arg[4] : link1_elastic_zeros;
-  const casadi_real* x5 = arg[5] ? arg[5] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  w[0] = x1[0] - x0[0];
-  w[0] = 130000.0 * w[0];
-  w[1] = x2[0] - x0[1];
-  w[1] = 25000.0 * w[1];
-  w[0] = w[0] + w[1];
-  w[1] = x0[2] - x0[0];
-  w[1] = 31.0 * w[1];
-  w[2] = sin(x0[0]);
-  w[3] = 0.8 * w[2];
-  w[3] = w[1] - w[3];
-  w[3] = w[3] / 0.031;
-  w[4] = x3[0] - w[3];
-  w[4] = 1925.0 * w[4];
-  w[0] = w[0] + w[4];
-  w[4] = x0[3] - x0[1];
-  w[4] = 31.0 * w[4];
-  w[5] = cos(x0[0]);
-  w[6] = w[5] * x0[1];
-  w[6] = 0.8 * w[6];
-  w[4] = w[4] - w[6];
-  w[4] = w[4] / 0.031;
-  w[4] = x4[0] - w[4];
-  w[4] = 70.0 * w[4];
-  w[0] = w[0] + w[4];
-  w[0] = x5[0] + w[0];
-  w[1] = w[1] / 0.004;
-  w[1] = w[1] + w[3];
-  w[1] = 31.0 * w[1];
-  w[3] = w[5] * w[3];
-  w[2] = w[2] * x0[1];
-  w[2] = x0[1] * w[2];
-  w[2] = w[3] - w[2];
-  w[2] = 0.8 * w[2];
-  w[1] = w[1] + w[2];
-  w[1] = w[1] / 0.031;
-  w[0] = w[0] + w[1];
-  w[0] = 0.000124 * w[0];
-  w[0] = w[0] / 31.0;
-  if (r0) r0[0] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_controller_continuous_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, arg[5] ? arg[5] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -941,10 +982,10 @@ int link1_elastic_controller_continuous_flat(const casadi_real x[4], const casad
   arg[3] = ddq_d;
   arg[4] = q3_d;
   arg[5] = q4_d;
-  res[0] = work + 7;
+  res[0] = work + 0;
   link1_elastic_controller_continuous(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 7, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 1; ++i) tau[i] = work[7 + i];
+  if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) tau[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -952,7 +993,7 @@ int link1_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 7;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -1004,26 +1045,31 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i)
 static const casadi_int link1_elastic_observer_init_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_observer_init_sp_out0[3] = {4, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_init_body(const casadi_real* x0, casadi_real* r0) {
+  casadi_real w0, w1, w2, w3;
+  w0 = 0.031 * x0[1];
+  w1 = sin(x0[0]);
+  w1 = 0.8 * w1;
+  w2 = x0[2] - x0[0];
+  w2 = 31.0 * w2;
+  w1 = w2 - w1;
+  w2 = cos(x0[0]);
+  w2 = w2 * x0[1];
+  w2 = 0.8 * w2;
+  w3 = x0[3] - x0[1];
+  w3 = 31.0 * w3;
+  w2 = w3 - w2;
+  if (r0) {
+    r0[0] = 0.0;
+    r0[1] = w0;
+    r0[2] = w1;
+    r0[3] = w2;
+  }
+}
+
 int link1_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  if (r0) r0[0] = 0.0;
-  w[0] = 0.031 * x0[1];
-  if (r0) r0[1] = w[0];
-  w[0] = x0[2] - x0[0];
-  w[0] = 31.0 * w[0];
-  w[1] = sin(x0[0]);
-  w[1] = 0.8 * w[1];
-  w[0] = w[0] - w[1];
-  if (r0) r0[2] = w[0];
-  w[0] = x0[3] - x0[1];
-  w[0] = 31.0 * w[0];
-  w[1] = cos(x0[0]);
-  w[1] = w[1] * x0[1];
-  w[1] = 0.8 * w[1];
-  w[0] = w[0] - w[1];
-  if (r0) r0[3] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_observer_init_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -1034,10 +1080,10 @@ int link1_elastic_observer_init_flat(const casadi_real x[4], casadi_real p_hat[4
   if (!work || !x || !p_hat) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
   arg[0] = x;
-  res[0] = work + 2;
+  res[0] = work + 0;
   link1_elastic_observer_init(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 2, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) p_hat[i] = work[2 + i];
+  if (!link1_elastic_all_finite(work + 0, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) p_hat[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -1045,7 +1091,7 @@ int link1_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 2;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -1091,62 +1137,65 @@ static const casadi_int link1_elastic_observer_step_sp_in3[3] = {1, 1, 1};
 static const casadi_int link1_elastic_observer_step_sp_out0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_observer_step_sp_out1[3] = {1, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
+  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+  w0 = cos(x0[0]);
+  w0 = w0 * x0[1];
+  w0 = 0.8 * w0;
+  w1 = x0[3] - x0[1];
+  w1 = 31.0 * w1;
+  w0 = w1 - w0;
+  w1 = x1[3] - w0;
+  w2 = x3[0] * x3[0];
+  w2 = w2 / 12.0;
+  w1 = w2 * w1;
+  w2 = sin(x0[0]);
+  w2 = 0.8 * w2;
+  w3 = x0[2] - x0[0];
+  w3 = 31.0 * w3;
+  w2 = w3 - w2;
+  w3 = x1[2] + w2;
+  w4 = x3[0] / 2.0;
+  w3 = w4 * w3;
+  w1 = w3 + w1;
+  w3 = 0.031 * x0[1];
+  w4 = w3 - x1[1];
+  w1 = w4 - w1;
+  w4 = x2[0] * x3[0];
+  w5 = w4 * w4;
+  w5 = w5 / 6.0;
+  w6 = w4 / 2.0;
+  w6 = 1.0 - w6;
+  w5 = w6 + w5;
+  w6 = (casadi_real)(1e-06 < w4);
+  w7 = (casadi_real)(!w6);
+  w5 = (w7 != 0.0 ? w5 : 0.0);
+  w7 = fmax(w4, 1e-06);
+  w4 = -w4;
+  w8 = expm1(w4);
+  w7 = w8 / w7;
+  w7 = -w7;
+  w6 = (w6 != 0.0 ? w7 : 0.0);
+  w5 = w6 + w5;
+  w1 = w5 * w1;
+  w4 = exp(w4);
+  w4 = w4 * x1[0];
+  w1 = w4 + w1;
+  w4 = x2[0] * w1;
+  if (r0) {
+    r0[0] = w1;
+    r0[1] = w3;
+    r0[2] = w2;
+    r0[3] = w0;
+  }
+  if (r1) {
+    r1[0] = w4;
+  }
+}
+
 int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
-  const casadi_real* x3 = arg[3] ? arg[3] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  casadi_real* r1 = res[1];
-  (void)iw; (void)mem;
-  w[0] = x2[0] * x3[0];
-  w[1] = -w[0];
-  w[2] = exp(w[1]);
-  w[2] = w[2] * x1[0];
-  w[3] = (casadi_real)(1e-06 < w[0]);
-  w[1] = expm1(w[1]);
-  w[4] = fmax(w[0], 1e-06);
-  w[1] = w[1] / w[4];
-  w[1] = -w[1];
-  w[1] = (w[3] != 0.0 ? w[1] : 0.0);
-  w[3] = (casadi_real)(!w[3]);
-  w[4] = w[0] / 2.0;
-  w[4] = 1.0 - w[4];
-  w[0] = w[0] * w[0];
-  w[0] = w[0] / 6.0;
-  w[0] = w[4] + w[0];
-  w[0] = (w[3] != 0.0 ? w[0] : 0.0);
-  w[0] = w[1] + w[0];
-  w[1] = 0.031 * x0[1];
-  w[3] = w[1] - x1[1];
-  w[4] = x3[0] / 2.0;
-  w[5] = x0[2] - x0[0];
-  w[5] = 31.0 * w[5];
-  w[6] = sin(x0[0]);
-  w[6] = 0.8 * w[6];
-  w[5] = w[5] - w[6];
-  w[6] = x1[2] + w[5];
-  w[4] = w[4] * w[6];
-  w[6] = x3[0] * x3[0];
-  w[6] = w[6] / 12.0;
-  w[7] = x0[3] - x0[1];
-  w[7] = 31.0 * w[7];
-  w[8] = cos(x0[0]);
-  w[8] = w[8] * x0[1];
-  w[8] = 0.8 * w[8];
-  w[7] = w[7] - w[8];
-  w[8] = x1[3] - w[7];
-  w[6] = w[6] * w[8];
-  w[4] = w[4] + w[6];
-  w[3] = w[3] - w[4];
-  w[0] = w[0] * w[3];
-  w[0] = w[2] + w[0];
-  if (r0) r0[0] = w[0];
-  if (r0) r0[1] = w[1];
-  if (r0) r0[2] = w[5];
-  if (r0) r0[3] = w[7];
-  w[0] = x2[0] * w[0];
-  if (r1) r1[0] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_observer_step_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, res[0], res[1]);
   return 0;
 }
 
@@ -1163,13 +1212,13 @@ int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p
   arg[1] = p_hat;
   arg[2] = L;
   arg[3] = dt;
-  res[0] = work + 9;
-  res[1] = work + 13;
+  res[0] = work + 0;
+  res[1] = work + 4;
   link1_elastic_observer_step(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 9, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  if (!link1_elastic_all_finite(work + 13, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) p_hat_next[i] = work[9 + i];
-  for (i = 0; i < 1; ++i) tau_ext_hat[i] = work[13 + i];
+  if (!link1_elastic_all_finite(work + 0, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 4, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) p_hat_next[i] = work[0 + i];
+  for (i = 0; i < 1; ++i) tau_ext_hat[i] = work[4 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -1177,7 +1226,7 @@ int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 9;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 
@@ -1229,27 +1278,30 @@ static const casadi_int link1_elastic_dynamics_load_sp_in1[3] = {1, 1, 1};
 static const casadi_int link1_elastic_dynamics_load_sp_in2[3] = {1, 1, 1};
 static const casadi_int link1_elastic_dynamics_load_sp_out0[3] = {4, 1, 1};
 
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
+  casadi_real w0, w1, w2;
+  w0 = sin(x0[0]);
+  w0 = 0.8 * w0;
+  w1 = x0[2] - x0[0];
+  w1 = 31.0 * w1;
+  w0 = w1 - w0;
+  w0 = w0 / 0.031;
+  w2 = x2[0] / 0.031;
+  w0 = w0 + w2;
+  w1 = w1 / 0.004;
+  w2 = 250.0 * x1[0];
+  w1 = w2 - w1;
+  if (r0) {
+    r0[0] = x0[1];
+    r0[1] = w0;
+    r0[2] = x0[3];
+    r0[3] = w1;
+  }
+}
+
 int link1_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  const casadi_real* x0 = arg[0] ? arg[0] : link1_elastic_zeros;
-  const casadi_real* x1 = arg[1] ? arg[1] : link1_elastic_zeros;
-  const casadi_real* x2 = arg[2] ? arg[2] : link1_elastic_zeros;
-  casadi_real* r0 = res[0];
-  (void)iw; (void)mem;
-  if (r0) r0[0] = x0[1];
-  w[0] = x0[2] - x0[0];
-  w[0] = 31.0 * w[0];
-  w[1] = sin(x0[0]);
-  w[1] = 0.8 * w[1];
-  w[1] = w[0] - w[1];
-  w[1] = w[1] / 0.031;
-  w[2] = x2[0] / 0.031;
-  w[1] = w[1] + w[2];
-  if (r0) r0[1] = w[1];
-  if (r0) r0[2] = x0[3];
-  w[1] = 250.0 * x1[0];
-  w[0] = w[0] / 0.004;
-  w[0] = w[1] - w[0];
-  if (r0) r0[3] = w[0];
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_dynamics_load_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -1264,10 +1316,10 @@ int link1_elastic_dynamics_load_flat(const casadi_real x[4], const casadi_real u
   arg[0] = x;
   arg[1] = u;
   arg[2] = tau_ext;
-  res[0] = work + 3;
+  res[0] = work + 0;
   link1_elastic_dynamics_load(arg, res, 0, work, 0);
-  if (!link1_elastic_all_finite(work + 3, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < 4; ++i) dx[i] = work[3 + i];
+  if (!link1_elastic_all_finite(work + 0, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) dx[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
 }
 
@@ -1275,7 +1327,7 @@ int link1_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 3;
+  if (sz_w) *sz_w = 0;
   return 0;
 }
 

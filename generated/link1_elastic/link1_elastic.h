@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). LINK1_ELASTIC_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. LINK1_ELASTIC_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -73,21 +73,21 @@ extern "C" {
 #define LINK1_ELASTIC_OBSERVER_P 1
 #define LINK1_ELASTIC_OBSERVER_BETA 2
 #define LINK1_ELASTIC_OBSERVER_DBETA 3
-#define LINK1_ELASTIC_SZ_WORK_MAX 15
+#define LINK1_ELASTIC_SZ_WORK_MAX 5
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[4], u[1]
  * outputs: dx[4]
  * operations: 23
- * work: LINK1_ELASTIC_DYNAMICS_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_DYNAMICS_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 344 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DYNAMICS_SZ_ARG 2
 #define LINK1_ELASTIC_DYNAMICS_SZ_RES 1
 #define LINK1_ELASTIC_DYNAMICS_SZ_IW 0
-#define LINK1_ELASTIC_DYNAMICS_SZ_W 2
-#define LINK1_ELASTIC_DYNAMICS_SZ_WORK 6
-#define LINK1_ELASTIC_DYNAMICS_STACK_BOUND 344
+#define LINK1_ELASTIC_DYNAMICS_SZ_W 0
+#define LINK1_ELASTIC_DYNAMICS_SZ_WORK 4
+#define LINK1_ELASTIC_DYNAMICS_STACK_BOUND 352
 int link1_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]);
 int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -102,15 +102,15 @@ const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: z[4]
  * operations: 24
- * work: LINK1_ELASTIC_PSI_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_PSI_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_PSI_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_PSI_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_SZ_RES 1
 #define LINK1_ELASTIC_PSI_SZ_IW 0
-#define LINK1_ELASTIC_PSI_SZ_W 2
-#define LINK1_ELASTIC_PSI_SZ_WORK 6
-#define LINK1_ELASTIC_PSI_STACK_BOUND 312
+#define LINK1_ELASTIC_PSI_SZ_W 0
+#define LINK1_ELASTIC_PSI_SZ_WORK 4
+#define LINK1_ELASTIC_PSI_STACK_BOUND 320
 int link1_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real work[LINK1_ELASTIC_PSI_SZ_WORK]);
 int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -125,15 +125,15 @@ const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i);
  * inputs: z[4]
  * outputs: x[4]
  * operations: 24
- * work: LINK1_ELASTIC_PSI_INV_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_PSI_INV_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_PSI_INV_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_PSI_INV_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_INV_SZ_RES 1
 #define LINK1_ELASTIC_PSI_INV_SZ_IW 0
-#define LINK1_ELASTIC_PSI_INV_SZ_W 2
-#define LINK1_ELASTIC_PSI_INV_SZ_WORK 6
-#define LINK1_ELASTIC_PSI_INV_STACK_BOUND 312
+#define LINK1_ELASTIC_PSI_INV_SZ_W 0
+#define LINK1_ELASTIC_PSI_INV_SZ_WORK 4
+#define LINK1_ELASTIC_PSI_INV_STACK_BOUND 320
 int link1_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]);
 int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -148,14 +148,14 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: alpha[1]
  * operations: 26
- * work: LINK1_ELASTIC_ALPHA_SZ_W = 4 reals (32 bytes, ABI), LINK1_ELASTIC_ALPHA_SZ_WORK = 5 reals (40 bytes, flat)
+ * work: LINK1_ELASTIC_ALPHA_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals
  * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 336 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_ALPHA_SZ_ARG 1
 #define LINK1_ELASTIC_ALPHA_SZ_RES 1
 #define LINK1_ELASTIC_ALPHA_SZ_IW 0
-#define LINK1_ELASTIC_ALPHA_SZ_W 4
-#define LINK1_ELASTIC_ALPHA_SZ_WORK 5
+#define LINK1_ELASTIC_ALPHA_SZ_W 0
+#define LINK1_ELASTIC_ALPHA_SZ_WORK 1
 #define LINK1_ELASTIC_ALPHA_STACK_BOUND 336
 int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]);
@@ -171,7 +171,7 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: Q[1]
  * operations: 2
- * work: LINK1_ELASTIC_DECOUPLING_SZ_W = 0 reals (0 bytes, ABI), LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat)
+ * work: LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat); 0 scalar locals
  * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 288 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DECOUPLING_SZ_ARG 1
@@ -194,14 +194,14 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i);
  * inputs: x[4], v[1]
  * outputs: tau[1]
  * operations: 30
- * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W = 4 reals (32 bytes, ABI), LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 5 reals (40 bytes, flat)
+ * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals
  * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 368 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
-#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W 4
-#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 5
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
+#define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 1
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 368
 int link1_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
@@ -217,15 +217,15 @@ const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: theta_d[1], dtheta_d[1], ddtheta_d[1], tau_d[1]
  * operations: 37
- * work: LINK1_ELASTIC_FEEDFORWARD_SZ_W = 5 reals (40 bytes, ABI), LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 9 reals (72 bytes, flat)
- * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 472 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals
+ * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 488 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_IW 0
-#define LINK1_ELASTIC_FEEDFORWARD_SZ_W 5
-#define LINK1_ELASTIC_FEEDFORWARD_SZ_WORK 9
-#define LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND 472
+#define LINK1_ELASTIC_FEEDFORWARD_SZ_W 0
+#define LINK1_ELASTIC_FEEDFORWARD_SZ_WORK 4
+#define LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND 488
 int link1_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1], casadi_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -240,15 +240,15 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
  * operations: 130
- * work: LINK1_ELASTIC_CONTROLLER_SZ_W = 14 reals (112 bytes, ABI), LINK1_ELASTIC_CONTROLLER_SZ_WORK = 15 reals (120 bytes, flat)
- * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_CONTROLLER_SZ_WORK = 1 reals (8 bytes, flat); 11 scalar locals
+ * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 576 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_CONTROLLER_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_SZ_RES 1
 #define LINK1_ELASTIC_CONTROLLER_SZ_IW 0
-#define LINK1_ELASTIC_CONTROLLER_SZ_W 14
-#define LINK1_ELASTIC_CONTROLLER_SZ_WORK 15
-#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 616
+#define LINK1_ELASTIC_CONTROLLER_SZ_W 0
+#define LINK1_ELASTIC_CONTROLLER_SZ_WORK 1
+#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 576
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
 int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,15 +263,15 @@ const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
  * operations: 57
- * work: LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W = 7 reals (56 bytes, ABI), LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 8 reals (64 bytes, flat)
- * stack: at most LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 528 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 1 reals (8 bytes, flat); 5 scalar locals
+ * stack: at most LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 504 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 7
-#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 8
-#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 528
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 0
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 1
+#define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 504
 int link1_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_controller_continuous_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int link1_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -286,15 +286,15 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i)
  * inputs: x[4]
  * outputs: p_hat[4]
  * operations: 24
- * work: LINK1_ELASTIC_OBSERVER_INIT_SZ_W = 2 reals (16 bytes, ABI), LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
+ * stack: at most LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND = 336 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_RES 1
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_IW 0
-#define LINK1_ELASTIC_OBSERVER_INIT_SZ_W 2
-#define LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK 6
-#define LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND 312
+#define LINK1_ELASTIC_OBSERVER_INIT_SZ_W 0
+#define LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK 4
+#define LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND 336
 int link1_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_observer_init_flat(const casadi_real x[4], casadi_real p_hat[4], casadi_real work[LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK]);
 int link1_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -309,14 +309,14 @@ const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i);
  * inputs: x[4], p_hat[4], L[1], dt[1]
  * outputs: p_hat_next[4], tau_ext_hat[1]
  * operations: 66
- * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_W = 9 reals (72 bytes, ABI), LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat)
+ * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 5 reals (40 bytes, flat); 9 scalar locals
  * stack: at most LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND = 552 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_RES 2
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_IW 0
-#define LINK1_ELASTIC_OBSERVER_STEP_SZ_W 9
-#define LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK 14
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_W 0
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK 5
 #define LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND 552
 int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p_hat[4], const casadi_real L[1], const casadi_real dt[1], casadi_real p_hat_next[4], casadi_real tau_ext_hat[1], casadi_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]);
@@ -332,14 +332,14 @@ const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i);
  * inputs: x[4], u[1], tau_ext[1]
  * outputs: dx[4]
  * operations: 26
- * work: LINK1_ELASTIC_DYNAMICS_LOAD_SZ_W = 3 reals (24 bytes, ABI), LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 7 reals (56 bytes, flat)
+ * work: LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
  * stack: at most LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_RES 1
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_IW 0
-#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_W 3
-#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK 7
+#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_W 0
+#define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK 4
 #define LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 384
 int link1_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_dynamics_load_flat(const casadi_real x[4], const casadi_real u[1], const casadi_real tau_ext[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PANDA_ELASTIC_COMPLETE_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PANDA_ELASTIC_COMPLETE_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -73,20 +73,20 @@ extern "C" {
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_P 7
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_BETA 14
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_DBETA 21
-#define PANDA_ELASTIC_COMPLETE_SZ_WORK_MAX 722
+#define PANDA_ELASTIC_COMPLETE_SZ_WORK_MAX 49
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 2599
- * work: PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 146 reals (1168 bytes, flat)
+ * work: PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 118 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 2216 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_W 118
-#define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 146
+#define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 28
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 2216
 int panda_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
@@ -102,15 +102,15 @@ const casadi_int* panda_elastic_complete_dynamics_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: z[28]
  * operations: 4481
- * work: PANDA_ELASTIC_COMPLETE_PSI_SZ_W = 311 reals (2488 bytes, ABI), PANDA_ELASTIC_COMPLETE_PSI_SZ_WORK = 339 reals (2712 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_PSI_STACK_BOUND = 4400 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_PSI_SZ_WORK = 28 reals (224 bytes, flat); 297 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_PSI_STACK_BOUND = 4232 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_PSI_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_PSI_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_PSI_SZ_W 311
-#define PANDA_ELASTIC_COMPLETE_PSI_SZ_WORK 339
-#define PANDA_ELASTIC_COMPLETE_PSI_STACK_BOUND 4400
+#define PANDA_ELASTIC_COMPLETE_PSI_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_PSI_SZ_WORK 28
+#define PANDA_ELASTIC_COMPLETE_PSI_STACK_BOUND 4232
 int panda_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int panda_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -125,15 +125,15 @@ const casadi_int* panda_elastic_complete_psi_sparsity_out(casadi_int i);
  * inputs: z[28]
  * outputs: x[28]
  * operations: 2542
- * work: PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_W = 206 reals (1648 bytes, ABI), PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 234 reals (1872 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 3144 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 201 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 3080 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_W 206
-#define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 234
-#define PANDA_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 3144
+#define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 28
+#define PANDA_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 3080
 int panda_elastic_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]);
 int panda_elastic_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -148,15 +148,15 @@ const casadi_int* panda_elastic_complete_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 6991
- * work: PANDA_ELASTIC_COMPLETE_ALPHA_SZ_W = 421 reals (3368 bytes, ABI), PANDA_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 428 reals (3424 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 5720 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 414 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 5640 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_W 421
-#define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_WORK 428
-#define PANDA_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 5720
+#define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_WORK 7
+#define PANDA_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 5640
 int panda_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int panda_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -171,15 +171,15 @@ const casadi_int* panda_elastic_complete_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1887
- * work: PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 98 reals (784 bytes, ABI), PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 147 reals (1176 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 97 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1832 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_W 98
-#define PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 147
-#define PANDA_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1848
+#define PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 49
+#define PANDA_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1832
 int panda_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int panda_elastic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -194,15 +194,15 @@ const casadi_int* panda_elastic_complete_decoupling_sparsity_out(casadi_int i);
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 7105
- * work: PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 447 reals (3576 bytes, ABI), PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 454 reals (3632 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 6160 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 440 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 6080 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 447
-#define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 454
-#define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 6160
+#define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 7
+#define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 6080
 int panda_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -217,15 +217,15 @@ const casadi_int* panda_elastic_complete_linearizing_control_sparsity_out(casadi
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 4500
- * work: PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W = 337 reals (2696 bytes, ABI), PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 365 reals (2920 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 348 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 5072 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_ARG 5
 #define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_RES 4
 #define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 337
-#define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 365
-#define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 4936
+#define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 28
+#define PANDA_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 5072
 int panda_elastic_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -240,15 +240,15 @@ const casadi_int* panda_elastic_complete_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 14476
- * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 715 reals (5720 bytes, ABI), PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 722 reals (5776 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 9888 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 495 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 7248 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_W 715
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 722
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 9888
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 7
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 7248
 int panda_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int panda_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,15 +263,15 @@ const casadi_int* panda_elastic_complete_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 7221
- * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 449 reals (3592 bytes, ABI), PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 456 reals (3648 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 6696 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 440 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 6592 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 449
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 456
-#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 6696
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 7
+#define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 6592
 int panda_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -286,15 +286,15 @@ const casadi_int* panda_elastic_complete_controller_continuous_sparsity_out(casa
  * inputs: x_plant[28], u_plant[7]
  * outputs: dx[28]
  * operations: 3695
- * work: PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 211 reals (1688 bytes, ABI), PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 239 reals (1912 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 3328 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 193 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 3112 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 211
-#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 239
-#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 3328
+#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 28
+#define PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 3112
 int panda_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[28], const casadi_real u_plant[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int panda_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -309,15 +309,15 @@ const casadi_int* panda_elastic_complete_plant_dynamics_sparsity_out(casadi_int 
  * inputs: x_plant[28], u_plant[7]
  * outputs: E[1], power[1]
  * operations: 2018
- * work: PANDA_ELASTIC_COMPLETE_ENERGY_SZ_W = 137 reals (1096 bytes, ABI), PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 139 reals (1112 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 2456 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 128 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 2352 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_ARG 2
 #define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_RES 2
 #define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_W 137
-#define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK 139
-#define PANDA_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 2456
+#define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK 2
+#define PANDA_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 2352
 int panda_elastic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_energy_flat(const casadi_real x_plant[28], const casadi_real u_plant[7], casadi_real E[1], casadi_real power[1], casadi_real work[PANDA_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
 int panda_elastic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -332,15 +332,15 @@ const casadi_int* panda_elastic_complete_energy_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W 23
-#define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 624
+#define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 12
+#define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 664
 int panda_elastic_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_elastic_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -355,15 +355,15 @@ const casadi_int* panda_elastic_complete_forward_kinematics_sparsity_out(casadi_
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_W 35
-#define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK 77
-#define PANDA_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND 752
+#define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK 42
+#define PANDA_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND 824
 int panda_elastic_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK]);
 int panda_elastic_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -378,15 +378,15 @@ const casadi_int* panda_elastic_complete_jacobian_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 5954
- * work: PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_W = 398 reals (3184 bytes, ABI), PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_WORK = 426 reals (3408 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND = 5448 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 410 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND = 5592 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_W 398
-#define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_WORK 426
-#define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND 5448
+#define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_WORK 28
+#define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND 5592
 int panda_elastic_complete_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_WORK]);
 int panda_elastic_complete_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -401,15 +401,15 @@ const casadi_int* panda_elastic_complete_observer_init_sparsity_out(casadi_int i
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 6200
- * work: PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_W = 412 reals (3296 bytes, ABI), PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_WORK = 447 reals (3576 bytes, flat)
- * stack: at most PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 285 scalar locals
+ * stack: at most PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND = 4728 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_RES 2
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_W 412
-#define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_WORK 447
-#define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND 6256
+#define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_WORK 35
+#define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND 4728
 int panda_elastic_complete_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_WORK]);
 int panda_elastic_complete_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -424,14 +424,14 @@ const casadi_int* panda_elastic_complete_observer_step_sparsity_out(casadi_int i
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2704
- * work: PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 146 reals (1168 bytes, flat)
+ * work: PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 118 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND = 2344 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_IW 0
-#define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_W 118
-#define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK 146
+#define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_W 0
+#define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK 28
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND 2344
 int panda_elastic_complete_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_complete_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK]);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PANDA_ELASTIC_TASK_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PANDA_ELASTIC_TASK_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -78,20 +78,20 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_OBSERVER_P 7
 #define PANDA_ELASTIC_TASK_OBSERVER_BETA 14
 #define PANDA_ELASTIC_TASK_OBSERVER_DBETA 21
-#define PANDA_ELASTIC_TASK_SZ_WORK_MAX 838
+#define PANDA_ELASTIC_TASK_SZ_WORK_MAX 49
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 2599
- * work: PANDA_ELASTIC_TASK_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK = 146 reals (1168 bytes, flat)
+ * work: PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 118 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND = 2216 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_IW 0
-#define PANDA_ELASTIC_TASK_DYNAMICS_SZ_W 118
-#define PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK 146
+#define PANDA_ELASTIC_TASK_DYNAMICS_SZ_W 0
+#define PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK 28
 #define PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND 2216
 int panda_elastic_task_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK]);
@@ -107,15 +107,15 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: z[28]
  * operations: 5882
- * work: PANDA_ELASTIC_TASK_PSI_SZ_W = 399 reals (3192 bytes, ABI), PANDA_ELASTIC_TASK_PSI_SZ_WORK = 427 reals (3416 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 5456 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 389 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 5336 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_IW 0
-#define PANDA_ELASTIC_TASK_PSI_SZ_W 399
-#define PANDA_ELASTIC_TASK_PSI_SZ_WORK 427
-#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 5456
+#define PANDA_ELASTIC_TASK_PSI_SZ_W 0
+#define PANDA_ELASTIC_TASK_PSI_SZ_WORK 28
+#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 5336
 int panda_elastic_task_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]);
 int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -130,15 +130,15 @@ const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i);
  * inputs: z[28], q_guess[7]
  * outputs: x[28]
  * operations: 13036
- * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_W = 341 reals (2728 bytes, ABI), PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 369 reals (2952 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 4888 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 343 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 4912 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_IW 0
-#define PANDA_ELASTIC_TASK_PSI_INV_SZ_W 341
-#define PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK 369
-#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 4888
+#define PANDA_ELASTIC_TASK_PSI_INV_SZ_W 0
+#define PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK 28
+#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 4912
 int panda_elastic_task_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q_guess[7], casadi_real x[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]);
 int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -153,15 +153,15 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 9395
- * work: PANDA_ELASTIC_TASK_ALPHA_SZ_W = 461 reals (3688 bytes, ABI), PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 468 reals (3744 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 6200 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 414 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5640 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_IW 0
-#define PANDA_ELASTIC_TASK_ALPHA_SZ_W 461
-#define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 468
-#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 6200
+#define PANDA_ELASTIC_TASK_ALPHA_SZ_W 0
+#define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 7
+#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5640
 int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
 int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -176,15 +176,15 @@ const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 2448
- * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_W = 102 reals (816 bytes, ABI), PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 151 reals (1208 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 1896 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 97 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 1832 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_IW 0
-#define PANDA_ELASTIC_TASK_DECOUPLING_SZ_W 102
-#define PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK 151
-#define PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND 1896
+#define PANDA_ELASTIC_TASK_DECOUPLING_SZ_W 0
+#define PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK 49
+#define PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND 1832
 int panda_elastic_task_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK]);
 int panda_elastic_task_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -199,15 +199,15 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 9756
- * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W = 495 reals (3960 bytes, ABI), PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 502 reals (4016 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 6736 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 440 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 6080 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 495
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 502
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 6736
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 0
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 7
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 6080
 int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -222,15 +222,15 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int
  * inputs: flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4], q_guess[7]
  * outputs: q_d[7], dq_d[7], theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 16489
- * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W = 630 reals (5040 bytes, ABI), PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 672 reals (5376 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 8696 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 641 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 8824 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_RES 6
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_IW 0
-#define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W 630
-#define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK 672
-#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 8696
+#define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W 0
+#define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK 42
+#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 8824
 int panda_elastic_task_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], const casadi_real q_guess[7], casadi_real q_d[7], casadi_real dq_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -245,15 +245,15 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 20637
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_W = 831 reals (6648 bytes, ABI), PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 838 reals (6704 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 11360 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 493 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7304 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 831
-#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 838
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 11360
+#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 0
+#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 7
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7304
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -268,15 +268,15 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 10303
- * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W = 510 reals (4080 bytes, ABI), PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 517 reals (4136 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 7512 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 440 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6672 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 510
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 517
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 7512
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 7
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6672
 int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -291,15 +291,15 @@ const casadi_int* panda_elastic_task_controller_continuous_sparsity_out(casadi_i
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_IW 0
-#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_W 23
-#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND 624
+#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_W 0
+#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK 12
+#define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND 664
 int panda_elastic_task_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_elastic_task_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -314,15 +314,15 @@ const casadi_int* panda_elastic_task_forward_kinematics_sparsity_out(casadi_int 
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_ELASTIC_TASK_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_RES 1
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_IW 0
-#define PANDA_ELASTIC_TASK_JACOBIAN_SZ_W 35
-#define PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK 77
-#define PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND 752
+#define PANDA_ELASTIC_TASK_JACOBIAN_SZ_W 0
+#define PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK 42
+#define PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND 824
 int panda_elastic_task_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK]);
 int panda_elastic_task_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -337,15 +337,15 @@ const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 5954
- * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W = 398 reals (3184 bytes, ABI), PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 426 reals (3408 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 5448 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 410 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 5592 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_RES 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_IW 0
-#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W 398
-#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK 426
-#define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 5448
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W 0
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK 28
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 5592
 int panda_elastic_task_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]);
 int panda_elastic_task_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -360,15 +360,15 @@ const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i);
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 6200
- * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_W = 412 reals (3296 bytes, ABI), PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 447 reals (3576 bytes, flat)
- * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 285 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 4728 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_RES 2
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_IW 0
-#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_W 412
-#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK 447
-#define PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND 6256
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_W 0
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK 35
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND 4728
 int panda_elastic_task_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK]);
 int panda_elastic_task_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -383,14 +383,14 @@ const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i);
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2704
- * work: PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_W = 118 reals (944 bytes, ABI), PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK = 146 reals (1168 bytes, flat)
+ * work: PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 118 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND = 2344 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_IW 0
-#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_W 118
-#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK 146
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_W 0
+#define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK 28
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND 2344
 int panda_elastic_task_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK]);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PANDA_MIXED_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PANDA_MIXED_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -82,20 +82,20 @@ extern "C" {
 #define PANDA_MIXED_OBSERVER_P 7
 #define PANDA_MIXED_OBSERVER_BETA 14
 #define PANDA_MIXED_OBSERVER_DBETA 21
-#define PANDA_MIXED_SZ_WORK_MAX 716
+#define PANDA_MIXED_SZ_WORK_MAX 49
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 2575
- * work: PANDA_MIXED_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_MIXED_DYNAMICS_SZ_WORK = 146 reals (1168 bytes, flat)
+ * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 118 scalar locals
  * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 2216 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DYNAMICS_SZ_ARG 2
 #define PANDA_MIXED_DYNAMICS_SZ_RES 1
 #define PANDA_MIXED_DYNAMICS_SZ_IW 0
-#define PANDA_MIXED_DYNAMICS_SZ_W 118
-#define PANDA_MIXED_DYNAMICS_SZ_WORK 146
+#define PANDA_MIXED_DYNAMICS_SZ_W 0
+#define PANDA_MIXED_DYNAMICS_SZ_WORK 28
 #define PANDA_MIXED_DYNAMICS_STACK_BOUND 2216
 int panda_mixed_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_MIXED_DYNAMICS_SZ_WORK]);
@@ -111,15 +111,15 @@ const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: z[28]
  * operations: 4468
- * work: PANDA_MIXED_PSI_SZ_W = 311 reals (2488 bytes, ABI), PANDA_MIXED_PSI_SZ_WORK = 339 reals (2712 bytes, flat)
- * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 4400 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 297 scalar locals
+ * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 4232 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_SZ_ARG 1
 #define PANDA_MIXED_PSI_SZ_RES 1
 #define PANDA_MIXED_PSI_SZ_IW 0
-#define PANDA_MIXED_PSI_SZ_W 311
-#define PANDA_MIXED_PSI_SZ_WORK 339
-#define PANDA_MIXED_PSI_STACK_BOUND 4400
+#define PANDA_MIXED_PSI_SZ_W 0
+#define PANDA_MIXED_PSI_SZ_WORK 28
+#define PANDA_MIXED_PSI_STACK_BOUND 4232
 int panda_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_MIXED_PSI_SZ_WORK]);
 int panda_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -134,15 +134,15 @@ const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i);
  * inputs: z[28]
  * outputs: x[28]
  * operations: 2529
- * work: PANDA_MIXED_PSI_INV_SZ_W = 209 reals (1672 bytes, ABI), PANDA_MIXED_PSI_INV_SZ_WORK = 237 reals (1896 bytes, flat)
- * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 3176 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 201 scalar locals
+ * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 3080 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_INV_SZ_ARG 1
 #define PANDA_MIXED_PSI_INV_SZ_RES 1
 #define PANDA_MIXED_PSI_INV_SZ_IW 0
-#define PANDA_MIXED_PSI_INV_SZ_W 209
-#define PANDA_MIXED_PSI_INV_SZ_WORK 237
-#define PANDA_MIXED_PSI_INV_STACK_BOUND 3176
+#define PANDA_MIXED_PSI_INV_SZ_W 0
+#define PANDA_MIXED_PSI_INV_SZ_WORK 28
+#define PANDA_MIXED_PSI_INV_STACK_BOUND 3080
 int panda_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_MIXED_PSI_INV_SZ_WORK]);
 int panda_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -157,15 +157,15 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 6959
- * work: PANDA_MIXED_ALPHA_SZ_W = 418 reals (3344 bytes, ABI), PANDA_MIXED_ALPHA_SZ_WORK = 425 reals (3400 bytes, flat)
- * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5688 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 411 scalar locals
+ * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5600 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_SZ_RES 1
 #define PANDA_MIXED_ALPHA_SZ_IW 0
-#define PANDA_MIXED_ALPHA_SZ_W 418
-#define PANDA_MIXED_ALPHA_SZ_WORK 425
-#define PANDA_MIXED_ALPHA_STACK_BOUND 5688
+#define PANDA_MIXED_ALPHA_SZ_W 0
+#define PANDA_MIXED_ALPHA_SZ_WORK 7
+#define PANDA_MIXED_ALPHA_STACK_BOUND 5600
 int panda_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_MIXED_ALPHA_SZ_WORK]);
 int panda_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -180,15 +180,15 @@ const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1881
- * work: PANDA_MIXED_DECOUPLING_SZ_W = 98 reals (784 bytes, ABI), PANDA_MIXED_DECOUPLING_SZ_WORK = 147 reals (1176 bytes, flat)
- * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 97 scalar locals
+ * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 1832 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_DECOUPLING_SZ_RES 1
 #define PANDA_MIXED_DECOUPLING_SZ_IW 0
-#define PANDA_MIXED_DECOUPLING_SZ_W 98
-#define PANDA_MIXED_DECOUPLING_SZ_WORK 147
-#define PANDA_MIXED_DECOUPLING_STACK_BOUND 1848
+#define PANDA_MIXED_DECOUPLING_SZ_W 0
+#define PANDA_MIXED_DECOUPLING_SZ_WORK 49
+#define PANDA_MIXED_DECOUPLING_STACK_BOUND 1832
 int panda_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_MIXED_DECOUPLING_SZ_WORK]);
 int panda_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -203,15 +203,15 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
  * inputs: x[28], v[7]
  * outputs: u[7]
  * operations: 7067
- * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_W = 444 reals (3552 bytes, ABI), PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 451 reals (3608 bytes, flat)
- * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 6128 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 437 scalar locals
+ * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 6040 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 444
-#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 451
-#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 6128
+#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 0
+#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 7
+#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 6040
 int panda_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real u[7], casadi_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -226,15 +226,15 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[4], dtheta_d[4], tau_d[4], tau_r_d[3], dtau_r_d[3], ddtau_r_d[3]
  * operations: 4461
- * work: PANDA_MIXED_FEEDFORWARD_SZ_W = 337 reals (2696 bytes, ABI), PANDA_MIXED_FEEDFORWARD_SZ_WORK = 358 reals (2864 bytes, flat)
- * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 4968 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 345 scalar locals
+ * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5064 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_FEEDFORWARD_SZ_ARG 5
 #define PANDA_MIXED_FEEDFORWARD_SZ_RES 6
 #define PANDA_MIXED_FEEDFORWARD_SZ_IW 0
-#define PANDA_MIXED_FEEDFORWARD_SZ_W 337
-#define PANDA_MIXED_FEEDFORWARD_SZ_WORK 358
-#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 4968
+#define PANDA_MIXED_FEEDFORWARD_SZ_W 0
+#define PANDA_MIXED_FEEDFORWARD_SZ_WORK 21
+#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 5064
 int panda_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[4], casadi_real dtheta_d[4], casadi_real tau_d[4], casadi_real tau_r_d[3], casadi_real dtau_r_d[3], casadi_real ddtau_r_d[3], casadi_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]);
 int panda_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -249,15 +249,15 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 14395
- * work: PANDA_MIXED_CONTROLLER_SZ_W = 709 reals (5672 bytes, ABI), PANDA_MIXED_CONTROLLER_SZ_WORK = 716 reals (5728 bytes, flat)
- * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 9816 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 489 scalar locals
+ * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 7176 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_SZ_IW 0
-#define PANDA_MIXED_CONTROLLER_SZ_W 709
-#define PANDA_MIXED_CONTROLLER_SZ_WORK 716
-#define PANDA_MIXED_CONTROLLER_STACK_BOUND 9816
+#define PANDA_MIXED_CONTROLLER_SZ_W 0
+#define PANDA_MIXED_CONTROLLER_SZ_WORK 7
+#define PANDA_MIXED_CONTROLLER_STACK_BOUND 7176
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -272,15 +272,15 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 7183
- * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W = 446 reals (3568 bytes, ABI), PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 453 reals (3624 bytes, flat)
- * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6664 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 437 scalar locals
+ * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6552 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 446
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 453
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6664
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 7
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6552
 int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -295,7 +295,7 @@ const casadi_int* panda_mixed_controller_continuous_sparsity_out(casadi_int i);
  * inputs: x[28], w[7]
  * outputs: u[7], dxi[6]
  * operations: 26
- * work: PANDA_MIXED_COMPENSATOR_SZ_W = 0 reals (0 bytes, ABI), PANDA_MIXED_COMPENSATOR_SZ_WORK = 13 reals (104 bytes, flat)
+ * work: PANDA_MIXED_COMPENSATOR_SZ_WORK = 13 reals (104 bytes, flat); 0 scalar locals
  * stack: at most PANDA_MIXED_COMPENSATOR_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_COMPENSATOR_SZ_ARG 2
@@ -318,15 +318,15 @@ const casadi_int* panda_mixed_compensator_sparsity_out(casadi_int i);
  * inputs: x[28], w[7], dt[1]
  * outputs: u[7], xi_next[6]
  * operations: 67
- * work: PANDA_MIXED_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK = 17 reals (136 bytes, flat)
- * stack: at most PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND = 896 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK = 13 reals (104 bytes, flat); 9 scalar locals
+ * stack: at most PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_RES 2
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_IW 0
-#define PANDA_MIXED_COMPENSATOR_STEP_SZ_W 4
-#define PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK 17
-#define PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND 896
+#define PANDA_MIXED_COMPENSATOR_STEP_SZ_W 0
+#define PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK 13
+#define PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND 952
 int panda_mixed_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_compensator_step_flat(const casadi_real x[28], const casadi_real w[7], const casadi_real dt[1], casadi_real u[7], casadi_real xi_next[6], casadi_real work[PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK]);
 int panda_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -341,15 +341,15 @@ const casadi_int* panda_mixed_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_MIXED_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_IW 0
-#define PANDA_MIXED_FORWARD_KINEMATICS_SZ_W 23
-#define PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND 624
+#define PANDA_MIXED_FORWARD_KINEMATICS_SZ_W 0
+#define PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK 12
+#define PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND 664
 int panda_mixed_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -364,15 +364,15 @@ const casadi_int* panda_mixed_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_MIXED_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_MIXED_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_MIXED_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_MIXED_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_JACOBIAN_SZ_ARG 1
 #define PANDA_MIXED_JACOBIAN_SZ_RES 1
 #define PANDA_MIXED_JACOBIAN_SZ_IW 0
-#define PANDA_MIXED_JACOBIAN_SZ_W 35
-#define PANDA_MIXED_JACOBIAN_SZ_WORK 77
-#define PANDA_MIXED_JACOBIAN_STACK_BOUND 752
+#define PANDA_MIXED_JACOBIAN_SZ_W 0
+#define PANDA_MIXED_JACOBIAN_SZ_WORK 42
+#define PANDA_MIXED_JACOBIAN_STACK_BOUND 824
 int panda_mixed_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_MIXED_JACOBIAN_SZ_WORK]);
 int panda_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -387,15 +387,15 @@ const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 5941
- * work: PANDA_MIXED_OBSERVER_INIT_SZ_W = 395 reals (3160 bytes, ABI), PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 423 reals (3384 bytes, flat)
- * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 5408 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 407 scalar locals
+ * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 5552 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_RES 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_IW 0
-#define PANDA_MIXED_OBSERVER_INIT_SZ_W 395
-#define PANDA_MIXED_OBSERVER_INIT_SZ_WORK 423
-#define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 5408
+#define PANDA_MIXED_OBSERVER_INIT_SZ_W 0
+#define PANDA_MIXED_OBSERVER_INIT_SZ_WORK 28
+#define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 5552
 int panda_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]);
 int panda_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -410,15 +410,15 @@ const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 6187
- * work: PANDA_MIXED_OBSERVER_STEP_SZ_W = 412 reals (3296 bytes, ABI), PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 447 reals (3576 bytes, flat)
- * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 282 scalar locals
+ * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 4696 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_MIXED_OBSERVER_STEP_SZ_RES 2
 #define PANDA_MIXED_OBSERVER_STEP_SZ_IW 0
-#define PANDA_MIXED_OBSERVER_STEP_SZ_W 412
-#define PANDA_MIXED_OBSERVER_STEP_SZ_WORK 447
-#define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 6256
+#define PANDA_MIXED_OBSERVER_STEP_SZ_W 0
+#define PANDA_MIXED_OBSERVER_STEP_SZ_WORK 35
+#define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 4696
 int panda_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]);
 int panda_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -433,14 +433,14 @@ const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i);
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2680
- * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_W = 118 reals (944 bytes, ABI), PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 146 reals (1168 bytes, flat)
+ * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 118 scalar locals
  * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 2344 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_IW 0
-#define PANDA_MIXED_DYNAMICS_LOAD_SZ_W 118
-#define PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK 146
+#define PANDA_MIXED_DYNAMICS_LOAD_SZ_W 0
+#define PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK 28
 #define PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND 2344
 int panda_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK]);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PANDA_RIGID_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PANDA_RIGID_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -67,21 +67,21 @@ extern "C" {
 #define PANDA_RIGID_OBSERVER_BETA 14
 #define PANDA_RIGID_OBSERVER_DBETA 21
 #define PANDA_RIGID_OBSERVER_DBETA_U 28
-#define PANDA_RIGID_SZ_WORK_MAX 692
+#define PANDA_RIGID_SZ_WORK_MAX 84
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[14], u[7]
  * outputs: dx[14]
  * operations: 2614
- * work: PANDA_RIGID_DYNAMICS_SZ_W = 143 reals (1144 bytes, ABI), PANDA_RIGID_DYNAMICS_SZ_WORK = 157 reals (1256 bytes, flat)
- * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 2288 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 204 scalar locals
+ * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 3024 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_SZ_IW 0
-#define PANDA_RIGID_DYNAMICS_SZ_W 143
-#define PANDA_RIGID_DYNAMICS_SZ_WORK 157
-#define PANDA_RIGID_DYNAMICS_STACK_BOUND 2288
+#define PANDA_RIGID_DYNAMICS_SZ_W 0
+#define PANDA_RIGID_DYNAMICS_SZ_WORK 14
+#define PANDA_RIGID_DYNAMICS_STACK_BOUND 3024
 int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
 int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -96,15 +96,15 @@ const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: M[7x7]
  * operations: 1268
- * work: PANDA_RIGID_MASS_MATRIX_SZ_W = 98 reals (784 bytes, ABI), PANDA_RIGID_MASS_MATRIX_SZ_WORK = 147 reals (1176 bytes, flat)
- * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1512 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 97 scalar locals
+ * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1496 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_IW 0
-#define PANDA_RIGID_MASS_MATRIX_SZ_W 98
-#define PANDA_RIGID_MASS_MATRIX_SZ_WORK 147
-#define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1512
+#define PANDA_RIGID_MASS_MATRIX_SZ_W 0
+#define PANDA_RIGID_MASS_MATRIX_SZ_WORK 49
+#define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1496
 int panda_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casadi_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]);
 int panda_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -119,15 +119,15 @@ const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7]
  * outputs: N[7]
  * operations: 1101
- * work: PANDA_RIGID_BIAS_SZ_W = 115 reals (920 bytes, ABI), PANDA_RIGID_BIAS_SZ_WORK = 122 reals (976 bytes, flat)
- * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1840 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_BIAS_SZ_WORK = 7 reals (56 bytes, flat); 102 scalar locals
+ * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_BIAS_SZ_ARG 2
 #define PANDA_RIGID_BIAS_SZ_RES 1
 #define PANDA_RIGID_BIAS_SZ_IW 0
-#define PANDA_RIGID_BIAS_SZ_W 115
-#define PANDA_RIGID_BIAS_SZ_WORK 122
-#define PANDA_RIGID_BIAS_STACK_BOUND 1840
+#define PANDA_RIGID_BIAS_SZ_W 0
+#define PANDA_RIGID_BIAS_SZ_WORK 7
+#define PANDA_RIGID_BIAS_STACK_BOUND 1688
 int panda_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real N[7], casadi_real work[PANDA_RIGID_BIAS_SZ_WORK]);
 int panda_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -142,15 +142,15 @@ const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: g[7]
  * operations: 293
- * work: PANDA_RIGID_GRAVITY_SZ_W = 36 reals (288 bytes, ABI), PANDA_RIGID_GRAVITY_SZ_WORK = 43 reals (344 bytes, flat)
- * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 768 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 34 scalar locals
+ * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_GRAVITY_SZ_ARG 1
 #define PANDA_RIGID_GRAVITY_SZ_RES 1
 #define PANDA_RIGID_GRAVITY_SZ_IW 0
-#define PANDA_RIGID_GRAVITY_SZ_W 36
-#define PANDA_RIGID_GRAVITY_SZ_WORK 43
-#define PANDA_RIGID_GRAVITY_STACK_BOUND 768
+#define PANDA_RIGID_GRAVITY_SZ_W 0
+#define PANDA_RIGID_GRAVITY_SZ_WORK 7
+#define PANDA_RIGID_GRAVITY_STACK_BOUND 744
 int panda_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_real work[PANDA_RIGID_GRAVITY_SZ_WORK]);
 int panda_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -165,15 +165,15 @@ const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7]
  * outputs: C[7x7]
  * operations: 6920
- * work: PANDA_RIGID_CORIOLIS_SZ_W = 454 reals (3632 bytes, ABI), PANDA_RIGID_CORIOLIS_SZ_WORK = 503 reals (4024 bytes, flat)
- * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 5912 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 465 scalar locals
+ * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 6040 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_CORIOLIS_SZ_ARG 2
 #define PANDA_RIGID_CORIOLIS_SZ_RES 1
 #define PANDA_RIGID_CORIOLIS_SZ_IW 0
-#define PANDA_RIGID_CORIOLIS_SZ_W 454
-#define PANDA_RIGID_CORIOLIS_SZ_WORK 503
-#define PANDA_RIGID_CORIOLIS_STACK_BOUND 5912
+#define PANDA_RIGID_CORIOLIS_SZ_W 0
+#define PANDA_RIGID_CORIOLIS_SZ_WORK 49
+#define PANDA_RIGID_CORIOLIS_STACK_BOUND 6040
 int panda_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real C[49], casadi_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]);
 int panda_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -188,15 +188,15 @@ const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7], ddq[7]
  * outputs: tau[7]
  * operations: 1134
- * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_W = 120 reals (960 bytes, ABI), PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 127 reals (1016 bytes, flat)
- * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 2032 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 107 scalar locals
+ * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1872 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_IW 0
-#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_W 120
-#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK 127
-#define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 2032
+#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_W 0
+#define PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK 7
+#define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 1872
 int panda_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real ddq[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int panda_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,15 +211,15 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
  * operations: 2607
- * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_W = 143 reals (1144 bytes, ABI), PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 150 reals (1200 bytes, flat)
- * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2304 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 204 scalar locals
+ * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 3040 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
-#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 143
-#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 150
-#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 2304
+#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 0
+#define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 7
+#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 3040
 int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,15 +234,15 @@ const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7], q_d[7], dq_d[7], ddq_d[7]
  * outputs: tau[7]
  * operations: 1193
- * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_W = 121 reals (968 bytes, ABI), PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 128 reals (1024 bytes, flat)
- * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 2296 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 109 scalar locals
+ * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 2152 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_IW 0
-#define PANDA_RIGID_COMPUTED_TORQUE_SZ_W 121
-#define PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK 128
-#define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 2296
+#define PANDA_RIGID_COMPUTED_TORQUE_SZ_W 0
+#define PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK 7
+#define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 2152
 int panda_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]);
 int panda_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -257,15 +257,15 @@ const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_IW 0
-#define PANDA_RIGID_FORWARD_KINEMATICS_SZ_W 23
-#define PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND 624
+#define PANDA_RIGID_FORWARD_KINEMATICS_SZ_W 0
+#define PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK 12
+#define PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND 664
 int panda_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -280,15 +280,15 @@ const casadi_int* panda_rigid_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_RIGID_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_RIGID_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_JACOBIAN_SZ_ARG 1
 #define PANDA_RIGID_JACOBIAN_SZ_RES 1
 #define PANDA_RIGID_JACOBIAN_SZ_IW 0
-#define PANDA_RIGID_JACOBIAN_SZ_W 35
-#define PANDA_RIGID_JACOBIAN_SZ_WORK 77
-#define PANDA_RIGID_JACOBIAN_STACK_BOUND 752
+#define PANDA_RIGID_JACOBIAN_SZ_W 0
+#define PANDA_RIGID_JACOBIAN_SZ_WORK 42
+#define PANDA_RIGID_JACOBIAN_STACK_BOUND 824
 int panda_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_RIGID_JACOBIAN_SZ_WORK]);
 int panda_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -303,15 +303,15 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: p_hat[77]
  * operations: 22141
- * work: PANDA_RIGID_OBSERVER_INIT_SZ_W = 420 reals (3360 bytes, ABI), PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 497 reals (3976 bytes, flat)
- * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 5488 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 516 scalar locals
+ * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 6640 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_IW 0
-#define PANDA_RIGID_OBSERVER_INIT_SZ_W 420
-#define PANDA_RIGID_OBSERVER_INIT_SZ_WORK 497
-#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 5488
+#define PANDA_RIGID_OBSERVER_INIT_SZ_W 0
+#define PANDA_RIGID_OBSERVER_INIT_SZ_WORK 77
+#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 6640
 int panda_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77], casadi_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]);
 int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -326,15 +326,15 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
  * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
  * outputs: p_hat_next[77], tau_ext_hat[7]
  * operations: 22652
- * work: PANDA_RIGID_OBSERVER_STEP_SZ_W = 608 reals (4864 bytes, ABI), PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 692 reals (5536 bytes, flat)
- * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 9296 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 84 reals (672 bytes, flat); 555 scalar locals
+ * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 8656 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
 #define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PANDA_RIGID_OBSERVER_STEP_SZ_IW 0
-#define PANDA_RIGID_OBSERVER_STEP_SZ_W 608
-#define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 692
-#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 9296
+#define PANDA_RIGID_OBSERVER_STEP_SZ_W 0
+#define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 84
+#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 8656
 int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
 int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -349,15 +349,15 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
  * operations: 3991
- * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_W = 163 reals (1304 bytes, ABI), PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 177 reals (1416 bytes, flat)
- * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2656 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 211 scalar locals
+ * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 3232 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_IW 0
-#define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 163
-#define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 177
-#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2656
+#define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 0
+#define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 14
+#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 3232
 int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

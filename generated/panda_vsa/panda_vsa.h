@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PANDA_VSA_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PANDA_VSA_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -85,20 +85,20 @@ extern "C" {
 #define PANDA_VSA_OBSERVER_P 7
 #define PANDA_VSA_OBSERVER_BETA 14
 #define PANDA_VSA_OBSERVER_DBETA 21
-#define PANDA_VSA_SZ_WORK_MAX 760
+#define PANDA_VSA_SZ_WORK_MAX 196
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[42], u[14]
  * outputs: dx[42]
  * operations: 2621
- * work: PANDA_VSA_DYNAMICS_SZ_W = 118 reals (944 bytes, ABI), PANDA_VSA_DYNAMICS_SZ_WORK = 160 reals (1280 bytes, flat)
+ * work: PANDA_VSA_DYNAMICS_SZ_WORK = 42 reals (336 bytes, flat); 118 scalar locals
  * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2552 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_SZ_ARG 2
 #define PANDA_VSA_DYNAMICS_SZ_RES 1
 #define PANDA_VSA_DYNAMICS_SZ_IW 0
-#define PANDA_VSA_DYNAMICS_SZ_W 118
-#define PANDA_VSA_DYNAMICS_SZ_WORK 160
+#define PANDA_VSA_DYNAMICS_SZ_W 0
+#define PANDA_VSA_DYNAMICS_SZ_WORK 42
 #define PANDA_VSA_DYNAMICS_STACK_BOUND 2552
 int panda_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_dynamics_flat(const casadi_real x[42], const casadi_real u[14], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_SZ_WORK]);
@@ -114,15 +114,15 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: z[42]
  * operations: 4520
- * work: PANDA_VSA_PSI_SZ_W = 317 reals (2536 bytes, ABI), PANDA_VSA_PSI_SZ_WORK = 359 reals (2872 bytes, flat)
- * stack: at most PANDA_VSA_PSI_STACK_BOUND = 4696 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 304 scalar locals
+ * stack: at most PANDA_VSA_PSI_STACK_BOUND = 4544 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
 #define PANDA_VSA_PSI_SZ_RES 1
 #define PANDA_VSA_PSI_SZ_IW 0
-#define PANDA_VSA_PSI_SZ_W 317
-#define PANDA_VSA_PSI_SZ_WORK 359
-#define PANDA_VSA_PSI_STACK_BOUND 4696
+#define PANDA_VSA_PSI_SZ_W 0
+#define PANDA_VSA_PSI_SZ_WORK 42
+#define PANDA_VSA_PSI_STACK_BOUND 4544
 int panda_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real work[PANDA_VSA_PSI_SZ_WORK]);
 int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -137,15 +137,15 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
  * inputs: z[42]
  * outputs: x[42]
  * operations: 2581
- * work: PANDA_VSA_PSI_INV_SZ_W = 213 reals (1704 bytes, ABI), PANDA_VSA_PSI_INV_SZ_WORK = 255 reals (2040 bytes, flat)
- * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3448 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 208 scalar locals
+ * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3392 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
 #define PANDA_VSA_PSI_INV_SZ_IW 0
-#define PANDA_VSA_PSI_INV_SZ_W 213
-#define PANDA_VSA_PSI_INV_SZ_WORK 255
-#define PANDA_VSA_PSI_INV_STACK_BOUND 3448
+#define PANDA_VSA_PSI_INV_SZ_W 0
+#define PANDA_VSA_PSI_INV_SZ_WORK 42
+#define PANDA_VSA_PSI_INV_STACK_BOUND 3392
 int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
 int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -160,15 +160,15 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: alpha[14]
  * operations: 7040
- * work: PANDA_VSA_ALPHA_SZ_W = 427 reals (3416 bytes, ABI), PANDA_VSA_ALPHA_SZ_WORK = 441 reals (3528 bytes, flat)
- * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 6016 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); 421 scalar locals
+ * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5944 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
 #define PANDA_VSA_ALPHA_SZ_IW 0
-#define PANDA_VSA_ALPHA_SZ_W 427
-#define PANDA_VSA_ALPHA_SZ_WORK 441
-#define PANDA_VSA_ALPHA_STACK_BOUND 6016
+#define PANDA_VSA_ALPHA_SZ_W 0
+#define PANDA_VSA_ALPHA_SZ_WORK 14
+#define PANDA_VSA_ALPHA_STACK_BOUND 5944
 int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]);
 int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -183,15 +183,15 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: Q[14x14]
  * operations: 2495
- * work: PANDA_VSA_DECOUPLING_SZ_W = 99 reals (792 bytes, ABI), PANDA_VSA_DECOUPLING_SZ_WORK = 295 reals (2360 bytes, flat)
- * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 2080 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); 114 scalar locals
+ * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 2264 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_DECOUPLING_SZ_RES 1
 #define PANDA_VSA_DECOUPLING_SZ_IW 0
-#define PANDA_VSA_DECOUPLING_SZ_W 99
-#define PANDA_VSA_DECOUPLING_SZ_WORK 295
-#define PANDA_VSA_DECOUPLING_STACK_BOUND 2080
+#define PANDA_VSA_DECOUPLING_SZ_W 0
+#define PANDA_VSA_DECOUPLING_SZ_WORK 196
+#define PANDA_VSA_DECOUPLING_STACK_BOUND 2264
 int panda_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casadi_real work[PANDA_VSA_DECOUPLING_SZ_WORK]);
 int panda_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,15 +206,15 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
  * inputs: x[42], v[14]
  * outputs: u[14]
  * operations: 7186
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_W = 453 reals (3624 bytes, ABI), PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 467 reals (3736 bytes, flat)
- * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6568 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 14 reals (112 bytes, flat); 447 scalar locals
+ * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6496 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 453
-#define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 467
-#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6568
+#define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 0
+#define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 14
+#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6496
 int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -229,15 +229,15 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
  * operations: 4567
- * work: PANDA_VSA_FEEDFORWARD_SZ_W = 346 reals (2768 bytes, ABI), PANDA_VSA_FEEDFORWARD_SZ_WORK = 374 reals (2992 bytes, flat)
- * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5432 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 362 scalar locals
+ * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5624 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
 #define PANDA_VSA_FEEDFORWARD_SZ_IW 0
-#define PANDA_VSA_FEEDFORWARD_SZ_W 346
-#define PANDA_VSA_FEEDFORWARD_SZ_WORK 374
-#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 5432
+#define PANDA_VSA_FEEDFORWARD_SZ_W 0
+#define PANDA_VSA_FEEDFORWARD_SZ_WORK 28
+#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 5624
 int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
 int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -252,15 +252,15 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 14787
- * work: PANDA_VSA_CONTROLLER_SZ_W = 746 reals (5968 bytes, ABI), PANDA_VSA_CONTROLLER_SZ_WORK = 760 reals (6080 bytes, flat)
- * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 10872 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_SZ_WORK = 14 reals (112 bytes, flat); 523 scalar locals
+ * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 8192 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
-#define PANDA_VSA_CONTROLLER_SZ_W 746
-#define PANDA_VSA_CONTROLLER_SZ_WORK 760
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 10872
+#define PANDA_VSA_CONTROLLER_SZ_W 0
+#define PANDA_VSA_CONTROLLER_SZ_WORK 14
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 8192
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -275,15 +275,15 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 7360
- * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W = 456 reals (3648 bytes, ABI), PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 470 reals (3760 bytes, flat)
- * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 7392 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 14 reals (112 bytes, flat); 447 scalar locals
+ * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 7280 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 456
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 470
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 7392
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 14
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 7280
 int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -298,7 +298,7 @@ const casadi_int* panda_vsa_controller_continuous_sparsity_out(casadi_int i);
  * inputs: x[42], w[14]
  * outputs: u[14], dxi[14]
  * operations: 56
- * work: PANDA_VSA_COMPENSATOR_SZ_W = 0 reals (0 bytes, ABI), PANDA_VSA_COMPENSATOR_SZ_WORK = 28 reals (224 bytes, flat)
+ * work: PANDA_VSA_COMPENSATOR_SZ_WORK = 28 reals (224 bytes, flat); 0 scalar locals
  * stack: at most PANDA_VSA_COMPENSATOR_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_COMPENSATOR_SZ_ARG 2
@@ -321,15 +321,15 @@ const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i);
  * inputs: x[42], w[14], dt[1]
  * outputs: u[14], xi_next[14]
  * operations: 145
- * work: PANDA_VSA_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1232 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 28 reals (224 bytes, flat); 21 scalar locals
+ * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1432 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_RES 2
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_IW 0
-#define PANDA_VSA_COMPENSATOR_STEP_SZ_W 4
-#define PANDA_VSA_COMPENSATOR_STEP_SZ_WORK 32
-#define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 1232
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_W 0
+#define PANDA_VSA_COMPENSATOR_STEP_SZ_WORK 28
+#define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 1432
 int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w[14], const casadi_real dt[1], casadi_real u[14], casadi_real xi_next[14], casadi_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]);
 int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -344,15 +344,15 @@ const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_VSA_FORWARD_KINEMATICS_SZ_W = 23 reals (184 bytes, ABI), PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_RES 2
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_IW 0
-#define PANDA_VSA_FORWARD_KINEMATICS_SZ_W 23
-#define PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK 35
-#define PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND 624
+#define PANDA_VSA_FORWARD_KINEMATICS_SZ_W 0
+#define PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK 12
+#define PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND 664
 int panda_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK]);
 int panda_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -367,15 +367,15 @@ const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_VSA_JACOBIAN_SZ_W = 35 reals (280 bytes, ABI), PANDA_VSA_JACOBIAN_SZ_WORK = 77 reals (616 bytes, flat)
- * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_JACOBIAN_SZ_ARG 1
 #define PANDA_VSA_JACOBIAN_SZ_RES 1
 #define PANDA_VSA_JACOBIAN_SZ_IW 0
-#define PANDA_VSA_JACOBIAN_SZ_W 35
-#define PANDA_VSA_JACOBIAN_SZ_WORK 77
-#define PANDA_VSA_JACOBIAN_STACK_BOUND 752
+#define PANDA_VSA_JACOBIAN_SZ_W 0
+#define PANDA_VSA_JACOBIAN_SZ_WORK 42
+#define PANDA_VSA_JACOBIAN_STACK_BOUND 824
 int panda_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_VSA_JACOBIAN_SZ_WORK]);
 int panda_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -390,15 +390,15 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: p_hat[28]
  * operations: 5979
- * work: PANDA_VSA_OBSERVER_INIT_SZ_W = 404 reals (3232 bytes, ABI), PANDA_VSA_OBSERVER_INIT_SZ_WORK = 432 reals (3456 bytes, flat)
- * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5744 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 417 scalar locals
+ * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5896 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_RES 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_IW 0
-#define PANDA_VSA_OBSERVER_INIT_SZ_W 404
-#define PANDA_VSA_OBSERVER_INIT_SZ_WORK 432
-#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 5744
+#define PANDA_VSA_OBSERVER_INIT_SZ_W 0
+#define PANDA_VSA_OBSERVER_INIT_SZ_WORK 28
+#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 5896
 int panda_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28], casadi_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]);
 int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -413,15 +413,15 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
  * inputs: x[42], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 6225
- * work: PANDA_VSA_OBSERVER_STEP_SZ_W = 413 reals (3304 bytes, ABI), PANDA_VSA_OBSERVER_STEP_SZ_WORK = 448 reals (3584 bytes, flat)
- * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 6488 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 292 scalar locals
+ * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 5040 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_VSA_OBSERVER_STEP_SZ_RES 2
 #define PANDA_VSA_OBSERVER_STEP_SZ_IW 0
-#define PANDA_VSA_OBSERVER_STEP_SZ_W 413
-#define PANDA_VSA_OBSERVER_STEP_SZ_WORK 448
-#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 6488
+#define PANDA_VSA_OBSERVER_STEP_SZ_W 0
+#define PANDA_VSA_OBSERVER_STEP_SZ_WORK 35
+#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 5040
 int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]);
 int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -436,14 +436,14 @@ const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i);
  * inputs: x[42], u[14], tau_ext[7]
  * outputs: dx[42]
  * operations: 2726
- * work: PANDA_VSA_DYNAMICS_LOAD_SZ_W = 118 reals (944 bytes, ABI), PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 160 reals (1280 bytes, flat)
+ * work: PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 42 reals (336 bytes, flat); 118 scalar locals
  * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2680 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_IW 0
-#define PANDA_VSA_DYNAMICS_LOAD_SZ_W 118
-#define PANDA_VSA_DYNAMICS_LOAD_SZ_WORK 160
+#define PANDA_VSA_DYNAMICS_LOAD_SZ_W 0
+#define PANDA_VSA_DYNAMICS_LOAD_SZ_WORK 42
 #define PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND 2680
 int panda_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_dynamics_load_flat(const casadi_real x[42], const casadi_real u[14], const casadi_real tau_ext[7], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_LOAD_SZ_WORK]);

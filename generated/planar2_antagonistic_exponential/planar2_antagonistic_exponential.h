@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR2_ANTAGONISTIC_EXPONENTIAL_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR2_ANTAGONISTIC_EXPONENTIAL_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -79,21 +79,21 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_P 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_BETA 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_DBETA 6
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_SZ_WORK_MAX 140
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_SZ_WORK_MAX 16
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 171
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 800 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W 23
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK 35
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 800
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 792
 int planar2_antagonistic_exponential_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -108,15 +108,15 @@ const casadi_int* planar2_antagonistic_exponential_dynamics_sparsity_out(casadi_
  * inputs: x[12], params[1]
  * outputs: sigma[2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK = 4 reals (32 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND = 472 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_W 2
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND 472
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK 2
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_STACK_BOUND 480
 int planar2_antagonistic_exponential_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]);
 int planar2_antagonistic_exponential_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -131,15 +131,15 @@ const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_out(casadi
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 277
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W = 51 reals (408 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 63 reals (504 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 12 reals (96 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1072 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W 51
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK 63
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1056
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1072
 int planar2_antagonistic_exponential_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -154,15 +154,15 @@ const casadi_int* planar2_antagonistic_exponential_psi_sparsity_out(casadi_int i
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 550
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W = 87 reals (696 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 91 reals (728 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1488 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 90 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W 87
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK 91
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1488
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1528
 int planar2_antagonistic_exponential_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]);
 int planar2_antagonistic_exponential_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -177,15 +177,15 @@ const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_out(casadi_int
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 104
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_W = 11 reals (88 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 27 reals (216 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 576 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_W 11
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK 27
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 576
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK 16
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 648
 int planar2_antagonistic_exponential_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_exponential_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -200,15 +200,15 @@ const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_out(casad
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 617
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W = 92 reals (736 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 96 reals (768 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1632 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 90 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1608 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W 92
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK 96
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1632
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1608
 int planar2_antagonistic_exponential_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_exponential_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -223,15 +223,15 @@ const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
  * outputs: u[4]
  * operations: 1425
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W = 136 reals (1088 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 140 reals (1120 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2512 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 105 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2136 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W 136
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK 140
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2512
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2136
 int planar2_antagonistic_exponential_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -246,15 +246,15 @@ const casadi_int* planar2_antagonistic_exponential_controller_sparsity_out(casad
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
  * outputs: u[4]
  * operations: 683
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W = 93 reals (744 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 97 reals (776 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 90 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1960 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W 93
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK 97
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1992
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1960
 int planar2_antagonistic_exponential_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -269,15 +269,15 @@ const casadi_int* planar2_antagonistic_exponential_controller_continuous_sparsit
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 239
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_W = 34 reals (272 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK = 46 reals (368 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 856 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 35 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_W 34
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK 46
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 856
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 864
 int planar2_antagonistic_exponential_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -292,15 +292,15 @@ const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(casadi_i
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 515
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W = 78 reals (624 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 90 reals (720 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 80 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1712 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W 78
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK 90
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1688
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1712
 int planar2_antagonistic_exponential_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_exponential_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -315,14 +315,14 @@ const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_out(casa
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 72
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_W 16
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK 20
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND 592
 int planar2_antagonistic_exponential_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK]);
@@ -338,15 +338,15 @@ const casadi_int* planar2_antagonistic_exponential_regressor_sparsity_out(casadi
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_W 6
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND 376
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND 400
 int planar2_antagonistic_exponential_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_exponential_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -361,15 +361,15 @@ const casadi_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_o
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND = 296 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_W 1
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK 13
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND 296
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_STACK_BOUND 312
 int planar2_antagonistic_exponential_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK]);
 int planar2_antagonistic_exponential_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -384,15 +384,15 @@ const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_out(casadi_
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 298
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W = 43 reals (344 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 51 reals (408 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 960 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 1048 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W 43
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK 51
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 960
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK 8
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 1048
 int planar2_antagonistic_exponential_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -407,15 +407,15 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(ca
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 374
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W = 55 reals (440 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 65 reals (520 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1344 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 49 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1272 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 55
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 65
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1344
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 10
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1272
 int planar2_antagonistic_exponential_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -430,15 +430,15 @@ const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_out(ca
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 192
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W = 26 reals (208 bytes, ABI), PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 38 reals (304 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 888 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W 26
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK 38
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 888
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 840
 int planar2_antagonistic_exponential_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

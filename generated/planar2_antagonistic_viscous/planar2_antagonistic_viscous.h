@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR2_ANTAGONISTIC_VISCOUS_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR2_ANTAGONISTIC_VISCOUS_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -79,20 +79,20 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_BETA 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_DBETA 6
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_DBETA_U 8
-#define PLANAR2_ANTAGONISTIC_VISCOUS_SZ_WORK_MAX 80
+#define PLANAR2_ANTAGONISTIC_VISCOUS_SZ_WORK_MAX 18
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 185
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_W = 20 reals (160 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_W 20
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK 32
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND 768
 int planar2_antagonistic_viscous_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]);
@@ -108,15 +108,15 @@ const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_out(casadi_int 
  * inputs: x[12], params[1]
  * outputs: sigma[2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK = 4 reals (32 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND = 472 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_W 2
-#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND 472
+#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK 2
+#define PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_STACK_BOUND 480
 int planar2_antagonistic_viscous_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK]);
 int planar2_antagonistic_viscous_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -131,14 +131,14 @@ const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_out(casadi_int
  * inputs: x[12], params[1]
  * outputs: z[10]
  * operations: 156
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_W = 22 reals (176 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK = 32 reals (256 bytes, flat)
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK = 10 reals (80 bytes, flat); 22 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND = 712 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_W 22
-#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK 32
+#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK 10
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND 712
 int planar2_antagonistic_viscous_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[10], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK]);
@@ -154,15 +154,15 @@ const casadi_int* planar2_antagonistic_viscous_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 333
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_W = 56 reals (448 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK = 60 reals (480 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 1120 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 1104 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_W 56
-#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK 60
-#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 1120
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 1104
 int planar2_antagonistic_viscous_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]);
 int planar2_antagonistic_viscous_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -177,15 +177,15 @@ const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 85
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK = 22 reals (176 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND = 520 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 10 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_W 6
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK 22
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND 520
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK 16
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND 568
 int planar2_antagonistic_viscous_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_viscous_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -200,15 +200,15 @@ const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_in
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 385
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_W = 58 reals (464 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 62 reals (496 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1224 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1184 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_W 58
-#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK 62
-#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 1224
+#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 1184
 int planar2_antagonistic_viscous_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_viscous_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -223,15 +223,15 @@ const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 882
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_W = 76 reals (608 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK = 80 reals (640 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1696 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 72 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_W 76
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK 80
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1696
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1648
 int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -246,15 +246,15 @@ const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_in
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 438
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_W = 59 reals (472 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND = 1488 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND = 1440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_W 59
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK 63
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND 1488
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK 4
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND 1440
 int planar2_antagonistic_viscous_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_viscous_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -269,14 +269,14 @@ const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_ou
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 72
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_W 16
-#define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK 20
+#define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_STACK_BOUND 592
 int planar2_antagonistic_viscous_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK]);
@@ -292,15 +292,15 @@ const casadi_int* planar2_antagonistic_viscous_regressor_sparsity_out(casadi_int
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_W 6
-#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND 376
+#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND 400
 int planar2_antagonistic_viscous_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_antagonistic_viscous_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -315,15 +315,15 @@ const casadi_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_out(c
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_STACK_BOUND = 296 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_W 1
-#define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK 13
-#define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_STACK_BOUND 296
+#define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_STACK_BOUND 312
 int planar2_antagonistic_viscous_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK]);
 int planar2_antagonistic_viscous_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -338,15 +338,15 @@ const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_out(casadi_int 
  * inputs: x[12], params[1]
  * outputs: p_hat[16]
  * operations: 338
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W = 48 reals (384 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 64 reals (512 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 1072 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W 48
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK 64
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND 1024
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK 16
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND 1072
 int planar2_antagonistic_viscous_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_viscous_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -361,15 +361,15 @@ const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi
  * inputs: x[12], u[4], p_hat[16], L[2], dt[1], params[1]
  * outputs: p_hat_next[16], tau_ext_hat[2]
  * operations: 447
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W = 60 reals (480 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 78 reals (624 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); 53 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 1528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W 60
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK 78
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 1616
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK 18
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 1528
 int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_viscous_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -384,15 +384,15 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 206
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 36 reals (288 bytes, flat)
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W 24
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK 36
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 864
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK 12
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 816
 int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR2_CLOSED_FORM_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR2_CLOSED_FORM_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -67,20 +67,20 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_OBSERVER_BETA 4
 #define PLANAR2_CLOSED_FORM_OBSERVER_DBETA 6
 #define PLANAR2_CLOSED_FORM_OBSERVER_DBETA_U 8
-#define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 51
+#define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 14
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 72
- * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat)
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W 8
-#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK 12
+#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W 0
+#define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK 4
 #define PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND 464
 int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]);
@@ -96,15 +96,15 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: M[2x2]
  * operations: 23
- * work: PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W = 2 reals (16 bytes, ABI), PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK = 6 reals (48 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W 2
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK 6
-#define PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND 312
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_W 0
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK 4
+#define PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND 320
 int planar2_closed_form_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]);
 int planar2_closed_form_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -119,14 +119,14 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 40
- * work: PLANAR2_CLOSED_FORM_BIAS_SZ_W = 5 reals (40 bytes, ABI), PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 7 reals (56 bytes, flat)
+ * work: PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 5 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_BIAS_SZ_W 5
-#define PLANAR2_CLOSED_FORM_BIAS_SZ_WORK 7
+#define PLANAR2_CLOSED_FORM_BIAS_SZ_W 0
+#define PLANAR2_CLOSED_FORM_BIAS_SZ_WORK 2
 #define PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND 392
 int planar2_closed_form_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]);
@@ -142,14 +142,14 @@ const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: g[2]
  * operations: 18
- * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 5 reals (40 bytes, flat)
+ * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_W 3
-#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK 5
+#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_W 0
+#define PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK 2
 #define PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND 320
 int planar2_closed_form_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]);
@@ -165,15 +165,15 @@ const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
  * operations: 32
- * work: PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W = 3 reals (24 bytes, ABI), PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK = 7 reals (56 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
+ * stack: at most PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W 3
-#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK 7
-#define PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND 368
+#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_W 0
+#define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK 4
+#define PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND 384
 int planar2_closed_form_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]);
 int planar2_closed_form_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -188,15 +188,15 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
  * operations: 66
- * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 9 reals (72 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 6 scalar locals
+ * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 456 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W 7
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK 9
-#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND 464
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_W 0
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK 2
+#define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND 456
 int planar2_closed_form_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,14 +211,14 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 70
- * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 10 reals (80 bytes, flat)
+ * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W 8
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK 10
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W 0
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK 2
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND 480
 int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]);
@@ -234,14 +234,14 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
  * operations: 84
- * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W = 9 reals (72 bytes, ABI), PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 11 reals (88 bytes, flat)
+ * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_ARG 6
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W 9
-#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK 11
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_W 0
+#define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK 2
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND 584
 int planar2_closed_form_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]);
@@ -257,15 +257,15 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 60
- * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 496 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 7 scalar locals
+ * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_RES 2
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W 8
-#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK 12
-#define PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND 496
+#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_W 0
+#define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK 4
+#define PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND 480
 int planar2_closed_form_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]);
 int planar2_closed_form_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -280,15 +280,15 @@ const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
  * operations: 219
- * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_W = 23 reals (184 bytes, ABI), PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 35 reals (280 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_W 23
-#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK 35
-#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND 592
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_W 0
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK 12
+#define PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND 632
 int planar2_closed_form_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]);
 int planar2_closed_form_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -303,15 +303,15 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 321
- * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W = 37 reals (296 bytes, ABI), PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 51 reals (408 bytes, flat)
- * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 34 scalar locals
+ * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND = 1080 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W 37
-#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK 51
-#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND 1112
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W 0
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK 14
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND 1080
 int planar2_closed_form_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]);
 int planar2_closed_form_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -326,14 +326,14 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 82
- * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat)
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 512 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_W 8
-#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK 12
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_W 0
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK 4
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND 512
 int planar2_closed_form_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -75,21 +75,21 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_Z_Q5 10
 #define PLANAR2_ELASTIC_COMPLETE_XI_XI 0
 #define PLANAR2_ELASTIC_COMPLETE_W_W 0
-#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 315
+#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 12
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[12], w[2], params[1]
  * outputs: dx[12]
  * operations: 766
- * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W = 104 reals (832 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 116 reals (928 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1744 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 100 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1696 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W 104
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 116
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1744
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 12
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1696
 int planar2_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -104,15 +104,15 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 1500
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W = 166 reals (1328 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 178 reals (1424 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2440 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 164 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2416 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 166
-#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 178
-#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2440
+#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 12
+#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2416
 int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -127,15 +127,15 @@ const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 543
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W = 82 reals (656 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 94 reals (752 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 83 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 1440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W 82
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 94
-#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 1432
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK 12
+#define PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND 1440
 int planar2_elastic_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_elastic_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -150,15 +150,15 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[2]
  * operations: 2720
- * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W = 254 reals (2032 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 256 reals (2048 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3496 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 253 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 254
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 256
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3496
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 2
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3480
 int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -173,14 +173,14 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: Q[2x2]
  * operations: 873
- * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W = 118 reals (944 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 122 reals (976 bytes, flat)
+ * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 118 scalar locals
  * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 118
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 122
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 4
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 1864
 int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
@@ -196,15 +196,15 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
  * inputs: x[12], v[2], params[1]
  * outputs: w[2]
  * operations: 3305
- * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W = 257 reals (2056 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 259 reals (2072 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3576 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 253 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 257
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 259
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3576
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 2
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3528
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -219,15 +219,15 @@ const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casa
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[4], w_d[2], tau_d[2]
  * operations: 983
- * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W = 117 reals (936 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 129 reals (1032 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 2040 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 121 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 2088 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_ARG 8
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_RES 5
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 117
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 129
-#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 2040
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK 12
+#define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND 2088
 int planar2_elastic_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[4], casadi_real w_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -242,15 +242,15 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 6776
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W = 313 reals (2504 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 315 reals (2520 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 4536 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 258 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3880 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 313
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 315
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 4536
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 2
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3880
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,15 +265,15 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 3359
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 258 reals (2064 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 260 reals (2080 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3880 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 253 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 258
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 260
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3880
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 2
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3816
 int planar2_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -288,15 +288,15 @@ const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_out(ca
  * inputs: x[12], w[2], params[1]
  * outputs: tau[2], dxi[4]
  * operations: 757
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W = 101 reals (808 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 107 reals (856 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1720 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 6 reals (48 bytes, flat); 100 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1712 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W 101
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 107
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1720
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 6
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1712
 int planar2_elastic_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_elastic_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -311,14 +311,14 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i
  * inputs: x[12], w[2], dt[1], params[1]
  * outputs: tau[2], xi_next[4]
  * operations: 788
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W = 103 reals (824 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 109 reals (872 bytes, flat)
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 6 reals (48 bytes, flat); 103 scalar locals
  * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1776 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 103
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 109
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 6
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1776
 int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
@@ -334,15 +334,15 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
  * inputs: x_plant[8], u_plant[2], params[1]
  * outputs: dx[8]
  * operations: 169
- * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 23 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 24
-#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 32
-#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 720
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 8
+#define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 704
 int planar2_elastic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -357,15 +357,15 @@ const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_in
  * inputs: x_plant[8], u_plant[2], params[1]
  * outputs: E[1], power[1]
  * operations: 117
- * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 568 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 552 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W 10
-#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK 12
-#define PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 568
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK 2
+#define PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND 552
 int planar2_elastic_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[2], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK]);
 int planar2_elastic_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -380,15 +380,15 @@ const casadi_int* planar2_elastic_complete_energy_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W 6
-#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 376
+#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 12
+#define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 400
 int planar2_elastic_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_elastic_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -403,15 +403,15 @@ const casadi_int* planar2_elastic_complete_forward_kinematics_sparsity_out(casad
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 296 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_W 1
-#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK 13
-#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND 296
+#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK 12
+#define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND 312
 int planar2_elastic_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK]);
 int planar2_elastic_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

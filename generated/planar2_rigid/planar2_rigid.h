@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR2_RIGID_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR2_RIGID_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -67,21 +67,21 @@ extern "C" {
 #define PLANAR2_RIGID_OBSERVER_BETA 4
 #define PLANAR2_RIGID_OBSERVER_DBETA 6
 #define PLANAR2_RIGID_OBSERVER_DBETA_U 8
-#define PLANAR2_RIGID_SZ_WORK_MAX 63
+#define PLANAR2_RIGID_SZ_WORK_MAX 14
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 101
- * work: PLANAR2_RIGID_DYNAMICS_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_DYNAMICS_SZ_WORK = 21 reals (168 bytes, flat)
- * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 19 scalar locals
+ * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_SZ_IW 0
-#define PLANAR2_RIGID_DYNAMICS_SZ_W 17
-#define PLANAR2_RIGID_DYNAMICS_SZ_WORK 21
-#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 568
+#define PLANAR2_RIGID_DYNAMICS_SZ_W 0
+#define PLANAR2_RIGID_DYNAMICS_SZ_WORK 4
+#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 592
 int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
 int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -96,14 +96,14 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: M[2x2]
  * operations: 28
- * work: PLANAR2_RIGID_MASS_MATRIX_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 10 reals (80 bytes, flat)
+ * work: PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals
  * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 360 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_RES 1
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_IW 0
-#define PLANAR2_RIGID_MASS_MATRIX_SZ_W 6
-#define PLANAR2_RIGID_MASS_MATRIX_SZ_WORK 10
+#define PLANAR2_RIGID_MASS_MATRIX_SZ_W 0
+#define PLANAR2_RIGID_MASS_MATRIX_SZ_WORK 4
 #define PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND 360
 int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]);
@@ -119,14 +119,14 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 59
- * work: PLANAR2_RIGID_BIAS_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_RIGID_BIAS_SZ_WORK = 18 reals (144 bytes, flat)
+ * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals
  * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_BIAS_SZ_ARG 3
 #define PLANAR2_RIGID_BIAS_SZ_RES 1
 #define PLANAR2_RIGID_BIAS_SZ_IW 0
-#define PLANAR2_RIGID_BIAS_SZ_W 16
-#define PLANAR2_RIGID_BIAS_SZ_WORK 18
+#define PLANAR2_RIGID_BIAS_SZ_W 0
+#define PLANAR2_RIGID_BIAS_SZ_WORK 2
 #define PLANAR2_RIGID_BIAS_STACK_BOUND 528
 int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]);
@@ -142,15 +142,15 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: g[2]
  * operations: 33
- * work: PLANAR2_RIGID_GRAVITY_SZ_W = 8 reals (64 bytes, ABI), PLANAR2_RIGID_GRAVITY_SZ_WORK = 10 reals (80 bytes, flat)
- * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals
+ * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_GRAVITY_SZ_ARG 2
 #define PLANAR2_RIGID_GRAVITY_SZ_RES 1
 #define PLANAR2_RIGID_GRAVITY_SZ_IW 0
-#define PLANAR2_RIGID_GRAVITY_SZ_W 8
-#define PLANAR2_RIGID_GRAVITY_SZ_WORK 10
-#define PLANAR2_RIGID_GRAVITY_STACK_BOUND 384
+#define PLANAR2_RIGID_GRAVITY_SZ_W 0
+#define PLANAR2_RIGID_GRAVITY_SZ_WORK 2
+#define PLANAR2_RIGID_GRAVITY_STACK_BOUND 368
 int planar2_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]);
 int planar2_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -165,14 +165,14 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
  * operations: 54
- * work: PLANAR2_RIGID_CORIOLIS_SZ_W = 9 reals (72 bytes, ABI), PLANAR2_RIGID_CORIOLIS_SZ_WORK = 13 reals (104 bytes, flat)
+ * work: PLANAR2_RIGID_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 9 scalar locals
  * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_CORIOLIS_SZ_ARG 3
 #define PLANAR2_RIGID_CORIOLIS_SZ_RES 1
 #define PLANAR2_RIGID_CORIOLIS_SZ_IW 0
-#define PLANAR2_RIGID_CORIOLIS_SZ_W 9
-#define PLANAR2_RIGID_CORIOLIS_SZ_WORK 13
+#define PLANAR2_RIGID_CORIOLIS_SZ_W 0
+#define PLANAR2_RIGID_CORIOLIS_SZ_WORK 4
 #define PLANAR2_RIGID_CORIOLIS_STACK_BOUND 440
 int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]);
@@ -188,15 +188,15 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
  * operations: 77
- * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat)
- * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 600 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_IW 0
-#define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W 18
-#define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK 20
-#define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 600
+#define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W 0
+#define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK 2
+#define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 584
 int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,15 +211,15 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 99
- * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 19 reals (152 bytes, flat)
- * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 19 scalar locals
+ * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_IW 0
-#define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W 17
-#define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 19
-#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 584
+#define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W 0
+#define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 2
+#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 608
 int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,15 +234,15 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
  * operations: 95
- * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_W = 19 reals (152 bytes, ABI), PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 21 reals (168 bytes, flat)
- * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals
+ * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 672 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_ARG 6
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_RES 1
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_IW 0
-#define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_W 19
-#define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK 21
-#define PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND 704
+#define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_W 0
+#define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK 2
+#define PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND 672
 int planar2_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]);
 int planar2_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -257,14 +257,14 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 72
- * work: PLANAR2_RIGID_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_RIGID_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
+ * work: PLANAR2_RIGID_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
  * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_REGRESSOR_SZ_ARG 4
 #define PLANAR2_RIGID_REGRESSOR_SZ_RES 2
 #define PLANAR2_RIGID_REGRESSOR_SZ_IW 0
-#define PLANAR2_RIGID_REGRESSOR_SZ_W 16
-#define PLANAR2_RIGID_REGRESSOR_SZ_WORK 20
+#define PLANAR2_RIGID_REGRESSOR_SZ_W 0
+#define PLANAR2_RIGID_REGRESSOR_SZ_WORK 4
 #define PLANAR2_RIGID_REGRESSOR_STACK_BOUND 592
 int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]);
@@ -280,15 +280,15 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], dt[1], params[1]
  * outputs: tau[2], params_next[1]
  * operations: 142
- * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W = 19 reals (152 bytes, ABI), PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 22 reals (176 bytes, flat)
- * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 22 scalar locals
+ * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_ARG 7
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_RES 2
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_IW 0
-#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W 19
-#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK 22
-#define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 752
+#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W 0
+#define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK 3
+#define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 792
 int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real params_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
 int planar2_rigid_adaptive_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -303,15 +303,15 @@ const casadi_int* planar2_rigid_adaptive_step_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_IW 0
-#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W 6
-#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND 376
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W 0
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK 12
+#define PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND 400
 int planar2_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -326,15 +326,15 @@ const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_RIGID_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_RIGID_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_RIGID_JACOBIAN_STACK_BOUND = 296 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_RIGID_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_JACOBIAN_SZ_ARG 2
 #define PLANAR2_RIGID_JACOBIAN_SZ_RES 1
 #define PLANAR2_RIGID_JACOBIAN_SZ_IW 0
-#define PLANAR2_RIGID_JACOBIAN_SZ_W 1
-#define PLANAR2_RIGID_JACOBIAN_SZ_WORK 13
-#define PLANAR2_RIGID_JACOBIAN_STACK_BOUND 296
+#define PLANAR2_RIGID_JACOBIAN_SZ_W 0
+#define PLANAR2_RIGID_JACOBIAN_SZ_WORK 12
+#define PLANAR2_RIGID_JACOBIAN_STACK_BOUND 312
 int planar2_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]);
 int planar2_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -349,15 +349,15 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
  * operations: 406
- * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_W = 38 reals (304 bytes, ABI), PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 50 reals (400 bytes, flat)
- * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 776 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 42 scalar locals
+ * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_IW 0
-#define PLANAR2_RIGID_OBSERVER_INIT_SZ_W 38
-#define PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK 50
-#define PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND 776
+#define PLANAR2_RIGID_OBSERVER_INIT_SZ_W 0
+#define PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK 12
+#define PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND 824
 int planar2_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]);
 int planar2_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -372,15 +372,15 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 507
- * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_W = 49 reals (392 bytes, ABI), PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat)
- * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1256 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 43 scalar locals
+ * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1184 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_RIGID_OBSERVER_STEP_SZ_W 49
-#define PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK 63
-#define PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND 1256
+#define PLANAR2_RIGID_OBSERVER_STEP_SZ_W 0
+#define PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK 14
+#define PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND 1184
 int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]);
 int planar2_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -395,15 +395,15 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 123
- * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W = 17 reals (136 bytes, ABI), PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 21 reals (168 bytes, flat)
- * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 19 scalar locals
+ * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 640 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W 17
-#define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK 21
-#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 616
+#define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W 0
+#define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK 4
+#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 640
 int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR2_VSA_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR2_VSA_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -85,21 +85,21 @@ extern "C" {
 #define PLANAR2_VSA_OBSERVER_P 2
 #define PLANAR2_VSA_OBSERVER_BETA 4
 #define PLANAR2_VSA_OBSERVER_DBETA 6
-#define PLANAR2_VSA_SZ_WORK_MAX 100
+#define PLANAR2_VSA_SZ_WORK_MAX 16
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 122
- * work: PLANAR2_VSA_DYNAMICS_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_DYNAMICS_SZ_WORK = 30 reals (240 bytes, flat)
- * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 744 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 16 scalar locals
+ * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_DYNAMICS_SZ_RES 1
 #define PLANAR2_VSA_DYNAMICS_SZ_IW 0
-#define PLANAR2_VSA_DYNAMICS_SZ_W 18
-#define PLANAR2_VSA_DYNAMICS_SZ_WORK 30
-#define PLANAR2_VSA_DYNAMICS_STACK_BOUND 744
+#define PLANAR2_VSA_DYNAMICS_SZ_W 0
+#define PLANAR2_VSA_DYNAMICS_SZ_WORK 12
+#define PLANAR2_VSA_DYNAMICS_STACK_BOUND 720
 int planar2_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]);
 int planar2_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -114,14 +114,14 @@ const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 200
- * work: PLANAR2_VSA_PSI_SZ_W = 35 reals (280 bytes, ABI), PLANAR2_VSA_PSI_SZ_WORK = 47 reals (376 bytes, flat)
+ * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 35 scalar locals
  * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_SZ_ARG 2
 #define PLANAR2_VSA_PSI_SZ_RES 1
 #define PLANAR2_VSA_PSI_SZ_IW 0
-#define PLANAR2_VSA_PSI_SZ_W 35
-#define PLANAR2_VSA_PSI_SZ_WORK 47
+#define PLANAR2_VSA_PSI_SZ_W 0
+#define PLANAR2_VSA_PSI_SZ_WORK 12
 #define PLANAR2_VSA_PSI_STACK_BOUND 864
 int planar2_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_PSI_SZ_WORK]);
@@ -137,15 +137,15 @@ const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i);
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 177
- * work: PLANAR2_VSA_PSI_INV_SZ_W = 28 reals (224 bytes, ABI), PLANAR2_VSA_PSI_INV_SZ_WORK = 40 reals (320 bytes, flat)
- * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 784 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 30 scalar locals
+ * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 808 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_PSI_INV_SZ_IW 0
-#define PLANAR2_VSA_PSI_INV_SZ_W 28
-#define PLANAR2_VSA_PSI_INV_SZ_WORK 40
-#define PLANAR2_VSA_PSI_INV_STACK_BOUND 784
+#define PLANAR2_VSA_PSI_INV_SZ_W 0
+#define PLANAR2_VSA_PSI_INV_SZ_WORK 12
+#define PLANAR2_VSA_PSI_INV_STACK_BOUND 808
 int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]);
 int planar2_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -160,15 +160,15 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 345
- * work: PLANAR2_VSA_ALPHA_SZ_W = 51 reals (408 bytes, ABI), PLANAR2_VSA_ALPHA_SZ_WORK = 55 reals (440 bytes, flat)
- * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals
+ * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1096 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_ALPHA_SZ_IW 0
-#define PLANAR2_VSA_ALPHA_SZ_W 51
-#define PLANAR2_VSA_ALPHA_SZ_WORK 55
-#define PLANAR2_VSA_ALPHA_STACK_BOUND 1056
+#define PLANAR2_VSA_ALPHA_SZ_W 0
+#define PLANAR2_VSA_ALPHA_SZ_WORK 4
+#define PLANAR2_VSA_ALPHA_STACK_BOUND 1096
 int planar2_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_ALPHA_SZ_WORK]);
 int planar2_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -183,15 +183,15 @@ const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 75
- * work: PLANAR2_VSA_DECOUPLING_SZ_W = 7 reals (56 bytes, ABI), PLANAR2_VSA_DECOUPLING_SZ_WORK = 23 reals (184 bytes, flat)
- * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 528 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 10 scalar locals
+ * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_DECOUPLING_SZ_RES 1
 #define PLANAR2_VSA_DECOUPLING_SZ_IW 0
-#define PLANAR2_VSA_DECOUPLING_SZ_W 7
-#define PLANAR2_VSA_DECOUPLING_SZ_WORK 23
-#define PLANAR2_VSA_DECOUPLING_STACK_BOUND 528
+#define PLANAR2_VSA_DECOUPLING_SZ_W 0
+#define PLANAR2_VSA_DECOUPLING_SZ_WORK 16
+#define PLANAR2_VSA_DECOUPLING_STACK_BOUND 568
 int planar2_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]);
 int planar2_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,15 +206,15 @@ const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i);
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 366
- * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W = 53 reals (424 bytes, ABI), PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 57 reals (456 bytes, flat)
- * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1160 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 56 scalar locals
+ * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W 53
-#define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK 57
-#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1160
+#define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W 0
+#define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK 4
+#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1200
 int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -229,15 +229,15 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], u_k_d[2]
  * operations: 319
- * work: PLANAR2_VSA_FEEDFORWARD_SZ_W = 49 reals (392 bytes, ABI), PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 57 reals (456 bytes, flat)
- * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1256 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1272 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_VSA_FEEDFORWARD_SZ_IW 0
-#define PLANAR2_VSA_FEEDFORWARD_SZ_W 49
-#define PLANAR2_VSA_FEEDFORWARD_SZ_WORK 57
-#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1256
+#define PLANAR2_VSA_FEEDFORWARD_SZ_W 0
+#define PLANAR2_VSA_FEEDFORWARD_SZ_WORK 8
+#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1272
 int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -252,15 +252,15 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 873
- * work: PLANAR2_VSA_CONTROLLER_SZ_W = 96 reals (768 bytes, ABI), PLANAR2_VSA_CONTROLLER_SZ_WORK = 100 reals (800 bytes, flat)
- * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1984 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 70 scalar locals
+ * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1672 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_CONTROLLER_SZ_W 96
-#define PLANAR2_VSA_CONTROLLER_SZ_WORK 100
-#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1984
+#define PLANAR2_VSA_CONTROLLER_SZ_W 0
+#define PLANAR2_VSA_CONTROLLER_SZ_WORK 4
+#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1672
 int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
 int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -275,15 +275,15 @@ const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 420
- * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W = 54 reals (432 bytes, ABI), PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 58 reals (464 bytes, flat)
- * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 56 scalar locals
+ * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W 54
-#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 58
-#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1480
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 4
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1504
 int planar2_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -298,7 +298,7 @@ const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i);
  * inputs: x[12], w[4], params[1]
  * outputs: u[4], dxi[4]
  * operations: 16
- * work: PLANAR2_VSA_COMPENSATOR_SZ_W = 0 reals (0 bytes, ABI), PLANAR2_VSA_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat)
+ * work: PLANAR2_VSA_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals
  * stack: at most PLANAR2_VSA_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPENSATOR_SZ_ARG 3
@@ -321,15 +321,15 @@ const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i);
  * inputs: x[12], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
- * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals
+ * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_IW 0
-#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_W 4
-#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK 12
-#define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 624
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_W 0
+#define PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK 8
+#define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 648
 int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -344,14 +344,14 @@ const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 72
- * work: PLANAR2_VSA_REGRESSOR_SZ_W = 16 reals (128 bytes, ABI), PLANAR2_VSA_REGRESSOR_SZ_WORK = 20 reals (160 bytes, flat)
+ * work: PLANAR2_VSA_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
  * stack: at most PLANAR2_VSA_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_REGRESSOR_SZ_ARG 4
 #define PLANAR2_VSA_REGRESSOR_SZ_RES 2
 #define PLANAR2_VSA_REGRESSOR_SZ_IW 0
-#define PLANAR2_VSA_REGRESSOR_SZ_W 16
-#define PLANAR2_VSA_REGRESSOR_SZ_WORK 20
+#define PLANAR2_VSA_REGRESSOR_SZ_W 0
+#define PLANAR2_VSA_REGRESSOR_SZ_WORK 4
 #define PLANAR2_VSA_REGRESSOR_STACK_BOUND 592
 int planar2_vsa_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_VSA_REGRESSOR_SZ_WORK]);
@@ -367,15 +367,15 @@ const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 326
- * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_W = 33 reals (264 bytes, ABI), PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 37 reals (296 bytes, flat)
- * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1032 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
+ * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_IW 0
-#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_W 33
-#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK 37
-#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND 1032
+#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_W 0
+#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK 4
+#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND 1056
 int planar2_vsa_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_vsa_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -390,15 +390,15 @@ const casadi_int* planar2_vsa_feedforward_regressor_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_VSA_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_IW 0
-#define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_W 6
-#define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND 376
+#define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_W 0
+#define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK 12
+#define PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND 400
 int planar2_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -413,15 +413,15 @@ const casadi_int* planar2_vsa_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_VSA_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_VSA_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_VSA_JACOBIAN_STACK_BOUND = 296 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_VSA_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_JACOBIAN_SZ_ARG 2
 #define PLANAR2_VSA_JACOBIAN_SZ_RES 1
 #define PLANAR2_VSA_JACOBIAN_SZ_IW 0
-#define PLANAR2_VSA_JACOBIAN_SZ_W 1
-#define PLANAR2_VSA_JACOBIAN_SZ_WORK 13
-#define PLANAR2_VSA_JACOBIAN_STACK_BOUND 296
+#define PLANAR2_VSA_JACOBIAN_SZ_W 0
+#define PLANAR2_VSA_JACOBIAN_SZ_WORK 12
+#define PLANAR2_VSA_JACOBIAN_STACK_BOUND 312
 int planar2_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_JACOBIAN_SZ_WORK]);
 int planar2_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -436,15 +436,15 @@ const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 248
- * work: PLANAR2_VSA_OBSERVER_INIT_SZ_W = 36 reals (288 bytes, ABI), PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 44 reals (352 bytes, flat)
- * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 880 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 40 scalar locals
+ * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 928 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_IW 0
-#define PLANAR2_VSA_OBSERVER_INIT_SZ_W 36
-#define PLANAR2_VSA_OBSERVER_INIT_SZ_WORK 44
-#define PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND 880
+#define PLANAR2_VSA_OBSERVER_INIT_SZ_W 0
+#define PLANAR2_VSA_OBSERVER_INIT_SZ_WORK 8
+#define PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND 928
 int planar2_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_OBSERVER_INIT_SZ_WORK]);
 int planar2_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -459,15 +459,15 @@ const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i);
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 324
- * work: PLANAR2_VSA_OBSERVER_STEP_SZ_W = 48 reals (384 bytes, ABI), PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 58 reals (464 bytes, flat)
- * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1264 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 39 scalar locals
+ * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_VSA_OBSERVER_STEP_SZ_W 48
-#define PLANAR2_VSA_OBSERVER_STEP_SZ_WORK 58
-#define PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND 1264
+#define PLANAR2_VSA_OBSERVER_STEP_SZ_W 0
+#define PLANAR2_VSA_OBSERVER_STEP_SZ_WORK 10
+#define PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND 1152
 int planar2_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]);
 int planar2_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -482,15 +482,15 @@ const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i);
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 132
- * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_W = 18 reals (144 bytes, ABI), PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 30 reals (240 bytes, flat)
- * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 16 scalar locals
+ * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR2_VSA_DYNAMICS_LOAD_SZ_W 18
-#define PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK 30
-#define PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND 792
+#define PLANAR2_VSA_DYNAMICS_LOAD_SZ_W 0
+#define PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK 12
+#define PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND 768
 int planar2_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR2_VSA_COMPLETE_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR2_VSA_COMPLETE_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -80,21 +80,21 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_Z_K3 18
 #define PLANAR2_VSA_COMPLETE_XI_XI 0
 #define PLANAR2_VSA_COMPLETE_W_W 0
-#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 365
+#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 24
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[20], w[4], params[1]
  * outputs: dx[20]
  * operations: 812
- * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_W = 105 reals (840 bytes, ABI), PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 125 reals (1000 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1912 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat); 104 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1904 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_W 105
-#define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK 125
-#define PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND 1912
+#define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK 20
+#define PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND 1904
 int planar2_vsa_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_vsa_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -109,15 +109,15 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: z[20]
  * operations: 1634
- * work: PLANAR2_VSA_COMPLETE_PSI_SZ_W = 182 reals (1456 bytes, ABI), PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 202 reals (1616 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2760 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 20 reals (160 bytes, flat); 179 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_PSI_SZ_W 182
-#define PLANAR2_VSA_COMPLETE_PSI_SZ_WORK 202
-#define PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND 2760
+#define PLANAR2_VSA_COMPLETE_PSI_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_PSI_SZ_WORK 20
+#define PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND 2720
 int planar2_vsa_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real params[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]);
 int planar2_vsa_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -132,15 +132,15 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i);
  * inputs: z[20], params[1]
  * outputs: x[20]
  * operations: 603
- * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_W = 91 reals (728 bytes, ABI), PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 111 reals (888 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1664 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 20 reals (160 bytes, flat); 92 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1680 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_W 91
-#define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK 111
-#define PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND 1664
+#define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK 20
+#define PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND 1680
 int planar2_vsa_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real params[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_vsa_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -155,15 +155,15 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: alpha[4]
  * operations: 3002
- * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_W = 287 reals (2296 bytes, ABI), PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 291 reals (2328 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 4016 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 283 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3968 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_ALPHA_SZ_W 287
-#define PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK 291
-#define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 4016
+#define PLANAR2_VSA_COMPLETE_ALPHA_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK 4
+#define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 3968
 int planar2_vsa_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_vsa_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -178,15 +178,15 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: Q[4x4]
  * operations: 947
- * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_W = 125 reals (1000 bytes, ABI), PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 141 reals (1128 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 2072 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 123 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 2048 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_W 125
-#define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK 141
-#define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 2072
+#define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK 16
+#define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 2048
 int planar2_vsa_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_vsa_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -201,15 +201,15 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
  * inputs: x[20], v[4], params[1]
  * outputs: w[4]
  * operations: 3700
- * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W = 291 reals (2328 bytes, ABI), PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 295 reals (2360 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 4144 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 286 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 4088 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W 291
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 295
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 4144
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 4
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 4088
 int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -224,15 +224,15 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_i
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[12], w_d[4], u_d[4]
  * operations: 1136
- * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_W = 139 reals (1112 bytes, ABI), PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 163 reals (1304 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 143 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_ARG 13
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_RES 5
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_W 139
-#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK 163
-#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND 2544
+#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK 24
+#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND 2592
 int planar2_vsa_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -247,15 +247,15 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 7674
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W = 361 reals (2888 bytes, ABI), PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 365 reals (2920 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 5480 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 298 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4728 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 361
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 365
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 5480
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 4
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4728
 int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -270,15 +270,15 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 3790
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W = 292 reals (2336 bytes, ABI), PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 296 reals (2368 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4656 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 286 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 292
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 296
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4656
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 4
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4584
 int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -293,15 +293,15 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi
  * inputs: x[20], w[4], params[1]
  * outputs: u[4], dxi[12]
  * operations: 805
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_W = 103 reals (824 bytes, ABI), PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 119 reals (952 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1904 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 104 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1920 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_RES 2
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_W 103
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK 119
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND 1904
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK 16
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND 1920
 int planar2_vsa_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_vsa_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -316,15 +316,15 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i);
  * inputs: x[20], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[12]
  * operations: 942
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_W = 110 reals (880 bytes, ABI), PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 126 reals (1008 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 2024 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 16 reals (128 bytes, flat); 111 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 2032 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_W 110
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK 126
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 2024
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK 16
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 2032
 int planar2_vsa_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_vsa_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -339,15 +339,15 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int 
  * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: dx[8]
  * operations: 169
- * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_W = 24 reals (192 bytes, ABI), PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 32 reals (256 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 23 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 736 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_W 24
-#define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK 32
-#define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 752
+#define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK 8
+#define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 736
 int planar2_vsa_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_vsa_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -362,15 +362,15 @@ const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i)
  * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: E[1], power[1]
  * operations: 118
- * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_W = 10 reals (80 bytes, ABI), PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND = 600 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_RES 2
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_ENERGY_SZ_W 10
-#define PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK 12
-#define PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND 600
+#define PLANAR2_VSA_COMPLETE_ENERGY_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK 2
+#define PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND 584
 int planar2_vsa_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]);
 int planar2_vsa_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -385,15 +385,15 @@ const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_W = 6 reals (48 bytes, ABI), PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 18 reals (144 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 376 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_W 6
-#define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 18
-#define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 376
+#define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 12
+#define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 400
 int planar2_vsa_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
 int planar2_vsa_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -408,15 +408,15 @@ const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_in
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_W = 1 reals (8 bytes, ABI), PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK = 13 reals (104 bytes, flat)
- * stack: at most PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND = 296 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_W 1
-#define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK 13
-#define PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND 296
+#define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK 12
+#define PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND 312
 int planar2_vsa_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]);
 int planar2_vsa_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

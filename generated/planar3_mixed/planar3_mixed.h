@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). PLANAR3_MIXED_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. PLANAR3_MIXED_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -91,21 +91,21 @@ extern "C" {
 #define PLANAR3_MIXED_OBSERVER_P 3
 #define PLANAR3_MIXED_OBSERVER_BETA 6
 #define PLANAR3_MIXED_OBSERVER_DBETA 9
-#define PLANAR3_MIXED_SZ_WORK_MAX 154
+#define PLANAR3_MIXED_SZ_WORK_MAX 18
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[14], u[4]
  * outputs: dx[14]
  * operations: 259
- * work: PLANAR3_MIXED_DYNAMICS_SZ_W = 23 reals (184 bytes, ABI), PLANAR3_MIXED_DYNAMICS_SZ_WORK = 37 reals (296 bytes, flat)
- * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 800 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 28 scalar locals
+ * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DYNAMICS_SZ_ARG 2
 #define PLANAR3_MIXED_DYNAMICS_SZ_RES 1
 #define PLANAR3_MIXED_DYNAMICS_SZ_IW 0
-#define PLANAR3_MIXED_DYNAMICS_SZ_W 23
-#define PLANAR3_MIXED_DYNAMICS_SZ_WORK 37
-#define PLANAR3_MIXED_DYNAMICS_STACK_BOUND 800
+#define PLANAR3_MIXED_DYNAMICS_SZ_W 0
+#define PLANAR3_MIXED_DYNAMICS_SZ_WORK 14
+#define PLANAR3_MIXED_DYNAMICS_STACK_BOUND 864
 int planar3_mixed_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_dynamics_flat(const casadi_real x[14], const casadi_real u[4], casadi_real dx[14], casadi_real work[PLANAR3_MIXED_DYNAMICS_SZ_WORK]);
 int planar3_mixed_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -120,15 +120,15 @@ const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: z[14]
  * operations: 439
- * work: PLANAR3_MIXED_PSI_SZ_W = 52 reals (416 bytes, ABI), PLANAR3_MIXED_PSI_SZ_WORK = 66 reals (528 bytes, flat)
- * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1072 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1048 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_SZ_RES 1
 #define PLANAR3_MIXED_PSI_SZ_IW 0
-#define PLANAR3_MIXED_PSI_SZ_W 52
-#define PLANAR3_MIXED_PSI_SZ_WORK 66
-#define PLANAR3_MIXED_PSI_STACK_BOUND 1072
+#define PLANAR3_MIXED_PSI_SZ_W 0
+#define PLANAR3_MIXED_PSI_SZ_WORK 14
+#define PLANAR3_MIXED_PSI_STACK_BOUND 1048
 int planar3_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_psi_flat(const casadi_real x[14], casadi_real z[14], casadi_real work[PLANAR3_MIXED_PSI_SZ_WORK]);
 int planar3_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -143,15 +143,15 @@ const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i);
  * inputs: z[14]
  * outputs: x[14]
  * operations: 323
- * work: PLANAR3_MIXED_PSI_INV_SZ_W = 45 reals (360 bytes, ABI), PLANAR3_MIXED_PSI_INV_SZ_WORK = 59 reals (472 bytes, flat)
- * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 984 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 44 scalar locals
+ * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 976 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_INV_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_INV_SZ_RES 1
 #define PLANAR3_MIXED_PSI_INV_SZ_IW 0
-#define PLANAR3_MIXED_PSI_INV_SZ_W 45
-#define PLANAR3_MIXED_PSI_INV_SZ_WORK 59
-#define PLANAR3_MIXED_PSI_INV_STACK_BOUND 984
+#define PLANAR3_MIXED_PSI_INV_SZ_W 0
+#define PLANAR3_MIXED_PSI_INV_SZ_WORK 14
+#define PLANAR3_MIXED_PSI_INV_STACK_BOUND 976
 int planar3_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_psi_inv_flat(const casadi_real z[14], casadi_real x[14], casadi_real work[PLANAR3_MIXED_PSI_INV_SZ_WORK]);
 int planar3_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -166,15 +166,15 @@ const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: alpha[4]
  * operations: 733
- * work: PLANAR3_MIXED_ALPHA_SZ_W = 85 reals (680 bytes, ABI), PLANAR3_MIXED_ALPHA_SZ_WORK = 89 reals (712 bytes, flat)
- * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1464 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 84 scalar locals
+ * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1456 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_ALPHA_SZ_ARG 1
 #define PLANAR3_MIXED_ALPHA_SZ_RES 1
 #define PLANAR3_MIXED_ALPHA_SZ_IW 0
-#define PLANAR3_MIXED_ALPHA_SZ_W 85
-#define PLANAR3_MIXED_ALPHA_SZ_WORK 89
-#define PLANAR3_MIXED_ALPHA_STACK_BOUND 1464
+#define PLANAR3_MIXED_ALPHA_SZ_W 0
+#define PLANAR3_MIXED_ALPHA_SZ_WORK 4
+#define PLANAR3_MIXED_ALPHA_STACK_BOUND 1456
 int planar3_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_alpha_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real work[PLANAR3_MIXED_ALPHA_SZ_WORK]);
 int planar3_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -189,15 +189,15 @@ const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: Q[4x4]
  * operations: 166
- * work: PLANAR3_MIXED_DECOUPLING_SZ_W = 18 reals (144 bytes, ABI), PLANAR3_MIXED_DECOUPLING_SZ_WORK = 34 reals (272 bytes, flat)
- * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 20 scalar locals
+ * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 688 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DECOUPLING_SZ_ARG 1
 #define PLANAR3_MIXED_DECOUPLING_SZ_RES 1
 #define PLANAR3_MIXED_DECOUPLING_SZ_IW 0
-#define PLANAR3_MIXED_DECOUPLING_SZ_W 18
-#define PLANAR3_MIXED_DECOUPLING_SZ_WORK 34
-#define PLANAR3_MIXED_DECOUPLING_STACK_BOUND 664
+#define PLANAR3_MIXED_DECOUPLING_SZ_W 0
+#define PLANAR3_MIXED_DECOUPLING_SZ_WORK 16
+#define PLANAR3_MIXED_DECOUPLING_STACK_BOUND 688
 int planar3_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_decoupling_flat(const casadi_real x[14], casadi_real Q[16], casadi_real work[PLANAR3_MIXED_DECOUPLING_SZ_WORK]);
 int planar3_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -212,15 +212,15 @@ const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i);
  * inputs: x[14], v[4]
  * outputs: u[4]
  * operations: 759
- * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_W = 90 reals (720 bytes, ABI), PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 94 reals (752 bytes, flat)
- * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1608 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 88 scalar locals
+ * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1584 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_W 90
-#define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK 94
-#define PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND 1608
+#define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_W 0
+#define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK 4
+#define PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND 1584
 int planar3_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_linearizing_control_flat(const casadi_real x[14], const casadi_real v[4], casadi_real u[4], casadi_real work[PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar3_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -235,15 +235,15 @@ const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_r_d[1], dtau_r_d[1], ddtau_r_d[1], u_k_d[1]
  * operations: 582
- * work: PLANAR3_MIXED_FEEDFORWARD_SZ_W = 80 reals (640 bytes, ABI), PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 90 reals (720 bytes, flat)
- * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1680 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 79 scalar locals
+ * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1664 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_ARG 8
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_RES 7
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_IW 0
-#define PLANAR3_MIXED_FEEDFORWARD_SZ_W 80
-#define PLANAR3_MIXED_FEEDFORWARD_SZ_WORK 90
-#define PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND 1680
+#define PLANAR3_MIXED_FEEDFORWARD_SZ_W 0
+#define PLANAR3_MIXED_FEEDFORWARD_SZ_WORK 10
+#define PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND 1664
 int planar3_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_feedforward_flat(const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_r_d[1], casadi_real dtau_r_d[1], casadi_real ddtau_r_d[1], casadi_real u_k_d[1], casadi_real work[PLANAR3_MIXED_FEEDFORWARD_SZ_WORK]);
 int planar3_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -258,15 +258,15 @@ const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 1688
- * work: PLANAR3_MIXED_CONTROLLER_SZ_W = 150 reals (1200 bytes, ABI), PLANAR3_MIXED_CONTROLLER_SZ_WORK = 154 reals (1232 bytes, flat)
- * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2664 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 107 scalar locals
+ * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2144 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_SZ_IW 0
-#define PLANAR3_MIXED_CONTROLLER_SZ_W 150
-#define PLANAR3_MIXED_CONTROLLER_SZ_WORK 154
-#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2664
+#define PLANAR3_MIXED_CONTROLLER_SZ_W 0
+#define PLANAR3_MIXED_CONTROLLER_SZ_WORK 4
+#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2144
 int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
 int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -281,15 +281,15 @@ const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 821
- * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W = 91 reals (728 bytes, ABI), PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 95 reals (760 bytes, flat)
- * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1952 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 88 scalar locals
+ * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1920 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W 91
-#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 95
-#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1952
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W 0
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 4
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1920
 int planar3_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_continuous_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar3_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -304,7 +304,7 @@ const casadi_int* planar3_mixed_controller_continuous_sparsity_out(casadi_int i)
  * inputs: x[14], w[4]
  * outputs: u[4], dxi[4]
  * operations: 16
- * work: PLANAR3_MIXED_COMPENSATOR_SZ_W = 0 reals (0 bytes, ABI), PLANAR3_MIXED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat)
+ * work: PLANAR3_MIXED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals
  * stack: at most PLANAR3_MIXED_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_COMPENSATOR_SZ_ARG 2
@@ -327,15 +327,15 @@ const casadi_int* planar3_mixed_compensator_sparsity_out(casadi_int i);
  * inputs: x[14], w[4], dt[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
- * work: PLANAR3_MIXED_COMPENSATOR_STEP_SZ_W = 4 reals (32 bytes, ABI), PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK = 12 reals (96 bytes, flat)
- * stack: at most PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals
+ * stack: at most PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_ARG 3
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_IW 0
-#define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_W 4
-#define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK 12
-#define PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND 624
+#define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_W 0
+#define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK 8
+#define PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND 648
 int planar3_mixed_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_compensator_step_flat(const casadi_real x[14], const casadi_real w[4], const casadi_real dt[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK]);
 int planar3_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -350,15 +350,15 @@ const casadi_int* planar3_mixed_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[3]
  * outputs: position[3], rotation[3x3]
  * operations: 49
- * work: PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_W = 7 reals (56 bytes, ABI), PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK = 19 reals (152 bytes, flat)
- * stack: at most PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 10 scalar locals
+ * stack: at most PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 408 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_ARG 1
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_RES 2
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_IW 0
-#define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_W 7
-#define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK 19
-#define PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND 368
+#define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_W 0
+#define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK 12
+#define PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND 408
 int planar3_mixed_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_forward_kinematics_flat(const casadi_real q[3], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK]);
 int planar3_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -373,15 +373,15 @@ const casadi_int* planar3_mixed_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[3]
  * outputs: J[6x3]
  * operations: 42
- * work: PLANAR3_MIXED_JACOBIAN_SZ_W = 7 reals (56 bytes, ABI), PLANAR3_MIXED_JACOBIAN_SZ_WORK = 25 reals (200 bytes, flat)
- * stack: at most PLANAR3_MIXED_JACOBIAN_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_JACOBIAN_SZ_WORK = 18 reals (144 bytes, flat); 6 scalar locals
+ * stack: at most PLANAR3_MIXED_JACOBIAN_STACK_BOUND = 344 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_JACOBIAN_SZ_ARG 1
 #define PLANAR3_MIXED_JACOBIAN_SZ_RES 1
 #define PLANAR3_MIXED_JACOBIAN_SZ_IW 0
-#define PLANAR3_MIXED_JACOBIAN_SZ_W 7
-#define PLANAR3_MIXED_JACOBIAN_SZ_WORK 25
-#define PLANAR3_MIXED_JACOBIAN_STACK_BOUND 352
+#define PLANAR3_MIXED_JACOBIAN_SZ_W 0
+#define PLANAR3_MIXED_JACOBIAN_SZ_WORK 18
+#define PLANAR3_MIXED_JACOBIAN_STACK_BOUND 344
 int planar3_mixed_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_jacobian_flat(const casadi_real q[3], casadi_real J[18], casadi_real work[PLANAR3_MIXED_JACOBIAN_SZ_WORK]);
 int planar3_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -396,15 +396,15 @@ const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: p_hat[12]
  * operations: 651
- * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_W = 75 reals (600 bytes, ABI), PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 87 reals (696 bytes, flat)
- * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1344 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 80 scalar locals
+ * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1408 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_RES 1
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_IW 0
-#define PLANAR3_MIXED_OBSERVER_INIT_SZ_W 75
-#define PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK 87
-#define PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND 1344
+#define PLANAR3_MIXED_OBSERVER_INIT_SZ_W 0
+#define PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK 12
+#define PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND 1408
 int planar3_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_observer_init_flat(const casadi_real x[14], casadi_real p_hat[12], casadi_real work[PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK]);
 int planar3_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -419,15 +419,15 @@ const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i);
  * inputs: x[14], p_hat[12], L[3], dt[1]
  * outputs: p_hat_next[12], tau_ext_hat[3]
  * operations: 761
- * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_W = 90 reals (720 bytes, ABI), PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 105 reals (840 bytes, flat)
- * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 15 reals (120 bytes, flat); 64 scalar locals
+ * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1536 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_RES 2
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_IW 0
-#define PLANAR3_MIXED_OBSERVER_STEP_SZ_W 90
-#define PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK 105
-#define PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND 1848
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_W 0
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK 15
+#define PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND 1536
 int planar3_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_observer_step_flat(const casadi_real x[14], const casadi_real p_hat[12], const casadi_real L[3], const casadi_real dt[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[3], casadi_real work[PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK]);
 int planar3_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -442,15 +442,15 @@ const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i);
  * inputs: x[14], u[4], tau_ext[3]
  * outputs: dx[14]
  * operations: 280
- * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_W = 23 reals (184 bytes, ABI), PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 37 reals (296 bytes, flat)
- * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 960 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_ARG 3
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_IW 0
-#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_W 23
-#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK 37
-#define PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND 864
+#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_W 0
+#define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK 14
+#define PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND 960
 int planar3_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_dynamics_load_flat(const casadi_real x[14], const casadi_real u[4], const casadi_real tau_ext[3], casadi_real dx[14], casadi_real work[PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK]);
 int planar3_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -11,15 +11,15 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function live in the caller's work array, not on the
- * stack: <FN>_SZ_W reals for the CasADi ABI (what _work reports as sz_w; sz_iw = 0), and
- * <FN>_SZ_WORK reals for the flat API (SZ_W plus room for the outputs, which are written to
- * the caller's arrays only once they are known to be finite). UR5_ELASTIC_SZ_WORK_MAX fits
- * every flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper +
- * ABI function, excluding libm's own frames such as sinf/cosf). It follows from the emitted
- * C: no arrays and no temporaries are declared on the stack, so even an optimizer that keeps
- * values in registers spills at most one copy of every value that can be live at once
- * (SZ_W temporaries and the inputs), plus pointers and saved registers. It is checked with
+ * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * once in the printed order; the compiler keeps them in registers and spills the rest to the
+ * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
+ * caller's arrays only once they are known to be finite. UR5_ELASTIC_SZ_WORK_MAX fits every
+ * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
+ * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
+ * stack, so an optimizer spills at most about one copy of every value that can be live at once
+ * (the locals and the inputs), plus pointers and saved registers. It is checked with
  * -fstack-usage at -O2 for Cortex-M4F and Cortex-M7 (`vsagen firmware-report` prints the
  * measured figures and per-call instruction counts).
  *
@@ -73,21 +73,21 @@ extern "C" {
 #define UR5_ELASTIC_OBSERVER_P 6
 #define UR5_ELASTIC_OBSERVER_BETA 12
 #define UR5_ELASTIC_OBSERVER_DBETA 18
-#define UR5_ELASTIC_SZ_WORK_MAX 596
+#define UR5_ELASTIC_SZ_WORK_MAX 36
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[24], u[6]
  * outputs: dx[24]
  * operations: 1653
- * work: UR5_ELASTIC_DYNAMICS_SZ_W = 115 reals (920 bytes, ABI), UR5_ELASTIC_DYNAMICS_SZ_WORK = 139 reals (1112 bytes, flat)
- * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 2096 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DYNAMICS_SZ_WORK = 24 reals (192 bytes, flat); 111 scalar locals
+ * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 2048 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DYNAMICS_SZ_ARG 2
 #define UR5_ELASTIC_DYNAMICS_SZ_RES 1
 #define UR5_ELASTIC_DYNAMICS_SZ_IW 0
-#define UR5_ELASTIC_DYNAMICS_SZ_W 115
-#define UR5_ELASTIC_DYNAMICS_SZ_WORK 139
-#define UR5_ELASTIC_DYNAMICS_STACK_BOUND 2096
+#define UR5_ELASTIC_DYNAMICS_SZ_W 0
+#define UR5_ELASTIC_DYNAMICS_SZ_WORK 24
+#define UR5_ELASTIC_DYNAMICS_STACK_BOUND 2048
 int ur5_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_dynamics_flat(const casadi_real x[24], const casadi_real u[6], casadi_real dx[24], casadi_real work[UR5_ELASTIC_DYNAMICS_SZ_WORK]);
 int ur5_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -102,15 +102,15 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: z[24]
  * operations: 2836
- * work: UR5_ELASTIC_PSI_SZ_W = 251 reals (2008 bytes, ABI), UR5_ELASTIC_PSI_SZ_WORK = 275 reals (2200 bytes, flat)
- * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3616 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 243 scalar locals
+ * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3520 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
 #define UR5_ELASTIC_PSI_SZ_RES 1
 #define UR5_ELASTIC_PSI_SZ_IW 0
-#define UR5_ELASTIC_PSI_SZ_W 251
-#define UR5_ELASTIC_PSI_SZ_WORK 275
-#define UR5_ELASTIC_PSI_STACK_BOUND 3616
+#define UR5_ELASTIC_PSI_SZ_W 0
+#define UR5_ELASTIC_PSI_SZ_WORK 24
+#define UR5_ELASTIC_PSI_STACK_BOUND 3520
 int ur5_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_flat(const casadi_real x[24], casadi_real z[24], casadi_real work[UR5_ELASTIC_PSI_SZ_WORK]);
 int ur5_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -125,15 +125,15 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
  * inputs: z[24]
  * outputs: x[24]
  * operations: 1618
- * work: UR5_ELASTIC_PSI_INV_SZ_W = 180 reals (1440 bytes, ABI), UR5_ELASTIC_PSI_INV_SZ_WORK = 204 reals (1632 bytes, flat)
- * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2768 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 177 scalar locals
+ * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2728 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_INV_SZ_ARG 1
 #define UR5_ELASTIC_PSI_INV_SZ_RES 1
 #define UR5_ELASTIC_PSI_INV_SZ_IW 0
-#define UR5_ELASTIC_PSI_INV_SZ_W 180
-#define UR5_ELASTIC_PSI_INV_SZ_WORK 204
-#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2768
+#define UR5_ELASTIC_PSI_INV_SZ_W 0
+#define UR5_ELASTIC_PSI_INV_SZ_WORK 24
+#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2728
 int ur5_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_inv_flat(const casadi_real z[24], casadi_real x[24], casadi_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]);
 int ur5_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -148,15 +148,15 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: alpha[6]
  * operations: 4595
- * work: UR5_ELASTIC_ALPHA_SZ_W = 361 reals (2888 bytes, ABI), UR5_ELASTIC_ALPHA_SZ_WORK = 367 reals (2936 bytes, flat)
- * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4936 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 336 scalar locals
+ * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4640 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
 #define UR5_ELASTIC_ALPHA_SZ_IW 0
-#define UR5_ELASTIC_ALPHA_SZ_W 361
-#define UR5_ELASTIC_ALPHA_SZ_WORK 367
-#define UR5_ELASTIC_ALPHA_STACK_BOUND 4936
+#define UR5_ELASTIC_ALPHA_SZ_W 0
+#define UR5_ELASTIC_ALPHA_SZ_WORK 6
+#define UR5_ELASTIC_ALPHA_STACK_BOUND 4640
 int ur5_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real work[UR5_ELASTIC_ALPHA_SZ_WORK]);
 int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -171,15 +171,15 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: Q[6x6]
  * operations: 1233
- * work: UR5_ELASTIC_DECOUPLING_SZ_W = 74 reals (592 bytes, ABI), UR5_ELASTIC_DECOUPLING_SZ_WORK = 110 reals (880 bytes, flat)
- * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 1496 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); 70 scalar locals
+ * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 1448 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_DECOUPLING_SZ_RES 1
 #define UR5_ELASTIC_DECOUPLING_SZ_IW 0
-#define UR5_ELASTIC_DECOUPLING_SZ_W 74
-#define UR5_ELASTIC_DECOUPLING_SZ_WORK 110
-#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 1496
+#define UR5_ELASTIC_DECOUPLING_SZ_W 0
+#define UR5_ELASTIC_DECOUPLING_SZ_WORK 36
+#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 1448
 int ur5_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_decoupling_flat(const casadi_real x[24], casadi_real Q[36], casadi_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]);
 int ur5_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -194,15 +194,15 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
  * inputs: x[24], v[6]
  * outputs: tau[6]
  * operations: 4673
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W = 375 reals (3000 bytes, ABI), UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 381 reals (3048 bytes, flat)
- * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5216 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 6 reals (48 bytes, flat); 350 scalar locals
+ * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4920 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
-#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 375
-#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 381
-#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5216
+#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
+#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 6
+#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4920
 int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -217,15 +217,15 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
  * operations: 3069
- * work: UR5_ELASTIC_FEEDFORWARD_SZ_W = 316 reals (2528 bytes, ABI), UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 340 reals (2720 bytes, flat)
- * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4608 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 318 scalar locals
+ * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4632 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define UR5_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define UR5_ELASTIC_FEEDFORWARD_SZ_IW 0
-#define UR5_ELASTIC_FEEDFORWARD_SZ_W 316
-#define UR5_ELASTIC_FEEDFORWARD_SZ_WORK 340
-#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 4608
+#define UR5_ELASTIC_FEEDFORWARD_SZ_W 0
+#define UR5_ELASTIC_FEEDFORWARD_SZ_WORK 24
+#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 4632
 int ur5_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_feedforward_flat(const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real theta_d[6], casadi_real dtheta_d[6], casadi_real ddtheta_d[6], casadi_real tau_d[6], casadi_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int ur5_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -240,15 +240,15 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 9629
- * work: UR5_ELASTIC_CONTROLLER_SZ_W = 590 reals (4720 bytes, ABI), UR5_ELASTIC_CONTROLLER_SZ_WORK = 596 reals (4768 bytes, flat)
- * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 8248 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 6 reals (48 bytes, flat); 389 scalar locals
+ * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5832 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_SZ_IW 0
-#define UR5_ELASTIC_CONTROLLER_SZ_W 590
-#define UR5_ELASTIC_CONTROLLER_SZ_WORK 596
-#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 8248
+#define UR5_ELASTIC_CONTROLLER_SZ_W 0
+#define UR5_ELASTIC_CONTROLLER_SZ_WORK 6
+#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5832
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,15 +263,15 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 4773
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W = 376 reals (3008 bytes, ABI), UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 382 reals (3056 bytes, flat)
- * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5680 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 6 reals (48 bytes, flat); 350 scalar locals
+ * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5368 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 376
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 382
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5680
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 0
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 6
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5368
 int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -286,15 +286,15 @@ const casadi_int* ur5_elastic_controller_continuous_sparsity_out(casadi_int i);
  * inputs: q[6]
  * outputs: position[3], rotation[3x3]
  * operations: 150
- * work: UR5_ELASTIC_FORWARD_KINEMATICS_SZ_W = 19 reals (152 bytes, ABI), UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 31 reals (248 bytes, flat)
- * stack: at most UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 560 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 23 scalar locals
+ * stack: at most UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_ARG 1
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_RES 2
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_IW 0
-#define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_W 19
-#define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK 31
-#define UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND 560
+#define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_W 0
+#define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK 12
+#define UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND 608
 int ur5_elastic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_forward_kinematics_flat(const casadi_real q[6], casadi_real position[3], casadi_real rotation[9], casadi_real work[UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK]);
 int ur5_elastic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -309,15 +309,15 @@ const casadi_int* ur5_elastic_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[6]
  * outputs: J[6x6]
  * operations: 184
- * work: UR5_ELASTIC_JACOBIAN_SZ_W = 30 reals (240 bytes, ABI), UR5_ELASTIC_JACOBIAN_SZ_WORK = 66 reals (528 bytes, flat)
- * stack: at most UR5_ELASTIC_JACOBIAN_STACK_BOUND = 680 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_JACOBIAN_SZ_WORK = 36 reals (288 bytes, flat); 31 scalar locals
+ * stack: at most UR5_ELASTIC_JACOBIAN_STACK_BOUND = 688 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_JACOBIAN_SZ_ARG 1
 #define UR5_ELASTIC_JACOBIAN_SZ_RES 1
 #define UR5_ELASTIC_JACOBIAN_SZ_IW 0
-#define UR5_ELASTIC_JACOBIAN_SZ_W 30
-#define UR5_ELASTIC_JACOBIAN_SZ_WORK 66
-#define UR5_ELASTIC_JACOBIAN_STACK_BOUND 680
+#define UR5_ELASTIC_JACOBIAN_SZ_W 0
+#define UR5_ELASTIC_JACOBIAN_SZ_WORK 36
+#define UR5_ELASTIC_JACOBIAN_STACK_BOUND 688
 int ur5_elastic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_jacobian_flat(const casadi_real q[6], casadi_real J[36], casadi_real work[UR5_ELASTIC_JACOBIAN_SZ_WORK]);
 int ur5_elastic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -332,15 +332,15 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: p_hat[24]
  * operations: 4104
- * work: UR5_ELASTIC_OBSERVER_INIT_SZ_W = 360 reals (2880 bytes, ABI), UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 384 reals (3072 bytes, flat)
- * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4928 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 363 scalar locals
+ * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4960 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_RES 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_IW 0
-#define UR5_ELASTIC_OBSERVER_INIT_SZ_W 360
-#define UR5_ELASTIC_OBSERVER_INIT_SZ_WORK 384
-#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 4928
+#define UR5_ELASTIC_OBSERVER_INIT_SZ_W 0
+#define UR5_ELASTIC_OBSERVER_INIT_SZ_WORK 24
+#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 4960
 int ur5_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24], casadi_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]);
 int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -355,15 +355,15 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
  * inputs: x[24], p_hat[24], L[6], dt[1]
  * outputs: p_hat_next[24], tau_ext_hat[6]
  * operations: 4316
- * work: UR5_ELASTIC_OBSERVER_STEP_SZ_W = 369 reals (2952 bytes, ABI), UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 399 reals (3192 bytes, flat)
- * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 5592 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 30 reals (240 bytes, flat); 270 scalar locals
+ * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 4408 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_RES 2
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_IW 0
-#define UR5_ELASTIC_OBSERVER_STEP_SZ_W 369
-#define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 399
-#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 5592
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_W 0
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 30
+#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 4408
 int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_hat[24], const casadi_real L[6], const casadi_real dt[1], casadi_real p_hat_next[24], casadi_real tau_ext_hat[6], casadi_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]);
 int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -378,15 +378,15 @@ const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i);
  * inputs: x[24], u[6], tau_ext[6]
  * outputs: dx[24]
  * operations: 1731
- * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_W = 115 reals (920 bytes, ABI), UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 139 reals (1112 bytes, flat)
- * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 2208 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 24 reals (192 bytes, flat); 112 scalar locals
+ * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 2176 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_RES 1
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_IW 0
-#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_W 115
-#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK 139
-#define UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 2208
+#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_W 0
+#define UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK 24
+#define UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 2176
 int ur5_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_dynamics_load_flat(const casadi_real x[24], const casadi_real u[6], const casadi_real tau_ext[6], casadi_real dx[24], casadi_real work[UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
 int ur5_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

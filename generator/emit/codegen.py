@@ -61,15 +61,15 @@ def _signature(items: tuple[tuple[str, int, int], ...]) -> str:
 
 
 # Stack bound of one flat call (wrapper + ABI function, libm's frames excluded), from the
-# structure of the emitted C (see cprinter): no arrays and no temporaries are declared on the
-# stack; every intermediate value lives in a slot of w, and at most SZ_W of them are live at
-# once. An optimizing compiler may still keep live values in registers and spill them, so
-# the bound allows one and a half frame copies of every value that can be live at the same time
-# (SZ_W temporaries: a value may stay in a register past the reuse of its slot), two of every
-# input element (its load and a spill: the controller of planar2_elastic_complete, 14 reference-
-# jet elements, needed 3216 B on the M7 where one copy of each gave a bound of 2840 B), the
-# input/output pointers of both functions, and STACK_BASE for
-# saved callee registers (Cortex-M: r4-r11, lr, d8-d15, 100 bytes; x86-64: 56 bytes) and
+# structure of the emitted C (see cprinter): no arrays are declared on the stack; every
+# intermediate value is a scalar local, and at most `live` of them are live at once in the
+# printed order. An optimizing compiler keeps them in registers and spills the rest, and may
+# lengthen live ranges (partial redundancy elimination hoists loads and operations), so the
+# bound allows one and a half frame copies of every value that can be live at the same time,
+# two of every input element (its load and a spill: the controller of
+# planar2_elastic_complete, 14 reference-jet elements, needed 3216 B on the M7 where one copy
+# of each gave a bound of 2840 B), the input/output pointers of both functions, and STACK_BASE
+# for saved callee registers (Cortex-M: r4-r11, lr, d8-d15, 100 bytes; x86-64: 56 bytes) and
 # alignment. tests/test_firmware.py checks it against -fstack-usage at -O2 for Cortex-M4F
 # (float) and Cortex-M7 (double) on every shipped model.
 STACK_BASE = 192
@@ -82,19 +82,25 @@ def _guard(model: str, names: list[str]) -> str:
     return " || ".join([f"!defined({upper}_SELECT)"] + [f"defined({upper}_WITH_{n.upper()})" for n in names])
 
 
-def _prologue(model: str, printed, abi: bool) -> list[str]:
-    """Input/output pointers of a printed body; `abi` adds the unused CasADi ABI arguments."""
-    lines = [f"const casadi_real* x{i} = arg[{i}] ? arg[{i}] : {model}_zeros;" for i in printed.inputs_read]
-    lines += [f"casadi_real* r{o} = res[{o}];" for o in printed.outputs_written]
-    unused = [name for name, used in (("arg", printed.inputs_read), ("res", printed.outputs_written)) if not used]
-    unused += (["iw"] if abi else []) + (["w"] if printed.work_size == 0 else []) + (["mem"] if abi else [])
-    if unused:
-        lines.append("".join(f"(void){name}; " for name in unused).strip())
-    return lines
+def _parameters(printed) -> str:
+    """The C parameters of a printed body: its input pointers x<i>, then its output pointers r<o>."""
+    names = [f"const casadi_real* x{i}" for i in printed.inputs_read]
+    names += [f"casadi_real* r{o}" for o in printed.outputs_written]
+    return ", ".join(names) or "void"
+
+
+def _abi_call(model: str, printed) -> str:
+    """The arguments the CasADi ABI function passes its body: a NULL input reads as zeros (CasADi's
+    rule). Resolving them in a separate, out-of-line function keeps the selection out of the body:
+    GCC's partial redundancy elimination otherwise evaluates parts of the body for the zero inputs
+    and keeps the results live (panda_elastic_task's controller: 7,752 B of Cortex-M7 stack, 4,216
+    B this way)."""
+    args = [f"arg[{i}] ? arg[{i}] : {model}_zeros" for i in printed.inputs_read]
+    return ", ".join(args + [f"res[{o}]" for o in printed.outputs_written])
 
 
 def _stack_bound(printed, pointers: int, input_size: int, real_bytes: int) -> int:
-    return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (3 * printed.work_size // 2 + 2 * input_size)
+    return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (3 * printed.live // 2 + 2 * input_size)
 
 
 def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | None:
@@ -103,11 +109,15 @@ def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | 
     if guard is None:
         return None
     printed = print_body(guard, precision)
-    outputs, offset = [], printed.work_size
+    outputs, offset = [], 0
     for k in range(guard.n_out()):
         outputs.append({"status": guard.name_out(k).upper(), "size": guard.nnz_out(k), "offset": offset})
         offset += guard.nnz_out(k)
-    return {"prologue": _prologue(model, printed, abi=False), "body": list(printed.lines), "outputs": outputs,
+    names = [name for name, _, _ in generated.inputs]  # the flat call's arrays: never NULL there
+    arguments = [names[i] for i in printed.inputs_read] + [f"work + {outputs[o]['offset']}"
+                                                            for o in printed.outputs_written]
+    return {"parameters": _parameters(printed), "arguments": ", ".join(arguments),
+            "declarations": list(printed.declarations), "body": list(printed.lines), "outputs": outputs,
             "n_out": guard.n_out(), "sz_work": offset, "printed": printed}
 
 
@@ -116,7 +126,7 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str) -> 
     printed = print_body(f, precision)
     symbol = f"{model}_{generated.name}"
     inputs = [{"name": n, "size": r * c} for n, r, c in generated.inputs]
-    outputs, offset = [], printed.work_size
+    outputs, offset = [], 0
     for n, r, c in generated.outputs:
         outputs.append({"name": n, "size": r * c, "offset": offset})
         offset += r * c
@@ -141,12 +151,11 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str) -> 
         "signature_in": _signature(generated.inputs), "signature_out": _signature(generated.outputs),
         "flat_parameters": ", ".join(flat),
         "null_check": " || ".join(f"!{a['name']}" for a in [{"name": "work"}, *inputs, *outputs]),
-        "prologue": _prologue(model, printed, abi=True),
-        "body": list(printed.lines), "n_instructions": f.n_instructions(),
-        "sz_w": printed.work_size, "sz_w_bytes": printed.work_size * real_bytes,
+        "parameters": _parameters(printed), "abi_call": _abi_call(model, printed),
+        "declarations": list(printed.declarations), "body": list(printed.lines), "n_instructions": f.n_instructions(),
+        "sz_w": 0, "locals": printed.live,
         "sz_work": sz_work, "sz_work_bytes": sz_work * real_bytes, "stack_bound": stack_bound,
-        "reads_inputs": bool(printed.inputs_read) or bool(domain and domain["printed"].inputs_read),
-        "max_input_size": max(printed.max_input_size, domain["printed"].max_input_size if domain else 0),
+        "reads_inputs": bool(printed.inputs_read), "max_input_size": printed.max_input_size,
     }
 
 

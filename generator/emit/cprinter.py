@@ -5,17 +5,20 @@ float. Owning the printer fixes that: every constant is printed as a literal of 
 precision (``0.5`` / ``0.5f``) and every math call in its matching form (``sin`` / ``sinf``),
 so the float build is clean under ``-Wdouble-promotion -Wfloat-conversion``.
 
-The body walks the SX algorithm (`Function.instruction_*`) and emits one assignment per
-operation. Temporaries live in CasADi's work array ``w`` (the caller's memory, size
-``sz_w``), not on the stack: each statement reads at most two operands and writes one slot,
-so the compiler keeps only a handful of values in registers and the function's stack frame
-is a small constant instead of growing with the expression (the straightforward emission of
-Panda's elastic controller as locals needs ~12 KB of Cortex-M7 stack).
+The body walks the SX algorithm (`Function.instruction_*`) in the order `schedule` gives (few
+values live at once) and emits one assignment per operation. Temporaries are scalar locals
+(`w3`), not slots of CasADi's work array (`w[3]`, what this printer emitted before): locals let
+the compiler keep values in registers. The outputs are stored after the body, one branch per
+output (`if (r0) {...}`), so the body is one basic block. Measured on panda_elastic's controller
+under qemu at -O2 (`vsagen firmware-report`), work array in CasADi's order -> locals in this order:
+Cortex-M7 38,422 -> 29,890 instructions per call, stack 4,808 -> 4,304 B, work 5,776 -> 56 B
+(the outputs only), flash 153 -> 120 KB; Cortex-M4F (float) 35,095 -> 28,005 instructions, stack
+3,056 -> 2,288 B, work 2,888 -> 28 B.
 
 Slots are assigned here, not taken from CasADi: constants are printed inline as literals,
 inputs are read in place (``x0[3]``), and a slot is freed after the last use of its value
-and reused lowest-index first (a deterministic linear scan), which keeps ``sz_w`` at the
-maximum number of simultaneously live intermediate values.
+and reused lowest-index first (a deterministic linear scan), which keeps the number of
+locals at the maximum number of simultaneously live intermediate values.
 """
 
 from __future__ import annotations
@@ -70,26 +73,36 @@ class PrintedBody:
     """C statements of one function and what they use."""
 
     lines: tuple[str, ...]
-    work_size: int  # sz_w: slots of the work array w the statements use
+    live: int  # the most intermediate values live at once: the locals w0, w1, ...
+    declarations: tuple[str, ...]  # their declarations
     inputs_read: tuple[int, ...]
     outputs_written: tuple[int, ...]
     max_input_size: int  # largest nnz of an input read (for the all-zero stand-in of a NULL arg)
 
 
-def print_body(function: ca.Function, precision: str) -> PrintedBody:
-    suffix = "f" if precision == "float" else ""
-    one, zero = literal(1.0, precision), literal(0.0, precision)
+LOCALS_PER_LINE = 16
+
+
+@dataclass(frozen=True)
+class _Graph:
+    """The SX algorithm as values: one per defining instruction, `uses` its operand values (constants
+    and inputs are operand text instead, in `operand`)."""
+    ops: list[int]
+    outs: list[tuple[int, ...]]
+    uses: dict[int, tuple[int, ...]]  # every instruction that is printed (operations and outputs)
+    operand: dict[int, str]
+    inputs_read: tuple[int, ...]
+    max_input: int
+
+
+def _graph(function: ca.Function, precision: str) -> _Graph:
     n = function.n_instructions()
     ops = [function.instruction_id(k) for k in range(n)]
     ins = [function.instruction_input(k) for k in range(n)]
-    outs = [function.instruction_output(k) for k in range(n)]
-
-    # Values: one per defining instruction. CasADi's register numbers are mapped to the value
-    # they currently hold; constants and inputs become operand text, the rest need a slot.
-    operand: dict[int, str] = {}   # value (defining instruction) -> text, for constants/inputs
-    register_value: dict[int, int] = {}
-    uses: list[tuple[int, ...]] = [()] * n
-    last_use: dict[int, int] = {}
+    outs = [tuple(function.instruction_output(k)) for k in range(n)]
+    operand: dict[int, str] = {}
+    register_value: dict[int, int] = {}  # CasADi's register -> the value it holds now
+    uses: dict[int, tuple[int, ...]] = {}
     inputs_read: set[int] = set()
     max_input = 0
     for k in range(n):
@@ -106,55 +119,91 @@ def print_body(function: ca.Function, precision: str) -> PrintedBody:
             continue
         if op not in _KNOWN:
             raise UnsupportedOperation(f"operation code {op} in function '{function.name()}' has no C form here")
-        if op == ca.OP_OUTPUT:
-            regs = (ins[k][0],)
-        else:
-            regs = tuple(r for r in ins[k][:_arity(op)])
+        regs = (ins[k][0],) if op == ca.OP_OUTPUT else tuple(ins[k][:_arity(op)])
         uses[k] = tuple(register_value[r] for r in regs)
-        for v in uses[k]:
-            last_use[v] = k
         if op != ca.OP_OUTPUT:
             register_value[outs[k][0]] = k
+    return _Graph(ops, outs, uses, operand, tuple(sorted(inputs_read)), max_input)
 
+
+def schedule(graph: _Graph) -> list[int]:
+    """An order of the printed instructions with few values live at once (Sethi–Ullman on the DAG).
+
+    Each value gets the label ℓ = max_i (ℓ_(i) + i) over its operands sorted by decreasing label
+    (ℓ = 1 for a value of inputs and constants only): the registers that evaluating it as a tree
+    needs. The outputs are printed in CasADi's order, each after its operands depth first, the
+    operand of larger label first, so that the values it holds while evaluating the other are
+    few. A value shared by several outputs is computed where it is first needed. Every value is
+    still computed by the same operation from the same operands: the results are bitwise equal."""
+    label: dict[int, int] = {}
+    operands = {k: [v for v in dict.fromkeys(used) if v in graph.uses] for k, used in graph.uses.items()}
+    for k in sorted(graph.uses):  # CasADi's order is topological
+        needs = sorted((label[v] for v in operands[k]), reverse=True)
+        label[k] = max([1] + [need + i for i, need in enumerate(needs)])
+    order: list[int] = []
+    done: set[int] = set()
+    for root in (k for k in sorted(graph.uses) if graph.ops[k] == ca.OP_OUTPUT):
+        stack = [(root, False)]
+        while stack:  # iterative depth-first post-order
+            k, expanded = stack.pop()
+            if k in done:
+                continue
+            if expanded:
+                done.add(k)
+                order.append(k)
+                continue
+            stack.append((k, True))
+            for v in sorted(operands[k], key=lambda v: label[v]):  # pushed last = visited first
+                if v not in done:
+                    stack.append((v, False))
+    return order
+
+
+def print_body(function: ca.Function, precision: str) -> PrintedBody:
+    """The statements of `function` in `schedule`'s order, its temporaries scalar locals (`w3`)."""
+    suffix = "f" if precision == "float" else ""
+    one, zero = literal(1.0, precision), literal(0.0, precision)
+    graph = _graph(function, precision)
+    order = schedule(graph)
+    last_use: dict[int, int] = {}
+    for position, k in enumerate(order):  # an output's value stays live to the end, where it is stored
+        for v in graph.uses[k]:
+            last_use[v] = len(order) if graph.ops[k] == ca.OP_OUTPUT or last_use.get(v) == len(order) else position
     slot: dict[int, int] = {}
     free: list[int] = []
     size = 0
     lines: list[str] = []
-    written: dict[int, set[int]] = {}
+    stores: dict[int, dict[int, str]] = {o: {} for o in range(function.n_out())}
 
     def text(v: int) -> str:
-        return operand[v] if v in operand else f"w[{slot[v]}]"
+        return graph.operand[v] if v in graph.operand else f"w{slot[v]}"
 
-    for k in range(n):
-        op = ops[k]
-        if op in (ca.OP_INPUT, ca.OP_CONST):
-            continue
-        args = [text(v) for v in uses[k]]
-        for v in set(uses[k]):
-            if last_use[v] == k and v in slot:
+    for position, k in enumerate(order):
+        op, used = graph.ops[k], graph.uses[k]
+        args = [text(v) for v in used]
+        for v in set(used):
+            if last_use[v] == position and v in slot:
                 heapq.heappush(free, slot[v])
         if op == ca.OP_OUTPUT:
-            o, nz = outs[k]
-            written.setdefault(o, set()).add(nz)
-            lines.append(f"if (r{o}) r{o}[{nz}] = {args[0]};")
+            o, nz = graph.outs[k]
+            stores[o][nz] = args[0]
             continue
         rhs = _rhs(op, args, suffix, one, zero, function, k)
-        if free:
-            slot[k] = heapq.heappop(free)
-        else:
-            slot[k] = size
-            size += 1
+        slot[k] = heapq.heappop(free) if free else size
+        size = max(size, slot[k] + 1)
         if k not in last_use:  # never read again: free at once
             heapq.heappush(free, slot[k])
-        lines.append(f"w[{slot[k]}] = {rhs};")
+        lines.append(f"w{slot[k]} = {rhs};")
 
-    for o in range(function.n_out()):
-        missing = sorted(set(range(function.nnz_out(o))) - written.get(o, set()))
-        for nz in missing:
-            lines.append(f"if (r{o}) r{o}[{nz}] = {zero};")
-        if missing:
-            written.setdefault(o, set()).update(missing)
-    return PrintedBody(tuple(lines), size, tuple(sorted(inputs_read)), tuple(sorted(written)), max_input)
+    written = tuple(o for o in range(function.n_out()) if function.nnz_out(o))
+    for o in written:  # one branch per output, after the body: the body is one basic block
+        lines.append(f"if (r{o}) {{")
+        lines += [f"  r{o}[{nz}] = {stores[o].get(nz, zero)};" for nz in range(function.nnz_out(o))]
+        lines.append("}")
+    names = [f"w{i}" for i in range(size)]
+    declarations = tuple(f"casadi_real {', '.join(names[i:i + LOCALS_PER_LINE])};"
+                         for i in range(0, len(names), LOCALS_PER_LINE))
+    return PrintedBody(tuple(lines), size, declarations, graph.inputs_read, written, graph.max_input)
 
 
 def _arity(op: int) -> int:

@@ -167,11 +167,20 @@ def _sections(path: Path) -> dict[str, int]:
 
 
 def _stack_usage(su: Path) -> dict[str, int]:
-    usage = {}
+    """-fstack-usage per function, GCC's clones (`f.isra`, `f.constprop`) under the function's name."""
+    usage: dict[str, int] = {}
     for line in su.read_text().splitlines():
         location, size, _kind = line.split("\t")
-        usage[location.rsplit(":", 1)[-1]] = int(size)
+        name = location.rsplit(":", 1)[-1].split(".")[0]
+        usage[name] = max(usage.get(name, 0), int(size))
     return usage
+
+
+def call_stack(stack: dict[str, int], symbol: str) -> int:
+    """The stack of one flat call of `symbol`, libm excluded: the flat wrapper's frame, and below it
+    either the domain check's or the ABI function's with its body's (they run one after the other)."""
+    return stack.get(symbol + "_flat", 0) + max(stack.get(symbol + "_domain", 0),
+                                                stack.get(symbol, 0) + stack.get(symbol + "_body", 0))
 
 
 def build(model: BuiltModel, target_key: str, workdir: Path, firmware_dir: Path | None = None,
@@ -284,14 +293,17 @@ def report_rows(build_result: FirmwareBuild) -> list[str]:
              f"  flash: generated code {build_result.model_flash} B, image {build_result.image_flash} B;"
              f" RAM: {build_result.image_ram} B static (.data + .bss, holds the work buffer)"]
     functions = {f["name"]: f for f in build_result.manifest["functions"]}
-    lines.append(f"  {'function':22s} {'stack ABI':>9s} {'flat':>5s} {'bound':>6s} {'work B':>7s}")
+    lines.append(f"  {'function':22s} {'body':>6s} {'domain':>6s} {'ABI':>4s} {'flat':>5s} {'call':>6s} {'bound':>6s} "
+                 f"{'work B':>7s}")
     real_bytes = 4 if build_result.precision == "float" else 8
     for fname, info in functions.items():
-        symbol = info["symbol"]
-        if symbol not in build_result.stack:
+        symbol, stack = info["symbol"], build_result.stack
+        if symbol not in stack:
             continue
-        abi, flat = build_result.stack[symbol], build_result.stack.get(symbol + "_flat", 0)
-        lines.append(f"  {fname:22s} {abi:9d} {flat:5d} {info.get('stack_bound', 0):6d} {info.get('sz_work', 0) * real_bytes:7d}")
+        frames = [stack.get(symbol + suffix, 0) for suffix in ("_body", "_domain", "", "_flat")]
+        lines.append(f"  {fname:22s} {frames[0]:6d} {frames[1]:6d} {frames[2]:4d} {frames[3]:5d} "
+                     f"{call_stack(stack, symbol):6d} {info.get('stack_bound', 0):6d} "
+                     f"{info.get('sz_work', 0) * real_bytes:7d}")
     for fname, count in build_result.instructions.items():
         rate = target.clock_hz / count
         lines.append(f"  {fname}: {count:.0f} instructions per call, runtime stack high-water "
@@ -306,7 +318,7 @@ REPORT_NOTE = (
     "include the flat wrapper and libm. The rate assumes one instruction per cycle: an estimate, not "
     "a guarantee (M4F: loads, divisions and square roots take more cycles, so the real rate is lower; "
     "M7: dual issue can do better, the caches and flash wait states worse). Stack: -fstack-usage of the "
-    "-O2 objects; a flat call uses 'flat' + 'ABI' bytes plus libm's frames.")
+    "-O2 objects; a flat call uses 'call' = flat + max(domain, ABI + body) bytes plus libm's frames.")
 
 
 def report(models: list[BuiltModel], targets: tuple[str, ...], workdir: Path, firmware_dir: Path | None = None,
