@@ -139,7 +139,7 @@ def cmd_retime(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .tools.simulate.command import simulate_command
+    from .tools.simulate import simulate_command
     return simulate_command(args)
 
 

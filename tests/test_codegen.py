@@ -159,7 +159,7 @@ def test_float_build_is_true_single_precision(tmp_path):
     rendered = render(built(PLANAR), "float")
     write_output(rendered, tmp_path)
     source = (tmp_path / "planar2_rigid.c").read_text()
-    body = "\n".join(line for line in source.splitlines() if re.match(r"\s+(w\[\d+\] = |if \(r\d+\) )", line))
+    body = "\n".join(line for line in source.splitlines() if re.match(r"\s+(w\d+ = |r\d+\[\d+\] = )", line))
     body = re.sub(r"\[\d+\]", "[]", body)  # indices are not literals
     literals = re.findall(r"(?<![\w.])(\d+\.\d*(?:e[-+]?\d+)?|\d+e[-+]?\d+)(f?)", body)
     assert literals and all(suffix == "f" for _, suffix in literals), "double literal in float build"
@@ -167,9 +167,9 @@ def test_float_build_is_true_single_precision(tmp_path):
     subprocess.run(["cc", *strict_flags("float"), "-O2", "-c", str(tmp_path / "planar2_rigid.c"), "-o", str(obj)],
                    check=True)
     undefined = _undefined_symbols(obj)
-    double_calls = {"sin", "cos", "tan", "exp", "log", "sqrt", "pow", "fabs", "atan2", "sinh", "cosh", "tanh"}
+    double_calls = {"sin", "cos", "sincos", "tan", "exp", "log", "sqrt", "pow", "fabs", "atan2", "sinh", "cosh", "tanh"}
     assert not undefined & double_calls, f"double libm calls: {undefined & double_calls}"
-    assert {"sinf", "cosf"} <= undefined
+    assert {"sinf", "cosf"} <= undefined or "sincosf" in undefined  # GCC pairs sinf and cosf of one argument
 
 
 def test_float_build_matches_double_within_float_rounding(tmp_path):

@@ -140,7 +140,7 @@ def test_m4f_object_is_true_single_precision(firmware):
     _, result, _ = firmware(path, "m4f")
     undefined = undefined_symbols(result.model_object)
     assert not undefined & set(DOUBLE_MATH), f"double libm calls: {undefined & set(DOUBLE_MATH)}"
-    assert {"sinf", "cosf"} <= undefined
+    assert {"sinf", "cosf"} <= undefined or "sincosf" in undefined  # GCC may pair sinf and cosf of one argument
     assert not any(s.startswith("__aeabi_d") for s in undefined), "software double arithmetic in the float build"
 
 

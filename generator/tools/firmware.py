@@ -54,7 +54,7 @@ TARGETS = {
     "m7": Target("Cortex-M7", "double", ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"),
                  "mps2-an500", 600e6, "M7 @ 600 MHz"),
 }
-DOUBLE_MATH = ("sin", "cos", "tan", "exp", "log", "sqrt", "pow", "fabs", "atan2", "sinh", "cosh", "tanh",
+DOUBLE_MATH = ("sin", "cos", "sincos", "tan", "exp", "log", "sqrt", "pow", "fabs", "atan2", "sinh", "cosh", "tanh",
                "asin", "acos", "atan", "expm1", "log1p", "hypot", "fmin", "fmax")
 
 

@@ -14,6 +14,13 @@ those of the true plant state, never of the noisy measurement.
 
 Modules, along the seams of a run: `controller` (the C library), `plant` (the integrated plant
 and its initial state), `loop` (the sampled closed loop), `metrics` (the result and its error
-figures), `plots` (CSV and figures), `arguments` and `command` (the command line). Nothing is
-imported here: `vsagen`'s argument parser reads `arguments` without loading the rest.
+figures), `plots` (CSV and figures), `arguments` and `command` (the command line).
 """
+
+from .command import simulate_command
+from .controller import compile_library
+from .loop import run
+from .metrics import Result, summary
+from .plots import write_outputs
+
+__all__ = ["Result", "compile_library", "run", "simulate_command", "summary", "write_outputs"]
