@@ -168,7 +168,7 @@ def print_body(function: ca.Function, precision: str) -> PrintedBody:
     last_use: dict[int, int] = {}
     for position, k in enumerate(order):  # an output's value stays live to the end, where it is stored
         for v in graph.uses[k]:
-            last_use[v] = len(order) if graph.ops[k] == ca.OP_OUTPUT or last_use.get(v) == len(order) else position
+            last_use[v] = max(last_use.get(v, -1), len(order) if graph.ops[k] == ca.OP_OUTPUT else position)
     slot: dict[int, int] = {}
     free: list[int] = []
     size = 0

@@ -57,7 +57,8 @@ def describe(model: BuiltModel) -> str:
 def _identification(model: BuiltModel) -> list[str]:
     """What `vsagen identify` can estimate: the base parameters of its equations, or why nothing."""
     try:
-        equations, base = equation_regressor(model), structural_base(model)
+        equations = equation_regressor(model)
+        base = structural_base(model, equations=equations)
     except UserError as exc:
         return [f"identification (vsagen identify): not possible: {exc.message}"]
     motors = (f"and the motor equations of {', '.join(equations.labels[model.spec.n:])}" if not equations.motor_note

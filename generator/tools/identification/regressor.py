@@ -88,10 +88,11 @@ def equation_regressor(model: BuiltModel) -> Equations:
 
 
 def structural_base(model: BuiltModel, samples: int = STRUCTURAL_SAMPLES, seed: int = 0,
-                    motors: bool = True) -> BaseParameters:
+                    motors: bool = True, equations: Equations | None = None) -> BaseParameters:
     """The base parameters of the model itself: A stacked at seeded states, inputs and accelerations
-    in the declared ranges (what any data can identify at best); of the link rows alone without `motors`."""
-    equations = equation_regressor(model)
+    in the declared ranges (what any data can identify at best); of the link rows alone without `motors`.
+    `equations`: the model's `equation_regressor`, where the caller has it already."""
+    equations = equations or equation_regressor(model)
     function = equations.function.map(samples)
     sampler, rng = Sampler(model.spec, seed, model.extra_state), np.random.default_rng(seed)
     n, motor = model.spec.n, len(equations.rates) - model.spec.n
