@@ -72,16 +72,16 @@ extern "C" {
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[14], u[7]
  * outputs: dx[14]
- * operations: 2614
- * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 204 scalar locals
- * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 3024 bytes for the flat call, excluding libm
+ * operations: 1924
+ * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 171 scalar locals
+ * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 2624 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_STACK_BOUND 3024
+#define PANDA_RIGID_DYNAMICS_STACK_BOUND 2624
 int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
 int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -95,16 +95,16 @@ const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[7]
  * outputs: M[7x7]
- * operations: 1268
- * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 97 scalar locals
- * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1496 bytes for the flat call, excluding libm
+ * operations: 621
+ * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals
+ * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_IW 0
 #define PANDA_RIGID_MASS_MATRIX_SZ_W 0
 #define PANDA_RIGID_MASS_MATRIX_SZ_WORK 49
-#define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1496
+#define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1032
 int panda_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casadi_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]);
 int panda_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -118,16 +118,16 @@ const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i);
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
  * inputs: q[7], dq[7]
  * outputs: N[7]
- * operations: 1101
- * work: PANDA_RIGID_BIAS_SZ_WORK = 7 reals (56 bytes, flat); 102 scalar locals
- * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * operations: 1049
+ * work: PANDA_RIGID_BIAS_SZ_WORK = 7 reals (56 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_BIAS_SZ_ARG 2
 #define PANDA_RIGID_BIAS_SZ_RES 1
 #define PANDA_RIGID_BIAS_SZ_IW 0
 #define PANDA_RIGID_BIAS_SZ_W 0
 #define PANDA_RIGID_BIAS_SZ_WORK 7
-#define PANDA_RIGID_BIAS_STACK_BOUND 1688
+#define PANDA_RIGID_BIAS_STACK_BOUND 1480
 int panda_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real N[7], casadi_real work[PANDA_RIGID_BIAS_SZ_WORK]);
 int panda_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -141,16 +141,16 @@ const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i);
 /* gravity: g(q) = N(q, 0)
  * inputs: q[7]
  * outputs: g[7]
- * operations: 293
- * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 34 scalar locals
- * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 744 bytes for the flat call, excluding libm
+ * operations: 259
+ * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 31 scalar locals
+ * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_GRAVITY_SZ_ARG 1
 #define PANDA_RIGID_GRAVITY_SZ_RES 1
 #define PANDA_RIGID_GRAVITY_SZ_IW 0
 #define PANDA_RIGID_GRAVITY_SZ_W 0
 #define PANDA_RIGID_GRAVITY_SZ_WORK 7
-#define PANDA_RIGID_GRAVITY_STACK_BOUND 744
+#define PANDA_RIGID_GRAVITY_STACK_BOUND 704
 int panda_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_real work[PANDA_RIGID_GRAVITY_SZ_WORK]);
 int panda_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -164,16 +164,16 @@ const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[7], dq[7]
  * outputs: C[7x7]
- * operations: 6920
- * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 465 scalar locals
- * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 6040 bytes for the flat call, excluding libm
+ * operations: 3072
+ * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 266 scalar locals
+ * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 3656 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_CORIOLIS_SZ_ARG 2
 #define PANDA_RIGID_CORIOLIS_SZ_RES 1
 #define PANDA_RIGID_CORIOLIS_SZ_IW 0
 #define PANDA_RIGID_CORIOLIS_SZ_W 0
 #define PANDA_RIGID_CORIOLIS_SZ_WORK 49
-#define PANDA_RIGID_CORIOLIS_STACK_BOUND 6040
+#define PANDA_RIGID_CORIOLIS_STACK_BOUND 3656
 int panda_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real C[49], casadi_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]);
 int panda_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -187,16 +187,16 @@ const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i);
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[7], dq[7], ddq[7]
  * outputs: tau[7]
- * operations: 1134
- * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 107 scalar locals
- * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1872 bytes for the flat call, excluding libm
+ * operations: 1080
+ * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 89 scalar locals
+ * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1656 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK 7
-#define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 1872
+#define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 1656
 int panda_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real ddq[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int panda_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -210,16 +210,16 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
- * operations: 2607
- * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 204 scalar locals
- * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 3040 bytes for the flat call, excluding libm
+ * operations: 1917
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 171 scalar locals
+ * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2640 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 7
-#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 3040
+#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 2640
 int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -233,16 +233,16 @@ const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i);
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[7], dq[7], q_d[7], dq_d[7], ddq_d[7]
  * outputs: tau[7]
- * operations: 1193
- * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 109 scalar locals
- * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 2152 bytes for the flat call, excluding libm
+ * operations: 1139
+ * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 91 scalar locals
+ * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1936 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_IW 0
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_W 0
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK 7
-#define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 2152
+#define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 1936
 int panda_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]);
 int panda_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -302,16 +302,16 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[14]
  * outputs: p_hat[77]
- * operations: 22141
- * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 516 scalar locals
- * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 6640 bytes for the flat call, excluding libm
+ * operations: 20440
+ * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 456 scalar locals
+ * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 5920 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_IW 0
 #define PANDA_RIGID_OBSERVER_INIT_SZ_W 0
 #define PANDA_RIGID_OBSERVER_INIT_SZ_WORK 77
-#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 6640
+#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 5920
 int panda_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77], casadi_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]);
 int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -325,16 +325,16 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
  * outputs: p_hat_next[77], tau_ext_hat[7]
- * operations: 22652
- * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 84 reals (672 bytes, flat); 555 scalar locals
- * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 8656 bytes for the flat call, excluding libm
+ * operations: 20951
+ * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 84 reals (672 bytes, flat); 582 scalar locals
+ * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 8984 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
 #define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PANDA_RIGID_OBSERVER_STEP_SZ_IW 0
 #define PANDA_RIGID_OBSERVER_STEP_SZ_W 0
 #define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 84
-#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 8656
+#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 8984
 int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
 int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -348,16 +348,16 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
- * operations: 3991
- * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 211 scalar locals
- * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 3232 bytes for the flat call, excluding libm
+ * operations: 2712
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 173 scalar locals
+ * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2776 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 3232
+#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2776
 int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -84,7 +84,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 170
+ * operations: 163
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
@@ -130,16 +130,16 @@ const casadi_int* planar2_antagonistic_cubic_stiffness_sparsity_out(casadi_int i
 /* psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma]
  * inputs: x[12], params[1]
  * outputs: z[12]
- * operations: 267
- * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 48 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * operations: 251
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 45 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND 1024
+#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND 984
 int planar2_antagonistic_cubic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK]);
 int planar2_antagonistic_cubic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -153,16 +153,16 @@ const casadi_int* planar2_antagonistic_cubic_psi_sparsity_out(casadi_int i);
 /* alpha: [q^(4); sigma''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 520
- * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 84 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1456 bytes for the flat call, excluding libm
+ * operations: 483
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND 1456
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND 1368
 int planar2_antagonistic_cubic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK]);
 int planar2_antagonistic_cubic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -176,7 +176,7 @@ const casadi_int* planar2_antagonistic_cubic_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 94
+ * operations: 89
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 11 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND = 576 bytes for the flat call, excluding libm
  */
@@ -199,16 +199,16 @@ const casadi_int* planar2_antagonistic_cubic_decoupling_sparsity_out(casadi_int 
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 571
- * work: PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 84 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1536 bytes for the flat call, excluding libm
+ * operations: 535
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1448 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND 1536
+#define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND 1448
 int planar2_antagonistic_cubic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_cubic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -222,16 +222,16 @@ const casadi_int* planar2_antagonistic_cubic_linearizing_control_sparsity_out(ca
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
- * operations: 1275
- * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 92 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 1936 bytes for the flat call, excluding libm
+ * operations: 1206
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 85 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 1848 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 1936
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 1848
 int planar2_antagonistic_cubic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_cubic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -245,16 +245,16 @@ const casadi_int* planar2_antagonistic_cubic_controller_sparsity_out(casadi_int 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
- * operations: 625
- * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 84 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1840 bytes for the flat call, excluding libm
+ * operations: 589
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1752 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1840
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1752
 int planar2_antagonistic_cubic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_cubic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -268,16 +268,16 @@ const casadi_int* planar2_antagonistic_cubic_controller_continuous_sparsity_out(
 /* psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma
  * inputs: z[12], params[1]
  * outputs: x[12]
- * operations: 216
- * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 35 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * operations: 209
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND 864
+#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND 816
 int planar2_antagonistic_cubic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_cubic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -291,16 +291,16 @@ const casadi_int* planar2_antagonistic_cubic_psi_inv_sparsity_out(casadi_int i);
 /* feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
- * operations: 448
- * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 67 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1504 bytes for the flat call, excluding libm
+ * operations: 431
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 61 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1432 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND 1504
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND 1432
 int planar2_antagonistic_cubic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_cubic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -314,16 +314,16 @@ const casadi_int* planar2_antagonistic_cubic_feedforward_sparsity_out(casadi_int
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
- * operations: 72
- * work: PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * operations: 70
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND 592
+#define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND 544
 int planar2_antagonistic_cubic_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK]);
 int planar2_antagonistic_cubic_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -337,16 +337,16 @@ const casadi_int* planar2_antagonistic_cubic_regressor_sparsity_out(casadi_int i
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 416
- * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 44 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1168 bytes for the flat call, excluding libm
+ * operations: 400
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 1168
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 1056
 int planar2_antagonistic_cubic_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_antagonistic_cubic_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -406,7 +406,7 @@ const casadi_int* planar2_antagonistic_cubic_jacobian_sparsity_out(casadi_int i)
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 302
+ * operations: 299
  * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND = 1000 bytes for the flat call, excluding libm
  */
@@ -429,16 +429,16 @@ const casadi_int* planar2_antagonistic_cubic_observer_init_sparsity_out(casadi_i
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 378
- * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 47 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 1248 bytes for the flat call, excluding libm
+ * operations: 375
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 45 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND 1248
+#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND 1224
 int planar2_antagonistic_cubic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_cubic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -452,7 +452,7 @@ const casadi_int* planar2_antagonistic_cubic_observer_step_sparsity_out(casadi_i
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 191
+ * operations: 183
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */

@@ -84,16 +84,16 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 171
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * operations: 165
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 792
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_STACK_BOUND 776
 int planar2_antagonistic_exponential_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -130,16 +130,16 @@ const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_out(casadi
 /* psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma]
  * inputs: x[12], params[1]
  * outputs: z[12]
- * operations: 277
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 12 reals (96 bytes, flat); 52 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1072 bytes for the flat call, excluding libm
+ * operations: 263
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 12 reals (96 bytes, flat); 49 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1072
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND 1032
 int planar2_antagonistic_exponential_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -153,16 +153,16 @@ const casadi_int* planar2_antagonistic_exponential_psi_sparsity_out(casadi_int i
 /* alpha: [q^(4); sigma''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 550
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 90 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1528 bytes for the flat call, excluding libm
+ * operations: 516
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1528
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND 1440
 int planar2_antagonistic_exponential_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]);
 int planar2_antagonistic_exponential_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -176,7 +176,7 @@ const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_out(casadi_int
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 104
+ * operations: 99
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 17 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
@@ -199,16 +199,16 @@ const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_out(casad
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 617
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 90 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1608 bytes for the flat call, excluding libm
+ * operations: 584
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1520 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1608
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND 1520
 int planar2_antagonistic_exponential_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_exponential_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -222,16 +222,16 @@ const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
  * outputs: u[4]
- * operations: 1425
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 105 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2136 bytes for the flat call, excluding libm
+ * operations: 1363
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 95 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2016 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2136
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND 2016
 int planar2_antagonistic_exponential_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -245,16 +245,16 @@ const casadi_int* planar2_antagonistic_exponential_controller_sparsity_out(casad
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
  * outputs: u[4]
- * operations: 683
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 90 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1960 bytes for the flat call, excluding libm
+ * operations: 650
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1872 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1960
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND 1872
 int planar2_antagonistic_exponential_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -268,16 +268,16 @@ const casadi_int* planar2_antagonistic_exponential_controller_continuous_sparsit
 /* psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma
  * inputs: z[12], params[1]
  * outputs: x[12]
- * operations: 239
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 35 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * operations: 231
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 864
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_STACK_BOUND 816
 int planar2_antagonistic_exponential_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_exponential_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -291,16 +291,16 @@ const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(casadi_i
 /* feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
- * operations: 515
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 80 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1712 bytes for the flat call, excluding libm
+ * operations: 498
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 74 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND = 1640 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1712
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_STACK_BOUND 1640
 int planar2_antagonistic_exponential_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_exponential_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -314,16 +314,16 @@ const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_out(casa
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
- * operations: 72
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * operations: 70
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND 592
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_STACK_BOUND 544
 int planar2_antagonistic_exponential_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK]);
 int planar2_antagonistic_exponential_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -383,16 +383,16 @@ const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_out(casadi_
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 298
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 50 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 1048 bytes for the flat call, excluding libm
+ * operations: 296
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 48 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 1024 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK 8
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 1048
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 1024
 int planar2_antagonistic_exponential_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -406,16 +406,16 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(ca
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 374
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 49 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1272 bytes for the flat call, excluding libm
+ * operations: 372
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 47 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1248 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1272
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1248
 int planar2_antagonistic_exponential_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -429,16 +429,16 @@ const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_out(ca
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 192
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * operations: 185
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 840
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND 824
 int planar2_antagonistic_exponential_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_exponential_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

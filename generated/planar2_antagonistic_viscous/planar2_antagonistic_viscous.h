@@ -84,16 +84,16 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 185
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
+ * operations: 178
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND 768
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND 776
 int planar2_antagonistic_viscous_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_viscous_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -130,7 +130,7 @@ const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_out(casadi_int
 /* psi: z = Psi(x) = [q; dq; ddq; sigma; dsigma]
  * inputs: x[12], params[1]
  * outputs: z[10]
- * operations: 156
+ * operations: 149
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK = 10 reals (80 bytes, flat); 22 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND = 712 bytes for the flat call, excluding libm
  */
@@ -153,16 +153,16 @@ const casadi_int* planar2_antagonistic_viscous_psi_sparsity_out(casadi_int i);
 /* alpha: [q^(3); sigma''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 333
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 1104 bytes for the flat call, excluding libm
+ * operations: 316
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 1072 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 1104
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 1072
 int planar2_antagonistic_viscous_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]);
 int planar2_antagonistic_viscous_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -176,7 +176,7 @@ const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 85
+ * operations: 80
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 10 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
@@ -199,16 +199,16 @@ const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_in
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 385
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1184 bytes for the flat call, excluding libm
+ * operations: 369
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 1184
+#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 1152
 int planar2_antagonistic_viscous_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_viscous_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -222,16 +222,16 @@ const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
- * operations: 882
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 72 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1648 bytes for the flat call, excluding libm
+ * operations: 853
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1648
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1704
 int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -245,16 +245,16 @@ const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_in
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
- * operations: 438
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND = 1440 bytes for the flat call, excluding libm
+ * operations: 422
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND = 1408 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND 1440
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND 1408
 int planar2_antagonistic_viscous_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_viscous_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -268,16 +268,16 @@ const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_ou
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
- * operations: 72
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * operations: 70
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_STACK_BOUND 592
+#define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_STACK_BOUND 544
 int planar2_antagonistic_viscous_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK]);
 int planar2_antagonistic_viscous_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -337,7 +337,7 @@ const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_out(casadi_int 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[12], params[1]
  * outputs: p_hat[16]
- * operations: 338
+ * operations: 335
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 52 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 1072 bytes for the flat call, excluding libm
  */
@@ -360,16 +360,16 @@ const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], u[4], p_hat[16], L[2], dt[1], params[1]
  * outputs: p_hat_next[16], tau_ext_hat[2]
- * operations: 447
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); 53 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 1528 bytes for the flat call, excluding libm
+ * operations: 444
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); 51 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 1504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 1528
+#define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND 1504
 int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_viscous_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -383,16 +383,16 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 206
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * operations: 198
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 816
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 824
 int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -78,16 +78,16 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
- * operations: 117
- * work: PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * operations: 115
+ * work: PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND 624
+#define PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND 584
 int planar2_elastic_reduced_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK]);
 int planar2_elastic_reduced_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -101,16 +101,16 @@ const casadi_int* planar2_elastic_reduced_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[8], params[1]
  * outputs: z[8]
- * operations: 190
- * work: PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK = 8 reals (64 bytes, flat); 33 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND = 776 bytes for the flat call, excluding libm
+ * operations: 191
+ * work: PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK = 8 reals (64 bytes, flat); 30 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND 776
+#define PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND 744
 int planar2_elastic_reduced_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK]);
 int planar2_elastic_reduced_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -124,16 +124,16 @@ const casadi_int* planar2_elastic_reduced_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[8], params[1]
  * outputs: x[8]
- * operations: 167
- * work: PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 28 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * operations: 166
+ * work: PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 27 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND 720
+#define PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND 704
 int planar2_elastic_reduced_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK]);
 int planar2_elastic_reduced_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -147,16 +147,16 @@ const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[8], params[1]
  * outputs: alpha[2]
- * operations: 331
- * work: PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 52 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 1008 bytes for the flat call, excluding libm
+ * operations: 335
+ * work: PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 48 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 960 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 1008
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 960
 int planar2_elastic_reduced_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]);
 int planar2_elastic_reduced_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -170,16 +170,16 @@ const casadi_int* planar2_elastic_reduced_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
- * operations: 43
- * work: PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND = 456 bytes for the flat call, excluding libm
+ * operations: 38
+ * work: PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 5 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND = 440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK 4
-#define PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND 456
+#define PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND 440
 int planar2_elastic_reduced_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK]);
 int planar2_elastic_reduced_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -193,16 +193,16 @@ const casadi_int* planar2_elastic_reduced_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
- * operations: 344
- * work: PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 54 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 1080 bytes for the flat call, excluding libm
+ * operations: 348
+ * work: PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 1080
+#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 1032
 int planar2_elastic_reduced_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_reduced_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -217,15 +217,15 @@ const casadi_int* planar2_elastic_reduced_linearizing_control_sparsity_out(casad
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
  * operations: 301
- * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND = 1080 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 44 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND 1080
+#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND 1056
 int planar2_elastic_reduced_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_reduced_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -239,16 +239,16 @@ const casadi_int* planar2_elastic_reduced_feedforward_sparsity_out(casadi_int i)
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 784
- * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 62 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1368 bytes for the flat call, excluding libm
+ * operations: 790
+ * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 58 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1368
+#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1320
 int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,16 +262,16 @@ const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 380
- * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 54 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1272 bytes for the flat call, excluding libm
+ * operations: 384
+ * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND 1272
+#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND 1224
 int planar2_elastic_reduced_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_reduced_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -285,16 +285,16 @@ const casadi_int* planar2_elastic_reduced_controller_continuous_sparsity_out(cas
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
- * operations: 72
- * work: PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * operations: 70
+ * work: PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_RES 2
 #define PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ELASTIC_REDUCED_REGRESSOR_STACK_BOUND 592
+#define PLANAR2_ELASTIC_REDUCED_REGRESSOR_STACK_BOUND 544
 int planar2_elastic_reduced_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_WORK]);
 int planar2_elastic_reduced_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -309,15 +309,15 @@ const casadi_int* planar2_elastic_reduced_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 292
- * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 912 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND 912
+#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND 864
 int planar2_elastic_reduced_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_elastic_reduced_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -377,16 +377,16 @@ const casadi_int* planar2_elastic_reduced_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[8], params[1]
  * outputs: p_hat[8]
- * operations: 242
- * work: PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * operations: 241
+ * work: PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_STACK_BOUND 840
+#define PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_STACK_BOUND 816
 int planar2_elastic_reduced_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK]);
 int planar2_elastic_reduced_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -400,16 +400,16 @@ const casadi_int* planar2_elastic_reduced_observer_init_sparsity_out(casadi_int 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 318
- * work: PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 37 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_STACK_BOUND = 1064 bytes for the flat call, excluding libm
+ * operations: 317
+ * work: PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK 10
-#define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_STACK_BOUND 1064
+#define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_STACK_BOUND 1056
 int planar2_elastic_reduced_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK]);
 int planar2_elastic_reduced_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -423,16 +423,16 @@ const casadi_int* planar2_elastic_reduced_observer_step_sparsity_out(casadi_int 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
- * operations: 127
- * work: PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * operations: 125
+ * work: PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_STACK_BOUND 672
+#define PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_STACK_BOUND 632
 int planar2_elastic_reduced_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_elastic_reduced_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -72,16 +72,16 @@ extern "C" {
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
- * operations: 101
- * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 19 scalar locals
- * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * operations: 94
+ * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_WORK 4
-#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 592
+#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 568
 int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
 int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -95,16 +95,16 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[2], params[1]
  * outputs: M[2x2]
- * operations: 28
- * work: PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals
- * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 360 bytes for the flat call, excluding libm
+ * operations: 23
+ * work: PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_RES 1
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_IW 0
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_W 0
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_WORK 4
-#define PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND 360
+#define PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND 320
 int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]);
 int planar2_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -119,15 +119,15 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 59
- * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 528 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_BIAS_SZ_ARG 3
 #define PLANAR2_RIGID_BIAS_SZ_RES 1
 #define PLANAR2_RIGID_BIAS_SZ_IW 0
 #define PLANAR2_RIGID_BIAS_SZ_W 0
 #define PLANAR2_RIGID_BIAS_SZ_WORK 2
-#define PLANAR2_RIGID_BIAS_STACK_BOUND 528
+#define PLANAR2_RIGID_BIAS_STACK_BOUND 488
 int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]);
 int planar2_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -141,7 +141,7 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
 /* gravity: g(q) = N(q, 0)
  * inputs: q[2], params[1]
  * outputs: g[2]
- * operations: 33
+ * operations: 32
  * work: PLANAR2_RIGID_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals
  * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 368 bytes for the flat call, excluding libm
  */
@@ -164,16 +164,16 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
- * operations: 54
- * work: PLANAR2_RIGID_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 9 scalar locals
- * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 440 bytes for the flat call, excluding libm
+ * operations: 27
+ * work: PLANAR2_RIGID_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
+ * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_CORIOLIS_SZ_ARG 3
 #define PLANAR2_RIGID_CORIOLIS_SZ_RES 1
 #define PLANAR2_RIGID_CORIOLIS_SZ_IW 0
 #define PLANAR2_RIGID_CORIOLIS_SZ_W 0
 #define PLANAR2_RIGID_CORIOLIS_SZ_WORK 4
-#define PLANAR2_RIGID_CORIOLIS_STACK_BOUND 440
+#define PLANAR2_RIGID_CORIOLIS_STACK_BOUND 384
 int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]);
 int planar2_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -187,16 +187,16 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
- * operations: 77
- * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals
- * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * operations: 75
+ * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK 2
-#define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 584
+#define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 536
 int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
 int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -210,16 +210,16 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
- * operations: 99
- * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 19 scalar locals
- * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
+ * operations: 92
+ * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 2
-#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 608
+#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 584
 int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -233,7 +233,7 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
- * operations: 95
+ * operations: 93
  * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals
  * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 672 bytes for the flat call, excluding libm
  */
@@ -256,16 +256,16 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
- * operations: 72
- * work: PLANAR2_RIGID_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * operations: 70
+ * work: PLANAR2_RIGID_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_REGRESSOR_SZ_ARG 4
 #define PLANAR2_RIGID_REGRESSOR_SZ_RES 2
 #define PLANAR2_RIGID_REGRESSOR_SZ_IW 0
 #define PLANAR2_RIGID_REGRESSOR_SZ_W 0
 #define PLANAR2_RIGID_REGRESSOR_SZ_WORK 4
-#define PLANAR2_RIGID_REGRESSOR_STACK_BOUND 592
+#define PLANAR2_RIGID_REGRESSOR_STACK_BOUND 544
 int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]);
 int planar2_rigid_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -279,16 +279,16 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
 /* adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de)
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], dt[1], params[1]
  * outputs: tau[2], params_next[1]
- * operations: 142
- * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 22 scalar locals
- * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * operations: 120
+ * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 15 scalar locals
+ * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_ARG 7
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_RES 2
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_IW 0
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W 0
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK 3
-#define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 792
+#define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 704
 int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real params_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
 int planar2_rigid_adaptive_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -348,16 +348,16 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
- * operations: 406
- * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 42 scalar locals
- * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * operations: 408
+ * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 40 scalar locals
+ * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK 12
-#define PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND 824
+#define PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND 800
 int planar2_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]);
 int planar2_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -371,16 +371,16 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
- * operations: 507
- * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 43 scalar locals
- * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1184 bytes for the flat call, excluding libm
+ * operations: 509
+ * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 44 scalar locals
+ * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_W 0
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK 14
-#define PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND 1184
+#define PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND 1200
 int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]);
 int planar2_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -394,16 +394,16 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
- * operations: 123
- * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 19 scalar locals
- * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 640 bytes for the flat call, excluding libm
+ * operations: 116
+ * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK 4
-#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 640
+#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 616
 int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

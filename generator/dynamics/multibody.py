@@ -9,6 +9,12 @@ for a prismatic joint), and the motion transform from parent to body coordinates
 Motion subspace S_i = [axis; 0] (revolute) or [0; axis] (prismatic). Gravity enters as the
 base acceleration a_0 = [0; -g]. Nothing here inverts M(q): forward dynamics is the
 articulated-body algorithm (ABA), M(q) is the composite-rigid-body algorithm (CRBA).
+
+X_i is never formed as a 6×6 product: `spatial.Transform` applies it from (R_i, p_i) as 3 + 3
+vectors, composite inertias stay ten-number rigid-body inertias, articulated inertias are built
+from their upper triangle. A joint about a coordinate axis and a URDF quarter-turn origin are
+specialised by exact constant folding: S_i and the snapped entries of R_origin (`_snap`) are
+constants, so S_iᵀ f is one entry of f and a zero of R_i is no instruction.
 """
 
 from __future__ import annotations
@@ -18,7 +24,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-SNAP = 1e-14
+from .spatial import RigidInertia, Transform, cross_force, cross_motion, skew, symmetric
+
+SNAP = 1e-15
 
 
 @dataclass(frozen=True)
@@ -47,16 +55,16 @@ class TreeModel:
         return len(self.bodies)
 
 
-def skew(v) -> ca.SX:
-    """[v]× with [v]× w = v × w."""
-    return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0))
-
-
 def _snap(value):
-    """Numeric entries within 1e-14 of 0 or ±1 become exact: cos(π/2) must fold to zero."""
+    """The exact-zero rule: a numeric rotation entry within SNAP = 1e-15 of 0, 1 or −1 is that number.
+
+    cos(π/2) evaluates to 6.1e-17 and sin(π/2)·sin(π/2) to 1 − 1.1e-16: rounding noise of a URDF's
+    quarter turns, which as exact zeros and ones fold out of every product in SX. No entry moves by
+    more than 1e-15 (tests/test_spatial.py), far below what a rotation given to 16 digits carries.
+    """
     if isinstance(value, (int, float)):
         for exact in (0.0, 1.0, -1.0):
-            if abs(value - exact) < SNAP:
+            if abs(value - exact) <= SNAP:
                 return exact
     return value
 
@@ -96,22 +104,6 @@ def spatial_inertia(mass, com, inertia_com) -> ca.SX:
     return ca.blockcat([[inertia_com + mass * (c @ c.T), mass * c], [mass * c.T, mass * ca.SX.eye(3)]])
 
 
-def motion_transform(rotation, translation) -> ca.SX:
-    rt = rotation.T
-    return ca.blockcat([[rt, ca.SX.zeros(3, 3)], [-rt @ skew(translation), rt]])
-
-
-def crm(v) -> ca.SX:
-    """Motion cross product matrix v×."""
-    w, lin = skew(v[:3]), skew(v[3:])
-    return ca.blockcat([[w, ca.SX.zeros(3, 3)], [lin, w]])
-
-
-def crf(v) -> ca.SX:
-    """Force cross product matrix v×* = −(v×)ᵀ."""
-    return -crm(v).T
-
-
 def joint_pose(body: Body, qi) -> tuple[ca.SX, ca.SX]:
     """The child frame in the parent frame: R = R_origin R_axis(q_i) (revolute) or R_origin, and
     p = p_origin (revolute) or p_origin + R_origin a q_i (prismatic)."""
@@ -120,8 +112,9 @@ def joint_pose(body: Body, qi) -> tuple[ca.SX, ca.SX]:
     return body.rotation, body.translation + body.rotation @ (ca.DM(body.axis) * qi)
 
 
-def joint_transforms(model: TreeModel, q) -> list[ca.SX]:
-    return [motion_transform(*joint_pose(body, q[i])) for i, body in enumerate(model.bodies)]
+def joint_transforms(model: TreeModel, q) -> list[Transform]:
+    """X_i(q_i) of every joint, kept as the body's pose in its parent (`spatial.Transform`)."""
+    return [Transform(*joint_pose(body, q[i])) for i, body in enumerate(model.bodies)]
 
 
 def link_poses(model: TreeModel, q) -> list[tuple[ca.SX, ca.SX]]:
@@ -172,55 +165,66 @@ def rnea(model: TreeModel, q, dq, ddq, with_gravity: bool = True) -> ca.SX:
     v, a, f = [], [], []
     for i, body in enumerate(model.bodies):
         s = body.subspace
-        vp = v[body.parent] if body.parent >= 0 else ca.SX.zeros(6, 1)
-        ap = a[body.parent] if body.parent >= 0 else base_acceleration(model, with_gravity)
-        vi = xs[i] @ vp + s * dq[i]
-        ai = xs[i] @ ap + s * ddq[i] + crm(vi) @ (s * dq[i])
+        if body.parent >= 0:
+            vi = xs[i].motion(v[body.parent]) + s * dq[i]
+            ai = xs[i].motion(a[body.parent]) + s * ddq[i] + cross_motion(vi, s * dq[i])
+        else:
+            vi = s * dq[i]
+            ai = xs[i].motion(base_acceleration(model, with_gravity)) + s * ddq[i]
         v.append(vi)
         a.append(ai)
-        f.append(body.inertia @ ai + crf(vi) @ (body.inertia @ vi))
+        inertia = RigidInertia.of(body.inertia)
+        f.append(inertia.times(ai) + cross_force(vi, inertia.times(vi)))
     tau = [None] * model.n
     for i in reversed(range(model.n)):
         body = model.bodies[i]
         tau[i] = ca.dot(body.subspace, f[i])
         if body.parent >= 0:
-            f[body.parent] = f[body.parent] + xs[i].T @ f[i]
+            f[body.parent] = f[body.parent] + xs[i].force_back(f[i])
     return ca.vertcat(*tau)
 
 
 def crba(model: TreeModel, q) -> ca.SX:
-    """Composite-rigid-body algorithm: the joint-space inertia matrix M(q), symmetric."""
+    """Composite-rigid-body algorithm: the joint-space inertia matrix M(q), symmetric.
+
+    The composite inertias I^c_λ += X_iᵀ I^c_i X_i stay rigid-body inertias (ten numbers each);
+    column i is the force F = I^c_i S_i carried up the path, M_ji = S_jᵀ X…ᵀ F.
+    """
     xs = joint_transforms(model, q)
-    composite = [body.inertia for body in model.bodies]
+    composite = [RigidInertia.of(body.inertia) for body in model.bodies]
     for i in reversed(range(model.n)):
         parent = model.bodies[i].parent
         if parent >= 0:
-            composite[parent] = composite[parent] + xs[i].T @ composite[i] @ xs[i]
+            composite[parent] = composite[parent] + xs[i].rigid_back(composite[i])
     m = ca.SX.zeros(model.n, model.n)
     for i, body in enumerate(model.bodies):
-        force = composite[i] @ body.subspace
+        force = composite[i].times(body.subspace)
         m[i, i] = ca.dot(body.subspace, force)
         j = i
         while model.bodies[j].parent >= 0:
-            force = xs[j].T @ force
+            force = xs[j].force_back(force)
             j = model.bodies[j].parent
             m[i, j] = m[j, i] = ca.dot(model.bodies[j].subspace, force)
     return m
 
 
 def aba(model: TreeModel, q, dq, tau) -> ca.SX:
-    """Articulated-body algorithm: q̈ with M(q) q̈ + C q̇ + g = τ, in O(n), no inverse of M."""
+    """Articulated-body algorithm: q̈ with M(q) q̈ + C q̇ + g = τ, in O(n), no inverse of M.
+
+    The articulated inertias I^A_i − U_i D_i⁻¹ U_iᵀ are symmetric: formed from their upper
+    triangle and moved to the parent by `Transform.articulated_back`.
+    """
     xs = joint_transforms(model, q)
     n = model.n
     v, c, inertia, bias = [], [], [], []
     for i, body in enumerate(model.bodies):
         s = body.subspace
-        vp = v[body.parent] if body.parent >= 0 else ca.SX.zeros(6, 1)
-        vi = xs[i] @ vp + s * dq[i]
+        vi = xs[i].motion(v[body.parent]) + s * dq[i] if body.parent >= 0 else s * dq[i]
         v.append(vi)
-        c.append(crm(vi) @ (s * dq[i]))
-        inertia.append(body.inertia)
-        bias.append(crf(vi) @ (body.inertia @ vi))
+        c.append(cross_motion(vi, s * dq[i]) if body.parent >= 0 else ca.SX.zeros(6, 1))
+        rigid = RigidInertia.of(body.inertia)
+        inertia.append(rigid.matrix())
+        bias.append(cross_force(vi, rigid.times(vi)))
     u_vec, d_inv, u_scalar = [None] * n, [None] * n, [None] * n
     for i in reversed(range(n)):
         body = model.bodies[i]
@@ -229,14 +233,15 @@ def aba(model: TreeModel, q, dq, tau) -> ca.SX:
         d_inv[i] = 1 / ca.dot(s, u_vec[i])
         u_scalar[i] = tau[i] - ca.dot(s, bias[i])
         if body.parent >= 0:
-            ia = inertia[i] - d_inv[i] * (u_vec[i] @ u_vec[i].T)
-            pa = bias[i] + ia @ c[i] + u_vec[i] * (d_inv[i] * u_scalar[i])
-            inertia[body.parent] = inertia[body.parent] + xs[i].T @ ia @ xs[i]
-            bias[body.parent] = bias[body.parent] + xs[i].T @ pa
+            scaled = d_inv[i] * u_vec[i]
+            ia = symmetric(6, lambda r, k: inertia[i][r, k] - scaled[r] * u_vec[i][k])
+            pa = bias[i] + ia @ c[i] + scaled * u_scalar[i]
+            inertia[body.parent] = inertia[body.parent] + xs[i].articulated_back(ia)
+            bias[body.parent] = bias[body.parent] + xs[i].force_back(pa)
     a, ddq = [None] * n, [None] * n
     for i, body in enumerate(model.bodies):
         ap = a[body.parent] if body.parent >= 0 else base_acceleration(model, True)
-        ai = xs[i] @ ap + c[i]
+        ai = xs[i].motion(ap) + c[i]
         ddq[i] = d_inv[i] * (u_scalar[i] - ca.dot(u_vec[i], ai))
         a[i] = ai + body.subspace * ddq[i]
     return ca.vertcat(*ddq)

@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from . import multibody as mb
+from .spatial import RigidInertia, Transform
 
 
 def rotor_inertia(mass, spin, transverse, axis, with_spin: bool) -> ca.SX:
@@ -36,11 +37,11 @@ def lumped(tree: mb.TreeModel, mass, spin, transverse) -> mb.TreeModel:
     for i, body in enumerate(tree.bodies):
         if body.parent < 0:
             continue  # a rotor on the fixed base adds no link inertia
-        x = mb.motion_transform(body.rotation, body.translation)  # parent coordinates -> O_i coordinates
-        rotor = rotor_inertia(mass[i], spin[i], transverse[i], body.axis, with_spin=False)
+        x = Transform(body.rotation, body.translation)  # parent coordinates -> O_i coordinates
+        rotor = RigidInertia.of(rotor_inertia(mass[i], spin[i], transverse[i], body.axis, with_spin=False))
         parent = bodies[body.parent]
         bodies[body.parent] = mb.Body(parent.parent, parent.kind, parent.axis, parent.rotation, parent.translation,
-                                      parent.inertia + x.T @ rotor @ x)
+                                      parent.inertia + x.rigid_back(rotor).matrix())
     return mb.TreeModel(tuple(bodies), tree.gravity)
 
 

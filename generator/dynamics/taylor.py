@@ -40,27 +40,16 @@ from math import comb
 import casadi as ca
 
 from . import multibody as mb
-
-
-def cross_motion(v: ca.SX, u: ca.SX) -> ca.SX:
-    """v × u for motion vectors (angular; linear): [ω × u_ω; ω × u_v + v_v × u_ω]."""
-    w, lin = v[:3], v[3:]
-    return ca.vertcat(ca.cross(w, u[:3]), ca.cross(w, u[3:]) + ca.cross(lin, u[:3]))
-
-
-def cross_force(v: ca.SX, f: ca.SX) -> ca.SX:
-    """v ×* f for a motion v and a force f: [ω × f_n + v_v × f_f; ω × f_f]."""
-    w, lin = v[:3], v[3:]
-    return ca.vertcat(ca.cross(w, f[:3]) + ca.cross(lin, f[3:]), ca.cross(w, f[3:]))
+from .spatial import RigidInertia, Transform, cross_force, cross_motion
 
 
 def _scaled(c: int, v: ca.SX) -> ca.SX:
     return v if c == 1 else c * v
 
 
-def _transform_jet(x: ca.SX, u_jet: list, omega_jet: list, order: int) -> list:
+def _transform_jet(x: Transform, u_jet: list, omega_jet: list, order: int) -> list:
     """[d^k/dt^k (X u)]_{k ≤ order} from X, the jet of u and the jet of ω (d/dt X = −ω× X)."""
-    table = {(m, 0): x @ u_jet[m] for m in range(order + 1)}
+    table = {(m, 0): x.motion(u_jet[m]) for m in range(order + 1)}
     for k in range(1, order + 1):
         for m in range(order - k + 1):
             acc = table[(m + 1, k - 1)]
@@ -70,15 +59,15 @@ def _transform_jet(x: ca.SX, u_jet: list, omega_jet: list, order: int) -> list:
     return [table[(0, k)] for k in range(order + 1)]
 
 
-def _transform_back_jet(x: ca.SX, f_jet: list, omega_jet: list, order: int) -> list:
+def _transform_back_jet(x: Transform, f_jet: list, omega_jet: list, order: int) -> list:
     """[d^k/dt^k (Xᵀ f)]_{k ≤ order}: Xᵀ h_k with h_0 = f, h_k = ḣ_{k−1} + ω ×* h_{k−1}."""
     h = list(f_jet)  # h_k^(m) for the current k, m = 0 .. order − k
-    out = [x.T @ h[0]]
+    out = [x.force_back(h[0])]
     for k in range(1, order + 1):
         h = [h[m + 1] + sum((_scaled(comb(m, j), cross_force(omega_jet[j], h[m - j])) for j in range(m + 1)),
                             ca.SX.zeros(6, 1))
              for m in range(order - k + 1)]
-        out.append(x.T @ h[0])
+        out.append(x.force_back(h[0]))
     return out
 
 
@@ -104,10 +93,12 @@ def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None) -> l
         xa = _transform_jet(xs[i], ap, omega, order)
         v = [xv[k] + s * jet[k + 1][i] for k in range(order + 1)]
         a = [xa[k] + s * jet[k + 2][i]
-             + sum((_scaled(comb(k, j), cross_motion(v[j], omega[k - j])) for j in range(k + 1)), zero6)
+             + sum((_scaled(comb(k, j), cross_motion(v[j], omega[k - j])) for j in range(k + 1)
+                    if body.parent >= 0), zero6)  # at the root v ∥ ω: v × ω = 0
              for k in range(order + 1)]
-        iv = [body.inertia @ vk for vk in v]
-        f = [body.inertia @ a[k]
+        inertia = RigidInertia.of(body.inertia)
+        iv = [inertia.times(vk) for vk in v]
+        f = [inertia.times(a[k])
              + sum((_scaled(comb(k, j), cross_force(v[j], iv[k - j])) for j in range(k + 1)), zero6)
              for k in range(order + 1)]
         vel.append(v)
