@@ -48,8 +48,11 @@ firmware: $(STAMP)
 clean:
 	rm -rf $(VENV) build *.egg-info
 
-# Benchmarks against sympy, the straightforward CasADi script and Pinocchio (not part of `make test`):
+# Benchmarks against sympy, the straightforward CasADi script, Pinocchio (its release build and its
+# algorithms on casadi::SX through CasADi's code generator) and SymForce (not part of `make test`):
 # prints the tables and writes bench/results.md. Needs Eigen headers: apt-get install -y libeigen3-dev.
+# The Pinocchio builds (about 10 minutes) are cached under bench/build/.
 bench: $(STAMP)
 	$(REINSTALL)
+	$(BIN)/python -m pip install --quiet '.[bench]'
 	$(BIN)/python bench/run.py

@@ -2,7 +2,7 @@
 
 The wheel lacks urdfdom headers, so the models are built in Python and saved with
 `saveToBinary`; bench/pinocchio_harness.cpp loads and times them. Its binary is compiled once
-(g++ -O3 -march=native, about 3 minutes) and cached under bench/build/ keyed by the source hash.
+(g++ -O3 -DNDEBUG -march=native, about 3 minutes) and cached under bench/build/ keyed by the source hash.
 """
 
 from __future__ import annotations
@@ -16,6 +16,10 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "pinocchio_harness.cpp"
+# what Pinocchio's CMake config asks of every user (pinocchioTargets.cmake), C++17
+DEFINES = ["-std=c++17", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_MPL_LIMIT_LIST_SIZE=30",
+           "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30", "-DBOOST_FUSION_INVOKE_MAX_ARITY=12"]
+RELEASE = ["-O3", "-DNDEBUG", "-march=native"]  # Pinocchio's release build (assertions off), as in the chain tables
 
 
 def prefix() -> Path:
@@ -23,15 +27,14 @@ def prefix() -> Path:
 
 
 def harness(build: Path) -> Path:
-    digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:12]
+    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(RELEASE + DEFINES).encode()).hexdigest()[:12]
     exe = build / f"pinocchio_harness-{digest}"
     if exe.exists():
         return exe
     p = prefix()
     if not Path("/usr/include/eigen3").is_dir():
         raise SystemExit("bench: Eigen headers missing; install them with: apt-get install -y libeigen3-dev")
-    command = ["g++", "-O3", "-march=native", "-std=c++17", "-w", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
-               "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30", f"-I{p / 'include'}",
+    command = ["g++", *RELEASE, *DEFINES, "-w", f"-I{p / 'include'}",
                "-I/usr/include/eigen3", str(SOURCE), "-o", str(exe) + ".tmp", f"-L{p / 'lib'}",
                f"-Wl,-rpath,{p / 'lib'}", "-lpinocchio_default", "-lboost_serialization"]
     print("compiling the Pinocchio harness once (about 3 minutes) ...", flush=True)
@@ -40,8 +43,27 @@ def harness(build: Path) -> Path:
     return exe
 
 
+def snapped(rotation: np.ndarray) -> np.ndarray:
+    """vsagen's exact-zero rule (entries within 1e-15 of 0 or ±1 are exact), so that Pinocchio on
+    casadi::SX folds the same constants vsagen folds."""
+    out = rotation.copy()
+    for exact in (0.0, 1.0, -1.0):
+        out[np.abs(rotation - exact) <= 1e-15] = exact
+    return out
+
+
+def joint_model(kind: str, axis: np.ndarray):
+    """Pinocchio's specialised joint (RX/RY/RZ, PX/PY/PZ) for a coordinate axis, as its URDF parser
+    chooses, else the unaligned one."""
+    import pinocchio as pin
+    for k, name in enumerate("XYZ"):
+        if np.array_equal(axis, np.eye(3)[k]):
+            return getattr(pin, ("JointModelR" if kind == "revolute" else "JointModelP") + name)()
+    return pin.JointModelRevoluteUnaligned(axis) if kind == "revolute" else pin.JointModelPrismaticUnaligned(axis)
+
+
 def model_from_spec(spec):
-    """A Pinocchio model of a vsagen tree spec (numeric parameters; revolute joints)."""
+    """A Pinocchio model of a vsagen tree spec (numeric parameters)."""
     import pinocchio as pin
     from vsagen.spec.urdf import numeric_rotation
     model = pin.Model()
@@ -49,17 +71,16 @@ def model_from_spec(spec):
     ids = []
     for link in spec.robot.links:
         parent = 0 if link.parent < 0 else ids[link.parent]
-        placement = pin.SE3(numeric_rotation([float(e) for e in link.joint.rpy]),
+        placement = pin.SE3(snapped(numeric_rotation([float(e) for e in link.joint.rpy])),
                             np.array([float(e) for e in link.joint.xyz]))
-        axis = np.array(link.joint.axis, dtype=float)
-        joint = pin.JointModelRevoluteUnaligned(axis) if link.joint.type == "revolute" else \
-            pin.JointModelPrismaticUnaligned(axis)
+        joint = joint_model(link.joint.type, np.array(link.joint.axis, dtype=float))
         jid = model.addJoint(parent, joint, placement, link.joint.name)
         ixx, iyy, izz, ixy, ixz, iyz = (float(e) for e in link.inertia)
         inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
         model.appendBodyToJoint(jid, pin.Inertia(float(link.mass), np.array([float(e) for e in link.com]), inertia),
                                 pin.SE3.Identity())
         ids.append(jid)
+    model.damping = np.array([float(link.joint.damping) for link in spec.robot.links])
     return model
 
 
@@ -86,3 +107,26 @@ def run(models: dict, build: Path, calls: int, repeats: int) -> dict:
         parts = line.split()
         times[key] = (float(parts[1]), float(parts[2]))
     return times
+
+
+def numeric_agreement(spec, functions: dict, rng, samples: int = 5) -> dict:
+    """max |vsagen − Pinocchio| / (1 + |Pinocchio|) of the rigid quantities, Pinocchio's numeric Python
+    bindings with the joint damping added as the kernels add it (bench/pinocchio_kernels.cpp)."""
+    import pinocchio as pin
+    model = model_from_spec(spec)
+    data = model.createData()
+    d = model.damping
+    reference = {
+        "forward_dynamics": lambda q, v, u: pin.aba(model, data, q, v, u - d * v),
+        "mass_matrix": lambda q: (lambda m: np.triu(m) + np.triu(m, 1).T)(pin.crba(model, data, q)),
+        "inverse_dynamics": lambda q, v, a: pin.rnea(model, data, q, v, a) + d * v,
+        "bias": lambda q, v: pin.nonLinearEffects(model, data, q, v) + d * v}
+    worst = {}
+    for name, f in reference.items():
+        worst[name] = 0.0
+        for _ in range(samples):
+            args = [rng.uniform(-0.5, 0.5, spec.n) for _ in range(functions[name].n_in())]
+            a = np.array(functions[name](*args)).reshape(-1, order="F")
+            b = np.asarray(f(*args)).reshape(-1, order="F")
+            worst[name] = max(worst[name], float(np.max(np.abs(a - b) / (1 + np.abs(b)))))
+    return worst

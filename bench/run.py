@@ -5,7 +5,10 @@ Prints the tables and writes bench/results.md (machine CPU and compilers include
 come from C harnesses (median of REPEATS batches of CALLS calls); operation counts are
 CasADi's `n_instructions` (sympy: `count_ops` after `cse`). Everything is seeded.
 
-    python bench/run.py [--sizes 1-7] [--sympy-limit 60] [--calls 10000] [--repeats 7] [--quick]
+    python bench/run.py [--sizes 1-7] [--sympy-limit 60] [--calls 10000] [--repeats 7] [--quick] [--peers-only]
+
+The last section (bench/peers.py) times the Panda against Pinocchio's algorithms generated
+through CasADi (the cpin route) and Pinocchio's release build, all in one process per flag set.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import casadi  # noqa: E402
 import casadi_script  # noqa: E402
 import chains  # noqa: E402
 import harness  # noqa: E402
+import peers  # noqa: E402
 import pinocchio_peer  # noqa: E402
 import sympy  # noqa: E402
 from vsagen import __version__  # noqa: E402
@@ -147,7 +151,8 @@ def tables(rows, info, wall) -> str:
            "## Machine", ""]
     out += [f"- {k}: {v}" for k, v in info.items()]
     out += [f"- bench wall time: {wall:.0f} s", "",
-            "vsagen and the CasADi script: gcc -O2 -march=native; Pinocchio: g++ -O3 -march=native; "
+            "vsagen and the CasADi script: gcc -O2 -march=native; Pinocchio: g++ -O3 -DNDEBUG -march=native "
+            "(its release build; the same flags for every peer: the last section); "
             "times are µs per call (median of repeats of 10,000 calls), build in s (symbolic + emission), "
             "compile = gcc -O2 of the whole C file in s, ops = `n_instructions` (sympy: `count_ops` after `cse`).", ""]
     for family in ("elastic", "rigid"):
@@ -232,6 +237,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--quick", action="store_true", help="n = 1, 2, 3 and the Panda, short timings, sympy limit 20 s")
     ap.add_argument("--output", default=str(HERE / "results.md"))
+    ap.add_argument("--peers-only", action="store_true",
+                    help="only the Panda against its peers (bench/peers.py), printed, results.md left alone")
     args = ap.parse_args(argv)
     if args.quick:
         args.sizes, args.sympy_limit, args.calls, args.repeats = "1-3", 20.0, 2000, 3
@@ -239,6 +246,9 @@ def main(argv=None) -> int:
     wall = time.perf_counter()
     info = machine()
     BUILD.mkdir(parents=True, exist_ok=True)
+    if args.peers_only:
+        print("\n".join(peers.tables(peers.run(BUILD, args.calls, args.repeats))))
+        return 0
     shutil.rmtree(BUILD / "gen", ignore_errors=True)  # vsagen's writer owns these directories
     models = chains.write_models(BUILD / "models", range(lo, hi + 1))
     rows, pin_models = [], {}
@@ -275,8 +285,10 @@ def main(argv=None) -> int:
     pin = pinocchio_peer.run(pin_models, BUILD, args.calls, args.repeats)
     for row in rows:
         row["pin"] = pin[row["key"]]
-    (BUILD / "results.json").write_text(json.dumps(rows, indent=1, default=str))
-    text = tables(rows, info, time.perf_counter() - wall)
+    print(f"[{time.perf_counter() - wall:6.0f} s] the Panda against its peers", flush=True)
+    peer = peers.run(BUILD, args.calls, args.repeats)
+    (BUILD / "results.json").write_text(json.dumps({"chains": rows, "peers": peer}, indent=1, default=str))
+    text = tables(rows, info, time.perf_counter() - wall) + "\n" + "\n".join(peers.tables(peer))
     Path(args.output).write_text(text + "\n")
     print(text)
     return 0

@@ -22,7 +22,7 @@ def test_every_check_passes_on_shipped_models(path):
     failed = [f"{r.name}: {r.error} > {r.tolerance} {r.detail}" for r in results if not r.passed]
     assert not failed, failed
     names = {r.name for r in results}
-    linearization = {"top derivatives: alpha + Q u = d/dt z (FD)", "Q = d(top derivatives)/du (FD)",
+    linearization = {"top derivatives: alpha + Q u = d/dt z (FD)", "Q = d(top derivatives)/du (FD, vs max|top|)",
                      "linearizing_control, dynamics: tops = v (FD, vs max|alpha|)"}
     family_checks = {"rigid": {"dM/dt - 2C skew (FD)", "inverse(forward(tau)) = tau"},
                      "elastic": linearization | {"psi_inv(psi(x)) = x"},
@@ -111,3 +111,16 @@ def test_info_prints_layout_and_operation_counts(capsys):
     counts = dict(line.split()[:2] for line in table[:[line.split()[0] for line in table].index("total") + 1])
     assert int(counts["mass_matrix"]) == built(ROOT / "models" / "planar2_rigid.yaml").function(
         "mass_matrix").n_instructions()
+
+
+def test_a_decoupling_off_by_a_tenth_of_a_percent_fails_the_finite_difference_check(monkeypatch):
+    """The FD check of Q (measured against the size of the top derivatives it differences) still sees
+    Q scaled by 1.001."""
+    from vsagen.verify import consistency
+    exact = consistency.Chains.q_matrix
+    monkeypatch.setattr(consistency.Chains, "q_matrix", lambda self, x, p: 1.001 * exact(self, x, p))
+    path = ROOT / "models" / "planar2_elastic.yaml"
+    model = built(path)
+    results = run_checks(model, ROOT / "generated" / model.spec.name, f"models/{path.name}", samples=5)
+    check = next(r for r in results if r.name.startswith("Q = d(top derivatives)/du"))
+    assert not check.passed, (check.error, check.tolerance)

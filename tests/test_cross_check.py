@@ -32,11 +32,11 @@ def test_a_wrong_decoupling_is_a_build_error(monkeypatch):
 
     def wrong_factor(rd, q, dq, spring):
         mass, factor, ddq = exact(rd, q, dq, spring)
-        solve = factor.solve
+        class Scaled:  # right solves, a wrong M⁻¹ (the decoupling's)
+            solve = staticmethod(factor.solve)
 
-        class Scaled:
-            def solve(self, b):
-                return 1.001 * solve(b) if b.shape[1] > 1 else solve(b)
+            def inverse(self):
+                return 1.001 * factor.inverse()
         return mass, Scaled(), ddq
     monkeypatch.setattr(elastic, "link_acceleration", wrong_factor)
     with pytest.raises(UserError, match="the structured decoupling disagrees"):

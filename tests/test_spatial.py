@@ -124,3 +124,16 @@ def test_the_exact_zero_rule_changes_inverse_dynamics_only_at_rounding_level():
                      (np.random.default_rng(k) for k in range(20))])
     snapped, raw = np.array(taus[0]), np.array(taus[1])
     assert np.max(np.abs(snapped - raw) / (1 + np.abs(raw))) <= 1e-14
+
+
+@pytest.mark.parametrize("n", [1, 2, 7])
+def test_the_ldl_inverse_and_solve_equal_numpy(n):
+    """M⁻¹ from the upper triangle (`LDLFactor.inverse`) and the solves, on a seeded SPD matrix."""
+    a = RNG.normal(size=(n, n))
+    m = a @ a.T + n * np.eye(n)
+    b = RNG.normal(size=(n, 3))
+    factor = mb.ldl_factor(ca.SX(ca.DM(m)))
+    np.testing.assert_allclose(_num(factor.inverse()), np.linalg.inv(m), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(_num(factor.solve(ca.DM(b))), np.linalg.solve(m, b), rtol=1e-12, atol=1e-14)
+    inverse = factor.inverse()
+    assert all(ca.is_equal(inverse[i, j], inverse[j, i], 0) for i in range(n) for j in range(i))

@@ -239,7 +239,7 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
- * operations: 130
+ * operations: 131
  * work: LINK1_ELASTIC_CONTROLLER_SZ_WORK = 1 reals (8 bytes, flat); 11 scalar locals
  * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 576 bytes for the flat call, excluding libm
  */

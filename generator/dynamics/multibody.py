@@ -249,10 +249,12 @@ def aba(model: TreeModel, q, dq, tau) -> ca.SX:
 
 @dataclass(frozen=True)
 class LDLFactor:
-    """M = L D Lᵀ, unit lower triangular L (rows of SX entries, None above the diagonal), D diagonal."""
+    """M = L D Lᵀ, unit lower triangular L (rows of SX entries, None above the diagonal), D diagonal
+    (kept with D⁻¹: the solves multiply, one division per pivot in all)."""
 
     lower: tuple
     diag: tuple
+    inverse_diag: tuple
 
     def solve(self, b) -> ca.SX:
         """X = M⁻¹ B: forward substitution L Y = B, scaling by D⁻¹, back substitution Lᵀ X = D⁻¹ Y."""
@@ -263,22 +265,38 @@ class LDLFactor:
             y.append(b[i, :] - sum((self.lower[i][k] * y[k] for k in range(i)), ca.SX.zeros(1, b.shape[1])))
         x = [None] * n
         for i in reversed(range(n)):
-            x[i] = y[i] / self.diag[i] - sum((self.lower[k][i] * x[k] for k in range(i + 1, n)),
-                                             ca.SX.zeros(1, b.shape[1]))
+            x[i] = y[i] * self.inverse_diag[i] - sum((self.lower[k][i] * x[k] for k in range(i + 1, n)),
+                                                     ca.SX.zeros(1, b.shape[1]))
         return ca.vertcat(*x)
+
+    def inverse(self) -> ca.SX:
+        """M⁻¹ from its upper triangle, rows bottom up: Lᵀ X = D⁻¹ L⁻¹ is lower triangular with
+        diagonal D⁻¹, so X_ij = −Σ_(k>i) L_ki X_kj (j > i) and X_ii = d_i⁻¹ − Σ_(k>i) L_ki X_ki, with
+        X_kj = X_jk mirrored (about n³/6 multiplications; `solve` of the identity needs n³/2).
+        For M⁻¹ B with B diagonal or a column selection (the decoupling matrices)."""
+        n = len(self.diag)
+        x = {}
+        for i in reversed(range(n)):
+            for j in range(n - 1, i, -1):
+                x[i, j] = -sum((self.lower[k][i] * x[min(k, j), max(k, j)] for k in range(i + 1, n)), ca.SX(0))
+            x[i, i] = self.inverse_diag[i] - sum((self.lower[k][i] * x[i, k] for k in range(i + 1, n)), ca.SX(0))
+        return ca.vertcat(*[ca.horzcat(*[x[min(i, j), max(i, j)] for j in range(n)]) for i in range(n)])
 
 
 def ldl_factor(m) -> LDLFactor:
     """Unpivoted LDLᵀ of a symmetric positive definite M (n³/6 multiplications, once per M):
-    d_j = M_jj − Σ_k L_jk² d_k, L_ij = (M_ij − Σ_k L_ik L_jk d_k) / d_j."""
+    d_j = M_jj − Σ_k L_jk E_jk, L_ij = (M_ij − Σ_k L_ik E_jk) / d_j with E_jk = L_jk d_k formed once."""
     n = m.shape[0]
     lower = [[None] * n for _ in range(n)]
-    diag = [None] * n
+    scaled = [[None] * n for _ in range(n)]  # E_jk = L_jk d_k
+    diag, inverse = [None] * n, [None] * n
     for j in range(n):
-        diag[j] = m[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
+        diag[j] = m[j, j] - sum((lower[j][k] * scaled[j][k] for k in range(j)), ca.SX(0))
+        inverse[j] = 1 / diag[j]
         for i in range(j + 1, n):
-            lower[i][j] = (m[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) / diag[j]
-    return LDLFactor(tuple(tuple(row) for row in lower), tuple(diag))
+            lower[i][j] = (m[i, j] - sum((lower[i][k] * scaled[j][k] for k in range(j)), ca.SX(0))) * inverse[j]
+            scaled[i][j] = lower[i][j] * diag[j]
+    return LDLFactor(tuple(tuple(row) for row in lower), tuple(diag), tuple(inverse))
 
 
 def ldl_solve(m, b) -> ca.SX:

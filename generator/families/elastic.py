@@ -73,7 +73,7 @@ def build(spec: ModelSpec) -> BuiltModel:
         raise UserError(lin.defect)
     q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq),
                                    stiffness * (ddtheta0 - ddq) + springs.curvature(theta - q) * (dtheta - dq) ** 2)
-    decoupling = factor.solve(ca.diag(stiffness / motor_inertia))
+    decoupling = factor.inverse() @ ca.diag(stiffness / motor_inertia)
 
     # Ψ⁻¹: θ = q + τ_s⁻¹(M q̈ + N),  θ̇ = q̇ + K(φ)⁻¹ d/dt (M q̈ + N)
     def state_of_jet(jet):

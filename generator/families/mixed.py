@@ -98,7 +98,7 @@ def build(spec: ModelSpec) -> BuiltModel:
     deflection_v = js.v_of_n @ deflection
     columns = ca.horzcat(js.p_n @ ca.diag(kappa / js.inertia), js.p_r, js.p_v @ ca.diag(deflection_v))
     alpha = ca.vertcat(alpha_q, ca.SX.zeros(n_v, 1))
-    decoupling = ca.vertcat(factor.solve(columns), ca.horzcat(ca.SX.zeros(n_v, n_m + n_r), ca.SX.eye(n_v)))
+    decoupling = ca.vertcat(factor.inverse() @ columns, ca.horzcat(ca.SX.zeros(n_v, n_m + n_r), ca.SX.eye(n_v)))
 
     def linearizing(v):
         """u = Q⁻¹ (v − α): u_k = v_k, r = M (v_q − α_q) − P_V ((θ − q)_V u_k), τ_m = B r_N / κ, τ̈_R = r_R."""

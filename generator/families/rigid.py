@@ -67,7 +67,7 @@ def _declared(spec: ModelSpec, rd: RigidDynamics, q, dq, tau):
     `declared` adds Ψ, α, Q and the maps back; the linearize stage's Lie derivatives cross-check them."""
     x = ca.vertcat(q, dq)
     alpha_q = rd.forward(q, dq, ca.SX.zeros(spec.n, 1))
-    inverse_mass = mb.ldl_factor(rd.mass_matrix(q)).solve(ca.SX.eye(spec.n))
+    inverse_mass = mb.ldl_factor(rd.mass_matrix(q)).inverse()
     chain = JointChain((q, dq), alpha_q, inverse_mass, lambda v: rd.inverse(q, dq, v),
                        lambda jet: ca.vertcat(jet[0], jet[1]),
                        lambda jet: ([("tau_d", rd.inverse(jet[0], jet[1], jet[2]))], []))

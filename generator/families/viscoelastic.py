@@ -110,7 +110,7 @@ def build(spec: ModelSpec) -> BuiltModel:
         raise UserError(lin.defect)
     rate = parallel.rate(phi, dphi, stiffness) + damper * (ddtheta0 - ddq)  # Ṡ at u = 0
     alpha = ca.vertcat(factor.solve(rate - rd.inverse_jet([q, dq, ddq, ca.SX.zeros(n, 1)])[1]), beta)
-    decoupling = ca.diagcat(factor.solve(ca.diag(damper / inertia)), *((ca.diag(gamma),) if vsa else ()))
+    decoupling = ca.diagcat(factor.inverse() @ ca.diag(damper / inertia), *((ca.diag(gamma),) if vsa else ()))
     psi = ca.vertcat(q, dq, ddq, *((k, dk) if vsa else ()))
     cross_check(rd, x, [("psi", psi, lin.psi), ("alpha", alpha, lin.alpha), ("decoupling", decoupling, lin.decoupling)],
                 points)

@@ -178,7 +178,7 @@ def _structured(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, u: ca.SX, f_parts)
                                      beta * (theta - q) + 2 * dk * (dtheta - dq) + k * (ddtheta0 - ddq))
     alpha = ca.vertcat(alpha_q, beta)
     decoupling = ca.vertcat(
-        factor.solve(ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma))),
+        factor.inverse() @ ca.horzcat(ca.diag(k / motor_inertia), -ca.diag((q - theta) * gamma)),
         ca.horzcat(ca.SX.zeros(n, n), ca.diag(gamma)))
 
     def linearizing(v):

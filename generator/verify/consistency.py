@@ -224,10 +224,13 @@ class Chains:
         return relative_error(self.along(x, u, p, self.tops), self.call("alpha", x, p=p)[0] + self.q_matrix(x, p) @ u)
 
     def decoupling(self) -> float:
+        """Q's columns as differences of the top derivatives at u ± e_j, each by finite differences:
+        as exact as those top derivatives are, so measured against their size (as `linearizing`)."""
         x, u, p = self.draw()
-        columns = [(self.along(x, u + e, p, self.tops) - self.along(x, u - e, p, self.tops)) / 2
-                   for e in np.eye(len(u))]
-        return relative_error(np.column_stack(columns), self.q_matrix(x, p))
+        tops = [(self.along(x, u + e, p, self.tops), self.along(x, u - e, p, self.tops)) for e in np.eye(len(u))]
+        columns = [(plus - minus) / 2 for plus, minus in tops]
+        return relative_error(np.column_stack(columns), self.q_matrix(x, p), scale=np.concatenate(
+            [np.concatenate(pair) for pair in tops]) if tops else None)
 
     def round_trip(self) -> float:
         """|Ψ⁻¹(Ψ(x)) − x| / max(1, |x|), divided by max(1, κ · 1e-6) where κ = ‖∂Ψ⁻¹/∂z‖ ‖z‖ / max(1, ‖x‖)
@@ -289,7 +292,7 @@ def feedback_linearization(lib: Library, model: BuiltModel, sampler: Sampler, sa
     results = [
         measured("z_(j+1) = d/dt z_j along f + G u (FD)", _worst(samples, checks.inner), FD_TOLERANCE),
         measured("top derivatives: alpha + Q u = d/dt z (FD)", _worst(samples, checks.top), FD_TOLERANCE),
-        measured("Q = d(top derivatives)/du (FD)", _worst(samples, checks.decoupling), FD_TOLERANCE),
+        measured("Q = d(top derivatives)/du (FD, vs max|top|)", _worst(samples, checks.decoupling), FD_TOLERANCE),
         measured("linearizing_control, dynamics: tops = v (FD, vs max|alpha|)", _worst(samples, checks.linearizing),
                  FD_TOLERANCE),
         measured(f"{law} = linearizing_control(v = top_d + P (z_d - z))", _worst(samples, checks.controller),

@@ -17,10 +17,16 @@ and its initial state), `loop` (the sampled closed loop), `metrics` (the result 
 figures), `plots` (CSV and figures), `arguments` and `command` (the command line).
 """
 
-from .command import simulate_command
-from .controller import compile_library
-from .loop import run
-from .metrics import Result, summary
-from .plots import write_outputs
+from importlib import import_module
 
-__all__ = ["Result", "compile_library", "run", "simulate_command", "summary", "write_outputs"]
+_EXPORTS = {"Result": "metrics", "compile_library": "controller", "run": "loop", "simulate_command": "command",
+            "summary": "metrics", "write_outputs": "plots"}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    """The package's exports, imported on first use: `vsagen build` reads only `arguments` and
+    should not pay for the closed loop's modules (PEP 562)."""
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
