@@ -59,7 +59,8 @@ def machine() -> dict:
     import pinocchio
     return {"cpu": cpu, "cores": str(__import__("os").cpu_count()), "gcc": first(["gcc", "--version"]),
             "g++": first(["g++", "--version"]), "python": platform.python_version(), "vsagen": __version__,
-            "casadi": casadi.__version__, "sympy": sympy.__version__, "pinocchio": pinocchio.__version__}
+            "casadi": casadi.__version__, "sympy": sympy.__version__, "pinocchio": pinocchio.__version__,
+            "load average at the start (1 min)": f"{__import__('os').getloadavg()[0]:.2f}"}
 
 
 def bench_vsagen(family, key, path, calls, repeats) -> dict:

@@ -48,7 +48,6 @@ def test_transform_of_vectors_and_inertias_equals_the_plucker_products(trial):
     np.testing.assert_allclose(_num(x.motion(ca.SX(ca.DM(v)))).ravel(), reference @ v, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(_num(x.force_back(ca.SX(ca.DM(f)))).ravel(), reference.T @ f, rtol=1e-13,
                                atol=1e-13)
-    np.testing.assert_allclose(_num(x.matrix()), reference, rtol=1e-13, atol=1e-13)
     rigid = _rigid()
     moved = x.rigid_back(RigidInertia.of(ca.SX(ca.DM(rigid))))
     np.testing.assert_allclose(_num(moved.matrix()), reference.T @ rigid @ reference, rtol=1e-12, atol=1e-12)

@@ -78,7 +78,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
- * operations: 1912
+ * operations: 1968
  * work: PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
@@ -101,16 +101,16 @@ const casadi_int* panda_elastic_friction_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 3564
- * work: PANDA_ELASTIC_FRICTION_PSI_SZ_WORK = 28 reals (224 bytes, flat); 243 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND = 3584 bytes for the flat call, excluding libm
+ * operations: 3756
+ * work: PANDA_ELASTIC_FRICTION_PSI_SZ_WORK = 28 reals (224 bytes, flat); 249 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND = 3656 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_WORK 28
-#define PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND 3584
+#define PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND 3656
 int panda_elastic_friction_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_FRICTION_PSI_SZ_WORK]);
 int panda_elastic_friction_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -124,16 +124,16 @@ const casadi_int* panda_elastic_friction_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[28]
  * outputs: x[28]
- * operations: 2309
- * work: PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 213 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND = 3224 bytes for the flat call, excluding libm
+ * operations: 2467
+ * work: PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 189 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK 28
-#define PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND 3224
+#define PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND 2936
 int panda_elastic_friction_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK]);
 int panda_elastic_friction_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -147,16 +147,16 @@ const casadi_int* panda_elastic_friction_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 5871
- * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 404 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5520 bytes for the flat call, excluding libm
+ * operations: 6269
+ * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 380 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5232 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK 7
-#define PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND 5520
+#define PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND 5232
 int panda_elastic_friction_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK]);
 int panda_elastic_friction_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -170,16 +170,16 @@ const casadi_int* panda_elastic_friction_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
- * operations: 1045
- * work: PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND = 1368 bytes for the flat call, excluding libm
+ * operations: 1101
+ * work: PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 54 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK 49
-#define PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND 1368
+#define PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND 1320
 int panda_elastic_friction_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK]);
 int panda_elastic_friction_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -193,16 +193,16 @@ const casadi_int* panda_elastic_friction_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 5985
- * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 430 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 5960 bytes for the flat call, excluding libm
+ * operations: 6383
+ * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 5672 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND 5960
+#define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND 5672
 int panda_elastic_friction_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_friction_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -216,16 +216,16 @@ const casadi_int* panda_elastic_friction_linearizing_control_sparsity_out(casadi
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
- * operations: 4040
- * work: PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 391 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND = 5584 bytes for the flat call, excluding libm
+ * operations: 4439
+ * work: PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 337 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_ARG 5
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_RES 4
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK 28
-#define PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND 5584
+#define PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND 4936
 int panda_elastic_friction_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_friction_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -239,16 +239,16 @@ const casadi_int* panda_elastic_friction_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 12238
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 485 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 7128 bytes for the flat call, excluding libm
+ * operations: 13034
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 461 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 6840 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK 7
-#define PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND 7128
+#define PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND 6840
 int panda_elastic_friction_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]);
 int panda_elastic_friction_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,16 +262,16 @@ const casadi_int* panda_elastic_friction_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 6101
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 430 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 6472 bytes for the flat call, excluding libm
+ * operations: 6499
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 6184 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK 7
-#define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND 6472
+#define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND 6184
 int panda_elastic_friction_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_friction_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -331,16 +331,16 @@ const casadi_int* panda_elastic_friction_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4976
- * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 337 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 4712 bytes for the flat call, excluding libm
+ * operations: 5032
+ * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 336 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 4704 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND 4712
+#define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND 4704
 int panda_elastic_friction_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK]);
 int panda_elastic_friction_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -354,7 +354,7 @@ const casadi_int* panda_elastic_friction_observer_init_sparsity_out(casadi_int i
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 5222
+ * operations: 5278
  * work: PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 258 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND = 4408 bytes for the flat call, excluding libm
  */
@@ -377,7 +377,7 @@ const casadi_int* panda_elastic_friction_observer_step_sparsity_out(casadi_int i
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
- * operations: 2017
+ * operations: 2073
  * work: PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */

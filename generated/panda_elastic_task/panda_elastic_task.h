@@ -83,7 +83,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
- * operations: 1881
+ * operations: 1937
  * work: PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
@@ -106,16 +106,16 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [flange (3), joints (4)]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 4965
- * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 335 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4688 bytes for the flat call, excluding libm
+ * operations: 5157
+ * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 341 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4760 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 4688
+#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 4760
 int panda_elastic_task_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]);
 int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -129,16 +129,16 @@ const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet
  * inputs: z[28], q_guess[7]
  * outputs: x[28]
- * operations: 12348
- * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 394 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 5528 bytes for the flat call, excluding libm
+ * operations: 12961
+ * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 329 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 4744 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 5528
+#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 4744
 int panda_elastic_task_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q_guess[7], casadi_real x[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]);
 int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -152,16 +152,16 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
 /* alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 8244
- * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 404 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5520 bytes for the flat call, excluding libm
+ * operations: 8642
+ * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 380 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5232 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5520
+#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5232
 int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
 int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -175,7 +175,7 @@ const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = H(q) Q_q(x), H = dh/dq
  * inputs: x[28]
  * outputs: Q[7x7]
- * operations: 1609
+ * operations: 1665
  * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 67 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 1472 bytes for the flat call, excluding libm
  */
@@ -198,16 +198,16 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 8570
- * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 430 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5960 bytes for the flat call, excluding libm
+ * operations: 9003
+ * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5672 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5960
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5672
 int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -221,16 +221,16 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int
 /* feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward
  * inputs: flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4], q_guess[7]
  * outputs: q_d[7], dq_d[7], theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
- * operations: 15543
- * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 692 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 9440 bytes for the flat call, excluding libm
+ * operations: 16397
+ * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 626 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 8648 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_RES 6
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_IW 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK 42
-#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 9440
+#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 8648
 int panda_elastic_task_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], const casadi_real q_guess[7], casadi_real q_d[7], casadi_real dq_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -244,16 +244,16 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 18270
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 483 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7184 bytes for the flat call, excluding libm
+ * operations: 19136
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 459 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6896 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7184
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 6896
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -267,16 +267,16 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 9117
- * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 430 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6552 bytes for the flat call, excluding libm
+ * operations: 9550
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6264 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6552
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6264
 int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -336,16 +336,16 @@ const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4976
- * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 337 scalar locals
- * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 4712 bytes for the flat call, excluding libm
+ * operations: 5032
+ * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 336 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 4704 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_RES 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_IW 0
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W 0
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 4712
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 4704
 int panda_elastic_task_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]);
 int panda_elastic_task_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -359,7 +359,7 @@ const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 5222
+ * operations: 5278
  * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 258 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 4408 bytes for the flat call, excluding libm
  */
@@ -382,7 +382,7 @@ const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
- * operations: 1986
+ * operations: 2042
  * work: PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */

@@ -87,7 +87,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[28], u[7]
  * outputs: dx[28]
- * operations: 1857
+ * operations: 1913
  * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
@@ -110,16 +110,16 @@ const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 3551
- * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 243 scalar locals
- * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 3584 bytes for the flat call, excluding libm
+ * operations: 3743
+ * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 249 scalar locals
+ * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 3656 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_SZ_ARG 1
 #define PANDA_MIXED_PSI_SZ_RES 1
 #define PANDA_MIXED_PSI_SZ_IW 0
 #define PANDA_MIXED_PSI_SZ_W 0
 #define PANDA_MIXED_PSI_SZ_WORK 28
-#define PANDA_MIXED_PSI_STACK_BOUND 3584
+#define PANDA_MIXED_PSI_STACK_BOUND 3656
 int panda_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_MIXED_PSI_SZ_WORK]);
 int panda_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -133,16 +133,16 @@ const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): S = M ddq + N (rigid: tau_r, its rate), theta = q + S / kappa
  * inputs: z[28]
  * outputs: x[28]
- * operations: 2296
- * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 213 scalar locals
- * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 3224 bytes for the flat call, excluding libm
+ * operations: 2454
+ * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 189 scalar locals
+ * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_INV_SZ_ARG 1
 #define PANDA_MIXED_PSI_INV_SZ_RES 1
 #define PANDA_MIXED_PSI_INV_SZ_IW 0
 #define PANDA_MIXED_PSI_INV_SZ_W 0
 #define PANDA_MIXED_PSI_INV_SZ_WORK 28
-#define PANDA_MIXED_PSI_INV_STACK_BOUND 3224
+#define PANDA_MIXED_PSI_INV_STACK_BOUND 2936
 int panda_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_MIXED_PSI_INV_SZ_WORK]);
 int panda_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -156,16 +156,16 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; ddk] = alpha(x) + Q(x) u
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 5808
- * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 401 scalar locals
- * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5480 bytes for the flat call, excluding libm
+ * operations: 6206
+ * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 377 scalar locals
+ * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5192 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_SZ_RES 1
 #define PANDA_MIXED_ALPHA_SZ_IW 0
 #define PANDA_MIXED_ALPHA_SZ_W 0
 #define PANDA_MIXED_ALPHA_SZ_WORK 7
-#define PANDA_MIXED_ALPHA_STACK_BOUND 5480
+#define PANDA_MIXED_ALPHA_STACK_BOUND 5192
 int panda_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_MIXED_ALPHA_SZ_WORK]);
 int panda_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -179,16 +179,16 @@ const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
- * operations: 1027
- * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals
- * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 1368 bytes for the flat call, excluding libm
+ * operations: 1083
+ * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 54 scalar locals
+ * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_DECOUPLING_SZ_RES 1
 #define PANDA_MIXED_DECOUPLING_SZ_IW 0
 #define PANDA_MIXED_DECOUPLING_SZ_W 0
 #define PANDA_MIXED_DECOUPLING_SZ_WORK 49
-#define PANDA_MIXED_DECOUPLING_STACK_BOUND 1368
+#define PANDA_MIXED_DECOUPLING_STACK_BOUND 1320
 int panda_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_MIXED_DECOUPLING_SZ_WORK]);
 int panda_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -202,16 +202,16 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[28], v[7]
  * outputs: u[7]
- * operations: 5916
- * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 427 scalar locals
- * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5920 bytes for the flat call, excluding libm
+ * operations: 6314
+ * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals
+ * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5632 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5920
+#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5632
 int panda_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real u[7], casadi_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -225,16 +225,16 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[4], dtheta_d[4], tau_d[4], tau_r_d[3], dtau_r_d[3], ddtau_r_d[3]
- * operations: 3970
- * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 388 scalar locals
- * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5584 bytes for the flat call, excluding libm
+ * operations: 4369
+ * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 334 scalar locals
+ * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_FEEDFORWARD_SZ_ARG 5
 #define PANDA_MIXED_FEEDFORWARD_SZ_RES 6
 #define PANDA_MIXED_FEEDFORWARD_SZ_IW 0
 #define PANDA_MIXED_FEEDFORWARD_SZ_W 0
 #define PANDA_MIXED_FEEDFORWARD_SZ_WORK 21
-#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 5584
+#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 4936
 int panda_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[4], casadi_real dtheta_d[4], casadi_real tau_d[4], casadi_real tau_r_d[3], casadi_real dtau_r_d[3], casadi_real ddtau_r_d[3], casadi_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]);
 int panda_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -248,16 +248,16 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
- * operations: 12098
- * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 479 scalar locals
- * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 7056 bytes for the flat call, excluding libm
+ * operations: 12894
+ * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 455 scalar locals
+ * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6768 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_SZ_IW 0
 #define PANDA_MIXED_CONTROLLER_SZ_W 0
 #define PANDA_MIXED_CONTROLLER_SZ_WORK 7
-#define PANDA_MIXED_CONTROLLER_STACK_BOUND 7056
+#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6768
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -271,16 +271,16 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
- * operations: 6032
- * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 427 scalar locals
- * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6432 bytes for the flat call, excluding libm
+ * operations: 6430
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals
+ * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6144 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 7
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6432
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6144
 int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -386,16 +386,16 @@ const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4963
- * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 336 scalar locals
- * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 4704 bytes for the flat call, excluding libm
+ * operations: 5019
+ * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 333 scalar locals
+ * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 4664 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_RES 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_IW 0
 #define PANDA_MIXED_OBSERVER_INIT_SZ_W 0
 #define PANDA_MIXED_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 4704
+#define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 4664
 int panda_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]);
 int panda_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -409,7 +409,7 @@ const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 5209
+ * operations: 5265
  * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 255 scalar locals
  * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 4368 bytes for the flat call, excluding libm
  */
@@ -432,7 +432,7 @@ const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
- * operations: 1962
+ * operations: 2018
  * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */

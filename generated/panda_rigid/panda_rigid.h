@@ -348,7 +348,7 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
- * operations: 2656
+ * operations: 2712
  * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 173 scalar locals
  * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2776 bytes for the flat call, excluding libm
  */

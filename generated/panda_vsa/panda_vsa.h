@@ -90,7 +90,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[42], u[14]
  * outputs: dx[42]
- * operations: 1903
+ * operations: 1959
  * work: PANDA_VSA_DYNAMICS_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals
  * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2152 bytes for the flat call, excluding libm
  */
@@ -113,16 +113,16 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[42]
  * outputs: z[42]
- * operations: 3603
- * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 250 scalar locals
- * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3896 bytes for the flat call, excluding libm
+ * operations: 3795
+ * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 256 scalar locals
+ * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3968 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
 #define PANDA_VSA_PSI_SZ_RES 1
 #define PANDA_VSA_PSI_SZ_IW 0
 #define PANDA_VSA_PSI_SZ_W 0
 #define PANDA_VSA_PSI_SZ_WORK 42
-#define PANDA_VSA_PSI_STACK_BOUND 3896
+#define PANDA_VSA_PSI_STACK_BOUND 3968
 int panda_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real work[PANDA_VSA_PSI_SZ_WORK]);
 int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -136,16 +136,16 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
  * inputs: z[42]
  * outputs: x[42]
- * operations: 2348
- * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 220 scalar locals
- * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3536 bytes for the flat call, excluding libm
+ * operations: 2506
+ * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 196 scalar locals
+ * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3248 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
 #define PANDA_VSA_PSI_INV_SZ_IW 0
 #define PANDA_VSA_PSI_INV_SZ_W 0
 #define PANDA_VSA_PSI_INV_SZ_WORK 42
-#define PANDA_VSA_PSI_INV_STACK_BOUND 3536
+#define PANDA_VSA_PSI_INV_STACK_BOUND 3248
 int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
 int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -159,16 +159,16 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[42]
  * outputs: alpha[14]
- * operations: 5889
- * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); 411 scalar locals
- * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5824 bytes for the flat call, excluding libm
+ * operations: 6287
+ * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); 387 scalar locals
+ * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5536 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
 #define PANDA_VSA_ALPHA_SZ_IW 0
 #define PANDA_VSA_ALPHA_SZ_W 0
 #define PANDA_VSA_ALPHA_SZ_WORK 14
-#define PANDA_VSA_ALPHA_STACK_BOUND 5824
+#define PANDA_VSA_ALPHA_STACK_BOUND 5536
 int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]);
 int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -182,7 +182,7 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
  * inputs: x[42]
  * outputs: Q[14x14]
- * operations: 1290
+ * operations: 1346
  * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); 99 scalar locals
  * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 2080 bytes for the flat call, excluding libm
  */
@@ -205,16 +205,16 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[42], v[14]
  * outputs: u[14]
- * operations: 6035
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 14 reals (112 bytes, flat); 437 scalar locals
- * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6376 bytes for the flat call, excluding libm
+ * operations: 6433
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals
+ * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6088 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 14
-#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6376
+#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6088
 int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -228,16 +228,16 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
- * operations: 4076
- * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 405 scalar locals
- * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 6136 bytes for the flat call, excluding libm
+ * operations: 4475
+ * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 351 scalar locals
+ * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5488 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
 #define PANDA_VSA_FEEDFORWARD_SZ_IW 0
 #define PANDA_VSA_FEEDFORWARD_SZ_W 0
 #define PANDA_VSA_FEEDFORWARD_SZ_WORK 28
-#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 6136
+#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 5488
 int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
 int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -251,16 +251,16 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 12490
- * work: PANDA_VSA_CONTROLLER_SZ_WORK = 14 reals (112 bytes, flat); 513 scalar locals
- * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 8072 bytes for the flat call, excluding libm
+ * operations: 13286
+ * work: PANDA_VSA_CONTROLLER_SZ_WORK = 14 reals (112 bytes, flat); 489 scalar locals
+ * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 7784 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_SZ_W 0
 #define PANDA_VSA_CONTROLLER_SZ_WORK 14
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 8072
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 7784
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -274,16 +274,16 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 6209
- * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 14 reals (112 bytes, flat); 437 scalar locals
- * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 7160 bytes for the flat call, excluding libm
+ * operations: 6607
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals
+ * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6872 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 14
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 7160
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6872
 int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -389,16 +389,16 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[42]
  * outputs: p_hat[28]
- * operations: 5001
- * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 344 scalar locals
- * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5024 bytes for the flat call, excluding libm
+ * operations: 5057
+ * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 343 scalar locals
+ * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5008 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_RES 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_IW 0
 #define PANDA_VSA_OBSERVER_INIT_SZ_W 0
 #define PANDA_VSA_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 5024
+#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 5008
 int panda_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28], casadi_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]);
 int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -412,7 +412,7 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[42], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 5247
+ * operations: 5303
  * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 265 scalar locals
  * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 4712 bytes for the flat call, excluding libm
  */
@@ -435,7 +435,7 @@ const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[42], u[14], tau_ext[7]
  * outputs: dx[42]
- * operations: 2008
+ * operations: 2064
  * work: PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals
  * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2280 bytes for the flat call, excluding libm
  */

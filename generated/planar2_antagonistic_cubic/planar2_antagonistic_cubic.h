@@ -176,7 +176,7 @@ const casadi_int* planar2_antagonistic_cubic_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 88
+ * operations: 89
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 11 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND = 576 bytes for the flat call, excluding libm
  */
@@ -452,7 +452,7 @@ const casadi_int* planar2_antagonistic_cubic_observer_step_sparsity_out(casadi_i
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 182
+ * operations: 183
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */

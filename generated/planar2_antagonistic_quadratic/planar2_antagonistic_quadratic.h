@@ -176,7 +176,7 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_out(casadi_int i
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 78
+ * operations: 79
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 10 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
@@ -452,7 +452,7 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casa
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 170
+ * operations: 171
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */

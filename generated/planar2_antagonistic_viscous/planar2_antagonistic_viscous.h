@@ -176,7 +176,7 @@ const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 79
+ * operations: 80
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 10 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
@@ -383,7 +383,7 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 197
+ * operations: 198
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */

@@ -78,7 +78,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = K (theta - q) or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
- * operations: 123
+ * operations: 124
  * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
@@ -101,7 +101,7 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq] (zero dynamics: n)
  * inputs: x[8], params[1]
  * outputs: z[6]
- * operations: 105
+ * operations: 106
  * work: PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK = 6 reals (48 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
@@ -124,16 +124,16 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
 /* alpha: q3 = alpha(x) + Q(x) u
  * inputs: x[8], params[1]
  * outputs: alpha[2]
- * operations: 202
- * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 31 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * operations: 204
+ * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 34 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND 752
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND 792
 int planar2_elastic_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]);
 int planar2_elastic_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -147,7 +147,7 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
- * operations: 38
+ * operations: 39
  * work: PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND = 432 bytes for the flat call, excluding libm
  */
@@ -170,16 +170,16 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q): then q3 = v
  * inputs: x[8], v[2], params[1]
  * outputs: u[2]
- * operations: 216
- * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 33 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * operations: 218
+ * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 824
+#define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 864
 int planar2_elastic_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -193,16 +193,16 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
- * operations: 494
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 39 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1040 bytes for the flat call, excluding libm
+ * operations: 498
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 42 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1080 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1040
+#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1080
 int planar2_elastic_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -216,16 +216,16 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d] + sum_j P_j (z_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
- * operations: 243
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 33 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 968 bytes for the flat call, excluding libm
+ * operations: 245
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 968
+#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1008
 int planar2_elastic_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -239,16 +239,16 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casa
 /* feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], dphi_d[2], phi_static[2]
- * operations: 199
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 34 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 968 bytes for the flat call, excluding libm
+ * operations: 195
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND 968
+#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND 952
 int planar2_elastic_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -285,7 +285,7 @@ const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 193
+ * operations: 189
  * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
@@ -354,7 +354,7 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[8], params[1]
  * outputs: p_hat[12]
- * operations: 266
+ * operations: 267
  * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 40 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
@@ -377,7 +377,7 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
- * operations: 361
+ * operations: 362
  * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 38 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND = 1192 bytes for the flat call, excluding libm
  */
@@ -400,7 +400,7 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
- * operations: 133
+ * operations: 134
  * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */

@@ -78,7 +78,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
- * operations: 114
+ * operations: 115
  * work: PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
@@ -101,16 +101,16 @@ const casadi_int* planar2_elastic_reduced_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[8], params[1]
  * outputs: z[8]
- * operations: 189
- * work: PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK = 8 reals (64 bytes, flat); 27 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * operations: 191
+ * work: PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK = 8 reals (64 bytes, flat); 30 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND 704
+#define PLANAR2_ELASTIC_REDUCED_PSI_STACK_BOUND 744
 int planar2_elastic_reduced_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK]);
 int planar2_elastic_reduced_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -124,16 +124,16 @@ const casadi_int* planar2_elastic_reduced_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[8], params[1]
  * outputs: x[8]
- * operations: 170
- * work: PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 28 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * operations: 166
+ * work: PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 27 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND 720
+#define PLANAR2_ELASTIC_REDUCED_PSI_INV_STACK_BOUND 704
 int planar2_elastic_reduced_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK]);
 int planar2_elastic_reduced_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -147,16 +147,16 @@ const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[8], params[1]
  * outputs: alpha[2]
- * operations: 332
- * work: PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 49 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 968 bytes for the flat call, excluding libm
+ * operations: 335
+ * work: PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 48 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 960 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 968
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 960
 int planar2_elastic_reduced_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]);
 int planar2_elastic_reduced_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -170,7 +170,7 @@ const casadi_int* planar2_elastic_reduced_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
- * operations: 38
+ * operations: 39
  * work: PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
  * stack: at most PLANAR2_ELASTIC_REDUCED_DECOUPLING_STACK_BOUND = 432 bytes for the flat call, excluding libm
  */
@@ -193,16 +193,16 @@ const casadi_int* planar2_elastic_reduced_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
- * operations: 345
- * work: PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 51 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 1040 bytes for the flat call, excluding libm
+ * operations: 348
+ * work: PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 1040
+#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 1032
 int planar2_elastic_reduced_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_reduced_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -216,16 +216,16 @@ const casadi_int* planar2_elastic_reduced_linearizing_control_sparsity_out(casad
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
- * operations: 306
- * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 49 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * operations: 301
+ * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 44 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK 8
-#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND 1112
+#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_STACK_BOUND 1056
 int planar2_elastic_reduced_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_reduced_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -239,16 +239,16 @@ const casadi_int* planar2_elastic_reduced_feedforward_sparsity_out(casadi_int i)
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 784
- * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 61 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1352 bytes for the flat call, excluding libm
+ * operations: 790
+ * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 58 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1352
+#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1320
 int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,16 +262,16 @@ const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 381
- * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 51 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1232 bytes for the flat call, excluding libm
+ * operations: 384
+ * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND 1232
+#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND 1224
 int planar2_elastic_reduced_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_reduced_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -308,16 +308,16 @@ const casadi_int* planar2_elastic_reduced_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 297
- * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 32 scalar locals
- * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 880 bytes for the flat call, excluding libm
+ * operations: 292
+ * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND 880
+#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND 864
 int planar2_elastic_reduced_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_elastic_reduced_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -377,7 +377,7 @@ const casadi_int* planar2_elastic_reduced_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[8], params[1]
  * outputs: p_hat[8]
- * operations: 240
+ * operations: 241
  * work: PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 36 scalar locals
  * stack: at most PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
@@ -400,7 +400,7 @@ const casadi_int* planar2_elastic_reduced_observer_init_sparsity_out(casadi_int 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 316
+ * operations: 317
  * work: PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 36 scalar locals
  * stack: at most PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
@@ -423,7 +423,7 @@ const casadi_int* planar2_elastic_reduced_observer_step_sparsity_out(casadi_int 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
- * operations: 124
+ * operations: 125
  * work: PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */

@@ -394,7 +394,7 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
- * operations: 115
+ * operations: 116
  * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
  * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
  */

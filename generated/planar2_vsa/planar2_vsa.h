@@ -90,7 +90,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 119
+ * operations: 120
  * work: PLANAR2_VSA_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
  */
@@ -113,16 +113,16 @@ const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[12], params[1]
  * outputs: z[12]
- * operations: 198
- * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 29 scalar locals
- * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * operations: 200
+ * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals
+ * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 832 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_SZ_ARG 2
 #define PLANAR2_VSA_PSI_SZ_RES 1
 #define PLANAR2_VSA_PSI_SZ_IW 0
 #define PLANAR2_VSA_PSI_SZ_W 0
 #define PLANAR2_VSA_PSI_SZ_WORK 12
-#define PLANAR2_VSA_PSI_STACK_BOUND 792
+#define PLANAR2_VSA_PSI_STACK_BOUND 832
 int planar2_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_PSI_SZ_WORK]);
 int planar2_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -136,16 +136,16 @@ const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
  * inputs: z[12], params[1]
  * outputs: x[12]
- * operations: 179
- * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 30 scalar locals
- * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 808 bytes for the flat call, excluding libm
+ * operations: 175
+ * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 29 scalar locals
+ * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_PSI_INV_SZ_IW 0
 #define PLANAR2_VSA_PSI_INV_SZ_W 0
 #define PLANAR2_VSA_PSI_INV_SZ_WORK 12
-#define PLANAR2_VSA_PSI_INV_STACK_BOUND 808
+#define PLANAR2_VSA_PSI_INV_STACK_BOUND 792
 int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]);
 int planar2_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -159,16 +159,16 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 345
- * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 51 scalar locals
- * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * operations: 348
+ * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 50 scalar locals
+ * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1048 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_ALPHA_SZ_W 0
 #define PLANAR2_VSA_ALPHA_SZ_WORK 4
-#define PLANAR2_VSA_ALPHA_STACK_BOUND 1056
+#define PLANAR2_VSA_ALPHA_STACK_BOUND 1048
 int planar2_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_ALPHA_SZ_WORK]);
 int planar2_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -182,7 +182,7 @@ const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 67
+ * operations: 68
  * work: PLANAR2_VSA_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 9 scalar locals
  * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 552 bytes for the flat call, excluding libm
  */
@@ -205,16 +205,16 @@ const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 366
- * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 53 scalar locals
- * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1160 bytes for the flat call, excluding libm
+ * operations: 369
+ * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1160
+#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1152
 int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -228,16 +228,16 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], u_k_d[2]
- * operations: 323
- * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 51 scalar locals
- * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1280 bytes for the flat call, excluding libm
+ * operations: 318
+ * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals
+ * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_VSA_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_FEEDFORWARD_SZ_WORK 8
-#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1280
+#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1224
 int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -251,16 +251,16 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 872
- * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 69 scalar locals
- * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1656 bytes for the flat call, excluding libm
+ * operations: 878
+ * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 66 scalar locals
+ * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1624 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_CONTROLLER_SZ_W 0
 #define PLANAR2_VSA_CONTROLLER_SZ_WORK 4
-#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1656
+#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1624
 int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
 int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -274,16 +274,16 @@ const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 420
- * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 53 scalar locals
- * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1464 bytes for the flat call, excluding libm
+ * operations: 423
+ * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1456 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1464
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1456
 int planar2_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -366,16 +366,16 @@ const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 330
- * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 32 scalar locals
- * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * operations: 325
+ * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND 1024
+#define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND 1008
 int planar2_vsa_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_vsa_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -435,7 +435,7 @@ const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 246
+ * operations: 247
  * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals
  * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
  */
@@ -458,7 +458,7 @@ const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 322
+ * operations: 323
  * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 38 scalar locals
  * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1144 bytes for the flat call, excluding libm
  */
@@ -481,7 +481,7 @@ const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 129
+ * operations: 130
  * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */

@@ -90,7 +90,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = k (theta - q), k'' = u_k (extension), f the declared motor friction (or 0)
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 131
+ * operations: 132
  * work: PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
  */
@@ -113,7 +113,7 @@ const casadi_int* planar2_vsa_damped_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; k; dk] (zero dynamics: n)
  * inputs: x[12], params[1]
  * outputs: z[10]
- * operations: 111
+ * operations: 112
  * work: PLANAR2_VSA_DAMPED_PSI_SZ_WORK = 10 reals (80 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_VSA_DAMPED_PSI_STACK_BOUND = 600 bytes for the flat call, excluding libm
  */
@@ -136,16 +136,16 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i);
 /* alpha: [q3; k''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 211
- * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 33 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * operations: 213
+ * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 880 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_W 0
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND 840
+#define PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND 880
 int planar2_vsa_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]);
 int planar2_vsa_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -159,7 +159,7 @@ const casadi_int* planar2_vsa_damped_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse)
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 52
+ * operations: 53
  * work: PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 4 scalar locals
  * stack: at most PLANAR2_VSA_DAMPED_DECOUPLING_STACK_BOUND = 496 bytes for the flat call, excluding libm
  */
@@ -182,16 +182,16 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q), u_k = (v_k - beta) / gamma: then [q3; k''] = v
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 226
- * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 944 bytes for the flat call, excluding libm
+ * operations: 228
+ * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals
+ * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 944
+#define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 984
 int planar2_vsa_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -205,16 +205,16 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 558
- * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 43 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1296 bytes for the flat call, excluding libm
+ * operations: 562
+ * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 46 scalar locals
+ * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1336 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_W 0
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND 1296
+#define PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND 1336
 int planar2_vsa_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_vsa_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -228,16 +228,16 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d; ddk_d] + sum_j P_j (z_d^[j] - z_j)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 271
- * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1200 bytes for the flat call, excluding libm
+ * operations: 273
+ * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals
+ * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1200
+#define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1240
 int planar2_vsa_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -251,16 +251,16 @@ const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_out(casadi_i
 /* feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d), u_k_d = ddk_d
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], u_k_d[2], dphi_d[2], phi_static[2]
- * operations: 209
- * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK = 14 reals (112 bytes, flat); 34 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND = 1128 bytes for the flat call, excluding libm
+ * operations: 205
+ * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK = 14 reals (112 bytes, flat); 33 scalar locals
+ * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND = 1112 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_RES 7
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK 14
-#define PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND 1128
+#define PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND 1112
 int planar2_vsa_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -343,7 +343,7 @@ const casadi_int* planar2_vsa_damped_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 202
+ * operations: 198
  * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals
  * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 888 bytes for the flat call, excluding libm
  */
@@ -412,7 +412,7 @@ const casadi_int* planar2_vsa_damped_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[12], params[1]
  * outputs: p_hat[16]
- * operations: 276
+ * operations: 277
  * work: PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 42 scalar locals
  * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_INIT_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
@@ -435,7 +435,7 @@ const casadi_int* planar2_vsa_damped_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], u[4], p_hat[16], L[2], dt[1], params[1]
  * outputs: p_hat_next[16], tau_ext_hat[2]
- * operations: 385
+ * operations: 386
  * work: PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); 40 scalar locals
  * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_STEP_STACK_BOUND = 1376 bytes for the flat call, excluding libm
  */
@@ -458,7 +458,7 @@ const casadi_int* planar2_vsa_damped_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 141
+ * operations: 142
  * work: PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */

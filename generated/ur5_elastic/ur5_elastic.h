@@ -78,7 +78,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[24], u[6]
  * outputs: dx[24]
- * operations: 1071
+ * operations: 1106
  * work: UR5_ELASTIC_DYNAMICS_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals
  * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
@@ -101,16 +101,16 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[24]
  * outputs: z[24]
- * operations: 2161
- * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 205 scalar locals
- * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3064 bytes for the flat call, excluding libm
+ * operations: 2219
+ * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 210 scalar locals
+ * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3128 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
 #define UR5_ELASTIC_PSI_SZ_RES 1
 #define UR5_ELASTIC_PSI_SZ_IW 0
 #define UR5_ELASTIC_PSI_SZ_W 0
 #define UR5_ELASTIC_PSI_SZ_WORK 24
-#define UR5_ELASTIC_PSI_STACK_BOUND 3064
+#define UR5_ELASTIC_PSI_STACK_BOUND 3128
 int ur5_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_flat(const casadi_real x[24], casadi_real z[24], casadi_real work[UR5_ELASTIC_PSI_SZ_WORK]);
 int ur5_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -124,16 +124,16 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[24]
  * outputs: x[24]
- * operations: 1493
- * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 186 scalar locals
- * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2840 bytes for the flat call, excluding libm
+ * operations: 1536
+ * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 168 scalar locals
+ * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2624 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_INV_SZ_ARG 1
 #define UR5_ELASTIC_PSI_INV_SZ_RES 1
 #define UR5_ELASTIC_PSI_INV_SZ_IW 0
 #define UR5_ELASTIC_PSI_INV_SZ_W 0
 #define UR5_ELASTIC_PSI_INV_SZ_WORK 24
-#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2840
+#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2624
 int ur5_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_inv_flat(const casadi_real z[24], casadi_real x[24], casadi_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]);
 int ur5_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -147,16 +147,16 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[24]
  * outputs: alpha[6]
- * operations: 3791
- * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 348 scalar locals
- * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4784 bytes for the flat call, excluding libm
+ * operations: 3934
+ * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 322 scalar locals
+ * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4472 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
 #define UR5_ELASTIC_ALPHA_SZ_IW 0
 #define UR5_ELASTIC_ALPHA_SZ_W 0
 #define UR5_ELASTIC_ALPHA_SZ_WORK 6
-#define UR5_ELASTIC_ALPHA_STACK_BOUND 4784
+#define UR5_ELASTIC_ALPHA_STACK_BOUND 4472
 int ur5_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real work[UR5_ELASTIC_ALPHA_SZ_WORK]);
 int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -170,16 +170,16 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[24]
  * outputs: Q[6x6]
- * operations: 596
- * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); 37 scalar locals
- * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 1048 bytes for the flat call, excluding libm
+ * operations: 631
+ * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); 35 scalar locals
+ * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 1024 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_DECOUPLING_SZ_RES 1
 #define UR5_ELASTIC_DECOUPLING_SZ_IW 0
 #define UR5_ELASTIC_DECOUPLING_SZ_W 0
 #define UR5_ELASTIC_DECOUPLING_SZ_WORK 36
-#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 1048
+#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 1024
 int ur5_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_decoupling_flat(const casadi_real x[24], casadi_real Q[36], casadi_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]);
 int ur5_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -193,16 +193,16 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[24], v[6]
  * outputs: tau[6]
- * operations: 3869
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 6 reals (48 bytes, flat); 362 scalar locals
- * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5064 bytes for the flat call, excluding libm
+ * operations: 4012
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 6 reals (48 bytes, flat); 336 scalar locals
+ * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4752 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 6
-#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5064
+#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4752
 int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -216,16 +216,16 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
- * operations: 2799
- * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 345 scalar locals
- * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4952 bytes for the flat call, excluding libm
+ * operations: 2959
+ * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 304 scalar locals
+ * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4464 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define UR5_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define UR5_ELASTIC_FEEDFORWARD_SZ_IW 0
 #define UR5_ELASTIC_FEEDFORWARD_SZ_W 0
 #define UR5_ELASTIC_FEEDFORWARD_SZ_WORK 24
-#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 4952
+#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 4464
 int ur5_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_feedforward_flat(const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real theta_d[6], casadi_real dtheta_d[6], casadi_real ddtheta_d[6], casadi_real tau_d[6], casadi_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int ur5_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -239,16 +239,16 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 8009
- * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 6 reals (48 bytes, flat); 401 scalar locals
- * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5976 bytes for the flat call, excluding libm
+ * operations: 8295
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 6 reals (48 bytes, flat); 374 scalar locals
+ * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5656 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_SZ_W 0
 #define UR5_ELASTIC_CONTROLLER_SZ_WORK 6
-#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5976
+#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5656
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,16 +262,16 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 3969
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 6 reals (48 bytes, flat); 362 scalar locals
- * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5512 bytes for the flat call, excluding libm
+ * operations: 4112
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 6 reals (48 bytes, flat); 339 scalar locals
+ * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5232 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 0
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 6
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5512
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5232
 int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -331,16 +331,16 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[24]
  * outputs: p_hat[24]
- * operations: 3163
- * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 292 scalar locals
- * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4112 bytes for the flat call, excluding libm
+ * operations: 3198
+ * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 290 scalar locals
+ * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4088 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_RES 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_IW 0
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_W 0
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_WORK 24
-#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 4112
+#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 4088
 int ur5_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24], casadi_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]);
 int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -354,7 +354,7 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[24], p_hat[24], L[6], dt[1]
  * outputs: p_hat_next[24], tau_ext_hat[6]
- * operations: 3375
+ * operations: 3410
  * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 30 reals (240 bytes, flat); 240 scalar locals
  * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 4048 bytes for the flat call, excluding libm
  */
@@ -377,7 +377,7 @@ const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[24], u[6], tau_ext[6]
  * outputs: dx[24]
- * operations: 1149
+ * operations: 1184
  * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals
  * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 1800 bytes for the flat call, excluding libm
  */

@@ -285,17 +285,17 @@ class LDLFactor:
 
 def ldl_factor(m) -> LDLFactor:
     """Unpivoted LDLᵀ of a symmetric positive definite M (n³/6 multiplications, once per M):
-    d_j = M_jj − Σ_k L_jk E_jk, L_ij = (M_ij − Σ_k L_ik E_jk) / d_j with E_jk = L_jk d_k formed once."""
+    d_j = M_jj − Σ_k L_jk² d_k, L_ij = (M_ij − Σ_k L_ik L_jk d_k) d_j⁻¹. (Forming E_jk = L_jk d_k
+    once saves n³/6 multiplications but doubled the float rounding of a mixed arm's wrist rows.)"""
     n = m.shape[0]
     lower = [[None] * n for _ in range(n)]
-    scaled = [[None] * n for _ in range(n)]  # E_jk = L_jk d_k
     diag, inverse = [None] * n, [None] * n
     for j in range(n):
-        diag[j] = m[j, j] - sum((lower[j][k] * scaled[j][k] for k in range(j)), ca.SX(0))
+        diag[j] = m[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
         inverse[j] = 1 / diag[j]
         for i in range(j + 1, n):
-            lower[i][j] = (m[i, j] - sum((lower[i][k] * scaled[j][k] for k in range(j)), ca.SX(0))) * inverse[j]
-            scaled[i][j] = lower[i][j] * diag[j]
+            lower[i][j] = (m[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) \
+                * inverse[j]
     return LDLFactor(tuple(tuple(row) for row in lower), tuple(diag), tuple(inverse))
 
 

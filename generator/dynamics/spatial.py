@@ -74,11 +74,6 @@ class Transform:
         linear = self.rotation @ f[3:]
         return ca.vertcat(self.rotation @ f[:3] + ca.cross(self.translation, linear), linear)
 
-    def matrix(self) -> ca.SX:
-        """The 6×6 Plücker matrix X (for callers that need it as a matrix)."""
-        rt = self.rotation.T
-        return ca.blockcat([[rt, ca.SX.zeros(3, 3)], [-rt @ skew(self.translation), rt]])
-
     def rigid_back(self, inertia: "RigidInertia") -> "RigidInertia":
         """Xᵀ I X of a rigid-body inertia, as ten numbers (module docstring)."""
         r, m = self.translation, inertia.mass

@@ -79,26 +79,30 @@ def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None) -> l
     xs = mb.joint_transforms(model, jet[0])
     n = model.n
     zero6 = ca.SX.zeros(6, 1)
-    gravity = [mb.base_acceleration(model, True)] + [zero6] * order  # γ_0 = a_0, constant
-    vel, grav, force, omegas = [], [], [], []
+    base = [mb.base_acceleration(model, True)] + [zero6] * order
+    vel, acc, force, omegas = [], [], [], []
     for i, body in enumerate(model.bodies):
         s = body.subspace
-        omega = [s * jet[k + 1][i] for k in range(order + 2)]  # ω^(k) = S q^(k+1), k ≤ K + 1
+        omega = [s * jet[k + 1][i] for k in range(order + 1)]  # ω^(k) = S q^(k+1)
         if body.parent >= 0:
-            xv = _transform_jet(xs[i], vel[body.parent], omega, order + 1)
-            g = _transform_jet(xs[i], grav[body.parent], omega, order)
+            xv = _transform_jet(xs[i], vel[body.parent], omega, order)
+            ap = acc[body.parent]
         else:
-            xv = [zero6] * (order + 2)
-            g = _transform_jet(xs[i], gravity, omega, order)
-        v = [xv[k] + omega[k] for k in range(order + 2)]  # v^(k), k ≤ K + 1
-        a = [v[k + 1] + g[k] for k in range(order + 1)]  # a = v̇ + γ (body coordinates)
+            xv = [zero6] * (order + 1)
+            ap = base
+        xa = _transform_jet(xs[i], ap, omega, order)
+        v = [xv[k] + s * jet[k + 1][i] for k in range(order + 1)]
+        a = [xa[k] + s * jet[k + 2][i]
+             + sum((_scaled(comb(k, j), cross_motion(v[j], omega[k - j])) for j in range(k + 1)
+                    if body.parent >= 0), zero6)  # at the root v ∥ ω: v × ω = 0
+             for k in range(order + 1)]
         inertia = RigidInertia.of(body.inertia)
-        iv = [inertia.times(vk) for vk in v[:order + 1]]
+        iv = [inertia.times(vk) for vk in v]
         f = [inertia.times(a[k])
              + sum((_scaled(comb(k, j), cross_force(v[j], iv[k - j])) for j in range(k + 1)), zero6)
              for k in range(order + 1)]
         vel.append(v)
-        grav.append(g)
+        acc.append(a)
         force.append(f)
         omegas.append(omega)
     tau = [[None] * n for _ in range(order + 1)]
