@@ -77,7 +77,7 @@ def test_the_schedule_needs_fewer_locals_than_casadis_work_array():
     live = {g.name: (print_body(g.function, "double").live, g.function.sz_w(), g.function.nnz_out())
             for g in model.functions}
     assert all(ours <= theirs + outputs for ours, theirs, outputs in live.values()), live
-    # measured: 485 locals where CasADi's order needs 736 slots (0.66); its own order would be 1.0
+    # measured: 461 locals where CasADi's order needs 733 slots (0.63); its own order would be 1.0
     assert live["controller"][0] <= 0.70 * live["controller"][1], live["controller"]
 
 
