@@ -49,12 +49,11 @@ def exporter(build: Path) -> Path:
     return exe
 
 
-def exported(spec, build: Path) -> dict:
-    """{algorithm: casadi.Function} of Pinocchio on SX for `spec`'s tree (the cheaper convention of aba, crba)."""
-    directory = build / "cpin" / spec.name
+def exported(model_file: Path, build: Path) -> dict:
+    """{algorithm: casadi.Function} of Pinocchio on SX for the model saved in `model_file` (the
+    cheaper convention of aba, crba)."""
+    directory = build / "cpin" / model_file.stem
     directory.mkdir(parents=True, exist_ok=True)
-    model_file = directory / "model.bin"
-    pinocchio_peer.model_from_spec(spec).saveToBinary(str(model_file))
     subprocess.run([str(exporter(build)), str(model_file), str(directory)], check=True)
     out = {name: ca.Function.load(str(directory / f"{name}.casadi")) for name in ("rnea", "nle")}
     for name in ("aba", "crba"):

@@ -90,52 +90,39 @@ def _vsagen(name: str, build: Path):
     return model, directory / f"{name}.c"
 
 
-def _largest_difference(f: ca.Function, g: ca.Function, rng, samples: int = 5) -> float:
-    """max |f − g| / (1 + |g|) over seeded inputs in [−0.5, 0.5] (uniform, the harness's range)."""
+def _largest_difference(f: ca.Function, reference, rng, samples: int = 5) -> float:
+    """max |f − reference| / (1 + |reference|) over seeded inputs in [−0.5, 0.5] (the harness's range);
+    `reference` is any callable on f's inputs (a CasADi Function, Pinocchio, SymForce's Python)."""
     worst = 0.0
     for _ in range(samples):
-        args = [rng.uniform(-0.5, 0.5, f.size_in(i)) for i in range(f.n_in())]
-        a, b = np.array(f(*args)).ravel(), np.array(g(*args)).ravel()
+        args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
+        a = np.array(f(*args)).reshape(-1, order="F")
+        b = np.asarray(reference(*args), dtype=float).reshape(-1, order="F")
         worst = max(worst, float(np.max(np.abs(a - b) / (1 + np.abs(b)))))
     return worst
 
 
-def _objects(sources: list[Path], flags, build: Path) -> list[Path]:
-    out = []
-    for source in sources:
-        key = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
-        obj = build / "peers" / "obj" / f"{source.stem}-{key}.o"
-        if not obj.exists():
-            obj.parent.mkdir(parents=True, exist_ok=True)
-            subprocess.run(["gcc", *flags, "-w", "-c", str(source), "-o", str(obj)], check=True)
-        out.append(obj)
-    return out
-
-
-def _cxx_object(source: Path, flags, build: Path) -> Path:
-    """A C++ source of Eigen code (SymForce's) compiled with `flags`."""
-    obj = build / "peers" / "obj" / f"{source.stem}-{'-'.join(f.strip('-') for f in flags)}.o"
-    obj.parent.mkdir(parents=True, exist_ok=True)
-    subprocess.run(["g++", *flags, "-std=c++17", "-w", "-I/usr/include/eigen3", "-c", str(source), "-o", str(obj)],
-                   check=True)
+def _object(source: Path, command: list[str], build: Path, depends: bytes = b"", note: str = "") -> Path:
+    """`source` compiled by `command` (compiler and flags), cached by the source, the command and
+    `depends` (the text of a header it includes); `note` is printed when it has to compile."""
+    key = hashlib.sha256(source.read_bytes() + depends + " ".join(command).encode()).hexdigest()[:12]
+    obj = build / "peers" / "obj" / f"{source.stem}-{key}.o"
+    if not obj.exists():
+        if note:
+            print(note, flush=True)
+        obj.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run([*command, "-w", "-c", str(source), "-o", str(obj) + ".tmp"], check=True)
+        Path(str(obj) + ".tmp").rename(obj)
     return obj
 
 
 def pinocchio_object(flags, build: Path) -> Path:
-    """bench/pinocchio_kernels.cpp compiled with `flags` (about 3 minutes), cached by source and flags."""
+    """bench/pinocchio_kernels.cpp compiled with `flags` (about 3 minutes the first time)."""
     source = Path(__file__).resolve().parent / "pinocchio_kernels.cpp"
-    key = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
-    obj = build / "peers" / "obj" / f"pinocchio_kernels-{key}.o"
-    if obj.exists():
-        return obj
-    p = pinocchio_peer.prefix()
-    obj.parent.mkdir(parents=True, exist_ok=True)
-    print(f"compiling Pinocchio's kernels with {' '.join(flags)} once (about 3 minutes) ...", flush=True)
-    subprocess.run(["g++", *flags, *pinocchio_peer.DEFINES, "-w", f"-I{p / 'include'}", "-I/usr/include/eigen3",
-                    "-c", str(source), "-o", str(obj) + ".tmp"],
-                   check=True)
-    Path(str(obj) + ".tmp").rename(obj)
-    return obj
+    command = ["g++", *flags, *pinocchio_peer.DEFINES, f"-I{pinocchio_peer.prefix() / 'include'}",
+               "-I/usr/include/eigen3"]
+    return _object(source, command, build,
+                   note=f"compiling Pinocchio's kernels with {' '.join(flags)} (about 3 minutes, then cached) ...")
 
 
 def _harness(entries: list[tuple[str, str, list[int]]], objects: list[Path], flags, build: Path, model_bin: Path,
@@ -150,7 +137,7 @@ def _harness(entries: list[tuple[str, str, list[int]]], objects: list[Path], fla
     main = directory / "main.c"
     main.write_text(MAIN % {"declarations": declarations, "table": table})
     exe = directory / "harness"
-    main_obj = _objects([main], (*flags, f"-DCALLS={calls}", f"-DREPEATS={repeats}"), build)
+    main_obj = [_object(main, ["gcc", *flags, f"-DCALLS={calls}", f"-DREPEATS={repeats}"], build)]
     p = pinocchio_peer.prefix()
     subprocess.run(["g++", *flags, *map(str, main_obj + objects), "-o", str(exe), f"-L{p / 'lib'}",
                     f"-Wl,-rpath,{p / 'lib'}", "-lpinocchio_default", "-lboost_serialization", "-lm"], check=True)
@@ -163,7 +150,11 @@ def run(build: Path, calls: int, repeats: int) -> dict:
     rng = np.random.default_rng(24)
     rigid, rigid_c = _vsagen("panda_rigid", build)
     elastic, elastic_c = _vsagen("panda_elastic", build)
-    pin = cpin_peer.exported(rigid.spec, build)
+    model_bin = build / "peers" / "panda.bin"
+    model_bin.parent.mkdir(parents=True, exist_ok=True)
+    pin_model = pinocchio_peer.model_from_spec(rigid.spec)
+    pin_model.saveToBinary(str(model_bin))
+    pin = cpin_peer.exported(model_bin, build)
     cpin = {**cpin_peer.rigid_functions(rigid.spec, pin), **cpin_peer.elastic_functions(elastic.spec, pin)}
     cpin_c = cpin_peer.emit(cpin, build / "peers" / "cpin_panda.c")
     ours = {g.name: g for g in rigid.functions if g.name in RIGID}
@@ -173,18 +164,14 @@ def run(build: Path, calls: int, repeats: int) -> dict:
                                                                ca.vec(ours["decoupling"].function(x)))])
     mine = {name: ours[name].function for name in RIGID + ("dynamics", "alpha")} | {"alpha_decoupling": stacked}
     agreement = {name: _largest_difference(mine[name], cpin[name], rng) for name in RIGID + ELASTIC}
-    model_bin = build / "peers" / "panda.bin"
-    pinocchio_peer.model_from_spec(rigid.spec).saveToBinary(str(model_bin))
-    agreement_pin = pinocchio_peer.numeric_agreement(rigid.spec, mine, rng)
+    agreement_pin = {name: _largest_difference(mine[name], reference, rng)
+                     for name, reference in pinocchio_peer.numeric_references(pin_model).items()}
     symforce = symforce_peer.mass_matrix(rigid.spec, build / "peers" / "symforce")
     if "function" in symforce:
-        samples = [rng.uniform(-0.5, 0.5, rigid.spec.n) for _ in range(5)]
-        agreement["symforce.mass_matrix"] = max(
-            float(np.max(np.abs(np.array(mine["mass_matrix"](s)) - symforce["function"](s))
-                         / (1 + np.abs(symforce["function"](s))))) for s in samples)
-    ops = {"vsagen": {name: mine[name].n_instructions() for name in mine},
+        agreement["symforce.mass_matrix"] = _largest_difference(mine["mass_matrix"], symforce["function"], rng)
+    ops = {"vsagen": {name: ours[name].function.n_instructions() for name in ours},
            "cpin": {name: cpin[name].n_instructions() for name in cpin}}
-    ops["vsagen"]["alpha_decoupling"] = ops["vsagen"]["alpha"] + ours["decoupling"].function.n_instructions()
+    ops["vsagen"]["alpha_decoupling"] = ops["vsagen"]["alpha"] + ops["vsagen"]["decoupling"]  # two calls
     n = rigid.spec.n
     sizes = {"forward_dynamics": [n, n, n], "mass_matrix": [n], "inverse_dynamics": [n, n, n], "bias": [n, n],
              "dynamics": [4 * n, n], "alpha": [4 * n], "decoupling": [4 * n], "alpha_decoupling": [4 * n]}
@@ -199,9 +186,10 @@ def run(build: Path, calls: int, repeats: int) -> dict:
         entries += [("symforce.mass_matrix", symforce["symbol"], sizes["mass_matrix"])]
     times = {}
     for flags in FLAG_SETS:
-        objects = _objects(sources, flags, build) + [pinocchio_object(flags, build)]
+        objects = [_object(source, ["gcc", *flags], build) for source in sources] + [pinocchio_object(flags, build)]
         if "source" in symforce:
-            objects += [_cxx_object(symforce["source"], flags, build)]
+            objects.append(_object(symforce["source"], ["g++", *flags, "-std=c++17", "-I/usr/include/eigen3"], build,
+                                   depends=symforce["header"].read_bytes()))
         times[" ".join(flags)] = _harness(entries, objects, flags, build, model_bin, calls, repeats)
     for t in times.values():
         t["vsagen.alpha_decoupling"] = t["vsagen.alpha"] + t.pop("vsagen.decoupling")  # two calls

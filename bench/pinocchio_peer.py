@@ -44,12 +44,10 @@ def harness(build: Path) -> Path:
 
 
 def snapped(rotation: np.ndarray) -> np.ndarray:
-    """vsagen's exact-zero rule (entries within 1e-15 of 0 or ±1 are exact), so that Pinocchio on
-    casadi::SX folds the same constants vsagen folds."""
-    out = rotation.copy()
-    for exact in (0.0, 1.0, -1.0):
-        out[np.abs(rotation - exact) <= 1e-15] = exact
-    return out
+    """vsagen's exact-zero rule (`multibody._snap`) on every entry, so that Pinocchio on casadi::SX
+    folds the same constants vsagen folds."""
+    from vsagen.dynamics.multibody import _snap
+    return np.vectorize(lambda e: _snap(float(e)))(rotation)
 
 
 def joint_model(kind: str, axis: np.ndarray):
@@ -109,24 +107,13 @@ def run(models: dict, build: Path, calls: int, repeats: int) -> dict:
     return times
 
 
-def numeric_agreement(spec, functions: dict, rng, samples: int = 5) -> dict:
-    """max |vsagen − Pinocchio| / (1 + |Pinocchio|) of the rigid quantities, Pinocchio's numeric Python
-    bindings with the joint damping added as the kernels add it (bench/pinocchio_kernels.cpp)."""
+def numeric_references(model) -> dict:
+    """The rigid quantities by Pinocchio's numeric Python bindings, with the joint damping added as the
+    kernels add it (bench/pinocchio_kernels.cpp): {quantity: callable on vsagen's inputs}."""
     import pinocchio as pin
-    model = model_from_spec(spec)
     data = model.createData()
     d = model.damping
-    reference = {
-        "forward_dynamics": lambda q, v, u: pin.aba(model, data, q, v, u - d * v),
-        "mass_matrix": lambda q: (lambda m: np.triu(m) + np.triu(m, 1).T)(pin.crba(model, data, q)),
-        "inverse_dynamics": lambda q, v, a: pin.rnea(model, data, q, v, a) + d * v,
-        "bias": lambda q, v: pin.nonLinearEffects(model, data, q, v) + d * v}
-    worst = {}
-    for name, f in reference.items():
-        worst[name] = 0.0
-        for _ in range(samples):
-            args = [rng.uniform(-0.5, 0.5, spec.n) for _ in range(functions[name].n_in())]
-            a = np.array(functions[name](*args)).reshape(-1, order="F")
-            b = np.asarray(f(*args)).reshape(-1, order="F")
-            worst[name] = max(worst[name], float(np.max(np.abs(a - b) / (1 + np.abs(b)))))
-    return worst
+    return {"forward_dynamics": lambda q, v, u: pin.aba(model, data, q, v, u - d * v),
+            "mass_matrix": lambda q: (lambda m: np.triu(m) + np.triu(m, 1).T)(pin.crba(model, data, q)),
+            "inverse_dynamics": lambda q, v, a: pin.rnea(model, data, q, v, a) + d * v,
+            "bias": lambda q, v: pin.nonLinearEffects(model, data, q, v) + d * v}

@@ -96,6 +96,6 @@ def mass_matrix(spec, directory: Path) -> dict:
     module = importlib.util.module_from_spec(module_spec)
     sys.modules["symforce_mass_matrix"] = module
     module_spec.loader.exec_module(module)
-    return {"source": source, "symbol": "symforce_mass_matrix",
+    return {"source": source, "header": header, "symbol": "symforce_mass_matrix",
             "function": lambda q_value: np.asarray(module.symforce_mass_matrix(np.asarray(q_value).reshape(-1, 1))),
             "note": f"symforce {symforce.__version__}"}
