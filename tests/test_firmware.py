@@ -128,7 +128,7 @@ def test_stack_within_stated_bound(firmware, path, target):
     functions = {f["name"]: f for f in result.manifest["functions"]}
     for name in result.functions:
         symbol = functions[name]["symbol"]
-        used = call_stack(result.stack, symbol)
+        used = call_stack(result.stack, symbol, functions[name].get("calls", ()))
         assert used <= functions[name]["stack_bound"], f"{name}: {used} B > bound {functions[name]['stack_bound']} B"
         if model.spec.name in STACK_TARGETS:
             assert used <= STACK_TARGETS[model.spec.name], f"{name}: {used} B on {target}"

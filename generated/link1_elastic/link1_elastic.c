@@ -710,122 +710,98 @@ static const casadi_int link1_elastic_controller_sp_in4[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_sp_in5[3] = {1, 1, 1};
 static const casadi_int link1_elastic_controller_sp_out0[3] = {1, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10;
+/* controller is composed of calls: link1_elastic_controller_step0_body, link1_elastic_controller_continuous_body */
+static void link1_elastic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0);
+
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
+  casadi_real w0, w1, w2, w3, w4, w5;
+  w0 = 0.0005 * x0[1];
+  w0 = x0[0] + w0;
+  r0[0] = w0;
   w0 = sin(x0[0]);
   w1 = 0.8 * w0;
   w2 = x0[2] - x0[0];
   w2 = 31.0 * w2;
   w1 = w2 - w1;
-  w3 = 32.25806451612903 * w1;
-  w4 = cos(x0[0]);
-  w5 = w4 * w3;
+  w3 = 0.016129032258064516 * w1;
+  w3 = x0[1] + w3;
+  r0[1] = w3;
+  w3 = 0.0005 * x0[3];
+  w3 = x0[2] + w3;
+  r0[2] = w3;
+  w1 = 32.25806451612903 * w1;
+  w3 = cos(x0[0]);
+  w4 = w3 * w1;
   w0 = w0 * x0[1];
   w0 = x0[1] * w0;
-  w0 = w5 - w0;
+  w0 = w4 - w0;
   w0 = 0.8 * w0;
   w2 = w2 / 0.004;
-  w5 = w2 + w3;
-  w5 = 31.0 * w5;
-  w0 = w5 + w0;
+  w4 = w2 + w1;
+  w4 = 31.0 * w4;
+  w0 = w4 + w0;
   w0 = 32.25806451612903 * w0;
-  w3 = x3[0] - w3;
-  w3 = 1925.0 * w3;
-  w5 = x2[0] - x0[1];
-  w5 = 25000.0 * w5;
-  w6 = x1[0] - x0[0];
-  w6 = 130000.0 * w6;
-  w5 = w6 + w5;
-  w3 = w5 + w3;
-  w4 = w4 * x0[1];
-  w4 = 0.8 * w4;
-  w5 = x0[3] - x0[1];
-  w5 = 31.0 * w5;
-  w4 = w5 - w4;
-  w4 = 32.25806451612903 * w4;
-  w4 = x4[0] - w4;
-  w4 = 70.0 * w4;
-  w3 = w3 + w4;
-  w3 = x5[0] + w3;
-  w0 = w3 + w0;
+  w1 = x3[0] - w1;
+  w1 = 1925.0 * w1;
+  w4 = x2[0] - x0[1];
+  w4 = 25000.0 * w4;
+  w5 = x1[0] - x0[0];
+  w5 = 130000.0 * w5;
+  w4 = w5 + w4;
+  w1 = w4 + w1;
+  w3 = w3 * x0[1];
+  w3 = 0.8 * w3;
+  w4 = x0[3] - x0[1];
+  w4 = 31.0 * w4;
+  w3 = w4 - w3;
+  w3 = 32.25806451612903 * w3;
+  w3 = x4[0] - w3;
+  w3 = 70.0 * w3;
+  w1 = w1 + w3;
+  w1 = x5[0] + w1;
+  w0 = w1 + w0;
   w0 = 0.000124 * w0;
   w0 = w0 / 31.0;
   w0 = 250.0 * w0;
   w0 = w0 - w2;
   w0 = 0.0005 * w0;
   w0 = x0[3] + w0;
-  w1 = 0.016129032258064516 * w1;
-  w1 = x0[1] + w1;
-  w0 = w0 - w1;
-  w0 = 31.0 * w0;
-  w2 = 0.0005 * x0[1];
-  w2 = x0[0] + w2;
-  w3 = cos(w2);
-  w4 = w3 * w1;
-  w4 = 0.8 * w4;
-  w0 = w0 - w4;
-  w0 = 32.25806451612903 * w0;
-  w4 = 0.0005 * x5[0];
-  w4 = x4[0] + w4;
-  w0 = w4 - w0;
-  w0 = 70.0 * w0;
-  w4 = 0.0005 * x0[3];
-  w4 = x0[2] + w4;
-  w4 = w4 - w2;
-  w4 = 31.0 * w4;
-  w5 = sin(w2);
-  w6 = 0.8 * w5;
-  w6 = w4 - w6;
-  w6 = 32.25806451612903 * w6;
-  w7 = 1.25e-07 * x5[0];
-  w8 = 0.0005 * x4[0];
-  w8 = x3[0] + w8;
-  w7 = w8 + w7;
-  w7 = w7 - w6;
-  w7 = 1925.0 * w7;
-  w8 = 1.25e-07 * x4[0];
-  w9 = 0.0005 * x3[0];
-  w9 = x2[0] + w9;
-  w8 = w9 + w8;
-  w9 = 2.0833333333333336e-11 * x5[0];
-  w8 = w8 + w9;
-  w8 = w8 - w1;
-  w8 = 25000.0 * w8;
-  w9 = 1.25e-07 * x3[0];
-  w10 = 0.0005 * x2[0];
-  w10 = x1[0] + w10;
-  w9 = w10 + w9;
-  w10 = 2.0833333333333336e-11 * x4[0];
-  w9 = w9 + w10;
-  w10 = 2.604166666666667e-15 * x5[0];
-  w9 = w9 + w10;
-  w2 = w9 - w2;
-  w2 = 130000.0 * w2;
-  w2 = w2 + w8;
-  w2 = w2 + w7;
-  w0 = w2 + w0;
-  w0 = x5[0] + w0;
-  w2 = w5 * w1;
-  w1 = w1 * w2;
-  w2 = w3 * w6;
-  w1 = w2 - w1;
-  w1 = 0.8 * w1;
-  w2 = w4 / 0.004;
-  w2 = w2 + w6;
-  w2 = 31.0 * w2;
-  w1 = w2 + w1;
-  w1 = 32.25806451612903 * w1;
+  r0[3] = w0;
+  w0 = 1.25e-07 * x3[0];
+  w1 = 0.0005 * x2[0];
+  w1 = x1[0] + w1;
+  w0 = w1 + w0;
+  w1 = 2.0833333333333336e-11 * x4[0];
   w0 = w0 + w1;
-  w0 = 0.000124 * w0;
-  w0 = w0 / 31.0;
-  if (r0) {
-    r0[0] = w0;
-  }
+  w1 = 2.604166666666667e-15 * x5[0];
+  w0 = w0 + w1;
+  r1[0] = w0;
+  w0 = 1.25e-07 * x4[0];
+  w1 = 0.0005 * x3[0];
+  w1 = x2[0] + w1;
+  w0 = w1 + w0;
+  w1 = 2.0833333333333336e-11 * x5[0];
+  w0 = w0 + w1;
+  r2[0] = w0;
+  w0 = 1.25e-07 * x5[0];
+  w1 = 0.0005 * x4[0];
+  w1 = x3[0] + w1;
+  w0 = w1 + w0;
+  r3[0] = w0;
+  w0 = 0.0005 * x5[0];
+  w0 = x4[0] + w0;
+  r4[0] = w0;
+  r5[0] = x5[0];
+}
+
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+  link1_elastic_controller_step0_body(x0, x1, x2, x3, x4, x5, w, w + 4, w + 5, w + 6, w + 7, w + 8);
+  link1_elastic_controller_continuous_body(w, w + 4, w + 5, w + 6, w + 7, w + 8, r0);
 }
 
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  link1_elastic_controller_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, arg[5] ? arg[5] : link1_elastic_zeros, res[0]);
+  link1_elastic_controller_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, arg[5] ? arg[5] : link1_elastic_zeros, res[0], w);
   return 0;
 }
 
@@ -847,7 +823,7 @@ int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[
   arg[4] = q3_d;
   arg[5] = q4_d;
   res[0] = work + 0;
-  link1_elastic_controller(arg, res, 0, work, 0);
+  link1_elastic_controller(arg, res, 0, work + 1, 0);
   if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 1; ++i) tau[i] = work[0 + i];
   return LINK1_ELASTIC_OK;
@@ -857,7 +833,7 @@ int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 9;
   return 0;
 }
 
@@ -905,15 +881,8 @@ const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i) {
 #endif /* link1_elastic_controller */
 
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int link1_elastic_controller_continuous_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in2[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in3[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in4[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in5[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_out0[3] = {1, 1, 1};
-
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
+/* also called by controller */
 static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
   casadi_real w0, w1, w2, w3, w4;
   w0 = sin(x0[0]);
@@ -958,6 +927,16 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(c
     r0[0] = w0;
   }
 }
+#endif
+
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
+static const casadi_int link1_elastic_controller_continuous_sp_in0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in1[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in2[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in3[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in4[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_in5[3] = {1, 1, 1};
+static const casadi_int link1_elastic_controller_continuous_sp_out0[3] = {1, 1, 1};
 
 int link1_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -1041,10 +1020,8 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i)
 #endif /* link1_elastic_controller_continuous */
 
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT)
-static const casadi_int link1_elastic_observer_init_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_observer_init_sp_out0[3] = {4, 1, 1};
-
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP)
+/* also called by observer_step */
 static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_init_body(const casadi_real* x0, casadi_real* r0) {
   casadi_real w0, w1, w2, w3;
   w0 = 0.031 * x0[1];
@@ -1066,6 +1043,11 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_init_body(const cas
     r0[3] = w2;
   }
 }
+#endif
+
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT)
+static const casadi_int link1_elastic_observer_init_sp_in0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_observer_init_sp_out0[3] = {4, 1, 1};
 
 int link1_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -1137,65 +1119,61 @@ static const casadi_int link1_elastic_observer_step_sp_in3[3] = {1, 1, 1};
 static const casadi_int link1_elastic_observer_step_sp_out0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_observer_step_sp_out1[3] = {1, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
-  w0 = cos(x0[0]);
-  w0 = w0 * x0[1];
-  w0 = 0.8 * w0;
-  w1 = x0[3] - x0[1];
-  w1 = 31.0 * w1;
-  w0 = w1 - w0;
-  w1 = x1[3] - w0;
-  w2 = x3[0] * x3[0];
-  w2 = w2 / 12.0;
+/* observer_step is composed of calls: link1_elastic_observer_init_body, link1_elastic_observer_step_step1_body */
+static void link1_elastic_observer_init_body(const casadi_real* x0, casadi_real* r0);
+
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
+  casadi_real w0, w1, w2, w3, w4, w5;
+  w0 = x1[3] - x0[3];
+  w1 = x3[0] * x3[0];
+  w1 = w1 / 12.0;
+  w0 = w1 * w0;
+  w1 = x1[2] + x0[2];
+  w2 = x3[0] / 2.0;
   w1 = w2 * w1;
-  w2 = sin(x0[0]);
-  w2 = 0.8 * w2;
-  w3 = x0[2] - x0[0];
-  w3 = 31.0 * w3;
-  w2 = w3 - w2;
-  w3 = x1[2] + w2;
-  w4 = x3[0] / 2.0;
-  w3 = w4 * w3;
-  w1 = w3 + w1;
-  w3 = 0.031 * x0[1];
-  w4 = w3 - x1[1];
-  w1 = w4 - w1;
-  w4 = x2[0] * x3[0];
-  w5 = w4 * w4;
-  w5 = w5 / 6.0;
-  w6 = w4 / 2.0;
-  w6 = 1.0 - w6;
-  w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
-  w5 = (w7 != 0.0 ? w5 : 0.0);
-  w7 = fmax(w4, 1e-06);
+  w0 = w1 + w0;
+  w1 = x0[1] - x1[1];
+  w0 = w1 - w0;
+  w1 = x2[0] * x3[0];
+  w2 = w1 * w1;
+  w2 = w2 / 6.0;
+  w3 = w1 / 2.0;
+  w3 = 1.0 - w3;
+  w2 = w3 + w2;
+  w3 = (casadi_real)(1e-06 < w1);
+  w4 = (casadi_real)(!w3);
+  w2 = (w4 != 0.0 ? w2 : 0.0);
+  w4 = fmax(w1, 1e-06);
+  w1 = -w1;
+  w5 = expm1(w1);
+  w4 = w5 / w4;
   w4 = -w4;
-  w8 = expm1(w4);
-  w7 = w8 / w7;
-  w7 = -w7;
-  w6 = (w6 != 0.0 ? w7 : 0.0);
-  w5 = w6 + w5;
-  w1 = w5 * w1;
-  w4 = exp(w4);
-  w4 = w4 * x1[0];
-  w1 = w4 + w1;
-  w4 = x2[0] * w1;
+  w3 = (w3 != 0.0 ? w4 : 0.0);
+  w2 = w3 + w2;
+  w0 = w2 * w0;
+  w1 = exp(w1);
+  w1 = w1 * x1[0];
+  w0 = w1 + w0;
+  w1 = x2[0] * w0;
   if (r0) {
-    r0[0] = w1;
-    r0[1] = w3;
-    r0[2] = w2;
-    r0[3] = w0;
+    r0[0] = w0;
+    r0[1] = x0[1];
+    r0[2] = x0[2];
+    r0[3] = x0[3];
   }
   if (r1) {
-    r1[0] = w4;
+    r1[0] = w1;
   }
+}
+
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+  link1_elastic_observer_init_body(x0, w);
+  link1_elastic_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
 int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  link1_elastic_observer_step_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, res[0], res[1]);
+  link1_elastic_observer_step_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, res[0], res[1], w);
   return 0;
 }
 
@@ -1214,7 +1192,7 @@ int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p
   arg[3] = dt;
   res[0] = work + 0;
   res[1] = work + 4;
-  link1_elastic_observer_step(arg, res, 0, work, 0);
+  link1_elastic_observer_step(arg, res, 0, work + 5, 0);
   if (!link1_elastic_all_finite(work + 0, 4)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
   if (!link1_elastic_all_finite(work + 4, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
   for (i = 0; i < 4; ++i) p_hat_next[i] = work[0 + i];
@@ -1226,7 +1204,7 @@ int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 4;
   return 0;
 }
 

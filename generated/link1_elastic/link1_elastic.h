@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. LINK1_ELASTIC_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. LINK1_ELASTIC_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -73,14 +74,13 @@ extern "C" {
 #define LINK1_ELASTIC_OBSERVER_P 1
 #define LINK1_ELASTIC_OBSERVER_BETA 2
 #define LINK1_ELASTIC_OBSERVER_DBETA 3
-#define LINK1_ELASTIC_SZ_WORK_MAX 5
+#define LINK1_ELASTIC_SZ_WORK_MAX 10
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[4], u[1]
  * outputs: dx[4]
  * operations: 23
- * work: LINK1_ELASTIC_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
- * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DYNAMICS_SZ_ARG 2
 #define LINK1_ELASTIC_DYNAMICS_SZ_RES 1
@@ -102,8 +102,7 @@ const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: z[4]
  * operations: 24
- * work: LINK1_ELASTIC_PSI_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
- * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_PSI_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_PSI_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_SZ_RES 1
@@ -125,8 +124,7 @@ const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i);
  * inputs: z[4]
  * outputs: x[4]
  * operations: 24
- * work: LINK1_ELASTIC_PSI_INV_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
- * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_PSI_INV_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_PSI_INV_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_INV_SZ_RES 1
@@ -148,8 +146,7 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: alpha[1]
  * operations: 26
- * work: LINK1_ELASTIC_ALPHA_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals
- * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_ALPHA_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 336 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_ALPHA_SZ_ARG 1
 #define LINK1_ELASTIC_ALPHA_SZ_RES 1
@@ -171,8 +168,7 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: Q[1]
  * operations: 2
- * work: LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat); 0 scalar locals
- * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 288 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat); 0 scalar locals * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 288 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DECOUPLING_SZ_ARG 1
 #define LINK1_ELASTIC_DECOUPLING_SZ_RES 1
@@ -194,8 +190,7 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i);
  * inputs: x[4], v[1]
  * outputs: tau[1]
  * operations: 30
- * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals
- * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 368 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -217,8 +212,7 @@ const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: theta_d[1], dtheta_d[1], ddtheta_d[1], tau_d[1]
  * operations: 37
- * work: LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals
- * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 488 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_RES 4
@@ -240,15 +234,14 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
  * operations: 131
- * work: LINK1_ELASTIC_CONTROLLER_SZ_WORK = 1 reals (8 bytes, flat); 11 scalar locals
- * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 576 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_CONTROLLER_SZ_WORK = 10 reals (80 bytes, flat); calls link1_elastic_controller_step0_body, link1_elastic_controller_continuous_body, the values between them in w * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 920 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_CONTROLLER_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_SZ_RES 1
 #define LINK1_ELASTIC_CONTROLLER_SZ_IW 0
-#define LINK1_ELASTIC_CONTROLLER_SZ_W 0
-#define LINK1_ELASTIC_CONTROLLER_SZ_WORK 1
-#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 576
+#define LINK1_ELASTIC_CONTROLLER_SZ_W 9
+#define LINK1_ELASTIC_CONTROLLER_SZ_WORK 10
+#define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 920
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
 int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,8 +256,7 @@ const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
  * operations: 57
- * work: LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 1 reals (8 bytes, flat); 5 scalar locals
- * stack: at most LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 1 reals (8 bytes, flat); 5 scalar locals * stack: at most LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 504 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -286,8 +278,7 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i)
  * inputs: x[4]
  * outputs: p_hat[4]
  * operations: 24
- * work: LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
- * stack: at most LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND = 336 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_RES 1
@@ -309,15 +300,14 @@ const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i);
  * inputs: x[4], p_hat[4], L[1], dt[1]
  * outputs: p_hat_next[4], tau_ext_hat[1]
  * operations: 66
- * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 5 reals (40 bytes, flat); 9 scalar locals
- * stack: at most LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 9 reals (72 bytes, flat); calls link1_elastic_observer_init_body, link1_elastic_observer_step_step1_body, the values between them in w * stack: at most LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_RES 2
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_IW 0
-#define LINK1_ELASTIC_OBSERVER_STEP_SZ_W 0
-#define LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK 5
-#define LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND 552
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_W 4
+#define LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK 9
+#define LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND 824
 int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p_hat[4], const casadi_real L[1], const casadi_real dt[1], casadi_real p_hat_next[4], casadi_real tau_ext_hat[1], casadi_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]);
 int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -332,8 +322,7 @@ const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i);
  * inputs: x[4], u[1], tau_ext[1]
  * outputs: dx[4]
  * operations: 26
- * work: LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
- * stack: at most LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_RES 1

@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PANDA_ELASTIC_FRICTION_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PANDA_ELASTIC_FRICTION_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -73,14 +74,13 @@ extern "C" {
 #define PANDA_ELASTIC_FRICTION_OBSERVER_P 7
 #define PANDA_ELASTIC_FRICTION_OBSERVER_BETA 14
 #define PANDA_ELASTIC_FRICTION_OBSERVER_DBETA 21
-#define PANDA_ELASTIC_FRICTION_SZ_WORK_MAX 49
+#define PANDA_ELASTIC_FRICTION_SZ_WORK_MAX 70
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 1968
- * work: PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_RES 1
@@ -102,8 +102,7 @@ const casadi_int* panda_elastic_friction_dynamics_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: z[28]
  * operations: 3756
- * work: PANDA_ELASTIC_FRICTION_PSI_SZ_WORK = 28 reals (224 bytes, flat); 249 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND = 3656 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_PSI_SZ_WORK = 28 reals (224 bytes, flat); 249 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND = 3656 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_RES 1
@@ -125,8 +124,7 @@ const casadi_int* panda_elastic_friction_psi_sparsity_out(casadi_int i);
  * inputs: z[28]
  * outputs: x[28]
  * operations: 2467
- * work: PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 189 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 189 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_RES 1
@@ -148,8 +146,7 @@ const casadi_int* panda_elastic_friction_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 6269
- * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 380 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5232 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 380 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5232 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_RES 1
@@ -171,8 +168,7 @@ const casadi_int* panda_elastic_friction_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1101
- * work: PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 54 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND = 1320 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 54 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_RES 1
@@ -194,8 +190,7 @@ const casadi_int* panda_elastic_friction_decoupling_sparsity_out(casadi_int i);
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 6383
- * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 5672 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 5672 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_RES 1
@@ -217,8 +212,7 @@ const casadi_int* panda_elastic_friction_linearizing_control_sparsity_out(casadi
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 4439
- * work: PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 337 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 337 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_ARG 5
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_RES 4
@@ -240,15 +234,14 @@ const casadi_int* panda_elastic_friction_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 13034
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 461 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 6840 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 70 reals (560 bytes, flat); calls panda_elastic_friction_controller_step0_body, panda_elastic_friction_controller_continuous_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 6584 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_W 0
-#define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK 7
-#define PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND 6840
+#define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_W 63
+#define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK 70
+#define PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND 6584
 int panda_elastic_friction_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]);
 int panda_elastic_friction_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,8 +256,7 @@ const casadi_int* panda_elastic_friction_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 6499
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 6184 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 6184 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -286,8 +278,7 @@ const casadi_int* panda_elastic_friction_controller_continuous_sparsity_out(casa
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_RES 2
@@ -309,8 +300,7 @@ const casadi_int* panda_elastic_friction_forward_kinematics_sparsity_out(casadi_
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_RES 1
@@ -332,8 +322,7 @@ const casadi_int* panda_elastic_friction_jacobian_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 5032
- * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 336 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 4704 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 336 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 4704 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_RES 1
@@ -355,15 +344,14 @@ const casadi_int* panda_elastic_friction_observer_init_sparsity_out(casadi_int i
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 5278
- * work: PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 258 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND = 4408 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_friction_observer_init_body, panda_elastic_friction_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND = 5008 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_RES 2
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_IW 0
-#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_W 0
-#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK 35
-#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND 4408
+#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_W 28
+#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK 63
+#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND 5008
 int panda_elastic_friction_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK]);
 int panda_elastic_friction_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -378,8 +366,7 @@ const casadi_int* panda_elastic_friction_observer_step_sparsity_out(casadi_int i
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2073
- * work: PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
- * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_RES 1

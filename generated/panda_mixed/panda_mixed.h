@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PANDA_MIXED_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PANDA_MIXED_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -82,14 +83,13 @@ extern "C" {
 #define PANDA_MIXED_OBSERVER_P 7
 #define PANDA_MIXED_OBSERVER_BETA 14
 #define PANDA_MIXED_OBSERVER_DBETA 21
-#define PANDA_MIXED_SZ_WORK_MAX 49
+#define PANDA_MIXED_SZ_WORK_MAX 70
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 1913
- * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
- * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DYNAMICS_SZ_ARG 2
 #define PANDA_MIXED_DYNAMICS_SZ_RES 1
@@ -111,8 +111,7 @@ const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: z[28]
  * operations: 3743
- * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 249 scalar locals
- * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 3656 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 249 scalar locals * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 3656 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_SZ_ARG 1
 #define PANDA_MIXED_PSI_SZ_RES 1
@@ -134,8 +133,7 @@ const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i);
  * inputs: z[28]
  * outputs: x[28]
  * operations: 2454
- * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 189 scalar locals
- * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 189 scalar locals * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_INV_SZ_ARG 1
 #define PANDA_MIXED_PSI_INV_SZ_RES 1
@@ -157,8 +155,7 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 6206
- * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 377 scalar locals
- * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5192 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 377 scalar locals * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5192 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_SZ_RES 1
@@ -180,8 +177,7 @@ const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1083
- * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 54 scalar locals
- * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 1320 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 54 scalar locals * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_DECOUPLING_SZ_RES 1
@@ -203,8 +199,7 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
  * inputs: x[28], v[7]
  * outputs: u[7]
  * operations: 6314
- * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals
- * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5632 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5632 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
@@ -226,8 +221,7 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[4], dtheta_d[4], tau_d[4], tau_r_d[3], dtau_r_d[3], ddtau_r_d[3]
  * operations: 4369
- * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 334 scalar locals
- * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 334 scalar locals * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 4936 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_FEEDFORWARD_SZ_ARG 5
 #define PANDA_MIXED_FEEDFORWARD_SZ_RES 6
@@ -249,15 +243,14 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 12894
- * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 7 reals (56 bytes, flat); 455 scalar locals
- * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6768 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 70 reals (560 bytes, flat); calls panda_mixed_controller_step0_body, panda_mixed_controller_continuous_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6544 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_SZ_IW 0
-#define PANDA_MIXED_CONTROLLER_SZ_W 0
-#define PANDA_MIXED_CONTROLLER_SZ_WORK 7
-#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6768
+#define PANDA_MIXED_CONTROLLER_SZ_W 63
+#define PANDA_MIXED_CONTROLLER_SZ_WORK 70
+#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6544
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -272,8 +265,7 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 6430
- * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals
- * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6144 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6144 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -295,8 +287,7 @@ const casadi_int* panda_mixed_controller_continuous_sparsity_out(casadi_int i);
  * inputs: x[28], w[7]
  * outputs: u[7], dxi[6]
  * operations: 26
- * work: PANDA_MIXED_COMPENSATOR_SZ_WORK = 13 reals (104 bytes, flat); 0 scalar locals
- * stack: at most PANDA_MIXED_COMPENSATOR_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_COMPENSATOR_SZ_WORK = 13 reals (104 bytes, flat); 0 scalar locals * stack: at most PANDA_MIXED_COMPENSATOR_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_COMPENSATOR_SZ_ARG 2
 #define PANDA_MIXED_COMPENSATOR_SZ_RES 2
@@ -318,8 +309,7 @@ const casadi_int* panda_mixed_compensator_sparsity_out(casadi_int i);
  * inputs: x[28], w[7], dt[1]
  * outputs: u[7], xi_next[6]
  * operations: 67
- * work: PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK = 13 reals (104 bytes, flat); 9 scalar locals
- * stack: at most PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK = 13 reals (104 bytes, flat); 9 scalar locals * stack: at most PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_RES 2
@@ -341,8 +331,7 @@ const casadi_int* panda_mixed_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
- * stack: at most PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_RES 2
@@ -364,8 +353,7 @@ const casadi_int* panda_mixed_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_MIXED_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
- * stack: at most PANDA_MIXED_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_MIXED_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_JACOBIAN_SZ_ARG 1
 #define PANDA_MIXED_JACOBIAN_SZ_RES 1
@@ -387,8 +375,7 @@ const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 5019
- * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 333 scalar locals
- * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 4664 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 333 scalar locals * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 4664 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_RES 1
@@ -410,15 +397,14 @@ const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 5265
- * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 255 scalar locals
- * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 4368 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body, the values between them in w * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 4968 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_MIXED_OBSERVER_STEP_SZ_RES 2
 #define PANDA_MIXED_OBSERVER_STEP_SZ_IW 0
-#define PANDA_MIXED_OBSERVER_STEP_SZ_W 0
-#define PANDA_MIXED_OBSERVER_STEP_SZ_WORK 35
-#define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 4368
+#define PANDA_MIXED_OBSERVER_STEP_SZ_W 28
+#define PANDA_MIXED_OBSERVER_STEP_SZ_WORK 63
+#define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 4968
 int panda_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]);
 int panda_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -433,8 +419,7 @@ const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i);
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2018
- * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
- * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_RES 1

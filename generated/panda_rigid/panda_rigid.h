@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PANDA_RIGID_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PANDA_RIGID_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -67,14 +68,13 @@ extern "C" {
 #define PANDA_RIGID_OBSERVER_BETA 14
 #define PANDA_RIGID_OBSERVER_DBETA 21
 #define PANDA_RIGID_OBSERVER_DBETA_U 28
-#define PANDA_RIGID_SZ_WORK_MAX 84
+#define PANDA_RIGID_SZ_WORK_MAX 161
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[14], u[7]
  * outputs: dx[14]
  * operations: 1924
- * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 171 scalar locals
- * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 2624 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 171 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 2624 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
@@ -96,8 +96,7 @@ const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: M[7x7]
  * operations: 621
- * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals
- * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1032 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
@@ -119,8 +118,7 @@ const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7]
  * outputs: N[7]
  * operations: 1049
- * work: PANDA_RIGID_BIAS_SZ_WORK = 7 reals (56 bytes, flat); 85 scalar locals
- * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_BIAS_SZ_WORK = 7 reals (56 bytes, flat); 85 scalar locals * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_BIAS_SZ_ARG 2
 #define PANDA_RIGID_BIAS_SZ_RES 1
@@ -142,8 +140,7 @@ const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: g[7]
  * operations: 259
- * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 31 scalar locals
- * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 31 scalar locals * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_GRAVITY_SZ_ARG 1
 #define PANDA_RIGID_GRAVITY_SZ_RES 1
@@ -165,8 +162,7 @@ const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7]
  * outputs: C[7x7]
  * operations: 3072
- * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 266 scalar locals
- * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 3656 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 266 scalar locals * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 3656 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_CORIOLIS_SZ_ARG 2
 #define PANDA_RIGID_CORIOLIS_SZ_RES 1
@@ -188,8 +184,7 @@ const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7], ddq[7]
  * outputs: tau[7]
  * operations: 1080
- * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 89 scalar locals
- * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1656 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 89 scalar locals * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1656 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_RES 1
@@ -211,8 +206,7 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
  * operations: 1917
- * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 171 scalar locals
- * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2640 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 171 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2640 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
@@ -234,8 +228,7 @@ const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7], q_d[7], dq_d[7], ddq_d[7]
  * outputs: tau[7]
  * operations: 1139
- * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 91 scalar locals
- * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1936 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 91 scalar locals * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1936 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
@@ -257,8 +250,7 @@ const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
- * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_RES 2
@@ -280,8 +272,7 @@ const casadi_int* panda_rigid_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_RIGID_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
- * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_JACOBIAN_SZ_ARG 1
 #define PANDA_RIGID_JACOBIAN_SZ_RES 1
@@ -303,8 +294,7 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: p_hat[77]
  * operations: 20440
- * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 456 scalar locals
- * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 5920 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 456 scalar locals * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 5920 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
@@ -326,15 +316,14 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
  * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
  * outputs: p_hat_next[77], tau_ext_hat[7]
  * operations: 20951
- * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 84 reals (672 bytes, flat); 582 scalar locals
- * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 8984 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 6240 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
 #define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PANDA_RIGID_OBSERVER_STEP_SZ_IW 0
-#define PANDA_RIGID_OBSERVER_STEP_SZ_W 0
-#define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 84
-#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 8984
+#define PANDA_RIGID_OBSERVER_STEP_SZ_W 77
+#define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 161
+#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 6240
 int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
 int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -349,8 +338,7 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
  * operations: 2712
- * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 173 scalar locals
- * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2776 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 173 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2776 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1

@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PANDA_VSA_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PANDA_VSA_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -91,8 +92,7 @@ extern "C" {
  * inputs: x[42], u[14]
  * outputs: dx[42]
  * operations: 1959
- * work: PANDA_VSA_DYNAMICS_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals
- * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2152 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DYNAMICS_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2152 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_SZ_ARG 2
 #define PANDA_VSA_DYNAMICS_SZ_RES 1
@@ -114,8 +114,7 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: z[42]
  * operations: 3795
- * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 256 scalar locals
- * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3968 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 256 scalar locals * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3968 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
 #define PANDA_VSA_PSI_SZ_RES 1
@@ -137,8 +136,7 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
  * inputs: z[42]
  * outputs: x[42]
  * operations: 2506
- * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 196 scalar locals
- * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3248 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 196 scalar locals * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3248 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
@@ -160,8 +158,7 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: alpha[14]
  * operations: 6287
- * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); 387 scalar locals
- * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5536 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); 387 scalar locals * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5536 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
@@ -183,8 +180,7 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: Q[14x14]
  * operations: 1346
- * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); 99 scalar locals
- * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 2080 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); 99 scalar locals * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 2080 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_DECOUPLING_SZ_RES 1
@@ -206,8 +202,7 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
  * inputs: x[42], v[14]
  * outputs: u[14]
  * operations: 6433
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals
- * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6088 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6088 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
@@ -229,8 +224,7 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
  * operations: 4475
- * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 351 scalar locals
- * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5488 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 351 scalar locals * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5488 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
@@ -252,15 +246,14 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 13286
- * work: PANDA_VSA_CONTROLLER_SZ_WORK = 14 reals (112 bytes, flat); 489 scalar locals
- * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 7784 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_SZ_WORK = 112 reals (896 bytes, flat); calls panda_vsa_controller_step0_body, panda_vsa_controller_continuous_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 7368 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
-#define PANDA_VSA_CONTROLLER_SZ_W 0
-#define PANDA_VSA_CONTROLLER_SZ_WORK 14
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 7784
+#define PANDA_VSA_CONTROLLER_SZ_W 98
+#define PANDA_VSA_CONTROLLER_SZ_WORK 112
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 7368
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -275,8 +268,7 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 6607
- * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals
- * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6872 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6872 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -298,8 +290,7 @@ const casadi_int* panda_vsa_controller_continuous_sparsity_out(casadi_int i);
  * inputs: x[42], w[14]
  * outputs: u[14], dxi[14]
  * operations: 56
- * work: PANDA_VSA_COMPENSATOR_SZ_WORK = 28 reals (224 bytes, flat); 0 scalar locals
- * stack: at most PANDA_VSA_COMPENSATOR_STACK_BOUND = 1152 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_COMPENSATOR_SZ_WORK = 28 reals (224 bytes, flat); 0 scalar locals * stack: at most PANDA_VSA_COMPENSATOR_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_COMPENSATOR_SZ_ARG 2
 #define PANDA_VSA_COMPENSATOR_SZ_RES 2
@@ -321,8 +312,7 @@ const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i);
  * inputs: x[42], w[14], dt[1]
  * outputs: u[14], xi_next[14]
  * operations: 145
- * work: PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 28 reals (224 bytes, flat); 21 scalar locals
- * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 28 reals (224 bytes, flat); 21 scalar locals * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1432 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_RES 2
@@ -344,8 +334,7 @@ const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
- * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_RES 2
@@ -367,8 +356,7 @@ const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_VSA_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
- * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_JACOBIAN_SZ_ARG 1
 #define PANDA_VSA_JACOBIAN_SZ_RES 1
@@ -390,8 +378,7 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: p_hat[28]
  * operations: 5057
- * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 343 scalar locals
- * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5008 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 343 scalar locals * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5008 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_RES 1
@@ -413,15 +400,14 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
  * inputs: x[42], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 5303
- * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 35 reals (280 bytes, flat); 265 scalar locals
- * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 4712 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 5312 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_VSA_OBSERVER_STEP_SZ_RES 2
 #define PANDA_VSA_OBSERVER_STEP_SZ_IW 0
-#define PANDA_VSA_OBSERVER_STEP_SZ_W 0
-#define PANDA_VSA_OBSERVER_STEP_SZ_WORK 35
-#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 4712
+#define PANDA_VSA_OBSERVER_STEP_SZ_W 28
+#define PANDA_VSA_OBSERVER_STEP_SZ_WORK 63
+#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 5312
 int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]);
 int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -436,8 +422,7 @@ const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i);
  * inputs: x[42], u[14], tau_ext[7]
  * outputs: dx[42]
  * operations: 2064
- * work: PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals
- * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2280 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2280 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_RES 1

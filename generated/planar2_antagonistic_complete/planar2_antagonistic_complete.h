@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_ANTAGONISTIC_COMPLETE_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_ANTAGONISTIC_COMPLETE_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -79,14 +80,13 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_P 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_BETA 4
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_DBETA 6
-#define PLANAR2_ANTAGONISTIC_COMPLETE_SZ_WORK_MAX 16
+#define PLANAR2_ANTAGONISTIC_COMPLETE_SZ_WORK_MAX 32
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 166
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_SZ_RES 1
@@ -108,8 +108,7 @@ const casadi_int* planar2_antagonistic_complete_dynamics_sparsity_out(casadi_int
  * inputs: x[12], params[1]
  * outputs: sigma[2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_STACK_BOUND = 480 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_STIFFNESS_SZ_RES 1
@@ -131,8 +130,7 @@ const casadi_int* planar2_antagonistic_complete_stiffness_sparsity_out(casadi_in
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 264
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 49 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PSI_STACK_BOUND = 1032 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 49 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PSI_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_RES 1
@@ -154,8 +152,7 @@ const casadi_int* planar2_antagonistic_complete_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 517
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_STACK_BOUND = 1440 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_STACK_BOUND = 1440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_RES 1
@@ -177,8 +174,7 @@ const casadi_int* planar2_antagonistic_complete_alpha_sparsity_out(casadi_int i)
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 99
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 17 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 17 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_RES 1
@@ -200,8 +196,7 @@ const casadi_int* planar2_antagonistic_complete_decoupling_sparsity_out(casadi_i
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 585
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 1520 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 1520 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
@@ -223,15 +218,14 @@ const casadi_int* planar2_antagonistic_complete_linearizing_control_sparsity_out
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 1316
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 88 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_STACK_BOUND = 1888 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_complete_controller_step0_body, planar2_antagonistic_complete_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_STACK_BOUND = 2360 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_W 0
-#define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_STACK_BOUND 1888
+#define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_W 28
+#define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK 32
+#define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_STACK_BOUND 2360
 int planar2_antagonistic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -246,8 +240,7 @@ const casadi_int* planar2_antagonistic_complete_controller_sparsity_out(casadi_i
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 647
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 1824 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 1824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -269,8 +262,7 @@ const casadi_int* planar2_antagonistic_complete_controller_continuous_sparsity_o
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 231
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_INV_SZ_RES 1
@@ -292,8 +284,7 @@ const casadi_int* planar2_antagonistic_complete_psi_inv_sparsity_out(casadi_int 
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 494
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 74 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1592 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 74 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1592 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_RES 6
@@ -315,8 +306,7 @@ const casadi_int* planar2_antagonistic_complete_feedforward_sparsity_out(casadi_
  * inputs: x_plant[12], u_plant[4], params[1]
  * outputs: dx[12]
  * operations: 246
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 16 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
@@ -338,8 +328,7 @@ const casadi_int* planar2_antagonistic_complete_plant_dynamics_sparsity_out(casa
  * inputs: x_plant[12], u_plant[4], params[1]
  * outputs: E[1], power[1]
  * operations: 143
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 10 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 10 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_STACK_BOUND = 664 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ENERGY_SZ_RES 2
@@ -361,8 +350,7 @@ const casadi_int* planar2_antagonistic_complete_energy_sparsity_out(casadi_int i
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_COMPLETE_REGRESSOR_SZ_RES 2
@@ -384,8 +372,7 @@ const casadi_int* planar2_antagonistic_complete_regressor_sparsity_out(casadi_in
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
@@ -407,8 +394,7 @@ const casadi_int* planar2_antagonistic_complete_forward_kinematics_sparsity_out(
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_JACOBIAN_SZ_RES 1
@@ -430,8 +416,7 @@ const casadi_int* planar2_antagonistic_complete_jacobian_sparsity_out(casadi_int
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 297
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 48 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 48 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND = 1024 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_RES 1
@@ -453,15 +438,14 @@ const casadi_int* planar2_antagonistic_complete_observer_init_sparsity_out(casad
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 373
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 47 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND = 1248 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_complete_observer_init_body, planar2_antagonistic_complete_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND = 1344 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_W 0
-#define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND 1248
+#define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_W 8
+#define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK 18
+#define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND 1344
 int planar2_antagonistic_complete_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_complete_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_complete_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -476,8 +460,7 @@ const casadi_int* planar2_antagonistic_complete_observer_step_sparsity_out(casad
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 186
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_RES 1

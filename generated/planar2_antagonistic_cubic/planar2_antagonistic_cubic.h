@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_ANTAGONISTIC_CUBIC_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_ANTAGONISTIC_CUBIC_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -79,14 +80,13 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_P 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_BETA 4
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_DBETA 6
-#define PLANAR2_ANTAGONISTIC_CUBIC_SZ_WORK_MAX 16
+#define PLANAR2_ANTAGONISTIC_CUBIC_SZ_WORK_MAX 32
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 163
- * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_RES 1
@@ -108,8 +108,7 @@ const casadi_int* planar2_antagonistic_cubic_dynamics_sparsity_out(casadi_int i)
  * inputs: x[12], params[1]
  * outputs: sigma[2]
  * operations: 16
- * work: PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_STACK_BOUND = 480 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_STIFFNESS_SZ_RES 1
@@ -131,8 +130,7 @@ const casadi_int* planar2_antagonistic_cubic_stiffness_sparsity_out(casadi_int i
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 251
- * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 45 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 984 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 45 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_RES 1
@@ -154,8 +152,7 @@ const casadi_int* planar2_antagonistic_cubic_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 483
- * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1368 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_RES 1
@@ -177,8 +174,7 @@ const casadi_int* planar2_antagonistic_cubic_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 89
- * work: PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 11 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND = 576 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 11 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_STACK_BOUND = 576 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_DECOUPLING_SZ_RES 1
@@ -200,8 +196,7 @@ const casadi_int* planar2_antagonistic_cubic_decoupling_sparsity_out(casadi_int 
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 535
- * work: PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1448 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1448 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -223,15 +218,14 @@ const casadi_int* planar2_antagonistic_cubic_linearizing_control_sparsity_out(ca
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 1206
- * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 85 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_cubic_controller_step0_body, planar2_antagonistic_cubic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 2280 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_W 0
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 1848
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_W 28
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK 32
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 2280
 int planar2_antagonistic_cubic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_cubic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -246,8 +240,7 @@ const casadi_int* planar2_antagonistic_cubic_controller_sparsity_out(casadi_int 
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 589
- * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1752 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1752 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -269,8 +262,7 @@ const casadi_int* planar2_antagonistic_cubic_controller_continuous_sparsity_out(
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 209
- * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_RES 1
@@ -292,8 +284,7 @@ const casadi_int* planar2_antagonistic_cubic_psi_inv_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 431
- * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 61 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 61 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1432 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_RES 6
@@ -315,8 +306,7 @@ const casadi_int* planar2_antagonistic_cubic_feedforward_sparsity_out(casadi_int
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_RES 2
@@ -338,8 +328,7 @@ const casadi_int* planar2_antagonistic_cubic_regressor_sparsity_out(casadi_int i
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 400
- * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -361,8 +350,7 @@ const casadi_int* planar2_antagonistic_cubic_feedforward_regressor_sparsity_out(
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_RES 2
@@ -384,8 +372,7 @@ const casadi_int* planar2_antagonistic_cubic_forward_kinematics_sparsity_out(cas
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_JACOBIAN_SZ_RES 1
@@ -407,8 +394,7 @@ const casadi_int* planar2_antagonistic_cubic_jacobian_sparsity_out(casadi_int i)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 299
- * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND = 1000 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND = 1000 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_RES 1
@@ -430,15 +416,14 @@ const casadi_int* planar2_antagonistic_cubic_observer_init_sparsity_out(casadi_i
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 375
- * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 45 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_cubic_observer_init_body, planar2_antagonistic_cubic_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_W 0
-#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND 1224
+#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_W 8
+#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK 18
+#define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND 1320
 int planar2_antagonistic_cubic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_cubic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -453,8 +438,7 @@ const casadi_int* planar2_antagonistic_cubic_observer_step_sparsity_out(casadi_i
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 183
- * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals
- * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_RES 1

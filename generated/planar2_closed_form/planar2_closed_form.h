@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_CLOSED_FORM_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_CLOSED_FORM_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -67,14 +68,13 @@ extern "C" {
 #define PLANAR2_CLOSED_FORM_OBSERVER_BETA 4
 #define PLANAR2_CLOSED_FORM_OBSERVER_DBETA 6
 #define PLANAR2_CLOSED_FORM_OBSERVER_DBETA_U 8
-#define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 14
+#define PLANAR2_CLOSED_FORM_SZ_WORK_MAX 26
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 72
- * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_RES 1
@@ -96,8 +96,7 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: M[2x2]
  * operations: 23
- * work: PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most PLANAR2_CLOSED_FORM_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_RES 1
@@ -119,8 +118,7 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 40
- * work: PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 5 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 392 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 5 scalar locals * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_RES 1
@@ -142,8 +140,7 @@ const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: g[2]
  * operations: 18
- * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_RES 1
@@ -165,8 +162,7 @@ const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
  * operations: 32
- * work: PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most PLANAR2_CLOSED_FORM_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_CORIOLIS_SZ_RES 1
@@ -188,8 +184,7 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
  * operations: 66
- * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 6 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 456 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 6 scalar locals * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 456 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_RES 1
@@ -211,8 +206,7 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 70
- * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 480 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_RES 1
@@ -234,8 +228,7 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
  * operations: 84
- * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals * stack: at most PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_ARG 6
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_RES 1
@@ -257,8 +250,7 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 60
- * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 7 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 480 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 7 scalar locals * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_RES 2
@@ -280,8 +272,7 @@ const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
  * operations: 219
- * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_RES 1
@@ -303,15 +294,14 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 321
- * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 34 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND = 1080 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_closed_form_observer_init_body, planar2_closed_form_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W 0
-#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK 14
-#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND 1080
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_W 12
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK 26
+#define PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND 1200
 int planar2_closed_form_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]);
 int planar2_closed_form_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -326,8 +316,7 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 82
- * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 512 bytes for the flat call, excluding libm
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 512 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_RES 1

@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -75,14 +76,13 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_Z_Q5 10
 #define PLANAR2_ELASTIC_COMPLETE_XI_XI 0
 #define PLANAR2_ELASTIC_COMPLETE_W_W 0
-#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 12
+#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 28
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[12], w[2], params[1]
  * outputs: dx[12]
  * operations: 698
- * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 85 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1512 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 85 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1512 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
@@ -104,8 +104,7 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 1371
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 141 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2136 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 141 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2136 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
@@ -127,8 +126,7 @@ const casadi_int* planar2_elastic_complete_psi_sparsity_out(casadi_int i);
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 515
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 72 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 1312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 72 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 1312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_INV_SZ_RES 1
@@ -150,8 +148,7 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[2]
  * operations: 2499
- * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 221 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3096 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 221 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3096 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
@@ -173,8 +170,7 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: Q[2x2]
  * operations: 772
- * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 102 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1672 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 102 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1672 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
@@ -196,8 +192,7 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
  * inputs: x[12], v[2], params[1]
  * outputs: w[2]
  * operations: 3067
- * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 221 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3144 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 221 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3144 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
@@ -219,8 +214,7 @@ const casadi_int* planar2_elastic_complete_linearizing_control_sparsity_out(casa
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[4], w_d[2], tau_d[2]
  * operations: 935
- * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 102 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1864 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 102 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_ARG 8
 #define PLANAR2_ELASTIC_COMPLETE_FEEDFORWARD_SZ_RES 5
@@ -242,15 +236,14 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 6300
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 229 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3528 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 28 reals (224 bytes, flat); calls planar2_elastic_complete_controller_step0_body, planar2_elastic_complete_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 2
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3528
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 26
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 28
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3984
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,8 +258,7 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 3121
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 223 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3456 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 223 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3456 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -288,8 +280,7 @@ const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_out(ca
  * inputs: x[12], w[2], params[1]
  * outputs: tau[2], dxi[4]
  * operations: 689
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 6 reals (48 bytes, flat); 85 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1528 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 6 reals (48 bytes, flat); 85 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_RES 2
@@ -311,8 +302,7 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i
  * inputs: x[12], w[2], dt[1], params[1]
  * outputs: tau[2], xi_next[4]
  * operations: 720
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 6 reals (48 bytes, flat); 88 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1600 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 6 reals (48 bytes, flat); 88 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1600 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
@@ -334,8 +324,7 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
  * inputs: x_plant[8], u_plant[2], params[1]
  * outputs: dx[8]
  * operations: 157
- * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
@@ -357,8 +346,7 @@ const casadi_int* planar2_elastic_complete_plant_dynamics_sparsity_out(casadi_in
  * inputs: x_plant[8], u_plant[2], params[1]
  * outputs: E[1], power[1]
  * operations: 97
- * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_ENERGY_STACK_BOUND = 552 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_ENERGY_SZ_RES 2
@@ -380,8 +368,7 @@ const casadi_int* planar2_elastic_complete_energy_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
@@ -403,8 +390,7 @@ const casadi_int* planar2_elastic_complete_forward_kinematics_sparsity_out(casad
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_JACOBIAN_SZ_RES 1

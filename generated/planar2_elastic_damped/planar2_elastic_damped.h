@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_ELASTIC_DAMPED_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_ELASTIC_DAMPED_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -73,14 +74,13 @@ extern "C" {
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_BETA 4
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_DBETA 6
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_DBETA_U 8
-#define PLANAR2_ELASTIC_DAMPED_SZ_WORK_MAX 14
+#define PLANAR2_ELASTIC_DAMPED_SZ_WORK_MAX 26
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = K (theta - q) or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
  * operations: 124
- * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_RES 1
@@ -102,8 +102,7 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: z[6]
  * operations: 106
- * work: PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK = 6 reals (48 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK = 6 reals (48 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_RES 1
@@ -125,8 +124,7 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 204
- * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 34 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 34 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_RES 1
@@ -148,8 +146,7 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
  * operations: 39
- * work: PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND = 432 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND = 432 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_RES 1
@@ -171,8 +168,7 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
  * inputs: x[8], v[2], params[1]
  * outputs: u[2]
  * operations: 218
- * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_RES 1
@@ -194,15 +190,14 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 498
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 2 reals (16 bytes, flat); 42 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1080 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_W 0
-#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1080
+#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_W 16
+#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK 18
+#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1392
 int planar2_elastic_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -217,8 +212,7 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 245
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -240,8 +234,7 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casa
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], dphi_d[2], phi_static[2]
  * operations: 195
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_RES 6
@@ -263,8 +256,7 @@ const casadi_int* planar2_elastic_damped_feedforward_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_RES 2
@@ -286,8 +278,7 @@ const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 189
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 744 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -309,8 +300,7 @@ const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_out(casa
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_RES 2
@@ -332,8 +322,7 @@ const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_out(casadi_
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_RES 1
@@ -355,8 +344,7 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: p_hat[12]
  * operations: 267
- * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 40 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 40 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_RES 1
@@ -378,15 +366,14 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i
  * inputs: x[8], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 362
- * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 38 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND = 1192 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_elastic_damped_observer_init_body, planar2_elastic_damped_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_W 0
-#define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK 14
-#define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND 1192
+#define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_W 12
+#define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK 26
+#define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND 1200
 int planar2_elastic_damped_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]);
 int planar2_elastic_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -401,8 +388,7 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
  * operations: 134
- * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_RES 1

@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_RIGID_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_RIGID_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -67,14 +68,13 @@ extern "C" {
 #define PLANAR2_RIGID_OBSERVER_BETA 4
 #define PLANAR2_RIGID_OBSERVER_DBETA 6
 #define PLANAR2_RIGID_OBSERVER_DBETA_U 8
-#define PLANAR2_RIGID_SZ_WORK_MAX 14
+#define PLANAR2_RIGID_SZ_WORK_MAX 26
 
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 94
- * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
- * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
@@ -96,8 +96,7 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: M[2x2]
  * operations: 23
- * work: PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
- * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_RES 1
@@ -119,8 +118,7 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 59
- * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_BIAS_SZ_ARG 3
 #define PLANAR2_RIGID_BIAS_SZ_RES 1
@@ -142,8 +140,7 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: g[2]
  * operations: 32
- * work: PLANAR2_RIGID_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals
- * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_GRAVITY_SZ_ARG 2
 #define PLANAR2_RIGID_GRAVITY_SZ_RES 1
@@ -165,8 +162,7 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
  * operations: 27
- * work: PLANAR2_RIGID_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
- * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_CORIOLIS_SZ_ARG 3
 #define PLANAR2_RIGID_CORIOLIS_SZ_RES 1
@@ -188,8 +184,7 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
  * operations: 75
- * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_RES 1
@@ -211,8 +206,7 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 92
- * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals
- * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_RES 1
@@ -234,8 +228,7 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
  * operations: 93
- * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 672 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_ARG 6
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_RES 1
@@ -257,8 +250,7 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_RIGID_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
- * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_REGRESSOR_SZ_ARG 4
 #define PLANAR2_RIGID_REGRESSOR_SZ_RES 2
@@ -280,8 +272,7 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], dt[1], params[1]
  * outputs: tau[2], params_next[1]
  * operations: 120
- * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 15 scalar locals
- * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 15 scalar locals * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_ARG 7
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_RES 2
@@ -303,8 +294,7 @@ const casadi_int* planar2_rigid_adaptive_step_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_RES 2
@@ -326,8 +316,7 @@ const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_RIGID_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_RIGID_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_RIGID_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_JACOBIAN_SZ_ARG 2
 #define PLANAR2_RIGID_JACOBIAN_SZ_RES 1
@@ -349,8 +338,7 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
  * operations: 408
- * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 40 scalar locals
- * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 800 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 40 scalar locals * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_RES 1
@@ -372,14 +360,13 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 509
- * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 14 reals (112 bytes, flat); 44 scalar locals
- * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_rigid_observer_init_body, planar2_rigid_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_RIGID_OBSERVER_STEP_SZ_W 0
-#define PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK 14
+#define PLANAR2_RIGID_OBSERVER_STEP_SZ_W 12
+#define PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK 26
 #define PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND 1200
 int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]);
@@ -395,8 +382,7 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 116
- * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
- * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_RES 1

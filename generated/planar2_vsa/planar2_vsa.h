@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_VSA_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_VSA_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -85,14 +86,13 @@ extern "C" {
 #define PLANAR2_VSA_OBSERVER_P 2
 #define PLANAR2_VSA_OBSERVER_BETA 4
 #define PLANAR2_VSA_OBSERVER_DBETA 6
-#define PLANAR2_VSA_SZ_WORK_MAX 16
+#define PLANAR2_VSA_SZ_WORK_MAX 32
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 120
- * work: PLANAR2_VSA_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_DYNAMICS_SZ_RES 1
@@ -114,8 +114,7 @@ const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 200
- * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals
- * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 832 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 832 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_SZ_ARG 2
 #define PLANAR2_VSA_PSI_SZ_RES 1
@@ -137,8 +136,7 @@ const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i);
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 175
- * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 29 scalar locals
- * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 29 scalar locals * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_PSI_INV_SZ_RES 1
@@ -160,8 +158,7 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 348
- * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 50 scalar locals
- * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1048 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 50 scalar locals * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1048 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_ALPHA_SZ_RES 1
@@ -183,8 +180,7 @@ const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 68
- * work: PLANAR2_VSA_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 9 scalar locals
- * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 9 scalar locals * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 552 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_DECOUPLING_SZ_RES 1
@@ -206,8 +202,7 @@ const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i);
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 369
- * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
- * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1152 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_RES 1
@@ -229,8 +224,7 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], u_k_d[2]
  * operations: 318
- * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals
- * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1224 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_SZ_RES 4
@@ -252,15 +246,14 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 878
- * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 66 scalar locals
- * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1624 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_controller_step0_body, planar2_vsa_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1968 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_CONTROLLER_SZ_W 0
-#define PLANAR2_VSA_CONTROLLER_SZ_WORK 4
-#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1624
+#define PLANAR2_VSA_CONTROLLER_SZ_W 28
+#define PLANAR2_VSA_CONTROLLER_SZ_WORK 32
+#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1968
 int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
 int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -275,8 +268,7 @@ const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 423
- * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
- * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1456 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1456 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -298,8 +290,7 @@ const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i);
  * inputs: x[12], w[4], params[1]
  * outputs: u[4], dxi[4]
  * operations: 16
- * work: PLANAR2_VSA_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals
- * stack: at most PLANAR2_VSA_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals * stack: at most PLANAR2_VSA_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_COMPENSATOR_SZ_RES 2
@@ -321,8 +312,7 @@ const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i);
  * inputs: x[12], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
- * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals
- * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_RES 2
@@ -344,8 +334,7 @@ const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_VSA_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
- * stack: at most PLANAR2_VSA_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_VSA_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_REGRESSOR_SZ_ARG 4
 #define PLANAR2_VSA_REGRESSOR_SZ_RES 2
@@ -367,8 +356,7 @@ const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 325
- * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 31 scalar locals
- * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1008 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 31 scalar locals * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -390,8 +378,7 @@ const casadi_int* planar2_vsa_feedforward_regressor_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_RES 2
@@ -413,8 +400,7 @@ const casadi_int* planar2_vsa_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_VSA_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_VSA_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_VSA_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_JACOBIAN_SZ_ARG 2
 #define PLANAR2_VSA_JACOBIAN_SZ_RES 1
@@ -436,8 +422,7 @@ const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 247
- * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals
- * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_RES 1
@@ -459,15 +444,14 @@ const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i);
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 323
- * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 10 reals (80 bytes, flat); 38 scalar locals
- * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1144 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_vsa_observer_init_body, planar2_vsa_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_VSA_OBSERVER_STEP_SZ_W 0
-#define PLANAR2_VSA_OBSERVER_STEP_SZ_WORK 10
-#define PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND 1144
+#define PLANAR2_VSA_OBSERVER_STEP_SZ_W 8
+#define PLANAR2_VSA_OBSERVER_STEP_SZ_WORK 18
+#define PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND 1224
 int planar2_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]);
 int planar2_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -482,8 +466,7 @@ const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i);
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 130
- * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_RES 1

@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_VSA_COMPLETE_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_VSA_COMPLETE_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -80,14 +81,13 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_Z_K3 18
 #define PLANAR2_VSA_COMPLETE_XI_XI 0
 #define PLANAR2_VSA_COMPLETE_W_W 0
-#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 24
+#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 48
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[20], w[4], params[1]
  * outputs: dx[20]
  * operations: 744
- * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat); 89 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1720 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat); 89 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_RES 1
@@ -109,8 +109,7 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: z[20]
  * operations: 1505
- * work: PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 20 reals (160 bytes, flat); 156 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2448 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 20 reals (160 bytes, flat); 156 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2448 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_RES 1
@@ -132,8 +131,7 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i);
  * inputs: z[20], params[1]
  * outputs: x[20]
  * operations: 575
- * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_RES 1
@@ -155,8 +153,7 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: alpha[4]
  * operations: 2781
- * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 251 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3584 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 251 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_RES 1
@@ -178,8 +175,7 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: Q[4x4]
  * operations: 846
- * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 107 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 1856 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 107 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 1856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_RES 1
@@ -201,8 +197,7 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
  * inputs: x[20], v[4], params[1]
  * outputs: w[4]
  * operations: 3462
- * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 254 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3704 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 254 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
@@ -224,8 +219,7 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_i
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[12], w_d[4], u_d[4]
  * operations: 1088
- * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 124 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2368 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 124 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_ARG 13
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_RES 5
@@ -247,15 +241,14 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 7199
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 268 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4368 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 48 reals (384 bytes, flat); calls planar2_vsa_complete_controller_step0_body, planar2_vsa_complete_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4936 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 4
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4368
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 44
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 48
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4936
 int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -270,8 +263,7 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 3552
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 256 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4224 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 256 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -293,8 +285,7 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi
  * inputs: x[20], w[4], params[1]
  * outputs: u[4], dxi[12]
  * operations: 737
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 89 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1736 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 89 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1736 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_RES 2
@@ -316,8 +307,7 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i);
  * inputs: x[20], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[12]
  * operations: 874
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 16 reals (128 bytes, flat); 96 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1856 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 16 reals (128 bytes, flat); 96 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
@@ -339,8 +329,7 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int 
  * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: dx[8]
  * operations: 159
- * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 656 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 656 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
@@ -362,8 +351,7 @@ const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i)
  * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: E[1], power[1]
  * operations: 98
- * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_RES 2
@@ -385,8 +373,7 @@ const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i);
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
@@ -408,8 +395,7 @@ const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_in
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_RES 1

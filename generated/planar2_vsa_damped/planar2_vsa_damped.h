@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR2_VSA_DAMPED_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR2_VSA_DAMPED_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -85,14 +86,13 @@ extern "C" {
 #define PLANAR2_VSA_DAMPED_OBSERVER_BETA 4
 #define PLANAR2_VSA_DAMPED_OBSERVER_DBETA 6
 #define PLANAR2_VSA_DAMPED_OBSERVER_DBETA_U 8
-#define PLANAR2_VSA_DAMPED_SZ_WORK_MAX 18
+#define PLANAR2_VSA_DAMPED_SZ_WORK_MAX 34
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = k (theta - q), k'' = u_k (extension), f the declared motor friction (or 0)
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 132
- * work: PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_DAMPED_DYNAMICS_SZ_RES 1
@@ -114,8 +114,7 @@ const casadi_int* planar2_vsa_damped_dynamics_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: z[10]
  * operations: 112
- * work: PLANAR2_VSA_DAMPED_PSI_SZ_WORK = 10 reals (80 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_PSI_STACK_BOUND = 600 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_PSI_SZ_WORK = 10 reals (80 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DAMPED_PSI_STACK_BOUND = 600 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_PSI_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_PSI_SZ_RES 1
@@ -137,8 +136,7 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 213
- * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 36 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 880 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 36 scalar locals * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 880 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_RES 1
@@ -160,8 +158,7 @@ const casadi_int* planar2_vsa_damped_alpha_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 53
- * work: PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 4 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_DECOUPLING_STACK_BOUND = 496 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 4 scalar locals * stack: at most PLANAR2_VSA_DAMPED_DECOUPLING_STACK_BOUND = 496 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_DECOUPLING_SZ_RES 1
@@ -183,8 +180,7 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i);
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 228
- * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 984 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_RES 1
@@ -206,15 +202,14 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 562
- * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 46 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1336 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_vsa_damped_controller_step0_body, planar2_vsa_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_W 0
-#define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND 1336
+#define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_W 26
+#define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK 30
+#define PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND 1720
 int planar2_vsa_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_vsa_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -229,8 +224,7 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i);
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 273
- * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1240 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -252,8 +246,7 @@ const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_out(casadi_i
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], u_k_d[2], dphi_d[2], phi_static[2]
  * operations: 205
- * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK = 14 reals (112 bytes, flat); 33 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK = 14 reals (112 bytes, flat); 33 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND = 1112 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_RES 7
@@ -275,8 +268,7 @@ const casadi_int* planar2_vsa_damped_feedforward_sparsity_out(casadi_int i);
  * inputs: x[12], w[4], params[1]
  * outputs: u[4], dxi[4]
  * operations: 16
- * work: PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals * stack: at most PLANAR2_VSA_DAMPED_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_RES 2
@@ -298,8 +290,7 @@ const casadi_int* planar2_vsa_damped_compensator_sparsity_out(casadi_int i);
  * inputs: x[12], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
- * work: PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals * stack: at most PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_RES 2
@@ -321,8 +312,7 @@ const casadi_int* planar2_vsa_damped_compensator_step_sparsity_out(casadi_int i)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_VSA_DAMPED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_VSA_DAMPED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_REGRESSOR_SZ_ARG 4
 #define PLANAR2_VSA_DAMPED_REGRESSOR_SZ_RES 2
@@ -344,8 +334,7 @@ const casadi_int* planar2_vsa_damped_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 198
- * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 888 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 888 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -367,8 +356,7 @@ const casadi_int* planar2_vsa_damped_feedforward_regressor_sparsity_out(casadi_i
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_RES 2
@@ -390,8 +378,7 @@ const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_out(casadi_int 
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_VSA_DAMPED_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_JACOBIAN_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_JACOBIAN_SZ_RES 1
@@ -413,8 +400,7 @@ const casadi_int* planar2_vsa_damped_jacobian_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: p_hat[16]
  * operations: 277
- * work: PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 42 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_INIT_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 42 scalar locals * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_INIT_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_RES 1
@@ -436,15 +422,14 @@ const casadi_int* planar2_vsa_damped_observer_init_sparsity_out(casadi_int i);
  * inputs: x[12], u[4], p_hat[16], L[2], dt[1], params[1]
  * outputs: p_hat_next[16], tau_ext_hat[2]
  * operations: 386
- * work: PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); 40 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_STEP_STACK_BOUND = 1376 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK = 34 reals (272 bytes, flat); calls planar2_vsa_damped_observer_init_body, planar2_vsa_damped_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_STEP_STACK_BOUND = 1360 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_IW 0
-#define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_W 0
-#define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK 18
-#define PLANAR2_VSA_DAMPED_OBSERVER_STEP_STACK_BOUND 1376
+#define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_W 16
+#define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK 34
+#define PLANAR2_VSA_DAMPED_OBSERVER_STEP_STACK_BOUND 1360
 int planar2_vsa_damped_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK]);
 int planar2_vsa_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -459,8 +444,7 @@ const casadi_int* planar2_vsa_damped_observer_step_sparsity_out(casadi_int i);
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 142
- * work: PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
- * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_RES 1

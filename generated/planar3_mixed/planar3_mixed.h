@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. PLANAR3_MIXED_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. PLANAR3_MIXED_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -91,14 +92,13 @@ extern "C" {
 #define PLANAR3_MIXED_OBSERVER_P 3
 #define PLANAR3_MIXED_OBSERVER_BETA 6
 #define PLANAR3_MIXED_OBSERVER_DBETA 9
-#define PLANAR3_MIXED_SZ_WORK_MAX 18
+#define PLANAR3_MIXED_SZ_WORK_MAX 36
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[14], u[4]
  * outputs: dx[14]
  * operations: 214
- * work: PLANAR3_MIXED_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals
- * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DYNAMICS_SZ_ARG 2
 #define PLANAR3_MIXED_DYNAMICS_SZ_RES 1
@@ -120,8 +120,7 @@ const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: z[14]
  * operations: 392
- * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 48 scalar locals
- * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 48 scalar locals * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1024 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_SZ_RES 1
@@ -143,8 +142,7 @@ const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i);
  * inputs: z[14]
  * outputs: x[14]
  * operations: 308
- * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 42 scalar locals
- * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 42 scalar locals * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_INV_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_INV_SZ_RES 1
@@ -166,8 +164,7 @@ const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: alpha[4]
  * operations: 684
- * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 78 scalar locals
- * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1384 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 78 scalar locals * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1384 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_ALPHA_SZ_ARG 1
 #define PLANAR3_MIXED_ALPHA_SZ_RES 1
@@ -189,8 +186,7 @@ const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: Q[4x4]
  * operations: 109
- * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 13 scalar locals
- * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 600 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 13 scalar locals * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 600 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DECOUPLING_SZ_ARG 1
 #define PLANAR3_MIXED_DECOUPLING_SZ_RES 1
@@ -212,8 +208,7 @@ const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i);
  * inputs: x[14], v[4]
  * outputs: u[4]
  * operations: 710
- * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 82 scalar locals
- * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1512 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 82 scalar locals * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1512 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_RES 1
@@ -235,8 +230,7 @@ const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_r_d[1], dtau_r_d[1], ddtau_r_d[1], u_k_d[1]
  * operations: 563
- * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 75 scalar locals
- * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 75 scalar locals * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1616 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_ARG 8
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_RES 7
@@ -258,15 +252,14 @@ const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 1590
- * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 4 reals (32 bytes, flat); 101 scalar locals
- * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2072 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2344 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_SZ_IW 0
-#define PLANAR3_MIXED_CONTROLLER_SZ_W 0
-#define PLANAR3_MIXED_CONTROLLER_SZ_WORK 4
-#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2072
+#define PLANAR3_MIXED_CONTROLLER_SZ_W 32
+#define PLANAR3_MIXED_CONTROLLER_SZ_WORK 36
+#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2344
 int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
 int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -281,8 +274,7 @@ const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 772
- * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 82 scalar locals
- * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 82 scalar locals * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1848 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -304,8 +296,7 @@ const casadi_int* planar3_mixed_controller_continuous_sparsity_out(casadi_int i)
  * inputs: x[14], w[4]
  * outputs: u[4], dxi[4]
  * operations: 16
- * work: PLANAR3_MIXED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals
- * stack: at most PLANAR3_MIXED_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals * stack: at most PLANAR3_MIXED_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_COMPENSATOR_SZ_ARG 2
 #define PLANAR3_MIXED_COMPENSATOR_SZ_RES 2
@@ -327,8 +318,7 @@ const casadi_int* planar3_mixed_compensator_sparsity_out(casadi_int i);
  * inputs: x[14], w[4], dt[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
- * work: PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals
- * stack: at most PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals * stack: at most PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_ARG 3
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_RES 2
@@ -350,8 +340,7 @@ const casadi_int* planar3_mixed_compensator_step_sparsity_out(casadi_int i);
  * inputs: q[3]
  * outputs: position[3], rotation[3x3]
  * operations: 49
- * work: PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 10 scalar locals
- * stack: at most PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 408 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 10 scalar locals * stack: at most PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 408 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_ARG 1
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_RES 2
@@ -373,8 +362,7 @@ const casadi_int* planar3_mixed_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[3]
  * outputs: J[6x3]
  * operations: 42
- * work: PLANAR3_MIXED_JACOBIAN_SZ_WORK = 18 reals (144 bytes, flat); 6 scalar locals
- * stack: at most PLANAR3_MIXED_JACOBIAN_STACK_BOUND = 344 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_JACOBIAN_SZ_WORK = 18 reals (144 bytes, flat); 6 scalar locals * stack: at most PLANAR3_MIXED_JACOBIAN_STACK_BOUND = 344 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_JACOBIAN_SZ_ARG 1
 #define PLANAR3_MIXED_JACOBIAN_SZ_RES 1
@@ -396,8 +384,7 @@ const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: p_hat[12]
  * operations: 559
- * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 66 scalar locals
- * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1240 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 66 scalar locals * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_RES 1
@@ -419,15 +406,14 @@ const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i);
  * inputs: x[14], p_hat[12], L[3], dt[1]
  * outputs: p_hat_next[12], tau_ext_hat[3]
  * operations: 669
- * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 15 reals (120 bytes, flat); 58 scalar locals
- * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1464 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 27 reals (216 bytes, flat); calls planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body, the values between them in w * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1544 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_RES 2
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_IW 0
-#define PLANAR3_MIXED_OBSERVER_STEP_SZ_W 0
-#define PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK 15
-#define PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND 1464
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_W 12
+#define PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK 27
+#define PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND 1544
 int planar3_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_observer_step_flat(const casadi_real x[14], const casadi_real p_hat[12], const casadi_real L[3], const casadi_real dt[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[3], casadi_real work[PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK]);
 int planar3_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -442,8 +428,7 @@ const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i);
  * inputs: x[14], u[4], tau_ext[3]
  * outputs: dx[14]
  * operations: 235
- * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals
- * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_ARG 3
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_RES 1

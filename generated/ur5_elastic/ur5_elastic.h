@@ -13,9 +13,10 @@
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
  * work array). The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
- * stack. The CasADi ABI's work array w is not used (<FN>_SZ_W = 0, what _work reports as sz_w;
+ * stack. The CasADi ABI's work array w holds only the values a composed function passes
+ * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
  * sz_iw = 0); the flat API's <FN>_SZ_WORK reals hold the outputs, which are written to the
- * caller's arrays only once they are known to be finite. UR5_ELASTIC_SZ_WORK_MAX fits every
+ * caller's arrays only once they are known to be finite, then w. UR5_ELASTIC_SZ_WORK_MAX fits every
  * flat call. <FN>_STACK_BOUND bounds the stack of one flat call in bytes (wrapper + ABI
  * function, excluding libm's own frames such as sinf/cosf): no arrays are declared on the
  * stack, so an optimizer spills at most about one copy of every value that can be live at once
@@ -73,14 +74,13 @@ extern "C" {
 #define UR5_ELASTIC_OBSERVER_P 6
 #define UR5_ELASTIC_OBSERVER_BETA 12
 #define UR5_ELASTIC_OBSERVER_DBETA 18
-#define UR5_ELASTIC_SZ_WORK_MAX 36
+#define UR5_ELASTIC_SZ_WORK_MAX 60
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[24], u[6]
  * outputs: dx[24]
  * operations: 1106
- * work: UR5_ELASTIC_DYNAMICS_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals
- * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DYNAMICS_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DYNAMICS_SZ_ARG 2
 #define UR5_ELASTIC_DYNAMICS_SZ_RES 1
@@ -102,8 +102,7 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: z[24]
  * operations: 2219
- * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 210 scalar locals
- * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3128 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 210 scalar locals * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3128 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
 #define UR5_ELASTIC_PSI_SZ_RES 1
@@ -125,8 +124,7 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
  * inputs: z[24]
  * outputs: x[24]
  * operations: 1536
- * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 168 scalar locals
- * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2624 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 168 scalar locals * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2624 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_INV_SZ_ARG 1
 #define UR5_ELASTIC_PSI_INV_SZ_RES 1
@@ -148,8 +146,7 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: alpha[6]
  * operations: 3934
- * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 322 scalar locals
- * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4472 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 322 scalar locals * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4472 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
@@ -171,8 +168,7 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: Q[6x6]
  * operations: 631
- * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); 35 scalar locals
- * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); 35 scalar locals * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 1024 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_DECOUPLING_SZ_RES 1
@@ -194,8 +190,7 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
  * inputs: x[24], v[6]
  * outputs: tau[6]
  * operations: 4012
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 6 reals (48 bytes, flat); 336 scalar locals
- * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4752 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 6 reals (48 bytes, flat); 336 scalar locals * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4752 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -217,8 +212,7 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
  * operations: 2959
- * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 304 scalar locals
- * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4464 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 304 scalar locals * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4464 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define UR5_ELASTIC_FEEDFORWARD_SZ_RES 4
@@ -240,15 +234,14 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 8295
- * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 6 reals (48 bytes, flat); 374 scalar locals
- * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5656 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 60 reals (480 bytes, flat); calls ur5_elastic_controller_step0_body, ur5_elastic_controller_continuous_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5632 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_SZ_IW 0
-#define UR5_ELASTIC_CONTROLLER_SZ_W 0
-#define UR5_ELASTIC_CONTROLLER_SZ_WORK 6
-#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5656
+#define UR5_ELASTIC_CONTROLLER_SZ_W 54
+#define UR5_ELASTIC_CONTROLLER_SZ_WORK 60
+#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5632
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,8 +256,7 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 4112
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 6 reals (48 bytes, flat); 339 scalar locals
- * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5232 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 6 reals (48 bytes, flat); 339 scalar locals * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5232 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -286,8 +278,7 @@ const casadi_int* ur5_elastic_controller_continuous_sparsity_out(casadi_int i);
  * inputs: q[6]
  * outputs: position[3], rotation[3x3]
  * operations: 150
- * work: UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 23 scalar locals
- * stack: at most UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 23 scalar locals * stack: at most UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_ARG 1
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_RES 2
@@ -309,8 +300,7 @@ const casadi_int* ur5_elastic_forward_kinematics_sparsity_out(casadi_int i);
  * inputs: q[6]
  * outputs: J[6x6]
  * operations: 184
- * work: UR5_ELASTIC_JACOBIAN_SZ_WORK = 36 reals (288 bytes, flat); 31 scalar locals
- * stack: at most UR5_ELASTIC_JACOBIAN_STACK_BOUND = 688 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_JACOBIAN_SZ_WORK = 36 reals (288 bytes, flat); 31 scalar locals * stack: at most UR5_ELASTIC_JACOBIAN_STACK_BOUND = 688 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_JACOBIAN_SZ_ARG 1
 #define UR5_ELASTIC_JACOBIAN_SZ_RES 1
@@ -332,8 +322,7 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: p_hat[24]
  * operations: 3198
- * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 290 scalar locals
- * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4088 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 290 scalar locals * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4088 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_RES 1
@@ -355,15 +344,14 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
  * inputs: x[24], p_hat[24], L[6], dt[1]
  * outputs: p_hat_next[24], tau_ext_hat[6]
  * operations: 3410
- * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 30 reals (240 bytes, flat); 240 scalar locals
- * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 4048 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 4392 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_RES 2
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_IW 0
-#define UR5_ELASTIC_OBSERVER_STEP_SZ_W 0
-#define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 30
-#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 4048
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_W 24
+#define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 54
+#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 4392
 int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_hat[24], const casadi_real L[6], const casadi_real dt[1], casadi_real p_hat_next[24], casadi_real tau_ext_hat[6], casadi_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]);
 int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -378,8 +366,7 @@ const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i);
  * inputs: x[24], u[6], tau_ext[6]
  * outputs: dx[24]
  * operations: 1184
- * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals
- * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 1800 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 1800 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_RES 1

@@ -20,7 +20,8 @@ import jinja2
 from ..families.model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
 from ..spec.outputs import PARAMS
 from ..version import __version__
-from .cprinter import print_body
+from .composition import print_composition
+from .cprinter import c_parameters, print_body
 from .escape import FILTERS, FreeText, refuse_unescaped
 
 MANIFEST_SCHEMA = "vsagen-manifest/1"
@@ -82,13 +83,6 @@ def _guard(model: str, names: list[str]) -> str:
     return " || ".join([f"!defined({upper}_SELECT)"] + [f"defined({upper}_WITH_{n.upper()})" for n in names])
 
 
-def _parameters(printed) -> str:
-    """The C parameters of a printed body: its input pointers x<i>, then its output pointers r<o>."""
-    names = [f"const casadi_real* x{i}" for i in printed.inputs_read]
-    names += [f"casadi_real* r{o}" for o in printed.outputs_written]
-    return ", ".join(names) or "void"
-
-
 def _abi_call(model: str, printed) -> str:
     """The arguments the CasADi ABI function passes its body: a NULL input reads as zeros (CasADi's
     rule). Resolving them in a separate, out-of-line function keeps the selection out of the body:
@@ -101,6 +95,13 @@ def _abi_call(model: str, printed) -> str:
 
 def _stack_bound(printed, pointers: int, input_size: int, real_bytes: int) -> int:
     return STACK_BASE + STACK_PER_POINTER * pointers + real_bytes * (3 * printed.live // 2 + 2 * input_size)
+
+
+def _composed_stack_bound(composed, pointers: int, real_bytes: int) -> int:
+    """A composed body's frame (pointers and saved registers: its arrays are in w) above the deepest
+    body it calls, each bounded as if called on its own."""
+    return STACK_BASE + STACK_PER_POINTER * pointers + max(
+        _stack_bound(call.printed, call.pointers, call.input_size, real_bytes) for call in composed.calls)
 
 
 def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | None:
@@ -116,47 +117,73 @@ def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | 
     names = [name for name, _, _ in generated.inputs]  # the flat call's arrays: never NULL there
     arguments = [names[i] for i in printed.inputs_read] + [f"work + {outputs[o]['offset']}"
                                                             for o in printed.outputs_written]
-    return {"parameters": _parameters(printed), "arguments": ", ".join(arguments),
+    return {"parameters": c_parameters(printed), "arguments": ", ".join(arguments),
             "declarations": list(printed.declarations), "body": list(printed.lines), "outputs": outputs,
             "n_out": guard.n_out(), "sz_work": offset, "printed": printed}
 
 
-def _function_data(model: str, generated: GeneratedFunction, precision: str) -> dict:
+def _function_data(model: str, generated: GeneratedFunction, precision: str, printed_bodies: dict,
+                   callers: list[str]) -> dict:
+    """What the templates print of one function; `printed_bodies` holds every function's printed body
+    (a composed one's callees among them), `callers` the composed functions that call its body."""
     f = generated.function
-    printed = print_body(f, precision)
     symbol = f"{model}_{generated.name}"
+    real_bytes = 4 if precision == "float" else 8
     inputs = [{"name": n, "size": r * c} for n, r, c in generated.inputs]
+    input_size = sum(i["size"] for i in inputs)
+    if generated.steps:
+        printed = print_composition(model, generated, precision, printed_bodies)
+        stack_bound = _composed_stack_bound(printed, f.n_in() + f.n_out() + 1, real_bytes)
+        composition = {"private": list(printed.private), "prototypes": list(printed.prototypes),
+                       "calls": list(dict.fromkeys(call.symbol for call in printed.calls)), "arrays": printed.arrays}
+    else:
+        printed = printed_bodies[generated.name]
+        stack_bound = _stack_bound(printed, f.n_in() + f.n_out(), input_size, real_bytes)
+        composition = None
     outputs, offset = [], 0
     for n, r, c in generated.outputs:
         outputs.append({"name": n, "size": r * c, "offset": offset})
         offset += r * c
-    real_bytes = 4 if precision == "float" else 8
     flat = [f"const casadi_real {i['name']}[{i['size']}]" for i in inputs]
     flat += [f"casadi_real {o['name']}[{o['size']}]" for o in outputs]
     flat.append(f"casadi_real work[{symbol.upper()}_SZ_WORK]")
-    input_size = sum(i["size"] for i in inputs)
-    stack_bound = _stack_bound(printed, f.n_in() + f.n_out(), input_size, real_bytes)
     domain = _domain(model, generated, precision)
-    sz_work = offset
+    sz_w = printed.arrays if generated.steps else 0
+    sz_work = offset + sz_w
     if domain:
         sz_work = max(sz_work, domain["sz_work"])
         stack_bound = max(stack_bound, _stack_bound(domain["printed"], f.n_in() + domain["n_out"], input_size,
                                                     real_bytes))
     return {
         "name": generated.name, "symbol": symbol, "SYMBOL": symbol.upper(), "equation": generated.equation,
-        "guard": _guard(model, [generated.name]), "domain": domain,
+        "guard": _guard(model, [generated.name]), "domain": domain, "composition": composition,
+        "body_guard": _guard(model, [generated.name, *callers]) if callers else None, "callers": callers,
         "inputs": inputs, "outputs": outputs, "n_in": f.n_in(), "n_out": f.n_out(),
         "sparsity_in": [f"{r}, {c}, 1" for _, r, c in generated.inputs],
         "sparsity_out": [f"{r}, {c}, 1" for _, r, c in generated.outputs],
         "signature_in": _signature(generated.inputs), "signature_out": _signature(generated.outputs),
         "flat_parameters": ", ".join(flat),
         "null_check": " || ".join(f"!{a['name']}" for a in [{"name": "work"}, *inputs, *outputs]),
-        "parameters": _parameters(printed), "abi_call": _abi_call(model, printed),
+        "parameters": c_parameters(printed) + (", casadi_real* w" if sz_w else ""),
+        "abi_call": _abi_call(model, printed) + (", w" if sz_w else ""),
+        "w_argument": f"work + {offset}" if sz_w else "work",  # the flat call's w: its work after the outputs
         "declarations": list(printed.declarations), "body": list(printed.lines), "n_instructions": f.n_instructions(),
-        "sz_w": 0, "locals": printed.live,
+        "sz_w": sz_w, "locals": 0 if generated.steps else printed.live,
         "sz_work": sz_work, "sz_work_bytes": sz_work * real_bytes, "stack_bound": stack_bound,
         "reads_inputs": bool(printed.inputs_read), "max_input_size": printed.max_input_size,
     }
+
+
+def _printed_bodies(model: BuiltModel, precision: str) -> tuple[dict, dict[str, list[str]]]:
+    """The printed body of every function not composed, and per function the composed ones calling it."""
+    printed = {g.name: print_body(g.function, precision) for g in model.functions if not g.steps}
+    callers: dict[str, list[str]] = {}
+    for g in model.functions:
+        for step in g.steps:
+            if step.callee is not None and g.name not in callers.setdefault(step.callee, []):
+                assert step.callee in printed, f"{g.name} calls {step.callee}, which is not a plain generated function"
+                callers[step.callee].append(g.name)
+    return printed, callers
 
 
 def _rotors(spec) -> list[dict]:
@@ -196,6 +223,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
             {"name": g.name, "symbol": f"{spec.name}_{g.name}", "flat_symbol": f"{spec.name}_{g.name}_flat",
              "equation": g.equation, "n_instructions": g.function.n_instructions(),
              "sz_w": data["sz_w"], "sz_work": data["sz_work"], "stack_bound": data["stack_bound"],
+             **({"calls": data["composition"]["calls"]} if data["composition"] else {}),
              "inputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.inputs],
              "outputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.outputs]}
             for g, data in zip(model.functions, functions)
@@ -245,7 +273,8 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     precision = precision or spec.precision
     env = _environment()
     name = spec.name
-    functions = [_function_data(name, g, precision) for g in model.functions]
+    printed, callers = _printed_bodies(model, precision)
+    functions = [_function_data(name, g, precision, printed, callers.get(g.name, [])) for g in model.functions]
     layout = [{"name": key, "size": sum(b.size for b in blocks), "blocks": blocks} for key, blocks in model.layout]
     context = {
         "banner": FreeText(banner(spec.source)), "model": name, "MODEL": name.upper(), "family": spec.family,

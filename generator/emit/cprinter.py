@@ -83,6 +83,13 @@ class PrintedBody:
 LOCALS_PER_LINE = 16
 
 
+def c_parameters(printed) -> str:
+    """The C parameters of a printed body: its input pointers x<i>, then its output pointers r<o>."""
+    names = [f"const casadi_real* x{i}" for i in printed.inputs_read]
+    names += [f"casadi_real* r{o}" for o in printed.outputs_written]
+    return ", ".join(names) or "void"
+
+
 @dataclass(frozen=True)
 class _Graph:
     """The SX algorithm as values: one per defining instruction, `uses` its operand values (constants
@@ -159,8 +166,12 @@ def schedule(graph: _Graph) -> list[int]:
     return order
 
 
-def print_body(function: ca.Function, precision: str) -> PrintedBody:
-    """The statements of `function` in `schedule`'s order, its temporaries scalar locals (`w3`)."""
+def print_body(function: ca.Function, precision: str, outputs_given: bool = False) -> PrintedBody:
+    """The statements of `function` in `schedule`'s order, its temporaries scalar locals (`w3`).
+
+    With `outputs_given` (a body only ever called with every output pointer set: a step of a composed
+    function) each output entry is stored as soon as it is known, so it need not stay live to the end
+    (the sampled controller's prediction, 63 outputs: 80 B less Cortex-M7 stack than its whole law)."""
     suffix = "f" if precision == "float" else ""
     one, zero = literal(1.0, precision), literal(0.0, precision)
     graph = _graph(function, precision)
@@ -168,7 +179,8 @@ def print_body(function: ca.Function, precision: str) -> PrintedBody:
     last_use: dict[int, int] = {}
     for position, k in enumerate(order):  # an output's value stays live to the end, where it is stored
         for v in graph.uses[k]:
-            last_use[v] = max(last_use.get(v, -1), len(order) if graph.ops[k] == ca.OP_OUTPUT else position)
+            at_end = graph.ops[k] == ca.OP_OUTPUT and not outputs_given
+            last_use[v] = max(last_use.get(v, -1), len(order) if at_end else position)
     slot: dict[int, int] = {}
     free: list[int] = []
     size = 0
@@ -187,6 +199,8 @@ def print_body(function: ca.Function, precision: str) -> PrintedBody:
         if op == ca.OP_OUTPUT:
             o, nz = graph.outs[k]
             stores[o][nz] = args[0]
+            if outputs_given:
+                lines.append(f"r{o}[{nz}] = {args[0]};")
             continue
         rhs = _rhs(op, args, suffix, one, zero, function, k)
         slot[k] = heapq.heappop(free) if free else size
@@ -197,6 +211,9 @@ def print_body(function: ca.Function, precision: str) -> PrintedBody:
 
     written = tuple(o for o in range(function.n_out()) if function.nnz_out(o))
     for o in written:  # one branch per output, after the body: the body is one basic block
+        if outputs_given:
+            lines += [f"r{o}[{nz}] = {zero};" for nz in range(function.nnz_out(o)) if nz not in stores[o]]
+            continue
         lines.append(f"if (r{o}) {{")
         lines += [f"  r{o}[{nz}] = {stores[o].get(nz, zero)};" for nz in range(function.nnz_out(o))]
         lines.append("}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -30,6 +32,19 @@ def stack(*blocks: tuple[str, int]) -> tuple[Block, ...]:
 
 
 @dataclass(frozen=True)
+class Step:
+    """One call of a composed function (`compose`): `function` on the values named `arguments` (the
+    composed function's inputs or earlier steps' results, in `function`'s input order), its outputs
+    named `results`. With a `callee` the call is of that generated function's C body (printed once
+    however often it is called); without one the step is printed as a body of the composed function."""
+
+    function: ca.Function
+    arguments: tuple[str, ...]
+    results: tuple[str, ...]
+    callee: str | None = None
+
+
+@dataclass(frozen=True)
 class GeneratedFunction:
     """One function to emit. `equation` is the math it computes, printed in the header.
 
@@ -43,6 +58,7 @@ class GeneratedFunction:
     equation: str
     guard: ca.Function | None = None
     float_guard: ca.Function | None = None  # where a condition depends on the precision (a tolerance)
+    steps: tuple[Step, ...] = ()  # when given, the C calls these in order (`function` is them inlined)
 
     def guard_for(self, precision: str) -> ca.Function | None:
         """The domain check of the build in `precision`."""
@@ -165,3 +181,19 @@ def make_function(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tupl
     per_precision = any(isinstance(e, dict) for _, e in guards)
     return GeneratedFunction(name, function, equation, guard("double") if guards else None,
                              guard("float") if per_precision else None)
+
+
+def compose(name: str, inputs: list[tuple[str, ca.SX]], steps: list[Step], outputs: list[str], equation: str,
+            guards: Callable[[dict[str, ca.SX]], list] = lambda values: []) -> GeneratedFunction:
+    """`name` as the calls `steps`, in order: y = s_k(values named by its arguments), the results
+    joining the named values; `outputs` name the results that are the function's outputs, and
+    `guards(values)` gives its domain conditions (as for `make_function`). The Function (CasADi's
+    export, the checks, the simulator) is the composition inlined; the emitter prints the calls, so
+    a law evaluated twice (the sampled controller) or a function another contains (the observer's
+    step contains its start) is compiled once."""
+    values = dict(inputs)
+    for step in steps:
+        assert not set(step.results) & set(values), f"{name}: a step of {step.function.name()} redefines a value"
+        values.update(zip(step.results, step.function.call([values[a] for a in step.arguments])))
+    generated = make_function(name, inputs, [(o, values[o]) for o in outputs], equation, guards(values))
+    return dataclasses.replace(generated, steps=tuple(steps))

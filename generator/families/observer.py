@@ -36,7 +36,7 @@ import casadi as ca
 from ..dynamics.rigid_dynamics import RigidDynamics
 from ..spec.outputs import PARAMS
 from .common import with_p
-from .model import Block, GeneratedFunction, make_function, stack
+from .model import Block, GeneratedFunction, Step, compose, make_function, stack
 
 SMALL_GAIN = 1e-6  # below this L h, φ(a) = 1 − a/2 + a²/6 (its series: no 0/0 at L = 0)
 
@@ -69,30 +69,39 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
     in_force, in_rate = ca.depends_on(force, u), ca.depends_on(rate, u)
     blocks = [("e", n), ("p", n), ("beta", n), ("dbeta", n)] + ([("dbeta_u", n * m)] if in_rate else [])
     layout = stack(*blocks)
-    p_hat = ca.SX.sym("p_hat", sum(size for _, size in blocks))
+    size = layout[-1].offset + layout[-1].size
+    p_hat, started = ca.SX.sym("p_hat", size), ca.SX.sym("started", size)  # started = observer_init(x)
     gain, dt, tau_ext = ca.SX.sym("L", n), ca.SX.sym("dt"), ca.SX.sym("tau_ext", n)
     e, p_last, beta_last, a_last = (p_hat[b.offset:b.offset + b.size] for b in layout[:4])
     b_last = ca.reshape(p_hat[layout[4].offset:], n, m) if in_rate else ca.SX.zeros(n, m)
+    p_now, beta_now, a_now = (started[b.offset:b.offset + b.size] for b in layout[1:4])
+    b_now = ca.reshape(started[layout[4].offset:], n, m) if in_rate else ca.SX.zeros(n, m)
     uses_u = in_force or in_rate
     held = u if uses_u else ca.DM.zeros(m, 1)
-    integral = (dt / 2 * (beta_last + beta0) + dt * (f_u @ held)
-                + dt ** 2 / 12 * (a_last + b_last @ held - rate_a - rate_b @ held))
-    e_next = ca.exp(-gain * dt) * e + _phi(gain * dt) * (momentum - p_last - integral)
+    integral = (dt / 2 * (beta_last + beta_now) + dt * (f_u @ held)
+                + dt ** 2 / 12 * (a_last + b_last @ held - a_now - b_now @ held))
+    e_next = ca.exp(-gain * dt) * e + _phi(gain * dt) * (p_now - p_last - integral)
     memory = ca.vertcat(momentum, beta0, rate_a, *([ca.vec(rate_b)] if in_rate else []))
     loaded = dynamics(x, u, *p) + ca.vertcat(ca.SX.zeros(n, 1), rd.inverse_mass_times(q, tau_ext),
                                             ca.SX.zeros(x.numel() - 2 * n, 1))
     step_inputs = [("x", x)] + ([("u", u)] if uses_u else []) + [("p_hat", p_hat), ("L", gain), ("dt", dt)]
+    init = make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", ca.vertcat(ca.SX.zeros(n, 1), memory))],
+                         "p_hat = [e; p; beta; dbeta" + ("; dbeta_u" if in_rate else "") + "] at the first sample: "
+                         "e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)"
+                         + (", dbeta_u = d(rate)/du" if in_rate else ""))
+    update = ca.Function("update", [started] + ([u] if uses_u else []) + [p_hat, gain, dt] + p,
+                         [ca.vertcat(e_next, started[n:]), gain * e_next], {"cse": True})
+    parameters = (PARAMS,) if p else ()
+    steps = [Step(init.function, ("x",) + parameters, ("~started",), "observer_init"),
+             Step(update, ("~started",) + (("u",) if uses_u else ()) + ("p_hat", "L", "dt") + parameters,
+                  ("p_hat_next", "tau_ext_hat"))]
     return [
-        make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", ca.vertcat(ca.SX.zeros(n, 1), memory))],
-                      "p_hat = [e; p; beta; dbeta" + ("; dbeta_u" if in_rate else "") + "] at the first sample: e = 0, "
-                      "p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)"
-                      + (", dbeta_u = d(rate)/du" if in_rate else "")),
-        make_function("observer_step", with_p(rd, step_inputs),
-                      [("p_hat_next", ca.vertcat(e_next, memory)), ("tau_ext_hat", gain * e_next)],
-                      "momentum observer, x the next sample dt later" + (", u held since the last" if uses_u else "")
-                      + ": e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta "
-                      "+ beta(x)) + dt^2/12 (dbeta - dbeta(x))" + (" + dt F_u u" if in_force else "")
-                      + "; tau_ext_hat = L e+ -> tau_ext as L/(s + L)"),
+        init,
+        compose("observer_step", with_p(rd, step_inputs), steps, ["p_hat_next", "tau_ext_hat"],
+                "momentum observer, x the next sample dt later" + (", u held since the last" if uses_u else "")
+                + ": e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta "
+                "+ beta(x)) + dt^2/12 (dbeta - dbeta(x))" + (" + dt F_u u" if in_force else "")
+                + "; tau_ext_hat = L e+ -> tau_ext as L/(s + L)"),
         make_function("dynamics_load", with_p(rd, [("x", x), ("u", u), ("tau_ext", tau_ext)]), [("dx", loaded)],
                       "dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext"),
     ], layout

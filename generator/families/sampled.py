@@ -32,7 +32,7 @@ import casadi as ca
 
 from ..spec.outputs import PARAMS
 from .load import LOAD_INPUT
-from .model import BuiltModel, GeneratedFunction, make_function
+from .model import BuiltModel, GeneratedFunction, Step, compose
 
 
 def shifted(jets: dict[str, list], h: float) -> dict[str, list]:
@@ -59,32 +59,37 @@ def renamed(generated: GeneratedFunction, name: str) -> GeneratedFunction:
 
 def sampled_controller(model: BuiltModel, rate: float) -> GeneratedFunction:
     """`controller(x, jets…[, p]) -> u`, the sampled law for T = 1 / rate, from the model's
-    `controller_continuous` (c) and `dynamics` (f; `dynamics_load` at τ̂_ext for a compensated law); its
-    guards hold where c's hold at both points."""
+    `controller_continuous` (c) and `dynamics` (f; `dynamics_load` at τ̂_ext for a compensated law), as
+    two calls: the prediction (x_mid, J(t + T/2)) with u_0 = c(x, J) and f(x, u_0) in one body (f
+    shares c's multibody terms at q: 45 more operations on the Panda elastic, 1,937 alone), then
+    c's own body at the middle; its guards hold where c's hold at both points."""
     law = next(g for g in model.functions if g.name == CONTINUOUS)
     controller = law.function
     names = [controller.name_in(i) for i in range(controller.n_in())]
     symbols = [ca.SX.sym(name, controller.size1_in(i)) for i, name in enumerate(names)]
     by_name = dict(zip(names, symbols))
     where = model.jet_positions
+    jets = [name for name in names if name in where]
     blocks: dict[str, list[ca.SX]] = {}
-    for name in names:
-        if name in where:
-            blocks.setdefault(where[name][0], []).append(by_name[name])
+    for name in jets:
+        blocks.setdefault(where[name][0], []).append(by_name[name])
     period = 1.0 / rate
     p = [by_name[PARAMS]] if PARAMS in by_name else []
     if LOAD_INPUT in by_name:  # the prediction under the estimated load, as the compensated law assumes
         flow = model.function("dynamics_load")(by_name["x"], controller(*symbols), by_name[LOAD_INPUT], *p)
     else:
         flow = model.function("dynamics")(by_name["x"], controller(*symbols), *p)
-    predicted = by_name["x"] + (period / 2) * flow
     middle = shifted(blocks, period / 2)
-    args = [predicted if name == "x" else middle[where[name][0]][where[name][1]] if name in where else by_name[name]
-            for name in names]
-    return make_function("controller", list(zip(names, symbols)), [(controller.name_out(0), controller(*args))],
-                         f"u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by "
-                         f"T/2), T = 1/{rate:g} s: the continuous law at the middle of the zero-order hold",
-                         _guards(law, symbols, args))
+    prediction = ca.Function("prediction", symbols,
+                             [by_name["x"] + (period / 2) * flow] + [middle[where[j][0]][where[j][1]] for j in jets],
+                             names, ["x_mid"] + [f"{j}_mid" for j in jets], {"cse": True})
+    at_middle = tuple("~x_mid" if name == "x" else f"~{name}_mid" if name in where else name for name in names)
+    steps = [Step(prediction, tuple(names), ("~x_mid", *(f"~{j}_mid" for j in jets))),
+             Step(controller, at_middle, (controller.name_out(0),), CONTINUOUS)]
+    return compose("controller", list(zip(names, symbols)), steps, [controller.name_out(0)],
+                   f"u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by "
+                   f"T/2), T = 1/{rate:g} s: the continuous law at the middle of the zero-order hold",
+                   lambda values: _guards(law, symbols, [values[name] for name in at_middle]))
 
 
 def _guards(law: GeneratedFunction, at_sample: list[ca.SX], at_middle: list[ca.SX]) -> list:

@@ -176,11 +176,12 @@ def _stack_usage(su: Path) -> dict[str, int]:
     return usage
 
 
-def call_stack(stack: dict[str, int], symbol: str) -> int:
+def call_stack(stack: dict[str, int], symbol: str, calls: tuple[str, ...] | list[str] = ()) -> int:
     """The stack of one flat call of `symbol`, libm excluded: the flat wrapper's frame, and below it
-    either the domain check's or the ABI function's with its body's (they run one after the other)."""
-    return stack.get(symbol + "_flat", 0) + max(stack.get(symbol + "_domain", 0),
-                                                stack.get(symbol, 0) + stack.get(symbol + "_body", 0))
+    either the domain check's or the ABI function's with its body's (they run one after the other),
+    and below a composed body the deepest of the bodies it `calls` (the manifest's list)."""
+    body = stack.get(symbol + "_body", 0) + max((stack.get(c, 0) for c in calls), default=0)
+    return stack.get(symbol + "_flat", 0) + max(stack.get(symbol + "_domain", 0), stack.get(symbol, 0) + body)
 
 
 def build(model: BuiltModel, target_key: str, workdir: Path, firmware_dir: Path | None = None,
@@ -302,7 +303,7 @@ def report_rows(build_result: FirmwareBuild) -> list[str]:
             continue
         frames = [stack.get(symbol + suffix, 0) for suffix in ("_body", "_domain", "", "_flat")]
         lines.append(f"  {fname:22s} {frames[0]:6d} {frames[1]:6d} {frames[2]:4d} {frames[3]:5d} "
-                     f"{call_stack(stack, symbol):6d} {info.get('stack_bound', 0):6d} "
+                     f"{call_stack(stack, symbol, info.get('calls', ())):6d} {info.get('stack_bound', 0):6d} "
                      f"{info.get('sz_work', 0) * real_bytes:7d}")
     for fname, count in build_result.instructions.items():
         rate = target.clock_hz / count

@@ -1,0 +1,113 @@
+"""Composed functions (issue 24): the sampled controller and the observer's step are printed as calls.
+
+- The C of `controller` is two calls (the prediction's own body, then `controller_continuous`'s),
+  that of `observer_step` a call of `observer_init`'s body and of its update: the law is in the
+  file once (the Panda elastic's C: 58,167 -> 47,076 lines, gcc -O2 15 -> 10.6 s).
+- Compiled alone (`<MODEL>_SELECT` with only the composed function), the callee's body comes
+  along, and the flat call equals the CasADi Function (the composition inlined) at seeded samples.
+- The ABI of a composed function reports its values between the calls as sz_w and computes them
+  in w (NaN-filled by the loader: a slot read before written would show); a NULL output is skipped.
+- The prediction's body stores each output when known (no branch, no output held to the end).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import re
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROOT, built
+from oracles import committed_library
+from vsagen.emit.codegen import render
+from vsagen.emit.cprinter import print_body
+from vsagen.families.model import Step, compose
+from vsagen.families.samples import arguments
+from vsagen.spec.sampling import Sampler
+from vsagen.verify.ccompile import Library, compile_shared
+
+MODEL = "planar2_elastic"
+
+
+def _body(source: str, symbol: str) -> list[str]:
+    """The statements of the C function `symbol` (its definition, not a prototype)."""
+    match = re.search(rf"^static \w+ void {symbol}\([^)]*\) {{\n(.*?)^}}", source, re.M | re.S)
+    assert match, symbol
+    return [line.strip() for line in match.group(1).splitlines()]
+
+
+def test_the_composed_functions_call_their_callees_bodies():
+    model = built(ROOT / "models" / f"{MODEL}.yaml")
+    files = render(model).as_dict()
+    source = files[f"{MODEL}.c"]
+    controller = _body(source, f"{MODEL}_controller_body")
+    assert [line.split("(")[0] for line in controller] == [f"{MODEL}_controller_step0_body",
+                                                            f"{MODEL}_controller_continuous_body"]
+    step = _body(source, f"{MODEL}_observer_step_body")
+    assert [line.split("(")[0] for line in step] == [f"{MODEL}_observer_init_body", f"{MODEL}_observer_step_step1_body"]
+    # the continuous law is defined once, under a guard that the sampled controller also opens
+    assert source.count(f"void {MODEL}_controller_continuous_body(") == 2  # the prototype and the definition
+    assert f"defined({MODEL.upper()}_WITH_CONTROLLER_CONTINUOUS) || defined({MODEL.upper()}_WITH_CONTROLLER)" in source
+    manifest = {f["name"]: f for f in json.loads(files["manifest.json"])["functions"]}
+    assert manifest["controller"]["calls"] == [f"{MODEL}_controller_step0_body", f"{MODEL}_controller_continuous_body"]
+    assert manifest["controller"]["sz_w"] == 8 + 5 * 2  # x_mid and the five shifted jets of two joints
+    assert "calls" not in manifest["controller_continuous"] and manifest["controller_continuous"]["sz_w"] == 0
+
+
+@pytest.mark.parametrize("selected", [("controller",), ("observer_step",)])
+def test_a_composed_function_compiled_alone_equals_its_function(tmp_path, selected):
+    model = built(ROOT / "models" / f"{MODEL}.yaml")
+    files = render(model).as_dict()
+    defines = "".join(f"#define {MODEL.upper()}_{flag}\n" for flag in ["SELECT"] + [f"WITH_{n.upper()}" for n in selected])
+    (tmp_path / f"{MODEL}.h").write_text(files[f"{MODEL}.h"])
+    source = tmp_path / f"{MODEL}.c"
+    source.write_text(defines + files[f"{MODEL}.c"])
+    manifest = json.loads(files["manifest.json"])
+    library = Library(compile_shared(source, "double", tmp_path / f"lib{MODEL}.so"), manifest)
+    sampler = Sampler(model.spec, 5, model.extra_state)
+    for name in selected:
+        generated = model.generated(name)
+        assert library.work_sizes(name)[1] == next(f["sz_w"] for f in manifest["functions"] if f["name"] == name) > 0
+        for _ in range(5):
+            inputs = arguments(model, generated, sampler)
+            expected = [np.array(v) for v in generated.function.call([ca.DM(np.asarray(a)) for a in inputs])]
+            status, flat = library.call_flat(name, *inputs)
+            assert status == 0
+            for e, got in zip(expected, flat):
+                np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=1e-12, atol=1e-12)
+            for e, got in zip(expected, library.call(name, *inputs)):  # the ABI, its w NaN-filled
+                np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=1e-12, atol=1e-12)
+    assert not hasattr(library.lib, f"{MODEL}_dynamics_flat")  # what was not selected is not compiled
+
+
+def test_a_composed_abi_call_skips_a_null_output():
+    model = built(ROOT / "models" / f"{MODEL}.yaml")
+    library = committed_library(MODEL)
+    info = library.functions["observer_step"]
+    inputs = arguments(model, model.generated("observer_step"), Sampler(model.spec, 3, model.extra_state))
+    args, outs = library._buffers(info, inputs)
+    pointer = ctypes.POINTER(library.real)
+    arg = (pointer * len(args))(*[a.ctypes.data_as(pointer) for a in args])
+    res = (pointer * len(outs))(pointer(), outs[1].ctypes.data_as(pointer))  # p_hat_next not wanted
+    w = library._work(library.work_sizes("observer_step")[1])
+    assert getattr(library.lib, info.symbol)(arg, res, None, w.ctypes.data_as(pointer), 0) == 0
+    expected = library.call("observer_step", *inputs)[1]
+    np.testing.assert_array_equal(outs[1], expected)
+
+
+def test_compose_inlines_the_steps_and_a_given_output_body_stores_in_place():
+    x, y = ca.SX.sym("x", 2), ca.SX.sym("y", 2)
+    square = ca.Function("square", [x], [x * x, ca.sum1(x)])
+    scale = ca.Function("scale", [x, y], [3 * x[0] * y])
+    steps = [Step(square, ("x",), ("~sq", "~sum")), Step(scale, ("~sq", "x"), ("y",))]
+    composed = compose("f", [("x", x)], steps, ["y"], "y = 3 x0^2 x")
+    assert composed.steps == tuple(steps)
+    assert np.allclose(np.array(composed.function(ca.DM([2.0, 5.0]))).ravel(), [24.0, 60.0])
+    with pytest.raises(AssertionError, match="redefines"):
+        compose("g", [("x", x)], [Step(square, ("x",), ("x", "~sum"))], ["x"], "")
+    printed = print_body(square, "double", outputs_given=True)
+    assert not any(line.startswith("if (") for line in printed.lines)
+    stored = [k for k, line in enumerate(printed.lines) if line.startswith("r0[")]
+    assert stored and stored[0] < len(printed.lines) - 3  # the squares are stored before the sum is formed
