@@ -82,7 +82,8 @@ def rigid_functions(spec, pin: dict) -> dict:
 
 
 def elastic_functions(spec, pin: dict) -> dict:
-    """{quantity: casadi.Function}: dynamics (x, u), alpha (x), and α with Q stacked, [α; vec Q] (x)."""
+    """{quantity: casadi.Function}: dynamics (x, u), alpha (x), decoupling (x) -> vec Q, and α with Q
+    stacked in one Function, [α; vec Q] (x)."""
     from vsagen.dynamics.rigid_dynamics import rigid_dynamics, sx_vector
     rd = rigid_dynamics(spec)
     n = spec.n
@@ -100,6 +101,7 @@ def elastic_functions(spec, pin: dict) -> dict:
     decoupling = ca.jtimes(lie[3], x, g)
     return {"dynamics": ca.Function("cpin_dynamics", [x, tau], [rate], {"cse": True}),
             "alpha": ca.Function("cpin_alpha", [x], [lie[4]], {"cse": True}),
+            "decoupling": ca.Function("cpin_decoupling", [x], [ca.vec(decoupling)], {"cse": True}),
             "alpha_decoupling": ca.Function("cpin_alpha_decoupling", [x], [ca.vertcat(lie[4], ca.vec(decoupling))],
                                             {"cse": True})}
 

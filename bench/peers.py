@@ -31,7 +31,8 @@ from vsagen.spec.schema import load_spec
 ROOT = Path(__file__).resolve().parent.parent
 FLAG_SETS = (("-O3", "-DNDEBUG"), ("-O3", "-DNDEBUG", "-march=native"))
 RIGID = ("forward_dynamics", "mass_matrix", "inverse_dynamics", "bias")
-ELASTIC = ("dynamics", "alpha", "alpha_decoupling")
+ELASTIC = ("dynamics", "alpha", "alpha_and_decoupling", "alpha_decoupling")
+TWO_CALLS = {"alpha_and_decoupling": ("alpha", "decoupling")}  # a row timed as the sum of two calls
 PIN = {"forward_dynamics": "pin_aba", "mass_matrix": "pin_crba", "inverse_dynamics": "pin_rnea", "bias": "pin_nle"}
 
 MAIN = r"""
@@ -162,8 +163,11 @@ def run(build: Path, calls: int, repeats: int) -> dict:
     x = ca.SX.sym("x", 4 * elastic.spec.n)
     stacked = ca.Function("alpha_decoupling", [x], [ca.vertcat(ours["alpha"].function(x),
                                                                ca.vec(ours["decoupling"].function(x)))])
-    mine = {name: ours[name].function for name in RIGID + ("dynamics", "alpha")} | {"alpha_decoupling": stacked}
-    agreement = {name: _largest_difference(mine[name], cpin[name], rng) for name in RIGID + ELASTIC}
+    mine = {name: ours[name].function for name in RIGID + ("dynamics", "alpha")} | {"alpha_decoupling": stacked,
+                                                                                  "alpha_and_decoupling": stacked}
+    theirs = cpin | {"alpha_and_decoupling": ca.Function("two_calls", [x], [ca.vertcat(cpin["alpha"](x),
+                                                                                       cpin["decoupling"](x))])}
+    agreement = {name: _largest_difference(mine[name], theirs[name], rng) for name in RIGID + ELASTIC}
     agreement_pin = {name: _largest_difference(mine[name], reference, rng)
                      for name, reference in pinocchio_peer.numeric_references(pin_model).items()}
     symforce = symforce_peer.mass_matrix(rigid.spec, build / "peers" / "symforce")
@@ -171,14 +175,17 @@ def run(build: Path, calls: int, repeats: int) -> dict:
         agreement["symforce.mass_matrix"] = _largest_difference(mine["mass_matrix"], symforce["function"], rng)
     ops = {"vsagen": {name: ours[name].function.n_instructions() for name in ours},
            "cpin": {name: cpin[name].n_instructions() for name in cpin}}
-    ops["vsagen"]["alpha_decoupling"] = ops["vsagen"]["alpha"] + ops["vsagen"]["decoupling"]  # two calls
+    for side in ops.values():
+        side["alpha_and_decoupling"] = side["alpha"] + side["decoupling"]
+    ops["vsagen"]["alpha_decoupling"] = ops["vsagen"]["alpha_and_decoupling"]  # vsagen: two calls there too
     n = rigid.spec.n
     sizes = {"forward_dynamics": [n, n, n], "mass_matrix": [n], "inverse_dynamics": [n, n, n], "bias": [n, n],
              "dynamics": [4 * n, n], "alpha": [4 * n], "decoupling": [4 * n], "alpha_decoupling": [4 * n]}
     entries = [(f"vsagen.{name}", f"panda_rigid_{name}", sizes[name]) for name in RIGID]
     entries += [(f"vsagen.{name}", f"panda_elastic_{name}", sizes[name])
                 for name in ("dynamics", "alpha", "decoupling")]
-    entries += [(f"cpin.{name}", f"cpin_{name}", sizes[name]) for name in RIGID + ELASTIC]
+    entries += [(f"cpin.{name}", f"cpin_{name}", sizes[name])
+                for name in RIGID + ("dynamics", "alpha", "decoupling", "alpha_decoupling")]
     entries += [(f"pinocchio.{name}", PIN[name], sizes[name]) for name in RIGID]
     entries += [("pinocchio.aba_derivatives", "pin_aba_derivatives", sizes["forward_dynamics"])]
     sources = [rigid_c, elastic_c, cpin_c]
@@ -192,7 +199,10 @@ def run(build: Path, calls: int, repeats: int) -> dict:
                                    depends=symforce["header"].read_bytes()))
         times[" ".join(flags)] = _harness(entries, objects, flags, build, model_bin, calls, repeats)
     for t in times.values():
-        t["vsagen.alpha_decoupling"] = t["vsagen.alpha"] + t.pop("vsagen.decoupling")  # two calls
+        for side in ("vsagen", "cpin"):
+            for name, calls in TWO_CALLS.items():
+                t[f"{side}.{name}"] = sum(t[f"{side}.{call}"] for call in calls)
+        t["vsagen.alpha_decoupling"] = t["vsagen.alpha_and_decoupling"]
     return {"ops": ops, "agreement": agreement, "agreement_pinocchio": agreement_pin, "times": times,
             "conventions": {name: pin[f"{name}_convention"] for name in ("aba", "crba")},
             "symforce": symforce["note"]}
@@ -200,9 +210,10 @@ def run(build: Path, calls: int, repeats: int) -> dict:
 
 LABELS = {"forward_dynamics": "forward dynamics q̈", "mass_matrix": "mass matrix M(q)",
           "inverse_dynamics": "inverse dynamics τ", "bias": "bias N(q, q̇)", "dynamics": "elastic dynamics ẋ",
-          "alpha": "α(x)", "alpha_decoupling": "α(x) and Q(x)"}
+          "alpha": "α(x)", "alpha_and_decoupling": "α(x) and Q(x), two calls each",
+          "alpha_decoupling": "α(x) and Q(x), cpin's in one function (cse across both)"}
 TARGETS = {"forward_dynamics": 1.0, "mass_matrix": 1.0, "inverse_dynamics": 1.0, "bias": 1.0, "dynamics": 1.0,
-           "alpha": 0.5, "alpha_decoupling": 0.5}
+           "alpha": 0.5, "alpha_and_decoupling": 0.5, "alpha_decoupling": 0.5}
 
 
 def _fmt(v, digits=3) -> str:

@@ -73,15 +73,15 @@ extern "C" {
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[14], u[7]
  * outputs: dx[14]
- * operations: 1924
- * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 171 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 2624 bytes for the flat call, excluding libm
+ * operations: 1893
+ * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 117 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1976 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_STACK_BOUND 2624
+#define PANDA_RIGID_DYNAMICS_STACK_BOUND 1976
 int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
 int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -205,15 +205,15 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
- * operations: 1917
- * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 171 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2640 bytes for the flat call, excluding libm
+ * operations: 1886
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 117 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 7
-#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 2640
+#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 1992
 int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -293,15 +293,15 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[14]
  * outputs: p_hat[77]
- * operations: 20440
- * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 456 scalar locals * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 5920 bytes for the flat call, excluding libm
+ * operations: 20410
+ * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 393 scalar locals * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 5160 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_IW 0
 #define PANDA_RIGID_OBSERVER_INIT_SZ_W 0
 #define PANDA_RIGID_OBSERVER_INIT_SZ_WORK 77
-#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 5920
+#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 5160
 int panda_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77], casadi_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]);
 int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -315,15 +315,15 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
  * outputs: p_hat_next[77], tau_ext_hat[7]
- * operations: 20951
- * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 6240 bytes for the flat call, excluding libm
+ * operations: 20921
+ * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 5480 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
 #define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PANDA_RIGID_OBSERVER_STEP_SZ_IW 0
 #define PANDA_RIGID_OBSERVER_STEP_SZ_W 77
 #define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 161
-#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 6240
+#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 5480
 int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
 int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -337,15 +337,15 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
- * operations: 2712
- * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 173 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2776 bytes for the flat call, excluding libm
+ * operations: 2681
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 119 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2128 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2776
+#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2128
 int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
