@@ -6,7 +6,8 @@
 - Compiled alone (`<MODEL>_SELECT` with only the composed function), the callee's body comes
   along, and the flat call equals the CasADi Function (the composition inlined) at seeded samples.
 - The ABI of a composed function reports its values between the calls as sz_w and computes them
-  in w (NaN-filled by the loader: a slot read before written would show); a NULL output is skipped.
+  in w (NaN-filled by the loader: a slot read before written would show); a NULL output is skipped,
+  a NULL w refused (status 1).
 - The prediction's body stores each output when known (no branch, no output held to the end).
 """
 
@@ -82,7 +83,7 @@ def test_a_composed_function_compiled_alone_equals_its_function(tmp_path, select
     assert not hasattr(library.lib, f"{MODEL}_dynamics_flat")  # what was not selected is not compiled
 
 
-def test_a_composed_abi_call_skips_a_null_output():
+def test_a_composed_abi_call_skips_a_null_output_and_refuses_a_null_w():
     model = built(ROOT / "models" / f"{MODEL}.yaml")
     library = committed_library(MODEL)
     info = library.functions["observer_step"]
@@ -92,9 +93,11 @@ def test_a_composed_abi_call_skips_a_null_output():
     arg = (pointer * len(args))(*[a.ctypes.data_as(pointer) for a in args])
     res = (pointer * len(outs))(pointer(), outs[1].ctypes.data_as(pointer))  # p_hat_next not wanted
     w = library._work(library.work_sizes("observer_step")[1])
-    assert getattr(library.lib, info.symbol)(arg, res, None, w.ctypes.data_as(pointer), 0) == 0
+    entry = getattr(library.lib, info.symbol)
+    assert entry(arg, res, None, w.ctypes.data_as(pointer), 0) == 0
     expected = library.call("observer_step", *inputs)[1]
     np.testing.assert_array_equal(outs[1], expected)
+    assert entry(arg, res, None, None, 0) == 1  # w is needed (sz_w > 0): refused, not dereferenced
 
 
 def test_compose_inlines_the_steps_and_a_given_output_body_stores_in_place():

@@ -801,6 +801,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_body(const casadi
 
 int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 9 reals of w that _work reports hold the values between the calls */
   link1_elastic_controller_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, arg[5] ? arg[5] : link1_elastic_zeros, res[0], w);
   return 0;
 }
@@ -1120,7 +1121,6 @@ static const casadi_int link1_elastic_observer_step_sp_out0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_observer_step_sp_out1[3] = {1, 1, 1};
 
 /* observer_step is composed of calls: link1_elastic_observer_init_body, link1_elastic_observer_step_step1_body */
-static void link1_elastic_observer_init_body(const casadi_real* x0, casadi_real* r0);
 
 static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5;
@@ -1173,6 +1173,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_body(const cas
 
 int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 4 reals of w that _work reports hold the values between the calls */
   link1_elastic_observer_step_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, res[0], res[1], w);
   return 0;
 }

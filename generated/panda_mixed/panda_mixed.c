@@ -32523,6 +32523,7 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_body(const casadi_rea
 
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 63 reals of w that _work reports hold the values between the calls */
   panda_mixed_controller_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, arg[3] ? arg[3] : panda_mixed_zeros, arg[4] ? arg[4] : panda_mixed_zeros, arg[5] ? arg[5] : panda_mixed_zeros, res[0], w);
   return 0;
 }
@@ -44744,7 +44745,6 @@ static const casadi_int panda_mixed_observer_step_sp_out0[3] = {28, 1, 1};
 static const casadi_int panda_mixed_observer_step_sp_out1[3] = {7, 1, 1};
 
 /* observer_step is composed of calls: panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body */
-static void panda_mixed_observer_init_body(const casadi_real* x0, casadi_real* r0);
 
 static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
@@ -44995,6 +44995,7 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_body(const casadi_
 
 int panda_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   panda_mixed_observer_step_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, arg[3] ? arg[3] : panda_mixed_zeros, res[0], res[1], w);
   return 0;
 }

@@ -33463,6 +33463,7 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_body(const casadi_real* x
 
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 98 reals of w that _work reports hold the values between the calls */
   panda_vsa_controller_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, arg[4] ? arg[4] : panda_vsa_zeros, arg[5] ? arg[5] : panda_vsa_zeros, arg[6] ? arg[6] : panda_vsa_zeros, arg[7] ? arg[7] : panda_vsa_zeros, arg[8] ? arg[8] : panda_vsa_zeros, res[0], w);
   return 0;
 }
@@ -46036,7 +46037,6 @@ static const casadi_int panda_vsa_observer_step_sp_out0[3] = {28, 1, 1};
 static const casadi_int panda_vsa_observer_step_sp_out1[3] = {7, 1, 1};
 
 /* observer_step is composed of calls: panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body */
-static void panda_vsa_observer_init_body(const casadi_real* x0, casadi_real* r0);
 
 static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
@@ -46287,6 +46287,7 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_body(const casadi_real
 
 int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   panda_vsa_observer_step_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, res[0], res[1], w);
   return 0;
 }

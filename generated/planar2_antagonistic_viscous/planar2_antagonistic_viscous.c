@@ -1992,6 +1992,7 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
 
 int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 26 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_viscous_controller_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, arg[3] ? arg[3] : planar2_antagonistic_viscous_zeros, arg[4] ? arg[4] : planar2_antagonistic_viscous_zeros, arg[5] ? arg[5] : planar2_antagonistic_viscous_zeros, arg[6] ? arg[6] : planar2_antagonistic_viscous_zeros, arg[7] ? arg[7] : planar2_antagonistic_viscous_zeros, arg[8] ? arg[8] : planar2_antagonistic_viscous_zeros, res[0], w);
   return 0;
 }
@@ -3436,7 +3437,6 @@ static const casadi_int planar2_antagonistic_viscous_observer_step_sp_out0[3] = 
 static const casadi_int planar2_antagonistic_viscous_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_antagonistic_viscous_observer_init_body, planar2_antagonistic_viscous_observer_step_step1_body */
-static void planar2_antagonistic_viscous_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0);
 
 static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
@@ -3562,6 +3562,7 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
 
 int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 16 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_viscous_observer_step_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, arg[3] ? arg[3] : planar2_antagonistic_viscous_zeros, arg[4] ? arg[4] : planar2_antagonistic_viscous_zeros, arg[5] ? arg[5] : planar2_antagonistic_viscous_zeros, res[0], res[1], w);
   return 0;
 }

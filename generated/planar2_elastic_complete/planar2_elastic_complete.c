@@ -14329,6 +14329,7 @@ static PLANAR2_ELASTIC_COMPLETE_OUT_OF_LINE void planar2_elastic_complete_contro
 
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 26 reals of w that _work reports hold the values between the calls */
   planar2_elastic_complete_controller_body(arg[0] ? arg[0] : planar2_elastic_complete_zeros, arg[1] ? arg[1] : planar2_elastic_complete_zeros, arg[2] ? arg[2] : planar2_elastic_complete_zeros, arg[3] ? arg[3] : planar2_elastic_complete_zeros, arg[4] ? arg[4] : planar2_elastic_complete_zeros, arg[5] ? arg[5] : planar2_elastic_complete_zeros, arg[6] ? arg[6] : planar2_elastic_complete_zeros, arg[7] ? arg[7] : planar2_elastic_complete_zeros, arg[8] ? arg[8] : planar2_elastic_complete_zeros, res[0], w);
   return 0;
 }

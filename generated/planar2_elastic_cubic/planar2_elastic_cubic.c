@@ -3707,6 +3707,7 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_b
 
 int planar2_elastic_cubic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 18 reals of w that _work reports hold the values between the calls */
   planar2_elastic_cubic_controller_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, arg[3] ? arg[3] : planar2_elastic_cubic_zeros, arg[4] ? arg[4] : planar2_elastic_cubic_zeros, arg[5] ? arg[5] : planar2_elastic_cubic_zeros, arg[6] ? arg[6] : planar2_elastic_cubic_zeros, res[0], w);
   return 0;
 }
@@ -5019,7 +5020,6 @@ static const casadi_int planar2_elastic_cubic_observer_step_sp_out0[3] = {8, 1, 
 static const casadi_int planar2_elastic_cubic_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_elastic_cubic_observer_init_body, planar2_elastic_cubic_observer_step_step1_body */
-static void planar2_elastic_cubic_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0);
 
 static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
@@ -5105,6 +5105,7 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_ste
 
 int planar2_elastic_cubic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_elastic_cubic_observer_step_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, arg[3] ? arg[3] : planar2_elastic_cubic_zeros, arg[4] ? arg[4] : planar2_elastic_cubic_zeros, res[0], res[1], w);
   return 0;
 }

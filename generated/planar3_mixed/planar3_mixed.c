@@ -4333,6 +4333,7 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_body(const casadi
 
 int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 32 reals of w that _work reports hold the values between the calls */
   planar3_mixed_controller_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, arg[3] ? arg[3] : planar3_mixed_zeros, arg[4] ? arg[4] : planar3_mixed_zeros, arg[5] ? arg[5] : planar3_mixed_zeros, arg[6] ? arg[6] : planar3_mixed_zeros, arg[7] ? arg[7] : planar3_mixed_zeros, arg[8] ? arg[8] : planar3_mixed_zeros, res[0], w);
   return 0;
 }
@@ -6357,7 +6358,6 @@ static const casadi_int planar3_mixed_observer_step_sp_out0[3] = {12, 1, 1};
 static const casadi_int planar3_mixed_observer_step_sp_out1[3] = {3, 1, 1};
 
 /* observer_step is composed of calls: planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body */
-static void planar3_mixed_observer_init_body(const casadi_real* x0, casadi_real* r0);
 
 static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
@@ -6476,6 +6476,7 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_body(const cas
 
 int planar3_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
   planar3_mixed_observer_step_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, arg[3] ? arg[3] : planar3_mixed_zeros, res[0], res[1], w);
   return 0;
 }

@@ -20873,6 +20873,7 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_body(const casadi_rea
 
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 54 reals of w that _work reports hold the values between the calls */
   ur5_elastic_controller_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, arg[4] ? arg[4] : ur5_elastic_zeros, arg[5] ? arg[5] : ur5_elastic_zeros, res[0], w);
   return 0;
 }
@@ -28762,7 +28763,6 @@ static const casadi_int ur5_elastic_observer_step_sp_out0[3] = {24, 1, 1};
 static const casadi_int ur5_elastic_observer_step_sp_out1[3] = {6, 1, 1};
 
 /* observer_step is composed of calls: ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body */
-static void ur5_elastic_observer_init_body(const casadi_real* x0, casadi_real* r0);
 
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
@@ -28980,6 +28980,7 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_body(const casadi_
 
 int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 24 reals of w that _work reports hold the values between the calls */
   ur5_elastic_observer_step_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, res[0], res[1], w);
   return 0;
 }

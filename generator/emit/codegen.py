@@ -123,16 +123,17 @@ def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | 
 
 
 def _function_data(model: str, generated: GeneratedFunction, precision: str, printed_bodies: dict,
-                   callers: list[str]) -> dict:
+                   callers: list[str], later: set[str]) -> dict:
     """What the templates print of one function; `printed_bodies` holds every function's printed body
-    (a composed one's callees among them), `callers` the composed functions that call its body."""
+    (a composed one's callees among them), `callers` the composed functions that call its body,
+    `later` the functions printed after it."""
     f = generated.function
     symbol = f"{model}_{generated.name}"
     real_bytes = 4 if precision == "float" else 8
     inputs = [{"name": n, "size": r * c} for n, r, c in generated.inputs]
     input_size = sum(i["size"] for i in inputs)
     if generated.steps:
-        printed = print_composition(model, generated, precision, printed_bodies)
+        printed = print_composition(model, generated, precision, printed_bodies, later)
         stack_bound = _composed_stack_bound(printed, f.n_in() + f.n_out() + 1, real_bytes)
         composition = {"private": list(printed.private), "prototypes": list(printed.prototypes),
                        "calls": list(dict.fromkeys(call.symbol for call in printed.calls)), "arrays": printed.arrays}
@@ -181,7 +182,8 @@ def _printed_bodies(model: BuiltModel, precision: str) -> tuple[dict, dict[str, 
     for g in model.functions:
         for step in g.steps:
             if step.callee is not None and g.name not in callers.setdefault(step.callee, []):
-                assert step.callee in printed, f"{g.name} calls {step.callee}, which is not a plain generated function"
+                assert step.callee in printed and step.function is model.function(step.callee), \
+                    f"{g.name} calls {step.callee}: not that plain generated function's Function"
                 callers[step.callee].append(g.name)
     return printed, callers
 
@@ -274,7 +276,9 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     env = _environment()
     name = spec.name
     printed, callers = _printed_bodies(model, precision)
-    functions = [_function_data(name, g, precision, printed, callers.get(g.name, [])) for g in model.functions]
+    names = [g.name for g in model.functions]
+    functions = [_function_data(name, g, precision, printed, callers.get(g.name, []), set(names[k + 1:]))
+                 for k, g in enumerate(model.functions)]
     layout = [{"name": key, "size": sum(b.size for b in blocks), "blocks": blocks} for key, blocks in model.layout]
     context = {
         "banner": FreeText(banner(spec.source)), "model": name, "MODEL": name.upper(), "family": spec.family,

@@ -1,9 +1,9 @@
 """Print a composed function (`families.model.compose`) as calls of C bodies.
 
 A composed function is y = s_K(… s_1(x)): each step either calls another generated function's
-body (its `callee`; the sampled controller calls `controller_continuous`'s twice and `dynamics`'s
-once, the observer's step calls `observer_init`'s) or a body printed here for it (the glue: the
-prediction, the observer's update). The values between the steps live in CasADi's work array `w`
+body (its `callee`: the sampled controller calls `controller_continuous`'s, the observer's step
+`observer_init`'s) or a body printed here for it (the sampled controller's prediction, the
+observer's update). The values between the steps live in CasADi's work array `w`
 (`w + offset`; the function's sz_w, the flat API's work after the outputs), not on the stack: on the
 Cortex-M7 the Panda elastic controller's 63 reals of prediction would add 504 B to a call's stack.
 Its inputs and outputs are passed on as the pointers `x<i>` and `r<o>`, so a callee writing an
@@ -46,9 +46,10 @@ class ComposedBody:
     prototypes: tuple[str, ...]  # the callees' bodies, declared before the call (they may come later)
 
 
-def print_composition(model: str, generated: GeneratedFunction, precision: str,
-                      printed: dict[str, PrintedBody]) -> ComposedBody:
-    """The calls of `generated.steps`; `printed` holds the printed body of every callee."""
+def print_composition(model: str, generated: GeneratedFunction, precision: str, printed: dict[str, PrintedBody],
+                      later: set[str]) -> ComposedBody:
+    """The calls of `generated.steps`; `printed` holds the printed body of every callee, `later` names
+    the functions whose bodies the file defines after this one (declared here first)."""
     f = generated.function
     inputs = {f.name_in(i): f"x{i}" for i in range(f.n_in())}
     outputs = {f.name_out(o): f"r{o}" for o in range(f.n_out())}
@@ -86,7 +87,7 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str,
             body = printed[step.callee]
             symbol = f"{model}_{step.callee}_body"
             prototype = f"static void {symbol}({c_parameters(body)});"
-            if prototype not in prototypes:
+            if step.callee in later and prototype not in prototypes:
                 prototypes.append(prototype)
         args = [operand(step.arguments[i]) for i in body.inputs_read]
         args += [result(step.results[o], step.function.nnz_out(o)) for o in body.outputs_written]

@@ -53,6 +53,7 @@ def split_load(model: BuiltModel) -> BuiltModel:
     n_runtime, n = len(spec.runtime_parameters), spec.n
 
     def split(g: GeneratedFunction) -> GeneratedFunction:
+        assert not g.steps, f"{g.name}: composed before the load split (its steps would call the unsplit bodies)"
         on = g.name in COMPENSATED
         return dataclasses.replace(g, function=_split(g.function, n_runtime, n, on),
                                    guard=_split(g.guard, n_runtime, n, on),

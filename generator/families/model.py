@@ -193,7 +193,10 @@ def compose(name: str, inputs: list[tuple[str, ca.SX]], steps: list[Step], outpu
     step contains its start) is compiled once."""
     values = dict(inputs)
     for step in steps:
-        assert not set(step.results) & set(values), f"{name}: a step of {step.function.name()} redefines a value"
+        f = step.function
+        assert len(step.arguments) == f.n_in() and len(step.results) == f.n_out(), f"{name}: {f.name()}'s arity"
+        assert all(f.sparsity_out(o).is_dense() for o in range(f.n_out())), f"{name}: {f.name()} has sparse outputs"
+        assert not set(step.results) & set(values), f"{name}: a step of {f.name()} redefines a value"
         values.update(zip(step.results, step.function.call([values[a] for a in step.arguments])))
     generated = make_function(name, inputs, [(o, values[o]) for o in outputs], equation, guards(values))
     return dataclasses.replace(generated, steps=tuple(steps))

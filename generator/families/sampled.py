@@ -46,7 +46,9 @@ CONTINUOUS = "controller_continuous"
 
 
 def renamed(generated: GeneratedFunction, name: str) -> GeneratedFunction:
-    """The same function (and guards) under another name."""
+    """The same function (and guards) under another name (a plain one: a composition's steps would
+    still call the old bodies)."""
+    assert not generated.steps, f"{generated.name} is composed"
     def copy(f: ca.Function | None, to: str) -> ca.Function | None:
         if f is None:
             return None
