@@ -9,7 +9,11 @@ Every C and C++ source is compiled with the same flags, once with FLAG_SETS[0] =
 once with -march=native added; one harness binary per flag set calls all peers on the same seeded
 inputs, REPEATS rounds that each time a batch of CALLS calls of every function in turn
 (interleaved, so a noisy neighbour hits all peers alike), and reports the median batch.
-Ratios are vsagen's median over the peer's, from the same process.
+The time of one of these straight-line functions depends on where the linker puts it (measured:
+the same objects linked in another order moved vsagen's bias from 0.20 to 0.28 µs and cpin's RNEA
+from 0.28 to 0.32 µs), so the harness is linked LAYOUTS times, each with the objects in a rotated
+order behind padding of a different size, and every time is the median over the layouts.
+Ratios are vsagen's time over the peer's, both from the same binaries.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ FLAG_SETS = (("-O3", "-DNDEBUG"), ("-O3", "-DNDEBUG", "-march=native"))
 RIGID = ("forward_dynamics", "mass_matrix", "inverse_dynamics", "bias")
 ELASTIC = ("dynamics", "alpha", "alpha_and_decoupling", "alpha_decoupling")
 TWO_CALLS = {"alpha_and_decoupling": ("alpha", "decoupling")}  # a row timed as the sum of two calls
+LAYOUTS = 5
+PAD = "__attribute__((used)) void vsagen_bench_pad(void) {{ __asm__(\".skip {size}\"); }}\n"
 PIN = {"forward_dynamics": "pin_aba", "mass_matrix": "pin_crba", "inverse_dynamics": "pin_rnea", "bias": "pin_nle"}
 
 MAIN = r"""
@@ -137,13 +143,22 @@ def _harness(entries: list[tuple[str, str, list[int]]], objects: list[Path], fla
     directory.mkdir(parents=True, exist_ok=True)
     main = directory / "main.c"
     main.write_text(MAIN % {"declarations": declarations, "table": table})
-    exe = directory / "harness"
-    main_obj = [_object(main, ["gcc", *flags, f"-DCALLS={calls}", f"-DREPEATS={repeats}"], build)]
+    main_obj = _object(main, ["gcc", *flags, f"-DCALLS={calls}", f"-DREPEATS={repeats}"], build)
     p = pinocchio_peer.prefix()
-    subprocess.run(["g++", *flags, *map(str, main_obj + objects), "-o", str(exe), f"-L{p / 'lib'}",
-                    f"-Wl,-rpath,{p / 'lib'}", "-lpinocchio_default", "-lboost_serialization", "-lm"], check=True)
-    out = subprocess.run([str(exe), str(model_bin)], check=True, capture_output=True, text=True).stdout
-    return {line.split()[0]: float(line.split()[1]) for line in out.splitlines() if line.strip()}
+    runs: dict[str, list[float]] = {}
+    for layout in range(LAYOUTS):
+        pad = directory / f"pad{layout}.c"
+        pad.write_text(PAD.format(size=layout * 1344 % 4096 + 64 * layout))
+        order = objects[layout % len(objects):] + objects[:layout % len(objects)]
+        exe = directory / f"harness{layout}"
+        subprocess.run(["g++", *flags, str(main_obj), str(_object(pad, ["gcc", "-O0"], build)), *map(str, order),
+                        "-o", str(exe), f"-L{p / 'lib'}", f"-Wl,-rpath,{p / 'lib'}", "-lpinocchio_default",
+                        "-lboost_serialization", "-lm"], check=True)
+        out = subprocess.run([str(exe), str(model_bin)], check=True, capture_output=True, text=True).stdout
+        for line in out.splitlines():
+            if line.strip():
+                runs.setdefault(line.split()[0], []).append(float(line.split()[1]))
+    return {label: float(np.median(values)) for label, values in runs.items()}
 
 
 def run(build: Path, calls: int, repeats: int) -> dict:
@@ -223,7 +238,8 @@ def _fmt(v, digits=3) -> str:
 def tables(result: dict) -> list[str]:
     """Markdown: one table per family, then the acceptance targets of issue 24."""
     out = ["## The Panda against its strongest peers (one process per flag set)", "",
-           "µs per call, median of the interleaved rounds (bench/peers.py); ops = `n_instructions` with cse. "
+           f"µs per call, median over {LAYOUTS} link layouts of the median of the interleaved rounds "
+           "(bench/peers.py); ops = `n_instructions` with cse. "
            "cpin: Pinocchio's algorithms on casadi::SX through CasADi's code generator (aba in Pinocchio's "
            f"{result['conventions']['aba']} convention, crba in its {result['conventions']['crba']} convention, "
            "the cheaper of each); pinocchio: its numeric C++ (release build). Every source is compiled with "
