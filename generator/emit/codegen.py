@@ -136,7 +136,7 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str, pri
         printed = print_composition(model, generated, precision, printed_bodies, later)
         stack_bound = _composed_stack_bound(printed, f.n_in() + f.n_out() + 1, real_bytes)
         composition = {"private": list(printed.private), "prototypes": list(printed.prototypes),
-                       "calls": list(dict.fromkeys(call.symbol for call in printed.calls)), "arrays": printed.arrays}
+                       "calls": list(dict.fromkeys(call.symbol for call in printed.calls))}
     else:
         printed = printed_bodies[generated.name]
         stack_bound = _stack_bound(printed, f.n_in() + f.n_out(), input_size, real_bytes)

@@ -53,7 +53,7 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
     f = generated.function
     inputs = {f.name_in(i): f"x{i}" for i in range(f.n_in())}
     outputs = {f.name_out(o): f"r{o}" for o in range(f.n_out())}
-    arrays: dict[str, tuple[str, int]] = {}  # name -> (C text, reals)
+    arrays: dict[str, str] = {}  # name -> its place in w (C text)
     used = 0
     read: set[int] = set()
     written: set[int] = set()
@@ -64,7 +64,7 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
         if name in inputs:
             read.add(f.name_in().index(name))
             return inputs[name]
-        return arrays[name][0]
+        return arrays[name]
 
     def result(name: str, size: int) -> str:
         nonlocal used
@@ -72,9 +72,9 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
             written.add(f.name_out().index(name))
             return outputs[name]
         assert name not in arrays and name not in inputs, f"{f.name()}: {name} defined twice"
-        arrays[name] = (f"w + {used}" if used else "w", size)
+        arrays[name] = f"w + {used}" if used else "w"
         used += size
-        return arrays[name][0]
+        return arrays[name]
 
     for k, step in enumerate(generated.steps):
         if step.callee is None:
