@@ -74,7 +74,7 @@ extern "C" {
 #define PANDA_ELASTIC_OBSERVER_P 7
 #define PANDA_ELASTIC_OBSERVER_BETA 14
 #define PANDA_ELASTIC_OBSERVER_DBETA 21
-#define PANDA_ELASTIC_SZ_WORK_MAX 70
+#define PANDA_ELASTIC_SZ_WORK_MAX 146
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
@@ -190,14 +190,14 @@ const casadi_int* panda_elastic_decoupling_sparsity_out(casadi_int i);
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 6352
- * work: PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5672 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5800 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5672
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W 76
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 83
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5800
 int panda_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +234,14 @@ const casadi_int* panda_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 12975
- * work: PANDA_ELASTIC_CONTROLLER_SZ_WORK = 70 reals (560 bytes, flat); calls panda_elastic_controller_step0_body, panda_elastic_controller_continuous_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 6584 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_step0_tail_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 5864 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_CONTROLLER_SZ_W 63
-#define PANDA_ELASTIC_CONTROLLER_SZ_WORK 70
-#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 6584
+#define PANDA_ELASTIC_CONTROLLER_SZ_W 139
+#define PANDA_ELASTIC_CONTROLLER_SZ_WORK 146
+#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 5864
 int panda_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_SZ_WORK]);
 int panda_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +256,14 @@ const casadi_int* panda_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 6468
- * work: PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals * stack: at most PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 6184 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5864 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 0
-#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 7
-#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 6184
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 76
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 83
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5864
 int panda_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

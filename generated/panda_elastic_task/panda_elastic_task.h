@@ -79,7 +79,7 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_OBSERVER_P 7
 #define PANDA_ELASTIC_TASK_OBSERVER_BETA 14
 #define PANDA_ELASTIC_TASK_OBSERVER_DBETA 21
-#define PANDA_ELASTIC_TASK_SZ_WORK_MAX 70
+#define PANDA_ELASTIC_TASK_SZ_WORK_MAX 193
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
@@ -239,14 +239,14 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 19136
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 70 reals (560 bytes, flat); calls panda_elastic_task_controller_step0_body, panda_elastic_task_controller_continuous_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6824 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6864 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
-#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 63
-#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 70
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 6824
+#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 186
+#define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 193
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 6864
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -261,14 +261,14 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 9550
- * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6264 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6864 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 0
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6264
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 123
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 130
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6864
 int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

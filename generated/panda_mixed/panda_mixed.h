@@ -83,7 +83,7 @@ extern "C" {
 #define PANDA_MIXED_OBSERVER_P 7
 #define PANDA_MIXED_OBSERVER_BETA 14
 #define PANDA_MIXED_OBSERVER_DBETA 21
-#define PANDA_MIXED_SZ_WORK_MAX 70
+#define PANDA_MIXED_SZ_WORK_MAX 143
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[28], u[7]
@@ -199,14 +199,14 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
  * inputs: x[28], v[7]
  * outputs: u[7]
  * operations: 6314
- * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5632 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5760 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 0
-#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5632
+#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 73
+#define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 80
+#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5760
 int panda_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real u[7], casadi_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -243,14 +243,14 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 12894
- * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 70 reals (560 bytes, flat); calls panda_mixed_controller_step0_body, panda_mixed_controller_continuous_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6544 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 5824 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_SZ_IW 0
-#define PANDA_MIXED_CONTROLLER_SZ_W 63
-#define PANDA_MIXED_CONTROLLER_SZ_WORK 70
-#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6544
+#define PANDA_MIXED_CONTROLLER_SZ_W 136
+#define PANDA_MIXED_CONTROLLER_SZ_WORK 143
+#define PANDA_MIXED_CONTROLLER_STACK_BOUND 5824
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,14 +265,14 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 6430
- * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 7 reals (56 bytes, flat); 403 scalar locals * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6144 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 5824 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 0
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 7
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6144
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 73
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 80
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 5824
 int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

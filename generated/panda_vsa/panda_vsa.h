@@ -86,7 +86,7 @@ extern "C" {
 #define PANDA_VSA_OBSERVER_P 7
 #define PANDA_VSA_OBSERVER_BETA 14
 #define PANDA_VSA_OBSERVER_DBETA 21
-#define PANDA_VSA_SZ_WORK_MAX 196
+#define PANDA_VSA_SZ_WORK_MAX 209
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[42], u[14]
@@ -202,14 +202,14 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
  * inputs: x[42], v[14]
  * outputs: u[14]
  * operations: 6433
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6088 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6104 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_IW 0
-#define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 0
-#define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 14
-#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6088
+#define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 97
+#define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 111
+#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6104
 int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -246,14 +246,14 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 13286
- * work: PANDA_VSA_CONTROLLER_SZ_WORK = 112 reals (896 bytes, flat); calls panda_vsa_controller_step0_body, panda_vsa_controller_continuous_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 7368 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6216 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
-#define PANDA_VSA_CONTROLLER_SZ_W 98
-#define PANDA_VSA_CONTROLLER_SZ_WORK 112
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 7368
+#define PANDA_VSA_CONTROLLER_SZ_W 195
+#define PANDA_VSA_CONTROLLER_SZ_WORK 209
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 6216
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -268,14 +268,14 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 6607
- * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 14 reals (112 bytes, flat); 413 scalar locals * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6872 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6216 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 0
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 14
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6872
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 97
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 111
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6216
 int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

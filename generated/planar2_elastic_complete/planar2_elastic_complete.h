@@ -76,7 +76,7 @@ extern "C" {
 #define PLANAR2_ELASTIC_COMPLETE_Z_Q5 10
 #define PLANAR2_ELASTIC_COMPLETE_XI_XI 0
 #define PLANAR2_ELASTIC_COMPLETE_W_W 0
-#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 28
+#define PLANAR2_ELASTIC_COMPLETE_SZ_WORK_MAX 59
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[12], w[2], params[1]
@@ -192,14 +192,14 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
  * inputs: x[12], v[2], params[1]
  * outputs: w[2]
  * operations: 3067
- * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 221 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3144 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 0
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3144
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 31
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 33
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3440
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -236,14 +236,14 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 6300
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 28 reals (224 bytes, flat); calls planar2_elastic_complete_controller_step0_body, planar2_elastic_complete_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3984 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 59 reals (472 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_step0_tail_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 26
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 28
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3984
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 57
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 59
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3536
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -258,14 +258,14 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 3121
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 223 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3456 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 0
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3456
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 31
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 33
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3536
 int planar2_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

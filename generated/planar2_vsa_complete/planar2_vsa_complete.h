@@ -81,7 +81,7 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_Z_K3 18
 #define PLANAR2_VSA_COMPLETE_XI_XI 0
 #define PLANAR2_VSA_COMPLETE_W_W 0
-#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 48
+#define PLANAR2_VSA_COMPLETE_SZ_WORK_MAX 98
 
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[20], w[4], params[1]
@@ -197,14 +197,14 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
  * inputs: x[20], v[4], params[1]
  * outputs: w[4]
  * operations: 3462
- * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 254 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3704 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3992 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W 0
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3704
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W 50
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 54
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3992
 int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -241,14 +241,14 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 7199
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 48 reals (384 bytes, flat); calls planar2_vsa_complete_controller_step0_body, planar2_vsa_complete_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4936 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4168 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 44
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 48
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4936
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 94
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 98
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4168
 int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,14 +263,14 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 3552
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 256 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4224 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4168 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 0
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4224
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 50
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 54
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4168
 int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

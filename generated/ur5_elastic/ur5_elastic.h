@@ -74,7 +74,7 @@ extern "C" {
 #define UR5_ELASTIC_OBSERVER_P 6
 #define UR5_ELASTIC_OBSERVER_BETA 12
 #define UR5_ELASTIC_OBSERVER_DBETA 18
-#define UR5_ELASTIC_SZ_WORK_MAX 60
+#define UR5_ELASTIC_SZ_WORK_MAX 117
 
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[24], u[6]
@@ -190,14 +190,14 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
  * inputs: x[24], v[6]
  * outputs: tau[6]
  * operations: 4012
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 6 reals (48 bytes, flat); 336 scalar locals * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4752 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4928 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
-#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
-#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 6
-#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4752
+#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 57
+#define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 63
+#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4928
 int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +234,14 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 8295
- * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 60 reals (480 bytes, flat); calls ur5_elastic_controller_step0_body, ur5_elastic_controller_continuous_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5632 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 4992 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_SZ_IW 0
-#define UR5_ELASTIC_CONTROLLER_SZ_W 54
-#define UR5_ELASTIC_CONTROLLER_SZ_WORK 60
-#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5632
+#define UR5_ELASTIC_CONTROLLER_SZ_W 111
+#define UR5_ELASTIC_CONTROLLER_SZ_WORK 117
+#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 4992
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +256,14 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 4112
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 6 reals (48 bytes, flat); 339 scalar locals * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5232 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 4992 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 0
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 6
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5232
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 57
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 63
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 4992
 int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -23,6 +23,7 @@ from ..version import __version__
 from .composition import print_composition
 from .cprinter import c_parameters, print_body
 from .escape import FILTERS, FreeText, refuse_unescaped
+from .sharing import SharedBody, share_state_terms
 
 MANIFEST_SCHEMA = "vsagen-manifest/1"
 
@@ -175,17 +176,30 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str, pri
     }
 
 
-def _printed_bodies(model: BuiltModel, precision: str) -> tuple[dict, dict[str, list[str]]]:
-    """The printed body of every function not composed, and per function the composed ones calling it."""
-    printed = {g.name: print_body(g.function, precision) for g in model.functions if not g.steps}
+def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[SharedBody, ...], precision: str
+                    ) -> tuple[dict, dict[str, list[str]]]:
+    """The printed body of every function not composed and of every shared body, and per plain
+    function the composed ones calling it."""
+    printed = {g.name: print_body(g.function, precision) for g in functions if not g.steps}
+    printed |= {b.name: print_body(b.function, precision, outputs_given=b.in_place) for b in shared}
+    bodies = {g.name: g.function for g in functions} | {b.name: b.function for b in shared}
     callers: dict[str, list[str]] = {}
-    for g in model.functions:
+    for g in functions:
         for step in g.steps:
-            if step.callee is not None and g.name not in callers.setdefault(step.callee, []):
-                assert step.callee in printed and step.function is model.function(step.callee), \
-                    f"{g.name} calls {step.callee}: not that plain generated function's Function"
+            if step.callee is None:
+                continue
+            assert step.callee in printed and step.function is bodies[step.callee], \
+                f"{g.name} calls {step.callee}: not that body's Function"
+            if step.callee not in {b.name for b in shared} and g.name not in callers.setdefault(step.callee, []):
                 callers[step.callee].append(g.name)
     return printed, callers
+
+
+def _shared_data(model: str, shared: tuple[SharedBody, ...], printed: dict) -> list[dict]:
+    """What the template prints of each shared body, compiled where one of its callers is."""
+    return [{"symbol": f"{model}_{b.name}_body", "parameters": c_parameters(printed[b.name]),
+             "declarations": list(printed[b.name].declarations), "body": list(printed[b.name].lines),
+             "guard": _guard(model, list(b.callers)), "callers": list(b.callers)} for b in shared]
 
 
 def _rotors(spec) -> list[dict]:
@@ -198,8 +212,9 @@ def _rotors(spec) -> list[dict]:
     return [{key: float(getattr(rotors, key)[i].xreplace(defaults)) for key in keys} for i in range(spec.n)]
 
 
-def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
-    """The machine-readable description; `functions` are the `_function_data` the C was printed from."""
+def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFunction, ...], functions: list[dict]) -> dict:
+    """The machine-readable description; `functions` are the `_function_data` the C of `generated` was
+    printed from."""
     spec = model.spec
     layout = {key: [{"name": b.name, "offset": b.offset, "size": b.size} for b in blocks]
               for key, blocks in model.layout}
@@ -228,7 +243,7 @@ def manifest(model: BuiltModel, precision: str, functions: list[dict]) -> dict:
              **({"calls": data["composition"]["calls"]} if data["composition"] else {}),
              "inputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.inputs],
              "outputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.outputs]}
-            for g, data in zip(model.functions, functions)
+            for g, data in zip(generated, functions)
         ],
         "frames": list(model.frames),
         "z_map": list(model.z_map),
@@ -275,15 +290,16 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     precision = precision or spec.precision
     env = _environment()
     name = spec.name
-    printed, callers = _printed_bodies(model, precision)
-    names = [g.name for g in model.functions]
+    generated, shared = share_state_terms(model.functions)
+    printed, callers = _printed_bodies(generated, shared, precision)
+    names = [g.name for g in generated]
     functions = [_function_data(name, g, precision, printed, callers.get(g.name, []), set(names[k + 1:]))
-                 for k, g in enumerate(model.functions)]
+                 for k, g in enumerate(generated)]
     layout = [{"name": key, "size": sum(b.size for b in blocks), "blocks": blocks} for key, blocks in model.layout]
     context = {
         "banner": FreeText(banner(spec.source)), "model": name, "MODEL": name.upper(), "family": spec.family,
         "description": FreeText(spec.description or name), "precision": precision, "real": precision,
-        "n": spec.n, "functions": functions, "layout": layout, "source": FreeText(spec.source),
+        "n": spec.n, "functions": functions, "shared": _shared_data(name, shared, printed), "layout": layout, "source": FreeText(spec.source),
         "source_sha256": spec.source_sha256, "notes": list(model.notes),
         "runtime_parameters": [(s.name, v) for s, v in spec.runtime_parameters],
         "sizes": [{"name": "N", "value": spec.n}, {"name": "NP", "value": len(spec.runtime_parameters)}]
@@ -305,7 +321,7 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
         "CMakeLists.txt": env.get_template("CMakeLists.txt.j2").render(context),
         "Makefile": env.get_template("Makefile.j2").render(context),
         "README.md": env.get_template("README.md.j2").render(context),
-        "manifest.json": json.dumps(manifest(model, precision, functions)
+        "manifest.json": json.dumps(manifest(model, precision, generated, functions)
                                     | ({"casadi_export": f"{name}_casadi.py"} if casadi else {}), indent=2) + "\n",
     }
     if casadi:

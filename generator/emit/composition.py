@@ -1,13 +1,15 @@
 """Print a composed function (`families.model.compose`) as calls of C bodies.
 
-A composed function is y = s_K(… s_1(x)): each step either calls another generated function's
-body (its `callee`: the sampled controller calls `controller_continuous`'s, the observer's step
-`observer_init`'s) or a body printed here for it (the sampled controller's prediction, the
-observer's update). The values between the steps live in CasADi's work array `w`
-(`w + offset`; the function's sz_w, the flat API's work after the outputs), not on the stack: on the
-Cortex-M7 the Panda elastic controller's 63 reals of prediction would add 504 B to a call's stack.
-Its inputs and outputs are passed on as the pointers `x<i>` and `r<o>`, so a callee writing an
-output checks it for NULL itself. The C computes the same
+A composed function is y = s_K(… s_1(x)): each step either calls another body (its `callee`: a
+generated function's, as the observer's step calls `observer_init`'s, or a shared one of
+`emit.sharing`, as the laws call `state_terms` and their tails) or a body printed here for it (the
+observer's update, a sampled prediction that shares nothing). The values between the steps live in
+CasADi's work array `w` (`w + offset`; the function's sz_w, the flat API's work after the outputs),
+not on the stack: on the Cortex-M7 the Panda elastic controller's 63 reals of prediction would add
+504 B to a call's stack. A value's place is given up after the last step that reads it and taken by
+the first later result that fits (the sampled controller's second `state_terms` writes where the
+first one's terms were). Its inputs and outputs are passed on as the pointers `x<i>` and `r<o>`, so
+a callee writing an output checks it for NULL itself. The C computes the same
 operations on the same operands as the inlined Function (`compose` builds it from the same
 steps); only the order differs between bodies, so results may differ in the last bit where the
 compiler contracts differently (`vsagen check` compares the compiled C with the Function).
@@ -53,7 +55,9 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
     f = generated.function
     inputs = {f.name_in(i): f"x{i}" for i in range(f.n_in())}
     outputs = {f.name_out(o): f"r{o}" for o in range(f.n_out())}
-    arrays: dict[str, str] = {}  # name -> its place in w (C text)
+    last_read = {name: k for k, step in enumerate(generated.steps) for name in step.arguments}
+    arrays: dict[str, tuple[int, int]] = {}  # name -> its place in w: offset, size
+    free: list[tuple[int, int]] = []  # places no later step reads
     used = 0
     read: set[int] = set()
     written: set[int] = set()
@@ -64,17 +68,25 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
         if name in inputs:
             read.add(f.name_in().index(name))
             return inputs[name]
-        return arrays[name]
+        return _place(arrays[name][0])
 
     def result(name: str, size: int) -> str:
+        """The first free place that fits (a value no later step reads gives its place up), else w's end."""
         nonlocal used
         if name in outputs:
             written.add(f.name_out().index(name))
             return outputs[name]
         assert name not in arrays and name not in inputs, f"{f.name()}: {name} defined twice"
-        arrays[name] = f"w + {used}" if used else "w"
-        used += size
-        return arrays[name]
+        fitting = [place for place in free if place[1] >= size]
+        if fitting:
+            offset, room = fitting[0]
+            free.remove((offset, room))
+            if room > size:
+                free.append((offset + size, room - size))
+        else:
+            offset, used = used, used + size
+        arrays[name] = (offset, size)
+        return _place(offset)
 
     for k, step in enumerate(generated.steps):
         if step.callee is None:
@@ -90,10 +102,17 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
             if step.callee in later and prototype not in prototypes:
                 prototypes.append(prototype)
         args = [operand(step.arguments[i]) for i in body.inputs_read]
+        given_up = [name for name, at in last_read.items() if at == k and name in arrays]
         args += [result(step.results[o], step.function.nnz_out(o)) for o in body.outputs_written]
+        free.extend(sorted(arrays[name] for name in given_up))  # read for the last time by this call
+        free.sort()
         lines.append(f"{symbol}({', '.join(args)});")
         calls.append(Call(symbol, body, len(args), sum(step.function.nnz_in(i) for i in body.inputs_read)))
     inputs_read = tuple(sorted(read))
     return ComposedBody(tuple(lines), (), used, inputs_read,
                         tuple(sorted(written)), max((f.nnz_in(i) for i in inputs_read), default=0), tuple(calls),
                         tuple(private), tuple(prototypes))
+
+
+def _place(offset: int) -> str:
+    return f"w + {offset}" if offset else "w"

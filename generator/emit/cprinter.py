@@ -126,7 +126,7 @@ def _graph(function: ca.Function, precision: str) -> _Graph:
             continue
         if op not in _KNOWN:
             raise UnsupportedOperation(f"operation code {op} in function '{function.name()}' has no C form here")
-        regs = (ins[k][0],) if op == ca.OP_OUTPUT else tuple(ins[k][:_arity(op)])
+        regs = (ins[k][0],) if op == ca.OP_OUTPUT else tuple(ins[k][:arity(op)])
         uses[k] = tuple(register_value[r] for r in regs)
         if op != ca.OP_OUTPUT:
             register_value[outs[k][0]] = k
@@ -223,7 +223,7 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
     return PrintedBody(tuple(lines), size, declarations, graph.inputs_read, written, graph.max_input)
 
 
-def _arity(op: int) -> int:
+def arity(op: int) -> int:
     return 2 if (op in _BINARY_OPERATORS or op in _BINARY_CALLS or op in _COMPARISONS
                  or op == ca.OP_IF_ELSE_ZERO) else 1
 
