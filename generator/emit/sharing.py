@@ -52,6 +52,7 @@ class _Cut:
     what rebuilding the tail needs."""
 
     function: ca.Function
+    algorithm: tuple[tuple[int, list, list], ...]  # per instruction: operation, input and output registers
     nodes: list  # SX of the cut values, in the law's own input symbols
     positions: dict[int, int]  # instruction -> its index in nodes
     dependent: frozenset[int]  # the operations that depend on an input other than x and p
@@ -65,8 +66,9 @@ def cut(function: ca.Function) -> _Cut:
     depends: dict[int, bool] = {}  # instruction -> depends on an input not fixed
     register: dict[int, int] = {}
     positions: dict[int, int] = {}
-    for k in range(function.n_instructions()):
-        op, ins, outs = function.instruction_id(k), function.instruction_input(k), function.instruction_output(k)
+    algorithm = tuple((function.instruction_id(k), function.instruction_input(k), function.instruction_output(k))
+                      for k in range(function.n_instructions()))
+    for k, (op, ins, outs) in enumerate(algorithm):
         if op == ca.OP_INPUT:
             depends[k] = ins[0] not in fixed
         elif op == ca.OP_CONST:
@@ -75,14 +77,15 @@ def cut(function: ca.Function) -> _Cut:
             operands = [register[r] for r in ((ins[0],) if op == ca.OP_OUTPUT else ins[:arity(op)])]
             if op == ca.OP_OUTPUT or any(depends[v] for v in operands):
                 for v in operands:
-                    if not depends[v] and function.instruction_id(v) not in (ca.OP_INPUT, ca.OP_CONST):
+                    if not depends[v] and algorithm[v][0] not in (ca.OP_INPUT, ca.OP_CONST):
                         positions.setdefault(v, len(positions))
             if op == ca.OP_OUTPUT:
                 continue
             depends[k] = any(depends[v] for v in operands)
         register[outs[0]] = k
     values = function.instructions_sx()
-    return _Cut(function, [values[k] for k in positions], positions, frozenset(k for k, d in depends.items() if d))
+    return _Cut(function, algorithm, [values[k] for k in positions], positions,
+                frozenset(k for k, d in depends.items() if d))
 
 
 def tail(law: _Cut, index: dict[int, int], size: int, name: str) -> ca.Function:
@@ -94,8 +97,7 @@ def tail(law: _Cut, index: dict[int, int], size: int, name: str) -> ca.Function:
     nz = [[s.nz[j] for j in range(s.nnz())] for s in inputs]
     outputs = [ca.SX.zeros(f.sparsity_out(o)) for o in range(f.n_out())]
     register: dict[int, ca.SX] = {}
-    for k in range(f.n_instructions()):
-        op, ins, outs = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+    for k, (op, ins, outs) in enumerate(law.algorithm):
         if op == ca.OP_INPUT:
             value = nz[ins[0]][ins[1]]
         elif op == ca.OP_CONST:
@@ -141,14 +143,15 @@ def _union(cuts: dict[str, _Cut]) -> tuple[ca.Function, dict[str, dict[int, int]
     unique: dict = {}
     index: dict[str, dict[int, int]] = {key: {} for key in cuts}
     kept = []
+    merged_values = merged.instructions_sx()  # of the merged graph: no second cse needed
     for entry, (key, position) in enumerate(owners):
         value = defined_by[entry]
         if value not in unique:
             unique[value] = len(kept)
-            kept.append(nodes[entry])
+            kept.append(merged_values[value[1]] if value[0] == "value" else nodes[entry])
         index[key][position] = unique[value]
-    terms = ca.Function(STATE_TERMS, common, [ca.vertcat(*kept)], [name for name in FIXED if name in first.name_in()],
-                        ["k"], {"cse": True})
+    terms = ca.Function(STATE_TERMS, merged.sx_in(), [ca.vertcat(*kept)],
+                        [name for name in FIXED if name in first.name_in()], ["k"])
     return terms, index
 
 
