@@ -11,7 +11,8 @@ law is the set of values of its SX algorithm that depend on x and p only and are
 that depends on w (or are outputs): M(q)'s entries, α(x), z(x), … (`cut`). `share_state_terms` gives
 the union of the cuts of the laws one body, `state_terms(x, p) -> k`, and writes each law as two
 calls, state_terms then its tail t(k, x, w, p) (the law's remaining operations, on the cut read from
-k): the C holds the state terms once instead of once per law (the Panda elastic: 47,076 -> … lines).
+k): the C holds the state terms once instead of once per law (the Panda elastic: 47,076 -> 34,925
+lines, gcc -O2 13.5 -> 9.3 s of CPU on one machine).
 A law joins only where this costs at most SLACK more operations than its own body (the union may
 hold terms it does not need); with fewer than two laws nothing is shared. The Functions are not
 touched: CasADi's export, `vsagen check` and the simulator see the same laws; the C computes the
