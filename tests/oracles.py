@@ -14,7 +14,11 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import casadi as ca
+import numpy as np
 import pytest
+from vsagen.families.samples import arguments
+from vsagen.spec.sampling import Sampler
 from vsagen.verify.ccompile import Library, compile_shared
 
 INSTALL = "pip install '.[test]' (pin and example-robot-data are test dependencies)"
@@ -70,3 +74,27 @@ def committed_libraries(names, workers: int = 2) -> dict[str, Library]:
     """Several committed libraries, the missing ones compiled in parallel."""
     with ThreadPoolExecutor(workers) as pool:
         return dict(zip(names, pool.map(committed_library, names)))
+
+
+def compiled_alone(directory: Path, files: dict[str, str], model: str, selected: tuple[str, ...]) -> Library:
+    """A rendering's C compiled into `directory` with only `selected` (<MODEL>_SELECT and one
+    <MODEL>_WITH_<FN> each: a composed function brings the bodies it calls) and loaded."""
+    defines = "".join(f"#define {model.upper()}_{flag}\n" for flag in ["SELECT"] + [f"WITH_{n.upper()}" for n in selected])
+    (directory / f"{model}.h").write_text(files[f"{model}.h"])
+    source = directory / f"{model}.c"
+    source.write_text(defines + files[f"{model}.c"])
+    return Library(compile_shared(source, "double", directory / f"lib{model}.so"), json.loads(files["manifest.json"]))
+
+
+def assert_calls_equal_function(library: Library, model, name: str, seed: int, tolerance: float, samples: int = 5):
+    """The flat call and the ABI call (its w NaN-filled by the loader) of `name` equal its CasADi
+    Function at seeded inputs inside the domain."""
+    generated = model.generated(name)
+    sampler = Sampler(model.spec, seed, model.extra_state)
+    for _ in range(samples):
+        inputs = arguments(model, generated, sampler)
+        expected = [np.array(v) for v in generated.function.call([ca.DM(np.asarray(a)) for a in inputs])]
+        status, flat = library.call_flat(name, *inputs)
+        assert status == 0
+        for e, got in [*zip(expected, flat), *zip(expected, library.call(name, *inputs))]:
+            np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=tolerance, atol=tolerance)

@@ -21,13 +21,12 @@ import casadi as ca
 import numpy as np
 import pytest
 from conftest import ROOT, built
-from oracles import committed_library
+from oracles import assert_calls_equal_function, committed_library, compiled_alone
 from vsagen.emit.codegen import render
 from vsagen.emit.cprinter import print_body
 from vsagen.families.model import Step, compose
 from vsagen.families.samples import arguments
 from vsagen.spec.sampling import Sampler
-from vsagen.verify.ccompile import Library, compile_shared
 
 MODEL = "planar2_elastic"
 
@@ -61,25 +60,11 @@ def test_the_composed_functions_call_their_callees_bodies():
 def test_a_composed_function_compiled_alone_equals_its_function(tmp_path, selected):
     model = built(ROOT / "models" / f"{MODEL}.yaml")
     files = render(model).as_dict()
-    defines = "".join(f"#define {MODEL.upper()}_{flag}\n" for flag in ["SELECT"] + [f"WITH_{n.upper()}" for n in selected])
-    (tmp_path / f"{MODEL}.h").write_text(files[f"{MODEL}.h"])
-    source = tmp_path / f"{MODEL}.c"
-    source.write_text(defines + files[f"{MODEL}.c"])
+    library = compiled_alone(tmp_path, files, MODEL, selected)
     manifest = json.loads(files["manifest.json"])
-    library = Library(compile_shared(source, "double", tmp_path / f"lib{MODEL}.so"), manifest)
-    sampler = Sampler(model.spec, 5, model.extra_state)
     for name in selected:
-        generated = model.generated(name)
         assert library.work_sizes(name)[1] == next(f["sz_w"] for f in manifest["functions"] if f["name"] == name) > 0
-        for _ in range(5):
-            inputs = arguments(model, generated, sampler)
-            expected = [np.array(v) for v in generated.function.call([ca.DM(np.asarray(a)) for a in inputs])]
-            status, flat = library.call_flat(name, *inputs)
-            assert status == 0
-            for e, got in zip(expected, flat):
-                np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=1e-12, atol=1e-12)
-            for e, got in zip(expected, library.call(name, *inputs)):  # the ABI, its w NaN-filled
-                np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=1e-12, atol=1e-12)
+        assert_calls_equal_function(library, model, name, 5, 1e-12)
     assert not hasattr(library.lib, f"{MODEL}_dynamics_flat")  # what was not selected is not compiled
 
 

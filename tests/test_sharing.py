@@ -18,11 +18,9 @@ import casadi as ca
 import numpy as np
 import pytest
 from conftest import ROOT, built
+from oracles import assert_calls_equal_function, compiled_alone
 from vsagen.emit.codegen import render
 from vsagen.emit.sharing import SLACK, STATE_TERMS, cut, share_state_terms, tail
-from vsagen.families.samples import arguments
-from vsagen.spec.sampling import Sampler
-from vsagen.verify.ccompile import Library, compile_shared
 
 MODEL = "planar2_elastic_complete"
 
@@ -83,21 +81,6 @@ def test_small_laws_are_left_as_they_are():
 @pytest.mark.parametrize("selected", ["linearizing_control", "controller"])
 def test_a_law_compiled_alone_with_its_shared_bodies_equals_its_function(tmp_path, selected):
     model = built(ROOT / "models" / f"{MODEL}.yaml")
-    files = render(model).as_dict()
-    (tmp_path / f"{MODEL}.h").write_text(files[f"{MODEL}.h"])
-    source = tmp_path / f"{MODEL}.c"
-    source.write_text(f"#define {MODEL.upper()}_SELECT\n#define {MODEL.upper()}_WITH_{selected.upper()}\n"
-                      + files[f"{MODEL}.c"])
-    library = Library(compile_shared(source, "double", tmp_path / f"lib{MODEL}.so"), json.loads(files["manifest.json"]))
-    generated = model.generated(selected)
-    sampler = Sampler(model.spec, 7, model.extra_state)
-    for _ in range(5):
-        inputs = arguments(model, generated, sampler)
-        expected = [np.array(v) for v in generated.function.call([ca.DM(np.asarray(a)) for a in inputs])]
-        status, flat = library.call_flat(selected, *inputs)
-        assert status == 0
-        for e, got in zip(expected, flat):
-            np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=1e-11, atol=1e-11)
-        for e, got in zip(expected, library.call(selected, *inputs)):  # the ABI, its w NaN-filled
-            np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=1e-11, atol=1e-11)
+    library = compiled_alone(tmp_path, render(model).as_dict(), MODEL, (selected,))
+    assert_calls_equal_function(library, model, selected, 7, 1e-11)
     assert not hasattr(library.lib, f"{MODEL}_alpha_flat")
