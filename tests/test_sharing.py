@@ -6,7 +6,8 @@
   the sampled controller are calls of one state_terms body and their tails, each at most SLACK more
   operations than its own body; the sampled controller's second state_terms call reuses the place in
   w of the first one's terms. Compiled with only one law selected, the shared bodies come along.
-- planar2_elastic (laws of 350-470 operations: the cut costs 10-12 % there) is left as it was.
+- planar2_elastic (laws of 350-470 operations: the cut costs 10-12 % there) is left as it was, and
+  so are laws without a value of x and p alone to share.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from conftest import ROOT, built
 from oracles import assert_calls_equal_function, compiled_alone
 from vsagen.emit.codegen import render
 from vsagen.emit.sharing import SLACK, STATE_TERMS, cut, share_state_terms, tail
+from vsagen.families.model import GeneratedFunction
 
 MODEL = "planar2_elastic_complete"
 
@@ -70,6 +72,13 @@ def test_the_laws_of_a_large_model_call_one_state_terms_body():
     prediction = model.generated("controller").steps[0].function
     assert manifest["controller"]["sz_w"] == k + sum(prediction.nnz_out(o) for o in range(prediction.n_out()))
     assert manifest["linearizing_control"]["sz_w"] == k
+
+
+def test_laws_without_state_terms_are_left_as_they_are():
+    x, v = ca.SX.sym("x", 2), ca.SX.sym("v", 2)
+    laws = tuple(GeneratedFunction(name, ca.Function(name, [x, v], [x + 2 * v], ["x", "v"], ["u"]), "u = x + 2 v")
+                 for name in ("linearizing_control", "controller"))
+    assert share_state_terms(laws) == (laws, ())
 
 
 def test_small_laws_are_left_as_they_are():

@@ -186,7 +186,7 @@ def share_state_terms(functions: tuple[GeneratedFunction, ...]
         if keep == members:
             break
         members = keep
-    if len(members) < 2:
+    if len(members) < 2 or not terms.nnz_out(0):  # nothing to share: a law of its other inputs alone
         return functions, ()
     return _rewritten(functions, terms, tails)
 
