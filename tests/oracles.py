@@ -79,7 +79,8 @@ def committed_libraries(names, workers: int = 2) -> dict[str, Library]:
 def compiled_alone(directory: Path, files: dict[str, str], model: str, selected: tuple[str, ...]) -> Library:
     """A rendering's C compiled into `directory` with only `selected` (<MODEL>_SELECT and one
     <MODEL>_WITH_<FN> each: a composed function brings the bodies it calls) and loaded."""
-    defines = "".join(f"#define {model.upper()}_{flag}\n" for flag in ["SELECT"] + [f"WITH_{n.upper()}" for n in selected])
+    flags = ["SELECT"] + [f"WITH_{n.upper()}" for n in selected]
+    defines = "".join(f"#define {model.upper()}_{flag}\n" for flag in flags)
     (directory / f"{model}.h").write_text(files[f"{model}.h"])
     source = directory / f"{model}.c"
     source.write_text(defines + files[f"{model}.c"])

@@ -183,6 +183,7 @@ def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[Shar
     printed = {g.name: print_body(g.function, precision) for g in functions if not g.steps}
     printed |= {b.name: print_body(b.function, precision, outputs_given=b.in_place) for b in shared}
     bodies = {g.name: g.function for g in functions} | {b.name: b.function for b in shared}
+    shared_names = {b.name for b in shared}
     callers: dict[str, list[str]] = {}
     for g in functions:
         for step in g.steps:
@@ -190,7 +191,7 @@ def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[Shar
                 continue
             assert step.callee in printed and step.function is bodies[step.callee], \
                 f"{g.name} calls {step.callee}: not that body's Function"
-            if step.callee not in {b.name for b in shared} and g.name not in callers.setdefault(step.callee, []):
+            if step.callee not in shared_names and g.name not in callers.setdefault(step.callee, []):
                 callers[step.callee].append(g.name)
     return printed, callers
 
@@ -212,7 +213,8 @@ def _rotors(spec) -> list[dict]:
     return [{key: float(getattr(rotors, key)[i].xreplace(defaults)) for key in keys} for i in range(spec.n)]
 
 
-def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFunction, ...], functions: list[dict]) -> dict:
+def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFunction, ...],
+             functions: list[dict]) -> dict:
     """The machine-readable description; `functions` are the `_function_data` the C of `generated` was
     printed from."""
     spec = model.spec
@@ -299,7 +301,8 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     context = {
         "banner": FreeText(banner(spec.source)), "model": name, "MODEL": name.upper(), "family": spec.family,
         "description": FreeText(spec.description or name), "precision": precision, "real": precision,
-        "n": spec.n, "functions": functions, "shared": _shared_data(name, shared, printed), "layout": layout, "source": FreeText(spec.source),
+        "n": spec.n, "functions": functions, "shared": _shared_data(name, shared, printed), "layout": layout,
+        "source": FreeText(spec.source),
         "source_sha256": spec.source_sha256, "notes": list(model.notes),
         "runtime_parameters": [(s.name, v) for s, v in spec.runtime_parameters],
         "sizes": [{"name": "N", "value": spec.n}, {"name": "NP", "value": len(spec.runtime_parameters)}]
