@@ -106,15 +106,15 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [flange (3), joints (4)]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 5157
- * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 341 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4760 bytes for the flat call, excluding libm
+ * operations: 5078
+ * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 331 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4640 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 4760
+#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 4640
 int panda_elastic_task_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]);
 int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -128,15 +128,15 @@ const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet
  * inputs: z[28], q_guess[7]
  * outputs: x[28]
- * operations: 12961
- * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 329 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 4744 bytes for the flat call, excluding libm
+ * operations: 12861
+ * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 394 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 5528 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 4744
+#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 5528
 int panda_elastic_task_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q_guess[7], casadi_real x[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]);
 int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -150,15 +150,15 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
 /* alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 8642
- * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 380 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5232 bytes for the flat call, excluding libm
+ * operations: 8326
+ * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 397 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5432 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5232
+#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5432
 int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
 int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -194,15 +194,15 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 9003
- * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 406 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5672 bytes for the flat call, excluding libm
+ * operations: 8687
+ * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 423 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5872 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5672
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5872
 int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -216,15 +216,15 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int
 /* feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward
  * inputs: flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4], q_guess[7]
  * outputs: q_d[7], dq_d[7], theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
- * operations: 16397
- * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 626 scalar locals * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 8648 bytes for the flat call, excluding libm
+ * operations: 16043
+ * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 692 scalar locals * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 9440 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_RES 6
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_IW 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK 42
-#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 8648
+#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 9440
 int panda_elastic_task_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], const casadi_real q_guess[7], casadi_real q_d[7], casadi_real dq_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -238,15 +238,15 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 19136
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6864 bytes for the flat call, excluding libm
+ * operations: 18504
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7200 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 186
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 193
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 6864
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7200
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -260,15 +260,15 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 9550
- * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6864 bytes for the flat call, excluding libm
+ * operations: 9234
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 7200 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 123
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 130
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6864
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 7200
 int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

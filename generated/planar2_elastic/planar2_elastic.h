@@ -101,7 +101,7 @@ const casadi_int* planar2_elastic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[8], params[1]
  * outputs: z[8]
- * operations: 190
+ * operations: 192
  * work: PLANAR2_ELASTIC_PSI_SZ_WORK = 8 reals (64 bytes, flat); 30 scalar locals * stack: at most PLANAR2_ELASTIC_PSI_STACK_BOUND = 744 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_PSI_SZ_ARG 2
@@ -123,15 +123,15 @@ const casadi_int* planar2_elastic_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[8], params[1]
  * outputs: x[8]
- * operations: 165
- * work: PLANAR2_ELASTIC_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 27 scalar locals * stack: at most PLANAR2_ELASTIC_PSI_INV_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * operations: 174
+ * work: PLANAR2_ELASTIC_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 29 scalar locals * stack: at most PLANAR2_ELASTIC_PSI_INV_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ELASTIC_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_PSI_INV_SZ_W 0
 #define PLANAR2_ELASTIC_PSI_INV_SZ_WORK 8
-#define PLANAR2_ELASTIC_PSI_INV_STACK_BOUND 704
+#define PLANAR2_ELASTIC_PSI_INV_STACK_BOUND 728
 int planar2_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_PSI_INV_SZ_WORK]);
 int planar2_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -146,14 +146,14 @@ const casadi_int* planar2_elastic_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 334
- * work: PLANAR2_ELASTIC_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 48 scalar locals * stack: at most PLANAR2_ELASTIC_ALPHA_STACK_BOUND = 960 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals * stack: at most PLANAR2_ELASTIC_ALPHA_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_ALPHA_STACK_BOUND 960
+#define PLANAR2_ELASTIC_ALPHA_STACK_BOUND 984
 int planar2_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_ALPHA_SZ_WORK]);
 int planar2_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -190,14 +190,14 @@ const casadi_int* planar2_elastic_decoupling_sparsity_out(casadi_int i);
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
  * operations: 347
- * work: PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals * stack: at most PLANAR2_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 1032 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 1032
+#define PLANAR2_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 1056
 int planar2_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,15 +211,15 @@ const casadi_int* planar2_elastic_linearizing_control_sparsity_out(casadi_int i)
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
- * operations: 300
- * work: PLANAR2_ELASTIC_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 44 scalar locals * stack: at most PLANAR2_ELASTIC_FEEDFORWARD_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * operations: 311
+ * work: PLANAR2_ELASTIC_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 50 scalar locals * stack: at most PLANAR2_ELASTIC_FEEDFORWARD_STACK_BOUND = 1128 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_ELASTIC_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_FEEDFORWARD_SZ_WORK 8
-#define PLANAR2_ELASTIC_FEEDFORWARD_STACK_BOUND 1056
+#define PLANAR2_ELASTIC_FEEDFORWARD_STACK_BOUND 1128
 int planar2_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +234,14 @@ const casadi_int* planar2_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
  * operations: 790
- * work: PLANAR2_ELASTIC_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_controller_step0_body, planar2_elastic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND = 1640 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_controller_step0_body, planar2_elastic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND = 1664 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_W 18
 #define PLANAR2_ELASTIC_CONTROLLER_SZ_WORK 20
-#define PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND 1640
+#define PLANAR2_ELASTIC_CONTROLLER_STACK_BOUND 1664
 int planar2_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CONTROLLER_SZ_WORK]);
 int planar2_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +256,14 @@ const casadi_int* planar2_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
  * operations: 383
- * work: PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals * stack: at most PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1224 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1248 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1224
+#define PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1248
 int planar2_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -299,15 +299,15 @@ const casadi_int* planar2_elastic_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 290
- * work: PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 31 scalar locals * stack: at most PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * operations: 299
+ * work: PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 32 scalar locals * stack: at most PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 880 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 864
+#define PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 880
 int planar2_elastic_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_elastic_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

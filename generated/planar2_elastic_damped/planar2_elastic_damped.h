@@ -123,7 +123,7 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
 /* alpha: q3 = alpha(x) + Q(x) u
  * inputs: x[8], params[1]
  * outputs: alpha[2]
- * operations: 204
+ * operations: 206
  * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 34 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 792 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_ARG 2
@@ -167,7 +167,7 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q): then q3 = v
  * inputs: x[8], v[2], params[1]
  * outputs: u[2]
- * operations: 218
+ * operations: 220
  * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
@@ -189,7 +189,7 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
- * operations: 498
+ * operations: 502
  * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_ARG 6
@@ -211,7 +211,7 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d] + sum_j P_j (z_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
- * operations: 245
+ * operations: 247
  * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 6
@@ -233,15 +233,15 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casa
 /* feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], dphi_d[2], phi_static[2]
- * operations: 195
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * operations: 204
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 35 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 976 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND 952
+#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND 976
 int planar2_elastic_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -277,15 +277,15 @@ const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 189
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 744 bytes for the flat call, excluding libm
+ * operations: 196
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 22 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 760 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 744
+#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 760
 int planar2_elastic_damped_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_elastic_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -101,7 +101,7 @@ const casadi_int* planar2_elastic_tip_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [tip (2)]
  * inputs: x[8], params[1]
  * outputs: z[8]
- * operations: 366
+ * operations: 368
  * work: PLANAR2_ELASTIC_TIP_PSI_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND = 936 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_ARG 2
@@ -123,15 +123,15 @@ const casadi_int* planar2_elastic_tip_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet
  * inputs: z[8], q_guess[2], params[1]
  * outputs: x[8]
- * operations: 1057
- * work: PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * operations: 1066
+ * work: PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 56 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND = 1104 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK 8
-#define PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND 1056
+#define PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND 1104
 int planar2_elastic_tip_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_psi_inv_flat(const casadi_real z[8], const casadi_real q_guess[2], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]);
 int planar2_elastic_tip_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -146,14 +146,14 @@ const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 542
- * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 984 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND 984
+#define PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND 1008
 int planar2_elastic_tip_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]);
 int planar2_elastic_tip_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -190,14 +190,14 @@ const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i);
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
  * operations: 575
- * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 72 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1296 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 76 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1344 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND 1296
+#define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND 1344
 int planar2_elastic_tip_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_tip_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,15 +211,15 @@ const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_out(casadi_in
 /* feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward
  * inputs: tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], q_guess[2], params[1]
  * outputs: q_d[2], dq_d[2], theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
- * operations: 1358
- * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 84 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ * operations: 1369
+ * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 90 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND 1616
+#define PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND 1688
 int planar2_elastic_tip_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_feedforward_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real params[1], casadi_real q_d[2], casadi_real dq_d[2], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]);
 int planar2_elastic_tip_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +234,14 @@ const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i);
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
  * operations: 1485
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 1976 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2024 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W 18
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK 20
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 1976
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 2024
 int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
 int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +256,14 @@ const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i);
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
  * operations: 731
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 78 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1560 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 82 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1608 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1560
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1608
 int planar2_elastic_tip_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_tip_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -299,7 +299,7 @@ const casadi_int* planar2_elastic_tip_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], q_guess[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 1344
+ * operations: 1353
  * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 43 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_ARG 7

@@ -135,7 +135,7 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i);
 /* alpha: [q3; k''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 213
+ * operations: 215
  * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 36 scalar locals * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 880 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_ARG 2
@@ -179,7 +179,7 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q), u_k = (v_k - beta) / gamma: then [q3; k''] = v
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 228
+ * operations: 230
  * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
@@ -201,7 +201,7 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 562
+ * operations: 566
  * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_vsa_damped_controller_step0_body, planar2_vsa_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_ARG 9
@@ -223,7 +223,7 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d; ddk_d] + sum_j P_j (z_d^[j] - z_j)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 273
+ * operations: 275
  * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 9
@@ -245,15 +245,15 @@ const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_out(casadi_i
 /* feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d), u_k_d = ddk_d
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], u_k_d[2], dphi_d[2], phi_static[2]
- * operations: 205
- * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK = 14 reals (112 bytes, flat); 33 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * operations: 214
+ * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK = 14 reals (112 bytes, flat); 35 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND = 1136 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_RES 7
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK 14
-#define PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND 1112
+#define PLANAR2_VSA_DAMPED_FEEDFORWARD_STACK_BOUND 1136
 int planar2_vsa_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -333,15 +333,15 @@ const casadi_int* planar2_vsa_damped_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 198
- * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 21 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 888 bytes for the flat call, excluding libm
+ * operations: 205
+ * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 22 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 904 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 888
+#define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 904
 int planar2_vsa_damped_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_vsa_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

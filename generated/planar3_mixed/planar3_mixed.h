@@ -119,15 +119,15 @@ const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[14]
  * outputs: z[14]
- * operations: 392
- * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 48 scalar locals * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * operations: 408
+ * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 51 scalar locals * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_SZ_RES 1
 #define PLANAR3_MIXED_PSI_SZ_IW 0
 #define PLANAR3_MIXED_PSI_SZ_W 0
 #define PLANAR3_MIXED_PSI_SZ_WORK 14
-#define PLANAR3_MIXED_PSI_STACK_BOUND 1024
+#define PLANAR3_MIXED_PSI_STACK_BOUND 1056
 int planar3_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_psi_flat(const casadi_real x[14], casadi_real z[14], casadi_real work[PLANAR3_MIXED_PSI_SZ_WORK]);
 int planar3_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -141,15 +141,15 @@ const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): S = M ddq + N (rigid: tau_r, its rate), theta = q + S / kappa
  * inputs: z[14]
  * outputs: x[14]
- * operations: 308
- * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 42 scalar locals * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * operations: 331
+ * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 48 scalar locals * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 1024 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_INV_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_INV_SZ_RES 1
 #define PLANAR3_MIXED_PSI_INV_SZ_IW 0
 #define PLANAR3_MIXED_PSI_INV_SZ_W 0
 #define PLANAR3_MIXED_PSI_INV_SZ_WORK 14
-#define PLANAR3_MIXED_PSI_INV_STACK_BOUND 952
+#define PLANAR3_MIXED_PSI_INV_STACK_BOUND 1024
 int planar3_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_psi_inv_flat(const casadi_real z[14], casadi_real x[14], casadi_real work[PLANAR3_MIXED_PSI_INV_SZ_WORK]);
 int planar3_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -163,15 +163,15 @@ const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; ddk] = alpha(x) + Q(x) u
  * inputs: x[14]
  * outputs: alpha[4]
- * operations: 684
- * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 78 scalar locals * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1384 bytes for the flat call, excluding libm
+ * operations: 702
+ * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 87 scalar locals * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_ALPHA_SZ_ARG 1
 #define PLANAR3_MIXED_ALPHA_SZ_RES 1
 #define PLANAR3_MIXED_ALPHA_SZ_IW 0
 #define PLANAR3_MIXED_ALPHA_SZ_W 0
 #define PLANAR3_MIXED_ALPHA_SZ_WORK 4
-#define PLANAR3_MIXED_ALPHA_STACK_BOUND 1384
+#define PLANAR3_MIXED_ALPHA_STACK_BOUND 1488
 int planar3_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_alpha_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real work[PLANAR3_MIXED_ALPHA_SZ_WORK]);
 int planar3_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -207,15 +207,15 @@ const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[14], v[4]
  * outputs: u[4]
- * operations: 710
- * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 82 scalar locals * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1512 bytes for the flat call, excluding libm
+ * operations: 728
+ * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1616 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND 1512
+#define PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND 1616
 int planar3_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_linearizing_control_flat(const casadi_real x[14], const casadi_real v[4], casadi_real u[4], casadi_real work[PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar3_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -229,15 +229,15 @@ const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d
  * inputs: q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_r_d[1], dtau_r_d[1], ddtau_r_d[1], u_k_d[1]
- * operations: 563
- * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 75 scalar locals * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ * operations: 590
+ * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 87 scalar locals * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1760 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_ARG 8
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_RES 7
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_IW 0
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_W 0
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_WORK 10
-#define PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND 1616
+#define PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND 1760
 int planar3_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_feedforward_flat(const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_r_d[1], casadi_real dtau_r_d[1], casadi_real ddtau_r_d[1], casadi_real u_k_d[1], casadi_real work[PLANAR3_MIXED_FEEDFORWARD_SZ_WORK]);
 int planar3_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -251,15 +251,15 @@ const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
- * operations: 1590
- * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2344 bytes for the flat call, excluding libm
+ * operations: 1626
+ * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2448 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_SZ_IW 0
 #define PLANAR3_MIXED_CONTROLLER_SZ_W 32
 #define PLANAR3_MIXED_CONTROLLER_SZ_WORK 36
-#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2344
+#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2448
 int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
 int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -273,15 +273,15 @@ const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
- * operations: 772
- * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 82 scalar locals * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * operations: 790
+ * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1952 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1848
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1952
 int planar3_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_continuous_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar3_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -101,15 +101,15 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[24]
  * outputs: z[24]
- * operations: 2219
- * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 210 scalar locals * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3128 bytes for the flat call, excluding libm
+ * operations: 2209
+ * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 203 scalar locals * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3040 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
 #define UR5_ELASTIC_PSI_SZ_RES 1
 #define UR5_ELASTIC_PSI_SZ_IW 0
 #define UR5_ELASTIC_PSI_SZ_W 0
 #define UR5_ELASTIC_PSI_SZ_WORK 24
-#define UR5_ELASTIC_PSI_STACK_BOUND 3128
+#define UR5_ELASTIC_PSI_STACK_BOUND 3040
 int ur5_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_flat(const casadi_real x[24], casadi_real z[24], casadi_real work[UR5_ELASTIC_PSI_SZ_WORK]);
 int ur5_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -123,15 +123,15 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[24]
  * outputs: x[24]
- * operations: 1536
- * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 168 scalar locals * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2624 bytes for the flat call, excluding libm
+ * operations: 1507
+ * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 194 scalar locals * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_INV_SZ_ARG 1
 #define UR5_ELASTIC_PSI_INV_SZ_RES 1
 #define UR5_ELASTIC_PSI_INV_SZ_IW 0
 #define UR5_ELASTIC_PSI_INV_SZ_W 0
 #define UR5_ELASTIC_PSI_INV_SZ_WORK 24
-#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2624
+#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2936
 int ur5_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_inv_flat(const casadi_real z[24], casadi_real x[24], casadi_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]);
 int ur5_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -145,15 +145,15 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[24]
  * outputs: alpha[6]
- * operations: 3934
- * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 322 scalar locals * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4472 bytes for the flat call, excluding libm
+ * operations: 3828
+ * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 348 scalar locals * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4784 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
 #define UR5_ELASTIC_ALPHA_SZ_IW 0
 #define UR5_ELASTIC_ALPHA_SZ_W 0
 #define UR5_ELASTIC_ALPHA_SZ_WORK 6
-#define UR5_ELASTIC_ALPHA_STACK_BOUND 4472
+#define UR5_ELASTIC_ALPHA_STACK_BOUND 4784
 int ur5_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real work[UR5_ELASTIC_ALPHA_SZ_WORK]);
 int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -189,15 +189,15 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[24], v[6]
  * outputs: tau[6]
- * operations: 4012
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4928 bytes for the flat call, excluding libm
+ * operations: 3906
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5208 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 57
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 63
-#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4928
+#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5208
 int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,15 +211,15 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
- * operations: 2959
- * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 304 scalar locals * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4464 bytes for the flat call, excluding libm
+ * operations: 2810
+ * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 354 scalar locals * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 5064 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define UR5_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define UR5_ELASTIC_FEEDFORWARD_SZ_IW 0
 #define UR5_ELASTIC_FEEDFORWARD_SZ_W 0
 #define UR5_ELASTIC_FEEDFORWARD_SZ_WORK 24
-#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 4464
+#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 5064
 int ur5_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_feedforward_flat(const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real theta_d[6], casadi_real dtheta_d[6], casadi_real ddtheta_d[6], casadi_real tau_d[6], casadi_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int ur5_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -233,15 +233,15 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 8295
- * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 4992 bytes for the flat call, excluding libm
+ * operations: 8082
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5272 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_SZ_W 111
 #define UR5_ELASTIC_CONTROLLER_SZ_WORK 117
-#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 4992
+#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5272
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -255,15 +255,15 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 4112
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 4992 bytes for the flat call, excluding libm
+ * operations: 4006
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5272 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 57
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 63
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 4992
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5272
 int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

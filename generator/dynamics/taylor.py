@@ -28,6 +28,17 @@ to the parent, d^k/dt^k (X_iᵀ f) = X_iᵀ h_k with h_0 = f, h_k = ḣ_{k−1} 
     f_i = I_i a_i + v_i ×* (I_i v_i),
     f_λ += X_iᵀ f_i,       τ_i = S_iᵀ f_i.
 
+In body coordinates the acceleration is the derivative of the velocity's coordinates plus the
+carried gravity: d/dt v_i = −ω_i × (v_i − S_i q̇_i) + X_i a_λ + S_i q̈_i = a_i − X_i (a_λ − v̇_λ), so
+
+    a_i = v̇_i + γ_i,       γ_i = X_i γ_λ,   γ_0 = −a_gravity   (a pure linear vector),
+    f_i^(k) = Σ_j C(k, j) v_i^(j) ×* (I_i v_i^(k−j)) + I_i γ_i^(k) + I_i v_i^(k+1).
+
+The velocity jet goes one order higher (to q^(K+2)), and no acceleration jet is propagated:
+I_i v_i^(k) serves the product terms and the acceleration term alike, and γ's jet is a rotated
+3-vector. The top term is added last, so that a pass with a zero top entry and a pass with a
+set one share every other term (CasADi's cse merges equal sums, not reordered ones).
+
 τ^(k) is affine in the top entry q^(k+2) with slope M(q): τ^(k) = M(q) q^(k+2) + τ^(k)|_{q^(k+2)=0}.
 This is what the elastic family solves with one LDLᵀ factorization of M (see
 `generator/families/elastic.py`). Constant zeros fold in SX, so a zero top entry costs nothing.
@@ -80,29 +91,24 @@ def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None) -> l
     n = model.n
     zero6 = ca.SX.zeros(6, 1)
     base = [mb.base_acceleration(model, True)] + [zero6] * order
-    vel, acc, force, omegas = [], [], [], []
+    vel, gravity, force, omegas = [], [], [], []
     for i, body in enumerate(model.bodies):
         s = body.subspace
         omega = [s * jet[k + 1][i] for k in range(order + 1)]  # ω^(k) = S q^(k+1)
         if body.parent >= 0:
-            xv = _transform_jet(xs[i], vel[body.parent], omega, order)
-            ap = acc[body.parent]
+            xv = _transform_jet(xs[i], vel[body.parent], omega, order + 1)
+            gp = gravity[body.parent]
         else:
-            xv = [zero6] * (order + 1)
-            ap = base
-        xa = _transform_jet(xs[i], ap, omega, order)
-        v = [xv[k] + s * jet[k + 1][i] for k in range(order + 1)]
-        a = [xa[k] + s * jet[k + 2][i]
-             + sum((_scaled(comb(k, j), cross_motion(v[j], omega[k - j])) for j in range(k + 1)
-                    if body.parent >= 0), zero6)  # at the root v ∥ ω: v × ω = 0
-             for k in range(order + 1)]
+            xv = [zero6] * (order + 2)
+            gp = base
+        g = _transform_jet(xs[i], gp, omega, order)  # γ^(k), k ≤ K
+        v = [xv[k] + s * jet[k + 1][i] for k in range(order + 2)]  # v^(k), k ≤ K + 1
         inertia = RigidInertia.of(body.inertia)
         iv = [inertia.times(vk) for vk in v]
-        f = [inertia.times(a[k])
-             + sum((_scaled(comb(k, j), cross_force(v[j], iv[k - j])) for j in range(k + 1)), zero6)
-             for k in range(order + 1)]
+        f = [sum((_scaled(comb(k, j), cross_force(v[j], iv[k - j])) for j in range(k + 1)), inertia.times(g[k]))
+             + iv[k + 1] for k in range(order + 1)]
         vel.append(v)
-        acc.append(a)
+        gravity.append(g)
         force.append(f)
         omegas.append(omega)
     tau = [[None] * n for _ in range(order + 1)]
