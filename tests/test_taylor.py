@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from vsagen.dynamics import multibody as mb
-from vsagen.dynamics.taylor import rnea_jet
+from vsagen.dynamics.taylor import momentum_jet, rnea_jet
 
 RNG = np.random.default_rng(20261218)
 PARENTS = (-1, 0, 1, 1, 3)  # a branch at body 1
@@ -62,3 +62,18 @@ def test_a_zero_top_entry_leaves_the_mass_matrix_times_it_out():
                                          - mb.crba(tree, jet[0]) @ jet[4]])
     for _ in range(5):
         assert np.max(np.abs(np.array(affine(*(RNG.normal(size=n) for _ in jet))))) <= 1e-11
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_momentum_jet_equals_nested_forward_mode_of_m_times_dq(seed):
+    """p^(k) of p = M(q) q̇, k ≤ 2, against jtimes of CRBA's M(q) q̇ along the jet."""
+    tree = _tree(seed)
+    n = tree.n
+    jet = [ca.SX.sym(f"j{k}", n) for k in range(4)]
+    reference = [mb.crba(tree, jet[0]) @ jet[1]]
+    for k in range(1, 3):
+        reference.append(ca.jtimes(reference[-1], ca.vertcat(*jet[:k + 1]), ca.vertcat(*jet[1:k + 2])))
+    both = ca.Function("both", jet, [ca.vertcat(*momentum_jet(tree, jet)), ca.vertcat(*reference)])
+    for _ in range(5):
+        fast, slow = (np.array(v).ravel() for v in both(*(RNG.normal(size=n) for _ in jet)))
+        assert np.max(np.abs(fast - slow)) <= 1e-11 * max(1.0, np.max(np.abs(slow)))

@@ -321,15 +321,15 @@ const casadi_int* panda_elastic_friction_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 5032
- * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 336 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 4704 bytes for the flat call, excluding libm
+ * operations: 4137
+ * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 291 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 4160 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND 4704
+#define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND 4160
 int panda_elastic_friction_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK]);
 int panda_elastic_friction_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -343,15 +343,15 @@ const casadi_int* panda_elastic_friction_observer_init_sparsity_out(casadi_int i
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 5278
- * work: PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_friction_observer_init_body, panda_elastic_friction_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND = 5008 bytes for the flat call, excluding libm
+ * operations: 4383
+ * work: PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_friction_observer_init_body, panda_elastic_friction_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND = 4464 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_RES 2
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_W 28
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK 63
-#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND 5008
+#define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND 4464
 int panda_elastic_friction_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK]);
 int panda_elastic_friction_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -377,15 +377,15 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[42]
  * outputs: p_hat[28]
- * operations: 5057
- * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 343 scalar locals * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 5008 bytes for the flat call, excluding libm
+ * operations: 4162
+ * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 298 scalar locals * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 4472 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_RES 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_IW 0
 #define PANDA_VSA_OBSERVER_INIT_SZ_W 0
 #define PANDA_VSA_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 5008
+#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 4472
 int panda_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28], casadi_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]);
 int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -399,15 +399,15 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[42], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 5303
- * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 5312 bytes for the flat call, excluding libm
+ * operations: 4408
+ * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 4776 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_VSA_OBSERVER_STEP_SZ_RES 2
 #define PANDA_VSA_OBSERVER_STEP_SZ_IW 0
 #define PANDA_VSA_OBSERVER_STEP_SZ_W 28
 #define PANDA_VSA_OBSERVER_STEP_SZ_WORK 63
-#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 5312
+#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 4776
 int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]);
 int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -371,15 +371,15 @@ const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_out(casadi_
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 296
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 48 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * operations: 284
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 42 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 952 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK 8
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 1024
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND 952
 int planar2_antagonistic_exponential_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -393,15 +393,15 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(ca
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 372
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_exponential_observer_init_body, planar2_antagonistic_exponential_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1344 bytes for the flat call, excluding libm
+ * operations: 360
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_exponential_observer_init_body, planar2_antagonistic_exponential_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1272 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1344
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND 1272
 int planar2_antagonistic_exponential_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_exponential_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -393,15 +393,15 @@ const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(casadi_in
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 285
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND = 1000 bytes for the flat call, excluding libm
+ * operations: 273
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 40 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND = 928 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK 8
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND 1000
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND 928
 int planar2_antagonistic_quadratic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]);
 int planar2_antagonistic_quadratic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -415,15 +415,15 @@ const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casa
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 361
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_quadratic_observer_init_body, planar2_antagonistic_quadratic_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND = 1320 bytes for the flat call, excluding libm
+ * operations: 349
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_quadratic_observer_init_body, planar2_antagonistic_quadratic_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND = 1248 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK 18
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND 1320
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND 1248
 int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]);
 int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -383,7 +383,7 @@ const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[14]
  * outputs: p_hat[12]
- * operations: 559
+ * operations: 516
  * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 66 scalar locals * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_ARG 1
@@ -405,7 +405,7 @@ const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], p_hat[12], L[3], dt[1]
  * outputs: p_hat_next[12], tau_ext_hat[3]
- * operations: 669
+ * operations: 626
  * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 27 reals (216 bytes, flat); calls planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body, the values between them in w * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1544 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_ARG 4

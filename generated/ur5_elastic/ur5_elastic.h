@@ -321,15 +321,15 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[24]
  * outputs: p_hat[24]
- * operations: 3198
- * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 290 scalar locals * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4088 bytes for the flat call, excluding libm
+ * operations: 2647
+ * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 257 scalar locals * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 3688 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_RES 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_IW 0
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_W 0
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_WORK 24
-#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 4088
+#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 3688
 int ur5_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24], casadi_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]);
 int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -343,15 +343,15 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[24], p_hat[24], L[6], dt[1]
  * outputs: p_hat_next[24], tau_ext_hat[6]
- * operations: 3410
- * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 4392 bytes for the flat call, excluding libm
+ * operations: 2859
+ * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 3992 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_RES 2
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_IW 0
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_W 24
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 54
-#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 4392
+#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 3992
 int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_hat[24], const casadi_real L[6], const casadi_real dt[1], casadi_real p_hat_next[24], casadi_real tau_ext_hat[6], casadi_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]);
 int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

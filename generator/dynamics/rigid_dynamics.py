@@ -96,6 +96,20 @@ class RigidDynamics:
             out.append(ca.jtimes(out[-1], ca.vertcat(*symbols[:k + 2]), ca.vertcat(*symbols[1:k + 3])))
         return ca.Function("inverse_jet", symbols + [self.p], out)(*jet, self.p)
 
+    def momentum_jet(self, jet: list) -> list:
+        """p, ṗ, …, p^(K) of the generalized momentum p = M(q) q̇ along jet = [q, q̇, …, q^(K+1)].
+
+        Tree: the composite body momenta carried up like Newton-Euler's forces (`taylor.momentum_jet`),
+        sharing `inverse_jet`'s velocity jets. Formulas: K nested forward-mode passes of M(q) q̇.
+        """
+        if self.tree is not None:
+            return taylor.momentum_jet(self.tree, jet)
+        symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
+        out = [self._explicit_matrix(symbols[0]) @ symbols[1]]
+        for k in range(1, len(jet) - 1):
+            out.append(ca.jtimes(out[-1], ca.vertcat(*symbols[:k + 1]), ca.vertcat(*symbols[1:k + 2])))
+        return ca.Function("momentum_jet", symbols + [self.p], out)(*jet, self.p)
+
     def coriolis(self, q, dq) -> ca.SX:
         return mb.coriolis_matrix(self.mass_matrix(q), q, dq)
 

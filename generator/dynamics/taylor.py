@@ -82,44 +82,72 @@ def _transform_back_jet(x: Transform, f_jet: list, omega_jet: list, order: int) 
     return out
 
 
+def _omegas(body: mb.Body, jet: list, i: int, count: int) -> list:
+    """ω_i^(k) = S_i q_i^(k+1), k < count."""
+    return [body.subspace * jet[k + 1][i] for k in range(count)]
+
+
+def _forward(model: mb.TreeModel, jet: list, top: int) -> tuple[list, list, list]:
+    """The joint transforms, and per body v^(k) for k ≤ top and γ^(k) for k < top, from
+    jet = [q, q̇, …, q^(top+1)] (v_i = X_i v_λ + S_i q̇_i, γ_i = X_i γ_λ, γ_0 = −a_gravity)."""
+    xs = mb.joint_transforms(model, jet[0])
+    zero6 = ca.SX.zeros(6, 1)
+    base = [mb.base_acceleration(model, True)] + [zero6] * (top - 1)
+    vel, gravity = [], []
+    for i, body in enumerate(model.bodies):
+        omega = _omegas(body, jet, i, top)
+        if body.parent >= 0:
+            xv, gp = _transform_jet(xs[i], vel[body.parent], omega, top), gravity[body.parent]
+        else:
+            xv, gp = [zero6] * (top + 1), base
+        gravity.append(_transform_jet(xs[i], gp, omega, top - 1))
+        vel.append([xv[k] + body.subspace * jet[k + 1][i] for k in range(top + 1)])
+    return xs, vel, gravity
+
+
+def _backward(model: mb.TreeModel, xs: list, jet: list, body_jets: list) -> list:
+    """[S_iᵀ F_i^(k)]_i for k ≤ K: F_i = body_jets[i] + Σ_children X_cᵀ F_c, its jet by `_transform_back_jet`."""
+    order = len(body_jets[0]) - 1
+    accumulated = [list(f) for f in body_jets]
+    out = [[None] * model.n for _ in range(order + 1)]
+    for i in reversed(range(model.n)):
+        body = model.bodies[i]
+        for k in range(order + 1):
+            out[k][i] = ca.dot(body.subspace, accumulated[i][k])
+        if body.parent >= 0:
+            back = _transform_back_jet(xs[i], accumulated[i], _omegas(body, jet, i, order), order)
+            accumulated[body.parent] = [accumulated[body.parent][k] + back[k] for k in range(order + 1)]
+    return [ca.vertcat(*out[k]) for k in range(order + 1)]
+
+
 def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None) -> list:
     """τ^(k), k = 0 .. K, of τ = RNEA(q, q̇, q̈) (+ D q̇) along jet = [q, q̇, …, q^(K+2)]."""
     order = len(jet) - 3
     if order < 0:
         raise ValueError("a jet needs at least q, dq, ddq")
-    xs = mb.joint_transforms(model, jet[0])
-    n = model.n
-    zero6 = ca.SX.zeros(6, 1)
-    base = [mb.base_acceleration(model, True)] + [zero6] * order
-    vel, gravity, force, omegas = [], [], [], []
-    for i, body in enumerate(model.bodies):
-        s = body.subspace
-        omega = [s * jet[k + 1][i] for k in range(order + 1)]  # ω^(k) = S q^(k+1)
-        if body.parent >= 0:
-            xv = _transform_jet(xs[i], vel[body.parent], omega, order + 1)
-            gp = gravity[body.parent]
-        else:
-            xv = [zero6] * (order + 2)
-            gp = base
-        g = _transform_jet(xs[i], gp, omega, order)  # γ^(k), k ≤ K
-        v = [xv[k] + s * jet[k + 1][i] for k in range(order + 2)]  # v^(k), k ≤ K + 1
+    xs, vel, gravity = _forward(model, jet, order + 1)
+    forces = []
+    for body, v, g in zip(model.bodies, vel, gravity):
         inertia = RigidInertia.of(body.inertia)
         iv = [inertia.times(vk) for vk in v]
-        f = [sum((_scaled(comb(k, j), cross_force(v[j], iv[k - j])) for j in range(k + 1)), inertia.times(g[k]))
-             + iv[k + 1] for k in range(order + 1)]
-        vel.append(v)
-        gravity.append(g)
-        force.append(f)
-        omegas.append(omega)
-    tau = [[None] * n for _ in range(order + 1)]
-    for i in reversed(range(n)):
-        body = model.bodies[i]
-        for k in range(order + 1):
-            tau[k][i] = ca.dot(body.subspace, force[i][k])
-        if body.parent >= 0:
-            back = _transform_back_jet(xs[i], force[i], omegas[i], order)
-            force[body.parent] = [force[body.parent][k] + back[k] for k in range(order + 1)]
-    out = [ca.vertcat(*tau[k]) for k in range(order + 1)]
+        forces.append([sum((_scaled(comb(k, j), cross_force(v[j], iv[k - j])) for j in range(k + 1)),
+                           inertia.times(g[k])) + iv[k + 1] for k in range(order + 1)])
+    out = _backward(model, xs, jet, forces)
     if friction is not None:
         out = [out[k] + friction * jet[k + 1] for k in range(order + 1)]
     return out
+
+
+def momentum_jet(model: mb.TreeModel, jet: list) -> list:
+    """p^(k), k = 0 .. K, of the generalized momentum p = M(q) q̇ along jet = [q, q̇, …, q^(K+1)].
+
+    p_i = S_iᵀ H_i with H_i = I_i v_i + Σ_children X_cᵀ H_c, the composite momentum in body
+    coordinates; the body momentum's jet is I_i v_i^(k) (I_i is constant there), carried up like
+    the forces. The velocity jets are `rnea_jet`'s own, so a Function with both computes them once.
+    """
+    order = len(jet) - 2
+    if order < 0:
+        raise ValueError("a jet needs at least q, dq")
+    xs, vel, _ = _forward(model, jet, order)
+    momenta = [[RigidInertia.of(body.inertia).times(vk) for vk in v] for body, v in zip(model.bodies, vel)]
+    return _backward(model, xs, jet, momenta)

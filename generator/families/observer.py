@@ -5,7 +5,7 @@ The links obey M(q) q̈ + N(q, q̇) = F(x, u) + τ_ext, with F the family's gene
 links (rigid: τ; elastic: K(θ − q); vsa: k(θ − q); mixed: the rigid joints' τ_r and the springs;
 antagonistic: −T). Their momentum p = M(q) q̇ then obeys
 
-    ṗ = β(x, u) + τ_ext,   β = Ṁ q̇ − N + F   (Ṁ q̇ by forward-mode AD of M(q) q̇ along q̇),
+    ṗ = β(x, u) + τ_ext,   β = Ṁ q̇ − N + F,
 
 and the residual e = p − p̂ of the observer p̂̇ = β + L e obeys ė = τ_ext − L e: the estimate
 τ̂_ext = L e follows τ_ext through L/(s + L) (per joint). Discretized between the samples
@@ -18,7 +18,7 @@ x_k, x_{k+1} (period h, the input held at u_k):
 i.e. the filter integrated exactly for a load constant over the interval (Δ_k/h is its mean),
 and the momentum balance by the trapezoidal rule with its end correction (Euler–Maclaurin, O(h⁵)
 per interval) on the sampled states. β = β₀(x) + F_u u and its rate along the unloaded `dynamics`
-β̇ = a(x) + B(x) u (AD) are affine in the held input: the rigid family's torque enters exactly,
+β̇ = a(x) + B(x) u are affine in the held input: the rigid family's torque enters exactly,
 and B(x_k) is kept where u reaches β̇ (the rigid family, a visco-elastic transmission), so both
 ends of the correction use the held u_k. For a constant load from rest the estimate equals
 τ_ext (1 − e^{−L t_k}) up to these rules: measured at 1 kHz 1e-6 to 3e-5 of the load on the
@@ -27,6 +27,16 @@ O(β̇ h / L). The observer's state `p_hat` = (e_k, p_k, β₀(x_k), a(x_k)[, ve
 `observer_init(x)` starts it at the first sample (e = 0), and `observer_step(x, [u,] p_hat, L, dt)`
 takes the next sample x, dt after the previous one (u: the input held over that interval, where
 the observer's model needs it).
+
+β and β̇ come from Taylor-mode jets along the flow (`RigidDynamics.momentum_jet`, `inverse_jet`),
+not from AD through M(q) q̇ and the flow: with p = M q̇ and τ = M q̈ + N along a trajectory,
+ṗ = M q̈ + Ṁ q̇ and p̈ = M q^(3) + 2 Ṁ q̈ + M̈ q̇, τ̇ = M q^(3) + Ṁ q̈ + Ṅ, so for any q̈ and q^(3)
+
+    β = ṗ − τ + F,     β̇ = p̈ − τ̇ + Ḟ = M̈ q̇ + Ṁ q̈ − Ṅ + Ḟ,
+
+evaluated with the flow's q̈ and q^(3) = 0 (the momentum and the force jets share their velocity
+jets); Ḟ = ∂F/∂x ẋ. observer_init of the Panda elastic: 5,032 -> 4,137 operations (rigid, with
+B(x) by AD through the flow: 20,410 -> 15,700).
 """
 
 from __future__ import annotations
@@ -59,13 +69,18 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
     n, m = rd.n, u.numel()
     q, dq = x[:n], x[n:2 * n]
     p = [rd.p] if rd.p.numel() else []
-    momentum = rd.mass_times(q, dq)
     f_u = ca.jacobian(force, u)
     assert not ca.depends_on(f_u, x), "F must be affine in u with a constant F_u (the rigid family: I)"
-    beta0 = ca.jtimes(momentum, q, dq) - rd.bias(q, dq) + ca.substitute(force, u, ca.DM.zeros(m, 1))  # β at u = 0
+    no_input = ca.DM.zeros(m, 1)
+    force0, flow = ca.substitute(force, u, no_input), dynamics(x, u, *p)
+    # the jets along the flow, q^(3) set to 0: p = M q̇ and τ = M q̈ + N (module docstring)
+    jet = [q, dq, flow[n:2 * n], ca.SX.zeros(n, 1)]
+    momentum, p_rate, p_acceleration = rd.momentum_jet(jet)
+    tau, tau_rate = rd.inverse_jet(jet)
+    beta0 = ca.substitute(p_rate - tau, u, no_input) + force0  # β at u = 0
     # β̇ = a(x) + B(x) u along the unloaded flow (affine: F_u is constant, the flow affine in u)
-    rate = ca.jtimes(beta0, x, dynamics(x, u, *p))
-    rate_a, rate_b = ca.substitute(rate, u, ca.DM.zeros(m, 1)), ca.jacobian(rate, u)
+    rate = p_acceleration - tau_rate + ca.jtimes(force0, x, flow)
+    rate_a, rate_b = ca.substitute(rate, u, no_input), ca.jacobian(rate, u)
     in_force, in_rate = ca.depends_on(force, u), ca.depends_on(rate, u)
     blocks = [("e", n), ("p", n), ("beta", n), ("dbeta", n)] + ([("dbeta_u", n * m)] if in_rate else [])
     layout = stack(*blocks)
