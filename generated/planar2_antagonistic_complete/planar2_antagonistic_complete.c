@@ -5882,10 +5882,10 @@ static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_compl
   w22 = w22 - w23;
   w22 = w7 * w22;
   w23 = w13 * w3;
-  w27 = x0[3] * w36;
   w14 = x0[3] * w14;
-  w14 = w14 - w27;
-  w14 = w14 + w23;
+  w27 = x0[3] * w36;
+  w14 = w27 - w14;
+  w14 = w14 - w23;
   w23 = x1[0] * w14;
   w25 = w25 * w8;
   w0 = w0 * w37;
@@ -5897,7 +5897,7 @@ static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_compl
   w27 = x1[0] * w16;
   w0 = w0 - w27;
   w0 = w0 - w25;
-  w0 = w0 + w23;
+  w0 = w0 - w23;
   w12 = x0[3] * w12;
   w0 = w0 + w12;
   w0 = w4 * w0;
@@ -5908,12 +5908,12 @@ static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_compl
   w5 = w5 * w37;
   w3 = w3 + w5;
   w1 = w1 * w16;
-  w1 = w1 + w3;
+  w1 = w3 + w1;
   w3 = w34 * w8;
   w5 = w36 * w2;
   w3 = w5 + w3;
   w1 = w3 - w1;
-  w1 = w1 + w12;
+  w1 = w1 - w12;
   w0 = w1 + w0;
   w3 = 0.8999999999999999 * w18;
   w0 = w0 - w3;
@@ -5929,13 +5929,13 @@ static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_compl
   w3 = w13 * w8;
   w5 = x0[3] * w37;
   w3 = w5 - w3;
-  w3 = w23 + w3;
+  w3 = w3 - w23;
   w5 = x0[3] * w40;
   w3 = w3 + w5;
   w3 = w4 * w3;
   w2 = w2 + w3;
   w2 = 0.5 * w2;
-  w2 = w12 + w2;
+  w2 = w2 - w12;
   w0 = w2 - w0;
   w2 = x0[2] - x0[6];
   w2 = w2 + w2;
@@ -5949,7 +5949,7 @@ static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_compl
   w0 = w0 - w2;
   w2 = 0.1 * w13;
   w1 = w1 - w2;
-  w1 = w12 - w1;
+  w1 = w12 + w1;
   w2 = x0[3] - x0[7];
   w2 = w2 + w2;
   w3 = cosh(w19);
@@ -5959,7 +5959,8 @@ static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_compl
   w3 = w21 * x0[11];
   w3 = w20 * w3;
   w2 = w3 + w2;
-  w1 = w1 - w2;
+  w1 = w1 + w2;
+  w1 = -w1;
   if (r0) {
     r0[0] = 0.0;
     r0[1] = 0.0;

@@ -5394,10 +5394,10 @@ static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_ob
   w21 = w21 - w22;
   w21 = w7 * w21;
   w22 = w13 * w3;
-  w26 = x0[3] * w34;
   w14 = x0[3] * w14;
-  w14 = w14 - w26;
-  w14 = w14 + w22;
+  w26 = x0[3] * w34;
+  w14 = w26 - w14;
+  w14 = w14 - w22;
   w22 = x1[0] * w14;
   w24 = w24 * w8;
   w0 = w0 * w35;
@@ -5409,7 +5409,7 @@ static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_ob
   w26 = x1[0] * w16;
   w0 = w0 - w26;
   w0 = w0 - w24;
-  w0 = w0 + w22;
+  w0 = w0 - w22;
   w12 = x0[3] * w12;
   w0 = w0 + w12;
   w0 = w4 * w0;
@@ -5420,12 +5420,12 @@ static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_ob
   w5 = w5 * w35;
   w3 = w3 + w5;
   w1 = w1 * w16;
-  w1 = w1 + w3;
+  w1 = w3 + w1;
   w3 = w32 * w8;
   w5 = w34 * w2;
   w3 = w5 + w3;
   w1 = w3 - w1;
-  w1 = w1 + w12;
+  w1 = w1 - w12;
   w0 = w1 + w0;
   w3 = 0.5 * w18;
   w0 = w0 - w3;
@@ -5441,13 +5441,13 @@ static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_ob
   w3 = w13 * w8;
   w5 = x0[3] * w35;
   w3 = w5 - w3;
-  w3 = w22 + w3;
+  w3 = w3 - w22;
   w5 = x0[3] * w38;
   w3 = w3 + w5;
   w3 = w4 * w3;
   w2 = w2 + w3;
   w2 = 0.5 * w2;
-  w2 = w12 + w2;
+  w2 = w2 - w12;
   w0 = w2 - w0;
   w2 = x0[2] - x0[6];
   w2 = w23 * w2;
@@ -5461,7 +5461,7 @@ static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_ob
   w0 = w0 - w2;
   w2 = 0.1 * w13;
   w1 = w1 - w2;
-  w1 = w12 - w1;
+  w1 = w12 + w1;
   w2 = x0[3] - x0[7];
   w2 = w19 * w2;
   w3 = 10.0 * x0[11];
@@ -5471,7 +5471,8 @@ static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_ob
   w3 = w4 + w3;
   w3 = w20 * w3;
   w2 = w3 + w2;
-  w1 = w1 - w2;
+  w1 = w1 + w2;
+  w1 = -w1;
   if (r0) {
     r0[0] = 0.0;
     r0[1] = 0.0;

@@ -393,7 +393,7 @@ const casadi_int* planar2_antagonistic_cubic_jacobian_sparsity_out(casadi_int i)
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 287
+ * operations: 288
  * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 40 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_STACK_BOUND = 928 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_INIT_SZ_ARG 2
@@ -415,7 +415,7 @@ const casadi_int* planar2_antagonistic_cubic_observer_init_sparsity_out(casadi_i
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 363
+ * operations: 364
  * work: PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_cubic_observer_init_body, planar2_antagonistic_cubic_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 1248 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_OBSERVER_STEP_SZ_ARG 5

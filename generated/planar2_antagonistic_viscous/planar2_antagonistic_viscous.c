@@ -3221,10 +3221,10 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w23 = w23 - w25;
   w23 = w7 * w23;
   w25 = w13 * w3;
-  w29 = x0[3] * w40;
   w14 = x0[3] * w14;
-  w14 = w14 - w29;
-  w14 = w14 + w25;
+  w29 = x0[3] * w40;
+  w14 = w29 - w14;
+  w14 = w14 - w25;
   w25 = x1[0] * w14;
   w27 = w27 * w8;
   w0 = w0 * w41;
@@ -3236,7 +3236,7 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w29 = x1[0] * w16;
   w0 = w0 - w29;
   w0 = w0 - w27;
-  w0 = w0 + w25;
+  w0 = w0 - w25;
   w12 = x0[3] * w12;
   w0 = w0 + w12;
   w0 = w4 * w0;
@@ -3247,12 +3247,12 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w5 = w5 * w41;
   w3 = w3 + w5;
   w1 = w1 * w16;
-  w1 = w1 + w3;
+  w1 = w3 + w1;
   w3 = w38 * w8;
   w5 = w40 * w2;
   w3 = w5 + w3;
   w1 = w3 - w1;
-  w1 = w1 + w12;
+  w1 = w1 - w12;
   w0 = w1 + w0;
   w3 = 0.5 * w18;
   w0 = w0 - w3;
@@ -3268,13 +3268,13 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w3 = w13 * w8;
   w5 = x0[3] * w41;
   w3 = w5 - w3;
-  w3 = w25 + w3;
+  w3 = w3 - w25;
   w5 = x0[3] * w44;
   w3 = w3 + w5;
   w3 = w4 * w3;
   w2 = w2 + w3;
   w2 = 0.5 * w2;
-  w2 = w12 + w2;
+  w2 = w2 - w12;
   w0 = w2 - w0;
   w2 = -w26;
   w2 = w2 + w2;
@@ -3299,7 +3299,7 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w0 = w0 - w2;
   w2 = 0.1 * w13;
   w1 = w1 - w2;
-  w1 = w12 - w1;
+  w1 = w12 + w1;
   w2 = -w19;
   w2 = w2 + w2;
   w2 = sinh(w2);
@@ -3320,7 +3320,8 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w4 = w21 * w4;
   w3 = w4 + w3;
   w2 = w3 - w2;
-  w1 = w1 - w2;
+  w1 = w1 + w2;
+  w1 = -w1;
   if (r0) {
     r0[0] = 0.0;
     r0[1] = 0.0;

@@ -327,7 +327,7 @@ const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_out(casadi_int 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[12], params[1]
  * outputs: p_hat[16]
- * operations: 323
+ * operations: 324
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 46 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 1000 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_ARG 2
@@ -349,7 +349,7 @@ const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], u[4], p_hat[16], L[2], dt[1], params[1]
  * outputs: p_hat_next[16], tau_ext_hat[2]
- * operations: 432
+ * operations: 433
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK = 34 reals (272 bytes, flat); calls planar2_antagonistic_viscous_observer_init_body, planar2_antagonistic_viscous_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_STACK_BOUND = 1360 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_ARG 6

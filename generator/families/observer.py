@@ -35,8 +35,8 @@ not from AD through M(q) q̇ and the flow: with p = M q̇ and τ = M q̈ + N alo
     β = ṗ − τ + F,     β̇ = p̈ − τ̇ + Ḟ = M̈ q̇ + Ṁ q̈ − Ṅ + Ḟ,
 
 evaluated with the flow's q̈ and q^(3) = 0 (the momentum and the force jets share their velocity
-jets); Ḟ = ∂F/∂x ẋ. observer_init of the Panda elastic: 5,032 -> 4,137 operations (rigid, with
-B(x) by AD through the flow: 20,410 -> 15,700).
+jets); Ḟ = ∂F/∂x ẋ. B = ∂β̇/∂u takes q̈'s slope in u as M⁻¹ F_u. observer_init of the Panda
+elastic: 5,032 -> 4,137 operations; of the rigid Panda, with B: 20,410 -> 11,945.
 """
 
 from __future__ import annotations
@@ -73,15 +73,22 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
     assert not ca.depends_on(f_u, x), "F must be affine in u with a constant F_u (the rigid family: I)"
     no_input = ca.DM.zeros(m, 1)
     force0, flow = ca.substitute(force, u, no_input), dynamics(x, u, *p)
-    # the jets along the flow, q^(3) set to 0: p = M q̇ and τ = M q̈ + N (module docstring)
-    jet = [q, dq, flow[n:2 * n], ca.SX.zeros(n, 1)]
+    # the jets of p = M q̇ and τ = M q̈ + N with q̈ a symbol, q^(3) = 0 (module docstring); then the flow's q̈
+    ddq, flow_ddq = ca.SX.sym("ddq", n), flow[n:2 * n]
+    jet = [q, dq, ddq, ca.SX.zeros(n, 1)]
     momentum, p_rate, p_acceleration = rd.momentum_jet(jet)
     tau, tau_rate = rd.inverse_jet(jet)
-    beta0 = ca.substitute(p_rate - tau, u, no_input) + force0  # β at u = 0
+    beta0 = ca.substitute(ca.substitute(p_rate - tau, ddq, flow_ddq), u, no_input) + force0  # β at u = 0
     # β̇ = a(x) + B(x) u along the unloaded flow (affine: F_u is constant, the flow affine in u)
-    rate = p_acceleration - tau_rate + ca.jtimes(force0, x, flow)
-    rate_a, rate_b = ca.substitute(rate, u, no_input), ca.jacobian(rate, u)
+    free = p_acceleration - tau_rate + ca.jtimes(force0, x, ca.vertcat(flow[:n], ddq, flow[2 * n:]))
+    rate = ca.substitute(free, ddq, flow_ddq)
+    rate_a = ca.substitute(rate, u, no_input)
     in_force, in_rate = ca.depends_on(force, u), ca.depends_on(rate, u)
+    # B = ∂β̇/∂u: q̈ enters β̇ = ∂β/∂x ẋ through ∂β/∂q̇, and ∂q̈/∂u = M⁻¹ F_u (M q̈ + N = F + τ_ext), so
+    # nothing is differentiated through the flow's q̈ (p_rate − tau is Ṁ q̇ − N whatever the symbol q̈)
+    slope = ca.jacobian(p_rate - tau, dq) + ca.jacobian(force0, dq)
+    rate_b = ca.substitute(slope @ rd.inverse_mass_times(q, f_u) + ca.jacobian(free, u), ddq, flow_ddq) \
+        if in_rate else None
     blocks = [("e", n), ("p", n), ("beta", n), ("dbeta", n)] + ([("dbeta_u", n * m)] if in_rate else [])
     layout = stack(*blocks)
     size = layout[-1].offset + layout[-1].size
