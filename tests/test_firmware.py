@@ -9,8 +9,8 @@ double build as its response to rounding the inputs at 2^-24 (random relative pe
 of every input element, the worst of several draws), s = max |y(x(1 + 2^-24 r)) - y(x)|,
 plus one float ulp of the value, 2^-24 |y|. A float evaluation rounds every intermediate
 value too, which acts like further perturbations of the same size inside the graph; the
-error allowed is FLOAT_FACTOR * s = 16 s. The worst ratio measured on the shipped models is 4
-(planar2_vsa_second_order; Panda elastic 0.5), printed by the test with -s. Double: <= 1e-12 relative, as in `vsagen check`.
+error allowed is FLOAT_FACTOR * s = 16 s. The worst ratio measured on the shipped models under the
+default factor is 14.6 (planar2_vsa_complete; Panda elastic 1.4), printed by the test with -s. Double: <= 1e-12 relative, as in `vsagen check`.
 """
 
 from __future__ import annotations
@@ -38,7 +38,11 @@ FLOAT_FACTOR = 16.0
 # panda_mixed: the wrist rows of tau_r'' = [M (v - alpha)]_R sum entries several times larger than
 # themselves (1.3e5 vs 2.1e4 N m/s^2 measured), a cancellation the per-entry spread underestimates:
 # worst error / spread 28 at step 0.
-FLOAT_FACTORS = {"planar2_elastic_complete": 1024.0, "panda_mixed": 64.0}
+# planar3_mixed: the same kind, in the extended system's decoupling: at step 0 the controller's
+# tau[0] = [Q^-1 (v - alpha)]_0 sums 6.5e3, -8.0e3, 1.5e3 and -2.4 into -104.5 (|terms| / |sum| 153),
+# so float rounding inside is about 6e-8 * 1.6e4 = 1e-3 while the input spread gives 5e-5: worst
+# error / spread 17.0 (5.0 before the jets' a = v' + gamma form rounded the same sums differently).
+FLOAT_FACTORS = {"planar2_elastic_complete": 1024.0, "panda_mixed": 64.0, "planar3_mixed": 64.0}
 PERTURBATIONS = 8
 STACK_TARGETS = {"panda_elastic": 8192, "planar2_elastic": 2048}
 
