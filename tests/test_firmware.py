@@ -10,7 +10,8 @@ of every input element, the worst of several draws), s = max |y(x(1 + 2^-24 r)) 
 plus one float ulp of the value, 2^-24 |y|. A float evaluation rounds every intermediate
 value too, which acts like further perturbations of the same size inside the graph; the
 error allowed is FLOAT_FACTOR * s = 16 s. The worst ratio measured on the shipped models under the
-default factor is 14.6 (planar2_vsa_complete; Panda elastic 1.4), printed by the test with -s. Double: <= 1e-12 relative, as in `vsagen check`.
+default factor is 14.6 (planar2_vsa_complete; Panda elastic 1.4), printed by the test with -s.
+Double: <= 1e-12 relative, as in `vsagen check`.
 """
 
 from __future__ import annotations

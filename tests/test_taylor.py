@@ -32,12 +32,20 @@ def _tree(seed: int) -> mb.TreeModel:
     return mb.TreeModel(tuple(bodies), (0.0, 0.0, -9.81))
 
 
-def _nested(tree: mb.TreeModel, jet: list) -> list:
-    """τ, τ̇, …: K nested jtimes of RNEA along the jet (d/dt φ = Σ_i ∂φ/∂j_i j_{i+1})."""
-    out = [mb.rnea(tree, jet[0], jet[1], jet[2])]
-    for k in range(1, len(jet) - 2):
-        out.append(ca.jtimes(out[-1], ca.vertcat(*jet[:k + 2]), ca.vertcat(*jet[1:k + 3])))
+def _nested(base: ca.SX, jet: list, first: int) -> list:
+    """base(j_0, …, j_(first−1)) and its time derivatives by nested jtimes (d/dt φ = Σ_i ∂φ/∂j_i j_{i+1})."""
+    out = [base]
+    for k in range(1, len(jet) - first + 1):
+        out.append(ca.jtimes(out[-1], ca.vertcat(*jet[:k + first - 1]), ca.vertcat(*jet[1:k + first])))
     return out
+
+
+def _assert_agree(jet: list, fast: list, reference: list) -> None:
+    """fast and reference equal to 1e-11 relative at five seeded jets."""
+    both = ca.Function("both", jet, [ca.vertcat(*fast), ca.vertcat(*reference)])
+    for _ in range(5):
+        a, b = (np.array(v).ravel() for v in both(*(RNG.normal(size=j.numel()) for j in jet)))
+        assert np.max(np.abs(a - b)) <= 1e-11 * max(1.0, np.max(np.abs(b)))
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -46,10 +54,7 @@ def test_rnea_jet_equals_nested_forward_mode(seed, order):
     tree = _tree(seed)
     n = tree.n
     jet = [ca.SX.sym(f"j{k}", n) for k in range(order + 3)]
-    both = ca.Function("both", jet, [ca.vertcat(*rnea_jet(tree, jet)), ca.vertcat(*_nested(tree, jet))])
-    for _ in range(5):
-        fast, reference = (np.array(v).ravel() for v in both(*(RNG.normal(size=n) for _ in jet)))
-        assert np.max(np.abs(fast - reference)) <= 1e-11 * max(1.0, np.max(np.abs(reference)))
+    _assert_agree(jet, rnea_jet(tree, jet), _nested(mb.rnea(tree, *jet[:3]), jet, 3))
 
 
 def test_a_zero_top_entry_leaves_the_mass_matrix_times_it_out():
@@ -70,10 +75,4 @@ def test_momentum_jet_equals_nested_forward_mode_of_m_times_dq(seed):
     tree = _tree(seed)
     n = tree.n
     jet = [ca.SX.sym(f"j{k}", n) for k in range(4)]
-    reference = [mb.crba(tree, jet[0]) @ jet[1]]
-    for k in range(1, 3):
-        reference.append(ca.jtimes(reference[-1], ca.vertcat(*jet[:k + 1]), ca.vertcat(*jet[1:k + 2])))
-    both = ca.Function("both", jet, [ca.vertcat(*momentum_jet(tree, jet)), ca.vertcat(*reference)])
-    for _ in range(5):
-        fast, slow = (np.array(v).ravel() for v in both(*(RNG.normal(size=n) for _ in jet)))
-        assert np.max(np.abs(fast - slow)) <= 1e-11 * max(1.0, np.max(np.abs(slow)))
+    _assert_agree(jet, momentum_jet(tree, jet), _nested(mb.crba(tree, jet[0]) @ jet[1], jet, 2))

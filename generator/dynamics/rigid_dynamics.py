@@ -91,10 +91,7 @@ class RigidDynamics:
             out = taylor.rnea_jet(self.tree, jet, self.friction)
             return [out[0] - self.load] + out[1:]
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
-        out = [self.inverse(symbols[0], symbols[1], symbols[2])]
-        for k in range(1, len(jet) - 2):
-            out.append(ca.jtimes(out[-1], ca.vertcat(*symbols[:k + 2]), ca.vertcat(*symbols[1:k + 3])))
-        return ca.Function("inverse_jet", symbols + [self.p], out)(*jet, self.p)
+        return self._nested_jet("inverse_jet", self.inverse(*symbols[:3]), symbols, 3, jet)
 
     def momentum_jet(self, jet: list) -> list:
         """p, ṗ, …, p^(K) of the generalized momentum p = M(q) q̇ along jet = [q, q̇, …, q^(K+1)].
@@ -105,10 +102,15 @@ class RigidDynamics:
         if self.tree is not None:
             return taylor.momentum_jet(self.tree, jet)
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
-        out = [self._explicit_matrix(symbols[0]) @ symbols[1]]
-        for k in range(1, len(jet) - 1):
-            out.append(ca.jtimes(out[-1], ca.vertcat(*symbols[:k + 1]), ca.vertcat(*symbols[1:k + 2])))
-        return ca.Function("momentum_jet", symbols + [self.p], out)(*jet, self.p)
+        return self._nested_jet("momentum_jet", self._explicit_matrix(symbols[0]) @ symbols[1], symbols, 2, jet)
+
+    def _nested_jet(self, name: str, base: ca.SX, symbols: list, first: int, jet: list) -> list:
+        """base(j_0, …, j_(first−1)) and its time derivatives up to the jet's top entry by nested
+        forward-mode passes, d/dt φ(j_0, …) = Σ_i ∂φ/∂j_i j_{i+1}, evaluated at `jet`."""
+        out = [base]
+        for k in range(1, len(symbols) - first + 1):
+            out.append(ca.jtimes(out[-1], ca.vertcat(*symbols[:k + first - 1]), ca.vertcat(*symbols[1:k + first])))
+        return ca.Function(name, symbols + [self.p], out)(*jet, self.p)
 
     def coriolis(self, q, dq) -> ca.SX:
         return mb.coriolis_matrix(self.mass_matrix(q), q, dq)

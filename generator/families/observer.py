@@ -78,7 +78,7 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
     jet = [q, dq, ddq, ca.SX.zeros(n, 1)]
     momentum, p_rate, p_acceleration = rd.momentum_jet(jet)
     tau, tau_rate = rd.inverse_jet(jet)
-    beta0 = ca.substitute(ca.substitute(p_rate - tau, ddq, flow_ddq), u, no_input) + force0  # β at u = 0
+    beta0 = ca.substitute(p_rate - tau, ddq, ca.substitute(flow_ddq, u, no_input)) + force0  # β at u = 0
     # β̇ = a(x) + B(x) u along the unloaded flow (affine: F_u is constant, the flow affine in u)
     free = p_acceleration - tau_rate + ca.jtimes(force0, x, ca.vertcat(flow[:n], ddq, flow[2 * n:]))
     rate = ca.substitute(free, ddq, flow_ddq)
