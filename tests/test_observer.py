@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from conftest import ROOT, built
+from vsagen.dynamics.rigid_dynamics import rigid_dynamics
 from vsagen.spec.sampling import Sampler
 from vsagen.verify.observer import at_rest
 
@@ -70,6 +71,29 @@ def test_every_family_but_the_complete_design_has_the_observer():
         held = ["dbeta_u"] if name == "planar2_rigid" else []  # u reaches the rate of beta
         assert [b.name for b in dict(model.layout)["observer"]] == ["e", "p", "beta", "dbeta"] + held
     assert not built(ROOT / "models" / "planar2_elastic_complete.yaml").has("observer_step")
+
+
+@pytest.mark.parametrize("name", ["planar2_rigid", "planar2_closed_form", "panda_rigid", "planar2_elastic_damped",
+                                  "planar2_antagonistic_viscous"])
+def test_the_rates_input_slope_is_the_derivative_through_the_flow(name):
+    """observer_init's B = ∂β̇/∂u (the block dbeta_u, where u reaches β̇) against AD through the flow:
+    β = Ṁ q̇ − N + F(x, u), Ṁ q̇ by jtimes of M(q) q̇, β̇ = ∂β/∂x · dynamics(x, u), B = ∂β̇/∂u; 1e-10
+    relative at five seeded states. The load test above holds u = 0, where B does not enter."""
+    model = built(ROOT / "models" / f"{name}.yaml")
+    rd = rigid_dynamics(model.spec)
+    n, dynamics, p = model.spec.n, model.function("dynamics"), [rd.p] if rd.p.numel() else []
+    x, u = ca.SX.sym("x", dynamics.size1_in(0)), ca.SX.sym("u", dynamics.size1_in(1))
+    q, dq = x[:n], x[n:2 * n]
+    beta = ca.jtimes(rd.mass_matrix(q) @ dq, q, dq) - rd.bias(q, dq) + model.link_force(x, u, *p)
+    slope = ca.jacobian(ca.jtimes(beta, x, dynamics(x, u, *p)), u)
+    layout = {b.name: b for b in dict(model.layout)["observer"]}
+    block = layout["dbeta_u"]
+    init = model.function("observer_init")
+    both = ca.Function("both", [x] + p, [ca.vec(slope), init(x, *p)[block.offset:block.offset + block.size]])
+    sampler = Sampler(model.spec, seed=3, extra=model.extra_state)
+    for _ in range(5):
+        reference, got = (np.array(v).ravel() for v in both(sampler.state(), *([sampler.parameters()] if p else [])))
+        assert np.max(np.abs(got - reference)) <= 1e-10 * max(1.0, np.max(np.abs(reference))), name
 
 
 @pytest.mark.parametrize("name, expected", [

@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from vsagen.dynamics import multibody as mb
+from vsagen.dynamics.rigid_dynamics import RigidDynamics
 from vsagen.dynamics.taylor import momentum_jet, rnea_jet
 
 RNG = np.random.default_rng(20261218)
@@ -76,3 +77,16 @@ def test_momentum_jet_equals_nested_forward_mode_of_m_times_dq(seed):
     n = tree.n
     jet = [ca.SX.sym(f"j{k}", n) for k in range(4)]
     _assert_agree(jet, momentum_jet(tree, jet), _nested(mb.crba(tree, jet[0]) @ jet[1], jet, 2))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_balance_slope_of_a_tree_equals_forward_mode_of_the_balance(seed):
+    """∂(Ṁ q̇ − N)/∂q̇ = Jᵀ − D (`RigidDynamics.balance_slope`, the observer's B) against AD of
+    Ṁ q̇ − N, Ṁ q̇ by jtimes of CRBA's M(q) q̇ and N by RNEA, with joint friction D."""
+    tree = _tree(seed)
+    n = tree.n
+    friction = ca.DM(RNG.uniform(0.1, 1.0, size=n))
+    rd = RigidDynamics(n, ca.SX.zeros(0, 1), tree, None, ca.SX(friction), {})
+    q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
+    balance = ca.jtimes(mb.crba(tree, q) @ dq, q, dq) - rd.bias(q, dq)
+    _assert_agree([q, dq], [ca.vec(rd.balance_slope(q, dq))], [ca.vec(ca.jacobian(balance, dq))])

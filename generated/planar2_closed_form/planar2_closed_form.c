@@ -1306,21 +1306,20 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_init_bo
   w14 = w24 + w14;
   w15 = w14 * w3;
   w12 = w12 - w15;
-  w10 = x0[2] * w10;
-  w10 = (-0.1) - w10;
-  w15 = w10 * w6;
   w7 = w7 * w13;
   w7 = w8 * w7;
   w7 = w23 + w7;
   w3 = w7 * w3;
-  w3 = w3 + w15;
-  w3 = -w3;
-  w8 = w9 / w19;
-  w9 = w14 * w6;
-  w8 = w9 - w8;
+  w8 = x0[2] * w10;
+  w8 = w8 + 0.1;
+  w10 = w8 * w6;
+  w3 = w10 - w3;
+  w9 = w9 / w19;
+  w10 = w14 * w6;
+  w9 = w10 - w9;
   w6 = w7 * w6;
-  w7 = w10 / w19;
-  w6 = w6 + w7;
+  w7 = w8 / w19;
+  w6 = w6 - w7;
   if (r0) {
     r0[0] = 0.0;
     r0[1] = 0.0;
@@ -1332,7 +1331,7 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_init_bo
     r0[7] = w0;
     r0[8] = w12;
     r0[9] = w3;
-    r0[10] = w8;
+    r0[10] = w9;
     r0[11] = w6;
   }
 }

@@ -104,6 +104,20 @@ class RigidDynamics:
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         return self._nested_jet("momentum_jet", self._explicit_matrix(symbols[0]) @ symbols[1], symbols, 2, jet)
 
+    def balance_slope(self, q, dq) -> ca.SX:
+        """∂(Ṁ q̇ − N)/∂q̇, the slope in q̇ of the momentum balance ṗ − τ = Ṁ q̇ − N (the observer's β − F).
+
+        Tree (N = C q̇ + g + D q̇ from Newton-Euler, C q̇ = Ṁ q̇ − ½ ∇_q(q̇ᵀ M q̇)): with J = ∂(M q̇)/∂q at
+        fixed q̇, ∇_q(q̇ᵀ M q̇) = Jᵀ q̇, so Ṁ q̇ − N = ½ Jᵀ q̇ − g − D q̇, and ∂(Jᵀ q̇)/∂q̇ = 2 Jᵀ (the mixed
+        second derivative of q̇ᵀ M q̇): the slope is Jᵀ − D, the momentum's jacobian in q instead of its
+        rate's in q̇ (the rigid Panda's (Jᵀ − D) M⁻¹: 8,322 -> 3,830 operations). Formulas: N as written
+        may hold any velocity terms, so AD of Ṁ q̇ − N.
+        """
+        if self.tree is not None:
+            return ca.jacobian(taylor.momentum_jet(self.tree, [q, dq])[0], q).T - ca.diag(self.friction)
+        mass = self._explicit_matrix(q)
+        return ca.jacobian(ca.jtimes(mass @ dq, q, dq) - self._explicit_bias(q, dq), dq)
+
     def _nested_jet(self, name: str, base: ca.SX, symbols: list, first: int, jet: list) -> list:
         """base(j_0, …, j_(first−1)) and its time derivatives up to the jet's top entry by nested
         forward-mode passes, d/dt φ(j_0, …) = Σ_i ∂φ/∂j_i j_{i+1}, evaluated at `jet`."""

@@ -35,8 +35,9 @@ not from AD through M(q) q̇ and the flow: with p = M q̇ and τ = M q̈ + N alo
     β = ṗ − τ + F,     β̇ = p̈ − τ̇ + Ḟ = M̈ q̇ + Ṁ q̈ − Ṅ + Ḟ,
 
 evaluated with the flow's q̈ and q^(3) = 0 (the momentum and the force jets share their velocity
-jets); Ḟ = ∂F/∂x ẋ. B = ∂β̇/∂u takes q̈'s slope in u as M⁻¹ F_u. observer_init of the Panda
-elastic: 5,032 -> 4,137 operations; of the rigid Panda, with B: 20,410 -> 11,945.
+jets); Ḟ = ∂F/∂x ẋ. B = ∂β̇/∂u takes q̈'s slope in u as M⁻¹ F_u, with ∂β/∂q̇ = Jᵀ − D + ∂F/∂q̇ for a
+tree (J = ∂(M q̇)/∂q, `RigidDynamics.balance_slope`). observer_init of the Panda elastic: 5,032 ->
+4,137 operations; of the rigid Panda, with B: 20,410 -> 11,945 -> 7,468.
 """
 
 from __future__ import annotations
@@ -85,8 +86,8 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
     rate_a = ca.substitute(rate, u, no_input)
     in_force, in_rate = ca.depends_on(force, u), ca.depends_on(rate, u)
     # B = ∂β̇/∂u: q̈ enters β̇ = ∂β/∂x ẋ through ∂β/∂q̇, and ∂q̈/∂u = M⁻¹ F_u (M q̈ + N = F + τ_ext), so
-    # nothing is differentiated through the flow's q̈ (p_rate − tau is Ṁ q̇ − N whatever the symbol q̈)
-    slope = ca.jacobian(p_rate - tau, dq) + ca.jacobian(force0, dq)
+    # nothing is differentiated through the flow's q̈; ∂(Ṁ q̇ − N)/∂q̇ = Jᵀ − D for a tree (`balance_slope`)
+    slope = rd.balance_slope(q, dq) + ca.jacobian(force0, dq)
     rate_b = ca.substitute(slope @ rd.inverse_mass_times(q, f_u) + ca.jacobian(free, u), ddq, flow_ddq) \
         if in_rate else None
     blocks = [("e", n), ("p", n), ("beta", n), ("dbeta", n)] + ([("dbeta_u", n * m)] if in_rate else [])
