@@ -114,7 +114,7 @@ class RigidDynamics:
         may hold any velocity terms, so AD of Ṁ q̇ − N.
         """
         if self.tree is not None:
-            return ca.jacobian(taylor.momentum_jet(self.tree, [q, dq])[0], q).T - ca.diag(self.friction)
+            return ca.jacobian(self.momentum_jet([q, dq])[0], q).T - ca.diag(self.friction)
         mass = self._explicit_matrix(q)
         return ca.jacobian(ca.jtimes(mass @ dq, q, dq) - self._explicit_bias(q, dq), dq)
 
