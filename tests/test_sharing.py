@@ -91,5 +91,6 @@ def test_small_laws_are_left_as_they_are():
 def test_a_law_compiled_alone_with_its_shared_bodies_equals_its_function(tmp_path, selected):
     model = built(ROOT / "models" / f"{MODEL}.yaml")
     library = compiled_alone(tmp_path, render(model).as_dict(), MODEL, (selected,))
-    assert_calls_equal_function(library, model, selected, 7, 1e-11)
+    # 1e-10 of the output's size: its law sums terms of 1e8 (relative degree 6), measured 4.2e-11
+    assert_calls_equal_function(library, model, selected, 7, 1e-10)
     assert not hasattr(library.lib, f"{MODEL}_alpha_flat")

@@ -41,7 +41,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_body(const casadi_r
   w1 = 31.0 * w1;
   w0 = w1 - w0;
   w0 = 32.25806451612903 * w0;
-  w1 = w1 / 0.004;
+  w1 = w1 * 250.0;
   w2 = 250.0 * x1[0];
   w1 = w2 - w1;
   if (r0) {
@@ -217,14 +217,14 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_inv_body(const casadi_re
   w0 = 0.8 * w0;
   w1 = 0.031 * x0[2];
   w0 = w1 + w0;
-  w0 = w0 / 31.0;
+  w0 = w0 * 0.03225806451612903;
   w0 = x0[0] + w0;
   w1 = cos(x0[0]);
   w1 = w1 * x0[1];
   w1 = 0.8 * w1;
   w2 = 0.031 * x0[3];
   w1 = w2 + w1;
-  w1 = w1 / 31.0;
+  w1 = w1 * 0.03225806451612903;
   w1 = x0[1] + w1;
   if (r0) {
     r0[0] = x0[0];
@@ -314,7 +314,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_body(const casadi_real
   w0 = x0[1] * w0;
   w0 = w3 - w0;
   w0 = 0.8 * w0;
-  w2 = w2 / 0.004;
+  w2 = w2 * 250.0;
   w1 = w2 + w1;
   w1 = 31.0 * w1;
   w0 = w1 + w0;
@@ -478,14 +478,14 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_linearizing_control_body(con
   w0 = x0[1] * w0;
   w0 = w3 - w0;
   w0 = 0.8 * w0;
-  w2 = w2 / 0.004;
+  w2 = w2 * 250.0;
   w1 = w2 + w1;
   w1 = 31.0 * w1;
   w0 = w1 + w0;
   w0 = 32.25806451612903 * w0;
   w0 = x1[0] + w0;
   w0 = 0.000124 * w0;
-  w0 = w0 / 31.0;
+  w0 = w0 * 0.03225806451612903;
   if (r0) {
     r0[0] = w0;
   }
@@ -574,14 +574,14 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const casad
   w1 = 0.8 * w0;
   w2 = 0.031 * x2[0];
   w1 = w2 + w1;
-  w2 = w1 / 31.0;
+  w2 = w1 * 0.03225806451612903;
   w2 = x0[0] + w2;
   w3 = cos(x0[0]);
   w4 = w3 * x1[0];
   w4 = 0.8 * w4;
   w5 = 0.031 * x3[0];
   w4 = w5 + w4;
-  w4 = w4 / 31.0;
+  w4 = w4 * 0.03225806451612903;
   w4 = x1[0] + w4;
   w0 = w0 * x1[0];
   w0 = x1[0] * w0;
@@ -590,7 +590,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const casad
   w0 = 0.8 * w0;
   w3 = 0.031 * x4[0];
   w0 = w3 + w0;
-  w0 = w0 / 31.0;
+  w0 = w0 * 0.03225806451612903;
   w0 = x2[0] + w0;
   w3 = 0.004 * w0;
   w1 = w3 + w1;
@@ -736,7 +736,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const 
   w0 = x0[1] * w0;
   w0 = w4 - w0;
   w0 = 0.8 * w0;
-  w2 = w2 / 0.004;
+  w2 = w2 * 250.0;
   w4 = w2 + w1;
   w4 = 31.0 * w4;
   w0 = w4 + w0;
@@ -761,7 +761,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const 
   w1 = x5[0] + w1;
   w0 = w1 + w0;
   w0 = 0.000124 * w0;
-  w0 = w0 / 31.0;
+  w0 = w0 * 0.03225806451612903;
   w0 = 250.0 * w0;
   w0 = w0 - w2;
   w0 = 0.0005 * w0;
@@ -898,7 +898,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(c
   w0 = x0[1] * w0;
   w0 = w4 - w0;
   w0 = 0.8 * w0;
-  w2 = w2 / 0.004;
+  w2 = w2 * 250.0;
   w2 = w2 + w1;
   w2 = 31.0 * w2;
   w0 = w2 + w0;
@@ -923,7 +923,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(c
   w1 = x5[0] + w1;
   w0 = w1 + w0;
   w0 = 0.000124 * w0;
-  w0 = w0 / 31.0;
+  w0 = w0 * 0.03225806451612903;
   if (r0) {
     r0[0] = w0;
   }
@@ -1126,18 +1126,18 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(con
   casadi_real w0, w1, w2, w3, w4, w5;
   w0 = x1[3] - x0[3];
   w1 = x3[0] * x3[0];
-  w1 = w1 / 12.0;
+  w1 = w1 * 0.08333333333333333;
   w0 = w1 * w0;
   w1 = x1[2] + x0[2];
-  w2 = x3[0] / 2.0;
+  w2 = x3[0] * 0.5;
   w1 = w2 * w1;
   w0 = w1 + w0;
   w1 = x0[1] - x1[1];
   w0 = w1 - w0;
   w1 = x2[0] * x3[0];
   w2 = w1 * w1;
-  w2 = w2 / 6.0;
-  w3 = w1 / 2.0;
+  w2 = w2 * 0.16666666666666666;
+  w3 = w1 * 0.5;
   w3 = 1.0 - w3;
   w2 = w3 + w2;
   w3 = (casadi_real)(1e-06 < w1);
@@ -1267,7 +1267,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_load_body(const cas
   w0 = 32.25806451612903 * w0;
   w2 = 32.25806451612903 * x2[0];
   w0 = w0 + w2;
-  w1 = w1 / 0.004;
+  w1 = w1 * 250.0;
   w2 = 250.0 * x1[0];
   w1 = w2 - w1;
   if (r0) {

@@ -74,14 +74,14 @@ extern "C" {
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 94
- * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 18 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_WORK 4
-#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 568
+#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 584
 int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
 int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,14 +206,14 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 92
- * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 18 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 600 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 2
-#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 584
+#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 600
 int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -337,7 +337,7 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
- * operations: 286
+ * operations: 285
  * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 36 scalar locals * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 752 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
@@ -359,7 +359,7 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
- * operations: 388
+ * operations: 387
  * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_rigid_observer_init_body, planar2_rigid_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_ARG 6
@@ -381,15 +381,15 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
- * operations: 116
- * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * operations: 115
+ * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 18 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK 4
-#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 616
+#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 632
 int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

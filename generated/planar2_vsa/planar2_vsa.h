@@ -91,7 +91,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 120
+ * operations: 119
  * work: PLANAR2_VSA_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DYNAMICS_SZ_ARG 3
@@ -113,7 +113,7 @@ const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[12], params[1]
  * outputs: z[12]
- * operations: 202
+ * operations: 201
  * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 832 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_SZ_ARG 2
@@ -136,14 +136,14 @@ const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i);
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 184
- * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_PSI_INV_SZ_IW 0
 #define PLANAR2_VSA_PSI_INV_SZ_W 0
 #define PLANAR2_VSA_PSI_INV_SZ_WORK 12
-#define PLANAR2_VSA_PSI_INV_STACK_BOUND 816
+#define PLANAR2_VSA_PSI_INV_STACK_BOUND 840
 int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]);
 int planar2_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -157,7 +157,7 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 348
+ * operations: 347
  * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1072 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_ALPHA_SZ_ARG 2
@@ -179,7 +179,7 @@ const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 68
+ * operations: 67
  * work: PLANAR2_VSA_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 9 scalar locals * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 552 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DECOUPLING_SZ_ARG 2
@@ -201,15 +201,15 @@ const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 369
- * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1176 bytes for the flat call, excluding libm
+ * operations: 368
+ * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1184 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1176
+#define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1184
 int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -224,14 +224,14 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], u_k_d[2]
  * operations: 329
- * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 54 scalar locals * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1320 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 56 scalar locals * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1344 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_VSA_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_FEEDFORWARD_SZ_WORK 8
-#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1320
+#define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1344
 int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -245,15 +245,15 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 878
- * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_controller_step0_body, planar2_vsa_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1992 bytes for the flat call, excluding libm
+ * operations: 876
+ * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_controller_step0_body, planar2_vsa_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 2000 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_CONTROLLER_SZ_W 28
 #define PLANAR2_VSA_CONTROLLER_SZ_WORK 32
-#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1992
+#define PLANAR2_VSA_CONTROLLER_STACK_BOUND 2000
 int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
 int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -267,15 +267,15 @@ const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 423
- * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * operations: 422
+ * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 55 scalar locals * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1480
+#define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1488
 int planar2_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -421,7 +421,7 @@ const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 252
+ * operations: 251
  * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_ARG 2
@@ -443,7 +443,7 @@ const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 328
+ * operations: 327
  * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_vsa_observer_init_body, planar2_vsa_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_ARG 5
@@ -465,7 +465,7 @@ const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 130
+ * operations: 129
  * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_ARG 4

@@ -93,13 +93,14 @@ def c_parameters(printed) -> str:
 @dataclass(frozen=True)
 class _Graph:
     """The SX algorithm as values: one per defining instruction, `uses` its operand values (constants
-    and inputs are operand text instead, in `operand`)."""
-    ops: list[int]
+    and inputs are operand text instead, in `operand`); `order` lists the printed ones topologically."""
+    ops: dict[int, int]
     outs: list[tuple[int, ...]]
     uses: dict[int, tuple[int, ...]]  # every instruction that is printed (operations and outputs)
     operand: dict[int, str]
     inputs_read: tuple[int, ...]
     max_input: int
+    order: tuple[int, ...]
 
 
 def _graph(function: ca.Function, precision: str) -> _Graph:
@@ -119,8 +120,7 @@ def _graph(function: ca.Function, precision: str) -> _Graph:
             max_input = max(max_input, function.nnz_in(ins[k][0]))
             operand[k] = f"x{ins[k][0]}[{ins[k][1]}]"
         elif op == ca.OP_CONST:
-            text = literal(function.instruction_constant(k), precision)
-            operand[k] = f"({text})" if text.startswith("-") else text
+            operand[k] = _operand_literal(function.instruction_constant(k), precision)
         if op in (ca.OP_INPUT, ca.OP_CONST):
             register_value[outs[k][0]] = k
             continue
@@ -130,7 +130,70 @@ def _graph(function: ca.Function, precision: str) -> _Graph:
         uses[k] = tuple(register_value[r] for r in regs)
         if op != ca.OP_OUTPUT:
             register_value[outs[k][0]] = k
-    return _Graph(ops, outs, uses, operand, tuple(sorted(inputs_read)), max_input)
+    codes = dict(enumerate(ops))
+    order = _shared_reciprocals(codes, uses, operand, n)
+    _constant_reciprocals(function, codes, uses, operand, precision)
+    return _Graph(codes, outs, uses, operand, tuple(sorted(inputs_read)), max_input, order)
+
+
+def _shared_reciprocals(ops: dict[int, int], uses: dict[int, tuple[int, ...]], operand: dict[int, str],
+                        n: int) -> tuple[int, ...]:
+    """Rewrite x_j / d (j = 1..m, d not a constant) as x_j * r with r = 1 / d, when m ≥ 2 or the graph
+    has r already; returns the topological order of the printed values, r right after d's definition.
+
+    CasADi simplifies x * (1/d) back to x / d, so an LDLᵀ solve written with D⁻¹ costs one division
+    per pivot per right-hand side in its graph. A division takes 13 cycles on this host's x86-64 (4
+    of issue), about 30 on a Cortex-M7 in double and 14 on an M4F in float, a multiplication 3 / 1-2
+    / 1, so sharing the reciprocal is the cheaper program (measured, gcc -O3 -DNDEBUG, panda_elastic's
+    α: 49 divisions -> 7 and 7 by constants, 1,709 -> 1,671 ns). A quotient then rounds twice (≤ 2
+    units in the last place instead of ≤ 1). Constant divisors: `_constant_reciprocals`."""
+    divisions: dict[int, list[int]] = {}
+    inverse: dict[int, int] = {}
+    for k in sorted(uses):
+        if ops[k] == ca.OP_DIV and ops[uses[k][1]] != ca.OP_CONST:
+            divisions.setdefault(uses[k][1], []).append(k)
+        elif ops[k] == ca.OP_INV:
+            inverse.setdefault(uses[k][0], k)
+    moved: dict[int, int] = {}  # divisor -> its reciprocal, printed right after the divisor
+    for d, quotients in divisions.items():
+        if d not in inverse and len(quotients) < 2:
+            continue
+        if d not in inverse:
+            inverse[d] = n + len(moved)
+            ops[inverse[d]], uses[inverse[d]] = ca.OP_INV, (d,)
+        moved[d] = inverse[d]
+        for k in quotients:
+            ops[k], uses[k] = ca.OP_MUL, (uses[k][0], inverse[d])
+    late = set(moved.values())
+    order = [moved[d] for d in sorted(moved) if d in operand]  # reciprocals of inputs first
+    for k in sorted(uses):
+        if k < n and k not in late:
+            order += [k] + ([moved[k]] if k in moved else [])
+    return tuple(order)
+
+
+def _constant_reciprocals(function: ca.Function, ops: dict[int, int], uses: dict[int, tuple[int, ...]],
+                          operand: dict[int, str], precision: str) -> None:
+    """Rewrite x / c for a constant c as x * (1/c), 1/c rounded once here to the target precision,
+    where 1/c is a normal number of it (so x / 0.4 prints as x * 2.5): on a Cortex-M7 a double
+    division takes about 30 cycles and a multiplication 3 (14 and 1 in float on an M4F); the
+    quotient rounds twice (≤ 2 units in the last place). Divisions by the motor inertias, for
+    one, are in every law of the elastic families."""
+    tiny, huge = (np.finfo(np.float32).tiny, np.finfo(np.float32).max) if precision == "float" else (
+        np.finfo(float).tiny, np.finfo(float).max)
+    for k in sorted(uses):
+        if ops[k] != ca.OP_DIV or ops[uses[k][1]] != ca.OP_CONST:
+            continue
+        c = function.instruction_constant(uses[k][1])
+        if c != 0 and tiny <= abs(1.0 / c) <= huge:
+            key = -1 - len(operand)  # operand ids below 0 are the printer's own constants
+            operand[key] = _operand_literal(1.0 / c, precision)
+            ops[k], uses[k] = ca.OP_MUL, (uses[k][0], key)
+
+
+def _operand_literal(value: float, precision: str) -> str:
+    text = literal(value, precision)
+    return f"({text})" if text.startswith("-") else text
 
 
 def schedule(graph: _Graph) -> list[int]:
@@ -141,15 +204,16 @@ def schedule(graph: _Graph) -> list[int]:
     needs. The outputs are printed in CasADi's order, each after its operands depth first, the
     operand of larger label first, so that the values it holds while evaluating the other are
     few. A value shared by several outputs is computed where it is first needed. Every value is
-    still computed by the same operation from the same operands: the results are bitwise equal."""
+    still computed by the same operation from the same operands (`_shared_reciprocals` aside): the
+    schedule changes no result."""
     label: dict[int, int] = {}
     operands = {k: [v for v in dict.fromkeys(used) if v in graph.uses] for k, used in graph.uses.items()}
-    for k in sorted(graph.uses):  # CasADi's order is topological
+    for k in graph.order:
         needs = sorted((label[v] for v in operands[k]), reverse=True)
         label[k] = max([1] + [need + i for i, need in enumerate(needs)])
     order: list[int] = []
     done: set[int] = set()
-    for root in (k for k in sorted(graph.uses) if graph.ops[k] == ca.OP_OUTPUT):
+    for root in (k for k in graph.order if graph.ops[k] == ca.OP_OUTPUT):
         stack = [(root, False)]
         while stack:  # iterative depth-first post-order
             k, expanded = stack.pop()
