@@ -174,12 +174,15 @@ def run(build: Path, calls: int, repeats: int) -> dict:
     cpin = {**cpin_peer.rigid_functions(rigid.spec, pin), **cpin_peer.elastic_functions(elastic.spec, pin)}
     cpin_c = cpin_peer.emit(cpin, build / "peers" / "cpin_panda.c")
     ours = {g.name: g for g in rigid.functions if g.name in RIGID}
-    ours |= {g.name: g for g in elastic.functions if g.name in ("dynamics", "alpha", "decoupling")}
+    ours |= {g.name: g for g in elastic.functions
+             if g.name in ("dynamics", "alpha", "decoupling", "alpha_decoupling")}
     x = ca.SX.sym("x", 4 * elastic.spec.n)
-    stacked = ca.Function("alpha_decoupling", [x], [ca.vertcat(ours["alpha"].function(x),
-                                                               ca.vec(ours["decoupling"].function(x)))])
-    mine = {name: ours[name].function for name in RIGID + ("dynamics", "alpha")} | {"alpha_decoupling": stacked,
-                                                                                  "alpha_and_decoupling": stacked}
+    two_calls = ca.Function("two_calls", [x], [ca.vertcat(ours["alpha"].function(x),
+                                                          ca.vec(ours["decoupling"].function(x)))])
+    alpha, q = ours["alpha_decoupling"].function(x)
+    fused = ca.Function("fused", [x], [ca.vertcat(alpha, ca.vec(q))])
+    mine = {name: ours[name].function for name in RIGID + ("dynamics", "alpha")} | {"alpha_decoupling": fused,
+                                                                                  "alpha_and_decoupling": two_calls}
     theirs = cpin | {"alpha_and_decoupling": ca.Function("two_calls", [x], [ca.vertcat(cpin["alpha"](x),
                                                                                        cpin["decoupling"](x))])}
     agreement = {name: _largest_difference(mine[name], theirs[name], rng) for name in RIGID + ELASTIC}
@@ -192,13 +195,12 @@ def run(build: Path, calls: int, repeats: int) -> dict:
            "cpin": {name: cpin[name].n_instructions() for name in cpin}}
     for side in ops.values():
         side["alpha_and_decoupling"] = side["alpha"] + side["decoupling"]
-    ops["vsagen"]["alpha_decoupling"] = ops["vsagen"]["alpha_and_decoupling"]  # vsagen: two calls there too
     n = rigid.spec.n
     sizes = {"forward_dynamics": [n, n, n], "mass_matrix": [n], "inverse_dynamics": [n, n, n], "bias": [n, n],
              "dynamics": [4 * n, n], "alpha": [4 * n], "decoupling": [4 * n], "alpha_decoupling": [4 * n]}
     entries = [(f"vsagen.{name}", f"panda_rigid_{name}", sizes[name]) for name in RIGID]
     entries += [(f"vsagen.{name}", f"panda_elastic_{name}", sizes[name])
-                for name in ("dynamics", "alpha", "decoupling")]
+                for name in ("dynamics", "alpha", "decoupling", "alpha_decoupling")]
     entries += [(f"cpin.{name}", f"cpin_{name}", sizes[name])
                 for name in RIGID + ("dynamics", "alpha", "decoupling", "alpha_decoupling")]
     entries += [(f"pinocchio.{name}", PIN[name], sizes[name]) for name in RIGID]
@@ -217,7 +219,6 @@ def run(build: Path, calls: int, repeats: int) -> dict:
         for side in ("vsagen", "cpin"):
             for name, calls in TWO_CALLS.items():
                 t[f"{side}.{name}"] = sum(t[f"{side}.{call}"] for call in calls)
-        t["vsagen.alpha_decoupling"] = t["vsagen.alpha_and_decoupling"]
     return {"ops": ops, "agreement": agreement, "agreement_pinocchio": agreement_pin, "times": times,
             "conventions": {name: pin[f"{name}_convention"] for name in ("aba", "crba")},
             "symforce": symforce["note"]}
@@ -226,7 +227,8 @@ def run(build: Path, calls: int, repeats: int) -> dict:
 LABELS = {"forward_dynamics": "forward dynamics q̈", "mass_matrix": "mass matrix M(q)",
           "inverse_dynamics": "inverse dynamics τ", "bias": "bias N(q, q̇)", "dynamics": "elastic dynamics ẋ",
           "alpha": "α(x)", "alpha_and_decoupling": "α(x) and Q(x), two calls each",
-          "alpha_decoupling": "α(x) and Q(x), cpin's in one function (cse across both)"}
+          "alpha_decoupling": "α(x) and Q(x) in one function each (vsagen's alpha_decoupling; cpin's, cse "
+                              "across both)"}
 TARGETS = {"forward_dynamics": 1.0, "mass_matrix": 1.0, "inverse_dynamics": 1.0, "bias": 1.0, "dynamics": 1.0,
            "alpha": 0.5, "alpha_and_decoupling": 0.5, "alpha_decoupling": 0.5}
 

@@ -89,10 +89,7 @@ def compiled_alone(directory: Path, files: dict[str, str], model: str, selected:
 
 def assert_calls_equal_function(library: Library, model, name: str, seed: int, tolerance: float, samples: int = 5):
     """The flat call and the ABI call (its w NaN-filled by the loader) of `name` equal its CasADi
-    Function at seeded inputs inside the domain, to `tolerance` of each output's largest entry: the C
-    rounds some quotients twice (the printer's shared reciprocals), and an entry that is the small
-    difference of large terms carries that as an error of the large terms' size (planar2_elastic_complete's
-    linearizing_control: 0.91 from terms of 1e6, off by 5e-5 = 4e-11 of the output's 1.3e6)."""
+    Function at seeded inputs inside the domain."""
     generated = model.generated(name)
     sampler = Sampler(model.spec, seed, model.extra_state)
     for _ in range(samples):
@@ -101,5 +98,4 @@ def assert_calls_equal_function(library: Library, model, name: str, seed: int, t
         status, flat = library.call_flat(name, *inputs)
         assert status == 0
         for e, got in [*zip(expected, flat), *zip(expected, library.call(name, *inputs))]:
-            scale = max(1.0, float(np.max(np.abs(e), initial=0.0)))
-            np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=tolerance, atol=tolerance * scale)
+            np.testing.assert_allclose(got, e.reshape(got.shape, order="F"), rtol=tolerance, atol=tolerance)

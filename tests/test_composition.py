@@ -9,6 +9,8 @@
   in w (NaN-filled by the loader: a slot read before written would show); a NULL output is skipped,
   a NULL w refused (status 1).
 - The prediction's body stores each output when known (no branch, no output held to the end).
+- `alpha` is a call of `alpha_decoupling`'s body with Q's pointer NULL; an output's own operations,
+  when many, are computed in its branch (skipped for a NULL pointer).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import json
 import re
+import subprocess
 
 import casadi as ca
 import numpy as np
@@ -27,6 +30,7 @@ from vsagen.emit.cprinter import print_body
 from vsagen.families.model import Step, compose
 from vsagen.families.samples import arguments
 from vsagen.spec.sampling import Sampler
+from vsagen.verify.ccompile import compiler
 
 MODEL = "planar2_elastic"
 
@@ -99,3 +103,56 @@ def test_compose_inlines_the_steps_and_a_given_output_body_stores_in_place():
     assert not any(line.startswith("if (") for line in printed.lines)
     stored = [k for k, line in enumerate(printed.lines) if line.startswith("r0[")]
     assert stored and stored[0] < len(printed.lines) - 3  # the squares are stored before the sum is formed
+
+
+def test_alpha_is_a_call_of_alpha_decoupling_that_skips_q():
+    """alpha_decoupling(x) = (alpha(x), decoupling(x)) from one graph; `alpha`'s C calls its body with
+    Q's pointer NULL, and the body computes what only Q needs inside Q's branch."""
+    name = "panda_elastic"
+    model = built(ROOT / "models" / f"{name}.yaml")
+    fused, alpha, decoupling = (model.function(f) for f in ("alpha_decoupling", "alpha", "decoupling"))
+    assert fused.n_instructions() < alpha.n_instructions() + decoupling.n_instructions() - 600  # 6,207 < 6,911
+    assert model.generated("alpha").steps[0].callee == "alpha_decoupling"
+    sampler = Sampler(model.spec, 11, model.extra_state)
+    library = committed_library(name)
+    for _ in range(3):
+        (x,) = arguments(model, model.generated("alpha"), sampler)
+        a, q = (np.array(v) for v in fused(x))
+        np.testing.assert_allclose(a, np.array(alpha(x)), rtol=1e-14, atol=1e-14 * np.max(np.abs(a)))
+        np.testing.assert_allclose(q, np.array(decoupling(x)), rtol=1e-14, atol=1e-14 * np.max(np.abs(q)))
+        status, (c_alpha,) = library.call_flat("alpha", x)
+        assert status == 0
+        np.testing.assert_allclose(c_alpha.ravel(), a.ravel(), rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
+    source = (ROOT / "generated" / name / f"{name}.c").read_text()
+    assert _body(source, f"{name}_alpha_body") == [f"{name}_alpha_decoupling_body(x0, r0, 0);"]
+    body = _body(source, f"{name}_alpha_decoupling_body")
+    branch = body.index("if (r1) {")
+    assert sum(line.startswith("w") for line in body[branch:]) > 250  # Q's own 289: skipped by `alpha`
+    assert f"void {name}_alpha_body(" in source and source.count(f"void {name}_alpha_decoupling_body(") == 2
+
+
+def test_an_output_with_many_own_operations_is_computed_in_its_branch(tmp_path):
+    """print_body: operations only output 1 reads (≥ BRANCH_MIN_OPERATIONS) sit inside `if (r1)`; a call
+    with r1 NULL still computes output 0, and with r1 set both equal the Function."""
+    x = ca.SX.sym("x", 2)
+    chain = x[1]
+    for k in range(40):
+        chain = ca.sin(chain) * x[0] + k
+    function = ca.Function("two", [x], [x[0] * x[1] + 1, chain], ["x"], ["a", "b"])
+    printed = print_body(function, "double")
+    branch = printed.lines.index("if (r1) {")
+    assert sum(line.startswith("  w") for line in printed.lines[branch:]) >= 80
+    assert not any(line.startswith("  w") for line in printed.lines[:printed.lines.index("if (r0) {")])
+    declarations = "\n".join(printed.declarations)
+    source = tmp_path / "two.c"
+    source.write_text("#include <math.h>\ntypedef double casadi_real;\nvoid two(const casadi_real* x0, casadi_real* r0, "
+                      f"casadi_real* r1) {{\n{declarations}\n" + "\n".join(printed.lines) + "\n}\n")
+    library = tmp_path / "libtwo.so"
+    subprocess.run([compiler(), "-O1", "-fPIC", "-shared", str(source), "-o", str(library), "-lm"], check=True)
+    two = ctypes.CDLL(str(library)).two
+    real = ctypes.POINTER(ctypes.c_double)
+    xs, a, b = np.array([0.7, -0.3]), np.zeros(1), np.zeros(1)
+    two(xs.ctypes.data_as(real), a.ctypes.data_as(real), None)
+    assert a[0] == float(function(xs)[0])
+    two(xs.ctypes.data_as(real), a.ctypes.data_as(real), b.ctypes.data_as(real))
+    assert (a[0], b[0]) == (float(function(xs)[0]), float(function(xs)[1]))

@@ -1,12 +1,8 @@
 """The C printer's schedule and its scalar locals (issue 24).
 
 - The printed C (scalar locals, in `schedule`'s order) equals the C CasADi's own code generator
-  writes for the same Function bit for bit, at seeded inputs in the declared ranges, where the printer
-  shares no reciprocal: the schedule reorders operations, it never changes one (both compiled -O1
-  with -ffp-contract=off). Where x / d for several x became x * (1 / d) (`_shared_reciprocals`), the
-  results agree to RECIPROCAL_ROUNDING of their size.
-- Divisions by one value share one reciprocal, a divisor used once stays a division, and a constant
-  divisor c becomes a multiplication by the literal 1/c where that is a normal number.
+  writes for the same Function bit for bit, at seeded inputs in the declared ranges: the schedule
+  reorders operations, it never changes one (both compiled -O1 with -ffp-contract=off).
 - The schedule needs no more locals than CasADi's own work array has slots, for every function of
   panda_elastic, besides the outputs' values that the printer holds until the stores at the end
   (the jacobian: 41 with its 42 outputs, against 39), and the controller at most 65 % (495 of 824).
@@ -29,10 +25,6 @@ from vsagen.spec.sampling import Sampler
 from vsagen.verify.ccompile import compiler
 
 SAMPLES = 10
-# A quotient x * (1 / d) rounds twice where x / d rounds once (≤ 2 ulp instead of ≤ 1); measured
-# through the LDLᵀ solves at these samples, of max(1, |output|): panda_elastic's controller 1.3e-14,
-# α 7.2e-15, planar2_elastic's α 2.6e-15 (every function of panda_elastic and panda_rigid: ≤ 1.6e-14).
-RECIPROCAL_ROUNDING = 1e-13
 
 
 def _casadi_library(function: ca.Function, directory) -> ctypes.CDLL:
@@ -60,61 +52,24 @@ def _call_casadi(lib: ctypes.CDLL, function: ca.Function, inputs: list[np.ndarra
     return outs
 
 
-def _rewritten(function: ca.Function) -> bool:
-    """Whether the printer changed an operation of `function` (shared a reciprocal)."""
-    graph = _graph(function, "double")
-    return any(graph.ops[k] != function.instruction_id(k) for k in graph.uses)
-
-
 @pytest.mark.parametrize("name, functions", [("planar2_elastic", None), ("panda_elastic", ("alpha", "controller"))])
-def test_scheduled_locals_equal_casadis_own_c(tmp_path, name, functions):
+def test_scheduled_locals_equal_casadis_own_c_bit_for_bit(tmp_path, name, functions):
     model = built(ROOT / "models" / f"{name}.yaml")
     ours = committed_library(name)
     sampler = Sampler(model.spec, 3, model.extra_state)
-    compared, exact = 0, 0
+    compared = 0
     for generated in model.functions:
         if functions is not None and generated.name not in functions:
             continue
         theirs = _casadi_library(generated.function, tmp_path)
-        rewritten = _rewritten(generated.function)
         for _ in range(SAMPLES):
             inputs = arguments(model, generated, sampler)
             expected = _call_casadi(theirs, generated.function, inputs)
             got = ours.call(generated.name, *inputs)
             for e, g in zip(expected, got):
-                g = np.asarray(g).ravel(order="F")
-                if rewritten:
-                    scale = max(1.0, float(np.max(np.abs(e), initial=0.0)))
-                    assert np.max(np.abs(e - g), initial=0.0) <= RECIPROCAL_ROUNDING * scale, generated.name
-                else:
-                    assert np.array_equal(e, g), (generated.name, np.max(np.abs(e - g)))
+                assert np.array_equal(e, np.asarray(g).ravel(order="F")), (generated.name, np.max(np.abs(e - g)))
         compared += 1
-        exact += not rewritten
     assert compared == (len(model.functions) if functions is None else len(functions))
-    if functions is None:
-        assert 0 < exact < compared  # planar2_elastic: functions of both kinds compared
-
-
-def test_divisions_by_one_value_share_its_reciprocal():
-    a, b, c, d = (ca.SX.sym(s) for s in "abcd")
-    den = c + d
-    quotients = ca.Function("quotients", [ca.vertcat(a, b, c, d)],
-                            [ca.vertcat(a / den, b / den, a / d, b / 0.4, (a + b) / den)])
-    lines = print_body(quotients, "double").lines
-    divisions = [line for line in lines if " / " in line]
-    assert divisions == ["w0 = 1.0 / w0;", "w3 = x0[0] / x0[3];"], lines
-    assert sum(line.endswith(" * w0;") for line in lines) == 3  # a, b and a + b times 1 / (c + d)
-    assert "w4 = x0[1] * 2.5;" in lines  # b / 0.4: 1 / 0.4 rounds to 2.5 in double
-    float_lines = print_body(quotients, "float").lines
-    assert "w4 = x0[1] * 2.5f;" in float_lines and "w0 = 1.0f / w0;" in float_lines
-    tiny = ca.Function("tiny", [a], [a / 1e-310, a / 3.0])  # 1 / 1e-310 overflows: stays a division
-    assert print_body(tiny, "double").lines[:2] == ("w0 = x0[0] / 1e-310;", "w1 = x0[0] * 0.3333333333333333;")
-    # 1 / c already in the graph (an output): the two divisions by c multiply by it, no second reciprocal
-    reuse = ca.Function("reuse", [ca.vertcat(a, b, c)], [ca.vertcat(b / c, 1 / c, a / c)])
-    assert [line for line in print_body(reuse, "double").lines if " / " in line] == ["w0 = 1.0 / x0[2];"]
-    graph = _graph(reuse, "double")
-    position = {k: i for i, k in enumerate(graph.order)}
-    assert all(position[v] < position[k] for k in graph.order for v in graph.uses[k] if v in graph.uses)
 
 
 def test_the_schedule_needs_fewer_locals_than_casadis_work_array():
@@ -129,7 +84,6 @@ def test_the_schedule_needs_fewer_locals_than_casadis_work_array():
 def test_the_schedule_is_a_topological_order_of_every_printed_instruction():
     function = built(ROOT / "models" / "planar2_vsa.yaml").function("controller")
     graph = _graph(function, "double")
-    assert any(k >= function.n_instructions() for k in graph.uses)  # with reciprocals the printer added
     order = schedule(graph)
     position = {k: i for i, k in enumerate(order)}
     assert sorted(order) == sorted(graph.uses)  # every instruction once: no dead code in CasADi's graph

@@ -43,12 +43,7 @@ FLOAT_FACTOR = 16.0
 # tau[0] = [Q^-1 (v - alpha)]_0 sums 6.5e3, -8.0e3, 1.5e3 and -2.4 into -104.5 (|terms| / |sum| 153),
 # so float rounding inside is about 6e-8 * 1.6e4 = 1e-3 while the input spread gives 5e-5: worst
 # error / spread 17.0 (5.0 before the jets' a = v' + gamma form rounded the same sums differently).
-# planar2_vsa_complete: the complete VSA model's law (generic Lie derivatives, as above) gives u of
-# 6.6e7, 3.9e4, -6.6e7 and 1.4e9 at step 0; the 3.9e4 entry's float error over its spread moves with
-# the rounding pattern alone: 14.6 before, 4.9 with the printer's shared reciprocals, 17.3 with those
-# and the LDLᵀ's unscaled sums (cprinter._shared_reciprocals, multibody.ldl_factor).
-FLOAT_FACTORS = {"planar2_elastic_complete": 1024.0, "panda_mixed": 64.0, "planar3_mixed": 64.0,
-                 "planar2_vsa_complete": 32.0}
+FLOAT_FACTORS = {"planar2_elastic_complete": 1024.0, "panda_mixed": 64.0, "planar3_mixed": 64.0}
 PERTURBATIONS = 8
 STACK_TARGETS = {"panda_elastic": 8192, "planar2_elastic": 2048}
 

@@ -55,7 +55,7 @@ def test_the_laws_of_a_large_model_call_one_state_terms_body():
     bodies = {b.name: b for b in shared}
     terms = bodies[STATE_TERMS].function
     for g in functions:
-        if g.steps and g.name != "observer_step":
+        if any(s.callee == STATE_TERMS for s in g.steps):
             own = model.function(g.name) if g.name != "controller" else model.generated("controller").steps[0].function
             tails = [s.function for s in g.steps if s.callee != STATE_TERMS]
             assert terms.n_instructions() + tails[0].n_instructions() <= (1 + SLACK) * own.n_instructions()
@@ -91,6 +91,5 @@ def test_small_laws_are_left_as_they_are():
 def test_a_law_compiled_alone_with_its_shared_bodies_equals_its_function(tmp_path, selected):
     model = built(ROOT / "models" / f"{MODEL}.yaml")
     library = compiled_alone(tmp_path, render(model).as_dict(), MODEL, (selected,))
-    # 1e-10 of the output's size: its law sums terms of 1e8 (relative degree 6), measured 4.2e-11
-    assert_calls_equal_function(library, model, selected, 7, 1e-10)
+    assert_calls_equal_function(library, model, selected, 7, 1e-11)
     assert not hasattr(library.lib, f"{MODEL}_alpha_flat")

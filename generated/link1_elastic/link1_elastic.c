@@ -12,7 +12,7 @@
 #define LINK1_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
 static int link1_elastic_all_finite(const casadi_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int link1_elastic_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real link1_elastic_zeros[4] = {0};
 #endif
@@ -41,7 +41,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_body(const casadi_r
   w1 = 31.0 * w1;
   w0 = w1 - w0;
   w0 = 32.25806451612903 * w0;
-  w1 = w1 * 250.0;
+  w1 = w1 / 0.004;
   w2 = 250.0 * x1[0];
   w1 = w2 - w1;
   if (r0) {
@@ -217,14 +217,14 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_inv_body(const casadi_re
   w0 = 0.8 * w0;
   w1 = 0.031 * x0[2];
   w0 = w1 + w0;
-  w0 = w0 * 0.03225806451612903;
+  w0 = w0 / 31.0;
   w0 = x0[0] + w0;
   w1 = cos(x0[0]);
   w1 = w1 * x0[1];
   w1 = 0.8 * w1;
   w2 = 0.031 * x0[3];
   w1 = w2 + w1;
-  w1 = w1 * 0.03225806451612903;
+  w1 = w1 / 31.0;
   w1 = x0[1] + w1;
   if (r0) {
     r0[0] = x0[0];
@@ -300,29 +300,11 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i) {
 static const casadi_int link1_elastic_alpha_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_alpha_sp_out0[3] = {1, 1, 1};
 
+/* alpha is composed of calls: link1_elastic_alpha_decoupling_body */
+static void link1_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+
 static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
-  w0 = sin(x0[0]);
-  w1 = 0.8 * w0;
-  w2 = x0[2] - x0[0];
-  w2 = 31.0 * w2;
-  w1 = w2 - w1;
-  w1 = 32.25806451612903 * w1;
-  w3 = cos(x0[0]);
-  w3 = w3 * w1;
-  w0 = w0 * x0[1];
-  w0 = x0[1] * w0;
-  w0 = w3 - w0;
-  w0 = 0.8 * w0;
-  w2 = w2 * 250.0;
-  w1 = w2 + w1;
-  w1 = 31.0 * w1;
-  w0 = w1 + w0;
-  w0 = 32.25806451612903 * w0;
-  w0 = -w0;
-  if (r0) {
-    r0[0] = w0;
-  }
+  link1_elastic_alpha_decoupling_body(x0, r0, 0);
 }
 
 int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -458,6 +440,109 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i) {
 }
 #endif /* link1_elastic_decoupling */
 
+/* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA)
+/* also called by alpha */
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
+  casadi_real w0, w1, w2, w3;
+  w0 = sin(x0[0]);
+  w1 = 0.8 * w0;
+  w2 = x0[2] - x0[0];
+  w2 = 31.0 * w2;
+  w1 = w2 - w1;
+  w1 = 32.25806451612903 * w1;
+  w3 = cos(x0[0]);
+  w3 = w3 * w1;
+  w0 = w0 * x0[1];
+  w0 = x0[1] * w0;
+  w0 = w3 - w0;
+  w0 = 0.8 * w0;
+  w2 = w2 / 0.004;
+  w1 = w2 + w1;
+  w1 = 31.0 * w1;
+  w0 = w1 + w0;
+  w0 = 32.25806451612903 * w0;
+  w0 = -w0;
+  if (r0) {
+    r0[0] = w0;
+  }
+  if (r1) {
+    r1[0] = 250000.0;
+  }
+}
+#endif
+
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING)
+static const casadi_int link1_elastic_alpha_decoupling_sp_in0[3] = {4, 1, 1};
+static const casadi_int link1_elastic_alpha_decoupling_sp_out0[3] = {1, 1, 1};
+static const casadi_int link1_elastic_alpha_decoupling_sp_out1[3] = {1, 1, 1};
+
+int link1_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  link1_elastic_alpha_decoupling_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0], res[1]);
+  return 0;
+}
+
+int link1_elastic_alpha_decoupling_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]) {
+  const casadi_real* arg[1];
+  casadi_real* res[2];
+  int i;
+  if (!work || !x || !alpha || !Q) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  res[0] = work + 0;
+  res[1] = work + 1;
+  link1_elastic_alpha_decoupling(arg, res, 0, work, 0);
+  if (!link1_elastic_all_finite(work + 0, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  if (!link1_elastic_all_finite(work + 1, 1)) return LINK1_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 1; ++i) alpha[i] = work[0 + i];
+  for (i = 0; i < 1; ++i) Q[i] = work[1 + i];
+  return LINK1_ELASTIC_OK;
+}
+
+int link1_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+casadi_int link1_elastic_alpha_decoupling_n_in(void) { return 1; }
+
+casadi_int link1_elastic_alpha_decoupling_n_out(void) { return 2; }
+
+const char* link1_elastic_alpha_decoupling_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    default: return 0;
+  }
+}
+
+const char* link1_elastic_alpha_decoupling_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "alpha";
+    case 1: return "Q";
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_alpha_decoupling_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_alpha_decoupling_sp_in0;
+    default: return 0;
+  }
+}
+
+const casadi_int* link1_elastic_alpha_decoupling_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return link1_elastic_alpha_decoupling_sp_out0;
+    case 1: return link1_elastic_alpha_decoupling_sp_out1;
+    default: return 0;
+  }
+}
+#endif /* link1_elastic_alpha_decoupling */
+
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL)
 static const casadi_int link1_elastic_linearizing_control_sp_in0[3] = {4, 1, 1};
@@ -478,14 +563,14 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_linearizing_control_body(con
   w0 = x0[1] * w0;
   w0 = w3 - w0;
   w0 = 0.8 * w0;
-  w2 = w2 * 250.0;
+  w2 = w2 / 0.004;
   w1 = w2 + w1;
   w1 = 31.0 * w1;
   w0 = w1 + w0;
   w0 = 32.25806451612903 * w0;
   w0 = x1[0] + w0;
   w0 = 0.000124 * w0;
-  w0 = w0 * 0.03225806451612903;
+  w0 = w0 / 31.0;
   if (r0) {
     r0[0] = w0;
   }
@@ -574,14 +659,14 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const casad
   w1 = 0.8 * w0;
   w2 = 0.031 * x2[0];
   w1 = w2 + w1;
-  w2 = w1 * 0.03225806451612903;
+  w2 = w1 / 31.0;
   w2 = x0[0] + w2;
   w3 = cos(x0[0]);
   w4 = w3 * x1[0];
   w4 = 0.8 * w4;
   w5 = 0.031 * x3[0];
   w4 = w5 + w4;
-  w4 = w4 * 0.03225806451612903;
+  w4 = w4 / 31.0;
   w4 = x1[0] + w4;
   w0 = w0 * x1[0];
   w0 = x1[0] * w0;
@@ -590,7 +675,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const casad
   w0 = 0.8 * w0;
   w3 = 0.031 * x4[0];
   w0 = w3 + w0;
-  w0 = w0 * 0.03225806451612903;
+  w0 = w0 / 31.0;
   w0 = x2[0] + w0;
   w3 = 0.004 * w0;
   w1 = w3 + w1;
@@ -736,7 +821,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const 
   w0 = x0[1] * w0;
   w0 = w4 - w0;
   w0 = 0.8 * w0;
-  w2 = w2 * 250.0;
+  w2 = w2 / 0.004;
   w4 = w2 + w1;
   w4 = 31.0 * w4;
   w0 = w4 + w0;
@@ -761,7 +846,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const 
   w1 = x5[0] + w1;
   w0 = w1 + w0;
   w0 = 0.000124 * w0;
-  w0 = w0 * 0.03225806451612903;
+  w0 = w0 / 31.0;
   w0 = 250.0 * w0;
   w0 = w0 - w2;
   w0 = 0.0005 * w0;
@@ -898,7 +983,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(c
   w0 = x0[1] * w0;
   w0 = w4 - w0;
   w0 = 0.8 * w0;
-  w2 = w2 * 250.0;
+  w2 = w2 / 0.004;
   w2 = w2 + w1;
   w2 = 31.0 * w2;
   w0 = w2 + w0;
@@ -923,7 +1008,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(c
   w1 = x5[0] + w1;
   w0 = w1 + w0;
   w0 = 0.000124 * w0;
-  w0 = w0 * 0.03225806451612903;
+  w0 = w0 / 31.0;
   if (r0) {
     r0[0] = w0;
   }
@@ -1126,18 +1211,18 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(con
   casadi_real w0, w1, w2, w3, w4, w5;
   w0 = x1[3] - x0[3];
   w1 = x3[0] * x3[0];
-  w1 = w1 * 0.08333333333333333;
+  w1 = w1 / 12.0;
   w0 = w1 * w0;
   w1 = x1[2] + x0[2];
-  w2 = x3[0] * 0.5;
+  w2 = x3[0] / 2.0;
   w1 = w2 * w1;
   w0 = w1 + w0;
   w1 = x0[1] - x1[1];
   w0 = w1 - w0;
   w1 = x2[0] * x3[0];
   w2 = w1 * w1;
-  w2 = w2 * 0.16666666666666666;
-  w3 = w1 * 0.5;
+  w2 = w2 / 6.0;
+  w3 = w1 / 2.0;
   w3 = 1.0 - w3;
   w2 = w3 + w2;
   w3 = (casadi_real)(1e-06 < w1);
@@ -1267,7 +1352,7 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_load_body(const cas
   w0 = 32.25806451612903 * w0;
   w2 = 32.25806451612903 * x2[0];
   w0 = w0 + w2;
-  w1 = w1 * 250.0;
+  w1 = w1 / 0.004;
   w2 = 250.0 * x1[0];
   w1 = w2 - w1;
   if (r0) {

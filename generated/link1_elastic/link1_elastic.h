@@ -146,14 +146,14 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: alpha[1]
  * operations: 26
- * work: LINK1_ELASTIC_ALPHA_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_ALPHA_SZ_WORK = 1 reals (8 bytes, flat); calls link1_elastic_alpha_decoupling_body, the values between them in w * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_ALPHA_SZ_ARG 1
 #define LINK1_ELASTIC_ALPHA_SZ_RES 1
 #define LINK1_ELASTIC_ALPHA_SZ_IW 0
 #define LINK1_ELASTIC_ALPHA_SZ_W 0
 #define LINK1_ELASTIC_ALPHA_SZ_WORK 1
-#define LINK1_ELASTIC_ALPHA_STACK_BOUND 336
+#define LINK1_ELASTIC_ALPHA_STACK_BOUND 592
 int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]);
 int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -185,6 +185,28 @@ const char* link1_elastic_decoupling_name_in(casadi_int i);
 const char* link1_elastic_decoupling_name_out(casadi_int i);
 const casadi_int* link1_elastic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i);
+
+/* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[4]
+ * outputs: alpha[1], Q[1]
+ * operations: 28
+ * work: LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 2 reals (16 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ */
+#define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
+#define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_RES 2
+#define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_IW 0
+#define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_W 0
+#define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK 2
+#define LINK1_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 352
+int link1_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int link1_elastic_alpha_decoupling_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
+int link1_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int link1_elastic_alpha_decoupling_n_in(void);
+casadi_int link1_elastic_alpha_decoupling_n_out(void);
+const char* link1_elastic_alpha_decoupling_name_in(casadi_int i);
+const char* link1_elastic_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* link1_elastic_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* link1_elastic_alpha_decoupling_sparsity_out(casadi_int i);
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[4], v[1]

@@ -146,14 +146,14 @@ const casadi_int* panda_elastic_friction_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 5897
- * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 397 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5432 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_friction_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5688 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK 7
-#define PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND 5432
+#define PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND 5688
 int panda_elastic_friction_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK]);
 int panda_elastic_friction_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -186,18 +186,40 @@ const char* panda_elastic_friction_decoupling_name_out(casadi_int i);
 const casadi_int* panda_elastic_friction_decoupling_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_friction_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[28]
+ * outputs: alpha[7], Q[7x7]
+ * operations: 6238
+ * work: PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 397 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_STACK_BOUND = 5448 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_ARG 1
+#define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_RES 2
+#define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_IW 0
+#define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_W 0
+#define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK 56
+#define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_STACK_BOUND 5448
+int panda_elastic_friction_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_friction_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_elastic_friction_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_friction_alpha_decoupling_n_in(void);
+casadi_int panda_elastic_friction_alpha_decoupling_n_out(void);
+const char* panda_elastic_friction_alpha_decoupling_name_in(casadi_int i);
+const char* panda_elastic_friction_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 6011
- * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 6016 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 6000 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_W 76
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK 83
-#define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND 6016
+#define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND 6000
 int panda_elastic_friction_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_friction_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +256,14 @@ const casadi_int* panda_elastic_friction_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 12290
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_step0_tail_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 6080 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_step0_tail_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 6064 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_W 139
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK 146
-#define PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND 6080
+#define PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND 6064
 int panda_elastic_friction_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]);
 int panda_elastic_friction_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +278,14 @@ const casadi_int* panda_elastic_friction_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 6127
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 6080 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 6064 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_W 76
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK 83
-#define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND 6080
+#define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND 6064
 int panda_elastic_friction_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_friction_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_friction_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -151,14 +151,14 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 8270
- * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 397 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5432 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 6144 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5432
+#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 6144
 int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
 int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -191,18 +191,40 @@ const char* panda_elastic_task_decoupling_name_out(casadi_int i);
 const casadi_int* panda_elastic_task_decoupling_sparsity_in(casadi_int i);
 const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation
+ * inputs: x[28]
+ * outputs: alpha[7], Q[7x7]
+ * operations: 8816
+ * work: PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 435 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND = 5904 bytes for the flat call, excluding libm
+ */
+#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_ARG 1
+#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_RES 2
+#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_IW 0
+#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_W 0
+#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK 56
+#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND 5904
+int panda_elastic_task_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_elastic_task_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_elastic_task_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_elastic_task_alpha_decoupling_n_in(void);
+casadi_int panda_elastic_task_alpha_decoupling_n_out(void);
+const char* panda_elastic_task_alpha_decoupling_name_in(casadi_int i);
+const char* panda_elastic_task_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 8596
- * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 424 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5888 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 423 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5872 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5888
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5872
 int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -239,14 +261,14 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 18322
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7216 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7200 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 186
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 193
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7216
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7200
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -261,14 +283,14 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 9143
- * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 7216 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 7200 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 123
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 130
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 7216
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 7200
 int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

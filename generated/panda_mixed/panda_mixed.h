@@ -155,14 +155,14 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 5834
- * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); 394 scalar locals * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5400 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5656 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_SZ_RES 1
 #define PANDA_MIXED_ALPHA_SZ_IW 0
 #define PANDA_MIXED_ALPHA_SZ_W 0
 #define PANDA_MIXED_ALPHA_SZ_WORK 7
-#define PANDA_MIXED_ALPHA_STACK_BOUND 5400
+#define PANDA_MIXED_ALPHA_STACK_BOUND 5656
 int panda_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_MIXED_ALPHA_SZ_WORK]);
 int panda_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -195,18 +195,40 @@ const char* panda_mixed_decoupling_name_out(casadi_int i);
 const casadi_int* panda_mixed_decoupling_sparsity_in(casadi_int i);
 const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[28]
+ * outputs: alpha[7], Q[7x7]
+ * operations: 6157
+ * work: PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 394 scalar locals * stack: at most PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 5416 bytes for the flat call, excluding libm
+ */
+#define PANDA_MIXED_ALPHA_DECOUPLING_SZ_ARG 1
+#define PANDA_MIXED_ALPHA_DECOUPLING_SZ_RES 2
+#define PANDA_MIXED_ALPHA_DECOUPLING_SZ_IW 0
+#define PANDA_MIXED_ALPHA_DECOUPLING_SZ_W 0
+#define PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK 56
+#define PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND 5416
+int panda_mixed_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_mixed_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_mixed_alpha_decoupling_n_in(void);
+casadi_int panda_mixed_alpha_decoupling_n_out(void);
+const char* panda_mixed_alpha_decoupling_name_in(casadi_int i);
+const char* panda_mixed_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* panda_mixed_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* panda_mixed_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[28], v[7]
  * outputs: u[7]
  * operations: 5942
- * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5976 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5968 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 73
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 80
-#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5976
+#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5968
 int panda_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real u[7], casadi_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -221,14 +243,14 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[4], dtheta_d[4], tau_d[4], tau_r_d[3], dtau_r_d[3], ddtau_r_d[3]
  * operations: 4015
- * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 387 scalar locals * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5568 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 388 scalar locals * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5584 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_FEEDFORWARD_SZ_ARG 5
 #define PANDA_MIXED_FEEDFORWARD_SZ_RES 6
 #define PANDA_MIXED_FEEDFORWARD_SZ_IW 0
 #define PANDA_MIXED_FEEDFORWARD_SZ_W 0
 #define PANDA_MIXED_FEEDFORWARD_SZ_WORK 21
-#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 5568
+#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 5584
 int panda_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[4], casadi_real dtheta_d[4], casadi_real tau_d[4], casadi_real tau_r_d[3], casadi_real dtau_r_d[3], casadi_real ddtau_r_d[3], casadi_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]);
 int panda_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -243,14 +265,14 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 12150
- * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6040 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6032 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_SZ_IW 0
 #define PANDA_MIXED_CONTROLLER_SZ_W 136
 #define PANDA_MIXED_CONTROLLER_SZ_WORK 143
-#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6040
+#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6032
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -265,14 +287,14 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 6058
- * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6040 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6032 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 73
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 80
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6040
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6032
 int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

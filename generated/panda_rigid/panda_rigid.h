@@ -74,14 +74,14 @@ extern "C" {
  * inputs: x[14], u[7]
  * outputs: dx[14]
  * operations: 1893
- * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 121 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 2024 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 117 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1976 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_STACK_BOUND 2024
+#define PANDA_RIGID_DYNAMICS_STACK_BOUND 1976
 int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
 int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,14 +206,14 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
  * operations: 1886
- * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 121 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2040 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 117 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 7
-#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 2040
+#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 1992
 int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -338,14 +338,14 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
  * operations: 2625
- * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 123 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2176 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 119 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2128 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2176
+#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2128
 int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

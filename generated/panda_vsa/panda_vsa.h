@@ -86,7 +86,7 @@ extern "C" {
 #define PANDA_VSA_OBSERVER_P 7
 #define PANDA_VSA_OBSERVER_BETA 14
 #define PANDA_VSA_OBSERVER_DBETA 21
-#define PANDA_VSA_SZ_WORK_MAX 209
+#define PANDA_VSA_SZ_WORK_MAX 210
 
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[42], u[14]
@@ -136,14 +136,14 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
  * inputs: z[42]
  * outputs: x[42]
  * operations: 2406
- * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 229 scalar locals * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3640 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 222 scalar locals * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3560 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
 #define PANDA_VSA_PSI_INV_SZ_IW 0
 #define PANDA_VSA_PSI_INV_SZ_W 0
 #define PANDA_VSA_PSI_INV_SZ_WORK 42
-#define PANDA_VSA_PSI_INV_STACK_BOUND 3640
+#define PANDA_VSA_PSI_INV_STACK_BOUND 3560
 int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
 int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -158,14 +158,14 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: alpha[14]
  * operations: 5915
- * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); 404 scalar locals * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5744 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 6000 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
 #define PANDA_VSA_ALPHA_SZ_IW 0
 #define PANDA_VSA_ALPHA_SZ_W 0
 #define PANDA_VSA_ALPHA_SZ_WORK 14
-#define PANDA_VSA_ALPHA_STACK_BOUND 5744
+#define PANDA_VSA_ALPHA_STACK_BOUND 6000
 int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]);
 int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -198,18 +198,40 @@ const char* panda_vsa_decoupling_name_out(casadi_int i);
 const casadi_int* panda_vsa_decoupling_sparsity_in(casadi_int i);
 const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation
+ * inputs: x[42]
+ * outputs: alpha[14], Q[14x14]
+ * operations: 6482
+ * work: PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK = 210 reals (1680 bytes, flat); 404 scalar locals * stack: at most PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND = 5760 bytes for the flat call, excluding libm
+ */
+#define PANDA_VSA_ALPHA_DECOUPLING_SZ_ARG 1
+#define PANDA_VSA_ALPHA_DECOUPLING_SZ_RES 2
+#define PANDA_VSA_ALPHA_DECOUPLING_SZ_IW 0
+#define PANDA_VSA_ALPHA_DECOUPLING_SZ_W 0
+#define PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK 210
+#define PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND 5760
+int panda_vsa_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_vsa_alpha_decoupling_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real Q[196], casadi_real work[PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int panda_vsa_alpha_decoupling_n_in(void);
+casadi_int panda_vsa_alpha_decoupling_n_out(void);
+const char* panda_vsa_alpha_decoupling_name_in(casadi_int i);
+const char* panda_vsa_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* panda_vsa_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* panda_vsa_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[42], v[14]
  * outputs: u[14]
  * operations: 6061
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6320 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6312 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 97
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 111
-#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6320
+#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6312
 int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -224,14 +246,14 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
  * operations: 4121
- * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 411 scalar locals * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 6208 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 401 scalar locals * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 6088 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
 #define PANDA_VSA_FEEDFORWARD_SZ_IW 0
 #define PANDA_VSA_FEEDFORWARD_SZ_W 0
 #define PANDA_VSA_FEEDFORWARD_SZ_WORK 28
-#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 6208
+#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 6088
 int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
 int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -246,14 +268,14 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 12542
- * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6432 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6424 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_SZ_W 195
 #define PANDA_VSA_CONTROLLER_SZ_WORK 209
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 6432
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 6424
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -268,14 +290,14 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 6235
- * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6432 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6424 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 97
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 111
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6432
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6424
 int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -86,14 +86,14 @@ extern "C" {
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 163
- * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND 776
+#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_STACK_BOUND 768
 int planar2_antagonistic_cubic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_cubic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -130,14 +130,14 @@ const casadi_int* planar2_antagonistic_cubic_stiffness_sparsity_out(casadi_int i
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 251
- * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 46 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 1000 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 45 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND 1000
+#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_STACK_BOUND 984
 int planar2_antagonistic_cubic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_SZ_WORK]);
 int planar2_antagonistic_cubic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -152,14 +152,14 @@ const casadi_int* planar2_antagonistic_cubic_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 483
- * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 78 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1384 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_cubic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND = 1760 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND 1384
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_STACK_BOUND 1760
 int planar2_antagonistic_cubic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_SZ_WORK]);
 int planar2_antagonistic_cubic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -192,18 +192,40 @@ const char* planar2_antagonistic_cubic_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_cubic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_cubic_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
+ * inputs: x[12], params[1]
+ * outputs: alpha[4], Q[4x4]
+ * operations: 541
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 87 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_STACK_BOUND = 1504 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK 20
+#define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_STACK_BOUND 1504
+int planar2_antagonistic_cubic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_cubic_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_cubic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_cubic_alpha_decoupling_n_in(void);
+casadi_int planar2_antagonistic_cubic_alpha_decoupling_n_out(void);
+const char* planar2_antagonistic_cubic_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_antagonistic_cubic_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_cubic_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_cubic_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 535
- * work: PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 78 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1464 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1448 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND 1464
+#define PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND 1448
 int planar2_antagonistic_cubic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_cubic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,14 +240,14 @@ const casadi_int* planar2_antagonistic_cubic_linearizing_control_sparsity_out(ca
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 1206
- * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_cubic_controller_step0_body, planar2_antagonistic_cubic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 2288 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_cubic_controller_step0_body, planar2_antagonistic_cubic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 2280 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_W 28
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 2288
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND 2280
 int planar2_antagonistic_cubic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_cubic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -240,14 +262,14 @@ const casadi_int* planar2_antagonistic_cubic_controller_sparsity_out(casadi_int 
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 589
- * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 78 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1768 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 77 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1752 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1768
+#define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1752
 int planar2_antagonistic_cubic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_cubic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,14 +284,14 @@ const casadi_int* planar2_antagonistic_cubic_controller_continuous_sparsity_out(
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 209
- * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND 840
+#define PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_STACK_BOUND 816
 int planar2_antagonistic_cubic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_cubic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -284,14 +306,14 @@ const casadi_int* planar2_antagonistic_cubic_psi_inv_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 431
- * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 63 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1456 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 60 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND = 1424 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND 1456
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_STACK_BOUND 1424
 int planar2_antagonistic_cubic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_cubic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -328,14 +350,14 @@ const casadi_int* planar2_antagonistic_cubic_regressor_sparsity_out(casadi_int i
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 400
- * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 37 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1080 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 1056
+#define PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 1080
 int planar2_antagonistic_cubic_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_antagonistic_cubic_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -438,14 +460,14 @@ const casadi_int* planar2_antagonistic_cubic_observer_step_sparsity_out(casadi_i
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 182
- * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND 824
+#define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND 816
 int planar2_antagonistic_cubic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_cubic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_cubic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -86,14 +86,14 @@ extern "C" {
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 151
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND = 768 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND = 752 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND 768
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND 752
 int planar2_antagonistic_quadratic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_quadratic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -130,14 +130,14 @@ const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(casadi_i
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 237
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 45 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND = 984 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 44 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND = 976 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND 984
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND 976
 int planar2_antagonistic_quadratic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]);
 int planar2_antagonistic_quadratic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -152,14 +152,14 @@ const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 455
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 74 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND = 1336 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_quadratic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND 1336
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND 1688
 int planar2_antagonistic_quadratic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]);
 int planar2_antagonistic_quadratic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -192,18 +192,40 @@ const char* planar2_antagonistic_quadratic_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
+ * inputs: x[12], params[1]
+ * outputs: alpha[4], Q[4x4]
+ * operations: 509
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK 20
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND 1432
+int planar2_antagonistic_quadratic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_quadratic_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_quadratic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_quadratic_alpha_decoupling_n_in(void);
+casadi_int planar2_antagonistic_quadratic_alpha_decoupling_n_out(void);
+const char* planar2_antagonistic_quadratic_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_antagonistic_quadratic_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 503
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 74 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND = 1416 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 73 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND = 1400 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND 1416
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND 1400
 int planar2_antagonistic_quadratic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_quadratic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,14 +240,14 @@ const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_ou
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 1140
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_quadratic_controller_step0_body, planar2_antagonistic_quadratic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 2256 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_quadratic_controller_step0_body, planar2_antagonistic_quadratic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 2240 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W 28
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK 32
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND 2256
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND 2240
 int planar2_antagonistic_quadratic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_quadratic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -240,14 +262,14 @@ const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_out(casadi_
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 557
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 74 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1720 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 73 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1704 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1720
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1704
 int planar2_antagonistic_quadratic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_quadratic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,14 +284,14 @@ const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 194
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND 840
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND 816
 int planar2_antagonistic_quadratic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]);
 int planar2_antagonistic_quadratic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -284,14 +306,14 @@ const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(casadi_int
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 387
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 59 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND = 1408 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND = 1328 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_RES 6
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND 1408
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND 1328
 int planar2_antagonistic_quadratic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]);
 int planar2_antagonistic_quadratic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -438,14 +460,14 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casa
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 170
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND 816
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND 800
 int planar2_antagonistic_quadratic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_quadratic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -86,14 +86,14 @@ extern "C" {
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 178
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND 792
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_STACK_BOUND 776
 int planar2_antagonistic_viscous_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_viscous_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -130,14 +130,14 @@ const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_out(casadi_int
  * inputs: x[12], params[1]
  * outputs: z[10]
  * operations: 149
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK = 10 reals (80 bytes, flat); 23 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND = 720 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK = 10 reals (80 bytes, flat); 22 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND = 712 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK 10
-#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND 720
+#define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND 712
 int planar2_antagonistic_viscous_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[10], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK]);
 int planar2_antagonistic_viscous_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -152,14 +152,14 @@ const casadi_int* planar2_antagonistic_viscous_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 316
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 53 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 1080 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_viscous_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND = 1464 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 1080
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_STACK_BOUND 1464
 int planar2_antagonistic_viscous_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]);
 int planar2_antagonistic_viscous_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -192,18 +192,40 @@ const char* planar2_antagonistic_viscous_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q^(3); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
+ * inputs: x[12], params[1]
+ * outputs: alpha[4], Q[4x4]
+ * operations: 366
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 62 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_STACK_BOUND = 1208 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_WORK 20
+#define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_STACK_BOUND 1208
+int planar2_antagonistic_viscous_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_antagonistic_viscous_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_viscous_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_antagonistic_viscous_alpha_decoupling_n_in(void);
+casadi_int planar2_antagonistic_viscous_alpha_decoupling_n_out(void);
+const char* planar2_antagonistic_viscous_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_antagonistic_viscous_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 369
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 53 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1160 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1152 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 1160
+#define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND 1152
 int planar2_antagonistic_viscous_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_antagonistic_viscous_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,14 +240,14 @@ const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 853
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_antagonistic_viscous_controller_step0_body, planar2_antagonistic_viscous_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1912 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_antagonistic_viscous_controller_step0_body, planar2_antagonistic_viscous_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND = 1896 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_W 26
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK 30
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1912
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_STACK_BOUND 1896
 int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]);
 int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -240,14 +262,14 @@ const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_in
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 422
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 53 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND = 1416 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND = 1408 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND 1416
+#define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND 1408
 int planar2_antagonistic_viscous_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_antagonistic_viscous_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -372,14 +394,14 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 197
- * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 22 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 840
+#define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND 824
 int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

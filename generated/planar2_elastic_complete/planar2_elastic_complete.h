@@ -148,14 +148,14 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[2]
  * operations: 2470
- * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 218 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3064 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3336 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3064
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3336
 int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -188,18 +188,40 @@ const char* planar2_elastic_complete_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_elastic_complete_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q^(6)] = alpha(x_e) + Q(x_e) w) and (Q(x_e): Lie derivatives along the extended flow), one evaluation
+ * inputs: x[12], params[1]
+ * outputs: alpha[2], Q[2x2]
+ * operations: 3013
+ * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 218 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3080 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK 6
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND 3080
+int planar2_elastic_complete_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_complete_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_elastic_complete_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_complete_alpha_decoupling_n_in(void);
+casadi_int planar2_elastic_complete_alpha_decoupling_n_out(void);
+const char* planar2_elastic_complete_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_elastic_complete_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_elastic_complete_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_complete_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: w = Q^-1 (v - alpha): then [q^(6)] = v
  * inputs: x[12], v[2], params[1]
  * outputs: w[2]
  * operations: 3036
- * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3416 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3408 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 31
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 33
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3416
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3408
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -236,14 +258,14 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 6238
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 59 reals (472 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_step0_tail_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3512 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 59 reals (472 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_step0_tail_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 57
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 59
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3512
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3504
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -258,14 +280,14 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
  * operations: 3090
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3512 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 31
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 33
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3512
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3504
 int planar2_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -302,14 +324,14 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i
  * inputs: x[12], w[2], dt[1], params[1]
  * outputs: tau[2], xi_next[4]
  * operations: 713
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 6 reals (48 bytes, flat); 87 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1584 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 6 reals (48 bytes, flat); 91 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 6
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1584
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1632
 int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_elastic_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

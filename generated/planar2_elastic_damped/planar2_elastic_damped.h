@@ -124,14 +124,14 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 205
- * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 34 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 792 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 1112 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND 792
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND 1112
 int planar2_elastic_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]);
 int planar2_elastic_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -164,18 +164,40 @@ const char* planar2_elastic_damped_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_elastic_damped_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: (q3 = alpha(x) + Q(x) u) and (Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[8], params[1]
+ * outputs: alpha[2], Q[2x2]
+ * operations: 221
+ * work: PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 38 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_STACK_BOUND = 856 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK 6
+#define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_STACK_BOUND 856
+int planar2_elastic_damped_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_damped_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_elastic_damped_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_damped_alpha_decoupling_n_in(void);
+casadi_int planar2_elastic_damped_alpha_decoupling_n_out(void);
+const char* planar2_elastic_damped_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_elastic_damped_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q): then q3 = v
  * inputs: x[8], v[2], params[1]
  * outputs: u[2]
  * operations: 219
- * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 37 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 872 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 872
+#define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 864
 int planar2_elastic_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -190,14 +212,14 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 500
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_W 16
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK 18
-#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1400
+#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1392
 int planar2_elastic_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -212,14 +234,14 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 246
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 37 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1016 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1016
+#define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1008
 int planar2_elastic_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -278,14 +300,14 @@ const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 196
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 22 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 760 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 23 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 760
+#define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 768
 int planar2_elastic_damped_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_damped_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_elastic_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

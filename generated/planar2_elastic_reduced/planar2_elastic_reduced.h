@@ -146,14 +146,14 @@ const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 334
- * work: PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 50 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 984 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_reduced_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND = 1304 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 984
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_STACK_BOUND 1304
 int planar2_elastic_reduced_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]);
 int planar2_elastic_reduced_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -186,18 +186,40 @@ const char* planar2_elastic_reduced_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_elastic_reduced_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_reduced_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[8], params[1]
+ * outputs: alpha[2], Q[2x2]
+ * operations: 350
+ * work: PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 54 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_STACK_BOUND = 1048 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_WORK 6
+#define PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_STACK_BOUND 1048
+int planar2_elastic_reduced_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_reduced_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_elastic_reduced_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_reduced_alpha_decoupling_n_in(void);
+casadi_int planar2_elastic_reduced_alpha_decoupling_n_out(void);
+const char* planar2_elastic_reduced_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_elastic_reduced_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_elastic_reduced_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_reduced_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
  * operations: 347
- * work: PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 53 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 1064 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 1064
+#define PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_STACK_BOUND 1056
 int planar2_elastic_reduced_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_reduced_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +256,14 @@ const casadi_int* planar2_elastic_reduced_feedforward_sparsity_out(casadi_int i)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
  * operations: 788
- * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_reduced_controller_step0_body, planar2_elastic_reduced_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1672 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_reduced_controller_step0_body, planar2_elastic_reduced_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND = 1664 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_W 18
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK 20
-#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1672
+#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_STACK_BOUND 1664
 int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]);
 int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +278,14 @@ const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i);
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
  * operations: 383
- * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 53 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1256 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1248 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND 1256
+#define PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_STACK_BOUND 1248
 int planar2_elastic_reduced_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_reduced_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -300,14 +322,14 @@ const casadi_int* planar2_elastic_reduced_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 301
- * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 32 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 880 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 33 scalar locals * stack: at most PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 888 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND 880
+#define PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_STACK_BOUND 888
 int planar2_elastic_reduced_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_reduced_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_elastic_reduced_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -146,14 +146,14 @@ const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 541
- * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1008 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND 1008
+#define PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND 1376
 int planar2_elastic_tip_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]);
 int planar2_elastic_tip_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -186,18 +186,40 @@ const char* planar2_elastic_tip_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_elastic_tip_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation
+ * inputs: x[8], params[1]
+ * outputs: alpha[2], Q[2x2]
+ * operations: 567
+ * work: PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 60 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_STACK_BOUND = 1120 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK 6
+#define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_STACK_BOUND 1120
+int planar2_elastic_tip_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_elastic_tip_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_elastic_tip_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_elastic_tip_alpha_decoupling_n_in(void);
+casadi_int planar2_elastic_tip_alpha_decoupling_n_out(void);
+const char* planar2_elastic_tip_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_elastic_tip_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
  * operations: 573
- * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 77 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1352 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 76 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1344 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK 2
-#define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND 1352
+#define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND 1344
 int planar2_elastic_tip_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_tip_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +256,14 @@ const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i);
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
  * operations: 1481
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2048 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2032 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W 18
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK 20
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 2048
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 2032
 int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
 int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +278,14 @@ const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i);
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
  * operations: 729
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 84 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1632 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 83 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1632
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1616
 int planar2_elastic_tip_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_tip_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

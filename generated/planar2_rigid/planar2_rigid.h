@@ -74,14 +74,14 @@ extern "C" {
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 94
- * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 18 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_WORK 4
-#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 584
+#define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 568
 int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
 int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -206,14 +206,14 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 92
- * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 18 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 600 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 2
-#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 600
+#define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 584
 int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -382,14 +382,14 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 115
- * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 18 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK 4
-#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 632
+#define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 616
 int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -131,14 +131,14 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i);
  * inputs: z[20], params[1]
  * outputs: x[20]
  * operations: 575
- * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 20 reals (160 bytes, flat); 83 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1568 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1544 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK 20
-#define PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND 1568
+#define PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND 1544
 int planar2_vsa_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real params[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]);
 int planar2_vsa_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -153,14 +153,14 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: alpha[4]
  * operations: 2752
- * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 248 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3552 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK 4
-#define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 3552
+#define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 3856
 int planar2_vsa_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_vsa_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -193,18 +193,40 @@ const char* planar2_vsa_complete_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_vsa_complete_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q^(6), k^(4)] = alpha(x_e) + Q(x_e) w) and (Q(x_e): Lie derivatives along the extended flow), one evaluation
+ * inputs: x[20], params[1]
+ * outputs: alpha[4], Q[4x4]
+ * operations: 3347
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 251 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3600 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK 20
+#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND 3600
+int planar2_vsa_complete_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_complete_alpha_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_vsa_complete_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_complete_alpha_decoupling_n_in(void);
+casadi_int planar2_vsa_complete_alpha_decoupling_n_out(void);
+const char* planar2_vsa_complete_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_vsa_complete_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: w = Q^-1 (v - alpha): then [q^(6), k^(4)] = v
  * inputs: x[20], v[4], params[1]
  * outputs: w[4]
  * operations: 3422
- * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3968 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3952 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W 50
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 54
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3968
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3952
 int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -219,14 +241,14 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_i
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[12], w_d[4], u_d[4]
  * operations: 1088
- * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 126 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2392 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 124 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_ARG 13
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_RES 5
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK 24
-#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND 2392
+#define PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND 2368
 int planar2_vsa_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -241,14 +263,14 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 7119
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4144 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4128 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 94
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 98
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4144
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4128
 int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -263,14 +285,14 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 3512
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4144 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4128 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 50
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 54
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4144
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4128
 int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -136,14 +136,14 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 214
- * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 36 scalar locals * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 880 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_W 0
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND 880
+#define PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND 1200
 int planar2_vsa_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]);
 int planar2_vsa_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -176,18 +176,40 @@ const char* planar2_vsa_damped_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_vsa_damped_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q3; k''] = alpha(x) + Q(x) u) and (Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[12], params[1]
+ * outputs: alpha[4], Q[4x4]
+ * operations: 243
+ * work: PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 40 scalar locals * stack: at most PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_STACK_BOUND = 944 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_WORK 20
+#define PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_STACK_BOUND 944
+int planar2_vsa_damped_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_damped_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_vsa_damped_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_damped_alpha_decoupling_n_in(void);
+casadi_int planar2_vsa_damped_alpha_decoupling_n_out(void);
+const char* planar2_vsa_damped_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_vsa_damped_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_vsa_damped_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_damped_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q), u_k = (v_k - beta) / gamma: then [q3; k''] = v
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 229
- * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 39 scalar locals * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 992 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 992
+#define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 984
 int planar2_vsa_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -202,14 +224,14 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 564
- * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_vsa_damped_controller_step0_body, planar2_vsa_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1728 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_vsa_damped_controller_step0_body, planar2_vsa_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_W 26
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK 30
-#define PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND 1728
+#define PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND 1720
 int planar2_vsa_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]);
 int planar2_vsa_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -224,14 +246,14 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i);
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 274
- * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 39 scalar locals * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1248 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1248
+#define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1240
 int planar2_vsa_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -334,14 +356,14 @@ const casadi_int* planar2_vsa_damped_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 205
- * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 22 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 904 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 23 scalar locals * stack: at most PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 912 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 904
+#define PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 912
 int planar2_vsa_damped_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_damped_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_vsa_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

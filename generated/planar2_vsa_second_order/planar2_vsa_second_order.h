@@ -130,14 +130,14 @@ const casadi_int* planar2_vsa_second_order_psi_sparsity_out(casadi_int i);
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 184
- * work: PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 33 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_W 0
 #define PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK 12
-#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND 840
+#define PLANAR2_VSA_SECOND_ORDER_PSI_INV_STACK_BOUND 816
 int planar2_vsa_second_order_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]);
 int planar2_vsa_second_order_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -152,14 +152,14 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 358
- * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND = 1096 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_second_order_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_W 0
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK 4
-#define PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND 1096
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND 1488
 int planar2_vsa_second_order_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]);
 int planar2_vsa_second_order_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -192,18 +192,40 @@ const char* planar2_vsa_second_order_decoupling_name_out(casadi_int i);
 const casadi_int* planar2_vsa_second_order_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation
+ * inputs: x[12], params[1]
+ * outputs: alpha[4], Q[4x4]
+ * operations: 407
+ * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 64 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_STACK_BOUND = 1232 bytes for the flat call, excluding libm
+ */
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_ARG 2
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_WORK 20
+#define PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_STACK_BOUND 1232
+int planar2_vsa_second_order_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar2_vsa_second_order_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_vsa_second_order_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar2_vsa_second_order_alpha_decoupling_n_in(void);
+casadi_int planar2_vsa_second_order_alpha_decoupling_n_out(void);
+const char* planar2_vsa_second_order_alpha_decoupling_name_in(casadi_int i);
+const char* planar2_vsa_second_order_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar2_vsa_second_order_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar2_vsa_second_order_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 394
- * work: PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 57 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND = 1208 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 56 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND 1208
+#define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND 1200
 int planar2_vsa_second_order_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_second_order_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,14 +240,14 @@ const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_out(casa
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_k_d[2]
  * operations: 353
- * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 56 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND = 1344 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 55 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND = 1328 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_RES 4
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK 8
-#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND 1344
+#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_STACK_BOUND 1328
 int planar2_vsa_second_order_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]);
 int planar2_vsa_second_order_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -240,14 +262,14 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 914
- * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_second_order_controller_step0_body, planar2_vsa_second_order_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 2024 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_second_order_controller_step0_body, planar2_vsa_second_order_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 2016 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_W 28
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK 32
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 2024
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND 2016
 int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]);
 int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,14 +284,14 @@ const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 448
- * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 57 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND = 1512 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 56 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND = 1504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND 1512
+#define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND 1504
 int planar2_vsa_second_order_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_second_order_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -306,14 +328,14 @@ const casadi_int* planar2_vsa_second_order_regressor_sparsity_out(casadi_int i);
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 334
- * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 32 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_RES 2
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_IW 0
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_WORK 4
-#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_STACK_BOUND 1024
+#define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_STACK_BOUND 1056
 int planar2_vsa_second_order_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_second_order_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_WORK]);
 int planar2_vsa_second_order_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -142,14 +142,14 @@ const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i);
  * inputs: z[14]
  * outputs: x[14]
  * operations: 331
- * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 49 scalar locals * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 1032 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 48 scalar locals * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 1024 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_INV_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_INV_SZ_RES 1
 #define PLANAR3_MIXED_PSI_INV_SZ_IW 0
 #define PLANAR3_MIXED_PSI_INV_SZ_W 0
 #define PLANAR3_MIXED_PSI_INV_SZ_WORK 14
-#define PLANAR3_MIXED_PSI_INV_STACK_BOUND 1032
+#define PLANAR3_MIXED_PSI_INV_STACK_BOUND 1024
 int planar3_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_psi_inv_flat(const casadi_real z[14], casadi_real x[14], casadi_real work[PLANAR3_MIXED_PSI_INV_SZ_WORK]);
 int planar3_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -164,14 +164,14 @@ const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: alpha[4]
  * operations: 698
- * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); 87 scalar locals * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1488 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1888 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_ALPHA_SZ_ARG 1
 #define PLANAR3_MIXED_ALPHA_SZ_RES 1
 #define PLANAR3_MIXED_ALPHA_SZ_IW 0
 #define PLANAR3_MIXED_ALPHA_SZ_W 0
 #define PLANAR3_MIXED_ALPHA_SZ_WORK 4
-#define PLANAR3_MIXED_ALPHA_STACK_BOUND 1488
+#define PLANAR3_MIXED_ALPHA_STACK_BOUND 1888
 int planar3_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_alpha_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real work[PLANAR3_MIXED_ALPHA_SZ_WORK]);
 int planar3_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -204,18 +204,40 @@ const char* planar3_mixed_decoupling_name_out(casadi_int i);
 const casadi_int* planar3_mixed_decoupling_sparsity_in(casadi_int i);
 const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[14]
+ * outputs: alpha[4], Q[4x4]
+ * operations: 750
+ * work: PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 99 scalar locals * stack: at most PLANAR3_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 1648 bytes for the flat call, excluding libm
+ */
+#define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_ARG 1
+#define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_RES 2
+#define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_IW 0
+#define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_W 0
+#define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK 20
+#define PLANAR3_MIXED_ALPHA_DECOUPLING_STACK_BOUND 1648
+int planar3_mixed_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int planar3_mixed_alpha_decoupling_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK]);
+int planar3_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int planar3_mixed_alpha_decoupling_n_in(void);
+casadi_int planar3_mixed_alpha_decoupling_n_out(void);
+const char* planar3_mixed_alpha_decoupling_name_in(casadi_int i);
+const char* planar3_mixed_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* planar3_mixed_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* planar3_mixed_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[14], v[4]
  * outputs: u[4]
  * operations: 724
- * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 92 scalar locals * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1632 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1616 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK 4
-#define PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND 1632
+#define PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND 1616
 int planar3_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_linearizing_control_flat(const casadi_real x[14], const casadi_real v[4], casadi_real u[4], casadi_real work[PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int planar3_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -230,14 +252,14 @@ const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i);
  * inputs: q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_r_d[1], dtau_r_d[1], ddtau_r_d[1], u_k_d[1]
  * operations: 590
- * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 88 scalar locals * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1776 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 87 scalar locals * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1760 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_ARG 8
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_RES 7
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_IW 0
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_W 0
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_WORK 10
-#define PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND 1776
+#define PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND 1760
 int planar3_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_feedforward_flat(const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_r_d[1], casadi_real dtau_r_d[1], casadi_real ddtau_r_d[1], casadi_real u_k_d[1], casadi_real work[PLANAR3_MIXED_FEEDFORWARD_SZ_WORK]);
 int planar3_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -252,14 +274,14 @@ const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 1618
- * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2464 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2448 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_SZ_IW 0
 #define PLANAR3_MIXED_CONTROLLER_SZ_W 32
 #define PLANAR3_MIXED_CONTROLLER_SZ_WORK 36
-#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2464
+#define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2448
 int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
 int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -274,14 +296,14 @@ const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 786
- * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 92 scalar locals * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1968 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1952 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 4
-#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1968
+#define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1952
 int planar3_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_controller_continuous_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar3_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

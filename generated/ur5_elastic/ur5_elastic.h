@@ -146,14 +146,14 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: alpha[6]
  * operations: 3793
- * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); 348 scalar locals * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4784 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 5040 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
 #define UR5_ELASTIC_ALPHA_SZ_IW 0
 #define UR5_ELASTIC_ALPHA_SZ_W 0
 #define UR5_ELASTIC_ALPHA_SZ_WORK 6
-#define UR5_ELASTIC_ALPHA_STACK_BOUND 4784
+#define UR5_ELASTIC_ALPHA_STACK_BOUND 5040
 int ur5_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real work[UR5_ELASTIC_ALPHA_SZ_WORK]);
 int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -186,18 +186,40 @@ const char* ur5_elastic_decoupling_name_out(casadi_int i);
 const casadi_int* ur5_elastic_decoupling_sparsity_in(casadi_int i);
 const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
 
+/* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
+ * inputs: x[24]
+ * outputs: alpha[6], Q[6x6]
+ * operations: 4019
+ * work: UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 42 reals (336 bytes, flat); 348 scalar locals * stack: at most UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 4800 bytes for the flat call, excluding libm
+ */
+#define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
+#define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_RES 2
+#define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_IW 0
+#define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_W 0
+#define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK 42
+#define UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 4800
+int ur5_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_elastic_alpha_decoupling_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real Q[36], casadi_real work[UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
+int ur5_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+casadi_int ur5_elastic_alpha_decoupling_n_in(void);
+casadi_int ur5_elastic_alpha_decoupling_n_out(void);
+const char* ur5_elastic_alpha_decoupling_name_in(casadi_int i);
+const char* ur5_elastic_alpha_decoupling_name_out(casadi_int i);
+const casadi_int* ur5_elastic_alpha_decoupling_sparsity_in(casadi_int i);
+const casadi_int* ur5_elastic_alpha_decoupling_sparsity_out(casadi_int i);
+
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[24], v[6]
  * outputs: tau[6]
  * operations: 3871
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5216 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5208 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 57
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 63
-#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5216
+#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5208
 int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -234,14 +256,14 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 8012
- * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5280 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5272 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_SZ_W 111
 #define UR5_ELASTIC_CONTROLLER_SZ_WORK 117
-#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5280
+#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5272
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -256,14 +278,14 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 3971
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5280 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5272 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 57
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 63
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5280
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5272
 int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

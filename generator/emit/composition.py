@@ -9,7 +9,7 @@ not on the stack: on the Cortex-M7 the Panda elastic controller's 63 reals of pr
 504 B to a call's stack. A value's place is given up after the last step that reads it and taken by
 the first later result that fits (the sampled controller's second `state_terms` writes where the
 first one's terms were). Its inputs and outputs are passed on as the pointers `x<i>` and `r<o>`, so
-a callee writing an output checks it for NULL itself. The C computes the same
+a callee writing an output checks it for NULL itself; a result nothing reads gets NULL. The C computes the same
 operations on the same operands as the inlined Function (`compose` builds it from the same
 steps); only the order differs between bodies, so results may differ in the last bit where the
 compiler contracts differently (`vsagen check` compares the compiled C with the Function).
@@ -103,7 +103,8 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
                 prototypes.append(prototype)
         args = [operand(step.arguments[i]) for i in body.inputs_read]
         given_up = [name for name, at in last_read.items() if at == k and name in arrays]
-        args += [result(step.results[o], step.function.nnz_out(o)) for o in body.outputs_written]
+        args += ["0" if _discarded(step.results[o], body, last_read, outputs) else
+                 result(step.results[o], step.function.nnz_out(o)) for o in body.outputs_written]
         free.extend(sorted(arrays[name] for name in given_up))  # read for the last time by this call
         free.sort()
         lines.append(f"{symbol}({', '.join(args)});")
@@ -112,6 +113,12 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
     return ComposedBody(tuple(lines), (), used, inputs_read,
                         tuple(sorted(written)), max((f.nnz_in(i) for i in inputs_read), default=0), tuple(calls),
                         tuple(private), tuple(prototypes))
+
+
+def _discarded(name: str, body: PrintedBody, last_read: dict[str, int], outputs: dict[str, str]) -> bool:
+    """A result no later step reads and no output is, of a body that takes NULL for it: the callee then
+    skips what only that result needs (`alpha` calling `alpha_decoupling`'s body without Q)."""
+    return body.null_outputs and name not in last_read and name not in outputs
 
 
 def _place(offset: int) -> str:

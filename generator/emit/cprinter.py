@@ -8,8 +8,9 @@ so the float build is clean under ``-Wdouble-promotion -Wfloat-conversion``.
 The body walks the SX algorithm (`Function.instruction_*`) in the order `schedule` gives (few
 values live at once) and emits one assignment per operation. Temporaries are scalar locals
 (`w3`), not slots of CasADi's work array (`w[3]`, what this printer emitted before): locals let
-the compiler keep values in registers. The outputs are stored after the body, one branch per
-output (`if (r0) {...}`), so the body is one basic block. Measured on panda_elastic's controller
+the compiler keep values in registers. The outputs are stored after the operations they share, one
+branch per output (`if (r0) {...}`) that also holds the operations only that output needs when they
+are many, so a caller passing NULL for an output skips them. Measured on panda_elastic's controller
 under qemu at -O2 (`vsagen firmware-report`), work array in CasADi's order -> locals in this order:
 Cortex-M7 38,422 -> 29,890 instructions per call, stack 4,808 -> 4,304 B, work 5,776 -> 56 B
 (the outputs only), flash 153 -> 120 KB; Cortex-M4F (float) 35,095 -> 28,005 instructions, stack
@@ -78,6 +79,7 @@ class PrintedBody:
     inputs_read: tuple[int, ...]
     outputs_written: tuple[int, ...]
     max_input_size: int  # largest nnz of an input read (for the all-zero stand-in of a NULL arg)
+    null_outputs: bool = True  # a caller may pass NULL for an output (it is stored under `if (r<o>)`)
 
 
 LOCALS_PER_LINE = 16
@@ -93,14 +95,13 @@ def c_parameters(printed) -> str:
 @dataclass(frozen=True)
 class _Graph:
     """The SX algorithm as values: one per defining instruction, `uses` its operand values (constants
-    and inputs are operand text instead, in `operand`); `order` lists the printed ones topologically."""
-    ops: dict[int, int]
+    and inputs are operand text instead, in `operand`)."""
+    ops: list[int]
     outs: list[tuple[int, ...]]
     uses: dict[int, tuple[int, ...]]  # every instruction that is printed (operations and outputs)
     operand: dict[int, str]
     inputs_read: tuple[int, ...]
     max_input: int
-    order: tuple[int, ...]
 
 
 def _graph(function: ca.Function, precision: str) -> _Graph:
@@ -120,7 +121,8 @@ def _graph(function: ca.Function, precision: str) -> _Graph:
             max_input = max(max_input, function.nnz_in(ins[k][0]))
             operand[k] = f"x{ins[k][0]}[{ins[k][1]}]"
         elif op == ca.OP_CONST:
-            operand[k] = _operand_literal(function.instruction_constant(k), precision)
+            text = literal(function.instruction_constant(k), precision)
+            operand[k] = f"({text})" if text.startswith("-") else text
         if op in (ca.OP_INPUT, ca.OP_CONST):
             register_value[outs[k][0]] = k
             continue
@@ -130,70 +132,7 @@ def _graph(function: ca.Function, precision: str) -> _Graph:
         uses[k] = tuple(register_value[r] for r in regs)
         if op != ca.OP_OUTPUT:
             register_value[outs[k][0]] = k
-    codes = dict(enumerate(ops))
-    order = _shared_reciprocals(codes, uses, operand, n)
-    _constant_reciprocals(function, codes, uses, operand, precision)
-    return _Graph(codes, outs, uses, operand, tuple(sorted(inputs_read)), max_input, order)
-
-
-def _shared_reciprocals(ops: dict[int, int], uses: dict[int, tuple[int, ...]], operand: dict[int, str],
-                        n: int) -> tuple[int, ...]:
-    """Rewrite x_j / d (j = 1..m, d not a constant) as x_j * r with r = 1 / d, when m ≥ 2 or the graph
-    has r already; returns the topological order of the printed values, r right after d's definition.
-
-    CasADi simplifies x * (1/d) back to x / d, so an LDLᵀ solve written with D⁻¹ costs one division
-    per pivot per right-hand side in its graph. A division takes 13 cycles on this host's x86-64 (4
-    of issue), about 30 on a Cortex-M7 in double and 14 on an M4F in float, a multiplication 3 / 1-2
-    / 1, so sharing the reciprocal is the cheaper program (measured, gcc -O3 -DNDEBUG, panda_elastic's
-    α: 49 divisions -> 7 and 7 by constants, 1,709 -> 1,671 ns). A quotient then rounds twice (≤ 2
-    units in the last place instead of ≤ 1). Constant divisors: `_constant_reciprocals`."""
-    divisions: dict[int, list[int]] = {}
-    inverse: dict[int, int] = {}
-    for k in sorted(uses):
-        if ops[k] == ca.OP_DIV and ops[uses[k][1]] != ca.OP_CONST:
-            divisions.setdefault(uses[k][1], []).append(k)
-        elif ops[k] == ca.OP_INV:
-            inverse.setdefault(uses[k][0], k)
-    moved: dict[int, int] = {}  # divisor -> its reciprocal, printed right after the divisor
-    for d, quotients in divisions.items():
-        if d not in inverse and len(quotients) < 2:
-            continue
-        if d not in inverse:
-            inverse[d] = n + len(moved)
-            ops[inverse[d]], uses[inverse[d]] = ca.OP_INV, (d,)
-        moved[d] = inverse[d]
-        for k in quotients:
-            ops[k], uses[k] = ca.OP_MUL, (uses[k][0], inverse[d])
-    late = set(moved.values())
-    order = [moved[d] for d in sorted(moved) if d in operand]  # reciprocals of inputs first
-    for k in sorted(uses):
-        if k < n and k not in late:
-            order += [k] + ([moved[k]] if k in moved else [])
-    return tuple(order)
-
-
-def _constant_reciprocals(function: ca.Function, ops: dict[int, int], uses: dict[int, tuple[int, ...]],
-                          operand: dict[int, str], precision: str) -> None:
-    """Rewrite x / c for a constant c as x * (1/c), 1/c rounded once here to the target precision,
-    where 1/c is a normal number of it (so x / 0.4 prints as x * 2.5): on a Cortex-M7 a double
-    division takes about 30 cycles and a multiplication 3 (14 and 1 in float on an M4F); the
-    quotient rounds twice (≤ 2 units in the last place). Divisions by the motor inertias, for
-    one, are in every law of the elastic families."""
-    tiny, huge = (np.finfo(np.float32).tiny, np.finfo(np.float32).max) if precision == "float" else (
-        np.finfo(float).tiny, np.finfo(float).max)
-    for k in sorted(uses):
-        if ops[k] != ca.OP_DIV or ops[uses[k][1]] != ca.OP_CONST:
-            continue
-        c = function.instruction_constant(uses[k][1])
-        if c != 0 and tiny <= abs(1.0 / c) <= huge:
-            key = -1 - len(operand)  # operand ids below 0 are the printer's own constants
-            operand[key] = _operand_literal(1.0 / c, precision)
-            ops[k], uses[k] = ca.OP_MUL, (uses[k][0], key)
-
-
-def _operand_literal(value: float, precision: str) -> str:
-    text = literal(value, precision)
-    return f"({text})" if text.startswith("-") else text
+    return _Graph(ops, outs, uses, operand, tuple(sorted(inputs_read)), max_input)
 
 
 def schedule(graph: _Graph) -> list[int]:
@@ -204,16 +143,15 @@ def schedule(graph: _Graph) -> list[int]:
     needs. The outputs are printed in CasADi's order, each after its operands depth first, the
     operand of larger label first, so that the values it holds while evaluating the other are
     few. A value shared by several outputs is computed where it is first needed. Every value is
-    still computed by the same operation from the same operands (`_shared_reciprocals` aside): the
-    schedule changes no result."""
+    still computed by the same operation from the same operands: the results are bitwise equal."""
     label: dict[int, int] = {}
     operands = {k: [v for v in dict.fromkeys(used) if v in graph.uses] for k, used in graph.uses.items()}
-    for k in graph.order:
+    for k in sorted(graph.uses):  # CasADi's order is topological
         needs = sorted((label[v] for v in operands[k]), reverse=True)
         label[k] = max([1] + [need + i for i, need in enumerate(needs)])
     order: list[int] = []
     done: set[int] = set()
-    for root in (k for k in graph.order if graph.ops[k] == ca.OP_OUTPUT):
+    for root in (k for k in sorted(graph.uses) if graph.ops[k] == ca.OP_OUTPUT):
         stack = [(root, False)]
         while stack:  # iterative depth-first post-order
             k, expanded = stack.pop()
@@ -230,36 +168,96 @@ def schedule(graph: _Graph) -> list[int]:
     return order
 
 
+# An output whose own operations (read by no other output) number at least this is computed inside
+# its `if (r<o>)` branch, so a caller that passes NULL for it skips them (`alpha` through the body of
+# `alpha_decoupling`); smaller ones stay in the common part, in the schedule's order.
+BRANCH_MIN_OPERATIONS = 64
+
+
+def _own_operations(graph: _Graph, order: list[int], n_out: int) -> dict[int, list[int]]:
+    """Output o -> the operations only its stores read (in `order`), for outputs with at least
+    BRANCH_MIN_OPERATIONS of them: a value's owners are the outputs it reaches (a bit mask). Only for
+    a body of several outputs (with one, a caller that wants nothing does not call)."""
+    owners: dict[int, int] = {}
+    for k in reversed(order):
+        mask = 1 << graph.outs[k][0] if graph.ops[k] == ca.OP_OUTPUT else owners.get(k, 0)
+        owners[k] = mask
+        for v in graph.uses[k]:
+            if v in graph.uses:
+                owners[v] = owners.get(v, 0) | mask
+    own = {o: [k for k in order if graph.ops[k] != ca.OP_OUTPUT and owners[k] == 1 << o] for o in range(n_out)}
+    return {o: ks for o, ks in own.items() if len(ks) >= BRANCH_MIN_OPERATIONS}
+
+
+def _branched(graph: _Graph, order: list[int], written: tuple[int, ...]) -> list:
+    """The printing sequence: the common operations, then per output ("begin", o) if it has a branch
+    of its own operations, those, its stores (OP_OUTPUT) and ("end", o)."""
+    own = _own_operations(graph, order, max(written, default=-1) + 1) if len(written) > 1 else {}
+    in_branch = {k for ks in own.values() for k in ks}
+    sequence: list = [k for k in order if graph.ops[k] != ca.OP_OUTPUT and k not in in_branch]
+    for o in written:
+        sequence += [("begin", o)] if o in own else []
+        sequence += own.get(o, []) + [k for k in order if graph.ops[k] == ca.OP_OUTPUT and graph.outs[k][0] == o]
+        sequence.append(("end", o))
+    return sequence
+
+
 def print_body(function: ca.Function, precision: str, outputs_given: bool = False) -> PrintedBody:
     """The statements of `function` in `schedule`'s order, its temporaries scalar locals (`w3`).
 
-    With `outputs_given` (a body only ever called with every output pointer set: a step of a composed
-    function) each output entry is stored as soon as it is known, so it need not stay live to the end
-    (the sampled controller's prediction, 63 outputs: 80 B less Cortex-M7 stack than its whole law)."""
+    The operations every output needs come first; each output is then stored in a branch of its own
+    (`if (r0) {...}`), which also holds the operations only that output needs when they are many
+    (`_own_operations`). With `outputs_given` (a body only ever called with every output pointer set: a
+    step of a composed function) each output entry is stored as soon as it is known, so it need not
+    stay live to the end (the sampled controller's prediction, 63 outputs: 80 B less Cortex-M7 stack
+    than its whole law)."""
     suffix = "f" if precision == "float" else ""
     one, zero = literal(1.0, precision), literal(0.0, precision)
     graph = _graph(function, precision)
     order = schedule(graph)
+    written = tuple(o for o in range(function.n_out()) if function.nnz_out(o))
+    sequence = list(order) if outputs_given else _branched(graph, order, written)
+    ends = {entry[1]: position for position, entry in enumerate(sequence) if isinstance(entry, tuple)
+            and entry[0] == "end"}
     last_use: dict[int, int] = {}
-    for position, k in enumerate(order):  # an output's value stays live to the end, where it is stored
+    for position, k in enumerate(sequence):  # an output's value stays live to its branch's end (its stores)
+        if isinstance(k, tuple):
+            continue
         for v in graph.uses[k]:
             at_end = graph.ops[k] == ca.OP_OUTPUT and not outputs_given
-            last_use[v] = max(last_use.get(v, -1), len(order) if at_end else position)
+            last_use[v] = max(last_use.get(v, -1), ends[graph.outs[k][0]] if at_end else position)
     slot: dict[int, int] = {}
     free: list[int] = []
     size = 0
     lines: list[str] = []
+    indent = ""
     stores: dict[int, dict[int, str]] = {o: {} for o in range(function.n_out())}
 
     def text(v: int) -> str:
         return graph.operand[v] if v in graph.operand else f"w{slot[v]}"
 
-    for position, k in enumerate(order):
-        op, used = graph.ops[k], graph.uses[k]
-        args = [text(v) for v in used]
-        for v in set(used):
+    def release(position: int, values) -> None:
+        for v in set(values):
             if last_use[v] == position and v in slot:
                 heapq.heappush(free, slot[v])
+
+    for position, k in enumerate(sequence):
+        if isinstance(k, tuple):
+            kind, o = k
+            if kind == "begin":
+                lines.append(f"if (r{o}) {{")
+                indent = "  "
+                continue
+            if not indent:
+                lines.append(f"if (r{o}) {{")
+            lines += [f"  r{o}[{nz}] = {stores[o].get(nz, zero)};" for nz in range(function.nnz_out(o))]
+            lines.append("}")
+            indent = ""
+            release(position, [v for v, at in last_use.items() if at == position])  # the values just stored
+            continue
+        op, used = graph.ops[k], graph.uses[k]
+        args = [text(v) for v in used]
+        release(position, used)
         if op == ca.OP_OUTPUT:
             o, nz = graph.outs[k]
             stores[o][nz] = args[0]
@@ -271,20 +269,16 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
         size = max(size, slot[k] + 1)
         if k not in last_use:  # never read again: free at once
             heapq.heappush(free, slot[k])
-        lines.append(f"w{slot[k]} = {rhs};")
+        lines.append(f"{indent}w{slot[k]} = {rhs};")
 
-    written = tuple(o for o in range(function.n_out()) if function.nnz_out(o))
-    for o in written:  # one branch per output, after the body: the body is one basic block
-        if outputs_given:
+    if outputs_given:
+        for o in written:
             lines += [f"r{o}[{nz}] = {zero};" for nz in range(function.nnz_out(o)) if nz not in stores[o]]
-            continue
-        lines.append(f"if (r{o}) {{")
-        lines += [f"  r{o}[{nz}] = {stores[o].get(nz, zero)};" for nz in range(function.nnz_out(o))]
-        lines.append("}")
     names = [f"w{i}" for i in range(size)]
     declarations = tuple(f"casadi_real {', '.join(names[i:i + LOCALS_PER_LINE])};"
                          for i in range(0, len(names), LOCALS_PER_LINE))
-    return PrintedBody(tuple(lines), size, declarations, graph.inputs_read, written, graph.max_input)
+    return PrintedBody(tuple(lines), size, declarations, graph.inputs_read, written, graph.max_input,
+                       not outputs_given)
 
 
 def arity(op: int) -> int:

@@ -19,6 +19,7 @@ from . import antagonistic, elastic, mixed, rigid, viscoelastic, vsa
 from .adaptive import with_adaptive
 from .common import kinematics, leaf_links
 from .disturbance import disturbance_analysis
+from .fused import with_alpha_decoupling
 from .load import split_load
 from .model import BuiltModel
 from .modes import modal_analysis
@@ -69,6 +70,7 @@ def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
         model = _with_kinematics(with_adaptive(with_regressors(split_load(BUILDERS[spec.family](spec)))))
+        model = with_alpha_decoupling(model)
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
         if exc.location is not None:
             raise
