@@ -158,7 +158,7 @@ def load(path: str | Path) -> Model:
     """The model file at `path`, read, validated and built (raises `vsagen.UserError` for bad input).
 
     >>> load("models/planar2_vsa.yaml")
-    <vsagen.Model planar2_vsa (vsa, 18 functions)>
+    <vsagen.Model planar2_vsa (vsa, 19 functions)>
     """
     return Model(load_model(path))
 
