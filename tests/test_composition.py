@@ -9,8 +9,8 @@
   in w (NaN-filled by the loader: a slot read before written would show); a NULL output is skipped,
   a NULL w refused (status 1).
 - The prediction's body stores each output when known (no branch, no output held to the end).
-- `alpha` is a call of `alpha_decoupling`'s body with Q's pointer NULL; an output's own operations,
-  when many, are computed in its branch (skipped for a NULL pointer).
+- `alpha` and `decoupling` are calls of `alpha_decoupling`'s body with the other's pointer NULL; an
+  output's own operations, when many, are computed in its branch (skipped for a NULL pointer).
 """
 
 from __future__ import annotations
@@ -107,7 +107,8 @@ def test_compose_inlines_the_steps_and_a_given_output_body_stores_in_place():
 
 def test_alpha_is_a_call_of_alpha_decoupling_that_skips_q():
     """alpha_decoupling(x) = (alpha(x), decoupling(x)) from one graph; `alpha`'s C calls its body with
-    Q's pointer NULL, and the body computes what only Q needs inside Q's branch."""
+    Q's pointer NULL (`decoupling`'s with alpha's), and the body computes what only Q needs inside Q's
+    branch."""
     name = "panda_elastic"
     model = built(ROOT / "models" / f"{name}.yaml")
     fused, alpha, decoupling = (model.function(f) for f in ("alpha_decoupling", "alpha", "decoupling"))
@@ -125,10 +126,11 @@ def test_alpha_is_a_call_of_alpha_decoupling_that_skips_q():
         np.testing.assert_allclose(c_alpha.ravel(), a.ravel(), rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
     source = (ROOT / "generated" / name / f"{name}.c").read_text()
     assert _body(source, f"{name}_alpha_body") == [f"{name}_alpha_decoupling_body(x0, r0, 0);"]
+    assert _body(source, f"{name}_decoupling_body") == [f"{name}_alpha_decoupling_body(x0, 0, r0);"]
     body = _body(source, f"{name}_alpha_decoupling_body")
     branch = body.index("if (r1) {")
     assert sum(line.startswith("w") for line in body[branch:]) > 250  # Q's own 289: skipped by `alpha`
-    assert f"void {name}_alpha_body(" in source and source.count(f"void {name}_alpha_decoupling_body(") == 2
+    assert len(re.findall(rf"void {name}_alpha_decoupling_body\([^)]*\) {{", source)) == 1  # one definition
 
 
 def test_an_output_with_many_own_operations_is_computed_in_its_branch(tmp_path):

@@ -22,7 +22,7 @@ static int link1_elastic_all_finite(const casadi_real* v, int n) {
 }
 #endif
 
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const casadi_real link1_elastic_zeros[4] = {0};
 #endif
@@ -373,15 +373,16 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i) {
 static const casadi_int link1_elastic_decoupling_sp_in0[3] = {4, 1, 1};
 static const casadi_int link1_elastic_decoupling_sp_out0[3] = {1, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_decoupling_body(casadi_real* r0) {
-  if (r0) {
-    r0[0] = 250000.0;
-  }
+/* decoupling is composed of calls: link1_elastic_alpha_decoupling_body */
+static void link1_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+  link1_elastic_alpha_decoupling_body(x0, 0, r0);
 }
 
 int link1_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  link1_elastic_decoupling_body(res[0]);
+  link1_elastic_decoupling_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
@@ -441,8 +442,8 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i) {
 #endif /* link1_elastic_decoupling */
 
 /* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
-#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA)
-/* also called by alpha */
+#if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING)
+/* also called by alpha, decoupling */
 static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3;
   w0 = sin(x0[0]);

@@ -168,14 +168,14 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[4]
  * outputs: Q[1]
  * operations: 2
- * work: LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat); 0 scalar locals * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 288 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat); calls link1_elastic_alpha_decoupling_body, the values between them in w * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 592 bytes for the flat call, excluding libm
  */
 #define LINK1_ELASTIC_DECOUPLING_SZ_ARG 1
 #define LINK1_ELASTIC_DECOUPLING_SZ_RES 1
 #define LINK1_ELASTIC_DECOUPLING_SZ_IW 0
 #define LINK1_ELASTIC_DECOUPLING_SZ_W 0
 #define LINK1_ELASTIC_DECOUPLING_SZ_WORK 1
-#define LINK1_ELASTIC_DECOUPLING_STACK_BOUND 288
+#define LINK1_ELASTIC_DECOUPLING_STACK_BOUND 592
 int link1_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_DECOUPLING_SZ_WORK]);
 int link1_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

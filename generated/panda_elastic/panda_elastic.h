@@ -168,14 +168,14 @@ const casadi_int* panda_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1045
- * work: PANDA_ELASTIC_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 1368 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 5688 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_DECOUPLING_SZ_WORK 49
-#define PANDA_ELASTIC_DECOUPLING_STACK_BOUND 1368
+#define PANDA_ELASTIC_DECOUPLING_STACK_BOUND 5688
 int panda_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_DECOUPLING_SZ_WORK]);
 int panda_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -180,14 +180,14 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: Q[14x14]
  * operations: 1290
- * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); 99 scalar locals * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 2080 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 6000 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_DECOUPLING_SZ_RES 1
 #define PANDA_VSA_DECOUPLING_SZ_IW 0
 #define PANDA_VSA_DECOUPLING_SZ_W 0
 #define PANDA_VSA_DECOUPLING_SZ_WORK 196
-#define PANDA_VSA_DECOUPLING_STACK_BOUND 2080
+#define PANDA_VSA_DECOUPLING_STACK_BOUND 6000
 int panda_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casadi_real work[PANDA_VSA_DECOUPLING_SZ_WORK]);
 int panda_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

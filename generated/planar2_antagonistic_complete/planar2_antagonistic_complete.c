@@ -736,87 +736,11 @@ static const casadi_int planar2_antagonistic_complete_decoupling_sp_in0[3] = {12
 static const casadi_int planar2_antagonistic_complete_decoupling_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_antagonistic_complete_decoupling_sp_out0[3] = {4, 4, 1};
 
+/* decoupling is composed of calls: planar2_antagonistic_complete_alpha_decoupling_body */
+static void planar2_antagonistic_complete_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+
 static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_complete_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
-  w0 = 0.2 * x1[0];
-  w1 = cos(x0[1]);
-  w0 = w1 * w0;
-  w1 = 0.25 * x1[0];
-  w1 = w0 + w1;
-  w2 = 0.04000000000000001 * x1[0];
-  w2 = 0.02 + w2;
-  w1 = w2 + w1;
-  w1 = 0.3666666666666667 + w1;
-  w0 = 0.5 * w0;
-  w0 = w2 + w0;
-  w3 = w0 / w1;
-  w0 = w3 * w0;
-  w0 = w2 - w0;
-  w2 = x0[0] - x0[4];
-  w2 = w2 + w2;
-  w4 = cosh(w2);
-  w5 = (-500.0) * w4;
-  w6 = exp(x0[8]);
-  w5 = w6 * w5;
-  w7 = w3 * w5;
-  w7 = w7 / w0;
-  w8 = w3 * w7;
-  w5 = w5 / w1;
-  w5 = w5 + w8;
-  w5 = -w5;
-  w2 = sinh(w2);
-  w8 = (-1000.0) * w2;
-  w8 = w6 * w8;
-  w9 = x0[1] - x0[5];
-  w9 = w9 + w9;
-  w10 = cosh(w9);
-  w11 = (-625.0) * w10;
-  w12 = exp(x0[9]);
-  w11 = w12 * w11;
-  w11 = w11 / w0;
-  w13 = w3 * w11;
-  w11 = -w11;
-  w9 = sinh(w9);
-  w14 = (-1250.0) * w9;
-  w14 = w12 * w14;
-  w6 = 100.0 * w6;
-  w2 = 5.0 * w2;
-  w2 = w2 * w6;
-  w15 = w3 * w2;
-  w15 = w15 / w0;
-  w16 = w3 * w15;
-  w1 = w2 / w1;
-  w1 = w1 + w16;
-  w1 = -w1;
-  w2 = 10.0 * w4;
-  w2 = w2 * w6;
-  w4 = 125.0 * w12;
-  w6 = 5.0 * w9;
-  w6 = w6 * w4;
-  w0 = w6 / w0;
-  w3 = w3 * w0;
-  w0 = -w0;
-  w6 = 10.0 * w10;
-  w4 = w6 * w4;
-  if (r0) {
-    r0[0] = w5;
-    r0[1] = w7;
-    r0[2] = w8;
-    r0[3] = 0.0;
-    r0[4] = w13;
-    r0[5] = w11;
-    r0[6] = 0.0;
-    r0[7] = w14;
-    r0[8] = w1;
-    r0[9] = w15;
-    r0[10] = w2;
-    r0[11] = 0.0;
-    r0[12] = w3;
-    r0[13] = w0;
-    r0[14] = 0.0;
-    r0[15] = w4;
-  }
+  planar2_antagonistic_complete_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
 int planar2_antagonistic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -885,8 +809,8 @@ const casadi_int* planar2_antagonistic_complete_decoupling_sparsity_out(casadi_i
 #endif /* planar2_antagonistic_complete_decoupling */
 
 /* ---- alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation */
-#if !defined(PLANAR2_ANTAGONISTIC_COMPLETE_SELECT) || defined(PLANAR2_ANTAGONISTIC_COMPLETE_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_COMPLETE_WITH_ALPHA)
-/* also called by alpha */
+#if !defined(PLANAR2_ANTAGONISTIC_COMPLETE_SELECT) || defined(PLANAR2_ANTAGONISTIC_COMPLETE_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_COMPLETE_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_COMPLETE_WITH_DECOUPLING)
+/* also called by alpha, decoupling */
 static PLANAR2_ANTAGONISTIC_COMPLETE_OUT_OF_LINE void planar2_antagonistic_complete_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;

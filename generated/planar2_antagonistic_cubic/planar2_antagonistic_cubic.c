@@ -719,78 +719,11 @@ static const casadi_int planar2_antagonistic_cubic_decoupling_sp_in0[3] = {12, 1
 static const casadi_int planar2_antagonistic_cubic_decoupling_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_antagonistic_cubic_decoupling_sp_out0[3] = {4, 4, 1};
 
+/* decoupling is composed of calls: planar2_antagonistic_cubic_alpha_decoupling_body */
+static void planar2_antagonistic_cubic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+
 static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10;
-  w0 = 0.2 * x1[0];
-  w1 = cos(x0[1]);
-  w0 = w1 * w0;
-  w1 = 0.25 * x1[0];
-  w1 = w0 + w1;
-  w2 = 0.04000000000000001 * x1[0];
-  w2 = 0.02 + w2;
-  w1 = w2 + w1;
-  w1 = 0.16666666666666666 + w1;
-  w0 = 0.5 * w0;
-  w0 = w2 + w0;
-  w3 = w0 / w1;
-  w0 = w3 * w0;
-  w0 = w2 - w0;
-  w2 = 10.0 * x0[8];
-  w4 = x0[8] * x0[8];
-  w4 = 5.0 * w4;
-  w4 = 10.0 + w4;
-  w2 = w4 + w2;
-  w2 = (-50.0) * w2;
-  w4 = w3 * w2;
-  w4 = w4 / w0;
-  w5 = w3 * w4;
-  w2 = w2 / w1;
-  w2 = w2 + w5;
-  w2 = -w2;
-  w5 = 10.0 * x0[9];
-  w6 = x0[9] * x0[9];
-  w6 = 5.0 * w6;
-  w6 = 10.0 + w6;
-  w5 = w6 + w5;
-  w5 = (-62.5) * w5;
-  w5 = w5 / w0;
-  w6 = w3 * w5;
-  w5 = -w5;
-  w7 = 1000.0 * x0[8];
-  w7 = w7 + 1000.0;
-  w8 = x0[0] - x0[4];
-  w8 = w8 * w7;
-  w9 = w3 * w8;
-  w9 = w9 / w0;
-  w10 = w3 * w9;
-  w1 = w8 / w1;
-  w1 = w1 + w10;
-  w1 = -w1;
-  w8 = 1250.0 * x0[9];
-  w8 = w8 + 1250.0;
-  w10 = x0[1] - x0[5];
-  w10 = w10 * w8;
-  w0 = w10 / w0;
-  w3 = w3 * w0;
-  w0 = -w0;
-  if (r0) {
-    r0[0] = w2;
-    r0[1] = w4;
-    r0[2] = 0.0;
-    r0[3] = 0.0;
-    r0[4] = w6;
-    r0[5] = w5;
-    r0[6] = 0.0;
-    r0[7] = 0.0;
-    r0[8] = w1;
-    r0[9] = w9;
-    r0[10] = w7;
-    r0[11] = 0.0;
-    r0[12] = w3;
-    r0[13] = w0;
-    r0[14] = 0.0;
-    r0[15] = w8;
-  }
+  planar2_antagonistic_cubic_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
 int planar2_antagonistic_cubic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -859,8 +792,8 @@ const casadi_int* planar2_antagonistic_cubic_decoupling_sparsity_out(casadi_int 
 #endif /* planar2_antagonistic_cubic_decoupling */
 
 /* ---- alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation */
-#if !defined(PLANAR2_ANTAGONISTIC_CUBIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_CUBIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_CUBIC_WITH_ALPHA)
-/* also called by alpha */
+#if !defined(PLANAR2_ANTAGONISTIC_CUBIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_CUBIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_CUBIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_CUBIC_WITH_DECOUPLING)
+/* also called by alpha, decoupling */
 static PLANAR2_ANTAGONISTIC_CUBIC_OUT_OF_LINE void planar2_antagonistic_cubic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;

@@ -174,14 +174,14 @@ const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_out(casadi_int
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 98
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 17 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_exponential_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 1872 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK 16
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 648
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND 1872
 int planar2_antagonistic_exponential_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]);
 int planar2_antagonistic_exponential_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -631,69 +631,11 @@ static const casadi_int planar2_antagonistic_viscous_decoupling_sp_in0[3] = {12,
 static const casadi_int planar2_antagonistic_viscous_decoupling_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_antagonistic_viscous_decoupling_sp_out0[3] = {4, 4, 1};
 
+/* decoupling is composed of calls: planar2_antagonistic_viscous_alpha_decoupling_body */
+static void planar2_antagonistic_viscous_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+
 static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
-  w0 = 0.2 * x1[0];
-  w1 = cos(x0[1]);
-  w0 = w1 * w0;
-  w1 = 0.25 * x1[0];
-  w1 = w0 + w1;
-  w2 = 0.04000000000000001 * x1[0];
-  w2 = 0.02 + w2;
-  w1 = w2 + w1;
-  w1 = 0.16666666666666666 + w1;
-  w0 = 0.5 * w0;
-  w0 = w2 + w0;
-  w3 = w0 / w1;
-  w0 = w3 * w0;
-  w0 = w2 - w0;
-  w2 = 25.0 * w3;
-  w2 = w2 / w0;
-  w4 = w3 * w2;
-  w1 = 25.0 / w1;
-  w1 = w1 + w4;
-  w2 = -w2;
-  w4 = x0[0] - x0[4];
-  w4 = w4 + w4;
-  w5 = sinh(w4);
-  w5 = (-1000.0) * w5;
-  w6 = exp(x0[8]);
-  w5 = w6 * w5;
-  w0 = 25.0 / w0;
-  w3 = w3 * w0;
-  w3 = -w3;
-  w7 = x0[1] - x0[5];
-  w7 = w7 + w7;
-  w8 = sinh(w7);
-  w8 = (-1250.0) * w8;
-  w9 = exp(x0[9]);
-  w8 = w9 * w8;
-  w6 = 100.0 * w6;
-  w4 = cosh(w4);
-  w4 = 10.0 * w4;
-  w4 = w4 * w6;
-  w6 = 125.0 * w9;
-  w7 = cosh(w7);
-  w7 = 10.0 * w7;
-  w6 = w7 * w6;
-  if (r0) {
-    r0[0] = w1;
-    r0[1] = w2;
-    r0[2] = w5;
-    r0[3] = 0.0;
-    r0[4] = w3;
-    r0[5] = w0;
-    r0[6] = 0.0;
-    r0[7] = w8;
-    r0[8] = 0.0;
-    r0[9] = 0.0;
-    r0[10] = w4;
-    r0[11] = 0.0;
-    r0[12] = 0.0;
-    r0[13] = 0.0;
-    r0[14] = 0.0;
-    r0[15] = w6;
-  }
+  planar2_antagonistic_viscous_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
 int planar2_antagonistic_viscous_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -762,8 +704,8 @@ const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_in
 #endif /* planar2_antagonistic_viscous_decoupling */
 
 /* ---- alpha_decoupling: ([q^(3); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation */
-#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA)
-/* also called by alpha */
+#if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING)
+/* also called by alpha, decoupling */
 static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;

@@ -168,14 +168,14 @@ const casadi_int* planar2_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
  * operations: 38
- * work: PLANAR2_ELASTIC_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most PLANAR2_ELASTIC_DECOUPLING_STACK_BOUND = 432 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DECOUPLING_STACK_BOUND = 1304 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_DECOUPLING_SZ_WORK 4
-#define PLANAR2_ELASTIC_DECOUPLING_STACK_BOUND 432
+#define PLANAR2_ELASTIC_DECOUPLING_STACK_BOUND 1304
 int planar2_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DECOUPLING_SZ_WORK]);
 int planar2_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -2567,71 +2567,11 @@ static const casadi_int planar2_elastic_tip_decoupling_sp_in0[3] = {8, 1, 1};
 static const casadi_int planar2_elastic_tip_decoupling_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_elastic_tip_decoupling_sp_out0[3] = {2, 2, 1};
 
+/* decoupling is composed of calls: planar2_elastic_tip_alpha_decoupling_body */
+static void planar2_elastic_tip_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+
 static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
-  w0 = 0.2 * x1[0];
-  w1 = cos(x0[1]);
-  w0 = w1 * w0;
-  w2 = 0.25 * x1[0];
-  w2 = w0 + w2;
-  w3 = 0.04000000000000001 * x1[0];
-  w3 = 0.02 + w3;
-  w2 = w3 + w2;
-  w2 = 0.16666666666666666 + w2;
-  w0 = 0.5 * w0;
-  w0 = w3 + w0;
-  w4 = w0 / w2;
-  w0 = w4 * w0;
-  w0 = w3 - w0;
-  w3 = w4 / w0;
-  w4 = w4 * w3;
-  w2 = 1.0 / w2;
-  w2 = w2 + w4;
-  w2 = 16000.0 * w2;
-  w4 = cos(x0[0]);
-  w5 = sin(x0[1]);
-  w6 = w5 * w4;
-  w7 = sin(x0[0]);
-  w8 = w1 * w7;
-  w6 = w8 + w6;
-  w6 = 0.4 * w6;
-  w8 = 0.5 * w7;
-  w6 = w8 + w6;
-  w8 = w6 * w2;
-  w9 = 16000.0 * w3;
-  w10 = w7 * w1;
-  w11 = w4 * w5;
-  w10 = w11 + w10;
-  w10 = 0.4 * w10;
-  w11 = w10 * w9;
-  w8 = w11 - w8;
-  w11 = w7 * w5;
-  w12 = w4 * w1;
-  w11 = w12 - w11;
-  w11 = 0.4 * w11;
-  w9 = w11 * w9;
-  w5 = w5 * w7;
-  w1 = w1 * w4;
-  w1 = w1 - w5;
-  w1 = 0.4 * w1;
-  w4 = 0.5 * w4;
-  w1 = w4 + w1;
-  w2 = w1 * w2;
-  w2 = w2 - w9;
-  w0 = 16666.666666666668 / w0;
-  w4 = w10 * w0;
-  w3 = 16666.666666666668 * w3;
-  w5 = w6 * w3;
-  w4 = w5 - w4;
-  w1 = w1 * w3;
-  w0 = w11 * w0;
-  w0 = w0 - w1;
-  if (r0) {
-    r0[0] = w8;
-    r0[1] = w2;
-    r0[2] = w4;
-    r0[3] = w0;
-  }
+  planar2_elastic_tip_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
 int planar2_elastic_tip_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -2700,8 +2640,8 @@ const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i) {
 #endif /* planar2_elastic_tip_decoupling */
 
 /* ---- alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation */
-#if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA)
-/* also called by alpha */
+#if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA) || defined(PLANAR2_ELASTIC_TIP_WITH_DECOUPLING)
+/* also called by alpha, decoupling */
 static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;

@@ -175,14 +175,14 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
  * inputs: x[20], params[1]
  * outputs: Q[4x4]
  * operations: 838
- * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 106 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 1848 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 3856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK 16
-#define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 1848
+#define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 3856
 int planar2_vsa_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_vsa_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -456,50 +456,11 @@ static const casadi_int planar2_vsa_damped_decoupling_sp_in0[3] = {12, 1, 1};
 static const casadi_int planar2_vsa_damped_decoupling_sp_in1[3] = {1, 1, 1};
 static const casadi_int planar2_vsa_damped_decoupling_sp_out0[3] = {4, 4, 1};
 
+/* decoupling is composed of calls: planar2_vsa_damped_alpha_decoupling_body */
+static void planar2_vsa_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+
 static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
-  w0 = 0.2 * x1[0];
-  w1 = cos(x0[1]);
-  w0 = w1 * w0;
-  w1 = 0.25 * x1[0];
-  w1 = w0 + w1;
-  w2 = 0.04000000000000001 * x1[0];
-  w2 = 0.02 + w2;
-  w1 = w2 + w1;
-  w1 = 0.16666666666666666 + w1;
-  w0 = 0.5 * w0;
-  w0 = w2 + w0;
-  w3 = w0 / w1;
-  w0 = w3 * w0;
-  w0 = w2 - w0;
-  w2 = w3 / w0;
-  w3 = w3 * w2;
-  w1 = 1.0 / w1;
-  w1 = w1 + w3;
-  w1 = 80.0 * w1;
-  w3 = 80.0 * w2;
-  w3 = -w3;
-  w2 = 83.33333333333334 * w2;
-  w2 = -w2;
-  w0 = 83.33333333333334 / w0;
-  if (r0) {
-    r0[0] = w1;
-    r0[1] = w3;
-    r0[2] = 0.0;
-    r0[3] = 0.0;
-    r0[4] = w2;
-    r0[5] = w0;
-    r0[6] = 0.0;
-    r0[7] = 0.0;
-    r0[8] = 0.0;
-    r0[9] = 0.0;
-    r0[10] = 1.0;
-    r0[11] = 0.0;
-    r0[12] = 0.0;
-    r0[13] = 0.0;
-    r0[14] = 0.0;
-    r0[15] = 1.0;
-  }
+  planar2_vsa_damped_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
 int planar2_vsa_damped_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -568,8 +529,8 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i) {
 #endif /* planar2_vsa_damped_decoupling */
 
 /* ---- alpha_decoupling: ([q3; k''] = alpha(x) + Q(x) u) and (Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse)), one evaluation */
-#if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA)
-/* also called by alpha */
+#if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA) || defined(PLANAR2_VSA_DAMPED_WITH_DECOUPLING)
+/* also called by alpha, decoupling */
 static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;

@@ -1199,98 +1199,11 @@ const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i) {
 static const casadi_int planar3_mixed_decoupling_sp_in0[3] = {14, 1, 1};
 static const casadi_int planar3_mixed_decoupling_sp_out0[3] = {4, 4, 1};
 
+/* decoupling is composed of calls: planar3_mixed_alpha_decoupling_body */
+static void planar3_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+
 static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_decoupling_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
-  w0 = sin(x0[2]);
-  w0 = 0.05 * w0;
-  w1 = sin(x0[1]);
-  w0 = w1 * w0;
-  w1 = cos(x0[2]);
-  w2 = 0.05 * w1;
-  w3 = w2 + 0.2;
-  w3 = 0.30000000000000004 + w3;
-  w4 = cos(x0[1]);
-  w3 = w4 * w3;
-  w3 = w3 - w0;
-  w5 = w3 + 0.5;
-  w6 = 0.04000000000000001 * w1;
-  w6 = w6 + 0.08000000000000002;
-  w6 = 0.007000000000000001 + w6;
-  w6 = 0.08000000000000002 + w6;
-  w5 = w6 + w5;
-  w5 = 0.16666666666666666 + w5;
-  w3 = 0.5 * w3;
-  w3 = w6 + w3;
-  w7 = w3 / w5;
-  w8 = w7 * w3;
-  w6 = w6 - w8;
-  w2 = w4 * w2;
-  w0 = w2 - w0;
-  w0 = 0.5 * w0;
-  w1 = 0.020000000000000004 * w1;
-  w1 = 0.007000000000000001 + w1;
-  w0 = w1 + w0;
-  w2 = w0 / w5;
-  w3 = w2 * w3;
-  w1 = w1 - w3;
-  w3 = w1 / w6;
-  w1 = w3 * w1;
-  w0 = w2 * w0;
-  w0 = w0 + w1;
-  w0 = 0.007000000000000001 - w0;
-  w1 = w3 / w0;
-  w4 = w2 * w1;
-  w3 = w3 * w1;
-  w6 = 1.0 / w6;
-  w3 = w6 + w3;
-  w6 = w7 * w3;
-  w4 = w6 - w4;
-  w6 = w7 * w4;
-  w7 = w7 * w1;
-  w8 = w2 / w0;
-  w7 = w8 - w7;
-  w2 = w2 * w7;
-  w2 = w6 + w2;
-  w5 = 1.0 / w5;
-  w2 = w5 + w2;
-  w5 = x0[10] / 0.05;
-  w6 = w2 * w5;
-  w8 = w4 * w5;
-  w8 = -w8;
-  w5 = w7 * w5;
-  w5 = -w5;
-  w9 = 16666.666666666668 * w4;
-  w9 = -w9;
-  w3 = 16666.666666666668 * w3;
-  w10 = 16666.666666666668 * w1;
-  w10 = -w10;
-  w11 = -w7;
-  w1 = -w1;
-  w0 = 1.0 / w0;
-  w12 = x0[6] - x0[0];
-  w2 = w2 * w12;
-  w4 = w4 * w12;
-  w4 = -w4;
-  w7 = w7 * w12;
-  w7 = -w7;
-  if (r0) {
-    r0[0] = w6;
-    r0[1] = w8;
-    r0[2] = w5;
-    r0[3] = 0.0;
-    r0[4] = w9;
-    r0[5] = w3;
-    r0[6] = w10;
-    r0[7] = 0.0;
-    r0[8] = w11;
-    r0[9] = w1;
-    r0[10] = w0;
-    r0[11] = 0.0;
-    r0[12] = w2;
-    r0[13] = w4;
-    r0[14] = w7;
-    r0[15] = 1.0;
-  }
+  planar3_mixed_alpha_decoupling_body(x0, 0, r0);
 }
 
 int planar3_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -1355,8 +1268,8 @@ const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i) {
 #endif /* planar3_mixed_decoupling */
 
 /* ---- alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation */
-#if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_ALPHA_DECOUPLING) || defined(PLANAR3_MIXED_WITH_ALPHA)
-/* also called by alpha */
+#if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_ALPHA_DECOUPLING) || defined(PLANAR3_MIXED_WITH_ALPHA) || defined(PLANAR3_MIXED_WITH_DECOUPLING)
+/* also called by alpha, decoupling */
 static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;

@@ -186,14 +186,14 @@ const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i);
  * inputs: x[14]
  * outputs: Q[4x4]
  * operations: 105
- * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); 13 scalar locals * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 600 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 1888 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DECOUPLING_SZ_ARG 1
 #define PLANAR3_MIXED_DECOUPLING_SZ_RES 1
 #define PLANAR3_MIXED_DECOUPLING_SZ_IW 0
 #define PLANAR3_MIXED_DECOUPLING_SZ_W 0
 #define PLANAR3_MIXED_DECOUPLING_SZ_WORK 16
-#define PLANAR3_MIXED_DECOUPLING_STACK_BOUND 600
+#define PLANAR3_MIXED_DECOUPLING_STACK_BOUND 1888
 int planar3_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar3_mixed_decoupling_flat(const casadi_real x[14], casadi_real Q[16], casadi_real work[PLANAR3_MIXED_DECOUPLING_SZ_WORK]);
 int planar3_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

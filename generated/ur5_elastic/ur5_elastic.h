@@ -168,14 +168,14 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: Q[6x6]
  * operations: 596
- * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); 37 scalar locals * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 1048 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 5040 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_DECOUPLING_SZ_RES 1
 #define UR5_ELASTIC_DECOUPLING_SZ_IW 0
 #define UR5_ELASTIC_DECOUPLING_SZ_W 0
 #define UR5_ELASTIC_DECOUPLING_SZ_WORK 36
-#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 1048
+#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 5040
 int ur5_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_decoupling_flat(const casadi_real x[24], casadi_real Q[36], casadi_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]);
 int ur5_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

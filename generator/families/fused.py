@@ -1,12 +1,13 @@
-"""alpha_decoupling: α(x) and Q(x) from one evaluation, and `alpha` through its C body.
+"""alpha_decoupling: α(x) and Q(x) from one evaluation, and `alpha` and `decoupling` through its C body.
 
 A control law needs both terms of y^(r) = α(x) + Q(x) u, and the two share almost everything (for
 the elastic family M(q), its LDLᵀ factor, q̈ and q^[3]: α = M⁻¹ (S̈ − w₂), Q = M⁻¹ K B⁻¹ from the same
 factor), so `alpha_decoupling(x) -> (alpha, Q)` is one Function of both (cse merges what the two
-graphs repeat: the Panda elastic 5,866 + 1,045 -> 6,207 operations). `alpha` keeps its Function and
-is printed as a call of that body with Q's pointer NULL: the printer puts the operations only Q needs
-in Q's own branch (`cprinter.BRANCH_MIN_OPERATIONS`), so that call skips them and the C file holds
-the shared operations once.
+graphs repeat: the Panda elastic 5,866 + 1,045 -> 6,207 operations). `alpha` and `decoupling` keep
+their Functions and are printed as calls of that body with the other's pointer NULL: the printer puts
+the operations only one output needs in that output's own branch (`cprinter.BRANCH_MIN_OPERATIONS`),
+so each call skips the other's (`decoupling` computes M(q), its factor and M⁻¹, the Panda's 289
+operations of Q's branch after the 620 both need), and the C file holds every operation once.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ def _same_inputs(a: ca.Function, b: ca.Function) -> bool:
 
 def with_alpha_decoupling(model: BuiltModel) -> BuiltModel:
     """Adds alpha_decoupling after `decoupling` where the model has `alpha` and `decoupling` of the
-    same inputs and without domain guards (no family guards them), and makes `alpha` a call of its
-    body (Q discarded)."""
+    same inputs and without domain guards (no family guards them), and makes both calls of its body
+    (each discarding the other's output)."""
     if not (model.has("alpha") and model.has("decoupling")):
         return model
     alpha, decoupling = model.generated("alpha"), model.generated("decoupling")
@@ -39,10 +40,11 @@ def with_alpha_decoupling(model: BuiltModel) -> BuiltModel:
     function = ca.Function(FUSED, symbols, [*a.call(symbols), *q.call(symbols)], names,
                            [a.name_out(0), q.name_out(0)], {"cse": True})
     fused = GeneratedFunction(FUSED, function, f"({alpha.equation}) and ({decoupling.equation}), one evaluation")
-    call = Step(function, tuple(names), (a.name_out(0), "~" + q.name_out(0)), callee=FUSED)
+    calls = {"alpha": Step(function, tuple(names), (a.name_out(0), "~" + q.name_out(0)), callee=FUSED),
+             "decoupling": Step(function, tuple(names), ("~" + a.name_out(0), q.name_out(0)), callee=FUSED)}
     functions = []
     for g in model.functions:
-        functions.append(dataclasses.replace(g, steps=(call,)) if g.name == "alpha" else g)
+        functions.append(dataclasses.replace(g, steps=(calls[g.name],)) if g.name in calls else g)
         if g.name == "decoupling":
             functions.append(fused)
     return dataclasses.replace(model, functions=tuple(functions))
