@@ -112,7 +112,7 @@ def test_alpha_is_a_call_of_alpha_decoupling_that_skips_q():
     name = "panda_elastic"
     model = built(ROOT / "models" / f"{name}.yaml")
     fused, alpha, decoupling = (model.function(f) for f in ("alpha_decoupling", "alpha", "decoupling"))
-    assert fused.n_instructions() < alpha.n_instructions() + decoupling.n_instructions() - 600  # 6,207 < 6,911
+    assert fused.n_instructions() < alpha.n_instructions() + decoupling.n_instructions() - 600  # 6,263 < 7,023
     assert model.generated("alpha").steps[0].callee == "alpha_decoupling"
     sampler = Sampler(model.spec, 11, model.extra_state)
     library = committed_library(name)

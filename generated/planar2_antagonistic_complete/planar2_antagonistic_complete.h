@@ -173,7 +173,7 @@ const casadi_int* planar2_antagonistic_complete_alpha_sparsity_out(casadi_int i)
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 98
+ * operations: 99
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1872 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_ARG 2
@@ -195,7 +195,7 @@ const casadi_int* planar2_antagonistic_complete_decoupling_sparsity_out(casadi_i
 /* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 583
+ * operations: 584
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 96 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 1616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_DECOUPLING_SZ_ARG 2
@@ -327,15 +327,15 @@ const casadi_int* planar2_antagonistic_complete_feedforward_sparsity_out(casadi_
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
  * inputs: x_plant[12], u_plant[4], params[1]
  * outputs: dx[12]
- * operations: 245
- * work: PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 17 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 728 bytes for the flat call, excluding libm
+ * operations: 246
+ * work: PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 16 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 728
+#define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 720
 int planar2_antagonistic_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_antagonistic_complete_plant_dynamics_flat(const casadi_real x_plant[12], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
 int planar2_antagonistic_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -481,7 +481,7 @@ const casadi_int* planar2_antagonistic_complete_observer_step_sparsity_out(casad
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 185
+ * operations: 186
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_ARG 4

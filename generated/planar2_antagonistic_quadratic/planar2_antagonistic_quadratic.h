@@ -173,7 +173,7 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_out(casadi_int i
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 78
+ * operations: 79
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_quadratic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_ARG 2
@@ -195,7 +195,7 @@ const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_
 /* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 509
+ * operations: 510
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND = 1432 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_ARG 2
@@ -459,7 +459,7 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casa
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 170
+ * operations: 171
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_ARG 4

@@ -73,15 +73,15 @@ extern "C" {
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
- * operations: 71
- * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 9 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 472 bytes for the flat call, excluding libm
+ * operations: 72
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_W 0
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK 4
-#define PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND 472
+#define PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND 464
 int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -205,15 +205,15 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
- * operations: 69
- * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * operations: 70
+ * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_W 0
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK 2
-#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND 488
+#define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND 480
 int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]);
 int planar2_closed_form_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -271,7 +271,7 @@ const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
- * operations: 204
+ * operations: 205
  * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 27 scalar locals * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND = 640 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_ARG 2
@@ -293,7 +293,7 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
- * operations: 306
+ * operations: 307
  * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_closed_form_observer_init_body, planar2_closed_form_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_ARG 6
@@ -315,15 +315,15 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
- * operations: 81
- * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 9 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 520 bytes for the flat call, excluding libm
+ * operations: 82
+ * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 512 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_RES 1
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_IW 0
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK 4
-#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND 520
+#define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND 512
 int planar2_closed_form_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]);
 int planar2_closed_form_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

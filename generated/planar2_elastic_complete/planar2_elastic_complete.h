@@ -81,15 +81,15 @@ extern "C" {
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[12], w[2], params[1]
  * outputs: dx[12]
- * operations: 691
- * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 84 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1504 bytes for the flat call, excluding libm
+ * operations: 698
+ * work: PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 85 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1512 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK 12
-#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1504
+#define PLANAR2_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND 1512
 int planar2_elastic_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_dynamics_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_elastic_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -103,15 +103,15 @@ const casadi_int* planar2_elastic_complete_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x_e): each output and its derivatives below its relative degree
  * inputs: x[12], params[1]
  * outputs: z[12]
- * operations: 1356
- * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 139 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2112 bytes for the flat call, excluding libm
+ * operations: 1371
+ * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 141 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2136 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK 12
-#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2112
+#define PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND 2136
 int planar2_elastic_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK]);
 int planar2_elastic_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -147,15 +147,15 @@ const casadi_int* planar2_elastic_complete_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q^(6)] = alpha(x_e) + Q(x_e) w
  * inputs: x[12], params[1]
  * outputs: alpha[2]
- * operations: 2470
- * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3336 bytes for the flat call, excluding libm
+ * operations: 2499
+ * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 3368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK 2
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3336
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_STACK_BOUND 3368
 int planar2_elastic_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_elastic_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -169,15 +169,15 @@ const casadi_int* planar2_elastic_complete_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x_e): Lie derivatives along the extended flow
  * inputs: x[12], params[1]
  * outputs: Q[2x2]
- * operations: 764
- * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 3336 bytes for the flat call, excluding libm
+ * operations: 772
+ * work: PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND = 3368 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK 4
-#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 3336
+#define PLANAR2_ELASTIC_COMPLETE_DECOUPLING_STACK_BOUND 3368
 int planar2_elastic_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_elastic_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -191,15 +191,15 @@ const casadi_int* planar2_elastic_complete_decoupling_sparsity_out(casadi_int i)
 /* alpha_decoupling: ([q^(6)] = alpha(x_e) + Q(x_e) w) and (Q(x_e): Lie derivatives along the extended flow), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[2], Q[2x2]
- * operations: 3013
- * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 218 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3080 bytes for the flat call, excluding libm
+ * operations: 3043
+ * work: PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 221 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3112 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK 6
-#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND 3080
+#define PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND 3112
 int planar2_elastic_complete_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]);
 int planar2_elastic_complete_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -213,15 +213,15 @@ const casadi_int* planar2_elastic_complete_alpha_decoupling_sparsity_out(casadi_
 /* linearizing_control: w = Q^-1 (v - alpha): then [q^(6)] = v
  * inputs: x[12], v[2], params[1]
  * outputs: w[2]
- * operations: 3036
- * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3408 bytes for the flat call, excluding libm
+ * operations: 3067
+ * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3440 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_W 31
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 33
-#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3408
+#define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3440
 int planar2_elastic_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_linearizing_control_flat(const casadi_real x[12], const casadi_real v[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_elastic_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -257,15 +257,15 @@ const casadi_int* planar2_elastic_complete_feedforward_sparsity_out(casadi_int i
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
- * operations: 6238
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 59 reals (472 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_step0_tail_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3504 bytes for the flat call, excluding libm
+ * operations: 6300
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK = 59 reals (472 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_step0_tail_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND = 3536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_W 57
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK 59
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3504
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_STACK_BOUND 3536
 int planar2_elastic_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_elastic_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -279,15 +279,15 @@ const casadi_int* planar2_elastic_complete_controller_sparsity_out(casadi_int i)
 /* controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], params[1]
  * outputs: w[2]
- * operations: 3090
- * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3504 bytes for the flat call, excluding libm
+ * operations: 3121
+ * work: PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 3536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 31
 #define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 33
-#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3504
+#define PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 3536
 int planar2_elastic_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real params[1], casadi_real w[2], casadi_real work[PLANAR2_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -301,15 +301,15 @@ const casadi_int* planar2_elastic_complete_controller_continuous_sparsity_out(ca
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[12], w[2], params[1]
  * outputs: tau[2], dxi[4]
- * operations: 682
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 6 reals (48 bytes, flat); 84 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1520 bytes for the flat call, excluding libm
+ * operations: 689
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK = 6 reals (48 bytes, flat); 85 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND = 1528 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK 6
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1520
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STACK_BOUND 1528
 int planar2_elastic_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real params[1], casadi_real tau[2], casadi_real dxi[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_elastic_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -323,15 +323,15 @@ const casadi_int* planar2_elastic_complete_compensator_sparsity_out(casadi_int i
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[12], w[2], dt[1], params[1]
  * outputs: tau[2], xi_next[4]
- * operations: 713
- * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 6 reals (48 bytes, flat); 91 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1632 bytes for the flat call, excluding libm
+ * operations: 720
+ * work: PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 6 reals (48 bytes, flat); 92 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1648 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_W 0
 #define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK 6
-#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1632
+#define PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1648
 int planar2_elastic_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_complete_compensator_step_flat(const casadi_real x[12], const casadi_real w[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real xi_next[4], casadi_real work[PLANAR2_ELASTIC_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_elastic_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -345,7 +345,7 @@ const casadi_int* planar2_elastic_complete_compensator_step_sparsity_out(casadi_
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
  * inputs: x_plant[8], u_plant[2], params[1]
  * outputs: dx[8]
- * operations: 156
+ * operations: 157
  * work: PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals * stack: at most PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 624 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3

@@ -79,7 +79,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
- * operations: 125
+ * operations: 126
  * work: PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_CUBIC_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_ARG 3
@@ -101,7 +101,7 @@ const casadi_int* planar2_elastic_cubic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[8], params[1]
  * outputs: z[8]
- * operations: 207
+ * operations: 208
  * work: PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK = 8 reals (64 bytes, flat); 32 scalar locals * stack: at most PLANAR2_ELASTIC_CUBIC_PSI_STACK_BOUND = 768 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_PSI_SZ_ARG 2
@@ -145,7 +145,7 @@ const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[8], params[1]
  * outputs: alpha[2]
- * operations: 358
+ * operations: 359
  * work: PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_cubic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_CUBIC_ALPHA_STACK_BOUND = 1376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_ARG 2
@@ -167,7 +167,7 @@ const casadi_int* planar2_elastic_cubic_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
- * operations: 55
+ * operations: 56
  * work: PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_cubic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_CUBIC_DECOUPLING_STACK_BOUND = 1376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_ARG 2
@@ -189,7 +189,7 @@ const casadi_int* planar2_elastic_cubic_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[8], params[1]
  * outputs: alpha[2], Q[2x2]
- * operations: 374
+ * operations: 375
  * work: PLANAR2_ELASTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 60 scalar locals * stack: at most PLANAR2_ELASTIC_CUBIC_ALPHA_DECOUPLING_STACK_BOUND = 1120 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_ALPHA_DECOUPLING_SZ_ARG 2
@@ -211,7 +211,7 @@ const casadi_int* planar2_elastic_cubic_alpha_decoupling_sparsity_out(casadi_int
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
- * operations: 372
+ * operations: 373
  * work: PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 58 scalar locals * stack: at most PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1128 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_ARG 3
@@ -255,7 +255,7 @@ const casadi_int* planar2_elastic_cubic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 834
+ * operations: 836
  * work: PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_cubic_controller_step0_body, planar2_elastic_cubic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_CUBIC_CONTROLLER_STACK_BOUND = 1736 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_ARG 7
@@ -277,7 +277,7 @@ const casadi_int* planar2_elastic_cubic_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 408
+ * operations: 409
  * work: PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 58 scalar locals * stack: at most PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_ARG 7
@@ -365,7 +365,7 @@ const casadi_int* planar2_elastic_cubic_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[8], params[1]
  * outputs: p_hat[8]
- * operations: 269
+ * operations: 270
  * work: PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 40 scalar locals * stack: at most PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_ARG 2
@@ -387,7 +387,7 @@ const casadi_int* planar2_elastic_cubic_observer_init_sparsity_out(casadi_int i)
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 345
+ * operations: 346
  * work: PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_cubic_observer_init_body, planar2_elastic_cubic_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_STACK_BOUND = 1184 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_ARG 5
@@ -409,7 +409,7 @@ const casadi_int* planar2_elastic_cubic_observer_step_sparsity_out(casadi_int i)
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
- * operations: 135
+ * operations: 136
  * work: PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_ARG 4

@@ -79,7 +79,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = K (theta - q) or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
- * operations: 123
+ * operations: 124
  * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_ARG 3
@@ -101,7 +101,7 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq] (zero dynamics: n)
  * inputs: x[8], params[1]
  * outputs: z[6]
- * operations: 105
+ * operations: 106
  * work: PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK = 6 reals (48 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND = 536 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_ARG 2
@@ -123,7 +123,7 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
 /* alpha: q3 = alpha(x) + Q(x) u
  * inputs: x[8], params[1]
  * outputs: alpha[2]
- * operations: 205
+ * operations: 206
  * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 1112 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_ARG 2
@@ -145,7 +145,7 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
- * operations: 38
+ * operations: 39
  * work: PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND = 1112 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_ARG 2
@@ -167,7 +167,7 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (q3 = alpha(x) + Q(x) u) and (Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)), one evaluation
  * inputs: x[8], params[1]
  * outputs: alpha[2], Q[2x2]
- * operations: 221
+ * operations: 222
  * work: PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 38 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_STACK_BOUND = 856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_ARG 2
@@ -189,7 +189,7 @@ const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(casadi_in
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q): then q3 = v
  * inputs: x[8], v[2], params[1]
  * outputs: u[2]
- * operations: 219
+ * operations: 220
  * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
@@ -211,7 +211,7 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
- * operations: 500
+ * operations: 502
  * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_ARG 6
@@ -233,7 +233,7 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d] + sum_j P_j (z_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
- * operations: 246
+ * operations: 247
  * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 6
@@ -365,7 +365,7 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[8], params[1]
  * outputs: p_hat[12]
- * operations: 271
+ * operations: 272
  * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 38 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_ARG 2
@@ -387,7 +387,7 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
- * operations: 366
+ * operations: 367
  * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_elastic_damped_observer_init_body, planar2_elastic_damped_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_ARG 6
@@ -409,7 +409,7 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
- * operations: 133
+ * operations: 134
  * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_ARG 4

@@ -79,7 +79,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
- * operations: 115
+ * operations: 116
  * work: PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_ARG 3
@@ -101,7 +101,7 @@ const casadi_int* planar2_elastic_tip_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [tip (2)]
  * inputs: x[8], params[1]
  * outputs: z[8]
- * operations: 367
+ * operations: 368
  * work: PLANAR2_ELASTIC_TIP_PSI_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND = 936 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_ARG 2
@@ -123,7 +123,7 @@ const casadi_int* planar2_elastic_tip_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet
  * inputs: z[8], q_guess[2], params[1]
  * outputs: x[8]
- * operations: 1053
+ * operations: 1066
  * work: PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 56 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND = 1104 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_ARG 3
@@ -145,7 +145,7 @@ const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i);
 /* alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q
  * inputs: x[8], params[1]
  * outputs: alpha[2]
- * operations: 541
+ * operations: 542
  * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_ARG 2
@@ -167,7 +167,7 @@ const casadi_int* planar2_elastic_tip_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = H(q) Q_q(x), H = dh/dq
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
- * operations: 73
+ * operations: 74
  * work: PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND = 1376 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_ARG 2
@@ -189,7 +189,7 @@ const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation
  * inputs: x[8], params[1]
  * outputs: alpha[2], Q[2x2]
- * operations: 567
+ * operations: 568
  * work: PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 60 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_STACK_BOUND = 1120 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_ARG 2
@@ -211,7 +211,7 @@ const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(casadi_int i
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
- * operations: 573
+ * operations: 575
  * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 76 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1344 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_ARG 3
@@ -233,7 +233,7 @@ const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_out(casadi_in
 /* feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward
  * inputs: tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], q_guess[2], params[1]
  * outputs: q_d[2], dq_d[2], theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
- * operations: 1356
+ * operations: 1369
  * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 90 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_ARG 7
@@ -255,15 +255,15 @@ const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
- * operations: 1481
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2032 bytes for the flat call, excluding libm
+ * operations: 1485
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2024 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W 18
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK 20
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 2032
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 2024
 int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
 int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -277,15 +277,15 @@ const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
- * operations: 729
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 83 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ * operations: 731
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 82 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1608 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK 2
-#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1616
+#define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1608
 int planar2_elastic_tip_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_elastic_tip_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -321,7 +321,7 @@ const casadi_int* planar2_elastic_tip_regressor_sparsity_out(casadi_int i);
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], q_guess[2], params[1]
  * outputs: Y[2], tau_d0[2]
- * operations: 1340
+ * operations: 1353
  * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 43 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_ARG 7
@@ -387,7 +387,7 @@ const casadi_int* planar2_elastic_tip_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[8], params[1]
  * outputs: p_hat[8]
- * operations: 245
+ * operations: 246
  * work: PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_OBSERVER_INIT_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_ARG 2
@@ -409,7 +409,7 @@ const casadi_int* planar2_elastic_tip_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 321
+ * operations: 322
  * work: PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_tip_observer_init_body, planar2_elastic_tip_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_OBSERVER_STEP_STACK_BOUND = 1136 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_ARG 5
@@ -431,7 +431,7 @@ const casadi_int* planar2_elastic_tip_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
- * operations: 125
+ * operations: 126
  * work: PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_ARG 4

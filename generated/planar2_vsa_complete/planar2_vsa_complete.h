@@ -86,15 +86,15 @@ extern "C" {
 /* dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator
  * inputs: x[20], w[4], params[1]
  * outputs: dx[20]
- * operations: 737
- * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat); 88 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1712 bytes for the flat call, excluding libm
+ * operations: 744
+ * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat); 89 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK 20
-#define PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND 1712
+#define PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND 1720
 int planar2_vsa_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]);
 int planar2_vsa_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -108,15 +108,15 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x_e): each output and its derivatives below its relative degree
  * inputs: x[20], params[1]
  * outputs: z[20]
- * operations: 1490
- * work: PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 20 reals (160 bytes, flat); 154 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2424 bytes for the flat call, excluding libm
+ * operations: 1505
+ * work: PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 20 reals (160 bytes, flat); 156 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2448 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_WORK 20
-#define PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND 2424
+#define PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND 2448
 int planar2_vsa_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real params[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]);
 int planar2_vsa_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -152,15 +152,15 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q^(6), k^(4)] = alpha(x_e) + Q(x_e) w
  * inputs: x[20], params[1]
  * outputs: alpha[4]
- * operations: 2752
- * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3856 bytes for the flat call, excluding libm
+ * operations: 2781
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3896 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK 4
-#define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 3856
+#define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 3896
 int planar2_vsa_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]);
 int planar2_vsa_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -174,15 +174,15 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x_e): Lie derivatives along the extended flow
  * inputs: x[20], params[1]
  * outputs: Q[4x4]
- * operations: 838
- * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 3856 bytes for the flat call, excluding libm
+ * operations: 846
+ * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 3896 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK 16
-#define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 3856
+#define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 3896
 int planar2_vsa_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]);
 int planar2_vsa_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -196,15 +196,15 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: ([q^(6), k^(4)] = alpha(x_e) + Q(x_e) w) and (Q(x_e): Lie derivatives along the extended flow), one evaluation
  * inputs: x[20], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 3347
- * work: PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 251 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3600 bytes for the flat call, excluding libm
+ * operations: 3377
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 254 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3640 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_RES 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK 20
-#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND 3600
+#define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND 3640
 int planar2_vsa_complete_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_alpha_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]);
 int planar2_vsa_complete_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -218,15 +218,15 @@ const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(casadi_int 
 /* linearizing_control: w = Q^-1 (v - alpha): then [q^(6), k^(4)] = v
  * inputs: x[20], v[4], params[1]
  * outputs: w[4]
- * operations: 3422
- * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3952 bytes for the flat call, excluding libm
+ * operations: 3462
+ * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3992 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W 50
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 54
-#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3952
+#define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3992
 int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
 int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -262,15 +262,15 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
- * operations: 7119
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4128 bytes for the flat call, excluding libm
+ * operations: 7199
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4168 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 94
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 98
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4128
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4168
 int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -284,15 +284,15 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
 /* controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
- * operations: 3512
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4128 bytes for the flat call, excluding libm
+ * operations: 3552
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4168 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 50
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 54
-#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4128
+#define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4168
 int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -306,15 +306,15 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[20], w[4], params[1]
  * outputs: u[4], dxi[12]
- * operations: 730
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 88 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1728 bytes for the flat call, excluding libm
+ * operations: 737
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 89 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1736 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_RES 2
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK 16
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND 1728
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND 1736
 int planar2_vsa_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]);
 int planar2_vsa_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -328,15 +328,15 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i);
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[20], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[12]
- * operations: 867
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 16 reals (128 bytes, flat); 95 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1840 bytes for the flat call, excluding libm
+ * operations: 874
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 16 reals (128 bytes, flat); 96 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1856 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_IW 0
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK 16
-#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1840
+#define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1856
 int planar2_vsa_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
 int planar2_vsa_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -350,7 +350,7 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
  * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: dx[8]
- * operations: 158
+ * operations: 159
  * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 656 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3

@@ -91,7 +91,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = k (theta - q), k'' = u_k (extension), f the declared motor friction (or 0)
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 131
+ * operations: 132
  * work: PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_DYNAMICS_SZ_ARG 3
@@ -113,7 +113,7 @@ const casadi_int* planar2_vsa_damped_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; k; dk] (zero dynamics: n)
  * inputs: x[12], params[1]
  * outputs: z[10]
- * operations: 111
+ * operations: 112
  * work: PLANAR2_VSA_DAMPED_PSI_SZ_WORK = 10 reals (80 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DAMPED_PSI_STACK_BOUND = 600 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_PSI_SZ_ARG 2
@@ -135,7 +135,7 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i);
 /* alpha: [q3; k''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 214
+ * operations: 215
  * work: PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_ALPHA_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_ALPHA_SZ_ARG 2
@@ -157,7 +157,7 @@ const casadi_int* planar2_vsa_damped_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse)
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 52
+ * operations: 53
  * work: PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_DECOUPLING_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_DECOUPLING_SZ_ARG 2
@@ -179,7 +179,7 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: ([q3; k''] = alpha(x) + Q(x) u) and (Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse)), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 243
+ * operations: 244
  * work: PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 40 scalar locals * stack: at most PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_STACK_BOUND = 944 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_ARG 2
@@ -201,7 +201,7 @@ const casadi_int* planar2_vsa_damped_alpha_decoupling_sparsity_out(casadi_int i)
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q), u_k = (v_k - beta) / gamma: then [q3; k''] = v
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 229
+ * operations: 230
  * work: PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 984 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
@@ -223,7 +223,7 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 564
+ * operations: 566
  * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_vsa_damped_controller_step0_body, planar2_vsa_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_ARG 9
@@ -245,7 +245,7 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d; ddk_d] + sum_j P_j (z_d^[j] - z_j)
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 274
+ * operations: 275
  * work: PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 9
@@ -421,7 +421,7 @@ const casadi_int* planar2_vsa_damped_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[12], params[1]
  * outputs: p_hat[16]
- * operations: 281
+ * operations: 282
  * work: PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 40 scalar locals * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_INIT_STACK_BOUND = 928 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_ARG 2
@@ -443,7 +443,7 @@ const casadi_int* planar2_vsa_damped_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], u[4], p_hat[16], L[2], dt[1], params[1]
  * outputs: p_hat_next[16], tau_ext_hat[2]
- * operations: 390
+ * operations: 391
  * work: PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK = 34 reals (272 bytes, flat); calls planar2_vsa_damped_observer_init_body, planar2_vsa_damped_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_OBSERVER_STEP_STACK_BOUND = 1360 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_ARG 6
@@ -465,7 +465,7 @@ const casadi_int* planar2_vsa_damped_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 141
+ * operations: 142
  * work: PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_ARG 4

@@ -85,7 +85,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = beta + gamma tau_k
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
- * operations: 147
+ * operations: 148
  * work: PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_ARG 3
@@ -107,7 +107,7 @@ const casadi_int* planar2_vsa_second_order_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[12], params[1]
  * outputs: z[12]
- * operations: 201
+ * operations: 202
  * work: PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_PSI_STACK_BOUND = 832 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_PSI_SZ_ARG 2
@@ -151,7 +151,7 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 358
+ * operations: 359
  * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_second_order_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_ARG 2
@@ -173,7 +173,7 @@ const casadi_int* planar2_vsa_second_order_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
- * operations: 78
+ * operations: 79
  * work: PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_second_order_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_DECOUPLING_STACK_BOUND = 1488 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_ARG 2
@@ -195,7 +195,7 @@ const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i)
 /* alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 407
+ * operations: 408
  * work: PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 64 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_STACK_BOUND = 1232 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_ARG 2
@@ -217,7 +217,7 @@ const casadi_int* planar2_vsa_second_order_alpha_decoupling_sparsity_out(casadi_
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
- * operations: 394
+ * operations: 395
  * work: PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 56 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_ARG 3
@@ -261,7 +261,7 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 914
+ * operations: 916
  * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_second_order_controller_step0_body, planar2_vsa_second_order_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 2016 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_ARG 10
@@ -283,7 +283,7 @@ const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i)
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 448
+ * operations: 449
  * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 56 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_STACK_BOUND = 1504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_ARG 10
@@ -393,7 +393,7 @@ const casadi_int* planar2_vsa_second_order_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
- * operations: 251
+ * operations: 252
  * work: PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_ARG 2
@@ -415,7 +415,7 @@ const casadi_int* planar2_vsa_second_order_observer_init_sparsity_out(casadi_int
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
- * operations: 327
+ * operations: 328
  * work: PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_vsa_second_order_observer_init_body, planar2_vsa_second_order_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_ARG 5
@@ -437,7 +437,7 @@ const casadi_int* planar2_vsa_second_order_observer_step_sparsity_out(casadi_int
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 157
+ * operations: 158
  * work: PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_ARG 4

@@ -97,7 +97,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[14], u[4]
  * outputs: dx[14]
- * operations: 210
+ * operations: 214
  * work: PLANAR3_MIXED_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DYNAMICS_SZ_ARG 2
@@ -119,7 +119,7 @@ const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[14]
  * outputs: z[14]
- * operations: 404
+ * operations: 408
  * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 51 scalar locals * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1056 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_PSI_SZ_ARG 1
@@ -163,7 +163,7 @@ const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; ddk] = alpha(x) + Q(x) u
  * inputs: x[14]
  * outputs: alpha[4]
- * operations: 698
+ * operations: 702
  * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1888 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_ALPHA_SZ_ARG 1
@@ -185,7 +185,7 @@ const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)
  * inputs: x[14]
  * outputs: Q[4x4]
- * operations: 105
+ * operations: 109
  * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 1888 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DECOUPLING_SZ_ARG 1
@@ -207,7 +207,7 @@ const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation
  * inputs: x[14]
  * outputs: alpha[4], Q[4x4]
- * operations: 750
+ * operations: 754
  * work: PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 99 scalar locals * stack: at most PLANAR3_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 1648 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_ARG 1
@@ -229,7 +229,7 @@ const casadi_int* planar3_mixed_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[14], v[4]
  * outputs: u[4]
- * operations: 724
+ * operations: 728
  * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1616 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
@@ -273,7 +273,7 @@ const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
- * operations: 1618
+ * operations: 1626
  * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2448 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_SZ_ARG 9
@@ -295,7 +295,7 @@ const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
- * operations: 786
+ * operations: 790
  * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1952 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 9
@@ -405,7 +405,7 @@ const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[14]
  * outputs: p_hat[12]
- * operations: 512
+ * operations: 516
  * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 66 scalar locals * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1240 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_ARG 1
@@ -427,7 +427,7 @@ const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], p_hat[12], L[3], dt[1]
  * outputs: p_hat_next[12], tau_ext_hat[3]
- * operations: 622
+ * operations: 626
  * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 27 reals (216 bytes, flat); calls planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body, the values between them in w * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1544 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_ARG 4
@@ -449,7 +449,7 @@ const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[14], u[4], tau_ext[3]
  * outputs: dx[14]
- * operations: 231
+ * operations: 235
  * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
  */
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_ARG 3

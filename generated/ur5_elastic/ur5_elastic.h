@@ -79,7 +79,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[24], u[6]
  * outputs: dx[24]
- * operations: 1071
+ * operations: 1106
  * work: UR5_ELASTIC_DYNAMICS_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DYNAMICS_SZ_ARG 2
@@ -101,7 +101,7 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[24]
  * outputs: z[24]
- * operations: 2174
+ * operations: 2209
  * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 203 scalar locals * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3040 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
@@ -145,7 +145,7 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[24]
  * outputs: alpha[6]
- * operations: 3793
+ * operations: 3828
  * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 5040 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
@@ -167,7 +167,7 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[24]
  * outputs: Q[6x6]
- * operations: 596
+ * operations: 631
  * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 5040 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DECOUPLING_SZ_ARG 1
@@ -189,7 +189,7 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[24]
  * outputs: alpha[6], Q[6x6]
- * operations: 4019
+ * operations: 4054
  * work: UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 42 reals (336 bytes, flat); 348 scalar locals * stack: at most UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 4800 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
@@ -211,7 +211,7 @@ const casadi_int* ur5_elastic_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[24], v[6]
  * outputs: tau[6]
- * operations: 3871
+ * operations: 3906
  * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5208 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
@@ -255,7 +255,7 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 8012
+ * operations: 8082
  * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5272 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
@@ -277,7 +277,7 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 3971
+ * operations: 4006
  * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5272 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
@@ -343,7 +343,7 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[24]
  * outputs: p_hat[24]
- * operations: 2612
+ * operations: 2647
  * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 257 scalar locals * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 3688 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
@@ -365,7 +365,7 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[24], p_hat[24], L[6], dt[1]
  * outputs: p_hat_next[24], tau_ext_hat[6]
- * operations: 2824
+ * operations: 2859
  * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 3992 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
@@ -387,7 +387,7 @@ const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[24], u[6], tau_ext[6]
  * outputs: dx[24]
- * operations: 1149
+ * operations: 1184
  * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 1800 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3

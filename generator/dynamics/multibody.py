@@ -286,21 +286,18 @@ class LDLFactor:
 
 
 def ldl_factor(m) -> LDLFactor:
-    """Unpivoted LDLᵀ of a symmetric positive definite M (n³/6 multiplications, once per M), with the
-    unscaled entries t_ij = L_ij d_j of the columns already done kept for the sums:
-    t_ij = M_ij − Σ_(k<j) L_ik t_jk,  d_j = M_jj − Σ_(k<j) L_jk t_jk,  L_ij = t_ij d_j⁻¹.
-    t_jk is the value L_jk was divided from, so the sums need no product with d_k (Σ L_ik L_jk d_k
-    took n³/6 multiplications more, and rounds L_jk d_k once more than t_jk)."""
+    """Unpivoted LDLᵀ of a symmetric positive definite M (n³/6 multiplications, once per M):
+    d_j = M_jj − Σ_k L_jk² d_k, L_ij = (M_ij − Σ_k L_ik L_jk d_k) d_j⁻¹. (Forming E_jk = L_jk d_k
+    once saves n³/6 multiplications but doubled the float rounding of a mixed arm's wrist rows.)"""
     n = m.shape[0]
     lower = [[None] * n for _ in range(n)]
-    unscaled = [[None] * n for _ in range(n)]
     diag, inverse = [None] * n, [None] * n
     for j in range(n):
-        diag[j] = m[j, j] - sum((lower[j][k] * unscaled[j][k] for k in range(j)), ca.SX(0))
+        diag[j] = m[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
         inverse[j] = 1 / diag[j]
         for i in range(j + 1, n):
-            unscaled[i][j] = m[i, j] - sum((lower[i][k] * unscaled[j][k] for k in range(j)), ca.SX(0))
-            lower[i][j] = unscaled[i][j] * inverse[j]
+            lower[i][j] = (m[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) \
+                * inverse[j]
     return LDLFactor(tuple(tuple(row) for row in lower), tuple(diag), tuple(inverse))
 
 

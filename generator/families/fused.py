@@ -3,11 +3,11 @@
 A control law needs both terms of y^(r) = α(x) + Q(x) u, and the two share almost everything (for
 the elastic family M(q), its LDLᵀ factor, q̈ and q^[3]: α = M⁻¹ (S̈ − w₂), Q = M⁻¹ K B⁻¹ from the same
 factor), so `alpha_decoupling(x) -> (alpha, Q)` is one Function of both (cse merges what the two
-graphs repeat: the Panda elastic 5,866 + 1,045 -> 6,207 operations). `alpha` and `decoupling` keep
+graphs repeat: the Panda elastic 5,922 + 1,101 -> 6,263 operations). `alpha` and `decoupling` keep
 their Functions and are printed as calls of that body with the other's pointer NULL: the printer puts
 the operations only one output needs in that output's own branch (`cprinter.BRANCH_MIN_OPERATIONS`),
 so each call skips the other's (`decoupling` computes M(q), its factor and M⁻¹, the Panda's 289
-operations of Q's branch after the 620 both need), and the C file holds every operation once.
+operations of Q's branch after the 674 both need), and the C file holds every operation once.
 """
 
 from __future__ import annotations
