@@ -177,14 +177,14 @@ def run(build: Path, calls: int, repeats: int) -> dict:
     ours |= {g.name: g for g in elastic.functions
              if g.name in ("dynamics", "alpha", "decoupling", "alpha_decoupling")}
     x = ca.SX.sym("x", 4 * elastic.spec.n)
-    two_calls = ca.Function("two_calls", [x], [ca.vertcat(ours["alpha"].function(x),
-                                                          ca.vec(ours["decoupling"].function(x)))])
-    alpha, q = ours["alpha_decoupling"].function(x)
-    fused = ca.Function("fused", [x], [ca.vertcat(alpha, ca.vec(q))])
-    mine = {name: ours[name].function for name in RIGID + ("dynamics", "alpha")} | {"alpha_decoupling": fused,
-                                                                                  "alpha_and_decoupling": two_calls}
-    theirs = cpin | {"alpha_and_decoupling": ca.Function("two_calls", [x], [ca.vertcat(cpin["alpha"](x),
-                                                                                       cpin["decoupling"](x))])}
+
+    def stacked(alpha, q) -> ca.Function:  # [α; vec(Q)] of x, the form cpin's fused function has
+        return ca.Function("stacked", [x], [ca.vertcat(alpha, ca.vec(q))])
+
+    mine = {name: ours[name].function for name in RIGID + ("dynamics", "alpha")}
+    mine |= {"alpha_decoupling": stacked(*ours["alpha_decoupling"].function(x)),
+             "alpha_and_decoupling": stacked(ours["alpha"].function(x), ours["decoupling"].function(x))}
+    theirs = cpin | {"alpha_and_decoupling": stacked(cpin["alpha"](x), cpin["decoupling"](x))}
     agreement = {name: _largest_difference(mine[name], theirs[name], rng) for name in RIGID + ELASTIC}
     agreement_pin = {name: _largest_difference(mine[name], reference, rng)
                      for name, reference in pinocchio_peer.numeric_references(pin_model).items()}

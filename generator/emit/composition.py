@@ -9,9 +9,9 @@ not on the stack: on the Cortex-M7 the Panda elastic controller's 63 reals of pr
 504 B to a call's stack. A value's place is given up after the last step that reads it and taken by
 the first later result that fits (the sampled controller's second `state_terms` writes where the
 first one's terms were). Its inputs and outputs are passed on as the pointers `x<i>` and `r<o>`, so
-a callee writing an output checks it for NULL itself; a result nothing reads gets NULL. The C computes the same
-operations on the same operands as the inlined Function (`compose` builds it from the same
-steps); only the order differs between bodies, so results may differ in the last bit where the
+a callee writing an output checks it for NULL itself; a result nothing reads gets NULL. The C
+computes the same operations on the same operands as the inlined Function (`compose` builds it from
+the same steps); only the order differs between bodies, so results may differ in the last bit where the
 compiler contracts differently (`vsagen check` compares the compiled C with the Function).
 """
 

@@ -174,7 +174,7 @@ def schedule(graph: _Graph) -> list[int]:
 BRANCH_MIN_OPERATIONS = 64
 
 
-def _own_operations(graph: _Graph, order: list[int], n_out: int) -> dict[int, list[int]]:
+def _own_operations(graph: _Graph, order: list[int], written: tuple[int, ...]) -> dict[int, list[int]]:
     """Output o -> the operations only its stores read (in `order`), for outputs with at least
     BRANCH_MIN_OPERATIONS of them: a value's owners are the outputs it reaches (a bit mask). Only for
     a body of several outputs (with one, a caller that wants nothing does not call)."""
@@ -185,14 +185,14 @@ def _own_operations(graph: _Graph, order: list[int], n_out: int) -> dict[int, li
         for v in graph.uses[k]:
             if v in graph.uses:
                 owners[v] = owners.get(v, 0) | mask
-    own = {o: [k for k in order if graph.ops[k] != ca.OP_OUTPUT and owners[k] == 1 << o] for o in range(n_out)}
+    own = {o: [k for k in order if graph.ops[k] != ca.OP_OUTPUT and owners[k] == 1 << o] for o in written}
     return {o: ks for o, ks in own.items() if len(ks) >= BRANCH_MIN_OPERATIONS}
 
 
 def _branched(graph: _Graph, order: list[int], written: tuple[int, ...]) -> list:
     """The printing sequence: the common operations, then per output ("begin", o) if it has a branch
     of its own operations, those, its stores (OP_OUTPUT) and ("end", o)."""
-    own = _own_operations(graph, order, max(written, default=-1) + 1) if len(written) > 1 else {}
+    own = _own_operations(graph, order, written) if len(written) > 1 else {}
     in_branch = {k for ks in own.values() for k in ks}
     sequence: list = [k for k in order if graph.ops[k] != ca.OP_OUTPUT and k not in in_branch]
     for o in written:
@@ -232,6 +232,7 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
     lines: list[str] = []
     indent = ""
     stores: dict[int, dict[int, str]] = {o: {} for o in range(function.n_out())}
+    stored: dict[int, list[int]] = {o: [] for o in range(function.n_out())}  # the values each output stores
 
     def text(v: int) -> str:
         return graph.operand[v] if v in graph.operand else f"w{slot[v]}"
@@ -253,7 +254,7 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
             lines += [f"  r{o}[{nz}] = {stores[o].get(nz, zero)};" for nz in range(function.nnz_out(o))]
             lines.append("}")
             indent = ""
-            release(position, [v for v, at in last_use.items() if at == position])  # the values just stored
+            release(position, stored[o])
             continue
         op, used = graph.ops[k], graph.uses[k]
         args = [text(v) for v in used]
@@ -261,6 +262,7 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
         if op == ca.OP_OUTPUT:
             o, nz = graph.outs[k]
             stores[o][nz] = args[0]
+            stored[o] += used
             if outputs_given:
                 lines.append(f"r{o}[{nz}] = {args[0]};")
             continue

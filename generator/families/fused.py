@@ -16,7 +16,7 @@ import dataclasses
 
 import casadi as ca
 
-from .model import BuiltModel, GeneratedFunction, Step
+from .model import BuiltModel, Step, make_function
 
 FUSED = "alpha_decoupling"
 
@@ -37,9 +37,10 @@ def with_alpha_decoupling(model: BuiltModel) -> BuiltModel:
         return model
     symbols = [ca.SX.sym(a.name_in(i), a.sparsity_in(i)) for i in range(a.n_in())]
     names = list(a.name_in())
-    function = ca.Function(FUSED, symbols, [*a.call(symbols), *q.call(symbols)], names,
-                           [a.name_out(0), q.name_out(0)], {"cse": True})
-    fused = GeneratedFunction(FUSED, function, f"({alpha.equation}) and ({decoupling.equation}), one evaluation")
+    fused = make_function(FUSED, list(zip(names, symbols)), [(a.name_out(0), *a.call(symbols)),
+                                                             (q.name_out(0), *q.call(symbols))],
+                          f"({alpha.equation}) and ({decoupling.equation}), one evaluation")
+    function = fused.function
     calls = {"alpha": Step(function, tuple(names), (a.name_out(0), "~" + q.name_out(0)), callee=FUSED),
              "decoupling": Step(function, tuple(names), ("~" + a.name_out(0), q.name_out(0)), callee=FUSED)}
     functions = []
