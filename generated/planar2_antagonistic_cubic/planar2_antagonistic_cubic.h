@@ -239,7 +239,7 @@ const casadi_int* planar2_antagonistic_cubic_linearizing_control_sparsity_out(ca
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
- * operations: 1206
+ * operations: 1212
  * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_cubic_controller_step0_body, planar2_antagonistic_cubic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 2280 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_ARG 10

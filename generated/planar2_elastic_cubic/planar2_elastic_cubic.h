@@ -255,7 +255,7 @@ const casadi_int* planar2_elastic_cubic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 836
+ * operations: 840
  * work: PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_cubic_controller_step0_body, planar2_elastic_cubic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_CUBIC_CONTROLLER_STACK_BOUND = 1736 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_ARG 7

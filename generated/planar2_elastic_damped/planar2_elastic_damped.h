@@ -211,7 +211,7 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
- * operations: 502
+ * operations: 506
  * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_ARG 6

@@ -262,7 +262,7 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
- * operations: 7199
+ * operations: 7203
  * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4168 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14

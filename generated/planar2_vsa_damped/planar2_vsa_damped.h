@@ -223,7 +223,7 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 566
+ * operations: 570
  * work: PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK = 30 reals (240 bytes, flat); calls planar2_vsa_damped_controller_step0_body, planar2_vsa_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_DAMPED_CONTROLLER_STACK_BOUND = 1720 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_DAMPED_CONTROLLER_SZ_ARG 9

@@ -261,7 +261,7 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
- * operations: 916
+ * operations: 920
  * work: PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_second_order_controller_step0_body, planar2_vsa_second_order_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_SECOND_ORDER_CONTROLLER_STACK_BOUND = 2016 bytes for the flat call, excluding libm
  */
 #define PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_ARG 10

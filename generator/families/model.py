@@ -164,13 +164,16 @@ STIFFNESS_MIN = 1e-9
 
 
 def make_function(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tuple[str, ca.SX]],
-                  equation: str, guards: list[tuple[str, ca.SX | dict[str, ca.SX]]] = ()) -> GeneratedFunction:
-    """A dense, CSE-reduced SX Function with named inputs and outputs, and its guard function.
+                  equation: str, guards: list[tuple[str, ca.SX | dict[str, ca.SX]]] = (),
+                  cse: bool = True) -> GeneratedFunction:
+    """A dense SX Function with named inputs and outputs, CSE-reduced unless `cse` is False (outputs
+    built only from calls of CSE-reduced Functions: CasADi's cse costs ~3 µs per node, 20 ms for the
+    Panda's α, and finds nothing there), and its guard function.
     A guard entry may be a dict precision -> expression (a tolerance at the precision's resolution):
     the double and float builds then get guard functions of their own."""
     in_names, in_symbols = [n for n, _ in inputs], [s for _, s in inputs]
     function = ca.Function(name, in_symbols, [ca.densify(e) for _, e in outputs], in_names,
-                           [n for n, _ in outputs], {"cse": True})
+                           [n for n, _ in outputs], {"cse": cse})
     unknown = [status for status, _ in guards if status not in GUARD_STATUSES]
     assert not unknown, f"unknown guard statuses {unknown}"
 
@@ -198,5 +201,5 @@ def compose(name: str, inputs: list[tuple[str, ca.SX]], steps: list[Step], outpu
         assert all(f.sparsity_out(o).is_dense() for o in range(f.n_out())), f"{name}: {f.name()} has sparse outputs"
         assert not set(step.results) & set(values), f"{name}: a step of {f.name()} redefines a value"
         values.update(zip(step.results, step.function.call([values[a] for a in step.arguments])))
-    generated = make_function(name, inputs, [(o, values[o]) for o in outputs], equation, guards(values))
+    generated = make_function(name, inputs, [(o, values[o]) for o in outputs], equation, guards(values), cse=False)
     return dataclasses.replace(generated, steps=tuple(steps))

@@ -47,13 +47,13 @@ CONTINUOUS = "controller_continuous"
 
 def renamed(generated: GeneratedFunction, name: str) -> GeneratedFunction:
     """The same function (and guards) under another name (a plain one: a composition's steps would
-    still call the old bodies)."""
+    still call the old bodies). The copy evaluates the CSE-reduced algorithm once, so it is as reduced."""
     assert not generated.steps, f"{generated.name} is composed"
     def copy(f: ca.Function | None, to: str) -> ca.Function | None:
         if f is None:
             return None
         symbols = f.sx_in()
-        return ca.Function(to, symbols, f.call(symbols), f.name_in(), f.name_out(), {"cse": True})
+        return ca.Function(to, symbols, f.call(symbols), f.name_in(), f.name_out())
     return dataclasses.replace(generated, name=name, function=copy(generated.function, name),
                                guard=copy(generated.guard, f"{name}_guard"),
                                float_guard=copy(generated.float_guard, f"{name}_guard"))
