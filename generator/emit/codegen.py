@@ -23,7 +23,8 @@ from ..version import __version__
 from .composition import print_composition
 from .cprinter import c_parameters, print_body
 from .escape import FILTERS, FreeText, refuse_unescaped
-from .sharing import SharedBody, share_state_terms
+from .background import Background
+from .sharing import LAWS, SharedBody, share_state_terms
 
 MANIFEST_SCHEMA = "vsagen-manifest/1"
 
@@ -176,11 +177,12 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str, pri
     }
 
 
-def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[SharedBody, ...], precision: str
-                    ) -> tuple[dict, dict[str, list[str]]]:
-    """The printed body of every function not composed and of every shared body, and per plain
-    function the composed ones calling it."""
-    printed = {g.name: print_body(g.function, precision) for g in functions if not g.steps}
+def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[SharedBody, ...], precision: str,
+                    given: dict) -> tuple[dict, dict[str, list[str]]]:
+    """The printed body of every function not composed (those in `given` already printed) and of
+    every shared body, and per plain function the composed ones calling it."""
+    printed = {g.name: given[g.name] if g.name in given else print_body(g.function, precision)
+               for g in functions if not g.steps}
     printed |= {b.name: print_body(b.function, precision, outputs_given=b.in_place) for b in shared}
     bodies = {g.name: g.function for g in functions} | {b.name: b.function for b in shared}
     shared_names = {b.name for b in shared}
@@ -292,8 +294,14 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     precision = precision or spec.precision
     env = _environment()
     name = spec.name
-    generated, shared = share_state_terms(model.functions)
-    printed, callers = _printed_bodies(generated, shared, precision)
+    # the bodies sharing cannot change, printed on the second core while this one shares the laws' terms
+    apart = tuple(g for g in model.functions if not g.steps and g.name not in LAWS)
+    printing = Background(lambda: {g.name: print_body(g.function, precision) for g in apart})
+    try:
+        generated, shared = share_state_terms(model.functions)
+    finally:
+        printed_apart = printing.result()
+    printed, callers = _printed_bodies(generated, shared, precision, printed_apart)
     names = [g.name for g in generated]
     functions = [_function_data(name, g, precision, printed, callers.get(g.name, []), set(names[k + 1:]))
                  for k, g in enumerate(generated)]
