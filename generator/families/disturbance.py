@@ -3,7 +3,8 @@
 With the load as a second input, ẋ = f(x, u) + E(x) τ_ext, E = ∂ dynamics_load / ∂τ_ext = [0; M⁻¹; 0]
 (the links only). The rows of z = Ψ(x) are the output derivatives y_i^(j), j < r_i, and α holds
 the drift of y_i^(r_i); the load's relative degree ρ_i is the first j + 1 with ∂y_i^(j)/∂x · E ≠ 0
-(read at sample points): L_E q = 0, L_E L_f q = M⁻¹ ≠ 0 gives ρ = 2 for a joint position.
+(read at sample points; ∂y/∂x · E in forward mode, one direction per column of E): L_E q = 0,
+L_E L_f q = M⁻¹ ≠ 0 gives ρ = 2 for a joint position.
 
 - ρ_i > r_i: the load does not reach y_i^(r_i): static feedback decouples it (a vsa stiffness
   k = τ_k held by the compensator, reached by no link torque).
@@ -38,9 +39,9 @@ def disturbance_analysis(model: BuiltModel) -> dict | None:
         n = model.spec.n
         psi = ca.Function("psi", [x] + p, [x])
         alpha = ca.Function("alpha", [x] + p, [model.function("dynamics")(x, ca.DM.zeros(u.shape), *p)[n:2 * n]])
-    entering = ca.Function("entering", [x, u, tau] + p, [
-        ca.jacobian(psi(x, *p), x) @ ca.jacobian(loaded(x, u, tau, *p), tau),
-        ca.jacobian(alpha(x, *p), x) @ ca.jacobian(loaded(x, u, tau, *p), tau)])
+    load_input = ca.jacobian(loaded(x, u, tau, *p), tau)  # E(x), one forward direction per load entry
+    entering = ca.Function("entering", [x, u, tau] + p, [ca.jtimes(psi(x, *p), x, load_input),
+                                                         ca.jtimes(alpha(x, *p), x, load_input)])
     sampler = Sampler(model.spec, seed=11, extra=model.extra_state)
     reach_z, reach_top = np.zeros(psi.size1_out(0)), np.zeros(alpha.size1_out(0))
     for _ in range(POINTS):
