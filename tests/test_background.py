@@ -58,3 +58,16 @@ def test_a_render_is_the_same_forked_and_in_one_process(monkeypatch):
     forked = render(model).files
     monkeypatch.setenv("VSAGEN_JOBS", "1")
     assert render(model).files == forked
+
+
+@pytest.mark.skipif(not LINUX, reason="without fork the function runs in the caller")
+def test_a_cancelled_child_is_stopped_and_reaped():
+    """`cancel` (the caller failed while the child works) ends the child at once: no process is left."""
+    def forever():
+        while True:
+            pass
+    running = Background(forever)
+    pid = running._pid
+    running.cancel()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # reaped already: no such child

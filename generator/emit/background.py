@@ -2,9 +2,9 @@
 
 `Background(fn)` forks; the child evaluates fn() and sends the pickled result (or the exception it
 raised) through a pipe; `result()` reads it, reaps the child and returns it (or raises the child's
-exception in the caller). The child starts as a copy of the caller, so fn may read anything the
-caller holds (CasADi Functions included) without serializing it, and fn must not change what the
-caller sees (it cannot: the child's memory is its own). The result must pickle.
+exception in the caller); `cancel()` kills and reaps the child instead. The child starts as a copy
+of the caller, so fn may read anything the caller holds (CasADi Functions included) without
+serializing it, and nothing fn does changes what the caller sees. The result must pickle.
 
 Where fork is unsafe or missing (not Linux) or with VSAGEN_JOBS=1, fn runs at once in the caller:
 either way `result()` is the same value, so the output of a build never depends on the route.
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import signal
 import sys
 from collections.abc import Callable
 from typing import Generic, TypeVar
@@ -61,6 +62,14 @@ class Background(Generic[T]):
         if failed:
             raise value
         return value
+
+    def cancel(self) -> None:
+        """Stop and reap the child without its result (the caller failed or was interrupted)."""
+        if self._pid is not None:
+            os.kill(self._pid, signal.SIGKILL)
+            os.waitpid(self._pid, 0)
+            os.close(self._read)
+            self._pid = None
 
 
 def _evaluate(fn: Callable[[], T]) -> tuple[bool, object]:

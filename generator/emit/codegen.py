@@ -299,8 +299,10 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     printing = Background(lambda: {g.name: print_body(g.function, precision) for g in apart})
     try:
         generated, shared = share_state_terms(model.functions)
-    finally:
-        printed_apart = printing.result()
+    except BaseException:
+        printing.cancel()
+        raise
+    printed_apart = printing.result()
     printed, callers = _printed_bodies(generated, shared, precision, printed_apart)
     names = [g.name for g in generated]
     functions = [_function_data(name, g, precision, printed, callers.get(g.name, []), set(names[k + 1:]))
