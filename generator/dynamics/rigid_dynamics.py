@@ -14,15 +14,18 @@ runtime parameters (`families.load` splits it off again).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import sympy
 
 from ..spec.expressions import to_casadi
 from ..spec.outputs import PARAMS
 from ..spec.schema import Explicit, ModelSpec, Tree
 from . import multibody as mb
 from . import rotors, taylor
+
+if TYPE_CHECKING:
+    import sympy
 
 
 @dataclass(frozen=True)

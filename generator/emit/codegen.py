@@ -18,6 +18,7 @@ import casadi as ca
 import jinja2
 
 from ..families.model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
+from ..spec.expressions import value_at
 from ..spec.outputs import PARAMS
 from ..version import __version__
 from .composition import print_composition
@@ -212,7 +213,7 @@ def _rotors(spec) -> list[dict]:
         return []
     defaults = {s: v for s, v in spec.runtime_parameters}
     keys = ("mass", "spin_inertia", "transverse_inertia", "gear_ratio")
-    return [{key: float(getattr(rotors, key)[i].xreplace(defaults)) for key in keys} for i in range(spec.n)]
+    return [{key: value_at(getattr(rotors, key)[i], defaults) for key in keys} for i in range(spec.n)]
 
 
 def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFunction, ...],

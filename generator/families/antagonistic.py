@@ -17,13 +17,12 @@ alone). Q u = w is then solved without inverting M: per joint the 2×2 system
 from __future__ import annotations
 
 import casadi as ca
-import sympy
 
 from ..dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics, rotor_data, sx_vector
 from ..errors import UserError
 from ..linearize.engine import ControlAffineSystem, OutputBlock, lie, linearize
 from ..spec.actuators import newton_tolerance
-from ..spec.expressions import to_casadi
+from ..spec.expressions import sympy_module, to_casadi
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import complete
@@ -40,7 +39,7 @@ class Transmission:
     def __init__(self, spec: ModelSpec, rd: RigidDynamics):
         self.spec = spec.antagonistic
         self.rd = rd
-        self.g_slope = tuple(sympy.diff(g, self.spec.phi) for g in self.spec.g)
+        self.g_slope = tuple(sympy_module().diff(g, self.spec.phi) for g in self.spec.g)
 
     def _each(self, exprs, phi, s) -> ca.SX:
         return ca.vertcat(*[ca.SX(to_casadi(e, self.rd.substitution | {self.spec.phi: phi[i], self.spec.s: s[i]}))

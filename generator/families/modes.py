@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..dynamics.rigid_dynamics import rigid_dynamics
+from ..spec.expressions import value_at
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 
@@ -36,7 +37,7 @@ def _stiffness(spec: ModelSpec, joints: tuple[int, ...]) -> np.ndarray:
     defaults = {s: v for s, v in spec.runtime_parameters}
     elastic = dict(zip(spec.joints("elastic"), spec.transmission.stiffness)) if spec.transmission else {}
     k_top = [hi for _, hi in spec.range("k")] if spec.variable_stiffness else []  # per joint, as every range
-    return np.array([float(elastic[j].xreplace(defaults)) if j in elastic else k_top[j] for j in joints])
+    return np.array([value_at(elastic[j], defaults) if j in elastic else k_top[j] for j in joints])
 
 
 def _inertia(spec: ModelSpec, joints: tuple[int, ...]) -> np.ndarray:
@@ -44,7 +45,7 @@ def _inertia(spec: ModelSpec, joints: tuple[int, ...]) -> np.ndarray:
     values = {}
     for section, kinds in ((spec.transmission, ("elastic",)), (spec.variable_stiffness, ("vsa",))):
         if section is not None:
-            values.update(zip(spec.joints(*kinds), (float(e.xreplace(defaults)) for e in section.motor_inertia)))
+            values.update(zip(spec.joints(*kinds), (value_at(e, defaults) for e in section.motor_inertia)))
     return np.array([values[j] for j in joints])
 
 

@@ -12,13 +12,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import sympy
 
 from ..dynamics.rigid_dynamics import RigidDynamics, sx_vector
 from ..spec.actuators import Transmission
-from ..spec.expressions import to_casadi
+from ..spec.expressions import sympy_module, to_casadi
+
+if TYPE_CHECKING:
+    import sympy
 
 NEWTON_STEPS = 12
 NEWTON_TOLERANCE = {"double": 1e-10, "float": 1e-4}  # relative residual of the spring inverse
@@ -38,7 +41,7 @@ class Spring:
         return _per_joint(exprs, self.transmission.phi, phi, self.rd)
 
     def _derivative(self, order: int) -> tuple:
-        return tuple(sympy.diff(e, self.transmission.phi, order) for e in self.transmission.spring)
+        return tuple(sympy_module().diff(e, self.transmission.phi, order) for e in self.transmission.spring)
 
     def torque(self, phi: ca.SX) -> ca.SX:
         """τ_s(φ)."""

@@ -5,13 +5,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
-import numpy as np
-import sympy
+from typing import TYPE_CHECKING
 
-from .expressions import ExpressionError, parse, to_casadi
+import numpy as np
+
+from .expressions import ExpressionError, parse, substituted, sympy_module, to_casadi
 from .scope import Expr, Scope, per_joint_exprs
 from .spring import LOSS_KEYS, parse_losses, parse_spring
 from .yamlnode import Node
+
+if TYPE_CHECKING:
+    import sympy
 
 STIFFNESS_MODELS = ("direct", "second_order")
 
@@ -213,7 +217,7 @@ def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str,
     for key in ("beta", "gamma"):
         if key not in fields:
             raise node.error(f"missing required field '{key}' for stiffness_model second_order")
-    ordered = tuple(sympy.Symbol(f"{name}{i + 1}", real=True) for name in ("q", "theta", "k", "dk") for i in range(n))
+    ordered = tuple(sympy_module().Symbol(f"{name}{i + 1}", real=True) for name in ("q", "theta", "k", "dk") for i in range(n))
     symbols = {s.name: s for s in ordered}
     return VariableStiffness(inertia, damping, model, per_joint_exprs(scope, fields, "beta", n, False, symbols),
                              per_joint_exprs(scope, fields, "gamma", n, False, symbols), ordered, drive, **losses)
@@ -258,7 +262,7 @@ class Antagonistic:
 
     @property
     def viscous(self) -> bool:
-        return any(not d.is_zero for d in self.viscous_damping)
+        return any(d != 0 if isinstance(d, float) else not d.is_zero for d in self.viscous_damping)
 
 
 NEWTON_EPSILONS = 256  # default Newton tolerance, in machine epsilons of the build's precision
@@ -289,6 +293,7 @@ def _preset(scope: Scope, fields: dict[str, Node], node: Node, preset: str, n: i
 
 def _preset_expr(text: str, local: dict, values: dict[str, float]) -> Expr:
     """A preset formula (our own text, parsed like user text) with one joint's parameter values."""
+    sympy = sympy_module()
     symbols = dict(local, **{k: sympy.Symbol(k, real=True) for k in values})
     return parse(text, symbols).xreplace({symbols[k]: sympy.Float(v) for k, v in values.items()})
 
@@ -302,7 +307,7 @@ def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: in
     preset = fields["transmission"].string()
     if preset not in PRESETS and preset != "custom":
         raise fields["transmission"].error(f"transmission must be one of {', '.join(PRESETS)} or custom")
-    s, phi = sympy.Symbol("s", real=True), sympy.Symbol("phi", real=True)
+    s, phi = sympy_module().Symbol("s", real=True), sympy_module().Symbol("phi", real=True)
     local = {"s": s, "phi": phi}
     if preset == "custom":
         for key in ("f", "g", "h"):
@@ -367,12 +372,13 @@ def validate_antagonistic(spec: Antagonistic, node: Node, deflection: tuple, s_r
     VALIDATION_POINTS points of each range, runtime parameters at their nominal values.
     """
     try:
-        _validate(spec, node, deflection, s_range, {k: sympy.Float(v) for k, v in runtime.items()})
+        _validate(spec, node, deflection, s_range, {k: sympy_module().Float(v) for k, v in runtime.items()})
     except ExpressionError as exc:
         raise node.error(f"transmission: {exc}") from None
 
 
 def _validate(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple, runtime: dict) -> None:
+    sympy = sympy_module()
     for i in range(len(spec.f)):
         phis = np.linspace(*deflection[i], VALIDATION_POINTS)
         slopes = _values(sympy.diff(spec.g[i], spec.phi), spec, runtime, phis, 0.0 * phis)
@@ -395,6 +401,6 @@ def _validate(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple,
 
 def _values(expr: Expr, spec: Antagonistic, runtime: dict, phis: np.ndarray, ss: np.ndarray) -> np.ndarray:
     phi, s = ca.SX.sym("phi"), ca.SX.sym("s")
-    value = to_casadi(expr.xreplace(runtime), {spec.phi: phi, spec.s: s})
+    value = to_casadi(substituted(expr, runtime), {spec.phi: phi, spec.s: s})
     function = ca.Function("probe", [phi, s], [ca.SX(value)])
     return np.array(function.map(len(phis))(phis, ss)).ravel()

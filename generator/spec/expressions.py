@@ -5,29 +5,51 @@ kinds are accepted: numbers, names from the caller's symbol table or `CONSTANTS`
 operators ``+ - * / **`` (unary ``+``/``-`` too), and calls of `FUNCTIONS` by plain name with
 positional arguments. Everything else (attributes, subscripts, lambdas, comprehensions,
 strings, keywords, ``__import__``) is rejected with a message. Length and depth are bounded.
+
+sympy is imported on the first expression parsed or converted (its import is a quarter of a second):
+a model of plain numbers never loads it, its numbers stay Python floats (`Scope.expr`).
 """
 
 from __future__ import annotations
 
 import ast
+import functools
 import math
 import re
 from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import sympy
+
+if TYPE_CHECKING:
+    import sympy
 
 MAX_LENGTH = 4000
 MAX_DEPTH = 64
 
-FUNCTIONS: dict[str, tuple[Callable, int]] = {
-    "sin": (sympy.sin, 1), "cos": (sympy.cos, 1), "tan": (sympy.tan, 1),
-    "asin": (sympy.asin, 1), "acos": (sympy.acos, 1), "atan": (sympy.atan, 1),
-    "atan2": (sympy.atan2, 2), "sinh": (sympy.sinh, 1), "cosh": (sympy.cosh, 1),
-    "tanh": (sympy.tanh, 1), "exp": (sympy.exp, 1), "log": (sympy.log, 1),
-    "sqrt": (sympy.sqrt, 1), "abs": (sympy.Abs, 1),
+# name -> (the sympy function's name, arity)
+FUNCTIONS: dict[str, tuple[str, int]] = {
+    "sin": ("sin", 1), "cos": ("cos", 1), "tan": ("tan", 1), "asin": ("asin", 1), "acos": ("acos", 1),
+    "atan": ("atan", 1), "atan2": ("atan2", 2), "sinh": ("sinh", 1), "cosh": ("cosh", 1), "tanh": ("tanh", 1),
+    "exp": ("exp", 1), "log": ("log", 1), "sqrt": ("sqrt", 1), "abs": ("Abs", 1),
 }
-CONSTANTS: dict[str, sympy.Expr] = {"pi": sympy.pi}
+CONSTANTS: dict[str, str] = {"pi": "pi"}  # name -> the sympy constant's name
+
+
+def sympy_module():
+    """sympy, imported on first use."""
+    import sympy
+    return sympy
+
+
+def substituted(expr: sympy.Expr | float, values: Mapping) -> sympy.Expr | float:
+    """`expr` with `values` (symbol -> value) substituted; a number as it is."""
+    return expr if isinstance(expr, (int, float)) else expr.xreplace(values)
+
+
+def value_at(expr: sympy.Expr | float, values: Mapping) -> float:
+    """The number `expr` is with `values` (symbol -> number) substituted."""
+    return float(substituted(expr, values))
 
 MAX_POWER_DIGITS = 1000  # bounds exact powers of numbers: 10**10**10 must fail, not hang
 
@@ -104,7 +126,7 @@ class _Builder:
             if not DECIMAL_LITERAL.fullmatch(literal):
                 raise ExpressionError(f"number '{literal}' is not a plain decimal (octal, binary, hexadecimal and "
                                       "'_' separators are refused); write it in decimal")
-            return sympy.Integer(value) if isinstance(value, int) else sympy.Float(value)
+            return sympy_module().Integer(value) if isinstance(value, int) else sympy_module().Float(value)
         if isinstance(node, ast.Name):
             return self.name(node.id)
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
@@ -130,7 +152,7 @@ class _Builder:
         if name in self.symbols:
             return self.symbols[name]
         if name in CONSTANTS:
-            return CONSTANTS[name]
+            return getattr(sympy_module(), CONSTANTS[name])
         known = sorted(self.symbols) + sorted(CONSTANTS)
         raise ExpressionError(f"unknown symbol '{name}' (known here: {', '.join(known) or 'none'})")
 
@@ -140,22 +162,27 @@ class _Builder:
             raise ExpressionError(f"call of '{what}' is not allowed; allowed functions: {', '.join(sorted(FUNCTIONS))}")
         if node.keywords:
             raise ExpressionError(f"keyword arguments are not allowed in a call of '{node.func.id}'")
-        function, arity = FUNCTIONS[node.func.id]
+        function_name, arity = FUNCTIONS[node.func.id]
+        function = getattr(sympy_module(), function_name)
         if len(node.args) != arity:
             raise ExpressionError(f"'{node.func.id}' takes {arity} argument(s), {len(node.args)} given")
         return function(*(self.build(arg, depth + 1) for arg in node.args))
 
 
-_CASADI_FUNCTIONS: dict[type, Callable] = {
-    sympy.sin: ca.sin, sympy.cos: ca.cos, sympy.tan: ca.tan, sympy.asin: ca.asin,
-    sympy.acos: ca.acos, sympy.atan: ca.atan, sympy.atan2: ca.atan2, sympy.sinh: ca.sinh,
-    sympy.cosh: ca.cosh, sympy.tanh: ca.tanh, sympy.exp: ca.exp, sympy.log: ca.log,
-    sympy.Abs: ca.fabs, sympy.sign: ca.sign,
-}
+@functools.cache
+def _casadi_functions() -> dict[type, Callable]:
+    sympy = sympy_module()
+    return {sympy.sin: ca.sin, sympy.cos: ca.cos, sympy.tan: ca.tan, sympy.asin: ca.asin,
+            sympy.acos: ca.acos, sympy.atan: ca.atan, sympy.atan2: ca.atan2, sympy.sinh: ca.sinh,
+            sympy.cosh: ca.cosh, sympy.tanh: ca.tanh, sympy.exp: ca.exp, sympy.log: ca.log,
+            sympy.Abs: ca.fabs, sympy.sign: ca.sign}
 
 
-def to_casadi(expr: sympy.Expr, symbols: Mapping[sympy.Symbol, ca.SX | float]) -> ca.SX | float:
-    """Convert a sympy expression built by `parse` to CasADi, substituting `symbols`."""
+def to_casadi(expr: sympy.Expr | float, symbols: Mapping[sympy.Symbol, ca.SX | float]) -> ca.SX | float:
+    """Convert a number, or a sympy expression built by `parse`, to CasADi, substituting `symbols`."""
+    if isinstance(expr, (int, float)):
+        return float(expr)
+    sympy = sympy_module()
     if expr.is_Symbol:
         return symbols[expr]
     if expr.is_Number or expr in (sympy.pi, sympy.E):
@@ -176,6 +203,6 @@ def to_casadi(expr: sympy.Expr, symbols: Mapping[sympy.Symbol, ca.SX | float]) -
         if isinstance(exponent, float) and exponent == 0.5:
             return ca.sqrt(base)
         return base ** exponent
-    if expr.func in _CASADI_FUNCTIONS:
-        return _CASADI_FUNCTIONS[expr.func](*args)
+    if expr.func in _casadi_functions():
+        return _casadi_functions()[expr.func](*args)
     raise ExpressionError(f"cannot convert '{expr.func.__name__}' to CasADi")

@@ -9,14 +9,17 @@ numerically) and N(q, q̇) as expressions.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-import sympy
 
-from .expressions import to_casadi
+from .expressions import sympy_module, to_casadi
 from .scope import Expr, Scope, check_identifier, vector
 from .yamlnode import Node
+
+if TYPE_CHECKING:
+    import sympy
 
 MAX_JOINTS = 32
 
@@ -89,12 +92,12 @@ def _joint(scope: Scope, node: Node) -> Joint:
     norm = np.linalg.norm(axis)
     if norm < 1e-9:
         raise fields["axis"].error("joint axis must not be zero")
-    xyz = rpy = (sympy.Float(0),) * 3
+    xyz = rpy = (0.0,) * 3
     if "origin" in fields:
         origin = fields["origin"].mapping(("xyz", "rpy"))
         xyz = vector(scope, origin["xyz"], 3) if "xyz" in origin else xyz
         rpy = vector(scope, origin["rpy"], 3) if "rpy" in origin else rpy
-    damping = scope.expr(fields["damping"]) if "damping" in fields else sympy.Float(0)
+    damping = scope.expr(fields["damping"]) if "damping" in fields else 0.0
     if "damping" in fields and scope.at_defaults(damping) < 0:
         raise fields["damping"].error("joint damping must not be negative")
     return Joint(name, kind, tuple(float(a) for a in axis / norm), xyz, rpy, damping)
@@ -123,9 +126,9 @@ def tree(scope: Scope, links_node: Node, gravity_node: Node | None) -> Tree:
             raise fields["joint"].error(f"joint name '{joint.name}' is used twice")
         joint_names.add(joint.name)
         mass = scope.expr(fields["mass"])
-        com = vector(scope, fields["com"], 3) if "com" in fields else (sympy.Float(0),) * 3
+        com = vector(scope, fields["com"], 3) if "com" in fields else (0.0,) * 3
         inertia_fields = fields["inertia"].mapping(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), ("ixx", "iyy", "izz"))
-        inertia = tuple(scope.expr(inertia_fields[k]) if k in inertia_fields else sympy.Float(0)
+        inertia = tuple(scope.expr(inertia_fields[k]) if k in inertia_fields else 0.0
                         for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"))
         ixx, iyy, izz, ixy, ixz, iyz = (scope.at_defaults(e) for e in inertia)
         tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
@@ -140,6 +143,7 @@ def tree(scope: Scope, links_node: Node, gravity_node: Node | None) -> Tree:
 def _symmetry_points(scope: Scope, q: tuple) -> list[dict]:
     """Seeded configurations (runtime parameters at their nominal values) to compare M_ij with M_ji."""
     rng = np.random.default_rng(0)
+    sympy = sympy_module()
     runtime = {s: sympy.Float(v) for s, v in scope.runtime}
     return [runtime | {s: sympy.Float(v) for s, v in zip(q, rng.uniform(-np.pi, np.pi, len(q)))}
             for _ in range(3)]
@@ -150,7 +154,7 @@ def _numerically_equal(a: Expr, b: Expr, points: list[dict]) -> bool:
     if a == b:
         return True
     for point in points:
-        va, vb = complex(a.xreplace(point).evalf()), complex(b.xreplace(point).evalf())
+        va, vb = (complex(e) if isinstance(e, float) else complex(e.xreplace(point).evalf()) for e in (a, b))
         if not abs(va - vb) <= 1e-12 * max(1.0, abs(va), abs(vb)):
             return False
     return True
@@ -162,6 +166,7 @@ def explicit(scope: Scope, node: Node) -> Explicit:
     n = len(rows)
     if not 1 <= n <= MAX_JOINTS:
         raise fields["mass_matrix"].error(f"mass_matrix must have between 1 and {MAX_JOINTS} rows")
+    sympy = sympy_module()
     q = tuple(sympy.Symbol(f"q{i + 1}", real=True) for i in range(n))
     dq = tuple(sympy.Symbol(f"dq{i + 1}", real=True) for i in range(n))
     only_q = {s.name: s for s in q}

@@ -14,8 +14,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-
-import sympy
+from typing import TYPE_CHECKING
 
 from . import actuators
 from . import experiment as experiments
@@ -32,6 +31,9 @@ from .freetext import check_description
 from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
 from .scope import MAX_IDENTIFIER, Scope, check_identifier, is_identifier_name
 from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
+
+if TYPE_CHECKING:
+    import sympy
 
 FAMILIES = ("rigid", "elastic", "vsa", "antagonistic", "mixed")
 # time derivatives of each output the tracking law feeds back (its relative degree)

@@ -5,13 +5,15 @@ from __future__ import annotations
 import keyword
 import math
 import re
+from typing import TYPE_CHECKING
 
-import sympy
-
-from .expressions import ExpressionError, parse
+from .expressions import ExpressionError, parse, sympy_module
 from .yamlnode import Node
 
-Expr = sympy.Expr
+if TYPE_CHECKING:
+    import sympy
+
+Expr = "sympy.Expr | float"  # a field's value: a float for a plain number (sympy is not loaded for those)
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
 if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
 void volatile while _Bool _Complex _Imaginary""".split())
@@ -53,7 +55,7 @@ class Scope:
     def define(self, node: Node, name: str, value: float, runtime: bool) -> None:
         if name in self.symbols:
             raise node.error(f"parameter '{name}' is defined twice")
-        symbol = sympy.Symbol(name, real=True)
+        symbol = sympy_module().Symbol(name, real=True)
         self.symbols[name] = symbol
         if runtime:
             self.runtime.append((symbol, value))
@@ -61,16 +63,17 @@ class Scope:
             self.values[symbol] = value
 
     def expr(self, node: Node, extra: dict[str, sympy.Symbol] | None = None) -> Expr:
-        """A number or an expression over the parameters (constants folded)."""
+        """A number (a float) or an expression over the parameters (constants folded)."""
         value = node.number_or_text()
         if isinstance(value, float):
-            return sympy.Float(value)
+            return value
         shown = value if len(value) <= 60 else value[:57] + "..."
         self.text += len(value)
         if self.text > MAX_EXPRESSION_TEXT:
             raise node.error(f"the model's expressions exceed {MAX_EXPRESSION_TEXT // 1024} kB of text in all (a YAML "
                              "alias counts each time it is used)", "Simplify the formulas.")
         table = dict(self.symbols, **(extra or {}))
+        sympy = sympy_module()
         try:
             parsed = parse(value, table)
         except ExpressionError as exc:
@@ -93,13 +96,17 @@ class Scope:
     def number(self, node: Node) -> float:
         """The numeric value of a field, runtime parameters at their defaults."""
         expr = self.expr(node)
-        value = complex(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+        if isinstance(expr, float):
+            return expr
+        value = complex(expr.xreplace({s: sympy_module().Float(v) for s, v in self.runtime}).evalf())
         if value.imag != 0 or not math.isfinite(value.real):
             raise node.error(f"value evaluates to {value}, expected a finite real number")
         return value.real
 
     def at_defaults(self, expr: Expr) -> float:
-        return float(expr.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
+        if isinstance(expr, float):
+            return expr
+        return float(expr.xreplace({s: sympy_module().Float(v) for s, v in self.runtime}).evalf())
 
 
 def vector(scope: Scope, node: Node, length: int) -> tuple[Expr, ...]:
@@ -110,7 +117,7 @@ def per_joint_exprs(scope: Scope, fields: dict[str, Node], key: str, n: int, pos
                      extra: dict[str, sympy.Symbol] | None = None) -> tuple[Expr, ...]:
     """A scalar or a list of n expressions; `positive` / non-negative checked at the defaults."""
     if key not in fields:
-        return (sympy.Float(0),) * n
+        return (0.0,) * n
     item = fields[key]
     exprs = tuple(scope.expr(e, extra) for e in item.sequence(n)) if item.is_sequence() else (scope.expr(item, extra),) * n
     if extra:

@@ -4,12 +4,16 @@ motor friction f(θ̇) (`elastic.motor_friction`), per joint."""
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
-import sympy
+from typing import TYPE_CHECKING
 
-from .expressions import ExpressionError, to_casadi
+import numpy as np
+
+from .expressions import ExpressionError, substituted, sympy_module, to_casadi
 from .scope import Expr, Scope, per_joint_exprs
 from .yamlnode import Node
+
+if TYPE_CHECKING:
+    import sympy
 
 VALIDATION_POINTS = 201
 UNSUPPORTED = (("spring", "a nonlinear spring", "Give a constant stiffness."),
@@ -37,6 +41,7 @@ def parse_losses(scope: Scope, fields: dict[str, Node], n: int, velocity: tuple,
 def parse_spring(scope: Scope, fields: dict[str, Node], n: int, deflection: tuple
                  ) -> tuple[tuple[Expr, ...], tuple[Expr, ...], sympy.Symbol]:
     """(stiffness τ_s'(0), spring τ_s, φ) of `fields["spring"]`, validated over the deflection range."""
+    sympy = sympy_module()
     phi = sympy.Symbol("phi", real=True)
     spring = per_joint_exprs(scope, fields, "spring", n, False, {"phi": phi})
     try:
@@ -54,7 +59,7 @@ def _validate(spring: tuple[Expr, ...], phi: sympy.Symbol, node: Node, deflectio
         if not abs(at_zero) <= 1e-12:
             raise node.error(f"joint {i + 1}: the spring torque at zero deflection is {at_zero:.6g}, must be 0")
         phis = np.linspace(*deflection[i], VALIDATION_POINTS)
-        slopes = _probe(sympy.diff(expr, phi), phi, runtime, phis)
+        slopes = _probe(sympy_module().diff(expr, phi), phi, runtime, phis)
         if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
             k = int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))
             raise node.error(f"joint {i + 1}: the spring torque is not strictly increasing over the deflection range "
@@ -67,6 +72,7 @@ def parse_friction(scope: Scope, fields: dict[str, Node], n: int, velocity: tupl
     """(f, θ̇) of `fields["motor_friction"]`: per joint a smooth torque of the motor velocity `dtheta`
     (e.g. Coulomb fc*tanh(dtheta/eps), Stribeck terms), f(0) = 0 and dissipative, f(v) v >= 0, at
     VALIDATION_POINTS points of the velocity range."""
+    sympy = sympy_module()
     dtheta = sympy.Symbol("dtheta", real=True)
     friction = per_joint_exprs(scope, fields, "motor_friction", n, False, {"dtheta": dtheta})
     runtime = {k: sympy.Float(v) for k, v in scope.runtime}
@@ -90,5 +96,5 @@ def parse_friction(scope: Scope, fields: dict[str, Node], n: int, velocity: tupl
 def _probe(expr: Expr, symbol: sympy.Symbol, runtime: dict, points: np.ndarray) -> np.ndarray:
     """expr(symbol) at the points (runtime parameters at their nominal values)."""
     probe = ca.SX.sym("v")
-    f = ca.Function("probe", [probe], [ca.SX(to_casadi(expr.xreplace(runtime), {symbol: probe}))])
+    f = ca.Function("probe", [probe], [ca.SX(to_casadi(substituted(expr, runtime), {symbol: probe}))])
     return np.array(f.map(len(points))(points)).ravel()

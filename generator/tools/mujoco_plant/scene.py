@@ -18,10 +18,10 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import sympy
 
 from ...dynamics.rigid_dynamics import MOTORS_PER_JOINT
 from ...errors import UserError
+from ...spec.expressions import value_at
 from ...spec.robot import Tree
 from ...spec.schema import ModelSpec
 from ...spec.urdf import numeric_rotation
@@ -42,9 +42,7 @@ class Scene:
     locked: tuple[str, ...] = ()  # the URDF's movable joints not in the model, fixed at zero
 
 
-def numeric(expr, values: dict) -> float:
-    """A spec expression (a number or a formula of runtime parameters) at the parameters' `values`."""
-    return float(sympy.sympify(expr).xreplace(values)) if isinstance(expr, sympy.Basic) else float(expr)
+numeric = value_at  # a spec expression (a number or a formula of runtime parameters) at the parameters' values
 
 
 def quaternion(rotation: np.ndarray) -> np.ndarray:

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import sympy
 
 from ...dynamics.rigid_dynamics import rigid_dynamics
 from ...errors import UserError
@@ -27,7 +26,7 @@ def scaled_spec(spec: ModelSpec, factor: float) -> ModelSpec:
     """Every link mass and inertia times `factor` (explicit models: M(q) and N(q, q̇))."""
     if factor == 1.0:
         return spec
-    f = sympy.Float(factor)
+    f = float(factor)
     robot = spec.robot
     if isinstance(robot, Tree):
         links = tuple(dataclasses.replace(link, mass=f * link.mass, inertia=tuple(f * e for e in link.inertia))
