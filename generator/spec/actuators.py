@@ -5,17 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from .expressions import ExpressionError, parse, substituted, sympy_module, to_casadi
-from .scope import Expr, Scope, per_joint_exprs
+from .scope import Expr, Scope, Symbol, per_joint_exprs
 from .spring import LOSS_KEYS, parse_losses, parse_spring
 from .yamlnode import Node
-
-if TYPE_CHECKING:
-    import sympy
 
 STIFFNESS_MODELS = ("direct", "second_order")
 
@@ -58,9 +53,9 @@ class Transmission:
     motor_damping: tuple[Expr, ...]
     drive: Drive = Drive()
     spring: tuple[Expr, ...] = ()
-    phi: sympy.Symbol | None = None
+    phi: Symbol | None = None
     motor_friction: tuple[Expr, ...] = ()  # f(θ̇) per joint on the motor, beside D_m θ̇ (`dtheta`)
-    dtheta: sympy.Symbol | None = None
+    dtheta: Symbol | None = None
     spring_damping: tuple[Expr, ...] = ()  # D_s per joint, in parallel with the spring (empty: none)
 
 
@@ -78,10 +73,10 @@ class VariableStiffness:
     stiffness_model: str
     beta: tuple[Expr, ...] = ()
     gamma: tuple[Expr, ...] = ()
-    symbols: tuple[sympy.Symbol, ...] = ()
+    symbols: tuple[Symbol, ...] = ()
     drive: Drive = Drive()
     motor_friction: tuple[Expr, ...] = ()  # as for elastic joints (`Transmission`)
-    dtheta: sympy.Symbol | None = None
+    dtheta: Symbol | None = None
     spring_damping: tuple[Expr, ...] = ()
 
 
@@ -252,8 +247,8 @@ class Antagonistic:
     f: tuple[Expr, ...]
     g: tuple[Expr, ...]
     h: tuple[Expr, ...]
-    s: sympy.Symbol
-    phi: sympy.Symbol
+    s: Symbol
+    phi: Symbol
     viscous_damping: tuple[Expr, ...]  # D_v: zero for a purely elastic transmission
     preset_parameters: tuple[tuple[str, tuple[float, ...]], ...]  # per joint values, presets only
     newton_iterations: int
@@ -293,9 +288,8 @@ def _preset(scope: Scope, fields: dict[str, Node], node: Node, preset: str, n: i
 
 def _preset_expr(text: str, local: dict, values: dict[str, float]) -> Expr:
     """A preset formula (our own text, parsed like user text) with one joint's parameter values."""
-    sympy = sympy_module()
-    symbols = dict(local, **{k: sympy.Symbol(k, real=True) for k in values})
-    return parse(text, symbols).xreplace({symbols[k]: sympy.Float(v) for k, v in values.items()})
+    symbols = dict(local, **{k: sympy_module().Symbol(k, real=True) for k in values})
+    return parse(text, symbols).xreplace({symbols[k]: sympy_module().Float(v) for k, v in values.items()})
 
 
 def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Antagonistic | None:
@@ -378,15 +372,15 @@ def validate_antagonistic(spec: Antagonistic, node: Node, deflection: tuple, s_r
 
 
 def _validate(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple, runtime: dict) -> None:
-    sympy = sympy_module()
     for i in range(len(spec.f)):
         phis = np.linspace(*deflection[i], VALIDATION_POINTS)
-        slopes = _values(sympy.diff(spec.g[i], spec.phi), spec, runtime, phis, 0.0 * phis)
+        slope = sympy_module().diff(spec.g[i], spec.phi)
+        slopes = _values(slope, spec, runtime, phis, 0.0 * phis)
         if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
             worst = phis[int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))]
             raise node.error(f"joint {i + 1}: g is not strictly increasing over the deflection range "
                              f"[{deflection[i][0]:g}, {deflection[i][1]:g}]: g'({worst:.4g}) = "
-                             f"{float(_values(sympy.diff(spec.g[i], spec.phi), spec, runtime, np.array([worst]), np.zeros(1))[0]):.4g}",
+                             f"{float(_values(slope, spec, runtime, np.array([worst]), np.zeros(1))[0]):.4g}",
                              "The transmission torque must grow with the deflection q - p.")
         h0 = float(_values(spec.h[i], spec, runtime, np.zeros(1), np.zeros(1))[0])
         if not abs(h0) <= 1e-12:

@@ -51,6 +51,7 @@ def value_at(expr: sympy.Expr | float, values: Mapping) -> float:
     """The number `expr` is with `values` (symbol -> number) substituted."""
     return float(substituted(expr, values))
 
+
 MAX_POWER_DIGITS = 1000  # bounds exact powers of numbers: 10**10**10 must fail, not hang
 
 

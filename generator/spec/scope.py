@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     import sympy
 
 Expr = "sympy.Expr | float"  # a field's value: a float for a plain number (sympy is not loaded for those)
+Symbol = "sympy.Symbol"  # for annotations in modules that do not import sympy
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
 if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
 void volatile while _Bool _Complex _Imaginary""".split())

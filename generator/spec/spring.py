@@ -4,16 +4,11 @@ motor friction f(θ̇) (`elastic.motor_friction`), per joint."""
 from __future__ import annotations
 
 import casadi as ca
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from .expressions import ExpressionError, substituted, sympy_module, to_casadi
-from .scope import Expr, Scope, per_joint_exprs
+from .scope import Expr, Scope, Symbol, per_joint_exprs
 from .yamlnode import Node
-
-if TYPE_CHECKING:
-    import sympy
 
 VALIDATION_POINTS = 201
 UNSUPPORTED = (("spring", "a nonlinear spring", "Give a constant stiffness."),
@@ -39,7 +34,7 @@ def parse_losses(scope: Scope, fields: dict[str, Node], n: int, velocity: tuple,
 
 
 def parse_spring(scope: Scope, fields: dict[str, Node], n: int, deflection: tuple
-                 ) -> tuple[tuple[Expr, ...], tuple[Expr, ...], sympy.Symbol]:
+                 ) -> tuple[tuple[Expr, ...], tuple[Expr, ...], Symbol]:
     """(stiffness τ_s'(0), spring τ_s, φ) of `fields["spring"]`, validated over the deflection range."""
     sympy = sympy_module()
     phi = sympy.Symbol("phi", real=True)
@@ -51,7 +46,7 @@ def parse_spring(scope: Scope, fields: dict[str, Node], n: int, deflection: tupl
     return tuple(sympy.diff(e, phi).subs(phi, 0) for e in spring), spring, phi
 
 
-def _validate(spring: tuple[Expr, ...], phi: sympy.Symbol, node: Node, deflection: tuple, runtime: dict) -> None:
+def _validate(spring: tuple[Expr, ...], phi: Symbol, node: Node, deflection: tuple, runtime: dict) -> None:
     """Per joint over the declared deflection range: τ_s(0) = 0 and τ_s strictly increasing (τ_s' > 0),
     evaluated at VALIDATION_POINTS points, runtime parameters at their nominal values."""
     for i, expr in enumerate(spring):
@@ -68,7 +63,7 @@ def _validate(spring: tuple[Expr, ...], phi: sympy.Symbol, node: Node, deflectio
 
 
 def parse_friction(scope: Scope, fields: dict[str, Node], n: int, velocity: tuple
-                   ) -> tuple[tuple[Expr, ...], sympy.Symbol]:
+                   ) -> tuple[tuple[Expr, ...], Symbol]:
     """(f, θ̇) of `fields["motor_friction"]`: per joint a smooth torque of the motor velocity `dtheta`
     (e.g. Coulomb fc*tanh(dtheta/eps), Stribeck terms), f(0) = 0 and dissipative, f(v) v >= 0, at
     VALIDATION_POINTS points of the velocity range."""
@@ -93,7 +88,7 @@ def parse_friction(scope: Scope, fields: dict[str, Node], n: int, velocity: tupl
     return friction, dtheta
 
 
-def _probe(expr: Expr, symbol: sympy.Symbol, runtime: dict, points: np.ndarray) -> np.ndarray:
+def _probe(expr: Expr, symbol: Symbol, runtime: dict, points: np.ndarray) -> np.ndarray:
     """expr(symbol) at the points (runtime parameters at their nominal values)."""
     probe = ca.SX.sym("v")
     f = ca.Function("probe", [probe], [ca.SX(to_casadi(substituted(expr, runtime), {symbol: probe}))])
