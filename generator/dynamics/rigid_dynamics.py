@@ -14,18 +14,15 @@ runtime parameters (`families.load` splits it off again).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import casadi as ca
 
 from ..spec.expressions import to_casadi
 from ..spec.outputs import PARAMS
 from ..spec.schema import Explicit, ModelSpec, Tree
+from ..spec.scope import Expr
 from . import multibody as mb
 from . import rotors, taylor
-
-if TYPE_CHECKING:
-    import sympy
 
 
 @dataclass(frozen=True)
@@ -143,7 +140,7 @@ class RigidDynamics:
         return ca.vertcat(*[to_casadi(e, subs) for e in self.explicit.bias])
 
 
-def _sx(expr: sympy.Expr, subs: dict) -> ca.SX:
+def _sx(expr: Expr, subs: dict) -> ca.SX:
     return ca.SX(to_casadi(expr, subs))
 
 

@@ -12,16 +12,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import casadi as ca
 
 from ..dynamics.rigid_dynamics import RigidDynamics, sx_vector
 from ..spec.actuators import Transmission
 from ..spec.expressions import sympy_module, to_casadi
-
-if TYPE_CHECKING:
-    import sympy
+from ..spec.scope import Symbol
 
 NEWTON_STEPS = 12
 NEWTON_TOLERANCE = {"double": 1e-10, "float": 1e-4}  # relative residual of the spring inverse
@@ -88,6 +85,6 @@ def motor_friction(transmission: Transmission, rd: RigidDynamics, dtheta: ca.SX)
     return _per_joint(transmission.motor_friction, transmission.dtheta, dtheta, rd)
 
 
-def _per_joint(exprs, symbol: sympy.Symbol, values: ca.SX, rd: RigidDynamics) -> ca.SX:
+def _per_joint(exprs, symbol: Symbol, values: ca.SX, rd: RigidDynamics) -> ca.SX:
     """expr_i(symbol = values[i]) per joint, the runtime parameters as rd's p."""
     return ca.vertcat(*[to_casadi(e, rd.substitution | {symbol: values[i]}) for i, e in enumerate(exprs)])

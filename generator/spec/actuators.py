@@ -212,7 +212,8 @@ def variable_stiffness(scope: Scope, node: Node | None, root: Node, family: str,
     for key in ("beta", "gamma"):
         if key not in fields:
             raise node.error(f"missing required field '{key}' for stiffness_model second_order")
-    ordered = tuple(sympy_module().Symbol(f"{name}{i + 1}", real=True) for name in ("q", "theta", "k", "dk") for i in range(n))
+    ordered = tuple(sympy_module().Symbol(f"{name}{i + 1}", real=True)
+                    for name in ("q", "theta", "k", "dk") for i in range(n))
     symbols = {s.name: s for s in ordered}
     return VariableStiffness(inertia, damping, model, per_joint_exprs(scope, fields, "beta", n, False, symbols),
                              per_joint_exprs(scope, fields, "gamma", n, False, symbols), ordered, drive, **losses)
@@ -374,8 +375,7 @@ def validate_antagonistic(spec: Antagonistic, node: Node, deflection: tuple, s_r
 def _validate(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple, runtime: dict) -> None:
     for i in range(len(spec.f)):
         phis = np.linspace(*deflection[i], VALIDATION_POINTS)
-        slope = sympy_module().diff(spec.g[i], spec.phi)
-        slopes = _values(slope, spec, runtime, phis, 0.0 * phis)
+        slopes = _values(slope := sympy_module().diff(spec.g[i], spec.phi), spec, runtime, phis, 0.0 * phis)
         if np.any(~np.isfinite(slopes)) or np.any(slopes <= 0):
             worst = phis[int(np.argmin(np.where(np.isfinite(slopes), slopes, -np.inf)))]
             raise node.error(f"joint {i + 1}: g is not strictly increasing over the deflection range "

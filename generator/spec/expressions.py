@@ -204,6 +204,7 @@ def to_casadi(expr: sympy.Expr | float, symbols: Mapping[sympy.Symbol, ca.SX | f
         if isinstance(exponent, float) and exponent == 0.5:
             return ca.sqrt(base)
         return base ** exponent
-    if expr.func in _casadi_functions():
-        return _casadi_functions()[expr.func](*args)
+    convert = _casadi_functions().get(expr.func)
+    if convert is not None:
+        return convert(*args)
     raise ExpressionError(f"cannot convert '{expr.func.__name__}' to CasADi")

@@ -9,17 +9,13 @@ numerically) and N(q, q̇) as expressions.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from .expressions import sympy_module, to_casadi
-from .scope import Expr, Scope, check_identifier, vector
+from .scope import Expr, Scope, Symbol, check_identifier, vector
 from .yamlnode import Node
-
-if TYPE_CHECKING:
-    import sympy
 
 MAX_JOINTS = 32
 
@@ -62,8 +58,8 @@ class Explicit:
 
     mass_matrix: tuple[tuple[Expr, ...], ...]
     bias: tuple[Expr, ...]
-    q: tuple[sympy.Symbol, ...]
-    dq: tuple[sympy.Symbol, ...]
+    q: tuple[Symbol, ...]
+    dq: tuple[Symbol, ...]
 
 
 def _inertia_checks(node: Node, mass: float, tensor: np.ndarray) -> None:

@@ -14,7 +14,6 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from . import actuators
 from . import experiment as experiments
@@ -29,11 +28,8 @@ from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
 from .freetext import check_description
 from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
-from .scope import MAX_IDENTIFIER, Scope, check_identifier, is_identifier_name
+from .scope import MAX_IDENTIFIER, Scope, Symbol, check_identifier, is_identifier_name
 from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
-
-if TYPE_CHECKING:
-    import sympy
 
 FAMILIES = ("rigid", "elastic", "vsa", "antagonistic", "mixed")
 # time derivatives of each output the tracking law feeds back (its relative degree)
@@ -50,7 +46,7 @@ class ModelSpec:
     description: str
     precision: str
     parameters: tuple[tuple[str, float], ...]
-    runtime_parameters: tuple[tuple[sympy.Symbol, float], ...]
+    runtime_parameters: tuple[tuple[Symbol, float], ...]
     robot: Tree | Explicit
     joint_names: tuple[str, ...]
     ranges: tuple[tuple[str, tuple[tuple[float, float], ...]], ...]

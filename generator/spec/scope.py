@@ -5,16 +5,13 @@ from __future__ import annotations
 import keyword
 import math
 import re
-from typing import TYPE_CHECKING
 
 from .expressions import ExpressionError, parse, sympy_module
 from .yamlnode import Node
 
-if TYPE_CHECKING:
-    import sympy
-
-Expr = "sympy.Expr | float"  # a field's value: a float for a plain number (sympy is not loaded for those)
-Symbol = "sympy.Symbol"  # for annotations in modules that do not import sympy
+# Annotations of the spec's values for modules that do not import sympy (it loads on the first expression)
+Expr = "sympy.Expr | float"  # a field's value: a float for a plain number
+Symbol = "sympy.Symbol"
 C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
 if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
 void volatile while _Bool _Complex _Imaginary""".split())
@@ -49,9 +46,9 @@ class Scope:
 
     def __init__(self) -> None:
         self.text = 0  # characters of expression text parsed so far
-        self.symbols: dict[str, sympy.Symbol] = {}
-        self.values: dict[sympy.Symbol, float] = {}
-        self.runtime: list[tuple[sympy.Symbol, float]] = []
+        self.symbols: dict[str, Symbol] = {}
+        self.values: dict[Symbol, float] = {}
+        self.runtime: list[tuple[Symbol, float]] = []
 
     def define(self, node: Node, name: str, value: float, runtime: bool) -> None:
         if name in self.symbols:
@@ -63,7 +60,7 @@ class Scope:
         else:
             self.values[symbol] = value
 
-    def expr(self, node: Node, extra: dict[str, sympy.Symbol] | None = None) -> Expr:
+    def expr(self, node: Node, extra: dict[str, Symbol] | None = None) -> Expr:
         """A number (a float) or an expression over the parameters (constants folded)."""
         value = node.number_or_text()
         if isinstance(value, float):
@@ -115,7 +112,7 @@ def vector(scope: Scope, node: Node, length: int) -> tuple[Expr, ...]:
 
 
 def per_joint_exprs(scope: Scope, fields: dict[str, Node], key: str, n: int, positive: bool,
-                     extra: dict[str, sympy.Symbol] | None = None) -> tuple[Expr, ...]:
+                     extra: dict[str, Symbol] | None = None) -> tuple[Expr, ...]:
     """A scalar or a list of n expressions; `positive` / non-negative checked at the defaults."""
     if key not in fields:
         return (0.0,) * n
