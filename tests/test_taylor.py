@@ -11,9 +11,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import ROOT
 from vsagen.dynamics import multibody as mb
-from vsagen.dynamics.rigid_dynamics import RigidDynamics
+from vsagen.dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics
 from vsagen.dynamics.taylor import momentum_jet, rnea_jet
+from vsagen.spec.schema import load_spec
 
 RNG = np.random.default_rng(20261218)
 PARENTS = (-1, 0, 1, 1, 3)  # a branch at body 1
@@ -90,3 +92,30 @@ def test_balance_slope_of_a_tree_equals_forward_mode_of_the_balance(seed):
     q, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
     balance = ca.jtimes(mb.crba(tree, q) @ dq, q, dq) - rd.bias(q, dq)
     _assert_agree([q, dq], [ca.vec(rd.balance_slope(q, dq))], [ca.vec(ca.jacobian(balance, dq))])
+
+
+def test_the_algorithms_of_a_rigid_dynamics_are_built_once_and_inlined_as_built():
+    """`RigidDynamics._inlined`: a second call of an algorithm (other arguments, the same pattern of zero
+    ones) reuses its Function; the inlined graph has the operations of the one built directly, zero
+    arguments folded alike (gravity: q̇ = q̈ = 0; a jet's zero top entry), and the same values."""
+    panda = rigid_dynamics(load_spec(ROOT / "models" / "panda_rigid.yaml"))  # its gravity: 260 operations unfolded
+    tree, n = panda.tree, panda.n
+    rd = RigidDynamics(n, ca.SX(0, 1), tree, None, ca.SX(ca.DM(RNG.uniform(0.1, 1.0, size=n))), {})
+    q, dq, ddq, q3 = (ca.SX.sym(name, n) for name in ("q", "dq", "ddq", "q3"))
+    zero = ca.SX.zeros(n, 1)
+    cases = [([q, dq, ddq, q3, zero], lambda jet: rd.inverse_jet(jet), lambda jet: rnea_jet(tree, jet, rd.friction)),
+             ([q, zero, zero], lambda a: [rd.gravity(a[0])], lambda a: [mb.rnea(tree, *a) + rd.friction * a[1]]),
+             ([q], lambda a: [rd.mass_matrix(a[0])], lambda a: [mb.crba(tree, a[0])])]
+    for arguments, inlined, direct in cases:
+        first = inlined(arguments)
+        built = len(rd.kernels)
+        others = [ca.SX.sym(f"o{k}", n) if not a.is_zero() else zero for k, a in enumerate(arguments)]
+        inlined(others)
+        assert len(rd.kernels) == built
+        reference = direct(arguments)
+        symbols = [a for a in arguments if not a.is_zero()]
+        fast, slow = (ca.Function("f", symbols, [ca.vertcat(*[ca.vec(e) for e in out])], {"cse": True})
+                      for out in (first, reference))
+        assert fast.n_instructions() == slow.n_instructions()
+        _assert_agree(symbols, [fast(*symbols)], [slow(*symbols)])
+    assert len(rd.kernels) == 3

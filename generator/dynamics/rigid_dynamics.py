@@ -13,7 +13,8 @@ runtime parameters (`families.load` splits it off again).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import lru_cache
 
 import casadi as ca
 
@@ -34,6 +35,8 @@ class RigidDynamics:
     friction: ca.SX  # diagonal of D for a tree (formulas carry friction inside N)
     substitution: dict  # sympy symbol -> CasADi element (runtime parameters)
     loaded: bool = False  # τ̂_ext = the last n entries of p
+    # the tree's algorithms as Functions, each built once on first use (`_inlined`)
+    kernels: dict[str, ca.Function] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def load(self) -> ca.SX:
@@ -45,15 +48,38 @@ class RigidDynamics:
         """The runtime parameters alone."""
         return self.p[:self.p.numel() - self.n] if self.loaded else self.p
 
+    def _inlined(self, name: str, algorithm, arguments: list, jet: bool = False) -> list[ca.SX]:
+        """The outputs of algorithm(*arguments) -> [SX], for n-vector arguments, evaluated from a Function
+        built once per name and pattern of zero arguments: on fresh symbols, with the zero arguments
+        built in as zeros (they fold as in a direct build: gravity's q̇ = q̈ = 0), as a Function of the
+        symbols and p. A `jet`'s top entry stays a symbol even when zero: it enters last (`taylor`) and
+        folds alike when the Function is evaluated at it, so a jet with a zero top entry and one with a
+        set one share their Function (every shipped model: the same operation counts). CasADi inlines a
+        Function called on SX at ~0.1 µs per operation; building the graph again through its Python
+        API costs ~20 µs per call of it (the Panda's order-2 jet: 80 ms each time)."""
+        arguments = [ca.SX(a) for a in arguments]
+        zeros = [a.is_zero() for a in arguments]
+        zeros[-1] = zeros[-1] and not jet
+        key = f"{name}_{''.join('0' if z else 'x' for z in zeros)}"
+        kernel = self.kernels.get(key)
+        if kernel is None:
+            symbols = [None if z else ca.SX.sym(f"a{k}", self.n) for k, z in enumerate(zeros)]
+            used = [s for s in symbols if s is not None]
+            kernel = ca.Function(key, used + [self.p],
+                                 algorithm(*[ca.SX.zeros(self.n, 1) if s is None else s for s in symbols]))
+            self.kernels[key] = kernel
+        return kernel.call([a for a, z in zip(arguments, zeros) if not z] + [self.p])
+
     def mass_matrix(self, q) -> ca.SX:
         if self.tree is not None:
-            return mb.crba(self.tree, q)
+            return self._inlined("crba", lambda q: [mb.crba(self.tree, q)], [q])[0]
         return self._explicit_matrix(q)
 
     def inverse(self, q, dq, ddq) -> ca.SX:
         """τ = M(q) q̈ + N(q, q̇) (− τ̂_ext)."""
         if self.tree is not None:
-            return mb.rnea(self.tree, q, dq, ddq) + self.friction * dq - self.load
+            return self._inlined("rnea", lambda *a: [mb.rnea(self.tree, *a)], [q, dq, ddq])[0] \
+                + self.friction * dq - self.load
         return self._explicit_matrix(q) @ ddq + self._explicit_bias(q, dq) - self.load
 
     def bias(self, q, dq) -> ca.SX:
@@ -66,14 +92,16 @@ class RigidDynamics:
     def forward(self, q, dq, tau) -> ca.SX:
         """q̈ = M(q)⁻¹ (τ (+ τ̂_ext) − N(q, q̇)) by ABA or LDLᵀ."""
         if self.tree is not None:
-            return mb.aba(self.tree, q, dq, tau + self.load - self.friction * dq)
+            return self._inlined("aba", lambda *a: [mb.aba(self.tree, *a)],
+                                 [q, dq, tau + self.load - self.friction * dq])[0]
         return mb.ldl_solve(self._explicit_matrix(q), tau + self.load - self._explicit_bias(q, dq))
 
     def mass_times(self, q, w) -> ca.SX:
         """M(q) w, as inverse dynamics at rest without gravity (tree): M is never formed there."""
         if self.tree is not None:
             zero = ca.SX.zeros(self.n, 1)
-            return mb.rnea(self.tree, q, zero, w, with_gravity=False)
+            return self._inlined("rnea_inertial", lambda *a: [mb.rnea(self.tree, *a, with_gravity=False)],
+                                 [q, zero, w])[0]
         return self._explicit_matrix(q) @ w
 
     def inverse_mass_times(self, q, w) -> ca.SX:
@@ -88,7 +116,8 @@ class RigidDynamics:
         with slope M(q), so a zero top entry gives τ^(k) − M q^(k+2).
         """
         if self.tree is not None:
-            out = taylor.rnea_jet(self.tree, jet, self.friction)
+            out = self._inlined(f"rnea_jet{len(jet) - 3}",
+                                lambda *j: taylor.rnea_jet(self.tree, list(j), self.friction), jet, jet=True)
             return [out[0] - self.load] + out[1:]
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         return self._nested_jet("inverse_jet", self.inverse(*symbols[:3]), symbols, 3, jet)
@@ -100,7 +129,8 @@ class RigidDynamics:
         sharing `inverse_jet`'s velocity jets. Formulas: K nested forward-mode passes of M(q) q̇.
         """
         if self.tree is not None:
-            return taylor.momentum_jet(self.tree, jet)
+            return self._inlined(f"momentum_jet{len(jet) - 2}", lambda *j: taylor.momentum_jet(self.tree, list(j)), jet,
+                                 jet=True)
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         return self._nested_jet("momentum_jet", self._explicit_matrix(symbols[0]) @ symbols[1], symbols, 2, jet)
 
@@ -183,7 +213,13 @@ def rigid_dynamics(spec: ModelSpec, loaded: bool = False) -> RigidDynamics:
     """The rigid-body part of `spec`, with runtime parameters as the SX vector p (and, `loaded`,
     τ̂_ext after them). Declared rotors are lumped into their parent links for a controller designed
     on the reduced model; the complete model keeps them as bodies of their own (`link_tree`,
-    `rotors.augmented`)."""
+    `rotors.augmented`). One per (spec, loaded) in a process: every stage of a build gets the same
+    symbols p and shares the algorithms' graphs (`RigidDynamics._inlined`)."""
+    return _rigid_dynamics(spec, bool(loaded))
+
+
+@lru_cache(maxsize=16)
+def _rigid_dynamics(spec: ModelSpec, loaded: bool) -> RigidDynamics:
     p = ca.SX.sym(PARAMS, len(spec.runtime_parameters) + (spec.n if loaded else 0))
     subs = {symbol: p[k] for k, (symbol, _) in enumerate(spec.runtime_parameters)}
     if isinstance(spec.robot, Tree):
