@@ -179,11 +179,10 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str, pri
 
 
 def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[SharedBody, ...], precision: str,
-                    given: dict) -> tuple[dict, dict[str, list[str]]]:
-    """The printed body of every function not composed (those in `given` already printed) and of
-    every shared body, and per plain function the composed ones calling it."""
-    printed = {g.name: given[g.name] if g.name in given else print_body(g.function, precision)
-               for g in functions if not g.steps}
+                    elsewhere: frozenset[str]) -> tuple[dict, dict[str, list[str]]]:
+    """The printed body of every function not composed (but those printed `elsewhere`) and of every
+    shared body, and per plain function the composed ones calling it."""
+    printed = {g.name: print_body(g.function, precision) for g in functions if not g.steps and g.name not in elsewhere}
     printed |= {b.name: print_body(b.function, precision, outputs_given=b.in_place) for b in shared}
     bodies = {g.name: g.function for g in functions} | {b.name: b.function for b in shared}
     shared_names = {b.name for b in shared}
@@ -192,7 +191,7 @@ def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[Shar
         for step in g.steps:
             if step.callee is None:
                 continue
-            assert step.callee in printed and step.function is bodies[step.callee], \
+            assert (step.callee in printed or step.callee in elsewhere) and step.function is bodies[step.callee], \
                 f"{g.name} calls {step.callee}: not that body's Function"
             if step.callee not in shared_names and g.name not in callers.setdefault(step.callee, []):
                 callers[step.callee].append(g.name)
@@ -300,11 +299,11 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     printing = Background(lambda: {g.name: print_body(g.function, precision) for g in apart})
     try:
         generated, shared = share_state_terms(model.functions)
+        printed, callers = _printed_bodies(generated, shared, precision, frozenset(g.name for g in apart))
     except BaseException:
         printing.cancel()
         raise
-    printed_apart = printing.result()
-    printed, callers = _printed_bodies(generated, shared, precision, printed_apart)
+    printed |= printing.result()
     names = [g.name for g in generated]
     functions = [_function_data(name, g, precision, printed, callers.get(g.name, []), set(names[k + 1:]))
                  for k, g in enumerate(generated)]

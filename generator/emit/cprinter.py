@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from casadi import _casadi
 
 _UNARY_CALLS = {
     ca.OP_SIN: "sin", ca.OP_COS: "cos", ca.OP_TAN: "tan", ca.OP_ASIN: "asin", ca.OP_ACOS: "acos",
@@ -48,6 +49,7 @@ _COMPARISONS = {ca.OP_LT: "<", ca.OP_LE: "<=", ca.OP_EQ: "==", ca.OP_NE: "!=", c
 _OTHER = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_NEG, ca.OP_SQ, ca.OP_TWICE, ca.OP_INV, ca.OP_ASSIGN,
           ca.OP_NOT, ca.OP_SIGN, ca.OP_IF_ELSE_ZERO}
 _KNOWN = set(_UNARY_CALLS) | set(_BINARY_CALLS) | set(_BINARY_OPERATORS) | set(_COMPARISONS) | _OTHER
+_INPUT, _OUTPUT, _CONST = ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST
 
 
 class UnsupportedOperation(RuntimeError):
@@ -104,34 +106,46 @@ class _Graph:
     max_input: int
 
 
-def _graph(function: ca.Function, precision: str) -> _Graph:
+def algorithm(function: ca.Function) -> tuple[list[int], list[list[int]], list[list[int]]]:
+    """Per instruction of `function`'s SX algorithm: its operation code, input and output registers.
+    Read through CasADi's SWIG functions directly (casadi is pinned): its Python wrappers add 0.4 µs
+    to each of the 3 reads, which was a tenth of printing the Panda elastic."""
     n = function.n_instructions()
-    ops = [function.instruction_id(k) for k in range(n)]
-    ins = [function.instruction_input(k) for k in range(n)]
-    outs = [tuple(function.instruction_output(k)) for k in range(n)]
+    get_id, get_input, get_output = (_casadi.Function_instruction_id, _casadi.Function_instruction_input,
+                                     _casadi.Function_instruction_output)
+    return ([get_id(function, k) for k in range(n)], [get_input(function, k) for k in range(n)],
+            [get_output(function, k) for k in range(n)])
+
+
+def _graph(function: ca.Function, precision: str) -> _Graph:
+    ops, ins, outs_lists = algorithm(function)
+    outs = [tuple(o) for o in outs_lists]
     operand: dict[int, str] = {}
     register_value: dict[int, int] = {}  # CasADi's register -> the value it holds now
     uses: dict[int, tuple[int, ...]] = {}
     inputs_read: set[int] = set()
     max_input = 0
-    for k in range(n):
-        op = ops[k]
-        if op == ca.OP_INPUT:
+    for k, op in enumerate(ops):
+        if op == _INPUT:
             inputs_read.add(ins[k][0])
             max_input = max(max_input, function.nnz_in(ins[k][0]))
             operand[k] = f"x{ins[k][0]}[{ins[k][1]}]"
-        elif op == ca.OP_CONST:
-            text = literal(function.instruction_constant(k), precision)
-            operand[k] = f"({text})" if text.startswith("-") else text
-        if op in (ca.OP_INPUT, ca.OP_CONST):
             register_value[outs[k][0]] = k
             continue
-        if op not in _KNOWN:
-            raise UnsupportedOperation(f"operation code {op} in function '{function.name()}' has no C form here")
-        regs = (ins[k][0],) if op == ca.OP_OUTPUT else tuple(ins[k][:arity(op)])
-        uses[k] = tuple(register_value[r] for r in regs)
-        if op != ca.OP_OUTPUT:
+        if op == _CONST:
+            text = literal(function.instruction_constant(k), precision)
+            operand[k] = f"({text})" if text.startswith("-") else text
             register_value[outs[k][0]] = k
+            continue
+        count = _ARITY.get(op)
+        if count is None:
+            raise UnsupportedOperation(f"operation code {op} in function '{function.name()}' has no C form here")
+        regs = ins[k]
+        if op == _OUTPUT:
+            uses[k] = (register_value[regs[0]],)
+            continue
+        uses[k] = (register_value[regs[0]], register_value[regs[1]]) if count == 2 else (register_value[regs[0]],)
+        register_value[outs[k][0]] = k
     return _Graph(ops, outs, uses, operand, tuple(sorted(inputs_read)), max_input)
 
 
@@ -144,16 +158,30 @@ def schedule(graph: _Graph) -> list[int]:
     operand of larger label first, so that the values it holds while evaluating the other are
     few. A value shared by several outputs is computed where it is first needed. Every value is
     still computed by the same operation from the same operands: the results are bitwise equal."""
+    uses = graph.uses  # in CasADi's order, which is topological
     label: dict[int, int] = {}
-    operands = {k: [v for v in dict.fromkeys(used) if v in graph.uses] for k, used in graph.uses.items()}
-    for k in sorted(graph.uses):  # CasADi's order is topological
-        needs = sorted((label[v] for v in operands[k]), reverse=True)
-        label[k] = max([1] + [need + i for i, need in enumerate(needs)])
+    operands: dict[int, tuple[int, ...]] = {}
+    for k, used in uses.items():
+        if len(used) == 2 and used[0] != used[1]:
+            a, b = used
+            if a in uses and b in uses:
+                la, lb = label[a], label[b]
+                operands[k] = (a, b) if la <= lb else (b, a)  # by label, ties in operand order
+                label[k] = max(la, lb) if la != lb else la + 1
+                continue
+            used = (a,) if a in uses else (b,) if b in uses else ()
+        elif used[0] not in uses:
+            used = ()
+        operands[k] = used[:1]
+        label[k] = label[used[0]] if used else 1
     order: list[int] = []
     done: set[int] = set()
-    for root in (k for k in sorted(graph.uses) if graph.ops[k] == ca.OP_OUTPUT):
+    ops = graph.ops
+    for root in uses:
+        if ops[root] != _OUTPUT:
+            continue
         stack = [(root, False)]
-        while stack:  # iterative depth-first post-order
+        while stack:  # iterative depth-first post-order, the operand of larger label visited first
             k, expanded = stack.pop()
             if k in done:
                 continue
@@ -162,7 +190,7 @@ def schedule(graph: _Graph) -> list[int]:
                 order.append(k)
                 continue
             stack.append((k, True))
-            for v in sorted(operands[k], key=lambda v: label[v]):  # pushed last = visited first
+            for v in operands[k]:
                 if v not in done:
                     stack.append((v, False))
     return order
@@ -219,31 +247,32 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
     sequence = list(order) if outputs_given else _branched(graph, order, written)
     ends = {entry[1]: position for position, entry in enumerate(sequence) if isinstance(entry, tuple)
             and entry[0] == "end"}
+    uses, ops, outs = graph.uses, graph.ops, graph.outs
     last_use: dict[int, int] = {}
     for position, k in enumerate(sequence):  # an output's value stays live to its branch's end (its stores)
-        if isinstance(k, tuple):
+        if k.__class__ is tuple:
             continue
-        for v in graph.uses[k]:
-            at_end = graph.ops[k] == ca.OP_OUTPUT and not outputs_given
-            last_use[v] = max(last_use.get(v, -1), ends[graph.outs[k][0]] if at_end else position)
+        until = ends[outs[k][0]] if ops[k] == _OUTPUT and not outputs_given else position
+        for v in uses[k]:
+            if last_use.get(v, -1) < until:
+                last_use[v] = until
     slot: dict[int, int] = {}
+    text = dict(graph.operand)  # a value's C text: a literal, an input entry or its local
     free: list[int] = []
+    push, pop = heapq.heappush, heapq.heappop
     size = 0
     lines: list[str] = []
     indent = ""
     stores: dict[int, dict[int, str]] = {o: {} for o in range(function.n_out())}
     stored: dict[int, list[int]] = {o: [] for o in range(function.n_out())}  # the values each output stores
 
-    def text(v: int) -> str:
-        return graph.operand[v] if v in graph.operand else f"w{slot[v]}"
-
     def release(position: int, values) -> None:
         for v in set(values):
             if last_use[v] == position and v in slot:
-                heapq.heappush(free, slot[v])
+                push(free, slot[v])
 
     for position, k in enumerate(sequence):
-        if isinstance(k, tuple):
+        if k.__class__ is tuple:
             kind, o = k
             if kind == "begin":
                 lines.append(f"if (r{o}) {{")
@@ -256,22 +285,28 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
             indent = ""
             release(position, stored[o])
             continue
-        op, used = graph.ops[k], graph.uses[k]
-        args = [text(v) for v in used]
-        release(position, used)
-        if op == ca.OP_OUTPUT:
-            o, nz = graph.outs[k]
+        op, used = ops[k], uses[k]
+        args = [text[v] for v in used]
+        for v in (used if len(used) == 1 or used[0] != used[1] else used[:1]):
+            if last_use[v] == position and v in slot:
+                push(free, slot[v])
+        if op == _OUTPUT:
+            o, nz = outs[k]
             stores[o][nz] = args[0]
             stored[o] += used
             if outputs_given:
                 lines.append(f"r{o}[{nz}] = {args[0]};")
             continue
-        rhs = _rhs(op, args, suffix, one, zero, function, k)
-        slot[k] = heapq.heappop(free) if free else size
-        size = max(size, slot[k] + 1)
+        rhs = f"{args[0]} {_BINARY_OPERATORS[op]} {args[1]}" if op in _BINARY_OPERATORS \
+            else _rhs(op, args, suffix, one, zero, function, k)
+        here = pop(free) if free else size
+        slot[k] = here
+        text[k] = f"w{here}"
+        if here == size:
+            size += 1
         if k not in last_use:  # never read again: free at once
-            heapq.heappush(free, slot[k])
-        lines.append(f"{indent}w{slot[k]} = {rhs};")
+            push(free, here)
+        lines.append(f"{indent}w{here} = {rhs};")
 
     if outputs_given:
         for o in written:
@@ -286,6 +321,9 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
 def arity(op: int) -> int:
     return 2 if (op in _BINARY_OPERATORS or op in _BINARY_CALLS or op in _COMPARISONS
                  or op == ca.OP_IF_ELSE_ZERO) else 1
+
+
+_ARITY = {op: arity(op) for op in _KNOWN - {ca.OP_INPUT, ca.OP_CONST}}  # an operation's operand count
 
 
 def _rhs(op: int, a: list[str], suffix: str, one: str, zero: str, function: ca.Function, k: int) -> str:

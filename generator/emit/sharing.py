@@ -29,7 +29,7 @@ import casadi as ca
 
 from ..families.model import GeneratedFunction, Step
 from ..spec.outputs import PARAMS
-from .cprinter import arity
+from .cprinter import algorithm, arity
 
 LAWS = ("linearizing_control", "controller", "controller_continuous")
 STATE_TERMS = "state_terms"
@@ -67,9 +67,8 @@ def cut(function: ca.Function) -> _Cut:
     depends: dict[int, bool] = {}  # instruction -> depends on an input not fixed
     register: dict[int, int] = {}
     positions: dict[int, int] = {}
-    algorithm = tuple((function.instruction_id(k), function.instruction_input(k), function.instruction_output(k))
-                      for k in range(function.n_instructions()))
-    for k, (op, ins, outs) in enumerate(algorithm):
+    instructions = tuple(zip(*algorithm(function)))
+    for k, (op, ins, outs) in enumerate(instructions):
         if op == ca.OP_INPUT:
             depends[k] = ins[0] not in fixed
         elif op == ca.OP_CONST:
@@ -78,14 +77,14 @@ def cut(function: ca.Function) -> _Cut:
             operands = [register[r] for r in ((ins[0],) if op == ca.OP_OUTPUT else ins[:arity(op)])]
             if op == ca.OP_OUTPUT or any(depends[v] for v in operands):
                 for v in operands:
-                    if not depends[v] and algorithm[v][0] not in (ca.OP_INPUT, ca.OP_CONST):
+                    if not depends[v] and instructions[v][0] not in (ca.OP_INPUT, ca.OP_CONST):
                         positions.setdefault(v, len(positions))
             if op == ca.OP_OUTPUT:
                 continue
             depends[k] = any(depends[v] for v in operands)
         register[outs[0]] = k
     values = function.instructions_sx()
-    return _Cut(function, algorithm, [values[k] for k in positions], positions,
+    return _Cut(function, instructions, [values[k] for k in positions], positions,
                 frozenset(k for k, d in depends.items() if d))
 
 
@@ -133,8 +132,7 @@ def _union(cuts: dict[str, _Cut]) -> tuple[ca.Function, dict[str, dict[int, int]
         owners += [(key, position) for position in range(len(law.nodes))]
     merged = ca.Function(STATE_TERMS, common, [ca.vertcat(*nodes)], {"cse": True})
     register, defined_by = {}, {}
-    for k in range(merged.n_instructions()):  # the output entries defined by the same value are one
-        op, ins, outs = merged.instruction_id(k), merged.instruction_input(k), merged.instruction_output(k)
+    for k, (op, ins, outs) in enumerate(zip(*algorithm(merged))):  # output entries defined by one value are one
         if op == ca.OP_OUTPUT:
             defined_by[outs[1]] = register[ins[0]]
         elif op == ca.OP_INPUT:
