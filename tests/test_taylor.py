@@ -96,14 +96,17 @@ def test_balance_slope_of_a_tree_equals_forward_mode_of_the_balance(seed):
 
 def test_the_algorithms_of_a_rigid_dynamics_are_built_once_and_inlined_as_built():
     """`RigidDynamics._inlined`: a second call of an algorithm (other arguments, the same pattern of zero
-    ones) reuses its Function; the inlined graph has the operations of the one built directly, zero
-    arguments folded alike (gravity: q̇ = q̈ = 0; a jet's zero top entry), and the same values."""
+    ones) reuses its Function, and jets of orders 0 to 2 share one; the inlined graph has the operations
+    of the one built directly, zero arguments folded alike (gravity: q̇ = q̈ = 0; a jet's zero top
+    entry), and the same values."""
     panda = rigid_dynamics(load_spec(ROOT / "models" / "panda_rigid.yaml"))  # its gravity: 260 operations unfolded
     tree, n = panda.tree, panda.n
     rd = RigidDynamics(n, ca.SX(0, 1), tree, None, ca.SX(ca.DM(RNG.uniform(0.1, 1.0, size=n))), {})
     q, dq, ddq, q3 = (ca.SX.sym(name, n) for name in ("q", "dq", "ddq", "q3"))
     zero = ca.SX.zeros(n, 1)
     cases = [([q, dq, ddq, q3, zero], lambda jet: rd.inverse_jet(jet), lambda jet: rnea_jet(tree, jet, rd.friction)),
+             ([q, dq, ddq, zero], lambda jet: rd.inverse_jet(jet), lambda jet: rnea_jet(tree, jet, rd.friction)),
+             ([q, dq, ddq], lambda jet: rd.inverse_jet(jet), lambda jet: rnea_jet(tree, jet, rd.friction)),
              ([q, zero, zero], lambda a: [rd.gravity(a[0])], lambda a: [mb.rnea(tree, *a) + rd.friction * a[1]]),
              ([q], lambda a: [rd.mass_matrix(a[0])], lambda a: [mb.crba(tree, a[0])])]
     for arguments, inlined, direct in cases:

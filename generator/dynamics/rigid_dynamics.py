@@ -48,18 +48,18 @@ class RigidDynamics:
         """The runtime parameters alone."""
         return self.p[:self.p.numel() - self.n] if self.loaded else self.p
 
-    def _inlined(self, name: str, algorithm, arguments: list, jet: bool = False) -> list[ca.SX]:
+    def _inlined(self, name: str, algorithm, arguments: list, free: int | None = None) -> list[ca.SX]:
         """The outputs of algorithm(*arguments) -> [SX], for n-vector arguments, evaluated from a Function
         built once per name and pattern of zero arguments: on fresh symbols, with the zero arguments
         built in as zeros (they fold as in a direct build: gravity's q̇ = q̈ = 0), as a Function of the
-        symbols and p. A `jet`'s top entry stays a symbol even when zero: it enters last (`taylor`) and
-        folds alike when the Function is evaluated at it, so a jet with a zero top entry and one with a
-        set one share their Function (every shipped model: the same operation counts). CasADi inlines a
-        Function called on SX at ~0.1 µs per operation; building the graph again through its Python
-        API costs ~20 µs per call of it (the Panda's order-2 jet: 80 ms each time)."""
+        symbols and p. The arguments from index `free` on stay symbols even when zero: a jet's entries
+        above q̈ (resp. q̇) enter each derivative last (`taylor`) and fold alike when the Function is
+        evaluated at a zero, so jets of any top entries share one Function (every shipped model: the
+        same operation counts). CasADi inlines a Function called on SX at ~0.1 µs per operation;
+        building the graph again through its Python API costs ~20 µs per call of it (the Panda's
+        order-2 jet: 80 ms each time)."""
         arguments = [ca.SX(a) for a in arguments]
-        zeros = [a.is_zero() for a in arguments]
-        zeros[-1] = zeros[-1] and not jet
+        zeros = [a.is_zero() and (free is None or k < free) for k, a in enumerate(arguments)]
         key = f"{name}_{''.join('0' if z else 'x' for z in zeros)}"
         kernel = self.kernels.get(key)
         if kernel is None:
@@ -116,9 +116,10 @@ class RigidDynamics:
         with slope M(q), so a zero top entry gives τ^(k) − M q^(k+2).
         """
         if self.tree is not None:
-            out = self._inlined(f"rnea_jet{len(jet) - 3}",
-                                lambda *j: taylor.rnea_jet(self.tree, list(j), self.friction), jet, jet=True)
-            return [out[0] - self.load] + out[1:]
+            order = len(jet) - 3
+            out = self._inlined(f"rnea_jet{max(order, JET_ORDER)}",
+                                lambda *j: taylor.rnea_jet(self.tree, list(j), self.friction), _padded(jet, 3), 3)
+            return [out[0] - self.load] + out[1:order + 1]
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         return self._nested_jet("inverse_jet", self.inverse(*symbols[:3]), symbols, 3, jet)
 
@@ -129,8 +130,9 @@ class RigidDynamics:
         sharing `inverse_jet`'s velocity jets. Formulas: K nested forward-mode passes of M(q) q̇.
         """
         if self.tree is not None:
-            return self._inlined(f"momentum_jet{len(jet) - 2}", lambda *j: taylor.momentum_jet(self.tree, list(j)), jet,
-                                 jet=True)
+            order = len(jet) - 2
+            return self._inlined(f"momentum_jet{max(order, JET_ORDER)}",
+                                 lambda *j: taylor.momentum_jet(self.tree, list(j)), _padded(jet, 2), 2)[:order + 1]
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         return self._nested_jet("momentum_jet", self._explicit_matrix(symbols[0]) @ symbols[1], symbols, 2, jet)
 
@@ -168,6 +170,18 @@ class RigidDynamics:
         subs = (self.substitution | dict(zip(self.explicit.q, ca.vertsplit(q)))
                 | dict(zip(self.explicit.dq, ca.vertsplit(dq))))
         return ca.vertcat(*[to_casadi(e, subs) for e in self.explicit.bias])
+
+
+# The least order of a tree's jet Functions: τ^(k) (p^(k)) is the same expression in a jet of any order
+# above k, so the orders the families ask for (0 to 2: the observer, Ψ⁻¹, q^[3], α, the feedforward)
+# are one Function each for the torque and the momentum jets (the Panda elastic: 66 ms instead of 123).
+JET_ORDER = 2
+
+
+def _padded(jet: list, base: int) -> list:
+    """`jet` with zero entries above its top, to the entries of a jet of order JET_ORDER (base + JET_ORDER)."""
+    zero = ca.SX.zeros(jet[0].shape)
+    return list(jet) + [zero] * max(0, base + JET_ORDER - len(jet))
 
 
 def _sx(expr: Expr, subs: dict) -> ca.SX:

@@ -137,7 +137,7 @@ def _graph(function: ca.Function, precision: str) -> _Graph:
             operand[k] = f"({text})" if text.startswith("-") else text
             register_value[outs[k][0]] = k
             continue
-        count = _ARITY.get(op)
+        count = ARITY.get(op)
         if count is None:
             raise UnsupportedOperation(f"operation code {op} in function '{function.name()}' has no C form here")
         regs = ins[k]
@@ -230,6 +230,23 @@ def _branched(graph: _Graph, order: list[int], written: tuple[int, ...]) -> list
     return sequence
 
 
+def _last_uses(graph: _Graph, sequence: list, outputs_given: bool) -> dict[int, int]:
+    """Value -> the position in `sequence` of its last read; an output's value stays live to its
+    branch's end (its stores) unless `outputs_given`."""
+    ends = {entry[1]: position for position, entry in enumerate(sequence) if isinstance(entry, tuple)
+            and entry[0] == "end"}
+    uses, ops, outs = graph.uses, graph.ops, graph.outs
+    last_use: dict[int, int] = {}
+    for position, k in enumerate(sequence):
+        if k.__class__ is tuple:
+            continue
+        until = ends[outs[k][0]] if ops[k] == _OUTPUT and not outputs_given else position
+        for v in uses[k]:
+            if last_use.get(v, -1) < until:
+                last_use[v] = until
+    return last_use
+
+
 def print_body(function: ca.Function, precision: str, outputs_given: bool = False) -> PrintedBody:
     """The statements of `function` in `schedule`'s order, its temporaries scalar locals (`w3`).
 
@@ -245,17 +262,8 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
     order = schedule(graph)
     written = tuple(o for o in range(function.n_out()) if function.nnz_out(o))
     sequence = list(order) if outputs_given else _branched(graph, order, written)
-    ends = {entry[1]: position for position, entry in enumerate(sequence) if isinstance(entry, tuple)
-            and entry[0] == "end"}
     uses, ops, outs = graph.uses, graph.ops, graph.outs
-    last_use: dict[int, int] = {}
-    for position, k in enumerate(sequence):  # an output's value stays live to its branch's end (its stores)
-        if k.__class__ is tuple:
-            continue
-        until = ends[outs[k][0]] if ops[k] == _OUTPUT and not outputs_given else position
-        for v in uses[k]:
-            if last_use.get(v, -1) < until:
-                last_use[v] = until
+    last_use = _last_uses(graph, sequence, outputs_given)
     slot: dict[int, int] = {}
     text = dict(graph.operand)  # a value's C text: a literal, an input entry or its local
     free: list[int] = []
@@ -323,7 +331,7 @@ def arity(op: int) -> int:
                  or op == ca.OP_IF_ELSE_ZERO) else 1
 
 
-_ARITY = {op: arity(op) for op in _KNOWN - {ca.OP_INPUT, ca.OP_CONST}}  # an operation's operand count
+ARITY = {op: arity(op) for op in _KNOWN - {ca.OP_INPUT, ca.OP_CONST}}  # an operation's operand count (output: 1)
 
 
 def _rhs(op: int, a: list[str], suffix: str, one: str, zero: str, function: ca.Function, k: int) -> str:

@@ -29,7 +29,7 @@ import casadi as ca
 
 from ..families.model import GeneratedFunction, Step
 from ..spec.outputs import PARAMS
-from .cprinter import algorithm, arity
+from .cprinter import ARITY, algorithm, arity
 
 LAWS = ("linearizing_control", "controller", "controller_continuous")
 STATE_TERMS = "state_terms"
@@ -68,20 +68,22 @@ def cut(function: ca.Function) -> _Cut:
     register: dict[int, int] = {}
     positions: dict[int, int] = {}
     instructions = tuple(zip(*algorithm(function)))
+    plain = (ca.OP_INPUT, ca.OP_CONST)
     for k, (op, ins, outs) in enumerate(instructions):
         if op == ca.OP_INPUT:
             depends[k] = ins[0] not in fixed
         elif op == ca.OP_CONST:
             depends[k] = False
         else:
-            operands = [register[r] for r in ((ins[0],) if op == ca.OP_OUTPUT else ins[:arity(op)])]
-            if op == ca.OP_OUTPUT or any(depends[v] for v in operands):
+            operands = (register[ins[0]], register[ins[1]]) if ARITY.get(op, 1) == 2 else (register[ins[0]],)
+            dependent = depends[operands[0]] or (len(operands) == 2 and depends[operands[1]])
+            if op == ca.OP_OUTPUT or dependent:
                 for v in operands:
-                    if not depends[v] and instructions[v][0] not in (ca.OP_INPUT, ca.OP_CONST):
+                    if not depends[v] and instructions[v][0] not in plain:
                         positions.setdefault(v, len(positions))
             if op == ca.OP_OUTPUT:
                 continue
-            depends[k] = any(depends[v] for v in operands)
+            depends[k] = dependent
         register[outs[0]] = k
     values = function.instructions_sx()
     return _Cut(function, instructions, [values[k] for k in positions], positions,
