@@ -27,7 +27,7 @@ from conftest import ROOT, built
 from oracles import assert_calls_equal_function, committed_library, compiled_alone
 from vsagen.emit.codegen import render
 from vsagen.emit.cprinter import print_body
-from vsagen.families.model import Step, compose
+from vsagen.families.model import Step, compose, make_function, make_functions
 from vsagen.families.samples import arguments
 from vsagen.spec.sampling import Sampler
 from vsagen.verify.ccompile import compiler
@@ -103,6 +103,25 @@ def test_compose_inlines_the_steps_and_a_given_output_body_stores_in_place():
     assert not any(line.startswith("if (") for line in printed.lines)
     stored = [k for k, line in enumerate(printed.lines) if line.startswith("r0[")]
     assert stored and stored[0] < len(printed.lines) - 3  # the squares are stored before the sum is formed
+
+
+def test_make_functions_reduces_their_union_once_and_prints_as_each_reduced_alone():
+    """One cse over the outputs of several functions (`make_functions`): each Function then has the
+    operations, the order and the C of its own cse (the graphs hold duplicates within and across)."""
+    x, v = ca.SX.sym("x", 3), ca.SX.sym("v", 3)
+
+    def terms():  # built afresh each time: equal values, distinct nodes
+        return ca.vertcat(*[ca.sin(x[i]) * ca.cos(x[(i + 1) % 3]) + x[i] ** 2 for i in range(3)])
+    definitions = [("a", [("x", x)], [("a", terms() + terms())], "a = 2 t(x)"),
+                   ("b", [("x", x), ("v", v)], [("b", terms() * v), ("c", ca.dot(terms(), v))], "b = t(x) v",
+                    [("outside_domain", v[0] + 1)])]
+    together = make_functions(definitions)
+    for made, alone, d in zip(together, [make_function(*d) for d in definitions], definitions):
+        raw = ca.Function("raw", [s for _, s in d[1]], [ca.densify(e) for _, e in d[2]])
+        assert made.function.n_instructions() == alone.function.n_instructions() < raw.n_instructions()
+        assert print_body(made.function, "double") == print_body(alone.function, "double")
+        assert (made.guard is None) == (alone.guard is None)
+        assert made.guard is None or print_body(made.guard, "double") == print_body(alone.guard, "double")
 
 
 def test_alpha_is_a_call_of_alpha_decoupling_that_skips_q():

@@ -31,7 +31,7 @@ from ..dynamics.rigid_dynamics import RigidDynamics, sx_vector
 from ..spec.outputs import FrameOutput, JointOutput, Output, jet_names
 from ..spec.schema import ModelSpec
 from .common import time_derivative, with_p
-from .model import Block, make_function, stack
+from .model import Block, make_functions, stack
 
 NEWTON_STEPS = 12
 NEWTON_TOLERANCE = {"double": 1e-9, "float": 1e-4}  # |h(q) − y_0| relative to 1 + |y_0|
@@ -233,27 +233,27 @@ def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, i
         jet_inputs += [(name, symbol) for name, symbol in zip(jet_names(other.name, other.degree), other.jet)]
     ff_outputs, ff_guards = chain.feedforward(jet_d)
     labels = ", ".join(f"{o.name} ({o.size})" for o in outputs) + (f"; {other.name} as the family's" if other else "")
-    made = [
-        make_function("psi", with_p(rd, [("x", x)]), [("z", psi)],
-                      f"z = Psi(x) = [y; dy; ...; y^({r - 1})] per output block, y = h(q) = [{labels}]"),
-        make_function("psi_inv", with_p(rd, [("z", z), ("q_guess", q_guess)]), [("x", chain.state(jet_z))],
-                      f"x = Psi^-1(z): q from h(q) = y by {NEWTON_STEPS} Newton steps from q_guess, "
-                      "q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet",
-                      guards(least_z, residual_z) + chain.guard("z")
-                      + (chain.state_guards(jet_z) if chain.state_guards else [])),
-        make_function("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
-                      f"y^({r}) = alpha(x) + Q(x) {input_name}: alpha = T_{r} + H alpha_q"),
-        make_function("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)], "Q(x) = H(q) Q_q(x), H = dh/dq"),
-        make_function("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [(input_name, linearizing(v))],
-                      f"{input_name} = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_{r}))",
-                      guards(least) + chain.guard("x")),
-        make_function("feedforward", with_p(rd, jet_inputs + [("q_guess", q_guess)]),
-                      [("q_d", jet_d[0]), ("dq_d", jet_d[1])] + ff_outputs,
-                      "the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), "
-                      "then the family's feedforward", guards(least_d, residual_d) + ff_guards),
-        make_function("controller", with_p(rd, [("x", x)] + jet_inputs), [(input_name, linearizing(v_track))],
-                      f"{input_name} = Q^-1 (v - alpha), v = y_d^({r}) + sum_j P_j (y_d^(j) - y^(j))",
-                      guards(least) + chain.guard("x")),
-    ]
+    made = make_functions([
+        ("psi", with_p(rd, [("x", x)]), [("z", psi)],
+         f"z = Psi(x) = [y; dy; ...; y^({r - 1})] per output block, y = h(q) = [{labels}]"),
+        ("psi_inv", with_p(rd, [("z", z), ("q_guess", q_guess)]), [("x", chain.state(jet_z))],
+         f"x = Psi^-1(z): q from h(q) = y by {NEWTON_STEPS} Newton steps from q_guess, "
+         "q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet",
+         guards(least_z, residual_z) + chain.guard("z")
+         + (chain.state_guards(jet_z) if chain.state_guards else [])),
+        ("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
+         f"y^({r}) = alpha(x) + Q(x) {input_name}: alpha = T_{r} + H alpha_q"),
+        ("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)], "Q(x) = H(q) Q_q(x), H = dh/dq"),
+        ("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [(input_name, linearizing(v))],
+         f"{input_name} = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_{r}))",
+         guards(least) + chain.guard("x")),
+        ("feedforward", with_p(rd, jet_inputs + [("q_guess", q_guess)]),
+         [("q_d", jet_d[0]), ("dq_d", jet_d[1])] + ff_outputs,
+         "the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), "
+         "then the family's feedforward", guards(least_d, residual_d) + ff_guards),
+        ("controller", with_p(rd, [("x", x)] + jet_inputs), [(input_name, linearizing(v_track))],
+         f"{input_name} = Q^-1 (v - alpha), v = y_d^({r}) + sum_j P_j (y_d^(j) - y^(j))",
+         guards(least) + chain.guard("x")),
+    ])
     chains = tuple((o.name, (r,) * o.size) for o in outputs)
     return Declared(tuple(made), z_layout(outputs, r, other), chains, psi, alpha, decoupling)

@@ -186,6 +186,16 @@ def make_function(name: str, inputs: list[tuple[str, ca.SX]], outputs: list[tupl
                              guard("float") if per_precision else None)
 
 
+def make_functions(definitions: list[tuple]) -> tuple[GeneratedFunction, ...]:
+    """make_function(*d) for every definition, after one cse of all their outputs together: functions
+    of the same symbols share most of their graph (ψ, α, the laws), and CasADi's cse costs ~5 µs per
+    node it visits, so once for the union instead of once per function (the Panda elastic's 7: 85 ms
+    instead of 157)."""
+    merged = iter(ca.cse([ca.densify(e) for d in definitions for _, e in d[2]]))
+    return tuple(make_function(d[0], d[1], [(name, next(merged)) for name, _ in d[2]], *d[3:], cse=False)
+                 for d in definitions)
+
+
 def compose(name: str, inputs: list[tuple[str, ca.SX]], steps: list[Step], outputs: list[str], equation: str,
             guards: Callable[[dict[str, ca.SX]], list] = lambda values: []) -> GeneratedFunction:
     """`name` as the calls `steps`, in order: y = s_k(values named by its arguments), the results
