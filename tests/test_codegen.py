@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import MODELS, ROOT, built
 from vsagen.cli import main
-from vsagen.emit.codegen import render
+from vsagen.emit.codegen import render, template_cache_directory
 from vsagen.emit.writer import write_output
 from vsagen.spec.sampling import Sampler
 from vsagen.verify.ccompile import Library, compile_shared, strict_flags
@@ -204,3 +204,24 @@ def test_write_output_replaces_directory_and_refuses_symlinks(tmp_path):
         "staging left behind"
     (tmp_path / "link").symlink_to(target)
     assert main(["build", str(PLANAR), "-o", str(tmp_path / "link")]) == 2
+
+
+def test_compiled_templates_are_kept_per_user_and_render_the_same(tmp_path, monkeypatch):
+    """The jinja2 bytecode cache (`codegen.template_cache_directory`): made on first use (mode 0700),
+    one entry per template, the same files rendered from it, a damaged entry compiled anew, and
+    nothing kept with VSAGEN_CACHE=0."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.delenv("VSAGEN_CACHE", raising=False)
+    model = built(ROOT / "models" / "planar2_elastic.yaml")
+    directory = template_cache_directory()
+    assert directory.parent == tmp_path / "cache" / "vsagen" and not directory.exists()
+    first = render(model)
+    entries = sorted(directory.iterdir())
+    assert len(entries) == 5 and directory.stat().st_mode & 0o777 == 0o700  # model.h, model.c, CMake, Make, README
+    assert render(model) == first
+    entries[0].write_bytes(b"not bytecode")
+    assert render(model) == first
+    monkeypatch.setenv("VSAGEN_CACHE", "0")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "other"))
+    assert template_cache_directory() is None
+    assert render(model) == first and not (tmp_path / "other").exists()

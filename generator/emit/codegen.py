@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
@@ -50,12 +51,35 @@ def _template_source(name: str) -> str:
     return resources.files("vsagen.templates").joinpath(name).read_text(encoding="utf-8")
 
 
+def template_cache_directory() -> Path | None:
+    """Where compiled templates are kept, per user: $XDG_CACHE_HOME/vsagen (else ~/.cache/vsagen), one
+    directory per vsagen and jinja2 version; None with VSAGEN_CACHE=0."""
+    if os.environ.get("VSAGEN_CACHE") == "0":
+        return None
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return root / "vsagen" / f"templates-{__version__}-jinja2-{jinja2.__version__}"
+
+
+def _bytecode_cache() -> jinja2.BytecodeCache | None:
+    """Compiled templates from `template_cache_directory`: compiling them is ~50 ms of every build.
+    jinja2 keys each entry by the template's name and source checksum (an edited template is compiled
+    anew) and the directory is the user's own (mode 0700); where it cannot be made, no cache."""
+    directory = template_cache_directory()
+    if directory is None:
+        return None
+    try:
+        directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return jinja2.FileSystemBytecodeCache(str(directory))
+
+
 def _environment() -> jinja2.Environment:
     """Thin templates: StrictUndefined, and free text printable only through its target's filter."""
     env = jinja2.Environment(
         loader=jinja2.FunctionLoader(_template_source), undefined=jinja2.StrictUndefined,
         trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True, autoescape=False,
-        finalize=refuse_unescaped)
+        finalize=refuse_unescaped, bytecode_cache=_bytecode_cache())
     env.filters.update(FILTERS)
     return env
 
