@@ -8,8 +8,8 @@ import sys
 
 import pytest
 from conftest import ROOT, built
-from vsagen.emit import background
-from vsagen.emit.background import Background
+from vsagen import background
+from vsagen.background import Background
 from vsagen.emit.codegen import render
 
 LINUX = sys.platform.startswith("linux")
@@ -58,6 +58,20 @@ def test_a_render_is_the_same_forked_and_in_one_process(monkeypatch):
     forked = render(model).files
     monkeypatch.setenv("VSAGEN_JOBS", "1")
     assert render(model).files == forked
+
+
+def test_a_model_is_the_same_with_its_analyses_forked_and_in_one_process(monkeypatch):
+    """`build_model` takes the modal and disturbance analyses from a child while it adds the sampled
+    controller: the same model data either way (the Panda elastic: sampled, observer, a load model)."""
+    from vsagen.families import build_model
+    from vsagen.spec.schema import load_spec
+    spec = load_spec(ROOT / "models" / "panda_elastic.yaml")
+    forked = build_model(spec)
+    monkeypatch.setenv("VSAGEN_JOBS", "1")
+    alone = build_model(spec)
+    assert forked.modes == alone.modes and forked.disturbance == alone.disturbance
+    assert forked.disturbance is not None and forked.modes is not None and forked.has("controller_continuous")
+    assert render(forked).files == render(alone).files
 
 
 @pytest.mark.skipif(not LINUX, reason="without fork the function runs in the caller")

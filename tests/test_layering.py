@@ -20,11 +20,11 @@ def test_generator_imports_follow_the_declared_layers():
 
 
 def test_declared_layers_point_downward_only():
-    """Every stage may import only stages before it (and the base modules errors, version)."""
+    """Every stage may import only stages before it (and the base modules errors, version, background)."""
     allowed = declared(GENERATOR)
     for k, stage in enumerate(STAGES):
-        assert allowed[stage] <= {"errors", "version", *STAGES[:k]}, stage
-    assert allowed["errors"] == allowed["version"] == set()
+        assert allowed[stage] <= {"errors", "version", "background", *STAGES[:k]}, stage
+    assert allowed["errors"] == allowed["version"] == allowed["background"] == set()
 
 
 def _tree(root, files: dict[str, str]) -> None:

@@ -22,7 +22,7 @@ from ..families.model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, Generate
 from ..spec.expressions import value_at
 from ..spec.outputs import PARAMS
 from ..version import __version__
-from .background import Background
+from ..background import Background
 from .composition import print_composition
 from .cprinter import c_parameters, print_body
 from .escape import FILTERS, FreeText, refuse_unescaped

@@ -2,7 +2,7 @@
 
 Takes a `ModelSpec`.
 Returns a `BuiltModel` (`model`): the layout and the CasADi functions of the family (`build_model`).
-May import: errors, version, spec, dynamics, linearize.
+May import: errors, version, background, spec, dynamics, linearize.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import dataclasses
 
 import casadi as ca
 
+from ..background import Background
 from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..errors import Location, UserError
 from ..spec.robot import Tree
@@ -87,7 +88,15 @@ def build_model(spec: ModelSpec) -> BuiltModel:
                         "Reduce the number of joints, or simplify the expressions (shorter formulas, fewer "
                         "runtime parameters).")
     model = _with_observer(model)
-    if spec.control_rate is not None and model.has("controller"):
-        model = with_sampled_controller(model, spec.control_rate)
-    check_finite(model)
-    return dataclasses.replace(model, modes=modal_analysis(spec), disturbance=disturbance_analysis(model))
+    # the analyses (plain data, from ψ, α and dynamics_load) on the second core while this one adds the
+    # sampled controller and checks every function (in that order: the same first error as one process)
+    analyses = Background(lambda: (modal_analysis(spec), disturbance_analysis(model)))
+    try:
+        if spec.control_rate is not None and model.has("controller"):
+            model = with_sampled_controller(model, spec.control_rate)
+        check_finite(model)
+    except BaseException:
+        analyses.cancel()
+        raise
+    modes, disturbance = analyses.result()
+    return dataclasses.replace(model, modes=modes, disturbance=disturbance)

@@ -8,6 +8,9 @@ serializing it, and nothing fn does changes what the caller sees. The result mus
 
 Where fork is unsafe or missing (not Linux) or with VSAGEN_JOBS=1, fn runs at once in the caller:
 either way `result()` is the same value, so the output of a build never depends on the route.
+Used by the families (the modal and disturbance analyses, `families.build_model`) and by emit
+(bodies printed apart, `emit.codegen.render`).
+May import: nothing.
 """
 
 from __future__ import annotations
