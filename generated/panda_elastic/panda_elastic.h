@@ -79,7 +79,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
- * operations: 1937
+ * operations: 1932
  * work: PANDA_ELASTIC_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_DYNAMICS_SZ_ARG 2
@@ -101,7 +101,7 @@ const casadi_int* panda_elastic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 3677
+ * operations: 3672
  * work: PANDA_ELASTIC_PSI_SZ_WORK = 28 reals (224 bytes, flat); 239 scalar locals * stack: at most PANDA_ELASTIC_PSI_STACK_BOUND = 3536 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_PSI_SZ_ARG 1
@@ -145,7 +145,7 @@ const casadi_int* panda_elastic_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 5922
+ * operations: 5917
  * work: PANDA_ELASTIC_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_ALPHA_STACK_BOUND = 5688 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_ALPHA_SZ_ARG 1
@@ -167,7 +167,7 @@ const casadi_int* panda_elastic_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
- * operations: 1101
+ * operations: 1096
  * work: PANDA_ELASTIC_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 5688 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_DECOUPLING_SZ_ARG 1
@@ -189,7 +189,7 @@ const casadi_int* panda_elastic_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
- * operations: 6263
+ * operations: 6258
  * work: PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 397 scalar locals * stack: at most PANDA_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 5448 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
@@ -211,7 +211,7 @@ const casadi_int* panda_elastic_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 6036
+ * operations: 6031
  * work: PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 6000 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
@@ -255,7 +255,7 @@ const casadi_int* panda_elastic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 12343
+ * operations: 12334
  * work: PANDA_ELASTIC_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_step0_tail_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 6064 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_SZ_ARG 6
@@ -277,7 +277,7 @@ const casadi_int* panda_elastic_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 6152
+ * operations: 6147
  * work: PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 6064 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
@@ -343,7 +343,7 @@ const casadi_int* panda_elastic_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4137
+ * operations: 4132
  * work: PANDA_ELASTIC_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 291 scalar locals * stack: at most PANDA_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4160 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_OBSERVER_INIT_SZ_ARG 1
@@ -365,7 +365,7 @@ const casadi_int* panda_elastic_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4383
+ * operations: 4378
  * work: PANDA_ELASTIC_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_observer_init_body, panda_elastic_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_OBSERVER_STEP_STACK_BOUND = 4464 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_OBSERVER_STEP_SZ_ARG 4
@@ -387,7 +387,7 @@ const casadi_int* panda_elastic_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
- * operations: 2042
+ * operations: 2037
  * work: PANDA_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3

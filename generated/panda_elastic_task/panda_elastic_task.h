@@ -84,7 +84,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0)
  * inputs: x[28], u[7]
  * outputs: dx[28]
- * operations: 1937
+ * operations: 1932
  * work: PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_ARG 2
@@ -106,7 +106,7 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [flange (3), joints (4)]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 5078
+ * operations: 5073
  * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 331 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4640 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
@@ -150,7 +150,7 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
 /* alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 8326
+ * operations: 8321
  * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 6144 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
@@ -172,7 +172,7 @@ const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = H(q) Q_q(x), H = dh/dq
  * inputs: x[28]
  * outputs: Q[7x7]
- * operations: 1665
+ * operations: 1660
  * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 6144 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_ARG 1
@@ -194,7 +194,7 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
- * operations: 8872
+ * operations: 8867
  * work: PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 435 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND = 5904 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_ARG 1
@@ -216,7 +216,7 @@ const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_out(casadi_int i)
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 8687
+ * operations: 8682
  * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 423 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5872 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
@@ -260,7 +260,7 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 18504
+ * operations: 18495
  * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7200 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
@@ -282,7 +282,7 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 9234
+ * operations: 9229
  * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 7200 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
@@ -348,7 +348,7 @@ const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4137
+ * operations: 4132
  * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 291 scalar locals * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 4160 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_ARG 1
@@ -370,7 +370,7 @@ const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4383
+ * operations: 4378
  * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_task_observer_init_body, panda_elastic_task_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 4464 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_ARG 4
@@ -392,7 +392,7 @@ const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
- * operations: 2042
+ * operations: 2037
  * work: PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_ARG 3

@@ -88,7 +88,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k
  * inputs: x[28], u[7]
  * outputs: dx[28]
- * operations: 1913
+ * operations: 1908
  * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DYNAMICS_SZ_ARG 2
@@ -110,7 +110,7 @@ const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 3664
+ * operations: 3659
  * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 239 scalar locals * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 3536 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_SZ_ARG 1
@@ -154,7 +154,7 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; ddk] = alpha(x) + Q(x) u
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 5890
+ * operations: 5885
  * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5656 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_SZ_ARG 1
@@ -176,7 +176,7 @@ const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
- * operations: 1083
+ * operations: 1078
  * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 5656 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DECOUPLING_SZ_ARG 1
@@ -198,7 +198,7 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
- * operations: 6213
+ * operations: 6208
  * work: PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 394 scalar locals * stack: at most PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 5416 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_ARG 1
@@ -220,7 +220,7 @@ const casadi_int* panda_mixed_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[28], v[7]
  * outputs: u[7]
- * operations: 5998
+ * operations: 5993
  * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5968 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
@@ -264,7 +264,7 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
- * operations: 12262
+ * operations: 12253
  * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6032 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
@@ -286,7 +286,7 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
- * operations: 6114
+ * operations: 6109
  * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6032 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
@@ -396,7 +396,7 @@ const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4124
+ * operations: 4119
  * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 288 scalar locals * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 4128 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
@@ -418,7 +418,7 @@ const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4370
+ * operations: 4365
  * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body, the values between them in w * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 4432 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_STEP_SZ_ARG 4
@@ -440,7 +440,7 @@ const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
- * operations: 2018
+ * operations: 2013
  * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_ARG 3

@@ -73,15 +73,15 @@ extern "C" {
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[14], u[7]
  * outputs: dx[14]
- * operations: 1893
- * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 117 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1976 bytes for the flat call, excluding libm
+ * operations: 1883
+ * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 118 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_STACK_BOUND 1976
+#define PANDA_RIGID_DYNAMICS_STACK_BOUND 1992
 int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
 int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -95,7 +95,7 @@ const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[7]
  * outputs: M[7x7]
- * operations: 621
+ * operations: 616
  * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
@@ -161,7 +161,7 @@ const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[7], dq[7]
  * outputs: C[7x7]
- * operations: 3072
+ * operations: 3049
  * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 266 scalar locals * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 3656 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_CORIOLIS_SZ_ARG 2
@@ -205,15 +205,15 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
- * operations: 1886
- * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 117 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
+ * operations: 1876
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 118 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2008 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_IW 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 7
-#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 1992
+#define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 2008
 int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
 int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -293,7 +293,7 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[14]
  * outputs: p_hat[77]
- * operations: 7468
+ * operations: 7453
  * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 292 scalar locals * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 3952 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
@@ -315,7 +315,7 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
  * outputs: p_hat_next[77], tau_ext_hat[7]
- * operations: 7980
+ * operations: 7965
  * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 4272 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
@@ -337,15 +337,15 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
- * operations: 2681
- * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 119 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2128 bytes for the flat call, excluding libm
+ * operations: 2666
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 120 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2144 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_IW 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 14
-#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2128
+#define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2144
 int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
 int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -91,7 +91,7 @@ extern "C" {
 /* dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension)
  * inputs: x[42], u[14]
  * outputs: dx[42]
- * operations: 1959
+ * operations: 1954
  * work: PANDA_VSA_DYNAMICS_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2152 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_SZ_ARG 2
@@ -113,7 +113,7 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[42]
  * outputs: z[42]
- * operations: 3716
+ * operations: 3711
  * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 246 scalar locals * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3848 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
@@ -157,7 +157,7 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[42]
  * outputs: alpha[14]
- * operations: 5971
+ * operations: 5966
  * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 6000 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
@@ -179,7 +179,7 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
  * inputs: x[42]
  * outputs: Q[14x14]
- * operations: 1346
+ * operations: 1341
  * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 6000 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
@@ -201,7 +201,7 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation
  * inputs: x[42]
  * outputs: alpha[14], Q[14x14]
- * operations: 6538
+ * operations: 6533
  * work: PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK = 210 reals (1680 bytes, flat); 404 scalar locals * stack: at most PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND = 5760 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_ARG 1
@@ -223,7 +223,7 @@ const casadi_int* panda_vsa_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[42], v[14]
  * outputs: u[14]
- * operations: 6117
+ * operations: 6112
  * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6312 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
@@ -267,7 +267,7 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 12654
+ * operations: 12645
  * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6424 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
@@ -289,7 +289,7 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 6291
+ * operations: 6286
  * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6424 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
@@ -399,7 +399,7 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[42]
  * outputs: p_hat[28]
- * operations: 4162
+ * operations: 4157
  * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 298 scalar locals * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 4472 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
@@ -421,7 +421,7 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[42], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4408
+ * operations: 4403
  * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 4776 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_STEP_SZ_ARG 4
@@ -443,7 +443,7 @@ const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[42], u[14], tau_ext[7]
  * outputs: dx[42]
- * operations: 2064
+ * operations: 2059
  * work: PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2280 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_ARG 3

@@ -195,7 +195,7 @@ const casadi_int* planar2_antagonistic_cubic_decoupling_sparsity_out(casadi_int 
 /* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 542
+ * operations: 541
  * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 87 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_STACK_BOUND = 1504 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_ARG 2
@@ -459,7 +459,7 @@ const casadi_int* planar2_antagonistic_cubic_observer_step_sparsity_out(casadi_i
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 183
+ * operations: 182
  * work: PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 20 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_STACK_BOUND = 816 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_DYNAMICS_LOAD_SZ_ARG 4

@@ -129,7 +129,7 @@ const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_out(casadi
 /* psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma]
  * inputs: x[12], params[1]
  * outputs: z[12]
- * operations: 263
+ * operations: 262
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 12 reals (96 bytes, flat); 49 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1032 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_ARG 2
@@ -151,7 +151,7 @@ const casadi_int* planar2_antagonistic_exponential_psi_sparsity_out(casadi_int i
 /* alpha: [q^(4); sigma''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
- * operations: 516
+ * operations: 515
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_exponential_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_STACK_BOUND = 1872 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_ARG 2
@@ -195,7 +195,7 @@ const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_out(casad
 /* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 583
+ * operations: 581
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 96 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_STACK_BOUND = 1616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_ARG 2
@@ -239,7 +239,7 @@ const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
  * outputs: u[4]
- * operations: 1369
+ * operations: 1368
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_exponential_controller_step0_body, planar2_antagonistic_exponential_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2424 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 11
@@ -437,7 +437,7 @@ const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_out(ca
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 185
+ * operations: 184
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_ARG 4

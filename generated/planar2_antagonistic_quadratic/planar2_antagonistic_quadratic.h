@@ -195,7 +195,7 @@ const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_
 /* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 510
+ * operations: 509
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND = 1432 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_ARG 2
@@ -459,7 +459,7 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casa
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 171
+ * operations: 170
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 800 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_ARG 4

@@ -195,7 +195,7 @@ const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_in
 /* alpha_decoupling: ([q^(3); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
- * operations: 367
+ * operations: 366
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 62 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_STACK_BOUND = 1208 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_ARG 2
@@ -393,7 +393,7 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
- * operations: 198
+ * operations: 197
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_ARG 4

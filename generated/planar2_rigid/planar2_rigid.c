@@ -98,8 +98,8 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_body(const casadi_r
   w3 = x1[0] - w3;
   w2 = w3 - w2;
   w2 = w2 - w7;
-  w3 = (-0.25) * w5;
-  w3 = 0.16666666666666666 - w3;
+  w3 = 0.25 * w5;
+  w3 = 0.16666666666666666 + w3;
   w2 = w2 / w3;
   w3 = 0.5 * w2;
   w3 = w8 + w3;
@@ -835,8 +835,8 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_forward_dynamics_body(const 
   w3 = x2[0] - w3;
   w2 = w3 - w2;
   w2 = w2 - w7;
-  w3 = (-0.25) * w5;
-  w3 = 0.16666666666666666 - w3;
+  w3 = 0.25 * w5;
+  w3 = 0.16666666666666666 + w3;
   w2 = w2 / w3;
   w3 = 0.5 * w2;
   w3 = w8 + w3;
@@ -1737,8 +1737,8 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_init_body(const cas
   w24 = 0.1 * x0[2];
   w12 = w24 + w12;
   w12 = w12 + w15;
-  w14 = (-0.25) * w14;
-  w14 = 0.16666666666666666 - w14;
+  w14 = 0.25 * w14;
+  w14 = 0.16666666666666666 + w14;
   w12 = w12 / w14;
   w14 = w11 * w12;
   w15 = 0.5 * w12;
@@ -2290,8 +2290,8 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_load_body(const cas
   w3 = x1[0] - w3;
   w2 = w3 - w2;
   w2 = w2 - w7;
-  w3 = (-0.25) * w5;
-  w3 = 0.16666666666666666 - w3;
+  w3 = 0.25 * w5;
+  w3 = 0.16666666666666666 + w3;
   w2 = w2 / w3;
   w3 = w4 * w1;
   w5 = 0.25 * x3[0];

@@ -337,7 +337,7 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
- * operations: 286
+ * operations: 285
  * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 36 scalar locals * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 752 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
@@ -359,7 +359,7 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
- * operations: 388
+ * operations: 387
  * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_rigid_observer_init_body, planar2_rigid_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_ARG 6
@@ -381,7 +381,7 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
- * operations: 116
+ * operations: 115
  * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
