@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from vsagen.dynamics import multibody as mb
+from vsagen.dynamics import spatial
 from vsagen.dynamics.spatial import RigidInertia, Transform, congruence, skew, symmetric
 
 RNG = np.random.default_rng(20261218)
@@ -136,3 +137,27 @@ def test_the_ldl_inverse_and_solve_equal_numpy(n):
     np.testing.assert_allclose(_num(factor.solve(ca.DM(b))), np.linalg.solve(m, b), rtol=1e-12, atol=1e-14)
     inverse = factor.inverse()
     assert all(ca.is_equal(inverse[i, j], inverse[j, i], 0) for i in range(n) for j in range(i))
+
+
+def test_a_compiled_operation_is_one_function_inlined_as_its_direct_build():
+    """`spatial._compiled`: each operation is built once; evaluated at arguments with exact zeros and
+    constants (a joint's S q̇, a snapped rotation) it has the values of its direct build and no more
+    operations."""
+    rng = np.random.default_rng(7)
+    q, w = ca.SX.sym("q"), ca.SX.sym("w", 6)
+    rotation = ca.SX(mb.rotation_rpy(ca.SX(np.pi / 2), ca.SX(0.3), ca.SX(0.0))) @ mb.rotation_axis((0, 0, 1), q)
+    r = ca.SX(ca.DM([0.1, 0.0, -0.2]))
+    along = ca.vertcat(ca.SX.zeros(2, 1), q, ca.SX.zeros(3, 1))  # S q̇ of a joint about z
+    inertia = ca.SX(ca.DM(rng.normal(size=(6, 6))))
+    cases = [(spatial.cross_motion, (w, along)), (spatial.cross_force, (along, w)),
+             (spatial._motion, (rotation, r, w)), (spatial._force_back, (rotation, r, w)),
+             (spatial._articulated_back, (rotation, r, inertia + inertia.T)),
+             (spatial._rigid_back, (rotation, r, ca.SX(2.0), w[:3], ca.SX(ca.DM(np.eye(3)))))]
+    for operation, arguments in cases:
+        inlined, direct = (ca.vertcat(*[ca.vec(e) for e in (out if isinstance(out, tuple) else (out,))])
+                           for out in (operation(*arguments), operation.__wrapped__(*arguments)))
+        fast, slow = (ca.Function("f", [q, w], [e], {"cse": True}) for e in (inlined, direct))
+        assert fast.n_instructions() <= slow.n_instructions(), operation.__name__
+        point = [rng.normal(), rng.normal(size=6)]
+        assert np.allclose(np.array(fast(*point)), np.array(slow(*point)), rtol=1e-14, atol=1e-14)
+        assert operation.function() is operation.function()  # built once

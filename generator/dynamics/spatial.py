@@ -39,7 +39,8 @@ import casadi as ca
 
 def _compiled(*shapes: tuple[int, int]):
     """Decorator: the operation as a Function of symbols of `shapes`, built on its first call and
-    evaluated at the arguments of every call (one result, or a tuple for several)."""
+    evaluated at the arguments of every call (one result, or a tuple for several); the decorated
+    operation keeps its direct form as `__wrapped__` and its Function as `function()`."""
     def wrap(operation):
         @functools.cache
         def function() -> ca.Function:
@@ -51,6 +52,7 @@ def _compiled(*shapes: tuple[int, int]):
         def call(*arguments):
             out = function().call(list(arguments))
             return tuple(out) if len(out) > 1 else out[0]
+        call.function = function
         return call
     return wrap
 
