@@ -31,6 +31,7 @@ from ..dynamics.rigid_dynamics import RigidDynamics, sx_vector
 from ..spec.outputs import FrameOutput, JointOutput, Output, jet_names
 from ..spec.schema import ModelSpec
 from .common import time_derivative, with_p
+from .fused import fused_definitions
 from .model import Block, make_functions, stack
 
 NEWTON_STEPS = 12
@@ -233,6 +234,9 @@ def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, i
         jet_inputs += [(name, symbol) for name, symbol in zip(jet_names(other.name, other.degree), other.jet)]
     ff_outputs, ff_guards = chain.feedforward(jet_d)
     labels = ", ".join(f"{o.name} ({o.size})" for o in outputs) + (f"; {other.name} as the family's" if other else "")
+    alpha_definition = ("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
+                        f"y^({r}) = alpha(x) + Q(x) {input_name}: alpha = T_{r} + H alpha_q")
+    decoupling_definition = ("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)], "Q(x) = H(q) Q_q(x), H = dh/dq")
     made = make_functions([
         ("psi", with_p(rd, [("x", x)]), [("z", psi)],
          f"z = Psi(x) = [y; dy; ...; y^({r - 1})] per output block, y = h(q) = [{labels}]"),
@@ -241,9 +245,7 @@ def functions(spec: ModelSpec, rd: RigidDynamics, x: ca.SX, chain: JointChain, i
          "q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet",
          guards(least_z, residual_z) + chain.guard("z")
          + (chain.state_guards(jet_z) if chain.state_guards else [])),
-        ("alpha", with_p(rd, [("x", x)]), [("alpha", alpha)],
-         f"y^({r}) = alpha(x) + Q(x) {input_name}: alpha = T_{r} + H alpha_q"),
-        ("decoupling", with_p(rd, [("x", x)]), [("Q", decoupling)], "Q(x) = H(q) Q_q(x), H = dh/dq"),
+        alpha_definition, decoupling_definition, *fused_definitions(alpha_definition, decoupling_definition),
         ("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [(input_name, linearizing(v))],
          f"{input_name} = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_{r}))",
          guards(least) + chain.guard("x")),

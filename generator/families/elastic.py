@@ -40,6 +40,7 @@ from ..spec.schema import ModelSpec
 from . import complete, declared, viscoelastic
 from .common import cross_check, link_acceleration, link_jerk_and_snap, parameter_values, with_p
 from .declared import JointChain
+from .fused import fused_definitions
 from .model import BuiltModel, make_function, make_functions, stack
 from .observer import link_force
 from .spring import Spring, motor_friction
@@ -134,14 +135,15 @@ def _joint_functions(spec: ModelSpec, rd, x: ca.SX, chain: JointChain) -> declar
     ff_outputs, ff_guards = chain.feedforward(jet)
     # the spring's inverse: K^-1 w for a constant stiffness, Newton on tau_s(phi) = w for a declared spring
     spring = "K^-1" if not spec.transmission.spring else "tau_s^-1"
+    alpha = ("alpha", with_p(rd, [("x", x)]), [("alpha", chain.alpha)], "q4 = alpha(x) + Q(x) tau")
+    decoupling = ("decoupling", with_p(rd, [("x", x)]), [("Q", chain.decoupling)],
+                  "Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)")
     functions = make_functions([
         ("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3]"),
         ("psi_inv", with_p(rd, [("z", z)]), [("x", chain.state(z_jet))],
          f"x = Psi^-1(z): theta = q + {spring}(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)",
          chain.state_guards(z_jet) if chain.state_guards else []),
-        ("alpha", with_p(rd, [("x", x)]), [("alpha", chain.alpha)], "q4 = alpha(x) + Q(x) tau"),
-        ("decoupling", with_p(rd, [("x", x)]), [("Q", chain.decoupling)],
-         "Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)"),
+        alpha, decoupling, *fused_definitions(alpha, decoupling),
         ("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("tau", chain.control(v))],
          "tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v", chain.guard("x")),
         ("feedforward", with_p(rd, jet_inputs), ff_outputs,

@@ -35,6 +35,7 @@ from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import compensator, complete, declared
 from .common import cross_check, link_acceleration, link_jerk_and_snap, parameter_values, with_p
+from .fused import fused_definitions
 from .model import STIFFNESS_MIN, BuiltModel, make_function, make_functions, stack
 from .observer import link_force
 from .spring import motor_friction
@@ -260,15 +261,15 @@ def _joint_functions(spec: ModelSpec, rd: RigidDynamics, model: _Model, direct: 
     v_k = k_jet[2] + sum((ca.DM(p_k[j]) * (k_jet[j] - psi_blocks[4 + j]) for j in range(2)), ca.SX.zeros(n, 1))
     jet_inputs = list(zip(Q_JET, jet)) + list(zip(K_JET, k_jet))
     x, gamma = model.x, model.gamma
+    alpha = ("alpha", with_p(rd, [("x", x)]), [("alpha", model.alpha)], "[q4; k''] = [alpha(x); beta(x)] + Q(x) u")
+    decoupling = ("decoupling", with_p(rd, [("x", x)]), [("Q", model.decoupling)],
+                  "Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)")
     functions = make_functions([
         ("psi", with_p(rd, [("x", x)]), [("z", psi)], "z = Psi(x) = [q; dq; ddq; q3; k; dk]"),
         ("psi_inv", with_p(rd, [("z", z)]), [("x", psi_inv)],
          "x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)",
          [("nonpositive_stiffness", zk - STIFFNESS_MIN)]),
-        ("alpha", with_p(rd, [("x", x)]), [("alpha", model.alpha)],
-         "[q4; k''] = [alpha(x); beta(x)] + Q(x) u"),
-        ("decoupling", with_p(rd, [("x", x)]), [("Q", model.decoupling)],
-         "Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)"),
+        alpha, decoupling, *fused_definitions(alpha, decoupling),
         ("linearizing_control", with_p(rd, [("x", x), ("v", v)]), [("u", model.linearizing(v))],
          "u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)",
          _regular(k, gamma, direct)),
