@@ -47,7 +47,7 @@ import casadi as ca
 from ..dynamics.rigid_dynamics import RigidDynamics
 from ..spec.outputs import PARAMS
 from .common import with_p
-from .model import Block, GeneratedFunction, Step, compose, make_function, stack
+from .model import Block, GeneratedFunction, Step, compose, make_functions, stack
 
 SMALL_GAIN = 1e-6  # below this L h, φ(a) = 1 − a/2 + a²/6 (its series: no 0/0 at L = 0)
 
@@ -108,10 +108,13 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
     loaded = dynamics(x, u, *p) + ca.vertcat(ca.SX.zeros(n, 1), rd.inverse_mass_times(q, tau_ext),
                                             ca.SX.zeros(x.numel() - 2 * n, 1))
     step_inputs = [("x", x)] + ([("u", u)] if uses_u else []) + [("p_hat", p_hat), ("L", gain), ("dt", dt)]
-    init = make_function("observer_init", with_p(rd, [("x", x)]), [("p_hat", ca.vertcat(ca.SX.zeros(n, 1), memory))],
-                         "p_hat = [e; p; beta; dbeta" + ("; dbeta_u" if in_rate else "") + "] at the first sample: "
-                         "e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)"
-                         + (", dbeta_u = d(rate)/du" if in_rate else ""))
+    init, with_load = make_functions([  # one cse: both evaluate the dynamics and factor M(q)
+        ("observer_init", with_p(rd, [("x", x)]), [("p_hat", ca.vertcat(ca.SX.zeros(n, 1), memory))],
+         "p_hat = [e; p; beta; dbeta" + ("; dbeta_u" if in_rate else "") + "] at the first sample: "
+         "e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)"
+         + (", dbeta_u = d(rate)/du" if in_rate else "")),
+        ("dynamics_load", with_p(rd, [("x", x), ("u", u), ("tau_ext", tau_ext)]), [("dx", loaded)],
+         "dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext")])
     update = ca.Function("update", [started] + ([u] if uses_u else []) + [p_hat, gain, dt] + p,
                          [ca.vertcat(e_next, started[n:]), gain * e_next], {"cse": True})
     parameters = (PARAMS,) if p else ()
@@ -125,6 +128,5 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
                 + ": e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta "
                 "+ beta(x)) + dt^2/12 (dbeta - dbeta(x))" + (" + dt F_u u" if in_force else "")
                 + "; tau_ext_hat = L e+ -> tau_ext as L/(s + L)"),
-        make_function("dynamics_load", with_p(rd, [("x", x), ("u", u), ("tau_ext", tau_ext)]), [("dx", loaded)],
-                      "dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext"),
+        with_load,
     ], layout
