@@ -5,7 +5,8 @@ import casadi as ca
 import numpy as np
 import pytest
 from vsagen.errors import UserError
-from vsagen.linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from vsagen.families.common import LinearizedApart
+from vsagen.linearize.engine import ControlAffineSystem, OutputBlock, linearize, verdict
 from vsagen.linearize.extension import extend
 
 NO_P = ca.SX.sym("p", 0)
@@ -127,3 +128,36 @@ def test_ranks_are_relative_and_taken_where_the_generic_rank_is_reached():
     points = [(np.array([0.1, 0.2, 0.3, 0.0]), np.zeros(0))] + [(np.array([0.1, 0.2, 0.3, 1.5]), np.zeros(0))]
     ext = extend(_affine(x, u, rate, (OutputBlock("p", x[:2]),), ("v", "omega")), points)
     assert [s.delayed for s in ext.steps] == [("v",)] and ext.linearization.degrees == (2, 2)
+
+
+def test_a_verdict_computed_apart_is_the_stage_and_its_errors_come_first(monkeypatch):
+    """`families.common.LinearizedApart`: the verdict from the forked child equals `linearize` reduced
+    to plain data; a singular Q's defect is raised after the block, and before a UserError of the
+    block (the order of one process); any other error of the block passes, the child stopped."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 2)
+    regular = _affine(x, u, ca.vertcat(x[1] + u[0], u[1] - ca.sin(x[0])), (OutputBlock("q", x),), ("u0", "u1"))
+    singular = _affine(x, u, ca.vertcat(u[0] + u[1], 2 * (u[0] + u[1])), (OutputBlock("q", x),), ("u0", "u1"))
+    points = _points(2)
+    with LinearizedApart(regular, points) as apart:
+        pass
+    lin = linearize(regular, points)
+    here = verdict(regular, points)
+    assert apart.verdict.report == here.report == lin.report and apart.verdict.chains == (("q", (1, 1)),)
+    for name in ("psi", "alpha", "decoupling"):
+        assert all(np.array_equal(a, b) for a, b in zip(apart.verdict.values[name], here.values[name]))
+    with pytest.raises(UserError, match="decoupling matrix .* singular"):
+        with LinearizedApart(singular, points):
+            pass
+    with pytest.raises(UserError, match="decoupling matrix .* singular"):
+        with LinearizedApart(singular, points):
+            raise UserError("the block's own error")
+    with pytest.raises(UserError, match="the block's own error"):
+        with LinearizedApart(regular, points):
+            raise UserError("the block's own error")
+    with pytest.raises(ZeroDivisionError):
+        with LinearizedApart(regular, points):
+            raise ZeroDivisionError
+    monkeypatch.setenv("VSAGEN_JOBS", "1")
+    with LinearizedApart(regular, points) as alone:
+        pass
+    assert alone.verdict.report == here.report

@@ -5,9 +5,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..background import Background
 from ..dynamics import multibody as mb
 from ..dynamics.rigid_dynamics import RigidDynamics
 from ..errors import UserError
+from ..linearize.engine import ControlAffineSystem, Verdict, verdict
 from ..spec.outputs import PARAMS
 from ..spec.schema import ModelSpec
 from .model import GeneratedFunction, make_function
@@ -56,14 +58,18 @@ def link_jerk_and_snap(rd: RigidDynamics, factor: mb.LDLFactor, q, dq, ddq, spri
 CROSS_CHECK_TOLERANCE = 1e-9
 
 
-def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX]], points: list) -> None:
+def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX | list]], points: list) -> None:
     """The family's structured (fast) forms of Ψ, α, Q against the linearize engine's generic
-    Lie-derivative forms of the same system, at the engine's sample points (x, p): relative
-    disagreement max|a − b| / max(1, max|b|) above CROSS_CHECK_TOLERANCE is a build error."""
+    Lie-derivative forms of the same system (SX, or their values at the points: `Verdict.values`), at
+    the engine's sample points (x, p): relative disagreement max|a − b| / max(1, max|b|) above
+    CROSS_CHECK_TOLERANCE is a build error."""
     for name, fast, generic in pairs:
-        both = ca.Function(f"{name}_cross_check", [x, rd.p], [ca.densify(fast), ca.densify(generic)])
-        for x_value, p_value in points:
-            a, b = (np.array(v, dtype=float) for v in both(x_value, p_value))
+        both = ca.Function(f"{name}_cross_check", [x, rd.p], [ca.densify(fast)]
+                           + ([ca.densify(generic)] if isinstance(generic, ca.SX) else []))
+        for k, (x_value, p_value) in enumerate(points):
+            values = both(x_value, p_value)
+            a, b = (np.array(v, dtype=float) for v in ((values[0], values[1]) if isinstance(generic, ca.SX)
+                                                        else (values, generic[k])))
             if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
                 continue  # a model that overflows here is refused by `samples.check_finite`, with its message
             error = float(np.max(np.abs(a - b))) / max(1.0, float(np.max(np.abs(b)))) if b.size else 0.0
@@ -71,6 +77,28 @@ def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX
                 raise UserError(f"the structured {name} disagrees with the Lie-derivative form of the linearize "
                                 f"stage by {error:.3g} (relative) at x = {np.round(x_value, 6).tolist()}",
                                 hint="This is a vsagen bug, not a problem of the model: please report it.")
+
+
+class LinearizedApart:
+    """`engine.verdict(system, points)` in a forked child (`background`) while the with-block derives
+    the family's own Ψ, α, Q: `verdict` after the block. The errors come in the order of one process:
+    the stage's own (its UserError, then a singular Q's defect) before any of the block's."""
+
+    def __init__(self, system: ControlAffineSystem, points: list):
+        self._child = Background(lambda: verdict(system, points))
+        self.verdict: Verdict | None = None
+
+    def __enter__(self) -> "LinearizedApart":
+        return self
+
+    def __exit__(self, kind, error, trace) -> bool:
+        if error is not None and not isinstance(error, UserError):
+            self._child.cancel()
+            return False
+        self.verdict = self._child.result()
+        if self.verdict.defect:
+            raise UserError(self.verdict.defect) from None
+        return False
 
 
 def leaf_links(spec: ModelSpec) -> tuple[int, ...]:

@@ -33,12 +33,12 @@ from __future__ import annotations
 import casadi as ca
 
 from ..dynamics.rigid_dynamics import rigid_dynamics, sx_vector
-from ..errors import UserError
-from ..linearize.engine import ControlAffineSystem, OutputBlock, linearize
+from ..linearize.engine import ControlAffineSystem, OutputBlock
 from ..spec.sampling import Sampler
 from ..spec.schema import ModelSpec
 from . import complete, declared, viscoelastic
-from .common import cross_check, link_acceleration, link_jerk_and_snap, parameter_values, with_p
+from .common import (LinearizedApart, cross_check, link_acceleration, link_jerk_and_snap, parameter_values,
+                     with_p)
 from .declared import JointChain
 from .fused import fused_definitions
 from .model import BuiltModel, make_function, make_functions, stack
@@ -69,12 +69,6 @@ def build(spec: ModelSpec) -> BuiltModel:
     system = ControlAffineSystem(x, tau, rd.p, f, g, outputs, tuple(f"tau[{i}]" for i in range(n)))
     sampler = Sampler(spec, seed=0)
     points = [(sampler.state(("q", "dq", "theta", "dtheta")), parameter_values(rd, sampler)) for _ in range(5)]
-    lin = linearize(system, points)
-    if lin.defect:
-        raise UserError(lin.defect)
-    q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq),
-                                   stiffness * (ddtheta0 - ddq) + springs.curvature(theta - q) * (dtheta - dq) ** 2)
-    decoupling = factor.inverse() @ ca.diag(stiffness / motor_inertia)
 
     # Ψ⁻¹: θ = q + τ_s⁻¹(M q̈ + N),  θ̇ = q̇ + K(φ)⁻¹ d/dt (M q̈ + N)
     def state_of_jet(jet):
@@ -103,18 +97,23 @@ def build(spec: ModelSpec) -> BuiltModel:
     def linearizing(v):
         return motor_inertia * (mass @ (v - alpha)) / stiffness
 
-    chain = JointChain((q, dq, ddq, q3), alpha, decoupling, linearizing, state_of_jet, feedforward,
-                       guards=(("x", tuple(springs.guards(theta - q))),), state_guards=state_guards)
-    dynamics = make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
-                             "dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + "
-                             "Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared "
-                             "motor friction (or 0)")
     layout = (("x", stack(("q", n), ("dq", n), ("theta", n), ("dtheta", n))), ("u", stack(("tau", n))))
-    out = declared.functions(spec, rd, x, chain, "tau") if spec.outputs else _joint_functions(spec, rd, x, chain)
-    cross_check(rd, x, [("psi", out.psi, lin.psi), ("alpha", out.alpha, lin.alpha),
-                        ("decoupling", out.decoupling, lin.decoupling)], points)
+    with LinearizedApart(system, points) as generic:  # the linearize stage on the second core meanwhile
+        dynamics = make_function("dynamics", with_p(rd, [("x", x), ("u", tau)]), [("dx", f + g @ tau)],
+                                 "dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q)"
+                                 " + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the "
+                                 "declared motor friction (or 0)")
+        q3, alpha = link_jerk_and_snap(rd, factor, q, dq, ddq, stiffness * (dtheta - dq),
+                                       stiffness * (ddtheta0 - ddq) + springs.curvature(theta - q) * (dtheta - dq) ** 2)
+        decoupling = factor.inverse() @ ca.diag(stiffness / motor_inertia)
+        chain = JointChain((q, dq, ddq, q3), alpha, decoupling, linearizing, state_of_jet, feedforward,
+                           guards=(("x", tuple(springs.guards(theta - q))),), state_guards=state_guards)
+        out = declared.functions(spec, rd, x, chain, "tau") if spec.outputs else _joint_functions(spec, rd, x, chain)
+    lin = generic.verdict
+    cross_check(rd, x, [(name, getattr(out, name), lin.values[name]) for name in ("psi", "alpha", "decoupling")],
+                points)
     model = BuiltModel(spec, layout + out.layout, (dynamics,) + out.functions, linearization=lin.report,
-                       chains=tuple((c.name, c.degrees) for c in lin.chains), link_force=link_force(rd, x, tau, spring))
+                       chains=lin.chains, link_force=link_force(rd, x, tau, spring))
     return complete.with_plant(model, complete.elastic_plant(spec, rigid_dynamics(spec))) \
         if spec.drive.coupling == "complete" else model
 

@@ -243,3 +243,22 @@ def structural_defect(decoupling: ca.SX, system: ControlAffineSystem) -> str | N
     return (f"the decoupling matrix ({m} x {k}) is structurally singular (structural rank {rank}); "
             f"outputs whose highest derivative sees no input: {', '.join(zero_rows) or 'none'}; "
             f"inputs that reach no output: {', '.join(zero_cols) or 'none'}")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What a family that derives Ψ, α and Q itself takes from this stage, as plain data: the report,
+    each chain's name and degrees, the defect, and the generic Ψ, α, Q at the sample points (the
+    cross-check's reference). It pickles, so a family may have it computed apart (`verdict`)."""
+
+    report: tuple[str, ...]
+    chains: tuple[tuple[str, tuple[int, ...]], ...]
+    defect: str | None
+    values: dict[str, list[np.ndarray]]  # "psi", "alpha", "decoupling" -> one array per sample point
+
+
+def verdict(system: ControlAffineSystem, points: list[tuple[np.ndarray, np.ndarray]]) -> Verdict:
+    """`linearize(system, points)` reduced to its `Verdict`."""
+    lin = linearize(system, points)
+    return Verdict(lin.report, tuple((c.name, c.degrees) for c in lin.chains), lin.defect,
+                   {name: evaluate(getattr(lin, name), system, points) for name in ("psi", "alpha", "decoupling")})
