@@ -3,8 +3,6 @@
 May import: cli.
 """
 
-import sys
+from .cli import run
 
-from .cli import main
-
-sys.exit(main())
+run()

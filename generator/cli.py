@@ -235,3 +235,16 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a file or directory the user named cannot be read or written
         print(f"vsagen: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
+
+
+def run() -> None:
+    """The console entry point (`vsagen`, `python -m vsagen`): `main`'s status as the exit status.
+    After a build the interpreter's teardown is skipped, once stdout and stderr are flushed: its files
+    are written and closed and its children reaped by then, and freeing the derivation's SX graphs
+    would take 40 ms of the Panda elastic's 0.9 s."""
+    status = main()
+    if sys.argv[1:2] == ["build"]:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)

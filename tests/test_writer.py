@@ -136,3 +136,18 @@ def test_a_killed_casadi_build_is_recognized_and_only_that(tmp_path):
     assert _left_by_vsagen(staging)  # complete: every file the manifest's (the .casadi files too)
     (staging / "notes.txt").write_text("mine")
     assert not _left_by_vsagen(staging)
+
+
+def test_the_command_line_build_exits_with_its_output_flushed_and_written(tmp_path):
+    """`python -m vsagen build` ends without the interpreter's teardown (`cli.run`): its status, its
+    lines on a pipe and its files are all there; a bad model still exits 2 with its message."""
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "vsagen", "build", str(PLANAR), "-o", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "planar2_rigid: wrote" in done.stdout, done.stderr
+    assert _snapshot(out) == {name: text.encode() for name, text in render(built(PLANAR)).files}
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: [unclosed\n")
+    failed = subprocess.run([sys.executable, "-m", "vsagen", "build", str(bad), "-o", str(tmp_path / "no")],
+                            capture_output=True, text=True, timeout=120)
+    assert failed.returncode == 2 and "vsagen: error" in failed.stderr and not (tmp_path / "no").exists()
