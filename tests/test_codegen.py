@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import MODELS, ROOT, built
 from vsagen.cli import main
+from vsagen.emit import codegen
 from vsagen.emit.codegen import render, template_cache_directory
 from vsagen.emit.writer import write_output
 from vsagen.spec.sampling import Sampler
@@ -220,6 +221,13 @@ def test_compiled_templates_are_kept_per_user_and_render_the_same(tmp_path, monk
     assert len(entries) == 5 and directory.stat().st_mode & 0o777 == 0o700  # model.h, model.c, CMake, Make, README
     assert render(model) == first
     entries[0].write_bytes(b"not bytecode")
+    assert render(model) == first
+    shutil.rmtree(directory.parent)  # gone while templates are compiled: nothing kept, the same files
+    real = codegen._bytecode_cache
+    monkeypatch.setattr(codegen, "_bytecode_cache", lambda: (real(), shutil.rmtree(directory.parent))[0])
+    assert render(model) == first and not directory.exists()
+    monkeypatch.setattr(codegen, "_bytecode_cache", real)
+    (tmp_path / "cache" / "vsagen").write_text("a file where the directory would be")
     assert render(model) == first
     monkeypatch.setenv("VSAGEN_CACHE", "0")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "other"))

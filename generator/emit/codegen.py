@@ -7,6 +7,7 @@ versions: no timestamps, no absolute paths, stable ordering.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -60,6 +61,19 @@ def template_cache_directory() -> Path | None:
     return root / "vsagen" / f"templates-{__version__}-jinja2-{jinja2.__version__}"
 
 
+class _TemplateCache(jinja2.FileSystemBytecodeCache):
+    """jinja2's file cache that never fails a build: an entry that cannot be read or written (a full
+    disk, a directory removed meanwhile) is compiled again."""
+
+    def load_bytecode(self, bucket: jinja2.bccache.Bucket) -> None:
+        with contextlib.suppress(OSError):
+            super().load_bytecode(bucket)
+
+    def dump_bytecode(self, bucket: jinja2.bccache.Bucket) -> None:
+        with contextlib.suppress(OSError):
+            super().dump_bytecode(bucket)
+
+
 def _bytecode_cache() -> jinja2.BytecodeCache | None:
     """Compiled templates from `template_cache_directory`: compiling them is ~50 ms of every build.
     jinja2 keys each entry by the template's name and source checksum (an edited template is compiled
@@ -71,7 +85,7 @@ def _bytecode_cache() -> jinja2.BytecodeCache | None:
         directory.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError:
         return None
-    return jinja2.FileSystemBytecodeCache(str(directory))
+    return _TemplateCache(str(directory))
 
 
 def _environment() -> jinja2.Environment:
