@@ -87,9 +87,8 @@ def observer_functions(rd: RigidDynamics, x: ca.SX, u: ca.SX, force: ca.SX,
     in_force, in_rate = ca.depends_on(force, u), ca.depends_on(rate, u)
     # B = ∂β̇/∂u: q̈ enters β̇ = ∂β/∂x ẋ through ∂β/∂q̇, and ∂q̈/∂u = M⁻¹ F_u (M q̈ + N = F + τ_ext), so
     # nothing is differentiated through the flow's q̈; ∂(Ṁ q̇ − N)/∂q̇ = Jᵀ − D for a tree (`balance_slope`)
-    slope = rd.balance_slope(q, dq) + ca.jacobian(force0, dq)
-    rate_b = ca.substitute(slope @ rd.inverse_mass_times(q, f_u) + ca.jacobian(free, u), ddq, flow_ddq) \
-        if in_rate else None
+    rate_b = ca.substitute((rd.balance_slope(q, dq) + ca.jacobian(force0, dq)) @ rd.inverse_mass_times(q, f_u)
+                           + ca.jacobian(free, u), ddq, flow_ddq) if in_rate else None
     blocks = [("e", n), ("p", n), ("beta", n), ("dbeta", n)] + ([("dbeta_u", n * m)] if in_rate else [])
     layout = stack(*blocks)
     size = layout[-1].offset + layout[-1].size
