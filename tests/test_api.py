@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import casadi as ca
 import numpy as np
@@ -89,7 +90,7 @@ def test_the_pre_commit_hook_runs_vsagen_check_on_model_files():
     assert "vsagen check models/*.yaml" in readme and "vsagen-check" in readme
 
 
-def test_the_casadi_export_loads_back_and_computes_what_the_c_does(tmp_path, capsys):
+def test_the_casadi_export_loads_back_and_computes_what_the_c_does(tmp_path, capsys, monkeypatch):
     """`vsagen build --casadi`: every function as <model>_<name>.casadi and the loader; loaded back
     (Function.load through the loader) each equals the compiled C at seeded inputs; the directory
     passes `vsagen check --output` and a rebuild replaces it."""
@@ -98,6 +99,7 @@ def test_the_casadi_export_loads_back_and_computes_what_the_c_does(tmp_path, cap
     path = ROOT / "models" / "planar2_vsa.yaml"
     out = tmp_path / "out"
     assert main(["build", str(path), "-o", str(out), "--casadi"]) == 0
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)  # importing the loader leaves no __pycache__ in out
     spec = importlib.util.spec_from_file_location("planar2_vsa_casadi", out / "planar2_vsa_casadi.py")
     loader = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(loader)
