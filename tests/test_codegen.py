@@ -6,6 +6,7 @@ import json
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -229,6 +230,10 @@ def test_compiled_templates_are_kept_per_user_and_render_the_same(tmp_path, monk
     monkeypatch.setattr(codegen, "_bytecode_cache", real)
     (tmp_path / "cache" / "vsagen").write_text("a file where the directory would be")
     assert render(model) == first
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.delenv("HOME", raising=False)
+    monkeypatch.setattr(Path, "home", lambda: (_ for _ in ()).throw(RuntimeError("no home directory")))
+    assert template_cache_directory() is None and render(model) == first  # no home: no cache, no failure
     monkeypatch.setenv("VSAGEN_CACHE", "0")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "other"))
     assert template_cache_directory() is None

@@ -54,10 +54,13 @@ def _template_source(name: str) -> str:
 
 def template_cache_directory() -> Path | None:
     """Where compiled templates are kept, per user: $XDG_CACHE_HOME/vsagen (else ~/.cache/vsagen), one
-    directory per vsagen and jinja2 version; None with VSAGEN_CACHE=0."""
+    directory per vsagen and jinja2 version; None with VSAGEN_CACHE=0 or without a home directory."""
     if os.environ.get("VSAGEN_CACHE") == "0":
         return None
-    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    try:
+        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    except (RuntimeError, KeyError):  # no home directory to be found (no HOME, no passwd entry)
+        return None
     return root / "vsagen" / f"templates-{__version__}-jinja2-{jinja2.__version__}"
 
 
