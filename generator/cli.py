@@ -244,7 +244,8 @@ def run() -> None:
     would take 40 ms of the Panda elastic's 0.9 s."""
     status = main()
     if sys.argv[1:2] == ["build"]:
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError):  # a reader that went away (`vsagen build m.yaml | head -0`)
+                stream.flush()
         os._exit(status)
     sys.exit(status)

@@ -521,3 +521,16 @@ def test_to_casadi_of_parameter_value():
     expr = parse("x*sin(pi/6) + 1", SYMBOLS)
     value = float(ca.SX(to_casadi(expr, {X: 2.0})))
     assert abs(value - 2.0) <= 1e-14
+
+
+@pytest.mark.parametrize("jobs", ["2", "1"], ids=["forked", "one process"])
+def test_an_output_no_input_reaches_is_refused_before_the_structured_forms_fail(tmp_path, capsys, monkeypatch,
+                                                                               jobs):
+    """A constant output (the tip of link 1 at its own joint): the linearize stage refuses it, running
+    apart while the elastic family derives its structured forms, which fail on it inside CasADi; the
+    stage's message comes first, as it did when the stage ran before them (`common.LinearizedApart`)."""
+    monkeypatch.setenv("VSAGEN_JOBS", jobs)
+    tip = (ROOT / "models" / "planar2_elastic_tip.yaml").read_text(encoding="utf-8")
+    constant = mutate(tip, "{name: tip, frame: link2, point: [l2, 0, 0], axes: [x, y]}",
+                      "{name: tip, frame: link1, point: [0, 0, 0], axes: [x, y]}")
+    run_bad(tmp_path, capsys, constant, contains=("output tip[0, 1] has no relative degree",))

@@ -210,8 +210,9 @@ def test_write_output_replaces_directory_and_refuses_symlinks(tmp_path):
 
 def test_compiled_templates_are_kept_per_user_and_render_the_same(tmp_path, monkeypatch):
     """The jinja2 bytecode cache (`codegen.template_cache_directory`): made on first use (mode 0700),
-    one entry per template, the same files rendered from it, a damaged entry compiled anew, and
-    nothing kept with VSAGEN_CACHE=0."""
+    one entry per template, the same files rendered from it, a damaged entry compiled anew, nothing
+    read from or kept in a directory that is not private or is removed meanwhile, a directory per set
+    of compile options, and nothing kept without a home directory or with VSAGEN_CACHE=0."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.delenv("VSAGEN_CACHE", raising=False)
     model = built(ROOT / "models" / "planar2_elastic.yaml")
@@ -228,8 +229,15 @@ def test_compiled_templates_are_kept_per_user_and_render_the_same(tmp_path, monk
     monkeypatch.setattr(codegen, "_bytecode_cache", lambda: (real(), shutil.rmtree(directory.parent))[0])
     assert render(model) == first and not directory.exists()
     monkeypatch.setattr(codegen, "_bytecode_cache", real)
+    directory.mkdir(parents=True)
+    directory.chmod(0o777)  # not private: another user could plant bytecode there
+    assert render(model) == first and not any(directory.iterdir())
+    shutil.rmtree(directory.parent)
     (tmp_path / "cache" / "vsagen").write_text("a file where the directory would be")
     assert render(model) == first
+    monkeypatch.setitem(codegen.TEMPLATE_OPTIONS, "trim_blocks", False)  # other options compile to other code
+    assert template_cache_directory() != directory
+    monkeypatch.setitem(codegen.TEMPLATE_OPTIONS, "trim_blocks", True)
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.delenv("HOME", raising=False)
     monkeypatch.setattr(Path, "home", lambda: (_ for _ in ()).throw(RuntimeError("no home directory")))

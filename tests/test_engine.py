@@ -133,7 +133,8 @@ def test_ranks_are_relative_and_taken_where_the_generic_rank_is_reached():
 def test_a_verdict_computed_apart_is_the_stage_and_its_errors_come_first(monkeypatch):
     """`families.common.LinearizedApart`: the verdict from the forked child equals `linearize` reduced
     to plain data; a singular Q's defect is raised after the block, and before a UserError of the
-    block (the order of one process); any other error of the block passes, the child stopped."""
+    block (the order of one process), also before another error of the block; an interrupt stops the
+    child."""
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 2)
     regular = _affine(x, u, ca.vertcat(x[1] + u[0], u[1] - ca.sin(x[0])), (OutputBlock("q", x),), ("u0", "u1"))
     singular = _affine(x, u, ca.vertcat(u[0] + u[1], 2 * (u[0] + u[1])), (OutputBlock("q", x),), ("u0", "u1"))
@@ -157,6 +158,12 @@ def test_a_verdict_computed_apart_is_the_stage_and_its_errors_come_first(monkeyp
     with pytest.raises(ZeroDivisionError):
         with LinearizedApart(regular, points):
             raise ZeroDivisionError
+    with pytest.raises(UserError, match="decoupling matrix .* singular"):
+        with LinearizedApart(singular, points):
+            raise ZeroDivisionError  # the structured forms failing on a model the stage refuses
+    with pytest.raises(KeyboardInterrupt):
+        with LinearizedApart(regular, points):
+            raise KeyboardInterrupt
     monkeypatch.setenv("VSAGEN_JOBS", "1")
     with LinearizedApart(regular, points) as alone:
         pass

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import json
 import os
+import stat
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
@@ -52,6 +54,11 @@ def _template_source(name: str) -> str:
     return resources.files("vsagen.templates").joinpath(name).read_text(encoding="utf-8")
 
 
+# The lexer and compiler options of the templates (with the finalize filter they name the cache
+# directory: other options compile to other code)
+TEMPLATE_OPTIONS = {"trim_blocks": True, "lstrip_blocks": True, "keep_trailing_newline": True, "autoescape": False}
+
+
 def template_cache_directory() -> Path | None:
     """Where compiled templates are kept, per user: $XDG_CACHE_HOME/vsagen (else ~/.cache/vsagen), one
     directory per vsagen and jinja2 version; None with VSAGEN_CACHE=0 or without a home directory."""
@@ -61,7 +68,9 @@ def template_cache_directory() -> Path | None:
         root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     except (RuntimeError, KeyError):  # no home directory to be found (no HOME, no passwd entry)
         return None
-    return root / "vsagen" / f"templates-{__version__}-jinja2-{jinja2.__version__}"
+    compiled_with = repr(sorted(TEMPLATE_OPTIONS.items())) + refuse_unescaped.__qualname__
+    options = hashlib.sha256(compiled_with.encode()).hexdigest()[:12]
+    return root / "vsagen" / f"templates-{__version__}-jinja2-{jinja2.__version__}-{options}"
 
 
 class _TemplateCache(jinja2.FileSystemBytecodeCache):
@@ -86,8 +95,11 @@ def _bytecode_cache() -> jinja2.BytecodeCache | None:
         return None
     try:
         directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+        status = os.lstat(directory)
     except OSError:
         return None
+    if not stat.S_ISDIR(status.st_mode) or status.st_uid != os.getuid() or status.st_mode & 0o077:
+        return None  # not the user's own private directory (another user could plant bytecode there)
     return _TemplateCache(str(directory))
 
 
@@ -95,8 +107,7 @@ def _environment() -> jinja2.Environment:
     """Thin templates: StrictUndefined, and free text printable only through its target's filter."""
     env = jinja2.Environment(
         loader=jinja2.FunctionLoader(_template_source), undefined=jinja2.StrictUndefined,
-        trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True, autoescape=False,
-        finalize=refuse_unescaped, bytecode_cache=_bytecode_cache())
+        finalize=refuse_unescaped, bytecode_cache=_bytecode_cache(), **TEMPLATE_OPTIONS)
     env.filters.update(FILTERS)
     return env
 

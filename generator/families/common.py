@@ -82,7 +82,8 @@ def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX
 class LinearizedApart:
     """`engine.verdict(system, points)` in a forked child (`background`) while the with-block derives
     the family's own Ψ, α, Q: `verdict` after the block. The errors come in the order of one process:
-    the stage's own (its UserError, then a singular Q's defect) before any of the block's."""
+    the stage's own (its UserError, then a singular Q's defect) before any of the block's, which may be
+    a crash of the structured derivation on a model the stage refuses (a constant output)."""
 
     def __init__(self, system: ControlAffineSystem, points: list):
         self._child = Background(lambda: verdict(system, points))
@@ -92,7 +93,7 @@ class LinearizedApart:
         return self
 
     def __exit__(self, kind, error, trace) -> bool:
-        if error is not None and not isinstance(error, UserError):
+        if error is not None and not isinstance(error, Exception):  # an interrupt: stop the child
             self._child.cancel()
             return False
         self.verdict = self._child.result()
