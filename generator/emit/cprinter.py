@@ -295,9 +295,7 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
             continue
         op, used = ops[k], uses[k]
         args = [text[v] for v in used]
-        for v in (used if len(used) == 1 or used[0] != used[1] else used[:1]):
-            if last_use[v] == position and v in slot:
-                push(free, slot[v])
+        release(position, used)
         if op == _OUTPUT:
             o, nz = outs[k]
             stores[o][nz] = args[0]

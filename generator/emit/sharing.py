@@ -29,7 +29,7 @@ import casadi as ca
 
 from ..families.model import GeneratedFunction, Step
 from ..spec.outputs import PARAMS
-from .cprinter import ARITY, algorithm, arity
+from .cprinter import ARITY, algorithm
 
 LAWS = ("linearizing_control", "controller", "controller_continuous")
 STATE_TERMS = "state_terms"
@@ -111,7 +111,7 @@ def tail(law: _Cut, index: dict[int, int], size: int, name: str) -> ca.Function:
             value = terms[index[law.positions[k]]]
         elif k not in law.dependent:  # a state term read by state terms only: not in the tail
             continue
-        elif arity(op) == 2:
+        elif ARITY.get(op, 1) == 2:
             value = ca.SX.binary(op, register[ins[0]], register[ins[1]])
         else:
             value = ca.SX.unary(op, register[ins[0]])

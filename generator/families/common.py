@@ -64,12 +64,12 @@ def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX
     the engine's sample points (x, p): relative disagreement max|a − b| / max(1, max|b|) above
     CROSS_CHECK_TOLERANCE is a build error."""
     for name, fast, generic in pairs:
-        both = ca.Function(f"{name}_cross_check", [x, rd.p], [ca.densify(fast)]
-                           + ([ca.densify(generic)] if isinstance(generic, ca.SX) else []))
+        symbolic = isinstance(generic, ca.SX)
+        both = ca.Function(f"{name}_cross_check", [x, rd.p],
+                           [ca.densify(fast)] + ([ca.densify(generic)] if symbolic else []))
         for k, (x_value, p_value) in enumerate(points):
-            values = both(x_value, p_value)
-            a, b = (np.array(v, dtype=float) for v in ((values[0], values[1]) if isinstance(generic, ca.SX)
-                                                        else (values, generic[k])))
+            values = both.call([ca.DM(x_value), ca.DM(p_value)])
+            a, b = np.array(values[0], dtype=float), np.array(values[1] if symbolic else generic[k], dtype=float)
             if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
                 continue  # a model that overflows here is refused by `samples.check_finite`, with its message
             error = float(np.max(np.abs(a - b))) / max(1.0, float(np.max(np.abs(b)))) if b.size else 0.0
