@@ -2,7 +2,7 @@
 
 Reference: τ(t) = RNEA(q(t), q̇(t), q̈(t)) differentiated along the jet by CasADi's `jtimes`, K times
 over `multibody.rnea` (the plain recursion, a = X a_λ + S q̈ + v × ω with gravity as a base
-acceleration), against the jets' a = v̇ + γ form. Random trees with a branch, a prismatic joint,
+acceleration), against the jets' momentum form (no body force). Random trees with a branch, a prismatic joint,
 a joint axis off the coordinate axes and general origins; seeded; agreement to 1e-11 relative.
 """
 
@@ -14,7 +14,7 @@ import pytest
 from conftest import ROOT
 from vsagen.dynamics import multibody as mb
 from vsagen.dynamics.rigid_dynamics import RigidDynamics, rigid_dynamics
-from vsagen.dynamics.taylor import momentum_jet, rnea_jet
+from vsagen.dynamics.taylor import FORMS, momentum_jet, rnea_jet
 from vsagen.spec.schema import load_spec
 
 RNG = np.random.default_rng(20261218)
@@ -52,12 +52,28 @@ def _assert_agree(jet: list, fast: list, reference: list) -> None:
 
 
 @pytest.mark.parametrize("seed", range(3))
-@pytest.mark.parametrize("order", [0, 1, 2])
-def test_rnea_jet_equals_nested_forward_mode(seed, order):
+@pytest.mark.parametrize("order", [0, 1, 2, 3])
+@pytest.mark.parametrize("form", FORMS)
+def test_rnea_jet_equals_nested_forward_mode(seed, order, form):
     tree = _tree(seed)
     n = tree.n
     jet = [ca.SX.sym(f"j{k}", n) for k in range(order + 3)]
-    _assert_agree(jet, rnea_jet(tree, jet), _nested(mb.rnea(tree, *jet[:3]), jet, 3))
+    _assert_agree(jet, rnea_jet(tree, jet, form=form), _nested(mb.rnea(tree, *jet[:3]), jet, 3))
+
+
+@pytest.mark.parametrize("name, form", [("panda_elastic", "momentum"), ("ur5_elastic", "momentum"),
+                                        ("planar2_elastic", "forces"), ("planar3_mixed", "forces")])
+def test_the_torque_jets_of_a_tree_are_the_form_of_fewer_operations(name, form):
+    """`RigidDynamics.inverse_jet` inlines the cheaper of the two exact forms: the momentum form, which
+    projects each cross term on the joint axis, for a spatial arm; the body forces, sparse themselves,
+    for a planar one. Its kernel has that form's operations and fewer than the other's."""
+    rd = rigid_dynamics(load_spec(ROOT / "models" / f"{name}.yaml"))
+    jet = [ca.SX.sym(f"j{k}", rd.n) for k in range(5)]
+    counts = {f: ca.Function("k", jet + [rd.p], rnea_jet(rd.tree, jet, rd.friction, f)).n_instructions()
+              for f in FORMS}
+    rd.inverse_jet(jet)
+    kernel = rd.kernels["rnea_jet2_xxxxx"]
+    assert kernel.n_instructions() == counts[form] < min(c for f, c in counts.items() if f != form)
 
 
 def test_a_zero_top_entry_leaves_the_mass_matrix_times_it_out():

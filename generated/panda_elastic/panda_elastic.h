@@ -101,15 +101,15 @@ const casadi_int* panda_elastic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 3672
- * work: PANDA_ELASTIC_PSI_SZ_WORK = 28 reals (224 bytes, flat); 239 scalar locals * stack: at most PANDA_ELASTIC_PSI_STACK_BOUND = 3536 bytes for the flat call, excluding libm
+ * operations: 3517
+ * work: PANDA_ELASTIC_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals * stack: at most PANDA_ELASTIC_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_PSI_SZ_RES 1
 #define PANDA_ELASTIC_PSI_SZ_IW 0
 #define PANDA_ELASTIC_PSI_SZ_W 0
 #define PANDA_ELASTIC_PSI_SZ_WORK 28
-#define PANDA_ELASTIC_PSI_STACK_BOUND 3536
+#define PANDA_ELASTIC_PSI_STACK_BOUND 2928
 int panda_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_PSI_SZ_WORK]);
 int panda_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -123,15 +123,15 @@ const casadi_int* panda_elastic_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[28]
  * outputs: x[28]
- * operations: 2367
- * work: PANDA_ELASTIC_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 215 scalar locals * stack: at most PANDA_ELASTIC_PSI_INV_STACK_BOUND = 3248 bytes for the flat call, excluding libm
+ * operations: 2128
+ * work: PANDA_ELASTIC_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 187 scalar locals * stack: at most PANDA_ELASTIC_PSI_INV_STACK_BOUND = 2912 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_PSI_INV_SZ_IW 0
 #define PANDA_ELASTIC_PSI_INV_SZ_W 0
 #define PANDA_ELASTIC_PSI_INV_SZ_WORK 28
-#define PANDA_ELASTIC_PSI_INV_STACK_BOUND 3248
+#define PANDA_ELASTIC_PSI_INV_STACK_BOUND 2912
 int panda_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_ELASTIC_PSI_INV_SZ_WORK]);
 int panda_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -145,15 +145,15 @@ const casadi_int* panda_elastic_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 5917
- * work: PANDA_ELASTIC_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_ALPHA_STACK_BOUND = 5688 bytes for the flat call, excluding libm
+ * operations: 5500
+ * work: PANDA_ELASTIC_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_ALPHA_STACK_BOUND = 5520 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_ALPHA_SZ_WORK 7
-#define PANDA_ELASTIC_ALPHA_STACK_BOUND 5688
+#define PANDA_ELASTIC_ALPHA_STACK_BOUND 5520
 int panda_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_ALPHA_SZ_WORK]);
 int panda_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -168,14 +168,14 @@ const casadi_int* panda_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1096
- * work: PANDA_ELASTIC_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 5688 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_DECOUPLING_STACK_BOUND = 5520 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_DECOUPLING_SZ_WORK 49
-#define PANDA_ELASTIC_DECOUPLING_STACK_BOUND 5688
+#define PANDA_ELASTIC_DECOUPLING_STACK_BOUND 5520
 int panda_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_DECOUPLING_SZ_WORK]);
 int panda_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -189,15 +189,15 @@ const casadi_int* panda_elastic_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
- * operations: 6258
- * work: PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 397 scalar locals * stack: at most PANDA_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 5448 bytes for the flat call, excluding libm
+ * operations: 5841
+ * work: PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 383 scalar locals * stack: at most PANDA_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 5280 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_RES 2
 #define PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_WORK 56
-#define PANDA_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 5448
+#define PANDA_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 5280
 int panda_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
 int panda_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,15 +211,15 @@ const casadi_int* panda_elastic_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 6031
- * work: PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 6000 bytes for the flat call, excluding libm
+ * operations: 5614
+ * work: PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5832 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_W 76
 #define PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 83
-#define PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 6000
+#define PANDA_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5832
 int panda_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -233,15 +233,15 @@ const casadi_int* panda_elastic_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
- * operations: 4054
- * work: PANDA_ELASTIC_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 390 scalar locals * stack: at most PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND = 5576 bytes for the flat call, excluding libm
+ * operations: 3567
+ * work: PANDA_ELASTIC_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 365 scalar locals * stack: at most PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND = 5272 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_IW 0
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_W 0
 #define PANDA_ELASTIC_FEEDFORWARD_SZ_WORK 28
-#define PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND 5576
+#define PANDA_ELASTIC_FEEDFORWARD_STACK_BOUND 5272
 int panda_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -255,15 +255,15 @@ const casadi_int* panda_elastic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 12334
- * work: PANDA_ELASTIC_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_step0_tail_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 6064 bytes for the flat call, excluding libm
+ * operations: 11500
+ * work: PANDA_ELASTIC_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_step0_tail_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_STACK_BOUND = 5896 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_CONTROLLER_SZ_W 139
 #define PANDA_ELASTIC_CONTROLLER_SZ_WORK 146
-#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 6064
+#define PANDA_ELASTIC_CONTROLLER_STACK_BOUND 5896
 int panda_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_SZ_WORK]);
 int panda_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -277,15 +277,15 @@ const casadi_int* panda_elastic_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 6147
- * work: PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 6064 bytes for the flat call, excluding libm
+ * operations: 5730
+ * work: PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_state_terms_body, panda_elastic_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5896 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 76
 #define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 83
-#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 6064
+#define PANDA_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5896
 int panda_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -343,15 +343,15 @@ const casadi_int* panda_elastic_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4132
- * work: PANDA_ELASTIC_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 291 scalar locals * stack: at most PANDA_ELASTIC_OBSERVER_INIT_STACK_BOUND = 4160 bytes for the flat call, excluding libm
+ * operations: 3505
+ * work: PANDA_ELASTIC_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals * stack: at most PANDA_ELASTIC_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_OBSERVER_INIT_SZ_RES 1
 #define PANDA_ELASTIC_OBSERVER_INIT_SZ_IW 0
 #define PANDA_ELASTIC_OBSERVER_INIT_SZ_W 0
 #define PANDA_ELASTIC_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_ELASTIC_OBSERVER_INIT_STACK_BOUND 4160
+#define PANDA_ELASTIC_OBSERVER_INIT_STACK_BOUND 2952
 int panda_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_OBSERVER_INIT_SZ_WORK]);
 int panda_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -365,15 +365,15 @@ const casadi_int* panda_elastic_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4378
- * work: PANDA_ELASTIC_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_observer_init_body, panda_elastic_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_OBSERVER_STEP_STACK_BOUND = 4464 bytes for the flat call, excluding libm
+ * operations: 3751
+ * work: PANDA_ELASTIC_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_observer_init_body, panda_elastic_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_OBSERVER_STEP_SZ_RES 2
 #define PANDA_ELASTIC_OBSERVER_STEP_SZ_IW 0
 #define PANDA_ELASTIC_OBSERVER_STEP_SZ_W 28
 #define PANDA_ELASTIC_OBSERVER_STEP_SZ_WORK 63
-#define PANDA_ELASTIC_OBSERVER_STEP_STACK_BOUND 4464
+#define PANDA_ELASTIC_OBSERVER_STEP_STACK_BOUND 3256
 int panda_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_OBSERVER_STEP_SZ_WORK]);
 int panda_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -106,15 +106,15 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [flange (3), joints (4)]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 5073
- * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 331 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4640 bytes for the flat call, excluding libm
+ * operations: 4918
+ * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 280 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4032 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 4640
+#define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 4032
 int panda_elastic_task_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]);
 int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -128,15 +128,15 @@ const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet
  * inputs: z[28], q_guess[7]
  * outputs: x[28]
- * operations: 12861
- * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 394 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 5528 bytes for the flat call, excluding libm
+ * operations: 12622
+ * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 366 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 5192 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_RES 1
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_IW 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 5528
+#define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 5192
 int panda_elastic_task_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q_guess[7], casadi_real x[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]);
 int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -150,15 +150,15 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
 /* alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 8321
- * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 6144 bytes for the flat call, excluding libm
+ * operations: 7904
+ * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5976 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_IW 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 6144
+#define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5976
 int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
 int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -173,14 +173,14 @@ const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1660
- * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 6144 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 5976 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_RES 1
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK 49
-#define PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND 6144
+#define PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND 5976
 int panda_elastic_task_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK]);
 int panda_elastic_task_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -194,15 +194,15 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
- * operations: 8867
- * work: PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 435 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND = 5904 bytes for the flat call, excluding libm
+ * operations: 8450
+ * work: PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 421 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND = 5736 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_RES 2
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_IW 0
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK 56
-#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND 5904
+#define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND 5736
 int panda_elastic_task_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK]);
 int panda_elastic_task_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -216,15 +216,15 @@ const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_out(casadi_int i)
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[28], v[7]
  * outputs: tau[7]
- * operations: 8682
- * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 423 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5872 bytes for the flat call, excluding libm
+ * operations: 8265
+ * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 409 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5704 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 7
-#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5872
+#define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5704
 int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -238,15 +238,15 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int
 /* feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward
  * inputs: flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4], q_guess[7]
  * outputs: q_d[7], dq_d[7], theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
- * operations: 16043
- * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 692 scalar locals * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 9440 bytes for the flat call, excluding libm
+ * operations: 15556
+ * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 664 scalar locals * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 9104 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_RES 6
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_IW 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK 42
-#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 9440
+#define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 9104
 int panda_elastic_task_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], const casadi_real q_guess[7], casadi_real q_d[7], casadi_real dq_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]);
 int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -260,15 +260,15 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 18495
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 7200 bytes for the flat call, excluding libm
+ * operations: 17661
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6976 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 186
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 193
-#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 7200
+#define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 6976
 int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -282,15 +282,15 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
- * operations: 9229
- * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 7200 bytes for the flat call, excluding libm
+ * operations: 8812
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6976 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 123
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 130
-#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 7200
+#define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6976
 int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -348,15 +348,15 @@ const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4132
- * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 291 scalar locals * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 4160 bytes for the flat call, excluding libm
+ * operations: 3505
+ * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_RES 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_IW 0
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W 0
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 4160
+#define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 2952
 int panda_elastic_task_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]);
 int panda_elastic_task_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -370,15 +370,15 @@ const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4378
- * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_task_observer_init_body, panda_elastic_task_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 4464 bytes for the flat call, excluding libm
+ * operations: 3751
+ * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_task_observer_init_body, panda_elastic_task_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_RES 2
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_IW 0
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_W 28
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK 63
-#define PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND 4464
+#define PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND 3256
 int panda_elastic_task_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_elastic_task_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK]);
 int panda_elastic_task_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

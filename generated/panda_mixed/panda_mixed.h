@@ -110,15 +110,15 @@ const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[28]
  * outputs: z[28]
- * operations: 3659
- * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 239 scalar locals * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 3536 bytes for the flat call, excluding libm
+ * operations: 3504
+ * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_SZ_ARG 1
 #define PANDA_MIXED_PSI_SZ_RES 1
 #define PANDA_MIXED_PSI_SZ_IW 0
 #define PANDA_MIXED_PSI_SZ_W 0
 #define PANDA_MIXED_PSI_SZ_WORK 28
-#define PANDA_MIXED_PSI_STACK_BOUND 3536
+#define PANDA_MIXED_PSI_STACK_BOUND 2928
 int panda_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_MIXED_PSI_SZ_WORK]);
 int panda_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -132,15 +132,15 @@ const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): S = M ddq + N (rigid: tau_r, its rate), theta = q + S / kappa
  * inputs: z[28]
  * outputs: x[28]
- * operations: 2354
- * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 215 scalar locals * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 3248 bytes for the flat call, excluding libm
+ * operations: 2115
+ * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 181 scalar locals * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 2840 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_PSI_INV_SZ_ARG 1
 #define PANDA_MIXED_PSI_INV_SZ_RES 1
 #define PANDA_MIXED_PSI_INV_SZ_IW 0
 #define PANDA_MIXED_PSI_INV_SZ_W 0
 #define PANDA_MIXED_PSI_INV_SZ_WORK 28
-#define PANDA_MIXED_PSI_INV_STACK_BOUND 3248
+#define PANDA_MIXED_PSI_INV_STACK_BOUND 2840
 int panda_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_MIXED_PSI_INV_SZ_WORK]);
 int panda_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -154,15 +154,15 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; ddk] = alpha(x) + Q(x) u
  * inputs: x[28]
  * outputs: alpha[7]
- * operations: 5885
- * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5656 bytes for the flat call, excluding libm
+ * operations: 5468
+ * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5488 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_SZ_RES 1
 #define PANDA_MIXED_ALPHA_SZ_IW 0
 #define PANDA_MIXED_ALPHA_SZ_W 0
 #define PANDA_MIXED_ALPHA_SZ_WORK 7
-#define PANDA_MIXED_ALPHA_STACK_BOUND 5656
+#define PANDA_MIXED_ALPHA_STACK_BOUND 5488
 int panda_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_MIXED_ALPHA_SZ_WORK]);
 int panda_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -177,14 +177,14 @@ const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i);
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1078
- * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 5656 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 5488 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_DECOUPLING_SZ_RES 1
 #define PANDA_MIXED_DECOUPLING_SZ_IW 0
 #define PANDA_MIXED_DECOUPLING_SZ_W 0
 #define PANDA_MIXED_DECOUPLING_SZ_WORK 49
-#define PANDA_MIXED_DECOUPLING_STACK_BOUND 5656
+#define PANDA_MIXED_DECOUPLING_STACK_BOUND 5488
 int panda_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_MIXED_DECOUPLING_SZ_WORK]);
 int panda_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -198,15 +198,15 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
- * operations: 6208
- * work: PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 394 scalar locals * stack: at most PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 5416 bytes for the flat call, excluding libm
+ * operations: 5791
+ * work: PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 380 scalar locals * stack: at most PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 5248 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_RES 2
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_IW 0
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK 56
-#define PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND 5416
+#define PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND 5248
 int panda_mixed_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK]);
 int panda_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -220,15 +220,15 @@ const casadi_int* panda_mixed_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[28], v[7]
  * outputs: u[7]
- * operations: 5993
- * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5968 bytes for the flat call, excluding libm
+ * operations: 5576
+ * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5800 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 73
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 80
-#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5968
+#define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5800
 int panda_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real u[7], casadi_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -242,15 +242,15 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[4], dtheta_d[4], tau_d[4], tau_r_d[3], dtau_r_d[3], ddtau_r_d[3]
- * operations: 4015
- * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 388 scalar locals * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5584 bytes for the flat call, excluding libm
+ * operations: 3528
+ * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 342 scalar locals * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5032 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_FEEDFORWARD_SZ_ARG 5
 #define PANDA_MIXED_FEEDFORWARD_SZ_RES 6
 #define PANDA_MIXED_FEEDFORWARD_SZ_IW 0
 #define PANDA_MIXED_FEEDFORWARD_SZ_W 0
 #define PANDA_MIXED_FEEDFORWARD_SZ_WORK 21
-#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 5584
+#define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 5032
 int panda_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[4], casadi_real dtheta_d[4], casadi_real tau_d[4], casadi_real tau_r_d[3], casadi_real dtau_r_d[3], casadi_real ddtau_r_d[3], casadi_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]);
 int panda_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -264,15 +264,15 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
- * operations: 12253
- * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 6032 bytes for the flat call, excluding libm
+ * operations: 11419
+ * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 5864 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_SZ_IW 0
 #define PANDA_MIXED_CONTROLLER_SZ_W 136
 #define PANDA_MIXED_CONTROLLER_SZ_WORK 143
-#define PANDA_MIXED_CONTROLLER_STACK_BOUND 6032
+#define PANDA_MIXED_CONTROLLER_STACK_BOUND 5864
 int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -286,15 +286,15 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
- * operations: 6109
- * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 6032 bytes for the flat call, excluding libm
+ * operations: 5692
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 5864 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 73
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 80
-#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 6032
+#define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 5864
 int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -396,15 +396,15 @@ const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
- * operations: 4119
- * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 288 scalar locals * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 4128 bytes for the flat call, excluding libm
+ * operations: 3492
+ * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_RES 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_IW 0
 #define PANDA_MIXED_OBSERVER_INIT_SZ_W 0
 #define PANDA_MIXED_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 4128
+#define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 2952
 int panda_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]);
 int panda_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -418,15 +418,15 @@ const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4365
- * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body, the values between them in w * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 4432 bytes for the flat call, excluding libm
+ * operations: 3738
+ * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body, the values between them in w * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
  */
 #define PANDA_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_MIXED_OBSERVER_STEP_SZ_RES 2
 #define PANDA_MIXED_OBSERVER_STEP_SZ_IW 0
 #define PANDA_MIXED_OBSERVER_STEP_SZ_W 28
 #define PANDA_MIXED_OBSERVER_STEP_SZ_WORK 63
-#define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 4432
+#define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 3256
 int panda_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_mixed_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]);
 int panda_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -293,15 +293,15 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[14]
  * outputs: p_hat[77]
- * operations: 7453
- * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 292 scalar locals * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 3952 bytes for the flat call, excluding libm
+ * operations: 6816
+ * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 212 scalar locals * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 2992 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_IW 0
 #define PANDA_RIGID_OBSERVER_INIT_SZ_W 0
 #define PANDA_RIGID_OBSERVER_INIT_SZ_WORK 77
-#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 3952
+#define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 2992
 int panda_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77], casadi_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]);
 int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -315,15 +315,15 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
  * outputs: p_hat_next[77], tau_ext_hat[7]
- * operations: 7965
- * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 4272 bytes for the flat call, excluding libm
+ * operations: 7328
+ * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 3496 bytes for the flat call, excluding libm
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
 #define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2
 #define PANDA_RIGID_OBSERVER_STEP_SZ_IW 0
 #define PANDA_RIGID_OBSERVER_STEP_SZ_W 77
 #define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 161
-#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 4272
+#define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 3496
 int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
 int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

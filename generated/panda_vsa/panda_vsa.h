@@ -113,15 +113,15 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[42]
  * outputs: z[42]
- * operations: 3711
- * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 246 scalar locals * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3848 bytes for the flat call, excluding libm
+ * operations: 3556
+ * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 195 scalar locals * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3232 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
 #define PANDA_VSA_PSI_SZ_RES 1
 #define PANDA_VSA_PSI_SZ_IW 0
 #define PANDA_VSA_PSI_SZ_W 0
 #define PANDA_VSA_PSI_SZ_WORK 42
-#define PANDA_VSA_PSI_STACK_BOUND 3848
+#define PANDA_VSA_PSI_STACK_BOUND 3232
 int panda_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real work[PANDA_VSA_PSI_SZ_WORK]);
 int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -135,15 +135,15 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
  * inputs: z[42]
  * outputs: x[42]
- * operations: 2406
- * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 222 scalar locals * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3560 bytes for the flat call, excluding libm
+ * operations: 2167
+ * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 194 scalar locals * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3224 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
 #define PANDA_VSA_PSI_INV_SZ_IW 0
 #define PANDA_VSA_PSI_INV_SZ_W 0
 #define PANDA_VSA_PSI_INV_SZ_WORK 42
-#define PANDA_VSA_PSI_INV_STACK_BOUND 3560
+#define PANDA_VSA_PSI_INV_STACK_BOUND 3224
 int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
 int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -157,15 +157,15 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[42]
  * outputs: alpha[14]
- * operations: 5966
- * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 6000 bytes for the flat call, excluding libm
+ * operations: 5549
+ * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5832 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
 #define PANDA_VSA_ALPHA_SZ_IW 0
 #define PANDA_VSA_ALPHA_SZ_W 0
 #define PANDA_VSA_ALPHA_SZ_WORK 14
-#define PANDA_VSA_ALPHA_STACK_BOUND 6000
+#define PANDA_VSA_ALPHA_STACK_BOUND 5832
 int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]);
 int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -180,14 +180,14 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
  * inputs: x[42]
  * outputs: Q[14x14]
  * operations: 1341
- * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 6000 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 5832 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_DECOUPLING_SZ_RES 1
 #define PANDA_VSA_DECOUPLING_SZ_IW 0
 #define PANDA_VSA_DECOUPLING_SZ_W 0
 #define PANDA_VSA_DECOUPLING_SZ_WORK 196
-#define PANDA_VSA_DECOUPLING_STACK_BOUND 6000
+#define PANDA_VSA_DECOUPLING_STACK_BOUND 5832
 int panda_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casadi_real work[PANDA_VSA_DECOUPLING_SZ_WORK]);
 int panda_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -201,15 +201,15 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation
  * inputs: x[42]
  * outputs: alpha[14], Q[14x14]
- * operations: 6533
- * work: PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK = 210 reals (1680 bytes, flat); 404 scalar locals * stack: at most PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND = 5760 bytes for the flat call, excluding libm
+ * operations: 6116
+ * work: PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK = 210 reals (1680 bytes, flat); 390 scalar locals * stack: at most PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND = 5592 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_RES 2
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_IW 0
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK 210
-#define PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND 5760
+#define PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND 5592
 int panda_vsa_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_alpha_decoupling_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real Q[196], casadi_real work[PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK]);
 int panda_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -223,15 +223,15 @@ const casadi_int* panda_vsa_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[42], v[14]
  * outputs: u[14]
- * operations: 6112
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6312 bytes for the flat call, excluding libm
+ * operations: 5695
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6144 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_IW 0
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 97
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 111
-#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6312
+#define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6144
 int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
 int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -245,15 +245,15 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
- * operations: 4121
- * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 401 scalar locals * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 6088 bytes for the flat call, excluding libm
+ * operations: 3634
+ * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 376 scalar locals * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5792 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
 #define PANDA_VSA_FEEDFORWARD_SZ_IW 0
 #define PANDA_VSA_FEEDFORWARD_SZ_W 0
 #define PANDA_VSA_FEEDFORWARD_SZ_WORK 28
-#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 6088
+#define PANDA_VSA_FEEDFORWARD_STACK_BOUND 5792
 int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
 int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -267,15 +267,15 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 12645
- * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6424 bytes for the flat call, excluding libm
+ * operations: 11811
+ * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6256 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_SZ_W 195
 #define PANDA_VSA_CONTROLLER_SZ_WORK 209
-#define PANDA_VSA_CONTROLLER_STACK_BOUND 6424
+#define PANDA_VSA_CONTROLLER_STACK_BOUND 6256
 int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -289,15 +289,15 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
- * operations: 6286
- * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6424 bytes for the flat call, excluding libm
+ * operations: 5869
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6256 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 97
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 111
-#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6424
+#define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6256
 int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -399,15 +399,15 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[42]
  * outputs: p_hat[28]
- * operations: 4157
- * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 298 scalar locals * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 4472 bytes for the flat call, excluding libm
+ * operations: 3530
+ * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 196 scalar locals * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 3248 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_RES 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_IW 0
 #define PANDA_VSA_OBSERVER_INIT_SZ_W 0
 #define PANDA_VSA_OBSERVER_INIT_SZ_WORK 28
-#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 4472
+#define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 3248
 int panda_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28], casadi_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]);
 int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -421,15 +421,15 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[42], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
- * operations: 4403
- * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 4776 bytes for the flat call, excluding libm
+ * operations: 3776
+ * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 3552 bytes for the flat call, excluding libm
  */
 #define PANDA_VSA_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_VSA_OBSERVER_STEP_SZ_RES 2
 #define PANDA_VSA_OBSERVER_STEP_SZ_IW 0
 #define PANDA_VSA_OBSERVER_STEP_SZ_W 28
 #define PANDA_VSA_OBSERVER_STEP_SZ_WORK 63
-#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 4776
+#define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 3552
 int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]);
 int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

@@ -101,15 +101,15 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[24]
  * outputs: z[24]
- * operations: 2209
- * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 203 scalar locals * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 3040 bytes for the flat call, excluding libm
+ * operations: 2068
+ * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 158 scalar locals * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 2504 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
 #define UR5_ELASTIC_PSI_SZ_RES 1
 #define UR5_ELASTIC_PSI_SZ_IW 0
 #define UR5_ELASTIC_PSI_SZ_W 0
 #define UR5_ELASTIC_PSI_SZ_WORK 24
-#define UR5_ELASTIC_PSI_STACK_BOUND 3040
+#define UR5_ELASTIC_PSI_STACK_BOUND 2504
 int ur5_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_flat(const casadi_real x[24], casadi_real z[24], casadi_real work[UR5_ELASTIC_PSI_SZ_WORK]);
 int ur5_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -123,15 +123,15 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[24]
  * outputs: x[24]
- * operations: 1507
- * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 194 scalar locals * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2936 bytes for the flat call, excluding libm
+ * operations: 1274
+ * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 155 scalar locals * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2464 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_PSI_INV_SZ_ARG 1
 #define UR5_ELASTIC_PSI_INV_SZ_RES 1
 #define UR5_ELASTIC_PSI_INV_SZ_IW 0
 #define UR5_ELASTIC_PSI_INV_SZ_W 0
 #define UR5_ELASTIC_PSI_INV_SZ_WORK 24
-#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2936
+#define UR5_ELASTIC_PSI_INV_STACK_BOUND 2464
 int ur5_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_psi_inv_flat(const casadi_real z[24], casadi_real x[24], casadi_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]);
 int ur5_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -145,15 +145,15 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[24]
  * outputs: alpha[6]
- * operations: 3828
- * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 5040 bytes for the flat call, excluding libm
+ * operations: 3391
+ * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4496 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
 #define UR5_ELASTIC_ALPHA_SZ_IW 0
 #define UR5_ELASTIC_ALPHA_SZ_W 0
 #define UR5_ELASTIC_ALPHA_SZ_WORK 6
-#define UR5_ELASTIC_ALPHA_STACK_BOUND 5040
+#define UR5_ELASTIC_ALPHA_STACK_BOUND 4496
 int ur5_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real work[UR5_ELASTIC_ALPHA_SZ_WORK]);
 int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -168,14 +168,14 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
  * inputs: x[24]
  * outputs: Q[6x6]
  * operations: 631
- * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 5040 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 4496 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_DECOUPLING_SZ_RES 1
 #define UR5_ELASTIC_DECOUPLING_SZ_IW 0
 #define UR5_ELASTIC_DECOUPLING_SZ_W 0
 #define UR5_ELASTIC_DECOUPLING_SZ_WORK 36
-#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 5040
+#define UR5_ELASTIC_DECOUPLING_STACK_BOUND 4496
 int ur5_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_decoupling_flat(const casadi_real x[24], casadi_real Q[36], casadi_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]);
 int ur5_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -189,15 +189,15 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[24]
  * outputs: alpha[6], Q[6x6]
- * operations: 4054
- * work: UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 42 reals (336 bytes, flat); 348 scalar locals * stack: at most UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 4800 bytes for the flat call, excluding libm
+ * operations: 3617
+ * work: UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 42 reals (336 bytes, flat); 303 scalar locals * stack: at most UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 4256 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_RES 2
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_IW 0
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_W 0
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK 42
-#define UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 4800
+#define UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 4256
 int ur5_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_alpha_decoupling_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real Q[36], casadi_real work[UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
 int ur5_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -211,15 +211,15 @@ const casadi_int* ur5_elastic_alpha_decoupling_sparsity_out(casadi_int i);
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[24], v[6]
  * outputs: tau[6]
- * operations: 3906
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 5208 bytes for the flat call, excluding libm
+ * operations: 3469
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4680 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_IW 0
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 57
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 63
-#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 5208
+#define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4680
 int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
 int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -233,15 +233,15 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
- * operations: 2810
- * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 354 scalar locals * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 5064 bytes for the flat call, excluding libm
+ * operations: 2291
+ * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 297 scalar locals * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4376 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define UR5_ELASTIC_FEEDFORWARD_SZ_RES 4
 #define UR5_ELASTIC_FEEDFORWARD_SZ_IW 0
 #define UR5_ELASTIC_FEEDFORWARD_SZ_W 0
 #define UR5_ELASTIC_FEEDFORWARD_SZ_WORK 24
-#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 5064
+#define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 4376
 int ur5_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_feedforward_flat(const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real theta_d[6], casadi_real dtheta_d[6], casadi_real ddtheta_d[6], casadi_real tau_d[6], casadi_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]);
 int ur5_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -255,15 +255,15 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 8082
- * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 5272 bytes for the flat call, excluding libm
+ * operations: 7209
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 4744 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_SZ_W 111
 #define UR5_ELASTIC_CONTROLLER_SZ_WORK 117
-#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 5272
+#define UR5_ELASTIC_CONTROLLER_STACK_BOUND 4744
 int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -277,15 +277,15 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 4006
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 5272 bytes for the flat call, excluding libm
+ * operations: 3569
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 4744 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_IW 0
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 57
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 63
-#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 5272
+#define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 4744
 int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
 int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -343,15 +343,15 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[24]
  * outputs: p_hat[24]
- * operations: 2647
- * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 257 scalar locals * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 3688 bytes for the flat call, excluding libm
+ * operations: 1631
+ * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 139 scalar locals * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 2272 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_RES 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_IW 0
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_W 0
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_WORK 24
-#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 3688
+#define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 2272
 int ur5_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24], casadi_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]);
 int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
@@ -365,15 +365,15 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[24], p_hat[24], L[6], dt[1]
  * outputs: p_hat_next[24], tau_ext_hat[6]
- * operations: 2859
- * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 3992 bytes for the flat call, excluding libm
+ * operations: 1843
+ * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 2576 bytes for the flat call, excluding libm
  */
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_RES 2
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_IW 0
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_W 24
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 54
-#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 3992
+#define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 2576
 int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_hat[24], const casadi_real L[6], const casadi_real dt[1], casadi_real p_hat_next[24], casadi_real tau_ext_hat[6], casadi_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]);
 int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);

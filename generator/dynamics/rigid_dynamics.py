@@ -14,7 +14,7 @@ runtime parameters (`families.load` splits it off again).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 
 import casadi as ca
 
@@ -57,7 +57,9 @@ class RigidDynamics:
         evaluated at a zero, so jets of any top entries share one Function (every shipped model: the
         same operation counts). CasADi inlines a Function called on SX at ~0.1 µs per operation;
         building the graph again through its Python API costs ~20 µs per call of it (the Panda's
-        order-2 jet: 80 ms each time)."""
+        order-2 jet: 80 ms each time). `algorithm` may be a tuple of exact alternatives (the forms of the
+        torque jets, `taylor.FORMS`): the kernel is then the one of the fewest operations, the first of
+        equal ones."""
         arguments = [ca.SX(a) for a in arguments]
         zeros = [a.is_zero() and (free is None or k < free) for k, a in enumerate(arguments)]
         key = f"{name}_{''.join('0' if z else 'x' for z in zeros)}"
@@ -65,8 +67,10 @@ class RigidDynamics:
         if kernel is None:
             symbols = [None if z else ca.SX.sym(f"a{k}", self.n) for k, z in enumerate(zeros)]
             used = [s for s in symbols if s is not None]
-            kernel = ca.Function(key, used + [self.p],
-                                 algorithm(*[ca.SX.zeros(self.n, 1) if s is None else s for s in symbols]))
+            values = [ca.SX.zeros(self.n, 1) if s is None else s for s in symbols]
+            kernel = min((ca.Function(key, used + [self.p], form(*values))
+                          for form in (algorithm if isinstance(algorithm, tuple) else (algorithm,))),
+                         key=ca.Function.n_instructions)
             self.kernels[key] = kernel
         return kernel.call([a for a, z in zip(arguments, zeros) if not z] + [self.p])
 
@@ -111,14 +115,16 @@ class RigidDynamics:
     def inverse_jet(self, jet: list) -> list:
         """τ, τ̇, …, τ^(K) of τ(t) = M(q) q̈ + N(q, q̇) along jet = [q, q̇, …, q^(K+2)].
 
-        Tree: Taylor-mode Newton-Euler (`taylor.rnea_jet`). Formulas: K nested forward-mode
+        Tree: Taylor-mode Newton-Euler (`taylor.rnea_jet`), in the form of fewer operations for this
+        tree (the momentum form for a spatial arm: the Panda's jets 3,969 -> 3,482; the body forces for a
+        planar one, whose forces are sparse themselves: 285 against 298). Formulas: K nested forward-mode
         passes, d/dt φ(j_0, …) = Σ_i ∂φ/∂j_i j_{i+1}. Either way τ^(k) is affine in q^(k+2)
         with slope M(q), so a zero top entry gives τ^(k) − M q^(k+2).
         """
         if self.tree is not None:
             order = len(jet) - 3
-            out = self._inlined(f"rnea_jet{max(order, JET_ORDER)}",
-                                lambda *j: taylor.rnea_jet(self.tree, list(j), self.friction), _padded(jet, 3), 3)
+            forms = tuple(partial(_torque_jet, self.tree, self.friction, form) for form in taylor.FORMS)
+            out = self._inlined(f"rnea_jet{max(order, JET_ORDER)}", forms, _padded(jet, 3), 3)
             return [out[0] - self.load] + out[1:order + 1]
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         return self._nested_jet("inverse_jet", self.inverse(*symbols[:3]), symbols, 3, jet)
@@ -176,6 +182,10 @@ class RigidDynamics:
 # above k, so the orders the families ask for (0 to 2: the observer, Ψ⁻¹, q^[3], α, the feedforward)
 # are one Function each for the torque and the momentum jets (the Panda elastic: 66 ms instead of 123).
 JET_ORDER = 2
+
+
+def _torque_jet(tree: mb.TreeModel, friction: ca.SX, form: str, *jet: ca.SX) -> list:
+    return taylor.rnea_jet(tree, list(jet), friction, form)
 
 
 def _padded(jet: list, base: int) -> list:

@@ -3,7 +3,7 @@
 A control law needs both terms of y^(r) = α(x) + Q(x) u, and the two share almost everything (for
 the elastic family M(q), its LDLᵀ factor, q̈ and q^[3]: α = M⁻¹ (S̈ − w₂), Q = M⁻¹ K B⁻¹ from the same
 factor), so `alpha_decoupling(x) -> (alpha, Q)` is one Function of both (cse merges what the two
-graphs repeat: the Panda elastic 5,917 + 1,096 -> 6,258 operations; a family that makes its functions
+graphs repeat: the Panda elastic 5,500 + 1,096 -> 5,841 operations; a family that makes its functions
 in one `make_functions` batch makes this one there too, from the batch's reduced nodes, with no cse of
 its own: `fused_definitions`). `alpha` and `decoupling` keep
 their Functions and are printed as calls of that body with the other's pointer NULL: the printer puts
