@@ -2,8 +2,9 @@
 
 Reference: τ(t) = RNEA(q(t), q̇(t), q̈(t)) differentiated along the jet by CasADi's `jtimes`, K times
 over `multibody.rnea` (the plain recursion, a = X a_λ + S q̈ + v × ω with gravity as a base
-acceleration), against the jets' momentum form (no body force). Random trees with a branch, a prismatic joint,
-a joint axis off the coordinate axes and general origins; seeded; agreement to 1e-11 relative.
+acceleration), against both forms of the jets (`taylor.FORMS`). Random trees with a branch, a prismatic joint
+with a revolute child, a joint axis off the coordinate axes, general origins and gravity off the coordinate axes
+(masses also as parameters); seeded; agreement to 1e-11 relative.
 """
 
 from __future__ import annotations
@@ -18,21 +19,23 @@ from vsagen.dynamics.taylor import FORMS, momentum_jet, rnea_jet
 from vsagen.spec.schema import load_spec
 
 RNG = np.random.default_rng(20261218)
-PARENTS = (-1, 0, 1, 1, 3)  # a branch at body 1
+PARENTS = (-1, 0, 1, 2, 1)  # a branch at body 1, the prismatic body 2 carries body 3
 KINDS = ("revolute", "revolute", "prismatic", "revolute", "revolute")
 AXES = ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.6, 0.8), (0.0, 0.0, 1.0))
 
 
-def _tree(seed: int) -> mb.TreeModel:
+def _tree(seed: int, masses=None) -> mb.TreeModel:
+    """A random tree of PARENTS, KINDS and AXES; `masses` (symbols) replace the drawn masses."""
     rng = np.random.default_rng(seed)
     bodies = []
-    for parent, kind, axis in zip(PARENTS, KINDS, AXES):
+    for i, (parent, kind, axis) in enumerate(zip(PARENTS, KINDS, AXES)):
         a = rng.normal(size=(3, 3))
-        inertia = mb.spatial_inertia(rng.uniform(0.5, 3.0), ca.DM(rng.normal(scale=0.1, size=3)),
+        mass = rng.uniform(0.5, 3.0) if masses is None else masses[i]
+        inertia = mb.spatial_inertia(mass, ca.DM(rng.normal(scale=0.1, size=3)),
                                      ca.DM(0.01 * (a @ a.T) + 0.01 * np.eye(3)))
         bodies.append(mb.Body(parent, kind, axis, mb.rotation_rpy(*rng.uniform(-np.pi, np.pi, size=3)),
                               ca.SX(ca.DM(rng.normal(scale=0.3, size=3))), inertia))
-    return mb.TreeModel(tuple(bodies), (0.0, 0.0, -9.81))
+    return mb.TreeModel(tuple(bodies), (0.7, -1.3, -9.81))
 
 
 def _nested(base: ca.SX, jet: list, first: int) -> list:
@@ -59,6 +62,21 @@ def test_rnea_jet_equals_nested_forward_mode(seed, order, form):
     n = tree.n
     jet = [ca.SX.sym(f"j{k}", n) for k in range(order + 3)]
     _assert_agree(jet, rnea_jet(tree, jet, form=form), _nested(mb.rnea(tree, *jet[:3]), jet, 3))
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_rnea_jet_with_masses_as_parameters_equals_nested_forward_mode(form):
+    """The momentum form's subtree masses and first moments, and the body forces, with symbolic masses
+    (runtime parameters), at seeded positive values."""
+    masses = ca.SX.sym("m", len(PARENTS))
+    tree = _tree(11, ca.vertsplit(masses))
+    n = tree.n
+    jet = [ca.SX.sym(f"j{k}", n) for k in range(5)]
+    both = ca.Function("both", jet + [masses], [ca.vertcat(*rnea_jet(tree, jet, form=form)),
+                                                ca.vertcat(*_nested(mb.rnea(tree, *jet[:3]), jet, 3))])
+    for _ in range(5):
+        a, b = (np.array(v).ravel() for v in both(*(RNG.normal(size=n) for _ in jet), RNG.uniform(0.5, 3.0, n)))
+        assert np.max(np.abs(a - b)) <= 1e-11 * max(1.0, np.max(np.abs(b)))
 
 
 @pytest.mark.parametrize("name, form", [("panda_elastic", "momentum"), ("ur5_elastic", "momentum"),

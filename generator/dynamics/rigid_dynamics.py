@@ -14,7 +14,7 @@ runtime parameters (`families.load` splits it off again).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache, partial
+from functools import lru_cache
 
 import casadi as ca
 
@@ -57,8 +57,8 @@ class RigidDynamics:
         evaluated at a zero, so jets of any top entries share one Function (every shipped model: the
         same operation counts). CasADi inlines a Function called on SX at ~0.1 µs per operation;
         building the graph again through its Python API costs ~20 µs per call of it (the Panda's
-        order-2 jet: 80 ms each time). `algorithm` may be a tuple of exact alternatives (the forms of the
-        torque jets, `taylor.FORMS`): the kernel is then the one of the fewest operations, the first of
+        order-2 jet: 80 ms each time). `algorithm` may return a tuple of exact alternatives (the forms of the
+        torque jets, `taylor.rnea_jets`): the kernel is then the one of the fewest operations, the first of
         equal ones."""
         arguments = [ca.SX(a) for a in arguments]
         zeros = [a.is_zero() and (free is None or k < free) for k, a in enumerate(arguments)]
@@ -67,9 +67,8 @@ class RigidDynamics:
         if kernel is None:
             symbols = [None if z else ca.SX.sym(f"a{k}", self.n) for k, z in enumerate(zeros)]
             used = [s for s in symbols if s is not None]
-            values = [ca.SX.zeros(self.n, 1) if s is None else s for s in symbols]
-            kernel = min((ca.Function(key, used + [self.p], form(*values))
-                          for form in (algorithm if isinstance(algorithm, tuple) else (algorithm,))),
+            out = algorithm(*[ca.SX.zeros(self.n, 1) if s is None else s for s in symbols])
+            kernel = min((ca.Function(key, used + [self.p], o) for o in (out if isinstance(out, tuple) else (out,))),
                          key=ca.Function.n_instructions)
             self.kernels[key] = kernel
         return kernel.call([a for a, z in zip(arguments, zeros) if not z] + [self.p])
@@ -123,8 +122,8 @@ class RigidDynamics:
         """
         if self.tree is not None:
             order = len(jet) - 3
-            forms = tuple(partial(_torque_jet, self.tree, self.friction, form) for form in taylor.FORMS)
-            out = self._inlined(f"rnea_jet{max(order, JET_ORDER)}", forms, _padded(jet, 3), 3)
+            out = self._inlined(f"rnea_jet{max(order, JET_ORDER)}",
+                                lambda *j: taylor.rnea_jets(self.tree, list(j), self.friction), _padded(jet, 3), 3)
             return [out[0] - self.load] + out[1:order + 1]
         symbols = [ca.SX.sym(f"j{k}", self.n) for k in range(len(jet))]
         return self._nested_jet("inverse_jet", self.inverse(*symbols[:3]), symbols, 3, jet)
@@ -182,10 +181,6 @@ class RigidDynamics:
 # above k, so the orders the families ask for (0 to 2: the observer, Ψ⁻¹, q^[3], α, the feedforward)
 # are one Function each for the torque and the momentum jets (the Panda elastic: 66 ms instead of 123).
 JET_ORDER = 2
-
-
-def _torque_jet(tree: mb.TreeModel, friction: ca.SX, form: str, *jet: ca.SX) -> list:
-    return taylor.rnea_jet(tree, list(jet), friction, form)
 
 
 def _padded(jet: list, base: int) -> list:

@@ -31,19 +31,23 @@ coordinates plus the frame's motion):
     v_i = X_i v_λ + S_i q̇_i,                      H_i = I_i v_i + Σ_children X_cᵀ H_c,
     W_i = [c_i × γ_i; m_i γ_i],                   c_i = h_i + Σ_children (R_c c_c + m_c r_c),
 
-H_i the subtree's momentum, W_i its weight as a wrench (γ_i = X_i γ_λ, γ_0 = −a_gravity, a pure
-linear vector), c_i its first moment of mass (h_i = m c̄ of body i itself), m_i its mass, and
+H_i the subtree's momentum, W_i the wrench that holds its weight (γ_i = X_i γ_λ, γ_0 = −a_gravity, a
+pure linear vector), c_i its first moment of mass (h_i = m c̄ of body i itself), m_i its mass, and
 (R_c, r_c) the pose of child c (d/dt (R_c y) = R_c (ẏ + ω_c × y), d/dt r_c = R_c times the linear
 part of ω_c). Differentiated by Leibniz:
 
     τ_i^(k) = S_iᵀ (H_i^(k+1) + Σ_m C(k, m) (v_i^(m) ×* H_i^(k−m) + [c_i^(m) × γ_i^(k−m); 0]) + [0; m_i γ_i^(k)]).
 
 Only S_iᵀ of each cross term is formed: one component for a joint about a coordinate axis, 4
-products where a body force f_i^(k) = Σ_j C(k, j) v_i^(j) ×* (I_i v_i^(k−j)) + I_i (γ_i^(k) + v_i^(k+1))
-carried back needs 18 (the Panda's order-2 jet: 3,843 operations that way, 3,175 this way). The
-velocity jet goes one order higher (to q^(K+2)) and the momentum's with it; the top term
-S_iᵀ H_i^(k+1) is added last, so that a pass with a zero top entry and a pass with a set one share
-every other term (CasADi's cse merges equal sums, not reordered ones).
+products where the body forces of Newton-Euler, f_i^(k) = Σ_j C(k, j) v_i^(j) ×* (I_i v_i^(k−j))
++ I_i γ_i^(k) + I_i v_i^(k+1) carried back as F_i (τ_i^(k) = S_iᵀ F_i^(k)), need 18. Both forms are
+kept (`FORMS`, the same values up to rounding): a planar arm's body forces are sparse themselves,
+and `RigidDynamics.inverse_jet` inlines whichever has fewer operations for the tree (the Panda's
+jets of orders 0 to 2: 3,482 operations in the momentum form, 3,969 in the body forces; a planar
+two-link arm: 298 and 285). The velocity jet goes one order higher (to q^(K+2)) and the
+momentum's with it; the top term (S_iᵀ H_i^(k+1), I_i v_i^(k+1)) is added last, so that a pass
+with a zero top entry and a pass with a set one share every other term (CasADi's cse merges equal
+sums, not reordered ones).
 
 τ^(k) is affine in the top entry q^(k+2) with slope M(q): τ^(k) = M(q) q^(k+2) + τ^(k)|_{q^(k+2)=0}.
 This is what the elastic family solves with one LDLᵀ factorization of M (see
@@ -196,17 +200,20 @@ def _torques_by_momentum(model: mb.TreeModel, xs: list, jet: list, vel: list, gr
 FORMS = {"momentum": _torques_by_momentum, "forces": _torques_by_forces}
 
 
-def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None, form: str = "momentum") -> list:
-    """τ^(k), k = 0 .. K, of τ = RNEA(q, q̇, q̈) (+ D q̇) along jet = [q, q̇, …, q^(K+2)], in either of the
-    `FORMS` (the same values up to rounding)."""
+def rnea_jets(model: mb.TreeModel, jet: list, friction: ca.SX | None = None, forms=tuple(FORMS)) -> tuple:
+    """τ^(k), k = 0 .. K, of τ = RNEA(q, q̇, q̈) (+ D q̇) along jet = [q, q̇, …, q^(K+2)], once in each of
+    `forms` (of `FORMS`: the same values up to rounding), from one forward pass."""
     order = len(jet) - 3
     if order < 0:
         raise ValueError("a jet needs at least q, dq, ddq")
     xs, vel, gravity = _forward(model, jet, order + 1)
-    out = FORMS[form](model, xs, jet, vel, gravity, order)
-    if friction is not None:
-        out = [out[k] + friction * jet[k + 1] for k in range(order + 1)]
-    return out
+    out = tuple(FORMS[form](model, xs, jet, vel, gravity, order) for form in forms)
+    return out if friction is None else tuple([o[k] + friction * jet[k + 1] for k in range(order + 1)] for o in out)
+
+
+def rnea_jet(model: mb.TreeModel, jet: list, friction: ca.SX | None = None, form: str = "momentum") -> list:
+    """τ^(k), k = 0 .. K, in one of the `FORMS` (`rnea_jets`)."""
+    return rnea_jets(model, jet, friction, (form,))[0]
 
 
 def momentum_jet(model: mb.TreeModel, jet: list) -> list:
