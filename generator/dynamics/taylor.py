@@ -139,6 +139,11 @@ def _composite(model: mb.TreeModel, xs: list, jet: list, body_jets: list) -> lis
     return accumulated
 
 
+def _body_momenta(model: mb.TreeModel, vel: list) -> list:
+    """Per body the jet of its own momentum, I_i v_i^(k) (I_i is constant in body coordinates)."""
+    return [[RigidInertia.of(body.inertia).times(vk) for vk in v] for body, v in zip(model.bodies, vel)]
+
+
 def _first_moments(model: mb.TreeModel, xs: list, jet: list, order: int) -> tuple[list, list]:
     """Per body the jet (k ≤ order) of its subtree's first moment of mass c_i = Σ m_b p_b (p_b the centre of mass of
     body b in body i's coordinates), and the subtree's mass: c_λ = h_λ + Σ_children (R_c c_c + m_c r_c), where
@@ -181,8 +186,7 @@ def _torques_by_forces(model: mb.TreeModel, xs: list, jet: list, vel: list, grav
 
 def _torques_by_momentum(model: mb.TreeModel, xs: list, jet: list, vel: list, gravity: list, order: int) -> list:
     """τ_i^(k) = S_iᵀ (H_i^(k+1) + Σ_m C(k, m) (v_i^(m) ×* H_i^(k−m) + [c_i^(m) × γ_i^(k−m); 0]) + [0; m_i γ_i^(k)])."""
-    momenta = _composite(model, xs, jet, [[RigidInertia.of(body.inertia).times(vk) for vk in v]
-                                          for body, v in zip(model.bodies, vel)])
+    momenta = _composite(model, xs, jet, _body_momenta(model, vel))
     moments, masses = _first_moments(model, xs, jet, order)
     out = []
     for k in range(order + 1):
@@ -227,5 +231,4 @@ def momentum_jet(model: mb.TreeModel, jet: list) -> list:
     if order < 0:
         raise ValueError("a jet needs at least q, dq")
     xs, vel, _ = _forward(model, jet, order)
-    momenta = [[RigidInertia.of(body.inertia).times(vk) for vk in v] for body, v in zip(model.bodies, vel)]
-    return _backward(model, xs, jet, momenta)
+    return _backward(model, xs, jet, _body_momenta(model, vel))
