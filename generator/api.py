@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
 
 import casadi as ca
@@ -106,17 +107,39 @@ class Model:
         """The names of the generated functions, in the manifest's order."""
         return tuple(g.name for g in self.built.functions)
 
-    def function(self, name: str) -> ca.Function:
+    def function(self, name: str, params: str | Mapping[str, float] | None = None) -> ca.Function:
         """The casadi.Function the C of `name` is printed from (inputs and outputs named as in the
         manifest; runtime parameters last, as input params).
+
+        With `params="default"` the runtime parameters are bound to the model's declared values, and
+        with a mapping to those values (a parameter it does not name keeps its declared value): the
+        function has one input fewer, f_bound(a, …) = f(a, …, p). A model without runtime parameters
+        has nothing to bind, and its function is returned as it is.
 
         >>> alpha = load("models/planar2_elastic.yaml").function("alpha")
         >>> alpha.name_in(), alpha.size_out(0)
         (['x', 'params'], (2, 1))
+        >>> load("models/planar2_elastic.yaml").function("alpha", params="default").name_in()
+        ['x']
         """
         if name not in self.functions:
             raise KeyError(f"{self.name} has no function '{name}'; it has {', '.join(self.functions)}")
-        return self.built.function(name)
+        function = self.built.function(name)
+        if params is None or not self.parameters:
+            return function
+        return _bound(function, self._parameter_vector(params))
+
+    def _parameter_vector(self, params: str | Mapping[str, float]) -> list[float]:
+        """The declared runtime parameters with `params`' values in their place (in the order of p)."""
+        if isinstance(params, str):
+            if params != "default":
+                raise ValueError(f"params must be 'default' or a mapping of parameter values, not {params!r}")
+            params = {}
+        unknown = sorted(set(params) - set(self.parameters))
+        if unknown:
+            raise KeyError(f"{self.name} has no runtime parameter {', '.join(map(repr, unknown))}; "
+                           f"it has {', '.join(self.parameters)}")
+        return [float(params.get(symbol, value)) for symbol, value in self.parameters.items()]
 
     @property
     def layout(self) -> dict[str, list[dict]]:
@@ -152,6 +175,14 @@ class Model:
 
     def __repr__(self) -> str:
         return f"<vsagen.Model {self.name} ({self.family}, {len(self.functions)} functions)>"
+
+
+def _bound(function: ca.Function, values: list[float]) -> ca.Function:
+    """`function` with its last input (params) fixed at `values`: the same graph, one input fewer."""
+    names = function.name_in()[:-1]
+    inputs = [ca.SX.sym(label, function.size_in(i)) for i, label in enumerate(names)]
+    outputs = function.call(inputs + [ca.DM(values)])
+    return ca.Function(function.name(), inputs, outputs, names, function.name_out())
 
 
 def load(path: str | Path) -> Model:

@@ -9,6 +9,8 @@ import casadi as ca
 import numpy as np
 import pytest
 from conftest import ROOT
+
+import vsagen
 from vsagen import api
 from vsagen.cli import main
 from vsagen.verify.ccompile import Library, compile_shared
@@ -38,6 +40,26 @@ def test_the_casadi_graph_is_what_the_c_computes(tmp_path):
     assert isinstance(alpha, ca.Function) and alpha.n_in() == len(args)
     np.testing.assert_allclose(library.call("alpha", *args)[0], np.array(alpha(*args)).ravel(), rtol=1e-12,
                                atol=1e-12)
+
+
+def test_a_function_with_its_parameters_bound():
+    """function(name, params="default") is the function at the declared runtime parameters, one input
+    fewer; a mapping binds other values; a model without parameters returns its function as it is."""
+    model = vsagen.load(PLANAR)
+    x = np.random.default_rng(3).uniform(-0.4, 0.4, 8)
+    free = model.function("alpha")
+    bound = model.function("alpha", params="default")
+    heavier = model.function("alpha", params={"m2": 1.8})
+    assert bound.name_in() == ["x"] and free.name_in() == ["x", "params"] and bound.name_out() == free.name_out()
+    np.testing.assert_array_equal(np.array(bound(x)), np.array(free(x, 1.5)))
+    np.testing.assert_array_equal(np.array(heavier(x)), np.array(free(x, 1.8)))
+    assert np.abs(np.array(heavier(x)) - np.array(bound(x))).max() > 1e-3  # the parameter matters
+    with pytest.raises(KeyError, match="no runtime parameter 'm3'"):
+        model.function("alpha", params={"m3": 1.0})
+    with pytest.raises(ValueError, match="'default' or a mapping"):
+        model.function("alpha", params="nominal")
+    single = vsagen.load(ROOT / "models" / "link1_elastic.yaml")
+    assert single.parameters == {} and single.function("alpha", params="default").n_in() == 1
 
 
 def test_the_api_docstrings_run(monkeypatch):
