@@ -300,7 +300,26 @@ def test_non_finite_expression(tmp_path, capsys, expression):
     text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
     err = run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass")
     assert any(reason in err for reason in (" is not finite", "expected a finite real number",
-                                             "outside the supported magnitudes")), err
+                                             "outside the supported magnitudes",
+                                             "beyond the largest supported magnitude")), err
+
+
+@pytest.mark.parametrize("expression", ["sin(exp(1.0e15))", "cosh(cosh(cosh(20.0)))", "exp(exp(exp(exp(10.0))))",
+                                        "sin(exp(1000000000000000))", "0*cosh(cosh(30.0)) + m1", "1.0e15*10 - 1.0e16 + m1"])
+def test_huge_intermediate_is_refused_at_once(tmp_path, capsys, expression):
+    """Short formulas whose intermediates sympy would evaluate in arbitrary precision (hours) or overflow:
+    every numeric intermediate is held to 1e15 in double precision as it is built (issue 43, item 4)."""
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    started = time.monotonic()
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass",
+            contains=("1e+15", "intermediates too"))
+    assert time.monotonic() - started < 30  # before the fix: no end (sin(exp(1e15))) or an OverflowError
+
+
+def test_tiny_intermediates_stay_exact():
+    """sin(pi) is 0 for sympy and 1.2e-16 in double: a small intermediate is not refused."""
+    m = sympy.Symbol("m", real=True)
+    assert parse("m + sin(pi)", {"m": m}) == m and parse("m*exp(-40.0)", {"m": m}) != 0
 
 
 @pytest.mark.parametrize("expression", ["sqrt(-1)", "log(-1)", "asin(2)"])

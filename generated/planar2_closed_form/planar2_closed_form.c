@@ -36,18 +36,17 @@ static const casadi_int planar2_closed_form_dynamics_sp_out0[3] = {4, 1, 1};
 
 static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
-  w0 = cos(x0[0]);
-  w1 = 0.5 * x2[0];
-  w1 = 0.5 + w1;
-  w1 = 9.81 * w1;
+  w0 = x0[0] + x0[1];
+  w0 = cos(w0);
+  w1 = 1.9620000000000002 * x2[0];
   w0 = w1 * w0;
-  w1 = x0[0] + x0[1];
-  w1 = cos(w1);
-  w2 = 1.9620000000000002 * x2[0];
+  w1 = cos(x0[0]);
+  w2 = 4.905 * x2[0];
+  w2 = 4.905 + w2;
   w1 = w2 * w1;
   w2 = 0.1 * x0[2];
-  w2 = w2 + w1;
-  w0 = w2 + w0;
+  w1 = w2 + w1;
+  w1 = w1 + w0;
   w2 = x0[2] + x0[2];
   w2 = w2 * x0[3];
   w3 = x0[3] * x0[3];
@@ -56,8 +55,8 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_body(co
   w2 = w3 * w2;
   w3 = sin(x0[1]);
   w2 = w2 * w3;
-  w0 = w0 + w2;
-  w0 = x1[0] - w0;
+  w1 = w1 + w2;
+  w1 = x1[0] - w1;
   w2 = cos(x0[1]);
   w4 = 0.2 * w2;
   w4 = 0.29000000000000004 + w4;
@@ -68,30 +67,30 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_body(co
   w2 = x2[0] * w2;
   w2 = 0.02 + w2;
   w2 = w2 / w4;
-  w5 = w2 * w0;
+  w5 = w2 * w1;
   w6 = x0[2] * x0[2];
   w7 = 0.1 * x2[0];
   w6 = w7 * w6;
   w3 = w6 * w3;
   w6 = 0.1 * x0[3];
-  w1 = w6 + w1;
-  w1 = w1 + w3;
-  w1 = x1[1] - w1;
-  w1 = w1 - w5;
+  w0 = w6 + w0;
+  w0 = w0 + w3;
+  w0 = x1[1] - w0;
+  w0 = w0 - w5;
   w3 = w2 * w2;
   w3 = w3 * w4;
   w5 = 0.04000000000000001 * x2[0];
   w5 = 0.02 + w5;
   w3 = w5 - w3;
-  w1 = w1 / w3;
-  w2 = w2 * w1;
-  w0 = w0 / w4;
-  w0 = w0 - w2;
+  w0 = w0 / w3;
+  w2 = w2 * w0;
+  w1 = w1 / w4;
+  w1 = w1 - w2;
   if (r0) {
     r0[0] = x0[2];
     r0[1] = x0[3];
-    r0[2] = w0;
-    r0[3] = w1;
+    r0[2] = w1;
+    r0[3] = w0;
   }
 }
 
@@ -265,18 +264,17 @@ static const casadi_int planar2_closed_form_bias_sp_out0[3] = {2, 1, 1};
 
 static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_bias_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
   casadi_real w0, w1, w2, w3, w4;
-  w0 = cos(x0[0]);
-  w1 = 0.5 * x2[0];
-  w1 = 0.5 + w1;
-  w1 = 9.81 * w1;
+  w0 = x0[0] + x0[1];
+  w0 = cos(w0);
+  w1 = 1.9620000000000002 * x2[0];
   w0 = w1 * w0;
-  w1 = x0[0] + x0[1];
-  w1 = cos(w1);
-  w2 = 1.9620000000000002 * x2[0];
+  w1 = cos(x0[0]);
+  w2 = 4.905 * x2[0];
+  w2 = 4.905 + w2;
   w1 = w2 * w1;
   w2 = 0.1 * x1[0];
-  w2 = w2 + w1;
-  w0 = w2 + w0;
+  w1 = w2 + w1;
+  w1 = w1 + w0;
   w2 = x1[0] + x1[0];
   w2 = w2 * x1[1];
   w3 = x1[1] * x1[1];
@@ -285,17 +283,17 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_bias_body(const 
   w2 = w3 * w2;
   w3 = sin(x0[1]);
   w2 = w2 * w3;
-  w0 = w0 + w2;
+  w1 = w1 + w2;
   w2 = x1[0] * x1[0];
   w4 = 0.1 * x2[0];
   w2 = w4 * w2;
   w2 = w2 * w3;
   w3 = 0.1 * x1[1];
-  w1 = w3 + w1;
-  w1 = w1 + w2;
+  w0 = w3 + w0;
+  w0 = w0 + w2;
   if (r0) {
-    r0[0] = w0;
-    r0[1] = w1;
+    r0[0] = w1;
+    r0[1] = w0;
   }
 }
 
@@ -376,19 +374,18 @@ static const casadi_int planar2_closed_form_gravity_sp_out0[3] = {2, 1, 1};
 
 static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_gravity_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
   casadi_real w0, w1, w2;
-  w0 = cos(x0[0]);
-  w1 = 0.5 * x1[0];
-  w1 = 0.5 + w1;
-  w1 = 9.81 * w1;
+  w0 = x0[0] + x0[1];
+  w0 = cos(w0);
+  w1 = 1.9620000000000002 * x1[0];
   w0 = w1 * w0;
-  w1 = x0[0] + x0[1];
-  w1 = cos(w1);
-  w2 = 1.9620000000000002 * x1[0];
+  w1 = cos(x0[0]);
+  w2 = 4.905 * x1[0];
+  w2 = 4.905 + w2;
   w1 = w2 * w1;
-  w0 = w1 + w0;
+  w1 = w1 + w0;
   if (r0) {
-    r0[0] = w0;
-    r0[1] = w1;
+    r0[0] = w1;
+    r0[1] = w0;
   }
 }
 
@@ -573,18 +570,17 @@ static const casadi_int planar2_closed_form_inverse_dynamics_sp_out0[3] = {2, 1,
 
 static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_inverse_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
   casadi_real w0, w1, w2, w3, w4, w5;
-  w0 = cos(x0[0]);
-  w1 = 0.5 * x3[0];
-  w1 = 0.5 + w1;
-  w1 = 9.81 * w1;
+  w0 = x0[0] + x0[1];
+  w0 = cos(w0);
+  w1 = 1.9620000000000002 * x3[0];
   w0 = w1 * w0;
-  w1 = x0[0] + x0[1];
-  w1 = cos(w1);
-  w2 = 1.9620000000000002 * x3[0];
+  w1 = cos(x0[0]);
+  w2 = 4.905 * x3[0];
+  w2 = 4.905 + w2;
   w1 = w2 * w1;
   w2 = 0.1 * x1[0];
-  w2 = w2 + w1;
-  w0 = w2 + w0;
+  w1 = w2 + w1;
+  w1 = w1 + w0;
   w2 = x1[0] + x1[0];
   w2 = w2 * x1[1];
   w3 = x1[1] * x1[1];
@@ -593,7 +589,7 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_inverse_dynamics
   w2 = w3 * w2;
   w3 = sin(x0[1]);
   w2 = w2 * w3;
-  w0 = w0 + w2;
+  w1 = w1 + w2;
   w2 = cos(x0[1]);
   w4 = 0.1 * w2;
   w4 = 0.04000000000000001 + w4;
@@ -606,23 +602,23 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_inverse_dynamics
   w2 = 0.18666666666666665 + w2;
   w2 = w2 * x2[0];
   w2 = w2 + w5;
-  w0 = w2 + w0;
+  w1 = w2 + w1;
   w2 = x1[0] * x1[0];
   w5 = 0.1 * x3[0];
   w2 = w5 * w2;
   w2 = w2 * w3;
   w3 = 0.1 * x1[1];
-  w1 = w3 + w1;
-  w1 = w1 + w2;
+  w0 = w3 + w0;
+  w0 = w0 + w2;
   w2 = 0.04000000000000001 * x3[0];
   w2 = 0.02 + w2;
   w2 = w2 * x2[1];
   w3 = w4 * x2[0];
   w2 = w3 + w2;
-  w1 = w2 + w1;
+  w0 = w2 + w0;
   if (r0) {
-    r0[0] = w0;
-    r0[1] = w1;
+    r0[0] = w1;
+    r0[1] = w0;
   }
 }
 
@@ -709,18 +705,17 @@ static const casadi_int planar2_closed_form_forward_dynamics_sp_out0[3] = {2, 1,
 
 static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_forward_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
-  w0 = cos(x0[0]);
-  w1 = 0.5 * x3[0];
-  w1 = 0.5 + w1;
-  w1 = 9.81 * w1;
+  w0 = x0[0] + x0[1];
+  w0 = cos(w0);
+  w1 = 1.9620000000000002 * x3[0];
   w0 = w1 * w0;
-  w1 = x0[0] + x0[1];
-  w1 = cos(w1);
-  w2 = 1.9620000000000002 * x3[0];
+  w1 = cos(x0[0]);
+  w2 = 4.905 * x3[0];
+  w2 = 4.905 + w2;
   w1 = w2 * w1;
   w2 = 0.1 * x1[0];
-  w2 = w2 + w1;
-  w0 = w2 + w0;
+  w1 = w2 + w1;
+  w1 = w1 + w0;
   w2 = x1[0] + x1[0];
   w2 = w2 * x1[1];
   w3 = x1[1] * x1[1];
@@ -729,8 +724,8 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_forward_dynamics
   w2 = w3 * w2;
   w3 = sin(x0[1]);
   w2 = w2 * w3;
-  w0 = w0 + w2;
-  w0 = x2[0] - w0;
+  w1 = w1 + w2;
+  w1 = x2[0] - w1;
   w2 = cos(x0[1]);
   w4 = 0.2 * w2;
   w4 = 0.29000000000000004 + w4;
@@ -741,28 +736,28 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_forward_dynamics
   w2 = x3[0] * w2;
   w2 = 0.02 + w2;
   w2 = w2 / w4;
-  w5 = w2 * w0;
+  w5 = w2 * w1;
   w6 = x1[0] * x1[0];
   w7 = 0.1 * x3[0];
   w6 = w7 * w6;
   w3 = w6 * w3;
   w6 = 0.1 * x1[1];
-  w1 = w6 + w1;
-  w1 = w1 + w3;
-  w1 = x2[1] - w1;
-  w1 = w1 - w5;
+  w0 = w6 + w0;
+  w0 = w0 + w3;
+  w0 = x2[1] - w0;
+  w0 = w0 - w5;
   w3 = w2 * w2;
   w3 = w3 * w4;
   w5 = 0.04000000000000001 * x3[0];
   w5 = 0.02 + w5;
   w3 = w5 - w3;
-  w1 = w1 / w3;
-  w2 = w2 * w1;
-  w0 = w0 / w4;
-  w0 = w0 - w2;
+  w0 = w0 / w3;
+  w2 = w2 * w0;
+  w1 = w1 / w4;
+  w1 = w1 - w2;
   if (r0) {
-    r0[0] = w0;
-    r0[1] = w1;
+    r0[0] = w1;
+    r0[1] = w0;
   }
 }
 
@@ -851,18 +846,17 @@ static const casadi_int planar2_closed_form_computed_torque_sp_out0[3] = {2, 1, 
 
 static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_computed_torque_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
-  w0 = cos(x0[0]);
-  w1 = 0.5 * x5[0];
-  w1 = 0.5 + w1;
-  w1 = 9.81 * w1;
+  w0 = x0[0] + x0[1];
+  w0 = cos(w0);
+  w1 = 1.9620000000000002 * x5[0];
   w0 = w1 * w0;
-  w1 = x0[0] + x0[1];
-  w1 = cos(w1);
-  w2 = 1.9620000000000002 * x5[0];
+  w1 = cos(x0[0]);
+  w2 = 4.905 * x5[0];
+  w2 = 4.905 + w2;
   w1 = w2 * w1;
   w2 = 0.1 * x1[0];
-  w2 = w2 + w1;
-  w0 = w2 + w0;
+  w1 = w2 + w1;
+  w1 = w1 + w0;
   w2 = x1[0] + x1[0];
   w2 = w2 * x1[1];
   w3 = x1[1] * x1[1];
@@ -871,7 +865,7 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_computed_torque_
   w2 = w3 * w2;
   w3 = sin(x0[1]);
   w2 = w2 * w3;
-  w0 = w0 + w2;
+  w1 = w1 + w2;
   w2 = x2[1] - x0[1];
   w2 = 400.0 * w2;
   w4 = x3[1] - x1[1];
@@ -896,23 +890,23 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_computed_torque_
   w4 = 0.18666666666666665 + w4;
   w4 = w4 * w7;
   w4 = w4 + w6;
-  w0 = w4 + w0;
+  w1 = w4 + w1;
   w4 = x1[0] * x1[0];
   w6 = 0.1 * x5[0];
   w4 = w6 * w4;
   w3 = w4 * w3;
   w4 = 0.1 * x1[1];
-  w1 = w4 + w1;
-  w1 = w1 + w3;
+  w0 = w4 + w0;
+  w0 = w0 + w3;
   w3 = 0.04000000000000001 * x5[0];
   w3 = 0.02 + w3;
   w2 = w3 * w2;
   w3 = w5 * w7;
   w2 = w3 + w2;
-  w1 = w2 + w1;
+  w0 = w2 + w0;
   if (r0) {
-    r0[0] = w0;
-    r0[1] = w1;
+    r0[0] = w1;
+    r0[1] = w0;
   }
 }
 
@@ -1015,11 +1009,11 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_regressor_body(c
   w0 = (-0.1) * w0;
   w1 = sin(x0[1]);
   w0 = w1 * w0;
-  w2 = cos(x0[0]);
-  w2 = 4.905 * w2;
-  w3 = x0[0] + x0[1];
-  w3 = cos(w3);
-  w3 = 1.9620000000000002 * w3;
+  w2 = x0[0] + x0[1];
+  w2 = cos(w2);
+  w2 = 1.9620000000000002 * w2;
+  w3 = cos(x0[0]);
+  w3 = 4.905 * w3;
   w4 = w3 + w2;
   w0 = w4 + w0;
   w4 = cos(x0[1]);
@@ -1034,13 +1028,13 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_regressor_body(c
   w4 = x1[0] * x1[0];
   w4 = 0.1 * w4;
   w1 = w1 * w4;
-  w1 = w3 + w1;
-  w3 = 0.04000000000000001 * x2[1];
+  w1 = w2 + w1;
+  w2 = 0.04000000000000001 * x2[1];
   w4 = x2[0] * w5;
-  w3 = w4 + w3;
-  w1 = w3 + w1;
-  w3 = 0.1 * x1[0];
-  w2 = w3 + w2;
+  w2 = w4 + w2;
+  w1 = w2 + w1;
+  w2 = 0.1 * x1[0];
+  w2 = w2 + w3;
   w3 = 0.02 * x2[1];
   w4 = 0.18666666666666665 * x2[0];
   w4 = w4 + w3;
@@ -1173,13 +1167,12 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_init_bo
   w13 = w13 + w11;
   w9 = w13 + w9;
   w13 = cos(x0[0]);
-  w14 = 0.5 * x1[0];
-  w14 = 0.5 + w14;
-  w14 = 9.81 * w14;
+  w14 = 4.905 * x1[0];
+  w14 = 4.905 + w14;
   w13 = w14 * w13;
   w15 = 0.1 * x0[2];
-  w11 = w15 + w11;
-  w11 = w11 + w13;
+  w13 = w15 + w13;
+  w11 = w13 + w11;
   w13 = x0[2] + x0[2];
   w15 = w13 * x0[3];
   w16 = x0[3] * x0[3];
@@ -1238,15 +1231,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_init_bo
   w15 = w15 * w0;
   w15 = w22 + w15;
   w22 = 0.1 * w20;
-  w26 = x0[2] + x0[3];
+  w26 = sin(x0[0]);
+  w26 = w26 * x0[2];
+  w14 = w14 * w26;
+  w14 = w22 + w14;
+  w22 = x0[2] + x0[3];
   w10 = sin(w10);
-  w10 = w10 * w26;
+  w10 = w10 * w22;
   w10 = w12 * w10;
-  w12 = w22 + w10;
-  w22 = sin(x0[0]);
-  w22 = w22 * x0[2];
-  w14 = w14 * w22;
-  w12 = w12 + w14;
+  w12 = w14 + w10;
   w12 = w15 - w12;
   w12 = w12 - w21;
   w14 = w8 * w18;
@@ -1623,18 +1616,17 @@ static const casadi_int planar2_closed_form_dynamics_load_sp_out0[3] = {4, 1, 1}
 
 static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
   casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
-  w0 = cos(x0[0]);
-  w1 = 0.5 * x3[0];
-  w1 = 0.5 + w1;
-  w1 = 9.81 * w1;
+  w0 = x0[0] + x0[1];
+  w0 = cos(w0);
+  w1 = 1.9620000000000002 * x3[0];
   w0 = w1 * w0;
-  w1 = x0[0] + x0[1];
-  w1 = cos(w1);
-  w2 = 1.9620000000000002 * x3[0];
+  w1 = cos(x0[0]);
+  w2 = 4.905 * x3[0];
+  w2 = 4.905 + w2;
   w1 = w2 * w1;
   w2 = 0.1 * x0[2];
-  w2 = w2 + w1;
-  w0 = w2 + w0;
+  w1 = w2 + w1;
+  w1 = w1 + w0;
   w2 = x0[2] + x0[2];
   w2 = w2 * x0[3];
   w3 = x0[3] * x0[3];
@@ -1643,8 +1635,8 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_load_bo
   w2 = w3 * w2;
   w3 = sin(x0[1]);
   w2 = w2 * w3;
-  w0 = w0 + w2;
-  w0 = x1[0] - w0;
+  w1 = w1 + w2;
+  w1 = x1[0] - w1;
   w2 = cos(x0[1]);
   w4 = 0.2 * w2;
   w4 = 0.29000000000000004 + w4;
@@ -1655,38 +1647,38 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_load_bo
   w2 = x3[0] * w2;
   w2 = 0.02 + w2;
   w2 = w2 / w4;
-  w5 = w2 * w0;
+  w5 = w2 * w1;
   w6 = x0[2] * x0[2];
   w7 = 0.1 * x3[0];
   w6 = w7 * w6;
   w3 = w6 * w3;
   w6 = 0.1 * x0[3];
-  w1 = w6 + w1;
-  w1 = w1 + w3;
-  w1 = x1[1] - w1;
-  w1 = w1 - w5;
+  w0 = w6 + w0;
+  w0 = w0 + w3;
+  w0 = x1[1] - w0;
+  w0 = w0 - w5;
   w3 = w2 * w2;
   w3 = w3 * w4;
   w5 = 0.04000000000000001 * x3[0];
   w5 = 0.02 + w5;
   w3 = w5 - w3;
-  w1 = w1 / w3;
-  w5 = w2 * w1;
-  w0 = w0 / w4;
-  w0 = w0 - w5;
+  w0 = w0 / w3;
+  w5 = w2 * w0;
+  w1 = w1 / w4;
+  w1 = w1 - w5;
   w5 = w2 * x2[0];
   w5 = x2[1] - w5;
   w3 = w5 / w3;
   w2 = w2 * w3;
   w4 = x2[0] / w4;
   w2 = w4 - w2;
-  w0 = w0 + w2;
-  w1 = w1 + w3;
+  w1 = w1 + w2;
+  w0 = w0 + w3;
   if (r0) {
     r0[0] = x0[2];
     r0[1] = x0[3];
-    r0[2] = w0;
-    r0[3] = w1;
+    r0[2] = w1;
+    r0[3] = w0;
   }
 }
 

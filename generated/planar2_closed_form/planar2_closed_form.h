@@ -73,7 +73,7 @@ extern "C" {
 /* dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
- * operations: 72
+ * operations: 70
  * work: PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_STACK_BOUND = 464 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_SZ_ARG 3
@@ -117,7 +117,7 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i);
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
  * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
- * operations: 40
+ * operations: 38
  * work: PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 5 scalar locals * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 392 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_ARG 3
@@ -139,7 +139,7 @@ const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i);
 /* gravity: g(q) = N(q, 0)
  * inputs: q[2], params[1]
  * outputs: g[2]
- * operations: 18
+ * operations: 16
  * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 320 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_ARG 2
@@ -183,7 +183,7 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i);
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
- * operations: 66
+ * operations: 64
  * work: PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 6 scalar locals * stack: at most PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_STACK_BOUND = 456 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_ARG 4
@@ -205,7 +205,7 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
- * operations: 70
+ * operations: 68
  * work: PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_STACK_BOUND = 480 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_ARG 4
@@ -227,7 +227,7 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
- * operations: 84
+ * operations: 82
  * work: PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals * stack: at most PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_STACK_BOUND = 584 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_ARG 6
@@ -271,7 +271,7 @@ const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i);
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
- * operations: 205
+ * operations: 203
  * work: PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 27 scalar locals * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_INIT_STACK_BOUND = 640 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_ARG 2
@@ -293,7 +293,7 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i);
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
- * operations: 307
+ * operations: 305
  * work: PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_closed_form_observer_init_body, planar2_closed_form_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_CLOSED_FORM_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_ARG 6
@@ -315,7 +315,7 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i);
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
- * operations: 82
+ * operations: 80
  * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 512 bytes for the flat call, excluding libm
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_ARG 4

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .expressions import ExpressionError, parse, substituted, sympy_module, to_casadi
+from .expressions import ExpressionError, parse, sympy_module, to_casadi
 from .scope import Expr, Scope, Symbol, per_joint_exprs
 from .spring import LOSS_KEYS, parse_losses, parse_spring
 from .yamlnode import Node
@@ -289,8 +289,7 @@ def _preset(scope: Scope, fields: dict[str, Node], node: Node, preset: str, n: i
 
 def _preset_expr(text: str, local: dict, values: dict[str, float]) -> Expr:
     """A preset formula (our own text, parsed like user text) with one joint's parameter values."""
-    symbols = dict(local, **{k: sympy_module().Symbol(k, real=True) for k in values})
-    return parse(text, symbols).xreplace({symbols[k]: sympy_module().Float(v) for k, v in values.items()})
+    return parse(text, dict(local, **{k: sympy_module().Float(v) for k, v in values.items()}))
 
 
 def antagonistic(scope: Scope, node: Node | None, root: Node, family: str, n: int) -> Antagonistic | None:
@@ -367,7 +366,7 @@ def validate_antagonistic(spec: Antagonistic, node: Node, deflection: tuple, s_r
     VALIDATION_POINTS points of each range, runtime parameters at their nominal values.
     """
     try:
-        _validate(spec, node, deflection, s_range, {k: sympy_module().Float(v) for k, v in runtime.items()})
+        _validate(spec, node, deflection, s_range, {k: float(v) for k, v in runtime.items()})
     except ExpressionError as exc:
         raise node.error(f"transmission: {exc}") from None
 
@@ -395,6 +394,6 @@ def _validate(spec: Antagonistic, node: Node, deflection: tuple, s_range: tuple,
 
 def _values(expr: Expr, spec: Antagonistic, runtime: dict, phis: np.ndarray, ss: np.ndarray) -> np.ndarray:
     phi, s = ca.SX.sym("phi"), ca.SX.sym("s")
-    value = to_casadi(substituted(expr, runtime), {spec.phi: phi, spec.s: s})
+    value = to_casadi(expr, {**runtime, spec.phi: phi, spec.s: s})
     function = ca.Function("probe", [phi, s], [ca.SX(value)])
     return np.array(function.map(len(phis))(phis, ss)).ravel()

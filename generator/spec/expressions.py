@@ -6,6 +6,14 @@ operators ``+ - * / **`` (unary ``+``/``-`` too), and calls of `FUNCTIONS` by pl
 positional arguments. Everything else (attributes, subscripts, lambdas, comprehensions,
 strings, keywords, ``__import__``) is rejected with a message. Length and depth are bounded.
 
+Numbers are never left to sympy's own evaluation: it would work in arbitrary precision, so
+``sin(exp(1.0e15))`` or ``cosh(cosh(cosh(20.0)))`` (an mpmath number of 10^10^8 digits) run for
+hours. Every sub-expression that is a number is evaluated in double precision (CasADi's arithmetic,
+`numeric_value`) as it is built, and refused unless it is finite and |v| ≤ MAX_MAGNITUDE (1e15, the
+model file's limit for every number); sympy only ever sees numbers below that, where it is fast.
+Small intermediates stay allowed (sin(pi) is exactly 0 for sympy and 1.2e-16 in double). Values of
+expressions at parameter values (`value_at`) are computed the same way, never by `evalf`.
+
 sympy is imported on the first expression parsed or converted (its import is a quarter of a second):
 a model of plain numbers never loads it, its numbers stay Python floats (`Scope.expr`).
 """
@@ -42,14 +50,19 @@ def sympy_module():
     return sympy
 
 
-def substituted(expr: sympy.Expr | float, values: Mapping) -> sympy.Expr | float:
-    """`expr` with `values` (symbol -> value) substituted; a number as it is."""
-    return expr if isinstance(expr, (int, float)) else expr.xreplace(values)
+MAX_MAGNITUDE = 1e15  # = yamlnode.MAX_MAGNITUDE: the largest magnitude of any number of a model
 
 
 def value_at(expr: sympy.Expr | float, values: Mapping) -> float:
-    """The number `expr` is with `values` (symbol -> number) substituted."""
-    return float(substituted(expr, values))
+    """The number `expr` is with `values` (symbol -> number) substituted, in double precision (inf or
+    nan where it overflows or leaves the reals, never an unbounded evaluation)."""
+    return numeric_value(expr, {symbol: float(v) for symbol, v in values.items()})
+
+
+def numeric_value(expr: sympy.Expr | float, values: Mapping | None = None) -> float:
+    """`expr` evaluated in double precision by CasADi's arithmetic with `values` (symbol -> float)."""
+    value = to_casadi(expr, values or {})
+    return float(ca.DM(value)) if isinstance(value, (ca.SX, ca.DM)) else float(value)
 
 
 MAX_POWER_DIGITS = 1000  # bounds exact powers of numbers: 10**10**10 must fail, not hang
@@ -117,6 +130,28 @@ class _Builder:
         self.text = text
 
     def build(self, node: ast.AST, depth: int) -> sympy.Expr:
+        """The sympy expression of `node`; a numeric one is held to MAX_MAGNITUDE before it is used."""
+        result = self._build(node, depth)
+        if not getattr(result, "is_Rational", True) and result.is_number:
+            self._bounded(result, node)
+        return result
+
+    def _bounded(self, number: sympy.Expr, node: ast.AST) -> None:
+        """Refuse a numeric sub-expression beyond MAX_MAGNITUDE in double precision. Exact rationals
+        are exempt as results (2**1000 / 2**999 is exact and fast, `_power` bounds their digits), not
+        as arguments of a function; nan (outside the reals: asin(2)) is left to the caller's checks."""
+        try:
+            value = numeric_value(number)
+        except ExpressionError:  # not real (sqrt(-1) is I): the caller's own checks name it
+            return
+        if abs(value) > MAX_MAGNITUDE:
+            segment = ast.get_source_segment(self.text, node) or "a number"
+            shown = segment if len(segment) <= 40 else segment[:37] + "..."
+            amount = f"{value:.4g}" if math.isfinite(value) else "infinite in double precision"
+            raise ExpressionError(f"the value of '{shown}' is {amount}, beyond the largest supported magnitude "
+                                  f"{MAX_MAGNITUDE:g} (intermediates too)")
+
+    def _build(self, node: ast.AST, depth: int) -> sympy.Expr:
         if depth > MAX_DEPTH:
             raise ExpressionError(f"expression nests deeper than {MAX_DEPTH} levels")
         if isinstance(node, ast.Constant):
@@ -167,7 +202,11 @@ class _Builder:
         function = getattr(sympy_module(), function_name)
         if len(node.args) != arity:
             raise ExpressionError(f"'{node.func.id}' takes {arity} argument(s), {len(node.args)} given")
-        return function(*(self.build(arg, depth + 1) for arg in node.args))
+        args = [self.build(arg, depth + 1) for arg in node.args]
+        for arg, tree in zip(args, node.args):
+            if getattr(arg, "is_Rational", False):  # sympy would evaluate exp(10**15) in full precision
+                self._bounded(arg, tree)
+        return function(*args)
 
 
 @functools.cache
@@ -187,7 +226,10 @@ def to_casadi(expr: sympy.Expr | float, symbols: Mapping[sympy.Symbol, ca.SX | f
     if expr.is_Symbol:
         return symbols[expr]
     if expr.is_Number or expr in (sympy.pi, sympy.E):
-        return float(expr)
+        try:
+            return float(expr)
+        except OverflowError:  # an exact integer beyond a double
+            return math.copysign(math.inf, expr)
     args = [to_casadi(a, symbols) for a in expr.args]
     if expr.is_Add:
         total = args[0]

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .expressions import sympy_module, to_casadi
+from .expressions import sympy_module, to_casadi, value_at
 from .scope import Expr, Scope, Symbol, check_identifier, vector
 from .yamlnode import Node
 
@@ -150,7 +150,7 @@ def _numerically_equal(a: Expr, b: Expr, points: list[dict]) -> bool:
     if a == b:
         return True
     for point in points:
-        va, vb = (complex(e) if isinstance(e, float) else complex(e.xreplace(point).evalf()) for e in (a, b))
+        va, vb = (value_at(e, point) for e in (a, b))
         if not abs(va - vb) <= 1e-12 * max(1.0, abs(va), abs(vb)):
             return False
     return True

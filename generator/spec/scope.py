@@ -6,7 +6,7 @@ import keyword
 import math
 import re
 
-from .expressions import ExpressionError, parse, sympy_module
+from .expressions import ExpressionError, parse, sympy_module, value_at
 from .yamlnode import Node
 
 # Annotations of the spec's values for modules that do not import sympy (it loads on the first expression)
@@ -70,25 +70,24 @@ class Scope:
         if self.text > MAX_EXPRESSION_TEXT:
             raise node.error(f"the model's expressions exceed {MAX_EXPRESSION_TEXT // 1024} kB of text in all (a YAML "
                              "alias counts each time it is used)", "Simplify the formulas.")
-        table = dict(self.symbols, **(extra or {}))
         sympy = sympy_module()
+        names = {name: sympy.Float(self.values[symbol]) if symbol in self.values else symbol
+                 for name, symbol in self.symbols.items()}  # constant parameters folded in as they are parsed
         try:
-            parsed = parse(value, table)
+            folded = parse(value, dict(names, **(extra or {})))
         except ExpressionError as exc:
             raise node.error(str(exc)) from None
-        folded = parsed.xreplace({s: sympy.Float(v) for s, v in self.values.items()})
-        if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) or not all(
-                math.isfinite(float(a)) for a in folded.atoms(sympy.Number)):
+        if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
             raise node.error(f"expression '{shown}' is not finite (or too large for a double)")
         if folded.has(sympy.I):
             raise node.error(f"expression '{shown}' is not real")
         for atom in folded.atoms(sympy.Number):
             node.sane(float(atom), f"the number in '{shown}'")
         if folded.free_symbols <= {s for s, _ in self.runtime}:
-            at_defaults = complex(folded.xreplace({s: sympy.Float(v) for s, v in self.runtime}).evalf())
-            if at_defaults.imag != 0 or not math.isfinite(at_defaults.real):
+            at_defaults = self.at_defaults(folded)
+            if not math.isfinite(at_defaults):
                 raise node.error(f"expression '{shown}' evaluates to {at_defaults}, expected a finite real number")
-            node.sane(at_defaults.real, f"the value of '{shown}'")
+            node.sane(at_defaults, f"the value of '{shown}'")
         return folded
 
     def number(self, node: Node) -> float:
@@ -96,15 +95,14 @@ class Scope:
         expr = self.expr(node)
         if isinstance(expr, float):
             return expr
-        value = complex(expr.xreplace({s: sympy_module().Float(v) for s, v in self.runtime}).evalf())
-        if value.imag != 0 or not math.isfinite(value.real):
+        value = self.at_defaults(expr)
+        if not math.isfinite(value):
             raise node.error(f"value evaluates to {value}, expected a finite real number")
-        return value.real
+        return value
 
     def at_defaults(self, expr: Expr) -> float:
-        if isinstance(expr, float):
-            return expr
-        return float(expr.xreplace({s: sympy_module().Float(v) for s, v in self.runtime}).evalf())
+        """`expr` at the runtime parameters' defaults, in double precision (nan outside the reals)."""
+        return value_at(expr, dict(self.runtime))
 
 
 def vector(scope: Scope, node: Node, length: int) -> tuple[Expr, ...]:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .expressions import ExpressionError, substituted, sympy_module, to_casadi
+from .expressions import ExpressionError, sympy_module, to_casadi
 from .scope import Expr, Scope, Symbol, per_joint_exprs
 from .yamlnode import Node
 
@@ -40,7 +40,7 @@ def parse_spring(scope: Scope, fields: dict[str, Node], n: int, deflection: tupl
     phi = sympy.Symbol("phi", real=True)
     spring = per_joint_exprs(scope, fields, "spring", n, False, {"phi": phi})
     try:
-        _validate(spring, phi, fields["spring"], deflection, {k: sympy.Float(v) for k, v in scope.runtime})
+        _validate(spring, phi, fields["spring"], deflection, {k: float(v) for k, v in scope.runtime})
     except ExpressionError as exc:
         raise fields["spring"].error(f"spring: {exc}") from None
     return tuple(sympy.diff(e, phi).subs(phi, 0) for e in spring), spring, phi
@@ -70,7 +70,7 @@ def parse_friction(scope: Scope, fields: dict[str, Node], n: int, velocity: tupl
     sympy = sympy_module()
     dtheta = sympy.Symbol("dtheta", real=True)
     friction = per_joint_exprs(scope, fields, "motor_friction", n, False, {"dtheta": dtheta})
-    runtime = {k: sympy.Float(v) for k, v in scope.runtime}
+    runtime = {k: float(v) for k, v in scope.runtime}
     node = fields["motor_friction"]
     try:
         for i, expr in enumerate(friction):
@@ -91,5 +91,5 @@ def parse_friction(scope: Scope, fields: dict[str, Node], n: int, velocity: tupl
 def _probe(expr: Expr, symbol: Symbol, runtime: dict, points: np.ndarray) -> np.ndarray:
     """expr(symbol) at the points (runtime parameters at their nominal values)."""
     probe = ca.SX.sym("v")
-    f = ca.Function("probe", [probe], [ca.SX(to_casadi(substituted(expr, runtime), {symbol: probe}))])
+    f = ca.Function("probe", [probe], [ca.SX(to_casadi(expr, {**runtime, symbol: probe}))])
     return np.array(f.map(len(points))(points)).ravel()
