@@ -91,3 +91,54 @@ def test_vsa_complete_extension_orders():
 def test_pole_count_must_match_the_extended_relative_degree(tmp_path, capsys):
     text = mutate(TEXT, "tracking: {poles: [-25, -25, -25, -25, [-20, 15]]}", "tracking: {poles: [-25, -25, [-20, 15]]}")
     run_bad(tmp_path, capsys, text, contains=("relative degree 6 after the dynamic extension", "needs 6 poles"))
+
+
+SPATIAL = """\
+name: spatial3_complete
+family: elastic
+description: Three-joint spatial elastic arm, complete model.
+gravity: [0, 0, -9.81]
+links:
+  - name: link1
+    parent: base
+    joint: {name: j1, type: revolute, axis: [0, 0, 1]}
+    mass: 2.0
+    com: [0, 0, 0.1]
+    inertia: {ixx: 0.02, iyy: 0.02, izz: 0.01}
+  - name: link2
+    parent: link1
+    joint: {name: j2, type: revolute, axis: [0, 1, 0], origin: {xyz: [0, 0, 0.2]}}
+    mass: 1.5
+    com: [0.2, 0, 0]
+    inertia: {ixx: 0.01, iyy: 0.02, izz: 0.02}
+  - name: link3
+    parent: link2
+    joint: {name: j3, type: revolute, axis: [0, 1, 0], origin: {xyz: [0.4, 0, 0]}}
+    mass: 1.0
+    com: [0.15, 0, 0]
+    inertia: {ixx: 0.005, iyy: 0.01, izz: 0.01}
+ranges:
+  q: [-3.0, 3.0]
+  dq: [-3, 3]
+  ddq: [-10, 10]
+  deflection: [-0.05, 0.05]
+  tau: [-50, 50]
+elastic:
+  stiffness: [800.0, 800.0, 500.0]
+  motor_damping: [0.05, 0.05, 0.05]
+  rotors: {mass: 0.4, spin_inertia: 1.0e-4, transverse_inertia: 5.0e-5, gear_ratio: 10}
+  coupling: complete
+control:
+  tracking: {poles: [-25, -25, -25, -25, [-20, 15]]}
+"""
+
+
+def test_a_spatial_tree_the_complete_design_does_not_cover_is_refused(tmp_path, capsys):
+    """Spatial axes (issue 43, item 15): a yaw-pitch-pitch arm reaches degrees (7, 6, 6), a yaw-pitch pair
+    degree 4 with a flat map that needs q^[4]: each a refusal with the reason, exit 2, nothing written —
+    not an assertion or a ValueError from the engine."""
+    run_bad(tmp_path, capsys, SPATIAL, contains=("relative degrees 7, 6, 6", "not covered yet", "design_model: reduced"))
+    pair = SPATIAL.split("  - name: link3")[0] + SPATIAL[SPATIAL.index("ranges:"):]
+    pair = mutate(pair, "[800.0, 800.0, 500.0]", "[800.0, 500.0]").replace("[0.05, 0.05, 0.05]", "[0.05, 0.05]")
+    pair = mutate(pair, "poles: [-25, -25, -25, -25, [-20, 15]]", "poles: [-25, -25, [-20, 15]]")
+    run_bad(tmp_path, capsys, pair, contains=("reaches relative degrees q 4", "flat map", "design_model: reduced"))

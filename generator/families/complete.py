@@ -197,6 +197,10 @@ def motor_jets(plant: CompletePlant, out: extended.OutputJets,
     return jets, values
 
 
+REDUCED_HINT = ("Set 'design_model: reduced' in the actuator section: the controller of the reduced model, "
+                "with the complete model as plant_dynamics (see vsagen simulate).")
+
+
 def check_budget(plant: CompletePlant, points) -> None:
     orders = tuple(o + 2 for o in flat_orders(plant, points))
     if max(orders) > MAX_FLAT_ORDER:
@@ -205,8 +209,7 @@ def check_budget(plant: CompletePlant, points) -> None:
             f"(per joint: {', '.join(map(str, orders))}): a dynamic extension of at least "
             f"{sum(orders) - 4 * plant.rd.n} compensator states and Lie derivatives of that order, beyond what "
             f"vsagen derives (order {MAX_FLAT_ORDER} and below)",
-            hint="Set 'design_model: reduced' in the actuator section: the controller of the reduced model, "
-                 "with the complete model as plant_dynamics (see vsagen simulate).")
+            hint=REDUCED_HINT)
 
 
 def extension(spec: ModelSpec, plant: CompletePlant, outputs: tuple[OutputBlock, ...], input_names: tuple[str, ...],
@@ -226,6 +229,11 @@ def extension(spec: ModelSpec, plant: CompletePlant, outputs: tuple[OutputBlock,
     check_budget(plant, points)
     ext = extend(system, points)
     for chain in ext.linearization.chains:
+        if len(set(chain.degrees)) > 1:
+            raise UserError(f"the complete model of this robot gives the components of {chain.name} relative degrees "
+                            f"{', '.join(map(str, chain.degrees))} after the dynamic extension; one tracking law per "
+                            f"output block needs one degree for all its components (not covered yet)",
+                            hint=REDUCED_HINT + " Extension: " + "; ".join(ext.report[:len(ext.steps)]))
         gains = spec.gains if chain.name == "q" else spec.stiffness_gains
         section = "tracking" if chain.name == "q" else "stiffness_tracking"
         if len(gains.coefficients) != chain.relative_degree:
@@ -243,7 +251,13 @@ def finish(spec: ModelSpec, plant: CompletePlant, ext: Extension, flat, x_blocks
     """The extended model's functions and the plant's, in a BuiltModel."""
     gains = {c.name: (spec.gains if c.name == "q" else spec.stiffness_gains).coefficients
              for c in ext.linearization.chains}
-    out = extended.functions(spec, plant.rd, ext, flat, x_blocks, input_name, gains, positive)
+    try:
+        out = extended.functions(spec, plant.rd, ext, flat, x_blocks, input_name, gains, positive)
+    except extended.FlatMapBeyondDegree as exc:
+        raise UserError(f"the complete model of this robot reaches relative degrees "
+                        f"{', '.join(f'{c.name} {c.relative_degree}' for c in ext.linearization.chains)}, but its "
+                        f"flat map (the state from the reference jets, used by psi_inv and the feedforward) does not "
+                        f"cover that extension: {exc} (not covered yet for this tree)", hint=REDUCED_HINT) from None
     return BuiltModel(spec, out.layout, out.functions + plant_functions(plant), linearization=ext.report,
                       chains=tuple((c.name, c.degrees) for c in ext.linearization.chains),
                       extension=tuple(s.manifest for s in ext.steps), plant=plant_function(plant),

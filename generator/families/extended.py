@@ -73,6 +73,11 @@ class OutputJets:
         return [self.jets[name][j] for name, _, r in self.blocks for j in range(r, len(self.jets[name]))]
 
 
+class FlatMapBeyondDegree(ValueError):
+    """The family's x(s_0, …) reads a jet of order r_b or more: its Ψ⁻¹ and feedforward formulas do not
+    cover the extension found (the caller says what to do instead)."""
+
+
 def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[OutputJets], tuple[ca.SX, ca.SX]],
               x_blocks: tuple[tuple[str, int], ...], input_name: str, gains: dict[str, tuple],
               positive: tuple[str, ...] = ()) -> Declared:
@@ -90,7 +95,8 @@ def functions(spec, rd: RigidDynamics, ext: Extension, flat: Callable[[OutputJet
     xi_of_jet = ca.vertcat(*[_meaning(m, u_of_jet, stacked) for m in ext.xi_meanings])
     state = ca.vertcat(x_of_jet, xi_of_jet)
     if ca.depends_on(state, ca.vertcat(*out.top())):
-        raise AssertionError("the extended state needs output derivatives of order r or more (a vsagen bug)")
+        raise FlatMapBeyondDegree("the family's flat map gives the extended state from output derivatives of order "
+                                  "r or more, not from s_0 ... s_(r-1) alone")
     w_of_jet = ca.vertcat(*[_meaning(m, u_of_jet, stacked) for m in ext.input_meanings])
 
     known = out.known()
