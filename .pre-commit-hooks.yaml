@@ -5,9 +5,10 @@
 #       - id: vsagen-check
 - id: vsagen-check
   name: vsagen check (generated/ current and right for the changed models)
-  description: regenerates each changed model file in memory, diffs it against generated/<model>/, compiles and checks the C
-  entry: vsagen check
+  description: regenerates each model whose file or generated/<model>/ output changed in memory, diffs it against generated/<model>/, compiles and checks the C; fails on an output whose model file was deleted
+  entry: vsagen check --changed
   language: python
-  files: ^models/.*\.ya?ml$
+  files: ^(models|generated)/
+  always_run: true
   pass_filenames: true
   require_serial: true

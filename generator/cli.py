@@ -57,11 +57,23 @@ def cmd_check(args: argparse.Namespace) -> int:
     from .verify.check import format_table
     failed = False
     report = {}
-    if args.output and len(args.models) != 1:
+    if args.output and (len(args.models) != 1 or args.changed):
         raise UserError(f"option --output: the directory of one build; {len(args.models)} models given",
                         hint="Check one model with --output DIR, or several under --root.")
+    paths, orphans = args.models, ()
+    if args.changed:
+        from .verify.changes import changed_models
+        changes = changed_models(args.models, Path(args.models_dir), Path(args.root))
+        for note in changes.skipped:
+            print(f"note: {note}", file=sys.stderr)
+        for orphan in changes.orphans:
+            print(f"vsagen: check failed: {orphan}", file=sys.stderr)
+        paths, orphans = [str(m) for m in changes.models], changes.orphans
+        failed = bool(orphans)
+    elif not args.models:
+        raise UserError("check: no model files given", hint="vsagen check models/*.yaml")
     with native_stdout_to_stderr() if args.json else contextlib.nullcontext():
-        for path in args.models:
+        for path in paths:
             model = _load(path)
             directory = Path(args.output) if args.output else Path(args.root) / model.spec.name
             results = check(model, directory, seed=args.seed, samples=args.samples)
@@ -71,7 +83,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             else:
                 print(format_table(model.spec.name, results))
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(json.dumps(dict(report, **({"orphaned_outputs": list(orphans)} if orphans else {})), indent=2))
     else:
         print("all checks passed" if not failed else "CHECKS FAILED")
     return 1 if failed else 0
@@ -166,7 +178,12 @@ def parser() -> argparse.ArgumentParser:
                        help="replace an output directory that holds files vsagen did not write")
     build.set_defaults(run=cmd_build)
     check = sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically")
-    check.add_argument("models", nargs="+")
+    check.add_argument("models", nargs="*", help="model files (with --changed: any changed files)")
+    check.add_argument("--changed", action="store_true", help="the arguments are changed files (the pre-commit "
+                       "hook): check the models they belong to (a model file, or a file of its build under --root) "
+                       "and fail on a build whose model file no longer exists")
+    check.add_argument("--models-dir", default="models", help="with --changed: where the model files are "
+                       "(default models)")
     check.add_argument("--root", default="generated", help="the directory holding one build per model, "
                        "<root>/<model>/, as `vsagen build` writes without -o (default generated)")
     check.add_argument("-o", "--output", metavar="DIR", help="the directory `vsagen build MODEL -o DIR` wrote (one "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -106,10 +107,55 @@ def test_the_pre_commit_hook_runs_vsagen_check_on_model_files():
 
     import yaml
     [hook] = yaml.safe_load((ROOT / ".pre-commit-hooks.yaml").read_text())
-    assert hook["id"] == "vsagen-check" and hook["entry"] == "vsagen check" and hook["pass_filenames"]
+    assert hook["id"] == "vsagen-check" and hook["entry"] == "vsagen check --changed" and hook["pass_filenames"]
+    assert hook["always_run"]  # a commit that only deletes a model passes no file, and must still be checked
     assert re.search(hook["files"], "models/planar2_vsa.yaml") and not re.search(hook["files"], "generator/cli.py")
+    assert re.search(hook["files"], "generated/planar2_vsa/planar2_vsa.c")
     readme = (ROOT / "README.md").read_text()
     assert "vsagen check models/*.yaml" in readme and "vsagen-check" in readme
+
+
+def _project(tmp_path):
+    """A project with two models (planar2_rigid built, planar2_vsa not), an experiment YAML under models/
+    and the output of a deleted model."""
+    import shutil
+    (tmp_path / "models").mkdir()
+    for name in ("planar2_rigid", "planar2_vsa"):
+        shutil.copy(ROOT / "models" / f"{name}.yaml", tmp_path / "models")
+    (tmp_path / "models" / "run.yaml").write_text("duration: 2.0\nrate: 1000\n")
+    shutil.copytree(ROOT / "generated" / "planar2_rigid", tmp_path / "generated" / "planar2_rigid")
+    shutil.copytree(ROOT / "generated" / "link1_elastic", tmp_path / "generated" / "link1_elastic")
+    return tmp_path
+
+
+def test_changed_files_map_to_the_models_they_belong_to(tmp_path, monkeypatch):
+    """`check --changed` (the pre-commit hook, issue 43 item 9): a model file, a file of a build (its
+    manifest names the model), an experiment under models/ skipped, a deleted model's output an orphan."""
+    from vsagen.verify.changes import changed_models
+    monkeypatch.chdir(_project(tmp_path))
+    models, root = Path("models"), Path("generated")
+    changes = changed_models(["generated/planar2_rigid/planar2_rigid.c", "models/planar2_vsa.yaml", "models/run.yaml",
+                              "models/planar2_rigid.yaml", "README.md"], models, root)
+    assert changes.models == (models / "planar2_rigid.yaml", models / "planar2_vsa.yaml")
+    assert [note.split(":")[0] for note in changes.skipped] == ["models/run.yaml", "README.md"]
+    assert len(changes.orphans) == 1 and changes.orphans[0].startswith("generated/link1_elastic: built from "
+                                                                       "models/link1_elastic.yaml, which does not exist")
+    assert changed_models([], models, root).orphans == changes.orphans
+
+
+def test_check_changed_fails_on_an_orphan_and_checks_a_changed_build(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(_project(tmp_path))
+    assert main(["check", "--changed", "models/run.yaml"]) == 1  # the orphan fails it, with nothing to check
+    err = capsys.readouterr().err
+    assert "note: models/run.yaml: not a model file" in err and "generated/link1_elastic: built from" in err
+    import shutil
+    shutil.rmtree("generated/link1_elastic")
+    assert main(["check", "--changed", "models/run.yaml"]) == 0
+    assert main(["check", "--changed", "--samples", "2", "generated/planar2_rigid/manifest.json"]) == 0
+    out = capsys.readouterr().out
+    assert "planar2_rigid" in out and "all checks passed" in out
+    Path("generated/planar2_rigid/planar2_rigid.h").write_text("/* edited */\n")
+    assert main(["check", "--changed", "--samples", "2", "generated/planar2_rigid/planar2_rigid.h"]) == 1
 
 
 def test_the_casadi_export_loads_back_and_computes_what_the_c_does(tmp_path, capsys, monkeypatch):
