@@ -225,7 +225,13 @@ def test_a_parameter_entering_nonlinearly_is_named(tmp_path, capsys):
     ("t,q1,q2\n0,0,0\n0.001,0,0\n", "missing the column(s) dq1, dq2, theta1, theta2"),
     ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,dtheta2\n" + "".join(f"{t},0,0,0,0,0,0,0,0\n" for t in (0, 0.001, 0.003)),
      "not uniformly spaced"),
-    ("t,q1\nx,y\n", "not a table of numbers"),
+    ("t,q1\nx,y\n", "log.csv:2: the value of 't' is not a number"),
+    ("t,q1\n", "no rows of numbers after the header"),
+    ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,q2\n" + "".join(f"{k * 0.001},0,0,0,0,0,0,0,0\n" for k in range(50)),
+     "log.csv:1: the header has the column name 'q2' twice"),
+    ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,dtheta2\n" + "".join(f"{k * 0.001},0,{1e300 if k == 7 else 0},0,0,0,0,0,0\n"
+                                                              for k in range(50)),
+     "log.csv:9: the value of 'q2' is 1e+300; values must be finite and at most 1e+15"),
 ])
 def test_bad_logs_are_refused(tmp_path, capsys, text, message):
     log = tmp_path / "log.csv"
@@ -233,6 +239,17 @@ def test_bad_logs_are_refused(tmp_path, capsys, text, message):
     assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), str(log)]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "planar2_elastic_identified.yaml").exists()
+
+
+def test_noise_beyond_the_door_is_refused_and_a_bom_is_dropped(tmp_path, capsys):
+    """--noise q=1e300 made a LinAlgError traceback (issue 43 item 5); a byte-order mark before the header is
+    read as UTF-8's, not as part of the name 't'."""
+    log = tmp_path / "log.csv"
+    columns = "\ufefft,q1,q2,dq1,dq2,theta1,theta2,dtheta1,dtheta2\n"
+    log.write_text(columns + "".join(f"{k * 0.001},0,0,0,0,0,0,0,0\n" for k in range(50)), encoding="utf-8")
+    assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), str(log), "--noise", "q=1e300"]) == 2
+    err = capsys.readouterr().err
+    assert "--noise" in err and "at most 1e+15" in err and "Traceback" not in err
 
 
 def test_identify_needs_runtime_parameters_and_an_odd_window(tmp_path, capsys):

@@ -1,8 +1,16 @@
 """CSV tables of samples (a log of `vsagen simulate`, a reference of jets): a header line of column
-names, then rows of numbers; read with numpy's number parser only, size-bounded."""
+names, then rows of numbers; read with numpy's number parser only, size-bounded.
+
+Every value is held to the model file's magnitude rule (finite, |v| ≤ 1e15): a cell of 1e300 would
+otherwise reach a least-squares solve as an overflow. Column names are unique and non-empty (two
+columns of one name would leave one of them silently unused), a UTF-8 byte-order mark before the
+header is dropped, and messages give the file's own 1-based line numbers.
+"""
 
 from __future__ import annotations
 
+import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +18,24 @@ import numpy as np
 from ..errors import UserError
 
 MAX_CSV_BYTES = 64 << 20
+MAX_VALUE = 1e15  # the model file's largest magnitude (spec.yamlnode.MAX_MAGNITUDE)
+_NUMPY_ROW = re.compile(r"at row (\d+), column (\d+)")
+
+
+def _numbers(path: Path, handle, header: list[str]) -> np.ndarray:
+    """The rows after the header as an array (rows, columns), numpy's errors told in the file's lines."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an empty table is numpy's UserWarning: an error here
+            return np.loadtxt(handle, delimiter=",", ndmin=2)
+    except (ValueError, UserWarning) as exc:
+        where = _NUMPY_ROW.search(str(exc))
+        if where:
+            row, column = int(where.group(1)), int(where.group(2))
+            name = header[column - 1] if 0 < column <= len(header) else f"column {column}"
+            raise UserError(f"{path}:{row + 2}: the value of '{name}' is not a number") from None
+        reason = "no rows of numbers after the header" if isinstance(exc, UserWarning) else str(exc)[:120]
+        raise UserError(f"{path}: not a table of numbers after the header ({reason})") from None
 
 
 def read_table(path: Path) -> dict[str, np.ndarray]:
@@ -18,29 +44,32 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
         raise UserError(f"{path}: no such file")
     if path.stat().st_size > MAX_CSV_BYTES:
         raise UserError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MB")
-    with open(path, encoding="utf-8", errors="replace") as handle:
+    with open(path, encoding="utf-8-sig", errors="replace") as handle:
         header = [name.strip() for name in handle.readline().split(",")]
-        try:
-            data = np.loadtxt(handle, delimiter=",", ndmin=2)
-        except ValueError as exc:
-            raise UserError(f"{path}: not a table of numbers after the header ({exc})") from None
+        data = _numbers(path, handle, header)
+    duplicate = sorted({name for name in header if header.count(name) > 1})
+    if duplicate or "" in header:
+        what = f"the column name '{duplicate[0][:40]}' twice" if duplicate else "an empty column name"
+        raise UserError(f"{path}:1: the header has {what}; every column needs a name of its own")
     if data.shape[1] != len(header) or "t" not in header:
         raise UserError(f"{path}: {data.shape[1]} columns of numbers for {len(header)} names in the header, "
                         "which must start with 't'")
+    beyond = np.argwhere(~(np.abs(data) <= MAX_VALUE))
+    if len(beyond):
+        row, column = beyond[0]
+        raise UserError(f"{path}:{row + 2}: the value of '{header[column][:40]}' is {data[row, column]:g}; values must "
+                        f"be finite and at most {MAX_VALUE:g} in magnitude")
     columns = {name: data[:, k] for k, name in enumerate(header)}
     t = columns["t"]
-    if len(t) < 2 or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+    if len(t) < 2 or not np.all(np.diff(t) > 0):
         raise UserError(f"{path}: the times must increase strictly")
     return columns
 
 
 def stacked(path: Path, columns: dict[str, np.ndarray], names: list[str], what: str) -> np.ndarray:
-    """The named columns side by side, (samples, len(names)); a missing or non-finite one is refused."""
+    """The named columns side by side, (samples, len(names)); a missing one is refused."""
     missing = [name for name in names if name not in columns]
     if missing:
         raise UserError(f"{path}: missing the column(s) {', '.join(missing[:4])}{' …' if len(missing) > 4 else ''} "
                         f"({what})")
-    values = np.column_stack([columns[name] for name in names])
-    if not np.all(np.isfinite(values)):
-        raise UserError(f"{path}: a value of {', '.join(names[:4])}{' …' if len(names) > 4 else ''} is not finite")
-    return values
+    return np.column_stack([columns[name] for name in names])

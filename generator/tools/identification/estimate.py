@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...errors import UserError
 from ...families.model import BuiltModel
 from .base import BaseParameters, base_parameters
 from .data import Log
@@ -73,8 +74,20 @@ def stacked_equations(model: BuiltModel, equations: Equations, log: Log) -> tupl
 
 
 def identify(model: BuiltModel, equations: Equations, log: Log) -> Estimate:
-    """The estimate from `log` with the model's identification `equations`."""
+    """The estimate from `log` with the model's identification `equations` (refused when the stacked
+    equations are not finite or have no finite least-squares solution)."""
     w, y = stacked_equations(model, equations, log)
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(y))):
+        raise UserError("the identification equations are not finite at some sample of the log (a value far "
+                        "outside the model's ranges?)")
+    try:
+        return _estimate(model, equations, w, y)
+    except np.linalg.LinAlgError as exc:
+        raise UserError(f"the identification equations have no least-squares solution ({exc})") from None
+
+
+def _estimate(model: BuiltModel, equations: Equations, w: np.ndarray, y: np.ndarray) -> Estimate:
+    """Two-pass weighted least squares on the base columns of the stacked equations (W, y)."""
     n = equations.n_rows
     base = base_parameters(w, model.spec.runtime_names)
     w1 = w[:, list(base.independent)]
