@@ -139,13 +139,24 @@ def ancestors(model: TreeModel, link: int) -> list[int]:
     return chain[::-1]
 
 
-def frame_jacobian(model: TreeModel, q, link: int, poses: list[tuple[ca.SX, ca.SX]] | None = None) -> ca.SX:
-    """J (6 x n) with [v; ω] = J q̇ of the frame of `link`, both in base axes at the frame origin
-    (Pinocchio's LOCAL_WORLD_ALIGNED): column j of a joint on the path, with a_j = R_j a (the
-    axis is invariant under its own rotation), is [a_j × (p − p_j); a_j] (revolute) or [a_j; 0]
+def frame_pose(link_pose: tuple[ca.SX, ca.SX], xyz, rpy) -> tuple[ca.SX, ca.SX]:
+    """A frame fixed to a link at (xyz, rpy) in the link frame, in the base frame:
+    R = R_link R(rpy), p = p_link + R_link xyz (the link's own pose when both are zero)."""
+    rotation, position = link_pose
+    if not any(xyz) and not any(rpy):
+        return rotation, position
+    return rotation @ rotation_rpy(*rpy), position + rotation @ ca.DM(xyz)
+
+
+def frame_jacobian(model: TreeModel, q, link: int, poses: list[tuple[ca.SX, ca.SX]] | None = None,
+                   position: ca.SX | None = None) -> ca.SX:
+    """J (6 x n) with [v; ω] = J q̇ of a frame fixed to `link` with origin `position` in the base
+    frame (default: the link frame's origin p), both in base axes at that origin (Pinocchio's
+    LOCAL_WORLD_ALIGNED): column j of a joint on the path, with a_j = R_j a (the axis is
+    invariant under its own rotation), is [a_j × (p − p_j); a_j] (revolute) or [a_j; 0]
     (prismatic); columns of the other joints are zero."""
     poses = poses or link_poses(model, q)
-    position = poses[link][1]
+    position = poses[link][1] if position is None else position
     columns = [ca.SX.zeros(6, 1) for _ in model.bodies]
     for j in ancestors(model, link):
         axis = poses[j][0] @ ca.DM(model.bodies[j].axis)

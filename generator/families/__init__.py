@@ -18,7 +18,7 @@ from ..spec.robot import Tree
 from ..spec.schema import ModelSpec
 from . import antagonistic, elastic, mixed, rigid, viscoelastic, vsa
 from .adaptive import with_adaptive
-from .common import kinematics, leaf_links
+from .common import kinematics
 from .disturbance import disturbance_analysis
 from .fused import with_alpha_decoupling
 from .load import split_load
@@ -27,7 +27,7 @@ from .modes import modal_analysis
 from .observer import observer_functions
 from .regressors import with_regressors
 from .sampled import with_sampled_controller
-from .samples import check_finite
+from .samples import check_finite, check_mass_matrix
 
 
 def _vsa(spec: ModelSpec) -> BuiltModel:
@@ -47,12 +47,13 @@ GCC_BYTES_PER_SECOND, CROSS_BYTES_PER_SECOND = 40e3, 7e3
 
 
 def _with_kinematics(model: BuiltModel) -> BuiltModel:
-    """Tree models of every family also get forward_kinematics and jacobian of their leaf links."""
+    """Tree models of every family also get forward_kinematics and jacobian of their frames (`frames`,
+    default the leaf links)."""
     spec = model.spec
     if not isinstance(spec.robot, Tree):
         return model
     return dataclasses.replace(model, functions=model.functions + tuple(kinematics(spec, rigid_dynamics(spec))),
-                               frames=tuple(spec.robot.links[i].name for i in leaf_links(spec)))
+                               frames=tuple(frame.name for frame in spec.robot.frames))
 
 
 def _with_observer(model: BuiltModel) -> BuiltModel:
@@ -70,6 +71,7 @@ def _with_observer(model: BuiltModel) -> BuiltModel:
 def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
+        check_mass_matrix(spec)
         model = _with_kinematics(with_adaptive(with_regressors(split_load(BUILDERS[spec.family](spec)))))
         model = with_alpha_decoupling(model)
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file

@@ -102,26 +102,22 @@ class LinearizedApart:
         return False
 
 
-def leaf_links(spec: ModelSpec) -> tuple[int, ...]:
-    """The links no other link hangs from (the tool of a serial arm; every branch's end of a tree)."""
-    parents = {link.parent for link in spec.robot.links}
-    return tuple(i for i in range(spec.n) if i not in parents)
-
-
 def kinematics(spec: ModelSpec, rd: RigidDynamics) -> list[GeneratedFunction]:
-    """forward_kinematics and jacobian of the leaf link frames of a kinematic tree, in the base frame."""
+    """forward_kinematics and jacobian of the tree's frames (`frames`, default the leaf links), in the base frame."""
     q = ca.SX.sym("q", spec.n)
-    leaves = leaf_links(spec)
+    frames = spec.robot.frames
     poses = mb.link_poses(rd.tree, q)
-    names = ", ".join(spec.robot.links[i].name for i in leaves)
+    placed = [mb.frame_pose(poses[f.link], f.xyz, f.rpy) for f in frames]
+    names = ", ".join(f.name for f in frames)
     return [
         make_function("forward_kinematics", with_p(rd, [("q", q)]),
-                      [("position", ca.horzcat(*[poses[i][1] for i in leaves])),
-                       ("rotation", ca.horzcat(*[poses[i][0] for i in leaves]))],
+                      [("position", ca.horzcat(*[p for _, p in placed])),
+                       ("rotation", ca.horzcat(*[r for r, _ in placed]))],
                       f"pose of the frames of {names} in the base frame: position (3 x frames), rotation "
                       "(3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint"),
         make_function("jacobian", with_p(rd, [("q", q)]),
-                      [("J", ca.vertcat(*[mb.frame_jacobian(rd.tree, q, i, poses) for i in leaves]))],
+                      [("J", ca.vertcat(*[mb.frame_jacobian(rd.tree, q, f.link, poses, p)
+                                          for f, (_, p) in zip(frames, placed)]))],
                       f"[v; omega] = J(q) dq of the frames of {names} (6 rows per frame), base axes at the "
                       "frame origin"),
     ]

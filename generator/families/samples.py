@@ -1,4 +1,5 @@
-"""Seeded in-domain arguments of a model's functions, and a validation that every function is finite there.
+"""Seeded in-domain arguments of a model's functions, and a validation that every function is finite there
+(and that a tree's M(q) is positive definite).
 
 The families stage builds CasADi graphs from formulas anyone may write; a graph that overflows
 at ordinary states (an exponent of 100000, a division by a vanishing term) is a model error, so
@@ -10,9 +11,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..errors import Location, UserError
 from ..spec.outputs import PARAMS, jet_names
+from ..spec.robot import Tree
 from ..spec.sampling import Sampler
+from ..spec.schema import ModelSpec
 from .model import BuiltModel
 
 VALIDATION_SAMPLES = 3
@@ -79,3 +83,35 @@ def check_finite(model: BuiltModel, samples: int = VALIDATION_SAMPLES) -> None:
                                 f"ranges ({point}): an expression overflows or divides by zero there",
                                 Location(model.spec.path or model.spec.source),
                                 "Check the formulas and the ranges.")
+
+
+MASS_SAMPLES = 8
+SINGULAR = 1e-12  # λ_min(M) ≤ SINGULAR · λ_max(M): M is singular to double precision
+
+
+def check_mass_matrix(spec: ModelSpec, samples: int = MASS_SAMPLES) -> None:
+    """A tree's M(q) positive definite at `samples` seeded q in the declared range (runtime parameters
+    at their values). Links of positive definite inertia always give M > 0; point masses and rods
+    (semidefinite tensors) can leave a direction of q̇ without kinetic energy: a point mass on the
+    axis of its own revolute joint gives M a zero row. The link blamed is the one of the last joint
+    the null vector v (M v = 0) moves: v carries no energy, so neither does that link's motion."""
+    if not isinstance(spec.robot, Tree):
+        return
+    rd = rigid_dynamics(spec)
+    q = ca.SX.sym("q", spec.n)
+    mass = ca.Function("M", [q, rd.p], [rd.mass_matrix(q)])
+    sampler = Sampler(spec, 0)
+    p = np.concatenate([sampler.parameters(), np.zeros(rd.p.numel() - len(spec.runtime_parameters))])
+    for _ in range(samples):
+        qs = sampler.value("q", spec.n)
+        eigenvalues, vectors = np.linalg.eigh(np.array(mass(qs, p)))
+        if eigenvalues[0] > SINGULAR * max(eigenvalues[-1], 0.0):
+            continue
+        null = np.abs(vectors[:, 0])
+        link = spec.robot.links[max(np.flatnonzero(null > 1e-6 * null.max()))]
+        raise UserError(f"M(q) is singular at q = {np.round(qs, 4).tolist()} (smallest eigenvalue "
+                        f"{eigenvalues[0]:.3g}, largest {eigenvalues[-1]:.3g}): moving joint '{link.joint.name}' moves "
+                        f"no inertia of link '{link.name}' and the links below it",
+                        link.where or Location(spec.path or spec.source),
+                        "A point mass on the axis of its own revolute joint has no inertia about it: move its com "
+                        "off the axis or give it an inertia tensor.")

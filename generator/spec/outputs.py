@@ -5,6 +5,7 @@ space positions, y = h(q) (DESIGN 8.1):
 
     outputs:
       - {name: tip, frame: link2, point: [l2, 0, 0], axes: [x, y]}   # p = p_link + R_link point
+      (`frame` may also name a named or declared frame of the tree, `point` then in that frame)
       - {name: wrist, joints: [j3, j5, j6, j7]}
 
 Blocks are stacked in the order given; their dimensions must add up to the number of joint
@@ -15,10 +16,14 @@ keeps its stiffness output k after the declared blocks.
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
+
+import numpy as np
 
 from .robot import Explicit, Tree
 from .scope import MAX_IDENTIFIER, Expr, Scope, check_identifier, vector
+from .urdf import numeric_rotation
 from .yamlnode import Node
 
 AXES = ("x", "y", "z")
@@ -100,13 +105,17 @@ def _output(scope: Scope, node: Node, robot: Tree | Explicit, joint_names: tuple
         return JointOutput(name, tuple(joint_names.index(j) for j, _ in _names(fields["joints"], joint_names, "joints")))
     if not isinstance(robot, Tree):
         raise fields["frame"].error("a frame output needs a kinematic tree ('links'); this model gives formulas")
-    links = tuple(link.name for link in robot.links)
-    link = fields["frame"].string()
-    if link not in links:
-        raise fields["frame"].error(f"unknown link '{link[:MAX_IDENTIFIER]}'; links: {', '.join(links)}")
+    frame = robot.frame(fields["frame"].string())
+    if frame is None:
+        known = [link.name for link in robot.links] + [f.name for f in robot.named + robot.frames]
+        close = difflib.get_close_matches(fields["frame"].string(), known, n=1)
+        raise fields["frame"].error(f"unknown frame '{fields['frame'].string()[:MAX_IDENTIFIER]}'; links and frames: "
+                                    f"{', '.join(dict.fromkeys(known))}", f"Did you mean '{close[0]}'?" if close else None)
     point = vector(scope, fields["point"], 3) if "point" in fields else (0, 0, 0)
+    if not frame.at_origin:  # a point of a named or declared frame: p_link,frame + R_link,frame point
+        point = tuple(np.asarray(frame.xyz) + numeric_rotation(frame.rpy) @ np.array(point, dtype=object))
     axes = tuple(AXES.index(a) for a, _ in _names(fields["axes"], AXES, "axes")) if "axes" in fields else (0, 1, 2)
-    return FrameOutput(name, links.index(link), point, axes)
+    return FrameOutput(name, frame.link, point, axes)
 
 
 def parse(scope: Scope, node: Node | None, robot: Tree | Explicit, joint_names: tuple[str, ...],

@@ -1,23 +1,25 @@
 """The robot of a model: a kinematic tree (`links`, as a URDF would give it) or explicit formulas.
 
 A tree link has a joint (child frame = origin(xyz, rpy) · motion about/along the axis), a mass,
-a centre of mass and an inertia about it (positive definite, triangle inequality); links are
-ordered so every parent precedes its children. Explicit models give M(q) (symmetric, checked
-numerically) and N(q, q̇) as expressions.
+a centre of mass and an inertia about it (positive semidefinite, triangle inequality: a zero
+tensor, or an omitted one, is a point mass); links are ordered so every parent precedes its
+children. A `fixed` joint's link is merged into the moving body it hangs from
+(`fixed_links`), its frame kept as a named frame; `frames` says which frames get
+forward_kinematics and jacobian. `tree` reads them. Explicit models give M(q) (symmetric,
+checked numerically) and N(q, q̇) as expressions.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from ..errors import Location
 from .expressions import sympy_module, to_casadi
-from .scope import Expr, Scope, Symbol, check_identifier, vector
+from .scope import MAX_JOINTS, Expr, Scope, Symbol
 from .yamlnode import Node
-
-MAX_JOINTS = 32
 
 
 @dataclass(frozen=True)
@@ -42,14 +44,40 @@ class Link:
     mass: Expr
     com: tuple[Expr, Expr, Expr]
     inertia: tuple[Expr, Expr, Expr, Expr, Expr, Expr]  # ixx, iyy, izz, ixy, ixz, iyz
+    where: Location | None = field(default=None, compare=False)  # its inertia (or mass) in the model file
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A frame fixed to a moving link: its pose in the link frame T = [[R, xyz], [0, 1]],
+    R = Rz(yaw) Ry(pitch) Rx(roll) of `rpy` (URDF)."""
+
+    name: str
+    link: int  # index into Tree.links
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def at_origin(self) -> bool:
+        return not any(self.xyz) and not any(self.rpy)
 
 
 @dataclass(frozen=True)
 class Tree:
-    """A kinematic tree; links are ordered so that every parent precedes its children."""
+    """A kinematic tree of moving links (parents before children), the named frames of the links its
+    fixed joints merged away, and the frames forward_kinematics and jacobian give (default: the leaves)."""
 
     links: tuple[Link, ...]
     gravity: tuple[float, float, float]
+    named: tuple[Frame, ...] = ()
+    frames: tuple[Frame, ...] = ()
+
+    def frame(self, name: str) -> Frame | None:
+        """A link's own frame, a named frame or a declared frame, by name (None if there is none)."""
+        for frame in self.frames + self.named:
+            if frame.name == name:
+                return frame
+        return next((Frame(link.name, i) for i, link in enumerate(self.links) if link.name == name), None)
 
 
 @dataclass(frozen=True)
@@ -60,80 +88,6 @@ class Explicit:
     bias: tuple[Expr, ...]
     q: tuple[Symbol, ...]
     dq: tuple[Symbol, ...]
-
-
-def _inertia_checks(node: Node, mass: float, tensor: np.ndarray) -> None:
-    if mass <= 0:
-        raise node.error(f"mass must be positive, found {mass:g}")
-    if not np.allclose(tensor, tensor.T):
-        raise node.error("inertia tensor is not symmetric")
-    principal = np.linalg.eigvalsh(tensor)
-    if principal[0] <= 0:
-        raise node.error(f"inertia tensor is not positive definite (principal moments {np.round(principal, 12).tolist()})",
-                         "Use small positive moments for point-like bodies.")
-    a, b, c = principal
-    tol = 1e-12 * max(principal)
-    if a + b < c - tol:
-        raise node.error(f"inertia tensor violates the triangle inequality: principal moments {a:g} + {b:g} < {c:g}",
-                         "No physical body has such moments; check the units and the axes.")
-
-
-def _joint(scope: Scope, node: Node) -> Joint:
-    fields = node.mapping(("name", "type", "axis", "origin", "damping"), ("name", "type"))
-    name = check_identifier(fields["name"], "joint name")
-    kind = fields["type"].string()
-    if kind not in ("revolute", "prismatic"):
-        raise fields["type"].error(f"joint type '{kind}' is not supported; use 'revolute' or 'prismatic'")
-    axis = np.array([item.number() for item in fields["axis"].sequence(3)]) if "axis" in fields else np.array([0.0, 0, 1])
-    norm = np.linalg.norm(axis)
-    if norm < 1e-9:
-        raise fields["axis"].error("joint axis must not be zero")
-    xyz = rpy = (0.0,) * 3
-    if "origin" in fields:
-        origin = fields["origin"].mapping(("xyz", "rpy"))
-        xyz = vector(scope, origin["xyz"], 3) if "xyz" in origin else xyz
-        rpy = vector(scope, origin["rpy"], 3) if "rpy" in origin else rpy
-    damping = scope.expr(fields["damping"]) if "damping" in fields else 0.0
-    if "damping" in fields and scope.at_defaults(damping) < 0:
-        raise fields["damping"].error("joint damping must not be negative")
-    return Joint(name, kind, tuple(float(a) for a in axis / norm), xyz, rpy, damping)
-
-
-def tree(scope: Scope, links_node: Node, gravity_node: Node | None) -> Tree:
-    links: list[Link] = []
-    index: dict[str, int] = {}
-    joint_names: set[str] = set()
-    items = links_node.sequence()
-    if not items:
-        raise links_node.error("a kinematic tree needs at least one link")
-    if len(items) > MAX_JOINTS:
-        raise links_node.error(f"{len(items)} links, the limit is {MAX_JOINTS}")
-    for item in items:
-        fields = item.mapping(("name", "parent", "joint", "mass", "com", "inertia"), ("name", "joint", "mass", "inertia"))
-        name = check_identifier(fields["name"], "link name")
-        if name in index or name == "base":
-            raise fields["name"].error(f"link name '{name}' is used twice (or is the reserved 'base')")
-        parent_name = fields["parent"].string() if "parent" in fields else "base"
-        if parent_name != "base" and parent_name not in index:
-            raise fields["parent"].error(f"parent '{parent_name}' is not a link declared above",
-                                         "Declare links parent first; 'base' is the fixed base.")
-        joint = _joint(scope, fields["joint"])
-        if joint.name in joint_names:
-            raise fields["joint"].error(f"joint name '{joint.name}' is used twice")
-        joint_names.add(joint.name)
-        mass = scope.expr(fields["mass"])
-        com = vector(scope, fields["com"], 3) if "com" in fields else (0.0,) * 3
-        inertia_fields = fields["inertia"].mapping(("ixx", "iyy", "izz", "ixy", "ixz", "iyz"), ("ixx", "iyy", "izz"))
-        inertia = tuple(scope.expr(inertia_fields[k]) if k in inertia_fields else 0.0
-                        for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"))
-        ixx, iyy, izz, ixy, ixz, iyz = (scope.at_defaults(e) for e in inertia)
-        tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        _inertia_checks(fields["mass"] if scope.at_defaults(mass) <= 0 else fields["inertia"],
-                        scope.at_defaults(mass), tensor)
-        index[name] = len(links)
-        links.append(Link(name, index.get(parent_name, -1), joint, mass, com, inertia))
-    gravity = tuple(item.number() for item in gravity_node.sequence(3)) if gravity_node else (0.0, 0.0, -9.81)
-    return Tree(tuple(links), gravity)
 
 
 def _symmetry_points(scope: Scope, q: tuple) -> list[dict]:

@@ -27,7 +27,8 @@ from .control import gains as control_gains
 from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
 from .freetext import check_description
-from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
+from .robot import Explicit, Tree, check_mass_matrix, explicit
+from .tree import tree
 from .scope import MAX_IDENTIFIER, Scope, Symbol, check_identifier, is_identifier_name
 from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
 
@@ -116,7 +117,7 @@ class ModelSpec:
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
             "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "mixed", "ranges", "control",
-            "experiment", "imported", "outputs", "limits")
+            "experiment", "imported", "outputs", "limits", "frames")
 IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
                  "range_sources")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
@@ -226,11 +227,13 @@ def load_spec(path: Path) -> ModelSpec:
         raise root.error("declare the robot either as a kinematic tree ('links') or by formulas ('explicit'), "
                          "exactly one of them")
     if "links" in fields:
-        robot: Tree | Explicit = tree(scope, fields["links"], fields.get("gravity"))
+        robot: Tree | Explicit = tree(scope, fields["links"], fields.get("gravity"), fields.get("frames"))
         joint_names = tuple(link.joint.name for link in robot.links)
     else:
         if "gravity" in fields:
             raise fields["gravity"].error("'gravity' belongs to a kinematic tree; explicit models put g(q) in 'bias'")
+        if "frames" in fields:
+            raise fields["frames"].error("'frames' belong to a kinematic tree ('links'); this model gives formulas")
         robot = explicit(scope, fields["explicit"])
         joint_names = tuple(s.name for s in robot.q)
     n = len(joint_names)

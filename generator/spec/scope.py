@@ -19,6 +19,7 @@ _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 # C99 guarantees 63 significant characters of an internal identifier; the model name also prefixes
 # every external symbol (<model>_linearizing_control_flat) and names the output directory.
 MAX_IDENTIFIER = 63
+MAX_JOINTS = 32  # moving joints of a model (links of a kinematic tree, rows of an explicit M)
 
 
 def is_identifier_name(name: str) -> bool:

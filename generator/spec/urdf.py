@@ -28,7 +28,7 @@ from xml.parsers import expat
 import numpy as np
 
 from ..errors import Location, UserError
-from .robot import MAX_JOINTS
+from .scope import MAX_JOINTS
 from .yamlnode import MAX_MAGNITUDE, read_bounded
 
 MAX_URDF_BYTES = 16 << 20
@@ -122,10 +122,11 @@ def combine(parts: list[Inertial]) -> Inertial:
     """One rigid body from several in the same frame (formulas in the module docstring).
 
     The centre of mass is accumulated relative to the first part, so a single part comes out
-    bit for bit unchanged. Zero total mass gives a zero body.
+    bit for bit unchanged. Zero total mass (every part massless: masses are never negative) gives
+    a zero body. The arrays may hold sympy expressions (a YAML tree's runtime parameters).
     """
     mass = sum(p.mass for p in parts)
-    if mass <= 0:
+    if all(p.mass == 0 for p in parts):
         return Inertial.massless()
     first = parts[0].com
     com = first + sum(p.mass / mass * (p.com - first) for p in parts)
