@@ -117,7 +117,7 @@ OUTPUT_LINE = "  - {name: tip, frame: link2, point: [l2, 0, 0], axes: [x, y]}"
 
 
 @pytest.mark.parametrize("new, field, contains", [
-    ("  - {name: tip, frame: link9, point: [l2, 0, 0], axes: [x, y]}", "outputs[0].frame", ("unknown link 'link9'",)),
+    ("  - {name: tip, frame: link9, point: [l2, 0, 0], axes: [x, y]}", "outputs[0].frame", ("unknown frame 'link9'",)),
     ("  - {name: tip, frame: link2, point: [l2, 0, 0], axes: [x, x]}", "outputs[0].axes[1]", ("listed twice",)),
     ("  - {name: tip, frame: link2, point: [l2, 0, 0]}", "outputs", ("3 components but the model has 2",)),
     ("  - {name: tip, frame: link2, axes: [x]}", "outputs", ("1 components but the model has 2",)),

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, built
 from oracles import committed_library, compiled_alone, pinocchio, robots_dir
 from test_bad_input import line_of, mutate, run_bad
 from test_urdf import SPLIT
@@ -241,3 +241,19 @@ def test_frame_name_taken(tmp_path, capsys):
 def test_runtime_parameters_are_not_merged(tmp_path, capsys, old, new, field):
     text = mutate(POINT_MASSES, old, new).replace("gravity:", "runtime_parameters:\n  w: 0.1\ngravity:")
     run_bad(tmp_path, capsys, text, field=field, contains=("not of runtime parameters",))
+
+
+def test_an_output_may_name_a_named_frame(tmp_path):
+    """planar2_elastic_tip's tip output (link2's point (l2, 0, 0)) as the origin of a fixed link
+    there: the same ψ(x) at seeded states."""
+    text = (ROOT / "models" / "planar2_elastic_tip.yaml").read_text(encoding="utf-8")
+    fixed = mutate(text, "# The tip Jacobian", "  - name: tip_link\n    parent: link2\n"
+                   "    joint: {name: tip_mount, type: fixed, origin: {xyz: [l2, 0, 0]}}\n# The tip Jacobian")
+    fixed = mutate(fixed, "frame: link2, point: [l2, 0, 0]", "frame: tip_link")
+    (tmp_path / "named.yaml").write_text(fixed, encoding="utf-8")
+    shipped, named = built(ROOT / "models" / "planar2_elastic_tip.yaml"), build_model(load_spec(tmp_path / "named.yaml"))
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        x = rng.uniform(-1, 1, 8)
+        a, b = (np.array(m.function("psi")(x, [1.5])) for m in (shipped, named))
+        assert relative_error(b, a) <= TOLERANCE, (x, a, b)

@@ -207,6 +207,21 @@ def _damped(*sections) -> bool:
                for section in sections)
 
 
+def _robot(scope: Scope, fields: dict[str, Node], root: Node) -> tuple[Tree | Explicit, tuple[str, ...]]:
+    """The kinematic tree (`links`, `gravity`, `frames`) or the formulas (`explicit`), and the joint names."""
+    if ("links" in fields) == ("explicit" in fields):
+        raise root.error("declare the robot either as a kinematic tree ('links') or by formulas ('explicit'), "
+                         "exactly one of them")
+    if "links" in fields:
+        robot = tree(scope, fields["links"], fields.get("gravity"), fields.get("frames"))
+        return robot, tuple(link.joint.name for link in robot.links)
+    for key, why in (("gravity", "explicit models put g(q) in 'bias'"), ("frames", "this model gives formulas")):
+        if key in fields:
+            raise fields[key].error(f"'{key}' belongs to a kinematic tree ('links'); {why}")
+    robot = explicit(scope, fields["explicit"])
+    return robot, tuple(s.name for s in robot.q)
+
+
 def load_spec(path: Path) -> ModelSpec:
     """Read and validate the model file at `path`."""
     data = read_bounded(path, MAX_FILE_BYTES)
@@ -223,19 +238,7 @@ def load_spec(path: Path) -> ModelSpec:
     scope = Scope()
     parameters = _parameters(scope, fields.get("parameters"), runtime=False)
     _parameters(scope, fields.get("runtime_parameters"), runtime=True)
-    if ("links" in fields) == ("explicit" in fields):
-        raise root.error("declare the robot either as a kinematic tree ('links') or by formulas ('explicit'), "
-                         "exactly one of them")
-    if "links" in fields:
-        robot: Tree | Explicit = tree(scope, fields["links"], fields.get("gravity"), fields.get("frames"))
-        joint_names = tuple(link.joint.name for link in robot.links)
-    else:
-        if "gravity" in fields:
-            raise fields["gravity"].error("'gravity' belongs to a kinematic tree; explicit models put g(q) in 'bias'")
-        if "frames" in fields:
-            raise fields["frames"].error("'frames' belong to a kinematic tree ('links'); this model gives formulas")
-        robot = explicit(scope, fields["explicit"])
-        joint_names = tuple(s.name for s in robot.q)
+    robot, joint_names = _robot(scope, fields, root)
     n = len(joint_names)
     ranges = _ranges(fields.get("ranges"), family, n)
     if isinstance(robot, Explicit):
