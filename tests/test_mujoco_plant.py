@@ -43,7 +43,8 @@ def _values(spec):
 
 @pytest.mark.parametrize("name, urdf", [("panda_elastic", None), ("panda_vsa", None), ("planar2_vsa", None),
                                         ("planar2_elastic_reduced", None), ("panda_elastic", PANDA_URDF),
-                                        ("ur5_elastic", UR5_URDF), ("planar3_mixed", None)])
+                                        ("ur5_elastic", UR5_URDF), ("planar3_mixed", None),
+                                        ("planar2_point_masses", None)])
 def test_mujoco_has_the_models_mass_matrix_and_bias(name, urdf):
     """M(q) and bias (Coriolis, gravity and joint damping) of MuJoCo's scene = vsagen's, 50 states."""
     spec = load_spec(ROOT / "models" / f"{name}.yaml")

@@ -57,6 +57,18 @@ def _origin(joint, values: dict) -> dict:
             "quat": quaternion(numeric_rotation([numeric(e, values) for e in joint.rpy]))}
 
 
+def _positive_definite(inertia: list[float]) -> list[float]:
+    """MuJoCo wants positive principal moments: a point mass or a rod (a semidefinite tensor) gets
+    ε = max(1e-12 · the largest moment, 1e-14) kg m² added to its diagonal (as the rotors' spin),
+    below every tolerance of M; a positive definite tensor is kept as it is."""
+    ixx, iyy, izz, ixy, ixz, iyz = inertia
+    moments = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+    epsilon = max(1e-12 * moments[-1], 1e-14)
+    if moments[0] > epsilon:
+        return inertia
+    return [v + epsilon for v in inertia[:3]] + inertia[3:]
+
+
 def _tree_spec(spec: ModelSpec, values: dict) -> mujoco.MjSpec:
     """The links of the YAML tree as MuJoCo bodies: body frame = parent · origin(xyz, rpy), a hinge or
     slide joint at the body origin about `axis` (URDF's convention), inertia about the com in the body
@@ -71,7 +83,7 @@ def _tree_spec(spec: ModelSpec, values: dict) -> mujoco.MjSpec:
         body.explicitinertial = True
         body.mass = numeric(link.mass, values)
         body.ipos = [numeric(e, values) for e in link.com]
-        body.fullinertia = [numeric(e, values) for e in link.inertia]
+        body.fullinertia = _positive_definite([numeric(e, values) for e in link.inertia])
         body.add_joint(name=joint.name, axis=list(joint.axis), damping=numeric(joint.damping, values),
                        type=mujoco.mjtJoint.mjJNT_HINGE if joint.type == "revolute" else mujoco.mjtJoint.mjJNT_SLIDE)
         bodies.append(body)
