@@ -262,7 +262,7 @@ def test_negative_runtime_mass_default(tmp_path, capsys):
 def test_inertia_not_positive_definite(tmp_path, capsys):
     text = mutate(RIGID, "inertia: {ixx: 1.0e-4, iyy: I1, izz: I1}", "inertia: {ixx: -1.0e-4, iyy: I1, izz: I1}")
     run_bad(tmp_path, capsys, text, line=line_of(text, "ixx: -1.0e-4"), field="links[0].inertia",
-            contains=("not positive definite",))
+            contains=("not positive semidefinite", "negative principal moment -0.0001"))
 
 
 def test_inertia_triangle_inequality(tmp_path, capsys):

@@ -74,8 +74,6 @@ def _joint(scope: Scope, node: Node, numeric_origin: bool) -> Joint:
 def _link(scope: Scope, fields: dict[str, Node], name: str, parent: int, joint: Joint) -> Link:
     """Mass (optional on a fixed joint: 0), centre of mass, inertia (optional: a point mass), checked."""
     fixed = joint.type == "fixed"
-    if "mass" not in fields and not fixed:
-        raise fields["joint"].error(f"link '{name}' has no mass", "A moving link needs a positive mass.")
     mass = scope.expr(fields["mass"]) if "mass" in fields else 0.0
     com = vector(scope, fields["com"], 3) if "com" in fields else (0.0,) * 3
     inertia_fields = fields["inertia"].mapping(INERTIA_KEYS, ("ixx", "iyy", "izz")) if "inertia" in fields else {}
@@ -97,8 +95,9 @@ def tree(scope: Scope, links_node: Node, gravity_node: Node | None, frames_node:
         raise links_node.error("a kinematic tree needs at least one link")
     if len(items) > MAX_LINKS:
         raise links_node.error(f"{len(items)} links, the limit is {MAX_LINKS}")
+    keys = ("name", "parent", "joint", "mass", "com", "inertia")
     for item in items:
-        fields = item.mapping(("name", "parent", "joint", "mass", "com", "inertia"), ("name", "joint"))
+        fields = item.mapping(keys, ("name", "joint"))
         name = check_identifier(fields["name"], "link name")
         if name in index or name == "base":
             raise fields["name"].error(f"link name '{name}' is used twice (or is the reserved 'base')")
@@ -108,6 +107,8 @@ def tree(scope: Scope, links_node: Node, gravity_node: Node | None, frames_node:
                                          "Declare links parent first; 'base' is the fixed base.")
         parent = index.get(parent_name, -1)
         joint = _joint(scope, fields["joint"], parent >= 0 and raw[parent].joint.type == "fixed")
+        if joint.type != "fixed":
+            item.mapping(keys, ("mass",))  # a moving link needs a mass
         if joint.name in joint_names:
             raise fields["joint"].error(f"joint name '{joint.name}' is used twice")
         joint_names.add(joint.name)
