@@ -257,3 +257,21 @@ def test_an_output_may_name_a_named_frame(tmp_path):
         x = rng.uniform(-1, 1, 8)
         a, b = (np.array(m.function("psi")(x, [1.5])) for m in (shipped, named))
         assert relative_error(b, a) <= TOLERANCE, (x, a, b)
+
+
+def test_a_fixed_payload_merges_with_a_runtime_mass(tmp_path):
+    """m2 a runtime parameter and a 0.5 kg point payload fixed at link2's mass point: the merged
+    body is the point mass m2 + 0.5 there, seed 003's closed form with that m2, for two values of p."""
+    text = mutate(POINT_MASSES, "  m2: 1.5          # kg\n", "")
+    text = mutate(text, "gravity:", "runtime_parameters:\n  m2: 1.5\ngravity:")
+    text = mutate(text, "frames:\n", "  - name: payload\n    parent: link2\n"
+                  "    joint: {name: payload_mount, type: fixed, origin: {xyz: [a2, 0, 0]}}\n    mass: 0.5\nframes:\n")
+    (tmp_path / "payload.yaml").write_text(text, encoding="utf-8")
+    model = build_model(load_spec(tmp_path / "payload.yaml"))
+    assert [f.name for f in model.spec.robot.named] == ["flange", "payload"]
+    rng = np.random.default_rng(11)
+    for m2 in (1.5, 2.5):
+        for _ in range(20):
+            q, dq, ddq = rng.uniform(-math.pi, math.pi, 2), rng.uniform(-3, 3, 2), rng.uniform(-10, 10, 2)
+            tau = np.array(model.function("inverse_dynamics")(q, dq, ddq, [m2])).ravel()
+            assert relative_error(tau, seed_003_torque(q, dq, ddq, m2=m2 + 0.5)) <= TOLERANCE, (m2, q)
