@@ -54,8 +54,8 @@ def test_point_masses_inverse_dynamics_equal_seed_003():
     assert worst <= TOLERANCE, worst
 
 
-def test_point_mass_tool_frames_are_declared():
-    """`frames` replaces the default (the leaf link2): the flange merged by the fixed joint at
+def test_point_mass_tool_frames_are_declared(tmp_path):
+    """`frames` replaces the default (the leaf: the flange): the flange merged by the fixed joint at
     (a2, 0, 0) of link2 and the tool point 0.1 m further, yawed by 0.5 rad."""
     spec = load_spec(ROOT / "models" / "planar2_point_masses.yaml")
     assert [link.name for link in spec.robot.links] == ["link1", "link2"]
@@ -64,6 +64,9 @@ def test_point_mass_tool_frames_are_declared():
     assert tcp.name == "tcp" and tcp.link == 1
     np.testing.assert_allclose(tcp.xyz, (0.5, 0, 0), atol=1e-15)
     np.testing.assert_allclose(tcp.rpy, (0, 0, 0.5), atol=1e-15)
+    without = POINT_MASSES[:POINT_MASSES.index("frames:")] + POINT_MASSES[POINT_MASSES.index("ranges:"):]
+    (tmp_path / "default.yaml").write_text(without, encoding="utf-8")
+    assert load_spec(tmp_path / "default.yaml").robot.frames == spec.robot.named  # the leaf: the fixed flange
     manifest = json.loads((ROOT / "generated" / "planar2_point_masses" / "manifest.json").read_text())
     assert manifest["frames"] == ["flange", "tcp"]
     library = committed_library("planar2_point_masses")

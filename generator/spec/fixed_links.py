@@ -12,13 +12,15 @@ a composed rotation of symbols is not a URDF rpy); masses and inertias may be ex
 
 `frames` (top level) lists the frames forward_kinematics and jacobian give: a link, a named
 frame, or an offset {name, link, origin: {xyz, rpy}} from one of them (a tool point), composed
-to (link, T_link,frame). Without it: the leaf links' frames (the tool of a serial arm).
+to (link, T_link,frame). Without it: the frames of the leaf links as the file writes them, moving
+or fixed (the tool of a serial arm; a tree without fixed joints: its leaf links).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -57,10 +59,18 @@ def _frame(name: str, body: int, placed: np.ndarray) -> Frame:
                  tuple(clean(v) for v in rpy_from_rotation(placed[:3, :3])))
 
 
-def merge(raw: list[Link]) -> tuple[tuple[Link, ...], tuple[Frame, ...], tuple[str, ...]]:
-    """The moving links (parents re-indexed, fixed links' inertial data merged in), the named frames
-    of the links merged into them, and the names of the links fixed to the base. `raw` holds every
-    link of the file in order, parents first, with parent indices into `raw`."""
+@dataclass(frozen=True)
+class Merged:
+    """A tree with its fixed joints merged away."""
+
+    links: tuple[Link, ...]  # the moving links, parents re-indexed, fixed links' inertial data merged in
+    named: tuple[Frame, ...]  # the frames of the links merged into them
+    on_base: tuple[str, ...]  # the links fixed to the base
+    leaves: tuple[Frame, ...]  # the frames of the file's leaf links (moving or fixed), in file order
+
+
+def merge(raw: list[Link]) -> Merged:
+    """`raw` holds every link of the file in order, parents first, with parent indices into `raw`."""
     placement: list[tuple[int, np.ndarray]] = []  # per raw link: (moving body, pose in its frame)
     bodies: list[Link] = []
     parts: list[list[Inertial]] = []
@@ -85,7 +95,10 @@ def merge(raw: list[Link]) -> tuple[tuple[Link, ...], tuple[Frame, ...], tuple[s
         bodies.append(dataclasses.replace(link, parent=owner, joint=joint))
         parts.append([_inertial(link)])
     links = tuple(body if len(p) == 1 else _with_inertial(body, combine(p)) for body, p in zip(bodies, parts))
-    return links, tuple(named), tuple(on_base)
+    frames = {f.name: f for f in named} | {link.name: Frame(link.name, i) for i, link in enumerate(links)}
+    parents = {link.parent for link in raw}
+    leaves = tuple(frames[link.name] for i, link in enumerate(raw) if i not in parents and link.name in frames)
+    return Merged(links, tuple(named), tuple(on_base), leaves)
 
 
 def numbers(scope: Scope, node: Node, what: str) -> tuple[float, float, float]:
@@ -119,12 +132,11 @@ def _known(node: Node, links: tuple[Link, ...], named: tuple[Frame, ...], on_bas
                      f"Did you mean '{close[0]}'?" if close else None)
 
 
-def declared(scope: Scope, node: Node | None, links: tuple[Link, ...], named: tuple[Frame, ...],
-             on_base: tuple[str, ...]) -> tuple[Frame, ...]:
+def declared(scope: Scope, node: Node | None, merged: Merged) -> tuple[Frame, ...]:
     """The `frames` section (see the module docstring), or the leaf links' frames without one."""
     if node is None:
-        parents = {link.parent for link in links}
-        return tuple(Frame(link.name, i) for i, link in enumerate(links) if i not in parents)
+        return merged.leaves
+    links, named, on_base = merged.links, merged.named, merged.on_base
     items = node.sequence()
     if not items:
         raise node.error("'frames' must list at least one frame", "Remove it for the leaf links' frames.")

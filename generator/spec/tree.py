@@ -114,10 +114,11 @@ def tree(scope: Scope, links_node: Node, gravity_node: Node | None, frames_node:
         joint_names.add(joint.name)
         index[name] = len(raw)
         raw.append(_link(scope, fields, name, parent, joint))
-    links, named, on_base = fixed_links.merge(raw)
+    merged = fixed_links.merge(raw)
+    links = merged.links
     if not links:
         raise links_node.error("a kinematic tree needs at least one moving joint (revolute or prismatic)")
     if len(links) > MAX_JOINTS:
         raise links_node.error(f"{len(links)} moving joints, the limit is {MAX_JOINTS}")
     gravity = tuple(item.number() for item in gravity_node.sequence(3)) if gravity_node else (0.0, 0.0, -9.81)
-    return Tree(links, gravity, named, fixed_links.declared(scope, frames_node, links, named, on_base))
+    return Tree(links, gravity, merged.named, fixed_links.declared(scope, frames_node, merged))
