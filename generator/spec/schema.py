@@ -27,7 +27,8 @@ from .control import gains as control_gains
 from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
 from .freetext import check_description
-from .robot import Explicit, Tree, check_mass_matrix, explicit, tree
+from .robot import Explicit, Tree, check_mass_matrix, explicit
+from .tree import tree
 from .scope import MAX_IDENTIFIER, Scope, Symbol, check_identifier, is_identifier_name
 from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
 
@@ -116,7 +117,7 @@ class ModelSpec:
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
             "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "mixed", "ranges", "control",
-            "experiment", "imported", "outputs", "limits")
+            "experiment", "imported", "outputs", "limits", "frames")
 IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
                  "range_sources")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
@@ -206,6 +207,21 @@ def _damped(*sections) -> bool:
                for section in sections)
 
 
+def _robot(scope: Scope, fields: dict[str, Node], root: Node) -> tuple[Tree | Explicit, tuple[str, ...]]:
+    """The kinematic tree (`links`, `gravity`, `frames`) or the formulas (`explicit`), and the joint names."""
+    if ("links" in fields) == ("explicit" in fields):
+        raise root.error("declare the robot either as a kinematic tree ('links') or by formulas ('explicit'), "
+                         "exactly one of them")
+    if "links" in fields:
+        robot = tree(scope, fields["links"], fields.get("gravity"), fields.get("frames"))
+        return robot, tuple(link.joint.name for link in robot.links)
+    for key, why in (("gravity", "explicit models put g(q) in 'bias'"), ("frames", "this model gives formulas")):
+        if key in fields:
+            raise fields[key].error(f"'{key}' belongs to a kinematic tree ('links'); {why}")
+    robot = explicit(scope, fields["explicit"])
+    return robot, tuple(s.name for s in robot.q)
+
+
 def load_spec(path: Path) -> ModelSpec:
     """Read and validate the model file at `path`."""
     data = read_bounded(path, MAX_FILE_BYTES)
@@ -222,17 +238,7 @@ def load_spec(path: Path) -> ModelSpec:
     scope = Scope()
     parameters = _parameters(scope, fields.get("parameters"), runtime=False)
     _parameters(scope, fields.get("runtime_parameters"), runtime=True)
-    if ("links" in fields) == ("explicit" in fields):
-        raise root.error("declare the robot either as a kinematic tree ('links') or by formulas ('explicit'), "
-                         "exactly one of them")
-    if "links" in fields:
-        robot: Tree | Explicit = tree(scope, fields["links"], fields.get("gravity"))
-        joint_names = tuple(link.joint.name for link in robot.links)
-    else:
-        if "gravity" in fields:
-            raise fields["gravity"].error("'gravity' belongs to a kinematic tree; explicit models put g(q) in 'bias'")
-        robot = explicit(scope, fields["explicit"])
-        joint_names = tuple(s.name for s in robot.q)
+    robot, joint_names = _robot(scope, fields, root)
     n = len(joint_names)
     ranges = _ranges(fields.get("ranges"), family, n)
     if isinstance(robot, Explicit):
