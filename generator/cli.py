@@ -242,6 +242,18 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+SIGPIPE_STATUS = 141  # 128 + SIGPIPE: the status of a shell command whose reader closed the pipe
+
+
+def _silence_stdout() -> None:
+    """Point standard output at /dev/null, so that the interpreter's final flush of what is still
+    buffered for the closed pipe raises nothing."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
@@ -249,6 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"vsagen: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`vsagen info m.yaml | head -3`): stop quietly, as cat does
+        _silence_stdout()
+        return SIGPIPE_STATUS
     except OSError as exc:  # a file or directory the user named cannot be read or written
         print(f"vsagen: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2

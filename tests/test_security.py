@@ -428,3 +428,69 @@ def test_a_users_directory_at_a_staging_name_is_never_deleted(tmp_path, capsys, 
     assert main(["build", str(RIGID_PATH), "-o", str(tmp_path / "out")]) == 2
     assert "was not made by vsagen" in capsys.readouterr().err
     assert _tree(tmp_path) == before
+
+
+# --- the third round (issue 43, item 1): no input read through a link out of the working tree ---
+
+def _checkout(tmp_path, monkeypatch):
+    """A working tree (the CI checkout) beside a secret outside it; the current directory is the tree."""
+    tree, secret = tmp_path / "repo", tmp_path / "credentials"
+    (tree / "models").mkdir(parents=True)
+    secret.write_text("https://user:TOKEN1234567890abcdef@example.com\n")
+    monkeypatch.chdir(tree)
+    return tree, secret
+
+
+@pytest.mark.parametrize("command", ["check", "build", "info", "simulate"])
+def test_a_committed_link_to_a_file_outside_the_tree_is_not_read(tmp_path, monkeypatch, capsys, command):
+    tree, secret = _checkout(tmp_path, monkeypatch)
+    (tree / "models" / "f.yaml").symlink_to(secret)
+    assert main([command, "models/f.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "symbolic link" in err and "outside the working directory" in err and "TOKEN" not in err
+    assert not (tree / "generated").exists() and not (tree / "simulation").exists()
+
+
+def test_links_inside_the_tree_are_followed_and_a_scalar_document_is_quoted_short(tmp_path, monkeypatch, capsys):
+    tree, _ = _checkout(tmp_path, monkeypatch)
+    (tree / "models" / "rigid.yaml").write_text(RIGID, encoding="utf-8")
+    (tree / "models" / "alias.yaml").symlink_to("rigid.yaml")
+    assert main(["info", "models/alias.yaml"]) == 0
+    (tree / "models" / "token.yaml").write_text("https://user:TOKEN1234567890abcdef@example.com\n")
+    assert main(["info", "models/token.yaml"]) == 2
+    err = capsys.readouterr().err
+    assert "expected a mapping, found the scalar 'https://user:TOK…'" in err and "TOKEN1" not in err
+
+
+def test_check_does_not_read_a_build_behind_a_linked_parent(tmp_path, monkeypatch, capsys):
+    """`generated -> ../outside`: the output directory itself is no link, its parent is."""
+    tree, _ = _checkout(tmp_path, monkeypatch)
+    outside = tmp_path / "outside"
+    assert main(["build", str(RIGID_PATH), "-o", str(outside / "planar2_rigid")]) == 0
+    (outside / "planar2_rigid" / "README.md").write_text("TOPSECRET=hunter2\n")
+    (tree / "generated").symlink_to(outside)
+    result = run_checks(build_model(load_spec(RIGID_PATH)), Path("generated/planar2_rigid"), str(RIGID_PATH),
+                        samples=1)[0]
+    assert not result.passed and "outside the working directory" in result.detail and "hunter2" not in result.detail
+
+
+def test_a_csv_behind_a_link_out_of_the_tree_is_not_read(tmp_path, monkeypatch, capsys):
+    tree, secret = _checkout(tmp_path, monkeypatch)
+    (tree / "run.csv").symlink_to(secret)
+    assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), "run.csv"]) == 2
+    err = capsys.readouterr().err
+    assert "symbolic link" in err and "TOKEN" not in err
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    """`vsagen info M | head -1` (issue 43 item 14): no 'error: : Broken pipe', the shell's status 141. The
+    reader is gone before the first write (the pipe's read end closed), so every write fails."""
+    import sys
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        done = subprocess.run([sys.executable, "-m", "vsagen", "info", str(RIGID_PATH)], stdout=write,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert done.returncode == 141 and done.stderr == "", (done.returncode, done.stderr)

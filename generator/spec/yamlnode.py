@@ -17,8 +17,10 @@ import yaml
 
 from ..errors import Location, UserError
 from .expressions import DECIMAL_LITERAL
+from .files import read_input
 
 MAX_FILE_BYTES = 1 << 20
+SHOWN = 16  # characters of a scalar quoted in a message (the rest of a line of unknown text stays unprinted)
 # Every number of a model is 0 or has a magnitude in [MIN_MAGNITUDE, MAX_MAGNITUDE]: beyond that,
 # products of a few model quantities (M⁻¹ K B⁻¹, the fourth power of a pole) leave the range of
 # a double, and below it values are round-off, denormals, or unit mistakes.
@@ -35,6 +37,13 @@ _INTEGER = re.compile(r"[-+]?(0|[1-9][0-9]*)")
 _NUMERIC_TAGS = {_CORE + "int", _CORE + "float"}
 _SEQ_TAG = _CORE + "seq"
 _IMPLICIT_TAGS = {_CORE + t for t in ("timestamp", "merge", "value")}  # what a plain scalar may resolve to
+
+
+def quoted(value) -> str:
+    """`value` for a message: a string cut to SHOWN characters (the text of an unknown file is not echoed)."""
+    if isinstance(value, str) and len(value) > SHOWN:
+        value = value[:SHOWN] + "…"
+    return repr(value)
 
 
 @dataclass(frozen=True)
@@ -65,7 +74,7 @@ class Node:
             return "a mapping"
         if isinstance(self.raw, yaml.SequenceNode):
             return "a list"
-        return f"the scalar {self.raw.value!r}"
+        return f"the scalar {quoted(self.raw.value)}"
 
     def mapping(self, allowed: tuple[str, ...], required: tuple[str, ...] = ()) -> dict[str, Node]:
         """The mapping's entries; unknown keys get a "did you mean", missing ones are named."""
@@ -116,12 +125,12 @@ class Node:
         try:
             return yaml.constructor.SafeConstructor().construct_object(self.raw)
         except (ValueError, KeyError, yaml.YAMLError):
-            raise self.error(f"{self.raw.value!r} is not a valid {self.raw.tag.rsplit(':', 1)[-1]}") from None
+            raise self.error(f"{quoted(self.raw.value)} is not a valid {self.raw.tag.rsplit(':', 1)[-1]}") from None
 
     def string(self) -> str:
         value = self.scalar()
         if not isinstance(value, str):
-            raise self.error(f"expected a string, found {value!r}")
+            raise self.error(f"expected a string, found {quoted(value)}")
         return value
 
     def _plain_number(self, form: re.Pattern, what: str) -> None:
@@ -141,13 +150,13 @@ class Node:
                 and not _INTEGER.fullmatch(value.strip()):
             value = float(value)  # YAML 1.1 reads 1e-14 (no dot) as a string; it is a number here
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(f"expected a number, found {value!r}")
+            raise self.error(f"expected a number, found {quoted(value)}")
         try:
             value = float(value)
         except OverflowError:
             raise self.error("number too large for a double") from None
         if not math.isfinite(value):
-            raise self.error(f"expected a finite number, found {value!r}")
+            raise self.error(f"expected a finite number, found {quoted(value)}")
         return self.sane(value)
 
     def sane(self, value: float, what: str = "number") -> float:
@@ -161,14 +170,14 @@ class Node:
         self._plain_number(_INTEGER, "integer")
         value = self.scalar()
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(f"expected an integer, found {value!r}")
+            raise self.error(f"expected an integer, found {quoted(value)}")
         return value
 
     def boolean(self) -> bool:
         """true or false (YAML 1.1's yes/no/on/off are refused: they read as strings elsewhere)."""
         value = self.scalar()
         if not isinstance(value, bool) or self.raw.value.lower() not in ("true", "false"):
-            raise self.error(f"expected true or false, found {self.raw.value!r}")
+            raise self.error(f"expected true or false, found {quoted(self.raw.value)}")
         return value
 
     def number_or_text(self) -> float | str:
@@ -242,16 +251,8 @@ def load_text(text: str, file: str) -> Node:
 
 
 def read_bounded(path: Path, limit: int, what: str = "file") -> bytes:
-    """The bytes of `path`, refused past `limit` without reading more than limit + 1 of them
-    (a device or a multi-gigabyte file is refused, not read)."""
-    try:
-        with open(path, "rb") as stream:
-            data = stream.read(limit + 1)
-    except OSError as exc:
-        raise UserError(f"cannot read the {what}: {exc.strerror}", Location(str(path))) from None
-    if len(data) > limit:
-        raise UserError(f"{what} is larger than the limit of {limit} bytes", Location(str(path)))
-    return data
+    """The bytes of `path` as `files.read_input` reads every input: bounded, no link out of the tree."""
+    return read_input(path, limit, what)
 
 
 def load_bytes(data: bytes, file: str) -> Node:

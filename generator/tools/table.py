@@ -9,6 +9,7 @@ header is dropped, and messages give the file's own 1-based line numbers.
 
 from __future__ import annotations
 
+import io
 import re
 import warnings
 from pathlib import Path
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..spec.files import read_input
 
 MAX_CSV_BYTES = 64 << 20
 MAX_VALUE = 1e15  # the model file's largest magnitude (spec.yamlnode.MAX_MAGNITUDE)
@@ -42,11 +44,10 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
     """The columns by name; `t` must be there, strictly increasing and finite."""
     if not path.is_file():
         raise UserError(f"{path}: no such file")
-    if path.stat().st_size > MAX_CSV_BYTES:
-        raise UserError(f"{path}: larger than {MAX_CSV_BYTES >> 20} MB")
-    with open(path, encoding="utf-8-sig", errors="replace") as handle:
-        header = [name.strip() for name in handle.readline().split(",")]
-        data = _numbers(path, handle, header)
+    text = read_input(path, MAX_CSV_BYTES, "CSV table").decode("utf-8-sig", errors="replace")
+    first, _, rest = text.partition("\n")
+    header = [name.strip() for name in first.split(",")]
+    data = _numbers(path, io.StringIO(rest), header)
     duplicate = sorted({name for name in header if header.count(name) > 1})
     if duplicate or "" in header:
         what = f"the column name '{duplicate[0][:40]}' twice" if duplicate else "an empty column name"

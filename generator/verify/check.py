@@ -31,6 +31,7 @@ from ..errors import printable
 from ..families.model import BuiltModel
 from ..families.sampled import CONTINUOUS
 from ..families.samples import arguments, evaluate
+from ..spec.files import escaping_link
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
 from .compensation import compensation
@@ -62,6 +63,10 @@ def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> C
     fix = f"run: vsagen build {model_path}" + (f" -o {directory}" if directory.name else "")
     if directory.is_symlink():
         return CheckResult(name, False, detail=f"{directory} is a symbolic link; it is not read. {fix}")
+    link = escaping_link(directory)
+    if link is not None:
+        return CheckResult(name, False, detail=f"{directory} is reached through the symbolic link {link}, whose "
+                                               f"target is outside the working directory; it is not read. {fix}")
     if not directory.is_dir():
         return CheckResult(name, False, detail=f"{directory} does not exist; {fix}")
     expected = rendered.as_dict()

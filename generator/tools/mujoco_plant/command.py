@@ -11,6 +11,8 @@ import numpy as np
 
 from ...errors import UserError
 from ...families.model import BuiltModel
+from ...spec.files import read_input
+from ...spec.urdf import MAX_URDF_BYTES
 from .animation import write_animation
 from .plant import MIN_SUBSTEPS, MujocoPlantBuilder
 
@@ -25,7 +27,7 @@ def builder(args, model: BuiltModel, mass_scale: float) -> MujocoPlantBuilder:
         if not urdf.is_file():
             raise UserError(f"option --urdf: no file {urdf}")
         recorded = model.spec.urdf_sha256
-        actual = hashlib.sha256(urdf.read_bytes()).hexdigest()
+        actual = hashlib.sha256(read_input(urdf, MAX_URDF_BYTES, "URDF file")).hexdigest()  # bounded, no link out
         if recorded and not actual.startswith(recorded) and not recorded.startswith(actual):
             print(f"note: {urdf.name} (sha256 {actual[:16]}) is not the file {model.spec.name} was imported from "
                   f"(sha256 {recorded[:16]})", file=sys.stderr)

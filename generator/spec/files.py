@@ -1,0 +1,62 @@
+"""Reading input files that a pull request may have written: no link out of the working tree, bounded.
+
+In CI the working directory is a checkout whose every file, symbolic links included, a pull request
+controls. A committed `models/f.yaml -> ~/.git-credentials` would make any reader print the secret
+in its first error message. So every input file (model, experiment, URDF, CSV, manifest) is read
+through `read_input`, and every directory vsagen compares or writes through `escaping_link`:
+
+- a symbolic link that lives inside the working directory's tree and whose target leaves that tree
+  is refused, whichever component of the path it is (`generated -> ../outside` too);
+- links inside the tree that stay inside it (`models/arm.yaml -> panda.yaml`) are followed, and so
+  are links outside the tree, which the pull request cannot have made (the user typed that path);
+- a file is read no further than its limit plus one byte (a device or a huge file is refused unread).
+
+Error messages name the file and the link, never the content of the target.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from ..errors import Location, UserError
+
+
+def _inside(path: Path, tree: Path) -> bool:
+    return path == tree or tree in path.parents
+
+
+def escaping_link(path: Path, tree: Path | None = None) -> Path | None:
+    """The first component of `path` that is a symbolic link inside `tree` (default: the working
+    directory) with a target outside it; None when there is none."""
+    tree = (tree or Path.cwd()).resolve()
+    whole = Path(os.path.abspath(path))  # lexical: '..' folded, no link followed
+    current = Path(whole.anchor)
+    for part in whole.parts[1:]:
+        current = current / part
+        if current.is_symlink() and _inside(current.parent.resolve(), tree) and not _inside(current.resolve(), tree):
+            return current
+    return None
+
+
+def refuse_escaping_link(path: Path, what: str) -> None:
+    """Raise a `UserError` when `path` goes through a link out of the working tree (`escaping_link`)."""
+    link = escaping_link(path)
+    if link is not None:
+        raise UserError(f"the {what} is reached through the symbolic link {link}, whose target is outside the "
+                        "working directory; vsagen does not follow such a link", Location(str(path)),
+                        hint="Replace the link by the file itself, or run vsagen where the target is.")
+
+
+def read_input(path: Path, limit: int, what: str = "file") -> bytes:
+    """The bytes of `path`, refused past `limit` without reading more than limit + 1 of them, and
+    refused when a symbolic link on its way leaves the working tree."""
+    refuse_escaping_link(path, what)
+    try:
+        with open(path, "rb") as stream:
+            data = stream.read(limit + 1)
+    except OSError as exc:
+        raise UserError(f"cannot read the {what}: {exc.strerror}", Location(str(path))) from None
+    if len(data) > limit:
+        raise UserError(f"{what} is larger than the limit of {limit} bytes", Location(str(path)))
+    return data
