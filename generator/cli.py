@@ -155,10 +155,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return simulate_command(args)
 
 
-def _positive_int(text: str) -> int:
+MAX_CHECK_SAMPLES = 1000  # points per check: 50 times the default; each costs every function's evaluation
+
+
+def _sample_count(text: str) -> int:
     value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    if not 1 <= value <= MAX_CHECK_SAMPLES:
+        raise argparse.ArgumentTypeError(f"must be in [1, {MAX_CHECK_SAMPLES}], got {value}")
     return value
 
 
@@ -190,7 +193,8 @@ def parser() -> argparse.ArgumentParser:
                        "model)")
     check.add_argument("--json", action="store_true", help="machine-readable report")
     check.add_argument("--seed", type=int, default=0)
-    check.add_argument("--samples", type=_positive_int, default=20, help="random points per check (>= 1)")
+    check.add_argument("--samples", type=_sample_count, default=20,
+                       help=f"random points per check (1 to {MAX_CHECK_SAMPLES})")
     check.set_defaults(run=cmd_check)
     info = sub.add_parser("info", help="layout and operation counts of a model")
     info.add_argument("model")

@@ -205,3 +205,11 @@ def test_prismatic_joints_get_their_units_in_the_summary(tmp_path, capsys):
     assert "max |q - q_d| (rad; m for joint 2)" in out and "peak |tau| (N m; N for joint 2)" in out
     model = api.load_model(path)
     assert model.spec.prismatic == (1,) and model.spec.unit("N m/rad", "N/m", (1,)) == "N/m"
+
+
+@pytest.mark.parametrize("samples", ["0", "1001", "100000000"])
+def test_check_samples_are_bounded(samples, capsys):
+    """`check --samples` had no bound (issue 43 item 8): a pull request's CI job could be kept busy for days."""
+    with pytest.raises(SystemExit) as exit_:
+        main(["check", str(PLANAR), "--samples", samples])
+    assert exit_.value.code == 2 and "must be in [1, 1000]" in capsys.readouterr().err
