@@ -117,6 +117,17 @@ def test_identify_recovers_a_payload_20_percent_off(tmp_path, capsys):
     assert "option --controller-param: 'zz' is not a runtime parameter" in capsys.readouterr().err
 
 
+def test_an_estimate_that_is_no_model_of_the_robot_is_refused(tmp_path, capsys):
+    """Issue 43 item 16: a log the model does not describe (here 0.05 rad of noise on q, as a diverged or
+    foreign run) gave a negative stiffness and residuals of 3e4 with exit 0; now exit 1, nothing written."""
+    model = ROOT / "models" / "planar2_elastic.yaml"
+    log = _simulate(tmp_path, model, {"m2": 1.8})
+    out = tmp_path / "identified.yaml"
+    assert main(["identify", str(model), str(log), "-o", str(out), "--noise", "q=0.05", "--noise", "dq=0.5"]) == 1
+    err = capsys.readouterr().err
+    assert "vsagen: identification failed:" in err and "nothing written" in err and not out.exists()
+
+
 def test_identify_the_panda_links_5_to_7(tmp_path, capsys):
     """The Panda's feedback linearization is unstable with its distal masses 20 % off (measured: it
     diverges within 0.2 s at 1 and 5 kHz); the logged run is made with a controller called with the

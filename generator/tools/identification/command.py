@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,12 @@ def identify_command(model: BuiltModel, data: Path, output: Path | None, window:
     print(f"{model.spec.name}: {len(log.t)} samples of {data.name}, {estimate.equations} equations from {rows}, "
           f"{how}" + (f", noise added: {' '.join(noise)} (seed {seed})" if noise else ""))
     print("\n".join(estimate.lines()))
+    problems = estimate.implausible()
+    if problems:
+        for problem in problems:
+            print(f"vsagen: identification failed: {problem}", file=sys.stderr)
+        print("nothing written: the estimate is not a model of this robot", file=sys.stderr)
+        return 1
     output = output or data.with_name(f"{model.spec.name}_identified.yaml")
     write_file(snippet(model, estimate, data.name), output, force=force)
     print(f"wrote {output}")

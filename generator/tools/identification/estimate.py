@@ -22,6 +22,7 @@ from .data import Log
 from .regressor import Equations
 
 POOR_EXCITATION = 100.0
+POOR_FIT = 0.1  # residual rms over the rms of what the equation explains
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,21 @@ class Estimate:
     residual_rms: np.ndarray  # per equation (`labels`), unweighted
     nominal: np.ndarray  # the model's runtime parameter values
     labels: tuple[str, ...]  # one per equation of a sample
+    equation_rms: np.ndarray  # per equation, the rms of its left-hand side (the torque it explains)
+
+    def implausible(self) -> list[str]:
+        """Why the estimate is no physical answer, if it is not: a parameter whose sign differs from its
+        nominal value's (a negative stiffness or mass), or a fit whose residual keeps more than POOR_FIT
+        of what the equations explain, all equations together (a log of another plant, a diverged run;
+        one joint of small torques may be noisier than that alone)."""
+        out = [f"{name} = {value:.6g} has the opposite sign of its nominal value {nominal:.6g}: not a physical value"
+               for (name, value), nominal in zip(self.parameters().items(), self.nominal)
+               if nominal != 0 and value * nominal <= 0]
+        residual, explained = float(np.sqrt(np.mean(self.residual_rms ** 2))), float(np.sqrt(np.mean(self.equation_rms ** 2)))
+        if residual > POOR_FIT * explained:
+            out.append(f"the equations keep a residual rms of {residual:.3g}, {residual / explained:.0%} of the rms "
+                       f"{explained:.3g} of the torques they explain: the model does not describe this log")
+        return out
 
     def parameters(self) -> dict[str, float]:
         """Runtime parameter values reproducing π̂_b: the dependent ones at their nominal values, each
@@ -104,4 +120,5 @@ def _estimate(model: BuiltModel, equations: Equations, w: np.ndarray, y: np.ndar
     scaled = ww / np.linalg.norm(ww, axis=0)
     nominal = np.array(model.parameter_defaults, dtype=float)
     return Estimate(base, values, np.sqrt(np.diag(covariance)), float(np.linalg.cond(scaled)), len(y),
-                    np.sqrt(np.mean(((w1 @ values - y).reshape(-1, n)) ** 2, axis=0)), nominal, equations.labels)
+                    np.sqrt(np.mean(((w1 @ values - y).reshape(-1, n)) ** 2, axis=0)), nominal, equations.labels,
+                    np.sqrt(np.mean(y.reshape(-1, n) ** 2, axis=0)))
