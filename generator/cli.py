@@ -92,7 +92,7 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
     from .spec.urdf_import import import_urdf
     output = Path(args.output)
     text = import_urdf(Path(args.urdf), args.family, args.name, tuple(args.lock), _joint_list(args.elastic),
-                       _joint_list(args.vsa), args.stiffness_model, args.transmission)
+                       _joint_list(args.vsa), args.stiffness_model, args.transmission, args.rate, args.mode_hz)
     write_file(text, output, force=args.force)
     print(f"wrote {output}")
     return 0
@@ -208,6 +208,11 @@ def parser() -> argparse.ArgumentParser:
                       help="antagonistic: the transmission preset (default exponential)")
     urdf.add_argument("--elastic", metavar="J1,J2", help="mixed: the elastic joints (URDF or model names)")
     urdf.add_argument("--vsa", metavar="J3", help="mixed: the variable-stiffness joints (k = tau_k)")
+    urdf.add_argument("--rate", type=float, default=1000.0,
+                      help="the control rate (Hz) written to control.rate; the placeholder stiffnesses put every "
+                           "joint's mode where it serves it (default 1000)")
+    urdf.add_argument("--mode-hz", type=float, help="the placeholder modes' frequency, Hz (default 0.5 x 0.3 x rate "
+                                                    "in rad/s: 23.9 Hz at 1 kHz)")
     urdf.add_argument("-o", "--output", required=True)
     urdf.add_argument("--name", help="model name (default: the URDF robot name)")
     urdf.add_argument("--lock", action="append", default=[], metavar="JOINT",

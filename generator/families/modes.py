@@ -26,9 +26,9 @@ import numpy as np
 from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..spec.expressions import value_at
 from ..spec.sampling import Sampler
+from ..spec.control import RATE_PHASE
 from ..spec.schema import ModelSpec
 
-RATE_PHASE = 0.3  # rad: ω_max T at the recommended minimum rate
 CONFIGURATIONS = 4
 
 

@@ -47,6 +47,8 @@ class AdaptiveGains:
     gamma: tuple[float, ...]
 
 
+# ω_max T at the recommended minimum control rate (families.modes; import-urdf places its modes below it)
+RATE_PHASE = 0.3  # rad
 # |pole| and ω_n at most this (rad/s): far beyond any sampled loop (1e6 rad/s is 160 kHz), and the
 # fourth power stays a float (1e24 < 3.4e38), so no gain of the tracking law overflows.
 MAX_POLE = 1e6

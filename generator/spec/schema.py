@@ -118,7 +118,7 @@ TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime
             "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "mixed", "ranges", "control",
             "experiment", "imported", "outputs", "limits")
 IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
-                 "range_sources")
+                 "range_sources", "placeholders")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
 # k, dk, ddk: variable joint stiffness and its rates (vsa)
 RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "q3": (-20.0, 20.0),
@@ -197,6 +197,8 @@ def _imported(node: Node | None) -> str | None:
     for _, sources in fields["range_sources"].entries() if "range_sources" in fields else []:
         for item in sources.sequence():
             item.string()
+    for _, rule in fields["placeholders"].entries() if "placeholders" in fields else []:
+        rule.string()
     return fields["sha256"].string() if "sha256" in fields else None
 
 

@@ -19,12 +19,18 @@ import yaml
 from ..errors import Location, UserError, printable
 from ..version import __version__
 from .freetext import sanitized
+from .experiment import STIFFNESS_KEY
 from .schema import RANGE_DEFAULTS
+from .schema import RANGE_KEYS as FAMILY_RANGES
 from .scope import MAX_IDENTIFIER, is_identifier_name
 from .urdf import MOVING, Body, UrdfJoint, UrdfRobot, clean, read_urdf
-from .urdf_families import ELASTIC_STIFFNESS, VSA_STIFFNESS, deflection, family_sections, stiffness_ranges
+from .urdf_families import (Sizing, control_section, deflection, family_sections, significant,
+                            stiffness_ranges)
+from .urdf_inertia import mass_matrix
 
 RANGE_KEYS = ("q", "dq", "ddq", "tau")
+DEFAULT_RATE = 1000.0  # Hz, --rate
+MAX_RATE = 1e6  # Hz, as control.rate
 
 
 def identifier(raw: str, taken: set[str]) -> str:
@@ -84,24 +90,26 @@ def _dump(comments: tuple[str, ...], section: dict) -> str:
     return "".join(f"# {line}\n" for line in comments) + text
 
 
-def _mixed_sections(kinds: list[str]) -> list:
+def _mixed_sections(kinds: list[str], sizing: Sizing) -> list:
     """A mixed arm's placeholders: its transmissions, the elastic and vsa joints' actuator data, gains."""
     sections = [(("Per joint its transmission (DESIGN 8.7), from --elastic and --vsa; the others are rigid.",),
                  {"mixed": {"transmissions": kinds}})]
-    if "elastic" in kinds:
-        sections.append((("PLACEHOLDER actuator data of the elastic joints (in joint order; a scalar applies to each):",
-                          "stiffness (N m/rad), motor inertia reflected through the gear (kg m^2), motor damping."),
-                         {"elastic": {"stiffness": 5000.0, "motor_inertia": 0.3, "motor_damping": 0.0}}))
-    if "vsa" in kinds:
+    stiffness, inertia = sizing.stiffness, sizing.motor_inertia
+    of = {kind: [i for i, k in enumerate(kinds) if k == kind] for kind in ("elastic", "vsa")}
+    if of["elastic"]:
+        sections.append((("PLACEHOLDER actuator data of the elastic joints, in joint order (imported.placeholders",
+                          "gives the rules): stiffness (N m/rad), motor inertia reflected through the gear (kg m^2),",
+                          "motor damping."),
+                         {"elastic": {"stiffness": [stiffness[i] for i in of["elastic"]],
+                                      "motor_inertia": [inertia[i] for i in of["elastic"]], "motor_damping": 0.0}}))
+    if of["vsa"]:
         sections.append((("PLACEHOLDER actuator data of the vsa joints (k = tau_k): motor inertia, motor damping.",),
-                         {"vsa": {"stiffness_model": "direct", "motor_inertia": 0.3, "motor_damping": 0.0}}))
-    control = {"tracking": {"poles": [-20, -20, -20, -20]}}
-    if "vsa" in kinds:
-        control["stiffness_tracking"] = {"poles": [-30, -30]}
-    sections.append((("PLACEHOLDER closed-loop poles: e^(4) + P3 e^(3) + ... + P0 e = 0 for every q (the rigid",
-                      "joints' torques are delayed twice), e'' + P1 e' + P0 e = 0 for the vsa joints' k."),
-                     {"control": control}))
-    return sections
+                         {"vsa": {"stiffness_model": "direct", "motor_inertia": [inertia[i] for i in of["vsa"]],
+                                  "motor_damping": 0.0}}))
+    comments, control = control_section("mixed", sizing.rate, bool(of["vsa"]))
+    return sections + [(("PLACEHOLDER closed-loop poles: e^(4) + P3 e^(3) + ... + P0 e = 0 for every q (the rigid",
+                         "joints' torques are delayed twice), e'' + P1 e' + P0 e = 0 for the vsa joints' k;",
+                         comments[-1]), control)]
 
 
 def _kinds(bodies, names, elastic: tuple[str, ...], vsa: tuple[str, ...]) -> list[str]:
@@ -121,18 +129,41 @@ def _kinds(bodies, names, elastic: tuple[str, ...], vsa: tuple[str, ...]) -> lis
     return kinds
 
 
-def _sections(family: str, bodies, names, ranges, options: dict) -> tuple[list, dict]:
-    """The family's placeholder sections and the ranges they imply (key -> (value, source))."""
+def _sections(family: str, bodies, names, ranges, options: dict) -> tuple[list, dict, Sizing, list[str]]:
+    """The family's placeholder sections, the ranges they imply (key -> (value, source)), the sizing
+    and each joint's transmission."""
     efforts = [r["tau"][0][1] for r in ranges]
+    sizing = Sizing.of(mass_matrix(bodies, _middle(ranges)), efforts, options["rate"], options["mode_hz"])
     if family != "mixed":
-        return family_sections(family, len(bodies), efforts, options.get("stiffness_model"),
-                               options.get("transmission"))
+        sections, implied = family_sections(family, sizing, options.get("stiffness_model"),
+                                            options.get("transmission"))
+        return sections, implied, sizing, [family] * len(bodies)
     kinds = _kinds(bodies, names, options.get("elastic", ()), options.get("vsa", ()))
-    per_joint = [deflection([e], VSA_STIFFNESS[0] if kind == "vsa" else ELASTIC_STIFFNESS)[0][0]
-                 for e, kind in zip(efforts, kinds)]
-    implied = {"deflection": (per_joint, "tau_max / K (the placeholder stiffness: 5000 N m/rad elastic, 50 vsa), "
-                                         "at most 0.5 rad")}
-    return _mixed_sections(kinds), implied | (stiffness_ranges() if "vsa" in kinds else {})
+    k = stiffness_ranges(sizing.stiffness)
+    smallest = [lo if kind == "vsa" else top for (lo, _), top, kind in zip(k["k"][0], sizing.stiffness, kinds)]
+    implied = {"deflection": deflection(efforts, smallest)}
+    return _mixed_sections(kinds, sizing), implied | (k if "vsa" in kinds else {}), sizing, kinds
+
+
+def _middle(ranges) -> list[float]:
+    """The experiment's initial q: the middle of each q range (4 decimals)."""
+    return [round((lo + hi) / 2, 4) + 0.0 for (lo, hi), _ in (r["q"] for r in ranges)]
+
+
+def _experiment(family: str, ranges, implied: dict, kinds: list[str], rate: float) -> dict:
+    """The default experiment: from the middle of the q ranges every joint moves rest-to-rest by
+    min(0.2, a quarter of its range), at the declared rate; a stiffness output held at its range's middle."""
+    start = _middle(ranges)
+    to = [round(q + min(0.2, (hi - lo) / 4), 4) for q, ((lo, hi), _) in zip(start, (r["q"] for r in ranges))]
+    reference: dict = {"q": {"initial": start, "moves": [{"to": to, "start": 0.1, "duration": 1.5}]}}
+    key = STIFFNESS_KEY.get(family)
+    if key is not None and key in implied:
+        values = implied[key][0]
+        pairs = values if isinstance(values[0], list) else [values] * len(ranges)
+        if family == "mixed":  # the vsa joints' k only
+            pairs = [pair for pair, kind in zip(pairs, kinds) if kind == "vsa"]
+        reference[key] = {"initial": [significant((lo + hi) / 2) for lo, hi in pairs]}
+    return {"duration": 2.0, "rate": rate, "transient": 0.5, "reference": reference}
 
 
 def _render(robot: UrdfRobot, source: Path, name: str, family: str, options: dict) -> str:
@@ -144,20 +175,25 @@ def _render(robot: UrdfRobot, source: Path, name: str, family: str, options: dic
     renamed = [{"urdf": raw, "name": new} for b, pair in zip(bodies, names)
                for raw, new in zip((b.link, b.joint.name), pair) if raw != new]
     ranges = [_range(b.joint) for b in bodies]
-    family_part, implied = _sections(family, bodies, names, ranges, options)
+    family_part, implied, sizing, kinds = _sections(family, bodies, names, ranges, options)
+    written = {key: ([list(r[key][0]) for r in ranges], [r[key][1] for r in ranges]) for key in RANGE_KEYS}
+    written |= {key: (value, [text] * len(bodies)) for key, (value, text) in implied.items()}
+    written |= {key: ([list(RANGE_DEFAULTS[key])] * len(bodies), ["default: vsagen's range"] * len(bodies))
+                for key in FAMILY_RANGES[family] if key not in written}
     imported = {"from": source.name, "sha256": hashlib.sha256(robot.data).hexdigest(), "vsagen": __version__,
                 "robot": robot.name, "merged_fixed_joints": list(robot.merged), "locked_joints": list(robot.locked),
-                "renamed": renamed,
-                "range_sources": {key: [r[key][1] for r in ranges] for key in RANGE_KEYS}
-                | {key: [source_text] * len(bodies) for key, (_, source_text) in implied.items()}}
+                "renamed": renamed, "range_sources": {key: sources for key, (_, sources) in written.items()},
+                "placeholders": sizing.rules() if family != "rigid" else
+                {key: text for key, text in sizing.rules().items() if key in ("control.rate", "experiment")}}
     sections = [((), {"name": name, "family": family,
                       "description": sanitized(f"{robot.name} from {source.name}, {len(bodies)} joints (URDF import)"),
                       "gravity": [0.0, 0.0, -9.81]}),
                 ((), {"links": [_link(b, link, joint, names[b.parent][0] if b.parent >= 0 else "base")
                                 for b, (link, joint) in zip(bodies, names)]}),
-                ((), {"ranges": {key: [list(r[key][0]) for r in ranges] for key in RANGE_KEYS}
-                      | {key: value for key, (value, _) in implied.items()}}),
+                ((), {"ranges": {key: value for key, (value, _) in written.items()}}),
                 *family_part,
+                (("`vsagen simulate` default (imported.placeholders.experiment).",),
+                 {"experiment": _experiment(family, ranges, implied, kinds, sizing.rate)}),
                 ((), {"imported": imported})]
     text = "".join(f"# {line}\n" for line in HEADER).format(version=__version__)
     text += "".join(_dump(comments, section) for comments, section in sections)
@@ -168,10 +204,12 @@ def _render(robot: UrdfRobot, source: Path, name: str, family: str, options: dic
 
 
 def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...], elastic: tuple[str, ...] = (),
-                vsa: tuple[str, ...] = (), stiffness_model: str | None = None, transmission: str | None = None) -> str:
+                vsa: tuple[str, ...] = (), stiffness_model: str | None = None, transmission: str | None = None,
+                rate: float = DEFAULT_RATE, mode_hz: float | None = None) -> str:
     """The text of a complete model YAML for the URDF at `path`, `lock`ed joints fixed at zero; a
     mixed arm's `elastic` and `vsa` joints by name (the others rigid); a vsa arm's stiffness model
-    (direct, second_order), an antagonistic arm's transmission preset."""
+    (direct, second_order), an antagonistic arm's transmission preset; the control `rate` (Hz) the
+    placeholder modes are sized for, or their frequency `mode_hz` (see `urdf_families`)."""
     if family not in FAMILIES:
         raise UserError(f"family '{family}' cannot be imported from a URDF; use one of {', '.join(FAMILIES)}",
                         Location(str(path)))
@@ -179,7 +217,11 @@ def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]
         raise UserError("--elastic and --vsa choose the joints of --family mixed")
     if name is not None and (not is_identifier_name(name) or len(name) > MAX_IDENTIFIER):
         raise UserError(f"--name {name}: not a valid C identifier (letters, digits, '_', not starting with a digit)")
+    if not (math.isfinite(rate) and 0 < rate <= MAX_RATE):
+        raise UserError(f"--rate {rate:g}: the control rate must be in (0, {MAX_RATE:g}] Hz")
+    if mode_hz is not None and not (math.isfinite(mode_hz) and 0 < mode_hz <= rate / 2):
+        raise UserError(f"--mode-hz {mode_hz:g}: the placeholder mode must be in (0, rate / 2 = {rate / 2:g}] Hz")
     robot = read_urdf(path, lock)
     model = name or identifier(robot.name.lower(), set())
     return _render(robot, path, model, family, {"elastic": elastic, "vsa": vsa, "stiffness_model": stiffness_model,
-                                                "transmission": transmission})
+                                                "transmission": transmission, "rate": rate, "mode_hz": mode_hz})
