@@ -83,12 +83,29 @@ def _disturbance(disturbance: dict) -> list[str]:
 
 
 def _modes(modes: dict, q_unit: str) -> list[str]:
-    """The elastic modes table; `q_unit` the configurations' unit (rad, m, or both with joints named)."""
+    """The elastic modes table, then the damped poles at the first configuration (Hz, damping ratio,
+    dominant joint) and the fastest over all; `q_unit` the configurations' unit (rad, m, or both)."""
     lines = ["elastic modes (Hz; rigid joints locked, vsa joints at the top of their k range):"]
     unit = f"({q_unit})" if ";" in q_unit else q_unit
     for q, free, locked in zip(modes["configurations"], modes["frequencies_hz"], modes["locked_motor_hz"]):
         lines.append(f"  at q = [{', '.join(f'{v:.3g}' for v in q)}] {unit}: {', '.join(f'{f:.1f}' for f in free)}"
                      f" (motors locked: {', '.join(f'{f:.1f}' for f in locked)})")
+    lines.append("poles of the damped linearization at the first q (Hz, damping ratio zeta, dominant joint; "
+                 "rigid joints free):")
+    lines.extend(f"  {_pole(pole)}" for pole in modes["poles"][0])
+    fastest = max((pole for poles in modes["poles"] for pole in poles), key=lambda pole: pole["hz"], default=None)
+    if fastest is not None:
+        lines.append(f"  fastest over the configurations: {_pole(fastest)}")
+    if "one_axis" in modes:
+        axis = modes["one_axis"]
+        lines.append(f"  one axis (seed 004, J_a = M_11 at the first q, J_m = B, d = D_s): poles omega_p = "
+                     f"{axis['omega_p']:.4g} rad/s, zeta_p = {axis['zeta_p']:.3g}; zeros omega_z = {axis['omega_z']:.4g}"
+                     f" rad/s, zeta_z = {axis['zeta_z']:.3g}")
     lines.append(f"  fastest closed-loop pole {modes['fastest_pole_rad_s']:.1f} rad/s; recommended control rate "
                  f">= {modes['recommended_rate_hz']:g} Hz ({modes['rule']})")
     return lines
+
+
+def _pole(pole: dict) -> str:
+    kind = "real" if pole["zeta"] >= 1 - 1e-12 or pole["zeta"] <= -1 + 1e-12 else "mode"
+    return f"{pole['hz']:.1f} Hz, zeta {pole['zeta']:.3g} ({kind}), {pole['joint']}"
