@@ -79,3 +79,70 @@ def test_imported_elastic_arm_tracks_at_1khz(arm, tmp_path, capsys):
     report = json.loads(capsys.readouterr().out)
     assert not report["diverged"] and report["rate"] == 1000.0 and report["controller"] == "sampled"
     assert max(report["position_error_max"]) < TRACKING, report["position_error_max"]
+
+
+def test_the_recommended_rate_counts_the_damping_pole_of_a_light_link(tmp_path):
+    """The xArm 7 as a mixed arm (vsa joint 1, elastic 2, 4, 6, rigid 3, 5, 7; the URDF's damping
+    10/5/2 N m s/rad): joint 7 (M_77 ≈ 1.4e-4 kg m²) makes a real pole near D_7 / M_77 ≈ 1.4e4 1/s that
+    the undamped pencil misses; the rate counts it (≥ D_7 / M_77 / 0.3), and without the damping it
+    falls to the modes' own. Measured: diverges at 1 kHz, tracks at 20 and 50 kHz (README)."""
+    urdf = ARMS["xarm7"]()
+    path = tmp_path / "xarm_mixed.yaml"
+    assert main(["import-urdf", str(urdf), "--family", "mixed", "--vsa", "joint1", "--elastic", "joint2,joint4,joint6",
+                 "-o", str(path)]) == 0
+    document = yaml.safe_load(path.read_text())
+    damping = [link["joint"]["damping"] for link in document["links"]]
+    assert damping == [10.0, 10.0, 5.0, 5.0, 5.0, 2.0, 2.0]
+    m = mass_matrix(read_urdf(urdf, ()).bodies, document["experiment"]["reference"]["q"]["initial"])
+    modes = modal_analysis(load_spec(path))
+    fastest = max(modes["poles"][0], key=lambda pole: pole["hz"])
+    assert fastest["joint"] == "joint7" and fastest["zeta"] == pytest.approx(1.0, abs=1e-9)
+    assert 2 * math.pi * fastest["hz"] >= damping[6] / m[6, 6]
+    assert modes["recommended_rate_hz"] >= damping[6] / m[6, 6] / RATE_PHASE
+    text = path.read_text()
+    for value in (10.0, 5.0, 2.0):
+        text = text.replace(f"damping: {value}\n", "damping: 0.0\n")
+    undamped = tmp_path / "undamped.yaml"
+    undamped.write_text(text)
+    assert modal_analysis(load_spec(undamped))["recommended_rate_hz"] < modes["recommended_rate_hz"] / 10
+
+
+def test_info_names_the_dominant_joint_and_the_one_axis_pairs(capsys):
+    """planar2_elastic: every pole with its damping ratio and joint; link1_elastic (one axis, no spring
+    damping): seed 004's ω_p = √(K (I + J) / (I J)), ω_z = √(K / I), ζ = 0, and the same pole among the
+    damped linearization's."""
+    assert main(["info", str(ROOT / "models" / "planar2_elastic.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "dominant joint" in out and ", j2" in out and ", j1" in out and "zeta" in out
+    modes = modal_analysis(load_spec(ROOT / "models" / "link1_elastic.yaml"))
+    axis, (i, k, j) = modes["one_axis"], (0.031, 31.0, 0.004)
+    assert axis["omega_p"] == pytest.approx(math.sqrt(k * (i + j) / (i * j)), rel=1e-12)
+    assert axis["omega_z"] == pytest.approx(math.sqrt(k / i), rel=1e-12) and axis["zeta_p"] == axis["zeta_z"] == 0
+    assert main(["info", str(ROOT / "models" / "link1_elastic.yaml")]) == 0
+    assert f"omega_p = {axis['omega_p']:.4g} rad/s" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("option, value, message", [("--rate", "0", "--rate 0: the control rate must be in"),
+                                                    ("--rate", "nan", "the control rate must be in"),
+                                                    ("--mode-hz", "-3", "--mode-hz -3: the placeholder mode"),
+                                                    ("--mode-hz", "900", "rate / 2 = 500")])
+def test_import_urdf_refuses_a_bad_rate_or_mode(tmp_path, capsys, option, value, message):
+    out = tmp_path / "m.yaml"
+    code = main(["import-urdf", str(ARMS["z1"]()), "--family", "elastic", option, value, "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err and not out.exists()
+
+
+def test_mode_hz_and_rate_size_the_placeholders(tmp_path):
+    """--mode-hz w: K = c (2π w)² M_ii B / (M_ii + B), the arm's fastest undamped mode at w at the first q;
+    --rate 4000 alone: control.rate and experiment rate 4000, the mode 4x faster than at 1 kHz."""
+    paths = {}
+    for tag, extra in (("mode", ["--mode-hz", "10"]), ("fast", ["--rate", "4000"]), ("default", [])):
+        paths[tag] = tmp_path / f"{tag}.yaml"
+        assert main(["import-urdf", str(ARMS["iiwa"]()), "--family", "elastic", "-o", str(paths[tag])] + extra) == 0
+    modes = modal_analysis(load_spec(paths["mode"]))
+    assert max(modes["frequencies_hz"][0] + modes["locked_motor_hz"][0]) == pytest.approx(10.0, rel=2e-2)
+    fast, default = (yaml.safe_load(paths[t].read_text()) for t in ("fast", "default"))
+    assert fast["control"]["rate"] == fast["experiment"]["rate"] == 4000.0
+    assert np.array(fast["elastic"]["stiffness"]) == pytest.approx(16 * np.array(default["elastic"]["stiffness"]),
+                                                                   rel=2e-3)
