@@ -206,7 +206,8 @@ def test_compare_refuses_another_robot(tmp_path, capsys):
 
 
 def test_import_urdf_writes_rotor_placeholders(tmp_path):
-    """`import-urdf --family elastic`: rotors (mass 0, B = 100^2 * 3e-5 = 0.3 kg m^2) and coupling: reduced."""
+    """`import-urdf --family elastic`: rotors (mass 0, B = 100^2 spin_inertia = tau_max / 300 rad/s^2 per joint)
+    and coupling: reduced."""
     path = tmp_path / "ur5.yaml"
     assert main(["import-urdf", str(robots_dir() / "ur_description/urdf/ur5_robot.urdf"), "--family", "elastic",
                  "-o", str(path)]) == 0
@@ -214,7 +215,9 @@ def test_import_urdf_writes_rotor_placeholders(tmp_path):
     assert elastic["coupling"] == "reduced" and set(elastic["rotors"]) == {"mass", "spin_inertia",
                                                                              "transverse_inertia", "gear_ratio"}
     spec = built(path).spec
-    assert [_value(b, spec) for b in spec.transmission.motor_inertia] == pytest.approx([0.3] * 6, rel=1e-12)
+    efforts = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]  # the UR5's <limit effort>
+    assert [_value(b, spec) for b in spec.transmission.motor_inertia] == pytest.approx([e / 300 for e in efforts],
+                                                                                       rel=1e-3)
 
 
 def test_rotors_need_a_kinematic_tree(tmp_path, capsys):

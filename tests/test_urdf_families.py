@@ -38,11 +38,13 @@ def test_import_build_check(robot, tag, tmp_path, capsys):
     if tag != "rigid":
         assert "deflection" in document["ranges"] and "placeholder stiffness" in sources["deflection"][0]
     if "vsa" in tag:  # the stiffness ranges are placeholders too, never the schema's silent default
-        assert document["ranges"]["k"] == [50.0, 500.0] and sources["k"][0].startswith("placeholder")
+        k = document["ranges"]["k"]  # per joint [K / 10, K], K from the joint's inertia (urdf_families)
+        assert all(hi == pytest.approx(10 * lo, rel=1e-3) for lo, hi in k) and sources["k"][0].startswith("placeholder")
     if robot == "asr_twodof":  # its <limit effort="30" velocity="1.0" lower="-3.14" upper="3.14">
         assert document["ranges"]["tau"][0] == [-30.0, 30.0] and sources["tau"][0] == "URDF limit"
         if tag == "elastic":
-            assert document["ranges"]["deflection"][0] == [-0.006, 0.006]  # 30 / 5000
+            bound = round(min(30 / document["elastic"]["stiffness"][0], 0.5), 6)  # tau_max / K, at most 0.5 rad
+            assert document["ranges"]["deflection"][0] == [-bound, bound]
     out = tmp_path / "out"
     assert main(["build", str(model), "-o", str(out)]) == 0
     capsys.readouterr()

@@ -36,12 +36,14 @@ STEP_PHASE = 0.5  # ω_max h: RK4's local error on the fastest mode ~ (ω h)^5 /
 
 
 def default_substeps(model: BuiltModel, dt: float) -> int:
-    """RK4 steps per sample: ω_max h ≤ STEP_PHASE for the fastest elastic mode (the modal analysis of
-    `vsagen info`, motors free or locked), at least MIN_SUBSTEPS."""
+    """RK4 steps per sample: ω_max h ≤ STEP_PHASE for the fastest elastic mode or pole of the damped
+    linearization (the modal analysis of `vsagen info`: a real pole −D/M beyond RK4's stability
+    interval, |λ h| < 2.78, would diverge), at least MIN_SUBSTEPS."""
     modes = model.modes
     if modes is None:
         return MIN_SUBSTEPS
     frequencies = [f for fs in modes["frequencies_hz"] + modes["locked_motor_hz"] for f in fs]
+    frequencies += [pole["hz"] for poles in modes["poles"] for pole in poles]
     omega = 2 * np.pi * max(frequencies, default=0.0)
     return max(MIN_SUBSTEPS, int(np.ceil(omega * dt / STEP_PHASE)))
 
