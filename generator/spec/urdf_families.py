@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import UserError
+from ..errors import Location, UserError
 from .control import RATE_PHASE
 
 MAX_DEFLECTION = 0.5  # rad: beyond it a spring model is not what the placeholders describe
@@ -67,16 +67,28 @@ class Sizing:
     coupling: float
 
     @classmethod
-    def of(cls, mass: np.ndarray, efforts: list[float], rate: float, mode_hz: float | None) -> Sizing:
+    def of(cls, mass: np.ndarray, efforts: list[float], rate: float, mode_hz: float | None, where: Location) -> Sizing:
         """The sizing for the mass matrix M at the experiment's initial q: c = ω_t² / ω_max², ω_max the
         fastest mode of the arm's links and motors, [M 0; 0 B] ẍ + [K −K; −K K] x = 0, under the diagonal
-        rule (c ≤ 1: the arm's fastest mode is at least each joint's own, by interlacing)."""
+        rule (c ≤ 1: the arm's fastest mode is at least each joint's own, by interlacing). `where`: the
+        URDF, named when its numbers give no finite positive stiffness."""
         omega = 2 * math.pi * mode_hz if mode_hz is not None else MODE_SHARE * RATE_PHASE * rate
         sizing = cls(tuple(float(v) for v in np.diag(mass)), tuple(efforts), rate, omega, 1.0)
         k, b = np.diag(sizing.stiffness), np.diag(sizing.motor_inertia)
-        pencil_mass = np.block([[mass, np.zeros_like(mass)], [np.zeros_like(mass), b]])
-        fastest = float(np.max(np.linalg.eigvals(np.linalg.solve(pencil_mass, np.block([[k, -k], [-k, k]]))).real))
-        return dataclasses.replace(sizing, coupling=min(1.0, omega ** 2 / fastest))
+        with np.errstate(all="ignore"):
+            pencil_mass = np.block([[mass, np.zeros_like(mass)], [np.zeros_like(mass), b]])
+            pencil = np.block([[k, -k], [-k, k]])
+            usable = np.all(np.isfinite(pencil_mass)) and np.all(np.isfinite(pencil)) and np.all(np.diag(k) > 0)
+            try:
+                fastest = float(np.max(np.linalg.eigvals(np.linalg.solve(pencil_mass, pencil)).real)) if usable else 0.0
+            except np.linalg.LinAlgError:  # M singular to working precision
+                fastest = 0.0
+        sizing = dataclasses.replace(sizing, coupling=min(1.0, omega ** 2 / fastest) if fastest > 0 else 0.0)
+        if not (math.isfinite(fastest) and fastest > 0 and all(v > 0 and math.isfinite(v) for v in sizing.stiffness)):
+            raise UserError("the URDF's inertias and effort limits give no finite positive placeholder stiffness "
+                            "(K = c w^2 M_ii B / (M_ii + B), B = tau_max / 300)", where,
+                            hint="Check the <inertial> and <limit effort> values (units: kg, kg m^2, N m).")
+        return sizing
 
     @property
     def motor_inertia(self) -> list[float]:

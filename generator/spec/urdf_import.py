@@ -133,7 +133,8 @@ def _sections(family: str, bodies, names, ranges, options: dict) -> tuple[list, 
     """The family's placeholder sections, the ranges they imply (key -> (value, source)), the sizing
     and each joint's transmission."""
     efforts = [r["tau"][0][1] for r in ranges]
-    sizing = Sizing.of(mass_matrix(bodies, _middle(ranges)), efforts, options["rate"], options["mode_hz"])
+    sizing = Sizing.of(mass_matrix(bodies, _middle(ranges)), efforts, options["rate"], options["mode_hz"],
+                       Location(options["path"]))
     if family != "mixed":
         sections, implied = family_sections(family, sizing, options.get("stiffness_model"),
                                             options.get("transmission"))
@@ -224,4 +225,5 @@ def import_urdf(path: Path, family: str, name: str | None, lock: tuple[str, ...]
     robot = read_urdf(path, lock)
     model = name or identifier(robot.name.lower(), set())
     return _render(robot, path, model, family, {"elastic": elastic, "vsa": vsa, "stiffness_model": stiffness_model,
-                                                "transmission": transmission, "rate": rate, "mode_hz": mode_hz})
+                                                "transmission": transmission, "rate": rate, "mode_hz": mode_hz,
+                                                "path": str(path)})
