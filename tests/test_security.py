@@ -271,7 +271,8 @@ def _urdf(robot: str, links: list[str], joints: list[str]) -> bytes:
     return ET.tostring(root, encoding="utf-8")
 
 
-TOP_LEVEL = {"name", "family", "description", "gravity", "links", "ranges", "elastic", "control", "imported"}
+TOP_LEVEL = {"name", "family", "description", "gravity", "links", "ranges", "elastic", "control", "experiment",
+             "imported"}
 
 
 def _import(tmp_path: Path, robot: str, links: list[str], joints: list[str], family="elastic") -> tuple[str, dict]:
