@@ -16,8 +16,8 @@ pole −D_ii/M_ii the undamped pencil misses), each with its damping ratio and d
 A zero-order hold at period T delays the feedback by about T/2: the loop keeps its phase margin
 while ω_max T ≤ RATE_PHASE (0.3 rad, 17° at ω_max), ω_max the fastest of the modes, the damped
 poles (|λ|, real ones included: the sampled law must cancel them within a period) and the
-closed-loop poles; the recommended minimum control rate is ω_max / RATE_PHASE (about 21 samples per period of
-the fastest mode). The configurations are the experiment's initial q (else the middle of the q
+closed-loop poles; the recommended minimum control rate is ω_max / RATE_PHASE (about 21 samples
+per period of the fastest mode). The configurations are the experiment's initial q (else the middle of the q
 ranges) and CONFIGURATIONS − 1 seeded samples of the q ranges.
 """
 
