@@ -23,14 +23,11 @@ def _undamped(tmp_path, name: str):
     return built(path)
 
 
-@pytest.mark.parametrize("name", ["panda_elastic", "planar2_elastic"])
-def test_modes_match_the_eigenvalues_of_the_linearized_dynamics(tmp_path, name):
-    """Undamped model: A = ∂f/∂x of the generated `dynamics` at the static equilibrium of the first
-    configuration (θ = q + K⁻¹ g(q), τ = K (θ − q)), by CasADi's Jacobian of the graph; its eigenvalues
-    are ±iω, and the upper n of ω/2π are the reported elastic modes (1e-8 relative)."""
-    model = _undamped(tmp_path, name)
+def _linearized_eigenvalues(model, configuration: int = 0) -> np.ndarray:
+    """Eigenvalues of A = ∂f/∂x of the generated `dynamics` at the static equilibrium of a configuration
+    (θ = q + K⁻¹ g(q) by psi_inv, τ = K (θ − q)), by CasADi's Jacobian of the graph."""
     n, modes = model.spec.n, model.modes
-    q = np.array(modes["configurations"][0])
+    q = np.array(modes["configurations"][configuration])
     p = [np.array(model.parameter_defaults)] if model.spec.runtime_parameters else []
     stiffness = np.array([float(k) for k in model.spec.transmission.stiffness])
     gravity = np.array(model.function("psi_inv")(np.concatenate([q, np.zeros(3 * n)]), *p)).ravel()
@@ -40,12 +37,38 @@ def test_modes_match_the_eigenvalues_of_the_linearized_dynamics(tmp_path, name):
     state = ca.SX.sym("x", 4 * n)
     jacobian = ca.Function("A", [state], [ca.jacobian(dynamics(state, tau, *p), state)])
     assert np.max(np.abs(np.array(dynamics(x, tau, *p)))) < 1e-9  # an equilibrium
-    eigenvalues = np.linalg.eigvals(np.array(jacobian(x)))
+    return np.linalg.eigvals(np.array(jacobian(x)))
+
+
+@pytest.mark.parametrize("name", ["panda_elastic", "planar2_elastic"])
+def test_modes_match_the_eigenvalues_of_the_linearized_dynamics(tmp_path, name):
+    """Undamped model: the eigenvalues of the linearized generated `dynamics` are ±iω, and the upper n
+    of ω/2π are the reported elastic modes (1e-8 relative)."""
+    model = _undamped(tmp_path, name)
+    n, modes = model.spec.n, model.modes
+    eigenvalues = _linearized_eigenvalues(model)
     elastic = sorted(eigenvalues, key=abs)[2 * n:]  # the upper half: the elastic modes, ±iω (undamped)
     assert max(abs(e.real) for e in elastic) < 1e-6 * max(abs(e) for e in elastic)
     omegas = np.sort(np.abs(eigenvalues))[::2]  # each pair once (the lower ones may be real: gravity)
     expected = np.array(modes["frequencies_hz"][0])
     assert np.allclose(omegas[n:] / (2 * np.pi), expected, rtol=1e-8, atol=1e-8), (omegas / (2 * np.pi), expected)
+
+
+@pytest.mark.parametrize("name", ["panda_elastic", "planar2_elastic"])
+def test_damped_poles_are_the_eigenvalues_of_the_linearized_dynamics(name):
+    """The shipped (damped: joint and motor damping) models: every reported pole, |λ| = 2π hz and
+    Re λ = −ζ |λ|, is an eigenvalue of the linearized generated `dynamics` (1e-7 relative), at every
+    configuration, and every eigenvalue away from 0 is reported (one of each complex pair)."""
+    model = built(ROOT / "models" / f"{name}.yaml")
+    for configuration, poles in enumerate(model.modes["poles"]):
+        eigenvalues = _linearized_eigenvalues(model, configuration)
+        reported = [2 * np.pi * pole["hz"] * complex(-pole["zeta"], np.sqrt(max(1 - pole["zeta"] ** 2, 0.0)))
+                    for pole in poles]
+        for value in reported:
+            assert np.min(np.abs(eigenvalues - value)) < 1e-7 * abs(value), (value, eigenvalues)
+        upper = [e for e in eigenvalues if abs(e) > 1e-9 and e.imag >= 0]
+        assert len(upper) == len(poles), (upper, poles)
+    assert all(pole["joint"] in model.spec.joint_names for poles in model.modes["poles"] for pole in poles)
 
 
 def test_manifest_and_info_give_the_modes_and_the_rate_rule(capsys):
