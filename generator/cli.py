@@ -165,22 +165,8 @@ def _sample_count(text: str) -> int:
     return value
 
 
-def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="vsagen", description=(
-        "Symbolic-to-C code generation of control laws for robots with elastic joints and variable stiffness "
-        "actuators. Exit codes: 0 ok, 1 a check failed, 2 bad input."))
-    top.add_argument("--version", action="version", version=f"vsagen {__version__}")
-    sub = top.add_subparsers(dest="command", required=True)
-    build = sub.add_parser("build", help="generate C code for a model")
-    build.add_argument("model")
-    build.add_argument("-o", "--output", help="output directory (default generated/<model>/)")
-    build.add_argument("--precision", choices=("double", "float"), help="override the model's precision")
-    build.add_argument("--casadi", action="store_true", help="also write each function serialized "
-                       "(<model>_<function>.casadi, casadi.Function.load reads it) and the loader <model>_casadi.py")
-    build.add_argument("--force", action="store_true",
-                       help="replace an output directory that holds files vsagen did not write")
-    build.set_defaults(run=cmd_build)
-    check = sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically")
+def _check_arguments(check: argparse.ArgumentParser) -> None:
+    """The options of `vsagen check`."""
     check.add_argument("models", nargs="*", help="model files (with --changed: any changed files)")
     check.add_argument("--changed", action="store_true", help="the arguments are changed files (the pre-commit "
                        "hook): check the models they belong to (a model file, or a file of its build under --root) "
@@ -196,6 +182,24 @@ def parser() -> argparse.ArgumentParser:
     check.add_argument("--samples", type=_sample_count, default=20,
                        help=f"random points per check (1 to {MAX_CHECK_SAMPLES})")
     check.set_defaults(run=cmd_check)
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="vsagen", description=(
+        "Symbolic-to-C code generation of control laws for robots with elastic joints and variable stiffness "
+        "actuators. Exit codes: 0 ok, 1 a check failed, 2 bad input."))
+    top.add_argument("--version", action="version", version=f"vsagen {__version__}")
+    sub = top.add_subparsers(dest="command", required=True)
+    build = sub.add_parser("build", help="generate C code for a model")
+    build.add_argument("model")
+    build.add_argument("-o", "--output", help="output directory (default generated/<model>/)")
+    build.add_argument("--precision", choices=("double", "float"), help="override the model's precision")
+    build.add_argument("--casadi", action="store_true", help="also write each function serialized "
+                       "(<model>_<function>.casadi, casadi.Function.load reads it) and the loader <model>_casadi.py")
+    build.add_argument("--force", action="store_true",
+                       help="replace an output directory that holds files vsagen did not write")
+    build.set_defaults(run=cmd_build)
+    _check_arguments(sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically"))
     info = sub.add_parser("info", help="layout and operation counts of a model")
     info.add_argument("model")
     info.set_defaults(run=cmd_info)
