@@ -362,3 +362,20 @@ def test_identify_a_motor_inertia_of_every_family(tmp_path, capsys, name, column
     values, text = _identified(capsys, path, log)
     assert abs(values[parameter] / plant[parameter] - 1) <= tolerance, text
     assert f"input {column}" in text
+
+
+def test_excite_leaves_out_a_stiffness_and_names_it(tmp_path, capsys):
+    """Issue 43 item 17: a spring stiffness among the runtime parameters has a zero column in the link
+    regressor; the design made J = tr(A⁻¹) a NaN (exit 2, advice that did not apply). Now it shapes the
+    excitation for m2, names k2 as not shaped; with k2 alone it refuses, saying why."""
+    both = _planar(tmp_path, {"  m2: 1.5 ": "  m2: 1.5\n  k2: 500.0 ", "stiffness: [800.0, 500.0]": "stiffness: [800.0, k2]"},
+                   "planar2_k2")
+    out = tmp_path / "excitation.yaml"
+    assert main(["excite", str(both), "-o", str(out), "--harmonics", "2", "--period", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "not shaped by the design" in text and text.rstrip().splitlines()[-2].endswith(": k2") and out.exists()
+    alone = _planar(tmp_path, {"runtime_parameters:\n  m2: 1.5 ": "runtime_parameters:\n  k2: 500.0\n  m2x: 1.5 ",
+                               "mass: m2": "mass: 1.5", "stiffness: [800.0, 500.0]": "stiffness: [800.0, k2]"},
+                    "planar2_k2_alone")
+    assert main(["excite", str(alone), "-o", str(tmp_path / "other.yaml")]) == 2
+    assert "none of the runtime parameters" in capsys.readouterr().err

@@ -79,5 +79,8 @@ def excite_command(model: BuiltModel, output: Path | None, harmonics: int, perio
     print(f"{model.spec.name}: {harmonics} harmonics of {1 / period:g} Hz within {RANGE_MARGIN:.0%} of the declared "
           f"q, dq, ddq ranges: condition number {excitation.condition:.3g} (the seeded start: "
           f"{excitation.condition_start:.3g})")
+    if excitation.not_excited:
+        print(f"  not shaped by the design (not in the link regressor; identify estimates them from the motor "
+              f"equations): {', '.join(excitation.not_excited)}")
     print(f"wrote {output}; run it with: vsagen simulate MODEL --experiment {output}")
     return 0

@@ -26,7 +26,9 @@ import yaml
 
 from ...errors import UserError
 from ...families.model import BuiltModel
-from .regressor import structural_base
+from ...spec.sampling import Sampler
+from .base import base_parameters
+from .regressor import STRUCTURAL_SAMPLES
 
 RANGE_MARGIN = 0.9  # of each declared half-range
 SAMPLES_PER_PERIOD = 80
@@ -43,6 +45,7 @@ class Excitation:
     period: float
     condition_start: float
     condition: float
+    not_excited: tuple[str, ...] = ()  # runtime parameters outside the link regressor (`link_columns`)
 
     def jets(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q̇, q̈ at the times t, each (len(t), n)."""
@@ -71,12 +74,29 @@ def _condition(model: BuiltModel, q, dq, ddq, columns: list[int]) -> float:
     return float(np.linalg.cond(w / np.linalg.norm(w, axis=0)))
 
 
+def link_columns(model: BuiltModel, samples: int = STRUCTURAL_SAMPLES) -> tuple[list[int], tuple[str, ...]]:
+    """The base columns of the link regressor Y(q, q̇, q̈) itself, stacked at seeded q, q̇, q̈ in the
+    declared ranges, and the runtime parameters it does not contain. A spring stiffness or a motor
+    inertia is in the motor and spring equations `identify` uses, not in Y (its column is zero): the
+    design cannot excite it through Y, and leaves it out (a zero column made J = tr(A⁻¹) a NaN)."""
+    sampler = Sampler(model.spec, 0, model.extra_state)
+    q, dq, ddq = (np.column_stack([sampler.range(name) for _ in range(samples)]) for name in ("q", "dq", "ddq"))
+    y = np.array(model.function("regressor").map(samples)(q, dq, ddq, np.array(model.parameter_defaults))[0])
+    p = len(model.spec.runtime_parameters)
+    base = base_parameters(np.vstack([y[:, k * p:(k + 1) * p] for k in range(samples)]), model.spec.runtime_names)
+    return list(base.independent), tuple(model.spec.runtime_names[j] for j in base.absent)
+
+
 def design(model: BuiltModel, harmonics: int, period: float, seed: int) -> Excitation:
     """The Fourier coefficients that minimize J within the ranges."""
     if not model.has("regressor"):
         raise UserError(f"{model.spec.name}: no link regressor to excite (it needs runtime parameters that enter "
                         "M ddq + N linearly)")
-    n, columns = model.spec.n, list(structural_base(model, motors=False).independent)
+    n, (columns, absent) = model.spec.n, link_columns(model)
+    if not columns:
+        raise UserError(f"{model.spec.name}: none of the runtime parameters ({', '.join(absent)}) is in the link "
+                        "regressor M ddq + N = Y p + tau0, which the excitation design shapes",
+                        hint="identify estimates them from the motor equations of any run that moves the motors.")
     q0, q_half, dq_half, ddq_half = _bounds(model)
     t = np.arange(SAMPLES_PER_PERIOD) * period / SAMPLES_PER_PERIOD
     w = 2 * math.pi / period * np.arange(1, harmonics + 1)
@@ -112,7 +132,7 @@ def design(model: BuiltModel, harmonics: int, period: float, seed: int) -> Excit
                        period, 0.0, 0.0)
     best = Excitation(q0, *coefficients, period, 0.0, 0.0)
     return Excitation(q0, *coefficients, period, _condition(model, *first.jets(t), columns),
-                      _condition(model, *best.jets(t), columns))
+                      _condition(model, *best.jets(t), columns), absent)
 
 
 def experiment_text(model: BuiltModel, excitation: Excitation, periods: int, rate: float) -> str:
