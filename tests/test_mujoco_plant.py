@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from conftest import ROOT, built
 from oracles import committed_library, robots_dir
 from test_bad_input import mutate
 from vsagen.cli import main
+from vsagen.errors import UserError
 from vsagen.spec.schema import load_spec
 from vsagen.tools import simulate
 
@@ -209,3 +211,33 @@ def test_a_rate_sweep_runs_on_mujoco(tmp_path, capsys):
     assert code == 0 and [r["rate"] for r in runs] == [1000.0, 2000.0], runs
     assert all(r["plant"] == "mujoco" and r["plant_substeps"] >= 4 and r["consistency"]["agrees"] for r in runs)
     assert runs[1]["position_error_max"][0] < runs[0]["position_error_max"][0]  # the faster loop tracks better
+
+
+def _ur5_urdf(tmp_path, old: str = "", new: str = "") -> Path:
+    text = (robots_dir() / UR5_URDF).read_text()
+    assert old in text, old
+    path = tmp_path / "ur5.urdf"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_mujoco_gets_no_extension_element_of_the_urdf(tmp_path):
+    """Issue 43 item 7: a URDF's <mujoco> element (<size memory="60G"/>, <compiler>, <option>) is the
+    simulator's configuration, not the robot's: it never reaches the MJCF."""
+    urdf = _ur5_urdf(tmp_path, "</robot>", '<mujoco><size memory="60G"/><option timestep="1"/></mujoco>'
+                                             '<gazebo reference="base_link"/></robot>')
+    spec = load_spec(ROOT / "models" / "ur5_elastic.yaml")
+    scene = build_scene(spec, {}, urdf)
+    assert "memory" not in scene.mjcf and "gazebo" not in scene.mjcf and scene.model.opt.timestep != 1.0
+    assert scene.model.njnt == 6
+
+
+def test_an_inertia_mujoco_cannot_compile_is_a_message(tmp_path):
+    """A + B < C principal moments (which the spec stage refuses in a YAML tree): MuJoCo's compile error
+    becomes a one-line message naming the URDF, not a ValueError traceback."""
+    text = (robots_dir() / UR5_URDF).read_text()
+    start = text.index('<inertia ixx=', text.index('name="forearm_link"'))
+    end = text.index("/>", start) + 2
+    urdf = _ur5_urdf(tmp_path, text[start:end], '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.5"/>')
+    with pytest.raises(UserError, match="MuJoCo cannot compile the model of ur5.urdf"):
+        build_scene(load_spec(ROOT / "models" / "ur5_elastic.yaml"), {}, urdf)

@@ -90,17 +90,31 @@ def _tree_spec(spec: ModelSpec, values: dict) -> mujoco.MjSpec:
     return ms
 
 
+# The URDF elements MuJoCo is given, per parent: the kinematics and the inertia. Visual and collision
+# elements (MuJoCo would look for the meshes), materials, transmissions, gazebo and MuJoCo's own
+# <mujoco> extension (<compiler>, <option>, <size memory="60G"/>: a pull request's settings of the
+# simulator) are dropped.
+URDF_ELEMENTS = {"robot": {"link", "joint"}, "link": {"inertial"}, "inertial": {"origin", "mass", "inertia"},
+                 "joint": {"origin", "parent", "child", "axis", "limit", "dynamics"}}
+
+
+def _keep_only(element: ET.Element, allowed: dict[str, set[str]]) -> None:
+    """Remove every child of `element` (recursively) that `allowed` does not list for its parent's tag."""
+    for child in list(element):
+        if child.tag in allowed.get(element.tag, set()):
+            _keep_only(child, allowed)
+        else:
+            element.remove(child)
+
+
 def urdf_text(path: Path, joints: tuple[str, ...]) -> tuple[str, tuple[str, ...]]:
-    """The URDF without its visual and collision elements (MuJoCo would look for the meshes), and every
+    """The URDF's links and joints only (`URDF_ELEMENTS`), and every
     movable joint not among the model's `joints` made fixed (locked at zero, as import-urdf --lock
     does); and the names of those."""
     from ...spec.urdf import _Reader  # the checked parser: no DTD, no entities, bounded size
 
     root, _ = _Reader(path).root()
-    for link in root.iter("link"):
-        for tag in ("visual", "collision"):
-            for element in link.findall(tag):
-                link.remove(element)
+    _keep_only(root, URDF_ELEMENTS)
     locked = []
     for joint in root.iter("joint"):
         if joint.get("type") not in ("fixed", None) and joint.get("name") not in joints:
@@ -206,7 +220,11 @@ def build_scene(spec: ModelSpec, values: dict, urdf: Path | None = None, mass_sc
     _add_links_geometry(ms, min(1.0, _reach(ms) / 0.3))
     _add_rotors(ms, spec, values)
     _add_lighting(ms)
-    model = ms.compile()
+    try:
+        model = ms.compile()
+    except ValueError as exc:  # e.g. a body of zero mass with a child joint, an inertia with A + B < C
+        raise UserError(f"MuJoCo cannot compile the model of {urdf.name if urdf else spec.name}: "
+                        f"{str(exc).splitlines()[0][:200]}") from None
     names = [model.joint(j).name for j in range(model.njnt)]
     missing = [link.joint.name for link in spec.robot.links if link.joint.name not in names]
     extra = sorted(set(names) - {link.joint.name for link in spec.robot.links})
