@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -282,12 +283,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
+TERMINATED_STATUS = 143  # 128 + SIGTERM
+
+
+def _terminated(signum, frame) -> None:
+    """SIGTERM (a CI job cancelled, a timeout) unwinds like Ctrl-C: every `with` block closes, so the
+    temporary directories of a check or a simulation (18 MB for a large model) are removed."""
+    raise KeyboardInterrupt
+
+
 def run() -> None:
     """The console entry point (`vsagen`, `python -m vsagen`): `main`'s status as the exit status.
     After a build the interpreter's teardown is skipped, once stdout and stderr are flushed: its files
     are written and closed and its children reaped by then, and freeing the derivation's SX graphs
     would take 40 ms of the Panda elastic's 0.9 s."""
-    status = main()
+    signal.signal(signal.SIGTERM, _terminated)
+    try:
+        status = main()
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM through `_terminated`: temporary directories are gone
+        sys.exit(TERMINATED_STATUS)
     if sys.argv[1:2] == ["build"]:
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(OSError):  # a reader that went away (`vsagen build m.yaml | head -0`)

@@ -495,3 +495,26 @@ def test_a_closed_pipe_ends_the_command_quietly():
     finally:
         os.close(write)
     assert done.returncode == 141 and done.stderr == "", (done.returncode, done.stderr)
+
+
+def test_a_terminated_check_leaves_no_temporary_directory(tmp_path):
+    """Issue 43 item 18: SIGTERM (a cancelled CI job) ended `check` without its cleanup, leaving its
+    temporary directory (18 MB for a large model); now it unwinds as Ctrl-C does, with status 143."""
+    import signal
+    import sys
+    import time
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    env = dict(os.environ, TMPDIR=str(scratch))
+    child = subprocess.Popen([sys.executable, "-m", "vsagen", "check", str(ROOT / "models" / "planar2_vsa.yaml"),
+                              "--root", str(ROOT / "generated")], env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not any(scratch.iterdir()) and time.monotonic() < deadline and child.poll() is None:
+        time.sleep(0.05)
+    assert any(scratch.iterdir()), "the check made no temporary directory"
+    time.sleep(0.5)
+    child.send_signal(signal.SIGTERM)
+    _, err = child.communicate(timeout=120)
+    assert child.returncode == 143 and "Traceback" not in err, (child.returncode, err)
+    assert not any(scratch.iterdir()), sorted(p.name for p in scratch.iterdir())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import shutil
+import os
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,9 +36,12 @@ def strict_flags(precision: str) -> tuple[str, ...]:
 
 
 def compile_shared(source: Path, precision: str, output: Path, optimize: str = "-O1") -> Path:
-    """Compile one generated .c into a shared library with the strict warning flags."""
+    """Compile one generated .c into a shared library with the strict warning flags. The compiler's own
+    temporary files go beside `output` (TMPDIR), so that they leave with its directory even when the
+    compiler is killed midway (a terminated check)."""
     command = [compiler(), *strict_flags(precision), optimize, "-fPIC", "-shared", str(source), "-o", str(output), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True)
+    result = subprocess.run(command, capture_output=True, text=True,
+                            env=dict(os.environ, TMPDIR=str(Path(output).resolve().parent)))
     if result.returncode != 0:
         raise CompileError(f"{' '.join(command)}\n{result.stderr}")
     return output
