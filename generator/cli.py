@@ -283,13 +283,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-TERMINATED_STATUS = 143  # 128 + SIGTERM
+TERMINATED_STATUS, INTERRUPTED_STATUS = 143, 130  # 128 + SIGTERM, 128 + SIGINT
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, to unwind as an interrupt does."""
 
 
 def _terminated(signum, frame) -> None:
     """SIGTERM (a CI job cancelled, a timeout) unwinds like Ctrl-C: every `with` block closes, so the
     temporary directories of a check or a simulation (18 MB for a large model) are removed."""
-    raise KeyboardInterrupt
+    raise Terminated
 
 
 def run() -> None:
@@ -300,8 +304,8 @@ def run() -> None:
     signal.signal(signal.SIGTERM, _terminated)
     try:
         status = main()
-    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM through `_terminated`: temporary directories are gone
-        sys.exit(TERMINATED_STATUS)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM through `_terminated`: temporary directories are gone
+        sys.exit(TERMINATED_STATUS if isinstance(exc, Terminated) else INTERRUPTED_STATUS)
     if sys.argv[1:2] == ["build"]:
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(OSError):  # a reader that went away (`vsagen build m.yaml | head -0`)
