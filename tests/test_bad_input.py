@@ -553,3 +553,13 @@ def test_an_output_no_input_reaches_is_refused_before_the_structured_forms_fail(
     constant = mutate(tip, "{name: tip, frame: link2, point: [l2, 0, 0], axes: [x, y]}",
                       "{name: tip, frame: link1, point: [0, 0, 0], axes: [x, y]}")
     run_bad(tmp_path, capsys, constant, contains=("output tip[0, 1] has no relative degree",))
+
+
+@pytest.mark.parametrize("old, new, field, message", [
+    ("q: [-3.14159, 3.14159]", "q: [-1.0e15, 1.0e15]", "ranges.q", "reaches beyond 1e+06"),
+    ("gravity: [0, -9.81, 0]", "gravity: [0, -1.0e15, 0]", "gravity", "beyond 1000 (100 g)"),
+])
+def test_ranges_and_gravity_the_checks_cannot_judge_are_refused(tmp_path, capsys, old, new, field, message):
+    """Issue 43 item 11: `build` accepted a range or gravity of 1e15 that `check` then failed."""
+    text = mutate(RIGID, old, new)
+    run_bad(tmp_path, capsys, text, line=line_of(text, new), field=field, contains=(message,))

@@ -122,6 +122,7 @@ IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "lo
                  "range_sources", "placeholders")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
 # k, dk, ddk: variable joint stiffness and its rates (vsa)
+MAX_RANGE = 1e6  # every range end, in any unit (the shipped models reach 2e4: a vsa k'' range)
 RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0), "q3": (-20.0, 20.0),
                   "q4": (-100.0, 100.0), "tau": (-10.0, 10.0), "deflection": (-0.05, 0.05),
                   "k": (50.0, 500.0), "dk": (-50.0, 50.0), "ddk": (-200.0, 200.0),
@@ -171,6 +172,10 @@ def _ranges(node: Node | None, family: str, n: int) -> tuple[tuple[str, tuple[tu
         else:
             pairs = [tuple(p.number() for p in fields[name].sequence(2))] * n
         for lo, hi in pairs:
+            if max(abs(lo), abs(hi)) > MAX_RANGE:
+                raise fields[name].error(f"range [{lo:g}, {hi:g}] reaches beyond {MAX_RANGE:g}: the checks sample the "
+                                         "declared ranges, and at such magnitudes a double keeps too few digits for "
+                                         "their tolerances", "Check the units.")
             if not lo < hi:
                 raise fields[name].error(f"range [{lo:g}, {hi:g}] is empty: the lower bound must be below the upper")
             if name in POSITIVE_RANGES and not lo > 0:

@@ -18,6 +18,7 @@ from .scope import MAX_JOINTS, Scope, check_identifier, vector
 from .yamlnode import Node
 
 MAX_LINKS = 4 * MAX_JOINTS  # moving and fixed links of a tree
+MAX_GRAVITY = 1e3  # m/s^2
 JOINT_TYPES = ("revolute", "prismatic", "fixed")
 INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 
@@ -121,4 +122,7 @@ def tree(scope: Scope, links_node: Node, gravity_node: Node | None, frames_node:
     if len(links) > MAX_JOINTS:
         raise links_node.error(f"{len(links)} moving joints, the limit is {MAX_JOINTS}")
     gravity = tuple(item.number() for item in gravity_node.sequence(3)) if gravity_node else (0.0, 0.0, -9.81)
+    if gravity_node is not None and float(np.linalg.norm(gravity)) > MAX_GRAVITY:
+        raise gravity_node.error(f"gravity of {np.linalg.norm(gravity):g} m/s^2 is beyond {MAX_GRAVITY:g} (100 g): the "
+                                 "checks' tolerances assume torques of the magnitudes the ranges give", "Check the units.")
     return Tree(links, gravity, merged.named, fixed_links.declared(scope, frames_node, merged))
