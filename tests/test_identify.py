@@ -379,3 +379,11 @@ def test_excite_leaves_out_a_stiffness_and_names_it(tmp_path, capsys):
                     "planar2_k2_alone")
     assert main(["excite", str(alone), "-o", str(tmp_path / "other.yaml")]) == 2
     assert "none of the runtime parameters" in capsys.readouterr().err
+
+
+def test_excite_writes_no_experiment_simulate_refuses(tmp_path, capsys):
+    """Issue 43 item 14: --period 600 --periods 100 wrote a 60,600 s experiment that simulate refused."""
+    out = tmp_path / "long.yaml"
+    assert main(["excite", str(ROOT / "models" / "planar2_elastic.yaml"), "-o", str(out), "--period", "600",
+                 "--periods", "100"]) == 2
+    assert "would last 60600 s" in capsys.readouterr().err and not out.exists()

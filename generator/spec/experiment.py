@@ -48,7 +48,7 @@ STATE_BLOCKS = {"rigid": ("q", "dq"), "elastic": ("q", "dq", "theta", "dtheta"),
                 "vsa": ("q", "dq", "theta", "dtheta", "k", "dk"), "antagonistic": ("q", "dq", "p", "dp", "s", "ds"),
                 "mixed": ("q", "dq", "theta", "dtheta", "k", "dk")}
 MAX_DURATION = 3600.0
-MAX_STEPS = 10_000_000
+MAX_STEPS = 1_000_000  # samples of one run: the Panda's laws take ~0.5 ms a sample here, so ~8 minutes at most
 MAX_TERMS = 100
 
 

@@ -12,6 +12,7 @@ import yaml
 from ...emit.writer import write_file
 from ...errors import UserError
 from ...families.model import BuiltModel
+from ...spec.experiment import MAX_DURATION, MAX_STEPS
 from ..simulate.arguments import noise_option
 from ..table import MAX_VALUE
 from .data import DEFAULT_WINDOW, POLYNOMIAL_DEGREE, Log, differentiated, read_log
@@ -72,8 +73,12 @@ def excite_command(model: BuiltModel, output: Path | None, harmonics: int, perio
     """Design the excitation, print its condition number and write it as an experiment file."""
     if not 1 <= harmonics <= 20 or not 0.1 <= period <= 600 or not 1 <= periods <= 100:
         raise UserError("options: --harmonics in [1, 20], --period in [0.1, 600] s, --periods in [1, 100]")
-    excitation = design(model, harmonics, period, seed)
     rate = model.spec.control_rate or 1000.0
+    duration = period * (periods + 1)
+    if duration > MAX_DURATION or duration * rate > MAX_STEPS:
+        raise UserError(f"options --period and --periods: the experiment would last {duration:g} s ({duration * rate:g} "
+                        f"samples at {rate:g} Hz), beyond what simulate runs ({MAX_DURATION:g} s, {MAX_STEPS} samples)")
+    excitation = design(model, harmonics, period, seed)
     output = output or Path(f"{model.spec.name}_excitation.yaml")
     write_file(experiment_text(model, excitation, periods, rate), output, force=force)
     print(f"{model.spec.name}: {harmonics} harmonics of {1 / period:g} Hz within {RANGE_MARGIN:.0%} of the declared "
