@@ -268,9 +268,20 @@ def _silence_stdout() -> None:
         os.close(devnull)
 
 
+PATH_OPTIONS = ("output", "root", "models_dir", "workdir", "firmware_dir", "jets", "urdf", "experiment")
+
+
+def _no_empty_paths(args: argparse.Namespace) -> None:
+    """An empty path option (`-o ''`) is refused: it silently meant the default directory."""
+    for name in PATH_OPTIONS:
+        if getattr(args, name, None) == "":
+            raise UserError(f"option --{name.replace('_', '-')}: an empty path", hint="Give a directory or file name.")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
+        _no_empty_paths(args)
         return args.run(args)
     except UserError as exc:
         print(f"vsagen: error: {exc}", file=sys.stderr)

@@ -213,3 +213,11 @@ def test_check_samples_are_bounded(samples, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["check", str(PLANAR), "--samples", samples])
     assert exit_.value.code == 2 and "must be in [1, 1000]" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["build", str(PLANAR), "-o", ""], ["check", str(PLANAR), "--root", ""],
+                                  ["simulate", str(PLANAR), "-o", ""]])
+def test_an_empty_path_option_is_refused(argv, capsys, tmp_path, monkeypatch):
+    """Issue 43 item 14: `-o ''` built into the default directory."""
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2 and "an empty path" in capsys.readouterr().err and not any(tmp_path.iterdir())
