@@ -563,3 +563,11 @@ def test_ranges_and_gravity_the_checks_cannot_judge_are_refused(tmp_path, capsys
     """Issue 43 item 11: `build` accepted a range or gravity of 1e15 that `check` then failed."""
     text = mutate(RIGID, old, new)
     run_bad(tmp_path, capsys, text, line=line_of(text, new), field=field, contains=(message,))
+
+
+def test_a_formula_singular_at_home_is_refused(tmp_path, capsys):
+    """Issue 43 item 12: log(abs(q1)) passed build and check (no random sample hits q1 = 0) and the C
+    returned status 2 at the home position. The door now also evaluates every function at the ranges'
+    zero, centre and ends."""
+    text = mutate(CLOSED, "+ d1*dq1", "+ d1*dq1 + 0.01*log(abs(q1))")
+    run_bad(tmp_path, capsys, text, contains=("is not finite at the ranges' zero point", "x = [0.0, 0.0, 0.0, 0.0]"))

@@ -126,7 +126,7 @@ def test_a_model_infinite_at_ordinary_states_is_refused(tmp_path, capsys):
 def test_a_tree_model_infinite_at_ordinary_states_is_refused(tmp_path, capsys):
     """The families' graphs are evaluated at sampled in-domain points before anything is emitted."""
     text = mutate(SECOND_ORDER, '"-2*zk*wk*dk1 - wk**2*k1"', '"-2*zk*wk*dk1 - wk**2*k1 + 1e-9*(2 + sin(q1))**100000"')
-    refused(tmp_path, capsys, text, "is not finite at an ordinary point inside the declared ranges")
+    refused(tmp_path, capsys, text, "is not finite at", "inside the declared ranges")
 
 
 def test_newton_on_a_viscous_transmission_is_refused(tmp_path, capsys):

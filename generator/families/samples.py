@@ -15,9 +15,9 @@ from ..dynamics.rigid_dynamics import rigid_dynamics
 from ..errors import Location, UserError
 from ..spec.outputs import PARAMS, jet_names
 from ..spec.robot import Tree
-from ..spec.sampling import Sampler
+from ..spec.sampling import SPECIAL_POINTS, Sampler
 from ..spec.schema import ModelSpec
-from .model import BuiltModel
+from .model import BuiltModel, GeneratedFunction
 
 VALIDATION_SAMPLES = 3
 
@@ -69,17 +69,29 @@ def _reference_jets(model: BuiltModel, sampler: Sampler, names: list[str], args:
             args[i] = x[:model.spec.n] + GUESS_OFFSET
 
 
+def _in_domain(generated: GeneratedFunction, args: list) -> bool:
+    """Whether the flat API evaluates the function at `args` (its domain guard, if any, passes)."""
+    guard = generated.guard_for("double")
+    return guard is None or all(np.all(np.asarray(v) > 0) for v in evaluate(guard, args))
+
+
 def check_finite(model: BuiltModel, samples: int = VALIDATION_SAMPLES) -> None:
-    """Every function finite at `samples` seeded in-domain points (the sampler of `vsagen check`)."""
+    """Every function finite at `samples` seeded in-domain points (the sampler of `vsagen check`) and
+    at the special points of the ranges (`SPECIAL_POINTS`: zero, centre, both ends) where its domain
+    guard lets the C evaluate it (a kinematic singularity there is a status, not a fault)."""
+    special = [Sampler(model.spec, 0, model.extra_state, at) for at in SPECIAL_POINTS]
     sampler = Sampler(model.spec, 0, model.extra_state)
     for generated in model.functions:
-        for _ in range(samples):
-            args = arguments(model, generated, sampler)
+        points = [(arguments(model, generated, s), f"the ranges' {s.at} point") for s in special]
+        points += [(arguments(model, generated, sampler), "an ordinary point") for _ in range(samples)]
+        for args, where in points:
+            if where != "an ordinary point" and not _in_domain(generated, args):
+                continue
             values = evaluate(generated.function, args)
             if not all(np.all(np.isfinite(v)) for v in values):
                 point = ", ".join(f"{name} = {np.round(np.asarray(a, dtype=float), 4).tolist()}"
                                   for (name, _, _), a in zip(generated.inputs, args))
-                raise UserError(f"the model's {generated.name} is not finite at an ordinary point inside the declared "
+                raise UserError(f"the model's {generated.name} is not finite at {where} inside the declared "
                                 f"ranges ({point}): an expression overflows or divides by zero there",
                                 Location(model.spec.path or model.spec.source),
                                 "Check the formulas and the ranges.")

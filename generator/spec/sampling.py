@@ -22,25 +22,37 @@ PLANT_STATE = {"elastic": ("q", "dq", "theta", "dtheta"), "vsa": ("q", "dq", "th
 PLANT_INPUT = {"elastic": ("tau",), "vsa": ("tau", "k"), "antagonistic": ("tau", "tau_k")}
 
 
+# The special points of the declared ranges (`Sampler(..., at=...)`): where a formula is often singular
+# and seldom sampled at random, the home position q = 0 first of all (log(abs(q1)) passed every random
+# sample and failed at home).
+SPECIAL_POINTS = ("zero", "centre", "low", "high")
+
+
 class Sampler:
     """`extra`: state blocks beyond the family's (name, size), e.g. the compensator states ξ of a
-    model linearized by dynamic feedback, drawn uniformly in ±EXTRA_STATE_SCALE."""
+    model linearized by dynamic feedback, drawn uniformly in ±EXTRA_STATE_SCALE. With `at` one of
+    SPECIAL_POINTS every declared range gives that point instead of a draw (zero: 0 clipped to the
+    range; centre; the low or high end) and the runtime parameters their nominal values."""
 
-    def __init__(self, spec: ModelSpec, seed: int, extra: tuple[tuple, ...] = ()):
+    def __init__(self, spec: ModelSpec, seed: int, extra: tuple[tuple, ...] = (), at: str | None = None):
         self.spec = spec
         self.rng = np.random.default_rng(seed)
         self.extra = tuple(e[:2] for e in extra)
         self.inputs_of = {e[0]: e[2] for e in extra if len(e) > 2}  # ξ entries that are plant inputs
+        self.at = at
 
     def range(self, name: str) -> np.ndarray:
-        """Uniform in the declared per-joint range of `name`."""
+        """Uniform in the declared per-joint range of `name` (or its special point `at`)."""
         pairs = np.array(self.spec.range(name))
-        return self.rng.uniform(pairs[:, 0], pairs[:, 1])
+        lo, hi = pairs[:, 0], pairs[:, 1]
+        if self.at is not None:
+            return {"zero": np.clip(0.0, lo, hi), "centre": 0.5 * (lo + hi), "low": lo, "high": hi}[self.at]
+        return self.rng.uniform(lo, hi)
 
     def parameters(self) -> np.ndarray:
-        """Runtime parameters: the nominal values scaled by a factor in [0.5, 1.5]."""
+        """Runtime parameters: the nominal values scaled by a factor in [0.5, 1.5] (nominal at a special point)."""
         nominal = np.array([v for _, v in self.spec.runtime_parameters], dtype=float)
-        return nominal * self.rng.uniform(0.5, 1.5, nominal.shape)
+        return nominal if self.at is not None else nominal * self.rng.uniform(0.5, 1.5, nominal.shape)
 
     def state(self, blocks: tuple[str, ...] | None = None) -> np.ndarray:
         """A state x: motor positions are link positions plus a deflection in its declared range."""
