@@ -143,6 +143,9 @@ class Experiment:
     compensate_load: bool = False  # the observer's estimate feeds the compensated controller and feedforward
     controller_parameters: tuple[tuple[str, float], ...] = ()  # the controller's params (default the model's)
     adaptive: bool = False  # the Slotine-Li law (`adaptive_step`) instead of computed torque
+    # offsets of blocks of the physical state x at t = 0 (`simulate --initial-state`), unlike initial_error,
+    # which shifts the reference jet's order 0 (z coordinates: the higher orders still match)
+    initial_state: tuple[tuple[str, tuple[float, ...]], ...] = ()
 
     def with_options(self, **changes) -> Experiment:
         return replace(self, **{k: v for k, v in changes.items() if v is not None})

@@ -24,6 +24,9 @@ def add_arguments(parser) -> None:
                         "of the model's")
     parser.add_argument("--initial-error", action="append", default=[], metavar="OUTPUT=V[,V...]",
                         help="initial error added to the reference at t = 0, e.g. q=0.02,-0.02 or k=10")
+    parser.add_argument("--initial-state", action="append", default=[], metavar="BLOCK=V[,V...]",
+                        help="offset of a block of the state x (layout.x: q, dq, theta, k, ...) at t = 0, the "
+                        "reference unchanged, e.g. q=0.01 (one value for every component, or one each)")
     parser.add_argument("--mass-scale", type=float, help="plant link masses and inertias x this factor")
     parser.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE",
                         help="plant value of a runtime parameter (the controller keeps the model's)")
@@ -110,6 +113,16 @@ def noise_option(items: list[str], sizes: dict[str, int]) -> dict[str, tuple[flo
     return noise
 
 
+def initial_state_option(items: list[str], sizes: dict[str, int]) -> dict[str, tuple[float, ...]]:
+    """`--initial-state BLOCK=V[,V...]` options: per block of x (of `sizes` entries) its offsets at t = 0."""
+    offsets = {}
+    for name, value in _cli_pairs("--initial-state", items):
+        if name not in sizes:
+            raise _cli_error("--initial-state", f"unknown state block '{name}'; use one of {', '.join(sizes)}")
+        offsets[name] = _cli_values("--initial-state", value, sizes[name])
+    return offsets
+
+
 def _parameter_values(option: str, items: list[str], runtime_parameters: tuple[str, ...]) -> dict[str, float]:
     """NAME=VALUE options naming runtime parameters."""
     values = {}
@@ -132,9 +145,11 @@ def _cli_pairs(option: str, items: list[str]) -> list[tuple[str, str]]:
     return out
 
 
-def from_arguments(args, base: Experiment, spec, runtime_parameters: tuple[str, ...], ranges: dict) -> Experiment:
+def from_arguments(args, base: Experiment, spec, runtime_parameters: tuple[str, ...], ranges: dict,
+                   state_blocks: dict[str, int]) -> Experiment:
     """The experiment to run: `--experiment FILE` or `base`, with the command-line overrides applied
-    (a model with declared outputs reads references for them from the file)."""
+    (a model with declared outputs reads references for them from the file); `state_blocks` the
+    blocks of x and their sizes (layout.x), which --initial-state offsets."""
     family, n = spec.family, spec.n
     if args.experiment:
         root = load_file(Path(args.experiment)).mapping(("experiment",), ("experiment",))
@@ -157,6 +172,8 @@ def from_arguments(args, base: Experiment, spec, runtime_parameters: tuple[str, 
     if changes.get("transient", base.transient) >= duration:
         raise _cli_error("--transient", "must be shorter than the duration")
     changes.update(_state_changes(args, base, spec, runtime_parameters))
+    if args.initial_state:
+        changes["initial_state"] = tuple(initial_state_option(args.initial_state, state_blocks).items())
     changes.update(_load_changes(args, base, n, duration))
     return replace(base, **changes)
 

@@ -21,7 +21,7 @@ from ...spec.schema import load_spec
 from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
 from .loop import run
-from .metrics import load_summary, summary
+from .metrics import load_summary, summary, verdict
 from .plots import write_comparison, write_csv, write_load_comparison, write_plots
 
 
@@ -87,7 +87,7 @@ def _setup(args):
     base = spec.experiment or experiments.default(spec.family, spec.n, ranges,
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = spec.runtime_names
-    experiment = from_arguments(args, base, spec, runtime, ranges)
+    experiment = from_arguments(args, base, spec, runtime, ranges, {b.name: b.size for b in dict(model.layout)["x"]})
     if args.adaptive and not model.has("adaptive_step"):
         raise UserError(f"option --adaptive: {spec.name} has no adaptive_step",
                         hint="A rigid model with runtime parameters gets it from control.adaptive: "
@@ -173,21 +173,21 @@ def simulate_command(args) -> int:
         text += "\n" + load_summary(result, plain)
         if not args.no_plots:
             files.insert(0, write_load_comparison(result, plain, output))
+    failures = result.failures()
+    text = "\n".join([text, verdict(result)] + [f"  FAILED: {failure}" for failure in failures])
     (output / f"{spec.name}_summary.txt").write_text(text + "\n")
     out = sys.stderr if args.json else sys.stdout
     print(text, file=out)
     print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "
           + ", ".join(str(f) for f in files), file=out)
-    failures = result.failures()
-    for failure in failures:
-        print(f"  FAILED: {failure}", file=out)
     if args.json:
-        figures = report(result, files, failures)
+        figures = report(result, files, failures, spec.limits)
         if mujoco is not None:
             figures |= mujoco_report(mujoco)
-        if plain is not None:
-            figures["uncompensated"] = {key: value for key, value in report(plain, [], plain.failures()).items()
-                                        if key.endswith(("_max", "_rms", "_final")) or key == "diverged"}
+        for key, run_ in (("uncompensated", plain), ("compare", other)):  # reported, not judged
+            if run_ is not None:
+                figures[key] = {name: value for name, value in report(run_, [], run_.failures(), spec.limits).items()
+                                if name.endswith(("_max", "_rms", "_final", "_peak")) or name in ("diverged", "passed")}
         print(json.dumps(figures))
     return 1 if failures else 0
 
@@ -225,21 +225,24 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
             rows.append(f"  {rate:>10g}  {metrics['position_max']:>12.3e}"
                         + (f"  {metrics['stiffness_max']:>12.3e}" if "stiffness_max" in metrics else "")
                         + f"  {'diverged' if result.diverged else 'FAILED' if failures else 'ok'}")
-            reports.append(report(result, [], failures) | (mujoco_report(mujoco) if mujoco else {}))
+            reports.append(report(result, [], failures, spec.limits) | (mujoco_report(mujoco) if mujoco else {}))
     stiffness = reports and "stiffness_error_max" in reports[0]
     head = f"  {'rate (Hz)':>10}  {'max |q - q_d|':>12}" + (f"  {'max stiff.':>12}" if stiffness else "") + "  result"
     text = "\n".join([f"{spec.name}: rate sweep, {experiment.duration:g} s, errors after {experiment.transient:g} s",
                       head] + rows)
     if model.modes is not None:
         text += f"\n  recommended control rate >= {model.modes['recommended_rate_hz']:g} Hz (vsagen info)"
+    passed = all(r["passed"] for r in reports)
+    text += "\n" + verdict(result, passed, "every rate" if passed else "a rate failed")
     print(text, file=sys.stderr if args.json else sys.stdout)
     if args.json:
-        print(json.dumps({"model": spec.name, "runs": reports}))
-    return 1 if any(r["failures"] or r["diverged"] for r in reports) else 0
+        print(json.dumps({"model": spec.name, "runs": reports, "passed": passed, "bounds": reports[0]["bounds"]}))
+    return 0 if passed else 1
 
 
-def report(result, files: list[Path], failures: list[str]) -> dict:
-    """DESIGN 8.5: the run's figures after the transient, per joint (or per declared output component)."""
+def report(result, files: list[Path], failures: list[str], limits=()) -> dict:
+    """DESIGN 8.5 and 9.3: the run's figures after the transient, per joint (or per declared output
+    component), the verdict and its bounds, the peak error over the whole run, max |u| / limit per input."""
     mask = result.after_transient()[:len(result.q)]
     err = np.abs(result.q - result.q_d)[mask]
     out = {"model": result.model, "plant": "internal", "rate": result.experiment.rate, "controller": result.law,
@@ -247,7 +250,8 @@ def report(result, files: list[Path], failures: list[str]) -> dict:
            "diverged": bool(result.diverged),
            "position_error_max": err.max(axis=0).tolist() if err.size else [],
            "position_error_rms": np.sqrt((err ** 2).mean(axis=0)).tolist() if err.size else [],
-           "files": [str(f) for f in files], "failures": failures}
+           "files": [str(f) for f in files], "failures": failures, "passed": not failures, "bounds": result.bounds(),
+           "position_error_peak": result.peaks().tolist(), "peak_input_ratio": result.input_ratios(limits)}
     if result.output_names:
         out["task_error_max"] = out["position_error_max"]
         out["outputs"] = list(result.output_names)

@@ -20,7 +20,7 @@ from ...spec.outputs import PARAMS, component_names, jet_names
 from ...verify.ccompile import Library
 from ..feedforward import heun_step
 from .metrics import Result, run_units
-from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant
+from .plant import PLANT_TOLERANCE, Plant, build_plant, initial_state, mismatched_plant, offset_state
 
 DEFAULT_OBSERVER_GAIN = 50.0
 
@@ -281,9 +281,9 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
     t = dt * np.arange(steps + 1)
     plant = plant_builder(plant_model, dt, p_plant) if plant_builder else build_plant(plant_model, dt, tolerance)
     controller = Controller(model, experiment, library, t)
-    x = controller.start(initial_state(model, plant_model, experiment, [v[0] for v in controller.q_jet],
-                                       [v[0] for v in controller.s_jet] if controller.s_jet is not None else None,
-                                       p_plant))
+    x0 = initial_state(model, plant_model, experiment, [v[0] for v in controller.q_jet],
+                       [v[0] for v in controller.s_jet] if controller.s_jet is not None else None, p_plant)
+    x = controller.start(offset_state(model, x0, experiment.initial_state))
     xs, us, plant_in = np.zeros((steps + 1, plant.nx)), np.zeros((steps, plant.nu)), np.zeros((steps, plant.nu))
     xs[0] = x
     tau_ext = _load_torques(experiment, t, n)

@@ -11,6 +11,9 @@ from ...families.adaptive import ESTIMATE
 from ...spec.experiment import STIFFNESS_KEY, Experiment
 from .plant import PLANT_TOLERANCE
 
+# The verdict's bounds where the experiment declares no `expect` (README "Verdicts"): max |q − q_d|
+# after the transient in rad (m for prismatic joints and task-space outputs), max |k − k_d| / k_d.
+DEFAULT_BOUNDS = (("position", 1e-2), ("stiffness", 5e-2))
 LAWS = {"sampled": "sampled-data controller (T/2 prediction)", "continuous": "continuous-time controller",
         "computed_torque": "computed-torque controller", "adaptive_step": "Slotine-Li adaptive controller"}
 
@@ -91,15 +94,58 @@ class Result:
             out["observer_error_final"] = float(np.max(np.abs(self.tau_ext_hat[-1] - self.tau_ext[-1])))
         return out
 
+    def bounds(self) -> dict:
+        """The bounds the verdict uses (after the transient): the experiment's `expect` as declared, else
+        `DEFAULT_BOUNDS` (the stiffness bound where the run tracks a stiffness), with their source."""
+        if self.experiment.expect:
+            return dict(self.experiment.expect) | {"source": "expect"}
+        defaults = {name: value for name, value in DEFAULT_BOUNDS
+                    if name == "position" or self.stiffness_error is not None}
+        return defaults | {"source": "default"}
+
     def failures(self) -> list[str]:
-        """What makes `vsagen simulate` exit 1: divergence, or an `expect` bound exceeded."""
+        """What makes `vsagen simulate` exit 1: divergence, or a bound of `bounds()` exceeded."""
         m = self.metrics()
         out = [f"diverged: {self.diverged}"] if self.diverged else []
-        for name, bound in self.experiment.expect:
+        bounds = self.bounds()
+        for name, bound in bounds.items():
+            if name == "source":
+                continue
             value = m.get(f"{name}_max", math.nan)
-            if not value <= bound:
-                out.append(f"max {name} error {value:.3g} exceeds the expected bound {bound:.3g}")
+            if not value <= bound and not (self.diverged and math.isnan(value)):  # (no samples to judge)
+                what = "the expected bound" if bounds["source"] == "expect" else "the default bound"
+                out.append(f"max {name} error {value:.3g} exceeds {what} {bound:.3g}")
         return out
+
+    def peaks(self) -> np.ndarray:
+        """Per joint (output component) the largest |q − q_d| over the whole run, the transient included."""
+        return np.max(np.abs(self.q - self.q_d), axis=0) if len(self.q) else np.zeros(0)
+
+    def input_ratios(self, limits) -> dict[str, float]:
+        """max |u_i| / ū_i over the run for each input entry with a declared limit (`spec.limits`),
+        keyed by the plant input's name (a mixed arm's τ_r is the link torque τ of its rigid joint)."""
+        out = {}
+        for limit in limits:
+            stem = "tau" if limit.name == "tau_r" else limit.name
+            for joint, bound in zip(limit.joints, limit.bound):
+                name = f"{stem}{joint + 1}"
+                if name in self.input_names and len(self.plant_input):
+                    out[name] = float(np.max(np.abs(self.plant_input[:, self.input_names.index(name)])) / bound)
+        return out
+
+
+def verdict(result: Result, passed: bool | None = None, scope: str = "") -> str:
+    """One line: passed or FAILED (`passed`, default the result's own), against which bounds (the
+    experiment's expect, or the defaults); `scope` says what was judged (a sweep: every rate)."""
+    bounds = result.bounds()
+    symbol, unit = result.tracked
+    parts = [f"{'position' if symbol == 'q' else 'output'} {bounds['position']:g} {unit}"] if "position" in bounds else []
+    if "stiffness" in bounds:
+        parts.append(f"stiffness {bounds['stiffness']:g} (relative)")
+    source = "the experiment's expect" if bounds["source"] == "expect" else "the default bounds"
+    passed = not result.failures() if passed is None else passed
+    return (f"  {'passed' if passed else 'FAILED'}{f' ({scope})' if scope else ''}: {source}, after the transient: "
+            + ", ".join(parts))
 
 
 def summary(result: Result) -> str:
@@ -117,6 +163,8 @@ def summary(result: Result) -> str:
         extras.append("controller " + ", ".join(f"{k} = {v:g}" for k, v in e.controller_parameters))
     if e.initial_error:
         extras.append("initial error " + ", ".join(f"{k} {list(v)}" for k, v in e.initial_error))
+    if e.initial_state:
+        extras.append("initial state offset " + ", ".join(f"{k} {list(v)}" for k, v in e.initial_state))
     if e.noise:
         extras.append(f"noise seed {e.seed}: " + ", ".join(f"{k} {max(v):g}" for k, v in e.noise))
     if e.load:
@@ -137,6 +185,9 @@ def summary(result: Result) -> str:
     if err.size:
         lines.append(row(f"max |{symbol} - {symbol}_d| ({unit})", err.max(axis=0), m["position_max"]))
         lines.append(row(f"rms |{symbol} - {symbol}_d| ({unit})", np.sqrt((err ** 2).mean(axis=0)), m["position_rms"]))
+    if len(result.q):
+        peaks = result.peaks()
+        lines.append(row(f"peak |{symbol} - {symbol}_d|, whole run", peaks, float(np.max(peaks))))
     if result.stiffness_error is not None and "stiffness_max_per_joint" in m and m["stiffness_max_per_joint"]:
         s = result.stiffness_name
         mask = result.after_transient()[:len(result.stiffness_error)]

@@ -182,3 +182,17 @@ def initial_state(model: BuiltModel, plant_model: BuiltModel, experiment: Experi
                         f"(x0 = {np.round(x0, 6).tolist()}); the transmission cannot realize this position/"
                         "stiffness pair: change the experiment's references")
     return x0
+
+
+def offset_state(model: BuiltModel, x0: np.ndarray, offsets: tuple[tuple[str, tuple[float, ...]], ...]) -> np.ndarray:
+    """x0 with the experiment's `initial_state` offsets added block by block (layout.x of `model`, the
+    compensator states ξ included, which the controller then holds)."""
+    blocks = {b.name: b for b in dict(model.layout)["x"]}
+    x0 = np.array(x0, dtype=float)
+    for name, values in offsets:
+        if name not in blocks or blocks[name].size != len(values):
+            raise UserError(f"option --initial-state: {model.spec.name} has no state block '{name}' of "
+                            f"{len(values)} entries (layout.x: {', '.join(blocks)})")
+        block = blocks[name]
+        x0[block.offset:block.offset + block.size] += np.array(values)
+    return x0
