@@ -20,11 +20,12 @@ def test_generator_imports_follow_the_declared_layers():
 
 
 def test_declared_layers_point_downward_only():
-    """Every stage may import only stages before it (and the base modules errors, version, background)."""
+    """Every stage may import only stages before it (and the base modules errors, version, background,
+    progress)."""
     allowed = declared(GENERATOR)
     for k, stage in enumerate(STAGES):
-        assert allowed[stage] <= {"errors", "version", "background", *STAGES[:k]}, stage
-    assert allowed["errors"] == allowed["version"] == allowed["background"] == set()
+        assert allowed[stage] <= {"errors", "version", "background", "progress", *STAGES[:k]}, stage
+    assert allowed["errors"] == allowed["version"] == allowed["background"] == allowed["progress"] == set()
 
 
 def _tree(root, files: dict[str, str]) -> None:

@@ -30,6 +30,7 @@ import numpy as np
 from ..emit.codegen import _environment, banner, render
 from ..emit.escape import FreeText
 from ..families.model import BuiltModel
+from ..progress import bar
 from ..spec.sampling import Sampler
 from ..verify.ccompile import strict_flags
 
@@ -325,13 +326,15 @@ REPORT_NOTE = (
 def report(models: list[BuiltModel], targets: tuple[str, ...], workdir: Path, firmware_dir: Path | None = None,
            all_functions: bool = True) -> str:
     lines = []
-    for model in models:
-        if not firmware_functions(model):
-            continue
-        for key in targets:
-            result = run(build(model, key, workdir / model.spec.name / key, firmware_dir,
-                               all_functions=all_functions))
-            lines.extend(report_rows(result))
+    built = [model for model in models if firmware_functions(model)]
+    with bar(len(built) * len(targets), "firmware builds under qemu", "build") as shown:
+        for model in built:
+            for key in targets:
+                shown.note(f"{model.spec.name} on {key}")
+                result = run(build(model, key, workdir / model.spec.name / key, firmware_dir,
+                                   all_functions=all_functions))
+                lines.extend(report_rows(result))
+                shown.advance()
     lines.append("")
     lines.append(REPORT_NOTE)
     return "\n".join(lines)

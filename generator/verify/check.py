@@ -31,6 +31,7 @@ from ..errors import printable
 from ..families.model import BuiltModel
 from ..families.sampled import CONTINUOUS
 from ..families.samples import arguments, evaluate
+from ..progress import bar
 from ..spec.sampling import Sampler
 from .ccompile import CompileError, Library, compile_shared
 from .compensation import compensation
@@ -156,8 +157,37 @@ def external_checks(model: BuiltModel, library_path: Path, sampler: Sampler, sam
     return results
 
 
+def _double_stages(model: BuiltModel, workdir: Path, seed: int, samples: int) -> list:
+    """The checks of the double build that apply to `model`, in order: (name, check of the library)."""
+    spec, extra = model.spec, model.extra_state
+
+    def sampler(offset: int) -> Sampler:
+        return Sampler(spec, seed + offset, extra)
+    stages = [("numeric", lambda lib: numeric_checks(model, lib, sampler(0), samples, DOUBLE_TOLERANCE)),
+              ("casadi.external", lambda lib: external_checks(model, workdir / "double" / f"lib{spec.name}.so",
+                                                              sampler(1), max(3, samples // 4))),
+              ("consistency", lambda lib: CONSISTENCY[spec.family](lib, model, sampler(2), samples))]
+    optional = [(model.has(CONTINUOUS), "sampled", lambda lib: sampled(lib, model, sampler(8), samples)),
+                (model.zero_dynamics is not None, "zero dynamics", lambda lib: zero_dynamics(lib, model)),
+                (model.has("observer_step"), "observer", lambda lib: observer(lib, model, sampler(9), samples)),
+                (spec.compensate_load and model.has("psi"), "compensation",
+                 lambda lib: compensation(lib, model, sampler(10), samples)),
+                (model.has("plant_dynamics"), "plant", lambda lib: plant(lib, model, sampler(7), samples)),
+                (model.has("jacobian"), "kinematics", lambda lib: kinematics(lib, model, sampler(6), samples))]
+    stages += [(name, check) for applies, name, check in optional if applies]
+    return stages + [("regressors", lambda lib: regressors(lib, model, sampler(11), samples)),
+                     ("flat API", lambda lib: [flat_status_checks(model, lib, sampler(4), samples)])]
+
+
+def _float_stages(model: BuiltModel, seed: int, samples: int) -> list:
+    spec, extra = model.spec, model.extra_state
+    return [("float", lambda lib: float_checks(model, lib, Sampler(spec, seed + 3, extra), samples, seed)),
+            ("float flat API", lambda lib: [flat_status_checks(model, lib, Sampler(spec, seed + 5, extra), samples,
+                                                               "C float")])]
+
+
 def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 0, samples: int = 20) -> list[CheckResult]:
-    """Every check of DESIGN.md section 5 that applies to `model`'s family."""
+    """Every check of DESIGN.md section 5 that applies to `model`'s family (a progress bar on a terminal)."""
     spec = model.spec
     rendered = render(model, casadi=(directory / f"{spec.name}_casadi.py").is_file())  # built with --casadi
     results = [stale_check(rendered, directory, model_path)]
@@ -166,36 +196,21 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
                                       detail="not run: the output directory is not a fresh rendering of the model")]
     with tempfile.TemporaryDirectory(prefix="vsagen-check-") as tmp:
         workdir = Path(tmp)
-        builds = {}
-        for precision in ("double", "float"):
-            result, library = _compile(render(model, precision) if precision != rendered.precision else rendered,
-                                       spec.name, workdir)
-            results.append(result)
-            builds[precision] = library
-        extra = model.extra_state
-        if builds["double"] is not None:
-            double = builds["double"]
-            results += numeric_checks(model, double, Sampler(spec, seed, extra), samples, DOUBLE_TOLERANCE)
-            results += external_checks(model, workdir / "double" / f"lib{spec.name}.so", Sampler(spec, seed + 1, extra),
-                                       max(3, samples // 4))
-            results += CONSISTENCY[spec.family](double, model, Sampler(spec, seed + 2, extra), samples)
-            if model.has(CONTINUOUS):
-                results += sampled(double, model, Sampler(spec, seed + 8, extra), samples)
-            if model.zero_dynamics is not None:
-                results += zero_dynamics(double, model)
-            if model.has("observer_step"):
-                results += observer(double, model, Sampler(spec, seed + 9, extra), samples)
-            if spec.compensate_load and model.has("psi"):
-                results += compensation(double, model, Sampler(spec, seed + 10, extra), samples)
-            if model.has("plant_dynamics"):
-                results += plant(double, model, Sampler(spec, seed + 7, extra), samples)
-            if model.has("jacobian"):
-                results += kinematics(double, model, Sampler(spec, seed + 6, extra), samples)
-            results += regressors(double, model, Sampler(spec, seed + 11, extra), samples)
-            results.append(flat_status_checks(model, double, Sampler(spec, seed + 4, extra), samples))
-        if builds["float"] is not None:
-            results += float_checks(model, builds["float"], Sampler(spec, seed + 3, extra), samples, seed)
-            results.append(flat_status_checks(model, builds["float"], Sampler(spec, seed + 5, extra), samples, "C float"))
+        stages = {"double": _double_stages(model, workdir, seed, samples), "float": _float_stages(model, seed, samples)}
+        with bar(2 + sum(len(s) for s in stages.values()), f"checking {spec.name}", "check") as shown:
+            builds = {}
+            for precision in ("double", "float"):
+                shown.note(f"compile {precision}")
+                result, builds[precision] = _compile(render(model, precision) if precision != rendered.precision
+                                                     else rendered, spec.name, workdir)
+                results.append(result)
+                shown.advance()
+            for precision, library in builds.items():
+                for name, check in stages[precision]:
+                    shown.note(name)
+                    if library is not None:
+                        results += check(library)
+                    shown.advance()
     return results
 
 

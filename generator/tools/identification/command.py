@@ -11,6 +11,7 @@ import yaml
 from ...emit.writer import write_file
 from ...errors import UserError
 from ...families.model import BuiltModel
+from ...progress import bar
 from ..simulate.arguments import noise_option
 from .data import DEFAULT_WINDOW, POLYNOMIAL_DEGREE, Log, differentiated, read_log
 from .estimate import Estimate, identify
@@ -39,10 +40,19 @@ def snippet(model: BuiltModel, estimate: Estimate, source: str) -> str:
 def identify_command(model: BuiltModel, data: Path, output: Path | None, window: int | None, noise: list[str],
                      seed: int, force: bool = False) -> int:
     """Print the estimates and write the snippet (default `<model>_identified.yaml` beside the log)."""
-    equations = equation_regressor(model)
-    raw = read_log(model, data, equations)
-    log = differentiated(_noisy(model, raw, noise, seed) if noise else raw, equations.rates, window)
-    estimate = identify(model, equations, log)
+    with bar(4, f"identifying {model.spec.name}", "stage") as shown:
+        shown.note("regressor")
+        equations = equation_regressor(model)
+        shown.advance()
+        shown.note("reading the log")
+        raw = read_log(model, data, equations)
+        shown.advance()
+        shown.note("differentiating")
+        log = differentiated(_noisy(model, raw, noise, seed) if noise else raw, equations.rates, window)
+        shown.advance()
+        shown.note("least squares")
+        estimate = identify(model, equations, log)
+        shown.advance()
     what = "q''" + (" and the motor accelerations" if equations.n_rows > model.spec.n else "")
     how = (f"{what} by a zero-phase Savitzky-Golay filter (window {window or DEFAULT_WINDOW}, degree "
            f"{POLYNOMIAL_DEGREE})" if log.filtered else f"{what} from the log")

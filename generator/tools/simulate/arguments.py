@@ -62,7 +62,7 @@ def add_arguments(parser) -> None:
                         help="with --plant mujoco: who draws the animation (auto: MuJoCo offscreen, EGL, else "
                         "matplotlib)")
     parser.add_argument("--no-plots", action="store_true", help="write only the CSV and the summary")
-    parser.add_argument("--quiet", action="store_true", help="no progress display")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar (one is drawn on standard error only when it is a terminal)")
     parser.add_argument("--continuous", action="store_true",
                         help="run controller_continuous (the plain law) instead of the sampled-data controller")
     parser.add_argument("--json", action="store_true",

@@ -16,6 +16,7 @@ from ...errors import Location, UserError
 from ...families import build_model
 from ...families.modes import rate_warning
 from ...families.sampled import CONTINUOUS, continuous_only, with_sampled_controller
+from ...progress import bar
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec
 from .arguments import from_arguments, rates
@@ -132,27 +133,18 @@ def simulate_command(args) -> int:
     _notes(args, model, experiment,
            f"note: {spec.name} does not declare control.compensate_load: the compensated controller is derived for "
            "this run" if derived else committed_note(rendered, generated, spec.path))
-    interactive = sys.stderr.isatty()
-
-    def progress(fraction: float) -> None:
-        text = f"  simulating {spec.name}: {fraction * experiment.duration:7.3f} / {experiment.duration:g} s ({fraction:4.0%})"
-        print("\r" + text if interactive else text, end="" if interactive else "\n", file=sys.stderr, flush=True)
-
-    with temporary_workdir() as work:
+    steps = int(round(experiment.duration * experiment.rate))
+    with temporary_workdir() as work, bar(steps, f"simulating {spec.name}", "sample", not args.quiet) as shown:
         started = time.perf_counter()
         library = compile_library(rendered, Path(work))
         compile_time = time.perf_counter() - started
-        steps = experiment.duration * experiment.rate
-        long_run = steps >= (2000 if interactive else 20000)
         mujoco = _mujoco(args, model, experiment)
-        result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
-                     progress_every=0.05 if interactive else 0.25, plant_builder=mujoco)
+        result = run(model, experiment, library, progress=_advance(shown, steps), progress_every=0.01,
+                     plant_builder=mujoco)
         other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) \
             if args.compare else None
         plain = run(model, experiment.with_options(compensate_load=False), library, plant_builder=mujoco) \
             if experiment.compensate_load and experiment.load is not None else None
-    if interactive and long_run and not args.quiet:
-        print(file=sys.stderr)
     output.mkdir(parents=True, exist_ok=True)
     files = [write_csv(result, output / f"{spec.name}.csv")]
     if not args.no_plots:
@@ -192,6 +184,12 @@ def simulate_command(args) -> int:
     return 1 if failures else 0
 
 
+def _advance(shown, steps: int):
+    """The loop's progress callback (the fraction of the run done) moving `shown` over `steps` samples;
+    None where the bar is not drawn (the loop then reports nothing)."""
+    return (lambda fraction: shown.advance_to(int(round(fraction * steps)))) if shown.shown else None
+
+
 def _law(model, rate: float, continuous: bool, explicit: bool):
     """The model whose `controller` runs: the continuous law for --continuous; else the sampled law,
     derived again for the run's rate when that differs from the model's control rate (the firmware
@@ -211,9 +209,10 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
     spec = model.spec
     rows, reports = [], []
     mujoco = _mujoco(args, model, experiment)
-    with temporary_workdir() as work:
+    with temporary_workdir() as work, bar(len(values), f"rate sweep of {spec.name}", "run", not args.quiet) as shown:
         library = compile_library(render(model, args.precision or spec.precision), Path(work))
         for rate in values:
+            shown.note(f"{rate:g} Hz")
             law = _law(model, rate, args.continuous, True)
             here = library
             if law is not model:  # the sampled law rebuilt for this rate
@@ -226,6 +225,7 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
                         + (f"  {metrics['stiffness_max']:>12.3e}" if "stiffness_max" in metrics else "")
                         + f"  {'diverged' if result.diverged else 'FAILED' if failures else 'ok'}")
             reports.append(report(result, [], failures, spec.limits) | (mujoco_report(mujoco) if mujoco else {}))
+            shown.advance()
     stiffness = reports and "stiffness_error_max" in reports[0]
     head = f"  {'rate (Hz)':>10}  {'max |q - q_d|':>12}" + (f"  {'max stiff.':>12}" if stiffness else "") + "  result"
     text = "\n".join([f"{spec.name}: rate sweep, {experiment.duration:g} s, errors after {experiment.transient:g} s",
