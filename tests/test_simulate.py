@@ -234,7 +234,9 @@ def test_simulate_json_is_one_object_on_stdout(tmp_path, capsys, name, keys, ext
     out, err = capsys.readouterr()
     report = json.loads(out)
     assert {"model", "plant", "rate", "duration", "transient", "diverged", "position_error_max", "position_error_rms",
-            "files"} | keys <= set(report)
+            "files", "passed", "bounds", "position_error_peak", "peak_input_ratio"} | keys <= set(report)
+    assert report["passed"] == (code == 0) == (not report["failures"]) and report["bounds"]["source"] == "expect"
+    assert all(p >= e for p, e in zip(report["position_error_peak"], report["position_error_max"]))
     assert report["model"] == name and report["plant"] == "internal" and report["duration"] == 1.5
     assert report["diverged"] is False and code == (1 if report["failures"] else 0)
     assert len(report["position_error_max"]) == 2 and all(0 <= e < (2.0 if extra else 1e-1)
@@ -251,6 +253,8 @@ def test_rate_sweep_prints_one_row_per_rate(tmp_path, capsys):
     out, err = capsys.readouterr()
     runs = json.loads(out)["runs"]
     assert [r["rate"] for r in runs] == [500.0, 1000.0, 2000.0] and code == 1  # 500 Hz misses the bound
+    assert json.loads(out)["passed"] is False and runs[0]["passed"] is False  # a sweep fails when any rate fails
+    assert json.loads(out)["bounds"] == {"position": 2e-4, "source": "expect"} and "FAILED (a rate failed)" in err
     errors = [max(r["position_error_max"]) for r in runs]
     assert all(1.6 < a / b < 2.4 for a, b in zip(errors, errors[1:])), errors
     assert err.count(" Hz") >= 1 and "recommended control rate" in err
