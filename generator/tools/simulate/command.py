@@ -120,7 +120,8 @@ def _notes(args, model, experiment, note: str | None) -> None:
 
 
 def simulate_command(args) -> int:
-    """`vsagen simulate`: exit 0 when the run stays finite and meets the experiment's `expect` bounds."""
+    """`vsagen simulate`: exit 0 when the run stays finite and meets its bounds after the transient (the
+    experiment's `expect`, else `metrics.DEFAULT_BOUNDS`); a compared or uncompensated run is reported only."""
     model, experiment, derived = _setup(args)
     spec = model.spec
     model = _law(model, experiment.rate, args.continuous, args.rate is not None)
@@ -158,7 +159,7 @@ def simulate_command(args) -> int:
         ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
         text += (f"\n  the controller of {other.model} on this plant: max |q - q_d| after the transient "
                  f"{other.metrics()['position_max']:.3e} (ratio {ratio:.3g})"
-                 + (f"; diverged: {other.diverged}" if other.diverged else ""))
+                 + (f"; diverged: {other.diverged}" if other.diverged else "") + " (reported, not judged)")
         if not args.no_plots:
             files.insert(0, write_comparison(result, other, output))
     if plain is not None:
@@ -205,7 +206,7 @@ def _law(model, rate: float, continuous: bool, explicit: bool):
 
 def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
     """One run per control rate (the same experiment otherwise): a table of the errors after the
-    transient, with the recommended minimum rate of the modal analysis; exit 1 when a run fails."""
+    transient, with the recommended minimum rate of the modal analysis; exit 1 when any run fails."""
     spec = model.spec
     rows, reports = [], []
     mujoco = _mujoco(args, model, experiment)
