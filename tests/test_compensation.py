@@ -138,6 +138,7 @@ STIFFNESS
   initial_error: {q: [0.02, -0.02]}
   load: {start: 2.0, torque: [0.5, -0.3]}
   observer: {gains: 50}
+  expect: {position: 0.1}  # the load step's transient while the estimate converges: 4.5e-2 rad (planar2_elastic)
 """
 STIFFNESS = {"planar2_elastic": "", "planar2_vsa": "    k: {initial: [120, 80]}\n",
              "planar2_antagonistic_exponential": "    sigma: {initial: [110, 100]}\n"}

@@ -182,11 +182,14 @@ def test_cli_simulate_rigid_writes_plots_and_summary(tmp_path, capsys):
 
 
 def test_cli_exit_1_when_expected_bound_is_missed(tmp_path, capsys):
-    """+50 % link mass breaks the shipped bound of planar2_elastic: exit 1 with the reason."""
+    """+10 % link mass breaks the shipped bound of planar2_elastic (2e-4 rad; measured 0.51 rad after the
+    transient, +50 % diverges): exit 1 with the reason."""
     code = main(["simulate", str(MODELS["planar2_elastic"]), "-o", str(tmp_path), "--duration", "1.5", "--quiet",
-                 "--no-plots", "--mass-scale", "1.5"])
+                 "--no-plots", "--mass-scale", "1.1"])
     assert code == 1
-    assert "FAILED: max position error" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "FAILED: max position error 0.51 exceeds the expected bound 0.0002" in out
+    assert "FAILED: the experiment's expect, after the transient: position 0.0002 rad" in out
 
 
 @pytest.mark.parametrize("old, new, message", [

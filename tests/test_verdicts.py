@@ -115,7 +115,7 @@ def test_peak_input_ratio_per_limited_input(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, message", [
     (["--initial-state", "x=1"], "option --initial-state: unknown state block 'x'; use one of q, dq, theta, dtheta"),
-    (["--initial-state", "q=1,2,3"], "option --initial-state: expected 1 or 2 values"),
+    (["--initial-state", "q=1,2,3"], "option --initial-state: expected 1 or 2 values (one per component of q), found 3"),
     (["--initial-state", "q"], "option --initial-state: expected NAME=VALUE, found 'q'"),
     (["--initial-state", "dq=nan"], "option --initial-state: values must be finite"),
 ])

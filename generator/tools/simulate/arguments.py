@@ -86,7 +86,7 @@ def _cli_error(option: str, message: str) -> UserError:
     return UserError(f"option {option}: {message}")
 
 
-def _cli_values(option: str, text: str, n: int) -> tuple[float, ...]:
+def _cli_values(option: str, text: str, n: int, each: str = "joint") -> tuple[float, ...]:
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
@@ -96,7 +96,7 @@ def _cli_values(option: str, text: str, n: int) -> tuple[float, ...]:
     if len(values) == 1:
         values *= n
     if len(values) != n:
-        raise _cli_error(option, f"expected 1 or {n} values (one per joint), found {len(values)}")
+        raise _cli_error(option, f"expected 1 or {n} values (one per {each}), found {len(values)}")
     return tuple(values)
 
 
@@ -119,7 +119,7 @@ def initial_state_option(items: list[str], sizes: dict[str, int]) -> dict[str, t
     for name, value in _cli_pairs("--initial-state", items):
         if name not in sizes:
             raise _cli_error("--initial-state", f"unknown state block '{name}'; use one of {', '.join(sizes)}")
-        offsets[name] = _cli_values("--initial-state", value, sizes[name])
+        offsets[name] = _cli_values("--initial-state", value, sizes[name], f"component of {name}")
     return offsets
 
 
