@@ -182,11 +182,14 @@ def test_cli_simulate_rigid_writes_plots_and_summary(tmp_path, capsys):
 
 
 def test_cli_exit_1_when_expected_bound_is_missed(tmp_path, capsys):
-    """+50 % link mass breaks the shipped bound of planar2_elastic: exit 1 with the reason."""
+    """+10 % link mass breaks the shipped bound of planar2_elastic (2e-4 rad; measured 0.51 rad after the
+    transient, +50 % diverges): exit 1 with the reason."""
     code = main(["simulate", str(MODELS["planar2_elastic"]), "-o", str(tmp_path), "--duration", "1.5", "--quiet",
-                 "--no-plots", "--mass-scale", "1.5"])
+                 "--no-plots", "--mass-scale", "1.1"])
     assert code == 1
-    assert "FAILED: max position error" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "FAILED: max position error 0.51 exceeds the expected bound 0.0002" in out
+    assert "FAILED: the experiment's expect, after the transient: position 0.0002 rad" in out
 
 
 @pytest.mark.parametrize("old, new, message", [
@@ -234,7 +237,9 @@ def test_simulate_json_is_one_object_on_stdout(tmp_path, capsys, name, keys, ext
     out, err = capsys.readouterr()
     report = json.loads(out)
     assert {"model", "plant", "rate", "duration", "transient", "diverged", "position_error_max", "position_error_rms",
-            "files"} | keys <= set(report)
+            "files", "passed", "bounds", "position_error_peak", "peak_input_ratio"} | keys <= set(report)
+    assert report["passed"] == (code == 0) == (not report["failures"]) and report["bounds"]["source"] == "expect"
+    assert all(p >= e for p, e in zip(report["position_error_peak"], report["position_error_max"]))
     assert report["model"] == name and report["plant"] == "internal" and report["duration"] == 1.5
     assert report["diverged"] is False and code == (1 if report["failures"] else 0)
     assert len(report["position_error_max"]) == 2 and all(0 <= e < (2.0 if extra else 1e-1)
@@ -251,6 +256,8 @@ def test_rate_sweep_prints_one_row_per_rate(tmp_path, capsys):
     out, err = capsys.readouterr()
     runs = json.loads(out)["runs"]
     assert [r["rate"] for r in runs] == [500.0, 1000.0, 2000.0] and code == 1  # 500 Hz misses the bound
+    assert json.loads(out)["passed"] is False and runs[0]["passed"] is False  # a sweep fails when any rate fails
+    assert json.loads(out)["bounds"] == {"position": 2e-4, "source": "expect"} and "FAILED (a rate failed)" in err
     errors = [max(r["position_error_max"]) for r in runs]
     assert all(1.6 < a / b < 2.4 for a, b in zip(errors, errors[1:])), errors
     assert err.count(" Hz") >= 1 and "recommended control rate" in err

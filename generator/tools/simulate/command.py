@@ -16,12 +16,13 @@ from ...errors import Location, UserError
 from ...families import build_model
 from ...families.modes import rate_warning
 from ...families.sampled import CONTINUOUS, continuous_only, with_sampled_controller
+from ...progress import bar
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec
 from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
 from .loop import run
-from .metrics import load_summary, summary
+from .metrics import load_summary, summary, verdict
 from .plots import write_comparison, write_csv, write_load_comparison, write_plots
 
 
@@ -87,7 +88,7 @@ def _setup(args):
     base = spec.experiment or experiments.default(spec.family, spec.n, ranges,
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = spec.runtime_names
-    experiment = from_arguments(args, base, spec, runtime, ranges)
+    experiment = from_arguments(args, base, spec, runtime, ranges, {b.name: b.size for b in dict(model.layout)["x"]})
     if args.adaptive and not model.has("adaptive_step"):
         raise UserError(f"option --adaptive: {spec.name} has no adaptive_step",
                         hint="A rigid model with runtime parameters gets it from control.adaptive: "
@@ -119,7 +120,8 @@ def _notes(args, model, experiment, note: str | None) -> None:
 
 
 def simulate_command(args) -> int:
-    """`vsagen simulate`: exit 0 when the run stays finite and meets the experiment's `expect` bounds."""
+    """`vsagen simulate`: exit 0 when the run stays finite and meets its bounds after the transient (the
+    experiment's `expect`, else `metrics.DEFAULT_BOUNDS`); a compared or uncompensated run is reported only."""
     model, experiment, derived = _setup(args)
     spec = model.spec
     model = _law(model, experiment.rate, args.continuous, args.rate is not None)
@@ -132,27 +134,18 @@ def simulate_command(args) -> int:
     _notes(args, model, experiment,
            f"note: {spec.name} does not declare control.compensate_load: the compensated controller is derived for "
            "this run" if derived else committed_note(rendered, generated, spec.path))
-    interactive = sys.stderr.isatty()
-
-    def progress(fraction: float) -> None:
-        text = f"  simulating {spec.name}: {fraction * experiment.duration:7.3f} / {experiment.duration:g} s ({fraction:4.0%})"
-        print("\r" + text if interactive else text, end="" if interactive else "\n", file=sys.stderr, flush=True)
-
-    with temporary_workdir() as work:
+    steps = int(round(experiment.duration * experiment.rate))
+    with temporary_workdir() as work, bar(steps, f"simulating {spec.name}", "sample", not args.quiet) as shown:
         started = time.perf_counter()
         library = compile_library(rendered, Path(work))
         compile_time = time.perf_counter() - started
-        steps = experiment.duration * experiment.rate
-        long_run = steps >= (2000 if interactive else 20000)
         mujoco = _mujoco(args, model, experiment)
-        result = run(model, experiment, library, progress=None if args.quiet or not long_run else progress,
-                     progress_every=0.05 if interactive else 0.25, plant_builder=mujoco)
+        result = run(model, experiment, library, progress=_advance(shown, steps), progress_every=0.01,
+                     plant_builder=mujoco)
         other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) \
             if args.compare else None
         plain = run(model, experiment.with_options(compensate_load=False), library, plant_builder=mujoco) \
             if experiment.compensate_load and experiment.load is not None else None
-    if interactive and long_run and not args.quiet:
-        print(file=sys.stderr)
     output.mkdir(parents=True, exist_ok=True)
     files = [write_csv(result, output / f"{spec.name}.csv")]
     if not args.no_plots:
@@ -166,30 +159,36 @@ def simulate_command(args) -> int:
         ratio = other.metrics()["position_max"] / result.metrics()["position_max"]
         text += (f"\n  the controller of {other.model} on this plant: max |q - q_d| after the transient "
                  f"{other.metrics()['position_max']:.3e} (ratio {ratio:.3g})"
-                 + (f"; diverged: {other.diverged}" if other.diverged else ""))
+                 + (f"; diverged: {other.diverged}" if other.diverged else "") + " (reported, not judged)")
         if not args.no_plots:
             files.insert(0, write_comparison(result, other, output))
     if plain is not None:
         text += "\n" + load_summary(result, plain)
         if not args.no_plots:
             files.insert(0, write_load_comparison(result, plain, output))
+    failures = result.failures()
+    text = "\n".join([text, verdict(result)] + [f"  FAILED: {failure}" for failure in failures])
     (output / f"{spec.name}_summary.txt").write_text(text + "\n")
     out = sys.stderr if args.json else sys.stdout
     print(text, file=out)
     print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "
           + ", ".join(str(f) for f in files), file=out)
-    failures = result.failures()
-    for failure in failures:
-        print(f"  FAILED: {failure}", file=out)
     if args.json:
-        figures = report(result, files, failures)
+        figures = report(result, files, failures, spec.limits)
         if mujoco is not None:
             figures |= mujoco_report(mujoco)
-        if plain is not None:
-            figures["uncompensated"] = {key: value for key, value in report(plain, [], plain.failures()).items()
-                                        if key.endswith(("_max", "_rms", "_final")) or key == "diverged"}
+        for key, run_ in (("uncompensated", plain), ("compare", other)):  # reported, not judged
+            if run_ is not None:
+                figures[key] = {name: value for name, value in report(run_, [], run_.failures(), spec.limits).items()
+                                if name.endswith(("_max", "_rms", "_final", "_peak")) or name in ("diverged", "passed")}
         print(json.dumps(figures))
     return 1 if failures else 0
+
+
+def _advance(shown, steps: int):
+    """The loop's progress callback (the fraction of the run done) moving `shown` over `steps` samples;
+    None where the bar is not drawn (the loop then reports nothing)."""
+    return (lambda fraction: shown.advance_to(int(round(fraction * steps)))) if shown.shown else None
 
 
 def _law(model, rate: float, continuous: bool, explicit: bool):
@@ -207,13 +206,14 @@ def _law(model, rate: float, continuous: bool, explicit: bool):
 
 def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
     """One run per control rate (the same experiment otherwise): a table of the errors after the
-    transient, with the recommended minimum rate of the modal analysis; exit 1 when a run fails."""
+    transient, with the recommended minimum rate of the modal analysis; exit 1 when any run fails."""
     spec = model.spec
     rows, reports = [], []
     mujoco = _mujoco(args, model, experiment)
-    with temporary_workdir() as work:
+    with temporary_workdir() as work, bar(len(values), f"rate sweep of {spec.name}", "run", not args.quiet) as shown:
         library = compile_library(render(model, args.precision or spec.precision), Path(work))
         for rate in values:
+            shown.note(f"{rate:g} Hz")
             law = _law(model, rate, args.continuous, True)
             here = library
             if law is not model:  # the sampled law rebuilt for this rate
@@ -225,21 +225,25 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
             rows.append(f"  {rate:>10g}  {metrics['position_max']:>12.3e}"
                         + (f"  {metrics['stiffness_max']:>12.3e}" if "stiffness_max" in metrics else "")
                         + f"  {'diverged' if result.diverged else 'FAILED' if failures else 'ok'}")
-            reports.append(report(result, [], failures) | (mujoco_report(mujoco) if mujoco else {}))
+            reports.append(report(result, [], failures, spec.limits) | (mujoco_report(mujoco) if mujoco else {}))
+            shown.advance()
     stiffness = reports and "stiffness_error_max" in reports[0]
     head = f"  {'rate (Hz)':>10}  {'max |q - q_d|':>12}" + (f"  {'max stiff.':>12}" if stiffness else "") + "  result"
     text = "\n".join([f"{spec.name}: rate sweep, {experiment.duration:g} s, errors after {experiment.transient:g} s",
                       head] + rows)
     if model.modes is not None:
         text += f"\n  recommended control rate >= {model.modes['recommended_rate_hz']:g} Hz (vsagen info)"
+    passed = all(r["passed"] for r in reports)
+    text += "\n" + verdict(result, passed, "every rate" if passed else "a rate failed")
     print(text, file=sys.stderr if args.json else sys.stdout)
     if args.json:
-        print(json.dumps({"model": spec.name, "runs": reports}))
-    return 1 if any(r["failures"] or r["diverged"] for r in reports) else 0
+        print(json.dumps({"model": spec.name, "runs": reports, "passed": passed, "bounds": reports[0]["bounds"]}))
+    return 0 if passed else 1
 
 
-def report(result, files: list[Path], failures: list[str]) -> dict:
-    """DESIGN 8.5: the run's figures after the transient, per joint (or per declared output component)."""
+def report(result, files: list[Path], failures: list[str], limits=()) -> dict:
+    """DESIGN 8.5 and 9.3: the run's figures after the transient, per joint (or per declared output
+    component), the verdict and its bounds, the peak error over the whole run, max |u| / limit per input."""
     mask = result.after_transient()[:len(result.q)]
     err = np.abs(result.q - result.q_d)[mask]
     out = {"model": result.model, "plant": "internal", "rate": result.experiment.rate, "controller": result.law,
@@ -247,7 +251,8 @@ def report(result, files: list[Path], failures: list[str]) -> dict:
            "diverged": bool(result.diverged),
            "position_error_max": err.max(axis=0).tolist() if err.size else [],
            "position_error_rms": np.sqrt((err ** 2).mean(axis=0)).tolist() if err.size else [],
-           "files": [str(f) for f in files], "failures": failures}
+           "files": [str(f) for f in files], "failures": failures, "passed": not failures, "bounds": result.bounds(),
+           "position_error_peak": result.peaks().tolist(), "peak_input_ratio": result.input_ratios(limits)}
     if result.output_names:
         out["task_error_max"] = out["position_error_max"]
         out["outputs"] = list(result.output_names)
