@@ -295,3 +295,19 @@ def test_sampled_controller_is_rebuilt_for_each_rate_of_a_sweep(tmp_path, capsys
     sampled, continuous = reports[False], reports[True]
     assert all(s < c / 10 for s, c in zip(sampled, continuous)), reports
     assert sampled[0] / sampled[1] > 2.4, reports
+
+
+def test_compare_pairs_that_made_tracebacks(tmp_path, capsys):
+    """Issue 43 item 6: --compare of a damped model (no psi_inv), of a model with other runtime parameters,
+    and of a model of other outputs (KeyError 'tip'): the first two run, the third is refused."""
+    base = ROOT / "models" / "planar2_elastic.yaml"
+    fixed = tmp_path / "planar2_fixed_m2.yaml"  # m2 a constant: no params input
+    fixed.write_text(base.read_text().replace("name: planar2_elastic\n", "name: planar2_fixed_m2\n")
+                     .replace("runtime_parameters:\n  m2: 1.5", "  m2: 1.5\nruntime_parameters: {}\n#"))
+    short = ["--duration", "0.5", "--transient", "0.2", "--quiet", "--no-plots", "--json", "-o", str(tmp_path / "o")]
+    for other in (ROOT / "models" / "planar2_elastic_damped.yaml", fixed):
+        main(["simulate", str(base), "--compare", str(other), *short])
+        compared = json.loads(capsys.readouterr().out)["compare"]
+        assert not compared["diverged"] and max(compared["position_error_max"]) < 1e-2, (other, compared)
+    assert main(["simulate", str(base), "--compare", str(ROOT / "models" / "planar2_elastic_tip.yaml"), *short]) == 2
+    assert "tracks the outputs tip" in capsys.readouterr().err

@@ -40,6 +40,11 @@ def _compare(path: str, model, experiment, work: Path, continuous: bool, plant_b
         raise UserError(f"--compare {path}: {other.spec.name} is not a model of the same plant as {model.spec.name} "
                         f"(its plant has {own.size1_in(0)} states and {own.size1_in(1)} inputs, this one "
                         f"{plant.size1_in(0)} and {plant.size1_in(1)})")
+    outputs = [tuple(name for name, _ in m.chains) for m in (other, model)]
+    if outputs[0] != outputs[1]:
+        raise UserError(f"--compare {path}: {other.spec.name}'s controller tracks the outputs {', '.join(outputs[0])}, "
+                        f"the experiment of {model.spec.name} gives references for {', '.join(outputs[1])}",
+                        hint="Compare models of the same outputs, or give both the references with --experiment.")
     directory = work / "compare"
     directory.mkdir()
     return run(other, experiment, compile_library(render(other), directory), plant_model=model,

@@ -275,7 +275,7 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
     n = spec.n
     plant_model = plant_model or mismatched_plant(model, experiment)
     overrides = dict(experiment.plant_parameters)
-    p_plant = np.array([overrides.get(s.name, v) for s, v in spec.runtime_parameters], dtype=float)
+    p_plant = np.array([overrides.get(s.name, v) for s, v in plant_model.spec.runtime_parameters], dtype=float)
     dt = 1.0 / experiment.rate
     steps = int(round(experiment.duration * experiment.rate))
     t = dt * np.arange(steps + 1)

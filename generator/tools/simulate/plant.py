@@ -166,6 +166,12 @@ def initial_state(model: BuiltModel, plant_model: BuiltModel, experiment: Experi
     if key:  # orders 0 … r − 1 of the stiffness output (r = 2, or what a dynamic extension reached)
         zs = [s_jet0[0] + np.array(errors.get(key, np.zeros(len(s_jet0[0]))))] + [np.asarray(v) for v in s_jet0[1:-1]]
     pp = [ca.DM(p_plant)] if len(p_plant) else []
+    if plant_model.chains != model.chains and not model.has("psi_inv"):  # a visco-elastic law (no Ψ⁻¹) on
+        # another plant (--compare): start where the plant's own model is at the references
+        r_q = dict(plant_model.chains)["q"][0]
+        r_s = dict(plant_model.chains).get(key, (2,))[0] if key else 0
+        return initial_state(plant_model, plant_model, experiment, [v[0] for v in experiment.q.jet(np.zeros(1), r_q)],
+                             [v[0] for v in experiment.stiffness.jet(np.zeros(1), r_s)] if key else None, p_plant)
     if plant_model.chains != model.chains:  # another model as the plant (e.g. the complete one under the
         # reduced controller): start where the controller's model is at the references, on the plant's states
         x0 = np.array(model.function("psi_inv")(np.concatenate(zq + zs), *pp)).ravel()
