@@ -148,7 +148,7 @@ def cmd_firmware_report(args: argparse.Namespace) -> int:
 def cmd_retime(args: argparse.Namespace) -> int:
     from .tools.retime import retime_command
     return retime_command(_load(args.model), Path(args.jets) if args.jets else None, Path(args.output), args.margin,
-                          args.check)
+                          args.check, args.force)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -217,6 +217,7 @@ def parser() -> argparse.ArgumentParser:
     retime.add_argument("-o", "--output", default=".", help="directory for <model>_retimed.csv (default .)")
     retime.add_argument("--margin", type=float, default=0.0, help="keep the peak at (1 - margin) of the limits")
     retime.add_argument("--check", action="store_true", help="only report; exit 1 when a limit is violated")
+    retime.add_argument("--force", action="store_true", help="replace a <model>_retimed.csv vsagen did not write")
     retime.set_defaults(run=cmd_retime)
     from .tools.identification.arguments import add_excite_arguments, add_identify_arguments
     add_identify_arguments(sub.add_parser("identify", help="least-squares estimates of the runtime parameters from "

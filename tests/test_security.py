@@ -518,3 +518,28 @@ def test_a_terminated_check_leaves_no_temporary_directory(tmp_path):
     _, err = child.communicate(timeout=120)
     assert child.returncode == 143 and "Traceback" not in err, (child.returncode, err)
     assert not any(scratch.iterdir()), sorted(p.name for p in scratch.iterdir())
+
+
+def test_simulate_and_retime_never_write_through_a_committed_link(tmp_path, monkeypatch, capsys):
+    """Issue 43 item 2: a committed `simulation/<m>/<m>.csv -> victim` (or `<m>_retimed.csv`) had the victim
+    overwritten. Run outputs go through the writer: a file vsagen did not write there is refused (exit 2,
+    the victim untouched), a run repeats over its own outputs, --force replaces the link (not its target)."""
+    tree, _ = _checkout(tmp_path, monkeypatch)
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    run = ["simulate", str(ROOT / "models" / "planar2_elastic.yaml"), "--duration", "0.2", "--transient", "0.1",
+           "--quiet", "--no-plots"]
+    output = tree / "simulation" / "planar2_elastic"
+    output.mkdir(parents=True)
+    (output / "planar2_elastic.csv").symlink_to(victim)
+    assert main(run) == 2 and "vsagen did not write" in capsys.readouterr().err
+    assert victim.read_text() == "precious\n" and (output / "planar2_elastic.csv").is_symlink()
+    assert main(run + ["--force"]) in (0, 1)
+    assert victim.read_text() == "precious\n" and not (output / "planar2_elastic.csv").is_symlink()
+    assert main(run) in (0, 1)  # its own outputs: replaced without --force
+    (output / "planar2_elastic_summary.txt").write_text("edited by hand\n")
+    assert main(run) == 2 and "planar2_elastic_summary.txt" in capsys.readouterr().err
+    retimed = tree / "planar2_vsa_retimed.csv"
+    retimed.symlink_to(victim)
+    assert main(["retime", str(ROOT / "models" / "planar2_vsa.yaml"), "-o", str(tree)]) == 2
+    assert victim.read_text() == "precious\n"

@@ -19,9 +19,11 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fcntl
+import hashlib
 import json
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -156,9 +158,10 @@ def _clean_leftovers(directory: Path) -> None:
         shutil.rmtree(leftover)
 
 
-def _write_durably(path: Path, text: str) -> None:
-    with open(path, "w", encoding="utf-8", newline="\n") as out:
-        out.write(text)
+def _write_durably(path: Path, content: str | bytes) -> None:
+    data = content.encode("utf-8") if isinstance(content, str) else content
+    with open(path, "wb") as out:
+        out.write(data)
         out.flush()
         os.fsync(out.fileno())
 
@@ -216,10 +219,11 @@ def _remove_empty(directories: list[Path]) -> None:
             return
 
 
-def write_file(text: str, path: Path, force: bool = False) -> None:
+def write_file(text: str | bytes, path: Path, force: bool = False) -> None:
     """Replace the single file `path` atomically: a new temporary file beside it (created
     exclusively, so nothing already there is followed or truncated), fsync, rename. An existing
-    file (or a symbolic link there, dangling or not) is replaced only with `force`."""
+    file (or a symbolic link there, dangling or not) is replaced only with `force`. A full disk or
+    any other OS error is a message naming `path`; the old file stays as it was."""
     path = Path(os.path.abspath(path))
     if path.is_symlink() or path.exists():
         if not force:
@@ -284,3 +288,68 @@ def write_output(rendered: RenderedOutput, directory: Path, force: bool = False)
         finally:
             if staging.exists() and _left_by_vsagen(staging):
                 shutil.rmtree(staging)
+
+
+RECORD = ".vsagen-written"  # in a directory of run outputs: {file name: sha256} of what vsagen wrote there
+MAX_RECORD = 1 << 20
+
+
+def _sha256(path: Path) -> str | None:
+    """The sha256 of the regular file at `path` (no link followed), None for anything else."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    with os.fdopen(descriptor, "rb") as stream:
+        if not stat.S_ISREG(os.fstat(stream.fileno()).st_mode):
+            return None
+        digest = hashlib.sha256()
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _record(directory: Path) -> dict[str, str]:
+    """The directory's record of the files vsagen wrote ({} when there is none or it is not one)."""
+    path = directory / RECORD
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        with os.fdopen(descriptor, "rb") as stream:
+            record = json.loads(stream.read(MAX_RECORD))
+    except (OSError, ValueError):
+        return {}
+    return {k: v for k, v in record.items() if isinstance(k, str) and isinstance(v, str)} \
+        if isinstance(record, dict) else {}
+
+
+def write_recorded(content: str | bytes, path: Path, force: bool = False) -> None:
+    """`write_file` for the outputs of a run (`simulate`, `retime`): an existing file is replaced
+    without `force` only when it is byte for byte what vsagen wrote there last (its sha256 in the
+    directory's RECORD), so a run repeats over its own outputs but never over a file of the user's or
+    a link a pull request committed (that one needs `force`, and is then replaced, not followed)."""
+    path = Path(os.path.abspath(path))
+    record = _record(path.parent)
+    ours = path.name in record and _sha256(path) == record[path.name]
+    write_file(content, path, force or ours)
+    data = content.encode("utf-8") if isinstance(content, str) else content
+    record[path.name] = hashlib.sha256(data).hexdigest()
+    write_file(json.dumps(dict(sorted(record.items())), indent=1) + "\n", path.parent / RECORD, force=True)
+
+
+def claim(directory: Path, names: list[str], force: bool = False) -> None:
+    """Before a run writes `names` into `directory` with `write_recorded`: every one that exists and is
+    not what vsagen wrote there last is refused (naming at most five), or with `force` removed (a link
+    is removed, never followed; a directory is never removed)."""
+    directory = Path(os.path.abspath(directory))
+    record = _record(directory)
+    foreign = [name for name in names if (directory / name).is_symlink() or (directory / name).exists()]
+    foreign = [name for name in foreign if not (name in record and _sha256(directory / name) == record[name])]
+    if not foreign:
+        return
+    if not force or any((directory / name).is_dir() and not (directory / name).is_symlink() for name in foreign):
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise UserError(f"the directory holds {shown}, which vsagen did not write (or which changed since)",
+                        Location(str(directory)), "Pass --force to replace them, or choose another -o directory."
+                        if force is False else "A directory is never replaced.")
+    for name in foreign:
+        (directory / name).unlink()

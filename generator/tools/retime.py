@@ -25,13 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..emit.writer import claim, write_recorded
 from ..errors import UserError
 from ..families.model import BuiltModel
 from ..spec.experiment import STIFFNESS_KEY, Experiment
 from ..spec.limits import Limit
 from ..spec.schema import ModelSpec
 from .feedforward import feedforward_along, reference_jets
-from .table import read_table, stacked
+from .table import read_table, stacked, table_text
 
 MAX_SCALE = 64.0
 SCALE_TOLERANCE = 1e-3
@@ -117,8 +118,7 @@ def write_jets(reference: Sampled, path: Path) -> Path:
     columns = {"t": reference.t}
     for name, values in reference.jets.items():
         columns |= {f"{name}{i + 1}": values[:, i] for i in range(values.shape[1])}
-    np.savetxt(path, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns), comments="",
-               fmt="%.17g")
+    write_recorded(table_text(columns, "%.17g"), path)
     return path
 
 
@@ -206,7 +206,8 @@ def describe_limits(model: BuiltModel) -> str:
     return "; ".join(limit_text(model.spec, limit) for limit in model.spec.limits)
 
 
-def retime_command(model: BuiltModel, jets: Path | None, output: Path, margin: float, check_only: bool) -> int:
+def retime_command(model: BuiltModel, jets: Path | None, output: Path, margin: float, check_only: bool,
+                   force: bool = False) -> int:
     """Report the reference against the limits; unless `check_only`, retime it and write the jets.
     0: within the limits (or retimed into them), 1: `check_only` and a limit is violated."""
     spec = model.spec
@@ -235,6 +236,6 @@ def retime_command(model: BuiltModel, jets: Path | None, output: Path, margin: f
     print(f"  retimed: time scaled by c = {result.scale:.4g} ({duration:g} s -> {duration * result.scale:.4g} s, "
           f"uniformly); the feedforward along the retimed jets peaks at {100 * result.ratio:.1f} % of the limit of "
           f"{result.where}")
-    output.mkdir(parents=True, exist_ok=True)
+    claim(output, [f"{spec.name}_retimed.csv"], force)
     print(f"  wrote {write_jets(result.reference, output / f'{spec.name}_retimed.csv')}")
     return 0

@@ -74,3 +74,11 @@ def stacked(path: Path, columns: dict[str, np.ndarray], names: list[str], what: 
         raise UserError(f"{path}: missing the column(s) {', '.join(missing[:4])}{' …' if len(missing) > 4 else ''} "
                         f"({what})")
     return np.column_stack([columns[name] for name in names])
+
+
+def table_text(columns: dict[str, np.ndarray], fmt: str) -> str:
+    """The CSV text of `columns` (name -> samples): the header line, then one row per sample."""
+    text = io.StringIO()
+    np.savetxt(text, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns), comments="",
+               fmt=fmt)
+    return text.getvalue()

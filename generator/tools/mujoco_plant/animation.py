@@ -10,11 +10,13 @@ along its thinnest principal direction (a planar arm: square onto its plane), el
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from ...emit.writer import write_recorded
 from .scene import tip
 
 FRAMES = 60
@@ -76,7 +78,9 @@ def write_animation(model: mujoco.MjModel, dof: tuple[int, ...], t: np.ndarray, 
     from PIL import Image
 
     pictures = [Image.fromarray(image) for image in images]
-    pictures[0].save(path, save_all=True, append_images=pictures[1:], duration=int(1000 / FPS), loop=0)
+    image = io.BytesIO()
+    pictures[0].save(image, format="GIF", save_all=True, append_images=pictures[1:], duration=int(1000 / FPS), loop=0)
+    write_recorded(image.getvalue(), path)
     return path, used
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...emit.writer import write_recorded
 from ...errors import UserError
 from ...families.model import BuiltModel
 from ...spec.files import read_input
@@ -41,7 +42,7 @@ def outputs(plant: MujocoPlantBuilder, result, directory: Path, renderer: str | 
     """The MJCF and, unless `renderer` is None, the animation; the lines the summary adds."""
     name = result.model
     mjcf = directory / f"{name}_mujoco.xml"
-    mjcf.write_text(plant.scene.mjcf)
+    write_recorded(plant.scene.mjcf, mjcf)
     files, lines = [mjcf], list(plant.consistency.lines())
     if plant.scene.locked:
         lines.append(f"  the URDF's joints not in the model, fixed at zero: {', '.join(plant.scene.locked)}")

@@ -15,6 +15,8 @@ def add_arguments(parser) -> None:
     """Options of `vsagen simulate`; each overrides the model's experiment section."""
     parser.add_argument("model")
     parser.add_argument("-o", "--output", help="directory for plots, CSV and summary (default simulation/<model>/)")
+    parser.add_argument("--force", action="store_true", help="replace files in the output directory that vsagen did "
+                        "not write there (a run replaces its own previous outputs without it)")
     parser.add_argument("--precision", choices=("double", "float"), help="controller build (default: the model's)")
     parser.add_argument("--duration", type=float, help="simulated time, s")
     parser.add_argument("--rate", help="controller sample rate, Hz (default the experiment's); several, comma-"

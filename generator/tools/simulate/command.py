@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ...emit.codegen import render
+from ...emit.writer import claim, write_recorded
 from ...errors import Location, UserError
 from ...families import build_model
 from ...families.modes import rate_warning
@@ -23,7 +24,7 @@ from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
 from .loop import run
 from .metrics import load_summary, summary, verdict
-from .plots import write_comparison, write_csv, write_load_comparison, write_plots
+from .plots import OUTPUT_SUFFIXES, write_comparison, write_csv, write_load_comparison, write_plots
 
 
 def temporary_workdir() -> tempfile.TemporaryDirectory:
@@ -135,6 +136,7 @@ def simulate_command(args) -> int:
     precision = args.precision or spec.precision
     output = Path(args.output) if args.output else Path("simulation") / spec.name
     generated = Path(args.generated) if args.generated else Path("generated") / spec.name
+    claim(output, [spec.name + suffix for suffix in OUTPUT_SUFFIXES], args.force)
     rendered = render(model, precision)
     _notes(args, model, experiment,
            f"note: {spec.name} does not declare control.compensate_load: the compensated controller is derived for "
@@ -151,7 +153,6 @@ def simulate_command(args) -> int:
             if args.compare else None
         plain = run(model, experiment.with_options(compensate_load=False), library, plant_builder=mujoco) \
             if experiment.compensate_load and experiment.load is not None else None
-    output.mkdir(parents=True, exist_ok=True)
     files = [write_csv(result, output / f"{spec.name}.csv")]
     if not args.no_plots:
         files = write_plots(result, output) + files
@@ -173,7 +174,7 @@ def simulate_command(args) -> int:
             files.insert(0, write_load_comparison(result, plain, output))
     failures = result.failures()
     text = "\n".join([text, verdict(result)] + [f"  FAILED: {failure}" for failure in failures])
-    (output / f"{spec.name}_summary.txt").write_text(text + "\n")
+    write_recorded(text + "\n", output / f"{spec.name}_summary.txt")
     out = sys.stderr if args.json else sys.stdout
     print(text, file=out)
     print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "

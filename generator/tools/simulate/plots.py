@@ -3,12 +3,20 @@ internal states) and the summary."""
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
+from ...emit.writer import write_recorded
 from ...families.adaptive import ESTIMATE
+from ..table import table_text
 from .metrics import Result, summary
+
+
+# What a run writes into its directory, after the model's name (`emit.writer.claim` checks them first)
+OUTPUT_SUFFIXES = (".csv", "_summary.txt", "_positions.png", "_stiffness.png", "_errors.png", "_torques.png",
+                   "_states.png", "_compare.png", "_load.png", "_mujoco.xml", "_animation.gif")
 
 
 def write_csv(result: Result, path: Path) -> Path:
@@ -34,8 +42,7 @@ def write_csv(result: Result, path: Path) -> Path:
     for key, values in result.feedforward.items():  # the adaptive law's estimates, per parameter
         if key.startswith(ESTIMATE + ":"):
             cols[f"{key.partition(':')[2]}_hat"] = _pad(np.asarray(values), rows)
-    data = np.column_stack(list(cols.values()))
-    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.12g")
+    write_recorded(table_text(cols, "%.12g"), path)
     return path
 
 
@@ -71,8 +78,10 @@ class _Figures:
     def save(self, fig, suffix: str) -> None:
         fig.tight_layout()
         path = self.directory / f"{self.result.model}_{suffix}.png"
-        fig.savefig(path, dpi=110)
+        image = io.BytesIO()
+        fig.savefig(image, format="png", dpi=110)
         self.plt.close(fig)
+        write_recorded(image.getvalue(), path)
         self.written.append(path)
 
     def lines(self, ax, time, actual, reference, label, unit, ref_label="reference") -> None:
@@ -255,9 +264,8 @@ def write_load_comparison(compensated: Result, plain: Result, directory: Path) -
 
 
 def write_outputs(result: Result, directory: Path) -> list[Path]:
-    directory.mkdir(parents=True, exist_ok=True)
     files = write_plots(result, directory)
     files.append(write_csv(result, directory / f"{result.model}.csv"))
-    (directory / f"{result.model}_summary.txt").write_text(summary(result) + "\n")
+    write_recorded(summary(result) + "\n", directory / f"{result.model}_summary.txt")
     files.append(directory / f"{result.model}_summary.txt")
     return files
