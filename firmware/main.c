@@ -37,12 +37,12 @@ void fw_stack_paint(void);
 uint32_t fw_stack_used(void);
 void fw_spin(uint32_t n);
 
-static casadi_real fw_out[FW_STEPS][FW_MAX_OUT];
+static fw_real fw_out[FW_STEPS][FW_MAX_OUT];
 static int fw_status[FW_STEPS];
 
 static uint32_t ticks_since(uint32_t start) { return (start - SYST_CVR) & 0xFFFFFFu; }
 
-static void print_bits(casadi_real value) {
+static void print_bits(fw_real value) {
 #if FW_REAL_BYTES == 8
   uint64_t bits;
   memcpy(&bits, &value, sizeof bits);

@@ -24,6 +24,7 @@ def _load(path: str):
 
 def cmd_build(args: argparse.Namespace) -> int:
     from .api import build, default_directory
+    from .families.float_accuracy import float_warning
     from .families.modes import rate_warning
     model = _load(args.model)
     directory = Path(args.output) if args.output else default_directory(model)
@@ -34,6 +35,10 @@ def cmd_build(args: argparse.Namespace) -> int:
     warning = rate_warning(model.modes, model.spec.control_rate, "the control rate", model.has("controller_continuous"))
     if warning:
         print(f"  {warning}")
+    if rendered.precision == "float":
+        few = float_warning(json.loads(rendered.as_dict()["manifest.json"])["float_accuracy"])
+        if few:
+            print(f"{model.spec.name}: {few}", file=sys.stderr)
     return 0
 
 

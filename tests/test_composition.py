@@ -99,7 +99,7 @@ def test_compose_inlines_the_steps_and_a_given_output_body_stores_in_place():
     assert np.allclose(np.array(composed.function(ca.DM([2.0, 5.0]))).ravel(), [24.0, 60.0])
     with pytest.raises(AssertionError, match="redefines"):
         compose("g", [("x", x)], [Step(square, ("x",), ("x", "~sum"))], ["x"], "")
-    printed = print_body(square, "double", outputs_given=True)
+    printed = print_body(square, "double", "casadi_real", outputs_given=True)
     assert not any(line.startswith("if (") for line in printed.lines)
     stored = [k for k, line in enumerate(printed.lines) if line.startswith("r0[")]
     assert stored and stored[0] < len(printed.lines) - 3  # the squares are stored before the sum is formed
@@ -119,9 +119,9 @@ def test_make_functions_reduces_their_union_once_and_prints_as_each_reduced_alon
     for made, alone, d in zip(together, [make_function(*d) for d in definitions], definitions):
         raw = ca.Function("raw", [s for _, s in d[1]], [ca.densify(e) for _, e in d[2]])
         assert made.function.n_instructions() == alone.function.n_instructions() < raw.n_instructions()
-        assert print_body(made.function, "double") == print_body(alone.function, "double")
+        assert print_body(made.function, "double", "real") == print_body(alone.function, "double", "real")
         assert (made.guard is None) == (alone.guard is None)
-        assert made.guard is None or print_body(made.guard, "double") == print_body(alone.guard, "double")
+        assert made.guard is None or print_body(made.guard, "double", "real") == print_body(alone.guard, "double", "real")
 
 
 def test_alpha_is_a_call_of_alpha_decoupling_that_skips_q():
@@ -160,7 +160,7 @@ def test_an_output_with_many_own_operations_is_computed_in_its_branch(tmp_path):
     for k in range(40):
         chain = ca.sin(chain) * x[0] + k
     function = ca.Function("two", [x], [x[0] * x[1] + 1, chain], ["x"], ["a", "b"])
-    printed = print_body(function, "double")
+    printed = print_body(function, "double", "casadi_real")
     branch = printed.lines.index("if (r1) {")
     assert sum(line.startswith("  w") for line in printed.lines[branch:]) >= 80
     assert not any(line.startswith("  w") for line in printed.lines[:printed.lines.index("if (r0) {")])

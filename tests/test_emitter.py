@@ -74,7 +74,7 @@ def test_scheduled_locals_equal_casadis_own_c_bit_for_bit(tmp_path, name, functi
 
 def test_the_schedule_needs_fewer_locals_than_casadis_work_array():
     model = built(ROOT / "models" / "panda_elastic.yaml")
-    live = {g.name: (print_body(g.function, "double").live, g.function.sz_w(), g.function.nnz_out())
+    live = {g.name: (print_body(g.function, "double", "real").live, g.function.sz_w(), g.function.nnz_out())
             for g in model.functions}
     assert all(ours <= theirs + outputs for ours, theirs, outputs in live.values()), live
     # measured: 461 locals where CasADi's order needs 733 slots (0.63); its own order would be 1.0

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
-static int link1_elastic_all_finite(const casadi_real* v, int n) {
+static int link1_elastic_all_finite(const link1_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,17 +24,17 @@ static int link1_elastic_all_finite(const casadi_real* v, int n) {
 
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS) || defined(LINK1_ELASTIC_WITH_PSI) || defined(LINK1_ELASTIC_WITH_PSI_INV) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD) || defined(LINK1_ELASTIC_WITH_CONTROLLER) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real link1_elastic_zeros[4] = {0};
+static const link1_elastic_real link1_elastic_zeros[4] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS)
-static const casadi_int link1_elastic_dynamics_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_dynamics_sp_in1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_dynamics_sp_out0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_dynamics_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_dynamics_sp_in1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_dynamics_sp_out0[3] = {4, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_body(const link1_elastic_real* x0, const link1_elastic_real* x1, link1_elastic_real* r0) {
+  link1_elastic_real w0, w1, w2;
   w0 = sin(x0[0]);
   w0 = 0.8 * w0;
   w1 = x0[2] - x0[0];
@@ -52,15 +52,15 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_body(const casadi_r
   }
 }
 
-int link1_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_dynamics(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_dynamics_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int link1_elastic_dynamics_flat(const link1_elastic_real x[4], const link1_elastic_real u[1], link1_elastic_real dx[4], link1_elastic_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]) {
+  const link1_elastic_real* arg[2];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -74,7 +74,7 @@ int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], 
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_dynamics_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -82,11 +82,11 @@ int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int link1_elastic_dynamics_n_in(void) { return 2; }
+link1_elastic_int link1_elastic_dynamics_n_in(void) { return 2; }
 
-casadi_int link1_elastic_dynamics_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_dynamics_n_out(void) { return 1; }
 
-const char* link1_elastic_dynamics_name_in(casadi_int i) {
+const char* link1_elastic_dynamics_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -94,14 +94,14 @@ const char* link1_elastic_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_dynamics_name_out(casadi_int i) {
+const char* link1_elastic_dynamics_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_dynamics_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_dynamics_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_dynamics_sp_in0;
     case 1: return link1_elastic_dynamics_sp_in1;
@@ -109,7 +109,7 @@ const casadi_int* link1_elastic_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_dynamics_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_dynamics_sp_out0;
     default: return 0;
@@ -119,11 +119,11 @@ const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3] */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_PSI)
-static const casadi_int link1_elastic_psi_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_psi_sp_out0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_psi_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_psi_sp_out0[3] = {4, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_body(const link1_elastic_real* x0, link1_elastic_real* r0) {
+  link1_elastic_real w0, w1, w2;
   w0 = sin(x0[0]);
   w0 = 0.8 * w0;
   w1 = x0[2] - x0[0];
@@ -145,15 +145,15 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_body(const casadi_real* 
   }
 }
 
-int link1_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_psi(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_psi_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real work[LINK1_ELASTIC_PSI_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int link1_elastic_psi_flat(const link1_elastic_real x[4], link1_elastic_real z[4], link1_elastic_real work[LINK1_ELASTIC_PSI_SZ_WORK]) {
+  const link1_elastic_real* arg[1];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !z) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -165,7 +165,7 @@ int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_psi_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -173,32 +173,32 @@ int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   return 0;
 }
 
-casadi_int link1_elastic_psi_n_in(void) { return 1; }
+link1_elastic_int link1_elastic_psi_n_in(void) { return 1; }
 
-casadi_int link1_elastic_psi_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_psi_n_out(void) { return 1; }
 
-const char* link1_elastic_psi_name_in(casadi_int i) {
+const char* link1_elastic_psi_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* link1_elastic_psi_name_out(casadi_int i) {
+const char* link1_elastic_psi_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_psi_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_psi_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_psi_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_psi_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_psi_sp_out0;
     default: return 0;
@@ -208,11 +208,11 @@ const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N) */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_PSI_INV)
-static const casadi_int link1_elastic_psi_inv_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_psi_inv_sp_out0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_psi_inv_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_psi_inv_sp_out0[3] = {4, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_inv_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_inv_body(const link1_elastic_real* x0, link1_elastic_real* r0) {
+  link1_elastic_real w0, w1, w2;
   w0 = sin(x0[0]);
   w0 = 0.8 * w0;
   w1 = 0.031 * x0[2];
@@ -234,15 +234,15 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_psi_inv_body(const casadi_re
   }
 }
 
-int link1_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_psi_inv(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_psi_inv_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int link1_elastic_psi_inv_flat(const link1_elastic_real z[4], link1_elastic_real x[4], link1_elastic_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]) {
+  const link1_elastic_real* arg[1];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !z || !x) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(z, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -254,7 +254,7 @@ int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_psi_inv_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -262,32 +262,32 @@ int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   return 0;
 }
 
-casadi_int link1_elastic_psi_inv_n_in(void) { return 1; }
+link1_elastic_int link1_elastic_psi_inv_n_in(void) { return 1; }
 
-casadi_int link1_elastic_psi_inv_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_psi_inv_n_out(void) { return 1; }
 
-const char* link1_elastic_psi_inv_name_in(casadi_int i) {
+const char* link1_elastic_psi_inv_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const char* link1_elastic_psi_inv_name_out(casadi_int i) {
+const char* link1_elastic_psi_inv_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_psi_inv_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_psi_inv_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_psi_inv_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_psi_inv_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_psi_inv_sp_out0;
     default: return 0;
@@ -297,25 +297,25 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: q4 = alpha(x) + Q(x) tau */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA)
-static const casadi_int link1_elastic_alpha_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_alpha_sp_out0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_alpha_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_alpha_sp_out0[3] = {1, 1, 1};
 
 /* alpha is composed of calls: link1_elastic_alpha_decoupling_body */
-static void link1_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void link1_elastic_alpha_decoupling_body(const link1_elastic_real* x0, link1_elastic_real* r0, link1_elastic_real* r1);
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_body(const casadi_real* x0, casadi_real* r0) {
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_body(const link1_elastic_real* x0, link1_elastic_real* r0) {
   link1_elastic_alpha_decoupling_body(x0, r0, 0);
 }
 
-int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_alpha(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_alpha_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int link1_elastic_alpha_flat(const link1_elastic_real x[4], link1_elastic_real alpha[1], link1_elastic_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]) {
+  const link1_elastic_real* arg[1];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !alpha) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -327,7 +327,7 @@ int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casad
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_alpha_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -335,32 +335,32 @@ int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   return 0;
 }
 
-casadi_int link1_elastic_alpha_n_in(void) { return 1; }
+link1_elastic_int link1_elastic_alpha_n_in(void) { return 1; }
 
-casadi_int link1_elastic_alpha_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_alpha_n_out(void) { return 1; }
 
-const char* link1_elastic_alpha_name_in(casadi_int i) {
+const char* link1_elastic_alpha_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* link1_elastic_alpha_name_out(casadi_int i) {
+const char* link1_elastic_alpha_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_alpha_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_alpha_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_alpha_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_alpha_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_alpha_sp_out0;
     default: return 0;
@@ -370,25 +370,25 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse) */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DECOUPLING)
-static const casadi_int link1_elastic_decoupling_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_decoupling_sp_out0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_decoupling_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_decoupling_sp_out0[3] = {1, 1, 1};
 
 /* decoupling is composed of calls: link1_elastic_alpha_decoupling_body */
-static void link1_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void link1_elastic_alpha_decoupling_body(const link1_elastic_real* x0, link1_elastic_real* r0, link1_elastic_real* r1);
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_decoupling_body(const link1_elastic_real* x0, link1_elastic_real* r0) {
   link1_elastic_alpha_decoupling_body(x0, 0, r0);
 }
 
-int link1_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_decoupling(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_decoupling_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int link1_elastic_decoupling_flat(const link1_elastic_real x[4], link1_elastic_real Q[1], link1_elastic_real work[LINK1_ELASTIC_DECOUPLING_SZ_WORK]) {
+  const link1_elastic_real* arg[1];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !Q) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -400,7 +400,7 @@ int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1], casa
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_decoupling_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -408,32 +408,32 @@ int link1_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int link1_elastic_decoupling_n_in(void) { return 1; }
+link1_elastic_int link1_elastic_decoupling_n_in(void) { return 1; }
 
-casadi_int link1_elastic_decoupling_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_decoupling_n_out(void) { return 1; }
 
-const char* link1_elastic_decoupling_name_in(casadi_int i) {
+const char* link1_elastic_decoupling_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* link1_elastic_decoupling_name_out(casadi_int i) {
+const char* link1_elastic_decoupling_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_decoupling_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_decoupling_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_decoupling_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_decoupling_sp_out0;
     default: return 0;
@@ -444,8 +444,8 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(LINK1_ELASTIC_WITH_ALPHA) || defined(LINK1_ELASTIC_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_decoupling_body(const link1_elastic_real* x0, link1_elastic_real* r0, link1_elastic_real* r1) {
+  link1_elastic_real w0, w1, w2, w3;
   w0 = sin(x0[0]);
   w1 = 0.8 * w0;
   w2 = x0[2] - x0[0];
@@ -474,19 +474,19 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_alpha_decoupling_body(const 
 #endif
 
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_ALPHA_DECOUPLING)
-static const casadi_int link1_elastic_alpha_decoupling_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_alpha_decoupling_sp_out0[3] = {1, 1, 1};
-static const casadi_int link1_elastic_alpha_decoupling_sp_out1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_alpha_decoupling_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_alpha_decoupling_sp_out0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_alpha_decoupling_sp_out1[3] = {1, 1, 1};
 
-int link1_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_alpha_decoupling(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_alpha_decoupling_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0], res[1]);
   return 0;
 }
 
-int link1_elastic_alpha_decoupling_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int link1_elastic_alpha_decoupling_flat(const link1_elastic_real x[4], link1_elastic_real alpha[1], link1_elastic_real Q[1], link1_elastic_real work[LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]) {
+  const link1_elastic_real* arg[1];
+  link1_elastic_real* res[2];
   int i;
   if (!work || !x || !alpha || !Q) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -501,7 +501,7 @@ int link1_elastic_alpha_decoupling_flat(const casadi_real x[4], casadi_real alph
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_alpha_decoupling_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -509,18 +509,18 @@ int link1_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int link1_elastic_alpha_decoupling_n_in(void) { return 1; }
+link1_elastic_int link1_elastic_alpha_decoupling_n_in(void) { return 1; }
 
-casadi_int link1_elastic_alpha_decoupling_n_out(void) { return 2; }
+link1_elastic_int link1_elastic_alpha_decoupling_n_out(void) { return 2; }
 
-const char* link1_elastic_alpha_decoupling_name_in(casadi_int i) {
+const char* link1_elastic_alpha_decoupling_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* link1_elastic_alpha_decoupling_name_out(casadi_int i) {
+const char* link1_elastic_alpha_decoupling_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -528,14 +528,14 @@ const char* link1_elastic_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_alpha_decoupling_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_alpha_decoupling_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_alpha_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_alpha_decoupling_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_alpha_decoupling_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_alpha_decoupling_sp_out0;
     case 1: return link1_elastic_alpha_decoupling_sp_out1;
@@ -546,12 +546,12 @@ const casadi_int* link1_elastic_alpha_decoupling_sparsity_out(casadi_int i) {
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_LINEARIZING_CONTROL)
-static const casadi_int link1_elastic_linearizing_control_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_linearizing_control_sp_in1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_linearizing_control_sp_out0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_linearizing_control_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_linearizing_control_sp_in1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_linearizing_control_sp_out0[3] = {1, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_linearizing_control_body(const link1_elastic_real* x0, const link1_elastic_real* x1, link1_elastic_real* r0) {
+  link1_elastic_real w0, w1, w2, w3;
   w0 = sin(x0[0]);
   w1 = 0.8 * w0;
   w2 = x0[2] - x0[0];
@@ -577,15 +577,15 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_linearizing_control_body(con
   }
 }
 
-int link1_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_linearizing_control(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_linearizing_control_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int link1_elastic_linearizing_control_flat(const link1_elastic_real x[4], const link1_elastic_real v[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]) {
+  const link1_elastic_real* arg[2];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !v || !tau) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -599,7 +599,7 @@ int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_linearizing_control_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -607,11 +607,11 @@ int link1_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int link1_elastic_linearizing_control_n_in(void) { return 2; }
+link1_elastic_int link1_elastic_linearizing_control_n_in(void) { return 2; }
 
-casadi_int link1_elastic_linearizing_control_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_linearizing_control_n_out(void) { return 1; }
 
-const char* link1_elastic_linearizing_control_name_in(casadi_int i) {
+const char* link1_elastic_linearizing_control_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -619,14 +619,14 @@ const char* link1_elastic_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_linearizing_control_name_out(casadi_int i) {
+const char* link1_elastic_linearizing_control_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_linearizing_control_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_linearizing_control_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_linearizing_control_sp_in0;
     case 1: return link1_elastic_linearizing_control_sp_in1;
@@ -634,7 +634,7 @@ const casadi_int* link1_elastic_linearizing_control_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_linearizing_control_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_linearizing_control_sp_out0;
     default: return 0;
@@ -644,18 +644,18 @@ const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i) {
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_FEEDFORWARD)
-static const casadi_int link1_elastic_feedforward_sp_in0[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_in1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_in2[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_in3[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_in4[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_out0[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_out1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_out2[3] = {1, 1, 1};
-static const casadi_int link1_elastic_feedforward_sp_out3[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_in0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_in1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_in2[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_in3[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_in4[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_out0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_out1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_out2[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_feedforward_sp_out3[3] = {1, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, const link1_elastic_real* x3, const link1_elastic_real* x4, link1_elastic_real* r0, link1_elastic_real* r1, link1_elastic_real* r2, link1_elastic_real* r3) {
+  link1_elastic_real w0, w1, w2, w3, w4, w5;
   w0 = sin(x0[0]);
   w1 = 0.8 * w0;
   w2 = 0.031 * x2[0];
@@ -694,15 +694,15 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_feedforward_body(const casad
   }
 }
 
-int link1_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_feedforward(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_feedforward_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
-int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1], casadi_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[4];
+int link1_elastic_feedforward_flat(const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real theta_d[1], link1_elastic_real dtheta_d[1], link1_elastic_real ddtheta_d[1], link1_elastic_real tau_d[1], link1_elastic_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]) {
+  const link1_elastic_real* arg[5];
+  link1_elastic_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(q_d, 1)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -731,7 +731,7 @@ int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real d
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_feedforward_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -739,11 +739,11 @@ int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int link1_elastic_feedforward_n_in(void) { return 5; }
+link1_elastic_int link1_elastic_feedforward_n_in(void) { return 5; }
 
-casadi_int link1_elastic_feedforward_n_out(void) { return 4; }
+link1_elastic_int link1_elastic_feedforward_n_out(void) { return 4; }
 
-const char* link1_elastic_feedforward_name_in(casadi_int i) {
+const char* link1_elastic_feedforward_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -754,7 +754,7 @@ const char* link1_elastic_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_feedforward_name_out(casadi_int i) {
+const char* link1_elastic_feedforward_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -764,7 +764,7 @@ const char* link1_elastic_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_feedforward_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_feedforward_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_feedforward_sp_in0;
     case 1: return link1_elastic_feedforward_sp_in1;
@@ -775,7 +775,7 @@ const casadi_int* link1_elastic_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_feedforward_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_feedforward_sp_out0;
     case 1: return link1_elastic_feedforward_sp_out1;
@@ -788,19 +788,19 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
-static const casadi_int link1_elastic_controller_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_controller_sp_in1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_sp_in2[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_sp_in3[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_sp_in4[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_sp_in5[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_sp_out0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_controller_sp_in1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_sp_in2[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_sp_in3[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_sp_in4[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_sp_in5[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_sp_out0[3] = {1, 1, 1};
 
 /* controller is composed of calls: link1_elastic_controller_step0_body, link1_elastic_controller_continuous_body */
-static void link1_elastic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0);
+static void link1_elastic_controller_continuous_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, const link1_elastic_real* x3, const link1_elastic_real* x4, const link1_elastic_real* x5, link1_elastic_real* r0);
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, const link1_elastic_real* x3, const link1_elastic_real* x4, const link1_elastic_real* x5, link1_elastic_real* r0, link1_elastic_real* r1, link1_elastic_real* r2, link1_elastic_real* r3, link1_elastic_real* r4, link1_elastic_real* r5) {
+  link1_elastic_real w0, w1, w2, w3, w4, w5;
   w0 = 0.0005 * x0[1];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -880,21 +880,21 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_step0_body(const 
   r5[0] = x5[0];
 }
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, const link1_elastic_real* x3, const link1_elastic_real* x4, const link1_elastic_real* x5, link1_elastic_real* r0, link1_elastic_real* w) {
   link1_elastic_controller_step0_body(x0, x1, x2, x3, x4, x5, w, w + 4, w + 5, w + 6, w + 7, w + 8);
   link1_elastic_controller_continuous_body(w, w + 4, w + 5, w + 6, w + 7, w + 8, r0);
 }
 
-int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_controller(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 9 reals of w that _work reports hold the values between the calls */
   link1_elastic_controller_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, arg[5] ? arg[5] : link1_elastic_zeros, res[0], w);
   return 0;
 }
 
-int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int link1_elastic_controller_flat(const link1_elastic_real x[4], const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]) {
+  const link1_elastic_real* arg[6];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -916,7 +916,14 @@ int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int link1_elastic_controller_checked(link1_elastic_real dt, const link1_elastic_real x[4], const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - LINK1_ELASTIC_CONTROL_PERIOD) <= 1e-06 * LINK1_ELASTIC_CONTROL_PERIOD))
+    return LINK1_ELASTIC_ERR_RATE_MISMATCH;
+  return link1_elastic_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, tau, work);
+}
+
+int link1_elastic_controller_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -924,11 +931,11 @@ int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int link1_elastic_controller_n_in(void) { return 6; }
+link1_elastic_int link1_elastic_controller_n_in(void) { return 6; }
 
-casadi_int link1_elastic_controller_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_controller_n_out(void) { return 1; }
 
-const char* link1_elastic_controller_name_in(casadi_int i) {
+const char* link1_elastic_controller_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -940,14 +947,14 @@ const char* link1_elastic_controller_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_controller_name_out(casadi_int i) {
+const char* link1_elastic_controller_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_controller_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_controller_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_controller_sp_in0;
     case 1: return link1_elastic_controller_sp_in1;
@@ -959,7 +966,7 @@ const casadi_int* link1_elastic_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_controller_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_controller_sp_out0;
     default: return 0;
@@ -970,8 +977,8 @@ const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i) {
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(LINK1_ELASTIC_WITH_CONTROLLER)
 /* also called by controller */
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, const link1_elastic_real* x3, const link1_elastic_real* x4, const link1_elastic_real* x5, link1_elastic_real* r0) {
+  link1_elastic_real w0, w1, w2, w3, w4;
   w0 = sin(x0[0]);
   w1 = 0.8 * w0;
   w2 = x0[2] - x0[0];
@@ -1017,23 +1024,23 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_controller_continuous_body(c
 #endif
 
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int link1_elastic_controller_continuous_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in2[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in3[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in4[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_in5[3] = {1, 1, 1};
-static const casadi_int link1_elastic_controller_continuous_sp_out0[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_continuous_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_controller_continuous_sp_in1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_continuous_sp_in2[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_continuous_sp_in3[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_continuous_sp_in4[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_continuous_sp_in5[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_controller_continuous_sp_out0[3] = {1, 1, 1};
 
-int link1_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_controller_continuous(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_controller_continuous_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, arg[4] ? arg[4] : link1_elastic_zeros, arg[5] ? arg[5] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_controller_continuous_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int link1_elastic_controller_continuous_flat(const link1_elastic_real x[4], const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const link1_elastic_real* arg[6];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -1055,7 +1062,7 @@ int link1_elastic_controller_continuous_flat(const casadi_real x[4], const casad
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_controller_continuous_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1063,11 +1070,11 @@ int link1_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int link1_elastic_controller_continuous_n_in(void) { return 6; }
+link1_elastic_int link1_elastic_controller_continuous_n_in(void) { return 6; }
 
-casadi_int link1_elastic_controller_continuous_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_controller_continuous_n_out(void) { return 1; }
 
-const char* link1_elastic_controller_continuous_name_in(casadi_int i) {
+const char* link1_elastic_controller_continuous_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -1079,14 +1086,14 @@ const char* link1_elastic_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_controller_continuous_name_out(casadi_int i) {
+const char* link1_elastic_controller_continuous_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_controller_continuous_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_controller_continuous_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_controller_continuous_sp_in0;
     case 1: return link1_elastic_controller_continuous_sp_in1;
@@ -1098,7 +1105,7 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_controller_continuous_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_controller_continuous_sp_out0;
     default: return 0;
@@ -1109,8 +1116,8 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i)
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_init_body(const link1_elastic_real* x0, link1_elastic_real* r0) {
+  link1_elastic_real w0, w1, w2, w3;
   w0 = 0.031 * x0[1];
   w1 = sin(x0[0]);
   w1 = 0.8 * w1;
@@ -1133,18 +1140,18 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_init_body(const cas
 #endif
 
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_INIT)
-static const casadi_int link1_elastic_observer_init_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_observer_init_sp_out0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_observer_init_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_observer_init_sp_out0[3] = {4, 1, 1};
 
-int link1_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_observer_init(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_observer_init_body(arg[0] ? arg[0] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_observer_init_flat(const casadi_real x[4], casadi_real p_hat[4], casadi_real work[LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int link1_elastic_observer_init_flat(const link1_elastic_real x[4], link1_elastic_real p_hat[4], link1_elastic_real work[LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK]) {
+  const link1_elastic_real* arg[1];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !p_hat) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -1156,7 +1163,7 @@ int link1_elastic_observer_init_flat(const casadi_real x[4], casadi_real p_hat[4
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_observer_init_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1164,32 +1171,32 @@ int link1_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int link1_elastic_observer_init_n_in(void) { return 1; }
+link1_elastic_int link1_elastic_observer_init_n_in(void) { return 1; }
 
-casadi_int link1_elastic_observer_init_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_observer_init_n_out(void) { return 1; }
 
-const char* link1_elastic_observer_init_name_in(casadi_int i) {
+const char* link1_elastic_observer_init_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* link1_elastic_observer_init_name_out(casadi_int i) {
+const char* link1_elastic_observer_init_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_observer_init_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_observer_init_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_observer_init_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_observer_init_sp_out0;
     default: return 0;
@@ -1199,17 +1206,17 @@ const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_OBSERVER_STEP)
-static const casadi_int link1_elastic_observer_step_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_observer_step_sp_in1[3] = {4, 1, 1};
-static const casadi_int link1_elastic_observer_step_sp_in2[3] = {1, 1, 1};
-static const casadi_int link1_elastic_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int link1_elastic_observer_step_sp_out0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_observer_step_sp_out1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_observer_step_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_observer_step_sp_in1[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_observer_step_sp_in2[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_observer_step_sp_in3[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_observer_step_sp_out0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_observer_step_sp_out1[3] = {1, 1, 1};
 
 /* observer_step is composed of calls: link1_elastic_observer_init_body, link1_elastic_observer_step_step1_body */
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, const link1_elastic_real* x3, link1_elastic_real* r0, link1_elastic_real* r1) {
+  link1_elastic_real w0, w1, w2, w3, w4, w5;
   w0 = x1[3] - x0[3];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -1226,8 +1233,8 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(con
   w3 = w1 / 2.0;
   w3 = 1.0 - w3;
   w2 = w3 + w2;
-  w3 = (casadi_real)(1e-06 < w1);
-  w4 = (casadi_real)(!w3);
+  w3 = (link1_elastic_real)(1e-06 < w1);
+  w4 = (link1_elastic_real)(!w3);
   w2 = (w4 != 0.0 ? w2 : 0.0);
   w4 = fmax(w1, 1e-06);
   w1 = -w1;
@@ -1252,21 +1259,21 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_step1_body(con
   }
 }
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_observer_step_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, const link1_elastic_real* x3, link1_elastic_real* r0, link1_elastic_real* r1, link1_elastic_real* w) {
   link1_elastic_observer_init_body(x0, w);
   link1_elastic_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_observer_step(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 4 reals of w that _work reports hold the values between the calls */
   link1_elastic_observer_step_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, arg[3] ? arg[3] : link1_elastic_zeros, res[0], res[1], w);
   return 0;
 }
 
-int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p_hat[4], const casadi_real L[1], const casadi_real dt[1], casadi_real p_hat_next[4], casadi_real tau_ext_hat[1], casadi_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int link1_elastic_observer_step_flat(const link1_elastic_real x[4], const link1_elastic_real p_hat[4], const link1_elastic_real L[1], const link1_elastic_real dt[1], link1_elastic_real p_hat_next[4], link1_elastic_real tau_ext_hat[1], link1_elastic_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]) {
+  const link1_elastic_real* arg[4];
+  link1_elastic_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -1287,7 +1294,7 @@ int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_observer_step_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1295,11 +1302,11 @@ int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int link1_elastic_observer_step_n_in(void) { return 4; }
+link1_elastic_int link1_elastic_observer_step_n_in(void) { return 4; }
 
-casadi_int link1_elastic_observer_step_n_out(void) { return 2; }
+link1_elastic_int link1_elastic_observer_step_n_out(void) { return 2; }
 
-const char* link1_elastic_observer_step_name_in(casadi_int i) {
+const char* link1_elastic_observer_step_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -1309,7 +1316,7 @@ const char* link1_elastic_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_observer_step_name_out(casadi_int i) {
+const char* link1_elastic_observer_step_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -1317,7 +1324,7 @@ const char* link1_elastic_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_observer_step_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_observer_step_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_observer_step_sp_in0;
     case 1: return link1_elastic_observer_step_sp_in1;
@@ -1327,7 +1334,7 @@ const casadi_int* link1_elastic_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_observer_step_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_observer_step_sp_out0;
     case 1: return link1_elastic_observer_step_sp_out1;
@@ -1338,13 +1345,13 @@ const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(LINK1_ELASTIC_SELECT) || defined(LINK1_ELASTIC_WITH_DYNAMICS_LOAD)
-static const casadi_int link1_elastic_dynamics_load_sp_in0[3] = {4, 1, 1};
-static const casadi_int link1_elastic_dynamics_load_sp_in1[3] = {1, 1, 1};
-static const casadi_int link1_elastic_dynamics_load_sp_in2[3] = {1, 1, 1};
-static const casadi_int link1_elastic_dynamics_load_sp_out0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_dynamics_load_sp_in0[3] = {4, 1, 1};
+static const link1_elastic_int link1_elastic_dynamics_load_sp_in1[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_dynamics_load_sp_in2[3] = {1, 1, 1};
+static const link1_elastic_int link1_elastic_dynamics_load_sp_out0[3] = {4, 1, 1};
 
-static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_load_body(const link1_elastic_real* x0, const link1_elastic_real* x1, const link1_elastic_real* x2, link1_elastic_real* r0) {
+  link1_elastic_real w0, w1, w2;
   w0 = sin(x0[0]);
   w0 = 0.8 * w0;
   w1 = x0[2] - x0[0];
@@ -1364,15 +1371,15 @@ static LINK1_ELASTIC_OUT_OF_LINE void link1_elastic_dynamics_load_body(const cas
   }
 }
 
-int link1_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int link1_elastic_dynamics_load(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   link1_elastic_dynamics_load_body(arg[0] ? arg[0] : link1_elastic_zeros, arg[1] ? arg[1] : link1_elastic_zeros, arg[2] ? arg[2] : link1_elastic_zeros, res[0]);
   return 0;
 }
 
-int link1_elastic_dynamics_load_flat(const casadi_real x[4], const casadi_real u[1], const casadi_real tau_ext[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int link1_elastic_dynamics_load_flat(const link1_elastic_real x[4], const link1_elastic_real u[1], const link1_elastic_real tau_ext[1], link1_elastic_real dx[4], link1_elastic_real work[LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK]) {
+  const link1_elastic_real* arg[3];
+  link1_elastic_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return LINK1_ELASTIC_ERR_NULL_ARGUMENT;
   if (!link1_elastic_all_finite(x, 4)) return LINK1_ELASTIC_ERR_NONFINITE_INPUT;
@@ -1388,7 +1395,7 @@ int link1_elastic_dynamics_load_flat(const casadi_real x[4], const casadi_real u
   return LINK1_ELASTIC_OK;
 }
 
-int link1_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int link1_elastic_dynamics_load_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1396,11 +1403,11 @@ int link1_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int link1_elastic_dynamics_load_n_in(void) { return 3; }
+link1_elastic_int link1_elastic_dynamics_load_n_in(void) { return 3; }
 
-casadi_int link1_elastic_dynamics_load_n_out(void) { return 1; }
+link1_elastic_int link1_elastic_dynamics_load_n_out(void) { return 1; }
 
-const char* link1_elastic_dynamics_load_name_in(casadi_int i) {
+const char* link1_elastic_dynamics_load_name_in(link1_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -1409,14 +1416,14 @@ const char* link1_elastic_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* link1_elastic_dynamics_load_name_out(casadi_int i) {
+const char* link1_elastic_dynamics_load_name_out(link1_elastic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* link1_elastic_dynamics_load_sparsity_in(casadi_int i) {
+const link1_elastic_int* link1_elastic_dynamics_load_sparsity_in(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_dynamics_load_sp_in0;
     case 1: return link1_elastic_dynamics_load_sp_in1;
@@ -1425,7 +1432,7 @@ const casadi_int* link1_elastic_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* link1_elastic_dynamics_load_sparsity_out(casadi_int i) {
+const link1_elastic_int* link1_elastic_dynamics_load_sparsity_out(link1_elastic_int i) {
   switch (i) {
     case 0: return link1_elastic_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef LINK1_ELASTIC_H
 #define LINK1_ELASTIC_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds link1_elastic_real values and
+ * link1_elastic_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double link1_elastic_real;
+typedef long long int link1_elastic_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define LINK1_ELASTIC_ERR_SINGULAR_DECOUPLING 5
 #define LINK1_ELASTIC_ERR_OUTSIDE_DOMAIN 6
 #define LINK1_ELASTIC_ERR_NOT_CONVERGED 7
+/* returned by link1_elastic_controller_checked only: dt is not the period the sampled law was built for */
+#define LINK1_ELASTIC_ERR_RATE_MISMATCH 8
 
 #define LINK1_ELASTIC_N 1
 #define LINK1_ELASTIC_NP 0
@@ -80,7 +83,9 @@ extern "C" {
  * inputs: x[4], u[1]
  * outputs: dx[4]
  * operations: 23
- * work: LINK1_ELASTIC_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most LINK1_ELASTIC_DYNAMICS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * float: relative error 8.4e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_DYNAMICS_SZ_ARG 2
 #define LINK1_ELASTIC_DYNAMICS_SZ_RES 1
@@ -88,21 +93,23 @@ extern "C" {
 #define LINK1_ELASTIC_DYNAMICS_SZ_W 0
 #define LINK1_ELASTIC_DYNAMICS_SZ_WORK 4
 #define LINK1_ELASTIC_DYNAMICS_STACK_BOUND 352
-int link1_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_dynamics_flat(const casadi_real x[4], const casadi_real u[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]);
-int link1_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_dynamics_n_in(void);
-casadi_int link1_elastic_dynamics_n_out(void);
-const char* link1_elastic_dynamics_name_in(casadi_int i);
-const char* link1_elastic_dynamics_name_out(casadi_int i);
-const casadi_int* link1_elastic_dynamics_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i);
+int link1_elastic_dynamics(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_dynamics_flat(const link1_elastic_real x[4], const link1_elastic_real u[1], link1_elastic_real dx[4], link1_elastic_real work[LINK1_ELASTIC_DYNAMICS_SZ_WORK]);
+int link1_elastic_dynamics_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_dynamics_n_in(void);
+link1_elastic_int link1_elastic_dynamics_n_out(void);
+const char* link1_elastic_dynamics_name_in(link1_elastic_int i);
+const char* link1_elastic_dynamics_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_dynamics_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_dynamics_sparsity_out(link1_elastic_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[4]
  * outputs: z[4]
  * operations: 24
- * work: LINK1_ELASTIC_PSI_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_PSI_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most LINK1_ELASTIC_PSI_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * float: relative error 9.6e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_PSI_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_SZ_RES 1
@@ -110,21 +117,23 @@ const casadi_int* link1_elastic_dynamics_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_PSI_SZ_W 0
 #define LINK1_ELASTIC_PSI_SZ_WORK 4
 #define LINK1_ELASTIC_PSI_STACK_BOUND 320
-int link1_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_psi_flat(const casadi_real x[4], casadi_real z[4], casadi_real work[LINK1_ELASTIC_PSI_SZ_WORK]);
-int link1_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_psi_n_in(void);
-casadi_int link1_elastic_psi_n_out(void);
-const char* link1_elastic_psi_name_in(casadi_int i);
-const char* link1_elastic_psi_name_out(casadi_int i);
-const casadi_int* link1_elastic_psi_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i);
+int link1_elastic_psi(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_psi_flat(const link1_elastic_real x[4], link1_elastic_real z[4], link1_elastic_real work[LINK1_ELASTIC_PSI_SZ_WORK]);
+int link1_elastic_psi_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_psi_n_in(void);
+link1_elastic_int link1_elastic_psi_n_out(void);
+const char* link1_elastic_psi_name_in(link1_elastic_int i);
+const char* link1_elastic_psi_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_psi_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_psi_sparsity_out(link1_elastic_int i);
 
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[4]
  * outputs: x[4]
  * operations: 24
- * work: LINK1_ELASTIC_PSI_INV_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_PSI_INV_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most LINK1_ELASTIC_PSI_INV_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_PSI_INV_SZ_ARG 1
 #define LINK1_ELASTIC_PSI_INV_SZ_RES 1
@@ -132,21 +141,23 @@ const casadi_int* link1_elastic_psi_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_PSI_INV_SZ_W 0
 #define LINK1_ELASTIC_PSI_INV_SZ_WORK 4
 #define LINK1_ELASTIC_PSI_INV_STACK_BOUND 320
-int link1_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_psi_inv_flat(const casadi_real z[4], casadi_real x[4], casadi_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]);
-int link1_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_psi_inv_n_in(void);
-casadi_int link1_elastic_psi_inv_n_out(void);
-const char* link1_elastic_psi_inv_name_in(casadi_int i);
-const char* link1_elastic_psi_inv_name_out(casadi_int i);
-const casadi_int* link1_elastic_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i);
+int link1_elastic_psi_inv(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_psi_inv_flat(const link1_elastic_real z[4], link1_elastic_real x[4], link1_elastic_real work[LINK1_ELASTIC_PSI_INV_SZ_WORK]);
+int link1_elastic_psi_inv_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_psi_inv_n_in(void);
+link1_elastic_int link1_elastic_psi_inv_n_out(void);
+const char* link1_elastic_psi_inv_name_in(link1_elastic_int i);
+const char* link1_elastic_psi_inv_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_psi_inv_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_psi_inv_sparsity_out(link1_elastic_int i);
 
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[4]
  * outputs: alpha[1]
  * operations: 26
- * work: LINK1_ELASTIC_ALPHA_SZ_WORK = 1 reals (8 bytes, flat); calls link1_elastic_alpha_decoupling_body, the values between them in w * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_ALPHA_SZ_WORK = 1 reals (8 bytes, flat); calls link1_elastic_alpha_decoupling_body, the values between them in w
+ * stack: at most LINK1_ELASTIC_ALPHA_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_ALPHA_SZ_ARG 1
 #define LINK1_ELASTIC_ALPHA_SZ_RES 1
@@ -154,21 +165,23 @@ const casadi_int* link1_elastic_psi_inv_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_ALPHA_SZ_W 0
 #define LINK1_ELASTIC_ALPHA_SZ_WORK 1
 #define LINK1_ELASTIC_ALPHA_STACK_BOUND 592
-int link1_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_alpha_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]);
-int link1_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_alpha_n_in(void);
-casadi_int link1_elastic_alpha_n_out(void);
-const char* link1_elastic_alpha_name_in(casadi_int i);
-const char* link1_elastic_alpha_name_out(casadi_int i);
-const casadi_int* link1_elastic_alpha_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i);
+int link1_elastic_alpha(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_alpha_flat(const link1_elastic_real x[4], link1_elastic_real alpha[1], link1_elastic_real work[LINK1_ELASTIC_ALPHA_SZ_WORK]);
+int link1_elastic_alpha_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_alpha_n_in(void);
+link1_elastic_int link1_elastic_alpha_n_out(void);
+const char* link1_elastic_alpha_name_in(link1_elastic_int i);
+const char* link1_elastic_alpha_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_alpha_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_alpha_sparsity_out(link1_elastic_int i);
 
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[4]
  * outputs: Q[1]
  * operations: 2
- * work: LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat); calls link1_elastic_alpha_decoupling_body, the values between them in w * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DECOUPLING_SZ_WORK = 1 reals (8 bytes, flat); calls link1_elastic_alpha_decoupling_body, the values between them in w
+ * stack: at most LINK1_ELASTIC_DECOUPLING_STACK_BOUND = 592 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_DECOUPLING_SZ_ARG 1
 #define LINK1_ELASTIC_DECOUPLING_SZ_RES 1
@@ -176,21 +189,23 @@ const casadi_int* link1_elastic_alpha_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_DECOUPLING_SZ_W 0
 #define LINK1_ELASTIC_DECOUPLING_SZ_WORK 1
 #define LINK1_ELASTIC_DECOUPLING_STACK_BOUND 592
-int link1_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_decoupling_flat(const casadi_real x[4], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_DECOUPLING_SZ_WORK]);
-int link1_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_decoupling_n_in(void);
-casadi_int link1_elastic_decoupling_n_out(void);
-const char* link1_elastic_decoupling_name_in(casadi_int i);
-const char* link1_elastic_decoupling_name_out(casadi_int i);
-const casadi_int* link1_elastic_decoupling_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i);
+int link1_elastic_decoupling(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_decoupling_flat(const link1_elastic_real x[4], link1_elastic_real Q[1], link1_elastic_real work[LINK1_ELASTIC_DECOUPLING_SZ_WORK]);
+int link1_elastic_decoupling_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_decoupling_n_in(void);
+link1_elastic_int link1_elastic_decoupling_n_out(void);
+const char* link1_elastic_decoupling_name_in(link1_elastic_int i);
+const char* link1_elastic_decoupling_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_decoupling_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_decoupling_sparsity_out(link1_elastic_int i);
 
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[4]
  * outputs: alpha[1], Q[1]
  * operations: 28
- * work: LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 2 reals (16 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 2 reals (16 bytes, flat); 4 scalar locals
+ * stack: at most LINK1_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
 #define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_RES 2
@@ -198,21 +213,23 @@ const casadi_int* link1_elastic_decoupling_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_W 0
 #define LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK 2
 #define LINK1_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 352
-int link1_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_alpha_decoupling_flat(const casadi_real x[4], casadi_real alpha[1], casadi_real Q[1], casadi_real work[LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
-int link1_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_alpha_decoupling_n_in(void);
-casadi_int link1_elastic_alpha_decoupling_n_out(void);
-const char* link1_elastic_alpha_decoupling_name_in(casadi_int i);
-const char* link1_elastic_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* link1_elastic_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_alpha_decoupling_sparsity_out(casadi_int i);
+int link1_elastic_alpha_decoupling(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_alpha_decoupling_flat(const link1_elastic_real x[4], link1_elastic_real alpha[1], link1_elastic_real Q[1], link1_elastic_real work[LINK1_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
+int link1_elastic_alpha_decoupling_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_alpha_decoupling_n_in(void);
+link1_elastic_int link1_elastic_alpha_decoupling_n_out(void);
+const char* link1_elastic_alpha_decoupling_name_in(link1_elastic_int i);
+const char* link1_elastic_alpha_decoupling_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_alpha_decoupling_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_alpha_decoupling_sparsity_out(link1_elastic_int i);
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[4], v[1]
  * outputs: tau[1]
  * operations: 30
- * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 1 reals (8 bytes, flat); 4 scalar locals
+ * stack: at most LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -220,21 +237,23 @@ const casadi_int* link1_elastic_alpha_decoupling_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_W 0
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 1
 #define LINK1_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 368
-int link1_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_linearizing_control_flat(const casadi_real x[4], const casadi_real v[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
-int link1_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_linearizing_control_n_in(void);
-casadi_int link1_elastic_linearizing_control_n_out(void);
-const char* link1_elastic_linearizing_control_name_in(casadi_int i);
-const char* link1_elastic_linearizing_control_name_out(casadi_int i);
-const casadi_int* link1_elastic_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i);
+int link1_elastic_linearizing_control(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_linearizing_control_flat(const link1_elastic_real x[4], const link1_elastic_real v[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
+int link1_elastic_linearizing_control_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_linearizing_control_n_in(void);
+link1_elastic_int link1_elastic_linearizing_control_n_out(void);
+const char* link1_elastic_linearizing_control_name_in(link1_elastic_int i);
+const char* link1_elastic_linearizing_control_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_linearizing_control_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_linearizing_control_sparsity_out(link1_elastic_int i);
 
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: theta_d[1], dtheta_d[1], ddtheta_d[1], tau_d[1]
  * operations: 37
- * work: LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_FEEDFORWARD_SZ_WORK = 4 reals (32 bytes, flat); 6 scalar locals
+ * stack: at most LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_RES 4
@@ -242,21 +261,23 @@ const casadi_int* link1_elastic_linearizing_control_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_W 0
 #define LINK1_ELASTIC_FEEDFORWARD_SZ_WORK 4
 #define LINK1_ELASTIC_FEEDFORWARD_STACK_BOUND 488
-int link1_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_feedforward_flat(const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real theta_d[1], casadi_real dtheta_d[1], casadi_real ddtheta_d[1], casadi_real tau_d[1], casadi_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]);
-int link1_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_feedforward_n_in(void);
-casadi_int link1_elastic_feedforward_n_out(void);
-const char* link1_elastic_feedforward_name_in(casadi_int i);
-const char* link1_elastic_feedforward_name_out(casadi_int i);
-const casadi_int* link1_elastic_feedforward_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
+int link1_elastic_feedforward(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_feedforward_flat(const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real theta_d[1], link1_elastic_real dtheta_d[1], link1_elastic_real ddtheta_d[1], link1_elastic_real tau_d[1], link1_elastic_real work[LINK1_ELASTIC_FEEDFORWARD_SZ_WORK]);
+int link1_elastic_feedforward_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_feedforward_n_in(void);
+link1_elastic_int link1_elastic_feedforward_n_out(void);
+const char* link1_elastic_feedforward_name_in(link1_elastic_int i);
+const char* link1_elastic_feedforward_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_feedforward_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_feedforward_sparsity_out(link1_elastic_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
  * operations: 131
- * work: LINK1_ELASTIC_CONTROLLER_SZ_WORK = 10 reals (80 bytes, flat); calls link1_elastic_controller_step0_body, link1_elastic_controller_continuous_body, the values between them in w * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 920 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_CONTROLLER_SZ_WORK = 10 reals (80 bytes, flat); calls link1_elastic_controller_step0_body, link1_elastic_controller_continuous_body, the values between them in w
+ * stack: at most LINK1_ELASTIC_CONTROLLER_STACK_BOUND = 920 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_CONTROLLER_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_SZ_RES 1
@@ -264,21 +285,33 @@ const casadi_int* link1_elastic_feedforward_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_CONTROLLER_SZ_W 9
 #define LINK1_ELASTIC_CONTROLLER_SZ_WORK 10
 #define LINK1_ELASTIC_CONTROLLER_STACK_BOUND 920
-int link1_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_controller_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
-int link1_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_controller_n_in(void);
-casadi_int link1_elastic_controller_n_out(void);
-const char* link1_elastic_controller_name_in(casadi_int i);
-const char* link1_elastic_controller_name_out(casadi_int i);
-const casadi_int* link1_elastic_controller_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i);
+int link1_elastic_controller(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_controller_flat(const link1_elastic_real x[4], const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
+int link1_elastic_controller_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_controller_n_in(void);
+link1_elastic_int link1_elastic_controller_n_out(void);
+const char* link1_elastic_controller_name_in(link1_elastic_int i);
+const char* link1_elastic_controller_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_controller_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_controller_sparsity_out(link1_elastic_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. link1_elastic_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns LINK1_ELASTIC_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - LINK1_ELASTIC_CONTROL_PERIOD| > 1e-06 * LINK1_ELASTIC_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what link1_elastic_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define LINK1_ELASTIC_CONTROL_RATE_HZ 1000.0
+#define LINK1_ELASTIC_CONTROL_PERIOD 0.001
+int link1_elastic_controller_checked(link1_elastic_real dt, const link1_elastic_real x[4], const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[4], q_d[1], dq_d[1], ddq_d[1], q3_d[1], q4_d[1]
  * outputs: tau[1]
  * operations: 57
- * work: LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 1 reals (8 bytes, flat); 5 scalar locals * stack: at most LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 1 reals (8 bytes, flat); 5 scalar locals
+ * stack: at most LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -286,21 +319,23 @@ const casadi_int* link1_elastic_controller_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 0
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 1
 #define LINK1_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 504
-int link1_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_controller_continuous_flat(const casadi_real x[4], const casadi_real q_d[1], const casadi_real dq_d[1], const casadi_real ddq_d[1], const casadi_real q3_d[1], const casadi_real q4_d[1], casadi_real tau[1], casadi_real work[LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int link1_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_controller_continuous_n_in(void);
-casadi_int link1_elastic_controller_continuous_n_out(void);
-const char* link1_elastic_controller_continuous_name_in(casadi_int i);
-const char* link1_elastic_controller_continuous_name_out(casadi_int i);
-const casadi_int* link1_elastic_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i);
+int link1_elastic_controller_continuous(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_controller_continuous_flat(const link1_elastic_real x[4], const link1_elastic_real q_d[1], const link1_elastic_real dq_d[1], const link1_elastic_real ddq_d[1], const link1_elastic_real q3_d[1], const link1_elastic_real q4_d[1], link1_elastic_real tau[1], link1_elastic_real work[LINK1_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int link1_elastic_controller_continuous_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_controller_continuous_n_in(void);
+link1_elastic_int link1_elastic_controller_continuous_n_out(void);
+const char* link1_elastic_controller_continuous_name_in(link1_elastic_int i);
+const char* link1_elastic_controller_continuous_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_controller_continuous_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_controller_continuous_sparsity_out(link1_elastic_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[4]
  * outputs: p_hat[4]
  * operations: 24
- * work: LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
+ * stack: at most LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * float: relative error 8.3e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_RES 1
@@ -308,21 +343,23 @@ const casadi_int* link1_elastic_controller_continuous_sparsity_out(casadi_int i)
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_W 0
 #define LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK 4
 #define LINK1_ELASTIC_OBSERVER_INIT_STACK_BOUND 336
-int link1_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_observer_init_flat(const casadi_real x[4], casadi_real p_hat[4], casadi_real work[LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK]);
-int link1_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_observer_init_n_in(void);
-casadi_int link1_elastic_observer_init_n_out(void);
-const char* link1_elastic_observer_init_name_in(casadi_int i);
-const char* link1_elastic_observer_init_name_out(casadi_int i);
-const casadi_int* link1_elastic_observer_init_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i);
+int link1_elastic_observer_init(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_observer_init_flat(const link1_elastic_real x[4], link1_elastic_real p_hat[4], link1_elastic_real work[LINK1_ELASTIC_OBSERVER_INIT_SZ_WORK]);
+int link1_elastic_observer_init_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_observer_init_n_in(void);
+link1_elastic_int link1_elastic_observer_init_n_out(void);
+const char* link1_elastic_observer_init_name_in(link1_elastic_int i);
+const char* link1_elastic_observer_init_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_observer_init_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_observer_init_sparsity_out(link1_elastic_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], p_hat[4], L[1], dt[1]
  * outputs: p_hat_next[4], tau_ext_hat[1]
  * operations: 66
- * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 9 reals (72 bytes, flat); calls link1_elastic_observer_init_body, link1_elastic_observer_step_step1_body, the values between them in w * stack: at most LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 9 reals (72 bytes, flat); calls link1_elastic_observer_init_body, link1_elastic_observer_step_step1_body, the values between them in w
+ * stack: at most LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_RES 2
@@ -330,21 +367,23 @@ const casadi_int* link1_elastic_observer_init_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_W 4
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK 9
 #define LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND 824
-int link1_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_observer_step_flat(const casadi_real x[4], const casadi_real p_hat[4], const casadi_real L[1], const casadi_real dt[1], casadi_real p_hat_next[4], casadi_real tau_ext_hat[1], casadi_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]);
-int link1_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_observer_step_n_in(void);
-casadi_int link1_elastic_observer_step_n_out(void);
-const char* link1_elastic_observer_step_name_in(casadi_int i);
-const char* link1_elastic_observer_step_name_out(casadi_int i);
-const casadi_int* link1_elastic_observer_step_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i);
+int link1_elastic_observer_step(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_observer_step_flat(const link1_elastic_real x[4], const link1_elastic_real p_hat[4], const link1_elastic_real L[1], const link1_elastic_real dt[1], link1_elastic_real p_hat_next[4], link1_elastic_real tau_ext_hat[1], link1_elastic_real work[LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK]);
+int link1_elastic_observer_step_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_observer_step_n_in(void);
+link1_elastic_int link1_elastic_observer_step_n_out(void);
+const char* link1_elastic_observer_step_name_in(link1_elastic_int i);
+const char* link1_elastic_observer_step_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_observer_step_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_observer_step_sparsity_out(link1_elastic_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[1], tau_ext[1]
  * outputs: dx[4]
  * operations: 26
- * work: LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * work: LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * float: relative error 8.2e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_RES 1
@@ -352,15 +391,15 @@ const casadi_int* link1_elastic_observer_step_sparsity_out(casadi_int i);
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_W 0
 #define LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK 4
 #define LINK1_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 384
-int link1_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int link1_elastic_dynamics_load_flat(const casadi_real x[4], const casadi_real u[1], const casadi_real tau_ext[1], casadi_real dx[4], casadi_real work[LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
-int link1_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int link1_elastic_dynamics_load_n_in(void);
-casadi_int link1_elastic_dynamics_load_n_out(void);
-const char* link1_elastic_dynamics_load_name_in(casadi_int i);
-const char* link1_elastic_dynamics_load_name_out(casadi_int i);
-const casadi_int* link1_elastic_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* link1_elastic_dynamics_load_sparsity_out(casadi_int i);
+int link1_elastic_dynamics_load(const link1_elastic_real** arg, link1_elastic_real** res, link1_elastic_int* iw, link1_elastic_real* w, int mem);
+int link1_elastic_dynamics_load_flat(const link1_elastic_real x[4], const link1_elastic_real u[1], const link1_elastic_real tau_ext[1], link1_elastic_real dx[4], link1_elastic_real work[LINK1_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
+int link1_elastic_dynamics_load_work(link1_elastic_int* sz_arg, link1_elastic_int* sz_res, link1_elastic_int* sz_iw, link1_elastic_int* sz_w);
+link1_elastic_int link1_elastic_dynamics_load_n_in(void);
+link1_elastic_int link1_elastic_dynamics_load_n_out(void);
+const char* link1_elastic_dynamics_load_name_in(link1_elastic_int i);
+const char* link1_elastic_dynamics_load_name_out(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_dynamics_load_sparsity_in(link1_elastic_int i);
+const link1_elastic_int* link1_elastic_dynamics_load_sparsity_out(link1_elastic_int i);
 
 #ifdef __cplusplus
 }

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_DYNAMICS) || defined(PANDA_ELASTIC_FRICTION_WITH_PSI) || defined(PANDA_ELASTIC_FRICTION_WITH_PSI_INV) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA) || defined(PANDA_ELASTIC_FRICTION_WITH_DECOUPLING) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_FRICTION_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_FRICTION_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_FRICTION_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_FRICTION_WITH_JACOBIAN) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_FRICTION_WITH_DYNAMICS_LOAD)
-static int panda_elastic_friction_all_finite(const casadi_real* v, int n) {
+static int panda_elastic_friction_all_finite(const panda_elastic_friction_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,38 +24,38 @@ static int panda_elastic_friction_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_DYNAMICS) || defined(PANDA_ELASTIC_FRICTION_WITH_PSI) || defined(PANDA_ELASTIC_FRICTION_WITH_PSI_INV) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA) || defined(PANDA_ELASTIC_FRICTION_WITH_DECOUPLING) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_FRICTION_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_FRICTION_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_FRICTION_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_FRICTION_WITH_JACOBIAN) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_FRICTION_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real panda_elastic_friction_zeros[28] = {0};
+static const panda_elastic_friction_real panda_elastic_friction_zeros[28] = {0};
 #endif
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER_CONTINUOUS)
 /* shared by linearizing_control, controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_state_terms_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
-  casadi_real w400, w401, w402, w403, w404, w405, w406, w407, w408;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_state_terms_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_friction_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_friction_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_friction_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_friction_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_friction_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_friction_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_friction_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_friction_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_friction_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_friction_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_friction_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_friction_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_friction_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_friction_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_friction_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_friction_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_friction_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_elastic_friction_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_elastic_friction_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
+  panda_elastic_friction_real w400, w401, w402, w403, w404, w405, w406, w407, w408;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -5564,8 +5564,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_state_term
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_LINEARIZING_CONTROL)
 /* shared by linearizing_control (the state terms of the control laws and their tails) */
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_linearizing_control_tail_body(const casadi_real* x0, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_linearizing_control_tail_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x2, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x2[1] + x0[2];
   w1 = x0[3] * w0;
   w2 = x2[0] + x0[0];
@@ -5692,8 +5692,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_linearizin
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER)
 /* shared by controller (the state terms of the control laws and their tails) */
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_step0_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_step0_tail_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, const panda_elastic_friction_real* x3, const panda_elastic_friction_real* x4, const panda_elastic_friction_real* x5, const panda_elastic_friction_real* x6, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1, panda_elastic_friction_real* r2, panda_elastic_friction_real* r3, panda_elastic_friction_real* r4, panda_elastic_friction_real* r5) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   r0[0] = x0[34];
   r0[1] = x0[35];
   r0[2] = x0[36];
@@ -6126,8 +6126,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER_CONTINUOUS)
 /* shared by controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_continuous_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_continuous_tail_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, const panda_elastic_friction_real* x3, const panda_elastic_friction_real* x4, const panda_elastic_friction_real* x5, const panda_elastic_friction_real* x6, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x3[1] - x1[8];
   w0 = 32000.0 * w0;
   w1 = x2[1] - x1[1];
@@ -6338,17 +6338,17 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_DYNAMICS)
-static const casadi_int panda_elastic_friction_dynamics_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_dynamics_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_dynamics_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_dynamics_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_dynamics_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_dynamics_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_dynamics_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -8175,15 +8175,15 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_dynamics_b
   }
 }
 
-int panda_elastic_friction_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_dynamics(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_dynamics_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, arg[1] ? arg[1] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_elastic_friction_dynamics_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real u[7], panda_elastic_friction_real dx[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[2];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -8197,7 +8197,7 @@ int panda_elastic_friction_dynamics_flat(const casadi_real x[28], const casadi_r
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_dynamics_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -8205,11 +8205,11 @@ int panda_elastic_friction_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int panda_elastic_friction_dynamics_n_in(void) { return 2; }
+panda_elastic_friction_int panda_elastic_friction_dynamics_n_in(void) { return 2; }
 
-casadi_int panda_elastic_friction_dynamics_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_dynamics_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_dynamics_name_in(casadi_int i) {
+const char* panda_elastic_friction_dynamics_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -8217,14 +8217,14 @@ const char* panda_elastic_friction_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_friction_dynamics_name_out(casadi_int i) {
+const char* panda_elastic_friction_dynamics_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_dynamics_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_dynamics_sp_in0;
     case 1: return panda_elastic_friction_dynamics_sp_in1;
@@ -8232,7 +8232,7 @@ const casadi_int* panda_elastic_friction_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_friction_dynamics_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_dynamics_sp_out0;
     default: return 0;
@@ -8242,22 +8242,22 @@ const casadi_int* panda_elastic_friction_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3] */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_PSI)
-static const casadi_int panda_elastic_friction_psi_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_psi_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_psi_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_psi_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_psi_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_psi_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_friction_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_friction_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_friction_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_friction_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_friction_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_friction_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -11652,15 +11652,15 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_psi_body(c
   }
 }
 
-int panda_elastic_friction_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_psi(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_psi_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_FRICTION_PSI_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_friction_psi_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real z[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_PSI_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !z) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -11672,7 +11672,7 @@ int panda_elastic_friction_psi_flat(const casadi_real x[28], casadi_real z[28], 
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_psi_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -11680,32 +11680,32 @@ int panda_elastic_friction_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casa
   return 0;
 }
 
-casadi_int panda_elastic_friction_psi_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_psi_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_psi_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_psi_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_psi_name_in(casadi_int i) {
+const char* panda_elastic_friction_psi_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_psi_name_out(casadi_int i) {
+const char* panda_elastic_friction_psi_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_psi_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_psi_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_psi_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_psi_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_psi_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_psi_sp_out0;
     default: return 0;
@@ -11715,22 +11715,22 @@ const casadi_int* panda_elastic_friction_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N) */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_PSI_INV)
-static const casadi_int panda_elastic_friction_psi_inv_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_psi_inv_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_psi_inv_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_psi_inv_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_psi_inv_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_psi_inv_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_friction_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_friction_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_friction_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_friction_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_friction_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_friction_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -13760,15 +13760,15 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_psi_inv_bo
   }
 }
 
-int panda_elastic_friction_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_psi_inv(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_psi_inv_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_friction_psi_inv_flat(const panda_elastic_friction_real z[28], panda_elastic_friction_real x[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !z || !x) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(z, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -13780,7 +13780,7 @@ int panda_elastic_friction_psi_inv_flat(const casadi_real z[28], casadi_real x[2
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_psi_inv_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -13788,32 +13788,32 @@ int panda_elastic_friction_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int panda_elastic_friction_psi_inv_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_psi_inv_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_psi_inv_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_psi_inv_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_psi_inv_name_in(casadi_int i) {
+const char* panda_elastic_friction_psi_inv_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_psi_inv_name_out(casadi_int i) {
+const char* panda_elastic_friction_psi_inv_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_psi_inv_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_psi_inv_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_psi_inv_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_psi_inv_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_psi_inv_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_psi_inv_sp_out0;
     default: return 0;
@@ -13823,25 +13823,25 @@ const casadi_int* panda_elastic_friction_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: q4 = alpha(x) + Q(x) tau */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA)
-static const casadi_int panda_elastic_friction_alpha_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_alpha_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_alpha_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_alpha_sp_out0[3] = {7, 1, 1};
 
 /* alpha is composed of calls: panda_elastic_friction_alpha_decoupling_body */
-static void panda_elastic_friction_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_elastic_friction_alpha_decoupling_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1);
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_alpha_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_alpha_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0) {
   panda_elastic_friction_alpha_decoupling_body(x0, r0, 0);
 }
 
-int panda_elastic_friction_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_alpha(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_alpha_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_friction_alpha_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real alpha[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !alpha) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -13853,7 +13853,7 @@ int panda_elastic_friction_alpha_flat(const casadi_real x[28], casadi_real alpha
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_alpha_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -13861,32 +13861,32 @@ int panda_elastic_friction_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int panda_elastic_friction_alpha_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_alpha_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_alpha_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_alpha_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_alpha_name_in(casadi_int i) {
+const char* panda_elastic_friction_alpha_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_alpha_name_out(casadi_int i) {
+const char* panda_elastic_friction_alpha_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_alpha_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_alpha_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_alpha_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_alpha_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_alpha_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_alpha_sp_out0;
     default: return 0;
@@ -13896,25 +13896,25 @@ const casadi_int* panda_elastic_friction_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse) */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_DECOUPLING)
-static const casadi_int panda_elastic_friction_decoupling_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_decoupling_sp_out0[3] = {7, 7, 1};
+static const panda_elastic_friction_int panda_elastic_friction_decoupling_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_decoupling_sp_out0[3] = {7, 7, 1};
 
 /* decoupling is composed of calls: panda_elastic_friction_alpha_decoupling_body */
-static void panda_elastic_friction_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_elastic_friction_alpha_decoupling_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1);
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_decoupling_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0) {
   panda_elastic_friction_alpha_decoupling_body(x0, 0, r0);
 }
 
-int panda_elastic_friction_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_decoupling(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_decoupling_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_friction_decoupling_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real Q[49], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !Q) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -13926,7 +13926,7 @@ int panda_elastic_friction_decoupling_flat(const casadi_real x[28], casadi_real 
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_decoupling_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -13934,32 +13934,32 @@ int panda_elastic_friction_decoupling_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int panda_elastic_friction_decoupling_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_decoupling_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_decoupling_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_decoupling_name_in(casadi_int i) {
+const char* panda_elastic_friction_decoupling_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_decoupling_name_out(casadi_int i) {
+const char* panda_elastic_friction_decoupling_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_decoupling_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_decoupling_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_decoupling_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_decoupling_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_decoupling_sp_out0;
     default: return 0;
@@ -13970,31 +13970,31 @@ const casadi_int* panda_elastic_friction_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA) || defined(PANDA_ELASTIC_FRICTION_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_alpha_decoupling_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_friction_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_friction_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_friction_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_friction_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_friction_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_friction_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_friction_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_friction_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_friction_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_friction_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_friction_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_friction_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_friction_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_friction_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_friction_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_friction_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_friction_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_elastic_friction_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382;
   w0 = cos(x0[1]);
   w1 = sin(x0[3]);
   w2 = sin(x0[1]);
@@ -19738,19 +19738,19 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_alpha_deco
 #endif
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_ALPHA_DECOUPLING)
-static const casadi_int panda_elastic_friction_alpha_decoupling_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_alpha_decoupling_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_alpha_decoupling_sp_out1[3] = {7, 7, 1};
+static const panda_elastic_friction_int panda_elastic_friction_alpha_decoupling_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_alpha_decoupling_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_alpha_decoupling_sp_out1[3] = {7, 7, 1};
 
-int panda_elastic_friction_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_alpha_decoupling(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_alpha_decoupling_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_elastic_friction_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_elastic_friction_alpha_decoupling_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real alpha[7], panda_elastic_friction_real Q[49], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[2];
   int i;
   if (!work || !x || !alpha || !Q) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -19765,7 +19765,7 @@ int panda_elastic_friction_alpha_decoupling_flat(const casadi_real x[28], casadi
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_alpha_decoupling_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -19773,18 +19773,18 @@ int panda_elastic_friction_alpha_decoupling_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int panda_elastic_friction_alpha_decoupling_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_alpha_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_alpha_decoupling_n_out(void) { return 2; }
+panda_elastic_friction_int panda_elastic_friction_alpha_decoupling_n_out(void) { return 2; }
 
-const char* panda_elastic_friction_alpha_decoupling_name_in(casadi_int i) {
+const char* panda_elastic_friction_alpha_decoupling_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_alpha_decoupling_name_out(casadi_int i) {
+const char* panda_elastic_friction_alpha_decoupling_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -19792,14 +19792,14 @@ const char* panda_elastic_friction_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_alpha_decoupling_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_alpha_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_alpha_decoupling_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_alpha_decoupling_sp_out0;
     case 1: return panda_elastic_friction_alpha_decoupling_sp_out1;
@@ -19810,27 +19810,27 @@ const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_out(casadi_in
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_LINEARIZING_CONTROL)
-static const casadi_int panda_elastic_friction_linearizing_control_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_linearizing_control_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_linearizing_control_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_linearizing_control_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_linearizing_control_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_linearizing_control_sp_out0[3] = {7, 1, 1};
 
 /* linearizing_control is composed of calls: panda_elastic_friction_state_terms_body, panda_elastic_friction_linearizing_control_tail_body */
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* w) {
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_linearizing_control_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, panda_elastic_friction_real* r0, panda_elastic_friction_real* w) {
   panda_elastic_friction_state_terms_body(x0, w);
   panda_elastic_friction_linearizing_control_tail_body(w, x1, r0);
 }
 
-int panda_elastic_friction_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_linearizing_control(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 76 reals of w that _work reports hold the values between the calls */
   panda_elastic_friction_linearizing_control_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, arg[1] ? arg[1] : panda_elastic_friction_zeros, res[0], w);
   return 0;
 }
 
-int panda_elastic_friction_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_elastic_friction_linearizing_control_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real v[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[2];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !v || !tau) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -19844,7 +19844,7 @@ int panda_elastic_friction_linearizing_control_flat(const casadi_real x[28], con
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_linearizing_control_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -19852,11 +19852,11 @@ int panda_elastic_friction_linearizing_control_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int panda_elastic_friction_linearizing_control_n_in(void) { return 2; }
+panda_elastic_friction_int panda_elastic_friction_linearizing_control_n_in(void) { return 2; }
 
-casadi_int panda_elastic_friction_linearizing_control_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_linearizing_control_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_linearizing_control_name_in(casadi_int i) {
+const char* panda_elastic_friction_linearizing_control_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -19864,14 +19864,14 @@ const char* panda_elastic_friction_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_friction_linearizing_control_name_out(casadi_int i) {
+const char* panda_elastic_friction_linearizing_control_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_linearizing_control_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_linearizing_control_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_linearizing_control_sp_in0;
     case 1: return panda_elastic_friction_linearizing_control_sp_in1;
@@ -19879,7 +19879,7 @@ const casadi_int* panda_elastic_friction_linearizing_control_sparsity_in(casadi_
   }
 }
 
-const casadi_int* panda_elastic_friction_linearizing_control_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_linearizing_control_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_linearizing_control_sp_out0;
     default: return 0;
@@ -19889,40 +19889,40 @@ const casadi_int* panda_elastic_friction_linearizing_control_sparsity_out(casadi
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_FEEDFORWARD)
-static const casadi_int panda_elastic_friction_feedforward_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_out1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_out2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_feedforward_sp_out3[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_in0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_in3[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_in4[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_out1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_out2[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_feedforward_sp_out3[3] = {7, 1, 1};
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_feedforward_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, const panda_elastic_friction_real* x3, const panda_elastic_friction_real* x4, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1, panda_elastic_friction_real* r2, panda_elastic_friction_real* r3) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_friction_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_friction_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_friction_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_friction_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_friction_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_friction_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_friction_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_friction_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_friction_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_friction_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_friction_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_friction_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_friction_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_friction_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_friction_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_friction_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_friction_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364;
   w0 = cos(x0[1]);
   w1 = w0 * x1[0];
   w2 = w1 + x1[2];
@@ -23414,15 +23414,15 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_feedforwar
   }
 }
 
-int panda_elastic_friction_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_feedforward(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_feedforward_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, arg[1] ? arg[1] : panda_elastic_friction_zeros, arg[2] ? arg[2] : panda_elastic_friction_zeros, arg[3] ? arg[3] : panda_elastic_friction_zeros, arg[4] ? arg[4] : panda_elastic_friction_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
-int panda_elastic_friction_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[4];
+int panda_elastic_friction_feedforward_flat(const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real theta_d[7], panda_elastic_friction_real dtheta_d[7], panda_elastic_friction_real ddtheta_d[7], panda_elastic_friction_real tau_d[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[5];
+  panda_elastic_friction_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(q_d, 7)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -23451,7 +23451,7 @@ int panda_elastic_friction_feedforward_flat(const casadi_real q_d[7], const casa
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_feedforward_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -23459,11 +23459,11 @@ int panda_elastic_friction_feedforward_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int panda_elastic_friction_feedforward_n_in(void) { return 5; }
+panda_elastic_friction_int panda_elastic_friction_feedforward_n_in(void) { return 5; }
 
-casadi_int panda_elastic_friction_feedforward_n_out(void) { return 4; }
+panda_elastic_friction_int panda_elastic_friction_feedforward_n_out(void) { return 4; }
 
-const char* panda_elastic_friction_feedforward_name_in(casadi_int i) {
+const char* panda_elastic_friction_feedforward_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -23474,7 +23474,7 @@ const char* panda_elastic_friction_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_friction_feedforward_name_out(casadi_int i) {
+const char* panda_elastic_friction_feedforward_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -23484,7 +23484,7 @@ const char* panda_elastic_friction_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_friction_feedforward_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_feedforward_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_feedforward_sp_in0;
     case 1: return panda_elastic_friction_feedforward_sp_in1;
@@ -23495,7 +23495,7 @@ const casadi_int* panda_elastic_friction_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_friction_feedforward_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_feedforward_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_feedforward_sp_out0;
     case 1: return panda_elastic_friction_feedforward_sp_out1;
@@ -23508,33 +23508,33 @@ const casadi_int* panda_elastic_friction_feedforward_sparsity_out(casadi_int i) 
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER)
-static const casadi_int panda_elastic_friction_controller_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_controller_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_sp_in5[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_sp_in3[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_sp_in4[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_sp_in5[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_sp_out0[3] = {7, 1, 1};
 
 /* controller is composed of calls: panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_step0_tail_body, panda_elastic_friction_controller_continuous_tail_body */
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, const panda_elastic_friction_real* x3, const panda_elastic_friction_real* x4, const panda_elastic_friction_real* x5, panda_elastic_friction_real* r0, panda_elastic_friction_real* w) {
   panda_elastic_friction_state_terms_body(x0, w);
   panda_elastic_friction_controller_step0_tail_body(w, x0, x1, x2, x3, x4, x5, w + 76, w + 104, w + 111, w + 118, w + 125, w + 132);
   panda_elastic_friction_state_terms_body(w + 76, w);
   panda_elastic_friction_controller_continuous_tail_body(w, w + 76, w + 104, w + 111, w + 118, w + 125, w + 132, r0);
 }
 
-int panda_elastic_friction_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_controller(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 139 reals of w that _work reports hold the values between the calls */
   panda_elastic_friction_controller_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, arg[1] ? arg[1] : panda_elastic_friction_zeros, arg[2] ? arg[2] : panda_elastic_friction_zeros, arg[3] ? arg[3] : panda_elastic_friction_zeros, arg[4] ? arg[4] : panda_elastic_friction_zeros, arg[5] ? arg[5] : panda_elastic_friction_zeros, res[0], w);
   return 0;
 }
 
-int panda_elastic_friction_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int panda_elastic_friction_controller_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[6];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -23556,7 +23556,14 @@ int panda_elastic_friction_controller_flat(const casadi_real x[28], const casadi
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int panda_elastic_friction_controller_checked(panda_elastic_friction_real dt, const panda_elastic_friction_real x[28], const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PANDA_ELASTIC_FRICTION_CONTROL_PERIOD) <= 1e-06 * PANDA_ELASTIC_FRICTION_CONTROL_PERIOD))
+    return PANDA_ELASTIC_FRICTION_ERR_RATE_MISMATCH;
+  return panda_elastic_friction_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, tau, work);
+}
+
+int panda_elastic_friction_controller_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -23564,11 +23571,11 @@ int panda_elastic_friction_controller_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int panda_elastic_friction_controller_n_in(void) { return 6; }
+panda_elastic_friction_int panda_elastic_friction_controller_n_in(void) { return 6; }
 
-casadi_int panda_elastic_friction_controller_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_controller_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_controller_name_in(casadi_int i) {
+const char* panda_elastic_friction_controller_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -23580,14 +23587,14 @@ const char* panda_elastic_friction_controller_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_friction_controller_name_out(casadi_int i) {
+const char* panda_elastic_friction_controller_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_controller_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_controller_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_controller_sp_in0;
     case 1: return panda_elastic_friction_controller_sp_in1;
@@ -23599,7 +23606,7 @@ const casadi_int* panda_elastic_friction_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_friction_controller_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_controller_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_controller_sp_out0;
     default: return 0;
@@ -23609,31 +23616,31 @@ const casadi_int* panda_elastic_friction_controller_sparsity_out(casadi_int i) {
 
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int panda_elastic_friction_controller_continuous_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_controller_continuous_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_continuous_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_continuous_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_continuous_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_continuous_sp_in5[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_controller_continuous_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_continuous_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_continuous_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_continuous_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_continuous_sp_in3[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_continuous_sp_in4[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_continuous_sp_in5[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_controller_continuous_sp_out0[3] = {7, 1, 1};
 
 /* controller_continuous is composed of calls: panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_continuous_tail_body */
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_controller_continuous_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, const panda_elastic_friction_real* x3, const panda_elastic_friction_real* x4, const panda_elastic_friction_real* x5, panda_elastic_friction_real* r0, panda_elastic_friction_real* w) {
   panda_elastic_friction_state_terms_body(x0, w);
   panda_elastic_friction_controller_continuous_tail_body(w, x0, x1, x2, x3, x4, x5, r0);
 }
 
-int panda_elastic_friction_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_controller_continuous(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 76 reals of w that _work reports hold the values between the calls */
   panda_elastic_friction_controller_continuous_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, arg[1] ? arg[1] : panda_elastic_friction_zeros, arg[2] ? arg[2] : panda_elastic_friction_zeros, arg[3] ? arg[3] : panda_elastic_friction_zeros, arg[4] ? arg[4] : panda_elastic_friction_zeros, arg[5] ? arg[5] : panda_elastic_friction_zeros, res[0], w);
   return 0;
 }
 
-int panda_elastic_friction_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int panda_elastic_friction_controller_continuous_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[6];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -23655,7 +23662,7 @@ int panda_elastic_friction_controller_continuous_flat(const casadi_real x[28], c
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_controller_continuous_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -23663,11 +23670,11 @@ int panda_elastic_friction_controller_continuous_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int panda_elastic_friction_controller_continuous_n_in(void) { return 6; }
+panda_elastic_friction_int panda_elastic_friction_controller_continuous_n_in(void) { return 6; }
 
-casadi_int panda_elastic_friction_controller_continuous_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_controller_continuous_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_controller_continuous_name_in(casadi_int i) {
+const char* panda_elastic_friction_controller_continuous_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -23679,14 +23686,14 @@ const char* panda_elastic_friction_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_friction_controller_continuous_name_out(casadi_int i) {
+const char* panda_elastic_friction_controller_continuous_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_controller_continuous_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_controller_continuous_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_controller_continuous_sp_in0;
     case 1: return panda_elastic_friction_controller_continuous_sp_in1;
@@ -23698,7 +23705,7 @@ const casadi_int* panda_elastic_friction_controller_continuous_sparsity_in(casad
   }
 }
 
-const casadi_int* panda_elastic_friction_controller_continuous_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_controller_continuous_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_controller_continuous_sp_out0;
     default: return 0;
@@ -23708,13 +23715,13 @@ const casadi_int* panda_elastic_friction_controller_continuous_sparsity_out(casa
 
 /* ---- forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_FORWARD_KINEMATICS)
-static const casadi_int panda_elastic_friction_forward_kinematics_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int panda_elastic_friction_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const panda_elastic_friction_int panda_elastic_friction_forward_kinematics_sp_in0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_forward_kinematics_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
   w0 = cos(x0[2]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -23870,15 +23877,15 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_forward_ki
   }
 }
 
-int panda_elastic_friction_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_forward_kinematics(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_forward_kinematics_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_elastic_friction_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_elastic_friction_forward_kinematics_flat(const panda_elastic_friction_real q[7], panda_elastic_friction_real position[3], panda_elastic_friction_real rotation[9], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(q, 7)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -23893,7 +23900,7 @@ int panda_elastic_friction_forward_kinematics_flat(const casadi_real q[7], casad
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_forward_kinematics_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -23901,18 +23908,18 @@ int panda_elastic_friction_forward_kinematics_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int panda_elastic_friction_forward_kinematics_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_forward_kinematics_n_out(void) { return 2; }
+panda_elastic_friction_int panda_elastic_friction_forward_kinematics_n_out(void) { return 2; }
 
-const char* panda_elastic_friction_forward_kinematics_name_in(casadi_int i) {
+const char* panda_elastic_friction_forward_kinematics_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_forward_kinematics_name_out(casadi_int i) {
+const char* panda_elastic_friction_forward_kinematics_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -23920,14 +23927,14 @@ const char* panda_elastic_friction_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_friction_forward_kinematics_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_forward_kinematics_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_forward_kinematics_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_forward_kinematics_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_forward_kinematics_sp_out0;
     case 1: return panda_elastic_friction_forward_kinematics_sp_out1;
@@ -23938,13 +23945,13 @@ const casadi_int* panda_elastic_friction_forward_kinematics_sparsity_out(casadi_
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_JACOBIAN)
-static const casadi_int panda_elastic_friction_jacobian_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_jacobian_sp_out0[3] = {6, 7, 1};
+static const panda_elastic_friction_int panda_elastic_friction_jacobian_sp_in0[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_jacobian_sp_out0[3] = {6, 7, 1};
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_jacobian_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
   w0 = cos(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -24163,15 +24170,15 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_jacobian_b
   }
 }
 
-int panda_elastic_friction_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_jacobian(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_jacobian_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_friction_jacobian_flat(const panda_elastic_friction_real q[7], panda_elastic_friction_real J[42], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !q || !J) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(q, 7)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -24183,7 +24190,7 @@ int panda_elastic_friction_jacobian_flat(const casadi_real q[7], casadi_real J[4
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_jacobian_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -24191,32 +24198,32 @@ int panda_elastic_friction_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int panda_elastic_friction_jacobian_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_jacobian_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_jacobian_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_jacobian_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_jacobian_name_in(casadi_int i) {
+const char* panda_elastic_friction_jacobian_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_jacobian_name_out(casadi_int i) {
+const char* panda_elastic_friction_jacobian_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_jacobian_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_jacobian_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_jacobian_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_jacobian_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_jacobian_sp_out0;
     default: return 0;
@@ -24227,19 +24234,19 @@ const casadi_int* panda_elastic_friction_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_init_body(const panda_elastic_friction_real* x0, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_friction_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_friction_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_friction_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_friction_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_friction_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_friction_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -27623,18 +27630,18 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_i
 #endif
 
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_INIT)
-static const casadi_int panda_elastic_friction_observer_init_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_observer_init_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_init_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_init_sp_out0[3] = {28, 1, 1};
 
-int panda_elastic_friction_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_observer_init(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_observer_init_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_friction_observer_init_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real p_hat[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[1];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !p_hat) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -27646,7 +27653,7 @@ int panda_elastic_friction_observer_init_flat(const casadi_real x[28], casadi_re
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_observer_init_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -27654,32 +27661,32 @@ int panda_elastic_friction_observer_init_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int panda_elastic_friction_observer_init_n_in(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_observer_init_n_in(void) { return 1; }
 
-casadi_int panda_elastic_friction_observer_init_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_observer_init_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_observer_init_name_in(casadi_int i) {
+const char* panda_elastic_friction_observer_init_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_friction_observer_init_name_out(casadi_int i) {
+const char* panda_elastic_friction_observer_init_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_observer_init_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_observer_init_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_observer_init_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_observer_init_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_observer_init_sp_out0;
     default: return 0;
@@ -27689,17 +27696,17 @@ const casadi_int* panda_elastic_friction_observer_init_sparsity_out(casadi_int i
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_OBSERVER_STEP)
-static const casadi_int panda_elastic_friction_observer_step_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_observer_step_sp_in1[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_observer_step_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int panda_elastic_friction_observer_step_sp_out0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_observer_step_sp_out1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_step_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_step_sp_in1[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_step_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_step_sp_in3[3] = {1, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_step_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_observer_step_sp_out1[3] = {7, 1, 1};
 
 /* observer_step is composed of calls: panda_elastic_friction_observer_init_body, panda_elastic_friction_observer_step_step1_body */
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_step_step1_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, const panda_elastic_friction_real* x3, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x1[21] - x0[21];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -27716,8 +27723,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (panda_elastic_friction_real)(1e-06 < w2);
+  w6 = (panda_elastic_friction_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -27743,8 +27750,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   w6 = w4 / 2.0;
   w6 = 1.0 - w6;
   w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
+  w6 = (panda_elastic_friction_real)(1e-06 < w4);
+  w7 = (panda_elastic_friction_real)(!w6);
   w5 = (w7 != 0.0 ? w5 : 0.0);
   w7 = fmax(w4, 1e-06);
   w4 = -w4;
@@ -27770,8 +27777,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   w7 = w5 / 2.0;
   w7 = 1.0 - w7;
   w6 = w7 + w6;
-  w7 = (casadi_real)(1e-06 < w5);
-  w8 = (casadi_real)(!w7);
+  w7 = (panda_elastic_friction_real)(1e-06 < w5);
+  w8 = (panda_elastic_friction_real)(!w7);
   w6 = (w8 != 0.0 ? w6 : 0.0);
   w8 = fmax(w5, 1e-06);
   w5 = -w5;
@@ -27797,8 +27804,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   w8 = w6 / 2.0;
   w8 = 1.0 - w8;
   w7 = w8 + w7;
-  w8 = (casadi_real)(1e-06 < w6);
-  w9 = (casadi_real)(!w8);
+  w8 = (panda_elastic_friction_real)(1e-06 < w6);
+  w9 = (panda_elastic_friction_real)(!w8);
   w7 = (w9 != 0.0 ? w7 : 0.0);
   w9 = fmax(w6, 1e-06);
   w6 = -w6;
@@ -27824,8 +27831,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   w9 = w7 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w7);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_elastic_friction_real)(1e-06 < w7);
+  w10 = (panda_elastic_friction_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w7, 1e-06);
   w7 = -w7;
@@ -27851,8 +27858,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   w10 = w8 / 2.0;
   w10 = 1.0 - w10;
   w9 = w10 + w9;
-  w10 = (casadi_real)(1e-06 < w8);
-  w11 = (casadi_real)(!w10);
+  w10 = (panda_elastic_friction_real)(1e-06 < w8);
+  w11 = (panda_elastic_friction_real)(!w10);
   w9 = (w11 != 0.0 ? w9 : 0.0);
   w11 = fmax(w8, 1e-06);
   w8 = -w8;
@@ -27878,8 +27885,8 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   w9 = w3 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w3);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_elastic_friction_real)(1e-06 < w3);
+  w10 = (panda_elastic_friction_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w3, 1e-06);
   w3 = -w3;
@@ -27940,21 +27947,21 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_s
   }
 }
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_observer_step_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, const panda_elastic_friction_real* x3, panda_elastic_friction_real* r0, panda_elastic_friction_real* r1, panda_elastic_friction_real* w) {
   panda_elastic_friction_observer_init_body(x0, w);
   panda_elastic_friction_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int panda_elastic_friction_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_observer_step(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   panda_elastic_friction_observer_step_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, arg[1] ? arg[1] : panda_elastic_friction_zeros, arg[2] ? arg[2] : panda_elastic_friction_zeros, arg[3] ? arg[3] : panda_elastic_friction_zeros, res[0], res[1], w);
   return 0;
 }
 
-int panda_elastic_friction_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int panda_elastic_friction_observer_step_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real p_hat[28], const panda_elastic_friction_real L[7], const panda_elastic_friction_real dt[1], panda_elastic_friction_real p_hat_next[28], panda_elastic_friction_real tau_ext_hat[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[4];
+  panda_elastic_friction_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -27975,7 +27982,7 @@ int panda_elastic_friction_observer_step_flat(const casadi_real x[28], const cas
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_observer_step_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -27983,11 +27990,11 @@ int panda_elastic_friction_observer_step_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int panda_elastic_friction_observer_step_n_in(void) { return 4; }
+panda_elastic_friction_int panda_elastic_friction_observer_step_n_in(void) { return 4; }
 
-casadi_int panda_elastic_friction_observer_step_n_out(void) { return 2; }
+panda_elastic_friction_int panda_elastic_friction_observer_step_n_out(void) { return 2; }
 
-const char* panda_elastic_friction_observer_step_name_in(casadi_int i) {
+const char* panda_elastic_friction_observer_step_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -27997,7 +28004,7 @@ const char* panda_elastic_friction_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_friction_observer_step_name_out(casadi_int i) {
+const char* panda_elastic_friction_observer_step_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -28005,7 +28012,7 @@ const char* panda_elastic_friction_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_friction_observer_step_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_observer_step_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_observer_step_sp_in0;
     case 1: return panda_elastic_friction_observer_step_sp_in1;
@@ -28015,7 +28022,7 @@ const casadi_int* panda_elastic_friction_observer_step_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* panda_elastic_friction_observer_step_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_observer_step_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_observer_step_sp_out0;
     case 1: return panda_elastic_friction_observer_step_sp_out1;
@@ -28026,18 +28033,18 @@ const casadi_int* panda_elastic_friction_observer_step_sparsity_out(casadi_int i
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PANDA_ELASTIC_FRICTION_SELECT) || defined(PANDA_ELASTIC_FRICTION_WITH_DYNAMICS_LOAD)
-static const casadi_int panda_elastic_friction_dynamics_load_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_friction_dynamics_load_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_dynamics_load_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_friction_dynamics_load_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_dynamics_load_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_dynamics_load_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_dynamics_load_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_friction_int panda_elastic_friction_dynamics_load_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_dynamics_load_body(const panda_elastic_friction_real* x0, const panda_elastic_friction_real* x1, const panda_elastic_friction_real* x2, panda_elastic_friction_real* r0) {
+  panda_elastic_friction_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_friction_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_friction_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_friction_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_friction_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_friction_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -29962,15 +29969,15 @@ static PANDA_ELASTIC_FRICTION_OUT_OF_LINE void panda_elastic_friction_dynamics_l
   }
 }
 
-int panda_elastic_friction_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_friction_dynamics_load(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_friction_dynamics_load_body(arg[0] ? arg[0] : panda_elastic_friction_zeros, arg[1] ? arg[1] : panda_elastic_friction_zeros, arg[2] ? arg[2] : panda_elastic_friction_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_friction_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int panda_elastic_friction_dynamics_load_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real u[7], const panda_elastic_friction_real tau_ext[7], panda_elastic_friction_real dx[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK]) {
+  const panda_elastic_friction_real* arg[3];
+  panda_elastic_friction_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return PANDA_ELASTIC_FRICTION_ERR_NULL_ARGUMENT;
   if (!panda_elastic_friction_all_finite(x, 28)) return PANDA_ELASTIC_FRICTION_ERR_NONFINITE_INPUT;
@@ -29986,7 +29993,7 @@ int panda_elastic_friction_dynamics_load_flat(const casadi_real x[28], const cas
   return PANDA_ELASTIC_FRICTION_OK;
 }
 
-int panda_elastic_friction_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_friction_dynamics_load_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -29994,11 +30001,11 @@ int panda_elastic_friction_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int panda_elastic_friction_dynamics_load_n_in(void) { return 3; }
+panda_elastic_friction_int panda_elastic_friction_dynamics_load_n_in(void) { return 3; }
 
-casadi_int panda_elastic_friction_dynamics_load_n_out(void) { return 1; }
+panda_elastic_friction_int panda_elastic_friction_dynamics_load_n_out(void) { return 1; }
 
-const char* panda_elastic_friction_dynamics_load_name_in(casadi_int i) {
+const char* panda_elastic_friction_dynamics_load_name_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -30007,14 +30014,14 @@ const char* panda_elastic_friction_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_friction_dynamics_load_name_out(casadi_int i) {
+const char* panda_elastic_friction_dynamics_load_name_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_friction_dynamics_load_sparsity_in(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_load_sparsity_in(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_dynamics_load_sp_in0;
     case 1: return panda_elastic_friction_dynamics_load_sp_in1;
@@ -30023,7 +30030,7 @@ const casadi_int* panda_elastic_friction_dynamics_load_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* panda_elastic_friction_dynamics_load_sparsity_out(casadi_int i) {
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_load_sparsity_out(panda_elastic_friction_int i) {
   switch (i) {
     case 0: return panda_elastic_friction_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef PANDA_ELASTIC_FRICTION_H
 #define PANDA_ELASTIC_FRICTION_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds panda_elastic_friction_real values and
+ * panda_elastic_friction_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double panda_elastic_friction_real;
+typedef long long int panda_elastic_friction_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PANDA_ELASTIC_FRICTION_ERR_SINGULAR_DECOUPLING 5
 #define PANDA_ELASTIC_FRICTION_ERR_OUTSIDE_DOMAIN 6
 #define PANDA_ELASTIC_FRICTION_ERR_NOT_CONVERGED 7
+/* returned by panda_elastic_friction_controller_checked only: dt is not the period the sampled law was built for */
+#define PANDA_ELASTIC_FRICTION_ERR_RATE_MISMATCH 8
 
 #define PANDA_ELASTIC_FRICTION_N 7
 #define PANDA_ELASTIC_FRICTION_NP 0
@@ -80,7 +83,9 @@ extern "C" {
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 1963
- * work: PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_RES 1
@@ -88,21 +93,23 @@ extern "C" {
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK 28
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_STACK_BOUND 1816
-int panda_elastic_friction_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK]);
-int panda_elastic_friction_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_dynamics_n_in(void);
-casadi_int panda_elastic_friction_dynamics_n_out(void);
-const char* panda_elastic_friction_dynamics_name_in(casadi_int i);
-const char* panda_elastic_friction_dynamics_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_dynamics_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_dynamics_sparsity_out(casadi_int i);
+int panda_elastic_friction_dynamics(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_dynamics_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real u[7], panda_elastic_friction_real dx[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_SZ_WORK]);
+int panda_elastic_friction_dynamics_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_dynamics_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_dynamics_n_out(void);
+const char* panda_elastic_friction_dynamics_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_dynamics_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_sparsity_out(panda_elastic_friction_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[28]
  * outputs: z[28]
  * operations: 3517
- * work: PANDA_ELASTIC_FRICTION_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-06, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_RES 1
@@ -110,21 +117,23 @@ const casadi_int* panda_elastic_friction_dynamics_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_PSI_SZ_WORK 28
 #define PANDA_ELASTIC_FRICTION_PSI_STACK_BOUND 2928
-int panda_elastic_friction_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_FRICTION_PSI_SZ_WORK]);
-int panda_elastic_friction_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_psi_n_in(void);
-casadi_int panda_elastic_friction_psi_n_out(void);
-const char* panda_elastic_friction_psi_name_in(casadi_int i);
-const char* panda_elastic_friction_psi_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_psi_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_psi_sparsity_out(casadi_int i);
+int panda_elastic_friction_psi(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_psi_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real z[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_PSI_SZ_WORK]);
+int panda_elastic_friction_psi_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_psi_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_psi_n_out(void);
+const char* panda_elastic_friction_psi_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_psi_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_psi_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_psi_sparsity_out(panda_elastic_friction_int i);
 
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[28]
  * outputs: x[28]
  * operations: 2128
- * work: PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 187 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND = 2912 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 187 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND = 2912 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_RES 1
@@ -132,21 +141,23 @@ const casadi_int* panda_elastic_friction_psi_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK 28
 #define PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND 2912
-int panda_elastic_friction_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK]);
-int panda_elastic_friction_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_psi_inv_n_in(void);
-casadi_int panda_elastic_friction_psi_inv_n_out(void);
-const char* panda_elastic_friction_psi_inv_name_in(casadi_int i);
-const char* panda_elastic_friction_psi_inv_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_psi_inv_sparsity_out(casadi_int i);
+int panda_elastic_friction_psi_inv(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_psi_inv_flat(const panda_elastic_friction_real z[28], panda_elastic_friction_real x[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK]);
+int panda_elastic_friction_psi_inv_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_psi_inv_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_psi_inv_n_out(void);
+const char* panda_elastic_friction_psi_inv_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_psi_inv_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_psi_inv_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_psi_inv_sparsity_out(panda_elastic_friction_int i);
 
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 5531
- * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_friction_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5520 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_friction_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5520 bytes for the flat call, excluding libm
+ * float: relative error 7.6e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_RES 1
@@ -154,21 +165,23 @@ const casadi_int* panda_elastic_friction_psi_inv_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK 7
 #define PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND 5520
-int panda_elastic_friction_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK]);
-int panda_elastic_friction_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_alpha_n_in(void);
-casadi_int panda_elastic_friction_alpha_n_out(void);
-const char* panda_elastic_friction_alpha_name_in(casadi_int i);
-const char* panda_elastic_friction_alpha_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_alpha_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_alpha_sparsity_out(casadi_int i);
+int panda_elastic_friction_alpha(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_alpha_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real alpha[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK]);
+int panda_elastic_friction_alpha_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_alpha_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_alpha_n_out(void);
+const char* panda_elastic_friction_alpha_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_alpha_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_alpha_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_alpha_sparsity_out(panda_elastic_friction_int i);
 
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1096
- * work: PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_friction_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND = 5520 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_friction_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND = 5520 bytes for the flat call, excluding libm
+ * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_RES 1
@@ -176,21 +189,23 @@ const casadi_int* panda_elastic_friction_alpha_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK 49
 #define PANDA_ELASTIC_FRICTION_DECOUPLING_STACK_BOUND 5520
-int panda_elastic_friction_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK]);
-int panda_elastic_friction_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_decoupling_n_in(void);
-casadi_int panda_elastic_friction_decoupling_n_out(void);
-const char* panda_elastic_friction_decoupling_name_in(casadi_int i);
-const char* panda_elastic_friction_decoupling_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_decoupling_sparsity_out(casadi_int i);
+int panda_elastic_friction_decoupling(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_decoupling_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real Q[49], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_DECOUPLING_SZ_WORK]);
+int panda_elastic_friction_decoupling_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_decoupling_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_decoupling_n_out(void);
+const char* panda_elastic_friction_decoupling_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_decoupling_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_decoupling_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_decoupling_sparsity_out(panda_elastic_friction_int i);
 
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
  * operations: 5872
- * work: PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 383 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_STACK_BOUND = 5280 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 383 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_STACK_BOUND = 5280 bytes for the flat call, excluding libm
+ * float: relative error 5.4e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_RES 2
@@ -198,21 +213,23 @@ const casadi_int* panda_elastic_friction_decoupling_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK 56
 #define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_STACK_BOUND 5280
-int panda_elastic_friction_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK]);
-int panda_elastic_friction_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_alpha_decoupling_n_in(void);
-casadi_int panda_elastic_friction_alpha_decoupling_n_out(void);
-const char* panda_elastic_friction_alpha_decoupling_name_in(casadi_int i);
-const char* panda_elastic_friction_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_out(casadi_int i);
+int panda_elastic_friction_alpha_decoupling(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_alpha_decoupling_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real alpha[7], panda_elastic_friction_real Q[49], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_elastic_friction_alpha_decoupling_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_alpha_decoupling_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_alpha_decoupling_n_out(void);
+const char* panda_elastic_friction_alpha_decoupling_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_alpha_decoupling_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_alpha_decoupling_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_alpha_decoupling_sparsity_out(panda_elastic_friction_int i);
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 5645
- * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 5832 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_linearizing_control_tail_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 5832 bytes for the flat call, excluding libm
+ * float: relative error 2.3e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_RES 1
@@ -220,21 +237,23 @@ const casadi_int* panda_elastic_friction_alpha_decoupling_sparsity_out(casadi_in
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_W 76
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK 83
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND 5832
-int panda_elastic_friction_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK]);
-int panda_elastic_friction_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_linearizing_control_n_in(void);
-casadi_int panda_elastic_friction_linearizing_control_n_out(void);
-const char* panda_elastic_friction_linearizing_control_name_in(casadi_int i);
-const char* panda_elastic_friction_linearizing_control_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_linearizing_control_sparsity_out(casadi_int i);
+int panda_elastic_friction_linearizing_control(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_linearizing_control_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real v[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK]);
+int panda_elastic_friction_linearizing_control_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_linearizing_control_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_linearizing_control_n_out(void);
+const char* panda_elastic_friction_linearizing_control_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_linearizing_control_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_linearizing_control_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_linearizing_control_sparsity_out(panda_elastic_friction_int i);
 
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 3598
- * work: PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 365 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND = 5272 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 365 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND = 5272 bytes for the flat call, excluding libm
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_ARG 5
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_RES 4
@@ -242,21 +261,23 @@ const casadi_int* panda_elastic_friction_linearizing_control_sparsity_out(casadi
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK 28
 #define PANDA_ELASTIC_FRICTION_FEEDFORWARD_STACK_BOUND 5272
-int panda_elastic_friction_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK]);
-int panda_elastic_friction_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_feedforward_n_in(void);
-casadi_int panda_elastic_friction_feedforward_n_out(void);
-const char* panda_elastic_friction_feedforward_name_in(casadi_int i);
-const char* panda_elastic_friction_feedforward_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_feedforward_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_feedforward_sparsity_out(casadi_int i);
+int panda_elastic_friction_feedforward(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_feedforward_flat(const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real theta_d[7], panda_elastic_friction_real dtheta_d[7], panda_elastic_friction_real ddtheta_d[7], panda_elastic_friction_real tau_d[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_FEEDFORWARD_SZ_WORK]);
+int panda_elastic_friction_feedforward_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_feedforward_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_feedforward_n_out(void);
+const char* panda_elastic_friction_feedforward_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_feedforward_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_feedforward_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_feedforward_sparsity_out(panda_elastic_friction_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 11559
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_step0_tail_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 5896 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK = 146 reals (1168 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_step0_tail_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND = 5896 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-05, 5.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_RES 1
@@ -264,21 +285,33 @@ const casadi_int* panda_elastic_friction_feedforward_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_W 139
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK 146
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_STACK_BOUND 5896
-int panda_elastic_friction_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]);
-int panda_elastic_friction_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_controller_n_in(void);
-casadi_int panda_elastic_friction_controller_n_out(void);
-const char* panda_elastic_friction_controller_name_in(casadi_int i);
-const char* panda_elastic_friction_controller_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_controller_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_controller_sparsity_out(casadi_int i);
+int panda_elastic_friction_controller(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_controller_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]);
+int panda_elastic_friction_controller_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_controller_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_controller_n_out(void);
+const char* panda_elastic_friction_controller_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_controller_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_controller_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_controller_sparsity_out(panda_elastic_friction_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. panda_elastic_friction_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PANDA_ELASTIC_FRICTION_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PANDA_ELASTIC_FRICTION_CONTROL_PERIOD| > 1e-06 * PANDA_ELASTIC_FRICTION_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what panda_elastic_friction_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PANDA_ELASTIC_FRICTION_CONTROL_RATE_HZ 1000.0
+#define PANDA_ELASTIC_FRICTION_CONTROL_PERIOD 0.001
+int panda_elastic_friction_controller_checked(panda_elastic_friction_real dt, const panda_elastic_friction_real x[28], const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
  * operations: 5761
- * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 5896 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 5896 bytes for the flat call, excluding libm
+ * float: relative error 9.2e-06, 5.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -286,21 +319,23 @@ const casadi_int* panda_elastic_friction_controller_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_W 76
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK 83
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND 5896
-int panda_elastic_friction_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int panda_elastic_friction_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_controller_continuous_n_in(void);
-casadi_int panda_elastic_friction_controller_continuous_n_out(void);
-const char* panda_elastic_friction_controller_continuous_name_in(casadi_int i);
-const char* panda_elastic_friction_controller_continuous_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_controller_continuous_sparsity_out(casadi_int i);
+int panda_elastic_friction_controller_continuous(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_controller_continuous_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real q_d[7], const panda_elastic_friction_real dq_d[7], const panda_elastic_friction_real ddq_d[7], const panda_elastic_friction_real q3_d[7], const panda_elastic_friction_real q4_d[7], panda_elastic_friction_real tau[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_elastic_friction_controller_continuous_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_controller_continuous_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_controller_continuous_n_out(void);
+const char* panda_elastic_friction_controller_continuous_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_controller_continuous_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_controller_continuous_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_controller_continuous_sparsity_out(panda_elastic_friction_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_RES 2
@@ -308,21 +343,23 @@ const casadi_int* panda_elastic_friction_controller_continuous_sparsity_out(casa
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK 12
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_STACK_BOUND 664
-int panda_elastic_friction_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK]);
-int panda_elastic_friction_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_forward_kinematics_n_in(void);
-casadi_int panda_elastic_friction_forward_kinematics_n_out(void);
-const char* panda_elastic_friction_forward_kinematics_name_in(casadi_int i);
-const char* panda_elastic_friction_forward_kinematics_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_forward_kinematics_sparsity_out(casadi_int i);
+int panda_elastic_friction_forward_kinematics(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_forward_kinematics_flat(const panda_elastic_friction_real q[7], panda_elastic_friction_real position[3], panda_elastic_friction_real rotation[9], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK]);
+int panda_elastic_friction_forward_kinematics_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_forward_kinematics_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_forward_kinematics_n_out(void);
+const char* panda_elastic_friction_forward_kinematics_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_forward_kinematics_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_forward_kinematics_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_forward_kinematics_sparsity_out(panda_elastic_friction_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_RES 1
@@ -330,21 +367,23 @@ const casadi_int* panda_elastic_friction_forward_kinematics_sparsity_out(casadi_
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK 42
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_STACK_BOUND 824
-int panda_elastic_friction_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK]);
-int panda_elastic_friction_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_jacobian_n_in(void);
-casadi_int panda_elastic_friction_jacobian_n_out(void);
-const char* panda_elastic_friction_jacobian_name_in(casadi_int i);
-const char* panda_elastic_friction_jacobian_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_jacobian_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_jacobian_sparsity_out(casadi_int i);
+int panda_elastic_friction_jacobian(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_jacobian_flat(const panda_elastic_friction_real q[7], panda_elastic_friction_real J[42], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK]);
+int panda_elastic_friction_jacobian_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_jacobian_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_jacobian_n_out(void);
+const char* panda_elastic_friction_jacobian_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_jacobian_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_jacobian_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_jacobian_sparsity_out(panda_elastic_friction_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 3505
- * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
+ * float: relative error 5.3e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_RES 1
@@ -352,21 +391,23 @@ const casadi_int* panda_elastic_friction_jacobian_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK 28
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND 2952
-int panda_elastic_friction_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK]);
-int panda_elastic_friction_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_observer_init_n_in(void);
-casadi_int panda_elastic_friction_observer_init_n_out(void);
-const char* panda_elastic_friction_observer_init_name_in(casadi_int i);
-const char* panda_elastic_friction_observer_init_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_observer_init_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_observer_init_sparsity_out(casadi_int i);
+int panda_elastic_friction_observer_init(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_observer_init_flat(const panda_elastic_friction_real x[28], panda_elastic_friction_real p_hat[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK]);
+int panda_elastic_friction_observer_init_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_observer_init_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_observer_init_n_out(void);
+const char* panda_elastic_friction_observer_init_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_observer_init_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_observer_init_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_observer_init_sparsity_out(panda_elastic_friction_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 3751
- * work: PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_friction_observer_init_body, panda_elastic_friction_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_friction_observer_init_body, panda_elastic_friction_observer_step_step1_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
+ * float: relative error 3.2e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_RES 2
@@ -374,21 +415,23 @@ const casadi_int* panda_elastic_friction_observer_init_sparsity_out(casadi_int i
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_W 28
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK 63
 #define PANDA_ELASTIC_FRICTION_OBSERVER_STEP_STACK_BOUND 3256
-int panda_elastic_friction_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK]);
-int panda_elastic_friction_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_observer_step_n_in(void);
-casadi_int panda_elastic_friction_observer_step_n_out(void);
-const char* panda_elastic_friction_observer_step_name_in(casadi_int i);
-const char* panda_elastic_friction_observer_step_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_observer_step_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_observer_step_sparsity_out(casadi_int i);
+int panda_elastic_friction_observer_step(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_observer_step_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real p_hat[28], const panda_elastic_friction_real L[7], const panda_elastic_friction_real dt[1], panda_elastic_friction_real p_hat_next[28], panda_elastic_friction_real tau_ext_hat[7], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_OBSERVER_STEP_SZ_WORK]);
+int panda_elastic_friction_observer_step_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_observer_step_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_observer_step_n_out(void);
+const char* panda_elastic_friction_observer_step_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_observer_step_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_observer_step_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_observer_step_sparsity_out(panda_elastic_friction_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2068
- * work: PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_RES 1
@@ -396,15 +439,15 @@ const casadi_int* panda_elastic_friction_observer_step_sparsity_out(casadi_int i
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK 28
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_STACK_BOUND 1944
-int panda_elastic_friction_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_friction_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK]);
-int panda_elastic_friction_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_friction_dynamics_load_n_in(void);
-casadi_int panda_elastic_friction_dynamics_load_n_out(void);
-const char* panda_elastic_friction_dynamics_load_name_in(casadi_int i);
-const char* panda_elastic_friction_dynamics_load_name_out(casadi_int i);
-const casadi_int* panda_elastic_friction_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_friction_dynamics_load_sparsity_out(casadi_int i);
+int panda_elastic_friction_dynamics_load(const panda_elastic_friction_real** arg, panda_elastic_friction_real** res, panda_elastic_friction_int* iw, panda_elastic_friction_real* w, int mem);
+int panda_elastic_friction_dynamics_load_flat(const panda_elastic_friction_real x[28], const panda_elastic_friction_real u[7], const panda_elastic_friction_real tau_ext[7], panda_elastic_friction_real dx[28], panda_elastic_friction_real work[PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK]);
+int panda_elastic_friction_dynamics_load_work(panda_elastic_friction_int* sz_arg, panda_elastic_friction_int* sz_res, panda_elastic_friction_int* sz_iw, panda_elastic_friction_int* sz_w);
+panda_elastic_friction_int panda_elastic_friction_dynamics_load_n_in(void);
+panda_elastic_friction_int panda_elastic_friction_dynamics_load_n_out(void);
+const char* panda_elastic_friction_dynamics_load_name_in(panda_elastic_friction_int i);
+const char* panda_elastic_friction_dynamics_load_name_out(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_load_sparsity_in(panda_elastic_friction_int i);
+const panda_elastic_friction_int* panda_elastic_friction_dynamics_load_sparsity_out(panda_elastic_friction_int i);
 
 #ifdef __cplusplus
 }

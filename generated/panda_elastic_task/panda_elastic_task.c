@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_DYNAMICS) || defined(PANDA_ELASTIC_TASK_WITH_PSI) || defined(PANDA_ELASTIC_TASK_WITH_PSI_INV) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA) || defined(PANDA_ELASTIC_TASK_WITH_DECOUPLING) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_TASK_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_TASK_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_TASK_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_TASK_WITH_JACOBIAN) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_TASK_WITH_DYNAMICS_LOAD)
-static int panda_elastic_task_all_finite(const casadi_real* v, int n) {
+static int panda_elastic_task_all_finite(const panda_elastic_task_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,43 +24,43 @@ static int panda_elastic_task_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_DYNAMICS) || defined(PANDA_ELASTIC_TASK_WITH_PSI) || defined(PANDA_ELASTIC_TASK_WITH_PSI_INV) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA) || defined(PANDA_ELASTIC_TASK_WITH_DECOUPLING) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_TASK_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_TASK_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_TASK_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_TASK_WITH_JACOBIAN) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_TASK_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real panda_elastic_task_zeros[28] = {0};
+static const panda_elastic_task_real panda_elastic_task_zeros[28] = {0};
 #endif
 
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER_CONTINUOUS)
 /* shared by controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_state_terms_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
-  casadi_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
-  casadi_real w416, w417, w418, w419, w420, w421, w422, w423, w424, w425, w426, w427, w428, w429, w430, w431;
-  casadi_real w432, w433, w434, w435, w436, w437, w438, w439, w440, w441, w442, w443, w444, w445, w446, w447;
-  casadi_real w448, w449, w450, w451, w452, w453, w454, w455, w456, w457, w458, w459, w460, w461, w462, w463;
-  casadi_real w464, w465, w466, w467, w468, w469, w470, w471, w472, w473, w474, w475, w476, w477, w478, w479;
-  casadi_real w480, w481, w482, w483, w484, w485, w486, w487, w488, w489, w490, w491;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_state_terms_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_task_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_task_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_task_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_task_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_task_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_task_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_task_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_task_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_task_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_task_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_task_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_task_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_task_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_task_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_task_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_task_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_task_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_elastic_task_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_elastic_task_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
+  panda_elastic_task_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
+  panda_elastic_task_real w416, w417, w418, w419, w420, w421, w422, w423, w424, w425, w426, w427, w428, w429, w430, w431;
+  panda_elastic_task_real w432, w433, w434, w435, w436, w437, w438, w439, w440, w441, w442, w443, w444, w445, w446, w447;
+  panda_elastic_task_real w448, w449, w450, w451, w452, w453, w454, w455, w456, w457, w458, w459, w460, w461, w462, w463;
+  panda_elastic_task_real w464, w465, w466, w467, w468, w469, w470, w471, w472, w473, w474, w475, w476, w477, w478, w479;
+  panda_elastic_task_real w480, w481, w482, w483, w484, w485, w486, w487, w488, w489, w490, w491;
   w0 = 0.0005 * x0[7];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -8567,8 +8567,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_state_terms_body(c
 
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER)
 /* shared by controller (the state terms of the control laws and their tails) */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_step0_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, const casadi_real* x11, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8, casadi_real* r9, casadi_real* r10) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_step0_tail_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, const panda_elastic_task_real* x3, const panda_elastic_task_real* x4, const panda_elastic_task_real* x5, const panda_elastic_task_real* x6, const panda_elastic_task_real* x7, const panda_elastic_task_real* x8, const panda_elastic_task_real* x9, const panda_elastic_task_real* x10, const panda_elastic_task_real* x11, panda_elastic_task_real* r0, panda_elastic_task_real* r1, panda_elastic_task_real* r2, panda_elastic_task_real* r3, panda_elastic_task_real* r4, panda_elastic_task_real* r5, panda_elastic_task_real* r6, panda_elastic_task_real* r7, panda_elastic_task_real* r8, panda_elastic_task_real* r9, panda_elastic_task_real* r10) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   r0[0] = x0[0];
   r0[1] = x0[1];
   r0[2] = x0[2];
@@ -9101,8 +9101,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_step0_t
 
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER_CONTINUOUS)
 /* shared by controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continuous_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, const casadi_real* x11, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continuous_tail_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, const panda_elastic_task_real* x3, const panda_elastic_task_real* x4, const panda_elastic_task_real* x5, const panda_elastic_task_real* x6, const panda_elastic_task_real* x7, const panda_elastic_task_real* x8, const panda_elastic_task_real* x9, const panda_elastic_task_real* x10, const panda_elastic_task_real* x11, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x3[0] - x0[22];
   w0 = 32000.0 * w0;
   w1 = x2[0] - x0[21];
@@ -9413,17 +9413,17 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continu
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_DYNAMICS)
-static const casadi_int panda_elastic_task_dynamics_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_dynamics_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_dynamics_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_dynamics_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_dynamics_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_dynamics_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_dynamics_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -11222,15 +11222,15 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_dynamics_body(cons
   }
 }
 
-int panda_elastic_task_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_dynamics(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_dynamics_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_task_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_elastic_task_dynamics_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real u[7], panda_elastic_task_real dx[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK]) {
+  const panda_elastic_task_real* arg[2];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -11244,7 +11244,7 @@ int panda_elastic_task_dynamics_flat(const casadi_real x[28], const casadi_real 
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_dynamics_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -11252,11 +11252,11 @@ int panda_elastic_task_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int panda_elastic_task_dynamics_n_in(void) { return 2; }
+panda_elastic_task_int panda_elastic_task_dynamics_n_in(void) { return 2; }
 
-casadi_int panda_elastic_task_dynamics_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_dynamics_n_out(void) { return 1; }
 
-const char* panda_elastic_task_dynamics_name_in(casadi_int i) {
+const char* panda_elastic_task_dynamics_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -11264,14 +11264,14 @@ const char* panda_elastic_task_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_dynamics_name_out(casadi_int i) {
+const char* panda_elastic_task_dynamics_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_dynamics_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_dynamics_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_dynamics_sp_in0;
     case 1: return panda_elastic_task_dynamics_sp_in1;
@@ -11279,7 +11279,7 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_dynamics_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_dynamics_sp_out0;
     default: return 0;
@@ -11289,28 +11289,28 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [flange (3), joints (4)] */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_PSI)
-static const casadi_int panda_elastic_task_psi_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_psi_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_psi_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_psi_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_task_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_task_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_task_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_task_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_task_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_task_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_task_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_task_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_task_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_task_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_task_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_task_real w272, w273, w274, w275, w276, w277, w278, w279;
   w0 = cos(x0[2]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -16104,15 +16104,15 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_body(const cas
   }
 }
 
-int panda_elastic_task_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_psi(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_psi_body(arg[0] ? arg[0] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_task_psi_flat(const panda_elastic_task_real x[28], panda_elastic_task_real z[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]) {
+  const panda_elastic_task_real* arg[1];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !z) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -16124,7 +16124,7 @@ int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casa
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_psi_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -16132,32 +16132,32 @@ int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int panda_elastic_task_psi_n_in(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_psi_n_in(void) { return 1; }
 
-casadi_int panda_elastic_task_psi_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_psi_n_out(void) { return 1; }
 
-const char* panda_elastic_task_psi_name_in(casadi_int i) {
+const char* panda_elastic_task_psi_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_task_psi_name_out(casadi_int i) {
+const char* panda_elastic_task_psi_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_psi_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_psi_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_psi_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_psi_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_psi_sp_out0;
     default: return 0;
@@ -16167,34 +16167,34 @@ const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_PSI_INV)
-static const casadi_int panda_elastic_task_psi_inv_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_psi_inv_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_psi_inv_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_psi_inv_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_psi_inv_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_psi_inv_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_inv_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_task_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_task_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_task_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_task_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_task_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_task_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_task_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_task_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_task_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_task_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_task_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_task_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_task_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_task_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_task_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_task_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_task_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365;
   w0 = sin(x1[1]);
   w1 = cos(x1[0]);
   w2 = w1 * w0;
@@ -28709,19 +28709,19 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_inv_body(const
   }
 }
 
-int panda_elastic_task_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_psi_inv(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_psi_inv_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_inv_domain(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_inv_domain(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, panda_elastic_task_real* r0, panda_elastic_task_real* r1) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68;
   w0 = sin(x1[1]);
   w1 = cos(x1[0]);
   w2 = w1 * w0;
@@ -37634,9 +37634,9 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_psi_inv_domain(con
   }
 }
 
-int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q_guess[7], casadi_real x[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_elastic_task_psi_inv_flat(const panda_elastic_task_real z[28], const panda_elastic_task_real q_guess[7], panda_elastic_task_real x[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]) {
+  const panda_elastic_task_real* arg[2];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !z || !q_guess || !x) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(z, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -37657,7 +37657,7 @@ int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_psi_inv_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -37665,11 +37665,11 @@ int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casa
   return 0;
 }
 
-casadi_int panda_elastic_task_psi_inv_n_in(void) { return 2; }
+panda_elastic_task_int panda_elastic_task_psi_inv_n_in(void) { return 2; }
 
-casadi_int panda_elastic_task_psi_inv_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_psi_inv_n_out(void) { return 1; }
 
-const char* panda_elastic_task_psi_inv_name_in(casadi_int i) {
+const char* panda_elastic_task_psi_inv_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "q_guess";
@@ -37677,14 +37677,14 @@ const char* panda_elastic_task_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_psi_inv_name_out(casadi_int i) {
+const char* panda_elastic_task_psi_inv_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_psi_inv_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_psi_inv_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_psi_inv_sp_in0;
     case 1: return panda_elastic_task_psi_inv_sp_in1;
@@ -37692,7 +37692,7 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_psi_inv_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_psi_inv_sp_out0;
     default: return 0;
@@ -37702,25 +37702,25 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA)
-static const casadi_int panda_elastic_task_alpha_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_alpha_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_alpha_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_alpha_sp_out0[3] = {7, 1, 1};
 
 /* alpha is composed of calls: panda_elastic_task_alpha_decoupling_body */
-static void panda_elastic_task_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_elastic_task_alpha_decoupling_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0, panda_elastic_task_real* r1);
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_alpha_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_alpha_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
   panda_elastic_task_alpha_decoupling_body(x0, r0, 0);
 }
 
-int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_alpha(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_alpha_body(arg[0] ? arg[0] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_task_alpha_flat(const panda_elastic_task_real x[28], panda_elastic_task_real alpha[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]) {
+  const panda_elastic_task_real* arg[1];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !alpha) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -37732,7 +37732,7 @@ int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7],
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_alpha_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -37740,32 +37740,32 @@ int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int panda_elastic_task_alpha_n_in(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_alpha_n_in(void) { return 1; }
 
-casadi_int panda_elastic_task_alpha_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_alpha_n_out(void) { return 1; }
 
-const char* panda_elastic_task_alpha_name_in(casadi_int i) {
+const char* panda_elastic_task_alpha_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_task_alpha_name_out(casadi_int i) {
+const char* panda_elastic_task_alpha_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_alpha_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_alpha_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_alpha_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_alpha_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_alpha_sp_out0;
     default: return 0;
@@ -37775,25 +37775,25 @@ const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = H(q) Q_q(x), H = dh/dq */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_DECOUPLING)
-static const casadi_int panda_elastic_task_decoupling_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_decoupling_sp_out0[3] = {7, 7, 1};
+static const panda_elastic_task_int panda_elastic_task_decoupling_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_decoupling_sp_out0[3] = {7, 7, 1};
 
 /* decoupling is composed of calls: panda_elastic_task_alpha_decoupling_body */
-static void panda_elastic_task_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_elastic_task_alpha_decoupling_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0, panda_elastic_task_real* r1);
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_decoupling_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
   panda_elastic_task_alpha_decoupling_body(x0, 0, r0);
 }
 
-int panda_elastic_task_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_decoupling(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_decoupling_body(arg[0] ? arg[0] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_task_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_task_decoupling_flat(const panda_elastic_task_real x[28], panda_elastic_task_real Q[49], panda_elastic_task_real work[PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK]) {
+  const panda_elastic_task_real* arg[1];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !Q) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -37805,7 +37805,7 @@ int panda_elastic_task_decoupling_flat(const casadi_real x[28], casadi_real Q[49
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_decoupling_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -37813,32 +37813,32 @@ int panda_elastic_task_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int panda_elastic_task_decoupling_n_in(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_elastic_task_decoupling_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_decoupling_n_out(void) { return 1; }
 
-const char* panda_elastic_task_decoupling_name_in(casadi_int i) {
+const char* panda_elastic_task_decoupling_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_task_decoupling_name_out(casadi_int i) {
+const char* panda_elastic_task_decoupling_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_decoupling_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_decoupling_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_decoupling_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_decoupling_sp_out0;
     default: return 0;
@@ -37849,34 +37849,34 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA) || defined(PANDA_ELASTIC_TASK_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
-  casadi_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
-  casadi_real w416, w417, w418, w419, w420;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_alpha_decoupling_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0, panda_elastic_task_real* r1) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_task_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_task_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_task_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_task_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_task_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_task_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_task_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_task_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_task_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_task_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_task_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_task_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_task_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_task_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_task_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_task_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_task_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_elastic_task_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_elastic_task_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
+  panda_elastic_task_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
+  panda_elastic_task_real w416, w417, w418, w419, w420;
   w0 = cos(x0[1]);
   w1 = sin(x0[3]);
   w2 = sin(x0[1]);
@@ -46200,19 +46200,19 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_alpha_decoupling_b
 #endif
 
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_ALPHA_DECOUPLING)
-static const casadi_int panda_elastic_task_alpha_decoupling_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_alpha_decoupling_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_alpha_decoupling_sp_out1[3] = {7, 7, 1};
+static const panda_elastic_task_int panda_elastic_task_alpha_decoupling_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_alpha_decoupling_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_alpha_decoupling_sp_out1[3] = {7, 7, 1};
 
-int panda_elastic_task_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_alpha_decoupling(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_alpha_decoupling_body(arg[0] ? arg[0] : panda_elastic_task_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_elastic_task_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_elastic_task_alpha_decoupling_flat(const panda_elastic_task_real x[28], panda_elastic_task_real alpha[7], panda_elastic_task_real Q[49], panda_elastic_task_real work[PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK]) {
+  const panda_elastic_task_real* arg[1];
+  panda_elastic_task_real* res[2];
   int i;
   if (!work || !x || !alpha || !Q) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -46227,7 +46227,7 @@ int panda_elastic_task_alpha_decoupling_flat(const casadi_real x[28], casadi_rea
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_alpha_decoupling_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -46235,18 +46235,18 @@ int panda_elastic_task_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int panda_elastic_task_alpha_decoupling_n_in(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_alpha_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_elastic_task_alpha_decoupling_n_out(void) { return 2; }
+panda_elastic_task_int panda_elastic_task_alpha_decoupling_n_out(void) { return 2; }
 
-const char* panda_elastic_task_alpha_decoupling_name_in(casadi_int i) {
+const char* panda_elastic_task_alpha_decoupling_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_task_alpha_decoupling_name_out(casadi_int i) {
+const char* panda_elastic_task_alpha_decoupling_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -46254,14 +46254,14 @@ const char* panda_elastic_task_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_alpha_decoupling_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_alpha_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_alpha_decoupling_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_alpha_decoupling_sp_out0;
     case 1: return panda_elastic_task_alpha_decoupling_sp_out1;
@@ -46272,37 +46272,37 @@ const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_out(casadi_int i)
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4)) */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_LINEARIZING_CONTROL)
-static const casadi_int panda_elastic_task_linearizing_control_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_linearizing_control_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_linearizing_control_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_linearizing_control_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_linearizing_control_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_linearizing_control_sp_out0[3] = {7, 1, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
-  casadi_real w400, w401, w402, w403, w404, w405, w406, w407, w408;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_linearizing_control_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_task_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_task_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_task_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_task_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_task_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_task_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_task_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_task_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_task_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_task_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_task_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_task_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_task_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_task_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_task_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_task_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_task_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_elastic_task_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_elastic_task_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
+  panda_elastic_task_real w400, w401, w402, w403, w404, w405, w406, w407, w408;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -54432,17 +54432,17 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_linearizing_contro
   }
 }
 
-int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_linearizing_control(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_linearizing_control_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_linearizing_control_domain(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32;
   w0 = sin(x0[1]);
   w1 = cos(x0[0]);
   w2 = w1 * w0;
@@ -55001,9 +55001,9 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_linearizing_contro
   }
 }
 
-int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_elastic_task_linearizing_control_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real v[7], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]) {
+  const panda_elastic_task_real* arg[2];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !v || !tau) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -55021,7 +55021,7 @@ int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const c
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_linearizing_control_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -55029,11 +55029,11 @@ int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int panda_elastic_task_linearizing_control_n_in(void) { return 2; }
+panda_elastic_task_int panda_elastic_task_linearizing_control_n_in(void) { return 2; }
 
-casadi_int panda_elastic_task_linearizing_control_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_linearizing_control_n_out(void) { return 1; }
 
-const char* panda_elastic_task_linearizing_control_name_in(casadi_int i) {
+const char* panda_elastic_task_linearizing_control_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -55041,14 +55041,14 @@ const char* panda_elastic_task_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_linearizing_control_name_out(casadi_int i) {
+const char* panda_elastic_task_linearizing_control_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_linearizing_control_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_linearizing_control_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_linearizing_control_sp_in0;
     case 1: return panda_elastic_task_linearizing_control_sp_in1;
@@ -55056,7 +55056,7 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_linearizing_control_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_linearizing_control_sp_out0;
     default: return 0;
@@ -55066,67 +55066,67 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int
 
 /* ---- feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_FEEDFORWARD)
-static const casadi_int panda_elastic_task_feedforward_sp_in0[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in1[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in2[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in3[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in4[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in5[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in6[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in7[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in8[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in9[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_in10[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_out1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_out2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_out3[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_out4[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_feedforward_sp_out5[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in0[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in1[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in2[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in3[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in4[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in5[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in6[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in7[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in8[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in9[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_in10[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_out1[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_out2[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_out3[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_out4[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_feedforward_sp_out5[3] = {7, 1, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
-  casadi_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
-  casadi_real w416, w417, w418, w419, w420, w421, w422, w423, w424, w425, w426, w427, w428, w429, w430, w431;
-  casadi_real w432, w433, w434, w435, w436, w437, w438, w439, w440, w441, w442, w443, w444, w445, w446, w447;
-  casadi_real w448, w449, w450, w451, w452, w453, w454, w455, w456, w457, w458, w459, w460, w461, w462, w463;
-  casadi_real w464, w465, w466, w467, w468, w469, w470, w471, w472, w473, w474, w475, w476, w477, w478, w479;
-  casadi_real w480, w481, w482, w483, w484, w485, w486, w487, w488, w489, w490, w491, w492, w493, w494, w495;
-  casadi_real w496, w497, w498, w499, w500, w501, w502, w503, w504, w505, w506, w507, w508, w509, w510, w511;
-  casadi_real w512, w513, w514, w515, w516, w517, w518, w519, w520, w521, w522, w523, w524, w525, w526, w527;
-  casadi_real w528, w529, w530, w531, w532, w533, w534, w535, w536, w537, w538, w539, w540, w541, w542, w543;
-  casadi_real w544, w545, w546, w547, w548, w549, w550, w551, w552, w553, w554, w555, w556, w557, w558, w559;
-  casadi_real w560, w561, w562, w563, w564, w565, w566, w567, w568, w569, w570, w571, w572, w573, w574, w575;
-  casadi_real w576, w577, w578, w579, w580, w581, w582, w583, w584, w585, w586, w587, w588, w589, w590, w591;
-  casadi_real w592, w593, w594, w595, w596, w597, w598, w599, w600, w601, w602, w603, w604, w605, w606, w607;
-  casadi_real w608, w609, w610, w611, w612, w613, w614, w615, w616, w617, w618, w619, w620, w621, w622, w623;
-  casadi_real w624, w625, w626, w627, w628, w629, w630, w631, w632, w633, w634, w635, w636, w637, w638, w639;
-  casadi_real w640, w641, w642, w643, w644, w645, w646, w647, w648, w649, w650, w651, w652, w653, w654, w655;
-  casadi_real w656, w657, w658, w659, w660, w661, w662, w663;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_feedforward_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, const panda_elastic_task_real* x3, const panda_elastic_task_real* x4, const panda_elastic_task_real* x5, const panda_elastic_task_real* x6, const panda_elastic_task_real* x7, const panda_elastic_task_real* x8, const panda_elastic_task_real* x9, const panda_elastic_task_real* x10, panda_elastic_task_real* r0, panda_elastic_task_real* r1, panda_elastic_task_real* r2, panda_elastic_task_real* r3, panda_elastic_task_real* r4, panda_elastic_task_real* r5) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_task_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_task_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_task_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_task_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_task_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_task_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_elastic_task_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_elastic_task_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_elastic_task_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_elastic_task_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_elastic_task_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_elastic_task_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_elastic_task_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_elastic_task_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_elastic_task_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_elastic_task_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_elastic_task_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_elastic_task_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_elastic_task_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
+  panda_elastic_task_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
+  panda_elastic_task_real w416, w417, w418, w419, w420, w421, w422, w423, w424, w425, w426, w427, w428, w429, w430, w431;
+  panda_elastic_task_real w432, w433, w434, w435, w436, w437, w438, w439, w440, w441, w442, w443, w444, w445, w446, w447;
+  panda_elastic_task_real w448, w449, w450, w451, w452, w453, w454, w455, w456, w457, w458, w459, w460, w461, w462, w463;
+  panda_elastic_task_real w464, w465, w466, w467, w468, w469, w470, w471, w472, w473, w474, w475, w476, w477, w478, w479;
+  panda_elastic_task_real w480, w481, w482, w483, w484, w485, w486, w487, w488, w489, w490, w491, w492, w493, w494, w495;
+  panda_elastic_task_real w496, w497, w498, w499, w500, w501, w502, w503, w504, w505, w506, w507, w508, w509, w510, w511;
+  panda_elastic_task_real w512, w513, w514, w515, w516, w517, w518, w519, w520, w521, w522, w523, w524, w525, w526, w527;
+  panda_elastic_task_real w528, w529, w530, w531, w532, w533, w534, w535, w536, w537, w538, w539, w540, w541, w542, w543;
+  panda_elastic_task_real w544, w545, w546, w547, w548, w549, w550, w551, w552, w553, w554, w555, w556, w557, w558, w559;
+  panda_elastic_task_real w560, w561, w562, w563, w564, w565, w566, w567, w568, w569, w570, w571, w572, w573, w574, w575;
+  panda_elastic_task_real w576, w577, w578, w579, w580, w581, w582, w583, w584, w585, w586, w587, w588, w589, w590, w591;
+  panda_elastic_task_real w592, w593, w594, w595, w596, w597, w598, w599, w600, w601, w602, w603, w604, w605, w606, w607;
+  panda_elastic_task_real w608, w609, w610, w611, w612, w613, w614, w615, w616, w617, w618, w619, w620, w621, w622, w623;
+  panda_elastic_task_real w624, w625, w626, w627, w628, w629, w630, w631, w632, w633, w634, w635, w636, w637, w638, w639;
+  panda_elastic_task_real w640, w641, w642, w643, w644, w645, w646, w647, w648, w649, w650, w651, w652, w653, w654, w655;
+  panda_elastic_task_real w656, w657, w658, w659, w660, w661, w662, w663;
   w0 = sin(x10[1]);
   w1 = cos(x10[0]);
   w2 = w1 * w0;
@@ -70574,19 +70574,19 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_feedforward_body(c
   }
 }
 
-int panda_elastic_task_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_feedforward(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_feedforward_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, arg[2] ? arg[2] : panda_elastic_task_zeros, arg[3] ? arg[3] : panda_elastic_task_zeros, arg[4] ? arg[4] : panda_elastic_task_zeros, arg[5] ? arg[5] : panda_elastic_task_zeros, arg[6] ? arg[6] : panda_elastic_task_zeros, arg[7] ? arg[7] : panda_elastic_task_zeros, arg[8] ? arg[8] : panda_elastic_task_zeros, arg[9] ? arg[9] : panda_elastic_task_zeros, arg[10] ? arg[10] : panda_elastic_task_zeros, res[0], res[1], res[2], res[3], res[4], res[5]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_feedforward_domain(const casadi_real* x0, const casadi_real* x5, const casadi_real* x10, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_feedforward_domain(const panda_elastic_task_real* x0, const panda_elastic_task_real* x5, const panda_elastic_task_real* x10, panda_elastic_task_real* r0, panda_elastic_task_real* r1) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68;
   w0 = sin(x10[1]);
   w1 = cos(x10[0]);
   w2 = w1 * w0;
@@ -79499,9 +79499,9 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_feedforward_domain
   }
 }
 
-int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], const casadi_real q_guess[7], casadi_real q_d[7], casadi_real dq_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[11];
-  casadi_real* res[6];
+int panda_elastic_task_feedforward_flat(const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], const panda_elastic_task_real q_guess[7], panda_elastic_task_real q_d[7], panda_elastic_task_real dq_d[7], panda_elastic_task_real theta_d[7], panda_elastic_task_real dtheta_d[7], panda_elastic_task_real ddtheta_d[7], panda_elastic_task_real tau_d[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]) {
+  const panda_elastic_task_real* arg[11];
+  panda_elastic_task_real* res[6];
   int i;
   if (!work || !flange_d || !dflange_d || !ddflange_d || !flange3_d || !flange4_d || !joints_d || !djoints_d || !ddjoints_d || !joints3_d || !joints4_d || !q_guess || !q_d || !dq_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(flange_d, 3)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -79555,7 +79555,7 @@ int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const cas
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_feedforward_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 11;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
@@ -79563,11 +79563,11 @@ int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int panda_elastic_task_feedforward_n_in(void) { return 11; }
+panda_elastic_task_int panda_elastic_task_feedforward_n_in(void) { return 11; }
 
-casadi_int panda_elastic_task_feedforward_n_out(void) { return 6; }
+panda_elastic_task_int panda_elastic_task_feedforward_n_out(void) { return 6; }
 
-const char* panda_elastic_task_feedforward_name_in(casadi_int i) {
+const char* panda_elastic_task_feedforward_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "flange_d";
     case 1: return "dflange_d";
@@ -79584,7 +79584,7 @@ const char* panda_elastic_task_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_feedforward_name_out(casadi_int i) {
+const char* panda_elastic_task_feedforward_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -79596,7 +79596,7 @@ const char* panda_elastic_task_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_feedforward_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_feedforward_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_feedforward_sp_in0;
     case 1: return panda_elastic_task_feedforward_sp_in1;
@@ -79613,7 +79613,7 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_feedforward_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_feedforward_sp_out0;
     case 1: return panda_elastic_task_feedforward_sp_out1;
@@ -79628,29 +79628,29 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER)
-static const casadi_int panda_elastic_task_controller_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in1[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in2[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in3[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in4[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in5[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in6[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in7[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in8[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in9[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_in10[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in1[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in2[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in3[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in4[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in5[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in6[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in7[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in8[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in9[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_in10[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_sp_out0[3] = {7, 1, 1};
 
 /* controller is composed of calls: panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body */
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, casadi_real* r0, casadi_real* w) {
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, const panda_elastic_task_real* x3, const panda_elastic_task_real* x4, const panda_elastic_task_real* x5, const panda_elastic_task_real* x6, const panda_elastic_task_real* x7, const panda_elastic_task_real* x8, const panda_elastic_task_real* x9, const panda_elastic_task_real* x10, panda_elastic_task_real* r0, panda_elastic_task_real* w) {
   panda_elastic_task_state_terms_body(x0, w);
   panda_elastic_task_controller_step0_tail_body(w, x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, w + 123, w + 151, w + 154, w + 157, w + 160, w + 163, w + 166, w + 170, w + 174, w + 178, w + 182);
   panda_elastic_task_state_terms_body(w + 123, w);
   panda_elastic_task_controller_continuous_tail_body(w, w + 123, w + 151, w + 154, w + 157, w + 160, w + 163, w + 166, w + 170, w + 174, w + 178, w + 182, r0);
 }
 
-int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_controller(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 186 reals of w that _work reports hold the values between the calls */
   panda_elastic_task_controller_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, arg[2] ? arg[2] : panda_elastic_task_zeros, arg[3] ? arg[3] : panda_elastic_task_zeros, arg[4] ? arg[4] : panda_elastic_task_zeros, arg[5] ? arg[5] : panda_elastic_task_zeros, arg[6] ? arg[6] : panda_elastic_task_zeros, arg[7] ? arg[7] : panda_elastic_task_zeros, arg[8] ? arg[8] : panda_elastic_task_zeros, arg[9] ? arg[9] : panda_elastic_task_zeros, arg[10] ? arg[10] : panda_elastic_task_zeros, res[0], w);
@@ -79658,10 +79658,10 @@ int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, ca
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_domain(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33;
   w0 = 0.0005 * x0[8];
   w0 = x0[1] + w0;
   w1 = sin(w0);
@@ -80786,9 +80786,9 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_domain(
   }
 }
 
-int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[11];
-  casadi_real* res[1];
+int panda_elastic_task_controller_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]) {
+  const panda_elastic_task_real* arg[11];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !flange_d || !dflange_d || !ddflange_d || !flange3_d || !flange4_d || !joints_d || !djoints_d || !ddjoints_d || !joints3_d || !joints4_d || !tau) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -80824,7 +80824,14 @@ int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_rea
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int panda_elastic_task_controller_checked(panda_elastic_task_real dt, const panda_elastic_task_real x[28], const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PANDA_ELASTIC_TASK_CONTROL_PERIOD) <= 1e-06 * PANDA_ELASTIC_TASK_CONTROL_PERIOD))
+    return PANDA_ELASTIC_TASK_ERR_RATE_MISMATCH;
+  return panda_elastic_task_controller_flat(x, flange_d, dflange_d, ddflange_d, flange3_d, flange4_d, joints_d, djoints_d, ddjoints_d, joints3_d, joints4_d, tau, work);
+}
+
+int panda_elastic_task_controller_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 11;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -80832,11 +80839,11 @@ int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int panda_elastic_task_controller_n_in(void) { return 11; }
+panda_elastic_task_int panda_elastic_task_controller_n_in(void) { return 11; }
 
-casadi_int panda_elastic_task_controller_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_controller_n_out(void) { return 1; }
 
-const char* panda_elastic_task_controller_name_in(casadi_int i) {
+const char* panda_elastic_task_controller_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "flange_d";
@@ -80853,14 +80860,14 @@ const char* panda_elastic_task_controller_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_controller_name_out(casadi_int i) {
+const char* panda_elastic_task_controller_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_controller_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_controller_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_controller_sp_in0;
     case 1: return panda_elastic_task_controller_sp_in1;
@@ -80877,7 +80884,7 @@ const casadi_int* panda_elastic_task_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_controller_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_controller_sp_out0;
     default: return 0;
@@ -80887,27 +80894,27 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i) {
 
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j)) */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int panda_elastic_task_controller_continuous_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in1[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in2[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in3[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in4[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in5[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in6[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in7[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in8[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in9[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_in10[3] = {4, 1, 1};
-static const casadi_int panda_elastic_task_controller_continuous_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in1[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in2[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in3[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in4[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in5[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in6[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in7[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in8[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in9[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_in10[3] = {4, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_controller_continuous_sp_out0[3] = {7, 1, 1};
 
 /* controller_continuous is composed of calls: panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body */
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, casadi_real* r0, casadi_real* w) {
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continuous_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, const panda_elastic_task_real* x3, const panda_elastic_task_real* x4, const panda_elastic_task_real* x5, const panda_elastic_task_real* x6, const panda_elastic_task_real* x7, const panda_elastic_task_real* x8, const panda_elastic_task_real* x9, const panda_elastic_task_real* x10, panda_elastic_task_real* r0, panda_elastic_task_real* w) {
   panda_elastic_task_state_terms_body(x0, w);
   panda_elastic_task_controller_continuous_tail_body(w, x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, r0);
 }
 
-int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_controller_continuous(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 123 reals of w that _work reports hold the values between the calls */
   panda_elastic_task_controller_continuous_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, arg[2] ? arg[2] : panda_elastic_task_zeros, arg[3] ? arg[3] : panda_elastic_task_zeros, arg[4] ? arg[4] : panda_elastic_task_zeros, arg[5] ? arg[5] : panda_elastic_task_zeros, arg[6] ? arg[6] : panda_elastic_task_zeros, arg[7] ? arg[7] : panda_elastic_task_zeros, arg[8] ? arg[8] : panda_elastic_task_zeros, arg[9] ? arg[9] : panda_elastic_task_zeros, arg[10] ? arg[10] : panda_elastic_task_zeros, res[0], w);
@@ -80915,10 +80922,10 @@ int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_rea
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continuous_domain(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32;
   w0 = sin(x0[1]);
   w1 = cos(x0[0]);
   w2 = w1 * w0;
@@ -81477,9 +81484,9 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_controller_continu
   }
 }
 
-int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[11];
-  casadi_real* res[1];
+int panda_elastic_task_controller_continuous_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const panda_elastic_task_real* arg[11];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !flange_d || !dflange_d || !ddflange_d || !flange3_d || !flange4_d || !joints_d || !djoints_d || !ddjoints_d || !joints3_d || !joints4_d || !tau) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -81515,7 +81522,7 @@ int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_controller_continuous_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 11;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -81523,11 +81530,11 @@ int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int panda_elastic_task_controller_continuous_n_in(void) { return 11; }
+panda_elastic_task_int panda_elastic_task_controller_continuous_n_in(void) { return 11; }
 
-casadi_int panda_elastic_task_controller_continuous_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_controller_continuous_n_out(void) { return 1; }
 
-const char* panda_elastic_task_controller_continuous_name_in(casadi_int i) {
+const char* panda_elastic_task_controller_continuous_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "flange_d";
@@ -81544,14 +81551,14 @@ const char* panda_elastic_task_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_controller_continuous_name_out(casadi_int i) {
+const char* panda_elastic_task_controller_continuous_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_controller_continuous_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_controller_continuous_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_controller_continuous_sp_in0;
     case 1: return panda_elastic_task_controller_continuous_sp_in1;
@@ -81568,7 +81575,7 @@ const casadi_int* panda_elastic_task_controller_continuous_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* panda_elastic_task_controller_continuous_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_controller_continuous_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_controller_continuous_sp_out0;
     default: return 0;
@@ -81578,13 +81585,13 @@ const casadi_int* panda_elastic_task_controller_continuous_sparsity_out(casadi_i
 
 /* ---- forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_FORWARD_KINEMATICS)
-static const casadi_int panda_elastic_task_forward_kinematics_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int panda_elastic_task_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const panda_elastic_task_int panda_elastic_task_forward_kinematics_sp_in0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_forward_kinematics_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0, panda_elastic_task_real* r1) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
   w0 = cos(x0[2]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -81740,15 +81747,15 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_forward_kinematics
   }
 }
 
-int panda_elastic_task_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_forward_kinematics(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_forward_kinematics_body(arg[0] ? arg[0] : panda_elastic_task_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_elastic_task_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_elastic_task_forward_kinematics_flat(const panda_elastic_task_real q[7], panda_elastic_task_real position[3], panda_elastic_task_real rotation[9], panda_elastic_task_real work[PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK]) {
+  const panda_elastic_task_real* arg[1];
+  panda_elastic_task_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(q, 7)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -81763,7 +81770,7 @@ int panda_elastic_task_forward_kinematics_flat(const casadi_real q[7], casadi_re
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_forward_kinematics_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -81771,18 +81778,18 @@ int panda_elastic_task_forward_kinematics_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int panda_elastic_task_forward_kinematics_n_in(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int panda_elastic_task_forward_kinematics_n_out(void) { return 2; }
+panda_elastic_task_int panda_elastic_task_forward_kinematics_n_out(void) { return 2; }
 
-const char* panda_elastic_task_forward_kinematics_name_in(casadi_int i) {
+const char* panda_elastic_task_forward_kinematics_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_elastic_task_forward_kinematics_name_out(casadi_int i) {
+const char* panda_elastic_task_forward_kinematics_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -81790,14 +81797,14 @@ const char* panda_elastic_task_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_forward_kinematics_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_forward_kinematics_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_forward_kinematics_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_forward_kinematics_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_forward_kinematics_sp_out0;
     case 1: return panda_elastic_task_forward_kinematics_sp_out1;
@@ -81808,13 +81815,13 @@ const casadi_int* panda_elastic_task_forward_kinematics_sparsity_out(casadi_int 
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_JACOBIAN)
-static const casadi_int panda_elastic_task_jacobian_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_jacobian_sp_out0[3] = {6, 7, 1};
+static const panda_elastic_task_int panda_elastic_task_jacobian_sp_in0[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_jacobian_sp_out0[3] = {6, 7, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_jacobian_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
   w0 = cos(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -82033,15 +82040,15 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_jacobian_body(cons
   }
 }
 
-int panda_elastic_task_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_jacobian(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_jacobian_body(arg[0] ? arg[0] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_task_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_task_jacobian_flat(const panda_elastic_task_real q[7], panda_elastic_task_real J[42], panda_elastic_task_real work[PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK]) {
+  const panda_elastic_task_real* arg[1];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !q || !J) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(q, 7)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -82053,7 +82060,7 @@ int panda_elastic_task_jacobian_flat(const casadi_real q[7], casadi_real J[42], 
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_jacobian_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -82061,32 +82068,32 @@ int panda_elastic_task_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int panda_elastic_task_jacobian_n_in(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_jacobian_n_in(void) { return 1; }
 
-casadi_int panda_elastic_task_jacobian_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_jacobian_n_out(void) { return 1; }
 
-const char* panda_elastic_task_jacobian_name_in(casadi_int i) {
+const char* panda_elastic_task_jacobian_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_elastic_task_jacobian_name_out(casadi_int i) {
+const char* panda_elastic_task_jacobian_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_jacobian_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_jacobian_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_jacobian_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_jacobian_sp_out0;
     default: return 0;
@@ -82097,19 +82104,19 @@ const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_init_body(const panda_elastic_task_real* x0, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_elastic_task_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_elastic_task_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_elastic_task_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_elastic_task_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_elastic_task_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_elastic_task_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -85493,18 +85500,18 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_init_body
 #endif
 
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_INIT)
-static const casadi_int panda_elastic_task_observer_init_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_observer_init_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_init_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_init_sp_out0[3] = {28, 1, 1};
 
-int panda_elastic_task_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_observer_init(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_observer_init_body(arg[0] ? arg[0] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_task_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_elastic_task_observer_init_flat(const panda_elastic_task_real x[28], panda_elastic_task_real p_hat[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]) {
+  const panda_elastic_task_real* arg[1];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !p_hat) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -85516,7 +85523,7 @@ int panda_elastic_task_observer_init_flat(const casadi_real x[28], casadi_real p
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_observer_init_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -85524,32 +85531,32 @@ int panda_elastic_task_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int panda_elastic_task_observer_init_n_in(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_observer_init_n_in(void) { return 1; }
 
-casadi_int panda_elastic_task_observer_init_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_observer_init_n_out(void) { return 1; }
 
-const char* panda_elastic_task_observer_init_name_in(casadi_int i) {
+const char* panda_elastic_task_observer_init_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_elastic_task_observer_init_name_out(casadi_int i) {
+const char* panda_elastic_task_observer_init_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_observer_init_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_observer_init_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_observer_init_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_observer_init_sp_out0;
     default: return 0;
@@ -85559,17 +85566,17 @@ const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_OBSERVER_STEP)
-static const casadi_int panda_elastic_task_observer_step_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_observer_step_sp_in1[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_observer_step_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int panda_elastic_task_observer_step_sp_out0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_observer_step_sp_out1[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_step_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_step_sp_in1[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_step_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_step_sp_in3[3] = {1, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_step_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_observer_step_sp_out1[3] = {7, 1, 1};
 
 /* observer_step is composed of calls: panda_elastic_task_observer_init_body, panda_elastic_task_observer_step_step1_body */
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step1_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, const panda_elastic_task_real* x3, panda_elastic_task_real* r0, panda_elastic_task_real* r1) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x1[21] - x0[21];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -85586,8 +85593,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (panda_elastic_task_real)(1e-06 < w2);
+  w6 = (panda_elastic_task_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -85613,8 +85620,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   w6 = w4 / 2.0;
   w6 = 1.0 - w6;
   w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
+  w6 = (panda_elastic_task_real)(1e-06 < w4);
+  w7 = (panda_elastic_task_real)(!w6);
   w5 = (w7 != 0.0 ? w5 : 0.0);
   w7 = fmax(w4, 1e-06);
   w4 = -w4;
@@ -85640,8 +85647,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   w7 = w5 / 2.0;
   w7 = 1.0 - w7;
   w6 = w7 + w6;
-  w7 = (casadi_real)(1e-06 < w5);
-  w8 = (casadi_real)(!w7);
+  w7 = (panda_elastic_task_real)(1e-06 < w5);
+  w8 = (panda_elastic_task_real)(!w7);
   w6 = (w8 != 0.0 ? w6 : 0.0);
   w8 = fmax(w5, 1e-06);
   w5 = -w5;
@@ -85667,8 +85674,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   w8 = w6 / 2.0;
   w8 = 1.0 - w8;
   w7 = w8 + w7;
-  w8 = (casadi_real)(1e-06 < w6);
-  w9 = (casadi_real)(!w8);
+  w8 = (panda_elastic_task_real)(1e-06 < w6);
+  w9 = (panda_elastic_task_real)(!w8);
   w7 = (w9 != 0.0 ? w7 : 0.0);
   w9 = fmax(w6, 1e-06);
   w6 = -w6;
@@ -85694,8 +85701,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   w9 = w7 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w7);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_elastic_task_real)(1e-06 < w7);
+  w10 = (panda_elastic_task_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w7, 1e-06);
   w7 = -w7;
@@ -85721,8 +85728,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   w10 = w8 / 2.0;
   w10 = 1.0 - w10;
   w9 = w10 + w9;
-  w10 = (casadi_real)(1e-06 < w8);
-  w11 = (casadi_real)(!w10);
+  w10 = (panda_elastic_task_real)(1e-06 < w8);
+  w11 = (panda_elastic_task_real)(!w10);
   w9 = (w11 != 0.0 ? w9 : 0.0);
   w11 = fmax(w8, 1e-06);
   w8 = -w8;
@@ -85748,8 +85755,8 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   w9 = w3 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w3);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_elastic_task_real)(1e-06 < w3);
+  w10 = (panda_elastic_task_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w3, 1e-06);
   w3 = -w3;
@@ -85810,21 +85817,21 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_step
   }
 }
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_observer_step_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, const panda_elastic_task_real* x3, panda_elastic_task_real* r0, panda_elastic_task_real* r1, panda_elastic_task_real* w) {
   panda_elastic_task_observer_init_body(x0, w);
   panda_elastic_task_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int panda_elastic_task_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_observer_step(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   panda_elastic_task_observer_step_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, arg[2] ? arg[2] : panda_elastic_task_zeros, arg[3] ? arg[3] : panda_elastic_task_zeros, res[0], res[1], w);
   return 0;
 }
 
-int panda_elastic_task_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int panda_elastic_task_observer_step_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real p_hat[28], const panda_elastic_task_real L[7], const panda_elastic_task_real dt[1], panda_elastic_task_real p_hat_next[28], panda_elastic_task_real tau_ext_hat[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK]) {
+  const panda_elastic_task_real* arg[4];
+  panda_elastic_task_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -85845,7 +85852,7 @@ int panda_elastic_task_observer_step_flat(const casadi_real x[28], const casadi_
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_observer_step_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -85853,11 +85860,11 @@ int panda_elastic_task_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int panda_elastic_task_observer_step_n_in(void) { return 4; }
+panda_elastic_task_int panda_elastic_task_observer_step_n_in(void) { return 4; }
 
-casadi_int panda_elastic_task_observer_step_n_out(void) { return 2; }
+panda_elastic_task_int panda_elastic_task_observer_step_n_out(void) { return 2; }
 
-const char* panda_elastic_task_observer_step_name_in(casadi_int i) {
+const char* panda_elastic_task_observer_step_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -85867,7 +85874,7 @@ const char* panda_elastic_task_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_observer_step_name_out(casadi_int i) {
+const char* panda_elastic_task_observer_step_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -85875,7 +85882,7 @@ const char* panda_elastic_task_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_observer_step_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_observer_step_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_observer_step_sp_in0;
     case 1: return panda_elastic_task_observer_step_sp_in1;
@@ -85885,7 +85892,7 @@ const casadi_int* panda_elastic_task_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_observer_step_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_observer_step_sp_out0;
     case 1: return panda_elastic_task_observer_step_sp_out1;
@@ -85896,18 +85903,18 @@ const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PANDA_ELASTIC_TASK_SELECT) || defined(PANDA_ELASTIC_TASK_WITH_DYNAMICS_LOAD)
-static const casadi_int panda_elastic_task_dynamics_load_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_elastic_task_dynamics_load_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_dynamics_load_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_elastic_task_dynamics_load_sp_out0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_dynamics_load_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_dynamics_load_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_dynamics_load_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_task_int panda_elastic_task_dynamics_load_sp_out0[3] = {28, 1, 1};
 
-static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_dynamics_load_body(const panda_elastic_task_real* x0, const panda_elastic_task_real* x1, const panda_elastic_task_real* x2, panda_elastic_task_real* r0) {
+  panda_elastic_task_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_task_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_task_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_elastic_task_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_elastic_task_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_elastic_task_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -87804,15 +87811,15 @@ static PANDA_ELASTIC_TASK_OUT_OF_LINE void panda_elastic_task_dynamics_load_body
   }
 }
 
-int panda_elastic_task_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_elastic_task_dynamics_load(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_elastic_task_dynamics_load_body(arg[0] ? arg[0] : panda_elastic_task_zeros, arg[1] ? arg[1] : panda_elastic_task_zeros, arg[2] ? arg[2] : panda_elastic_task_zeros, res[0]);
   return 0;
 }
 
-int panda_elastic_task_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int panda_elastic_task_dynamics_load_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real u[7], const panda_elastic_task_real tau_ext[7], panda_elastic_task_real dx[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK]) {
+  const panda_elastic_task_real* arg[3];
+  panda_elastic_task_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return PANDA_ELASTIC_TASK_ERR_NULL_ARGUMENT;
   if (!panda_elastic_task_all_finite(x, 28)) return PANDA_ELASTIC_TASK_ERR_NONFINITE_INPUT;
@@ -87828,7 +87835,7 @@ int panda_elastic_task_dynamics_load_flat(const casadi_real x[28], const casadi_
   return PANDA_ELASTIC_TASK_OK;
 }
 
-int panda_elastic_task_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_elastic_task_dynamics_load_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -87836,11 +87843,11 @@ int panda_elastic_task_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int panda_elastic_task_dynamics_load_n_in(void) { return 3; }
+panda_elastic_task_int panda_elastic_task_dynamics_load_n_in(void) { return 3; }
 
-casadi_int panda_elastic_task_dynamics_load_n_out(void) { return 1; }
+panda_elastic_task_int panda_elastic_task_dynamics_load_n_out(void) { return 1; }
 
-const char* panda_elastic_task_dynamics_load_name_in(casadi_int i) {
+const char* panda_elastic_task_dynamics_load_name_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -87849,14 +87856,14 @@ const char* panda_elastic_task_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* panda_elastic_task_dynamics_load_name_out(casadi_int i) {
+const char* panda_elastic_task_dynamics_load_name_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_elastic_task_dynamics_load_sparsity_in(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_dynamics_load_sparsity_in(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_dynamics_load_sp_in0;
     case 1: return panda_elastic_task_dynamics_load_sp_in1;
@@ -87865,7 +87872,7 @@ const casadi_int* panda_elastic_task_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_elastic_task_dynamics_load_sparsity_out(casadi_int i) {
+const panda_elastic_task_int* panda_elastic_task_dynamics_load_sparsity_out(panda_elastic_task_int i) {
   switch (i) {
     case 0: return panda_elastic_task_dynamics_load_sp_out0;
     default: return 0;

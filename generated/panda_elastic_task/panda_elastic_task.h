@@ -30,12 +30,13 @@
 #ifndef PANDA_ELASTIC_TASK_H
 #define PANDA_ELASTIC_TASK_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds panda_elastic_task_real values and
+ * panda_elastic_task_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double panda_elastic_task_real;
+typedef long long int panda_elastic_task_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_ERR_SINGULAR_DECOUPLING 5
 #define PANDA_ELASTIC_TASK_ERR_OUTSIDE_DOMAIN 6
 #define PANDA_ELASTIC_TASK_ERR_NOT_CONVERGED 7
+/* returned by panda_elastic_task_controller_checked only: dt is not the period the sampled law was built for */
+#define PANDA_ELASTIC_TASK_ERR_RATE_MISMATCH 8
 
 #define PANDA_ELASTIC_TASK_N 7
 #define PANDA_ELASTIC_TASK_NP 0
@@ -85,7 +88,9 @@ extern "C" {
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 1932
- * work: PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * float: relative error 5.8e-06, 5.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_RES 1
@@ -93,21 +98,23 @@ extern "C" {
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_W 0
 #define PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK 28
 #define PANDA_ELASTIC_TASK_DYNAMICS_STACK_BOUND 1816
-int panda_elastic_task_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK]);
-int panda_elastic_task_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_dynamics_n_in(void);
-casadi_int panda_elastic_task_dynamics_n_out(void);
-const char* panda_elastic_task_dynamics_name_in(casadi_int i);
-const char* panda_elastic_task_dynamics_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_dynamics_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
+int panda_elastic_task_dynamics(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_dynamics_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real u[7], panda_elastic_task_real dx[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_DYNAMICS_SZ_WORK]);
+int panda_elastic_task_dynamics_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_dynamics_n_in(void);
+panda_elastic_task_int panda_elastic_task_dynamics_n_out(void);
+const char* panda_elastic_task_dynamics_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_dynamics_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_dynamics_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_dynamics_sparsity_out(panda_elastic_task_int i);
 
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [flange (3), joints (4)]
  * inputs: x[28]
  * outputs: z[28]
  * operations: 4918
- * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 280 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4032 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 280 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4032 bytes for the flat call, excluding libm
+ * float: relative error 3.1e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_RES 1
@@ -115,21 +122,23 @@ const casadi_int* panda_elastic_task_dynamics_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_PSI_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_SZ_WORK 28
 #define PANDA_ELASTIC_TASK_PSI_STACK_BOUND 4032
-int panda_elastic_task_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]);
-int panda_elastic_task_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_psi_n_in(void);
-casadi_int panda_elastic_task_psi_n_out(void);
-const char* panda_elastic_task_psi_name_in(casadi_int i);
-const char* panda_elastic_task_psi_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_psi_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i);
+int panda_elastic_task_psi(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_psi_flat(const panda_elastic_task_real x[28], panda_elastic_task_real z[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_PSI_SZ_WORK]);
+int panda_elastic_task_psi_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_psi_n_in(void);
+panda_elastic_task_int panda_elastic_task_psi_n_out(void);
+const char* panda_elastic_task_psi_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_psi_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_psi_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_psi_sparsity_out(panda_elastic_task_int i);
 
 /* psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet
  * inputs: z[28], q_guess[7]
  * outputs: x[28]
  * operations: 12622
- * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 366 scalar locals * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 5192 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 366 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 5192 bytes for the flat call, excluding libm
+ * float: relative error 2.7e-04, 3.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_RES 1
@@ -137,21 +146,23 @@ const casadi_int* panda_elastic_task_psi_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_W 0
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK 28
 #define PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND 5192
-int panda_elastic_task_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_psi_inv_flat(const casadi_real z[28], const casadi_real q_guess[7], casadi_real x[28], casadi_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]);
-int panda_elastic_task_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_psi_inv_n_in(void);
-casadi_int panda_elastic_task_psi_inv_n_out(void);
-const char* panda_elastic_task_psi_inv_name_in(casadi_int i);
-const char* panda_elastic_task_psi_inv_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
+int panda_elastic_task_psi_inv(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_psi_inv_flat(const panda_elastic_task_real z[28], const panda_elastic_task_real q_guess[7], panda_elastic_task_real x[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK]);
+int panda_elastic_task_psi_inv_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_psi_inv_n_in(void);
+panda_elastic_task_int panda_elastic_task_psi_inv_n_out(void);
+const char* panda_elastic_task_psi_inv_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_psi_inv_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_psi_inv_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_psi_inv_sparsity_out(panda_elastic_task_int i);
 
 /* alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 7904
- * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5976 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5976 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
@@ -159,21 +170,23 @@ const casadi_int* panda_elastic_task_psi_inv_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_W 0
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_WORK 7
 #define PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND 5976
-int panda_elastic_task_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
-int panda_elastic_task_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_alpha_n_in(void);
-casadi_int panda_elastic_task_alpha_n_out(void);
-const char* panda_elastic_task_alpha_name_in(casadi_int i);
-const char* panda_elastic_task_alpha_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_alpha_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i);
+int panda_elastic_task_alpha(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_alpha_flat(const panda_elastic_task_real x[28], panda_elastic_task_real alpha[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_ALPHA_SZ_WORK]);
+int panda_elastic_task_alpha_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_alpha_n_in(void);
+panda_elastic_task_int panda_elastic_task_alpha_n_out(void);
+const char* panda_elastic_task_alpha_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_alpha_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_alpha_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_alpha_sparsity_out(panda_elastic_task_int i);
 
 /* decoupling: Q(x) = H(q) Q_q(x), H = dh/dq
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1660
- * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 5976 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND = 5976 bytes for the flat call, excluding libm
+ * float: relative error 5.9e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_RES 1
@@ -181,21 +194,23 @@ const casadi_int* panda_elastic_task_alpha_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK 49
 #define PANDA_ELASTIC_TASK_DECOUPLING_STACK_BOUND 5976
-int panda_elastic_task_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK]);
-int panda_elastic_task_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_decoupling_n_in(void);
-casadi_int panda_elastic_task_decoupling_n_out(void);
-const char* panda_elastic_task_decoupling_name_in(casadi_int i);
-const char* panda_elastic_task_decoupling_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
+int panda_elastic_task_decoupling(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_decoupling_flat(const panda_elastic_task_real x[28], panda_elastic_task_real Q[49], panda_elastic_task_real work[PANDA_ELASTIC_TASK_DECOUPLING_SZ_WORK]);
+int panda_elastic_task_decoupling_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_decoupling_n_in(void);
+panda_elastic_task_int panda_elastic_task_decoupling_n_out(void);
+const char* panda_elastic_task_decoupling_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_decoupling_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_decoupling_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_decoupling_sparsity_out(panda_elastic_task_int i);
 
 /* alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
  * operations: 8450
- * work: PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 421 scalar locals * stack: at most PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND = 5736 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 421 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND = 5736 bytes for the flat call, excluding libm
+ * float: relative error 7.2e-06, 5.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_RES 2
@@ -203,21 +218,23 @@ const casadi_int* panda_elastic_task_decoupling_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK 56
 #define PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_STACK_BOUND 5736
-int panda_elastic_task_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK]);
-int panda_elastic_task_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_alpha_decoupling_n_in(void);
-casadi_int panda_elastic_task_alpha_decoupling_n_out(void);
-const char* panda_elastic_task_alpha_decoupling_name_in(casadi_int i);
-const char* panda_elastic_task_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_out(casadi_int i);
+int panda_elastic_task_alpha_decoupling(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_alpha_decoupling_flat(const panda_elastic_task_real x[28], panda_elastic_task_real alpha[7], panda_elastic_task_real Q[49], panda_elastic_task_real work[PANDA_ELASTIC_TASK_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_elastic_task_alpha_decoupling_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_alpha_decoupling_n_in(void);
+panda_elastic_task_int panda_elastic_task_alpha_decoupling_n_out(void);
+const char* panda_elastic_task_alpha_decoupling_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_alpha_decoupling_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_alpha_decoupling_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_alpha_decoupling_sparsity_out(panda_elastic_task_int i);
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[28], v[7]
  * outputs: tau[7]
  * operations: 8265
- * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 409 scalar locals * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5704 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 409 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5704 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-04, 4.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
@@ -225,21 +242,23 @@ const casadi_int* panda_elastic_task_alpha_decoupling_sparsity_out(casadi_int i)
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_W 0
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK 7
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND 5704
-int panda_elastic_task_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
-int panda_elastic_task_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_linearizing_control_n_in(void);
-casadi_int panda_elastic_task_linearizing_control_n_out(void);
-const char* panda_elastic_task_linearizing_control_name_in(casadi_int i);
-const char* panda_elastic_task_linearizing_control_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int i);
+int panda_elastic_task_linearizing_control(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_linearizing_control_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real v[7], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK]);
+int panda_elastic_task_linearizing_control_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_linearizing_control_n_in(void);
+panda_elastic_task_int panda_elastic_task_linearizing_control_n_out(void);
+const char* panda_elastic_task_linearizing_control_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_linearizing_control_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_linearizing_control_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_linearizing_control_sparsity_out(panda_elastic_task_int i);
 
 /* feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward
  * inputs: flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4], q_guess[7]
  * outputs: q_d[7], dq_d[7], theta_d[7], dtheta_d[7], ddtheta_d[7], tau_d[7]
  * operations: 15556
- * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 664 scalar locals * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 9104 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 664 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 9104 bytes for the flat call, excluding libm
+ * float: relative error 2.1e-02, 1.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_RES 6
@@ -247,21 +266,23 @@ const casadi_int* panda_elastic_task_linearizing_control_sparsity_out(casadi_int
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_W 0
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK 42
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND 9104
-int panda_elastic_task_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_feedforward_flat(const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], const casadi_real q_guess[7], casadi_real q_d[7], casadi_real dq_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real ddtheta_d[7], casadi_real tau_d[7], casadi_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]);
-int panda_elastic_task_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_feedforward_n_in(void);
-casadi_int panda_elastic_task_feedforward_n_out(void);
-const char* panda_elastic_task_feedforward_name_in(casadi_int i);
-const char* panda_elastic_task_feedforward_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_feedforward_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
+int panda_elastic_task_feedforward(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_feedforward_flat(const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], const panda_elastic_task_real q_guess[7], panda_elastic_task_real q_d[7], panda_elastic_task_real dq_d[7], panda_elastic_task_real theta_d[7], panda_elastic_task_real dtheta_d[7], panda_elastic_task_real ddtheta_d[7], panda_elastic_task_real tau_d[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK]);
+int panda_elastic_task_feedforward_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_feedforward_n_in(void);
+panda_elastic_task_int panda_elastic_task_feedforward_n_out(void);
+const char* panda_elastic_task_feedforward_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_feedforward_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_feedforward_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_feedforward_sparsity_out(panda_elastic_task_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 17661
- * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6976 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6976 bytes for the flat call, excluding libm
+ * float: relative error 5.6e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
@@ -269,21 +290,33 @@ const casadi_int* panda_elastic_task_feedforward_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_W 186
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK 193
 #define PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND 6976
-int panda_elastic_task_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_controller_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
-int panda_elastic_task_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_controller_n_in(void);
-casadi_int panda_elastic_task_controller_n_out(void);
-const char* panda_elastic_task_controller_name_in(casadi_int i);
-const char* panda_elastic_task_controller_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_controller_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
+int panda_elastic_task_controller(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_controller_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
+int panda_elastic_task_controller_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_controller_n_in(void);
+panda_elastic_task_int panda_elastic_task_controller_n_out(void);
+const char* panda_elastic_task_controller_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_controller_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_controller_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_controller_sparsity_out(panda_elastic_task_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. panda_elastic_task_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PANDA_ELASTIC_TASK_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PANDA_ELASTIC_TASK_CONTROL_PERIOD| > 1e-06 * PANDA_ELASTIC_TASK_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what panda_elastic_task_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PANDA_ELASTIC_TASK_CONTROL_RATE_HZ 1000.0
+#define PANDA_ELASTIC_TASK_CONTROL_PERIOD 0.001
+int panda_elastic_task_controller_checked(panda_elastic_task_real dt, const panda_elastic_task_real x[28], const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
  * inputs: x[28], flange_d[3], dflange_d[3], ddflange_d[3], flange3_d[3], flange4_d[3], joints_d[4], djoints_d[4], ddjoints_d[4], joints3_d[4], joints4_d[4]
  * outputs: tau[7]
  * operations: 8812
- * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6976 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6976 bytes for the flat call, excluding libm
+ * float: relative error 8.3e-06, 5.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -291,21 +324,23 @@ const casadi_int* panda_elastic_task_controller_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_W 123
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK 130
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND 6976
-int panda_elastic_task_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_controller_continuous_flat(const casadi_real x[28], const casadi_real flange_d[3], const casadi_real dflange_d[3], const casadi_real ddflange_d[3], const casadi_real flange3_d[3], const casadi_real flange4_d[3], const casadi_real joints_d[4], const casadi_real djoints_d[4], const casadi_real ddjoints_d[4], const casadi_real joints3_d[4], const casadi_real joints4_d[4], casadi_real tau[7], casadi_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int panda_elastic_task_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_controller_continuous_n_in(void);
-casadi_int panda_elastic_task_controller_continuous_n_out(void);
-const char* panda_elastic_task_controller_continuous_name_in(casadi_int i);
-const char* panda_elastic_task_controller_continuous_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_controller_continuous_sparsity_out(casadi_int i);
+int panda_elastic_task_controller_continuous(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_controller_continuous_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real flange_d[3], const panda_elastic_task_real dflange_d[3], const panda_elastic_task_real ddflange_d[3], const panda_elastic_task_real flange3_d[3], const panda_elastic_task_real flange4_d[3], const panda_elastic_task_real joints_d[4], const panda_elastic_task_real djoints_d[4], const panda_elastic_task_real ddjoints_d[4], const panda_elastic_task_real joints3_d[4], const panda_elastic_task_real joints4_d[4], panda_elastic_task_real tau[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_elastic_task_controller_continuous_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_controller_continuous_n_in(void);
+panda_elastic_task_int panda_elastic_task_controller_continuous_n_out(void);
+const char* panda_elastic_task_controller_continuous_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_controller_continuous_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_controller_continuous_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_controller_continuous_sparsity_out(panda_elastic_task_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_RES 2
@@ -313,21 +348,23 @@ const casadi_int* panda_elastic_task_controller_continuous_sparsity_out(casadi_i
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_W 0
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK 12
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND 664
-int panda_elastic_task_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK]);
-int panda_elastic_task_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_forward_kinematics_n_in(void);
-casadi_int panda_elastic_task_forward_kinematics_n_out(void);
-const char* panda_elastic_task_forward_kinematics_name_in(casadi_int i);
-const char* panda_elastic_task_forward_kinematics_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_forward_kinematics_sparsity_out(casadi_int i);
+int panda_elastic_task_forward_kinematics(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_forward_kinematics_flat(const panda_elastic_task_real q[7], panda_elastic_task_real position[3], panda_elastic_task_real rotation[9], panda_elastic_task_real work[PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK]);
+int panda_elastic_task_forward_kinematics_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_forward_kinematics_n_in(void);
+panda_elastic_task_int panda_elastic_task_forward_kinematics_n_out(void);
+const char* panda_elastic_task_forward_kinematics_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_forward_kinematics_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_forward_kinematics_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_forward_kinematics_sparsity_out(panda_elastic_task_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_RES 1
@@ -335,21 +372,23 @@ const casadi_int* panda_elastic_task_forward_kinematics_sparsity_out(casadi_int 
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_W 0
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK 42
 #define PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND 824
-int panda_elastic_task_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK]);
-int panda_elastic_task_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_jacobian_n_in(void);
-casadi_int panda_elastic_task_jacobian_n_out(void);
-const char* panda_elastic_task_jacobian_name_in(casadi_int i);
-const char* panda_elastic_task_jacobian_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_jacobian_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i);
+int panda_elastic_task_jacobian(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_jacobian_flat(const panda_elastic_task_real q[7], panda_elastic_task_real J[42], panda_elastic_task_real work[PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK]);
+int panda_elastic_task_jacobian_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_jacobian_n_in(void);
+panda_elastic_task_int panda_elastic_task_jacobian_n_out(void);
+const char* panda_elastic_task_jacobian_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_jacobian_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_jacobian_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_jacobian_sparsity_out(panda_elastic_task_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 3505
- * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
+ * float: relative error 5.7e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_RES 1
@@ -357,21 +396,23 @@ const casadi_int* panda_elastic_task_jacobian_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_W 0
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK 28
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND 2952
-int panda_elastic_task_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]);
-int panda_elastic_task_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_observer_init_n_in(void);
-casadi_int panda_elastic_task_observer_init_n_out(void);
-const char* panda_elastic_task_observer_init_name_in(casadi_int i);
-const char* panda_elastic_task_observer_init_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_observer_init_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i);
+int panda_elastic_task_observer_init(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_observer_init_flat(const panda_elastic_task_real x[28], panda_elastic_task_real p_hat[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK]);
+int panda_elastic_task_observer_init_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_observer_init_n_in(void);
+panda_elastic_task_int panda_elastic_task_observer_init_n_out(void);
+const char* panda_elastic_task_observer_init_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_observer_init_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_observer_init_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_observer_init_sparsity_out(panda_elastic_task_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 3751
- * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_task_observer_init_body, panda_elastic_task_observer_step_step1_body, the values between them in w * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_task_observer_init_body, panda_elastic_task_observer_step_step1_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
+ * float: relative error 5.5e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_RES 2
@@ -379,21 +420,23 @@ const casadi_int* panda_elastic_task_observer_init_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_W 28
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK 63
 #define PANDA_ELASTIC_TASK_OBSERVER_STEP_STACK_BOUND 3256
-int panda_elastic_task_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK]);
-int panda_elastic_task_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_observer_step_n_in(void);
-casadi_int panda_elastic_task_observer_step_n_out(void);
-const char* panda_elastic_task_observer_step_name_in(casadi_int i);
-const char* panda_elastic_task_observer_step_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_observer_step_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i);
+int panda_elastic_task_observer_step(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_observer_step_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real p_hat[28], const panda_elastic_task_real L[7], const panda_elastic_task_real dt[1], panda_elastic_task_real p_hat_next[28], panda_elastic_task_real tau_ext_hat[7], panda_elastic_task_real work[PANDA_ELASTIC_TASK_OBSERVER_STEP_SZ_WORK]);
+int panda_elastic_task_observer_step_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_observer_step_n_in(void);
+panda_elastic_task_int panda_elastic_task_observer_step_n_out(void);
+const char* panda_elastic_task_observer_step_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_observer_step_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_observer_step_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_observer_step_sparsity_out(panda_elastic_task_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2037
- * work: PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * float: relative error 4.9e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_RES 1
@@ -401,15 +444,15 @@ const casadi_int* panda_elastic_task_observer_step_sparsity_out(casadi_int i);
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK 28
 #define PANDA_ELASTIC_TASK_DYNAMICS_LOAD_STACK_BOUND 1944
-int panda_elastic_task_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_elastic_task_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK]);
-int panda_elastic_task_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_elastic_task_dynamics_load_n_in(void);
-casadi_int panda_elastic_task_dynamics_load_n_out(void);
-const char* panda_elastic_task_dynamics_load_name_in(casadi_int i);
-const char* panda_elastic_task_dynamics_load_name_out(casadi_int i);
-const casadi_int* panda_elastic_task_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* panda_elastic_task_dynamics_load_sparsity_out(casadi_int i);
+int panda_elastic_task_dynamics_load(const panda_elastic_task_real** arg, panda_elastic_task_real** res, panda_elastic_task_int* iw, panda_elastic_task_real* w, int mem);
+int panda_elastic_task_dynamics_load_flat(const panda_elastic_task_real x[28], const panda_elastic_task_real u[7], const panda_elastic_task_real tau_ext[7], panda_elastic_task_real dx[28], panda_elastic_task_real work[PANDA_ELASTIC_TASK_DYNAMICS_LOAD_SZ_WORK]);
+int panda_elastic_task_dynamics_load_work(panda_elastic_task_int* sz_arg, panda_elastic_task_int* sz_res, panda_elastic_task_int* sz_iw, panda_elastic_task_int* sz_w);
+panda_elastic_task_int panda_elastic_task_dynamics_load_n_in(void);
+panda_elastic_task_int panda_elastic_task_dynamics_load_n_out(void);
+const char* panda_elastic_task_dynamics_load_name_in(panda_elastic_task_int i);
+const char* panda_elastic_task_dynamics_load_name_out(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_dynamics_load_sparsity_in(panda_elastic_task_int i);
+const panda_elastic_task_int* panda_elastic_task_dynamics_load_sparsity_out(panda_elastic_task_int i);
 
 #ifdef __cplusplus
 }

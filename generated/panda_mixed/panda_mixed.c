@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS) || defined(PANDA_MIXED_WITH_PSI) || defined(PANDA_MIXED_WITH_PSI_INV) || defined(PANDA_MIXED_WITH_ALPHA) || defined(PANDA_MIXED_WITH_DECOUPLING) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL) || defined(PANDA_MIXED_WITH_FEEDFORWARD) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_MIXED_WITH_COMPENSATOR) || defined(PANDA_MIXED_WITH_COMPENSATOR_STEP) || defined(PANDA_MIXED_WITH_FORWARD_KINEMATICS) || defined(PANDA_MIXED_WITH_JACOBIAN) || defined(PANDA_MIXED_WITH_OBSERVER_INIT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP) || defined(PANDA_MIXED_WITH_DYNAMICS_LOAD)
-static int panda_mixed_all_finite(const casadi_real* v, int n) {
+static int panda_mixed_all_finite(const panda_mixed_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,38 +24,38 @@ static int panda_mixed_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS) || defined(PANDA_MIXED_WITH_PSI) || defined(PANDA_MIXED_WITH_PSI_INV) || defined(PANDA_MIXED_WITH_ALPHA) || defined(PANDA_MIXED_WITH_DECOUPLING) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL) || defined(PANDA_MIXED_WITH_FEEDFORWARD) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_MIXED_WITH_COMPENSATOR) || defined(PANDA_MIXED_WITH_COMPENSATOR_STEP) || defined(PANDA_MIXED_WITH_FORWARD_KINEMATICS) || defined(PANDA_MIXED_WITH_JACOBIAN) || defined(PANDA_MIXED_WITH_OBSERVER_INIT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP) || defined(PANDA_MIXED_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real panda_mixed_zeros[28] = {0};
+static const panda_mixed_real panda_mixed_zeros[28] = {0};
 #endif
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS)
 /* shared by linearizing_control, controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_state_terms_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
-  casadi_real w400, w401, w402, w403, w404, w405;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_state_terms_body(const panda_mixed_real* x0, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_mixed_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_mixed_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_mixed_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_mixed_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_mixed_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_mixed_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_mixed_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_mixed_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_mixed_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_mixed_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_mixed_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_mixed_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_mixed_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_mixed_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_mixed_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_mixed_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_mixed_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_mixed_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_mixed_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
+  panda_mixed_real w400, w401, w402, w403, w404, w405;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -5503,8 +5503,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_state_terms_body(const casadi_re
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL)
 /* shared by linearizing_control (the state terms of the control laws and their tails) */
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_linearizing_control_tail_body(const casadi_real* x0, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_linearizing_control_tail_body(const panda_mixed_real* x0, const panda_mixed_real* x2, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x2[1] + x0[2];
   w1 = x0[3] * w0;
   w2 = x2[0] + x0[0];
@@ -5625,8 +5625,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_linearizing_control_tail_body(co
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_CONTROLLER)
 /* shared by controller (the state terms of the control laws and their tails) */
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_step0_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_step0_tail_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, const panda_mixed_real* x5, const panda_mixed_real* x6, panda_mixed_real* r0, panda_mixed_real* r1, panda_mixed_real* r2, panda_mixed_real* r3, panda_mixed_real* r4, panda_mixed_real* r5) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   r0[0] = x0[34];
   r0[1] = x0[35];
   r0[2] = x0[36];
@@ -6047,8 +6047,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_step0_tail_body(const
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_CONTROLLER) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS)
 /* shared by controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_continuous_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_continuous_tail_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, const panda_mixed_real* x5, const panda_mixed_real* x6, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x3[1] - x1[8];
   w0 = 32000.0 * w0;
   w1 = x2[1] - x1[1];
@@ -6253,17 +6253,17 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_continuous_tail_body(
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS)
-static const casadi_int panda_mixed_dynamics_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_dynamics_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_dynamics_sp_out0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_dynamics_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_dynamics_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_dynamics_sp_out0[3] = {28, 1, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_dynamics_body(const panda_mixed_real* x0, const panda_mixed_real* x1, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -8041,15 +8041,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_dynamics_body(const casadi_real*
   }
 }
 
-int panda_mixed_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_dynamics(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_dynamics_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_MIXED_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_mixed_dynamics_flat(const panda_mixed_real x[28], const panda_mixed_real u[7], panda_mixed_real dx[28], panda_mixed_real work[PANDA_MIXED_DYNAMICS_SZ_WORK]) {
+  const panda_mixed_real* arg[2];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -8063,7 +8063,7 @@ int panda_mixed_dynamics_flat(const casadi_real x[28], const casadi_real u[7], c
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_dynamics_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -8071,11 +8071,11 @@ int panda_mixed_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int panda_mixed_dynamics_n_in(void) { return 2; }
+panda_mixed_int panda_mixed_dynamics_n_in(void) { return 2; }
 
-casadi_int panda_mixed_dynamics_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_dynamics_n_out(void) { return 1; }
 
-const char* panda_mixed_dynamics_name_in(casadi_int i) {
+const char* panda_mixed_dynamics_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -8083,14 +8083,14 @@ const char* panda_mixed_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_dynamics_name_out(casadi_int i) {
+const char* panda_mixed_dynamics_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_dynamics_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_dynamics_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_dynamics_sp_in0;
     case 1: return panda_mixed_dynamics_sp_in1;
@@ -8098,7 +8098,7 @@ const casadi_int* panda_mixed_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_dynamics_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_dynamics_sp_out0;
     default: return 0;
@@ -8108,22 +8108,22 @@ const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3; k; dk] */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_PSI)
-static const casadi_int panda_mixed_psi_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_psi_sp_out0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_psi_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_psi_sp_out0[3] = {28, 1, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_psi_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_psi_body(const panda_mixed_real* x0, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_mixed_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_mixed_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_mixed_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_mixed_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_mixed_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_mixed_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -11506,15 +11506,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_psi_body(const casadi_real* x0, 
   }
 }
 
-int panda_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_psi(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_psi_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_MIXED_PSI_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_mixed_psi_flat(const panda_mixed_real x[28], panda_mixed_real z[28], panda_mixed_real work[PANDA_MIXED_PSI_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !z) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -11526,7 +11526,7 @@ int panda_mixed_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_psi_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -11534,32 +11534,32 @@ int panda_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_
   return 0;
 }
 
-casadi_int panda_mixed_psi_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_psi_n_in(void) { return 1; }
 
-casadi_int panda_mixed_psi_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_psi_n_out(void) { return 1; }
 
-const char* panda_mixed_psi_name_in(casadi_int i) {
+const char* panda_mixed_psi_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_mixed_psi_name_out(casadi_int i) {
+const char* panda_mixed_psi_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_psi_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_psi_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_psi_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_psi_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_psi_sp_out0;
     default: return 0;
@@ -11569,22 +11569,22 @@ const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): S = M ddq + N (rigid: tau_r, its rate), theta = q + S / kappa */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_PSI_INV)
-static const casadi_int panda_mixed_psi_inv_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_psi_inv_sp_out0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_psi_inv_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_psi_inv_sp_out0[3] = {28, 1, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_psi_inv_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_psi_inv_body(const panda_mixed_real* x0, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_mixed_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_mixed_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_mixed_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_mixed_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_mixed_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_mixed_real w176, w177, w178, w179, w180;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -13602,15 +13602,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_psi_inv_body(const casadi_real* 
   }
 }
 
-int panda_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_psi_inv(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_psi_inv_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_MIXED_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_mixed_psi_inv_flat(const panda_mixed_real z[28], panda_mixed_real x[28], panda_mixed_real work[PANDA_MIXED_PSI_INV_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !z || !x) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(z, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -13622,7 +13622,7 @@ int panda_mixed_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_psi_inv_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -13630,32 +13630,32 @@ int panda_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   return 0;
 }
 
-casadi_int panda_mixed_psi_inv_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_psi_inv_n_in(void) { return 1; }
 
-casadi_int panda_mixed_psi_inv_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_psi_inv_n_out(void) { return 1; }
 
-const char* panda_mixed_psi_inv_name_in(casadi_int i) {
+const char* panda_mixed_psi_inv_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const char* panda_mixed_psi_inv_name_out(casadi_int i) {
+const char* panda_mixed_psi_inv_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_psi_inv_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_psi_inv_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_psi_inv_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_psi_inv_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_psi_inv_sp_out0;
     default: return 0;
@@ -13665,25 +13665,25 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q4; ddk] = alpha(x) + Q(x) u */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_ALPHA)
-static const casadi_int panda_mixed_alpha_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_alpha_sp_out0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_alpha_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_alpha_sp_out0[3] = {7, 1, 1};
 
 /* alpha is composed of calls: panda_mixed_alpha_decoupling_body */
-static void panda_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_mixed_alpha_decoupling_body(const panda_mixed_real* x0, panda_mixed_real* r0, panda_mixed_real* r1);
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_alpha_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_alpha_body(const panda_mixed_real* x0, panda_mixed_real* r0) {
   panda_mixed_alpha_decoupling_body(x0, r0, 0);
 }
 
-int panda_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_alpha(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_alpha_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_MIXED_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_mixed_alpha_flat(const panda_mixed_real x[28], panda_mixed_real alpha[7], panda_mixed_real work[PANDA_MIXED_ALPHA_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !alpha) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -13695,7 +13695,7 @@ int panda_mixed_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_alpha_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -13703,32 +13703,32 @@ int panda_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   return 0;
 }
 
-casadi_int panda_mixed_alpha_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_alpha_n_in(void) { return 1; }
 
-casadi_int panda_mixed_alpha_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_alpha_n_out(void) { return 1; }
 
-const char* panda_mixed_alpha_name_in(casadi_int i) {
+const char* panda_mixed_alpha_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_mixed_alpha_name_out(casadi_int i) {
+const char* panda_mixed_alpha_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_alpha_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_alpha_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_alpha_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_alpha_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_alpha_sp_out0;
     default: return 0;
@@ -13738,25 +13738,25 @@ const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse) */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DECOUPLING)
-static const casadi_int panda_mixed_decoupling_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_decoupling_sp_out0[3] = {7, 7, 1};
+static const panda_mixed_int panda_mixed_decoupling_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_decoupling_sp_out0[3] = {7, 7, 1};
 
 /* decoupling is composed of calls: panda_mixed_alpha_decoupling_body */
-static void panda_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_mixed_alpha_decoupling_body(const panda_mixed_real* x0, panda_mixed_real* r0, panda_mixed_real* r1);
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_decoupling_body(const panda_mixed_real* x0, panda_mixed_real* r0) {
   panda_mixed_alpha_decoupling_body(x0, 0, r0);
 }
 
-int panda_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_decoupling(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_decoupling_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_MIXED_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_mixed_decoupling_flat(const panda_mixed_real x[28], panda_mixed_real Q[49], panda_mixed_real work[PANDA_MIXED_DECOUPLING_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !Q) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -13768,7 +13768,7 @@ int panda_mixed_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casa
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_decoupling_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -13776,32 +13776,32 @@ int panda_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int panda_mixed_decoupling_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_mixed_decoupling_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_decoupling_n_out(void) { return 1; }
 
-const char* panda_mixed_decoupling_name_in(casadi_int i) {
+const char* panda_mixed_decoupling_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_mixed_decoupling_name_out(casadi_int i) {
+const char* panda_mixed_decoupling_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_decoupling_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_decoupling_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_decoupling_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_decoupling_sp_out0;
     default: return 0;
@@ -13812,31 +13812,31 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING) || defined(PANDA_MIXED_WITH_ALPHA) || defined(PANDA_MIXED_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_alpha_decoupling_body(const panda_mixed_real* x0, panda_mixed_real* r0, panda_mixed_real* r1) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_mixed_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_mixed_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_mixed_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_mixed_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_mixed_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_mixed_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_mixed_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_mixed_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_mixed_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_mixed_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_mixed_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_mixed_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_mixed_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_mixed_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_mixed_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_mixed_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_mixed_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_mixed_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379;
   w0 = cos(x0[1]);
   w1 = sin(x0[3]);
   w2 = sin(x0[1]);
@@ -19505,19 +19505,19 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_alpha_decoupling_body(const casa
 #endif
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_ALPHA_DECOUPLING)
-static const casadi_int panda_mixed_alpha_decoupling_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_alpha_decoupling_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_mixed_alpha_decoupling_sp_out1[3] = {7, 7, 1};
+static const panda_mixed_int panda_mixed_alpha_decoupling_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_alpha_decoupling_sp_out0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_alpha_decoupling_sp_out1[3] = {7, 7, 1};
 
-int panda_mixed_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_alpha_decoupling(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_alpha_decoupling_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_mixed_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_mixed_alpha_decoupling_flat(const panda_mixed_real x[28], panda_mixed_real alpha[7], panda_mixed_real Q[49], panda_mixed_real work[PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[2];
   int i;
   if (!work || !x || !alpha || !Q) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -19532,7 +19532,7 @@ int panda_mixed_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_alpha_decoupling_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -19540,18 +19540,18 @@ int panda_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int panda_mixed_alpha_decoupling_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_alpha_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_mixed_alpha_decoupling_n_out(void) { return 2; }
+panda_mixed_int panda_mixed_alpha_decoupling_n_out(void) { return 2; }
 
-const char* panda_mixed_alpha_decoupling_name_in(casadi_int i) {
+const char* panda_mixed_alpha_decoupling_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_mixed_alpha_decoupling_name_out(casadi_int i) {
+const char* panda_mixed_alpha_decoupling_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -19559,14 +19559,14 @@ const char* panda_mixed_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_alpha_decoupling_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_alpha_decoupling_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_alpha_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_alpha_decoupling_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_alpha_decoupling_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_alpha_decoupling_sp_out0;
     case 1: return panda_mixed_alpha_decoupling_sp_out1;
@@ -19577,27 +19577,27 @@ const casadi_int* panda_mixed_alpha_decoupling_sparsity_out(casadi_int i) {
 
 /* ---- linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_LINEARIZING_CONTROL)
-static const casadi_int panda_mixed_linearizing_control_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_linearizing_control_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_linearizing_control_sp_out0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_linearizing_control_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_linearizing_control_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_linearizing_control_sp_out0[3] = {7, 1, 1};
 
 /* linearizing_control is composed of calls: panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body */
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* w) {
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_linearizing_control_body(const panda_mixed_real* x0, const panda_mixed_real* x1, panda_mixed_real* r0, panda_mixed_real* w) {
   panda_mixed_state_terms_body(x0, w);
   panda_mixed_linearizing_control_tail_body(w, x1, r0);
 }
 
-int panda_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_linearizing_control(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 73 reals of w that _work reports hold the values between the calls */
   panda_mixed_linearizing_control_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, res[0], w);
   return 0;
 }
 
-int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real u[7], casadi_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_mixed_linearizing_control_flat(const panda_mixed_real x[28], const panda_mixed_real v[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]) {
+  const panda_mixed_real* arg[2];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !v || !u) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -19611,7 +19611,7 @@ int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_r
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_linearizing_control_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -19619,11 +19619,11 @@ int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int panda_mixed_linearizing_control_n_in(void) { return 2; }
+panda_mixed_int panda_mixed_linearizing_control_n_in(void) { return 2; }
 
-casadi_int panda_mixed_linearizing_control_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_linearizing_control_n_out(void) { return 1; }
 
-const char* panda_mixed_linearizing_control_name_in(casadi_int i) {
+const char* panda_mixed_linearizing_control_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -19631,14 +19631,14 @@ const char* panda_mixed_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_linearizing_control_name_out(casadi_int i) {
+const char* panda_mixed_linearizing_control_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_linearizing_control_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_linearizing_control_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_linearizing_control_sp_in0;
     case 1: return panda_mixed_linearizing_control_sp_in1;
@@ -19646,7 +19646,7 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_linearizing_control_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_linearizing_control_sp_out0;
     default: return 0;
@@ -19656,41 +19656,41 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i) {
 
 /* ---- feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_FEEDFORWARD)
-static const casadi_int panda_mixed_feedforward_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_out0[3] = {4, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_out1[3] = {4, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_out2[3] = {4, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_out3[3] = {3, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_out4[3] = {3, 1, 1};
-static const casadi_int panda_mixed_feedforward_sp_out5[3] = {3, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in2[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in3[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_in4[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out0[3] = {4, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out1[3] = {4, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out2[3] = {4, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out3[3] = {3, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out4[3] = {3, 1, 1};
+static const panda_mixed_int panda_mixed_feedforward_sp_out5[3] = {3, 1, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_feedforward_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, panda_mixed_real* r0, panda_mixed_real* r1, panda_mixed_real* r2, panda_mixed_real* r3, panda_mixed_real* r4, panda_mixed_real* r5) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_mixed_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_mixed_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_mixed_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_mixed_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_mixed_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_mixed_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_mixed_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_mixed_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_mixed_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_mixed_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_mixed_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_mixed_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_mixed_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_mixed_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_mixed_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_mixed_real w336, w337, w338, w339, w340, w341;
   w0 = cos(x0[1]);
   w1 = w0 * x1[0];
   w2 = w1 + x1[2];
@@ -23121,15 +23121,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_feedforward_body(const casadi_re
   }
 }
 
-int panda_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_feedforward(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_feedforward_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, arg[3] ? arg[3] : panda_mixed_zeros, arg[4] ? arg[4] : panda_mixed_zeros, res[0], res[1], res[2], res[3], res[4], res[5]);
   return 0;
 }
 
-int panda_mixed_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[4], casadi_real dtheta_d[4], casadi_real tau_d[4], casadi_real tau_r_d[3], casadi_real dtau_r_d[3], casadi_real ddtau_r_d[3], casadi_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[6];
+int panda_mixed_feedforward_flat(const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real theta_d[4], panda_mixed_real dtheta_d[4], panda_mixed_real tau_d[4], panda_mixed_real tau_r_d[3], panda_mixed_real dtau_r_d[3], panda_mixed_real ddtau_r_d[3], panda_mixed_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]) {
+  const panda_mixed_real* arg[5];
+  panda_mixed_real* res[6];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !theta_d || !dtheta_d || !tau_d || !tau_r_d || !dtau_r_d || !ddtau_r_d) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(q_d, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -23164,7 +23164,7 @@ int panda_mixed_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_feedforward_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
@@ -23172,11 +23172,11 @@ int panda_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int panda_mixed_feedforward_n_in(void) { return 5; }
+panda_mixed_int panda_mixed_feedforward_n_in(void) { return 5; }
 
-casadi_int panda_mixed_feedforward_n_out(void) { return 6; }
+panda_mixed_int panda_mixed_feedforward_n_out(void) { return 6; }
 
-const char* panda_mixed_feedforward_name_in(casadi_int i) {
+const char* panda_mixed_feedforward_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -23187,7 +23187,7 @@ const char* panda_mixed_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_feedforward_name_out(casadi_int i) {
+const char* panda_mixed_feedforward_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -23199,7 +23199,7 @@ const char* panda_mixed_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_feedforward_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_feedforward_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_feedforward_sp_in0;
     case 1: return panda_mixed_feedforward_sp_in1;
@@ -23210,7 +23210,7 @@ const casadi_int* panda_mixed_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_feedforward_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_feedforward_sp_out0;
     case 1: return panda_mixed_feedforward_sp_out1;
@@ -23225,33 +23225,33 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_CONTROLLER)
-static const casadi_int panda_mixed_controller_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_controller_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_sp_in5[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_sp_out0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_controller_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_sp_in2[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_sp_in3[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_sp_in4[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_sp_in5[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_sp_out0[3] = {7, 1, 1};
 
 /* controller is composed of calls: panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body */
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, const panda_mixed_real* x5, panda_mixed_real* r0, panda_mixed_real* w) {
   panda_mixed_state_terms_body(x0, w);
   panda_mixed_controller_step0_tail_body(w, x0, x1, x2, x3, x4, x5, w + 73, w + 101, w + 108, w + 115, w + 122, w + 129);
   panda_mixed_state_terms_body(w + 73, w);
   panda_mixed_controller_continuous_tail_body(w, w + 73, w + 101, w + 108, w + 115, w + 122, w + 129, r0);
 }
 
-int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_controller(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 136 reals of w that _work reports hold the values between the calls */
   panda_mixed_controller_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, arg[3] ? arg[3] : panda_mixed_zeros, arg[4] ? arg[4] : panda_mixed_zeros, arg[5] ? arg[5] : panda_mixed_zeros, res[0], w);
   return 0;
 }
 
-int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int panda_mixed_controller_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]) {
+  const panda_mixed_real* arg[6];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !u) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -23273,7 +23273,14 @@ int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int panda_mixed_controller_checked(panda_mixed_real dt, const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PANDA_MIXED_CONTROL_PERIOD) <= 1e-06 * PANDA_MIXED_CONTROL_PERIOD))
+    return PANDA_MIXED_ERR_RATE_MISMATCH;
+  return panda_mixed_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, u, work);
+}
+
+int panda_mixed_controller_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -23281,11 +23288,11 @@ int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int panda_mixed_controller_n_in(void) { return 6; }
+panda_mixed_int panda_mixed_controller_n_in(void) { return 6; }
 
-casadi_int panda_mixed_controller_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_controller_n_out(void) { return 1; }
 
-const char* panda_mixed_controller_name_in(casadi_int i) {
+const char* panda_mixed_controller_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -23297,14 +23304,14 @@ const char* panda_mixed_controller_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_controller_name_out(casadi_int i) {
+const char* panda_mixed_controller_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_controller_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_controller_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_controller_sp_in0;
     case 1: return panda_mixed_controller_sp_in1;
@@ -23316,7 +23323,7 @@ const casadi_int* panda_mixed_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_controller_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_controller_sp_out0;
     default: return 0;
@@ -23326,31 +23333,31 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i) {
 
 /* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j) */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int panda_mixed_controller_continuous_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_controller_continuous_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_continuous_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_continuous_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_continuous_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_continuous_sp_in5[3] = {7, 1, 1};
-static const casadi_int panda_mixed_controller_continuous_sp_out0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_continuous_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_controller_continuous_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_continuous_sp_in2[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_continuous_sp_in3[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_continuous_sp_in4[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_continuous_sp_in5[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_controller_continuous_sp_out0[3] = {7, 1, 1};
 
 /* controller_continuous is composed of calls: panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body */
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_controller_continuous_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, const panda_mixed_real* x4, const panda_mixed_real* x5, panda_mixed_real* r0, panda_mixed_real* w) {
   panda_mixed_state_terms_body(x0, w);
   panda_mixed_controller_continuous_tail_body(w, x0, x1, x2, x3, x4, x5, r0);
 }
 
-int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_controller_continuous(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 73 reals of w that _work reports hold the values between the calls */
   panda_mixed_controller_continuous_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, arg[3] ? arg[3] : panda_mixed_zeros, arg[4] ? arg[4] : panda_mixed_zeros, arg[5] ? arg[5] : panda_mixed_zeros, res[0], w);
   return 0;
 }
 
-int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int panda_mixed_controller_continuous_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const panda_mixed_real* arg[6];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !u) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -23372,7 +23379,7 @@ int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_controller_continuous_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -23380,11 +23387,11 @@ int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int panda_mixed_controller_continuous_n_in(void) { return 6; }
+panda_mixed_int panda_mixed_controller_continuous_n_in(void) { return 6; }
 
-casadi_int panda_mixed_controller_continuous_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_controller_continuous_n_out(void) { return 1; }
 
-const char* panda_mixed_controller_continuous_name_in(casadi_int i) {
+const char* panda_mixed_controller_continuous_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -23396,14 +23403,14 @@ const char* panda_mixed_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_controller_continuous_name_out(casadi_int i) {
+const char* panda_mixed_controller_continuous_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_controller_continuous_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_controller_continuous_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_controller_continuous_sp_in0;
     case 1: return panda_mixed_controller_continuous_sp_in1;
@@ -23415,7 +23422,7 @@ const casadi_int* panda_mixed_controller_continuous_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_controller_continuous_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_controller_continuous_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_controller_continuous_sp_out0;
     default: return 0;
@@ -23425,12 +23432,12 @@ const casadi_int* panda_mixed_controller_continuous_sparsity_out(casadi_int i) {
 
 /* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_COMPENSATOR)
-static const casadi_int panda_mixed_compensator_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_compensator_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_compensator_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_mixed_compensator_sp_out1[3] = {6, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_sp_out0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_sp_out1[3] = {6, 1, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_compensator_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_compensator_body(const panda_mixed_real* x0, const panda_mixed_real* x1, panda_mixed_real* r0, panda_mixed_real* r1) {
   if (r0) {
     r0[0] = x1[0];
     r0[1] = x1[1];
@@ -23450,15 +23457,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_compensator_body(const casadi_re
   }
 }
 
-int panda_mixed_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_compensator(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_compensator_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_mixed_compensator_flat(const casadi_real x[28], const casadi_real w[7], casadi_real u[7], casadi_real dxi[6], casadi_real work[PANDA_MIXED_COMPENSATOR_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int panda_mixed_compensator_flat(const panda_mixed_real x[28], const panda_mixed_real w[7], panda_mixed_real u[7], panda_mixed_real dxi[6], panda_mixed_real work[PANDA_MIXED_COMPENSATOR_SZ_WORK]) {
+  const panda_mixed_real* arg[2];
+  panda_mixed_real* res[2];
   int i;
   if (!work || !x || !w || !u || !dxi) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -23475,7 +23482,7 @@ int panda_mixed_compensator_flat(const casadi_real x[28], const casadi_real w[7]
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_compensator_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -23483,11 +23490,11 @@ int panda_mixed_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int panda_mixed_compensator_n_in(void) { return 2; }
+panda_mixed_int panda_mixed_compensator_n_in(void) { return 2; }
 
-casadi_int panda_mixed_compensator_n_out(void) { return 2; }
+panda_mixed_int panda_mixed_compensator_n_out(void) { return 2; }
 
-const char* panda_mixed_compensator_name_in(casadi_int i) {
+const char* panda_mixed_compensator_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -23495,7 +23502,7 @@ const char* panda_mixed_compensator_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_compensator_name_out(casadi_int i) {
+const char* panda_mixed_compensator_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "dxi";
@@ -23503,7 +23510,7 @@ const char* panda_mixed_compensator_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_compensator_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_compensator_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_compensator_sp_in0;
     case 1: return panda_mixed_compensator_sp_in1;
@@ -23511,7 +23518,7 @@ const casadi_int* panda_mixed_compensator_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_compensator_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_compensator_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_compensator_sp_out0;
     case 1: return panda_mixed_compensator_sp_out1;
@@ -23522,14 +23529,14 @@ const casadi_int* panda_mixed_compensator_sparsity_out(casadi_int i) {
 
 /* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_COMPENSATOR_STEP)
-static const casadi_int panda_mixed_compensator_step_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_compensator_step_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_compensator_step_sp_in2[3] = {1, 1, 1};
-static const casadi_int panda_mixed_compensator_step_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_mixed_compensator_step_sp_out1[3] = {6, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_step_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_step_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_step_sp_in2[3] = {1, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_step_sp_out0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_compensator_step_sp_out1[3] = {6, 1, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_compensator_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_compensator_step_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, panda_mixed_real* r0, panda_mixed_real* r1) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   w0 = x2[0] / 2.0;
   w1 = w0 * w0;
   w2 = x1[4] * w1;
@@ -23588,15 +23595,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_compensator_step_body(const casa
   }
 }
 
-int panda_mixed_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_compensator_step(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_compensator_step_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_mixed_compensator_step_flat(const casadi_real x[28], const casadi_real w[7], const casadi_real dt[1], casadi_real u[7], casadi_real xi_next[6], casadi_real work[PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[2];
+int panda_mixed_compensator_step_flat(const panda_mixed_real x[28], const panda_mixed_real w[7], const panda_mixed_real dt[1], panda_mixed_real u[7], panda_mixed_real xi_next[6], panda_mixed_real work[PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK]) {
+  const panda_mixed_real* arg[3];
+  panda_mixed_real* res[2];
   int i;
   if (!work || !x || !w || !dt || !u || !xi_next) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -23615,7 +23622,7 @@ int panda_mixed_compensator_step_flat(const casadi_real x[28], const casadi_real
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_compensator_step_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -23623,11 +23630,11 @@ int panda_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int panda_mixed_compensator_step_n_in(void) { return 3; }
+panda_mixed_int panda_mixed_compensator_step_n_in(void) { return 3; }
 
-casadi_int panda_mixed_compensator_step_n_out(void) { return 2; }
+panda_mixed_int panda_mixed_compensator_step_n_out(void) { return 2; }
 
-const char* panda_mixed_compensator_step_name_in(casadi_int i) {
+const char* panda_mixed_compensator_step_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -23636,7 +23643,7 @@ const char* panda_mixed_compensator_step_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_compensator_step_name_out(casadi_int i) {
+const char* panda_mixed_compensator_step_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "xi_next";
@@ -23644,7 +23651,7 @@ const char* panda_mixed_compensator_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_compensator_step_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_compensator_step_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_compensator_step_sp_in0;
     case 1: return panda_mixed_compensator_step_sp_in1;
@@ -23653,7 +23660,7 @@ const casadi_int* panda_mixed_compensator_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_compensator_step_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_compensator_step_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_compensator_step_sp_out0;
     case 1: return panda_mixed_compensator_step_sp_out1;
@@ -23664,13 +23671,13 @@ const casadi_int* panda_mixed_compensator_step_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_FORWARD_KINEMATICS)
-static const casadi_int panda_mixed_forward_kinematics_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_mixed_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int panda_mixed_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const panda_mixed_int panda_mixed_forward_kinematics_sp_in0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const panda_mixed_int panda_mixed_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_forward_kinematics_body(const panda_mixed_real* x0, panda_mixed_real* r0, panda_mixed_real* r1) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
   w0 = cos(x0[2]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -23826,15 +23833,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_forward_kinematics_body(const ca
   }
 }
 
-int panda_mixed_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_forward_kinematics(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_forward_kinematics_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_mixed_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_mixed_forward_kinematics_flat(const panda_mixed_real q[7], panda_mixed_real position[3], panda_mixed_real rotation[9], panda_mixed_real work[PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(q, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -23849,7 +23856,7 @@ int panda_mixed_forward_kinematics_flat(const casadi_real q[7], casadi_real posi
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_forward_kinematics_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -23857,18 +23864,18 @@ int panda_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int panda_mixed_forward_kinematics_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int panda_mixed_forward_kinematics_n_out(void) { return 2; }
+panda_mixed_int panda_mixed_forward_kinematics_n_out(void) { return 2; }
 
-const char* panda_mixed_forward_kinematics_name_in(casadi_int i) {
+const char* panda_mixed_forward_kinematics_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_mixed_forward_kinematics_name_out(casadi_int i) {
+const char* panda_mixed_forward_kinematics_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -23876,14 +23883,14 @@ const char* panda_mixed_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_forward_kinematics_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_forward_kinematics_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_forward_kinematics_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_forward_kinematics_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_forward_kinematics_sp_out0;
     case 1: return panda_mixed_forward_kinematics_sp_out1;
@@ -23894,13 +23901,13 @@ const casadi_int* panda_mixed_forward_kinematics_sparsity_out(casadi_int i) {
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_JACOBIAN)
-static const casadi_int panda_mixed_jacobian_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_mixed_jacobian_sp_out0[3] = {6, 7, 1};
+static const panda_mixed_int panda_mixed_jacobian_sp_in0[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_jacobian_sp_out0[3] = {6, 7, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_jacobian_body(const panda_mixed_real* x0, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
   w0 = cos(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -24119,15 +24126,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_jacobian_body(const casadi_real*
   }
 }
 
-int panda_mixed_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_jacobian(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_jacobian_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_MIXED_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_mixed_jacobian_flat(const panda_mixed_real q[7], panda_mixed_real J[42], panda_mixed_real work[PANDA_MIXED_JACOBIAN_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !q || !J) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(q, 7)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -24139,7 +24146,7 @@ int panda_mixed_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_jacobian_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -24147,32 +24154,32 @@ int panda_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int panda_mixed_jacobian_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_jacobian_n_in(void) { return 1; }
 
-casadi_int panda_mixed_jacobian_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_jacobian_n_out(void) { return 1; }
 
-const char* panda_mixed_jacobian_name_in(casadi_int i) {
+const char* panda_mixed_jacobian_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_mixed_jacobian_name_out(casadi_int i) {
+const char* panda_mixed_jacobian_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_jacobian_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_jacobian_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_jacobian_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_jacobian_sp_out0;
     default: return 0;
@@ -24183,19 +24190,19 @@ const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_OBSERVER_INIT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_init_body(const panda_mixed_real* x0, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_mixed_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_mixed_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_mixed_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_mixed_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_mixed_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_mixed_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -27567,18 +27574,18 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_init_body(const casadi_
 #endif
 
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_OBSERVER_INIT)
-static const casadi_int panda_mixed_observer_init_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_observer_init_sp_out0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_observer_init_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_observer_init_sp_out0[3] = {28, 1, 1};
 
-int panda_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_observer_init(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_observer_init_body(arg[0] ? arg[0] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_mixed_observer_init_flat(const panda_mixed_real x[28], panda_mixed_real p_hat[28], panda_mixed_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]) {
+  const panda_mixed_real* arg[1];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !p_hat) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -27590,7 +27597,7 @@ int panda_mixed_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_observer_init_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -27598,32 +27605,32 @@ int panda_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int panda_mixed_observer_init_n_in(void) { return 1; }
+panda_mixed_int panda_mixed_observer_init_n_in(void) { return 1; }
 
-casadi_int panda_mixed_observer_init_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_observer_init_n_out(void) { return 1; }
 
-const char* panda_mixed_observer_init_name_in(casadi_int i) {
+const char* panda_mixed_observer_init_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_mixed_observer_init_name_out(casadi_int i) {
+const char* panda_mixed_observer_init_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_observer_init_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_observer_init_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_observer_init_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_observer_init_sp_out0;
     default: return 0;
@@ -27633,17 +27640,17 @@ const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_OBSERVER_STEP)
-static const casadi_int panda_mixed_observer_step_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_observer_step_sp_in1[3] = {28, 1, 1};
-static const casadi_int panda_mixed_observer_step_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_mixed_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int panda_mixed_observer_step_sp_out0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_observer_step_sp_out1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_observer_step_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_observer_step_sp_in1[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_observer_step_sp_in2[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_observer_step_sp_in3[3] = {1, 1, 1};
+static const panda_mixed_int panda_mixed_observer_step_sp_out0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_observer_step_sp_out1[3] = {7, 1, 1};
 
 /* observer_step is composed of calls: panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body */
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, panda_mixed_real* r0, panda_mixed_real* r1) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x1[21] - x0[21];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -27660,8 +27667,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (panda_mixed_real)(1e-06 < w2);
+  w6 = (panda_mixed_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -27687,8 +27694,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   w6 = w4 / 2.0;
   w6 = 1.0 - w6;
   w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
+  w6 = (panda_mixed_real)(1e-06 < w4);
+  w7 = (panda_mixed_real)(!w6);
   w5 = (w7 != 0.0 ? w5 : 0.0);
   w7 = fmax(w4, 1e-06);
   w4 = -w4;
@@ -27714,8 +27721,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   w7 = w5 / 2.0;
   w7 = 1.0 - w7;
   w6 = w7 + w6;
-  w7 = (casadi_real)(1e-06 < w5);
-  w8 = (casadi_real)(!w7);
+  w7 = (panda_mixed_real)(1e-06 < w5);
+  w8 = (panda_mixed_real)(!w7);
   w6 = (w8 != 0.0 ? w6 : 0.0);
   w8 = fmax(w5, 1e-06);
   w5 = -w5;
@@ -27741,8 +27748,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   w8 = w6 / 2.0;
   w8 = 1.0 - w8;
   w7 = w8 + w7;
-  w8 = (casadi_real)(1e-06 < w6);
-  w9 = (casadi_real)(!w8);
+  w8 = (panda_mixed_real)(1e-06 < w6);
+  w9 = (panda_mixed_real)(!w8);
   w7 = (w9 != 0.0 ? w7 : 0.0);
   w9 = fmax(w6, 1e-06);
   w6 = -w6;
@@ -27768,8 +27775,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   w9 = w7 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w7);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_mixed_real)(1e-06 < w7);
+  w10 = (panda_mixed_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w7, 1e-06);
   w7 = -w7;
@@ -27795,8 +27802,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   w10 = w8 / 2.0;
   w10 = 1.0 - w10;
   w9 = w10 + w9;
-  w10 = (casadi_real)(1e-06 < w8);
-  w11 = (casadi_real)(!w10);
+  w10 = (panda_mixed_real)(1e-06 < w8);
+  w11 = (panda_mixed_real)(!w10);
   w9 = (w11 != 0.0 ? w9 : 0.0);
   w11 = fmax(w8, 1e-06);
   w8 = -w8;
@@ -27822,8 +27829,8 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   w9 = w3 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w3);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_mixed_real)(1e-06 < w3);
+  w10 = (panda_mixed_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w3, 1e-06);
   w3 = -w3;
@@ -27884,21 +27891,21 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_step1_body(const c
   }
 }
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_observer_step_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, const panda_mixed_real* x3, panda_mixed_real* r0, panda_mixed_real* r1, panda_mixed_real* w) {
   panda_mixed_observer_init_body(x0, w);
   panda_mixed_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int panda_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_observer_step(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   panda_mixed_observer_step_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, arg[3] ? arg[3] : panda_mixed_zeros, res[0], res[1], w);
   return 0;
 }
 
-int panda_mixed_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int panda_mixed_observer_step_flat(const panda_mixed_real x[28], const panda_mixed_real p_hat[28], const panda_mixed_real L[7], const panda_mixed_real dt[1], panda_mixed_real p_hat_next[28], panda_mixed_real tau_ext_hat[7], panda_mixed_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]) {
+  const panda_mixed_real* arg[4];
+  panda_mixed_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -27919,7 +27926,7 @@ int panda_mixed_observer_step_flat(const casadi_real x[28], const casadi_real p_
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_observer_step_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -27927,11 +27934,11 @@ int panda_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int panda_mixed_observer_step_n_in(void) { return 4; }
+panda_mixed_int panda_mixed_observer_step_n_in(void) { return 4; }
 
-casadi_int panda_mixed_observer_step_n_out(void) { return 2; }
+panda_mixed_int panda_mixed_observer_step_n_out(void) { return 2; }
 
-const char* panda_mixed_observer_step_name_in(casadi_int i) {
+const char* panda_mixed_observer_step_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -27941,7 +27948,7 @@ const char* panda_mixed_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_observer_step_name_out(casadi_int i) {
+const char* panda_mixed_observer_step_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -27949,7 +27956,7 @@ const char* panda_mixed_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_observer_step_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_observer_step_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_observer_step_sp_in0;
     case 1: return panda_mixed_observer_step_sp_in1;
@@ -27959,7 +27966,7 @@ const casadi_int* panda_mixed_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_observer_step_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_observer_step_sp_out0;
     case 1: return panda_mixed_observer_step_sp_out1;
@@ -27970,18 +27977,18 @@ const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PANDA_MIXED_SELECT) || defined(PANDA_MIXED_WITH_DYNAMICS_LOAD)
-static const casadi_int panda_mixed_dynamics_load_sp_in0[3] = {28, 1, 1};
-static const casadi_int panda_mixed_dynamics_load_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_mixed_dynamics_load_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_mixed_dynamics_load_sp_out0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_dynamics_load_sp_in0[3] = {28, 1, 1};
+static const panda_mixed_int panda_mixed_dynamics_load_sp_in1[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_dynamics_load_sp_in2[3] = {7, 1, 1};
+static const panda_mixed_int panda_mixed_dynamics_load_sp_out0[3] = {28, 1, 1};
 
-static PANDA_MIXED_OUT_OF_LINE void panda_mixed_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_MIXED_OUT_OF_LINE void panda_mixed_dynamics_load_body(const panda_mixed_real* x0, const panda_mixed_real* x1, const panda_mixed_real* x2, panda_mixed_real* r0) {
+  panda_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_mixed_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -29857,15 +29864,15 @@ static PANDA_MIXED_OUT_OF_LINE void panda_mixed_dynamics_load_body(const casadi_
   }
 }
 
-int panda_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_mixed_dynamics_load(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_mixed_dynamics_load_body(arg[0] ? arg[0] : panda_mixed_zeros, arg[1] ? arg[1] : panda_mixed_zeros, arg[2] ? arg[2] : panda_mixed_zeros, res[0]);
   return 0;
 }
 
-int panda_mixed_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int panda_mixed_dynamics_load_flat(const panda_mixed_real x[28], const panda_mixed_real u[7], const panda_mixed_real tau_ext[7], panda_mixed_real dx[28], panda_mixed_real work[PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK]) {
+  const panda_mixed_real* arg[3];
+  panda_mixed_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return PANDA_MIXED_ERR_NULL_ARGUMENT;
   if (!panda_mixed_all_finite(x, 28)) return PANDA_MIXED_ERR_NONFINITE_INPUT;
@@ -29881,7 +29888,7 @@ int panda_mixed_dynamics_load_flat(const casadi_real x[28], const casadi_real u[
   return PANDA_MIXED_OK;
 }
 
-int panda_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_mixed_dynamics_load_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -29889,11 +29896,11 @@ int panda_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int panda_mixed_dynamics_load_n_in(void) { return 3; }
+panda_mixed_int panda_mixed_dynamics_load_n_in(void) { return 3; }
 
-casadi_int panda_mixed_dynamics_load_n_out(void) { return 1; }
+panda_mixed_int panda_mixed_dynamics_load_n_out(void) { return 1; }
 
-const char* panda_mixed_dynamics_load_name_in(casadi_int i) {
+const char* panda_mixed_dynamics_load_name_in(panda_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -29902,14 +29909,14 @@ const char* panda_mixed_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* panda_mixed_dynamics_load_name_out(casadi_int i) {
+const char* panda_mixed_dynamics_load_name_out(panda_mixed_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_mixed_dynamics_load_sparsity_in(casadi_int i) {
+const panda_mixed_int* panda_mixed_dynamics_load_sparsity_in(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_dynamics_load_sp_in0;
     case 1: return panda_mixed_dynamics_load_sp_in1;
@@ -29918,7 +29925,7 @@ const casadi_int* panda_mixed_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_mixed_dynamics_load_sparsity_out(casadi_int i) {
+const panda_mixed_int* panda_mixed_dynamics_load_sparsity_out(panda_mixed_int i) {
   switch (i) {
     case 0: return panda_mixed_dynamics_load_sp_out0;
     default: return 0;

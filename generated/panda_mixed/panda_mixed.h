@@ -30,12 +30,13 @@
 #ifndef PANDA_MIXED_H
 #define PANDA_MIXED_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds panda_mixed_real values and
+ * panda_mixed_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double panda_mixed_real;
+typedef long long int panda_mixed_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PANDA_MIXED_ERR_SINGULAR_DECOUPLING 5
 #define PANDA_MIXED_ERR_OUTSIDE_DOMAIN 6
 #define PANDA_MIXED_ERR_NOT_CONVERGED 7
+/* returned by panda_mixed_controller_checked only: dt is not the period the sampled law was built for */
+#define PANDA_MIXED_ERR_RATE_MISMATCH 8
 
 #define PANDA_MIXED_N 7
 #define PANDA_MIXED_NP 0
@@ -89,7 +92,9 @@ extern "C" {
  * inputs: x[28], u[7]
  * outputs: dx[28]
  * operations: 1908
- * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
+ * float: relative error 2.4e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_DYNAMICS_SZ_ARG 2
 #define PANDA_MIXED_DYNAMICS_SZ_RES 1
@@ -97,21 +102,23 @@ extern "C" {
 #define PANDA_MIXED_DYNAMICS_SZ_W 0
 #define PANDA_MIXED_DYNAMICS_SZ_WORK 28
 #define PANDA_MIXED_DYNAMICS_STACK_BOUND 1816
-int panda_mixed_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_dynamics_flat(const casadi_real x[28], const casadi_real u[7], casadi_real dx[28], casadi_real work[PANDA_MIXED_DYNAMICS_SZ_WORK]);
-int panda_mixed_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_dynamics_n_in(void);
-casadi_int panda_mixed_dynamics_n_out(void);
-const char* panda_mixed_dynamics_name_in(casadi_int i);
-const char* panda_mixed_dynamics_name_out(casadi_int i);
-const casadi_int* panda_mixed_dynamics_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i);
+int panda_mixed_dynamics(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_dynamics_flat(const panda_mixed_real x[28], const panda_mixed_real u[7], panda_mixed_real dx[28], panda_mixed_real work[PANDA_MIXED_DYNAMICS_SZ_WORK]);
+int panda_mixed_dynamics_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_dynamics_n_in(void);
+panda_mixed_int panda_mixed_dynamics_n_out(void);
+const char* panda_mixed_dynamics_name_in(panda_mixed_int i);
+const char* panda_mixed_dynamics_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_dynamics_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_dynamics_sparsity_out(panda_mixed_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[28]
  * outputs: z[28]
  * operations: 3504
- * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals
+ * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
+ * float: relative error 7.7e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_PSI_SZ_ARG 1
 #define PANDA_MIXED_PSI_SZ_RES 1
@@ -119,21 +126,23 @@ const casadi_int* panda_mixed_dynamics_sparsity_out(casadi_int i);
 #define PANDA_MIXED_PSI_SZ_W 0
 #define PANDA_MIXED_PSI_SZ_WORK 28
 #define PANDA_MIXED_PSI_STACK_BOUND 2928
-int panda_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_psi_flat(const casadi_real x[28], casadi_real z[28], casadi_real work[PANDA_MIXED_PSI_SZ_WORK]);
-int panda_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_psi_n_in(void);
-casadi_int panda_mixed_psi_n_out(void);
-const char* panda_mixed_psi_name_in(casadi_int i);
-const char* panda_mixed_psi_name_out(casadi_int i);
-const casadi_int* panda_mixed_psi_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i);
+int panda_mixed_psi(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_psi_flat(const panda_mixed_real x[28], panda_mixed_real z[28], panda_mixed_real work[PANDA_MIXED_PSI_SZ_WORK]);
+int panda_mixed_psi_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_psi_n_in(void);
+panda_mixed_int panda_mixed_psi_n_out(void);
+const char* panda_mixed_psi_name_in(panda_mixed_int i);
+const char* panda_mixed_psi_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_psi_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_psi_sparsity_out(panda_mixed_int i);
 
 /* psi_inv: x = Psi^-1(z): S = M ddq + N (rigid: tau_r, its rate), theta = q + S / kappa
  * inputs: z[28]
  * outputs: x[28]
  * operations: 2115
- * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 181 scalar locals * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 2840 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 181 scalar locals
+ * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 2840 bytes for the flat call, excluding libm
+ * float: relative error 6.7e-05, 4.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_PSI_INV_SZ_ARG 1
 #define PANDA_MIXED_PSI_INV_SZ_RES 1
@@ -141,21 +150,23 @@ const casadi_int* panda_mixed_psi_sparsity_out(casadi_int i);
 #define PANDA_MIXED_PSI_INV_SZ_W 0
 #define PANDA_MIXED_PSI_INV_SZ_WORK 28
 #define PANDA_MIXED_PSI_INV_STACK_BOUND 2840
-int panda_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_psi_inv_flat(const casadi_real z[28], casadi_real x[28], casadi_real work[PANDA_MIXED_PSI_INV_SZ_WORK]);
-int panda_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_psi_inv_n_in(void);
-casadi_int panda_mixed_psi_inv_n_out(void);
-const char* panda_mixed_psi_inv_name_in(casadi_int i);
-const char* panda_mixed_psi_inv_name_out(casadi_int i);
-const casadi_int* panda_mixed_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
+int panda_mixed_psi_inv(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_psi_inv_flat(const panda_mixed_real z[28], panda_mixed_real x[28], panda_mixed_real work[PANDA_MIXED_PSI_INV_SZ_WORK]);
+int panda_mixed_psi_inv_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_psi_inv_n_in(void);
+panda_mixed_int panda_mixed_psi_inv_n_out(void);
+const char* panda_mixed_psi_inv_name_in(panda_mixed_int i);
+const char* panda_mixed_psi_inv_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_psi_inv_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_psi_inv_sparsity_out(panda_mixed_int i);
 
 /* alpha: [q4; ddk] = alpha(x) + Q(x) u
  * inputs: x[28]
  * outputs: alpha[7]
  * operations: 5468
- * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5488 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_MIXED_ALPHA_STACK_BOUND = 5488 bytes for the flat call, excluding libm
+ * float: relative error 3.8e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_ALPHA_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_SZ_RES 1
@@ -163,21 +174,23 @@ const casadi_int* panda_mixed_psi_inv_sparsity_out(casadi_int i);
 #define PANDA_MIXED_ALPHA_SZ_W 0
 #define PANDA_MIXED_ALPHA_SZ_WORK 7
 #define PANDA_MIXED_ALPHA_STACK_BOUND 5488
-int panda_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_alpha_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real work[PANDA_MIXED_ALPHA_SZ_WORK]);
-int panda_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_alpha_n_in(void);
-casadi_int panda_mixed_alpha_n_out(void);
-const char* panda_mixed_alpha_name_in(casadi_int i);
-const char* panda_mixed_alpha_name_out(casadi_int i);
-const casadi_int* panda_mixed_alpha_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i);
+int panda_mixed_alpha(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_alpha_flat(const panda_mixed_real x[28], panda_mixed_real alpha[7], panda_mixed_real work[PANDA_MIXED_ALPHA_SZ_WORK]);
+int panda_mixed_alpha_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_alpha_n_in(void);
+panda_mixed_int panda_mixed_alpha_n_out(void);
+const char* panda_mixed_alpha_name_in(panda_mixed_int i);
+const char* panda_mixed_alpha_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_alpha_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_alpha_sparsity_out(panda_mixed_int i);
 
 /* decoupling: Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)
  * inputs: x[28]
  * outputs: Q[7x7]
  * operations: 1078
- * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 5488 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 5488 bytes for the flat call, excluding libm
+ * float: relative error 3.5e-06, 5.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_DECOUPLING_SZ_RES 1
@@ -185,21 +198,23 @@ const casadi_int* panda_mixed_alpha_sparsity_out(casadi_int i);
 #define PANDA_MIXED_DECOUPLING_SZ_W 0
 #define PANDA_MIXED_DECOUPLING_SZ_WORK 49
 #define PANDA_MIXED_DECOUPLING_STACK_BOUND 5488
-int panda_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_decoupling_flat(const casadi_real x[28], casadi_real Q[49], casadi_real work[PANDA_MIXED_DECOUPLING_SZ_WORK]);
-int panda_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_decoupling_n_in(void);
-casadi_int panda_mixed_decoupling_n_out(void);
-const char* panda_mixed_decoupling_name_in(casadi_int i);
-const char* panda_mixed_decoupling_name_out(casadi_int i);
-const casadi_int* panda_mixed_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
+int panda_mixed_decoupling(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_decoupling_flat(const panda_mixed_real x[28], panda_mixed_real Q[49], panda_mixed_real work[PANDA_MIXED_DECOUPLING_SZ_WORK]);
+int panda_mixed_decoupling_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_decoupling_n_in(void);
+panda_mixed_int panda_mixed_decoupling_n_out(void);
+const char* panda_mixed_decoupling_name_in(panda_mixed_int i);
+const char* panda_mixed_decoupling_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_decoupling_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_decoupling_sparsity_out(panda_mixed_int i);
 
 /* alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation
  * inputs: x[28]
  * outputs: alpha[7], Q[7x7]
  * operations: 5791
- * work: PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 380 scalar locals * stack: at most PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 5248 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 380 scalar locals
+ * stack: at most PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 5248 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-05, 5.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_RES 2
@@ -207,21 +222,23 @@ const casadi_int* panda_mixed_decoupling_sparsity_out(casadi_int i);
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK 56
 #define PANDA_MIXED_ALPHA_DECOUPLING_STACK_BOUND 5248
-int panda_mixed_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_alpha_decoupling_flat(const casadi_real x[28], casadi_real alpha[7], casadi_real Q[49], casadi_real work[PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK]);
-int panda_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_alpha_decoupling_n_in(void);
-casadi_int panda_mixed_alpha_decoupling_n_out(void);
-const char* panda_mixed_alpha_decoupling_name_in(casadi_int i);
-const char* panda_mixed_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* panda_mixed_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_alpha_decoupling_sparsity_out(casadi_int i);
+int panda_mixed_alpha_decoupling(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_alpha_decoupling_flat(const panda_mixed_real x[28], panda_mixed_real alpha[7], panda_mixed_real Q[49], panda_mixed_real work[PANDA_MIXED_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_mixed_alpha_decoupling_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_alpha_decoupling_n_in(void);
+panda_mixed_int panda_mixed_alpha_decoupling_n_out(void);
+const char* panda_mixed_alpha_decoupling_name_in(panda_mixed_int i);
+const char* panda_mixed_alpha_decoupling_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_alpha_decoupling_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_alpha_decoupling_sparsity_out(panda_mixed_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[28], v[7]
  * outputs: u[7]
  * operations: 5576
- * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5800 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w
+ * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5800 bytes for the flat call, excluding libm
+ * float: relative error 2.0e-05, 4.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
@@ -229,21 +246,23 @@ const casadi_int* panda_mixed_alpha_decoupling_sparsity_out(casadi_int i);
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_W 73
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK 80
 #define PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND 5800
-int panda_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_linearizing_control_flat(const casadi_real x[28], const casadi_real v[7], casadi_real u[7], casadi_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
-int panda_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_linearizing_control_n_in(void);
-casadi_int panda_mixed_linearizing_control_n_out(void);
-const char* panda_mixed_linearizing_control_name_in(casadi_int i);
-const char* panda_mixed_linearizing_control_name_out(casadi_int i);
-const casadi_int* panda_mixed_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i);
+int panda_mixed_linearizing_control(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_linearizing_control_flat(const panda_mixed_real x[28], const panda_mixed_real v[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
+int panda_mixed_linearizing_control_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_linearizing_control_n_in(void);
+panda_mixed_int panda_mixed_linearizing_control_n_out(void);
+const char* panda_mixed_linearizing_control_name_in(panda_mixed_int i);
+const char* panda_mixed_linearizing_control_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_linearizing_control_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_linearizing_control_sparsity_out(panda_mixed_int i);
 
 /* feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: theta_d[4], dtheta_d[4], tau_d[4], tau_r_d[3], dtau_r_d[3], ddtau_r_d[3]
  * operations: 3528
- * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 342 scalar locals * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5032 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 342 scalar locals
+ * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5032 bytes for the flat call, excluding libm
+ * float: relative error 8.7e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_FEEDFORWARD_SZ_ARG 5
 #define PANDA_MIXED_FEEDFORWARD_SZ_RES 6
@@ -251,21 +270,23 @@ const casadi_int* panda_mixed_linearizing_control_sparsity_out(casadi_int i);
 #define PANDA_MIXED_FEEDFORWARD_SZ_W 0
 #define PANDA_MIXED_FEEDFORWARD_SZ_WORK 21
 #define PANDA_MIXED_FEEDFORWARD_STACK_BOUND 5032
-int panda_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real theta_d[4], casadi_real dtheta_d[4], casadi_real tau_d[4], casadi_real tau_r_d[3], casadi_real dtau_r_d[3], casadi_real ddtau_r_d[3], casadi_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]);
-int panda_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_feedforward_n_in(void);
-casadi_int panda_mixed_feedforward_n_out(void);
-const char* panda_mixed_feedforward_name_in(casadi_int i);
-const char* panda_mixed_feedforward_name_out(casadi_int i);
-const casadi_int* panda_mixed_feedforward_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
+int panda_mixed_feedforward(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_feedforward_flat(const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real theta_d[4], panda_mixed_real dtheta_d[4], panda_mixed_real tau_d[4], panda_mixed_real tau_r_d[3], panda_mixed_real dtau_r_d[3], panda_mixed_real ddtau_r_d[3], panda_mixed_real work[PANDA_MIXED_FEEDFORWARD_SZ_WORK]);
+int panda_mixed_feedforward_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_feedforward_n_in(void);
+panda_mixed_int panda_mixed_feedforward_n_out(void);
+const char* panda_mixed_feedforward_name_in(panda_mixed_int i);
+const char* panda_mixed_feedforward_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_feedforward_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_feedforward_sparsity_out(panda_mixed_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 11419
- * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 5864 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 5864 bytes for the flat call, excluding libm
+ * float: relative error 3.1e-05, 4.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
@@ -273,21 +294,33 @@ const casadi_int* panda_mixed_feedforward_sparsity_out(casadi_int i);
 #define PANDA_MIXED_CONTROLLER_SZ_W 136
 #define PANDA_MIXED_CONTROLLER_SZ_WORK 143
 #define PANDA_MIXED_CONTROLLER_STACK_BOUND 5864
-int panda_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_controller_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
-int panda_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_controller_n_in(void);
-casadi_int panda_mixed_controller_n_out(void);
-const char* panda_mixed_controller_name_in(casadi_int i);
-const char* panda_mixed_controller_name_out(casadi_int i);
-const casadi_int* panda_mixed_controller_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
+int panda_mixed_controller(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_controller_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
+int panda_mixed_controller_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_controller_n_in(void);
+panda_mixed_int panda_mixed_controller_n_out(void);
+const char* panda_mixed_controller_name_in(panda_mixed_int i);
+const char* panda_mixed_controller_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_sparsity_out(panda_mixed_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. panda_mixed_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PANDA_MIXED_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PANDA_MIXED_CONTROL_PERIOD| > 1e-06 * PANDA_MIXED_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what panda_mixed_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PANDA_MIXED_CONTROL_RATE_HZ 1000.0
+#define PANDA_MIXED_CONTROL_PERIOD 0.001
+int panda_mixed_controller_checked(panda_mixed_real dt, const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: u[7]
  * operations: 5692
- * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 5864 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 5864 bytes for the flat call, excluding libm
+ * float: relative error 2.8e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -295,21 +328,23 @@ const casadi_int* panda_mixed_controller_sparsity_out(casadi_int i);
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_W 73
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 80
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 5864
-int panda_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_controller_continuous_flat(const casadi_real x[28], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], casadi_real u[7], casadi_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int panda_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_controller_continuous_n_in(void);
-casadi_int panda_mixed_controller_continuous_n_out(void);
-const char* panda_mixed_controller_continuous_name_in(casadi_int i);
-const char* panda_mixed_controller_continuous_name_out(casadi_int i);
-const casadi_int* panda_mixed_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_controller_continuous_sparsity_out(casadi_int i);
+int panda_mixed_controller_continuous(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_controller_continuous_flat(const panda_mixed_real x[28], const panda_mixed_real q_d[7], const panda_mixed_real dq_d[7], const panda_mixed_real ddq_d[7], const panda_mixed_real q3_d[7], const panda_mixed_real q4_d[7], panda_mixed_real u[7], panda_mixed_real work[PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_mixed_controller_continuous_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_controller_continuous_n_in(void);
+panda_mixed_int panda_mixed_controller_continuous_n_out(void);
+const char* panda_mixed_controller_continuous_name_in(panda_mixed_int i);
+const char* panda_mixed_controller_continuous_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_continuous_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_controller_continuous_sparsity_out(panda_mixed_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[28], w[7]
  * outputs: u[7], dxi[6]
  * operations: 26
- * work: PANDA_MIXED_COMPENSATOR_SZ_WORK = 13 reals (104 bytes, flat); 0 scalar locals * stack: at most PANDA_MIXED_COMPENSATOR_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_COMPENSATOR_SZ_WORK = 13 reals (104 bytes, flat); 0 scalar locals
+ * stack: at most PANDA_MIXED_COMPENSATOR_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_COMPENSATOR_SZ_ARG 2
 #define PANDA_MIXED_COMPENSATOR_SZ_RES 2
@@ -317,21 +352,23 @@ const casadi_int* panda_mixed_controller_continuous_sparsity_out(casadi_int i);
 #define PANDA_MIXED_COMPENSATOR_SZ_W 0
 #define PANDA_MIXED_COMPENSATOR_SZ_WORK 13
 #define PANDA_MIXED_COMPENSATOR_STACK_BOUND 816
-int panda_mixed_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_compensator_flat(const casadi_real x[28], const casadi_real w[7], casadi_real u[7], casadi_real dxi[6], casadi_real work[PANDA_MIXED_COMPENSATOR_SZ_WORK]);
-int panda_mixed_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_compensator_n_in(void);
-casadi_int panda_mixed_compensator_n_out(void);
-const char* panda_mixed_compensator_name_in(casadi_int i);
-const char* panda_mixed_compensator_name_out(casadi_int i);
-const casadi_int* panda_mixed_compensator_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_compensator_sparsity_out(casadi_int i);
+int panda_mixed_compensator(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_compensator_flat(const panda_mixed_real x[28], const panda_mixed_real w[7], panda_mixed_real u[7], panda_mixed_real dxi[6], panda_mixed_real work[PANDA_MIXED_COMPENSATOR_SZ_WORK]);
+int panda_mixed_compensator_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_compensator_n_in(void);
+panda_mixed_int panda_mixed_compensator_n_out(void);
+const char* panda_mixed_compensator_name_in(panda_mixed_int i);
+const char* panda_mixed_compensator_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_compensator_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_compensator_sparsity_out(panda_mixed_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[28], w[7], dt[1]
  * outputs: u[7], xi_next[6]
  * operations: 67
- * work: PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK = 13 reals (104 bytes, flat); 9 scalar locals * stack: at most PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK = 13 reals (104 bytes, flat); 9 scalar locals
+ * stack: at most PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND = 952 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_RES 2
@@ -339,21 +376,23 @@ const casadi_int* panda_mixed_compensator_sparsity_out(casadi_int i);
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_W 0
 #define PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK 13
 #define PANDA_MIXED_COMPENSATOR_STEP_STACK_BOUND 952
-int panda_mixed_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_compensator_step_flat(const casadi_real x[28], const casadi_real w[7], const casadi_real dt[1], casadi_real u[7], casadi_real xi_next[6], casadi_real work[PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK]);
-int panda_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_compensator_step_n_in(void);
-casadi_int panda_mixed_compensator_step_n_out(void);
-const char* panda_mixed_compensator_step_name_in(casadi_int i);
-const char* panda_mixed_compensator_step_name_out(casadi_int i);
-const casadi_int* panda_mixed_compensator_step_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_compensator_step_sparsity_out(casadi_int i);
+int panda_mixed_compensator_step(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_compensator_step_flat(const panda_mixed_real x[28], const panda_mixed_real w[7], const panda_mixed_real dt[1], panda_mixed_real u[7], panda_mixed_real xi_next[6], panda_mixed_real work[PANDA_MIXED_COMPENSATOR_STEP_SZ_WORK]);
+int panda_mixed_compensator_step_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_compensator_step_n_in(void);
+panda_mixed_int panda_mixed_compensator_step_n_out(void);
+const char* panda_mixed_compensator_step_name_in(panda_mixed_int i);
+const char* panda_mixed_compensator_step_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_compensator_step_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_compensator_step_sparsity_out(panda_mixed_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_RES 2
@@ -361,21 +400,23 @@ const casadi_int* panda_mixed_compensator_step_sparsity_out(casadi_int i);
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_W 0
 #define PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK 12
 #define PANDA_MIXED_FORWARD_KINEMATICS_STACK_BOUND 664
-int panda_mixed_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK]);
-int panda_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_forward_kinematics_n_in(void);
-casadi_int panda_mixed_forward_kinematics_n_out(void);
-const char* panda_mixed_forward_kinematics_name_in(casadi_int i);
-const char* panda_mixed_forward_kinematics_name_out(casadi_int i);
-const casadi_int* panda_mixed_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_forward_kinematics_sparsity_out(casadi_int i);
+int panda_mixed_forward_kinematics(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_forward_kinematics_flat(const panda_mixed_real q[7], panda_mixed_real position[3], panda_mixed_real rotation[9], panda_mixed_real work[PANDA_MIXED_FORWARD_KINEMATICS_SZ_WORK]);
+int panda_mixed_forward_kinematics_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_forward_kinematics_n_in(void);
+panda_mixed_int panda_mixed_forward_kinematics_n_out(void);
+const char* panda_mixed_forward_kinematics_name_in(panda_mixed_int i);
+const char* panda_mixed_forward_kinematics_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_forward_kinematics_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_forward_kinematics_sparsity_out(panda_mixed_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_MIXED_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_MIXED_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_MIXED_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_JACOBIAN_SZ_ARG 1
 #define PANDA_MIXED_JACOBIAN_SZ_RES 1
@@ -383,21 +424,23 @@ const casadi_int* panda_mixed_forward_kinematics_sparsity_out(casadi_int i);
 #define PANDA_MIXED_JACOBIAN_SZ_W 0
 #define PANDA_MIXED_JACOBIAN_SZ_WORK 42
 #define PANDA_MIXED_JACOBIAN_STACK_BOUND 824
-int panda_mixed_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_MIXED_JACOBIAN_SZ_WORK]);
-int panda_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_jacobian_n_in(void);
-casadi_int panda_mixed_jacobian_n_out(void);
-const char* panda_mixed_jacobian_name_in(casadi_int i);
-const char* panda_mixed_jacobian_name_out(casadi_int i);
-const casadi_int* panda_mixed_jacobian_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
+int panda_mixed_jacobian(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_jacobian_flat(const panda_mixed_real q[7], panda_mixed_real J[42], panda_mixed_real work[PANDA_MIXED_JACOBIAN_SZ_WORK]);
+int panda_mixed_jacobian_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_jacobian_n_in(void);
+panda_mixed_int panda_mixed_jacobian_n_out(void);
+const char* panda_mixed_jacobian_name_in(panda_mixed_int i);
+const char* panda_mixed_jacobian_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_jacobian_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_jacobian_sparsity_out(panda_mixed_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[28]
  * outputs: p_hat[28]
  * operations: 3492
- * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals
+ * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_RES 1
@@ -405,21 +448,23 @@ const casadi_int* panda_mixed_jacobian_sparsity_out(casadi_int i);
 #define PANDA_MIXED_OBSERVER_INIT_SZ_W 0
 #define PANDA_MIXED_OBSERVER_INIT_SZ_WORK 28
 #define PANDA_MIXED_OBSERVER_INIT_STACK_BOUND 2952
-int panda_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_observer_init_flat(const casadi_real x[28], casadi_real p_hat[28], casadi_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]);
-int panda_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_observer_init_n_in(void);
-casadi_int panda_mixed_observer_init_n_out(void);
-const char* panda_mixed_observer_init_name_in(casadi_int i);
-const char* panda_mixed_observer_init_name_out(casadi_int i);
-const casadi_int* panda_mixed_observer_init_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
+int panda_mixed_observer_init(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_observer_init_flat(const panda_mixed_real x[28], panda_mixed_real p_hat[28], panda_mixed_real work[PANDA_MIXED_OBSERVER_INIT_SZ_WORK]);
+int panda_mixed_observer_init_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_observer_init_n_in(void);
+panda_mixed_int panda_mixed_observer_init_n_out(void);
+const char* panda_mixed_observer_init_name_in(panda_mixed_int i);
+const char* panda_mixed_observer_init_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_observer_init_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_observer_init_sparsity_out(panda_mixed_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[28], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 3738
- * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body, the values between them in w * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body, the values between them in w
+ * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
+ * float: relative error 2.3e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_MIXED_OBSERVER_STEP_SZ_RES 2
@@ -427,21 +472,23 @@ const casadi_int* panda_mixed_observer_init_sparsity_out(casadi_int i);
 #define PANDA_MIXED_OBSERVER_STEP_SZ_W 28
 #define PANDA_MIXED_OBSERVER_STEP_SZ_WORK 63
 #define PANDA_MIXED_OBSERVER_STEP_STACK_BOUND 3256
-int panda_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_observer_step_flat(const casadi_real x[28], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]);
-int panda_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_observer_step_n_in(void);
-casadi_int panda_mixed_observer_step_n_out(void);
-const char* panda_mixed_observer_step_name_in(casadi_int i);
-const char* panda_mixed_observer_step_name_out(casadi_int i);
-const casadi_int* panda_mixed_observer_step_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i);
+int panda_mixed_observer_step(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_observer_step_flat(const panda_mixed_real x[28], const panda_mixed_real p_hat[28], const panda_mixed_real L[7], const panda_mixed_real dt[1], panda_mixed_real p_hat_next[28], panda_mixed_real tau_ext_hat[7], panda_mixed_real work[PANDA_MIXED_OBSERVER_STEP_SZ_WORK]);
+int panda_mixed_observer_step_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_observer_step_n_in(void);
+panda_mixed_int panda_mixed_observer_step_n_out(void);
+const char* panda_mixed_observer_step_name_in(panda_mixed_int i);
+const char* panda_mixed_observer_step_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_observer_step_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_observer_step_sparsity_out(panda_mixed_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[28], u[7], tau_ext[7]
  * outputs: dx[28]
  * operations: 2013
- * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * float: relative error 6.5e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_RES 1
@@ -449,15 +496,15 @@ const casadi_int* panda_mixed_observer_step_sparsity_out(casadi_int i);
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK 28
 #define PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND 1944
-int panda_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_mixed_dynamics_load_flat(const casadi_real x[28], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[28], casadi_real work[PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK]);
-int panda_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_mixed_dynamics_load_n_in(void);
-casadi_int panda_mixed_dynamics_load_n_out(void);
-const char* panda_mixed_dynamics_load_name_in(casadi_int i);
-const char* panda_mixed_dynamics_load_name_out(casadi_int i);
-const casadi_int* panda_mixed_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* panda_mixed_dynamics_load_sparsity_out(casadi_int i);
+int panda_mixed_dynamics_load(const panda_mixed_real** arg, panda_mixed_real** res, panda_mixed_int* iw, panda_mixed_real* w, int mem);
+int panda_mixed_dynamics_load_flat(const panda_mixed_real x[28], const panda_mixed_real u[7], const panda_mixed_real tau_ext[7], panda_mixed_real dx[28], panda_mixed_real work[PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK]);
+int panda_mixed_dynamics_load_work(panda_mixed_int* sz_arg, panda_mixed_int* sz_res, panda_mixed_int* sz_iw, panda_mixed_int* sz_w);
+panda_mixed_int panda_mixed_dynamics_load_n_in(void);
+panda_mixed_int panda_mixed_dynamics_load_n_out(void);
+const char* panda_mixed_dynamics_load_name_in(panda_mixed_int i);
+const char* panda_mixed_dynamics_load_name_out(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_dynamics_load_sparsity_in(panda_mixed_int i);
+const panda_mixed_int* panda_mixed_dynamics_load_sparsity_out(panda_mixed_int i);
 
 #ifdef __cplusplus
 }

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_DYNAMICS) || defined(PANDA_RIGID_WITH_MASS_MATRIX) || defined(PANDA_RIGID_WITH_BIAS) || defined(PANDA_RIGID_WITH_GRAVITY) || defined(PANDA_RIGID_WITH_CORIOLIS) || defined(PANDA_RIGID_WITH_INVERSE_DYNAMICS) || defined(PANDA_RIGID_WITH_FORWARD_DYNAMICS) || defined(PANDA_RIGID_WITH_COMPUTED_TORQUE) || defined(PANDA_RIGID_WITH_FORWARD_KINEMATICS) || defined(PANDA_RIGID_WITH_JACOBIAN) || defined(PANDA_RIGID_WITH_OBSERVER_INIT) || defined(PANDA_RIGID_WITH_OBSERVER_STEP) || defined(PANDA_RIGID_WITH_DYNAMICS_LOAD)
-static int panda_rigid_all_finite(const casadi_real* v, int n) {
+static int panda_rigid_all_finite(const panda_rigid_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,24 +24,24 @@ static int panda_rigid_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_DYNAMICS) || defined(PANDA_RIGID_WITH_MASS_MATRIX) || defined(PANDA_RIGID_WITH_BIAS) || defined(PANDA_RIGID_WITH_GRAVITY) || defined(PANDA_RIGID_WITH_CORIOLIS) || defined(PANDA_RIGID_WITH_INVERSE_DYNAMICS) || defined(PANDA_RIGID_WITH_FORWARD_DYNAMICS) || defined(PANDA_RIGID_WITH_COMPUTED_TORQUE) || defined(PANDA_RIGID_WITH_FORWARD_KINEMATICS) || defined(PANDA_RIGID_WITH_JACOBIAN) || defined(PANDA_RIGID_WITH_OBSERVER_INIT) || defined(PANDA_RIGID_WITH_OBSERVER_STEP) || defined(PANDA_RIGID_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real panda_rigid_zeros[77] = {0};
+static const panda_rigid_real panda_rigid_zeros[77] = {0};
 #endif
 
 /* ---- dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_DYNAMICS)
-static const casadi_int panda_rigid_dynamics_sp_in0[3] = {14, 1, 1};
-static const casadi_int panda_rigid_dynamics_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_dynamics_sp_out0[3] = {14, 1, 1};
+static const panda_rigid_int panda_rigid_dynamics_sp_in0[3] = {14, 1, 1};
+static const panda_rigid_int panda_rigid_dynamics_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_dynamics_sp_out0[3] = {14, 1, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_dynamics_body(const panda_rigid_real* x0, const panda_rigid_real* x1, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_rigid_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_rigid_real w112, w113, w114, w115, w116, w117;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -1805,15 +1805,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_dynamics_body(const casadi_real*
   }
 }
 
-int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_dynamics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_dynamics_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_rigid_dynamics_flat(const panda_rigid_real x[14], const panda_rigid_real u[7], panda_rigid_real dx[14], panda_rigid_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]) {
+  const panda_rigid_real* arg[2];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(x, 14)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -1827,7 +1827,7 @@ int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], c
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_dynamics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1835,11 +1835,11 @@ int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int panda_rigid_dynamics_n_in(void) { return 2; }
+panda_rigid_int panda_rigid_dynamics_n_in(void) { return 2; }
 
-casadi_int panda_rigid_dynamics_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_dynamics_n_out(void) { return 1; }
 
-const char* panda_rigid_dynamics_name_in(casadi_int i) {
+const char* panda_rigid_dynamics_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -1847,14 +1847,14 @@ const char* panda_rigid_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_dynamics_name_out(casadi_int i) {
+const char* panda_rigid_dynamics_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_dynamics_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_dynamics_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_dynamics_sp_in0;
     case 1: return panda_rigid_dynamics_sp_in1;
@@ -1862,7 +1862,7 @@ const casadi_int* panda_rigid_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_dynamics_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_dynamics_sp_out0;
     default: return 0;
@@ -1872,14 +1872,14 @@ const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_MASS_MATRIX)
-static const casadi_int panda_rigid_mass_matrix_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_mass_matrix_sp_out0[3] = {7, 7, 1};
+static const panda_rigid_int panda_rigid_mass_matrix_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_mass_matrix_sp_out0[3] = {7, 7, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_mass_matrix_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_mass_matrix_body(const panda_rigid_real* x0, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
   w0 = sin(x0[6]);
   w1 = 0.002034439958661796 * w0;
   w2 = cos(x0[6]);
@@ -2415,15 +2415,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_mass_matrix_body(const casadi_re
   }
 }
 
-int panda_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_mass_matrix(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_mass_matrix_body(arg[0] ? arg[0] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casadi_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_rigid_mass_matrix_flat(const panda_rigid_real q[7], panda_rigid_real M[49], panda_rigid_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]) {
+  const panda_rigid_real* arg[1];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !M) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -2435,7 +2435,7 @@ int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casa
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_mass_matrix_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2443,32 +2443,32 @@ int panda_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int panda_rigid_mass_matrix_n_in(void) { return 1; }
+panda_rigid_int panda_rigid_mass_matrix_n_in(void) { return 1; }
 
-casadi_int panda_rigid_mass_matrix_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_mass_matrix_n_out(void) { return 1; }
 
-const char* panda_rigid_mass_matrix_name_in(casadi_int i) {
+const char* panda_rigid_mass_matrix_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_rigid_mass_matrix_name_out(casadi_int i) {
+const char* panda_rigid_mass_matrix_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "M";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_mass_matrix_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_mass_matrix_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_mass_matrix_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_mass_matrix_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_mass_matrix_sp_out0;
     default: return 0;
@@ -2478,17 +2478,17 @@ const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i) {
 
 /* ---- bias: N(q, dq) = C(q, dq) dq + D dq + g(q) */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_BIAS)
-static const casadi_int panda_rigid_bias_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_bias_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_bias_sp_out0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_bias_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_bias_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_bias_sp_out0[3] = {7, 1, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_bias_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_bias_body(const panda_rigid_real* x0, const panda_rigid_real* x1, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x1[0];
   w2 = w1 + x1[2];
@@ -3461,15 +3461,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_bias_body(const casadi_real* x0,
   }
 }
 
-int panda_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_bias(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_bias_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real N[7], casadi_real work[PANDA_RIGID_BIAS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_rigid_bias_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], panda_rigid_real N[7], panda_rigid_real work[PANDA_RIGID_BIAS_SZ_WORK]) {
+  const panda_rigid_real* arg[2];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !N) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -3483,7 +3483,7 @@ int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casad
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_bias_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3491,11 +3491,11 @@ int panda_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz
   return 0;
 }
 
-casadi_int panda_rigid_bias_n_in(void) { return 2; }
+panda_rigid_int panda_rigid_bias_n_in(void) { return 2; }
 
-casadi_int panda_rigid_bias_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_bias_n_out(void) { return 1; }
 
-const char* panda_rigid_bias_name_in(casadi_int i) {
+const char* panda_rigid_bias_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -3503,14 +3503,14 @@ const char* panda_rigid_bias_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_bias_name_out(casadi_int i) {
+const char* panda_rigid_bias_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "N";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_bias_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_bias_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_bias_sp_in0;
     case 1: return panda_rigid_bias_sp_in1;
@@ -3518,7 +3518,7 @@ const casadi_int* panda_rigid_bias_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_bias_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_bias_sp_out0;
     default: return 0;
@@ -3528,12 +3528,12 @@ const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i) {
 
 /* ---- gravity: g(q) = N(q, 0) */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_GRAVITY)
-static const casadi_int panda_rigid_gravity_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_gravity_sp_out0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_gravity_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_gravity_sp_out0[3] = {7, 1, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_gravity_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_gravity_body(const panda_rigid_real* x0, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
   w0 = cos(x0[1]);
   w1 = 9.81 * w0;
   w2 = cos(x0[3]);
@@ -3759,15 +3759,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_gravity_body(const casadi_real* 
   }
 }
 
-int panda_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_gravity(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_gravity_body(arg[0] ? arg[0] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_real work[PANDA_RIGID_GRAVITY_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_rigid_gravity_flat(const panda_rigid_real q[7], panda_rigid_real g[7], panda_rigid_real work[PANDA_RIGID_GRAVITY_SZ_WORK]) {
+  const panda_rigid_real* arg[1];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !g) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -3779,7 +3779,7 @@ int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_re
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_gravity_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3787,32 +3787,32 @@ int panda_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   return 0;
 }
 
-casadi_int panda_rigid_gravity_n_in(void) { return 1; }
+panda_rigid_int panda_rigid_gravity_n_in(void) { return 1; }
 
-casadi_int panda_rigid_gravity_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_gravity_n_out(void) { return 1; }
 
-const char* panda_rigid_gravity_name_in(casadi_int i) {
+const char* panda_rigid_gravity_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_rigid_gravity_name_out(casadi_int i) {
+const char* panda_rigid_gravity_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "g";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_gravity_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_gravity_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_gravity_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_gravity_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_gravity_sp_out0;
     default: return 0;
@@ -3822,28 +3822,28 @@ const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i) {
 
 /* ---- coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_CORIOLIS)
-static const casadi_int panda_rigid_coriolis_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_coriolis_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_coriolis_sp_out0[3] = {7, 7, 1};
+static const panda_rigid_int panda_rigid_coriolis_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_coriolis_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_coriolis_sp_out0[3] = {7, 7, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_coriolis_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_coriolis_body(const panda_rigid_real* x0, const panda_rigid_real* x1, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_rigid_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_rigid_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_rigid_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_rigid_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_rigid_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_rigid_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_rigid_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_rigid_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_rigid_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_rigid_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_rigid_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265;
   w0 = cos(x0[6]);
   w1 = w0 * x1[6];
   w2 = 0.002034439958661796 * w1;
@@ -6804,15 +6804,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_coriolis_body(const casadi_real*
   }
 }
 
-int panda_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_coriolis(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_coriolis_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real C[49], casadi_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_rigid_coriolis_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], panda_rigid_real C[49], panda_rigid_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]) {
+  const panda_rigid_real* arg[2];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !C) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -6826,7 +6826,7 @@ int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], c
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_coriolis_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -6834,11 +6834,11 @@ int panda_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int panda_rigid_coriolis_n_in(void) { return 2; }
+panda_rigid_int panda_rigid_coriolis_n_in(void) { return 2; }
 
-casadi_int panda_rigid_coriolis_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_coriolis_n_out(void) { return 1; }
 
-const char* panda_rigid_coriolis_name_in(casadi_int i) {
+const char* panda_rigid_coriolis_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -6846,14 +6846,14 @@ const char* panda_rigid_coriolis_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_coriolis_name_out(casadi_int i) {
+const char* panda_rigid_coriolis_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "C";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_coriolis_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_coriolis_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_coriolis_sp_in0;
     case 1: return panda_rigid_coriolis_sp_in1;
@@ -6861,7 +6861,7 @@ const casadi_int* panda_rigid_coriolis_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_coriolis_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_coriolis_sp_out0;
     default: return 0;
@@ -6871,18 +6871,18 @@ const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i) {
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_INVERSE_DYNAMICS)
-static const casadi_int panda_rigid_inverse_dynamics_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_inverse_dynamics_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_inverse_dynamics_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_rigid_inverse_dynamics_sp_out0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_inverse_dynamics_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_inverse_dynamics_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_inverse_dynamics_sp_in2[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_inverse_dynamics_sp_out0[3] = {7, 1, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_inverse_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_inverse_dynamics_body(const panda_rigid_real* x0, const panda_rigid_real* x1, const panda_rigid_real* x2, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84, w85, w86, w87, w88;
   w0 = sin(x0[1]);
   w1 = w0 * x1[0];
   w2 = cos(x0[2]);
@@ -7878,15 +7878,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_inverse_dynamics_body(const casa
   }
 }
 
-int panda_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_inverse_dynamics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_inverse_dynamics_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, arg[2] ? arg[2] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real ddq[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int panda_rigid_inverse_dynamics_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], const panda_rigid_real ddq[7], panda_rigid_real tau[7], panda_rigid_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]) {
+  const panda_rigid_real* arg[3];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !ddq || !tau) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -7902,7 +7902,7 @@ int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real 
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_inverse_dynamics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -7910,11 +7910,11 @@ int panda_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int panda_rigid_inverse_dynamics_n_in(void) { return 3; }
+panda_rigid_int panda_rigid_inverse_dynamics_n_in(void) { return 3; }
 
-casadi_int panda_rigid_inverse_dynamics_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_inverse_dynamics_n_out(void) { return 1; }
 
-const char* panda_rigid_inverse_dynamics_name_in(casadi_int i) {
+const char* panda_rigid_inverse_dynamics_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -7923,14 +7923,14 @@ const char* panda_rigid_inverse_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_inverse_dynamics_name_out(casadi_int i) {
+const char* panda_rigid_inverse_dynamics_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_inverse_dynamics_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_inverse_dynamics_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_inverse_dynamics_sp_in0;
     case 1: return panda_rigid_inverse_dynamics_sp_in1;
@@ -7939,7 +7939,7 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_inverse_dynamics_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_inverse_dynamics_sp_out0;
     default: return 0;
@@ -7949,20 +7949,20 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse) */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_FORWARD_DYNAMICS)
-static const casadi_int panda_rigid_forward_dynamics_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_forward_dynamics_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_forward_dynamics_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_rigid_forward_dynamics_sp_out0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_forward_dynamics_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_forward_dynamics_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_forward_dynamics_sp_in2[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_forward_dynamics_sp_out0[3] = {7, 1, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_forward_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_forward_dynamics_body(const panda_rigid_real* x0, const panda_rigid_real* x1, const panda_rigid_real* x2, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_rigid_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_rigid_real w112, w113, w114, w115, w116, w117;
   w0 = cos(x0[1]);
   w1 = w0 * x1[0];
   w2 = w1 + x1[2];
@@ -9719,15 +9719,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_forward_dynamics_body(const casa
   }
 }
 
-int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_forward_dynamics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_forward_dynamics_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, arg[2] ? arg[2] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int panda_rigid_forward_dynamics_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], const panda_rigid_real tau[7], panda_rigid_real ddq[7], panda_rigid_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]) {
+  const panda_rigid_real* arg[3];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !tau || !ddq) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -9743,7 +9743,7 @@ int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real 
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_forward_dynamics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -9751,11 +9751,11 @@ int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int panda_rigid_forward_dynamics_n_in(void) { return 3; }
+panda_rigid_int panda_rigid_forward_dynamics_n_in(void) { return 3; }
 
-casadi_int panda_rigid_forward_dynamics_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_forward_dynamics_n_out(void) { return 1; }
 
-const char* panda_rigid_forward_dynamics_name_in(casadi_int i) {
+const char* panda_rigid_forward_dynamics_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -9764,14 +9764,14 @@ const char* panda_rigid_forward_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_forward_dynamics_name_out(casadi_int i) {
+const char* panda_rigid_forward_dynamics_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "ddq";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_forward_dynamics_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_forward_dynamics_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_forward_dynamics_sp_in0;
     case 1: return panda_rigid_forward_dynamics_sp_in1;
@@ -9780,7 +9780,7 @@ const casadi_int* panda_rigid_forward_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_forward_dynamics_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_forward_dynamics_sp_out0;
     default: return 0;
@@ -9790,20 +9790,20 @@ const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq) */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_COMPUTED_TORQUE)
-static const casadi_int panda_rigid_computed_torque_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_computed_torque_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_computed_torque_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_rigid_computed_torque_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_rigid_computed_torque_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_rigid_computed_torque_sp_out0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_computed_torque_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_computed_torque_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_computed_torque_sp_in2[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_computed_torque_sp_in3[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_computed_torque_sp_in4[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_computed_torque_sp_out0[3] = {7, 1, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_computed_torque_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_computed_torque_body(const panda_rigid_real* x0, const panda_rigid_real* x1, const panda_rigid_real* x2, const panda_rigid_real* x3, const panda_rigid_real* x4, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
   w0 = x2[0] - x0[0];
   w0 = 400.0 * w0;
   w1 = x3[0] - x1[0];
@@ -10841,15 +10841,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_computed_torque_body(const casad
   }
 }
 
-int panda_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_computed_torque(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_computed_torque_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, arg[2] ? arg[2] : panda_rigid_zeros, arg[3] ? arg[3] : panda_rigid_zeros, arg[4] ? arg[4] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[1];
+int panda_rigid_computed_torque_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], const panda_rigid_real q_d[7], const panda_rigid_real dq_d[7], const panda_rigid_real ddq_d[7], panda_rigid_real tau[7], panda_rigid_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]) {
+  const panda_rigid_real* arg[5];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !tau) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -10869,7 +10869,7 @@ int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real d
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_computed_torque_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -10877,11 +10877,11 @@ int panda_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int panda_rigid_computed_torque_n_in(void) { return 5; }
+panda_rigid_int panda_rigid_computed_torque_n_in(void) { return 5; }
 
-casadi_int panda_rigid_computed_torque_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_computed_torque_n_out(void) { return 1; }
 
-const char* panda_rigid_computed_torque_name_in(casadi_int i) {
+const char* panda_rigid_computed_torque_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -10892,14 +10892,14 @@ const char* panda_rigid_computed_torque_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_computed_torque_name_out(casadi_int i) {
+const char* panda_rigid_computed_torque_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_computed_torque_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_computed_torque_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_computed_torque_sp_in0;
     case 1: return panda_rigid_computed_torque_sp_in1;
@@ -10910,7 +10910,7 @@ const casadi_int* panda_rigid_computed_torque_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_computed_torque_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_computed_torque_sp_out0;
     default: return 0;
@@ -10920,13 +10920,13 @@ const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_FORWARD_KINEMATICS)
-static const casadi_int panda_rigid_forward_kinematics_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int panda_rigid_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const panda_rigid_int panda_rigid_forward_kinematics_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const panda_rigid_int panda_rigid_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_forward_kinematics_body(const panda_rigid_real* x0, panda_rigid_real* r0, panda_rigid_real* r1) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
   w0 = cos(x0[2]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -11082,15 +11082,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_forward_kinematics_body(const ca
   }
 }
 
-int panda_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_forward_kinematics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_forward_kinematics_body(arg[0] ? arg[0] : panda_rigid_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_rigid_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_rigid_forward_kinematics_flat(const panda_rigid_real q[7], panda_rigid_real position[3], panda_rigid_real rotation[9], panda_rigid_real work[PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK]) {
+  const panda_rigid_real* arg[1];
+  panda_rigid_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -11105,7 +11105,7 @@ int panda_rigid_forward_kinematics_flat(const casadi_real q[7], casadi_real posi
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_forward_kinematics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -11113,18 +11113,18 @@ int panda_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int panda_rigid_forward_kinematics_n_in(void) { return 1; }
+panda_rigid_int panda_rigid_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int panda_rigid_forward_kinematics_n_out(void) { return 2; }
+panda_rigid_int panda_rigid_forward_kinematics_n_out(void) { return 2; }
 
-const char* panda_rigid_forward_kinematics_name_in(casadi_int i) {
+const char* panda_rigid_forward_kinematics_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_rigid_forward_kinematics_name_out(casadi_int i) {
+const char* panda_rigid_forward_kinematics_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -11132,14 +11132,14 @@ const char* panda_rigid_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_forward_kinematics_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_forward_kinematics_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_forward_kinematics_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_forward_kinematics_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_forward_kinematics_sp_out0;
     case 1: return panda_rigid_forward_kinematics_sp_out1;
@@ -11150,13 +11150,13 @@ const casadi_int* panda_rigid_forward_kinematics_sparsity_out(casadi_int i) {
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_JACOBIAN)
-static const casadi_int panda_rigid_jacobian_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_rigid_jacobian_sp_out0[3] = {6, 7, 1};
+static const panda_rigid_int panda_rigid_jacobian_sp_in0[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_jacobian_sp_out0[3] = {6, 7, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_jacobian_body(const panda_rigid_real* x0, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
   w0 = cos(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -11375,15 +11375,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_jacobian_body(const casadi_real*
   }
 }
 
-int panda_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_jacobian(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_jacobian_body(arg[0] ? arg[0] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_RIGID_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_rigid_jacobian_flat(const panda_rigid_real q[7], panda_rigid_real J[42], panda_rigid_real work[PANDA_RIGID_JACOBIAN_SZ_WORK]) {
+  const panda_rigid_real* arg[1];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !q || !J) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(q, 7)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -11395,7 +11395,7 @@ int panda_rigid_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_jacobian_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -11403,32 +11403,32 @@ int panda_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int panda_rigid_jacobian_n_in(void) { return 1; }
+panda_rigid_int panda_rigid_jacobian_n_in(void) { return 1; }
 
-casadi_int panda_rigid_jacobian_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_jacobian_n_out(void) { return 1; }
 
-const char* panda_rigid_jacobian_name_in(casadi_int i) {
+const char* panda_rigid_jacobian_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_rigid_jacobian_name_out(casadi_int i) {
+const char* panda_rigid_jacobian_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_jacobian_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_jacobian_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_jacobian_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_jacobian_sp_out0;
     default: return 0;
@@ -11439,21 +11439,21 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_OBSERVER_INIT) || defined(PANDA_RIGID_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_init_body(const panda_rigid_real* x0, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_rigid_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_rigid_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_rigid_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_rigid_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_rigid_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_rigid_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_rigid_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_rigid_real w208, w209, w210, w211;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -18133,18 +18133,18 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_init_body(const casadi_
 #endif
 
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_OBSERVER_INIT)
-static const casadi_int panda_rigid_observer_init_sp_in0[3] = {14, 1, 1};
-static const casadi_int panda_rigid_observer_init_sp_out0[3] = {77, 1, 1};
+static const panda_rigid_int panda_rigid_observer_init_sp_in0[3] = {14, 1, 1};
+static const panda_rigid_int panda_rigid_observer_init_sp_out0[3] = {77, 1, 1};
 
-int panda_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_observer_init(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_observer_init_body(arg[0] ? arg[0] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77], casadi_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_rigid_observer_init_flat(const panda_rigid_real x[14], panda_rigid_real p_hat[77], panda_rigid_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]) {
+  const panda_rigid_real* arg[1];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !x || !p_hat) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(x, 14)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -18156,7 +18156,7 @@ int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_observer_init_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -18164,32 +18164,32 @@ int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int panda_rigid_observer_init_n_in(void) { return 1; }
+panda_rigid_int panda_rigid_observer_init_n_in(void) { return 1; }
 
-casadi_int panda_rigid_observer_init_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_observer_init_n_out(void) { return 1; }
 
-const char* panda_rigid_observer_init_name_in(casadi_int i) {
+const char* panda_rigid_observer_init_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_rigid_observer_init_name_out(casadi_int i) {
+const char* panda_rigid_observer_init_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_observer_init_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_observer_init_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_observer_init_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_observer_init_sp_out0;
     default: return 0;
@@ -18199,18 +18199,18 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_OBSERVER_STEP)
-static const casadi_int panda_rigid_observer_step_sp_in0[3] = {14, 1, 1};
-static const casadi_int panda_rigid_observer_step_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_observer_step_sp_in2[3] = {77, 1, 1};
-static const casadi_int panda_rigid_observer_step_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_rigid_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int panda_rigid_observer_step_sp_out0[3] = {77, 1, 1};
-static const casadi_int panda_rigid_observer_step_sp_out1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_observer_step_sp_in0[3] = {14, 1, 1};
+static const panda_rigid_int panda_rigid_observer_step_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_observer_step_sp_in2[3] = {77, 1, 1};
+static const panda_rigid_int panda_rigid_observer_step_sp_in3[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_observer_step_sp_in4[3] = {1, 1, 1};
+static const panda_rigid_int panda_rigid_observer_step_sp_out0[3] = {77, 1, 1};
+static const panda_rigid_int panda_rigid_observer_step_sp_out1[3] = {7, 1, 1};
 
 /* observer_step is composed of calls: panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body */
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const panda_rigid_real* x0, const panda_rigid_real* x1, const panda_rigid_real* x2, const panda_rigid_real* x3, const panda_rigid_real* x4, panda_rigid_real* r0, panda_rigid_real* r1) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x0[35] * x1[1];
   w1 = x0[28] * x1[0];
   w0 = w1 + w0;
@@ -18257,8 +18257,8 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (panda_rigid_real)(1e-06 < w2);
+  w6 = (panda_rigid_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -18314,8 +18314,8 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   w6 = w4 / 2.0;
   w6 = 1.0 - w6;
   w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
+  w6 = (panda_rigid_real)(1e-06 < w4);
+  w7 = (panda_rigid_real)(!w6);
   w5 = (w7 != 0.0 ? w5 : 0.0);
   w7 = fmax(w4, 1e-06);
   w4 = -w4;
@@ -18371,8 +18371,8 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   w7 = w5 / 2.0;
   w7 = 1.0 - w7;
   w6 = w7 + w6;
-  w7 = (casadi_real)(1e-06 < w5);
-  w8 = (casadi_real)(!w7);
+  w7 = (panda_rigid_real)(1e-06 < w5);
+  w8 = (panda_rigid_real)(!w7);
   w6 = (w8 != 0.0 ? w6 : 0.0);
   w8 = fmax(w5, 1e-06);
   w5 = -w5;
@@ -18428,8 +18428,8 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   w8 = w6 / 2.0;
   w8 = 1.0 - w8;
   w7 = w8 + w7;
-  w8 = (casadi_real)(1e-06 < w6);
-  w9 = (casadi_real)(!w8);
+  w8 = (panda_rigid_real)(1e-06 < w6);
+  w9 = (panda_rigid_real)(!w8);
   w7 = (w9 != 0.0 ? w7 : 0.0);
   w9 = fmax(w6, 1e-06);
   w6 = -w6;
@@ -18485,8 +18485,8 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   w9 = w7 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w7);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_rigid_real)(1e-06 < w7);
+  w10 = (panda_rigid_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w7, 1e-06);
   w7 = -w7;
@@ -18542,8 +18542,8 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   w10 = w8 / 2.0;
   w10 = 1.0 - w10;
   w9 = w10 + w9;
-  w10 = (casadi_real)(1e-06 < w8);
-  w11 = (casadi_real)(!w10);
+  w10 = (panda_rigid_real)(1e-06 < w8);
+  w11 = (panda_rigid_real)(!w10);
   w9 = (w11 != 0.0 ? w9 : 0.0);
   w11 = fmax(w8, 1e-06);
   w8 = -w8;
@@ -18599,8 +18599,8 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   w9 = w3 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w3);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_rigid_real)(1e-06 < w3);
+  w10 = (panda_rigid_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w3, 1e-06);
   w3 = -w3;
@@ -18710,21 +18710,21 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_step1_body(const c
   }
 }
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_observer_step_body(const panda_rigid_real* x0, const panda_rigid_real* x1, const panda_rigid_real* x2, const panda_rigid_real* x3, const panda_rigid_real* x4, panda_rigid_real* r0, panda_rigid_real* r1, panda_rigid_real* w) {
   panda_rigid_observer_init_body(x0, w);
   panda_rigid_observer_step_step1_body(w, x1, x2, x3, x4, r0, r1);
 }
 
-int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_observer_step(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 77 reals of w that _work reports hold the values between the calls */
   panda_rigid_observer_step_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, arg[2] ? arg[2] : panda_rigid_zeros, arg[3] ? arg[3] : panda_rigid_zeros, arg[4] ? arg[4] : panda_rigid_zeros, res[0], res[1], w);
   return 0;
 }
 
-int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int panda_rigid_observer_step_flat(const panda_rigid_real x[14], const panda_rigid_real u[7], const panda_rigid_real p_hat[77], const panda_rigid_real L[7], const panda_rigid_real dt[1], panda_rigid_real p_hat_next[77], panda_rigid_real tau_ext_hat[7], panda_rigid_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]) {
+  const panda_rigid_real* arg[5];
+  panda_rigid_real* res[2];
   int i;
   if (!work || !x || !u || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(x, 14)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -18747,7 +18747,7 @@ int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_observer_step_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -18755,11 +18755,11 @@ int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int panda_rigid_observer_step_n_in(void) { return 5; }
+panda_rigid_int panda_rigid_observer_step_n_in(void) { return 5; }
 
-casadi_int panda_rigid_observer_step_n_out(void) { return 2; }
+panda_rigid_int panda_rigid_observer_step_n_out(void) { return 2; }
 
-const char* panda_rigid_observer_step_name_in(casadi_int i) {
+const char* panda_rigid_observer_step_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -18770,7 +18770,7 @@ const char* panda_rigid_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_observer_step_name_out(casadi_int i) {
+const char* panda_rigid_observer_step_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -18778,7 +18778,7 @@ const char* panda_rigid_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_observer_step_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_observer_step_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_observer_step_sp_in0;
     case 1: return panda_rigid_observer_step_sp_in1;
@@ -18789,7 +18789,7 @@ const casadi_int* panda_rigid_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_observer_step_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_observer_step_sp_out0;
     case 1: return panda_rigid_observer_step_sp_out1;
@@ -18800,20 +18800,20 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PANDA_RIGID_SELECT) || defined(PANDA_RIGID_WITH_DYNAMICS_LOAD)
-static const casadi_int panda_rigid_dynamics_load_sp_in0[3] = {14, 1, 1};
-static const casadi_int panda_rigid_dynamics_load_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_rigid_dynamics_load_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_rigid_dynamics_load_sp_out0[3] = {14, 1, 1};
+static const panda_rigid_int panda_rigid_dynamics_load_sp_in0[3] = {14, 1, 1};
+static const panda_rigid_int panda_rigid_dynamics_load_sp_in1[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_dynamics_load_sp_in2[3] = {7, 1, 1};
+static const panda_rigid_int panda_rigid_dynamics_load_sp_out0[3] = {14, 1, 1};
 
-static PANDA_RIGID_OUT_OF_LINE void panda_rigid_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119;
+static PANDA_RIGID_OUT_OF_LINE void panda_rigid_dynamics_load_body(const panda_rigid_real* x0, const panda_rigid_real* x1, const panda_rigid_real* x2, panda_rigid_real* r0) {
+  panda_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_rigid_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_rigid_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_rigid_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_rigid_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_rigid_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_rigid_real w112, w113, w114, w115, w116, w117, w118, w119;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -21331,15 +21331,15 @@ static PANDA_RIGID_OUT_OF_LINE void panda_rigid_dynamics_load_body(const casadi_
   }
 }
 
-int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_rigid_dynamics_load(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_rigid_dynamics_load_body(arg[0] ? arg[0] : panda_rigid_zeros, arg[1] ? arg[1] : panda_rigid_zeros, arg[2] ? arg[2] : panda_rigid_zeros, res[0]);
   return 0;
 }
 
-int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int panda_rigid_dynamics_load_flat(const panda_rigid_real x[14], const panda_rigid_real u[7], const panda_rigid_real tau_ext[7], panda_rigid_real dx[14], panda_rigid_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]) {
+  const panda_rigid_real* arg[3];
+  panda_rigid_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return PANDA_RIGID_ERR_NULL_ARGUMENT;
   if (!panda_rigid_all_finite(x, 14)) return PANDA_RIGID_ERR_NONFINITE_INPUT;
@@ -21355,7 +21355,7 @@ int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[
   return PANDA_RIGID_OK;
 }
 
-int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_rigid_dynamics_load_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -21363,11 +21363,11 @@ int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int panda_rigid_dynamics_load_n_in(void) { return 3; }
+panda_rigid_int panda_rigid_dynamics_load_n_in(void) { return 3; }
 
-casadi_int panda_rigid_dynamics_load_n_out(void) { return 1; }
+panda_rigid_int panda_rigid_dynamics_load_n_out(void) { return 1; }
 
-const char* panda_rigid_dynamics_load_name_in(casadi_int i) {
+const char* panda_rigid_dynamics_load_name_in(panda_rigid_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -21376,14 +21376,14 @@ const char* panda_rigid_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* panda_rigid_dynamics_load_name_out(casadi_int i) {
+const char* panda_rigid_dynamics_load_name_out(panda_rigid_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_rigid_dynamics_load_sparsity_in(casadi_int i) {
+const panda_rigid_int* panda_rigid_dynamics_load_sparsity_in(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_dynamics_load_sp_in0;
     case 1: return panda_rigid_dynamics_load_sp_in1;
@@ -21392,7 +21392,7 @@ const casadi_int* panda_rigid_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_rigid_dynamics_load_sparsity_out(casadi_int i) {
+const panda_rigid_int* panda_rigid_dynamics_load_sparsity_out(panda_rigid_int i) {
   switch (i) {
     case 0: return panda_rigid_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef PANDA_RIGID_H
 #define PANDA_RIGID_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds panda_rigid_real values and
+ * panda_rigid_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double panda_rigid_real;
+typedef long long int panda_rigid_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PANDA_RIGID_ERR_SINGULAR_DECOUPLING 5
 #define PANDA_RIGID_ERR_OUTSIDE_DOMAIN 6
 #define PANDA_RIGID_ERR_NOT_CONVERGED 7
+/* returned by panda_rigid_controller_checked only: dt is not the period the sampled law was built for */
+#define PANDA_RIGID_ERR_RATE_MISMATCH 8
 
 #define PANDA_RIGID_N 7
 #define PANDA_RIGID_NP 0
@@ -74,7 +77,9 @@ extern "C" {
  * inputs: x[14], u[7]
  * outputs: dx[14]
  * operations: 1883
- * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 118 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 118 scalar locals
+ * stack: at most PANDA_RIGID_DYNAMICS_STACK_BOUND = 1992 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-06, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_DYNAMICS_SZ_ARG 2
 #define PANDA_RIGID_DYNAMICS_SZ_RES 1
@@ -82,21 +87,23 @@ extern "C" {
 #define PANDA_RIGID_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_SZ_WORK 14
 #define PANDA_RIGID_DYNAMICS_STACK_BOUND 1992
-int panda_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_dynamics_flat(const casadi_real x[14], const casadi_real u[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
-int panda_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_dynamics_n_in(void);
-casadi_int panda_rigid_dynamics_n_out(void);
-const char* panda_rigid_dynamics_name_in(casadi_int i);
-const char* panda_rigid_dynamics_name_out(casadi_int i);
-const casadi_int* panda_rigid_dynamics_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
+int panda_rigid_dynamics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_dynamics_flat(const panda_rigid_real x[14], const panda_rigid_real u[7], panda_rigid_real dx[14], panda_rigid_real work[PANDA_RIGID_DYNAMICS_SZ_WORK]);
+int panda_rigid_dynamics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_dynamics_n_in(void);
+panda_rigid_int panda_rigid_dynamics_n_out(void);
+const char* panda_rigid_dynamics_name_in(panda_rigid_int i);
+const char* panda_rigid_dynamics_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_dynamics_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_dynamics_sparsity_out(panda_rigid_int i);
 
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[7]
  * outputs: M[7x7]
  * operations: 616
- * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1032 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals
+ * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1032 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
@@ -104,21 +111,23 @@ const casadi_int* panda_rigid_dynamics_sparsity_out(casadi_int i);
 #define PANDA_RIGID_MASS_MATRIX_SZ_W 0
 #define PANDA_RIGID_MASS_MATRIX_SZ_WORK 49
 #define PANDA_RIGID_MASS_MATRIX_STACK_BOUND 1032
-int panda_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_mass_matrix_flat(const casadi_real q[7], casadi_real M[49], casadi_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]);
-int panda_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_mass_matrix_n_in(void);
-casadi_int panda_rigid_mass_matrix_n_out(void);
-const char* panda_rigid_mass_matrix_name_in(casadi_int i);
-const char* panda_rigid_mass_matrix_name_out(casadi_int i);
-const casadi_int* panda_rigid_mass_matrix_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i);
+int panda_rigid_mass_matrix(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_mass_matrix_flat(const panda_rigid_real q[7], panda_rigid_real M[49], panda_rigid_real work[PANDA_RIGID_MASS_MATRIX_SZ_WORK]);
+int panda_rigid_mass_matrix_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_mass_matrix_n_in(void);
+panda_rigid_int panda_rigid_mass_matrix_n_out(void);
+const char* panda_rigid_mass_matrix_name_in(panda_rigid_int i);
+const char* panda_rigid_mass_matrix_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_mass_matrix_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_mass_matrix_sparsity_out(panda_rigid_int i);
 
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
  * inputs: q[7], dq[7]
  * outputs: N[7]
  * operations: 1049
- * work: PANDA_RIGID_BIAS_SZ_WORK = 7 reals (56 bytes, flat); 85 scalar locals * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_BIAS_SZ_WORK = 7 reals (56 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_RIGID_BIAS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_BIAS_SZ_ARG 2
 #define PANDA_RIGID_BIAS_SZ_RES 1
@@ -126,21 +135,23 @@ const casadi_int* panda_rigid_mass_matrix_sparsity_out(casadi_int i);
 #define PANDA_RIGID_BIAS_SZ_W 0
 #define PANDA_RIGID_BIAS_SZ_WORK 7
 #define PANDA_RIGID_BIAS_STACK_BOUND 1480
-int panda_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_bias_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real N[7], casadi_real work[PANDA_RIGID_BIAS_SZ_WORK]);
-int panda_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_bias_n_in(void);
-casadi_int panda_rigid_bias_n_out(void);
-const char* panda_rigid_bias_name_in(casadi_int i);
-const char* panda_rigid_bias_name_out(casadi_int i);
-const casadi_int* panda_rigid_bias_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i);
+int panda_rigid_bias(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_bias_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], panda_rigid_real N[7], panda_rigid_real work[PANDA_RIGID_BIAS_SZ_WORK]);
+int panda_rigid_bias_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_bias_n_in(void);
+panda_rigid_int panda_rigid_bias_n_out(void);
+const char* panda_rigid_bias_name_in(panda_rigid_int i);
+const char* panda_rigid_bias_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_bias_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_bias_sparsity_out(panda_rigid_int i);
 
 /* gravity: g(q) = N(q, 0)
  * inputs: q[7]
  * outputs: g[7]
  * operations: 259
- * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 31 scalar locals * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 31 scalar locals
+ * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_GRAVITY_SZ_ARG 1
 #define PANDA_RIGID_GRAVITY_SZ_RES 1
@@ -148,21 +159,23 @@ const casadi_int* panda_rigid_bias_sparsity_out(casadi_int i);
 #define PANDA_RIGID_GRAVITY_SZ_W 0
 #define PANDA_RIGID_GRAVITY_SZ_WORK 7
 #define PANDA_RIGID_GRAVITY_STACK_BOUND 704
-int panda_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_gravity_flat(const casadi_real q[7], casadi_real g[7], casadi_real work[PANDA_RIGID_GRAVITY_SZ_WORK]);
-int panda_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_gravity_n_in(void);
-casadi_int panda_rigid_gravity_n_out(void);
-const char* panda_rigid_gravity_name_in(casadi_int i);
-const char* panda_rigid_gravity_name_out(casadi_int i);
-const casadi_int* panda_rigid_gravity_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
+int panda_rigid_gravity(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_gravity_flat(const panda_rigid_real q[7], panda_rigid_real g[7], panda_rigid_real work[PANDA_RIGID_GRAVITY_SZ_WORK]);
+int panda_rigid_gravity_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_gravity_n_in(void);
+panda_rigid_int panda_rigid_gravity_n_out(void);
+const char* panda_rigid_gravity_name_in(panda_rigid_int i);
+const char* panda_rigid_gravity_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_gravity_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_gravity_sparsity_out(panda_rigid_int i);
 
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[7], dq[7]
  * outputs: C[7x7]
  * operations: 3049
- * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 266 scalar locals * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 3656 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_CORIOLIS_SZ_WORK = 49 reals (392 bytes, flat); 266 scalar locals
+ * stack: at most PANDA_RIGID_CORIOLIS_STACK_BOUND = 3656 bytes for the flat call, excluding libm
+ * float: relative error 2.8e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_CORIOLIS_SZ_ARG 2
 #define PANDA_RIGID_CORIOLIS_SZ_RES 1
@@ -170,21 +183,23 @@ const casadi_int* panda_rigid_gravity_sparsity_out(casadi_int i);
 #define PANDA_RIGID_CORIOLIS_SZ_W 0
 #define PANDA_RIGID_CORIOLIS_SZ_WORK 49
 #define PANDA_RIGID_CORIOLIS_STACK_BOUND 3656
-int panda_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_coriolis_flat(const casadi_real q[7], const casadi_real dq[7], casadi_real C[49], casadi_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]);
-int panda_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_coriolis_n_in(void);
-casadi_int panda_rigid_coriolis_n_out(void);
-const char* panda_rigid_coriolis_name_in(casadi_int i);
-const char* panda_rigid_coriolis_name_out(casadi_int i);
-const casadi_int* panda_rigid_coriolis_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i);
+int panda_rigid_coriolis(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_coriolis_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], panda_rigid_real C[49], panda_rigid_real work[PANDA_RIGID_CORIOLIS_SZ_WORK]);
+int panda_rigid_coriolis_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_coriolis_n_in(void);
+panda_rigid_int panda_rigid_coriolis_n_out(void);
+const char* panda_rigid_coriolis_name_in(panda_rigid_int i);
+const char* panda_rigid_coriolis_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_coriolis_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_coriolis_sparsity_out(panda_rigid_int i);
 
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[7], dq[7], ddq[7]
  * outputs: tau[7]
  * operations: 1080
- * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 89 scalar locals * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1656 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 89 scalar locals
+ * stack: at most PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 1656 bytes for the flat call, excluding libm
+ * float: relative error 5.4e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_RES 1
@@ -192,21 +207,23 @@ const casadi_int* panda_rigid_coriolis_sparsity_out(casadi_int i);
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK 7
 #define PANDA_RIGID_INVERSE_DYNAMICS_STACK_BOUND 1656
-int panda_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_inverse_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real ddq[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
-int panda_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_inverse_dynamics_n_in(void);
-casadi_int panda_rigid_inverse_dynamics_n_out(void);
-const char* panda_rigid_inverse_dynamics_name_in(casadi_int i);
-const char* panda_rigid_inverse_dynamics_name_out(casadi_int i);
-const casadi_int* panda_rigid_inverse_dynamics_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
+int panda_rigid_inverse_dynamics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_inverse_dynamics_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], const panda_rigid_real ddq[7], panda_rigid_real tau[7], panda_rigid_real work[PANDA_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
+int panda_rigid_inverse_dynamics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_inverse_dynamics_n_in(void);
+panda_rigid_int panda_rigid_inverse_dynamics_n_out(void);
+const char* panda_rigid_inverse_dynamics_name_in(panda_rigid_int i);
+const char* panda_rigid_inverse_dynamics_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_inverse_dynamics_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_inverse_dynamics_sparsity_out(panda_rigid_int i);
 
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[7], dq[7], tau[7]
  * outputs: ddq[7]
  * operations: 1876
- * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 118 scalar locals * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2008 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 118 scalar locals
+ * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2008 bytes for the flat call, excluding libm
+ * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
@@ -214,21 +231,23 @@ const casadi_int* panda_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK 7
 #define PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND 2008
-int panda_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_forward_dynamics_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real tau[7], casadi_real ddq[7], casadi_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
-int panda_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_forward_dynamics_n_in(void);
-casadi_int panda_rigid_forward_dynamics_n_out(void);
-const char* panda_rigid_forward_dynamics_name_in(casadi_int i);
-const char* panda_rigid_forward_dynamics_name_out(casadi_int i);
-const casadi_int* panda_rigid_forward_dynamics_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i);
+int panda_rigid_forward_dynamics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_forward_dynamics_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], const panda_rigid_real tau[7], panda_rigid_real ddq[7], panda_rigid_real work[PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
+int panda_rigid_forward_dynamics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_forward_dynamics_n_in(void);
+panda_rigid_int panda_rigid_forward_dynamics_n_out(void);
+const char* panda_rigid_forward_dynamics_name_in(panda_rigid_int i);
+const char* panda_rigid_forward_dynamics_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_forward_dynamics_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_forward_dynamics_sparsity_out(panda_rigid_int i);
 
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[7], dq[7], q_d[7], dq_d[7], ddq_d[7]
  * outputs: tau[7]
  * operations: 1139
- * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 91 scalar locals * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1936 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 91 scalar locals
+ * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1936 bytes for the flat call, excluding libm
+ * float: relative error 3.9e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
@@ -236,21 +255,23 @@ const casadi_int* panda_rigid_forward_dynamics_sparsity_out(casadi_int i);
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_W 0
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK 7
 #define PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND 1936
-int panda_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_computed_torque_flat(const casadi_real q[7], const casadi_real dq[7], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], casadi_real tau[7], casadi_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]);
-int panda_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_computed_torque_n_in(void);
-casadi_int panda_rigid_computed_torque_n_out(void);
-const char* panda_rigid_computed_torque_name_in(casadi_int i);
-const char* panda_rigid_computed_torque_name_out(casadi_int i);
-const casadi_int* panda_rigid_computed_torque_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i);
+int panda_rigid_computed_torque(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_computed_torque_flat(const panda_rigid_real q[7], const panda_rigid_real dq[7], const panda_rigid_real q_d[7], const panda_rigid_real dq_d[7], const panda_rigid_real ddq_d[7], panda_rigid_real tau[7], panda_rigid_real work[PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK]);
+int panda_rigid_computed_torque_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_computed_torque_n_in(void);
+panda_rigid_int panda_rigid_computed_torque_n_out(void);
+const char* panda_rigid_computed_torque_name_in(panda_rigid_int i);
+const char* panda_rigid_computed_torque_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_computed_torque_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_computed_torque_sparsity_out(panda_rigid_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_RES 2
@@ -258,21 +279,23 @@ const casadi_int* panda_rigid_computed_torque_sparsity_out(casadi_int i);
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_W 0
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK 12
 #define PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND 664
-int panda_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
-int panda_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_forward_kinematics_n_in(void);
-casadi_int panda_rigid_forward_kinematics_n_out(void);
-const char* panda_rigid_forward_kinematics_name_in(casadi_int i);
-const char* panda_rigid_forward_kinematics_name_out(casadi_int i);
-const casadi_int* panda_rigid_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_forward_kinematics_sparsity_out(casadi_int i);
+int panda_rigid_forward_kinematics(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_forward_kinematics_flat(const panda_rigid_real q[7], panda_rigid_real position[3], panda_rigid_real rotation[9], panda_rigid_real work[PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
+int panda_rigid_forward_kinematics_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_forward_kinematics_n_in(void);
+panda_rigid_int panda_rigid_forward_kinematics_n_out(void);
+const char* panda_rigid_forward_kinematics_name_in(panda_rigid_int i);
+const char* panda_rigid_forward_kinematics_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_forward_kinematics_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_forward_kinematics_sparsity_out(panda_rigid_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_RIGID_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_JACOBIAN_SZ_ARG 1
 #define PANDA_RIGID_JACOBIAN_SZ_RES 1
@@ -280,21 +303,23 @@ const casadi_int* panda_rigid_forward_kinematics_sparsity_out(casadi_int i);
 #define PANDA_RIGID_JACOBIAN_SZ_W 0
 #define PANDA_RIGID_JACOBIAN_SZ_WORK 42
 #define PANDA_RIGID_JACOBIAN_STACK_BOUND 824
-int panda_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_RIGID_JACOBIAN_SZ_WORK]);
-int panda_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_jacobian_n_in(void);
-casadi_int panda_rigid_jacobian_n_out(void);
-const char* panda_rigid_jacobian_name_in(casadi_int i);
-const char* panda_rigid_jacobian_name_out(casadi_int i);
-const casadi_int* panda_rigid_jacobian_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
+int panda_rigid_jacobian(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_jacobian_flat(const panda_rigid_real q[7], panda_rigid_real J[42], panda_rigid_real work[PANDA_RIGID_JACOBIAN_SZ_WORK]);
+int panda_rigid_jacobian_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_jacobian_n_in(void);
+panda_rigid_int panda_rigid_jacobian_n_out(void);
+const char* panda_rigid_jacobian_name_in(panda_rigid_int i);
+const char* panda_rigid_jacobian_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_jacobian_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_jacobian_sparsity_out(panda_rigid_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[14]
  * outputs: p_hat[77]
  * operations: 6816
- * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 212 scalar locals * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 2992 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 212 scalar locals
+ * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 2992 bytes for the flat call, excluding libm
+ * float: relative error 2.4e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
@@ -302,21 +327,23 @@ const casadi_int* panda_rigid_jacobian_sparsity_out(casadi_int i);
 #define PANDA_RIGID_OBSERVER_INIT_SZ_W 0
 #define PANDA_RIGID_OBSERVER_INIT_SZ_WORK 77
 #define PANDA_RIGID_OBSERVER_INIT_STACK_BOUND 2992
-int panda_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_observer_init_flat(const casadi_real x[14], casadi_real p_hat[77], casadi_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]);
-int panda_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_observer_init_n_in(void);
-casadi_int panda_rigid_observer_init_n_out(void);
-const char* panda_rigid_observer_init_name_in(casadi_int i);
-const char* panda_rigid_observer_init_name_out(casadi_int i);
-const casadi_int* panda_rigid_observer_init_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
+int panda_rigid_observer_init(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_observer_init_flat(const panda_rigid_real x[14], panda_rigid_real p_hat[77], panda_rigid_real work[PANDA_RIGID_OBSERVER_INIT_SZ_WORK]);
+int panda_rigid_observer_init_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_observer_init_n_in(void);
+panda_rigid_int panda_rigid_observer_init_n_out(void);
+const char* panda_rigid_observer_init_name_in(panda_rigid_int i);
+const char* panda_rigid_observer_init_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_observer_init_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_observer_init_sparsity_out(panda_rigid_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], u[7], p_hat[77], L[7], dt[1]
  * outputs: p_hat_next[77], tau_ext_hat[7]
  * operations: 7328
- * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 3496 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w
+ * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 3496 bytes for the flat call, excluding libm
+ * float: relative error 7.4e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
 #define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2
@@ -324,21 +351,23 @@ const casadi_int* panda_rigid_observer_init_sparsity_out(casadi_int i);
 #define PANDA_RIGID_OBSERVER_STEP_SZ_W 77
 #define PANDA_RIGID_OBSERVER_STEP_SZ_WORK 161
 #define PANDA_RIGID_OBSERVER_STEP_STACK_BOUND 3496
-int panda_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_observer_step_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real p_hat[77], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[77], casadi_real tau_ext_hat[7], casadi_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
-int panda_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_observer_step_n_in(void);
-casadi_int panda_rigid_observer_step_n_out(void);
-const char* panda_rigid_observer_step_name_in(casadi_int i);
-const char* panda_rigid_observer_step_name_out(casadi_int i);
-const casadi_int* panda_rigid_observer_step_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
+int panda_rigid_observer_step(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_observer_step_flat(const panda_rigid_real x[14], const panda_rigid_real u[7], const panda_rigid_real p_hat[77], const panda_rigid_real L[7], const panda_rigid_real dt[1], panda_rigid_real p_hat_next[77], panda_rigid_real tau_ext_hat[7], panda_rigid_real work[PANDA_RIGID_OBSERVER_STEP_SZ_WORK]);
+int panda_rigid_observer_step_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_observer_step_n_in(void);
+panda_rigid_int panda_rigid_observer_step_n_out(void);
+const char* panda_rigid_observer_step_name_in(panda_rigid_int i);
+const char* panda_rigid_observer_step_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_observer_step_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_observer_step_sparsity_out(panda_rigid_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[14], u[7], tau_ext[7]
  * outputs: dx[14]
  * operations: 2666
- * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 120 scalar locals * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2144 bytes for the flat call, excluding libm
+ * work: PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 120 scalar locals
+ * stack: at most PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND = 2144 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_RES 1
@@ -346,15 +375,15 @@ const casadi_int* panda_rigid_observer_step_sparsity_out(casadi_int i);
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK 14
 #define PANDA_RIGID_DYNAMICS_LOAD_STACK_BOUND 2144
-int panda_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_rigid_dynamics_load_flat(const casadi_real x[14], const casadi_real u[7], const casadi_real tau_ext[7], casadi_real dx[14], casadi_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
-int panda_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_rigid_dynamics_load_n_in(void);
-casadi_int panda_rigid_dynamics_load_n_out(void);
-const char* panda_rigid_dynamics_load_name_in(casadi_int i);
-const char* panda_rigid_dynamics_load_name_out(casadi_int i);
-const casadi_int* panda_rigid_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* panda_rigid_dynamics_load_sparsity_out(casadi_int i);
+int panda_rigid_dynamics_load(const panda_rigid_real** arg, panda_rigid_real** res, panda_rigid_int* iw, panda_rigid_real* w, int mem);
+int panda_rigid_dynamics_load_flat(const panda_rigid_real x[14], const panda_rigid_real u[7], const panda_rigid_real tau_ext[7], panda_rigid_real dx[14], panda_rigid_real work[PANDA_RIGID_DYNAMICS_LOAD_SZ_WORK]);
+int panda_rigid_dynamics_load_work(panda_rigid_int* sz_arg, panda_rigid_int* sz_res, panda_rigid_int* sz_iw, panda_rigid_int* sz_w);
+panda_rigid_int panda_rigid_dynamics_load_n_in(void);
+panda_rigid_int panda_rigid_dynamics_load_n_out(void);
+const char* panda_rigid_dynamics_load_name_in(panda_rigid_int i);
+const char* panda_rigid_dynamics_load_name_out(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_dynamics_load_sparsity_in(panda_rigid_int i);
+const panda_rigid_int* panda_rigid_dynamics_load_sparsity_out(panda_rigid_int i);
 
 #ifdef __cplusplus
 }

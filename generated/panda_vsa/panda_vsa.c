@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN) || defined(PANDA_VSA_WITH_OBSERVER_INIT) || defined(PANDA_VSA_WITH_OBSERVER_STEP) || defined(PANDA_VSA_WITH_DYNAMICS_LOAD)
-static int panda_vsa_all_finite(const casadi_real* v, int n) {
+static int panda_vsa_all_finite(const panda_vsa_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,38 +24,38 @@ static int panda_vsa_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN) || defined(PANDA_VSA_WITH_OBSERVER_INIT) || defined(PANDA_VSA_WITH_OBSERVER_STEP) || defined(PANDA_VSA_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real panda_vsa_zeros[42] = {0};
+static const panda_vsa_real panda_vsa_zeros[42] = {0};
 #endif
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS)
 /* shared by linearizing_control, controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_state_terms_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
-  casadi_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_state_terms_body(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_vsa_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_vsa_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_vsa_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_vsa_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_vsa_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_vsa_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_vsa_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_vsa_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_vsa_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_vsa_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_vsa_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_vsa_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_vsa_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_vsa_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_vsa_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_vsa_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_vsa_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_vsa_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_vsa_real w384, w385, w386, w387, w388, w389, w390, w391, w392, w393, w394, w395, w396, w397, w398, w399;
+  panda_vsa_real w400, w401, w402, w403, w404, w405, w406, w407, w408, w409, w410, w411, w412, w413, w414, w415;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -5613,8 +5613,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_state_terms_body(const casadi_real* 
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL)
 /* shared by linearizing_control (the state terms of the control laws and their tails) */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_tail_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x2[1] - x0[2];
   w1 = x0[3] * w0;
   w2 = x2[0] - x0[0];
@@ -5762,8 +5762,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_tail_body(const 
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_CONTROLLER)
 /* shared by controller (the state terms of the control laws and their tails) */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_step0_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_step0_tail_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, const panda_vsa_real* x8, const panda_vsa_real* x9, panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* r2, panda_vsa_real* r3, panda_vsa_real* r4, panda_vsa_real* r5, panda_vsa_real* r6, panda_vsa_real* r7, panda_vsa_real* r8) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
   r0[0] = x0[41];
   r0[1] = x0[42];
   r0[2] = x0[43];
@@ -6350,9 +6350,9 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_step0_tail_body(const cas
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS)
 /* shared by controller, controller_continuous (the state terms of the control laws and their tails) */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_tail_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, const panda_vsa_real* x8, const panda_vsa_real* x9, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19;
   w0 = x3[1] - x1[8];
   w0 = 32000.0 * w0;
   w1 = x2[1] - x1[1];
@@ -6626,17 +6626,17 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_tail_body(cons
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS)
-static const casadi_int panda_vsa_dynamics_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_dynamics_sp_in1[3] = {14, 1, 1};
-static const casadi_int panda_vsa_dynamics_sp_out0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_dynamics_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_dynamics_sp_in1[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_dynamics_sp_out0[3] = {42, 1, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_dynamics_body(const panda_vsa_real* x0, const panda_vsa_real* x1, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -8442,15 +8442,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_dynamics_body(const casadi_real* x0,
   }
 }
 
-int panda_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_dynamics(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_dynamics_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
-int panda_vsa_dynamics_flat(const casadi_real x[42], const casadi_real u[14], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_vsa_dynamics_flat(const panda_vsa_real x[42], const panda_vsa_real u[14], panda_vsa_real dx[42], panda_vsa_real work[PANDA_VSA_DYNAMICS_SZ_WORK]) {
+  const panda_vsa_real* arg[2];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -8464,7 +8464,7 @@ int panda_vsa_dynamics_flat(const casadi_real x[42], const casadi_real u[14], ca
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_dynamics_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -8472,11 +8472,11 @@ int panda_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* 
   return 0;
 }
 
-casadi_int panda_vsa_dynamics_n_in(void) { return 2; }
+panda_vsa_int panda_vsa_dynamics_n_in(void) { return 2; }
 
-casadi_int panda_vsa_dynamics_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_dynamics_n_out(void) { return 1; }
 
-const char* panda_vsa_dynamics_name_in(casadi_int i) {
+const char* panda_vsa_dynamics_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -8484,14 +8484,14 @@ const char* panda_vsa_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_dynamics_name_out(casadi_int i) {
+const char* panda_vsa_dynamics_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_dynamics_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_dynamics_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_dynamics_sp_in0;
     case 1: return panda_vsa_dynamics_sp_in1;
@@ -8499,7 +8499,7 @@ const casadi_int* panda_vsa_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_dynamics_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_dynamics_sp_out0;
     default: return 0;
@@ -8509,23 +8509,23 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3; k; dk] */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_PSI)
-static const casadi_int panda_vsa_psi_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_psi_sp_out0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_psi_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_psi_sp_out0[3] = {42, 1, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_body(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_vsa_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_vsa_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_vsa_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_vsa_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_vsa_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_vsa_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_vsa_real w192, w193, w194;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -11948,15 +11948,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_body(const casadi_real* x0, casa
   }
 }
 
-int panda_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_psi(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_psi_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
-int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real work[PANDA_VSA_PSI_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_vsa_psi_flat(const panda_vsa_real x[42], panda_vsa_real z[42], panda_vsa_real work[PANDA_VSA_PSI_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !z) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -11968,7 +11968,7 @@ int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real w
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_psi_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -11976,32 +11976,32 @@ int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw
   return 0;
 }
 
-casadi_int panda_vsa_psi_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_psi_n_in(void) { return 1; }
 
-casadi_int panda_vsa_psi_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_psi_n_out(void) { return 1; }
 
-const char* panda_vsa_psi_name_in(casadi_int i) {
+const char* panda_vsa_psi_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_vsa_psi_name_out(casadi_int i) {
+const char* panda_vsa_psi_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_psi_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_psi_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_psi_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_psi_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_psi_sp_out0;
     default: return 0;
@@ -12011,23 +12011,23 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_PSI_INV)
-static const casadi_int panda_vsa_psi_inv_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_psi_inv_sp_out0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_psi_inv_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_psi_inv_sp_out0[3] = {42, 1, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_inv_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_inv_body(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_vsa_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_vsa_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_vsa_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_vsa_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_vsa_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_vsa_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_vsa_real w192, w193;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -14085,15 +14085,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_inv_body(const casadi_real* x0, 
   }
 }
 
-int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_psi_inv(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_psi_inv_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_inv_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_inv_domain(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x0[28] - 1e-09;
   w1 = x0[29] - 1e-09;
   w2 = x0[30] - 1e-09;
@@ -14112,9 +14112,9 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_psi_inv_domain(const casadi_real* x0
   }
 }
 
-int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_vsa_psi_inv_flat(const panda_vsa_real z[42], panda_vsa_real x[42], panda_vsa_real work[PANDA_VSA_PSI_INV_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !z || !x) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(z, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -14130,7 +14130,7 @@ int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_re
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_psi_inv_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -14138,32 +14138,32 @@ int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   return 0;
 }
 
-casadi_int panda_vsa_psi_inv_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_psi_inv_n_in(void) { return 1; }
 
-casadi_int panda_vsa_psi_inv_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_psi_inv_n_out(void) { return 1; }
 
-const char* panda_vsa_psi_inv_name_in(casadi_int i) {
+const char* panda_vsa_psi_inv_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const char* panda_vsa_psi_inv_name_out(casadi_int i) {
+const char* panda_vsa_psi_inv_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_psi_inv_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_psi_inv_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_psi_inv_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_psi_inv_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_psi_inv_sp_out0;
     default: return 0;
@@ -14173,25 +14173,25 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_ALPHA)
-static const casadi_int panda_vsa_alpha_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_alpha_sp_out0[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_alpha_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_alpha_sp_out0[3] = {14, 1, 1};
 
 /* alpha is composed of calls: panda_vsa_alpha_decoupling_body */
-static void panda_vsa_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_vsa_alpha_decoupling_body(const panda_vsa_real* x0, panda_vsa_real* r0, panda_vsa_real* r1);
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_alpha_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_alpha_body(const panda_vsa_real* x0, panda_vsa_real* r0) {
   panda_vsa_alpha_decoupling_body(x0, r0, 0);
 }
 
-int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_alpha(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_alpha_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
-int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_vsa_alpha_flat(const panda_vsa_real x[42], panda_vsa_real alpha[14], panda_vsa_real work[PANDA_VSA_ALPHA_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !alpha) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -14203,7 +14203,7 @@ int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_alpha_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -14211,32 +14211,32 @@ int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_
   return 0;
 }
 
-casadi_int panda_vsa_alpha_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_alpha_n_in(void) { return 1; }
 
-casadi_int panda_vsa_alpha_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_alpha_n_out(void) { return 1; }
 
-const char* panda_vsa_alpha_name_in(casadi_int i) {
+const char* panda_vsa_alpha_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_vsa_alpha_name_out(casadi_int i) {
+const char* panda_vsa_alpha_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_alpha_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_alpha_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_alpha_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_alpha_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_alpha_sp_out0;
     default: return 0;
@@ -14246,25 +14246,25 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DECOUPLING)
-static const casadi_int panda_vsa_decoupling_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_decoupling_sp_out0[3] = {14, 14, 1};
+static const panda_vsa_int panda_vsa_decoupling_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_decoupling_sp_out0[3] = {14, 14, 1};
 
 /* decoupling is composed of calls: panda_vsa_alpha_decoupling_body */
-static void panda_vsa_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void panda_vsa_alpha_decoupling_body(const panda_vsa_real* x0, panda_vsa_real* r0, panda_vsa_real* r1);
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_decoupling_body(const panda_vsa_real* x0, panda_vsa_real* r0) {
   panda_vsa_alpha_decoupling_body(x0, 0, r0);
 }
 
-int panda_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_decoupling(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_decoupling_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
-int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casadi_real work[PANDA_VSA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_vsa_decoupling_flat(const panda_vsa_real x[42], panda_vsa_real Q[196], panda_vsa_real work[PANDA_VSA_DECOUPLING_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !Q) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -14276,7 +14276,7 @@ int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casad
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_decoupling_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -14284,32 +14284,32 @@ int panda_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int panda_vsa_decoupling_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_vsa_decoupling_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_decoupling_n_out(void) { return 1; }
 
-const char* panda_vsa_decoupling_name_in(casadi_int i) {
+const char* panda_vsa_decoupling_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_vsa_decoupling_name_out(casadi_int i) {
+const char* panda_vsa_decoupling_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_decoupling_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_decoupling_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_decoupling_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_decoupling_sp_out0;
     default: return 0;
@@ -14320,32 +14320,32 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
-  casadi_real w384, w385, w386, w387, w388, w389;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_alpha_decoupling_body(const panda_vsa_real* x0, panda_vsa_real* r0, panda_vsa_real* r1) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_vsa_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_vsa_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_vsa_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_vsa_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_vsa_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_vsa_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_vsa_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_vsa_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_vsa_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_vsa_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_vsa_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_vsa_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_vsa_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_vsa_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_vsa_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_vsa_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_vsa_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_vsa_real w368, w369, w370, w371, w372, w373, w374, w375, w376, w377, w378, w379, w380, w381, w382, w383;
+  panda_vsa_real w384, w385, w386, w387, w388, w389;
   w0 = cos(x0[1]);
   w1 = sin(x0[3]);
   w2 = sin(x0[1]);
@@ -20326,19 +20326,19 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_alpha_decoupling_body(const casadi_r
 #endif
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING)
-static const casadi_int panda_vsa_alpha_decoupling_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_alpha_decoupling_sp_out0[3] = {14, 1, 1};
-static const casadi_int panda_vsa_alpha_decoupling_sp_out1[3] = {14, 14, 1};
+static const panda_vsa_int panda_vsa_alpha_decoupling_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_alpha_decoupling_sp_out0[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_alpha_decoupling_sp_out1[3] = {14, 14, 1};
 
-int panda_vsa_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_alpha_decoupling(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_alpha_decoupling_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_vsa_alpha_decoupling_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real Q[196], casadi_real work[PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_vsa_alpha_decoupling_flat(const panda_vsa_real x[42], panda_vsa_real alpha[14], panda_vsa_real Q[196], panda_vsa_real work[PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[2];
   int i;
   if (!work || !x || !alpha || !Q) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -20353,7 +20353,7 @@ int panda_vsa_alpha_decoupling_flat(const casadi_real x[42], casadi_real alpha[1
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_alpha_decoupling_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -20361,18 +20361,18 @@ int panda_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casa
   return 0;
 }
 
-casadi_int panda_vsa_alpha_decoupling_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_alpha_decoupling_n_in(void) { return 1; }
 
-casadi_int panda_vsa_alpha_decoupling_n_out(void) { return 2; }
+panda_vsa_int panda_vsa_alpha_decoupling_n_out(void) { return 2; }
 
-const char* panda_vsa_alpha_decoupling_name_in(casadi_int i) {
+const char* panda_vsa_alpha_decoupling_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_vsa_alpha_decoupling_name_out(casadi_int i) {
+const char* panda_vsa_alpha_decoupling_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -20380,14 +20380,14 @@ const char* panda_vsa_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_alpha_decoupling_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_alpha_decoupling_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_alpha_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_alpha_decoupling_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_alpha_decoupling_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_alpha_decoupling_sp_out0;
     case 1: return panda_vsa_alpha_decoupling_sp_out1;
@@ -20398,18 +20398,18 @@ const casadi_int* panda_vsa_alpha_decoupling_sparsity_out(casadi_int i) {
 
 /* ---- linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL)
-static const casadi_int panda_vsa_linearizing_control_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_linearizing_control_sp_in1[3] = {14, 1, 1};
-static const casadi_int panda_vsa_linearizing_control_sp_out0[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_linearizing_control_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_linearizing_control_sp_in1[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_linearizing_control_sp_out0[3] = {14, 1, 1};
 
 /* linearizing_control is composed of calls: panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body */
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* w) {
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_body(const panda_vsa_real* x0, const panda_vsa_real* x1, panda_vsa_real* r0, panda_vsa_real* w) {
   panda_vsa_state_terms_body(x0, w);
   panda_vsa_linearizing_control_tail_body(w, x0, x1, r0);
 }
 
-int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_linearizing_control(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 97 reals of w that _work reports hold the values between the calls */
   panda_vsa_linearizing_control_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, res[0], w);
@@ -20417,8 +20417,8 @@ int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, ca
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_domain(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x0[28] - 1e-09;
   w1 = x0[29] - 1e-09;
   w2 = x0[30] - 1e-09;
@@ -20437,9 +20437,9 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_linearizing_control_domain(const cas
   }
 }
 
-int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int panda_vsa_linearizing_control_flat(const panda_vsa_real x[42], const panda_vsa_real v[14], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
+  const panda_vsa_real* arg[2];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !v || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -20457,7 +20457,7 @@ int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_rea
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_linearizing_control_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -20465,11 +20465,11 @@ int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int panda_vsa_linearizing_control_n_in(void) { return 2; }
+panda_vsa_int panda_vsa_linearizing_control_n_in(void) { return 2; }
 
-casadi_int panda_vsa_linearizing_control_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_linearizing_control_n_out(void) { return 1; }
 
-const char* panda_vsa_linearizing_control_name_in(casadi_int i) {
+const char* panda_vsa_linearizing_control_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -20477,14 +20477,14 @@ const char* panda_vsa_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_linearizing_control_name_out(casadi_int i) {
+const char* panda_vsa_linearizing_control_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_linearizing_control_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_linearizing_control_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_linearizing_control_sp_in0;
     case 1: return panda_vsa_linearizing_control_sp_in1;
@@ -20492,7 +20492,7 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_linearizing_control_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_linearizing_control_sp_out0;
     default: return 0;
@@ -20502,44 +20502,44 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i) {
 
 /* ---- feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FEEDFORWARD)
-static const casadi_int panda_vsa_feedforward_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_in5[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_in6[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_in7[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_out0[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_out1[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_out2[3] = {7, 1, 1};
-static const casadi_int panda_vsa_feedforward_sp_out3[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in0[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in3[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in4[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in5[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in6[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in7[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out0[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out3[3] = {7, 1, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
-  casadi_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
-  casadi_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
-  casadi_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
-  casadi_real w368, w369, w370, w371, w372, w373, w374, w375;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* r2, panda_vsa_real* r3) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_vsa_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_vsa_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_vsa_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_vsa_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_vsa_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_vsa_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_vsa_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  panda_vsa_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  panda_vsa_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  panda_vsa_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  panda_vsa_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  panda_vsa_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  panda_vsa_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  panda_vsa_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317, w318, w319;
+  panda_vsa_real w320, w321, w322, w323, w324, w325, w326, w327, w328, w329, w330, w331, w332, w333, w334, w335;
+  panda_vsa_real w336, w337, w338, w339, w340, w341, w342, w343, w344, w345, w346, w347, w348, w349, w350, w351;
+  panda_vsa_real w352, w353, w354, w355, w356, w357, w358, w359, w360, w361, w362, w363, w364, w365, w366, w367;
+  panda_vsa_real w368, w369, w370, w371, w372, w373, w374, w375;
   w0 = cos(x0[1]);
   w1 = w0 * x1[0];
   w2 = w1 + x1[2];
@@ -24052,15 +24052,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_body(const casadi_real* 
   }
 }
 
-int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_feedforward(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_feedforward_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, arg[4] ? arg[4] : panda_vsa_zeros, arg[5] ? arg[5] : panda_vsa_zeros, arg[6] ? arg[6] : panda_vsa_zeros, arg[7] ? arg[7] : panda_vsa_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_domain(const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_domain(const panda_vsa_real* x5, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   w2 = x5[2] - 1e-09;
@@ -24079,9 +24079,9 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_domain(const casadi_real
   }
 }
 
-int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[8];
-  casadi_real* res[4];
+int panda_vsa_feedforward_flat(const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real theta_d[7], panda_vsa_real dtheta_d[7], panda_vsa_real tau_d[7], panda_vsa_real u_k_d[7], panda_vsa_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]) {
+  const panda_vsa_real* arg[8];
+  panda_vsa_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !theta_d || !dtheta_d || !tau_d || !u_k_d) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(q_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -24120,7 +24120,7 @@ int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_feedforward_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 8;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -24128,11 +24128,11 @@ int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   return 0;
 }
 
-casadi_int panda_vsa_feedforward_n_in(void) { return 8; }
+panda_vsa_int panda_vsa_feedforward_n_in(void) { return 8; }
 
-casadi_int panda_vsa_feedforward_n_out(void) { return 4; }
+panda_vsa_int panda_vsa_feedforward_n_out(void) { return 4; }
 
-const char* panda_vsa_feedforward_name_in(casadi_int i) {
+const char* panda_vsa_feedforward_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -24146,7 +24146,7 @@ const char* panda_vsa_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_feedforward_name_out(casadi_int i) {
+const char* panda_vsa_feedforward_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -24156,7 +24156,7 @@ const char* panda_vsa_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_feedforward_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_feedforward_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_feedforward_sp_in0;
     case 1: return panda_vsa_feedforward_sp_in1;
@@ -24170,7 +24170,7 @@ const casadi_int* panda_vsa_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_feedforward_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_feedforward_sp_out0;
     case 1: return panda_vsa_feedforward_sp_out1;
@@ -24183,27 +24183,27 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_CONTROLLER)
-static const casadi_int panda_vsa_controller_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in5[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in6[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in7[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_in8[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_sp_out0[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in3[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in4[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in5[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in6[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in7[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_in8[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_sp_out0[3] = {14, 1, 1};
 
 /* controller is composed of calls: panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body */
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* w) {
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, const panda_vsa_real* x8, panda_vsa_real* r0, panda_vsa_real* w) {
   panda_vsa_state_terms_body(x0, w);
   panda_vsa_controller_step0_tail_body(w, x0, x1, x2, x3, x4, x5, x6, x7, x8, w + 97, w + 139, w + 146, w + 153, w + 160, w + 167, w + 174, w + 181, w + 188);
   panda_vsa_state_terms_body(w + 97, w);
   panda_vsa_controller_continuous_tail_body(w, w + 97, w + 139, w + 146, w + 153, w + 160, w + 167, w + 174, w + 181, w + 188, r0);
 }
 
-int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_controller(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 195 reals of w that _work reports hold the values between the calls */
   panda_vsa_controller_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, arg[4] ? arg[4] : panda_vsa_zeros, arg[5] ? arg[5] : panda_vsa_zeros, arg[6] ? arg[6] : panda_vsa_zeros, arg[7] ? arg[7] : panda_vsa_zeros, arg[8] ? arg[8] : panda_vsa_zeros, res[0], w);
@@ -24211,8 +24211,8 @@ int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int*
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_domain(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = 0.0005 * x0[35];
   w0 = x0[28] + w0;
   w0 = w0 - 1e-09;
@@ -24259,9 +24259,9 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_domain(const casadi_real*
   }
 }
 
-int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int panda_vsa_controller_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_SZ_WORK]) {
+  const panda_vsa_real* arg[9];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -24293,7 +24293,14 @@ int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7],
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int panda_vsa_controller_checked(panda_vsa_real dt, const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PANDA_VSA_CONTROL_PERIOD) <= 1e-06 * PANDA_VSA_CONTROL_PERIOD))
+    return PANDA_VSA_ERR_RATE_MISMATCH;
+  return panda_vsa_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, k_d, dk_d, ddk_d, u, work);
+}
+
+int panda_vsa_controller_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -24301,11 +24308,11 @@ int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int panda_vsa_controller_n_in(void) { return 9; }
+panda_vsa_int panda_vsa_controller_n_in(void) { return 9; }
 
-casadi_int panda_vsa_controller_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_controller_n_out(void) { return 1; }
 
-const char* panda_vsa_controller_name_in(casadi_int i) {
+const char* panda_vsa_controller_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -24320,14 +24327,14 @@ const char* panda_vsa_controller_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_controller_name_out(casadi_int i) {
+const char* panda_vsa_controller_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_controller_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_controller_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_controller_sp_in0;
     case 1: return panda_vsa_controller_sp_in1;
@@ -24342,7 +24349,7 @@ const casadi_int* panda_vsa_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_controller_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_controller_sp_out0;
     default: return 0;
@@ -24352,25 +24359,25 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i) {
 
 /* ---- controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x)) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int panda_vsa_controller_continuous_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in1[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in3[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in4[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in5[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in6[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in7[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_in8[3] = {7, 1, 1};
-static const casadi_int panda_vsa_controller_continuous_sp_out0[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in3[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in4[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in5[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in6[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in7[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_in8[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_continuous_sp_out0[3] = {14, 1, 1};
 
 /* controller_continuous is composed of calls: panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body */
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* w) {
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, const panda_vsa_real* x8, panda_vsa_real* r0, panda_vsa_real* w) {
   panda_vsa_state_terms_body(x0, w);
   panda_vsa_controller_continuous_tail_body(w, x0, x1, x2, x3, x4, x5, x6, x7, x8, r0);
 }
 
-int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_controller_continuous(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 97 reals of w that _work reports hold the values between the calls */
   panda_vsa_controller_continuous_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, arg[4] ? arg[4] : panda_vsa_zeros, arg[5] ? arg[5] : panda_vsa_zeros, arg[6] ? arg[6] : panda_vsa_zeros, arg[7] ? arg[7] : panda_vsa_zeros, arg[8] ? arg[8] : panda_vsa_zeros, res[0], w);
@@ -24378,8 +24385,8 @@ int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, 
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_domain(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x0[28] - 1e-09;
   w1 = x0[29] - 1e-09;
   w2 = x0[30] - 1e-09;
@@ -24398,9 +24405,9 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_continuous_domain(const c
   }
 }
 
-int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int panda_vsa_controller_continuous_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const panda_vsa_real* arg[9];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -24432,7 +24439,7 @@ int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_r
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_controller_continuous_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -24440,11 +24447,11 @@ int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int panda_vsa_controller_continuous_n_in(void) { return 9; }
+panda_vsa_int panda_vsa_controller_continuous_n_in(void) { return 9; }
 
-casadi_int panda_vsa_controller_continuous_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_controller_continuous_n_out(void) { return 1; }
 
-const char* panda_vsa_controller_continuous_name_in(casadi_int i) {
+const char* panda_vsa_controller_continuous_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -24459,14 +24466,14 @@ const char* panda_vsa_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_controller_continuous_name_out(casadi_int i) {
+const char* panda_vsa_controller_continuous_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_controller_continuous_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_controller_continuous_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_controller_continuous_sp_in0;
     case 1: return panda_vsa_controller_continuous_sp_in1;
@@ -24481,7 +24488,7 @@ const casadi_int* panda_vsa_controller_continuous_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_controller_continuous_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_controller_continuous_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_controller_continuous_sp_out0;
     default: return 0;
@@ -24491,12 +24498,12 @@ const casadi_int* panda_vsa_controller_continuous_sparsity_out(casadi_int i) {
 
 /* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_COMPENSATOR)
-static const casadi_int panda_vsa_compensator_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_compensator_sp_in1[3] = {14, 1, 1};
-static const casadi_int panda_vsa_compensator_sp_out0[3] = {14, 1, 1};
-static const casadi_int panda_vsa_compensator_sp_out1[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_sp_in1[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_sp_out0[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_sp_out1[3] = {14, 1, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_compensator_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_compensator_body(const panda_vsa_real* x0, const panda_vsa_real* x1, panda_vsa_real* r0, panda_vsa_real* r1) {
   if (r0) {
     r0[0] = x1[0];
     r0[1] = x1[1];
@@ -24531,15 +24538,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_compensator_body(const casadi_real* 
   }
 }
 
-int panda_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_compensator(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_compensator_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_vsa_compensator_flat(const casadi_real x[42], const casadi_real w[14], casadi_real u[14], casadi_real dxi[14], casadi_real work[PANDA_VSA_COMPENSATOR_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int panda_vsa_compensator_flat(const panda_vsa_real x[42], const panda_vsa_real w[14], panda_vsa_real u[14], panda_vsa_real dxi[14], panda_vsa_real work[PANDA_VSA_COMPENSATOR_SZ_WORK]) {
+  const panda_vsa_real* arg[2];
+  panda_vsa_real* res[2];
   int i;
   if (!work || !x || !w || !u || !dxi) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -24556,7 +24563,7 @@ int panda_vsa_compensator_flat(const casadi_real x[42], const casadi_real w[14],
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_compensator_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -24564,11 +24571,11 @@ int panda_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   return 0;
 }
 
-casadi_int panda_vsa_compensator_n_in(void) { return 2; }
+panda_vsa_int panda_vsa_compensator_n_in(void) { return 2; }
 
-casadi_int panda_vsa_compensator_n_out(void) { return 2; }
+panda_vsa_int panda_vsa_compensator_n_out(void) { return 2; }
 
-const char* panda_vsa_compensator_name_in(casadi_int i) {
+const char* panda_vsa_compensator_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -24576,7 +24583,7 @@ const char* panda_vsa_compensator_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_compensator_name_out(casadi_int i) {
+const char* panda_vsa_compensator_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "dxi";
@@ -24584,7 +24591,7 @@ const char* panda_vsa_compensator_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_compensator_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_compensator_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_compensator_sp_in0;
     case 1: return panda_vsa_compensator_sp_in1;
@@ -24592,7 +24599,7 @@ const casadi_int* panda_vsa_compensator_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_compensator_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_compensator_sp_out0;
     case 1: return panda_vsa_compensator_sp_out1;
@@ -24603,15 +24610,15 @@ const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i) {
 
 /* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP)
-static const casadi_int panda_vsa_compensator_step_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_compensator_step_sp_in1[3] = {14, 1, 1};
-static const casadi_int panda_vsa_compensator_step_sp_in2[3] = {1, 1, 1};
-static const casadi_int panda_vsa_compensator_step_sp_out0[3] = {14, 1, 1};
-static const casadi_int panda_vsa_compensator_step_sp_out1[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_step_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_step_sp_in1[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_step_sp_in2[3] = {1, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_step_sp_out0[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_compensator_step_sp_out1[3] = {14, 1, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_compensator_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_compensator_step_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, panda_vsa_real* r0, panda_vsa_real* r1) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20;
   w0 = x2[0] / 2.0;
   w1 = w0 * w0;
   w2 = x1[7] * w1;
@@ -24733,15 +24740,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_compensator_step_body(const casadi_r
   }
 }
 
-int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_compensator_step(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_compensator_step_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w[14], const casadi_real dt[1], casadi_real u[14], casadi_real xi_next[14], casadi_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[2];
+int panda_vsa_compensator_step_flat(const panda_vsa_real x[42], const panda_vsa_real w[14], const panda_vsa_real dt[1], panda_vsa_real u[14], panda_vsa_real xi_next[14], panda_vsa_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]) {
+  const panda_vsa_real* arg[3];
+  panda_vsa_real* res[2];
   int i;
   if (!work || !x || !w || !dt || !u || !xi_next) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -24760,7 +24767,7 @@ int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_compensator_step_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -24768,11 +24775,11 @@ int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casa
   return 0;
 }
 
-casadi_int panda_vsa_compensator_step_n_in(void) { return 3; }
+panda_vsa_int panda_vsa_compensator_step_n_in(void) { return 3; }
 
-casadi_int panda_vsa_compensator_step_n_out(void) { return 2; }
+panda_vsa_int panda_vsa_compensator_step_n_out(void) { return 2; }
 
-const char* panda_vsa_compensator_step_name_in(casadi_int i) {
+const char* panda_vsa_compensator_step_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -24781,7 +24788,7 @@ const char* panda_vsa_compensator_step_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_compensator_step_name_out(casadi_int i) {
+const char* panda_vsa_compensator_step_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "xi_next";
@@ -24789,7 +24796,7 @@ const char* panda_vsa_compensator_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_compensator_step_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_compensator_step_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_compensator_step_sp_in0;
     case 1: return panda_vsa_compensator_step_sp_in1;
@@ -24798,7 +24805,7 @@ const casadi_int* panda_vsa_compensator_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_compensator_step_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_compensator_step_sp_out0;
     case 1: return panda_vsa_compensator_step_sp_out1;
@@ -24809,13 +24816,13 @@ const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS)
-static const casadi_int panda_vsa_forward_kinematics_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_vsa_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int panda_vsa_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const panda_vsa_int panda_vsa_forward_kinematics_sp_in0[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const panda_vsa_int panda_vsa_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_forward_kinematics_body(const panda_vsa_real* x0, panda_vsa_real* r0, panda_vsa_real* r1) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25;
   w0 = cos(x0[2]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -24971,15 +24978,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_forward_kinematics_body(const casadi
   }
 }
 
-int panda_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_forward_kinematics(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_forward_kinematics_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int panda_vsa_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int panda_vsa_forward_kinematics_flat(const panda_vsa_real q[7], panda_vsa_real position[3], panda_vsa_real rotation[9], panda_vsa_real work[PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(q, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -24994,7 +25001,7 @@ int panda_vsa_forward_kinematics_flat(const casadi_real q[7], casadi_real positi
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_forward_kinematics_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -25002,18 +25009,18 @@ int panda_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int panda_vsa_forward_kinematics_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int panda_vsa_forward_kinematics_n_out(void) { return 2; }
+panda_vsa_int panda_vsa_forward_kinematics_n_out(void) { return 2; }
 
-const char* panda_vsa_forward_kinematics_name_in(casadi_int i) {
+const char* panda_vsa_forward_kinematics_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_vsa_forward_kinematics_name_out(casadi_int i) {
+const char* panda_vsa_forward_kinematics_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -25021,14 +25028,14 @@ const char* panda_vsa_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_forward_kinematics_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_forward_kinematics_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_forward_kinematics_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_forward_kinematics_sp_out0;
     case 1: return panda_vsa_forward_kinematics_sp_out1;
@@ -25039,13 +25046,13 @@ const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i) {
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_JACOBIAN)
-static const casadi_int panda_vsa_jacobian_sp_in0[3] = {7, 1, 1};
-static const casadi_int panda_vsa_jacobian_sp_out0[3] = {6, 7, 1};
+static const panda_vsa_int panda_vsa_jacobian_sp_in0[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_jacobian_sp_out0[3] = {6, 7, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_jacobian_body(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40;
   w0 = cos(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -25264,15 +25271,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_jacobian_body(const casadi_real* x0,
   }
 }
 
-int panda_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_jacobian(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_jacobian_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
-int panda_vsa_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_VSA_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_vsa_jacobian_flat(const panda_vsa_real q[7], panda_vsa_real J[42], panda_vsa_real work[PANDA_VSA_JACOBIAN_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !q || !J) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(q, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -25284,7 +25291,7 @@ int panda_vsa_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_re
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_jacobian_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -25292,32 +25299,32 @@ int panda_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* 
   return 0;
 }
 
-casadi_int panda_vsa_jacobian_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_jacobian_n_in(void) { return 1; }
 
-casadi_int panda_vsa_jacobian_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_jacobian_n_out(void) { return 1; }
 
-const char* panda_vsa_jacobian_name_in(casadi_int i) {
+const char* panda_vsa_jacobian_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* panda_vsa_jacobian_name_out(casadi_int i) {
+const char* panda_vsa_jacobian_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_jacobian_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_jacobian_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_jacobian_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_jacobian_sp_out0;
     default: return 0;
@@ -25328,20 +25335,20 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_OBSERVER_INIT) || defined(PANDA_VSA_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_init_body(const panda_vsa_real* x0, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  panda_vsa_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  panda_vsa_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  panda_vsa_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  panda_vsa_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  panda_vsa_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  panda_vsa_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  panda_vsa_real w192, w193, w194, w195;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -28739,18 +28746,18 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_init_body(const casadi_real
 #endif
 
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_OBSERVER_INIT)
-static const casadi_int panda_vsa_observer_init_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_observer_init_sp_out0[3] = {28, 1, 1};
+static const panda_vsa_int panda_vsa_observer_init_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_observer_init_sp_out0[3] = {28, 1, 1};
 
-int panda_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_observer_init(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_observer_init_body(arg[0] ? arg[0] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
-int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28], casadi_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int panda_vsa_observer_init_flat(const panda_vsa_real x[42], panda_vsa_real p_hat[28], panda_vsa_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]) {
+  const panda_vsa_real* arg[1];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !p_hat) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -28762,7 +28769,7 @@ int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28],
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_observer_init_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -28770,32 +28777,32 @@ int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int panda_vsa_observer_init_n_in(void) { return 1; }
+panda_vsa_int panda_vsa_observer_init_n_in(void) { return 1; }
 
-casadi_int panda_vsa_observer_init_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_observer_init_n_out(void) { return 1; }
 
-const char* panda_vsa_observer_init_name_in(casadi_int i) {
+const char* panda_vsa_observer_init_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* panda_vsa_observer_init_name_out(casadi_int i) {
+const char* panda_vsa_observer_init_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_observer_init_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_observer_init_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_observer_init_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_observer_init_sp_out0;
     default: return 0;
@@ -28805,17 +28812,17 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_OBSERVER_STEP)
-static const casadi_int panda_vsa_observer_step_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_observer_step_sp_in1[3] = {28, 1, 1};
-static const casadi_int panda_vsa_observer_step_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_vsa_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int panda_vsa_observer_step_sp_out0[3] = {28, 1, 1};
-static const casadi_int panda_vsa_observer_step_sp_out1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_observer_step_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_observer_step_sp_in1[3] = {28, 1, 1};
+static const panda_vsa_int panda_vsa_observer_step_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_observer_step_sp_in3[3] = {1, 1, 1};
+static const panda_vsa_int panda_vsa_observer_step_sp_out0[3] = {28, 1, 1};
+static const panda_vsa_int panda_vsa_observer_step_sp_out1[3] = {7, 1, 1};
 
 /* observer_step is composed of calls: panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body */
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, panda_vsa_real* r0, panda_vsa_real* r1) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = x1[21] - x0[21];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -28832,8 +28839,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (panda_vsa_real)(1e-06 < w2);
+  w6 = (panda_vsa_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -28859,8 +28866,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   w6 = w4 / 2.0;
   w6 = 1.0 - w6;
   w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
+  w6 = (panda_vsa_real)(1e-06 < w4);
+  w7 = (panda_vsa_real)(!w6);
   w5 = (w7 != 0.0 ? w5 : 0.0);
   w7 = fmax(w4, 1e-06);
   w4 = -w4;
@@ -28886,8 +28893,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   w7 = w5 / 2.0;
   w7 = 1.0 - w7;
   w6 = w7 + w6;
-  w7 = (casadi_real)(1e-06 < w5);
-  w8 = (casadi_real)(!w7);
+  w7 = (panda_vsa_real)(1e-06 < w5);
+  w8 = (panda_vsa_real)(!w7);
   w6 = (w8 != 0.0 ? w6 : 0.0);
   w8 = fmax(w5, 1e-06);
   w5 = -w5;
@@ -28913,8 +28920,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   w8 = w6 / 2.0;
   w8 = 1.0 - w8;
   w7 = w8 + w7;
-  w8 = (casadi_real)(1e-06 < w6);
-  w9 = (casadi_real)(!w8);
+  w8 = (panda_vsa_real)(1e-06 < w6);
+  w9 = (panda_vsa_real)(!w8);
   w7 = (w9 != 0.0 ? w7 : 0.0);
   w9 = fmax(w6, 1e-06);
   w6 = -w6;
@@ -28940,8 +28947,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   w9 = w7 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w7);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_vsa_real)(1e-06 < w7);
+  w10 = (panda_vsa_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w7, 1e-06);
   w7 = -w7;
@@ -28967,8 +28974,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   w10 = w8 / 2.0;
   w10 = 1.0 - w10;
   w9 = w10 + w9;
-  w10 = (casadi_real)(1e-06 < w8);
-  w11 = (casadi_real)(!w10);
+  w10 = (panda_vsa_real)(1e-06 < w8);
+  w11 = (panda_vsa_real)(!w10);
   w9 = (w11 != 0.0 ? w9 : 0.0);
   w11 = fmax(w8, 1e-06);
   w8 = -w8;
@@ -28994,8 +29001,8 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   w9 = w3 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w3);
-  w10 = (casadi_real)(!w9);
+  w9 = (panda_vsa_real)(1e-06 < w3);
+  w10 = (panda_vsa_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w3, 1e-06);
   w3 = -w3;
@@ -29056,21 +29063,21 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_step1_body(const casad
   }
 }
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_observer_step_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* w) {
   panda_vsa_observer_init_body(x0, w);
   panda_vsa_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_observer_step(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   panda_vsa_observer_step_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, res[0], res[1], w);
   return 0;
 }
 
-int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int panda_vsa_observer_step_flat(const panda_vsa_real x[42], const panda_vsa_real p_hat[28], const panda_vsa_real L[7], const panda_vsa_real dt[1], panda_vsa_real p_hat_next[28], panda_vsa_real tau_ext_hat[7], panda_vsa_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]) {
+  const panda_vsa_real* arg[4];
+  panda_vsa_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -29091,7 +29098,7 @@ int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_ha
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_observer_step_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -29099,11 +29106,11 @@ int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int panda_vsa_observer_step_n_in(void) { return 4; }
+panda_vsa_int panda_vsa_observer_step_n_in(void) { return 4; }
 
-casadi_int panda_vsa_observer_step_n_out(void) { return 2; }
+panda_vsa_int panda_vsa_observer_step_n_out(void) { return 2; }
 
-const char* panda_vsa_observer_step_name_in(casadi_int i) {
+const char* panda_vsa_observer_step_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -29113,7 +29120,7 @@ const char* panda_vsa_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_observer_step_name_out(casadi_int i) {
+const char* panda_vsa_observer_step_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -29121,7 +29128,7 @@ const char* panda_vsa_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_observer_step_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_observer_step_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_observer_step_sp_in0;
     case 1: return panda_vsa_observer_step_sp_in1;
@@ -29131,7 +29138,7 @@ const casadi_int* panda_vsa_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_observer_step_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_observer_step_sp_out0;
     case 1: return panda_vsa_observer_step_sp_out1;
@@ -29142,18 +29149,18 @@ const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS_LOAD)
-static const casadi_int panda_vsa_dynamics_load_sp_in0[3] = {42, 1, 1};
-static const casadi_int panda_vsa_dynamics_load_sp_in1[3] = {14, 1, 1};
-static const casadi_int panda_vsa_dynamics_load_sp_in2[3] = {7, 1, 1};
-static const casadi_int panda_vsa_dynamics_load_sp_out0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_dynamics_load_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_dynamics_load_sp_in1[3] = {14, 1, 1};
+static const panda_vsa_int panda_vsa_dynamics_load_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_dynamics_load_sp_out0[3] = {42, 1, 1};
 
-static PANDA_VSA_OUT_OF_LINE void panda_vsa_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_dynamics_load_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  panda_vsa_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  panda_vsa_real w80, w81, w82, w83, w84;
   w0 = cos(x0[1]);
   w1 = w0 * x0[7];
   w2 = w1 + x0[9];
@@ -31057,15 +31064,15 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_dynamics_load_body(const casadi_real
   }
 }
 
-int panda_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int panda_vsa_dynamics_load(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   panda_vsa_dynamics_load_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, res[0]);
   return 0;
 }
 
-int panda_vsa_dynamics_load_flat(const casadi_real x[42], const casadi_real u[14], const casadi_real tau_ext[7], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int panda_vsa_dynamics_load_flat(const panda_vsa_real x[42], const panda_vsa_real u[14], const panda_vsa_real tau_ext[7], panda_vsa_real dx[42], panda_vsa_real work[PANDA_VSA_DYNAMICS_LOAD_SZ_WORK]) {
+  const panda_vsa_real* arg[3];
+  panda_vsa_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return PANDA_VSA_ERR_NULL_ARGUMENT;
   if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
@@ -31081,7 +31088,7 @@ int panda_vsa_dynamics_load_flat(const casadi_real x[42], const casadi_real u[14
   return PANDA_VSA_OK;
 }
 
-int panda_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int panda_vsa_dynamics_load_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -31089,11 +31096,11 @@ int panda_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int panda_vsa_dynamics_load_n_in(void) { return 3; }
+panda_vsa_int panda_vsa_dynamics_load_n_in(void) { return 3; }
 
-casadi_int panda_vsa_dynamics_load_n_out(void) { return 1; }
+panda_vsa_int panda_vsa_dynamics_load_n_out(void) { return 1; }
 
-const char* panda_vsa_dynamics_load_name_in(casadi_int i) {
+const char* panda_vsa_dynamics_load_name_in(panda_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -31102,14 +31109,14 @@ const char* panda_vsa_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* panda_vsa_dynamics_load_name_out(casadi_int i) {
+const char* panda_vsa_dynamics_load_name_out(panda_vsa_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* panda_vsa_dynamics_load_sparsity_in(casadi_int i) {
+const panda_vsa_int* panda_vsa_dynamics_load_sparsity_in(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_dynamics_load_sp_in0;
     case 1: return panda_vsa_dynamics_load_sp_in1;
@@ -31118,7 +31125,7 @@ const casadi_int* panda_vsa_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* panda_vsa_dynamics_load_sparsity_out(casadi_int i) {
+const panda_vsa_int* panda_vsa_dynamics_load_sparsity_out(panda_vsa_int i) {
   switch (i) {
     case 0: return panda_vsa_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef PANDA_VSA_H
 #define PANDA_VSA_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds panda_vsa_real values and
+ * panda_vsa_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double panda_vsa_real;
+typedef long long int panda_vsa_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PANDA_VSA_ERR_SINGULAR_DECOUPLING 5
 #define PANDA_VSA_ERR_OUTSIDE_DOMAIN 6
 #define PANDA_VSA_ERR_NOT_CONVERGED 7
+/* returned by panda_vsa_controller_checked only: dt is not the period the sampled law was built for */
+#define PANDA_VSA_ERR_RATE_MISMATCH 8
 
 #define PANDA_VSA_N 7
 #define PANDA_VSA_NP 0
@@ -92,7 +95,9 @@ extern "C" {
  * inputs: x[42], u[14]
  * outputs: dx[42]
  * operations: 1954
- * work: PANDA_VSA_DYNAMICS_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2152 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DYNAMICS_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_VSA_DYNAMICS_STACK_BOUND = 2152 bytes for the flat call, excluding libm
+ * float: relative error 2.9e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_DYNAMICS_SZ_ARG 2
 #define PANDA_VSA_DYNAMICS_SZ_RES 1
@@ -100,21 +105,23 @@ extern "C" {
 #define PANDA_VSA_DYNAMICS_SZ_W 0
 #define PANDA_VSA_DYNAMICS_SZ_WORK 42
 #define PANDA_VSA_DYNAMICS_STACK_BOUND 2152
-int panda_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_dynamics_flat(const casadi_real x[42], const casadi_real u[14], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_SZ_WORK]);
-int panda_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_dynamics_n_in(void);
-casadi_int panda_vsa_dynamics_n_out(void);
-const char* panda_vsa_dynamics_name_in(casadi_int i);
-const char* panda_vsa_dynamics_name_out(casadi_int i);
-const casadi_int* panda_vsa_dynamics_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
+int panda_vsa_dynamics(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_dynamics_flat(const panda_vsa_real x[42], const panda_vsa_real u[14], panda_vsa_real dx[42], panda_vsa_real work[PANDA_VSA_DYNAMICS_SZ_WORK]);
+int panda_vsa_dynamics_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_dynamics_n_in(void);
+panda_vsa_int panda_vsa_dynamics_n_out(void);
+const char* panda_vsa_dynamics_name_in(panda_vsa_int i);
+const char* panda_vsa_dynamics_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_dynamics_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_dynamics_sparsity_out(panda_vsa_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[42]
  * outputs: z[42]
  * operations: 3556
- * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 195 scalar locals * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3232 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_PSI_SZ_WORK = 42 reals (336 bytes, flat); 195 scalar locals
+ * stack: at most PANDA_VSA_PSI_STACK_BOUND = 3232 bytes for the flat call, excluding libm
+ * float: relative error 1.2e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_PSI_SZ_ARG 1
 #define PANDA_VSA_PSI_SZ_RES 1
@@ -122,21 +129,23 @@ const casadi_int* panda_vsa_dynamics_sparsity_out(casadi_int i);
 #define PANDA_VSA_PSI_SZ_W 0
 #define PANDA_VSA_PSI_SZ_WORK 42
 #define PANDA_VSA_PSI_STACK_BOUND 3232
-int panda_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_psi_flat(const casadi_real x[42], casadi_real z[42], casadi_real work[PANDA_VSA_PSI_SZ_WORK]);
-int panda_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_psi_n_in(void);
-casadi_int panda_vsa_psi_n_out(void);
-const char* panda_vsa_psi_name_in(casadi_int i);
-const char* panda_vsa_psi_name_out(casadi_int i);
-const casadi_int* panda_vsa_psi_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
+int panda_vsa_psi(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_psi_flat(const panda_vsa_real x[42], panda_vsa_real z[42], panda_vsa_real work[PANDA_VSA_PSI_SZ_WORK]);
+int panda_vsa_psi_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_psi_n_in(void);
+panda_vsa_int panda_vsa_psi_n_out(void);
+const char* panda_vsa_psi_name_in(panda_vsa_int i);
+const char* panda_vsa_psi_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_psi_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_psi_sparsity_out(panda_vsa_int i);
 
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
  * inputs: z[42]
  * outputs: x[42]
  * operations: 2167
- * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 194 scalar locals * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3224 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_PSI_INV_SZ_WORK = 42 reals (336 bytes, flat); 194 scalar locals
+ * stack: at most PANDA_VSA_PSI_INV_STACK_BOUND = 3224 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_PSI_INV_SZ_ARG 1
 #define PANDA_VSA_PSI_INV_SZ_RES 1
@@ -144,21 +153,23 @@ const casadi_int* panda_vsa_psi_sparsity_out(casadi_int i);
 #define PANDA_VSA_PSI_INV_SZ_W 0
 #define PANDA_VSA_PSI_INV_SZ_WORK 42
 #define PANDA_VSA_PSI_INV_STACK_BOUND 3224
-int panda_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_psi_inv_flat(const casadi_real z[42], casadi_real x[42], casadi_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
-int panda_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_psi_inv_n_in(void);
-casadi_int panda_vsa_psi_inv_n_out(void);
-const char* panda_vsa_psi_inv_name_in(casadi_int i);
-const char* panda_vsa_psi_inv_name_out(casadi_int i);
-const casadi_int* panda_vsa_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
+int panda_vsa_psi_inv(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_psi_inv_flat(const panda_vsa_real z[42], panda_vsa_real x[42], panda_vsa_real work[PANDA_VSA_PSI_INV_SZ_WORK]);
+int panda_vsa_psi_inv_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_psi_inv_n_in(void);
+panda_vsa_int panda_vsa_psi_inv_n_out(void);
+const char* panda_vsa_psi_inv_name_in(panda_vsa_int i);
+const char* panda_vsa_psi_inv_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_psi_inv_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_psi_inv_sparsity_out(panda_vsa_int i);
 
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[42]
  * outputs: alpha[14]
  * operations: 5549
- * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5832 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5832 bytes for the flat call, excluding libm
+ * float: relative error 5.2e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
@@ -166,21 +177,23 @@ const casadi_int* panda_vsa_psi_inv_sparsity_out(casadi_int i);
 #define PANDA_VSA_ALPHA_SZ_W 0
 #define PANDA_VSA_ALPHA_SZ_WORK 14
 #define PANDA_VSA_ALPHA_STACK_BOUND 5832
-int panda_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_alpha_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real work[PANDA_VSA_ALPHA_SZ_WORK]);
-int panda_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_alpha_n_in(void);
-casadi_int panda_vsa_alpha_n_out(void);
-const char* panda_vsa_alpha_name_in(casadi_int i);
-const char* panda_vsa_alpha_name_out(casadi_int i);
-const casadi_int* panda_vsa_alpha_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
+int panda_vsa_alpha(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_alpha_flat(const panda_vsa_real x[42], panda_vsa_real alpha[14], panda_vsa_real work[PANDA_VSA_ALPHA_SZ_WORK]);
+int panda_vsa_alpha_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_alpha_n_in(void);
+panda_vsa_int panda_vsa_alpha_n_out(void);
+const char* panda_vsa_alpha_name_in(panda_vsa_int i);
+const char* panda_vsa_alpha_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_alpha_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_alpha_sparsity_out(panda_vsa_int i);
 
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
  * inputs: x[42]
  * outputs: Q[14x14]
  * operations: 1341
- * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 5832 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w
+ * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 5832 bytes for the flat call, excluding libm
+ * float: relative error 8.4e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_DECOUPLING_SZ_RES 1
@@ -188,21 +201,23 @@ const casadi_int* panda_vsa_alpha_sparsity_out(casadi_int i);
 #define PANDA_VSA_DECOUPLING_SZ_W 0
 #define PANDA_VSA_DECOUPLING_SZ_WORK 196
 #define PANDA_VSA_DECOUPLING_STACK_BOUND 5832
-int panda_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_decoupling_flat(const casadi_real x[42], casadi_real Q[196], casadi_real work[PANDA_VSA_DECOUPLING_SZ_WORK]);
-int panda_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_decoupling_n_in(void);
-casadi_int panda_vsa_decoupling_n_out(void);
-const char* panda_vsa_decoupling_name_in(casadi_int i);
-const char* panda_vsa_decoupling_name_out(casadi_int i);
-const casadi_int* panda_vsa_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
+int panda_vsa_decoupling(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_decoupling_flat(const panda_vsa_real x[42], panda_vsa_real Q[196], panda_vsa_real work[PANDA_VSA_DECOUPLING_SZ_WORK]);
+int panda_vsa_decoupling_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_decoupling_n_in(void);
+panda_vsa_int panda_vsa_decoupling_n_out(void);
+const char* panda_vsa_decoupling_name_in(panda_vsa_int i);
+const char* panda_vsa_decoupling_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_decoupling_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_decoupling_sparsity_out(panda_vsa_int i);
 
 /* alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation
  * inputs: x[42]
  * outputs: alpha[14], Q[14x14]
  * operations: 6116
- * work: PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK = 210 reals (1680 bytes, flat); 390 scalar locals * stack: at most PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND = 5592 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK = 210 reals (1680 bytes, flat); 390 scalar locals
+ * stack: at most PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND = 5592 bytes for the flat call, excluding libm
+ * float: relative error 5.6e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_RES 2
@@ -210,21 +225,23 @@ const casadi_int* panda_vsa_decoupling_sparsity_out(casadi_int i);
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_W 0
 #define PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK 210
 #define PANDA_VSA_ALPHA_DECOUPLING_STACK_BOUND 5592
-int panda_vsa_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_alpha_decoupling_flat(const casadi_real x[42], casadi_real alpha[14], casadi_real Q[196], casadi_real work[PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK]);
-int panda_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_alpha_decoupling_n_in(void);
-casadi_int panda_vsa_alpha_decoupling_n_out(void);
-const char* panda_vsa_alpha_decoupling_name_in(casadi_int i);
-const char* panda_vsa_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* panda_vsa_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_alpha_decoupling_sparsity_out(casadi_int i);
+int panda_vsa_alpha_decoupling(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_alpha_decoupling_flat(const panda_vsa_real x[42], panda_vsa_real alpha[14], panda_vsa_real Q[196], panda_vsa_real work[PANDA_VSA_ALPHA_DECOUPLING_SZ_WORK]);
+int panda_vsa_alpha_decoupling_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_alpha_decoupling_n_in(void);
+panda_vsa_int panda_vsa_alpha_decoupling_n_out(void);
+const char* panda_vsa_alpha_decoupling_name_in(panda_vsa_int i);
+const char* panda_vsa_alpha_decoupling_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_alpha_decoupling_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_alpha_decoupling_sparsity_out(panda_vsa_int i);
 
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[42], v[14]
  * outputs: u[14]
  * operations: 5695
- * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6144 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_linearizing_control_tail_body, the values between them in w
+ * stack: at most PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND = 6144 bytes for the flat call, excluding libm
+ * float: relative error 2.5e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_RES 1
@@ -232,21 +249,23 @@ const casadi_int* panda_vsa_alpha_decoupling_sparsity_out(casadi_int i);
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_W 97
 #define PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK 111
 #define PANDA_VSA_LINEARIZING_CONTROL_STACK_BOUND 6144
-int panda_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_linearizing_control_flat(const casadi_real x[42], const casadi_real v[14], casadi_real u[14], casadi_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
-int panda_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_linearizing_control_n_in(void);
-casadi_int panda_vsa_linearizing_control_n_out(void);
-const char* panda_vsa_linearizing_control_name_in(casadi_int i);
-const char* panda_vsa_linearizing_control_name_out(casadi_int i);
-const casadi_int* panda_vsa_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
+int panda_vsa_linearizing_control(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_linearizing_control_flat(const panda_vsa_real x[42], const panda_vsa_real v[14], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_LINEARIZING_CONTROL_SZ_WORK]);
+int panda_vsa_linearizing_control_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_linearizing_control_n_in(void);
+panda_vsa_int panda_vsa_linearizing_control_n_out(void);
+const char* panda_vsa_linearizing_control_name_in(panda_vsa_int i);
+const char* panda_vsa_linearizing_control_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_linearizing_control_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_linearizing_control_sparsity_out(panda_vsa_int i);
 
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d
  * inputs: q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: theta_d[7], dtheta_d[7], tau_d[7], u_k_d[7]
  * operations: 3634
- * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 376 scalar locals * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5792 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_FEEDFORWARD_SZ_WORK = 28 reals (224 bytes, flat); 376 scalar locals
+ * stack: at most PANDA_VSA_FEEDFORWARD_STACK_BOUND = 5792 bytes for the flat call, excluding libm
+ * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_FEEDFORWARD_SZ_ARG 8
 #define PANDA_VSA_FEEDFORWARD_SZ_RES 4
@@ -254,21 +273,23 @@ const casadi_int* panda_vsa_linearizing_control_sparsity_out(casadi_int i);
 #define PANDA_VSA_FEEDFORWARD_SZ_W 0
 #define PANDA_VSA_FEEDFORWARD_SZ_WORK 28
 #define PANDA_VSA_FEEDFORWARD_STACK_BOUND 5792
-int panda_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_feedforward_flat(const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real theta_d[7], casadi_real dtheta_d[7], casadi_real tau_d[7], casadi_real u_k_d[7], casadi_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
-int panda_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_feedforward_n_in(void);
-casadi_int panda_vsa_feedforward_n_out(void);
-const char* panda_vsa_feedforward_name_in(casadi_int i);
-const char* panda_vsa_feedforward_name_out(casadi_int i);
-const casadi_int* panda_vsa_feedforward_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
+int panda_vsa_feedforward(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_feedforward_flat(const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real theta_d[7], panda_vsa_real dtheta_d[7], panda_vsa_real tau_d[7], panda_vsa_real u_k_d[7], panda_vsa_real work[PANDA_VSA_FEEDFORWARD_SZ_WORK]);
+int panda_vsa_feedforward_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_feedforward_n_in(void);
+panda_vsa_int panda_vsa_feedforward_n_out(void);
+const char* panda_vsa_feedforward_name_in(panda_vsa_int i);
+const char* panda_vsa_feedforward_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_feedforward_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_feedforward_sparsity_out(panda_vsa_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 11811
- * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_SZ_WORK = 209 reals (1672 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_step0_tail_body, panda_vsa_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_VSA_CONTROLLER_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_CONTROLLER_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_SZ_RES 1
@@ -276,21 +297,33 @@ const casadi_int* panda_vsa_feedforward_sparsity_out(casadi_int i);
 #define PANDA_VSA_CONTROLLER_SZ_W 195
 #define PANDA_VSA_CONTROLLER_SZ_WORK 209
 #define PANDA_VSA_CONTROLLER_STACK_BOUND 6256
-int panda_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_controller_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
-int panda_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_controller_n_in(void);
-casadi_int panda_vsa_controller_n_out(void);
-const char* panda_vsa_controller_name_in(casadi_int i);
-const char* panda_vsa_controller_name_out(casadi_int i);
-const casadi_int* panda_vsa_controller_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
+int panda_vsa_controller(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_controller_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
+int panda_vsa_controller_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_controller_n_in(void);
+panda_vsa_int panda_vsa_controller_n_out(void);
+const char* panda_vsa_controller_name_in(panda_vsa_int i);
+const char* panda_vsa_controller_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_sparsity_out(panda_vsa_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. panda_vsa_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PANDA_VSA_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PANDA_VSA_CONTROL_PERIOD| > 1e-06 * PANDA_VSA_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what panda_vsa_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PANDA_VSA_CONTROL_RATE_HZ 1000.0
+#define PANDA_VSA_CONTROL_PERIOD 0.001
+int panda_vsa_controller_checked(panda_vsa_real dt, const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
  * outputs: u[14]
  * operations: 5869
- * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 111 reals (888 bytes, flat); calls panda_vsa_state_terms_body, panda_vsa_controller_continuous_tail_body, the values between them in w
+ * stack: at most PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 6256 bytes for the flat call, excluding libm
+ * float: relative error 9.5e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -298,21 +331,23 @@ const casadi_int* panda_vsa_controller_sparsity_out(casadi_int i);
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_W 97
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 111
 #define PANDA_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 6256
-int panda_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_controller_continuous_flat(const casadi_real x[42], const casadi_real q_d[7], const casadi_real dq_d[7], const casadi_real ddq_d[7], const casadi_real q3_d[7], const casadi_real q4_d[7], const casadi_real k_d[7], const casadi_real dk_d[7], const casadi_real ddk_d[7], casadi_real u[14], casadi_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int panda_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_controller_continuous_n_in(void);
-casadi_int panda_vsa_controller_continuous_n_out(void);
-const char* panda_vsa_controller_continuous_name_in(casadi_int i);
-const char* panda_vsa_controller_continuous_name_out(casadi_int i);
-const casadi_int* panda_vsa_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_controller_continuous_sparsity_out(casadi_int i);
+int panda_vsa_controller_continuous(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_controller_continuous_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int panda_vsa_controller_continuous_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_controller_continuous_n_in(void);
+panda_vsa_int panda_vsa_controller_continuous_n_out(void);
+const char* panda_vsa_controller_continuous_name_in(panda_vsa_int i);
+const char* panda_vsa_controller_continuous_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_continuous_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_continuous_sparsity_out(panda_vsa_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[42], w[14]
  * outputs: u[14], dxi[14]
  * operations: 56
- * work: PANDA_VSA_COMPENSATOR_SZ_WORK = 28 reals (224 bytes, flat); 0 scalar locals * stack: at most PANDA_VSA_COMPENSATOR_STACK_BOUND = 1152 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_COMPENSATOR_SZ_WORK = 28 reals (224 bytes, flat); 0 scalar locals
+ * stack: at most PANDA_VSA_COMPENSATOR_STACK_BOUND = 1152 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_COMPENSATOR_SZ_ARG 2
 #define PANDA_VSA_COMPENSATOR_SZ_RES 2
@@ -320,21 +355,23 @@ const casadi_int* panda_vsa_controller_continuous_sparsity_out(casadi_int i);
 #define PANDA_VSA_COMPENSATOR_SZ_W 0
 #define PANDA_VSA_COMPENSATOR_SZ_WORK 28
 #define PANDA_VSA_COMPENSATOR_STACK_BOUND 1152
-int panda_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_compensator_flat(const casadi_real x[42], const casadi_real w[14], casadi_real u[14], casadi_real dxi[14], casadi_real work[PANDA_VSA_COMPENSATOR_SZ_WORK]);
-int panda_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_compensator_n_in(void);
-casadi_int panda_vsa_compensator_n_out(void);
-const char* panda_vsa_compensator_name_in(casadi_int i);
-const char* panda_vsa_compensator_name_out(casadi_int i);
-const casadi_int* panda_vsa_compensator_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i);
+int panda_vsa_compensator(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_compensator_flat(const panda_vsa_real x[42], const panda_vsa_real w[14], panda_vsa_real u[14], panda_vsa_real dxi[14], panda_vsa_real work[PANDA_VSA_COMPENSATOR_SZ_WORK]);
+int panda_vsa_compensator_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_compensator_n_in(void);
+panda_vsa_int panda_vsa_compensator_n_out(void);
+const char* panda_vsa_compensator_name_in(panda_vsa_int i);
+const char* panda_vsa_compensator_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_compensator_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_compensator_sparsity_out(panda_vsa_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[42], w[14], dt[1]
  * outputs: u[14], xi_next[14]
  * operations: 145
- * work: PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 28 reals (224 bytes, flat); 21 scalar locals * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_COMPENSATOR_STEP_SZ_WORK = 28 reals (224 bytes, flat); 21 scalar locals
+ * stack: at most PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_ARG 3
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_RES 2
@@ -342,21 +379,23 @@ const casadi_int* panda_vsa_compensator_sparsity_out(casadi_int i);
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_W 0
 #define PANDA_VSA_COMPENSATOR_STEP_SZ_WORK 28
 #define PANDA_VSA_COMPENSATOR_STEP_STACK_BOUND 1432
-int panda_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_compensator_step_flat(const casadi_real x[42], const casadi_real w[14], const casadi_real dt[1], casadi_real u[14], casadi_real xi_next[14], casadi_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]);
-int panda_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_compensator_step_n_in(void);
-casadi_int panda_vsa_compensator_step_n_out(void);
-const char* panda_vsa_compensator_step_name_in(casadi_int i);
-const char* panda_vsa_compensator_step_name_out(casadi_int i);
-const casadi_int* panda_vsa_compensator_step_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i);
+int panda_vsa_compensator_step(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_compensator_step_flat(const panda_vsa_real x[42], const panda_vsa_real w[14], const panda_vsa_real dt[1], panda_vsa_real u[14], panda_vsa_real xi_next[14], panda_vsa_real work[PANDA_VSA_COMPENSATOR_STEP_SZ_WORK]);
+int panda_vsa_compensator_step_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_compensator_step_n_in(void);
+panda_vsa_int panda_vsa_compensator_step_n_out(void);
+const char* panda_vsa_compensator_step_name_in(panda_vsa_int i);
+const char* panda_vsa_compensator_step_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_compensator_step_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_compensator_step_sparsity_out(panda_vsa_int i);
 
 /* forward_kinematics: pose of the frames of panda_link7 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[7]
  * outputs: position[3], rotation[3x3]
  * operations: 162
- * work: PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
+ * stack: at most PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_RES 2
@@ -364,21 +403,23 @@ const casadi_int* panda_vsa_compensator_step_sparsity_out(casadi_int i);
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_W 0
 #define PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK 12
 #define PANDA_VSA_FORWARD_KINEMATICS_STACK_BOUND 664
-int panda_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_forward_kinematics_flat(const casadi_real q[7], casadi_real position[3], casadi_real rotation[9], casadi_real work[PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK]);
-int panda_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_forward_kinematics_n_in(void);
-casadi_int panda_vsa_forward_kinematics_n_out(void);
-const char* panda_vsa_forward_kinematics_name_in(casadi_int i);
-const char* panda_vsa_forward_kinematics_name_out(casadi_int i);
-const casadi_int* panda_vsa_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i);
+int panda_vsa_forward_kinematics(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_forward_kinematics_flat(const panda_vsa_real q[7], panda_vsa_real position[3], panda_vsa_real rotation[9], panda_vsa_real work[PANDA_VSA_FORWARD_KINEMATICS_SZ_WORK]);
+int panda_vsa_forward_kinematics_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_forward_kinematics_n_in(void);
+panda_vsa_int panda_vsa_forward_kinematics_n_out(void);
+const char* panda_vsa_forward_kinematics_name_in(panda_vsa_int i);
+const char* panda_vsa_forward_kinematics_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_forward_kinematics_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_forward_kinematics_sparsity_out(panda_vsa_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of panda_link7 (6 rows per frame), base axes at the frame origin
  * inputs: q[7]
  * outputs: J[6x7]
  * operations: 228
- * work: PANDA_VSA_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
+ * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
+ * float: relative error 9.5e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_JACOBIAN_SZ_ARG 1
 #define PANDA_VSA_JACOBIAN_SZ_RES 1
@@ -386,21 +427,23 @@ const casadi_int* panda_vsa_forward_kinematics_sparsity_out(casadi_int i);
 #define PANDA_VSA_JACOBIAN_SZ_W 0
 #define PANDA_VSA_JACOBIAN_SZ_WORK 42
 #define PANDA_VSA_JACOBIAN_STACK_BOUND 824
-int panda_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_jacobian_flat(const casadi_real q[7], casadi_real J[42], casadi_real work[PANDA_VSA_JACOBIAN_SZ_WORK]);
-int panda_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_jacobian_n_in(void);
-casadi_int panda_vsa_jacobian_n_out(void);
-const char* panda_vsa_jacobian_name_in(casadi_int i);
-const char* panda_vsa_jacobian_name_out(casadi_int i);
-const casadi_int* panda_vsa_jacobian_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
+int panda_vsa_jacobian(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_jacobian_flat(const panda_vsa_real q[7], panda_vsa_real J[42], panda_vsa_real work[PANDA_VSA_JACOBIAN_SZ_WORK]);
+int panda_vsa_jacobian_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_jacobian_n_in(void);
+panda_vsa_int panda_vsa_jacobian_n_out(void);
+const char* panda_vsa_jacobian_name_in(panda_vsa_int i);
+const char* panda_vsa_jacobian_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_jacobian_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_jacobian_sparsity_out(panda_vsa_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[42]
  * outputs: p_hat[28]
  * operations: 3530
- * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 196 scalar locals * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 3248 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 196 scalar locals
+ * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 3248 bytes for the flat call, excluding libm
+ * float: relative error 6.8e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_RES 1
@@ -408,21 +451,23 @@ const casadi_int* panda_vsa_jacobian_sparsity_out(casadi_int i);
 #define PANDA_VSA_OBSERVER_INIT_SZ_W 0
 #define PANDA_VSA_OBSERVER_INIT_SZ_WORK 28
 #define PANDA_VSA_OBSERVER_INIT_STACK_BOUND 3248
-int panda_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_observer_init_flat(const casadi_real x[42], casadi_real p_hat[28], casadi_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]);
-int panda_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_observer_init_n_in(void);
-casadi_int panda_vsa_observer_init_n_out(void);
-const char* panda_vsa_observer_init_name_in(casadi_int i);
-const char* panda_vsa_observer_init_name_out(casadi_int i);
-const casadi_int* panda_vsa_observer_init_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
+int panda_vsa_observer_init(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_observer_init_flat(const panda_vsa_real x[42], panda_vsa_real p_hat[28], panda_vsa_real work[PANDA_VSA_OBSERVER_INIT_SZ_WORK]);
+int panda_vsa_observer_init_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_observer_init_n_in(void);
+panda_vsa_int panda_vsa_observer_init_n_out(void);
+const char* panda_vsa_observer_init_name_in(panda_vsa_int i);
+const char* panda_vsa_observer_init_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_observer_init_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_observer_init_sparsity_out(panda_vsa_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[42], p_hat[28], L[7], dt[1]
  * outputs: p_hat_next[28], tau_ext_hat[7]
  * operations: 3776
- * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 3552 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_vsa_observer_init_body, panda_vsa_observer_step_step1_body, the values between them in w
+ * stack: at most PANDA_VSA_OBSERVER_STEP_STACK_BOUND = 3552 bytes for the flat call, excluding libm
+ * float: relative error 7.2e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_VSA_OBSERVER_STEP_SZ_RES 2
@@ -430,21 +475,23 @@ const casadi_int* panda_vsa_observer_init_sparsity_out(casadi_int i);
 #define PANDA_VSA_OBSERVER_STEP_SZ_W 28
 #define PANDA_VSA_OBSERVER_STEP_SZ_WORK 63
 #define PANDA_VSA_OBSERVER_STEP_STACK_BOUND 3552
-int panda_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_observer_step_flat(const casadi_real x[42], const casadi_real p_hat[28], const casadi_real L[7], const casadi_real dt[1], casadi_real p_hat_next[28], casadi_real tau_ext_hat[7], casadi_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]);
-int panda_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_observer_step_n_in(void);
-casadi_int panda_vsa_observer_step_n_out(void);
-const char* panda_vsa_observer_step_name_in(casadi_int i);
-const char* panda_vsa_observer_step_name_out(casadi_int i);
-const casadi_int* panda_vsa_observer_step_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i);
+int panda_vsa_observer_step(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_observer_step_flat(const panda_vsa_real x[42], const panda_vsa_real p_hat[28], const panda_vsa_real L[7], const panda_vsa_real dt[1], panda_vsa_real p_hat_next[28], panda_vsa_real tau_ext_hat[7], panda_vsa_real work[PANDA_VSA_OBSERVER_STEP_SZ_WORK]);
+int panda_vsa_observer_step_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_observer_step_n_in(void);
+panda_vsa_int panda_vsa_observer_step_n_out(void);
+const char* panda_vsa_observer_step_name_in(panda_vsa_int i);
+const char* panda_vsa_observer_step_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_observer_step_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_observer_step_sparsity_out(panda_vsa_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[42], u[14], tau_ext[7]
  * outputs: dx[42]
  * operations: 2059
- * work: PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2280 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_DYNAMICS_LOAD_SZ_WORK = 42 reals (336 bytes, flat); 85 scalar locals
+ * stack: at most PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND = 2280 bytes for the flat call, excluding libm
+ * float: relative error 7.5e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_RES 1
@@ -452,15 +499,15 @@ const casadi_int* panda_vsa_observer_step_sparsity_out(casadi_int i);
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_W 0
 #define PANDA_VSA_DYNAMICS_LOAD_SZ_WORK 42
 #define PANDA_VSA_DYNAMICS_LOAD_STACK_BOUND 2280
-int panda_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int panda_vsa_dynamics_load_flat(const casadi_real x[42], const casadi_real u[14], const casadi_real tau_ext[7], casadi_real dx[42], casadi_real work[PANDA_VSA_DYNAMICS_LOAD_SZ_WORK]);
-int panda_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int panda_vsa_dynamics_load_n_in(void);
-casadi_int panda_vsa_dynamics_load_n_out(void);
-const char* panda_vsa_dynamics_load_name_in(casadi_int i);
-const char* panda_vsa_dynamics_load_name_out(casadi_int i);
-const casadi_int* panda_vsa_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* panda_vsa_dynamics_load_sparsity_out(casadi_int i);
+int panda_vsa_dynamics_load(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_dynamics_load_flat(const panda_vsa_real x[42], const panda_vsa_real u[14], const panda_vsa_real tau_ext[7], panda_vsa_real dx[42], panda_vsa_real work[PANDA_VSA_DYNAMICS_LOAD_SZ_WORK]);
+int panda_vsa_dynamics_load_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_dynamics_load_n_in(void);
+panda_vsa_int panda_vsa_dynamics_load_n_out(void);
+const char* panda_vsa_dynamics_load_name_in(panda_vsa_int i);
+const char* panda_vsa_dynamics_load_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_dynamics_load_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_dynamics_load_sparsity_out(panda_vsa_int i);
 
 #ifdef __cplusplus
 }

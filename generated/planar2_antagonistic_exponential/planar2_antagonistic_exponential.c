@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
-static int planar2_antagonistic_exponential_all_finite(const casadi_real* v, int n) {
+static int planar2_antagonistic_exponential_all_finite(const planar2_antagonistic_exponential_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,19 +24,19 @@ static int planar2_antagonistic_exponential_all_finite(const casadi_real* v, int
 
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_antagonistic_exponential_zeros[12] = {0};
+static const planar2_antagonistic_exponential_real planar2_antagonistic_exponential_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2 */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS)
-static const casadi_int planar2_antagonistic_exponential_dynamics_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_dynamics_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_dynamics_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x2[0];
@@ -172,15 +172,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_dynamics(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_dynamics_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_dynamics_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real u[4], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real dx[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[3];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -196,7 +196,7 @@ int planar2_antagonistic_exponential_dynamics_flat(const casadi_real x[12], cons
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_dynamics_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -204,11 +204,11 @@ int planar2_antagonistic_exponential_dynamics_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_dynamics_n_in(void) { return 3; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_antagonistic_exponential_dynamics_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_dynamics_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_dynamics_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -217,14 +217,14 @@ const char* planar2_antagonistic_exponential_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_dynamics_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_dynamics_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_dynamics_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_dynamics_sp_in0;
     case 1: return planar2_antagonistic_exponential_dynamics_sp_in1;
@@ -233,7 +233,7 @@ const casadi_int* planar2_antagonistic_exponential_dynamics_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_dynamics_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_dynamics_sp_out0;
     default: return 0;
@@ -243,12 +243,12 @@ const casadi_int* planar2_antagonistic_exponential_dynamics_sparsity_out(casadi_
 
 /* ---- stiffness: sigma = f(s) g'(q - p) per joint */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS)
-static const casadi_int planar2_antagonistic_exponential_stiffness_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_stiffness_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_stiffness_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_stiffness_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_stiffness_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_stiffness_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_stiffness_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_stiffness_body(const planar2_antagonistic_exponential_real* x0, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2;
   w0 = x0[0] - x0[4];
   w0 = w0 + w0;
   w0 = cosh(w0);
@@ -267,15 +267,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_stiffness(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_stiffness_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_stiffness_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real sigma[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_STIFFNESS_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -289,7 +289,7 @@ int planar2_antagonistic_exponential_stiffness_flat(const casadi_real x[12], con
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_stiffness_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -297,11 +297,11 @@ int planar2_antagonistic_exponential_stiffness_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_stiffness_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_stiffness_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_stiffness_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_stiffness_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_stiffness_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_stiffness_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -309,14 +309,14 @@ const char* planar2_antagonistic_exponential_stiffness_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_stiffness_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_stiffness_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "sigma";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_stiffness_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_stiffness_sp_in0;
     case 1: return planar2_antagonistic_exponential_stiffness_sp_in1;
@@ -324,7 +324,7 @@ const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_stiffness_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_stiffness_sp_out0;
     default: return 0;
@@ -334,15 +334,15 @@ const casadi_int* planar2_antagonistic_exponential_stiffness_sparsity_out(casadi
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma] */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI)
-static const casadi_int planar2_antagonistic_exponential_psi_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_psi_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_psi_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_exponential_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_exponential_real w48;
   w0 = 0.04000000000000001 * x1[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x1[0];
@@ -586,15 +586,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_psi(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_psi_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_psi_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real z[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -608,7 +608,7 @@ int planar2_antagonistic_exponential_psi_flat(const casadi_real x[12], const cas
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_psi_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -616,11 +616,11 @@ int planar2_antagonistic_exponential_psi_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_psi_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_psi_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_psi_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_psi_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -628,14 +628,14 @@ const char* planar2_antagonistic_exponential_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_psi_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_psi_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_psi_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_psi_sp_in0;
     case 1: return planar2_antagonistic_exponential_psi_sp_in1;
@@ -643,7 +643,7 @@ const casadi_int* planar2_antagonistic_exponential_psi_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_psi_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_psi_sp_out0;
     default: return 0;
@@ -653,26 +653,26 @@ const casadi_int* planar2_antagonistic_exponential_psi_sparsity_out(casadi_int i
 
 /* ---- alpha: [q^(4); sigma''] = alpha(x) + Q(x) u */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA)
-static const casadi_int planar2_antagonistic_exponential_alpha_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_alpha_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar2_antagonistic_exponential_alpha_decoupling_body */
-static void planar2_antagonistic_exponential_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_antagonistic_exponential_alpha_decoupling_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1);
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_alpha_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0) {
   planar2_antagonistic_exponential_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_antagonistic_exponential_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_alpha(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_alpha_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_alpha_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real alpha[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -686,7 +686,7 @@ int planar2_antagonistic_exponential_alpha_flat(const casadi_real x[12], const c
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_alpha_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -694,11 +694,11 @@ int planar2_antagonistic_exponential_alpha_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_alpha_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_alpha_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_alpha_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_alpha_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -706,14 +706,14 @@ const char* planar2_antagonistic_exponential_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_alpha_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_alpha_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alpha_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_alpha_sp_in0;
     case 1: return planar2_antagonistic_exponential_alpha_sp_in1;
@@ -721,7 +721,7 @@ const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alpha_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_alpha_sp_out0;
     default: return 0;
@@ -731,26 +731,26 @@ const casadi_int* planar2_antagonistic_exponential_alpha_sparsity_out(casadi_int
 
 /* ---- decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING)
-static const casadi_int planar2_antagonistic_exponential_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar2_antagonistic_exponential_alpha_decoupling_body */
-static void planar2_antagonistic_exponential_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_antagonistic_exponential_alpha_decoupling_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1);
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_decoupling_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0) {
   planar2_antagonistic_exponential_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_antagonistic_exponential_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_decoupling(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_decoupling_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_decoupling_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real Q[16], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -764,7 +764,7 @@ int planar2_antagonistic_exponential_decoupling_flat(const casadi_real x[12], co
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_decoupling_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -772,11 +772,11 @@ int planar2_antagonistic_exponential_decoupling_work(casadi_int* sz_arg, casadi_
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_decoupling_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_decoupling_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_decoupling_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_decoupling_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_decoupling_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -784,14 +784,14 @@ const char* planar2_antagonistic_exponential_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_decoupling_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_decoupling_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_decoupling_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_decoupling_sp_in0;
     case 1: return planar2_antagonistic_exponential_decoupling_sp_in1;
@@ -799,7 +799,7 @@ const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_in(casadi
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_decoupling_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_decoupling_sp_out0;
     default: return 0;
@@ -810,13 +810,13 @@ const casadi_int* planar2_antagonistic_exponential_decoupling_sparsity_out(casad
 /* ---- alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_alpha_decoupling_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_exponential_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_exponential_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_exponential_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_antagonistic_exponential_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
   w0 = 0.04000000000000001 * x1[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x1[0];
@@ -1372,20 +1372,20 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_antagonistic_exponential_alpha_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar2_antagonistic_exponential_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_alpha_decoupling(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_alpha_decoupling_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_antagonistic_exponential_alpha_decoupling_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real alpha[4], planar2_antagonistic_exponential_real Q[16], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -1402,7 +1402,7 @@ int planar2_antagonistic_exponential_alpha_decoupling_flat(const casadi_real x[1
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_alpha_decoupling_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1410,11 +1410,11 @@ int planar2_antagonistic_exponential_alpha_decoupling_work(casadi_int* sz_arg, c
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_alpha_decoupling_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_alpha_decoupling_n_out(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_exponential_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_alpha_decoupling_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1422,7 +1422,7 @@ const char* planar2_antagonistic_exponential_alpha_decoupling_name_in(casadi_int
   }
 }
 
-const char* planar2_antagonistic_exponential_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_alpha_decoupling_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -1430,7 +1430,7 @@ const char* planar2_antagonistic_exponential_alpha_decoupling_name_out(casadi_in
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alpha_decoupling_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_alpha_decoupling_sp_in0;
     case 1: return planar2_antagonistic_exponential_alpha_decoupling_sp_in1;
@@ -1438,7 +1438,7 @@ const casadi_int* planar2_antagonistic_exponential_alpha_decoupling_sparsity_in(
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alpha_decoupling_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_alpha_decoupling_sp_out0;
     case 1: return planar2_antagonistic_exponential_alpha_decoupling_sp_out1;
@@ -1449,18 +1449,18 @@ const casadi_int* planar2_antagonistic_exponential_alpha_decoupling_sparsity_out
 
 /* ---- linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i] */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_antagonistic_exponential_linearizing_control_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_linearizing_control_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_exponential_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_exponential_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_exponential_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_antagonistic_exponential_real w80, w81, w82;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x2[0];
@@ -2012,15 +2012,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_linearizing_control(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_linearizing_control_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_linearizing_control_domain(const planar2_antagonistic_exponential_real* x0, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x0[0] - x0[4];
   w0 = w0 + w0;
   w1 = sinh(w0);
@@ -2073,9 +2073,9 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_linearizing_control_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real v[4], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[3];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -2095,7 +2095,7 @@ int planar2_antagonistic_exponential_linearizing_control_flat(const casadi_real 
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_linearizing_control_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2103,11 +2103,11 @@ int planar2_antagonistic_exponential_linearizing_control_work(casadi_int* sz_arg
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_linearizing_control_n_in(void) { return 3; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_antagonistic_exponential_linearizing_control_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_linearizing_control_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_linearizing_control_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -2116,14 +2116,14 @@ const char* planar2_antagonistic_exponential_linearizing_control_name_in(casadi_
   }
 }
 
-const char* planar2_antagonistic_exponential_linearizing_control_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_linearizing_control_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_linearizing_control_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_linearizing_control_sp_in0;
     case 1: return planar2_antagonistic_exponential_linearizing_control_sp_in1;
@@ -2132,7 +2132,7 @@ const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_linearizing_control_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_linearizing_control_sp_out0;
     default: return 0;
@@ -2142,29 +2142,29 @@ const casadi_int* planar2_antagonistic_exponential_linearizing_control_sparsity_
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER)
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in9[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_in10[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in9[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_in10[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar2_antagonistic_exponential_controller_step0_body, planar2_antagonistic_exponential_controller_continuous_body */
-static void planar2_antagonistic_exponential_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, casadi_real* r0);
+static void planar2_antagonistic_exponential_controller_continuous_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0);
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_step0_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* r2, planar2_antagonistic_exponential_real* r3, planar2_antagonistic_exponential_real* r4, planar2_antagonistic_exponential_real* r5, planar2_antagonistic_exponential_real* r6, planar2_antagonistic_exponential_real* r7, planar2_antagonistic_exponential_real* r8) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_exponential_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_exponential_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_exponential_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_antagonistic_exponential_real w80, w81, w82, w83, w84;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -2907,12 +2907,12 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   r8[1] = x8[1];
 }
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, casadi_real* r0, casadi_real* w) {
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* w) {
   planar2_antagonistic_exponential_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26);
   planar2_antagonistic_exponential_controller_continuous_body(w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26, x9, x10, r0);
 }
 
-int planar2_antagonistic_exponential_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_controller(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_exponential_controller_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, arg[4] ? arg[4] : planar2_antagonistic_exponential_zeros, arg[5] ? arg[5] : planar2_antagonistic_exponential_zeros, arg[6] ? arg[6] : planar2_antagonistic_exponential_zeros, arg[7] ? arg[7] : planar2_antagonistic_exponential_zeros, arg[8] ? arg[8] : planar2_antagonistic_exponential_zeros, arg[9] ? arg[9] : planar2_antagonistic_exponential_zeros, arg[10] ? arg[10] : planar2_antagonistic_exponential_zeros, res[0], w);
@@ -2920,8 +2920,8 @@ int planar2_antagonistic_exponential_controller(const casadi_real** arg, casadi_
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_domain(const planar2_antagonistic_exponential_real* x0, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = 0.0005 * x0[6];
   w0 = x0[4] + w0;
   w1 = 0.0005 * x0[2];
@@ -3034,9 +3034,9 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[11];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_controller_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[11];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -3072,7 +3072,14 @@ int planar2_antagonistic_exponential_controller_flat(const casadi_real x[12], co
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_antagonistic_exponential_controller_checked(planar2_antagonistic_exponential_real dt, const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROL_PERIOD) <= 1e-06 * PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROL_PERIOD))
+    return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_RATE_MISMATCH;
+  return planar2_antagonistic_exponential_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, sigma_d, dsigma_d, ddsigma_d, tau_ext_hat, params, u, work);
+}
+
+int planar2_antagonistic_exponential_controller_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 11;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3080,11 +3087,11 @@ int planar2_antagonistic_exponential_controller_work(casadi_int* sz_arg, casadi_
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_controller_n_in(void) { return 11; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_n_in(void) { return 11; }
 
-casadi_int planar2_antagonistic_exponential_controller_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_controller_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_controller_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3101,14 +3108,14 @@ const char* planar2_antagonistic_exponential_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_controller_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_controller_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_controller_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_controller_sp_in0;
     case 1: return planar2_antagonistic_exponential_controller_sp_in1;
@@ -3125,7 +3132,7 @@ const casadi_int* planar2_antagonistic_exponential_controller_sparsity_in(casadi
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_controller_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_controller_sp_out0;
     default: return 0;
@@ -3136,13 +3143,13 @@ const casadi_int* planar2_antagonistic_exponential_controller_sparsity_out(casad
 /* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x)) */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_continuous_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_exponential_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_exponential_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_exponential_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_antagonistic_exponential_real w80, w81, w82;
   w0 = 0.04000000000000001 * x10[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x10[0];
@@ -3742,28 +3749,28 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in9[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_in10[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in9[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_in10[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_sp_out0[3] = {4, 1, 1};
 
-int planar2_antagonistic_exponential_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_controller_continuous(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_controller_continuous_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, arg[4] ? arg[4] : planar2_antagonistic_exponential_zeros, arg[5] ? arg[5] : planar2_antagonistic_exponential_zeros, arg[6] ? arg[6] : planar2_antagonistic_exponential_zeros, arg[7] ? arg[7] : planar2_antagonistic_exponential_zeros, arg[8] ? arg[8] : planar2_antagonistic_exponential_zeros, arg[9] ? arg[9] : planar2_antagonistic_exponential_zeros, arg[10] ? arg[10] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_continuous_domain(const planar2_antagonistic_exponential_real* x0, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x0[0] - x0[4];
   w0 = w0 + w0;
   w1 = sinh(w0);
@@ -3816,9 +3823,9 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[11];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_controller_continuous_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[11];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -3854,7 +3861,7 @@ int planar2_antagonistic_exponential_controller_continuous_flat(const casadi_rea
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_controller_continuous_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 11;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3862,11 +3869,11 @@ int planar2_antagonistic_exponential_controller_continuous_work(casadi_int* sz_a
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_controller_continuous_n_in(void) { return 11; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_n_in(void) { return 11; }
 
-casadi_int planar2_antagonistic_exponential_controller_continuous_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_controller_continuous_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_controller_continuous_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3883,14 +3890,14 @@ const char* planar2_antagonistic_exponential_controller_continuous_name_in(casad
   }
 }
 
-const char* planar2_antagonistic_exponential_controller_continuous_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_controller_continuous_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_continuous_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_controller_continuous_sp_in0;
     case 1: return planar2_antagonistic_exponential_controller_continuous_sp_in1;
@@ -3907,7 +3914,7 @@ const casadi_int* planar2_antagonistic_exponential_controller_continuous_sparsit
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_continuous_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_controller_continuous_sp_out0;
     default: return 0;
@@ -3917,13 +3924,13 @@ const casadi_int* planar2_antagonistic_exponential_controller_continuous_sparsit
 
 /* ---- psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV)
-static const casadi_int planar2_antagonistic_exponential_psi_inv_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_psi_inv_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_psi_inv_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_inv_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_inv_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_inv_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_psi_inv_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -4134,15 +4141,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_psi_inv(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_psi_inv_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_psi_inv_domain(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_psi_inv_domain(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   w2 = x0[2] + x0[3];
@@ -4219,9 +4226,9 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_psi_inv_flat(const planar2_antagonistic_exponential_real z[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real x[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_INV_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !z || !params || !x) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -4239,7 +4246,7 @@ int planar2_antagonistic_exponential_psi_inv_flat(const casadi_real z[12], const
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_psi_inv_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4247,11 +4254,11 @@ int planar2_antagonistic_exponential_psi_inv_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_psi_inv_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_inv_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_psi_inv_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_psi_inv_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_psi_inv_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "params";
@@ -4259,14 +4266,14 @@ const char* planar2_antagonistic_exponential_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_psi_inv_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_psi_inv_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi_inv_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_psi_inv_sp_in0;
     case 1: return planar2_antagonistic_exponential_psi_inv_sp_in1;
@@ -4274,7 +4281,7 @@ const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_psi_inv_sp_out0;
     default: return 0;
@@ -4284,29 +4291,29 @@ const casadi_int* planar2_antagonistic_exponential_psi_inv_sparsity_out(casadi_i
 
 /* ---- feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD)
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_in9[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_out3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_out4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_feedforward_sp_out5[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in9[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out5[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_feedforward_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* r2, planar2_antagonistic_exponential_real* r3, planar2_antagonistic_exponential_real* r4, planar2_antagonistic_exponential_real* r5) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_exponential_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_exponential_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_exponential_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73;
   w0 = x1[0] + x1[1];
   w1 = 0.2 * x9[0];
   w2 = w1 * w0;
@@ -4783,15 +4790,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_feedforward(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_feedforward_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, arg[4] ? arg[4] : planar2_antagonistic_exponential_zeros, arg[5] ? arg[5] : planar2_antagonistic_exponential_zeros, arg[6] ? arg[6] : planar2_antagonistic_exponential_zeros, arg[7] ? arg[7] : planar2_antagonistic_exponential_zeros, arg[8] ? arg[8] : planar2_antagonistic_exponential_zeros, arg[9] ? arg[9] : planar2_antagonistic_exponential_zeros, res[0], res[1], res[2], res[3], res[4], res[5]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_feedforward_domain(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x5, const casadi_real* x8, const casadi_real* x9, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_feedforward_domain(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   w2 = x1[0] + x1[1];
@@ -4870,9 +4877,9 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real tau_ext_hat[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[10];
-  casadi_real* res[6];
+int planar2_antagonistic_exponential_feedforward_flat(const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real p_d[2], planar2_antagonistic_exponential_real dp_d[2], planar2_antagonistic_exponential_real s_d[2], planar2_antagonistic_exponential_real ds_d[2], planar2_antagonistic_exponential_real tau_d[2], planar2_antagonistic_exponential_real tau_k_d[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FEEDFORWARD_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[10];
+  planar2_antagonistic_exponential_real* res[6];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -4921,7 +4928,7 @@ int planar2_antagonistic_exponential_feedforward_flat(const casadi_real q_d[2], 
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_feedforward_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
@@ -4929,11 +4936,11 @@ int planar2_antagonistic_exponential_feedforward_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_feedforward_n_in(void) { return 10; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_n_in(void) { return 10; }
 
-casadi_int planar2_antagonistic_exponential_feedforward_n_out(void) { return 6; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_n_out(void) { return 6; }
 
-const char* planar2_antagonistic_exponential_feedforward_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_feedforward_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -4949,7 +4956,7 @@ const char* planar2_antagonistic_exponential_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_feedforward_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_feedforward_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "p_d";
     case 1: return "dp_d";
@@ -4961,7 +4968,7 @@ const char* planar2_antagonistic_exponential_feedforward_name_out(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_feedforward_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_feedforward_sp_in0;
     case 1: return planar2_antagonistic_exponential_feedforward_sp_in1;
@@ -4977,7 +4984,7 @@ const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_in(casad
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_feedforward_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_feedforward_sp_out0;
     case 1: return planar2_antagonistic_exponential_feedforward_sp_out1;
@@ -4992,15 +4999,15 @@ const casadi_int* planar2_antagonistic_exponential_feedforward_sparsity_out(casa
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR)
-static const casadi_int planar2_antagonistic_exponential_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_regressor_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -5063,15 +5070,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_regressor(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_regressor_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_antagonistic_exponential_regressor_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real dq[2], const planar2_antagonistic_exponential_real ddq[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real Y[2], planar2_antagonistic_exponential_real tau0[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_REGRESSOR_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[4];
+  planar2_antagonistic_exponential_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -5092,7 +5099,7 @@ int planar2_antagonistic_exponential_regressor_flat(const casadi_real q[2], cons
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_regressor_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5100,11 +5107,11 @@ int planar2_antagonistic_exponential_regressor_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_regressor_n_in(void) { return 4; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_antagonistic_exponential_regressor_n_out(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_regressor_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_exponential_regressor_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_regressor_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -5114,7 +5121,7 @@ const char* planar2_antagonistic_exponential_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_regressor_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_regressor_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -5122,7 +5129,7 @@ const char* planar2_antagonistic_exponential_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_regressor_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_regressor_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_regressor_sp_in0;
     case 1: return planar2_antagonistic_exponential_regressor_sp_in1;
@@ -5132,7 +5139,7 @@ const casadi_int* planar2_antagonistic_exponential_regressor_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_regressor_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_regressor_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_regressor_sp_out0;
     case 1: return planar2_antagonistic_exponential_regressor_sp_out1;
@@ -5143,13 +5150,13 @@ const casadi_int* planar2_antagonistic_exponential_regressor_sparsity_out(casadi
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_antagonistic_exponential_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_forward_kinematics_body(const planar2_antagonistic_exponential_real* x0, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -5182,15 +5189,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_forward_kinematics(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_forward_kinematics_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_antagonistic_exponential_forward_kinematics_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real position[3], planar2_antagonistic_exponential_real rotation[9], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -5207,7 +5214,7 @@ int planar2_antagonistic_exponential_forward_kinematics_flat(const casadi_real q
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_forward_kinematics_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5215,11 +5222,11 @@ int planar2_antagonistic_exponential_forward_kinematics_work(casadi_int* sz_arg,
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_forward_kinematics_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_forward_kinematics_n_out(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_exponential_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_forward_kinematics_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -5227,7 +5234,7 @@ const char* planar2_antagonistic_exponential_forward_kinematics_name_in(casadi_i
   }
 }
 
-const char* planar2_antagonistic_exponential_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_forward_kinematics_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -5235,7 +5242,7 @@ const char* planar2_antagonistic_exponential_forward_kinematics_name_out(casadi_
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_forward_kinematics_sp_in0;
     case 1: return planar2_antagonistic_exponential_forward_kinematics_sp_in1;
@@ -5243,7 +5250,7 @@ const casadi_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_i
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_forward_kinematics_sp_out0;
     case 1: return planar2_antagonistic_exponential_forward_kinematics_sp_out1;
@@ -5254,12 +5261,12 @@ const casadi_int* planar2_antagonistic_exponential_forward_kinematics_sparsity_o
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN)
-static const casadi_int planar2_antagonistic_exponential_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_jacobian_body(const planar2_antagonistic_exponential_real* x0, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -5281,15 +5288,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_jacobian(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_jacobian_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_jacobian_flat(const planar2_antagonistic_exponential_real q[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real J[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_JACOBIAN_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -5303,7 +5310,7 @@ int planar2_antagonistic_exponential_jacobian_flat(const casadi_real q[2], const
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_jacobian_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5311,11 +5318,11 @@ int planar2_antagonistic_exponential_jacobian_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_jacobian_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_jacobian_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_jacobian_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_jacobian_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_jacobian_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -5323,14 +5330,14 @@ const char* planar2_antagonistic_exponential_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_exponential_jacobian_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_jacobian_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_jacobian_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_jacobian_sp_in0;
     case 1: return planar2_antagonistic_exponential_jacobian_sp_in1;
@@ -5338,7 +5345,7 @@ const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_jacobian_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_jacobian_sp_out0;
     default: return 0;
@@ -5349,10 +5356,10 @@ const casadi_int* planar2_antagonistic_exponential_jacobian_sparsity_out(casadi_
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_observer_init_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_exponential_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -5620,19 +5627,19 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT)
-static const casadi_int planar2_antagonistic_exponential_observer_init_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_init_sp_out0[3] = {8, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_init_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_init_sp_out0[3] = {8, 1, 1};
 
-int planar2_antagonistic_exponential_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_observer_init(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_observer_init_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_observer_init_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real p_hat[8], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[2];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -5646,7 +5653,7 @@ int planar2_antagonistic_exponential_observer_init_flat(const casadi_real x[12],
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_observer_init_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5654,11 +5661,11 @@ int planar2_antagonistic_exponential_observer_init_work(casadi_int* sz_arg, casa
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_observer_init_n_in(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_exponential_observer_init_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_init_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_observer_init_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_observer_init_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -5666,14 +5673,14 @@ const char* planar2_antagonistic_exponential_observer_init_name_in(casadi_int i)
   }
 }
 
-const char* planar2_antagonistic_exponential_observer_init_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_observer_init_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_observer_init_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_observer_init_sp_in0;
     case 1: return planar2_antagonistic_exponential_observer_init_sp_in1;
@@ -5681,7 +5688,7 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_in(cas
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_observer_init_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_observer_init_sp_out0;
     default: return 0;
@@ -5691,18 +5698,18 @@ const casadi_int* planar2_antagonistic_exponential_observer_init_sparsity_out(ca
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP)
-static const casadi_int planar2_antagonistic_exponential_observer_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_step_sp_in1[3] = {8, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_step_sp_out0[3] = {8, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_sp_in1[3] = {8, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_sp_out0[3] = {8, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_antagonistic_exponential_observer_init_body, planar2_antagonistic_exponential_observer_step_step1_body */
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_observer_step_step1_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x1[6] - x0[6];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -5719,8 +5726,8 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_antagonistic_exponential_real)(1e-06 < w2);
+  w6 = (planar2_antagonistic_exponential_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -5746,8 +5753,8 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_antagonistic_exponential_real)(1e-06 < w2);
+  w5 = (planar2_antagonistic_exponential_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -5778,21 +5785,21 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_observer_step_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* w) {
   planar2_antagonistic_exponential_observer_init_body(x0, x4, w);
   planar2_antagonistic_exponential_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar2_antagonistic_exponential_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_observer_step(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_exponential_observer_step_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, arg[4] ? arg[4] : planar2_antagonistic_exponential_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_antagonistic_exponential_observer_step_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real p_hat[8], const planar2_antagonistic_exponential_real L[2], const planar2_antagonistic_exponential_real dt[1], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real p_hat_next[8], planar2_antagonistic_exponential_real tau_ext_hat[2], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[5];
+  planar2_antagonistic_exponential_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -5815,7 +5822,7 @@ int planar2_antagonistic_exponential_observer_step_flat(const casadi_real x[12],
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_observer_step_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5823,11 +5830,11 @@ int planar2_antagonistic_exponential_observer_step_work(casadi_int* sz_arg, casa
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_observer_step_n_in(void) { return 5; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_antagonistic_exponential_observer_step_n_out(void) { return 2; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_observer_step_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_exponential_observer_step_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_observer_step_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -5838,7 +5845,7 @@ const char* planar2_antagonistic_exponential_observer_step_name_in(casadi_int i)
   }
 }
 
-const char* planar2_antagonistic_exponential_observer_step_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_observer_step_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -5846,7 +5853,7 @@ const char* planar2_antagonistic_exponential_observer_step_name_out(casadi_int i
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_observer_step_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_observer_step_sp_in0;
     case 1: return planar2_antagonistic_exponential_observer_step_sp_in1;
@@ -5857,7 +5864,7 @@ const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_in(cas
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_observer_step_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_observer_step_sp_out0;
     case 1: return planar2_antagonistic_exponential_observer_step_sp_out1;
@@ -5868,15 +5875,15 @@ const casadi_int* planar2_antagonistic_exponential_observer_step_sparsity_out(ca
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_antagonistic_exponential_dynamics_load_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_exponential_dynamics_load_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20;
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_dynamics_load_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_exponential_real w16, w17, w18, w19, w20;
   w0 = 0.04000000000000001 * x3[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x3[0];
@@ -6029,15 +6036,15 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   }
 }
 
-int planar2_antagonistic_exponential_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_exponential_dynamics_load(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_exponential_dynamics_load_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_antagonistic_exponential_dynamics_load_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real u[4], const planar2_antagonistic_exponential_real tau_ext[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real dx[12], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[4];
+  planar2_antagonistic_exponential_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
@@ -6055,7 +6062,7 @@ int planar2_antagonistic_exponential_dynamics_load_flat(const casadi_real x[12],
   return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
 }
 
-int planar2_antagonistic_exponential_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_exponential_dynamics_load_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -6063,11 +6070,11 @@ int planar2_antagonistic_exponential_dynamics_load_work(casadi_int* sz_arg, casa
   return 0;
 }
 
-casadi_int planar2_antagonistic_exponential_dynamics_load_n_in(void) { return 4; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_antagonistic_exponential_dynamics_load_n_out(void) { return 1; }
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_exponential_dynamics_load_name_in(casadi_int i) {
+const char* planar2_antagonistic_exponential_dynamics_load_name_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -6077,14 +6084,14 @@ const char* planar2_antagonistic_exponential_dynamics_load_name_in(casadi_int i)
   }
 }
 
-const char* planar2_antagonistic_exponential_dynamics_load_name_out(casadi_int i) {
+const char* planar2_antagonistic_exponential_dynamics_load_name_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_load_sparsity_in(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_dynamics_load_sp_in0;
     case 1: return planar2_antagonistic_exponential_dynamics_load_sp_in1;
@@ -6094,7 +6101,7 @@ const casadi_int* planar2_antagonistic_exponential_dynamics_load_sparsity_in(cas
   }
 }
 
-const casadi_int* planar2_antagonistic_exponential_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_load_sparsity_out(planar2_antagonistic_exponential_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_exponential_dynamics_load_sp_out0;
     default: return 0;

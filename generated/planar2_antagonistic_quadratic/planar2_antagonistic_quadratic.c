@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD)
-static int planar2_antagonistic_quadratic_all_finite(const casadi_real* v, int n) {
+static int planar2_antagonistic_quadratic_all_finite(const planar2_antagonistic_quadratic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,19 +24,19 @@ static int planar2_antagonistic_quadratic_all_finite(const casadi_real* v, int n
 
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_antagonistic_quadratic_zeros[12] = {0};
+static const planar2_antagonistic_quadratic_real planar2_antagonistic_quadratic_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2 */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS)
-static const casadi_int planar2_antagonistic_quadratic_dynamics_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_dynamics_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x2[0];
@@ -158,15 +158,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_dynamics(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_dynamics_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_dynamics_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real u[4], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real dx[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[3];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -182,7 +182,7 @@ int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const 
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_dynamics_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -190,11 +190,11 @@ int planar2_antagonistic_quadratic_dynamics_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_dynamics_n_in(void) { return 3; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_antagonistic_quadratic_dynamics_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_dynamics_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_dynamics_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -203,14 +203,14 @@ const char* planar2_antagonistic_quadratic_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_dynamics_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_dynamics_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_dynamics_sp_in0;
     case 1: return planar2_antagonistic_quadratic_dynamics_sp_in1;
@@ -219,7 +219,7 @@ const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_in(casadi_int
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_dynamics_sp_out0;
     default: return 0;
@@ -229,12 +229,12 @@ const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(casadi_in
 
 /* ---- stiffness: sigma = f(s) g'(q - p) per joint */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_STIFFNESS)
-static const casadi_int planar2_antagonistic_quadratic_stiffness_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_stiffness_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_stiffness_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_stiffness_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_stiffness_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_stiffness_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_stiffness_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_stiffness_body(const planar2_antagonistic_quadratic_real* x0, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1;
   w0 = 20.0 * x0[8];
   w0 = 10.0 + w0;
   w1 = 20.0 * x0[9];
@@ -245,15 +245,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_stiffness(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_stiffness_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_stiffness_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real sigma[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -267,7 +267,7 @@ int planar2_antagonistic_quadratic_stiffness_flat(const casadi_real x[12], const
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_stiffness_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -275,11 +275,11 @@ int planar2_antagonistic_quadratic_stiffness_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_stiffness_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_stiffness_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_stiffness_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_stiffness_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_stiffness_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_stiffness_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -287,14 +287,14 @@ const char* planar2_antagonistic_quadratic_stiffness_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_stiffness_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_stiffness_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "sigma";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_stiffness_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_stiffness_sp_in0;
     case 1: return planar2_antagonistic_quadratic_stiffness_sp_in1;
@@ -302,7 +302,7 @@ const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_stiffness_sp_out0;
     default: return 0;
@@ -312,14 +312,14 @@ const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(casadi_i
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma] */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI)
-static const casadi_int planar2_antagonistic_quadratic_psi_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_psi_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_psi_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43;
   w0 = 0.04000000000000001 * x1[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x1[0];
@@ -538,15 +538,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_psi(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_psi_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_psi_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real z[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -560,7 +560,7 @@ int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casad
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_psi_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -568,11 +568,11 @@ int planar2_antagonistic_quadratic_psi_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_psi_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_psi_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_psi_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_psi_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -580,14 +580,14 @@ const char* planar2_antagonistic_quadratic_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_psi_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_psi_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_psi_sp_in0;
     case 1: return planar2_antagonistic_quadratic_psi_sp_in1;
@@ -595,7 +595,7 @@ const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_psi_sp_out0;
     default: return 0;
@@ -605,26 +605,26 @@ const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_out(casadi_int i) 
 
 /* ---- alpha: [q^(4); sigma''] = alpha(x) + Q(x) u */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA)
-static const casadi_int planar2_antagonistic_quadratic_alpha_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_alpha_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar2_antagonistic_quadratic_alpha_decoupling_body */
-static void planar2_antagonistic_quadratic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_antagonistic_quadratic_alpha_decoupling_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1);
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_alpha_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0) {
   planar2_antagonistic_quadratic_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_antagonistic_quadratic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_alpha(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_alpha_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_alpha_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real alpha[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -638,7 +638,7 @@ int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const cas
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_alpha_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -646,11 +646,11 @@ int planar2_antagonistic_quadratic_alpha_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_alpha_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_alpha_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_alpha_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_alpha_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -658,14 +658,14 @@ const char* planar2_antagonistic_quadratic_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_alpha_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_alpha_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_alpha_sp_in0;
     case 1: return planar2_antagonistic_quadratic_alpha_sp_in1;
@@ -673,7 +673,7 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_alpha_sp_out0;
     default: return 0;
@@ -683,26 +683,26 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_out(casadi_int i
 
 /* ---- decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING)
-static const casadi_int planar2_antagonistic_quadratic_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar2_antagonistic_quadratic_alpha_decoupling_body */
-static void planar2_antagonistic_quadratic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_antagonistic_quadratic_alpha_decoupling_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1);
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_decoupling_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0) {
   planar2_antagonistic_quadratic_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_antagonistic_quadratic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_decoupling(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_decoupling_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_decoupling_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real Q[16], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -716,7 +716,7 @@ int planar2_antagonistic_quadratic_decoupling_flat(const casadi_real x[12], cons
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_decoupling_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -724,11 +724,11 @@ int planar2_antagonistic_quadratic_decoupling_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_decoupling_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_decoupling_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_decoupling_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_decoupling_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_decoupling_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -736,14 +736,14 @@ const char* planar2_antagonistic_quadratic_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_decoupling_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_decoupling_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_decoupling_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_decoupling_sp_in0;
     case 1: return planar2_antagonistic_quadratic_decoupling_sp_in1;
@@ -751,7 +751,7 @@ const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_decoupling_sp_out0;
     default: return 0;
@@ -762,13 +762,13 @@ const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_
 /* ---- alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_alpha_decoupling_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_quadratic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_quadratic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_antagonistic_quadratic_real w80;
   w0 = 0.04000000000000001 * x1[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x1[0];
@@ -1255,20 +1255,20 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_antagonistic_quadratic_alpha_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar2_antagonistic_quadratic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_alpha_decoupling(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_alpha_decoupling_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_antagonistic_quadratic_alpha_decoupling_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real alpha[4], planar2_antagonistic_quadratic_real Q[16], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -1285,7 +1285,7 @@ int planar2_antagonistic_quadratic_alpha_decoupling_flat(const casadi_real x[12]
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_alpha_decoupling_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1293,11 +1293,11 @@ int planar2_antagonistic_quadratic_alpha_decoupling_work(casadi_int* sz_arg, cas
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_alpha_decoupling_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_alpha_decoupling_n_out(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_quadratic_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_alpha_decoupling_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1305,7 +1305,7 @@ const char* planar2_antagonistic_quadratic_alpha_decoupling_name_in(casadi_int i
   }
 }
 
-const char* planar2_antagonistic_quadratic_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_alpha_decoupling_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -1313,7 +1313,7 @@ const char* planar2_antagonistic_quadratic_alpha_decoupling_name_out(casadi_int 
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_alpha_decoupling_sp_in0;
     case 1: return planar2_antagonistic_quadratic_alpha_decoupling_sp_in1;
@@ -1321,7 +1321,7 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_in(ca
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_alpha_decoupling_sp_out0;
     case 1: return planar2_antagonistic_quadratic_alpha_decoupling_sp_out1;
@@ -1332,17 +1332,17 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_out(c
 
 /* ---- linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i] */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_antagonistic_quadratic_linearizing_control_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_linearizing_control_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_quadratic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_quadratic_real w64, w65, w66, w67, w68, w69, w70, w71, w72;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x2[0];
@@ -1814,15 +1814,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_linearizing_control(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_linearizing_control_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_linearizing_control_domain(const planar2_antagonistic_quadratic_real* x0, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2;
   w0 = 20.0 * x0[8];
   w0 = 10.0 + w0;
   w0 = (-100000.0) * w0;
@@ -1841,9 +1841,9 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_linearizing_control_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real v[4], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[3];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -1863,7 +1863,7 @@ int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_linearizing_control_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1871,11 +1871,11 @@ int planar2_antagonistic_quadratic_linearizing_control_work(casadi_int* sz_arg, 
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_linearizing_control_n_in(void) { return 3; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_antagonistic_quadratic_linearizing_control_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_linearizing_control_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_linearizing_control_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -1884,14 +1884,14 @@ const char* planar2_antagonistic_quadratic_linearizing_control_name_in(casadi_in
   }
 }
 
-const char* planar2_antagonistic_quadratic_linearizing_control_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_linearizing_control_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_linearizing_control_sp_in0;
     case 1: return planar2_antagonistic_quadratic_linearizing_control_sp_in1;
@@ -1900,7 +1900,7 @@ const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_in
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_linearizing_control_sp_out0;
     default: return 0;
@@ -1910,27 +1910,27 @@ const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_ou
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER)
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_in9[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_in9[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar2_antagonistic_quadratic_controller_step0_body, planar2_antagonistic_quadratic_controller_continuous_body */
-static void planar2_antagonistic_quadratic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0);
+static void planar2_antagonistic_quadratic_controller_continuous_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, const planar2_antagonistic_quadratic_real* x4, const planar2_antagonistic_quadratic_real* x5, const planar2_antagonistic_quadratic_real* x6, const planar2_antagonistic_quadratic_real* x7, const planar2_antagonistic_quadratic_real* x8, const planar2_antagonistic_quadratic_real* x9, planar2_antagonistic_quadratic_real* r0);
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_step0_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, const planar2_antagonistic_quadratic_real* x4, const planar2_antagonistic_quadratic_real* x5, const planar2_antagonistic_quadratic_real* x6, const planar2_antagonistic_quadratic_real* x7, const planar2_antagonistic_quadratic_real* x8, const planar2_antagonistic_quadratic_real* x9, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1, planar2_antagonistic_quadratic_real* r2, planar2_antagonistic_quadratic_real* r3, planar2_antagonistic_quadratic_real* r4, planar2_antagonistic_quadratic_real* r5, planar2_antagonistic_quadratic_real* r6, planar2_antagonistic_quadratic_real* r7, planar2_antagonistic_quadratic_real* r8) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_quadratic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_quadratic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -2542,12 +2542,12 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   r8[1] = x8[1];
 }
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* w) {
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, const planar2_antagonistic_quadratic_real* x4, const planar2_antagonistic_quadratic_real* x5, const planar2_antagonistic_quadratic_real* x6, const planar2_antagonistic_quadratic_real* x7, const planar2_antagonistic_quadratic_real* x8, const planar2_antagonistic_quadratic_real* x9, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* w) {
   planar2_antagonistic_quadratic_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26);
   planar2_antagonistic_quadratic_controller_continuous_body(w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26, x9, r0);
 }
 
-int planar2_antagonistic_quadratic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_controller(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_quadratic_controller_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros, arg[4] ? arg[4] : planar2_antagonistic_quadratic_zeros, arg[5] ? arg[5] : planar2_antagonistic_quadratic_zeros, arg[6] ? arg[6] : planar2_antagonistic_quadratic_zeros, arg[7] ? arg[7] : planar2_antagonistic_quadratic_zeros, arg[8] ? arg[8] : planar2_antagonistic_quadratic_zeros, arg[9] ? arg[9] : planar2_antagonistic_quadratic_zeros, res[0], w);
@@ -2555,8 +2555,8 @@ int planar2_antagonistic_quadratic_controller(const casadi_real** arg, casadi_re
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_domain(const planar2_antagonistic_quadratic_real* x0, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3;
   w0 = 0.0005 * x0[10];
   w0 = x0[8] + w0;
   w0 = 20.0 * w0;
@@ -2593,9 +2593,9 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[10];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_controller_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[10];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -2629,7 +2629,14 @@ int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], cons
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_antagonistic_quadratic_controller_checked(planar2_antagonistic_quadratic_real dt, const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROL_PERIOD) <= 1e-06 * PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROL_PERIOD))
+    return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_RATE_MISMATCH;
+  return planar2_antagonistic_quadratic_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, sigma_d, dsigma_d, ddsigma_d, params, u, work);
+}
+
+int planar2_antagonistic_quadratic_controller_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2637,11 +2644,11 @@ int planar2_antagonistic_quadratic_controller_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_controller_n_in(void) { return 10; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_n_in(void) { return 10; }
 
-casadi_int planar2_antagonistic_quadratic_controller_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_controller_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_controller_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2657,14 +2664,14 @@ const char* planar2_antagonistic_quadratic_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_controller_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_controller_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_controller_sp_in0;
     case 1: return planar2_antagonistic_quadratic_controller_sp_in1;
@@ -2680,7 +2687,7 @@ const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_controller_sp_out0;
     default: return 0;
@@ -2691,12 +2698,12 @@ const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_out(casadi_
 /* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x)) */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_continuous_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, const planar2_antagonistic_quadratic_real* x4, const planar2_antagonistic_quadratic_real* x5, const planar2_antagonistic_quadratic_real* x6, const planar2_antagonistic_quadratic_real* x7, const planar2_antagonistic_quadratic_real* x8, const planar2_antagonistic_quadratic_real* x9, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_quadratic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_antagonistic_quadratic_real w64, w65, w66, w67, w68, w69, w70, w71, w72;
   w0 = 0.04000000000000001 * x9[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x9[0];
@@ -3206,27 +3213,27 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_in9[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_in9[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_sp_out0[3] = {4, 1, 1};
 
-int planar2_antagonistic_quadratic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_controller_continuous(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_controller_continuous_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros, arg[4] ? arg[4] : planar2_antagonistic_quadratic_zeros, arg[5] ? arg[5] : planar2_antagonistic_quadratic_zeros, arg[6] ? arg[6] : planar2_antagonistic_quadratic_zeros, arg[7] ? arg[7] : planar2_antagonistic_quadratic_zeros, arg[8] ? arg[8] : planar2_antagonistic_quadratic_zeros, arg[9] ? arg[9] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_controller_continuous_domain(const planar2_antagonistic_quadratic_real* x0, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2;
   w0 = 20.0 * x0[8];
   w0 = 10.0 + w0;
   w0 = (-100000.0) * w0;
@@ -3245,9 +3252,9 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[10];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_controller_continuous_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[10];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -3281,7 +3288,7 @@ int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real 
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_controller_continuous_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3289,11 +3296,11 @@ int planar2_antagonistic_quadratic_controller_continuous_work(casadi_int* sz_arg
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_controller_continuous_n_in(void) { return 10; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_n_in(void) { return 10; }
 
-casadi_int planar2_antagonistic_quadratic_controller_continuous_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_controller_continuous_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_controller_continuous_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3309,14 +3316,14 @@ const char* planar2_antagonistic_quadratic_controller_continuous_name_in(casadi_
   }
 }
 
-const char* planar2_antagonistic_quadratic_controller_continuous_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_controller_continuous_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_controller_continuous_sp_in0;
     case 1: return planar2_antagonistic_quadratic_controller_continuous_sp_in1;
@@ -3332,7 +3339,7 @@ const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_controller_continuous_sp_out0;
     default: return 0;
@@ -3342,13 +3349,13 @@ const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_
 
 /* ---- psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_PSI_INV)
-static const casadi_int planar2_antagonistic_quadratic_psi_inv_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_psi_inv_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_psi_inv_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_inv_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_inv_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_inv_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_psi_inv_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -3523,15 +3530,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_psi_inv(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_psi_inv_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_psi_inv_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_psi_inv_domain(const planar2_antagonistic_quadratic_real* x0, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   if (r0) {
@@ -3540,9 +3547,9 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_psi_inv_flat(const planar2_antagonistic_quadratic_real z[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real x[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !z || !params || !x) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(z, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -3560,7 +3567,7 @@ int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const c
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_psi_inv_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3568,11 +3575,11 @@ int planar2_antagonistic_quadratic_psi_inv_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_psi_inv_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_inv_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_psi_inv_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_psi_inv_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_psi_inv_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "params";
@@ -3580,14 +3587,14 @@ const char* planar2_antagonistic_quadratic_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_psi_inv_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_psi_inv_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_inv_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_psi_inv_sp_in0;
     case 1: return planar2_antagonistic_quadratic_psi_inv_sp_in1;
@@ -3595,7 +3602,7 @@ const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_psi_inv_sp_out0;
     default: return 0;
@@ -3605,27 +3612,27 @@ const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(casadi_int
 
 /* ---- feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD)
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_out3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_out4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_sp_out5[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_in8[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_out4[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_sp_out5[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, const planar2_antagonistic_quadratic_real* x4, const planar2_antagonistic_quadratic_real* x5, const planar2_antagonistic_quadratic_real* x6, const planar2_antagonistic_quadratic_real* x7, const planar2_antagonistic_quadratic_real* x8, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1, planar2_antagonistic_quadratic_real* r2, planar2_antagonistic_quadratic_real* r3, planar2_antagonistic_quadratic_real* r4, planar2_antagonistic_quadratic_real* r5) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_quadratic_real w48, w49, w50, w51;
   w0 = x1[0] + x1[1];
   w1 = 0.2 * x8[0];
   w2 = w1 * w0;
@@ -3996,15 +4003,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_feedforward(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_feedforward_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros, arg[4] ? arg[4] : planar2_antagonistic_quadratic_zeros, arg[5] ? arg[5] : planar2_antagonistic_quadratic_zeros, arg[6] ? arg[6] : planar2_antagonistic_quadratic_zeros, arg[7] ? arg[7] : planar2_antagonistic_quadratic_zeros, arg[8] ? arg[8] : planar2_antagonistic_quadratic_zeros, res[0], res[1], res[2], res[3], res[4], res[5]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_domain(const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_domain(const planar2_antagonistic_quadratic_real* x5, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   if (r0) {
@@ -4013,9 +4020,9 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[6];
+int planar2_antagonistic_quadratic_feedforward_flat(const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real p_d[2], planar2_antagonistic_quadratic_real dp_d[2], planar2_antagonistic_quadratic_real s_d[2], planar2_antagonistic_quadratic_real ds_d[2], planar2_antagonistic_quadratic_real tau_d[2], planar2_antagonistic_quadratic_real tau_k_d[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[9];
+  planar2_antagonistic_quadratic_real* res[6];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !p_d || !dp_d || !s_d || !ds_d || !tau_d || !tau_k_d) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -4062,7 +4069,7 @@ int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], co
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_feedforward_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
@@ -4070,11 +4077,11 @@ int planar2_antagonistic_quadratic_feedforward_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_feedforward_n_in(void) { return 9; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_n_in(void) { return 9; }
 
-casadi_int planar2_antagonistic_quadratic_feedforward_n_out(void) { return 6; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_n_out(void) { return 6; }
 
-const char* planar2_antagonistic_quadratic_feedforward_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_feedforward_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -4089,7 +4096,7 @@ const char* planar2_antagonistic_quadratic_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_feedforward_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_feedforward_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "p_d";
     case 1: return "dp_d";
@@ -4101,7 +4108,7 @@ const char* planar2_antagonistic_quadratic_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_feedforward_sp_in0;
     case 1: return planar2_antagonistic_quadratic_feedforward_sp_in1;
@@ -4116,7 +4123,7 @@ const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_feedforward_sp_out0;
     case 1: return planar2_antagonistic_quadratic_feedforward_sp_out1;
@@ -4131,15 +4138,15 @@ const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_out(casadi
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_REGRESSOR)
-static const casadi_int planar2_antagonistic_quadratic_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_regressor_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -4202,15 +4209,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_regressor(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_regressor_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_antagonistic_quadratic_regressor_flat(const planar2_antagonistic_quadratic_real q[2], const planar2_antagonistic_quadratic_real dq[2], const planar2_antagonistic_quadratic_real ddq[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real Y[2], planar2_antagonistic_quadratic_real tau0[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[4];
+  planar2_antagonistic_quadratic_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -4231,7 +4238,7 @@ int planar2_antagonistic_quadratic_regressor_flat(const casadi_real q[2], const 
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_regressor_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4239,11 +4246,11 @@ int planar2_antagonistic_quadratic_regressor_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_regressor_n_in(void) { return 4; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_antagonistic_quadratic_regressor_n_out(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_quadratic_regressor_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_regressor_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -4253,7 +4260,7 @@ const char* planar2_antagonistic_quadratic_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_regressor_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_regressor_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -4261,7 +4268,7 @@ const char* planar2_antagonistic_quadratic_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_regressor_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_regressor_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_regressor_sp_in0;
     case 1: return planar2_antagonistic_quadratic_regressor_sp_in1;
@@ -4271,7 +4278,7 @@ const casadi_int* planar2_antagonistic_quadratic_regressor_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_regressor_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_regressor_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_regressor_sp_out0;
     case 1: return planar2_antagonistic_quadratic_regressor_sp_out1;
@@ -4282,22 +4289,22 @@ const casadi_int* planar2_antagonistic_quadratic_regressor_sparsity_out(casadi_i
 
 /* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FEEDFORWARD_REGRESSOR)
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_in8[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_regressor_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, const planar2_antagonistic_quadratic_real* x4, const planar2_antagonistic_quadratic_real* x5, const planar2_antagonistic_quadratic_real* x6, const planar2_antagonistic_quadratic_real* x7, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34;
   w0 = x3[0] + x3[1];
   w1 = x2[0] + x2[1];
   w2 = sin(x0[0]);
@@ -4650,15 +4657,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_feedforward_regressor(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_feedforward_regressor_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros, arg[4] ? arg[4] : planar2_antagonistic_quadratic_zeros, arg[5] ? arg[5] : planar2_antagonistic_quadratic_zeros, arg[6] ? arg[6] : planar2_antagonistic_quadratic_zeros, arg[7] ? arg[7] : planar2_antagonistic_quadratic_zeros, res[0], res[1]);
   return 0;
 }
 
 /* domain of feedforward_regressor: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_regressor_domain(const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_feedforward_regressor_domain(const planar2_antagonistic_quadratic_real* x5, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   if (r0) {
@@ -4667,9 +4674,9 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[2];
+int planar2_antagonistic_quadratic_feedforward_regressor_flat(const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real Y[2], planar2_antagonistic_quadratic_real tau_d0[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[9];
+  planar2_antagonistic_quadratic_real* res[2];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !Y || !tau_d0) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -4704,7 +4711,7 @@ int planar2_antagonistic_quadratic_feedforward_regressor_flat(const casadi_real 
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_feedforward_regressor_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4712,11 +4719,11 @@ int planar2_antagonistic_quadratic_feedforward_regressor_work(casadi_int* sz_arg
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_feedforward_regressor_n_in(void) { return 9; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_n_in(void) { return 9; }
 
-casadi_int planar2_antagonistic_quadratic_feedforward_regressor_n_out(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_quadratic_feedforward_regressor_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_feedforward_regressor_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -4731,7 +4738,7 @@ const char* planar2_antagonistic_quadratic_feedforward_regressor_name_in(casadi_
   }
 }
 
-const char* planar2_antagonistic_quadratic_feedforward_regressor_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_feedforward_regressor_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau_d0";
@@ -4739,7 +4746,7 @@ const char* planar2_antagonistic_quadratic_feedforward_regressor_name_out(casadi
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_feedforward_regressor_sp_in0;
     case 1: return planar2_antagonistic_quadratic_feedforward_regressor_sp_in1;
@@ -4754,7 +4761,7 @@ const casadi_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_feedforward_regressor_sp_out0;
     case 1: return planar2_antagonistic_quadratic_feedforward_regressor_sp_out1;
@@ -4765,13 +4772,13 @@ const casadi_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_antagonistic_quadratic_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_forward_kinematics_body(const planar2_antagonistic_quadratic_real* x0, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -4804,15 +4811,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_forward_kinematics(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_forward_kinematics_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_antagonistic_quadratic_forward_kinematics_flat(const planar2_antagonistic_quadratic_real q[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real position[3], planar2_antagonistic_quadratic_real rotation[9], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -4829,7 +4836,7 @@ int planar2_antagonistic_quadratic_forward_kinematics_flat(const casadi_real q[2
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_forward_kinematics_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4837,11 +4844,11 @@ int planar2_antagonistic_quadratic_forward_kinematics_work(casadi_int* sz_arg, c
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_forward_kinematics_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_forward_kinematics_n_out(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_quadratic_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_forward_kinematics_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4849,7 +4856,7 @@ const char* planar2_antagonistic_quadratic_forward_kinematics_name_in(casadi_int
   }
 }
 
-const char* planar2_antagonistic_quadratic_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_forward_kinematics_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -4857,7 +4864,7 @@ const char* planar2_antagonistic_quadratic_forward_kinematics_name_out(casadi_in
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_forward_kinematics_sp_in0;
     case 1: return planar2_antagonistic_quadratic_forward_kinematics_sp_in1;
@@ -4865,7 +4872,7 @@ const casadi_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_in(
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_forward_kinematics_sp_out0;
     case 1: return planar2_antagonistic_quadratic_forward_kinematics_sp_out1;
@@ -4876,12 +4883,12 @@ const casadi_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_out
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_JACOBIAN)
-static const casadi_int planar2_antagonistic_quadratic_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_jacobian_body(const planar2_antagonistic_quadratic_real* x0, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -4903,15 +4910,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_jacobian(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_jacobian_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_jacobian_flat(const planar2_antagonistic_quadratic_real q[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real J[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -4925,7 +4932,7 @@ int planar2_antagonistic_quadratic_jacobian_flat(const casadi_real q[2], const c
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_jacobian_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4933,11 +4940,11 @@ int planar2_antagonistic_quadratic_jacobian_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_jacobian_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_jacobian_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_jacobian_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_jacobian_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_jacobian_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4945,14 +4952,14 @@ const char* planar2_antagonistic_quadratic_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_jacobian_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_jacobian_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_jacobian_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_jacobian_sp_in0;
     case 1: return planar2_antagonistic_quadratic_jacobian_sp_in1;
@@ -4960,7 +4967,7 @@ const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_in(casadi_int
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_jacobian_sp_out0;
     default: return 0;
@@ -4971,10 +4978,10 @@ const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(casadi_in
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_observer_init_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_quadratic_real w32, w33, w34, w35, w36, w37, w38, w39;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -5230,19 +5237,19 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_INIT)
-static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_init_sp_out0[3] = {8, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_init_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_init_sp_out0[3] = {8, 1, 1};
 
-int planar2_antagonistic_quadratic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_observer_init(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_observer_init_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_observer_init_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real p_hat[8], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[2];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -5256,7 +5263,7 @@ int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], c
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_observer_init_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5264,11 +5271,11 @@ int planar2_antagonistic_quadratic_observer_init_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_observer_init_n_in(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_quadratic_observer_init_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_init_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_observer_init_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_observer_init_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -5276,14 +5283,14 @@ const char* planar2_antagonistic_quadratic_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_observer_init_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_observer_init_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_init_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_observer_init_sp_in0;
     case 1: return planar2_antagonistic_quadratic_observer_init_sp_in1;
@@ -5291,7 +5298,7 @@ const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_in(casad
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_observer_init_sp_out0;
     default: return 0;
@@ -5301,18 +5308,18 @@ const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casa
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_OBSERVER_STEP)
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in1[3] = {8, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_out0[3] = {8, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_sp_in1[3] = {8, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_sp_out0[3] = {8, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_antagonistic_quadratic_observer_init_body, planar2_antagonistic_quadratic_observer_step_step1_body */
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_observer_step_step1_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x1[6] - x0[6];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -5329,8 +5336,8 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_antagonistic_quadratic_real)(1e-06 < w2);
+  w6 = (planar2_antagonistic_quadratic_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -5356,8 +5363,8 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_antagonistic_quadratic_real)(1e-06 < w2);
+  w5 = (planar2_antagonistic_quadratic_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -5388,21 +5395,21 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_observer_step_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, const planar2_antagonistic_quadratic_real* x4, planar2_antagonistic_quadratic_real* r0, planar2_antagonistic_quadratic_real* r1, planar2_antagonistic_quadratic_real* w) {
   planar2_antagonistic_quadratic_observer_init_body(x0, x4, w);
   planar2_antagonistic_quadratic_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_observer_step(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_quadratic_observer_step_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros, arg[4] ? arg[4] : planar2_antagonistic_quadratic_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_antagonistic_quadratic_observer_step_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real p_hat[8], const planar2_antagonistic_quadratic_real L[2], const planar2_antagonistic_quadratic_real dt[1], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real p_hat_next[8], planar2_antagonistic_quadratic_real tau_ext_hat[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[5];
+  planar2_antagonistic_quadratic_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -5425,7 +5432,7 @@ int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], c
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_observer_step_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5433,11 +5440,11 @@ int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_observer_step_n_in(void) { return 5; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_antagonistic_quadratic_observer_step_n_out(void) { return 2; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_quadratic_observer_step_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_observer_step_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -5448,7 +5455,7 @@ const char* planar2_antagonistic_quadratic_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_observer_step_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_observer_step_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -5456,7 +5463,7 @@ const char* planar2_antagonistic_quadratic_observer_step_name_out(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_step_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_observer_step_sp_in0;
     case 1: return planar2_antagonistic_quadratic_observer_step_sp_in1;
@@ -5467,7 +5474,7 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_in(casad
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_observer_step_sp_out0;
     case 1: return planar2_antagonistic_quadratic_observer_step_sp_out1;
@@ -5478,15 +5485,15 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casa
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_ANTAGONISTIC_QUADRATIC_SELECT) || defined(PLANAR2_ANTAGONISTIC_QUADRATIC_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_quadratic_dynamics_load_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18;
+static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quadratic_dynamics_load_body(const planar2_antagonistic_quadratic_real* x0, const planar2_antagonistic_quadratic_real* x1, const planar2_antagonistic_quadratic_real* x2, const planar2_antagonistic_quadratic_real* x3, planar2_antagonistic_quadratic_real* r0) {
+  planar2_antagonistic_quadratic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_quadratic_real w16, w17, w18;
   w0 = 0.04000000000000001 * x3[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x3[0];
@@ -5625,15 +5632,15 @@ static PLANAR2_ANTAGONISTIC_QUADRATIC_OUT_OF_LINE void planar2_antagonistic_quad
   }
 }
 
-int planar2_antagonistic_quadratic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_quadratic_dynamics_load(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_quadratic_dynamics_load_body(arg[0] ? arg[0] : planar2_antagonistic_quadratic_zeros, arg[1] ? arg[1] : planar2_antagonistic_quadratic_zeros, arg[2] ? arg[2] : planar2_antagonistic_quadratic_zeros, arg[3] ? arg[3] : planar2_antagonistic_quadratic_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_antagonistic_quadratic_dynamics_load_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real u[4], const planar2_antagonistic_quadratic_real tau_ext[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real dx[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_antagonistic_quadratic_real* arg[4];
+  planar2_antagonistic_quadratic_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_quadratic_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NONFINITE_INPUT;
@@ -5651,7 +5658,7 @@ int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], c
   return PLANAR2_ANTAGONISTIC_QUADRATIC_OK;
 }
 
-int planar2_antagonistic_quadratic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_quadratic_dynamics_load_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5659,11 +5666,11 @@ int planar2_antagonistic_quadratic_dynamics_load_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int planar2_antagonistic_quadratic_dynamics_load_n_in(void) { return 4; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_antagonistic_quadratic_dynamics_load_n_out(void) { return 1; }
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_quadratic_dynamics_load_name_in(casadi_int i) {
+const char* planar2_antagonistic_quadratic_dynamics_load_name_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -5673,14 +5680,14 @@ const char* planar2_antagonistic_quadratic_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_quadratic_dynamics_load_name_out(casadi_int i) {
+const char* planar2_antagonistic_quadratic_dynamics_load_name_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_in(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_dynamics_load_sp_in0;
     case 1: return planar2_antagonistic_quadratic_dynamics_load_sp_in1;
@@ -5690,7 +5697,7 @@ const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_in(casad
   }
 }
 
-const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_out(planar2_antagonistic_quadratic_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_quadratic_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef PLANAR2_ANTAGONISTIC_QUADRATIC_H
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar2_antagonistic_quadratic_real values and
+ * planar2_antagonistic_quadratic_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar2_antagonistic_quadratic_real;
+typedef long long int planar2_antagonistic_quadratic_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_NOT_CONVERGED 7
+/* returned by planar2_antagonistic_quadratic_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_N 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_NP 1
@@ -86,7 +89,9 @@ extern "C" {
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 151
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * float: relative error 6.8e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_RES 1
@@ -94,21 +99,23 @@ extern "C" {
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_STACK_BOUND 752
-int planar2_antagonistic_quadratic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]);
-int planar2_antagonistic_quadratic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_dynamics_n_in(void);
-casadi_int planar2_antagonistic_quadratic_dynamics_n_out(void);
-const char* planar2_antagonistic_quadratic_dynamics_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_dynamics(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_dynamics_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real u[4], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real dx[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_SZ_WORK]);
+int planar2_antagonistic_quadratic_dynamics_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_n_out(void);
+const char* planar2_antagonistic_quadratic_dynamics_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_dynamics_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* stiffness: sigma = f(s) g'(q - p) per joint
  * inputs: x[12], params[1]
  * outputs: sigma[2]
  * operations: 10
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_STACK_BOUND = 472 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK = 2 reals (16 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_STACK_BOUND = 472 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_RES 1
@@ -116,21 +123,23 @@ const casadi_int* planar2_antagonistic_quadratic_dynamics_sparsity_out(casadi_in
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_STACK_BOUND 472
-int planar2_antagonistic_quadratic_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK]);
-int planar2_antagonistic_quadratic_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_stiffness_n_in(void);
-casadi_int planar2_antagonistic_quadratic_stiffness_n_out(void);
-const char* planar2_antagonistic_quadratic_stiffness_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_stiffness_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_stiffness(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_stiffness_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real sigma[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_STIFFNESS_SZ_WORK]);
+int planar2_antagonistic_quadratic_stiffness_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_stiffness_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_stiffness_n_out(void);
+const char* planar2_antagonistic_quadratic_stiffness_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_stiffness_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_stiffness_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; sigma; dsigma]
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 237
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 44 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND = 976 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK = 12 reals (96 bytes, flat); 44 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND = 976 bytes for the flat call, excluding libm
+ * float: relative error 8.9e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_RES 1
@@ -138,21 +147,23 @@ const casadi_int* planar2_antagonistic_quadratic_stiffness_sparsity_out(casadi_i
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_STACK_BOUND 976
-int planar2_antagonistic_quadratic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]);
-int planar2_antagonistic_quadratic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_psi_n_in(void);
-casadi_int planar2_antagonistic_quadratic_psi_n_out(void);
-const char* planar2_antagonistic_quadratic_psi_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_psi_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_psi(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_psi_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real z[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_SZ_WORK]);
+int planar2_antagonistic_quadratic_psi_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_n_out(void);
+const char* planar2_antagonistic_quadratic_psi_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_psi_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* alpha: [q^(4); sigma''] = alpha(x) + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 455
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_quadratic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_quadratic_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_RES 1
@@ -160,21 +171,23 @@ const casadi_int* planar2_antagonistic_quadratic_psi_sparsity_out(casadi_int i);
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_STACK_BOUND 1688
-int planar2_antagonistic_quadratic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]);
-int planar2_antagonistic_quadratic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_alpha_n_in(void);
-casadi_int planar2_antagonistic_quadratic_alpha_n_out(void);
-const char* planar2_antagonistic_quadratic_alpha_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_alpha_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_alpha(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_alpha_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real alpha[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_SZ_WORK]);
+int planar2_antagonistic_quadratic_alpha_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_n_out(void);
+const char* planar2_antagonistic_quadratic_alpha_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_alpha_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 79
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_quadratic_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_quadratic_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_RES 1
@@ -182,21 +195,23 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_sparsity_out(casadi_int i
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK 16
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_STACK_BOUND 1688
-int planar2_antagonistic_quadratic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK]);
-int planar2_antagonistic_quadratic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_decoupling_n_in(void);
-casadi_int planar2_antagonistic_quadratic_decoupling_n_out(void);
-const char* planar2_antagonistic_quadratic_decoupling_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_decoupling(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_decoupling_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real Q[16], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_quadratic_decoupling_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_decoupling_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_decoupling_n_out(void);
+const char* planar2_antagonistic_quadratic_decoupling_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_decoupling_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_decoupling_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* alpha_decoupling: ([q^(4); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
  * operations: 509
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND = 1432 bytes for the flat call, excluding libm
+ * float: relative error 5.7e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_RES 2
@@ -204,21 +219,23 @@ const casadi_int* planar2_antagonistic_quadratic_decoupling_sparsity_out(casadi_
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK 20
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND 1432
-int planar2_antagonistic_quadratic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK]);
-int planar2_antagonistic_quadratic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_alpha_decoupling_n_in(void);
-casadi_int planar2_antagonistic_quadratic_alpha_decoupling_n_out(void);
-const char* planar2_antagonistic_quadratic_alpha_decoupling_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_alpha_decoupling(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_alpha_decoupling_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real alpha[4], planar2_antagonistic_quadratic_real Q[16], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_antagonistic_quadratic_alpha_decoupling_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_alpha_decoupling_n_out(void);
+const char* planar2_antagonistic_quadratic_alpha_decoupling_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_alpha_decoupling_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i]
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 503
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 73 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND = 1400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 73 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND = 1400 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -226,21 +243,23 @@ const casadi_int* planar2_antagonistic_quadratic_alpha_decoupling_sparsity_out(c
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_STACK_BOUND 1400
-int planar2_antagonistic_quadratic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]);
-int planar2_antagonistic_quadratic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_linearizing_control_n_in(void);
-casadi_int planar2_antagonistic_quadratic_linearizing_control_n_out(void);
-const char* planar2_antagonistic_quadratic_linearizing_control_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_linearizing_control_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_linearizing_control(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_linearizing_control_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real v[4], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_antagonistic_quadratic_linearizing_control_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_linearizing_control_n_out(void);
+const char* planar2_antagonistic_quadratic_linearizing_control_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_linearizing_control_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 1146
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_quadratic_controller_step0_body, planar2_antagonistic_quadratic_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 2240 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_quadratic_controller_step0_body, planar2_antagonistic_quadratic_controller_continuous_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 2240 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_RES 1
@@ -248,21 +267,33 @@ const casadi_int* planar2_antagonistic_quadratic_linearizing_control_sparsity_ou
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_W 28
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK 32
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND 2240
-int planar2_antagonistic_quadratic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]);
-int planar2_antagonistic_quadratic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_controller_n_in(void);
-casadi_int planar2_antagonistic_quadratic_controller_n_out(void);
-const char* planar2_antagonistic_quadratic_controller_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_controller_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_controller(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_controller_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]);
+int planar2_antagonistic_quadratic_controller_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_n_out(void);
+const char* planar2_antagonistic_quadratic_controller_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_controller_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_sparsity_out(planar2_antagonistic_quadratic_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. planar2_antagonistic_quadratic_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PLANAR2_ANTAGONISTIC_QUADRATIC_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROL_PERIOD| > 1e-06 * PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what planar2_antagonistic_quadratic_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROL_RATE_HZ 1000.0
+#define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROL_PERIOD 0.001
+int planar2_antagonistic_quadratic_controller_checked(planar2_antagonistic_quadratic_real dt, const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: u[4]
  * operations: 557
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 73 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1704 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 73 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 1704 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -270,21 +301,23 @@ const casadi_int* planar2_antagonistic_quadratic_controller_sparsity_out(casadi_
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_STACK_BOUND 1704
-int planar2_antagonistic_quadratic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int planar2_antagonistic_quadratic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_controller_continuous_n_in(void);
-casadi_int planar2_antagonistic_quadratic_controller_continuous_n_out(void);
-const char* planar2_antagonistic_quadratic_controller_continuous_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_controller_continuous_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_controller_continuous(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_controller_continuous_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real u[4], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_antagonistic_quadratic_controller_continuous_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_controller_continuous_n_out(void);
+const char* planar2_antagonistic_quadratic_controller_continuous_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_controller_continuous_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* psi_inv: x = Psi^-1(z): (q - p, s) from F(s) g(q - p) = -(M ddq + N), f(s) g'(q - p) = sigma
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 194
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_RES 1
@@ -292,21 +325,23 @@ const casadi_int* planar2_antagonistic_quadratic_controller_continuous_sparsity_
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_STACK_BOUND 816
-int planar2_antagonistic_quadratic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]);
-int planar2_antagonistic_quadratic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_psi_inv_n_in(void);
-casadi_int planar2_antagonistic_quadratic_psi_inv_n_out(void);
-const char* planar2_antagonistic_quadratic_psi_inv_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_psi_inv_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_psi_inv(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_psi_inv_flat(const planar2_antagonistic_quadratic_real z[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real x[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_PSI_INV_SZ_WORK]);
+int planar2_antagonistic_quadratic_psi_inv_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_inv_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_psi_inv_n_out(void);
+const char* planar2_antagonistic_quadratic_psi_inv_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_psi_inv_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_inv_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: p_d[2], dp_d[2], s_d[2], ds_d[2], tau_d[2], tau_k_d[2]
  * operations: 387
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 52 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND = 1328 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND = 1328 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_RES 6
@@ -314,21 +349,23 @@ const casadi_int* planar2_antagonistic_quadratic_psi_inv_sparsity_out(casadi_int
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_STACK_BOUND 1328
-int planar2_antagonistic_quadratic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real p_d[2], casadi_real dp_d[2], casadi_real s_d[2], casadi_real ds_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]);
-int planar2_antagonistic_quadratic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_feedforward_n_in(void);
-casadi_int planar2_antagonistic_quadratic_feedforward_n_out(void);
-const char* planar2_antagonistic_quadratic_feedforward_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_feedforward_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_feedforward(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_feedforward_flat(const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real p_d[2], planar2_antagonistic_quadratic_real dp_d[2], planar2_antagonistic_quadratic_real s_d[2], planar2_antagonistic_quadratic_real ds_d[2], planar2_antagonistic_quadratic_real tau_d[2], planar2_antagonistic_quadratic_real tau_k_d[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_SZ_WORK]);
+int planar2_antagonistic_quadratic_feedforward_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_n_out(void);
+const char* planar2_antagonistic_quadratic_feedforward_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_feedforward_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_RES 2
@@ -336,21 +373,23 @@ const casadi_int* planar2_antagonistic_quadratic_feedforward_sparsity_out(casadi
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_STACK_BOUND 544
-int planar2_antagonistic_quadratic_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK]);
-int planar2_antagonistic_quadratic_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_regressor_n_in(void);
-casadi_int planar2_antagonistic_quadratic_regressor_n_out(void);
-const char* planar2_antagonistic_quadratic_regressor_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_regressor_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_regressor_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_regressor(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_regressor_flat(const planar2_antagonistic_quadratic_real q[2], const planar2_antagonistic_quadratic_real dq[2], const planar2_antagonistic_quadratic_real ddq[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real Y[2], planar2_antagonistic_quadratic_real tau0[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK]);
+int planar2_antagonistic_quadratic_regressor_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_regressor_n_out(void);
+const char* planar2_antagonistic_quadratic_regressor_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_regressor_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_regressor_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_regressor_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 371
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * float: relative error 3.1e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -358,21 +397,23 @@ const casadi_int* planar2_antagonistic_quadratic_regressor_sparsity_out(casadi_i
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_STACK_BOUND 1056
-int planar2_antagonistic_quadratic_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_WORK]);
-int planar2_antagonistic_quadratic_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_feedforward_regressor_n_in(void);
-casadi_int planar2_antagonistic_quadratic_feedforward_regressor_n_out(void);
-const char* planar2_antagonistic_quadratic_feedforward_regressor_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_feedforward_regressor_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_feedforward_regressor(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_feedforward_regressor_flat(const planar2_antagonistic_quadratic_real q_d[2], const planar2_antagonistic_quadratic_real dq_d[2], const planar2_antagonistic_quadratic_real ddq_d[2], const planar2_antagonistic_quadratic_real q3_d[2], const planar2_antagonistic_quadratic_real q4_d[2], const planar2_antagonistic_quadratic_real sigma_d[2], const planar2_antagonistic_quadratic_real dsigma_d[2], const planar2_antagonistic_quadratic_real ddsigma_d[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real Y[2], planar2_antagonistic_quadratic_real tau_d0[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FEEDFORWARD_REGRESSOR_SZ_WORK]);
+int planar2_antagonistic_quadratic_feedforward_regressor_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_feedforward_regressor_n_out(void);
+const char* planar2_antagonistic_quadratic_feedforward_regressor_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_feedforward_regressor_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_RES 2
@@ -380,21 +421,23 @@ const casadi_int* planar2_antagonistic_quadratic_feedforward_regressor_sparsity_
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND 400
-int planar2_antagonistic_quadratic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK]);
-int planar2_antagonistic_quadratic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_forward_kinematics_n_in(void);
-casadi_int planar2_antagonistic_quadratic_forward_kinematics_n_out(void);
-const char* planar2_antagonistic_quadratic_forward_kinematics_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_forward_kinematics(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_forward_kinematics_flat(const planar2_antagonistic_quadratic_real q[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real position[3], planar2_antagonistic_quadratic_real rotation[9], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_antagonistic_quadratic_forward_kinematics_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_forward_kinematics_n_out(void);
+const char* planar2_antagonistic_quadratic_forward_kinematics_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_forward_kinematics_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_RES 1
@@ -402,21 +445,23 @@ const casadi_int* planar2_antagonistic_quadratic_forward_kinematics_sparsity_out
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_STACK_BOUND 312
-int planar2_antagonistic_quadratic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK]);
-int planar2_antagonistic_quadratic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_jacobian_n_in(void);
-casadi_int planar2_antagonistic_quadratic_jacobian_n_out(void);
-const char* planar2_antagonistic_quadratic_jacobian_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_jacobian_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_jacobian(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_jacobian_flat(const planar2_antagonistic_quadratic_real q[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real J[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_JACOBIAN_SZ_WORK]);
+int planar2_antagonistic_quadratic_jacobian_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_jacobian_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_jacobian_n_out(void);
+const char* planar2_antagonistic_quadratic_jacobian_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_jacobian_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_jacobian_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 274
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 40 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND = 928 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 40 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND = 928 bytes for the flat call, excluding libm
+ * float: relative error 4.5e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_RES 1
@@ -424,21 +469,23 @@ const casadi_int* planar2_antagonistic_quadratic_jacobian_sparsity_out(casadi_in
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK 8
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_STACK_BOUND 928
-int planar2_antagonistic_quadratic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]);
-int planar2_antagonistic_quadratic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_observer_init_n_in(void);
-casadi_int planar2_antagonistic_quadratic_observer_init_n_out(void);
-const char* planar2_antagonistic_quadratic_observer_init_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_observer_init_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_observer_init(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_observer_init_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real p_hat[8], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_INIT_SZ_WORK]);
+int planar2_antagonistic_quadratic_observer_init_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_init_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_init_n_out(void);
+const char* planar2_antagonistic_quadratic_observer_init_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_observer_init_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_init_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 350
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_quadratic_observer_init_body, planar2_antagonistic_quadratic_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND = 1248 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_quadratic_observer_init_body, planar2_antagonistic_quadratic_observer_step_step1_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND = 1248 bytes for the flat call, excluding libm
+ * float: relative error 2.5e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_RES 2
@@ -446,21 +493,23 @@ const casadi_int* planar2_antagonistic_quadratic_observer_init_sparsity_out(casa
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_W 8
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK 18
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_STACK_BOUND 1248
-int planar2_antagonistic_quadratic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]);
-int planar2_antagonistic_quadratic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_observer_step_n_in(void);
-casadi_int planar2_antagonistic_quadratic_observer_step_n_out(void);
-const char* planar2_antagonistic_quadratic_observer_step_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_observer_step_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_observer_step(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_observer_step_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real p_hat[8], const planar2_antagonistic_quadratic_real L[2], const planar2_antagonistic_quadratic_real dt[1], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real p_hat_next[8], planar2_antagonistic_quadratic_real tau_ext_hat[2], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_OBSERVER_STEP_SZ_WORK]);
+int planar2_antagonistic_quadratic_observer_step_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_observer_step_n_out(void);
+const char* planar2_antagonistic_quadratic_observer_step_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_observer_step_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_step_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 170
- * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 800 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 19 scalar locals
+ * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND = 800 bytes for the flat call, excluding libm
+ * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_RES 1
@@ -468,15 +517,15 @@ const casadi_int* planar2_antagonistic_quadratic_observer_step_sparsity_out(casa
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK 12
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_STACK_BOUND 800
-int planar2_antagonistic_quadratic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_antagonistic_quadratic_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]);
-int planar2_antagonistic_quadratic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_antagonistic_quadratic_dynamics_load_n_in(void);
-casadi_int planar2_antagonistic_quadratic_dynamics_load_n_out(void);
-const char* planar2_antagonistic_quadratic_dynamics_load_name_in(casadi_int i);
-const char* planar2_antagonistic_quadratic_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_out(casadi_int i);
+int planar2_antagonistic_quadratic_dynamics_load(const planar2_antagonistic_quadratic_real** arg, planar2_antagonistic_quadratic_real** res, planar2_antagonistic_quadratic_int* iw, planar2_antagonistic_quadratic_real* w, int mem);
+int planar2_antagonistic_quadratic_dynamics_load_flat(const planar2_antagonistic_quadratic_real x[12], const planar2_antagonistic_quadratic_real u[4], const planar2_antagonistic_quadratic_real tau_ext[2], const planar2_antagonistic_quadratic_real params[1], planar2_antagonistic_quadratic_real dx[12], planar2_antagonistic_quadratic_real work[PLANAR2_ANTAGONISTIC_QUADRATIC_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_antagonistic_quadratic_dynamics_load_work(planar2_antagonistic_quadratic_int* sz_arg, planar2_antagonistic_quadratic_int* sz_res, planar2_antagonistic_quadratic_int* sz_iw, planar2_antagonistic_quadratic_int* sz_w);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_n_in(void);
+planar2_antagonistic_quadratic_int planar2_antagonistic_quadratic_dynamics_load_n_out(void);
+const char* planar2_antagonistic_quadratic_dynamics_load_name_in(planar2_antagonistic_quadratic_int i);
+const char* planar2_antagonistic_quadratic_dynamics_load_name_out(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_in(planar2_antagonistic_quadratic_int i);
+const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_dynamics_load_sparsity_out(planar2_antagonistic_quadratic_int i);
 
 #ifdef __cplusplus
 }

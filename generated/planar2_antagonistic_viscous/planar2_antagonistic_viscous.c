@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD)
-static int planar2_antagonistic_viscous_all_finite(const casadi_real* v, int n) {
+static int planar2_antagonistic_viscous_all_finite(const planar2_antagonistic_viscous_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,19 +24,19 @@ static int planar2_antagonistic_viscous_all_finite(const casadi_real* v, int n) 
 
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_antagonistic_viscous_zeros[16] = {0};
+static const planar2_antagonistic_viscous_real planar2_antagonistic_viscous_zeros[16] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + F(s) g(q - p) = 0, 2B ddp + F(s) g(p - q) = tau, B dds + h(q - p, s) = tau_k; motor coordinates: p = (theta_a - theta_b)/2, s = theta_a + theta_b, tau = tau_a - tau_b, tau_k = tau_a + tau_b, so theta_a = s/2 + p, theta_b = s/2 - p, tau_a = (tau_k + tau)/2, tau_b = (tau_k - tau)/2 */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS)
-static const casadi_int planar2_antagonistic_viscous_dynamics_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_dynamics_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_dynamics_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x2[0];
@@ -184,15 +184,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_dynamics(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_dynamics_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_dynamics_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real u[4], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real dx[12], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[3];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -208,7 +208,7 @@ int planar2_antagonistic_viscous_dynamics_flat(const casadi_real x[12], const ca
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_dynamics_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -216,11 +216,11 @@ int planar2_antagonistic_viscous_dynamics_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_dynamics_n_in(void) { return 3; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_antagonistic_viscous_dynamics_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_dynamics_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_dynamics_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -229,14 +229,14 @@ const char* planar2_antagonistic_viscous_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_dynamics_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_dynamics_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_dynamics_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_dynamics_sp_in0;
     case 1: return planar2_antagonistic_viscous_dynamics_sp_in1;
@@ -245,7 +245,7 @@ const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_dynamics_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_dynamics_sp_out0;
     default: return 0;
@@ -255,12 +255,12 @@ const casadi_int* planar2_antagonistic_viscous_dynamics_sparsity_out(casadi_int 
 
 /* ---- stiffness: sigma = f(s) g'(q - p) per joint */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_STIFFNESS)
-static const casadi_int planar2_antagonistic_viscous_stiffness_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_stiffness_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_stiffness_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_stiffness_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_stiffness_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_stiffness_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_stiffness_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_stiffness_body(const planar2_antagonistic_viscous_real* x0, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2;
   w0 = x0[0] - x0[4];
   w0 = w0 + w0;
   w0 = cosh(w0);
@@ -279,15 +279,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_stiffness(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_stiffness(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_stiffness_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_stiffness_flat(const casadi_real x[12], const casadi_real params[1], casadi_real sigma[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_stiffness_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real sigma[2], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_STIFFNESS_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !params || !sigma) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -301,7 +301,7 @@ int planar2_antagonistic_viscous_stiffness_flat(const casadi_real x[12], const c
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_stiffness_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_stiffness_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -309,11 +309,11 @@ int planar2_antagonistic_viscous_stiffness_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_stiffness_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_stiffness_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_stiffness_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_stiffness_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_stiffness_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_stiffness_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -321,14 +321,14 @@ const char* planar2_antagonistic_viscous_stiffness_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_stiffness_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_stiffness_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "sigma";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_stiffness_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_stiffness_sp_in0;
     case 1: return planar2_antagonistic_viscous_stiffness_sp_in1;
@@ -336,7 +336,7 @@ const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_stiffness_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_stiffness_sp_out0;
     default: return 0;
@@ -346,13 +346,13 @@ const casadi_int* planar2_antagonistic_viscous_stiffness_sparsity_out(casadi_int
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; sigma; dsigma] */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_PSI)
-static const casadi_int planar2_antagonistic_viscous_psi_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_psi_sp_out0[3] = {10, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_psi_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_psi_sp_out0[3] = {10, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_psi_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20, w21;
   w0 = 0.04000000000000001 * x1[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x1[0];
@@ -482,15 +482,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_psi(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_psi_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[10], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_psi_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real z[10], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -504,7 +504,7 @@ int planar2_antagonistic_viscous_psi_flat(const casadi_real x[12], const casadi_
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_psi_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -512,11 +512,11 @@ int planar2_antagonistic_viscous_psi_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_psi_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_psi_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_psi_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_psi_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_psi_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_psi_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -524,14 +524,14 @@ const char* planar2_antagonistic_viscous_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_psi_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_psi_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_psi_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_psi_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_psi_sp_in0;
     case 1: return planar2_antagonistic_viscous_psi_sp_in1;
@@ -539,7 +539,7 @@ const casadi_int* planar2_antagonistic_viscous_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_psi_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_psi_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_psi_sp_out0;
     default: return 0;
@@ -549,26 +549,26 @@ const casadi_int* planar2_antagonistic_viscous_psi_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q^(3); sigma''] = alpha(x) + Q(x) u */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA)
-static const casadi_int planar2_antagonistic_viscous_alpha_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_alpha_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar2_antagonistic_viscous_alpha_decoupling_body */
-static void planar2_antagonistic_viscous_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_antagonistic_viscous_alpha_decoupling_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1);
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_alpha_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, planar2_antagonistic_viscous_real* r0) {
   planar2_antagonistic_viscous_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_antagonistic_viscous_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_alpha(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_alpha_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_alpha_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real alpha[4], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -582,7 +582,7 @@ int planar2_antagonistic_viscous_alpha_flat(const casadi_real x[12], const casad
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_alpha_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -590,11 +590,11 @@ int planar2_antagonistic_viscous_alpha_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_alpha_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_alpha_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_alpha_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_alpha_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -602,14 +602,14 @@ const char* planar2_antagonistic_viscous_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_alpha_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_alpha_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_alpha_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_alpha_sp_in0;
     case 1: return planar2_antagonistic_viscous_alpha_sp_in1;
@@ -617,7 +617,7 @@ const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_alpha_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_alpha_sp_out0;
     default: return 0;
@@ -627,26 +627,26 @@ const casadi_int* planar2_antagonistic_viscous_alpha_sparsity_out(casadi_int i) 
 
 /* ---- decoupling: Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING)
-static const casadi_int planar2_antagonistic_viscous_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar2_antagonistic_viscous_alpha_decoupling_body */
-static void planar2_antagonistic_viscous_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_antagonistic_viscous_alpha_decoupling_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1);
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_decoupling_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, planar2_antagonistic_viscous_real* r0) {
   planar2_antagonistic_viscous_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_antagonistic_viscous_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_decoupling(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_decoupling_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_decoupling_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real Q[16], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -660,7 +660,7 @@ int planar2_antagonistic_viscous_decoupling_flat(const casadi_real x[12], const 
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_decoupling_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -668,11 +668,11 @@ int planar2_antagonistic_viscous_decoupling_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_decoupling_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_decoupling_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_decoupling_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_decoupling_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_decoupling_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -680,14 +680,14 @@ const char* planar2_antagonistic_viscous_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_decoupling_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_decoupling_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_decoupling_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_decoupling_sp_in0;
     case 1: return planar2_antagonistic_viscous_decoupling_sp_in1;
@@ -695,7 +695,7 @@ const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_in(casadi_int
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_decoupling_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_decoupling_sp_out0;
     default: return 0;
@@ -706,11 +706,11 @@ const casadi_int* planar2_antagonistic_viscous_decoupling_sparsity_out(casadi_in
 /* ---- alpha_decoupling: ([q^(3); sigma''] = alpha(x) + Q(x) u) and (Q(x) = [-M^-1 C_T; Q_sigma], C_T = dT^(r-2)/du, diagonal per joint), one evaluation */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_alpha_decoupling_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_viscous_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_viscous_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61;
   w0 = 0.04000000000000001 * x1[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x1[0];
@@ -1051,20 +1051,20 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_antagonistic_viscous_alpha_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar2_antagonistic_viscous_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_alpha_decoupling(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_alpha_decoupling_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_antagonistic_viscous_alpha_decoupling_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real alpha[4], planar2_antagonistic_viscous_real Q[16], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -1081,7 +1081,7 @@ int planar2_antagonistic_viscous_alpha_decoupling_flat(const casadi_real x[12], 
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_alpha_decoupling_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1089,11 +1089,11 @@ int planar2_antagonistic_viscous_alpha_decoupling_work(casadi_int* sz_arg, casad
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_alpha_decoupling_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_alpha_decoupling_n_out(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_viscous_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_alpha_decoupling_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1101,7 +1101,7 @@ const char* planar2_antagonistic_viscous_alpha_decoupling_name_in(casadi_int i) 
   }
 }
 
-const char* planar2_antagonistic_viscous_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_alpha_decoupling_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -1109,7 +1109,7 @@ const char* planar2_antagonistic_viscous_alpha_decoupling_name_out(casadi_int i)
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_alpha_decoupling_sp_in0;
     case 1: return planar2_antagonistic_viscous_alpha_decoupling_sp_in1;
@@ -1117,7 +1117,7 @@ const casadi_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_in(casa
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_alpha_decoupling_sp_out0;
     case 1: return planar2_antagonistic_viscous_alpha_decoupling_sp_out1;
@@ -1128,16 +1128,16 @@ const casadi_int* planar2_antagonistic_viscous_alpha_decoupling_sparsity_out(cas
 
 /* ---- linearizing_control: u = Q^-1 (v - alpha): per joint [C_T; Q_sigma]_i u_i = [-(M w_q)_i; w_sigma_i] */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_antagonistic_viscous_linearizing_control_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_linearizing_control_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_linearizing_control_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_linearizing_control_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_viscous_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_viscous_real w48, w49, w50, w51;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x2[0];
@@ -1474,15 +1474,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_linearizing_control(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_linearizing_control_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_linearizing_control_domain(const planar2_antagonistic_viscous_real* x0, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2;
   w0 = exp(x0[8]);
   w0 = 100.0 * w0;
   w1 = x0[0] - x0[4];
@@ -1511,9 +1511,9 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_linearizing_control_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real v[4], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real u[4], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[3];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !v || !params || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -1533,7 +1533,7 @@ int planar2_antagonistic_viscous_linearizing_control_flat(const casadi_real x[12
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_linearizing_control_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1541,11 +1541,11 @@ int planar2_antagonistic_viscous_linearizing_control_work(casadi_int* sz_arg, ca
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_linearizing_control_n_in(void) { return 3; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_antagonistic_viscous_linearizing_control_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_linearizing_control_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_linearizing_control_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -1554,14 +1554,14 @@ const char* planar2_antagonistic_viscous_linearizing_control_name_in(casadi_int 
   }
 }
 
-const char* planar2_antagonistic_viscous_linearizing_control_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_linearizing_control_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_linearizing_control_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_linearizing_control_sp_in0;
     case 1: return planar2_antagonistic_viscous_linearizing_control_sp_in1;
@@ -1570,7 +1570,7 @@ const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_in(c
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_linearizing_control_sp_out0;
     default: return 0;
@@ -1580,25 +1580,25 @@ const casadi_int* planar2_antagonistic_viscous_linearizing_control_sparsity_out(
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER)
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_in8[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar2_antagonistic_viscous_controller_step0_body, planar2_antagonistic_viscous_controller_continuous_body */
-static void planar2_antagonistic_viscous_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0);
+static void planar2_antagonistic_viscous_controller_continuous_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, const planar2_antagonistic_viscous_real* x3, const planar2_antagonistic_viscous_real* x4, const planar2_antagonistic_viscous_real* x5, const planar2_antagonistic_viscous_real* x6, const planar2_antagonistic_viscous_real* x7, const planar2_antagonistic_viscous_real* x8, planar2_antagonistic_viscous_real* r0);
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_step0_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, const planar2_antagonistic_viscous_real* x3, const planar2_antagonistic_viscous_real* x4, const planar2_antagonistic_viscous_real* x5, const planar2_antagonistic_viscous_real* x6, const planar2_antagonistic_viscous_real* x7, const planar2_antagonistic_viscous_real* x8, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1, planar2_antagonistic_viscous_real* r2, planar2_antagonistic_viscous_real* r3, planar2_antagonistic_viscous_real* r4, planar2_antagonistic_viscous_real* r5, planar2_antagonistic_viscous_real* r6, planar2_antagonistic_viscous_real* r7) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_viscous_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_viscous_real w48, w49, w50, w51, w52;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -2059,12 +2059,12 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   r7[1] = x7[1];
 }
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* w) {
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, const planar2_antagonistic_viscous_real* x3, const planar2_antagonistic_viscous_real* x4, const planar2_antagonistic_viscous_real* x5, const planar2_antagonistic_viscous_real* x6, const planar2_antagonistic_viscous_real* x7, const planar2_antagonistic_viscous_real* x8, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* w) {
   planar2_antagonistic_viscous_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, x7, x8, w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24);
   planar2_antagonistic_viscous_controller_continuous_body(w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, x8, r0);
 }
 
-int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_controller(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 26 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_viscous_controller_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, arg[3] ? arg[3] : planar2_antagonistic_viscous_zeros, arg[4] ? arg[4] : planar2_antagonistic_viscous_zeros, arg[5] ? arg[5] : planar2_antagonistic_viscous_zeros, arg[6] ? arg[6] : planar2_antagonistic_viscous_zeros, arg[7] ? arg[7] : planar2_antagonistic_viscous_zeros, arg[8] ? arg[8] : planar2_antagonistic_viscous_zeros, res[0], w);
@@ -2072,8 +2072,8 @@ int planar2_antagonistic_viscous_controller(const casadi_real** arg, casadi_real
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_domain(const planar2_antagonistic_viscous_real* x0, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3;
   w0 = 0.0005 * x0[6];
   w0 = x0[4] + w0;
   w1 = 0.0005 * x0[2];
@@ -2138,9 +2138,9 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_controller_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real q_d[2], const planar2_antagonistic_viscous_real dq_d[2], const planar2_antagonistic_viscous_real ddq_d[2], const planar2_antagonistic_viscous_real q3_d[2], const planar2_antagonistic_viscous_real sigma_d[2], const planar2_antagonistic_viscous_real dsigma_d[2], const planar2_antagonistic_viscous_real ddsigma_d[2], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real u[4], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[9];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2172,7 +2172,14 @@ int planar2_antagonistic_viscous_controller_flat(const casadi_real x[12], const 
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_antagonistic_viscous_controller_checked(planar2_antagonistic_viscous_real dt, const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real q_d[2], const planar2_antagonistic_viscous_real dq_d[2], const planar2_antagonistic_viscous_real ddq_d[2], const planar2_antagonistic_viscous_real q3_d[2], const planar2_antagonistic_viscous_real sigma_d[2], const planar2_antagonistic_viscous_real dsigma_d[2], const planar2_antagonistic_viscous_real ddsigma_d[2], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real u[4], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_ANTAGONISTIC_VISCOUS_CONTROL_PERIOD) <= 1e-06 * PLANAR2_ANTAGONISTIC_VISCOUS_CONTROL_PERIOD))
+    return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_RATE_MISMATCH;
+  return planar2_antagonistic_viscous_controller_flat(x, q_d, dq_d, ddq_d, q3_d, sigma_d, dsigma_d, ddsigma_d, params, u, work);
+}
+
+int planar2_antagonistic_viscous_controller_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2180,11 +2187,11 @@ int planar2_antagonistic_viscous_controller_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_controller_n_in(void) { return 9; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_n_in(void) { return 9; }
 
-casadi_int planar2_antagonistic_viscous_controller_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_controller_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_controller_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2199,14 +2206,14 @@ const char* planar2_antagonistic_viscous_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_controller_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_controller_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_controller_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_controller_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_controller_sp_in0;
     case 1: return planar2_antagonistic_viscous_controller_sp_in1;
@@ -2221,7 +2228,7 @@ const casadi_int* planar2_antagonistic_viscous_controller_sparsity_in(casadi_int
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_controller_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_controller_sp_out0;
     default: return 0;
@@ -2232,11 +2239,11 @@ const casadi_int* planar2_antagonistic_viscous_controller_sparsity_out(casadi_in
 /* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q_d^(r); ddsigma_d] + P (z_d - Psi(x)) */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_continuous_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, const planar2_antagonistic_viscous_real* x3, const planar2_antagonistic_viscous_real* x4, const planar2_antagonistic_viscous_real* x5, const planar2_antagonistic_viscous_real* x6, const planar2_antagonistic_viscous_real* x7, const planar2_antagonistic_viscous_real* x8, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_viscous_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_antagonistic_viscous_real w48, w49, w50, w51;
   w0 = 0.04000000000000001 * x8[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x8[0];
@@ -2613,26 +2620,26 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_in8[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_sp_out0[3] = {4, 1, 1};
 
-int planar2_antagonistic_viscous_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_controller_continuous(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_controller_continuous_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, arg[3] ? arg[3] : planar2_antagonistic_viscous_zeros, arg[4] ? arg[4] : planar2_antagonistic_viscous_zeros, arg[5] ? arg[5] : planar2_antagonistic_viscous_zeros, arg[6] ? arg[6] : planar2_antagonistic_viscous_zeros, arg[7] ? arg[7] : planar2_antagonistic_viscous_zeros, arg[8] ? arg[8] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_controller_continuous_domain(const planar2_antagonistic_viscous_real* x0, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2;
   w0 = exp(x0[8]);
   w0 = 100.0 * w0;
   w1 = x0[0] - x0[4];
@@ -2661,9 +2668,9 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real sigma_d[2], const casadi_real dsigma_d[2], const casadi_real ddsigma_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_controller_continuous_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real q_d[2], const planar2_antagonistic_viscous_real dq_d[2], const planar2_antagonistic_viscous_real ddq_d[2], const planar2_antagonistic_viscous_real q3_d[2], const planar2_antagonistic_viscous_real sigma_d[2], const planar2_antagonistic_viscous_real dsigma_d[2], const planar2_antagonistic_viscous_real ddsigma_d[2], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real u[4], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[9];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !sigma_d || !dsigma_d || !ddsigma_d || !params || !u) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2695,7 +2702,7 @@ int planar2_antagonistic_viscous_controller_continuous_flat(const casadi_real x[
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_controller_continuous_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2703,11 +2710,11 @@ int planar2_antagonistic_viscous_controller_continuous_work(casadi_int* sz_arg, 
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_controller_continuous_n_in(void) { return 9; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_n_in(void) { return 9; }
 
-casadi_int planar2_antagonistic_viscous_controller_continuous_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_controller_continuous_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_controller_continuous_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2722,14 +2729,14 @@ const char* planar2_antagonistic_viscous_controller_continuous_name_in(casadi_in
   }
 }
 
-const char* planar2_antagonistic_viscous_controller_continuous_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_controller_continuous_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_controller_continuous_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_controller_continuous_sp_in0;
     case 1: return planar2_antagonistic_viscous_controller_continuous_sp_in1;
@@ -2744,7 +2751,7 @@ const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_in
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_controller_continuous_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_controller_continuous_sp_out0;
     default: return 0;
@@ -2754,15 +2761,15 @@ const casadi_int* planar2_antagonistic_viscous_controller_continuous_sparsity_ou
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_REGRESSOR)
-static const casadi_int planar2_antagonistic_viscous_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_regressor_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -2825,15 +2832,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_regressor(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_regressor_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_antagonistic_viscous_regressor_flat(const planar2_antagonistic_viscous_real q[2], const planar2_antagonistic_viscous_real dq[2], const planar2_antagonistic_viscous_real ddq[2], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real Y[2], planar2_antagonistic_viscous_real tau0[2], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[4];
+  planar2_antagonistic_viscous_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2854,7 +2861,7 @@ int planar2_antagonistic_viscous_regressor_flat(const casadi_real q[2], const ca
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_regressor_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2862,11 +2869,11 @@ int planar2_antagonistic_viscous_regressor_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_regressor_n_in(void) { return 4; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_antagonistic_viscous_regressor_n_out(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_regressor_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_viscous_regressor_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_regressor_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -2876,7 +2883,7 @@ const char* planar2_antagonistic_viscous_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_regressor_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_regressor_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -2884,7 +2891,7 @@ const char* planar2_antagonistic_viscous_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_regressor_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_regressor_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_regressor_sp_in0;
     case 1: return planar2_antagonistic_viscous_regressor_sp_in1;
@@ -2894,7 +2901,7 @@ const casadi_int* planar2_antagonistic_viscous_regressor_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_regressor_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_regressor_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_regressor_sp_out0;
     case 1: return planar2_antagonistic_viscous_regressor_sp_out1;
@@ -2905,13 +2912,13 @@ const casadi_int* planar2_antagonistic_viscous_regressor_sparsity_out(casadi_int
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_forward_kinematics_body(const planar2_antagonistic_viscous_real* x0, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -2944,15 +2951,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_forward_kinematics(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_forward_kinematics_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_antagonistic_viscous_forward_kinematics_flat(const planar2_antagonistic_viscous_real q[2], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real position[3], planar2_antagonistic_viscous_real rotation[9], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -2969,7 +2976,7 @@ int planar2_antagonistic_viscous_forward_kinematics_flat(const casadi_real q[2],
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_forward_kinematics_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2977,11 +2984,11 @@ int planar2_antagonistic_viscous_forward_kinematics_work(casadi_int* sz_arg, cas
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_forward_kinematics_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_forward_kinematics_n_out(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_viscous_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_forward_kinematics_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -2989,7 +2996,7 @@ const char* planar2_antagonistic_viscous_forward_kinematics_name_in(casadi_int i
   }
 }
 
-const char* planar2_antagonistic_viscous_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_forward_kinematics_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -2997,7 +3004,7 @@ const char* planar2_antagonistic_viscous_forward_kinematics_name_out(casadi_int 
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_forward_kinematics_sp_in0;
     case 1: return planar2_antagonistic_viscous_forward_kinematics_sp_in1;
@@ -3005,7 +3012,7 @@ const casadi_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_in(ca
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_forward_kinematics_sp_out0;
     case 1: return planar2_antagonistic_viscous_forward_kinematics_sp_out1;
@@ -3016,12 +3023,12 @@ const casadi_int* planar2_antagonistic_viscous_forward_kinematics_sparsity_out(c
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_JACOBIAN)
-static const casadi_int planar2_antagonistic_viscous_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_jacobian_body(const planar2_antagonistic_viscous_real* x0, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -3043,15 +3050,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_jacobian(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_jacobian_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_jacobian_flat(const planar2_antagonistic_viscous_real q[2], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real J[12], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_JACOBIAN_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(q, 2)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -3065,7 +3072,7 @@ int planar2_antagonistic_viscous_jacobian_flat(const casadi_real q[2], const cas
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_jacobian_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3073,11 +3080,11 @@ int planar2_antagonistic_viscous_jacobian_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_jacobian_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_jacobian_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_jacobian_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_jacobian_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_jacobian_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -3085,14 +3092,14 @@ const char* planar2_antagonistic_viscous_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_jacobian_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_jacobian_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_jacobian_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_jacobian_sp_in0;
     case 1: return planar2_antagonistic_viscous_jacobian_sp_in1;
@@ -3100,7 +3107,7 @@ const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_jacobian_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_jacobian_sp_out0;
     default: return 0;
@@ -3111,10 +3118,10 @@ const casadi_int* planar2_antagonistic_viscous_jacobian_sparsity_out(casadi_int 
 /* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_observer_init_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_antagonistic_viscous_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -3418,19 +3425,19 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
 #endif
 
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_INIT)
-static const casadi_int planar2_antagonistic_viscous_observer_init_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_init_sp_out0[3] = {16, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_init_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_init_sp_out0[3] = {16, 1, 1};
 
-int planar2_antagonistic_viscous_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_observer_init(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_observer_init_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[16], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_observer_init_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real p_hat[16], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[2];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -3444,7 +3451,7 @@ int planar2_antagonistic_viscous_observer_init_flat(const casadi_real x[12], con
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_observer_init_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3452,11 +3459,11 @@ int planar2_antagonistic_viscous_observer_init_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_observer_init_n_in(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_antagonistic_viscous_observer_init_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_init_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_observer_init_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_observer_init_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -3464,14 +3471,14 @@ const char* planar2_antagonistic_viscous_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_observer_init_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_observer_init_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_observer_init_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_observer_init_sp_in0;
     case 1: return planar2_antagonistic_viscous_observer_init_sp_in1;
@@ -3479,7 +3486,7 @@ const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_observer_init_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_observer_init_sp_out0;
     default: return 0;
@@ -3489,19 +3496,19 @@ const casadi_int* planar2_antagonistic_viscous_observer_init_sparsity_out(casadi
 
 /* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_OBSERVER_STEP)
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_in2[3] = {16, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_out0[3] = {16, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_in2[3] = {16, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_in5[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_out0[3] = {16, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_antagonistic_viscous_observer_init_body, planar2_antagonistic_viscous_observer_step_step1_body */
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_observer_step_step1_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, const planar2_antagonistic_viscous_real* x3, const planar2_antagonistic_viscous_real* x4, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x0[10] * x1[1];
   w1 = x0[8] * x1[0];
   w0 = w1 + w0;
@@ -3534,8 +3541,8 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_antagonistic_viscous_real)(1e-06 < w2);
+  w6 = (planar2_antagonistic_viscous_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -3577,8 +3584,8 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_antagonistic_viscous_real)(1e-06 < w2);
+  w5 = (planar2_antagonistic_viscous_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -3617,21 +3624,21 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_observer_step_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, const planar2_antagonistic_viscous_real* x3, const planar2_antagonistic_viscous_real* x4, const planar2_antagonistic_viscous_real* x5, planar2_antagonistic_viscous_real* r0, planar2_antagonistic_viscous_real* r1, planar2_antagonistic_viscous_real* w) {
   planar2_antagonistic_viscous_observer_init_body(x0, x5, w);
   planar2_antagonistic_viscous_observer_step_step1_body(w, x1, x2, x3, x4, r0, r1);
 }
 
-int planar2_antagonistic_viscous_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_observer_step(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 16 reals of w that _work reports hold the values between the calls */
   planar2_antagonistic_viscous_observer_step_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, arg[3] ? arg[3] : planar2_antagonistic_viscous_zeros, arg[4] ? arg[4] : planar2_antagonistic_viscous_zeros, arg[5] ? arg[5] : planar2_antagonistic_viscous_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[2];
+int planar2_antagonistic_viscous_observer_step_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real u[4], const planar2_antagonistic_viscous_real p_hat[16], const planar2_antagonistic_viscous_real L[2], const planar2_antagonistic_viscous_real dt[1], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real p_hat_next[16], planar2_antagonistic_viscous_real tau_ext_hat[2], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[6];
+  planar2_antagonistic_viscous_real* res[2];
   int i;
   if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -3656,7 +3663,7 @@ int planar2_antagonistic_viscous_observer_step_flat(const casadi_real x[12], con
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_observer_step_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3664,11 +3671,11 @@ int planar2_antagonistic_viscous_observer_step_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_observer_step_n_in(void) { return 6; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_n_in(void) { return 6; }
 
-casadi_int planar2_antagonistic_viscous_observer_step_n_out(void) { return 2; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_observer_step_n_out(void) { return 2; }
 
-const char* planar2_antagonistic_viscous_observer_step_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_observer_step_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -3680,7 +3687,7 @@ const char* planar2_antagonistic_viscous_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_observer_step_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_observer_step_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -3688,7 +3695,7 @@ const char* planar2_antagonistic_viscous_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_observer_step_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_observer_step_sp_in0;
     case 1: return planar2_antagonistic_viscous_observer_step_sp_in1;
@@ -3700,7 +3707,7 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_observer_step_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_observer_step_sp_out0;
     case 1: return planar2_antagonistic_viscous_observer_step_sp_out1;
@@ -3711,15 +3718,15 @@ const casadi_int* planar2_antagonistic_viscous_observer_step_sparsity_out(casadi
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_ANTAGONISTIC_VISCOUS_SELECT) || defined(PLANAR2_ANTAGONISTIC_VISCOUS_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_antagonistic_viscous_dynamics_load_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_antagonistic_viscous_dynamics_load_sp_out0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_load_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_load_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20;
+static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscous_dynamics_load_body(const planar2_antagonistic_viscous_real* x0, const planar2_antagonistic_viscous_real* x1, const planar2_antagonistic_viscous_real* x2, const planar2_antagonistic_viscous_real* x3, planar2_antagonistic_viscous_real* r0) {
+  planar2_antagonistic_viscous_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_antagonistic_viscous_real w16, w17, w18, w19, w20;
   w0 = 0.04000000000000001 * x3[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x3[0];
@@ -3884,15 +3891,15 @@ static PLANAR2_ANTAGONISTIC_VISCOUS_OUT_OF_LINE void planar2_antagonistic_viscou
   }
 }
 
-int planar2_antagonistic_viscous_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_antagonistic_viscous_dynamics_load(const planar2_antagonistic_viscous_real** arg, planar2_antagonistic_viscous_real** res, planar2_antagonistic_viscous_int* iw, planar2_antagonistic_viscous_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_antagonistic_viscous_dynamics_load_body(arg[0] ? arg[0] : planar2_antagonistic_viscous_zeros, arg[1] ? arg[1] : planar2_antagonistic_viscous_zeros, arg[2] ? arg[2] : planar2_antagonistic_viscous_zeros, arg[3] ? arg[3] : planar2_antagonistic_viscous_zeros, res[0]);
   return 0;
 }
 
-int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_antagonistic_viscous_dynamics_load_flat(const planar2_antagonistic_viscous_real x[12], const planar2_antagonistic_viscous_real u[4], const planar2_antagonistic_viscous_real tau_ext[2], const planar2_antagonistic_viscous_real params[1], planar2_antagonistic_viscous_real dx[12], planar2_antagonistic_viscous_real work[PLANAR2_ANTAGONISTIC_VISCOUS_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_antagonistic_viscous_real* arg[4];
+  planar2_antagonistic_viscous_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NULL_ARGUMENT;
   if (!planar2_antagonistic_viscous_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_VISCOUS_ERR_NONFINITE_INPUT;
@@ -3910,7 +3917,7 @@ int planar2_antagonistic_viscous_dynamics_load_flat(const casadi_real x[12], con
   return PLANAR2_ANTAGONISTIC_VISCOUS_OK;
 }
 
-int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_antagonistic_viscous_dynamics_load_work(planar2_antagonistic_viscous_int* sz_arg, planar2_antagonistic_viscous_int* sz_res, planar2_antagonistic_viscous_int* sz_iw, planar2_antagonistic_viscous_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3918,11 +3925,11 @@ int planar2_antagonistic_viscous_dynamics_load_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_antagonistic_viscous_dynamics_load_n_in(void) { return 4; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_antagonistic_viscous_dynamics_load_n_out(void) { return 1; }
+planar2_antagonistic_viscous_int planar2_antagonistic_viscous_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_antagonistic_viscous_dynamics_load_name_in(casadi_int i) {
+const char* planar2_antagonistic_viscous_dynamics_load_name_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -3932,14 +3939,14 @@ const char* planar2_antagonistic_viscous_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_antagonistic_viscous_dynamics_load_name_out(casadi_int i) {
+const char* planar2_antagonistic_viscous_dynamics_load_name_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_dynamics_load_sparsity_in(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_dynamics_load_sp_in0;
     case 1: return planar2_antagonistic_viscous_dynamics_load_sp_in1;
@@ -3949,7 +3956,7 @@ const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_antagonistic_viscous_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_dynamics_load_sparsity_out(planar2_antagonistic_viscous_int i) {
   switch (i) {
     case 0: return planar2_antagonistic_viscous_dynamics_load_sp_out0;
     default: return 0;

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_MASS_MATRIX) || defined(PLANAR2_CLOSED_FORM_WITH_BIAS) || defined(PLANAR2_CLOSED_FORM_WITH_GRAVITY) || defined(PLANAR2_CLOSED_FORM_WITH_CORIOLIS) || defined(PLANAR2_CLOSED_FORM_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_COMPUTED_TORQUE) || defined(PLANAR2_CLOSED_FORM_WITH_REGRESSOR) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_INIT) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_STEP) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS_LOAD)
-static int planar2_closed_form_all_finite(const casadi_real* v, int n) {
+static int planar2_closed_form_all_finite(const planar2_closed_form_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_closed_form_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_MASS_MATRIX) || defined(PLANAR2_CLOSED_FORM_WITH_BIAS) || defined(PLANAR2_CLOSED_FORM_WITH_GRAVITY) || defined(PLANAR2_CLOSED_FORM_WITH_CORIOLIS) || defined(PLANAR2_CLOSED_FORM_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_CLOSED_FORM_WITH_COMPUTED_TORQUE) || defined(PLANAR2_CLOSED_FORM_WITH_REGRESSOR) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_INIT) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_STEP) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_closed_form_zeros[12] = {0};
+static const planar2_closed_form_real planar2_closed_form_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS)
-static const casadi_int planar2_closed_form_dynamics_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_closed_form_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_dynamics_sp_out0[3] = {4, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_sp_in0[3] = {4, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * x2[0];
   w1 = 0.5 + w1;
@@ -95,15 +95,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_body(co
   }
 }
 
-int planar2_closed_form_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_dynamics(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_dynamics_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_closed_form_dynamics_flat(const planar2_closed_form_real x[4], const planar2_closed_form_real u[2], const planar2_closed_form_real params[1], planar2_closed_form_real dx[4], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_DYNAMICS_SZ_WORK]) {
+  const planar2_closed_form_real* arg[3];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -119,7 +119,7 @@ int planar2_closed_form_dynamics_flat(const casadi_real x[4], const casadi_real 
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_dynamics_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -127,11 +127,11 @@ int planar2_closed_form_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_closed_form_dynamics_n_in(void) { return 3; }
+planar2_closed_form_int planar2_closed_form_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_closed_form_dynamics_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_dynamics_n_out(void) { return 1; }
 
-const char* planar2_closed_form_dynamics_name_in(casadi_int i) {
+const char* planar2_closed_form_dynamics_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -140,14 +140,14 @@ const char* planar2_closed_form_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_dynamics_name_out(casadi_int i) {
+const char* planar2_closed_form_dynamics_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_dynamics_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_dynamics_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_dynamics_sp_in0;
     case 1: return planar2_closed_form_dynamics_sp_in1;
@@ -156,7 +156,7 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_dynamics_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_dynamics_sp_out0;
     default: return 0;
@@ -166,12 +166,12 @@ const casadi_int* planar2_closed_form_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_MASS_MATRIX)
-static const casadi_int planar2_closed_form_mass_matrix_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_mass_matrix_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_mass_matrix_sp_out0[3] = {2, 2, 1};
+static const planar2_closed_form_int planar2_closed_form_mass_matrix_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_mass_matrix_sp_in1[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_mass_matrix_sp_out0[3] = {2, 2, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_mass_matrix_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_mass_matrix_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2;
   w0 = cos(x0[1]);
   w1 = 0.2 * w0;
   w1 = 0.29000000000000004 + w1;
@@ -191,15 +191,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_mass_matrix_body
   }
 }
 
-int planar2_closed_form_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_mass_matrix(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_mass_matrix_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_closed_form_mass_matrix_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real params[1], planar2_closed_form_real M[4], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_MASS_MATRIX_SZ_WORK]) {
+  const planar2_closed_form_real* arg[2];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !q || !params || !M) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -213,7 +213,7 @@ int planar2_closed_form_mass_matrix_flat(const casadi_real q[2], const casadi_re
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_mass_matrix_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -221,11 +221,11 @@ int planar2_closed_form_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_closed_form_mass_matrix_n_in(void) { return 2; }
+planar2_closed_form_int planar2_closed_form_mass_matrix_n_in(void) { return 2; }
 
-casadi_int planar2_closed_form_mass_matrix_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_mass_matrix_n_out(void) { return 1; }
 
-const char* planar2_closed_form_mass_matrix_name_in(casadi_int i) {
+const char* planar2_closed_form_mass_matrix_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -233,14 +233,14 @@ const char* planar2_closed_form_mass_matrix_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_mass_matrix_name_out(casadi_int i) {
+const char* planar2_closed_form_mass_matrix_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "M";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_mass_matrix_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_mass_matrix_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_mass_matrix_sp_in0;
     case 1: return planar2_closed_form_mass_matrix_sp_in1;
@@ -248,7 +248,7 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_mass_matrix_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_mass_matrix_sp_out0;
     default: return 0;
@@ -258,13 +258,13 @@ const casadi_int* planar2_closed_form_mass_matrix_sparsity_out(casadi_int i) {
 
 /* ---- bias: N(q, dq) = C(q, dq) dq + D dq + g(q) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_BIAS)
-static const casadi_int planar2_closed_form_bias_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_bias_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_bias_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_bias_sp_out0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_bias_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_bias_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_bias_sp_in2[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_bias_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_bias_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_bias_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3, w4;
   w0 = cos(x0[0]);
   w1 = 0.5 * x2[0];
   w1 = 0.5 + w1;
@@ -299,15 +299,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_bias_body(const 
   }
 }
 
-int planar2_closed_form_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_bias(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_bias_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_closed_form_bias_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real dq[2], const planar2_closed_form_real params[1], planar2_closed_form_real N[2], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_BIAS_SZ_WORK]) {
+  const planar2_closed_form_real* arg[3];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !q || !dq || !params || !N) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -323,7 +323,7 @@ int planar2_closed_form_bias_flat(const casadi_real q[2], const casadi_real dq[2
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_bias_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -331,11 +331,11 @@ int planar2_closed_form_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int planar2_closed_form_bias_n_in(void) { return 3; }
+planar2_closed_form_int planar2_closed_form_bias_n_in(void) { return 3; }
 
-casadi_int planar2_closed_form_bias_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_bias_n_out(void) { return 1; }
 
-const char* planar2_closed_form_bias_name_in(casadi_int i) {
+const char* planar2_closed_form_bias_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -344,14 +344,14 @@ const char* planar2_closed_form_bias_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_bias_name_out(casadi_int i) {
+const char* planar2_closed_form_bias_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "N";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_bias_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_bias_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_bias_sp_in0;
     case 1: return planar2_closed_form_bias_sp_in1;
@@ -360,7 +360,7 @@ const casadi_int* planar2_closed_form_bias_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_bias_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_bias_sp_out0;
     default: return 0;
@@ -370,12 +370,12 @@ const casadi_int* planar2_closed_form_bias_sparsity_out(casadi_int i) {
 
 /* ---- gravity: g(q) = N(q, 0) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_GRAVITY)
-static const casadi_int planar2_closed_form_gravity_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_gravity_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_gravity_sp_out0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_gravity_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_gravity_sp_in1[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_gravity_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_gravity_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_gravity_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2;
   w0 = cos(x0[0]);
   w1 = 0.5 * x1[0];
   w1 = 0.5 + w1;
@@ -392,15 +392,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_gravity_body(con
   }
 }
 
-int planar2_closed_form_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_gravity(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_gravity_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_closed_form_gravity_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real params[1], planar2_closed_form_real g[2], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK]) {
+  const planar2_closed_form_real* arg[2];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !q || !params || !g) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -414,7 +414,7 @@ int planar2_closed_form_gravity_flat(const casadi_real q[2], const casadi_real p
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_gravity_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -422,11 +422,11 @@ int planar2_closed_form_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_closed_form_gravity_n_in(void) { return 2; }
+planar2_closed_form_int planar2_closed_form_gravity_n_in(void) { return 2; }
 
-casadi_int planar2_closed_form_gravity_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_gravity_n_out(void) { return 1; }
 
-const char* planar2_closed_form_gravity_name_in(casadi_int i) {
+const char* planar2_closed_form_gravity_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -434,14 +434,14 @@ const char* planar2_closed_form_gravity_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_gravity_name_out(casadi_int i) {
+const char* planar2_closed_form_gravity_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "g";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_gravity_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_gravity_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_gravity_sp_in0;
     case 1: return planar2_closed_form_gravity_sp_in1;
@@ -449,7 +449,7 @@ const casadi_int* planar2_closed_form_gravity_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_gravity_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_gravity_sp_out0;
     default: return 0;
@@ -459,13 +459,13 @@ const casadi_int* planar2_closed_form_gravity_sparsity_out(casadi_int i) {
 
 /* ---- coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_CORIOLIS)
-static const casadi_int planar2_closed_form_coriolis_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_coriolis_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_coriolis_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_coriolis_sp_out0[3] = {2, 2, 1};
+static const planar2_closed_form_int planar2_closed_form_coriolis_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_coriolis_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_coriolis_sp_in2[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_coriolis_sp_out0[3] = {2, 2, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_coriolis_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_coriolis_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3;
   w0 = sin(x0[1]);
   w1 = w0 * x1[1];
   w2 = 0.2 * w1;
@@ -494,15 +494,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_coriolis_body(co
   }
 }
 
-int planar2_closed_form_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_coriolis(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_coriolis_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_closed_form_coriolis_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real dq[2], const planar2_closed_form_real params[1], planar2_closed_form_real C[4], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_CORIOLIS_SZ_WORK]) {
+  const planar2_closed_form_real* arg[3];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !q || !dq || !params || !C) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -518,7 +518,7 @@ int planar2_closed_form_coriolis_flat(const casadi_real q[2], const casadi_real 
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_coriolis_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -526,11 +526,11 @@ int planar2_closed_form_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_closed_form_coriolis_n_in(void) { return 3; }
+planar2_closed_form_int planar2_closed_form_coriolis_n_in(void) { return 3; }
 
-casadi_int planar2_closed_form_coriolis_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_coriolis_n_out(void) { return 1; }
 
-const char* planar2_closed_form_coriolis_name_in(casadi_int i) {
+const char* planar2_closed_form_coriolis_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -539,14 +539,14 @@ const char* planar2_closed_form_coriolis_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_coriolis_name_out(casadi_int i) {
+const char* planar2_closed_form_coriolis_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "C";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_coriolis_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_coriolis_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_coriolis_sp_in0;
     case 1: return planar2_closed_form_coriolis_sp_in1;
@@ -555,7 +555,7 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_coriolis_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_coriolis_sp_out0;
     default: return 0;
@@ -565,14 +565,14 @@ const casadi_int* planar2_closed_form_coriolis_sparsity_out(casadi_int i) {
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_INVERSE_DYNAMICS)
-static const casadi_int planar2_closed_form_inverse_dynamics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_inverse_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_inverse_dynamics_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_inverse_dynamics_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_inverse_dynamics_sp_out0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_inverse_dynamics_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_inverse_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_inverse_dynamics_sp_in2[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_inverse_dynamics_sp_in3[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_inverse_dynamics_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_inverse_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_inverse_dynamics_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, const planar2_closed_form_real* x3, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5;
   w0 = cos(x0[0]);
   w1 = 0.5 * x3[0];
   w1 = 0.5 + w1;
@@ -626,15 +626,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_inverse_dynamics
   }
 }
 
-int planar2_closed_form_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_inverse_dynamics(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_inverse_dynamics_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, arg[3] ? arg[3] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_closed_form_inverse_dynamics_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real dq[2], const planar2_closed_form_real ddq[2], const planar2_closed_form_real params[1], planar2_closed_form_real tau[2], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_INVERSE_DYNAMICS_SZ_WORK]) {
+  const planar2_closed_form_real* arg[4];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !q || !dq || !ddq || !params || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -652,7 +652,7 @@ int planar2_closed_form_inverse_dynamics_flat(const casadi_real q[2], const casa
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_inverse_dynamics_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -660,11 +660,11 @@ int planar2_closed_form_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_closed_form_inverse_dynamics_n_in(void) { return 4; }
+planar2_closed_form_int planar2_closed_form_inverse_dynamics_n_in(void) { return 4; }
 
-casadi_int planar2_closed_form_inverse_dynamics_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_inverse_dynamics_n_out(void) { return 1; }
 
-const char* planar2_closed_form_inverse_dynamics_name_in(casadi_int i) {
+const char* planar2_closed_form_inverse_dynamics_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -674,14 +674,14 @@ const char* planar2_closed_form_inverse_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_inverse_dynamics_name_out(casadi_int i) {
+const char* planar2_closed_form_inverse_dynamics_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_inverse_dynamics_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_inverse_dynamics_sp_in0;
     case 1: return planar2_closed_form_inverse_dynamics_sp_in1;
@@ -691,7 +691,7 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_inverse_dynamics_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_inverse_dynamics_sp_out0;
     default: return 0;
@@ -701,14 +701,14 @@ const casadi_int* planar2_closed_form_inverse_dynamics_sparsity_out(casadi_int i
 
 /* ---- forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_FORWARD_DYNAMICS)
-static const casadi_int planar2_closed_form_forward_dynamics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_forward_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_forward_dynamics_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_forward_dynamics_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_forward_dynamics_sp_out0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_forward_dynamics_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_forward_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_forward_dynamics_sp_in2[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_forward_dynamics_sp_in3[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_forward_dynamics_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_forward_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_forward_dynamics_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, const planar2_closed_form_real* x3, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * x3[0];
   w1 = 0.5 + w1;
@@ -766,15 +766,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_forward_dynamics
   }
 }
 
-int planar2_closed_form_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_forward_dynamics(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_forward_dynamics_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, arg[3] ? arg[3] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_closed_form_forward_dynamics_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real dq[2], const planar2_closed_form_real tau[2], const planar2_closed_form_real params[1], planar2_closed_form_real ddq[2], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_FORWARD_DYNAMICS_SZ_WORK]) {
+  const planar2_closed_form_real* arg[4];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !q || !dq || !tau || !params || !ddq) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -792,7 +792,7 @@ int planar2_closed_form_forward_dynamics_flat(const casadi_real q[2], const casa
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_forward_dynamics_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -800,11 +800,11 @@ int planar2_closed_form_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_closed_form_forward_dynamics_n_in(void) { return 4; }
+planar2_closed_form_int planar2_closed_form_forward_dynamics_n_in(void) { return 4; }
 
-casadi_int planar2_closed_form_forward_dynamics_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_forward_dynamics_n_out(void) { return 1; }
 
-const char* planar2_closed_form_forward_dynamics_name_in(casadi_int i) {
+const char* planar2_closed_form_forward_dynamics_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -814,14 +814,14 @@ const char* planar2_closed_form_forward_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_forward_dynamics_name_out(casadi_int i) {
+const char* planar2_closed_form_forward_dynamics_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "ddq";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_forward_dynamics_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_forward_dynamics_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_forward_dynamics_sp_in0;
     case 1: return planar2_closed_form_forward_dynamics_sp_in1;
@@ -831,7 +831,7 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_forward_dynamics_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_forward_dynamics_sp_out0;
     default: return 0;
@@ -841,16 +841,16 @@ const casadi_int* planar2_closed_form_forward_dynamics_sparsity_out(casadi_int i
 
 /* ---- computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_COMPUTED_TORQUE)
-static const casadi_int planar2_closed_form_computed_torque_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_computed_torque_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_computed_torque_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_computed_torque_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_computed_torque_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_computed_torque_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_computed_torque_sp_out0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_computed_torque_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_computed_torque_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_computed_torque_sp_in2[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_computed_torque_sp_in3[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_computed_torque_sp_in4[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_computed_torque_sp_in5[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_computed_torque_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_computed_torque_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_computed_torque_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, const planar2_closed_form_real* x3, const planar2_closed_form_real* x4, const planar2_closed_form_real* x5, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   w0 = cos(x0[0]);
   w1 = 0.5 * x5[0];
   w1 = 0.5 + w1;
@@ -916,15 +916,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_computed_torque_
   }
 }
 
-int planar2_closed_form_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_computed_torque(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_computed_torque_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, arg[3] ? arg[3] : planar2_closed_form_zeros, arg[4] ? arg[4] : planar2_closed_form_zeros, arg[5] ? arg[5] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int planar2_closed_form_computed_torque_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real dq[2], const planar2_closed_form_real q_d[2], const planar2_closed_form_real dq_d[2], const planar2_closed_form_real ddq_d[2], const planar2_closed_form_real params[1], planar2_closed_form_real tau[2], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_COMPUTED_TORQUE_SZ_WORK]) {
+  const planar2_closed_form_real* arg[6];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !params || !tau) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -946,7 +946,7 @@ int planar2_closed_form_computed_torque_flat(const casadi_real q[2], const casad
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_computed_torque_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -954,11 +954,11 @@ int planar2_closed_form_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_closed_form_computed_torque_n_in(void) { return 6; }
+planar2_closed_form_int planar2_closed_form_computed_torque_n_in(void) { return 6; }
 
-casadi_int planar2_closed_form_computed_torque_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_computed_torque_n_out(void) { return 1; }
 
-const char* planar2_closed_form_computed_torque_name_in(casadi_int i) {
+const char* planar2_closed_form_computed_torque_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -970,14 +970,14 @@ const char* planar2_closed_form_computed_torque_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_computed_torque_name_out(casadi_int i) {
+const char* planar2_closed_form_computed_torque_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_computed_torque_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_computed_torque_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_computed_torque_sp_in0;
     case 1: return planar2_closed_form_computed_torque_sp_in1;
@@ -989,7 +989,7 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_computed_torque_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_computed_torque_sp_out0;
     default: return 0;
@@ -999,15 +999,15 @@ const casadi_int* planar2_closed_form_computed_torque_sparsity_out(casadi_int i)
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_REGRESSOR)
-static const casadi_int planar2_closed_form_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_regressor_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, planar2_closed_form_real* r0, planar2_closed_form_real* r1) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x1[0] + x1[0];
   w0 = w0 * x1[1];
   w1 = x1[1] * x1[1];
@@ -1059,15 +1059,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_regressor_body(c
   }
 }
 
-int planar2_closed_form_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_regressor(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_regressor_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_closed_form_regressor_flat(const planar2_closed_form_real q[2], const planar2_closed_form_real dq[2], const planar2_closed_form_real ddq[2], const planar2_closed_form_real params[1], planar2_closed_form_real Y[2], planar2_closed_form_real tau0[2], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK]) {
+  const planar2_closed_form_real* arg[4];
+  planar2_closed_form_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(q, 2)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -1088,7 +1088,7 @@ int planar2_closed_form_regressor_flat(const casadi_real q[2], const casadi_real
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_regressor_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1096,11 +1096,11 @@ int planar2_closed_form_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_closed_form_regressor_n_in(void) { return 4; }
+planar2_closed_form_int planar2_closed_form_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_closed_form_regressor_n_out(void) { return 2; }
+planar2_closed_form_int planar2_closed_form_regressor_n_out(void) { return 2; }
 
-const char* planar2_closed_form_regressor_name_in(casadi_int i) {
+const char* planar2_closed_form_regressor_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -1110,7 +1110,7 @@ const char* planar2_closed_form_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_regressor_name_out(casadi_int i) {
+const char* planar2_closed_form_regressor_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -1118,7 +1118,7 @@ const char* planar2_closed_form_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_regressor_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_regressor_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_regressor_sp_in0;
     case 1: return planar2_closed_form_regressor_sp_in1;
@@ -1128,7 +1128,7 @@ const casadi_int* planar2_closed_form_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_regressor_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_regressor_sp_out0;
     case 1: return planar2_closed_form_regressor_sp_out1;
@@ -1140,9 +1140,9 @@ const casadi_int* planar2_closed_form_regressor_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_INIT) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_init_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_closed_form_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26;
   w0 = cos(x0[1]);
   w1 = 0.1 * w0;
   w1 = 0.04000000000000001 + w1;
@@ -1338,19 +1338,19 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_init_bo
 #endif
 
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_INIT)
-static const casadi_int planar2_closed_form_observer_init_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_closed_form_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_observer_init_sp_out0[3] = {12, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_init_sp_in0[3] = {4, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_init_sp_out0[3] = {12, 1, 1};
 
-int planar2_closed_form_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_observer_init(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_observer_init_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_closed_form_observer_init_flat(const planar2_closed_form_real x[4], const planar2_closed_form_real params[1], planar2_closed_form_real p_hat[12], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_closed_form_real* arg[2];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -1364,7 +1364,7 @@ int planar2_closed_form_observer_init_flat(const casadi_real x[4], const casadi_
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_observer_init_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1372,11 +1372,11 @@ int planar2_closed_form_observer_init_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_closed_form_observer_init_n_in(void) { return 2; }
+planar2_closed_form_int planar2_closed_form_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_closed_form_observer_init_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_observer_init_n_out(void) { return 1; }
 
-const char* planar2_closed_form_observer_init_name_in(casadi_int i) {
+const char* planar2_closed_form_observer_init_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1384,14 +1384,14 @@ const char* planar2_closed_form_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_observer_init_name_out(casadi_int i) {
+const char* planar2_closed_form_observer_init_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_observer_init_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_observer_init_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_observer_init_sp_in0;
     case 1: return planar2_closed_form_observer_init_sp_in1;
@@ -1399,7 +1399,7 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_observer_init_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_observer_init_sp_out0;
     default: return 0;
@@ -1409,19 +1409,19 @@ const casadi_int* planar2_closed_form_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_OBSERVER_STEP)
-static const casadi_int planar2_closed_form_observer_step_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_closed_form_observer_step_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_observer_step_sp_in2[3] = {12, 1, 1};
-static const casadi_int planar2_closed_form_observer_step_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_observer_step_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_observer_step_sp_out0[3] = {12, 1, 1};
-static const casadi_int planar2_closed_form_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_in0[3] = {4, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_in2[3] = {12, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_in3[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_in5[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_out0[3] = {12, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_closed_form_observer_init_body, planar2_closed_form_observer_step_step1_body */
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_step_step1_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, const planar2_closed_form_real* x3, const planar2_closed_form_real* x4, planar2_closed_form_real* r0, planar2_closed_form_real* r1) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x0[10] * x1[1];
   w1 = x0[8] * x1[0];
   w0 = w1 + w0;
@@ -1448,8 +1448,8 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_step_st
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_closed_form_real)(1e-06 < w2);
+  w6 = (planar2_closed_form_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -1485,8 +1485,8 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_step_st
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_closed_form_real)(1e-06 < w2);
+  w5 = (planar2_closed_form_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -1521,21 +1521,21 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_step_st
   }
 }
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_observer_step_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, const planar2_closed_form_real* x3, const planar2_closed_form_real* x4, const planar2_closed_form_real* x5, planar2_closed_form_real* r0, planar2_closed_form_real* r1, planar2_closed_form_real* w) {
   planar2_closed_form_observer_init_body(x0, x5, w);
   planar2_closed_form_observer_step_step1_body(w, x1, x2, x3, x4, r0, r1);
 }
 
-int planar2_closed_form_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_observer_step(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
   planar2_closed_form_observer_step_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, arg[3] ? arg[3] : planar2_closed_form_zeros, arg[4] ? arg[4] : planar2_closed_form_zeros, arg[5] ? arg[5] : planar2_closed_form_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[2];
+int planar2_closed_form_observer_step_flat(const planar2_closed_form_real x[4], const planar2_closed_form_real u[2], const planar2_closed_form_real p_hat[12], const planar2_closed_form_real L[2], const planar2_closed_form_real dt[1], const planar2_closed_form_real params[1], planar2_closed_form_real p_hat_next[12], planar2_closed_form_real tau_ext_hat[2], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_closed_form_real* arg[6];
+  planar2_closed_form_real* res[2];
   int i;
   if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -1560,7 +1560,7 @@ int planar2_closed_form_observer_step_flat(const casadi_real x[4], const casadi_
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_observer_step_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1568,11 +1568,11 @@ int planar2_closed_form_observer_step_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_closed_form_observer_step_n_in(void) { return 6; }
+planar2_closed_form_int planar2_closed_form_observer_step_n_in(void) { return 6; }
 
-casadi_int planar2_closed_form_observer_step_n_out(void) { return 2; }
+planar2_closed_form_int planar2_closed_form_observer_step_n_out(void) { return 2; }
 
-const char* planar2_closed_form_observer_step_name_in(casadi_int i) {
+const char* planar2_closed_form_observer_step_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -1584,7 +1584,7 @@ const char* planar2_closed_form_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_observer_step_name_out(casadi_int i) {
+const char* planar2_closed_form_observer_step_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -1592,7 +1592,7 @@ const char* planar2_closed_form_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_observer_step_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_observer_step_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_observer_step_sp_in0;
     case 1: return planar2_closed_form_observer_step_sp_in1;
@@ -1604,7 +1604,7 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_observer_step_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_observer_step_sp_out0;
     case 1: return planar2_closed_form_observer_step_sp_out1;
@@ -1615,14 +1615,14 @@ const casadi_int* planar2_closed_form_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_CLOSED_FORM_SELECT) || defined(PLANAR2_CLOSED_FORM_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_closed_form_dynamics_load_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_closed_form_dynamics_load_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_closed_form_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_closed_form_dynamics_load_sp_out0[3] = {4, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_load_sp_in0[3] = {4, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_closed_form_int planar2_closed_form_dynamics_load_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_load_body(const planar2_closed_form_real* x0, const planar2_closed_form_real* x1, const planar2_closed_form_real* x2, const planar2_closed_form_real* x3, planar2_closed_form_real* r0) {
+  planar2_closed_form_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * x3[0];
   w1 = 0.5 + w1;
@@ -1690,15 +1690,15 @@ static PLANAR2_CLOSED_FORM_OUT_OF_LINE void planar2_closed_form_dynamics_load_bo
   }
 }
 
-int planar2_closed_form_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_closed_form_dynamics_load(const planar2_closed_form_real** arg, planar2_closed_form_real** res, planar2_closed_form_int* iw, planar2_closed_form_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_closed_form_dynamics_load_body(arg[0] ? arg[0] : planar2_closed_form_zeros, arg[1] ? arg[1] : planar2_closed_form_zeros, arg[2] ? arg[2] : planar2_closed_form_zeros, arg[3] ? arg[3] : planar2_closed_form_zeros, res[0]);
   return 0;
 }
 
-int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_closed_form_dynamics_load_flat(const planar2_closed_form_real x[4], const planar2_closed_form_real u[2], const planar2_closed_form_real tau_ext[2], const planar2_closed_form_real params[1], planar2_closed_form_real dx[4], planar2_closed_form_real work[PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_closed_form_real* arg[4];
+  planar2_closed_form_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_CLOSED_FORM_ERR_NULL_ARGUMENT;
   if (!planar2_closed_form_all_finite(x, 4)) return PLANAR2_CLOSED_FORM_ERR_NONFINITE_INPUT;
@@ -1716,7 +1716,7 @@ int planar2_closed_form_dynamics_load_flat(const casadi_real x[4], const casadi_
   return PLANAR2_CLOSED_FORM_OK;
 }
 
-int planar2_closed_form_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_closed_form_dynamics_load_work(planar2_closed_form_int* sz_arg, planar2_closed_form_int* sz_res, planar2_closed_form_int* sz_iw, planar2_closed_form_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1724,11 +1724,11 @@ int planar2_closed_form_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_closed_form_dynamics_load_n_in(void) { return 4; }
+planar2_closed_form_int planar2_closed_form_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_closed_form_dynamics_load_n_out(void) { return 1; }
+planar2_closed_form_int planar2_closed_form_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_closed_form_dynamics_load_name_in(casadi_int i) {
+const char* planar2_closed_form_dynamics_load_name_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -1738,14 +1738,14 @@ const char* planar2_closed_form_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_closed_form_dynamics_load_name_out(casadi_int i) {
+const char* planar2_closed_form_dynamics_load_name_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_closed_form_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_dynamics_load_sparsity_in(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_dynamics_load_sp_in0;
     case 1: return planar2_closed_form_dynamics_load_sp_in1;
@@ -1755,7 +1755,7 @@ const casadi_int* planar2_closed_form_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_closed_form_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_closed_form_int* planar2_closed_form_dynamics_load_sparsity_out(planar2_closed_form_int i) {
   switch (i) {
     case 0: return planar2_closed_form_dynamics_load_sp_out0;
     default: return 0;

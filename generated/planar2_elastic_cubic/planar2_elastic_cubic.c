@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_CUBIC_WITH_PSI) || defined(PLANAR2_ELASTIC_CUBIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_CUBIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_CUBIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_CUBIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_CUBIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_CUBIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DYNAMICS_LOAD)
-static int planar2_elastic_cubic_all_finite(const casadi_real* v, int n) {
+static int planar2_elastic_cubic_all_finite(const planar2_elastic_cubic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_elastic_cubic_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_CUBIC_WITH_PSI) || defined(PLANAR2_ELASTIC_CUBIC_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_CUBIC_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_CUBIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_CUBIC_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_CUBIC_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_CUBIC_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_elastic_cubic_zeros[8] = {0};
+static const planar2_elastic_cubic_real planar2_elastic_cubic_zeros[8] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DYNAMICS)
-static const casadi_int planar2_elastic_cubic_dynamics_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_dynamics_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_dynamics_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -138,15 +138,15 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_dynamics_bod
   }
 }
 
-int planar2_elastic_cubic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_dynamics(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_dynamics_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_cubic_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_cubic_dynamics_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real u[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real dx[8], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[3];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -162,7 +162,7 @@ int planar2_elastic_cubic_dynamics_flat(const casadi_real x[8], const casadi_rea
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_dynamics_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -170,11 +170,11 @@ int planar2_elastic_cubic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_dynamics_n_in(void) { return 3; }
+planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_cubic_dynamics_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_dynamics_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_dynamics_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -183,14 +183,14 @@ const char* planar2_elastic_cubic_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_dynamics_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_dynamics_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_dynamics_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_dynamics_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_dynamics_sp_in0;
     case 1: return planar2_elastic_cubic_dynamics_sp_in1;
@@ -199,7 +199,7 @@ const casadi_int* planar2_elastic_cubic_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_dynamics_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_dynamics_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_dynamics_sp_out0;
     default: return 0;
@@ -209,13 +209,13 @@ const casadi_int* planar2_elastic_cubic_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3] */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_PSI)
-static const casadi_int planar2_elastic_cubic_psi_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_psi_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_psi_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_psi_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -404,15 +404,15 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_body(con
   }
 }
 
-int planar2_elastic_cubic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_psi(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_psi_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_cubic_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_cubic_psi_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real z[8], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_PSI_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -426,7 +426,7 @@ int planar2_elastic_cubic_psi_flat(const casadi_real x[8], const casadi_real par
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_psi_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -434,11 +434,11 @@ int planar2_elastic_cubic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_psi_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_psi_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_psi_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_psi_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_psi_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_psi_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -446,14 +446,14 @@ const char* planar2_elastic_cubic_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_psi_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_psi_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_psi_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_psi_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_psi_sp_in0;
     case 1: return planar2_elastic_cubic_psi_sp_in1;
@@ -461,7 +461,7 @@ const casadi_int* planar2_elastic_cubic_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_psi_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_psi_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_psi_sp_out0;
     default: return 0;
@@ -471,13 +471,13 @@ const casadi_int* planar2_elastic_cubic_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + tau_s^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_PSI_INV)
-static const casadi_int planar2_elastic_cubic_psi_inv_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_psi_inv_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_psi_inv_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_psi_inv_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_psi_inv_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_psi_inv_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_inv_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
   w0 = 0.5 * x0[2];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -877,16 +877,16 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_inv_body
   }
 }
 
-int planar2_elastic_cubic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_psi_inv(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_psi_inv_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_inv_domain(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_inv_domain(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16;
   w0 = 0.5 * x0[2];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -1224,9 +1224,9 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_psi_inv_doma
   }
 }
 
-int planar2_elastic_cubic_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_cubic_psi_inv_flat(const planar2_elastic_cubic_real z[8], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real x[8], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_PSI_INV_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !z || !params || !x) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(z, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -1247,7 +1247,7 @@ int planar2_elastic_cubic_psi_inv_flat(const casadi_real z[8], const casadi_real
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_psi_inv_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1255,11 +1255,11 @@ int planar2_elastic_cubic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_psi_inv_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_psi_inv_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_psi_inv_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_psi_inv_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_psi_inv_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "params";
@@ -1267,14 +1267,14 @@ const char* planar2_elastic_cubic_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_psi_inv_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_psi_inv_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_psi_inv_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_psi_inv_sp_in0;
     case 1: return planar2_elastic_cubic_psi_inv_sp_in1;
@@ -1282,7 +1282,7 @@ const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_psi_inv_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_psi_inv_sp_out0;
     default: return 0;
@@ -1292,26 +1292,26 @@ const casadi_int* planar2_elastic_cubic_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: q4 = alpha(x) + Q(x) tau */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA)
-static const casadi_int planar2_elastic_cubic_alpha_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_alpha_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_alpha_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_alpha_sp_out0[3] = {2, 1, 1};
 
 /* alpha is composed of calls: planar2_elastic_cubic_alpha_decoupling_body */
-static void planar2_elastic_cubic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_cubic_alpha_decoupling_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1);
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_alpha_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0) {
   planar2_elastic_cubic_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_elastic_cubic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_alpha(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_alpha_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_cubic_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_cubic_alpha_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real alpha[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -1325,7 +1325,7 @@ int planar2_elastic_cubic_alpha_flat(const casadi_real x[8], const casadi_real p
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_alpha_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1333,11 +1333,11 @@ int planar2_elastic_cubic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_alpha_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_alpha_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_alpha_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_alpha_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_alpha_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1345,14 +1345,14 @@ const char* planar2_elastic_cubic_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_alpha_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_alpha_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_alpha_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_alpha_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_alpha_sp_in0;
     case 1: return planar2_elastic_cubic_alpha_sp_in1;
@@ -1360,7 +1360,7 @@ const casadi_int* planar2_elastic_cubic_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_alpha_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_alpha_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_alpha_sp_out0;
     default: return 0;
@@ -1370,26 +1370,26 @@ const casadi_int* planar2_elastic_cubic_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DECOUPLING)
-static const casadi_int planar2_elastic_cubic_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_decoupling_sp_out0[3] = {2, 2, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_decoupling_sp_out0[3] = {2, 2, 1};
 
 /* decoupling is composed of calls: planar2_elastic_cubic_alpha_decoupling_body */
-static void planar2_elastic_cubic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_cubic_alpha_decoupling_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1);
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_decoupling_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0) {
   planar2_elastic_cubic_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_elastic_cubic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_decoupling(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_decoupling_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_cubic_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_cubic_decoupling_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real Q[4], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -1403,7 +1403,7 @@ int planar2_elastic_cubic_decoupling_flat(const casadi_real x[8], const casadi_r
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_decoupling_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1411,11 +1411,11 @@ int planar2_elastic_cubic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_decoupling_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_decoupling_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_decoupling_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_decoupling_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1423,14 +1423,14 @@ const char* planar2_elastic_cubic_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_decoupling_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_decoupling_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_decoupling_sp_in0;
     case 1: return planar2_elastic_cubic_decoupling_sp_in1;
@@ -1438,7 +1438,7 @@ const casadi_int* planar2_elastic_cubic_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_decoupling_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_decoupling_sp_out0;
     default: return 0;
@@ -1449,11 +1449,11 @@ const casadi_int* planar2_elastic_cubic_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_alpha_decoupling_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_cubic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_cubic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w2 = x0[4] - x0[0];
@@ -1809,20 +1809,20 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_alpha_decoup
 #endif
 
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_elastic_cubic_alpha_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_alpha_decoupling_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_alpha_decoupling_sp_out1[3] = {2, 2, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_alpha_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_alpha_decoupling_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_alpha_decoupling_sp_out1[3] = {2, 2, 1};
 
-int planar2_elastic_cubic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_alpha_decoupling(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_alpha_decoupling_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_cubic_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_cubic_alpha_decoupling_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real alpha[2], planar2_elastic_cubic_real Q[4], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -1839,7 +1839,7 @@ int planar2_elastic_cubic_alpha_decoupling_flat(const casadi_real x[8], const ca
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_alpha_decoupling_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1847,11 +1847,11 @@ int planar2_elastic_cubic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_alpha_decoupling_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_alpha_decoupling_n_out(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_elastic_cubic_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_alpha_decoupling_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1859,7 +1859,7 @@ const char* planar2_elastic_cubic_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_alpha_decoupling_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -1867,7 +1867,7 @@ const char* planar2_elastic_cubic_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_alpha_decoupling_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_alpha_decoupling_sp_in0;
     case 1: return planar2_elastic_cubic_alpha_decoupling_sp_in1;
@@ -1875,7 +1875,7 @@ const casadi_int* planar2_elastic_cubic_alpha_decoupling_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_elastic_cubic_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_alpha_decoupling_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_alpha_decoupling_sp_out0;
     case 1: return planar2_elastic_cubic_alpha_decoupling_sp_out1;
@@ -1886,16 +1886,16 @@ const casadi_int* planar2_elastic_cubic_alpha_decoupling_sparsity_out(casadi_int
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_elastic_cubic_linearizing_control_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_linearizing_control_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_linearizing_control_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_linearizing_control_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_linearizing_control_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_linearizing_control_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_linearizing_control_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_cubic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_cubic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -2243,15 +2243,15 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_linearizing_
   }
 }
 
-int planar2_elastic_cubic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_linearizing_control(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_linearizing_control_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_linearizing_control_domain(const planar2_elastic_cubic_real* x0, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1;
   w0 = x0[5] - x0[1];
   w0 = w0 * w0;
   w0 = 360000.0 * w0;
@@ -2267,9 +2267,9 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_linearizing_
   }
 }
 
-int planar2_elastic_cubic_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_cubic_linearizing_control_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real v[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real tau[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[3];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !v || !params || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -2289,7 +2289,7 @@ int planar2_elastic_cubic_linearizing_control_flat(const casadi_real x[8], const
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_linearizing_control_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2297,11 +2297,11 @@ int planar2_elastic_cubic_linearizing_control_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_linearizing_control_n_in(void) { return 3; }
+planar2_elastic_cubic_int planar2_elastic_cubic_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_cubic_linearizing_control_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_linearizing_control_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_linearizing_control_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -2310,14 +2310,14 @@ const char* planar2_elastic_cubic_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_linearizing_control_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_linearizing_control_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_linearizing_control_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_linearizing_control_sp_in0;
     case 1: return planar2_elastic_cubic_linearizing_control_sp_in1;
@@ -2326,7 +2326,7 @@ const casadi_int* planar2_elastic_cubic_linearizing_control_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_elastic_cubic_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_linearizing_control_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_linearizing_control_sp_out0;
     default: return 0;
@@ -2336,22 +2336,22 @@ const casadi_int* planar2_elastic_cubic_linearizing_control_sparsity_out(casadi_
 
 /* ---- feedforward: theta_d = q_d + tau_s^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_FEEDFORWARD)
-static const casadi_int planar2_elastic_cubic_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_sp_out3[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_feedforward_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, const planar2_elastic_cubic_real* x4, const planar2_elastic_cubic_real* x5, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1, planar2_elastic_cubic_real* r2, planar2_elastic_cubic_real* r3) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_cubic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_cubic_real w48, w49, w50, w51, w52, w53, w54;
   w0 = 0.5 * x1[0];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -2898,16 +2898,16 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_feedforward_
   }
 }
 
-int planar2_elastic_cubic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_feedforward(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_feedforward_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, arg[3] ? arg[3] : planar2_elastic_cubic_zeros, arg[4] ? arg[4] : planar2_elastic_cubic_zeros, arg[5] ? arg[5] : planar2_elastic_cubic_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_feedforward_domain(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x5, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_feedforward_domain(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x5, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16;
   w0 = 0.5 * x1[0];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -3245,9 +3245,9 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_feedforward_
   }
 }
 
-int planar2_elastic_cubic_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[4];
+int planar2_elastic_cubic_feedforward_flat(const planar2_elastic_cubic_real q_d[2], const planar2_elastic_cubic_real dq_d[2], const planar2_elastic_cubic_real ddq_d[2], const planar2_elastic_cubic_real q3_d[2], const planar2_elastic_cubic_real q4_d[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real theta_d[2], planar2_elastic_cubic_real dtheta_d[2], planar2_elastic_cubic_real ddtheta_d[2], planar2_elastic_cubic_real tau_d[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_FEEDFORWARD_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[6];
+  planar2_elastic_cubic_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(q_d, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -3285,7 +3285,7 @@ int planar2_elastic_cubic_feedforward_flat(const casadi_real q_d[2], const casad
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_feedforward_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -3293,11 +3293,11 @@ int planar2_elastic_cubic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_feedforward_n_in(void) { return 6; }
+planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_cubic_feedforward_n_out(void) { return 4; }
+planar2_elastic_cubic_int planar2_elastic_cubic_feedforward_n_out(void) { return 4; }
 
-const char* planar2_elastic_cubic_feedforward_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_feedforward_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -3309,7 +3309,7 @@ const char* planar2_elastic_cubic_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_feedforward_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_feedforward_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -3319,7 +3319,7 @@ const char* planar2_elastic_cubic_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_feedforward_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_feedforward_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_feedforward_sp_in0;
     case 1: return planar2_elastic_cubic_feedforward_sp_in1;
@@ -3331,7 +3331,7 @@ const casadi_int* planar2_elastic_cubic_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_feedforward_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_feedforward_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_feedforward_sp_out0;
     case 1: return planar2_elastic_cubic_feedforward_sp_out1;
@@ -3344,23 +3344,23 @@ const casadi_int* planar2_elastic_cubic_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER)
-static const casadi_int planar2_elastic_cubic_controller_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_sp_out0[3] = {2, 1, 1};
 
 /* controller is composed of calls: planar2_elastic_cubic_controller_step0_body, planar2_elastic_cubic_controller_continuous_body */
-static void planar2_elastic_cubic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0);
+static void planar2_elastic_cubic_controller_continuous_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, const planar2_elastic_cubic_real* x4, const planar2_elastic_cubic_real* x5, const planar2_elastic_cubic_real* x6, planar2_elastic_cubic_real* r0);
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_step0_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, const planar2_elastic_cubic_real* x4, const planar2_elastic_cubic_real* x5, const planar2_elastic_cubic_real* x6, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1, planar2_elastic_cubic_real* r2, planar2_elastic_cubic_real* r3, planar2_elastic_cubic_real* r4, planar2_elastic_cubic_real* r5) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_cubic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_cubic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -3806,12 +3806,12 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_s
   r5[1] = x5[1];
 }
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* w) {
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, const planar2_elastic_cubic_real* x4, const planar2_elastic_cubic_real* x5, const planar2_elastic_cubic_real* x6, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* w) {
   planar2_elastic_cubic_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, w, w + 8, w + 10, w + 12, w + 14, w + 16);
   planar2_elastic_cubic_controller_continuous_body(w, w + 8, w + 10, w + 12, w + 14, w + 16, x6, r0);
 }
 
-int planar2_elastic_cubic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_controller(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 18 reals of w that _work reports hold the values between the calls */
   planar2_elastic_cubic_controller_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, arg[3] ? arg[3] : planar2_elastic_cubic_zeros, arg[4] ? arg[4] : planar2_elastic_cubic_zeros, arg[5] ? arg[5] : planar2_elastic_cubic_zeros, arg[6] ? arg[6] : planar2_elastic_cubic_zeros, res[0], w);
@@ -3819,8 +3819,8 @@ int planar2_elastic_cubic_controller(const casadi_real** arg, casadi_real** res,
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_domain(const planar2_elastic_cubic_real* x0, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2;
   w0 = 0.0005 * x0[3];
   w0 = x0[1] + w0;
   w1 = 0.0005 * x0[7];
@@ -3855,9 +3855,9 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_d
   }
 }
 
-int planar2_elastic_cubic_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[1];
+int planar2_elastic_cubic_controller_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real q_d[2], const planar2_elastic_cubic_real dq_d[2], const planar2_elastic_cubic_real ddq_d[2], const planar2_elastic_cubic_real q3_d[2], const planar2_elastic_cubic_real q4_d[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real tau[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[7];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -3885,7 +3885,14 @@ int planar2_elastic_cubic_controller_flat(const casadi_real x[8], const casadi_r
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_elastic_cubic_controller_checked(planar2_elastic_cubic_real dt, const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real q_d[2], const planar2_elastic_cubic_real dq_d[2], const planar2_elastic_cubic_real ddq_d[2], const planar2_elastic_cubic_real q3_d[2], const planar2_elastic_cubic_real q4_d[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real tau[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_ELASTIC_CUBIC_CONTROL_PERIOD) <= 1e-06 * PLANAR2_ELASTIC_CUBIC_CONTROL_PERIOD))
+    return PLANAR2_ELASTIC_CUBIC_ERR_RATE_MISMATCH;
+  return planar2_elastic_cubic_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, params, tau, work);
+}
+
+int planar2_elastic_cubic_controller_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3893,11 +3900,11 @@ int planar2_elastic_cubic_controller_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_controller_n_in(void) { return 7; }
+planar2_elastic_cubic_int planar2_elastic_cubic_controller_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_cubic_controller_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_controller_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_controller_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_controller_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3910,14 +3917,14 @@ const char* planar2_elastic_cubic_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_controller_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_controller_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_controller_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_controller_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_controller_sp_in0;
     case 1: return planar2_elastic_cubic_controller_sp_in1;
@@ -3930,7 +3937,7 @@ const casadi_int* planar2_elastic_cubic_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_controller_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_controller_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_controller_sp_out0;
     default: return 0;
@@ -3941,11 +3948,11 @@ const casadi_int* planar2_elastic_cubic_controller_sparsity_out(casadi_int i) {
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_continuous_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, const planar2_elastic_cubic_real* x4, const planar2_elastic_cubic_real* x5, const planar2_elastic_cubic_real* x6, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_cubic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_cubic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x6[0];
   w2 = w1 * w0;
@@ -4319,24 +4326,24 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_c
 #endif
 
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_controller_continuous_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_sp_out0[3] = {2, 1, 1};
 
-int planar2_elastic_cubic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_controller_continuous(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_controller_continuous_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, arg[3] ? arg[3] : planar2_elastic_cubic_zeros, arg[4] ? arg[4] : planar2_elastic_cubic_zeros, arg[5] ? arg[5] : planar2_elastic_cubic_zeros, arg[6] ? arg[6] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_continuous_domain(const planar2_elastic_cubic_real* x0, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1;
   w0 = x0[5] - x0[1];
   w0 = w0 * w0;
   w0 = 360000.0 * w0;
@@ -4352,9 +4359,9 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_controller_c
   }
 }
 
-int planar2_elastic_cubic_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[1];
+int planar2_elastic_cubic_controller_continuous_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real q_d[2], const planar2_elastic_cubic_real dq_d[2], const planar2_elastic_cubic_real ddq_d[2], const planar2_elastic_cubic_real q3_d[2], const planar2_elastic_cubic_real q4_d[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real tau[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[7];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -4382,7 +4389,7 @@ int planar2_elastic_cubic_controller_continuous_flat(const casadi_real x[8], con
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_controller_continuous_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4390,11 +4397,11 @@ int planar2_elastic_cubic_controller_continuous_work(casadi_int* sz_arg, casadi_
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_controller_continuous_n_in(void) { return 7; }
+planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_cubic_controller_continuous_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_controller_continuous_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_controller_continuous_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -4407,14 +4414,14 @@ const char* planar2_elastic_cubic_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_controller_continuous_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_controller_continuous_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_controller_continuous_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_controller_continuous_sp_in0;
     case 1: return planar2_elastic_cubic_controller_continuous_sp_in1;
@@ -4427,7 +4434,7 @@ const casadi_int* planar2_elastic_cubic_controller_continuous_sparsity_in(casadi
   }
 }
 
-const casadi_int* planar2_elastic_cubic_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_controller_continuous_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_controller_continuous_sp_out0;
     default: return 0;
@@ -4437,15 +4444,15 @@ const casadi_int* planar2_elastic_cubic_controller_continuous_sparsity_out(casad
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_REGRESSOR)
-static const casadi_int planar2_elastic_cubic_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_regressor_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -4508,15 +4515,15 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_regressor_bo
   }
 }
 
-int planar2_elastic_cubic_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_regressor(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_regressor_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_cubic_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_elastic_cubic_regressor_flat(const planar2_elastic_cubic_real q[2], const planar2_elastic_cubic_real dq[2], const planar2_elastic_cubic_real ddq[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real Y[2], planar2_elastic_cubic_real tau0[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_REGRESSOR_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[4];
+  planar2_elastic_cubic_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(q, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -4537,7 +4544,7 @@ int planar2_elastic_cubic_regressor_flat(const casadi_real q[2], const casadi_re
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_regressor_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4545,11 +4552,11 @@ int planar2_elastic_cubic_regressor_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_regressor_n_in(void) { return 4; }
+planar2_elastic_cubic_int planar2_elastic_cubic_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_cubic_regressor_n_out(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_regressor_n_out(void) { return 2; }
 
-const char* planar2_elastic_cubic_regressor_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_regressor_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -4559,7 +4566,7 @@ const char* planar2_elastic_cubic_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_regressor_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_regressor_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -4567,7 +4574,7 @@ const char* planar2_elastic_cubic_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_regressor_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_regressor_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_regressor_sp_in0;
     case 1: return planar2_elastic_cubic_regressor_sp_in1;
@@ -4577,7 +4584,7 @@ const casadi_int* planar2_elastic_cubic_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_regressor_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_regressor_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_regressor_sp_out0;
     case 1: return planar2_elastic_cubic_regressor_sp_out1;
@@ -4588,13 +4595,13 @@ const casadi_int* planar2_elastic_cubic_regressor_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_elastic_cubic_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_elastic_cubic_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_forward_kinematics_body(const planar2_elastic_cubic_real* x0, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -4627,15 +4634,15 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_forward_kine
   }
 }
 
-int planar2_elastic_cubic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_forward_kinematics(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_forward_kinematics_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_cubic_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_cubic_forward_kinematics_flat(const planar2_elastic_cubic_real q[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real position[3], planar2_elastic_cubic_real rotation[9], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(q, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -4652,7 +4659,7 @@ int planar2_elastic_cubic_forward_kinematics_flat(const casadi_real q[2], const 
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_forward_kinematics_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4660,11 +4667,11 @@ int planar2_elastic_cubic_forward_kinematics_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_forward_kinematics_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_forward_kinematics_n_out(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_elastic_cubic_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_forward_kinematics_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4672,7 +4679,7 @@ const char* planar2_elastic_cubic_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_forward_kinematics_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -4680,7 +4687,7 @@ const char* planar2_elastic_cubic_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_forward_kinematics_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_forward_kinematics_sp_in0;
     case 1: return planar2_elastic_cubic_forward_kinematics_sp_in1;
@@ -4688,7 +4695,7 @@ const casadi_int* planar2_elastic_cubic_forward_kinematics_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_elastic_cubic_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_forward_kinematics_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_forward_kinematics_sp_out0;
     case 1: return planar2_elastic_cubic_forward_kinematics_sp_out1;
@@ -4699,12 +4706,12 @@ const casadi_int* planar2_elastic_cubic_forward_kinematics_sparsity_out(casadi_i
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_JACOBIAN)
-static const casadi_int planar2_elastic_cubic_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_jacobian_body(const planar2_elastic_cubic_real* x0, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -4726,15 +4733,15 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_jacobian_bod
   }
 }
 
-int planar2_elastic_cubic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_jacobian(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_jacobian_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_cubic_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_cubic_jacobian_flat(const planar2_elastic_cubic_real q[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real J[12], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_JACOBIAN_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(q, 2)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -4748,7 +4755,7 @@ int planar2_elastic_cubic_jacobian_flat(const casadi_real q[2], const casadi_rea
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_jacobian_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4756,11 +4763,11 @@ int planar2_elastic_cubic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_jacobian_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_jacobian_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_jacobian_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_jacobian_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_jacobian_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4768,14 +4775,14 @@ const char* planar2_elastic_cubic_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_jacobian_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_jacobian_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_jacobian_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_jacobian_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_jacobian_sp_in0;
     case 1: return planar2_elastic_cubic_jacobian_sp_in1;
@@ -4783,7 +4790,7 @@ const casadi_int* planar2_elastic_cubic_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_jacobian_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_jacobian_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_jacobian_sp_out0;
     default: return 0;
@@ -4794,10 +4801,10 @@ const casadi_int* planar2_elastic_cubic_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_init_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_cubic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_cubic_real w32, w33, w34, w35, w36, w37, w38, w39;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -5051,19 +5058,19 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_ini
 #endif
 
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_INIT)
-static const casadi_int planar2_elastic_cubic_observer_init_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_init_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_init_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_init_sp_out0[3] = {8, 1, 1};
 
-int planar2_elastic_cubic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_observer_init(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_observer_init_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_cubic_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_cubic_observer_init_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real p_hat[8], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[2];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -5077,7 +5084,7 @@ int planar2_elastic_cubic_observer_init_flat(const casadi_real x[8], const casad
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_observer_init_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5085,11 +5092,11 @@ int planar2_elastic_cubic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_observer_init_n_in(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_cubic_observer_init_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_observer_init_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_observer_init_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_observer_init_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -5097,14 +5104,14 @@ const char* planar2_elastic_cubic_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_observer_init_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_observer_init_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_observer_init_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_observer_init_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_observer_init_sp_in0;
     case 1: return planar2_elastic_cubic_observer_init_sp_in1;
@@ -5112,7 +5119,7 @@ const casadi_int* planar2_elastic_cubic_observer_init_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_elastic_cubic_observer_init_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_observer_init_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_observer_init_sp_out0;
     default: return 0;
@@ -5122,18 +5129,18 @@ const casadi_int* planar2_elastic_cubic_observer_init_sparsity_out(casadi_int i)
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_OBSERVER_STEP)
-static const casadi_int planar2_elastic_cubic_observer_step_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_step_sp_in1[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_step_sp_out0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_sp_in1[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_elastic_cubic_observer_init_body, planar2_elastic_cubic_observer_step_step1_body */
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_step_step1_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x1[6] - x0[6];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -5150,8 +5157,8 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_ste
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_elastic_cubic_real)(1e-06 < w2);
+  w6 = (planar2_elastic_cubic_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -5177,8 +5184,8 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_ste
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_elastic_cubic_real)(1e-06 < w2);
+  w5 = (planar2_elastic_cubic_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -5209,21 +5216,21 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_ste
   }
 }
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_observer_step_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, const planar2_elastic_cubic_real* x4, planar2_elastic_cubic_real* r0, planar2_elastic_cubic_real* r1, planar2_elastic_cubic_real* w) {
   planar2_elastic_cubic_observer_init_body(x0, x4, w);
   planar2_elastic_cubic_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar2_elastic_cubic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_observer_step(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_elastic_cubic_observer_step_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, arg[3] ? arg[3] : planar2_elastic_cubic_zeros, arg[4] ? arg[4] : planar2_elastic_cubic_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_elastic_cubic_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_elastic_cubic_observer_step_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real p_hat[8], const planar2_elastic_cubic_real L[2], const planar2_elastic_cubic_real dt[1], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real p_hat_next[8], planar2_elastic_cubic_real tau_ext_hat[2], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[5];
+  planar2_elastic_cubic_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -5246,7 +5253,7 @@ int planar2_elastic_cubic_observer_step_flat(const casadi_real x[8], const casad
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_observer_step_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5254,11 +5261,11 @@ int planar2_elastic_cubic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_observer_step_n_in(void) { return 5; }
+planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_elastic_cubic_observer_step_n_out(void) { return 2; }
+planar2_elastic_cubic_int planar2_elastic_cubic_observer_step_n_out(void) { return 2; }
 
-const char* planar2_elastic_cubic_observer_step_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_observer_step_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -5269,7 +5276,7 @@ const char* planar2_elastic_cubic_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_observer_step_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_observer_step_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -5277,7 +5284,7 @@ const char* planar2_elastic_cubic_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_cubic_observer_step_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_observer_step_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_observer_step_sp_in0;
     case 1: return planar2_elastic_cubic_observer_step_sp_in1;
@@ -5288,7 +5295,7 @@ const casadi_int* planar2_elastic_cubic_observer_step_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_elastic_cubic_observer_step_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_observer_step_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_observer_step_sp_out0;
     case 1: return planar2_elastic_cubic_observer_step_sp_out1;
@@ -5299,14 +5306,14 @@ const casadi_int* planar2_elastic_cubic_observer_step_sparsity_out(casadi_int i)
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_ELASTIC_CUBIC_SELECT) || defined(PLANAR2_ELASTIC_CUBIC_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_elastic_cubic_dynamics_load_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_cubic_dynamics_load_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_cubic_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_cubic_dynamics_load_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_load_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_load_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_dynamics_load_body(const planar2_elastic_cubic_real* x0, const planar2_elastic_cubic_real* x1, const planar2_elastic_cubic_real* x2, const planar2_elastic_cubic_real* x3, planar2_elastic_cubic_real* r0) {
+  planar2_elastic_cubic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -5417,15 +5424,15 @@ static PLANAR2_ELASTIC_CUBIC_OUT_OF_LINE void planar2_elastic_cubic_dynamics_loa
   }
 }
 
-int planar2_elastic_cubic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_cubic_dynamics_load(const planar2_elastic_cubic_real** arg, planar2_elastic_cubic_real** res, planar2_elastic_cubic_int* iw, planar2_elastic_cubic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_cubic_dynamics_load_body(arg[0] ? arg[0] : planar2_elastic_cubic_zeros, arg[1] ? arg[1] : planar2_elastic_cubic_zeros, arg[2] ? arg[2] : planar2_elastic_cubic_zeros, arg[3] ? arg[3] : planar2_elastic_cubic_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_cubic_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_elastic_cubic_dynamics_load_flat(const planar2_elastic_cubic_real x[8], const planar2_elastic_cubic_real u[2], const planar2_elastic_cubic_real tau_ext[2], const planar2_elastic_cubic_real params[1], planar2_elastic_cubic_real dx[8], planar2_elastic_cubic_real work[PLANAR2_ELASTIC_CUBIC_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_elastic_cubic_real* arg[4];
+  planar2_elastic_cubic_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_CUBIC_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_cubic_all_finite(x, 8)) return PLANAR2_ELASTIC_CUBIC_ERR_NONFINITE_INPUT;
@@ -5443,7 +5450,7 @@ int planar2_elastic_cubic_dynamics_load_flat(const casadi_real x[8], const casad
   return PLANAR2_ELASTIC_CUBIC_OK;
 }
 
-int planar2_elastic_cubic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_cubic_dynamics_load_work(planar2_elastic_cubic_int* sz_arg, planar2_elastic_cubic_int* sz_res, planar2_elastic_cubic_int* sz_iw, planar2_elastic_cubic_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5451,11 +5458,11 @@ int planar2_elastic_cubic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_elastic_cubic_dynamics_load_n_in(void) { return 4; }
+planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_cubic_dynamics_load_n_out(void) { return 1; }
+planar2_elastic_cubic_int planar2_elastic_cubic_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_elastic_cubic_dynamics_load_name_in(casadi_int i) {
+const char* planar2_elastic_cubic_dynamics_load_name_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -5465,14 +5472,14 @@ const char* planar2_elastic_cubic_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_cubic_dynamics_load_name_out(casadi_int i) {
+const char* planar2_elastic_cubic_dynamics_load_name_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_cubic_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_dynamics_load_sparsity_in(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_dynamics_load_sp_in0;
     case 1: return planar2_elastic_cubic_dynamics_load_sp_in1;
@@ -5482,7 +5489,7 @@ const casadi_int* planar2_elastic_cubic_dynamics_load_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_elastic_cubic_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_elastic_cubic_int* planar2_elastic_cubic_dynamics_load_sparsity_out(planar2_elastic_cubic_int i) {
   switch (i) {
     case 0: return planar2_elastic_cubic_dynamics_load_sp_out0;
     default: return 0;

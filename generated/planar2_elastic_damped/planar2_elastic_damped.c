@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_DAMPED_WITH_PSI) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_DAMPED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_DAMPED_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_DAMPED_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DYNAMICS_LOAD)
-static int planar2_elastic_damped_all_finite(const casadi_real* v, int n) {
+static int planar2_elastic_damped_all_finite(const planar2_elastic_damped_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_elastic_damped_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_DAMPED_WITH_PSI) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_DAMPED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_DAMPED_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_DAMPED_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_elastic_damped_zeros[12] = {0};
+static const planar2_elastic_damped_real planar2_elastic_damped_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = K (theta - q) or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DYNAMICS)
-static const casadi_int planar2_elastic_damped_dynamics_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_dynamics_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_dynamics_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, planar2_elastic_damped_real* r0) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -136,15 +136,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_dynamics_b
   }
 }
 
-int planar2_elastic_damped_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_dynamics(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_dynamics_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_damped_dynamics_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real u[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real dx[8], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[3];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -160,7 +160,7 @@ int planar2_elastic_damped_dynamics_flat(const casadi_real x[8], const casadi_re
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_dynamics_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -168,11 +168,11 @@ int planar2_elastic_damped_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_elastic_damped_dynamics_n_in(void) { return 3; }
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_damped_dynamics_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_dynamics_name_in(casadi_int i) {
+const char* planar2_elastic_damped_dynamics_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -181,14 +181,14 @@ const char* planar2_elastic_damped_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_dynamics_name_out(casadi_int i) {
+const char* planar2_elastic_damped_dynamics_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_dynamics_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_dynamics_sp_in0;
     case 1: return planar2_elastic_damped_dynamics_sp_in1;
@@ -197,7 +197,7 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_dynamics_sp_out0;
     default: return 0;
@@ -207,12 +207,12 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq] (zero dynamics: n) */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_PSI)
-static const casadi_int planar2_elastic_damped_psi_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_psi_sp_out0[3] = {6, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_psi_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_psi_sp_out0[3] = {6, 1, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_psi_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, planar2_elastic_damped_real* r0) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -301,15 +301,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_psi_body(c
   }
 }
 
-int planar2_elastic_damped_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_psi(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_psi_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[6], casadi_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_damped_psi_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real z[6], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[2];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -323,7 +323,7 @@ int planar2_elastic_damped_psi_flat(const casadi_real x[8], const casadi_real pa
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_psi_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -331,11 +331,11 @@ int planar2_elastic_damped_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casa
   return 0;
 }
 
-casadi_int planar2_elastic_damped_psi_n_in(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_psi_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_damped_psi_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_psi_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_psi_name_in(casadi_int i) {
+const char* planar2_elastic_damped_psi_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -343,14 +343,14 @@ const char* planar2_elastic_damped_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_psi_name_out(casadi_int i) {
+const char* planar2_elastic_damped_psi_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_psi_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_psi_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_psi_sp_in0;
     case 1: return planar2_elastic_damped_psi_sp_in1;
@@ -358,7 +358,7 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_psi_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_psi_sp_out0;
     default: return 0;
@@ -368,26 +368,26 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i) {
 
 /* ---- alpha: q3 = alpha(x) + Q(x) u */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA)
-static const casadi_int planar2_elastic_damped_alpha_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_alpha_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_alpha_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_alpha_sp_out0[3] = {2, 1, 1};
 
 /* alpha is composed of calls: planar2_elastic_damped_alpha_decoupling_body */
-static void planar2_elastic_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_damped_alpha_decoupling_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1);
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_alpha_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, planar2_elastic_damped_real* r0) {
   planar2_elastic_damped_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_elastic_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_alpha(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_alpha_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_damped_alpha_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real alpha[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[2];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -401,7 +401,7 @@ int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real 
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_alpha_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -409,11 +409,11 @@ int planar2_elastic_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_elastic_damped_alpha_n_in(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_damped_alpha_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_alpha_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_alpha_name_in(casadi_int i) {
+const char* planar2_elastic_damped_alpha_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -421,14 +421,14 @@ const char* planar2_elastic_damped_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_alpha_name_out(casadi_int i) {
+const char* planar2_elastic_damped_alpha_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_alpha_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_alpha_sp_in0;
     case 1: return planar2_elastic_damped_alpha_sp_in1;
@@ -436,7 +436,7 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_alpha_sp_out0;
     default: return 0;
@@ -446,26 +446,26 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse) */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DECOUPLING)
-static const casadi_int planar2_elastic_damped_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_decoupling_sp_out0[3] = {2, 2, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_decoupling_sp_out0[3] = {2, 2, 1};
 
 /* decoupling is composed of calls: planar2_elastic_damped_alpha_decoupling_body */
-static void planar2_elastic_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_damped_alpha_decoupling_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1);
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_decoupling_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, planar2_elastic_damped_real* r0) {
   planar2_elastic_damped_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_elastic_damped_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_decoupling(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_decoupling_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_damped_decoupling_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real Q[4], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[2];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -479,7 +479,7 @@ int planar2_elastic_damped_decoupling_flat(const casadi_real x[8], const casadi_
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_decoupling_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -487,11 +487,11 @@ int planar2_elastic_damped_decoupling_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_elastic_damped_decoupling_n_in(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_damped_decoupling_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_decoupling_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_damped_decoupling_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -499,14 +499,14 @@ const char* planar2_elastic_damped_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_damped_decoupling_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_decoupling_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_decoupling_sp_in0;
     case 1: return planar2_elastic_damped_decoupling_sp_in1;
@@ -514,7 +514,7 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_decoupling_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_decoupling_sp_out0;
     default: return 0;
@@ -525,10 +525,10 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: (q3 = alpha(x) + Q(x) u) and (Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)), one evaluation */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_alpha_decoupling_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_damped_real w32, w33, w34, w35, w36, w37;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -733,20 +733,20 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_alpha_deco
 #endif
 
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_elastic_damped_alpha_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_alpha_decoupling_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_alpha_decoupling_sp_out1[3] = {2, 2, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_sp_out1[3] = {2, 2, 1};
 
-int planar2_elastic_damped_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_alpha_decoupling(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_alpha_decoupling_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_damped_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_damped_alpha_decoupling_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real alpha[2], planar2_elastic_damped_real Q[4], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[2];
+  planar2_elastic_damped_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -763,7 +763,7 @@ int planar2_elastic_damped_alpha_decoupling_flat(const casadi_real x[8], const c
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_alpha_decoupling_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -771,11 +771,11 @@ int planar2_elastic_damped_alpha_decoupling_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_elastic_damped_alpha_decoupling_n_in(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_damped_alpha_decoupling_n_out(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_elastic_damped_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_damped_alpha_decoupling_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -783,7 +783,7 @@ const char* planar2_elastic_damped_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_damped_alpha_decoupling_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -791,7 +791,7 @@ const char* planar2_elastic_damped_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_decoupling_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_alpha_decoupling_sp_in0;
     case 1: return planar2_elastic_damped_alpha_decoupling_sp_in1;
@@ -799,7 +799,7 @@ const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_in(casadi_int
   }
 }
 
-const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_alpha_decoupling_sp_out0;
     case 1: return planar2_elastic_damped_alpha_decoupling_sp_out1;
@@ -810,15 +810,15 @@ const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(casadi_in
 
 /* ---- linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q): then q3 = v */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_elastic_damped_linearizing_control_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_linearizing_control_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_linearizing_control_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_linearizing_control_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, planar2_elastic_damped_real* r0) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_damped_real w32, w33, w34, w35;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -1017,15 +1017,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_linearizin
   }
 }
 
-int planar2_elastic_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_linearizing_control(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_linearizing_control_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_damped_linearizing_control_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real v[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[3];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !v || !params || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -1041,7 +1041,7 @@ int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], cons
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_linearizing_control_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1049,11 +1049,11 @@ int planar2_elastic_damped_linearizing_control_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_elastic_damped_linearizing_control_n_in(void) { return 3; }
+planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_damped_linearizing_control_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_linearizing_control_name_in(casadi_int i) {
+const char* planar2_elastic_damped_linearizing_control_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -1062,14 +1062,14 @@ const char* planar2_elastic_damped_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_linearizing_control_name_out(casadi_int i) {
+const char* planar2_elastic_damped_linearizing_control_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_linearizing_control_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_linearizing_control_sp_in0;
     case 1: return planar2_elastic_damped_linearizing_control_sp_in1;
@@ -1078,7 +1078,7 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_linearizing_control_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_linearizing_control_sp_out0;
     default: return 0;
@@ -1088,21 +1088,21 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER)
-static const casadi_int planar2_elastic_damped_controller_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_sp_out0[3] = {2, 1, 1};
 
 /* controller is composed of calls: planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body */
-static void planar2_elastic_damped_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0);
+static void planar2_elastic_damped_controller_continuous_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, const planar2_elastic_damped_real* x5, planar2_elastic_damped_real* r0);
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller_step0_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, const planar2_elastic_damped_real* x5, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1, planar2_elastic_damped_real* r2, planar2_elastic_damped_real* r3, planar2_elastic_damped_real* r4) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_damped_real w32, w33, w34, w35;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -1375,21 +1375,21 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller
   r4[1] = x4[1];
 }
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, const planar2_elastic_damped_real* x5, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* w) {
   planar2_elastic_damped_controller_step0_body(x0, x1, x2, x3, x4, x5, w, w + 8, w + 10, w + 12, w + 14);
   planar2_elastic_damped_controller_continuous_body(w, w + 8, w + 10, w + 12, w + 14, x5, r0);
 }
 
-int planar2_elastic_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_controller(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 16 reals of w that _work reports hold the values between the calls */
   planar2_elastic_damped_controller_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, arg[3] ? arg[3] : planar2_elastic_damped_zeros, arg[4] ? arg[4] : planar2_elastic_damped_zeros, arg[5] ? arg[5] : planar2_elastic_damped_zeros, res[0], w);
   return 0;
 }
 
-int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int planar2_elastic_damped_controller_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[6];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !params || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -1411,7 +1411,14 @@ int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_elastic_damped_controller_checked(planar2_elastic_damped_real dt, const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_ELASTIC_DAMPED_CONTROL_PERIOD) <= 1e-06 * PLANAR2_ELASTIC_DAMPED_CONTROL_PERIOD))
+    return PLANAR2_ELASTIC_DAMPED_ERR_RATE_MISMATCH;
+  return planar2_elastic_damped_controller_flat(x, q_d, dq_d, ddq_d, q3_d, params, u, work);
+}
+
+int planar2_elastic_damped_controller_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1419,11 +1426,11 @@ int planar2_elastic_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_elastic_damped_controller_n_in(void) { return 6; }
+planar2_elastic_damped_int planar2_elastic_damped_controller_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_damped_controller_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_controller_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_controller_name_in(casadi_int i) {
+const char* planar2_elastic_damped_controller_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -1435,14 +1442,14 @@ const char* planar2_elastic_damped_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_controller_name_out(casadi_int i) {
+const char* planar2_elastic_damped_controller_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_controller_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_controller_sp_in0;
     case 1: return planar2_elastic_damped_controller_sp_in1;
@@ -1454,7 +1461,7 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_controller_sp_out0;
     default: return 0;
@@ -1465,10 +1472,10 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i) {
 /* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q3_d] + sum_j P_j (z_d^[j] - z_j) */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller_continuous_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, const planar2_elastic_damped_real* x5, planar2_elastic_damped_real* r0) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_damped_real w32, w33, w34, w35;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x5[0];
   w2 = w1 * w0;
@@ -1687,23 +1694,23 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_controller
 #endif
 
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_elastic_damped_controller_continuous_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_continuous_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_controller_continuous_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_sp_out0[3] = {2, 1, 1};
 
-int planar2_elastic_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_controller_continuous(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_controller_continuous_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, arg[3] ? arg[3] : planar2_elastic_damped_zeros, arg[4] ? arg[4] : planar2_elastic_damped_zeros, arg[5] ? arg[5] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int planar2_elastic_damped_controller_continuous_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[6];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !params || !u) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -1725,7 +1732,7 @@ int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], co
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_controller_continuous_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1733,11 +1740,11 @@ int planar2_elastic_damped_controller_continuous_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int planar2_elastic_damped_controller_continuous_n_in(void) { return 6; }
+planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_damped_controller_continuous_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_controller_continuous_name_in(casadi_int i) {
+const char* planar2_elastic_damped_controller_continuous_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -1749,14 +1756,14 @@ const char* planar2_elastic_damped_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_controller_continuous_name_out(casadi_int i) {
+const char* planar2_elastic_damped_controller_continuous_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_continuous_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_controller_continuous_sp_in0;
     case 1: return planar2_elastic_damped_controller_continuous_sp_in1;
@@ -1768,7 +1775,7 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_in(casad
   }
 }
 
-const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_continuous_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_controller_continuous_sp_out0;
     default: return 0;
@@ -1778,23 +1785,23 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casa
 
 /* ---- feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FEEDFORWARD)
-static const casadi_int planar2_elastic_damped_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_out3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_out4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_sp_out5[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_out4[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_sp_out5[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_feedforward_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, const planar2_elastic_damped_real* x5, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1, planar2_elastic_damped_real* r2, planar2_elastic_damped_real* r3, planar2_elastic_damped_real* r4, planar2_elastic_damped_real* r5) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_damped_real w32, w33, w34;
   w0 = x0[0] + x4[0];
   w1 = x0[1] + x4[1];
   w2 = 0.5 * x1[0];
@@ -1988,15 +1995,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_feedforwar
   }
 }
 
-int planar2_elastic_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_feedforward(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_feedforward_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, arg[3] ? arg[3] : planar2_elastic_damped_zeros, arg[4] ? arg[4] : planar2_elastic_damped_zeros, arg[5] ? arg[5] : planar2_elastic_damped_zeros, res[0], res[1], res[2], res[3], res[4], res[5]);
   return 0;
 }
 
-int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[6];
+int planar2_elastic_damped_feedforward_flat(const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real phi_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real theta_d[2], planar2_elastic_damped_real dtheta_d[2], planar2_elastic_damped_real ddtheta_d[2], planar2_elastic_damped_real tau_d[2], planar2_elastic_damped_real dphi_d[2], planar2_elastic_damped_real phi_static[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[6];
+  planar2_elastic_damped_real* res[6];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !phi_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d || !dphi_d || !phi_static) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -2033,7 +2040,7 @@ int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casa
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_feedforward_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
@@ -2041,11 +2048,11 @@ int planar2_elastic_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_elastic_damped_feedforward_n_in(void) { return 6; }
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_damped_feedforward_n_out(void) { return 6; }
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_n_out(void) { return 6; }
 
-const char* planar2_elastic_damped_feedforward_name_in(casadi_int i) {
+const char* planar2_elastic_damped_feedforward_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -2057,7 +2064,7 @@ const char* planar2_elastic_damped_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_feedforward_name_out(casadi_int i) {
+const char* planar2_elastic_damped_feedforward_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -2069,7 +2076,7 @@ const char* planar2_elastic_damped_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_feedforward_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_feedforward_sp_in0;
     case 1: return planar2_elastic_damped_feedforward_sp_in1;
@@ -2081,7 +2088,7 @@ const casadi_int* planar2_elastic_damped_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_feedforward_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_feedforward_sp_out0;
     case 1: return planar2_elastic_damped_feedforward_sp_out1;
@@ -2096,15 +2103,15 @@ const casadi_int* planar2_elastic_damped_feedforward_sparsity_out(casadi_int i) 
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_REGRESSOR)
-static const casadi_int planar2_elastic_damped_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_regressor_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -2167,15 +2174,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_regressor_
   }
 }
 
-int planar2_elastic_damped_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_regressor(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_regressor_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_damped_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_elastic_damped_regressor_flat(const planar2_elastic_damped_real q[2], const planar2_elastic_damped_real dq[2], const planar2_elastic_damped_real ddq[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real Y[2], planar2_elastic_damped_real tau0[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[4];
+  planar2_elastic_damped_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -2196,7 +2203,7 @@ int planar2_elastic_damped_regressor_flat(const casadi_real q[2], const casadi_r
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_regressor_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2204,11 +2211,11 @@ int planar2_elastic_damped_regressor_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_elastic_damped_regressor_n_in(void) { return 4; }
+planar2_elastic_damped_int planar2_elastic_damped_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_damped_regressor_n_out(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_regressor_n_out(void) { return 2; }
 
-const char* planar2_elastic_damped_regressor_name_in(casadi_int i) {
+const char* planar2_elastic_damped_regressor_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -2218,7 +2225,7 @@ const char* planar2_elastic_damped_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_regressor_name_out(casadi_int i) {
+const char* planar2_elastic_damped_regressor_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -2226,7 +2233,7 @@ const char* planar2_elastic_damped_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_regressor_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_regressor_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_regressor_sp_in0;
     case 1: return planar2_elastic_damped_regressor_sp_in1;
@@ -2236,7 +2243,7 @@ const casadi_int* planar2_elastic_damped_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_regressor_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_regressor_sp_out0;
     case 1: return planar2_elastic_damped_regressor_sp_out1;
@@ -2247,18 +2254,18 @@ const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i) {
 
 /* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FEEDFORWARD_REGRESSOR)
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_feedforward_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_feedforward_regressor_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_damped_real w16, w17, w18, w19, w20, w21, w22;
   w0 = x3[0] + x3[1];
   w1 = cos(x0[0]);
   w2 = sin(x0[0]);
@@ -2433,15 +2440,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_feedforwar
   }
 }
 
-int planar2_elastic_damped_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_feedforward_regressor(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_feedforward_regressor_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, arg[3] ? arg[3] : planar2_elastic_damped_zeros, arg[4] ? arg[4] : planar2_elastic_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_damped_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[2];
+int planar2_elastic_damped_feedforward_regressor_flat(const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real phi_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real Y[2], planar2_elastic_damped_real tau_d0[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[6];
+  planar2_elastic_damped_real* res[2];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !phi_d || !params || !Y || !tau_d0) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q_d, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -2466,7 +2473,7 @@ int planar2_elastic_damped_feedforward_regressor_flat(const casadi_real q_d[2], 
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_feedforward_regressor_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2474,11 +2481,11 @@ int planar2_elastic_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int planar2_elastic_damped_feedforward_regressor_n_in(void) { return 6; }
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_damped_feedforward_regressor_n_out(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_n_out(void) { return 2; }
 
-const char* planar2_elastic_damped_feedforward_regressor_name_in(casadi_int i) {
+const char* planar2_elastic_damped_feedforward_regressor_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -2490,7 +2497,7 @@ const char* planar2_elastic_damped_feedforward_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_feedforward_regressor_name_out(casadi_int i) {
+const char* planar2_elastic_damped_feedforward_regressor_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau_d0";
@@ -2498,7 +2505,7 @@ const char* planar2_elastic_damped_feedforward_regressor_name_out(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_regressor_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_feedforward_regressor_sp_in0;
     case 1: return planar2_elastic_damped_feedforward_regressor_sp_in1;
@@ -2510,7 +2517,7 @@ const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_in(casad
   }
 }
 
-const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_regressor_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_feedforward_regressor_sp_out0;
     case 1: return planar2_elastic_damped_feedforward_regressor_sp_out1;
@@ -2521,13 +2528,13 @@ const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_out(casa
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_elastic_damped_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_elastic_damped_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_forward_kinematics_body(const planar2_elastic_damped_real* x0, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -2560,15 +2567,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_forward_ki
   }
 }
 
-int planar2_elastic_damped_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_forward_kinematics(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_forward_kinematics_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_damped_forward_kinematics_flat(const planar2_elastic_damped_real q[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real position[3], planar2_elastic_damped_real rotation[9], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[2];
+  planar2_elastic_damped_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -2585,7 +2592,7 @@ int planar2_elastic_damped_forward_kinematics_flat(const casadi_real q[2], const
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_forward_kinematics_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2593,11 +2600,11 @@ int planar2_elastic_damped_forward_kinematics_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_elastic_damped_forward_kinematics_n_in(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_damped_forward_kinematics_n_out(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_elastic_damped_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_elastic_damped_forward_kinematics_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -2605,7 +2612,7 @@ const char* planar2_elastic_damped_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_elastic_damped_forward_kinematics_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -2613,7 +2620,7 @@ const char* planar2_elastic_damped_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_forward_kinematics_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_forward_kinematics_sp_in0;
     case 1: return planar2_elastic_damped_forward_kinematics_sp_in1;
@@ -2621,7 +2628,7 @@ const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_forward_kinematics_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_forward_kinematics_sp_out0;
     case 1: return planar2_elastic_damped_forward_kinematics_sp_out1;
@@ -2632,12 +2639,12 @@ const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_out(casadi_
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_JACOBIAN)
-static const casadi_int planar2_elastic_damped_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_jacobian_body(const planar2_elastic_damped_real* x0, planar2_elastic_damped_real* r0) {
+  planar2_elastic_damped_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -2659,15 +2666,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_jacobian_b
   }
 }
 
-int planar2_elastic_damped_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_jacobian(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_jacobian_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_damped_jacobian_flat(const planar2_elastic_damped_real q[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real J[12], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[2];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(q, 2)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -2681,7 +2688,7 @@ int planar2_elastic_damped_jacobian_flat(const casadi_real q[2], const casadi_re
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_jacobian_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2689,11 +2696,11 @@ int planar2_elastic_damped_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_elastic_damped_jacobian_n_in(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_damped_jacobian_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_jacobian_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_jacobian_name_in(casadi_int i) {
+const char* planar2_elastic_damped_jacobian_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -2701,14 +2708,14 @@ const char* planar2_elastic_damped_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_jacobian_name_out(casadi_int i) {
+const char* planar2_elastic_damped_jacobian_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_jacobian_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_jacobian_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_jacobian_sp_in0;
     case 1: return planar2_elastic_damped_jacobian_sp_in1;
@@ -2716,7 +2723,7 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_jacobian_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_jacobian_sp_out0;
     default: return 0;
@@ -2727,10 +2734,10 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_init_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, planar2_elastic_damped_real* r0) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_damped_real w32, w33, w34, w35, w36, w37;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -2982,19 +2989,19 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_i
 #endif
 
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_INIT)
-static const casadi_int planar2_elastic_damped_observer_init_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_init_sp_out0[3] = {12, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_init_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_init_sp_out0[3] = {12, 1, 1};
 
-int planar2_elastic_damped_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_observer_init(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_observer_init_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_damped_observer_init_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real p_hat[12], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[2];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -3008,7 +3015,7 @@ int planar2_elastic_damped_observer_init_flat(const casadi_real x[8], const casa
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_observer_init_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3016,11 +3023,11 @@ int planar2_elastic_damped_observer_init_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_elastic_damped_observer_init_n_in(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_damped_observer_init_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_observer_init_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_observer_init_name_in(casadi_int i) {
+const char* planar2_elastic_damped_observer_init_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -3028,14 +3035,14 @@ const char* planar2_elastic_damped_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_observer_init_name_out(casadi_int i) {
+const char* planar2_elastic_damped_observer_init_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_observer_init_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_init_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_observer_init_sp_in0;
     case 1: return planar2_elastic_damped_observer_init_sp_in1;
@@ -3043,7 +3050,7 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_init_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_observer_init_sp_out0;
     default: return 0;
@@ -3053,19 +3060,19 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i
 
 /* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_OBSERVER_STEP)
-static const casadi_int planar2_elastic_damped_observer_step_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_step_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_step_sp_in2[3] = {12, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_step_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_step_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_step_sp_out0[3] = {12, 1, 1};
-static const casadi_int planar2_elastic_damped_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_in2[3] = {12, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_out0[3] = {12, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_elastic_damped_observer_init_body, planar2_elastic_damped_observer_step_step1_body */
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_step_step1_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x0[10] * x1[1];
   w1 = x0[8] * x1[0];
   w0 = w1 + w0;
@@ -3090,8 +3097,8 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_s
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_elastic_damped_real)(1e-06 < w2);
+  w6 = (planar2_elastic_damped_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -3125,8 +3132,8 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_s
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_elastic_damped_real)(1e-06 < w2);
+  w5 = (planar2_elastic_damped_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -3161,21 +3168,21 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_s
   }
 }
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_observer_step_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, const planar2_elastic_damped_real* x4, const planar2_elastic_damped_real* x5, planar2_elastic_damped_real* r0, planar2_elastic_damped_real* r1, planar2_elastic_damped_real* w) {
   planar2_elastic_damped_observer_init_body(x0, x5, w);
   planar2_elastic_damped_observer_step_step1_body(w, x1, x2, x3, x4, r0, r1);
 }
 
-int planar2_elastic_damped_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_observer_step(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
   planar2_elastic_damped_observer_step_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, arg[3] ? arg[3] : planar2_elastic_damped_zeros, arg[4] ? arg[4] : planar2_elastic_damped_zeros, arg[5] ? arg[5] : planar2_elastic_damped_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[2];
+int planar2_elastic_damped_observer_step_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real u[2], const planar2_elastic_damped_real p_hat[12], const planar2_elastic_damped_real L[2], const planar2_elastic_damped_real dt[1], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real p_hat_next[12], planar2_elastic_damped_real tau_ext_hat[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[6];
+  planar2_elastic_damped_real* res[2];
   int i;
   if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -3200,7 +3207,7 @@ int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casa
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_observer_step_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3208,11 +3215,11 @@ int planar2_elastic_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_elastic_damped_observer_step_n_in(void) { return 6; }
+planar2_elastic_damped_int planar2_elastic_damped_observer_step_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_damped_observer_step_n_out(void) { return 2; }
+planar2_elastic_damped_int planar2_elastic_damped_observer_step_n_out(void) { return 2; }
 
-const char* planar2_elastic_damped_observer_step_name_in(casadi_int i) {
+const char* planar2_elastic_damped_observer_step_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -3224,7 +3231,7 @@ const char* planar2_elastic_damped_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_observer_step_name_out(casadi_int i) {
+const char* planar2_elastic_damped_observer_step_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -3232,7 +3239,7 @@ const char* planar2_elastic_damped_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_damped_observer_step_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_step_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_observer_step_sp_in0;
     case 1: return planar2_elastic_damped_observer_step_sp_in1;
@@ -3244,7 +3251,7 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_step_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_observer_step_sp_out0;
     case 1: return planar2_elastic_damped_observer_step_sp_out1;
@@ -3255,14 +3262,14 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_ELASTIC_DAMPED_SELECT) || defined(PLANAR2_ELASTIC_DAMPED_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_elastic_damped_dynamics_load_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_damped_dynamics_load_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_damped_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_damped_dynamics_load_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_dynamics_load_body(const planar2_elastic_damped_real* x0, const planar2_elastic_damped_real* x1, const planar2_elastic_damped_real* x2, const planar2_elastic_damped_real* x3, planar2_elastic_damped_real* r0) {
+  planar2_elastic_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -3371,15 +3378,15 @@ static PLANAR2_ELASTIC_DAMPED_OUT_OF_LINE void planar2_elastic_damped_dynamics_l
   }
 }
 
-int planar2_elastic_damped_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_damped_dynamics_load(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_damped_dynamics_load_body(arg[0] ? arg[0] : planar2_elastic_damped_zeros, arg[1] ? arg[1] : planar2_elastic_damped_zeros, arg[2] ? arg[2] : planar2_elastic_damped_zeros, arg[3] ? arg[3] : planar2_elastic_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_damped_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_elastic_damped_dynamics_load_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real u[2], const planar2_elastic_damped_real tau_ext[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real dx[8], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_elastic_damped_real* arg[4];
+  planar2_elastic_damped_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_damped_all_finite(x, 8)) return PLANAR2_ELASTIC_DAMPED_ERR_NONFINITE_INPUT;
@@ -3397,7 +3404,7 @@ int planar2_elastic_damped_dynamics_load_flat(const casadi_real x[8], const casa
   return PLANAR2_ELASTIC_DAMPED_OK;
 }
 
-int planar2_elastic_damped_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_damped_dynamics_load_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3405,11 +3412,11 @@ int planar2_elastic_damped_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_elastic_damped_dynamics_load_n_in(void) { return 4; }
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_damped_dynamics_load_n_out(void) { return 1; }
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_elastic_damped_dynamics_load_name_in(casadi_int i) {
+const char* planar2_elastic_damped_dynamics_load_name_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -3419,14 +3426,14 @@ const char* planar2_elastic_damped_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_damped_dynamics_load_name_out(casadi_int i) {
+const char* planar2_elastic_damped_dynamics_load_name_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_damped_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_load_sparsity_in(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_dynamics_load_sp_in0;
     case 1: return planar2_elastic_damped_dynamics_load_sp_in1;
@@ -3436,7 +3443,7 @@ const casadi_int* planar2_elastic_damped_dynamics_load_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_elastic_damped_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_load_sparsity_out(planar2_elastic_damped_int i) {
   switch (i) {
     case 0: return planar2_elastic_damped_dynamics_load_sp_out0;
     default: return 0;

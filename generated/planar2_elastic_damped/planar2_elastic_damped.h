@@ -30,12 +30,13 @@
 #ifndef PLANAR2_ELASTIC_DAMPED_H
 #define PLANAR2_ELASTIC_DAMPED_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar2_elastic_damped_real values and
+ * planar2_elastic_damped_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar2_elastic_damped_real;
+typedef long long int planar2_elastic_damped_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR2_ELASTIC_DAMPED_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_ELASTIC_DAMPED_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR2_ELASTIC_DAMPED_ERR_NOT_CONVERGED 7
+/* returned by planar2_elastic_damped_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR2_ELASTIC_DAMPED_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_ELASTIC_DAMPED_N 2
 #define PLANAR2_ELASTIC_DAMPED_NP 1
@@ -80,7 +83,9 @@ extern "C" {
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
  * operations: 124
- * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_RES 1
@@ -88,21 +93,23 @@ extern "C" {
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK 8
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_STACK_BOUND 584
-int planar2_elastic_damped_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]);
-int planar2_elastic_damped_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_dynamics_n_in(void);
-casadi_int planar2_elastic_damped_dynamics_n_out(void);
-const char* planar2_elastic_damped_dynamics_name_in(casadi_int i);
-const char* planar2_elastic_damped_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i);
+int planar2_elastic_damped_dynamics(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_dynamics_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real u[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real dx[8], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_SZ_WORK]);
+int planar2_elastic_damped_dynamics_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_n_out(void);
+const char* planar2_elastic_damped_dynamics_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_dynamics_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_sparsity_out(planar2_elastic_damped_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq] (zero dynamics: n)
  * inputs: x[8], params[1]
  * outputs: z[6]
  * operations: 106
- * work: PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK = 6 reals (48 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK = 6 reals (48 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * float: relative error 6.8e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_RES 1
@@ -110,21 +117,23 @@ const casadi_int* planar2_elastic_damped_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK 6
 #define PLANAR2_ELASTIC_DAMPED_PSI_STACK_BOUND 536
-int planar2_elastic_damped_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[6], casadi_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]);
-int planar2_elastic_damped_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_psi_n_in(void);
-casadi_int planar2_elastic_damped_psi_n_out(void);
-const char* planar2_elastic_damped_psi_name_in(casadi_int i);
-const char* planar2_elastic_damped_psi_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_psi_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
+int planar2_elastic_damped_psi(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_psi_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real z[6], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_PSI_SZ_WORK]);
+int planar2_elastic_damped_psi_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_psi_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_psi_n_out(void);
+const char* planar2_elastic_damped_psi_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_psi_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_psi_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_psi_sparsity_out(planar2_elastic_damped_int i);
 
 /* alpha: q3 = alpha(x) + Q(x) u
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 206
- * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_damped_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_RES 1
@@ -132,21 +141,23 @@ const casadi_int* planar2_elastic_damped_psi_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK 2
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_STACK_BOUND 1112
-int planar2_elastic_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]);
-int planar2_elastic_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_alpha_n_in(void);
-casadi_int planar2_elastic_damped_alpha_n_out(void);
-const char* planar2_elastic_damped_alpha_name_in(casadi_int i);
-const char* planar2_elastic_damped_alpha_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_alpha_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i);
+int planar2_elastic_damped_alpha(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_alpha_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real alpha[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_SZ_WORK]);
+int planar2_elastic_damped_alpha_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_alpha_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_alpha_n_out(void);
+const char* planar2_elastic_damped_alpha_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_alpha_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_sparsity_out(planar2_elastic_damped_int i);
 
 /* decoupling: Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
  * operations: 39
- * work: PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_damped_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_damped_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND = 1112 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_RES 1
@@ -154,21 +165,23 @@ const casadi_int* planar2_elastic_damped_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK 4
 #define PLANAR2_ELASTIC_DAMPED_DECOUPLING_STACK_BOUND 1112
-int planar2_elastic_damped_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]);
-int planar2_elastic_damped_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_decoupling_n_in(void);
-casadi_int planar2_elastic_damped_decoupling_n_out(void);
-const char* planar2_elastic_damped_decoupling_name_in(casadi_int i);
-const char* planar2_elastic_damped_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
+int planar2_elastic_damped_decoupling(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_decoupling_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real Q[4], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_DECOUPLING_SZ_WORK]);
+int planar2_elastic_damped_decoupling_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_decoupling_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_decoupling_n_out(void);
+const char* planar2_elastic_damped_decoupling_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_decoupling_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_decoupling_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_decoupling_sparsity_out(planar2_elastic_damped_int i);
 
 /* alpha_decoupling: (q3 = alpha(x) + Q(x) u) and (Q(x) = M(q)^-1 Ds B^-1, Ds the spring damping (LDL^T of M, no inverse)), one evaluation
  * inputs: x[8], params[1]
  * outputs: alpha[2], Q[2x2]
  * operations: 222
- * work: PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 38 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_STACK_BOUND = 856 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 38 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_STACK_BOUND = 856 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_RES 2
@@ -176,21 +189,23 @@ const casadi_int* planar2_elastic_damped_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK 6
 #define PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_STACK_BOUND 856
-int planar2_elastic_damped_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK]);
-int planar2_elastic_damped_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_alpha_decoupling_n_in(void);
-casadi_int planar2_elastic_damped_alpha_decoupling_n_out(void);
-const char* planar2_elastic_damped_alpha_decoupling_name_in(casadi_int i);
-const char* planar2_elastic_damped_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(casadi_int i);
+int planar2_elastic_damped_alpha_decoupling(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_alpha_decoupling_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real alpha[2], planar2_elastic_damped_real Q[4], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_elastic_damped_alpha_decoupling_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_alpha_decoupling_n_out(void);
+const char* planar2_elastic_damped_alpha_decoupling_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_alpha_decoupling_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_decoupling_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(planar2_elastic_damped_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q): then q3 = v
  * inputs: x[8], v[2], params[1]
  * outputs: u[2]
  * operations: 220
- * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND = 864 bytes for the flat call, excluding libm
+ * float: relative error 6.1e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_RES 1
@@ -198,21 +213,23 @@ const casadi_int* planar2_elastic_damped_alpha_decoupling_sparsity_out(casadi_in
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK 2
 #define PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_STACK_BOUND 864
-int planar2_elastic_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
-int planar2_elastic_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_linearizing_control_n_in(void);
-casadi_int planar2_elastic_damped_linearizing_control_n_out(void);
-const char* planar2_elastic_damped_linearizing_control_name_in(casadi_int i);
-const char* planar2_elastic_damped_linearizing_control_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi_int i);
+int planar2_elastic_damped_linearizing_control(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_linearizing_control_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real v[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_elastic_damped_linearizing_control_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_linearizing_control_n_out(void);
+const char* planar2_elastic_damped_linearizing_control_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_linearizing_control_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_linearizing_control_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_linearizing_control_sparsity_out(planar2_elastic_damped_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 506
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1392 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_damped_controller_step0_body, planar2_elastic_damped_controller_continuous_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND = 1392 bytes for the flat call, excluding libm
+ * float: relative error 7.3e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_RES 1
@@ -220,21 +237,33 @@ const casadi_int* planar2_elastic_damped_linearizing_control_sparsity_out(casadi
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_W 16
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK 18
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_STACK_BOUND 1392
-int planar2_elastic_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
-int planar2_elastic_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_controller_n_in(void);
-casadi_int planar2_elastic_damped_controller_n_out(void);
-const char* planar2_elastic_damped_controller_name_in(casadi_int i);
-const char* planar2_elastic_damped_controller_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_controller_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
+int planar2_elastic_damped_controller(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_controller_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
+int planar2_elastic_damped_controller_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_controller_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_controller_n_out(void);
+const char* planar2_elastic_damped_controller_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_controller_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_sparsity_out(planar2_elastic_damped_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. planar2_elastic_damped_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PLANAR2_ELASTIC_DAMPED_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PLANAR2_ELASTIC_DAMPED_CONTROL_PERIOD| > 1e-06 * PLANAR2_ELASTIC_DAMPED_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what planar2_elastic_damped_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PLANAR2_ELASTIC_DAMPED_CONTROL_RATE_HZ 1000.0
+#define PLANAR2_ELASTIC_DAMPED_CONTROL_PERIOD 0.001
+int planar2_elastic_damped_controller_checked(planar2_elastic_damped_real dt, const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q3_d] + sum_j P_j (z_d^[j] - z_j)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], params[1]
  * outputs: u[2]
  * operations: 247
- * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1008 bytes for the flat call, excluding libm
+ * float: relative error 3.1e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -242,21 +271,23 @@ const casadi_int* planar2_elastic_damped_controller_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK 2
 #define PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_STACK_BOUND 1008
-int planar2_elastic_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real params[1], casadi_real u[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int planar2_elastic_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_controller_continuous_n_in(void);
-casadi_int planar2_elastic_damped_controller_continuous_n_out(void);
-const char* planar2_elastic_damped_controller_continuous_name_in(casadi_int i);
-const char* planar2_elastic_damped_controller_continuous_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casadi_int i);
+int planar2_elastic_damped_controller_continuous(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_controller_continuous_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real u[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_damped_controller_continuous_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_controller_continuous_n_out(void);
+const char* planar2_elastic_damped_controller_continuous_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_controller_continuous_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_continuous_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_controller_continuous_sparsity_out(planar2_elastic_damped_int i);
 
 /* feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2], dphi_d[2], phi_static[2]
  * operations: 204
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 35 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 976 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 35 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND = 976 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_RES 6
@@ -264,21 +295,23 @@ const casadi_int* planar2_elastic_damped_controller_continuous_sparsity_out(casa
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK 12
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_STACK_BOUND 976
-int planar2_elastic_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]);
-int planar2_elastic_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_feedforward_n_in(void);
-casadi_int planar2_elastic_damped_feedforward_n_out(void);
-const char* planar2_elastic_damped_feedforward_name_in(casadi_int i);
-const char* planar2_elastic_damped_feedforward_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_feedforward_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_feedforward_sparsity_out(casadi_int i);
+int planar2_elastic_damped_feedforward(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_feedforward_flat(const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real phi_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real theta_d[2], planar2_elastic_damped_real dtheta_d[2], planar2_elastic_damped_real ddtheta_d[2], planar2_elastic_damped_real tau_d[2], planar2_elastic_damped_real dphi_d[2], planar2_elastic_damped_real phi_static[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_SZ_WORK]);
+int planar2_elastic_damped_feedforward_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_n_out(void);
+const char* planar2_elastic_damped_feedforward_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_feedforward_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_sparsity_out(planar2_elastic_damped_int i);
 
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_RES 2
@@ -286,21 +319,23 @@ const casadi_int* planar2_elastic_damped_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_STACK_BOUND 544
-int planar2_elastic_damped_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK]);
-int planar2_elastic_damped_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_regressor_n_in(void);
-casadi_int planar2_elastic_damped_regressor_n_out(void);
-const char* planar2_elastic_damped_regressor_name_in(casadi_int i);
-const char* planar2_elastic_damped_regressor_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i);
+int planar2_elastic_damped_regressor(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_regressor_flat(const planar2_elastic_damped_real q[2], const planar2_elastic_damped_real dq[2], const planar2_elastic_damped_real ddq[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real Y[2], planar2_elastic_damped_real tau0[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK]);
+int planar2_elastic_damped_regressor_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_regressor_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_regressor_n_out(void);
+const char* planar2_elastic_damped_regressor_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_regressor_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_regressor_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_regressor_sparsity_out(planar2_elastic_damped_int i);
 
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], phi_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 196
- * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 23 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 768 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 23 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND = 768 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -308,21 +343,23 @@ const casadi_int* planar2_elastic_damped_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_STACK_BOUND 768
-int planar2_elastic_damped_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
-int planar2_elastic_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_feedforward_regressor_n_in(void);
-casadi_int planar2_elastic_damped_feedforward_regressor_n_out(void);
-const char* planar2_elastic_damped_feedforward_regressor_name_in(casadi_int i);
-const char* planar2_elastic_damped_feedforward_regressor_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_out(casadi_int i);
+int planar2_elastic_damped_feedforward_regressor(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_feedforward_regressor_flat(const planar2_elastic_damped_real q_d[2], const planar2_elastic_damped_real dq_d[2], const planar2_elastic_damped_real ddq_d[2], const planar2_elastic_damped_real q3_d[2], const planar2_elastic_damped_real phi_d[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real Y[2], planar2_elastic_damped_real tau_d0[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]);
+int planar2_elastic_damped_feedforward_regressor_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_feedforward_regressor_n_out(void);
+const char* planar2_elastic_damped_feedforward_regressor_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_feedforward_regressor_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_regressor_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_regressor_sparsity_out(planar2_elastic_damped_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * float: relative error 7.3e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_RES 2
@@ -330,21 +367,23 @@ const casadi_int* planar2_elastic_damped_feedforward_regressor_sparsity_out(casa
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK 12
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_STACK_BOUND 400
-int planar2_elastic_damped_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]);
-int planar2_elastic_damped_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_forward_kinematics_n_in(void);
-casadi_int planar2_elastic_damped_forward_kinematics_n_out(void);
-const char* planar2_elastic_damped_forward_kinematics_name_in(casadi_int i);
-const char* planar2_elastic_damped_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_out(casadi_int i);
+int planar2_elastic_damped_forward_kinematics(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_forward_kinematics_flat(const planar2_elastic_damped_real q[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real position[3], planar2_elastic_damped_real rotation[9], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_elastic_damped_forward_kinematics_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_forward_kinematics_n_out(void);
+const char* planar2_elastic_damped_forward_kinematics_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_forward_kinematics_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_forward_kinematics_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_forward_kinematics_sparsity_out(planar2_elastic_damped_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_RES 1
@@ -352,21 +391,23 @@ const casadi_int* planar2_elastic_damped_forward_kinematics_sparsity_out(casadi_
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK 12
 #define PLANAR2_ELASTIC_DAMPED_JACOBIAN_STACK_BOUND 312
-int planar2_elastic_damped_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]);
-int planar2_elastic_damped_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_jacobian_n_in(void);
-casadi_int planar2_elastic_damped_jacobian_n_out(void);
-const char* planar2_elastic_damped_jacobian_name_in(casadi_int i);
-const char* planar2_elastic_damped_jacobian_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i);
+int planar2_elastic_damped_jacobian(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_jacobian_flat(const planar2_elastic_damped_real q[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real J[12], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_JACOBIAN_SZ_WORK]);
+int planar2_elastic_damped_jacobian_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_jacobian_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_jacobian_n_out(void);
+const char* planar2_elastic_damped_jacobian_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_jacobian_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_jacobian_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_jacobian_sparsity_out(planar2_elastic_damped_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[8], params[1]
  * outputs: p_hat[12]
  * operations: 272
- * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 38 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 38 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_RES 1
@@ -374,21 +415,23 @@ const casadi_int* planar2_elastic_damped_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK 12
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_STACK_BOUND 840
-int planar2_elastic_damped_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]);
-int planar2_elastic_damped_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_observer_init_n_in(void);
-casadi_int planar2_elastic_damped_observer_init_n_out(void);
-const char* planar2_elastic_damped_observer_init_name_in(casadi_int i);
-const char* planar2_elastic_damped_observer_init_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i);
+int planar2_elastic_damped_observer_init(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_observer_init_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real p_hat[12], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_INIT_SZ_WORK]);
+int planar2_elastic_damped_observer_init_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_observer_init_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_observer_init_n_out(void);
+const char* planar2_elastic_damped_observer_init_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_observer_init_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_init_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_init_sparsity_out(planar2_elastic_damped_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 367
- * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_elastic_damped_observer_init_body, planar2_elastic_damped_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_elastic_damped_observer_init_body, planar2_elastic_damped_observer_step_step1_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
+ * float: relative error 5.3e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_RES 2
@@ -396,21 +439,23 @@ const casadi_int* planar2_elastic_damped_observer_init_sparsity_out(casadi_int i
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_W 12
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK 26
 #define PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_STACK_BOUND 1200
-int planar2_elastic_damped_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_observer_step_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]);
-int planar2_elastic_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_observer_step_n_in(void);
-casadi_int planar2_elastic_damped_observer_step_n_out(void);
-const char* planar2_elastic_damped_observer_step_name_in(casadi_int i);
-const char* planar2_elastic_damped_observer_step_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i);
+int planar2_elastic_damped_observer_step(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_observer_step_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real u[2], const planar2_elastic_damped_real p_hat[12], const planar2_elastic_damped_real L[2], const planar2_elastic_damped_real dt[1], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real p_hat_next[12], planar2_elastic_damped_real tau_ext_hat[2], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_OBSERVER_STEP_SZ_WORK]);
+int planar2_elastic_damped_observer_step_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_observer_step_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_observer_step_n_out(void);
+const char* planar2_elastic_damped_observer_step_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_observer_step_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_step_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_observer_step_sparsity_out(planar2_elastic_damped_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
  * operations: 134
- * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_RES 1
@@ -418,15 +463,15 @@ const casadi_int* planar2_elastic_damped_observer_step_sparsity_out(casadi_int i
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK 8
 #define PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_STACK_BOUND 632
-int planar2_elastic_damped_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_damped_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]);
-int planar2_elastic_damped_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_damped_dynamics_load_n_in(void);
-casadi_int planar2_elastic_damped_dynamics_load_n_out(void);
-const char* planar2_elastic_damped_dynamics_load_name_in(casadi_int i);
-const char* planar2_elastic_damped_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar2_elastic_damped_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_damped_dynamics_load_sparsity_out(casadi_int i);
+int planar2_elastic_damped_dynamics_load(const planar2_elastic_damped_real** arg, planar2_elastic_damped_real** res, planar2_elastic_damped_int* iw, planar2_elastic_damped_real* w, int mem);
+int planar2_elastic_damped_dynamics_load_flat(const planar2_elastic_damped_real x[8], const planar2_elastic_damped_real u[2], const planar2_elastic_damped_real tau_ext[2], const planar2_elastic_damped_real params[1], planar2_elastic_damped_real dx[8], planar2_elastic_damped_real work[PLANAR2_ELASTIC_DAMPED_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_elastic_damped_dynamics_load_work(planar2_elastic_damped_int* sz_arg, planar2_elastic_damped_int* sz_res, planar2_elastic_damped_int* sz_iw, planar2_elastic_damped_int* sz_w);
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_n_in(void);
+planar2_elastic_damped_int planar2_elastic_damped_dynamics_load_n_out(void);
+const char* planar2_elastic_damped_dynamics_load_name_in(planar2_elastic_damped_int i);
+const char* planar2_elastic_damped_dynamics_load_name_out(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_load_sparsity_in(planar2_elastic_damped_int i);
+const planar2_elastic_damped_int* planar2_elastic_damped_dynamics_load_sparsity_out(planar2_elastic_damped_int i);
 
 #ifdef __cplusplus
 }

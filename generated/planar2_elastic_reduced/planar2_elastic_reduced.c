@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS_LOAD)
-static int planar2_elastic_reduced_all_finite(const casadi_real* v, int n) {
+static int planar2_elastic_reduced_all_finite(const planar2_elastic_reduced_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_elastic_reduced_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_elastic_reduced_zeros[8] = {0};
+static const planar2_elastic_reduced_real planar2_elastic_reduced_zeros[8] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS)
-static const casadi_int planar2_elastic_reduced_dynamics_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_dynamics_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_dynamics_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -130,15 +130,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_dynamics
   }
 }
 
-int planar2_elastic_reduced_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_dynamics(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_dynamics_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_reduced_dynamics_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real u[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real dx[8], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[3];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -154,7 +154,7 @@ int planar2_elastic_reduced_dynamics_flat(const casadi_real x[8], const casadi_r
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_dynamics_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -162,11 +162,11 @@ int planar2_elastic_reduced_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_dynamics_n_in(void) { return 3; }
+planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_reduced_dynamics_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_dynamics_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_dynamics_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -175,14 +175,14 @@ const char* planar2_elastic_reduced_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_dynamics_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_dynamics_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_dynamics_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_dynamics_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_dynamics_sp_in0;
     case 1: return planar2_elastic_reduced_dynamics_sp_in1;
@@ -191,7 +191,7 @@ const casadi_int* planar2_elastic_reduced_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_dynamics_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_dynamics_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_dynamics_sp_out0;
     default: return 0;
@@ -201,13 +201,13 @@ const casadi_int* planar2_elastic_reduced_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3] */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI)
-static const casadi_int planar2_elastic_reduced_psi_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_psi_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_psi_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_psi_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_psi_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -384,15 +384,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_psi_body
   }
 }
 
-int planar2_elastic_reduced_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_psi(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_psi_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_reduced_psi_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real z[8], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_PSI_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -406,7 +406,7 @@ int planar2_elastic_reduced_psi_flat(const casadi_real x[8], const casadi_real p
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_psi_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -414,11 +414,11 @@ int planar2_elastic_reduced_psi_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_psi_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_psi_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_psi_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_psi_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_psi_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_psi_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -426,14 +426,14 @@ const char* planar2_elastic_reduced_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_psi_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_psi_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_psi_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_psi_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_psi_sp_in0;
     case 1: return planar2_elastic_reduced_psi_sp_in1;
@@ -441,7 +441,7 @@ const casadi_int* planar2_elastic_reduced_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_psi_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_psi_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_psi_sp_out0;
     default: return 0;
@@ -451,13 +451,13 @@ const casadi_int* planar2_elastic_reduced_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_PSI_INV)
-static const casadi_int planar2_elastic_reduced_psi_inv_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_psi_inv_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_psi_inv_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_psi_inv_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_psi_inv_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_psi_inv_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_psi_inv_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28;
   w0 = 0.5 * x0[2];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -617,15 +617,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_psi_inv_
   }
 }
 
-int planar2_elastic_reduced_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_psi_inv(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_psi_inv_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_psi_inv_flat(const casadi_real z[8], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_reduced_psi_inv_flat(const planar2_elastic_reduced_real z[8], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real x[8], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_PSI_INV_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !z || !params || !x) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(z, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -639,7 +639,7 @@ int planar2_elastic_reduced_psi_inv_flat(const casadi_real z[8], const casadi_re
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_psi_inv_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -647,11 +647,11 @@ int planar2_elastic_reduced_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_psi_inv_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_psi_inv_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_psi_inv_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_psi_inv_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_psi_inv_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "params";
@@ -659,14 +659,14 @@ const char* planar2_elastic_reduced_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_psi_inv_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_psi_inv_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_psi_inv_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_psi_inv_sp_in0;
     case 1: return planar2_elastic_reduced_psi_inv_sp_in1;
@@ -674,7 +674,7 @@ const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_psi_inv_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_psi_inv_sp_out0;
     default: return 0;
@@ -684,26 +684,26 @@ const casadi_int* planar2_elastic_reduced_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: q4 = alpha(x) + Q(x) tau */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA)
-static const casadi_int planar2_elastic_reduced_alpha_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_alpha_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_alpha_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_alpha_sp_out0[3] = {2, 1, 1};
 
 /* alpha is composed of calls: planar2_elastic_reduced_alpha_decoupling_body */
-static void planar2_elastic_reduced_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_reduced_alpha_decoupling_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1);
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_alpha_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0) {
   planar2_elastic_reduced_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_elastic_reduced_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_alpha(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_alpha_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_reduced_alpha_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real alpha[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -717,7 +717,7 @@ int planar2_elastic_reduced_alpha_flat(const casadi_real x[8], const casadi_real
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_alpha_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -725,11 +725,11 @@ int planar2_elastic_reduced_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_alpha_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_alpha_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_alpha_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_alpha_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_alpha_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -737,14 +737,14 @@ const char* planar2_elastic_reduced_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_alpha_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_alpha_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_alpha_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_alpha_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_alpha_sp_in0;
     case 1: return planar2_elastic_reduced_alpha_sp_in1;
@@ -752,7 +752,7 @@ const casadi_int* planar2_elastic_reduced_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_alpha_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_alpha_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_alpha_sp_out0;
     default: return 0;
@@ -762,26 +762,26 @@ const casadi_int* planar2_elastic_reduced_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING)
-static const casadi_int planar2_elastic_reduced_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_decoupling_sp_out0[3] = {2, 2, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_decoupling_sp_out0[3] = {2, 2, 1};
 
 /* decoupling is composed of calls: planar2_elastic_reduced_alpha_decoupling_body */
-static void planar2_elastic_reduced_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_reduced_alpha_decoupling_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1);
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_decoupling_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0) {
   planar2_elastic_reduced_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_elastic_reduced_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_decoupling(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_decoupling_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_reduced_decoupling_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real Q[4], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -795,7 +795,7 @@ int planar2_elastic_reduced_decoupling_flat(const casadi_real x[8], const casadi
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_decoupling_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -803,11 +803,11 @@ int planar2_elastic_reduced_decoupling_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_decoupling_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_decoupling_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_decoupling_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_decoupling_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -815,14 +815,14 @@ const char* planar2_elastic_reduced_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_decoupling_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_decoupling_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_decoupling_sp_in0;
     case 1: return planar2_elastic_reduced_decoupling_sp_in1;
@@ -830,7 +830,7 @@ const casadi_int* planar2_elastic_reduced_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_decoupling_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_decoupling_sp_out0;
     default: return 0;
@@ -841,11 +841,11 @@ const casadi_int* planar2_elastic_reduced_decoupling_sparsity_out(casadi_int i) 
 /* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_alpha_decoupling_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_reduced_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_reduced_real w48, w49, w50, w51, w52, w53;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -1180,20 +1180,20 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_alpha_de
 #endif
 
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_elastic_reduced_alpha_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_alpha_decoupling_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_alpha_decoupling_sp_out1[3] = {2, 2, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_alpha_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_alpha_decoupling_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_alpha_decoupling_sp_out1[3] = {2, 2, 1};
 
-int planar2_elastic_reduced_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_alpha_decoupling(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_alpha_decoupling_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_reduced_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_reduced_alpha_decoupling_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real alpha[2], planar2_elastic_reduced_real Q[4], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -1210,7 +1210,7 @@ int planar2_elastic_reduced_alpha_decoupling_flat(const casadi_real x[8], const 
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_alpha_decoupling_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1218,11 +1218,11 @@ int planar2_elastic_reduced_alpha_decoupling_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_alpha_decoupling_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_alpha_decoupling_n_out(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_elastic_reduced_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_alpha_decoupling_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1230,7 +1230,7 @@ const char* planar2_elastic_reduced_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_alpha_decoupling_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -1238,7 +1238,7 @@ const char* planar2_elastic_reduced_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_alpha_decoupling_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_alpha_decoupling_sp_in0;
     case 1: return planar2_elastic_reduced_alpha_decoupling_sp_in1;
@@ -1246,7 +1246,7 @@ const casadi_int* planar2_elastic_reduced_alpha_decoupling_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_elastic_reduced_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_alpha_decoupling_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_alpha_decoupling_sp_out0;
     case 1: return planar2_elastic_reduced_alpha_decoupling_sp_out1;
@@ -1257,16 +1257,16 @@ const casadi_int* planar2_elastic_reduced_alpha_decoupling_sparsity_out(casadi_i
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_elastic_reduced_linearizing_control_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_linearizing_control_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_linearizing_control_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_linearizing_control_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_linearizing_control_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_linearizing_control_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_linearizing_control_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_reduced_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_reduced_real w48, w49, w50, w51;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -1594,15 +1594,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_lineariz
   }
 }
 
-int planar2_elastic_reduced_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_linearizing_control(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_linearizing_control_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_reduced_linearizing_control_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real v[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real tau[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[3];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !v || !params || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -1618,7 +1618,7 @@ int planar2_elastic_reduced_linearizing_control_flat(const casadi_real x[8], con
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_linearizing_control_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1626,11 +1626,11 @@ int planar2_elastic_reduced_linearizing_control_work(casadi_int* sz_arg, casadi_
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_linearizing_control_n_in(void) { return 3; }
+planar2_elastic_reduced_int planar2_elastic_reduced_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_reduced_linearizing_control_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_linearizing_control_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_linearizing_control_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -1639,14 +1639,14 @@ const char* planar2_elastic_reduced_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_linearizing_control_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_linearizing_control_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_linearizing_control_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_linearizing_control_sp_in0;
     case 1: return planar2_elastic_reduced_linearizing_control_sp_in1;
@@ -1655,7 +1655,7 @@ const casadi_int* planar2_elastic_reduced_linearizing_control_sparsity_in(casadi
   }
 }
 
-const casadi_int* planar2_elastic_reduced_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_linearizing_control_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_linearizing_control_sp_out0;
     default: return 0;
@@ -1665,22 +1665,22 @@ const casadi_int* planar2_elastic_reduced_linearizing_control_sparsity_out(casad
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD)
-static const casadi_int planar2_elastic_reduced_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_sp_out3[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_feedforward_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, const planar2_elastic_reduced_real* x4, const planar2_elastic_reduced_real* x5, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1, planar2_elastic_reduced_real* r2, planar2_elastic_reduced_real* r3) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_reduced_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_reduced_real w48, w49;
   w0 = 0.5 * x1[0];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -1979,15 +1979,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_feedforw
   }
 }
 
-int planar2_elastic_reduced_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_feedforward(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_feedforward_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, arg[3] ? arg[3] : planar2_elastic_reduced_zeros, arg[4] ? arg[4] : planar2_elastic_reduced_zeros, arg[5] ? arg[5] : planar2_elastic_reduced_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
-int planar2_elastic_reduced_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[4];
+int planar2_elastic_reduced_feedforward_flat(const planar2_elastic_reduced_real q_d[2], const planar2_elastic_reduced_real dq_d[2], const planar2_elastic_reduced_real ddq_d[2], const planar2_elastic_reduced_real q3_d[2], const planar2_elastic_reduced_real q4_d[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real theta_d[2], planar2_elastic_reduced_real dtheta_d[2], planar2_elastic_reduced_real ddtheta_d[2], planar2_elastic_reduced_real tau_d[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[6];
+  planar2_elastic_reduced_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -2018,7 +2018,7 @@ int planar2_elastic_reduced_feedforward_flat(const casadi_real q_d[2], const cas
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_feedforward_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -2026,11 +2026,11 @@ int planar2_elastic_reduced_feedforward_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_feedforward_n_in(void) { return 6; }
+planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_reduced_feedforward_n_out(void) { return 4; }
+planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_n_out(void) { return 4; }
 
-const char* planar2_elastic_reduced_feedforward_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_feedforward_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -2042,7 +2042,7 @@ const char* planar2_elastic_reduced_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_feedforward_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_feedforward_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -2052,7 +2052,7 @@ const char* planar2_elastic_reduced_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_feedforward_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_feedforward_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_feedforward_sp_in0;
     case 1: return planar2_elastic_reduced_feedforward_sp_in1;
@@ -2064,7 +2064,7 @@ const casadi_int* planar2_elastic_reduced_feedforward_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_elastic_reduced_feedforward_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_feedforward_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_feedforward_sp_out0;
     case 1: return planar2_elastic_reduced_feedforward_sp_out1;
@@ -2077,23 +2077,23 @@ const casadi_int* planar2_elastic_reduced_feedforward_sparsity_out(casadi_int i)
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER)
-static const casadi_int planar2_elastic_reduced_controller_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_sp_out0[3] = {2, 1, 1};
 
 /* controller is composed of calls: planar2_elastic_reduced_controller_step0_body, planar2_elastic_reduced_controller_continuous_body */
-static void planar2_elastic_reduced_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0);
+static void planar2_elastic_reduced_controller_continuous_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, const planar2_elastic_reduced_real* x4, const planar2_elastic_reduced_real* x5, const planar2_elastic_reduced_real* x6, planar2_elastic_reduced_real* r0);
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controller_step0_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, const planar2_elastic_reduced_real* x4, const planar2_elastic_reduced_real* x5, const planar2_elastic_reduced_real* x6, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1, planar2_elastic_reduced_real* r2, planar2_elastic_reduced_real* r3, planar2_elastic_reduced_real* r4, planar2_elastic_reduced_real* r5) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_reduced_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_reduced_real w48, w49, w50, w51;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -2519,21 +2519,21 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controll
   r5[1] = x5[1];
 }
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* w) {
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controller_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, const planar2_elastic_reduced_real* x4, const planar2_elastic_reduced_real* x5, const planar2_elastic_reduced_real* x6, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* w) {
   planar2_elastic_reduced_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, w, w + 8, w + 10, w + 12, w + 14, w + 16);
   planar2_elastic_reduced_controller_continuous_body(w, w + 8, w + 10, w + 12, w + 14, w + 16, x6, r0);
 }
 
-int planar2_elastic_reduced_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_controller(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 18 reals of w that _work reports hold the values between the calls */
   planar2_elastic_reduced_controller_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, arg[3] ? arg[3] : planar2_elastic_reduced_zeros, arg[4] ? arg[4] : planar2_elastic_reduced_zeros, arg[5] ? arg[5] : planar2_elastic_reduced_zeros, arg[6] ? arg[6] : planar2_elastic_reduced_zeros, res[0], w);
   return 0;
 }
 
-int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[1];
+int planar2_elastic_reduced_controller_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real q_d[2], const planar2_elastic_reduced_real dq_d[2], const planar2_elastic_reduced_real ddq_d[2], const planar2_elastic_reduced_real q3_d[2], const planar2_elastic_reduced_real q4_d[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real tau[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[7];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -2557,7 +2557,14 @@ int planar2_elastic_reduced_controller_flat(const casadi_real x[8], const casadi
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_elastic_reduced_controller_checked(planar2_elastic_reduced_real dt, const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real q_d[2], const planar2_elastic_reduced_real dq_d[2], const planar2_elastic_reduced_real ddq_d[2], const planar2_elastic_reduced_real q3_d[2], const planar2_elastic_reduced_real q4_d[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real tau[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_ELASTIC_REDUCED_CONTROL_PERIOD) <= 1e-06 * PLANAR2_ELASTIC_REDUCED_CONTROL_PERIOD))
+    return PLANAR2_ELASTIC_REDUCED_ERR_RATE_MISMATCH;
+  return planar2_elastic_reduced_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, params, tau, work);
+}
+
+int planar2_elastic_reduced_controller_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2565,11 +2572,11 @@ int planar2_elastic_reduced_controller_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_controller_n_in(void) { return 7; }
+planar2_elastic_reduced_int planar2_elastic_reduced_controller_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_reduced_controller_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_controller_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_controller_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_controller_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2582,14 +2589,14 @@ const char* planar2_elastic_reduced_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_controller_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_controller_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_controller_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_controller_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_controller_sp_in0;
     case 1: return planar2_elastic_reduced_controller_sp_in1;
@@ -2602,7 +2609,7 @@ const casadi_int* planar2_elastic_reduced_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_controller_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_controller_sp_out0;
     default: return 0;
@@ -2613,11 +2620,11 @@ const casadi_int* planar2_elastic_reduced_controller_sparsity_out(casadi_int i) 
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controller_continuous_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, const planar2_elastic_reduced_real* x4, const planar2_elastic_reduced_real* x5, const planar2_elastic_reduced_real* x6, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_reduced_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_reduced_real w48, w49, w50, w51;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x6[0];
   w2 = w1 * w0;
@@ -2971,24 +2978,24 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_controll
 #endif
 
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_controller_continuous_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_sp_out0[3] = {2, 1, 1};
 
-int planar2_elastic_reduced_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_controller_continuous(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_controller_continuous_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, arg[3] ? arg[3] : planar2_elastic_reduced_zeros, arg[4] ? arg[4] : planar2_elastic_reduced_zeros, arg[5] ? arg[5] : planar2_elastic_reduced_zeros, arg[6] ? arg[6] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[1];
+int planar2_elastic_reduced_controller_continuous_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real q_d[2], const planar2_elastic_reduced_real dq_d[2], const planar2_elastic_reduced_real ddq_d[2], const planar2_elastic_reduced_real q3_d[2], const planar2_elastic_reduced_real q4_d[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real tau[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[7];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !tau) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -3012,7 +3019,7 @@ int planar2_elastic_reduced_controller_continuous_flat(const casadi_real x[8], c
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_controller_continuous_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3020,11 +3027,11 @@ int planar2_elastic_reduced_controller_continuous_work(casadi_int* sz_arg, casad
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_controller_continuous_n_in(void) { return 7; }
+planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_reduced_controller_continuous_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_controller_continuous_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_controller_continuous_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3037,14 +3044,14 @@ const char* planar2_elastic_reduced_controller_continuous_name_in(casadi_int i) 
   }
 }
 
-const char* planar2_elastic_reduced_controller_continuous_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_controller_continuous_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_controller_continuous_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_controller_continuous_sp_in0;
     case 1: return planar2_elastic_reduced_controller_continuous_sp_in1;
@@ -3057,7 +3064,7 @@ const casadi_int* planar2_elastic_reduced_controller_continuous_sparsity_in(casa
   }
 }
 
-const casadi_int* planar2_elastic_reduced_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_controller_continuous_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_controller_continuous_sp_out0;
     default: return 0;
@@ -3067,15 +3074,15 @@ const casadi_int* planar2_elastic_reduced_controller_continuous_sparsity_out(cas
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_REGRESSOR)
-static const casadi_int planar2_elastic_reduced_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_regressor_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -3138,15 +3145,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_regresso
   }
 }
 
-int planar2_elastic_reduced_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_regressor(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_regressor_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_reduced_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_elastic_reduced_regressor_flat(const planar2_elastic_reduced_real q[2], const planar2_elastic_reduced_real dq[2], const planar2_elastic_reduced_real ddq[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real Y[2], planar2_elastic_reduced_real tau0[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[4];
+  planar2_elastic_reduced_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -3167,7 +3174,7 @@ int planar2_elastic_reduced_regressor_flat(const casadi_real q[2], const casadi_
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_regressor_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3175,11 +3182,11 @@ int planar2_elastic_reduced_regressor_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_regressor_n_in(void) { return 4; }
+planar2_elastic_reduced_int planar2_elastic_reduced_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_reduced_regressor_n_out(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_regressor_n_out(void) { return 2; }
 
-const char* planar2_elastic_reduced_regressor_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_regressor_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -3189,7 +3196,7 @@ const char* planar2_elastic_reduced_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_regressor_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_regressor_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -3197,7 +3204,7 @@ const char* planar2_elastic_reduced_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_regressor_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_regressor_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_regressor_sp_in0;
     case 1: return planar2_elastic_reduced_regressor_sp_in1;
@@ -3207,7 +3214,7 @@ const casadi_int* planar2_elastic_reduced_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_regressor_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_regressor_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_regressor_sp_out0;
     case 1: return planar2_elastic_reduced_regressor_sp_out1;
@@ -3218,19 +3225,19 @@ const casadi_int* planar2_elastic_reduced_regressor_sparsity_out(casadi_int i) {
 
 /* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FEEDFORWARD_REGRESSOR)
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_in5[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_feedforward_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_feedforward_regressor_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, const planar2_elastic_reduced_real* x4, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_reduced_real w32;
   w0 = x4[0] + x4[1];
   w1 = sin(x0[0]);
   w1 = 9.81 * w1;
@@ -3511,15 +3518,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_feedforw
   }
 }
 
-int planar2_elastic_reduced_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_feedforward_regressor(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_feedforward_regressor_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, arg[3] ? arg[3] : planar2_elastic_reduced_zeros, arg[4] ? arg[4] : planar2_elastic_reduced_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_reduced_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[2];
+int planar2_elastic_reduced_feedforward_regressor_flat(const planar2_elastic_reduced_real q_d[2], const planar2_elastic_reduced_real dq_d[2], const planar2_elastic_reduced_real ddq_d[2], const planar2_elastic_reduced_real q3_d[2], const planar2_elastic_reduced_real q4_d[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real Y[2], planar2_elastic_reduced_real tau_d0[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[6];
+  planar2_elastic_reduced_real* res[2];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !params || !Y || !tau_d0) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q_d, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -3544,7 +3551,7 @@ int planar2_elastic_reduced_feedforward_regressor_flat(const casadi_real q_d[2],
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_feedforward_regressor_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3552,11 +3559,11 @@ int planar2_elastic_reduced_feedforward_regressor_work(casadi_int* sz_arg, casad
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_feedforward_regressor_n_in(void) { return 6; }
+planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_n_in(void) { return 6; }
 
-casadi_int planar2_elastic_reduced_feedforward_regressor_n_out(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_feedforward_regressor_n_out(void) { return 2; }
 
-const char* planar2_elastic_reduced_feedforward_regressor_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_feedforward_regressor_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -3568,7 +3575,7 @@ const char* planar2_elastic_reduced_feedforward_regressor_name_in(casadi_int i) 
   }
 }
 
-const char* planar2_elastic_reduced_feedforward_regressor_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_feedforward_regressor_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau_d0";
@@ -3576,7 +3583,7 @@ const char* planar2_elastic_reduced_feedforward_regressor_name_out(casadi_int i)
   }
 }
 
-const casadi_int* planar2_elastic_reduced_feedforward_regressor_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_feedforward_regressor_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_feedforward_regressor_sp_in0;
     case 1: return planar2_elastic_reduced_feedforward_regressor_sp_in1;
@@ -3588,7 +3595,7 @@ const casadi_int* planar2_elastic_reduced_feedforward_regressor_sparsity_in(casa
   }
 }
 
-const casadi_int* planar2_elastic_reduced_feedforward_regressor_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_feedforward_regressor_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_feedforward_regressor_sp_out0;
     case 1: return planar2_elastic_reduced_feedforward_regressor_sp_out1;
@@ -3599,13 +3606,13 @@ const casadi_int* planar2_elastic_reduced_feedforward_regressor_sparsity_out(cas
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_elastic_reduced_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_elastic_reduced_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_forward_kinematics_body(const planar2_elastic_reduced_real* x0, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -3638,15 +3645,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_forward_
   }
 }
 
-int planar2_elastic_reduced_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_forward_kinematics(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_forward_kinematics_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_reduced_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_reduced_forward_kinematics_flat(const planar2_elastic_reduced_real q[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real position[3], planar2_elastic_reduced_real rotation[9], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -3663,7 +3670,7 @@ int planar2_elastic_reduced_forward_kinematics_flat(const casadi_real q[2], cons
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_forward_kinematics_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3671,11 +3678,11 @@ int planar2_elastic_reduced_forward_kinematics_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_forward_kinematics_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_forward_kinematics_n_out(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_elastic_reduced_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_forward_kinematics_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -3683,7 +3690,7 @@ const char* planar2_elastic_reduced_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_forward_kinematics_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -3691,7 +3698,7 @@ const char* planar2_elastic_reduced_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_forward_kinematics_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_forward_kinematics_sp_in0;
     case 1: return planar2_elastic_reduced_forward_kinematics_sp_in1;
@@ -3699,7 +3706,7 @@ const casadi_int* planar2_elastic_reduced_forward_kinematics_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_elastic_reduced_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_forward_kinematics_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_forward_kinematics_sp_out0;
     case 1: return planar2_elastic_reduced_forward_kinematics_sp_out1;
@@ -3710,12 +3717,12 @@ const casadi_int* planar2_elastic_reduced_forward_kinematics_sparsity_out(casadi
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_JACOBIAN)
-static const casadi_int planar2_elastic_reduced_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_jacobian_body(const planar2_elastic_reduced_real* x0, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -3737,15 +3744,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_jacobian
   }
 }
 
-int planar2_elastic_reduced_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_jacobian(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_jacobian_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_REDUCED_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_reduced_jacobian_flat(const planar2_elastic_reduced_real q[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real J[12], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_JACOBIAN_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(q, 2)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -3759,7 +3766,7 @@ int planar2_elastic_reduced_jacobian_flat(const casadi_real q[2], const casadi_r
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_jacobian_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3767,11 +3774,11 @@ int planar2_elastic_reduced_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_jacobian_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_jacobian_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_jacobian_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_jacobian_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_jacobian_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -3779,14 +3786,14 @@ const char* planar2_elastic_reduced_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_jacobian_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_jacobian_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_jacobian_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_jacobian_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_jacobian_sp_in0;
     case 1: return planar2_elastic_reduced_jacobian_sp_in1;
@@ -3794,7 +3801,7 @@ const casadi_int* planar2_elastic_reduced_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_jacobian_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_jacobian_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_jacobian_sp_out0;
     default: return 0;
@@ -3805,10 +3812,10 @@ const casadi_int* planar2_elastic_reduced_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer_init_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_reduced_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_reduced_real w32, w33, w34, w35;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -4040,19 +4047,19 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer
 #endif
 
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_INIT)
-static const casadi_int planar2_elastic_reduced_observer_init_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_init_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_init_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_init_sp_out0[3] = {8, 1, 1};
 
-int planar2_elastic_reduced_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_observer_init(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_observer_init_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_reduced_observer_init_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real p_hat[8], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[2];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -4066,7 +4073,7 @@ int planar2_elastic_reduced_observer_init_flat(const casadi_real x[8], const cas
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_observer_init_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4074,11 +4081,11 @@ int planar2_elastic_reduced_observer_init_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_observer_init_n_in(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_reduced_observer_init_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_observer_init_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_observer_init_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_observer_init_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -4086,14 +4093,14 @@ const char* planar2_elastic_reduced_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_observer_init_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_observer_init_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_observer_init_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_observer_init_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_observer_init_sp_in0;
     case 1: return planar2_elastic_reduced_observer_init_sp_in1;
@@ -4101,7 +4108,7 @@ const casadi_int* planar2_elastic_reduced_observer_init_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_elastic_reduced_observer_init_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_observer_init_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_observer_init_sp_out0;
     default: return 0;
@@ -4111,18 +4118,18 @@ const casadi_int* planar2_elastic_reduced_observer_init_sparsity_out(casadi_int 
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_OBSERVER_STEP)
-static const casadi_int planar2_elastic_reduced_observer_step_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_step_sp_in1[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_step_sp_out0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_sp_in1[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_elastic_reduced_observer_init_body, planar2_elastic_reduced_observer_step_step1_body */
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer_step_step1_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x1[6] - x0[6];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -4139,8 +4146,8 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_elastic_reduced_real)(1e-06 < w2);
+  w6 = (planar2_elastic_reduced_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -4166,8 +4173,8 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_elastic_reduced_real)(1e-06 < w2);
+  w5 = (planar2_elastic_reduced_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -4198,21 +4205,21 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer
   }
 }
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_observer_step_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, const planar2_elastic_reduced_real* x4, planar2_elastic_reduced_real* r0, planar2_elastic_reduced_real* r1, planar2_elastic_reduced_real* w) {
   planar2_elastic_reduced_observer_init_body(x0, x4, w);
   planar2_elastic_reduced_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar2_elastic_reduced_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_observer_step(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_elastic_reduced_observer_step_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, arg[3] ? arg[3] : planar2_elastic_reduced_zeros, arg[4] ? arg[4] : planar2_elastic_reduced_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_elastic_reduced_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_elastic_reduced_observer_step_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real p_hat[8], const planar2_elastic_reduced_real L[2], const planar2_elastic_reduced_real dt[1], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real p_hat_next[8], planar2_elastic_reduced_real tau_ext_hat[2], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[5];
+  planar2_elastic_reduced_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -4235,7 +4242,7 @@ int planar2_elastic_reduced_observer_step_flat(const casadi_real x[8], const cas
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_observer_step_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4243,11 +4250,11 @@ int planar2_elastic_reduced_observer_step_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_observer_step_n_in(void) { return 5; }
+planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_elastic_reduced_observer_step_n_out(void) { return 2; }
+planar2_elastic_reduced_int planar2_elastic_reduced_observer_step_n_out(void) { return 2; }
 
-const char* planar2_elastic_reduced_observer_step_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_observer_step_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -4258,7 +4265,7 @@ const char* planar2_elastic_reduced_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_observer_step_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_observer_step_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -4266,7 +4273,7 @@ const char* planar2_elastic_reduced_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_reduced_observer_step_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_observer_step_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_observer_step_sp_in0;
     case 1: return planar2_elastic_reduced_observer_step_sp_in1;
@@ -4277,7 +4284,7 @@ const casadi_int* planar2_elastic_reduced_observer_step_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_elastic_reduced_observer_step_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_observer_step_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_observer_step_sp_out0;
     case 1: return planar2_elastic_reduced_observer_step_sp_out1;
@@ -4288,14 +4295,14 @@ const casadi_int* planar2_elastic_reduced_observer_step_sparsity_out(casadi_int 
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_ELASTIC_REDUCED_SELECT) || defined(PLANAR2_ELASTIC_REDUCED_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_elastic_reduced_dynamics_load_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_reduced_dynamics_load_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_reduced_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_reduced_dynamics_load_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_load_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_load_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_dynamics_load_body(const planar2_elastic_reduced_real* x0, const planar2_elastic_reduced_real* x1, const planar2_elastic_reduced_real* x2, const planar2_elastic_reduced_real* x3, planar2_elastic_reduced_real* r0) {
+  planar2_elastic_reduced_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -4398,15 +4405,15 @@ static PLANAR2_ELASTIC_REDUCED_OUT_OF_LINE void planar2_elastic_reduced_dynamics
   }
 }
 
-int planar2_elastic_reduced_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_reduced_dynamics_load(const planar2_elastic_reduced_real** arg, planar2_elastic_reduced_real** res, planar2_elastic_reduced_int* iw, planar2_elastic_reduced_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_reduced_dynamics_load_body(arg[0] ? arg[0] : planar2_elastic_reduced_zeros, arg[1] ? arg[1] : planar2_elastic_reduced_zeros, arg[2] ? arg[2] : planar2_elastic_reduced_zeros, arg[3] ? arg[3] : planar2_elastic_reduced_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_reduced_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_elastic_reduced_dynamics_load_flat(const planar2_elastic_reduced_real x[8], const planar2_elastic_reduced_real u[2], const planar2_elastic_reduced_real tau_ext[2], const planar2_elastic_reduced_real params[1], planar2_elastic_reduced_real dx[8], planar2_elastic_reduced_real work[PLANAR2_ELASTIC_REDUCED_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_elastic_reduced_real* arg[4];
+  planar2_elastic_reduced_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_REDUCED_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_reduced_all_finite(x, 8)) return PLANAR2_ELASTIC_REDUCED_ERR_NONFINITE_INPUT;
@@ -4424,7 +4431,7 @@ int planar2_elastic_reduced_dynamics_load_flat(const casadi_real x[8], const cas
   return PLANAR2_ELASTIC_REDUCED_OK;
 }
 
-int planar2_elastic_reduced_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_reduced_dynamics_load_work(planar2_elastic_reduced_int* sz_arg, planar2_elastic_reduced_int* sz_res, planar2_elastic_reduced_int* sz_iw, planar2_elastic_reduced_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4432,11 +4439,11 @@ int planar2_elastic_reduced_dynamics_load_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_elastic_reduced_dynamics_load_n_in(void) { return 4; }
+planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_reduced_dynamics_load_n_out(void) { return 1; }
+planar2_elastic_reduced_int planar2_elastic_reduced_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_elastic_reduced_dynamics_load_name_in(casadi_int i) {
+const char* planar2_elastic_reduced_dynamics_load_name_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -4446,14 +4453,14 @@ const char* planar2_elastic_reduced_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_reduced_dynamics_load_name_out(casadi_int i) {
+const char* planar2_elastic_reduced_dynamics_load_name_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_reduced_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_dynamics_load_sparsity_in(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_dynamics_load_sp_in0;
     case 1: return planar2_elastic_reduced_dynamics_load_sp_in1;
@@ -4463,7 +4470,7 @@ const casadi_int* planar2_elastic_reduced_dynamics_load_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_elastic_reduced_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_elastic_reduced_int* planar2_elastic_reduced_dynamics_load_sparsity_out(planar2_elastic_reduced_int i) {
   switch (i) {
     case 0: return planar2_elastic_reduced_dynamics_load_sp_out0;
     default: return 0;

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_TIP_WITH_PSI) || defined(PLANAR2_ELASTIC_TIP_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA) || defined(PLANAR2_ELASTIC_TIP_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_TIP_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_TIP_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_TIP_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_TIP_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_TIP_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_TIP_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_TIP_WITH_DYNAMICS_LOAD)
-static int planar2_elastic_tip_all_finite(const casadi_real* v, int n) {
+static int planar2_elastic_tip_all_finite(const planar2_elastic_tip_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_elastic_tip_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_DYNAMICS) || defined(PLANAR2_ELASTIC_TIP_WITH_PSI) || defined(PLANAR2_ELASTIC_TIP_WITH_PSI_INV) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA) || defined(PLANAR2_ELASTIC_TIP_WITH_DECOUPLING) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_TIP_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ELASTIC_TIP_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_TIP_WITH_REGRESSOR) || defined(PLANAR2_ELASTIC_TIP_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_ELASTIC_TIP_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ELASTIC_TIP_WITH_JACOBIAN) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_STEP) || defined(PLANAR2_ELASTIC_TIP_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_elastic_tip_zeros[8] = {0};
+static const planar2_elastic_tip_real planar2_elastic_tip_zeros[8] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_DYNAMICS)
-static const casadi_int planar2_elastic_tip_dynamics_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_dynamics_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_dynamics_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -130,15 +130,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_dynamics_body(co
   }
 }
 
-int planar2_elastic_tip_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_dynamics(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_dynamics_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_tip_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_tip_dynamics_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real u[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real dx[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[3];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -154,7 +154,7 @@ int planar2_elastic_tip_dynamics_flat(const casadi_real x[8], const casadi_real 
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_dynamics_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -162,11 +162,11 @@ int planar2_elastic_tip_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_elastic_tip_dynamics_n_in(void) { return 3; }
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_tip_dynamics_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_dynamics_name_in(casadi_int i) {
+const char* planar2_elastic_tip_dynamics_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -175,14 +175,14 @@ const char* planar2_elastic_tip_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_dynamics_name_out(casadi_int i) {
+const char* planar2_elastic_tip_dynamics_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_dynamics_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_dynamics_sp_in0;
     case 1: return planar2_elastic_tip_dynamics_sp_in1;
@@ -191,7 +191,7 @@ const casadi_int* planar2_elastic_tip_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_dynamics_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_dynamics_sp_out0;
     default: return 0;
@@ -201,14 +201,14 @@ const casadi_int* planar2_elastic_tip_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [tip (2)] */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_PSI)
-static const casadi_int planar2_elastic_tip_psi_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_psi_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_psi_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_psi_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45;
   w0 = sin(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -560,15 +560,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_body(const c
   }
 }
 
-int planar2_elastic_tip_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_psi(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_psi_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_tip_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_tip_psi_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real z[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_PSI_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[2];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -582,7 +582,7 @@ int planar2_elastic_tip_psi_flat(const casadi_real x[8], const casadi_real param
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_psi_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -590,11 +590,11 @@ int planar2_elastic_tip_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int planar2_elastic_tip_psi_n_in(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_psi_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_tip_psi_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_psi_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_psi_name_in(casadi_int i) {
+const char* planar2_elastic_tip_psi_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -602,14 +602,14 @@ const char* planar2_elastic_tip_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_psi_name_out(casadi_int i) {
+const char* planar2_elastic_tip_psi_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_psi_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_psi_sp_in0;
     case 1: return planar2_elastic_tip_psi_sp_in1;
@@ -617,7 +617,7 @@ const casadi_int* planar2_elastic_tip_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_psi_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_psi_sp_out0;
     default: return 0;
@@ -627,16 +627,16 @@ const casadi_int* planar2_elastic_tip_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_PSI_INV)
-static const casadi_int planar2_elastic_tip_psi_inv_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_psi_inv_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_psi_inv_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_psi_inv_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_psi_inv_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_psi_inv_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_psi_inv_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_psi_inv_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_inv_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_inv_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_tip_real w48, w49, w50, w51, w52, w53, w54, w55;
   w0 = cos(x1[1]);
   w1 = sin(x1[0]);
   w2 = w1 * w0;
@@ -1685,15 +1685,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_inv_body(con
   }
 }
 
-int planar2_elastic_tip_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_psi_inv(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_psi_inv_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_inv_domain(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_inv_domain(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
   w0 = cos(x1[1]);
   w1 = sin(x1[0]);
   w2 = w1 * w0;
@@ -2441,9 +2441,9 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_psi_inv_domain(c
   }
 }
 
-int planar2_elastic_tip_psi_inv_flat(const casadi_real z[8], const casadi_real q_guess[2], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_tip_psi_inv_flat(const planar2_elastic_tip_real z[8], const planar2_elastic_tip_real q_guess[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real x[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[3];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !z || !q_guess || !params || !x) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(z, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -2466,7 +2466,7 @@ int planar2_elastic_tip_psi_inv_flat(const casadi_real z[8], const casadi_real q
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_psi_inv_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2474,11 +2474,11 @@ int planar2_elastic_tip_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_elastic_tip_psi_inv_n_in(void) { return 3; }
+planar2_elastic_tip_int planar2_elastic_tip_psi_inv_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_tip_psi_inv_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_psi_inv_name_in(casadi_int i) {
+const char* planar2_elastic_tip_psi_inv_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "q_guess";
@@ -2487,14 +2487,14 @@ const char* planar2_elastic_tip_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_psi_inv_name_out(casadi_int i) {
+const char* planar2_elastic_tip_psi_inv_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_psi_inv_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_inv_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_psi_inv_sp_in0;
     case 1: return planar2_elastic_tip_psi_inv_sp_in1;
@@ -2503,7 +2503,7 @@ const casadi_int* planar2_elastic_tip_psi_inv_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_inv_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_psi_inv_sp_out0;
     default: return 0;
@@ -2513,26 +2513,26 @@ const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA)
-static const casadi_int planar2_elastic_tip_alpha_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_alpha_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_alpha_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_alpha_sp_out0[3] = {2, 1, 1};
 
 /* alpha is composed of calls: planar2_elastic_tip_alpha_decoupling_body */
-static void planar2_elastic_tip_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_tip_alpha_decoupling_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1);
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_alpha_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0) {
   planar2_elastic_tip_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_elastic_tip_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_alpha(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_alpha_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_tip_alpha_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real alpha[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[2];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -2546,7 +2546,7 @@ int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real par
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_alpha_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2554,11 +2554,11 @@ int planar2_elastic_tip_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar2_elastic_tip_alpha_n_in(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_tip_alpha_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_alpha_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_alpha_name_in(casadi_int i) {
+const char* planar2_elastic_tip_alpha_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -2566,14 +2566,14 @@ const char* planar2_elastic_tip_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_alpha_name_out(casadi_int i) {
+const char* planar2_elastic_tip_alpha_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_alpha_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_alpha_sp_in0;
     case 1: return planar2_elastic_tip_alpha_sp_in1;
@@ -2581,7 +2581,7 @@ const casadi_int* planar2_elastic_tip_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_alpha_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_alpha_sp_out0;
     default: return 0;
@@ -2591,26 +2591,26 @@ const casadi_int* planar2_elastic_tip_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = H(q) Q_q(x), H = dh/dq */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_DECOUPLING)
-static const casadi_int planar2_elastic_tip_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_decoupling_sp_out0[3] = {2, 2, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_decoupling_sp_out0[3] = {2, 2, 1};
 
 /* decoupling is composed of calls: planar2_elastic_tip_alpha_decoupling_body */
-static void planar2_elastic_tip_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_elastic_tip_alpha_decoupling_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1);
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_decoupling_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0) {
   planar2_elastic_tip_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_elastic_tip_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_decoupling(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_decoupling_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_tip_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_tip_decoupling_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real Q[4], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[2];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -2624,7 +2624,7 @@ int planar2_elastic_tip_decoupling_flat(const casadi_real x[8], const casadi_rea
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_decoupling_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2632,11 +2632,11 @@ int planar2_elastic_tip_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_elastic_tip_decoupling_n_in(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_tip_decoupling_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_decoupling_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_tip_decoupling_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -2644,14 +2644,14 @@ const char* planar2_elastic_tip_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_tip_decoupling_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_decoupling_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_decoupling_sp_in0;
     case 1: return planar2_elastic_tip_decoupling_sp_in1;
@@ -2659,7 +2659,7 @@ const casadi_int* planar2_elastic_tip_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_decoupling_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_decoupling_sp_out0;
     default: return 0;
@@ -2670,11 +2670,11 @@ const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA) || defined(PLANAR2_ELASTIC_TIP_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_alpha_decoupling_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_tip_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w2 = cos(x0[0]);
@@ -3226,20 +3226,20 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_alpha_decoupling
 #endif
 
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_elastic_tip_alpha_decoupling_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_alpha_decoupling_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_alpha_decoupling_sp_out1[3] = {2, 2, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_sp_out1[3] = {2, 2, 1};
 
-int planar2_elastic_tip_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_alpha_decoupling(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_alpha_decoupling_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_tip_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_tip_alpha_decoupling_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real alpha[2], planar2_elastic_tip_real Q[4], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[2];
+  planar2_elastic_tip_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -3256,7 +3256,7 @@ int planar2_elastic_tip_alpha_decoupling_flat(const casadi_real x[8], const casa
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_alpha_decoupling_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3264,11 +3264,11 @@ int planar2_elastic_tip_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_elastic_tip_alpha_decoupling_n_in(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_tip_alpha_decoupling_n_out(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_elastic_tip_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_elastic_tip_alpha_decoupling_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -3276,7 +3276,7 @@ const char* planar2_elastic_tip_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_elastic_tip_alpha_decoupling_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -3284,7 +3284,7 @@ const char* planar2_elastic_tip_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_decoupling_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_alpha_decoupling_sp_in0;
     case 1: return planar2_elastic_tip_alpha_decoupling_sp_in1;
@@ -3292,7 +3292,7 @@ const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_alpha_decoupling_sp_out0;
     case 1: return planar2_elastic_tip_alpha_decoupling_sp_out1;
@@ -3303,17 +3303,17 @@ const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(casadi_int i
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4)) */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_elastic_tip_linearizing_control_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_linearizing_control_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_linearizing_control_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_linearizing_control_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_tip_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_elastic_tip_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -3868,15 +3868,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_linearizing_cont
   }
 }
 
-int planar2_elastic_tip_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_linearizing_control(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_linearizing_control_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_linearizing_control_domain(const planar2_elastic_tip_real* x0, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   w0 = cos(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -3922,9 +3922,9 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_linearizing_cont
   }
 }
 
-int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_elastic_tip_linearizing_control_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real v[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[3];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !v || !params || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -3944,7 +3944,7 @@ int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const c
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_linearizing_control_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3952,11 +3952,11 @@ int planar2_elastic_tip_linearizing_control_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_elastic_tip_linearizing_control_n_in(void) { return 3; }
+planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_elastic_tip_linearizing_control_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_linearizing_control_name_in(casadi_int i) {
+const char* planar2_elastic_tip_linearizing_control_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -3965,14 +3965,14 @@ const char* planar2_elastic_tip_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_linearizing_control_name_out(casadi_int i) {
+const char* planar2_elastic_tip_linearizing_control_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_linearizing_control_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_linearizing_control_sp_in0;
     case 1: return planar2_elastic_tip_linearizing_control_sp_in1;
@@ -3981,7 +3981,7 @@ const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_in(casadi_int
   }
 }
 
-const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_linearizing_control_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_linearizing_control_sp_out0;
     default: return 0;
@@ -3991,27 +3991,27 @@ const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_out(casadi_in
 
 /* ---- feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_FEEDFORWARD)
-static const casadi_int planar2_elastic_tip_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_out3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_out4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_sp_out5[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_out4[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_sp_out5[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, const planar2_elastic_tip_real* x4, const planar2_elastic_tip_real* x5, const planar2_elastic_tip_real* x6, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1, planar2_elastic_tip_real* r2, planar2_elastic_tip_real* r3, planar2_elastic_tip_real* r4, planar2_elastic_tip_real* r5) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_tip_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_elastic_tip_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_elastic_tip_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89;
   w0 = cos(x5[1]);
   w1 = sin(x5[0]);
   w2 = w1 * w0;
@@ -5369,15 +5369,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_body
   }
 }
 
-int planar2_elastic_tip_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_feedforward(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_feedforward_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, arg[3] ? arg[3] : planar2_elastic_tip_zeros, arg[4] ? arg[4] : planar2_elastic_tip_zeros, arg[5] ? arg[5] : planar2_elastic_tip_zeros, arg[6] ? arg[6] : planar2_elastic_tip_zeros, res[0], res[1], res[2], res[3], res[4], res[5]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_domain(const casadi_real* x0, const casadi_real* x5, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_domain(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x5, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
   w0 = cos(x5[1]);
   w1 = sin(x5[0]);
   w2 = w1 * w0;
@@ -6125,9 +6125,9 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_doma
   }
 }
 
-int planar2_elastic_tip_feedforward_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real params[1], casadi_real q_d[2], casadi_real dq_d[2], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[6];
+int planar2_elastic_tip_feedforward_flat(const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real q_guess[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real q_d[2], planar2_elastic_tip_real dq_d[2], planar2_elastic_tip_real theta_d[2], planar2_elastic_tip_real dtheta_d[2], planar2_elastic_tip_real ddtheta_d[2], planar2_elastic_tip_real tau_d[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[7];
+  planar2_elastic_tip_real* res[6];
   int i;
   if (!work || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !q_guess || !params || !q_d || !dq_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(tip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -6173,7 +6173,7 @@ int planar2_elastic_tip_feedforward_flat(const casadi_real tip_d[2], const casad
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_feedforward_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
@@ -6181,11 +6181,11 @@ int planar2_elastic_tip_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_elastic_tip_feedforward_n_in(void) { return 7; }
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_tip_feedforward_n_out(void) { return 6; }
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_n_out(void) { return 6; }
 
-const char* planar2_elastic_tip_feedforward_name_in(casadi_int i) {
+const char* planar2_elastic_tip_feedforward_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "tip_d";
     case 1: return "dtip_d";
@@ -6198,7 +6198,7 @@ const char* planar2_elastic_tip_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_feedforward_name_out(casadi_int i) {
+const char* planar2_elastic_tip_feedforward_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -6210,7 +6210,7 @@ const char* planar2_elastic_tip_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_feedforward_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_feedforward_sp_in0;
     case 1: return planar2_elastic_tip_feedforward_sp_in1;
@@ -6223,7 +6223,7 @@ const casadi_int* planar2_elastic_tip_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_feedforward_sp_out0;
     case 1: return planar2_elastic_tip_feedforward_sp_out1;
@@ -6238,25 +6238,25 @@ const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER)
-static const casadi_int planar2_elastic_tip_controller_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_sp_out0[3] = {2, 1, 1};
 
 /* controller is composed of calls: planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body */
-static void planar2_elastic_tip_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0);
+static void planar2_elastic_tip_controller_continuous_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, const planar2_elastic_tip_real* x4, const planar2_elastic_tip_real* x5, const planar2_elastic_tip_real* x6, planar2_elastic_tip_real* r0);
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_step0_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, const planar2_elastic_tip_real* x4, const planar2_elastic_tip_real* x5, const planar2_elastic_tip_real* x6, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1, planar2_elastic_tip_real* r2, planar2_elastic_tip_real* r3, planar2_elastic_tip_real* r4, planar2_elastic_tip_real* r5) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_tip_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_elastic_tip_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_elastic_tip_real w80, w81;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -7029,12 +7029,12 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_step0
   r5[1] = x5[1];
 }
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* w) {
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, const planar2_elastic_tip_real* x4, const planar2_elastic_tip_real* x5, const planar2_elastic_tip_real* x6, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* w) {
   planar2_elastic_tip_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, w, w + 8, w + 10, w + 12, w + 14, w + 16);
   planar2_elastic_tip_controller_continuous_body(w, w + 8, w + 10, w + 12, w + 14, w + 16, x6, r0);
 }
 
-int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_controller(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 18 reals of w that _work reports hold the values between the calls */
   planar2_elastic_tip_controller_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, arg[3] ? arg[3] : planar2_elastic_tip_zeros, arg[4] ? arg[4] : planar2_elastic_tip_zeros, arg[5] ? arg[5] : planar2_elastic_tip_zeros, arg[6] ? arg[6] : planar2_elastic_tip_zeros, res[0], w);
@@ -7042,8 +7042,8 @@ int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, c
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_domain(const planar2_elastic_tip_real* x0, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
   w0 = 0.0005 * x0[3];
   w0 = x0[1] + w0;
   w1 = cos(w0);
@@ -7134,9 +7134,9 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_domai
   }
 }
 
-int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[1];
+int planar2_elastic_tip_controller_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[7];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !params || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -7164,7 +7164,14 @@ int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_rea
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_elastic_tip_controller_checked(planar2_elastic_tip_real dt, const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_ELASTIC_TIP_CONTROL_PERIOD) <= 1e-06 * PLANAR2_ELASTIC_TIP_CONTROL_PERIOD))
+    return PLANAR2_ELASTIC_TIP_ERR_RATE_MISMATCH;
+  return planar2_elastic_tip_controller_flat(x, tip_d, dtip_d, ddtip_d, tip3_d, tip4_d, params, tau, work);
+}
+
+int planar2_elastic_tip_controller_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -7172,11 +7179,11 @@ int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_elastic_tip_controller_n_in(void) { return 7; }
+planar2_elastic_tip_int planar2_elastic_tip_controller_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_tip_controller_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_controller_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_controller_name_in(casadi_int i) {
+const char* planar2_elastic_tip_controller_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "tip_d";
@@ -7189,14 +7196,14 @@ const char* planar2_elastic_tip_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_controller_name_out(casadi_int i) {
+const char* planar2_elastic_tip_controller_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_controller_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_controller_sp_in0;
     case 1: return planar2_elastic_tip_controller_sp_in1;
@@ -7209,7 +7216,7 @@ const casadi_int* planar2_elastic_tip_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_controller_sp_out0;
     default: return 0;
@@ -7220,13 +7227,13 @@ const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i) {
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j)) */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_continuous_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, const planar2_elastic_tip_real* x4, const planar2_elastic_tip_real* x5, const planar2_elastic_tip_real* x6, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_elastic_tip_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_elastic_tip_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_elastic_tip_real w80, w81;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x6[0];
   w2 = w1 * w0;
@@ -7927,24 +7934,24 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_conti
 #endif
 
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_controller_continuous_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_sp_out0[3] = {2, 1, 1};
 
-int planar2_elastic_tip_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_controller_continuous(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_controller_continuous_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, arg[3] ? arg[3] : planar2_elastic_tip_zeros, arg[4] ? arg[4] : planar2_elastic_tip_zeros, arg[5] ? arg[5] : planar2_elastic_tip_zeros, arg[6] ? arg[6] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_continuous_domain(const planar2_elastic_tip_real* x0, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   w0 = cos(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -7990,9 +7997,9 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_controller_conti
   }
 }
 
-int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[1];
+int planar2_elastic_tip_controller_continuous_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[7];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !params || !tau) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -8020,7 +8027,7 @@ int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_controller_continuous_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -8028,11 +8035,11 @@ int planar2_elastic_tip_controller_continuous_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_elastic_tip_controller_continuous_n_in(void) { return 7; }
+planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_tip_controller_continuous_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_controller_continuous_name_in(casadi_int i) {
+const char* planar2_elastic_tip_controller_continuous_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "tip_d";
@@ -8045,14 +8052,14 @@ const char* planar2_elastic_tip_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_controller_continuous_name_out(casadi_int i) {
+const char* planar2_elastic_tip_controller_continuous_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_continuous_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_controller_continuous_sp_in0;
     case 1: return planar2_elastic_tip_controller_continuous_sp_in1;
@@ -8065,7 +8072,7 @@ const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_continuous_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_controller_continuous_sp_out0;
     default: return 0;
@@ -8075,15 +8082,15 @@ const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_out(casadi_
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_REGRESSOR)
-static const casadi_int planar2_elastic_tip_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_regressor_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -8146,15 +8153,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_regressor_body(c
   }
 }
 
-int planar2_elastic_tip_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_regressor(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_regressor_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_tip_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_elastic_tip_regressor_flat(const planar2_elastic_tip_real q[2], const planar2_elastic_tip_real dq[2], const planar2_elastic_tip_real ddq[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real Y[2], planar2_elastic_tip_real tau0[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[4];
+  planar2_elastic_tip_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(q, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -8175,7 +8182,7 @@ int planar2_elastic_tip_regressor_flat(const casadi_real q[2], const casadi_real
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_regressor_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -8183,11 +8190,11 @@ int planar2_elastic_tip_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_elastic_tip_regressor_n_in(void) { return 4; }
+planar2_elastic_tip_int planar2_elastic_tip_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_tip_regressor_n_out(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_regressor_n_out(void) { return 2; }
 
-const char* planar2_elastic_tip_regressor_name_in(casadi_int i) {
+const char* planar2_elastic_tip_regressor_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -8197,7 +8204,7 @@ const char* planar2_elastic_tip_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_regressor_name_out(casadi_int i) {
+const char* planar2_elastic_tip_regressor_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -8205,7 +8212,7 @@ const char* planar2_elastic_tip_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_regressor_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_regressor_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_regressor_sp_in0;
     case 1: return planar2_elastic_tip_regressor_sp_in1;
@@ -8215,7 +8222,7 @@ const casadi_int* planar2_elastic_tip_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_regressor_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_regressor_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_regressor_sp_out0;
     case 1: return planar2_elastic_tip_regressor_sp_out1;
@@ -8226,20 +8233,20 @@ const casadi_int* planar2_elastic_tip_regressor_sparsity_out(casadi_int i) {
 
 /* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_FEEDFORWARD_REGRESSOR)
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_in5[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_in6[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_regressor_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, const planar2_elastic_tip_real* x4, const planar2_elastic_tip_real* x5, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42;
   w0 = cos(x5[1]);
   w1 = sin(x5[0]);
   w2 = w1 * w0;
@@ -9571,15 +9578,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_regr
   }
 }
 
-int planar2_elastic_tip_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_feedforward_regressor(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_feedforward_regressor_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, arg[3] ? arg[3] : planar2_elastic_tip_zeros, arg[4] ? arg[4] : planar2_elastic_tip_zeros, arg[5] ? arg[5] : planar2_elastic_tip_zeros, res[0], res[1]);
   return 0;
 }
 
 /* domain of feedforward_regressor: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_regressor_domain(const casadi_real* x0, const casadi_real* x5, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_regressor_domain(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x5, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
   w0 = cos(x5[1]);
   w1 = sin(x5[0]);
   w2 = w1 * w0;
@@ -10327,9 +10334,9 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_feedforward_regr
   }
 }
 
-int planar2_elastic_tip_feedforward_regressor_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[2];
+int planar2_elastic_tip_feedforward_regressor_flat(const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real q_guess[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real Y[2], planar2_elastic_tip_real tau_d0[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[7];
+  planar2_elastic_tip_real* res[2];
   int i;
   if (!work || !tip_d || !dtip_d || !ddtip_d || !tip3_d || !tip4_d || !q_guess || !params || !Y || !tau_d0) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(tip_d, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -10363,7 +10370,7 @@ int planar2_elastic_tip_feedforward_regressor_flat(const casadi_real tip_d[2], c
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_feedforward_regressor_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -10371,11 +10378,11 @@ int planar2_elastic_tip_feedforward_regressor_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_elastic_tip_feedforward_regressor_n_in(void) { return 7; }
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_n_in(void) { return 7; }
 
-casadi_int planar2_elastic_tip_feedforward_regressor_n_out(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_n_out(void) { return 2; }
 
-const char* planar2_elastic_tip_feedforward_regressor_name_in(casadi_int i) {
+const char* planar2_elastic_tip_feedforward_regressor_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "tip_d";
     case 1: return "dtip_d";
@@ -10388,7 +10395,7 @@ const char* planar2_elastic_tip_feedforward_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_feedforward_regressor_name_out(casadi_int i) {
+const char* planar2_elastic_tip_feedforward_regressor_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau_d0";
@@ -10396,7 +10403,7 @@ const char* planar2_elastic_tip_feedforward_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_feedforward_regressor_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_regressor_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_feedforward_regressor_sp_in0;
     case 1: return planar2_elastic_tip_feedforward_regressor_sp_in1;
@@ -10409,7 +10416,7 @@ const casadi_int* planar2_elastic_tip_feedforward_regressor_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_elastic_tip_feedforward_regressor_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_regressor_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_feedforward_regressor_sp_out0;
     case 1: return planar2_elastic_tip_feedforward_regressor_sp_out1;
@@ -10420,13 +10427,13 @@ const casadi_int* planar2_elastic_tip_feedforward_regressor_sparsity_out(casadi_
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_elastic_tip_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_elastic_tip_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_forward_kinematics_body(const planar2_elastic_tip_real* x0, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -10459,15 +10466,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_forward_kinemati
   }
 }
 
-int planar2_elastic_tip_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_forward_kinematics(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_forward_kinematics_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_elastic_tip_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_elastic_tip_forward_kinematics_flat(const planar2_elastic_tip_real q[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real position[3], planar2_elastic_tip_real rotation[9], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[2];
+  planar2_elastic_tip_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(q, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -10484,7 +10491,7 @@ int planar2_elastic_tip_forward_kinematics_flat(const casadi_real q[2], const ca
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_forward_kinematics_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -10492,11 +10499,11 @@ int planar2_elastic_tip_forward_kinematics_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_elastic_tip_forward_kinematics_n_in(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_tip_forward_kinematics_n_out(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_elastic_tip_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_elastic_tip_forward_kinematics_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -10504,7 +10511,7 @@ const char* planar2_elastic_tip_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_elastic_tip_forward_kinematics_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -10512,7 +10519,7 @@ const char* planar2_elastic_tip_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_forward_kinematics_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_forward_kinematics_sp_in0;
     case 1: return planar2_elastic_tip_forward_kinematics_sp_in1;
@@ -10520,7 +10527,7 @@ const casadi_int* planar2_elastic_tip_forward_kinematics_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_elastic_tip_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_forward_kinematics_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_forward_kinematics_sp_out0;
     case 1: return planar2_elastic_tip_forward_kinematics_sp_out1;
@@ -10531,12 +10538,12 @@ const casadi_int* planar2_elastic_tip_forward_kinematics_sparsity_out(casadi_int
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_JACOBIAN)
-static const casadi_int planar2_elastic_tip_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_jacobian_body(const planar2_elastic_tip_real* x0, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -10558,15 +10565,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_jacobian_body(co
   }
 }
 
-int planar2_elastic_tip_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_jacobian(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_jacobian_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_tip_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_tip_jacobian_flat(const planar2_elastic_tip_real q[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real J[12], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[2];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(q, 2)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -10580,7 +10587,7 @@ int planar2_elastic_tip_jacobian_flat(const casadi_real q[2], const casadi_real 
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_jacobian_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -10588,11 +10595,11 @@ int planar2_elastic_tip_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_elastic_tip_jacobian_n_in(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_tip_jacobian_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_jacobian_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_jacobian_name_in(casadi_int i) {
+const char* planar2_elastic_tip_jacobian_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -10600,14 +10607,14 @@ const char* planar2_elastic_tip_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_jacobian_name_out(casadi_int i) {
+const char* planar2_elastic_tip_jacobian_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_jacobian_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_jacobian_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_jacobian_sp_in0;
     case 1: return planar2_elastic_tip_jacobian_sp_in1;
@@ -10615,7 +10622,7 @@ const casadi_int* planar2_elastic_tip_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_jacobian_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_jacobian_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_jacobian_sp_out0;
     default: return 0;
@@ -10626,10 +10633,10 @@ const casadi_int* planar2_elastic_tip_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_INIT) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_init_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_elastic_tip_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_elastic_tip_real w32, w33, w34, w35;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -10861,19 +10868,19 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_init_bo
 #endif
 
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_INIT)
-static const casadi_int planar2_elastic_tip_observer_init_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_init_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_init_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_init_sp_out0[3] = {8, 1, 1};
 
-int planar2_elastic_tip_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_observer_init(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_observer_init_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_tip_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_elastic_tip_observer_init_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real p_hat[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[2];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -10887,7 +10894,7 @@ int planar2_elastic_tip_observer_init_flat(const casadi_real x[8], const casadi_
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_observer_init_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -10895,11 +10902,11 @@ int planar2_elastic_tip_observer_init_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_elastic_tip_observer_init_n_in(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_elastic_tip_observer_init_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_observer_init_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_observer_init_name_in(casadi_int i) {
+const char* planar2_elastic_tip_observer_init_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -10907,14 +10914,14 @@ const char* planar2_elastic_tip_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_observer_init_name_out(casadi_int i) {
+const char* planar2_elastic_tip_observer_init_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_observer_init_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_init_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_observer_init_sp_in0;
     case 1: return planar2_elastic_tip_observer_init_sp_in1;
@@ -10922,7 +10929,7 @@ const casadi_int* planar2_elastic_tip_observer_init_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_observer_init_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_init_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_observer_init_sp_out0;
     default: return 0;
@@ -10932,18 +10939,18 @@ const casadi_int* planar2_elastic_tip_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_OBSERVER_STEP)
-static const casadi_int planar2_elastic_tip_observer_step_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_step_sp_in1[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_step_sp_out0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_step_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_step_sp_in1[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_step_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_step_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_elastic_tip_observer_init_body, planar2_elastic_tip_observer_step_step1_body */
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_step_step1_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x1[6] - x0[6];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -10960,8 +10967,8 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_step_st
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_elastic_tip_real)(1e-06 < w2);
+  w6 = (planar2_elastic_tip_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -10987,8 +10994,8 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_step_st
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_elastic_tip_real)(1e-06 < w2);
+  w5 = (planar2_elastic_tip_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -11019,21 +11026,21 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_step_st
   }
 }
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_observer_step_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, const planar2_elastic_tip_real* x4, planar2_elastic_tip_real* r0, planar2_elastic_tip_real* r1, planar2_elastic_tip_real* w) {
   planar2_elastic_tip_observer_init_body(x0, x4, w);
   planar2_elastic_tip_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar2_elastic_tip_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_observer_step(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_elastic_tip_observer_step_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, arg[3] ? arg[3] : planar2_elastic_tip_zeros, arg[4] ? arg[4] : planar2_elastic_tip_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_elastic_tip_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_elastic_tip_observer_step_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real p_hat[8], const planar2_elastic_tip_real L[2], const planar2_elastic_tip_real dt[1], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real p_hat_next[8], planar2_elastic_tip_real tau_ext_hat[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[5];
+  planar2_elastic_tip_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -11056,7 +11063,7 @@ int planar2_elastic_tip_observer_step_flat(const casadi_real x[8], const casadi_
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_observer_step_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -11064,11 +11071,11 @@ int planar2_elastic_tip_observer_step_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_elastic_tip_observer_step_n_in(void) { return 5; }
+planar2_elastic_tip_int planar2_elastic_tip_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_elastic_tip_observer_step_n_out(void) { return 2; }
+planar2_elastic_tip_int planar2_elastic_tip_observer_step_n_out(void) { return 2; }
 
-const char* planar2_elastic_tip_observer_step_name_in(casadi_int i) {
+const char* planar2_elastic_tip_observer_step_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -11079,7 +11086,7 @@ const char* planar2_elastic_tip_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_observer_step_name_out(casadi_int i) {
+const char* planar2_elastic_tip_observer_step_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -11087,7 +11094,7 @@ const char* planar2_elastic_tip_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_observer_step_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_step_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_observer_step_sp_in0;
     case 1: return planar2_elastic_tip_observer_step_sp_in1;
@@ -11098,7 +11105,7 @@ const casadi_int* planar2_elastic_tip_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_observer_step_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_step_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_observer_step_sp_out0;
     case 1: return planar2_elastic_tip_observer_step_sp_out1;
@@ -11109,14 +11116,14 @@ const casadi_int* planar2_elastic_tip_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_ELASTIC_TIP_SELECT) || defined(PLANAR2_ELASTIC_TIP_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_elastic_tip_dynamics_load_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_elastic_tip_dynamics_load_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_elastic_tip_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_elastic_tip_dynamics_load_sp_out0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_sp_in0[3] = {8, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_dynamics_load_body(const planar2_elastic_tip_real* x0, const planar2_elastic_tip_real* x1, const planar2_elastic_tip_real* x2, const planar2_elastic_tip_real* x3, planar2_elastic_tip_real* r0) {
+  planar2_elastic_tip_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -11219,15 +11226,15 @@ static PLANAR2_ELASTIC_TIP_OUT_OF_LINE void planar2_elastic_tip_dynamics_load_bo
   }
 }
 
-int planar2_elastic_tip_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_elastic_tip_dynamics_load(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_elastic_tip_dynamics_load_body(arg[0] ? arg[0] : planar2_elastic_tip_zeros, arg[1] ? arg[1] : planar2_elastic_tip_zeros, arg[2] ? arg[2] : planar2_elastic_tip_zeros, arg[3] ? arg[3] : planar2_elastic_tip_zeros, res[0]);
   return 0;
 }
 
-int planar2_elastic_tip_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_elastic_tip_dynamics_load_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real u[2], const planar2_elastic_tip_real tau_ext[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real dx[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_elastic_tip_real* arg[4];
+  planar2_elastic_tip_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_ELASTIC_TIP_ERR_NULL_ARGUMENT;
   if (!planar2_elastic_tip_all_finite(x, 8)) return PLANAR2_ELASTIC_TIP_ERR_NONFINITE_INPUT;
@@ -11245,7 +11252,7 @@ int planar2_elastic_tip_dynamics_load_flat(const casadi_real x[8], const casadi_
   return PLANAR2_ELASTIC_TIP_OK;
 }
 
-int planar2_elastic_tip_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_elastic_tip_dynamics_load_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -11253,11 +11260,11 @@ int planar2_elastic_tip_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_elastic_tip_dynamics_load_n_in(void) { return 4; }
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_elastic_tip_dynamics_load_n_out(void) { return 1; }
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_elastic_tip_dynamics_load_name_in(casadi_int i) {
+const char* planar2_elastic_tip_dynamics_load_name_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -11267,14 +11274,14 @@ const char* planar2_elastic_tip_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_elastic_tip_dynamics_load_name_out(casadi_int i) {
+const char* planar2_elastic_tip_dynamics_load_name_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_elastic_tip_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_load_sparsity_in(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_dynamics_load_sp_in0;
     case 1: return planar2_elastic_tip_dynamics_load_sp_in1;
@@ -11284,7 +11291,7 @@ const casadi_int* planar2_elastic_tip_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_elastic_tip_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_load_sparsity_out(planar2_elastic_tip_int i) {
   switch (i) {
     case 0: return planar2_elastic_tip_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef PLANAR2_ELASTIC_TIP_H
 #define PLANAR2_ELASTIC_TIP_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar2_elastic_tip_real values and
+ * planar2_elastic_tip_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar2_elastic_tip_real;
+typedef long long int planar2_elastic_tip_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR2_ELASTIC_TIP_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_ELASTIC_TIP_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR2_ELASTIC_TIP_ERR_NOT_CONVERGED 7
+/* returned by planar2_elastic_tip_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR2_ELASTIC_TIP_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_ELASTIC_TIP_N 2
 #define PLANAR2_ELASTIC_TIP_NP 1
@@ -80,7 +83,9 @@ extern "C" {
  * inputs: x[8], u[2], params[1]
  * outputs: dx[8]
  * operations: 116
- * work: PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * float: relative error 7.7e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_RES 1
@@ -88,21 +93,23 @@ extern "C" {
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK 8
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_STACK_BOUND 584
-int planar2_elastic_tip_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_dynamics_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK]);
-int planar2_elastic_tip_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_dynamics_n_in(void);
-casadi_int planar2_elastic_tip_dynamics_n_out(void);
-const char* planar2_elastic_tip_dynamics_name_in(casadi_int i);
-const char* planar2_elastic_tip_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_dynamics_sparsity_out(casadi_int i);
+int planar2_elastic_tip_dynamics(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_dynamics_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real u[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real dx[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_SZ_WORK]);
+int planar2_elastic_tip_dynamics_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_n_out(void);
+const char* planar2_elastic_tip_dynamics_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_dynamics_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_sparsity_out(planar2_elastic_tip_int i);
 
 /* psi: z = Psi(x) = [y; dy; ...; y^(3)] per output block, y = h(q) = [tip (2)]
  * inputs: x[8], params[1]
  * outputs: z[8]
  * operations: 368
- * work: PLANAR2_ELASTIC_TIP_PSI_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND = 936 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_PSI_SZ_WORK = 8 reals (64 bytes, flat); 46 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND = 936 bytes for the flat call, excluding libm
+ * float: relative error 4.3e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_RES 1
@@ -110,21 +117,23 @@ const casadi_int* planar2_elastic_tip_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_PSI_SZ_WORK 8
 #define PLANAR2_ELASTIC_TIP_PSI_STACK_BOUND 936
-int planar2_elastic_tip_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_psi_flat(const casadi_real x[8], const casadi_real params[1], casadi_real z[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_SZ_WORK]);
-int planar2_elastic_tip_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_psi_n_in(void);
-casadi_int planar2_elastic_tip_psi_n_out(void);
-const char* planar2_elastic_tip_psi_name_in(casadi_int i);
-const char* planar2_elastic_tip_psi_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_psi_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_psi_sparsity_out(casadi_int i);
+int planar2_elastic_tip_psi(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_psi_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real z[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_PSI_SZ_WORK]);
+int planar2_elastic_tip_psi_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_psi_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_psi_n_out(void);
+const char* planar2_elastic_tip_psi_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_psi_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_sparsity_out(planar2_elastic_tip_int i);
 
 /* psi_inv: x = Psi^-1(z): q from h(q) = y by 12 Newton steps from q_guess, q^(j) = H^-1 (y^(j) - T_j), then the family's state of the q jet
  * inputs: z[8], q_guess[2], params[1]
  * outputs: x[8]
  * operations: 1066
- * work: PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 56 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND = 1104 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK = 8 reals (64 bytes, flat); 56 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND = 1104 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_RES 1
@@ -132,21 +141,23 @@ const casadi_int* planar2_elastic_tip_psi_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK 8
 #define PLANAR2_ELASTIC_TIP_PSI_INV_STACK_BOUND 1104
-int planar2_elastic_tip_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_psi_inv_flat(const casadi_real z[8], const casadi_real q_guess[2], const casadi_real params[1], casadi_real x[8], casadi_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]);
-int planar2_elastic_tip_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_psi_inv_n_in(void);
-casadi_int planar2_elastic_tip_psi_inv_n_out(void);
-const char* planar2_elastic_tip_psi_inv_name_in(casadi_int i);
-const char* planar2_elastic_tip_psi_inv_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i);
+int planar2_elastic_tip_psi_inv(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_psi_inv_flat(const planar2_elastic_tip_real z[8], const planar2_elastic_tip_real q_guess[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real x[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_PSI_INV_SZ_WORK]);
+int planar2_elastic_tip_psi_inv_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_psi_inv_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_psi_inv_n_out(void);
+const char* planar2_elastic_tip_psi_inv_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_psi_inv_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_inv_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_psi_inv_sparsity_out(planar2_elastic_tip_int i);
 
 /* alpha: y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q
  * inputs: x[8], params[1]
  * outputs: alpha[2]
  * operations: 542
- * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1376 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1376 bytes for the flat call, excluding libm
+ * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_RES 1
@@ -154,21 +165,23 @@ const casadi_int* planar2_elastic_tip_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK 2
 #define PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND 1376
-int planar2_elastic_tip_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_alpha_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]);
-int planar2_elastic_tip_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_alpha_n_in(void);
-casadi_int planar2_elastic_tip_alpha_n_out(void);
-const char* planar2_elastic_tip_alpha_name_in(casadi_int i);
-const char* planar2_elastic_tip_alpha_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_alpha_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_alpha_sparsity_out(casadi_int i);
+int planar2_elastic_tip_alpha(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_alpha_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real alpha[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK]);
+int planar2_elastic_tip_alpha_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_alpha_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_alpha_n_out(void);
+const char* planar2_elastic_tip_alpha_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_alpha_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_sparsity_out(planar2_elastic_tip_int i);
 
 /* decoupling: Q(x) = H(q) Q_q(x), H = dh/dq
  * inputs: x[8], params[1]
  * outputs: Q[2x2]
  * operations: 74
- * work: PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND = 1376 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND = 1376 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_RES 1
@@ -176,21 +189,23 @@ const casadi_int* planar2_elastic_tip_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK 4
 #define PLANAR2_ELASTIC_TIP_DECOUPLING_STACK_BOUND 1376
-int planar2_elastic_tip_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK]);
-int planar2_elastic_tip_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_decoupling_n_in(void);
-casadi_int planar2_elastic_tip_decoupling_n_out(void);
-const char* planar2_elastic_tip_decoupling_name_in(casadi_int i);
-const char* planar2_elastic_tip_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i);
+int planar2_elastic_tip_decoupling(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_decoupling_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real Q[4], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_DECOUPLING_SZ_WORK]);
+int planar2_elastic_tip_decoupling_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_decoupling_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_decoupling_n_out(void);
+const char* planar2_elastic_tip_decoupling_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_decoupling_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_decoupling_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_decoupling_sparsity_out(planar2_elastic_tip_int i);
 
 /* alpha_decoupling: (y^(4) = alpha(x) + Q(x) tau: alpha = T_4 + H alpha_q) and (Q(x) = H(q) Q_q(x), H = dh/dq), one evaluation
  * inputs: x[8], params[1]
  * outputs: alpha[2], Q[2x2]
  * operations: 568
- * work: PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 60 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_STACK_BOUND = 1120 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK = 6 reals (48 bytes, flat); 60 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_STACK_BOUND = 1120 bytes for the flat call, excluding libm
+ * float: relative error 5.3e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_RES 2
@@ -198,21 +213,23 @@ const casadi_int* planar2_elastic_tip_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK 6
 #define PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_STACK_BOUND 1120
-int planar2_elastic_tip_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_alpha_decoupling_flat(const casadi_real x[8], const casadi_real params[1], casadi_real alpha[2], casadi_real Q[4], casadi_real work[PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK]);
-int planar2_elastic_tip_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_alpha_decoupling_n_in(void);
-casadi_int planar2_elastic_tip_alpha_decoupling_n_out(void);
-const char* planar2_elastic_tip_alpha_decoupling_name_in(casadi_int i);
-const char* planar2_elastic_tip_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(casadi_int i);
+int planar2_elastic_tip_alpha_decoupling(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_alpha_decoupling_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real alpha[2], planar2_elastic_tip_real Q[4], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_elastic_tip_alpha_decoupling_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_alpha_decoupling_n_out(void);
+const char* planar2_elastic_tip_alpha_decoupling_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_alpha_decoupling_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_decoupling_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(planar2_elastic_tip_int i);
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = (q-linearizing control)(H^-1 (v - T_4))
  * inputs: x[8], v[2], params[1]
  * outputs: tau[2]
  * operations: 575
- * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 76 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1344 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 76 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1344 bytes for the flat call, excluding libm
+ * float: relative error 9.1e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_RES 1
@@ -220,21 +237,23 @@ const casadi_int* planar2_elastic_tip_alpha_decoupling_sparsity_out(casadi_int i
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK 2
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND 1344
-int planar2_elastic_tip_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_linearizing_control_flat(const casadi_real x[8], const casadi_real v[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]);
-int planar2_elastic_tip_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_linearizing_control_n_in(void);
-casadi_int planar2_elastic_tip_linearizing_control_n_out(void);
-const char* planar2_elastic_tip_linearizing_control_name_in(casadi_int i);
-const char* planar2_elastic_tip_linearizing_control_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_out(casadi_int i);
+int planar2_elastic_tip_linearizing_control(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_linearizing_control_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real v[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_elastic_tip_linearizing_control_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_linearizing_control_n_out(void);
+const char* planar2_elastic_tip_linearizing_control_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_linearizing_control_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_linearizing_control_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_linearizing_control_sparsity_out(planar2_elastic_tip_int i);
 
 /* feedforward: the q_d jet from the y_d jet (Newton from q_guess, then q_d^(j) = H^-1 (y_d^(j) - T_j)), then the family's feedforward
  * inputs: tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], q_guess[2], params[1]
  * outputs: q_d[2], dq_d[2], theta_d[2], dtheta_d[2], ddtheta_d[2], tau_d[2]
  * operations: 1369
- * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 90 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 90 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * float: relative error 5.9e-06, 5.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_RES 6
@@ -242,21 +261,23 @@ const casadi_int* planar2_elastic_tip_linearizing_control_sparsity_out(casadi_in
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK 12
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND 1688
-int planar2_elastic_tip_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_feedforward_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real params[1], casadi_real q_d[2], casadi_real dq_d[2], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]);
-int planar2_elastic_tip_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_feedforward_n_in(void);
-casadi_int planar2_elastic_tip_feedforward_n_out(void);
-const char* planar2_elastic_tip_feedforward_name_in(casadi_int i);
-const char* planar2_elastic_tip_feedforward_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_feedforward_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i);
+int planar2_elastic_tip_feedforward(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_feedforward_flat(const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real q_guess[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real q_d[2], planar2_elastic_tip_real dq_d[2], planar2_elastic_tip_real theta_d[2], planar2_elastic_tip_real dtheta_d[2], planar2_elastic_tip_real ddtheta_d[2], planar2_elastic_tip_real tau_d[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK]);
+int planar2_elastic_tip_feedforward_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_n_out(void);
+const char* planar2_elastic_tip_feedforward_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_feedforward_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_sparsity_out(planar2_elastic_tip_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
  * operations: 1489
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2024 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2024 bytes for the flat call, excluding libm
+ * float: relative error 5.6e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_RES 1
@@ -264,21 +285,33 @@ const casadi_int* planar2_elastic_tip_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_W 18
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK 20
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND 2024
-int planar2_elastic_tip_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_controller_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
-int planar2_elastic_tip_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_controller_n_in(void);
-casadi_int planar2_elastic_tip_controller_n_out(void);
-const char* planar2_elastic_tip_controller_name_in(casadi_int i);
-const char* planar2_elastic_tip_controller_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_controller_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i);
+int planar2_elastic_tip_controller(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_controller_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
+int planar2_elastic_tip_controller_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_controller_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_controller_n_out(void);
+const char* planar2_elastic_tip_controller_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_controller_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_sparsity_out(planar2_elastic_tip_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. planar2_elastic_tip_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PLANAR2_ELASTIC_TIP_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PLANAR2_ELASTIC_TIP_CONTROL_PERIOD| > 1e-06 * PLANAR2_ELASTIC_TIP_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what planar2_elastic_tip_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PLANAR2_ELASTIC_TIP_CONTROL_RATE_HZ 1000.0
+#define PLANAR2_ELASTIC_TIP_CONTROL_PERIOD 0.001
+int planar2_elastic_tip_controller_checked(planar2_elastic_tip_real dt, const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: tau = Q^-1 (v - alpha), v = y_d^(4) + sum_j P_j (y_d^(j) - y^(j))
  * inputs: x[8], tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], params[1]
  * outputs: tau[2]
  * operations: 731
- * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 82 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1608 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK = 2 reals (16 bytes, flat); 82 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND = 1608 bytes for the flat call, excluding libm
+ * float: relative error 4.3e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -286,21 +319,23 @@ const casadi_int* planar2_elastic_tip_controller_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK 2
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_STACK_BOUND 1608
-int planar2_elastic_tip_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_controller_continuous_flat(const casadi_real x[8], const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int planar2_elastic_tip_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_controller_continuous_n_in(void);
-casadi_int planar2_elastic_tip_controller_continuous_n_out(void);
-const char* planar2_elastic_tip_controller_continuous_name_in(casadi_int i);
-const char* planar2_elastic_tip_controller_continuous_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_out(casadi_int i);
+int planar2_elastic_tip_controller_continuous(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_controller_continuous_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real tau[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_elastic_tip_controller_continuous_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_controller_continuous_n_out(void);
+const char* planar2_elastic_tip_controller_continuous_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_controller_continuous_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_continuous_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_controller_continuous_sparsity_out(planar2_elastic_tip_int i);
 
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * float: relative error 3.6e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_RES 2
@@ -308,21 +343,23 @@ const casadi_int* planar2_elastic_tip_controller_continuous_sparsity_out(casadi_
 #define PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ELASTIC_TIP_REGRESSOR_STACK_BOUND 544
-int planar2_elastic_tip_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK]);
-int planar2_elastic_tip_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_regressor_n_in(void);
-casadi_int planar2_elastic_tip_regressor_n_out(void);
-const char* planar2_elastic_tip_regressor_name_in(casadi_int i);
-const char* planar2_elastic_tip_regressor_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_regressor_sparsity_out(casadi_int i);
+int planar2_elastic_tip_regressor(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_regressor_flat(const planar2_elastic_tip_real q[2], const planar2_elastic_tip_real dq[2], const planar2_elastic_tip_real ddq[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real Y[2], planar2_elastic_tip_real tau0[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK]);
+int planar2_elastic_tip_regressor_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_regressor_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_regressor_n_out(void);
+const char* planar2_elastic_tip_regressor_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_regressor_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_regressor_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_regressor_sparsity_out(planar2_elastic_tip_int i);
 
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: tip_d[2], dtip_d[2], ddtip_d[2], tip3_d[2], tip4_d[2], q_guess[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 1353
- * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 43 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 43 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * float: relative error 2.3e-05, 4.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -330,21 +367,23 @@ const casadi_int* planar2_elastic_tip_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK 4
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_STACK_BOUND 1056
-int planar2_elastic_tip_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_feedforward_regressor_flat(const casadi_real tip_d[2], const casadi_real dtip_d[2], const casadi_real ddtip_d[2], const casadi_real tip3_d[2], const casadi_real tip4_d[2], const casadi_real q_guess[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK]);
-int planar2_elastic_tip_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_feedforward_regressor_n_in(void);
-casadi_int planar2_elastic_tip_feedforward_regressor_n_out(void);
-const char* planar2_elastic_tip_feedforward_regressor_name_in(casadi_int i);
-const char* planar2_elastic_tip_feedforward_regressor_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_feedforward_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_feedforward_regressor_sparsity_out(casadi_int i);
+int planar2_elastic_tip_feedforward_regressor(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_feedforward_regressor_flat(const planar2_elastic_tip_real tip_d[2], const planar2_elastic_tip_real dtip_d[2], const planar2_elastic_tip_real ddtip_d[2], const planar2_elastic_tip_real tip3_d[2], const planar2_elastic_tip_real tip4_d[2], const planar2_elastic_tip_real q_guess[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real Y[2], planar2_elastic_tip_real tau_d0[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_FEEDFORWARD_REGRESSOR_SZ_WORK]);
+int planar2_elastic_tip_feedforward_regressor_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_feedforward_regressor_n_out(void);
+const char* planar2_elastic_tip_feedforward_regressor_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_feedforward_regressor_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_regressor_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_regressor_sparsity_out(planar2_elastic_tip_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * float: relative error 8.4e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_RES 2
@@ -352,21 +391,23 @@ const casadi_int* planar2_elastic_tip_feedforward_regressor_sparsity_out(casadi_
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK 12
 #define PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_STACK_BOUND 400
-int planar2_elastic_tip_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK]);
-int planar2_elastic_tip_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_forward_kinematics_n_in(void);
-casadi_int planar2_elastic_tip_forward_kinematics_n_out(void);
-const char* planar2_elastic_tip_forward_kinematics_name_in(casadi_int i);
-const char* planar2_elastic_tip_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_forward_kinematics_sparsity_out(casadi_int i);
+int planar2_elastic_tip_forward_kinematics(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_forward_kinematics_flat(const planar2_elastic_tip_real q[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real position[3], planar2_elastic_tip_real rotation[9], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_elastic_tip_forward_kinematics_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_forward_kinematics_n_out(void);
+const char* planar2_elastic_tip_forward_kinematics_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_forward_kinematics_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_forward_kinematics_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_forward_kinematics_sparsity_out(planar2_elastic_tip_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_RES 1
@@ -374,21 +415,23 @@ const casadi_int* planar2_elastic_tip_forward_kinematics_sparsity_out(casadi_int
 #define PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK 12
 #define PLANAR2_ELASTIC_TIP_JACOBIAN_STACK_BOUND 312
-int planar2_elastic_tip_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK]);
-int planar2_elastic_tip_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_jacobian_n_in(void);
-casadi_int planar2_elastic_tip_jacobian_n_out(void);
-const char* planar2_elastic_tip_jacobian_name_in(casadi_int i);
-const char* planar2_elastic_tip_jacobian_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_jacobian_sparsity_out(casadi_int i);
+int planar2_elastic_tip_jacobian(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_jacobian_flat(const planar2_elastic_tip_real q[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real J[12], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_JACOBIAN_SZ_WORK]);
+int planar2_elastic_tip_jacobian_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_jacobian_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_jacobian_n_out(void);
+const char* planar2_elastic_tip_jacobian_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_jacobian_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_jacobian_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_jacobian_sparsity_out(planar2_elastic_tip_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[8], params[1]
  * outputs: p_hat[8]
  * operations: 246
- * work: PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 36 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_OBSERVER_INIT_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_OBSERVER_INIT_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * float: relative error 7.1e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_RES 1
@@ -396,21 +439,23 @@ const casadi_int* planar2_elastic_tip_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK 8
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_STACK_BOUND 816
-int planar2_elastic_tip_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_observer_init_flat(const casadi_real x[8], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK]);
-int planar2_elastic_tip_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_observer_init_n_in(void);
-casadi_int planar2_elastic_tip_observer_init_n_out(void);
-const char* planar2_elastic_tip_observer_init_name_in(casadi_int i);
-const char* planar2_elastic_tip_observer_init_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_observer_init_sparsity_out(casadi_int i);
+int planar2_elastic_tip_observer_init(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_observer_init_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real p_hat[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK]);
+int planar2_elastic_tip_observer_init_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_observer_init_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_observer_init_n_out(void);
+const char* planar2_elastic_tip_observer_init_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_observer_init_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_init_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_init_sparsity_out(planar2_elastic_tip_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[8], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 322
- * work: PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_tip_observer_init_body, planar2_elastic_tip_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_ELASTIC_TIP_OBSERVER_STEP_STACK_BOUND = 1136 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_tip_observer_init_body, planar2_elastic_tip_observer_step_step1_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_TIP_OBSERVER_STEP_STACK_BOUND = 1136 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_RES 2
@@ -418,21 +463,23 @@ const casadi_int* planar2_elastic_tip_observer_init_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_W 8
 #define PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK 18
 #define PLANAR2_ELASTIC_TIP_OBSERVER_STEP_STACK_BOUND 1136
-int planar2_elastic_tip_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_observer_step_flat(const casadi_real x[8], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK]);
-int planar2_elastic_tip_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_observer_step_n_in(void);
-casadi_int planar2_elastic_tip_observer_step_n_out(void);
-const char* planar2_elastic_tip_observer_step_name_in(casadi_int i);
-const char* planar2_elastic_tip_observer_step_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_observer_step_sparsity_out(casadi_int i);
+int planar2_elastic_tip_observer_step(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_observer_step_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real p_hat[8], const planar2_elastic_tip_real L[2], const planar2_elastic_tip_real dt[1], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real p_hat_next[8], planar2_elastic_tip_real tau_ext_hat[2], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_OBSERVER_STEP_SZ_WORK]);
+int planar2_elastic_tip_observer_step_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_observer_step_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_observer_step_n_out(void);
+const char* planar2_elastic_tip_observer_step_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_observer_step_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_step_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_observer_step_sparsity_out(planar2_elastic_tip_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[8], u[2], tau_ext[2], params[1]
  * outputs: dx[8]
  * operations: 126
- * work: PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_RES 1
@@ -440,15 +487,15 @@ const casadi_int* planar2_elastic_tip_observer_step_sparsity_out(casadi_int i);
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK 8
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_STACK_BOUND 632
-int planar2_elastic_tip_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_elastic_tip_dynamics_load_flat(const casadi_real x[8], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK]);
-int planar2_elastic_tip_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_elastic_tip_dynamics_load_n_in(void);
-casadi_int planar2_elastic_tip_dynamics_load_n_out(void);
-const char* planar2_elastic_tip_dynamics_load_name_in(casadi_int i);
-const char* planar2_elastic_tip_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar2_elastic_tip_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar2_elastic_tip_dynamics_load_sparsity_out(casadi_int i);
+int planar2_elastic_tip_dynamics_load(const planar2_elastic_tip_real** arg, planar2_elastic_tip_real** res, planar2_elastic_tip_int* iw, planar2_elastic_tip_real* w, int mem);
+int planar2_elastic_tip_dynamics_load_flat(const planar2_elastic_tip_real x[8], const planar2_elastic_tip_real u[2], const planar2_elastic_tip_real tau_ext[2], const planar2_elastic_tip_real params[1], planar2_elastic_tip_real dx[8], planar2_elastic_tip_real work[PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_elastic_tip_dynamics_load_work(planar2_elastic_tip_int* sz_arg, planar2_elastic_tip_int* sz_res, planar2_elastic_tip_int* sz_iw, planar2_elastic_tip_int* sz_w);
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_n_in(void);
+planar2_elastic_tip_int planar2_elastic_tip_dynamics_load_n_out(void);
+const char* planar2_elastic_tip_dynamics_load_name_in(planar2_elastic_tip_int i);
+const char* planar2_elastic_tip_dynamics_load_name_out(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_load_sparsity_in(planar2_elastic_tip_int i);
+const planar2_elastic_tip_int* planar2_elastic_tip_dynamics_load_sparsity_out(planar2_elastic_tip_int i);
 
 #ifdef __cplusplus
 }

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
-static int planar2_rigid_all_finite(const casadi_real* v, int n) {
+static int planar2_rigid_all_finite(const planar2_rigid_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,19 +24,19 @@ static int planar2_rigid_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_rigid_zeros[12] = {0};
+static const planar2_rigid_real planar2_rigid_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS)
-static const casadi_int planar2_rigid_dynamics_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_rigid_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_dynamics_sp_out0[3] = {4, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_sp_in0[3] = {4, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_rigid_real w16;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x2[0];
@@ -120,15 +120,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_body(const casadi_r
   }
 }
 
-int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_dynamics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_dynamics_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_rigid_dynamics_flat(const planar2_rigid_real x[4], const planar2_rigid_real u[2], const planar2_rigid_real params[1], planar2_rigid_real dx[4], planar2_rigid_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]) {
+  const planar2_rigid_real* arg[3];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -144,7 +144,7 @@ int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], 
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_dynamics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -152,11 +152,11 @@ int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar2_rigid_dynamics_n_in(void) { return 3; }
+planar2_rigid_int planar2_rigid_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_rigid_dynamics_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_dynamics_n_out(void) { return 1; }
 
-const char* planar2_rigid_dynamics_name_in(casadi_int i) {
+const char* planar2_rigid_dynamics_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -165,14 +165,14 @@ const char* planar2_rigid_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_dynamics_name_out(casadi_int i) {
+const char* planar2_rigid_dynamics_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_dynamics_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_dynamics_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_dynamics_sp_in0;
     case 1: return planar2_rigid_dynamics_sp_in1;
@@ -181,7 +181,7 @@ const casadi_int* planar2_rigid_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_dynamics_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_dynamics_sp_out0;
     default: return 0;
@@ -191,12 +191,12 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX)
-static const casadi_int planar2_rigid_mass_matrix_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_mass_matrix_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_mass_matrix_sp_out0[3] = {2, 2, 1};
+static const planar2_rigid_int planar2_rigid_mass_matrix_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_mass_matrix_sp_in1[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_mass_matrix_sp_out0[3] = {2, 2, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_mass_matrix_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_mass_matrix_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w0 = w1 * w0;
@@ -216,15 +216,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_mass_matrix_body(const casad
   }
 }
 
-int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_mass_matrix(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_mass_matrix_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_rigid_mass_matrix_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real M[4], planar2_rigid_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]) {
+  const planar2_rigid_real* arg[2];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !params || !M) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -238,7 +238,7 @@ int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real par
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_mass_matrix_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -246,11 +246,11 @@ int planar2_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar2_rigid_mass_matrix_n_in(void) { return 2; }
+planar2_rigid_int planar2_rigid_mass_matrix_n_in(void) { return 2; }
 
-casadi_int planar2_rigid_mass_matrix_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_mass_matrix_n_out(void) { return 1; }
 
-const char* planar2_rigid_mass_matrix_name_in(casadi_int i) {
+const char* planar2_rigid_mass_matrix_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -258,14 +258,14 @@ const char* planar2_rigid_mass_matrix_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_mass_matrix_name_out(casadi_int i) {
+const char* planar2_rigid_mass_matrix_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "M";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_mass_matrix_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_mass_matrix_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_mass_matrix_sp_in0;
     case 1: return planar2_rigid_mass_matrix_sp_in1;
@@ -273,7 +273,7 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_mass_matrix_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_mass_matrix_sp_out0;
     default: return 0;
@@ -283,13 +283,13 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i) {
 
 /* ---- bias: N(q, dq) = C(q, dq) dq + D dq + g(q) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_BIAS)
-static const casadi_int planar2_rigid_bias_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_bias_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_bias_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_bias_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_bias_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_bias_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_bias_sp_in2[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_bias_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_bias_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_bias_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x1[0] + x1[1];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -343,15 +343,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_bias_body(const casadi_real*
   }
 }
 
-int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_bias(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_bias_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_rigid_bias_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real params[1], planar2_rigid_real N[2], planar2_rigid_real work[PLANAR2_RIGID_BIAS_SZ_WORK]) {
+  const planar2_rigid_real* arg[3];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !params || !N) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -367,7 +367,7 @@ int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], con
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_bias_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -375,11 +375,11 @@ int planar2_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_rigid_bias_n_in(void) { return 3; }
+planar2_rigid_int planar2_rigid_bias_n_in(void) { return 3; }
 
-casadi_int planar2_rigid_bias_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_bias_n_out(void) { return 1; }
 
-const char* planar2_rigid_bias_name_in(casadi_int i) {
+const char* planar2_rigid_bias_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -388,14 +388,14 @@ const char* planar2_rigid_bias_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_bias_name_out(casadi_int i) {
+const char* planar2_rigid_bias_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "N";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_bias_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_bias_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_bias_sp_in0;
     case 1: return planar2_rigid_bias_sp_in1;
@@ -404,7 +404,7 @@ const casadi_int* planar2_rigid_bias_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_bias_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_bias_sp_out0;
     default: return 0;
@@ -414,12 +414,12 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i) {
 
 /* ---- gravity: g(q) = N(q, 0) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_GRAVITY)
-static const casadi_int planar2_rigid_gravity_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_gravity_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_gravity_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_gravity_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_gravity_sp_in1[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_gravity_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_gravity_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_gravity_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -449,15 +449,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_gravity_body(const casadi_re
   }
 }
 
-int planar2_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_gravity(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_gravity_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_rigid_gravity_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real g[2], planar2_rigid_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]) {
+  const planar2_rigid_real* arg[2];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !params || !g) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -471,7 +471,7 @@ int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real params[
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_gravity_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -479,11 +479,11 @@ int planar2_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   return 0;
 }
 
-casadi_int planar2_rigid_gravity_n_in(void) { return 2; }
+planar2_rigid_int planar2_rigid_gravity_n_in(void) { return 2; }
 
-casadi_int planar2_rigid_gravity_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_gravity_n_out(void) { return 1; }
 
-const char* planar2_rigid_gravity_name_in(casadi_int i) {
+const char* planar2_rigid_gravity_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -491,14 +491,14 @@ const char* planar2_rigid_gravity_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_gravity_name_out(casadi_int i) {
+const char* planar2_rigid_gravity_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "g";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_gravity_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_gravity_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_gravity_sp_in0;
     case 1: return planar2_rigid_gravity_sp_in1;
@@ -506,7 +506,7 @@ const casadi_int* planar2_rigid_gravity_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_gravity_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_gravity_sp_out0;
     default: return 0;
@@ -516,13 +516,13 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i) {
 
 /* ---- coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_CORIOLIS)
-static const casadi_int planar2_rigid_coriolis_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_coriolis_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_coriolis_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_coriolis_sp_out0[3] = {2, 2, 1};
+static const planar2_rigid_int planar2_rigid_coriolis_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_coriolis_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_coriolis_sp_in2[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_coriolis_sp_out0[3] = {2, 2, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_coriolis_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_coriolis_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3;
   w0 = sin(x0[1]);
   w1 = w0 * x1[1];
   w2 = 0.2 * x2[0];
@@ -547,15 +547,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_coriolis_body(const casadi_r
   }
 }
 
-int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_coriolis(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_coriolis_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_rigid_coriolis_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real params[1], planar2_rigid_real C[4], planar2_rigid_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]) {
+  const planar2_rigid_real* arg[3];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !params || !C) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -571,7 +571,7 @@ int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2],
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_coriolis_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -579,11 +579,11 @@ int planar2_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar2_rigid_coriolis_n_in(void) { return 3; }
+planar2_rigid_int planar2_rigid_coriolis_n_in(void) { return 3; }
 
-casadi_int planar2_rigid_coriolis_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_coriolis_n_out(void) { return 1; }
 
-const char* planar2_rigid_coriolis_name_in(casadi_int i) {
+const char* planar2_rigid_coriolis_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -592,14 +592,14 @@ const char* planar2_rigid_coriolis_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_coriolis_name_out(casadi_int i) {
+const char* planar2_rigid_coriolis_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "C";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_coriolis_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_coriolis_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_coriolis_sp_in0;
     case 1: return planar2_rigid_coriolis_sp_in1;
@@ -608,7 +608,7 @@ const casadi_int* planar2_rigid_coriolis_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_coriolis_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_coriolis_sp_out0;
     default: return 0;
@@ -618,14 +618,14 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i) {
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS)
-static const casadi_int planar2_rigid_inverse_dynamics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_inverse_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_inverse_dynamics_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_inverse_dynamics_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_inverse_dynamics_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_inverse_dynamics_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_inverse_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_inverse_dynamics_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_inverse_dynamics_sp_in3[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_inverse_dynamics_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_inverse_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_inverse_dynamics_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x1[0] + x1[1];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -690,15 +690,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_inverse_dynamics_body(const 
   }
 }
 
-int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_inverse_dynamics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_inverse_dynamics_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_rigid_inverse_dynamics_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real ddq[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]) {
+  const planar2_rigid_real* arg[4];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !ddq || !params || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -716,7 +716,7 @@ int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_rea
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_inverse_dynamics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -724,11 +724,11 @@ int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_rigid_inverse_dynamics_n_in(void) { return 4; }
+planar2_rigid_int planar2_rigid_inverse_dynamics_n_in(void) { return 4; }
 
-casadi_int planar2_rigid_inverse_dynamics_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_inverse_dynamics_n_out(void) { return 1; }
 
-const char* planar2_rigid_inverse_dynamics_name_in(casadi_int i) {
+const char* planar2_rigid_inverse_dynamics_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -738,14 +738,14 @@ const char* planar2_rigid_inverse_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_inverse_dynamics_name_out(casadi_int i) {
+const char* planar2_rigid_inverse_dynamics_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_inverse_dynamics_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_inverse_dynamics_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_inverse_dynamics_sp_in0;
     case 1: return planar2_rigid_inverse_dynamics_sp_in1;
@@ -755,7 +755,7 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_inverse_dynamics_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_inverse_dynamics_sp_out0;
     default: return 0;
@@ -765,15 +765,15 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS)
-static const casadi_int planar2_rigid_forward_dynamics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_forward_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_forward_dynamics_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_forward_dynamics_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_forward_dynamics_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_dynamics_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_dynamics_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_dynamics_sp_in3[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_dynamics_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_forward_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_forward_dynamics_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_rigid_real w16;
   w0 = 0.04000000000000001 * x3[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x3[0];
@@ -855,15 +855,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_forward_dynamics_body(const 
   }
 }
 
-int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_forward_dynamics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_forward_dynamics_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_rigid_forward_dynamics_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real tau[2], const planar2_rigid_real params[1], planar2_rigid_real ddq[2], planar2_rigid_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]) {
+  const planar2_rigid_real* arg[4];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !tau || !params || !ddq) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -881,7 +881,7 @@ int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_rea
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_forward_dynamics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -889,11 +889,11 @@ int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_rigid_forward_dynamics_n_in(void) { return 4; }
+planar2_rigid_int planar2_rigid_forward_dynamics_n_in(void) { return 4; }
 
-casadi_int planar2_rigid_forward_dynamics_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_forward_dynamics_n_out(void) { return 1; }
 
-const char* planar2_rigid_forward_dynamics_name_in(casadi_int i) {
+const char* planar2_rigid_forward_dynamics_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -903,14 +903,14 @@ const char* planar2_rigid_forward_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_forward_dynamics_name_out(casadi_int i) {
+const char* planar2_rigid_forward_dynamics_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "ddq";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_forward_dynamics_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_forward_dynamics_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_forward_dynamics_sp_in0;
     case 1: return planar2_rigid_forward_dynamics_sp_in1;
@@ -920,7 +920,7 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_forward_dynamics_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_forward_dynamics_sp_out0;
     default: return 0;
@@ -930,16 +930,16 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE)
-static const casadi_int planar2_rigid_computed_torque_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_computed_torque_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_computed_torque_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_computed_torque_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_computed_torque_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_computed_torque_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_computed_torque_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_computed_torque_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_computed_torque_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_computed_torque_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_computed_torque_sp_in3[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_computed_torque_sp_in4[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_computed_torque_sp_in5[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_computed_torque_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_computed_torque_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_computed_torque_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, const planar2_rigid_real* x4, const planar2_rigid_real* x5, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   w0 = x2[1] - x0[1];
   w0 = 400.0 * w0;
   w1 = x3[1] - x1[1];
@@ -1016,15 +1016,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_computed_torque_body(const c
   }
 }
 
-int planar2_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_computed_torque(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_computed_torque_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, arg[4] ? arg[4] : planar2_rigid_zeros, arg[5] ? arg[5] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int planar2_rigid_computed_torque_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]) {
+  const planar2_rigid_real* arg[6];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !params || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1046,7 +1046,7 @@ int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_computed_torque_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1054,11 +1054,11 @@ int planar2_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_rigid_computed_torque_n_in(void) { return 6; }
+planar2_rigid_int planar2_rigid_computed_torque_n_in(void) { return 6; }
 
-casadi_int planar2_rigid_computed_torque_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_computed_torque_n_out(void) { return 1; }
 
-const char* planar2_rigid_computed_torque_name_in(casadi_int i) {
+const char* planar2_rigid_computed_torque_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -1070,14 +1070,14 @@ const char* planar2_rigid_computed_torque_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_computed_torque_name_out(casadi_int i) {
+const char* planar2_rigid_computed_torque_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_computed_torque_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_computed_torque_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_computed_torque_sp_in0;
     case 1: return planar2_rigid_computed_torque_sp_in1;
@@ -1089,7 +1089,7 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_computed_torque_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_computed_torque_sp_out0;
     default: return 0;
@@ -1099,15 +1099,15 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i) {
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_REGRESSOR)
-static const casadi_int planar2_rigid_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_regressor_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, planar2_rigid_real* r0, planar2_rigid_real* r1) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -1170,15 +1170,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_regressor_body(const casadi_
   }
 }
 
-int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_regressor(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_regressor_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_rigid_regressor_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real ddq[2], const planar2_rigid_real params[1], planar2_rigid_real Y[2], planar2_rigid_real tau0[2], planar2_rigid_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]) {
+  const planar2_rigid_real* arg[4];
+  planar2_rigid_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1199,7 +1199,7 @@ int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2]
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_regressor_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1207,11 +1207,11 @@ int planar2_rigid_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int planar2_rigid_regressor_n_in(void) { return 4; }
+planar2_rigid_int planar2_rigid_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_rigid_regressor_n_out(void) { return 2; }
+planar2_rigid_int planar2_rigid_regressor_n_out(void) { return 2; }
 
-const char* planar2_rigid_regressor_name_in(casadi_int i) {
+const char* planar2_rigid_regressor_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -1221,7 +1221,7 @@ const char* planar2_rigid_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_regressor_name_out(casadi_int i) {
+const char* planar2_rigid_regressor_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -1229,7 +1229,7 @@ const char* planar2_rigid_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_regressor_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_regressor_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_regressor_sp_in0;
     case 1: return planar2_rigid_regressor_sp_in1;
@@ -1239,7 +1239,7 @@ const casadi_int* planar2_rigid_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_regressor_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_regressor_sp_out0;
     case 1: return planar2_rigid_regressor_sp_out1;
@@ -1250,18 +1250,18 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i) {
 
 /* ---- adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP)
-static const casadi_int planar2_rigid_adaptive_step_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_adaptive_step_sp_out1[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in3[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in4[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in5[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_in6[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_out0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_adaptive_step_sp_out1[3] = {1, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_adaptive_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_adaptive_step_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, const planar2_rigid_real* x4, const planar2_rigid_real* x5, const planar2_rigid_real* x6, planar2_rigid_real* r0, planar2_rigid_real* r1) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -1366,15 +1366,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_adaptive_step_body(const cas
   }
 }
 
-int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_adaptive_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_adaptive_step_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, arg[4] ? arg[4] : planar2_rigid_zeros, arg[5] ? arg[5] : planar2_rigid_zeros, arg[6] ? arg[6] : planar2_rigid_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real params_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]) {
-  const casadi_real* arg[7];
-  casadi_real* res[2];
+int planar2_rigid_adaptive_step_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real params_next[1], planar2_rigid_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]) {
+  const planar2_rigid_real* arg[7];
+  planar2_rigid_real* res[2];
   int i;
   if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !dt || !params || !tau || !params_next) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1401,7 +1401,7 @@ int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real d
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_adaptive_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_adaptive_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 7;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1409,11 +1409,11 @@ int planar2_rigid_adaptive_step_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_rigid_adaptive_step_n_in(void) { return 7; }
+planar2_rigid_int planar2_rigid_adaptive_step_n_in(void) { return 7; }
 
-casadi_int planar2_rigid_adaptive_step_n_out(void) { return 2; }
+planar2_rigid_int planar2_rigid_adaptive_step_n_out(void) { return 2; }
 
-const char* planar2_rigid_adaptive_step_name_in(casadi_int i) {
+const char* planar2_rigid_adaptive_step_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -1426,7 +1426,7 @@ const char* planar2_rigid_adaptive_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_adaptive_step_name_out(casadi_int i) {
+const char* planar2_rigid_adaptive_step_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "tau";
     case 1: return "params_next";
@@ -1434,7 +1434,7 @@ const char* planar2_rigid_adaptive_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_adaptive_step_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_adaptive_step_sp_in0;
     case 1: return planar2_rigid_adaptive_step_sp_in1;
@@ -1447,7 +1447,7 @@ const casadi_int* planar2_rigid_adaptive_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_adaptive_step_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_adaptive_step_sp_out0;
     case 1: return planar2_rigid_adaptive_step_sp_out1;
@@ -1458,13 +1458,13 @@ const casadi_int* planar2_rigid_adaptive_step_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_rigid_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_rigid_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_rigid_int planar2_rigid_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_rigid_int planar2_rigid_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_forward_kinematics_body(const planar2_rigid_real* x0, planar2_rigid_real* r0, planar2_rigid_real* r1) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -1497,15 +1497,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_forward_kinematics_body(cons
   }
 }
 
-int planar2_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_forward_kinematics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_forward_kinematics_body(arg[0] ? arg[0] : planar2_rigid_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_rigid_forward_kinematics_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real position[3], planar2_rigid_real rotation[9], planar2_rigid_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_rigid_real* arg[2];
+  planar2_rigid_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1522,7 +1522,7 @@ int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_r
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_forward_kinematics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1530,11 +1530,11 @@ int planar2_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_rigid_forward_kinematics_n_in(void) { return 2; }
+planar2_rigid_int planar2_rigid_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_rigid_forward_kinematics_n_out(void) { return 2; }
+planar2_rigid_int planar2_rigid_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_rigid_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_rigid_forward_kinematics_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -1542,7 +1542,7 @@ const char* planar2_rigid_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_rigid_forward_kinematics_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -1550,7 +1550,7 @@ const char* planar2_rigid_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_forward_kinematics_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_forward_kinematics_sp_in0;
     case 1: return planar2_rigid_forward_kinematics_sp_in1;
@@ -1558,7 +1558,7 @@ const casadi_int* planar2_rigid_forward_kinematics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_forward_kinematics_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_forward_kinematics_sp_out0;
     case 1: return planar2_rigid_forward_kinematics_sp_out1;
@@ -1569,12 +1569,12 @@ const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i) {
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_JACOBIAN)
-static const casadi_int planar2_rigid_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_rigid_int planar2_rigid_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_jacobian_body(const planar2_rigid_real* x0, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -1596,15 +1596,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_jacobian_body(const casadi_r
   }
 }
 
-int planar2_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_jacobian(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_jacobian_body(arg[0] ? arg[0] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_rigid_jacobian_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real J[12], planar2_rigid_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]) {
+  const planar2_rigid_real* arg[2];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(q, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1618,7 +1618,7 @@ int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real params
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_jacobian_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1626,11 +1626,11 @@ int planar2_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar2_rigid_jacobian_n_in(void) { return 2; }
+planar2_rigid_int planar2_rigid_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_rigid_jacobian_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_jacobian_n_out(void) { return 1; }
 
-const char* planar2_rigid_jacobian_name_in(casadi_int i) {
+const char* planar2_rigid_jacobian_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -1638,14 +1638,14 @@ const char* planar2_rigid_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_jacobian_name_out(casadi_int i) {
+const char* planar2_rigid_jacobian_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_jacobian_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_jacobian_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_jacobian_sp_in0;
     case 1: return planar2_rigid_jacobian_sp_in1;
@@ -1653,7 +1653,7 @@ const casadi_int* planar2_rigid_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_jacobian_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_jacobian_sp_out0;
     default: return 0;
@@ -1664,10 +1664,10 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_init_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_rigid_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_rigid_real w32, w33, w34, w35;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -1943,19 +1943,19 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_init_body(const cas
 #endif
 
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT)
-static const casadi_int planar2_rigid_observer_init_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_rigid_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_observer_init_sp_out0[3] = {12, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_init_sp_in0[3] = {4, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_init_sp_out0[3] = {12, 1, 1};
 
-int planar2_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_observer_init(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_observer_init_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_rigid_observer_init_flat(const planar2_rigid_real x[4], const planar2_rigid_real params[1], planar2_rigid_real p_hat[12], planar2_rigid_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_rigid_real* arg[2];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -1969,7 +1969,7 @@ int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real p
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_observer_init_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1977,11 +1977,11 @@ int planar2_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_rigid_observer_init_n_in(void) { return 2; }
+planar2_rigid_int planar2_rigid_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_rigid_observer_init_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_observer_init_n_out(void) { return 1; }
 
-const char* planar2_rigid_observer_init_name_in(casadi_int i) {
+const char* planar2_rigid_observer_init_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1989,14 +1989,14 @@ const char* planar2_rigid_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_observer_init_name_out(casadi_int i) {
+const char* planar2_rigid_observer_init_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_observer_init_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_observer_init_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_observer_init_sp_in0;
     case 1: return planar2_rigid_observer_init_sp_in1;
@@ -2004,7 +2004,7 @@ const casadi_int* planar2_rigid_observer_init_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_observer_init_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_observer_init_sp_out0;
     default: return 0;
@@ -2014,19 +2014,19 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP)
-static const casadi_int planar2_rigid_observer_step_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_rigid_observer_step_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_observer_step_sp_in2[3] = {12, 1, 1};
-static const casadi_int planar2_rigid_observer_step_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_observer_step_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_observer_step_sp_out0[3] = {12, 1, 1};
-static const casadi_int planar2_rigid_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_in0[3] = {4, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_in2[3] = {12, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_in3[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_in5[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_out0[3] = {12, 1, 1};
+static const planar2_rigid_int planar2_rigid_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_rigid_observer_init_body, planar2_rigid_observer_step_step1_body */
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_step_step1_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, const planar2_rigid_real* x4, planar2_rigid_real* r0, planar2_rigid_real* r1) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x0[10] * x1[1];
   w1 = x0[8] * x1[0];
   w0 = w1 + w0;
@@ -2053,8 +2053,8 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_step_step1_body(con
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_rigid_real)(1e-06 < w2);
+  w6 = (planar2_rigid_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -2090,8 +2090,8 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_step_step1_body(con
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_rigid_real)(1e-06 < w2);
+  w5 = (planar2_rigid_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -2126,21 +2126,21 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_step_step1_body(con
   }
 }
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_observer_step_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, const planar2_rigid_real* x4, const planar2_rigid_real* x5, planar2_rigid_real* r0, planar2_rigid_real* r1, planar2_rigid_real* w) {
   planar2_rigid_observer_init_body(x0, x5, w);
   planar2_rigid_observer_step_step1_body(w, x1, x2, x3, x4, r0, r1);
 }
 
-int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_observer_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
   planar2_rigid_observer_step_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, arg[4] ? arg[4] : planar2_rigid_zeros, arg[5] ? arg[5] : planar2_rigid_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[2];
+int planar2_rigid_observer_step_flat(const planar2_rigid_real x[4], const planar2_rigid_real u[2], const planar2_rigid_real p_hat[12], const planar2_rigid_real L[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real p_hat_next[12], planar2_rigid_real tau_ext_hat[2], planar2_rigid_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_rigid_real* arg[6];
+  planar2_rigid_real* res[2];
   int i;
   if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -2165,7 +2165,7 @@ int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_observer_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2173,11 +2173,11 @@ int planar2_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_rigid_observer_step_n_in(void) { return 6; }
+planar2_rigid_int planar2_rigid_observer_step_n_in(void) { return 6; }
 
-casadi_int planar2_rigid_observer_step_n_out(void) { return 2; }
+planar2_rigid_int planar2_rigid_observer_step_n_out(void) { return 2; }
 
-const char* planar2_rigid_observer_step_name_in(casadi_int i) {
+const char* planar2_rigid_observer_step_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -2189,7 +2189,7 @@ const char* planar2_rigid_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_observer_step_name_out(casadi_int i) {
+const char* planar2_rigid_observer_step_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -2197,7 +2197,7 @@ const char* planar2_rigid_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_observer_step_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_observer_step_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_observer_step_sp_in0;
     case 1: return planar2_rigid_observer_step_sp_in1;
@@ -2209,7 +2209,7 @@ const casadi_int* planar2_rigid_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_observer_step_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_observer_step_sp_out0;
     case 1: return planar2_rigid_observer_step_sp_out1;
@@ -2220,15 +2220,15 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_rigid_dynamics_load_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_rigid_dynamics_load_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_rigid_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_rigid_dynamics_load_sp_out0[3] = {4, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_load_sp_in0[3] = {4, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_dynamics_load_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_load_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_rigid_real w16;
   w0 = 0.04000000000000001 * x3[0];
   w0 = 0.02 + w0;
   w1 = 0.2 * x3[0];
@@ -2331,15 +2331,15 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_dynamics_load_body(const cas
   }
 }
 
-int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_rigid_dynamics_load(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_rigid_dynamics_load_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, res[0]);
   return 0;
 }
 
-int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_rigid_dynamics_load_flat(const planar2_rigid_real x[4], const planar2_rigid_real u[2], const planar2_rigid_real tau_ext[2], const planar2_rigid_real params[1], planar2_rigid_real dx[4], planar2_rigid_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_rigid_real* arg[4];
+  planar2_rigid_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
   if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
@@ -2357,7 +2357,7 @@ int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u
   return PLANAR2_RIGID_OK;
 }
 
-int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_rigid_dynamics_load_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2365,11 +2365,11 @@ int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_rigid_dynamics_load_n_in(void) { return 4; }
+planar2_rigid_int planar2_rigid_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_rigid_dynamics_load_n_out(void) { return 1; }
+planar2_rigid_int planar2_rigid_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_rigid_dynamics_load_name_in(casadi_int i) {
+const char* planar2_rigid_dynamics_load_name_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -2379,14 +2379,14 @@ const char* planar2_rigid_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_rigid_dynamics_load_name_out(casadi_int i) {
+const char* planar2_rigid_dynamics_load_name_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_rigid_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_in(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_dynamics_load_sp_in0;
     case 1: return planar2_rigid_dynamics_load_sp_in1;
@@ -2396,7 +2396,7 @@ const casadi_int* planar2_rigid_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_rigid_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_out(planar2_rigid_int i) {
   switch (i) {
     case 0: return planar2_rigid_dynamics_load_sp_out0;
     default: return 0;

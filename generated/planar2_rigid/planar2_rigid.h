@@ -30,12 +30,13 @@
 #ifndef PLANAR2_RIGID_H
 #define PLANAR2_RIGID_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar2_rigid_real values and
+ * planar2_rigid_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar2_rigid_real;
+typedef long long int planar2_rigid_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR2_RIGID_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_RIGID_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR2_RIGID_ERR_NOT_CONVERGED 7
+/* returned by planar2_rigid_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR2_RIGID_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_RIGID_N 2
 #define PLANAR2_RIGID_NP 1
@@ -74,7 +77,9 @@ extern "C" {
  * inputs: x[4], u[2], params[1]
  * outputs: dx[4]
  * operations: 94
- * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
+ * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
@@ -82,21 +87,23 @@ extern "C" {
 #define PLANAR2_RIGID_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_SZ_WORK 4
 #define PLANAR2_RIGID_DYNAMICS_STACK_BOUND 568
-int planar2_rigid_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_dynamics_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
-int planar2_rigid_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_dynamics_n_in(void);
-casadi_int planar2_rigid_dynamics_n_out(void);
-const char* planar2_rigid_dynamics_name_in(casadi_int i);
-const char* planar2_rigid_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_rigid_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
+int planar2_rigid_dynamics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_dynamics_flat(const planar2_rigid_real x[4], const planar2_rigid_real u[2], const planar2_rigid_real params[1], planar2_rigid_real dx[4], planar2_rigid_real work[PLANAR2_RIGID_DYNAMICS_SZ_WORK]);
+int planar2_rigid_dynamics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_dynamics_n_in(void);
+planar2_rigid_int planar2_rigid_dynamics_n_out(void);
+const char* planar2_rigid_dynamics_name_in(planar2_rigid_int i);
+const char* planar2_rigid_dynamics_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_dynamics_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_dynamics_sparsity_out(planar2_rigid_int i);
 
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[2], params[1]
  * outputs: M[2x2]
  * operations: 23
- * work: PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 3 scalar locals
+ * stack: at most PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND = 320 bytes for the flat call, excluding libm
+ * float: relative error 6.7e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_ARG 2
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_RES 1
@@ -104,21 +111,23 @@ const casadi_int* planar2_rigid_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_W 0
 #define PLANAR2_RIGID_MASS_MATRIX_SZ_WORK 4
 #define PLANAR2_RIGID_MASS_MATRIX_STACK_BOUND 320
-int planar2_rigid_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_mass_matrix_flat(const casadi_real q[2], const casadi_real params[1], casadi_real M[4], casadi_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]);
-int planar2_rigid_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_mass_matrix_n_in(void);
-casadi_int planar2_rigid_mass_matrix_n_out(void);
-const char* planar2_rigid_mass_matrix_name_in(casadi_int i);
-const char* planar2_rigid_mass_matrix_name_out(casadi_int i);
-const casadi_int* planar2_rigid_mass_matrix_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
+int planar2_rigid_mass_matrix(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_mass_matrix_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real M[4], planar2_rigid_real work[PLANAR2_RIGID_MASS_MATRIX_SZ_WORK]);
+int planar2_rigid_mass_matrix_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_mass_matrix_n_in(void);
+planar2_rigid_int planar2_rigid_mass_matrix_n_out(void);
+const char* planar2_rigid_mass_matrix_name_in(planar2_rigid_int i);
+const char* planar2_rigid_mass_matrix_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_mass_matrix_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_mass_matrix_sparsity_out(planar2_rigid_int i);
 
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
  * inputs: q[2], dq[2], params[1]
  * outputs: N[2]
  * operations: 59
- * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 488 bytes for the flat call, excluding libm
+ * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_BIAS_SZ_ARG 3
 #define PLANAR2_RIGID_BIAS_SZ_RES 1
@@ -126,21 +135,23 @@ const casadi_int* planar2_rigid_mass_matrix_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_BIAS_SZ_W 0
 #define PLANAR2_RIGID_BIAS_SZ_WORK 2
 #define PLANAR2_RIGID_BIAS_STACK_BOUND 488
-int planar2_rigid_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_bias_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real N[2], casadi_real work[PLANAR2_RIGID_BIAS_SZ_WORK]);
-int planar2_rigid_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_bias_n_in(void);
-casadi_int planar2_rigid_bias_n_out(void);
-const char* planar2_rigid_bias_name_in(casadi_int i);
-const char* planar2_rigid_bias_name_out(casadi_int i);
-const casadi_int* planar2_rigid_bias_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
+int planar2_rigid_bias(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_bias_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real params[1], planar2_rigid_real N[2], planar2_rigid_real work[PLANAR2_RIGID_BIAS_SZ_WORK]);
+int planar2_rigid_bias_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_bias_n_in(void);
+planar2_rigid_int planar2_rigid_bias_n_out(void);
+const char* planar2_rigid_bias_name_in(planar2_rigid_int i);
+const char* planar2_rigid_bias_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_bias_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_bias_sparsity_out(planar2_rigid_int i);
 
 /* gravity: g(q) = N(q, 0)
  * inputs: q[2], params[1]
  * outputs: g[2]
  * operations: 32
- * work: PLANAR2_RIGID_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals
+ * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 368 bytes for the flat call, excluding libm
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_GRAVITY_SZ_ARG 2
 #define PLANAR2_RIGID_GRAVITY_SZ_RES 1
@@ -148,21 +159,23 @@ const casadi_int* planar2_rigid_bias_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_GRAVITY_SZ_W 0
 #define PLANAR2_RIGID_GRAVITY_SZ_WORK 2
 #define PLANAR2_RIGID_GRAVITY_STACK_BOUND 368
-int planar2_rigid_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_gravity_flat(const casadi_real q[2], const casadi_real params[1], casadi_real g[2], casadi_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]);
-int planar2_rigid_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_gravity_n_in(void);
-casadi_int planar2_rigid_gravity_n_out(void);
-const char* planar2_rigid_gravity_name_in(casadi_int i);
-const char* planar2_rigid_gravity_name_out(casadi_int i);
-const casadi_int* planar2_rigid_gravity_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
+int planar2_rigid_gravity(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_gravity_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real g[2], planar2_rigid_real work[PLANAR2_RIGID_GRAVITY_SZ_WORK]);
+int planar2_rigid_gravity_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_gravity_n_in(void);
+planar2_rigid_int planar2_rigid_gravity_n_out(void);
+const char* planar2_rigid_gravity_name_in(planar2_rigid_int i);
+const char* planar2_rigid_gravity_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_gravity_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_gravity_sparsity_out(planar2_rigid_int i);
 
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[2], dq[2], params[1]
  * outputs: C[2x2]
  * operations: 27
- * work: PLANAR2_RIGID_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
+ * stack: at most PLANAR2_RIGID_CORIOLIS_STACK_BOUND = 384 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_CORIOLIS_SZ_ARG 3
 #define PLANAR2_RIGID_CORIOLIS_SZ_RES 1
@@ -170,21 +183,23 @@ const casadi_int* planar2_rigid_gravity_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_CORIOLIS_SZ_W 0
 #define PLANAR2_RIGID_CORIOLIS_SZ_WORK 4
 #define PLANAR2_RIGID_CORIOLIS_STACK_BOUND 384
-int planar2_rigid_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real params[1], casadi_real C[4], casadi_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]);
-int planar2_rigid_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_coriolis_n_in(void);
-casadi_int planar2_rigid_coriolis_n_out(void);
-const char* planar2_rigid_coriolis_name_in(casadi_int i);
-const char* planar2_rigid_coriolis_name_out(casadi_int i);
-const casadi_int* planar2_rigid_coriolis_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
+int planar2_rigid_coriolis(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_coriolis_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real params[1], planar2_rigid_real C[4], planar2_rigid_real work[PLANAR2_RIGID_CORIOLIS_SZ_WORK]);
+int planar2_rigid_coriolis_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_coriolis_n_in(void);
+planar2_rigid_int planar2_rigid_coriolis_n_out(void);
+const char* planar2_rigid_coriolis_name_in(planar2_rigid_int i);
+const char* planar2_rigid_coriolis_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_coriolis_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_coriolis_sparsity_out(planar2_rigid_int i);
 
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: tau[2]
  * operations: 75
- * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND = 536 bytes for the flat call, excluding libm
+ * float: relative error 2.5e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_RES 1
@@ -192,21 +207,23 @@ const casadi_int* planar2_rigid_coriolis_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK 2
 #define PLANAR2_RIGID_INVERSE_DYNAMICS_STACK_BOUND 536
-int planar2_rigid_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
-int planar2_rigid_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_inverse_dynamics_n_in(void);
-casadi_int planar2_rigid_inverse_dynamics_n_out(void);
-const char* planar2_rigid_inverse_dynamics_name_in(casadi_int i);
-const char* planar2_rigid_inverse_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_rigid_inverse_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
+int planar2_rigid_inverse_dynamics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_inverse_dynamics_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real ddq[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_INVERSE_DYNAMICS_SZ_WORK]);
+int planar2_rigid_inverse_dynamics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_inverse_dynamics_n_in(void);
+planar2_rigid_int planar2_rigid_inverse_dynamics_n_out(void);
+const char* planar2_rigid_inverse_dynamics_name_in(planar2_rigid_int i);
+const char* planar2_rigid_inverse_dynamics_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_inverse_dynamics_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_inverse_dynamics_sparsity_out(planar2_rigid_int i);
 
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[2], dq[2], tau[2], params[1]
  * outputs: ddq[2]
  * operations: 92
- * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * float: relative error 2.9e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_ARG 4
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_RES 1
@@ -214,21 +231,23 @@ const casadi_int* planar2_rigid_inverse_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_W 0
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK 2
 #define PLANAR2_RIGID_FORWARD_DYNAMICS_STACK_BOUND 584
-int planar2_rigid_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], const casadi_real params[1], casadi_real ddq[2], casadi_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
-int planar2_rigid_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_forward_dynamics_n_in(void);
-casadi_int planar2_rigid_forward_dynamics_n_out(void);
-const char* planar2_rigid_forward_dynamics_name_in(casadi_int i);
-const char* planar2_rigid_forward_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_rigid_forward_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
+int planar2_rigid_forward_dynamics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_forward_dynamics_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real tau[2], const planar2_rigid_real params[1], planar2_rigid_real ddq[2], planar2_rigid_real work[PLANAR2_RIGID_FORWARD_DYNAMICS_SZ_WORK]);
+int planar2_rigid_forward_dynamics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_forward_dynamics_n_in(void);
+planar2_rigid_int planar2_rigid_forward_dynamics_n_out(void);
+const char* planar2_rigid_forward_dynamics_name_in(planar2_rigid_int i);
+const char* planar2_rigid_forward_dynamics_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_forward_dynamics_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_forward_dynamics_sparsity_out(planar2_rigid_int i);
 
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], params[1]
  * outputs: tau[2]
  * operations: 93
- * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals
+ * stack: at most PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_ARG 6
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_RES 1
@@ -236,21 +255,23 @@ const casadi_int* planar2_rigid_forward_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_W 0
 #define PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK 2
 #define PLANAR2_RIGID_COMPUTED_TORQUE_STACK_BOUND 672
-int planar2_rigid_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real params[1], casadi_real tau[2], casadi_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]);
-int planar2_rigid_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_computed_torque_n_in(void);
-casadi_int planar2_rigid_computed_torque_n_out(void);
-const char* planar2_rigid_computed_torque_name_in(casadi_int i);
-const char* planar2_rigid_computed_torque_name_out(casadi_int i);
-const casadi_int* planar2_rigid_computed_torque_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
+int planar2_rigid_computed_torque(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_computed_torque_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_COMPUTED_TORQUE_SZ_WORK]);
+int planar2_rigid_computed_torque_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_computed_torque_n_in(void);
+planar2_rigid_int planar2_rigid_computed_torque_n_out(void);
+const char* planar2_rigid_computed_torque_name_in(planar2_rigid_int i);
+const char* planar2_rigid_computed_torque_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_computed_torque_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_computed_torque_sparsity_out(planar2_rigid_int i);
 
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_RIGID_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_RIGID_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * float: relative error 3.7e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_REGRESSOR_SZ_ARG 4
 #define PLANAR2_RIGID_REGRESSOR_SZ_RES 2
@@ -258,21 +279,23 @@ const casadi_int* planar2_rigid_computed_torque_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_REGRESSOR_SZ_W 0
 #define PLANAR2_RIGID_REGRESSOR_SZ_WORK 4
 #define PLANAR2_RIGID_REGRESSOR_STACK_BOUND 544
-int planar2_rigid_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]);
-int planar2_rigid_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_regressor_n_in(void);
-casadi_int planar2_rigid_regressor_n_out(void);
-const char* planar2_rigid_regressor_name_in(casadi_int i);
-const char* planar2_rigid_regressor_name_out(casadi_int i);
-const casadi_int* planar2_rigid_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
+int planar2_rigid_regressor(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_regressor_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real ddq[2], const planar2_rigid_real params[1], planar2_rigid_real Y[2], planar2_rigid_real tau0[2], planar2_rigid_real work[PLANAR2_RIGID_REGRESSOR_SZ_WORK]);
+int planar2_rigid_regressor_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_regressor_n_in(void);
+planar2_rigid_int planar2_rigid_regressor_n_out(void);
+const char* planar2_rigid_regressor_name_in(planar2_rigid_int i);
+const char* planar2_rigid_regressor_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_regressor_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_regressor_sparsity_out(planar2_rigid_int i);
 
 /* adaptive_step: Slotine-Li: s = de + Lambda e, tau = Y(q, dq, dq_r, ddq_r) params - Kd s, params_next = params - dt Gamma Y^T s (params: the estimate; e = q - q_d, dq_r = dq_d - Lambda e, ddq_r = ddq_d - Lambda de)
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2], dt[1], params[1]
  * outputs: tau[2], params_next[1]
  * operations: 120
- * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 15 scalar locals * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK = 3 reals (24 bytes, flat); 15 scalar locals
+ * stack: at most PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND = 704 bytes for the flat call, excluding libm
+ * float: relative error 2.9e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_ARG 7
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_RES 2
@@ -280,21 +303,23 @@ const casadi_int* planar2_rigid_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_W 0
 #define PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK 3
 #define PLANAR2_RIGID_ADAPTIVE_STEP_STACK_BOUND 704
-int planar2_rigid_adaptive_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_adaptive_step_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real dt[1], const casadi_real params[1], casadi_real tau[2], casadi_real params_next[1], casadi_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
-int planar2_rigid_adaptive_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_adaptive_step_n_in(void);
-casadi_int planar2_rigid_adaptive_step_n_out(void);
-const char* planar2_rigid_adaptive_step_name_in(casadi_int i);
-const char* planar2_rigid_adaptive_step_name_out(casadi_int i);
-const casadi_int* planar2_rigid_adaptive_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_adaptive_step_sparsity_out(casadi_int i);
+int planar2_rigid_adaptive_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_adaptive_step_flat(const planar2_rigid_real q[2], const planar2_rigid_real dq[2], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real params_next[1], planar2_rigid_real work[PLANAR2_RIGID_ADAPTIVE_STEP_SZ_WORK]);
+int planar2_rigid_adaptive_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_adaptive_step_n_in(void);
+planar2_rigid_int planar2_rigid_adaptive_step_n_out(void);
+const char* planar2_rigid_adaptive_step_name_in(planar2_rigid_int i);
+const char* planar2_rigid_adaptive_step_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_adaptive_step_sparsity_out(planar2_rigid_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_RES 2
@@ -302,21 +327,23 @@ const casadi_int* planar2_rigid_adaptive_step_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK 12
 #define PLANAR2_RIGID_FORWARD_KINEMATICS_STACK_BOUND 400
-int planar2_rigid_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
-int planar2_rigid_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_forward_kinematics_n_in(void);
-casadi_int planar2_rigid_forward_kinematics_n_out(void);
-const char* planar2_rigid_forward_kinematics_name_in(casadi_int i);
-const char* planar2_rigid_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar2_rigid_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i);
+int planar2_rigid_forward_kinematics(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_forward_kinematics_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real position[3], planar2_rigid_real rotation[9], planar2_rigid_real work[PLANAR2_RIGID_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_rigid_forward_kinematics_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_forward_kinematics_n_in(void);
+planar2_rigid_int planar2_rigid_forward_kinematics_n_out(void);
+const char* planar2_rigid_forward_kinematics_name_in(planar2_rigid_int i);
+const char* planar2_rigid_forward_kinematics_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_forward_kinematics_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_forward_kinematics_sparsity_out(planar2_rigid_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_RIGID_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_RIGID_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_RIGID_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_JACOBIAN_SZ_ARG 2
 #define PLANAR2_RIGID_JACOBIAN_SZ_RES 1
@@ -324,21 +351,23 @@ const casadi_int* planar2_rigid_forward_kinematics_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_JACOBIAN_SZ_W 0
 #define PLANAR2_RIGID_JACOBIAN_SZ_WORK 12
 #define PLANAR2_RIGID_JACOBIAN_STACK_BOUND 312
-int planar2_rigid_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]);
-int planar2_rigid_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_jacobian_n_in(void);
-casadi_int planar2_rigid_jacobian_n_out(void);
-const char* planar2_rigid_jacobian_name_in(casadi_int i);
-const char* planar2_rigid_jacobian_name_out(casadi_int i);
-const casadi_int* planar2_rigid_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
+int planar2_rigid_jacobian(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_jacobian_flat(const planar2_rigid_real q[2], const planar2_rigid_real params[1], planar2_rigid_real J[12], planar2_rigid_real work[PLANAR2_RIGID_JACOBIAN_SZ_WORK]);
+int planar2_rigid_jacobian_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_jacobian_n_in(void);
+planar2_rigid_int planar2_rigid_jacobian_n_out(void);
+const char* planar2_rigid_jacobian_name_in(planar2_rigid_int i);
+const char* planar2_rigid_jacobian_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_jacobian_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_jacobian_sparsity_out(planar2_rigid_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[4], params[1]
  * outputs: p_hat[12]
  * operations: 285
- * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 36 scalar locals * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 36 scalar locals
+ * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 752 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_RES 1
@@ -346,21 +375,23 @@ const casadi_int* planar2_rigid_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK 12
 #define PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND 752
-int planar2_rigid_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_observer_init_flat(const casadi_real x[4], const casadi_real params[1], casadi_real p_hat[12], casadi_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]);
-int planar2_rigid_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_observer_init_n_in(void);
-casadi_int planar2_rigid_observer_init_n_out(void);
-const char* planar2_rigid_observer_init_name_in(casadi_int i);
-const char* planar2_rigid_observer_init_name_out(casadi_int i);
-const casadi_int* planar2_rigid_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
+int planar2_rigid_observer_init(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_observer_init_flat(const planar2_rigid_real x[4], const planar2_rigid_real params[1], planar2_rigid_real p_hat[12], planar2_rigid_real work[PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK]);
+int planar2_rigid_observer_init_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_observer_init_n_in(void);
+planar2_rigid_int planar2_rigid_observer_init_n_out(void);
+const char* planar2_rigid_observer_init_name_in(planar2_rigid_int i);
+const char* planar2_rigid_observer_init_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_observer_init_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_observer_init_sparsity_out(planar2_rigid_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1], params[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 387
- * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_rigid_observer_init_body, planar2_rigid_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_rigid_observer_init_body, planar2_rigid_observer_step_step1_body, the values between them in w
+ * stack: at most PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND = 1200 bytes for the flat call, excluding libm
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_ARG 6
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_RES 2
@@ -368,21 +399,23 @@ const casadi_int* planar2_rigid_observer_init_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_W 12
 #define PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK 26
 #define PLANAR2_RIGID_OBSERVER_STEP_STACK_BOUND 1200
-int planar2_rigid_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]);
-int planar2_rigid_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_observer_step_n_in(void);
-casadi_int planar2_rigid_observer_step_n_out(void);
-const char* planar2_rigid_observer_step_name_in(casadi_int i);
-const char* planar2_rigid_observer_step_name_out(casadi_int i);
-const casadi_int* planar2_rigid_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
+int planar2_rigid_observer_step(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_observer_step_flat(const planar2_rigid_real x[4], const planar2_rigid_real u[2], const planar2_rigid_real p_hat[12], const planar2_rigid_real L[2], const planar2_rigid_real dt[1], const planar2_rigid_real params[1], planar2_rigid_real p_hat_next[12], planar2_rigid_real tau_ext_hat[2], planar2_rigid_real work[PLANAR2_RIGID_OBSERVER_STEP_SZ_WORK]);
+int planar2_rigid_observer_step_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_observer_step_n_in(void);
+planar2_rigid_int planar2_rigid_observer_step_n_out(void);
+const char* planar2_rigid_observer_step_name_in(planar2_rigid_int i);
+const char* planar2_rigid_observer_step_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_observer_step_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_observer_step_sparsity_out(planar2_rigid_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2], params[1]
  * outputs: dx[4]
  * operations: 115
- * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
+ * stack: at most PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND = 616 bytes for the flat call, excluding libm
+ * float: relative error 4.1e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_RES 1
@@ -390,15 +423,15 @@ const casadi_int* planar2_rigid_observer_step_sparsity_out(casadi_int i);
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK 4
 #define PLANAR2_RIGID_DYNAMICS_LOAD_STACK_BOUND 616
-int planar2_rigid_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_rigid_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[4], casadi_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
-int planar2_rigid_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_rigid_dynamics_load_n_in(void);
-casadi_int planar2_rigid_dynamics_load_n_out(void);
-const char* planar2_rigid_dynamics_load_name_in(casadi_int i);
-const char* planar2_rigid_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar2_rigid_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar2_rigid_dynamics_load_sparsity_out(casadi_int i);
+int planar2_rigid_dynamics_load(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_dynamics_load_flat(const planar2_rigid_real x[4], const planar2_rigid_real u[2], const planar2_rigid_real tau_ext[2], const planar2_rigid_real params[1], planar2_rigid_real dx[4], planar2_rigid_real work[PLANAR2_RIGID_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_rigid_dynamics_load_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_dynamics_load_n_in(void);
+planar2_rigid_int planar2_rigid_dynamics_load_n_out(void);
+const char* planar2_rigid_dynamics_load_name_in(planar2_rigid_int i);
+const char* planar2_rigid_dynamics_load_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_out(planar2_rigid_int i);
 
 #ifdef __cplusplus
 }

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_REGRESSOR) || defined(PLANAR2_VSA_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_WITH_DYNAMICS_LOAD)
-static int planar2_vsa_all_finite(const casadi_real* v, int n) {
+static int planar2_vsa_all_finite(const planar2_vsa_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_vsa_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS) || defined(PLANAR2_VSA_WITH_PSI) || defined(PLANAR2_VSA_WITH_PSI_INV) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING) || defined(PLANAR2_VSA_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_WITH_CONTROLLER) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_COMPENSATOR) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_WITH_REGRESSOR) || defined(PLANAR2_VSA_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_WITH_JACOBIAN) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_vsa_zeros[12] = {0};
+static const planar2_vsa_real planar2_vsa_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = u_k (extension) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS)
-static const casadi_int planar2_vsa_dynamics_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_dynamics_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_dynamics_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -132,15 +132,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_dynamics_body(const casadi_real*
   }
 }
 
-int planar2_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_dynamics(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_dynamics_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_dynamics_flat(const planar2_vsa_real x[12], const planar2_vsa_real u[4], const planar2_vsa_real params[1], planar2_vsa_real dx[12], planar2_vsa_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]) {
+  const planar2_vsa_real* arg[3];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -156,7 +156,7 @@ int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], c
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_dynamics_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -164,11 +164,11 @@ int planar2_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int planar2_vsa_dynamics_n_in(void) { return 3; }
+planar2_vsa_int planar2_vsa_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_dynamics_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_dynamics_n_out(void) { return 1; }
 
-const char* planar2_vsa_dynamics_name_in(casadi_int i) {
+const char* planar2_vsa_dynamics_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -177,14 +177,14 @@ const char* planar2_vsa_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_dynamics_name_out(casadi_int i) {
+const char* planar2_vsa_dynamics_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_dynamics_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_dynamics_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_dynamics_sp_in0;
     case 1: return planar2_vsa_dynamics_sp_in1;
@@ -193,7 +193,7 @@ const casadi_int* planar2_vsa_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_dynamics_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_dynamics_sp_out0;
     default: return 0;
@@ -203,13 +203,13 @@ const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3; k; dk] */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_PSI)
-static const casadi_int planar2_vsa_psi_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_psi_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_psi_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_psi_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -394,15 +394,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_body(const casadi_real* x0, 
   }
 }
 
-int planar2_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_psi(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_psi_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_psi_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real z[12], planar2_vsa_real work[PLANAR2_VSA_PSI_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -416,7 +416,7 @@ int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real params[1], c
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_psi_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -424,11 +424,11 @@ int planar2_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_vsa_psi_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_psi_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_psi_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_psi_n_out(void) { return 1; }
 
-const char* planar2_vsa_psi_name_in(casadi_int i) {
+const char* planar2_vsa_psi_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -436,14 +436,14 @@ const char* planar2_vsa_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_psi_name_out(casadi_int i) {
+const char* planar2_vsa_psi_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_psi_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_psi_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_psi_sp_in0;
     case 1: return planar2_vsa_psi_sp_in1;
@@ -451,7 +451,7 @@ const casadi_int* planar2_vsa_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_psi_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_psi_sp_out0;
     default: return 0;
@@ -461,13 +461,13 @@ const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_PSI_INV)
-static const casadi_int planar2_vsa_psi_inv_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_psi_inv_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_psi_inv_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_psi_inv_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_psi_inv_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_psi_inv_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_inv_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
   w0 = 0.5 * x0[2];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -635,15 +635,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_inv_body(const casadi_real* 
   }
 }
 
-int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_psi_inv(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_psi_inv_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_inv_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_inv_domain(const planar2_vsa_real* x0, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   if (r0) {
@@ -652,9 +652,9 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_psi_inv_domain(const casadi_real
   }
 }
 
-int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_psi_inv_flat(const planar2_vsa_real z[12], const planar2_vsa_real params[1], planar2_vsa_real x[12], planar2_vsa_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !z || !params || !x) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(z, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -672,7 +672,7 @@ int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real params[1
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_psi_inv_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -680,11 +680,11 @@ int planar2_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   return 0;
 }
 
-casadi_int planar2_vsa_psi_inv_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_psi_inv_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_psi_inv_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_vsa_psi_inv_name_in(casadi_int i) {
+const char* planar2_vsa_psi_inv_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "params";
@@ -692,14 +692,14 @@ const char* planar2_vsa_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_psi_inv_name_out(casadi_int i) {
+const char* planar2_vsa_psi_inv_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_psi_inv_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_psi_inv_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_psi_inv_sp_in0;
     case 1: return planar2_vsa_psi_inv_sp_in1;
@@ -707,7 +707,7 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_psi_inv_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_psi_inv_sp_out0;
     default: return 0;
@@ -717,26 +717,26 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_ALPHA)
-static const casadi_int planar2_vsa_alpha_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_alpha_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_alpha_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar2_vsa_alpha_decoupling_body */
-static void planar2_vsa_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_alpha_decoupling_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0, planar2_vsa_real* r1);
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_alpha_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0) {
   planar2_vsa_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_alpha(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_alpha_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_alpha_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real alpha[4], planar2_vsa_real work[PLANAR2_VSA_ALPHA_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -750,7 +750,7 @@ int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real params[1],
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_alpha_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -758,11 +758,11 @@ int planar2_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_vsa_alpha_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_alpha_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_alpha_n_out(void) { return 1; }
 
-const char* planar2_vsa_alpha_name_in(casadi_int i) {
+const char* planar2_vsa_alpha_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -770,14 +770,14 @@ const char* planar2_vsa_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_alpha_name_out(casadi_int i) {
+const char* planar2_vsa_alpha_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_alpha_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_alpha_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_alpha_sp_in0;
     case 1: return planar2_vsa_alpha_sp_in1;
@@ -785,7 +785,7 @@ const casadi_int* planar2_vsa_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_alpha_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_alpha_sp_out0;
     default: return 0;
@@ -795,26 +795,26 @@ const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DECOUPLING)
-static const casadi_int planar2_vsa_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar2_vsa_int planar2_vsa_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar2_vsa_alpha_decoupling_body */
-static void planar2_vsa_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_alpha_decoupling_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0, planar2_vsa_real* r1);
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_decoupling_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0) {
   planar2_vsa_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_decoupling(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_decoupling_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_decoupling_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real Q[16], planar2_vsa_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -828,7 +828,7 @@ int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real param
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_decoupling_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -836,11 +836,11 @@ int planar2_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar2_vsa_decoupling_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_decoupling_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_decoupling_n_out(void) { return 1; }
 
-const char* planar2_vsa_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_decoupling_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -848,14 +848,14 @@ const char* planar2_vsa_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_decoupling_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_decoupling_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_decoupling_sp_in0;
     case 1: return planar2_vsa_decoupling_sp_in1;
@@ -863,7 +863,7 @@ const casadi_int* planar2_vsa_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_decoupling_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_decoupling_sp_out0;
     default: return 0;
@@ -874,11 +874,11 @@ const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_WITH_ALPHA) || defined(PLANAR2_VSA_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_alpha_decoupling_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0, planar2_vsa_real* r1) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -1246,20 +1246,20 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_alpha_decoupling_body(const casa
 #endif
 
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_vsa_alpha_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar2_vsa_int planar2_vsa_alpha_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar2_vsa_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_alpha_decoupling(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_alpha_decoupling_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_alpha_decoupling_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real alpha[4], planar2_vsa_real Q[16], planar2_vsa_real work[PLANAR2_VSA_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -1276,7 +1276,7 @@ int planar2_vsa_alpha_decoupling_flat(const casadi_real x[12], const casadi_real
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_alpha_decoupling_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1284,11 +1284,11 @@ int planar2_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_vsa_alpha_decoupling_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_alpha_decoupling_n_out(void) { return 2; }
+planar2_vsa_int planar2_vsa_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_vsa_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_alpha_decoupling_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1296,7 +1296,7 @@ const char* planar2_vsa_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_alpha_decoupling_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -1304,7 +1304,7 @@ const char* planar2_vsa_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_alpha_decoupling_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_alpha_decoupling_sp_in0;
     case 1: return planar2_vsa_alpha_decoupling_sp_in1;
@@ -1312,7 +1312,7 @@ const casadi_int* planar2_vsa_alpha_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_alpha_decoupling_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_alpha_decoupling_sp_out0;
     case 1: return planar2_vsa_alpha_decoupling_sp_out1;
@@ -1323,16 +1323,16 @@ const casadi_int* planar2_vsa_alpha_decoupling_sparsity_out(casadi_int i) {
 
 /* ---- linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_vsa_linearizing_control_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_linearizing_control_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_linearizing_control_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_linearizing_control_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_real w48, w49, w50, w51, w52, w53;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -1678,15 +1678,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_linearizing_control_body(const c
   }
 }
 
-int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_linearizing_control(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_linearizing_control_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_linearizing_control_domain(const planar2_vsa_real* x0, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   if (r0) {
@@ -1695,9 +1695,9 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_linearizing_control_domain(const
   }
 }
 
-int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_linearizing_control_flat(const planar2_vsa_real x[12], const planar2_vsa_real v[4], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_vsa_real* arg[3];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !v || !params || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -1717,7 +1717,7 @@ int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_r
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_linearizing_control_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1725,11 +1725,11 @@ int planar2_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_vsa_linearizing_control_n_in(void) { return 3; }
+planar2_vsa_int planar2_vsa_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_linearizing_control_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_vsa_linearizing_control_name_in(casadi_int i) {
+const char* planar2_vsa_linearizing_control_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -1738,14 +1738,14 @@ const char* planar2_vsa_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_linearizing_control_name_out(casadi_int i) {
+const char* planar2_vsa_linearizing_control_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_linearizing_control_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_linearizing_control_sp_in0;
     case 1: return planar2_vsa_linearizing_control_sp_in1;
@@ -1754,7 +1754,7 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_linearizing_control_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_linearizing_control_sp_out0;
     default: return 0;
@@ -1764,25 +1764,25 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i) {
 
 /* ---- feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_FEEDFORWARD)
-static const casadi_int planar2_vsa_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_sp_out3[3] = {2, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, const planar2_vsa_real* x4, const planar2_vsa_real* x5, const planar2_vsa_real* x6, const planar2_vsa_real* x7, const planar2_vsa_real* x8, planar2_vsa_real* r0, planar2_vsa_real* r1, planar2_vsa_real* r2, planar2_vsa_real* r3) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_real w48, w49, w50, w51;
   w0 = 0.5 * x1[0];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -2095,15 +2095,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_body(const casadi_re
   }
 }
 
-int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_feedforward(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_feedforward_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, arg[3] ? arg[3] : planar2_vsa_zeros, arg[4] ? arg[4] : planar2_vsa_zeros, arg[5] ? arg[5] : planar2_vsa_zeros, arg[6] ? arg[6] : planar2_vsa_zeros, arg[7] ? arg[7] : planar2_vsa_zeros, arg[8] ? arg[8] : planar2_vsa_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_domain(const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_domain(const planar2_vsa_real* x5, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   if (r0) {
@@ -2112,9 +2112,9 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_domain(const casadi_
   }
 }
 
-int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[4];
+int planar2_vsa_feedforward_flat(const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real theta_d[2], planar2_vsa_real dtheta_d[2], planar2_vsa_real tau_d[2], planar2_vsa_real u_k_d[2], planar2_vsa_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]) {
+  const planar2_vsa_real* arg[9];
+  planar2_vsa_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !theta_d || !dtheta_d || !tau_d || !u_k_d) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -2155,7 +2155,7 @@ int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_feedforward_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -2163,11 +2163,11 @@ int planar2_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int planar2_vsa_feedforward_n_in(void) { return 9; }
+planar2_vsa_int planar2_vsa_feedforward_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_feedforward_n_out(void) { return 4; }
+planar2_vsa_int planar2_vsa_feedforward_n_out(void) { return 4; }
 
-const char* planar2_vsa_feedforward_name_in(casadi_int i) {
+const char* planar2_vsa_feedforward_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -2182,7 +2182,7 @@ const char* planar2_vsa_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_feedforward_name_out(casadi_int i) {
+const char* planar2_vsa_feedforward_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -2192,7 +2192,7 @@ const char* planar2_vsa_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_feedforward_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_feedforward_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_feedforward_sp_in0;
     case 1: return planar2_vsa_feedforward_sp_in1;
@@ -2207,7 +2207,7 @@ const casadi_int* planar2_vsa_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_feedforward_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_feedforward_sp_out0;
     case 1: return planar2_vsa_feedforward_sp_out1;
@@ -2220,26 +2220,26 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_CONTROLLER)
-static const casadi_int planar2_vsa_controller_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_in9[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_controller_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in8[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_in9[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar2_vsa_controller_step0_body, planar2_vsa_controller_continuous_body */
-static void planar2_vsa_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0);
+static void planar2_vsa_controller_continuous_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, const planar2_vsa_real* x4, const planar2_vsa_real* x5, const planar2_vsa_real* x6, const planar2_vsa_real* x7, const planar2_vsa_real* x8, const planar2_vsa_real* x9, planar2_vsa_real* r0);
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_step0_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, const planar2_vsa_real* x4, const planar2_vsa_real* x5, const planar2_vsa_real* x6, const planar2_vsa_real* x7, const planar2_vsa_real* x8, const planar2_vsa_real* x9, planar2_vsa_real* r0, planar2_vsa_real* r1, planar2_vsa_real* r2, planar2_vsa_real* r3, planar2_vsa_real* r4, planar2_vsa_real* r5, planar2_vsa_real* r6, planar2_vsa_real* r7, planar2_vsa_real* r8) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_real w48, w49, w50, w51, w52, w53;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -2725,12 +2725,12 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_step0_body(const casa
   r8[1] = x8[1];
 }
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* w) {
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, const planar2_vsa_real* x4, const planar2_vsa_real* x5, const planar2_vsa_real* x6, const planar2_vsa_real* x7, const planar2_vsa_real* x8, const planar2_vsa_real* x9, planar2_vsa_real* r0, planar2_vsa_real* w) {
   planar2_vsa_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26);
   planar2_vsa_controller_continuous_body(w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26, x9, r0);
 }
 
-int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_controller(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   planar2_vsa_controller_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, arg[3] ? arg[3] : planar2_vsa_zeros, arg[4] ? arg[4] : planar2_vsa_zeros, arg[5] ? arg[5] : planar2_vsa_zeros, arg[6] ? arg[6] : planar2_vsa_zeros, arg[7] ? arg[7] : planar2_vsa_zeros, arg[8] ? arg[8] : planar2_vsa_zeros, arg[9] ? arg[9] : planar2_vsa_zeros, res[0], w);
@@ -2738,8 +2738,8 @@ int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_in
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_domain(const planar2_vsa_real* x0, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2;
   w0 = 0.0005 * x0[10];
   w0 = x0[8] + w0;
   w0 = w0 - 1e-09;
@@ -2756,9 +2756,9 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_domain(const casadi_r
   }
 }
 
-int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[10];
-  casadi_real* res[1];
+int planar2_vsa_controller_flat(const planar2_vsa_real x[12], const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
+  const planar2_vsa_real* arg[10];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -2792,7 +2792,14 @@ int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_vsa_controller_checked(planar2_vsa_real dt, const planar2_vsa_real x[12], const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_VSA_CONTROL_PERIOD) <= 1e-06 * PLANAR2_VSA_CONTROL_PERIOD))
+    return PLANAR2_VSA_ERR_RATE_MISMATCH;
+  return planar2_vsa_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, k_d, dk_d, ddk_d, params, u, work);
+}
+
+int planar2_vsa_controller_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2800,11 +2807,11 @@ int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar2_vsa_controller_n_in(void) { return 10; }
+planar2_vsa_int planar2_vsa_controller_n_in(void) { return 10; }
 
-casadi_int planar2_vsa_controller_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_controller_n_out(void) { return 1; }
 
-const char* planar2_vsa_controller_name_in(casadi_int i) {
+const char* planar2_vsa_controller_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -2820,14 +2827,14 @@ const char* planar2_vsa_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_controller_name_out(casadi_int i) {
+const char* planar2_vsa_controller_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_controller_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_controller_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_controller_sp_in0;
     case 1: return planar2_vsa_controller_sp_in1;
@@ -2843,7 +2850,7 @@ const casadi_int* planar2_vsa_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_controller_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_controller_sp_out0;
     default: return 0;
@@ -2854,11 +2861,11 @@ const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i) {
 /* ---- controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x)) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_continuous_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, const planar2_vsa_real* x4, const planar2_vsa_real* x5, const planar2_vsa_real* x6, const planar2_vsa_real* x7, const planar2_vsa_real* x8, const planar2_vsa_real* x9, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_real w48, w49, w50, w51, w52, w53;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x9[0];
   w2 = w1 * w0;
@@ -3242,27 +3249,27 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_continuous_body(const
 #endif
 
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_vsa_controller_continuous_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_in9[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in8[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_in9[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_controller_continuous_sp_out0[3] = {4, 1, 1};
 
-int planar2_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_controller_continuous(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_controller_continuous_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, arg[3] ? arg[3] : planar2_vsa_zeros, arg[4] ? arg[4] : planar2_vsa_zeros, arg[5] ? arg[5] : planar2_vsa_zeros, arg[6] ? arg[6] : planar2_vsa_zeros, arg[7] ? arg[7] : planar2_vsa_zeros, arg[8] ? arg[8] : planar2_vsa_zeros, arg[9] ? arg[9] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_continuous_domain(const planar2_vsa_real* x0, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   if (r0) {
@@ -3271,9 +3278,9 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_controller_continuous_domain(con
   }
 }
 
-int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[10];
-  casadi_real* res[1];
+int planar2_vsa_controller_continuous_flat(const planar2_vsa_real x[12], const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_vsa_real* arg[10];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -3307,7 +3314,7 @@ int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_controller_continuous_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3315,11 +3322,11 @@ int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_vsa_controller_continuous_n_in(void) { return 10; }
+planar2_vsa_int planar2_vsa_controller_continuous_n_in(void) { return 10; }
 
-casadi_int planar2_vsa_controller_continuous_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_vsa_controller_continuous_name_in(casadi_int i) {
+const char* planar2_vsa_controller_continuous_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3335,14 +3342,14 @@ const char* planar2_vsa_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_controller_continuous_name_out(casadi_int i) {
+const char* planar2_vsa_controller_continuous_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_controller_continuous_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_controller_continuous_sp_in0;
     case 1: return planar2_vsa_controller_continuous_sp_in1;
@@ -3358,7 +3365,7 @@ const casadi_int* planar2_vsa_controller_continuous_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_controller_continuous_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_controller_continuous_sp_out0;
     default: return 0;
@@ -3368,13 +3375,13 @@ const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i) {
 
 /* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_COMPENSATOR)
-static const casadi_int planar2_vsa_compensator_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_compensator_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_compensator_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_compensator_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_compensator_sp_out1[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_sp_out1[3] = {4, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_compensator_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_compensator_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0, planar2_vsa_real* r1) {
   if (r0) {
     r0[0] = x1[0];
     r0[1] = x1[1];
@@ -3389,15 +3396,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_compensator_body(const casadi_re
   }
 }
 
-int planar2_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_compensator(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_compensator_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[2];
+int planar2_vsa_compensator_flat(const planar2_vsa_real x[12], const planar2_vsa_real w[4], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real dxi[4], planar2_vsa_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]) {
+  const planar2_vsa_real* arg[3];
+  planar2_vsa_real* res[2];
   int i;
   if (!work || !x || !w || !params || !u || !dxi) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -3416,7 +3423,7 @@ int planar2_vsa_compensator_flat(const casadi_real x[12], const casadi_real w[4]
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_compensator_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3424,11 +3431,11 @@ int planar2_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int planar2_vsa_compensator_n_in(void) { return 3; }
+planar2_vsa_int planar2_vsa_compensator_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_compensator_n_out(void) { return 2; }
+planar2_vsa_int planar2_vsa_compensator_n_out(void) { return 2; }
 
-const char* planar2_vsa_compensator_name_in(casadi_int i) {
+const char* planar2_vsa_compensator_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -3437,7 +3444,7 @@ const char* planar2_vsa_compensator_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_compensator_name_out(casadi_int i) {
+const char* planar2_vsa_compensator_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "dxi";
@@ -3445,7 +3452,7 @@ const char* planar2_vsa_compensator_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_compensator_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_compensator_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_compensator_sp_in0;
     case 1: return planar2_vsa_compensator_sp_in1;
@@ -3454,7 +3461,7 @@ const casadi_int* planar2_vsa_compensator_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_compensator_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_compensator_sp_out0;
     case 1: return planar2_vsa_compensator_sp_out1;
@@ -3465,15 +3472,15 @@ const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i) {
 
 /* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_COMPENSATOR_STEP)
-static const casadi_int planar2_vsa_compensator_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_compensator_step_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_compensator_step_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_compensator_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_compensator_step_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_compensator_step_sp_out1[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_step_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_step_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_step_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_step_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_step_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_compensator_step_sp_out1[3] = {4, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_compensator_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_compensator_step_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, planar2_vsa_real* r0, planar2_vsa_real* r1) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5;
   w0 = x2[0] / 2.0;
   w1 = w0 * w0;
   w2 = x1[2] * w1;
@@ -3515,15 +3522,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_compensator_step_body(const casa
   }
 }
 
-int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_compensator_step(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_compensator_step_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_vsa_compensator_step_flat(const planar2_vsa_real x[12], const planar2_vsa_real w[4], const planar2_vsa_real dt[1], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real xi_next[4], planar2_vsa_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]) {
+  const planar2_vsa_real* arg[4];
+  planar2_vsa_real* res[2];
   int i;
   if (!work || !x || !w || !dt || !params || !u || !xi_next) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -3544,7 +3551,7 @@ int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_compensator_step_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3552,11 +3559,11 @@ int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_vsa_compensator_step_n_in(void) { return 4; }
+planar2_vsa_int planar2_vsa_compensator_step_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_compensator_step_n_out(void) { return 2; }
+planar2_vsa_int planar2_vsa_compensator_step_n_out(void) { return 2; }
 
-const char* planar2_vsa_compensator_step_name_in(casadi_int i) {
+const char* planar2_vsa_compensator_step_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -3566,7 +3573,7 @@ const char* planar2_vsa_compensator_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_compensator_step_name_out(casadi_int i) {
+const char* planar2_vsa_compensator_step_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "xi_next";
@@ -3574,7 +3581,7 @@ const char* planar2_vsa_compensator_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_compensator_step_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_compensator_step_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_compensator_step_sp_in0;
     case 1: return planar2_vsa_compensator_step_sp_in1;
@@ -3584,7 +3591,7 @@ const casadi_int* planar2_vsa_compensator_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_compensator_step_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_compensator_step_sp_out0;
     case 1: return planar2_vsa_compensator_step_sp_out1;
@@ -3595,15 +3602,15 @@ const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i) {
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_REGRESSOR)
-static const casadi_int planar2_vsa_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_regressor_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, planar2_vsa_real* r0, planar2_vsa_real* r1) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -3666,15 +3673,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_regressor_body(const casadi_real
   }
 }
 
-int planar2_vsa_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_regressor(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_regressor_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_VSA_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_vsa_regressor_flat(const planar2_vsa_real q[2], const planar2_vsa_real dq[2], const planar2_vsa_real ddq[2], const planar2_vsa_real params[1], planar2_vsa_real Y[2], planar2_vsa_real tau0[2], planar2_vsa_real work[PLANAR2_VSA_REGRESSOR_SZ_WORK]) {
+  const planar2_vsa_real* arg[4];
+  planar2_vsa_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -3695,7 +3702,7 @@ int planar2_vsa_regressor_flat(const casadi_real q[2], const casadi_real dq[2], 
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_regressor_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3703,11 +3710,11 @@ int planar2_vsa_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   return 0;
 }
 
-casadi_int planar2_vsa_regressor_n_in(void) { return 4; }
+planar2_vsa_int planar2_vsa_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_regressor_n_out(void) { return 2; }
+planar2_vsa_int planar2_vsa_regressor_n_out(void) { return 2; }
 
-const char* planar2_vsa_regressor_name_in(casadi_int i) {
+const char* planar2_vsa_regressor_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -3717,7 +3724,7 @@ const char* planar2_vsa_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_regressor_name_out(casadi_int i) {
+const char* planar2_vsa_regressor_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -3725,7 +3732,7 @@ const char* planar2_vsa_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_regressor_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_regressor_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_regressor_sp_in0;
     case 1: return planar2_vsa_regressor_sp_in1;
@@ -3735,7 +3742,7 @@ const casadi_int* planar2_vsa_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_regressor_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_regressor_sp_out0;
     case 1: return planar2_vsa_regressor_sp_out1;
@@ -3746,22 +3753,22 @@ const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i) {
 
 /* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_FEEDFORWARD_REGRESSOR)
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_feedforward_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_regressor_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, const planar2_vsa_real* x4, const planar2_vsa_real* x5, const planar2_vsa_real* x6, const planar2_vsa_real* x7, planar2_vsa_real* r0, planar2_vsa_real* r1) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_real w32, w33, w34;
   w0 = x4[0] + x4[1];
   w1 = sin(x0[0]);
   w1 = 9.81 * w1;
@@ -4076,15 +4083,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_regressor_body(const
   }
 }
 
-int planar2_vsa_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_feedforward_regressor(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_feedforward_regressor_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, arg[3] ? arg[3] : planar2_vsa_zeros, arg[4] ? arg[4] : planar2_vsa_zeros, arg[5] ? arg[5] : planar2_vsa_zeros, arg[6] ? arg[6] : planar2_vsa_zeros, arg[7] ? arg[7] : planar2_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
 /* domain of feedforward_regressor: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_regressor_domain(const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_regressor_domain(const planar2_vsa_real* x5, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   if (r0) {
@@ -4093,9 +4100,9 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_feedforward_regressor_domain(con
   }
 }
 
-int planar2_vsa_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[2];
+int planar2_vsa_feedforward_regressor_flat(const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real Y[2], planar2_vsa_real tau_d0[2], planar2_vsa_real work[PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const planar2_vsa_real* arg[9];
+  planar2_vsa_real* res[2];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !Y || !tau_d0) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q_d, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -4130,7 +4137,7 @@ int planar2_vsa_feedforward_regressor_flat(const casadi_real q_d[2], const casad
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_feedforward_regressor_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4138,11 +4145,11 @@ int planar2_vsa_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_vsa_feedforward_regressor_n_in(void) { return 9; }
+planar2_vsa_int planar2_vsa_feedforward_regressor_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_feedforward_regressor_n_out(void) { return 2; }
+planar2_vsa_int planar2_vsa_feedforward_regressor_n_out(void) { return 2; }
 
-const char* planar2_vsa_feedforward_regressor_name_in(casadi_int i) {
+const char* planar2_vsa_feedforward_regressor_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -4157,7 +4164,7 @@ const char* planar2_vsa_feedforward_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_feedforward_regressor_name_out(casadi_int i) {
+const char* planar2_vsa_feedforward_regressor_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau_d0";
@@ -4165,7 +4172,7 @@ const char* planar2_vsa_feedforward_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_feedforward_regressor_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_feedforward_regressor_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_feedforward_regressor_sp_in0;
     case 1: return planar2_vsa_feedforward_regressor_sp_in1;
@@ -4180,7 +4187,7 @@ const casadi_int* planar2_vsa_feedforward_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_feedforward_regressor_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_feedforward_regressor_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_feedforward_regressor_sp_out0;
     case 1: return planar2_vsa_feedforward_regressor_sp_out1;
@@ -4191,13 +4198,13 @@ const casadi_int* planar2_vsa_feedforward_regressor_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_vsa_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_vsa_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_vsa_int planar2_vsa_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_vsa_int planar2_vsa_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_forward_kinematics_body(const planar2_vsa_real* x0, planar2_vsa_real* r0, planar2_vsa_real* r1) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -4230,15 +4237,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_forward_kinematics_body(const ca
   }
 }
 
-int planar2_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_forward_kinematics(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_forward_kinematics_body(arg[0] ? arg[0] : planar2_vsa_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_forward_kinematics_flat(const planar2_vsa_real q[2], const planar2_vsa_real params[1], planar2_vsa_real position[3], planar2_vsa_real rotation[9], planar2_vsa_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -4255,7 +4262,7 @@ int planar2_vsa_forward_kinematics_flat(const casadi_real q[2], const casadi_rea
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_forward_kinematics_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4263,11 +4270,11 @@ int planar2_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_vsa_forward_kinematics_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_forward_kinematics_n_out(void) { return 2; }
+planar2_vsa_int planar2_vsa_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_vsa_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_vsa_forward_kinematics_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4275,7 +4282,7 @@ const char* planar2_vsa_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_vsa_forward_kinematics_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -4283,7 +4290,7 @@ const char* planar2_vsa_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_forward_kinematics_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_forward_kinematics_sp_in0;
     case 1: return planar2_vsa_forward_kinematics_sp_in1;
@@ -4291,7 +4298,7 @@ const casadi_int* planar2_vsa_forward_kinematics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_forward_kinematics_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_forward_kinematics_sp_out0;
     case 1: return planar2_vsa_forward_kinematics_sp_out1;
@@ -4302,12 +4309,12 @@ const casadi_int* planar2_vsa_forward_kinematics_sparsity_out(casadi_int i) {
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_JACOBIAN)
-static const casadi_int planar2_vsa_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_vsa_int planar2_vsa_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_jacobian_body(const planar2_vsa_real* x0, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -4329,15 +4336,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_jacobian_body(const casadi_real*
   }
 }
 
-int planar2_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_jacobian(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_jacobian_body(arg[0] ? arg[0] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_jacobian_flat(const planar2_vsa_real q[2], const planar2_vsa_real params[1], planar2_vsa_real J[12], planar2_vsa_real work[PLANAR2_VSA_JACOBIAN_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(q, 2)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -4351,7 +4358,7 @@ int planar2_vsa_jacobian_flat(const casadi_real q[2], const casadi_real params[1
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_jacobian_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4359,11 +4366,11 @@ int planar2_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int planar2_vsa_jacobian_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_jacobian_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_jacobian_n_out(void) { return 1; }
 
-const char* planar2_vsa_jacobian_name_in(casadi_int i) {
+const char* planar2_vsa_jacobian_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4371,14 +4378,14 @@ const char* planar2_vsa_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_jacobian_name_out(casadi_int i) {
+const char* planar2_vsa_jacobian_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_jacobian_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_jacobian_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_jacobian_sp_in0;
     case 1: return planar2_vsa_jacobian_sp_in1;
@@ -4386,7 +4393,7 @@ const casadi_int* planar2_vsa_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_jacobian_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_jacobian_sp_out0;
     default: return 0;
@@ -4397,10 +4404,10 @@ const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_init_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_real w32, w33, w34, w35, w36, w37;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -4636,19 +4643,19 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_init_body(const casadi_
 #endif
 
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_OBSERVER_INIT)
-static const casadi_int planar2_vsa_observer_init_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_observer_init_sp_out0[3] = {8, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_init_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_init_sp_out0[3] = {8, 1, 1};
 
-int planar2_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_observer_init(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_observer_init_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_observer_init_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real p_hat[8], planar2_vsa_real work[PLANAR2_VSA_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_vsa_real* arg[2];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -4662,7 +4669,7 @@ int planar2_vsa_observer_init_flat(const casadi_real x[12], const casadi_real pa
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_observer_init_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4670,11 +4677,11 @@ int planar2_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar2_vsa_observer_init_n_in(void) { return 2; }
+planar2_vsa_int planar2_vsa_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_observer_init_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_observer_init_n_out(void) { return 1; }
 
-const char* planar2_vsa_observer_init_name_in(casadi_int i) {
+const char* planar2_vsa_observer_init_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -4682,14 +4689,14 @@ const char* planar2_vsa_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_observer_init_name_out(casadi_int i) {
+const char* planar2_vsa_observer_init_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_observer_init_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_observer_init_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_observer_init_sp_in0;
     case 1: return planar2_vsa_observer_init_sp_in1;
@@ -4697,7 +4704,7 @@ const casadi_int* planar2_vsa_observer_init_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_observer_init_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_observer_init_sp_out0;
     default: return 0;
@@ -4707,18 +4714,18 @@ const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_OBSERVER_STEP)
-static const casadi_int planar2_vsa_observer_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_observer_step_sp_in1[3] = {8, 1, 1};
-static const casadi_int planar2_vsa_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_observer_step_sp_out0[3] = {8, 1, 1};
-static const casadi_int planar2_vsa_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_step_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_step_sp_in1[3] = {8, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_step_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_step_sp_out0[3] = {8, 1, 1};
+static const planar2_vsa_int planar2_vsa_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_vsa_observer_init_body, planar2_vsa_observer_step_step1_body */
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_step_step1_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, planar2_vsa_real* r0, planar2_vsa_real* r1) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x1[6] - x0[6];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -4735,8 +4742,8 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_step_step1_body(const c
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_vsa_real)(1e-06 < w2);
+  w6 = (planar2_vsa_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -4762,8 +4769,8 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_step_step1_body(const c
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_vsa_real)(1e-06 < w2);
+  w5 = (planar2_vsa_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -4794,21 +4801,21 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_step_step1_body(const c
   }
 }
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_observer_step_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, const planar2_vsa_real* x4, planar2_vsa_real* r0, planar2_vsa_real* r1, planar2_vsa_real* w) {
   planar2_vsa_observer_init_body(x0, x4, w);
   planar2_vsa_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar2_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_observer_step(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_vsa_observer_step_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, arg[3] ? arg[3] : planar2_vsa_zeros, arg[4] ? arg[4] : planar2_vsa_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_vsa_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_vsa_observer_step_flat(const planar2_vsa_real x[12], const planar2_vsa_real p_hat[8], const planar2_vsa_real L[2], const planar2_vsa_real dt[1], const planar2_vsa_real params[1], planar2_vsa_real p_hat_next[8], planar2_vsa_real tau_ext_hat[2], planar2_vsa_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_vsa_real* arg[5];
+  planar2_vsa_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -4831,7 +4838,7 @@ int planar2_vsa_observer_step_flat(const casadi_real x[12], const casadi_real p_
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_observer_step_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4839,11 +4846,11 @@ int planar2_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar2_vsa_observer_step_n_in(void) { return 5; }
+planar2_vsa_int planar2_vsa_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_vsa_observer_step_n_out(void) { return 2; }
+planar2_vsa_int planar2_vsa_observer_step_n_out(void) { return 2; }
 
-const char* planar2_vsa_observer_step_name_in(casadi_int i) {
+const char* planar2_vsa_observer_step_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -4854,7 +4861,7 @@ const char* planar2_vsa_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_observer_step_name_out(casadi_int i) {
+const char* planar2_vsa_observer_step_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -4862,7 +4869,7 @@ const char* planar2_vsa_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_observer_step_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_observer_step_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_observer_step_sp_in0;
     case 1: return planar2_vsa_observer_step_sp_in1;
@@ -4873,7 +4880,7 @@ const casadi_int* planar2_vsa_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_observer_step_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_observer_step_sp_out0;
     case 1: return planar2_vsa_observer_step_sp_out1;
@@ -4884,14 +4891,14 @@ const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_VSA_SELECT) || defined(PLANAR2_VSA_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_vsa_dynamics_load_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_dynamics_load_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_load_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_int planar2_vsa_dynamics_load_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_dynamics_load_body(const planar2_vsa_real* x0, const planar2_vsa_real* x1, const planar2_vsa_real* x2, const planar2_vsa_real* x3, planar2_vsa_real* r0) {
+  planar2_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -4996,15 +5003,15 @@ static PLANAR2_VSA_OUT_OF_LINE void planar2_vsa_dynamics_load_body(const casadi_
   }
 }
 
-int planar2_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_dynamics_load(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_dynamics_load_body(arg[0] ? arg[0] : planar2_vsa_zeros, arg[1] ? arg[1] : planar2_vsa_zeros, arg[2] ? arg[2] : planar2_vsa_zeros, arg[3] ? arg[3] : planar2_vsa_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_vsa_dynamics_load_flat(const planar2_vsa_real x[12], const planar2_vsa_real u[4], const planar2_vsa_real tau_ext[2], const planar2_vsa_real params[1], planar2_vsa_real dx[12], planar2_vsa_real work[PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_vsa_real* arg[4];
+  planar2_vsa_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_VSA_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_all_finite(x, 12)) return PLANAR2_VSA_ERR_NONFINITE_INPUT;
@@ -5022,7 +5029,7 @@ int planar2_vsa_dynamics_load_flat(const casadi_real x[12], const casadi_real u[
   return PLANAR2_VSA_OK;
 }
 
-int planar2_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_dynamics_load_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5030,11 +5037,11 @@ int planar2_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar2_vsa_dynamics_load_n_in(void) { return 4; }
+planar2_vsa_int planar2_vsa_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_dynamics_load_n_out(void) { return 1; }
+planar2_vsa_int planar2_vsa_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_vsa_dynamics_load_name_in(casadi_int i) {
+const char* planar2_vsa_dynamics_load_name_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -5044,14 +5051,14 @@ const char* planar2_vsa_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_dynamics_load_name_out(casadi_int i) {
+const char* planar2_vsa_dynamics_load_name_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_dynamics_load_sparsity_in(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_dynamics_load_sp_in0;
     case 1: return planar2_vsa_dynamics_load_sp_in1;
@@ -5061,7 +5068,7 @@ const casadi_int* planar2_vsa_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_vsa_int* planar2_vsa_dynamics_load_sparsity_out(planar2_vsa_int i) {
   switch (i) {
     case 0: return planar2_vsa_dynamics_load_sp_out0;
     default: return 0;

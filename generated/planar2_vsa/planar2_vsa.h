@@ -30,12 +30,13 @@
 #ifndef PLANAR2_VSA_H
 #define PLANAR2_VSA_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar2_vsa_real values and
+ * planar2_vsa_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar2_vsa_real;
+typedef long long int planar2_vsa_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR2_VSA_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_VSA_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR2_VSA_ERR_NOT_CONVERGED 7
+/* returned by planar2_vsa_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR2_VSA_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_VSA_N 2
 #define PLANAR2_VSA_NP 1
@@ -92,7 +95,9 @@ extern "C" {
  * inputs: x[12], u[4], params[1]
  * outputs: dx[12]
  * operations: 120
- * work: PLANAR2_VSA_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_VSA_DYNAMICS_STACK_BOUND = 680 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_DYNAMICS_SZ_RES 1
@@ -100,21 +105,23 @@ extern "C" {
 #define PLANAR2_VSA_DYNAMICS_SZ_W 0
 #define PLANAR2_VSA_DYNAMICS_SZ_WORK 12
 #define PLANAR2_VSA_DYNAMICS_STACK_BOUND 680
-int planar2_vsa_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]);
-int planar2_vsa_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_dynamics_n_in(void);
-casadi_int planar2_vsa_dynamics_n_out(void);
-const char* planar2_vsa_dynamics_name_in(casadi_int i);
-const char* planar2_vsa_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_vsa_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i);
+int planar2_vsa_dynamics(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_dynamics_flat(const planar2_vsa_real x[12], const planar2_vsa_real u[4], const planar2_vsa_real params[1], planar2_vsa_real dx[12], planar2_vsa_real work[PLANAR2_VSA_DYNAMICS_SZ_WORK]);
+int planar2_vsa_dynamics_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_dynamics_n_in(void);
+planar2_vsa_int planar2_vsa_dynamics_n_out(void);
+const char* planar2_vsa_dynamics_name_in(planar2_vsa_int i);
+const char* planar2_vsa_dynamics_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_dynamics_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_dynamics_sparsity_out(planar2_vsa_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[12], params[1]
  * outputs: z[12]
  * operations: 202
- * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 832 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_PSI_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals
+ * stack: at most PLANAR2_VSA_PSI_STACK_BOUND = 832 bytes for the flat call, excluding libm
+ * float: relative error 3.2e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_PSI_SZ_ARG 2
 #define PLANAR2_VSA_PSI_SZ_RES 1
@@ -122,21 +129,23 @@ const casadi_int* planar2_vsa_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_PSI_SZ_W 0
 #define PLANAR2_VSA_PSI_SZ_WORK 12
 #define PLANAR2_VSA_PSI_STACK_BOUND 832
-int planar2_vsa_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_PSI_SZ_WORK]);
-int planar2_vsa_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_psi_n_in(void);
-casadi_int planar2_vsa_psi_n_out(void);
-const char* planar2_vsa_psi_name_in(casadi_int i);
-const char* planar2_vsa_psi_name_out(casadi_int i);
-const casadi_int* planar2_vsa_psi_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i);
+int planar2_vsa_psi(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_psi_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real z[12], planar2_vsa_real work[PLANAR2_VSA_PSI_SZ_WORK]);
+int planar2_vsa_psi_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_psi_n_in(void);
+planar2_vsa_int planar2_vsa_psi_n_out(void);
+const char* planar2_vsa_psi_name_in(planar2_vsa_int i);
+const char* planar2_vsa_psi_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_psi_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_psi_sparsity_out(planar2_vsa_int i);
 
 /* psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k)
  * inputs: z[12], params[1]
  * outputs: x[12]
  * operations: 184
- * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_PSI_INV_SZ_WORK = 12 reals (96 bytes, flat); 31 scalar locals
+ * stack: at most PLANAR2_VSA_PSI_INV_STACK_BOUND = 816 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_PSI_INV_SZ_RES 1
@@ -144,21 +153,23 @@ const casadi_int* planar2_vsa_psi_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_PSI_INV_SZ_W 0
 #define PLANAR2_VSA_PSI_INV_SZ_WORK 12
 #define PLANAR2_VSA_PSI_INV_STACK_BOUND 816
-int planar2_vsa_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]);
-int planar2_vsa_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_psi_inv_n_in(void);
-casadi_int planar2_vsa_psi_inv_n_out(void);
-const char* planar2_vsa_psi_inv_name_in(casadi_int i);
-const char* planar2_vsa_psi_inv_name_out(casadi_int i);
-const casadi_int* planar2_vsa_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i);
+int planar2_vsa_psi_inv(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_psi_inv_flat(const planar2_vsa_real z[12], const planar2_vsa_real params[1], planar2_vsa_real x[12], planar2_vsa_real work[PLANAR2_VSA_PSI_INV_SZ_WORK]);
+int planar2_vsa_psi_inv_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_psi_inv_n_in(void);
+planar2_vsa_int planar2_vsa_psi_inv_n_out(void);
+const char* planar2_vsa_psi_inv_name_in(planar2_vsa_int i);
+const char* planar2_vsa_psi_inv_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_psi_inv_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_psi_inv_sparsity_out(planar2_vsa_int i);
 
 /* alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u
  * inputs: x[12], params[1]
  * outputs: alpha[4]
  * operations: 348
- * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1440 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_VSA_ALPHA_STACK_BOUND = 1440 bytes for the flat call, excluding libm
+ * float: relative error 4.9e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_ALPHA_SZ_RES 1
@@ -166,21 +177,23 @@ const casadi_int* planar2_vsa_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_ALPHA_SZ_W 0
 #define PLANAR2_VSA_ALPHA_SZ_WORK 4
 #define PLANAR2_VSA_ALPHA_STACK_BOUND 1440
-int planar2_vsa_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_ALPHA_SZ_WORK]);
-int planar2_vsa_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_alpha_n_in(void);
-casadi_int planar2_vsa_alpha_n_out(void);
-const char* planar2_vsa_alpha_name_in(casadi_int i);
-const char* planar2_vsa_alpha_name_out(casadi_int i);
-const casadi_int* planar2_vsa_alpha_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i);
+int planar2_vsa_alpha(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_alpha_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real alpha[4], planar2_vsa_real work[PLANAR2_VSA_ALPHA_SZ_WORK]);
+int planar2_vsa_alpha_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_alpha_n_in(void);
+planar2_vsa_int planar2_vsa_alpha_n_out(void);
+const char* planar2_vsa_alpha_name_in(planar2_vsa_int i);
+const char* planar2_vsa_alpha_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_alpha_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_alpha_sparsity_out(planar2_vsa_int i);
 
 /* decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)
  * inputs: x[12], params[1]
  * outputs: Q[4x4]
  * operations: 68
- * work: PLANAR2_VSA_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 1440 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_VSA_DECOUPLING_STACK_BOUND = 1440 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_DECOUPLING_SZ_RES 1
@@ -188,21 +201,23 @@ const casadi_int* planar2_vsa_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DECOUPLING_SZ_W 0
 #define PLANAR2_VSA_DECOUPLING_SZ_WORK 16
 #define PLANAR2_VSA_DECOUPLING_STACK_BOUND 1440
-int planar2_vsa_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]);
-int planar2_vsa_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_decoupling_n_in(void);
-casadi_int planar2_vsa_decoupling_n_out(void);
-const char* planar2_vsa_decoupling_name_in(casadi_int i);
-const char* planar2_vsa_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_vsa_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i);
+int planar2_vsa_decoupling(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_decoupling_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real Q[16], planar2_vsa_real work[PLANAR2_VSA_DECOUPLING_SZ_WORK]);
+int planar2_vsa_decoupling_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_decoupling_n_in(void);
+planar2_vsa_int planar2_vsa_decoupling_n_out(void);
+const char* planar2_vsa_decoupling_name_in(planar2_vsa_int i);
+const char* planar2_vsa_decoupling_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_decoupling_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_decoupling_sparsity_out(planar2_vsa_int i);
 
 /* alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation
  * inputs: x[12], params[1]
  * outputs: alpha[4], Q[4x4]
  * operations: 385
- * work: PLANAR2_VSA_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 60 scalar locals * stack: at most PLANAR2_VSA_ALPHA_DECOUPLING_STACK_BOUND = 1184 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 60 scalar locals
+ * stack: at most PLANAR2_VSA_ALPHA_DECOUPLING_STACK_BOUND = 1184 bytes for the flat call, excluding libm
+ * float: relative error 3.5e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_ALPHA_DECOUPLING_SZ_RES 2
@@ -210,21 +225,23 @@ const casadi_int* planar2_vsa_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_VSA_ALPHA_DECOUPLING_SZ_WORK 20
 #define PLANAR2_VSA_ALPHA_DECOUPLING_STACK_BOUND 1184
-int planar2_vsa_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_ALPHA_DECOUPLING_SZ_WORK]);
-int planar2_vsa_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_alpha_decoupling_n_in(void);
-casadi_int planar2_vsa_alpha_decoupling_n_out(void);
-const char* planar2_vsa_alpha_decoupling_name_in(casadi_int i);
-const char* planar2_vsa_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_vsa_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_alpha_decoupling_sparsity_out(casadi_int i);
+int planar2_vsa_alpha_decoupling(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_alpha_decoupling_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real alpha[4], planar2_vsa_real Q[16], planar2_vsa_real work[PLANAR2_VSA_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_vsa_alpha_decoupling_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_alpha_decoupling_n_in(void);
+planar2_vsa_int planar2_vsa_alpha_decoupling_n_out(void);
+const char* planar2_vsa_alpha_decoupling_name_in(planar2_vsa_int i);
+const char* planar2_vsa_alpha_decoupling_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_alpha_decoupling_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_alpha_decoupling_sparsity_out(planar2_vsa_int i);
 
 /* linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k)
  * inputs: x[12], v[4], params[1]
  * outputs: u[4]
  * operations: 369
- * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1176 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals
+ * stack: at most PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND = 1176 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_RES 1
@@ -232,21 +249,23 @@ const casadi_int* planar2_vsa_alpha_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK 4
 #define PLANAR2_VSA_LINEARIZING_CONTROL_STACK_BOUND 1176
-int planar2_vsa_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]);
-int planar2_vsa_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_linearizing_control_n_in(void);
-casadi_int planar2_vsa_linearizing_control_n_out(void);
-const char* planar2_vsa_linearizing_control_name_in(casadi_int i);
-const char* planar2_vsa_linearizing_control_name_out(casadi_int i);
-const casadi_int* planar2_vsa_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i);
+int planar2_vsa_linearizing_control(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_linearizing_control_flat(const planar2_vsa_real x[12], const planar2_vsa_real v[4], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_vsa_linearizing_control_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_linearizing_control_n_in(void);
+planar2_vsa_int planar2_vsa_linearizing_control_n_out(void);
+const char* planar2_vsa_linearizing_control_name_in(planar2_vsa_int i);
+const char* planar2_vsa_linearizing_control_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_linearizing_control_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_linearizing_control_sparsity_out(planar2_vsa_int i);
 
 /* feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], u_k_d[2]
  * operations: 329
- * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 52 scalar locals * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1296 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FEEDFORWARD_SZ_WORK = 8 reals (64 bytes, flat); 52 scalar locals
+ * stack: at most PLANAR2_VSA_FEEDFORWARD_STACK_BOUND = 1296 bytes for the flat call, excluding libm
+ * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_SZ_RES 4
@@ -254,21 +273,23 @@ const casadi_int* planar2_vsa_linearizing_control_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_FEEDFORWARD_SZ_WORK 8
 #define PLANAR2_VSA_FEEDFORWARD_STACK_BOUND 1296
-int planar2_vsa_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]);
-int planar2_vsa_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_feedforward_n_in(void);
-casadi_int planar2_vsa_feedforward_n_out(void);
-const char* planar2_vsa_feedforward_name_in(casadi_int i);
-const char* planar2_vsa_feedforward_name_out(casadi_int i);
-const casadi_int* planar2_vsa_feedforward_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
+int planar2_vsa_feedforward(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_feedforward_flat(const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real theta_d[2], planar2_vsa_real dtheta_d[2], planar2_vsa_real tau_d[2], planar2_vsa_real u_k_d[2], planar2_vsa_real work[PLANAR2_VSA_FEEDFORWARD_SZ_WORK]);
+int planar2_vsa_feedforward_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_feedforward_n_in(void);
+planar2_vsa_int planar2_vsa_feedforward_n_out(void);
+const char* planar2_vsa_feedforward_name_in(planar2_vsa_int i);
+const char* planar2_vsa_feedforward_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_feedforward_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_feedforward_sparsity_out(planar2_vsa_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 882
- * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_controller_step0_body, planar2_vsa_controller_continuous_body, the values between them in w * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1992 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_vsa_controller_step0_body, planar2_vsa_controller_continuous_body, the values between them in w
+ * stack: at most PLANAR2_VSA_CONTROLLER_STACK_BOUND = 1992 bytes for the flat call, excluding libm
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_CONTROLLER_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_SZ_RES 1
@@ -276,21 +297,33 @@ const casadi_int* planar2_vsa_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_CONTROLLER_SZ_W 28
 #define PLANAR2_VSA_CONTROLLER_SZ_WORK 32
 #define PLANAR2_VSA_CONTROLLER_STACK_BOUND 1992
-int planar2_vsa_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
-int planar2_vsa_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_controller_n_in(void);
-casadi_int planar2_vsa_controller_n_out(void);
-const char* planar2_vsa_controller_name_in(casadi_int i);
-const char* planar2_vsa_controller_name_out(casadi_int i);
-const casadi_int* planar2_vsa_controller_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
+int planar2_vsa_controller(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_controller_flat(const planar2_vsa_real x[12], const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
+int planar2_vsa_controller_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_controller_n_in(void);
+planar2_vsa_int planar2_vsa_controller_n_out(void);
+const char* planar2_vsa_controller_name_in(planar2_vsa_int i);
+const char* planar2_vsa_controller_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_controller_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_controller_sparsity_out(planar2_vsa_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. planar2_vsa_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PLANAR2_VSA_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PLANAR2_VSA_CONTROL_PERIOD| > 1e-06 * PLANAR2_VSA_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what planar2_vsa_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PLANAR2_VSA_CONTROL_RATE_HZ 1000.0
+#define PLANAR2_VSA_CONTROL_PERIOD 0.001
+int planar2_vsa_controller_checked(planar2_vsa_real dt, const planar2_vsa_real x[12], const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x))
  * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: u[4]
  * operations: 423
- * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 54 scalar locals
+ * stack: at most PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND = 1480 bytes for the flat call, excluding libm
+ * float: relative error 6.8e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_ARG 10
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -298,21 +331,23 @@ const casadi_int* planar2_vsa_controller_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK 4
 #define PLANAR2_VSA_CONTROLLER_CONTINUOUS_STACK_BOUND 1480
-int planar2_vsa_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int planar2_vsa_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_controller_continuous_n_in(void);
-casadi_int planar2_vsa_controller_continuous_n_out(void);
-const char* planar2_vsa_controller_continuous_name_in(casadi_int i);
-const char* planar2_vsa_controller_continuous_name_out(casadi_int i);
-const casadi_int* planar2_vsa_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i);
+int planar2_vsa_controller_continuous(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_controller_continuous_flat(const planar2_vsa_real x[12], const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real work[PLANAR2_VSA_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_controller_continuous_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_controller_continuous_n_in(void);
+planar2_vsa_int planar2_vsa_controller_continuous_n_out(void);
+const char* planar2_vsa_controller_continuous_name_in(planar2_vsa_int i);
+const char* planar2_vsa_controller_continuous_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_controller_continuous_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_controller_continuous_sparsity_out(planar2_vsa_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[12], w[4], params[1]
  * outputs: u[4], dxi[4]
  * operations: 16
- * work: PLANAR2_VSA_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals * stack: at most PLANAR2_VSA_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals
+ * stack: at most PLANAR2_VSA_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_COMPENSATOR_SZ_RES 2
@@ -320,21 +355,23 @@ const casadi_int* planar2_vsa_controller_continuous_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPENSATOR_SZ_W 0
 #define PLANAR2_VSA_COMPENSATOR_SZ_WORK 8
 #define PLANAR2_VSA_COMPENSATOR_STACK_BOUND 544
-int planar2_vsa_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]);
-int planar2_vsa_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_compensator_n_in(void);
-casadi_int planar2_vsa_compensator_n_out(void);
-const char* planar2_vsa_compensator_name_in(casadi_int i);
-const char* planar2_vsa_compensator_name_out(casadi_int i);
-const casadi_int* planar2_vsa_compensator_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i);
+int planar2_vsa_compensator(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_compensator_flat(const planar2_vsa_real x[12], const planar2_vsa_real w[4], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real dxi[4], planar2_vsa_real work[PLANAR2_VSA_COMPENSATOR_SZ_WORK]);
+int planar2_vsa_compensator_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_compensator_n_in(void);
+planar2_vsa_int planar2_vsa_compensator_n_out(void);
+const char* planar2_vsa_compensator_name_in(planar2_vsa_int i);
+const char* planar2_vsa_compensator_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_compensator_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_compensator_sparsity_out(planar2_vsa_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[12], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
- * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals
+ * stack: at most PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_RES 2
@@ -342,21 +379,23 @@ const casadi_int* planar2_vsa_compensator_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_W 0
 #define PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK 8
 #define PLANAR2_VSA_COMPENSATOR_STEP_STACK_BOUND 648
-int planar2_vsa_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]);
-int planar2_vsa_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_compensator_step_n_in(void);
-casadi_int planar2_vsa_compensator_step_n_out(void);
-const char* planar2_vsa_compensator_step_name_in(casadi_int i);
-const char* planar2_vsa_compensator_step_name_out(casadi_int i);
-const casadi_int* planar2_vsa_compensator_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i);
+int planar2_vsa_compensator_step(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_compensator_step_flat(const planar2_vsa_real x[12], const planar2_vsa_real w[4], const planar2_vsa_real dt[1], const planar2_vsa_real params[1], planar2_vsa_real u[4], planar2_vsa_real xi_next[4], planar2_vsa_real work[PLANAR2_VSA_COMPENSATOR_STEP_SZ_WORK]);
+int planar2_vsa_compensator_step_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_compensator_step_n_in(void);
+planar2_vsa_int planar2_vsa_compensator_step_n_out(void);
+const char* planar2_vsa_compensator_step_name_in(planar2_vsa_int i);
+const char* planar2_vsa_compensator_step_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_compensator_step_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_compensator_step_sparsity_out(planar2_vsa_int i);
 
 /* regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...)
  * inputs: q[2], dq[2], ddq[2], params[1]
  * outputs: Y[2], tau0[2]
  * operations: 70
- * work: PLANAR2_VSA_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals * stack: at most PLANAR2_VSA_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_VSA_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_REGRESSOR_SZ_ARG 4
 #define PLANAR2_VSA_REGRESSOR_SZ_RES 2
@@ -364,21 +403,23 @@ const casadi_int* planar2_vsa_compensator_step_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_REGRESSOR_SZ_W 0
 #define PLANAR2_VSA_REGRESSOR_SZ_WORK 4
 #define PLANAR2_VSA_REGRESSOR_STACK_BOUND 544
-int planar2_vsa_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_VSA_REGRESSOR_SZ_WORK]);
-int planar2_vsa_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_regressor_n_in(void);
-casadi_int planar2_vsa_regressor_n_out(void);
-const char* planar2_vsa_regressor_name_in(casadi_int i);
-const char* planar2_vsa_regressor_name_out(casadi_int i);
-const casadi_int* planar2_vsa_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i);
+int planar2_vsa_regressor(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_regressor_flat(const planar2_vsa_real q[2], const planar2_vsa_real dq[2], const planar2_vsa_real ddq[2], const planar2_vsa_real params[1], planar2_vsa_real Y[2], planar2_vsa_real tau0[2], planar2_vsa_real work[PLANAR2_VSA_REGRESSOR_SZ_WORK]);
+int planar2_vsa_regressor_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_regressor_n_in(void);
+planar2_vsa_int planar2_vsa_regressor_n_out(void);
+const char* planar2_vsa_regressor_name_in(planar2_vsa_int i);
+const char* planar2_vsa_regressor_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_regressor_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_regressor_sparsity_out(planar2_vsa_int i);
 
 /* feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], k_d[2], dk_d[2], ddk_d[2], params[1]
  * outputs: Y[2], tau_d0[2]
  * operations: 334
- * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
+ * stack: at most PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_RES 2
@@ -386,21 +427,23 @@ const casadi_int* planar2_vsa_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_W 0
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK 4
 #define PLANAR2_VSA_FEEDFORWARD_REGRESSOR_STACK_BOUND 1056
-int planar2_vsa_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK]);
-int planar2_vsa_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_feedforward_regressor_n_in(void);
-casadi_int planar2_vsa_feedforward_regressor_n_out(void);
-const char* planar2_vsa_feedforward_regressor_name_in(casadi_int i);
-const char* planar2_vsa_feedforward_regressor_name_out(casadi_int i);
-const casadi_int* planar2_vsa_feedforward_regressor_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_feedforward_regressor_sparsity_out(casadi_int i);
+int planar2_vsa_feedforward_regressor(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_feedforward_regressor_flat(const planar2_vsa_real q_d[2], const planar2_vsa_real dq_d[2], const planar2_vsa_real ddq_d[2], const planar2_vsa_real q3_d[2], const planar2_vsa_real q4_d[2], const planar2_vsa_real k_d[2], const planar2_vsa_real dk_d[2], const planar2_vsa_real ddk_d[2], const planar2_vsa_real params[1], planar2_vsa_real Y[2], planar2_vsa_real tau_d0[2], planar2_vsa_real work[PLANAR2_VSA_FEEDFORWARD_REGRESSOR_SZ_WORK]);
+int planar2_vsa_feedforward_regressor_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_feedforward_regressor_n_in(void);
+planar2_vsa_int planar2_vsa_feedforward_regressor_n_out(void);
+const char* planar2_vsa_feedforward_regressor_name_in(planar2_vsa_int i);
+const char* planar2_vsa_feedforward_regressor_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_feedforward_regressor_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_feedforward_regressor_sparsity_out(planar2_vsa_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * float: relative error 7.1e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_RES 2
@@ -408,21 +451,23 @@ const casadi_int* planar2_vsa_feedforward_regressor_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK 12
 #define PLANAR2_VSA_FORWARD_KINEMATICS_STACK_BOUND 400
-int planar2_vsa_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]);
-int planar2_vsa_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_forward_kinematics_n_in(void);
-casadi_int planar2_vsa_forward_kinematics_n_out(void);
-const char* planar2_vsa_forward_kinematics_name_in(casadi_int i);
-const char* planar2_vsa_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar2_vsa_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_forward_kinematics_sparsity_out(casadi_int i);
+int planar2_vsa_forward_kinematics(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_forward_kinematics_flat(const planar2_vsa_real q[2], const planar2_vsa_real params[1], planar2_vsa_real position[3], planar2_vsa_real rotation[9], planar2_vsa_real work[PLANAR2_VSA_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_vsa_forward_kinematics_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_forward_kinematics_n_in(void);
+planar2_vsa_int planar2_vsa_forward_kinematics_n_out(void);
+const char* planar2_vsa_forward_kinematics_name_in(planar2_vsa_int i);
+const char* planar2_vsa_forward_kinematics_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_forward_kinematics_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_forward_kinematics_sparsity_out(planar2_vsa_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_VSA_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_VSA_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_VSA_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_JACOBIAN_SZ_ARG 2
 #define PLANAR2_VSA_JACOBIAN_SZ_RES 1
@@ -430,21 +475,23 @@ const casadi_int* planar2_vsa_forward_kinematics_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_JACOBIAN_SZ_W 0
 #define PLANAR2_VSA_JACOBIAN_SZ_WORK 12
 #define PLANAR2_VSA_JACOBIAN_STACK_BOUND 312
-int planar2_vsa_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_JACOBIAN_SZ_WORK]);
-int planar2_vsa_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_jacobian_n_in(void);
-casadi_int planar2_vsa_jacobian_n_out(void);
-const char* planar2_vsa_jacobian_name_in(casadi_int i);
-const char* planar2_vsa_jacobian_name_out(casadi_int i);
-const casadi_int* planar2_vsa_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i);
+int planar2_vsa_jacobian(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_jacobian_flat(const planar2_vsa_real q[2], const planar2_vsa_real params[1], planar2_vsa_real J[12], planar2_vsa_real work[PLANAR2_VSA_JACOBIAN_SZ_WORK]);
+int planar2_vsa_jacobian_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_jacobian_n_in(void);
+planar2_vsa_int planar2_vsa_jacobian_n_out(void);
+const char* planar2_vsa_jacobian_name_in(planar2_vsa_int i);
+const char* planar2_vsa_jacobian_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_jacobian_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_jacobian_sparsity_out(planar2_vsa_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[12], params[1]
  * outputs: p_hat[8]
  * operations: 252
- * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals
+ * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
+ * float: relative error 9.8e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_RES 1
@@ -452,21 +499,23 @@ const casadi_int* planar2_vsa_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_WORK 8
 #define PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND 904
-int planar2_vsa_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_OBSERVER_INIT_SZ_WORK]);
-int planar2_vsa_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_observer_init_n_in(void);
-casadi_int planar2_vsa_observer_init_n_out(void);
-const char* planar2_vsa_observer_init_name_in(casadi_int i);
-const char* planar2_vsa_observer_init_name_out(casadi_int i);
-const casadi_int* planar2_vsa_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i);
+int planar2_vsa_observer_init(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_observer_init_flat(const planar2_vsa_real x[12], const planar2_vsa_real params[1], planar2_vsa_real p_hat[8], planar2_vsa_real work[PLANAR2_VSA_OBSERVER_INIT_SZ_WORK]);
+int planar2_vsa_observer_init_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_observer_init_n_in(void);
+planar2_vsa_int planar2_vsa_observer_init_n_out(void);
+const char* planar2_vsa_observer_init_name_in(planar2_vsa_int i);
+const char* planar2_vsa_observer_init_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_observer_init_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_observer_init_sparsity_out(planar2_vsa_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[12], p_hat[8], L[2], dt[1], params[1]
  * outputs: p_hat_next[8], tau_ext_hat[2]
  * operations: 328
- * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_vsa_observer_init_body, planar2_vsa_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_vsa_observer_init_body, planar2_vsa_observer_step_step1_body, the values between them in w
+ * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_RES 2
@@ -474,21 +523,23 @@ const casadi_int* planar2_vsa_observer_init_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_W 8
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_WORK 18
 #define PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND 1224
-int planar2_vsa_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]);
-int planar2_vsa_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_observer_step_n_in(void);
-casadi_int planar2_vsa_observer_step_n_out(void);
-const char* planar2_vsa_observer_step_name_in(casadi_int i);
-const char* planar2_vsa_observer_step_name_out(casadi_int i);
-const casadi_int* planar2_vsa_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i);
+int planar2_vsa_observer_step(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_observer_step_flat(const planar2_vsa_real x[12], const planar2_vsa_real p_hat[8], const planar2_vsa_real L[2], const planar2_vsa_real dt[1], const planar2_vsa_real params[1], planar2_vsa_real p_hat_next[8], planar2_vsa_real tau_ext_hat[2], planar2_vsa_real work[PLANAR2_VSA_OBSERVER_STEP_SZ_WORK]);
+int planar2_vsa_observer_step_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_observer_step_n_in(void);
+planar2_vsa_int planar2_vsa_observer_step_n_out(void);
+const char* planar2_vsa_observer_step_name_in(planar2_vsa_int i);
+const char* planar2_vsa_observer_step_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_observer_step_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_observer_step_sparsity_out(planar2_vsa_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[12], u[4], tau_ext[2], params[1]
  * outputs: dx[12]
  * operations: 130
- * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 13 scalar locals
+ * stack: at most PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND = 728 bytes for the flat call, excluding libm
+ * float: relative error 2.4e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_RES 1
@@ -496,15 +547,15 @@ const casadi_int* planar2_vsa_observer_step_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK 12
 #define PLANAR2_VSA_DYNAMICS_LOAD_STACK_BOUND 728
-int planar2_vsa_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK]);
-int planar2_vsa_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_dynamics_load_n_in(void);
-casadi_int planar2_vsa_dynamics_load_n_out(void);
-const char* planar2_vsa_dynamics_load_name_in(casadi_int i);
-const char* planar2_vsa_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar2_vsa_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_dynamics_load_sparsity_out(casadi_int i);
+int planar2_vsa_dynamics_load(const planar2_vsa_real** arg, planar2_vsa_real** res, planar2_vsa_int* iw, planar2_vsa_real* w, int mem);
+int planar2_vsa_dynamics_load_flat(const planar2_vsa_real x[12], const planar2_vsa_real u[4], const planar2_vsa_real tau_ext[2], const planar2_vsa_real params[1], planar2_vsa_real dx[12], planar2_vsa_real work[PLANAR2_VSA_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_vsa_dynamics_load_work(planar2_vsa_int* sz_arg, planar2_vsa_int* sz_res, planar2_vsa_int* sz_iw, planar2_vsa_int* sz_w);
+planar2_vsa_int planar2_vsa_dynamics_load_n_in(void);
+planar2_vsa_int planar2_vsa_dynamics_load_n_out(void);
+const char* planar2_vsa_dynamics_load_name_in(planar2_vsa_int i);
+const char* planar2_vsa_dynamics_load_name_out(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_dynamics_load_sparsity_in(planar2_vsa_int i);
+const planar2_vsa_int* planar2_vsa_dynamics_load_sparsity_out(planar2_vsa_int i);
 
 #ifdef __cplusplus
 }

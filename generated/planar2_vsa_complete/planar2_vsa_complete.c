@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_DYNAMICS) || defined(PLANAR2_VSA_COMPLETE_WITH_PSI) || defined(PLANAR2_VSA_COMPLETE_WITH_PSI_INV) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA) || defined(PLANAR2_VSA_COMPLETE_WITH_DECOUPLING) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_COMPLETE_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_COMPLETE_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_COMPLETE_WITH_COMPENSATOR) || defined(PLANAR2_VSA_COMPLETE_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_COMPLETE_WITH_PLANT_DYNAMICS) || defined(PLANAR2_VSA_COMPLETE_WITH_ENERGY) || defined(PLANAR2_VSA_COMPLETE_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_COMPLETE_WITH_JACOBIAN)
-static int planar2_vsa_complete_all_finite(const casadi_real* v, int n) {
+static int planar2_vsa_complete_all_finite(const planar2_vsa_complete_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,29 +24,29 @@ static int planar2_vsa_complete_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_DYNAMICS) || defined(PLANAR2_VSA_COMPLETE_WITH_PSI) || defined(PLANAR2_VSA_COMPLETE_WITH_PSI_INV) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA) || defined(PLANAR2_VSA_COMPLETE_WITH_DECOUPLING) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_COMPLETE_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_COMPLETE_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_COMPLETE_WITH_COMPENSATOR) || defined(PLANAR2_VSA_COMPLETE_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_COMPLETE_WITH_PLANT_DYNAMICS) || defined(PLANAR2_VSA_COMPLETE_WITH_ENERGY) || defined(PLANAR2_VSA_COMPLETE_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_COMPLETE_WITH_JACOBIAN)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_vsa_complete_zeros[20] = {0};
+static const planar2_vsa_complete_real planar2_vsa_complete_zeros[20] = {0};
 #endif
 
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER_CONTINUOUS)
 /* shared by linearizing_control, controller, controller_continuous (the state terms of the control laws and their tails) */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_state_terms_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_state_terms_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar2_vsa_complete_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  planar2_vsa_complete_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  planar2_vsa_complete_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  planar2_vsa_complete_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  planar2_vsa_complete_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  planar2_vsa_complete_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  planar2_vsa_complete_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  planar2_vsa_complete_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  planar2_vsa_complete_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  planar2_vsa_complete_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  planar2_vsa_complete_real w256, w257, w258, w259, w260, w261;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -3500,8 +3500,8 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_state_terms_bo
 
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_LINEARIZING_CONTROL)
 /* shared by linearizing_control (the state terms of the control laws and their tails) */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_control_tail_body(const casadi_real* x0, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_control_tail_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x2, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x2[0] - x0[0];
   w1 = x0[3] * w0;
   w2 = x2[1] - x0[2];
@@ -3557,8 +3557,8 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_co
 
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER)
 /* shared by controller (the state terms of the control laws and their tails) */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_step0_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, const casadi_real* x11, const casadi_real* x12, const casadi_real* x13, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8, casadi_real* r9, casadi_real* r10, casadi_real* r11, casadi_real* r12) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_step0_tail_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, const planar2_vsa_complete_real* x3, const planar2_vsa_complete_real* x4, const planar2_vsa_complete_real* x5, const planar2_vsa_complete_real* x6, const planar2_vsa_complete_real* x7, const planar2_vsa_complete_real* x8, const planar2_vsa_complete_real* x9, const planar2_vsa_complete_real* x10, const planar2_vsa_complete_real* x11, const planar2_vsa_complete_real* x12, const planar2_vsa_complete_real* x13, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1, planar2_vsa_complete_real* r2, planar2_vsa_complete_real* r3, planar2_vsa_complete_real* r4, planar2_vsa_complete_real* r5, planar2_vsa_complete_real* r6, planar2_vsa_complete_real* r7, planar2_vsa_complete_real* r8, planar2_vsa_complete_real* r9, planar2_vsa_complete_real* r10, planar2_vsa_complete_real* r11, planar2_vsa_complete_real* r12) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6;
   r0[0] = x0[20];
   r0[1] = x0[21];
   r0[2] = x0[22];
@@ -3853,8 +3853,8 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_ste
 
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER_CONTINUOUS)
 /* shared by controller, controller_continuous (the state terms of the control laws and their tails) */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_continuous_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, const casadi_real* x11, const casadi_real* x12, const casadi_real* x13, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_continuous_tail_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, const planar2_vsa_complete_real* x3, const planar2_vsa_complete_real* x4, const planar2_vsa_complete_real* x5, const planar2_vsa_complete_real* x6, const planar2_vsa_complete_real* x7, const planar2_vsa_complete_real* x8, const planar2_vsa_complete_real* x9, const planar2_vsa_complete_real* x10, const planar2_vsa_complete_real* x11, const planar2_vsa_complete_real* x12, const planar2_vsa_complete_real* x13, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x3[0] - x1[2];
   w0 = 54687500.0 * w0;
   w1 = x2[0] - x1[0];
@@ -3970,18 +3970,18 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_con
 
 /* ---- dynamics: dx_e = f_e(x_e) + G_e(x_e) w: the plant with u from the compensator, and the compensator */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_DYNAMICS)
-static const casadi_int planar2_vsa_complete_dynamics_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_dynamics_sp_out0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_dynamics_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_dynamics_sp_out0[3] = {20, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_dynamics_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -4685,15 +4685,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_dynamics_body(
   }
 }
 
-int planar2_vsa_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_dynamics(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_dynamics_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_complete_dynamics_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real w[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real dx[20], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[3];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x || !w || !params || !dx) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -4709,7 +4709,7 @@ int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_rea
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_dynamics_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4717,11 +4717,11 @@ int planar2_vsa_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_vsa_complete_dynamics_n_in(void) { return 3; }
+planar2_vsa_complete_int planar2_vsa_complete_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_complete_dynamics_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_dynamics_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_dynamics_name_in(casadi_int i) {
+const char* planar2_vsa_complete_dynamics_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -4730,14 +4730,14 @@ const char* planar2_vsa_complete_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_dynamics_name_out(casadi_int i) {
+const char* planar2_vsa_complete_dynamics_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_dynamics_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_dynamics_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_dynamics_sp_in0;
     case 1: return planar2_vsa_complete_dynamics_sp_in1;
@@ -4746,7 +4746,7 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_dynamics_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_dynamics_sp_out0;
     default: return 0;
@@ -4756,21 +4756,21 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x_e): each output and its derivatives below its relative degree */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_PSI)
-static const casadi_int planar2_vsa_complete_psi_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_psi_sp_out0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_psi_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_psi_sp_out0[3] = {20, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar2_vsa_complete_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  planar2_vsa_complete_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  planar2_vsa_complete_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  planar2_vsa_complete_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -6240,15 +6240,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_body(const
   }
 }
 
-int planar2_vsa_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_psi(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_psi_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real params[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_complete_psi_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real z[20], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[2];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -6262,7 +6262,7 @@ int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real par
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_psi_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -6270,11 +6270,11 @@ int planar2_vsa_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int planar2_vsa_complete_psi_n_in(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_psi_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_complete_psi_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_psi_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_psi_name_in(casadi_int i) {
+const char* planar2_vsa_complete_psi_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -6282,14 +6282,14 @@ const char* planar2_vsa_complete_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_psi_name_out(casadi_int i) {
+const char* planar2_vsa_complete_psi_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_psi_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_psi_sp_in0;
     case 1: return planar2_vsa_complete_psi_sp_in1;
@@ -6297,7 +6297,7 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_psi_sp_out0;
     default: return 0;
@@ -6307,17 +6307,17 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x_e = Psi^-1(z): the plant state and the compensator states along the output jets (flatness) */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_PSI_INV)
-static const casadi_int planar2_vsa_complete_psi_inv_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_psi_inv_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_psi_inv_sp_out0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_psi_inv_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_psi_inv_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_psi_inv_sp_out0[3] = {20, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_inv_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80;
   w0 = 0.5 * x0[4];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -6864,15 +6864,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_inv_body(c
   }
 }
 
-int planar2_vsa_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_psi_inv(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_psi_inv_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_inv_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_inv_domain(const planar2_vsa_complete_real* x0, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1;
   w0 = x0[12] - 1e-09;
   w1 = x0[13] - 1e-09;
   if (r0) {
@@ -6881,9 +6881,9 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_psi_inv_domain
   }
 }
 
-int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real params[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_complete_psi_inv_flat(const planar2_vsa_complete_real z[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real x[20], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[2];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !z || !params || !x) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(z, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -6901,7 +6901,7 @@ int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_psi_inv_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -6909,11 +6909,11 @@ int planar2_vsa_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_vsa_complete_psi_inv_n_in(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_psi_inv_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_complete_psi_inv_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_psi_inv_name_in(casadi_int i) {
+const char* planar2_vsa_complete_psi_inv_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "params";
@@ -6921,14 +6921,14 @@ const char* planar2_vsa_complete_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_psi_inv_name_out(casadi_int i) {
+const char* planar2_vsa_complete_psi_inv_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_psi_inv_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_inv_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_psi_inv_sp_in0;
     case 1: return planar2_vsa_complete_psi_inv_sp_in1;
@@ -6936,7 +6936,7 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_inv_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_psi_inv_sp_out0;
     default: return 0;
@@ -6946,26 +6946,26 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q^(6), k^(4)] = alpha(x_e) + Q(x_e) w */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA)
-static const casadi_int planar2_vsa_complete_alpha_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_alpha_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_alpha_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar2_vsa_complete_alpha_decoupling_body */
-static void planar2_vsa_complete_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_complete_alpha_decoupling_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1);
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_alpha_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0) {
   planar2_vsa_complete_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_vsa_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_alpha(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_alpha_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_complete_alpha_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real alpha[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[2];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -6979,7 +6979,7 @@ int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real p
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_alpha_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -6987,11 +6987,11 @@ int planar2_vsa_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casa
   return 0;
 }
 
-casadi_int planar2_vsa_complete_alpha_n_in(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_complete_alpha_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_alpha_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_alpha_name_in(casadi_int i) {
+const char* planar2_vsa_complete_alpha_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -6999,14 +6999,14 @@ const char* planar2_vsa_complete_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_alpha_name_out(casadi_int i) {
+const char* planar2_vsa_complete_alpha_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_alpha_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_alpha_sp_in0;
     case 1: return planar2_vsa_complete_alpha_sp_in1;
@@ -7014,7 +7014,7 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_alpha_sp_out0;
     default: return 0;
@@ -7024,26 +7024,26 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x_e): Lie derivatives along the extended flow */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_DECOUPLING)
-static const casadi_int planar2_vsa_complete_decoupling_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_decoupling_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar2_vsa_complete_alpha_decoupling_body */
-static void planar2_vsa_complete_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_complete_alpha_decoupling_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1);
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_decoupling_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0) {
   planar2_vsa_complete_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_vsa_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_decoupling(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_decoupling_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_complete_decoupling_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real Q[16], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[2];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -7057,7 +7057,7 @@ int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_r
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_decoupling_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -7065,11 +7065,11 @@ int planar2_vsa_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_vsa_complete_decoupling_n_in(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_complete_decoupling_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_decoupling_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_complete_decoupling_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -7077,14 +7077,14 @@ const char* planar2_vsa_complete_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_complete_decoupling_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_decoupling_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_decoupling_sp_in0;
     case 1: return planar2_vsa_complete_decoupling_sp_in1;
@@ -7092,7 +7092,7 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_decoupling_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_decoupling_sp_out0;
     default: return 0;
@@ -7103,23 +7103,23 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: ([q^(6), k^(4)] = alpha(x_e) + Q(x_e) w) and (Q(x_e): Lie derivatives along the extended flow), one evaluation */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA) || defined(PLANAR2_VSA_COMPLETE_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_alpha_decoupling_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar2_vsa_complete_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  planar2_vsa_complete_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  planar2_vsa_complete_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  planar2_vsa_complete_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  planar2_vsa_complete_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  planar2_vsa_complete_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  planar2_vsa_complete_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  planar2_vsa_complete_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  planar2_vsa_complete_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  planar2_vsa_complete_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -10462,20 +10462,20 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_alpha_decoupli
 #endif
 
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_vsa_complete_alpha_decoupling_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar2_vsa_complete_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_alpha_decoupling(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_alpha_decoupling_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_complete_alpha_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_complete_alpha_decoupling_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real alpha[4], planar2_vsa_complete_real Q[16], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[2];
+  planar2_vsa_complete_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -10492,7 +10492,7 @@ int planar2_vsa_complete_alpha_decoupling_flat(const casadi_real x[20], const ca
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_alpha_decoupling_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -10500,11 +10500,11 @@ int planar2_vsa_complete_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_vsa_complete_alpha_decoupling_n_in(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_complete_alpha_decoupling_n_out(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_vsa_complete_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_complete_alpha_decoupling_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -10512,7 +10512,7 @@ const char* planar2_vsa_complete_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_complete_alpha_decoupling_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -10520,7 +10520,7 @@ const char* planar2_vsa_complete_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_decoupling_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_alpha_decoupling_sp_in0;
     case 1: return planar2_vsa_complete_alpha_decoupling_sp_in1;
@@ -10528,7 +10528,7 @@ const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_alpha_decoupling_sp_out0;
     case 1: return planar2_vsa_complete_alpha_decoupling_sp_out1;
@@ -10539,19 +10539,19 @@ const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(casadi_int 
 
 /* ---- linearizing_control: w = Q^-1 (v - alpha): then [q^(6), k^(4)] = v */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_vsa_complete_linearizing_control_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_sp_out0[3] = {4, 1, 1};
 
 /* linearizing_control is composed of calls: planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body */
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* w) {
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_control_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* w) {
   planar2_vsa_complete_state_terms_body(x0, x2, w);
   planar2_vsa_complete_linearizing_control_tail_body(w, x1, r0);
 }
 
-int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_linearizing_control(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 50 reals of w that _work reports hold the values between the calls */
   planar2_vsa_complete_linearizing_control_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, res[0], w);
@@ -10559,14 +10559,14 @@ int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_rea
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_control_domain(const casadi_real* x0, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_control_domain(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x2, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar2_vsa_complete_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105;
   w0 = 0.2 * x2[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -11426,9 +11426,9 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_linearizing_co
   }
 }
 
-int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_complete_linearizing_control_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real v[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[3];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x || !v || !params || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -11448,7 +11448,7 @@ int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_linearizing_control_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -11456,11 +11456,11 @@ int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_vsa_complete_linearizing_control_n_in(void) { return 3; }
+planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_complete_linearizing_control_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_linearizing_control_name_in(casadi_int i) {
+const char* planar2_vsa_complete_linearizing_control_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -11469,14 +11469,14 @@ const char* planar2_vsa_complete_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_linearizing_control_name_out(casadi_int i) {
+const char* planar2_vsa_complete_linearizing_control_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "w";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_linearizing_control_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_linearizing_control_sp_in0;
     case 1: return planar2_vsa_complete_linearizing_control_sp_in1;
@@ -11485,7 +11485,7 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_linearizing_control_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_linearizing_control_sp_out0;
     default: return 0;
@@ -11495,34 +11495,34 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_i
 
 /* ---- feedforward: the plant state, compensator states and inputs along the reference jets (flatness) */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_FEEDFORWARD)
-static const casadi_int planar2_vsa_complete_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in9[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in10[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in11[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_in12[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_out2[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_out3[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_feedforward_sp_out4[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in8[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in9[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in10[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in11[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_in12[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_out2[3] = {12, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_out3[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_feedforward_sp_out4[3] = {4, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, const casadi_real* x11, const casadi_real* x12, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_feedforward_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, const planar2_vsa_complete_real* x3, const planar2_vsa_complete_real* x4, const planar2_vsa_complete_real* x5, const planar2_vsa_complete_real* x6, const planar2_vsa_complete_real* x7, const planar2_vsa_complete_real* x8, const planar2_vsa_complete_real* x9, const planar2_vsa_complete_real* x10, const planar2_vsa_complete_real* x11, const planar2_vsa_complete_real* x12, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1, planar2_vsa_complete_real* r2, planar2_vsa_complete_real* r3, planar2_vsa_complete_real* r4) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar2_vsa_complete_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  planar2_vsa_complete_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123;
   w0 = 0.5 * x2[0];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -12586,15 +12586,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_feedforward_bo
   }
 }
 
-int planar2_vsa_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_feedforward(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_feedforward_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, arg[3] ? arg[3] : planar2_vsa_complete_zeros, arg[4] ? arg[4] : planar2_vsa_complete_zeros, arg[5] ? arg[5] : planar2_vsa_complete_zeros, arg[6] ? arg[6] : planar2_vsa_complete_zeros, arg[7] ? arg[7] : planar2_vsa_complete_zeros, arg[8] ? arg[8] : planar2_vsa_complete_zeros, arg[9] ? arg[9] : planar2_vsa_complete_zeros, arg[10] ? arg[10] : planar2_vsa_complete_zeros, arg[11] ? arg[11] : planar2_vsa_complete_zeros, arg[12] ? arg[12] : planar2_vsa_complete_zeros, res[0], res[1], res[2], res[3], res[4]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_feedforward_domain(const casadi_real* x7, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_feedforward_domain(const planar2_vsa_complete_real* x7, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1;
   w0 = x7[0] - 1e-09;
   w1 = x7[1] - 1e-09;
   if (r0) {
@@ -12603,9 +12603,9 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_feedforward_do
   }
 }
 
-int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[13];
-  casadi_real* res[5];
+int planar2_vsa_complete_feedforward_flat(const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real theta_d[2], planar2_vsa_complete_real dtheta_d[2], planar2_vsa_complete_real xi_d[12], planar2_vsa_complete_real w_d[4], planar2_vsa_complete_real u_d[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[13];
+  planar2_vsa_complete_real* res[5];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !params || !theta_d || !dtheta_d || !xi_d || !w_d || !u_d) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(q_d, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -12657,7 +12657,7 @@ int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_feedforward_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 13;
   if (sz_res) *sz_res = 5;
   if (sz_iw) *sz_iw = 0;
@@ -12665,11 +12665,11 @@ int planar2_vsa_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_vsa_complete_feedforward_n_in(void) { return 13; }
+planar2_vsa_complete_int planar2_vsa_complete_feedforward_n_in(void) { return 13; }
 
-casadi_int planar2_vsa_complete_feedforward_n_out(void) { return 5; }
+planar2_vsa_complete_int planar2_vsa_complete_feedforward_n_out(void) { return 5; }
 
-const char* planar2_vsa_complete_feedforward_name_in(casadi_int i) {
+const char* planar2_vsa_complete_feedforward_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -12688,7 +12688,7 @@ const char* planar2_vsa_complete_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_feedforward_name_out(casadi_int i) {
+const char* planar2_vsa_complete_feedforward_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -12699,7 +12699,7 @@ const char* planar2_vsa_complete_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_feedforward_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_feedforward_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_feedforward_sp_in0;
     case 1: return planar2_vsa_complete_feedforward_sp_in1;
@@ -12718,7 +12718,7 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_feedforward_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_feedforward_sp_out0;
     case 1: return planar2_vsa_complete_feedforward_sp_out1;
@@ -12732,32 +12732,32 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER)
-static const casadi_int planar2_vsa_complete_controller_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in9[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in10[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in11[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in12[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_in13[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in8[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in9[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in10[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in11[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in12[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_in13[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body */
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, const casadi_real* x11, const casadi_real* x12, const casadi_real* x13, casadi_real* r0, casadi_real* w) {
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, const planar2_vsa_complete_real* x3, const planar2_vsa_complete_real* x4, const planar2_vsa_complete_real* x5, const planar2_vsa_complete_real* x6, const planar2_vsa_complete_real* x7, const planar2_vsa_complete_real* x8, const planar2_vsa_complete_real* x9, const planar2_vsa_complete_real* x10, const planar2_vsa_complete_real* x11, const planar2_vsa_complete_real* x12, const planar2_vsa_complete_real* x13, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* w) {
   planar2_vsa_complete_state_terms_body(x0, x13, w);
   planar2_vsa_complete_controller_step0_tail_body(w, x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, w + 50, w + 70, w + 72, w + 74, w + 76, w + 78, w + 80, w + 82, w + 84, w + 86, w + 88, w + 90, w + 92);
   planar2_vsa_complete_state_terms_body(w + 50, x13, w);
   planar2_vsa_complete_controller_continuous_tail_body(w, w + 50, w + 70, w + 72, w + 74, w + 76, w + 78, w + 80, w + 82, w + 84, w + 86, w + 88, w + 90, w + 92, r0);
 }
 
-int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_controller(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 94 reals of w that _work reports hold the values between the calls */
   planar2_vsa_complete_controller_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, arg[3] ? arg[3] : planar2_vsa_complete_zeros, arg[4] ? arg[4] : planar2_vsa_complete_zeros, arg[5] ? arg[5] : planar2_vsa_complete_zeros, arg[6] ? arg[6] : planar2_vsa_complete_zeros, arg[7] ? arg[7] : planar2_vsa_complete_zeros, arg[8] ? arg[8] : planar2_vsa_complete_zeros, arg[9] ? arg[9] : planar2_vsa_complete_zeros, arg[10] ? arg[10] : planar2_vsa_complete_zeros, arg[11] ? arg[11] : planar2_vsa_complete_zeros, arg[12] ? arg[12] : planar2_vsa_complete_zeros, arg[13] ? arg[13] : planar2_vsa_complete_zeros, res[0], w);
@@ -12765,17 +12765,17 @@ int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, 
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_domain(const casadi_real* x0, const casadi_real* x13, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_domain(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x13, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar2_vsa_complete_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  planar2_vsa_complete_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  planar2_vsa_complete_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  planar2_vsa_complete_real w144;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x13[0];
   w2 = w1 * w0;
@@ -14510,9 +14510,9 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_dom
   }
 }
 
-int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[14];
-  casadi_real* res[1];
+int planar2_vsa_complete_controller_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[14];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !params || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -14554,7 +14554,14 @@ int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_r
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_vsa_complete_controller_checked(planar2_vsa_complete_real dt, const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_VSA_COMPLETE_CONTROL_PERIOD) <= 1e-06 * PLANAR2_VSA_COMPLETE_CONTROL_PERIOD))
+    return PLANAR2_VSA_COMPLETE_ERR_RATE_MISMATCH;
+  return planar2_vsa_complete_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, q5_d, q6_d, k_d, dk_d, ddk_d, k3_d, k4_d, params, w, work);
+}
+
+int planar2_vsa_complete_controller_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 14;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -14562,11 +14569,11 @@ int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int planar2_vsa_complete_controller_n_in(void) { return 14; }
+planar2_vsa_complete_int planar2_vsa_complete_controller_n_in(void) { return 14; }
 
-casadi_int planar2_vsa_complete_controller_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_controller_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_controller_name_in(casadi_int i) {
+const char* planar2_vsa_complete_controller_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -14586,14 +14593,14 @@ const char* planar2_vsa_complete_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_controller_name_out(casadi_int i) {
+const char* planar2_vsa_complete_controller_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "w";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_controller_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_controller_sp_in0;
     case 1: return planar2_vsa_complete_controller_sp_in1;
@@ -14613,7 +14620,7 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_controller_sp_out0;
     default: return 0;
@@ -14623,30 +14630,30 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i) {
 
 /* ---- controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in9[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in10[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in11[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in12[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_in13[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in8[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in9[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in10[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in11[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in12[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_in13[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_sp_out0[3] = {4, 1, 1};
 
 /* controller_continuous is composed of calls: planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body */
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, const casadi_real* x10, const casadi_real* x11, const casadi_real* x12, const casadi_real* x13, casadi_real* r0, casadi_real* w) {
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_continuous_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, const planar2_vsa_complete_real* x3, const planar2_vsa_complete_real* x4, const planar2_vsa_complete_real* x5, const planar2_vsa_complete_real* x6, const planar2_vsa_complete_real* x7, const planar2_vsa_complete_real* x8, const planar2_vsa_complete_real* x9, const planar2_vsa_complete_real* x10, const planar2_vsa_complete_real* x11, const planar2_vsa_complete_real* x12, const planar2_vsa_complete_real* x13, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* w) {
   planar2_vsa_complete_state_terms_body(x0, x13, w);
   planar2_vsa_complete_controller_continuous_tail_body(w, x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, r0);
 }
 
-int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_controller_continuous(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 50 reals of w that _work reports hold the values between the calls */
   planar2_vsa_complete_controller_continuous_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, arg[3] ? arg[3] : planar2_vsa_complete_zeros, arg[4] ? arg[4] : planar2_vsa_complete_zeros, arg[5] ? arg[5] : planar2_vsa_complete_zeros, arg[6] ? arg[6] : planar2_vsa_complete_zeros, arg[7] ? arg[7] : planar2_vsa_complete_zeros, arg[8] ? arg[8] : planar2_vsa_complete_zeros, arg[9] ? arg[9] : planar2_vsa_complete_zeros, arg[10] ? arg[10] : planar2_vsa_complete_zeros, arg[11] ? arg[11] : planar2_vsa_complete_zeros, arg[12] ? arg[12] : planar2_vsa_complete_zeros, arg[13] ? arg[13] : planar2_vsa_complete_zeros, res[0], w);
@@ -14654,14 +14661,14 @@ int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_r
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_continuous_domain(const casadi_real* x0, const casadi_real* x13, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_continuous_domain(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x13, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar2_vsa_complete_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105;
   w0 = 0.2 * x13[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -15521,9 +15528,9 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_controller_con
   }
 }
 
-int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[14];
-  casadi_real* res[1];
+int planar2_vsa_complete_controller_continuous_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[14];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !q5_d || !q6_d || !k_d || !dk_d || !ddk_d || !k3_d || !k4_d || !params || !w) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -15565,7 +15572,7 @@ int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], con
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_controller_continuous_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 14;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -15573,11 +15580,11 @@ int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_i
   return 0;
 }
 
-casadi_int planar2_vsa_complete_controller_continuous_n_in(void) { return 14; }
+planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_n_in(void) { return 14; }
 
-casadi_int planar2_vsa_complete_controller_continuous_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_controller_continuous_name_in(casadi_int i) {
+const char* planar2_vsa_complete_controller_continuous_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -15597,14 +15604,14 @@ const char* planar2_vsa_complete_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_controller_continuous_name_out(casadi_int i) {
+const char* planar2_vsa_complete_controller_continuous_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "w";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_continuous_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_controller_continuous_sp_in0;
     case 1: return planar2_vsa_complete_controller_continuous_sp_in1;
@@ -15624,7 +15631,7 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_in(casadi_
   }
 }
 
-const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_continuous_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_controller_continuous_sp_out0;
     default: return 0;
@@ -15634,19 +15641,19 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi
 
 /* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_COMPENSATOR)
-static const casadi_int planar2_vsa_complete_compensator_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_sp_out1[3] = {12, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_sp_out1[3] = {12, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_compensator_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_compensator_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88;
   if (r0) {
     w0 = x0[2] + x0[3];
     w1 = 0.2 * x2[0];
@@ -16345,15 +16352,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_compensator_bo
   }
 }
 
-int planar2_vsa_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_compensator(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_compensator_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[2];
+int planar2_vsa_complete_compensator_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real w[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real u[4], planar2_vsa_complete_real dxi[12], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[3];
+  planar2_vsa_complete_real* res[2];
   int i;
   if (!work || !x || !w || !params || !u || !dxi) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -16372,7 +16379,7 @@ int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_compensator_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -16380,11 +16387,11 @@ int planar2_vsa_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_vsa_complete_compensator_n_in(void) { return 3; }
+planar2_vsa_complete_int planar2_vsa_complete_compensator_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_complete_compensator_n_out(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_compensator_n_out(void) { return 2; }
 
-const char* planar2_vsa_complete_compensator_name_in(casadi_int i) {
+const char* planar2_vsa_complete_compensator_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -16393,7 +16400,7 @@ const char* planar2_vsa_complete_compensator_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_compensator_name_out(casadi_int i) {
+const char* planar2_vsa_complete_compensator_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "dxi";
@@ -16401,7 +16408,7 @@ const char* planar2_vsa_complete_compensator_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_compensator_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_compensator_sp_in0;
     case 1: return planar2_vsa_complete_compensator_sp_in1;
@@ -16410,7 +16417,7 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_compensator_sp_out0;
     case 1: return planar2_vsa_complete_compensator_sp_out1;
@@ -16421,20 +16428,20 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i) {
 
 /* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_COMPENSATOR_STEP)
-static const casadi_int planar2_vsa_complete_compensator_step_sp_in0[3] = {20, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_step_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_step_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_step_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_compensator_step_sp_out1[3] = {12, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_step_sp_in0[3] = {20, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_step_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_step_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_step_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_step_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_compensator_step_sp_out1[3] = {12, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_compensator_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_compensator_step_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, const planar2_vsa_complete_real* x3, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_complete_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_complete_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_complete_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar2_vsa_complete_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar2_vsa_complete_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
   if (r0) {
     w0 = x0[2] + x0[3];
     w1 = 0.2 * x3[0];
@@ -17266,15 +17273,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_compensator_st
   }
 }
 
-int planar2_vsa_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_compensator_step(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_compensator_step_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, arg[3] ? arg[3] : planar2_vsa_complete_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_vsa_complete_compensator_step_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real w[4], const planar2_vsa_complete_real dt[1], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real u[4], planar2_vsa_complete_real xi_next[12], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[4];
+  planar2_vsa_complete_real* res[2];
   int i;
   if (!work || !x || !w || !dt || !params || !u || !xi_next) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x, 20)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -17295,7 +17302,7 @@ int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const ca
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_compensator_step_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -17303,11 +17310,11 @@ int planar2_vsa_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_vsa_complete_compensator_step_n_in(void) { return 4; }
+planar2_vsa_complete_int planar2_vsa_complete_compensator_step_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_complete_compensator_step_n_out(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_compensator_step_n_out(void) { return 2; }
 
-const char* planar2_vsa_complete_compensator_step_name_in(casadi_int i) {
+const char* planar2_vsa_complete_compensator_step_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -17317,7 +17324,7 @@ const char* planar2_vsa_complete_compensator_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_compensator_step_name_out(casadi_int i) {
+const char* planar2_vsa_complete_compensator_step_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "xi_next";
@@ -17325,7 +17332,7 @@ const char* planar2_vsa_complete_compensator_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_compensator_step_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_step_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_compensator_step_sp_in0;
     case 1: return planar2_vsa_complete_compensator_step_sp_in1;
@@ -17335,7 +17342,7 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_step_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_compensator_step_sp_out0;
     case 1: return planar2_vsa_complete_compensator_step_sp_out1;
@@ -17346,13 +17353,13 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int 
 
 /* ---- plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_PLANT_DYNAMICS)
-static const casadi_int planar2_vsa_complete_plant_dynamics_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_vsa_complete_plant_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_plant_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_plant_dynamics_sp_out0[3] = {8, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_sp_in0[3] = {8, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_sp_out0[3] = {8, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_plant_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_plant_dynamics_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -17486,15 +17493,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_plant_dynamics
   }
 }
 
-int planar2_vsa_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_plant_dynamics(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_plant_dynamics_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_complete_plant_dynamics_flat(const planar2_vsa_complete_real x_plant[8], const planar2_vsa_complete_real u_plant[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real dx[8], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[3];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !x_plant || !u_plant || !params || !dx) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x_plant, 8)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -17510,7 +17517,7 @@ int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_plant_dynamics_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -17518,11 +17525,11 @@ int planar2_vsa_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_vsa_complete_plant_dynamics_n_in(void) { return 3; }
+planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_complete_plant_dynamics_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_plant_dynamics_name_in(casadi_int i) {
+const char* planar2_vsa_complete_plant_dynamics_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
@@ -17531,14 +17538,14 @@ const char* planar2_vsa_complete_plant_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_plant_dynamics_name_out(casadi_int i) {
+const char* planar2_vsa_complete_plant_dynamics_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_plant_dynamics_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_plant_dynamics_sp_in0;
     case 1: return planar2_vsa_complete_plant_dynamics_sp_in1;
@@ -17547,7 +17554,7 @@ const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_plant_dynamics_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_plant_dynamics_sp_out0;
     default: return 0;
@@ -17557,14 +17564,14 @@ const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i)
 
 /* ---- energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_ENERGY)
-static const casadi_int planar2_vsa_complete_energy_sp_in0[3] = {8, 1, 1};
-static const casadi_int planar2_vsa_complete_energy_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_complete_energy_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_energy_sp_out0[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_energy_sp_out1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_energy_sp_in0[3] = {8, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_energy_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_energy_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_energy_sp_out0[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_energy_sp_out1[3] = {1, 1, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_energy_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_energy_body(const planar2_vsa_complete_real* x0, const planar2_vsa_complete_real* x1, const planar2_vsa_complete_real* x2, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   w0 = 0.04000000000000001 * x2[0];
   w0 = 0.02 + w0;
   w1 = 0.5 * x0[3];
@@ -17642,15 +17649,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_energy_body(co
   }
 }
 
-int planar2_vsa_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_energy(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_energy_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, arg[1] ? arg[1] : planar2_vsa_complete_zeros, arg[2] ? arg[2] : planar2_vsa_complete_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[2];
+int planar2_vsa_complete_energy_flat(const planar2_vsa_complete_real x_plant[8], const planar2_vsa_complete_real u_plant[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real E[1], planar2_vsa_complete_real power[1], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[3];
+  planar2_vsa_complete_real* res[2];
   int i;
   if (!work || !x_plant || !u_plant || !params || !E || !power) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(x_plant, 8)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -17669,7 +17676,7 @@ int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_energy_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -17677,11 +17684,11 @@ int planar2_vsa_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_vsa_complete_energy_n_in(void) { return 3; }
+planar2_vsa_complete_int planar2_vsa_complete_energy_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_complete_energy_n_out(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_energy_n_out(void) { return 2; }
 
-const char* planar2_vsa_complete_energy_name_in(casadi_int i) {
+const char* planar2_vsa_complete_energy_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "x_plant";
     case 1: return "u_plant";
@@ -17690,7 +17697,7 @@ const char* planar2_vsa_complete_energy_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_energy_name_out(casadi_int i) {
+const char* planar2_vsa_complete_energy_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "E";
     case 1: return "power";
@@ -17698,7 +17705,7 @@ const char* planar2_vsa_complete_energy_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_energy_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_energy_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_energy_sp_in0;
     case 1: return planar2_vsa_complete_energy_sp_in1;
@@ -17707,7 +17714,7 @@ const casadi_int* planar2_vsa_complete_energy_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_energy_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_energy_sp_out0;
     case 1: return planar2_vsa_complete_energy_sp_out1;
@@ -17718,13 +17725,13 @@ const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_vsa_complete_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_vsa_complete_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_forward_kinematics_body(const planar2_vsa_complete_real* x0, planar2_vsa_complete_real* r0, planar2_vsa_complete_real* r1) {
+  planar2_vsa_complete_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -17757,15 +17764,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_forward_kinema
   }
 }
 
-int planar2_vsa_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_forward_kinematics(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_forward_kinematics_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_complete_forward_kinematics_flat(const planar2_vsa_complete_real q[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real position[3], planar2_vsa_complete_real rotation[9], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[2];
+  planar2_vsa_complete_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(q, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -17782,7 +17789,7 @@ int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const c
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_forward_kinematics_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -17790,11 +17797,11 @@ int planar2_vsa_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_vsa_complete_forward_kinematics_n_in(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_complete_forward_kinematics_n_out(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_vsa_complete_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_vsa_complete_forward_kinematics_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -17802,7 +17809,7 @@ const char* planar2_vsa_complete_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_vsa_complete_forward_kinematics_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -17810,7 +17817,7 @@ const char* planar2_vsa_complete_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_forward_kinematics_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_forward_kinematics_sp_in0;
     case 1: return planar2_vsa_complete_forward_kinematics_sp_in1;
@@ -17818,7 +17825,7 @@ const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_in(casadi_int
   }
 }
 
-const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_forward_kinematics_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_forward_kinematics_sp_out0;
     case 1: return planar2_vsa_complete_forward_kinematics_sp_out1;
@@ -17829,12 +17836,12 @@ const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_in
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_VSA_COMPLETE_SELECT) || defined(PLANAR2_VSA_COMPLETE_WITH_JACOBIAN)
-static const casadi_int planar2_vsa_complete_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_complete_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_complete_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_complete_int planar2_vsa_complete_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_jacobian_body(const planar2_vsa_complete_real* x0, planar2_vsa_complete_real* r0) {
+  planar2_vsa_complete_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -17856,15 +17863,15 @@ static PLANAR2_VSA_COMPLETE_OUT_OF_LINE void planar2_vsa_complete_jacobian_body(
   }
 }
 
-int planar2_vsa_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_complete_jacobian(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_complete_jacobian_body(arg[0] ? arg[0] : planar2_vsa_complete_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_complete_jacobian_flat(const planar2_vsa_complete_real q[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real J[12], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]) {
+  const planar2_vsa_complete_real* arg[2];
+  planar2_vsa_complete_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_VSA_COMPLETE_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_complete_all_finite(q, 2)) return PLANAR2_VSA_COMPLETE_ERR_NONFINITE_INPUT;
@@ -17878,7 +17885,7 @@ int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real
   return PLANAR2_VSA_COMPLETE_OK;
 }
 
-int planar2_vsa_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_complete_jacobian_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -17886,11 +17893,11 @@ int planar2_vsa_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_vsa_complete_jacobian_n_in(void) { return 2; }
+planar2_vsa_complete_int planar2_vsa_complete_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_complete_jacobian_n_out(void) { return 1; }
+planar2_vsa_complete_int planar2_vsa_complete_jacobian_n_out(void) { return 1; }
 
-const char* planar2_vsa_complete_jacobian_name_in(casadi_int i) {
+const char* planar2_vsa_complete_jacobian_name_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -17898,14 +17905,14 @@ const char* planar2_vsa_complete_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_complete_jacobian_name_out(casadi_int i) {
+const char* planar2_vsa_complete_jacobian_name_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_complete_jacobian_sparsity_in(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_jacobian_sparsity_in(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_jacobian_sp_in0;
     case 1: return planar2_vsa_complete_jacobian_sp_in1;
@@ -17913,7 +17920,7 @@ const casadi_int* planar2_vsa_complete_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_complete_jacobian_sparsity_out(casadi_int i) {
+const planar2_vsa_complete_int* planar2_vsa_complete_jacobian_sparsity_out(planar2_vsa_complete_int i) {
   switch (i) {
     case 0: return planar2_vsa_complete_jacobian_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef PLANAR2_VSA_COMPLETE_H
 #define PLANAR2_VSA_COMPLETE_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar2_vsa_complete_real values and
+ * planar2_vsa_complete_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar2_vsa_complete_real;
+typedef long long int planar2_vsa_complete_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_VSA_COMPLETE_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR2_VSA_COMPLETE_ERR_NOT_CONVERGED 7
+/* returned by planar2_vsa_complete_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR2_VSA_COMPLETE_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_VSA_COMPLETE_N 2
 #define PLANAR2_VSA_COMPLETE_NP 1
@@ -87,7 +90,9 @@ extern "C" {
  * inputs: x[20], w[4], params[1]
  * outputs: dx[20]
  * operations: 744
- * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat); 89 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1720 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK = 20 reals (160 bytes, flat); 89 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND = 1720 bytes for the flat call, excluding libm
+ * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_RES 1
@@ -95,21 +100,23 @@ extern "C" {
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK 20
 #define PLANAR2_VSA_COMPLETE_DYNAMICS_STACK_BOUND 1720
-int planar2_vsa_complete_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_dynamics_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real dx[20], casadi_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]);
-int planar2_vsa_complete_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_dynamics_n_in(void);
-casadi_int planar2_vsa_complete_dynamics_n_out(void);
-const char* planar2_vsa_complete_dynamics_name_in(casadi_int i);
-const char* planar2_vsa_complete_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i);
+int planar2_vsa_complete_dynamics(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_dynamics_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real w[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real dx[20], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_DYNAMICS_SZ_WORK]);
+int planar2_vsa_complete_dynamics_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_dynamics_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_dynamics_n_out(void);
+const char* planar2_vsa_complete_dynamics_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_dynamics_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_dynamics_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_dynamics_sparsity_out(planar2_vsa_complete_int i);
 
 /* psi: z = Psi(x_e): each output and its derivatives below its relative degree
  * inputs: x[20], params[1]
  * outputs: z[20]
  * operations: 1505
- * work: PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 20 reals (160 bytes, flat); 156 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2448 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PSI_SZ_WORK = 20 reals (160 bytes, flat); 156 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND = 2448 bytes for the flat call, excluding libm
+ * float: relative error 3.5e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_RES 1
@@ -117,21 +124,23 @@ const casadi_int* planar2_vsa_complete_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_PSI_SZ_WORK 20
 #define PLANAR2_VSA_COMPLETE_PSI_STACK_BOUND 2448
-int planar2_vsa_complete_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_psi_flat(const casadi_real x[20], const casadi_real params[1], casadi_real z[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]);
-int planar2_vsa_complete_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_psi_n_in(void);
-casadi_int planar2_vsa_complete_psi_n_out(void);
-const char* planar2_vsa_complete_psi_name_in(casadi_int i);
-const char* planar2_vsa_complete_psi_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_psi_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i);
+int planar2_vsa_complete_psi(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_psi_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real z[20], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_PSI_SZ_WORK]);
+int planar2_vsa_complete_psi_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_psi_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_psi_n_out(void);
+const char* planar2_vsa_complete_psi_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_psi_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_sparsity_out(planar2_vsa_complete_int i);
 
 /* psi_inv: x_e = Psi^-1(z): the plant state and the compensator states along the output jets (flatness)
  * inputs: z[20], params[1]
  * outputs: x[20]
  * operations: 575
- * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1544 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND = 1544 bytes for the flat call, excluding libm
+ * float: relative error 4.7e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_RES 1
@@ -139,21 +148,23 @@ const casadi_int* planar2_vsa_complete_psi_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK 20
 #define PLANAR2_VSA_COMPLETE_PSI_INV_STACK_BOUND 1544
-int planar2_vsa_complete_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_psi_inv_flat(const casadi_real z[20], const casadi_real params[1], casadi_real x[20], casadi_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]);
-int planar2_vsa_complete_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_psi_inv_n_in(void);
-casadi_int planar2_vsa_complete_psi_inv_n_out(void);
-const char* planar2_vsa_complete_psi_inv_name_in(casadi_int i);
-const char* planar2_vsa_complete_psi_inv_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
+int planar2_vsa_complete_psi_inv(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_psi_inv_flat(const planar2_vsa_complete_real z[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real x[20], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_PSI_INV_SZ_WORK]);
+int planar2_vsa_complete_psi_inv_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_psi_inv_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_psi_inv_n_out(void);
+const char* planar2_vsa_complete_psi_inv_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_psi_inv_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_inv_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_psi_inv_sparsity_out(planar2_vsa_complete_int i);
 
 /* alpha: [q^(6), k^(4)] = alpha(x_e) + Q(x_e) w
  * inputs: x[20], params[1]
  * outputs: alpha[4]
  * operations: 2781
- * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3896 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND = 3896 bytes for the flat call, excluding libm
+ * float: relative error 4.4e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_RES 1
@@ -161,21 +172,23 @@ const casadi_int* planar2_vsa_complete_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK 4
 #define PLANAR2_VSA_COMPLETE_ALPHA_STACK_BOUND 3896
-int planar2_vsa_complete_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_alpha_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]);
-int planar2_vsa_complete_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_alpha_n_in(void);
-casadi_int planar2_vsa_complete_alpha_n_out(void);
-const char* planar2_vsa_complete_alpha_name_in(casadi_int i);
-const char* planar2_vsa_complete_alpha_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_alpha_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
+int planar2_vsa_complete_alpha(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_alpha_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real alpha[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_ALPHA_SZ_WORK]);
+int planar2_vsa_complete_alpha_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_alpha_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_alpha_n_out(void);
+const char* planar2_vsa_complete_alpha_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_alpha_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_sparsity_out(planar2_vsa_complete_int i);
 
 /* decoupling: Q(x_e): Lie derivatives along the extended flow
  * inputs: x[20], params[1]
  * outputs: Q[4x4]
  * operations: 846
- * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 3896 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_vsa_complete_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND = 3896 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_RES 1
@@ -183,21 +196,23 @@ const casadi_int* planar2_vsa_complete_alpha_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK 16
 #define PLANAR2_VSA_COMPLETE_DECOUPLING_STACK_BOUND 3896
-int planar2_vsa_complete_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]);
-int planar2_vsa_complete_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_decoupling_n_in(void);
-casadi_int planar2_vsa_complete_decoupling_n_out(void);
-const char* planar2_vsa_complete_decoupling_name_in(casadi_int i);
-const char* planar2_vsa_complete_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
+int planar2_vsa_complete_decoupling(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_decoupling_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real Q[16], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_DECOUPLING_SZ_WORK]);
+int planar2_vsa_complete_decoupling_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_decoupling_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_decoupling_n_out(void);
+const char* planar2_vsa_complete_decoupling_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_decoupling_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_decoupling_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_decoupling_sparsity_out(planar2_vsa_complete_int i);
 
 /* alpha_decoupling: ([q^(6), k^(4)] = alpha(x_e) + Q(x_e) w) and (Q(x_e): Lie derivatives along the extended flow), one evaluation
  * inputs: x[20], params[1]
  * outputs: alpha[4], Q[4x4]
  * operations: 3377
- * work: PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 254 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3640 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 254 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3640 bytes for the flat call, excluding libm
+ * float: relative error 7.5e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_RES 2
@@ -205,21 +220,23 @@ const casadi_int* planar2_vsa_complete_decoupling_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK 20
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND 3640
-int planar2_vsa_complete_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_alpha_decoupling_flat(const casadi_real x[20], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]);
-int planar2_vsa_complete_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_alpha_decoupling_n_in(void);
-casadi_int planar2_vsa_complete_alpha_decoupling_n_out(void);
-const char* planar2_vsa_complete_alpha_decoupling_name_in(casadi_int i);
-const char* planar2_vsa_complete_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(casadi_int i);
+int planar2_vsa_complete_alpha_decoupling(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_alpha_decoupling_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real alpha[4], planar2_vsa_complete_real Q[16], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK]);
+int planar2_vsa_complete_alpha_decoupling_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_alpha_decoupling_n_out(void);
+const char* planar2_vsa_complete_alpha_decoupling_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_alpha_decoupling_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_decoupling_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(planar2_vsa_complete_int i);
 
 /* linearizing_control: w = Q^-1 (v - alpha): then [q^(6), k^(4)] = v
  * inputs: x[20], v[4], params[1]
  * outputs: w[4]
  * operations: 3462
- * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3992 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w
+ * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3992 bytes for the flat call, excluding libm
+ * float: relative error 2.7e-03, 2.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
@@ -227,21 +244,23 @@ const casadi_int* planar2_vsa_complete_alpha_decoupling_sparsity_out(casadi_int 
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_W 50
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK 54
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND 3992
-int planar2_vsa_complete_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_linearizing_control_flat(const casadi_real x[20], const casadi_real v[4], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
-int planar2_vsa_complete_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_linearizing_control_n_in(void);
-casadi_int planar2_vsa_complete_linearizing_control_n_out(void);
-const char* planar2_vsa_complete_linearizing_control_name_in(casadi_int i);
-const char* planar2_vsa_complete_linearizing_control_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_int i);
+int planar2_vsa_complete_linearizing_control(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_linearizing_control_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real v[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK]);
+int planar2_vsa_complete_linearizing_control_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_linearizing_control_n_out(void);
+const char* planar2_vsa_complete_linearizing_control_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_linearizing_control_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_linearizing_control_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_linearizing_control_sparsity_out(planar2_vsa_complete_int i);
 
 /* feedforward: the plant state, compensator states and inputs along the reference jets (flatness)
  * inputs: q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: theta_d[2], dtheta_d[2], xi_d[12], w_d[4], u_d[4]
  * operations: 1088
- * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 124 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2368 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 124 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2368 bytes for the flat call, excluding libm
+ * float: relative error 2.1e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_ARG 13
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_RES 5
@@ -249,21 +268,23 @@ const casadi_int* planar2_vsa_complete_linearizing_control_sparsity_out(casadi_i
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK 24
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND 2368
-int planar2_vsa_complete_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real xi_d[12], casadi_real w_d[4], casadi_real u_d[4], casadi_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]);
-int planar2_vsa_complete_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_feedforward_n_in(void);
-casadi_int planar2_vsa_complete_feedforward_n_out(void);
-const char* planar2_vsa_complete_feedforward_name_in(casadi_int i);
-const char* planar2_vsa_complete_feedforward_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_feedforward_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
+int planar2_vsa_complete_feedforward(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_feedforward_flat(const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real theta_d[2], planar2_vsa_complete_real dtheta_d[2], planar2_vsa_complete_real xi_d[12], planar2_vsa_complete_real w_d[4], planar2_vsa_complete_real u_d[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK]);
+int planar2_vsa_complete_feedforward_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_feedforward_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_feedforward_n_out(void);
+const char* planar2_vsa_complete_feedforward_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_feedforward_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_feedforward_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_feedforward_sparsity_out(planar2_vsa_complete_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/10000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 7203
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4168 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w
+ * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4168 bytes for the flat call, excluding libm
+ * float: relative error 3.9e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
@@ -271,21 +292,33 @@ const casadi_int* planar2_vsa_complete_feedforward_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_W 94
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK 98
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND 4168
-int planar2_vsa_complete_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_controller_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
-int planar2_vsa_complete_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_controller_n_in(void);
-casadi_int planar2_vsa_complete_controller_n_out(void);
-const char* planar2_vsa_complete_controller_name_in(casadi_int i);
-const char* planar2_vsa_complete_controller_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_controller_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
+int planar2_vsa_complete_controller(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_controller_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
+int planar2_vsa_complete_controller_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_controller_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_controller_n_out(void);
+const char* planar2_vsa_complete_controller_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_controller_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_sparsity_out(planar2_vsa_complete_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. planar2_vsa_complete_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PLANAR2_VSA_COMPLETE_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PLANAR2_VSA_COMPLETE_CONTROL_PERIOD| > 1e-06 * PLANAR2_VSA_COMPLETE_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what planar2_vsa_complete_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PLANAR2_VSA_COMPLETE_CONTROL_RATE_HZ 10000.0
+#define PLANAR2_VSA_COMPLETE_CONTROL_PERIOD 0.0001
+int planar2_vsa_complete_controller_checked(planar2_vsa_complete_real dt, const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: w = Q^-1 (v - alpha), v = y_d^(r) + sum_j P_j (y_d^(j) - y^(j)) per output
  * inputs: x[20], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], q5_d[2], q6_d[2], k_d[2], dk_d[2], ddk_d[2], k3_d[2], k4_d[2], params[1]
  * outputs: w[4]
  * operations: 3552
- * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4168 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w
+ * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4168 bytes for the flat call, excluding libm
+ * float: relative error 2.4e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -293,21 +326,23 @@ const casadi_int* planar2_vsa_complete_controller_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_W 50
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK 54
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND 4168
-int planar2_vsa_complete_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_controller_continuous_flat(const casadi_real x[20], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real q5_d[2], const casadi_real q6_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real k3_d[2], const casadi_real k4_d[2], const casadi_real params[1], casadi_real w[4], casadi_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int planar2_vsa_complete_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_controller_continuous_n_in(void);
-casadi_int planar2_vsa_complete_controller_continuous_n_out(void);
-const char* planar2_vsa_complete_controller_continuous_name_in(casadi_int i);
-const char* planar2_vsa_complete_controller_continuous_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi_int i);
+int planar2_vsa_complete_controller_continuous(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_controller_continuous_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real q_d[2], const planar2_vsa_complete_real dq_d[2], const planar2_vsa_complete_real ddq_d[2], const planar2_vsa_complete_real q3_d[2], const planar2_vsa_complete_real q4_d[2], const planar2_vsa_complete_real q5_d[2], const planar2_vsa_complete_real q6_d[2], const planar2_vsa_complete_real k_d[2], const planar2_vsa_complete_real dk_d[2], const planar2_vsa_complete_real ddk_d[2], const planar2_vsa_complete_real k3_d[2], const planar2_vsa_complete_real k4_d[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real w[4], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar2_vsa_complete_controller_continuous_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_controller_continuous_n_out(void);
+const char* planar2_vsa_complete_controller_continuous_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_controller_continuous_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_continuous_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_controller_continuous_sparsity_out(planar2_vsa_complete_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[20], w[4], params[1]
  * outputs: u[4], dxi[12]
  * operations: 737
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 89 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1736 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 89 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1736 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_RES 2
@@ -315,21 +350,23 @@ const casadi_int* planar2_vsa_complete_controller_continuous_sparsity_out(casadi
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK 16
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND 1736
-int planar2_vsa_complete_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_compensator_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]);
-int planar2_vsa_complete_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_compensator_n_in(void);
-casadi_int planar2_vsa_complete_compensator_n_out(void);
-const char* planar2_vsa_complete_compensator_name_in(casadi_int i);
-const char* planar2_vsa_complete_compensator_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_compensator_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i);
+int planar2_vsa_complete_compensator(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_compensator_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real w[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real u[4], planar2_vsa_complete_real dxi[12], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK]);
+int planar2_vsa_complete_compensator_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_compensator_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_compensator_n_out(void);
+const char* planar2_vsa_complete_compensator_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_compensator_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_sparsity_out(planar2_vsa_complete_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[20], w[4], dt[1], params[1]
  * outputs: u[4], xi_next[12]
  * operations: 874
- * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 16 reals (128 bytes, flat); 96 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1856 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK = 16 reals (128 bytes, flat); 96 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND = 1856 bytes for the flat call, excluding libm
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_ARG 4
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_RES 2
@@ -337,21 +374,23 @@ const casadi_int* planar2_vsa_complete_compensator_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK 16
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_STACK_BOUND 1856
-int planar2_vsa_complete_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_compensator_step_flat(const casadi_real x[20], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[12], casadi_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
-int planar2_vsa_complete_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_compensator_step_n_in(void);
-casadi_int planar2_vsa_complete_compensator_step_n_out(void);
-const char* planar2_vsa_complete_compensator_step_name_in(casadi_int i);
-const char* planar2_vsa_complete_compensator_step_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_compensator_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int i);
+int planar2_vsa_complete_compensator_step(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_compensator_step_flat(const planar2_vsa_complete_real x[20], const planar2_vsa_complete_real w[4], const planar2_vsa_complete_real dt[1], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real u[4], planar2_vsa_complete_real xi_next[12], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_COMPENSATOR_STEP_SZ_WORK]);
+int planar2_vsa_complete_compensator_step_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_compensator_step_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_compensator_step_n_out(void);
+const char* planar2_vsa_complete_compensator_step_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_compensator_step_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_step_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_compensator_step_sparsity_out(planar2_vsa_complete_int i);
 
 /* plant_dynamics: the complete model: [M, S; S^T, B] [ddq; ddm] + N = Q(x, u) over the links and rotors
  * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: dx[8]
  * operations: 159
- * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 656 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 8 reals (64 bytes, flat); 16 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 656 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
@@ -359,21 +398,23 @@ const casadi_int* planar2_vsa_complete_compensator_step_sparsity_out(casadi_int 
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK 8
 #define PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_STACK_BOUND 656
-int planar2_vsa_complete_plant_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_plant_dynamics_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real dx[8], casadi_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
-int planar2_vsa_complete_plant_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_plant_dynamics_n_in(void);
-casadi_int planar2_vsa_complete_plant_dynamics_n_out(void);
-const char* planar2_vsa_complete_plant_dynamics_name_in(casadi_int i);
-const char* planar2_vsa_complete_plant_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i);
+int planar2_vsa_complete_plant_dynamics(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_plant_dynamics_flat(const planar2_vsa_complete_real x_plant[8], const planar2_vsa_complete_real u_plant[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real dx[8], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_PLANT_DYNAMICS_SZ_WORK]);
+int planar2_vsa_complete_plant_dynamics_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_plant_dynamics_n_out(void);
+const char* planar2_vsa_complete_plant_dynamics_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_plant_dynamics_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_plant_dynamics_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_plant_dynamics_sparsity_out(planar2_vsa_complete_int i);
 
 /* energy: E = kinetic (links and rotors) + gravity; power = Q(x, u)^T dc (springs, dampers, motor torques) = dE/dt along plant_dynamics
  * inputs: x_plant[8], u_plant[4], params[1]
  * outputs: E[1], power[1]
  * operations: 98
- * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND = 584 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_RES 2
@@ -381,21 +422,23 @@ const casadi_int* planar2_vsa_complete_plant_dynamics_sparsity_out(casadi_int i)
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK 2
 #define PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND 584
-int planar2_vsa_complete_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_energy_flat(const casadi_real x_plant[8], const casadi_real u_plant[4], const casadi_real params[1], casadi_real E[1], casadi_real power[1], casadi_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]);
-int planar2_vsa_complete_energy_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_energy_n_in(void);
-casadi_int planar2_vsa_complete_energy_n_out(void);
-const char* planar2_vsa_complete_energy_name_in(casadi_int i);
-const char* planar2_vsa_complete_energy_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_energy_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i);
+int planar2_vsa_complete_energy(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_energy_flat(const planar2_vsa_complete_real x_plant[8], const planar2_vsa_complete_real u_plant[4], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real E[1], planar2_vsa_complete_real power[1], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK]);
+int planar2_vsa_complete_energy_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_energy_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_energy_n_out(void);
+const char* planar2_vsa_complete_energy_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_energy_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_energy_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_energy_sparsity_out(planar2_vsa_complete_int i);
 
 /* forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2], params[1]
  * outputs: position[3], rotation[3x3]
  * operations: 31
- * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
+ * float: relative error 6.9e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
@@ -403,21 +446,23 @@ const casadi_int* planar2_vsa_complete_energy_sparsity_out(casadi_int i);
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK 12
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND 400
-int planar2_vsa_complete_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
-int planar2_vsa_complete_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_forward_kinematics_n_in(void);
-casadi_int planar2_vsa_complete_forward_kinematics_n_out(void);
-const char* planar2_vsa_complete_forward_kinematics_name_in(casadi_int i);
-const char* planar2_vsa_complete_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_int i);
+int planar2_vsa_complete_forward_kinematics(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_forward_kinematics_flat(const planar2_vsa_complete_real q[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real position[3], planar2_vsa_complete_real rotation[9], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_vsa_complete_forward_kinematics_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_forward_kinematics_n_out(void);
+const char* planar2_vsa_complete_forward_kinematics_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_forward_kinematics_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_forward_kinematics_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_forward_kinematics_sparsity_out(planar2_vsa_complete_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin
  * inputs: q[2], params[1]
  * outputs: J[6x2]
  * operations: 21
- * work: PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals * stack: at most PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * work: PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK = 12 reals (96 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND = 312 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_RES 1
@@ -425,15 +470,15 @@ const casadi_int* planar2_vsa_complete_forward_kinematics_sparsity_out(casadi_in
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_W 0
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK 12
 #define PLANAR2_VSA_COMPLETE_JACOBIAN_STACK_BOUND 312
-int planar2_vsa_complete_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_vsa_complete_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]);
-int planar2_vsa_complete_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_vsa_complete_jacobian_n_in(void);
-casadi_int planar2_vsa_complete_jacobian_n_out(void);
-const char* planar2_vsa_complete_jacobian_name_in(casadi_int i);
-const char* planar2_vsa_complete_jacobian_name_out(casadi_int i);
-const casadi_int* planar2_vsa_complete_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar2_vsa_complete_jacobian_sparsity_out(casadi_int i);
+int planar2_vsa_complete_jacobian(const planar2_vsa_complete_real** arg, planar2_vsa_complete_real** res, planar2_vsa_complete_int* iw, planar2_vsa_complete_real* w, int mem);
+int planar2_vsa_complete_jacobian_flat(const planar2_vsa_complete_real q[2], const planar2_vsa_complete_real params[1], planar2_vsa_complete_real J[12], planar2_vsa_complete_real work[PLANAR2_VSA_COMPLETE_JACOBIAN_SZ_WORK]);
+int planar2_vsa_complete_jacobian_work(planar2_vsa_complete_int* sz_arg, planar2_vsa_complete_int* sz_res, planar2_vsa_complete_int* sz_iw, planar2_vsa_complete_int* sz_w);
+planar2_vsa_complete_int planar2_vsa_complete_jacobian_n_in(void);
+planar2_vsa_complete_int planar2_vsa_complete_jacobian_n_out(void);
+const char* planar2_vsa_complete_jacobian_name_in(planar2_vsa_complete_int i);
+const char* planar2_vsa_complete_jacobian_name_out(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_jacobian_sparsity_in(planar2_vsa_complete_int i);
+const planar2_vsa_complete_int* planar2_vsa_complete_jacobian_sparsity_out(planar2_vsa_complete_int i);
 
 #ifdef __cplusplus
 }

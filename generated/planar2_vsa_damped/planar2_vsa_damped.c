@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_DYNAMICS) || defined(PLANAR2_VSA_DAMPED_WITH_PSI) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA) || defined(PLANAR2_VSA_DAMPED_WITH_DECOUPLING) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_DAMPED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_DAMPED_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_DAMPED_WITH_COMPENSATOR) || defined(PLANAR2_VSA_DAMPED_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_DAMPED_WITH_REGRESSOR) || defined(PLANAR2_VSA_DAMPED_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_DAMPED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_DAMPED_WITH_JACOBIAN) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_DAMPED_WITH_DYNAMICS_LOAD)
-static int planar2_vsa_damped_all_finite(const casadi_real* v, int n) {
+static int planar2_vsa_damped_all_finite(const planar2_vsa_damped_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_vsa_damped_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_DYNAMICS) || defined(PLANAR2_VSA_DAMPED_WITH_PSI) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA) || defined(PLANAR2_VSA_DAMPED_WITH_DECOUPLING) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_DAMPED_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_DAMPED_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_DAMPED_WITH_COMPENSATOR) || defined(PLANAR2_VSA_DAMPED_WITH_COMPENSATOR_STEP) || defined(PLANAR2_VSA_DAMPED_WITH_REGRESSOR) || defined(PLANAR2_VSA_DAMPED_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_DAMPED_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_DAMPED_WITH_JACOBIAN) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_DAMPED_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_vsa_damped_zeros[16] = {0};
+static const planar2_vsa_damped_real planar2_vsa_damped_zeros[16] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N = S, B ddtheta + S + Dm dtheta + f(dtheta) = tau, S = tau_s(theta - q) + Ds (dtheta - dq), tau_s = k (theta - q), k'' = u_k (extension), f the declared motor friction (or 0) */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_DYNAMICS)
-static const casadi_int planar2_vsa_damped_dynamics_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_dynamics_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_dynamics_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -140,15 +140,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_dynamics_body(cons
   }
 }
 
-int planar2_vsa_damped_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_dynamics(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_dynamics_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_damped_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_damped_dynamics_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real u[4], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real dx[12], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_DYNAMICS_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[3];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -164,7 +164,7 @@ int planar2_vsa_damped_dynamics_flat(const casadi_real x[12], const casadi_real 
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_dynamics_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -172,11 +172,11 @@ int planar2_vsa_damped_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_vsa_damped_dynamics_n_in(void) { return 3; }
+planar2_vsa_damped_int planar2_vsa_damped_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_damped_dynamics_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_dynamics_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_dynamics_name_in(casadi_int i) {
+const char* planar2_vsa_damped_dynamics_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -185,14 +185,14 @@ const char* planar2_vsa_damped_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_dynamics_name_out(casadi_int i) {
+const char* planar2_vsa_damped_dynamics_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_dynamics_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_dynamics_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_dynamics_sp_in0;
     case 1: return planar2_vsa_damped_dynamics_sp_in1;
@@ -201,7 +201,7 @@ const casadi_int* planar2_vsa_damped_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_dynamics_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_dynamics_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_dynamics_sp_out0;
     default: return 0;
@@ -211,12 +211,12 @@ const casadi_int* planar2_vsa_damped_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; k; dk] (zero dynamics: n) */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_PSI)
-static const casadi_int planar2_vsa_damped_psi_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_psi_sp_out0[3] = {10, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_psi_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_psi_sp_out0[3] = {10, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_psi_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -309,15 +309,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_psi_body(const cas
   }
 }
 
-int planar2_vsa_damped_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_psi(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_psi_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_damped_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[10], casadi_real work[PLANAR2_VSA_DAMPED_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_damped_psi_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real z[10], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_PSI_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[2];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -331,7 +331,7 @@ int planar2_vsa_damped_psi_flat(const casadi_real x[12], const casadi_real param
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_psi_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -339,11 +339,11 @@ int planar2_vsa_damped_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar2_vsa_damped_psi_n_in(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_psi_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_damped_psi_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_psi_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_psi_name_in(casadi_int i) {
+const char* planar2_vsa_damped_psi_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -351,14 +351,14 @@ const char* planar2_vsa_damped_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_psi_name_out(casadi_int i) {
+const char* planar2_vsa_damped_psi_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_psi_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_psi_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_psi_sp_in0;
     case 1: return planar2_vsa_damped_psi_sp_in1;
@@ -366,7 +366,7 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_psi_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_psi_sp_out0;
     default: return 0;
@@ -376,26 +376,26 @@ const casadi_int* planar2_vsa_damped_psi_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q3; k''] = alpha(x) + Q(x) u */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA)
-static const casadi_int planar2_vsa_damped_alpha_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_alpha_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_alpha_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar2_vsa_damped_alpha_decoupling_body */
-static void planar2_vsa_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_damped_alpha_decoupling_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1);
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_alpha_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0) {
   planar2_vsa_damped_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_vsa_damped_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_alpha(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_alpha_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_damped_alpha_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real alpha[4], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_ALPHA_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[2];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -409,7 +409,7 @@ int planar2_vsa_damped_alpha_flat(const casadi_real x[12], const casadi_real par
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_alpha_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -417,11 +417,11 @@ int planar2_vsa_damped_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int planar2_vsa_damped_alpha_n_in(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_damped_alpha_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_alpha_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_alpha_name_in(casadi_int i) {
+const char* planar2_vsa_damped_alpha_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -429,14 +429,14 @@ const char* planar2_vsa_damped_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_alpha_name_out(casadi_int i) {
+const char* planar2_vsa_damped_alpha_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_alpha_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_alpha_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_alpha_sp_in0;
     case 1: return planar2_vsa_damped_alpha_sp_in1;
@@ -444,7 +444,7 @@ const casadi_int* planar2_vsa_damped_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_alpha_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_alpha_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_alpha_sp_out0;
     default: return 0;
@@ -454,26 +454,26 @@ const casadi_int* planar2_vsa_damped_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse) */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_DECOUPLING)
-static const casadi_int planar2_vsa_damped_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar2_vsa_damped_alpha_decoupling_body */
-static void planar2_vsa_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_damped_alpha_decoupling_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1);
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_decoupling_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0) {
   planar2_vsa_damped_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_vsa_damped_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_decoupling(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_decoupling_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_damped_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_damped_decoupling_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real Q[16], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[2];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -487,7 +487,7 @@ int planar2_vsa_damped_decoupling_flat(const casadi_real x[12], const casadi_rea
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_decoupling_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -495,11 +495,11 @@ int planar2_vsa_damped_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_vsa_damped_decoupling_n_in(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_damped_decoupling_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_decoupling_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_damped_decoupling_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -507,14 +507,14 @@ const char* planar2_vsa_damped_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_damped_decoupling_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_decoupling_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_decoupling_sp_in0;
     case 1: return planar2_vsa_damped_decoupling_sp_in1;
@@ -522,7 +522,7 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_decoupling_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_decoupling_sp_out0;
     default: return 0;
@@ -533,10 +533,10 @@ const casadi_int* planar2_vsa_damped_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: ([q3; k''] = alpha(x) + Q(x) u) and (Q(x) = diag(M(q)^-1 Ds B^-1, Gamma), Ds the spring damping (LDL^T of M, no inverse)), one evaluation */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA) || defined(PLANAR2_VSA_DAMPED_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_alpha_decoupling_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_damped_real w32, w33, w34, w35, w36, w37, w38, w39;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -759,20 +759,20 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_alpha_decoupling_b
 #endif
 
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_vsa_damped_alpha_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_alpha_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar2_vsa_damped_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_alpha_decoupling(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_alpha_decoupling_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_damped_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_damped_alpha_decoupling_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real alpha[4], planar2_vsa_damped_real Q[16], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[2];
+  planar2_vsa_damped_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -789,7 +789,7 @@ int planar2_vsa_damped_alpha_decoupling_flat(const casadi_real x[12], const casa
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_alpha_decoupling_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -797,11 +797,11 @@ int planar2_vsa_damped_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_vsa_damped_alpha_decoupling_n_in(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_damped_alpha_decoupling_n_out(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_vsa_damped_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_damped_alpha_decoupling_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -809,7 +809,7 @@ const char* planar2_vsa_damped_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_damped_alpha_decoupling_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -817,7 +817,7 @@ const char* planar2_vsa_damped_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_alpha_decoupling_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_alpha_decoupling_sp_in0;
     case 1: return planar2_vsa_damped_alpha_decoupling_sp_in1;
@@ -825,7 +825,7 @@ const casadi_int* planar2_vsa_damped_alpha_decoupling_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_vsa_damped_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_alpha_decoupling_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_alpha_decoupling_sp_out0;
     case 1: return planar2_vsa_damped_alpha_decoupling_sp_out1;
@@ -836,15 +836,15 @@ const casadi_int* planar2_vsa_damped_alpha_decoupling_sparsity_out(casadi_int i)
 
 /* ---- linearizing_control: u = Q^-1 (v - alpha): tau = B Ds^-1 M(q) (v_q - alpha_q), u_k = (v_k - beta) / gamma: then [q3; k''] = v */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_vsa_damped_linearizing_control_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_linearizing_control_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_linearizing_control_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_linearizing_control_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_damped_real w32, w33, w34, w35, w36, w37;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -1049,15 +1049,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_linearizing_contro
   }
 }
 
-int planar2_vsa_damped_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_linearizing_control(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_linearizing_control_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_linearizing_control_domain(const planar2_vsa_damped_real* x0, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   if (r0) {
@@ -1066,9 +1066,9 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_linearizing_contro
   }
 }
 
-int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_damped_linearizing_control_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real v[4], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real u[4], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[3];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !v || !params || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -1088,7 +1088,7 @@ int planar2_vsa_damped_linearizing_control_flat(const casadi_real x[12], const c
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_linearizing_control_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1096,11 +1096,11 @@ int planar2_vsa_damped_linearizing_control_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_vsa_damped_linearizing_control_n_in(void) { return 3; }
+planar2_vsa_damped_int planar2_vsa_damped_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_damped_linearizing_control_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_linearizing_control_name_in(casadi_int i) {
+const char* planar2_vsa_damped_linearizing_control_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -1109,14 +1109,14 @@ const char* planar2_vsa_damped_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_linearizing_control_name_out(casadi_int i) {
+const char* planar2_vsa_damped_linearizing_control_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_linearizing_control_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_linearizing_control_sp_in0;
     case 1: return planar2_vsa_damped_linearizing_control_sp_in1;
@@ -1125,7 +1125,7 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_linearizing_control_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_linearizing_control_sp_out0;
     default: return 0;
@@ -1135,24 +1135,24 @@ const casadi_int* planar2_vsa_damped_linearizing_control_sparsity_out(casadi_int
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER)
-static const casadi_int planar2_vsa_damped_controller_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar2_vsa_damped_controller_step0_body, planar2_vsa_damped_controller_continuous_body */
-static void planar2_vsa_damped_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0);
+static void planar2_vsa_damped_controller_continuous_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, const planar2_vsa_damped_real* x5, const planar2_vsa_damped_real* x6, const planar2_vsa_damped_real* x7, const planar2_vsa_damped_real* x8, planar2_vsa_damped_real* r0);
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_step0_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, const planar2_vsa_damped_real* x5, const planar2_vsa_damped_real* x6, const planar2_vsa_damped_real* x7, const planar2_vsa_damped_real* x8, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1, planar2_vsa_damped_real* r2, planar2_vsa_damped_real* r3, planar2_vsa_damped_real* r4, planar2_vsa_damped_real* r5, planar2_vsa_damped_real* r6, planar2_vsa_damped_real* r7) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_damped_real w32, w33, w34, w35, w36, w37;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -1471,12 +1471,12 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_step0_b
   r7[1] = x7[1];
 }
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* w) {
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, const planar2_vsa_damped_real* x5, const planar2_vsa_damped_real* x6, const planar2_vsa_damped_real* x7, const planar2_vsa_damped_real* x8, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* w) {
   planar2_vsa_damped_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, x7, x8, w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24);
   planar2_vsa_damped_controller_continuous_body(w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, x8, r0);
 }
 
-int planar2_vsa_damped_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_controller(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 26 reals of w that _work reports hold the values between the calls */
   planar2_vsa_damped_controller_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, arg[3] ? arg[3] : planar2_vsa_damped_zeros, arg[4] ? arg[4] : planar2_vsa_damped_zeros, arg[5] ? arg[5] : planar2_vsa_damped_zeros, arg[6] ? arg[6] : planar2_vsa_damped_zeros, arg[7] ? arg[7] : planar2_vsa_damped_zeros, arg[8] ? arg[8] : planar2_vsa_damped_zeros, res[0], w);
@@ -1484,8 +1484,8 @@ int planar2_vsa_damped_controller(const casadi_real** arg, casadi_real** res, ca
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_domain(const planar2_vsa_damped_real* x0, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1, w2;
   w0 = 0.0005 * x0[10];
   w0 = x0[8] + w0;
   w0 = w0 - 1e-09;
@@ -1502,9 +1502,9 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_domain(
   }
 }
 
-int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int planar2_vsa_damped_controller_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real q_d[2], const planar2_vsa_damped_real dq_d[2], const planar2_vsa_damped_real ddq_d[2], const planar2_vsa_damped_real q3_d[2], const planar2_vsa_damped_real k_d[2], const planar2_vsa_damped_real dk_d[2], const planar2_vsa_damped_real ddk_d[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real u[4], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[9];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -1536,7 +1536,14 @@ int planar2_vsa_damped_controller_flat(const casadi_real x[12], const casadi_rea
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_vsa_damped_controller_checked(planar2_vsa_damped_real dt, const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real q_d[2], const planar2_vsa_damped_real dq_d[2], const planar2_vsa_damped_real ddq_d[2], const planar2_vsa_damped_real q3_d[2], const planar2_vsa_damped_real k_d[2], const planar2_vsa_damped_real dk_d[2], const planar2_vsa_damped_real ddk_d[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real u[4], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_VSA_DAMPED_CONTROL_PERIOD) <= 1e-06 * PLANAR2_VSA_DAMPED_CONTROL_PERIOD))
+    return PLANAR2_VSA_DAMPED_ERR_RATE_MISMATCH;
+  return planar2_vsa_damped_controller_flat(x, q_d, dq_d, ddq_d, q3_d, k_d, dk_d, ddk_d, params, u, work);
+}
+
+int planar2_vsa_damped_controller_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1544,11 +1551,11 @@ int planar2_vsa_damped_controller_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_vsa_damped_controller_n_in(void) { return 9; }
+planar2_vsa_damped_int planar2_vsa_damped_controller_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_damped_controller_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_controller_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_controller_name_in(casadi_int i) {
+const char* planar2_vsa_damped_controller_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -1563,14 +1570,14 @@ const char* planar2_vsa_damped_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_controller_name_out(casadi_int i) {
+const char* planar2_vsa_damped_controller_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_controller_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_controller_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_controller_sp_in0;
     case 1: return planar2_vsa_damped_controller_sp_in1;
@@ -1585,7 +1592,7 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_controller_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_controller_sp_out0;
     default: return 0;
@@ -1596,10 +1603,10 @@ const casadi_int* planar2_vsa_damped_controller_sparsity_out(casadi_int i) {
 /* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q3_d; ddk_d] + sum_j P_j (z_d^[j] - z_j) */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_continuous_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, const planar2_vsa_damped_real* x5, const planar2_vsa_damped_real* x6, const planar2_vsa_damped_real* x7, const planar2_vsa_damped_real* x8, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_damped_real w32, w33, w34, w35, w36, w37;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x8[0];
   w2 = w1 * w0;
@@ -1836,26 +1843,26 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_continu
 #endif
 
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_sp_out0[3] = {4, 1, 1};
 
-int planar2_vsa_damped_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_controller_continuous(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_controller_continuous_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, arg[3] ? arg[3] : planar2_vsa_damped_zeros, arg[4] ? arg[4] : planar2_vsa_damped_zeros, arg[5] ? arg[5] : planar2_vsa_damped_zeros, arg[6] ? arg[6] : planar2_vsa_damped_zeros, arg[7] ? arg[7] : planar2_vsa_damped_zeros, arg[8] ? arg[8] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_continuous_domain(const planar2_vsa_damped_real* x0, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   if (r0) {
@@ -1864,9 +1871,9 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_controller_continu
   }
 }
 
-int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int planar2_vsa_damped_controller_continuous_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real q_d[2], const planar2_vsa_damped_real dq_d[2], const planar2_vsa_damped_real ddq_d[2], const planar2_vsa_damped_real q3_d[2], const planar2_vsa_damped_real k_d[2], const planar2_vsa_damped_real dk_d[2], const planar2_vsa_damped_real ddk_d[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real u[4], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[9];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -1898,7 +1905,7 @@ int planar2_vsa_damped_controller_continuous_flat(const casadi_real x[12], const
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_controller_continuous_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1906,11 +1913,11 @@ int planar2_vsa_damped_controller_continuous_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_vsa_damped_controller_continuous_n_in(void) { return 9; }
+planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_damped_controller_continuous_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_controller_continuous_name_in(casadi_int i) {
+const char* planar2_vsa_damped_controller_continuous_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -1925,14 +1932,14 @@ const char* planar2_vsa_damped_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_controller_continuous_name_out(casadi_int i) {
+const char* planar2_vsa_damped_controller_continuous_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_controller_continuous_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_controller_continuous_sp_in0;
     case 1: return planar2_vsa_damped_controller_continuous_sp_in1;
@@ -1947,7 +1954,7 @@ const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_controller_continuous_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_controller_continuous_sp_out0;
     default: return 0;
@@ -1957,27 +1964,27 @@ const casadi_int* planar2_vsa_damped_controller_continuous_sparsity_out(casadi_i
 
 /* ---- feedforward: Ds dphi_d = w - tau_s(phi_d), w = M(q_d) ddq_d + N(q_d, dq_d) (integrate phi_d from phi_static = tau_s^-1(w)); theta_d = q_d + phi_d, tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d), u_k_d = ddk_d */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_FEEDFORWARD)
-static const casadi_int planar2_vsa_damped_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_out3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_out4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_out5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_sp_out6[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_out4[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_out5[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_sp_out6[3] = {2, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, const planar2_vsa_damped_real* x5, const planar2_vsa_damped_real* x6, const planar2_vsa_damped_real* x7, const planar2_vsa_damped_real* x8, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1, planar2_vsa_damped_real* r2, planar2_vsa_damped_real* r3, planar2_vsa_damped_real* r4, planar2_vsa_damped_real* r5, planar2_vsa_damped_real* r6) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_damped_real w32, w33, w34;
   w0 = x0[0] + x7[0];
   w1 = x0[1] + x7[1];
   w2 = 0.5 * x1[0];
@@ -2179,15 +2186,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_body(c
   }
 }
 
-int planar2_vsa_damped_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_feedforward(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_feedforward_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, arg[3] ? arg[3] : planar2_vsa_damped_zeros, arg[4] ? arg[4] : planar2_vsa_damped_zeros, arg[5] ? arg[5] : planar2_vsa_damped_zeros, arg[6] ? arg[6] : planar2_vsa_damped_zeros, arg[7] ? arg[7] : planar2_vsa_damped_zeros, arg[8] ? arg[8] : planar2_vsa_damped_zeros, res[0], res[1], res[2], res[3], res[4], res[5], res[6]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_domain(const casadi_real* x4, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_domain(const planar2_vsa_damped_real* x4, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1;
   w0 = x4[0] - 1e-09;
   w1 = x4[1] - 1e-09;
   if (r0) {
@@ -2196,9 +2203,9 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_domain
   }
 }
 
-int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real ddtheta_d[2], casadi_real tau_d[2], casadi_real u_k_d[2], casadi_real dphi_d[2], casadi_real phi_static[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[7];
+int planar2_vsa_damped_feedforward_flat(const planar2_vsa_damped_real q_d[2], const planar2_vsa_damped_real dq_d[2], const planar2_vsa_damped_real ddq_d[2], const planar2_vsa_damped_real q3_d[2], const planar2_vsa_damped_real k_d[2], const planar2_vsa_damped_real dk_d[2], const planar2_vsa_damped_real ddk_d[2], const planar2_vsa_damped_real phi_d[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real theta_d[2], planar2_vsa_damped_real dtheta_d[2], planar2_vsa_damped_real ddtheta_d[2], planar2_vsa_damped_real tau_d[2], planar2_vsa_damped_real u_k_d[2], planar2_vsa_damped_real dphi_d[2], planar2_vsa_damped_real phi_static[2], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[9];
+  planar2_vsa_damped_real* res[7];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !phi_d || !params || !theta_d || !dtheta_d || !ddtheta_d || !tau_d || !u_k_d || !dphi_d || !phi_static) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -2248,7 +2255,7 @@ int planar2_vsa_damped_feedforward_flat(const casadi_real q_d[2], const casadi_r
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_feedforward_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 7;
   if (sz_iw) *sz_iw = 0;
@@ -2256,11 +2263,11 @@ int planar2_vsa_damped_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_vsa_damped_feedforward_n_in(void) { return 9; }
+planar2_vsa_damped_int planar2_vsa_damped_feedforward_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_damped_feedforward_n_out(void) { return 7; }
+planar2_vsa_damped_int planar2_vsa_damped_feedforward_n_out(void) { return 7; }
 
-const char* planar2_vsa_damped_feedforward_name_in(casadi_int i) {
+const char* planar2_vsa_damped_feedforward_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -2275,7 +2282,7 @@ const char* planar2_vsa_damped_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_feedforward_name_out(casadi_int i) {
+const char* planar2_vsa_damped_feedforward_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -2288,7 +2295,7 @@ const char* planar2_vsa_damped_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_feedforward_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_feedforward_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_feedforward_sp_in0;
     case 1: return planar2_vsa_damped_feedforward_sp_in1;
@@ -2303,7 +2310,7 @@ const casadi_int* planar2_vsa_damped_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_feedforward_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_feedforward_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_feedforward_sp_out0;
     case 1: return planar2_vsa_damped_feedforward_sp_out1;
@@ -2319,13 +2326,13 @@ const casadi_int* planar2_vsa_damped_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_COMPENSATOR)
-static const casadi_int planar2_vsa_damped_compensator_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_sp_out1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_sp_out1[3] = {4, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_compensator_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_compensator_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1) {
   if (r0) {
     r0[0] = x1[0];
     r0[1] = x1[1];
@@ -2340,15 +2347,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_compensator_body(c
   }
 }
 
-int planar2_vsa_damped_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_compensator(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_compensator_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_damped_compensator_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real params[1], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[2];
+int planar2_vsa_damped_compensator_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real w[4], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real u[4], planar2_vsa_damped_real dxi[4], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[3];
+  planar2_vsa_damped_real* res[2];
   int i;
   if (!work || !x || !w || !params || !u || !dxi) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -2367,7 +2374,7 @@ int planar2_vsa_damped_compensator_flat(const casadi_real x[12], const casadi_re
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_compensator_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2375,11 +2382,11 @@ int planar2_vsa_damped_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_vsa_damped_compensator_n_in(void) { return 3; }
+planar2_vsa_damped_int planar2_vsa_damped_compensator_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_damped_compensator_n_out(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_compensator_n_out(void) { return 2; }
 
-const char* planar2_vsa_damped_compensator_name_in(casadi_int i) {
+const char* planar2_vsa_damped_compensator_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -2388,7 +2395,7 @@ const char* planar2_vsa_damped_compensator_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_compensator_name_out(casadi_int i) {
+const char* planar2_vsa_damped_compensator_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "dxi";
@@ -2396,7 +2403,7 @@ const char* planar2_vsa_damped_compensator_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_compensator_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_compensator_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_compensator_sp_in0;
     case 1: return planar2_vsa_damped_compensator_sp_in1;
@@ -2405,7 +2412,7 @@ const casadi_int* planar2_vsa_damped_compensator_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_compensator_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_compensator_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_compensator_sp_out0;
     case 1: return planar2_vsa_damped_compensator_sp_out1;
@@ -2416,15 +2423,15 @@ const casadi_int* planar2_vsa_damped_compensator_sparsity_out(casadi_int i) {
 
 /* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_COMPENSATOR_STEP)
-static const casadi_int planar2_vsa_damped_compensator_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_step_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_step_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_step_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_compensator_step_sp_out1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_step_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_step_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_step_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_step_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_step_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_compensator_step_sp_out1[3] = {4, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_compensator_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_compensator_step_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5;
   w0 = x2[0] / 2.0;
   w1 = w0 * w0;
   w2 = x1[2] * w1;
@@ -2466,15 +2473,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_compensator_step_b
   }
 }
 
-int planar2_vsa_damped_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_compensator_step(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_compensator_step_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_damped_compensator_step_flat(const casadi_real x[12], const casadi_real w[4], const casadi_real dt[1], const casadi_real params[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_vsa_damped_compensator_step_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real w[4], const planar2_vsa_damped_real dt[1], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real u[4], planar2_vsa_damped_real xi_next[4], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_COMPENSATOR_STEP_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[4];
+  planar2_vsa_damped_real* res[2];
   int i;
   if (!work || !x || !w || !dt || !params || !u || !xi_next) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -2495,7 +2502,7 @@ int planar2_vsa_damped_compensator_step_flat(const casadi_real x[12], const casa
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_compensator_step_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2503,11 +2510,11 @@ int planar2_vsa_damped_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_vsa_damped_compensator_step_n_in(void) { return 4; }
+planar2_vsa_damped_int planar2_vsa_damped_compensator_step_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_damped_compensator_step_n_out(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_compensator_step_n_out(void) { return 2; }
 
-const char* planar2_vsa_damped_compensator_step_name_in(casadi_int i) {
+const char* planar2_vsa_damped_compensator_step_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -2517,7 +2524,7 @@ const char* planar2_vsa_damped_compensator_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_compensator_step_name_out(casadi_int i) {
+const char* planar2_vsa_damped_compensator_step_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "xi_next";
@@ -2525,7 +2532,7 @@ const char* planar2_vsa_damped_compensator_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_compensator_step_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_compensator_step_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_compensator_step_sp_in0;
     case 1: return planar2_vsa_damped_compensator_step_sp_in1;
@@ -2535,7 +2542,7 @@ const casadi_int* planar2_vsa_damped_compensator_step_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_vsa_damped_compensator_step_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_compensator_step_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_compensator_step_sp_out0;
     case 1: return planar2_vsa_damped_compensator_step_sp_out1;
@@ -2546,15 +2553,15 @@ const casadi_int* planar2_vsa_damped_compensator_step_sparsity_out(casadi_int i)
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_REGRESSOR)
-static const casadi_int planar2_vsa_damped_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_regressor_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -2617,15 +2624,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_regressor_body(con
   }
 }
 
-int planar2_vsa_damped_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_regressor(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_regressor_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_damped_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_VSA_DAMPED_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_vsa_damped_regressor_flat(const planar2_vsa_damped_real q[2], const planar2_vsa_damped_real dq[2], const planar2_vsa_damped_real ddq[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real Y[2], planar2_vsa_damped_real tau0[2], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_REGRESSOR_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[4];
+  planar2_vsa_damped_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -2646,7 +2653,7 @@ int planar2_vsa_damped_regressor_flat(const casadi_real q[2], const casadi_real 
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_regressor_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2654,11 +2661,11 @@ int planar2_vsa_damped_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_vsa_damped_regressor_n_in(void) { return 4; }
+planar2_vsa_damped_int planar2_vsa_damped_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_damped_regressor_n_out(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_regressor_n_out(void) { return 2; }
 
-const char* planar2_vsa_damped_regressor_name_in(casadi_int i) {
+const char* planar2_vsa_damped_regressor_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -2668,7 +2675,7 @@ const char* planar2_vsa_damped_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_regressor_name_out(casadi_int i) {
+const char* planar2_vsa_damped_regressor_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -2676,7 +2683,7 @@ const char* planar2_vsa_damped_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_regressor_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_regressor_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_regressor_sp_in0;
     case 1: return planar2_vsa_damped_regressor_sp_in1;
@@ -2686,7 +2693,7 @@ const casadi_int* planar2_vsa_damped_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_regressor_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_regressor_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_regressor_sp_out0;
     case 1: return planar2_vsa_damped_regressor_sp_out1;
@@ -2697,21 +2704,21 @@ const casadi_int* planar2_vsa_damped_regressor_sparsity_out(casadi_int i) {
 
 /* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_FEEDFORWARD_REGRESSOR)
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x7, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_regressor_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, const planar2_vsa_damped_real* x5, const planar2_vsa_damped_real* x7, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_damped_real w16, w17, w18, w19, w20, w21, w22;
   w0 = x3[0] + x3[1];
   w1 = cos(x0[0]);
   w2 = sin(x0[0]);
@@ -2892,15 +2899,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_regres
   }
 }
 
-int planar2_vsa_damped_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_feedforward_regressor(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_feedforward_regressor_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, arg[3] ? arg[3] : planar2_vsa_damped_zeros, arg[4] ? arg[4] : planar2_vsa_damped_zeros, arg[5] ? arg[5] : planar2_vsa_damped_zeros, arg[7] ? arg[7] : planar2_vsa_damped_zeros, res[0], res[1]);
   return 0;
 }
 
 /* domain of feedforward_regressor: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_regressor_domain(const casadi_real* x4, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_regressor_domain(const planar2_vsa_damped_real* x4, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1;
   w0 = x4[0] - 1e-09;
   w1 = x4[1] - 1e-09;
   if (r0) {
@@ -2909,9 +2916,9 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_feedforward_regres
   }
 }
 
-int planar2_vsa_damped_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real phi_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[2];
+int planar2_vsa_damped_feedforward_regressor_flat(const planar2_vsa_damped_real q_d[2], const planar2_vsa_damped_real dq_d[2], const planar2_vsa_damped_real ddq_d[2], const planar2_vsa_damped_real q3_d[2], const planar2_vsa_damped_real k_d[2], const planar2_vsa_damped_real dk_d[2], const planar2_vsa_damped_real ddk_d[2], const planar2_vsa_damped_real phi_d[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real Y[2], planar2_vsa_damped_real tau_d0[2], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[9];
+  planar2_vsa_damped_real* res[2];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !k_d || !dk_d || !ddk_d || !phi_d || !params || !Y || !tau_d0) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q_d, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -2946,7 +2953,7 @@ int planar2_vsa_damped_feedforward_regressor_flat(const casadi_real q_d[2], cons
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_feedforward_regressor_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2954,11 +2961,11 @@ int planar2_vsa_damped_feedforward_regressor_work(casadi_int* sz_arg, casadi_int
   return 0;
 }
 
-casadi_int planar2_vsa_damped_feedforward_regressor_n_in(void) { return 9; }
+planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_damped_feedforward_regressor_n_out(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_feedforward_regressor_n_out(void) { return 2; }
 
-const char* planar2_vsa_damped_feedforward_regressor_name_in(casadi_int i) {
+const char* planar2_vsa_damped_feedforward_regressor_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -2973,7 +2980,7 @@ const char* planar2_vsa_damped_feedforward_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_feedforward_regressor_name_out(casadi_int i) {
+const char* planar2_vsa_damped_feedforward_regressor_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau_d0";
@@ -2981,7 +2988,7 @@ const char* planar2_vsa_damped_feedforward_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_feedforward_regressor_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_feedforward_regressor_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_feedforward_regressor_sp_in0;
     case 1: return planar2_vsa_damped_feedforward_regressor_sp_in1;
@@ -2996,7 +3003,7 @@ const casadi_int* planar2_vsa_damped_feedforward_regressor_sparsity_in(casadi_in
   }
 }
 
-const casadi_int* planar2_vsa_damped_feedforward_regressor_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_feedforward_regressor_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_feedforward_regressor_sp_out0;
     case 1: return planar2_vsa_damped_feedforward_regressor_sp_out1;
@@ -3007,13 +3014,13 @@ const casadi_int* planar2_vsa_damped_feedforward_regressor_sparsity_out(casadi_i
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_vsa_damped_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_vsa_damped_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_forward_kinematics_body(const planar2_vsa_damped_real* x0, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -3046,15 +3053,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_forward_kinematics
   }
 }
 
-int planar2_vsa_damped_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_forward_kinematics(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_forward_kinematics_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_damped_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_damped_forward_kinematics_flat(const planar2_vsa_damped_real q[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real position[3], planar2_vsa_damped_real rotation[9], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[2];
+  planar2_vsa_damped_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -3071,7 +3078,7 @@ int planar2_vsa_damped_forward_kinematics_flat(const casadi_real q[2], const cas
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_forward_kinematics_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3079,11 +3086,11 @@ int planar2_vsa_damped_forward_kinematics_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_vsa_damped_forward_kinematics_n_in(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_damped_forward_kinematics_n_out(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_vsa_damped_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_vsa_damped_forward_kinematics_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -3091,7 +3098,7 @@ const char* planar2_vsa_damped_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_vsa_damped_forward_kinematics_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -3099,7 +3106,7 @@ const char* planar2_vsa_damped_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_forward_kinematics_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_forward_kinematics_sp_in0;
     case 1: return planar2_vsa_damped_forward_kinematics_sp_in1;
@@ -3107,7 +3114,7 @@ const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_forward_kinematics_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_forward_kinematics_sp_out0;
     case 1: return planar2_vsa_damped_forward_kinematics_sp_out1;
@@ -3118,12 +3125,12 @@ const casadi_int* planar2_vsa_damped_forward_kinematics_sparsity_out(casadi_int 
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_JACOBIAN)
-static const casadi_int planar2_vsa_damped_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_jacobian_body(const planar2_vsa_damped_real* x0, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -3145,15 +3152,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_jacobian_body(cons
   }
 }
 
-int planar2_vsa_damped_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_jacobian(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_jacobian_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_damped_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_damped_jacobian_flat(const planar2_vsa_damped_real q[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real J[12], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_JACOBIAN_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[2];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(q, 2)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -3167,7 +3174,7 @@ int planar2_vsa_damped_jacobian_flat(const casadi_real q[2], const casadi_real p
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_jacobian_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3175,11 +3182,11 @@ int planar2_vsa_damped_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar2_vsa_damped_jacobian_n_in(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_damped_jacobian_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_jacobian_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_jacobian_name_in(casadi_int i) {
+const char* planar2_vsa_damped_jacobian_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -3187,14 +3194,14 @@ const char* planar2_vsa_damped_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_jacobian_name_out(casadi_int i) {
+const char* planar2_vsa_damped_jacobian_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_jacobian_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_jacobian_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_jacobian_sp_in0;
     case 1: return planar2_vsa_damped_jacobian_sp_in1;
@@ -3202,7 +3209,7 @@ const casadi_int* planar2_vsa_damped_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_jacobian_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_jacobian_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_jacobian_sp_out0;
     default: return 0;
@@ -3213,10 +3220,10 @@ const casadi_int* planar2_vsa_damped_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_init_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_damped_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_damped_real w32, w33, w34, w35, w36, w37, w38, w39;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -3476,19 +3483,19 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_init_body
 #endif
 
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_INIT)
-static const casadi_int planar2_vsa_damped_observer_init_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_init_sp_out0[3] = {16, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_init_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_init_sp_out0[3] = {16, 1, 1};
 
-int planar2_vsa_damped_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_observer_init(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_observer_init_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_damped_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[16], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_damped_observer_init_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real p_hat[16], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[2];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -3502,7 +3509,7 @@ int planar2_vsa_damped_observer_init_flat(const casadi_real x[12], const casadi_
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_observer_init_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3510,11 +3517,11 @@ int planar2_vsa_damped_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_vsa_damped_observer_init_n_in(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_damped_observer_init_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_observer_init_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_observer_init_name_in(casadi_int i) {
+const char* planar2_vsa_damped_observer_init_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -3522,14 +3529,14 @@ const char* planar2_vsa_damped_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_observer_init_name_out(casadi_int i) {
+const char* planar2_vsa_damped_observer_init_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_observer_init_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_observer_init_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_observer_init_sp_in0;
     case 1: return planar2_vsa_damped_observer_init_sp_in1;
@@ -3537,7 +3544,7 @@ const casadi_int* planar2_vsa_damped_observer_init_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_observer_init_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_observer_init_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_observer_init_sp_out0;
     default: return 0;
@@ -3547,19 +3554,19 @@ const casadi_int* planar2_vsa_damped_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_OBSERVER_STEP)
-static const casadi_int planar2_vsa_damped_observer_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_step_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_step_sp_in2[3] = {16, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_step_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_step_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_step_sp_out0[3] = {16, 1, 1};
-static const casadi_int planar2_vsa_damped_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_in2[3] = {16, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_in5[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_out0[3] = {16, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_vsa_damped_observer_init_body, planar2_vsa_damped_observer_step_step1_body */
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_step_step1_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x0[10] * x1[1];
   w1 = x0[8] * x1[0];
   w0 = w1 + w0;
@@ -3592,8 +3599,8 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_step_step
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_vsa_damped_real)(1e-06 < w2);
+  w6 = (planar2_vsa_damped_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -3635,8 +3642,8 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_step_step
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_vsa_damped_real)(1e-06 < w2);
+  w5 = (planar2_vsa_damped_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -3675,21 +3682,21 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_step_step
   }
 }
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_observer_step_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, const planar2_vsa_damped_real* x4, const planar2_vsa_damped_real* x5, planar2_vsa_damped_real* r0, planar2_vsa_damped_real* r1, planar2_vsa_damped_real* w) {
   planar2_vsa_damped_observer_init_body(x0, x5, w);
   planar2_vsa_damped_observer_step_step1_body(w, x1, x2, x3, x4, r0, r1);
 }
 
-int planar2_vsa_damped_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_observer_step(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 16 reals of w that _work reports hold the values between the calls */
   planar2_vsa_damped_observer_step_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, arg[3] ? arg[3] : planar2_vsa_damped_zeros, arg[4] ? arg[4] : planar2_vsa_damped_zeros, arg[5] ? arg[5] : planar2_vsa_damped_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_vsa_damped_observer_step_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real p_hat[16], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[16], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[2];
+int planar2_vsa_damped_observer_step_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real u[4], const planar2_vsa_damped_real p_hat[16], const planar2_vsa_damped_real L[2], const planar2_vsa_damped_real dt[1], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real p_hat_next[16], planar2_vsa_damped_real tau_ext_hat[2], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[6];
+  planar2_vsa_damped_real* res[2];
   int i;
   if (!work || !x || !u || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -3714,7 +3721,7 @@ int planar2_vsa_damped_observer_step_flat(const casadi_real x[12], const casadi_
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_observer_step_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3722,11 +3729,11 @@ int planar2_vsa_damped_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_vsa_damped_observer_step_n_in(void) { return 6; }
+planar2_vsa_damped_int planar2_vsa_damped_observer_step_n_in(void) { return 6; }
 
-casadi_int planar2_vsa_damped_observer_step_n_out(void) { return 2; }
+planar2_vsa_damped_int planar2_vsa_damped_observer_step_n_out(void) { return 2; }
 
-const char* planar2_vsa_damped_observer_step_name_in(casadi_int i) {
+const char* planar2_vsa_damped_observer_step_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -3738,7 +3745,7 @@ const char* planar2_vsa_damped_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_observer_step_name_out(casadi_int i) {
+const char* planar2_vsa_damped_observer_step_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -3746,7 +3753,7 @@ const char* planar2_vsa_damped_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_observer_step_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_observer_step_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_observer_step_sp_in0;
     case 1: return planar2_vsa_damped_observer_step_sp_in1;
@@ -3758,7 +3765,7 @@ const casadi_int* planar2_vsa_damped_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_observer_step_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_observer_step_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_observer_step_sp_out0;
     case 1: return planar2_vsa_damped_observer_step_sp_out1;
@@ -3769,14 +3776,14 @@ const casadi_int* planar2_vsa_damped_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_VSA_DAMPED_SELECT) || defined(PLANAR2_VSA_DAMPED_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_vsa_damped_dynamics_load_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_damped_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_damped_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_damped_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_damped_dynamics_load_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_load_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_damped_int planar2_vsa_damped_dynamics_load_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_dynamics_load_body(const planar2_vsa_damped_real* x0, const planar2_vsa_damped_real* x1, const planar2_vsa_damped_real* x2, const planar2_vsa_damped_real* x3, planar2_vsa_damped_real* r0) {
+  planar2_vsa_damped_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -3889,15 +3896,15 @@ static PLANAR2_VSA_DAMPED_OUT_OF_LINE void planar2_vsa_damped_dynamics_load_body
   }
 }
 
-int planar2_vsa_damped_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_damped_dynamics_load(const planar2_vsa_damped_real** arg, planar2_vsa_damped_real** res, planar2_vsa_damped_int* iw, planar2_vsa_damped_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_damped_dynamics_load_body(arg[0] ? arg[0] : planar2_vsa_damped_zeros, arg[1] ? arg[1] : planar2_vsa_damped_zeros, arg[2] ? arg[2] : planar2_vsa_damped_zeros, arg[3] ? arg[3] : planar2_vsa_damped_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_damped_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_vsa_damped_dynamics_load_flat(const planar2_vsa_damped_real x[12], const planar2_vsa_damped_real u[4], const planar2_vsa_damped_real tau_ext[2], const planar2_vsa_damped_real params[1], planar2_vsa_damped_real dx[12], planar2_vsa_damped_real work[PLANAR2_VSA_DAMPED_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_vsa_damped_real* arg[4];
+  planar2_vsa_damped_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_VSA_DAMPED_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_damped_all_finite(x, 12)) return PLANAR2_VSA_DAMPED_ERR_NONFINITE_INPUT;
@@ -3915,7 +3922,7 @@ int planar2_vsa_damped_dynamics_load_flat(const casadi_real x[12], const casadi_
   return PLANAR2_VSA_DAMPED_OK;
 }
 
-int planar2_vsa_damped_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_damped_dynamics_load_work(planar2_vsa_damped_int* sz_arg, planar2_vsa_damped_int* sz_res, planar2_vsa_damped_int* sz_iw, planar2_vsa_damped_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3923,11 +3930,11 @@ int planar2_vsa_damped_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_vsa_damped_dynamics_load_n_in(void) { return 4; }
+planar2_vsa_damped_int planar2_vsa_damped_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_damped_dynamics_load_n_out(void) { return 1; }
+planar2_vsa_damped_int planar2_vsa_damped_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_vsa_damped_dynamics_load_name_in(casadi_int i) {
+const char* planar2_vsa_damped_dynamics_load_name_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -3937,14 +3944,14 @@ const char* planar2_vsa_damped_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_damped_dynamics_load_name_out(casadi_int i) {
+const char* planar2_vsa_damped_dynamics_load_name_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_damped_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_dynamics_load_sparsity_in(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_dynamics_load_sp_in0;
     case 1: return planar2_vsa_damped_dynamics_load_sp_in1;
@@ -3954,7 +3961,7 @@ const casadi_int* planar2_vsa_damped_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_damped_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_vsa_damped_int* planar2_vsa_damped_dynamics_load_sparsity_out(planar2_vsa_damped_int i) {
   switch (i) {
     case 0: return planar2_vsa_damped_dynamics_load_sp_out0;
     default: return 0;

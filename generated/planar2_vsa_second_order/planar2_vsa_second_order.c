@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI_INV) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_REGRESSOR) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_JACOBIAN) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS_LOAD)
-static int planar2_vsa_second_order_all_finite(const casadi_real* v, int n) {
+static int planar2_vsa_second_order_all_finite(const planar2_vsa_second_order_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar2_vsa_second_order_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI_INV) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_REGRESSOR) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD_REGRESSOR) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_JACOBIAN) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_STEP) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_vsa_second_order_zeros[12] = {0};
+static const planar2_vsa_second_order_real planar2_vsa_second_order_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N + Phi k = 0, B ddtheta + K (theta - q) + Dm dtheta + f(dtheta) = tau (f the declared motor friction, or 0), k'' = beta + gamma tau_k */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS)
-static const casadi_int planar2_vsa_second_order_dynamics_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_second_order_dynamics_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_dynamics_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_dynamics_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -154,15 +154,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_dynami
   }
 }
 
-int planar2_vsa_second_order_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_dynamics(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_dynamics_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_second_order_dynamics_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real u[4], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real dx[12], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[3];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !u || !params || !dx) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -178,7 +178,7 @@ int planar2_vsa_second_order_dynamics_flat(const casadi_real x[12], const casadi
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_dynamics_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -186,11 +186,11 @@ int planar2_vsa_second_order_dynamics_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_dynamics_n_in(void) { return 3; }
+planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_second_order_dynamics_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_dynamics_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_dynamics_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -199,14 +199,14 @@ const char* planar2_vsa_second_order_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_dynamics_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_dynamics_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_dynamics_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_dynamics_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_dynamics_sp_in0;
     case 1: return planar2_vsa_second_order_dynamics_sp_in1;
@@ -215,7 +215,7 @@ const casadi_int* planar2_vsa_second_order_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_dynamics_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_dynamics_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_dynamics_sp_out0;
     default: return 0;
@@ -225,13 +225,13 @@ const casadi_int* planar2_vsa_second_order_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3; k; dk] */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI)
-static const casadi_int planar2_vsa_second_order_psi_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_psi_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_psi_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_psi_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_psi_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_psi_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -416,15 +416,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_bo
   }
 }
 
-int planar2_vsa_second_order_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_psi(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_psi_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real params[1], casadi_real z[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_second_order_psi_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real z[12], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_PSI_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !params || !z) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -438,7 +438,7 @@ int planar2_vsa_second_order_psi_flat(const casadi_real x[12], const casadi_real
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_psi_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -446,11 +446,11 @@ int planar2_vsa_second_order_psi_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_psi_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_psi_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_psi_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_psi_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_psi_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_psi_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -458,14 +458,14 @@ const char* planar2_vsa_second_order_psi_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_psi_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_psi_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_psi_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_psi_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_psi_sp_in0;
     case 1: return planar2_vsa_second_order_psi_sp_in1;
@@ -473,7 +473,7 @@ const casadi_int* planar2_vsa_second_order_psi_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_psi_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_psi_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_psi_sp_out0;
     default: return 0;
@@ -483,13 +483,13 @@ const casadi_int* planar2_vsa_second_order_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + (M ddq + N) / k, dtheta = dq + d/dt ((M ddq + N) / k) */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_PSI_INV)
-static const casadi_int planar2_vsa_second_order_psi_inv_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_psi_inv_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_psi_inv_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_psi_inv_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_psi_inv_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_psi_inv_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_inv_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_inv_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
   w0 = 0.5 * x0[2];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -657,15 +657,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_in
   }
 }
 
-int planar2_vsa_second_order_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_psi_inv(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_psi_inv_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_inv_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_inv_domain(const planar2_vsa_second_order_real* x0, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   if (r0) {
@@ -674,9 +674,9 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_psi_in
   }
 }
 
-int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_real params[1], casadi_real x[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_second_order_psi_inv_flat(const planar2_vsa_second_order_real z[12], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real x[12], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_PSI_INV_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !z || !params || !x) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(z, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -694,7 +694,7 @@ int planar2_vsa_second_order_psi_inv_flat(const casadi_real z[12], const casadi_
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_psi_inv_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -702,11 +702,11 @@ int planar2_vsa_second_order_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_psi_inv_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_psi_inv_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_psi_inv_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_psi_inv_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_psi_inv_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_psi_inv_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "z";
     case 1: return "params";
@@ -714,14 +714,14 @@ const char* planar2_vsa_second_order_psi_inv_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_psi_inv_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_psi_inv_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_psi_inv_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_psi_inv_sp_in0;
     case 1: return planar2_vsa_second_order_psi_inv_sp_in1;
@@ -729,7 +729,7 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_psi_inv_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_psi_inv_sp_out0;
     default: return 0;
@@ -739,26 +739,26 @@ const casadi_int* planar2_vsa_second_order_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q4; k''] = [alpha(x); beta(x)] + Q(x) u */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA)
-static const casadi_int planar2_vsa_second_order_alpha_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_alpha_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_alpha_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_alpha_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_alpha_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar2_vsa_second_order_alpha_decoupling_body */
-static void planar2_vsa_second_order_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_second_order_alpha_decoupling_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1);
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_alpha_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_alpha_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0) {
   planar2_vsa_second_order_alpha_decoupling_body(x0, x1, r0, 0);
 }
 
-int planar2_vsa_second_order_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_alpha(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_alpha_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_second_order_alpha_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real alpha[4], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !params || !alpha) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -772,7 +772,7 @@ int planar2_vsa_second_order_alpha_flat(const casadi_real x[12], const casadi_re
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_alpha_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -780,11 +780,11 @@ int planar2_vsa_second_order_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_alpha_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_alpha_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_alpha_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_alpha_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_alpha_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_alpha_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -792,14 +792,14 @@ const char* planar2_vsa_second_order_alpha_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_alpha_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_alpha_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_alpha_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_alpha_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_alpha_sp_in0;
     case 1: return planar2_vsa_second_order_alpha_sp_in1;
@@ -807,7 +807,7 @@ const casadi_int* planar2_vsa_second_order_alpha_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_alpha_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_alpha_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_alpha_sp_out0;
     default: return 0;
@@ -817,26 +817,26 @@ const casadi_int* planar2_vsa_second_order_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M) */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING)
-static const casadi_int planar2_vsa_second_order_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar2_vsa_second_order_alpha_decoupling_body */
-static void planar2_vsa_second_order_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1);
+static void planar2_vsa_second_order_alpha_decoupling_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1);
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_decoupling_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0) {
   planar2_vsa_second_order_alpha_decoupling_body(x0, x1, 0, r0);
 }
 
-int planar2_vsa_second_order_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_decoupling(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_decoupling_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_second_order_decoupling_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real Q[16], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !params || !Q) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -850,7 +850,7 @@ int planar2_vsa_second_order_decoupling_flat(const casadi_real x[12], const casa
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_decoupling_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -858,11 +858,11 @@ int planar2_vsa_second_order_decoupling_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_decoupling_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_decoupling_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_decoupling_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_decoupling_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -870,14 +870,14 @@ const char* planar2_vsa_second_order_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_decoupling_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_decoupling_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_decoupling_sp_in0;
     case 1: return planar2_vsa_second_order_decoupling_sp_in1;
@@ -885,7 +885,7 @@ const casadi_int* planar2_vsa_second_order_decoupling_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_decoupling_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_decoupling_sp_out0;
     default: return 0;
@@ -896,11 +896,11 @@ const casadi_int* planar2_vsa_second_order_decoupling_sparsity_out(casadi_int i)
 /* ---- alpha_decoupling: ([q4; k''] = [alpha(x); beta(x)] + Q(x) u) and (Q(x) = [[M^-1 K B^-1, -M^-1 Phi Gamma], [0, Gamma]], Gamma = diag(gamma) (LDL^T of M)), one evaluation */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_alpha_decoupling_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_alpha_decoupling_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_second_order_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_second_order_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
   w0 = 0.2 * x1[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -1288,20 +1288,20 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_alpha_
 #endif
 
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar2_vsa_second_order_alpha_decoupling_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_alpha_decoupling_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_second_order_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_alpha_decoupling_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_alpha_decoupling_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar2_vsa_second_order_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_alpha_decoupling(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_alpha_decoupling_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_second_order_alpha_decoupling_flat(const casadi_real x[12], const casadi_real params[1], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_second_order_alpha_decoupling_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real alpha[4], planar2_vsa_second_order_real Q[16], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[2];
   int i;
   if (!work || !x || !params || !alpha || !Q) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -1318,7 +1318,7 @@ int planar2_vsa_second_order_alpha_decoupling_flat(const casadi_real x[12], cons
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_alpha_decoupling_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1326,11 +1326,11 @@ int planar2_vsa_second_order_alpha_decoupling_work(casadi_int* sz_arg, casadi_in
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_alpha_decoupling_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_alpha_decoupling_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_alpha_decoupling_n_out(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar2_vsa_second_order_alpha_decoupling_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_alpha_decoupling_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -1338,7 +1338,7 @@ const char* planar2_vsa_second_order_alpha_decoupling_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_alpha_decoupling_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_alpha_decoupling_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -1346,7 +1346,7 @@ const char* planar2_vsa_second_order_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_alpha_decoupling_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_alpha_decoupling_sp_in0;
     case 1: return planar2_vsa_second_order_alpha_decoupling_sp_in1;
@@ -1354,7 +1354,7 @@ const casadi_int* planar2_vsa_second_order_alpha_decoupling_sparsity_in(casadi_i
   }
 }
 
-const casadi_int* planar2_vsa_second_order_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_alpha_decoupling_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_alpha_decoupling_sp_out0;
     case 1: return planar2_vsa_second_order_alpha_decoupling_sp_out1;
@@ -1365,16 +1365,16 @@ const casadi_int* planar2_vsa_second_order_alpha_decoupling_sparsity_out(casadi_
 
 /* ---- linearizing_control: u = Q^-1 (v - [alpha; beta]): u_k = (v_k - beta) / gamma, tau = B K^-1 (M w_q + Phi w_k) */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar2_vsa_second_order_linearizing_control_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_second_order_linearizing_control_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_linearizing_control_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_linearizing_control_sp_in2[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_linearizing_control_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_linearizing_control_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_second_order_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_second_order_real w48, w49, w50, w51, w52, w53, w54, w55;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x2[0];
   w2 = w1 * w0;
@@ -1742,15 +1742,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_linear
   }
 }
 
-int planar2_vsa_second_order_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_linearizing_control(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_linearizing_control_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_linearizing_control_domain(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_linearizing_control_domain(const planar2_vsa_second_order_real* x0, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   w2 = x0[0] - x0[4];
@@ -1777,9 +1777,9 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_linear
   }
 }
 
-int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], const casadi_real v[4], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_vsa_second_order_linearizing_control_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real v[4], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real u[4], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[3];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !v || !params || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -1802,7 +1802,7 @@ int planar2_vsa_second_order_linearizing_control_flat(const casadi_real x[12], c
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_linearizing_control_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1810,11 +1810,11 @@ int planar2_vsa_second_order_linearizing_control_work(casadi_int* sz_arg, casadi
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_linearizing_control_n_in(void) { return 3; }
+planar2_vsa_second_order_int planar2_vsa_second_order_linearizing_control_n_in(void) { return 3; }
 
-casadi_int planar2_vsa_second_order_linearizing_control_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_linearizing_control_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_linearizing_control_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_linearizing_control_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -1823,14 +1823,14 @@ const char* planar2_vsa_second_order_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_linearizing_control_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_linearizing_control_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_linearizing_control_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_linearizing_control_sp_in0;
     case 1: return planar2_vsa_second_order_linearizing_control_sp_in1;
@@ -1839,7 +1839,7 @@ const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_in(casad
   }
 }
 
-const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_linearizing_control_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_linearizing_control_sp_out0;
     default: return 0;
@@ -1849,25 +1849,25 @@ const casadi_int* planar2_vsa_second_order_linearizing_control_sparsity_out(casa
 
 /* ---- feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); tau_k_d = (ddk_d - beta) / gamma */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD)
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_sp_out3[3] = {2, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, const planar2_vsa_second_order_real* x4, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x6, const planar2_vsa_second_order_real* x7, const planar2_vsa_second_order_real* x8, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1, planar2_vsa_second_order_real* r2, planar2_vsa_second_order_real* r3) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_second_order_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_second_order_real w48, w49, w50, w51, w52, w53, w54;
   w0 = 0.5 * x1[0];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -2200,16 +2200,16 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedfo
   }
 }
 
-int planar2_vsa_second_order_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_feedforward(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_feedforward_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, arg[3] ? arg[3] : planar2_vsa_second_order_zeros, arg[4] ? arg[4] : planar2_vsa_second_order_zeros, arg[5] ? arg[5] : planar2_vsa_second_order_zeros, arg[6] ? arg[6] : planar2_vsa_second_order_zeros, arg[7] ? arg[7] : planar2_vsa_second_order_zeros, arg[8] ? arg[8] : planar2_vsa_second_order_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_domain(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x5, const casadi_real* x8, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_domain(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x8, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   if (r0) {
@@ -2303,9 +2303,9 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedfo
   }
 }
 
-int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_k_d[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[4];
+int planar2_vsa_second_order_feedforward_flat(const planar2_vsa_second_order_real q_d[2], const planar2_vsa_second_order_real dq_d[2], const planar2_vsa_second_order_real ddq_d[2], const planar2_vsa_second_order_real q3_d[2], const planar2_vsa_second_order_real q4_d[2], const planar2_vsa_second_order_real k_d[2], const planar2_vsa_second_order_real dk_d[2], const planar2_vsa_second_order_real ddk_d[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real theta_d[2], planar2_vsa_second_order_real dtheta_d[2], planar2_vsa_second_order_real tau_d[2], planar2_vsa_second_order_real tau_k_d[2], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[9];
+  planar2_vsa_second_order_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !theta_d || !dtheta_d || !tau_d || !tau_k_d) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -2349,7 +2349,7 @@ int planar2_vsa_second_order_feedforward_flat(const casadi_real q_d[2], const ca
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_feedforward_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -2357,11 +2357,11 @@ int planar2_vsa_second_order_feedforward_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_feedforward_n_in(void) { return 9; }
+planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_second_order_feedforward_n_out(void) { return 4; }
+planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_n_out(void) { return 4; }
 
-const char* planar2_vsa_second_order_feedforward_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_feedforward_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -2376,7 +2376,7 @@ const char* planar2_vsa_second_order_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_feedforward_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_feedforward_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -2386,7 +2386,7 @@ const char* planar2_vsa_second_order_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_feedforward_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_feedforward_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_feedforward_sp_in0;
     case 1: return planar2_vsa_second_order_feedforward_sp_in1;
@@ -2401,7 +2401,7 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_feedforward_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_feedforward_sp_out0;
     case 1: return planar2_vsa_second_order_feedforward_sp_out1;
@@ -2414,26 +2414,26 @@ const casadi_int* planar2_vsa_second_order_feedforward_sparsity_out(casadi_int i
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER)
-static const casadi_int planar2_vsa_second_order_controller_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_in9[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in8[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_in9[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar2_vsa_second_order_controller_step0_body, planar2_vsa_second_order_controller_continuous_body */
-static void planar2_vsa_second_order_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0);
+static void planar2_vsa_second_order_controller_continuous_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, const planar2_vsa_second_order_real* x4, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x6, const planar2_vsa_second_order_real* x7, const planar2_vsa_second_order_real* x8, const planar2_vsa_second_order_real* x9, planar2_vsa_second_order_real* r0);
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_step0_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, const planar2_vsa_second_order_real* x4, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x6, const planar2_vsa_second_order_real* x7, const planar2_vsa_second_order_real* x8, const planar2_vsa_second_order_real* x9, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1, planar2_vsa_second_order_real* r2, planar2_vsa_second_order_real* r3, planar2_vsa_second_order_real* r4, planar2_vsa_second_order_real* r5, planar2_vsa_second_order_real* r6, planar2_vsa_second_order_real* r7, planar2_vsa_second_order_real* r8) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_second_order_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_second_order_real w48, w49, w50, w51, w52, w53, w54, w55;
   w0 = 0.0005 * x0[2];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -2929,12 +2929,12 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_contro
   r8[1] = x8[1];
 }
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0, casadi_real* w) {
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, const planar2_vsa_second_order_real* x4, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x6, const planar2_vsa_second_order_real* x7, const planar2_vsa_second_order_real* x8, const planar2_vsa_second_order_real* x9, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* w) {
   planar2_vsa_second_order_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26);
   planar2_vsa_second_order_controller_continuous_body(w, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22, w + 24, w + 26, x9, r0);
 }
 
-int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_controller(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
   planar2_vsa_second_order_controller_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, arg[3] ? arg[3] : planar2_vsa_second_order_zeros, arg[4] ? arg[4] : planar2_vsa_second_order_zeros, arg[5] ? arg[5] : planar2_vsa_second_order_zeros, arg[6] ? arg[6] : planar2_vsa_second_order_zeros, arg[7] ? arg[7] : planar2_vsa_second_order_zeros, arg[8] ? arg[8] : planar2_vsa_second_order_zeros, arg[9] ? arg[9] : planar2_vsa_second_order_zeros, res[0], w);
@@ -2942,8 +2942,8 @@ int planar2_vsa_second_order_controller(const casadi_real** arg, casadi_real** r
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_domain(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_domain(const planar2_vsa_second_order_real* x0, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4;
   w0 = 0.0005 * x0[10];
   w0 = x0[8] + w0;
   w0 = w0 - 1e-09;
@@ -3002,9 +3002,9 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_contro
   }
 }
 
-int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[10];
-  casadi_real* res[1];
+int planar2_vsa_second_order_controller_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real q_d[2], const planar2_vsa_second_order_real dq_d[2], const planar2_vsa_second_order_real ddq_d[2], const planar2_vsa_second_order_real q3_d[2], const planar2_vsa_second_order_real q4_d[2], const planar2_vsa_second_order_real k_d[2], const planar2_vsa_second_order_real dk_d[2], const planar2_vsa_second_order_real ddk_d[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real u[4], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[10];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -3041,7 +3041,14 @@ int planar2_vsa_second_order_controller_flat(const casadi_real x[12], const casa
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar2_vsa_second_order_controller_checked(planar2_vsa_second_order_real dt, const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real q_d[2], const planar2_vsa_second_order_real dq_d[2], const planar2_vsa_second_order_real ddq_d[2], const planar2_vsa_second_order_real q3_d[2], const planar2_vsa_second_order_real q4_d[2], const planar2_vsa_second_order_real k_d[2], const planar2_vsa_second_order_real dk_d[2], const planar2_vsa_second_order_real ddk_d[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real u[4], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR2_VSA_SECOND_ORDER_CONTROL_PERIOD) <= 1e-06 * PLANAR2_VSA_SECOND_ORDER_CONTROL_PERIOD))
+    return PLANAR2_VSA_SECOND_ORDER_ERR_RATE_MISMATCH;
+  return planar2_vsa_second_order_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, k_d, dk_d, ddk_d, params, u, work);
+}
+
+int planar2_vsa_second_order_controller_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3049,11 +3056,11 @@ int planar2_vsa_second_order_controller_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_controller_n_in(void) { return 10; }
+planar2_vsa_second_order_int planar2_vsa_second_order_controller_n_in(void) { return 10; }
 
-casadi_int planar2_vsa_second_order_controller_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_controller_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_controller_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_controller_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3069,14 +3076,14 @@ const char* planar2_vsa_second_order_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_controller_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_controller_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_controller_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_controller_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_controller_sp_in0;
     case 1: return planar2_vsa_second_order_controller_sp_in1;
@@ -3092,7 +3099,7 @@ const casadi_int* planar2_vsa_second_order_controller_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_controller_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_controller_sp_out0;
     default: return 0;
@@ -3103,11 +3110,11 @@ const casadi_int* planar2_vsa_second_order_controller_sparsity_out(casadi_int i)
 /* ---- controller_continuous: u = Q^-1 (v - [alpha; beta]), v = [q4_d; ddk_d] + P (z_d - Psi(x)) */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, const casadi_real* x9, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_continuous_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, const planar2_vsa_second_order_real* x4, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x6, const planar2_vsa_second_order_real* x7, const planar2_vsa_second_order_real* x8, const planar2_vsa_second_order_real* x9, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_second_order_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar2_vsa_second_order_real w48, w49, w50, w51, w52, w53, w54, w55;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x9[0];
   w2 = w1 * w0;
@@ -3513,27 +3520,27 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_contro
 #endif
 
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in8[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_in9[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in8[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_in9[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_sp_out0[3] = {4, 1, 1};
 
-int planar2_vsa_second_order_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_controller_continuous(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_controller_continuous_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, arg[3] ? arg[3] : planar2_vsa_second_order_zeros, arg[4] ? arg[4] : planar2_vsa_second_order_zeros, arg[5] ? arg[5] : planar2_vsa_second_order_zeros, arg[6] ? arg[6] : planar2_vsa_second_order_zeros, arg[7] ? arg[7] : planar2_vsa_second_order_zeros, arg[8] ? arg[8] : planar2_vsa_second_order_zeros, arg[9] ? arg[9] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_continuous_domain(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_controller_continuous_domain(const planar2_vsa_second_order_real* x0, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3;
   w0 = x0[8] - 1e-09;
   w1 = x0[9] - 1e-09;
   w2 = x0[0] - x0[4];
@@ -3560,9 +3567,9 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_contro
   }
 }
 
-int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real u[4], casadi_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[10];
-  casadi_real* res[1];
+int planar2_vsa_second_order_controller_continuous_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real q_d[2], const planar2_vsa_second_order_real dq_d[2], const planar2_vsa_second_order_real ddq_d[2], const planar2_vsa_second_order_real q3_d[2], const planar2_vsa_second_order_real q4_d[2], const planar2_vsa_second_order_real k_d[2], const planar2_vsa_second_order_real dk_d[2], const planar2_vsa_second_order_real ddk_d[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real u[4], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[10];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !u) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -3599,7 +3606,7 @@ int planar2_vsa_second_order_controller_continuous_flat(const casadi_real x[12],
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_controller_continuous_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 10;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -3607,11 +3614,11 @@ int planar2_vsa_second_order_controller_continuous_work(casadi_int* sz_arg, casa
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_controller_continuous_n_in(void) { return 10; }
+planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_n_in(void) { return 10; }
 
-casadi_int planar2_vsa_second_order_controller_continuous_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_controller_continuous_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_controller_continuous_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_controller_continuous_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -3627,14 +3634,14 @@ const char* planar2_vsa_second_order_controller_continuous_name_in(casadi_int i)
   }
 }
 
-const char* planar2_vsa_second_order_controller_continuous_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_controller_continuous_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_controller_continuous_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_controller_continuous_sp_in0;
     case 1: return planar2_vsa_second_order_controller_continuous_sp_in1;
@@ -3650,7 +3657,7 @@ const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_in(cas
   }
 }
 
-const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_controller_continuous_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_controller_continuous_sp_out0;
     default: return 0;
@@ -3660,15 +3667,15 @@ const casadi_int* planar2_vsa_second_order_controller_continuous_sparsity_out(ca
 
 /* ---- regressor: M(q) ddq + N(q, dq) = Y(q, dq, ddq) p + tau0(q, dq, ddq): the link equation, = the torque the joints carry (rigid tau, elastic K (theta - q), ...) */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_REGRESSOR)
-static const casadi_int planar2_vsa_second_order_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_regressor_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_regressor_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_regressor_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -3731,15 +3738,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_regres
   }
 }
 
-int planar2_vsa_second_order_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_regressor(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_regressor_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_second_order_regressor_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau0[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar2_vsa_second_order_regressor_flat(const planar2_vsa_second_order_real q[2], const planar2_vsa_second_order_real dq[2], const planar2_vsa_second_order_real ddq[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real Y[2], planar2_vsa_second_order_real tau0[2], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_REGRESSOR_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[4];
+  planar2_vsa_second_order_real* res[2];
   int i;
   if (!work || !q || !dq || !ddq || !params || !Y || !tau0) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -3760,7 +3767,7 @@ int planar2_vsa_second_order_regressor_flat(const casadi_real q[2], const casadi
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_regressor_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -3768,11 +3775,11 @@ int planar2_vsa_second_order_regressor_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_regressor_n_in(void) { return 4; }
+planar2_vsa_second_order_int planar2_vsa_second_order_regressor_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_second_order_regressor_n_out(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_regressor_n_out(void) { return 2; }
 
-const char* planar2_vsa_second_order_regressor_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_regressor_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -3782,7 +3789,7 @@ const char* planar2_vsa_second_order_regressor_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_regressor_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_regressor_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau0";
@@ -3790,7 +3797,7 @@ const char* planar2_vsa_second_order_regressor_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_regressor_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_regressor_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_regressor_sp_in0;
     case 1: return planar2_vsa_second_order_regressor_sp_in1;
@@ -3800,7 +3807,7 @@ const casadi_int* planar2_vsa_second_order_regressor_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_regressor_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_regressor_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_regressor_sp_out0;
     case 1: return planar2_vsa_second_order_regressor_sp_out1;
@@ -3811,22 +3818,22 @@ const casadi_int* planar2_vsa_second_order_regressor_sparsity_out(casadi_int i) 
 
 /* ---- feedforward_regressor: tau_d = Y p + tau_d0 (Y, tau_d0 of the feedforward's inputs): its motor torque */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FEEDFORWARD_REGRESSOR)
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in5[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in6[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in7[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_feedforward_regressor_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in3[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in4[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in5[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in6[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in7[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_in8[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_out0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_sp_out1[3] = {2, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_regressor_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_regressor_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, const planar2_vsa_second_order_real* x4, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x6, const planar2_vsa_second_order_real* x7, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_second_order_real w32, w33, w34;
   w0 = x4[0] + x4[1];
   w1 = sin(x0[0]);
   w1 = 9.81 * w1;
@@ -4141,16 +4148,16 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedfo
   }
 }
 
-int planar2_vsa_second_order_feedforward_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_feedforward_regressor(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_feedforward_regressor_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, arg[3] ? arg[3] : planar2_vsa_second_order_zeros, arg[4] ? arg[4] : planar2_vsa_second_order_zeros, arg[5] ? arg[5] : planar2_vsa_second_order_zeros, arg[6] ? arg[6] : planar2_vsa_second_order_zeros, arg[7] ? arg[7] : planar2_vsa_second_order_zeros, res[0], res[1]);
   return 0;
 }
 
 /* domain of feedforward_regressor: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_regressor_domain(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x5, const casadi_real* x8, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedforward_regressor_domain(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x5, const planar2_vsa_second_order_real* x8, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16;
   w0 = x5[0] - 1e-09;
   w1 = x5[1] - 1e-09;
   if (r0) {
@@ -4244,9 +4251,9 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_feedfo
   }
 }
 
-int planar2_vsa_second_order_feedforward_regressor_flat(const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], const casadi_real q3_d[2], const casadi_real q4_d[2], const casadi_real k_d[2], const casadi_real dk_d[2], const casadi_real ddk_d[2], const casadi_real params[1], casadi_real Y[2], casadi_real tau_d0[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[2];
+int planar2_vsa_second_order_feedforward_regressor_flat(const planar2_vsa_second_order_real q_d[2], const planar2_vsa_second_order_real dq_d[2], const planar2_vsa_second_order_real ddq_d[2], const planar2_vsa_second_order_real q3_d[2], const planar2_vsa_second_order_real q4_d[2], const planar2_vsa_second_order_real k_d[2], const planar2_vsa_second_order_real dk_d[2], const planar2_vsa_second_order_real ddk_d[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real Y[2], planar2_vsa_second_order_real tau_d0[2], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[9];
+  planar2_vsa_second_order_real* res[2];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !params || !Y || !tau_d0) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q_d, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -4284,7 +4291,7 @@ int planar2_vsa_second_order_feedforward_regressor_flat(const casadi_real q_d[2]
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_feedforward_regressor_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_feedforward_regressor_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4292,11 +4299,11 @@ int planar2_vsa_second_order_feedforward_regressor_work(casadi_int* sz_arg, casa
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_feedforward_regressor_n_in(void) { return 9; }
+planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_n_in(void) { return 9; }
 
-casadi_int planar2_vsa_second_order_feedforward_regressor_n_out(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_feedforward_regressor_n_out(void) { return 2; }
 
-const char* planar2_vsa_second_order_feedforward_regressor_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_feedforward_regressor_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -4311,7 +4318,7 @@ const char* planar2_vsa_second_order_feedforward_regressor_name_in(casadi_int i)
   }
 }
 
-const char* planar2_vsa_second_order_feedforward_regressor_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_feedforward_regressor_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "Y";
     case 1: return "tau_d0";
@@ -4319,7 +4326,7 @@ const char* planar2_vsa_second_order_feedforward_regressor_name_out(casadi_int i
   }
 }
 
-const casadi_int* planar2_vsa_second_order_feedforward_regressor_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_feedforward_regressor_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_feedforward_regressor_sp_in0;
     case 1: return planar2_vsa_second_order_feedforward_regressor_sp_in1;
@@ -4334,7 +4341,7 @@ const casadi_int* planar2_vsa_second_order_feedforward_regressor_sparsity_in(cas
   }
 }
 
-const casadi_int* planar2_vsa_second_order_feedforward_regressor_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_feedforward_regressor_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_feedforward_regressor_sp_out0;
     case 1: return planar2_vsa_second_order_feedforward_regressor_sp_out1;
@@ -4345,13 +4352,13 @@ const casadi_int* planar2_vsa_second_order_feedforward_regressor_sparsity_out(ca
 
 /* ---- forward_kinematics: pose of the frames of link2 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_vsa_second_order_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_forward_kinematics_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar2_vsa_second_order_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_forward_kinematics_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_forward_kinematics_body(const planar2_vsa_second_order_real* x0, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = cos(x0[0]);
   w1 = 0.5 * w0;
   w2 = sin(x0[0]);
@@ -4384,15 +4391,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_forwar
   }
 }
 
-int planar2_vsa_second_order_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_forward_kinematics(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_forward_kinematics_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_vsa_second_order_forward_kinematics_flat(const casadi_real q[2], const casadi_real params[1], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar2_vsa_second_order_forward_kinematics_flat(const planar2_vsa_second_order_real q[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real position[3], planar2_vsa_second_order_real rotation[9], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[2];
   int i;
   if (!work || !q || !params || !position || !rotation) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -4409,7 +4416,7 @@ int planar2_vsa_second_order_forward_kinematics_flat(const casadi_real q[2], con
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_forward_kinematics_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4417,11 +4424,11 @@ int planar2_vsa_second_order_forward_kinematics_work(casadi_int* sz_arg, casadi_
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_forward_kinematics_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_forward_kinematics_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_forward_kinematics_n_out(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_vsa_second_order_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_forward_kinematics_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4429,7 +4436,7 @@ const char* planar2_vsa_second_order_forward_kinematics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_forward_kinematics_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -4437,7 +4444,7 @@ const char* planar2_vsa_second_order_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_forward_kinematics_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_forward_kinematics_sp_in0;
     case 1: return planar2_vsa_second_order_forward_kinematics_sp_in1;
@@ -4445,7 +4452,7 @@ const casadi_int* planar2_vsa_second_order_forward_kinematics_sparsity_in(casadi
   }
 }
 
-const casadi_int* planar2_vsa_second_order_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_forward_kinematics_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_forward_kinematics_sp_out0;
     case 1: return planar2_vsa_second_order_forward_kinematics_sp_out1;
@@ -4456,12 +4463,12 @@ const casadi_int* planar2_vsa_second_order_forward_kinematics_sparsity_out(casad
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link2 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_JACOBIAN)
-static const casadi_int planar2_vsa_second_order_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_jacobian_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_jacobian_sp_out0[3] = {6, 2, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_jacobian_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_jacobian_sp_out0[3] = {6, 2, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_jacobian_body(const planar2_vsa_second_order_real* x0, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1;
   w0 = sin(x0[0]);
   w0 = 0.5 * w0;
   w0 = -w0;
@@ -4483,15 +4490,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_jacobi
   }
 }
 
-int planar2_vsa_second_order_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_jacobian(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_jacobian_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_second_order_jacobian_flat(const casadi_real q[2], const casadi_real params[1], casadi_real J[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_second_order_jacobian_flat(const planar2_vsa_second_order_real q[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real J[12], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_JACOBIAN_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !q || !params || !J) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(q, 2)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -4505,7 +4512,7 @@ int planar2_vsa_second_order_jacobian_flat(const casadi_real q[2], const casadi_
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_jacobian_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4513,11 +4520,11 @@ int planar2_vsa_second_order_jacobian_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_jacobian_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_jacobian_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_jacobian_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_jacobian_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_jacobian_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_jacobian_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "params";
@@ -4525,14 +4532,14 @@ const char* planar2_vsa_second_order_jacobian_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_jacobian_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_jacobian_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_jacobian_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_jacobian_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_jacobian_sp_in0;
     case 1: return planar2_vsa_second_order_jacobian_sp_in1;
@@ -4540,7 +4547,7 @@ const casadi_int* planar2_vsa_second_order_jacobian_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_jacobian_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_jacobian_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_jacobian_sp_out0;
     default: return 0;
@@ -4551,10 +4558,10 @@ const casadi_int* planar2_vsa_second_order_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_INIT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observer_init_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observer_init_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_vsa_second_order_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar2_vsa_second_order_real w32, w33, w34, w35, w36, w37;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x1[0];
   w2 = w1 * w0;
@@ -4790,19 +4797,19 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observ
 #endif
 
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_INIT)
-static const casadi_int planar2_vsa_second_order_observer_init_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_init_sp_in1[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_init_sp_out0[3] = {8, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_init_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_init_sp_in1[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_init_sp_out0[3] = {8, 1, 1};
 
-int planar2_vsa_second_order_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_observer_init(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_observer_init_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_second_order_observer_init_flat(const casadi_real x[12], const casadi_real params[1], casadi_real p_hat[8], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_vsa_second_order_observer_init_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real p_hat[8], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[2];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !params || !p_hat) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -4816,7 +4823,7 @@ int planar2_vsa_second_order_observer_init_flat(const casadi_real x[12], const c
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_observer_init_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4824,11 +4831,11 @@ int planar2_vsa_second_order_observer_init_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_observer_init_n_in(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_observer_init_n_in(void) { return 2; }
 
-casadi_int planar2_vsa_second_order_observer_init_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_observer_init_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_observer_init_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_observer_init_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "params";
@@ -4836,14 +4843,14 @@ const char* planar2_vsa_second_order_observer_init_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_observer_init_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_observer_init_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_observer_init_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_observer_init_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_observer_init_sp_in0;
     case 1: return planar2_vsa_second_order_observer_init_sp_in1;
@@ -4851,7 +4858,7 @@ const casadi_int* planar2_vsa_second_order_observer_init_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_vsa_second_order_observer_init_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_observer_init_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_observer_init_sp_out0;
     default: return 0;
@@ -4861,18 +4868,18 @@ const casadi_int* planar2_vsa_second_order_observer_init_sparsity_out(casadi_int
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_OBSERVER_STEP)
-static const casadi_int planar2_vsa_second_order_observer_step_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_step_sp_in1[3] = {8, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_step_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_step_sp_out0[3] = {8, 1, 1};
-static const casadi_int planar2_vsa_second_order_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_sp_in1[3] = {8, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_sp_out0[3] = {8, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_vsa_second_order_observer_init_body, planar2_vsa_second_order_observer_step_step1_body */
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observer_step_step1_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x1[6] - x0[6];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -4889,8 +4896,8 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observ
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_vsa_second_order_real)(1e-06 < w2);
+  w6 = (planar2_vsa_second_order_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -4916,8 +4923,8 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observ
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_vsa_second_order_real)(1e-06 < w2);
+  w5 = (planar2_vsa_second_order_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -4948,21 +4955,21 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observ
   }
 }
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_observer_step_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, const planar2_vsa_second_order_real* x4, planar2_vsa_second_order_real* r0, planar2_vsa_second_order_real* r1, planar2_vsa_second_order_real* w) {
   planar2_vsa_second_order_observer_init_body(x0, x4, w);
   planar2_vsa_second_order_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar2_vsa_second_order_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_observer_step(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 8 reals of w that _work reports hold the values between the calls */
   planar2_vsa_second_order_observer_step_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, arg[3] ? arg[3] : planar2_vsa_second_order_zeros, arg[4] ? arg[4] : planar2_vsa_second_order_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_vsa_second_order_observer_step_flat(const casadi_real x[12], const casadi_real p_hat[8], const casadi_real L[2], const casadi_real dt[1], const casadi_real params[1], casadi_real p_hat_next[8], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_vsa_second_order_observer_step_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real p_hat[8], const planar2_vsa_second_order_real L[2], const planar2_vsa_second_order_real dt[1], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real p_hat_next[8], planar2_vsa_second_order_real tau_ext_hat[2], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[5];
+  planar2_vsa_second_order_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !params || !p_hat_next || !tau_ext_hat) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -4985,7 +4992,7 @@ int planar2_vsa_second_order_observer_step_flat(const casadi_real x[12], const c
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_observer_step_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -4993,11 +5000,11 @@ int planar2_vsa_second_order_observer_step_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_observer_step_n_in(void) { return 5; }
+planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_vsa_second_order_observer_step_n_out(void) { return 2; }
+planar2_vsa_second_order_int planar2_vsa_second_order_observer_step_n_out(void) { return 2; }
 
-const char* planar2_vsa_second_order_observer_step_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_observer_step_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -5008,7 +5015,7 @@ const char* planar2_vsa_second_order_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_observer_step_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_observer_step_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -5016,7 +5023,7 @@ const char* planar2_vsa_second_order_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_vsa_second_order_observer_step_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_observer_step_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_observer_step_sp_in0;
     case 1: return planar2_vsa_second_order_observer_step_sp_in1;
@@ -5027,7 +5034,7 @@ const casadi_int* planar2_vsa_second_order_observer_step_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_vsa_second_order_observer_step_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_observer_step_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_observer_step_sp_out0;
     case 1: return planar2_vsa_second_order_observer_step_sp_out1;
@@ -5038,14 +5045,14 @@ const casadi_int* planar2_vsa_second_order_observer_step_sparsity_out(casadi_int
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_VSA_SECOND_ORDER_SELECT) || defined(PLANAR2_VSA_SECOND_ORDER_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_vsa_second_order_dynamics_load_sp_in0[3] = {12, 1, 1};
-static const casadi_int planar2_vsa_second_order_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar2_vsa_second_order_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_vsa_second_order_dynamics_load_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar2_vsa_second_order_dynamics_load_sp_out0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_load_sp_in0[3] = {12, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_load_sp_in3[3] = {1, 1, 1};
+static const planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_load_sp_out0[3] = {12, 1, 1};
 
-static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_dynamics_load_body(const planar2_vsa_second_order_real* x0, const planar2_vsa_second_order_real* x1, const planar2_vsa_second_order_real* x2, const planar2_vsa_second_order_real* x3, planar2_vsa_second_order_real* r0) {
+  planar2_vsa_second_order_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x0[2] + x0[3];
   w1 = 0.2 * x3[0];
   w2 = w1 * w0;
@@ -5172,15 +5179,15 @@ static PLANAR2_VSA_SECOND_ORDER_OUT_OF_LINE void planar2_vsa_second_order_dynami
   }
 }
 
-int planar2_vsa_second_order_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_vsa_second_order_dynamics_load(const planar2_vsa_second_order_real** arg, planar2_vsa_second_order_real** res, planar2_vsa_second_order_int* iw, planar2_vsa_second_order_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_vsa_second_order_dynamics_load_body(arg[0] ? arg[0] : planar2_vsa_second_order_zeros, arg[1] ? arg[1] : planar2_vsa_second_order_zeros, arg[2] ? arg[2] : planar2_vsa_second_order_zeros, arg[3] ? arg[3] : planar2_vsa_second_order_zeros, res[0]);
   return 0;
 }
 
-int planar2_vsa_second_order_dynamics_load_flat(const casadi_real x[12], const casadi_real u[4], const casadi_real tau_ext[2], const casadi_real params[1], casadi_real dx[12], casadi_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[1];
+int planar2_vsa_second_order_dynamics_load_flat(const planar2_vsa_second_order_real x[12], const planar2_vsa_second_order_real u[4], const planar2_vsa_second_order_real tau_ext[2], const planar2_vsa_second_order_real params[1], planar2_vsa_second_order_real dx[12], planar2_vsa_second_order_real work[PLANAR2_VSA_SECOND_ORDER_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_vsa_second_order_real* arg[4];
+  planar2_vsa_second_order_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !params || !dx) return PLANAR2_VSA_SECOND_ORDER_ERR_NULL_ARGUMENT;
   if (!planar2_vsa_second_order_all_finite(x, 12)) return PLANAR2_VSA_SECOND_ORDER_ERR_NONFINITE_INPUT;
@@ -5198,7 +5205,7 @@ int planar2_vsa_second_order_dynamics_load_flat(const casadi_real x[12], const c
   return PLANAR2_VSA_SECOND_ORDER_OK;
 }
 
-int planar2_vsa_second_order_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_vsa_second_order_dynamics_load_work(planar2_vsa_second_order_int* sz_arg, planar2_vsa_second_order_int* sz_res, planar2_vsa_second_order_int* sz_iw, planar2_vsa_second_order_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5206,11 +5213,11 @@ int planar2_vsa_second_order_dynamics_load_work(casadi_int* sz_arg, casadi_int* 
   return 0;
 }
 
-casadi_int planar2_vsa_second_order_dynamics_load_n_in(void) { return 4; }
+planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_load_n_in(void) { return 4; }
 
-casadi_int planar2_vsa_second_order_dynamics_load_n_out(void) { return 1; }
+planar2_vsa_second_order_int planar2_vsa_second_order_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_vsa_second_order_dynamics_load_name_in(casadi_int i) {
+const char* planar2_vsa_second_order_dynamics_load_name_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -5220,14 +5227,14 @@ const char* planar2_vsa_second_order_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_vsa_second_order_dynamics_load_name_out(casadi_int i) {
+const char* planar2_vsa_second_order_dynamics_load_name_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_vsa_second_order_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_dynamics_load_sparsity_in(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_dynamics_load_sp_in0;
     case 1: return planar2_vsa_second_order_dynamics_load_sp_in1;
@@ -5237,7 +5244,7 @@ const casadi_int* planar2_vsa_second_order_dynamics_load_sparsity_in(casadi_int 
   }
 }
 
-const casadi_int* planar2_vsa_second_order_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_vsa_second_order_int* planar2_vsa_second_order_dynamics_load_sparsity_out(planar2_vsa_second_order_int i) {
   switch (i) {
     case 0: return planar2_vsa_second_order_dynamics_load_sp_out0;
     default: return 0;

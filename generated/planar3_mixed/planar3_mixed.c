@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_DYNAMICS) || defined(PLANAR3_MIXED_WITH_PSI) || defined(PLANAR3_MIXED_WITH_PSI_INV) || defined(PLANAR3_MIXED_WITH_ALPHA) || defined(PLANAR3_MIXED_WITH_DECOUPLING) || defined(PLANAR3_MIXED_WITH_ALPHA_DECOUPLING) || defined(PLANAR3_MIXED_WITH_LINEARIZING_CONTROL) || defined(PLANAR3_MIXED_WITH_FEEDFORWARD) || defined(PLANAR3_MIXED_WITH_CONTROLLER) || defined(PLANAR3_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR3_MIXED_WITH_COMPENSATOR) || defined(PLANAR3_MIXED_WITH_COMPENSATOR_STEP) || defined(PLANAR3_MIXED_WITH_FORWARD_KINEMATICS) || defined(PLANAR3_MIXED_WITH_JACOBIAN) || defined(PLANAR3_MIXED_WITH_OBSERVER_INIT) || defined(PLANAR3_MIXED_WITH_OBSERVER_STEP) || defined(PLANAR3_MIXED_WITH_DYNAMICS_LOAD)
-static int planar3_mixed_all_finite(const casadi_real* v, int n) {
+static int planar3_mixed_all_finite(const planar3_mixed_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,18 +24,18 @@ static int planar3_mixed_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_DYNAMICS) || defined(PLANAR3_MIXED_WITH_PSI) || defined(PLANAR3_MIXED_WITH_PSI_INV) || defined(PLANAR3_MIXED_WITH_ALPHA) || defined(PLANAR3_MIXED_WITH_DECOUPLING) || defined(PLANAR3_MIXED_WITH_ALPHA_DECOUPLING) || defined(PLANAR3_MIXED_WITH_LINEARIZING_CONTROL) || defined(PLANAR3_MIXED_WITH_FEEDFORWARD) || defined(PLANAR3_MIXED_WITH_CONTROLLER) || defined(PLANAR3_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR3_MIXED_WITH_COMPENSATOR) || defined(PLANAR3_MIXED_WITH_COMPENSATOR_STEP) || defined(PLANAR3_MIXED_WITH_FORWARD_KINEMATICS) || defined(PLANAR3_MIXED_WITH_JACOBIAN) || defined(PLANAR3_MIXED_WITH_OBSERVER_INIT) || defined(PLANAR3_MIXED_WITH_OBSERVER_STEP) || defined(PLANAR3_MIXED_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar3_mixed_zeros[14] = {0};
+static const planar3_mixed_real planar3_mixed_zeros[14] = {0};
 #endif
 
 /* ---- dynamics: dx = f(x) + G(x) u: M ddq + N = S (S_i = tau_r,i rigid, kappa_i (theta_i - q_i) otherwise), B ddtheta + kappa (theta - q) + Dm dtheta = tau; compensator tau_r'' = ddtau_r, k'' = u_k */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_DYNAMICS)
-static const casadi_int planar3_mixed_dynamics_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_dynamics_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_dynamics_sp_out0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_dynamics_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_dynamics_sp_in1[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_dynamics_sp_out0[3] = {14, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_dynamics_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20;
   w0 = cos(x0[0]);
   w1 = 9.81 * w0;
   w2 = sin(x0[1]);
@@ -218,15 +218,15 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_dynamics_body(const casadi_r
   }
 }
 
-int planar3_mixed_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_dynamics(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_dynamics_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
-int planar3_mixed_dynamics_flat(const casadi_real x[14], const casadi_real u[4], casadi_real dx[14], casadi_real work[PLANAR3_MIXED_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar3_mixed_dynamics_flat(const planar3_mixed_real x[14], const planar3_mixed_real u[4], planar3_mixed_real dx[14], planar3_mixed_real work[PLANAR3_MIXED_DYNAMICS_SZ_WORK]) {
+  const planar3_mixed_real* arg[2];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -240,7 +240,7 @@ int planar3_mixed_dynamics_flat(const casadi_real x[14], const casadi_real u[4],
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_dynamics_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -248,11 +248,11 @@ int planar3_mixed_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar3_mixed_dynamics_n_in(void) { return 2; }
+planar3_mixed_int planar3_mixed_dynamics_n_in(void) { return 2; }
 
-casadi_int planar3_mixed_dynamics_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_dynamics_n_out(void) { return 1; }
 
-const char* planar3_mixed_dynamics_name_in(casadi_int i) {
+const char* planar3_mixed_dynamics_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -260,14 +260,14 @@ const char* planar3_mixed_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_dynamics_name_out(casadi_int i) {
+const char* planar3_mixed_dynamics_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_dynamics_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_dynamics_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_dynamics_sp_in0;
     case 1: return planar3_mixed_dynamics_sp_in1;
@@ -275,7 +275,7 @@ const casadi_int* planar3_mixed_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_dynamics_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_dynamics_sp_out0;
     default: return 0;
@@ -285,14 +285,14 @@ const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3; k; dk] */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_PSI)
-static const casadi_int planar3_mixed_psi_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_psi_sp_out0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_psi_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_psi_sp_out0[3] = {14, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_body(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar3_mixed_real w48, w49, w50;
   w0 = cos(x0[0]);
   w1 = 9.81 * w0;
   w2 = sin(x0[1]);
@@ -676,15 +676,15 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_body(const casadi_real* 
   }
 }
 
-int planar3_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_psi(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_psi_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
-int planar3_mixed_psi_flat(const casadi_real x[14], casadi_real z[14], casadi_real work[PLANAR3_MIXED_PSI_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar3_mixed_psi_flat(const planar3_mixed_real x[14], planar3_mixed_real z[14], planar3_mixed_real work[PLANAR3_MIXED_PSI_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !z) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -696,7 +696,7 @@ int planar3_mixed_psi_flat(const casadi_real x[14], casadi_real z[14], casadi_re
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_psi_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -704,32 +704,32 @@ int planar3_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   return 0;
 }
 
-casadi_int planar3_mixed_psi_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_psi_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_psi_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_psi_n_out(void) { return 1; }
 
-const char* planar3_mixed_psi_name_in(casadi_int i) {
+const char* planar3_mixed_psi_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_psi_name_out(casadi_int i) {
+const char* planar3_mixed_psi_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_psi_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_psi_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_psi_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_psi_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_psi_sp_out0;
     default: return 0;
@@ -739,13 +739,13 @@ const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): S = M ddq + N (rigid: tau_r, its rate), theta = q + S / kappa */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_PSI_INV)
-static const casadi_int planar3_mixed_psi_inv_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_psi_inv_sp_out0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_psi_inv_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_psi_inv_sp_out0[3] = {14, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_inv_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_inv_body(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
   w0 = 0.5 * x0[3];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -1055,24 +1055,24 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_inv_body(const casadi_re
   }
 }
 
-int planar3_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_psi_inv(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_psi_inv_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
 /* domain of psi_inv: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_inv_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_psi_inv_domain(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0;
   w0 = x0[12] - 1e-09;
   if (r0) {
     r0[0] = w0;
   }
 }
 
-int planar3_mixed_psi_inv_flat(const casadi_real z[14], casadi_real x[14], casadi_real work[PLANAR3_MIXED_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar3_mixed_psi_inv_flat(const planar3_mixed_real z[14], planar3_mixed_real x[14], planar3_mixed_real work[PLANAR3_MIXED_PSI_INV_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !z || !x) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(z, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -1088,7 +1088,7 @@ int planar3_mixed_psi_inv_flat(const casadi_real z[14], casadi_real x[14], casad
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_psi_inv_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1096,32 +1096,32 @@ int planar3_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_in
   return 0;
 }
 
-casadi_int planar3_mixed_psi_inv_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_psi_inv_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_psi_inv_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_psi_inv_n_out(void) { return 1; }
 
-const char* planar3_mixed_psi_inv_name_in(casadi_int i) {
+const char* planar3_mixed_psi_inv_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_psi_inv_name_out(casadi_int i) {
+const char* planar3_mixed_psi_inv_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_psi_inv_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_psi_inv_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_psi_inv_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_psi_inv_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_psi_inv_sp_out0;
     default: return 0;
@@ -1131,25 +1131,25 @@ const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: [q4; ddk] = alpha(x) + Q(x) u */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_ALPHA)
-static const casadi_int planar3_mixed_alpha_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_alpha_sp_out0[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_alpha_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_alpha_sp_out0[3] = {4, 1, 1};
 
 /* alpha is composed of calls: planar3_mixed_alpha_decoupling_body */
-static void planar3_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void planar3_mixed_alpha_decoupling_body(const planar3_mixed_real* x0, planar3_mixed_real* r0, planar3_mixed_real* r1);
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_alpha_body(const casadi_real* x0, casadi_real* r0) {
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_alpha_body(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
   planar3_mixed_alpha_decoupling_body(x0, r0, 0);
 }
 
-int planar3_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_alpha(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_alpha_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
-int planar3_mixed_alpha_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real work[PLANAR3_MIXED_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar3_mixed_alpha_flat(const planar3_mixed_real x[14], planar3_mixed_real alpha[4], planar3_mixed_real work[PLANAR3_MIXED_ALPHA_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !alpha) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -1161,7 +1161,7 @@ int planar3_mixed_alpha_flat(const casadi_real x[14], casadi_real alpha[4], casa
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_alpha_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1169,32 +1169,32 @@ int planar3_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   return 0;
 }
 
-casadi_int planar3_mixed_alpha_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_alpha_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_alpha_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_alpha_n_out(void) { return 1; }
 
-const char* planar3_mixed_alpha_name_in(casadi_int i) {
+const char* planar3_mixed_alpha_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_alpha_name_out(casadi_int i) {
+const char* planar3_mixed_alpha_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_alpha_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_alpha_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_alpha_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_alpha_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_alpha_sp_out0;
     default: return 0;
@@ -1204,25 +1204,25 @@ const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse) */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_DECOUPLING)
-static const casadi_int planar3_mixed_decoupling_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_decoupling_sp_out0[3] = {4, 4, 1};
+static const planar3_mixed_int planar3_mixed_decoupling_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_decoupling_sp_out0[3] = {4, 4, 1};
 
 /* decoupling is composed of calls: planar3_mixed_alpha_decoupling_body */
-static void planar3_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void planar3_mixed_alpha_decoupling_body(const planar3_mixed_real* x0, planar3_mixed_real* r0, planar3_mixed_real* r1);
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_decoupling_body(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
   planar3_mixed_alpha_decoupling_body(x0, 0, r0);
 }
 
-int planar3_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_decoupling(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_decoupling_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
-int planar3_mixed_decoupling_flat(const casadi_real x[14], casadi_real Q[16], casadi_real work[PLANAR3_MIXED_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar3_mixed_decoupling_flat(const planar3_mixed_real x[14], planar3_mixed_real Q[16], planar3_mixed_real work[PLANAR3_MIXED_DECOUPLING_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !Q) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -1234,7 +1234,7 @@ int planar3_mixed_decoupling_flat(const casadi_real x[14], casadi_real Q[16], ca
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_decoupling_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1242,32 +1242,32 @@ int planar3_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int planar3_mixed_decoupling_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_decoupling_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_decoupling_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_decoupling_n_out(void) { return 1; }
 
-const char* planar3_mixed_decoupling_name_in(casadi_int i) {
+const char* planar3_mixed_decoupling_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_decoupling_name_out(casadi_int i) {
+const char* planar3_mixed_decoupling_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_decoupling_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_decoupling_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_decoupling_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_decoupling_sp_out0;
     default: return 0;
@@ -1278,14 +1278,14 @@ const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_ALPHA_DECOUPLING) || defined(PLANAR3_MIXED_WITH_ALPHA) || defined(PLANAR3_MIXED_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_alpha_decoupling_body(const planar3_mixed_real* x0, planar3_mixed_real* r0, planar3_mixed_real* r1) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar3_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar3_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar3_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  planar3_mixed_real w96, w97, w98;
   w0 = sin(x0[1]);
   w1 = cos(x0[1]);
   w2 = sin(x0[2]);
@@ -2015,19 +2015,19 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_alpha_decoupling_body(const 
 #endif
 
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_ALPHA_DECOUPLING)
-static const casadi_int planar3_mixed_alpha_decoupling_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_alpha_decoupling_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_alpha_decoupling_sp_out1[3] = {4, 4, 1};
+static const planar3_mixed_int planar3_mixed_alpha_decoupling_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_alpha_decoupling_sp_out0[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_alpha_decoupling_sp_out1[3] = {4, 4, 1};
 
-int planar3_mixed_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_alpha_decoupling(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_alpha_decoupling_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar3_mixed_alpha_decoupling_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int planar3_mixed_alpha_decoupling_flat(const planar3_mixed_real x[14], planar3_mixed_real alpha[4], planar3_mixed_real Q[16], planar3_mixed_real work[PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[2];
   int i;
   if (!work || !x || !alpha || !Q) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -2042,7 +2042,7 @@ int planar3_mixed_alpha_decoupling_flat(const casadi_real x[14], casadi_real alp
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_alpha_decoupling_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -2050,18 +2050,18 @@ int planar3_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar3_mixed_alpha_decoupling_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_alpha_decoupling_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_alpha_decoupling_n_out(void) { return 2; }
+planar3_mixed_int planar3_mixed_alpha_decoupling_n_out(void) { return 2; }
 
-const char* planar3_mixed_alpha_decoupling_name_in(casadi_int i) {
+const char* planar3_mixed_alpha_decoupling_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_alpha_decoupling_name_out(casadi_int i) {
+const char* planar3_mixed_alpha_decoupling_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -2069,14 +2069,14 @@ const char* planar3_mixed_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_alpha_decoupling_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_alpha_decoupling_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_alpha_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_alpha_decoupling_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_alpha_decoupling_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_alpha_decoupling_sp_out0;
     case 1: return planar3_mixed_alpha_decoupling_sp_out1;
@@ -2087,17 +2087,17 @@ const casadi_int* planar3_mixed_alpha_decoupling_sparsity_out(casadi_int i) {
 
 /* ---- linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_LINEARIZING_CONTROL)
-static const casadi_int planar3_mixed_linearizing_control_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_linearizing_control_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_linearizing_control_sp_out0[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_linearizing_control_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_linearizing_control_sp_in1[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_linearizing_control_sp_out0[3] = {4, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_linearizing_control_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar3_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar3_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar3_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
   w0 = cos(x0[0]);
   w1 = 9.81 * w0;
   w2 = sin(x0[1]);
@@ -2796,24 +2796,24 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_linearizing_control_body(con
   }
 }
 
-int planar3_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_linearizing_control(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_linearizing_control_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
 /* domain of linearizing_control: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_linearizing_control_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_linearizing_control_domain(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0;
   w0 = x0[10] - 1e-09;
   if (r0) {
     r0[0] = w0;
   }
 }
 
-int planar3_mixed_linearizing_control_flat(const casadi_real x[14], const casadi_real v[4], casadi_real u[4], casadi_real work[PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar3_mixed_linearizing_control_flat(const planar3_mixed_real x[14], const planar3_mixed_real v[4], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK]) {
+  const planar3_mixed_real* arg[2];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !v || !u) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -2831,7 +2831,7 @@ int planar3_mixed_linearizing_control_flat(const casadi_real x[14], const casadi
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_linearizing_control_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -2839,11 +2839,11 @@ int planar3_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int planar3_mixed_linearizing_control_n_in(void) { return 2; }
+planar3_mixed_int planar3_mixed_linearizing_control_n_in(void) { return 2; }
 
-casadi_int planar3_mixed_linearizing_control_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_linearizing_control_n_out(void) { return 1; }
 
-const char* planar3_mixed_linearizing_control_name_in(casadi_int i) {
+const char* planar3_mixed_linearizing_control_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -2851,14 +2851,14 @@ const char* planar3_mixed_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_linearizing_control_name_out(casadi_int i) {
+const char* planar3_mixed_linearizing_control_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_linearizing_control_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_linearizing_control_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_linearizing_control_sp_in0;
     case 1: return planar3_mixed_linearizing_control_sp_in1;
@@ -2866,7 +2866,7 @@ const casadi_int* planar3_mixed_linearizing_control_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_linearizing_control_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_linearizing_control_sp_out0;
     default: return 0;
@@ -2876,29 +2876,29 @@ const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i) {
 
 /* ---- feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_FEEDFORWARD)
-static const casadi_int planar3_mixed_feedforward_sp_in0[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_in1[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_in2[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_in3[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_in4[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_in5[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_in7[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_out0[3] = {2, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_out1[3] = {2, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_out2[3] = {2, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_out3[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_out4[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_out5[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_feedforward_sp_out6[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in0[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in1[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in2[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in3[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in4[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in5[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in6[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_in7[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_out3[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_out4[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_out5[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_feedforward_sp_out6[3] = {1, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_feedforward_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, const planar3_mixed_real* x3, const planar3_mixed_real* x4, const planar3_mixed_real* x5, const planar3_mixed_real* x6, const planar3_mixed_real* x7, planar3_mixed_real* r0, planar3_mixed_real* r1, planar3_mixed_real* r2, planar3_mixed_real* r3, planar3_mixed_real* r4, planar3_mixed_real* r5, planar3_mixed_real* r6) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar3_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar3_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar3_mixed_real w80, w81, w82, w83, w84, w85, w86;
   w0 = 0.5 * x1[0];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -3474,24 +3474,24 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_feedforward_body(const casad
   }
 }
 
-int planar3_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_feedforward(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_feedforward_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, arg[3] ? arg[3] : planar3_mixed_zeros, arg[4] ? arg[4] : planar3_mixed_zeros, arg[5] ? arg[5] : planar3_mixed_zeros, arg[6] ? arg[6] : planar3_mixed_zeros, arg[7] ? arg[7] : planar3_mixed_zeros, res[0], res[1], res[2], res[3], res[4], res[5], res[6]);
   return 0;
 }
 
 /* domain of feedforward: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_feedforward_domain(const casadi_real* x5, casadi_real* r0) {
-  casadi_real w0;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_feedforward_domain(const planar3_mixed_real* x5, planar3_mixed_real* r0) {
+  planar3_mixed_real w0;
   w0 = x5[0] - 1e-09;
   if (r0) {
     r0[0] = w0;
   }
 }
 
-int planar3_mixed_feedforward_flat(const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_r_d[1], casadi_real dtau_r_d[1], casadi_real ddtau_r_d[1], casadi_real u_k_d[1], casadi_real work[PLANAR3_MIXED_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[8];
-  casadi_real* res[7];
+int planar3_mixed_feedforward_flat(const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real theta_d[2], planar3_mixed_real dtheta_d[2], planar3_mixed_real tau_d[2], planar3_mixed_real tau_r_d[1], planar3_mixed_real dtau_r_d[1], planar3_mixed_real ddtau_r_d[1], planar3_mixed_real u_k_d[1], planar3_mixed_real work[PLANAR3_MIXED_FEEDFORWARD_SZ_WORK]) {
+  const planar3_mixed_real* arg[8];
+  planar3_mixed_real* res[7];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !theta_d || !dtheta_d || !tau_d || !tau_r_d || !dtau_r_d || !ddtau_r_d || !u_k_d) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(q_d, 3)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -3539,7 +3539,7 @@ int planar3_mixed_feedforward_flat(const casadi_real q_d[3], const casadi_real d
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_feedforward_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 8;
   if (sz_res) *sz_res = 7;
   if (sz_iw) *sz_iw = 0;
@@ -3547,11 +3547,11 @@ int planar3_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar3_mixed_feedforward_n_in(void) { return 8; }
+planar3_mixed_int planar3_mixed_feedforward_n_in(void) { return 8; }
 
-casadi_int planar3_mixed_feedforward_n_out(void) { return 7; }
+planar3_mixed_int planar3_mixed_feedforward_n_out(void) { return 7; }
 
-const char* planar3_mixed_feedforward_name_in(casadi_int i) {
+const char* planar3_mixed_feedforward_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -3565,7 +3565,7 @@ const char* planar3_mixed_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_feedforward_name_out(casadi_int i) {
+const char* planar3_mixed_feedforward_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -3578,7 +3578,7 @@ const char* planar3_mixed_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_feedforward_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_feedforward_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_feedforward_sp_in0;
     case 1: return planar3_mixed_feedforward_sp_in1;
@@ -3592,7 +3592,7 @@ const casadi_int* planar3_mixed_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_feedforward_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_feedforward_sp_out0;
     case 1: return planar3_mixed_feedforward_sp_out1;
@@ -3608,27 +3608,27 @@ const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_CONTROLLER)
-static const casadi_int planar3_mixed_controller_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in1[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in2[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in3[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in4[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in5[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in7[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_controller_sp_out0[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in1[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in2[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in3[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in4[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in5[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in6[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in7[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_in8[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_sp_out0[3] = {4, 1, 1};
 
 /* controller is composed of calls: planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body */
-static void planar3_mixed_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0);
+static void planar3_mixed_controller_continuous_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, const planar3_mixed_real* x3, const planar3_mixed_real* x4, const planar3_mixed_real* x5, const planar3_mixed_real* x6, const planar3_mixed_real* x7, const planar3_mixed_real* x8, planar3_mixed_real* r0);
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_step0_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5, casadi_real* r6, casadi_real* r7, casadi_real* r8) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_step0_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, const planar3_mixed_real* x3, const planar3_mixed_real* x4, const planar3_mixed_real* x5, const planar3_mixed_real* x6, const planar3_mixed_real* x7, const planar3_mixed_real* x8, planar3_mixed_real* r0, planar3_mixed_real* r1, planar3_mixed_real* r2, planar3_mixed_real* r3, planar3_mixed_real* r4, planar3_mixed_real* r5, planar3_mixed_real* r6, planar3_mixed_real* r7, planar3_mixed_real* r8) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar3_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar3_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar3_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
   w0 = 0.0005 * x0[3];
   w0 = x0[0] + w0;
   r0[0] = w0;
@@ -4493,12 +4493,12 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_step0_body(const 
   r8[0] = x8[0];
 }
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0, casadi_real* w) {
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, const planar3_mixed_real* x3, const planar3_mixed_real* x4, const planar3_mixed_real* x5, const planar3_mixed_real* x6, const planar3_mixed_real* x7, const planar3_mixed_real* x8, planar3_mixed_real* r0, planar3_mixed_real* w) {
   planar3_mixed_controller_step0_body(x0, x1, x2, x3, x4, x5, x6, x7, x8, w, w + 14, w + 17, w + 20, w + 23, w + 26, w + 29, w + 30, w + 31);
   planar3_mixed_controller_continuous_body(w, w + 14, w + 17, w + 20, w + 23, w + 26, w + 29, w + 30, w + 31, r0);
 }
 
-int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_controller(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 32 reals of w that _work reports hold the values between the calls */
   planar3_mixed_controller_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, arg[3] ? arg[3] : planar3_mixed_zeros, arg[4] ? arg[4] : planar3_mixed_zeros, arg[5] ? arg[5] : planar3_mixed_zeros, arg[6] ? arg[6] : planar3_mixed_zeros, arg[7] ? arg[7] : planar3_mixed_zeros, arg[8] ? arg[8] : planar3_mixed_zeros, res[0], w);
@@ -4506,8 +4506,8 @@ int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_
 }
 
 /* domain of controller: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_domain(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1;
   w0 = 0.0005 * x0[11];
   w0 = x0[10] + w0;
   w0 = w0 - 1e-09;
@@ -4518,9 +4518,9 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_domain(const casa
   }
 }
 
-int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int planar3_mixed_controller_flat(const planar3_mixed_real x[14], const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]) {
+  const planar3_mixed_real* arg[9];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !u) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -4552,7 +4552,14 @@ int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int planar3_mixed_controller_checked(planar3_mixed_real dt, const planar3_mixed_real x[14], const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - PLANAR3_MIXED_CONTROL_PERIOD) <= 1e-06 * PLANAR3_MIXED_CONTROL_PERIOD))
+    return PLANAR3_MIXED_ERR_RATE_MISMATCH;
+  return planar3_mixed_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, k_d, dk_d, ddk_d, u, work);
+}
+
+int planar3_mixed_controller_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -4560,11 +4567,11 @@ int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi
   return 0;
 }
 
-casadi_int planar3_mixed_controller_n_in(void) { return 9; }
+planar3_mixed_int planar3_mixed_controller_n_in(void) { return 9; }
 
-casadi_int planar3_mixed_controller_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_controller_n_out(void) { return 1; }
 
-const char* planar3_mixed_controller_name_in(casadi_int i) {
+const char* planar3_mixed_controller_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -4579,14 +4586,14 @@ const char* planar3_mixed_controller_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_controller_name_out(casadi_int i) {
+const char* planar3_mixed_controller_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_controller_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_controller_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_controller_sp_in0;
     case 1: return planar3_mixed_controller_sp_in1;
@@ -4601,7 +4608,7 @@ const casadi_int* planar3_mixed_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_controller_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_controller_sp_out0;
     default: return 0;
@@ -4612,13 +4619,13 @@ const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i) {
 /* ---- controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j) */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR3_MIXED_WITH_CONTROLLER)
 /* also called by controller */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, const casadi_real* x7, const casadi_real* x8, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_continuous_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, const planar3_mixed_real* x3, const planar3_mixed_real* x4, const planar3_mixed_real* x5, const planar3_mixed_real* x6, const planar3_mixed_real* x7, const planar3_mixed_real* x8, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar3_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar3_mixed_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  planar3_mixed_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90;
   w0 = cos(x0[0]);
   w1 = 9.81 * w0;
   w2 = sin(x0[1]);
@@ -5361,35 +5368,35 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_continuous_body(c
 #endif
 
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int planar3_mixed_controller_continuous_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in1[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in2[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in3[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in4[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in5[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in6[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in7[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_in8[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_controller_continuous_sp_out0[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in1[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in2[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in3[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in4[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in5[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in6[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in7[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_in8[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_controller_continuous_sp_out0[3] = {4, 1, 1};
 
-int planar3_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_controller_continuous(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_controller_continuous_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, arg[3] ? arg[3] : planar3_mixed_zeros, arg[4] ? arg[4] : planar3_mixed_zeros, arg[5] ? arg[5] : planar3_mixed_zeros, arg[6] ? arg[6] : planar3_mixed_zeros, arg[7] ? arg[7] : planar3_mixed_zeros, arg[8] ? arg[8] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
 /* domain of controller_continuous: every value must be > 0 (a NaN fails too), else the flat call returns its status */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_continuous_domain(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_controller_continuous_domain(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0;
   w0 = x0[10] - 1e-09;
   if (r0) {
     r0[0] = w0;
   }
 }
 
-int planar3_mixed_controller_continuous_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[9];
-  casadi_real* res[1];
+int planar3_mixed_controller_continuous_flat(const planar3_mixed_real x[14], const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const planar3_mixed_real* arg[9];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !u) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -5421,7 +5428,7 @@ int planar3_mixed_controller_continuous_flat(const casadi_real x[14], const casa
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_controller_continuous_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5429,11 +5436,11 @@ int planar3_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_
   return 0;
 }
 
-casadi_int planar3_mixed_controller_continuous_n_in(void) { return 9; }
+planar3_mixed_int planar3_mixed_controller_continuous_n_in(void) { return 9; }
 
-casadi_int planar3_mixed_controller_continuous_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_controller_continuous_n_out(void) { return 1; }
 
-const char* planar3_mixed_controller_continuous_name_in(casadi_int i) {
+const char* planar3_mixed_controller_continuous_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -5448,14 +5455,14 @@ const char* planar3_mixed_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_controller_continuous_name_out(casadi_int i) {
+const char* planar3_mixed_controller_continuous_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "u";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_controller_continuous_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_controller_continuous_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_controller_continuous_sp_in0;
     case 1: return planar3_mixed_controller_continuous_sp_in1;
@@ -5470,7 +5477,7 @@ const casadi_int* planar3_mixed_controller_continuous_sparsity_in(casadi_int i) 
   }
 }
 
-const casadi_int* planar3_mixed_controller_continuous_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_controller_continuous_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_controller_continuous_sp_out0;
     default: return 0;
@@ -5480,12 +5487,12 @@ const casadi_int* planar3_mixed_controller_continuous_sparsity_out(casadi_int i)
 
 /* ---- compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w) */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_COMPENSATOR)
-static const casadi_int planar3_mixed_compensator_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_compensator_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_compensator_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_compensator_sp_out1[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_sp_in1[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_sp_out0[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_sp_out1[3] = {4, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_compensator_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* r1) {
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_compensator_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, planar3_mixed_real* r0, planar3_mixed_real* r1) {
   if (r0) {
     r0[0] = x1[0];
     r0[1] = x1[1];
@@ -5500,15 +5507,15 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_compensator_body(const casad
   }
 }
 
-int planar3_mixed_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_compensator(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_compensator_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar3_mixed_compensator_flat(const casadi_real x[14], const casadi_real w[4], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR3_MIXED_COMPENSATOR_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[2];
+int planar3_mixed_compensator_flat(const planar3_mixed_real x[14], const planar3_mixed_real w[4], planar3_mixed_real u[4], planar3_mixed_real dxi[4], planar3_mixed_real work[PLANAR3_MIXED_COMPENSATOR_SZ_WORK]) {
+  const planar3_mixed_real* arg[2];
+  planar3_mixed_real* res[2];
   int i;
   if (!work || !x || !w || !u || !dxi) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -5525,7 +5532,7 @@ int planar3_mixed_compensator_flat(const casadi_real x[14], const casadi_real w[
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_compensator_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5533,11 +5540,11 @@ int planar3_mixed_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar3_mixed_compensator_n_in(void) { return 2; }
+planar3_mixed_int planar3_mixed_compensator_n_in(void) { return 2; }
 
-casadi_int planar3_mixed_compensator_n_out(void) { return 2; }
+planar3_mixed_int planar3_mixed_compensator_n_out(void) { return 2; }
 
-const char* planar3_mixed_compensator_name_in(casadi_int i) {
+const char* planar3_mixed_compensator_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -5545,7 +5552,7 @@ const char* planar3_mixed_compensator_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_compensator_name_out(casadi_int i) {
+const char* planar3_mixed_compensator_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "dxi";
@@ -5553,7 +5560,7 @@ const char* planar3_mixed_compensator_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_compensator_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_compensator_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_compensator_sp_in0;
     case 1: return planar3_mixed_compensator_sp_in1;
@@ -5561,7 +5568,7 @@ const casadi_int* planar3_mixed_compensator_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_compensator_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_compensator_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_compensator_sp_out0;
     case 1: return planar3_mixed_compensator_sp_out1;
@@ -5572,14 +5579,14 @@ const casadi_int* planar3_mixed_compensator_sparsity_out(casadi_int i) {
 
 /* ---- compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_COMPENSATOR_STEP)
-static const casadi_int planar3_mixed_compensator_step_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_compensator_step_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_compensator_step_sp_in2[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_compensator_step_sp_out0[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_compensator_step_sp_out1[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_step_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_step_sp_in1[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_step_sp_in2[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_step_sp_out0[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_compensator_step_sp_out1[3] = {4, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_compensator_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_compensator_step_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, planar3_mixed_real* r0, planar3_mixed_real* r1) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5;
   w0 = x2[0] / 2.0;
   w1 = w0 * w0;
   w2 = x1[2] * w1;
@@ -5621,15 +5628,15 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_compensator_step_body(const 
   }
 }
 
-int planar3_mixed_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_compensator_step(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_compensator_step_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar3_mixed_compensator_step_flat(const casadi_real x[14], const casadi_real w[4], const casadi_real dt[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[2];
+int planar3_mixed_compensator_step_flat(const planar3_mixed_real x[14], const planar3_mixed_real w[4], const planar3_mixed_real dt[1], planar3_mixed_real u[4], planar3_mixed_real xi_next[4], planar3_mixed_real work[PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK]) {
+  const planar3_mixed_real* arg[3];
+  planar3_mixed_real* res[2];
   int i;
   if (!work || !x || !w || !dt || !u || !xi_next) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -5648,7 +5655,7 @@ int planar3_mixed_compensator_step_flat(const casadi_real x[14], const casadi_re
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_compensator_step_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5656,11 +5663,11 @@ int planar3_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int planar3_mixed_compensator_step_n_in(void) { return 3; }
+planar3_mixed_int planar3_mixed_compensator_step_n_in(void) { return 3; }
 
-casadi_int planar3_mixed_compensator_step_n_out(void) { return 2; }
+planar3_mixed_int planar3_mixed_compensator_step_n_out(void) { return 2; }
 
-const char* planar3_mixed_compensator_step_name_in(casadi_int i) {
+const char* planar3_mixed_compensator_step_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "w";
@@ -5669,7 +5676,7 @@ const char* planar3_mixed_compensator_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_compensator_step_name_out(casadi_int i) {
+const char* planar3_mixed_compensator_step_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "u";
     case 1: return "xi_next";
@@ -5677,7 +5684,7 @@ const char* planar3_mixed_compensator_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_compensator_step_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_compensator_step_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_compensator_step_sp_in0;
     case 1: return planar3_mixed_compensator_step_sp_in1;
@@ -5686,7 +5693,7 @@ const casadi_int* planar3_mixed_compensator_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_compensator_step_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_compensator_step_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_compensator_step_sp_out0;
     case 1: return planar3_mixed_compensator_step_sp_out1;
@@ -5697,12 +5704,12 @@ const casadi_int* planar3_mixed_compensator_step_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of link3 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar3_mixed_forward_kinematics_sp_in0[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const planar3_mixed_int planar3_mixed_forward_kinematics_sp_in0[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_forward_kinematics_body(const planar3_mixed_real* x0, planar3_mixed_real* r0, planar3_mixed_real* r1) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
   w0 = sin(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -5751,15 +5758,15 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_forward_kinematics_body(cons
   }
 }
 
-int planar3_mixed_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_forward_kinematics(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_forward_kinematics_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar3_mixed_forward_kinematics_flat(const casadi_real q[3], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int planar3_mixed_forward_kinematics_flat(const planar3_mixed_real q[3], planar3_mixed_real position[3], planar3_mixed_real rotation[9], planar3_mixed_real work[PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(q, 3)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -5774,7 +5781,7 @@ int planar3_mixed_forward_kinematics_flat(const casadi_real q[3], casadi_real po
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_forward_kinematics_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -5782,18 +5789,18 @@ int planar3_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar3_mixed_forward_kinematics_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_forward_kinematics_n_out(void) { return 2; }
+planar3_mixed_int planar3_mixed_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar3_mixed_forward_kinematics_name_in(casadi_int i) {
+const char* planar3_mixed_forward_kinematics_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_forward_kinematics_name_out(casadi_int i) {
+const char* planar3_mixed_forward_kinematics_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -5801,14 +5808,14 @@ const char* planar3_mixed_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_forward_kinematics_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_forward_kinematics_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_forward_kinematics_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_forward_kinematics_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_forward_kinematics_sp_out0;
     case 1: return planar3_mixed_forward_kinematics_sp_out1;
@@ -5819,11 +5826,11 @@ const casadi_int* planar3_mixed_forward_kinematics_sparsity_out(casadi_int i) {
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of link3 (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_JACOBIAN)
-static const casadi_int planar3_mixed_jacobian_sp_in0[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_jacobian_sp_out0[3] = {6, 3, 1};
+static const planar3_mixed_int planar3_mixed_jacobian_sp_in0[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_jacobian_sp_out0[3] = {6, 3, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_jacobian_body(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5;
   w0 = sin(x0[1]);
   w1 = cos(x0[0]);
   w2 = w1 * w0;
@@ -5864,15 +5871,15 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_jacobian_body(const casadi_r
   }
 }
 
-int planar3_mixed_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_jacobian(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_jacobian_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
-int planar3_mixed_jacobian_flat(const casadi_real q[3], casadi_real J[18], casadi_real work[PLANAR3_MIXED_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar3_mixed_jacobian_flat(const planar3_mixed_real q[3], planar3_mixed_real J[18], planar3_mixed_real work[PLANAR3_MIXED_JACOBIAN_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !q || !J) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(q, 3)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -5884,7 +5891,7 @@ int planar3_mixed_jacobian_flat(const casadi_real q[3], casadi_real J[18], casad
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_jacobian_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5892,32 +5899,32 @@ int planar3_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int planar3_mixed_jacobian_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_jacobian_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_jacobian_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_jacobian_n_out(void) { return 1; }
 
-const char* planar3_mixed_jacobian_name_in(casadi_int i) {
+const char* planar3_mixed_jacobian_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_jacobian_name_out(casadi_int i) {
+const char* planar3_mixed_jacobian_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_jacobian_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_jacobian_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_jacobian_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_jacobian_sp_out0;
     default: return 0;
@@ -5928,12 +5935,12 @@ const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_OBSERVER_INIT) || defined(PLANAR3_MIXED_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_init_body(const planar3_mixed_real* x0, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  planar3_mixed_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  planar3_mixed_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  planar3_mixed_real w64, w65;
   w0 = 0.5 * x0[3];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -6426,18 +6433,18 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_init_body(const cas
 #endif
 
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_OBSERVER_INIT)
-static const casadi_int planar3_mixed_observer_init_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_observer_init_sp_out0[3] = {12, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_init_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_init_sp_out0[3] = {12, 1, 1};
 
-int planar3_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_observer_init(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_observer_init_body(arg[0] ? arg[0] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
-int planar3_mixed_observer_init_flat(const casadi_real x[14], casadi_real p_hat[12], casadi_real work[PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar3_mixed_observer_init_flat(const planar3_mixed_real x[14], planar3_mixed_real p_hat[12], planar3_mixed_real work[PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK]) {
+  const planar3_mixed_real* arg[1];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !p_hat) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -6449,7 +6456,7 @@ int planar3_mixed_observer_init_flat(const casadi_real x[14], casadi_real p_hat[
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_observer_init_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -6457,32 +6464,32 @@ int planar3_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar3_mixed_observer_init_n_in(void) { return 1; }
+planar3_mixed_int planar3_mixed_observer_init_n_in(void) { return 1; }
 
-casadi_int planar3_mixed_observer_init_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_observer_init_n_out(void) { return 1; }
 
-const char* planar3_mixed_observer_init_name_in(casadi_int i) {
+const char* planar3_mixed_observer_init_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* planar3_mixed_observer_init_name_out(casadi_int i) {
+const char* planar3_mixed_observer_init_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_observer_init_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_observer_init_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_observer_init_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_observer_init_sp_out0;
     default: return 0;
@@ -6492,17 +6499,17 @@ const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_OBSERVER_STEP)
-static const casadi_int planar3_mixed_observer_step_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_observer_step_sp_in1[3] = {12, 1, 1};
-static const casadi_int planar3_mixed_observer_step_sp_in2[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int planar3_mixed_observer_step_sp_out0[3] = {12, 1, 1};
-static const casadi_int planar3_mixed_observer_step_sp_out1[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_step_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_step_sp_in1[3] = {12, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_step_sp_in2[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_step_sp_in3[3] = {1, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_step_sp_out0[3] = {12, 1, 1};
+static const planar3_mixed_int planar3_mixed_observer_step_sp_out1[3] = {3, 1, 1};
 
 /* observer_step is composed of calls: planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body */
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_step1_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, const planar3_mixed_real* x3, planar3_mixed_real* r0, planar3_mixed_real* r1) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
   w0 = x1[9] - x0[9];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -6519,8 +6526,8 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_step1_body(con
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar3_mixed_real)(1e-06 < w2);
+  w6 = (planar3_mixed_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -6546,8 +6553,8 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_step1_body(con
   w6 = w4 / 2.0;
   w6 = 1.0 - w6;
   w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
+  w6 = (planar3_mixed_real)(1e-06 < w4);
+  w7 = (planar3_mixed_real)(!w6);
   w5 = (w7 != 0.0 ? w5 : 0.0);
   w7 = fmax(w4, 1e-06);
   w4 = -w4;
@@ -6573,8 +6580,8 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_step1_body(con
   w5 = w3 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w3);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar3_mixed_real)(1e-06 < w3);
+  w6 = (planar3_mixed_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w3, 1e-06);
   w3 = -w3;
@@ -6611,21 +6618,21 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_step1_body(con
   }
 }
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_observer_step_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, const planar3_mixed_real* x3, planar3_mixed_real* r0, planar3_mixed_real* r1, planar3_mixed_real* w) {
   planar3_mixed_observer_init_body(x0, w);
   planar3_mixed_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int planar3_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_observer_step(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
   planar3_mixed_observer_step_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, arg[3] ? arg[3] : planar3_mixed_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar3_mixed_observer_step_flat(const casadi_real x[14], const casadi_real p_hat[12], const casadi_real L[3], const casadi_real dt[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[3], casadi_real work[PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int planar3_mixed_observer_step_flat(const planar3_mixed_real x[14], const planar3_mixed_real p_hat[12], const planar3_mixed_real L[3], const planar3_mixed_real dt[1], planar3_mixed_real p_hat_next[12], planar3_mixed_real tau_ext_hat[3], planar3_mixed_real work[PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK]) {
+  const planar3_mixed_real* arg[4];
+  planar3_mixed_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -6646,7 +6653,7 @@ int planar3_mixed_observer_step_flat(const casadi_real x[14], const casadi_real 
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_observer_step_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -6654,11 +6661,11 @@ int planar3_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar3_mixed_observer_step_n_in(void) { return 4; }
+planar3_mixed_int planar3_mixed_observer_step_n_in(void) { return 4; }
 
-casadi_int planar3_mixed_observer_step_n_out(void) { return 2; }
+planar3_mixed_int planar3_mixed_observer_step_n_out(void) { return 2; }
 
-const char* planar3_mixed_observer_step_name_in(casadi_int i) {
+const char* planar3_mixed_observer_step_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -6668,7 +6675,7 @@ const char* planar3_mixed_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_observer_step_name_out(casadi_int i) {
+const char* planar3_mixed_observer_step_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -6676,7 +6683,7 @@ const char* planar3_mixed_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_observer_step_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_observer_step_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_observer_step_sp_in0;
     case 1: return planar3_mixed_observer_step_sp_in1;
@@ -6686,7 +6693,7 @@ const casadi_int* planar3_mixed_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_observer_step_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_observer_step_sp_out0;
     case 1: return planar3_mixed_observer_step_sp_out1;
@@ -6697,14 +6704,14 @@ const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR3_MIXED_SELECT) || defined(PLANAR3_MIXED_WITH_DYNAMICS_LOAD)
-static const casadi_int planar3_mixed_dynamics_load_sp_in0[3] = {14, 1, 1};
-static const casadi_int planar3_mixed_dynamics_load_sp_in1[3] = {4, 1, 1};
-static const casadi_int planar3_mixed_dynamics_load_sp_in2[3] = {3, 1, 1};
-static const casadi_int planar3_mixed_dynamics_load_sp_out0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_dynamics_load_sp_in0[3] = {14, 1, 1};
+static const planar3_mixed_int planar3_mixed_dynamics_load_sp_in1[3] = {4, 1, 1};
+static const planar3_mixed_int planar3_mixed_dynamics_load_sp_in2[3] = {3, 1, 1};
+static const planar3_mixed_int planar3_mixed_dynamics_load_sp_out0[3] = {14, 1, 1};
 
-static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20;
+static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_dynamics_load_body(const planar3_mixed_real* x0, const planar3_mixed_real* x1, const planar3_mixed_real* x2, planar3_mixed_real* r0) {
+  planar3_mixed_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar3_mixed_real w16, w17, w18, w19, w20;
   w0 = cos(x0[0]);
   w1 = 9.81 * w0;
   w2 = sin(x0[1]);
@@ -6905,15 +6912,15 @@ static PLANAR3_MIXED_OUT_OF_LINE void planar3_mixed_dynamics_load_body(const cas
   }
 }
 
-int planar3_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar3_mixed_dynamics_load(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar3_mixed_dynamics_load_body(arg[0] ? arg[0] : planar3_mixed_zeros, arg[1] ? arg[1] : planar3_mixed_zeros, arg[2] ? arg[2] : planar3_mixed_zeros, res[0]);
   return 0;
 }
 
-int planar3_mixed_dynamics_load_flat(const casadi_real x[14], const casadi_real u[4], const casadi_real tau_ext[3], casadi_real dx[14], casadi_real work[PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar3_mixed_dynamics_load_flat(const planar3_mixed_real x[14], const planar3_mixed_real u[4], const planar3_mixed_real tau_ext[3], planar3_mixed_real dx[14], planar3_mixed_real work[PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar3_mixed_real* arg[3];
+  planar3_mixed_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return PLANAR3_MIXED_ERR_NULL_ARGUMENT;
   if (!planar3_mixed_all_finite(x, 14)) return PLANAR3_MIXED_ERR_NONFINITE_INPUT;
@@ -6929,7 +6936,7 @@ int planar3_mixed_dynamics_load_flat(const casadi_real x[14], const casadi_real 
   return PLANAR3_MIXED_OK;
 }
 
-int planar3_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar3_mixed_dynamics_load_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -6937,11 +6944,11 @@ int planar3_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, cas
   return 0;
 }
 
-casadi_int planar3_mixed_dynamics_load_n_in(void) { return 3; }
+planar3_mixed_int planar3_mixed_dynamics_load_n_in(void) { return 3; }
 
-casadi_int planar3_mixed_dynamics_load_n_out(void) { return 1; }
+planar3_mixed_int planar3_mixed_dynamics_load_n_out(void) { return 1; }
 
-const char* planar3_mixed_dynamics_load_name_in(casadi_int i) {
+const char* planar3_mixed_dynamics_load_name_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -6950,14 +6957,14 @@ const char* planar3_mixed_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar3_mixed_dynamics_load_name_out(casadi_int i) {
+const char* planar3_mixed_dynamics_load_name_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar3_mixed_dynamics_load_sparsity_in(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_dynamics_load_sparsity_in(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_dynamics_load_sp_in0;
     case 1: return planar3_mixed_dynamics_load_sp_in1;
@@ -6966,7 +6973,7 @@ const casadi_int* planar3_mixed_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar3_mixed_dynamics_load_sparsity_out(casadi_int i) {
+const planar3_mixed_int* planar3_mixed_dynamics_load_sparsity_out(planar3_mixed_int i) {
   switch (i) {
     case 0: return planar3_mixed_dynamics_load_sp_out0;
     default: return 0;

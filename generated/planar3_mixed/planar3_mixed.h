@@ -30,12 +30,13 @@
 #ifndef PLANAR3_MIXED_H
 #define PLANAR3_MIXED_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar3_mixed_real values and
+ * planar3_mixed_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar3_mixed_real;
+typedef long long int planar3_mixed_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR3_MIXED_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR3_MIXED_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR3_MIXED_ERR_NOT_CONVERGED 7
+/* returned by planar3_mixed_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR3_MIXED_ERR_RATE_MISMATCH 8
 
 #define PLANAR3_MIXED_N 3
 #define PLANAR3_MIXED_NP 0
@@ -98,7 +101,9 @@ extern "C" {
  * inputs: x[14], u[4]
  * outputs: dx[14]
  * operations: 214
- * work: PLANAR3_MIXED_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals
+ * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
+ * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_DYNAMICS_SZ_ARG 2
 #define PLANAR3_MIXED_DYNAMICS_SZ_RES 1
@@ -106,21 +111,23 @@ extern "C" {
 #define PLANAR3_MIXED_DYNAMICS_SZ_W 0
 #define PLANAR3_MIXED_DYNAMICS_SZ_WORK 14
 #define PLANAR3_MIXED_DYNAMICS_STACK_BOUND 776
-int planar3_mixed_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_dynamics_flat(const casadi_real x[14], const casadi_real u[4], casadi_real dx[14], casadi_real work[PLANAR3_MIXED_DYNAMICS_SZ_WORK]);
-int planar3_mixed_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_dynamics_n_in(void);
-casadi_int planar3_mixed_dynamics_n_out(void);
-const char* planar3_mixed_dynamics_name_in(casadi_int i);
-const char* planar3_mixed_dynamics_name_out(casadi_int i);
-const casadi_int* planar3_mixed_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i);
+int planar3_mixed_dynamics(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_dynamics_flat(const planar3_mixed_real x[14], const planar3_mixed_real u[4], planar3_mixed_real dx[14], planar3_mixed_real work[PLANAR3_MIXED_DYNAMICS_SZ_WORK]);
+int planar3_mixed_dynamics_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_dynamics_n_in(void);
+planar3_mixed_int planar3_mixed_dynamics_n_out(void);
+const char* planar3_mixed_dynamics_name_in(planar3_mixed_int i);
+const char* planar3_mixed_dynamics_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_dynamics_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_dynamics_sparsity_out(planar3_mixed_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3; k; dk]
  * inputs: x[14]
  * outputs: z[14]
  * operations: 408
- * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 51 scalar locals * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 51 scalar locals
+ * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1056 bytes for the flat call, excluding libm
+ * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_PSI_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_SZ_RES 1
@@ -128,21 +135,23 @@ const casadi_int* planar3_mixed_dynamics_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_PSI_SZ_W 0
 #define PLANAR3_MIXED_PSI_SZ_WORK 14
 #define PLANAR3_MIXED_PSI_STACK_BOUND 1056
-int planar3_mixed_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_psi_flat(const casadi_real x[14], casadi_real z[14], casadi_real work[PLANAR3_MIXED_PSI_SZ_WORK]);
-int planar3_mixed_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_psi_n_in(void);
-casadi_int planar3_mixed_psi_n_out(void);
-const char* planar3_mixed_psi_name_in(casadi_int i);
-const char* planar3_mixed_psi_name_out(casadi_int i);
-const casadi_int* planar3_mixed_psi_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i);
+int planar3_mixed_psi(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_psi_flat(const planar3_mixed_real x[14], planar3_mixed_real z[14], planar3_mixed_real work[PLANAR3_MIXED_PSI_SZ_WORK]);
+int planar3_mixed_psi_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_psi_n_in(void);
+planar3_mixed_int planar3_mixed_psi_n_out(void);
+const char* planar3_mixed_psi_name_in(planar3_mixed_int i);
+const char* planar3_mixed_psi_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_psi_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_psi_sparsity_out(planar3_mixed_int i);
 
 /* psi_inv: x = Psi^-1(z): S = M ddq + N (rigid: tau_r, its rate), theta = q + S / kappa
  * inputs: z[14]
  * outputs: x[14]
  * operations: 331
- * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 48 scalar locals * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_PSI_INV_SZ_WORK = 14 reals (112 bytes, flat); 48 scalar locals
+ * stack: at most PLANAR3_MIXED_PSI_INV_STACK_BOUND = 1024 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_PSI_INV_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_INV_SZ_RES 1
@@ -150,21 +159,23 @@ const casadi_int* planar3_mixed_psi_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_PSI_INV_SZ_W 0
 #define PLANAR3_MIXED_PSI_INV_SZ_WORK 14
 #define PLANAR3_MIXED_PSI_INV_STACK_BOUND 1024
-int planar3_mixed_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_psi_inv_flat(const casadi_real z[14], casadi_real x[14], casadi_real work[PLANAR3_MIXED_PSI_INV_SZ_WORK]);
-int planar3_mixed_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_psi_inv_n_in(void);
-casadi_int planar3_mixed_psi_inv_n_out(void);
-const char* planar3_mixed_psi_inv_name_in(casadi_int i);
-const char* planar3_mixed_psi_inv_name_out(casadi_int i);
-const casadi_int* planar3_mixed_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i);
+int planar3_mixed_psi_inv(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_psi_inv_flat(const planar3_mixed_real z[14], planar3_mixed_real x[14], planar3_mixed_real work[PLANAR3_MIXED_PSI_INV_SZ_WORK]);
+int planar3_mixed_psi_inv_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_psi_inv_n_in(void);
+planar3_mixed_int planar3_mixed_psi_inv_n_out(void);
+const char* planar3_mixed_psi_inv_name_in(planar3_mixed_int i);
+const char* planar3_mixed_psi_inv_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_psi_inv_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_psi_inv_sparsity_out(planar3_mixed_int i);
 
 /* alpha: [q4; ddk] = alpha(x) + Q(x) u
  * inputs: x[14]
  * outputs: alpha[4]
  * operations: 702
- * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1888 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR3_MIXED_ALPHA_STACK_BOUND = 1888 bytes for the flat call, excluding libm
+ * float: relative error 5.1e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_ALPHA_SZ_ARG 1
 #define PLANAR3_MIXED_ALPHA_SZ_RES 1
@@ -172,21 +183,23 @@ const casadi_int* planar3_mixed_psi_inv_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_ALPHA_SZ_W 0
 #define PLANAR3_MIXED_ALPHA_SZ_WORK 4
 #define PLANAR3_MIXED_ALPHA_STACK_BOUND 1888
-int planar3_mixed_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_alpha_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real work[PLANAR3_MIXED_ALPHA_SZ_WORK]);
-int planar3_mixed_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_alpha_n_in(void);
-casadi_int planar3_mixed_alpha_n_out(void);
-const char* planar3_mixed_alpha_name_in(casadi_int i);
-const char* planar3_mixed_alpha_name_out(casadi_int i);
-const casadi_int* planar3_mixed_alpha_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i);
+int planar3_mixed_alpha(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_alpha_flat(const planar3_mixed_real x[14], planar3_mixed_real alpha[4], planar3_mixed_real work[PLANAR3_MIXED_ALPHA_SZ_WORK]);
+int planar3_mixed_alpha_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_alpha_n_in(void);
+planar3_mixed_int planar3_mixed_alpha_n_out(void);
+const char* planar3_mixed_alpha_name_in(planar3_mixed_int i);
+const char* planar3_mixed_alpha_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_alpha_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_alpha_sparsity_out(planar3_mixed_int i);
 
 /* decoupling: Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)
  * inputs: x[14]
  * outputs: Q[4x4]
  * operations: 109
- * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 1888 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar3_mixed_alpha_decoupling_body, the values between them in w
+ * stack: at most PLANAR3_MIXED_DECOUPLING_STACK_BOUND = 1888 bytes for the flat call, excluding libm
+ * float: relative error 3.2e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_DECOUPLING_SZ_ARG 1
 #define PLANAR3_MIXED_DECOUPLING_SZ_RES 1
@@ -194,21 +207,23 @@ const casadi_int* planar3_mixed_alpha_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_DECOUPLING_SZ_W 0
 #define PLANAR3_MIXED_DECOUPLING_SZ_WORK 16
 #define PLANAR3_MIXED_DECOUPLING_STACK_BOUND 1888
-int planar3_mixed_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_decoupling_flat(const casadi_real x[14], casadi_real Q[16], casadi_real work[PLANAR3_MIXED_DECOUPLING_SZ_WORK]);
-int planar3_mixed_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_decoupling_n_in(void);
-casadi_int planar3_mixed_decoupling_n_out(void);
-const char* planar3_mixed_decoupling_name_in(casadi_int i);
-const char* planar3_mixed_decoupling_name_out(casadi_int i);
-const casadi_int* planar3_mixed_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i);
+int planar3_mixed_decoupling(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_decoupling_flat(const planar3_mixed_real x[14], planar3_mixed_real Q[16], planar3_mixed_real work[PLANAR3_MIXED_DECOUPLING_SZ_WORK]);
+int planar3_mixed_decoupling_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_decoupling_n_in(void);
+planar3_mixed_int planar3_mixed_decoupling_n_out(void);
+const char* planar3_mixed_decoupling_name_in(planar3_mixed_int i);
+const char* planar3_mixed_decoupling_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_decoupling_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_decoupling_sparsity_out(planar3_mixed_int i);
 
 /* alpha_decoupling: ([q4; ddk] = alpha(x) + Q(x) u) and (Q = [M^-1 [P_N kappa/B, P_R, P_V (theta - q)_V]; 0 0 I] (LDL^T of M, no inverse)), one evaluation
  * inputs: x[14]
  * outputs: alpha[4], Q[4x4]
  * operations: 754
- * work: PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 99 scalar locals * stack: at most PLANAR3_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 1648 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 99 scalar locals
+ * stack: at most PLANAR3_MIXED_ALPHA_DECOUPLING_STACK_BOUND = 1648 bytes for the flat call, excluding libm
+ * float: relative error 1.4e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_ARG 1
 #define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_RES 2
@@ -216,21 +231,23 @@ const casadi_int* planar3_mixed_decoupling_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_W 0
 #define PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK 20
 #define PLANAR3_MIXED_ALPHA_DECOUPLING_STACK_BOUND 1648
-int planar3_mixed_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_alpha_decoupling_flat(const casadi_real x[14], casadi_real alpha[4], casadi_real Q[16], casadi_real work[PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK]);
-int planar3_mixed_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_alpha_decoupling_n_in(void);
-casadi_int planar3_mixed_alpha_decoupling_n_out(void);
-const char* planar3_mixed_alpha_decoupling_name_in(casadi_int i);
-const char* planar3_mixed_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* planar3_mixed_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_alpha_decoupling_sparsity_out(casadi_int i);
+int planar3_mixed_alpha_decoupling(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_alpha_decoupling_flat(const planar3_mixed_real x[14], planar3_mixed_real alpha[4], planar3_mixed_real Q[16], planar3_mixed_real work[PLANAR3_MIXED_ALPHA_DECOUPLING_SZ_WORK]);
+int planar3_mixed_alpha_decoupling_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_alpha_decoupling_n_in(void);
+planar3_mixed_int planar3_mixed_alpha_decoupling_n_out(void);
+const char* planar3_mixed_alpha_decoupling_name_in(planar3_mixed_int i);
+const char* planar3_mixed_alpha_decoupling_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_alpha_decoupling_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_alpha_decoupling_sparsity_out(planar3_mixed_int i);
 
 /* linearizing_control: u = Q^-1 (v - alpha): then [q4; ddk] = v
  * inputs: x[14], v[4]
  * outputs: u[4]
  * operations: 728
- * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals
+ * stack: at most PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 1616 bytes for the flat call, excluding libm
+ * float: relative error 6.8e-05, 4.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_RES 1
@@ -238,21 +255,23 @@ const casadi_int* planar3_mixed_alpha_decoupling_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_W 0
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK 4
 #define PLANAR3_MIXED_LINEARIZING_CONTROL_STACK_BOUND 1616
-int planar3_mixed_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_linearizing_control_flat(const casadi_real x[14], const casadi_real v[4], casadi_real u[4], casadi_real work[PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
-int planar3_mixed_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_linearizing_control_n_in(void);
-casadi_int planar3_mixed_linearizing_control_n_out(void);
-const char* planar3_mixed_linearizing_control_name_in(casadi_int i);
-const char* planar3_mixed_linearizing_control_name_out(casadi_int i);
-const casadi_int* planar3_mixed_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i);
+int planar3_mixed_linearizing_control(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_linearizing_control_flat(const planar3_mixed_real x[14], const planar3_mixed_real v[4], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_LINEARIZING_CONTROL_SZ_WORK]);
+int planar3_mixed_linearizing_control_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_linearizing_control_n_in(void);
+planar3_mixed_int planar3_mixed_linearizing_control_n_out(void);
+const char* planar3_mixed_linearizing_control_name_in(planar3_mixed_int i);
+const char* planar3_mixed_linearizing_control_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_linearizing_control_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_linearizing_control_sparsity_out(planar3_mixed_int i);
 
 /* feedforward: S = M ddq_d + N and its rates; rigid joints: tau_r_d = S; others: theta_d = q_d + S / kappa_d, tau_d = B ddtheta_d + S + Dm dtheta_d
  * inputs: q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: theta_d[2], dtheta_d[2], tau_d[2], tau_r_d[1], dtau_r_d[1], ddtau_r_d[1], u_k_d[1]
  * operations: 590
- * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 87 scalar locals * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1760 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 87 scalar locals
+ * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1760 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_ARG 8
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_RES 7
@@ -260,21 +279,23 @@ const casadi_int* planar3_mixed_linearizing_control_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_W 0
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_WORK 10
 #define PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND 1760
-int planar3_mixed_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_feedforward_flat(const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real theta_d[2], casadi_real dtheta_d[2], casadi_real tau_d[2], casadi_real tau_r_d[1], casadi_real dtau_r_d[1], casadi_real ddtau_r_d[1], casadi_real u_k_d[1], casadi_real work[PLANAR3_MIXED_FEEDFORWARD_SZ_WORK]);
-int planar3_mixed_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_feedforward_n_in(void);
-casadi_int planar3_mixed_feedforward_n_out(void);
-const char* planar3_mixed_feedforward_name_in(casadi_int i);
-const char* planar3_mixed_feedforward_name_out(casadi_int i);
-const casadi_int* planar3_mixed_feedforward_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
+int planar3_mixed_feedforward(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_feedforward_flat(const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real theta_d[2], planar3_mixed_real dtheta_d[2], planar3_mixed_real tau_d[2], planar3_mixed_real tau_r_d[1], planar3_mixed_real dtau_r_d[1], planar3_mixed_real ddtau_r_d[1], planar3_mixed_real u_k_d[1], planar3_mixed_real work[PLANAR3_MIXED_FEEDFORWARD_SZ_WORK]);
+int planar3_mixed_feedforward_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_feedforward_n_in(void);
+planar3_mixed_int planar3_mixed_feedforward_n_out(void);
+const char* planar3_mixed_feedforward_name_in(planar3_mixed_int i);
+const char* planar3_mixed_feedforward_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_feedforward_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_feedforward_sparsity_out(planar3_mixed_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 1626
- * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2448 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_SZ_WORK = 36 reals (288 bytes, flat); calls planar3_mixed_controller_step0_body, planar3_mixed_controller_continuous_body, the values between them in w
+ * stack: at most PLANAR3_MIXED_CONTROLLER_STACK_BOUND = 2448 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_CONTROLLER_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_SZ_RES 1
@@ -282,21 +303,33 @@ const casadi_int* planar3_mixed_feedforward_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_CONTROLLER_SZ_W 32
 #define PLANAR3_MIXED_CONTROLLER_SZ_WORK 36
 #define PLANAR3_MIXED_CONTROLLER_STACK_BOUND 2448
-int planar3_mixed_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_controller_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
-int planar3_mixed_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_controller_n_in(void);
-casadi_int planar3_mixed_controller_n_out(void);
-const char* planar3_mixed_controller_name_in(casadi_int i);
-const char* planar3_mixed_controller_name_out(casadi_int i);
-const casadi_int* planar3_mixed_controller_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
+int planar3_mixed_controller(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_controller_flat(const planar3_mixed_real x[14], const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
+int planar3_mixed_controller_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_controller_n_in(void);
+planar3_mixed_int planar3_mixed_controller_n_out(void);
+const char* planar3_mixed_controller_name_in(planar3_mixed_int i);
+const char* planar3_mixed_controller_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_controller_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_controller_sparsity_out(planar3_mixed_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. planar3_mixed_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns PLANAR3_MIXED_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - PLANAR3_MIXED_CONTROL_PERIOD| > 1e-06 * PLANAR3_MIXED_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what planar3_mixed_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define PLANAR3_MIXED_CONTROL_RATE_HZ 1000.0
+#define PLANAR3_MIXED_CONTROL_PERIOD 0.001
+int planar3_mixed_controller_checked(planar3_mixed_real dt, const planar3_mixed_real x[14], const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: u = Q^-1 (v - alpha), v = [q4_d; ddk_d] + sum_j P_j (y_d^[j] - z_j)
  * inputs: x[14], q_d[3], dq_d[3], ddq_d[3], q3_d[3], q4_d[3], k_d[1], dk_d[1], ddk_d[1]
  * outputs: u[4]
  * operations: 790
- * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1952 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 91 scalar locals
+ * stack: at most PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 1952 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -304,21 +337,23 @@ const casadi_int* planar3_mixed_controller_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_W 0
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK 4
 #define PLANAR3_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND 1952
-int planar3_mixed_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_controller_continuous_flat(const casadi_real x[14], const casadi_real q_d[3], const casadi_real dq_d[3], const casadi_real ddq_d[3], const casadi_real q3_d[3], const casadi_real q4_d[3], const casadi_real k_d[1], const casadi_real dk_d[1], const casadi_real ddk_d[1], casadi_real u[4], casadi_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int planar3_mixed_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_controller_continuous_n_in(void);
-casadi_int planar3_mixed_controller_continuous_n_out(void);
-const char* planar3_mixed_controller_continuous_name_in(casadi_int i);
-const char* planar3_mixed_controller_continuous_name_out(casadi_int i);
-const casadi_int* planar3_mixed_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_controller_continuous_sparsity_out(casadi_int i);
+int planar3_mixed_controller_continuous(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_controller_continuous_flat(const planar3_mixed_real x[14], const planar3_mixed_real q_d[3], const planar3_mixed_real dq_d[3], const planar3_mixed_real ddq_d[3], const planar3_mixed_real q3_d[3], const planar3_mixed_real q4_d[3], const planar3_mixed_real k_d[1], const planar3_mixed_real dk_d[1], const planar3_mixed_real ddk_d[1], planar3_mixed_real u[4], planar3_mixed_real work[PLANAR3_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int planar3_mixed_controller_continuous_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_controller_continuous_n_in(void);
+planar3_mixed_int planar3_mixed_controller_continuous_n_out(void);
+const char* planar3_mixed_controller_continuous_name_in(planar3_mixed_int i);
+const char* planar3_mixed_controller_continuous_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_controller_continuous_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_controller_continuous_sparsity_out(planar3_mixed_int i);
 
 /* compensator: the dynamic compensator of the extension: plant input u(x, xi, w), dxi/dt = rate(x, xi, w)
  * inputs: x[14], w[4]
  * outputs: u[4], dxi[4]
  * operations: 16
- * work: PLANAR3_MIXED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals * stack: at most PLANAR3_MIXED_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_COMPENSATOR_SZ_WORK = 8 reals (64 bytes, flat); 0 scalar locals
+ * stack: at most PLANAR3_MIXED_COMPENSATOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_COMPENSATOR_SZ_ARG 2
 #define PLANAR3_MIXED_COMPENSATOR_SZ_RES 2
@@ -326,21 +361,23 @@ const casadi_int* planar3_mixed_controller_continuous_sparsity_out(casadi_int i)
 #define PLANAR3_MIXED_COMPENSATOR_SZ_W 0
 #define PLANAR3_MIXED_COMPENSATOR_SZ_WORK 8
 #define PLANAR3_MIXED_COMPENSATOR_STACK_BOUND 544
-int planar3_mixed_compensator(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_compensator_flat(const casadi_real x[14], const casadi_real w[4], casadi_real u[4], casadi_real dxi[4], casadi_real work[PLANAR3_MIXED_COMPENSATOR_SZ_WORK]);
-int planar3_mixed_compensator_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_compensator_n_in(void);
-casadi_int planar3_mixed_compensator_n_out(void);
-const char* planar3_mixed_compensator_name_in(casadi_int i);
-const char* planar3_mixed_compensator_name_out(casadi_int i);
-const casadi_int* planar3_mixed_compensator_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_compensator_sparsity_out(casadi_int i);
+int planar3_mixed_compensator(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_compensator_flat(const planar3_mixed_real x[14], const planar3_mixed_real w[4], planar3_mixed_real u[4], planar3_mixed_real dxi[4], planar3_mixed_real work[PLANAR3_MIXED_COMPENSATOR_SZ_WORK]);
+int planar3_mixed_compensator_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_compensator_n_in(void);
+planar3_mixed_int planar3_mixed_compensator_n_out(void);
+const char* planar3_mixed_compensator_name_in(planar3_mixed_int i);
+const char* planar3_mixed_compensator_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_compensator_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_compensator_sparsity_out(planar3_mixed_int i);
 
 /* compensator_step: exact zero-order-hold step of the compensator's integrator chains over dt (w held); the u to hold is its value at the middle of the interval
  * inputs: x[14], w[4], dt[1]
  * outputs: u[4], xi_next[4]
  * operations: 45
- * work: PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals * stack: at most PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK = 8 reals (64 bytes, flat); 6 scalar locals
+ * stack: at most PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND = 648 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_ARG 3
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_RES 2
@@ -348,21 +385,23 @@ const casadi_int* planar3_mixed_compensator_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_W 0
 #define PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK 8
 #define PLANAR3_MIXED_COMPENSATOR_STEP_STACK_BOUND 648
-int planar3_mixed_compensator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_compensator_step_flat(const casadi_real x[14], const casadi_real w[4], const casadi_real dt[1], casadi_real u[4], casadi_real xi_next[4], casadi_real work[PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK]);
-int planar3_mixed_compensator_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_compensator_step_n_in(void);
-casadi_int planar3_mixed_compensator_step_n_out(void);
-const char* planar3_mixed_compensator_step_name_in(casadi_int i);
-const char* planar3_mixed_compensator_step_name_out(casadi_int i);
-const casadi_int* planar3_mixed_compensator_step_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_compensator_step_sparsity_out(casadi_int i);
+int planar3_mixed_compensator_step(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_compensator_step_flat(const planar3_mixed_real x[14], const planar3_mixed_real w[4], const planar3_mixed_real dt[1], planar3_mixed_real u[4], planar3_mixed_real xi_next[4], planar3_mixed_real work[PLANAR3_MIXED_COMPENSATOR_STEP_SZ_WORK]);
+int planar3_mixed_compensator_step_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_compensator_step_n_in(void);
+planar3_mixed_int planar3_mixed_compensator_step_n_out(void);
+const char* planar3_mixed_compensator_step_name_in(planar3_mixed_int i);
+const char* planar3_mixed_compensator_step_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_compensator_step_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_compensator_step_sparsity_out(planar3_mixed_int i);
 
 /* forward_kinematics: pose of the frames of link3 in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[3]
  * outputs: position[3], rotation[3x3]
  * operations: 49
- * work: PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 10 scalar locals * stack: at most PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 408 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 10 scalar locals
+ * stack: at most PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 408 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_ARG 1
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_RES 2
@@ -370,21 +409,23 @@ const casadi_int* planar3_mixed_compensator_step_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK 12
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND 408
-int planar3_mixed_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_forward_kinematics_flat(const casadi_real q[3], casadi_real position[3], casadi_real rotation[9], casadi_real work[PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK]);
-int planar3_mixed_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_forward_kinematics_n_in(void);
-casadi_int planar3_mixed_forward_kinematics_n_out(void);
-const char* planar3_mixed_forward_kinematics_name_in(casadi_int i);
-const char* planar3_mixed_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar3_mixed_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_forward_kinematics_sparsity_out(casadi_int i);
+int planar3_mixed_forward_kinematics(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_forward_kinematics_flat(const planar3_mixed_real q[3], planar3_mixed_real position[3], planar3_mixed_real rotation[9], planar3_mixed_real work[PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK]);
+int planar3_mixed_forward_kinematics_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_forward_kinematics_n_in(void);
+planar3_mixed_int planar3_mixed_forward_kinematics_n_out(void);
+const char* planar3_mixed_forward_kinematics_name_in(planar3_mixed_int i);
+const char* planar3_mixed_forward_kinematics_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_forward_kinematics_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_forward_kinematics_sparsity_out(planar3_mixed_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of link3 (6 rows per frame), base axes at the frame origin
  * inputs: q[3]
  * outputs: J[6x3]
  * operations: 42
- * work: PLANAR3_MIXED_JACOBIAN_SZ_WORK = 18 reals (144 bytes, flat); 6 scalar locals * stack: at most PLANAR3_MIXED_JACOBIAN_STACK_BOUND = 344 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_JACOBIAN_SZ_WORK = 18 reals (144 bytes, flat); 6 scalar locals
+ * stack: at most PLANAR3_MIXED_JACOBIAN_STACK_BOUND = 344 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_JACOBIAN_SZ_ARG 1
 #define PLANAR3_MIXED_JACOBIAN_SZ_RES 1
@@ -392,21 +433,23 @@ const casadi_int* planar3_mixed_forward_kinematics_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_JACOBIAN_SZ_W 0
 #define PLANAR3_MIXED_JACOBIAN_SZ_WORK 18
 #define PLANAR3_MIXED_JACOBIAN_STACK_BOUND 344
-int planar3_mixed_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_jacobian_flat(const casadi_real q[3], casadi_real J[18], casadi_real work[PLANAR3_MIXED_JACOBIAN_SZ_WORK]);
-int planar3_mixed_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_jacobian_n_in(void);
-casadi_int planar3_mixed_jacobian_n_out(void);
-const char* planar3_mixed_jacobian_name_in(casadi_int i);
-const char* planar3_mixed_jacobian_name_out(casadi_int i);
-const casadi_int* planar3_mixed_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i);
+int planar3_mixed_jacobian(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_jacobian_flat(const planar3_mixed_real q[3], planar3_mixed_real J[18], planar3_mixed_real work[PLANAR3_MIXED_JACOBIAN_SZ_WORK]);
+int planar3_mixed_jacobian_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_jacobian_n_in(void);
+planar3_mixed_int planar3_mixed_jacobian_n_out(void);
+const char* planar3_mixed_jacobian_name_in(planar3_mixed_int i);
+const char* planar3_mixed_jacobian_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_jacobian_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_jacobian_sparsity_out(planar3_mixed_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[14]
  * outputs: p_hat[12]
  * operations: 516
- * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 66 scalar locals * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1240 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 66 scalar locals
+ * stack: at most PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND = 1240 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_RES 1
@@ -414,21 +457,23 @@ const casadi_int* planar3_mixed_jacobian_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_W 0
 #define PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK 12
 #define PLANAR3_MIXED_OBSERVER_INIT_STACK_BOUND 1240
-int planar3_mixed_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_observer_init_flat(const casadi_real x[14], casadi_real p_hat[12], casadi_real work[PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK]);
-int planar3_mixed_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_observer_init_n_in(void);
-casadi_int planar3_mixed_observer_init_n_out(void);
-const char* planar3_mixed_observer_init_name_in(casadi_int i);
-const char* planar3_mixed_observer_init_name_out(casadi_int i);
-const casadi_int* planar3_mixed_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i);
+int planar3_mixed_observer_init(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_observer_init_flat(const planar3_mixed_real x[14], planar3_mixed_real p_hat[12], planar3_mixed_real work[PLANAR3_MIXED_OBSERVER_INIT_SZ_WORK]);
+int planar3_mixed_observer_init_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_observer_init_n_in(void);
+planar3_mixed_int planar3_mixed_observer_init_n_out(void);
+const char* planar3_mixed_observer_init_name_in(planar3_mixed_int i);
+const char* planar3_mixed_observer_init_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_observer_init_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_observer_init_sparsity_out(planar3_mixed_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[14], p_hat[12], L[3], dt[1]
  * outputs: p_hat_next[12], tau_ext_hat[3]
  * operations: 626
- * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 27 reals (216 bytes, flat); calls planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body, the values between them in w * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1544 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 27 reals (216 bytes, flat); calls planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body, the values between them in w
+ * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1544 bytes for the flat call, excluding libm
+ * float: relative error 3.0e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_RES 2
@@ -436,21 +481,23 @@ const casadi_int* planar3_mixed_observer_init_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_W 12
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK 27
 #define PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND 1544
-int planar3_mixed_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_observer_step_flat(const casadi_real x[14], const casadi_real p_hat[12], const casadi_real L[3], const casadi_real dt[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[3], casadi_real work[PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK]);
-int planar3_mixed_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_observer_step_n_in(void);
-casadi_int planar3_mixed_observer_step_n_out(void);
-const char* planar3_mixed_observer_step_name_in(casadi_int i);
-const char* planar3_mixed_observer_step_name_out(casadi_int i);
-const casadi_int* planar3_mixed_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i);
+int planar3_mixed_observer_step(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_observer_step_flat(const planar3_mixed_real x[14], const planar3_mixed_real p_hat[12], const planar3_mixed_real L[3], const planar3_mixed_real dt[1], planar3_mixed_real p_hat_next[12], planar3_mixed_real tau_ext_hat[3], planar3_mixed_real work[PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK]);
+int planar3_mixed_observer_step_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_observer_step_n_in(void);
+planar3_mixed_int planar3_mixed_observer_step_n_out(void);
+const char* planar3_mixed_observer_step_name_in(planar3_mixed_int i);
+const char* planar3_mixed_observer_step_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_observer_step_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_observer_step_sparsity_out(planar3_mixed_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[14], u[4], tau_ext[3]
  * outputs: dx[14]
  * operations: 235
- * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * work: PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals
+ * stack: at most PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_ARG 3
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_RES 1
@@ -458,15 +505,15 @@ const casadi_int* planar3_mixed_observer_step_sparsity_out(casadi_int i);
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK 14
 #define PLANAR3_MIXED_DYNAMICS_LOAD_STACK_BOUND 840
-int planar3_mixed_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar3_mixed_dynamics_load_flat(const casadi_real x[14], const casadi_real u[4], const casadi_real tau_ext[3], casadi_real dx[14], casadi_real work[PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK]);
-int planar3_mixed_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar3_mixed_dynamics_load_n_in(void);
-casadi_int planar3_mixed_dynamics_load_n_out(void);
-const char* planar3_mixed_dynamics_load_name_in(casadi_int i);
-const char* planar3_mixed_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar3_mixed_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar3_mixed_dynamics_load_sparsity_out(casadi_int i);
+int planar3_mixed_dynamics_load(const planar3_mixed_real** arg, planar3_mixed_real** res, planar3_mixed_int* iw, planar3_mixed_real* w, int mem);
+int planar3_mixed_dynamics_load_flat(const planar3_mixed_real x[14], const planar3_mixed_real u[4], const planar3_mixed_real tau_ext[3], planar3_mixed_real dx[14], planar3_mixed_real work[PLANAR3_MIXED_DYNAMICS_LOAD_SZ_WORK]);
+int planar3_mixed_dynamics_load_work(planar3_mixed_int* sz_arg, planar3_mixed_int* sz_res, planar3_mixed_int* sz_iw, planar3_mixed_int* sz_w);
+planar3_mixed_int planar3_mixed_dynamics_load_n_in(void);
+planar3_mixed_int planar3_mixed_dynamics_load_n_out(void);
+const char* planar3_mixed_dynamics_load_name_in(planar3_mixed_int i);
+const char* planar3_mixed_dynamics_load_name_out(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_dynamics_load_sparsity_in(planar3_mixed_int i);
+const planar3_mixed_int* planar3_mixed_dynamics_load_sparsity_out(planar3_mixed_int i);
 
 #ifdef __cplusplus
 }

@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD)
-static int ur5_elastic_all_finite(const casadi_real* v, int n) {
+static int ur5_elastic_all_finite(const ur5_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,32 +24,32 @@ static int ur5_elastic_all_finite(const casadi_real* v, int n) {
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real ur5_elastic_zeros[24] = {0};
+static const ur5_elastic_real ur5_elastic_zeros[24] = {0};
 #endif
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
 /* shared by linearizing_control, controller, controller_continuous (the state terms of the control laws and their tails) */
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_state_terms_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
-  casadi_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_state_terms_body(const ur5_elastic_real* x0, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  ur5_elastic_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  ur5_elastic_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  ur5_elastic_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  ur5_elastic_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  ur5_elastic_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  ur5_elastic_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  ur5_elastic_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  ur5_elastic_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  ur5_elastic_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  ur5_elastic_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  ur5_elastic_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  ur5_elastic_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  ur5_elastic_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302, w303;
+  ur5_elastic_real w304, w305, w306, w307, w308, w309, w310, w311, w312, w313, w314, w315, w316, w317;
   w0 = sin(x0[1]);
   w1 = 4.8965888601467475e-12 * w0;
   w2 = cos(x0[1]);
@@ -3453,8 +3453,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_state_terms_body(const casadi_re
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL)
 /* shared by linearizing_control (the state terms of the control laws and their tails) */
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_linearizing_control_tail_body(const casadi_real* x0, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_linearizing_control_tail_body(const ur5_elastic_real* x0, const ur5_elastic_real* x2, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x2[1] - x0[2];
   w1 = x0[3] * w0;
   w2 = x2[0] + x0[0];
@@ -3544,8 +3544,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_linearizing_control_tail_body(co
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER)
 /* shared by controller (the state terms of the control laws and their tails) */
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_step0_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3, casadi_real* r4, casadi_real* r5) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_step0_tail_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, const ur5_elastic_real* x6, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3, ur5_elastic_real* r4, ur5_elastic_real* r5) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9;
   r0[0] = x0[21];
   r0[1] = x0[22];
   r0[2] = x0[23];
@@ -3897,8 +3897,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_step0_tail_body(const
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
 /* shared by controller, controller_continuous (the state terms of the control laws and their tails) */
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_continuous_tail_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, const casadi_real* x6, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_continuous_tail_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, const ur5_elastic_real* x6, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x3[1] - x1[7];
   w0 = 32000.0 * w0;
   w1 = x2[1] - x1[1];
@@ -4060,17 +4060,17 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_continuous_tail_body(
 
 /* ---- dynamics: dx = f(x) + G(x) tau: M ddq + N - tau_s(theta - q) = 0, B ddtheta + tau_s(theta - q) + Dm dtheta + f(dtheta) = tau, tau_s(phi) = K phi or the declared spring, f the declared motor friction (or 0) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS)
-static const casadi_int ur5_elastic_dynamics_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_dynamics_sp_in1[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_dynamics_sp_out0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_dynamics_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_dynamics_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_dynamics_sp_out0[3] = {24, 1, 1};
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_dynamics_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80;
   w0 = sin(x0[1]);
   w1 = 4.8965888601467475e-12 * w0;
   w2 = cos(x0[1]);
@@ -5096,15 +5096,15 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_dynamics_body(const casadi_real*
   }
 }
 
-int ur5_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_dynamics(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_dynamics_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_dynamics_flat(const casadi_real x[24], const casadi_real u[6], casadi_real dx[24], casadi_real work[UR5_ELASTIC_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int ur5_elastic_dynamics_flat(const ur5_elastic_real x[24], const ur5_elastic_real u[6], ur5_elastic_real dx[24], ur5_elastic_real work[UR5_ELASTIC_DYNAMICS_SZ_WORK]) {
+  const ur5_elastic_real* arg[2];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -5118,7 +5118,7 @@ int ur5_elastic_dynamics_flat(const casadi_real x[24], const casadi_real u[6], c
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_dynamics_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -5126,11 +5126,11 @@ int ur5_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int ur5_elastic_dynamics_n_in(void) { return 2; }
+ur5_elastic_int ur5_elastic_dynamics_n_in(void) { return 2; }
 
-casadi_int ur5_elastic_dynamics_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_dynamics_n_out(void) { return 1; }
 
-const char* ur5_elastic_dynamics_name_in(casadi_int i) {
+const char* ur5_elastic_dynamics_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -5138,14 +5138,14 @@ const char* ur5_elastic_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* ur5_elastic_dynamics_name_out(casadi_int i) {
+const char* ur5_elastic_dynamics_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_dynamics_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_dynamics_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_dynamics_sp_in0;
     case 1: return ur5_elastic_dynamics_sp_in1;
@@ -5153,7 +5153,7 @@ const casadi_int* ur5_elastic_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_dynamics_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_dynamics_sp_out0;
     default: return 0;
@@ -5163,20 +5163,20 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- psi: z = Psi(x) = [q; dq; ddq; q3] */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_PSI)
-static const casadi_int ur5_elastic_psi_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_psi_sp_out0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_psi_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_psi_sp_out0[3] = {24, 1, 1};
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_psi_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_psi_body(const ur5_elastic_real* x0, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  ur5_elastic_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  ur5_elastic_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  ur5_elastic_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  ur5_elastic_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157;
   w0 = sin(x0[1]);
   w1 = 4.8965888601467475e-12 * w0;
   w2 = cos(x0[1]);
@@ -7177,15 +7177,15 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_psi_body(const casadi_real* x0, 
   }
 }
 
-int ur5_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_psi(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_psi_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_psi_flat(const casadi_real x[24], casadi_real z[24], casadi_real work[UR5_ELASTIC_PSI_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int ur5_elastic_psi_flat(const ur5_elastic_real x[24], ur5_elastic_real z[24], ur5_elastic_real work[UR5_ELASTIC_PSI_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !z) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -7197,7 +7197,7 @@ int ur5_elastic_psi_flat(const casadi_real x[24], casadi_real z[24], casadi_real
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_psi_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -7205,32 +7205,32 @@ int ur5_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_
   return 0;
 }
 
-casadi_int ur5_elastic_psi_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_psi_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_psi_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_psi_n_out(void) { return 1; }
 
-const char* ur5_elastic_psi_name_in(casadi_int i) {
+const char* ur5_elastic_psi_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_psi_name_out(casadi_int i) {
+const char* ur5_elastic_psi_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_psi_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_psi_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_psi_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_psi_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_psi_sp_out0;
     default: return 0;
@@ -7240,20 +7240,20 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i) {
 
 /* ---- psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_PSI_INV)
-static const casadi_int ur5_elastic_psi_inv_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_psi_inv_sp_out0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_psi_inv_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_psi_inv_sp_out0[3] = {24, 1, 1};
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_psi_inv_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_psi_inv_body(const ur5_elastic_real* x0, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  ur5_elastic_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  ur5_elastic_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  ur5_elastic_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  ur5_elastic_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154;
   w0 = sin(x0[1]);
   w1 = cos(x0[1]);
   w2 = 4.8965888601467475e-12 * w1;
@@ -8477,15 +8477,15 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_psi_inv_body(const casadi_real* 
   }
 }
 
-int ur5_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_psi_inv(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_psi_inv_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_psi_inv_flat(const casadi_real z[24], casadi_real x[24], casadi_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int ur5_elastic_psi_inv_flat(const ur5_elastic_real z[24], ur5_elastic_real x[24], ur5_elastic_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !z || !x) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(z, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -8497,7 +8497,7 @@ int ur5_elastic_psi_inv_flat(const casadi_real z[24], casadi_real x[24], casadi_
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_psi_inv_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -8505,32 +8505,32 @@ int ur5_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int*
   return 0;
 }
 
-casadi_int ur5_elastic_psi_inv_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_psi_inv_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_psi_inv_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_psi_inv_n_out(void) { return 1; }
 
-const char* ur5_elastic_psi_inv_name_in(casadi_int i) {
+const char* ur5_elastic_psi_inv_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "z";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_psi_inv_name_out(casadi_int i) {
+const char* ur5_elastic_psi_inv_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_psi_inv_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_psi_inv_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_psi_inv_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_psi_inv_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_psi_inv_sp_out0;
     default: return 0;
@@ -8540,25 +8540,25 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i) {
 
 /* ---- alpha: q4 = alpha(x) + Q(x) tau */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_ALPHA)
-static const casadi_int ur5_elastic_alpha_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_alpha_sp_out0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_alpha_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_alpha_sp_out0[3] = {6, 1, 1};
 
 /* alpha is composed of calls: ur5_elastic_alpha_decoupling_body */
-static void ur5_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void ur5_elastic_alpha_decoupling_body(const ur5_elastic_real* x0, ur5_elastic_real* r0, ur5_elastic_real* r1);
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_alpha_body(const casadi_real* x0, casadi_real* r0) {
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_alpha_body(const ur5_elastic_real* x0, ur5_elastic_real* r0) {
   ur5_elastic_alpha_decoupling_body(x0, r0, 0);
 }
 
-int ur5_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_alpha(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_alpha_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real work[UR5_ELASTIC_ALPHA_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int ur5_elastic_alpha_flat(const ur5_elastic_real x[24], ur5_elastic_real alpha[6], ur5_elastic_real work[UR5_ELASTIC_ALPHA_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !alpha) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -8570,7 +8570,7 @@ int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_alpha_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -8578,32 +8578,32 @@ int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* s
   return 0;
 }
 
-casadi_int ur5_elastic_alpha_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_alpha_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_alpha_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_alpha_n_out(void) { return 1; }
 
-const char* ur5_elastic_alpha_name_in(casadi_int i) {
+const char* ur5_elastic_alpha_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_alpha_name_out(casadi_int i) {
+const char* ur5_elastic_alpha_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "alpha";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_alpha_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_alpha_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_alpha_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_alpha_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_alpha_sp_out0;
     default: return 0;
@@ -8613,25 +8613,25 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i) {
 
 /* ---- decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DECOUPLING)
-static const casadi_int ur5_elastic_decoupling_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_decoupling_sp_out0[3] = {6, 6, 1};
+static const ur5_elastic_int ur5_elastic_decoupling_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_decoupling_sp_out0[3] = {6, 6, 1};
 
 /* decoupling is composed of calls: ur5_elastic_alpha_decoupling_body */
-static void ur5_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1);
+static void ur5_elastic_alpha_decoupling_body(const ur5_elastic_real* x0, ur5_elastic_real* r0, ur5_elastic_real* r1);
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_decoupling_body(const casadi_real* x0, casadi_real* r0) {
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_decoupling_body(const ur5_elastic_real* x0, ur5_elastic_real* r0) {
   ur5_elastic_alpha_decoupling_body(x0, 0, r0);
 }
 
-int ur5_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_decoupling(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_decoupling_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_decoupling_flat(const casadi_real x[24], casadi_real Q[36], casadi_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int ur5_elastic_decoupling_flat(const ur5_elastic_real x[24], ur5_elastic_real Q[36], ur5_elastic_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !Q) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -8643,7 +8643,7 @@ int ur5_elastic_decoupling_flat(const casadi_real x[24], casadi_real Q[36], casa
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_decoupling_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -8651,32 +8651,32 @@ int ur5_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int ur5_elastic_decoupling_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_decoupling_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_decoupling_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_decoupling_n_out(void) { return 1; }
 
-const char* ur5_elastic_decoupling_name_in(casadi_int i) {
+const char* ur5_elastic_decoupling_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_decoupling_name_out(casadi_int i) {
+const char* ur5_elastic_decoupling_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "Q";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_decoupling_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_decoupling_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_decoupling_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_decoupling_sp_out0;
     default: return 0;
@@ -8687,26 +8687,26 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i) {
 /* ---- alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING)
 /* also called by alpha, decoupling */
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_alpha_decoupling_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_alpha_decoupling_body(const ur5_elastic_real* x0, ur5_elastic_real* r0, ur5_elastic_real* r1) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  ur5_elastic_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  ur5_elastic_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  ur5_elastic_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  ur5_elastic_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  ur5_elastic_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  ur5_elastic_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  ur5_elastic_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  ur5_elastic_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  ur5_elastic_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  ur5_elastic_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  ur5_elastic_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  ur5_elastic_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  ur5_elastic_real w288, w289, w290, w291, w292, w293, w294, w295, w296, w297, w298, w299, w300, w301, w302;
   w0 = sin(x0[1]);
   w1 = 4.8965888601467475e-12 * w0;
   w2 = cos(x0[1]);
@@ -12253,19 +12253,19 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_alpha_decoupling_body(const casa
 #endif
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING)
-static const casadi_int ur5_elastic_alpha_decoupling_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_alpha_decoupling_sp_out0[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_alpha_decoupling_sp_out1[3] = {6, 6, 1};
+static const ur5_elastic_int ur5_elastic_alpha_decoupling_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_alpha_decoupling_sp_out0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_alpha_decoupling_sp_out1[3] = {6, 6, 1};
 
-int ur5_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_alpha_decoupling(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_alpha_decoupling_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0], res[1]);
   return 0;
 }
 
-int ur5_elastic_alpha_decoupling_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real Q[36], casadi_real work[UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int ur5_elastic_alpha_decoupling_flat(const ur5_elastic_real x[24], ur5_elastic_real alpha[6], ur5_elastic_real Q[36], ur5_elastic_real work[UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[2];
   int i;
   if (!work || !x || !alpha || !Q) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -12280,7 +12280,7 @@ int ur5_elastic_alpha_decoupling_flat(const casadi_real x[24], casadi_real alpha
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_alpha_decoupling_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -12288,18 +12288,18 @@ int ur5_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int ur5_elastic_alpha_decoupling_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_alpha_decoupling_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_alpha_decoupling_n_out(void) { return 2; }
+ur5_elastic_int ur5_elastic_alpha_decoupling_n_out(void) { return 2; }
 
-const char* ur5_elastic_alpha_decoupling_name_in(casadi_int i) {
+const char* ur5_elastic_alpha_decoupling_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_alpha_decoupling_name_out(casadi_int i) {
+const char* ur5_elastic_alpha_decoupling_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "alpha";
     case 1: return "Q";
@@ -12307,14 +12307,14 @@ const char* ur5_elastic_alpha_decoupling_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_alpha_decoupling_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_alpha_decoupling_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_alpha_decoupling_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_alpha_decoupling_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_alpha_decoupling_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_alpha_decoupling_sp_out0;
     case 1: return ur5_elastic_alpha_decoupling_sp_out1;
@@ -12325,27 +12325,27 @@ const casadi_int* ur5_elastic_alpha_decoupling_sparsity_out(casadi_int i) {
 
 /* ---- linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL)
-static const casadi_int ur5_elastic_linearizing_control_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_linearizing_control_sp_in1[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_linearizing_control_sp_out0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_linearizing_control_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_linearizing_control_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_linearizing_control_sp_out0[3] = {6, 1, 1};
 
 /* linearizing_control is composed of calls: ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body */
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_linearizing_control_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0, casadi_real* w) {
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_linearizing_control_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, ur5_elastic_real* r0, ur5_elastic_real* w) {
   ur5_elastic_state_terms_body(x0, w);
   ur5_elastic_linearizing_control_tail_body(w, x1, r0);
 }
 
-int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_linearizing_control(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 57 reals of w that _work reports hold the values between the calls */
   ur5_elastic_linearizing_control_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, res[0], w);
   return 0;
 }
 
-int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int ur5_elastic_linearizing_control_flat(const ur5_elastic_real x[24], const ur5_elastic_real v[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]) {
+  const ur5_elastic_real* arg[2];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !v || !tau) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -12359,7 +12359,7 @@ int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_r
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_linearizing_control_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -12367,11 +12367,11 @@ int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res,
   return 0;
 }
 
-casadi_int ur5_elastic_linearizing_control_n_in(void) { return 2; }
+ur5_elastic_int ur5_elastic_linearizing_control_n_in(void) { return 2; }
 
-casadi_int ur5_elastic_linearizing_control_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_linearizing_control_n_out(void) { return 1; }
 
-const char* ur5_elastic_linearizing_control_name_in(casadi_int i) {
+const char* ur5_elastic_linearizing_control_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "v";
@@ -12379,14 +12379,14 @@ const char* ur5_elastic_linearizing_control_name_in(casadi_int i) {
   }
 }
 
-const char* ur5_elastic_linearizing_control_name_out(casadi_int i) {
+const char* ur5_elastic_linearizing_control_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_linearizing_control_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_linearizing_control_sp_in0;
     case 1: return ur5_elastic_linearizing_control_sp_in1;
@@ -12394,7 +12394,7 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_linearizing_control_sp_out0;
     default: return 0;
@@ -12404,36 +12404,36 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i) {
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD)
-static const casadi_int ur5_elastic_feedforward_sp_in0[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_in1[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_in2[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_in3[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_in4[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_out0[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_out1[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_out2[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_feedforward_sp_out3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in4[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out3[3] = {6, 1, 1};
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* r2, casadi_real* r3) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
-  casadi_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
-  casadi_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
-  casadi_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
-  casadi_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
-  casadi_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
-  casadi_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
-  casadi_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
-  casadi_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
-  casadi_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
-  casadi_real w288, w289, w290, w291, w292, w293, w294, w295, w296;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  ur5_elastic_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  ur5_elastic_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  ur5_elastic_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138, w139, w140, w141, w142, w143;
+  ur5_elastic_real w144, w145, w146, w147, w148, w149, w150, w151, w152, w153, w154, w155, w156, w157, w158, w159;
+  ur5_elastic_real w160, w161, w162, w163, w164, w165, w166, w167, w168, w169, w170, w171, w172, w173, w174, w175;
+  ur5_elastic_real w176, w177, w178, w179, w180, w181, w182, w183, w184, w185, w186, w187, w188, w189, w190, w191;
+  ur5_elastic_real w192, w193, w194, w195, w196, w197, w198, w199, w200, w201, w202, w203, w204, w205, w206, w207;
+  ur5_elastic_real w208, w209, w210, w211, w212, w213, w214, w215, w216, w217, w218, w219, w220, w221, w222, w223;
+  ur5_elastic_real w224, w225, w226, w227, w228, w229, w230, w231, w232, w233, w234, w235, w236, w237, w238, w239;
+  ur5_elastic_real w240, w241, w242, w243, w244, w245, w246, w247, w248, w249, w250, w251, w252, w253, w254, w255;
+  ur5_elastic_real w256, w257, w258, w259, w260, w261, w262, w263, w264, w265, w266, w267, w268, w269, w270, w271;
+  ur5_elastic_real w272, w273, w274, w275, w276, w277, w278, w279, w280, w281, w282, w283, w284, w285, w286, w287;
+  ur5_elastic_real w288, w289, w290, w291, w292, w293, w294, w295, w296;
   w0 = sin(x0[1]);
   w1 = cos(x0[1]);
   w2 = 4.8965888601467475e-12 * w1;
@@ -14670,15 +14670,15 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const casadi_re
   }
 }
 
-int ur5_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_feedforward(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_feedforward_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, arg[4] ? arg[4] : ur5_elastic_zeros, res[0], res[1], res[2], res[3]);
   return 0;
 }
 
-int ur5_elastic_feedforward_flat(const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real theta_d[6], casadi_real dtheta_d[6], casadi_real ddtheta_d[6], casadi_real tau_d[6], casadi_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[4];
+int ur5_elastic_feedforward_flat(const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real theta_d[6], ur5_elastic_real dtheta_d[6], ur5_elastic_real ddtheta_d[6], ur5_elastic_real tau_d[6], ur5_elastic_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]) {
+  const ur5_elastic_real* arg[5];
+  ur5_elastic_real* res[4];
   int i;
   if (!work || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !theta_d || !dtheta_d || !ddtheta_d || !tau_d) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(q_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -14707,7 +14707,7 @@ int ur5_elastic_feedforward_flat(const casadi_real q_d[6], const casadi_real dq_
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_feedforward_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 4;
   if (sz_iw) *sz_iw = 0;
@@ -14715,11 +14715,11 @@ int ur5_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_
   return 0;
 }
 
-casadi_int ur5_elastic_feedforward_n_in(void) { return 5; }
+ur5_elastic_int ur5_elastic_feedforward_n_in(void) { return 5; }
 
-casadi_int ur5_elastic_feedforward_n_out(void) { return 4; }
+ur5_elastic_int ur5_elastic_feedforward_n_out(void) { return 4; }
 
-const char* ur5_elastic_feedforward_name_in(casadi_int i) {
+const char* ur5_elastic_feedforward_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "q_d";
     case 1: return "dq_d";
@@ -14730,7 +14730,7 @@ const char* ur5_elastic_feedforward_name_in(casadi_int i) {
   }
 }
 
-const char* ur5_elastic_feedforward_name_out(casadi_int i) {
+const char* ur5_elastic_feedforward_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "theta_d";
     case 1: return "dtheta_d";
@@ -14740,7 +14740,7 @@ const char* ur5_elastic_feedforward_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_feedforward_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_feedforward_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_feedforward_sp_in0;
     case 1: return ur5_elastic_feedforward_sp_in1;
@@ -14751,7 +14751,7 @@ const casadi_int* ur5_elastic_feedforward_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_feedforward_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_feedforward_sp_out0;
     case 1: return ur5_elastic_feedforward_sp_out1;
@@ -14764,33 +14764,33 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i) {
 
 /* ---- controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER)
-static const casadi_int ur5_elastic_controller_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_controller_sp_in1[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_sp_in2[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_sp_in3[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_sp_in4[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_sp_in5[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_sp_out0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_sp_in3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_sp_in4[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_sp_in5[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_sp_out0[3] = {6, 1, 1};
 
 /* controller is composed of calls: ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body */
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, ur5_elastic_real* r0, ur5_elastic_real* w) {
   ur5_elastic_state_terms_body(x0, w);
   ur5_elastic_controller_step0_tail_body(w, x0, x1, x2, x3, x4, x5, w + 57, w + 81, w + 87, w + 93, w + 99, w + 105);
   ur5_elastic_state_terms_body(w + 57, w);
   ur5_elastic_controller_continuous_tail_body(w, w + 57, w + 81, w + 87, w + 93, w + 99, w + 105, r0);
 }
 
-int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_controller(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 111 reals of w that _work reports hold the values between the calls */
   ur5_elastic_controller_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, arg[4] ? arg[4] : ur5_elastic_zeros, arg[5] ? arg[5] : ur5_elastic_zeros, res[0], w);
   return 0;
 }
 
-int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int ur5_elastic_controller_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]) {
+  const ur5_elastic_real* arg[6];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -14812,7 +14812,14 @@ int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+/* the sampled law at its built period only (see the header) */
+int ur5_elastic_controller_checked(ur5_elastic_real dt, const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]) {
+  if (!(fabs(dt - UR5_ELASTIC_CONTROL_PERIOD) <= 1e-06 * UR5_ELASTIC_CONTROL_PERIOD))
+    return UR5_ELASTIC_ERR_RATE_MISMATCH;
+  return ur5_elastic_controller_flat(x, q_d, dq_d, ddq_d, q3_d, q4_d, tau, work);
+}
+
+int ur5_elastic_controller_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -14820,11 +14827,11 @@ int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_i
   return 0;
 }
 
-casadi_int ur5_elastic_controller_n_in(void) { return 6; }
+ur5_elastic_int ur5_elastic_controller_n_in(void) { return 6; }
 
-casadi_int ur5_elastic_controller_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_controller_n_out(void) { return 1; }
 
-const char* ur5_elastic_controller_name_in(casadi_int i) {
+const char* ur5_elastic_controller_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -14836,14 +14843,14 @@ const char* ur5_elastic_controller_name_in(casadi_int i) {
   }
 }
 
-const char* ur5_elastic_controller_name_out(casadi_int i) {
+const char* ur5_elastic_controller_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_controller_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_controller_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_controller_sp_in0;
     case 1: return ur5_elastic_controller_sp_in1;
@@ -14855,7 +14862,7 @@ const casadi_int* ur5_elastic_controller_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_controller_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_controller_sp_out0;
     default: return 0;
@@ -14865,31 +14872,31 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i) {
 
 /* ---- controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS)
-static const casadi_int ur5_elastic_controller_continuous_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_controller_continuous_sp_in1[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_continuous_sp_in2[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_continuous_sp_in3[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_continuous_sp_in4[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_continuous_sp_in5[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_controller_continuous_sp_out0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_continuous_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_continuous_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_continuous_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_continuous_sp_in3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_continuous_sp_in4[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_continuous_sp_in5[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_continuous_sp_out0[3] = {6, 1, 1};
 
 /* controller_continuous is composed of calls: ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body */
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_continuous_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, const casadi_real* x5, casadi_real* r0, casadi_real* w) {
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_continuous_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, ur5_elastic_real* r0, ur5_elastic_real* w) {
   ur5_elastic_state_terms_body(x0, w);
   ur5_elastic_controller_continuous_tail_body(w, x0, x1, x2, x3, x4, x5, r0);
 }
 
-int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_controller_continuous(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 57 reals of w that _work reports hold the values between the calls */
   ur5_elastic_controller_continuous_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, arg[4] ? arg[4] : ur5_elastic_zeros, arg[5] ? arg[5] : ur5_elastic_zeros, res[0], w);
   return 0;
 }
 
-int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
-  const casadi_real* arg[6];
-  casadi_real* res[1];
+int ur5_elastic_controller_continuous_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]) {
+  const ur5_elastic_real* arg[6];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -14911,7 +14918,7 @@ int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_controller_continuous_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 6;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -14919,11 +14926,11 @@ int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_re
   return 0;
 }
 
-casadi_int ur5_elastic_controller_continuous_n_in(void) { return 6; }
+ur5_elastic_int ur5_elastic_controller_continuous_n_in(void) { return 6; }
 
-casadi_int ur5_elastic_controller_continuous_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_controller_continuous_n_out(void) { return 1; }
 
-const char* ur5_elastic_controller_continuous_name_in(casadi_int i) {
+const char* ur5_elastic_controller_continuous_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "q_d";
@@ -14935,14 +14942,14 @@ const char* ur5_elastic_controller_continuous_name_in(casadi_int i) {
   }
 }
 
-const char* ur5_elastic_controller_continuous_name_out(casadi_int i) {
+const char* ur5_elastic_controller_continuous_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_controller_continuous_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_controller_continuous_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_controller_continuous_sp_in0;
     case 1: return ur5_elastic_controller_continuous_sp_in1;
@@ -14954,7 +14961,7 @@ const casadi_int* ur5_elastic_controller_continuous_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_controller_continuous_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_controller_continuous_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_controller_continuous_sp_out0;
     default: return 0;
@@ -14964,13 +14971,13 @@ const casadi_int* ur5_elastic_controller_continuous_sparsity_out(casadi_int i) {
 
 /* ---- forward_kinematics: pose of the frames of wrist_3_link in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS)
-static const casadi_int ur5_elastic_forward_kinematics_sp_in0[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_forward_kinematics_sp_out0[3] = {3, 1, 1};
-static const casadi_int ur5_elastic_forward_kinematics_sp_out1[3] = {3, 3, 1};
+static const ur5_elastic_int ur5_elastic_forward_kinematics_sp_in0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_forward_kinematics_sp_out0[3] = {3, 1, 1};
+static const ur5_elastic_int ur5_elastic_forward_kinematics_sp_out1[3] = {3, 3, 1};
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_forward_kinematics_body(const ur5_elastic_real* x0, ur5_elastic_real* r0, ur5_elastic_real* r1) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22;
   w0 = cos(x0[1]);
   w1 = sin(x0[1]);
   w2 = 4.8965888601467475e-12 * w1;
@@ -15113,15 +15120,15 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_forward_kinematics_body(const ca
   }
 }
 
-int ur5_elastic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_forward_kinematics(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_forward_kinematics_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0], res[1]);
   return 0;
 }
 
-int ur5_elastic_forward_kinematics_flat(const casadi_real q[6], casadi_real position[3], casadi_real rotation[9], casadi_real work[UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int ur5_elastic_forward_kinematics_flat(const ur5_elastic_real q[6], ur5_elastic_real position[3], ur5_elastic_real rotation[9], ur5_elastic_real work[UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(q, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -15136,7 +15143,7 @@ int ur5_elastic_forward_kinematics_flat(const casadi_real q[6], casadi_real posi
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_forward_kinematics_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -15144,18 +15151,18 @@ int ur5_elastic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, 
   return 0;
 }
 
-casadi_int ur5_elastic_forward_kinematics_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_forward_kinematics_n_out(void) { return 2; }
+ur5_elastic_int ur5_elastic_forward_kinematics_n_out(void) { return 2; }
 
-const char* ur5_elastic_forward_kinematics_name_in(casadi_int i) {
+const char* ur5_elastic_forward_kinematics_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_forward_kinematics_name_out(casadi_int i) {
+const char* ur5_elastic_forward_kinematics_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -15163,14 +15170,14 @@ const char* ur5_elastic_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_forward_kinematics_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_forward_kinematics_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_forward_kinematics_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_forward_kinematics_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_forward_kinematics_sp_out0;
     case 1: return ur5_elastic_forward_kinematics_sp_out1;
@@ -15181,12 +15188,12 @@ const casadi_int* ur5_elastic_forward_kinematics_sparsity_out(casadi_int i) {
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of wrist_3_link (6 rows per frame), base axes at the frame origin */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_JACOBIAN)
-static const casadi_int ur5_elastic_jacobian_sp_in0[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_jacobian_sp_out0[3] = {6, 6, 1};
+static const ur5_elastic_int ur5_elastic_jacobian_sp_in0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_jacobian_sp_out0[3] = {6, 6, 1};
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_jacobian_body(const ur5_elastic_real* x0, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30;
   w0 = cos(x0[1]);
   w1 = sin(x0[1]);
   w2 = 4.8965888601467475e-12 * w1;
@@ -15360,15 +15367,15 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_jacobian_body(const casadi_real*
   }
 }
 
-int ur5_elastic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_jacobian(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_jacobian_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_jacobian_flat(const casadi_real q[6], casadi_real J[36], casadi_real work[UR5_ELASTIC_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int ur5_elastic_jacobian_flat(const ur5_elastic_real q[6], ur5_elastic_real J[36], ur5_elastic_real work[UR5_ELASTIC_JACOBIAN_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !q || !J) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(q, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -15380,7 +15387,7 @@ int ur5_elastic_jacobian_flat(const casadi_real q[6], casadi_real J[36], casadi_
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_jacobian_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -15388,32 +15395,32 @@ int ur5_elastic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int
   return 0;
 }
 
-casadi_int ur5_elastic_jacobian_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_jacobian_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_jacobian_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_jacobian_n_out(void) { return 1; }
 
-const char* ur5_elastic_jacobian_name_in(casadi_int i) {
+const char* ur5_elastic_jacobian_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_jacobian_name_out(casadi_int i) {
+const char* ur5_elastic_jacobian_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_jacobian_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_jacobian_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_jacobian_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_jacobian_sp_out0;
     default: return 0;
@@ -15424,16 +15431,16 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
-  casadi_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
-  casadi_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
-  casadi_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_init_body(const ur5_elastic_real* x0, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80, w81, w82, w83, w84, w85, w86, w87, w88, w89, w90, w91, w92, w93, w94, w95;
+  ur5_elastic_real w96, w97, w98, w99, w100, w101, w102, w103, w104, w105, w106, w107, w108, w109, w110, w111;
+  ur5_elastic_real w112, w113, w114, w115, w116, w117, w118, w119, w120, w121, w122, w123, w124, w125, w126, w127;
+  ur5_elastic_real w128, w129, w130, w131, w132, w133, w134, w135, w136, w137, w138;
   w0 = sin(x0[1]);
   w1 = 4.8965888601467475e-12 * w0;
   w2 = cos(x0[1]);
@@ -16998,18 +17005,18 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_init_body(const casadi_
 #endif
 
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT)
-static const casadi_int ur5_elastic_observer_init_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_observer_init_sp_out0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_init_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_init_sp_out0[3] = {24, 1, 1};
 
-int ur5_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_observer_init(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_observer_init_body(arg[0] ? arg[0] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24], casadi_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int ur5_elastic_observer_init_flat(const ur5_elastic_real x[24], ur5_elastic_real p_hat[24], ur5_elastic_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]) {
+  const ur5_elastic_real* arg[1];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !p_hat) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -17021,7 +17028,7 @@ int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_observer_init_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -17029,32 +17036,32 @@ int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int ur5_elastic_observer_init_n_in(void) { return 1; }
+ur5_elastic_int ur5_elastic_observer_init_n_in(void) { return 1; }
 
-casadi_int ur5_elastic_observer_init_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_observer_init_n_out(void) { return 1; }
 
-const char* ur5_elastic_observer_init_name_in(casadi_int i) {
+const char* ur5_elastic_observer_init_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* ur5_elastic_observer_init_name_out(casadi_int i) {
+const char* ur5_elastic_observer_init_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_observer_init_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_observer_init_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_observer_init_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_observer_init_sp_out0;
     default: return 0;
@@ -17064,17 +17071,17 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i) {
 
 /* ---- observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP)
-static const casadi_int ur5_elastic_observer_step_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_observer_step_sp_in1[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_observer_step_sp_in2[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_observer_step_sp_in3[3] = {1, 1, 1};
-static const casadi_int ur5_elastic_observer_step_sp_out0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_observer_step_sp_out1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_step_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_step_sp_in1[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_step_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_step_sp_in3[3] = {1, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_step_sp_out0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_observer_step_sp_out1[3] = {6, 1, 1};
 
 /* observer_step is composed of calls: ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body */
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, ur5_elastic_real* r0, ur5_elastic_real* r1) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = x1[18] - x0[18];
   w1 = x3[0] * x3[0];
   w1 = w1 / 12.0;
@@ -17091,8 +17098,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const c
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (ur5_elastic_real)(1e-06 < w2);
+  w6 = (ur5_elastic_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -17118,8 +17125,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const c
   w6 = w4 / 2.0;
   w6 = 1.0 - w6;
   w5 = w6 + w5;
-  w6 = (casadi_real)(1e-06 < w4);
-  w7 = (casadi_real)(!w6);
+  w6 = (ur5_elastic_real)(1e-06 < w4);
+  w7 = (ur5_elastic_real)(!w6);
   w5 = (w7 != 0.0 ? w5 : 0.0);
   w7 = fmax(w4, 1e-06);
   w4 = -w4;
@@ -17145,8 +17152,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const c
   w7 = w5 / 2.0;
   w7 = 1.0 - w7;
   w6 = w7 + w6;
-  w7 = (casadi_real)(1e-06 < w5);
-  w8 = (casadi_real)(!w7);
+  w7 = (ur5_elastic_real)(1e-06 < w5);
+  w8 = (ur5_elastic_real)(!w7);
   w6 = (w8 != 0.0 ? w6 : 0.0);
   w8 = fmax(w5, 1e-06);
   w5 = -w5;
@@ -17172,8 +17179,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const c
   w8 = w6 / 2.0;
   w8 = 1.0 - w8;
   w7 = w8 + w7;
-  w8 = (casadi_real)(1e-06 < w6);
-  w9 = (casadi_real)(!w8);
+  w8 = (ur5_elastic_real)(1e-06 < w6);
+  w9 = (ur5_elastic_real)(!w8);
   w7 = (w9 != 0.0 ? w7 : 0.0);
   w9 = fmax(w6, 1e-06);
   w6 = -w6;
@@ -17199,8 +17206,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const c
   w9 = w7 / 2.0;
   w9 = 1.0 - w9;
   w8 = w9 + w8;
-  w9 = (casadi_real)(1e-06 < w7);
-  w10 = (casadi_real)(!w9);
+  w9 = (ur5_elastic_real)(1e-06 < w7);
+  w10 = (ur5_elastic_real)(!w9);
   w8 = (w10 != 0.0 ? w8 : 0.0);
   w10 = fmax(w7, 1e-06);
   w7 = -w7;
@@ -17226,8 +17233,8 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const c
   w8 = w3 / 2.0;
   w8 = 1.0 - w8;
   w7 = w8 + w7;
-  w8 = (casadi_real)(1e-06 < w3);
-  w9 = (casadi_real)(!w8);
+  w8 = (ur5_elastic_real)(1e-06 < w3);
+  w9 = (ur5_elastic_real)(!w8);
   w7 = (w9 != 0.0 ? w7 : 0.0);
   w9 = fmax(w3, 1e-06);
   w3 = -w3;
@@ -17282,21 +17289,21 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_step1_body(const c
   }
 }
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_observer_step_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* w) {
   ur5_elastic_observer_init_body(x0, w);
   ur5_elastic_observer_step_step1_body(w, x1, x2, x3, r0, r1);
 }
 
-int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_observer_step(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 24 reals of w that _work reports hold the values between the calls */
   ur5_elastic_observer_step_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, res[0], res[1], w);
   return 0;
 }
 
-int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_hat[24], const casadi_real L[6], const casadi_real dt[1], casadi_real p_hat_next[24], casadi_real tau_ext_hat[6], casadi_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[4];
-  casadi_real* res[2];
+int ur5_elastic_observer_step_flat(const ur5_elastic_real x[24], const ur5_elastic_real p_hat[24], const ur5_elastic_real L[6], const ur5_elastic_real dt[1], ur5_elastic_real p_hat_next[24], ur5_elastic_real tau_ext_hat[6], ur5_elastic_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]) {
+  const ur5_elastic_real* arg[4];
+  ur5_elastic_real* res[2];
   int i;
   if (!work || !x || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -17317,7 +17324,7 @@ int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_observer_step_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -17325,11 +17332,11 @@ int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int ur5_elastic_observer_step_n_in(void) { return 4; }
+ur5_elastic_int ur5_elastic_observer_step_n_in(void) { return 4; }
 
-casadi_int ur5_elastic_observer_step_n_out(void) { return 2; }
+ur5_elastic_int ur5_elastic_observer_step_n_out(void) { return 2; }
 
-const char* ur5_elastic_observer_step_name_in(casadi_int i) {
+const char* ur5_elastic_observer_step_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "p_hat";
@@ -17339,7 +17346,7 @@ const char* ur5_elastic_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* ur5_elastic_observer_step_name_out(casadi_int i) {
+const char* ur5_elastic_observer_step_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -17347,7 +17354,7 @@ const char* ur5_elastic_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_observer_step_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_observer_step_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_observer_step_sp_in0;
     case 1: return ur5_elastic_observer_step_sp_in1;
@@ -17357,7 +17364,7 @@ const casadi_int* ur5_elastic_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_observer_step_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_observer_step_sp_out0;
     case 1: return ur5_elastic_observer_step_sp_out1;
@@ -17368,18 +17375,18 @@ const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i) {
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD)
-static const casadi_int ur5_elastic_dynamics_load_sp_in0[3] = {24, 1, 1};
-static const casadi_int ur5_elastic_dynamics_load_sp_in1[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_dynamics_load_sp_in2[3] = {6, 1, 1};
-static const casadi_int ur5_elastic_dynamics_load_sp_out0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_dynamics_load_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_dynamics_load_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_dynamics_load_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_dynamics_load_sp_out0[3] = {24, 1, 1};
 
-static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
-  casadi_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
-  casadi_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
-  casadi_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
-  casadi_real w80;
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_dynamics_load_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  ur5_elastic_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  ur5_elastic_real w48, w49, w50, w51, w52, w53, w54, w55, w56, w57, w58, w59, w60, w61, w62, w63;
+  ur5_elastic_real w64, w65, w66, w67, w68, w69, w70, w71, w72, w73, w74, w75, w76, w77, w78, w79;
+  ur5_elastic_real w80;
   w0 = sin(x0[1]);
   w1 = 4.8965888601467475e-12 * w0;
   w2 = cos(x0[1]);
@@ -18477,15 +18484,15 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_dynamics_load_body(const casadi_
   }
 }
 
-int ur5_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int ur5_elastic_dynamics_load(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   ur5_elastic_dynamics_load_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, res[0]);
   return 0;
 }
 
-int ur5_elastic_dynamics_load_flat(const casadi_real x[24], const casadi_real u[6], const casadi_real tau_ext[6], casadi_real dx[24], casadi_real work[UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int ur5_elastic_dynamics_load_flat(const ur5_elastic_real x[24], const ur5_elastic_real u[6], const ur5_elastic_real tau_ext[6], ur5_elastic_real dx[24], ur5_elastic_real work[UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK]) {
+  const ur5_elastic_real* arg[3];
+  ur5_elastic_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
   if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
@@ -18501,7 +18508,7 @@ int ur5_elastic_dynamics_load_flat(const casadi_real x[24], const casadi_real u[
   return UR5_ELASTIC_OK;
 }
 
-int ur5_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int ur5_elastic_dynamics_load_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -18509,11 +18516,11 @@ int ur5_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int ur5_elastic_dynamics_load_n_in(void) { return 3; }
+ur5_elastic_int ur5_elastic_dynamics_load_n_in(void) { return 3; }
 
-casadi_int ur5_elastic_dynamics_load_n_out(void) { return 1; }
+ur5_elastic_int ur5_elastic_dynamics_load_n_out(void) { return 1; }
 
-const char* ur5_elastic_dynamics_load_name_in(casadi_int i) {
+const char* ur5_elastic_dynamics_load_name_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -18522,14 +18529,14 @@ const char* ur5_elastic_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* ur5_elastic_dynamics_load_name_out(casadi_int i) {
+const char* ur5_elastic_dynamics_load_name_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* ur5_elastic_dynamics_load_sparsity_in(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_in(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_dynamics_load_sp_in0;
     case 1: return ur5_elastic_dynamics_load_sp_in1;
@@ -18538,7 +18545,7 @@ const casadi_int* ur5_elastic_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* ur5_elastic_dynamics_load_sparsity_out(casadi_int i) {
+const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_out(ur5_elastic_int i) {
   switch (i) {
     case 0: return ur5_elastic_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef UR5_ELASTIC_H
 #define UR5_ELASTIC_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds ur5_elastic_real values and
+ * ur5_elastic_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double ur5_elastic_real;
+typedef long long int ur5_elastic_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define UR5_ELASTIC_ERR_SINGULAR_DECOUPLING 5
 #define UR5_ELASTIC_ERR_OUTSIDE_DOMAIN 6
 #define UR5_ELASTIC_ERR_NOT_CONVERGED 7
+/* returned by ur5_elastic_controller_checked only: dt is not the period the sampled law was built for */
+#define UR5_ELASTIC_ERR_RATE_MISMATCH 8
 
 #define UR5_ELASTIC_N 6
 #define UR5_ELASTIC_NP 0
@@ -80,7 +83,9 @@ extern "C" {
  * inputs: x[24], u[6]
  * outputs: dx[24]
  * operations: 1106
- * work: UR5_ELASTIC_DYNAMICS_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DYNAMICS_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals
+ * stack: at most UR5_ELASTIC_DYNAMICS_STACK_BOUND = 1688 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_DYNAMICS_SZ_ARG 2
 #define UR5_ELASTIC_DYNAMICS_SZ_RES 1
@@ -88,21 +93,23 @@ extern "C" {
 #define UR5_ELASTIC_DYNAMICS_SZ_W 0
 #define UR5_ELASTIC_DYNAMICS_SZ_WORK 24
 #define UR5_ELASTIC_DYNAMICS_STACK_BOUND 1688
-int ur5_elastic_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_dynamics_flat(const casadi_real x[24], const casadi_real u[6], casadi_real dx[24], casadi_real work[UR5_ELASTIC_DYNAMICS_SZ_WORK]);
-int ur5_elastic_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_dynamics_n_in(void);
-casadi_int ur5_elastic_dynamics_n_out(void);
-const char* ur5_elastic_dynamics_name_in(casadi_int i);
-const char* ur5_elastic_dynamics_name_out(casadi_int i);
-const casadi_int* ur5_elastic_dynamics_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
+int ur5_elastic_dynamics(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_dynamics_flat(const ur5_elastic_real x[24], const ur5_elastic_real u[6], ur5_elastic_real dx[24], ur5_elastic_real work[UR5_ELASTIC_DYNAMICS_SZ_WORK]);
+int ur5_elastic_dynamics_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_dynamics_n_in(void);
+ur5_elastic_int ur5_elastic_dynamics_n_out(void);
+const char* ur5_elastic_dynamics_name_in(ur5_elastic_int i);
+const char* ur5_elastic_dynamics_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_dynamics_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_dynamics_sparsity_out(ur5_elastic_int i);
 
 /* psi: z = Psi(x) = [q; dq; ddq; q3]
  * inputs: x[24]
  * outputs: z[24]
  * operations: 2068
- * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 158 scalar locals * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 2504 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 158 scalar locals
+ * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 2504 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
 #define UR5_ELASTIC_PSI_SZ_RES 1
@@ -110,21 +117,23 @@ const casadi_int* ur5_elastic_dynamics_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_PSI_SZ_W 0
 #define UR5_ELASTIC_PSI_SZ_WORK 24
 #define UR5_ELASTIC_PSI_STACK_BOUND 2504
-int ur5_elastic_psi(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_psi_flat(const casadi_real x[24], casadi_real z[24], casadi_real work[UR5_ELASTIC_PSI_SZ_WORK]);
-int ur5_elastic_psi_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_psi_n_in(void);
-casadi_int ur5_elastic_psi_n_out(void);
-const char* ur5_elastic_psi_name_in(casadi_int i);
-const char* ur5_elastic_psi_name_out(casadi_int i);
-const casadi_int* ur5_elastic_psi_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
+int ur5_elastic_psi(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_psi_flat(const ur5_elastic_real x[24], ur5_elastic_real z[24], ur5_elastic_real work[UR5_ELASTIC_PSI_SZ_WORK]);
+int ur5_elastic_psi_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_psi_n_in(void);
+ur5_elastic_int ur5_elastic_psi_n_out(void);
+const char* ur5_elastic_psi_name_in(ur5_elastic_int i);
+const char* ur5_elastic_psi_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_psi_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_psi_sparsity_out(ur5_elastic_int i);
 
 /* psi_inv: x = Psi^-1(z): theta = q + K^-1(M ddq + N), dtheta = dq + K(phi)^-1 d/dt (M ddq + N)
  * inputs: z[24]
  * outputs: x[24]
  * operations: 1274
- * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 155 scalar locals * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2464 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 155 scalar locals
+ * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2464 bytes for the flat call, excluding libm
+ * float: relative error 3.7e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_PSI_INV_SZ_ARG 1
 #define UR5_ELASTIC_PSI_INV_SZ_RES 1
@@ -132,21 +141,23 @@ const casadi_int* ur5_elastic_psi_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_PSI_INV_SZ_W 0
 #define UR5_ELASTIC_PSI_INV_SZ_WORK 24
 #define UR5_ELASTIC_PSI_INV_STACK_BOUND 2464
-int ur5_elastic_psi_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_psi_inv_flat(const casadi_real z[24], casadi_real x[24], casadi_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]);
-int ur5_elastic_psi_inv_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_psi_inv_n_in(void);
-casadi_int ur5_elastic_psi_inv_n_out(void);
-const char* ur5_elastic_psi_inv_name_in(casadi_int i);
-const char* ur5_elastic_psi_inv_name_out(casadi_int i);
-const casadi_int* ur5_elastic_psi_inv_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
+int ur5_elastic_psi_inv(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_psi_inv_flat(const ur5_elastic_real z[24], ur5_elastic_real x[24], ur5_elastic_real work[UR5_ELASTIC_PSI_INV_SZ_WORK]);
+int ur5_elastic_psi_inv_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_psi_inv_n_in(void);
+ur5_elastic_int ur5_elastic_psi_inv_n_out(void);
+const char* ur5_elastic_psi_inv_name_in(ur5_elastic_int i);
+const char* ur5_elastic_psi_inv_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_psi_inv_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_psi_inv_sparsity_out(ur5_elastic_int i);
 
 /* alpha: q4 = alpha(x) + Q(x) tau
  * inputs: x[24]
  * outputs: alpha[6]
  * operations: 3391
- * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4496 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w
+ * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4496 bytes for the flat call, excluding libm
+ * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
@@ -154,21 +165,23 @@ const casadi_int* ur5_elastic_psi_inv_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_ALPHA_SZ_W 0
 #define UR5_ELASTIC_ALPHA_SZ_WORK 6
 #define UR5_ELASTIC_ALPHA_STACK_BOUND 4496
-int ur5_elastic_alpha(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_alpha_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real work[UR5_ELASTIC_ALPHA_SZ_WORK]);
-int ur5_elastic_alpha_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_alpha_n_in(void);
-casadi_int ur5_elastic_alpha_n_out(void);
-const char* ur5_elastic_alpha_name_in(casadi_int i);
-const char* ur5_elastic_alpha_name_out(casadi_int i);
-const casadi_int* ur5_elastic_alpha_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
+int ur5_elastic_alpha(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_alpha_flat(const ur5_elastic_real x[24], ur5_elastic_real alpha[6], ur5_elastic_real work[UR5_ELASTIC_ALPHA_SZ_WORK]);
+int ur5_elastic_alpha_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_alpha_n_in(void);
+ur5_elastic_int ur5_elastic_alpha_n_out(void);
+const char* ur5_elastic_alpha_name_in(ur5_elastic_int i);
+const char* ur5_elastic_alpha_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_alpha_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_alpha_sparsity_out(ur5_elastic_int i);
 
 /* decoupling: Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)
  * inputs: x[24]
  * outputs: Q[6x6]
  * operations: 631
- * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 4496 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DECOUPLING_SZ_WORK = 36 reals (288 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w
+ * stack: at most UR5_ELASTIC_DECOUPLING_STACK_BOUND = 4496 bytes for the flat call, excluding libm
+ * float: relative error 9.7e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_DECOUPLING_SZ_RES 1
@@ -176,21 +189,23 @@ const casadi_int* ur5_elastic_alpha_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_DECOUPLING_SZ_W 0
 #define UR5_ELASTIC_DECOUPLING_SZ_WORK 36
 #define UR5_ELASTIC_DECOUPLING_STACK_BOUND 4496
-int ur5_elastic_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_decoupling_flat(const casadi_real x[24], casadi_real Q[36], casadi_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]);
-int ur5_elastic_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_decoupling_n_in(void);
-casadi_int ur5_elastic_decoupling_n_out(void);
-const char* ur5_elastic_decoupling_name_in(casadi_int i);
-const char* ur5_elastic_decoupling_name_out(casadi_int i);
-const casadi_int* ur5_elastic_decoupling_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
+int ur5_elastic_decoupling(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_decoupling_flat(const ur5_elastic_real x[24], ur5_elastic_real Q[36], ur5_elastic_real work[UR5_ELASTIC_DECOUPLING_SZ_WORK]);
+int ur5_elastic_decoupling_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_decoupling_n_in(void);
+ur5_elastic_int ur5_elastic_decoupling_n_out(void);
+const char* ur5_elastic_decoupling_name_in(ur5_elastic_int i);
+const char* ur5_elastic_decoupling_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_decoupling_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_decoupling_sparsity_out(ur5_elastic_int i);
 
 /* alpha_decoupling: (q4 = alpha(x) + Q(x) tau) and (Q(x) = M(q)^-1 K(phi) B^-1, K(phi) the spring's slope (LDL^T of M, no inverse)), one evaluation
  * inputs: x[24]
  * outputs: alpha[6], Q[6x6]
  * operations: 3617
- * work: UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 42 reals (336 bytes, flat); 303 scalar locals * stack: at most UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 4256 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 42 reals (336 bytes, flat); 303 scalar locals
+ * stack: at most UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 4256 bytes for the flat call, excluding libm
+ * float: relative error 8.4e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_RES 2
@@ -198,21 +213,23 @@ const casadi_int* ur5_elastic_decoupling_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_W 0
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK 42
 #define UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND 4256
-int ur5_elastic_alpha_decoupling(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_alpha_decoupling_flat(const casadi_real x[24], casadi_real alpha[6], casadi_real Q[36], casadi_real work[UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
-int ur5_elastic_alpha_decoupling_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_alpha_decoupling_n_in(void);
-casadi_int ur5_elastic_alpha_decoupling_n_out(void);
-const char* ur5_elastic_alpha_decoupling_name_in(casadi_int i);
-const char* ur5_elastic_alpha_decoupling_name_out(casadi_int i);
-const casadi_int* ur5_elastic_alpha_decoupling_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_alpha_decoupling_sparsity_out(casadi_int i);
+int ur5_elastic_alpha_decoupling(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_alpha_decoupling_flat(const ur5_elastic_real x[24], ur5_elastic_real alpha[6], ur5_elastic_real Q[36], ur5_elastic_real work[UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK]);
+int ur5_elastic_alpha_decoupling_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_alpha_decoupling_n_in(void);
+ur5_elastic_int ur5_elastic_alpha_decoupling_n_out(void);
+const char* ur5_elastic_alpha_decoupling_name_in(ur5_elastic_int i);
+const char* ur5_elastic_alpha_decoupling_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_alpha_decoupling_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_alpha_decoupling_sparsity_out(ur5_elastic_int i);
 
 /* linearizing_control: tau = Q^-1 (v - alpha) = B K(phi)^-1 M(q) (v - alpha): then q4 = v
  * inputs: x[24], v[6]
  * outputs: tau[6]
  * operations: 3469
- * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4680 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w
+ * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4680 bytes for the flat call, excluding libm
+ * float: relative error 3.6e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -220,21 +237,23 @@ const casadi_int* ur5_elastic_alpha_decoupling_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_W 57
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK 63
 #define UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND 4680
-int ur5_elastic_linearizing_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_linearizing_control_flat(const casadi_real x[24], const casadi_real v[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
-int ur5_elastic_linearizing_control_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_linearizing_control_n_in(void);
-casadi_int ur5_elastic_linearizing_control_n_out(void);
-const char* ur5_elastic_linearizing_control_name_in(casadi_int i);
-const char* ur5_elastic_linearizing_control_name_out(casadi_int i);
-const casadi_int* ur5_elastic_linearizing_control_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
+int ur5_elastic_linearizing_control(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_linearizing_control_flat(const ur5_elastic_real x[24], const ur5_elastic_real v[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK]);
+int ur5_elastic_linearizing_control_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_linearizing_control_n_in(void);
+ur5_elastic_int ur5_elastic_linearizing_control_n_out(void);
+const char* ur5_elastic_linearizing_control_name_in(ur5_elastic_int i);
+const char* ur5_elastic_linearizing_control_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_out(ur5_elastic_int i);
 
 /* feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d)
  * inputs: q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: theta_d[6], dtheta_d[6], ddtheta_d[6], tau_d[6]
  * operations: 2291
- * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 297 scalar locals * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4376 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 297 scalar locals
+ * stack: at most UR5_ELASTIC_FEEDFORWARD_STACK_BOUND = 4376 bytes for the flat call, excluding libm
+ * float: relative error 4.4e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_FEEDFORWARD_SZ_ARG 5
 #define UR5_ELASTIC_FEEDFORWARD_SZ_RES 4
@@ -242,21 +261,23 @@ const casadi_int* ur5_elastic_linearizing_control_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_FEEDFORWARD_SZ_W 0
 #define UR5_ELASTIC_FEEDFORWARD_SZ_WORK 24
 #define UR5_ELASTIC_FEEDFORWARD_STACK_BOUND 4376
-int ur5_elastic_feedforward(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_feedforward_flat(const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real theta_d[6], casadi_real dtheta_d[6], casadi_real ddtheta_d[6], casadi_real tau_d[6], casadi_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]);
-int ur5_elastic_feedforward_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_feedforward_n_in(void);
-casadi_int ur5_elastic_feedforward_n_out(void);
-const char* ur5_elastic_feedforward_name_in(casadi_int i);
-const char* ur5_elastic_feedforward_name_out(casadi_int i);
-const casadi_int* ur5_elastic_feedforward_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
+int ur5_elastic_feedforward(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_feedforward_flat(const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real theta_d[6], ur5_elastic_real dtheta_d[6], ur5_elastic_real ddtheta_d[6], ur5_elastic_real tau_d[6], ur5_elastic_real work[UR5_ELASTIC_FEEDFORWARD_SZ_WORK]);
+int ur5_elastic_feedforward_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_feedforward_n_in(void);
+ur5_elastic_int ur5_elastic_feedforward_n_out(void);
+const char* ur5_elastic_feedforward_name_in(ur5_elastic_int i);
+const char* ur5_elastic_feedforward_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_feedforward_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_feedforward_sparsity_out(ur5_elastic_int i);
 
 /* controller: u = controller_continuous(x + T/2 dynamics(x, controller_continuous(x, J)), J shifted by T/2), T = 1/1000 s: the continuous law at the middle of the zero-order hold
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 7209
- * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 4744 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w
+ * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 4744 bytes for the flat call, excluding libm
+ * float: relative error 5.4e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
@@ -264,21 +285,33 @@ const casadi_int* ur5_elastic_feedforward_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_CONTROLLER_SZ_W 111
 #define UR5_ELASTIC_CONTROLLER_SZ_WORK 117
 #define UR5_ELASTIC_CONTROLLER_STACK_BOUND 4744
-int ur5_elastic_controller(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_controller_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
-int ur5_elastic_controller_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_controller_n_in(void);
-casadi_int ur5_elastic_controller_n_out(void);
-const char* ur5_elastic_controller_name_in(casadi_int i);
-const char* ur5_elastic_controller_name_out(casadi_int i);
-const casadi_int* ur5_elastic_controller_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
+int ur5_elastic_controller(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_controller_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
+int ur5_elastic_controller_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_controller_n_in(void);
+ur5_elastic_int ur5_elastic_controller_n_out(void);
+const char* ur5_elastic_controller_name_in(ur5_elastic_int i);
+const char* ur5_elastic_controller_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_sparsity_out(ur5_elastic_int i);
+
+/* The sampled law above is exact for one hold period only: it predicts the state at the middle
+ * of the zero-order hold with this period built in. ur5_elastic_controller_checked(dt, ...) takes the
+ * caller's sample time dt in seconds and returns UR5_ELASTIC_ERR_RATE_MISMATCH (outputs
+ * untouched) when |dt - UR5_ELASTIC_CONTROL_PERIOD| > 1e-06 * UR5_ELASTIC_CONTROL_PERIOD
+ * (a NaN dt too), otherwise exactly what ur5_elastic_controller_flat returns. Rebuild the model
+ * with control.rate set for another rate. */
+#define UR5_ELASTIC_CONTROL_RATE_HZ 1000.0
+#define UR5_ELASTIC_CONTROL_PERIOD 0.001
+int ur5_elastic_controller_checked(ur5_elastic_real dt, const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_SZ_WORK]);
 
 /* controller_continuous: tau = Q^-1 (v - alpha), v = q4_d + sum_j P_j (q_d^[j] - z_j)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 3569
- * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 4744 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_continuous_tail_body, the values between them in w
+ * stack: at most UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND = 4744 bytes for the flat call, excluding libm
+ * float: relative error 8.2e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -286,21 +319,23 @@ const casadi_int* ur5_elastic_controller_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_W 57
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK 63
 #define UR5_ELASTIC_CONTROLLER_CONTINUOUS_STACK_BOUND 4744
-int ur5_elastic_controller_continuous(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_controller_continuous_flat(const casadi_real x[24], const casadi_real q_d[6], const casadi_real dq_d[6], const casadi_real ddq_d[6], const casadi_real q3_d[6], const casadi_real q4_d[6], casadi_real tau[6], casadi_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
-int ur5_elastic_controller_continuous_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_controller_continuous_n_in(void);
-casadi_int ur5_elastic_controller_continuous_n_out(void);
-const char* ur5_elastic_controller_continuous_name_in(casadi_int i);
-const char* ur5_elastic_controller_continuous_name_out(casadi_int i);
-const casadi_int* ur5_elastic_controller_continuous_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_controller_continuous_sparsity_out(casadi_int i);
+int ur5_elastic_controller_continuous(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_controller_continuous_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_CONTINUOUS_SZ_WORK]);
+int ur5_elastic_controller_continuous_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_controller_continuous_n_in(void);
+ur5_elastic_int ur5_elastic_controller_continuous_n_out(void);
+const char* ur5_elastic_controller_continuous_name_in(ur5_elastic_int i);
+const char* ur5_elastic_controller_continuous_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_continuous_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_continuous_sparsity_out(ur5_elastic_int i);
 
 /* forward_kinematics: pose of the frames of wrist_3_link in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[6]
  * outputs: position[3], rotation[3x3]
  * operations: 150
- * work: UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 23 scalar locals * stack: at most UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 23 scalar locals
+ * stack: at most UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_ARG 1
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_RES 2
@@ -308,21 +343,23 @@ const casadi_int* ur5_elastic_controller_continuous_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_W 0
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK 12
 #define UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND 608
-int ur5_elastic_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_forward_kinematics_flat(const casadi_real q[6], casadi_real position[3], casadi_real rotation[9], casadi_real work[UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK]);
-int ur5_elastic_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_forward_kinematics_n_in(void);
-casadi_int ur5_elastic_forward_kinematics_n_out(void);
-const char* ur5_elastic_forward_kinematics_name_in(casadi_int i);
-const char* ur5_elastic_forward_kinematics_name_out(casadi_int i);
-const casadi_int* ur5_elastic_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_forward_kinematics_sparsity_out(casadi_int i);
+int ur5_elastic_forward_kinematics(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_forward_kinematics_flat(const ur5_elastic_real q[6], ur5_elastic_real position[3], ur5_elastic_real rotation[9], ur5_elastic_real work[UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK]);
+int ur5_elastic_forward_kinematics_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_forward_kinematics_n_in(void);
+ur5_elastic_int ur5_elastic_forward_kinematics_n_out(void);
+const char* ur5_elastic_forward_kinematics_name_in(ur5_elastic_int i);
+const char* ur5_elastic_forward_kinematics_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_forward_kinematics_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_forward_kinematics_sparsity_out(ur5_elastic_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of wrist_3_link (6 rows per frame), base axes at the frame origin
  * inputs: q[6]
  * outputs: J[6x6]
  * operations: 184
- * work: UR5_ELASTIC_JACOBIAN_SZ_WORK = 36 reals (288 bytes, flat); 31 scalar locals * stack: at most UR5_ELASTIC_JACOBIAN_STACK_BOUND = 688 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_JACOBIAN_SZ_WORK = 36 reals (288 bytes, flat); 31 scalar locals
+ * stack: at most UR5_ELASTIC_JACOBIAN_STACK_BOUND = 688 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_JACOBIAN_SZ_ARG 1
 #define UR5_ELASTIC_JACOBIAN_SZ_RES 1
@@ -330,21 +367,23 @@ const casadi_int* ur5_elastic_forward_kinematics_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_JACOBIAN_SZ_W 0
 #define UR5_ELASTIC_JACOBIAN_SZ_WORK 36
 #define UR5_ELASTIC_JACOBIAN_STACK_BOUND 688
-int ur5_elastic_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_jacobian_flat(const casadi_real q[6], casadi_real J[36], casadi_real work[UR5_ELASTIC_JACOBIAN_SZ_WORK]);
-int ur5_elastic_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_jacobian_n_in(void);
-casadi_int ur5_elastic_jacobian_n_out(void);
-const char* ur5_elastic_jacobian_name_in(casadi_int i);
-const char* ur5_elastic_jacobian_name_out(casadi_int i);
-const casadi_int* ur5_elastic_jacobian_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
+int ur5_elastic_jacobian(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_jacobian_flat(const ur5_elastic_real q[6], ur5_elastic_real J[36], ur5_elastic_real work[UR5_ELASTIC_JACOBIAN_SZ_WORK]);
+int ur5_elastic_jacobian_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_jacobian_n_in(void);
+ur5_elastic_int ur5_elastic_jacobian_n_out(void);
+const char* ur5_elastic_jacobian_name_in(ur5_elastic_int i);
+const char* ur5_elastic_jacobian_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_jacobian_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_jacobian_sparsity_out(ur5_elastic_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x)
  * inputs: x[24]
  * outputs: p_hat[24]
  * operations: 1631
- * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 139 scalar locals * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 2272 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_OBSERVER_INIT_SZ_WORK = 24 reals (192 bytes, flat); 139 scalar locals
+ * stack: at most UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND = 2272 bytes for the flat call, excluding libm
+ * float: relative error 8.2e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_ARG 1
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_RES 1
@@ -352,21 +391,23 @@ const casadi_int* ur5_elastic_jacobian_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_W 0
 #define UR5_ELASTIC_OBSERVER_INIT_SZ_WORK 24
 #define UR5_ELASTIC_OBSERVER_INIT_STACK_BOUND 2272
-int ur5_elastic_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_observer_init_flat(const casadi_real x[24], casadi_real p_hat[24], casadi_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]);
-int ur5_elastic_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_observer_init_n_in(void);
-casadi_int ur5_elastic_observer_init_n_out(void);
-const char* ur5_elastic_observer_init_name_in(casadi_int i);
-const char* ur5_elastic_observer_init_name_out(casadi_int i);
-const casadi_int* ur5_elastic_observer_init_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
+int ur5_elastic_observer_init(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_observer_init_flat(const ur5_elastic_real x[24], ur5_elastic_real p_hat[24], ur5_elastic_real work[UR5_ELASTIC_OBSERVER_INIT_SZ_WORK]);
+int ur5_elastic_observer_init_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_observer_init_n_in(void);
+ur5_elastic_int ur5_elastic_observer_init_n_out(void);
+const char* ur5_elastic_observer_init_name_in(ur5_elastic_int i);
+const char* ur5_elastic_observer_init_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_observer_init_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_observer_init_sparsity_out(ur5_elastic_int i);
 
 /* observer_step: momentum observer, x the next sample dt later: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)); tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[24], p_hat[24], L[6], dt[1]
  * outputs: p_hat_next[24], tau_ext_hat[6]
  * operations: 1843
- * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 2576 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w
+ * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 2576 bytes for the flat call, excluding libm
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_RES 2
@@ -374,21 +415,23 @@ const casadi_int* ur5_elastic_observer_init_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_W 24
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_WORK 54
 #define UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND 2576
-int ur5_elastic_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_observer_step_flat(const casadi_real x[24], const casadi_real p_hat[24], const casadi_real L[6], const casadi_real dt[1], casadi_real p_hat_next[24], casadi_real tau_ext_hat[6], casadi_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]);
-int ur5_elastic_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_observer_step_n_in(void);
-casadi_int ur5_elastic_observer_step_n_out(void);
-const char* ur5_elastic_observer_step_name_in(casadi_int i);
-const char* ur5_elastic_observer_step_name_out(casadi_int i);
-const casadi_int* ur5_elastic_observer_step_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i);
+int ur5_elastic_observer_step(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_observer_step_flat(const ur5_elastic_real x[24], const ur5_elastic_real p_hat[24], const ur5_elastic_real L[6], const ur5_elastic_real dt[1], ur5_elastic_real p_hat_next[24], ur5_elastic_real tau_ext_hat[6], ur5_elastic_real work[UR5_ELASTIC_OBSERVER_STEP_SZ_WORK]);
+int ur5_elastic_observer_step_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_observer_step_n_in(void);
+ur5_elastic_int ur5_elastic_observer_step_n_out(void);
+const char* ur5_elastic_observer_step_name_in(ur5_elastic_int i);
+const char* ur5_elastic_observer_step_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_observer_step_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_observer_step_sparsity_out(ur5_elastic_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[24], u[6], tau_ext[6]
  * outputs: dx[24]
  * operations: 1184
- * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 1800 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK = 24 reals (192 bytes, flat); 81 scalar locals
+ * stack: at most UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND = 1800 bytes for the flat call, excluding libm
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_ARG 3
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_RES 1
@@ -396,15 +439,15 @@ const casadi_int* ur5_elastic_observer_step_sparsity_out(casadi_int i);
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_W 0
 #define UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK 24
 #define UR5_ELASTIC_DYNAMICS_LOAD_STACK_BOUND 1800
-int ur5_elastic_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int ur5_elastic_dynamics_load_flat(const casadi_real x[24], const casadi_real u[6], const casadi_real tau_ext[6], casadi_real dx[24], casadi_real work[UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
-int ur5_elastic_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int ur5_elastic_dynamics_load_n_in(void);
-casadi_int ur5_elastic_dynamics_load_n_out(void);
-const char* ur5_elastic_dynamics_load_name_in(casadi_int i);
-const char* ur5_elastic_dynamics_load_name_out(casadi_int i);
-const casadi_int* ur5_elastic_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* ur5_elastic_dynamics_load_sparsity_out(casadi_int i);
+int ur5_elastic_dynamics_load(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_dynamics_load_flat(const ur5_elastic_real x[24], const ur5_elastic_real u[6], const ur5_elastic_real tau_ext[6], ur5_elastic_real dx[24], ur5_elastic_real work[UR5_ELASTIC_DYNAMICS_LOAD_SZ_WORK]);
+int ur5_elastic_dynamics_load_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_dynamics_load_n_in(void);
+ur5_elastic_int ur5_elastic_dynamics_load_n_out(void);
+const char* ur5_elastic_dynamics_load_name_in(ur5_elastic_int i);
+const char* ur5_elastic_dynamics_load_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_out(ur5_elastic_int i);
 
 #ifdef __cplusplus
 }

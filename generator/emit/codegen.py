@@ -8,7 +8,6 @@ versions: no timestamps, no absolute paths, stable ordering.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import os
@@ -21,18 +20,16 @@ from pathlib import Path
 import casadi as ca
 import jinja2
 
+from ..families.float_accuracy import float_accuracy
 from ..families.model import GUARD_STATUSES, STIFFNESS_MIN, BuiltModel, GeneratedFunction
-from ..spec.expressions import value_at
-from ..spec.outputs import PARAMS
 from ..version import __version__
 from ..background import Background
 from .composition import print_composition
-from .cprinter import c_parameters, print_body
+from .cprinter import c_parameters, int_type, print_body, real_type
 from .escape import FILTERS, FreeText, refuse_unescaped
+from .manifest import manifest
+from .rate_check import RATE_MISMATCH, rate_check
 from .sharing import LAWS, SharedBody, share_state_terms
-
-MANIFEST_SCHEMA = "vsagen-manifest/1"
-
 
 @dataclass(frozen=True)
 class RenderedOutput:
@@ -164,7 +161,7 @@ def _domain(model: str, generated: GeneratedFunction, precision: str) -> dict | 
     guard = generated.guard_for(precision)
     if guard is None:
         return None
-    printed = print_body(guard, precision)
+    printed = print_body(guard, precision, real_type(model))
     outputs, offset = [], 0
     for k in range(guard.n_out()):
         outputs.append({"status": guard.name_out(k).upper(), "size": guard.nnz_out(k), "offset": offset})
@@ -200,9 +197,10 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str, pri
     for n, r, c in generated.outputs:
         outputs.append({"name": n, "size": r * c, "offset": offset})
         offset += r * c
-    flat = [f"const casadi_real {i['name']}[{i['size']}]" for i in inputs]
-    flat += [f"casadi_real {o['name']}[{o['size']}]" for o in outputs]
-    flat.append(f"casadi_real work[{symbol.upper()}_SZ_WORK]")
+    real = real_type(model)
+    flat = [f"const {real} {i['name']}[{i['size']}]" for i in inputs]
+    flat += [f"{real} {o['name']}[{o['size']}]" for o in outputs]
+    flat.append(f"{real} work[{symbol.upper()}_SZ_WORK]")
     domain = _domain(model, generated, precision)
     sz_w = printed.arrays if generated.steps else 0
     sz_work = offset + sz_w
@@ -220,7 +218,7 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str, pri
         "signature_in": _signature(generated.inputs), "signature_out": _signature(generated.outputs),
         "flat_parameters": ", ".join(flat),
         "null_check": " || ".join(f"!{a['name']}" for a in [{"name": "work"}, *inputs, *outputs]),
-        "parameters": c_parameters(printed) + (", casadi_real* w" if sz_w else ""),
+        "parameters": c_parameters(printed) + (f", {real}* w" if sz_w else ""),
         "abi_call": _abi_call(model, printed) + (", w" if sz_w else ""),
         "w_argument": f"work + {offset}" if sz_w else "work",  # the flat call's w: its work after the outputs
         "declarations": list(printed.declarations), "body": list(printed.lines), "n_instructions": f.n_instructions(),
@@ -231,11 +229,12 @@ def _function_data(model: str, generated: GeneratedFunction, precision: str, pri
 
 
 def _printed_bodies(functions: tuple[GeneratedFunction, ...], shared: tuple[SharedBody, ...], precision: str,
-                    elsewhere: frozenset[str]) -> tuple[dict, dict[str, list[str]]]:
+                    real: str, elsewhere: frozenset[str]) -> tuple[dict, dict[str, list[str]]]:
     """The printed body of every function not composed (but those printed `elsewhere`) and of every
     shared body, and per plain function the composed ones calling it."""
-    printed = {g.name: print_body(g.function, precision) for g in functions if not g.steps and g.name not in elsewhere}
-    printed |= {b.name: print_body(b.function, precision, outputs_given=b.in_place) for b in shared}
+    printed = {g.name: print_body(g.function, precision, real) for g in functions
+               if not g.steps and g.name not in elsewhere}
+    printed |= {b.name: print_body(b.function, precision, real, outputs_given=b.in_place) for b in shared}
     bodies = {g.name: g.function for g in functions} | {b.name: b.function for b in shared}
     shared_names = {b.name for b in shared}
     callers: dict[str, list[str]] = {}
@@ -255,71 +254,6 @@ def _shared_data(model: str, shared: tuple[SharedBody, ...], printed: dict) -> l
     return [{"symbol": f"{model}_{b.name}_body", "parameters": c_parameters(printed[b.name]),
              "declarations": list(printed[b.name].declarations), "body": list(printed[b.name].lines),
              "guard": _guard(model, list(b.callers)), "callers": list(b.callers)} for b in shared]
-
-
-def _rotors(spec) -> list[dict]:
-    """Per joint the rotor data at the default runtime parameters (DESIGN 8.3), empty without rotors."""
-    rotors = spec.drive.rotors
-    if rotors is None:
-        return []
-    defaults = {s: v for s, v in spec.runtime_parameters}
-    keys = ("mass", "spin_inertia", "transverse_inertia", "gear_ratio")
-    return [{key: value_at(getattr(rotors, key)[i], defaults) for key in keys} for i in range(spec.n)]
-
-
-def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFunction, ...],
-             functions: list[dict]) -> dict:
-    """The machine-readable description; `functions` are the `_function_data` the C of `generated` was
-    printed from."""
-    spec = model.spec
-    layout = {key: [{"name": b.name, "offset": b.offset, "size": b.size} for b in blocks]
-              for key, blocks in model.layout}
-    offset = 0
-    layout[PARAMS] = []
-    for symbol, _ in spec.runtime_parameters:
-        layout[PARAMS].append({"name": symbol.name, "offset": offset, "size": 1})
-        offset += 1
-    return {
-        "schema": MANIFEST_SCHEMA,
-        "generated_by": banner(spec.source),
-        "model": spec.name, "family": spec.family, "precision": precision,
-        "versions": {"vsagen": __version__, "casadi": ca.__version__},
-        "source": spec.source, "source_sha256": spec.source_sha256,
-        "n": spec.n, "joints": list(spec.joint_names),
-        "layout": layout,
-        "parameters": dict(spec.parameters),
-        "runtime_parameters": {s.name: v for s, v in spec.runtime_parameters},
-        "gains": dataclasses.asdict(spec.gains),
-        "ranges": {name: [list(pair) for pair in pairs] for name, pairs in spec.ranges},
-        "status_codes": {"ok": 0, "nonfinite_input": 1, "nonfinite_output": 2, "null_argument": 3, **GUARD_STATUSES},
-        "functions": [
-            {"name": g.name, "symbol": f"{spec.name}_{g.name}", "flat_symbol": f"{spec.name}_{g.name}_flat",
-             "equation": g.equation, "n_instructions": g.function.n_instructions(),
-             "sz_w": data["sz_w"], "sz_work": data["sz_work"], "stack_bound": data["stack_bound"],
-             **({"calls": data["composition"]["calls"]} if data["composition"] else {}),
-             "inputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.inputs],
-             "outputs": [{"name": n, "rows": r, "cols": c} for n, r, c in g.outputs]}
-            for g, data in zip(generated, functions)
-        ],
-        "frames": list(model.frames),
-        "z_map": list(model.z_map),
-        "top_map": list(model.top_map),
-        "extension": list(model.extension),
-        "coupling": spec.drive.coupling,
-        "design_model": spec.drive.design_model,
-        **({"transmissions": list(spec.transmissions)} if spec.transmissions else {}),
-        **({"modes": model.modes} if model.modes is not None else {}),
-        **({"disturbance": model.disturbance} if model.disturbance is not None else {}),
-        **({"control_rate_hz": spec.control_rate, "controller": "sampled"} if model.has("controller_continuous")
-           else {"controller": "continuous"} if model.has("controller") else {}),
-        "compensate_load": spec.compensate_load,  # controller and feedforward take tau_ext_hat
-        **({"limits": {limit.name: {"bound": list(limit.bound), "joints": list(limit.joints),
-                                    "feedforward_output": limit.feedforward_output} for limit in spec.limits}}
-           if spec.limits else {}),
-        "rotors": _rotors(spec),
-        "notes": list(model.notes),
-        "linearization": list(model.linearization),
-    }
 
 
 def saved(function: ca.Function) -> str:
@@ -348,21 +282,26 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     name = spec.name
     # the bodies sharing cannot change, printed on the second core while this one shares the laws' terms
     apart = tuple(g for g in model.functions if not g.steps and g.name not in LAWS)
-    printing = Background(lambda: {g.name: print_body(g.function, precision) for g in apart})
+    real = real_type(name)
+    measuring = Background(lambda: float_accuracy(model))  # and the float figures on another
+    printing = Background(lambda: {g.name: print_body(g.function, precision, real) for g in apart})
     try:
         generated, shared = share_state_terms(model.functions)
-        printed, callers = _printed_bodies(generated, shared, precision, frozenset(g.name for g in apart))
+        printed, callers = _printed_bodies(generated, shared, precision, real, frozenset(g.name for g in apart))
     except BaseException:
         printing.cancel()
+        measuring.cancel()
         raise
     printed |= printing.result()
+    accuracy = measuring.result()
     names = [g.name for g in generated]
     functions = [_function_data(name, g, precision, printed, callers.get(g.name, []), set(names[k + 1:]))
                  for k, g in enumerate(generated)]
     layout = [{"name": key, "size": sum(b.size for b in blocks), "blocks": blocks} for key, blocks in model.layout]
+    checked = rate_check(name, spec.control_rate, functions, precision)
     context = {
         "banner": FreeText(banner(spec.source)), "model": name, "MODEL": name.upper(), "family": spec.family,
-        "description": FreeText(spec.description or name), "precision": precision, "real": precision,
+        "description": FreeText(spec.description or name), "precision": precision, "real": real, "int": int_type(name),
         "n": spec.n, "functions": functions, "shared": _shared_data(name, shared, printed), "layout": layout,
         "source": FreeText(spec.source),
         "source_sha256": spec.source_sha256, "notes": list(model.notes),
@@ -377,6 +316,8 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
         "zeros_guard": _guard(name, [f["name"] for f in functions if f["reads_inputs"]]),
         "helper_guard": _guard(name, [f["name"] for f in functions]),
         "guard_statuses": [{"name": k.upper(), "value": v} for k, v in GUARD_STATUSES.items()],
+        "rate_status": {"name": RATE_MISMATCH[0].upper(), "value": RATE_MISMATCH[1]}, "rate_check": checked,
+        "accuracy": accuracy,
         "stiffness_min": f"{STIFFNESS_MIN:g}",
         "extra_cflags": " -Wdouble-promotion -Wfloat-conversion" if precision == "float" else "",
     }
@@ -386,7 +327,8 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
         "CMakeLists.txt": env.get_template("CMakeLists.txt.j2").render(context),
         "Makefile": env.get_template("Makefile.j2").render(context),
         "README.md": env.get_template("README.md.j2").render(context),
-        "manifest.json": json.dumps(manifest(model, precision, generated, functions)
+        "manifest.json": json.dumps(manifest(model, precision, generated, functions, checked, accuracy,
+                                             banner(spec.source))
                                     | ({"casadi_export": f"{name}_casadi.py"} if casadi else {}), indent=2) + "\n",
     }
     if casadi:

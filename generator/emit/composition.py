@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..families.model import GeneratedFunction
-from .cprinter import PrintedBody, c_parameters, print_body
+from .cprinter import PrintedBody, c_parameters, print_body, real_type
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,7 @@ class ComposedBody:
     calls: tuple[Call, ...]  # in order, a callee once per call
     private: tuple[dict, ...]  # the steps' own bodies: symbol, parameters, declarations, body
     prototypes: tuple[str, ...]  # the callees' bodies, declared before the call (they may come later)
+    real: str  # the C type of its values (`cprinter.real_type`)
 
 
 def print_composition(model: str, generated: GeneratedFunction, precision: str, printed: dict[str, PrintedBody],
@@ -91,7 +92,7 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
     for k, step in enumerate(generated.steps):
         if step.callee is None:
             # stored in place where every result is in w; an output of the composed function may be NULL
-            body = print_body(step.function, precision, outputs_given=not set(step.results) & set(outputs))
+            body = print_body(step.function, precision, real_type(model), outputs_given=not set(step.results) & set(outputs))
             symbol = f"{model}_{generated.name}_step{k}_body"
             private.append({"symbol": symbol, "parameters": c_parameters(body), "declarations": list(body.declarations),
                             "body": list(body.lines)})
@@ -112,7 +113,7 @@ def print_composition(model: str, generated: GeneratedFunction, precision: str, 
     inputs_read = tuple(sorted(read))
     return ComposedBody(tuple(lines), (), used, inputs_read,
                         tuple(sorted(written)), max((f.nnz_in(i) for i in inputs_read), default=0), tuple(calls),
-                        tuple(private), tuple(prototypes))
+                        tuple(private), tuple(prototypes), real_type(model))
 
 
 def _discarded(name: str, body: PrintedBody, last_read: dict[str, int], outputs: dict[str, str]) -> bool:

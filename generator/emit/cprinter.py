@@ -1,9 +1,10 @@
 """Print a CasADi SX Function as a C function body, for double or true single precision.
 
 CasADi's own printer keeps double literals and double libm calls when ``casadi_real`` is
-float. Owning the printer fixes that: every constant is printed as a literal of the target
-precision (``0.5`` / ``0.5f``) and every math call in its matching form (``sin`` / ``sinf``),
-so the float build is clean under ``-Wdouble-promotion -Wfloat-conversion``.
+float, and its ``casadi_real`` is one global name per translation unit. Owning the printer fixes
+both: every value has the model's own scalar type ``<model>_real`` (`real_type`, a typedef in its
+header), every constant is printed as a literal of the target precision (``0.5`` / ``0.5f``) and
+every math call in its matching form (``sin`` / ``sinf``), so the float build is clean under ``-Wdouble-promotion -Wfloat-conversion``.
 
 The body walks the SX algorithm (`Function.instruction_*`) in the order `schedule` gives (few
 values live at once) and emits one assignment per operation. Temporaries are scalar locals
@@ -29,7 +30,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from casadi import _casadi
+
+from ..families.tape import algorithm
 
 _UNARY_CALLS = {
     ca.OP_SIN: "sin", ca.OP_COS: "cos", ca.OP_TAN: "tan", ca.OP_ASIN: "asin", ca.OP_ACOS: "acos",
@@ -81,16 +83,28 @@ class PrintedBody:
     inputs_read: tuple[int, ...]
     outputs_written: tuple[int, ...]
     max_input_size: int  # largest nnz of an input read (for the all-zero stand-in of a NULL arg)
+    real: str  # the C type of its values (`real_type`)
     null_outputs: bool = True  # a caller may pass NULL for an output (it is stored under `if (r<o>)`)
 
 
 LOCALS_PER_LINE = 16
 
 
+def real_type(model: str) -> str:
+    """The C scalar type of a model's values, `<model>_real`: its header typedefs it to double or float,
+    so headers of two precisions declare their functions with two types in one translation unit."""
+    return f"{model}_real"
+
+
+def int_type(model: str) -> str:
+    """The model's name for CasADi's integer type (`casadi_int`, long long int), `<model>_int`."""
+    return f"{model}_int"
+
+
 def c_parameters(printed) -> str:
     """The C parameters of a printed body: its input pointers x<i>, then its output pointers r<o>."""
-    names = [f"const casadi_real* x{i}" for i in printed.inputs_read]
-    names += [f"casadi_real* r{o}" for o in printed.outputs_written]
+    names = [f"const {printed.real}* x{i}" for i in printed.inputs_read]
+    names += [f"{printed.real}* r{o}" for o in printed.outputs_written]
     return ", ".join(names) or "void"
 
 
@@ -104,17 +118,6 @@ class _Graph:
     operand: dict[int, str]
     inputs_read: tuple[int, ...]
     max_input: int
-
-
-def algorithm(function: ca.Function) -> tuple[list[int], list[list[int]], list[list[int]]]:
-    """Per instruction of `function`'s SX algorithm: its operation code, input and output registers.
-    Read through CasADi's SWIG functions directly (casadi is pinned): its Python wrappers add 0.4 µs
-    to each of the 3 reads, which was a tenth of printing the Panda elastic."""
-    n = function.n_instructions()
-    get_id, get_input, get_output = (_casadi.Function_instruction_id, _casadi.Function_instruction_input,
-                                     _casadi.Function_instruction_output)
-    return ([get_id(function, k) for k in range(n)], [get_input(function, k) for k in range(n)],
-            [get_output(function, k) for k in range(n)])
 
 
 def _graph(function: ca.Function, precision: str) -> _Graph:
@@ -247,8 +250,9 @@ def _last_uses(graph: _Graph, sequence: list, outputs_given: bool) -> dict[int, 
     return last_use
 
 
-def print_body(function: ca.Function, precision: str, outputs_given: bool = False) -> PrintedBody:
-    """The statements of `function` in `schedule`'s order, its temporaries scalar locals (`w3`).
+def print_body(function: ca.Function, precision: str, real: str, outputs_given: bool = False) -> PrintedBody:
+    """The statements of `function` in `schedule`'s order, its temporaries scalar locals (`w3`) of the
+    C type `real` (`real_type`).
 
     The operations every output needs come first; each output is then stored in a branch of its own
     (`if (r0) {...}`), which also holds the operations only that output needs when they are many
@@ -304,7 +308,7 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
                 lines.append(f"r{o}[{nz}] = {args[0]};")
             continue
         rhs = f"{args[0]} {_BINARY_OPERATORS[op]} {args[1]}" if op in _BINARY_OPERATORS \
-            else _rhs(op, args, suffix, one, zero, function, k)
+            else _rhs(op, args, suffix, one, zero, real, function, k)
         here = pop(free) if free else size
         slot[k] = here
         text[k] = f"w{here}"
@@ -318,9 +322,9 @@ def print_body(function: ca.Function, precision: str, outputs_given: bool = Fals
         for o in written:
             lines += [f"r{o}[{nz}] = {zero};" for nz in range(function.nnz_out(o)) if nz not in stores[o]]
     names = [f"w{i}" for i in range(size)]
-    declarations = tuple(f"casadi_real {', '.join(names[i:i + LOCALS_PER_LINE])};"
+    declarations = tuple(f"{real} {', '.join(names[i:i + LOCALS_PER_LINE])};"
                          for i in range(0, len(names), LOCALS_PER_LINE))
-    return PrintedBody(tuple(lines), size, declarations, graph.inputs_read, written, graph.max_input,
+    return PrintedBody(tuple(lines), size, declarations, graph.inputs_read, written, graph.max_input, real,
                        not outputs_given)
 
 
@@ -332,7 +336,7 @@ def arity(op: int) -> int:
 ARITY = {op: arity(op) for op in _KNOWN - {ca.OP_INPUT, ca.OP_CONST}}  # an operation's operand count (output: 1)
 
 
-def _rhs(op: int, a: list[str], suffix: str, one: str, zero: str, function: ca.Function, k: int) -> str:
+def _rhs(op: int, a: list[str], suffix: str, one: str, zero: str, real: str, function: ca.Function, k: int) -> str:
     if op in _BINARY_OPERATORS:
         return f"{a[0]} {_BINARY_OPERATORS[op]} {a[1]}"
     if op in _UNARY_CALLS:
@@ -340,7 +344,7 @@ def _rhs(op: int, a: list[str], suffix: str, one: str, zero: str, function: ca.F
     if op in _BINARY_CALLS:
         return f"{_BINARY_CALLS[op]}{suffix}({a[0]}, {a[1]})"
     if op in _COMPARISONS:
-        return f"(casadi_real)({a[0]} {_COMPARISONS[op]} {a[1]})"
+        return f"({real})({a[0]} {_COMPARISONS[op]} {a[1]})"
     if op == ca.OP_NEG:
         return f"-{a[0]}"
     if op == ca.OP_SQ:
@@ -352,7 +356,7 @@ def _rhs(op: int, a: list[str], suffix: str, one: str, zero: str, function: ca.F
     if op == ca.OP_ASSIGN:
         return a[0]
     if op == ca.OP_NOT:
-        return f"(casadi_real)(!{a[0]})"
+        return f"({real})(!{a[0]})"
     if op == ca.OP_SIGN:
         return f"({a[0]} > {zero} ? {one} : ({a[0]} < {zero} ? -{one} : {zero}))"
     if op == ca.OP_IF_ELSE_ZERO:

@@ -28,8 +28,9 @@ from dataclasses import dataclass
 import casadi as ca
 
 from ..families.model import GeneratedFunction, Step
+from ..families.tape import algorithm
 from ..spec.outputs import PARAMS
-from .cprinter import ARITY, algorithm
+from .cprinter import ARITY
 
 LAWS = ("linearizing_control", "controller", "controller_continuous")
 STATE_TERMS = "state_terms"

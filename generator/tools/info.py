@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..errors import UserError
+from ..families.float_accuracy import WARN_DIGITS, float_accuracy
 from ..families.model import BuiltModel
 from ..spec.outputs import PARAMS
 from .identification.regressor import equation_regressor, structural_base
@@ -23,14 +24,18 @@ def describe(model: BuiltModel) -> str:
     if spec.runtime_parameters:
         parts = ", ".join(f"{s.name}={v:g}" for s, v in spec.runtime_parameters)
         lines.append(f"  {PARAMS} ({len(spec.runtime_parameters)}): {parts}")
-    lines.append("functions:")
+    lines.append(f"functions (float: the relative error of a float build and the significant digits it keeps; "
+                 f"* fewer than {WARN_DIGITS:g}):")
     width = max(len(g.name) for g in model.functions)
-    lines.append(f"  {'name'.ljust(width)}  {'operations':>10}  equation")
+    lines.append(f"  {'name'.ljust(width)}  {'operations':>10}  {'float':>7}  {'digits':>6}  equation")
     total = 0
+    accuracy = float_accuracy(model)
     for g in model.functions:
         count = g.function.n_instructions()
         total += count
-        lines.append(f"  {g.name.ljust(width)}  {count:>10}  {g.equation}")
+        a = accuracy[g.name]
+        digits = f"{a['significant_digits']:.1f}" + ("*" if a["significant_digits"] < WARN_DIGITS else " ")
+        lines.append(f"  {g.name.ljust(width)}  {count:>10}  {a['relative_error']:7.1e}  {digits:>6}  {g.equation}")
     lines.append(f"  {'total'.ljust(width)}  {total:>10}")
     if model.linearization:
         lines.append("linearization:")

@@ -2,7 +2,8 @@
 
 `Library.call` goes through CasADi's external ABI (arg/res pointer arrays, a work array of
 the size `_work` reports); `Library.call_flat` through the flat firmware API with its status
-code and a caller-provided work buffer of `<FN>_SZ_WORK` reals.
+code and a caller-provided work buffer of `<FN>_SZ_WORK` reals; `Library.call_checked` through
+the sampled law's `<model>_controller_checked(dt, ...)` (manifest `rate_check`).
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ class Library:
         self.real = ctypes.c_float if manifest["precision"] == "float" else ctypes.c_double
         self.dtype = np.float32 if manifest["precision"] == "float" else np.float64
         self.flat_work = {f["name"]: f["sz_work"] for f in manifest["functions"]}
+        self.rate_check = manifest.get("rate_check")
 
     def _buffers(self, info: FunctionInfo, inputs):
         args = [np.ascontiguousarray(np.asarray(v, dtype=self.dtype).reshape(r, c).ravel(order="F"))
@@ -111,13 +113,20 @@ class Library:
     def call_flat(self, name: str, *inputs, null: int | None = None) -> tuple[int, list[np.ndarray]]:
         """Status and outputs of the flat API; outputs start as 12345 to show if they were touched.
         `null`: the position (inputs, outputs, work) of a pointer passed as NULL instead."""
+        return self._flat(self.functions[name].symbol + "_flat", name, inputs, null, ())
+
+    def call_checked(self, dt: float, *inputs) -> tuple[int, list[np.ndarray]]:
+        """Status and outputs of `<model>_controller_checked(dt, <controller_flat's arguments>)`."""
+        return self._flat(self.rate_check["symbol"], self.rate_check["law"], inputs, None, (self.real(dt),))
+
+    def _flat(self, symbol: str, name: str, inputs, null: int | None, leading: tuple) -> tuple[int, list[np.ndarray]]:
         info = self.functions[name]
         args, outs = self._buffers(info, inputs)
         pointer = ctypes.POINTER(self.real)
-        fn = getattr(self.lib, info.symbol + "_flat")
+        fn = getattr(self.lib, symbol)
         fn.restype = ctypes.c_int
         work = self._work(self.flat_work[name])
         pointers = [a.ctypes.data_as(pointer) for a in [*args, *outs, work]]
         if null is not None:
             pointers[null] = pointer()
-        return fn(*pointers), self._shape(info, outs)
+        return fn(*leading, *pointers), self._shape(info, outs)

@@ -39,7 +39,7 @@ from .observer import observer
 from .plant import plant
 from .regressors import regressors
 from .results import CheckResult, measured, relative_error, worst
-from .rounding import float_checks
+from .rounding import float_checks, stated_checks
 from .sampled import sampled
 from .zero_dynamics import zero_dynamics
 
@@ -195,6 +195,8 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
             results.append(flat_status_checks(model, double, Sampler(spec, seed + 4, extra), samples))
         if builds["float"] is not None:
             results += float_checks(model, builds["float"], Sampler(spec, seed + 3, extra), samples, seed)
+            results += stated_checks(model, builds["float"], json.loads(rendered.as_dict()["manifest.json"])
+                                     ["float_accuracy"])
             results.append(flat_status_checks(model, builds["float"], Sampler(spec, seed + 5, extra), samples, "C float"))
     return results
 

@@ -18,8 +18,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..families.float_accuracy import FLOAT_UNIT, sample_points
 from ..families.samples import arguments, evaluate
-from .results import CheckResult, measured, relative_error
+from .results import CheckResult, measured, relative_error, worst
 
 _EXACT = {ca.OP_ASSIGN, ca.OP_NEG, ca.OP_FABS, ca.OP_SIGN, ca.OP_NOT, ca.OP_IF_ELSE_ZERO, ca.OP_LT, ca.OP_LE,
           ca.OP_EQ, ca.OP_NE, ca.OP_AND, ca.OP_OR}
@@ -74,6 +75,31 @@ SPREAD_SAFETY = 8.0
 FLOAT_FLOOR = 16 * FLOAT_EPSILON
 # a spread above this makes a function ill-conditioned in single precision (fails a float model)
 ILL_CONDITIONED = 1e-3
+
+
+# The compiled float C's error at the points of the manifest's `float_accuracy` (the graph replayed in
+# float32 there, `families.float_accuracy`) against that figure: libm's float functions and the
+# figure's two digits make them differ; measured RATIO_RANGE over every function of the shipped models.
+STATED_FACTOR = 2.0
+
+
+def _compiled_error(model, library, generated, args) -> float:
+    exact = evaluate(generated.function, args)
+    return max((relative_error(a, b) for a, b in zip(library.call(generated.name, *args), exact)), default=0.0)
+
+
+def stated_checks(model, library, stated: dict[str, dict]) -> list[CheckResult]:
+    """Per function the compiled float C's error at the points of the manifest's float_accuracy
+    (`sample_points`) within STATED_FACTOR times the stated relative error (at least FLOAT_FLOOR)."""
+    results = []
+    for name, points in sample_points(model).items():
+        generated = model.generated(name)
+        largest = worst([min(1.0, max(_compiled_error(model, library, generated, args), FLOAT_UNIT)) for args in points])
+        figure = stated[name]["relative_error"]
+        results.append(measured(f"C float {name} error <= {STATED_FACTOR:g} x manifest float_accuracy ({figure:.1e})",
+                                largest, max(FLOAT_FLOOR, STATED_FACTOR * figure),
+                                "the manifest understates the float error at its own points: a vsagen bug"))
+    return results
 
 
 def float_checks(model, library, sampler, samples: int, seed: int = 0) -> list[CheckResult]:

@@ -1,0 +1,136 @@
+"""What a float build keeps of each function: its SX algorithm replayed in single precision.
+
+The float C computes every operation of the algorithm on float operands into a float (round to
+nearest; constants are float literals, math calls their float forms sinf, sqrtf, …; no contraction
+under -std=c99). Replaying the same instructions with numpy float32, over SAMPLES seeded in-domain
+inputs at once (one vectorized numpy operation per instruction), gives those results without a
+compiler, and against the double graph at the same float-rounded inputs the error a float build has
+there (`sample_points`):
+
+    e = max over the samples and outputs of  max|y_float − y| / max(1, max|y|)
+
+(`verify.results.relative_error`, the measure of `vsagen check`), and the significant digits it
+leaves, d = −log10 e (at most float's 7.2). Well-conditioned functions keep 6 to 7 digits; a
+function whose formula cancels in single precision keeps fewer (link1_elastic's α: about 3). The
+figure is a property of the graph and the seed, so the manifest stays byte-identical on rebuild
+(rounded to two significant digits against libm's last-bit differences between machines);
+`vsagen check` evaluates the compiled float C at the same points and holds it to the figure
+(`verify.rounding`). The figure is the worst of SAMPLES points, not a bound: a function whose
+error has a heavy tail over its domain (a cancellation near some states) can exceed it elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+from casadi import _casadi
+
+from ..spec.sampling import Sampler
+from .model import BuiltModel
+from .samples import arguments, evaluate
+from .tape import algorithm
+
+SAMPLES = 8
+SEED = 42
+WARN_DIGITS = 4.0  # `vsagen build` of a float model warns about a function that keeps fewer
+FLOAT_UNIT = 2.0 ** -24  # float's unit roundoff: no function is stated better than this
+_F = np.float32
+
+
+def _where(condition):
+    return condition.astype(_F)
+
+
+_UNARY = {
+    ca.OP_SIN: np.sin, ca.OP_COS: np.cos, ca.OP_TAN: np.tan, ca.OP_ASIN: np.arcsin, ca.OP_ACOS: np.arccos,
+    ca.OP_ATAN: np.arctan, ca.OP_SINH: np.sinh, ca.OP_COSH: np.cosh, ca.OP_TANH: np.tanh,
+    ca.OP_ASINH: np.arcsinh, ca.OP_ACOSH: np.arccosh, ca.OP_ATANH: np.arctanh, ca.OP_EXP: np.exp,
+    ca.OP_LOG: np.log, ca.OP_SQRT: np.sqrt, ca.OP_FABS: np.abs, ca.OP_FLOOR: np.floor, ca.OP_CEIL: np.ceil,
+    ca.OP_EXPM1: np.expm1, ca.OP_LOG1P: np.log1p, ca.OP_NEG: np.negative, ca.OP_ASSIGN: lambda a: a,
+    ca.OP_SQ: lambda a: a * a, ca.OP_TWICE: lambda a: a + a, ca.OP_INV: lambda a: _F(1) / a,
+    ca.OP_NOT: lambda a: _where(a == 0), ca.OP_SIGN: np.sign,
+    ca.OP_ERF: lambda a: np.vectorize(math.erf, otypes=[float])(a).astype(_F),
+}
+_BINARY = {
+    ca.OP_ADD: np.add, ca.OP_SUB: np.subtract, ca.OP_MUL: np.multiply, ca.OP_DIV: np.divide,
+    ca.OP_POW: np.power, ca.OP_CONSTPOW: np.power, ca.OP_ATAN2: np.arctan2, ca.OP_FMIN: np.fmin,
+    ca.OP_FMAX: np.fmax, ca.OP_HYPOT: np.hypot, ca.OP_FMOD: np.fmod, ca.OP_COPYSIGN: np.copysign,
+    ca.OP_LT: lambda a, b: _where(a < b), ca.OP_LE: lambda a, b: _where(a <= b),
+    ca.OP_EQ: lambda a, b: _where(a == b), ca.OP_NE: lambda a, b: _where(a != b),
+    ca.OP_AND: lambda a, b: _where((a != 0) & (b != 0)), ca.OP_OR: lambda a, b: _where((a != 0) | (b != 0)),
+    ca.OP_IF_ELSE_ZERO: lambda a, b: np.where(a != 0, b, _F(0)),
+}
+
+
+def replay_float(function: ca.Function, inputs: list[np.ndarray]) -> list[np.ndarray]:
+    """`function` evaluated in float32, every instruction rounded as the float C rounds it; `inputs[i]`
+    holds input i's nonzeros by sample (nnz × samples, float32), the outputs come back the same way
+    (float32 operands give float32 results: numpy keeps the precision, as C does for float)."""
+    ops, ins, outs = algorithm(function)
+    samples = inputs[0].shape[1] if inputs else 1
+    registers: list = [None] * function.sz_w()
+    results = [np.zeros((function.nnz_out(o), samples), dtype=_F) for o in range(function.n_out())]
+    constant = _casadi.Function_instruction_constant
+    unary, binary = _UNARY.get, _BINARY.get
+    with np.errstate(all="ignore"):  # an overflow is an error of the float build: it shows as inf
+        for k, (op, i, o) in enumerate(zip(ops, ins, outs)):
+            two = binary(op)
+            if two is not None:
+                registers[o[0]] = two(registers[i[0]], registers[i[1]])
+            elif op == ca.OP_INPUT:
+                registers[o[0]] = inputs[i[0]][i[1]]
+            elif op == ca.OP_CONST:
+                registers[o[0]] = _F(constant(function, k))
+            elif op == ca.OP_OUTPUT:
+                results[o[0]][o[1]] = registers[i[0]]
+            else:
+                registers[o[0]] = unary(op)(registers[i[0]])
+    return results
+
+
+def function_accuracy(function: ca.Function, samples: list[list[np.ndarray]]) -> float:
+    """e of the docstring for `function` at `samples` (each a list of float-rounded input arrays)."""
+    stacked = [np.stack([np.asarray(s[i], dtype=float).reshape(-1, order="F") for s in samples], axis=1).astype(_F)
+               for i in range(function.n_in())]
+    floats = replay_float(function, stacked)
+    error = 0.0
+    for j, args in enumerate(samples):
+        for o, exact in enumerate(evaluate(function, args)):
+            exact = np.asarray(exact, dtype=float).reshape(-1, order="F")
+            if exact.size == 0:
+                continue
+            got = floats[o][:, j].astype(float)
+            scale = max(1.0, float(np.max(np.abs(exact))))
+            error = max(error, float(np.max(np.abs(got - exact))) / scale if np.all(np.isfinite(got)) else 1.0)
+    return min(1.0, max(error, FLOAT_UNIT))
+
+
+def sample_points(model: BuiltModel) -> dict[str, list[list[np.ndarray]]]:
+    """Per function (the manifest's order) the SAMPLES float-rounded input lists the figures are taken at
+    (Sampler seed SEED): `vsagen check` evaluates the compiled float C at the same points."""
+    sampler = Sampler(model.spec, SEED, model.extra_state)
+    return {g.name: [arguments(model, g, sampler, np.float32) for _ in range(SAMPLES)] for g in model.functions}
+
+
+def stated_figures(error: float) -> dict[str, float]:
+    """A function's manifest entry: e to two significant digits, and −log10 of that to one decimal."""
+    error = float(f"{error:.2g}")
+    return {"relative_error": error, "significant_digits": round(-math.log10(error), 1)}
+
+
+def float_accuracy(model: BuiltModel) -> dict[str, dict[str, float]]:
+    """Per function (the manifest's order) its float `relative_error` and `significant_digits`."""
+    points = sample_points(model)
+    return {g.name: stated_figures(function_accuracy(g.function, points[g.name])) for g in model.functions}
+
+
+def float_warning(accuracy: dict[str, dict[str, float]]) -> str | None:
+    """One line naming the functions a float build leaves fewer than WARN_DIGITS digits, or None."""
+    few = [f"{name} {a['significant_digits']:.1f} (relative error {a['relative_error']:.1e})"
+           for name, a in accuracy.items() if a["significant_digits"] < WARN_DIGITS]
+    if not few:
+        return None
+    return (f"warning: in float, {', '.join(few)} significant digits, fewer than {WARN_DIGITS:g}: "
+            "ill-conditioned in single precision (use precision: double, or rescale)")
