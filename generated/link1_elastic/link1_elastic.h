@@ -359,7 +359,7 @@ const link1_elastic_int* link1_elastic_observer_init_sparsity_out(link1_elastic_
  * operations: 66
  * work: LINK1_ELASTIC_OBSERVER_STEP_SZ_WORK = 9 reals (72 bytes, flat); calls link1_elastic_observer_init_body, link1_elastic_observer_step_step1_body, the values between them in w
  * stack: at most LINK1_ELASTIC_OBSERVER_STEP_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.2e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define LINK1_ELASTIC_OBSERVER_STEP_SZ_RES 2

@@ -85,7 +85,7 @@ extern "C" {
  * operations: 1932
  * work: PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
- * float: relative error 2.4e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.3e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_ARG 2
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_SZ_RES 1
@@ -109,7 +109,7 @@ const panda_elastic_complete_int* panda_elastic_complete_dynamics_sparsity_out(p
  * operations: 3517
  * work: PANDA_ELASTIC_COMPLETE_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
- * float: relative error 7.8e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.8e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_PSI_SZ_RES 1
@@ -133,7 +133,7 @@ const panda_elastic_complete_int* panda_elastic_complete_psi_sparsity_out(panda_
  * operations: 2128
  * work: PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 187 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_PSI_INV_STACK_BOUND = 2912 bytes for the flat call, excluding libm
- * float: relative error 2.3e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.6e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_PSI_INV_SZ_RES 1
@@ -157,7 +157,7 @@ const panda_elastic_complete_int* panda_elastic_complete_psi_inv_sparsity_out(pa
  * operations: 5500
  * work: PANDA_ELASTIC_COMPLETE_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_complete_alpha_decoupling_body, the values between them in w
  * stack: at most PANDA_ELASTIC_COMPLETE_ALPHA_STACK_BOUND = 5520 bytes for the flat call, excluding libm
- * float: relative error 3.3e-06, 5.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.0e-06, 5.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_ALPHA_SZ_RES 1
@@ -229,7 +229,7 @@ const panda_elastic_complete_int* panda_elastic_complete_alpha_decoupling_sparsi
  * operations: 5614
  * work: PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_complete_state_terms_body, panda_elastic_complete_linearizing_control_tail_body, the values between them in w
  * stack: at most PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 5832 bytes for the flat call, excluding libm
- * float: relative error 5.0e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
@@ -311,7 +311,7 @@ int panda_elastic_complete_controller_checked(panda_elastic_complete_real dt, co
  * operations: 5730
  * work: PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_complete_state_terms_body, panda_elastic_complete_controller_continuous_tail_body, the values between them in w
  * stack: at most PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 5896 bytes for the flat call, excluding libm
- * float: relative error 5.4e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-05, 4.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -383,7 +383,7 @@ const panda_elastic_complete_int* panda_elastic_complete_energy_sparsity_out(pan
  * operations: 162
  * work: PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
- * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
@@ -407,7 +407,7 @@ const panda_elastic_complete_int* panda_elastic_complete_forward_kinematics_spar
  * operations: 228
  * work: PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_JACOBIAN_SZ_RES 1
@@ -431,7 +431,7 @@ const panda_elastic_complete_int* panda_elastic_complete_jacobian_sparsity_out(p
  * operations: 3505
  * work: PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
- * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 7.0e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_INIT_SZ_RES 1
@@ -455,7 +455,7 @@ const panda_elastic_complete_int* panda_elastic_complete_observer_init_sparsity_
  * operations: 3751
  * work: PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_complete_observer_init_body, panda_elastic_complete_observer_step_step1_body, the values between them in w
  * stack: at most PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
- * float: relative error 3.6e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.1e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_ELASTIC_COMPLETE_OBSERVER_STEP_SZ_RES 2
@@ -479,7 +479,7 @@ const panda_elastic_complete_int* panda_elastic_complete_observer_step_sparsity_
  * operations: 2037
  * work: PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
- * float: relative error 4.3e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.1e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_ELASTIC_COMPLETE_DYNAMICS_LOAD_SZ_RES 1

@@ -133,7 +133,7 @@ const panda_elastic_friction_int* panda_elastic_friction_psi_sparsity_out(panda_
  * operations: 2128
  * work: PANDA_ELASTIC_FRICTION_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 187 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_PSI_INV_STACK_BOUND = 2912 bytes for the flat call, excluding libm
- * float: relative error 1.6e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.5e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_PSI_INV_SZ_RES 1
@@ -157,7 +157,7 @@ const panda_elastic_friction_int* panda_elastic_friction_psi_inv_sparsity_out(pa
  * operations: 5531
  * work: PANDA_ELASTIC_FRICTION_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_friction_alpha_decoupling_body, the values between them in w
  * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_STACK_BOUND = 5520 bytes for the flat call, excluding libm
- * float: relative error 7.6e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.5e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_SZ_RES 1
@@ -205,7 +205,7 @@ const panda_elastic_friction_int* panda_elastic_friction_decoupling_sparsity_out
  * operations: 5872
  * work: PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_WORK = 56 reals (448 bytes, flat); 383 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_STACK_BOUND = 5280 bytes for the flat call, excluding libm
- * float: relative error 5.4e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.6e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_ALPHA_DECOUPLING_SZ_RES 2
@@ -229,7 +229,7 @@ const panda_elastic_friction_int* panda_elastic_friction_alpha_decoupling_sparsi
  * operations: 5645
  * work: PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_linearizing_control_tail_body, the values between them in w
  * stack: at most PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_STACK_BOUND = 5832 bytes for the flat call, excluding libm
- * float: relative error 2.3e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.7e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_FRICTION_LINEARIZING_CONTROL_SZ_RES 1
@@ -311,7 +311,7 @@ int panda_elastic_friction_controller_checked(panda_elastic_friction_real dt, co
  * operations: 5761
  * work: PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_WORK = 83 reals (664 bytes, flat); calls panda_elastic_friction_state_terms_body, panda_elastic_friction_controller_continuous_tail_body, the values between them in w
  * stack: at most PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_STACK_BOUND = 5896 bytes for the flat call, excluding libm
- * float: relative error 9.2e-06, 5.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.4e-06, 5.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_ELASTIC_FRICTION_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -335,7 +335,7 @@ const panda_elastic_friction_int* panda_elastic_friction_controller_continuous_s
  * operations: 162
  * work: PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
- * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_FORWARD_KINEMATICS_SZ_RES 2
@@ -359,7 +359,7 @@ const panda_elastic_friction_int* panda_elastic_friction_forward_kinematics_spar
  * operations: 228
  * work: PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_JACOBIAN_SZ_RES 1
@@ -383,7 +383,7 @@ const panda_elastic_friction_int* panda_elastic_friction_jacobian_sparsity_out(p
  * operations: 3505
  * work: PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
- * float: relative error 5.3e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.7e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_FRICTION_OBSERVER_INIT_SZ_RES 1
@@ -431,7 +431,7 @@ const panda_elastic_friction_int* panda_elastic_friction_observer_step_sparsity_
  * operations: 2068
  * work: PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
- * float: relative error 1.3e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_ELASTIC_FRICTION_DYNAMICS_LOAD_SZ_RES 1

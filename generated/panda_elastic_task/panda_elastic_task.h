@@ -114,7 +114,7 @@ const panda_elastic_task_int* panda_elastic_task_dynamics_sparsity_out(panda_ela
  * operations: 4918
  * work: PANDA_ELASTIC_TASK_PSI_SZ_WORK = 28 reals (224 bytes, flat); 280 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_PSI_STACK_BOUND = 4032 bytes for the flat call, excluding libm
- * float: relative error 3.1e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.0e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_PSI_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_PSI_SZ_RES 1
@@ -138,7 +138,7 @@ const panda_elastic_task_int* panda_elastic_task_psi_sparsity_out(panda_elastic_
  * operations: 12622
  * work: PANDA_ELASTIC_TASK_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 366 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_PSI_INV_STACK_BOUND = 5192 bytes for the flat call, excluding libm
- * float: relative error 2.7e-04, 3.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.2e-04, 3.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_PSI_INV_SZ_RES 1
@@ -162,7 +162,7 @@ const panda_elastic_task_int* panda_elastic_task_psi_inv_sparsity_out(panda_elas
  * operations: 7904
  * work: PANDA_ELASTIC_TASK_ALPHA_SZ_WORK = 7 reals (56 bytes, flat); calls panda_elastic_task_alpha_decoupling_body, the values between them in w
  * stack: at most PANDA_ELASTIC_TASK_ALPHA_STACK_BOUND = 5976 bytes for the flat call, excluding libm
- * float: relative error 2.2e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.7e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_ALPHA_SZ_RES 1
@@ -234,7 +234,7 @@ const panda_elastic_task_int* panda_elastic_task_alpha_decoupling_sparsity_out(p
  * operations: 8265
  * work: PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_WORK = 7 reals (56 bytes, flat); 409 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_STACK_BOUND = 5704 bytes for the flat call, excluding libm
- * float: relative error 1.0e-04, 4.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.4e-04, 3.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_ELASTIC_TASK_LINEARIZING_CONTROL_SZ_RES 1
@@ -258,7 +258,7 @@ const panda_elastic_task_int* panda_elastic_task_linearizing_control_sparsity_ou
  * operations: 15556
  * work: PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_WORK = 42 reals (336 bytes, flat); 664 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_FEEDFORWARD_STACK_BOUND = 9104 bytes for the flat call, excluding libm
- * float: relative error 2.1e-02, 1.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.1e-01, 1.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_FEEDFORWARD_SZ_RES 6
@@ -282,7 +282,7 @@ const panda_elastic_task_int* panda_elastic_task_feedforward_sparsity_out(panda_
  * operations: 17661
  * work: PANDA_ELASTIC_TASK_CONTROLLER_SZ_WORK = 193 reals (1544 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_step0_tail_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w
  * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_STACK_BOUND = 6976 bytes for the flat call, excluding libm
- * float: relative error 5.6e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-05, 4.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_SZ_RES 1
@@ -316,7 +316,7 @@ int panda_elastic_task_controller_checked(panda_elastic_task_real dt, const pand
  * operations: 8812
  * work: PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_WORK = 130 reals (1040 bytes, flat); calls panda_elastic_task_state_terms_body, panda_elastic_task_controller_continuous_tail_body, the values between them in w
  * stack: at most PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_STACK_BOUND = 6976 bytes for the flat call, excluding libm
- * float: relative error 8.3e-06, 5.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.7e-05, 4.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PANDA_ELASTIC_TASK_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -340,7 +340,7 @@ const panda_elastic_task_int* panda_elastic_task_controller_continuous_sparsity_
  * operations: 162
  * work: PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
- * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.9e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_FORWARD_KINEMATICS_SZ_RES 2
@@ -364,7 +364,7 @@ const panda_elastic_task_int* panda_elastic_task_forward_kinematics_sparsity_out
  * operations: 228
  * work: PANDA_ELASTIC_TASK_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_JACOBIAN_SZ_RES 1
@@ -388,7 +388,7 @@ const panda_elastic_task_int* panda_elastic_task_jacobian_sparsity_out(panda_ela
  * operations: 3505
  * work: PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals
  * stack: at most PANDA_ELASTIC_TASK_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
- * float: relative error 5.7e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.6e-06, 5.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_ELASTIC_TASK_OBSERVER_INIT_SZ_RES 1

@@ -94,7 +94,7 @@ extern "C" {
  * operations: 1908
  * work: PANDA_MIXED_DYNAMICS_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_MIXED_DYNAMICS_STACK_BOUND = 1816 bytes for the flat call, excluding libm
- * float: relative error 2.4e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.3e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_DYNAMICS_SZ_ARG 2
 #define PANDA_MIXED_DYNAMICS_SZ_RES 1
@@ -118,7 +118,7 @@ const panda_mixed_int* panda_mixed_dynamics_sparsity_out(panda_mixed_int i);
  * operations: 3504
  * work: PANDA_MIXED_PSI_SZ_WORK = 28 reals (224 bytes, flat); 188 scalar locals
  * stack: at most PANDA_MIXED_PSI_STACK_BOUND = 2928 bytes for the flat call, excluding libm
- * float: relative error 7.7e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.0e-06, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_PSI_SZ_ARG 1
 #define PANDA_MIXED_PSI_SZ_RES 1
@@ -142,7 +142,7 @@ const panda_mixed_int* panda_mixed_psi_sparsity_out(panda_mixed_int i);
  * operations: 2115
  * work: PANDA_MIXED_PSI_INV_SZ_WORK = 28 reals (224 bytes, flat); 181 scalar locals
  * stack: at most PANDA_MIXED_PSI_INV_STACK_BOUND = 2840 bytes for the flat call, excluding libm
- * float: relative error 6.7e-05, 4.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.7e-05, 4.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_PSI_INV_SZ_ARG 1
 #define PANDA_MIXED_PSI_INV_SZ_RES 1
@@ -190,7 +190,7 @@ const panda_mixed_int* panda_mixed_alpha_sparsity_out(panda_mixed_int i);
  * operations: 1078
  * work: PANDA_MIXED_DECOUPLING_SZ_WORK = 49 reals (392 bytes, flat); calls panda_mixed_alpha_decoupling_body, the values between them in w
  * stack: at most PANDA_MIXED_DECOUPLING_STACK_BOUND = 5488 bytes for the flat call, excluding libm
- * float: relative error 3.5e-06, 5.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.5e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_DECOUPLING_SZ_ARG 1
 #define PANDA_MIXED_DECOUPLING_SZ_RES 1
@@ -238,7 +238,7 @@ const panda_mixed_int* panda_mixed_alpha_decoupling_sparsity_out(panda_mixed_int
  * operations: 5576
  * work: PANDA_MIXED_LINEARIZING_CONTROL_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_linearizing_control_tail_body, the values between them in w
  * stack: at most PANDA_MIXED_LINEARIZING_CONTROL_STACK_BOUND = 5800 bytes for the flat call, excluding libm
- * float: relative error 2.0e-05, 4.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.7e-05, 4.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_ARG 2
 #define PANDA_MIXED_LINEARIZING_CONTROL_SZ_RES 1
@@ -262,7 +262,7 @@ const panda_mixed_int* panda_mixed_linearizing_control_sparsity_out(panda_mixed_
  * operations: 3528
  * work: PANDA_MIXED_FEEDFORWARD_SZ_WORK = 21 reals (168 bytes, flat); 342 scalar locals
  * stack: at most PANDA_MIXED_FEEDFORWARD_STACK_BOUND = 5032 bytes for the flat call, excluding libm
- * float: relative error 8.7e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.6e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_FEEDFORWARD_SZ_ARG 5
 #define PANDA_MIXED_FEEDFORWARD_SZ_RES 6
@@ -286,7 +286,7 @@ const panda_mixed_int* panda_mixed_feedforward_sparsity_out(panda_mixed_int i);
  * operations: 11419
  * work: PANDA_MIXED_CONTROLLER_SZ_WORK = 143 reals (1144 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_step0_tail_body, panda_mixed_controller_continuous_tail_body, the values between them in w
  * stack: at most PANDA_MIXED_CONTROLLER_STACK_BOUND = 5864 bytes for the flat call, excluding libm
- * float: relative error 3.1e-05, 4.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.9e-05, 4.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_CONTROLLER_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_SZ_RES 1
@@ -320,7 +320,7 @@ int panda_mixed_controller_checked(panda_mixed_real dt, const panda_mixed_real x
  * operations: 5692
  * work: PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_WORK = 80 reals (640 bytes, flat); calls panda_mixed_state_terms_body, panda_mixed_controller_continuous_tail_body, the values between them in w
  * stack: at most PANDA_MIXED_CONTROLLER_CONTINUOUS_STACK_BOUND = 5864 bytes for the flat call, excluding libm
- * float: relative error 2.8e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.2e-06, 5.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_ARG 6
 #define PANDA_MIXED_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -416,7 +416,7 @@ const panda_mixed_int* panda_mixed_forward_kinematics_sparsity_out(panda_mixed_i
  * operations: 228
  * work: PANDA_MIXED_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
  * stack: at most PANDA_MIXED_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_JACOBIAN_SZ_ARG 1
 #define PANDA_MIXED_JACOBIAN_SZ_RES 1
@@ -440,7 +440,7 @@ const panda_mixed_int* panda_mixed_jacobian_sparsity_out(panda_mixed_int i);
  * operations: 3492
  * work: PANDA_MIXED_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 190 scalar locals
  * stack: at most PANDA_MIXED_OBSERVER_INIT_STACK_BOUND = 2952 bytes for the flat call, excluding libm
- * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_MIXED_OBSERVER_INIT_SZ_RES 1
@@ -464,7 +464,7 @@ const panda_mixed_int* panda_mixed_observer_init_sparsity_out(panda_mixed_int i)
  * operations: 3738
  * work: PANDA_MIXED_OBSERVER_STEP_SZ_WORK = 63 reals (504 bytes, flat); calls panda_mixed_observer_init_body, panda_mixed_observer_step_step1_body, the values between them in w
  * stack: at most PANDA_MIXED_OBSERVER_STEP_STACK_BOUND = 3256 bytes for the flat call, excluding libm
- * float: relative error 2.3e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PANDA_MIXED_OBSERVER_STEP_SZ_RES 2
@@ -488,7 +488,7 @@ const panda_mixed_int* panda_mixed_observer_step_sparsity_out(panda_mixed_int i)
  * operations: 2013
  * work: PANDA_MIXED_DYNAMICS_LOAD_SZ_WORK = 28 reals (224 bytes, flat); 85 scalar locals
  * stack: at most PANDA_MIXED_DYNAMICS_LOAD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
- * float: relative error 6.5e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.3e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_ARG 3
 #define PANDA_MIXED_DYNAMICS_LOAD_SZ_RES 1

@@ -103,7 +103,7 @@ const panda_rigid_int* panda_rigid_dynamics_sparsity_out(panda_rigid_int i);
  * operations: 616
  * work: PANDA_RIGID_MASS_MATRIX_SZ_WORK = 49 reals (392 bytes, flat); 58 scalar locals
  * stack: at most PANDA_RIGID_MASS_MATRIX_STACK_BOUND = 1032 bytes for the flat call, excluding libm
- * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_MASS_MATRIX_SZ_ARG 1
 #define PANDA_RIGID_MASS_MATRIX_SZ_RES 1
@@ -151,7 +151,7 @@ const panda_rigid_int* panda_rigid_bias_sparsity_out(panda_rigid_int i);
  * operations: 259
  * work: PANDA_RIGID_GRAVITY_SZ_WORK = 7 reals (56 bytes, flat); 31 scalar locals
  * stack: at most PANDA_RIGID_GRAVITY_STACK_BOUND = 704 bytes for the flat call, excluding libm
- * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_GRAVITY_SZ_ARG 1
 #define PANDA_RIGID_GRAVITY_SZ_RES 1
@@ -223,7 +223,7 @@ const panda_rigid_int* panda_rigid_inverse_dynamics_sparsity_out(panda_rigid_int
  * operations: 1876
  * work: PANDA_RIGID_FORWARD_DYNAMICS_SZ_WORK = 7 reals (56 bytes, flat); 118 scalar locals
  * stack: at most PANDA_RIGID_FORWARD_DYNAMICS_STACK_BOUND = 2008 bytes for the flat call, excluding libm
- * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.8e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_ARG 3
 #define PANDA_RIGID_FORWARD_DYNAMICS_SZ_RES 1
@@ -247,7 +247,7 @@ const panda_rigid_int* panda_rigid_forward_dynamics_sparsity_out(panda_rigid_int
  * operations: 1139
  * work: PANDA_RIGID_COMPUTED_TORQUE_SZ_WORK = 7 reals (56 bytes, flat); 91 scalar locals
  * stack: at most PANDA_RIGID_COMPUTED_TORQUE_STACK_BOUND = 1936 bytes for the flat call, excluding libm
- * float: relative error 3.9e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_ARG 5
 #define PANDA_RIGID_COMPUTED_TORQUE_SZ_RES 1
@@ -271,7 +271,7 @@ const panda_rigid_int* panda_rigid_computed_torque_sparsity_out(panda_rigid_int 
  * operations: 162
  * work: PANDA_RIGID_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 26 scalar locals
  * stack: at most PANDA_RIGID_FORWARD_KINEMATICS_STACK_BOUND = 664 bytes for the flat call, excluding libm
- * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_ARG 1
 #define PANDA_RIGID_FORWARD_KINEMATICS_SZ_RES 2
@@ -295,7 +295,7 @@ const panda_rigid_int* panda_rigid_forward_kinematics_sparsity_out(panda_rigid_i
  * operations: 228
  * work: PANDA_RIGID_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
  * stack: at most PANDA_RIGID_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_JACOBIAN_SZ_ARG 1
 #define PANDA_RIGID_JACOBIAN_SZ_RES 1
@@ -319,7 +319,7 @@ const panda_rigid_int* panda_rigid_jacobian_sparsity_out(panda_rigid_int i);
  * operations: 6816
  * work: PANDA_RIGID_OBSERVER_INIT_SZ_WORK = 77 reals (616 bytes, flat); 212 scalar locals
  * stack: at most PANDA_RIGID_OBSERVER_INIT_STACK_BOUND = 2992 bytes for the flat call, excluding libm
- * float: relative error 2.4e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.9e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_RIGID_OBSERVER_INIT_SZ_RES 1
@@ -343,7 +343,7 @@ const panda_rigid_int* panda_rigid_observer_init_sparsity_out(panda_rigid_int i)
  * operations: 7328
  * work: PANDA_RIGID_OBSERVER_STEP_SZ_WORK = 161 reals (1288 bytes, flat); calls panda_rigid_observer_init_body, panda_rigid_observer_step_step1_body, the values between them in w
  * stack: at most PANDA_RIGID_OBSERVER_STEP_STACK_BOUND = 3496 bytes for the flat call, excluding libm
- * float: relative error 7.4e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.7e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_RIGID_OBSERVER_STEP_SZ_ARG 5
 #define PANDA_RIGID_OBSERVER_STEP_SZ_RES 2

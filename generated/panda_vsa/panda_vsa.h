@@ -169,7 +169,7 @@ const panda_vsa_int* panda_vsa_psi_inv_sparsity_out(panda_vsa_int i);
  * operations: 5549
  * work: PANDA_VSA_ALPHA_SZ_WORK = 14 reals (112 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w
  * stack: at most PANDA_VSA_ALPHA_STACK_BOUND = 5832 bytes for the flat call, excluding libm
- * float: relative error 5.2e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.0e-06, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_ALPHA_SZ_ARG 1
 #define PANDA_VSA_ALPHA_SZ_RES 1
@@ -193,7 +193,7 @@ const panda_vsa_int* panda_vsa_alpha_sparsity_out(panda_vsa_int i);
  * operations: 1341
  * work: PANDA_VSA_DECOUPLING_SZ_WORK = 196 reals (1568 bytes, flat); calls panda_vsa_alpha_decoupling_body, the values between them in w
  * stack: at most PANDA_VSA_DECOUPLING_STACK_BOUND = 5832 bytes for the flat call, excluding libm
- * float: relative error 8.4e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.3e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_DECOUPLING_SZ_ARG 1
 #define PANDA_VSA_DECOUPLING_SZ_RES 1
@@ -419,7 +419,7 @@ const panda_vsa_int* panda_vsa_forward_kinematics_sparsity_out(panda_vsa_int i);
  * operations: 228
  * work: PANDA_VSA_JACOBIAN_SZ_WORK = 42 reals (336 bytes, flat); 41 scalar locals
  * stack: at most PANDA_VSA_JACOBIAN_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 9.5e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_JACOBIAN_SZ_ARG 1
 #define PANDA_VSA_JACOBIAN_SZ_RES 1
@@ -443,7 +443,7 @@ const panda_vsa_int* panda_vsa_jacobian_sparsity_out(panda_vsa_int i);
  * operations: 3530
  * work: PANDA_VSA_OBSERVER_INIT_SZ_WORK = 28 reals (224 bytes, flat); 196 scalar locals
  * stack: at most PANDA_VSA_OBSERVER_INIT_STACK_BOUND = 3248 bytes for the flat call, excluding libm
- * float: relative error 6.8e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_OBSERVER_INIT_SZ_ARG 1
 #define PANDA_VSA_OBSERVER_INIT_SZ_RES 1

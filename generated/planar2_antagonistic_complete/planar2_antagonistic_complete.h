@@ -139,7 +139,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_stiffness
  * operations: 264
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 49 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PSI_STACK_BOUND = 1032 bytes for the flat call, excluding libm
- * float: relative error 8.1e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.4e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PSI_SZ_RES 1
@@ -163,7 +163,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_psi_spars
  * operations: 517
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_antagonistic_complete_alpha_decoupling_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_STACK_BOUND = 1872 bytes for the flat call, excluding libm
- * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_ALPHA_SZ_RES 1
@@ -187,7 +187,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_alpha_spa
  * operations: 99
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_complete_alpha_decoupling_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_STACK_BOUND = 1872 bytes for the flat call, excluding libm
- * float: relative error 7.7e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DECOUPLING_SZ_RES 1
@@ -259,7 +259,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_linearizi
  * operations: 1322
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_complete_controller_step0_body, planar2_antagonistic_complete_controller_continuous_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_STACK_BOUND = 2360 bytes for the flat call, excluding libm
- * float: relative error 5.2e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.3e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_COMPLETE_CONTROLLER_SZ_RES 1
@@ -341,7 +341,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_psi_inv_s
  * operations: 494
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 74 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_STACK_BOUND = 1592 bytes for the flat call, excluding libm
- * float: relative error 3.0e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FEEDFORWARD_SZ_RES 6
@@ -365,7 +365,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_feedforwa
  * operations: 246
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_WORK = 12 reals (96 bytes, flat); 16 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_STACK_BOUND = 720 bytes for the flat call, excluding libm
- * float: relative error 4.2e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_COMPLETE_PLANT_DYNAMICS_SZ_RES 1
@@ -437,7 +437,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_regressor
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 6.1e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2
@@ -485,7 +485,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_jacobian_
  * operations: 286
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 42 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_STACK_BOUND = 952 bytes for the flat call, excluding libm
- * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.3e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_COMPLETE_OBSERVER_INIT_SZ_RES 1
@@ -533,7 +533,7 @@ const planar2_antagonistic_complete_int* planar2_antagonistic_complete_observer_
  * operations: 185
  * work: PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 2.4e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_COMPLETE_DYNAMICS_LOAD_SZ_RES 1

@@ -211,7 +211,7 @@ const planar2_antagonistic_cubic_int* planar2_antagonistic_cubic_decoupling_spar
  * operations: 541
  * work: PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 87 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_STACK_BOUND = 1504 bytes for the flat call, excluding libm
- * float: relative error 7.0e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.1e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_ALPHA_DECOUPLING_SZ_RES 2
@@ -259,7 +259,7 @@ const planar2_antagonistic_cubic_int* planar2_antagonistic_cubic_linearizing_con
  * operations: 1212
  * work: PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_cubic_controller_step0_body, planar2_antagonistic_cubic_controller_continuous_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_STACK_BOUND = 2280 bytes for the flat call, excluding libm
- * float: relative error 2.3e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.5e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_CUBIC_CONTROLLER_SZ_RES 1
@@ -365,7 +365,7 @@ const planar2_antagonistic_cubic_int* planar2_antagonistic_cubic_feedforward_spa
  * operations: 70
  * work: PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_CUBIC_REGRESSOR_SZ_RES 2
@@ -413,7 +413,7 @@ const planar2_antagonistic_cubic_int* planar2_antagonistic_cubic_feedforward_reg
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 7.2e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_CUBIC_FORWARD_KINEMATICS_SZ_RES 2

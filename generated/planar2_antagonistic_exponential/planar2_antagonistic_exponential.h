@@ -139,7 +139,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_sti
  * operations: 262
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_WORK = 12 reals (96 bytes, flat); 49 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_STACK_BOUND = 1032 bytes for the flat call, excluding libm
- * float: relative error 4.3e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.6e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_PSI_SZ_RES 1
@@ -187,7 +187,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alp
  * operations: 99
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_exponential_alpha_decoupling_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_STACK_BOUND = 1872 bytes for the flat call, excluding libm
- * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DECOUPLING_SZ_RES 1
@@ -211,7 +211,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dec
  * operations: 581
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 96 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_STACK_BOUND = 1616 bytes for the flat call, excluding libm
- * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.9e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_ALPHA_DECOUPLING_SZ_RES 2
@@ -235,7 +235,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_alp
  * operations: 584
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_STACK_BOUND = 1520 bytes for the flat call, excluding libm
- * float: relative error 7.8e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.2e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_LINEARIZING_CONTROL_SZ_RES 1
@@ -259,7 +259,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_lin
  * operations: 1368
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_exponential_controller_step0_body, planar2_antagonistic_exponential_controller_continuous_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_STACK_BOUND = 2424 bytes for the flat call, excluding libm
- * float: relative error 9.1e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.4e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_SZ_RES 1
@@ -293,7 +293,7 @@ int planar2_antagonistic_exponential_controller_checked(planar2_antagonistic_exp
  * operations: 650
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 83 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_STACK_BOUND = 1872 bytes for the flat call, excluding libm
- * float: relative error 2.4e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.1e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_ARG 11
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -389,7 +389,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_reg
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 6.2e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.1e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_FORWARD_KINEMATICS_SZ_RES 2
@@ -437,7 +437,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_jac
  * operations: 285
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 42 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_STACK_BOUND = 952 bytes for the flat call, excluding libm
- * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_INIT_SZ_RES 1
@@ -461,7 +461,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_obs
  * operations: 361
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_antagonistic_exponential_observer_init_body, planar2_antagonistic_exponential_observer_step_step1_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_STACK_BOUND = 1272 bytes for the flat call, excluding libm
- * float: relative error 6.0e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.2e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OBSERVER_STEP_SZ_RES 2
@@ -485,7 +485,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_obs
  * operations: 184
  * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_WORK = 12 reals (96 bytes, flat); 21 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_STACK_BOUND = 824 bytes for the flat call, excluding libm
- * float: relative error 3.1e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_DYNAMICS_LOAD_SZ_RES 1

@@ -211,7 +211,7 @@ const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_decoupl
  * operations: 509
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 81 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_STACK_BOUND = 1432 bytes for the flat call, excluding libm
- * float: relative error 5.7e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.7e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_ALPHA_DECOUPLING_SZ_RES 2
@@ -259,7 +259,7 @@ const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_lineari
  * operations: 1146
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_WORK = 32 reals (256 bytes, flat); calls planar2_antagonistic_quadratic_controller_step0_body, planar2_antagonistic_quadratic_controller_continuous_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_STACK_BOUND = 2240 bytes for the flat call, excluding libm
- * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_ARG 10
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_CONTROLLER_SZ_RES 1
@@ -365,7 +365,7 @@ const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedfor
  * operations: 70
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_REGRESSOR_SZ_RES 2
@@ -413,7 +413,7 @@ const planar2_antagonistic_quadratic_int* planar2_antagonistic_quadratic_feedfor
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 7.2e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_QUADRATIC_FORWARD_KINEMATICS_SZ_RES 2

@@ -139,7 +139,7 @@ const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_stiffness_s
  * operations: 149
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_WORK = 10 reals (80 bytes, flat); 22 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_PSI_STACK_BOUND = 712 bytes for the flat call, excluding libm
- * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.3e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_PSI_SZ_RES 1
@@ -187,7 +187,7 @@ const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_alpha_spars
  * operations: 80
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_viscous_alpha_decoupling_body, the values between them in w
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_STACK_BOUND = 1464 bytes for the flat call, excluding libm
- * float: relative error 9.8e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_DECOUPLING_SZ_RES 1
@@ -211,7 +211,7 @@ const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_decoupling_
  * operations: 366
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 62 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_STACK_BOUND = 1208 bytes for the flat call, excluding libm
- * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_ALPHA_DECOUPLING_SZ_RES 2
@@ -235,7 +235,7 @@ const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_alpha_decou
  * operations: 369
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_STACK_BOUND = 1152 bytes for the flat call, excluding libm
- * float: relative error 7.1e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.9e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ANTAGONISTIC_VISCOUS_LINEARIZING_CONTROL_SZ_RES 1
@@ -293,7 +293,7 @@ int planar2_antagonistic_viscous_controller_checked(planar2_antagonistic_viscous
  * operations: 422
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_WORK = 4 reals (32 bytes, flat); 52 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_STACK_BOUND = 1408 bytes for the flat call, excluding libm
- * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 8.8e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_ARG 9
 #define PLANAR2_ANTAGONISTIC_VISCOUS_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -317,7 +317,7 @@ const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_controller_
  * operations: 70
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 3.4e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ANTAGONISTIC_VISCOUS_REGRESSOR_SZ_RES 2
@@ -341,7 +341,7 @@ const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_regressor_s
  * operations: 31
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 6.4e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_FORWARD_KINEMATICS_SZ_RES 2
@@ -389,7 +389,7 @@ const planar2_antagonistic_viscous_int* planar2_antagonistic_viscous_jacobian_sp
  * operations: 324
  * work: PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_WORK = 16 reals (128 bytes, flat); 46 scalar locals
  * stack: at most PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_STACK_BOUND = 1000 bytes for the flat call, excluding libm
- * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ANTAGONISTIC_VISCOUS_OBSERVER_INIT_SZ_RES 1

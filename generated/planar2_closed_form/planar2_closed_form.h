@@ -127,7 +127,7 @@ const planar2_closed_form_int* planar2_closed_form_mass_matrix_sparsity_out(plan
  * operations: 40
  * work: PLANAR2_CLOSED_FORM_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 5 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_BIAS_STACK_BOUND = 392 bytes for the flat call, excluding libm
- * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_ARG 3
 #define PLANAR2_CLOSED_FORM_BIAS_SZ_RES 1
@@ -151,7 +151,7 @@ const planar2_closed_form_int* planar2_closed_form_bias_sparsity_out(planar2_clo
  * operations: 18
  * work: PLANAR2_CLOSED_FORM_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 3 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_GRAVITY_STACK_BOUND = 320 bytes for the flat call, excluding libm
- * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_ARG 2
 #define PLANAR2_CLOSED_FORM_GRAVITY_SZ_RES 1
@@ -271,7 +271,7 @@ const planar2_closed_form_int* planar2_closed_form_computed_torque_sparsity_out(
  * operations: 60
  * work: PLANAR2_CLOSED_FORM_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 7 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_REGRESSOR_STACK_BOUND = 480 bytes for the flat call, excluding libm
- * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.4e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_REGRESSOR_SZ_RES 2
@@ -343,7 +343,7 @@ const planar2_closed_form_int* planar2_closed_form_observer_step_sparsity_out(pl
  * operations: 82
  * work: PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_STACK_BOUND = 512 bytes for the flat call, excluding libm
- * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_CLOSED_FORM_DYNAMICS_LOAD_SZ_RES 1

@@ -111,7 +111,7 @@ const planar2_elastic_complete_int* planar2_elastic_complete_dynamics_sparsity_o
  * operations: 1371
  * work: PLANAR2_ELASTIC_COMPLETE_PSI_SZ_WORK = 12 reals (96 bytes, flat); 141 scalar locals
  * stack: at most PLANAR2_ELASTIC_COMPLETE_PSI_STACK_BOUND = 2136 bytes for the flat call, excluding libm
- * float: relative error 8.2e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 7.1e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_ARG 2
 #define PLANAR2_ELASTIC_COMPLETE_PSI_SZ_RES 1
@@ -231,7 +231,7 @@ const planar2_elastic_complete_int* planar2_elastic_complete_alpha_decoupling_sp
  * operations: 3067
  * work: PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 33 reals (264 bytes, flat); calls planar2_elastic_complete_state_terms_body, planar2_elastic_complete_linearizing_control_tail_body, the values between them in w
  * stack: at most PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3440 bytes for the flat call, excluding libm
- * float: relative error 4.2e-02, 1.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.7e-02, 1.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1

@@ -229,7 +229,7 @@ const planar2_elastic_cubic_int* planar2_elastic_cubic_alpha_decoupling_sparsity
  * operations: 373
  * work: PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 58 scalar locals
  * stack: at most PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_STACK_BOUND = 1128 bytes for the flat call, excluding libm
- * float: relative error 4.1e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_CUBIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -335,7 +335,7 @@ const planar2_elastic_cubic_int* planar2_elastic_cubic_controller_continuous_spa
  * operations: 70
  * work: PLANAR2_ELASTIC_CUBIC_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_ELASTIC_CUBIC_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 2.5e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_CUBIC_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_CUBIC_REGRESSOR_SZ_RES 2

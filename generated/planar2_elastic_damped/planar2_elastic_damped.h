@@ -311,7 +311,7 @@ const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_sparsity_ou
  * operations: 70
  * work: PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 8.5e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_DAMPED_REGRESSOR_SZ_RES 2
@@ -359,7 +359,7 @@ const planar2_elastic_damped_int* planar2_elastic_damped_feedforward_regressor_s
  * operations: 31
  * work: PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 7.3e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.1e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_DAMPED_FORWARD_KINEMATICS_SZ_RES 2

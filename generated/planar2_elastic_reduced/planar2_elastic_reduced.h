@@ -335,7 +335,7 @@ const planar2_elastic_reduced_int* planar2_elastic_reduced_controller_continuous
  * operations: 70
  * work: PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_ELASTIC_REDUCED_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 2.5e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_REDUCED_REGRESSOR_SZ_RES 2
@@ -383,7 +383,7 @@ const planar2_elastic_reduced_int* planar2_elastic_reduced_feedforward_regressor
  * operations: 31
  * work: PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 8.2e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_ELASTIC_REDUCED_FORWARD_KINEMATICS_SZ_RES 2
@@ -455,7 +455,7 @@ const planar2_elastic_reduced_int* planar2_elastic_reduced_observer_init_sparsit
  * operations: 323
  * work: PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_reduced_observer_init_body, planar2_elastic_reduced_observer_step_step1_body, the values between them in w
  * stack: at most PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_STACK_BOUND = 1136 bytes for the flat call, excluding libm
- * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_ELASTIC_REDUCED_OBSERVER_STEP_SZ_RES 2

@@ -157,7 +157,7 @@ const planar2_elastic_tip_int* planar2_elastic_tip_psi_inv_sparsity_out(planar2_
  * operations: 542
  * work: PLANAR2_ELASTIC_TIP_ALPHA_SZ_WORK = 2 reals (16 bytes, flat); calls planar2_elastic_tip_alpha_decoupling_body, the values between them in w
  * stack: at most PLANAR2_ELASTIC_TIP_ALPHA_STACK_BOUND = 1376 bytes for the flat call, excluding libm
- * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_ALPHA_SZ_RES 1
@@ -229,7 +229,7 @@ const planar2_elastic_tip_int* planar2_elastic_tip_alpha_decoupling_sparsity_out
  * operations: 575
  * work: PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_WORK = 2 reals (16 bytes, flat); 76 scalar locals
  * stack: at most PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_STACK_BOUND = 1344 bytes for the flat call, excluding libm
- * float: relative error 9.1e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.2e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_ELASTIC_TIP_LINEARIZING_CONTROL_SZ_RES 1
@@ -253,7 +253,7 @@ const planar2_elastic_tip_int* planar2_elastic_tip_linearizing_control_sparsity_
  * operations: 1369
  * work: PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_WORK = 12 reals (96 bytes, flat); 90 scalar locals
  * stack: at most PLANAR2_ELASTIC_TIP_FEEDFORWARD_STACK_BOUND = 1688 bytes for the flat call, excluding libm
- * float: relative error 5.9e-06, 5.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 8.8e-06, 5.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_FEEDFORWARD_SZ_RES 6
@@ -277,7 +277,7 @@ const planar2_elastic_tip_int* planar2_elastic_tip_feedforward_sparsity_out(plan
  * operations: 1489
  * work: PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_WORK = 20 reals (160 bytes, flat); calls planar2_elastic_tip_controller_step0_body, planar2_elastic_tip_controller_continuous_body, the values between them in w
  * stack: at most PLANAR2_ELASTIC_TIP_CONTROLLER_STACK_BOUND = 2024 bytes for the flat call, excluding libm
- * float: relative error 5.6e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.7e-06, 5.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_ARG 7
 #define PLANAR2_ELASTIC_TIP_CONTROLLER_SZ_RES 1
@@ -335,7 +335,7 @@ const planar2_elastic_tip_int* planar2_elastic_tip_controller_continuous_sparsit
  * operations: 70
  * work: PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_ELASTIC_TIP_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 3.6e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_ARG 4
 #define PLANAR2_ELASTIC_TIP_REGRESSOR_SZ_RES 2
@@ -431,7 +431,7 @@ const planar2_elastic_tip_int* planar2_elastic_tip_jacobian_sparsity_out(planar2
  * operations: 246
  * work: PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 36 scalar locals
  * stack: at most PLANAR2_ELASTIC_TIP_OBSERVER_INIT_STACK_BOUND = 816 bytes for the flat call, excluding libm
- * float: relative error 7.1e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_ELASTIC_TIP_OBSERVER_INIT_SZ_RES 1
@@ -479,7 +479,7 @@ const planar2_elastic_tip_int* planar2_elastic_tip_observer_step_sparsity_out(pl
  * operations: 126
  * work: PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_WORK = 8 reals (64 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_STACK_BOUND = 632 bytes for the flat call, excluding libm
- * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_ARG 4
 #define PLANAR2_ELASTIC_TIP_DYNAMICS_LOAD_SZ_RES 1

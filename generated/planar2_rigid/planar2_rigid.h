@@ -79,7 +79,7 @@ extern "C" {
  * operations: 94
  * work: PLANAR2_RIGID_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 17 scalar locals
  * stack: at most PLANAR2_RIGID_DYNAMICS_STACK_BOUND = 568 bytes for the flat call, excluding libm
- * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.0e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_DYNAMICS_SZ_ARG 3
 #define PLANAR2_RIGID_DYNAMICS_SZ_RES 1
@@ -127,7 +127,7 @@ const planar2_rigid_int* planar2_rigid_mass_matrix_sparsity_out(planar2_rigid_in
  * operations: 59
  * work: PLANAR2_RIGID_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 13 scalar locals
  * stack: at most PLANAR2_RIGID_BIAS_STACK_BOUND = 488 bytes for the flat call, excluding libm
- * float: relative error 1.8e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_BIAS_SZ_ARG 3
 #define PLANAR2_RIGID_BIAS_SZ_RES 1
@@ -151,7 +151,7 @@ const planar2_rigid_int* planar2_rigid_bias_sparsity_out(planar2_rigid_int i);
  * operations: 32
  * work: PLANAR2_RIGID_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals
  * stack: at most PLANAR2_RIGID_GRAVITY_STACK_BOUND = 368 bytes for the flat call, excluding libm
- * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_GRAVITY_SZ_ARG 2
 #define PLANAR2_RIGID_GRAVITY_SZ_RES 1
@@ -367,7 +367,7 @@ const planar2_rigid_int* planar2_rigid_jacobian_sparsity_out(planar2_rigid_int i
  * operations: 285
  * work: PLANAR2_RIGID_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 36 scalar locals
  * stack: at most PLANAR2_RIGID_OBSERVER_INIT_STACK_BOUND = 752 bytes for the flat call, excluding libm
- * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_RIGID_OBSERVER_INIT_SZ_RES 1

@@ -395,7 +395,7 @@ const planar2_vsa_int* planar2_vsa_compensator_step_sparsity_out(planar2_vsa_int
  * operations: 70
  * work: PLANAR2_VSA_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 12 scalar locals
  * stack: at most PLANAR2_VSA_REGRESSOR_STACK_BOUND = 544 bytes for the flat call, excluding libm
- * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_REGRESSOR_SZ_ARG 4
 #define PLANAR2_VSA_REGRESSOR_SZ_RES 2
@@ -491,7 +491,7 @@ const planar2_vsa_int* planar2_vsa_jacobian_sparsity_out(planar2_vsa_int i);
  * operations: 252
  * work: PLANAR2_VSA_OBSERVER_INIT_SZ_WORK = 8 reals (64 bytes, flat); 38 scalar locals
  * stack: at most PLANAR2_VSA_OBSERVER_INIT_STACK_BOUND = 904 bytes for the flat call, excluding libm
- * float: relative error 9.8e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_ARG 2
 #define PLANAR2_VSA_OBSERVER_INIT_SZ_RES 1
@@ -515,7 +515,7 @@ const planar2_vsa_int* planar2_vsa_observer_init_sparsity_out(planar2_vsa_int i)
  * operations: 328
  * work: PLANAR2_VSA_OBSERVER_STEP_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_vsa_observer_init_body, planar2_vsa_observer_step_step1_body, the values between them in w
  * stack: at most PLANAR2_VSA_OBSERVER_STEP_STACK_BOUND = 1224 bytes for the flat call, excluding libm
- * float: relative error 6.0e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.0e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_VSA_OBSERVER_STEP_SZ_RES 2

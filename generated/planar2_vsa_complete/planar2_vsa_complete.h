@@ -212,7 +212,7 @@ const planar2_vsa_complete_int* planar2_vsa_complete_decoupling_sparsity_out(pla
  * operations: 3377
  * work: PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_WORK = 20 reals (160 bytes, flat); 254 scalar locals
  * stack: at most PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_STACK_BOUND = 3640 bytes for the flat call, excluding libm
- * float: relative error 7.5e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-06, 5.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_ALPHA_DECOUPLING_SZ_RES 2
@@ -236,7 +236,7 @@ const planar2_vsa_complete_int* planar2_vsa_complete_alpha_decoupling_sparsity_o
  * operations: 3462
  * work: PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_linearizing_control_tail_body, the values between them in w
  * stack: at most PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_STACK_BOUND = 3992 bytes for the flat call, excluding libm
- * float: relative error 2.7e-03, 2.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.9e-03, 2.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_LINEARIZING_CONTROL_SZ_RES 1
@@ -260,7 +260,7 @@ const planar2_vsa_complete_int* planar2_vsa_complete_linearizing_control_sparsit
  * operations: 1088
  * work: PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_WORK = 24 reals (192 bytes, flat); 124 scalar locals
  * stack: at most PLANAR2_VSA_COMPLETE_FEEDFORWARD_STACK_BOUND = 2368 bytes for the flat call, excluding libm
- * float: relative error 2.1e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.0e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_ARG 13
 #define PLANAR2_VSA_COMPLETE_FEEDFORWARD_SZ_RES 5
@@ -284,7 +284,7 @@ const planar2_vsa_complete_int* planar2_vsa_complete_feedforward_sparsity_out(pl
  * operations: 7203
  * work: PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_WORK = 98 reals (784 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_step0_tail_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w
  * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_STACK_BOUND = 4168 bytes for the flat call, excluding libm
- * float: relative error 3.9e-06, 5.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.3e-06, 5.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_SZ_RES 1
@@ -318,7 +318,7 @@ int planar2_vsa_complete_controller_checked(planar2_vsa_complete_real dt, const 
  * operations: 3552
  * work: PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_WORK = 54 reals (432 bytes, flat); calls planar2_vsa_complete_state_terms_body, planar2_vsa_complete_controller_continuous_tail_body, the values between them in w
  * stack: at most PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_STACK_BOUND = 4168 bytes for the flat call, excluding libm
- * float: relative error 2.4e-06, 5.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.2e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_ARG 14
 #define PLANAR2_VSA_COMPLETE_CONTROLLER_CONTINUOUS_SZ_RES 1
@@ -342,7 +342,7 @@ const planar2_vsa_complete_int* planar2_vsa_complete_controller_continuous_spars
  * operations: 737
  * work: PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_WORK = 16 reals (128 bytes, flat); 89 scalar locals
  * stack: at most PLANAR2_VSA_COMPLETE_COMPENSATOR_STACK_BOUND = 1736 bytes for the flat call, excluding libm
- * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_COMPENSATOR_SZ_RES 2
@@ -414,7 +414,7 @@ const planar2_vsa_complete_int* planar2_vsa_complete_plant_dynamics_sparsity_out
  * operations: 98
  * work: PLANAR2_VSA_COMPLETE_ENERGY_SZ_WORK = 2 reals (16 bytes, flat); 9 scalar locals
  * stack: at most PLANAR2_VSA_COMPLETE_ENERGY_STACK_BOUND = 584 bytes for the flat call, excluding libm
- * float: relative error 1.9e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.1e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_ARG 3
 #define PLANAR2_VSA_COMPLETE_ENERGY_SZ_RES 2
@@ -438,7 +438,7 @@ const planar2_vsa_complete_int* planar2_vsa_complete_energy_sparsity_out(planar2
  * operations: 31
  * work: PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 8 scalar locals
  * stack: at most PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_STACK_BOUND = 400 bytes for the flat call, excluding libm
- * float: relative error 6.9e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 6.6e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_ARG 2
 #define PLANAR2_VSA_COMPLETE_FORWARD_KINEMATICS_SZ_RES 2

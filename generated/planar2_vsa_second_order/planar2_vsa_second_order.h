@@ -365,7 +365,7 @@ const planar2_vsa_second_order_int* planar2_vsa_second_order_regressor_sparsity_
  * operations: 334
  * work: PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_WORK = 4 reals (32 bytes, flat); 35 scalar locals
  * stack: at most PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_STACK_BOUND = 1056 bytes for the flat call, excluding libm
- * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_ARG 9
 #define PLANAR2_VSA_SECOND_ORDER_FEEDFORWARD_REGRESSOR_SZ_RES 2

@@ -103,7 +103,7 @@ extern "C" {
  * operations: 214
  * work: PLANAR3_MIXED_DYNAMICS_SZ_WORK = 14 reals (112 bytes, flat); 21 scalar locals
  * stack: at most PLANAR3_MIXED_DYNAMICS_STACK_BOUND = 776 bytes for the flat call, excluding libm
- * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_DYNAMICS_SZ_ARG 2
 #define PLANAR3_MIXED_DYNAMICS_SZ_RES 1
@@ -127,7 +127,7 @@ const planar3_mixed_int* planar3_mixed_dynamics_sparsity_out(planar3_mixed_int i
  * operations: 408
  * work: PLANAR3_MIXED_PSI_SZ_WORK = 14 reals (112 bytes, flat); 51 scalar locals
  * stack: at most PLANAR3_MIXED_PSI_STACK_BOUND = 1056 bytes for the flat call, excluding libm
- * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.2e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_PSI_SZ_ARG 1
 #define PLANAR3_MIXED_PSI_SZ_RES 1
@@ -271,7 +271,7 @@ const planar3_mixed_int* planar3_mixed_linearizing_control_sparsity_out(planar3_
  * operations: 590
  * work: PLANAR3_MIXED_FEEDFORWARD_SZ_WORK = 10 reals (80 bytes, flat); 87 scalar locals
  * stack: at most PLANAR3_MIXED_FEEDFORWARD_STACK_BOUND = 1760 bytes for the flat call, excluding libm
- * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 3.2e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_ARG 8
 #define PLANAR3_MIXED_FEEDFORWARD_SZ_RES 7
@@ -401,7 +401,7 @@ const planar3_mixed_int* planar3_mixed_compensator_step_sparsity_out(planar3_mix
  * operations: 49
  * work: PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 10 scalar locals
  * stack: at most PLANAR3_MIXED_FORWARD_KINEMATICS_STACK_BOUND = 408 bytes for the flat call, excluding libm
- * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 8.5e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_ARG 1
 #define PLANAR3_MIXED_FORWARD_KINEMATICS_SZ_RES 2
@@ -473,7 +473,7 @@ const planar3_mixed_int* planar3_mixed_observer_init_sparsity_out(planar3_mixed_
  * operations: 626
  * work: PLANAR3_MIXED_OBSERVER_STEP_SZ_WORK = 27 reals (216 bytes, flat); calls planar3_mixed_observer_init_body, planar3_mixed_observer_step_step1_body, the values between them in w
  * stack: at most PLANAR3_MIXED_OBSERVER_STEP_STACK_BOUND = 1544 bytes for the flat call, excluding libm
- * float: relative error 3.0e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.1e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_ARG 4
 #define PLANAR3_MIXED_OBSERVER_STEP_SZ_RES 2

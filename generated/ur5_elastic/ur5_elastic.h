@@ -109,7 +109,7 @@ const ur5_elastic_int* ur5_elastic_dynamics_sparsity_out(ur5_elastic_int i);
  * operations: 2068
  * work: UR5_ELASTIC_PSI_SZ_WORK = 24 reals (192 bytes, flat); 158 scalar locals
  * stack: at most UR5_ELASTIC_PSI_STACK_BOUND = 2504 bytes for the flat call, excluding libm
- * float: relative error 2.2e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.6e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_PSI_SZ_ARG 1
 #define UR5_ELASTIC_PSI_SZ_RES 1
@@ -133,7 +133,7 @@ const ur5_elastic_int* ur5_elastic_psi_sparsity_out(ur5_elastic_int i);
  * operations: 1274
  * work: UR5_ELASTIC_PSI_INV_SZ_WORK = 24 reals (192 bytes, flat); 155 scalar locals
  * stack: at most UR5_ELASTIC_PSI_INV_STACK_BOUND = 2464 bytes for the flat call, excluding libm
- * float: relative error 3.7e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.8e-07, 6.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_PSI_INV_SZ_ARG 1
 #define UR5_ELASTIC_PSI_INV_SZ_RES 1
@@ -157,7 +157,7 @@ const ur5_elastic_int* ur5_elastic_psi_inv_sparsity_out(ur5_elastic_int i);
  * operations: 3391
  * work: UR5_ELASTIC_ALPHA_SZ_WORK = 6 reals (48 bytes, flat); calls ur5_elastic_alpha_decoupling_body, the values between them in w
  * stack: at most UR5_ELASTIC_ALPHA_STACK_BOUND = 4496 bytes for the flat call, excluding libm
- * float: relative error 3.3e-07, 6.5 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.0e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_ALPHA_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_SZ_RES 1
@@ -205,7 +205,7 @@ const ur5_elastic_int* ur5_elastic_decoupling_sparsity_out(ur5_elastic_int i);
  * operations: 3617
  * work: UR5_ELASTIC_ALPHA_DECOUPLING_SZ_WORK = 42 reals (336 bytes, flat); 303 scalar locals
  * stack: at most UR5_ELASTIC_ALPHA_DECOUPLING_STACK_BOUND = 4256 bytes for the flat call, excluding libm
- * float: relative error 8.4e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 7.1e-07, 6.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_ARG 1
 #define UR5_ELASTIC_ALPHA_DECOUPLING_SZ_RES 2
@@ -229,7 +229,7 @@ const ur5_elastic_int* ur5_elastic_alpha_decoupling_sparsity_out(ur5_elastic_int
  * operations: 3469
  * work: UR5_ELASTIC_LINEARIZING_CONTROL_SZ_WORK = 63 reals (504 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_linearizing_control_tail_body, the values between them in w
  * stack: at most UR5_ELASTIC_LINEARIZING_CONTROL_STACK_BOUND = 4680 bytes for the flat call, excluding libm
- * float: relative error 3.6e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 4.4e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_ARG 2
 #define UR5_ELASTIC_LINEARIZING_CONTROL_SZ_RES 1
@@ -277,7 +277,7 @@ const ur5_elastic_int* ur5_elastic_feedforward_sparsity_out(ur5_elastic_int i);
  * operations: 7209
  * work: UR5_ELASTIC_CONTROLLER_SZ_WORK = 117 reals (936 bytes, flat); calls ur5_elastic_state_terms_body, ur5_elastic_controller_step0_tail_body, ur5_elastic_controller_continuous_tail_body, the values between them in w
  * stack: at most UR5_ELASTIC_CONTROLLER_STACK_BOUND = 4744 bytes for the flat call, excluding libm
- * float: relative error 5.4e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 5.3e-06, 5.3 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_SZ_RES 1
@@ -335,7 +335,7 @@ const ur5_elastic_int* ur5_elastic_controller_continuous_sparsity_out(ur5_elasti
  * operations: 150
  * work: UR5_ELASTIC_FORWARD_KINEMATICS_SZ_WORK = 12 reals (96 bytes, flat); 23 scalar locals
  * stack: at most UR5_ELASTIC_FORWARD_KINEMATICS_STACK_BOUND = 608 bytes for the flat call, excluding libm
- * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 2.0e-07, 6.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_ARG 1
 #define UR5_ELASTIC_FORWARD_KINEMATICS_SZ_RES 2
@@ -407,7 +407,7 @@ const ur5_elastic_int* ur5_elastic_observer_init_sparsity_out(ur5_elastic_int i)
  * operations: 1843
  * work: UR5_ELASTIC_OBSERVER_STEP_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_observer_init_body, ur5_elastic_observer_step_step1_body, the values between them in w
  * stack: at most UR5_ELASTIC_OBSERVER_STEP_STACK_BOUND = 2576 bytes for the flat call, excluding libm
- * float: relative error 1.5e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_ARG 4
 #define UR5_ELASTIC_OBSERVER_STEP_SZ_RES 2

@@ -2,7 +2,8 @@
 
 The float C computes every operation of the algorithm on float operands into a float (round to
 nearest; constants are float literals, math calls their float forms sinf, sqrtf, …; no contraction
-under -std=c99). Replaying the same instructions with numpy float32, over SAMPLES seeded in-domain
+under -std=c99). Replaying the same instructions with numpy float32 (libm's functions correctly
+rounded from double, as glibc's float forms are), over SAMPLES seeded in-domain
 inputs at once (one vectorized numpy operation per instruction), gives those results without a
 compiler, and against the double graph at the same float-rounded inputs the error a float build has
 there (`sample_points`):
@@ -28,7 +29,7 @@ import numpy as np
 from casadi import _casadi
 
 from ..spec.sampling import Sampler
-from .model import BuiltModel
+from .model import BuiltModel, GeneratedFunction
 from .samples import arguments, evaluate
 from .tape import algorithm
 
@@ -43,20 +44,29 @@ def _where(condition):
     return condition.astype(_F)
 
 
+def _rounded(fn):
+    """A libm function of float arguments as the C library's float form computes it: correctly rounded
+    (glibc's sinf, expf, powf, … are, nearly always; numpy's own float32 loops may be off by an ulp or
+    more, which an ill-conditioned graph amplifies like any rounding)."""
+    return lambda *args: fn(*(a.astype(np.float64) for a in args)).astype(_F)
+
+
 _UNARY = {
-    ca.OP_SIN: np.sin, ca.OP_COS: np.cos, ca.OP_TAN: np.tan, ca.OP_ASIN: np.arcsin, ca.OP_ACOS: np.arccos,
-    ca.OP_ATAN: np.arctan, ca.OP_SINH: np.sinh, ca.OP_COSH: np.cosh, ca.OP_TANH: np.tanh,
-    ca.OP_ASINH: np.arcsinh, ca.OP_ACOSH: np.arccosh, ca.OP_ATANH: np.arctanh, ca.OP_EXP: np.exp,
-    ca.OP_LOG: np.log, ca.OP_SQRT: np.sqrt, ca.OP_FABS: np.abs, ca.OP_FLOOR: np.floor, ca.OP_CEIL: np.ceil,
-    ca.OP_EXPM1: np.expm1, ca.OP_LOG1P: np.log1p, ca.OP_NEG: np.negative, ca.OP_ASSIGN: lambda a: a,
-    ca.OP_SQ: lambda a: a * a, ca.OP_TWICE: lambda a: a + a, ca.OP_INV: lambda a: _F(1) / a,
-    ca.OP_NOT: lambda a: _where(a == 0), ca.OP_SIGN: np.sign,
-    ca.OP_ERF: lambda a: np.vectorize(math.erf, otypes=[float])(a).astype(_F),
+    **{op: _rounded(fn) for op, fn in (
+        (ca.OP_SIN, np.sin), (ca.OP_COS, np.cos), (ca.OP_TAN, np.tan), (ca.OP_ASIN, np.arcsin),
+        (ca.OP_ACOS, np.arccos), (ca.OP_ATAN, np.arctan), (ca.OP_SINH, np.sinh), (ca.OP_COSH, np.cosh),
+        (ca.OP_TANH, np.tanh), (ca.OP_ASINH, np.arcsinh), (ca.OP_ACOSH, np.arccosh), (ca.OP_ATANH, np.arctanh),
+        (ca.OP_EXP, np.exp), (ca.OP_LOG, np.log), (ca.OP_EXPM1, np.expm1), (ca.OP_LOG1P, np.log1p),
+        (ca.OP_ERF, np.vectorize(math.erf, otypes=[float])))},
+    ca.OP_SQRT: np.sqrt, ca.OP_FABS: np.abs, ca.OP_FLOOR: np.floor, ca.OP_CEIL: np.ceil,
+    ca.OP_NEG: np.negative, ca.OP_ASSIGN: lambda a: a, ca.OP_SQ: lambda a: a * a, ca.OP_TWICE: lambda a: a + a,
+    ca.OP_INV: lambda a: _F(1) / a, ca.OP_NOT: lambda a: _where(a == 0), ca.OP_SIGN: np.sign,
 }
 _BINARY = {
     ca.OP_ADD: np.add, ca.OP_SUB: np.subtract, ca.OP_MUL: np.multiply, ca.OP_DIV: np.divide,
-    ca.OP_POW: np.power, ca.OP_CONSTPOW: np.power, ca.OP_ATAN2: np.arctan2, ca.OP_FMIN: np.fmin,
-    ca.OP_FMAX: np.fmax, ca.OP_HYPOT: np.hypot, ca.OP_FMOD: np.fmod, ca.OP_COPYSIGN: np.copysign,
+    ca.OP_POW: _rounded(np.power), ca.OP_CONSTPOW: _rounded(np.power), ca.OP_ATAN2: _rounded(np.arctan2),
+    ca.OP_HYPOT: _rounded(np.hypot), ca.OP_FMIN: np.fmin, ca.OP_FMAX: np.fmax, ca.OP_FMOD: np.fmod,
+    ca.OP_COPYSIGN: np.copysign,
     ca.OP_LT: lambda a, b: _where(a < b), ca.OP_LE: lambda a, b: _where(a <= b),
     ca.OP_EQ: lambda a, b: _where(a == b), ca.OP_NE: lambda a, b: _where(a != b),
     ca.OP_AND: lambda a, b: _where((a != 0) & (b != 0)), ca.OP_OR: lambda a, b: _where((a != 0) | (b != 0)),
@@ -64,11 +74,16 @@ _BINARY = {
 }
 
 
-def replay_float(function: ca.Function, inputs: list[np.ndarray]) -> list[np.ndarray]:
+def replay_float(function: ca.Function, inputs: list[np.ndarray], tapes: dict | None = None) -> list[np.ndarray]:
     """`function` evaluated in float32, every instruction rounded as the float C rounds it; `inputs[i]`
     holds input i's nonzeros by sample (nnz × samples, float32), the outputs come back the same way
-    (float32 operands give float32 results: numpy keeps the precision, as C does for float)."""
-    ops, ins, outs = algorithm(function)
+    (float32 operands give float32 results: numpy keeps the precision, as C does for float). `tapes`
+    keeps each Function's algorithm once read (a body several functions call)."""
+    if tapes is None:
+        tapes = {}
+    if id(function) not in tapes:
+        tapes[id(function)] = (function, algorithm(function))
+    ops, ins, outs = tapes[id(function)][1]
     samples = inputs[0].shape[1] if inputs else 1
     registers: list = [None] * function.sz_w()
     results = [np.zeros((function.nnz_out(o), samples), dtype=_F) for o in range(function.n_out())]
@@ -90,11 +105,23 @@ def replay_float(function: ca.Function, inputs: list[np.ndarray]) -> list[np.nda
     return results
 
 
-def function_accuracy(function: ca.Function, samples: list[list[np.ndarray]]) -> float:
-    """e of the docstring for `function` at `samples` (each a list of float-rounded input arrays)."""
+def replay_generated(generated: GeneratedFunction, inputs: list[np.ndarray], tapes: dict) -> list[np.ndarray]:
+    """`replay_float` of a generated function; a composed one step by step, as its C calls the bodies."""
+    f = generated.function
+    if not generated.steps:
+        return replay_float(f, inputs, tapes)
+    values = {f.name_in(i): inputs[i] for i in range(f.n_in())}
+    for step in generated.steps:
+        values.update(zip(step.results, replay_float(step.function, [values[a] for a in step.arguments], tapes)))
+    return [values[f.name_out(o)] for o in range(f.n_out())]
+
+
+def function_accuracy(generated: GeneratedFunction, samples: list[list[np.ndarray]], tapes: dict) -> float:
+    """e of the docstring for `generated` at `samples` (each a list of float-rounded input arrays)."""
+    function = generated.function
     stacked = [np.stack([np.asarray(s[i], dtype=float).reshape(-1, order="F") for s in samples], axis=1).astype(_F)
                for i in range(function.n_in())]
-    floats = replay_float(function, stacked)
+    floats = replay_generated(generated, stacked, tapes)
     error = 0.0
     for j, args in enumerate(samples):
         for o, exact in enumerate(evaluate(function, args)):
@@ -122,8 +149,8 @@ def stated_figures(error: float) -> dict[str, float]:
 
 def float_accuracy(model: BuiltModel) -> dict[str, dict[str, float]]:
     """Per function (the manifest's order) its float `relative_error` and `significant_digits`."""
-    points = sample_points(model)
-    return {g.name: stated_figures(function_accuracy(g.function, points[g.name])) for g in model.functions}
+    points, tapes = sample_points(model), {}
+    return {g.name: stated_figures(function_accuracy(g, points[g.name], tapes)) for g in model.functions}
 
 
 def float_warning(accuracy: dict[str, dict[str, float]]) -> str | None:

@@ -24,8 +24,7 @@ def describe(model: BuiltModel) -> str:
     if spec.runtime_parameters:
         parts = ", ".join(f"{s.name}={v:g}" for s, v in spec.runtime_parameters)
         lines.append(f"  {PARAMS} ({len(spec.runtime_parameters)}): {parts}")
-    lines.append(f"functions (float: the relative error of a float build and the significant digits it keeps; "
-                 f"* fewer than {WARN_DIGITS:g}):")
+    lines.append("functions:")
     width = max(len(g.name) for g in model.functions)
     lines.append(f"  {'name'.ljust(width)}  {'operations':>10}  {'float':>7}  {'digits':>6}  equation")
     total = 0
@@ -37,6 +36,8 @@ def describe(model: BuiltModel) -> str:
         digits = f"{a['significant_digits']:.1f}" + ("*" if a["significant_digits"] < WARN_DIGITS else " ")
         lines.append(f"  {g.name.ljust(width)}  {count:>10}  {a['relative_error']:7.1e}  {digits:>6}  {g.equation}")
     lines.append(f"  {'total'.ljust(width)}  {total:>10}")
+    lines.append(f"  float: the relative error of a float build and the significant digits it keeps (* fewer than "
+                 f"{WARN_DIGITS:g})")
     if model.linearization:
         lines.append("linearization:")
         lines.extend(f"  {line}" for line in model.linearization)
