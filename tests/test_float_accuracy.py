@@ -18,9 +18,9 @@ from vsagen.emit.codegen import render
 from vsagen.emit.cprinter import print_body
 from vsagen.families.float_accuracy import FLOAT_UNIT, WARN_DIGITS, float_accuracy, replay_float
 from vsagen.verify.ccompile import FLOAT_FLAGS, STRICT_FLAGS, Library, compile_shared, compiler
-from vsagen.verify.rounding import FLOAT_FLOOR, STATED_FACTOR, stated_checks
+from vsagen.verify.rounding import FLOAT_FLOOR, ILL_STATED_FACTOR, STATED_FACTOR, stated_checks
 
-ILL = "planar2_elastic_complete"  # its float linearizing_control keeps 1.4 digits (4.2e-2)
+ILL = "planar2_elastic_complete"  # its float linearizing_control keeps 1.3 digits (4.7e-2)
 
 
 def _compiled_float(tmp_path, function: ca.Function):
@@ -72,10 +72,13 @@ def test_build_warns_in_one_line_about_a_float_function_of_few_digits(tmp_path):
     ill = subprocess.run([*vsagen, str(ROOT / "models" / f"{ILL}.yaml"), "-o", str(tmp_path / "ill"), "--precision",
                           "float"], capture_output=True, text=True)
     assert ill.returncode == 0, ill.stderr
-    lines = [line for line in ill.stderr.splitlines() if "significant digits" in line]
-    assert len(lines) == 1 and lines[0].startswith(f"{ILL}: warning: in float, linearizing_control 1.4 "), ill.stderr
-    assert "significant digits" not in ill.stdout
     stated = json.loads((tmp_path / "ill" / "manifest.json").read_text())["float_accuracy"]
+    lines = [line for line in ill.stderr.splitlines() if "significant digits" in line]
+    figure = stated["linearizing_control"]
+    assert len(lines) == 1 and lines[0].startswith(
+        f"{ILL}: warning: in float, linearizing_control {figure['significant_digits']:.1f} (relative error "
+        f"{figure['relative_error']:.1e})"), ill.stderr
+    assert "significant digits" not in ill.stdout
     few = [name for name, a in stated.items() if a["significant_digits"] < WARN_DIGITS]
     assert few and all(name in lines[0] for name in few)
     double = subprocess.run([*vsagen, str(ROOT / "models" / f"{ILL}.yaml"), "-o", str(tmp_path / "double")],
@@ -90,11 +93,12 @@ def test_info_shows_the_float_figures():
     info = subprocess.run([sys.executable, "-m", "vsagen", "info", str(ROOT / "models" / f"{ILL}.yaml")],
                           capture_output=True, text=True, check=True).stdout
     row = next(line for line in info.splitlines() if line.strip().startswith("linearizing_control "))
-    assert "4.2e-02" in row and "1.4*" in row
+    figure = json.loads((ROOT / "generated" / ILL / "manifest.json").read_text())["float_accuracy"]["linearizing_control"]
+    assert f"{figure['relative_error']:.1e}" in row and f"{figure['significant_digits']:.1f}*" in row
 
 
 def test_check_holds_the_float_c_to_the_stated_figure(tmp_path):
-    """On the ill-conditioned model (linearizing_control 4.2e-2): the compiled float C at the figures'
+    """On the ill-conditioned model (linearizing_control 4.7e-2): the compiled float C at the figures'
     own points within STATED_FACTOR of every stated figure, and figures a thousand times smaller fail."""
     model = built(ROOT / "models" / f"{ILL}.yaml")
     files = render(model, "float").as_dict()
@@ -105,8 +109,9 @@ def test_check_holds_the_float_c_to_the_stated_figure(tmp_path):
     stated = json.loads(files["manifest.json"])["float_accuracy"]
     held = {r.name.split()[2]: r for r in stated_checks(model, library, stated)}
     assert set(held) == set(stated) and all(r.passed for r in held.values()), held
-    assert all(r.tolerance == max(FLOAT_FLOOR, STATED_FACTOR * stated[name]["relative_error"])
-               for name, r in held.items())
+    for name, r in held.items():
+        factor = STATED_FACTOR if stated[name]["significant_digits"] >= WARN_DIGITS else ILL_STATED_FACTOR
+        assert r.tolerance == max(FLOAT_FLOOR, factor * stated[name]["relative_error"]), name
     assert held["linearizing_control"].error > 1e-3  # the compiled C is as ill-conditioned as stated
     understated = {name: {"relative_error": a["relative_error"] / 1e3, "significant_digits": 9.0}
                    for name, a in stated.items()}

@@ -3,16 +3,19 @@
 The float C computes every operation of the algorithm on float operands into a float (round to
 nearest; constants are float literals, math calls their float forms sinf, sqrtf, …; no contraction
 under -std=c99). Replaying the same instructions with numpy float32 (libm's functions correctly
-rounded from double, as glibc's float forms are), over SAMPLES seeded in-domain
-inputs at once (one vectorized numpy operation per instruction), gives those results without a
-compiler, and against the double graph at the same float-rounded inputs the error a float build has
+rounded from double, as glibc's float forms are), over SAMPLES seeded in-domain inputs at once (one
+vectorized numpy operation per instruction; a composed function step by step, as its C calls the
+bodies), gives those results without a compiler (the compiled float C has them: 0.7 to 1.04 times
+the figure at the same points where it leaves 4 digits or more), and against the double graph at the same float-rounded inputs the error a float build has
 there (`sample_points`):
 
     e = max over the samples and outputs of  max|y_float − y| / max(1, max|y|)
 
 (`verify.results.relative_error`, the measure of `vsagen check`), and the significant digits it
-leaves, d = −log10 e (at most float's 7.2). Well-conditioned functions keep 6 to 7 digits; a
-function whose formula cancels in single precision keeps fewer (link1_elastic's α: about 3). The
+leaves, d = −log10 e (at most float's 7.2). Well-conditioned functions keep 5 to 7 digits; a
+function whose formula cancels in single precision keeps fewer (planar2_elastic_complete's
+linearizing_control 1.3, panda_elastic_task's feedforward 1.0). It runs in a forked child during
+emission (`emit.codegen.render`): 0.2–0.3 s of CPU for the Panda elastic, mostly reading the tapes. The
 figure is a property of the graph and the seed, so the manifest stays byte-identical on rebuild
 (rounded to two significant digits against libm's last-bit differences between machines);
 `vsagen check` evaluates the compiled float C at the same points and holds it to the figure

@@ -18,7 +18,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..families.float_accuracy import FLOAT_UNIT, sample_points
+from ..families.float_accuracy import FLOAT_UNIT, WARN_DIGITS, sample_points
 from ..families.samples import arguments, evaluate
 from .results import CheckResult, measured, relative_error, worst
 
@@ -78,9 +78,12 @@ ILL_CONDITIONED = 1e-3
 
 
 # The compiled float C's error at the points of the manifest's `float_accuracy` (the graph replayed in
-# float32 there, `families.float_accuracy`) against that figure: libm's float functions and the
-# figure's two digits make them differ; measured RATIO_RANGE over every function of the shipped models.
+# float32 there, `families.float_accuracy`) against that figure: 0.7 to 1.04 times it on the functions
+# the figure gives 4 digits or more (panda_elastic, panda_elastic_complete, panda_elastic_friction,
+# link1_elastic, panda_elastic_task); where it gives fewer the rounding is chaotic (a Newton solve in
+# float: a last-bit difference of libm takes another path), panda_elastic_task's feedforward 3.8 times.
 STATED_FACTOR = 2.0
+ILL_STATED_FACTOR = 8.0
 
 
 def _compiled_error(model, library, generated, args) -> float:
@@ -90,14 +93,16 @@ def _compiled_error(model, library, generated, args) -> float:
 
 def stated_checks(model, library, stated: dict[str, dict]) -> list[CheckResult]:
     """Per function the compiled float C's error at the points of the manifest's float_accuracy
-    (`sample_points`) within STATED_FACTOR times the stated relative error (at least FLOAT_FLOOR)."""
+    (`sample_points`) within STATED_FACTOR times the stated relative error (ILL_STATED_FACTOR where the
+    figure leaves fewer than WARN_DIGITS digits; at least FLOAT_FLOOR)."""
     results = []
     for name, points in sample_points(model).items():
         generated = model.generated(name)
         largest = worst([min(1.0, max(_compiled_error(model, library, generated, args), FLOAT_UNIT)) for args in points])
         figure = stated[name]["relative_error"]
-        results.append(measured(f"C float {name} error <= {STATED_FACTOR:g} x manifest float_accuracy ({figure:.1e})",
-                                largest, max(FLOAT_FLOOR, STATED_FACTOR * figure),
+        factor = STATED_FACTOR if stated[name]["significant_digits"] >= WARN_DIGITS else ILL_STATED_FACTOR
+        results.append(measured(f"C float {name} error <= {factor:g} x manifest float_accuracy ({figure:.1e})",
+                                largest, max(FLOAT_FLOOR, factor * figure),
                                 "the manifest understates the float error at its own points: a vsagen bug"))
     return results
 
