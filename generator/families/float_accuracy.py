@@ -15,7 +15,7 @@ there (`sample_points`):
 leaves, d = −log10 e (at most float's 7.2). Well-conditioned functions keep 5 to 7 digits; a
 function whose formula cancels in single precision keeps fewer (planar2_elastic_complete's
 linearizing_control 1.3, panda_elastic_task's feedforward 1.0). It runs in a forked child during
-emission (`emit.codegen.render`): 0.2–0.3 s of CPU for the Panda elastic, mostly reading the tapes. The
+emission (`emit.codegen.render`): 0.25–0.33 s of CPU for the Panda elastic, a third of it reading the tapes. The
 figure is a property of the graph and the seed, so the manifest stays byte-identical on rebuild
 (rounded to two significant digits against libm's last-bit differences between machines);
 `vsagen check` evaluates the compiled float C at the same points and holds it to the figure
