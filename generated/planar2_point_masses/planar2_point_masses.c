@@ -13,7 +13,7 @@
 #endif
 
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_DYNAMICS) || defined(PLANAR2_POINT_MASSES_WITH_MASS_MATRIX) || defined(PLANAR2_POINT_MASSES_WITH_BIAS) || defined(PLANAR2_POINT_MASSES_WITH_GRAVITY) || defined(PLANAR2_POINT_MASSES_WITH_CORIOLIS) || defined(PLANAR2_POINT_MASSES_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_POINT_MASSES_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_POINT_MASSES_WITH_COMPUTED_TORQUE) || defined(PLANAR2_POINT_MASSES_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_POINT_MASSES_WITH_JACOBIAN) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_INIT) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_STEP) || defined(PLANAR2_POINT_MASSES_WITH_DYNAMICS_LOAD)
-static int planar2_point_masses_all_finite(const casadi_real* v, int n) {
+static int planar2_point_masses_all_finite(const planar2_point_masses_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
     if (!isfinite(v[i])) return 0;
@@ -24,17 +24,17 @@ static int planar2_point_masses_all_finite(const casadi_real* v, int n) {
 
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_DYNAMICS) || defined(PLANAR2_POINT_MASSES_WITH_MASS_MATRIX) || defined(PLANAR2_POINT_MASSES_WITH_BIAS) || defined(PLANAR2_POINT_MASSES_WITH_GRAVITY) || defined(PLANAR2_POINT_MASSES_WITH_CORIOLIS) || defined(PLANAR2_POINT_MASSES_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_POINT_MASSES_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_POINT_MASSES_WITH_COMPUTED_TORQUE) || defined(PLANAR2_POINT_MASSES_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_POINT_MASSES_WITH_JACOBIAN) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_INIT) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_STEP) || defined(PLANAR2_POINT_MASSES_WITH_DYNAMICS_LOAD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
-static const casadi_real planar2_point_masses_zeros[12] = {0};
+static const planar2_point_masses_real planar2_point_masses_zeros[12] = {0};
 #endif
 
 /* ---- dynamics: dx = [dq; M(q)^-1 (tau - N(q, dq))], x = [q; dq], u = tau */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_DYNAMICS)
-static const casadi_int planar2_point_masses_dynamics_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_point_masses_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_dynamics_sp_out0[3] = {4, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_dynamics_sp_in0[3] = {4, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_dynamics_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_dynamics_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_dynamics_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = cos(x0[1]);
   w1 = (-2.220446049250313e-16) * w0;
   w1 = w1 * w0;
@@ -108,15 +108,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_dynamics_body(
   }
 }
 
-int planar2_point_masses_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_dynamics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_dynamics_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_dynamics_flat(const casadi_real x[4], const casadi_real u[2], casadi_real dx[4], casadi_real work[PLANAR2_POINT_MASSES_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_point_masses_dynamics_flat(const planar2_point_masses_real x[4], const planar2_point_masses_real u[2], planar2_point_masses_real dx[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_DYNAMICS_SZ_WORK]) {
+  const planar2_point_masses_real* arg[2];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !x || !u || !dx) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(x, 4)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -130,7 +130,7 @@ int planar2_point_masses_dynamics_flat(const casadi_real x[4], const casadi_real
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_dynamics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -138,11 +138,11 @@ int planar2_point_masses_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_point_masses_dynamics_n_in(void) { return 2; }
+planar2_point_masses_int planar2_point_masses_dynamics_n_in(void) { return 2; }
 
-casadi_int planar2_point_masses_dynamics_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_dynamics_n_out(void) { return 1; }
 
-const char* planar2_point_masses_dynamics_name_in(casadi_int i) {
+const char* planar2_point_masses_dynamics_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -150,14 +150,14 @@ const char* planar2_point_masses_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_dynamics_name_out(casadi_int i) {
+const char* planar2_point_masses_dynamics_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_dynamics_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_dynamics_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_dynamics_sp_in0;
     case 1: return planar2_point_masses_dynamics_sp_in1;
@@ -165,7 +165,7 @@ const casadi_int* planar2_point_masses_dynamics_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_point_masses_dynamics_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_dynamics_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_dynamics_sp_out0;
     default: return 0;
@@ -175,11 +175,11 @@ const casadi_int* planar2_point_masses_dynamics_sparsity_out(casadi_int i) {
 
 /* ---- mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_MASS_MATRIX)
-static const casadi_int planar2_point_masses_mass_matrix_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_mass_matrix_sp_out0[3] = {2, 2, 1};
+static const planar2_point_masses_int planar2_point_masses_mass_matrix_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_mass_matrix_sp_out0[3] = {2, 2, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_mass_matrix_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_mass_matrix_body(const planar2_point_masses_real* x0, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1;
   w0 = cos(x0[1]);
   w1 = 0.6000000000000001 * w0;
   w1 = w1 + 0.375;
@@ -195,15 +195,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_mass_matrix_bo
   }
 }
 
-int planar2_point_masses_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_mass_matrix(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_mass_matrix_body(arg[0] ? arg[0] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_mass_matrix_flat(const casadi_real q[2], casadi_real M[4], casadi_real work[PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar2_point_masses_mass_matrix_flat(const planar2_point_masses_real q[2], planar2_point_masses_real M[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_WORK]) {
+  const planar2_point_masses_real* arg[1];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !M) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -215,7 +215,7 @@ int planar2_point_masses_mass_matrix_flat(const casadi_real q[2], casadi_real M[
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_mass_matrix_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -223,32 +223,32 @@ int planar2_point_masses_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res
   return 0;
 }
 
-casadi_int planar2_point_masses_mass_matrix_n_in(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_mass_matrix_n_in(void) { return 1; }
 
-casadi_int planar2_point_masses_mass_matrix_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_mass_matrix_n_out(void) { return 1; }
 
-const char* planar2_point_masses_mass_matrix_name_in(casadi_int i) {
+const char* planar2_point_masses_mass_matrix_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* planar2_point_masses_mass_matrix_name_out(casadi_int i) {
+const char* planar2_point_masses_mass_matrix_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "M";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_mass_matrix_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_mass_matrix_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_mass_matrix_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_mass_matrix_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_mass_matrix_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_mass_matrix_sp_out0;
     default: return 0;
@@ -258,12 +258,12 @@ const casadi_int* planar2_point_masses_mass_matrix_sparsity_out(casadi_int i) {
 
 /* ---- bias: N(q, dq) = C(q, dq) dq + D dq + g(q) */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_BIAS)
-static const casadi_int planar2_point_masses_bias_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_bias_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_bias_sp_out0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_bias_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_bias_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_bias_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_bias_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_bias_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -311,15 +311,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_bias_body(cons
   }
 }
 
-int planar2_point_masses_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_bias(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_bias_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_bias_flat(const casadi_real q[2], const casadi_real dq[2], casadi_real N[2], casadi_real work[PLANAR2_POINT_MASSES_BIAS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_point_masses_bias_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], planar2_point_masses_real N[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_BIAS_SZ_WORK]) {
+  const planar2_point_masses_real* arg[2];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !dq || !N) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -333,7 +333,7 @@ int planar2_point_masses_bias_flat(const casadi_real q[2], const casadi_real dq[
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_bias_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -341,11 +341,11 @@ int planar2_point_masses_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casad
   return 0;
 }
 
-casadi_int planar2_point_masses_bias_n_in(void) { return 2; }
+planar2_point_masses_int planar2_point_masses_bias_n_in(void) { return 2; }
 
-casadi_int planar2_point_masses_bias_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_bias_n_out(void) { return 1; }
 
-const char* planar2_point_masses_bias_name_in(casadi_int i) {
+const char* planar2_point_masses_bias_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -353,14 +353,14 @@ const char* planar2_point_masses_bias_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_bias_name_out(casadi_int i) {
+const char* planar2_point_masses_bias_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "N";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_bias_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_bias_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_bias_sp_in0;
     case 1: return planar2_point_masses_bias_sp_in1;
@@ -368,7 +368,7 @@ const casadi_int* planar2_point_masses_bias_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_point_masses_bias_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_bias_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_bias_sp_out0;
     default: return 0;
@@ -378,11 +378,11 @@ const casadi_int* planar2_point_masses_bias_sparsity_out(casadi_int i) {
 
 /* ---- gravity: g(q) = N(q, 0) */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_GRAVITY)
-static const casadi_int planar2_point_masses_gravity_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_gravity_sp_out0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_gravity_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_gravity_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_gravity_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_gravity_body(const planar2_point_masses_real* x0, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -410,15 +410,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_gravity_body(c
   }
 }
 
-int planar2_point_masses_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_gravity(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_gravity_body(arg[0] ? arg[0] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_gravity_flat(const casadi_real q[2], casadi_real g[2], casadi_real work[PLANAR2_POINT_MASSES_GRAVITY_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar2_point_masses_gravity_flat(const planar2_point_masses_real q[2], planar2_point_masses_real g[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_GRAVITY_SZ_WORK]) {
+  const planar2_point_masses_real* arg[1];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !g) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -430,7 +430,7 @@ int planar2_point_masses_gravity_flat(const casadi_real q[2], casadi_real g[2], 
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_gravity_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -438,32 +438,32 @@ int planar2_point_masses_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, ca
   return 0;
 }
 
-casadi_int planar2_point_masses_gravity_n_in(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_gravity_n_in(void) { return 1; }
 
-casadi_int planar2_point_masses_gravity_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_gravity_n_out(void) { return 1; }
 
-const char* planar2_point_masses_gravity_name_in(casadi_int i) {
+const char* planar2_point_masses_gravity_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* planar2_point_masses_gravity_name_out(casadi_int i) {
+const char* planar2_point_masses_gravity_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "g";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_gravity_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_gravity_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_gravity_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_gravity_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_gravity_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_gravity_sp_out0;
     default: return 0;
@@ -473,12 +473,12 @@ const casadi_int* planar2_point_masses_gravity_sparsity_out(casadi_int i) {
 
 /* ---- coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_CORIOLIS)
-static const casadi_int planar2_point_masses_coriolis_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_coriolis_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_coriolis_sp_out0[3] = {2, 2, 1};
+static const planar2_point_masses_int planar2_point_masses_coriolis_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_coriolis_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_coriolis_sp_out0[3] = {2, 2, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_coriolis_body(const casadi_real* x0, const casadi_real* x1, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_coriolis_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3;
   w0 = sin(x0[1]);
   w1 = w0 * x1[1];
   w1 = 0.30000000000000004 * w1;
@@ -501,15 +501,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_coriolis_body(
   }
 }
 
-int planar2_point_masses_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_coriolis(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_coriolis_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], casadi_real C[4], casadi_real work[PLANAR2_POINT_MASSES_CORIOLIS_SZ_WORK]) {
-  const casadi_real* arg[2];
-  casadi_real* res[1];
+int planar2_point_masses_coriolis_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], planar2_point_masses_real C[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_CORIOLIS_SZ_WORK]) {
+  const planar2_point_masses_real* arg[2];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !dq || !C) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -523,7 +523,7 @@ int planar2_point_masses_coriolis_flat(const casadi_real q[2], const casadi_real
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_coriolis_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -531,11 +531,11 @@ int planar2_point_masses_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_point_masses_coriolis_n_in(void) { return 2; }
+planar2_point_masses_int planar2_point_masses_coriolis_n_in(void) { return 2; }
 
-casadi_int planar2_point_masses_coriolis_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_coriolis_n_out(void) { return 1; }
 
-const char* planar2_point_masses_coriolis_name_in(casadi_int i) {
+const char* planar2_point_masses_coriolis_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -543,14 +543,14 @@ const char* planar2_point_masses_coriolis_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_coriolis_name_out(casadi_int i) {
+const char* planar2_point_masses_coriolis_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "C";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_coriolis_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_coriolis_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_coriolis_sp_in0;
     case 1: return planar2_point_masses_coriolis_sp_in1;
@@ -558,7 +558,7 @@ const casadi_int* planar2_point_masses_coriolis_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_point_masses_coriolis_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_coriolis_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_coriolis_sp_out0;
     default: return 0;
@@ -568,13 +568,13 @@ const casadi_int* planar2_point_masses_coriolis_sparsity_out(casadi_int i) {
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_INVERSE_DYNAMICS)
-static const casadi_int planar2_point_masses_inverse_dynamics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_inverse_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_inverse_dynamics_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_inverse_dynamics_sp_out0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_inverse_dynamics_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_inverse_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_inverse_dynamics_sp_in2[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_inverse_dynamics_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_inverse_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_inverse_dynamics_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, const planar2_point_masses_real* x2, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = sin(x0[0]);
   w0 = 9.81 * w0;
   w1 = sin(x0[1]);
@@ -630,15 +630,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_inverse_dynami
   }
 }
 
-int planar2_point_masses_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_inverse_dynamics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_inverse_dynamics_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, arg[2] ? arg[2] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], casadi_real tau[2], casadi_real work[PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_point_masses_inverse_dynamics_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], const planar2_point_masses_real ddq[2], planar2_point_masses_real tau[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_WORK]) {
+  const planar2_point_masses_real* arg[3];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !dq || !ddq || !tau) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -654,7 +654,7 @@ int planar2_point_masses_inverse_dynamics_flat(const casadi_real q[2], const cas
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_inverse_dynamics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -662,11 +662,11 @@ int planar2_point_masses_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_point_masses_inverse_dynamics_n_in(void) { return 3; }
+planar2_point_masses_int planar2_point_masses_inverse_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_point_masses_inverse_dynamics_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_inverse_dynamics_n_out(void) { return 1; }
 
-const char* planar2_point_masses_inverse_dynamics_name_in(casadi_int i) {
+const char* planar2_point_masses_inverse_dynamics_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -675,14 +675,14 @@ const char* planar2_point_masses_inverse_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_inverse_dynamics_name_out(casadi_int i) {
+const char* planar2_point_masses_inverse_dynamics_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_inverse_dynamics_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_inverse_dynamics_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_inverse_dynamics_sp_in0;
     case 1: return planar2_point_masses_inverse_dynamics_sp_in1;
@@ -691,7 +691,7 @@ const casadi_int* planar2_point_masses_inverse_dynamics_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_point_masses_inverse_dynamics_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_inverse_dynamics_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_inverse_dynamics_sp_out0;
     default: return 0;
@@ -701,13 +701,13 @@ const casadi_int* planar2_point_masses_inverse_dynamics_sparsity_out(casadi_int 
 
 /* ---- forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse) */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_FORWARD_DYNAMICS)
-static const casadi_int planar2_point_masses_forward_dynamics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_forward_dynamics_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_forward_dynamics_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_forward_dynamics_sp_out0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_forward_dynamics_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_forward_dynamics_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_forward_dynamics_sp_in2[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_forward_dynamics_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_forward_dynamics_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_forward_dynamics_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, const planar2_point_masses_real* x2, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = cos(x0[1]);
   w1 = (-2.220446049250313e-16) * w0;
   w1 = w1 * w0;
@@ -779,15 +779,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_forward_dynami
   }
 }
 
-int planar2_point_masses_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_forward_dynamics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_forward_dynamics_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, arg[2] ? arg[2] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], casadi_real ddq[2], casadi_real work[PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_point_masses_forward_dynamics_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], const planar2_point_masses_real tau[2], planar2_point_masses_real ddq[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_WORK]) {
+  const planar2_point_masses_real* arg[3];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !dq || !tau || !ddq) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -803,7 +803,7 @@ int planar2_point_masses_forward_dynamics_flat(const casadi_real q[2], const cas
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_forward_dynamics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -811,11 +811,11 @@ int planar2_point_masses_forward_dynamics_work(casadi_int* sz_arg, casadi_int* s
   return 0;
 }
 
-casadi_int planar2_point_masses_forward_dynamics_n_in(void) { return 3; }
+planar2_point_masses_int planar2_point_masses_forward_dynamics_n_in(void) { return 3; }
 
-casadi_int planar2_point_masses_forward_dynamics_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_forward_dynamics_n_out(void) { return 1; }
 
-const char* planar2_point_masses_forward_dynamics_name_in(casadi_int i) {
+const char* planar2_point_masses_forward_dynamics_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -824,14 +824,14 @@ const char* planar2_point_masses_forward_dynamics_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_forward_dynamics_name_out(casadi_int i) {
+const char* planar2_point_masses_forward_dynamics_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "ddq";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_forward_dynamics_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_forward_dynamics_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_forward_dynamics_sp_in0;
     case 1: return planar2_point_masses_forward_dynamics_sp_in1;
@@ -840,7 +840,7 @@ const casadi_int* planar2_point_masses_forward_dynamics_sparsity_in(casadi_int i
   }
 }
 
-const casadi_int* planar2_point_masses_forward_dynamics_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_forward_dynamics_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_forward_dynamics_sp_out0;
     default: return 0;
@@ -850,15 +850,15 @@ const casadi_int* planar2_point_masses_forward_dynamics_sparsity_out(casadi_int 
 
 /* ---- computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq) */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_COMPUTED_TORQUE)
-static const casadi_int planar2_point_masses_computed_torque_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_computed_torque_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_computed_torque_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_computed_torque_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_computed_torque_sp_in4[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_computed_torque_sp_out0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_computed_torque_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_computed_torque_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_computed_torque_sp_in2[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_computed_torque_sp_in3[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_computed_torque_sp_in4[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_computed_torque_sp_out0[3] = {2, 1, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_computed_torque_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_computed_torque_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, const planar2_point_masses_real* x2, const planar2_point_masses_real* x3, const planar2_point_masses_real* x4, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   w0 = 0.5 * x1[0];
   w1 = sin(x0[1]);
   w2 = w1 * w0;
@@ -926,15 +926,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_computed_torqu
   }
 }
 
-int planar2_point_masses_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_computed_torque(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_computed_torque_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, arg[2] ? arg[2] : planar2_point_masses_zeros, arg[3] ? arg[3] : planar2_point_masses_zeros, arg[4] ? arg[4] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], casadi_real tau[2], casadi_real work[PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[1];
+int planar2_point_masses_computed_torque_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], const planar2_point_masses_real q_d[2], const planar2_point_masses_real dq_d[2], const planar2_point_masses_real ddq_d[2], planar2_point_masses_real tau[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_WORK]) {
+  const planar2_point_masses_real* arg[5];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !dq || !q_d || !dq_d || !ddq_d || !tau) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -954,7 +954,7 @@ int planar2_point_masses_computed_torque_flat(const casadi_real q[2], const casa
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_computed_torque_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -962,11 +962,11 @@ int planar2_point_masses_computed_torque_work(casadi_int* sz_arg, casadi_int* sz
   return 0;
 }
 
-casadi_int planar2_point_masses_computed_torque_n_in(void) { return 5; }
+planar2_point_masses_int planar2_point_masses_computed_torque_n_in(void) { return 5; }
 
-casadi_int planar2_point_masses_computed_torque_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_computed_torque_n_out(void) { return 1; }
 
-const char* planar2_point_masses_computed_torque_name_in(casadi_int i) {
+const char* planar2_point_masses_computed_torque_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     case 1: return "dq";
@@ -977,14 +977,14 @@ const char* planar2_point_masses_computed_torque_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_computed_torque_name_out(casadi_int i) {
+const char* planar2_point_masses_computed_torque_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "tau";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_computed_torque_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_computed_torque_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_computed_torque_sp_in0;
     case 1: return planar2_point_masses_computed_torque_sp_in1;
@@ -995,7 +995,7 @@ const casadi_int* planar2_point_masses_computed_torque_sparsity_in(casadi_int i)
   }
 }
 
-const casadi_int* planar2_point_masses_computed_torque_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_computed_torque_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_computed_torque_sp_out0;
     default: return 0;
@@ -1005,12 +1005,12 @@ const casadi_int* planar2_point_masses_computed_torque_sparsity_out(casadi_int i
 
 /* ---- forward_kinematics: pose of the frames of flange, tcp in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_FORWARD_KINEMATICS)
-static const casadi_int planar2_point_masses_forward_kinematics_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_forward_kinematics_sp_out0[3] = {3, 2, 1};
-static const casadi_int planar2_point_masses_forward_kinematics_sp_out1[3] = {3, 6, 1};
+static const planar2_point_masses_int planar2_point_masses_forward_kinematics_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_forward_kinematics_sp_out0[3] = {3, 2, 1};
+static const planar2_point_masses_int planar2_point_masses_forward_kinematics_sp_out1[3] = {3, 6, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_forward_kinematics_body(const casadi_real* x0, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_forward_kinematics_body(const planar2_point_masses_real* x0, planar2_point_masses_real* r0, planar2_point_masses_real* r1) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11;
   w0 = sin(x0[1]);
   w1 = sin(x0[0]);
   w2 = w1 * w0;
@@ -1074,15 +1074,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_forward_kinema
   }
 }
 
-int planar2_point_masses_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_forward_kinematics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_forward_kinematics_body(arg[0] ? arg[0] : planar2_point_masses_zeros, res[0], res[1]);
   return 0;
 }
 
-int planar2_point_masses_forward_kinematics_flat(const casadi_real q[2], casadi_real position[6], casadi_real rotation[18], casadi_real work[PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[2];
+int planar2_point_masses_forward_kinematics_flat(const planar2_point_masses_real q[2], planar2_point_masses_real position[6], planar2_point_masses_real rotation[18], planar2_point_masses_real work[PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_WORK]) {
+  const planar2_point_masses_real* arg[1];
+  planar2_point_masses_real* res[2];
   int i;
   if (!work || !q || !position || !rotation) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -1097,7 +1097,7 @@ int planar2_point_masses_forward_kinematics_flat(const casadi_real q[2], casadi_
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_forward_kinematics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1105,18 +1105,18 @@ int planar2_point_masses_forward_kinematics_work(casadi_int* sz_arg, casadi_int*
   return 0;
 }
 
-casadi_int planar2_point_masses_forward_kinematics_n_in(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_forward_kinematics_n_in(void) { return 1; }
 
-casadi_int planar2_point_masses_forward_kinematics_n_out(void) { return 2; }
+planar2_point_masses_int planar2_point_masses_forward_kinematics_n_out(void) { return 2; }
 
-const char* planar2_point_masses_forward_kinematics_name_in(casadi_int i) {
+const char* planar2_point_masses_forward_kinematics_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* planar2_point_masses_forward_kinematics_name_out(casadi_int i) {
+const char* planar2_point_masses_forward_kinematics_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "position";
     case 1: return "rotation";
@@ -1124,14 +1124,14 @@ const char* planar2_point_masses_forward_kinematics_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_point_masses_forward_kinematics_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_forward_kinematics_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_forward_kinematics_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_forward_kinematics_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_forward_kinematics_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_forward_kinematics_sp_out0;
     case 1: return planar2_point_masses_forward_kinematics_sp_out1;
@@ -1142,11 +1142,11 @@ const casadi_int* planar2_point_masses_forward_kinematics_sparsity_out(casadi_in
 
 /* ---- jacobian: [v; omega] = J(q) dq of the frames of flange, tcp (6 rows per frame), base axes at the frame origin */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_JACOBIAN)
-static const casadi_int planar2_point_masses_jacobian_sp_in0[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_jacobian_sp_out0[3] = {12, 2, 1};
+static const planar2_point_masses_int planar2_point_masses_jacobian_sp_in0[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_jacobian_sp_out0[3] = {12, 2, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_jacobian_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_jacobian_body(const planar2_point_masses_real* x0, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = sin(x0[1]);
   w1 = cos(x0[0]);
   w2 = w1 * w0;
@@ -1199,15 +1199,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_jacobian_body(
   }
 }
 
-int planar2_point_masses_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_jacobian(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_jacobian_body(arg[0] ? arg[0] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_jacobian_flat(const casadi_real q[2], casadi_real J[24], casadi_real work[PLANAR2_POINT_MASSES_JACOBIAN_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar2_point_masses_jacobian_flat(const planar2_point_masses_real q[2], planar2_point_masses_real J[24], planar2_point_masses_real work[PLANAR2_POINT_MASSES_JACOBIAN_SZ_WORK]) {
+  const planar2_point_masses_real* arg[1];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !q || !J) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(q, 2)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -1219,7 +1219,7 @@ int planar2_point_masses_jacobian_flat(const casadi_real q[2], casadi_real J[24]
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_jacobian_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1227,32 +1227,32 @@ int planar2_point_masses_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, c
   return 0;
 }
 
-casadi_int planar2_point_masses_jacobian_n_in(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_jacobian_n_in(void) { return 1; }
 
-casadi_int planar2_point_masses_jacobian_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_jacobian_n_out(void) { return 1; }
 
-const char* planar2_point_masses_jacobian_name_in(casadi_int i) {
+const char* planar2_point_masses_jacobian_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "q";
     default: return 0;
   }
 }
 
-const char* planar2_point_masses_jacobian_name_out(casadi_int i) {
+const char* planar2_point_masses_jacobian_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "J";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_jacobian_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_jacobian_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_jacobian_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_jacobian_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_jacobian_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_jacobian_sp_out0;
     default: return 0;
@@ -1263,9 +1263,9 @@ const casadi_int* planar2_point_masses_jacobian_sparsity_out(casadi_int i) {
 /* ---- observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_INIT) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_STEP)
 /* also called by observer_step */
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_init_body(const casadi_real* x0, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
-  casadi_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_init_body(const planar2_point_masses_real* x0, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  planar2_point_masses_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
   w0 = 0.5 * x0[2];
   w1 = cos(x0[1]);
   w2 = w1 * w0;
@@ -1512,18 +1512,18 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_init_
 #endif
 
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_INIT)
-static const casadi_int planar2_point_masses_observer_init_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_point_masses_observer_init_sp_out0[3] = {12, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_init_sp_in0[3] = {4, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_init_sp_out0[3] = {12, 1, 1};
 
-int planar2_point_masses_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_observer_init(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_observer_init_body(arg[0] ? arg[0] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_observer_init_flat(const casadi_real x[4], casadi_real p_hat[12], casadi_real work[PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_WORK]) {
-  const casadi_real* arg[1];
-  casadi_real* res[1];
+int planar2_point_masses_observer_init_flat(const planar2_point_masses_real x[4], planar2_point_masses_real p_hat[12], planar2_point_masses_real work[PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_WORK]) {
+  const planar2_point_masses_real* arg[1];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !x || !p_hat) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(x, 4)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -1535,7 +1535,7 @@ int planar2_point_masses_observer_init_flat(const casadi_real x[4], casadi_real 
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_observer_init_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 1;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1543,32 +1543,32 @@ int planar2_point_masses_observer_init_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_point_masses_observer_init_n_in(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_observer_init_n_in(void) { return 1; }
 
-casadi_int planar2_point_masses_observer_init_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_observer_init_n_out(void) { return 1; }
 
-const char* planar2_point_masses_observer_init_name_in(casadi_int i) {
+const char* planar2_point_masses_observer_init_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "x";
     default: return 0;
   }
 }
 
-const char* planar2_point_masses_observer_init_name_out(casadi_int i) {
+const char* planar2_point_masses_observer_init_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "p_hat";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_observer_init_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_observer_init_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_observer_init_sp_in0;
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_observer_init_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_observer_init_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_observer_init_sp_out0;
     default: return 0;
@@ -1578,18 +1578,18 @@ const casadi_int* planar2_point_masses_observer_init_sparsity_out(casadi_int i) 
 
 /* ---- observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L) */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_OBSERVER_STEP)
-static const casadi_int planar2_point_masses_observer_step_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_point_masses_observer_step_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_observer_step_sp_in2[3] = {12, 1, 1};
-static const casadi_int planar2_point_masses_observer_step_sp_in3[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_observer_step_sp_in4[3] = {1, 1, 1};
-static const casadi_int planar2_point_masses_observer_step_sp_out0[3] = {12, 1, 1};
-static const casadi_int planar2_point_masses_observer_step_sp_out1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_step_sp_in0[3] = {4, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_step_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_step_sp_in2[3] = {12, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_step_sp_in3[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_step_sp_in4[3] = {1, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_step_sp_out0[3] = {12, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_observer_step_sp_out1[3] = {2, 1, 1};
 
 /* observer_step is composed of calls: planar2_point_masses_observer_init_body, planar2_point_masses_observer_step_step1_body */
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_step_step1_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_step_step1_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, const planar2_point_masses_real* x2, const planar2_point_masses_real* x3, const planar2_point_masses_real* x4, planar2_point_masses_real* r0, planar2_point_masses_real* r1) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x0[10] * x1[1];
   w1 = x0[8] * x1[0];
   w0 = w1 + w0;
@@ -1616,8 +1616,8 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_step_
   w5 = w2 / 2.0;
   w5 = 1.0 - w5;
   w4 = w5 + w4;
-  w5 = (casadi_real)(1e-06 < w2);
-  w6 = (casadi_real)(!w5);
+  w5 = (planar2_point_masses_real)(1e-06 < w2);
+  w6 = (planar2_point_masses_real)(!w5);
   w4 = (w6 != 0.0 ? w4 : 0.0);
   w6 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -1653,8 +1653,8 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_step_
   w4 = w2 / 2.0;
   w4 = 1.0 - w4;
   w3 = w4 + w3;
-  w4 = (casadi_real)(1e-06 < w2);
-  w5 = (casadi_real)(!w4);
+  w4 = (planar2_point_masses_real)(1e-06 < w2);
+  w5 = (planar2_point_masses_real)(!w4);
   w3 = (w5 != 0.0 ? w3 : 0.0);
   w5 = fmax(w2, 1e-06);
   w2 = -w2;
@@ -1689,21 +1689,21 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_step_
   }
 }
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_step_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, const casadi_real* x3, const casadi_real* x4, casadi_real* r0, casadi_real* r1, casadi_real* w) {
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_observer_step_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, const planar2_point_masses_real* x2, const planar2_point_masses_real* x3, const planar2_point_masses_real* x4, planar2_point_masses_real* r0, planar2_point_masses_real* r1, planar2_point_masses_real* w) {
   planar2_point_masses_observer_init_body(x0, w);
   planar2_point_masses_observer_step_step1_body(w, x1, x2, x3, x4, r0, r1);
 }
 
-int planar2_point_masses_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_observer_step(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
   planar2_point_masses_observer_step_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, arg[2] ? arg[2] : planar2_point_masses_zeros, arg[3] ? arg[3] : planar2_point_masses_zeros, arg[4] ? arg[4] : planar2_point_masses_zeros, res[0], res[1], w);
   return 0;
 }
 
-int planar2_point_masses_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_WORK]) {
-  const casadi_real* arg[5];
-  casadi_real* res[2];
+int planar2_point_masses_observer_step_flat(const planar2_point_masses_real x[4], const planar2_point_masses_real u[2], const planar2_point_masses_real p_hat[12], const planar2_point_masses_real L[2], const planar2_point_masses_real dt[1], planar2_point_masses_real p_hat_next[12], planar2_point_masses_real tau_ext_hat[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_WORK]) {
+  const planar2_point_masses_real* arg[5];
+  planar2_point_masses_real* res[2];
   int i;
   if (!work || !x || !u || !p_hat || !L || !dt || !p_hat_next || !tau_ext_hat) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(x, 4)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -1726,7 +1726,7 @@ int planar2_point_masses_observer_step_flat(const casadi_real x[4], const casadi
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_observer_step_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 5;
   if (sz_res) *sz_res = 2;
   if (sz_iw) *sz_iw = 0;
@@ -1734,11 +1734,11 @@ int planar2_point_masses_observer_step_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_point_masses_observer_step_n_in(void) { return 5; }
+planar2_point_masses_int planar2_point_masses_observer_step_n_in(void) { return 5; }
 
-casadi_int planar2_point_masses_observer_step_n_out(void) { return 2; }
+planar2_point_masses_int planar2_point_masses_observer_step_n_out(void) { return 2; }
 
-const char* planar2_point_masses_observer_step_name_in(casadi_int i) {
+const char* planar2_point_masses_observer_step_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -1749,7 +1749,7 @@ const char* planar2_point_masses_observer_step_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_observer_step_name_out(casadi_int i) {
+const char* planar2_point_masses_observer_step_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "p_hat_next";
     case 1: return "tau_ext_hat";
@@ -1757,7 +1757,7 @@ const char* planar2_point_masses_observer_step_name_out(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_point_masses_observer_step_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_observer_step_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_observer_step_sp_in0;
     case 1: return planar2_point_masses_observer_step_sp_in1;
@@ -1768,7 +1768,7 @@ const casadi_int* planar2_point_masses_observer_step_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_point_masses_observer_step_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_observer_step_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_observer_step_sp_out0;
     case 1: return planar2_point_masses_observer_step_sp_out1;
@@ -1779,13 +1779,13 @@ const casadi_int* planar2_point_masses_observer_step_sparsity_out(casadi_int i) 
 
 /* ---- dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext */
 #if !defined(PLANAR2_POINT_MASSES_SELECT) || defined(PLANAR2_POINT_MASSES_WITH_DYNAMICS_LOAD)
-static const casadi_int planar2_point_masses_dynamics_load_sp_in0[3] = {4, 1, 1};
-static const casadi_int planar2_point_masses_dynamics_load_sp_in1[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_dynamics_load_sp_in2[3] = {2, 1, 1};
-static const casadi_int planar2_point_masses_dynamics_load_sp_out0[3] = {4, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_dynamics_load_sp_in0[3] = {4, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_dynamics_load_sp_in1[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_dynamics_load_sp_in2[3] = {2, 1, 1};
+static const planar2_point_masses_int planar2_point_masses_dynamics_load_sp_out0[3] = {4, 1, 1};
 
-static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_dynamics_load_body(const casadi_real* x0, const casadi_real* x1, const casadi_real* x2, casadi_real* r0) {
-  casadi_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
+static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_dynamics_load_body(const planar2_point_masses_real* x0, const planar2_point_masses_real* x1, const planar2_point_masses_real* x2, planar2_point_masses_real* r0) {
+  planar2_point_masses_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13;
   w0 = cos(x0[1]);
   w1 = (-2.220446049250313e-16) * w0;
   w1 = w1 * w0;
@@ -1877,15 +1877,15 @@ static PLANAR2_POINT_MASSES_OUT_OF_LINE void planar2_point_masses_dynamics_load_
   }
 }
 
-int planar2_point_masses_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+int planar2_point_masses_dynamics_load(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   planar2_point_masses_dynamics_load_body(arg[0] ? arg[0] : planar2_point_masses_zeros, arg[1] ? arg[1] : planar2_point_masses_zeros, arg[2] ? arg[2] : planar2_point_masses_zeros, res[0]);
   return 0;
 }
 
-int planar2_point_masses_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], casadi_real dx[4], casadi_real work[PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_WORK]) {
-  const casadi_real* arg[3];
-  casadi_real* res[1];
+int planar2_point_masses_dynamics_load_flat(const planar2_point_masses_real x[4], const planar2_point_masses_real u[2], const planar2_point_masses_real tau_ext[2], planar2_point_masses_real dx[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_WORK]) {
+  const planar2_point_masses_real* arg[3];
+  planar2_point_masses_real* res[1];
   int i;
   if (!work || !x || !u || !tau_ext || !dx) return PLANAR2_POINT_MASSES_ERR_NULL_ARGUMENT;
   if (!planar2_point_masses_all_finite(x, 4)) return PLANAR2_POINT_MASSES_ERR_NONFINITE_INPUT;
@@ -1901,7 +1901,7 @@ int planar2_point_masses_dynamics_load_flat(const casadi_real x[4], const casadi
   return PLANAR2_POINT_MASSES_OK;
 }
 
-int planar2_point_masses_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {
+int planar2_point_masses_dynamics_load_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w) {
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
@@ -1909,11 +1909,11 @@ int planar2_point_masses_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_r
   return 0;
 }
 
-casadi_int planar2_point_masses_dynamics_load_n_in(void) { return 3; }
+planar2_point_masses_int planar2_point_masses_dynamics_load_n_in(void) { return 3; }
 
-casadi_int planar2_point_masses_dynamics_load_n_out(void) { return 1; }
+planar2_point_masses_int planar2_point_masses_dynamics_load_n_out(void) { return 1; }
 
-const char* planar2_point_masses_dynamics_load_name_in(casadi_int i) {
+const char* planar2_point_masses_dynamics_load_name_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "x";
     case 1: return "u";
@@ -1922,14 +1922,14 @@ const char* planar2_point_masses_dynamics_load_name_in(casadi_int i) {
   }
 }
 
-const char* planar2_point_masses_dynamics_load_name_out(casadi_int i) {
+const char* planar2_point_masses_dynamics_load_name_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return "dx";
     default: return 0;
   }
 }
 
-const casadi_int* planar2_point_masses_dynamics_load_sparsity_in(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_dynamics_load_sparsity_in(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_dynamics_load_sp_in0;
     case 1: return planar2_point_masses_dynamics_load_sp_in1;
@@ -1938,7 +1938,7 @@ const casadi_int* planar2_point_masses_dynamics_load_sparsity_in(casadi_int i) {
   }
 }
 
-const casadi_int* planar2_point_masses_dynamics_load_sparsity_out(casadi_int i) {
+const planar2_point_masses_int* planar2_point_masses_dynamics_load_sparsity_out(planar2_point_masses_int i) {
   switch (i) {
     case 0: return planar2_point_masses_dynamics_load_sp_out0;
     default: return 0;

@@ -30,12 +30,13 @@
 #ifndef PLANAR2_POINT_MASSES_H
 #define PLANAR2_POINT_MASSES_H
 
-#ifndef casadi_real
-#define casadi_real double
-#endif
-#ifndef casadi_int
-#define casadi_int long long int
-#endif
+/* The scalar types of this model: every array of both interfaces holds planar2_point_masses_real values and
+ * planar2_point_masses_int is CasADi's integer: the ABI is CasADi's with casadi_real = double and
+ * casadi_int = long long int (this header defines neither macro). Prefixed with the model's name,
+ * so headers of other models and precisions share a translation unit: each declares its
+ * functions with its own type, and an array of the other precision is a compile error. */
+typedef double planar2_point_masses_real;
+typedef long long int planar2_point_masses_int;
 
 #ifdef __cplusplus
 extern "C" {
@@ -52,6 +53,8 @@ extern "C" {
 #define PLANAR2_POINT_MASSES_ERR_SINGULAR_DECOUPLING 5
 #define PLANAR2_POINT_MASSES_ERR_OUTSIDE_DOMAIN 6
 #define PLANAR2_POINT_MASSES_ERR_NOT_CONVERGED 7
+/* returned by planar2_point_masses_controller_checked only: dt is not the period the sampled law was built for */
+#define PLANAR2_POINT_MASSES_ERR_RATE_MISMATCH 8
 
 #define PLANAR2_POINT_MASSES_N 2
 #define PLANAR2_POINT_MASSES_NP 0
@@ -74,7 +77,9 @@ extern "C" {
  * inputs: x[4], u[2]
  * outputs: dx[4]
  * operations: 84
- * work: PLANAR2_POINT_MASSES_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 14 scalar locals * stack: at most PLANAR2_POINT_MASSES_DYNAMICS_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_DYNAMICS_SZ_WORK = 4 reals (32 bytes, flat); 14 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_DYNAMICS_STACK_BOUND = 504 bytes for the flat call, excluding libm
+ * float: relative error 8.5e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_DYNAMICS_SZ_ARG 2
 #define PLANAR2_POINT_MASSES_DYNAMICS_SZ_RES 1
@@ -82,21 +87,23 @@ extern "C" {
 #define PLANAR2_POINT_MASSES_DYNAMICS_SZ_W 0
 #define PLANAR2_POINT_MASSES_DYNAMICS_SZ_WORK 4
 #define PLANAR2_POINT_MASSES_DYNAMICS_STACK_BOUND 504
-int planar2_point_masses_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_dynamics_flat(const casadi_real x[4], const casadi_real u[2], casadi_real dx[4], casadi_real work[PLANAR2_POINT_MASSES_DYNAMICS_SZ_WORK]);
-int planar2_point_masses_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_dynamics_n_in(void);
-casadi_int planar2_point_masses_dynamics_n_out(void);
-const char* planar2_point_masses_dynamics_name_in(casadi_int i);
-const char* planar2_point_masses_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_dynamics_sparsity_out(casadi_int i);
+int planar2_point_masses_dynamics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_dynamics_flat(const planar2_point_masses_real x[4], const planar2_point_masses_real u[2], planar2_point_masses_real dx[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_DYNAMICS_SZ_WORK]);
+int planar2_point_masses_dynamics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_dynamics_n_in(void);
+planar2_point_masses_int planar2_point_masses_dynamics_n_out(void);
+const char* planar2_point_masses_dynamics_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_dynamics_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_dynamics_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_dynamics_sparsity_out(planar2_point_masses_int i);
 
 /* mass_matrix: M(q), joint-space inertia (CRBA), symmetric positive definite
  * inputs: q[2]
  * outputs: M[2x2]
  * operations: 17
- * work: PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 2 scalar locals * stack: at most PLANAR2_POINT_MASSES_MASS_MATRIX_STACK_BOUND = 280 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_WORK = 4 reals (32 bytes, flat); 2 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_MASS_MATRIX_STACK_BOUND = 280 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_ARG 1
 #define PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_RES 1
@@ -104,21 +111,23 @@ const casadi_int* planar2_point_masses_dynamics_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_W 0
 #define PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_WORK 4
 #define PLANAR2_POINT_MASSES_MASS_MATRIX_STACK_BOUND 280
-int planar2_point_masses_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_mass_matrix_flat(const casadi_real q[2], casadi_real M[4], casadi_real work[PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_WORK]);
-int planar2_point_masses_mass_matrix_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_mass_matrix_n_in(void);
-casadi_int planar2_point_masses_mass_matrix_n_out(void);
-const char* planar2_point_masses_mass_matrix_name_in(casadi_int i);
-const char* planar2_point_masses_mass_matrix_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_mass_matrix_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_mass_matrix_sparsity_out(casadi_int i);
+int planar2_point_masses_mass_matrix(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_mass_matrix_flat(const planar2_point_masses_real q[2], planar2_point_masses_real M[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_MASS_MATRIX_SZ_WORK]);
+int planar2_point_masses_mass_matrix_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_mass_matrix_n_in(void);
+planar2_point_masses_int planar2_point_masses_mass_matrix_n_out(void);
+const char* planar2_point_masses_mass_matrix_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_mass_matrix_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_mass_matrix_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_mass_matrix_sparsity_out(planar2_point_masses_int i);
 
 /* bias: N(q, dq) = C(q, dq) dq + D dq + g(q)
  * inputs: q[2], dq[2]
  * outputs: N[2]
  * operations: 51
- * work: PLANAR2_POINT_MASSES_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 11 scalar locals * stack: at most PLANAR2_POINT_MASSES_BIAS_STACK_BOUND = 432 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_BIAS_SZ_WORK = 2 reals (16 bytes, flat); 11 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_BIAS_STACK_BOUND = 432 bytes for the flat call, excluding libm
+ * float: relative error 1.6e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_BIAS_SZ_ARG 2
 #define PLANAR2_POINT_MASSES_BIAS_SZ_RES 1
@@ -126,21 +135,23 @@ const casadi_int* planar2_point_masses_mass_matrix_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_BIAS_SZ_W 0
 #define PLANAR2_POINT_MASSES_BIAS_SZ_WORK 2
 #define PLANAR2_POINT_MASSES_BIAS_STACK_BOUND 432
-int planar2_point_masses_bias(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_bias_flat(const casadi_real q[2], const casadi_real dq[2], casadi_real N[2], casadi_real work[PLANAR2_POINT_MASSES_BIAS_SZ_WORK]);
-int planar2_point_masses_bias_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_bias_n_in(void);
-casadi_int planar2_point_masses_bias_n_out(void);
-const char* planar2_point_masses_bias_name_in(casadi_int i);
-const char* planar2_point_masses_bias_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_bias_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_bias_sparsity_out(casadi_int i);
+int planar2_point_masses_bias(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_bias_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], planar2_point_masses_real N[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_BIAS_SZ_WORK]);
+int planar2_point_masses_bias_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_bias_n_in(void);
+planar2_point_masses_int planar2_point_masses_bias_n_out(void);
+const char* planar2_point_masses_bias_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_bias_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_bias_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_bias_sparsity_out(planar2_point_masses_int i);
 
 /* gravity: g(q) = N(q, 0)
  * inputs: q[2]
  * outputs: g[2]
  * operations: 29
- * work: PLANAR2_POINT_MASSES_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals * stack: at most PLANAR2_POINT_MASSES_GRAVITY_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_GRAVITY_SZ_WORK = 2 reals (16 bytes, flat); 7 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_GRAVITY_STACK_BOUND = 336 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_GRAVITY_SZ_ARG 1
 #define PLANAR2_POINT_MASSES_GRAVITY_SZ_RES 1
@@ -148,21 +159,23 @@ const casadi_int* planar2_point_masses_bias_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_GRAVITY_SZ_W 0
 #define PLANAR2_POINT_MASSES_GRAVITY_SZ_WORK 2
 #define PLANAR2_POINT_MASSES_GRAVITY_STACK_BOUND 336
-int planar2_point_masses_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_gravity_flat(const casadi_real q[2], casadi_real g[2], casadi_real work[PLANAR2_POINT_MASSES_GRAVITY_SZ_WORK]);
-int planar2_point_masses_gravity_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_gravity_n_in(void);
-casadi_int planar2_point_masses_gravity_n_out(void);
-const char* planar2_point_masses_gravity_name_in(casadi_int i);
-const char* planar2_point_masses_gravity_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_gravity_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_gravity_sparsity_out(casadi_int i);
+int planar2_point_masses_gravity(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_gravity_flat(const planar2_point_masses_real q[2], planar2_point_masses_real g[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_GRAVITY_SZ_WORK]);
+int planar2_point_masses_gravity_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_gravity_n_in(void);
+planar2_point_masses_int planar2_point_masses_gravity_n_out(void);
+const char* planar2_point_masses_gravity_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_gravity_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_gravity_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_gravity_sparsity_out(planar2_point_masses_int i);
 
 /* coriolis: C(q, dq) = (dM/dt + J - J^T) / 2, J = d(M dq)/dq (Christoffel); dM/dt - 2C is skew
  * inputs: q[2], dq[2]
  * outputs: C[2x2]
  * operations: 25
- * work: PLANAR2_POINT_MASSES_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals * stack: at most PLANAR2_POINT_MASSES_CORIOLIS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_CORIOLIS_SZ_WORK = 4 reals (32 bytes, flat); 4 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_CORIOLIS_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_CORIOLIS_SZ_ARG 2
 #define PLANAR2_POINT_MASSES_CORIOLIS_SZ_RES 1
@@ -170,21 +183,23 @@ const casadi_int* planar2_point_masses_gravity_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_CORIOLIS_SZ_W 0
 #define PLANAR2_POINT_MASSES_CORIOLIS_SZ_WORK 4
 #define PLANAR2_POINT_MASSES_CORIOLIS_STACK_BOUND 352
-int planar2_point_masses_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_coriolis_flat(const casadi_real q[2], const casadi_real dq[2], casadi_real C[4], casadi_real work[PLANAR2_POINT_MASSES_CORIOLIS_SZ_WORK]);
-int planar2_point_masses_coriolis_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_coriolis_n_in(void);
-casadi_int planar2_point_masses_coriolis_n_out(void);
-const char* planar2_point_masses_coriolis_name_in(casadi_int i);
-const char* planar2_point_masses_coriolis_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_coriolis_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_coriolis_sparsity_out(casadi_int i);
+int planar2_point_masses_coriolis(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_coriolis_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], planar2_point_masses_real C[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_CORIOLIS_SZ_WORK]);
+int planar2_point_masses_coriolis_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_coriolis_n_in(void);
+planar2_point_masses_int planar2_point_masses_coriolis_n_out(void);
+const char* planar2_point_masses_coriolis_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_coriolis_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_coriolis_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_coriolis_sparsity_out(planar2_point_masses_int i);
 
 /* inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler)
  * inputs: q[2], dq[2], ddq[2]
  * outputs: tau[2]
  * operations: 62
- * work: PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 14 scalar locals * stack: at most PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_STACK_BOUND = 520 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 14 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_STACK_BOUND = 520 bytes for the flat call, excluding libm
+ * float: relative error 5.8e-07, 6.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_ARG 3
 #define PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_RES 1
@@ -192,21 +207,23 @@ const casadi_int* planar2_point_masses_coriolis_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_W 0
 #define PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_WORK 2
 #define PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_STACK_BOUND 520
-int planar2_point_masses_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_inverse_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real ddq[2], casadi_real tau[2], casadi_real work[PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_WORK]);
-int planar2_point_masses_inverse_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_inverse_dynamics_n_in(void);
-casadi_int planar2_point_masses_inverse_dynamics_n_out(void);
-const char* planar2_point_masses_inverse_dynamics_name_in(casadi_int i);
-const char* planar2_point_masses_inverse_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_inverse_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_inverse_dynamics_sparsity_out(casadi_int i);
+int planar2_point_masses_inverse_dynamics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_inverse_dynamics_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], const planar2_point_masses_real ddq[2], planar2_point_masses_real tau[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_INVERSE_DYNAMICS_SZ_WORK]);
+int planar2_point_masses_inverse_dynamics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_inverse_dynamics_n_in(void);
+planar2_point_masses_int planar2_point_masses_inverse_dynamics_n_out(void);
+const char* planar2_point_masses_inverse_dynamics_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_inverse_dynamics_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_inverse_dynamics_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_inverse_dynamics_sparsity_out(planar2_point_masses_int i);
 
 /* forward_dynamics: ddq = M(q)^-1 (tau - N(q, dq)) (articulated-body algorithm / LDL^T, no inverse)
  * inputs: q[2], dq[2], tau[2]
  * outputs: ddq[2]
  * operations: 82
- * work: PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 14 scalar locals * stack: at most PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_STACK_BOUND = 520 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_WORK = 2 reals (16 bytes, flat); 14 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_STACK_BOUND = 520 bytes for the flat call, excluding libm
+ * float: relative error 2.5e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_ARG 3
 #define PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_RES 1
@@ -214,21 +231,23 @@ const casadi_int* planar2_point_masses_inverse_dynamics_sparsity_out(casadi_int 
 #define PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_W 0
 #define PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_WORK 2
 #define PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_STACK_BOUND 520
-int planar2_point_masses_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_forward_dynamics_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real tau[2], casadi_real ddq[2], casadi_real work[PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_WORK]);
-int planar2_point_masses_forward_dynamics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_forward_dynamics_n_in(void);
-casadi_int planar2_point_masses_forward_dynamics_n_out(void);
-const char* planar2_point_masses_forward_dynamics_name_in(casadi_int i);
-const char* planar2_point_masses_forward_dynamics_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_forward_dynamics_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_forward_dynamics_sparsity_out(casadi_int i);
+int planar2_point_masses_forward_dynamics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_forward_dynamics_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], const planar2_point_masses_real tau[2], planar2_point_masses_real ddq[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_FORWARD_DYNAMICS_SZ_WORK]);
+int planar2_point_masses_forward_dynamics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_forward_dynamics_n_in(void);
+planar2_point_masses_int planar2_point_masses_forward_dynamics_n_out(void);
+const char* planar2_point_masses_forward_dynamics_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_forward_dynamics_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_forward_dynamics_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_forward_dynamics_sparsity_out(planar2_point_masses_int i);
 
 /* computed_torque: tau = M(q) (ddq_d + Kv (dq_d - dq) + Kp (q_d - q)) + N(q, dq)
  * inputs: q[2], dq[2], q_d[2], dq_d[2], ddq_d[2]
  * outputs: tau[2]
  * operations: 80
- * work: PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals * stack: at most PLANAR2_POINT_MASSES_COMPUTED_TORQUE_STACK_BOUND = 640 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_WORK = 2 reals (16 bytes, flat); 16 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_COMPUTED_TORQUE_STACK_BOUND = 640 bytes for the flat call, excluding libm
+ * float: relative error 1.7e-07, 6.8 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_ARG 5
 #define PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_RES 1
@@ -236,21 +255,23 @@ const casadi_int* planar2_point_masses_forward_dynamics_sparsity_out(casadi_int 
 #define PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_W 0
 #define PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_WORK 2
 #define PLANAR2_POINT_MASSES_COMPUTED_TORQUE_STACK_BOUND 640
-int planar2_point_masses_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_computed_torque_flat(const casadi_real q[2], const casadi_real dq[2], const casadi_real q_d[2], const casadi_real dq_d[2], const casadi_real ddq_d[2], casadi_real tau[2], casadi_real work[PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_WORK]);
-int planar2_point_masses_computed_torque_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_computed_torque_n_in(void);
-casadi_int planar2_point_masses_computed_torque_n_out(void);
-const char* planar2_point_masses_computed_torque_name_in(casadi_int i);
-const char* planar2_point_masses_computed_torque_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_computed_torque_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_computed_torque_sparsity_out(casadi_int i);
+int planar2_point_masses_computed_torque(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_computed_torque_flat(const planar2_point_masses_real q[2], const planar2_point_masses_real dq[2], const planar2_point_masses_real q_d[2], const planar2_point_masses_real dq_d[2], const planar2_point_masses_real ddq_d[2], planar2_point_masses_real tau[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_COMPUTED_TORQUE_SZ_WORK]);
+int planar2_point_masses_computed_torque_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_computed_torque_n_in(void);
+planar2_point_masses_int planar2_point_masses_computed_torque_n_out(void);
+const char* planar2_point_masses_computed_torque_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_computed_torque_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_computed_torque_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_computed_torque_sparsity_out(planar2_point_masses_int i);
 
 /* forward_kinematics: pose of the frames of flange, tcp in the base frame: position (3 x frames), rotation (3 x 3 per frame); R_i = R_parent R_joint, p_i = p_parent + R_parent p_joint
  * inputs: q[2]
  * outputs: position[3x2], rotation[3x6]
  * operations: 66
- * work: PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_WORK = 24 reals (192 bytes, flat); 12 scalar locals * stack: at most PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_STACK_BOUND = 416 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_WORK = 24 reals (192 bytes, flat); 12 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_STACK_BOUND = 416 bytes for the flat call, excluding libm
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_ARG 1
 #define PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_RES 2
@@ -258,21 +279,23 @@ const casadi_int* planar2_point_masses_computed_torque_sparsity_out(casadi_int i
 #define PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_W 0
 #define PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_WORK 24
 #define PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_STACK_BOUND 416
-int planar2_point_masses_forward_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_forward_kinematics_flat(const casadi_real q[2], casadi_real position[6], casadi_real rotation[18], casadi_real work[PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_WORK]);
-int planar2_point_masses_forward_kinematics_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_forward_kinematics_n_in(void);
-casadi_int planar2_point_masses_forward_kinematics_n_out(void);
-const char* planar2_point_masses_forward_kinematics_name_in(casadi_int i);
-const char* planar2_point_masses_forward_kinematics_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_forward_kinematics_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_forward_kinematics_sparsity_out(casadi_int i);
+int planar2_point_masses_forward_kinematics(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_forward_kinematics_flat(const planar2_point_masses_real q[2], planar2_point_masses_real position[6], planar2_point_masses_real rotation[18], planar2_point_masses_real work[PLANAR2_POINT_MASSES_FORWARD_KINEMATICS_SZ_WORK]);
+int planar2_point_masses_forward_kinematics_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_forward_kinematics_n_in(void);
+planar2_point_masses_int planar2_point_masses_forward_kinematics_n_out(void);
+const char* planar2_point_masses_forward_kinematics_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_forward_kinematics_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_forward_kinematics_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_forward_kinematics_sparsity_out(planar2_point_masses_int i);
 
 /* jacobian: [v; omega] = J(q) dq of the frames of flange, tcp (6 rows per frame), base axes at the frame origin
  * inputs: q[2]
  * outputs: J[12x2]
  * operations: 54
- * work: PLANAR2_POINT_MASSES_JACOBIAN_SZ_WORK = 24 reals (192 bytes, flat); 8 scalar locals * stack: at most PLANAR2_POINT_MASSES_JACOBIAN_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_JACOBIAN_SZ_WORK = 24 reals (192 bytes, flat); 8 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_JACOBIAN_STACK_BOUND = 352 bytes for the flat call, excluding libm
+ * float: relative error 6.0e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_JACOBIAN_SZ_ARG 1
 #define PLANAR2_POINT_MASSES_JACOBIAN_SZ_RES 1
@@ -280,21 +303,23 @@ const casadi_int* planar2_point_masses_forward_kinematics_sparsity_out(casadi_in
 #define PLANAR2_POINT_MASSES_JACOBIAN_SZ_W 0
 #define PLANAR2_POINT_MASSES_JACOBIAN_SZ_WORK 24
 #define PLANAR2_POINT_MASSES_JACOBIAN_STACK_BOUND 352
-int planar2_point_masses_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_jacobian_flat(const casadi_real q[2], casadi_real J[24], casadi_real work[PLANAR2_POINT_MASSES_JACOBIAN_SZ_WORK]);
-int planar2_point_masses_jacobian_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_jacobian_n_in(void);
-casadi_int planar2_point_masses_jacobian_n_out(void);
-const char* planar2_point_masses_jacobian_name_in(casadi_int i);
-const char* planar2_point_masses_jacobian_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_jacobian_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_jacobian_sparsity_out(casadi_int i);
+int planar2_point_masses_jacobian(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_jacobian_flat(const planar2_point_masses_real q[2], planar2_point_masses_real J[24], planar2_point_masses_real work[PLANAR2_POINT_MASSES_JACOBIAN_SZ_WORK]);
+int planar2_point_masses_jacobian_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_jacobian_n_in(void);
+planar2_point_masses_int planar2_point_masses_jacobian_n_out(void);
+const char* planar2_point_masses_jacobian_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_jacobian_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_jacobian_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_jacobian_sparsity_out(planar2_point_masses_int i);
 
 /* observer_init: p_hat = [e; p; beta; dbeta; dbeta_u] at the first sample: e = 0, p = M(q) dq, beta = d/dt(M) dq - N + F at u = 0, dbeta = its rate a(x), dbeta_u = d(rate)/du
  * inputs: x[4]
  * outputs: p_hat[12]
  * operations: 256
- * work: PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals * stack: at most PLANAR2_POINT_MASSES_OBSERVER_INIT_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_WORK = 12 reals (96 bytes, flat); 32 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_OBSERVER_INIT_STACK_BOUND = 672 bytes for the flat call, excluding libm
+ * float: relative error 2.7e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_ARG 1
 #define PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_RES 1
@@ -302,21 +327,23 @@ const casadi_int* planar2_point_masses_jacobian_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_W 0
 #define PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_WORK 12
 #define PLANAR2_POINT_MASSES_OBSERVER_INIT_STACK_BOUND 672
-int planar2_point_masses_observer_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_observer_init_flat(const casadi_real x[4], casadi_real p_hat[12], casadi_real work[PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_WORK]);
-int planar2_point_masses_observer_init_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_observer_init_n_in(void);
-casadi_int planar2_point_masses_observer_init_n_out(void);
-const char* planar2_point_masses_observer_init_name_in(casadi_int i);
-const char* planar2_point_masses_observer_init_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_observer_init_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_observer_init_sparsity_out(casadi_int i);
+int planar2_point_masses_observer_init(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_observer_init_flat(const planar2_point_masses_real x[4], planar2_point_masses_real p_hat[12], planar2_point_masses_real work[PLANAR2_POINT_MASSES_OBSERVER_INIT_SZ_WORK]);
+int planar2_point_masses_observer_init_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_observer_init_n_in(void);
+planar2_point_masses_int planar2_point_masses_observer_init_n_out(void);
+const char* planar2_point_masses_observer_init_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_observer_init_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_observer_init_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_observer_init_sparsity_out(planar2_point_masses_int i);
 
 /* observer_step: momentum observer, x the next sample dt later, u held since the last: e+ = exp(-L dt) e + (1 - exp(-L dt))/(L dt) (M dq - p - int beta), int beta = dt/2 (beta + beta(x)) + dt^2/12 (dbeta - dbeta(x)) + dt F_u u; tau_ext_hat = L e+ -> tau_ext as L/(s + L)
  * inputs: x[4], u[2], p_hat[12], L[2], dt[1]
  * outputs: p_hat_next[12], tau_ext_hat[2]
  * operations: 354
- * work: PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_point_masses_observer_init_body, planar2_point_masses_observer_step_step1_body, the values between them in w * stack: at most PLANAR2_POINT_MASSES_OBSERVER_STEP_STACK_BOUND = 1184 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_WORK = 26 reals (208 bytes, flat); calls planar2_point_masses_observer_init_body, planar2_point_masses_observer_step_step1_body, the values between them in w
+ * stack: at most PLANAR2_POINT_MASSES_OBSERVER_STEP_STACK_BOUND = 1184 bytes for the flat call, excluding libm
+ * float: relative error 4.1e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_ARG 5
 #define PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_RES 2
@@ -324,21 +351,23 @@ const casadi_int* planar2_point_masses_observer_init_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_W 12
 #define PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_WORK 26
 #define PLANAR2_POINT_MASSES_OBSERVER_STEP_STACK_BOUND 1184
-int planar2_point_masses_observer_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_observer_step_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real p_hat[12], const casadi_real L[2], const casadi_real dt[1], casadi_real p_hat_next[12], casadi_real tau_ext_hat[2], casadi_real work[PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_WORK]);
-int planar2_point_masses_observer_step_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_observer_step_n_in(void);
-casadi_int planar2_point_masses_observer_step_n_out(void);
-const char* planar2_point_masses_observer_step_name_in(casadi_int i);
-const char* planar2_point_masses_observer_step_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_observer_step_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_observer_step_sparsity_out(casadi_int i);
+int planar2_point_masses_observer_step(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_observer_step_flat(const planar2_point_masses_real x[4], const planar2_point_masses_real u[2], const planar2_point_masses_real p_hat[12], const planar2_point_masses_real L[2], const planar2_point_masses_real dt[1], planar2_point_masses_real p_hat_next[12], planar2_point_masses_real tau_ext_hat[2], planar2_point_masses_real work[PLANAR2_POINT_MASSES_OBSERVER_STEP_SZ_WORK]);
+int planar2_point_masses_observer_step_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_observer_step_n_in(void);
+planar2_point_masses_int planar2_point_masses_observer_step_n_out(void);
+const char* planar2_point_masses_observer_step_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_observer_step_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_observer_step_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_observer_step_sparsity_out(planar2_point_masses_int i);
 
 /* dynamics_load: dynamics with an external joint torque tau_ext on the links: M ddq + N = F + tau_ext
  * inputs: x[4], u[2], tau_ext[2]
  * outputs: dx[4]
  * operations: 106
- * work: PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 14 scalar locals * stack: at most PLANAR2_POINT_MASSES_DYNAMICS_LOAD_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ * work: PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_WORK = 4 reals (32 bytes, flat); 14 scalar locals
+ * stack: at most PLANAR2_POINT_MASSES_DYNAMICS_LOAD_STACK_BOUND = 552 bytes for the flat call, excluding libm
+ * float: relative error 4.4e-07, 6.4 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_ARG 3
 #define PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_RES 1
@@ -346,15 +375,15 @@ const casadi_int* planar2_point_masses_observer_step_sparsity_out(casadi_int i);
 #define PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_W 0
 #define PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_WORK 4
 #define PLANAR2_POINT_MASSES_DYNAMICS_LOAD_STACK_BOUND 552
-int planar2_point_masses_dynamics_load(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int planar2_point_masses_dynamics_load_flat(const casadi_real x[4], const casadi_real u[2], const casadi_real tau_ext[2], casadi_real dx[4], casadi_real work[PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_WORK]);
-int planar2_point_masses_dynamics_load_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
-casadi_int planar2_point_masses_dynamics_load_n_in(void);
-casadi_int planar2_point_masses_dynamics_load_n_out(void);
-const char* planar2_point_masses_dynamics_load_name_in(casadi_int i);
-const char* planar2_point_masses_dynamics_load_name_out(casadi_int i);
-const casadi_int* planar2_point_masses_dynamics_load_sparsity_in(casadi_int i);
-const casadi_int* planar2_point_masses_dynamics_load_sparsity_out(casadi_int i);
+int planar2_point_masses_dynamics_load(const planar2_point_masses_real** arg, planar2_point_masses_real** res, planar2_point_masses_int* iw, planar2_point_masses_real* w, int mem);
+int planar2_point_masses_dynamics_load_flat(const planar2_point_masses_real x[4], const planar2_point_masses_real u[2], const planar2_point_masses_real tau_ext[2], planar2_point_masses_real dx[4], planar2_point_masses_real work[PLANAR2_POINT_MASSES_DYNAMICS_LOAD_SZ_WORK]);
+int planar2_point_masses_dynamics_load_work(planar2_point_masses_int* sz_arg, planar2_point_masses_int* sz_res, planar2_point_masses_int* sz_iw, planar2_point_masses_int* sz_w);
+planar2_point_masses_int planar2_point_masses_dynamics_load_n_in(void);
+planar2_point_masses_int planar2_point_masses_dynamics_load_n_out(void);
+const char* planar2_point_masses_dynamics_load_name_in(planar2_point_masses_int i);
+const char* planar2_point_masses_dynamics_load_name_out(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_dynamics_load_sparsity_in(planar2_point_masses_int i);
+const planar2_point_masses_int* planar2_point_masses_dynamics_load_sparsity_out(planar2_point_masses_int i);
 
 #ifdef __cplusplus
 }

@@ -41,7 +41,7 @@ from .observer import observer
 from .plant import plant
 from .regressors import regressors
 from .results import CheckResult, measured, relative_error, worst
-from .rounding import float_checks
+from .rounding import float_checks, stated_checks
 from .sampled import sampled
 from .zero_dynamics import zero_dynamics
 
@@ -184,9 +184,11 @@ def _double_stages(model: BuiltModel, workdir: Path, seed: int, samples: int) ->
                      ("flat API", lambda lib: [flat_status_checks(model, lib, sampler(4), samples)])]
 
 
-def _float_stages(model: BuiltModel, seed: int, samples: int) -> list:
+def _float_stages(model: BuiltModel, rendered: RenderedOutput, seed: int, samples: int) -> list:
     spec, extra = model.spec, model.extra_state
+    stated = json.loads(rendered.as_dict()["manifest.json"])["float_accuracy"]
     return [("float", lambda lib: float_checks(model, lib, Sampler(spec, seed + 3, extra), samples, seed)),
+            ("float accuracy as stated", lambda lib: stated_checks(model, lib, stated)),
             ("float flat API", lambda lib: [flat_status_checks(model, lib, Sampler(spec, seed + 5, extra), samples,
                                                                "C float")])]
 
@@ -201,7 +203,7 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
                                       detail="not run: the output directory is not a fresh rendering of the model")]
     with tempfile.TemporaryDirectory(prefix="vsagen-check-") as tmp:
         workdir = Path(tmp)
-        stages = {"double": _double_stages(model, workdir, seed, samples), "float": _float_stages(model, seed, samples)}
+        stages = {"double": _double_stages(model, workdir, seed, samples), "float": _float_stages(model, rendered, seed, samples)}
         with bar(2 + sum(len(s) for s in stages.values()), f"checking {spec.name}", "check") as shown:
             builds = {}
             for precision in ("double", "float"):
