@@ -34,10 +34,9 @@ def test_a_model_with_expressions_loads_it(tmp_path):
 def test_numbers_and_expressions_convert_alike():
     import casadi as ca
     import sympy
-    from vsagen.spec.expressions import parse, substituted, to_casadi, value_at
+    from vsagen.spec.expressions import parse, to_casadi, value_at
     a = sympy.Symbol("a", real=True)
     assert to_casadi(0.25, {}) == 0.25 and isinstance(to_casadi(0.25, {}), float)
-    assert substituted(0.25, {a: 2.0}) == 0.25
     assert value_at(0.25, {a: 2.0}) == 0.25
     assert value_at(parse("3*a + 1", {"a": a}), {a: 2.0}) == 7.0
     x = ca.SX.sym("x")
