@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -63,17 +64,22 @@ def test_refuses_foreign_files_unless_forced(tmp_path, capsys):
     assert (out / "notes.txt").read_text() == "mine"
     assert main(["build", str(PLANAR), "-o", str(out), "--force"]) == 2  # --force never deletes the user's file
     err = capsys.readouterr().err
-    assert "--force replaces only the files vsagen writes here; not these: notes.txt" in err
+    assert "--force replaces only the files vsagen wrote here; not these: notes.txt" in err
     assert (out / "notes.txt").read_text() == "mine" and sorted(p.name for p in out.iterdir()) == ["notes.txt"]
 
 
-def test_force_replaces_a_hand_edited_file_and_the_previous_models_files(tmp_path, capsys):
+def test_force_replaces_the_previous_models_files_not_one_without_its_banner(tmp_path, capsys):
     """Among vsagen's own names (this build's, and the previous build's from its manifest) --force
-    replaces a file whose banner was edited away; a foreign file next to them makes it refuse."""
+    replaces the files that carry the banner; one whose banner was edited away is no longer provably
+    vsagen's and is refused (issue 43 item 3); a foreign file next to them makes it refuse."""
     out = tmp_path / "out"
     assert main(["build", str(ROOT / "models" / "planar2_elastic.yaml"), "-o", str(out)]) == 0
     (out / "planar2_elastic.h").write_text("/* my edit */\n")
     assert main(["build", str(PLANAR), "-o", str(out)]) == 2  # another model's files: foreign without --force
+    assert main(["build", str(PLANAR), "-o", str(out), "--force"]) == 2
+    assert "not these: planar2_elastic.h" in capsys.readouterr().err
+    assert (out / "planar2_elastic.h").read_text() == "/* my edit */\n"
+    (out / "planar2_elastic.h").unlink()
     assert main(["build", str(PLANAR), "-o", str(out), "--force"]) == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(name for name, _ in render(built(PLANAR)).files)
     (out / "keep.txt").write_text("mine")
@@ -151,3 +157,34 @@ def test_the_command_line_build_exits_with_its_output_flushed_and_written(tmp_pa
     failed = subprocess.run([sys.executable, "-m", "vsagen", "build", str(bad), "-o", str(tmp_path / "no")],
                             capture_output=True, text=True, timeout=120)
     assert failed.returncode == 2 and "vsagen: error" in failed.stderr and not (tmp_path / "no").exists()
+
+
+def test_force_never_replaces_a_users_files_of_vsagens_names(tmp_path, capsys):
+    """Issue 43 item 3: `build -o docs --force` replaced a user's README.md and Makefile in a directory vsagen
+    never built into, and a forged manifest naming another model got that model's .c and .h deleted."""
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "README.md").write_text("# my notes\n")
+    (docs / "Makefile").write_text("all:\n\techo mine\n")
+    assert main(["build", str(PLANAR), "-o", str(docs), "--force"]) == 2
+    assert "not these: Makefile, README.md" in capsys.readouterr().err
+    assert (docs / "README.md").read_text() == "# my notes\n" and (docs / "Makefile").read_text() == "all:\n\techo mine\n"
+    forged = tmp_path / "forged"
+    assert main(["build", str(PLANAR), "-o", str(forged)]) == 0
+    manifest = json.loads((forged / "manifest.json").read_text())
+    (forged / "manifest.json").write_text(json.dumps(dict(manifest, model="mylib")))
+    for name in ("mylib.c", "mylib.h"):
+        (forged / name).write_text("int mine;\n")
+    assert main(["build", str(PLANAR), "-o", str(forged), "--force"]) == 2
+    assert "not these: mylib.c, mylib.h" in capsys.readouterr().err
+    assert (forged / "mylib.c").read_text() == "int mine;\n" and (forged / "mylib.h").read_text() == "int mine;\n"
+
+
+def test_a_refusal_lists_a_few_names_and_counts_the_rest(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    for k in range(1452):
+        (out / f"f{k:04d}.txt").write_text("mine")
+    assert main(["build", str(PLANAR), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "f0007.txt (not a file vsagen writes here) and 1444 more" in err and len(err) < 1000

@@ -97,10 +97,13 @@ def manifest_names(directory: Path) -> set[str]:
 
 def unforceable_files(directory: Path, rendered: RenderedOutput) -> list[str]:
     """What `force` may not replace: anything but a regular file that this build or the previous one
-    (its manifest) writes, so that --force never deletes a file of the user's."""
+    (its manifest) writes and that says vsagen wrote it (the banner on its first line, edited below it
+    or not), so that --force never deletes a file of the user's: not a README.md or Makefile of a
+    directory vsagen never built into, not the files a forged manifest names."""
     names = {name for name, _ in rendered.files} | manifest_names(directory)
     return [entry.name for entry in sorted(directory.iterdir())
-            if entry.is_symlink() or not entry.is_file() or entry.name not in names]
+            if entry.is_symlink() or not entry.is_file() or entry.name not in names
+            or (entry.suffix != ".casadi" and not _written_by_vsagen(entry))]
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -256,6 +259,11 @@ def _stage(rendered: RenderedOutput, staging: Path) -> None:
     _fsync_directory(staging)
 
 
+def _listed(names: list[str], shown: int = 8) -> str:
+    """The first `shown` names and how many more (a refusal is one line, not 1,452 names)."""
+    return ", ".join(names[:shown]) + (f" and {len(names) - shown} more" if len(names) > shown else "")
+
+
 def write_output(rendered: RenderedOutput, directory: Path, force: bool = False) -> None:
     """Replace `directory` by exactly the files of `rendered`."""
     directory = Path(os.path.abspath(directory))
@@ -266,12 +274,12 @@ def write_output(rendered: RenderedOutput, directory: Path, force: bool = False)
         if directory.exists() and not force:
             foreign = foreign_files(directory, rendered)
             if foreign:
-                raise UserError(f"refusing to overwrite a directory vsagen did not write: {', '.join(foreign)}",
+                raise UserError(f"refusing to overwrite a directory vsagen did not write: {_listed(foreign)}",
                                 Location(str(directory)), "Pass --force to replace vsagen's files that were edited.")
         if directory.exists() and force:
             unknown = unforceable_files(directory, rendered)
             if unknown:
-                raise UserError(f"--force replaces only the files vsagen writes here; not these: {', '.join(unknown)}",
+                raise UserError(f"--force replaces only the files vsagen wrote here; not these: {_listed(unknown)}",
                                 Location(str(directory)), "Move them out of the directory, or build elsewhere.")
         _clean_leftovers(directory)
         staging, retired = _siblings(directory)
@@ -347,8 +355,7 @@ def claim(directory: Path, names: list[str], force: bool = False) -> None:
     if not foreign:
         return
     if not force or any((directory / name).is_dir() and not (directory / name).is_symlink() for name in foreign):
-        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
-        raise UserError(f"the directory holds {shown}, which vsagen did not write (or which changed since)",
+        raise UserError(f"the directory holds {_listed(foreign, 5)}, which vsagen did not write (or which changed since)",
                         Location(str(directory)), "Pass --force to replace them, or choose another -o directory."
                         if force is False else "A directory is never replaced.")
     for name in foreign:
