@@ -11,7 +11,10 @@
  * All arrays are dense; matrices are column-major.
  *
  * Memory: no heap, no writable globals, re-entrant (each concurrent caller passes its own
- * work array). The temporaries of a function are scalar locals, as many as values are live at
+ * work array). The work array must be a panda_vsa_real array of its own (aligned as one; an
+ * array of another type cast to it is undefined behaviour) and must not overlap any input or
+ * output: the outputs are computed into it before they are checked, so an overlapping input
+ * would be overwritten midway and give a wrong result with status 0. The temporaries of a function are scalar locals, as many as values are live at
  * once in the printed order; the compiler keeps them in registers and spills the rest to the
  * stack. The CasADi ABI's work array w holds only the values a composed function passes
  * between the bodies it calls (<FN>_SZ_W reals, what _work reports as sz_w; 0 for the others;
