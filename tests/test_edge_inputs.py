@@ -73,7 +73,7 @@ def test_check_needs_at_least_one_sample(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["check", str(ROOT / "models" / "planar2_rigid.yaml"), "--samples", "0"])
     assert exit_info.value.code == 2
-    assert "must be at least 1" in capsys.readouterr().err
+    assert "must be in [1, 1000]" in capsys.readouterr().err
 
 
 def test_unwritable_output_is_exit_2(tmp_path, capsys):
