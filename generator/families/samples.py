@@ -82,10 +82,10 @@ def check_finite(model: BuiltModel, samples: int = VALIDATION_SAMPLES) -> None:
     special = [Sampler(model.spec, 0, model.extra_state, at) for at in SPECIAL_POINTS]
     sampler = Sampler(model.spec, 0, model.extra_state)
     for generated in model.functions:
-        points = [(arguments(model, generated, s), f"the ranges' {s.at} point") for s in special]
-        points += [(arguments(model, generated, sampler), "an ordinary point") for _ in range(samples)]
-        for args, where in points:
-            if where != "an ordinary point" and not _in_domain(generated, args):
+        points = [(arguments(model, generated, s), f"the ranges' {s.at} point", True) for s in special]
+        points += [(arguments(model, generated, sampler), "an ordinary point", False) for _ in range(samples)]
+        for args, where, guarded in points:
+            if guarded and not _in_domain(generated, args):
                 continue
             values = evaluate(generated.function, args)
             if not all(np.all(np.isfinite(v)) for v in values):

@@ -50,7 +50,7 @@ def sympy_module():
     return sympy
 
 
-MAX_MAGNITUDE = 1e15  # = yamlnode.MAX_MAGNITUDE: the largest magnitude of any number of a model
+MAX_MAGNITUDE = 1e15  # the largest magnitude of any number of a model (yamlnode's door uses it too)
 
 
 def value_at(expr: sympy.Expr | float, values: Mapping) -> float:

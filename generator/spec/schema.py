@@ -26,11 +26,12 @@ from .control import compensate_load
 from .control import gains as control_gains
 from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
+from .files import read_input
 from .freetext import check_description
 from .robot import Explicit, Tree, check_mass_matrix, explicit
 from .tree import tree
 from .scope import MAX_IDENTIFIER, Scope, Symbol, check_identifier, is_identifier_name
-from .yamlnode import MAX_FILE_BYTES, Node, load_bytes, read_bounded
+from .yamlnode import MAX_FILE_BYTES, Node, load_bytes
 
 FAMILIES = ("rigid", "elastic", "vsa", "antagonistic", "mixed")
 # time derivatives of each output the tracking law feeds back (its relative degree)
@@ -231,7 +232,7 @@ def _robot(scope: Scope, fields: dict[str, Node], root: Node) -> tuple[Tree | Ex
 
 def load_spec(path: Path) -> ModelSpec:
     """Read and validate the model file at `path`."""
-    data = read_bounded(path, MAX_FILE_BYTES)
+    data = read_input(path, MAX_FILE_BYTES)
     root = load_bytes(data, str(path))
     fields = root.mapping(TOP_KEYS, ("name", "family"))
     name = check_identifier(fields["name"], "model name")

@@ -29,7 +29,8 @@ import numpy as np
 
 from ..errors import Location, UserError
 from .scope import MAX_JOINTS
-from .yamlnode import MAX_MAGNITUDE, read_bounded
+from .files import read_input
+from .yamlnode import MAX_MAGNITUDE
 
 MAX_URDF_BYTES = 16 << 20
 MAX_URDF_ELEMENTS = 1_000_000  # a 16 MB URDF holds about 300,000 at most; this bounds the tree built
@@ -173,7 +174,7 @@ class _Reader:
 
     def root(self) -> tuple[ET.Element, bytes]:
         """The <robot> element and the file's bytes."""
-        data = read_bounded(self.path, MAX_URDF_BYTES, "URDF file")
+        data = read_input(self.path, MAX_URDF_BYTES, "URDF file")
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:

@@ -16,7 +16,7 @@ from pathlib import Path
 import yaml
 
 from ..errors import Location, UserError
-from .expressions import DECIMAL_LITERAL
+from .expressions import DECIMAL_LITERAL, MAX_MAGNITUDE
 from .files import read_input
 
 MAX_FILE_BYTES = 1 << 20
@@ -24,8 +24,7 @@ SHOWN = 16  # characters of a scalar quoted in a message (the rest of a line of 
 # Every number of a model is 0 or has a magnitude in [MIN_MAGNITUDE, MAX_MAGNITUDE]: beyond that,
 # products of a few model quantities (M⁻¹ K B⁻¹, the fourth power of a pole) leave the range of
 # a double, and below it values are round-off, denormals, or unit mistakes.
-MIN_MAGNITUDE = 1e-15
-MAX_MAGNITUDE = 1e15
+MIN_MAGNITUDE = 1e-15  # (MAX_MAGNITUDE is expressions', which holds a formula's intermediates to it too)
 
 _CORE = "tag:yaml.org,2002:"
 _SCALAR_TAGS = {_CORE + t for t in ("str", "int", "float", "bool", "null")}
@@ -250,11 +249,6 @@ def load_text(text: str, file: str) -> Node:
     return Node(raw, file, "")
 
 
-def read_bounded(path: Path, limit: int, what: str = "file") -> bytes:
-    """The bytes of `path` as `files.read_input` reads every input: bounded, no link out of the tree."""
-    return read_input(path, limit, what)
-
-
 def load_bytes(data: bytes, file: str) -> Node:
     """Decode `data` (UTF-8 only) and compose it (see `load_text`)."""
     try:
@@ -268,4 +262,4 @@ def load_bytes(data: bytes, file: str) -> Node:
 
 
 def load_file(path: Path) -> Node:
-    return load_bytes(read_bounded(path, MAX_FILE_BYTES), str(path))
+    return load_bytes(read_input(path, MAX_FILE_BYTES), str(path))

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..spec.expressions import MAX_MAGNITUDE
 from ..spec.files import read_input
 
 MAX_CSV_BYTES = 64 << 20
-MAX_VALUE = 1e15  # the model file's largest magnitude (spec.yamlnode.MAX_MAGNITUDE)
 _NUMPY_ROW = re.compile(r"at row (\d+), column (\d+)")
 
 
@@ -55,11 +55,11 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
     if data.shape[1] != len(header) or "t" not in header:
         raise UserError(f"{path}: {data.shape[1]} columns of numbers for {len(header)} names in the header, "
                         "which must start with 't'")
-    beyond = np.argwhere(~(np.abs(data) <= MAX_VALUE))
+    beyond = np.argwhere(~(np.abs(data) <= MAX_MAGNITUDE))
     if len(beyond):
         row, column = beyond[0]
         raise UserError(f"{path}:{row + 2}: the value of '{header[column][:40]}' is {data[row, column]:g}; values must "
-                        f"be finite and at most {MAX_VALUE:g} in magnitude")
+                        f"be finite and at most {MAX_MAGNITUDE:g} in magnitude")
     columns = {name: data[:, k] for k, name in enumerate(header)}
     t = columns["t"]
     if len(t) < 2 or not np.all(np.diff(t) > 0):

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import UserError
-from ..spec.yamlnode import load_file, read_bounded
+from ..spec.files import read_input
+from ..spec.yamlnode import load_file
 
 MAX_FILE = 1 << 20  # bytes of a model file or a manifest read here (the spec stage's limit for YAML)
 MODEL_SUFFIXES = (".yaml", ".yml")
@@ -50,7 +51,7 @@ def _source(output: Path) -> str | None:
     if not manifest.is_file() or manifest.is_symlink():
         return None
     try:
-        source = json.loads(read_bounded(manifest, MAX_FILE, "manifest")).get("source")
+        source = json.loads(read_input(manifest, MAX_FILE, "manifest")).get("source")
     except (UserError, ValueError, AttributeError):
         return None
     return source if isinstance(source, str) and source and Path(source).name == source else None

@@ -15,7 +15,6 @@ from ...families.model import BuiltModel
 from ...progress import bar
 from ...spec.experiment import MAX_DURATION, MAX_STEPS
 from ..simulate.arguments import noise_option
-from ..table import MAX_VALUE
 from .data import DEFAULT_WINDOW, POLYNOMIAL_DEGREE, Log, differentiated, read_log
 from .estimate import Estimate, identify
 from .excite import RANGE_MARGIN, design, experiment_text
@@ -26,8 +25,6 @@ def _noisy(model: BuiltModel, log: Log, items: list[str], seed: int) -> Log:
     """The log's states with Gaussian noise added per block (before any filtering)."""
     blocks = [b for b in dict(model.layout)["x"] if b.offset + b.size <= log.x.shape[1]]
     noise = noise_option(items, {b.name: b.size for b in blocks})
-    if any(not v <= MAX_VALUE for values in noise.values() for v in values):
-        raise UserError(f"option --noise: a standard deviation must be finite and at most {MAX_VALUE:g}")
     std = np.zeros(log.x.shape[1])
     for b in blocks:
         std[b.offset:b.offset + b.size] = noise.get(b.name, (0.0,) * b.size)

@@ -66,11 +66,17 @@ def _bounds(model: BuiltModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return 0.5 * (lo + hi), RANGE_MARGIN * 0.5 * (hi - lo), half[0], half[1]
 
 
-def _condition(model: BuiltModel, q, dq, ddq, columns: list[int]) -> float:
-    regressor = model.function("regressor").map(len(q))
-    y = np.array(regressor(q.T, dq.T, ddq.T, np.array(model.parameter_defaults))[0])
+def _stacked_regressor(model: BuiltModel, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+    """W: the link regressor Y(q_k, q̇_k, q̈_k) at the model's parameter values, sample under sample
+    (q, q̇, q̈ of shape (n, samples))."""
+    samples = q.shape[1]
+    y = np.array(model.function("regressor").map(samples)(q, dq, ddq, np.array(model.parameter_defaults))[0])
     p = len(model.spec.runtime_parameters)
-    w = np.vstack([y[:, k * p:(k + 1) * p] for k in range(len(q))])[:, columns]
+    return np.vstack([y[:, k * p:(k + 1) * p] for k in range(samples)])
+
+
+def _condition(model: BuiltModel, q, dq, ddq, columns: list[int]) -> float:
+    w = _stacked_regressor(model, q.T, dq.T, ddq.T)[:, columns]
     return float(np.linalg.cond(w / np.linalg.norm(w, axis=0)))
 
 
@@ -81,9 +87,7 @@ def link_columns(model: BuiltModel, samples: int = STRUCTURAL_SAMPLES) -> tuple[
     design cannot excite it through Y, and leaves it out (a zero column made J = tr(A⁻¹) a NaN)."""
     sampler = Sampler(model.spec, 0, model.extra_state)
     q, dq, ddq = (np.column_stack([sampler.range(name) for _ in range(samples)]) for name in ("q", "dq", "ddq"))
-    y = np.array(model.function("regressor").map(samples)(q, dq, ddq, np.array(model.parameter_defaults))[0])
-    p = len(model.spec.runtime_parameters)
-    base = base_parameters(np.vstack([y[:, k * p:(k + 1) * p] for k in range(samples)]), model.spec.runtime_names)
+    base = base_parameters(_stacked_regressor(model, q, dq, ddq), model.spec.runtime_names)
     return list(base.independent), tuple(model.spec.runtime_names[j] for j in base.absent)
 
 

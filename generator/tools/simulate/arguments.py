@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ...errors import UserError
 from ...spec.experiment import MAX_DURATION, MAX_STEPS, STATE_BLOCKS, STIFFNESS_KEY, Experiment, Load, parse
+from ...spec.expressions import MAX_MAGNITUDE
 from ...spec.yamlnode import load_file
 
 
@@ -93,8 +94,8 @@ def _cli_values(option: str, text: str, n: int, each: str = "joint") -> tuple[fl
         values = [float(v) for v in text.split(",")]
     except ValueError:
         raise _cli_error(option, f"expected numbers separated by commas, found '{text}'") from None
-    if not all(math.isfinite(v) for v in values):
-        raise _cli_error(option, f"values must be finite, found '{text}'")
+    if not all(abs(v) <= MAX_MAGNITUDE for v in values):  # the model file's door: finite, at most 1e15
+        raise _cli_error(option, f"values must be finite and at most {MAX_MAGNITUDE:g} in magnitude, found '{text}'")
     if len(values) == 1:
         values *= n
     if len(values) != n:
