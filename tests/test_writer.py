@@ -188,3 +188,51 @@ def test_a_refusal_lists_a_few_names_and_counts_the_rest(tmp_path, capsys):
     assert main(["build", str(PLANAR), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert "f0007.txt (not a file vsagen writes here) and 1444 more" in err and len(err) < 1000
+
+
+def _casadi_loader(directory, name):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"{name}_casadi", directory / f"{name}_casadi.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_casadi_file_is_loaded_and_replaced_only_with_its_recorded_sha256(tmp_path, capsys, monkeypatch):
+    """Issue 43 item 10: a .casadi file is code (a committed one can make CasADi dlopen a library;
+    mutated bytes crashed it). The manifest and the loader record each file's sha256; the loader
+    raises ValueError on other bytes before CasADi reads them; --force replaces no .casadi whose bytes
+    differ from the record, nor one a forged manifest lists without its sha256."""
+    import hashlib
+
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    out = tmp_path / "out"
+    assert main(["build", str(PLANAR), "-o", str(out), "--casadi"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    recorded = manifest["casadi_export"]["sha256"]
+    files = sorted(p.name for p in out.glob("*.casadi"))
+    assert files == sorted(recorded) and manifest["casadi_export"]["loader"] == "planar2_rigid_casadi.py"
+    assert all(hashlib.sha256((out / f).read_bytes()).hexdigest() == recorded[f] for f in files)
+    loader = _casadi_loader(out, "planar2_rigid")
+    assert loader.load("dynamics").name() == "dynamics"
+    victim = out / "planar2_rigid_dynamics.casadi"
+    data = bytearray(victim.read_bytes())
+    data[len(data) // 2] = ord("a") if data[len(data) // 2] != ord("a") else ord("b")
+    victim.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="sha256 differs"):
+        loader.load("dynamics")
+    assert loader.load("inverse_dynamics") is not None  # the others still load
+    capsys.readouterr()
+    before = _snapshot(out)
+    assert main(["build", str(PLANAR), "-o", str(out), "--casadi", "--force"]) == 2
+    assert "planar2_rigid_dynamics.casadi" in capsys.readouterr().err and _snapshot(out) == before
+    victim.write_bytes(bytes(data))
+    manifest["casadi_export"] = "planar2_rigid_casadi.py"  # an old or forged manifest: names, no sha256
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert main(["build", str(PLANAR), "-o", str(out), "--casadi", "--force"]) == 2
+    assert "planar2_rigid_dynamics.casadi" in capsys.readouterr().err
+    victim.unlink()
+    (out / "manifest.json").write_text(json.dumps(dict(manifest, casadi_export={"loader": "x", "sha256": recorded})))
+    assert main(["build", str(PLANAR), "-o", str(out), "--casadi", "--force"]) == 0  # intact files: replaced
+    assert _casadi_loader(out, "planar2_rigid").load("dynamics").name() == "dynamics"

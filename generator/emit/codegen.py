@@ -266,11 +266,25 @@ def saved(function: ca.Function) -> str:
 
 def casadi_files(model: BuiltModel) -> dict[str, str]:
     """The CasADi export: per function `<model>_<name>.casadi` (Function.save's file, Function.load
-    reads it) and the loader `<model>_casadi.py`."""
+    reads it) and the loader `<model>_casadi.py`, which holds each file's sha256 and loads a file
+    only when its bytes have it."""
     name = model.spec.name
+    serialized = {g.name: saved(g.function) for g in model.functions}
     loader = _environment().get_template("casadi_loader.py.j2").render(
-        banner=FreeText(banner(model.spec.source)), model=name, functions=[{"name": g.name} for g in model.functions])
-    return {f"{name}_casadi.py": loader} | {f"{name}_{g.name}.casadi": saved(g.function) for g in model.functions}
+        banner=FreeText(banner(model.spec.source)), model=name,
+        functions=[{"name": f, "sha256": sha256_text(text)} for f, text in serialized.items()])
+    return {f"{name}_casadi.py": loader} | {f"{name}_{f}.casadi": text for f, text in serialized.items()}
+
+
+def sha256_text(text: str) -> str:
+    """The sha256 of `text` as written (UTF-8), in hex."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def casadi_export(files: dict[str, str], name: str) -> dict:
+    """The manifest's `casadi_export`: the loader's name and the sha256 of every .casadi file."""
+    return {"loader": f"{name}_casadi.py",
+            "sha256": {file: sha256_text(text) for file, text in sorted(files.items()) if file.endswith(".casadi")}}
 
 
 def render(model: BuiltModel, precision: str | None = None, casadi: bool = False) -> RenderedOutput:
@@ -321,6 +335,7 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
         "stiffness_min": f"{STIFFNESS_MIN:g}",
         "extra_cflags": " -Wdouble-promotion -Wfloat-conversion" if precision == "float" else "",
     }
+    exported = casadi_files(model) if casadi else {}
     files = {
         f"{name}.h": env.get_template("model.h.j2").render(context),
         f"{name}.c": env.get_template("model.c.j2").render(context),
@@ -329,8 +344,7 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
         "README.md": env.get_template("README.md.j2").render(context),
         "manifest.json": json.dumps(manifest(model, precision, generated, functions, checked, accuracy,
                                              banner(spec.source))
-                                    | ({"casadi_export": f"{name}_casadi.py"} if casadi else {}), indent=2) + "\n",
-    }
-    if casadi:
-        files |= casadi_files(model)
+                                    | ({"casadi_export": casadi_export(exported, name)} if casadi else {}),
+                                    indent=2) + "\n",
+    } | exported
     return RenderedOutput(tuple(sorted(files.items())), precision)

@@ -50,9 +50,12 @@ def _umask() -> int:
 
 def _written_by_vsagen(path: Path) -> bool:
     """The banner on the first line (manifest.json: in `generated_by`); a serialized CasADi function,
-    which has no room for one, when the vsagen manifest beside it lists it (`manifest_names`)."""
+    which has no room for one, when the vsagen manifest beside it records its sha256."""
     if path.suffix == ".casadi":
-        return path.name in manifest_names(path.parent)
+        try:
+            return _casadi_sha256(path.parent).get(path.name) == hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError:
+            return False
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
@@ -79,20 +82,38 @@ def foreign_files(directory: Path, rendered: RenderedOutput) -> list[str]:
     return problems
 
 
+def _vsagen_manifest(directory: Path) -> dict:
+    """The manifest.json in `directory` when vsagen wrote it (its banner, a model name), else {}."""
+    try:
+        manifest = json.loads((directory / "manifest.json").read_text(encoding="utf-8"))
+        if BANNER in manifest.get("generated_by", "") and isinstance(manifest["model"], str):
+            return manifest
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
+        pass
+    return {}
+
+
+def _casadi_sha256(directory: Path) -> dict[str, str]:
+    """The .casadi files of the CasADi export recorded in `directory`'s manifest: name -> sha256."""
+    export = _vsagen_manifest(directory).get("casadi_export")
+    recorded = export.get("sha256") if isinstance(export, dict) else None
+    if not isinstance(recorded, dict):
+        return {}
+    return {name: digest for name, digest in recorded.items()
+            if isinstance(name, str) and name.endswith(".casadi") and isinstance(digest, str)}
+
+
 def manifest_names(directory: Path) -> set[str]:
     """The names the build whose vsagen manifest is in `directory` wrote there (none without one):
     the fixed names, <model>.c and .h, and with a CasADi export its loader and .casadi files."""
-    try:
-        manifest = json.loads((directory / "manifest.json").read_text(encoding="utf-8"))
-        if BANNER not in manifest.get("generated_by", "") or not isinstance(manifest["model"], str):
-            return set()
-        model = manifest["model"]
-        names = _OUTPUT_NAMES | {f"{model}.c", f"{model}.h"}
-        if manifest.get("casadi_export"):
-            names |= {f"{model}_casadi.py"} | {f"{model}_{f['name']}.casadi" for f in manifest["functions"]}
-        return {name for name in names if isinstance(name, str)}
-    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
+    manifest = _vsagen_manifest(directory)
+    if not manifest:
         return set()
+    model = manifest["model"]
+    names = _OUTPUT_NAMES | {f"{model}.c", f"{model}.h"}
+    if manifest.get("casadi_export"):
+        names |= {f"{model}_casadi.py"} | set(_casadi_sha256(directory))
+    return names
 
 
 def unforceable_files(directory: Path, rendered: RenderedOutput) -> list[str]:
@@ -103,7 +124,7 @@ def unforceable_files(directory: Path, rendered: RenderedOutput) -> list[str]:
     names = {name for name, _ in rendered.files} | manifest_names(directory)
     return [entry.name for entry in sorted(directory.iterdir())
             if entry.is_symlink() or not entry.is_file() or entry.name not in names
-            or (entry.suffix != ".casadi" and not _written_by_vsagen(entry))]
+            or not _written_by_vsagen(entry)]
 
 
 def _exchange(a: Path, b: Path) -> bool:
