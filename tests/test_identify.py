@@ -128,6 +128,23 @@ def test_an_estimate_that_is_no_model_of_the_robot_is_refused(tmp_path, capsys):
     assert "vsagen: identification failed:" in err and "nothing written" in err and not out.exists()
 
 
+def test_the_log_of_a_diverged_run_is_refused(tmp_path, capsys):
+    """Issue 43 item 16: simulate writes the CSV of a diverged run (exit 1) and identify read it; the CSV now
+    says so above its header (`# diverged: …`) and identify refuses it (exit 2, nothing written)."""
+    model = ROOT / "models" / "planar2_elastic.yaml"
+    assert main(["simulate", str(model), "-o", str(tmp_path / "run"), "--quiet", "--no-plots",
+                 "--mass-scale", "1.5"]) == 1
+    log = tmp_path / "run" / "planar2_elastic.csv"
+    first, header = log.read_text().split("\n")[:2]
+    assert first.startswith("# diverged: ") and header.startswith("t,")
+    capsys.readouterr()
+    out = tmp_path / "identified.yaml"
+    assert main(["identify", str(model), str(log), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "planar2_elastic.csv:1: the log of a diverged run (" in err and "Traceback" not in err
+    assert not out.exists()
+
+
 def test_identify_the_panda_links_5_to_7(tmp_path, capsys):
     """The Panda's feedback linearization is unstable with its distal masses 20 % off (measured: it
     diverges within 0.2 s at 1 and 5 kHz); the logged run is made with a controller called with the
@@ -237,6 +254,7 @@ def test_a_parameter_entering_nonlinearly_is_named(tmp_path, capsys):
     ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,dtheta2\n" + "".join(f"{t},0,0,0,0,0,0,0,0\n" for t in (0, 0.001, 0.003)),
      "not uniformly spaced"),
     ("t,q1\nx,y\n", "log.csv:2: the value of 't' is not a number"),
+    ("# a note\n# another\nt,q1\nx,y\n", "log.csv:4: the value of 't' is not a number"),
     ("t,q1\n", "no rows of numbers after the header"),
     ("t,q1,q2,dq1,dq2,theta1,theta2,dtheta1,q2\n" + "".join(f"{k * 0.001},0,0,0,0,0,0,0,0\n" for k in range(50)),
      "log.csv:1: the header has the column name 'q2' twice"),

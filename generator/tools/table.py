@@ -1,5 +1,6 @@
-"""CSV tables of samples (a log of `vsagen simulate`, a reference of jets): a header line of column
-names, then rows of numbers; read with numpy's number parser only, size-bounded.
+"""CSV tables of samples (a log of `vsagen simulate`, a reference of jets): notes about the run
+(`# …` lines, e.g. `# diverged: …`), a header line of column names, then rows of numbers; read
+with numpy's number parser only, size-bounded.
 
 Every value is held to the model file's magnitude rule (finite, |v| ≤ 1e15): a cell of 1e300 would
 otherwise reach a least-squares solve as an overflow. Column names are unique and non-empty (two
@@ -24,7 +25,7 @@ MAX_CSV_BYTES = 64 << 20
 _NUMPY_ROW = re.compile(r"at row (\d+), column (\d+)")
 
 
-def _numbers(path: Path, handle, header: list[str]) -> np.ndarray:
+def _numbers(path: Path, handle, header: list[str], skipped: int) -> np.ndarray:
     """The rows after the header as an array (rows, columns), numpy's errors told in the file's lines."""
     try:
         with warnings.catch_warnings():
@@ -35,36 +36,52 @@ def _numbers(path: Path, handle, header: list[str]) -> np.ndarray:
         if where:
             row, column = int(where.group(1)), int(where.group(2))
             name = header[column - 1] if 0 < column <= len(header) else f"column {column}"
-            raise UserError(f"{path}:{row + 2}: the value of '{name}' is not a number") from None
+            raise UserError(f"{path}:{row + 2 + skipped}: the value of '{name}' is not a number") from None
         reason = "no rows of numbers after the header" if isinstance(exc, UserWarning) else str(exc)[:120]
         raise UserError(f"{path}: not a table of numbers after the header ({reason})") from None
 
 
 def read_table(path: Path) -> dict[str, np.ndarray]:
     """The columns by name; `t` must be there, strictly increasing and finite."""
+    return read_annotated(path)[0]
+
+
+def _notes(text: str) -> tuple[tuple[str, ...], str, int]:
+    """The `# …` lines before the header (what the writer noted about the run), the text after them,
+    and how many lines they took."""
+    notes = []
+    while text.startswith("#"):
+        line, _, text = text.partition("\n")
+        notes.append(line[1:].strip())
+    return tuple(notes), text, len(notes)
+
+
+def read_annotated(path: Path) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
+    """`read_table`'s columns and the notes above the header (e.g. simulate's `diverged: …`)."""
     if not path.is_file():
         raise UserError(f"{path}: no such file")
     text = read_input(path, MAX_CSV_BYTES, "CSV table").decode("utf-8-sig", errors="replace")
+    notes, text, skipped = _notes(text)
     first, _, rest = text.partition("\n")
     header = [name.strip() for name in first.split(",")]
-    data = _numbers(path, io.StringIO(rest), header)
+    data = _numbers(path, io.StringIO(rest), header, skipped)
     duplicate = sorted({name for name in header if header.count(name) > 1})
     if duplicate or "" in header:
         what = f"the column name '{duplicate[0][:40]}' twice" if duplicate else "an empty column name"
-        raise UserError(f"{path}:1: the header has {what}; every column needs a name of its own")
+        raise UserError(f"{path}:{1 + skipped}: the header has {what}; every column needs a name of its own")
     if data.shape[1] != len(header) or "t" not in header:
         raise UserError(f"{path}: {data.shape[1]} columns of numbers for {len(header)} names in the header, "
                         "which must start with 't'")
     beyond = np.argwhere(~(np.abs(data) <= MAX_MAGNITUDE))
     if len(beyond):
         row, column = beyond[0]
-        raise UserError(f"{path}:{row + 2}: the value of '{header[column][:40]}' is {data[row, column]:g}; values must "
+        raise UserError(f"{path}:{row + 2 + skipped}: the value of '{header[column][:40]}' is {data[row, column]:g}; values must "
                         f"be finite and at most {MAX_MAGNITUDE:g} in magnitude")
     columns = {name: data[:, k] for k, name in enumerate(header)}
     t = columns["t"]
     if len(t) < 2 or not np.all(np.diff(t) > 0):
         raise UserError(f"{path}: the times must increase strictly")
-    return columns
+    return columns, notes
 
 
 def stacked(path: Path, columns: dict[str, np.ndarray], names: list[str], what: str) -> np.ndarray:
@@ -76,9 +93,12 @@ def stacked(path: Path, columns: dict[str, np.ndarray], names: list[str], what: 
     return np.column_stack([columns[name] for name in names])
 
 
-def table_text(columns: dict[str, np.ndarray], fmt: str) -> str:
-    """The CSV text of `columns` (name -> samples): the header line, then one row per sample."""
+def table_text(columns: dict[str, np.ndarray], fmt: str, notes: tuple[str, ...] = ()) -> str:
+    """The CSV text of `columns` (name -> samples): a `# note` line per note (single lines), the header
+    line, then one row per sample."""
     text = io.StringIO()
+    for note in notes:
+        text.write(f"# {' '.join(note.split())}\n")
     np.savetxt(text, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns), comments="",
                fmt=fmt)
     return text.getvalue()

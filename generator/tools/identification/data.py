@@ -22,7 +22,7 @@ import numpy as np
 
 from ...errors import UserError
 from ...families.model import BuiltModel
-from ..table import read_table, stacked
+from ..table import read_annotated, stacked
 from .columns import column_names, held_states
 from .regressor import Equations
 
@@ -55,7 +55,12 @@ def savitzky_golay(y: np.ndarray, h: float, window: int, derivative: int = 0) ->
 def read_log(model: BuiltModel, path: Path, equations: Equations) -> Log:
     """The state and input entries the equations use (the others zero) and the accelerations where
     the log has them all (else `acc` is None), from the CSV at `path`."""
-    columns = read_table(path)
+    columns, notes = read_annotated(path)
+    diverged = next((note for note in notes if note.startswith("diverged")), None)
+    if diverged:
+        reason = diverged.partition(":")[2].strip()[:160]
+        raise UserError(f"{path}:1: the log of a diverged run ({reason}); identification needs a run that "
+                        "stayed bounded", hint="Identify from a run that tracked (simulate exit 0).")
     t = columns["t"]
     steps = np.diff(t)
     h = float(np.mean(steps))

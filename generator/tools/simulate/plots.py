@@ -42,7 +42,8 @@ def write_csv(result: Result, path: Path) -> Path:
     for key, values in result.feedforward.items():  # the adaptive law's estimates, per parameter
         if key.startswith(ESTIMATE + ":"):
             cols[f"{key.partition(':')[2]}_hat"] = _pad(np.asarray(values), rows)
-    write_recorded(table_text(cols, "%.12g"), path)
+    notes = (f"diverged: {result.diverged}",) if result.diverged else ()  # `identify` refuses such a log
+    write_recorded(table_text(cols, "%.12g", notes), path)
     return path
 
 
