@@ -107,3 +107,25 @@ def test_family_errors_name_the_model_file(tmp_path, capsys):
                                    'gamma: ["0*wk", "0*wk"]'))
     err = _fails(capsys, ["info", str(path)], "output k[0, 1] has no relative degree")
     assert err.startswith(f"vsagen: error: {path}")
+
+
+def test_runtime_parameters_of_the_command_line_pass_the_models_checks(tmp_path, capsys):
+    """Issue 43 item 14: --plant-param / --controller-param skipped the door (m2 = -1 accepted); the model
+    with its runtime parameters at those values must pass every check the file passes (here: a positive
+    mass), exit 2, nothing written."""
+    model = ROOT / "models" / "planar2_elastic.yaml"
+    for option, value, who in (("--plant-param", "m2=-1", "plant"), ("--controller-param", "m2=0", "controller")):
+        out = tmp_path / who
+        assert main(["simulate", str(model), option, value, "-o", str(out), "--no-plots", "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert f"the {who}'s runtime parameters" in err and "mass must be positive" in err, err
+        assert "planar2_elastic.yaml:27" in err and not out.exists()
+
+
+def test_a_legal_255_byte_output_directory_is_built_into(tmp_path, capsys):
+    """Issue 43 item 14: a directory name of 255 bytes is legal, but its staging sibling
+    '.<name>.vsagen-staging' is not: the sibling is then named by the name's sha256."""
+    out = tmp_path / ("d" * 255)
+    for _ in range(2):  # built, then rebuilt through the retired sibling
+        assert main(["build", str(ROOT / "models" / "planar2_rigid.yaml"), "-o", str(out)]) == 0
+    assert (out / "planar2_rigid.c").is_file() and sorted(p.name for p in tmp_path.iterdir()) == [out.name]

@@ -143,6 +143,11 @@ def test_the_log_of_a_diverged_run_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "planar2_elastic.csv:1: the log of a diverged run (" in err and "Traceback" not in err
     assert not out.exists()
+    # the samples before the divergence, the note removed: read, and the values beyond the declared ranges named
+    log.write_text(log.read_text().split("\n", 1)[1])
+    main(["identify", str(model), str(log), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert "warning: " in err and "outside its declared range" in err, err
 
 
 def test_identify_the_panda_links_5_to_7(tmp_path, capsys):

@@ -144,8 +144,12 @@ def test_a_rigid_arm_is_retimed_from_a_csv_of_jets(tmp_path, capsys):
     np.savetxt(reference, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns),
                comments="")
     assert main(["retime", str(path), "--jets", str(reference), "-o", str(tmp_path / "out")]) == 0
-    out = capsys.readouterr().out
+    out, err = capsys.readouterr()
     assert "violated:" in out and "retimed: time scaled by c = " in out, out
+    # issue 43 item 14: values far outside the declared ranges (dq: [-3, 3], ddq: [-10, 10]) are named, not used
+    # silently; q_d stays inside [-3.14159, 3.14159]
+    assert "warning: " in err and "dq_d2 reaches 7.53982 at t = 0 s, outside its declared range [-3, 3]" in err, err
+    assert "ddq_d2 reaches" in err and ": q_d1 reaches" not in err and ": q_d2 reaches" not in err
     retimed = _columns(tmp_path / "out" / "rigid_retimed.csv")
     c = retimed["t"][-1] / 2.0
     assert c > 1 and np.allclose(retimed["t"], c * t, rtol=1e-12)

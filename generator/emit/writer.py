@@ -141,10 +141,21 @@ def _exchange(a: Path, b: Path) -> bool:
 STAGING_MARK = ".vsagen-staging"  # in a staging directory until its files are complete
 
 
+_NAME_MAX = 255  # bytes of one path component (Linux, macOS)
+
+
+def _sibling(directory: Path, role: str) -> Path:
+    """`.<name>.vsagen-<role>` beside `directory`; for a name too long to carry the suffix (a legal
+    255-byte directory name) `.<sha256 of the name, 16 hex>.vsagen-<role>`."""
+    name = f".{directory.name}.vsagen-{role}"
+    if len(os.fsencode(name)) > _NAME_MAX:
+        name = f".{hashlib.sha256(os.fsencode(directory.name)).hexdigest()[:16]}.vsagen-{role}"
+    return directory.with_name(name)
+
+
 def _siblings(directory: Path) -> tuple[Path, Path]:
     """The two exact paths a build of `directory` stages into and retires to (no pattern, no glob)."""
-    return (directory.with_name(f".{directory.name}.vsagen-staging"),
-            directory.with_name(f".{directory.name}.vsagen-retired"))
+    return _sibling(directory, "staging"), _sibling(directory, "retired")
 
 
 _OUTPUT_NAMES = {"manifest.json", "README.md", "Makefile", "CMakeLists.txt"}  # and <model>.c, <model>.h

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from .control import gains as control_gains
 from .control import rate as control_rate
 from .expressions import CONSTANTS, FUNCTIONS
 from .files import read_input
+from ..errors import UserError
 from .freetext import check_description
 from .robot import Explicit, Tree, check_mass_matrix, explicit
 from .tree import tree
@@ -132,7 +134,9 @@ RANGE_DEFAULTS = {"q": (-math.pi, math.pi), "dq": (-2.0, 2.0), "ddq": (-5.0, 5.0
                   "dtau": (-50.0, 50.0), "ddtau": (-500.0, 500.0)}
 
 
-def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[str, float], ...]:
+def _parameters(scope: Scope, node: Node | None, runtime: bool,
+                values: Mapping[str, float] | None = None) -> tuple[tuple[str, float], ...]:
+    """The parameters of `node`, defined in `scope`; a runtime parameter named in `values` takes that value."""
     if node is None:
         return ()
     out = []
@@ -146,6 +150,7 @@ def _parameters(scope: Scope, node: Node | None, runtime: bool) -> tuple[tuple[s
             raise value_node.error(f"parameter name '{name}' is the name of a constant or function of expressions",
                                    "Rename the parameter.")
         value = scope.number(value_node) if not runtime else value_node.number()
+        value = (values or {}).get(name, value)
         scope.define(value_node, name, value, runtime)
         out.append((name, value))
     return tuple(out)
@@ -230,8 +235,9 @@ def _robot(scope: Scope, fields: dict[str, Node], root: Node) -> tuple[Tree | Ex
     return robot, tuple(s.name for s in robot.q)
 
 
-def load_spec(path: Path) -> ModelSpec:
-    """Read and validate the model file at `path`."""
+def load_spec(path: Path, runtime_values: Mapping[str, float] | None = None) -> ModelSpec:
+    """Read and validate the model file at `path`; with `runtime_values`, those runtime parameters at
+    those values (every physical check of the model then holds at them: `physical_runtime_values`)."""
     data = read_input(path, MAX_FILE_BYTES)
     root = load_bytes(data, str(path))
     fields = root.mapping(TOP_KEYS, ("name", "family"))
@@ -245,7 +251,7 @@ def load_spec(path: Path) -> ModelSpec:
         raise fields["precision"].error(f"precision must be one of {', '.join(PRECISIONS)}")
     scope = Scope()
     parameters = _parameters(scope, fields.get("parameters"), runtime=False)
-    _parameters(scope, fields.get("runtime_parameters"), runtime=True)
+    _parameters(scope, fields.get("runtime_parameters"), runtime=True, values=runtime_values)
     robot, joint_names = _robot(scope, fields, root)
     n = len(joint_names)
     ranges = _ranges(fields.get("ranges"), family, n)
@@ -300,3 +306,15 @@ def load_spec(path: Path) -> ModelSpec:
         urdf_sha256=urdf_sha256,
         adaptive=adaptive_gains(fields.get("control"), family, n, len(scope.runtime)),
     )
+
+
+def physical_runtime_values(path: Path, values: Mapping[str, float], what: str) -> None:
+    """The model at `path` with its runtime parameters at `values` (a plant's or a controller's) must pass
+    every check the model file passes at its declared values: a mass of −1 is refused as in the file."""
+    if not values:
+        return
+    try:
+        load_spec(path, values)
+    except UserError as exc:
+        shown = ", ".join(f"{name}={value:g}" for name, value in list(values.items())[:6])
+        raise UserError(f"{what} ({shown}): the model is not physical there: {exc}") from None

@@ -20,6 +20,7 @@ q_d1, dq_d1, …), the format `--jets` reads back.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +33,7 @@ from ..spec.experiment import STIFFNESS_KEY, Experiment
 from ..spec.limits import Limit
 from ..spec.schema import ModelSpec
 from .feedforward import feedforward_along, reference_jets
-from .table import read_table, stacked, table_text
+from .table import beyond_ranges, read_table, stacked, table_text
 
 MAX_SCALE = 64.0
 SCALE_TOLERANCE = 1e-3
@@ -40,10 +41,12 @@ SCALE_TOLERANCE = 1e-3
 
 @dataclass(frozen=True)
 class Sampled:
-    """A reference as samples: times t (N,) and every jet input of the feedforward, (N, size)."""
+    """A reference as samples: times t (N,) and every jet input of the feedforward, (N, size); from a
+    CSV, what of it leaves the model's declared ranges (`table.beyond_ranges`)."""
 
     t: np.ndarray
     jets: dict[str, np.ndarray]
+    beyond: tuple[str, ...] = ()
 
     def scaled(self, c: float, orders: dict[str, int]) -> Sampled:
         """y(t/c) at the times c t: jet j divided by c^j."""
@@ -111,7 +114,7 @@ def read_jets(model: BuiltModel, path: Path) -> Sampled:
     jets = {name: stacked(path, columns, [f"{name}{i + 1}" for i in range(sizes.get(block, model.spec.n))],
                           f"the model's reference jets: {', '.join(jet_orders(model))}")
             for name, (block, _) in reference_jets(model).items()}
-    return Sampled(columns["t"], jets)
+    return Sampled(columns["t"], jets, tuple(beyond_ranges(columns, dict(model.spec.ranges))))
 
 
 def write_jets(reference: Sampled, path: Path) -> Path:
@@ -222,6 +225,8 @@ def retime_command(model: BuiltModel, jets: Path | None, output: Path, margin: f
     source = f"the experiment's reference ({experiment.duration:g} s at {experiment.rate:g} Hz)" if jets is None \
         else f"{jets} ({len(reference.t)} samples, {reference.t[-1] - reference.t[0]:g} s)"
     print(f"{spec.name}: {source} against the limits {describe_limits(model)}")
+    for note in reference.beyond:
+        print(f"vsagen: warning: {jets}: {note}; the C was checked inside the ranges only", file=sys.stderr)
     outputs = feedforward_along(model, reference.t, reference.jets, guess(model, experiment))
     found = violations(model, spec.limits, reference, outputs)
     ratio, where = peak_ratio(spec.limits, outputs)

@@ -102,3 +102,28 @@ def table_text(columns: dict[str, np.ndarray], fmt: str, notes: tuple[str, ...] 
     np.savetxt(text, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns), comments="",
                fmt=fmt)
     return text.getvalue()
+
+
+_NUMBERED = re.compile(r"(.+?)(\d+)")
+
+
+def beyond_ranges(columns: dict[str, np.ndarray], ranges: dict[str, tuple[tuple[float, float], ...]]) -> list[str]:
+    """Where a column of a declared range (`q3`, `dq_d2`, …: the range's name, `_d` for a reference,
+    the 1-based entry) leaves it: its worst value, the time, the range: values the C was never
+    checked at (`vsagen check` samples inside the ranges)."""
+    found = []
+    for name, values in columns.items():
+        numbered = _NUMBERED.fullmatch(name)
+        if not numbered:
+            continue
+        base, index = numbered.group(1), int(numbered.group(2)) - 1
+        per_entry = ranges.get(base.removesuffix("_d"))
+        if per_entry is None or not 0 <= index < len(per_entry):
+            continue
+        lo, hi = per_entry[index]
+        excess = np.maximum(lo - values, values - hi)
+        k = int(np.argmax(excess))
+        if excess[k] > 0:
+            found.append(f"{name} reaches {values[k]:.6g} at t = {columns['t'][k]:.6g} s, outside its declared range "
+                         f"[{lo:.6g}, {hi:.6g}] ({int(np.sum(excess > 0))} samples)")
+    return found

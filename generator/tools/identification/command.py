@@ -55,6 +55,8 @@ def identify_command(model: BuiltModel, data: Path, output: Path | None, window:
         shown.note("least squares")
         estimate = identify(model, equations, log)
         shown.advance()
+    for note in raw.beyond:
+        print(f"vsagen: warning: {data}: {note}; the model was checked inside the ranges only", file=sys.stderr)
     what = "q''" + (" and the motor accelerations" if equations.n_rows > model.spec.n else "")
     how = (f"{what} by a zero-phase Savitzky-Golay filter (window {window or DEFAULT_WINDOW}, degree "
            f"{POLYNOMIAL_DEGREE})" if log.filtered else f"{what} from the log")

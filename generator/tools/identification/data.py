@@ -22,7 +22,7 @@ import numpy as np
 
 from ...errors import UserError
 from ...families.model import BuiltModel
-from ..table import read_annotated, stacked
+from ..table import beyond_ranges, read_annotated, stacked
 from .columns import column_names, held_states
 from .regressor import Equations
 
@@ -39,6 +39,7 @@ class Log:
     acc: np.ndarray | None  # (N, len(rates)): from the log's columns, or the filter's (None before it)
     filtered: bool  # a from the filter
     held: tuple[int, ...] = ()  # the x entries logged from a held input (`columns.held_states`)
+    beyond: tuple[str, ...] = ()  # the columns that leave the model's declared ranges (`table.beyond_ranges`)
 
 
 def savitzky_golay(y: np.ndarray, h: float, window: int, derivative: int = 0) -> np.ndarray:
@@ -76,7 +77,7 @@ def read_log(model: BuiltModel, path: Path, equations: Equations) -> Log:
         u[:, list(equations.inputs)] = stacked(path, columns, used, "the model's input")
     logged = [f"d{names[i]}" for i in equations.rates]
     acc = stacked(path, columns, logged, "accelerations") if all(name in columns for name in logged) else None
-    return Log(t, x, u, acc, False, held_states(model))
+    return Log(t, x, u, acc, False, held_states(model), tuple(beyond_ranges(columns, dict(model.spec.ranges))))
 
 
 def differentiated(log: Log, rates: tuple[int, ...], window: int | None) -> Log:

@@ -19,7 +19,7 @@ from ...families.modes import rate_warning
 from ...families.sampled import CONTINUOUS, continuous_only, with_sampled_controller
 from ...progress import bar
 from ...spec import experiment as experiments
-from ...spec.schema import load_spec
+from ...spec.schema import load_spec, physical_runtime_values
 from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
 from .loop import run
@@ -95,6 +95,10 @@ def _setup(args):
                                                   spec.joints("vsa") if spec.transmissions else None)
     runtime = spec.runtime_names
     experiment = from_arguments(args, base, spec, runtime, ranges, {b.name: b.size for b in dict(model.layout)["x"]})
+    physical_runtime_values(Path(args.model), dict(experiment.plant_parameters),
+                            "the plant's runtime parameters (--plant-param, the experiment's mismatch)")
+    physical_runtime_values(Path(args.model), dict(experiment.controller_parameters),
+                            "the controller's runtime parameters (--controller-param)")
     if args.adaptive and not model.has("adaptive_step"):
         raise UserError(f"option --adaptive: {spec.name} has no adaptive_step",
                         hint="A rigid model with runtime parameters gets it from control.adaptive: "
