@@ -117,9 +117,25 @@ def test_refuses_symlink_in_output_path(tmp_path, capsys):
     assert not (tmp_path / "real" / "out").exists()
 
 
+def test_model_too_large_is_refused_before_deriving(tmp_path, capsys, monkeypatch):
+    """Issue 43 item 18: a 32-joint model was refused for the size of its C only after 75 s of derivation;
+    the estimate from its inverse dynamics refuses it before any family builder runs (planar2_rigid: 75
+    operations x 6 x 28 bytes = 12.6 kB, here above a limit of 12 kB)."""
+    import vsagen.families as families
+
+    def never(spec):
+        raise AssertionError("derived a model the early estimate refuses")
+    monkeypatch.setattr(families, "MAX_C_BYTES", 12_000)
+    monkeypatch.setitem(families.BUILDERS, "rigid", never)
+    assert main(["build", str(PLANAR), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "would be at least 0 MB (6 x the 75 operations of its inverse dynamics, estimated before deriving)" in err
+    assert not (tmp_path / "out").exists()
+
+
 def test_model_too_large_is_refused_before_emission(tmp_path, capsys, monkeypatch):
     import vsagen.families as families
-    monkeypatch.setattr(families, "MAX_C_BYTES", 10_000)
+    monkeypatch.setattr(families, "MAX_C_BYTES", 15_000)  # the early estimate, 12.6 kB, passes; the C, 20.6 kB, not
     assert main(["build", str(PLANAR), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "the generated C would be about" in err and "operations; largest:" in err and "planar2_rigid.yaml" in err

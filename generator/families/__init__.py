@@ -44,6 +44,33 @@ BUILDERS = {"rigid": rigid.build, "elastic": elastic.build, "vsa": _vsa, "antago
 BYTES_PER_OPERATION = 28
 MAX_C_BYTES = 12 << 20
 GCC_BYTES_PER_SECOND, CROSS_BYTES_PER_SECOND = 40e3, 7e3
+# Before deriving: the functions a model is refused by (those of the check below) have at least
+# LEAST_RATIO times the operations of its inverse dynamics τ = M q̈ + N (one RNEA, built in well under
+# a second even for 32 joints). The smallest ratios measured on the 28 shipped models and 20- and
+# 32-joint spatial chains: rigid 7.1, elastic 22.5, vsa 24.8, antagonistic 27.0, mixed 32.5.
+LEAST_RATIO = {"rigid": 6, "elastic": 20, "vsa": 22, "antagonistic": 24, "mixed": 28}
+
+
+def _too_large(spec: ModelSpec, estimate: float, how: str, detail: str) -> UserError:
+    return UserError(f"the generated C would be {how} {estimate / 1e6:.0f} MB ({detail}), beyond the limit of "
+                     f"{MAX_C_BYTES / 1e6:.0f} MB: gcc -O2 would take about {estimate / GCC_BYTES_PER_SECOND / 60:.0f} "
+                     f"min and a Cortex-M cross build about {estimate / CROSS_BYTES_PER_SECOND / 60:.0f} min",
+                     Location(spec.path or spec.source),
+                     "Reduce the number of joints, or simplify the expressions (shorter formulas, fewer "
+                     "runtime parameters).")
+
+
+def _early_size_check(spec: ModelSpec) -> None:
+    """Refuse, in a second rather than after minutes of derivation, a model whose C is too large even
+    by the least ratio of all operations to those of its inverse dynamics (`LEAST_RATIO`)."""
+    rd, n = rigid_dynamics(spec), spec.n
+    q, dq, ddq = (ca.SX.sym(name, n) for name in ("q", "dq", "ddq"))
+    operations = ca.Function("inverse_dynamics", [q, dq, ddq, rd.p], [rd.inverse(q, dq, ddq)],
+                             {"cse": True}).n_instructions()
+    least = BYTES_PER_OPERATION * LEAST_RATIO[spec.family] * operations
+    if least > MAX_C_BYTES:
+        raise _too_large(spec, least, "at least", f"{LEAST_RATIO[spec.family]} x the {operations:,} operations of "
+                         "its inverse dynamics, estimated before deriving")
 
 
 def _with_kinematics(model: BuiltModel) -> BuiltModel:
@@ -72,6 +99,7 @@ def build_model(spec: ModelSpec) -> BuiltModel:
     """The family's functions, refused before emission when they are unreasonably large."""
     try:
         check_mass_matrix(spec)
+        _early_size_check(spec)
         model = _with_kinematics(with_adaptive(with_regressors(split_load(BUILDERS[spec.family](spec)))))
         model = with_alpha_decoupling(model)
     except UserError as exc:  # raised by a builder or the linearize stage: point at the model file
@@ -82,13 +110,8 @@ def build_model(spec: ModelSpec) -> BuiltModel:
     estimate = BYTES_PER_OPERATION * total
     if estimate > MAX_C_BYTES:
         largest = max(model.functions, key=lambda g: g.function.n_instructions())
-        raise UserError(f"the generated C would be about {estimate / 1e6:.0f} MB ({total:,} operations; largest: "
-                        f"{largest.name}, {largest.function.n_instructions():,}), beyond the limit of "
-                        f"{MAX_C_BYTES / 1e6:.0f} MB: gcc -O2 would take about {estimate / GCC_BYTES_PER_SECOND / 60:.0f} "
-                        f"min and a Cortex-M cross build about {estimate / CROSS_BYTES_PER_SECOND / 60:.0f} min",
-                        Location(spec.path or spec.source),
-                        "Reduce the number of joints, or simplify the expressions (shorter formulas, fewer "
-                        "runtime parameters).")
+        raise _too_large(spec, estimate, "about", f"{total:,} operations; largest: {largest.name}, "
+                         f"{largest.function.n_instructions():,}")
     model = _with_observer(model)
     # the analyses (plain data, from ψ, α and dynamics_load) on the second core while this one adds the
     # sampled controller and checks every function (in that order: the same first error as one process)
