@@ -410,3 +410,22 @@ def test_excite_writes_no_experiment_simulate_refuses(tmp_path, capsys):
     assert main(["excite", str(ROOT / "models" / "planar2_elastic.yaml"), "-o", str(out), "--period", "600",
                  "--periods", "100"]) == 2
     assert "would last 60600 s" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_log_beyond_the_regressor_budget_is_refused_and_chunks_change_nothing(tmp_path, capsys, monkeypatch):
+    """Issue 43 item 8: a 64 MB CSV took 1.9 GB in identify. The rows stay bytes for numpy's parser, the
+    equations are evaluated CHUNK samples at a time (the estimate with chunks of 7 samples is the one of a
+    single chunk to 1e-12), and a regressor beyond MAX_REGRESSOR_ENTRIES is refused with the samples that fit."""
+    import vsagen.tools.identification.estimate as estimate
+
+    model = ROOT / "models" / "planar2_elastic.yaml"
+    log = _simulate(tmp_path, model, {"m2": 1.8})
+    whole, _ = _identified(capsys, model, log)
+    monkeypatch.setattr(estimate, "CHUNK", 7)
+    chunked, _ = _identified(capsys, model, log)
+    assert abs(chunked["m2"] - whole["m2"]) <= 1e-12 * whole["m2"]
+    monkeypatch.setattr(estimate, "MAX_REGRESSOR_ENTRIES", 1000)
+    assert main(["identify", str(model), str(log), "-o", str(tmp_path / "x.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "beyond the budget of 1,000 regressor entries (at most 500 samples here)" in err and "Traceback" not in err
+    assert not (tmp_path / "x.yaml").exists()

@@ -46,25 +46,27 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
     return read_annotated(path)[0]
 
 
-def _notes(text: str) -> tuple[tuple[str, ...], str, int]:
-    """The `# …` lines before the header (what the writer noted about the run), the text after them,
+def _notes(data: bytes) -> tuple[tuple[str, ...], bytes, int]:
+    """The `# …` lines before the header (what the writer noted about the run), the bytes after them,
     and how many lines they took."""
     notes = []
-    while text.startswith("#"):
-        line, _, text = text.partition("\n")
-        notes.append(line[1:].strip())
-    return tuple(notes), text, len(notes)
+    while data.startswith(b"#"):
+        line, _, data = data.partition(b"\n")
+        notes.append(line[1:].decode("utf-8", errors="replace").strip())
+    return tuple(notes), data, len(notes)
 
 
 def read_annotated(path: Path) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
-    """`read_table`'s columns and the notes above the header (e.g. simulate's `diverged: …`)."""
+    """`read_table`'s columns and the notes above the header (e.g. simulate's `diverged: …`). The rows
+    stay bytes for numpy's parser (a str of them, and a StringIO, would hold 4 bytes per character)."""
     if not path.is_file():
         raise UserError(f"{path}: no such file")
-    text = read_input(path, MAX_CSV_BYTES, "CSV table").decode("utf-8-sig", errors="replace")
-    notes, text, skipped = _notes(text)
-    first, _, rest = text.partition("\n")
+    data = read_input(path, MAX_CSV_BYTES, "CSV table").removeprefix(b"\xef\xbb\xbf")  # UTF-8's byte-order mark
+    notes, data, skipped = _notes(data)
+    line, _, rest = data.partition(b"\n")
+    first = line.decode("utf-8", errors="replace")
     header = [name.strip() for name in first.split(",")]
-    data = _numbers(path, io.StringIO(rest), header, skipped)
+    data = _numbers(path, io.BytesIO(rest), header, skipped)
     duplicate = sorted({name for name in header if header.count(name) > 1})
     if duplicate or "" in header:
         what = f"the column name '{duplicate[0][:40]}' twice" if duplicate else "an empty column name"

@@ -81,12 +81,29 @@ class Estimate:
         return out
 
 
+CHUNK = 4096  # samples per evaluation of the equations (bounds CasADi's copies of the log)
+MAX_REGRESSOR_ENTRIES = 20_000_000  # entries of the stacked W (160 MB; the solve holds a few copies)
+
+
 def stacked_equations(model: BuiltModel, equations: Equations, log: Log) -> tuple[np.ndarray, np.ndarray]:
-    """(W, y): the rows of every sample, equation after equation within a sample."""
+    """(W, y): the rows of every sample, equation after equation within a sample; the equations are
+    evaluated CHUNK samples at a time into W, and a W beyond MAX_REGRESSOR_ENTRIES is refused."""
     samples, rows, n_pi = len(log.t), equations.n_rows, len(model.spec.runtime_parameters)
-    a, b = equations.function.map(samples)(log.x.T, log.u.T, log.acc.T)
-    a = np.array(a).reshape(rows, samples, n_pi)  # the map puts A_k side by side: A_k = a[:, k, :]
-    return a.transpose(1, 0, 2).reshape(samples * rows, n_pi), np.array(b).T.reshape(samples * rows)
+    if samples * rows * n_pi > MAX_REGRESSOR_ENTRIES:
+        fits = MAX_REGRESSOR_ENTRIES // (rows * n_pi)
+        raise UserError(f"the log's {samples:,} samples give {samples * rows:,} equations of {n_pi} parameter{'s' if n_pi != 1 else ''}, "
+                        f"beyond the budget of {MAX_REGRESSOR_ENTRIES:,} regressor entries (at most {fits:,} samples "
+                        "here)", hint="Identify from a shorter log, or from every k-th sample of a finely sampled one.")
+    w, y = np.empty((samples * rows, n_pi)), np.empty(samples * rows)
+    chunk = equations.function.map(min(CHUNK, samples))
+    for start in range(0, samples, CHUNK):
+        end = min(start + CHUNK, samples)
+        evaluate = chunk if end - start == CHUNK or end - start == samples else equations.function.map(end - start)
+        a, b = evaluate(log.x[start:end].T, log.u[start:end].T, log.acc[start:end].T)
+        count = end - start  # the map puts A_k side by side: A_k = a[:, k, :]
+        w[start * rows:end * rows] = np.array(a).reshape(rows, count, n_pi).transpose(1, 0, 2).reshape(count * rows, n_pi)
+        y[start * rows:end * rows] = np.array(b).T.reshape(count * rows)
+    return w, y
 
 
 def identify(model: BuiltModel, equations: Equations, log: Log) -> Estimate:
