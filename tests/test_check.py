@@ -124,3 +124,16 @@ def test_a_decoupling_off_by_a_tenth_of_a_percent_fails_the_finite_difference_ch
     results = run_checks(model, ROOT / "generated" / model.spec.name, f"models/{path.name}", samples=5)
     check = next(r for r in results if r.name.startswith("Q = d(top derivatives)/du"))
     assert not check.passed, (check.error, check.tolerance)
+
+
+def test_a_compile_beyond_its_budget_is_stopped_with_a_message(monkeypatch, capsys):
+    """Issue 43 item 8: `check` of a 20-joint chain compiled for more than 9 minutes. The two precisions now
+    compile side by side, each within 60 s + 4 x (its size / 40 kB/s); beyond it the compiler is killed
+    and the check fails naming the file, its size and the budget."""
+    import vsagen.verify.ccompile as ccompile
+
+    monkeypatch.setattr(ccompile, "COMPILE_SECONDS_BASE", 0.0)
+    monkeypatch.setattr(ccompile, "COMPILE_SECONDS_PER_BYTE", 1e-9)
+    assert main(["check", str(ROOT / "models" / "planar2_rigid.yaml"), "--samples", "2"]) == 1
+    out = capsys.readouterr().out
+    assert "planar2_rigid.c (0.1 MB) took longer than its budget of 0 s; stopped" in out, out

@@ -36,16 +36,54 @@ def strict_flags(precision: str) -> tuple[str, ...]:
     return STRICT_FLAGS + (FLOAT_FLAGS if precision == "float" else ())
 
 
+# The compile budget: gcc -O1 compiles the generated C at about 40 kB/s here (2 cores); a build may take
+# four times that, plus a minute, before it is stopped with a message (a 12 MB C, the largest a model
+# may have: 21 min).
+COMPILE_SECONDS_PER_BYTE, COMPILE_SECONDS_BASE = 4 / 40e3, 60.0
+
+
+def compile_budget(source: Path) -> float:
+    """Seconds a compile of `source` may take (`COMPILE_SECONDS_PER_BYTE`, `COMPILE_SECONDS_BASE`)."""
+    return COMPILE_SECONDS_BASE + COMPILE_SECONDS_PER_BYTE * Path(source).stat().st_size
+
+
 def compile_shared(source: Path, precision: str, output: Path, optimize: str = "-O1") -> Path:
-    """Compile one generated .c into a shared library with the strict warning flags. The compiler's own
-    temporary files go beside `output` (TMPDIR), so that they leave with its directory even when the
-    compiler is killed midway (a terminated check)."""
-    command = [compiler(), *strict_flags(precision), optimize, "-fPIC", "-shared", str(source), "-o", str(output), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True,
-                            env=dict(os.environ, TMPDIR=str(Path(output).resolve().parent)))
-    if result.returncode != 0:
-        raise CompileError(f"{' '.join(command)}\n{result.stderr}")
-    return output
+    """Compile one generated .c into a shared library with the strict warning flags (`compile_all`)."""
+    built = compile_all([(source, precision, output)], optimize)[0]
+    if isinstance(built, CompileError):
+        raise built
+    return built
+
+
+def compile_all(jobs: list[tuple[Path, str, Path]], optimize: str = "-O1") -> list[Path | CompileError]:
+    """Compile each (source, precision, output) into a shared library, the compilers side by side, each
+    within its `compile_budget`; per job the library or why it failed. The compilers' own temporary
+    files go beside each output (TMPDIR), so that they leave with its directory even when a compiler is
+    killed midway; an interrupt (Ctrl-C, SIGTERM's exception) kills every compiler before it propagates."""
+    started = []
+    try:
+        for source, precision, output in jobs:
+            command = [compiler(), *strict_flags(precision), optimize, "-fPIC", "-shared", str(source), "-o",
+                       str(output), "-lm"]
+            started.append((command, source, output, subprocess.Popen(
+                command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                env=dict(os.environ, TMPDIR=str(Path(output).resolve().parent)))))
+        return [_finished(command, source, output, process) for command, source, output, process in started]
+    finally:
+        for *_, process in started:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+
+
+def _finished(command: list[str], source: Path, output: Path, process: subprocess.Popen) -> Path | CompileError:
+    budget = compile_budget(source)
+    try:
+        _, stderr = process.communicate(timeout=budget)
+    except subprocess.TimeoutExpired:
+        return CompileError(f"compiling {Path(source).name} ({Path(source).stat().st_size / 1e6:.1f} MB) took longer "
+                            f"than its budget of {budget:.0f} s; stopped")
+    return output if process.returncode == 0 else CompileError(f"{' '.join(command)}\n{stderr}")
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from ..families.samples import arguments, evaluate
 from ..progress import bar
 from ..spec.files import escaping_link
 from ..spec.sampling import Sampler
-from .ccompile import CompileError, Library, compile_shared
+from .ccompile import CompileError, Library, compile_all
 from .compensation import compensation
 from .consistency import CONSISTENCY, kinematics
 from .observer import observer
@@ -93,18 +93,24 @@ def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> C
     return CheckResult(name, False, detail="; ".join(problems) + f". {fix}\n" + "\n".join(diffs))
 
 
-def _compile(rendered: RenderedOutput, model: str, workdir: Path) -> tuple[CheckResult, Library | None]:
-    target = workdir / rendered.precision
-    target.mkdir(parents=True, exist_ok=True)
-    for filename, text in rendered.files:
-        (target / filename).write_text(text, encoding="utf-8")
-    name = f"strict compile ({rendered.precision})"
-    try:
-        library_path = compile_shared(target / f"{model}.c", rendered.precision, target / f"lib{model}.so")
-    except CompileError as exc:
-        return CheckResult(name, False, detail=str(exc)), None
-    manifest = json.loads((target / "manifest.json").read_text())
-    return CheckResult(name, True), Library(library_path, manifest)
+def _compile(rendered: list[RenderedOutput], model: str, workdir: Path) -> list[tuple[CheckResult, Library | None]]:
+    """Each rendering written to workdir/<precision>/ and compiled strictly, the compilers side by side."""
+    jobs = []
+    for output in rendered:
+        target = workdir / output.precision
+        target.mkdir(parents=True, exist_ok=True)
+        for filename, text in output.files:
+            (target / filename).write_text(text, encoding="utf-8")
+        jobs.append((target / f"{model}.c", output.precision, target / f"lib{model}.so"))
+    out = []
+    for output, built in zip(rendered, compile_all(jobs)):
+        name = f"strict compile ({output.precision})"
+        if isinstance(built, CompileError):
+            out.append((CheckResult(name, False, detail=str(built)), None))
+            continue
+        manifest = json.loads((workdir / output.precision / "manifest.json").read_text())
+        out.append((CheckResult(name, True), Library(built, manifest)))
+    return out
 
 
 def numeric_checks(model: BuiltModel, library: Library, sampler: Sampler, samples: int,
@@ -205,12 +211,13 @@ def run_checks(model: BuiltModel, directory: Path, model_path: str, seed: int = 
         workdir = Path(tmp)
         stages = {"double": _double_stages(model, workdir, seed, samples), "float": _float_stages(model, rendered, seed, samples)}
         with bar(2 + sum(len(s) for s in stages.values()), f"checking {spec.name}", "check") as shown:
+            shown.note("compile double and float")
+            both = {precision: render(model, precision) if precision != rendered.precision else rendered
+                    for precision in ("double", "float")}
             builds = {}
-            for precision in ("double", "float"):
-                shown.note(f"compile {precision}")
-                result, builds[precision] = _compile(render(model, precision) if precision != rendered.precision
-                                                     else rendered, spec.name, workdir)
+            for precision, (result, library) in zip(both, _compile(list(both.values()), spec.name, workdir)):
                 results.append(result)
+                builds[precision] = library
                 shown.advance()
             for precision, library in builds.items():
                 for name, check in stages[precision]:
