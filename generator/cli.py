@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import signal
@@ -96,8 +97,14 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    from .families import build_model
+    from .spec.schema import load_spec
+    from .spec.uncertainty import merged, parse_option
     from .tools.info import describe
-    print(describe(_load(args.model)))
+    spec = load_spec(Path(args.model))
+    if args.uncertainty is not None:  # validated before the build
+        spec = dataclasses.replace(spec, uncertainty=merged(spec, parse_option(args.uncertainty)))
+    print(describe(build_model(spec)))
     return 0
 
 
@@ -208,6 +215,9 @@ def parser() -> argparse.ArgumentParser:
     _check_arguments(sub.add_parser("check", help="regenerate, diff, compile strictly and verify numerically"))
     info = sub.add_parser("info", help="layout and operation counts of a model")
     info.add_argument("model")
+    info.add_argument("--uncertainty", metavar="KEY=VALUE,...", help="override the model's uncertainty section, "
+                      "e.g. mass=0.2,stiffness=0.1,params.m2=1.2:1.8 (relative half-widths; com in m; an interval "
+                      "LO:HI per runtime parameter), and print the result")
     info.set_defaults(run=cmd_info)
     from .tools.simulate.arguments import add_arguments
     simulate = sub.add_parser("simulate", help="closed loop: the generated C controller against an accurately "

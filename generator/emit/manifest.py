@@ -82,6 +82,7 @@ def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFuncti
                                     "feedforward_output": limit.feedforward_output} for limit in spec.limits}}
            if spec.limits else {}),
         "rotors": _rotors(spec),
+        **({"uncertainty": spec.uncertainty.as_dict()} if spec.uncertainty else {}),  # DESIGN 9.1, only when declared
         "float_accuracy": accuracy,
         "notes": list(model.notes),
         "linearization": list(model.linearization),

@@ -7,6 +7,7 @@ import numpy as np
 from .experiment import STATE_BLOCKS
 from .outputs import PARAMS
 from .schema import ModelSpec
+from .uncertainty import CHECKED_SCALE
 
 # argument name -> the declared range it is drawn from
 _RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_d": "ddq", "tau": "tau",
@@ -50,9 +51,10 @@ class Sampler:
         return self.rng.uniform(lo, hi)
 
     def parameters(self) -> np.ndarray:
-        """Runtime parameters: the nominal values scaled by a factor in [0.5, 1.5] (nominal at a special point)."""
+        """Runtime parameters: the nominal values scaled by a factor in CHECKED_SCALE, [0.5, 1.5] (nominal at a
+        special point)."""
         nominal = np.array([v for _, v in self.spec.runtime_parameters], dtype=float)
-        return nominal if self.at is not None else nominal * self.rng.uniform(0.5, 1.5, nominal.shape)
+        return nominal if self.at is not None else nominal * self.rng.uniform(*CHECKED_SCALE, nominal.shape)
 
     def state(self, blocks: tuple[str, ...] | None = None) -> np.ndarray:
         """A state x: motor positions are link positions plus a deflection in its declared range."""

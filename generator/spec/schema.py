@@ -9,6 +9,7 @@ models, the joint symbols ``q1..qn``, ``dq1..dqn``).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import re
@@ -30,6 +31,8 @@ from .files import read_input
 from .freetext import check_description
 from .robot import Explicit, Tree, check_mass_matrix, explicit
 from .tree import tree
+from .uncertainty import Uncertainty
+from .uncertainty import parse as parse_uncertainty
 from .scope import MAX_IDENTIFIER, Scope, Symbol, check_identifier, is_identifier_name
 from .yamlnode import MAX_FILE_BYTES, Node, load_bytes
 
@@ -66,6 +69,7 @@ class ModelSpec:
     limits: tuple[actuator_limits.Limit, ...] = ()  # actuator limits on the feedforward's inputs (`vsagen retime`)
     urdf_sha256: str | None = None  # imported.sha256: the URDF import-urdf read (simulate --urdf compares)
     adaptive: AdaptiveGains | None = None  # control.adaptive: the Slotine–Li law's gains (rigid)
+    uncertainty: Uncertainty = Uncertainty()  # how far the real robot may be from the model (DESIGN 9.1)
 
     @property
     def n(self) -> int:
@@ -118,7 +122,7 @@ class ModelSpec:
 
 TOP_KEYS = ("name", "family", "description", "precision", "parameters", "runtime_parameters",
             "gravity", "links", "explicit", "elastic", "vsa", "antagonistic", "mixed", "ranges", "control",
-            "experiment", "imported", "outputs", "limits", "frames")
+            "experiment", "imported", "outputs", "limits", "frames", "uncertainty")
 IMPORTED_KEYS = ("from", "sha256", "vsagen", "robot", "merged_fixed_joints", "locked_joints", "renamed",
                  "range_sources", "placeholders")
 # q3, q4: jerk and snap of reference jets; deflection: θ − q of elastic joints
@@ -283,7 +287,7 @@ def load_spec(path: Path) -> ModelSpec:
     experiment = experiments.parse(fields.get("experiment"), family, n, tuple(s.name for s, _ in scope.runtime),
                                    dict(ranges), tuple((o.name, o.size) for o in declared),
                                    kinds.count("vsa") if family == "mixed" else None)
-    return ModelSpec(
+    spec = ModelSpec(
         name=name, family=family, source=path.name, path=str(path),
         source_sha256=hashlib.sha256(data).hexdigest(),
         description=check_description(fields["description"]) if "description" in fields else "",
@@ -300,3 +304,4 @@ def load_spec(path: Path) -> ModelSpec:
         urdf_sha256=urdf_sha256,
         adaptive=adaptive_gains(fields.get("control"), family, n, len(scope.runtime)),
     )
+    return dataclasses.replace(spec, uncertainty=parse_uncertainty(fields.get("uncertainty"), spec))

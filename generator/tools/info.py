@@ -6,6 +6,7 @@ from ..errors import UserError
 from ..families.float_accuracy import WARN_DIGITS, float_accuracy
 from ..families.model import BuiltModel
 from ..spec.outputs import PARAMS
+from ..spec.perturbation import uncertain_plant_spec
 from .identification.regressor import equation_regressor, structural_base
 from .retime import limit_text
 
@@ -24,6 +25,8 @@ def describe(model: BuiltModel) -> str:
     if spec.runtime_parameters:
         parts = ", ".join(f"{s.name}={v:g}" for s, v in spec.runtime_parameters)
         lines.append(f"  {PARAMS} ({len(spec.runtime_parameters)}): {parts}")
+    if spec.uncertainty:
+        lines.append(_uncertainty(spec))
     lines.append("functions:")
     width = max(len(g.name) for g in model.functions)
     lines.append(f"  {'name'.ljust(width)}  {'operations':>10}  {'float':>7}  {'digits':>6}  equation")
@@ -58,6 +61,15 @@ def describe(model: BuiltModel) -> str:
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def _uncertainty(spec) -> str:
+    """The declared uncertainty and the plant parameter vector it gives (`spec.perturbation`)."""
+    plant = uncertain_plant_spec(spec)
+    extra = len(plant.parameters) - len(spec.runtime_parameters)
+    return (f"uncertainty: {spec.uncertainty.text() or 'none'} (the plant's parameters: the {len(spec.runtime_parameters)} "
+            f"runtime parameters and {extra} factors or offsets; {len(plant.uncertain)} uncertain, "
+            f"2^{len(plant.uncertain)} corners)")
 
 
 def _identification(model: BuiltModel) -> list[str]:
