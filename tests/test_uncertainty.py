@@ -110,8 +110,8 @@ def test_option_merges_over_the_section(tmp_path, capsys):
     assert resolved == Uncertainty(mass=0.1, com=0.01, stiffness=0.1, params=(("m2", (1.0, 2.0)),))
     assert main(["info", str(path), "--uncertainty", "mass=0.1,com=0.01,params.m2=1:2"]) == 0
     out = capsys.readouterr().out
-    assert ("uncertainty: mass ±0.1, com ±0.01 m, stiffness ±0.1, params m2 in [1, 2] (the plant's parameters: "
-            "the 1 runtime parameters and 10 factors or offsets; 11 uncertain, 2^11 corners)") in out, out
+    assert ("uncertainty: mass ±0.1, com ±0.01 m, stiffness ±0.1, params m2 in [1, 2] (plant parameters p_plant: "
+            "1 runtime + 10 factors or offsets; 11 uncertain, 2^11 corners)") in out, out
 
 
 # --- the manifest ---------------------------------------------------------------------------------

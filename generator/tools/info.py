@@ -67,8 +67,8 @@ def _uncertainty(spec) -> str:
     """The declared uncertainty and the plant parameter vector it gives (`spec.perturbation`)."""
     plant = uncertain_plant_spec(spec)
     extra = len(plant.parameters) - len(spec.runtime_parameters)
-    return (f"uncertainty: {spec.uncertainty.text() or 'none'} (the plant's parameters: the {len(spec.runtime_parameters)} "
-            f"runtime parameters and {extra} factors or offsets; {len(plant.uncertain)} uncertain, "
+    return (f"uncertainty: {spec.uncertainty.text() or 'none'} (plant parameters p_plant: "
+            f"{len(spec.runtime_parameters)} runtime + {extra} factors or offsets; {len(plant.uncertain)} uncertain, "
             f"2^{len(plant.uncertain)} corners)")
 
 
