@@ -144,6 +144,14 @@ def assert_equal(a: np.ndarray, b: np.ndarray) -> None:
     assert np.max(np.abs(a - b)) <= 1e-12 * max(1.0, np.max(np.abs(b))), np.max(np.abs(a - b))
 
 
+def assert_changed_as(spec, plant, entries: dict, by_hand) -> None:
+    """The plant at `entries` differs from the model (the factor acts) and equals the model `by_hand`."""
+    changed = evaluate(dynamics_of(plant.spec), plant_vector(plant, entries))
+    nominal = evaluate(dynamics_of(spec), model_p(spec))
+    assert np.max(np.abs(changed - nominal)) > 1e-6 * np.max(np.abs(nominal))
+    assert_equal(changed, evaluate(dynamics_of(by_hand), model_p(spec)))
+
+
 def model_p(spec) -> np.ndarray:
     return np.array([v for _, v in spec.runtime_parameters], dtype=float)
 
@@ -171,9 +179,7 @@ def test_plant_at_nominal_is_the_model(tmp_path, name):
 def test_mass_factor_is_the_scaled_model(name):
     spec = load_spec(MODELS / f"{name}.yaml")
     plant = uncertain_plant_spec(spec, Uncertainty(mass=0.2))
-    p = plant_vector(plant, {f"mass_scale_{i + 1}": 1.1 for i in range(spec.n)})
-    assert_equal(evaluate(dynamics_of(plant.spec), p),
-                 evaluate(dynamics_of(scaled_spec(spec, 1.1)), model_p(spec)))
+    assert_changed_as(spec, plant, {f"mass_scale_{i + 1}": 1.1 for i in range(spec.n)}, scaled_spec(spec, 1.1))
 
 
 def _hand_scaled_stiffness(tmp_path, name: str):
@@ -191,16 +197,14 @@ def test_stiffness_factor_is_the_scaled_model(tmp_path, name):
     plant = uncertain_plant_spec(spec, Uncertainty(stiffness=0.1))
     joints = spec.joints("elastic", "antagonistic")
     assert plant.names[len(spec.runtime_parameters):] == tuple(f"stiffness_scale_{j + 1}" for j in joints)
-    p = plant_vector(plant, {f"stiffness_scale_{j + 1}": 0.9 for j in joints})
-    assert_equal(evaluate(dynamics_of(plant.spec), p), evaluate(dynamics_of(by_hand), model_p(spec)))
+    assert_changed_as(spec, plant, {f"stiffness_scale_{j + 1}": 0.9 for j in joints}, by_hand)
 
 
 def test_friction_factor_is_the_scaled_law(tmp_path):
     spec = spec_of(tmp_path, FRICTION)
     by_hand = spec_of(tmp_path, FRICTION.replace("0.3*tanh", "0.39*tanh"), "scaled.yaml")
     plant = uncertain_plant_spec(spec, Uncertainty(friction=0.3))
-    p = plant_vector(plant, {"friction_scale_1": 1.3, "friction_scale_2": 1.3})
-    assert_equal(evaluate(dynamics_of(plant.spec), p), evaluate(dynamics_of(by_hand), model_p(spec)))
+    assert_changed_as(spec, plant, {"friction_scale_1": 1.3, "friction_scale_2": 1.3}, by_hand)
 
 
 def test_plant_parameters_order_and_bounds():
@@ -245,3 +249,30 @@ def test_samples_with_more_corners_than_samples():
         assert np.all(np.isclose(s.values, lo, rtol=0, atol=1e-15) | np.isclose(s.values, hi, rtol=0, atol=1e-15))
     assert len({tuple(s.values) for s in samples[:5]}) == 5
     assert all(np.array_equal(a.values, b.values) for a, b in zip(samples, uncertainty_samples(plant, 9, seed=0)))
+
+
+def _model_text(name: str) -> str:
+    return (MODELS / f"{name}.yaml").read_text(encoding="utf-8")
+
+
+# each case: the model, the uncertainty, the plant's entries, the same change written into the model file
+BY_HAND = {
+    "motor inertia": ("planar2_elastic", Uncertainty(motor_inertia=0.1), {"motor_inertia_scale_1": 1.1,
+                      "motor_inertia_scale_2": 1.1}, (("motor_inertia: [0.05, 0.03]", "motor_inertia: [0.055, 0.033]"),)),
+    "rotor spin inertia": ("planar2_elastic_complete", Uncertainty(motor_inertia=0.1), {"motor_inertia_scale_1": 0.9,
+                           "motor_inertia_scale_2": 0.9}, (("spin_inertia: 1.0e-4", "spin_inertia: 0.9e-4"),)),
+    "damping": ("planar2_elastic_damped", Uncertainty(damping=0.3), {"damping_scale_1": 1.3, "damping_scale_2": 1.3},
+                (("d1: 0.1", "d1: 0.13"), ("d2: 0.1", "d2: 0.13"), ("motor_damping: [0.05, 0.05]",
+                 "motor_damping: [0.065, 0.065]"), ("spring_damping: [4.0, 2.5]", "spring_damping: [5.2, 3.25]"))),
+    "com": ("planar2_elastic_damped", Uncertainty(com=0.01), {"com_x_1": 0.01, "com_y_1": -0.01, "com_z_2": 0.005},
+            (("com: [lc1, 0, 0]", "com: [lc1 + 0.01, -0.01, 0]"), ("com: [lc2, 0, 0]", "com: [lc2, 0, 0.005]"))),
+}
+
+
+@pytest.mark.parametrize("case", BY_HAND)
+def test_factor_is_the_model_changed_by_hand(tmp_path, case):
+    name, uncertainty, entries, edits = BY_HAND[case]
+    spec, text = load_spec(MODELS / f"{name}.yaml"), _model_text(name)
+    for old, new in edits:
+        text = mutate(text, old, new)
+    assert_changed_as(spec, uncertain_plant_spec(spec, uncertainty), entries, spec_of(tmp_path, text))
