@@ -99,11 +99,12 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_info(args: argparse.Namespace) -> int:
     from .families import build_model
     from .spec.schema import load_spec
-    from .spec.uncertainty import merged, parse_option
+    from .spec.uncertainty import merge_uncertainty, parse_uncertainty_option
     from .tools.info import describe
     spec = load_spec(Path(args.model))
     if args.uncertainty is not None:  # validated before the build
-        spec = dataclasses.replace(spec, uncertainty=merged(spec, parse_option(args.uncertainty)))
+        overrides = parse_uncertainty_option(args.uncertainty)
+        spec = dataclasses.replace(spec, uncertainty=merge_uncertainty(spec, overrides))
     print(describe(build_model(spec)))
     return 0
 

@@ -18,7 +18,7 @@ from vsagen.cli import main
 from vsagen.families import build_model
 from vsagen.spec.perturbation import corner_count, plant_vector, uncertain_plant_spec, uncertainty_samples
 from vsagen.spec.schema import load_spec
-from vsagen.spec.uncertainty import Uncertainty, applicable, merged, parse_option
+from vsagen.spec.uncertainty import Uncertainty, applicable, merge_uncertainty, parse_uncertainty_option
 from vsagen.tools.simulate.plant import scaled_spec
 
 MODELS = ROOT / "models"
@@ -26,7 +26,8 @@ ELASTIC = (MODELS / "planar2_elastic.yaml").read_text(encoding="utf-8")
 CLOSED = (MODELS / "planar2_closed_form.yaml").read_text(encoding="utf-8")
 FRICTION = mutate(ELASTIC, "  motor_damping: [0.05, 0.05]    # N m s/rad",
                   "  motor_damping: [0.05, 0.05]\n  motor_friction: 0.3*tanh(dtheta/0.01)")
-EXPLICIT_ELASTIC = mutate(mutate(CLOSED, "family: rigid", "family: elastic"), "control:\n  computed_torque: {omega_n: 20, zeta: 1}",
+EXPLICIT_ELASTIC = mutate(mutate(CLOSED, "family: rigid", "family: elastic"),
+                          "control:\n  computed_torque: {omega_n: 20, zeta: 1}",
                           "elastic: {stiffness: [800.0, 500.0], motor_inertia: [0.05, 0.03], motor_damping: 0.05}\n"
                           "control: {tracking: {poles: [-25, -25, [-20, 15]]}}")
 SECTION = "uncertainty:\n  mass: 0.2\n  stiffness: 0.1\n  params: {m2: [1.2, 1.8]}\n"
@@ -78,7 +79,7 @@ def test_section_not_a_mapping(tmp_path, capsys):
 # --- the CLI override ----------------------------------------------------------------------------
 
 def test_parse_option():
-    assert parse_option("mass=0.2, stiffness=0.1,params.m2=1.2:1.8") == {
+    assert parse_uncertainty_option("mass=0.2, stiffness=0.1,params.m2=1.2:1.8") == {
         "mass": 0.2, "stiffness": 0.1, "params.m2": (1.2, 1.8)}
 
 
@@ -106,7 +107,7 @@ def test_option_merges_over_the_section(tmp_path, capsys):
     path.write_text(with_section(ELASTIC, SECTION), encoding="utf-8")
     spec = load_spec(path)
     assert spec.uncertainty == Uncertainty(mass=0.2, stiffness=0.1, params=(("m2", (1.2, 1.8)),))
-    resolved = merged(spec, parse_option("mass=0.1,com=0.01,params.m2=1:2"))
+    resolved = merge_uncertainty(spec, parse_uncertainty_option("mass=0.1,com=0.01,params.m2=1:2"))
     assert resolved == Uncertainty(mass=0.1, com=0.01, stiffness=0.1, params=(("m2", (1.0, 2.0)),))
     assert main(["info", str(path), "--uncertainty", "mass=0.1,com=0.01,params.m2=1:2"]) == 0
     out = capsys.readouterr().out
@@ -127,8 +128,12 @@ def test_manifest_records_the_section(tmp_path):
 # --- the plant parameter map -----------------------------------------------------------------------
 
 @lru_cache(maxsize=None)
+def built(spec):
+    return build_model(spec)
+
+
 def dynamics_of(spec):
-    return build_model(spec).function("dynamics")
+    return built(spec).function("dynamics")
 
 
 def evaluate(function, p: np.ndarray, points: int = 3) -> np.ndarray:
@@ -157,7 +162,7 @@ def model_p(spec) -> np.ndarray:
 
 
 SHIPPED = ("planar2_rigid", "planar2_elastic", "planar2_vsa", "planar2_antagonistic_exponential", "planar3_mixed",
-           "planar2_elastic_damped", "planar2_antagonistic_viscous", "planar2_elastic_complete")
+           "planar2_elastic_damped", "planar2_antagonistic_viscous", "planar2_elastic_complete", "planar2_elastic_reduced")
 
 
 @pytest.mark.parametrize("name", SHIPPED + ("friction", "explicit_elastic"))
@@ -173,6 +178,8 @@ def test_plant_at_nominal_is_the_model(tmp_path, name):
     assert dynamics_of(plant.spec).size1_in(2) == len(plant.parameters)
     assert_equal(evaluate(dynamics_of(plant.spec), plant.nominal),
                  evaluate(dynamics_of(spec), model_p(spec)))
+    if built(spec).plant is not None:  # the complete plant of a controller designed on the reduced model
+        assert_equal(evaluate(built(plant.spec).plant, plant.nominal), evaluate(built(spec).plant, model_p(spec)))
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -257,8 +264,9 @@ def _model_text(name: str) -> str:
 
 # each case: the model, the uncertainty, the plant's entries, the same change written into the model file
 BY_HAND = {
-    "motor inertia": ("planar2_elastic", Uncertainty(motor_inertia=0.1), {"motor_inertia_scale_1": 1.1,
-                      "motor_inertia_scale_2": 1.1}, (("motor_inertia: [0.05, 0.03]", "motor_inertia: [0.055, 0.033]"),)),
+    "motor inertia": ("planar2_elastic", Uncertainty(motor_inertia=0.1),
+                      {"motor_inertia_scale_1": 1.1, "motor_inertia_scale_2": 1.1},
+                      (("motor_inertia: [0.05, 0.03]", "motor_inertia: [0.055, 0.033]"),)),
     "rotor spin inertia": ("planar2_elastic_complete", Uncertainty(motor_inertia=0.1), {"motor_inertia_scale_1": 0.9,
                            "motor_inertia_scale_2": 0.9}, (("spin_inertia: 1.0e-4", "spin_inertia: 0.9e-4"),)),
     "damping": ("planar2_elastic_damped", Uncertainty(damping=0.3), {"damping_scale_1": 1.3, "damping_scale_2": 1.3},

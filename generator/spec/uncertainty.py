@@ -19,8 +19,8 @@ have no links to scale; declare the uncertain masses as runtime parameters and g
 intervals. The stiffness of a vsa joint is the stiffness actuator's input or state k: not
 perturbed yet (refused on the vsa family; on a mixed arm only its elastic joints are).
 
-The CLI overrides the section with `--uncertainty KEY=VALUE,...` (`parse_option`, `merged`):
-`mass=0.2,stiffness=0.1,params.m2=1.2:1.8` (an interval is LO:HI), validated alike.
+The CLI overrides the section with `--uncertainty KEY=VALUE,...` (`parse_uncertainty_option`,
+`merge_uncertainty`): `mass=0.2,stiffness=0.1,params.m2=1.2:1.8` (an interval is LO:HI), validated alike.
 """
 
 from __future__ import annotations
@@ -145,7 +145,8 @@ def _interval_error(spec: ModelSpec, name: str, lo: float, hi: float) -> str | N
     low, high = sorted(nominal * s for s in CHECKED_SCALE)
     if lo < low or hi > high:
         return (f"the interval [{lo:g}, {hi:g}] of '{name}' leaves the range the checks sampled it over, "
-                f"[{low:g}, {high:g}] (its nominal value {nominal:g} times [{CHECKED_SCALE[0]:g}, {CHECKED_SCALE[1]:g}])")
+                f"[{low:g}, {high:g}] (its nominal value {nominal:g} times "
+                f"[{CHECKED_SCALE[0]:g}, {CHECKED_SCALE[1]:g}])")
     return None
 
 
@@ -208,9 +209,9 @@ def _option_number(text: str, what: str) -> float:
     return value
 
 
-def parse_option(text: str) -> dict[str, float | tuple[float, float]]:
+def parse_uncertainty_option(text: str) -> dict[str, float | tuple[float, float]]:
     """`--uncertainty mass=0.2,stiffness=0.1,params.m2=1.2:1.8` as {key: half-width, "params.NAME":
-    (lo, hi)}, checked for form only (`merged` checks it against the model)."""
+    (lo, hi)}, checked for form only (`merge_uncertainty` checks it against the model)."""
     out: dict = {}
     for item in text.split(","):
         key, sep, value = (part.strip() for part in item.partition("="))
@@ -231,8 +232,8 @@ def parse_option(text: str) -> dict[str, float | tuple[float, float]]:
     return out
 
 
-def merged(spec: ModelSpec, overrides: dict[str, float | tuple[float, float]]) -> Uncertainty:
-    """`spec.uncertainty` with the `parse_option` entries put over it (a key replaces the model's;
+def merge_uncertainty(spec: ModelSpec, overrides: dict[str, float | tuple[float, float]]) -> Uncertainty:
+    """`spec.uncertainty` with the `parse_uncertainty_option` entries put over it (a key replaces the model's;
     a parameter's interval replaces its own), validated as the model file's section."""
     values: dict = {}
     params = dict(spec.uncertainty.params)
