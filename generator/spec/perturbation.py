@@ -175,7 +175,7 @@ def plant_vector(plant: PlantSpec, sample: dict[str, float]) -> np.ndarray:
     return np.array([sample.get(p.name, p.nominal) for p in plant.parameters], dtype=float)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sample:
     """One plant of a robustness run: p_plant, the seed of its measurement noise, whether a corner."""
 

@@ -17,7 +17,8 @@ Refused: a quantity the model does not have (stiffness of a rigid model, frictio
 friction, ...), and `mass`/`com` on a model given by formulas (`explicit`): its M(q) and N(q, q̇)
 have no links to scale; declare the uncertain masses as runtime parameters and give them `params`
 intervals. The stiffness of a vsa joint is the stiffness actuator's input or state k: not
-perturbed yet (refused on the vsa family; on a mixed arm only its elastic joints are).
+perturbed yet (refused on the vsa family; on a mixed arm only its elastic joints are, and a mixed arm
+without any is refused likewise).
 
 The CLI overrides the section with `--uncertainty KEY=VALUE,...` (`parse_uncertainty_option`,
 `merge_uncertainty`): `mass=0.2,stiffness=0.1,params.m2=1.2:1.8` (an interval is LO:HI), validated alike.
@@ -122,7 +123,7 @@ def _refusal(spec: ModelSpec, key: str) -> tuple[str, str] | None:
     if key in ("mass", "com") and not isinstance(spec.robot, Tree):
         return (f"uncertainty.{key} needs a kinematic tree ('links'); this model gives M(q) and N by formulas",
                 "Declare the uncertain masses as runtime_parameters and give their intervals under 'params'.")
-    if key == "stiffness" and spec.family == "vsa":
+    if key == "stiffness" and spec.joints("vsa") and not quantity_joints(spec, key):
         return ("uncertainty.stiffness of a vsa joint is not supported yet: its stiffness k is the stiffness "
                 "actuator's input or state", "Remove 'stiffness' (motor_inertia, damping and mass apply).")
     if not quantity_joints(spec, key):
