@@ -272,6 +272,10 @@ BY_HAND = {
     "damping": ("planar2_elastic_damped", Uncertainty(damping=0.3), {"damping_scale_1": 1.3, "damping_scale_2": 1.3},
                 (("d1: 0.1", "d1: 0.13"), ("d2: 0.1", "d2: 0.13"), ("motor_damping: [0.05, 0.05]",
                  "motor_damping: [0.065, 0.065]"), ("spring_damping: [4.0, 2.5]", "spring_damping: [5.2, 3.25]"))),
+    "declared spring": ("planar2_elastic_cubic", Uncertainty(stiffness=0.1),
+                        {"stiffness_scale_1": 0.9, "stiffness_scale_2": 1.1},
+                        (("spring: [800*phi + k3_1*phi**3, 500*phi + k3_2*phi**3]",
+                          "spring: [0.9*(800*phi + k3_1*phi**3), 1.1*(500*phi + k3_2*phi**3)]"),)),
     "com": ("planar2_elastic_damped", Uncertainty(com=0.01), {"com_x_1": 0.01, "com_y_1": -0.01, "com_z_2": 0.005},
             (("com: [lc1, 0, 0]", "com: [lc1 + 0.01, -0.01, 0]"), ("com: [lc2, 0, 0]", "com: [lc2, 0, 0.005]"))),
 }

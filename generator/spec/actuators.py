@@ -262,6 +262,7 @@ class Antagonistic:
 
 
 NEWTON_EPSILONS = 256  # default Newton tolerance, in machine epsilons of the build's precision
+NEWTON_ITERATIONS = 12  # default Newton iterations of a custom transmission's static inverse
 ANTAGONISTIC_KEYS = ("transmission", "preset_parameters", "f", "g", "h", "viscous_damping", "newton") + INERTIA_KEYS
 
 
@@ -344,9 +345,9 @@ def newton_tolerance(antagonistic: Antagonistic, precision: str) -> float:
 def _newton(node: Node | None) -> tuple[int, float | None]:
     """Fixed-iteration Newton for (φ_d, s_d) of a custom transmission: iterations, residual tolerance."""
     if node is None:
-        return 12, None
+        return NEWTON_ITERATIONS, None
     fields = node.mapping(("iterations", "tolerance"))
-    iterations = fields["iterations"].integer() if "iterations" in fields else 12
+    iterations = fields["iterations"].integer() if "iterations" in fields else NEWTON_ITERATIONS
     if not 1 <= iterations <= 50:
         raise fields["iterations"].error(f"newton.iterations must be between 1 and 50, found {iterations}")
     tolerance = fields["tolerance"].number() if "tolerance" in fields else None

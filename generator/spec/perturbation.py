@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .actuators import NEWTON_ITERATIONS
 from .expressions import sympy_module
 from .robot import Tree
 from .schema import ModelSpec
@@ -138,7 +139,8 @@ def _section(section, joints: tuple[int, ...], symbols: dict):
         if hasattr(section, name):
             changes[name] = _scaled(getattr(section, name), joints, symbols, "stiffness")
     if hasattr(section, "preset") and any(("stiffness", j, "") in symbols for j in joints):
-        changes |= {"preset": "custom", "preset_parameters": (), "newton_iterations": 12, "newton_tolerance": None}
+        changes |= {"preset": "custom", "preset_parameters": (), "newton_iterations": NEWTON_ITERATIONS,
+                    "newton_tolerance": None}
     rotors = section.drive.rotors
     if rotors is not None:
         spin = tuple(v * _factor(symbols, "motor_inertia", j) for j, v in enumerate(rotors.spin_inertia))
