@@ -60,7 +60,7 @@ def test_hostile_description_is_refused_at_the_door(tmp_path, capsys, monkeypatc
     path = tmp_path / "model.yaml"
     path.write_text(_with_description(payload), encoding="utf-8")
     compiled = []
-    monkeypatch.setattr("vsagen.verify.check.compile_shared", lambda *a, **k: compiled.append(a))
+    monkeypatch.setattr("vsagen.verify.check.compile_all", lambda *a, **k: compiled.append(a))
     monkeypatch.chdir(tmp_path)
     argv = {"build": ["build", str(path), "-o", "out"], "check": ["check", str(path), "--root", "out"],
             "info": ["info", str(path)], "simulate": ["simulate", str(path), "-o", "out"]}[command]
