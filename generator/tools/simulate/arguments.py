@@ -53,14 +53,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--compare", metavar="MODEL", help="also run the controller of MODEL (another model of "
                         "the same robot, e.g. its reduced model) on this model's plant; one figure and the "
                         "error ratio")
-    parser.add_argument("--plant", choices=("internal", "mujoco"), default="internal",
+    parser.add_argument("--plant", choices=("internal", "mujoco", "c"), default="internal",
                         help="what integrates the plant: the model's own dynamics by CVODES (default), or MuJoCo's "
                         "link dynamics with the model's transmission alongside (pip install 'vsagen[mujoco]'); "
-                        "mujoco also compares M and bias with the model's, writes the MJCF and an animation")
+                        "mujoco also compares M and bias with the model's, writes the MJCF and an animation; c: "
+                        "the whole loop in C (law, saturation at the limits, fixed-step RK4 of the model's dynamics)")
     parser.add_argument("--urdf", metavar="FILE", help="with --plant mujoco: MuJoCo reads the links from this URDF "
                         "(the one the model was imported from) instead of the model's tree")
-    parser.add_argument("--plant-substeps", type=int, metavar="N", help="with --plant mujoco: RK4 steps per control "
-                        "sample (default: omega_max h <= 0.5 for the fastest elastic mode, at least 4)")
+    parser.add_argument("--plant-substeps", type=int, metavar="N", help="with --plant mujoco or c: RK4 steps per "
+                        "control sample (default: omega_max h <= 0.5 for the fastest mode; mujoco: at least 4)")
     parser.add_argument("--renderer", choices=("auto", "mujoco", "matplotlib"), default="auto",
                         help="with --plant mujoco: who draws the animation (auto: MuJoCo offscreen, EGL, else "
                         "matplotlib)")

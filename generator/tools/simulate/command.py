@@ -22,6 +22,8 @@ from ...spec import experiment as experiments
 from ...spec.schema import load_spec
 from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
+from ..closed_loop.steps import MAX_SUBSTEPS
+from .c_loop import run_c
 from .loop import run
 from .metrics import load_summary, summary, verdict
 from .plots import OUTPUT_SUFFIXES, write_comparison, write_csv, write_load_comparison, write_plots
@@ -57,8 +59,8 @@ def _mujoco(args, model, experiment):
     are refused without it."""
     if args.plant != "mujoco":
         for option, value in (("--urdf", args.urdf), ("--plant-substeps", args.plant_substeps)):
-            if value is not None:
-                raise UserError(f"option {option} needs --plant mujoco")
+            if value is not None and not (args.plant == "c" and option == "--plant-substeps"):
+                raise UserError(f"option {option} needs --plant mujoco" + (" or c" if option == "--plant-substeps" else ""))
         return None
     return _mujoco_command().builder(args, model, experiment.mass_scale)
 
@@ -131,6 +133,13 @@ def simulate_command(args) -> int:
     model, experiment, derived = _setup(args)
     spec = model.spec
     model = _law(model, experiment.rate, args.continuous, args.rate is not None)
+    if args.plant == "c":
+        _c_substeps(args)
+        for option, given in (("--compare", args.compare), ("a rate sweep", len(rates(args)) > 1),
+                              ("--adaptive", args.adaptive)):
+            if given:
+                raise UserError(f"--plant c: {option} is not covered by the C loop yet",
+                                hint="Run it on the CVODES plant (leave out --plant c).")
     if len(rates(args)) > 1:
         return sweep(args, model, experiment, rates(args))
     precision = args.precision or spec.precision
@@ -147,11 +156,17 @@ def simulate_command(args) -> int:
         library = compile_library(rendered, Path(work))
         compile_time = time.perf_counter() - started
         mujoco = _mujoco(args, model, experiment)
-        result = run(model, experiment, library, progress=_advance(shown, steps), progress_every=0.01,
-                     plant_builder=mujoco)
+        if args.plant == "c":
+            result = run_c(model, experiment, library, rendered, substeps=_c_substeps(args))
+            shown.advance_to(steps)
+        else:
+            result = run(model, experiment, library, progress=_advance(shown, steps), progress_every=0.01,
+                         plant_builder=mujoco)
         other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) \
             if args.compare else None
-        plain = run(model, experiment.with_options(compensate_load=False), library, plant_builder=mujoco) \
+        unloaded = experiment.with_options(compensate_load=False)
+        plain = (run_c(model, unloaded, library, rendered, substeps=_c_substeps(args)) if args.plant == "c" else
+                 run(model, unloaded, library, plant_builder=mujoco)) \
             if experiment.compensate_load and experiment.load is not None else None
     files = [write_csv(result, output / f"{spec.name}.csv")]
     if not args.no_plots:
@@ -183,12 +198,22 @@ def simulate_command(args) -> int:
         figures = report(result, files, failures, spec.limits)
         if mujoco is not None:
             figures |= mujoco_report(mujoco)
+        if args.plant == "c":
+            figures |= {"plant": "c", "plant_integrator": result.plant}
         for key, run_ in (("uncompensated", plain), ("compare", other)):  # reported, not judged
             if run_ is not None:
                 figures[key] = {name: value for name, value in report(run_, [], run_.failures(), spec.limits).items()
                                 if name.endswith(("_max", "_rms", "_final", "_peak")) or name in ("diverged", "passed")}
         print(json.dumps(figures))
     return 1 if failures else 0
+
+
+def _c_substeps(args) -> int | None:
+    """--plant-substeps for the C loop, held to [1, MAX_SUBSTEPS] (None: chosen from the fastest mode)."""
+    value = args.plant_substeps
+    if value is not None and not 1 <= value <= MAX_SUBSTEPS:
+        raise UserError(f"option --plant-substeps: must be in [1, {MAX_SUBSTEPS}], found {value}")
+    return value
 
 
 def _advance(shown, steps: int):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -130,14 +131,19 @@ class Controller:
             args = [x_ctrl] + [self.jet_value(name, i) for name in self.law_inputs[1:]]
         u = self.library.call(self.law, *args)[0]
         self.calls += 1
-        if self.ff_inputs:
-            values = self.feedforward(i)
-            for name, value in zip(self.ff_names, values):
-                self.ff_records.setdefault(name, []).append(value)
-            if self.q_guess is not None:
-                self.q_guess = values[self.ff_names.index("q_d")]
+        self.record_feedforward(i)
         self.last_u = u
         return u
+
+    def record_feedforward(self, i: int) -> None:
+        """The feedforward's outputs at sample i, recorded (its inverse kinematics' next guess kept)."""
+        if not self.ff_inputs:
+            return
+        values = self.feedforward(i)
+        for name, value in zip(self.ff_names, values):
+            self.ff_records.setdefault(name, []).append(value)
+        if self.q_guess is not None:
+            self.q_guess = values[self.ff_names.index("q_d")]
 
     def feedforward(self, i: int) -> list:
         """The feedforward's outputs at sample i. A deflection state φ_d (visco-elastic joints) starts at
@@ -208,13 +214,13 @@ def _load_torques(experiment: Experiment, t: np.ndarray, n: int) -> np.ndarray:
     return tau_ext
 
 
-def _noise_std(model: BuiltModel, experiment: Experiment, plant: Plant) -> np.ndarray:
+def noise_std(model: BuiltModel, experiment: Experiment, nx: int) -> np.ndarray:
     """Standard deviation of the measurement noise on every plant state (per declared block)."""
-    std = np.zeros(plant.nx)
+    std = np.zeros(nx)
     blocks = {b.name: b for b in dict(model.layout)["x"]}
     for name, value in experiment.noise:
         block = blocks[name]
-        if block.offset >= plant.nx:
+        if block.offset >= nx:
             raise UserError(f"{model.spec.name}: noise on '{name}' is not possible: for the direct VSA model (k, dk) "
                             "are the controller's own extension states, not measurements")
         std[block.offset:block.offset + block.size] = value
@@ -247,10 +253,10 @@ def _stiffness(model: BuiltModel, plant_model: BuiltModel, controller: Controlle
     return stiffness, reference, np.abs(stiffness - reference) / reference
 
 
-def _signal_names(model: BuiltModel, plant: Plant, direct: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def signal_names(model: BuiltModel, nx: int, direct: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Names of the plant's states and inputs (with a compensator the plant input is u, not w)."""
     layout = dict(model.layout)
-    x_names = tuple(f"{b.name}{j + 1}" for b in layout["x"] for j in range(b.size))[:plant.nx]
+    x_names = tuple(f"{b.name}{j + 1}" for b in layout["x"] for j in range(b.size))[:nx]
     u_names = tuple(f"{b.name}{j + 1}" for b in layout["u"] for j in range(b.size))
     n = model.spec.n
     if direct:  # the plant input: τ of every joint, τ_k of the vsa joints
@@ -261,6 +267,58 @@ def _signal_names(model: BuiltModel, plant: Plant, direct: bool) -> tuple[tuple[
     return x_names, u_names
 
 
+@dataclass
+class Setup:
+    """What a run starts from, whatever integrates its plant: the plant model and its parameters, the
+    samples, the controller (its jets and records), the plant's initial state and the load."""
+
+    plant_model: BuiltModel
+    p_plant: np.ndarray
+    t: np.ndarray
+    controller: Controller
+    x0: np.ndarray  # the plant's part of the initial state (the compensator's ξ0 is the controller's)
+    tau_ext: np.ndarray  # (N, n) over each sample interval
+
+    @property
+    def steps(self) -> int:
+        return len(self.t) - 1
+
+
+def prepare(model: BuiltModel, experiment: Experiment, library: Library, plant_model: BuiltModel | None = None
+            ) -> Setup:
+    """The run's plant (default: `model` itself, or the experiment's mismatched model), samples,
+    controller, initial state and load."""
+    spec = model.spec
+    if model.has(CONTINUOUS) and experiment.rate != spec.control_rate:
+        raise ValueError(f"{spec.name}: the sampled-data controller was built for {spec.control_rate:g} Hz, the loop "
+                         f"runs at {experiment.rate:g} Hz (with_sampled_controller builds it for the run's rate)")
+    plant_model = plant_model or mismatched_plant(model, experiment)
+    overrides = dict(experiment.plant_parameters)
+    p_plant = np.array([overrides.get(s.name, v) for s, v in plant_model.spec.runtime_parameters], dtype=float)
+    steps = int(round(experiment.duration * experiment.rate))
+    t = np.arange(steps + 1) * (1.0 / experiment.rate)
+    controller = Controller(model, experiment, library, t)
+    x0 = initial_state(model, plant_model, experiment, [v[0] for v in controller.q_jet],
+                       [v[0] for v in controller.s_jet] if controller.s_jet is not None else None, p_plant)
+    x = controller.start(offset_state(model, x0, experiment.initial_state))
+    return Setup(plant_model, p_plant, t, controller, x, _load_torques(experiment, t, spec.n))
+
+
+@dataclass
+class Trace:
+    """What a loop recorded: states (N + 1, nx) and inputs (N, nu) of `done` samples, why it stopped."""
+
+    xs: np.ndarray
+    us: np.ndarray
+    plant_in: np.ndarray
+    done: int
+    diverged: str | None
+    wall: float
+    t_ctrl: float
+    t_plant: float
+    description: str
+
+
 def run(model: BuiltModel, experiment: Experiment, library: Library,
         plant_model: BuiltModel | None = None, progress: Callable[[float], None] | None = None,
         tolerance: float = PLANT_TOLERANCE, progress_every: float = 0.05,
@@ -268,34 +326,22 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
     """Closed loop of `library`'s controller with the plant of `plant_model` (default: `model`
     itself, or the experiment's mismatched model) over the experiment; `plant_builder(plant_model, dt,
     p_plant)` another integrator of it (`tools.mujoco_plant`: MuJoCo's links), else CVODES."""
-    spec = model.spec
-    if model.has(CONTINUOUS) and experiment.rate != spec.control_rate:
-        raise ValueError(f"{spec.name}: the sampled-data controller was built for {spec.control_rate:g} Hz, the loop "
-                         f"runs at {experiment.rate:g} Hz (with_sampled_controller builds it for the run's rate)")
-    n = spec.n
-    plant_model = plant_model or mismatched_plant(model, experiment)
-    overrides = dict(experiment.plant_parameters)
-    p_plant = np.array([overrides.get(s.name, v) for s, v in plant_model.spec.runtime_parameters], dtype=float)
-    dt = 1.0 / experiment.rate
-    steps = int(round(experiment.duration * experiment.rate))
-    t = dt * np.arange(steps + 1)
-    plant = plant_builder(plant_model, dt, p_plant) if plant_builder else build_plant(plant_model, dt, tolerance)
-    controller = Controller(model, experiment, library, t)
-    x0 = initial_state(model, plant_model, experiment, [v[0] for v in controller.q_jet],
-                       [v[0] for v in controller.s_jet] if controller.s_jet is not None else None, p_plant)
-    x = controller.start(offset_state(model, x0, experiment.initial_state))
+    setup = prepare(model, experiment, library, plant_model)
+    dt, steps, t, p_plant, controller = 1.0 / experiment.rate, setup.steps, setup.t, setup.p_plant, setup.controller
+    plant = plant_builder(setup.plant_model, dt, p_plant) if plant_builder else build_plant(setup.plant_model, dt,
+                                                                                            tolerance)
+    x = setup.x0
     xs, us, plant_in = np.zeros((steps + 1, plant.nx)), np.zeros((steps, plant.nu)), np.zeros((steps, plant.nu))
     xs[0] = x
-    tau_ext = _load_torques(experiment, t, n)
     rng = np.random.default_rng(experiment.seed)
-    noise_std = _noise_std(model, experiment, plant)
-    noisy = bool(np.any(noise_std > 0))
+    std = noise_std(model, experiment, plant.nx)
+    noisy = bool(np.any(std > 0))
     t_ctrl = t_plant = 0.0
     diverged, done = None, steps
     started = time.perf_counter()
     report_every = max(1, int(round(steps * progress_every)))
     for i in range(steps):
-        measured = x + rng.standard_normal(plant.nx) * noise_std if noisy else x
+        measured = x + rng.standard_normal(plant.nx) * std if noisy else x
         tick = time.perf_counter()
         try:
             u = controller.command(i, measured)
@@ -310,7 +356,7 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
         t_ctrl += time.perf_counter() - tick
         tick = time.perf_counter()
         try:
-            x = plant.advance(x, plant_in[i], p_plant, tau_ext[i])
+            x = plant.advance(x, plant_in[i], p_plant, setup.tau_ext[i])
         except RuntimeError as exc:
             diverged, done = f"plant integration failed at t = {t[i]:.4f} s: {' '.join(str(exc).split())[:200]}", i
             break
@@ -321,18 +367,27 @@ def run(model: BuiltModel, experiment: Experiment, library: Library,
         xs[i + 1] = x
         if progress is not None and (i + 1) % report_every == 0:
             progress((i + 1) / steps)
-    wall = time.perf_counter() - started
+    trace = Trace(xs, us, plant_in, done, diverged, time.perf_counter() - started, t_ctrl, t_plant, plant.description)
+    return result_of(model, experiment, library, setup, trace)
+
+
+def result_of(model: BuiltModel, experiment: Experiment, library: Library, setup: Setup, trace: Trace) -> Result:
+    """The run's `Result` from what its loop recorded."""
+    spec, controller, done = model.spec, setup.controller, trace.done
     last = done + 1  # samples of xs that hold states
-    stiffness, stiffness_d, stiffness_error = _stiffness(model, plant_model, controller, xs, plant_in, p_plant, last)
-    x_names, u_names = _signal_names(model, plant, controller.direct)
+    xs, t = trace.xs, setup.t
+    stiffness, stiffness_d, stiffness_error = _stiffness(model, setup.plant_model, controller, xs, trace.plant_in,
+                                                         setup.p_plant, last)
+    x_names, u_names = signal_names(model, xs.shape[1], controller.direct)
     y, y_d = _tracked(model, controller, xs[:last])
     return Result(spec.name, spec.family, "float" if library.dtype == np.float32 else "double",
                   experiment, t[:last], xs[:last], y, y_d[:last],
                   stiffness, stiffness_d, stiffness_error,
-                  us[:done], plant_in[:done], tau_ext[:done],
+                  trace.us[:done], trace.plant_in[:done], setup.tau_ext[:done],
                   controller.extension[:last] if controller.direct else None,
                   controller.tau_hat[:done] if controller.observer else None,
-                  {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, wall, t_ctrl, t_plant,
-                  diverged, x_names, u_names, component_names(spec.outputs, spec.joint_names),
+                  {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, trace.wall,
+                  trace.t_ctrl, trace.t_plant, trace.diverged, x_names, u_names,
+                  component_names(spec.outputs, spec.joint_names),
                   "sampled" if model.has(CONTINUOUS) else {"controller": "continuous"}.get(controller.law, controller.law),
-                  plant.description, run_units(spec))
+                  trace.description, run_units(spec))

@@ -63,7 +63,10 @@ class Plant:
         return np.array(out["xf"]).ravel()
 
 
-def build_plant(plant_model: BuiltModel, dt: float, tolerance: float = PLANT_TOLERANCE) -> Plant:
+def plant_ode(plant_model: BuiltModel) -> ca.Function:
+    """ẋ = f(x, u, p, τ_ext), the plant of a run: the model's `dynamics` (with a compensator the plant
+    before it), the external joint torque through `dynamics_load`, on the rigid torque (u + τ_ext), or
+    as M(q)⁻¹ τ_ext on q̈ (articulated-body solve, no symbolic inverse)."""
     spec = plant_model.spec
     n, family = spec.n, spec.family
     dynamics = plant_model.plant or plant_model.function("dynamics")  # with an extension: the plant before it
@@ -80,10 +83,16 @@ def build_plant(plant_model: BuiltModel, dt: float, tolerance: float = PLANT_TOL
         qs, ws = ca.SX.sym("q", n), ca.SX.sym("w", n)
         solve = ca.Function("minv", _with_p([qs, ws], rd.p), [rd.inverse_mass_times(qs, ws)])
         dx = ca.vertcat(dx[:n], dx[n:2 * n] + solve(*_with_p([x[:n], tau_ext], p)), dx[2 * n:])
-    ode = {"x": x, "p": ca.vertcat(u, p, tau_ext), "ode": dx}
+    return ca.Function("plant_ode", [x, u, p, tau_ext], [dx], ["x", "u", "p", "tau_ext"], ["dx"])
+
+
+def build_plant(plant_model: BuiltModel, dt: float, tolerance: float = PLANT_TOLERANCE) -> Plant:
+    f = plant_ode(plant_model)
+    x, u, p, tau_ext = (ca.SX.sym(name, f.size1_in(k)) for k, name in enumerate(("x", "u", "p", "tau_ext")))
+    ode = {"x": x, "p": ca.vertcat(u, p, tau_ext), "ode": f(x, u, p, tau_ext)}
     step = ca.integrator("plant", "cvodes", ode, 0.0, dt, {"abstol": tolerance, "reltol": tolerance,
                                                            "max_num_steps": 100000})
-    return Plant(plant_model, nx, nu, step, n_p, tolerance)
+    return Plant(plant_model, f.size1_in(0), f.size1_in(1), step, f.size1_in(2), tolerance)
 
 
 def mismatched_plant(model: BuiltModel, experiment: Experiment) -> BuiltModel:
