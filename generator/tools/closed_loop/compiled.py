@@ -41,10 +41,11 @@ def cache_directory() -> Path:
     return Path(_PROCESS_CACHE[0].name)
 
 
-def compile_source(source: str, precision: str) -> Path:
-    """The shared library of `source` (one translation unit), compiled at -O2 with the strict flags of
-    `precision` unless the cache holds it: `<sha256 of source and precision>.so`."""
-    key = hashlib.sha256(f"{precision}\n{source}".encode()).hexdigest()
+def compile_source(source: str, precision: str, optimize: str = "-O2") -> Path:
+    """The shared library of `source` (one translation unit), compiled with `optimize` and the strict
+    flags of `precision` unless the cache holds it: `<sha256 of the flags and the source>.so` (IEEE
+    arithmetic at every level: -O0 and -O2 give the same numbers, -O0 compiles 5x faster)."""
+    key = hashlib.sha256(f"{precision} {optimize}\n{source}".encode()).hexdigest()
     directory = cache_directory()
     library = directory / f"{key}.so"
     if library.is_file():
@@ -52,7 +53,7 @@ def compile_source(source: str, precision: str) -> Path:
     with tempfile.TemporaryDirectory(prefix=f"{key[:12]}-", dir=directory) as work:
         c_file = Path(work) / "closed_loop.c"
         c_file.write_text(source, encoding="utf-8")
-        built = compile_shared(c_file, precision, Path(work) / "closed_loop.so", "-O2")
+        built = compile_shared(c_file, precision, Path(work) / "closed_loop.so", optimize)
         os.replace(built, library)
     return library
 

@@ -131,7 +131,8 @@ def _inlined(model_c: str, model_h: str, model: str) -> str:
 
 def harness_source(layout: LoopLayout, functions: dict[str, FunctionInfo], model_c: str, model_h: str,
                    plant: ca.Function) -> str:
-    """The loop's C: `_POSIX_C_SOURCE` (clock_gettime), the model's C, the plant as
+    """The loop's C: `_POSIX_C_SOURCE` (clock_gettime), the model's C (only the functions called: its
+    `<MODEL>_SELECT`, `<MODEL>_WITH_<FN>`), the plant as
     `<model>_closed_loop_plant` (printed in double by `emit.cprinter`), the loop `<model>_closed_loop`
     and `<model>_closed_loop_sizes`."""
     plant = plant.expand() if plant.is_a("MXFunction") else plant
@@ -141,9 +142,13 @@ def harness_source(layout: LoopLayout, functions: dict[str, FunctionInfo], model
     buffers = ("x", "u", "p", "tau_ext")
     call = [buffers[k] for k in printed.inputs_read] + ["dx"] * len(printed.outputs_written)
     real = real_type(layout.model)
+    upper = layout.model.upper()
+    called = [layout.law] + (["observer_init", "observer_step"] if layout.observer else []) \
+        + (["compensator_step"] if layout.compensator else [])
+    select = "".join(f"#define {upper}_{name}\n" for name in ["SELECT"] + [f"WITH_{c.upper()}" for c in called])
     context = {
         "model": layout.model, "precision": layout.precision, "prefix": prefix, "observer": layout.observer,
-        "compensator": layout.compensator, "model_source": "#define _POSIX_C_SOURCE 199309L\n"
+        "compensator": layout.compensator, "model_source": "#define _POSIX_C_SOURCE 199309L\n" + select
         + _inlined(model_c, model_h, layout.model),
         "plant_signature": f"static void {prefix}_plant({c_parameters(printed)})", "plant_symbol": f"{prefix}_plant",
         "plant_declarations": printed.declarations, "plant_lines": printed.lines,

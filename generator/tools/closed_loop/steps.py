@@ -2,10 +2,13 @@
 
 The plant f(x, u, p, τ_ext) linearized at a state has the poles λ_k = eig(∂f/∂x) (the damped poles
 of `families.poles`, of whatever plant is given, at the states given); classical RK4 with step h keeps
-a mode of |λ| h ≤ STEP_PHASE to a local error of ~(|λ| h)^5 / 120 of its amplitude (3e-4 at 0.5) and
-is unstable beyond |λ h| ≈ 2.8. The substeps per sample of length dt are
+a mode of |λ| h ≤ STEP_PHASE = 0.5 (DESIGN 9.4) to a local error of ~(|λ| h)^5 / 120 of its amplitude
+(3e-4) and is unstable beyond |λ h| ≈ 2.8. That bound is not enough for a loop that moves: with the
+plant of planar2_elastic's controller +10 % heavier (0.2 s, 1 kHz, ω_max dt = 0.16) one substep is
+1.4e-6 rad from CVODES, two 7.9e-8, four 4.1e-9 (CVODES' own 1e-11 tolerance). The default keeps
+ω_max h ≤ ACCURACY_PHASE = STEP_PHASE / 4 (the RK4 error 256x smaller than at STEP_PHASE):
 
-    S = max(MIN_SUBSTEPS, ⌈ω_max dt / STEP_PHASE⌉),   ω_max = max_k |λ_k|.
+    S = max(MIN_SUBSTEPS, ⌈ω_max dt / ACCURACY_PHASE⌉),   ω_max = max_k |λ_k|.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 STEP_PHASE = 0.5
+ACCURACY_PHASE = STEP_PHASE / 4
 MIN_SUBSTEPS = 1
 MAX_SUBSTEPS = 100000
 
@@ -30,6 +34,6 @@ def fastest_mode(plant: ca.Function, states, u, p) -> float:
     return omega
 
 
-def default_substeps(omega_max: float, dt: float, phase: float = STEP_PHASE) -> int:
+def default_substeps(omega_max: float, dt: float, phase: float = ACCURACY_PHASE) -> int:
     """S of the module's docstring (phase: the bound on ω_max h)."""
     return int(min(MAX_SUBSTEPS, max(MIN_SUBSTEPS, np.ceil(omega_max * dt / phase))))

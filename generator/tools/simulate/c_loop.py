@@ -43,7 +43,8 @@ def law_rows(controller: Controller, lay: LoopLayout, steps: int) -> np.ndarray:
     return rows
 
 
-def c_loop(model: BuiltModel, library: Library, rendered: RenderedOutput, setup: Setup) -> tuple[ClosedLoop, object]:
+def c_loop(model: BuiltModel, library: Library, rendered: RenderedOutput, setup: Setup, optimize: str = "-O2"
+           ) -> tuple[ClosedLoop, object]:
     """The compiled loop of `library`'s law on the plant of `setup` (cached by its source's sha256)."""
     controller, spec = setup.controller, model.spec
     if controller.law == "adaptive_step":
@@ -54,16 +55,16 @@ def c_loop(model: BuiltModel, library: Library, rendered: RenderedOutput, setup:
                  controller.compensate, plant, spec.n, controller.xi_size)
     files = rendered.as_dict()
     source = harness_source(lay, library.functions, files[f"{spec.name}.c"], files[f"{spec.name}.h"], plant)
-    return ClosedLoop(compile_source(source, rendered.precision), lay), plant
+    return ClosedLoop(compile_source(source, rendered.precision, optimize), lay), plant
 
 
 def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered: RenderedOutput,
-          plant_model: BuiltModel | None = None, substeps: int | None = None) -> Result:
+          plant_model: BuiltModel | None = None, substeps: int | None = None, optimize: str = "-O2") -> Result:
     """`loop.run` with the loop in C; `substeps` RK4 steps per sample (default `steps.default_substeps`
-    at the plant's fastest mode at the initial state)."""
+    at the plant's fastest mode at the initial state); `optimize` the compiler's level."""
     setup = prepare(model, experiment, library, plant_model)
     controller, spec, steps = setup.controller, model.spec, setup.steps
-    loop, plant = c_loop(model, library, rendered, setup)
+    loop, plant = c_loop(model, library, rendered, setup, optimize)
     lay = loop.layout
     dt = 1.0 / experiment.rate
     if substeps is None:
