@@ -116,8 +116,9 @@ def _calls(layout: LoopLayout, functions: dict[str, FunctionInfo]) -> dict[str, 
         calls["observer_step"] = _call(layout, functions["observer_step"], common | {
             "u": "u_prev", "p_hat": "p_hat", "L": "gains_r", "p_hat_next": "p_hat_next", LOAD_INPUT: "tau_hat"})
     if layout.compensator:
-        calls["compensator"] = _call(layout, functions["compensator_step"], common | {
-            "w": "u", "u": "plant_u", "xi_next": "xi_next"})
+        step = functions["compensator_step"]  # (x, w, dt[, params]) -> (the plant's input, ξ_next)
+        calls["compensator"] = _call(layout, step, common | {
+            step.inputs[1][0]: "u", step.outputs[0][0]: "plant_u", step.outputs[1][0]: "xi_next"})
     return calls
 
 

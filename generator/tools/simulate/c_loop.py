@@ -22,14 +22,14 @@ from .metrics import Result
 from .plant import plant_ode
 
 
-def input_bounds(model: BuiltModel, u_names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """(u_min, u_max) of the plant input from the model's `limits` (±∞ where none): |v_i| ≤ ū_i, a mixed
+def input_bounds(model: BuiltModel, u_names: tuple[str, ...], nu: int) -> tuple[np.ndarray, np.ndarray]:
+    """(u_min, u_max) of the nu plant inputs from the model's `limits` (±∞ where none): |v_i| ≤ ū_i, a mixed
     arm's τ_r on the link torque τ of its rigid joint."""
-    bound = np.full(len(u_names), np.inf)
+    bound = np.full(nu, np.inf)
     for limit in model.spec.limits:
         stem = "tau" if limit.name == "tau_r" else limit.name
         for joint, value in zip(limit.joints, limit.bound):
-            if f"{stem}{joint + 1}" in u_names:
+            if f"{stem}{joint + 1}" in u_names[:nu]:
                 bound[u_names.index(f"{stem}{joint + 1}")] = value
     return -bound, bound
 
@@ -70,7 +70,7 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     if substeps is None:
         substeps = default_substeps(fastest_mode(plant, [setup.x0], np.zeros(lay.nu), setup.p_plant), dt)
     x_names, u_names = signal_names(model, lay.nx, controller.direct)
-    u_min, u_max = input_bounds(model, u_names)
+    u_min, u_max = input_bounds(model, u_names, lay.nu)
     x0 = np.concatenate([setup.x0, controller.extension[0]]) if controller.xi_size else setup.x0
     started = time.perf_counter()
     out = loop.run(x0, controller.p, setup.p_plant, law_rows(controller, lay, steps), setup.tau_ext, dt, substeps,
