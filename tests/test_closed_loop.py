@@ -64,10 +64,10 @@ def compiled(name: str, model, tmp_path_factory):
 
 
 def positions(model, x: np.ndarray) -> np.ndarray:
-    """q and θ (where the model has motors) of the plant states."""
+    """q and the motor positions (θ; an antagonistic joint's p, s) of the plant states."""
     blocks = {b.name: b for b in dict(model.layout)["x"]}
-    return np.concatenate([x[:, b.offset:b.offset + b.size] for name, b in blocks.items() if name in ("q", "theta")],
-                          axis=1)
+    return np.concatenate([x[:, b.offset:b.offset + b.size] for name, b in blocks.items()
+                           if name in ("q", "theta", "p", "s")], axis=1)
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))

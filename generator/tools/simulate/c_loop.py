@@ -72,9 +72,10 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     x_names, u_names = signal_names(model, lay.nx, controller.direct)
     u_min, u_max = input_bounds(model, u_names, lay.nu)
     x0 = np.concatenate([setup.x0, controller.extension[0]]) if controller.xi_size else setup.x0
+    rows, std = law_rows(controller, lay, steps), noise_std(model, experiment, lay.nx)
     started = time.perf_counter()
-    out = loop.run(x0, controller.p, setup.p_plant, law_rows(controller, lay, steps), setup.tau_ext, dt, substeps,
-                   u_min, u_max, controller.gains, noise_std(model, experiment, lay.nx), experiment.seed)
+    out = loop.run(x0, controller.p, setup.p_plant, rows, setup.tau_ext, dt, substeps, u_min, u_max, controller.gains,
+                   std, experiment.seed)
     wall = time.perf_counter() - started
     _record(controller, out)
     clipped = int(np.count_nonzero(out.clipped))
