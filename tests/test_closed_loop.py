@@ -2,11 +2,11 @@
 
 Every shipped model's nominal experiment (its own, else simulate's default), shortened to DURATION:
 the C loop (the same generated law, observer and compensator, called from C; the plant by RK4 at the
-default substeps, ω_max h ≤ 0.5) and `simulate.run` (CVODES at 1e-11) must give the same q and θ
-within 1e-6 rad. RK4's local error on the fastest mode is ~(ω h)^5 / 120 of its amplitude; the
-modes the law excites are small, so the measured differences are far below: max |Δq| over the 28
-models at 0.3 s was 1.6e-7 rad (panda_elastic_complete: 2.0e-7), max |Δθ| 3e-6 … see README
-"The closed loop in C" for the per-family figures.
+default substeps) and `simulate.run` (CVODES at 1e-11) must give the same q and θ
+within 1e-6 rad. Measured at 0.2 s, default substeps (ω_max h ≤ 0.125), max |Δq| and |Δθ|:
+planar2_elastic_complete 1.6e-7 (CVODES' own error: CVODES at 1e-13 is 1.6e-7 from it too), panda_vsa
+3.4e-8, planar3_mixed 1.2e-8, the Panda's elastic models 4e-9 … 9e-9, every other model ≤ 5e-9 (the
+rigid ones ~1e-20); panda_elastic over its whole 2 s: 8.3e-7 (`bench/closed_loop.py`).
 
 The harness is compiled at -O0 here (5x faster to compile than -O2; the numbers are the same: no
 fast-math, no FMA contraction under -std=c99).
@@ -25,6 +25,8 @@ from vsagen.cli import main
 from vsagen.emit.codegen import render
 from vsagen.families import build_model
 from vsagen.spec import experiment as experiments
+from vsagen.tools.closed_loop.compiled import ClosedLoop, compile_source
+from vsagen.tools.closed_loop.harness import as_plant, harness_source, layout
 from vsagen.tools.simulate.c_loop import c_loop, law_rows, run_c
 from vsagen.tools.simulate.command import _law
 from vsagen.tools.simulate.loop import prepare, run
@@ -102,6 +104,27 @@ def test_the_plant_parameter_vector_and_a_scaled_plant_change_the_plant(tmp_path
         assert np.max(np.abs(c_run.q - base)) > 1e-4
 
 
+def test_any_plant_function_and_its_parameter_vector_drive_the_loop(tmp_path_factory):
+    """The API `robustness` calls: the loop rendered for a plant given as dynamics(x, u, p) (`as_plant`:
+    the model's own `dynamics`, no load) runs as `run_c` does (to 1e-12 rad: the same plant, printed from
+    another graph), and its p_plant argument (m2 1.5 -> 1.7 kg) moves q by > 1e-4 rad."""
+    name = "planar2_elastic"
+    model, experiment = nominal(name)
+    rendered, library = compiled(name, model, tmp_path_factory)
+    setup = prepare(model, experiment, library)
+    plant = as_plant(model.function("dynamics"), model.spec.n)
+    lay = layout(name, rendered.precision, library.functions, "controller", False, False, plant, model.spec.n, 0)
+    files = rendered.as_dict()
+    source = harness_source(lay, library.functions, files[f"{name}.c"], files[f"{name}.h"], plant)
+    loop = ClosedLoop(compile_source(source, rendered.precision, "-O0"), lay)
+    rows = law_rows(setup.controller, lay, setup.steps)
+    runs = [loop.run(setup.x0, setup.controller.p, [m2], rows, setup.tau_ext, 1e-3, 2) for m2 in (1.5, 1.7)]
+    reference = run_c(model, experiment, library, rendered, substeps=2, optimize="-O0")
+    assert runs[0].status == (0, 0, 0) and runs[0].done == setup.steps
+    assert np.max(np.abs(runs[0].x - reference.x)) < 1e-12
+    assert np.max(np.abs(runs[1].x[:, :2] - runs[0].x[:, :2])) > 1e-4
+
+
 def test_a_diverging_loop_stops_with_the_status_and_the_sample(tmp_path_factory):
     """The loop run directly with a plant input clipped to a constant 1e7 N m: the state leaves 1e8 and the
     loop stops there, status 4 and the sample, its logs cut at it; the law's own status stops it too."""
@@ -122,6 +145,13 @@ def test_a_diverging_loop_stops_with_the_status_and_the_sample(tmp_path_factory)
     out = loop.run(bad, *args[1:])
     assert out.status[:2] == (1, 0) and out.status[2] != 0 and out.done == 0
     assert out.failure.startswith("the law returned status")
+
+
+def test_the_compiler_level_does_not_change_the_numbers(tmp_path_factory):
+    model, experiment = nominal("planar2_vsa")  # with the compensator's states
+    rendered, library = compiled("planar2_vsa", model, tmp_path_factory)
+    runs = [run_c(model, experiment, library, rendered, optimize=level) for level in ("-O0", "-O2")]
+    assert np.array_equal(runs[0].x, runs[1].x) and np.array_equal(runs[0].u, runs[1].u)
 
 
 def test_noise_is_seeded_in_c(tmp_path_factory):

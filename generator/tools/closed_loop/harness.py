@@ -65,6 +65,19 @@ class LoopLayout:
         return f"{self.model}_closed_loop"
 
 
+def as_plant(dynamics: ca.Function, n: int) -> ca.Function:
+    """f(x, u, p, τ_ext) of a plant given as dynamics(x, u[, p]) (no load input: its τ_ext, n entries,
+    is not read; a load needs the plant's M(q)⁻¹ τ_ext, as `simulate.plant.plant_ode` adds it)."""
+    if dynamics.n_in() == 4:
+        return dynamics
+    if dynamics.n_in() not in (2, 3) or dynamics.n_out() != 1:
+        raise ValueError(f"a plant is dynamics(x, u[, p]) -> dx, not {dynamics.n_in()} inputs, {dynamics.n_out()} outputs")
+    x, u = ca.SX.sym("x", dynamics.size1_in(0)), ca.SX.sym("u", dynamics.size1_in(1))
+    p = ca.SX.sym("p", dynamics.size1_in(2) if dynamics.n_in() == 3 else 0)
+    dx = dynamics(*([x, u, p] if dynamics.n_in() == 3 else [x, u]))
+    return ca.Function("plant_ode", [x, u, p, ca.SX.sym("tau_ext", n)], [dx], ["x", "u", "p", "tau_ext"], ["dx"])
+
+
 def _refuse(model: str, what: str) -> UserError:
     return UserError(f"{model}: the C closed loop does not cover {what}",
                      hint="Simulate with the CVODES plant (leave out --plant c).")
