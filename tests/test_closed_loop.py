@@ -25,6 +25,7 @@ from vsagen.cli import main
 from vsagen.emit.codegen import render
 from vsagen.families import build_model
 from vsagen.spec import experiment as experiments
+from vsagen.spec.limits import Limit
 from vsagen.tools.closed_loop.compiled import ClosedLoop, compile_source
 from vsagen.tools.closed_loop.harness import as_plant, harness_source, layout
 from vsagen.tools.simulate.c_loop import c_loop, law_rows, run_c
@@ -145,6 +146,20 @@ def test_a_diverging_loop_stops_with_the_status_and_the_sample(tmp_path_factory)
     out = loop.run(bad, *args[1:])
     assert out.status[:2] == (1, 0) and out.status[2] != 0 and out.done == 0
     assert out.failure.startswith("the law returned status")
+
+
+def test_the_plant_input_is_clipped_at_the_limits(tmp_path_factory):
+    """planar2_elastic with limits τ ≤ (12, 3) N m (its nominal run peaks at 17.9 and 4.3 N m): the plant
+    receives the clipped torque, the law's own output is logged unclipped, the summary counts the samples."""
+    model, experiment = nominal("planar2_elastic")
+    rendered, library = compiled("planar2_elastic", model, tmp_path_factory)
+    limited = dataclasses.replace(model, spec=dataclasses.replace(model.spec, limits=(Limit("tau", (12.0, 3.0),
+                                                                                             (0, 1)),)))
+    result = run_c(limited, experiment.with_options(duration=1.0), library, rendered, optimize="-O0")
+    assert np.all(np.abs(result.plant_input) <= np.array([12.0, 3.0]))
+    assert np.isclose(np.max(np.abs(result.plant_input[:, 0])), 12.0) and np.max(np.abs(result.u[:, 0])) > 12.0
+    clipped = int(result.plant.split("input clipped in ")[1].split()[0])
+    assert clipped == np.count_nonzero(np.any(np.abs(result.u) > [12.0, 3.0], axis=1))
 
 
 def test_the_compiler_level_does_not_change_the_numbers(tmp_path_factory):

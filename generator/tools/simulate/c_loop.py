@@ -69,7 +69,7 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     dt = 1.0 / experiment.rate
     if substeps is None:
         substeps = default_substeps(fastest_mode(plant, [setup.x0], np.zeros(lay.nu), setup.p_plant), dt)
-    x_names, u_names = signal_names(model, lay.nx, controller.direct)
+    _, u_names = signal_names(model, lay.nx, controller.direct)
     u_min, u_max = input_bounds(model, u_names, lay.nu)
     x0 = np.concatenate([setup.x0, controller.extension[0]]) if controller.xi_size else setup.x0
     rows, std = law_rows(controller, lay, steps), noise_std(model, experiment, lay.nx)
