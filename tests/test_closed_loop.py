@@ -54,13 +54,16 @@ def nominal(name: str):
 
 
 def compiled(name: str, model, tmp_path_factory):
-    """The model's rendering and its library at -O0 (once per session)."""
+    """The model's rendering and its library at -O0 with the functions the loop calls (once per session)."""
     if name not in _COMPILED:
         rendered = render(model)
         files = rendered.as_dict()
         work = tmp_path_factory.mktemp(f"closed-loop-{name}")
-        for filename in (f"{model.spec.name}.c", f"{model.spec.name}.h"):
-            (work / filename).write_text(files[filename], encoding="utf-8")
+        upper = model.spec.name.upper()
+        called = ("CONTROLLER", "COMPUTED_TORQUE", "FEEDFORWARD", "OBSERVER_INIT", "OBSERVER_STEP", "COMPENSATOR_STEP")
+        select = "".join(f"#define {upper}_{item}\n" for item in ("SELECT",) + tuple(f"WITH_{c}" for c in called))
+        (work / f"{model.spec.name}.h").write_text(files[f"{model.spec.name}.h"], encoding="utf-8")
+        (work / f"{model.spec.name}.c").write_text(select + files[f"{model.spec.name}.c"], encoding="utf-8")
         so = compile_shared(work / f"{model.spec.name}.c", rendered.precision, work / "lib.so", "-O0")
         _COMPILED[name] = rendered, Library(so, json.loads(files["manifest.json"]))
     return _COMPILED[name]
