@@ -12,8 +12,11 @@ masses, other runtime parameter values), integrated by CVODES with tight toleran
 samples; an external torque enters through `dynamics_load` or as M(q)⁻¹ τ_ext on q̈. Errors are
 those of the true plant state, never of the noisy measurement.
 
+With `--plant c` the whole loop runs in C instead (`tools.closed_loop`): the same law, observer and
+compensator called from C, the plant input clipped at the model's limits, fixed-step RK4.
+
 Modules, along the seams of a run: `controller` (the C library), `plant` (the integrated plant
-and its initial state), `loop` (the sampled closed loop), `metrics` (the result and its error
+and its initial state), `loop` (the sampled closed loop), `c_loop` (the same loop in C), `metrics` (the result and its error
 figures), `plots` (CSV and figures), `arguments` and `command` (the command line).
 """
 

@@ -79,7 +79,7 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     wall = time.perf_counter() - started
     _record(controller, out)
     clipped = int(np.count_nonzero(out.clipped))
-    description = f"C loop, RK4, {substeps} substeps" + (f", input clipped in {clipped} samples" if clipped else "")
+    description = f"C loop, RK4, {substeps} substep{'s' * (substeps != 1)}" + (f", input clipped in {clipped} samples" if clipped else "")
     trace = Trace(out.x, out.u, out.plant_u, out.done, _diverged(out, setup.t), wall, out.controller_seconds,
                   out.plant_seconds, description)
     return result_of(model, experiment, library, setup, trace)
