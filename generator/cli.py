@@ -169,6 +169,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return simulate_command(args)
 
 
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from .tools.robustness.command import robustness_command
+    return robustness_command(args)
+
+
 MAX_CHECK_SAMPLES = 1000  # points per check: 50 times the default; each costs every function's evaluation
 
 
@@ -225,6 +230,11 @@ def parser() -> argparse.ArgumentParser:
                               "integrated plant; plots, CSV and a summary")
     add_arguments(simulate)
     simulate.set_defaults(run=cmd_simulate)
+    from .tools.robustness.arguments import add_arguments as add_robustness_arguments
+    robustness = sub.add_parser("robustness", help="Monte Carlo of the closed loop in C over the model's uncertainty "
+                                "(corners first), on Dask: stable fraction, errors, saturation, the worst plant")
+    add_robustness_arguments(robustness)
+    robustness.set_defaults(run=cmd_robustness)
     retime = sub.add_parser("retime", help="check a reference's feedforward against the model's limits and slow it "
                             "down uniformly until it fits; writes the retimed jets as CSV")
     retime.add_argument("model")

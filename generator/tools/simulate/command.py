@@ -36,7 +36,7 @@ def temporary_workdir() -> tempfile.TemporaryDirectory:
 def _compare(path: str, model, experiment, work: Path, continuous: bool, plant_builder=None):
     """The run of another model's controller on `model`'s plant (same joints, plant states and inputs),
     its law chosen as this run's (`_law`)."""
-    other = _law(build_model(load_spec(Path(path))), experiment.rate, continuous, model.has(CONTINUOUS))
+    other = law_model(build_model(load_spec(Path(path))), experiment.rate, continuous, model.has(CONTINUOUS))
     plant = model.plant or model.function("dynamics")
     own = other.plant or other.function("dynamics")
     if other.spec.n != model.spec.n or (own.size1_in(0), own.size1_in(1)) != (plant.size1_in(0), plant.size1_in(1)):
@@ -136,7 +136,7 @@ def simulate_command(args) -> int:
     experiment's `expect`, else `metrics.DEFAULT_BOUNDS`); a compared or uncompensated run is reported only."""
     model, experiment, derived = _setup(args)
     spec = model.spec
-    model = _law(model, experiment.rate, args.continuous, args.rate is not None)
+    model = law_model(model, experiment.rate, args.continuous, args.rate is not None)
     if args.plant == "c":
         _c_substeps(args)
         for option, given in (("--compare", args.compare), ("a rate sweep", len(rates(args)) > 1),
@@ -226,7 +226,7 @@ def _advance(shown, steps: int):
     return (lambda fraction: shown.advance_to(int(round(fraction * steps)))) if shown.shown else None
 
 
-def _law(model, rate: float, continuous: bool, explicit: bool):
+def law_model(model, rate: float, continuous: bool, explicit: bool):
     """The model whose `controller` runs: the continuous law for --continuous; else the sampled law,
     derived again for the run's rate when that differs from the model's control rate (the firmware
     would be built for it), and for any --rate given even where the model declares no rate."""
@@ -249,7 +249,7 @@ def sweep(args, model, experiment, values: tuple[float, ...]) -> int:
         library = compile_library(render(model, args.precision or spec.precision), Path(work))
         for rate in values:
             shown.note(f"{rate:g} Hz")
-            law = _law(model, rate, args.continuous, True)
+            law = law_model(model, rate, args.continuous, True)
             here = library
             if law is not model:  # the sampled law rebuilt for this rate
                 (Path(work) / f"r{rate:g}").mkdir()

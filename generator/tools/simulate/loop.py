@@ -186,18 +186,28 @@ def reference_jets(model: BuiltModel, experiment: Experiment, t: np.ndarray) -> 
     return jets
 
 
-def _tracked(model: BuiltModel, controller: Controller, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(y, y_d) at the samples: q and q_d, or the declared outputs y = h(q) (the order-0 rows of Ψ)."""
+def tracked_outputs(model: BuiltModel, controller: Controller) -> tuple[ca.Function | None, np.ndarray]:
+    """What a run tracks: None and q_d (y = q), or the declared outputs y = h(q) as the Function of Ψ's
+    order-0 rows, y(x[, p]) (x with the compensator states ξ where the model has them), and y_d."""
     if not model.spec.outputs:
-        return xs[:, :model.spec.n], controller.q_jet[0]
+        return None, controller.q_jet[0]
     declared = [o.name for o in model.spec.outputs]  # (a vsa model's stiffness k is tracked on its own)
     rows = [k for k, e in enumerate(model.z_map) if e["order"] == 0 and e["output"] in declared]
     psi = model.function("psi")
+    args = [ca.SX.sym(psi.name_in(k), psi.sparsity_in(k)) for k in range(psi.n_in())]
+    y_d = np.concatenate([controller.jets[jet_names(name, 0)[0]] for name in declared], axis=1)
+    return ca.Function("tracked", args, [psi(*args)[rows]], psi.name_in(), ["y"]), y_d
+
+
+def _tracked(model: BuiltModel, controller: Controller, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(y, y_d) at the samples (`tracked_outputs`)."""
+    output, y_d = tracked_outputs(model, controller)
+    if output is None:
+        return xs[:, :model.spec.n], y_d
     p = [ca.DM(controller.p)] if len(controller.p) else []
     if controller.xi_size:  # Ψ is a function of the extended state: the compensator states are the controller's
         xs = np.concatenate([xs, controller.extension[:len(xs)]], axis=1)
-    y = np.array([np.array(psi(x, *p)).ravel()[rows] for x in xs])
-    y_d = np.concatenate([controller.jets[jet_names(name, 0)[0]] for name in declared], axis=1)
+    y = np.array([np.array(output(x, *p)).ravel() for x in xs])
     return y, y_d
 
 

@@ -1,0 +1,128 @@
+"""`vsagen robustness MODEL`: the model's law on the plants of its uncertainty (DESIGN 9.5).
+
+    vsagen robustness models/panda_elastic.yaml --samples 200 --uncertainty mass=0.2,stiffness=0.1 --json
+
+Exit 0 when every plant stayed stable, 1 when one did not (the figures are reported either way), 2
+on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ...emit.codegen import render
+from ...emit.writer import claim, write_recorded
+from ...errors import UserError
+from ...families import build_model
+from ...progress import bar
+from ...spec import experiment as experiments
+from ...spec.perturbation import corner_count, uncertain_plant_spec, uncertainty_samples
+from ...spec.schema import load_spec
+from ...spec.uncertainty import merge_uncertainty, parse_uncertainty_option
+from ..closed_loop.steps import MAX_SUBSTEPS
+from ..simulate.command import law_model
+from .arguments import MAX_SAMPLES
+from .engine import client, execute
+from .job import prepare_job, runs_of
+from .report import law_figures, table, worst, write_box_plot, write_worst_plot
+from .runs import execute as execute_run
+from .runs import loop_of, tracked
+
+MAX_SAMPLE_STEPS = 2e8  # plants x samples of the experiment: hours of the Panda's loop on two cores
+OUTPUTS = ("_robustness.json", "_robustness.txt", "_robustness_errors.png", "_robustness_worst.png")
+
+
+def _counts(args, steps: int) -> None:
+    for option, value, low, high in (("--samples", args.samples, 1, MAX_SAMPLES), ("--batch", args.batch, 1, 10_000),
+                                     ("--workers", args.workers, 1, 1024), ("--substeps", args.substeps, 1,
+                                                                           MAX_SUBSTEPS), ("--seed", args.seed, 0, 2 ** 63 - 1)):
+        if value is not None and not low <= value <= high:
+            raise UserError(f"option {option}: must be in [{low}, {high}], found {value}")
+    if args.samples * steps > MAX_SAMPLE_STEPS:
+        raise UserError(f"option --samples: {args.samples} plants of {steps} samples each exceed the budget of "
+                        f"{MAX_SAMPLE_STEPS:g} samples in all", hint="Fewer plants, or a shorter experiment.")
+
+
+def law_name(model) -> str:
+    """The name of the model's law in the report (`controller`: feedback linearization)."""
+    return "feedback_linearization" if model.has("controller") else "computed_torque"
+
+
+def _laws(args, model) -> list[str]:
+    name = law_name(model)
+    chosen = set(args.law or ["all"])
+    unknown = chosen - {"all", name}
+    if unknown:
+        raise UserError(f"option --law: {model.spec.name} has no law {sorted(unknown)[0]!r}; it has {name} (or all)")
+    return [name]
+
+
+def _study(args):
+    """The model's law at the experiment's rate, the experiment, the plant model and the samples."""
+    spec = load_spec(Path(args.model))
+    uncertainty = merge_uncertainty(spec, parse_uncertainty_option(args.uncertainty)) if args.uncertainty else \
+        spec.uncertainty
+    if not uncertainty:
+        raise UserError(f"{spec.name}: no uncertainty to study", hint="Declare an 'uncertainty' section in the model, "
+                        "or give --uncertainty mass=0.2,stiffness=0.1 (relative half-widths).")
+    model = build_model(spec)
+    if not (model.has("controller") or model.has("computed_torque")):
+        raise UserError(f"{spec.name}: no controller to study")
+    if spec.outputs and spec.experiment is None:
+        raise UserError(f"{spec.name} declares its outputs: robustness needs the model's experiment (a reference for "
+                        "each output)")
+    experiment = spec.experiment or experiments.default(spec.family, spec.n, dict(spec.ranges),
+                                                        spec.joints("vsa") if spec.transmissions else None)
+    _counts(args, int(round(experiment.duration * experiment.rate)))
+    plant = uncertain_plant_spec(spec, uncertainty)
+    return law_model(model, experiment.rate, False, False), experiment, plant
+
+
+def robustness_command(args) -> int:
+    model, experiment, plant = _study(args)
+    spec, laws = model.spec, _laws(args, model)
+    output = Path(args.output) if args.output else Path("robustness") / spec.name
+    claim(output, [spec.name + suffix for suffix in OUTPUTS], args.force)
+    plant_model = build_model(plant.spec)
+    rendered = render(model, spec.precision)
+    job, setup = prepare_job(model, experiment, rendered, plant_model, args.substeps)
+    samples = uncertainty_samples(plant, args.samples, args.seed)
+    runs = runs_of(model, experiment, setup, samples)
+    loop_of(job)  # compiled here once: the local cluster's workers find it in the cache
+    with client(args.scheduler, args.workers) as (dask_client, engine), \
+            bar(len(runs), f"robustness of {spec.name}", "run") as shown:
+        outcomes, engine = execute(dask_client, engine, job, runs, args.batch, shown.advance_to)
+    figures = {law: law_figures(outcomes, runs, plant.names) for law in laws}
+    summary = {"model": spec.name, "samples": len(runs), "seed": args.seed,
+               "uncertainty": plant.uncertainty.as_dict(), "corners": min(corner_count(plant), len(runs)),
+               "engine": engine.as_dict(), "substeps": job.substeps, "laws": figures}
+    text = table(spec.name, figures, len(runs), summary["engine"])
+    files = _write(output, spec.name, summary, text, {laws[0]: outcomes}, job, runs, setup.t, args.no_plots)
+    summary["files"] = [str(f) for f in files]
+    print(text + "\n  wrote " + ", ".join(summary["files"]), file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(summary))
+    return 0 if all(f["stable_fraction"] == 1.0 for f in figures.values()) else 1
+
+
+def _write(output: Path, name: str, summary: dict, text: str, outcomes: dict, job, runs, t: np.ndarray,
+           no_plots: bool) -> list[Path]:
+    """The plots (unless `no_plots`: the box plot, the worst run run again here for its trajectories),
+    the table and the JSON."""
+    files = []
+    if not no_plots:
+        files.append(write_box_plot(output / f"{name}_robustness_errors.png", name, outcomes))
+        law, outcomes_of_law = next(iter(outcomes.items()))
+        bad = worst(outcomes_of_law)
+        out = execute_run(job, runs[bad.index])
+        label = f"{law}, sample {bad.index}" + (f", {bad.failure}" if bad.failure else "")
+        files.append(write_worst_plot(output / f"{name}_robustness_worst.png", name, t, tracked(job, out), job.y_d,
+                                      out.plant_u, label))
+    files += [output / f"{name}_robustness.txt", output / f"{name}_robustness.json"]
+    write_recorded(text + "\n", files[-2])
+    write_recorded(json.dumps(summary | {"files": [str(f) for f in files]}, indent=2) + "\n", files[-1])
+    return files
