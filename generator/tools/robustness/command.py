@@ -28,12 +28,13 @@ from ..simulate.command import law_model
 from .arguments import MAX_SAMPLES
 from .engine import client, execute
 from .job import prepare_job, runs_of
-from .report import law_figures, table, worst, write_box_plot, write_worst_plot
+from .report import law_figures, table, worst, write_box_plot, write_runs_csv, write_worst_plot
 from .runs import execute as execute_run
 from .runs import loop_of, tracked
 
 MAX_SAMPLE_STEPS = 2e8  # plants x samples of the experiment: hours of the Panda's loop on two cores
-OUTPUTS = ("_robustness.json", "_robustness.txt", "_robustness_errors.png", "_robustness_worst.png")
+OUTPUTS = ("_robustness.json", "_robustness.txt", "_robustness_runs.csv", "_robustness_errors.png",
+           "_robustness_worst.png")
 
 
 def _counts(args, steps: int) -> None:
@@ -87,22 +88,23 @@ def robustness_command(args) -> int:
     spec, laws = model.spec, _laws(args, model)
     output = Path(args.output) if args.output else Path("robustness") / spec.name
     claim(output, [spec.name + suffix for suffix in OUTPUTS], args.force)
-    plant_model = build_model(plant.spec)
-    rendered = render(model, spec.precision)
-    job, setup = prepare_job(model, experiment, rendered, plant_model, args.substeps)
-    samples = uncertainty_samples(plant, args.samples, args.seed)
-    runs = runs_of(model, experiment, setup, samples)
-    loop_of(job)  # compiled here once: the local cluster's workers find it in the cache
-    with client(args.scheduler, args.workers) as (dask_client, engine), \
-            bar(len(runs), f"robustness of {spec.name}", "run") as shown:
-        outcomes, engine = execute(dask_client, engine, job, runs, args.batch, shown.advance_to)
+    with client(args.scheduler, args.workers) as (dask_client, engine):  # (its workers start meanwhile)
+        plant_model = build_model(plant.spec)
+        job, setup = prepare_job(model, experiment, render(model, spec.precision), plant_model, args.substeps)
+        samples = uncertainty_samples(plant, args.samples, args.seed)
+        runs = runs_of(model, experiment, setup, samples)
+        loop_of(job)  # compiled here once: a local cluster's workers find it in the cache
+        with bar(len(runs), f"robustness of {spec.name}", "run") as shown:
+            outcomes, engine = execute(dask_client, engine, job, runs, args.batch, shown.advance_to)
     figures = {law: law_figures(outcomes, runs, plant.names) for law in laws}
     summary = {"model": spec.name, "samples": len(runs), "seed": args.seed,
-               "uncertainty": plant.uncertainty.as_dict(), "corners": min(corner_count(plant), len(runs)),
+               "uncertainty": plant.uncertainty.as_dict(), "corners": sum(sample.corner for sample in samples),
+               "box_corners": corner_count(plant),
                "engine": engine.as_dict(), "substeps": job.substeps, "laws": figures}
     text = table(spec.name, figures, len(runs), summary["engine"])
     files = _write(output, spec.name, summary, text, {laws[0]: outcomes}, job, runs, setup.t, args.no_plots)
-    summary["files"] = [str(f) for f in files]
+    write_runs_csv(output / f"{spec.name}_robustness_runs.csv", outcomes, samples, plant.names)
+    summary["files"] = [str(f) for f in files] + [str(output / f"{spec.name}_robustness_runs.csv")]
     print(text + "\n  wrote " + ", ".join(summary["files"]), file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(summary))

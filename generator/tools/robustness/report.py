@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from ...emit.writer import write_recorded
+from ...spec.perturbation import Sample
+from ..table import table_text
 from .job import Run
 from .runs import Outcome
 
@@ -119,4 +121,18 @@ def _save(figure, path: Path) -> Path:
     figure.savefig(buffer, format="png", dpi=100, metadata={"Software": None})
     plt.close(figure)
     write_recorded(buffer.getvalue(), path)
+    return path
+
+
+def write_runs_csv(path: Path, outcomes: list[Outcome], samples: list[Sample], names: tuple[str, ...]) -> Path:
+    """One row per run: its sample, whether a corner, its figures (`runs.Outcome`), then its p_plant."""
+    columns = {"sample": np.array([o.index for o in outcomes], dtype=float),
+               "corner": np.array([samples[o.index].corner for o in outcomes], dtype=float),
+               "stable": np.array([o.stable for o in outcomes], dtype=float),
+               "samples_run": np.array([o.done for o in outcomes], dtype=float)}
+    for key in ("position_error", "position_rms", "peak_input_ratio", "saturated_fraction"):
+        columns[key] = np.array([getattr(o, key) for o in outcomes], dtype=float)
+    for k, name in enumerate(names):
+        columns[name] = np.array([samples[o.index].values[k] for o in outcomes], dtype=float)
+    write_recorded(table_text(columns, "%.17g"), path)
     return path

@@ -1,0 +1,109 @@
+"""`vsagen robustness` (issue 44, DESIGN 9.5): the closed loop in C over the plants of the uncertainty, on Dask.
+
+- A run of the study is the run `simulate --plant c` makes of that plant: planar2_elastic's all-high corner
+  of mass ±10 % (both links x 1.1) has the error `simulate --mass-scale 1.1 --plant c` reports (1e-12).
+- The same seed gives the same figures on a LocalCluster of one worker and on a real cluster of a
+  `dask scheduler` and two `dask worker` processes (every figure but the engine's and the file names).
+- Bad input: an explicit model with uncertainty.mass, an interval upside down, --samples 0, a law the
+  model does not have, a scheduler that does not answer: exit 2 with the option named.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import ROOT
+from vsagen.cli import main
+
+PLANAR = ROOT / "models" / "planar2_elastic.yaml"
+STUDY = ["--uncertainty", "mass=0.1", "--samples", "6", "--seed", "3", "--substeps", "4", "--no-plots"]
+
+
+def _figures(capsys, *argv) -> tuple[int, dict]:
+    code = main(["robustness", *argv, "--json"])
+    return code, json.loads(capsys.readouterr().out)
+
+
+def _comparable(figures: dict) -> dict:
+    return {key: value for key, value in figures.items() if key not in ("engine", "files")}
+
+
+def test_a_corner_run_is_the_c_loop_of_simulate(tmp_path, capsys):
+    code, figures = _figures(capsys, str(PLANAR), *STUDY, "--workers", "1", "-o", str(tmp_path / "r"))
+    law = figures["laws"]["feedback_linearization"]
+    assert figures["corners"] == 4 and figures["box_corners"] == 4 and figures["samples"] == 6
+    assert code in (0, 1) and 0.0 < law["stable_fraction"] <= 1.0
+    assert main(["simulate", str(PLANAR), "--plant", "c", "--plant-substeps", "4", "--mass-scale", "1.1", "--json",
+                 "--no-plots", "--quiet", "-o", str(tmp_path / "s")]) in (0, 1)
+    simulated = max(json.loads(capsys.readouterr().out)["position_error_max"])
+    # corner 3 = both mass factors at their high end (bit i of 3 set for both links)
+    assert figures["laws"]["feedback_linearization"]["worst"]["sample"] in range(6)
+    by_sample = json.loads((tmp_path / "r" / "planar2_elastic_robustness.json").read_text())
+    assert by_sample["laws"] == figures["laws"]
+    from vsagen.spec.perturbation import uncertain_plant_spec, uncertainty_samples
+    from vsagen.spec.schema import load_spec
+    from vsagen.spec.uncertainty import merge_uncertainty
+    spec = load_spec(PLANAR)
+    plant = uncertain_plant_spec(spec, merge_uncertainty(spec, {"mass": 0.1}))
+    corner = uncertainty_samples(plant, 6, 3)[3]
+    assert list(corner.values[list(plant.uncertain)]) == [1.1, 1.1]
+    rows = np.loadtxt(tmp_path / "r" / "planar2_elastic_robustness_runs.csv", delimiter=",", skiprows=1)
+    header = (tmp_path / "r" / "planar2_elastic_robustness_runs.csv").read_text().split("\n")[0].split(",")
+    row = dict(zip(header, rows[3]))
+    assert row["corner"] == 1 and row["mass_scale_1"] == row["mass_scale_2"] == 1.1
+    assert abs(row["position_error"] - simulated) <= 1e-12 * simulated, (row["position_error"], simulated)
+
+
+def test_the_same_figures_on_a_real_cluster(tmp_path, capsys):
+    local_code, local = _figures(capsys, str(PLANAR), *STUDY, "--workers", "1", "-o", str(tmp_path / "local"))
+    scheduler_file = tmp_path / "scheduler.json"
+    processes = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                                   "--port", "0", "--no-dashboard", "--scheduler-file", str(scheduler_file)],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())["address"]
+        processes += [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                        "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                      for _ in range(2)]
+        code, remote = _figures(capsys, str(PLANAR), *STUDY, "--scheduler", address, "--workers", "2", "-o",
+                                str(tmp_path / "remote"))
+    finally:
+        for process in processes[::-1]:
+            process.terminate()
+        for process in processes:
+            process.wait(timeout=60)
+    assert remote["engine"]["kind"] == "cluster" and remote["engine"]["workers"] == 2
+    assert local["engine"]["kind"] == "local" and local["engine"]["workers"] == 1
+    assert (code, _comparable(remote)) == (local_code, _comparable(local))
+
+
+@pytest.mark.parametrize("model, options, message", [
+    ("planar2_closed_form", ["--uncertainty", "mass=0.1"], "option --uncertainty:"),
+    ("planar2_elastic", ["--uncertainty", "params.m2=1.8:1.2"], "option --uncertainty:"),
+    ("planar2_elastic", ["--uncertainty", "mass=0.1", "--samples", "0"], "option --samples: must be in [1, 100000]"),
+    ("planar2_elastic", ["--uncertainty", "mass=0.1", "--law", "passivity"], "option --law: planar2_elastic has no "
+                                                                             "law 'passivity'"),
+    ("planar2_elastic", [], "planar2_elastic: no uncertainty to study"),
+])
+def test_bad_input_is_refused(tmp_path, capsys, model, options, message):
+    assert main(["robustness", str(ROOT / "models" / f"{model}.yaml"), *options, "-o", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_scheduler_that_does_not_answer_is_named(tmp_path):
+    """Port 9 (discard) on localhost: nothing listens; the command gives up within its connect timeout (10 s)."""
+    done = subprocess.run([sys.executable, "-m", "vsagen", "robustness", str(PLANAR), "--uncertainty", "mass=0.1",
+                           "--scheduler", "tcp://127.0.0.1:9", "-o", str(tmp_path / "r")], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 2 and "option --scheduler: no Dask scheduler answered at 'tcp://127.0.0.1:9'" in done.stderr
+    assert "Traceback" not in done.stderr and not (tmp_path / "r").exists()
