@@ -101,7 +101,7 @@ def test_bad_input_is_refused(tmp_path, capsys, model, options, message):
 
 
 def test_a_scheduler_that_does_not_answer_is_named(tmp_path):
-    """Port 9 (discard) on localhost: nothing listens; the command gives up within its connect timeout (10 s)."""
+    """Port 9 (discard) on localhost: nothing listens; the command gives up within its connect timeout (5 s)."""
     done = subprocess.run([sys.executable, "-m", "vsagen", "robustness", str(PLANAR), "--uncertainty", "mass=0.1",
                            "--scheduler", "tcp://127.0.0.1:9", "-o", str(tmp_path / "r")], capture_output=True,
                           text=True, timeout=120)

@@ -63,32 +63,36 @@ def _laws(args, model) -> list[str]:
 
 
 def _study(args):
-    """The model's law at the experiment's rate, the experiment, the plant model and the samples."""
+    """The model file's spec, its experiment and the plant spec of the uncertainty (no derivation yet)."""
     spec = load_spec(Path(args.model))
     uncertainty = merge_uncertainty(spec, parse_uncertainty_option(args.uncertainty)) if args.uncertainty else \
         spec.uncertainty
     if not uncertainty:
         raise UserError(f"{spec.name}: no uncertainty to study", hint="Declare an 'uncertainty' section in the model, "
                         "or give --uncertainty mass=0.2,stiffness=0.1 (relative half-widths).")
-    model = build_model(spec)
-    if not (model.has("controller") or model.has("computed_torque")):
-        raise UserError(f"{spec.name}: no controller to study")
     if spec.outputs and spec.experiment is None:
         raise UserError(f"{spec.name} declares its outputs: robustness needs the model's experiment (a reference for "
                         "each output)")
     experiment = spec.experiment or experiments.default(spec.family, spec.n, dict(spec.ranges),
                                                         spec.joints("vsa") if spec.transmissions else None)
     _counts(args, int(round(experiment.duration * experiment.rate)))
-    plant = uncertain_plant_spec(spec, uncertainty)
-    return law_model(model, experiment.rate, False, False), experiment, plant
+    return spec, experiment, uncertain_plant_spec(spec, uncertainty)
+
+
+def _law_model(args, spec, experiment):
+    """The model whose law runs, at the experiment's rate, and the names of the laws studied."""
+    model = build_model(spec)
+    if not (model.has("controller") or model.has("computed_torque")):
+        raise UserError(f"{spec.name}: no controller to study")
+    return law_model(model, experiment.rate, False, False), _laws(args, model)
 
 
 def robustness_command(args) -> int:
-    model, experiment, plant = _study(args)
-    spec, laws = model.spec, _laws(args, model)
+    spec, experiment, plant = _study(args)
     output = Path(args.output) if args.output else Path("robustness") / spec.name
     claim(output, [spec.name + suffix for suffix in OUTPUTS], args.force)
     with client(args.scheduler, args.workers) as (dask_client, engine):  # (its workers start meanwhile)
+        model, laws = _law_model(args, spec, experiment)
         plant_model = build_model(plant.spec)
         job, setup = prepare_job(model, experiment, render(model, spec.precision), plant_model, args.substeps)
         samples = uncertainty_samples(plant, args.samples, args.seed)

@@ -20,7 +20,7 @@ from ...errors import UserError
 from .job import Job, Run
 from .runs import Outcome, run_batch
 
-CONNECT_TIMEOUT = 10.0  # seconds a --scheduler has to answer
+CONNECT_TIMEOUT = 5.0  # seconds a --scheduler has to answer
 
 
 @dataclass(frozen=True)

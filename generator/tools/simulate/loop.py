@@ -187,8 +187,7 @@ def reference_jets(model: BuiltModel, experiment: Experiment, t: np.ndarray) -> 
 
 
 def tracked_outputs(model: BuiltModel, controller: Controller) -> tuple[ca.Function | None, np.ndarray]:
-    """What a run tracks: None and q_d (y = q), or the declared outputs y = h(q) as the Function of Ψ's
-    order-0 rows, y(x[, p]) (x with the compensator states ξ where the model has them), and y_d."""
+    """What a run tracks: None and q_d (y = q), or y(x[, p]) = h(q) (Ψ's order-0 rows; x with ξ) and y_d."""
     if not model.spec.outputs:
         return None, controller.q_jet[0]
     declared = [o.name for o in model.spec.outputs]  # (a vsa model's stiffness k is tracked on its own)
@@ -205,10 +204,8 @@ def _tracked(model: BuiltModel, controller: Controller, xs: np.ndarray) -> tuple
     if output is None:
         return xs[:, :model.spec.n], y_d
     p = [ca.DM(controller.p)] if len(controller.p) else []
-    if controller.xi_size:  # Ψ is a function of the extended state: the compensator states are the controller's
-        xs = np.concatenate([xs, controller.extension[:len(xs)]], axis=1)
-    y = np.array([np.array(output(x, *p)).ravel() for x in xs])
-    return y, y_d
+    xs = np.concatenate([xs, controller.extension[:len(xs)]], axis=1) if controller.xi_size else xs  # ξ: the law's
+    return np.array([np.array(output(x, *p)).ravel() for x in xs]), y_d
 
 
 def _load_torques(experiment: Experiment, t: np.ndarray, n: int) -> np.ndarray:
