@@ -56,3 +56,4 @@ bench: $(STAMP)
 	$(REINSTALL)
 	$(BIN)/python -m pip install --quiet '.[bench]'
 	$(BIN)/python bench/run.py
+	$(BIN)/python bench/robustness.py
