@@ -107,3 +107,22 @@ def test_a_scheduler_that_does_not_answer_is_named(tmp_path):
                           text=True, timeout=120)
     assert done.returncode == 2 and "option --scheduler: no Dask scheduler answered at 'tcp://127.0.0.1:9'" in done.stderr
     assert "Traceback" not in done.stderr and not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("name", ["planar2_vsa", "planar2_vsa_second_order", "planar2_antagonistic_cubic"])
+def test_the_stiffness_error_is_simulates(tmp_path, capsys, name):
+    """The stiffness error of a run (the direct vsa model's held command, the vsa state k, the antagonistic
+    plant's own σ(x) at its parameters) is what `simulate --plant c` reports for that plant (1e-9)."""
+    model = ROOT / "models" / f"{name}.yaml"
+    main(["robustness", str(model), "--uncertainty", "mass=0.01", "--samples", "4", "--substeps", "4", "--no-plots",
+          "--workers", "1", "-o", str(tmp_path / "r")])
+    capsys.readouterr()
+    csv = tmp_path / "r" / f"{name}_robustness_runs.csv"
+    header = csv.read_text().split("\n")[0].split(",")
+    row = dict(zip(header, np.loadtxt(csv, delimiter=",", skiprows=1)[3]))  # corner 3: every mass x 1.01
+    assert all(row[key] == 1.01 for key in header if key.startswith("mass_scale_"))
+    assert main(["simulate", str(model), "--plant", "c", "--plant-substeps", "4", "--mass-scale", "1.01", "--json",
+                 "--no-plots", "--quiet", "-o", str(tmp_path / "s")]) in (0, 1)
+    report = json.loads(capsys.readouterr().out)
+    assert abs(row["stiffness_error"] - max(report["stiffness_error_max"])) <= 1e-9 * row["stiffness_error"]
+    assert abs(row["position_error"] - max(report["position_error_max"])) <= 1e-9 * row["position_error"]

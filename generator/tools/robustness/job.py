@@ -13,6 +13,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from ...emit.codegen import RenderedOutput
@@ -47,6 +48,9 @@ class Job:
     tracked: str  # casadi.Function.serialize() of y(x[, p]) (tracked_outputs), "" for y = q
     y_d: np.ndarray  # (N + 1, ny) the reference of y
     judged_from: int  # the first sample after the transient
+    stiffness: str = ""  # "input" (the direct vsa model's held command), "state" (`stiffness_of`), or none
+    stiffness_of: str = ""  # serialized s(x, p_plant) of the plant state, for "state"
+    s_d: np.ndarray | None = None  # (N + 1, m) the stiffness reference
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,27 @@ class Signatures:
     def __init__(self, rendered: RenderedOutput):
         self.functions = functions_from_manifest(json.loads(rendered.as_dict()["manifest.json"]))
         self.dtype = np.float32 if rendered.precision == "float" else np.float64
+
+
+def stiffness_signal(model: BuiltModel, plant_model: BuiltModel, controller) -> tuple[str, str, np.ndarray | None]:
+    """How a run's stiffness is read (as `simulate`'s summary reads it): the direct vsa model's command
+    held on the plant input; the vsa state k; the plant's own `stiffness` of its state and parameters
+    (antagonistic pairs, mixed arms), at the plant's parameters, not the model's."""
+    if not controller.key:
+        return "", "", None
+    s_d = np.asarray(controller.s_jet[0], dtype=float)
+    if controller.direct:
+        return "input", "", s_d
+    n = model.spec.n
+    if model.spec.family == "vsa":
+        x = ca.SX.sym("x", plant_ode(plant_model).size1_in(0))
+        p = ca.SX.sym("p", len(plant_model.spec.runtime_parameters))
+        return "state", ca.Function("stiffness", [x, p], [x[4 * n:5 * n]]).serialize(), s_d
+    stiffness = plant_model.function("stiffness")
+    x = ca.SX.sym("x", stiffness.size1_in(0))
+    p = ca.SX.sym("p", len(plant_model.spec.runtime_parameters))
+    return "state", ca.Function("stiffness", [x, p], [stiffness(*([x, p] if stiffness.n_in() > 1 else [x]))]
+                                ).serialize(), s_d
 
 
 def prepare_job(model: BuiltModel, experiment: Experiment, rendered: RenderedOutput, plant_model: BuiltModel,
@@ -89,7 +114,8 @@ def prepare_job(model: BuiltModel, experiment: Experiment, rendered: RenderedOut
               setup.tau_ext, dt, substeps, u_min, u_max, np.asarray(controller.gains, dtype=float),
               noise_std(model, experiment, lay.nx), np.asarray(controller.p, dtype=float),
               tracked.serialize() if tracked is not None else "", np.asarray(y_d, dtype=float),
-              int(np.searchsorted(setup.t, experiment.transient - 1e-9 * dt)))
+              int(np.searchsorted(setup.t, experiment.transient - 1e-9 * dt)),
+              *stiffness_signal(model, plant_model, controller))
     return job, setup
 
 

@@ -44,6 +44,8 @@ def law_figures(outcomes: list[Outcome], runs: list[Run], names: tuple[str, ...]
     return {"stable_fraction": len(stable) / len(outcomes),
             "position_error": _quantiles([o.position_error for o in stable]),
             "position_rms": _quantiles([o.position_rms for o in stable]),
+            **({"stiffness_error": _quantiles([o.stiffness_error for o in stable])}
+               if any(math.isfinite(o.stiffness_error) for o in outcomes) else {}),
             "peak_input_ratio": {key: value for key, value in _quantiles([o.peak_input_ratio for o in outcomes]).items()
                                  if key != "p50"},
             "saturated_fraction": float(np.mean([o.saturated_fraction for o in outcomes])),
@@ -130,7 +132,7 @@ def write_runs_csv(path: Path, outcomes: list[Outcome], samples: list[Sample], n
                "corner": np.array([samples[o.index].corner for o in outcomes], dtype=float),
                "stable": np.array([o.stable for o in outcomes], dtype=float),
                "samples_run": np.array([o.done for o in outcomes], dtype=float)}
-    for key in ("position_error", "position_rms", "peak_input_ratio", "saturated_fraction"):
+    for key in ("position_error", "position_rms", "peak_input_ratio", "saturated_fraction", "stiffness_error"):
         columns[key] = np.array([getattr(o, key) for o in outcomes], dtype=float)
     for k, name in enumerate(names):
         columns[name] = np.array([samples[o.index].values[k] for o in outcomes], dtype=float)

@@ -36,6 +36,7 @@ class Outcome:
     position_rms: float
     peak_input_ratio: float  # max |u_i| / limit_i of the law's output (nan without limits)
     saturated_fraction: float  # of the samples run, those with a clipped input
+    stiffness_error: float = float("nan")  # max |s - s_d| / s_d after the transient (nan without a stiffness)
 
 
 def loop_of(job: Job) -> ClosedLoop:
@@ -62,6 +63,23 @@ def tracked(job: Job, out: LoopRun) -> np.ndarray:
     return np.array(output.map(len(states))(*args)).T
 
 
+def stiffness_error(job: Job, run: Run, out: LoopRun) -> float:
+    """max |s − s_d| / s_d after the transient: the held command of the direct vsa model against s_d at
+    both ends of its interval, else the plant's stiffness of its state (`job.stiffness_signal`)."""
+    if not job.stiffness:
+        return float("nan")
+    n, s_d, first = job.layout.n, job.s_d, job.judged_from
+    if job.stiffness == "input":
+        held = out.plant_u[:, n:]
+        start, end = s_d[:out.done], s_d[1:out.done + 1]
+        error = np.maximum(np.abs(held - start) / start, np.abs(held - end) / end)[first:]
+    else:
+        stiffness = ca.Function.deserialize(job.stiffness_of).map(len(out.x))
+        s = np.array(stiffness(out.x.T, np.tile(run.p_plant[:, None], len(out.x)))).T
+        error = (np.abs(s - s_d[:len(s)]) / s_d[:len(s)])[first:]
+    return float(np.max(error)) if error.size else float("nan")
+
+
 def demanded(job: Job, out: LoopRun) -> np.ndarray:
     """The plant input before clipping: the law's output (with a compensator, whose output the loop logs
     clipped only, the clipped input: its ratio then stays at most 1 and the clipping shows in the
@@ -79,7 +97,8 @@ def outcome(job: Job, run: Run, out: LoopRun) -> Outcome:
     return Outcome(run.index, stable, out.failure or "", out.done,
                    float(np.max(error)) if error.size else float("nan"),
                    float(np.sqrt(np.mean(error ** 2))) if error.size else float("nan"),
-                   ratio, float(np.count_nonzero(out.clipped) / out.done) if out.done else 0.0)
+                   ratio, float(np.count_nonzero(out.clipped) / out.done) if out.done else 0.0,
+                   stiffness_error(job, run, out))
 
 
 def run_batch(job: Job, runs: list[Run]) -> list[Outcome]:
