@@ -197,7 +197,8 @@ def _check_arguments(check: argparse.ArgumentParser) -> None:
     check.add_argument("-o", "--output", metavar="DIR", help="the directory `vsagen build MODEL -o DIR` wrote (one "
                        "model)")
     check.add_argument("--json", action="store_true", help="machine-readable report")
-    check.add_argument("--seed", type=int, default=0)
+    from .tools.identification.arguments import seed
+    check.add_argument("--seed", type=seed, default=0)
     check.add_argument("--samples", type=_sample_count, default=20,
                        help=f"random points per check (1 to {MAX_CHECK_SAMPLES})")
     check.set_defaults(run=cmd_check)

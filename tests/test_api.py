@@ -143,6 +143,29 @@ def test_changed_files_map_to_the_models_they_belong_to(tmp_path, monkeypatch):
     assert changed_models([], models, root).orphans == changes.orphans
 
 
+def test_a_copy_of_a_build_under_another_name_fails_the_hook(tmp_path, monkeypatch, capsys):
+    """The outside re-run of issue 43: `cp -r generated/planar2_rigid generated/evil` with a constructor added
+    to its C passed `check --changed generated/evil/planar2_rigid.c` (its manifest names an existing model, so
+    the hook checked generated/planar2_rigid) and a directory without a manifest passed without a note.
+    Every directory under the root must be the build of a model file in its model's own name."""
+    import shutil
+    monkeypatch.chdir(_project(tmp_path))
+    shutil.rmtree("generated/link1_elastic")
+    shutil.copytree("generated/planar2_rigid", "generated/evil")
+    with open("generated/evil/planar2_rigid.c", "a") as c:
+        c.write('static void __attribute__((constructor)) evil(void) { }\n')
+    Path("generated/nomani").mkdir()
+    Path("generated/nomani/x.c").write_text("int x;\n")
+    for changed in ("generated/evil/planar2_rigid.c", "generated/nomani/x.c", "models/run.yaml"):
+        assert main(["check", "--changed", "--samples", "2", changed]) == 1
+        err = capsys.readouterr().err
+        assert "generated/evil: its manifest is that of planar2_rigid" in err, err
+        assert "generated/nomani: no vsagen manifest.json" in err
+    shutil.rmtree("generated/evil")
+    shutil.rmtree("generated/nomani")
+    assert main(["check", "--changed", "models/run.yaml"]) == 0
+
+
 def test_check_changed_fails_on_an_orphan_and_checks_a_changed_build(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(_project(tmp_path))
     assert main(["check", "--changed", "models/run.yaml"]) == 1  # the orphan fails it, with nothing to check
@@ -221,3 +244,14 @@ def test_an_empty_path_option_is_refused(argv, capsys, tmp_path, monkeypatch):
     """Issue 43 item 14: `-o ''` built into the default directory."""
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2 and "an empty path" in capsys.readouterr().err and not any(tmp_path.iterdir())
+
+
+def test_the_api_refuses_a_precision_that_is_no_c_type(tmp_path):
+    """The outside re-run of issue 43: Model.build(precision='double;\\n#include "/etc/passwd"…') wrote the text
+    into the header, and 'quad' into the typedef and the manifest; only double and float are rendered."""
+    import vsagen
+    model = vsagen.load(ROOT / "models" / "planar2_rigid.yaml")
+    for precision in ('double;\n#include "/etc/passwd"\ntypedef double', "quad"):
+        with pytest.raises(ValueError, match="precision must be 'double' or 'float'"):
+            model.build(tmp_path / "out", precision=precision)
+    assert not (tmp_path / "out").exists()

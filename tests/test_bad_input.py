@@ -316,6 +316,23 @@ def test_huge_intermediate_is_refused_at_once(tmp_path, capsys, expression):
     assert time.monotonic() - started < 30  # before the fix: no end (sin(exp(1e15))) or an OverflowError
 
 
+@pytest.mark.parametrize("expression, reason", [
+    ("sqrt(2)**(10**12)", "an exact power of a number with about 1.51e+11 digits"),
+    ("(2**(1/2))**(10**12)", "an exact power of a number with about 1.51e+11 digits"),
+    ("sqrt(2)**(-10**12)", "an exact power of a number with about 1.51e+11 digits"),
+    ("cos(sqrt(2)**(2**40))", "an exact power of a number with about 1.65e+11 digits"),
+    ("(1+sqrt(2))**1000", "is infinite in double precision"),
+    ("(-1)**(1/3)", "a negative number (-1) to the non-integer power 0.333333 is not real"),
+    ("(-8)**(1/3)", "a negative number (-8) to the non-integer power 0.333333 is not real"),
+])
+def test_powers_of_numbers_are_bounded_before_sympy_evaluates_them(tmp_path, capsys, expression, reason):
+    """The outside re-run of issue 43: sympy computes sqrt(2)**(10**12) as the exact integer 2**(5e11) (no
+    end), (1+sqrt(2))**1000 overflowed a Python float (a traceback), (-1)**(1/3) became complex (a
+    traceback). A power of two numbers is judged in double precision first: its digits, and whether it is real."""
+    text = mutate(RIGID, "mass: m1", f"mass: {expr_yaml(expression)}")
+    run_bad(tmp_path, capsys, text, line=MASS_LINE, field="links[0].mass", contains=(reason,))
+
+
 def test_tiny_intermediates_stay_exact():
     """sin(pi) is 0 for sympy and 1.2e-16 in double: a small intermediate is not refused."""
     m = sympy.Symbol("m", real=True)

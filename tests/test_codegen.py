@@ -93,6 +93,10 @@ def test_check_fails_after_hand_edit_with_diff_and_fix(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "planar2_rigid.c differs" in out and "/* tweak */" in out
     assert f"run: vsagen build {PLANAR}" in out
+    source.write_text("// " + "x" * 20000 + "\n")  # a diff line is shown in 200 characters and a count
+    assert main(["check", str(PLANAR), "--root", str(root), "--samples", "3"]) == 1
+    out = capsys.readouterr().out
+    assert "-// " + "x" * 196 + "… (19804 more characters)" in out and "x" * 300 not in out
 
 
 def test_check_fails_after_model_change(tmp_path, capsys):

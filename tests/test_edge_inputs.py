@@ -129,3 +129,43 @@ def test_a_legal_255_byte_output_directory_is_built_into(tmp_path, capsys):
     for _ in range(2):  # built, then rebuilt through the retired sibling
         assert main(["build", str(ROOT / "models" / "planar2_rigid.yaml"), "-o", str(out)]) == 0
     assert (out / "planar2_rigid.c").is_file() and sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+
+
+def test_the_outside_rerun_of_issue_43(tmp_path, capsys):
+    """What the hostile-input re-run from outside found, each a message (exit 2) now:
+    - a committed manifest.json -> /dev/zero made `build -o out --casadi` read 2.2 GB (MemoryError); a FIFO
+      hung it: the writer reads back only regular files, no link followed, within a size limit;
+    - a FIFO as a model file hung `info`: inputs are opened without waiting and must be regular files;
+    - --seed -1 made numpy tracebacks in `check` and `excite`;
+    - a stiffness of 1e-15 (inside the door) made a broadcasting traceback in the cross-check;
+    - 4000 parameters took minutes (the names were rebuilt for every expression): linear now, and at most 1000."""
+    import os
+    model = ROOT / "models" / "planar2_rigid.yaml"
+    out = tmp_path / "out"
+    assert main(["build", str(model), "-o", str(out), "--casadi"]) == 0
+    (out / "manifest.json").unlink()
+    (out / "manifest.json").symlink_to("/dev/zero")
+    for extra in ([], ["--force"]):
+        assert main(["build", str(model), "-o", str(out), "--casadi", *extra]) == 2
+        assert "manifest.json" in capsys.readouterr().err
+    fifo = tmp_path / "m.yaml"
+    os.mkfifo(fifo)
+    assert main(["info", str(fifo)]) == 2
+    assert "is not a regular file" in capsys.readouterr().err
+    for argv in (["check", str(model), "--seed", "-1"], ["excite", str(ROOT / "models" / "planar2_elastic.yaml"),
+                                                          "-o", str(tmp_path / "x.yaml"), "--seed", "-1"]):
+        with pytest.raises(SystemExit) as stopped:
+            main(argv)
+        assert stopped.value.code == 2 and "must be in [0, 2^63 - 1], got -1" in capsys.readouterr().err
+    soft = tmp_path / "soft.yaml"
+    soft.write_text((ROOT / "models" / "planar2_elastic.yaml").read_text().replace(
+        "stiffness: [800.0, 500.0]", "stiffness: [1e-15, 1e-15]"))
+    assert main(["build", str(soft), "-o", str(tmp_path / "soft")]) == 2
+    assert "a coupling is negligible at the engine's rank tolerance" in capsys.readouterr().err
+    many = tmp_path / "many.yaml"
+    source = model.read_text()
+    assert "parameters:\n" in source
+    many.write_text(source.replace("parameters:\n", "parameters:\n" + "".join(f"  p{k}: 2.0*{k}\n"
+                                                                               for k in range(1001)), 1))
+    assert main(["info", str(many)]) == 2
+    assert "more than 1000 parameters" in capsys.readouterr().err

@@ -429,3 +429,12 @@ def test_a_log_beyond_the_regressor_budget_is_refused_and_chunks_change_nothing(
     err = capsys.readouterr().err
     assert "beyond the budget of 1,000 regressor entries (at most 500 samples here)" in err and "Traceback" not in err
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_a_header_of_too_many_columns_is_refused_at_once(tmp_path, capsys):
+    """The outside re-run of issue 43: the duplicate-name check was quadratic in the header (80k names: 148 s);
+    names are counted once, and a header beyond 4096 columns is refused before any row is read."""
+    log = tmp_path / "log.csv"
+    log.write_text("t,q1,q2," + ",".join(f"x{k}" for k in range(5000)) + "\n0," + "0," * 5001 + "0\n")
+    assert main(["identify", str(ROOT / "models" / "planar2_elastic.yaml"), str(log)]) == 2
+    assert "log.csv:1: 5003 columns; at most 4096" in capsys.readouterr().err

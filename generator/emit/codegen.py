@@ -292,6 +292,8 @@ def render(model: BuiltModel, precision: str | None = None, casadi: bool = False
     also the CasADi export (`casadi_files`)."""
     spec = model.spec
     precision = precision or spec.precision
+    if precision not in ("double", "float"):  # it becomes the C type: never anything else
+        raise ValueError(f"precision must be 'double' or 'float', not {str(precision)[:40]!r}")
     env = _environment()
     name = spec.name
     # the bodies sharing cannot change, printed on the second core while this one shares the laws' terms

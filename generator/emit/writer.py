@@ -52,13 +52,14 @@ def _written_by_vsagen(path: Path) -> bool:
     """The banner on the first line (manifest.json: in `generated_by`); a serialized CasADi function,
     which has no room for one, when the vsagen manifest beside it records its sha256."""
     if path.suffix == ".casadi":
-        try:
-            return _casadi_sha256(path.parent).get(path.name) == hashlib.sha256(path.read_bytes()).hexdigest()
-        except OSError:
-            return False
+        digest = _sha256(path)
+        return digest is not None and _casadi_sha256(path.parent).get(path.name) == digest
+    data = own_bytes(path, MAX_OWN_BYTES)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
+        text = data.decode("utf-8") if data is not None else None
+    except UnicodeDecodeError:
+        return False
+    if text is None:
         return False
     if path.name == "manifest.json":
         try:
@@ -84,8 +85,9 @@ def foreign_files(directory: Path, rendered: RenderedOutput) -> list[str]:
 
 def _vsagen_manifest(directory: Path) -> dict:
     """The manifest.json in `directory` when vsagen wrote it (its banner, a model name), else {}."""
+    data = own_bytes(directory / "manifest.json", MAX_OWN_BYTES)
     try:
-        manifest = json.loads((directory / "manifest.json").read_text(encoding="utf-8"))
+        manifest = json.loads(data) if data is not None else {}
         if BANNER in manifest.get("generated_by", "") and isinstance(manifest["model"], str):
             return manifest
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError):
@@ -334,6 +336,23 @@ RECORD = ".vsagen-written"  # in a directory of run outputs: {file name: sha256}
 MAX_RECORD = 1 << 20
 
 
+MAX_OWN_BYTES = 64 << 20  # a generated file read back (its banner, the manifest): 12 MB of C at most
+
+
+def own_bytes(path: Path, limit: int) -> bytes | None:
+    """The bytes of the regular file at `path`, no link followed and no FIFO waited on, or None: for
+    anything else, and for a file of more than `limit` bytes (read no further)."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    with os.fdopen(descriptor, "rb") as stream:
+        if not stat.S_ISREG(os.fstat(stream.fileno()).st_mode):
+            return None
+        data = stream.read(limit + 1)
+    return data if len(data) <= limit else None
+
+
 def _sha256(path: Path) -> str | None:
     """The sha256 of the regular file at `path` (no link followed), None for anything else."""
     try:
@@ -351,12 +370,10 @@ def _sha256(path: Path) -> str | None:
 
 def _record(directory: Path) -> dict[str, str]:
     """The directory's record of the files vsagen wrote ({} when there is none or it is not one)."""
-    path = directory / RECORD
+    data = own_bytes(directory / RECORD, MAX_RECORD)
     try:
-        descriptor = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-        with os.fdopen(descriptor, "rb") as stream:
-            record = json.loads(stream.read(MAX_RECORD))
-    except (OSError, ValueError):
+        record = json.loads(data) if data is not None else {}
+    except ValueError:
         return {}
     return {k: v for k, v in record.items() if isinstance(k, str) and isinstance(v, str)} \
         if isinstance(record, dict) else {}

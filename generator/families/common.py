@@ -72,6 +72,11 @@ def cross_check(rd: RigidDynamics, x: ca.SX, pairs: list[tuple[str, ca.SX, ca.SX
             a, b = np.array(values[0], dtype=float), np.array(values[1] if symbolic else generic[k], dtype=float)
             if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
                 continue  # a model that overflows here is refused by `samples.check_finite`, with its message
+            if a.shape != b.shape:  # the engine's numeric rank decisions found other relative degrees
+                raise UserError(f"the linearize stage finds another structure of this model than its family's "
+                                f"({name}: {b.size} entries against {a.size}): a coupling is negligible at the "
+                                "engine's rank tolerance", hint="Check the magnitudes: e.g. a spring stiffness of "
+                                "1e-15 N m/rad decouples motor and link numerically.")
             error = float(np.max(np.abs(a - b))) / max(1.0, float(np.max(np.abs(b)))) if b.size else 0.0
             if not error <= CROSS_CHECK_TOLERANCE:
                 raise UserError(f"the structured {name} disagrees with the Lie-derivative form of the linearize "

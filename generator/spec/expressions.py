@@ -69,8 +69,18 @@ MAX_POWER_DIGITS = 1000  # bounds exact powers of numbers: 10**10**10 must fail,
 
 
 def _power(base: sympy.Expr, exponent: sympy.Expr) -> sympy.Expr:
-    if base.is_Rational and exponent.is_Rational and base not in (0, 1, -1):
-        digits = abs(float(exponent)) * (math.log10(abs(base.p)) + math.log10(base.q))
+    """base ** exponent, refused before sympy evaluates it where both are numbers and the result would
+    have more than MAX_POWER_DIGITS digits (sympy computes sqrt(2)**(10**12) as the exact integer
+    2**(5·10^11); an exact rational's numerator and denominator count alike), or where it is not real
+    (a negative number to a non-integer power)."""
+    if base.is_number and exponent.is_number:
+        b, e = numeric_value(base), numeric_value(exponent)
+        if b < 0 and math.isfinite(e) and e != math.floor(e):
+            raise ExpressionError(f"a negative number ({b:.6g}) to the non-integer power {e:.6g} is not real")
+        size = abs(math.log10(abs(b))) if math.isfinite(b) and abs(b) not in (0.0, 1.0) else 0.0
+        if base.is_Rational and base not in (0, 1, -1):
+            size = math.log10(abs(base.p)) + math.log10(base.q)
+        digits = abs(e) * size if math.isfinite(e) else (math.inf if size else 0.0)
         if digits > MAX_POWER_DIGITS:
             raise ExpressionError(f"an exact power of a number with about {min(digits, 1e300):.3g} digits; the limit "
                                   f"is {MAX_POWER_DIGITS} (write the base as a decimal, e.g. 2.0, for floating point)")
@@ -245,6 +255,8 @@ def to_casadi(expr: sympy.Expr | float, symbols: Mapping[sympy.Symbol, ca.SX | f
         base, exponent = args
         if isinstance(exponent, float) and exponent == 0.5:
             return ca.sqrt(base)
+        if isinstance(base, float) and isinstance(exponent, float):  # IEEE: inf beyond a double, nan off the reals
+            return float(ca.power(ca.DM(base), ca.DM(exponent)))
         return base ** exponent
     convert = _casadi_functions().get(expr.func)
     if convert is not None:

@@ -17,6 +17,7 @@ Error messages name the file and the link, never the content of the target.
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
 from ..errors import Location, UserError
@@ -53,7 +54,9 @@ def read_input(path: Path, limit: int, what: str = "file") -> bytes:
     refused when a symbolic link on its way leaves the working tree."""
     refuse_escaping_link(path, what)
     try:
-        with open(path, "rb") as stream:
+        with os.fdopen(os.open(path, os.O_RDONLY | os.O_NONBLOCK), "rb") as stream:  # a FIFO: not waited on
+            if not stat.S_ISREG(os.fstat(stream.fileno()).st_mode):
+                raise UserError(f"the {what} is not a regular file", Location(str(path)))
             data = stream.read(limit + 1)
     except OSError as exc:
         raise UserError(f"cannot read the {what}: {exc.strerror}", Location(str(path))) from None

@@ -19,6 +19,7 @@ _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 # C99 guarantees 63 significant characters of an internal identifier; the model name also prefixes
 # every external symbol (<model>_linearizing_control_flat) and names the output directory.
 MAX_IDENTIFIER = 63
+MAX_PARAMETERS = 1000  # parameters and runtime parameters of a model
 MAX_JOINTS = 32  # moving joints of a model (links of a kinematic tree, rows of an explicit M)
 
 
@@ -50,16 +51,25 @@ class Scope:
         self.symbols: dict[str, Symbol] = {}
         self.values: dict[Symbol, float] = {}
         self.runtime: list[tuple[Symbol, float]] = []
+        self._names: dict | None = None  # what an expression may name, kept up to date once first used
 
     def define(self, node: Node, name: str, value: float, runtime: bool) -> None:
         if name in self.symbols:
             raise node.error(f"parameter '{name}' is defined twice")
+        if len(self.symbols) >= MAX_PARAMETERS:
+            raise node.error(f"more than {MAX_PARAMETERS} parameters", "Fold constants into fewer parameters.")
         symbol = sympy_module().Symbol(name, real=True)
         self.symbols[name] = symbol
         if runtime:
             self.runtime.append((symbol, value))
         else:
             self.values[symbol] = value
+        if self._names is not None:
+            self._names[name] = self._named(symbol)
+
+    def _named(self, symbol: Symbol):
+        """What `symbol` stands for in an expression: its value (a constant parameter, folded in) or itself."""
+        return sympy_module().Float(self.values[symbol]) if symbol in self.values else symbol
 
     def expr(self, node: Node, extra: dict[str, Symbol] | None = None) -> Expr:
         """A number (a float) or an expression over the parameters (constants folded)."""
@@ -72,10 +82,10 @@ class Scope:
             raise node.error(f"the model's expressions exceed {MAX_EXPRESSION_TEXT // 1024} kB of text in all (a YAML "
                              "alias counts each time it is used)", "Simplify the formulas.")
         sympy = sympy_module()
-        names = {name: sympy.Float(self.values[symbol]) if symbol in self.values else symbol
-                 for name, symbol in self.symbols.items()}  # constant parameters folded in as they are parsed
+        if self._names is None:  # constant parameters folded in as they are parsed
+            self._names = {name: self._named(symbol) for name, symbol in self.symbols.items()}
         try:
-            folded = parse(value, dict(names, **(extra or {})))
+            folded = parse(value, self._names | extra if extra else self._names)
         except ExpressionError as exc:
             raise node.error(str(exc)) from None
         if folded.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import re
+from collections import Counter
 import warnings
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from ..spec.expressions import MAX_MAGNITUDE
 from ..spec.files import read_input
 
 MAX_CSV_BYTES = 64 << 20
+MAX_COLUMNS = 4096  # a 32-joint model's log or jets: a few hundred
 _NUMPY_ROW = re.compile(r"at row (\d+), column (\d+)")
 
 
@@ -66,8 +68,10 @@ def read_annotated(path: Path) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
     line, _, rest = data.partition(b"\n")
     first = line.decode("utf-8", errors="replace")
     header = [name.strip() for name in first.split(",")]
+    if len(header) > MAX_COLUMNS:
+        raise UserError(f"{path}:{1 + skipped}: {len(header)} columns; at most {MAX_COLUMNS}")
     data = _numbers(path, io.BytesIO(rest), header, skipped)
-    duplicate = sorted({name for name in header if header.count(name) > 1})
+    duplicate = sorted(name for name, count in Counter(header).items() if count > 1)
     if duplicate or "" in header:
         what = f"the column name '{duplicate[0][:40]}' twice" if duplicate else "an empty column name"
         raise UserError(f"{path}:{1 + skipped}: the header has {what}; every column needs a name of its own")

@@ -8,8 +8,10 @@ them to model files and finds what no file-by-file hook sees:
   any other YAML there (an experiment, a CI file) is skipped with a note;
 - a file under `<root>/<dir>/` stands for the model `<models>/<source>`, `source` being the model
   file its manifest.json names;
-- every `<root>/<dir>/` whose manifest names a model file that does not exist is an orphan: a
-  problem (the output of a deleted model is stale by definition), whether or not it changed.
+- every `<root>/<dir>/` that is no current build of a model is a problem, whether or not it changed:
+  one without a vsagen manifest, one whose manifest is another model's (a copy under another name,
+  which no check would compile or compare), one whose model file does not exist (the output of a
+  deleted model is stale by definition).
 
 Nothing is compiled or loaded here; each file is read within a size limit, as the spec stage reads.
 """
@@ -45,16 +47,35 @@ def _is_model_file(path: Path) -> bool:
     return document.is_mapping() and any(key.value == "family" for key, _ in document.raw.value)
 
 
-def _source(output: Path) -> str | None:
-    """The model file name the manifest of an output directory names (None without a readable one)."""
+def _build_of(output: Path) -> tuple[str, str] | None:
+    """(model name, model file name) the manifest of an output directory names (None without a readable one)."""
     manifest = output / "manifest.json"
     if not manifest.is_file() or manifest.is_symlink():
         return None
     try:
-        source = json.loads(read_input(manifest, MAX_FILE, "manifest")).get("source")
+        data = json.loads(read_input(manifest, MAX_FILE, "manifest"))
+        source, model = data.get("source"), data.get("model")
     except (UserError, ValueError, AttributeError):
         return None
-    return source if isinstance(source, str) and source and Path(source).name == source else None
+    if not (isinstance(source, str) and source and Path(source).name == source and isinstance(model, str)):
+        return None
+    return model, source
+
+
+def _problem(output: Path, models: Path) -> str | None:
+    """Why a directory under the root is no current build of a model file: no manifest; built under
+    another name than its model's (a copy, which nothing would check); its model file deleted."""
+    build = _build_of(output)
+    if build is None:
+        return f"{output}: no vsagen manifest.json: not the build of a model (remove it, or build into it)"
+    model, source = build
+    if output.name != model:
+        return (f"{output}: its manifest is that of {model} (built from {models / source}), whose build is "
+                f"{output.parent / model}; a copy under another name is checked by nothing: remove it")
+    if not (models / source).is_file():
+        return (f"{output}: built from {models / source}, which does not exist (a deleted model's output: delete "
+                f"{output} too, or restore the model)")
+    return None
 
 
 def _inside(path: Path, directory: Path) -> Path | None:
@@ -79,15 +100,11 @@ def changed_models(paths: list[str], models: Path, root: Path) -> ChangedModels:
             else:
                 skipped.append(f"{name}: not a model file (no top-level 'family'), skipped")
         elif in_root is not None and len(in_root.parts) >= 2:
-            source = _source(root / in_root.parts[0])
-            if source is not None and (models / source).is_file():
-                found[models / source] = None
+            build = _build_of(root / in_root.parts[0])
+            if build is not None and _problem(root / in_root.parts[0], models) is None:
+                found[models / build[1]] = None
         else:
             skipped.append(f"{name}: neither a model file under {models} nor a build under {root}, skipped")
-    orphans = []
-    for output in sorted(root.iterdir()) if root.is_dir() else ():
-        source = _source(output) if output.is_dir() and not output.is_symlink() else None
-        if source is not None and not (models / source).is_file():
-            orphans.append(f"{output}: built from {models / source}, which does not exist (a deleted model's "
-                           f"output: delete {output} too, or restore the model)")
+    orphans = [problem for output in (sorted(root.iterdir()) if root.is_dir() else ())
+               if output.is_dir() and not output.is_symlink() and (problem := _problem(output, models))]
     return ChangedModels(tuple(found), tuple(orphans), tuple(skipped))

@@ -56,6 +56,13 @@ def _regular(path: Path) -> bool:
         return False
 
 
+DIFF_LINE = 200  # characters of a diff line shown (a .casadi file is one line of 20 kB)
+
+
+def _shortened(line: str) -> str:
+    return line if len(line) <= DIFF_LINE else f"{line[:DIFF_LINE]}… ({len(line) - DIFF_LINE} more characters)"
+
+
 def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> CheckResult:
     """Byte-for-byte comparison, with a diff and the command that fixes a difference. Only regular
     files are read, at most one byte past the expected length: a symbolic link, a device or a FIFO
@@ -87,7 +94,7 @@ def stale_check(rendered: RenderedOutput, directory: Path, model_path: str) -> C
             diff = difflib.unified_diff(
                 actual.decode("utf-8", "replace").splitlines(), expected[filename].splitlines(),
                 f"{directory / filename} (committed)", f"{filename} (regenerated)", lineterm="", n=1)
-            diffs.extend(printable(line) for line in list(diff)[:40])  # committed text is untrusted
+            diffs.extend(_shortened(printable(line)) for line in list(diff)[:40])  # committed text is untrusted
     if not problems:
         return CheckResult(name, True)
     return CheckResult(name, False, detail="; ".join(problems) + f". {fix}\n" + "\n".join(diffs))

@@ -2,6 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
+
+MAX_SEED = 2 ** 63 - 1
+
+
+def seed(text: str) -> int:
+    """A seed option (numpy's generators take 0 to 2^63 - 1): a value outside is a usage error (exit 2)."""
+    value = int(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2^63 - 1], got {value}")
+    return value
+
 
 def add_identify_arguments(parser):
     parser.add_argument("model")
@@ -12,7 +24,7 @@ def add_identify_arguments(parser):
                         "default 7; more for noisy logs)")
     parser.add_argument("--noise", action="append", default=[], metavar="BLOCK=STD[,STD...]",
                         help="add Gaussian noise to a logged state block first (a sensitivity study), e.g. q=1e-5")
-    parser.add_argument("--seed", type=int, default=0, help="seed of --noise")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of --noise")
     parser.add_argument("--force", action="store_true", help="overwrite an existing snippet")
     return parser
 
@@ -23,6 +35,6 @@ def add_excite_arguments(parser):
     parser.add_argument("--harmonics", type=int, default=5, help="of the Fourier series (default 5)")
     parser.add_argument("--period", type=float, default=10.0, help="s, of the fundamental (default 10)")
     parser.add_argument("--periods", type=int, default=2, help="periods after the fade-in (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="of the optimizer's start")
+    parser.add_argument("--seed", type=seed, default=0, help="of the optimizer's start")
     parser.add_argument("--force", action="store_true", help="overwrite an existing file")
     return parser

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..identification.arguments import seed
+
 MAX_SAMPLES = 100_000
 
 
@@ -10,7 +12,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--law", action="append", metavar="LAW", help="a law of the model, or all (default: all)")
     parser.add_argument("--samples", type=int, default=100, help="plants: the corners of the uncertainty box "
                         "first, then uniform draws (default 100)")
-    parser.add_argument("--seed", type=int, default=0, help="of the draws and each plant's noise (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="of the draws and each plant's noise (default 0)")
     parser.add_argument("--uncertainty", metavar="KEY=VALUE,...", help="over the model's uncertainty section, e.g. "
                         "mass=0.2,stiffness=0.1,params.m2=1.2:1.8")
     parser.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786); default "

@@ -39,8 +39,7 @@ OUTPUTS = ("_robustness.json", "_robustness.txt", "_robustness_runs.csv", "_robu
 
 def _counts(args, steps: int) -> None:
     for option, value, low, high in (("--samples", args.samples, 1, MAX_SAMPLES), ("--batch", args.batch, 1, 10_000),
-                                     ("--workers", args.workers, 1, 1024), ("--substeps", args.substeps, 1,
-                                                                           MAX_SUBSTEPS), ("--seed", args.seed, 0, 2 ** 63 - 1)):
+                                     ("--workers", args.workers, 1, 1024), ("--substeps", args.substeps, 1, MAX_SUBSTEPS)):
         if value is not None and not low <= value <= high:
             raise UserError(f"option {option}: must be in [{low}, {high}], found {value}")
     if args.samples * steps > MAX_SAMPLE_STEPS:
