@@ -29,7 +29,7 @@ from vsagen.spec.limits import Limit
 from vsagen.tools.closed_loop.compiled import ClosedLoop, compile_source
 from vsagen.tools.closed_loop.harness import as_plant, harness_source, layout
 from vsagen.tools.simulate.c_loop import c_loop, law_rows, run_c
-from vsagen.tools.simulate.command import _law
+from vsagen.tools.simulate.command import law_model
 from vsagen.tools.simulate.loop import prepare, run
 from vsagen.tools.simulate.plant import mismatched_plant
 from vsagen.verify.ccompile import Library, compile_shared
@@ -50,7 +50,7 @@ def nominal(name: str):
     experiment = base.with_options(duration=min(DURATION, base.duration))
     if experiment.compensate_load and not spec.compensate_load:  # as simulate derives it for the run
         model = build_model(dataclasses.replace(spec, compensate_load=True))
-    return _law(model, experiment.rate, False, False), experiment
+    return law_model(model, experiment.rate, False, False), experiment
 
 
 def compiled(name: str, model, tmp_path_factory):
