@@ -63,7 +63,7 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     """`loop.run` with the loop in C; `substeps` RK4 steps per sample (default `steps.default_substeps`
     at the plant's fastest mode at the initial state); `optimize` the compiler's level."""
     setup = prepare(model, experiment, library, plant_model)
-    controller, spec, steps = setup.controller, model.spec, setup.steps
+    controller, steps = setup.controller, setup.steps
     loop, plant = c_loop(model, library, rendered, setup, optimize)
     lay = loop.layout
     dt = 1.0 / experiment.rate
