@@ -12,7 +12,6 @@ import pytest
 import yaml
 from conftest import ROOT
 from oracles import pinocchio, robots_dir
-from test_bad_input import mutate
 from vsagen.cli import main
 from vsagen.families.modes import modal_analysis
 from vsagen.spec.control import RATE_PHASE
