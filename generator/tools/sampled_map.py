@@ -1,0 +1,151 @@
+"""The sampled closed loop as a discrete map over one period T, with its exact Jacobian (DESIGN 9.5).
+
+The firmware's loop at rest: at t_k the law reads the plant state x_k (and, with a dynamic
+compensator, its own states ξ_k), the reference held constant at an equilibrium (the order-0 jets
+y_d, every higher derivative zero) and the controller's nominal parameters p_c; its output is held
+over [t_k, t_k + T) (zero-order hold) while the plant, the model's dynamics at the plant's parameter
+vector p_plant (`spec.perturbation`: every uncertain quantity an entry), moves:
+
+    u_k       = c(x_k ⊕ ξ_k, y_d, p_c)                     (`controller`, or `computed_torque`)
+    (w_k, ξ_{k+1}) = compensator_step(x_k ⊕ ξ_k, u_k, T, p_c)   (with a dynamic compensator; else w_k = u_k)
+    x_{k+1}   = Φ_T(x_k, w_k, p_plant)                     (RK4, N substeps of h = T / N)
+
+so z_{k+1} = F(z_k; y_d, p_plant) with z = x ⊕ ξ. F is composed in CasADi MX from the generated
+functions, and its Jacobian ∂F/∂z is exact (algorithmic differentiation through the N substeps).
+N is chosen from the plant's fastest mode, N = ⌈ω_max T / h_ω⌉ with ω_max = max |λ(∂f/∂x)| at the
+point and h_ω = `STEP_OMEGA` (ω_max h ≤ 0.25: RK4's relative error per substep about (ω h)^5/120
+< 1e-5); one map is built per N that occurs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..errors import UserError
+from ..families.load import LOAD_INPUT
+from ..families.model import BuiltModel
+from ..spec.outputs import PARAMS
+
+STEP_OMEGA = 0.25  # ω_max h of an RK4 substep
+LAWS = ("controller", "computed_torque")
+
+
+def law_name(model: BuiltModel) -> str:
+    """The generated law the firmware runs: `controller` (the sampled law where the model has a control
+    rate), else `computed_torque` (a rigid model)."""
+    law = next((name for name in LAWS if model.has(name)), None)
+    if law is None:
+        raise UserError(f"{model.spec.name}: no control law (controller or computed_torque) to analyse")
+    return law
+
+
+def _call(function: ca.Function, args: list, p) -> list:
+    """`function` at `args`, with the parameter vector p as its last input where it takes one."""
+    return function.call(args + [p] if function.n_in() > len(args) else args)
+
+
+@dataclass
+class SampledMap:
+    """F(z; y_d, p_plant) and ∂F/∂z for a model's law against a plant (see the module)."""
+
+    model: BuiltModel
+    dynamics: ca.Function  # ẋ = f(x, w, p_plant): the plant
+    period: float
+    jets: tuple[tuple[str, int], ...]  # the law's order-0 jet inputs (name, size), stacked in y_d
+    p_control: np.ndarray
+    maps: dict = field(default_factory=dict)  # N → the CasADi map (z, y_d, p_plant) → (z_next, J)
+
+    def __post_init__(self) -> None:
+        x, w = (ca.SX.sym(name, self.dynamics.size1_in(k)) for k, name in enumerate("xw"))
+        p = ca.SX.sym("p", self.n_plant)
+        dx = _call(self.dynamics, [x, w], p)[0]
+        self.plant_jacobian = ca.Function("plant_jacobian", [x, w, p], [ca.jacobian(dx, x)])
+        self.control = self._control()
+
+    @property
+    def nx(self) -> int:
+        """Plant states."""
+        return self.dynamics.size1_in(0)
+
+    @property
+    def n_plant(self) -> int:
+        """Entries of p_plant."""
+        return self.dynamics.size1_in(2) if self.dynamics.n_in() > 2 else 0
+
+    @property
+    def nz(self) -> int:
+        """Loop states z = x ⊕ ξ."""
+        return sum(b.size for b in dict(self.model.layout)["x"]) if self.has_compensator else self.nx
+
+    @property
+    def has_compensator(self) -> bool:
+        return self.model.has("compensator_step")
+
+    def _control(self) -> ca.Function:
+        """(z, y_d) → (w, ξ_next): the law and, with a compensator, its step (ξ_next empty without one)."""
+        model, n = self.model, self.model.spec.n
+        z = ca.MX.sym("z", self.nz)
+        y_d = ca.MX.sym("y_d", sum(size for _, size in self.jets))
+        p_c = ca.DM(self.p_control)
+        law = law_name(model)
+        offsets = np.cumsum([0] + [size for _, size in self.jets])
+        given = {"x": z, "q": z[:n], "dq": z[n:2 * n], LOAD_INPUT: ca.DM.zeros(n, 1)}
+        given |= {name: y_d[offsets[k]:offsets[k + 1]] for k, (name, _) in enumerate(self.jets)}
+        args = []
+        for name, size, _ in model.generated(law).inputs:
+            if name not in given and name not in model.jet_positions and name != PARAMS:
+                raise UserError(f"{model.spec.name}: the margins cannot feed the input '{name}' of {law}")
+            if name != PARAMS:  # a higher derivative of the constant reference: zero
+                args.append(given.get(name, ca.DM.zeros(size, 1)))
+        u = _call(model.function(law), args, p_c)[0]
+        if not self.has_compensator:
+            return ca.Function("control", [z, y_d], [u, ca.MX(0, 1)])
+        w, xi_next = _call(model.function("compensator_step"), [z, u, ca.DM(self.period)], p_c)
+        return ca.Function("control", [z, y_d], [w, xi_next])
+
+    def substeps(self, z: np.ndarray, w: np.ndarray, p_plant: np.ndarray) -> int:
+        """N = ⌈ω_max T / STEP_OMEGA⌉ at the plant state of z with input w."""
+        a = np.array(self.plant_jacobian(z[:self.nx], w, p_plant))
+        omega = float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
+        if not math.isfinite(omega):
+            raise FloatingPointError("the plant's Jacobian is not finite")
+        return max(1, math.ceil(omega * self.period / STEP_OMEGA))
+
+    def _map(self, substeps: int) -> ca.Function:
+        """(z, y_d, p_plant) → (F(z), ∂F/∂z) with N = `substeps` RK4 steps over T."""
+        if substeps not in self.maps:
+            z = ca.MX.sym("z", self.nz)
+            y_d = ca.MX.sym("y_d", self.control.size1_in(1))
+            p_plant = ca.MX.sym("p_plant", self.n_plant)
+            w, xi_next = self.control(z, y_d)
+            x, h = z[:self.nx], self.period / substeps
+            for _ in range(substeps):
+                x = _rk4(self.dynamics, x, w, p_plant, h)
+            z_next = ca.vertcat(x, xi_next)
+            self.maps[substeps] = ca.Function(f"loop_{substeps}", [z, y_d, p_plant],
+                                              [z_next, ca.jacobian(z_next, z)])
+        return self.maps[substeps]
+
+    def evaluate(self, z: np.ndarray, y_d: np.ndarray, p_plant: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(F(z), ∂F/∂z) with the substeps the plant needs at z (FloatingPointError where not finite)."""
+        w = np.array(self.control(z, y_d)[0]).ravel()
+        if not np.all(np.isfinite(w)):
+            raise FloatingPointError("the law's output is not finite")
+        z_next, jacobian = (np.array(v) for v in self._map(self.substeps(z, w, p_plant))(z, y_d, p_plant))
+        z_next = z_next.ravel()
+        if not (np.all(np.isfinite(z_next)) and np.all(np.isfinite(jacobian))):
+            raise FloatingPointError("the closed loop's map is not finite")
+        return z_next, jacobian
+
+
+def _rk4(f: ca.Function, x, w, p, h: float):
+    """One classical Runge-Kutta step of ẋ = f(x, w, p) with w held."""
+    k1 = _call(f, [x, w], p)[0]
+    k2 = _call(f, [x + (h / 2) * k1, w], p)[0]
+    k3 = _call(f, [x + (h / 2) * k2, w], p)[0]
+    k4 = _call(f, [x + h * k3, w], p)[0]
+    return x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
