@@ -10,17 +10,17 @@ vector p_plant (`spec.perturbation`: every uncertain quantity an entry), moves:
     (w_k, ξ_{k+1}) = compensator_step(x_k ⊕ ξ_k, u_k, T, p_c)   (with a dynamic compensator; else w_k = u_k)
     x_{k+1}   = Φ_T(x_k, w_k, p_plant)                     (RK4, N substeps of h = T / N)
 
-so z_{k+1} = F(z_k; y_d, p_plant) with z = x ⊕ ξ. F is composed in CasADi MX from the generated
-functions, and its Jacobian ∂F/∂z is exact (algorithmic differentiation through the N substeps).
-N is chosen from the plant's fastest mode, N = ⌈ω_max T / h_ω⌉ with ω_max = max |λ(∂f/∂x)| at the
-point and h_ω = `STEP_OMEGA` (ω_max h ≤ 0.25: RK4's relative error per substep about (ω h)^5/120
-< 1e-5); one map is built per N that occurs.
+so z_{k+1} = F(z_k; y_d, p_plant) with z = x ⊕ ξ. Its Jacobian ∂F/∂z is exact: CasADi differentiates
+the law (with the compensator) and one RK4 substep algorithmically, and the N substeps' Jacobians
+chain. N is chosen from the plant's fastest mode, N = ⌈ω_max T / h_ω⌉ with ω_max = max |λ(∂f/∂x)| at
+the point and h_ω = `STEP_OMEGA` (ω_max h ≤ 0.25: RK4's relative error per substep about
+(ω h)^5/120 < 1e-5).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -31,6 +31,7 @@ from ..families.model import BuiltModel
 from ..spec.outputs import PARAMS
 
 STEP_OMEGA = 0.25  # ω_max h of an RK4 substep
+MAX_SUBSTEPS = 1000  # beyond: the plant is too stiff to be the robot (the loop counts as unstable)
 LAWS = ("controller", "computed_torque")
 
 
@@ -57,7 +58,7 @@ class SampledMap:
     period: float
     jets: tuple[tuple[str, int], ...]  # the law's order-0 jet inputs (name, size), stacked in y_d
     p_control: np.ndarray
-    maps: dict = field(default_factory=dict)  # N → the CasADi map (z, y_d, p_plant) → (z_next, J)
+    jacobians: ca.Function | None = None  # the law's and compensator's Jacobians, built on first use
 
     def __post_init__(self) -> None:
         x, w = (ca.SX.sym(name, self.dynamics.size1_in(k)) for k, name in enumerate("xw"))
@@ -65,6 +66,7 @@ class SampledMap:
         dx = _call(self.dynamics, [x, w], p)[0]
         self.plant_jacobian = ca.Function("plant_jacobian", [x, w, p], [ca.jacobian(dx, x)])
         self.control = self._control()
+        self.step = self._step()
 
     @property
     def nx(self) -> int:
@@ -113,33 +115,47 @@ class SampledMap:
         omega = float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
         if not math.isfinite(omega):
             raise FloatingPointError("the plant's Jacobian is not finite")
-        return max(1, math.ceil(omega * self.period / STEP_OMEGA))
+        substeps = max(1, math.ceil(omega * self.period / STEP_OMEGA))
+        if substeps > MAX_SUBSTEPS:
+            raise FloatingPointError(f"the plant's fastest mode {omega:.3g} rad/s needs more than {MAX_SUBSTEPS} substeps")
+        return substeps
 
-    def _map(self, substeps: int) -> ca.Function:
-        """(z, y_d, p_plant) → (F(z), ∂F/∂z) with N = `substeps` RK4 steps over T."""
-        if substeps not in self.maps:
-            z = ca.MX.sym("z", self.nz)
-            y_d = ca.MX.sym("y_d", self.control.size1_in(1))
-            p_plant = ca.MX.sym("p_plant", self.n_plant)
-            w, xi_next = self.control(z, y_d)
-            x, h = z[:self.nx], self.period / substeps
-            for _ in range(substeps):
-                x = _rk4(self.dynamics, x, w, p_plant, h)
-            z_next = ca.vertcat(x, xi_next)
-            self.maps[substeps] = ca.Function(f"loop_{substeps}", [z, y_d, p_plant],
-                                              [z_next, ca.jacobian(z_next, z)])
-        return self.maps[substeps]
+    def _step(self) -> ca.Function:
+        """(x, w, p_plant, h) → (x⁺, ∂x⁺/∂x, ∂x⁺/∂w): one RK4 substep and its exact Jacobians."""
+        x, w = ca.MX.sym("x", self.nx), ca.MX.sym("w", self.dynamics.size1_in(1))
+        p, h = ca.MX.sym("p", self.n_plant), ca.MX.sym("h")
+        x_next = _rk4(self.dynamics, x, w, p, h)
+        return ca.Function("substep", [x, w, p, h], [x_next, ca.jacobian(x_next, x), ca.jacobian(x_next, w)])
 
-    def evaluate(self, z: np.ndarray, y_d: np.ndarray, p_plant: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(F(z), ∂F/∂z) with the substeps the plant needs at z (FloatingPointError where not finite)."""
-        w = np.array(self.control(z, y_d)[0]).ravel()
+    def evaluate(self, z: np.ndarray, y_d: np.ndarray, p_plant: np.ndarray,
+                 substeps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(F(z), ∂F/∂z) with N = `substeps` (default what the plant needs at z; FloatingPointError where not
+        finite). The substeps' Jacobians chain: ∂x_N/∂z = A_N ⋯ A_1 [I 0] + Σ_j A_N ⋯ A_(j+1) B_j ∂w/∂z."""
+        if self.jacobians is None:
+            self.jacobians = self._jacobians()
+        w, xi_next, dw, dxi = (np.array(v) for v in self.jacobians(z, y_d))
+        w = w.ravel()
         if not np.all(np.isfinite(w)):
             raise FloatingPointError("the law's output is not finite")
-        z_next, jacobian = (np.array(v) for v in self._map(self.substeps(z, w, p_plant))(z, y_d, p_plant))
-        z_next = z_next.ravel()
+        substeps = substeps or self.substeps(z, w, p_plant)
+        x, h = z[:self.nx], self.period / substeps
+        j_x, j_w = np.eye(self.nx), np.zeros((self.nx, len(w)))
+        for _ in range(substeps):
+            x, a, b = (np.array(v) for v in self.step(x, w, p_plant, h))
+            x = x.ravel()
+            j_x, j_w = a @ j_x, a @ j_w + b
+        lift = np.eye(self.nx, self.nz)  # ∂x/∂z
+        z_next = np.concatenate([x, xi_next.ravel()])
+        jacobian = np.vstack([j_x @ lift + j_w @ dw, dxi]) if self.has_compensator else j_x + j_w @ dw
         if not (np.all(np.isfinite(z_next)) and np.all(np.isfinite(jacobian))):
             raise FloatingPointError("the closed loop's map is not finite")
         return z_next, jacobian
+
+    def _jacobians(self) -> ca.Function:
+        """(z, y_d) → (w, ξ_next, ∂w/∂z, ∂ξ_next/∂z)."""
+        z, y_d = ca.MX.sym("z", self.nz), ca.MX.sym("y_d", self.control.size1_in(1))
+        w, xi_next = self.control(z, y_d)
+        return ca.Function("control_jacobians", [z, y_d], [w, xi_next, ca.jacobian(w, z), ca.jacobian(xi_next, z)])
 
 
 def _rk4(f: ca.Function, x, w, p, h: float):
