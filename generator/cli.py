@@ -105,7 +105,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     if args.uncertainty is not None:  # validated before the build
         overrides = parse_uncertainty_option(args.uncertainty)
         spec = dataclasses.replace(spec, uncertainty=merge_uncertainty(spec, overrides))
-    print(describe(build_model(spec)))
+    model = build_model(spec)
+    print(describe(model))
+    if args.margins:
+        from .tools.margins import margin_lines
+        print("\n".join(margin_lines(model)))
     return 0
 
 
@@ -219,6 +223,9 @@ def parser() -> argparse.ArgumentParser:
     info.add_argument("--uncertainty", metavar="KEY=VALUE,...", help="override the model's uncertainty section, "
                       "e.g. mass=0.2,stiffness=0.1,params.m2=1.2:1.8 (relative half-widths; com in m; an interval "
                       "LO:HI per runtime parameter), and print the result")
+    info.add_argument("--margins", action="store_true", help="also the law's stability margins: per uncertain "
+                      "quantity the factor range keeping the linearized sampled loop stable at the experiment's rest "
+                      "configurations (eigenvalues and bisection, no simulation; seconds: 9 s on panda_elastic)")
     info.set_defaults(run=cmd_info)
     from .tools.simulate.arguments import add_arguments
     simulate = sub.add_parser("simulate", help="closed loop: the generated C controller against an accurately "

@@ -140,10 +140,13 @@ def quantities(plant: PlantSpec) -> tuple[Quantity, ...]:
 class LoopAnalysis:
     """The sampled loop of a model's law against its uncertain plant: fixed points, their stability, margins."""
 
-    def __init__(self, model: BuiltModel, experiment: Experiment):
+    def __init__(self, model: BuiltModel, experiment: Experiment, uncertain: bool = True):
+        """`uncertain`: the plant with every uncertain quantity an entry of p_plant (its own build), else
+        the model's own plant (p_plant = the runtime parameters: the nominal loop only)."""
         spec = model.spec
-        self.plant = uncertain_plant_spec(spec, Uncertainty(**{key: 0.5 for key in applicable(spec)}))
-        plant_model = build_model(self.plant.spec)  # its dynamics with p_plant (the widths only set bounds)
+        widths = {key: 0.5 for key in applicable(spec)} if uncertain else {}  # (the widths only set bounds)
+        self.plant = uncertain_plant_spec(spec, Uncertainty(**widths))
+        plant_model = build_model(self.plant.spec) if uncertain else model
         self.law = law_name(model)
         self.period = 1.0 / (spec.control_rate if model.has(CONTINUOUS) else experiment.rate)
         jets = tuple((name, size) for name, size, _ in model.generated(self.law).inputs
@@ -222,15 +225,15 @@ class LoopAnalysis:
                 (1 + self.edge(quantity.direction, up)) * quantity.unit)
 
 
-def loop_analysis(model: BuiltModel, experiment: Experiment | None = None) -> LoopAnalysis:
+def loop_analysis(model: BuiltModel, experiment: Experiment | None = None, uncertain: bool = True) -> LoopAnalysis:
     """The loop of `model`'s law at `experiment`'s rest configurations (default the model's experiment, as
-    `vsagen simulate` runs it); UserError where `refusal` says why not."""
+    `vsagen simulate` runs it; `uncertain`: see LoopAnalysis); UserError where `refusal` says why not."""
     experiment = experiment if experiment is not None else model_experiment(model)
     reason = refusal(model, experiment)
     if reason:
         raise UserError(f"{model.spec.name}: margins not computed: {reason}",
                         Location(model.spec.path or model.spec.source))
-    return LoopAnalysis(model, experiment)
+    return LoopAnalysis(model, experiment, uncertain)
 
 
 def loop_margins(model: BuiltModel, experiment: Experiment | None = None,
@@ -242,3 +245,12 @@ def loop_margins(model: BuiltModel, experiment: Experiment | None = None,
     stable = all(e.radius < 1 for e in analysis.equilibria)
     intervals = tuple((q.name, analysis.margin(q)) for q in chosen) if stable else ()
     return Margins(model.spec.name, LAW_LABELS[analysis.law], analysis.period, tuple(analysis.equilibria), intervals)
+
+
+def margin_lines(model: BuiltModel) -> list[str]:
+    """`vsagen info --margins`: the margins, or why the model has none."""
+    try:
+        return loop_margins(model).lines()
+    except UserError as exc:
+        reason = exc.message.removeprefix(f"{model.spec.name}: ").removeprefix("margins not computed: ")
+        return [f"margins: not computed: {reason}"]
