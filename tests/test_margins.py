@@ -1,5 +1,5 @@
 """Stability margins (DESIGN 9.5, `tools.margins`): the linearized sampled loop's map is the plant over
-one period (CVODES, 1e-9) with an exact Jacobian (central differences, 1e-6); planar2_elastic's mass
+one period (CVODES, 1e-9 with fine substeps) with an exact Jacobian (central differences, 1e-6); planar2_elastic's mass
 margin is where `vsagen simulate` stops settling; the nominal loop is stable at every rest
 configuration of the shipped models; margins are consistent; the refusals are messages."""
 
@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 from vsagen.cli import main
+from vsagen.errors import UserError
 from vsagen.families import build_model
 from vsagen.spec.schema import load_spec
 from vsagen.tools.margins import loop_analysis, loop_margins, margin_lines, quantities
@@ -87,8 +88,9 @@ def test_planar2_elastic_mass_margin_is_where_simulation_stops_settling(tmp_path
 
 @pytest.mark.parametrize("name", ["planar2_elastic", "planar2_vsa"])
 def test_the_map_is_the_plant_over_one_period_with_its_exact_jacobian(name):
-    """F(z) against CVODES over T with the law's (and compensator's) held output, at a perturbed plant
-    and state; ∂F/∂z against central differences (h = 1e-6)."""
+    """F(z) against CVODES (tol 1e-12) over T with the law's (and compensator's) held output, at a perturbed
+    plant and state: within RK4's error, and 1e-9 with 8 times the substeps; ∂F/∂z against central
+    differences (h = 1e-6)."""
     analysis = analysis_of(name)
     sampled, rest = analysis.sampled, analysis.equilibria[0]
     rng = np.random.default_rng(44)
@@ -99,7 +101,10 @@ def test_the_map_is_the_plant_over_one_period_with_its_exact_jacobian(name):
     plant_model = build_model(analysis.plant.spec)
     plant = build_plant(plant_model, analysis.period, 1e-12)
     x_next = plant.advance(z[:sampled.nx], w, p, np.zeros(model_of(name).spec.n))
-    assert np.abs(z_next[:sampled.nx] - x_next).max() < 1e-9 * (1 + np.abs(x_next).max())
+    scale = 1 + np.abs(x_next).max()
+    assert np.abs(z_next[:sampled.nx] - x_next).max() < 1e-5 * scale  # RK4 at ω_max h ≤ 0.25: (ω h)^5/120
+    fine = sampled.evaluate(z, rest.y_d, p, 8 * sampled.substeps(z, w, p))[0]
+    assert np.abs(fine[:sampled.nx] - x_next).max() < 1e-9 * scale  # its error falls as h^4
     h = 1e-6
     columns = [(sampled.evaluate(z + h * e, rest.y_d, p)[0] - sampled.evaluate(z - h * e, rest.y_d, p)[0]) / (2 * h)
                for e in np.eye(len(z))]
@@ -111,13 +116,14 @@ NOMINAL = ["link1_elastic", "planar2_elastic", "planar2_elastic_cubic", "planar2
            "planar2_closed_form", "planar2_point_masses", "planar2_vsa", "planar2_vsa_damped",
            "planar2_vsa_second_order", "planar2_vsa_complete", "planar2_antagonistic_cubic",
            "planar2_antagonistic_quadratic", "planar2_antagonistic_viscous", "planar2_antagonistic_complete",
-           "planar3_mixed", "ur5_elastic"]
+           "planar3_mixed", "ur5_elastic", "panda_elastic", "panda_elastic_complete", "panda_elastic_friction",
+           "panda_elastic_task", "panda_mixed", "panda_rigid", "panda_vsa"]
 
 
 @pytest.mark.parametrize("name", NOMINAL)
 def test_the_nominal_loop_is_stable_at_every_rest_configuration(name):
-    """Every family (the Panda models measured in the README: 9-15 s each): ρ < 1 at the experiment's rest
-    configurations, the fixed point the rest state the simulation starts from."""
+    """Every shipped model with a law but the load-compensating one (refused below): ρ < 1 at the
+    experiment's rest configurations, the fixed point the rest state the simulation starts from."""
     analysis = loop_analysis(model_of(name), uncertain=False)
     assert analysis.equilibria
     for rest in analysis.equilibria:
@@ -155,3 +161,16 @@ def test_info_prints_the_margins_and_refuses_in_a_line(capsys):
     assert "margins" not in capsys.readouterr().out
     (line,) = margin_lines(model_of("planar2_antagonistic_exponential"))
     assert line.startswith("margins: not computed: the load-compensating law's momentum observer")
+
+
+def test_declared_outputs_without_an_experiment_are_refused(tmp_path):
+    text = (MODELS / "planar2_elastic_tip.yaml").read_text(encoding="utf-8")
+    path = tmp_path / "tip.yaml"
+    path.write_text(text[:text.index("\nexperiment:")] + "\n", encoding="utf-8")
+    model = build_model(load_spec(path))
+    (line,) = margin_lines(model)
+    assert line == ("margins: not computed: a model with declared outputs needs an experiment whose references "
+                    "give its equilibria")
+    with pytest.raises(UserError) as caught:
+        loop_margins(model)
+    assert caught.value.location is not None and caught.value.location.file.endswith("tip.yaml")

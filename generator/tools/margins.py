@@ -98,14 +98,14 @@ class Margins:
             "inside the unit circle; com: the centre-of-mass vectors; params: values; 0.1 and 2 are the caps)"]
 
 
-def refusal(model: BuiltModel, experiment: Experiment | None) -> str | None:
+def refusal(model: BuiltModel, experiment: Experiment) -> str | None:
     """Why the margins of `model` cannot be computed (None: they can)."""
     spec = model.spec
     if not any(model.has(name) for name in LAW_LABELS):
         return "the model has no control law"
     if spec.compensate_load:
         return "the load-compensating law's momentum observer is not part of the linearized loop yet"
-    if spec.outputs and experiment is None:
+    if spec.outputs and not experiment.references:
         return "a model with declared outputs needs an experiment whose references give its equilibria"
     if not applicable(spec) and not spec.runtime_parameters:
         return "the model has no uncertain quantity (no links, springs, motors or runtime parameters)"

@@ -29,10 +29,11 @@ class RestState:
     x0: np.ndarray
 
 
-def model_experiment(model: BuiltModel) -> Experiment | None:
-    """The experiment `vsagen simulate` runs by default: the model's, else the family's default."""
+def model_experiment(model: BuiltModel) -> Experiment:
+    """The experiment `vsagen simulate` runs by default: the model's, else the family's default (a move of
+    q: no reference for declared outputs)."""
     spec = model.spec
-    if spec.experiment is not None or spec.outputs:
+    if spec.experiment is not None:
         return spec.experiment
     return experiments.default(spec.family, spec.n, dict(spec.ranges),
                                spec.joints("vsa") if spec.transmissions else None)

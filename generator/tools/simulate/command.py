@@ -20,6 +20,7 @@ from ...families.sampled import CONTINUOUS, continuous_only, with_sampled_contro
 from ...progress import bar
 from ...spec import experiment as experiments
 from ...spec.schema import load_spec, physical_runtime_values
+from ..rest_states import model_experiment
 from .arguments import from_arguments, rates
 from .controller import committed_note, compile_library
 from .loop import run
@@ -91,8 +92,7 @@ def _setup(args):
                         Location(spec.path or spec.source),
                         "Add an 'experiment' section (reference: <output>: initial, moves, sine; guess: q) or "
                         "give one with --experiment FILE.")
-    base = spec.experiment or experiments.default(spec.family, spec.n, ranges,
-                                                  spec.joints("vsa") if spec.transmissions else None)
+    base = model_experiment(model)
     runtime = spec.runtime_names
     experiment = from_arguments(args, base, spec, runtime, ranges, {b.name: b.size for b in dict(model.layout)["x"]})
     physical_runtime_values(Path(args.model), dict(experiment.plant_parameters),
