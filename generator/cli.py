@@ -225,7 +225,7 @@ def parser() -> argparse.ArgumentParser:
                       "LO:HI per runtime parameter), and print the result")
     info.add_argument("--margins", action="store_true", help="also the law's stability margins: per uncertain "
                       "quantity the factor range keeping the linearized sampled loop stable at the experiment's rest "
-                      "configurations (eigenvalues and bisection, no simulation; seconds: 9 s on panda_elastic)")
+                      "configurations (eigenvalues and bisection, no simulation; seconds: 12 s on panda_elastic)")
     info.set_defaults(run=cmd_info)
     from .tools.simulate.arguments import add_arguments
     simulate = sub.add_parser("simulate", help="closed loop: the generated C controller against an accurately "

@@ -146,11 +146,12 @@ def test_margins_are_consistent():
             delta = abs(bound / quantity.unit - 1)
             cap = quantity.caps[sign > 0]
             assert analysis.stable(analysis.nominal + sign * delta * quantity.direction) is not None
-            if delta < cap:
-                beyond = analysis.nominal + sign * (delta + 2e-3) * quantity.direction
+            if delta < cap:  # (the bisection's last step: at most 2 % of δ, at least 1e-4)
+                beyond = analysis.nominal + sign * max(1.02 * delta, delta + 1e-4) * quantity.direction
                 assert analysis.stable(beyond) is None
     assert 0.75 <= dict(margins.intervals)["params.m2"][0] < 1.5 < dict(margins.intervals)["params.m2"][1] <= 2.25
-    assert margins.as_dict() == {"feedback_linearization": {name: list(v) for name, v in margins.intervals}}
+    assert margins.as_dict() == {"feedback_linearization": {name: [round(lo, 5), round(hi, 5)]
+                                                            for name, (lo, hi) in margins.intervals}}
 
 
 def test_info_prints_the_margins_and_refuses_in_a_line(capsys):

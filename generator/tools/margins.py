@@ -9,8 +9,8 @@ they oscillate about) at t = 0 and at the end of their last move (one when these
 held constant (`tools.rest_states`). Under a perturbed plant the loop's fixed point moves (gravity is no longer cancelled
 exactly): it is found by Newton's method on F(z) − z = 0 with the exact Jacobian J = ∂F/∂z, from the
 fixed point of the nearest plant already solved, and the loop is stable there when the spectral
-radius ρ(J) < 1 (no fixed point found, one with q outside the model's `ranges.q`, or a non-finite
-map: unstable). The fixed point may move far: on the Panda a 2 % mass error moves the wrist by
+radius ρ(J) < 1 (no fixed point found, one with q outside the model's `ranges.q`, Newton's iterates
+wandering off beyond it, or a non-finite map: unstable). The fixed point may move far: on the Panda a 2 % mass error moves the wrist by
 0.9 rad at rest (its closed-loop joint stiffness is small where M and B are).
 
 Margin of a quantity Q: every entry of Q scaled by one factor 1 + δ (mass: each link's mass and
@@ -18,7 +18,7 @@ inertia; stiffness, motor_inertia, damping, friction: per joint; com: each link'
 vector c_i → (1 + δ) c_i), and a runtime parameter p alone by p → (1 + δ) p (`params.NAME`, reported
 as values of p). δ₊ = the largest δ ∈ [0, UP] with the loop stable at every equilibrium for every
 scaling in [0, δ], found by a scan in SCAN steps and bisection of the first failing step to
-TOLERANCE; δ₋ likewise downwards (δ ≤ DOWN). The margin is the interval of factors [1 − δ₋, 1 + δ₊]
+2 % of δ (at least 1e-4); δ₋ likewise downwards (δ ≤ DOWN). The margin is the interval of factors [1 − δ₋, 1 + δ₊]
 (a bound equal to its cap, 0.1 or 2, means "at least"; a runtime parameter: the checked range
 [0.5, 1.5] of its nominal value). The margin says how much error the law tolerates: it is computed
 for every quantity the model has (`uncertainty.applicable`), whatever the widths declared.
@@ -42,9 +42,10 @@ from .rest_states import model_experiment, rest_states
 from .sampled_map import SampledMap, law_name
 
 UP, DOWN = 1.0, 0.9  # caps of δ₊ and δ₋ for factors: [0.1, 2]
-SCAN, TOLERANCE = 8, 1e-3
+SCAN = 8
+TOLERANCE, RELATIVE_TOLERANCE = 1e-4, 0.02  # the bisection stops at max(TOLERANCE, RELATIVE_TOLERANCE δ)
 NEWTON_ITERATIONS, NEWTON_TOLERANCE = 20, 1e-11
-NEWTON_REACH = 100.0  # Newton's iterates stay within this many times (1 + |z_start|) of the start
+NEWTON_REACH = 1.0  # an iterate whose q is farther than this many range widths from the range's middle: stop
 LAW_LABELS = {"controller": "feedback_linearization", "computed_torque": "computed_torque"}
 
 
@@ -84,8 +85,9 @@ class Margins:
         return all(e.radius < 1 for e in self.equilibria)
 
     def as_dict(self) -> dict:
-        """{law: {quantity: [lo, hi]}}, as `vsagen robustness --json` gives it."""
-        return {self.law: {name: [lo, hi] for name, (lo, hi) in self.intervals}}
+        """{law: {quantity: [lo, hi]}}, as `vsagen robustness --json` gives it (rounded to 1e-5: the bisection
+        is to 1e-4 at the finest)."""
+        return {self.law: {name: [round(lo, 5), round(hi, 5)] for name, (lo, hi) in self.intervals}}
 
     def lines(self) -> list[str]:
         radii = ", ".join(f"{e.radius:.4f} at t = {e.time:g} s" for e in self.equilibria)
@@ -168,7 +170,7 @@ class LoopAnalysis:
     def fixed_point(self, z: np.ndarray, y_d: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float] | None:
         """(z*, ρ(∂F/∂z at z*)) by Newton's method from z for the plant p, or None (no convergence, not
         finite, q outside the model's range)."""
-        start = z
+        n, (lo, hi) = len(self.q_range), self.q_range.T
         try:
             w = np.array(self.sampled.control(z, y_d)[0]).ravel()
             substeps = self.sampled.substeps(z, w, p)  # the plant's, at the start: fixed for the iterations
@@ -176,12 +178,11 @@ class LoopAnalysis:
                 z_next, jacobian = self.sampled.evaluate(z, y_d, p, substeps)
                 residual = z_next - z
                 if np.max(np.abs(residual)) <= NEWTON_TOLERANCE * (1 + np.max(np.abs(z))):
-                    q = z[:len(self.q_range)]
-                    inside = np.all((q >= self.q_range[:, 0]) & (q <= self.q_range[:, 1]))
+                    inside = np.all((z[:n] >= lo) & (z[:n] <= hi))
                     return (z, float(np.max(np.abs(np.linalg.eigvals(jacobian))))) if inside else None
                 z = z - np.linalg.solve(jacobian - np.eye(len(z)), residual)
-                if np.max(np.abs(z - start)) > NEWTON_REACH * (1 + np.max(np.abs(start))):
-                    return None
+                if np.any(np.abs(z[:n] - 0.5 * (lo + hi)) > NEWTON_REACH * (hi - lo)):
+                    return None  # (the iterates wander off: a fixed point, if any, far outside the range)
         except (FloatingPointError, np.linalg.LinAlgError):
             return None
         return None
@@ -194,7 +195,7 @@ class LoopAnalysis:
         return None if any(f is None or f[1] >= 1 for f in found) else [f[0] for f in found]
 
     def edge(self, direction: np.ndarray, cap: float) -> float:
-        """The largest δ ≤ cap (to TOLERANCE) with the loop stable at p_nominal + s d for all s in [0, δ]:
+        """The largest δ ≤ cap (to max(TOLERANCE, RELATIVE_TOLERANCE δ)) with the loop stable at p_nominal + s d for all s in [0, δ]:
         a scan in SCAN steps, then bisection of the first that fails, each plant from the fixed points of
         the last stable one (continuation)."""
         starts = [e.z for e in self.equilibria]
@@ -213,7 +214,7 @@ class LoopAnalysis:
             good = cap * k / SCAN
         else:
             return cap
-        while bad - good > TOLERANCE:
+        while bad - good > max(TOLERANCE, RELATIVE_TOLERANCE * bad):
             middle = 0.5 * (good + bad)
             good, bad = (middle, bad) if stable(middle) else (good, middle)
         return good

@@ -140,13 +140,14 @@ class SampledMap:
         substeps = substeps or self.substeps(z, w, p_plant)
         x, h = z[:self.nx], self.period / substeps
         j_x, j_w = np.eye(self.nx), np.zeros((self.nx, len(w)))
-        for _ in range(substeps):
-            x, a, b = (np.array(v) for v in self.step(x, w, p_plant, h))
-            x = x.ravel()
-            j_x, j_w = a @ j_x, a @ j_w + b
-        lift = np.eye(self.nx, self.nz)  # ∂x/∂z
-        z_next = np.concatenate([x, xi_next.ravel()])
-        jacobian = np.vstack([j_x @ lift + j_w @ dw, dxi]) if self.has_compensator else j_x + j_w @ dw
+        with np.errstate(over="ignore", invalid="ignore"):  # (a state far off: not finite, refused below)
+            for _ in range(substeps):
+                x, a, b = (np.array(v) for v in self.step(x, w, p_plant, h))
+                x = x.ravel()
+                j_x, j_w = a @ j_x, a @ j_w + b
+            lift = np.eye(self.nx, self.nz)  # ∂x/∂z
+            z_next = np.concatenate([x, xi_next.ravel()])
+            jacobian = np.vstack([j_x @ lift + j_w @ dw, dxi]) if self.has_compensator else j_x + j_w @ dw
         if not (np.all(np.isfinite(z_next)) and np.all(np.isfinite(jacobian))):
             raise FloatingPointError("the closed loop's map is not finite")
         return z_next, jacobian
