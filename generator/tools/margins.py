@@ -6,22 +6,24 @@ firmware runs, zero-order hold, the plant's RK4 over one period T) with the plan
 `spec.perturbation` (every uncertain quantity an entry of p_plant) and the controller at its
 nominal parameters. The equilibria: the references without their sines (the rest configurations
 they oscillate about) at t = 0 and at the end of their last move (one when these coincide), each
-held constant (`tools.rest_states`). Under a perturbed plant the loop's fixed point moves (gravity is no longer cancelled
-exactly): it is found by Newton's method on F(z) − z = 0 with the exact Jacobian J = ∂F/∂z, from the
-fixed point of the nearest plant already solved, and the loop is stable there when the spectral
-radius ρ(J) < 1 (no fixed point found, one with q outside the model's `ranges.q`, Newton's iterates
-wandering off beyond it, or a non-finite map: unstable). The fixed point may move far: on the Panda a 2 % mass error moves the wrist by
-0.9 rad at rest (its closed-loop joint stiffness is small where M and B are).
+held constant (`tools.rest_states`). Under a perturbed plant the loop's fixed point moves (gravity
+is no longer cancelled exactly): it is found by Newton's method on F(z) − z = 0 with the exact
+Jacobian J = ∂F/∂z, from the fixed point of the nearest plant already solved, and the loop is
+stable there when the spectral radius ρ(J) < 1 (unstable: no fixed point found, one with q outside
+the model's `ranges.q`, Newton's iterates wandering off beyond it, or a non-finite map). The fixed
+point may move far: on the Panda a 2 % mass error moves the wrist by 0.9 rad at rest (its
+closed-loop joint stiffness is small where M and B are).
 
 Margin of a quantity Q: every entry of Q scaled by one factor 1 + δ (mass: each link's mass and
 inertia; stiffness, motor_inertia, damping, friction: per joint; com: each link's centre-of-mass
 vector c_i → (1 + δ) c_i), and a runtime parameter p alone by p → (1 + δ) p (`params.NAME`, reported
 as values of p). δ₊ = the largest δ ∈ [0, UP] with the loop stable at every equilibrium for every
-scaling in [0, δ], found by a scan in SCAN steps and bisection of the first failing step to
-2 % of δ (at least 1e-4); δ₋ likewise downwards (δ ≤ DOWN). The margin is the interval of factors [1 − δ₋, 1 + δ₊]
-(a bound equal to its cap, 0.1 or 2, means "at least"; a runtime parameter: the checked range
-[0.5, 1.5] of its nominal value). The margin says how much error the law tolerates: it is computed
-for every quantity the model has (`uncertainty.applicable`), whatever the widths declared.
+scaling in [0, δ], found by a scan in SCAN steps and bisection of the first failing step to 2 % of
+δ (at least 1e-4); δ₋ likewise downwards (δ ≤ DOWN). The margin is the interval of factors
+[1 − δ₋, 1 + δ₊] (a bound equal to its cap, 0.1 or 2, means "at least"; a runtime parameter: the
+checked range [0.5, 1.5] of its nominal value). An instability window narrower than a scan step
+(UP / SCAN) inside the range can be missed. The margin says how much error the law tolerates: it is
+computed for every quantity the model has (`uncertainty.applicable`), whatever the widths declared.
 """
 
 from __future__ import annotations
