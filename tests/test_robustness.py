@@ -37,6 +37,8 @@ def test_a_corner_run_is_the_c_loop_of_simulate(tmp_path, capsys):
     code, figures = _figures(capsys, str(PLANAR), *STUDY, "--workers", "1", "-o", str(tmp_path / "r"))
     law = figures["laws"]["feedback_linearization"]
     assert figures["corners"] == 4 and figures["box_corners"] == 4 and figures["samples"] == 6
+    lo, hi = figures["margins"]["feedback_linearization"]["mass"]  # tools.margins: [0.1, 1.084]
+    assert list(figures["margins"]["feedback_linearization"]) == ["mass"] and lo < 1 < hi < 1.2
     assert code in (0, 1) and 0.0 < law["stable_fraction"] <= 1.0
     assert main(["simulate", str(PLANAR), "--plant", "c", "--plant-substeps", "4", "--mass-scale", "1.1", "--json",
                  "--no-plots", "--quiet", "-o", str(tmp_path / "s")]) in (0, 1)

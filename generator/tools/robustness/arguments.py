@@ -24,5 +24,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("-o", "--output", help="directory of the report and plots (default robustness/<model>/)")
     parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--no-margins", action="store_true", help="leave out the linearized margins (panda_elastic: "
+                        "about 10 s)")
     parser.add_argument("--force", action="store_true", help="replace files in the output directory vsagen did not "
                         "write")

@@ -24,11 +24,12 @@ from ...spec.perturbation import corner_count, uncertain_plant_spec, uncertainty
 from ...spec.schema import load_spec
 from ...spec.uncertainty import merge_uncertainty, parse_uncertainty_option
 from ..closed_loop.steps import MAX_SUBSTEPS
+from ..margins import loop_margins, refusal
 from ..simulate.command import law_model
 from .arguments import MAX_SAMPLES
 from .engine import client, execute
 from .job import prepare_job, runs_of
-from .report import law_figures, table, worst, write_box_plot, write_runs_csv, write_worst_plot
+from .report import law_figures, margin_text, table, worst, write_box_plot, write_runs_csv, write_worst_plot
 from .runs import execute as execute_run
 from .runs import loop_of, tracked
 
@@ -86,6 +87,19 @@ def _law_model(args, spec, experiment):
     return law_model(model, experiment.rate, False, False), _laws(args, model)
 
 
+def _margins(model, experiment, uncertainty) -> tuple[dict, str | None]:
+    """The margins of the law for the uncertain quantities (`tools.margins`), or why there are none."""
+    names = tuple(key for key in uncertainty.as_dict() if key != "params") + tuple(
+        f"params.{name}" for name, _ in uncertainty.params)
+    why = refusal(model, experiment)
+    if why is None:
+        try:
+            return loop_margins(model, experiment, names).as_dict(), None
+        except UserError as exc:
+            why = exc.message
+    return {}, why
+
+
 def robustness_command(args) -> int:
     spec, experiment, plant = _study(args)
     output = Path(args.output) if args.output else Path("robustness") / spec.name
@@ -100,11 +114,14 @@ def robustness_command(args) -> int:
         with bar(len(runs), f"robustness of {spec.name}", "run") as shown:
             outcomes, engine = execute(dask_client, engine, job, runs, args.batch, shown.advance_to)
     figures = {law: law_figures(outcomes, runs, plant.names) for law in laws}
+    margins, why = _margins(model, experiment, plant.uncertainty) if not args.no_margins else ({}, "--no-margins")
     summary = {"model": spec.name, "samples": len(runs), "seed": args.seed,
                "uncertainty": plant.uncertainty.as_dict(), "corners": sum(sample.corner for sample in samples),
                "box_corners": corner_count(plant),
-               "engine": engine.as_dict(), "substeps": job.substeps, "laws": figures}
-    text = table(spec.name, figures, len(runs), summary["engine"])
+               "engine": engine.as_dict(), "substeps": job.substeps, "laws": figures, "margins": margins}
+    if why:
+        summary["margins_not_computed"] = why
+    text = "\n".join([table(spec.name, figures, len(runs), summary["engine"])] + margin_text(margins, why))
     files = _write(output, spec.name, summary, text, {laws[0]: outcomes}, job, runs, setup.t, args.no_plots)
     write_runs_csv(output / f"{spec.name}_robustness_runs.csv", outcomes, samples, plant.names)
     summary["files"] = [str(f) for f in files] + [str(output / f"{spec.name}_robustness_runs.csv")]

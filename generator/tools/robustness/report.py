@@ -75,6 +75,17 @@ def table(model: str, figures: dict, samples: int, engine: dict) -> str:
     return "\n".join(lines)
 
 
+def margin_text(margins: dict, why: str | None) -> list[str]:
+    """The margins' lines of the report: per law and quantity the interval of factors (params: values)."""
+    if why:
+        return [f"  margins: not computed: {why}"]
+    lines = []
+    for law, intervals in margins.items():
+        lines.append(f"  margins of {law} (linearized sampled loop at the rest configurations): " + (", ".join(
+            f"{name} [{lo:.4g}, {hi:.4g}]" for name, (lo, hi) in intervals.items()) or "the nominal loop is unstable"))
+    return lines
+
+
 def write_box_plot(path: Path, model: str, outcomes: dict[str, list[Outcome]]) -> Path:
     """The stable runs' position errors after the transient, one box per law (log scale)."""
     import matplotlib
