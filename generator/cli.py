@@ -239,10 +239,9 @@ def parser() -> argparse.ArgumentParser:
     add_arguments(simulate)
     simulate.set_defaults(run=cmd_simulate)
     from .tools.robustness.arguments import add_arguments as add_robustness_arguments
-    robustness = sub.add_parser("robustness", help="Monte Carlo of the closed loop in C over the model's uncertainty "
-                                "(corners first), on Dask: stable fraction, errors, saturation, the worst plant")
-    add_robustness_arguments(robustness)
-    robustness.set_defaults(run=cmd_robustness)
+    add_robustness_arguments(sub.add_parser("robustness", help="Monte Carlo of the closed loop in C over the model's "
+                             "uncertainty (corners first), on Dask: stable fraction, errors, saturation, the worst plant")
+                             ).set_defaults(run=cmd_robustness)
     retime = sub.add_parser("retime", help="check a reference's feedforward against the model's limits and slow it "
                             "down uniformly until it fits; writes the retimed jets as CSV")
     retime.add_argument("model")

@@ -7,7 +7,7 @@ from ..identification.arguments import seed
 MAX_SAMPLES = 100_000
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser):
     parser.add_argument("model")
     parser.add_argument("--law", action="append", metavar="LAW", help="a law of the model, or all (default: all)")
     parser.add_argument("--samples", type=int, default=100, help="plants: the corners of the uncertainty box "
@@ -28,3 +28,4 @@ def add_arguments(parser) -> None:
                         "about 10 s)")
     parser.add_argument("--force", action="store_true", help="replace files in the output directory vsagen did not "
                         "write")
+    return parser
