@@ -322,6 +322,9 @@ def test_huge_intermediate_is_refused_at_once(tmp_path, capsys, expression):
     ("sqrt(2)**(-10**12)", "an exact power of a number with about 1.51e+11 digits"),
     ("cos(sqrt(2)**(2**40))", "an exact power of a number with about 1.65e+11 digits"),
     ("(1+sqrt(2))**1000", "is infinite in double precision"),
+    ("exp(log(2)*10**12)", "exp of 6.931e+11: a number of about 3.01e+11 digits"),
+    ("exp(-10**14*log(2))", "exp of -6.931e+13: a number of about 3.01e+13 digits"),
+    ("sqrt(exp(10**14*log(2)))", "exp of 6.931e+13"),
     ("(-1)**(1/3)", "a negative number (-1) to the non-integer power 0.333333 is not real"),
     ("(-8)**(1/3)", "a negative number (-8) to the non-integer power 0.333333 is not real"),
 ])

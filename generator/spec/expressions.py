@@ -66,6 +66,7 @@ def numeric_value(expr: sympy.Expr | float, values: Mapping | None = None) -> fl
 
 
 MAX_POWER_DIGITS = 1000  # bounds exact powers of numbers: 10**10**10 must fail, not hang
+MAX_EXP_ARGUMENT = MAX_POWER_DIGITS * math.log(10)  # exp(x) of |x| beyond it has more digits than that
 
 
 def _power(base: sympy.Expr, exponent: sympy.Expr) -> sympy.Expr:
@@ -216,6 +217,11 @@ class _Builder:
         for arg, tree in zip(args, node.args):
             if getattr(arg, "is_Rational", False):  # sympy would evaluate exp(10**15) in full precision
                 self._bounded(arg, tree)
+        if function_name == "exp" and args[0].is_number and not args[0].is_Float:  # exp(n*log(2)) is sympy's 2**n
+            exponent = numeric_value(args[0])
+            if not abs(exponent) <= MAX_EXP_ARGUMENT:
+                raise ExpressionError(f"exp of {exponent:.4g}: a number of about {abs(exponent) / math.log(10):.3g} "
+                                      f"digits (the limit is {MAX_POWER_DIGITS}; intermediates too)")
         return function(*args)
 
 
