@@ -102,6 +102,26 @@ def test_bad_input_is_refused(tmp_path, capsys, model, options, message):
     assert not (tmp_path / "r").exists()
 
 
+def test_a_listener_that_is_no_scheduler_and_other_schemes_are_refused(tmp_path):
+    """The second outside re-run: --scheduler at an HTTP server hung (Dask's handshake never ends there), and
+    ucx:// or tls:// addresses were tracebacks. The handshake runs on a thread with a deadline; tcp:// only."""
+    server = subprocess.Popen([sys.executable, "-m", "http.server", "0", "--bind", "127.0.0.1"], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        port = server.stdout.readline().split("port ")[1].split()[0]
+        for address, message in ((f"tcp://127.0.0.1:{port}", "no Dask scheduler answered at"),
+                                 (f"ucx://127.0.0.1:{port}", "is not tcp://HOST:PORT"),
+                                 (f"tls://127.0.0.1:{port}", "is not tcp://HOST:PORT")):
+            done = subprocess.run([sys.executable, "-m", "vsagen", "robustness", str(PLANAR), "--uncertainty",
+                                   "mass=0.1", "--scheduler", address, "-o", str(tmp_path / "r")], capture_output=True,
+                                  text=True, timeout=120)
+            assert done.returncode == 2 and f"option --scheduler: " in done.stderr and message in done.stderr
+            assert "Traceback" not in done.stderr
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
 def test_a_scheduler_that_does_not_answer_is_named(tmp_path):
     """Port 9 (discard) on localhost: nothing listens; the command gives up within its connect timeout (5 s)."""
     done = subprocess.run([sys.executable, "-m", "vsagen", "robustness", str(PLANAR), "--uncertainty", "mass=0.1",

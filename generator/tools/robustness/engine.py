@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import logging
 import os
+import re
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -49,13 +51,7 @@ def client(scheduler: str | None, workers: int | None):
                                       silence_logs=logging.ERROR) as cluster, distributed.Client(cluster) as local:
             yield local, Engine("local", count)
         return
-    try:
-        remote = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise UserError(f"option --scheduler: no Dask scheduler answered at {scheduler!r} within "
-                        f"{CONNECT_TIMEOUT:g} s ({' '.join(str(exc).split())[:160]})",
-                        hint="Start one with `dask scheduler` and workers with `dask worker ADDRESS`, or leave "
-                             "out --scheduler for a cluster of this machine.") from None
+    remote = _connected(scheduler)
     with remote:
         count = len(remote.scheduler_info(n_workers=-1).get("workers", {}))
         if workers is not None and count < workers:
@@ -65,6 +61,35 @@ def client(scheduler: str | None, workers: int | None):
             raise UserError(f"option --scheduler: the scheduler at {scheduler!r} has no workers",
                             hint="Start workers with `dask worker ADDRESS`.")
         yield remote, Engine("cluster", count)
+
+
+def _connected(scheduler: str):
+    """A Client of the scheduler at `scheduler` (tcp://host:port), or a UserError within CONNECT_TIMEOUT
+    (and a few seconds): the handshake runs on a thread of its own, so a listener that is no Dask
+    scheduler (one that accepts and never answers, an HTTP server) cannot hold the command."""
+    import distributed
+
+    address = scheduler if "://" in scheduler else f"tcp://{scheduler}"
+    shown = scheduler[:80]
+    if not re.fullmatch(r"tcp://[A-Za-z0-9._\-\[\]:]+:[0-9]{1,5}", address):
+        raise UserError(f"option --scheduler: {shown!r} is not tcp://HOST:PORT", hint="The scheduler's address as "
+                        "`dask scheduler` prints it, e.g. tcp://10.0.0.2:8786.")
+    outcome: dict = {}
+
+    def connect() -> None:
+        try:
+            outcome["client"] = distributed.Client(address, timeout=CONNECT_TIMEOUT)
+        except Exception as exc:  # noqa: BLE001 - whatever the handshake raised is the message below
+            outcome["error"] = " ".join(str(exc).split())[:160]
+    thread = threading.Thread(target=connect, name="vsagen-dask-connect", daemon=True)
+    thread.start()
+    thread.join(CONNECT_TIMEOUT + 1.0)
+    if "client" in outcome:
+        return outcome["client"]
+    raise UserError(f"option --scheduler: no Dask scheduler answered at {shown!r} within {CONNECT_TIMEOUT:g} s"
+                    + (f" ({outcome['error']})" if "error" in outcome else ""),
+                    hint="Start one with `dask scheduler` and workers with `dask worker ADDRESS`, or leave "
+                         "out --scheduler for a cluster of this machine.")
 
 
 def batches(runs: list[Run], size: int) -> list[list[Run]]:
