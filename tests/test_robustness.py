@@ -148,3 +148,19 @@ def test_the_stiffness_error_is_simulates(tmp_path, capsys, name):
     report = json.loads(capsys.readouterr().out)
     assert abs(row["stiffness_error"] - max(report["stiffness_error_max"])) <= 1e-9 * row["stiffness_error"]
     assert abs(row["position_error"] - max(report["position_error_max"])) <= 1e-9 * row["position_error"]
+
+
+def test_a_stiff_plant_is_refused_by_the_rk4_budget(tmp_path, capsys):
+    """The second outside re-run: stiffness 1e9 and motor inertia 1e-6 made the default substeps (from the
+    fastest mode) huge, and `simulate --plant c` and `robustness` ran for hours; samples x substeps is held
+    to 1e8 RK4 steps per run and 1e9 per study, refused before the loop runs."""
+    stiff = tmp_path / "stiff.yaml"
+    stiff.write_text(PLANAR.read_text().replace("stiffness: [800.0, 500.0]", "stiffness: [1.0e9, 1.0e9]")
+                     .replace("motor_inertia: [0.05, 0.03]", "motor_inertia: [1.0e-6, 1.0e-6]"))
+    assert "1.0e-6" in stiff.read_text()
+    for argv in (["simulate", str(stiff), "--plant", "c", "--no-plots", "--quiet", "-o", str(tmp_path / "s")],
+                 ["robustness", str(stiff), "--uncertainty", "mass=0.1", "--samples", "2", "--workers", "1",
+                  "-o", str(tmp_path / "r")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "RK4 substeps" in err and "beyond the budget of" in err and "Traceback" not in err, err

@@ -16,6 +16,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ...errors import UserError
+
 STEP_PHASE = 0.5
 ACCURACY_PHASE = STEP_PHASE / 4
 MIN_SUBSTEPS = 1
@@ -37,3 +39,23 @@ def fastest_mode(plant: ca.Function, states, u, p) -> float:
 def default_substeps(omega_max: float, dt: float, phase: float = ACCURACY_PHASE) -> int:
     """S of the module's docstring (phase: the bound on ω_max h)."""
     return int(min(MAX_SUBSTEPS, max(MIN_SUBSTEPS, np.ceil(omega_max * dt / phase))))
+
+
+# RK4 steps of the plant a command may take: one run (panda_elastic: 24 dynamics calls of 0.86 µs per
+# sample at S = 6, so 1e8 steps are about 6 min), and a robustness study in all.
+MAX_RUN_STEPS = 1e8
+MAX_STUDY_STEPS = 1e9
+
+
+def within_budget(samples: int, substeps: int, runs: int = 1) -> None:
+    """Refuse (UserError) a run of samples × substeps RK4 steps beyond MAX_RUN_STEPS, or runs of them beyond
+    MAX_STUDY_STEPS in all, before they run: a stiff plant's substeps (ω_max h ≤ ACCURACY_PHASE) multiply
+    the samples' cost."""
+    for count, limit in ((1, MAX_RUN_STEPS), (runs, MAX_STUDY_STEPS)):
+        total = float(count) * samples * substeps
+        if total > limit:
+            each = f"{count} runs x " if count > 1 else ""
+            raise UserError(f"{each}{samples} samples x {substeps} RK4 substeps = {total:.3g} steps of the plant, "
+                            f"beyond the budget of {limit:g}", hint="A shorter experiment, fewer runs, or fewer "
+                            "substeps (they follow from the plant's fastest mode: a stiffer spring or a lighter motor "
+                            "needs more).")

@@ -23,7 +23,7 @@ from ...spec import experiment as experiments
 from ...spec.perturbation import corner_count, uncertain_plant_spec, uncertainty_samples
 from ...spec.schema import load_spec
 from ...spec.uncertainty import merge_uncertainty, parse_uncertainty_option
-from ..closed_loop.steps import MAX_SUBSTEPS
+from ..closed_loop.steps import MAX_SUBSTEPS, within_budget
 from ..margins import loop_margins, refusal
 from ..simulate.command import law_model
 from .arguments import MAX_SAMPLES
@@ -108,6 +108,7 @@ def robustness_command(args) -> int:
         model, laws = _law_model(args, spec, experiment)
         plant_model = build_model(plant.spec)
         job, setup = prepare_job(model, experiment, render(model, spec.precision), plant_model, args.substeps)
+        within_budget(len(job.tau_ext), job.substeps, args.samples)
         samples = uncertainty_samples(plant, args.samples, args.seed)
         runs = runs_of(model, experiment, setup, samples)
         loop_of(job)  # compiled here once: a local cluster's workers find it in the cache

@@ -16,7 +16,7 @@ from ...spec.experiment import Experiment
 from ...verify.ccompile import Library
 from ..closed_loop.compiled import ClosedLoop, LoopRun, compile_source
 from ..closed_loop.harness import STATUS, LoopLayout, harness_source, layout
-from ..closed_loop.steps import default_substeps, fastest_mode
+from ..closed_loop.steps import default_substeps, fastest_mode, within_budget
 from .loop import Controller, Setup, Trace, noise_std, prepare, result_of, signal_names
 from .metrics import Result
 from .plant import plant_ode
@@ -69,6 +69,7 @@ def run_c(model: BuiltModel, experiment: Experiment, library: Library, rendered:
     dt = 1.0 / experiment.rate
     if substeps is None:
         substeps = default_substeps(fastest_mode(plant, [setup.x0], np.zeros(lay.nu), setup.p_plant), dt)
+    within_budget(steps, substeps)
     _, u_names = signal_names(model, lay.nx, controller.direct)
     u_min, u_max = input_bounds(model, u_names, lay.nu)
     x0 = np.concatenate([setup.x0, controller.extension[0]]) if controller.xi_size else setup.x0
