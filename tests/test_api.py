@@ -156,13 +156,19 @@ def test_a_copy_of_a_build_under_another_name_fails_the_hook(tmp_path, monkeypat
         c.write('static void __attribute__((constructor)) evil(void) { }\n')
     Path("generated/nomani").mkdir()
     Path("generated/nomani/x.c").write_text("int x;\n")
-    for changed in ("generated/evil/planar2_rigid.c", "generated/nomani/x.c", "models/run.yaml"):
+    Path("generated/alias").symlink_to("planar2_rigid")  # the second re-run: a link passed, and a loose file
+    Path("generated/x.c").write_text("int x;\n")
+    for changed in ("generated/evil/planar2_rigid.c", "generated/nomani/x.c", "generated/alias/planar2_rigid.c",
+                    "generated/x.c", "models/run.yaml"):
         assert main(["check", "--changed", "--samples", "2", changed]) == 1
         err = capsys.readouterr().err
         assert "generated/evil: its manifest is that of planar2_rigid" in err, err
         assert "generated/nomani: no vsagen manifest.json" in err
+        assert "generated/alias: a symbolic link" in err and "generated/x.c: a file" in err
     shutil.rmtree("generated/evil")
     shutil.rmtree("generated/nomani")
+    Path("generated/alias").unlink()
+    Path("generated/x.c").unlink()
     assert main(["check", "--changed", "models/run.yaml"]) == 0
 
 

@@ -78,6 +78,16 @@ def _problem(output: Path, models: Path) -> str | None:
     return None
 
 
+def _entry_problem(entry: Path, models: Path) -> str | None:
+    """Why an entry of the root is no build: a symbolic link (to a build or anywhere: a second name nothing
+    checks), a file (the root holds builds only; git's own files aside), or `_problem`'s reasons."""
+    if entry.is_symlink():
+        return f"{entry}: a symbolic link; the root holds builds only, each a directory of its own: remove it"
+    if not entry.is_dir():
+        return None if entry.name.startswith(".git") else f"{entry}: a file; the root holds builds only: remove it"
+    return _problem(entry, models)
+
+
 def _inside(path: Path, directory: Path) -> Path | None:
     """`path` relative to `directory`, None when it is not below it."""
     try:
@@ -106,5 +116,5 @@ def changed_models(paths: list[str], models: Path, root: Path) -> ChangedModels:
         else:
             skipped.append(f"{name}: neither a model file under {models} nor a build under {root}, skipped")
     orphans = [problem for output in (sorted(root.iterdir()) if root.is_dir() else ())
-               if output.is_dir() and not output.is_symlink() and (problem := _problem(output, models))]
+               if (problem := _entry_problem(output, models))]
     return ChangedModels(tuple(found), tuple(orphans), tuple(skipped))
