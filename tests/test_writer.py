@@ -239,6 +239,18 @@ def test_a_casadi_file_is_loaded_and_replaced_only_with_its_recorded_sha256(tmp_
     with pytest.raises(ValueError, match="sha256 differs"):
         loader.load("dynamics")
     assert loader.load("inverse_dynamics") is not None  # the others still load
+    other = out / "planar2_rigid_gravity.casadi"  # the second outside re-run: a link to /dev/zero read 3.8 GB
+    kept = other.read_bytes()
+    other.unlink()
+    other.symlink_to("/dev/zero")
+    with pytest.raises(ValueError, match="not the file vsagen wrote"):
+        loader.load("gravity")
+    other.unlink()
+    os.mkfifo(other)  # and a FIFO hung it
+    with pytest.raises(ValueError, match="not a regular file"):
+        loader.load("gravity")
+    other.unlink()
+    other.write_bytes(kept)
     capsys.readouterr()
     before = _snapshot(out)
     assert main(["build", str(PLANAR), "-o", str(out), "--casadi", "--force"]) == 2

@@ -272,7 +272,8 @@ def casadi_files(model: BuiltModel) -> dict[str, str]:
     serialized = {g.name: saved(g.function) for g in model.functions}
     loader = _environment().get_template("casadi_loader.py.j2").render(
         banner=FreeText(banner(model.spec.source)), model=name,
-        functions=[{"name": f, "sha256": sha256_text(text)} for f, text in serialized.items()])
+        functions=[{"name": f, "sha256": sha256_text(text), "size": len(text.encode("utf-8"))}
+                   for f, text in serialized.items()])
     return {f"{name}_casadi.py": loader} | {f"{name}_{f}.casadi": text for f, text in serialized.items()}
 
 
