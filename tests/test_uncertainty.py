@@ -85,7 +85,8 @@ def test_parse_option():
 
 @pytest.mark.parametrize("text, contains", [
     ("mass", "KEY=VALUE"), ("mass=0.2,mass=0.1", "twice"), ("weight=0.1", "unknown key 'weight'"),
-    ("mass=abc", "expected a number"), ("mass=nan", "finite"), ("params.m2=1.5", "LO:HI"),
+    ("mass=abc", "expected a decimal number"), ("mass=nan", "expected a decimal number"),
+    ("mass=1_0", "expected a decimal number"), ("mass=1e-400", "not rounded to 0"), ("params.m2=1.5", "LO:HI"),
     ("mass=1.5", "below 1"), ("params.m9=1:2", "not a runtime parameter"), ("params.m2=2:1", "empty"),
     ("friction=0.1", "motor_friction"),
 ])

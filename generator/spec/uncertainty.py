@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from ..errors import UserError
-from .expressions import MAX_MAGNITUDE
+from .expressions import DECIMAL_LITERAL, MAX_MAGNITUDE
 from .robot import Tree
 from .yamlnode import Node
 
@@ -153,7 +153,7 @@ def _interval_error(spec: ModelSpec, name: str, lo: float, hi: float) -> str | N
 
 def _unknown_parameter(spec: ModelSpec, name: str) -> str:
     names = spec.runtime_names
-    return f"'{name}' is not a runtime parameter of the model" + (
+    return f"'{name[:40]}' is not a runtime parameter of the model" + (
         f" (runtime parameters: {', '.join(names)})" if names else " (it declares none)")
 
 
@@ -201,12 +201,15 @@ def _option_error(message: str, hint: str | None = None) -> UserError:
 
 
 def _option_number(text: str, what: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise _option_error(f"{what}: expected a number, found '{text[:16]}'") from None
-    if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
-        raise _option_error(f"{what}: expected a finite number of magnitude at most {MAX_MAGNITUDE:g}, found '{text}'")
+    """A plain decimal of the door's magnitudes, as the model file's numbers (no 1_0, no other digits, no
+    1e-400 rounded to 0)."""
+    body = text.strip().removeprefix("-").removeprefix("+")
+    if not DECIMAL_LITERAL.fullmatch(body):
+        raise _option_error(f"{what}: expected a decimal number, found '{text[:16]}'")
+    value = float(text)
+    if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE or (value == 0 and any(c in "123456789" for c in body)):
+        raise _option_error(f"{what}: expected a finite number of magnitude at most {MAX_MAGNITUDE:g} (and not "
+                            f"rounded to 0), found '{text[:16]}'")
     return value
 
 
