@@ -88,7 +88,7 @@ def test_parse_option():
     ("mass=abc", "expected a decimal number"), ("mass=nan", "expected a decimal number"),
     ("mass=1_0", "expected a decimal number"), ("mass=1e-400", "not rounded to 0"), ("params.m2=1.5", "LO:HI"),
     ("mass=1.5", "below 1"), ("params.m9=1:2", "not a runtime parameter"), ("params.m2=2:1", "empty"),
-    ("friction=0.1", "motor_friction"),
+    ("friction=0.1", "motor_friction"), ("com=1e15", "at most 10 m"),
 ])
 def test_option_refused(capsys, text, contains):
     rc = main(["info", str(MODELS / "planar2_elastic.yaml"), "--uncertainty", text])

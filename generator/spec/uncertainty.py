@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 
 RELATIVE = ("mass", "stiffness", "motor_inertia", "damping", "friction")  # relative half-widths, in [0, 1)
 KEYS = ("mass", "com", "stiffness", "motor_inertia", "damping", "friction", "params")
+MAX_COM_OFFSET = 10.0  # m: a centre of mass further off is no uncertainty of a link
 CHECKED_SCALE = (0.5, 1.5)  # the checks sample a runtime parameter at its nominal value times this range
 OPTION = "--uncertainty"
 
@@ -164,6 +165,8 @@ def _width(spec: ModelSpec, key: str, value: float) -> str | None:
     if key in RELATIVE and value >= 1:
         return (f"uncertainty.{key} is a relative half-width and must be below 1 (the factor 1 - w must stay "
                 f"positive), found {value:g}")
+    if key == "com" and value > MAX_COM_OFFSET:
+        return f"uncertainty.com is an offset in m and at most {MAX_COM_OFFSET:g} m, found {value:g}"
     return None
 
 
