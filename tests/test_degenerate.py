@@ -137,15 +137,25 @@ def test_newton_on_a_viscous_transmission_is_refused(tmp_path, capsys):
 # --- files and URDFs -----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("command", ["info", "build"])
-def test_an_endless_file_is_refused_without_reading_it(capsys, command):
-    argv = ["info", "/dev/zero"] if command == "info" else ["build", "/dev/zero", "-o", "/nonexistent/out"]
-    assert main(argv) == 2
-    assert "larger than the limit" in capsys.readouterr().err
+def test_an_endless_file_is_refused_without_reading_it(tmp_path, capsys, command):
+    """A device is no model file (not a regular file); a sparse regular file of 64 MB is read no further
+    than one byte past the 1 MB limit."""
+    huge = tmp_path / "huge.yaml"
+    with open(huge, "wb") as sparse:
+        sparse.truncate(64 << 20)
+    for path, message in (("/dev/zero", "is not a regular file"), (str(huge), "larger than the limit")):
+        argv = ["info", path] if command == "info" else ["build", path, "-o", "/nonexistent/out"]
+        assert main(argv) == 2
+        assert message in capsys.readouterr().err
 
 
 def test_an_endless_urdf_is_refused_without_reading_it(tmp_path, capsys):
-    assert main(["import-urdf", "/dev/zero", "--family", "rigid", "-o", str(tmp_path / "m.yaml")]) == 2
-    assert "larger than the limit" in capsys.readouterr().err
+    huge = tmp_path / "huge.urdf"
+    with open(huge, "wb") as sparse:
+        sparse.truncate(64 << 20)
+    for path, message in (("/dev/zero", "is not a regular file"), (str(huge), "larger than the limit")):
+        assert main(["import-urdf", path, "--family", "rigid", "-o", str(tmp_path / "m.yaml")]) == 2
+        assert message in capsys.readouterr().err
 
 
 def _chain_urdf(fixed: int, extra: str = "") -> str:
