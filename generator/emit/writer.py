@@ -53,7 +53,7 @@ def _written_by_vsagen(path: Path) -> bool:
     which has no room for one, when the vsagen manifest beside it records its sha256."""
     if path.suffix == ".casadi":
         digest = sha256_of(path)
-        return digest is not None and _casadisha256_of(path.parent).get(path.name) == digest
+        return digest is not None and _casadi_sha256(path.parent).get(path.name) == digest
     data = own_bytes(path, MAX_OWN_BYTES)
     try:
         text = data.decode("utf-8") if data is not None else None
@@ -95,7 +95,7 @@ def _vsagen_manifest(directory: Path) -> dict:
     return {}
 
 
-def _casadisha256_of(directory: Path) -> dict[str, str]:
+def _casadi_sha256(directory: Path) -> dict[str, str]:
     """The .casadi files of the CasADi export recorded in `directory`'s manifest: name -> sha256."""
     export = _vsagen_manifest(directory).get("casadi_export")
     recorded = export.get("sha256") if isinstance(export, dict) else None
@@ -114,7 +114,7 @@ def manifest_names(directory: Path) -> set[str]:
     model = manifest["model"]
     names = _OUTPUT_NAMES | {f"{model}.c", f"{model}.h"}
     if manifest.get("casadi_export"):
-        names |= {f"{model}_casadi.py"} | set(_casadisha256_of(directory))
+        names |= {f"{model}_casadi.py"} | set(_casadi_sha256(directory))
     return names
 
 

@@ -24,7 +24,8 @@ from ...spec.perturbation import corner_count, uncertain_plant_spec, uncertainty
 from ...spec.schema import load_spec
 from ...spec.uncertainty import merge_uncertainty, parse_uncertainty_option
 from ..closed_loop.steps import MAX_SUBSTEPS, within_budget
-from ..margins import loop_margins, refusal
+from ..margins import LAW_LABELS, loop_margins, refusal
+from ..sampled_map import law_name
 from ..simulate.command import law_model
 from .arguments import MAX_SAMPLES
 from .engine import client, execute
@@ -48,13 +49,8 @@ def _counts(args, steps: int) -> None:
                         f"{MAX_SAMPLE_STEPS:g} samples in all", hint="Fewer plants, or a shorter experiment.")
 
 
-def law_name(model) -> str:
-    """The name of the model's law in the report (`controller`: feedback linearization)."""
-    return "feedback_linearization" if model.has("controller") else "computed_torque"
-
-
 def _laws(args, model) -> list[str]:
-    name = law_name(model)
+    name = LAW_LABELS[law_name(model)]  # the margins' names of the laws (`controller`: feedback_linearization)
     chosen = set(args.law or ["all"])
     unknown = chosen - {"all", name}
     if unknown:
