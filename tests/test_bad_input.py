@@ -591,3 +591,26 @@ def test_a_formula_singular_at_home_is_refused(tmp_path, capsys):
     zero, centre and ends."""
     text = mutate(CLOSED, "+ d1*dq1", "+ d1*dq1 + 0.01*log(abs(q1))")
     run_bad(tmp_path, capsys, text, contains=("is not finite at the ranges' zero point", "x = [0.0, 0.0, 0.0, 0.0]"))
+
+
+@pytest.mark.parametrize("expression, reason", [
+    ("(2.5-m2)**(10**6)", "evaluates to inf at m2 = 0.75"),
+    ("(m2-0.5)**(10**6)", "evaluates to inf at m2 = 2.25"),
+    ("(m2-0.5)**1000", "at m2 = 2.25 (the checks sample each runtime parameter at its nominal value times [0.5, 1.5]) "
+                       "is 1.09156e+243"),
+    ("(m2-0.5)**30", "at m2 = 0.75 (the checks sample"),
+])
+def test_runtime_formula_held_to_the_door_over_the_checked_range(tmp_path, capsys, expression, reason):
+    """The third outside re-run of issue 43: a formula of a runtime parameter (m2 = 1.5) that is 1 at the
+    nominal value and overflows, underflows or exceeds 1e15 elsewhere in nominal x [0.5, 1.5] ended in a
+    LinAlgError traceback, an empty max() or a 'vsagen bug' of the checks. It is refused at the field."""
+    text = mutate(RIGID, "mass: m2", f"mass: {expr_yaml(expression)}")
+    run_bad(tmp_path, capsys, text, line=line_of(text, 'mass: "('), field="links[1].mass", contains=(reason,))
+
+
+def test_runtime_formula_in_range_is_accepted(tmp_path):
+    """A formula of a runtime parameter that stays sane over the range is a plain model: (m2 - 0.5)**2."""
+    from generator.spec.schema import load_spec
+    path = tmp_path / "model.yaml"
+    path.write_text(mutate(RIGID, "mass: m2", "mass: '(m2-0.5)**2'"), encoding="utf-8")
+    assert [value for _, value in load_spec(path).runtime_parameters] == [1.5]

@@ -115,7 +115,7 @@ def test_a_listener_that_is_no_scheduler_and_other_schemes_are_refused(tmp_path)
             done = subprocess.run([sys.executable, "-m", "vsagen", "robustness", str(PLANAR), "--uncertainty",
                                    "mass=0.1", "--scheduler", address, "-o", str(tmp_path / "r")], capture_output=True,
                                   text=True, timeout=120)
-            assert done.returncode == 2 and f"option --scheduler: " in done.stderr and message in done.stderr
+            assert done.returncode == 2 and "option --scheduler: " in done.stderr and message in done.stderr
             assert "Traceback" not in done.stderr
     finally:
         server.terminate()

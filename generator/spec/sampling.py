@@ -7,7 +7,7 @@ import numpy as np
 from .experiment import STATE_BLOCKS
 from .outputs import PARAMS
 from .schema import ModelSpec
-from .uncertainty import CHECKED_SCALE
+from .scope import CHECKED_SCALE
 
 # argument name -> the declared range it is drawn from
 _RANGE_OF = {"q": "q", "q_d": "q", "dq": "dq", "dq_d": "dq", "ddq": "ddq", "ddq_d": "ddq", "tau": "tau",

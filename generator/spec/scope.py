@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
 import keyword
 import math
 import re
+
+import numpy as np
 
 from .expressions import ExpressionError, parse, sympy_module, value_at
 from .yamlnode import Node
@@ -21,6 +24,8 @@ _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 MAX_IDENTIFIER = 63
 MAX_PARAMETERS = 1000  # parameters and runtime parameters of a model
 MAX_JOINTS = 32  # moving joints of a model (links of a kinematic tree, rows of an explicit M)
+CHECKED_SCALE = (0.5, 1.5)  # the checks sample a runtime parameter at its nominal value times this range
+RANGE_DRAWS = 8  # seeded uniform points of that range at which a formula of runtime parameters is evaluated
 
 
 def is_identifier_name(name: str) -> bool:
@@ -99,7 +104,29 @@ class Scope:
             if not math.isfinite(at_defaults):
                 raise node.error(f"expression '{shown}' evaluates to {at_defaults}, expected a finite real number")
             node.sane(at_defaults, f"the value of '{shown}'")
+            self._check_over_range(node, folded, shown)
         return folded
+
+    def _check_over_range(self, node: Node, folded: Expr, shown: str) -> None:
+        """A formula of runtime parameters holds the door's rule (finite; 0 or a magnitude in the supported
+        range) over the range the checks sample, each parameter p at p_nominal * CHECKED_SCALE: at every
+        corner of that box (each axis's ends alone past 6 parameters) and at RANGE_DRAWS seeded points, so
+        that (2.5 - m2)**(10**6), 1 at the nominal m2 = 1.5 and inf at 0.75, is refused here and not by a
+        traceback of the checks."""
+        used = [(s, v) for s, v in self.runtime if s in folded.free_symbols]
+        if not used:
+            return
+        nominal = np.array([v for _, v in used])
+        for factors in _range_points(len(used)):
+            point = nominal * factors
+            value = value_at(folded, {s: p for (s, _), p in zip(used, point)})
+            at = ", ".join(f"{s} = {p:g}" for (s, _), p in zip(used, point))
+            where = (f"at {at} (the checks sample each runtime parameter at its nominal value times "
+                     f"[{CHECKED_SCALE[0]:g}, {CHECKED_SCALE[1]:g}])")
+            if not math.isfinite(value):
+                raise node.error(f"expression '{shown}' evaluates to {value} {where}",
+                                 "Keep the formula finite over that range.")
+            node.sane(value, f"the value of '{shown}' {where}")
 
     def number(self, node: Node) -> float:
         """The numeric value of a field, runtime parameters at their defaults."""
@@ -114,6 +141,19 @@ class Scope:
     def at_defaults(self, expr: Expr) -> float:
         """`expr` at the runtime parameters' defaults, in double precision (nan outside the reals)."""
         return value_at(expr, dict(self.runtime))
+
+
+def _range_points(count: int) -> np.ndarray:
+    """Factors of the nominal values: the corners of CHECKED_SCALE^count (up to 6 parameters; beyond, each
+    axis's two ends with the others nominal, and all low, all high), then RANGE_DRAWS seeded draws."""
+    low, high = CHECKED_SCALE
+    if count <= 6:
+        corners = np.array(list(itertools.product((low, high), repeat=count)), dtype=float)
+    else:
+        ends = [np.where(np.arange(count) == i, end, 1.0) for i in range(count) for end in (low, high)]
+        corners = np.array(ends + [np.full(count, low), np.full(count, high)])
+    draws = np.random.default_rng(0).uniform(low, high, (RANGE_DRAWS, count))
+    return np.concatenate([corners, draws])
 
 
 def vector(scope: Scope, node: Node, length: int) -> tuple[Expr, ...]:

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 from ..errors import UserError
 from .expressions import DECIMAL_LITERAL, MAX_MAGNITUDE
 from .robot import Tree
+from .scope import CHECKED_SCALE
 from .yamlnode import Node
 
 if TYPE_CHECKING:
@@ -41,7 +42,6 @@ if TYPE_CHECKING:
 RELATIVE = ("mass", "stiffness", "motor_inertia", "damping", "friction")  # relative half-widths, in [0, 1)
 KEYS = ("mass", "com", "stiffness", "motor_inertia", "damping", "friction", "params")
 MAX_COM_OFFSET = 10.0  # m: a centre of mass further off is no uncertainty of a link
-CHECKED_SCALE = (0.5, 1.5)  # the checks sample a runtime parameter at its nominal value times this range
 OPTION = "--uncertainty"
 
 

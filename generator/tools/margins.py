@@ -39,7 +39,8 @@ from ..families.sampled import CONTINUOUS
 from ..spec.experiment import Experiment
 from ..spec.perturbation import PlantSpec, uncertain_plant_spec
 from ..spec.robot import Tree
-from ..spec.uncertainty import CHECKED_SCALE, Uncertainty, applicable
+from ..spec.scope import CHECKED_SCALE
+from ..spec.uncertainty import Uncertainty, applicable
 from .rest_states import model_experiment, rest_states
 from .sampled_map import SampledMap, law_name
 
