@@ -10,7 +10,7 @@ functions, its layout and manifest, and the build and check the command runs.
 The functions below `Model` (`load_model`, `build`, `check`, `render`) take the pipeline's own
 `BuiltModel`, for the command line and for code that works on the stages.
 
-May import: errors, version, spec, dynamics, linearize, families, emit, verify.
+May import: errors, version, spec, dynamics, linearize, families, laws, emit, verify.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import casadi as ca
 from .emit.codegen import RenderedOutput
 from .emit.codegen import render as _render
 from .emit.writer import write_output
-from .families import build_model
+from .laws import build_model
 from .families.model import BuiltModel
 from .spec.schema import load_spec
 from .verify.check import format_table, run_checks

@@ -1,7 +1,7 @@
 """cli stage: `vsagen build | check | info | simulate | retime | import-urdf | firmware-report`.
 
 Exit codes: 0 ok, 1 a check failed, 2 bad input (one clear message, nothing written).
-May import: errors, version, spec, dynamics, linearize, families, emit, verify, tools, api.
+May import: errors, version, spec, dynamics, linearize, families, laws, emit, verify, tools, api.
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from .families import build_model
+    from .laws import build_model
     from .spec.schema import load_spec
     from .spec.uncertainty import merge_uncertainty, parse_uncertainty_option
     from .tools.info import describe

@@ -10,7 +10,7 @@ from conftest import ROOT
 from layering import declared, violations
 
 GENERATOR = ROOT / "generator"
-STAGES = ("spec", "dynamics", "linearize", "families", "emit", "verify", "tools")
+STAGES = ("spec", "dynamics", "linearize", "families", "laws", "emit", "verify", "tools")
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
 

@@ -2,5 +2,5 @@
 
 Takes a `BuiltModel` (and a precision). Returns the text of every generated file
 (`codegen.render`, free text escaped per target by `escape`), written atomically by `writer`.
-May import: errors, version, background, spec, families.
+May import: errors, version, background, spec, families, laws.
 """

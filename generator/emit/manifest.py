@@ -19,6 +19,18 @@ from .rate_check import RATE_MISMATCH
 MANIFEST_SCHEMA = "vsagen-manifest/1"
 
 
+def _laws(model: BuiltModel) -> list[dict]:
+    """The manifest's `laws` (DESIGN 9.2): the family's own law (`controller`, or computed_torque on a rigid arm)
+    first, then each declared one (`laws.law.Law.as_dict`)."""
+    spec = model.spec
+    rigid = spec.family == "rigid"
+    own = {"name": "computed_torque" if rigid else "feedback_linearization",
+           "function": "computed_torque" if rigid else "controller", "kind": "tracking",
+           "uses": ["inverse_dynamics"] if rigid else ["psi", "alpha", "decoupling"],
+           "gains": {"coefficients": [list(c) for c in spec.gains.coefficients]}}
+    return [own] + [law.as_dict() for law in model.laws]
+
+
 def _rotors(spec) -> list[dict]:
     """Per joint the rotor data at the default runtime parameters (DESIGN 8.3), empty without rotors."""
     rotors = spec.drive.rotors
@@ -83,6 +95,7 @@ def manifest(model: BuiltModel, precision: str, generated: tuple[GeneratedFuncti
            if spec.limits else {}),
         "rotors": _rotors(spec),
         **({"uncertainty": spec.uncertainty.as_dict()} if spec.uncertainty else {}),  # DESIGN 9.1, only when declared
+        **({"laws": _laws(model)} if model.laws else {}),  # DESIGN 9.2, only when control.laws is declared
         "float_accuracy": accuracy,
         "notes": list(model.notes),
         "linearization": list(model.linearization),

@@ -91,6 +91,7 @@ class BuiltModel:
     disturbance: dict | None = None  # where an external joint torque reaches the outputs (`families.disturbance`)
     link_force: ca.Function | None = None  # F(x, u[, p]) with M q̈ + N = F + τ_ext: the momentum observer's model
     zero_dynamics: ZeroDynamics | None = None  # input-output linearization: the zero dynamics at sample equilibria
+    laws: tuple = ()  # the laws stage's records (`laws.law.Law`) of the laws beside the family's own
 
     def generated(self, name: str) -> GeneratedFunction:
         for generated in self.functions:

@@ -27,6 +27,8 @@ from .control import adaptive as adaptive_gains
 from .control import compensate_load
 from .control import gains as control_gains
 from .control import rate as control_rate
+from .laws import LawDeclaration
+from .laws import parse as declared_laws
 from .expressions import CONSTANTS, FUNCTIONS
 from .files import read_input
 from ..errors import UserError
@@ -72,6 +74,7 @@ class ModelSpec:
     urdf_sha256: str | None = None  # imported.sha256: the URDF import-urdf read (simulate --urdf compares)
     adaptive: AdaptiveGains | None = None  # control.adaptive: the Slotine–Li law's gains (rigid)
     uncertainty: Uncertainty = Uncertainty()  # how far the real robot may be from the model (DESIGN 9.1)
+    laws: tuple[LawDeclaration, ...] = ()  # control.laws beyond the family's own, with their given gains (DESIGN 9.2)
 
     @property
     def n(self) -> int:
@@ -309,6 +312,7 @@ def load_spec(path: Path, runtime_values: Mapping[str, float] | None = None) -> 
         transmissions=kinds if family == "mixed" else (),
         urdf_sha256=urdf_sha256,
         adaptive=adaptive_gains(fields.get("control"), family, n, len(scope.runtime)),
+        laws=declared_laws(fields.get("control"), family, n),
     )
     if runtime_values:  # the door for other values (its uncertainty intervals are relative to the declared ones)
         return spec

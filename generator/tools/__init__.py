@@ -2,5 +2,5 @@
 
 Takes a `BuiltModel` and what the stages below provide (rendered C, compiled libraries, samplers).
 Returns reports, plots, CSV and firmware measurements; nothing below depends on a tool.
-May import: errors, version, progress, spec, dynamics, linearize, families, emit, verify.
+May import: errors, version, progress, spec, dynamics, linearize, families, laws, emit, verify.
 """

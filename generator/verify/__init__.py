@@ -2,5 +2,5 @@
 
 Takes a `BuiltModel`, its rendering and an output directory.
 Returns `CheckResult`s: freshness, strict compiles (`ccompile`), C = CasADi graph, family consistency (`consistency`).
-May import: errors, version, progress, spec, dynamics, linearize, families, emit.
+May import: errors, version, progress, spec, dynamics, linearize, families, laws, emit.
 """

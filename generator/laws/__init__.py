@@ -1,0 +1,49 @@
+"""laws stage: the control laws of a model beside its family's own (DESIGN 9.2).
+
+Takes a `BuiltModel` (families), with the laws its spec declares in `control.laws`.
+Returns the model with one generated function `controller_<law>` per declared law beyond the family's
+own (feedback linearization; computed torque on a rigid arm: `controller`, `computed_torque`) and
+their records `BuiltModel.laws` (`law.Law`: kind, the quantities used, the gains and their rules).
+May import: errors, version, background, spec, dynamics, linearize, families.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ..errors import UserError
+from ..families import build_model as build_family_model
+from ..families.model import BuiltModel
+from ..families.samples import check_finite
+from ..spec.schema import ModelSpec
+from .gains import pd_gains
+from .law import Law
+from .motor_side import motor_side
+from .pd import pd_law
+
+KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation"}
+USES = {"feedforward_pd": ("feedforward: theta_d, dtheta_d, tau_d", "x: theta, dtheta"),
+        "motor_pd": ("feedforward at rest: theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)", "x: theta, dtheta")}
+
+
+def with_laws(model: BuiltModel) -> BuiltModel:
+    """`model` with the functions and records of its declared laws (none declared: `model` itself)."""
+    if not model.spec.laws:
+        return model
+    functions, laws = [], []
+    for declared in model.spec.laws:
+        side = motor_side(model)
+        if isinstance(side, str):
+            raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {side}", declared.location,
+                            "Leave it out of control.laws.")
+        gains, rules = pd_gains(model, side, declared)
+        functions.append(pd_law(model, side, declared.name, dict(gains)["kp"], dict(gains)["kd"]))
+        uses = USES[declared.name] if side.motor else ("inverse_dynamics: tau_d", "x: q, dq")
+        laws.append(Law(declared.name, functions[-1].name, KINDS[declared.name], uses, gains, rules))
+    check_finite(dataclasses.replace(model, functions=tuple(functions)))
+    return dataclasses.replace(model, functions=model.functions + tuple(functions), laws=tuple(laws))
+
+
+def build_model(spec: ModelSpec) -> BuiltModel:
+    """The family's model (`families.build_model`) with its declared laws."""
+    return with_laws(build_family_model(spec))

@@ -1,0 +1,85 @@
+"""`control.laws` and `control.gains` (DESIGN 9.2): the laws a model's C holds beside its own, and their gains.
+
+    control:
+      tracking: {poles: [-20, -20, -20, -20]}
+      laws: [feedback_linearization, feedforward_pd, motor_pd]   # the family's own law first
+      gains:
+        feedforward_pd: {kp: [900, 900, 700, 700, 250, 250, 250], kd: 30}
+        motor_pd: {omega: 60, zeta: 1.0}
+
+Each law L beyond the family's own (feedback linearization; computed torque on a rigid arm) is the
+generated function `controller_<L>`. Its gains are a per-joint `kp`, `kd` (a number for every joint, or
+one per joint), or the motor loop's natural frequency `omega` (rad/s) and damping `zeta`, from which
+the laws stage derives kp and kd with each joint's motor inertia; what is not given is derived by
+the laws stage (`laws.gains`) and `vsagen info` prints the rule it used.
+
+Where a law applies is the laws stage's to say (`laws.applicability`): this section checks names,
+order and numbers only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import Location
+from .yamlnode import Node
+
+OWN_LAW = {"rigid": "computed_torque", "elastic": "feedback_linearization", "vsa": "feedback_linearization",
+           "antagonistic": "feedback_linearization", "mixed": "feedback_linearization"}
+# the laws a model may declare beyond its own, each with the gain keys it takes
+EXTRA_LAWS = {"feedforward_pd": ("kp", "kd", "omega", "zeta"), "motor_pd": ("kp", "kd", "omega", "zeta")}
+MAX_GAIN = 1e9  # a gain beyond this is a unit error (N m/rad): the Panda's springs are 6e3
+MAX_OMEGA = 1e5  # rad/s: a motor loop faster than 16 kHz cannot be sampled by any firmware rate vsagen takes
+
+
+@dataclass(frozen=True)
+class LawDeclaration:
+    """A declared law with the gains given in the model file (key, per-joint values); `location` is
+    where it is named, for the laws stage's messages."""
+
+    name: str
+    gains: tuple[tuple[str, tuple[float, ...]], ...]
+    location: Location
+
+    def gain(self, key: str) -> tuple[float, ...] | None:
+        return dict(self.gains).get(key)
+
+
+def _numbers(node: Node, n: int, key: str, bound: float) -> tuple[float, ...]:
+    """A positive number for every joint, or a list of n of them, each at most `bound`."""
+    values = tuple(item.number() for item in node.sequence(n)) if node.is_sequence() else (node.number(),) * n
+    if any(not 0 < v <= bound for v in values):
+        raise node.error(f"{key} must be positive and at most {bound:g} for every joint, found {list(values)}")
+    return values
+
+
+def _gains(law: str, node: Node, n: int) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    fields = node.mapping(EXTRA_LAWS[law])
+    if ("kp" in fields or "kd" in fields) and ("omega" in fields or "zeta" in fields):
+        raise node.error(f"give {law}'s kp and kd, or its omega and zeta, not both")
+    bounds = {"kp": MAX_GAIN, "kd": MAX_GAIN, "omega": MAX_OMEGA, "zeta": 10.0}
+    return tuple((key, _numbers(item, n, key, bounds[key])) for key, item in fields.items())
+
+
+def parse(node: Node | None, family: str, n: int) -> tuple[LawDeclaration, ...]:
+    """The declared laws beyond the family's own (empty when `control.laws` is not given)."""
+    fields = dict(node.entries()) if node is not None and node.is_mapping() else {}
+    if "laws" not in fields:
+        if "gains" in fields:
+            raise fields["gains"].error("control.gains are the gains of the laws of control.laws, which is not given")
+        return ()
+    own, items = OWN_LAW[family], fields["laws"].sequence()
+    names = [item.string() for item in items]
+    known = (own, *EXTRA_LAWS)
+    for item, name in zip(items, names):
+        if name not in known:
+            raise item.error(f"unknown law '{name}' for the {family} family", f"The laws: {', '.join(known)}.")
+        if names.count(name) > 1:
+            raise item.error(f"the law '{name}' is declared twice")
+    if not names or names[0] != own:
+        where = items[0] if items else fields["laws"]
+        raise where.error(f"the first law must be the family's own, {own}: it is `controller`, the function "
+                          "every firmware built for this model calls")
+    given = fields["gains"].mapping(tuple(names[1:])) if "gains" in fields else {}
+    return tuple(LawDeclaration(name, _gains(name, given[name], n) if name in given else (), item.location)
+                 for item, name in zip(items[1:], names[1:]))
