@@ -142,6 +142,7 @@ class Experiment:
     guess: tuple[float, ...] | None = None  # declared outputs: q where the inverse kinematics at t = 0 starts
     compensate_load: bool = False  # the observer's estimate feeds the compensated controller and feedforward
     controller_parameters: tuple[tuple[str, float], ...] = ()  # the controller's params (default the model's)
+    law: str | None = None  # the generated law the loop runs (`controller_<law>`); None: controller or computed_torque
     adaptive: bool = False  # the Slotine-Li law (`adaptive_step`) instead of computed torque
     # offsets of blocks of the physical state x at t = 0 (`simulate --initial-state`), unlike initial_error,
     # which shifts the reference jet's order 0 (z coordinates: the higher orders still match)

@@ -42,14 +42,13 @@ from ..spec.robot import Tree
 from ..spec.scope import CHECKED_SCALE
 from ..spec.uncertainty import Uncertainty, applicable
 from .rest_states import model_experiment, rest_states
-from .sampled_map import SampledMap, law_name
+from .sampled_map import LAW_LABELS, SampledMap, law_name, model_laws
 
 UP, DOWN = 1.0, 0.9  # caps of δ₊ and δ₋ for factors: [0.1, 2]
 SCAN = 8
 TOLERANCE, RELATIVE_TOLERANCE = 1e-4, 0.02  # the bisection stops at max(TOLERANCE, RELATIVE_TOLERANCE δ)
 NEWTON_ITERATIONS, NEWTON_TOLERANCE = 20, 1e-11
 NEWTON_REACH = 1.0  # an iterate whose q is farther than this many range widths from the range's middle: stop
-LAW_LABELS = {"controller": "feedback_linearization", "computed_torque": "computed_torque"}
 
 
 @dataclass(frozen=True)
@@ -145,20 +144,21 @@ def quantities(plant: PlantSpec) -> tuple[Quantity, ...]:
 class LoopAnalysis:
     """The sampled loop of a model's law against its uncertain plant: fixed points, their stability, margins."""
 
-    def __init__(self, model: BuiltModel, experiment: Experiment, uncertain: bool = True):
+    def __init__(self, model: BuiltModel, experiment: Experiment, uncertain: bool = True, law: str | None = None):
         """`uncertain`: the plant with every uncertain quantity an entry of p_plant (its own build), else
-        the model's own plant (p_plant = the runtime parameters: the nominal loop only)."""
+        the model's own plant (p_plant = the runtime parameters: the nominal loop only); `law`: the generated
+        law (default the family's own, `law_name`)."""
         spec = model.spec
         widths = {key: 0.5 for key in applicable(spec)} if uncertain else {}  # (the widths only set bounds)
         self.plant = uncertain_plant_spec(spec, Uncertainty(**widths))
         plant_model = build_model(self.plant.spec) if uncertain else model
-        self.law = law_name(model)
+        self.law = law or law_name(model)
         self.period = 1.0 / (spec.control_rate if model.has(CONTINUOUS) else experiment.rate)
         jets = tuple((name, size) for name, size, _ in model.generated(self.law).inputs
                      if model.jet_positions.get(name, ("", 1))[1] == 0)
         p_model = np.array([v for _, v in spec.runtime_parameters], dtype=float)
         self.sampled = SampledMap(model, plant_model.plant or plant_model.function("dynamics"), self.period, jets,
-                                  p_model)
+                                  p_model, law=self.law)
         self.nominal = self.plant.nominal
         self.q_range = np.array(spec.range("q"), dtype=float).reshape(-1, 2)
         self.equilibria = []
@@ -229,7 +229,8 @@ class LoopAnalysis:
                 (1 + self.edge(quantity.direction, up)) * quantity.unit)
 
 
-def loop_analysis(model: BuiltModel, experiment: Experiment | None = None, uncertain: bool = True) -> LoopAnalysis:
+def loop_analysis(model: BuiltModel, experiment: Experiment | None = None, uncertain: bool = True,
+                  law: str | None = None) -> LoopAnalysis:
     """The loop of `model`'s law at `experiment`'s rest configurations (default the model's experiment, as
     `vsagen simulate` runs it; `uncertain`: see LoopAnalysis); UserError where `refusal` says why not."""
     experiment = experiment if experiment is not None else model_experiment(model)
@@ -237,24 +238,33 @@ def loop_analysis(model: BuiltModel, experiment: Experiment | None = None, uncer
     if reason:
         raise UserError(f"{model.spec.name}: margins not computed: {reason}",
                         Location(model.spec.path or model.spec.source))
-    return LoopAnalysis(model, experiment, uncertain)
+    return LoopAnalysis(model, experiment, uncertain, law)
 
 
 def loop_margins(model: BuiltModel, experiment: Experiment | None = None,
-                 names: tuple[str, ...] | None = None) -> Margins:
-    """The margins of `model`'s law (see the module) at `experiment`'s rest configurations, for the
-    quantities `names` (default all it has: mass, com, …, params.NAME)."""
-    analysis = loop_analysis(model, experiment)
+                 names: tuple[str, ...] | None = None, law: str | None = None) -> Margins:
+    """The margins of `model`'s law `law` (default its own; see the module) at `experiment`'s rest
+    configurations, for the quantities `names` (default all it has: mass, com, …, params.NAME)."""
+    analysis = loop_analysis(model, experiment, law=law)
     chosen = [q for q in quantities(analysis.plant) if names is None or q.name in names]
     stable = all(e.radius < 1 for e in analysis.equilibria)
     intervals = tuple((q.name, analysis.margin(q)) for q in chosen) if stable else ()
-    return Margins(model.spec.name, LAW_LABELS[analysis.law], analysis.period, tuple(analysis.equilibria), intervals)
+    label = {function: name for name, function in model_laws(model)}[analysis.law]
+    return Margins(model.spec.name, label, analysis.period, tuple(analysis.equilibria), intervals)
 
 
 def margin_lines(model: BuiltModel) -> list[str]:
-    """`vsagen info --margins`: the margins, or why the model has none."""
+    """`vsagen info --margins`: the margins of every law of the model, or why it has none."""
+    if refusal(model, model_experiment(model)) is not None:
+        return _not_computed(model, lambda: loop_margins(model))
+    return [line for _, law in model_laws(model) for line in _not_computed(model, lambda law=law: loop_margins(
+        model, law=law))]
+
+
+def _not_computed(model: BuiltModel, margins) -> list[str]:
+    """The lines of `margins()`, or why they were not computed."""
     try:
-        return loop_margins(model).lines()
+        return margins().lines()
     except UserError as exc:
         reason = exc.message.removeprefix(f"{model.spec.name}: ").removeprefix("margins not computed: ")
         return [f"margins: not computed: {reason}"]

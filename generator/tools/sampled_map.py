@@ -33,6 +33,7 @@ from ..spec.outputs import PARAMS
 STEP_OMEGA = 0.25  # ω_max h of an RK4 substep
 MAX_SUBSTEPS = 1000  # beyond: the plant is too stiff to be the robot (the loop counts as unstable)
 LAWS = ("controller", "computed_torque")
+LAW_LABELS = {"controller": "feedback_linearization", "computed_torque": "computed_torque"}  # the laws' names
 
 
 def law_name(model: BuiltModel) -> str:
@@ -42,6 +43,13 @@ def law_name(model: BuiltModel) -> str:
     if law is None:
         raise UserError(f"{model.spec.name}: no control law (controller or computed_torque) to analyse")
     return law
+
+
+def model_laws(model: BuiltModel) -> tuple[tuple[str, str], ...]:
+    """(name, generated function) of every law of `model`: the family's own first (`law_name`), then those of
+    the laws stage (`controller_<name>`)."""
+    own = law_name(model)
+    return ((LAW_LABELS[own], own),) + tuple((law.name, law.function) for law in model.laws)
 
 
 def _call(function: ca.Function, args: list, p) -> list:
@@ -59,6 +67,7 @@ class SampledMap:
     jets: tuple[tuple[str, int], ...]  # the law's order-0 jet inputs (name, size), stacked in y_d
     p_control: np.ndarray
     jacobians: ca.Function | None = None  # the law's and compensator's Jacobians, built on first use
+    law: str | None = None  # the generated law (default `law_name`: the family's own)
 
     def __post_init__(self) -> None:
         x, w = (ca.SX.sym(name, self.dynamics.size1_in(k)) for k, name in enumerate("xw"))
@@ -93,7 +102,7 @@ class SampledMap:
         z = ca.MX.sym("z", self.nz)
         y_d = ca.MX.sym("y_d", sum(size for _, size in self.jets))
         p_c = ca.DM(self.p_control)
-        law = law_name(model)
+        law = self.law or law_name(model)
         offsets = np.cumsum([0] + [size for _, size in self.jets])
         given = {"x": z, "q": z[:n], "dq": z[n:2 * n], LOAD_INPUT: ca.DM.zeros(n, 1)}
         given |= {name: y_d[offsets[k]:offsets[k + 1]] for k, (name, _) in enumerate(self.jets)}

@@ -87,7 +87,7 @@ def layout(model: str, precision: str, functions: dict[str, FunctionInfo], law: 
            compensate: bool, plant: ca.Function, n: int, n_xi: int) -> LoopLayout:
     """The loop of the law `law` (`controller` or `computed_torque`) of a model's generated functions on
     the plant f(x, u, p, τ_ext); refused (UserError) where the functions are not of the shapes it calls."""
-    if law not in ("controller", "computed_torque"):
+    if law not in ("controller", "computed_torque") and not law.startswith("controller_"):
         raise _refuse(model, f"the law {law} (the adaptive law's estimate is a state of its own)")
     nx, nu, np_plant = plant.size1_in(0), plant.size1_in(1), plant.size1_in(2)
     info = functions[law]

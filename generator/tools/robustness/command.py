@@ -8,6 +8,7 @@ on bad input.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -18,14 +19,15 @@ from ...emit.codegen import render
 from ...emit.writer import claim, write_recorded
 from ...errors import UserError
 from ...families import build_model
+from ...laws import build_model as build_law_model
 from ...progress import bar
 from ...spec import experiment as experiments
 from ...spec.perturbation import corner_count, uncertain_plant_spec, uncertainty_samples
 from ...spec.schema import load_spec
 from ...spec.uncertainty import merge_uncertainty, parse_uncertainty_option
 from ..closed_loop.steps import MAX_SUBSTEPS, within_budget
-from ..margins import LAW_LABELS, loop_margins, refusal
-from ..sampled_map import law_name
+from ..margins import loop_margins, refusal
+from ..sampled_map import model_laws
 from ..simulate.command import law_model
 from .arguments import MAX_SAMPLES
 from .engine import client, execute
@@ -49,13 +51,15 @@ def _counts(args, steps: int) -> None:
                         f"{MAX_SAMPLE_STEPS:g} samples in all", hint="Fewer plants, or a shorter experiment.")
 
 
-def _laws(args, model) -> list[str]:
-    name = LAW_LABELS[law_name(model)]  # the margins' names of the laws (`controller`: feedback_linearization)
+def _laws(args, model) -> list[tuple[str, str]]:
+    """(name, generated function) of the laws studied, in the model's order (`controller`: feedback_linearization)."""
+    laws = model_laws(model)
     chosen = set(args.law or ["all"])
-    unknown = chosen - {"all", name}
+    unknown = chosen - {"all"} - {name for name, _ in laws}
     if unknown:
-        raise UserError(f"option --law: {model.spec.name} has no law {sorted(unknown)[0]!r}; it has {name} (or all)")
-    return [name]
+        raise UserError(f"option --law: {model.spec.name} has no law {sorted(unknown)[0]!r}; it has "
+                        f"{', '.join(name for name, _ in laws)} (or all)")
+    return [(name, function) for name, function in laws if "all" in chosen or name in chosen]
 
 
 def _study(args):
@@ -77,20 +81,20 @@ def _study(args):
 
 def _law_model(args, spec, experiment):
     """The model whose law runs, at the experiment's rate, and the names of the laws studied."""
-    model = build_model(spec)
+    model = build_law_model(spec)
     if not (model.has("controller") or model.has("computed_torque")):
         raise UserError(f"{spec.name}: no controller to study")
     return law_model(model, experiment.rate, False, False), _laws(args, model)
 
 
-def _margins(model, experiment, uncertainty) -> tuple[dict, str | None]:
-    """The margins of the law for the uncertain quantities (`tools.margins`), or why there are none."""
+def _margins(model, experiment, uncertainty, laws) -> tuple[dict, str | None]:
+    """The margins of the laws for the uncertain quantities (`tools.margins`), or why there are none."""
     names = tuple(key for key in uncertainty.as_dict() if key != "params") + tuple(
         f"params.{name}" for name, _ in uncertainty.params)
     why = refusal(model, experiment)
     if why is None:
         try:
-            return loop_margins(model, experiment, names).as_dict(), None
+            return {k: v for _, law in laws for k, v in loop_margins(model, experiment, names, law).as_dict().items()}, None
         except UserError as exc:
             why = exc.message
     return {}, why
@@ -102,16 +106,21 @@ def robustness_command(args) -> int:
     claim(output, [spec.name + suffix for suffix in OUTPUTS], args.force)
     with client(args.scheduler, args.workers) as (dask_client, engine):  # (its workers start meanwhile)
         model, laws = _law_model(args, spec, experiment)
-        plant_model = build_model(plant.spec)
-        job, setup = prepare_job(model, experiment, render(model, spec.precision), plant_model, args.substeps)
-        within_budget(len(job.tau_ext), job.substeps, args.samples)
+        plant_model, rendered = build_model(plant.spec), render(model, spec.precision)
         samples = uncertainty_samples(plant, args.samples, args.seed)
-        runs = runs_of(model, experiment, setup, samples)
-        loop_of(job)  # compiled here once: a local cluster's workers find it in the cache
-        with bar(len(runs), f"robustness of {spec.name}", "run") as shown:
-            outcomes, engine = execute(dask_client, engine, job, runs, args.batch, shown.advance_to)
-    figures = {law: law_figures(outcomes, runs, plant.names) for law in laws}
-    margins, why = _margins(model, experiment, plant.uncertainty) if not args.no_margins else ({}, "--no-margins")
+        outcomes, jobs, wall = {}, {}, 0.0
+        for name, function in laws:
+            job, setup = prepare_job(model, dataclasses.replace(experiment, law=function), rendered, plant_model,
+                                     args.substeps)
+            within_budget(len(job.tau_ext), job.substeps, args.samples * len(laws))
+            runs = runs_of(model, experiment, setup, samples)
+            loop_of(job)  # compiled here once: a local cluster's workers find it in the cache
+            with bar(len(runs), f"robustness of {spec.name}, {name}", "run") as shown:
+                outcomes[name], engine = execute(dask_client, engine, job, runs, args.batch, shown.advance_to)
+            jobs[name], wall = job, wall + engine.wall_s
+        engine = dataclasses.replace(engine, wall_s=wall, runs_per_s=len(runs) * len(laws) / wall if wall else 0.0)
+    figures = {name: law_figures(outcomes[name], runs, plant.names) for name, _ in laws}
+    margins, why = _margins(model, experiment, plant.uncertainty, laws) if not args.no_margins else ({}, "--no-margins")
     summary = {"model": spec.name, "samples": len(runs), "seed": args.seed,
                "uncertainty": plant.uncertainty.as_dict(), "corners": sum(sample.corner for sample in samples),
                "box_corners": corner_count(plant),
@@ -119,7 +128,7 @@ def robustness_command(args) -> int:
     if why:
         summary["margins_not_computed"] = why
     text = "\n".join([table(spec.name, figures, len(runs), summary["engine"])] + margin_text(margins, why))
-    files = _write(output, spec.name, summary, text, {laws[0]: outcomes}, job, runs, setup.t, args.no_plots)
+    files = _write(output, spec.name, summary, text, outcomes, jobs, runs, setup.t, args.no_plots)
     write_runs_csv(output / f"{spec.name}_robustness_runs.csv", outcomes, samples, plant.names)
     summary["files"] = [str(f) for f in files] + [str(output / f"{spec.name}_robustness_runs.csv")]
     print(text + "\n  wrote " + ", ".join(summary["files"]), file=sys.stderr if args.json else sys.stdout)
@@ -128,14 +137,15 @@ def robustness_command(args) -> int:
     return 0 if all(f["stable_fraction"] == 1.0 for f in figures.values()) else 1
 
 
-def _write(output: Path, name: str, summary: dict, text: str, outcomes: dict, job, runs, t: np.ndarray,
+def _write(output: Path, name: str, summary: dict, text: str, outcomes: dict, jobs: dict, runs, t: np.ndarray,
            no_plots: bool) -> list[Path]:
-    """The plots (unless `no_plots`: the box plot, the worst run run again here for its trajectories),
-    the table and the JSON."""
+    """The plots (unless `no_plots`: the box plot of every law, the first law's worst run run again here for
+    its trajectories), the table and the JSON."""
     files = []
     if not no_plots:
         files.append(write_box_plot(output / f"{name}_robustness_errors.png", name, outcomes))
         law, outcomes_of_law = next(iter(outcomes.items()))
+        job = jobs[law]
         bad = worst(outcomes_of_law)
         out = execute_run(job, runs[bad.index])
         label = f"{law}, sample {bad.index}" + (f", {bad.failure}" if bad.failure else "")

@@ -137,9 +137,12 @@ def _save(figure, path: Path) -> Path:
     return path
 
 
-def write_runs_csv(path: Path, outcomes: list[Outcome], samples: list[Sample], names: tuple[str, ...]) -> Path:
-    """One row per run: its sample, whether a corner, its figures (`runs.Outcome`), then its p_plant."""
-    columns = {"sample": np.array([o.index for o in outcomes], dtype=float),
+def write_runs_csv(path: Path, by_law: dict[str, list[Outcome]], samples: list[Sample], names: tuple[str, ...]) -> Path:
+    """One row per run of each law: the law (its index in the study's laws, in order), its sample, whether a
+    corner, its figures (`runs.Outcome`), then its p_plant."""
+    outcomes = [o for runs in by_law.values() for o in runs]
+    columns = {"law": np.array([k for k, runs in enumerate(by_law.values()) for _ in runs], dtype=float),
+               "sample": np.array([o.index for o in outcomes], dtype=float),
                "corner": np.array([samples[o.index].corner for o in outcomes], dtype=float),
                "stable": np.array([o.stable for o in outcomes], dtype=float),
                "samples_run": np.array([o.done for o in outcomes], dtype=float)}

@@ -48,7 +48,7 @@ class Controller:
         r_s = dict(model.chains).get(self.key, (2,))[0]  # 2, or what a dynamic extension reached
         self.s_jet = experiment.stiffness.jet(t, r_s) if experiment.stiffness is not None else None
         self.s_names = jet_names(self.key, r_s) if self.key else ()
-        self.law = "adaptive_step" if experiment.adaptive else next(
+        self.law = "adaptive_step" if experiment.adaptive else experiment.law or next(
             law for law in ("controller", "computed_torque") if law in library.functions)
         self.law_inputs = [name for name, _, _ in library.functions[self.law].inputs]
         self.ff_inputs = ([name for name, _, _ in library.functions["feedforward"].inputs]
