@@ -58,9 +58,20 @@ def describe(model: BuiltModel) -> str:
                      f"{limit.feedforward_output} along a reference)")
     if model.has("regressor"):
         lines += _identification(model)
+    lines += _laws(model)
     for note in model.notes:
         lines.append(f"note: {note}")
     return "\n".join(lines)
+
+
+def _laws(model: BuiltModel) -> list[str]:
+    """The laws beside the family's own (control.laws): kind, function, per-joint gains and their rules."""
+    lines = ["laws (control.laws; the first is the family's own, `controller`):"] if model.laws else []
+    for law in model.laws:
+        lines.append(f"  {law.name} ({law.kind}): {law.function}, from {'; '.join(law.uses)}")
+        for key, values in law.gains:
+            lines.append(f"    {key} = [{', '.join(f'{v:.4g}' for v in values)}]  ({dict(law.rules)[key]})")
+    return lines
 
 
 def _uncertainty(spec) -> str:

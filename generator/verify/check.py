@@ -42,6 +42,7 @@ from .plant import plant
 from .regressors import regressors
 from .results import CheckResult, measured, relative_error, worst
 from .rounding import float_checks, stated_checks
+from .laws import laws
 from .sampled import sampled
 from .zero_dynamics import zero_dynamics
 
@@ -191,7 +192,8 @@ def _double_stages(model: BuiltModel, workdir: Path, seed: int, samples: int) ->
                 (spec.compensate_load and model.has("psi"), "compensation",
                  lambda lib: compensation(lib, model, sampler(10), samples)),
                 (model.has("plant_dynamics"), "plant", lambda lib: plant(lib, model, sampler(7), samples)),
-                (model.has("jacobian"), "kinematics", lambda lib: kinematics(lib, model, sampler(6), samples))]
+                (model.has("jacobian"), "kinematics", lambda lib: kinematics(lib, model, sampler(6), samples)),
+                (bool(model.laws), "laws", lambda lib: laws(lib, model, sampler(12), samples))]
     stages += [(name, check) for applies, name, check in optional if applies]
     return stages + [("regressors", lambda lib: regressors(lib, model, sampler(11), samples)),
                      ("flat API", lambda lib: [flat_status_checks(model, lib, sampler(4), samples)])]
