@@ -23,8 +23,8 @@ _BUILT: dict = {}
 
 
 def built(path: Path):
-    """Spec -> BuiltModel, built once per test session."""
-    from vsagen.families import build_model
+    """Spec -> BuiltModel with its declared laws, built once per test session."""
+    from vsagen.laws import build_model
     from vsagen.spec.schema import load_spec
     if path not in _BUILT:
         _BUILT[path] = build_model(load_spec(path))

@@ -12,7 +12,7 @@
 #define PANDA_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD)
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
 static int panda_elastic_all_finite(const panda_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int panda_elastic_all_finite(const panda_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD)
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const panda_elastic_real panda_elastic_zeros[28] = {0};
 #endif
@@ -19804,17 +19804,8 @@ const panda_elastic_int* panda_elastic_linearizing_control_sparsity_out(panda_el
 #endif /* panda_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD)
-static const panda_elastic_int panda_elastic_feedforward_sp_in0[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_in1[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_in2[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_in3[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_in4[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_out0[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_out1[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_out2[3] = {7, 1, 1};
-static const panda_elastic_int panda_elastic_feedforward_sp_out3[3] = {7, 1, 1};
-
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+/* also called by controller_feedforward_pd, controller_motor_pd */
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_feedforward_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, panda_elastic_real* r0, panda_elastic_real* r1, panda_elastic_real* r2, panda_elastic_real* r3) {
   panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   panda_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -23301,6 +23292,18 @@ static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_feedforward_body(const panda
     r3[6] = w13;
   }
 }
+#endif
+
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD)
+static const panda_elastic_int panda_elastic_feedforward_sp_in0[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_in3[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_in4[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_out0[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_out1[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_out2[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_feedforward_sp_out3[3] = {7, 1, 1};
 
 int panda_elastic_feedforward(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -29897,3 +29900,323 @@ const panda_elastic_int* panda_elastic_dynamics_load_sparsity_out(panda_elastic_
   }
 }
 #endif /* panda_elastic_dynamics_load */
+
+/* ---- controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...) */
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD)
+static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in3[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in4[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in5[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_out0[3] = {7, 1, 1};
+
+/* controller_feedforward_pd is composed of calls: panda_elastic_feedforward_body, panda_elastic_controller_feedforward_pd_step1_body */
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_feedforward_pd_step1_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, panda_elastic_real* r0) {
+  panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7;
+  w0 = x2[0] - x0[21];
+  w0 = 251.32741228718342 * w0;
+  w1 = x1[0] - x0[14];
+  w1 = 39478.417604357426 * w1;
+  w1 = x3[0] + w1;
+  w0 = w1 + w0;
+  w1 = x2[1] - x0[22];
+  w1 = 251.32741228718342 * w1;
+  w2 = x1[1] - x0[15];
+  w2 = 39478.417604357426 * w2;
+  w2 = x3[1] + w2;
+  w1 = w2 + w1;
+  w2 = x2[2] - x0[23];
+  w2 = 188.49555921538754 * w2;
+  w3 = x1[2] - x0[16];
+  w3 = 29608.813203268066 * w3;
+  w3 = x3[2] + w3;
+  w2 = w3 + w2;
+  w3 = x2[3] - x0[24];
+  w3 = 188.49555921538754 * w3;
+  w4 = x1[3] - x0[17];
+  w4 = 29608.813203268066 * w4;
+  w4 = x3[3] + w4;
+  w3 = w4 + w3;
+  w4 = x2[4] - x0[25];
+  w4 = 62.831853071795855 * w4;
+  w5 = x1[4] - x0[18];
+  w5 = 9869.604401089357 * w5;
+  w5 = x3[4] + w5;
+  w4 = w5 + w4;
+  w5 = x2[5] - x0[26];
+  w5 = 62.831853071795855 * w5;
+  w6 = x1[5] - x0[19];
+  w6 = 9869.604401089357 * w6;
+  w6 = x3[5] + w6;
+  w5 = w6 + w5;
+  w6 = x2[6] - x0[27];
+  w6 = 62.831853071795855 * w6;
+  w7 = x1[6] - x0[20];
+  w7 = 9869.604401089357 * w7;
+  w7 = x3[6] + w7;
+  w6 = w7 + w6;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_feedforward_pd_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, const panda_elastic_real* x5, panda_elastic_real* r0, panda_elastic_real* w) {
+  panda_elastic_feedforward_body(x1, x2, x3, x4, x5, w, w + 7, 0, w + 14);
+  panda_elastic_controller_feedforward_pd_step1_body(x0, w, w + 7, w + 14, r0);
+}
+
+int panda_elastic_controller_feedforward_pd(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 21 reals of w that _work reports hold the values between the calls */
+  panda_elastic_controller_feedforward_pd_body(arg[0] ? arg[0] : panda_elastic_zeros, arg[1] ? arg[1] : panda_elastic_zeros, arg[2] ? arg[2] : panda_elastic_zeros, arg[3] ? arg[3] : panda_elastic_zeros, arg[4] ? arg[4] : panda_elastic_zeros, arg[5] ? arg[5] : panda_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int panda_elastic_controller_feedforward_pd_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], const panda_elastic_real dq_d[7], const panda_elastic_real ddq_d[7], const panda_elastic_real q3_d[7], const panda_elastic_real q4_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]) {
+  const panda_elastic_real* arg[6];
+  panda_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(dq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(ddq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q3_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q4_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 0;
+  panda_elastic_controller_feedforward_pd(arg, res, 0, work + 7, 0);
+  if (!panda_elastic_all_finite(work + 0, 7)) return PANDA_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 7; ++i) tau[i] = work[0 + i];
+  return PANDA_ELASTIC_OK;
+}
+
+int panda_elastic_controller_feedforward_pd_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 21;
+  return 0;
+}
+
+panda_elastic_int panda_elastic_controller_feedforward_pd_n_in(void) { return 6; }
+
+panda_elastic_int panda_elastic_controller_feedforward_pd_n_out(void) { return 1; }
+
+const char* panda_elastic_controller_feedforward_pd_name_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* panda_elastic_controller_feedforward_pd_name_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_feedforward_pd_sparsity_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_feedforward_pd_sp_in0;
+    case 1: return panda_elastic_controller_feedforward_pd_sp_in1;
+    case 2: return panda_elastic_controller_feedforward_pd_sp_in2;
+    case 3: return panda_elastic_controller_feedforward_pd_sp_in3;
+    case 4: return panda_elastic_controller_feedforward_pd_sp_in4;
+    case 5: return panda_elastic_controller_feedforward_pd_sp_in5;
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_feedforward_pd_sparsity_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_feedforward_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_elastic_controller_feedforward_pd */
+
+/* ---- controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest */
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+static const panda_elastic_int panda_elastic_controller_motor_pd_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_int panda_elastic_controller_motor_pd_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_motor_pd_sp_out0[3] = {7, 1, 1};
+
+/* controller_motor_pd is composed of calls: panda_elastic_controller_motor_pd_step0_body, panda_elastic_feedforward_body, panda_elastic_controller_motor_pd_step2_body */
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step0_body(panda_elastic_real* r0, panda_elastic_real* r1, panda_elastic_real* r2, panda_elastic_real* r3) {
+  r0[0] = 0.0;
+  r0[1] = 0.0;
+  r0[2] = 0.0;
+  r0[3] = 0.0;
+  r0[4] = 0.0;
+  r0[5] = 0.0;
+  r0[6] = 0.0;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r1[4] = 0.0;
+  r1[5] = 0.0;
+  r1[6] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r2[2] = 0.0;
+  r2[3] = 0.0;
+  r2[4] = 0.0;
+  r2[5] = 0.0;
+  r2[6] = 0.0;
+  r3[0] = 0.0;
+  r3[1] = 0.0;
+  r3[2] = 0.0;
+  r3[3] = 0.0;
+  r3[4] = 0.0;
+  r3[5] = 0.0;
+  r3[6] = 0.0;
+}
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step2_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, panda_elastic_real* r0) {
+  panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7;
+  w0 = x2[0] - x0[21];
+  w0 = 251.32741228718342 * w0;
+  w1 = x1[0] - x0[14];
+  w1 = 39478.417604357426 * w1;
+  w1 = x3[0] + w1;
+  w0 = w1 + w0;
+  w1 = x2[1] - x0[22];
+  w1 = 251.32741228718342 * w1;
+  w2 = x1[1] - x0[15];
+  w2 = 39478.417604357426 * w2;
+  w2 = x3[1] + w2;
+  w1 = w2 + w1;
+  w2 = x2[2] - x0[23];
+  w2 = 188.49555921538754 * w2;
+  w3 = x1[2] - x0[16];
+  w3 = 29608.813203268066 * w3;
+  w3 = x3[2] + w3;
+  w2 = w3 + w2;
+  w3 = x2[3] - x0[24];
+  w3 = 188.49555921538754 * w3;
+  w4 = x1[3] - x0[17];
+  w4 = 29608.813203268066 * w4;
+  w4 = x3[3] + w4;
+  w3 = w4 + w3;
+  w4 = x2[4] - x0[25];
+  w4 = 62.831853071795855 * w4;
+  w5 = x1[4] - x0[18];
+  w5 = 9869.604401089357 * w5;
+  w5 = x3[4] + w5;
+  w4 = w5 + w4;
+  w5 = x2[5] - x0[26];
+  w5 = 62.831853071795855 * w5;
+  w6 = x1[5] - x0[19];
+  w6 = 9869.604401089357 * w6;
+  w6 = x3[5] + w6;
+  w5 = w6 + w5;
+  w6 = x2[6] - x0[27];
+  w6 = 62.831853071795855 * w6;
+  w7 = x1[6] - x0[20];
+  w7 = 9869.604401089357 * w7;
+  w7 = x3[6] + w7;
+  w6 = w7 + w6;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_body(const panda_elastic_real* x0, const panda_elastic_real* x1, panda_elastic_real* r0, panda_elastic_real* w) {
+  panda_elastic_controller_motor_pd_step0_body(w, w + 7, w + 14, w + 21);
+  panda_elastic_feedforward_body(x1, w, w + 7, w + 14, w + 21, w + 28, w + 35, 0, w + 42);
+  panda_elastic_controller_motor_pd_step2_body(x0, w + 28, w + 35, w + 42, r0);
+}
+
+int panda_elastic_controller_motor_pd(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 49 reals of w that _work reports hold the values between the calls */
+  panda_elastic_controller_motor_pd_body(arg[0] ? arg[0] : panda_elastic_zeros, arg[1] ? arg[1] : panda_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int panda_elastic_controller_motor_pd_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK]) {
+  const panda_elastic_real* arg[2];
+  panda_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !tau) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  res[0] = work + 0;
+  panda_elastic_controller_motor_pd(arg, res, 0, work + 7, 0);
+  if (!panda_elastic_all_finite(work + 0, 7)) return PANDA_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 7; ++i) tau[i] = work[0 + i];
+  return PANDA_ELASTIC_OK;
+}
+
+int panda_elastic_controller_motor_pd_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 49;
+  return 0;
+}
+
+panda_elastic_int panda_elastic_controller_motor_pd_n_in(void) { return 2; }
+
+panda_elastic_int panda_elastic_controller_motor_pd_n_out(void) { return 1; }
+
+const char* panda_elastic_controller_motor_pd_name_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    default: return 0;
+  }
+}
+
+const char* panda_elastic_controller_motor_pd_name_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_motor_pd_sparsity_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_motor_pd_sp_in0;
+    case 1: return panda_elastic_controller_motor_pd_sp_in1;
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_motor_pd_sparsity_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_motor_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_elastic_controller_motor_pd */

@@ -436,6 +436,54 @@ const char* planar2_rigid_dynamics_load_name_out(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_in(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_out(planar2_rigid_int i);
 
+/* controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...)
+ * inputs: x[4], q_d[2], dq_d[2], ddq_d[2], params[1]
+ * outputs: tau[2]
+ * operations: 95
+ * work: PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_rigid_inverse_dynamics_body, planar2_rigid_controller_feedforward_pd_step1_body, the values between them in w
+ * stack: at most PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 5
+#define PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
+#define PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_SZ_IW 0
+#define PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_SZ_W 2
+#define PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_SZ_WORK 4
+#define PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND 840
+int planar2_rigid_controller_feedforward_pd(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_controller_feedforward_pd_flat(const planar2_rigid_real x[4], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]);
+int planar2_rigid_controller_feedforward_pd_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_controller_feedforward_pd_n_in(void);
+planar2_rigid_int planar2_rigid_controller_feedforward_pd_n_out(void);
+const char* planar2_rigid_controller_feedforward_pd_name_in(planar2_rigid_int i);
+const char* planar2_rigid_controller_feedforward_pd_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_controller_feedforward_pd_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_controller_feedforward_pd_sparsity_out(planar2_rigid_int i);
+
+/* controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest
+ * inputs: x[4], q_d[2], params[1]
+ * outputs: tau[2]
+ * operations: 50
+ * work: PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_WORK = 8 reals (64 bytes, flat); calls planar2_rigid_controller_motor_pd_step0_body, planar2_rigid_inverse_dynamics_body, planar2_rigid_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PLANAR2_RIGID_CONTROLLER_MOTOR_PD_STACK_BOUND = 808 bytes for the flat call, excluding libm
+ * float: relative error 8.5e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_ARG 3
+#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_RES 1
+#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_IW 0
+#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_W 6
+#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_WORK 8
+#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_STACK_BOUND 808
+int planar2_rigid_controller_motor_pd(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_controller_motor_pd_flat(const planar2_rigid_real x[4], const planar2_rigid_real q_d[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_WORK]);
+int planar2_rigid_controller_motor_pd_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_controller_motor_pd_n_in(void);
+planar2_rigid_int planar2_rigid_controller_motor_pd_n_out(void);
+const char* planar2_rigid_controller_motor_pd_name_in(planar2_rigid_int i);
+const char* planar2_rigid_controller_motor_pd_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_controller_motor_pd_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_controller_motor_pd_sparsity_out(planar2_rigid_int i);
+
 #ifdef __cplusplus
 }
 #endif

@@ -12,7 +12,7 @@
 #define UR5_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD)
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
 static int ur5_elastic_all_finite(const ur5_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int ur5_elastic_all_finite(const ur5_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD)
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const ur5_elastic_real ur5_elastic_zeros[24] = {0};
 #endif
@@ -12403,17 +12403,8 @@ const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_out(ur5_elastic_
 #endif /* ur5_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD)
-static const ur5_elastic_int ur5_elastic_feedforward_sp_in0[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_in1[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_in2[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_in3[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_in4[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_out0[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_out1[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_out2[3] = {6, 1, 1};
-static const ur5_elastic_int ur5_elastic_feedforward_sp_out3[3] = {6, 1, 1};
-
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+/* also called by controller_feedforward_pd, controller_motor_pd */
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
   ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -14669,6 +14660,18 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const ur5_elast
     r3[5] = w11;
   }
 }
+#endif
+
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD)
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_in4[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out0[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_feedforward_sp_out3[3] = {6, 1, 1};
 
 int ur5_elastic_feedforward(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -18552,3 +18555,305 @@ const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_out(ur5_elastic_int i)
   }
 }
 #endif /* ur5_elastic_dynamics_load */
+
+/* ---- controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...) */
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD)
+static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in4[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in5[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_out0[3] = {6, 1, 1};
+
+/* controller_feedforward_pd is composed of calls: ur5_elastic_feedforward_body, ur5_elastic_controller_feedforward_pd_step1_body */
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_feedforward_pd_step1_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = x2[0] - x0[18];
+  w0 = 125.66370614359171 * w0;
+  w1 = x1[0] - x0[12];
+  w1 = 19739.208802178713 * w1;
+  w1 = x3[0] + w1;
+  w0 = w1 + w0;
+  w1 = x2[1] - x0[19];
+  w1 = 125.66370614359171 * w1;
+  w2 = x1[1] - x0[13];
+  w2 = 19739.208802178713 * w2;
+  w2 = x3[1] + w2;
+  w1 = w2 + w1;
+  w2 = x2[2] - x0[20];
+  w2 = 94.24777960769377 * w2;
+  w3 = x1[2] - x0[14];
+  w3 = 14804.406601634033 * w3;
+  w3 = x3[2] + w3;
+  w2 = w3 + w2;
+  w3 = x2[3] - x0[21];
+  w3 = 18.84955592153876 * w3;
+  w4 = x1[3] - x0[15];
+  w4 = 2960.8813203268073 * w4;
+  w4 = x3[3] + w4;
+  w3 = w4 + w3;
+  w4 = x2[4] - x0[22];
+  w4 = 18.84955592153876 * w4;
+  w5 = x1[4] - x0[16];
+  w5 = 2960.8813203268073 * w5;
+  w5 = x3[4] + w5;
+  w4 = w5 + w4;
+  w5 = x2[5] - x0[23];
+  w5 = 18.84955592153876 * w5;
+  w6 = x1[5] - x0[17];
+  w6 = 2960.8813203268073 * w6;
+  w6 = x3[5] + w6;
+  w5 = w6 + w5;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+  }
+}
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_feedforward_pd_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, ur5_elastic_real* r0, ur5_elastic_real* w) {
+  ur5_elastic_feedforward_body(x1, x2, x3, x4, x5, w, w + 6, 0, w + 12);
+  ur5_elastic_controller_feedforward_pd_step1_body(x0, w, w + 6, w + 12, r0);
+}
+
+int ur5_elastic_controller_feedforward_pd(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 18 reals of w that _work reports hold the values between the calls */
+  ur5_elastic_controller_feedforward_pd_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, arg[4] ? arg[4] : ur5_elastic_zeros, arg[5] ? arg[5] : ur5_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int ur5_elastic_controller_feedforward_pd_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]) {
+  const ur5_elastic_real* arg[6];
+  ur5_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(dq_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(ddq_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q3_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q4_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 0;
+  ur5_elastic_controller_feedforward_pd(arg, res, 0, work + 6, 0);
+  if (!ur5_elastic_all_finite(work + 0, 6)) return UR5_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 6; ++i) tau[i] = work[0 + i];
+  return UR5_ELASTIC_OK;
+}
+
+int ur5_elastic_controller_feedforward_pd_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 18;
+  return 0;
+}
+
+ur5_elastic_int ur5_elastic_controller_feedforward_pd_n_in(void) { return 6; }
+
+ur5_elastic_int ur5_elastic_controller_feedforward_pd_n_out(void) { return 1; }
+
+const char* ur5_elastic_controller_feedforward_pd_name_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* ur5_elastic_controller_feedforward_pd_name_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_feedforward_pd_sparsity_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_feedforward_pd_sp_in0;
+    case 1: return ur5_elastic_controller_feedforward_pd_sp_in1;
+    case 2: return ur5_elastic_controller_feedforward_pd_sp_in2;
+    case 3: return ur5_elastic_controller_feedforward_pd_sp_in3;
+    case 4: return ur5_elastic_controller_feedforward_pd_sp_in4;
+    case 5: return ur5_elastic_controller_feedforward_pd_sp_in5;
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_feedforward_pd_sparsity_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_feedforward_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* ur5_elastic_controller_feedforward_pd */
+
+/* ---- controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest */
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_out0[3] = {6, 1, 1};
+
+/* controller_motor_pd is composed of calls: ur5_elastic_controller_motor_pd_step0_body, ur5_elastic_feedforward_body, ur5_elastic_controller_motor_pd_step2_body */
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step0_body(ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
+  r0[0] = 0.0;
+  r0[1] = 0.0;
+  r0[2] = 0.0;
+  r0[3] = 0.0;
+  r0[4] = 0.0;
+  r0[5] = 0.0;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r1[4] = 0.0;
+  r1[5] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r2[2] = 0.0;
+  r2[3] = 0.0;
+  r2[4] = 0.0;
+  r2[5] = 0.0;
+  r3[0] = 0.0;
+  r3[1] = 0.0;
+  r3[2] = 0.0;
+  r3[3] = 0.0;
+  r3[4] = 0.0;
+  r3[5] = 0.0;
+}
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step2_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = x2[0] - x0[18];
+  w0 = 125.66370614359171 * w0;
+  w1 = x1[0] - x0[12];
+  w1 = 19739.208802178713 * w1;
+  w1 = x3[0] + w1;
+  w0 = w1 + w0;
+  w1 = x2[1] - x0[19];
+  w1 = 125.66370614359171 * w1;
+  w2 = x1[1] - x0[13];
+  w2 = 19739.208802178713 * w2;
+  w2 = x3[1] + w2;
+  w1 = w2 + w1;
+  w2 = x2[2] - x0[20];
+  w2 = 94.24777960769377 * w2;
+  w3 = x1[2] - x0[14];
+  w3 = 14804.406601634033 * w3;
+  w3 = x3[2] + w3;
+  w2 = w3 + w2;
+  w3 = x2[3] - x0[21];
+  w3 = 18.84955592153876 * w3;
+  w4 = x1[3] - x0[15];
+  w4 = 2960.8813203268073 * w4;
+  w4 = x3[3] + w4;
+  w3 = w4 + w3;
+  w4 = x2[4] - x0[22];
+  w4 = 18.84955592153876 * w4;
+  w5 = x1[4] - x0[16];
+  w5 = 2960.8813203268073 * w5;
+  w5 = x3[4] + w5;
+  w4 = w5 + w4;
+  w5 = x2[5] - x0[23];
+  w5 = 18.84955592153876 * w5;
+  w6 = x1[5] - x0[17];
+  w6 = 2960.8813203268073 * w6;
+  w6 = x3[5] + w6;
+  w5 = w6 + w5;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+  }
+}
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, ur5_elastic_real* r0, ur5_elastic_real* w) {
+  ur5_elastic_controller_motor_pd_step0_body(w, w + 6, w + 12, w + 18);
+  ur5_elastic_feedforward_body(x1, w, w + 6, w + 12, w + 18, w + 24, w + 30, 0, w + 36);
+  ur5_elastic_controller_motor_pd_step2_body(x0, w + 24, w + 30, w + 36, r0);
+}
+
+int ur5_elastic_controller_motor_pd(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 42 reals of w that _work reports hold the values between the calls */
+  ur5_elastic_controller_motor_pd_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int ur5_elastic_controller_motor_pd_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK]) {
+  const ur5_elastic_real* arg[2];
+  ur5_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !tau) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  res[0] = work + 0;
+  ur5_elastic_controller_motor_pd(arg, res, 0, work + 6, 0);
+  if (!ur5_elastic_all_finite(work + 0, 6)) return UR5_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 6; ++i) tau[i] = work[0 + i];
+  return UR5_ELASTIC_OK;
+}
+
+int ur5_elastic_controller_motor_pd_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 42;
+  return 0;
+}
+
+ur5_elastic_int ur5_elastic_controller_motor_pd_n_in(void) { return 2; }
+
+ur5_elastic_int ur5_elastic_controller_motor_pd_n_out(void) { return 1; }
+
+const char* ur5_elastic_controller_motor_pd_name_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    default: return 0;
+  }
+}
+
+const char* ur5_elastic_controller_motor_pd_name_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_motor_pd_sparsity_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_motor_pd_sp_in0;
+    case 1: return ur5_elastic_controller_motor_pd_sp_in1;
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_motor_pd_sparsity_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_motor_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* ur5_elastic_controller_motor_pd */

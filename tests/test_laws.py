@@ -1,0 +1,168 @@
+"""The laws stage (DESIGN 9.2): control.laws / control.gains, feedforward_pd and motor_pd, their checks."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROOT, built
+from test_bad_input import line_of, mutate, run_bad
+from vsagen.laws import with_laws
+from vsagen.laws.law import Law
+from vsagen.spec.sampling import Sampler
+from vsagen.tools.margins import loop_margins
+from vsagen.tools.simulate.controller import compile_library
+from vsagen.verify.laws import laws as law_checks
+
+PLANAR = ROOT / "models" / "planar2_elastic.yaml"
+RIGID = ROOT / "models" / "planar2_rigid.yaml"
+ELASTIC_TEXT = PLANAR.read_text(encoding="utf-8")
+LAWS_LINE = "  laws: [feedback_linearization, feedforward_pd, motor_pd]"
+
+
+def _law(model, name: str) -> Law:
+    return next(law for law in model.laws if law.name == name)
+
+
+@pytest.mark.parametrize("path", [PLANAR, RIGID])
+def test_feedforward_pd_is_the_feedforward_plus_the_motor_pd(path):
+    """u = τ_d + K_P (θ_d − θ) + K_D (θ̇_d − θ̇) with θ_d, θ̇_d, τ_d of the model's feedforward (rigid: θ = q,
+    τ_d the inverse dynamics), at seeded points and gains of the manifest."""
+    model = built(path)
+    law = _law(model, "feedforward_pd")
+    kp, kd = (np.array(dict(law.gains)[key]) for key in ("kp", "kd"))
+    sampler, n = Sampler(model.spec, 3), model.spec.n
+    elastic = model.spec.family == "elastic"
+    for _ in range(5):
+        jets = [sampler.range(r) for r in ("q", "dq", "ddq", "q3", "q4")[:5 if elastic else 3]]
+        p = sampler.parameters()
+        if elastic:
+            theta_d, dtheta_d, _, tau_d = (np.array(v).ravel() for v in model.function("feedforward")(*jets, p))
+        else:
+            theta_d, dtheta_d = jets[0], jets[1]
+            tau_d = np.array(model.function("inverse_dynamics")(*jets, p)).ravel()
+        x = np.concatenate([sampler.range("q"), sampler.range("dq")] + ([sampler.range("q"), sampler.range("dq")]
+                                                                          if elastic else []))
+        theta, dtheta = x[n * (2 if elastic else 0):][:n], x[n * (3 if elastic else 1):][:n]
+        u = np.array(model.function(law.function)(x, *jets, p)).ravel()
+        np.testing.assert_allclose(u, tau_d + kp * (theta_d - theta) + kd * (dtheta_d - dtheta), rtol=1e-12, atol=1e-9)
+
+
+def test_motor_pd_holds_the_static_solution():
+    """motor_pd's equilibrium is the static solution of the model at q_d: q = q_d, θ = q_d + K⁻¹ g(q_d), with
+    dynamics(x̄, u(x̄)) = 0; its input is the gravity torque there (Tomei's constant compensation)."""
+    model = built(PLANAR)
+    law = _law(model, "motor_pd")
+    n, p = model.spec.n, np.array(model.parameter_defaults)
+    q_d = np.array([0.4, -0.7])
+    theta_bar, _, _, tau_bar = (np.array(v).ravel() for v in model.function("feedforward")(
+        q_d, *[np.zeros(n)] * 4, p))
+    x_bar = np.concatenate([q_d, np.zeros(n), theta_bar, np.zeros(n)])
+    u = np.array(model.function(law.function)(x_bar, q_d, p)).ravel()
+    np.testing.assert_allclose(u, tau_bar, rtol=1e-12)
+    np.testing.assert_allclose(np.array(model.function("dynamics")(x_bar, u, p)).ravel(), 0, atol=1e-10)
+    gravity = np.array(model.function("feedforward")(q_d, *[np.zeros(n)] * 4, p)[3]).ravel()
+    assert np.linalg.norm(gravity) > 1  # the test point carries a real gravity load
+
+
+def test_the_law_checks_pass_and_catch_a_wrong_gain(tmp_path):
+    """verify.laws on the compiled planar2_elastic: every identity holds; with the manifest's K_P off by 1 %
+    (the C unchanged) the δ-point identity fails."""
+    from vsagen.emit.codegen import render
+    model = built(PLANAR)
+    library = compile_library(render(model), tmp_path)
+    results = law_checks(library, model, Sampler(model.spec, 0), 6)
+    assert len(results) == 3 and all(r.passed for r in results), results
+    law = _law(model, "feedforward_pd")
+    wrong = dataclasses.replace(law, gains=(("kp", tuple(1.01 * v for v in dict(law.gains)["kp"])),
+                                            ("kd", dict(law.gains)["kd"])))
+    broken = dataclasses.replace(model, laws=(wrong,) + model.laws[1:])
+    failed = law_checks(library, broken, Sampler(model.spec, 0), 6)
+    assert not failed[0].passed and failed[0].error > 1e-6
+
+
+def test_default_gains_and_given_ones():
+    """Defaults: K_P = B ω², K_D = 2 ζ B ω with ω = 2π f / 20 and ζ = 1 (B from the dynamics); given kp, kd or
+    omega, zeta replace them, and info's rule says which."""
+    model = built(PLANAR)
+    law = _law(model, "feedforward_pd")
+    b = np.array([0.05, 0.03])  # planar2_elastic's motor_inertia
+    omega = 2 * np.pi * 1000 / 20
+    np.testing.assert_allclose(dict(law.gains)["kp"], b * omega ** 2, rtol=1e-9)
+    np.testing.assert_allclose(dict(law.gains)["kd"], 2 * b * omega, rtol=1e-9)
+    assert "2 pi f_rate / 20" in dict(law.rules)["kp"]
+    spec = dataclasses.replace(model.spec, laws=tuple(
+        dataclasses.replace(d, gains=(("omega", (100.0, 50.0)), ("zeta", (0.5, 0.5)))) for d in model.spec.laws))
+    regained = with_laws(dataclasses.replace(model, spec=spec, laws=(),
+                                             functions=tuple(g for g in model.functions
+                                                             if not g.name.startswith("controller_")
+                                                             or g.name == "controller_continuous")))
+    given = _law(regained, "feedforward_pd")
+    np.testing.assert_allclose(dict(given.gains)["kp"], b * np.array([100.0, 50.0]) ** 2, rtol=1e-9)
+    np.testing.assert_allclose(dict(given.gains)["kd"], b * np.array([100.0, 50.0]), rtol=1e-9)
+    assert dict(given.rules)["kp"].endswith("omega given")
+
+
+def test_limits_clip_the_law(tmp_path):
+    """A declared torque limit bounds the law's output (sat), entry by entry."""
+    from vsagen.laws import build_model
+    from vsagen.spec.schema import load_spec
+    model_path = tmp_path / "planar2_elastic.yaml"
+    model_path.write_text(ELASTIC_TEXT.replace("control:\n", "limits:\n  tau: [3.0, 2.0]\ncontrol:\n", 1),
+                          encoding="utf-8")
+    model = build_model(load_spec(model_path))
+    law = _law(model, "feedforward_pd")
+    n = 2
+    x = np.concatenate([np.zeros(n), np.zeros(n), np.array([1.0, -1.0]), np.zeros(n)])  # far from θ_d = K⁻¹ g
+    u = np.array(model.function(law.function)(x, *[np.zeros(n)] * 5, model.parameter_defaults)).ravel()
+    np.testing.assert_allclose(np.abs(u), [3.0, 2.0])
+
+
+def test_margins_of_motor_pd_cover_tomei_range():
+    """Tomei's result on planar2_elastic: motor_pd (PD on θ with constant gravity compensation) keeps the
+    sampled loop stable for mass scalings [0.5, 2] and beyond (the margin's caps are 0.1 and 2)."""
+    model = built(PLANAR)
+    margins = loop_margins(model, names=("mass",), law="controller_motor_pd")
+    low, high = dict(margins.intervals)["mass"]
+    assert margins.law == "motor_pd" and low <= 0.5 and high >= 2.0 - 1e-9
+
+
+@pytest.mark.parametrize("change, where, message", [
+    (LAWS_LINE.replace("feedforward_pd", "sliding_mode"), "laws: [", "unknown law 'sliding_mode'"),
+    (LAWS_LINE.replace("motor_pd", "feedforward_pd"), "laws: [", "the law 'feedforward_pd' is declared twice"),
+    ("  laws: [feedforward_pd, feedback_linearization]", "laws: [", "the first law must be the family's own"),
+    (LAWS_LINE + "\n  gains: {lqr: {kp: 1}}", "lqr:", "unknown key 'lqr'"),
+    (LAWS_LINE + "\n  gains: {motor_pd: {kp: 1, omega: 3}}", "{kp: 1, omega", "kp and kd, or its omega and zeta"),
+    (LAWS_LINE + "\n  gains: {motor_pd: {kp: [1, -1]}}", "[1, -1]", "kp must be positive"),
+    (LAWS_LINE + "\n  gains: {motor_pd: {omega: 1e9}}", "1e9", "at most 100000"),
+    ("  gains: {motor_pd: {kp: 1}}", "gains:", "control.laws, which is not given"),
+])
+def test_bad_law_declarations(tmp_path, capsys, change, where, message):
+    text = mutate(ELASTIC_TEXT, LAWS_LINE, change)
+    run_bad(tmp_path, capsys, text, line=line_of(text, where) if text.count(where) == 1 else None, contains=(message,))
+
+
+def test_a_law_that_does_not_apply_is_refused_with_the_reason(tmp_path, capsys):
+    """A vsa model declaring feedforward_pd: exit 2 at the law's name, saying why (its stiffness channel)."""
+    text = (ROOT / "models" / "planar2_vsa.yaml").read_text(encoding="utf-8")
+    text = text.replace("control:\n", "control:\n  laws: [feedback_linearization, feedforward_pd]\n", 1)
+    run_bad(tmp_path, capsys, text, line=line_of(text, "  laws: ["), contains=("does not apply", "stiffness actuator"))
+
+
+def test_robustness_runs_every_law(tmp_path):
+    """robustness --law all on planar2_elastic: one entry per law, in the model's order, the runs CSV one row
+    per law and sample; the motor-side laws stay stable on every plant of ±20 % mass (FL does not)."""
+    from vsagen.cli import main
+    rc = main(["robustness", str(PLANAR), "--uncertainty", "mass=0.2,stiffness=0.1", "--samples", "6", "--workers",
+               "1", "--no-margins", "--no-plots", "-o", str(tmp_path / "r"), "--json"])
+    summary = json.loads((tmp_path / "r" / "planar2_elastic_robustness.json").read_text())
+    assert list(summary["laws"]) == ["feedback_linearization", "feedforward_pd", "motor_pd"]
+    assert rc == 1 and summary["laws"]["feedback_linearization"]["stable_fraction"] < 1
+    for law in ("feedforward_pd", "motor_pd"):
+        assert summary["laws"][law]["stable_fraction"] == 1.0
+        assert summary["laws"][law]["position_error"]["max"] < 0.05
+    rows = np.loadtxt(tmp_path / "r" / "planar2_elastic_robustness_runs.csv", delimiter=",", skiprows=1)
+    assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0] and len(rows) == 18
