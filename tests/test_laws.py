@@ -144,11 +144,17 @@ def test_bad_law_declarations(tmp_path, capsys, change, where, message):
     run_bad(tmp_path, capsys, text, line=line_of(text, where) if text.count(where) == 1 else None, contains=(message,))
 
 
-def test_a_law_that_does_not_apply_is_refused_with_the_reason(tmp_path, capsys):
-    """A vsa model declaring feedforward_pd: exit 2 at the law's name, saying why (its stiffness channel)."""
-    text = (ROOT / "models" / "planar2_vsa.yaml").read_text(encoding="utf-8")
+@pytest.mark.parametrize("model, reason", [
+    ("planar3_mixed", "a rigid joint's torque is a state of its compensator"),
+    ("planar2_elastic_complete", "the complete design model's law commands"),
+    ("planar2_elastic_damped", "integrates a deflection state of its own"),
+    ("planar2_elastic_tip", "declared outputs"),
+])
+def test_a_law_that_does_not_apply_is_refused_with_the_reason(tmp_path, capsys, model, reason):
+    """A model a motor-side law does not cover: exit 2 at the law's name in control.laws, saying why."""
+    text = (ROOT / "models" / f"{model}.yaml").read_text(encoding="utf-8")
     text = text.replace("control:\n", "control:\n  laws: [feedback_linearization, feedforward_pd]\n", 1)
-    run_bad(tmp_path, capsys, text, line=line_of(text, "  laws: ["), contains=("does not apply", "stiffness actuator"))
+    run_bad(tmp_path, capsys, text, line=line_of(text, "  laws: ["), contains=("does not apply", reason))
 
 
 def test_robustness_runs_every_law(tmp_path):

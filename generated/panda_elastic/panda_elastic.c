@@ -29901,7 +29901,7 @@ const panda_elastic_int* panda_elastic_dynamics_load_sparsity_out(panda_elastic_
 }
 #endif /* panda_elastic_dynamics_load */
 
-/* ---- controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...) */
+/* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
 #if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD)
 static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in0[3] = {28, 1, 1};
 static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_in1[3] = {7, 1, 1};
@@ -29919,44 +29919,44 @@ static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_feedforward_pd_st
   w0 = 251.32741228718342 * w0;
   w1 = x1[0] - x0[14];
   w1 = 39478.417604357426 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[22];
   w1 = 251.32741228718342 * w1;
   w2 = x1[1] - x0[15];
   w2 = 39478.417604357426 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   w2 = x2[2] - x0[23];
   w2 = 188.49555921538754 * w2;
   w3 = x1[2] - x0[16];
   w3 = 29608.813203268066 * w3;
-  w3 = x3[2] + w3;
   w2 = w3 + w2;
+  w2 = x3[2] + w2;
   w3 = x2[3] - x0[24];
   w3 = 188.49555921538754 * w3;
   w4 = x1[3] - x0[17];
   w4 = 29608.813203268066 * w4;
-  w4 = x3[3] + w4;
   w3 = w4 + w3;
+  w3 = x3[3] + w3;
   w4 = x2[4] - x0[25];
   w4 = 62.831853071795855 * w4;
   w5 = x1[4] - x0[18];
   w5 = 9869.604401089357 * w5;
-  w5 = x3[4] + w5;
   w4 = w5 + w4;
+  w4 = x3[4] + w4;
   w5 = x2[5] - x0[26];
   w5 = 62.831853071795855 * w5;
   w6 = x1[5] - x0[19];
   w6 = 9869.604401089357 * w6;
-  w6 = x3[5] + w6;
   w5 = w6 + w5;
+  w5 = x3[5] + w5;
   w6 = x2[6] - x0[27];
   w6 = 62.831853071795855 * w6;
   w7 = x1[6] - x0[20];
   w7 = 9869.604401089357 * w7;
-  w7 = x3[6] + w7;
   w6 = w7 + w6;
+  w6 = x3[6] + w6;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -30055,7 +30055,7 @@ const panda_elastic_int* panda_elastic_controller_feedforward_pd_sparsity_out(pa
 }
 #endif /* panda_elastic_controller_feedforward_pd */
 
-/* ---- controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest */
+/* ---- controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)) */
 #if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
 static const panda_elastic_int panda_elastic_controller_motor_pd_sp_in0[3] = {28, 1, 1};
 static const panda_elastic_int panda_elastic_controller_motor_pd_sp_in1[3] = {7, 1, 1};
@@ -30100,44 +30100,44 @@ static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step2_bo
   w0 = 251.32741228718342 * w0;
   w1 = x1[0] - x0[14];
   w1 = 39478.417604357426 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[22];
   w1 = 251.32741228718342 * w1;
   w2 = x1[1] - x0[15];
   w2 = 39478.417604357426 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   w2 = x2[2] - x0[23];
   w2 = 188.49555921538754 * w2;
   w3 = x1[2] - x0[16];
   w3 = 29608.813203268066 * w3;
-  w3 = x3[2] + w3;
   w2 = w3 + w2;
+  w2 = x3[2] + w2;
   w3 = x2[3] - x0[24];
   w3 = 188.49555921538754 * w3;
   w4 = x1[3] - x0[17];
   w4 = 29608.813203268066 * w4;
-  w4 = x3[3] + w4;
   w3 = w4 + w3;
+  w3 = x3[3] + w3;
   w4 = x2[4] - x0[25];
   w4 = 62.831853071795855 * w4;
   w5 = x1[4] - x0[18];
   w5 = 9869.604401089357 * w5;
-  w5 = x3[4] + w5;
   w4 = w5 + w4;
+  w4 = x3[4] + w4;
   w5 = x2[5] - x0[26];
   w5 = 62.831853071795855 * w5;
   w6 = x1[5] - x0[19];
   w6 = 9869.604401089357 * w6;
-  w6 = x3[5] + w6;
   w5 = w6 + w5;
+  w5 = x3[5] + w5;
   w6 = x2[6] - x0[27];
   w6 = 62.831853071795855 * w6;
   w7 = x1[6] - x0[20];
   w7 = 9869.604401089357 * w7;
-  w7 = x3[6] + w7;
   w6 = w7 + w6;
+  w6 = x3[6] + w6;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;

@@ -4481,7 +4481,7 @@ const planar2_elastic_int* planar2_elastic_dynamics_load_sparsity_out(planar2_el
 }
 #endif /* planar2_elastic_dynamics_load */
 
-/* ---- controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...) */
+/* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
 #if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD)
 static const planar2_elastic_int planar2_elastic_controller_feedforward_pd_sp_in0[3] = {8, 1, 1};
 static const planar2_elastic_int planar2_elastic_controller_feedforward_pd_sp_in1[3] = {2, 1, 1};
@@ -4500,14 +4500,14 @@ static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_feedforward_p
   w0 = 31.415926535897928 * w0;
   w1 = x1[0] - x0[4];
   w1 = 4934.802200544678 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[7];
   w1 = 18.849555921538755 * w1;
   w2 = x1[1] - x0[5];
   w2 = 2960.8813203268064 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -4605,7 +4605,7 @@ const planar2_elastic_int* planar2_elastic_controller_feedforward_pd_sparsity_ou
 }
 #endif /* planar2_elastic_controller_feedforward_pd */
 
-/* ---- controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest */
+/* ---- controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)) */
 #if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
 static const planar2_elastic_int planar2_elastic_controller_motor_pd_sp_in0[3] = {8, 1, 1};
 static const planar2_elastic_int planar2_elastic_controller_motor_pd_sp_in1[3] = {2, 1, 1};
@@ -4631,14 +4631,14 @@ static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step
   w0 = 31.415926535897928 * w0;
   w1 = x1[0] - x0[4];
   w1 = 4934.802200544678 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[7];
   w1 = 18.849555921538755 * w1;
   w2 = x1[1] - x0[5];
   w2 = 2960.8813203268064 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;

@@ -2407,7 +2407,7 @@ const planar2_rigid_int* planar2_rigid_dynamics_load_sparsity_out(planar2_rigid_
 }
 #endif /* planar2_rigid_dynamics_load */
 
-/* ---- controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...) */
+/* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD)
 static const planar2_rigid_int planar2_rigid_controller_feedforward_pd_sp_in0[3] = {4, 1, 1};
 static const planar2_rigid_int planar2_rigid_controller_feedforward_pd_sp_in1[3] = {2, 1, 1};
@@ -2424,14 +2424,14 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_feedforward_pd_st
   w0 = 147.46666666666664 * w0;
   w1 = x1[0] - x0[0];
   w1 = 5898.666666666666 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[3];
   w1 = 12.8 * w1;
   w2 = x1[1] - x0[1];
   w2 = 512.0 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -2521,7 +2521,7 @@ const planar2_rigid_int* planar2_rigid_controller_feedforward_pd_sparsity_out(pl
 }
 #endif /* planar2_rigid_controller_feedforward_pd */
 
-/* ---- controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest */
+/* ---- controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)) */
 #if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD)
 static const planar2_rigid_int planar2_rigid_controller_motor_pd_sp_in0[3] = {4, 1, 1};
 static const planar2_rigid_int planar2_rigid_controller_motor_pd_sp_in1[3] = {2, 1, 1};
@@ -2543,14 +2543,14 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_motor_pd_step2_bo
   w0 = 147.46666666666664 * w0;
   w1 = x1[0] - x0[0];
   w1 = 5898.666666666666 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[3];
   w1 = 12.8 * w1;
   w2 = x1[1] - x0[1];
   w2 = 512.0 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;

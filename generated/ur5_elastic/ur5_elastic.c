@@ -18556,7 +18556,7 @@ const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_out(ur5_elastic_int i)
 }
 #endif /* ur5_elastic_dynamics_load */
 
-/* ---- controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...) */
+/* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD)
 static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in0[3] = {24, 1, 1};
 static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_in1[3] = {6, 1, 1};
@@ -18574,38 +18574,38 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_feedforward_pd_step1_
   w0 = 125.66370614359171 * w0;
   w1 = x1[0] - x0[12];
   w1 = 19739.208802178713 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[19];
   w1 = 125.66370614359171 * w1;
   w2 = x1[1] - x0[13];
   w2 = 19739.208802178713 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   w2 = x2[2] - x0[20];
   w2 = 94.24777960769377 * w2;
   w3 = x1[2] - x0[14];
   w3 = 14804.406601634033 * w3;
-  w3 = x3[2] + w3;
   w2 = w3 + w2;
+  w2 = x3[2] + w2;
   w3 = x2[3] - x0[21];
   w3 = 18.84955592153876 * w3;
   w4 = x1[3] - x0[15];
   w4 = 2960.8813203268073 * w4;
-  w4 = x3[3] + w4;
   w3 = w4 + w3;
+  w3 = x3[3] + w3;
   w4 = x2[4] - x0[22];
   w4 = 18.84955592153876 * w4;
   w5 = x1[4] - x0[16];
   w5 = 2960.8813203268073 * w5;
-  w5 = x3[4] + w5;
   w4 = w5 + w4;
+  w4 = x3[4] + w4;
   w5 = x2[5] - x0[23];
   w5 = 18.84955592153876 * w5;
   w6 = x1[5] - x0[17];
   w6 = 2960.8813203268073 * w6;
-  w6 = x3[5] + w6;
   w5 = w6 + w5;
+  w5 = x3[5] + w5;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;
@@ -18703,7 +18703,7 @@ const ur5_elastic_int* ur5_elastic_controller_feedforward_pd_sparsity_out(ur5_el
 }
 #endif /* ur5_elastic_controller_feedforward_pd */
 
-/* ---- controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest */
+/* ---- controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)) */
 #if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
 static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_in0[3] = {24, 1, 1};
 static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_in1[3] = {6, 1, 1};
@@ -18744,38 +18744,38 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step2_body(c
   w0 = 125.66370614359171 * w0;
   w1 = x1[0] - x0[12];
   w1 = 19739.208802178713 * w1;
-  w1 = x3[0] + w1;
   w0 = w1 + w0;
+  w0 = x3[0] + w0;
   w1 = x2[1] - x0[19];
   w1 = 125.66370614359171 * w1;
   w2 = x1[1] - x0[13];
   w2 = 19739.208802178713 * w2;
-  w2 = x3[1] + w2;
   w1 = w2 + w1;
+  w1 = x3[1] + w1;
   w2 = x2[2] - x0[20];
   w2 = 94.24777960769377 * w2;
   w3 = x1[2] - x0[14];
   w3 = 14804.406601634033 * w3;
-  w3 = x3[2] + w3;
   w2 = w3 + w2;
+  w2 = x3[2] + w2;
   w3 = x2[3] - x0[21];
   w3 = 18.84955592153876 * w3;
   w4 = x1[3] - x0[15];
   w4 = 2960.8813203268073 * w4;
-  w4 = x3[3] + w4;
   w3 = w4 + w3;
+  w3 = x3[3] + w3;
   w4 = x2[4] - x0[22];
   w4 = 18.84955592153876 * w4;
   w5 = x1[4] - x0[16];
   w5 = 2960.8813203268073 * w5;
-  w5 = x3[4] + w5;
   w4 = w5 + w4;
+  w4 = x3[4] + w4;
   w5 = x2[5] - x0[23];
   w5 = 18.84955592153876 * w5;
   w6 = x1[5] - x0[17];
   w6 = 2960.8813203268073 * w6;
-  w6 = x3[5] + w6;
   w5 = w6 + w5;
+  w5 = x3[5] + w5;
   if (r0) {
     r0[0] = w0;
     r0[1] = w1;

@@ -452,7 +452,7 @@ const char* ur5_elastic_dynamics_load_name_out(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_in(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_out(ur5_elastic_int i);
 
-/* controller_feedforward_pd: u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, dtheta_d, tau_d = feedforward(q_d, ...)
+/* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
  * operations: 2327
@@ -476,7 +476,7 @@ const char* ur5_elastic_controller_feedforward_pd_name_out(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_feedforward_pd_sparsity_in(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_feedforward_pd_sparsity_out(ur5_elastic_int i);
 
-/* controller_motor_pd: u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d): the feedforward at rest
+/* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
  * inputs: x[24], q_d[6]
  * outputs: tau[6]
  * operations: 118

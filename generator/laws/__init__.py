@@ -22,8 +22,14 @@ from .motor_side import motor_side
 from .pd import pd_law
 
 KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation"}
-USES = {"feedforward_pd": ("feedforward: theta_d, dtheta_d, tau_d", "x: theta, dtheta"),
-        "motor_pd": ("feedforward at rest: theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)", "x: theta, dtheta")}
+
+
+def _uses(law: str, side) -> tuple[str, ...]:
+    """What the law is built from: its reference function's outputs and the state's channels."""
+    at = " at rest" if law == "motor_pd" else ""
+    references = ", ".join(name for c in side.channels for name in (c.reference, c.reference_rate, c.nominal))
+    return (f"{side.reference.name}{at}: {references}", "x: " + ", ".join(
+        f"{c.name}, d{c.name}" for c in side.channels))
 
 
 def with_laws(model: BuiltModel) -> BuiltModel:
@@ -37,9 +43,9 @@ def with_laws(model: BuiltModel) -> BuiltModel:
             raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {side}", declared.location,
                             "Leave it out of control.laws.")
         gains, rules = pd_gains(model, side, declared)
-        functions.append(pd_law(model, side, declared.name, dict(gains)["kp"], dict(gains)["kd"]))
-        uses = USES[declared.name] if side.motor else ("inverse_dynamics: tau_d", "x: q, dq")
-        laws.append(Law(declared.name, functions[-1].name, KINDS[declared.name], uses, gains, rules))
+        functions.append(pd_law(model, side, declared.name, dict(gains)))
+        laws.append(Law(declared.name, functions[-1].name, KINDS[declared.name], _uses(declared.name, side), gains,
+                        rules))
     check_finite(dataclasses.replace(model, functions=tuple(functions)))
     return dataclasses.replace(model, functions=model.functions + tuple(functions), laws=tuple(laws))
 

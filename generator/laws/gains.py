@@ -1,15 +1,18 @@
-"""The gains of a motor-side PD law, per joint: given in the model file, or derived here.
+"""The gains of a motor-side PD law, per channel and joint: given in the model file, or derived here.
 
-A given `kp`, `kd` is used as it is; a given `omega`, `zeta` (or the derived defaults of both) set the
-motor loop of each joint as the second-order loop of its motor inertia B_i,
+Each channel c (`motor_side.Channel`: θ, or k, p, s) is a second-order loop of its inertia I_c,
 
-    B_i θ̈_i + K_D,i θ̇_i + K_P,i θ_i = …   with  K_P,i = B_i ω², K_D,i = 2 ζ B_i ω,
+    I_c,i ẍ_i + K_D,i ẋ_i + K_P,i x_i = …,   I_c,i the diagonal of (∂ẍ_c/∂u_c)⁻¹
 
-B_i the diagonal of (∂θ̈/∂u)⁻¹ of the model's dynamics at rest at the home position (the reflected
-motor inertia, rotors included; on a rigid arm the link inertia M_ii(q_home)). The default ω is
-the fastest loop the control rate samples well, ω = 2π f_rate / RATE_SAMPLES (ω T = 2π/RATE_SAMPLES
-rad per sample), and for a continuous law CONTINUOUS_FACTOR × the fastest declared tracking pole;
-the default ζ is DEFAULT_ZETA (critical damping).
+of the model's dynamics at rest at the home position (q = 0 clipped into the ranges, a stiffness at the
+centre of its range, the runtime parameters at their defaults): the reflected motor inertia B_i for θ
+(rotors included), M_ii(q_home) on a rigid arm, 1/γ_i for a stiffness servo k̈ = β + γ τ_k.
+
+The first channel (θ; p; q) takes `kp`, `kd` as given, else K_P = I ω², K_D = 2 ζ I ω with ω and ζ
+given (`omega`, `zeta`) or the defaults: ω = 2π f_rate / RATE_SAMPLES (ω T = 2π/RATE_SAMPLES rad per
+sample; without a rate CONTINUOUS_FACTOR × the tracking poles' magnitude) and ζ = DEFAULT_ZETA.
+A stiffness channel (k; s) takes `kp_k`, `kd_k` (`kp_s`, `kd_s`) as given, else places the declared
+`control.stiffness_tracking` poles on its inertia: K_P = I P_0, K_D = I P_1.
 """
 
 from __future__ import annotations
@@ -19,62 +22,105 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..errors import UserError
+from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
 from ..spec.laws import LawDeclaration
+from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from .motor_side import MotorSide
 
 RATE_SAMPLES = 20  # samples per period of the motor loop's natural frequency at the default ω
 CONTINUOUS_FACTOR = 4.0  # the default ω of a law without a control rate: this times the fastest tracking pole
 DEFAULT_ZETA = 1.0
+INERTIA = {"theta": "B_i (the reflected motor inertia)", "q": "M_ii(q_home)", "p": "B_i (the motors' inertia)",
+           "k": "1/gamma_i (the stiffness actuator k'' = beta + gamma u; 1 for the ideal one)", "s": "B_i (the motors' inertia)"}
 
 
-def motor_inertias(model: BuiltModel, side: MotorSide) -> np.ndarray:
-    """B_i = diag((∂θ̈/∂u)⁻¹) of `dynamics` at rest at the home position q = 0 (clipped into the ranges), the
-    runtime parameters at their defaults, u the static input there."""
-    spec, n = model.spec, model.spec.n
-    home = Sampler(spec, 0, at="zero")
-    q0, p = home.range("q"), np.array(model.parameter_defaults)
+def _rest_values(model: BuiltModel, side: MotorSide) -> dict[str, np.ndarray]:
+    """The jets at rest at home, q = 0 clipped into the ranges and a stiffness at its range's centre."""
+    spec = model.spec
+    home, centre = Sampler(spec, 0, at="zero"), Sampler(spec, 0, at="centre")
+    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, side.reference.inputs)}
+    values = {name: np.zeros(sizes.get(name, spec.n)) for name in side.jets}
+    for name in side.rest_jets:
+        values[name] = home.range("q") if name == "q_d" else centre.range(name.removesuffix("_d"))
+    return values | {LOAD_INPUT: np.zeros(spec.n), PARAMS: np.array(model.parameter_defaults)}
+
+
+def channel_inertias(model: BuiltModel, side: MotorSide) -> list[np.ndarray]:
+    """I_c per channel: diag((∂ẍ_c/∂u_c)⁻¹) of `dynamics` at the rest state of `_rest_values`, u its
+    static input."""
+    values = _rest_values(model, side)
     reference = side.reference.function
-    values = {"q_d": q0, "dq_d": np.zeros(n), "ddq_d": np.zeros(n), "q3_d": np.zeros(n), "q4_d": np.zeros(n),
-              "tau_ext_hat": np.zeros(n), "params": p}
-    out = dict(zip((reference.name_out(k) for k in range(reference.n_out())),
-                   reference.call([ca.DM(values[name]) for name in side.arguments])))
-    theta0 = np.array(out[side.outputs[0]]).ravel() if side.outputs[0] else q0
-    x0 = np.concatenate([q0, np.zeros(n)] + ([theta0, np.zeros(n)] if side.motor else []))
+    out = reference.call([ca.DM(values[name]) for name in side.arguments])
+    values |= {name: np.array(v).ravel() for name, v in zip(side.results, out)}
     dynamics = model.function("dynamics")
-    x, u = ca.SX.sym("x", dynamics.size1_in(0)), ca.SX.sym("u", dynamics.size1_in(1))
-    pp = [ca.DM(p)] if dynamics.n_in() == 3 else []
-    gain = ca.Function("dtheta_du", [x, u], [ca.jacobian(dynamics(x, u, *pp)[side.rate:side.rate + n], u)])
-    return np.diag(np.linalg.inv(np.array(gain(x0, np.array(out[side.outputs[2]]).ravel()))))
+    x0, u0 = np.zeros(dynamics.size1_in(0)), np.zeros(dynamics.size1_in(1))
+    n = model.spec.n
+    x0[:n] = values["q_d"]
+    for c in side.channels:
+        x0[c.position:c.position + c.size] = values[c.reference]
+        u0[c.output:c.output + c.size] = values[c.nominal]
+    x, u = ca.SX.sym("x", x0.size), ca.SX.sym("u", u0.size)
+    dx = dynamics(x, u, *([ca.DM(values[PARAMS])] if dynamics.n_in() == 3 else []))
+    inertias = []
+    for c in side.channels:
+        rows, columns = slice(c.rate, c.rate + c.size), slice(c.output, c.output + c.size)
+        gain = np.array(ca.Function("gain", [x, u], [ca.jacobian(dx[rows], u[columns])])(x0, u0))
+        inertias.append(np.diag(np.linalg.inv(gain)))
+    return inertias
 
 
 def default_omega(model: BuiltModel) -> tuple[float, str]:
-    """The motor loop's default natural frequency ω (rad/s) and the rule that gave it."""
+    """The first channel's default natural frequency ω (rad/s) and the rule that gave it."""
     rate = model.spec.control_rate
     if rate is not None:
         return 2 * math.pi * rate / RATE_SAMPLES, f"omega = 2 pi f_rate / {RATE_SAMPLES} at {rate:g} Hz"
-    fastest = max(abs(c) for c in model.spec.gains.coefficients[0]) ** (1 / len(model.spec.gains.coefficients))
+    coefficients = model.spec.gains.coefficients
+    fastest = max(abs(c) for c in coefficients[0]) ** (1 / len(coefficients))
     return CONTINUOUS_FACTOR * fastest, f"omega = {CONTINUOUS_FACTOR:g} x the tracking poles' magnitude"
 
 
-def pd_gains(model: BuiltModel, side: MotorSide, declared: LawDeclaration | None
-             ) -> tuple[tuple[tuple[str, tuple[float, ...]], ...], tuple[tuple[str, str], ...]]:
-    """(("kp", K_P), ("kd", K_D)) per joint and the rule of each: given, or from ω and ζ (given or default)."""
-    given = dict(declared.gains) if declared is not None else {}
-    if "kp" in given and "kd" in given:
-        return (("kp", given["kp"]), ("kd", given["kd"])), (("kp", "given"), ("kd", "given"))
-    b = motor_inertias(model, side)
+def _first(model: BuiltModel, name: str, inertia: np.ndarray, given: dict) -> tuple[list, list]:
     if "omega" in given:
         omega, omega_rule = np.array(given["omega"]), "omega given"
     else:
         default, omega_rule = default_omega(model)
-        omega = np.full(model.spec.n, default)
-    zeta = np.array(given["zeta"]) if "zeta" in given else np.full(model.spec.n, DEFAULT_ZETA)
+        omega = np.full(inertia.size, default)
+    zeta = np.array(given["zeta"]) if "zeta" in given else np.full(inertia.size, DEFAULT_ZETA)
     zeta_rule = "zeta given" if "zeta" in given else f"zeta = {DEFAULT_ZETA:g}"
-    inertia = "B_i (the reflected motor inertia)" if side.motor else "M_ii(q_home)"
-    kp = given.get("kp") or tuple(float(v) for v in b * omega ** 2)
-    kd = given.get("kd") or tuple(float(v) for v in 2 * zeta * b * omega)
-    rules = (("kp", "given" if "kp" in given else f"K_P = {inertia} omega^2, {omega_rule}"),
-             ("kd", "given" if "kd" in given else f"K_D = 2 zeta {inertia} omega, {zeta_rule}, {omega_rule}"))
-    return (("kp", kp), ("kd", kd)), rules
+    what = INERTIA[name]
+    return ([("kp", given.get("kp") or tuple(float(v) for v in inertia * omega ** 2)),
+             ("kd", given.get("kd") or tuple(float(v) for v in 2 * zeta * inertia * omega))],
+            [("kp", "given" if "kp" in given else f"K_P = {what} omega^2, {omega_rule}"),
+             ("kd", "given" if "kd" in given else f"K_D = 2 zeta {what} omega, {zeta_rule}, {omega_rule}")])
+
+
+def _stiffness(model: BuiltModel, name: str, inertia: np.ndarray, given: dict) -> tuple[list, list]:
+    keys = (f"kp_{name}", f"kd_{name}")
+    coefficients = model.spec.stiffness_gains.coefficients
+    derived = [tuple(float(v) for v in inertia * np.array(coefficients[j])) for j in (0, 1)]
+    rules = [f"K_P,{name} = {INERTIA[name]} P_0 of control.stiffness_tracking",
+             f"K_D,{name} = {INERTIA[name]} P_1 of control.stiffness_tracking"]
+    return ([(key, given.get(key) or derived[j]) for j, key in enumerate(keys)],
+            [(key, "given" if key in given else rules[j]) for j, key in enumerate(keys)])
+
+
+def pd_gains(model: BuiltModel, side: MotorSide, declared: LawDeclaration
+             ) -> tuple[tuple[tuple[str, tuple[float, ...]], ...], tuple[tuple[str, str], ...]]:
+    """Per channel its (K_P, K_D) per joint, keyed kp, kd (first channel), kp_<c>, kd_<c>, and the rule of each."""
+    given = dict(declared.gains)
+    names = [c.name for c in side.channels]
+    for key in given:
+        channel = key.partition("_")[2]
+        if channel and channel not in names[1:]:
+            raise UserError(f"{declared.name}'s gain {key}: {model.spec.name} has no stiffness channel '{channel}' "
+                            f"(its channels: {', '.join(names)})", declared.location)
+    gains, rules = [], []
+    for k, (channel, inertia) in enumerate(zip(side.channels, channel_inertias(model, side))):
+        # (a second channel is a stiffness's: its family requires control.stiffness_tracking)
+        part = _first(model, channel.name, inertia, given) if k == 0 else _stiffness(model, channel.name, inertia, given)
+        gains += part[0]
+        rules += part[1]
+    return tuple(gains), tuple(rules)

@@ -1,15 +1,16 @@
-"""The motor-side PD laws of seed 004 and seed 002, on the motor reference of `motor_side`:
+"""The motor-side PD laws of seeds 004 and 002, on the channels of `motor_side` (θ; k or s beside it):
 
-    feedforward_pd (tracking):   u = sat(τ_d + K_P (θ_d − θ) + K_D (θ̇_d − θ̇))
-    motor_pd (regulation):       u = sat(τ̄_d + K_P (θ̄_d − θ) − K_D θ̇)
+    feedforward_pd (tracking):   u_c = sat(u_c,d + K_P,c (x_c,d − x_c) + K_D,c (ẋ_c,d − ẋ_c))
+    motor_pd (regulation):       u_c = sat(ū_c,d + K_P,c (x̄_c,d − x_c) − K_D,c ẋ_c)
 
-θ_d, θ̇_d, τ_d the feedforward of the reference jets (q_d, …), θ̄_d = q_d + K⁻¹ g(q_d) and τ̄_d = g(q_d)
-its static solution at q_d (Tomei's PD with constant gravity compensation: the closed loop's
-equilibrium is q = q_d, θ = θ̄_d, asymptotically stable for K_P > 0, K_D > 0 when K and K_P dominate
-the gravity gradient). K_P, K_D diagonal (`gains`); sat clips each entry to the actuator's limit
-(`law.saturated`). Each law is a composition (`families.model.compose`): its C calls the generated
-feedforward (inverse_dynamics on a rigid arm) and adds the PD term, so the feedforward's code is
-printed once.
+x_c,d, ẋ_c,d, u_c,d the reference and nominal input of channel c from the reference jets (q_d, …, and
+k_d, … or σ_d, …: the feedforward), x̄_c,d and ū_c,d their static solution at the set point (every
+derivative zero: θ̄_d = q_d + K⁻¹ g(q_d), τ̄_d = g(q_d) on an elastic arm — Tomei's PD with constant
+gravity compensation, whose equilibrium q = q_d, θ = θ̄_d is asymptotically stable for K_P > 0,
+K_D > 0 when K and K_P dominate the gravity gradient). K_P, K_D diagonal (`gains`); sat clips each
+entry to the actuator's limit (`law.saturated`). Each law is a composition (`families.model.compose`):
+its C calls the generated feedforward (inverse_dynamics on a rigid arm) and adds the PD terms, so the
+feedforward's code is printed once.
 """
 
 from __future__ import annotations
@@ -22,22 +23,24 @@ from ..spec.outputs import PARAMS
 from .law import saturated, torque_bound
 from .motor_side import MotorSide
 
-EQUATIONS = {"feedforward_pd": "u = sat(tau_d + K_P (theta_d - theta) + K_D (dtheta_d - dtheta)), theta_d, "
-                               "dtheta_d, tau_d = feedforward(q_d, ...)",
-             "motor_pd": "u = sat(tau_bar + K_P (theta_bar - theta) - K_D dtheta), theta_bar = q_d + K^-1 g(q_d), "
-                         "tau_bar = g(q_d): the feedforward at rest"}
+EQUATIONS = {"feedforward_pd": "u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), "
+                               "x_d, dx_d, u_d = feedforward(jets)",
+             "motor_pd": "u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward "
+                         "at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))"}
 
 
-def _pd_step(model: BuiltModel, side: MotorSide, kp: tuple[float, ...], kd: tuple[float, ...],
-             results: tuple[str, str, str]) -> Step:
-    """u = sat(u_d + K_P (θ_d − θ) + K_D (θ̇_d − θ̇)) of x and the named motor reference `results`."""
-    n = model.spec.n
+def _pd_step(model: BuiltModel, side: MotorSide, gains: dict, values: tuple[str, ...]) -> Step:
+    """u = sat(u_d + K_P (x_d − x) + K_D (ẋ_d − ẋ)) of x and, per channel, the named (x_d, ẋ_d, u_d) `values`."""
     x = ca.SX.sym("x", model.function("dynamics").size1_in(0))
-    theta_d, dtheta_d, u_d = (ca.SX.sym(name, n) for name in ("theta_d", "dtheta_d", "u_d"))
-    theta, dtheta = x[side.motor:side.motor + n], x[side.rate:side.rate + n]
-    u = saturated(u_d + ca.DM(kp) * (theta_d - theta) + ca.DM(kd) * (dtheta_d - dtheta), torque_bound(model.spec))
-    function = ca.Function("motor_pd_term", [x, theta_d, dtheta_d, u_d], [u], {"cse": True})
-    return Step(function, ("x",) + results, (side.input_name,))
+    inputs, u = [x], ca.SX.zeros(side.nu)
+    for k, c in enumerate(side.channels):
+        suffix = f"_{c.name}" if k else ""
+        ref, ref_rate, nominal = (ca.SX.sym(f"{name}{suffix}", c.size) for name in ("x_d", "dx_d", "u_d"))
+        inputs += [ref, ref_rate, nominal]
+        feedback = (ca.DM(gains[f"kp{suffix}"]) * (ref - x[c.position:c.position + c.size])
+                    + ca.DM(gains[f"kd{suffix}"]) * (ref_rate - x[c.rate:c.rate + c.size]))
+        u[c.output:c.output + c.size] = saturated(nominal + feedback, torque_bound(model.spec, c.block))
+    return Step(ca.Function("motor_pd_term", inputs, [u], {"cse": True}), ("x",) + values, (side.input_name,))
 
 
 def _reference_guards(reference: GeneratedFunction, arguments: tuple[str, ...]):
@@ -54,28 +57,25 @@ def _reference_guards(reference: GeneratedFunction, arguments: tuple[str, ...]):
     return guards
 
 
-def pd_law(model: BuiltModel, side: MotorSide, law: str, kp: tuple[float, ...], kd: tuple[float, ...]
-           ) -> GeneratedFunction:
-    """`controller_<law>` for feedforward_pd or motor_pd."""
-    n = model.spec.n
+def pd_law(model: BuiltModel, side: MotorSide, law: str, gains: dict) -> GeneratedFunction:
+    """`controller_<law>` for feedforward_pd or motor_pd: its inputs are x, the jets (motor_pd: the set
+    point's order-0 jets only), the load estimate where the model compensates one, and params."""
     reference = side.reference
-    sizes = {name: rows for name, rows, _ in reference.inputs}
-    x = ca.SX.sym("x", model.function("dynamics").size1_in(0))
-    jets = side.jets if law == "feedforward_pd" else side.jets[:1]
+    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, reference.inputs)}
+    jets = side.jets if law == "feedforward_pd" else side.rest_jets
     extra = ((LOAD_INPUT,) if side.load else ()) + ((PARAMS,) if PARAMS in side.arguments else ())
-    inputs = [("x", x)] + [(name, ca.SX.sym(name, sizes.get(name, n))) for name in jets + extra]
-    named = tuple(f"ref_{name}" if name else None for name in side.outputs)
-    steps = []
-    arguments = side.arguments
-    if law == "motor_pd":  # the feedforward at rest at q_d: every higher jet zero
-        rest = side.jets[1:]
-        steps.append(Step(ca.Function("rest_jets", [ca.SX.sym("q_d", n)], [ca.SX.zeros(n)] * len(rest)), ("q_d",),
-                          tuple(f"rest_{name}" for name in rest)))
-        arguments = tuple(f"rest_{name}" if name in rest else name for name in side.arguments)
-    reference_outputs = [name for name, _, _ in reference.outputs]
-    results = tuple(named[side.outputs.index(o)] if o in side.outputs else f"unused_{o}" for o in reference_outputs)
-    steps.append(Step(reference.function, arguments, results, callee=reference.name))
-    rate = named[1] or ("dq_d" if law == "feedforward_pd" else "rest_dq_d")  # θ̇_d of a rigid arm: q̇_d (0 at rest)
-    steps.append(_pd_step(model, side, kp, kd, (named[0] or "q_d", rate, named[2])))
+    x = ca.SX.sym("x", model.function("dynamics").size1_in(0))
+    inputs = [("x", x)] + [(name, ca.SX.sym(name, sizes[name])) for name in jets + extra]
+    steps, rest = [], {}
+    if law == "motor_pd":  # the feedforward at rest at the set point: every higher jet zero
+        higher = tuple(name for name in side.jets if name not in side.rest_jets)
+        rest = {name: f"rest_{name}" for name in higher}
+        anchor = jets[0]
+        steps.append(Step(ca.Function("rest_jets", [ca.SX.sym(anchor, sizes[anchor])],
+                                      [ca.SX.zeros(sizes[name]) for name in higher]), (anchor,), tuple(rest.values())))
+    arguments = tuple(rest.get(name, name) for name in side.arguments)
+    steps.append(Step(reference.function, arguments, side.results, callee=reference.name))
+    values = tuple(rest.get(name, name) for c in side.channels for name in (c.reference, c.reference_rate, c.nominal))
+    steps.append(_pd_step(model, side, gains, values))
     return compose(f"controller_{law}", inputs, steps, [side.input_name], EQUATIONS[law],
                    _reference_guards(reference, arguments))

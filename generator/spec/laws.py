@@ -10,8 +10,9 @@
 Each law L beyond the family's own (feedback linearization; computed torque on a rigid arm) is the
 generated function `controller_<L>`. Its gains are a per-joint `kp`, `kd` (a number for every joint, or
 one per joint), or the motor loop's natural frequency `omega` (rad/s) and damping `zeta`, from which
-the laws stage derives kp and kd with each joint's motor inertia; what is not given is derived by
-the laws stage (`laws.gains`) and `vsagen info` prints the rule it used.
+the laws stage derives kp and kd with each joint's motor inertia; `kp_k`, `kd_k` (a vsa's stiffness
+k) and `kp_s`, `kd_s` (an antagonistic pair's s) those of the stiffness channel. What is not given is
+derived by the laws stage (`laws.gains`) and `vsagen info` prints the rule it used.
 
 Where a law applies is the laws stage's to say (`laws.applicability`): this section checks names,
 order and numbers only.
@@ -27,7 +28,8 @@ from .yamlnode import Node
 OWN_LAW = {"rigid": "computed_torque", "elastic": "feedback_linearization", "vsa": "feedback_linearization",
            "antagonistic": "feedback_linearization", "mixed": "feedback_linearization"}
 # the laws a model may declare beyond its own, each with the gain keys it takes
-EXTRA_LAWS = {"feedforward_pd": ("kp", "kd", "omega", "zeta"), "motor_pd": ("kp", "kd", "omega", "zeta")}
+PD_GAINS = ("kp", "kd", "omega", "zeta", "kp_k", "kd_k", "kp_s", "kd_s")  # _k, _s: a vsa's k, an antagonistic s
+EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS}
 MAX_GAIN = 1e9  # a gain beyond this is a unit error (N m/rad): the Panda's springs are 6e3
 MAX_OMEGA = 1e5  # rad/s: a motor loop faster than 16 kHz cannot be sampled by any firmware rate vsagen takes
 
@@ -57,8 +59,8 @@ def _gains(law: str, node: Node, n: int) -> tuple[tuple[str, tuple[float, ...]],
     fields = node.mapping(EXTRA_LAWS[law])
     if ("kp" in fields or "kd" in fields) and ("omega" in fields or "zeta" in fields):
         raise node.error(f"give {law}'s kp and kd, or its omega and zeta, not both")
-    bounds = {"kp": MAX_GAIN, "kd": MAX_GAIN, "omega": MAX_OMEGA, "zeta": 10.0}
-    return tuple((key, _numbers(item, n, key, bounds[key])) for key, item in fields.items())
+    bounds = {"omega": MAX_OMEGA, "zeta": 10.0}
+    return tuple((key, _numbers(item, n, key, bounds.get(key, MAX_GAIN))) for key, item in fields.items())
 
 
 def parse(node: Node | None, family: str, n: int) -> tuple[LawDeclaration, ...]:

@@ -1,12 +1,13 @@
-"""Checks of the laws stage's laws on compiled code (`laws.pd`), each at the point its math pins down:
+"""Checks of the laws stage's laws on compiled code (`laws.pd`), each at the point its math pins down, per
+channel c of the motor side (θ; k or s beside it):
 
-    feedforward_pd at x_d = (q_d, q̇_d, θ_d, θ̇_d) + δ:  u = sat(τ_d − K_P δθ − K_D δθ̇)
-    motor_pd at x̄ = (q_d, 0, θ̄_d, 0) + δ:              u = sat(τ̄_d − K_P δθ − K_D δθ̇)
-    motor_pd's equilibrium:                          dynamics(x̄, τ̄_d) = 0 (the static solution)
+    feedforward_pd at x_d + δ:  u_c = sat(u_c,d − K_P,c δx_c − K_D,c δẋ_c),  x_d the feedforward's state
+    motor_pd at x̄ + δ:          u_c = sat(ū_c,d − K_P,c δx_c − K_D,c δẋ_c),  x̄ its static solution
+    motor_pd's equilibrium:     dynamics(x̄, ū_d) = 0
 
-with θ_d, θ̇_d, τ_d (θ̄_d, τ̄_d: at rest) from the compiled feedforward (inverse_dynamics on a rigid
-arm, θ = q), K_P, K_D the manifest's gains and sat the limits; δ = 0 and a seeded δ in the
-deflection and speed ranges: the law's reference, its gains and its signs are each checked.
+with the references and nominal inputs from the compiled feedforward (inverse_dynamics on a rigid arm),
+K_P, K_D the manifest's gains and sat the limits; δ = 0 and a seeded δ: the law's reference, its gains
+and its signs are each checked.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from ..families.load import LOAD_INPUT
 from ..families.model import BuiltModel
 from ..laws.law import torque_bound
-from ..laws.motor_side import motor_side
+from ..laws.motor_side import MotorSide, motor_side
 from ..spec.outputs import PARAMS
 from ..spec.sampling import Sampler
 from .ccompile import Library
@@ -24,46 +25,67 @@ from .consistency import IDENTITY_TOLERANCE, caller
 from .results import measured, relative_error, worst
 
 
-def _clip(u: np.ndarray, bound) -> np.ndarray:
-    return u if bound is None else np.clip(u, -np.array(bound), np.array(bound))
+def _point(model: BuiltModel, side: MotorSide, sampler: Sampler, regulation: bool, call) -> tuple:
+    """Sampled jets (at rest for a regulator; with the load estimate where the law takes one), p, and the
+    reference state x_d with its nominal input u_d."""
+    sizes = {argument: rows for argument, (_, rows, _) in zip(side.arguments, side.reference.inputs)}
+    values = {name: sampler.value(name, size) for name, size in sizes.items() if name != PARAMS}
+    if regulation:
+        values |= {name: np.zeros(sizes[name]) for name in side.jets if name not in side.rest_jets}
+    p = sampler.parameters()
+    out = call(side.reference.name, *[values[name] for name in side.arguments if name != PARAMS], p=p)
+    values |= dict(zip(side.results, out))
+    dynamics = model.function("dynamics")
+    x, u = np.zeros(dynamics.size1_in(0)), np.zeros(dynamics.size1_in(1))
+    n = model.spec.n
+    x[:n], x[n:2 * n] = values["q_d"], values["dq_d"]
+    for c in side.channels:
+        x[c.position:c.position + c.size] = values[c.reference]
+        x[c.rate:c.rate + c.size] = values[c.reference_rate]
+        u[c.output:c.output + c.size] = values[c.nominal]
+    return values, p, x, u
+
+
+def _expected(model: BuiltModel, side: MotorSide, gains: dict, u_d: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """sat(u_d − K_P δx − K_D δẋ) per channel."""
+    u = u_d.copy()
+    for k, c in enumerate(side.channels):
+        suffix = f"_{c.name}" if k else ""
+        rows = slice(c.output, c.output + c.size)
+        u[rows] -= gains[f"kp{suffix}"] * delta[c.position:c.position + c.size]
+        u[rows] += -gains[f"kd{suffix}"] * delta[c.rate:c.rate + c.size]
+        bound = torque_bound(model.spec, c.block)
+        if bound is not None:
+            u[rows] = np.clip(u[rows], -np.array(bound), np.array(bound))
+    return u
 
 
 def laws(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> list:
     side = motor_side(model)
     call = caller(lib, model)
-    n, bound = model.spec.n, torque_bound(model.spec)
-    reference_inputs = [name for name, _, _ in side.reference.inputs if name != PARAMS]
     results = []
     for law in model.laws:
         regulation = law.name == "motor_pd"
-        kp, kd = (np.array(dict(law.gains)[key]) for key in ("kp", "kd"))
+        gains = {key: np.array(values) for key, values in law.gains}
+        inputs = [name for name, _, _ in model.generated(law.function).inputs if name not in ("x", PARAMS)]
         identity, equilibrium = [], []
         for k in range(samples):
-            values = {name: sampler.value(name, n) for name in side.jets + (LOAD_INPUT,)}
-            if regulation:
-                values |= {name: np.zeros(n) for name in side.jets[1:]}
-            p = sampler.parameters()
-            out = call(side.reference.name, *[values[name] for name in reference_inputs], p=p)
-            named = dict(zip([name for name, _, _ in side.reference.outputs], out))
-            theta = named[side.outputs[0]] if side.outputs[0] else values["q_d"]
-            dtheta = named[side.outputs[1]] if side.outputs[1] else values["dq_d"]
-            u_d = named[side.outputs[2]]
-            x = np.concatenate([values["q_d"], values["dq_d"]] + ([theta, dtheta] if side.motor else []))
-            delta = (np.zeros(n), np.zeros(n)) if k % 2 == 0 else (sampler.range("deflection") if side.motor else
-                                                                   sampler.range("q") * 0.01, sampler.range("dq") * 0.1)
-            x[side.motor:side.motor + n] += delta[0]
-            x[side.rate:side.rate + n] += delta[1]
-            inputs = [name for name, _, _ in model.generated(law.function).inputs if name not in ("x", PARAMS)]
-            u = call(law.function, x, *[values[name] for name in inputs], p=p)[0]
-            identity.append(relative_error(u, _clip(u_d - kp * delta[0] - kd * delta[1], bound)))
-            if regulation and k % 2 == 0 and np.array_equal(_clip(u_d, bound), u_d):
-                dx = call("dynamics", x, u_d, p=p)[0]
+            values, p, x_d, u_d = _point(model, side, sampler, regulation, call)
+            delta = np.zeros_like(x_d)
+            if k % 2:
+                for c in side.channels:  # (a rigid arm's channel is q, q̇ itself)
+                    delta[c.position:c.position + c.size] = 0.01 * sampler.rng.standard_normal(c.size)
+                    delta[c.rate:c.rate + c.size] = 0.1 * sampler.rng.standard_normal(c.size)
+            u = call(law.function, x_d + delta, *[values.get(name, np.zeros(0)) for name in inputs], p=p)[0]
+            identity.append(relative_error(u, _expected(model, side, gains, u_d, delta)))
+            if regulation and k % 2 == 0 and np.array_equal(_expected(model, side, gains, u_d, delta), u_d):
+                dx = call("dynamics_load", x_d, u_d, values[LOAD_INPUT], p=p)[0] if side.load else \
+                    call("dynamics", x_d, u_d, p=p)[0]
                 equilibrium.append(relative_error(dx, np.zeros_like(dx), u_d))
-        point = "x_bar = (q_d, 0, theta_bar, 0)" if regulation else "x_d = (q_d, dq_d, theta_d, dtheta_d)"
-        reference = "tau_bar" if regulation else "tau_d"
-        results.append(measured(f"{law.function} at {point} + delta = sat({reference} - K_P dtheta - K_D ddtheta)",
-                                worst(identity), IDENTITY_TOLERANCE))
+        point = "the static solution x_bar" if regulation else "the feedforward's x_d"
+        results.append(measured(f"{law.function} at {point} + delta = sat(u_d - K_P delta - K_D d(delta)/dt) per "
+                                "channel", worst(identity), IDENTITY_TOLERANCE))
         if regulation:
-            results.append(measured(f"{law.function}'s equilibrium: dynamics(x_bar, tau_bar) = 0",
-                                    worst(equilibrium), IDENTITY_TOLERANCE))
+            results.append(measured(f"{law.function}'s equilibrium: dynamics(x_bar, u_bar) = 0", worst(equilibrium),
+                                    IDENTITY_TOLERANCE))
     return results

@@ -14,7 +14,7 @@ import numpy as np
 from ...emit.codegen import render
 from ...emit.writer import claim, write_recorded
 from ...errors import Location, UserError
-from ...families import build_model
+from ...laws import build_model
 from ...families.modes import rate_warning
 from ...families.sampled import CONTINUOUS, continuous_only, with_sampled_controller
 from ...progress import bar
