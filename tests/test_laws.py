@@ -171,3 +171,34 @@ def test_robustness_runs_every_law(tmp_path):
         assert summary["laws"][law]["position_error"]["max"] < 0.05
     rows = np.loadtxt(tmp_path / "r" / "planar2_elastic_robustness_runs.csv", delimiter=",", skiprows=1)
     assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0] and len(rows) == 18
+
+
+def test_simulate_several_laws(tmp_path, capsys):
+    """simulate --law feedforward_pd --law feedback_linearization: the first judged (its CSV, plots and verdict),
+    the second reported in the JSON and the text, one figure with a row per law."""
+    from vsagen.cli import main
+    out = tmp_path / "s"
+    rc = main(["simulate", str(PLANAR), "--law", "feedforward_pd", "--law", "feedback_linearization", "--duration",
+               "1.5", "--no-plots", "-o", str(out), "--json"])
+    captured = capsys.readouterr()
+    figures = json.loads(captured.out)
+    assert figures["controller"] == "controller_feedforward_pd"
+    other = figures["law feedback_linearization"]
+    assert max(other["position_error_max"]) < max(figures["position_error_max"])  # FL is exact on the nominal plant
+    assert "law feedback_linearization on this plant" in captured.err and rc in (0, 1)
+    rc = main(["simulate", str(PLANAR), "--law", "motor_pd", "--law", "feedforward_pd", "--duration", "0.5",
+               "-o", str(tmp_path / "p")])
+    assert (tmp_path / "p" / "planar2_elastic_laws.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--law", "lqr"], "has no law 'lqr'; it has feedback_linearization, feedforward_pd, motor_pd"),
+    (["--law", "motor_pd", "--law", "motor_pd"], "motor_pd is given twice"),
+    (["--law", "motor_pd", "--rate", "500,1000"], "not with --adaptive, --compare or a rate sweep"),
+])
+def test_simulate_law_errors(tmp_path, capsys, argv, message):
+    from vsagen.cli import main
+    assert main(["simulate", str(PLANAR), "-o", str(tmp_path / "s")] + argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not (tmp_path / "s").exists()

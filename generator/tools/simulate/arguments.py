@@ -36,6 +36,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--controller-param", action="append", default=[], metavar="NAME=VALUE",
                         help="the value of a runtime parameter the controller is called with (its params input; "
                         "default the model's), e.g. what vsagen identify estimated")
+    parser.add_argument("--law", action="append", default=[], metavar="LAW",
+                        help="the law to run (feedback_linearization, computed_torque or one of control.laws; default "
+                             "the model's controller); several: each on the same plant, one figure with a row per "
+                             "law, the first judged")
     parser.add_argument("--adaptive", action="store_true", help="run the Slotine-Li adaptive law (adaptive_step; "
                         "its parameter estimate starts at the controller's params) instead of computed torque")
     parser.add_argument("--noise", action="append", default=[], metavar="BLOCK=STD[,STD...]",

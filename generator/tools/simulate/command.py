@@ -27,7 +27,8 @@ from ..closed_loop.steps import MAX_SUBSTEPS
 from .c_loop import run_c
 from .loop import run
 from .metrics import load_summary, summary, verdict
-from .plots import OUTPUT_SUFFIXES, write_comparison, write_csv, write_load_comparison, write_plots
+from ..sampled_map import model_laws
+from .plots import OUTPUT_SUFFIXES, write_comparison, write_csv, write_law_comparison, write_load_comparison, write_plots
 
 
 def temporary_workdir() -> tempfile.TemporaryDirectory:
@@ -131,12 +132,53 @@ def _notes(args, model, experiment, note: str | None) -> None:
         print(f"{spec.name}: {warning}", file=sys.stderr)
 
 
+def _laws(args, model) -> list[tuple[str, str | None]]:
+    """(name, generated function) of the laws `--law` names, in order; None: the model's own law, which the
+    loop runs by default (controller or computed_torque). No --law: the own law alone."""
+    laws = model_laws(model)
+    if not args.law:
+        return [(laws[0][0], None)]
+    known = dict(laws)
+    for k, name in enumerate(args.law):
+        if name not in known:
+            raise UserError(f"option --law: {model.spec.name} has no law {name!r}; it has "
+                            f"{', '.join(known)}", hint="Declare it in control.laws.")
+        if name in args.law[:k]:
+            raise UserError(f"option --law: {name} is given twice")
+    if args.adaptive or args.compare or len(rates(args)) > 1:
+        raise UserError("option --law: not with --adaptive, --compare or a rate sweep (each runs one law of its own)")
+    return [(name, None if name == laws[0][0] else known[name]) for name in args.law]
+
+
+def _law_runs(args, model, experiment, library, rendered, mujoco, laws) -> list[tuple[str, object]]:
+    """The runs of the laws after the first of `--law` (reported, not judged), on the same plant."""
+    runs = []
+    for name, function in laws[1:]:
+        other = dataclasses.replace(experiment, law=function)
+        runs.append((name, run_c(model, other, library, rendered, substeps=_c_substeps(args)) if args.plant == "c"
+                     else run(model, other, library, plant_builder=mujoco)))
+    return runs
+
+
+def _reported_laws(result, law_runs, laws, output: Path, plots: bool) -> tuple[str, list[Path]]:
+    """The summary lines of the other laws and the figure of all (one row per law)."""
+    if not law_runs:
+        return "", []
+    lines = [f"\n  law {name} on this plant: " + (f"diverged: {r.diverged}" if r.diverged else
+                                                f"max |q - q_d| after the transient {r.metrics()['position_max']:.3e}")
+             + " (reported, not judged)" for name, r in law_runs]
+    return "".join(lines), ([write_law_comparison([(laws[0][0], result)] + law_runs, output)] if plots else [])
+
+
 def simulate_command(args) -> int:
     """`vsagen simulate`: exit 0 when the run stays finite and meets its bounds after the transient (the
-    experiment's `expect`, else `metrics.DEFAULT_BOUNDS`); a compared or uncompensated run is reported only."""
+    experiment's `expect`, else `metrics.DEFAULT_BOUNDS`); a compared or uncompensated run, and the laws
+    after the first of several --law, are reported only."""
     model, experiment, derived = _setup(args)
     spec = model.spec
     model = law_model(model, experiment.rate, args.continuous, args.rate is not None)
+    laws = _laws(args, model)
+    experiment = dataclasses.replace(experiment, law=laws[0][1])
     if args.plant == "c":
         _c_substeps(args)
         for option, given in (("--compare", args.compare), ("a rate sweep", len(rates(args)) > 1),
@@ -168,6 +210,7 @@ def simulate_command(args) -> int:
                          plant_builder=mujoco)
         other = _compare(args.compare, model, experiment, Path(work), args.continuous, mujoco) \
             if args.compare else None
+        law_runs = _law_runs(args, model, experiment, library, rendered, mujoco, laws)
         unloaded = experiment.with_options(compensate_load=False)
         plain = (run_c(model, unloaded, library, rendered, substeps=_c_substeps(args)) if args.plant == "c" else
                  run(model, unloaded, library, plant_builder=mujoco)) \
@@ -187,6 +230,8 @@ def simulate_command(args) -> int:
                  + (f"; diverged: {other.diverged}" if other.diverged else "") + " (reported, not judged)")
         if not args.no_plots:
             files.insert(0, write_comparison(result, other, output))
+    law_text, law_files = _reported_laws(result, law_runs, laws, output, not args.no_plots)
+    text, files = text + law_text, law_files + files
     if plain is not None:
         text += "\n" + load_summary(result, plain)
         if not args.no_plots:
@@ -199,17 +244,23 @@ def simulate_command(args) -> int:
     print(f"  compiled the {precision} controller in {compile_time:.1f} s; wrote "
           + ", ".join(str(f) for f in files), file=out)
     if args.json:
-        figures = report(result, files, failures, spec.limits)
-        if mujoco is not None:
-            figures |= mujoco_report(mujoco)
-        if args.plant == "c":
-            figures |= {"plant": "c", "plant_integrator": result.plant}
-        for key, run_ in (("uncompensated", plain), ("compare", other)):  # reported, not judged
-            if run_ is not None:
-                figures[key] = {name: value for name, value in report(run_, [], run_.failures(), spec.limits).items()
-                                if name.endswith(("_max", "_rms", "_final", "_peak")) or name in ("diverged", "passed")}
-        print(json.dumps(figures))
+        print(json.dumps(_figures(args, result, files, failures, spec.limits, mujoco,
+                                  [("uncompensated", plain), ("compare", other)] + [(f"law {n}", r) for n, r in law_runs])))
     return 1 if failures else 0
+
+
+def _figures(args, result, files: list[Path], failures: list[str], limits, mujoco, reported) -> dict:
+    """`--json`'s object: the run's report, the plant's, and the figures of the runs `reported` (not judged)."""
+    figures = report(result, files, failures, limits)
+    if mujoco is not None:
+        figures |= mujoco_report(mujoco)
+    if args.plant == "c":
+        figures |= {"plant": "c", "plant_integrator": result.plant}
+    for key, run_ in reported:
+        if run_ is not None:
+            figures[key] = {name: value for name, value in report(run_, [], run_.failures(), limits).items()
+                            if name.endswith(("_max", "_rms", "_final", "_peak")) or name in ("diverged", "passed")}
+    return figures
 
 
 def _c_substeps(args) -> int | None:

@@ -396,5 +396,5 @@ def result_of(model: BuiltModel, experiment: Experiment, library: Library, setup
                   {k: np.array(v[:done]) for k, v in controller.ff_records.items()}, controller.calls, trace.wall,
                   trace.t_ctrl, trace.t_plant, trace.diverged, x_names, u_names,
                   component_names(spec.outputs, spec.joint_names),
-                  "sampled" if model.has(CONTINUOUS) else {"controller": "continuous"}.get(controller.law, controller.law),
+                  ("sampled" if model.has(CONTINUOUS) else "continuous") if controller.law == "controller" else controller.law,
                   trace.description, run_units(spec))

@@ -152,7 +152,7 @@ def summary(result: Result) -> str:
     m = result.metrics()
     e = result.experiment
     n = result.n
-    lines = [f"{result.model}: {e.duration:g} s at {e.rate:g} Hz, {result.precision} {LAWS[result.law]} in the loop, "
+    lines = [f"{result.model}: {e.duration:g} s at {e.rate:g} Hz, {result.precision} {LAWS.get(result.law, result.law)} in the loop, "
              f"{result.plant}"]
     extras = []
     if e.mass_scale != 1.0:

@@ -16,7 +16,7 @@ from .metrics import Result, summary
 
 # What a run writes into its directory, after the model's name (`emit.writer.claim` checks them first)
 OUTPUT_SUFFIXES = (".csv", "_summary.txt", "_positions.png", "_stiffness.png", "_errors.png", "_torques.png",
-                   "_states.png", "_compare.png", "_load.png", "_mujoco.xml", "_animation.gif")
+                   "_states.png", "_compare.png", "_load.png", "_mujoco.xml", "_animation.gif", "_laws.png")
 
 
 def write_csv(result: Result, path: Path) -> Path:
@@ -235,6 +235,24 @@ def write_comparison(result: Result, other: Result, directory: Path) -> Path:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="best")
     figures.save(fig, "compare")
+    return figures.written[0]
+
+
+def write_law_comparison(results: list[tuple[str, Result]], directory: Path) -> Path:
+    """One figure, one row per law (`simulate --law`, several): max_i |q_i − q_d,i| of each law on the same
+    plant and experiment, its maximum after the transient in the row's title."""
+    first = results[0][1]
+    figures = _Figures(first, directory)
+    fig, axes = figures.panels(len(results), 2.4)
+    for ax, (label, r), color in zip(axes[:, 0], results, figures.colors * len(results)):
+        err = np.max(np.abs(r.q - r.q_d), axis=1) if len(r.q) else np.zeros(0)
+        ax.semilogy(r.t[:len(err)], np.maximum(err, _log_floor(err)), color=color, lw=1)
+        ax.axvline(r.experiment.transient, color="gray", ls=":", lw=1)
+        verdict = f"diverged: {r.diverged}" if r.diverged else f"max after the transient {r.metrics()['position_max']:.2e}"
+        ax.set(ylabel=f"max |{first.tracked[0]} - {first.tracked[0]}_d| ({first.tracked[1]})", title=f"{label}: {verdict}")
+        ax.grid(alpha=0.3, which="both")
+    axes[-1, 0].set_xlabel("t (s)")
+    figures.save(fig, "laws")
     return figures.written[0]
 
 
