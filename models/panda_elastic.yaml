@@ -133,9 +133,9 @@ elastic:
 control:
   # closed-loop poles of the tracking error: e^(4) + P3 e^(3) + ... + P0 e = 0, per joint
   tracking: {poles: [-20, -20, -20, -20]}
-  # motor-side PD laws beside feedback linearization (controller_feedforward_pd, controller_motor_pd;
-  # gains derived from the motor inertias and the rate: vsagen info)
-  laws: [feedback_linearization, feedforward_pd, motor_pd]
+  # laws beside feedback linearization (controller_<law>): the feedforward with a motor-side PD, the PD
+  # with gravity compensation, and the LQ state feedback; their gains derived from the model (vsagen info)
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]
   rate: 1000                     # Hz, the firmware's loop: `controller` is the sampled-data law for it
 # `vsagen simulate` default: from the ready pose, every joint moves 0.2 rad rest-to-rest, at 1 kHz,
 # with the sampled-data controller: 1.2e-4 rad after the transient; controller_continuous

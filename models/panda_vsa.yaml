@@ -134,6 +134,9 @@ vsa:
   motor_inertia: [0.4, 0.4, 0.3, 0.3, 0.1, 0.1, 0.1]
   motor_damping: 0.2
 control:
+  # laws beside feedback linearization (controller_<law>): the feedforward with a PD on each motor channel,
+  # the PD with gravity compensation, and the LQ state feedback; their gains derived from the model (vsagen info)
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]
   # closed-loop poles of the tracking errors, per joint: e^(4) + P3 e^(3) + ... + P0 e = 0 and ek'' + Pk1 ek' + Pk0 ek = 0
   tracking: {poles: [-20, -20, -20, -20]}
   stiffness_tracking: {poles: [-30, -30]}

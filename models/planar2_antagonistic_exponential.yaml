@@ -44,6 +44,9 @@ antagonistic:
   transmission: exponential      # f = exp(a s), g = b sinh(c (q - p)), h = d (cosh(c (q - p)) exp(a s) - 1)
   preset_parameters: {a: 1.0, b: 5.0, c: 2.0, d: 0.1}
 control:
+  # laws beside feedback linearization (controller_<law>): the feedforward with a PD on each motor channel,
+  # the PD with gravity compensation, and the LQ state feedback; their gains derived from the model (vsagen info)
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]
   tracking: {poles: [-25, -25, [-20, 15]]}
   stiffness_tracking: {poles: [-30, -30]}
   compensate_load: true          # controller and feedforward take tau_ext_hat, the momentum observer's estimate

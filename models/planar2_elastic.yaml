@@ -39,9 +39,9 @@ elastic:
   motor_damping: [0.05, 0.05]    # N m s/rad
 control:
   tracking: {poles: [-25, -25, [-20, 15]]}
-  # motor-side PD laws beside feedback linearization (controller_feedforward_pd, controller_motor_pd;
-  # gains derived from the motor inertias and the rate: vsagen info)
-  laws: [feedback_linearization, feedforward_pd, motor_pd]
+  # laws beside feedback linearization (controller_<law>): the feedforward with a motor-side PD, the PD
+  # with gravity compensation, and the LQ state feedback; their gains derived from the model (vsagen info)
+  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]
 # `vsagen simulate` default: rest-to-rest moves and a faded-in sine, from an initial error, at 1 kHz.
 experiment:
   duration: 4.0

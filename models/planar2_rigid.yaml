@@ -35,6 +35,6 @@ ranges:
   tau: [-20, 20]
 control:
   computed_torque: {omega_n: 20, zeta: 1}
-  laws: [computed_torque, feedforward_pd, motor_pd]   # PD+ and PD with gravity compensation beside it
+  laws: [computed_torque, feedforward_pd, motor_pd, lqr]   # PD+, PD with gravity compensation, LQ
   # Slotine-Li (vsagen simulate --adaptive): s = de + lambda e, tau = Y p_hat - kd s, dp_hat/dt = -gamma Y^T s
   adaptive: {lambda: 20, kd: 20, gamma: 10}

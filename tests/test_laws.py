@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 
+import casadi as ca
 import numpy as np
 import pytest
 from conftest import ROOT, built
@@ -19,7 +20,7 @@ from vsagen.verify.laws import laws as law_checks
 PLANAR = ROOT / "models" / "planar2_elastic.yaml"
 RIGID = ROOT / "models" / "planar2_rigid.yaml"
 ELASTIC_TEXT = PLANAR.read_text(encoding="utf-8")
-LAWS_LINE = "  laws: [feedback_linearization, feedforward_pd, motor_pd]"
+LAWS_LINE = "  laws: [feedback_linearization, feedforward_pd, motor_pd, lqr]"
 
 
 def _law(model, name: str) -> Law:
@@ -74,7 +75,7 @@ def test_the_law_checks_pass_and_catch_a_wrong_gain(tmp_path):
     model = built(PLANAR)
     library = compile_library(render(model), tmp_path)
     results = law_checks(library, model, Sampler(model.spec, 0), 6)
-    assert len(results) == 3 and all(r.passed for r in results), results
+    assert len(results) == 4 and all(r.passed for r in results), results
     law = _law(model, "feedforward_pd")
     wrong = dataclasses.replace(law, gains=(("kp", tuple(1.01 * v for v in dict(law.gains)["kp"])),
                                             ("kd", dict(law.gains)["kd"])))
@@ -84,17 +85,22 @@ def test_the_law_checks_pass_and_catch_a_wrong_gain(tmp_path):
 
 
 def test_default_gains_and_given_ones():
-    """Defaults: K_P = B ω², K_D = 2 ζ B ω with ω = 2π f / 20 and ζ = 1 (B from the dynamics); given kp, kd or
-    omega, zeta replace them, and info's rule says which."""
+    """Defaults (rule R1): K_P = K, K_D = min(1.86 sqrt(K max(M_ii, B)), B / (2T)) with M_ii at home (B, K
+    from the dynamics); given omega, zeta replace them by K_P = B ω², K_D = 2 ζ B ω, and the rules say which."""
+    from vsagen.dynamics.rigid_dynamics import rigid_dynamics
     model = built(PLANAR)
     law = _law(model, "feedforward_pd")
-    b = np.array([0.05, 0.03])  # planar2_elastic's motor_inertia
-    omega = 2 * np.pi * 1000 / 20
-    np.testing.assert_allclose(dict(law.gains)["kp"], b * omega ** 2, rtol=1e-9)
-    np.testing.assert_allclose(dict(law.gains)["kd"], 2 * b * omega, rtol=1e-9)
-    assert "2 pi f_rate / 20" in dict(law.rules)["kp"]
+    b, k = np.array([0.05, 0.03]), np.array([800.0, 500.0])  # planar2_elastic's motor_inertia and stiffness
+    rd = rigid_dynamics(model.spec)
+    q = ca.SX.sym("q", 2)
+    m = np.diag(np.array(ca.Function("M", [q, rd.p], [rd.mass_matrix(q)])(np.zeros(2), model.parameter_defaults)))
+    np.testing.assert_allclose(dict(law.gains)["kp"], k, rtol=1e-9)
+    np.testing.assert_allclose(dict(law.gains)["kd"], np.minimum(1.86 * np.sqrt(k * np.maximum(m, b)), 500 * b),
+                               rtol=1e-9)
+    assert dict(law.rules)["kp"].startswith("K_P = K") and "B/(2T)" in dict(law.rules)["kd"]
     spec = dataclasses.replace(model.spec, laws=tuple(
-        dataclasses.replace(d, gains=(("omega", (100.0, 50.0)), ("zeta", (0.5, 0.5)))) for d in model.spec.laws))
+        dataclasses.replace(d, gains=(("omega", (100.0, 50.0)), ("zeta", (0.5, 0.5))))
+        for d in model.spec.laws if d.name != "lqr"))
     regained = with_laws(dataclasses.replace(model, spec=spec, laws=(),
                                              functions=tuple(g for g in model.functions
                                                              if not g.name.startswith("controller_")
@@ -103,6 +109,38 @@ def test_default_gains_and_given_ones():
     np.testing.assert_allclose(dict(given.gains)["kp"], b * np.array([100.0, 50.0]) ** 2, rtol=1e-9)
     np.testing.assert_allclose(dict(given.gains)["kd"], b * np.array([100.0, 50.0]), rtol=1e-9)
     assert dict(given.rules)["kp"].endswith("omega given")
+
+
+def test_lqr_gain_solves_the_riccati_equation():
+    """controller_lqr's K is the DLQR gain of the ZOH linearization at rest at home: the Riccati residual of
+    its P is at rounding, and the sampled nominal loop x+ = (A_d - B_d K) x is stable."""
+    from vsagen.laws.gains import linearization
+    from vsagen.laws.motor_side import motor_side
+    from vsagen.laws.riccati import dare, zoh
+    model = built(PLANAR)
+    law = _law(model, "lqr")
+    k = np.array(dict(law.gains)["K"])
+    a, b = linearization(model, motor_side(model))
+    a_d, b_d = zoh(a, b, 1e-3)
+    scales = dict(law.gains)
+    q = np.diag(1 / np.concatenate([scales[key] for key in ("q_scale", "dq_scale", "motor_scale", "dmotor_scale")]) ** 2)
+    r = np.diag(1 / np.array(scales["u_scale"]) ** 2)
+    p = dare(a_d, b_d, q, r)
+    residual = a_d.T @ p @ a_d - a_d.T @ p @ b_d @ np.linalg.solve(r + b_d.T @ p @ b_d, b_d.T @ p @ a_d) + q - p
+    assert np.abs(residual).max() <= 1e-9 * np.abs(p).max()
+    np.testing.assert_allclose(k, np.linalg.solve(r + b_d.T @ p @ b_d, b_d.T @ p @ a_d), rtol=1e-9)
+    assert np.abs(np.linalg.eigvals(a_d - b_d @ k)).max() < 1
+
+
+def test_zoh_and_expm_against_closed_forms():
+    """exp of a rotation generator is the rotation; ZOH of the double integrator is [[1, T], [0, 1]], [T²/2, T]."""
+    from vsagen.laws.riccati import expm, zoh
+    w = 3.0
+    np.testing.assert_allclose(expm(np.array([[0, -w], [w, 0]])), [[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]],
+                               atol=1e-14)
+    a_d, b_d = zoh(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), 0.1)
+    np.testing.assert_allclose(a_d, [[1, 0.1], [0, 1]], atol=1e-15)
+    np.testing.assert_allclose(b_d, [[0.005], [0.1]], atol=1e-15)
 
 
 def test_limits_clip_the_law(tmp_path):
@@ -133,7 +171,8 @@ def test_margins_of_motor_pd_cover_tomei_range():
     (LAWS_LINE.replace("feedforward_pd", "sliding_mode"), "laws: [", "unknown law 'sliding_mode'"),
     (LAWS_LINE.replace("motor_pd", "feedforward_pd"), "laws: [", "the law 'feedforward_pd' is declared twice"),
     ("  laws: [feedforward_pd, feedback_linearization]", "laws: [", "the first law must be the family's own"),
-    (LAWS_LINE + "\n  gains: {lqr: {kp: 1}}", "lqr:", "unknown key 'lqr'"),
+    (LAWS_LINE + "\n  gains: {passivity: {kp: 1}}", "passivity:", "unknown key 'passivity'"),
+    (LAWS_LINE + "\n  gains: {lqr: {kp: 1}}", "kp: 1}", "unknown key 'kp'"),
     (LAWS_LINE + "\n  gains: {motor_pd: {kp: 1, omega: 3}}", "{kp: 1, omega", "kp and kd, or its omega and zeta"),
     (LAWS_LINE + "\n  gains: {motor_pd: {kp: [1, -1]}}", "[1, -1]", "kp must be positive"),
     (LAWS_LINE + "\n  gains: {motor_pd: {omega: 1e9}}", "1e9", "at most 100000"),
@@ -164,13 +203,13 @@ def test_robustness_runs_every_law(tmp_path):
     rc = main(["robustness", str(PLANAR), "--uncertainty", "mass=0.2,stiffness=0.1", "--samples", "6", "--workers",
                "1", "--no-margins", "--no-plots", "-o", str(tmp_path / "r"), "--json"])
     summary = json.loads((tmp_path / "r" / "planar2_elastic_robustness.json").read_text())
-    assert list(summary["laws"]) == ["feedback_linearization", "feedforward_pd", "motor_pd"]
+    assert list(summary["laws"]) == ["feedback_linearization", "feedforward_pd", "motor_pd", "lqr"]
     assert rc == 1 and summary["laws"]["feedback_linearization"]["stable_fraction"] < 1
-    for law in ("feedforward_pd", "motor_pd"):
+    for law in ("feedforward_pd", "motor_pd", "lqr"):
         assert summary["laws"][law]["stable_fraction"] == 1.0
         assert summary["laws"][law]["position_error"]["max"] < 0.05
     rows = np.loadtxt(tmp_path / "r" / "planar2_elastic_robustness_runs.csv", delimiter=",", skiprows=1)
-    assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0] and len(rows) == 18
+    assert sorted(set(rows[:, 0])) == [0.0, 1.0, 2.0, 3.0] and len(rows) == 24
 
 
 def test_simulate_several_laws(tmp_path, capsys):
@@ -192,7 +231,7 @@ def test_simulate_several_laws(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--law", "lqr"], "has no law 'lqr'; it has feedback_linearization, feedforward_pd, motor_pd"),
+    (["--law", "passivity"], "has no law 'passivity'; it has feedback_linearization, feedforward_pd, motor_pd, lqr"),
     (["--law", "motor_pd", "--law", "motor_pd"], "motor_pd is given twice"),
     (["--law", "motor_pd", "--rate", "500,1000"], "not with --adaptive, --compare or a rate sweep"),
 ])

@@ -12,7 +12,7 @@
 #define PANDA_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
 static int panda_elastic_all_finite(const panda_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int panda_elastic_all_finite(const panda_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_DYNAMICS) || defined(PANDA_ELASTIC_WITH_PSI) || defined(PANDA_ELASTIC_WITH_PSI_INV) || defined(PANDA_ELASTIC_WITH_ALPHA) || defined(PANDA_ELASTIC_WITH_DECOUPLING) || defined(PANDA_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(PANDA_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER) || defined(PANDA_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(PANDA_ELASTIC_WITH_JACOBIAN) || defined(PANDA_ELASTIC_WITH_OBSERVER_INIT) || defined(PANDA_ELASTIC_WITH_OBSERVER_STEP) || defined(PANDA_ELASTIC_WITH_DYNAMICS_LOAD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const panda_elastic_real panda_elastic_zeros[28] = {0};
 #endif
@@ -19804,8 +19804,8 @@ const panda_elastic_int* panda_elastic_linearizing_control_sparsity_out(panda_el
 #endif /* panda_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
-/* also called by controller_feedforward_pd, controller_motor_pd */
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_feedforward_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, panda_elastic_real* r0, panda_elastic_real* r1, panda_elastic_real* r2, panda_elastic_real* r3) {
   panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   panda_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -29916,45 +29916,45 @@ static const panda_elastic_int panda_elastic_controller_feedforward_pd_sp_out0[3
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_feedforward_pd_step1_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, panda_elastic_real* r0) {
   panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x2[0] - x0[21];
-  w0 = 251.32741228718342 * w0;
+  w0 = 91.12101843153422 * w0;
   w1 = x1[0] - x0[14];
-  w1 = 39478.417604357426 * w1;
+  w1 = 6000.0 * w1;
   w0 = w1 + w0;
   w0 = x3[0] + w0;
   w1 = x2[1] - x0[22];
-  w1 = 251.32741228718342 * w1;
+  w1 = 200.0 * w1;
   w2 = x1[1] - x0[15];
-  w2 = 39478.417604357426 * w2;
+  w2 = 6000.0 * w2;
   w1 = w2 + w1;
   w1 = x3[1] + w1;
   w2 = x2[2] - x0[23];
-  w2 = 188.49555921538754 * w2;
+  w2 = 72.03749023945795 * w2;
   w3 = x1[2] - x0[16];
-  w3 = 29608.813203268066 * w3;
+  w3 = 5000.0 * w3;
   w2 = w3 + w2;
   w2 = x3[2] + w2;
   w3 = x2[3] - x0[24];
-  w3 = 188.49555921538754 * w3;
+  w3 = 104.64553773439565 * w3;
   w4 = x1[3] - x0[17];
-  w4 = 29608.813203268066 * w4;
+  w4 = 5000.0 * w4;
   w3 = w4 + w3;
   w3 = x3[3] + w3;
   w4 = x2[4] - x0[25];
-  w4 = 62.831853071795855 * w4;
+  w4 = 29.40918223956593 * w4;
   w5 = x1[4] - x0[18];
-  w5 = 9869.604401089357 * w5;
+  w5 = 2500.0 * w5;
   w4 = w5 + w4;
   w4 = x3[4] + w4;
   w5 = x2[5] - x0[26];
-  w5 = 62.831853071795855 * w5;
+  w5 = 29.40918223956593 * w5;
   w6 = x1[5] - x0[19];
-  w6 = 9869.604401089357 * w6;
+  w6 = 2500.0 * w6;
   w5 = w6 + w5;
   w5 = x3[5] + w5;
   w6 = x2[6] - x0[27];
-  w6 = 62.831853071795855 * w6;
+  w6 = 29.40918223956593 * w6;
   w7 = x1[6] - x0[20];
-  w7 = 9869.604401089357 * w7;
+  w7 = 2500.0 * w7;
   w6 = w7 + w6;
   w6 = x3[6] + w6;
   if (r0) {
@@ -30097,45 +30097,45 @@ static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step0_bo
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step2_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, panda_elastic_real* r0) {
   panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7;
   w0 = x2[0] - x0[21];
-  w0 = 251.32741228718342 * w0;
+  w0 = 91.12101843153422 * w0;
   w1 = x1[0] - x0[14];
-  w1 = 39478.417604357426 * w1;
+  w1 = 6000.0 * w1;
   w0 = w1 + w0;
   w0 = x3[0] + w0;
   w1 = x2[1] - x0[22];
-  w1 = 251.32741228718342 * w1;
+  w1 = 200.0 * w1;
   w2 = x1[1] - x0[15];
-  w2 = 39478.417604357426 * w2;
+  w2 = 6000.0 * w2;
   w1 = w2 + w1;
   w1 = x3[1] + w1;
   w2 = x2[2] - x0[23];
-  w2 = 188.49555921538754 * w2;
+  w2 = 72.03749023945795 * w2;
   w3 = x1[2] - x0[16];
-  w3 = 29608.813203268066 * w3;
+  w3 = 5000.0 * w3;
   w2 = w3 + w2;
   w2 = x3[2] + w2;
   w3 = x2[3] - x0[24];
-  w3 = 188.49555921538754 * w3;
+  w3 = 104.64553773439565 * w3;
   w4 = x1[3] - x0[17];
-  w4 = 29608.813203268066 * w4;
+  w4 = 5000.0 * w4;
   w3 = w4 + w3;
   w3 = x3[3] + w3;
   w4 = x2[4] - x0[25];
-  w4 = 62.831853071795855 * w4;
+  w4 = 29.40918223956593 * w4;
   w5 = x1[4] - x0[18];
-  w5 = 9869.604401089357 * w5;
+  w5 = 2500.0 * w5;
   w4 = w5 + w4;
   w4 = x3[4] + w4;
   w5 = x2[5] - x0[26];
-  w5 = 62.831853071795855 * w5;
+  w5 = 29.40918223956593 * w5;
   w6 = x1[5] - x0[19];
-  w6 = 9869.604401089357 * w6;
+  w6 = 2500.0 * w6;
   w5 = w6 + w5;
   w5 = x3[5] + w5;
   w6 = x2[6] - x0[27];
-  w6 = 62.831853071795855 * w6;
+  w6 = 29.40918223956593 * w6;
   w7 = x1[6] - x0[20];
-  w7 = 9869.604401089357 * w7;
+  w7 = 2500.0 * w7;
   w6 = w7 + w6;
   w6 = x3[6] + w6;
   if (r0) {
@@ -30220,3 +30220,537 @@ const panda_elastic_int* panda_elastic_controller_motor_pd_sparsity_out(panda_el
   }
 }
 #endif /* panda_elastic_controller_motor_pd */
+
+/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
+static const panda_elastic_int panda_elastic_controller_lqr_sp_in0[3] = {28, 1, 1};
+static const panda_elastic_int panda_elastic_controller_lqr_sp_in1[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_lqr_sp_in2[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_lqr_sp_in3[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_lqr_sp_in4[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_lqr_sp_in5[3] = {7, 1, 1};
+static const panda_elastic_int panda_elastic_controller_lqr_sp_out0[3] = {7, 1, 1};
+
+/* controller_lqr is composed of calls: panda_elastic_feedforward_body, panda_elastic_controller_lqr_step1_body */
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_lqr_step1_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, const panda_elastic_real* x5, panda_elastic_real* r0) {
+  panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_elastic_real w32, w33, w34;
+  w0 = x1[1] - x0[1];
+  w1 = (-241.48364426086013) * w0;
+  w2 = x1[0] - x0[0];
+  w3 = (-12832.043234843517) * w2;
+  w1 = w3 + w1;
+  w3 = x1[2] - x0[2];
+  w4 = 1959.0494799512792 * w3;
+  w1 = w1 + w4;
+  w4 = x1[3] - x0[3];
+  w5 = (-174.57324755271856) * w4;
+  w1 = w1 + w5;
+  w5 = x1[4] - x0[4];
+  w6 = 1916.5343863872108 * w5;
+  w1 = w1 + w6;
+  w6 = x1[5] - x0[5];
+  w7 = (-7.146789249923884) * w6;
+  w1 = w1 + w7;
+  w7 = x1[6] - x0[6];
+  w8 = 25.974535680417 * w7;
+  w1 = w1 + w8;
+  w8 = x2[0] - x0[7];
+  w9 = (-23.132790437329724) * w8;
+  w1 = w1 + w9;
+  w9 = x2[1] - x0[8];
+  w10 = (-1.8203046837392662) * w9;
+  w1 = w1 + w10;
+  w10 = x2[2] - x0[9];
+  w11 = 28.087398932113075 * w10;
+  w1 = w1 + w11;
+  w11 = x2[3] - x0[10];
+  w12 = 0.39411814792603067 * w11;
+  w1 = w1 + w12;
+  w12 = x2[4] - x0[11];
+  w13 = 5.163821216577467 * w12;
+  w1 = w1 + w13;
+  w13 = x2[5] - x0[12];
+  w14 = 0.31339145950170416 * w13;
+  w1 = w1 + w14;
+  w14 = x2[6] - x0[13];
+  w15 = (-0.39683866804033363) * w14;
+  w1 = w1 + w15;
+  w15 = x3[0] - x0[14];
+  w16 = 13690.915628332745 * w15;
+  w1 = w1 + w16;
+  w16 = x3[1] - x0[15];
+  w17 = 242.905786584947 * w16;
+  w1 = w1 + w17;
+  w17 = x3[2] - x0[16];
+  w18 = (-1927.9840683046948) * w17;
+  w1 = w1 + w18;
+  w18 = x3[3] - x0[17];
+  w19 = 176.04194909472332 * w18;
+  w1 = w1 + w19;
+  w19 = x3[4] - x0[18];
+  w20 = (-1904.7809231152269) * w19;
+  w1 = w1 + w20;
+  w20 = x3[5] - x0[19];
+  w21 = 9.142134282409096 * w20;
+  w1 = w1 + w21;
+  w21 = x3[6] - x0[20];
+  w22 = (-26.7026539699532) * w21;
+  w1 = w1 + w22;
+  w22 = x4[0] - x0[21];
+  w23 = 115.76136030175384 * w22;
+  w1 = w1 + w23;
+  w23 = x4[1] - x0[22];
+  w24 = 1.270242794167119 * w23;
+  w1 = w1 + w24;
+  w24 = x4[2] - x0[23];
+  w25 = (-22.69842608450772) * w24;
+  w1 = w1 + w25;
+  w25 = x4[3] - x0[24];
+  w26 = (-0.023058518164830507) * w25;
+  w1 = w1 + w26;
+  w26 = x4[4] - x0[25];
+  w27 = (-3.0804351524742972) * w26;
+  w1 = w1 + w27;
+  w27 = x4[5] - x0[26];
+  w28 = (-0.06781244731171074) * w27;
+  w1 = w1 + w28;
+  w28 = x4[6] - x0[27];
+  w29 = 0.1873538933833009 * w28;
+  w1 = w1 + w29;
+  w1 = x5[0] + w1;
+  w29 = (-1904.0239647369194) * w0;
+  w30 = (-101.26792596785454) * w2;
+  w29 = w30 + w29;
+  w30 = (-186.62583083084786) * w3;
+  w29 = w29 + w30;
+  w30 = (-4379.657913171829) * w4;
+  w29 = w29 + w30;
+  w30 = (-86.07821530362526) * w5;
+  w29 = w29 + w30;
+  w30 = 171.77857051942763 * w6;
+  w29 = w29 + w30;
+  w30 = (-30.400957616886465) * w7;
+  w29 = w29 + w30;
+  w30 = (-1.9196331209126707) * w8;
+  w29 = w29 + w30;
+  w30 = 91.27288355904278 * w9;
+  w29 = w29 + w30;
+  w30 = (-1.914389434162612) * w10;
+  w29 = w29 + w30;
+  w30 = (-41.73104411456086) * w11;
+  w29 = w29 + w30;
+  w30 = (-0.8815803681418655) * w12;
+  w29 = w29 + w30;
+  w30 = 2.108619622542964 * w13;
+  w29 = w29 + w30;
+  w30 = (-0.12575059993737828) * w14;
+  w29 = w29 + w30;
+  w30 = 99.09323830931618 * w15;
+  w29 = w29 + w30;
+  w30 = 2923.514850101105 * w16;
+  w29 = w29 + w30;
+  w30 = 182.586848047666 * w17;
+  w29 = w29 + w30;
+  w30 = 4310.871398682252 * w18;
+  w29 = w29 + w30;
+  w30 = 81.6835647495858 * w19;
+  w29 = w29 + w30;
+  w30 = (-162.3550111201751) * w20;
+  w29 = w29 + w30;
+  w30 = 29.840105895898702 * w21;
+  w29 = w29 + w30;
+  w30 = 1.206705653755353 * w22;
+  w29 = w29 + w30;
+  w30 = 36.62565419959449 * w23;
+  w29 = w29 + w30;
+  w30 = 1.1389704700297028 * w24;
+  w29 = w29 + w30;
+  w30 = 25.222593635344083 * w25;
+  w29 = w29 + w30;
+  w30 = 0.11257900702228942 * w26;
+  w29 = w29 + w30;
+  w30 = (-0.5919275291721198) * w27;
+  w29 = w29 + w30;
+  w30 = 0.060201959727812275 * w28;
+  w29 = w29 + w30;
+  w29 = x5[1] + w29;
+  w30 = (-223.3242508058693) * w0;
+  w31 = 6919.035707561666 * w2;
+  w30 = w31 + w30;
+  w31 = (-15887.300007414686) * w3;
+  w30 = w30 + w31;
+  w31 = 63.58777105430168 * w4;
+  w30 = w30 + w31;
+  w31 = 411.7510167963047 * w5;
+  w30 = w30 + w31;
+  w31 = 63.93198772344272 * w6;
+  w30 = w30 + w31;
+  w31 = (-511.04173957149425) * w7;
+  w30 = w30 + w31;
+  w31 = 39.45362800810677 * w8;
+  w30 = w30 + w31;
+  w31 = (-2.095554683863011) * w9;
+  w30 = w30 + w31;
+  w31 = (-28.164564335092887) * w10;
+  w30 = w30 + w31;
+  w31 = 0.08492686215382361 * w11;
+  w30 = w30 + w31;
+  w31 = 11.184754974580033 * w12;
+  w30 = w30 + w31;
+  w31 = 0.4703389365687954 * w13;
+  w30 = w30 + w31;
+  w31 = (-1.882160272071811) * w14;
+  w30 = w30 + w31;
+  w31 = (-6869.57284163452) * w15;
+  w30 = w30 + w31;
+  w31 = 220.297711666734 * w16;
+  w30 = w30 + w31;
+  w31 = 16697.541960000697 * w17;
+  w30 = w30 + w31;
+  w31 = (-65.08732029750234) * w18;
+  w30 = w30 + w31;
+  w31 = (-371.3217874837556) * w19;
+  w30 = w30 + w31;
+  w31 = (-61.472052145082515) * w20;
+  w30 = w30 + w31;
+  w31 = 502.38621838175357 * w21;
+  w30 = w30 + w31;
+  w31 = (-32.12294758123735) * w22;
+  w30 = w30 + w31;
+  w31 = 1.5067324152926895 * w23;
+  w30 = w30 + w31;
+  w31 = 114.37253113684949 * w24;
+  w30 = w30 + w31;
+  w31 = (-0.0016895517734084103) * w25;
+  w30 = w30 + w31;
+  w31 = (-5.885358411606726) * w26;
+  w30 = w30 + w31;
+  w31 = (-0.18481406095925604) * w27;
+  w30 = w30 + w31;
+  w31 = 0.8355045523445673 * w28;
+  w30 = w30 + w31;
+  w30 = x5[2] + w30;
+  w31 = (-6100.4627908042185) * w0;
+  w32 = 37.666328138105946 * w2;
+  w31 = w32 + w31;
+  w32 = (-120.99268381092736) * w3;
+  w31 = w31 + w32;
+  w32 = (-11056.494135353558) * w4;
+  w31 = w31 + w32;
+  w32 = 218.52089949164633 * w5;
+  w31 = w31 + w32;
+  w32 = (-112.18256218289025) * w6;
+  w31 = w31 + w32;
+  w32 = (-16.05681905152189) * w7;
+  w31 = w31 + w32;
+  w32 = 0.1028495975262849 * w8;
+  w31 = w31 + w32;
+  w32 = (-46.80164347311357) * w9;
+  w31 = w31 + w32;
+  w32 = 0.11066579324562341 * w10;
+  w31 = w31 + w32;
+  w32 = 14.431208995489683 * w11;
+  w31 = w31 + w32;
+  w32 = 1.7250284531022195 * w12;
+  w31 = w31 + w32;
+  w32 = (-1.0958868089983398) * w13;
+  w31 = w31 + w32;
+  w32 = (-0.08204418718757983) * w14;
+  w31 = w31 + w32;
+  w32 = (-39.47121513878155) * w15;
+  w31 = w31 + w32;
+  w32 = 6060.47639468624 * w16;
+  w31 = w31 + w32;
+  w32 = 120.52542154261475 * w17;
+  w31 = w31 + w32;
+  w32 = 11966.036478925356 * w18;
+  w31 = w31 + w32;
+  w32 = (-211.42582250338918) * w19;
+  w31 = w31 + w32;
+  w32 = 103.54165905184682 * w20;
+  w31 = w31 + w32;
+  w32 = 15.55516312166249 * w21;
+  w31 = w31 + w32;
+  w32 = (-0.14904474186831984) * w22;
+  w31 = w31 + w32;
+  w32 = 33.779650290192585 * w23;
+  w31 = w31 + w32;
+  w32 = 0.07748456077250707 * w24;
+  w31 = w31 + w32;
+  w32 = 83.17531770818724 * w25;
+  w31 = w31 + w32;
+  w32 = (-0.853896772028104) * w26;
+  w31 = w31 + w32;
+  w32 = 0.35307602726993353 * w27;
+  w31 = w31 + w32;
+  w32 = 0.015138318234442172 * w28;
+  w31 = w31 + w32;
+  w31 = x5[3] + w31;
+  w32 = 235.23358681012624 * w0;
+  w33 = 3974.106359202193 * w2;
+  w32 = w33 + w32;
+  w33 = 12456.416418249202 * w3;
+  w32 = w32 + w33;
+  w33 = 1476.8775937941762 * w4;
+  w32 = w32 + w33;
+  w33 = (-20800.66980535186) * w5;
+  w32 = w32 + w33;
+  w33 = 326.3390985638468 * w6;
+  w32 = w32 + w33;
+  w33 = (-2213.330515133392) * w7;
+  w32 = w32 + w33;
+  w33 = 13.418795162145804 * w8;
+  w32 = w32 + w33;
+  w33 = (-0.22808088049937777) * w9;
+  w32 = w32 + w33;
+  w33 = 26.40505597190984 * w10;
+  w32 = w32 + w33;
+  w33 = 3.581084839361228 * w11;
+  w32 = w32 + w33;
+  w33 = 3.1157791732295093 * w12;
+  w32 = w32 + w33;
+  w33 = 1.090851932273281 * w13;
+  w32 = w32 + w33;
+  w33 = (-8.074807817961322) * w14;
+  w32 = w32 + w33;
+  w33 = (-3957.347642430534) * w15;
+  w32 = w32 + w33;
+  w33 = (-233.85333586268695) * w16;
+  w32 = w32 + w33;
+  w33 = (-12426.489703893505) * w17;
+  w32 = w32 + w33;
+  w33 = (-1470.951850057147) * w18;
+  w32 = w32 + w33;
+  w33 = 21468.48816492381 * w19;
+  w32 = w32 + w33;
+  w33 = (-321.46216020877154) * w20;
+  w32 = w32 + w33;
+  w33 = 2184.5923992625417 * w21;
+  w32 = w32 + w33;
+  w33 = (-10.887239320799184) * w22;
+  w32 = w32 + w33;
+  w33 = 0.2194021972037745 * w23;
+  w32 = w32 + w33;
+  w33 = (-22.318928816349853) * w24;
+  w32 = w32 + w33;
+  w33 = (-2.911350384383579) * w25;
+  w32 = w32 + w33;
+  w33 = 66.50327312874076 * w26;
+  w32 = w32 + w33;
+  w33 = (-0.6030114130240725) * w27;
+  w32 = w32 + w33;
+  w33 = 4.83983321645761 * w28;
+  w32 = w32 + w33;
+  w32 = x5[4] + w32;
+  w33 = 721.1054783514712 * w0;
+  w34 = 154.85436870449328 * w2;
+  w33 = w34 + w33;
+  w34 = 176.8024610185106 * w3;
+  w33 = w33 + w34;
+  w34 = (-423.3890132755314) * w4;
+  w33 = w33 + w34;
+  w34 = 386.3991935419412 * w5;
+  w33 = w33 + w34;
+  w34 = (-13081.744122565333) * w6;
+  w33 = w33 + w34;
+  w34 = (-368.8463058602454) * w7;
+  w33 = w33 + w34;
+  w34 = 0.2894821431905682 * w8;
+  w33 = w33 + w34;
+  w34 = 2.8027627995628226 * w9;
+  w33 = w33 + w34;
+  w34 = 0.5653576770973839 * w10;
+  w33 = w33 + w34;
+  w34 = (-1.3590194818654755) * w11;
+  w33 = w33 + w34;
+  w34 = 0.8878957464801437 * w12;
+  w33 = w33 + w34;
+  w34 = 25.570644791594578 * w13;
+  w33 = w33 + w34;
+  w34 = (-1.0500984052978908) * w14;
+  w33 = w33 + w34;
+  w34 = (-155.76189985578407) * w15;
+  w33 = w33 + w34;
+  w34 = (-717.2652973390236) * w16;
+  w33 = w33 + w34;
+  w34 = (-176.95670062303813) * w17;
+  w33 = w33 + w34;
+  w34 = 414.7876212698964 * w18;
+  w33 = w33 + w34;
+  w34 = (-384.2553814468209) * w19;
+  w33 = w33 + w34;
+  w34 = 13811.529491901249 * w20;
+  w33 = w33 + w34;
+  w34 = 365.73958614541243 * w21;
+  w33 = w33 + w34;
+  w34 = (-0.3554416492257034) * w22;
+  w33 = w33 + w34;
+  w34 = (-2.4014102239531576) * w23;
+  w33 = w33 + w34;
+  w34 = (-0.5584458057807031) * w24;
+  w33 = w33 + w34;
+  w34 = 1.1048759118577258 * w25;
+  w33 = w33 + w34;
+  w34 = (-0.6283822578541044) * w26;
+  w33 = w33 + w34;
+  w34 = 52.27092093485204 * w27;
+  w33 = w33 + w34;
+  w34 = 0.6723342746288626 * w28;
+  w33 = w33 + w34;
+  w33 = x5[5] + w33;
+  w0 = (-137.66567055235467) * w0;
+  w2 = (-212.58866139145476) * w2;
+  w0 = w2 + w0;
+  w2 = (-1469.9840676761798) * w3;
+  w0 = w0 + w2;
+  w2 = (-37.94167632434562) * w4;
+  w0 = w0 + w2;
+  w2 = (-2627.557052150179) * w5;
+  w0 = w0 + w2;
+  w2 = (-359.5127275784937) * w6;
+  w0 = w0 + w2;
+  w2 = (-30450.987204860317) * w7;
+  w0 = w0 + w2;
+  w2 = (-1.1448747819774474) * w8;
+  w0 = w0 + w2;
+  w2 = (-0.2833269521702899) * w9;
+  w0 = w0 + w2;
+  w2 = (-2.745494521931154) * w10;
+  w0 = w0 + w2;
+  w2 = (-0.02432307273391627) * w11;
+  w0 = w0 + w2;
+  w2 = (-7.799267180286943) * w12;
+  w0 = w0 + w2;
+  w2 = (-1.0955209341606045) * w13;
+  w0 = w0 + w2;
+  w2 = (-26.09683012104775) * w14;
+  w0 = w0 + w2;
+  w2 = 211.0801380738337 * w15;
+  w0 = w0 + w2;
+  w2 = 137.53743385322875 * w16;
+  w0 = w0 + w2;
+  w2 = 1469.3599165943651 * w17;
+  w0 = w0 + w2;
+  w2 = 38.635105373754186 * w18;
+  w0 = w0 + w2;
+  w2 = 2602.8640619207454 * w19;
+  w0 = w0 + w2;
+  w2 = 355.831013521803 * w20;
+  w0 = w0 + w2;
+  w2 = 31023.98065030442 * w21;
+  w0 = w0 + w2;
+  w2 = 0.8734788075944154 * w22;
+  w0 = w0 + w2;
+  w2 = 0.25181479151368424 * w23;
+  w0 = w0 + w2;
+  w2 = 2.5505475150901327 * w24;
+  w0 = w0 + w2;
+  w2 = 0.04770441277593801 * w25;
+  w0 = w0 + w2;
+  w2 = 4.998585700778311 * w26;
+  w0 = w0 + w2;
+  w2 = 0.6682712626926629 * w27;
+  w0 = w0 + w2;
+  w2 = 84.65822341497862 * w28;
+  w0 = w0 + w2;
+  w0 = x5[6] + w0;
+  if (r0) {
+    r0[0] = w1;
+    r0[1] = w29;
+    r0[2] = w30;
+    r0[3] = w31;
+    r0[4] = w32;
+    r0[5] = w33;
+    r0[6] = w0;
+  }
+}
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_lqr_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, const panda_elastic_real* x5, panda_elastic_real* r0, panda_elastic_real* w) {
+  panda_elastic_feedforward_body(x1, x2, x3, x4, x5, w, w + 7, 0, w + 14);
+  panda_elastic_controller_lqr_step1_body(x0, x1, x2, w, w + 7, w + 14, r0);
+}
+
+int panda_elastic_controller_lqr(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 21 reals of w that _work reports hold the values between the calls */
+  panda_elastic_controller_lqr_body(arg[0] ? arg[0] : panda_elastic_zeros, arg[1] ? arg[1] : panda_elastic_zeros, arg[2] ? arg[2] : panda_elastic_zeros, arg[3] ? arg[3] : panda_elastic_zeros, arg[4] ? arg[4] : panda_elastic_zeros, arg[5] ? arg[5] : panda_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int panda_elastic_controller_lqr_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], const panda_elastic_real dq_d[7], const panda_elastic_real ddq_d[7], const panda_elastic_real q3_d[7], const panda_elastic_real q4_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_LQR_SZ_WORK]) {
+  const panda_elastic_real* arg[6];
+  panda_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return PANDA_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!panda_elastic_all_finite(x, 28)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(dq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(ddq_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q3_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!panda_elastic_all_finite(q4_d, 7)) return PANDA_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 0;
+  panda_elastic_controller_lqr(arg, res, 0, work + 7, 0);
+  if (!panda_elastic_all_finite(work + 0, 7)) return PANDA_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 7; ++i) tau[i] = work[0 + i];
+  return PANDA_ELASTIC_OK;
+}
+
+int panda_elastic_controller_lqr_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 21;
+  return 0;
+}
+
+panda_elastic_int panda_elastic_controller_lqr_n_in(void) { return 6; }
+
+panda_elastic_int panda_elastic_controller_lqr_n_out(void) { return 1; }
+
+const char* panda_elastic_controller_lqr_name_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* panda_elastic_controller_lqr_name_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_lqr_sparsity_in(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_lqr_sp_in0;
+    case 1: return panda_elastic_controller_lqr_sp_in1;
+    case 2: return panda_elastic_controller_lqr_sp_in2;
+    case 3: return panda_elastic_controller_lqr_sp_in3;
+    case 4: return panda_elastic_controller_lqr_sp_in4;
+    case 5: return panda_elastic_controller_lqr_sp_in5;
+    default: return 0;
+  }
+}
+
+const panda_elastic_int* panda_elastic_controller_lqr_sparsity_out(panda_elastic_int i) {
+  switch (i) {
+    case 0: return panda_elastic_controller_lqr_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_elastic_controller_lqr */

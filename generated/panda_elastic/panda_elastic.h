@@ -455,10 +455,10 @@ const panda_elastic_int* panda_elastic_dynamics_load_sparsity_out(panda_elastic_
 /* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
  * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
  * outputs: tau[7]
- * operations: 3608
+ * operations: 3607
  * work: PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 28 reals (224 bytes, flat); calls panda_elastic_feedforward_body, panda_elastic_controller_feedforward_pd_step1_body, the values between them in w
  * stack: at most PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 5592 bytes for the flat call, excluding libm
- * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 6
 #define PANDA_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
@@ -479,10 +479,10 @@ const panda_elastic_int* panda_elastic_controller_feedforward_pd_sparsity_out(pa
 /* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
  * inputs: x[28], q_d[7]
  * outputs: tau[7]
- * operations: 208
+ * operations: 207
  * work: PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 56 reals (448 bytes, flat); calls panda_elastic_controller_motor_pd_step0_body, panda_elastic_feedforward_body, panda_elastic_controller_motor_pd_step2_body, the values between them in w
  * stack: at most PANDA_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 5528 bytes for the flat call, excluding libm
- * float: relative error 1.0e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_ARG 2
 #define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_RES 1
@@ -499,6 +499,30 @@ const char* panda_elastic_controller_motor_pd_name_in(panda_elastic_int i);
 const char* panda_elastic_controller_motor_pd_name_out(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_motor_pd_sparsity_in(panda_elastic_int i);
 const panda_elastic_int* panda_elastic_controller_motor_pd_sparsity_out(panda_elastic_int i);
+
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+ * inputs: x[28], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7]
+ * outputs: tau[7]
+ * operations: 4190
+ * work: PANDA_ELASTIC_CONTROLLER_LQR_SZ_WORK = 28 reals (224 bytes, flat); calls panda_elastic_feedforward_body, panda_elastic_controller_lqr_step1_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_CONTROLLER_LQR_STACK_BOUND = 5592 bytes for the flat call, excluding libm
+ * float: relative error 6.6e-06, 5.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_ELASTIC_CONTROLLER_LQR_SZ_ARG 6
+#define PANDA_ELASTIC_CONTROLLER_LQR_SZ_RES 1
+#define PANDA_ELASTIC_CONTROLLER_LQR_SZ_IW 0
+#define PANDA_ELASTIC_CONTROLLER_LQR_SZ_W 21
+#define PANDA_ELASTIC_CONTROLLER_LQR_SZ_WORK 28
+#define PANDA_ELASTIC_CONTROLLER_LQR_STACK_BOUND 5592
+int panda_elastic_controller_lqr(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem);
+int panda_elastic_controller_lqr_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], const panda_elastic_real dq_d[7], const panda_elastic_real ddq_d[7], const panda_elastic_real q3_d[7], const panda_elastic_real q4_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_LQR_SZ_WORK]);
+int panda_elastic_controller_lqr_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w);
+panda_elastic_int panda_elastic_controller_lqr_n_in(void);
+panda_elastic_int panda_elastic_controller_lqr_n_out(void);
+const char* panda_elastic_controller_lqr_name_in(panda_elastic_int i);
+const char* panda_elastic_controller_lqr_name_out(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_lqr_sparsity_in(panda_elastic_int i);
+const panda_elastic_int* panda_elastic_controller_lqr_sparsity_out(panda_elastic_int i);
 
 #ifdef __cplusplus
 }

@@ -12,7 +12,7 @@
 #define PANDA_VSA_OUT_OF_LINE
 #endif
 
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN) || defined(PANDA_VSA_WITH_OBSERVER_INIT) || defined(PANDA_VSA_WITH_OBSERVER_STEP) || defined(PANDA_VSA_WITH_DYNAMICS_LOAD)
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN) || defined(PANDA_VSA_WITH_OBSERVER_INIT) || defined(PANDA_VSA_WITH_OBSERVER_STEP) || defined(PANDA_VSA_WITH_DYNAMICS_LOAD) || defined(PANDA_VSA_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_VSA_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_VSA_WITH_CONTROLLER_LQR)
 static int panda_vsa_all_finite(const panda_vsa_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int panda_vsa_all_finite(const panda_vsa_real* v, int n) {
 }
 #endif
 
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN) || defined(PANDA_VSA_WITH_OBSERVER_INIT) || defined(PANDA_VSA_WITH_OBSERVER_STEP) || defined(PANDA_VSA_WITH_DYNAMICS_LOAD)
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_DYNAMICS) || defined(PANDA_VSA_WITH_PSI) || defined(PANDA_VSA_WITH_PSI_INV) || defined(PANDA_VSA_WITH_ALPHA) || defined(PANDA_VSA_WITH_DECOUPLING) || defined(PANDA_VSA_WITH_ALPHA_DECOUPLING) || defined(PANDA_VSA_WITH_LINEARIZING_CONTROL) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER) || defined(PANDA_VSA_WITH_CONTROLLER_CONTINUOUS) || defined(PANDA_VSA_WITH_COMPENSATOR) || defined(PANDA_VSA_WITH_COMPENSATOR_STEP) || defined(PANDA_VSA_WITH_FORWARD_KINEMATICS) || defined(PANDA_VSA_WITH_JACOBIAN) || defined(PANDA_VSA_WITH_OBSERVER_INIT) || defined(PANDA_VSA_WITH_OBSERVER_STEP) || defined(PANDA_VSA_WITH_DYNAMICS_LOAD) || defined(PANDA_VSA_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_VSA_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_VSA_WITH_CONTROLLER_LQR)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const panda_vsa_real panda_vsa_zeros[42] = {0};
 #endif
@@ -20501,20 +20501,8 @@ const panda_vsa_int* panda_vsa_linearizing_control_sparsity_out(panda_vsa_int i)
 #endif /* panda_vsa_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d */
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FEEDFORWARD)
-static const panda_vsa_int panda_vsa_feedforward_sp_in0[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_in1[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_in2[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_in3[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_in4[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_in5[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_in6[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_in7[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_out0[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_out1[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_out2[3] = {7, 1, 1};
-static const panda_vsa_int panda_vsa_feedforward_sp_out3[3] = {7, 1, 1};
-
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_VSA_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_VSA_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
 static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* r2, panda_vsa_real* r3) {
   panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -24051,6 +24039,21 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_body(const panda_vsa_rea
     r3[6] = x7[6];
   }
 }
+#endif
+
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FEEDFORWARD)
+static const panda_vsa_int panda_vsa_feedforward_sp_in0[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in3[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in4[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in5[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in6[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_in7[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out0[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_feedforward_sp_out3[3] = {7, 1, 1};
 
 int panda_vsa_feedforward(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -31132,3 +31135,1629 @@ const panda_vsa_int* panda_vsa_dynamics_load_sparsity_out(panda_vsa_int i) {
   }
 }
 #endif /* panda_vsa_dynamics_load */
+
+/* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_CONTROLLER_FEEDFORWARD_PD)
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in3[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in4[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in5[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in6[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in7[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_in8[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_feedforward_pd_sp_out0[3] = {14, 1, 1};
+
+/* controller_feedforward_pd is composed of calls: panda_vsa_feedforward_body, panda_vsa_controller_feedforward_pd_step1_body */
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_feedforward_pd_step1_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+  w0 = x2[0] - x0[21];
+  w0 = 78.9131167804187 * w0;
+  w1 = x1[0] - x0[14];
+  w1 = 4500.0 * w1;
+  w0 = w1 + w0;
+  w0 = x3[0] + w0;
+  w1 = x2[1] - x0[22];
+  w1 = 200.0 * w1;
+  w2 = x1[1] - x0[15];
+  w2 = 4500.0 * w2;
+  w1 = w2 + w1;
+  w1 = x3[1] + w1;
+  w2 = x2[2] - x0[23];
+  w2 = 68.34076382365068 * w2;
+  w3 = x1[2] - x0[16];
+  w3 = 4500.0 * w3;
+  w2 = w3 + w2;
+  w2 = x3[2] + w2;
+  w3 = x2[3] - x0[24];
+  w3 = 99.275473864136 * w3;
+  w4 = x1[3] - x0[17];
+  w4 = 4500.0 * w4;
+  w3 = w4 + w3;
+  w3 = x3[3] + w3;
+  w4 = x2[4] - x0[25];
+  w4 = 39.45655839020935 * w4;
+  w5 = x1[4] - x0[18];
+  w5 = 4500.0 * w5;
+  w4 = w5 + w4;
+  w4 = x3[4] + w4;
+  w5 = x2[5] - x0[26];
+  w5 = 39.45655839020935 * w5;
+  w6 = x1[5] - x0[19];
+  w6 = 4500.0 * w6;
+  w5 = w6 + w5;
+  w5 = x3[5] + w5;
+  w6 = x2[6] - x0[27];
+  w6 = 39.45655839020935 * w6;
+  w7 = x1[6] - x0[20];
+  w7 = 4500.0 * w7;
+  w6 = w7 + w6;
+  w6 = x3[6] + w6;
+  w7 = x5[0] - x0[35];
+  w7 = 60.0 * w7;
+  w8 = x4[0] - x0[28];
+  w8 = 900.0 * w8;
+  w7 = w8 + w7;
+  w7 = x6[0] + w7;
+  w8 = x5[1] - x0[36];
+  w8 = 60.0 * w8;
+  w9 = x4[1] - x0[29];
+  w9 = 900.0 * w9;
+  w8 = w9 + w8;
+  w8 = x6[1] + w8;
+  w9 = x5[2] - x0[37];
+  w9 = 60.0 * w9;
+  w10 = x4[2] - x0[30];
+  w10 = 900.0 * w10;
+  w9 = w10 + w9;
+  w9 = x6[2] + w9;
+  w10 = x5[3] - x0[38];
+  w10 = 60.0 * w10;
+  w11 = x4[3] - x0[31];
+  w11 = 900.0 * w11;
+  w10 = w11 + w10;
+  w10 = x6[3] + w10;
+  w11 = x5[4] - x0[39];
+  w11 = 60.0 * w11;
+  w12 = x4[4] - x0[32];
+  w12 = 900.0 * w12;
+  w11 = w12 + w11;
+  w11 = x6[4] + w11;
+  w12 = x5[5] - x0[40];
+  w12 = 60.0 * w12;
+  w13 = x4[5] - x0[33];
+  w13 = 900.0 * w13;
+  w12 = w13 + w12;
+  w12 = x6[5] + w12;
+  w13 = x5[6] - x0[41];
+  w13 = 60.0 * w13;
+  w14 = x4[6] - x0[34];
+  w14 = 900.0 * w14;
+  w13 = w14 + w13;
+  w13 = x6[6] + w13;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+    r0[7] = w7;
+    r0[8] = w8;
+    r0[9] = w9;
+    r0[10] = w10;
+    r0[11] = w11;
+    r0[12] = w12;
+    r0[13] = w13;
+  }
+}
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_feedforward_pd_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, const panda_vsa_real* x8, panda_vsa_real* r0, panda_vsa_real* w) {
+  panda_vsa_feedforward_body(x1, x2, x3, x4, x5, x6, x7, x8, w, w + 7, w + 14, w + 21);
+  panda_vsa_controller_feedforward_pd_step1_body(x0, w, w + 7, w + 14, x6, x7, w + 21, r0);
+}
+
+int panda_vsa_controller_feedforward_pd(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
+  panda_vsa_controller_feedforward_pd_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, arg[4] ? arg[4] : panda_vsa_zeros, arg[5] ? arg[5] : panda_vsa_zeros, arg[6] ? arg[6] : panda_vsa_zeros, arg[7] ? arg[7] : panda_vsa_zeros, arg[8] ? arg[8] : panda_vsa_zeros, res[0], w);
+  return 0;
+}
+
+/* domain of controller_feedforward_pd: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_feedforward_pd_domain(const panda_vsa_real* x6, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = x6[0] - 1e-09;
+  w1 = x6[1] - 1e-09;
+  w2 = x6[2] - 1e-09;
+  w3 = x6[3] - 1e-09;
+  w4 = x6[4] - 1e-09;
+  w5 = x6[5] - 1e-09;
+  w6 = x6[6] - 1e-09;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+int panda_vsa_controller_feedforward_pd_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]) {
+  const panda_vsa_real* arg[9];
+  panda_vsa_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
+  if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(q_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(dq_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(ddq_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(q3_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(q4_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(k_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(dk_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(ddk_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = k_d;
+  arg[7] = dk_d;
+  arg[8] = ddk_d;
+  panda_vsa_controller_feedforward_pd_domain(k_d, work + 0);
+  for (i = 0; i < 7; ++i) {
+    if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+  }
+  res[0] = work + 0;
+  panda_vsa_controller_feedforward_pd(arg, res, 0, work + 14, 0);
+  if (!panda_vsa_all_finite(work + 0, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 14; ++i) u[i] = work[0 + i];
+  return PANDA_VSA_OK;
+}
+
+int panda_vsa_controller_feedforward_pd_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 28;
+  return 0;
+}
+
+panda_vsa_int panda_vsa_controller_feedforward_pd_n_in(void) { return 9; }
+
+panda_vsa_int panda_vsa_controller_feedforward_pd_n_out(void) { return 1; }
+
+const char* panda_vsa_controller_feedforward_pd_name_in(panda_vsa_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "k_d";
+    case 7: return "dk_d";
+    case 8: return "ddk_d";
+    default: return 0;
+  }
+}
+
+const char* panda_vsa_controller_feedforward_pd_name_out(panda_vsa_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const panda_vsa_int* panda_vsa_controller_feedforward_pd_sparsity_in(panda_vsa_int i) {
+  switch (i) {
+    case 0: return panda_vsa_controller_feedforward_pd_sp_in0;
+    case 1: return panda_vsa_controller_feedforward_pd_sp_in1;
+    case 2: return panda_vsa_controller_feedforward_pd_sp_in2;
+    case 3: return panda_vsa_controller_feedforward_pd_sp_in3;
+    case 4: return panda_vsa_controller_feedforward_pd_sp_in4;
+    case 5: return panda_vsa_controller_feedforward_pd_sp_in5;
+    case 6: return panda_vsa_controller_feedforward_pd_sp_in6;
+    case 7: return panda_vsa_controller_feedforward_pd_sp_in7;
+    case 8: return panda_vsa_controller_feedforward_pd_sp_in8;
+    default: return 0;
+  }
+}
+
+const panda_vsa_int* panda_vsa_controller_feedforward_pd_sparsity_out(panda_vsa_int i) {
+  switch (i) {
+    case 0: return panda_vsa_controller_feedforward_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_vsa_controller_feedforward_pd */
+
+/* ---- controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)) */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_CONTROLLER_MOTOR_PD)
+static const panda_vsa_int panda_vsa_controller_motor_pd_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_controller_motor_pd_sp_in1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_motor_pd_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_motor_pd_sp_out0[3] = {14, 1, 1};
+
+/* controller_motor_pd is composed of calls: panda_vsa_controller_motor_pd_step0_body, panda_vsa_feedforward_body, panda_vsa_controller_motor_pd_step2_body */
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_step0_body(panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* r2, panda_vsa_real* r3, panda_vsa_real* r4, panda_vsa_real* r5) {
+  r0[0] = 0.0;
+  r0[1] = 0.0;
+  r0[2] = 0.0;
+  r0[3] = 0.0;
+  r0[4] = 0.0;
+  r0[5] = 0.0;
+  r0[6] = 0.0;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r1[4] = 0.0;
+  r1[5] = 0.0;
+  r1[6] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r2[2] = 0.0;
+  r2[3] = 0.0;
+  r2[4] = 0.0;
+  r2[5] = 0.0;
+  r2[6] = 0.0;
+  r3[0] = 0.0;
+  r3[1] = 0.0;
+  r3[2] = 0.0;
+  r3[3] = 0.0;
+  r3[4] = 0.0;
+  r3[5] = 0.0;
+  r3[6] = 0.0;
+  r4[0] = 0.0;
+  r4[1] = 0.0;
+  r4[2] = 0.0;
+  r4[3] = 0.0;
+  r4[4] = 0.0;
+  r4[5] = 0.0;
+  r4[6] = 0.0;
+  r5[0] = 0.0;
+  r5[1] = 0.0;
+  r5[2] = 0.0;
+  r5[3] = 0.0;
+  r5[4] = 0.0;
+  r5[5] = 0.0;
+  r5[6] = 0.0;
+}
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_step2_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+  w0 = x2[0] - x0[21];
+  w0 = 78.9131167804187 * w0;
+  w1 = x1[0] - x0[14];
+  w1 = 4500.0 * w1;
+  w0 = w1 + w0;
+  w0 = x3[0] + w0;
+  w1 = x2[1] - x0[22];
+  w1 = 200.0 * w1;
+  w2 = x1[1] - x0[15];
+  w2 = 4500.0 * w2;
+  w1 = w2 + w1;
+  w1 = x3[1] + w1;
+  w2 = x2[2] - x0[23];
+  w2 = 68.34076382365068 * w2;
+  w3 = x1[2] - x0[16];
+  w3 = 4500.0 * w3;
+  w2 = w3 + w2;
+  w2 = x3[2] + w2;
+  w3 = x2[3] - x0[24];
+  w3 = 99.275473864136 * w3;
+  w4 = x1[3] - x0[17];
+  w4 = 4500.0 * w4;
+  w3 = w4 + w3;
+  w3 = x3[3] + w3;
+  w4 = x2[4] - x0[25];
+  w4 = 39.45655839020935 * w4;
+  w5 = x1[4] - x0[18];
+  w5 = 4500.0 * w5;
+  w4 = w5 + w4;
+  w4 = x3[4] + w4;
+  w5 = x2[5] - x0[26];
+  w5 = 39.45655839020935 * w5;
+  w6 = x1[5] - x0[19];
+  w6 = 4500.0 * w6;
+  w5 = w6 + w5;
+  w5 = x3[5] + w5;
+  w6 = x2[6] - x0[27];
+  w6 = 39.45655839020935 * w6;
+  w7 = x1[6] - x0[20];
+  w7 = 4500.0 * w7;
+  w6 = w7 + w6;
+  w6 = x3[6] + w6;
+  w7 = x5[0] - x0[35];
+  w7 = 60.0 * w7;
+  w8 = x4[0] - x0[28];
+  w8 = 900.0 * w8;
+  w7 = w8 + w7;
+  w7 = x6[0] + w7;
+  w8 = x5[1] - x0[36];
+  w8 = 60.0 * w8;
+  w9 = x4[1] - x0[29];
+  w9 = 900.0 * w9;
+  w8 = w9 + w8;
+  w8 = x6[1] + w8;
+  w9 = x5[2] - x0[37];
+  w9 = 60.0 * w9;
+  w10 = x4[2] - x0[30];
+  w10 = 900.0 * w10;
+  w9 = w10 + w9;
+  w9 = x6[2] + w9;
+  w10 = x5[3] - x0[38];
+  w10 = 60.0 * w10;
+  w11 = x4[3] - x0[31];
+  w11 = 900.0 * w11;
+  w10 = w11 + w10;
+  w10 = x6[3] + w10;
+  w11 = x5[4] - x0[39];
+  w11 = 60.0 * w11;
+  w12 = x4[4] - x0[32];
+  w12 = 900.0 * w12;
+  w11 = w12 + w11;
+  w11 = x6[4] + w11;
+  w12 = x5[5] - x0[40];
+  w12 = 60.0 * w12;
+  w13 = x4[5] - x0[33];
+  w13 = 900.0 * w13;
+  w12 = w13 + w12;
+  w12 = x6[5] + w12;
+  w13 = x5[6] - x0[41];
+  w13 = 60.0 * w13;
+  w14 = x4[6] - x0[34];
+  w14 = 900.0 * w14;
+  w13 = w14 + w13;
+  w13 = x6[6] + w13;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+    r0[7] = w7;
+    r0[8] = w8;
+    r0[9] = w9;
+    r0[10] = w10;
+    r0[11] = w11;
+    r0[12] = w12;
+    r0[13] = w13;
+  }
+}
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, panda_vsa_real* r0, panda_vsa_real* w) {
+  panda_vsa_controller_motor_pd_step0_body(w, w + 7, w + 14, w + 21, w + 28, w + 35);
+  panda_vsa_feedforward_body(x1, w, w + 7, w + 14, w + 21, x2, w + 28, w + 35, w + 42, w + 49, w + 56, w + 63);
+  panda_vsa_controller_motor_pd_step2_body(x0, w + 42, w + 49, w + 56, x2, w + 28, w + 63, r0);
+}
+
+int panda_vsa_controller_motor_pd(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 70 reals of w that _work reports hold the values between the calls */
+  panda_vsa_controller_motor_pd_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, res[0], w);
+  return 0;
+}
+
+/* domain of controller_motor_pd: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_domain(const panda_vsa_real* x2, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = x2[0] - 1e-09;
+  w1 = x2[1] - 1e-09;
+  w2 = x2[2] - 1e-09;
+  w3 = x2[3] - 1e-09;
+  w4 = x2[4] - 1e-09;
+  w5 = x2[5] - 1e-09;
+  w6 = x2[6] - 1e-09;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+int panda_vsa_controller_motor_pd_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real k_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK]) {
+  const panda_vsa_real* arg[3];
+  panda_vsa_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !k_d || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
+  if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(q_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(k_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = k_d;
+  panda_vsa_controller_motor_pd_domain(k_d, work + 0);
+  for (i = 0; i < 7; ++i) {
+    if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+  }
+  res[0] = work + 0;
+  panda_vsa_controller_motor_pd(arg, res, 0, work + 14, 0);
+  if (!panda_vsa_all_finite(work + 0, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 14; ++i) u[i] = work[0 + i];
+  return PANDA_VSA_OK;
+}
+
+int panda_vsa_controller_motor_pd_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 70;
+  return 0;
+}
+
+panda_vsa_int panda_vsa_controller_motor_pd_n_in(void) { return 3; }
+
+panda_vsa_int panda_vsa_controller_motor_pd_n_out(void) { return 1; }
+
+const char* panda_vsa_controller_motor_pd_name_in(panda_vsa_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "k_d";
+    default: return 0;
+  }
+}
+
+const char* panda_vsa_controller_motor_pd_name_out(panda_vsa_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const panda_vsa_int* panda_vsa_controller_motor_pd_sparsity_in(panda_vsa_int i) {
+  switch (i) {
+    case 0: return panda_vsa_controller_motor_pd_sp_in0;
+    case 1: return panda_vsa_controller_motor_pd_sp_in1;
+    case 2: return panda_vsa_controller_motor_pd_sp_in2;
+    default: return 0;
+  }
+}
+
+const panda_vsa_int* panda_vsa_controller_motor_pd_sparsity_out(panda_vsa_int i) {
+  switch (i) {
+    case 0: return panda_vsa_controller_motor_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_vsa_controller_motor_pd */
+
+/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_CONTROLLER_LQR)
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in0[3] = {42, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in1[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in2[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in3[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in4[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in5[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in6[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in7[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_in8[3] = {7, 1, 1};
+static const panda_vsa_int panda_vsa_controller_lqr_sp_out0[3] = {14, 1, 1};
+
+/* controller_lqr is composed of calls: panda_vsa_feedforward_body, panda_vsa_controller_lqr_step1_body */
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_lqr_step1_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, const panda_vsa_real* x8, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
+  panda_vsa_real w32, w33, w34, w35, w36, w37, w38, w39, w40, w41, w42, w43, w44, w45, w46, w47;
+  panda_vsa_real w48, w49, w50, w51;
+  w0 = x1[1] - x0[1];
+  w1 = (-235.16285263368084) * w0;
+  w2 = x1[0] - x0[0];
+  w3 = (-11362.298662479294) * w2;
+  w1 = w3 + w1;
+  w3 = x1[2] - x0[2];
+  w4 = 1483.0413155385145 * w3;
+  w1 = w1 + w4;
+  w4 = x1[3] - x0[3];
+  w5 = (-170.68087180859592) * w4;
+  w1 = w1 + w5;
+  w5 = x1[4] - x0[4];
+  w6 = 2914.081211859375 * w5;
+  w1 = w1 + w6;
+  w6 = x1[5] - x0[5];
+  w7 = (-45.7232110925461) * w6;
+  w1 = w1 + w7;
+  w7 = x1[6] - x0[6];
+  w8 = (-240.26766458607662) * w7;
+  w1 = w1 + w8;
+  w8 = x2[0] - x0[7];
+  w9 = (-10.755144342635555) * w8;
+  w1 = w1 + w9;
+  w9 = x2[1] - x0[8];
+  w10 = (-1.7302582689507164) * w9;
+  w1 = w1 + w10;
+  w10 = x2[2] - x0[9];
+  w11 = 29.377530268287142 * w10;
+  w1 = w1 + w11;
+  w11 = x2[3] - x0[10];
+  w12 = 0.48054452776499645 * w11;
+  w1 = w1 + w12;
+  w12 = x2[4] - x0[11];
+  w13 = 7.103980726861345 * w12;
+  w1 = w1 + w13;
+  w13 = x2[5] - x0[12];
+  w14 = 0.2716065908302469 * w13;
+  w1 = w1 + w14;
+  w14 = x2[6] - x0[13];
+  w15 = (-0.5741640230432079) * w14;
+  w1 = w1 + w15;
+  w15 = x3[0] - x0[14];
+  w16 = 12232.380723211285 * w15;
+  w1 = w1 + w16;
+  w16 = x3[1] - x0[15];
+  w17 = 237.79020924844923 * w16;
+  w1 = w1 + w17;
+  w17 = x3[2] - x0[16];
+  w18 = (-1418.8461431211026) * w17;
+  w1 = w1 + w18;
+  w18 = x3[3] - x0[17];
+  w19 = 172.63443337814036 * w18;
+  w1 = w1 + w19;
+  w19 = x3[4] - x0[18];
+  w20 = (-2881.9004055041446) * w19;
+  w1 = w1 + w20;
+  w20 = x3[5] - x0[19];
+  w21 = 48.304798143030574 * w20;
+  w1 = w1 + w21;
+  w21 = x3[6] - x0[20];
+  w22 = 238.45532745332557 * w21;
+  w1 = w1 + w22;
+  w22 = x4[0] - x0[21];
+  w23 = 105.14267855213865 * w22;
+  w1 = w1 + w23;
+  w23 = x4[1] - x0[22];
+  w24 = 1.2445673804200863 * w23;
+  w1 = w1 + w24;
+  w24 = x4[2] - x0[23];
+  w25 = (-20.19544599708751) * w24;
+  w1 = w1 + w25;
+  w25 = x4[3] - x0[24];
+  w26 = (-0.04153259426437409) * w25;
+  w1 = w1 + w26;
+  w26 = x4[4] - x0[25];
+  w27 = (-2.7366195659439927) * w26;
+  w1 = w1 + w27;
+  w27 = x4[5] - x0[26];
+  w28 = 0.05016269570534451 * w27;
+  w1 = w1 + w28;
+  w28 = x4[6] - x0[27];
+  w29 = 0.2204531802760828 * w28;
+  w1 = w1 + w29;
+  w29 = x6[1] - x0[29];
+  w30 = (-6.226667689888342e-05) * w29;
+  w1 = w1 + w30;
+  w30 = x6[3] - x0[31];
+  w31 = (-1.7060646066727487e-05) * w30;
+  w1 = w1 + w31;
+  w31 = x6[4] - x0[32];
+  w32 = (-6.41083600942548e-06) * w31;
+  w1 = w1 + w32;
+  w32 = x6[5] - x0[33];
+  w33 = 5.187052749103133e-06 * w32;
+  w1 = w1 + w33;
+  w33 = x6[6] - x0[34];
+  w34 = 1.6390962355785782e-08 * w33;
+  w1 = w1 + w34;
+  w34 = x7[1] - x0[36];
+  w35 = (-3.240111229501006e-07) * w34;
+  w1 = w1 + w35;
+  w35 = x7[3] - x0[38];
+  w36 = 3.936544199058811e-09 * w35;
+  w1 = w1 + w36;
+  w36 = x7[4] - x0[39];
+  w37 = (-6.110920435969029e-09) * w36;
+  w1 = w1 + w37;
+  w37 = x7[5] - x0[40];
+  w38 = 5.293799309570709e-09 * w37;
+  w1 = w1 + w38;
+  w38 = x7[6] - x0[41];
+  w39 = 1.520116800155873e-11 * w38;
+  w1 = w1 + w39;
+  w1 = x5[0] + w1;
+  w39 = (-1275.5429136031482) * w0;
+  w40 = (-72.75820758579826) * w2;
+  w39 = w40 + w39;
+  w40 = (-190.01349272480107) * w3;
+  w39 = w39 + w40;
+  w40 = (-3636.5027436488035) * w4;
+  w39 = w39 + w40;
+  w40 = (-167.7664805130479) * w5;
+  w39 = w39 + w40;
+  w40 = 103.08640501277746 * w6;
+  w39 = w39 + w40;
+  w40 = (-8.910733272449637) * w7;
+  w39 = w39 + w40;
+  w40 = (-1.936679098230822) * w8;
+  w39 = w39 + w40;
+  w40 = 96.18330937841081 * w9;
+  w39 = w39 + w40;
+  w40 = (-1.8076788822207115) * w10;
+  w39 = w39 + w40;
+  w40 = (-41.76498248198129) * w11;
+  w39 = w39 + w40;
+  w40 = (-0.9673621429266612) * w12;
+  w39 = w39 + w40;
+  w40 = 2.3922808652279035 * w13;
+  w39 = w39 + w40;
+  w40 = (-0.12358129877704832) * w14;
+  w39 = w39 + w40;
+  w40 = 70.22212184657124 * w15;
+  w39 = w39 + w40;
+  w40 = 2299.2402947073997 * w16;
+  w39 = w39 + w40;
+  w40 = 185.21086744296332 * w17;
+  w39 = w39 + w40;
+  w40 = 3533.204594496842 * w18;
+  w39 = w39 + w40;
+  w40 = 162.82056756921565 * w19;
+  w39 = w39 + w40;
+  w40 = (-88.33869275926924) * w20;
+  w39 = w39 + w40;
+  w40 = 8.010958414952597 * w21;
+  w39 = w39 + w40;
+  w40 = 1.1699502282437932 * w22;
+  w39 = w39 + w40;
+  w40 = 33.19127483202408 * w23;
+  w39 = w39 + w40;
+  w40 = 0.9400840753897071 * w24;
+  w39 = w39 + w40;
+  w40 = 21.363030998915928 * w25;
+  w39 = w39 + w40;
+  w40 = 0.1295537963065695 * w26;
+  w39 = w39 + w40;
+  w40 = (-0.29649432744512827) * w27;
+  w39 = w39 + w40;
+  w40 = 0.02303569949289045 * w28;
+  w39 = w39 + w40;
+  w40 = (-0.0005924238562282942) * w29;
+  w39 = w39 + w40;
+  w40 = (-0.000348941017072247) * w30;
+  w39 = w39 + w40;
+  w40 = 3.621648343553744e-07 * w31;
+  w39 = w39 + w40;
+  w40 = (-9.492089014983411e-06) * w32;
+  w39 = w39 + w40;
+  w40 = 5.510437072841022e-10 * w33;
+  w39 = w39 + w40;
+  w40 = (-7.274075939849153e-06) * w34;
+  w39 = w39 + w40;
+  w40 = (-2.104432272452764e-06) * w35;
+  w39 = w39 + w40;
+  w40 = 2.889018553480521e-10 * w36;
+  w39 = w39 + w40;
+  w40 = (-3.215932403583485e-08) * w37;
+  w39 = w39 + w40;
+  w40 = 1.60379937234454e-12 * w38;
+  w39 = w39 + w40;
+  w39 = x5[1] + w39;
+  w40 = (-121.09277518743752) * w0;
+  w41 = 8460.727021872868 * w2;
+  w40 = w41 + w40;
+  w41 = (-15625.911699198019) * w3;
+  w40 = w40 + w41;
+  w41 = 313.5342986320582 * w4;
+  w40 = w40 + w41;
+  w41 = (-4990.975241490859) * w5;
+  w40 = w40 + w41;
+  w41 = 70.77373881813998 * w6;
+  w40 = w40 + w41;
+  w41 = 64.8890082789916 * w7;
+  w40 = w40 + w41;
+  w41 = 32.87443569454303 * w8;
+  w40 = w40 + w41;
+  w41 = (-1.6031001617390543) * w9;
+  w40 = w40 + w41;
+  w41 = (-26.039663140325064) * w10;
+  w40 = w40 + w41;
+  w41 = 0.3213009867171647 * w11;
+  w40 = w40 + w41;
+  w41 = 11.346371003261742 * w12;
+  w40 = w40 + w41;
+  w41 = 0.957171348135989 * w13;
+  w40 = w40 + w41;
+  w41 = (-2.739482673157404) * w14;
+  w40 = w40 + w41;
+  w41 = (-8453.044998849331) * w15;
+  w40 = w40 + w41;
+  w41 = 118.76763610765492 * w16;
+  w40 = w40 + w41;
+  w41 = 16435.741277864927 * w17;
+  w40 = w40 + w41;
+  w41 = (-316.15606236594) * w18;
+  w40 = w40 + w41;
+  w41 = 5086.41868659816 * w19;
+  w40 = w40 + w41;
+  w41 = (-63.75840681116889) * w20;
+  w40 = w40 + w41;
+  w41 = (-87.0924091453967) * w21;
+  w40 = w40 + w41;
+  w41 = (-29.80420682715335) * w22;
+  w40 = w40 + w41;
+  w41 = 1.1944503278026803 * w23;
+  w40 = w40 + w41;
+  w41 = 112.36619572194776 * w24;
+  w40 = w40 + w41;
+  w41 = (-0.36560963042549316) * w25;
+  w40 = w40 + w41;
+  w41 = (-0.235753402244591) * w26;
+  w40 = w40 + w41;
+  w41 = (-0.19448237372785893) * w27;
+  w40 = w40 + w41;
+  w41 = 0.273153313078281 * w28;
+  w40 = w40 + w41;
+  w41 = (-3.10887462840943e-05) * w29;
+  w40 = w40 + w41;
+  w41 = 3.123437690993801e-05 * w30;
+  w40 = w40 + w41;
+  w41 = 1.1312869753055348e-05 * w31;
+  w40 = w40 + w41;
+  w41 = (-6.8533325980146875e-06) * w32;
+  w40 = w40 + w41;
+  w41 = (-5.976644983781424e-09) * w33;
+  w40 = w40 + w41;
+  w41 = (-3.116879360267601e-07) * w34;
+  w40 = w40 + w41;
+  w41 = 3.587354291991727e-08 * w35;
+  w40 = w40 + w41;
+  w41 = (-5.924694753226356e-10) * w36;
+  w40 = w40 + w41;
+  w41 = (-2.112300925415244e-08) * w37;
+  w40 = w40 + w41;
+  w41 = 1.9252648597705745e-11 * w38;
+  w40 = w40 + w41;
+  w40 = x5[2] + w40;
+  w41 = (-5295.617652247497) * w0;
+  w42 = 138.9911962566463 * w2;
+  w41 = w42 + w41;
+  w42 = (-56.21161691111743) * w3;
+  w41 = w41 + w42;
+  w42 = (-11140.375780026676) * w4;
+  w41 = w41 + w42;
+  w42 = (-122.31800690681287) * w5;
+  w41 = w41 + w42;
+  w42 = (-33.50569160228555) * w6;
+  w41 = w41 + w42;
+  w42 = (-21.835517688833896) * w7;
+  w41 = w41 + w42;
+  w42 = 0.06190060941435987 * w8;
+  w41 = w41 + w42;
+  w42 = (-36.3943431452556) * w9;
+  w41 = w41 + w42;
+  w42 = 0.4821980190657421 * w10;
+  w41 = w41 + w42;
+  w42 = 13.129434678886687 * w11;
+  w41 = w41 + w42;
+  w42 = 1.7730290549804477 * w12;
+  w41 = w41 + w42;
+  w42 = (-1.0598213247122235) * w13;
+  w41 = w41 + w42;
+  w42 = (-0.16916652980898014) * w14;
+  w41 = w41 + w42;
+  w42 = (-141.67050652421756) * w15;
+  w41 = w41 + w42;
+  w42 = 5300.4031771981045 * w16;
+  w41 = w41 + w42;
+  w42 = 56.62231595248317 * w17;
+  w41 = w41 + w42;
+  w42 = 12050.569803701039 * w18;
+  w41 = w41 + w42;
+  w42 = 134.97486820390287 * w19;
+  w41 = w41 + w42;
+  w42 = 22.9722287524265 * w20;
+  w41 = w41 + w42;
+  w42 = 20.498256599456756 * w21;
+  w41 = w41 + w42;
+  w42 = (-0.2174237982094213) * w22;
+  w41 = w41 + w42;
+  w42 = 28.764225862723027 * w23;
+  w41 = w41 + w42;
+  w42 = (-0.20452727602802548) * w24;
+  w41 = w41 + w42;
+  w42 = 84.17285153684594 * w25;
+  w41 = w41 + w42;
+  w42 = (-0.33130763771079397) * w26;
+  w41 = w41 + w42;
+  w42 = 0.1533368962276741 * w27;
+  w41 = w41 + w42;
+  w42 = 0.01242210345087689 * w28;
+  w41 = w41 + w42;
+  w42 = (-0.00138814023720637) * w29;
+  w41 = w41 + w42;
+  w42 = (-0.0011873285374544179) * w30;
+  w41 = w41 + w42;
+  w42 = 3.001129499270304e-07 * w31;
+  w41 = w41 + w42;
+  w42 = 2.4695017359489465e-06 * w32;
+  w41 = w41 + w42;
+  w42 = 1.4095968043132076e-09 * w33;
+  w41 = w41 + w42;
+  w42 = (-7.50867723399452e-06) * w34;
+  w41 = w41 + w42;
+  w42 = (-7.895716849157198e-06) * w35;
+  w41 = w41 + w42;
+  w42 = (-7.444909056953316e-10) * w36;
+  w41 = w41 + w42;
+  w42 = 1.667008188286673e-08 * w37;
+  w41 = w41 + w42;
+  w42 = 8.834260134055995e-13 * w38;
+  w41 = w41 + w42;
+  w41 = x5[3] + w41;
+  w42 = 189.47053428837424 * w0;
+  w43 = 79.99852742071275 * w2;
+  w42 = w43 + w42;
+  w43 = 11767.847904876444 * w3;
+  w42 = w42 + w43;
+  w43 = 1058.0211576571573 * w4;
+  w42 = w42 + w43;
+  w43 = (-26437.32618002806) * w5;
+  w42 = w42 + w43;
+  w43 = 305.73501234428045 * w6;
+  w42 = w42 + w43;
+  w43 = 142.3487008158557 * w7;
+  w42 = w42 + w43;
+  w43 = 6.719266777557606 * w8;
+  w42 = w42 + w43;
+  w43 = (-0.12981012197810213) * w9;
+  w42 = w42 + w43;
+  w43 = 7.366081394592967 * w10;
+  w42 = w42 + w43;
+  w43 = 1.3624790645190026 * w11;
+  w42 = w42 + w43;
+  w43 = (-14.482488840533215) * w12;
+  w42 = w42 + w43;
+  w43 = 1.25630929018823 * w13;
+  w42 = w42 + w43;
+  w43 = (-6.73543851779851) * w14;
+  w42 = w42 + w43;
+  w43 = (-80.93833340706621) * w15;
+  w42 = w42 + w43;
+  w43 = (-188.07239922789825) * w16;
+  w42 = w42 + w43;
+  w43 = (-11817.227933288117) * w17;
+  w42 = w42 + w43;
+  w43 = (-1060.6209383622786) * w18;
+  w42 = w42 + w43;
+  w43 = 27045.787827014083 * w19;
+  w42 = w42 + w43;
+  w43 = (-299.15438954082384) * w20;
+  w42 = w42 + w43;
+  w43 = (-170.47962684198734) * w21;
+  w42 = w42 + w43;
+  w43 = (-6.2879871592347145) * w22;
+  w42 = w42 + w43;
+  w43 = 0.17942084155162655 * w23;
+  w42 = w42 + w43;
+  w43 = (-11.74662941693645) * w24;
+  w42 = w42 + w43;
+  w43 = (-1.5932784851753339) * w25;
+  w42 = w42 + w43;
+  w43 = 77.4578076258676 * w26;
+  w42 = w42 + w43;
+  w43 = (-0.5795508430662462) * w27;
+  w42 = w42 + w43;
+  w43 = 3.6411230005724136 * w28;
+  w42 = w42 + w43;
+  w43 = 4.9290432493502645e-05 * w29;
+  w42 = w42 + w43;
+  w43 = 0.00010479468000077727 * w30;
+  w42 = w42 + w43;
+  w43 = 6.012907512618199e-05 * w31;
+  w42 = w42 + w43;
+  w43 = (-3.2137984317652025e-05) * w32;
+  w42 = w42 + w43;
+  w43 = (-1.1705567151288447e-08) * w33;
+  w42 = w42 + w43;
+  w43 = (-4.6441149833372804e-08) * w34;
+  w42 = w42 + w43;
+  w43 = 1.5730507130605914e-07 * w35;
+  w42 = w42 + w43;
+  w43 = 1.6918442919981892e-07 * w36;
+  w42 = w42 + w43;
+  w43 = (-6.246011767136057e-08) * w37;
+  w42 = w42 + w43;
+  w43 = 2.508930173401458e-10 * w38;
+  w42 = w42 + w43;
+  w42 = x5[4] + w42;
+  w43 = 415.23207485389736 * w0;
+  w44 = (-63.939267338682924) * w2;
+  w43 = w44 + w43;
+  w44 = 358.18560340965485 * w3;
+  w43 = w43 + w44;
+  w44 = (-276.8847231527253) * w4;
+  w43 = w43 + w44;
+  w44 = 519.5698277329279 * w5;
+  w43 = w43 + w44;
+  w44 = (-16393.855435827907) * w6;
+  w43 = w43 + w44;
+  w44 = (-290.6225534011266) * w7;
+  w43 = w43 + w44;
+  w44 = (-0.34063631199549854) * w8;
+  w43 = w43 + w44;
+  w44 = 0.7752351455630223 * w9;
+  w43 = w43 + w44;
+  w44 = 0.28951436178828227 * w10;
+  w43 = w43 + w44;
+  w44 = (-0.35546065751287537) * w11;
+  w43 = w43 + w44;
+  w44 = 0.6503233220440657 * w12;
+  w43 = w43 + w44;
+  w44 = 14.526317629155947 * w13;
+  w43 = w43 + w44;
+  w44 = (-0.9787673679369423) * w14;
+  w43 = w43 + w44;
+  w44 = 61.83918642660543 * w15;
+  w43 = w43 + w44;
+  w44 = (-418.84631890013543) * w16;
+  w43 = w43 + w44;
+  w44 = (-362.025971553358) * w17;
+  w43 = w43 + w44;
+  w44 = 273.9459828623931 * w18;
+  w43 = w43 + w44;
+  w44 = (-520.017953995537) * w19;
+  w43 = w43 + w44;
+  w44 = 17092.309554951877 * w20;
+  w43 = w43 + w44;
+  w44 = 287.89341818261 * w21;
+  w43 = w43 + w44;
+  w44 = 0.145353976751584 * w22;
+  w43 = w43 + w44;
+  w44 = (-1.218583571374643) * w23;
+  w43 = w43 + w44;
+  w44 = (-0.671744344238843) * w24;
+  w43 = w43 + w44;
+  w44 = 0.5477467769051907 * w25;
+  w43 = w43 + w44;
+  w44 = (-0.6667264820336175) * w26;
+  w43 = w43 + w44;
+  w44 = 59.038597987824865 * w27;
+  w43 = w43 + w44;
+  w44 = 0.6553738028975908 * w28;
+  w43 = w43 + w44;
+  w44 = 0.00010971690060989102 * w29;
+  w43 = w43 + w44;
+  w44 = (-2.7064386501555164e-05) * w30;
+  w43 = w43 + w44;
+  w44 = (-1.1567110707109734e-06) * w31;
+  w43 = w43 + w44;
+  w44 = 0.0018343894447885411 * w32;
+  w43 = w43 + w44;
+  w44 = 1.979020635762183e-08 * w33;
+  w43 = w43 + w44;
+  w44 = 3.1836854017373017e-07 * w34;
+  w43 = w43 + w44;
+  w44 = (-5.41139127117625e-08) * w35;
+  w43 = w43 + w44;
+  w44 = (-1.4828534288495364e-09) * w36;
+  w43 = w43 + w44;
+  w44 = 6.188140120288821e-06 * w37;
+  w43 = w43 + w44;
+  w44 = 4.511074055286344e-11 * w38;
+  w43 = w43 + w44;
+  w43 = x5[5] + w43;
+  w44 = (-84.69496160537932) * w0;
+  w45 = 456.837728925657 * w2;
+  w44 = w45 + w44;
+  w45 = (-2272.2630068051903) * w3;
+  w44 = w44 + w45;
+  w45 = (-104.41475101834334) * w4;
+  w44 = w44 + w45;
+  w45 = (-691.1014571981676) * w5;
+  w44 = w44 + w45;
+  w45 = (-255.10009203437323) * w6;
+  w44 = w44 + w45;
+  w45 = (-27960.834467695033) * w7;
+  w44 = w44 + w45;
+  w45 = (-0.4273966918790708) * w8;
+  w44 = w44 + w45;
+  w45 = (-0.08443739361529377) * w9;
+  w44 = w44 + w45;
+  w45 = (-0.7319303441180697) * w10;
+  w44 = w44 + w45;
+  w45 = 0.02316243303337512 * w11;
+  w44 = w44 + w45;
+  w45 = (-5.956863970282298) * w12;
+  w44 = w44 + w45;
+  w45 = (-1.095321519839695) * w13;
+  w44 = w44 + w45;
+  w45 = (-36.06788094231266) * w14;
+  w44 = w44 + w45;
+  w45 = (-457.4750194381569) * w15;
+  w44 = w44 + w45;
+  w45 = 85.02087665621202 * w16;
+  w44 = w44 + w45;
+  w45 = 2284.9119431166177 * w17;
+  w44 = w44 + w45;
+  w45 = 105.52354559469202 * w18;
+  w44 = w44 + w45;
+  w45 = 673.601345379008 * w19;
+  w44 = w44 + w45;
+  w45 = 251.03773060317837 * w20;
+  w44 = w44 + w45;
+  w45 = 28494.964240014007 * w21;
+  w44 = w44 + w45;
+  w45 = 0.28442923569781664 * w22;
+  w44 = w44 + w45;
+  w45 = 0.11780829649207468 * w23;
+  w44 = w44 + w45;
+  w45 = 1.9487032640952866 * w24;
+  w44 = w44 + w45;
+  w45 = 0.06306639459117817 * w25;
+  w44 = w44 + w45;
+  w45 = 3.958330331782191 * w26;
+  w44 = w44 + w45;
+  w45 = 0.6405120518121534 * w27;
+  w44 = w44 + w45;
+  w45 = 90.43708114771776 * w28;
+  w44 = w44 + w45;
+  w45 = (-2.2276203686622844e-05) * w29;
+  w44 = w44 + w45;
+  w45 = (-1.0426060873631993e-05) * w30;
+  w44 = w44 + w45;
+  w45 = 1.4986027788002128e-06 * w31;
+  w44 = w44 + w45;
+  w45 = 2.6968122610522328e-05 * w32;
+  w44 = w44 + w45;
+  w45 = 1.957726673053615e-06 * w33;
+  w44 = w44 + w45;
+  w45 = (-3.08477931850523e-08) * w34;
+  w44 = w44 + w45;
+  w45 = (-6.203353926752587e-09) * w35;
+  w44 = w44 + w45;
+  w45 = 8.817530142777213e-09 * w36;
+  w44 = w44 + w45;
+  w45 = 6.893920236657368e-08 * w37;
+  w44 = w44 + w45;
+  w45 = 6.121893022185382e-09 * w38;
+  w44 = w44 + w45;
+  w44 = x5[6] + w44;
+  w45 = x7[0] - x0[35];
+  w45 = 14.12703769430402 * w45;
+  w46 = x6[0] - x0[28];
+  w46 = 99.29363570358112 * w46;
+  w45 = w46 + w45;
+  w45 = x8[0] + w45;
+  w46 = 0.00016321762124602961 * w0;
+  w47 = 7.043411279643103e-06 * w2;
+  w46 = w47 + w46;
+  w47 = 1.9360720110867987e-05 * w3;
+  w46 = w46 + w47;
+  w47 = 0.00036875034504835446 * w4;
+  w46 = w46 + w47;
+  w47 = 1.7181195890912422e-05 * w5;
+  w46 = w46 + w47;
+  w47 = (-1.0069802165036679e-05) * w6;
+  w46 = w46 + w47;
+  w47 = 9.131725888827218e-07 * w7;
+  w46 = w46 + w47;
+  w47 = 1.227339039835102e-07 * w8;
+  w46 = w46 + w47;
+  w47 = (-5.992525804645351e-06) * w9;
+  w46 = w46 + w47;
+  w47 = 1.1014026904627959e-07 * w10;
+  w46 = w46 + w47;
+  w47 = 2.692283184489358e-06 * w11;
+  w46 = w46 + w47;
+  w47 = 3.828913574967015e-08 * w12;
+  w46 = w46 + w47;
+  w47 = (-1.456447989230775e-07) * w13;
+  w46 = w46 + w47;
+  w47 = 1.2533197346178008e-08 * w14;
+  w46 = w46 + w47;
+  w47 = (-7.1650095542742385e-06) * w15;
+  w46 = w46 + w47;
+  w47 = (-0.00023599506508494247) * w16;
+  w46 = w46 + w47;
+  w47 = (-1.9311092421526285e-05) * w17;
+  w46 = w46 + w47;
+  w47 = (-0.0003674707526535985) * w18;
+  w46 = w46 + w47;
+  w47 = (-1.7017209478906372e-05) * w19;
+  w46 = w46 + w47;
+  w47 = 9.177253009910386e-06 * w20;
+  w46 = w46 + w47;
+  w47 = (-8.230075929691697e-07) * w21;
+  w46 = w46 + w47;
+  w47 = (-1.21666474161487e-07) * w22;
+  w46 = w46 + w47;
+  w47 = (-2.9084683694033403e-06) * w23;
+  w46 = w46 + w47;
+  w47 = (-9.807779688109359e-08) * w24;
+  w46 = w46 + w47;
+  w47 = (-2.228806200860498e-06) * w25;
+  w46 = w46 + w47;
+  w47 = (-1.3501391547118837e-08) * w26;
+  w46 = w46 + w47;
+  w47 = 3.0940872660576515e-08 * w27;
+  w46 = w46 + w47;
+  w47 = (-2.4052915066374355e-09) * w28;
+  w46 = w46 + w47;
+  w47 = 99.29363570364588 * w29;
+  w46 = w46 + w47;
+  w47 = 3.628995964169215e-11 * w30;
+  w46 = w46 + w47;
+  w47 = (-3.784994339527709e-14) * w31;
+  w46 = w46 + w47;
+  w47 = 9.859782078734768e-13 * w32;
+  w46 = w46 + w47;
+  w47 = (-5.661160412297609e-17) * w33;
+  w46 = w46 + w47;
+  w47 = 14.127037694304997 * w34;
+  w46 = w46 + w47;
+  w47 = 2.1941582808760088e-13 * w35;
+  w46 = w46 + w47;
+  w47 = (-2.9949229590034487e-17) * w36;
+  w46 = w46 + w47;
+  w47 = 3.3439609241475844e-15 * w37;
+  w46 = w46 + w47;
+  w47 = (-1.674148851530176e-19) * w38;
+  w46 = w46 + w47;
+  w46 = x8[1] + w46;
+  w47 = x7[2] - x0[37];
+  w47 = 14.12703769430402 * w47;
+  w48 = x6[2] - x0[30];
+  w48 = 99.29363570358112 * w48;
+  w47 = w48 + w47;
+  w47 = x8[2] + w47;
+  w48 = 0.00015310820109315455 * w0;
+  w49 = (-4.07797502406154e-06) * w2;
+  w48 = w49 + w48;
+  w49 = 1.7370067385289582e-06 * w3;
+  w48 = w48 + w49;
+  w49 = 0.0003321230194780592 * w4;
+  w48 = w48 + w49;
+  w49 = 3.7372016718964537e-06 * w5;
+  w48 = w48 + w49;
+  w49 = 8.819294071720998e-07 * w6;
+  w48 = w48 + w49;
+  w49 = 6.433489557510549e-07 * w7;
+  w48 = w48 + w49;
+  w49 = 6.9705695383395e-09 * w8;
+  w48 = w48 + w49;
+  w49 = 5.974738833823399e-07 * w9;
+  w48 = w48 + w49;
+  w49 = (-5.4313941953501836e-09) * w10;
+  w48 = w48 + w49;
+  w49 = (-1.208645100387697e-07) * w11;
+  w48 = w48 + w49;
+  w49 = (-4.227361189260503e-08) * w12;
+  w48 = w48 + w49;
+  w49 = 1.79795941295915e-08 * w13;
+  w48 = w48 + w49;
+  w49 = 4.786535897571486e-09 * w14;
+  w48 = w48 + w49;
+  w49 = 4.2001124033127585e-06 * w15;
+  w48 = w48 + w49;
+  w49 = (-0.00015601632923822984) * w16;
+  w48 = w48 + w49;
+  w49 = (-1.7064284915128183e-06) * w17;
+  w48 = w48 + w49;
+  w49 = (-0.0003537822545247575) * w18;
+  w48 = w48 + w49;
+  w49 = (-4.045448509181258e-06) * w19;
+  w48 = w48 + w49;
+  w49 = (-6.761507298739073e-07) * w20;
+  w48 = w48 + w49;
+  w49 = (-6.045896935814822e-07) * w21;
+  w48 = w48 + w49;
+  w49 = 6.3779121484549956e-09 * w22;
+  w48 = w48 + w49;
+  w49 = (-8.493266680229717e-07) * w23;
+  w48 = w48 + w49;
+  w49 = 5.9703709551795476e-09 * w24;
+  w48 = w48 + w49;
+  w49 = (-2.366824562245912e-06) * w25;
+  w48 = w48 + w49;
+  w49 = 9.78506329665648e-09 * w26;
+  w48 = w48 + w49;
+  w49 = (-4.5409433273051585e-09) * w27;
+  w48 = w48 + w49;
+  w49 = (-3.638544161775628e-10) * w28;
+  w48 = w48 + w49;
+  w49 = 4.085792602307686e-11 * w29;
+  w48 = w48 + w49;
+  w49 = 99.29363570361653 * w30;
+  w48 = w48 + w49;
+  w49 = (-8.995363591019615e-15) * w31;
+  w48 = w48 + w49;
+  w49 = (-7.267202820596301e-14) * w32;
+  w48 = w48 + w49;
+  w49 = (-4.157519798176158e-17) * w33;
+  w48 = w48 + w49;
+  w49 = 2.2157030476203007e-13 * w34;
+  w48 = w48 + w49;
+  w49 = 14.12703769430428 * w35;
+  w48 = w48 + w49;
+  w49 = 2.1959018149492746e-17 * w36;
+  w48 = w48 + w49;
+  w49 = (-4.923798161692775e-16) * w37;
+  w48 = w48 + w49;
+  w49 = (-2.585094993910854e-20) * w38;
+  w48 = w48 + w49;
+  w48 = x8[3] + w48;
+  w49 = 4.351856609681652e-08 * w0;
+  w50 = 8.178571625703836e-09 * w2;
+  w49 = w50 + w49;
+  w50 = 2.613745051140863e-06 * w3;
+  w49 = w49 + w50;
+  w50 = 2.3365298747187828e-07 * w4;
+  w49 = w49 + w50;
+  w50 = (-5.872379896185923e-06) * w5;
+  w49 = w49 + w50;
+  w50 = 6.693857936753396e-08 * w6;
+  w49 = w49 + w50;
+  w50 = 4.023774815541469e-08 * w7;
+  w49 = w49 + w50;
+  w50 = 1.2991323847075383e-09 * w8;
+  w49 = w49 + w50;
+  w50 = 1.1296989989301054e-10 * w9;
+  w49 = w49 + w50;
+  w50 = 1.4360824277094955e-09 * w10;
+  w49 = w49 + w50;
+  w50 = 2.1716165297246393e-10 * w11;
+  w49 = w49 + w50;
+  w50 = (-3.512086777772727e-09) * w12;
+  w49 = w49 + w50;
+  w50 = 2.7053589052950134e-10 * w13;
+  w49 = w49 + w50;
+  w50 = (-1.4507278657570505e-09) * w14;
+  w49 = w49 + w50;
+  w50 = (-9.745265007989249e-09) * w15;
+  w49 = w49 + w50;
+  w50 = (-4.231916352402858e-08) * w16;
+  w49 = w49 + w50;
+  w50 = (-2.626314502117445e-06) * w17;
+  w49 = w49 + w50;
+  w50 = (-2.3486312560848105e-07) * w18;
+  w49 = w49 + w50;
+  w50 = 5.939648222659023e-06 * w19;
+  w49 = w49 + w50;
+  w50 = (-6.554030226779324e-08) * w20;
+  w49 = w49 + w50;
+  w50 = (-4.614369820223676e-08) * w21;
+  w49 = w49 + w50;
+  w50 = (-1.4024329093279867e-09) * w22;
+  w49 = w49 + w50;
+  w50 = 3.9853723480872364e-11 * w23;
+  w49 = w49 + w50;
+  w50 = (-2.632937289111498e-09) * w24;
+  w49 = w49 + w50;
+  w50 = (-3.560842310258363e-10) * w25;
+  w49 = w49 + w50;
+  w50 = 1.687253731655244e-08 * w26;
+  w49 = w49 + w50;
+  w50 = (-1.283647659435678e-10) * w27;
+  w49 = w49 + w50;
+  w50 = 8.073689409653894e-10 * w28;
+  w49 = w49 + w50;
+  w50 = 1.1092955277943521e-14 * w29;
+  w49 = w49 + w50;
+  w50 = 2.320521962597188e-14 * w30;
+  w49 = w49 + w50;
+  w50 = 99.29363570358115 * w31;
+  w49 = w49 + w50;
+  w50 = (-7.040921338297601e-15) * w32;
+  w49 = w49 + w50;
+  w50 = (-3.169122737263581e-18) * w33;
+  w49 = w49 + w50;
+  w50 = (-1.0156630144867874e-17) * w34;
+  w49 = w49 + w50;
+  w50 = 3.5126474496973146e-17 * w35;
+  w49 = w49 + w50;
+  w50 = 14.127037694304024 * w36;
+  w49 = w49 + w50;
+  w50 = (-1.3831689915854255e-17) * w37;
+  w49 = w49 + w50;
+  w50 = 5.562329896879113e-20 * w38;
+  w49 = w49 + w50;
+  w49 = x8[4] + w49;
+  w50 = 4.33053688825066e-06 * w0;
+  w51 = (-6.771908450787451e-07) * w2;
+  w50 = w51 + w50;
+  w51 = 3.839014291854478e-06 * w3;
+  w50 = w50 + w51;
+  w51 = (-2.917216114672311e-06) * w4;
+  w50 = w50 + w51;
+  w51 = 5.554605214967693e-06 * w5;
+  w50 = w50 + w51;
+  w51 = (-0.00017689666775548167) * w6;
+  w50 = w50 + w51;
+  w51 = (-3.0740916690046135e-06) * w7;
+  w50 = w50 + w51;
+  w51 = (-3.987379366718748e-09) * w8;
+  w50 = w50 + w51;
+  w51 = (-3.3535102930802214e-09) * w9;
+  w50 = w50 + w51;
+  w51 = 2.8097661990708408e-09 * w10;
+  w50 = w50 + w51;
+  w51 = 1.4420399466429536e-09 * w11;
+  w50 = w50 + w51;
+  w51 = 6.6006807540871646e-09 * w12;
+  w50 = w50 + w51;
+  w51 = 1.3827294645207287e-07 * w13;
+  w50 = w50 + w51;
+  w51 = (-1.017093254304594e-08) * w14;
+  w50 = w50 + w51;
+  w51 = 6.518662498270137e-07 * w15;
+  w50 = w50 + w51;
+  w51 = (-4.450881191991146e-06) * w16;
+  w50 = w50 + w51;
+  w51 = (-3.882950574614734e-06) * w17;
+  w50 = w50 + w51;
+  w51 = 2.929867099847036e-06 * w18;
+  w50 = w50 + w51;
+  w51 = (-5.562407592520166e-06) * w19;
+  w50 = w50 + w51;
+  w51 = 0.00018109727333889472 * w20;
+  w50 = w50 + w51;
+  w51 = 3.0471336304957525e-06 * w21;
+  w50 = w50 + w51;
+  w51 = 1.5167388213004539e-09 * w22;
+  w50 = w50 + w51;
+  w51 = (-1.3180852168310252e-08) * w23;
+  w50 = w50 + w51;
+  w51 = (-7.278308043802868e-09) * w24;
+  w50 = w50 + w51;
+  w51 = 5.933885075774413e-09 * w25;
+  w50 = w50 + w51;
+  w51 = (-7.168719010996028e-09) * w26;
+  w50 = w50 + w51;
+  w51 = 6.172172184095721e-07 * w27;
+  w50 = w50 + w51;
+  w51 = 7.030780734073028e-09 * w28;
+  w50 = w50 + w51;
+  w51 = 1.1657390733011274e-12 * w29;
+  w50 = w50 + w51;
+  w51 = (-2.894302432075531e-13) * w30;
+  w50 = w50 + w51;
+  w51 = (-1.2372790682427386e-14) * w31;
+  w50 = w50 + w51;
+  w51 = 99.29363570360063 * w32;
+  w50 = w50 + w51;
+  w51 = 2.094633390432149e-16 * w33;
+  w50 = w50 + w51;
+  w51 = 3.4315257386463983e-15 * w34;
+  w50 = w50 + w51;
+  w51 = (-5.849315458969882e-16) * w35;
+  w50 = w50 + w51;
+  w51 = (-1.5941065171819362e-17) * w36;
+  w50 = w50 + w51;
+  w51 = 14.127037694304077 * w37;
+  w50 = w50 + w51;
+  w51 = 4.8387239960881955e-19 * w38;
+  w50 = w50 + w51;
+  w50 = x8[5] + w50;
+  w0 = (-5.801547208399224e-10) * w0;
+  w2 = 3.1711759343056704e-09 * w2;
+  w0 = w2 + w0;
+  w2 = (-1.5624560309098235e-08) * w3;
+  w0 = w0 + w2;
+  w2 = (-7.203154335636734e-10) * w4;
+  w0 = w0 + w2;
+  w2 = (-4.52586660809492e-09) * w5;
+  w0 = w0 + w2;
+  w2 = (-1.7199712610979396e-09) * w6;
+  w0 = w0 + w2;
+  w2 = (-1.9111143876338008e-07) * w7;
+  w0 = w0 + w2;
+  w2 = (-1.9967040708376357e-12) * w8;
+  w0 = w0 + w2;
+  w2 = (-5.399083628708164e-13) * w9;
+  w0 = w0 + w2;
+  w2 = (-4.1811587371750004e-12) * w10;
+  w0 = w0 + w2;
+  w2 = 2.1570566472224224e-13 * w11;
+  w0 = w0 + w2;
+  w2 = (-3.9528883923762065e-11) * w12;
+  w0 = w0 + w2;
+  w2 = (-7.304342380708273e-12) * w13;
+  w0 = w0 + w2;
+  w2 = (-2.505193204468661e-10) * w14;
+  w0 = w0 + w2;
+  w2 = (-3.1691380351873114e-09) * w15;
+  w0 = w0 + w2;
+  w2 = 5.828765559615783e-10 * w16;
+  w0 = w0 + w2;
+  w2 = 1.571847121463782e-08 * w17;
+  w0 = w0 + w2;
+  w2 = 7.282964670367283e-10 * w18;
+  w0 = w0 + w2;
+  w2 = 4.41634140030375e-09 * w19;
+  w0 = w0 + w2;
+  w2 = 1.6935743672343264e-09 * w20;
+  w0 = w0 + w2;
+  w2 = 1.927257595284159e-07 * w21;
+  w0 = w0 + w2;
+  w2 = 1.9560676525026434e-12 * w22;
+  w0 = w0 + w2;
+  w2 = 8.169736943609108e-13 * w23;
+  w0 = w0 + w2;
+  w2 = 1.3542807952624959e-11 * w24;
+  w0 = w0 + w2;
+  w2 = 4.4343309470143247e-13 * w25;
+  w0 = w0 + w2;
+  w2 = 2.7170745013736334e-11 * w26;
+  w0 = w0 + w2;
+  w2 = 4.392905407681771e-12 * w27;
+  w0 = w0 + w2;
+  w2 = 6.10406631617473e-10 * w28;
+  w0 = w0 + w2;
+  w2 = (-1.527174919758016e-16) * w29;
+  w0 = w0 + w2;
+  w2 = (-7.195762472678138e-17) * w30;
+  w0 = w0 + w2;
+  w2 = 9.825224889684416e-18 * w31;
+  w0 = w0 + w2;
+  w2 = 1.8193405126622272e-16 * w32;
+  w0 = w0 + w2;
+  w2 = 99.29363570358115 * w33;
+  w0 = w0 + w2;
+  w2 = (-2.1386912347875115e-19) * w34;
+  w0 = w0 + w2;
+  w2 = (-4.358633067069711e-20) * w35;
+  w0 = w0 + w2;
+  w2 = 6.051620994985821e-20 * w36;
+  w0 = w0 + w2;
+  w2 = 4.727445986760642e-19 * w37;
+  w0 = w0 + w2;
+  w2 = 14.127037694304022 * w38;
+  w0 = w0 + w2;
+  w0 = x8[6] + w0;
+  if (r0) {
+    r0[0] = w1;
+    r0[1] = w39;
+    r0[2] = w40;
+    r0[3] = w41;
+    r0[4] = w42;
+    r0[5] = w43;
+    r0[6] = w44;
+    r0[7] = w45;
+    r0[8] = w46;
+    r0[9] = w47;
+    r0[10] = w48;
+    r0[11] = w49;
+    r0[12] = w50;
+    r0[13] = w0;
+  }
+}
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_lqr_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, const panda_vsa_real* x8, panda_vsa_real* r0, panda_vsa_real* w) {
+  panda_vsa_feedforward_body(x1, x2, x3, x4, x5, x6, x7, x8, w, w + 7, w + 14, w + 21);
+  panda_vsa_controller_lqr_step1_body(x0, x1, x2, w, w + 7, w + 14, x6, x7, w + 21, r0);
+}
+
+int panda_vsa_controller_lqr(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 28 reals of w that _work reports hold the values between the calls */
+  panda_vsa_controller_lqr_body(arg[0] ? arg[0] : panda_vsa_zeros, arg[1] ? arg[1] : panda_vsa_zeros, arg[2] ? arg[2] : panda_vsa_zeros, arg[3] ? arg[3] : panda_vsa_zeros, arg[4] ? arg[4] : panda_vsa_zeros, arg[5] ? arg[5] : panda_vsa_zeros, arg[6] ? arg[6] : panda_vsa_zeros, arg[7] ? arg[7] : panda_vsa_zeros, arg[8] ? arg[8] : panda_vsa_zeros, res[0], w);
+  return 0;
+}
+
+/* domain of controller_lqr: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_lqr_domain(const panda_vsa_real* x6, panda_vsa_real* r0) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = x6[0] - 1e-09;
+  w1 = x6[1] - 1e-09;
+  w2 = x6[2] - 1e-09;
+  w3 = x6[3] - 1e-09;
+  w4 = x6[4] - 1e-09;
+  w5 = x6[5] - 1e-09;
+  w6 = x6[6] - 1e-09;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+    r0[4] = w4;
+    r0[5] = w5;
+    r0[6] = w6;
+  }
+}
+
+int panda_vsa_controller_lqr_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_LQR_SZ_WORK]) {
+  const panda_vsa_real* arg[9];
+  panda_vsa_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !k_d || !dk_d || !ddk_d || !u) return PANDA_VSA_ERR_NULL_ARGUMENT;
+  if (!panda_vsa_all_finite(x, 42)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(q_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(dq_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(ddq_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(q3_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(q4_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(k_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(dk_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  if (!panda_vsa_all_finite(ddk_d, 7)) return PANDA_VSA_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = k_d;
+  arg[7] = dk_d;
+  arg[8] = ddk_d;
+  panda_vsa_controller_lqr_domain(k_d, work + 0);
+  for (i = 0; i < 7; ++i) {
+    if (!(work[0 + i] > 0)) return PANDA_VSA_ERR_NONPOSITIVE_STIFFNESS;
+  }
+  res[0] = work + 0;
+  panda_vsa_controller_lqr(arg, res, 0, work + 14, 0);
+  if (!panda_vsa_all_finite(work + 0, 14)) return PANDA_VSA_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 14; ++i) u[i] = work[0 + i];
+  return PANDA_VSA_OK;
+}
+
+int panda_vsa_controller_lqr_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w) {
+  if (sz_arg) *sz_arg = 9;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 28;
+  return 0;
+}
+
+panda_vsa_int panda_vsa_controller_lqr_n_in(void) { return 9; }
+
+panda_vsa_int panda_vsa_controller_lqr_n_out(void) { return 1; }
+
+const char* panda_vsa_controller_lqr_name_in(panda_vsa_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "k_d";
+    case 7: return "dk_d";
+    case 8: return "ddk_d";
+    default: return 0;
+  }
+}
+
+const char* panda_vsa_controller_lqr_name_out(panda_vsa_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const panda_vsa_int* panda_vsa_controller_lqr_sparsity_in(panda_vsa_int i) {
+  switch (i) {
+    case 0: return panda_vsa_controller_lqr_sp_in0;
+    case 1: return panda_vsa_controller_lqr_sp_in1;
+    case 2: return panda_vsa_controller_lqr_sp_in2;
+    case 3: return panda_vsa_controller_lqr_sp_in3;
+    case 4: return panda_vsa_controller_lqr_sp_in4;
+    case 5: return panda_vsa_controller_lqr_sp_in5;
+    case 6: return panda_vsa_controller_lqr_sp_in6;
+    case 7: return panda_vsa_controller_lqr_sp_in7;
+    case 8: return panda_vsa_controller_lqr_sp_in8;
+    default: return 0;
+  }
+}
+
+const panda_vsa_int* panda_vsa_controller_lqr_sparsity_out(panda_vsa_int i) {
+  switch (i) {
+    case 0: return panda_vsa_controller_lqr_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* panda_vsa_controller_lqr */

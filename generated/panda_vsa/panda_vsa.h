@@ -512,6 +512,78 @@ const char* panda_vsa_dynamics_load_name_out(panda_vsa_int i);
 const panda_vsa_int* panda_vsa_dynamics_load_sparsity_in(panda_vsa_int i);
 const panda_vsa_int* panda_vsa_dynamics_load_sparsity_out(panda_vsa_int i);
 
+/* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
+ * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
+ * outputs: u[14]
+ * operations: 3740
+ * work: PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 42 reals (336 bytes, flat); calls panda_vsa_feedforward_body, panda_vsa_controller_feedforward_pd_step1_body, the values between them in w
+ * stack: at most PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 6160 bytes for the flat call, excluding libm
+ * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 9
+#define PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
+#define PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_IW 0
+#define PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_W 28
+#define PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_WORK 42
+#define PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND 6160
+int panda_vsa_controller_feedforward_pd(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_controller_feedforward_pd_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]);
+int panda_vsa_controller_feedforward_pd_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_controller_feedforward_pd_n_in(void);
+panda_vsa_int panda_vsa_controller_feedforward_pd_n_out(void);
+const char* panda_vsa_controller_feedforward_pd_name_in(panda_vsa_int i);
+const char* panda_vsa_controller_feedforward_pd_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_feedforward_pd_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_feedforward_pd_sparsity_out(panda_vsa_int i);
+
+/* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
+ * inputs: x[42], q_d[7], k_d[7]
+ * outputs: u[14]
+ * operations: 263
+ * work: PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK = 84 reals (672 bytes, flat); calls panda_vsa_controller_motor_pd_step0_body, panda_vsa_feedforward_body, panda_vsa_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PANDA_VSA_CONTROLLER_MOTOR_PD_STACK_BOUND = 6064 bytes for the flat call, excluding libm
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_ARG 3
+#define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_RES 1
+#define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_IW 0
+#define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_W 70
+#define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK 84
+#define PANDA_VSA_CONTROLLER_MOTOR_PD_STACK_BOUND 6064
+int panda_vsa_controller_motor_pd(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_controller_motor_pd_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real k_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK]);
+int panda_vsa_controller_motor_pd_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_controller_motor_pd_n_in(void);
+panda_vsa_int panda_vsa_controller_motor_pd_n_out(void);
+const char* panda_vsa_controller_motor_pd_name_in(panda_vsa_int i);
+const char* panda_vsa_controller_motor_pd_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_motor_pd_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_motor_pd_sparsity_out(panda_vsa_int i);
+
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+ * inputs: x[42], q_d[7], dq_d[7], ddq_d[7], q3_d[7], q4_d[7], k_d[7], dk_d[7], ddk_d[7]
+ * outputs: u[14]
+ * operations: 5081
+ * work: PANDA_VSA_CONTROLLER_LQR_SZ_WORK = 42 reals (336 bytes, flat); calls panda_vsa_feedforward_body, panda_vsa_controller_lqr_step1_body, the values between them in w
+ * stack: at most PANDA_VSA_CONTROLLER_LQR_STACK_BOUND = 6160 bytes for the flat call, excluding libm
+ * float: relative error 8.3e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PANDA_VSA_CONTROLLER_LQR_SZ_ARG 9
+#define PANDA_VSA_CONTROLLER_LQR_SZ_RES 1
+#define PANDA_VSA_CONTROLLER_LQR_SZ_IW 0
+#define PANDA_VSA_CONTROLLER_LQR_SZ_W 28
+#define PANDA_VSA_CONTROLLER_LQR_SZ_WORK 42
+#define PANDA_VSA_CONTROLLER_LQR_STACK_BOUND 6160
+int panda_vsa_controller_lqr(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
+int panda_vsa_controller_lqr_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real dq_d[7], const panda_vsa_real ddq_d[7], const panda_vsa_real q3_d[7], const panda_vsa_real q4_d[7], const panda_vsa_real k_d[7], const panda_vsa_real dk_d[7], const panda_vsa_real ddk_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_LQR_SZ_WORK]);
+int panda_vsa_controller_lqr_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);
+panda_vsa_int panda_vsa_controller_lqr_n_in(void);
+panda_vsa_int panda_vsa_controller_lqr_n_out(void);
+const char* panda_vsa_controller_lqr_name_in(panda_vsa_int i);
+const char* panda_vsa_controller_lqr_name_out(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_lqr_sparsity_in(panda_vsa_int i);
+const panda_vsa_int* panda_vsa_controller_lqr_sparsity_out(panda_vsa_int i);
+
 #ifdef __cplusplus
 }
 #endif

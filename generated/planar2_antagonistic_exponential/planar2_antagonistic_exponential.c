@@ -12,7 +12,7 @@
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE
 #endif
 
-#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_LQR)
 static int planar2_antagonistic_exponential_all_finite(const planar2_antagonistic_exponential_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int planar2_antagonistic_exponential_all_finite(const planar2_antagonisti
 }
 #endif
 
-#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD)
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_STIFFNESS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_ALPHA_DECOUPLING) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_LINEARIZING_CONTROL) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_CONTINUOUS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_PSI_INV) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_REGRESSOR) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_JACOBIAN) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_INIT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_OBSERVER_STEP) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_DYNAMICS_LOAD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_LQR)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const planar2_antagonistic_exponential_real planar2_antagonistic_exponential_zeros[12] = {0};
 #endif
@@ -4290,24 +4290,8 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi
 #endif /* planar2_antagonistic_exponential_psi_inv */
 
 /* ---- feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h */
-#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD)
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in0[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in1[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in2[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in3[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in4[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in5[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in6[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in7[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in8[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in9[3] = {1, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out0[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out1[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out2[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out3[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out4[3] = {2, 1, 1};
-static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out5[3] = {2, 1, 1};
-
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
 static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_feedforward_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* r2, planar2_antagonistic_exponential_real* r3, planar2_antagonistic_exponential_real* r4, planar2_antagonistic_exponential_real* r5) {
   planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -4789,6 +4773,25 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
     r5[1] = w2;
   }
 }
+#endif
+
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD)
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_in9[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out0[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_feedforward_sp_out5[3] = {2, 1, 1};
 
 int planar2_antagonistic_exponential_feedforward(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -6108,3 +6111,767 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dyn
   }
 }
 #endif /* planar2_antagonistic_exponential_dynamics_load */
+
+/* ---- controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets) */
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_FEEDFORWARD_PD)
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in9[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_in10[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_sp_out0[3] = {4, 1, 1};
+
+/* controller_feedforward_pd is composed of calls: planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_feedforward_pd_step1_body */
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_feedforward_pd_step1_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4;
+  w0 = x2[0] - x0[6];
+  w0 = 10.0 * w0;
+  w1 = x1[0] - x0[4];
+  w1 = 115.00000000000001 * w1;
+  w0 = w1 + w0;
+  w0 = x3[0] + w0;
+  w1 = x2[1] - x0[7];
+  w1 = 5.641659330374354 * w1;
+  w2 = x1[1] - x0[5];
+  w2 = 115.0 * w2;
+  w1 = w2 + w1;
+  w1 = x3[1] + w1;
+  w2 = x5[0] - x0[10];
+  w2 = 0.6 * w2;
+  w3 = x4[0] - x0[8];
+  w3 = 9.0 * w3;
+  w2 = w3 + w2;
+  w2 = x6[0] + w2;
+  w3 = x5[1] - x0[11];
+  w3 = 0.48 * w3;
+  w4 = x4[1] - x0[9];
+  w4 = 7.2 * w4;
+  w3 = w4 + w3;
+  w3 = x6[1] + w3;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+  }
+}
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_feedforward_pd_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* w) {
+  planar2_antagonistic_exponential_feedforward_body(x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, w, w + 2, w + 4, w + 6, w + 8, w + 10);
+  planar2_antagonistic_exponential_controller_feedforward_pd_step1_body(x0, w, w + 2, w + 8, w + 4, w + 6, w + 10, r0);
+}
+
+int planar2_antagonistic_exponential_controller_feedforward_pd(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
+  planar2_antagonistic_exponential_controller_feedforward_pd_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, arg[4] ? arg[4] : planar2_antagonistic_exponential_zeros, arg[5] ? arg[5] : planar2_antagonistic_exponential_zeros, arg[6] ? arg[6] : planar2_antagonistic_exponential_zeros, arg[7] ? arg[7] : planar2_antagonistic_exponential_zeros, arg[8] ? arg[8] : planar2_antagonistic_exponential_zeros, arg[9] ? arg[9] : planar2_antagonistic_exponential_zeros, arg[10] ? arg[10] : planar2_antagonistic_exponential_zeros, res[0], w);
+  return 0;
+}
+
+/* domain of controller_feedforward_pd: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_feedforward_pd_domain(const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+  w0 = x6[0] - 1e-09;
+  w1 = x6[1] - 1e-09;
+  w2 = x2[0] + x2[1];
+  w3 = 0.2 * x10[0];
+  w4 = w3 * w2;
+  w5 = 0.5 * x2[0];
+  w6 = cos(x1[1]);
+  w7 = w6 * w5;
+  w8 = x10[0] * w7;
+  w4 = w8 + w4;
+  w8 = w2 * w4;
+  w9 = 0.5 * x3[0];
+  w10 = cos(x1[0]);
+  w11 = 9.81 * w10;
+  w9 = w11 + w9;
+  w11 = sin(x1[1]);
+  w12 = w11 * w9;
+  w13 = sin(x1[0]);
+  w13 = 9.81 * w13;
+  w14 = w6 * w13;
+  w12 = w14 + w12;
+  w14 = w7 * x2[1];
+  w12 = w12 + w14;
+  w12 = x10[0] * w12;
+  w8 = w12 - w8;
+  w8 = w11 * w8;
+  w12 = w11 * w13;
+  w9 = w6 * w9;
+  w9 = w9 - w12;
+  w5 = w11 * w5;
+  w11 = w5 * x2[1];
+  w9 = w9 - w11;
+  w11 = x10[0] * w9;
+  w12 = x3[0] + x3[1];
+  w13 = w3 * w12;
+  w11 = w11 + w13;
+  w13 = x10[0] * w5;
+  w2 = w2 * w13;
+  w2 = w11 + w2;
+  w2 = w6 * w2;
+  w2 = w8 + w2;
+  w2 = 0.5 * w2;
+  w6 = w7 * w13;
+  w4 = w5 * w4;
+  w4 = w4 - w6;
+  w3 = w3 * w9;
+  w5 = 0.04000000000000001 * x10[0];
+  w5 = 0.02 + w5;
+  w5 = w5 * w12;
+  w3 = w5 + w3;
+  w3 = w3 + w4;
+  w2 = w3 + w2;
+  w4 = 4.905 * w10;
+  w5 = 0.16666666666666666 * x3[0];
+  w4 = w5 + w4;
+  w2 = w4 + w2;
+  w4 = 0.1 * x2[0];
+  w2 = w2 + w4;
+  w2 = w2 - x9[0];
+  w2 = (-2.0) * w2;
+  w2 = w2 / x6[0];
+  w2 = w2 * w2;
+  w2 = 1.0 - w2;
+  w4 = 0.1 * x2[1];
+  w3 = w3 + w4;
+  w3 = w3 - x9[1];
+  w3 = (-2.0) * w3;
+  w3 = w3 / x6[1];
+  w3 = w3 * w3;
+  w3 = 1.0 - w3;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+  }
+}
+
+int planar2_antagonistic_exponential_controller_feedforward_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[11];
+  planar2_antagonistic_exponential_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(q3_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(q4_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(tau_ext_hat, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = sigma_d;
+  arg[7] = dsigma_d;
+  arg[8] = ddsigma_d;
+  arg[9] = tau_ext_hat;
+  arg[10] = params;
+  planar2_antagonistic_exponential_controller_feedforward_pd_domain(q_d, dq_d, ddq_d, sigma_d, tau_ext_hat, params, work + 0);
+  for (i = 0; i < 4; ++i) {
+    if (!(work[0 + i] > 0)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_OUTSIDE_DOMAIN;
+  }
+  res[0] = work + 0;
+  planar2_antagonistic_exponential_controller_feedforward_pd(arg, res, 0, work + 4, 0);
+  if (!planar2_antagonistic_exponential_all_finite(work + 0, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[0 + i];
+  return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
+}
+
+int planar2_antagonistic_exponential_controller_feedforward_pd_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 12;
+  return 0;
+}
+
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_n_in(void) { return 11; }
+
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_n_out(void) { return 1; }
+
+const char* planar2_antagonistic_exponential_controller_feedforward_pd_name_in(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "sigma_d";
+    case 7: return "dsigma_d";
+    case 8: return "ddsigma_d";
+    case 9: return "tau_ext_hat";
+    case 10: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_exponential_controller_feedforward_pd_name_out(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_feedforward_pd_sparsity_in(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in0;
+    case 1: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in1;
+    case 2: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in2;
+    case 3: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in3;
+    case 4: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in4;
+    case 5: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in5;
+    case 6: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in6;
+    case 7: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in7;
+    case 8: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in8;
+    case 9: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in9;
+    case 10: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_in10;
+    default: return 0;
+  }
+}
+
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_feedforward_pd_sparsity_out(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_controller_feedforward_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_exponential_controller_feedforward_pd */
+
+/* ---- controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d)) */
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_MOTOR_PD)
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_in4[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_out0[3] = {4, 1, 1};
+
+/* controller_motor_pd is composed of calls: planar2_antagonistic_exponential_controller_motor_pd_step0_body, planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_motor_pd_step2_body */
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_step0_body(planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* r2, planar2_antagonistic_exponential_real* r3, planar2_antagonistic_exponential_real* r4, planar2_antagonistic_exponential_real* r5) {
+  r0[0] = 0.0;
+  r0[1] = 0.0;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r3[0] = 0.0;
+  r3[1] = 0.0;
+  r4[0] = 0.0;
+  r4[1] = 0.0;
+  r5[0] = 0.0;
+  r5[1] = 0.0;
+}
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_step2_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4;
+  w0 = x2[0] - x0[6];
+  w0 = 10.0 * w0;
+  w1 = x1[0] - x0[4];
+  w1 = 115.00000000000001 * w1;
+  w0 = w1 + w0;
+  w0 = x3[0] + w0;
+  w1 = x2[1] - x0[7];
+  w1 = 5.641659330374354 * w1;
+  w2 = x1[1] - x0[5];
+  w2 = 115.0 * w2;
+  w1 = w2 + w1;
+  w1 = x3[1] + w1;
+  w2 = x5[0] - x0[10];
+  w2 = 0.6 * w2;
+  w3 = x4[0] - x0[8];
+  w3 = 9.0 * w3;
+  w2 = w3 + w2;
+  w2 = x6[0] + w2;
+  w3 = x5[1] - x0[11];
+  w3 = 0.48 * w3;
+  w4 = x4[1] - x0[9];
+  w4 = 7.2 * w4;
+  w3 = w4 + w3;
+  w3 = x6[1] + w3;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+  }
+}
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* w) {
+  planar2_antagonistic_exponential_controller_motor_pd_step0_body(w, w + 2, w + 4, w + 6, w + 8, w + 10);
+  planar2_antagonistic_exponential_feedforward_body(x1, w, w + 2, w + 4, w + 6, x2, w + 8, w + 10, x3, x4, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22);
+  planar2_antagonistic_exponential_controller_motor_pd_step2_body(x0, w + 12, w + 14, w + 20, w + 16, w + 18, w + 22, r0);
+}
+
+int planar2_antagonistic_exponential_controller_motor_pd(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 24 reals of w that _work reports hold the values between the calls */
+  planar2_antagonistic_exponential_controller_motor_pd_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, arg[4] ? arg[4] : planar2_antagonistic_exponential_zeros, res[0], w);
+  return 0;
+}
+
+/* domain of controller_motor_pd: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_domain(const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8;
+  w0 = x2[0] - 1e-09;
+  w1 = x2[1] - 1e-09;
+  w2 = sin(x1[0]);
+  w2 = 9.81 * w2;
+  w3 = sin(x1[1]);
+  w4 = w3 * w2;
+  w5 = cos(x1[0]);
+  w6 = 9.81 * w5;
+  w7 = cos(x1[1]);
+  w8 = w7 * w6;
+  w4 = w8 - w4;
+  w8 = x4[0] * w4;
+  w8 = w7 * w8;
+  w6 = w3 * w6;
+  w2 = w7 * w2;
+  w2 = w2 + w6;
+  w2 = x4[0] * w2;
+  w2 = w3 * w2;
+  w2 = w2 + w8;
+  w2 = 0.5 * w2;
+  w3 = 0.2 * x4[0];
+  w3 = w3 * w4;
+  w2 = w3 + w2;
+  w4 = 4.905 * w5;
+  w2 = w4 + w2;
+  w2 = w2 - x3[0];
+  w2 = (-2.0) * w2;
+  w2 = w2 / x2[0];
+  w2 = w2 * w2;
+  w2 = 1.0 - w2;
+  w3 = w3 - x3[1];
+  w3 = (-2.0) * w3;
+  w3 = w3 / x2[1];
+  w3 = w3 * w3;
+  w3 = 1.0 - w3;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+  }
+}
+
+int planar2_antagonistic_exponential_controller_motor_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[5];
+  planar2_antagonistic_exponential_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !sigma_d || !tau_ext_hat || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(tau_ext_hat, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = sigma_d;
+  arg[3] = tau_ext_hat;
+  arg[4] = params;
+  planar2_antagonistic_exponential_controller_motor_pd_domain(q_d, sigma_d, tau_ext_hat, params, work + 0);
+  for (i = 0; i < 4; ++i) {
+    if (!(work[0 + i] > 0)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_OUTSIDE_DOMAIN;
+  }
+  res[0] = work + 0;
+  planar2_antagonistic_exponential_controller_motor_pd(arg, res, 0, work + 4, 0);
+  if (!planar2_antagonistic_exponential_all_finite(work + 0, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[0 + i];
+  return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
+}
+
+int planar2_antagonistic_exponential_controller_motor_pd_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 24;
+  return 0;
+}
+
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_n_in(void) { return 5; }
+
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_n_out(void) { return 1; }
+
+const char* planar2_antagonistic_exponential_controller_motor_pd_name_in(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "sigma_d";
+    case 3: return "tau_ext_hat";
+    case 4: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_exponential_controller_motor_pd_name_out(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_motor_pd_sparsity_in(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_controller_motor_pd_sp_in0;
+    case 1: return planar2_antagonistic_exponential_controller_motor_pd_sp_in1;
+    case 2: return planar2_antagonistic_exponential_controller_motor_pd_sp_in2;
+    case 3: return planar2_antagonistic_exponential_controller_motor_pd_sp_in3;
+    case 4: return planar2_antagonistic_exponential_controller_motor_pd_sp_in4;
+    default: return 0;
+  }
+}
+
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_motor_pd_sparsity_out(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_controller_motor_pd_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_exponential_controller_motor_pd */
+
+/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_LQR)
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in0[3] = {12, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in1[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in2[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in3[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in4[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in5[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in6[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in7[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in8[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in9[3] = {2, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_in10[3] = {1, 1, 1};
+static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_sp_out0[3] = {4, 1, 1};
+
+/* controller_lqr is composed of calls: planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_lqr_step1_body */
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_lqr_step1_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  w0 = x1[1] - x0[1];
+  w1 = 524.903501738493 * w0;
+  w2 = x1[0] - x0[0];
+  w3 = 601.3975747881565 * w2;
+  w1 = w3 + w1;
+  w3 = x2[0] - x0[2];
+  w4 = 108.478896849927 * w3;
+  w1 = w1 + w4;
+  w4 = x2[1] - x0[3];
+  w5 = 13.818455054334592 * w4;
+  w1 = w1 + w5;
+  w5 = x3[0] - x0[4];
+  w6 = 308.0831906282918 * w5;
+  w1 = w1 + w6;
+  w6 = x3[1] - x0[5];
+  w7 = (-447.40228594573136) * w6;
+  w1 = w1 + w7;
+  w7 = x4[0] - x0[6];
+  w8 = 3.251256056366709 * w7;
+  w1 = w1 + w8;
+  w8 = x4[1] - x0[7];
+  w9 = (-1.220232466562005) * w8;
+  w1 = w1 + w9;
+  w9 = x6[0] - x0[8];
+  w10 = 25.239730192226048 * w9;
+  w1 = w1 + w10;
+  w10 = x6[1] - x0[9];
+  w11 = (-11.119683089218974) * w10;
+  w1 = w1 + w11;
+  w11 = x7[0] - x0[10];
+  w12 = 0.11501341186368272 * w11;
+  w1 = w1 + w12;
+  w12 = x7[1] - x0[11];
+  w13 = (-0.02677229413499039) * w12;
+  w1 = w1 + w13;
+  w1 = x5[0] + w1;
+  w13 = (-1605.9395065072158) * w0;
+  w14 = 573.4362520634643 * w2;
+  w13 = w14 + w13;
+  w14 = 6.34765306995416 * w3;
+  w13 = w13 + w14;
+  w14 = 69.15604899346063 * w4;
+  w13 = w13 + w14;
+  w14 = (-564.2116678844052) * w5;
+  w13 = w13 + w14;
+  w14 = 2348.532914442458 * w6;
+  w13 = w13 + w14;
+  w14 = (-1.5273235956777096) * w7;
+  w13 = w13 + w14;
+  w14 = 8.35728035558078 * w8;
+  w13 = w13 + w14;
+  w14 = (-73.02298074489336) * w9;
+  w13 = w13 + w14;
+  w14 = 55.76620994264325 * w10;
+  w13 = w13 + w14;
+  w14 = (-0.18039109150704263) * w11;
+  w13 = w13 + w14;
+  w14 = 0.14036369265403956 * w12;
+  w13 = w13 + w14;
+  w13 = x5[1] + w13;
+  w14 = 109.73980654344028 * w0;
+  w15 = 73.57189466545216 * w2;
+  w14 = w15 + w14;
+  w15 = 16.758365130454212 * w3;
+  w14 = w14 + w15;
+  w15 = 0.7871759417441903 * w4;
+  w14 = w14 + w15;
+  w15 = 57.923604576612874 * w5;
+  w14 = w14 + w15;
+  w15 = (-110.97369123654596) * w6;
+  w14 = w14 + w15;
+  w15 = 0.23343804154924755 * w7;
+  w14 = w14 + w15;
+  w15 = (-0.28583682697055735) * w8;
+  w14 = w14 + w15;
+  w15 = 97.8698682980225 * w9;
+  w14 = w14 + w15;
+  w15 = (-2.7714685305396936) * w10;
+  w14 = w14 + w15;
+  w15 = 1.6572444199233423 * w11;
+  w14 = w14 + w15;
+  w15 = (-0.006435543850545481) * w12;
+  w14 = w14 + w15;
+  w14 = x8[0] + w14;
+  w0 = (-75.05925469093356) * w0;
+  w2 = 23.11305819861527 * w2;
+  w0 = w2 + w0;
+  w2 = (-0.16038944539532657) * w3;
+  w0 = w0 + w2;
+  w2 = 3.1970791870703374 * w4;
+  w0 = w0 + w2;
+  w2 = (-26.25451748120364) * w5;
+  w0 = w0 + w2;
+  w2 = 106.7084316148566 * w6;
+  w0 = w0 + w2;
+  w2 = (-0.06616050761713324) * w7;
+  w0 = w0 + w2;
+  w2 = 0.2783277917375835 * w8;
+  w0 = w0 + w2;
+  w2 = (-3.414870684440261) * w9;
+  w0 = w0 + w2;
+  w2 = 91.97152348822208 * w10;
+  w0 = w0 + w2;
+  w2 = (-0.00801843371935452) * w11;
+  w0 = w0 + w2;
+  w2 = 1.505929552148614 * w12;
+  w0 = w0 + w2;
+  w0 = x8[1] + w0;
+  if (r0) {
+    r0[0] = w1;
+    r0[1] = w13;
+    r0[2] = w14;
+    r0[3] = w0;
+  }
+}
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_lqr_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* w) {
+  planar2_antagonistic_exponential_feedforward_body(x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, w, w + 2, w + 4, w + 6, w + 8, w + 10);
+  planar2_antagonistic_exponential_controller_lqr_step1_body(x0, x1, x2, w, w + 2, w + 8, w + 4, w + 6, w + 10, r0);
+}
+
+int planar2_antagonistic_exponential_controller_lqr(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 12 reals of w that _work reports hold the values between the calls */
+  planar2_antagonistic_exponential_controller_lqr_body(arg[0] ? arg[0] : planar2_antagonistic_exponential_zeros, arg[1] ? arg[1] : planar2_antagonistic_exponential_zeros, arg[2] ? arg[2] : planar2_antagonistic_exponential_zeros, arg[3] ? arg[3] : planar2_antagonistic_exponential_zeros, arg[4] ? arg[4] : planar2_antagonistic_exponential_zeros, arg[5] ? arg[5] : planar2_antagonistic_exponential_zeros, arg[6] ? arg[6] : planar2_antagonistic_exponential_zeros, arg[7] ? arg[7] : planar2_antagonistic_exponential_zeros, arg[8] ? arg[8] : planar2_antagonistic_exponential_zeros, arg[9] ? arg[9] : planar2_antagonistic_exponential_zeros, arg[10] ? arg[10] : planar2_antagonistic_exponential_zeros, res[0], w);
+  return 0;
+}
+
+/* domain of controller_lqr: every value must be > 0 (a NaN fails too), else the flat call returns its status */
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_lqr_domain(const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x9, const planar2_antagonistic_exponential_real* x10, planar2_antagonistic_exponential_real* r0) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14;
+  w0 = x6[0] - 1e-09;
+  w1 = x6[1] - 1e-09;
+  w2 = x2[0] + x2[1];
+  w3 = 0.2 * x10[0];
+  w4 = w3 * w2;
+  w5 = 0.5 * x2[0];
+  w6 = cos(x1[1]);
+  w7 = w6 * w5;
+  w8 = x10[0] * w7;
+  w4 = w8 + w4;
+  w8 = w2 * w4;
+  w9 = 0.5 * x3[0];
+  w10 = cos(x1[0]);
+  w11 = 9.81 * w10;
+  w9 = w11 + w9;
+  w11 = sin(x1[1]);
+  w12 = w11 * w9;
+  w13 = sin(x1[0]);
+  w13 = 9.81 * w13;
+  w14 = w6 * w13;
+  w12 = w14 + w12;
+  w14 = w7 * x2[1];
+  w12 = w12 + w14;
+  w12 = x10[0] * w12;
+  w8 = w12 - w8;
+  w8 = w11 * w8;
+  w12 = w11 * w13;
+  w9 = w6 * w9;
+  w9 = w9 - w12;
+  w5 = w11 * w5;
+  w11 = w5 * x2[1];
+  w9 = w9 - w11;
+  w11 = x10[0] * w9;
+  w12 = x3[0] + x3[1];
+  w13 = w3 * w12;
+  w11 = w11 + w13;
+  w13 = x10[0] * w5;
+  w2 = w2 * w13;
+  w2 = w11 + w2;
+  w2 = w6 * w2;
+  w2 = w8 + w2;
+  w2 = 0.5 * w2;
+  w6 = w7 * w13;
+  w4 = w5 * w4;
+  w4 = w4 - w6;
+  w3 = w3 * w9;
+  w5 = 0.04000000000000001 * x10[0];
+  w5 = 0.02 + w5;
+  w5 = w5 * w12;
+  w3 = w5 + w3;
+  w3 = w3 + w4;
+  w2 = w3 + w2;
+  w4 = 4.905 * w10;
+  w5 = 0.16666666666666666 * x3[0];
+  w4 = w5 + w4;
+  w2 = w4 + w2;
+  w4 = 0.1 * x2[0];
+  w2 = w2 + w4;
+  w2 = w2 - x9[0];
+  w2 = (-2.0) * w2;
+  w2 = w2 / x6[0];
+  w2 = w2 * w2;
+  w2 = 1.0 - w2;
+  w4 = 0.1 * x2[1];
+  w3 = w3 + w4;
+  w3 = w3 - x9[1];
+  w3 = (-2.0) * w3;
+  w3 = w3 / x6[1];
+  w3 = w3 * w3;
+  w3 = 1.0 - w3;
+  if (r0) {
+    r0[0] = w0;
+    r0[1] = w1;
+    r0[2] = w2;
+    r0[3] = w3;
+  }
+}
+
+int planar2_antagonistic_exponential_controller_lqr_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK]) {
+  const planar2_antagonistic_exponential_real* arg[11];
+  planar2_antagonistic_exponential_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !sigma_d || !dsigma_d || !ddsigma_d || !tau_ext_hat || !params || !u) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NULL_ARGUMENT;
+  if (!planar2_antagonistic_exponential_all_finite(x, 12)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(q_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(dq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(ddq_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(q3_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(q4_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(sigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(dsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(ddsigma_d, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(tau_ext_hat, 2)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  if (!planar2_antagonistic_exponential_all_finite(params, 1)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  arg[6] = sigma_d;
+  arg[7] = dsigma_d;
+  arg[8] = ddsigma_d;
+  arg[9] = tau_ext_hat;
+  arg[10] = params;
+  planar2_antagonistic_exponential_controller_lqr_domain(q_d, dq_d, ddq_d, sigma_d, tau_ext_hat, params, work + 0);
+  for (i = 0; i < 4; ++i) {
+    if (!(work[0 + i] > 0)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_OUTSIDE_DOMAIN;
+  }
+  res[0] = work + 0;
+  planar2_antagonistic_exponential_controller_lqr(arg, res, 0, work + 4, 0);
+  if (!planar2_antagonistic_exponential_all_finite(work + 0, 4)) return PLANAR2_ANTAGONISTIC_EXPONENTIAL_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 4; ++i) u[i] = work[0 + i];
+  return PLANAR2_ANTAGONISTIC_EXPONENTIAL_OK;
+}
+
+int planar2_antagonistic_exponential_controller_lqr_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 12;
+  return 0;
+}
+
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_n_in(void) { return 11; }
+
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_n_out(void) { return 1; }
+
+const char* planar2_antagonistic_exponential_controller_lqr_name_in(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    case 6: return "sigma_d";
+    case 7: return "dsigma_d";
+    case 8: return "ddsigma_d";
+    case 9: return "tau_ext_hat";
+    case 10: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_antagonistic_exponential_controller_lqr_name_out(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return "u";
+    default: return 0;
+  }
+}
+
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_lqr_sparsity_in(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_controller_lqr_sp_in0;
+    case 1: return planar2_antagonistic_exponential_controller_lqr_sp_in1;
+    case 2: return planar2_antagonistic_exponential_controller_lqr_sp_in2;
+    case 3: return planar2_antagonistic_exponential_controller_lqr_sp_in3;
+    case 4: return planar2_antagonistic_exponential_controller_lqr_sp_in4;
+    case 5: return planar2_antagonistic_exponential_controller_lqr_sp_in5;
+    case 6: return planar2_antagonistic_exponential_controller_lqr_sp_in6;
+    case 7: return planar2_antagonistic_exponential_controller_lqr_sp_in7;
+    case 8: return planar2_antagonistic_exponential_controller_lqr_sp_in8;
+    case 9: return planar2_antagonistic_exponential_controller_lqr_sp_in9;
+    case 10: return planar2_antagonistic_exponential_controller_lqr_sp_in10;
+    default: return 0;
+  }
+}
+
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_lqr_sparsity_out(planar2_antagonistic_exponential_int i) {
+  switch (i) {
+    case 0: return planar2_antagonistic_exponential_controller_lqr_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_antagonistic_exponential_controller_lqr */

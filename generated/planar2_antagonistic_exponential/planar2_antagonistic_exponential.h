@@ -506,6 +506,78 @@ const char* planar2_antagonistic_exponential_dynamics_load_name_out(planar2_anta
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_load_sparsity_in(planar2_antagonistic_exponential_int i);
 const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_dynamics_load_sparsity_out(planar2_antagonistic_exponential_int i);
 
+/* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
+ * outputs: u[4]
+ * operations: 529
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_feedforward_pd_step1_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 2040 bytes for the flat call, excluding libm
+ * float: relative error 7.7e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 11
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_W 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK 16
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND 2040
+int planar2_antagonistic_exponential_controller_feedforward_pd(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
+int planar2_antagonistic_exponential_controller_feedforward_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_FEEDFORWARD_PD_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_feedforward_pd_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_n_in(void);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_feedforward_pd_n_out(void);
+const char* planar2_antagonistic_exponential_controller_feedforward_pd_name_in(planar2_antagonistic_exponential_int i);
+const char* planar2_antagonistic_exponential_controller_feedforward_pd_name_out(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_feedforward_pd_sparsity_in(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_feedforward_pd_sparsity_out(planar2_antagonistic_exponential_int i);
+
+/* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
+ * inputs: x[12], q_d[2], sigma_d[2], tau_ext_hat[2], params[1]
+ * outputs: u[4]
+ * operations: 124
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK = 28 reals (224 bytes, flat); calls planar2_antagonistic_exponential_controller_motor_pd_step0_body, planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * float: relative error 7.8e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_ARG 5
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_RES 1
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_W 24
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK 28
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND 1944
+int planar2_antagonistic_exponential_controller_motor_pd(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
+int planar2_antagonistic_exponential_controller_motor_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_motor_pd_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_n_in(void);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_n_out(void);
+const char* planar2_antagonistic_exponential_controller_motor_pd_name_in(planar2_antagonistic_exponential_int i);
+const char* planar2_antagonistic_exponential_controller_motor_pd_name_out(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_motor_pd_sparsity_in(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_motor_pd_sparsity_out(planar2_antagonistic_exponential_int i);
+
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+ * inputs: x[12], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], sigma_d[2], dsigma_d[2], ddsigma_d[2], tau_ext_hat[2], params[1]
+ * outputs: u[4]
+ * operations: 658
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_lqr_step1_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_STACK_BOUND = 2040 bytes for the flat call, excluding libm
+ * float: relative error 2.5e-07, 6.6 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_ARG 11
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_RES 1
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_IW 0
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_W 12
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK 16
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_STACK_BOUND 2040
+int planar2_antagonistic_exponential_controller_lqr(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
+int planar2_antagonistic_exponential_controller_lqr_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real dq_d[2], const planar2_antagonistic_exponential_real ddq_d[2], const planar2_antagonistic_exponential_real q3_d[2], const planar2_antagonistic_exponential_real q4_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real dsigma_d[2], const planar2_antagonistic_exponential_real ddsigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_LQR_SZ_WORK]);
+int planar2_antagonistic_exponential_controller_lqr_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_n_in(void);
+planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_lqr_n_out(void);
+const char* planar2_antagonistic_exponential_controller_lqr_name_in(planar2_antagonistic_exponential_int i);
+const char* planar2_antagonistic_exponential_controller_lqr_name_out(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_lqr_sparsity_in(planar2_antagonistic_exponential_int i);
+const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_controller_lqr_sparsity_out(planar2_antagonistic_exponential_int i);
+
 #ifdef __cplusplus
 }
 #endif

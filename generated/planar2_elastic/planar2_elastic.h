@@ -503,10 +503,10 @@ const planar2_elastic_int* planar2_elastic_dynamics_load_sparsity_out(planar2_el
 /* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
  * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
  * outputs: tau[2]
- * operations: 325
+ * operations: 323
  * work: PLANAR2_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 8 reals (64 bytes, flat); calls planar2_elastic_feedforward_body, planar2_elastic_controller_feedforward_pd_step1_body, the values between them in w
  * stack: at most PLANAR2_ELASTIC_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 1464 bytes for the flat call, excluding libm
- * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 7
 #define PLANAR2_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
@@ -527,10 +527,10 @@ const planar2_elastic_int* planar2_elastic_controller_feedforward_pd_sparsity_ou
 /* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
  * inputs: x[8], q_d[2], params[1]
  * outputs: tau[2]
- * operations: 56
+ * operations: 54
  * work: PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_elastic_controller_motor_pd_step0_body, planar2_elastic_feedforward_body, planar2_elastic_controller_motor_pd_step2_body, the values between them in w
  * stack: at most PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 1400 bytes for the flat call, excluding libm
- * float: relative error 7.4e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_ARG 3
 #define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_RES 1
@@ -547,6 +547,30 @@ const char* planar2_elastic_controller_motor_pd_name_in(planar2_elastic_int i);
 const char* planar2_elastic_controller_motor_pd_name_out(planar2_elastic_int i);
 const planar2_elastic_int* planar2_elastic_controller_motor_pd_sparsity_in(planar2_elastic_int i);
 const planar2_elastic_int* planar2_elastic_controller_motor_pd_sparsity_out(planar2_elastic_int i);
+
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+ * inputs: x[8], q_d[2], dq_d[2], ddq_d[2], q3_d[2], q4_d[2], params[1]
+ * outputs: tau[2]
+ * operations: 369
+ * work: PLANAR2_ELASTIC_CONTROLLER_LQR_SZ_WORK = 8 reals (64 bytes, flat); calls planar2_elastic_feedforward_body, planar2_elastic_controller_lqr_step1_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_LQR_STACK_BOUND = 1464 bytes for the flat call, excluding libm
+ * float: relative error 9.8e-07, 6.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_ELASTIC_CONTROLLER_LQR_SZ_ARG 7
+#define PLANAR2_ELASTIC_CONTROLLER_LQR_SZ_RES 1
+#define PLANAR2_ELASTIC_CONTROLLER_LQR_SZ_IW 0
+#define PLANAR2_ELASTIC_CONTROLLER_LQR_SZ_W 6
+#define PLANAR2_ELASTIC_CONTROLLER_LQR_SZ_WORK 8
+#define PLANAR2_ELASTIC_CONTROLLER_LQR_STACK_BOUND 1464
+int planar2_elastic_controller_lqr(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem);
+int planar2_elastic_controller_lqr_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real dq_d[2], const planar2_elastic_real ddq_d[2], const planar2_elastic_real q3_d[2], const planar2_elastic_real q4_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_LQR_SZ_WORK]);
+int planar2_elastic_controller_lqr_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w);
+planar2_elastic_int planar2_elastic_controller_lqr_n_in(void);
+planar2_elastic_int planar2_elastic_controller_lqr_n_out(void);
+const char* planar2_elastic_controller_lqr_name_in(planar2_elastic_int i);
+const char* planar2_elastic_controller_lqr_name_out(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_lqr_sparsity_in(planar2_elastic_int i);
+const planar2_elastic_int* planar2_elastic_controller_lqr_sparsity_out(planar2_elastic_int i);
 
 #ifdef __cplusplus
 }

@@ -12,7 +12,7 @@
 #define PLANAR2_RIGID_OUT_OF_LINE
 #endif
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
 static int planar2_rigid_all_finite(const planar2_rigid_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int planar2_rigid_all_finite(const planar2_rigid_real* v, int n) {
 }
 #endif
 
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD)
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_DYNAMICS) || defined(PLANAR2_RIGID_WITH_MASS_MATRIX) || defined(PLANAR2_RIGID_WITH_BIAS) || defined(PLANAR2_RIGID_WITH_GRAVITY) || defined(PLANAR2_RIGID_WITH_CORIOLIS) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_FORWARD_DYNAMICS) || defined(PLANAR2_RIGID_WITH_COMPUTED_TORQUE) || defined(PLANAR2_RIGID_WITH_REGRESSOR) || defined(PLANAR2_RIGID_WITH_ADAPTIVE_STEP) || defined(PLANAR2_RIGID_WITH_FORWARD_KINEMATICS) || defined(PLANAR2_RIGID_WITH_JACOBIAN) || defined(PLANAR2_RIGID_WITH_OBSERVER_INIT) || defined(PLANAR2_RIGID_WITH_OBSERVER_STEP) || defined(PLANAR2_RIGID_WITH_DYNAMICS_LOAD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const planar2_rigid_real planar2_rigid_zeros[12] = {0};
 #endif
@@ -617,8 +617,8 @@ const planar2_rigid_int* planar2_rigid_coriolis_sparsity_out(planar2_rigid_int i
 #endif /* planar2_rigid_coriolis */
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD)
-/* also called by controller_feedforward_pd, controller_motor_pd */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
 static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_inverse_dynamics_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, planar2_rigid_real* r0) {
   planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x1[0] + x1[1];
@@ -2632,3 +2632,125 @@ const planar2_rigid_int* planar2_rigid_controller_motor_pd_sparsity_out(planar2_
   }
 }
 #endif /* planar2_rigid_controller_motor_pd */
+
+/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
+static const planar2_rigid_int planar2_rigid_controller_lqr_sp_in0[3] = {4, 1, 1};
+static const planar2_rigid_int planar2_rigid_controller_lqr_sp_in1[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_controller_lqr_sp_in2[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_controller_lqr_sp_in3[3] = {2, 1, 1};
+static const planar2_rigid_int planar2_rigid_controller_lqr_sp_in4[3] = {1, 1, 1};
+static const planar2_rigid_int planar2_rigid_controller_lqr_sp_out0[3] = {2, 1, 1};
+
+/* controller_lqr is composed of calls: planar2_rigid_inverse_dynamics_body, planar2_rigid_controller_lqr_step1_body */
+
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_lqr_step1_body(const planar2_rigid_real* x0, const planar2_rigid_real* x3, const planar2_rigid_real* x4, const planar2_rigid_real* x5, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5;
+  w0 = x3[1] - x0[1];
+  w1 = 103.89576958241763 * w0;
+  w2 = x3[0] - x0[0];
+  w3 = 419.74676973723496 * w2;
+  w1 = w3 + w1;
+  w3 = x4[0] - x0[2];
+  w4 = 50.260362511597926 * w3;
+  w1 = w1 + w4;
+  w4 = x4[1] - x0[3];
+  w5 = 12.47970501508912 * w4;
+  w1 = w1 + w5;
+  w1 = x5[0] + w1;
+  w0 = 39.54848249722083 * w0;
+  w2 = 103.89576958241959 * w2;
+  w0 = w2 + w0;
+  w2 = 12.479705015089117 * w3;
+  w0 = w0 + w2;
+  w2 = 4.5918767679747186 * w4;
+  w0 = w0 + w2;
+  w0 = x5[1] + w0;
+  if (r0) {
+    r0[0] = w1;
+    r0[1] = w0;
+  }
+}
+
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_lqr_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, const planar2_rigid_real* x4, planar2_rigid_real* r0, planar2_rigid_real* w) {
+  planar2_rigid_inverse_dynamics_body(x1, x2, x3, x4, w);
+  planar2_rigid_controller_lqr_step1_body(x0, x1, x2, w, r0);
+}
+
+int planar2_rigid_controller_lqr(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 2 reals of w that _work reports hold the values between the calls */
+  planar2_rigid_controller_lqr_body(arg[0] ? arg[0] : planar2_rigid_zeros, arg[1] ? arg[1] : planar2_rigid_zeros, arg[2] ? arg[2] : planar2_rigid_zeros, arg[3] ? arg[3] : planar2_rigid_zeros, arg[4] ? arg[4] : planar2_rigid_zeros, res[0], w);
+  return 0;
+}
+
+int planar2_rigid_controller_lqr_flat(const planar2_rigid_real x[4], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_CONTROLLER_LQR_SZ_WORK]) {
+  const planar2_rigid_real* arg[5];
+  planar2_rigid_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !params || !tau) return PLANAR2_RIGID_ERR_NULL_ARGUMENT;
+  if (!planar2_rigid_all_finite(x, 4)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(q_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(dq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(ddq_d, 2)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  if (!planar2_rigid_all_finite(params, 1)) return PLANAR2_RIGID_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = params;
+  res[0] = work + 0;
+  planar2_rigid_controller_lqr(arg, res, 0, work + 2, 0);
+  if (!planar2_rigid_all_finite(work + 0, 2)) return PLANAR2_RIGID_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 2; ++i) tau[i] = work[0 + i];
+  return PLANAR2_RIGID_OK;
+}
+
+int planar2_rigid_controller_lqr_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 2;
+  return 0;
+}
+
+planar2_rigid_int planar2_rigid_controller_lqr_n_in(void) { return 5; }
+
+planar2_rigid_int planar2_rigid_controller_lqr_n_out(void) { return 1; }
+
+const char* planar2_rigid_controller_lqr_name_in(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "params";
+    default: return 0;
+  }
+}
+
+const char* planar2_rigid_controller_lqr_name_out(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const planar2_rigid_int* planar2_rigid_controller_lqr_sparsity_in(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_controller_lqr_sp_in0;
+    case 1: return planar2_rigid_controller_lqr_sp_in1;
+    case 2: return planar2_rigid_controller_lqr_sp_in2;
+    case 3: return planar2_rigid_controller_lqr_sp_in3;
+    case 4: return planar2_rigid_controller_lqr_sp_in4;
+    default: return 0;
+  }
+}
+
+const planar2_rigid_int* planar2_rigid_controller_lqr_sparsity_out(planar2_rigid_int i) {
+  switch (i) {
+    case 0: return planar2_rigid_controller_lqr_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* planar2_rigid_controller_lqr */

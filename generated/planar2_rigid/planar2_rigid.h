@@ -484,6 +484,30 @@ const char* planar2_rigid_controller_motor_pd_name_out(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_controller_motor_pd_sparsity_in(planar2_rigid_int i);
 const planar2_rigid_int* planar2_rigid_controller_motor_pd_sparsity_out(planar2_rigid_int i);
 
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+ * inputs: x[4], q_d[2], dq_d[2], ddq_d[2], params[1]
+ * outputs: tau[2]
+ * operations: 107
+ * work: PLANAR2_RIGID_CONTROLLER_LQR_SZ_WORK = 4 reals (32 bytes, flat); calls planar2_rigid_inverse_dynamics_body, planar2_rigid_controller_lqr_step1_body, the values between them in w
+ * stack: at most PLANAR2_RIGID_CONTROLLER_LQR_STACK_BOUND = 840 bytes for the flat call, excluding libm
+ * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define PLANAR2_RIGID_CONTROLLER_LQR_SZ_ARG 5
+#define PLANAR2_RIGID_CONTROLLER_LQR_SZ_RES 1
+#define PLANAR2_RIGID_CONTROLLER_LQR_SZ_IW 0
+#define PLANAR2_RIGID_CONTROLLER_LQR_SZ_W 2
+#define PLANAR2_RIGID_CONTROLLER_LQR_SZ_WORK 4
+#define PLANAR2_RIGID_CONTROLLER_LQR_STACK_BOUND 840
+int planar2_rigid_controller_lqr(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
+int planar2_rigid_controller_lqr_flat(const planar2_rigid_real x[4], const planar2_rigid_real q_d[2], const planar2_rigid_real dq_d[2], const planar2_rigid_real ddq_d[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_CONTROLLER_LQR_SZ_WORK]);
+int planar2_rigid_controller_lqr_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);
+planar2_rigid_int planar2_rigid_controller_lqr_n_in(void);
+planar2_rigid_int planar2_rigid_controller_lqr_n_out(void);
+const char* planar2_rigid_controller_lqr_name_in(planar2_rigid_int i);
+const char* planar2_rigid_controller_lqr_name_out(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_controller_lqr_sparsity_in(planar2_rigid_int i);
+const planar2_rigid_int* planar2_rigid_controller_lqr_sparsity_out(planar2_rigid_int i);
+
 #ifdef __cplusplus
 }
 #endif

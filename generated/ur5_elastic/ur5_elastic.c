@@ -12,7 +12,7 @@
 #define UR5_ELASTIC_OUT_OF_LINE
 #endif
 
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
 static int ur5_elastic_all_finite(const ur5_elastic_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -22,7 +22,7 @@ static int ur5_elastic_all_finite(const ur5_elastic_real* v, int n) {
 }
 #endif
 
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_DYNAMICS) || defined(UR5_ELASTIC_WITH_PSI) || defined(UR5_ELASTIC_WITH_PSI_INV) || defined(UR5_ELASTIC_WITH_ALPHA) || defined(UR5_ELASTIC_WITH_DECOUPLING) || defined(UR5_ELASTIC_WITH_ALPHA_DECOUPLING) || defined(UR5_ELASTIC_WITH_LINEARIZING_CONTROL) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER) || defined(UR5_ELASTIC_WITH_CONTROLLER_CONTINUOUS) || defined(UR5_ELASTIC_WITH_FORWARD_KINEMATICS) || defined(UR5_ELASTIC_WITH_JACOBIAN) || defined(UR5_ELASTIC_WITH_OBSERVER_INIT) || defined(UR5_ELASTIC_WITH_OBSERVER_STEP) || defined(UR5_ELASTIC_WITH_DYNAMICS_LOAD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
 /* read in place of an input the caller passes as NULL (CasADi: all zeros) */
 static const ur5_elastic_real ur5_elastic_zeros[24] = {0};
 #endif
@@ -12403,8 +12403,8 @@ const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_out(ur5_elastic_
 #endif /* ur5_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD)
-/* also called by controller_feedforward_pd, controller_motor_pd */
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
   ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -18571,39 +18571,39 @@ static const ur5_elastic_int ur5_elastic_controller_feedforward_pd_sp_out0[3] = 
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_feedforward_pd_step1_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, ur5_elastic_real* r0) {
   ur5_elastic_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x2[0] - x0[18];
-  w0 = 125.66370614359171 * w0;
+  w0 = 100.0 * w0;
   w1 = x1[0] - x0[12];
-  w1 = 19739.208802178713 * w1;
+  w1 = 6000.0 * w1;
   w0 = w1 + w0;
   w0 = x3[0] + w0;
   w1 = x2[1] - x0[19];
-  w1 = 125.66370614359171 * w1;
+  w1 = 100.0 * w1;
   w2 = x1[1] - x0[13];
-  w2 = 19739.208802178713 * w2;
+  w2 = 6000.0 * w2;
   w1 = w2 + w1;
   w1 = x3[1] + w1;
   w2 = x2[2] - x0[20];
-  w2 = 94.24777960769377 * w2;
+  w2 = 75.0 * w2;
   w3 = x1[2] - x0[14];
-  w3 = 14804.406601634033 * w3;
+  w3 = 4000.0 * w3;
   w2 = w3 + w2;
   w2 = x3[2] + w2;
   w3 = x2[3] - x0[21];
-  w3 = 18.84955592153876 * w3;
+  w3 = 15.000000000000004 * w3;
   w4 = x1[3] - x0[15];
-  w4 = 2960.8813203268073 * w4;
+  w4 = 700.0 * w4;
   w3 = w4 + w3;
   w3 = x3[3] + w3;
   w4 = x2[4] - x0[22];
-  w4 = 18.84955592153876 * w4;
+  w4 = 15.000000000000004 * w4;
   w5 = x1[4] - x0[16];
-  w5 = 2960.8813203268073 * w5;
+  w5 = 700.0 * w5;
   w4 = w5 + w4;
   w4 = x3[4] + w4;
   w5 = x2[5] - x0[23];
-  w5 = 18.84955592153876 * w5;
+  w5 = 8.523590792617863 * w5;
   w6 = x1[5] - x0[17];
-  w6 = 2960.8813203268073 * w6;
+  w6 = 700.0 * w6;
   w5 = w6 + w5;
   w5 = x3[5] + w5;
   if (r0) {
@@ -18741,39 +18741,39 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step0_body(u
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step2_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, ur5_elastic_real* r0) {
   ur5_elastic_real w0, w1, w2, w3, w4, w5, w6;
   w0 = x2[0] - x0[18];
-  w0 = 125.66370614359171 * w0;
+  w0 = 100.0 * w0;
   w1 = x1[0] - x0[12];
-  w1 = 19739.208802178713 * w1;
+  w1 = 6000.0 * w1;
   w0 = w1 + w0;
   w0 = x3[0] + w0;
   w1 = x2[1] - x0[19];
-  w1 = 125.66370614359171 * w1;
+  w1 = 100.0 * w1;
   w2 = x1[1] - x0[13];
-  w2 = 19739.208802178713 * w2;
+  w2 = 6000.0 * w2;
   w1 = w2 + w1;
   w1 = x3[1] + w1;
   w2 = x2[2] - x0[20];
-  w2 = 94.24777960769377 * w2;
+  w2 = 75.0 * w2;
   w3 = x1[2] - x0[14];
-  w3 = 14804.406601634033 * w3;
+  w3 = 4000.0 * w3;
   w2 = w3 + w2;
   w2 = x3[2] + w2;
   w3 = x2[3] - x0[21];
-  w3 = 18.84955592153876 * w3;
+  w3 = 15.000000000000004 * w3;
   w4 = x1[3] - x0[15];
-  w4 = 2960.8813203268073 * w4;
+  w4 = 700.0 * w4;
   w3 = w4 + w3;
   w3 = x3[3] + w3;
   w4 = x2[4] - x0[22];
-  w4 = 18.84955592153876 * w4;
+  w4 = 15.000000000000004 * w4;
   w5 = x1[4] - x0[16];
-  w5 = 2960.8813203268073 * w5;
+  w5 = 700.0 * w5;
   w4 = w5 + w4;
   w4 = x3[4] + w4;
   w5 = x2[5] - x0[23];
-  w5 = 18.84955592153876 * w5;
+  w5 = 8.523590792617863 * w5;
   w6 = x1[5] - x0[17];
-  w6 = 2960.8813203268073 * w6;
+  w6 = 700.0 * w6;
   w5 = w6 + w5;
   w5 = x3[5] + w5;
   if (r0) {
@@ -18857,3 +18857,427 @@ const ur5_elastic_int* ur5_elastic_controller_motor_pd_sparsity_out(ur5_elastic_
   }
 }
 #endif /* ur5_elastic_controller_motor_pd */
+
+/* ---- controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2) */
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
+static const ur5_elastic_int ur5_elastic_controller_lqr_sp_in0[3] = {24, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_lqr_sp_in1[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_lqr_sp_in2[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_lqr_sp_in3[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_lqr_sp_in4[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_lqr_sp_in5[3] = {6, 1, 1};
+static const ur5_elastic_int ur5_elastic_controller_lqr_sp_out0[3] = {6, 1, 1};
+
+/* controller_lqr is composed of calls: ur5_elastic_feedforward_body, ur5_elastic_controller_lqr_step1_body */
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_lqr_step1_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, ur5_elastic_real* r0) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29;
+  w0 = x1[1] - x0[1];
+  w1 = (-0.33215510272712095) * w0;
+  w2 = x1[0] - x0[0];
+  w3 = 718.582581265156 * w2;
+  w1 = w3 + w1;
+  w3 = x1[2] - x0[2];
+  w4 = 0.10385926598944811 * w3;
+  w1 = w1 + w4;
+  w4 = x1[3] - x0[3];
+  w5 = 0.9747520453983225 * w4;
+  w1 = w1 + w5;
+  w5 = x1[4] - x0[4];
+  w6 = (-126.72091261998632) * w5;
+  w1 = w1 + w6;
+  w6 = x1[5] - x0[5];
+  w7 = (-0.37591976840080654) * w6;
+  w1 = w1 + w7;
+  w7 = x2[0] - x0[6];
+  w8 = 126.04939417078165 * w7;
+  w1 = w1 + w8;
+  w8 = x2[1] - x0[7];
+  w9 = 0.011371192760305905 * w8;
+  w1 = w1 + w9;
+  w9 = x2[2] - x0[8];
+  w10 = 0.0142918948141675 * w9;
+  w1 = w1 + w10;
+  w10 = x2[3] - x0[9];
+  w11 = 0.013369872502252163 * w10;
+  w1 = w1 + w11;
+  w11 = x2[4] - x0[10];
+  w12 = (-1.3098209062240826) * w11;
+  w1 = w1 + w12;
+  w12 = x2[5] - x0[11];
+  w13 = (-0.0016687045526968527) * w12;
+  w1 = w1 + w13;
+  w13 = x3[0] - x0[12];
+  w14 = 259.8298420342498 * w13;
+  w1 = w1 + w14;
+  w14 = x3[1] - x0[13];
+  w15 = 0.33844985704225716 * w14;
+  w1 = w1 + w15;
+  w15 = x3[2] - x0[14];
+  w16 = (-0.1484513309941418) * w15;
+  w1 = w1 + w16;
+  w16 = x3[3] - x0[15];
+  w17 = (-1.0178149576120616) * w16;
+  w1 = w1 + w17;
+  w17 = x3[4] - x0[16];
+  w18 = 136.9946335313508 * w17;
+  w1 = w1 + w18;
+  w18 = x3[5] - x0[17];
+  w19 = 0.36728685151012386 * w18;
+  w1 = w1 + w19;
+  w19 = x4[0] - x0[18];
+  w20 = 10.566108349715044 * w19;
+  w1 = w1 + w20;
+  w20 = x4[1] - x0[19];
+  w21 = 0.0019501681335496817 * w20;
+  w1 = w1 + w21;
+  w21 = x4[2] - x0[20];
+  w22 = (-0.005804432420691023) * w21;
+  w1 = w1 + w22;
+  w22 = x4[3] - x0[21];
+  w23 = (-0.004436796590651338) * w22;
+  w1 = w1 + w23;
+  w23 = x4[4] - x0[22];
+  w24 = 0.6328638988462575 * w23;
+  w1 = w1 + w24;
+  w24 = x4[5] - x0[23];
+  w25 = 0.0006377898879926081 * w24;
+  w1 = w1 + w25;
+  w1 = x5[0] + w1;
+  w25 = (-1061.2039226215568) * w0;
+  w26 = (-0.3688259185167148) * w2;
+  w25 = w26 + w25;
+  w26 = 3442.522132678281 * w3;
+  w25 = w25 + w26;
+  w26 = (-222.4466656873024) * w4;
+  w25 = w25 + w26;
+  w26 = (-0.0010282326271276291) * w5;
+  w25 = w25 + w26;
+  w26 = (-6.51438737325365) * w6;
+  w25 = w25 + w26;
+  w26 = 0.009071629252439768 * w7;
+  w25 = w25 + w26;
+  w26 = 111.1356618174261 * w8;
+  w25 = w25 + w26;
+  w26 = 28.386139832189713 * w9;
+  w25 = w25 + w26;
+  w26 = 1.5304070952269264 * w10;
+  w25 = w25 + w26;
+  w26 = (-0.0005869937089963695) * w11;
+  w25 = w25 + w26;
+  w26 = 0.11689564166113574 * w12;
+  w25 = w25 + w26;
+  w26 = 0.3545726991357898 * w13;
+  w25 = w25 + w26;
+  w26 = 2018.1460236897967 * w14;
+  w25 = w25 + w26;
+  w26 = (-3431.1762336541065) * w15;
+  w25 = w25 + w26;
+  w26 = 226.7226769019869 * w16;
+  w25 = w25 + w26;
+  w26 = (-0.004774433099581785) * w17;
+  w25 = w25 + w26;
+  w26 = 6.751386179536568 * w18;
+  w25 = w25 + w26;
+  w26 = 0.001955135831018158 * w19;
+  w25 = w25 + w26;
+  w26 = 19.628097347194036 * w20;
+  w25 = w25 + w26;
+  w26 = (-16.131639601003155) * w21;
+  w25 = w25 + w26;
+  w26 = 0.3691326189412458 * w22;
+  w25 = w25 + w26;
+  w26 = (-4.740624047687501e-05) * w23;
+  w25 = w25 + w26;
+  w26 = 0.012114887685136548 * w24;
+  w25 = w25 + w26;
+  w25 = x5[1] + w25;
+  w26 = 4296.911823553897 * w0;
+  w27 = (-0.04489963767779914) * w2;
+  w26 = w27 + w26;
+  w27 = (-7647.554754109296) * w3;
+  w26 = w26 + w27;
+  w27 = 961.6969967203224 * w4;
+  w26 = w26 + w27;
+  w27 = 0.04045874442381361 * w5;
+  w26 = w26 + w27;
+  w27 = 35.013332067144276 * w6;
+  w26 = w26 + w27;
+  w27 = 0.030926981080186842 * w7;
+  w26 = w26 + w27;
+  w27 = 43.46418087845327 * w8;
+  w26 = w26 + w27;
+  w27 = 50.17625844753818 * w9;
+  w26 = w26 + w27;
+  w27 = 2.4086929104873316 * w10;
+  w26 = w26 + w27;
+  w27 = (-0.0008112940748026312) * w11;
+  w26 = w26 + w27;
+  w27 = 0.0994024862073494 * w12;
+  w26 = w26 + w27;
+  w27 = 0.12141491451647174 * w13;
+  w26 = w26 + w27;
+  w27 = (-4205.826342184036) * w14;
+  w26 = w26 + w27;
+  w27 = 8495.287396760887 * w15;
+  w26 = w26 + w27;
+  w27 = (-986.6831841687732) * w16;
+  w26 = w26 + w27;
+  w27 = (-0.050964954619994764) * w17;
+  w26 = w26 + w27;
+  w27 = (-36.909255552634164) * w18;
+  w26 = w26 + w27;
+  w27 = (-0.0075775148193750344) * w19;
+  w26 = w26 + w27;
+  w27 = (-21.335025239536815) * w20;
+  w26 = w26 + w27;
+  w27 = 46.1738060197786 * w21;
+  w26 = w26 + w27;
+  w27 = (-2.7930087721966013) * w22;
+  w26 = w26 + w27;
+  w27 = (-0.00033335353824155754) * w23;
+  w26 = w26 + w27;
+  w27 = (-0.14795181382710393) * w24;
+  w26 = w26 + w27;
+  w26 = x5[2] + w26;
+  w27 = (-1721.9645706319727) * w0;
+  w28 = 5.466675533188373 * w2;
+  w27 = w28 + w27;
+  w28 = 4961.202138969737 * w3;
+  w27 = w27 + w28;
+  w28 = (-1349.411606348736) * w4;
+  w27 = w27 + w28;
+  w28 = 0.5972679973762635 * w5;
+  w27 = w27 + w28;
+  w28 = 609.3865437941317 * w6;
+  w27 = w27 + w28;
+  w28 = 0.06651831006711939 * w7;
+  w27 = w27 + w28;
+  w28 = (-1.9745537244958398) * w8;
+  w27 = w27 + w28;
+  w28 = 29.060758244728504 * w9;
+  w27 = w27 + w28;
+  w28 = 77.65958126059633 * w10;
+  w27 = w27 + w28;
+  w28 = 0.00372973526580591 * w11;
+  w27 = w27 + w28;
+  w28 = 2.8807841877213685 * w12;
+  w27 = w27 + w28;
+  w28 = (-5.289514388355327) * w13;
+  w27 = w27 + w28;
+  w28 = 1707.1635654939682 * w14;
+  w27 = w27 + w28;
+  w28 = (-4844.528715998902) * w15;
+  w27 = w27 + w28;
+  w28 = 2164.8876143974658 * w16;
+  w27 = w27 + w28;
+  w28 = (-0.5777004777083515) * w17;
+  w27 = w27 + w28;
+  w28 = (-593.9884708444275) * w18;
+  w27 = w27 + w28;
+  w28 = (-0.028915144088436238) * w19;
+  w27 = w27 + w28;
+  w28 = 2.5557268653166827 * w20;
+  w27 = w27 + w28;
+  w28 = (-13.936096522281412) * w21;
+  w27 = w27 + w28;
+  w28 = 10.852523596999681 * w22;
+  w27 = w27 + w28;
+  w28 = (-0.001488538484638923) * w23;
+  w27 = w27 + w28;
+  w28 = (-0.9767829705301669) * w24;
+  w27 = w27 + w28;
+  w27 = x5[3] + w27;
+  w28 = (-0.041324208306526625) * w0;
+  w29 = (-721.7069610250692) * w2;
+  w28 = w29 + w28;
+  w29 = 0.18770413345554 * w3;
+  w28 = w28 + w29;
+  w29 = 0.6107787617681718 * w4;
+  w28 = w28 + w29;
+  w29 = (-770.7727724545807) * w5;
+  w28 = w28 + w29;
+  w29 = (-0.2605217853459867) * w6;
+  w28 = w28 + w29;
+  w29 = (-9.621804828388695) * w7;
+  w28 = w28 + w29;
+  w29 = 0.0010036596962835196 * w8;
+  w28 = w28 + w29;
+  w29 = 0.004407959412132618 * w9;
+  w28 = w28 + w29;
+  w29 = 0.005106928530904074 * w10;
+  w28 = w28 + w29;
+  w29 = 81.87786238869477 * w11;
+  w28 = w28 + w29;
+  w29 = (-0.0009211060689130285) * w12;
+  w28 = w28 + w29;
+  w29 = 693.3973996708454 * w13;
+  w28 = w28 + w29;
+  w29 = 0.047293013120480655 * w14;
+  w28 = w28 + w29;
+  w29 = (-0.16206298366331748) * w15;
+  w28 = w28 + w29;
+  w29 = (-0.5781497207001707) * w16;
+  w28 = w28 + w29;
+  w29 = 1612.2095050142689 * w17;
+  w28 = w28 + w29;
+  w29 = 0.2558227567877538 * w18;
+  w28 = w28 + w29;
+  w29 = 4.12086714540685 * w19;
+  w28 = w28 + w29;
+  w29 = (-0.0002770712487543479) * w20;
+  w28 = w28 + w29;
+  w29 = (-0.0016266315174447204) * w21;
+  w28 = w28 + w29;
+  w29 = (-0.001488602557622036) * w22;
+  w28 = w28 + w29;
+  w29 = 9.7332361458919 * w23;
+  w28 = w28 + w29;
+  w29 = 0.00037159496478536937 * w24;
+  w28 = w28 + w29;
+  w28 = x5[4] + w28;
+  w0 = (-50.068010842953704) * w0;
+  w2 = (-2.47386894845289) * w2;
+  w0 = w2 + w0;
+  w2 = 169.3672706709479 * w3;
+  w0 = w0 + w2;
+  w2 = 611.5507284036505 * w4;
+  w0 = w0 + w2;
+  w2 = (-0.2648585387175221) * w5;
+  w0 = w0 + w2;
+  w2 = (-9016.27047555981) * w6;
+  w0 = w0 + w2;
+  w2 = (-0.00532426256879355) * w7;
+  w0 = w0 + w2;
+  w2 = 0.0012186957179512825 * w8;
+  w0 = w0 + w2;
+  w2 = 1.6688840131372 * w9;
+  w0 = w0 + w2;
+  w2 = 2.9581214978368275 * w10;
+  w0 = w0 + w2;
+  w2 = (-0.0012523132585960173) * w11;
+  w0 = w0 + w2;
+  w2 = 40.83585368243499 * w12;
+  w0 = w0 + w2;
+  w2 = 2.464444076898627 * w13;
+  w0 = w0 + w2;
+  w2 = 49.60170419463547 * w14;
+  w0 = w0 + w2;
+  w2 = (-162.1448665461696) * w15;
+  w0 = w0 + w2;
+  w2 = (-595.2692417142878) * w16;
+  w0 = w0 + w2;
+  w2 = 0.25708184220847297 * w17;
+  w0 = w0 + w2;
+  w2 = 9634.294880619085 * w18;
+  w0 = w0 + w2;
+  w2 = 0.004266810495799197 * w19;
+  w0 = w0 + w2;
+  w2 = 0.08378898289346014 * w20;
+  w0 = w0 + w2;
+  w2 = (-0.7312112022655616) * w21;
+  w0 = w0 + w2;
+  w2 = (-0.9772630980914147) * w22;
+  w0 = w0 + w2;
+  w2 = 0.00037201612004219447 * w23;
+  w0 = w0 + w2;
+  w2 = 23.1965463177024 * w24;
+  w0 = w0 + w2;
+  w0 = x5[5] + w0;
+  if (r0) {
+    r0[0] = w1;
+    r0[1] = w25;
+    r0[2] = w26;
+    r0[3] = w27;
+    r0[4] = w28;
+    r0[5] = w0;
+  }
+}
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_lqr_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, const ur5_elastic_real* x5, ur5_elastic_real* r0, ur5_elastic_real* w) {
+  ur5_elastic_feedforward_body(x1, x2, x3, x4, x5, w, w + 6, 0, w + 12);
+  ur5_elastic_controller_lqr_step1_body(x0, x1, x2, w, w + 6, w + 12, r0);
+}
+
+int ur5_elastic_controller_lqr(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  if (!w) return 1; /* the 18 reals of w that _work reports hold the values between the calls */
+  ur5_elastic_controller_lqr_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, arg[2] ? arg[2] : ur5_elastic_zeros, arg[3] ? arg[3] : ur5_elastic_zeros, arg[4] ? arg[4] : ur5_elastic_zeros, arg[5] ? arg[5] : ur5_elastic_zeros, res[0], w);
+  return 0;
+}
+
+int ur5_elastic_controller_lqr_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_LQR_SZ_WORK]) {
+  const ur5_elastic_real* arg[6];
+  ur5_elastic_real* res[1];
+  int i;
+  if (!work || !x || !q_d || !dq_d || !ddq_d || !q3_d || !q4_d || !tau) return UR5_ELASTIC_ERR_NULL_ARGUMENT;
+  if (!ur5_elastic_all_finite(x, 24)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(dq_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(ddq_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q3_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  if (!ur5_elastic_all_finite(q4_d, 6)) return UR5_ELASTIC_ERR_NONFINITE_INPUT;
+  arg[0] = x;
+  arg[1] = q_d;
+  arg[2] = dq_d;
+  arg[3] = ddq_d;
+  arg[4] = q3_d;
+  arg[5] = q4_d;
+  res[0] = work + 0;
+  ur5_elastic_controller_lqr(arg, res, 0, work + 6, 0);
+  if (!ur5_elastic_all_finite(work + 0, 6)) return UR5_ELASTIC_ERR_NONFINITE_OUTPUT;
+  for (i = 0; i < 6; ++i) tau[i] = work[0 + i];
+  return UR5_ELASTIC_OK;
+}
+
+int ur5_elastic_controller_lqr_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 18;
+  return 0;
+}
+
+ur5_elastic_int ur5_elastic_controller_lqr_n_in(void) { return 6; }
+
+ur5_elastic_int ur5_elastic_controller_lqr_n_out(void) { return 1; }
+
+const char* ur5_elastic_controller_lqr_name_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "x";
+    case 1: return "q_d";
+    case 2: return "dq_d";
+    case 3: return "ddq_d";
+    case 4: return "q3_d";
+    case 5: return "q4_d";
+    default: return 0;
+  }
+}
+
+const char* ur5_elastic_controller_lqr_name_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_in(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_lqr_sp_in0;
+    case 1: return ur5_elastic_controller_lqr_sp_in1;
+    case 2: return ur5_elastic_controller_lqr_sp_in2;
+    case 3: return ur5_elastic_controller_lqr_sp_in3;
+    case 4: return ur5_elastic_controller_lqr_sp_in4;
+    case 5: return ur5_elastic_controller_lqr_sp_in5;
+    default: return 0;
+  }
+}
+
+const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_out(ur5_elastic_int i) {
+  switch (i) {
+    case 0: return ur5_elastic_controller_lqr_sp_out0;
+    default: return 0;
+  }
+}
+#endif /* ur5_elastic_controller_lqr */

@@ -455,10 +455,10 @@ const ur5_elastic_int* ur5_elastic_dynamics_load_sparsity_out(ur5_elastic_int i)
 /* controller_feedforward_pd: u = sat(u_d + K_P (x_d - x) + K_D (dx_d - dx)) per motor channel (theta; k, s), x_d, dx_d, u_d = feedforward(jets)
  * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
  * outputs: tau[6]
- * operations: 2327
+ * operations: 2325
  * work: UR5_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_WORK = 24 reals (192 bytes, flat); calls ur5_elastic_feedforward_body, ur5_elastic_controller_feedforward_pd_step1_body, the values between them in w
  * stack: at most UR5_ELASTIC_CONTROLLER_FEEDFORWARD_PD_STACK_BOUND = 4696 bytes for the flat call, excluding libm
- * float: relative error 1.3e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 9.2e-08, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_ARG 6
 #define UR5_ELASTIC_CONTROLLER_FEEDFORWARD_PD_SZ_RES 1
@@ -479,10 +479,10 @@ const ur5_elastic_int* ur5_elastic_controller_feedforward_pd_sparsity_out(ur5_el
 /* controller_motor_pd: u = sat(u_bar + K_P (x_bar - x) - K_D dx) per motor channel, x_bar, u_bar the feedforward at rest at the set point (theta_bar = q_d + K^-1 g(q_d), tau_bar = g(q_d))
  * inputs: x[24], q_d[6]
  * outputs: tau[6]
- * operations: 118
+ * operations: 116
  * work: UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 48 reals (384 bytes, flat); calls ur5_elastic_controller_motor_pd_step0_body, ur5_elastic_feedforward_body, ur5_elastic_controller_motor_pd_step2_body, the values between them in w
  * stack: at most UR5_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 4632 bytes for the flat call, excluding libm
- * float: relative error 6.5e-08, 7.2 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ * float: relative error 8.9e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_ARG 2
 #define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_RES 1
@@ -499,6 +499,30 @@ const char* ur5_elastic_controller_motor_pd_name_in(ur5_elastic_int i);
 const char* ur5_elastic_controller_motor_pd_name_out(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_motor_pd_sparsity_in(ur5_elastic_int i);
 const ur5_elastic_int* ur5_elastic_controller_motor_pd_sparsity_out(ur5_elastic_int i);
+
+/* controller_lqr: u = sat(u_d + K (x_d - x)), x_d, u_d = feedforward(jets), K = dlqr of the ZOH linearization at rest at home, Q = diag(1/x_scale^2), R = diag(1/u_scale^2)
+ * inputs: x[24], q_d[6], dq_d[6], ddq_d[6], q3_d[6], q4_d[6]
+ * outputs: tau[6]
+ * operations: 2753
+ * work: UR5_ELASTIC_CONTROLLER_LQR_SZ_WORK = 24 reals (192 bytes, flat); calls ur5_elastic_feedforward_body, ur5_elastic_controller_lqr_step1_body, the values between them in w
+ * stack: at most UR5_ELASTIC_CONTROLLER_LQR_STACK_BOUND = 4696 bytes for the flat call, excluding libm
+ * float: relative error 2.2e-06, 5.7 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
+ */
+#define UR5_ELASTIC_CONTROLLER_LQR_SZ_ARG 6
+#define UR5_ELASTIC_CONTROLLER_LQR_SZ_RES 1
+#define UR5_ELASTIC_CONTROLLER_LQR_SZ_IW 0
+#define UR5_ELASTIC_CONTROLLER_LQR_SZ_W 18
+#define UR5_ELASTIC_CONTROLLER_LQR_SZ_WORK 24
+#define UR5_ELASTIC_CONTROLLER_LQR_STACK_BOUND 4696
+int ur5_elastic_controller_lqr(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
+int ur5_elastic_controller_lqr_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], const ur5_elastic_real dq_d[6], const ur5_elastic_real ddq_d[6], const ur5_elastic_real q3_d[6], const ur5_elastic_real q4_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_LQR_SZ_WORK]);
+int ur5_elastic_controller_lqr_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);
+ur5_elastic_int ur5_elastic_controller_lqr_n_in(void);
+ur5_elastic_int ur5_elastic_controller_lqr_n_out(void);
+const char* ur5_elastic_controller_lqr_name_in(ur5_elastic_int i);
+const char* ur5_elastic_controller_lqr_name_out(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_in(ur5_elastic_int i);
+const ur5_elastic_int* ur5_elastic_controller_lqr_sparsity_out(ur5_elastic_int i);
 
 #ifdef __cplusplus
 }

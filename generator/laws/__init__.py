@@ -18,10 +18,11 @@ from ..families.samples import check_finite
 from ..spec.schema import ModelSpec
 from .gains import pd_gains
 from .law import Law
+from .lqr import SCALES, lqr_gain, lqr_law
 from .motor_side import motor_side
 from .pd import pd_law
 
-KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation"}
+KINDS = {"feedforward_pd": "tracking", "motor_pd": "regulation", "lqr": "tracking"}
 
 
 def _uses(law: str, side) -> tuple[str, ...]:
@@ -42,8 +43,16 @@ def with_laws(model: BuiltModel) -> BuiltModel:
         if isinstance(side, str):
             raise UserError(f"the law {declared.name} does not apply to {model.spec.name}: {side}", declared.location,
                             "Leave it out of control.laws.")
-        gains, rules = pd_gains(model, side, declared)
-        functions.append(pd_law(model, side, declared.name, dict(gains)))
+        if declared.name == "lqr":
+            k, scales = lqr_gain(model, side, declared)
+            gains = (("K", tuple(tuple(float(v) for v in row) for row in k)),) + tuple(
+                (key, tuple(float(v) for v in values)) for key, values in scales.items())
+            rules = (("K", "dlqr of the ZOH linearization at rest at home"),) + tuple(
+                (key, "given" if declared.gain(key) else f"default {SCALES[key]:g}") for key in scales)
+            functions.append(lqr_law(model, side, k))
+        else:
+            gains, rules = pd_gains(model, side, declared)
+            functions.append(pd_law(model, side, declared.name, dict(gains)))
         laws.append(Law(declared.name, functions[-1].name, KINDS[declared.name], _uses(declared.name, side), gains,
                         rules))
     check_finite(dataclasses.replace(model, functions=tuple(functions)))

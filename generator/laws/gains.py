@@ -8,9 +8,11 @@ of the model's dynamics at rest at the home position (q = 0 clipped into the ran
 centre of its range, the runtime parameters at their defaults): the reflected motor inertia B_i for θ
 (rotors included), M_ii(q_home) on a rigid arm, 1/γ_i for a stiffness servo k̈ = β + γ τ_k.
 
-The first channel (θ; p; q) takes `kp`, `kd` as given, else K_P = I ω², K_D = 2 ζ I ω with ω and ζ
-given (`omega`, `zeta`) or the defaults: ω = 2π f_rate / RATE_SAMPLES (ω T = 2π/RATE_SAMPLES rad per
-sample; without a rate CONTINUOUS_FACTOR × the tracking poles' magnitude) and ζ = DEFAULT_ZETA.
+The first channel (θ; p; q) takes `kp`, `kd` as given. Where it acts through a spring K onto a link of
+inertia m = M_ii (θ, p) the default is rule R1 (`_stiff_joint`): K_P = K, K_D = min(1.86 √(K max(m, I)),
+I / (2T)). Otherwise (a rigid arm's q), or when `omega` or `zeta` is given: K_P = I ω², K_D = 2 ζ I ω
+with ω, ζ given or the defaults ω = 2π f_rate / RATE_SAMPLES (ω T = 2π/RATE_SAMPLES rad per sample;
+without a rate CONTINUOUS_FACTOR × the tracking poles' magnitude) and ζ = DEFAULT_ZETA.
 A stiffness channel (k; s) takes `kp_k`, `kd_k` (`kp_s`, `kd_s`) as given, else places the declared
 `control.stiffness_tracking` poles on its inertia: K_P = I P_0, K_D = I P_1.
 """
@@ -18,6 +20,7 @@ A stiffness channel (k; s) takes `kp_k`, `kd_k` (`kp_s`, `kd_s`) as given, else 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -48,9 +51,9 @@ def _rest_values(model: BuiltModel, side: MotorSide) -> dict[str, np.ndarray]:
     return values | {LOAD_INPUT: np.zeros(spec.n), PARAMS: np.array(model.parameter_defaults)}
 
 
-def channel_inertias(model: BuiltModel, side: MotorSide) -> list[np.ndarray]:
-    """I_c per channel: diag((∂ẍ_c/∂u_c)⁻¹) of `dynamics` at the rest state of `_rest_values`, u its
-    static input."""
+def rest_point(model: BuiltModel, side: MotorSide) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(x0, u0, values): the model at rest at home (`_rest_values`: the reference's jets there, its outputs,
+    p) with the static input u0 that holds it."""
     values = _rest_values(model, side)
     reference = side.reference.function
     out = reference.call([ca.DM(values[name]) for name in side.arguments])
@@ -62,14 +65,44 @@ def channel_inertias(model: BuiltModel, side: MotorSide) -> list[np.ndarray]:
     for c in side.channels:
         x0[c.position:c.position + c.size] = values[c.reference]
         u0[c.output:c.output + c.size] = values[c.nominal]
+    return x0, u0, values
+
+
+def linearization(model: BuiltModel, side: MotorSide) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) = (∂f/∂x, ∂f/∂u) of `dynamics` at `rest_point`."""
+    x0, u0, values = rest_point(model, side)
+    dynamics = model.function("dynamics")
     x, u = ca.SX.sym("x", x0.size), ca.SX.sym("u", u0.size)
     dx = dynamics(x, u, *([ca.DM(values[PARAMS])] if dynamics.n_in() == 3 else []))
-    inertias = []
-    for c in side.channels:
-        rows, columns = slice(c.rate, c.rate + c.size), slice(c.output, c.output + c.size)
-        gain = np.array(ca.Function("gain", [x, u], [ca.jacobian(dx[rows], u[columns])])(x0, u0))
-        inertias.append(np.diag(np.linalg.inv(gain)))
-    return inertias
+    jacobians = ca.Function("jacobians", [x, u], [ca.jacobian(dx, x), ca.jacobian(dx, u)])
+    return tuple(np.array(j) for j in jacobians(x0, u0))
+
+
+@dataclass(frozen=True)
+class TwoMass:
+    """Per joint the two-mass model of a channel at `rest_point`: its inertia I (the reflected motor inertia
+    B; M_ii on a rigid arm's q), the spring K it acts through (−I ∂ẍ_c/∂x_c; 0 on a rigid arm and for a
+    stiffness channel) and the link inertia m = M_ii (diag of K (∂q̈/∂x_c)⁻¹; I where K is 0)."""
+
+    inertia: np.ndarray
+    spring: np.ndarray
+    link: np.ndarray
+
+
+def two_mass(model: BuiltModel, side: MotorSide) -> list[TwoMass]:
+    a, b = linearization(model, side)
+    n, out = model.spec.n, []
+    for k, c in enumerate(side.channels):
+        rows, columns = slice(c.rate, c.rate + c.size), slice(c.position, c.position + c.size)
+        inertia = np.diag(np.linalg.inv(b[rows, c.output:c.output + c.size]))
+        if c.name == "q" or k:  # a rigid arm's q, a stiffness's channel: no spring between it and the link
+            out.append(TwoMass(inertia, np.zeros(c.size), inertia))
+            continue
+        spring = -inertia * np.diag(a[rows, columns])
+        coupling = a[n:2 * n, columns]  # ∂q̈/∂x_c = M⁻¹ K (a channel over all n joints)
+        link = np.diag(np.linalg.inv(coupling) * spring[None, :]) if coupling.shape == (c.size, c.size) else inertia
+        out.append(TwoMass(inertia, spring, link))
+    return out
 
 
 def default_omega(model: BuiltModel) -> tuple[float, str]:
@@ -82,7 +115,28 @@ def default_omega(model: BuiltModel) -> tuple[float, str]:
     return CONTINUOUS_FACTOR * fastest, f"omega = {CONTINUOUS_FACTOR:g} x the tracking poles' magnitude"
 
 
-def _first(model: BuiltModel, name: str, inertia: np.ndarray, given: dict) -> tuple[list, list]:
+def _stiff_joint(model: BuiltModel, name: str, joint: TwoMass, given: dict) -> tuple[list, list]:
+    """Rule R1 of a channel acting through a spring K onto a link m (measured on the Panda, the UR5 and the
+    planar arm under ±20 % mass, ±10 % stiffness and motor inertia): K_P = K (the link's static compliance
+    2/K: the error from a gravity mismatch Δg is 2 Δg / K), K_D = min(1.86 √(K max(m, B)), B / (2T)),
+    close to the damping that makes the slowest pole of the two-mass loop decay fastest at K_P = K, and
+    within what the zero-order hold carries. Tomei's condition at K_P = K: min K > 2.618 max ‖∂g/∂q‖."""
+    damping = 1.86 * np.sqrt(joint.spring * np.maximum(joint.link, joint.inertia))
+    rate = model.spec.control_rate
+    cap = f", at most B/(2T) = {0.5 * rate:g} B" if rate is not None else ""
+    if rate is not None:
+        damping = np.minimum(damping, 0.5 * joint.inertia * rate)
+    return ([("kp", given.get("kp") or tuple(float(v) for v in joint.spring)),
+             ("kd", given.get("kd") or tuple(float(v) for v in damping))],
+            [("kp", "given" if "kp" in given else "K_P = K (the spring the motor acts through)"),
+             ("kd", "given" if "kd" in given else f"K_D = 1.86 sqrt(K max(M_ii, B)){cap} ({INERTIA[name]})")])
+
+
+def _first(model: BuiltModel, name: str, joint: TwoMass, given: dict) -> tuple[list, list]:
+    """The first channel: R1 through a spring (`_stiff_joint`) unless ω or ζ are given; else ω, ζ."""
+    if name != "q" and "omega" not in given and "zeta" not in given and np.all(joint.spring > 0):
+        return _stiff_joint(model, name, joint, given)
+    inertia = joint.inertia
     if "omega" in given:
         omega, omega_rule = np.array(given["omega"]), "omega given"
     else:
@@ -118,9 +172,10 @@ def pd_gains(model: BuiltModel, side: MotorSide, declared: LawDeclaration
             raise UserError(f"{declared.name}'s gain {key}: {model.spec.name} has no stiffness channel '{channel}' "
                             f"(its channels: {', '.join(names)})", declared.location)
     gains, rules = [], []
-    for k, (channel, inertia) in enumerate(zip(side.channels, channel_inertias(model, side))):
+    for k, (channel, joint) in enumerate(zip(side.channels, two_mass(model, side))):
         # (a second channel is a stiffness's: its family requires control.stiffness_tracking)
-        part = _first(model, channel.name, inertia, given) if k == 0 else _stiffness(model, channel.name, inertia, given)
+        part = _first(model, channel.name, joint, given) if k == 0 else \
+            _stiffness(model, channel.name, joint.inertia, given)
         gains += part[0]
         rules += part[1]
     return tuple(gains), tuple(rules)

@@ -43,7 +43,7 @@ def _pd_step(model: BuiltModel, side: MotorSide, gains: dict, values: tuple[str,
     return Step(ca.Function("motor_pd_term", inputs, [u], {"cse": True}), ("x",) + values, (side.input_name,))
 
 
-def _reference_guards(reference: GeneratedFunction, arguments: tuple[str, ...]):
+def reference_guards(reference: GeneratedFunction, arguments: tuple[str, ...]):
     """The composed law's domain conditions: its reference's, at the values it is called with."""
     def guards(values: dict) -> list:
         if reference.guard is None:
@@ -78,4 +78,4 @@ def pd_law(model: BuiltModel, side: MotorSide, law: str, gains: dict) -> Generat
     values = tuple(rest.get(name, name) for c in side.channels for name in (c.reference, c.reference_rate, c.nominal))
     steps.append(_pd_step(model, side, gains, values))
     return compose(f"controller_{law}", inputs, steps, [side.input_name], EQUATIONS[law],
-                   _reference_guards(reference, arguments))
+                   reference_guards(reference, arguments))

@@ -29,7 +29,8 @@ OWN_LAW = {"rigid": "computed_torque", "elastic": "feedback_linearization", "vsa
            "antagonistic": "feedback_linearization", "mixed": "feedback_linearization"}
 # the laws a model may declare beyond its own, each with the gain keys it takes
 PD_GAINS = ("kp", "kd", "omega", "zeta", "kp_k", "kd_k", "kp_s", "kd_s")  # _k, _s: a vsa's k, an antagonistic s
-EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS}
+LQR_SCALES = ("q_scale", "dq_scale", "motor_scale", "dmotor_scale", "u_scale")  # Bryson's x̄, ū
+EXTRA_LAWS = {"feedforward_pd": PD_GAINS, "motor_pd": PD_GAINS, "lqr": LQR_SCALES}
 MAX_GAIN = 1e9  # a gain beyond this is a unit error (N m/rad): the Panda's springs are 6e3
 MAX_OMEGA = 1e5  # rad/s: a motor loop faster than 16 kHz cannot be sampled by any firmware rate vsagen takes
 
@@ -57,7 +58,7 @@ def _numbers(node: Node, n: int, key: str, bound: float) -> tuple[float, ...]:
 
 def _gains(law: str, node: Node, n: int) -> tuple[tuple[str, tuple[float, ...]], ...]:
     fields = node.mapping(EXTRA_LAWS[law])
-    if ("kp" in fields or "kd" in fields) and ("omega" in fields or "zeta" in fields):
+    if ("kp" in fields or "kd" in fields) and ("omega" in fields or "zeta" in fields):  # (PD laws)
         raise node.error(f"give {law}'s kp and kd, or its omega and zeta, not both")
     bounds = {"omega": MAX_OMEGA, "zeta": 10.0}
     return tuple((key, _numbers(item, n, key, bounds.get(key, MAX_GAIN))) for key, item in fields.items())

@@ -70,7 +70,11 @@ def _laws(model: BuiltModel) -> list[str]:
     for law in model.laws:
         lines.append(f"  {law.name} ({law.kind}): {law.function}, from {'; '.join(law.uses)}")
         for key, values in law.gains:
-            lines.append(f"    {key} = [{', '.join(f'{v:.4g}' for v in values)}]  ({dict(law.rules)[key]})")
+            if values and isinstance(values[0], tuple):  # a matrix: its shape and largest entry
+                shown = f"{len(values)} x {len(values[0])} matrix, max |entry| {max(abs(v) for row in values for v in row):.4g}"
+            else:
+                shown = f"[{', '.join(f'{v:.4g}' for v in values)}]"
+            lines.append(f"    {key} = {shown}  ({dict(law.rules)[key]})")
     return lines
 
 

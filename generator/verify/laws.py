@@ -2,6 +2,7 @@
 channel c of the motor side (θ; k or s beside it):
 
     feedforward_pd at x_d + δ:  u_c = sat(u_c,d − K_P,c δx_c − K_D,c δẋ_c),  x_d the feedforward's state
+    lqr at x_d + δ:             u = sat(u_d − K δx)
     motor_pd at x̄ + δ:          u_c = sat(ū_c,d − K_P,c δx_c − K_D,c δẋ_c),  x̄ its static solution
     motor_pd's equilibrium:     dynamics(x̄, ū_d) = 0
 
@@ -47,13 +48,14 @@ def _point(model: BuiltModel, side: MotorSide, sampler: Sampler, regulation: boo
 
 
 def _expected(model: BuiltModel, side: MotorSide, gains: dict, u_d: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """sat(u_d − K_P δx − K_D δẋ) per channel."""
-    u = u_d.copy()
+    """sat(u_d − K δx) (lqr, its matrix K) or sat(u_d − K_P δx − K_D δẋ) per channel (the PD laws)."""
+    u = u_d - gains["K"] @ delta if "K" in gains else u_d.copy()
     for k, c in enumerate(side.channels):
-        suffix = f"_{c.name}" if k else ""
         rows = slice(c.output, c.output + c.size)
-        u[rows] -= gains[f"kp{suffix}"] * delta[c.position:c.position + c.size]
-        u[rows] += -gains[f"kd{suffix}"] * delta[c.rate:c.rate + c.size]
+        if "K" not in gains:
+            suffix = f"_{c.name}" if k else ""
+            u[rows] -= gains[f"kp{suffix}"] * delta[c.position:c.position + c.size]
+            u[rows] += -gains[f"kd{suffix}"] * delta[c.rate:c.rate + c.size]
         bound = torque_bound(model.spec, c.block)
         if bound is not None:
             u[rows] = np.clip(u[rows], -np.array(bound), np.array(bound))
@@ -73,6 +75,7 @@ def laws(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> lis
             values, p, x_d, u_d = _point(model, side, sampler, regulation, call)
             delta = np.zeros_like(x_d)
             if k % 2:
+                delta[:2 * model.spec.n] = 0.01 * sampler.rng.standard_normal(2 * model.spec.n)
                 for c in side.channels:  # (a rigid arm's channel is q, q̇ itself)
                     delta[c.position:c.position + c.size] = 0.01 * sampler.rng.standard_normal(c.size)
                     delta[c.rate:c.rate + c.size] = 0.1 * sampler.rng.standard_normal(c.size)
@@ -83,8 +86,8 @@ def laws(lib: Library, model: BuiltModel, sampler: Sampler, samples: int) -> lis
                     call("dynamics", x_d, u_d, p=p)[0]
                 equilibrium.append(relative_error(dx, np.zeros_like(dx), u_d))
         point = "the static solution x_bar" if regulation else "the feedforward's x_d"
-        results.append(measured(f"{law.function} at {point} + delta = sat(u_d - K_P delta - K_D d(delta)/dt) per "
-                                "channel", worst(identity), IDENTITY_TOLERANCE))
+        rule = "sat(u_d - K delta)" if law.name == "lqr" else "sat(u_d - K_P delta - K_D d(delta)/dt) per channel"
+        results.append(measured(f"{law.function} at {point} + delta = {rule}", worst(identity), IDENTITY_TOLERANCE))
         if regulation:
             results.append(measured(f"{law.function}'s equilibrium: dynamics(x_bar, u_bar) = 0", worst(equilibrium),
                                     IDENTITY_TOLERANCE))
