@@ -19804,8 +19804,8 @@ const panda_elastic_int* panda_elastic_linearizing_control_sparsity_out(panda_el
 #endif /* panda_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
+#if !defined(PANDA_ELASTIC_SELECT) || defined(PANDA_ELASTIC_WITH_FEEDFORWARD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_ELASTIC_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_lqr */
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_feedforward_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, const panda_elastic_real* x4, panda_elastic_real* r0, panda_elastic_real* r1, panda_elastic_real* r2, panda_elastic_real* r3) {
   panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   panda_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -30061,7 +30061,7 @@ static const panda_elastic_int panda_elastic_controller_motor_pd_sp_in0[3] = {28
 static const panda_elastic_int panda_elastic_controller_motor_pd_sp_in1[3] = {7, 1, 1};
 static const panda_elastic_int panda_elastic_controller_motor_pd_sp_out0[3] = {7, 1, 1};
 
-/* controller_motor_pd is composed of calls: panda_elastic_controller_motor_pd_step0_body, panda_elastic_feedforward_body, panda_elastic_controller_motor_pd_step2_body */
+/* controller_motor_pd is composed of calls: panda_elastic_controller_motor_pd_step0_body, panda_elastic_controller_motor_pd_step1_body, panda_elastic_controller_motor_pd_step2_body */
 
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step0_body(panda_elastic_real* r0, panda_elastic_real* r1, panda_elastic_real* r2, panda_elastic_real* r3) {
   r0[0] = 0.0;
@@ -30092,6 +30092,155 @@ static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step0_bo
   r3[4] = 0.0;
   r3[5] = 0.0;
   r3[6] = 0.0;
+}
+
+static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step1_body(const panda_elastic_real* x0, panda_elastic_real* r0, panda_elastic_real* r1, panda_elastic_real* r2, panda_elastic_real* r3) {
+  panda_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_elastic_real w16, w17, w18, w19, w20;
+  r0[0] = x0[0];
+  w0 = cos(x0[6]);
+  w1 = 0.002034439958661796 * w0;
+  w2 = sin(x0[6]);
+  w3 = 0.002573605371338201 * w2;
+  w1 = w3 + w1;
+  w1 = (-0.017527158935000002) + w1;
+  w1 = 0.05034347249 - w1;
+  w3 = cos(x0[4]);
+  w4 = w3 * w1;
+  w5 = 0.002034439958661796 * w2;
+  w6 = 0.002573605371338201 * w0;
+  w5 = w6 - w5;
+  w5 = 0.10024161669500001 + w5;
+  w5 = w5 + 0.13160593599999998;
+  w6 = cos(x0[5]);
+  w7 = w6 * w5;
+  w8 = sin(x0[5]);
+  w9 = (-0.173804705569) * w8;
+  w7 = w7 - w9;
+  w7 = (-0.014653732538) + w7;
+  w9 = sin(x0[4]);
+  w10 = w9 * w7;
+  w4 = w10 + w4;
+  w4 = 0.09850206933 - w4;
+  w4 = 0.126729164208 - w4;
+  w10 = sin(x0[2]);
+  w11 = w10 * w4;
+  w12 = w9 * w1;
+  w13 = w3 * w7;
+  w12 = w13 - w12;
+  w12 = (-0.19076837715) + w12;
+  w12 = w12 + (-0.36201189750000007);
+  w13 = cos(x0[3]);
+  w14 = w13 * w12;
+  w15 = w8 * w5;
+  w16 = (-0.173804705569) * w6;
+  w15 = w15 + w16;
+  w15 = (-0.047121686402) + w15;
+  w15 = 0.374644408005 + w15;
+  w15 = w15 + 1.6850008320000003;
+  w16 = sin(x0[3]);
+  w17 = w16 * w15;
+  w14 = w14 - w17;
+  w14 = 0.088844724872 + w14;
+  w14 = w14 + 0.6580132350000001;
+  w17 = cos(x0[2]);
+  w18 = w17 * w14;
+  w11 = w18 - w11;
+  w11 = (-0.002031994566) + w11;
+  w18 = cos(x0[1]);
+  w18 = 9.81 * w18;
+  w11 = w11 * w18;
+  w19 = w16 * w12;
+  w20 = w13 * w15;
+  w19 = w19 + w20;
+  w19 = (-0.214708623208) + w19;
+  w19 = (-0.018579714719999998) - w19;
+  w19 = w19 + (-3.5406289520000005);
+  w20 = sin(x0[1]);
+  w20 = 9.81 * w20;
+  w19 = w19 * w20;
+  w11 = w19 - w11;
+  w19 = w11 / 6000.0;
+  w19 = x0[1] + w19;
+  r0[1] = w19;
+  w17 = w17 * w20;
+  w4 = w4 * w17;
+  w10 = w10 * w20;
+  w14 = w14 * w10;
+  w4 = w14 + w4;
+  w14 = w4 / 5000.0;
+  w14 = x0[2] + w14;
+  r0[2] = w14;
+  w14 = w13 * w18;
+  w19 = w16 * w17;
+  w14 = w19 + w14;
+  w12 = w12 * w14;
+  w13 = w13 * w17;
+  w16 = w16 * w18;
+  w13 = w16 - w13;
+  w15 = w15 * w13;
+  w12 = w12 - w15;
+  w15 = w12 / 5000.0;
+  w15 = x0[3] + w15;
+  r0[3] = w15;
+  w15 = w3 * w13;
+  w16 = w9 * w10;
+  w15 = w15 + w16;
+  w1 = w1 * w15;
+  w9 = w9 * w13;
+  w3 = w3 * w10;
+  w3 = w3 - w9;
+  w7 = w7 * w3;
+  w1 = w7 - w1;
+  w7 = w1 / 2500.0;
+  w7 = x0[4] + w7;
+  r0[4] = w7;
+  w7 = w8 * w14;
+  w9 = w6 * w15;
+  w7 = w9 + w7;
+  w9 = (-0.173804705569) * w7;
+  w8 = w8 * w15;
+  w6 = w6 * w14;
+  w6 = w6 - w8;
+  w5 = w5 * w6;
+  w5 = w5 - w9;
+  w6 = w5 / 2500.0;
+  w6 = x0[5] + w6;
+  r0[5] = w6;
+  w6 = w0 * w7;
+  w8 = w2 * w3;
+  w6 = w6 - w8;
+  w6 = 0.002034439958661796 * w6;
+  w2 = w2 * w7;
+  w0 = w0 * w3;
+  w0 = w2 + w0;
+  w0 = 0.002573605371338201 * w0;
+  w0 = w0 + w6;
+  w2 = w0 / 2500.0;
+  w2 = x0[6] - w2;
+  r0[6] = w2;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r1[4] = 0.0;
+  r1[5] = 0.0;
+  r1[6] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r2[2] = 0.0;
+  r2[3] = 0.0;
+  r2[4] = 0.0;
+  r2[5] = 0.0;
+  r2[6] = 0.0;
+  r3[0] = 0.0;
+  r3[1] = w11;
+  r3[2] = w4;
+  r3[3] = w12;
+  r3[4] = w1;
+  r3[5] = w5;
+  w0 = -w0;
+  r3[6] = w0;
 }
 
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step2_body(const panda_elastic_real* x0, const panda_elastic_real* x1, const panda_elastic_real* x2, const panda_elastic_real* x3, panda_elastic_real* r0) {
@@ -30151,13 +30300,13 @@ static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_step2_bo
 
 static PANDA_ELASTIC_OUT_OF_LINE void panda_elastic_controller_motor_pd_body(const panda_elastic_real* x0, const panda_elastic_real* x1, panda_elastic_real* r0, panda_elastic_real* w) {
   panda_elastic_controller_motor_pd_step0_body(w, w + 7, w + 14, w + 21);
-  panda_elastic_feedforward_body(x1, w, w + 7, w + 14, w + 21, w + 28, w + 35, 0, w + 42);
-  panda_elastic_controller_motor_pd_step2_body(x0, w + 28, w + 35, w + 42, r0);
+  panda_elastic_controller_motor_pd_step1_body(x1, w + 28, w + 35, w + 42, w + 49);
+  panda_elastic_controller_motor_pd_step2_body(x0, w + 28, w + 35, w + 49, r0);
 }
 
 int panda_elastic_controller_motor_pd(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  if (!w) return 1; /* the 49 reals of w that _work reports hold the values between the calls */
+  if (!w) return 1; /* the 56 reals of w that _work reports hold the values between the calls */
   panda_elastic_controller_motor_pd_body(arg[0] ? arg[0] : panda_elastic_zeros, arg[1] ? arg[1] : panda_elastic_zeros, res[0], w);
   return 0;
 }
@@ -30182,7 +30331,7 @@ int panda_elastic_controller_motor_pd_work(panda_elastic_int* sz_arg, panda_elas
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 49;
+  if (sz_w) *sz_w = 56;
   return 0;
 }
 

@@ -480,16 +480,16 @@ const panda_elastic_int* panda_elastic_controller_feedforward_pd_sparsity_out(pa
  * inputs: x[28], q_d[7]
  * outputs: tau[7]
  * operations: 207
- * work: PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 56 reals (448 bytes, flat); calls panda_elastic_controller_motor_pd_step0_body, panda_elastic_feedforward_body, panda_elastic_controller_motor_pd_step2_body, the values between them in w
- * stack: at most PANDA_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 5528 bytes for the flat call, excluding libm
+ * work: PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 63 reals (504 bytes, flat); calls panda_elastic_controller_motor_pd_step0_body, panda_elastic_controller_motor_pd_step1_body, panda_elastic_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PANDA_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 1408 bytes for the flat call, excluding libm
  * float: relative error 1.1e-07, 7.0 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_ARG 2
 #define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_RES 1
 #define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_IW 0
-#define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_W 49
-#define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK 56
-#define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND 5528
+#define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_W 56
+#define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK 63
+#define PANDA_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND 1408
 int panda_elastic_controller_motor_pd(const panda_elastic_real** arg, panda_elastic_real** res, panda_elastic_int* iw, panda_elastic_real* w, int mem);
 int panda_elastic_controller_motor_pd_flat(const panda_elastic_real x[28], const panda_elastic_real q_d[7], panda_elastic_real tau[7], panda_elastic_real work[PANDA_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK]);
 int panda_elastic_controller_motor_pd_work(panda_elastic_int* sz_arg, panda_elastic_int* sz_res, panda_elastic_int* sz_iw, panda_elastic_int* sz_w);

@@ -20501,8 +20501,8 @@ const panda_vsa_int* panda_vsa_linearizing_control_sparsity_out(panda_vsa_int i)
 #endif /* panda_vsa_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + w / k_d, w = M(q_d) ddq_d + N; tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d); u_k_d = ddk_d */
-#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_VSA_WITH_CONTROLLER_MOTOR_PD) || defined(PANDA_VSA_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
+#if !defined(PANDA_VSA_SELECT) || defined(PANDA_VSA_WITH_FEEDFORWARD) || defined(PANDA_VSA_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PANDA_VSA_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_lqr */
 static PANDA_VSA_OUT_OF_LINE void panda_vsa_feedforward_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, const panda_vsa_real* x7, panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* r2, panda_vsa_real* r3) {
   panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   panda_vsa_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -31386,7 +31386,7 @@ static const panda_vsa_int panda_vsa_controller_motor_pd_sp_in1[3] = {7, 1, 1};
 static const panda_vsa_int panda_vsa_controller_motor_pd_sp_in2[3] = {7, 1, 1};
 static const panda_vsa_int panda_vsa_controller_motor_pd_sp_out0[3] = {14, 1, 1};
 
-/* controller_motor_pd is composed of calls: panda_vsa_controller_motor_pd_step0_body, panda_vsa_feedforward_body, panda_vsa_controller_motor_pd_step2_body */
+/* controller_motor_pd is composed of calls: panda_vsa_controller_motor_pd_step0_body, panda_vsa_controller_motor_pd_step1_body, panda_vsa_controller_motor_pd_step2_body */
 
 static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_step0_body(panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* r2, panda_vsa_real* r3, panda_vsa_real* r4, panda_vsa_real* r5) {
   r0[0] = 0.0;
@@ -31431,6 +31431,155 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_step0_body(panda
   r5[4] = 0.0;
   r5[5] = 0.0;
   r5[6] = 0.0;
+}
+
+static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_step1_body(const panda_vsa_real* x0, const panda_vsa_real* x1, panda_vsa_real* r0, panda_vsa_real* r1, panda_vsa_real* r2, panda_vsa_real* r3) {
+  panda_vsa_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
+  panda_vsa_real w16, w17, w18, w19, w20;
+  r0[0] = x0[0];
+  w0 = cos(x0[6]);
+  w1 = 0.002034439958661796 * w0;
+  w2 = sin(x0[6]);
+  w3 = 0.002573605371338201 * w2;
+  w1 = w3 + w1;
+  w1 = (-0.017527158935000002) + w1;
+  w1 = 0.05034347249 - w1;
+  w3 = cos(x0[4]);
+  w4 = w3 * w1;
+  w5 = 0.002034439958661796 * w2;
+  w6 = 0.002573605371338201 * w0;
+  w5 = w6 - w5;
+  w5 = 0.10024161669500001 + w5;
+  w5 = w5 + 0.13160593599999998;
+  w6 = cos(x0[5]);
+  w7 = w6 * w5;
+  w8 = sin(x0[5]);
+  w9 = (-0.173804705569) * w8;
+  w7 = w7 - w9;
+  w7 = (-0.014653732538) + w7;
+  w9 = sin(x0[4]);
+  w10 = w9 * w7;
+  w4 = w10 + w4;
+  w4 = 0.09850206933 - w4;
+  w4 = 0.126729164208 - w4;
+  w10 = sin(x0[2]);
+  w11 = w10 * w4;
+  w12 = w9 * w1;
+  w13 = w3 * w7;
+  w12 = w13 - w12;
+  w12 = (-0.19076837715) + w12;
+  w12 = w12 + (-0.36201189750000007);
+  w13 = cos(x0[3]);
+  w14 = w13 * w12;
+  w15 = w8 * w5;
+  w16 = (-0.173804705569) * w6;
+  w15 = w15 + w16;
+  w15 = (-0.047121686402) + w15;
+  w15 = 0.374644408005 + w15;
+  w15 = w15 + 1.6850008320000003;
+  w16 = sin(x0[3]);
+  w17 = w16 * w15;
+  w14 = w14 - w17;
+  w14 = 0.088844724872 + w14;
+  w14 = w14 + 0.6580132350000001;
+  w17 = cos(x0[2]);
+  w18 = w17 * w14;
+  w11 = w18 - w11;
+  w11 = (-0.002031994566) + w11;
+  w18 = cos(x0[1]);
+  w18 = 9.81 * w18;
+  w11 = w11 * w18;
+  w19 = w16 * w12;
+  w20 = w13 * w15;
+  w19 = w19 + w20;
+  w19 = (-0.214708623208) + w19;
+  w19 = (-0.018579714719999998) - w19;
+  w19 = w19 + (-3.5406289520000005);
+  w20 = sin(x0[1]);
+  w20 = 9.81 * w20;
+  w19 = w19 * w20;
+  w11 = w19 - w11;
+  w19 = w11 / x1[1];
+  w19 = x0[1] + w19;
+  r0[1] = w19;
+  w17 = w17 * w20;
+  w4 = w4 * w17;
+  w10 = w10 * w20;
+  w14 = w14 * w10;
+  w4 = w14 + w4;
+  w14 = w4 / x1[2];
+  w14 = x0[2] + w14;
+  r0[2] = w14;
+  w14 = w13 * w18;
+  w19 = w16 * w17;
+  w14 = w19 + w14;
+  w12 = w12 * w14;
+  w13 = w13 * w17;
+  w16 = w16 * w18;
+  w13 = w16 - w13;
+  w15 = w15 * w13;
+  w12 = w12 - w15;
+  w15 = w12 / x1[3];
+  w15 = x0[3] + w15;
+  r0[3] = w15;
+  w15 = w3 * w13;
+  w16 = w9 * w10;
+  w15 = w15 + w16;
+  w1 = w1 * w15;
+  w9 = w9 * w13;
+  w3 = w3 * w10;
+  w3 = w3 - w9;
+  w7 = w7 * w3;
+  w1 = w7 - w1;
+  w7 = w1 / x1[4];
+  w7 = x0[4] + w7;
+  r0[4] = w7;
+  w7 = w8 * w14;
+  w9 = w6 * w15;
+  w7 = w9 + w7;
+  w9 = (-0.173804705569) * w7;
+  w8 = w8 * w15;
+  w6 = w6 * w14;
+  w6 = w6 - w8;
+  w5 = w5 * w6;
+  w5 = w5 - w9;
+  w6 = w5 / x1[5];
+  w6 = x0[5] + w6;
+  r0[5] = w6;
+  w6 = w0 * w7;
+  w8 = w2 * w3;
+  w6 = w6 - w8;
+  w6 = 0.002034439958661796 * w6;
+  w2 = w2 * w7;
+  w0 = w0 * w3;
+  w0 = w2 + w0;
+  w0 = 0.002573605371338201 * w0;
+  w0 = w0 + w6;
+  w2 = w0 / x1[6];
+  w2 = x0[6] - w2;
+  r0[6] = w2;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r1[4] = 0.0;
+  r1[5] = 0.0;
+  r1[6] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = w11;
+  r2[2] = w4;
+  r2[3] = w12;
+  r2[4] = w1;
+  r2[5] = w5;
+  w0 = -w0;
+  r2[6] = w0;
+  r3[0] = 0.0;
+  r3[1] = 0.0;
+  r3[2] = 0.0;
+  r3[3] = 0.0;
+  r3[4] = 0.0;
+  r3[5] = 0.0;
+  r3[6] = 0.0;
 }
 
 static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_step2_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, const panda_vsa_real* x3, const panda_vsa_real* x4, const panda_vsa_real* x5, const panda_vsa_real* x6, panda_vsa_real* r0) {
@@ -31539,7 +31688,7 @@ static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_step2_body(const
 
 static PANDA_VSA_OUT_OF_LINE void panda_vsa_controller_motor_pd_body(const panda_vsa_real* x0, const panda_vsa_real* x1, const panda_vsa_real* x2, panda_vsa_real* r0, panda_vsa_real* w) {
   panda_vsa_controller_motor_pd_step0_body(w, w + 7, w + 14, w + 21, w + 28, w + 35);
-  panda_vsa_feedforward_body(x1, w, w + 7, w + 14, w + 21, x2, w + 28, w + 35, w + 42, w + 49, w + 56, w + 63);
+  panda_vsa_controller_motor_pd_step1_body(x1, x2, w + 42, w + 49, w + 56, w + 63);
   panda_vsa_controller_motor_pd_step2_body(x0, w + 42, w + 49, w + 56, x2, w + 28, w + 63, r0);
 }
 

@@ -540,8 +540,8 @@ const panda_vsa_int* panda_vsa_controller_feedforward_pd_sparsity_out(panda_vsa_
  * inputs: x[42], q_d[7], k_d[7]
  * outputs: u[14]
  * operations: 263
- * work: PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK = 84 reals (672 bytes, flat); calls panda_vsa_controller_motor_pd_step0_body, panda_vsa_feedforward_body, panda_vsa_controller_motor_pd_step2_body, the values between them in w
- * stack: at most PANDA_VSA_CONTROLLER_MOTOR_PD_STACK_BOUND = 6064 bytes for the flat call, excluding libm
+ * work: PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK = 84 reals (672 bytes, flat); calls panda_vsa_controller_motor_pd_step0_body, panda_vsa_controller_motor_pd_step1_body, panda_vsa_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PANDA_VSA_CONTROLLER_MOTOR_PD_STACK_BOUND = 2112 bytes for the flat call, excluding libm
  * float: relative error 1.2e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_ARG 3
@@ -549,7 +549,7 @@ const panda_vsa_int* panda_vsa_controller_feedforward_pd_sparsity_out(panda_vsa_
 #define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_IW 0
 #define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_W 70
 #define PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK 84
-#define PANDA_VSA_CONTROLLER_MOTOR_PD_STACK_BOUND 6064
+#define PANDA_VSA_CONTROLLER_MOTOR_PD_STACK_BOUND 2112
 int panda_vsa_controller_motor_pd(const panda_vsa_real** arg, panda_vsa_real** res, panda_vsa_int* iw, panda_vsa_real* w, int mem);
 int panda_vsa_controller_motor_pd_flat(const panda_vsa_real x[42], const panda_vsa_real q_d[7], const panda_vsa_real k_d[7], panda_vsa_real u[14], panda_vsa_real work[PANDA_VSA_CONTROLLER_MOTOR_PD_SZ_WORK]);
 int panda_vsa_controller_motor_pd_work(panda_vsa_int* sz_arg, panda_vsa_int* sz_res, panda_vsa_int* sz_iw, panda_vsa_int* sz_w);

@@ -4290,8 +4290,8 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_psi
 #endif /* planar2_antagonistic_exponential_psi_inv */
 
 /* ---- feedforward: (p_d, s_d) from F(s) g(q_d - p_d) = -(M ddq_d + N), f(s_d) g'(q_d - p_d) = sigma_d; tau_d = 2B ddp_d + F g(p_d - q_d), tau_k_d = B dds_d + h */
-#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
+#if !defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_SELECT) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_FEEDFORWARD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ANTAGONISTIC_EXPONENTIAL_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_lqr */
 static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_feedforward_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, const planar2_antagonistic_exponential_real* x7, const planar2_antagonistic_exponential_real* x8, const planar2_antagonistic_exponential_real* x9, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* r2, planar2_antagonistic_exponential_real* r3, planar2_antagonistic_exponential_real* r4, planar2_antagonistic_exponential_real* r5) {
   planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_antagonistic_exponential_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -6364,7 +6364,7 @@ static const planar2_antagonistic_exponential_int planar2_antagonistic_exponenti
 static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_in4[3] = {1, 1, 1};
 static const planar2_antagonistic_exponential_int planar2_antagonistic_exponential_controller_motor_pd_sp_out0[3] = {4, 1, 1};
 
-/* controller_motor_pd is composed of calls: planar2_antagonistic_exponential_controller_motor_pd_step0_body, planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_motor_pd_step2_body */
+/* controller_motor_pd is composed of calls: planar2_antagonistic_exponential_controller_motor_pd_step0_body, planar2_antagonistic_exponential_controller_motor_pd_step1_body, planar2_antagonistic_exponential_controller_motor_pd_step2_body */
 
 static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_step0_body(planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* r2, planar2_antagonistic_exponential_real* r3, planar2_antagonistic_exponential_real* r4, planar2_antagonistic_exponential_real* r5) {
   r0[0] = 0.0;
@@ -6379,6 +6379,89 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
   r4[1] = 0.0;
   r5[0] = 0.0;
   r5[1] = 0.0;
+}
+
+static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_step1_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* r1, planar2_antagonistic_exponential_real* r2, planar2_antagonistic_exponential_real* r3, planar2_antagonistic_exponential_real* r4, planar2_antagonistic_exponential_real* r5) {
+  planar2_antagonistic_exponential_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = sin(x0[0]);
+  w0 = 9.81 * w0;
+  w1 = sin(x0[1]);
+  w2 = w1 * w0;
+  w3 = cos(x0[0]);
+  w4 = 9.81 * w3;
+  w5 = cos(x0[1]);
+  w6 = w5 * w4;
+  w2 = w6 - w2;
+  w6 = x3[0] * w2;
+  w6 = w5 * w6;
+  w4 = w1 * w4;
+  w0 = w5 * w0;
+  w0 = w0 + w4;
+  w0 = x3[0] * w0;
+  w0 = w1 * w0;
+  w0 = w0 + w6;
+  w0 = 0.5 * w0;
+  w1 = 0.2 * x3[0];
+  w1 = w1 * w2;
+  w0 = w1 + w0;
+  w2 = 4.905 * w3;
+  w0 = w2 + w0;
+  w0 = w0 - x2[0];
+  w0 = (-2.0) * w0;
+  w0 = w0 / x1[0];
+  w2 = atanh(w0);
+  w3 = w2 / 2.0;
+  w4 = x0[0] - w3;
+  r0[0] = w4;
+  w1 = w1 - x2[1];
+  w1 = (-2.0) * w1;
+  w1 = w1 / x1[1];
+  w4 = atanh(w1);
+  w5 = w4 / 2.0;
+  w6 = x0[1] - w5;
+  r0[1] = w6;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  w0 = w0 * w0;
+  w0 = 1.0 - w0;
+  w0 = sqrt(w0);
+  w0 = x1[0] * w0;
+  w0 = w0 / 10.0;
+  w0 = log(w0);
+  r2[0] = w0;
+  w1 = w1 * w1;
+  w1 = 1.0 - w1;
+  w1 = sqrt(w1);
+  w1 = x1[1] * w1;
+  w1 = w1 / 10.0;
+  w1 = log(w1);
+  r2[1] = w1;
+  r3[0] = 0.0;
+  r3[1] = 0.0;
+  w3 = -w3;
+  w3 = w3 + w3;
+  w3 = sinh(w3);
+  w3 = 5.0 * w3;
+  w0 = exp(w0);
+  w3 = w0 * w3;
+  r4[0] = w3;
+  w3 = -w5;
+  w3 = w3 + w3;
+  w3 = sinh(w3);
+  w3 = 5.0 * w3;
+  w1 = exp(w1);
+  w3 = w1 * w3;
+  r4[1] = w3;
+  w2 = cosh(w2);
+  w2 = 0.1 * w2;
+  w0 = w2 * w0;
+  w0 = (-0.1) + w0;
+  r5[0] = w0;
+  w0 = cosh(w4);
+  w0 = 0.1 * w0;
+  w0 = w0 * w1;
+  w0 = (-0.1) + w0;
+  r5[1] = w0;
 }
 
 static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_step2_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, const planar2_antagonistic_exponential_real* x5, const planar2_antagonistic_exponential_real* x6, planar2_antagonistic_exponential_real* r0) {
@@ -6417,7 +6500,7 @@ static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_ex
 
 static PLANAR2_ANTAGONISTIC_EXPONENTIAL_OUT_OF_LINE void planar2_antagonistic_exponential_controller_motor_pd_body(const planar2_antagonistic_exponential_real* x0, const planar2_antagonistic_exponential_real* x1, const planar2_antagonistic_exponential_real* x2, const planar2_antagonistic_exponential_real* x3, const planar2_antagonistic_exponential_real* x4, planar2_antagonistic_exponential_real* r0, planar2_antagonistic_exponential_real* w) {
   planar2_antagonistic_exponential_controller_motor_pd_step0_body(w, w + 2, w + 4, w + 6, w + 8, w + 10);
-  planar2_antagonistic_exponential_feedforward_body(x1, w, w + 2, w + 4, w + 6, x2, w + 8, w + 10, x3, x4, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22);
+  planar2_antagonistic_exponential_controller_motor_pd_step1_body(x1, x2, x3, x4, w + 12, w + 14, w + 16, w + 18, w + 20, w + 22);
   planar2_antagonistic_exponential_controller_motor_pd_step2_body(x0, w + 12, w + 14, w + 20, w + 16, w + 18, w + 22, r0);
 }
 

@@ -534,8 +534,8 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
  * inputs: x[12], q_d[2], sigma_d[2], tau_ext_hat[2], params[1]
  * outputs: u[4]
  * operations: 124
- * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK = 28 reals (224 bytes, flat); calls planar2_antagonistic_exponential_controller_motor_pd_step0_body, planar2_antagonistic_exponential_feedforward_body, planar2_antagonistic_exponential_controller_motor_pd_step2_body, the values between them in w
- * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND = 1944 bytes for the flat call, excluding libm
+ * work: PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK = 28 reals (224 bytes, flat); calls planar2_antagonistic_exponential_controller_motor_pd_step0_body, planar2_antagonistic_exponential_controller_motor_pd_step1_body, planar2_antagonistic_exponential_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND = 1064 bytes for the flat call, excluding libm
  * float: relative error 7.8e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_ARG 5
@@ -543,7 +543,7 @@ const planar2_antagonistic_exponential_int* planar2_antagonistic_exponential_con
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_IW 0
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_W 24
 #define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK 28
-#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND 1944
+#define PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_STACK_BOUND 1064
 int planar2_antagonistic_exponential_controller_motor_pd(const planar2_antagonistic_exponential_real** arg, planar2_antagonistic_exponential_real** res, planar2_antagonistic_exponential_int* iw, planar2_antagonistic_exponential_real* w, int mem);
 int planar2_antagonistic_exponential_controller_motor_pd_flat(const planar2_antagonistic_exponential_real x[12], const planar2_antagonistic_exponential_real q_d[2], const planar2_antagonistic_exponential_real sigma_d[2], const planar2_antagonistic_exponential_real tau_ext_hat[2], const planar2_antagonistic_exponential_real params[1], planar2_antagonistic_exponential_real u[4], planar2_antagonistic_exponential_real work[PLANAR2_ANTAGONISTIC_EXPONENTIAL_CONTROLLER_MOTOR_PD_SZ_WORK]);
 int planar2_antagonistic_exponential_controller_motor_pd_work(planar2_antagonistic_exponential_int* sz_arg, planar2_antagonistic_exponential_int* sz_res, planar2_antagonistic_exponential_int* sz_iw, planar2_antagonistic_exponential_int* sz_w);

@@ -1664,8 +1664,8 @@ const planar2_elastic_int* planar2_elastic_linearizing_control_sparsity_out(plan
 #endif /* planar2_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
+#if !defined(PLANAR2_ELASTIC_SELECT) || defined(PLANAR2_ELASTIC_WITH_FEEDFORWARD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_ELASTIC_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_lqr */
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_feedforward_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, const planar2_elastic_real* x4, const planar2_elastic_real* x5, planar2_elastic_real* r0, planar2_elastic_real* r1, planar2_elastic_real* r2, planar2_elastic_real* r3) {
   planar2_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   planar2_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -4612,7 +4612,7 @@ static const planar2_elastic_int planar2_elastic_controller_motor_pd_sp_in1[3] =
 static const planar2_elastic_int planar2_elastic_controller_motor_pd_sp_in2[3] = {1, 1, 1};
 static const planar2_elastic_int planar2_elastic_controller_motor_pd_sp_out0[3] = {2, 1, 1};
 
-/* controller_motor_pd is composed of calls: planar2_elastic_controller_motor_pd_step0_body, planar2_elastic_feedforward_body, planar2_elastic_controller_motor_pd_step2_body */
+/* controller_motor_pd is composed of calls: planar2_elastic_controller_motor_pd_step0_body, planar2_elastic_controller_motor_pd_step1_body, planar2_elastic_controller_motor_pd_step2_body */
 
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step0_body(planar2_elastic_real* r0, planar2_elastic_real* r1, planar2_elastic_real* r2, planar2_elastic_real* r3) {
   r0[0] = 0.0;
@@ -4623,6 +4623,45 @@ static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step
   r2[1] = 0.0;
   r3[0] = 0.0;
   r3[1] = 0.0;
+}
+
+static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step1_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, planar2_elastic_real* r0, planar2_elastic_real* r1, planar2_elastic_real* r2, planar2_elastic_real* r3) {
+  planar2_elastic_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = sin(x0[0]);
+  w0 = 9.81 * w0;
+  w1 = sin(x0[1]);
+  w2 = w1 * w0;
+  w3 = cos(x0[0]);
+  w4 = 9.81 * w3;
+  w5 = cos(x0[1]);
+  w6 = w5 * w4;
+  w2 = w6 - w2;
+  w6 = x1[0] * w2;
+  w6 = w5 * w6;
+  w4 = w1 * w4;
+  w0 = w5 * w0;
+  w0 = w0 + w4;
+  w0 = x1[0] * w0;
+  w0 = w1 * w0;
+  w0 = w0 + w6;
+  w0 = 0.5 * w0;
+  w1 = 0.2 * x1[0];
+  w1 = w1 * w2;
+  w0 = w1 + w0;
+  w2 = 4.905 * w3;
+  w0 = w2 + w0;
+  w2 = w0 / 800.0;
+  w2 = x0[0] + w2;
+  r0[0] = w2;
+  w2 = w1 / 500.0;
+  w2 = x0[1] + w2;
+  r0[1] = w2;
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r3[0] = w0;
+  r3[1] = w1;
 }
 
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step2_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, const planar2_elastic_real* x3, planar2_elastic_real* r0) {
@@ -4647,13 +4686,13 @@ static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_step
 
 static PLANAR2_ELASTIC_OUT_OF_LINE void planar2_elastic_controller_motor_pd_body(const planar2_elastic_real* x0, const planar2_elastic_real* x1, const planar2_elastic_real* x2, planar2_elastic_real* r0, planar2_elastic_real* w) {
   planar2_elastic_controller_motor_pd_step0_body(w, w + 2, w + 4, w + 6);
-  planar2_elastic_feedforward_body(x1, w, w + 2, w + 4, w + 6, x2, w + 8, w + 10, 0, w + 12);
-  planar2_elastic_controller_motor_pd_step2_body(x0, w + 8, w + 10, w + 12, r0);
+  planar2_elastic_controller_motor_pd_step1_body(x1, x2, w + 8, w + 10, w + 12, w + 14);
+  planar2_elastic_controller_motor_pd_step2_body(x0, w + 8, w + 10, w + 14, r0);
 }
 
 int planar2_elastic_controller_motor_pd(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  if (!w) return 1; /* the 14 reals of w that _work reports hold the values between the calls */
+  if (!w) return 1; /* the 16 reals of w that _work reports hold the values between the calls */
   planar2_elastic_controller_motor_pd_body(arg[0] ? arg[0] : planar2_elastic_zeros, arg[1] ? arg[1] : planar2_elastic_zeros, arg[2] ? arg[2] : planar2_elastic_zeros, res[0], w);
   return 0;
 }
@@ -4680,7 +4719,7 @@ int planar2_elastic_controller_motor_pd_work(planar2_elastic_int* sz_arg, planar
   if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 14;
+  if (sz_w) *sz_w = 16;
   return 0;
 }
 

@@ -528,16 +528,16 @@ const planar2_elastic_int* planar2_elastic_controller_feedforward_pd_sparsity_ou
  * inputs: x[8], q_d[2], params[1]
  * outputs: tau[2]
  * operations: 54
- * work: PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 16 reals (128 bytes, flat); calls planar2_elastic_controller_motor_pd_step0_body, planar2_elastic_feedforward_body, planar2_elastic_controller_motor_pd_step2_body, the values between them in w
- * stack: at most PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 1400 bytes for the flat call, excluding libm
+ * work: PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 18 reals (144 bytes, flat); calls planar2_elastic_controller_motor_pd_step0_body, planar2_elastic_controller_motor_pd_step1_body, planar2_elastic_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 800 bytes for the flat call, excluding libm
  * float: relative error 1.4e-07, 6.9 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_ARG 3
 #define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_RES 1
 #define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_IW 0
-#define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_W 14
-#define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK 16
-#define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND 1400
+#define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_W 16
+#define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK 18
+#define PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND 800
 int planar2_elastic_controller_motor_pd(const planar2_elastic_real** arg, planar2_elastic_real** res, planar2_elastic_int* iw, planar2_elastic_real* w, int mem);
 int planar2_elastic_controller_motor_pd_flat(const planar2_elastic_real x[8], const planar2_elastic_real q_d[2], const planar2_elastic_real params[1], planar2_elastic_real tau[2], planar2_elastic_real work[PLANAR2_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK]);
 int planar2_elastic_controller_motor_pd_work(planar2_elastic_int* sz_arg, planar2_elastic_int* sz_res, planar2_elastic_int* sz_iw, planar2_elastic_int* sz_w);

@@ -617,8 +617,8 @@ const planar2_rigid_int* planar2_rigid_coriolis_sparsity_out(planar2_rigid_int i
 #endif /* planar2_rigid_coriolis */
 
 /* ---- inverse_dynamics: tau = M(q) ddq + N(q, dq) (recursive Newton-Euler) */
-#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_MOTOR_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
+#if !defined(PLANAR2_RIGID_SELECT) || defined(PLANAR2_RIGID_WITH_INVERSE_DYNAMICS) || defined(PLANAR2_RIGID_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(PLANAR2_RIGID_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_lqr */
 static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_inverse_dynamics_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, planar2_rigid_real* r0) {
   planar2_rigid_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
   w0 = x1[0] + x1[1];
@@ -2528,13 +2528,42 @@ static const planar2_rigid_int planar2_rigid_controller_motor_pd_sp_in1[3] = {2,
 static const planar2_rigid_int planar2_rigid_controller_motor_pd_sp_in2[3] = {1, 1, 1};
 static const planar2_rigid_int planar2_rigid_controller_motor_pd_sp_out0[3] = {2, 1, 1};
 
-/* controller_motor_pd is composed of calls: planar2_rigid_controller_motor_pd_step0_body, planar2_rigid_inverse_dynamics_body, planar2_rigid_controller_motor_pd_step2_body */
+/* controller_motor_pd is composed of calls: planar2_rigid_controller_motor_pd_step0_body, planar2_rigid_controller_motor_pd_step1_body, planar2_rigid_controller_motor_pd_step2_body */
 
 static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_motor_pd_step0_body(planar2_rigid_real* r0, planar2_rigid_real* r1) {
   r0[0] = 0.0;
   r0[1] = 0.0;
   r1[0] = 0.0;
   r1[1] = 0.0;
+}
+
+static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_motor_pd_step1_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, planar2_rigid_real* r0) {
+  planar2_rigid_real w0, w1, w2, w3, w4, w5, w6;
+  w0 = sin(x0[0]);
+  w0 = 9.81 * w0;
+  w1 = sin(x0[1]);
+  w2 = w1 * w0;
+  w3 = cos(x0[0]);
+  w4 = 9.81 * w3;
+  w5 = cos(x0[1]);
+  w6 = w5 * w4;
+  w2 = w6 - w2;
+  w6 = x1[0] * w2;
+  w6 = w5 * w6;
+  w4 = w1 * w4;
+  w0 = w5 * w0;
+  w0 = w0 + w4;
+  w0 = x1[0] * w0;
+  w0 = w1 * w0;
+  w0 = w0 + w6;
+  w0 = 0.5 * w0;
+  w1 = 0.2 * x1[0];
+  w1 = w1 * w2;
+  w0 = w1 + w0;
+  w2 = 4.905 * w3;
+  w0 = w2 + w0;
+  r0[0] = w0;
+  r0[1] = w1;
 }
 
 static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_motor_pd_step2_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, const planar2_rigid_real* x3, planar2_rigid_real* r0) {
@@ -2559,7 +2588,7 @@ static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_motor_pd_step2_bo
 
 static PLANAR2_RIGID_OUT_OF_LINE void planar2_rigid_controller_motor_pd_body(const planar2_rigid_real* x0, const planar2_rigid_real* x1, const planar2_rigid_real* x2, planar2_rigid_real* r0, planar2_rigid_real* w) {
   planar2_rigid_controller_motor_pd_step0_body(w, w + 2);
-  planar2_rigid_inverse_dynamics_body(x1, w, w + 2, x2, w + 4);
+  planar2_rigid_controller_motor_pd_step1_body(x1, x2, w + 4);
   planar2_rigid_controller_motor_pd_step2_body(x0, x1, w, w + 4, r0);
 }
 

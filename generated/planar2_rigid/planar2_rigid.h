@@ -464,8 +464,8 @@ const planar2_rigid_int* planar2_rigid_controller_feedforward_pd_sparsity_out(pl
  * inputs: x[4], q_d[2], params[1]
  * outputs: tau[2]
  * operations: 50
- * work: PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_WORK = 8 reals (64 bytes, flat); calls planar2_rigid_controller_motor_pd_step0_body, planar2_rigid_inverse_dynamics_body, planar2_rigid_controller_motor_pd_step2_body, the values between them in w
- * stack: at most PLANAR2_RIGID_CONTROLLER_MOTOR_PD_STACK_BOUND = 808 bytes for the flat call, excluding libm
+ * work: PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_WORK = 8 reals (64 bytes, flat); calls planar2_rigid_controller_motor_pd_step0_body, planar2_rigid_controller_motor_pd_step1_body, planar2_rigid_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most PLANAR2_RIGID_CONTROLLER_MOTOR_PD_STACK_BOUND = 736 bytes for the flat call, excluding libm
  * float: relative error 8.5e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_ARG 3
@@ -473,7 +473,7 @@ const planar2_rigid_int* planar2_rigid_controller_feedforward_pd_sparsity_out(pl
 #define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_IW 0
 #define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_W 6
 #define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_WORK 8
-#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_STACK_BOUND 808
+#define PLANAR2_RIGID_CONTROLLER_MOTOR_PD_STACK_BOUND 736
 int planar2_rigid_controller_motor_pd(const planar2_rigid_real** arg, planar2_rigid_real** res, planar2_rigid_int* iw, planar2_rigid_real* w, int mem);
 int planar2_rigid_controller_motor_pd_flat(const planar2_rigid_real x[4], const planar2_rigid_real q_d[2], const planar2_rigid_real params[1], planar2_rigid_real tau[2], planar2_rigid_real work[PLANAR2_RIGID_CONTROLLER_MOTOR_PD_SZ_WORK]);
 int planar2_rigid_controller_motor_pd_work(planar2_rigid_int* sz_arg, planar2_rigid_int* sz_res, planar2_rigid_int* sz_iw, planar2_rigid_int* sz_w);

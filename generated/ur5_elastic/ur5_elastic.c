@@ -12403,8 +12403,8 @@ const ur5_elastic_int* ur5_elastic_linearizing_control_sparsity_out(ur5_elastic_
 #endif /* ur5_elastic_linearizing_control */
 
 /* ---- feedforward: theta_d = q_d + K^-1(w), w = M(q_d) ddq_d + N(q_d, dq_d); tau_d = B ddtheta_d + w + Dm dtheta_d + f(dtheta_d) */
-#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_MOTOR_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
-/* also called by controller_feedforward_pd, controller_motor_pd, controller_lqr */
+#if !defined(UR5_ELASTIC_SELECT) || defined(UR5_ELASTIC_WITH_FEEDFORWARD) || defined(UR5_ELASTIC_WITH_CONTROLLER_FEEDFORWARD_PD) || defined(UR5_ELASTIC_WITH_CONTROLLER_LQR)
+/* also called by controller_feedforward_pd, controller_lqr */
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_feedforward_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, const ur5_elastic_real* x2, const ur5_elastic_real* x3, const ur5_elastic_real* x4, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
   ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12, w13, w14, w15;
   ur5_elastic_real w16, w17, w18, w19, w20, w21, w22, w23, w24, w25, w26, w27, w28, w29, w30, w31;
@@ -18709,7 +18709,7 @@ static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_in0[3] = {24, 1,
 static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_in1[3] = {6, 1, 1};
 static const ur5_elastic_int ur5_elastic_controller_motor_pd_sp_out0[3] = {6, 1, 1};
 
-/* controller_motor_pd is composed of calls: ur5_elastic_controller_motor_pd_step0_body, ur5_elastic_feedforward_body, ur5_elastic_controller_motor_pd_step2_body */
+/* controller_motor_pd is composed of calls: ur5_elastic_controller_motor_pd_step0_body, ur5_elastic_controller_motor_pd_step1_body, ur5_elastic_controller_motor_pd_step2_body */
 
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step0_body(ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
   r0[0] = 0.0;
@@ -18734,6 +18734,88 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step0_body(u
   r3[1] = 0.0;
   r3[2] = 0.0;
   r3[3] = 0.0;
+  r3[4] = 0.0;
+  r3[5] = 0.0;
+}
+
+static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step1_body(const ur5_elastic_real* x0, ur5_elastic_real* r0, ur5_elastic_real* r1, ur5_elastic_real* r2, ur5_elastic_real* r3) {
+  ur5_elastic_real w0, w1, w2, w3, w4, w5, w6, w7, w8, w9, w10, w11, w12;
+  r0[0] = x0[0];
+  w0 = sin(x0[3]);
+  w1 = cos(x0[3]);
+  w2 = 4.8965888601467475e-12 * w1;
+  w2 = w2 - w0;
+  w3 = 0.017784735 * w2;
+  w3 = 0.56875 + w3;
+  w3 = w3 + 1.030009275;
+  w4 = sin(x0[2]);
+  w5 = w4 * w3;
+  w0 = 4.8965888601467475e-12 * w0;
+  w6 = w0 + w1;
+  w6 = 0.017784735 * w6;
+  w7 = cos(x0[2]);
+  w8 = w7 * w6;
+  w5 = w8 + w5;
+  w8 = sin(x0[1]);
+  w9 = cos(x0[1]);
+  w10 = 4.8965888601467475e-12 * w9;
+  w10 = w10 - w8;
+  w10 = 9.81 * w10;
+  w5 = w5 * w10;
+  w11 = w4 * w6;
+  w12 = w7 * w3;
+  w11 = w12 - w11;
+  w11 = 2.3500400000000004 + w11;
+  w11 = w11 + 2.0828824999999997;
+  w8 = 4.8965888601467475e-12 * w8;
+  w8 = w9 + w8;
+  w8 = 9.81 * w8;
+  w9 = w11 * w8;
+  w5 = w9 + w5;
+  w9 = w5 / 6000.0;
+  w9 = x0[1] - w9;
+  r0[1] = w9;
+  w9 = w4 * w8;
+  w11 = w7 * w10;
+  w9 = w11 - w9;
+  w6 = w6 * w9;
+  w4 = w4 * w10;
+  w7 = w7 * w8;
+  w4 = w7 + w4;
+  w3 = w3 * w4;
+  w3 = w3 + w6;
+  w6 = w3 / 4000.0;
+  w6 = x0[2] - w6;
+  r0[2] = w6;
+  w0 = w1 + w0;
+  w0 = w0 * w9;
+  w1 = w2 * w4;
+  w0 = w1 + w0;
+  w0 = 0.017784735 * w0;
+  w1 = w0 / 700.0;
+  w1 = x0[3] - w1;
+  r0[3] = w1;
+  r0[4] = x0[4];
+  r0[5] = x0[5];
+  r1[0] = 0.0;
+  r1[1] = 0.0;
+  r1[2] = 0.0;
+  r1[3] = 0.0;
+  r1[4] = 0.0;
+  r1[5] = 0.0;
+  r2[0] = 0.0;
+  r2[1] = 0.0;
+  r2[2] = 0.0;
+  r2[3] = 0.0;
+  r2[4] = 0.0;
+  r2[5] = 0.0;
+  r3[0] = 0.0;
+  w1 = -w5;
+  r3[1] = w1;
+  w1 = -w3;
+  r3[2] = w1;
+  w0 = -w0;
+  r3[3] = w0;
   r3[4] = 0.0;
   r3[5] = 0.0;
 }
@@ -18788,13 +18870,13 @@ static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_step2_body(c
 
 static UR5_ELASTIC_OUT_OF_LINE void ur5_elastic_controller_motor_pd_body(const ur5_elastic_real* x0, const ur5_elastic_real* x1, ur5_elastic_real* r0, ur5_elastic_real* w) {
   ur5_elastic_controller_motor_pd_step0_body(w, w + 6, w + 12, w + 18);
-  ur5_elastic_feedforward_body(x1, w, w + 6, w + 12, w + 18, w + 24, w + 30, 0, w + 36);
-  ur5_elastic_controller_motor_pd_step2_body(x0, w + 24, w + 30, w + 36, r0);
+  ur5_elastic_controller_motor_pd_step1_body(x1, w + 24, w + 30, w + 36, w + 42);
+  ur5_elastic_controller_motor_pd_step2_body(x0, w + 24, w + 30, w + 42, r0);
 }
 
 int ur5_elastic_controller_motor_pd(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  if (!w) return 1; /* the 42 reals of w that _work reports hold the values between the calls */
+  if (!w) return 1; /* the 48 reals of w that _work reports hold the values between the calls */
   ur5_elastic_controller_motor_pd_body(arg[0] ? arg[0] : ur5_elastic_zeros, arg[1] ? arg[1] : ur5_elastic_zeros, res[0], w);
   return 0;
 }
@@ -18819,7 +18901,7 @@ int ur5_elastic_controller_motor_pd_work(ur5_elastic_int* sz_arg, ur5_elastic_in
   if (sz_arg) *sz_arg = 2;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 42;
+  if (sz_w) *sz_w = 48;
   return 0;
 }
 

@@ -480,16 +480,16 @@ const ur5_elastic_int* ur5_elastic_controller_feedforward_pd_sparsity_out(ur5_el
  * inputs: x[24], q_d[6]
  * outputs: tau[6]
  * operations: 116
- * work: UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 48 reals (384 bytes, flat); calls ur5_elastic_controller_motor_pd_step0_body, ur5_elastic_feedforward_body, ur5_elastic_controller_motor_pd_step2_body, the values between them in w
- * stack: at most UR5_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 4632 bytes for the flat call, excluding libm
+ * work: UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK = 54 reals (432 bytes, flat); calls ur5_elastic_controller_motor_pd_step0_body, ur5_elastic_controller_motor_pd_step1_body, ur5_elastic_controller_motor_pd_step2_body, the values between them in w
+ * stack: at most UR5_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND = 1280 bytes for the flat call, excluding libm
  * float: relative error 8.9e-08, 7.1 significant digits (the graph replayed in single precision; `vsagen check` holds a float build to it)
  */
 #define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_ARG 2
 #define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_RES 1
 #define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_IW 0
-#define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_W 42
-#define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK 48
-#define UR5_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND 4632
+#define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_W 48
+#define UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK 54
+#define UR5_ELASTIC_CONTROLLER_MOTOR_PD_STACK_BOUND 1280
 int ur5_elastic_controller_motor_pd(const ur5_elastic_real** arg, ur5_elastic_real** res, ur5_elastic_int* iw, ur5_elastic_real* w, int mem);
 int ur5_elastic_controller_motor_pd_flat(const ur5_elastic_real x[24], const ur5_elastic_real q_d[6], ur5_elastic_real tau[6], ur5_elastic_real work[UR5_ELASTIC_CONTROLLER_MOTOR_PD_SZ_WORK]);
 int ur5_elastic_controller_motor_pd_work(ur5_elastic_int* sz_arg, ur5_elastic_int* sz_res, ur5_elastic_int* sz_iw, ur5_elastic_int* sz_w);

@@ -57,6 +57,14 @@ def reference_guards(reference: GeneratedFunction, arguments: tuple[str, ...]):
     return guards
 
 
+def _at_rest(reference: ca.Function, arguments: tuple[str, ...], zero: set[str]) -> ca.Function:
+    """`reference` with the inputs named in `zero` set to 0 and folded away (CasADi's SX call simplifies)."""
+    symbols = [ca.SX.sym(name, reference.size1_in(k)) for k, name in enumerate(arguments)]
+    values = [ca.SX.zeros(s.size1()) if name in zero else s for name, s in zip(arguments, symbols)]
+    kept = [s for name, s in zip(arguments, symbols) if name not in zero]
+    return ca.Function(f"{reference.name()}_at_rest", kept, reference.call(values), {"cse": True})
+
+
 def pd_law(model: BuiltModel, side: MotorSide, law: str, gains: dict) -> GeneratedFunction:
     """`controller_<law>` for feedforward_pd or motor_pd: its inputs are x, the jets (motor_pd: the set
     point's order-0 jets only), the load estimate where the model compensates one, and params."""
@@ -74,7 +82,11 @@ def pd_law(model: BuiltModel, side: MotorSide, law: str, gains: dict) -> Generat
         steps.append(Step(ca.Function("rest_jets", [ca.SX.sym(anchor, sizes[anchor])],
                                       [ca.SX.zeros(sizes[name]) for name in higher]), (anchor,), tuple(rest.values())))
     arguments = tuple(rest.get(name, name) for name in side.arguments)
-    steps.append(Step(reference.function, arguments, side.results, callee=reference.name))
+    if rest:  # printed with its zero jets folded (the Panda's gravity terms: 200 operations, not 3,600)
+        steps.append(Step(_at_rest(reference.function, side.arguments, set(rest)),
+                          tuple(name for name in side.arguments if name not in rest), side.results))
+    else:  # the tracking law calls the feedforward's body
+        steps.append(Step(reference.function, arguments, side.results, callee=reference.name))
     values = tuple(rest.get(name, name) for c in side.channels for name in (c.reference, c.reference_rate, c.nominal))
     steps.append(_pd_step(model, side, gains, values))
     return compose(f"controller_{law}", inputs, steps, [side.input_name], EQUATIONS[law],

@@ -82,7 +82,8 @@ def default_firmware_dir() -> Path:
 
 
 def firmware_functions(model: BuiltModel) -> tuple[str, ...]:
-    return tuple(name for name in FIRMWARE_FUNCTIONS if model.has(name))
+    """The laws a firmware calls: the family's own (`controller` or `computed_torque`), then each of control.laws."""
+    return tuple(name for name in FIRMWARE_FUNCTIONS if model.has(name)) + tuple(law.function for law in model.laws)
 
 
 @dataclass(frozen=True)
